@@ -1,0 +1,56 @@
+"""planecal: geometric camera calibration from planar targets.
+
+Public API (everything documented in docs/):
+
+* data: :class:`Observations`, :class:`RigObservations`, :class:`View`;
+* single camera: :func:`calibrate` -> :class:`CalibrationResult`;
+* camera models: :class:`Camera`, :func:`get_model`, :func:`available_models`;
+* geometry: :class:`Pose` and the rotation helpers in :mod:`planecal.geometry`;
+* files: :func:`load` reads any planecal result file;
+* errors: :class:`PlanecalError` and its subclasses.
+
+Conventions (pixel centres, frames, rotations, distortion): see :mod:`planecal.geometry`
+and docs/conventions.md.
+"""
+
+from ._errors import (
+    ConvergenceError,
+    CriticalMotionError,
+    DegenerateGeometryError,
+    DetectionError,
+    FileFormatError,
+    InputError,
+    OutputExistsError,
+    PlanecalError,
+)
+from ._perf import tune_allocator as _tune_allocator
+from .geometry import Pose
+from .models import Camera, available_models, get_model
+from .observations import Observations, RigObservations, View, load_observations
+from .solvers.results import CalibrationResult
+from .solvers.single import calibrate
+
+_tune_allocator()
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CalibrationResult",
+    "Camera",
+    "ConvergenceError",
+    "CriticalMotionError",
+    "DegenerateGeometryError",
+    "DetectionError",
+    "FileFormatError",
+    "InputError",
+    "Observations",
+    "OutputExistsError",
+    "PlanecalError",
+    "Pose",
+    "RigObservations",
+    "View",
+    "available_models",
+    "calibrate",
+    "get_model",
+    "load_observations",
+]

@@ -1,0 +1,361 @@
+"""Plane-to-image homographies: normalised DLT and robust refinement, batched over views.
+
+CONVENTIONS.md §6. A homography ``H`` maps plane points ``(X, Y, 1)`` to image points
+``(u, v, 1)`` up to scale: ``u = (h1 X + h2 Y + h3)/(h7 X + h8 Y + h9)``, etc.
+
+Every function works on a batch of ``V`` views padded to a common point count ``N``:
+``src (V, N, 2)``, ``dst (V, N, 2)`` and a boolean ``mask (V, N)`` marking the real points.
+A single view may be passed without the leading dimension.
+
+Implementation note: the 9x9 normal matrices of the DLT and of the Gauss-Newton refinement
+have the block structure ``[[S0, 0, -Su], [0, S0, -Sv], [-Su, -Sv, Sq]]`` with weighted
+second moments ``S = sum w p p^T`` of ``p = (X, Y, 1)``; they are built from the six
+products of p instead of from the 2N x 9 design matrix.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._errors import DegenerateGeometryError, InputError
+
+__all__ = [
+    "HomographyFit",
+    "apply_homography",
+    "homography_dlt",
+    "refine_homographies",
+    "estimate_homographies",
+]
+
+
+@dataclass
+class HomographyFit:
+    """Result of :func:`estimate_homographies`.
+
+    Attributes
+    ----------
+    H
+        (V, 3, 3) homographies, Frobenius norm 1, sign chosen so that the observed points have
+        positive projective depth ``(H (X, Y, 1))_3 > 0`` (cheirality, CONVENTIONS §6).
+    rms
+        (V,) RMS reprojection error over inliers, pixels (sqrt of mean squared residual norm).
+    inliers
+        (V, N) boolean; False for padding and for points rejected as mismatches.
+    residuals
+        (V, N, 2) image residuals ``observed - H(src)`` in pixels (0 on padding).
+    """
+
+    H: np.ndarray
+    rms: np.ndarray
+    inliers: np.ndarray
+    residuals: np.ndarray
+
+
+def _batch(src, dst, mask):
+    src = np.asarray(src, dtype=np.float64)
+    dst = np.asarray(dst, dtype=np.float64)
+    single = src.ndim == 2
+    if single:
+        src, dst = src[None], dst[None]
+        mask = None if mask is None else np.asarray(mask, dtype=bool)[None]
+    if src.shape != dst.shape or src.ndim != 3 or src.shape[-1] != 2:
+        raise InputError(
+            f"homography: expected src and dst of shape (V, N, 2), got {src.shape}, {dst.shape}"
+        )
+    if mask is None:
+        mask = np.ones(src.shape[:2], dtype=bool)
+    else:
+        mask = np.asarray(mask, dtype=bool)
+    return src, dst, mask, single
+
+
+def _normaliser(x: np.ndarray, y: np.ndarray, w: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Hartley normalisation per view (centroid to 0, mean distance sqrt 2): (V,N) -> (V,3,3)."""
+    cx = (x * w).sum(1) / n
+    cy = (y * w).sum(1) / n
+    md = (np.hypot(x - cx[:, None], y - cy[:, None]) * w).sum(1) / n
+    s = np.sqrt(2.0) / np.where(md > 0, md, 1.0)
+    T = np.zeros((x.shape[0], 3, 3))
+    T[:, 0, 0] = s
+    T[:, 1, 1] = s
+    T[:, 0, 2] = -s * cx
+    T[:, 1, 2] = -s * cy
+    T[:, 2, 2] = 1.0
+    return T
+
+
+def _apply_xy(H: np.ndarray, x: np.ndarray, y: np.ndarray):
+    w = H[:, 2, 0, None] * x + H[:, 2, 1, None] * y + H[:, 2, 2, None]
+    u = (H[:, 0, 0, None] * x + H[:, 0, 1, None] * y + H[:, 0, 2, None]) / w
+    v = (H[:, 1, 0, None] * x + H[:, 1, 1, None] * y + H[:, 1, 2, None]) / w
+    return u, v, w
+
+
+def apply_homography(H, pts) -> np.ndarray:
+    """Map plane points ``(..., N, 2)`` through ``H (..., 3, 3)``; returns ``(..., N, 2)``."""
+    H = np.asarray(H, dtype=np.float64)
+    pts = np.asarray(pts, dtype=np.float64)
+    x = pts[..., 0]
+    y = pts[..., 1]
+    w = H[..., 2, 0, None] * x + H[..., 2, 1, None] * y + H[..., 2, 2, None]
+    u = (H[..., 0, 0, None] * x + H[..., 0, 1, None] * y + H[..., 0, 2, None]) / w
+    v = (H[..., 1, 0, None] * x + H[..., 1, 1, None] * y + H[..., 1, 2, None]) / w
+    return np.stack([u, v], -1)
+
+
+def _products(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The six distinct entries of ``p p^T`` for ``p = (x, y, 1)``: (V, N) -> (V, N, 6)."""
+    return np.stack([x * x, x * y, y * y, x, y, np.ones_like(x)], -1)
+
+
+_SYM = np.array([[0, 1, 3], [1, 2, 4], [3, 4, 5]])
+
+
+def _normal9(prods: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``[[S0, 0, -Su], [0, S0, -Sv], [-Su, -Sv, Sq]]`` from weights (V, 4, N) -> (V, 9, 9).
+
+    ``S_k = sum_n weights[:, k, n] p_n p_n^T``; k = 0..3 are S0, Su, Sv, Sq.
+    """
+    m = np.matmul(weights, prods)  # (V, 4, 6)
+    S = m[:, :, _SYM]  # (V, 4, 3, 3)
+    V = S.shape[0]
+    M = np.zeros((V, 9, 9))
+    M[:, 0:3, 0:3] = S[:, 0]
+    M[:, 3:6, 3:6] = S[:, 0]
+    M[:, 0:3, 6:9] = -S[:, 1]
+    M[:, 6:9, 0:3] = -S[:, 1]
+    M[:, 3:6, 6:9] = -S[:, 2]
+    M[:, 6:9, 3:6] = -S[:, 2]
+    M[:, 6:9, 6:9] = S[:, 3]
+    return M
+
+
+def _fix_sign(H: np.ndarray, x: np.ndarray, y: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    w = H[:, 2, 0, None] * x + H[:, 2, 1, None] * y + H[:, 2, 2, None]
+    pos = np.sum((w > 0) & mask, 1)
+    s = np.where(2 * pos >= mask.sum(1), 1.0, -1.0)
+    return H * s[:, None, None]
+
+
+class _Prepared:
+    """Normalised coordinates of a batch, shared by the DLT and the refinement."""
+
+    def __init__(self, src, dst, mask):
+        self.mask = mask
+        self.w = mask.astype(np.float64)
+        self.n = np.maximum(self.w.sum(1), 1.0)
+        self.full = bool(mask.all())
+        X, Y = np.ascontiguousarray(src[..., 0]), np.ascontiguousarray(src[..., 1])
+        U, Vv = np.ascontiguousarray(dst[..., 0]), np.ascontiguousarray(dst[..., 1])
+        self.X, self.Y, self.U, self.Vp = X, Y, U, Vv
+        self.Ts = _normaliser(X, Y, self.w, self.n)
+        self.Td = _normaliser(U, Vv, self.w, self.n)
+        ss, ds = self.Ts[:, 0, 0, None], self.Td[:, 0, 0, None]
+        self.x = X * ss + self.Ts[:, 0, 2, None]
+        self.y = Y * ss + self.Ts[:, 1, 2, None]
+        self.u = U * ds + self.Td[:, 0, 2, None]
+        self.v = Vv * ds + self.Td[:, 1, 2, None]
+        self.prods = _products(self.x, self.y)
+
+    def denormalise(self, Hn: np.ndarray) -> np.ndarray:
+        H = np.linalg.inv(self.Td) @ Hn @ self.Ts
+        H /= np.linalg.norm(H, axis=(1, 2), keepdims=True)
+        return _fix_sign(H, self.X, self.Y, self.mask)
+
+    def normalise(self, H: np.ndarray) -> np.ndarray:
+        Hn = self.Td @ H @ np.linalg.inv(self.Ts)
+        return Hn / np.linalg.norm(Hn, axis=(1, 2), keepdims=True)
+
+
+def _dlt(prep: _Prepared, weight: np.ndarray) -> np.ndarray:
+    u, v = prep.u, prep.v
+    M = _normal9(prep.prods, np.stack([weight, weight * u, weight * v, weight * (u * u + v * v)], 1))
+    w, Q = np.linalg.eigh(M)
+    # degenerate (collinear) point sets: two (near-)null singular values
+    ratio = np.sqrt(np.maximum(w[:, 1], 0.0) / np.maximum(w[:, -1], 1e-300))
+    if np.any(ratio < 1e-10):
+        bad = np.flatnonzero(ratio < 1e-10).tolist()
+        raise DegenerateGeometryError(
+            f"homography: the plane points of views {bad} are collinear or coincident",
+            hint="use views in which the target's points span two directions",
+        )
+    return Q[:, :, 0].reshape(-1, 3, 3)
+
+
+def homography_dlt(src, dst, mask=None) -> np.ndarray:
+    """Normalised DLT (Hartley) for a batch of views.
+
+    Parameters
+    ----------
+    src
+        (V, N, 2) or (N, 2) plane points (any length unit).
+    dst
+        Same shape, image points in pixels.
+    mask
+        (V, N) boolean, True for real points; at least 4 per view, not all collinear.
+
+    Returns
+    -------
+    H
+        (V, 3, 3) (or (3, 3)), unit Frobenius norm, sign fixed by cheirality.
+    """
+    src, dst, mask, single = _batch(src, dst, mask)
+    _check_counts(mask)
+    prep = _Prepared(src, dst, mask)
+    H = prep.denormalise(_dlt(prep, prep.w))
+    return H[0] if single else H
+
+
+def _check_counts(mask: np.ndarray) -> None:
+    counts = mask.sum(1)
+    if np.any(counts < 4):
+        bad = np.flatnonzero(counts < 4).tolist()
+        raise InputError(f"homography: views {bad} have fewer than 4 points")
+
+
+def _refine(prep: _Prepared, Hn: np.ndarray, *, robust: bool, max_iter: int):
+    """LM on the normalised image residual; returns (Hn, per-view robust sigma or None)."""
+    x, y, u, v, mask = prep.x, prep.y, prep.u, prep.v, prep.mask
+    V = Hn.shape[0]
+
+    def resid(Hx):
+        pu, pv, w = _apply_xy(Hx, x, y)
+        return u - pu, v - pv, pu, pv, w
+
+    ru, rv, pu, pv, wd = resid(Hn)
+    e2 = ru * ru + rv * rv
+    sig = None
+    if robust:
+        ee = np.where(mask, e2, np.inf)
+        k = np.maximum(mask.sum(1) // 2, 1)
+        med = np.sqrt(np.take_along_axis(np.partition(ee, k - 1, axis=1), (k - 1)[:, None], 1)[:, 0])
+        sig = np.maximum(med / 1.1774, 1e-12)  # Rayleigh: median norm = 1.1774 sigma
+        c2 = (2.5 * sig[:, None]) ** 2
+
+    def weights(e2):
+        if not robust:
+            return prep.w
+        return np.where(e2 > c2, np.sqrt(c2 / np.maximum(e2, 1e-300)), 1.0) * mask
+
+    ww = weights(e2)
+    c0 = np.sum(ww * e2, axis=1)
+    lam = np.full(V, 1e-4)
+    active = np.ones(V, dtype=bool)
+    eye9 = np.eye(9)
+    P = [x, y, np.ones_like(x)]
+    for _ in range(max_iter):
+        h = Hn.reshape(V, 9)
+        iw = 1.0 / wd
+        cw = ww * iw * iw
+        A = _normal9(prep.prods, np.stack([cw, cw * pu, cw * pv, cw * (pu * pu + pv * pv)], 1))
+        ci = ww * iw
+        a = ci * ru
+        b = ci * rv
+        c = -(ci * (pu * ru + pv * rv))
+        coeff = np.stack([a, b, c], 1)  # (V, 3, N)
+        g = np.matmul(coeff, np.stack(P, -1)).reshape(V, 9)
+        diag = np.einsum("vaa->va", A)
+        A = A + diag.sum(1)[:, None, None] * (h[:, :, None] * h[:, None, :])
+        A = A + (lam[:, None] * diag + 1e-300)[:, :, None] * eye9
+        dh = np.linalg.solve(A, g[..., None])[..., 0]
+        Hc = (h + dh).reshape(V, 3, 3)
+        Hc /= np.linalg.norm(Hc, axis=(1, 2), keepdims=True)
+        ru_c, rv_c, pu_c, pv_c, wd_c = resid(Hc)
+        e2c = ru_c * ru_c + rv_c * rv_c
+        wc = weights(e2c)
+        c1 = np.sum(wc * e2c, axis=1)
+        ok = (c1 <= c0) & active
+        okn = ok[:, None]
+        Hn = np.where(ok[:, None, None], Hc, Hn)
+        ru, rv = np.where(okn, ru_c, ru), np.where(okn, rv_c, rv)
+        pu, pv, wd = np.where(okn, pu_c, pu), np.where(okn, pv_c, pv), np.where(okn, wd_c, wd)
+        ww = np.where(okn, wc, ww)
+        rel = np.abs(c0 - c1) / np.maximum(c0, 1e-300)
+        c0 = np.where(ok, c1, c0)
+        lam = np.where(ok, np.maximum(lam / 10.0, 1e-12), lam * 10.0)
+        active &= ~((ok & (rel < 1e-10)) | (c0 < 1e-28) | (lam > 1e10))
+        if not active.any():
+            break
+    return Hn, sig
+
+
+def _fit(prep: _Prepared, H: np.ndarray, sig, outlier_sigma: float, min_outlier_px: float, robust: bool):
+    pu, pv, _ = _apply_xy(H, prep.X, prep.Y)
+    ru = np.where(prep.mask, pu - prep.U, 0.0)
+    rv = np.where(prep.mask, pv - prep.Vp, 0.0)
+    e2 = ru * ru + rv * rv
+    inl = prep.mask.copy()
+    if robust and sig is not None:
+        thr = np.maximum(outlier_sigma * sig / prep.Td[:, 0, 0], min_outlier_px)
+        inl &= e2 <= (thr * thr)[:, None]
+    rms = np.sqrt(np.sum(e2 * inl, 1) / np.maximum(inl.sum(1), 1))
+    res = np.stack([-ru, -rv], -1)  # observed - predicted
+    return HomographyFit(H, rms, inl, res)
+
+
+def refine_homographies(
+    H,
+    src,
+    dst,
+    mask=None,
+    *,
+    robust: bool = True,
+    max_iter: int = 10,
+    outlier_sigma: float = 4.0,
+    min_outlier_px: float = 1.0,
+) -> HomographyFit:
+    """Levenberg-Marquardt refinement of homographies on the image reprojection error.
+
+    Batched over views (one 9x9 system per view and iteration). With ``robust`` the residuals
+    are reweighted by Huber's function (threshold 2.5 sigma) with a per-view scale sigma from
+    the median residual norm of the initial fit, and points whose final residual exceeds
+    ``max(outlier_sigma * sigma, min_outlier_px)`` are flagged as mismatches
+    (``HomographyFit.inliers``). The gauge ``||H||_F = 1`` is kept by an augmented normal
+    matrix ``J^T J + h h^T``.
+
+    Parameters
+    ----------
+    H
+        (V, 3, 3) initial homographies (e.g. from :func:`homography_dlt`).
+    src, dst, mask
+        As for :func:`homography_dlt`.
+    """
+    src, dst, mask, single = _batch(src, dst, mask)
+    _check_counts(mask)
+    prep = _Prepared(src, dst, mask)
+    Hn = prep.normalise(np.asarray(H, dtype=np.float64).reshape(-1, 3, 3))
+    Hn, sig = _refine(prep, Hn, robust=robust, max_iter=max_iter)
+    fit = _fit(prep, prep.denormalise(Hn), sig, outlier_sigma, min_outlier_px, robust)
+    return _unbatch(fit, single)
+
+
+def _unbatch(fit: HomographyFit, single: bool) -> HomographyFit:
+    if single:
+        return HomographyFit(fit.H[0], fit.rms[0], fit.inliers[0], fit.residuals[0])
+    return fit
+
+
+def estimate_homographies(
+    src,
+    dst,
+    mask=None,
+    *,
+    refine: bool = True,
+    robust: bool = True,
+    max_iter: int = 10,
+    outlier_sigma: float = 4.0,
+    min_outlier_px: float = 1.0,
+) -> HomographyFit:
+    """Normalised DLT followed (optionally) by robust LM refinement; see the two functions."""
+    src, dst, mask, single = _batch(src, dst, mask)
+    _check_counts(mask)
+    prep = _Prepared(src, dst, mask)
+    Hn = _dlt(prep, prep.w)
+    Hn /= np.linalg.norm(Hn, axis=(1, 2), keepdims=True)
+    sig = None
+    if refine:
+        Hn, sig = _refine(prep, Hn, robust=robust, max_iter=max_iter)
+    fit = _fit(prep, prep.denormalise(Hn), sig, outlier_sigma, min_outlier_px, robust and refine)
+    return _unbatch(fit, single)

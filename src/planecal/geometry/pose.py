@@ -1,0 +1,93 @@
+"""Rigid transforms named by direction (``cam_from_world``, ``cam_from_board``, ...).
+
+A :class:`Pose` ``a_from_b`` maps coordinates of frame *b* into frame *a*:
+``X_a = R X_b + t``. Composition reads like the names: ``a_from_b @ b_from_c == a_from_c``.
+With ``cam_from_world`` the camera centre in the world frame is ``C = -R^T t``
+(CONVENTIONS.md §2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .rotation import R_from_rotvec, nearest_rotation, rotvec_from_R
+
+__all__ = ["Pose"]
+
+
+@dataclass(frozen=True)
+class Pose:
+    """Rigid transform ``X_a = R X_b + t`` (frame *b* to frame *a*).
+
+    Attributes
+    ----------
+    R
+        (3, 3) rotation matrix.
+    t
+        (3,) translation, in the length unit of the data (e.g. mm).
+    """
+
+    R: np.ndarray
+    t: np.ndarray
+
+    def __post_init__(self) -> None:
+        R = np.asarray(self.R, dtype=np.float64).reshape(3, 3)
+        t = np.asarray(self.t, dtype=np.float64).reshape(3)
+        object.__setattr__(self, "R", R)
+        object.__setattr__(self, "t", t)
+
+    @classmethod
+    def identity(cls) -> Pose:
+        return cls(np.eye(3), np.zeros(3))
+
+    @classmethod
+    def from_rotvec(cls, rotvec, t) -> Pose:
+        """Pose from a Rodrigues vector (rad) and a translation."""
+        return cls(R_from_rotvec(np.asarray(rotvec, dtype=np.float64)), t)
+
+    @classmethod
+    def from_matrix(cls, T) -> Pose:
+        """Pose from a 4x4 (or 3x4) homogeneous matrix; the rotation is re-orthonormalised."""
+        T = np.asarray(T, dtype=np.float64)
+        return cls(nearest_rotation(T[:3, :3]), T[:3, 3])
+
+    @property
+    def rotvec(self) -> np.ndarray:
+        """Rodrigues vector of ``R`` (rad)."""
+        return rotvec_from_R(self.R)
+
+    @property
+    def center(self) -> np.ndarray:
+        """Origin of frame *a* expressed in frame *b*: ``-R^T t`` (the camera centre for cam_from_world)."""
+        return -self.R.T @ self.t
+
+    def matrix(self) -> np.ndarray:
+        """4x4 homogeneous matrix."""
+        T = np.eye(4)
+        T[:3, :3] = self.R
+        T[:3, 3] = self.t
+        return T
+
+    def inverse(self) -> Pose:
+        """``b_from_a`` for this ``a_from_b``."""
+        return Pose(self.R.T, -self.R.T @ self.t)
+
+    def __matmul__(self, other: Pose) -> Pose:
+        """``a_from_b @ b_from_c -> a_from_c``."""
+        if not isinstance(other, Pose):
+            return NotImplemented
+        return Pose(self.R @ other.R, self.R @ other.t + self.t)
+
+    def apply(self, X) -> np.ndarray:
+        """Transform points ``(..., 3)`` from frame *b* to frame *a*."""
+        X = np.asarray(X, dtype=np.float64)
+        return X @ self.R.T + self.t
+
+    def to_dict(self) -> dict:
+        return {"R": self.R.tolist(), "t": self.t.tolist()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Pose:
+        return cls(np.asarray(d["R"], dtype=np.float64), np.asarray(d["t"], dtype=np.float64))

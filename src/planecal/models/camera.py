@@ -1,0 +1,123 @@
+"""A calibrated central camera: a registered model, its parameters and the image size."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._errors import FileFormatError
+from .base import CameraModel, get_model
+
+__all__ = ["Camera"]
+
+
+@dataclass
+class Camera:
+    """Intrinsic calibration of one central camera.
+
+    Attributes
+    ----------
+    model
+        Registry name of the lens model (``pinhole``, ``opencv5``, ``opencv8``, ``opencv12``,
+        ``photogrammetric``).
+    params
+        Flat parameter vector ``fx fy cx cy skew ...`` (pixels; see the model).
+    image_size
+        ``(width, height)`` in pixels.
+    """
+
+    model: str
+    params: np.ndarray
+    image_size: tuple[int, int]
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        m = get_model(self.model)
+        self.params = m.check_params(self.params).copy()
+        self.image_size = (int(self.image_size[0]), int(self.image_size[1]))
+
+    @property
+    def lens(self) -> CameraModel:
+        """The registered :class:`CameraModel`."""
+        return get_model(self.model)
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return self.lens.param_names
+
+    @property
+    def K(self) -> np.ndarray:
+        """3x3 intrinsic matrix."""
+        return CameraModel.K_from_params(self.params)
+
+    @property
+    def dist(self) -> np.ndarray:
+        """Distortion in OpenCV order (k1 k2 p1 p2 k3 [k4 k5 k6 [s1 s2 s3 s4]]).
+
+        Native for the OpenCV models (at least 5 entries). For a correction model the
+        coefficients come from a dense least-squares re-fit of ``opencv5`` over the image
+        (:func:`planecal.models.convert.refit_camera`); their fit RMS is in
+        ``self.opencv_refit_rms``.
+        """
+        if self.model.startswith("opencv") or self.model == "pinhole":
+            d = np.zeros(max(5, len(self.params) - 5))
+            d[: len(self.params) - 5] = self.params[5:]
+            return d
+        cam = self.opencv_equivalent()
+        return cam.params[5:].copy()
+
+    @property
+    def opencv_refit_rms(self) -> float:
+        """Pixel RMS of the OpenCV re-fit behind :attr:`dist` (0 for OpenCV models)."""
+        if self.model.startswith("opencv") or self.model == "pinhole":
+            return 0.0
+        self.opencv_equivalent()
+        return self._cache["opencv_rms"]
+
+    def opencv_equivalent(self) -> Camera:
+        """This camera re-fitted as ``opencv5`` (identity for OpenCV models)."""
+        if self.model.startswith("opencv") or self.model == "pinhole":
+            return self
+        if "opencv" not in self._cache:
+            from .convert import refit_camera
+
+            cam, stats = refit_camera(self, "opencv5")
+            self._cache["opencv"] = cam
+            self._cache["opencv_rms"] = stats["rms"]
+        return self._cache["opencv"]
+
+    def project(self, points, *, jacobians: bool = False):
+        """Pixels ``(..., 2)`` of camera-frame points ``(..., 3)`` (see CameraModel.project)."""
+        return self.lens.project(self.params, points, jacobians=jacobians)
+
+    def unproject(self, pixels):
+        """Rays ``(..., 3)`` (z = 1) and a validity mask for pixels ``(..., 2)``."""
+        return self.lens.unproject(self.params, pixels)
+
+    def backproject(self, pixels):
+        """Unit ray directions in the camera frame and the validity mask."""
+        rays, valid = self.unproject(pixels)
+        return rays / np.linalg.norm(rays, axis=-1, keepdims=True), valid
+
+    def to_dict(self) -> dict:
+        return {
+            "model": self.model,
+            "param_names": list(self.param_names),
+            "params": self.params.tolist(),
+            "image_size": list(self.image_size),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Camera:
+        try:
+            cam = cls(d["model"], np.asarray(d["params"], dtype=np.float64), tuple(d["image_size"]))
+        except KeyError as exc:
+            raise FileFormatError(f"camera entry lacks the field {exc}") from None
+        names = d.get("param_names")
+        if names is not None and tuple(names) != cam.param_names:
+            raise FileFormatError(
+                f"camera parameter names {names} do not match model {cam.model!r} "
+                f"({list(cam.param_names)})"
+            )
+        return cam

@@ -1,0 +1,63 @@
+"""Conversion of a calibrated camera between lens models by dense least-squares re-fit.
+
+Distortion models of different families (forward/correction, normalised/pixel) are not
+exactly convertible (CONVENTIONS.md §5.8); the exact parts (frames, signs) are handled by
+:mod:`planecal.models.photogrammetric`. The re-fit samples a dense grid over the image,
+computes each pixel's ray with the source model, and fits the target model's intrinsics and
+distortion to reproduce those pixels, minimising the pixel error with analytic Jacobians.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.optimize
+
+from .._errors import InputError
+from .base import get_model
+
+__all__ = ["refit_camera"]
+
+
+def refit_camera(camera, target_model: str, *, grid: int = 40, margin: float = 0.0):
+    """Re-fit ``camera`` (a :class:`~planecal.models.camera.Camera`) as ``target_model``.
+
+    Parameters
+    ----------
+    grid
+        Samples per image axis.
+    margin
+        Fraction of the image excluded at each border.
+
+    Returns
+    -------
+    camera, stats
+        The fitted camera and ``{"rms": px, "max": px}`` of the fit over the grid.
+    """
+    from .camera import Camera
+
+    w, h = camera.image_size
+    us = np.linspace(margin * (w - 1), (1 - margin) * (w - 1), grid)
+    vs = np.linspace(margin * (h - 1), (1 - margin) * (h - 1), grid)
+    uu, vv = np.meshgrid(us, vs)
+    pix = np.stack([uu.ravel(), vv.ravel()], -1)
+    rays, valid = camera.unproject(pix)
+    if valid.sum() < 20:
+        raise InputError("refit: the source model is not invertible over the image")
+    pix = pix[valid]
+    rays = rays[valid]
+    tm = get_model(target_model)
+    p0 = tm.default_params(*camera.params[:4])
+    p0[4] = camera.params[4]
+
+    def fun(p):
+        return (tm.project(p, rays) - pix).ravel()
+
+    def jac(p):
+        _, Jp, _ = tm.project(p, rays, jacobians=True)
+        return Jp.reshape(-1, tm.n_params)
+
+    sol = scipy.optimize.least_squares(fun, p0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    res = sol.fun.reshape(-1, 2)
+    e = np.linalg.norm(res, axis=1)
+    cam = Camera(target_model, sol.x, camera.image_size)
+    return cam, {"rms": float(np.sqrt(np.mean(e**2))), "max": float(e.max())}

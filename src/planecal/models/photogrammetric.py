@@ -1,0 +1,181 @@
+"""The photogrammetric correction model of Zhang Yong-jun et al. 2003, eq. 17.
+
+CONVENTIONS.md §5.1, written in the pixel frame (v down). With the *measured* pixel
+``(u, v)``, ``ub = u - cx``, ``vb = v - cy`` and ``r^2 = ub^2 + vb^2`` (px^2)::
+
+    Du = ub (K1 r^2 + K2 r^4) + P1 (r^2 + 2 ub^2) + 2 P2 ub vb
+    Dv = vb (K1 r^2 + K2 r^4) + P2 (r^2 + 2 vb^2) + 2 P1 ub vb
+
+and the corrected point ``(u + Du, v + Dv)`` is the ideal pinhole projection
+``(fx x + skew y + cx, fy y + cy)`` of the normalised point ``(x, y) = (X/Z, Y/Z)``.
+
+Units: ``K1`` px^-2, ``K2`` px^-4, ``P1``, ``P2`` px^-1. ``K1, K2, P1`` equal the paper's values;
+the paper's ``P2`` (photogrammetric frame, y up) is ``-P2`` here (:func:`to_paper_frame`).
+Projection inverts the correction by Newton's method; its Jacobians follow from the implicit
+function theorem. Unprojection is explicit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import CameraModel, register_model
+
+__all__ = ["PhotogrammetricModel", "to_paper_frame", "from_paper_frame"]
+
+
+def _correction(p: np.ndarray, u: np.ndarray, v: np.ndarray, want_jac: bool):
+    cx, cy, K1, K2, P1, P2 = p[2], p[3], p[5], p[6], p[7], p[8]
+    ub = u - cx
+    vb = v - cy
+    r2 = ub * ub + vb * vb
+    rad = K1 * r2 + K2 * r2 * r2
+    Du = ub * rad + P1 * (r2 + 2.0 * ub * ub) + 2.0 * P2 * ub * vb
+    Dv = vb * rad + P2 * (r2 + 2.0 * vb * vb) + 2.0 * P1 * ub * vb
+    if not want_jac:
+        return Du, Dv, None
+    drad = K1 + 2.0 * K2 * r2  # d rad / d r2
+    dDu_du = rad + 2.0 * ub * ub * drad + 6.0 * P1 * ub + 2.0 * P2 * vb
+    dDu_dv = 2.0 * ub * vb * drad + 2.0 * P1 * vb + 2.0 * P2 * ub
+    dDv_du = 2.0 * ub * vb * drad + 2.0 * P2 * ub + 2.0 * P1 * vb
+    dDv_dv = rad + 2.0 * vb * vb * drad + 6.0 * P2 * vb + 2.0 * P1 * ub
+    # derivatives w.r.t. (K1, K2, P1, P2)
+    Jk = np.empty(u.shape + (2, 4))
+    Jk[..., 0, 0] = ub * r2
+    Jk[..., 0, 1] = ub * r2 * r2
+    Jk[..., 0, 2] = r2 + 2.0 * ub * ub
+    Jk[..., 0, 3] = 2.0 * ub * vb
+    Jk[..., 1, 0] = vb * r2
+    Jk[..., 1, 1] = vb * r2 * r2
+    Jk[..., 1, 2] = 2.0 * ub * vb
+    Jk[..., 1, 3] = r2 + 2.0 * vb * vb
+    return Du, Dv, ((dDu_du, dDu_dv, dDv_du, dDv_dv), Jk)
+
+
+class PhotogrammetricModel(CameraModel):
+    """Zhang Y-J eq. 17 correction model: ``fx fy cx cy skew K1 K2 P1 P2`` (pixel frame)."""
+
+    name = "photogrammetric"
+    param_names = ("fx", "fy", "cx", "cy", "skew", "K1", "K2", "P1", "P2")
+    kind = "correction"
+
+    def correct(self, params, pixels):
+        """Ideal (corrected) pixels ``m + D(m)`` of measured pixels ``(..., 2)``."""
+        p = self.check_params(params)
+        m = np.asarray(pixels, dtype=np.float64)
+        Du, Dv, _ = _correction(p, m[..., 0], m[..., 1], False)
+        return m + np.stack([Du, Dv], -1)
+
+    def distort(self, params, ideal, *, max_iter: int = 30, tol: float = 1e-11):
+        """Measured pixels whose correction equals ``ideal`` (Newton); returns ``(m, valid)``."""
+        p = self.check_params(params)
+        t = np.asarray(ideal, dtype=np.float64)
+        u = t[..., 0].copy()
+        v = t[..., 1].copy()
+        for _ in range(max_iter):
+            Du, Dv, jac = _correction(p, u, v, True)
+            (a, b, c, d), _ = jac
+            a = a + 1.0
+            d = d + 1.0
+            eu = u + Du - t[..., 0]
+            ev = v + Dv - t[..., 1]
+            det = a * d - b * c
+            det = np.where(np.abs(det) > 1e-300, det, 1e-300)
+            u = u - (d * eu - b * ev) / det
+            v = v - (-c * eu + a * ev) / det
+            if np.all(np.hypot(eu, ev) < tol):
+                break
+        Du, Dv, jac = _correction(p, u, v, True)
+        (a, b, c, d), _ = jac
+        det = (1.0 + a) * (1.0 + d) - b * c
+        res = np.hypot(u + Du - t[..., 0], v + Dv - t[..., 1])
+        valid = (res < 1e-6) & (det > 0) & np.isfinite(u) & np.isfinite(v)
+        m = np.stack([u, v], -1)
+        m[~valid] = np.nan
+        return m, valid
+
+    def project_t(self, params, XT, *, jacobians: bool = False):
+        p = params
+        fx, fy, cx, cy, sk = p[:5]
+        z = XT[2]
+        iz = 1.0 / np.where(z > 0, z, np.nan)
+        x = XT[0] * iz
+        y = XT[1] * iz
+        ideal = np.stack([fx * x + sk * y + cx, fy * y + cy], -1)
+        m, valid = self.distort(p, ideal)
+        mT = np.ascontiguousarray(m.T)
+        if not jacobians:
+            return mT
+        Du, Dv, ((a, b, c, d), Jk) = _correction(p, mT[0], mT[1], True)
+        # F(m, theta) = m + D(m; theta) - ideal(theta) = 0  =>  dm = -A^-1 dF, A = I + dD/dm
+        A00 = 1.0 + a
+        A11 = 1.0 + d
+        det = A00 * A11 - b * c
+        i00 = A11 / det
+        i01 = -b / det
+        i10 = -c / det
+        i11 = A00 / det
+        M = x.shape[0]
+        n = self.n_params
+        dF = np.zeros((n, 2, M))
+        dF[0, 0] = -x
+        dF[1, 1] = -y
+        dF[4, 0] = -y
+        dF[2, 0] = -A00
+        dF[2, 1] = -c
+        dF[3, 0] = -b
+        dF[3, 1] = -A11
+        dF[5:9] = np.moveaxis(Jk, (-2, -1), (1, 0))
+        JpT = np.empty_like(dF)
+        JpT[:, 0] = -(i00 * dF[:, 0] + i01 * dF[:, 1])
+        JpT[:, 1] = -(i10 * dF[:, 0] + i11 * dF[:, 1])
+        g00 = fx * iz
+        g01 = sk * iz
+        g02 = -(fx * x + sk * y) * iz
+        g11 = fy * iz
+        g12 = -fy * y * iz
+        JXT = np.empty((3, 2, M))
+        JXT[0, 0] = i00 * g00
+        JXT[1, 0] = i00 * g01 + i01 * g11
+        JXT[2, 0] = i00 * g02 + i01 * g12
+        JXT[0, 1] = i10 * g00
+        JXT[1, 1] = i10 * g01 + i11 * g11
+        JXT[2, 1] = i10 * g02 + i11 * g12
+        return mT, JpT, JXT
+
+    def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):
+        p = self.check_params(params)
+        ideal = self.correct(p, pixels)
+        fx, fy, cx, cy, sk = p[:5]
+        y = (ideal[..., 1] - cy) / fy
+        x = (ideal[..., 0] - cx - sk * y) / fx
+        rays = np.stack([x, y, np.ones_like(x)], -1)
+        valid = np.isfinite(rays).all(-1)
+        return rays, valid
+
+
+def to_paper_frame(params) -> dict:
+    """The paper's interior orientation (photogrammetric frame, y up) of pixel-frame params.
+
+    Returns ``f_x, f_y, x0, y0, K1, K2, P1, P2`` with ``x0 = cx``, ``y0 = -cy``,
+    ``P2 = -P2_pix`` (CONVENTIONS §3.3, §5.1). Exact.
+    """
+    p = np.asarray(params, dtype=np.float64)
+    return {
+        "f_x": p[0],
+        "f_y": p[1],
+        "x0": p[2],
+        "y0": -p[3],
+        "K1": p[5],
+        "K2": p[6],
+        "P1": p[7],
+        "P2": -p[8],
+    }
+
+
+def from_paper_frame(f_x, f_y, x0, y0, K1=0.0, K2=0.0, P1=0.0, P2=0.0) -> np.ndarray:
+    """Pixel-frame parameter vector of the paper's interior orientation (inverse of above)."""
+    return np.array([f_x, f_y, x0, -y0, 0.0, K1, K2, P1, -P2], dtype=np.float64)
+
+
+PHOTOGRAMMETRIC = register_model(PhotogrammetricModel())

@@ -1,0 +1,409 @@
+"""Observations of a planar target: the data every solver consumes.
+
+File format (JSON, versioned; ``planecal detect`` writes it, ``planecal calibrate`` reads it)::
+
+    {
+      "format": "planecal-observations",
+      "version": 1,
+      "image_size": [width, height],          # pixels
+      "target": "chessboard:9x6:30mm",        # optional, informative
+      "units": "mm",                          # optional unit of the board coordinates
+      "views": [
+        {"name": "left01.jpg",
+         "object_points": [[X, Y, Z], ...],   # N x 3, board frame (Z = 0 on a flat board)
+         "image_points": [[u, v], ...],       # N x 2, pixels, (0, 0) = centre of top-left pixel
+         "ids": [0, 1, ...]}                  # optional: N board-point indices
+      ]
+    }
+
+A rig file (``planecal-rig-observations``) holds ``"cameras": {name: {"image_size": ...,
+"views": [...]}}``; views with the same name in different cameras are the same board pose
+(frame).
+
+Board-point identity (needed when board coordinates are refined, or several cameras see
+the same points) comes from ``ids`` when present, else from equal object coordinates.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ._errors import FileFormatError, InputError
+from ._util import as_points, write_json
+
+__all__ = ["View", "Observations", "RigObservations", "load_observations"]
+
+FORMAT = "planecal-observations"
+RIG_FORMAT = "planecal-rig-observations"
+VERSION = 1
+_RENAMED = {
+    "objectPoints": "object_points",
+    "imagePoints": "image_points",
+    "object": "object_points",
+    "image": "image_points",
+    "size": "image_size",
+    "imageSize": "image_size",
+}
+
+
+@dataclass
+class View:
+    """One image of the target.
+
+    Attributes
+    ----------
+    name
+        Image or frame name (unique within an :class:`Observations`).
+    object_points
+        (N, 3) board coordinates (board frame; length unit of the target, e.g. mm).
+    image_points
+        (N, 2) measured pixels.
+    ids
+        (N,) integer board-point indices, or None.
+    """
+
+    name: str
+    object_points: np.ndarray
+    image_points: np.ndarray
+    ids: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.name = str(self.name)
+        where = f"view {self.name!r}"
+        self.object_points = as_points(self.object_points, 3, f"{where}: object_points")
+        self.image_points = as_points(self.image_points, 2, f"{where}: image_points")
+        if len(self.object_points) != len(self.image_points):
+            raise InputError(
+                f"{where}: {len(self.object_points)} object points but "
+                f"{len(self.image_points)} image points"
+            )
+        if self.ids is not None:
+            ids = np.asarray(self.ids)
+            if ids.shape != (len(self.object_points),) or not np.issubdtype(ids.dtype, np.integer):
+                raise InputError(f"{where}: ids must be {len(self.object_points)} integers")
+            if len(np.unique(ids)) != len(ids):
+                raise InputError(f"{where}: ids contain duplicates")
+            self.ids = ids.astype(np.int64)
+
+    def __len__(self) -> int:
+        return len(self.image_points)
+
+    def to_dict(self) -> dict:
+        d = {
+            "name": self.name,
+            "object_points": self.object_points.tolist(),
+            "image_points": self.image_points.tolist(),
+        }
+        if self.ids is not None:
+            d["ids"] = self.ids.tolist()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict, where: str) -> View:
+        if not isinstance(d, dict):
+            raise FileFormatError(f"{where}: a view must be an object")
+        for old, new in _RENAMED.items():
+            if old in d and new not in d:
+                raise FileFormatError(f"{where}: field {old!r} is now called {new!r}")
+        for key in ("name", "object_points", "image_points"):
+            if key not in d:
+                raise FileFormatError(f"{where}: missing field {key!r}")
+        try:
+            return cls(d["name"], d["object_points"], d["image_points"], d.get("ids"))
+        except InputError as exc:
+            raise FileFormatError(f"{where}: {exc.message}", exc.hint) from None
+
+
+@dataclass
+class Observations:
+    """Views of a planar target by one camera.
+
+    Attributes
+    ----------
+    image_size
+        ``(width, height)`` pixels.
+    views
+        The views, in order.
+    target
+        Target description (e.g. ``chessboard:9x6:30mm``), informative.
+    units
+        Length unit of the board coordinates, informative.
+    skipped
+        Names of images in which the target was not found (filled by detection).
+    """
+
+    image_size: tuple[int, int]
+    views: list[View]
+    target: str | None = None
+    units: str | None = None
+    skipped: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        try:
+            w, h = (int(x) for x in self.image_size)
+        except (TypeError, ValueError):
+            raise InputError(f"image_size must be (width, height), got {self.image_size!r}") from None
+        if w <= 0 or h <= 0:
+            raise InputError(f"image_size must be positive, got {self.image_size!r}")
+        self.image_size = (w, h)
+        names = [v.name for v in self.views]
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise InputError(f"duplicate view names: {sorted(dup)}")
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_arrays(
+        cls,
+        object_points: Sequence,
+        image_points: Sequence,
+        image_size: tuple[int, int],
+        names: Sequence[str] | None = None,
+        ids: Sequence | None = None,
+        **kw,
+    ) -> Observations:
+        """Build from per-view lists of (N, 3) object and (N, 2) image points (OpenCV style).
+
+        ``object_points`` may also be a single (N, 3) array shared by all views. ``names``
+        defaults to ``view000``, ``view001``, ....
+        """
+        image_points = list(image_points)
+        if isinstance(object_points, np.ndarray) and object_points.ndim == 2:
+            object_points = [object_points] * len(image_points)
+        object_points = list(object_points)
+        if len(object_points) != len(image_points):
+            raise InputError(
+                f"{len(object_points)} object-point arrays but {len(image_points)} image-point arrays"
+            )
+        if names is None:
+            names = [f"view{i:03d}" for i in range(len(image_points))]
+        names = list(names)
+        if len(names) != len(image_points):
+            raise InputError(f"{len(names)} names for {len(image_points)} views")
+        ids = list(ids) if ids is not None else [None] * len(image_points)
+        views = [
+            View(n, np.asarray(o, dtype=np.float64).reshape(-1, 3), np.asarray(i, dtype=np.float64).reshape(-1, 2), d)
+            for n, o, i, d in zip(names, object_points, image_points, ids)
+        ]
+        return cls(tuple(image_size), views, **kw)
+
+    # ------------------------------------------------------------------ access
+    def __len__(self) -> int:
+        return len(self.views)
+
+    @property
+    def names(self) -> list[str]:
+        return [v.name for v in self.views]
+
+    @property
+    def n_points(self) -> int:
+        return int(sum(len(v) for v in self.views))
+
+    def subset(self, indices: Sequence[int]) -> Observations:
+        """Observations restricted to the views at ``indices`` (in that order)."""
+        return Observations(
+            self.image_size, [self.views[i] for i in indices], self.target, self.units, list(self.skipped)
+        )
+
+    def board_index(self) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Unique board points and, per view, the index of each observed point in them.
+
+        Uses ``ids`` when every view has them; otherwise identifies points by equal object
+        coordinates (to 1e-9 relative).
+
+        Returns
+        -------
+        board
+            (M, 3) board points.
+        index
+            list of (N_v,) integer arrays.
+        """
+        if self.views and all(v.ids is not None for v in self.views):
+            all_ids = np.concatenate([v.ids for v in self.views])
+            all_pts = np.concatenate([v.object_points for v in self.views])
+            uniq, first = np.unique(all_ids, return_index=True)
+            board = all_pts[first]
+            # consistency check: same id, same coordinates
+            pos = np.searchsorted(uniq, all_ids)
+            scale = max(np.abs(all_pts).max(), 1.0)
+            if np.abs(board[pos] - all_pts).max() > 1e-9 * scale:
+                raise InputError("the same point id has different object coordinates in different views")
+            out, k = [], 0
+            for v in self.views:
+                out.append(pos[k : k + len(v)])
+                k += len(v)
+            return board, out
+        all_pts = np.concatenate([v.object_points for v in self.views]) if self.views else np.zeros((0, 3))
+        scale = max(float(np.abs(all_pts).max(initial=0.0)), 1.0)
+        q = np.round(all_pts / (scale * 1e-9)).astype(np.int64)
+        _, first, inv = np.unique(q, axis=0, return_index=True, return_inverse=True)
+        board = all_pts[first]
+        inv = inv.reshape(-1)
+        out, k = [], 0
+        for v in self.views:
+            out.append(inv[k : k + len(v)])
+            k += len(v)
+        return board, out
+
+    def padded(self, *, with_index: bool = True):
+        """Views padded to a common point count.
+
+        Returns
+        -------
+        obj (V, P, 3), img (V, P, 2), mask (V, P) bool, point_index (V, P) int
+            ``point_index`` indexes :meth:`board_index`'s board (-1 on padding); None unless
+            ``with_index``.
+        """
+        V = len(self.views)
+        P = max((len(v) for v in self.views), default=0)
+        obj = np.zeros((V, P, 3))
+        img = np.zeros((V, P, 2))
+        mask = np.zeros((V, P), dtype=bool)
+        idx = np.full((V, P), -1, dtype=np.int64) if with_index else None
+        index = self.board_index()[1] if with_index else None
+        for i, v in enumerate(self.views):
+            n = len(v)
+            obj[i, :n] = v.object_points
+            img[i, :n] = v.image_points
+            mask[i, :n] = True
+            if with_index:
+                idx[i, :n] = index[i]
+        return obj, img, mask, idx
+
+    # ------------------------------------------------------------------ files
+    def to_dict(self, *, header: bool = True) -> dict:
+        d: dict = {}
+        if header:
+            d["format"] = FORMAT
+            d["version"] = VERSION
+        d["image_size"] = list(self.image_size)
+        if self.target:
+            d["target"] = self.target
+        if self.units:
+            d["units"] = self.units
+        if self.skipped:
+            d["skipped"] = list(self.skipped)
+        d["views"] = [v.to_dict() for v in self.views]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict, where: str = "observations") -> Observations:
+        if not isinstance(d, dict):
+            raise FileFormatError(f"{where}: expected a JSON object")
+        for old, new in _RENAMED.items():
+            if old in d and new not in d:
+                raise FileFormatError(f"{where}: field {old!r} is now called {new!r}")
+        if "image_size" not in d or "views" not in d:
+            raise FileFormatError(f"{where}: needs the fields 'image_size' and 'views'")
+        if not isinstance(d["views"], list):
+            raise FileFormatError(f"{where}: 'views' must be a list")
+        views = [View.from_dict(v, f"{where}, view {i}") for i, v in enumerate(d["views"])]
+        try:
+            return cls(tuple(d["image_size"]), views, d.get("target"), d.get("units"), list(d.get("skipped", [])))
+        except InputError as exc:
+            raise FileFormatError(f"{where}: {exc.message}", exc.hint) from None
+
+    def save(self, path: str | os.PathLike, *, force: bool = False) -> Path:
+        """Write the observations file atomically (refuses to overwrite unless ``force``)."""
+        return write_json(path, self.to_dict(), force=force)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Observations:
+        """Read a single-camera observations file (see the module docstring for the format)."""
+        d = _read_json(path)
+        fmt = d.get("format")
+        if fmt == RIG_FORMAT:
+            raise FileFormatError(
+                f"{path} holds rig observations (several cameras)",
+                hint="use planecal calibrate-rig, or RigObservations.load",
+            )
+        _check_header(d, FORMAT, path)
+        return cls.from_dict(d, str(path))
+
+
+@dataclass
+class RigObservations:
+    """Observations of the same target poses by several cameras.
+
+    ``cameras`` maps camera name to :class:`Observations`; views with equal names are the
+    same board pose (frame).
+    """
+
+    cameras: dict[str, Observations]
+
+    def __post_init__(self) -> None:
+        if not self.cameras:
+            raise InputError("a rig needs at least one camera")
+        self.cameras = {str(k): v for k, v in self.cameras.items()}
+
+    @property
+    def frames(self) -> list[str]:
+        """Names of all frames seen by at least one camera, sorted naturally."""
+        names = {n for obs in self.cameras.values() for n in obs.names}
+        return sorted(names, key=_natural_key)
+
+    def to_dict(self) -> dict:
+        return {
+            "format": RIG_FORMAT,
+            "version": VERSION,
+            "cameras": {k: v.to_dict(header=False) for k, v in self.cameras.items()},
+        }
+
+    def save(self, path: str | os.PathLike, *, force: bool = False) -> Path:
+        return write_json(path, self.to_dict(), force=force)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> RigObservations:
+        d = _read_json(path)
+        _check_header(d, RIG_FORMAT, path)
+        cams = d.get("cameras")
+        if not isinstance(cams, dict) or not cams:
+            raise FileFormatError(f"{path}: 'cameras' must be a non-empty object")
+        return cls({k: Observations.from_dict(v, f"{path}, camera {k!r}") for k, v in cams.items()})
+
+
+def _natural_key(s: str):
+    import re
+
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", s)]
+
+
+def _read_json(path) -> dict:
+    p = Path(path)
+    if not p.is_file():
+        raise FileFormatError(f"{p}: no such file")
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FileFormatError(f"{p}: cannot be read as UTF-8 text ({exc})") from None
+    try:
+        d = json.loads(text, parse_constant=lambda c: math.nan)
+    except json.JSONDecodeError as exc:
+        raise FileFormatError(f"{p}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    if not isinstance(d, dict):
+        raise FileFormatError(f"{p}: expected a JSON object at the top level")
+    return d
+
+
+def _check_header(d: dict, fmt: str, path) -> None:
+    got = d.get("format")
+    if got != fmt:
+        raise FileFormatError(f"{path}: format is {got!r}, expected {fmt!r}")
+    ver = d.get("version")
+    if ver != VERSION:
+        raise FileFormatError(f"{path}: unsupported {fmt} version {ver!r} (this planecal reads {VERSION})")
+
+
+def load_observations(path: str | os.PathLike) -> Observations | RigObservations:
+    """Read a single-camera or rig observations file, whichever it is."""
+    d = _read_json(path)
+    if d.get("format") == RIG_FORMAT:
+        return RigObservations.load(path)
+    return Observations.load(path)

@@ -1,0 +1,358 @@
+"""Sparse Levenberg-Marquardt with a Schur complement over block-diagonal parameter blocks.
+
+The state is split into a *reduced* part ``x_r`` (dense; e.g. intrinsics, rig extrinsics,
+board points) and ``n_e`` *eliminated* blocks ``x_e`` of equal size ``b`` (e.g. one 6-dof
+board pose per frame) whose mutual normal-matrix blocks are zero. The problem supplies the
+Gauss-Newton normal equations in that block form (:class:`SchurSystem`); this module damps,
+solves and iterates, and computes covariances. The cost of one iteration is
+``O(n_e b^3 + n_r^2 n_e b + n_r^3)``: linear in the number of eliminated blocks.
+
+Normal equations (``J`` = Jacobian of the weighted residuals, cost = ``0.5 |r|^2``)::
+
+    [ H_rr  H_re ] [d_r]     [g_r]
+    [ H_er  H_ee ] [d_e] = - [g_e],     H = J^T J,  g = J^T r
+
+Scaling: the system is Jacobi-scaled to unit diagonal before damping (Marquardt), so the
+parameters need no manual scaling. Damping follows Nielsen's rule.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+import scipy.linalg
+
+_DEBUG = bool(os.environ.get("PLANECAL_DEBUG_LM"))
+
+__all__ = [
+    "SchurSystem",
+    "LMOptions",
+    "LMResult",
+    "LeastSquaresProblem",
+    "levenberg_marquardt",
+    "schur_covariance",
+]
+
+
+@dataclass
+class SchurSystem:
+    """Gauss-Newton normal equations in reduced/eliminated block form.
+
+    Attributes
+    ----------
+    H_rr
+        (n_r, n_r) reduced-reduced block.
+    H_re
+        (n_r, n_e, b) reduced-eliminated coupling.
+    H_ee
+        (n_e, b, b) block-diagonal eliminated part.
+    g_r, g_e
+        (n_r,), (n_e, b) gradient ``J^T r``.
+    cost
+        ``0.5 * sum(weighted r^2)`` at the linearisation point.
+    """
+
+    H_rr: np.ndarray
+    H_re: np.ndarray
+    H_ee: np.ndarray
+    g_r: np.ndarray
+    g_e: np.ndarray
+    cost: float
+
+
+class LeastSquaresProblem(Protocol):
+    """What :func:`levenberg_marquardt` needs from a problem."""
+
+    def cost(self, state) -> float: ...
+
+    def linearize(self, state) -> SchurSystem: ...
+
+    def retract(self, state, d_r: np.ndarray, d_e: np.ndarray): ...
+
+
+@dataclass
+class LMOptions:
+    """Options of :func:`levenberg_marquardt`.
+
+    Attributes
+    ----------
+    max_iterations
+        Maximum number of accepted-or-rejected iterations (paper: 50).
+    step_sigma_tol
+        Stop when every scaled parameter step is below this fraction of the residual
+        standard deviation, i.e. ``|dx_k| < tol * sigma0 / sqrt(H_kk) <= tol * sigma_k``
+        (Zhang Y-J: 1e-3 of the standard deviation).
+    cost_rtol
+        Stop when an accepted step reduces the cost by less than this relative amount.
+    gradient_tol
+        Stop when the scaled gradient's infinity norm is below this times sqrt(2 cost).
+    initial_lambda
+        Initial damping relative to the unit diagonal of the scaled system.
+    redundancy
+        Degrees of freedom of the residual (n_residuals - n_parameters), for sigma0.
+    """
+
+    max_iterations: int = 100
+    step_sigma_tol: float = 1e-3
+    cost_rtol: float = 1e-14
+    gradient_tol: float = 1e-12
+    initial_lambda: float = 1e-4
+    redundancy: int = 1
+
+
+@dataclass
+class LMResult:
+    """Outcome of :func:`levenberg_marquardt`.
+
+    Attributes
+    ----------
+    state
+        Final state.
+    cost
+        Final cost ``0.5 * sum(r^2)``.
+    iterations
+        Number of linearisations.
+    converged
+        True if a convergence criterion was met.
+    stop_reason
+        Human-readable reason for stopping.
+    system
+        Undamped normal equations at the final state (for covariances).
+    history
+        Cost after every accepted step.
+    """
+
+    state: object
+    cost: float
+    iterations: int
+    converged: bool
+    stop_reason: str
+    system: SchurSystem
+    history: list[float] = field(default_factory=list)
+
+
+def _scales(sys: SchurSystem) -> tuple[np.ndarray, np.ndarray]:
+    dr = np.sqrt(np.maximum(np.diag(sys.H_rr), 0.0))
+    de = np.sqrt(np.maximum(np.einsum("eii->ei", sys.H_ee), 0.0)) if sys.H_ee.size else np.zeros((0, 0))
+    tiny_r = dr <= 1e-150
+    dr = np.where(tiny_r, 1.0, dr)
+    de = np.where(de <= 1e-150, 1.0, de)
+    return dr, de
+
+
+def _scaled(sys: SchurSystem, dr: np.ndarray, de: np.ndarray):
+    Hrr = sys.H_rr / np.outer(dr, dr)
+    Hre = sys.H_re / (dr[:, None, None] * de[None, :, :]) if sys.H_re.size else sys.H_re
+    Hee = sys.H_ee / (de[:, :, None] * de[:, None, :]) if sys.H_ee.size else sys.H_ee
+    gr = sys.g_r / dr
+    ge = sys.g_e / de if sys.g_e.size else sys.g_e
+    return Hrr, Hre, Hee, gr, ge
+
+
+def _schur_solve(Hrr, Hre, Hee, gr, ge, lam: float, want_var: bool = False):
+    """Solve the damped scaled system.
+
+    Returns ``(d_r, d_e, var_r, var_e)`` or None if the system is not positive definite.
+    With ``want_var`` (and a small reduced part), ``var_r`` and ``var_e`` are the diagonals
+    of the inverse damped system (marginal variances in scaled units, for the step test);
+    otherwise the lower bounds ``1/diag`` are returned.
+    """
+    nr = Hrr.shape[0]
+    ne, b = Hee.shape[:2] if Hee.size else (0, 0)
+    A = None
+    if ne:
+        Hd = Hee + lam * np.eye(b)
+        try:
+            L = np.linalg.cholesky(Hd)
+        except np.linalg.LinAlgError:
+            return None
+        Linv = np.linalg.inv(L)  # (ne, b, b), lower triangular inverse
+        if nr:
+            # A_e = H_re[:, e] L_e^-T  -> (nr, ne*b)
+            A = np.matmul(Hre.transpose(1, 0, 2), np.swapaxes(Linv, 1, 2)).transpose(1, 0, 2).reshape(nr, ne * b)
+            y = np.matmul(Linv, ge[:, :, None])[..., 0]  # L^-1 g_e
+            S = Hrr + lam * np.eye(nr) - A @ A.T
+            rhs = -gr + A @ y.reshape(-1)
+        else:
+            S = Hrr
+            rhs = gr
+    else:
+        S = Hrr + lam * np.eye(nr)
+        rhs = -gr
+    Sinv = None
+    if nr:
+        try:
+            cf = scipy.linalg.cho_factor(S, lower=True, check_finite=False)
+        except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
+            return None
+        d_r = scipy.linalg.cho_solve(cf, rhs, check_finite=False)
+        if not np.all(np.isfinite(d_r)):
+            return None
+        if want_var and nr <= 200:
+            Sinv = scipy.linalg.cho_solve(cf, np.eye(nr), check_finite=False)
+            var_r = np.diag(Sinv).copy()
+        else:
+            var_r = 1.0 / (np.diag(Hrr) + lam)
+    else:
+        d_r = np.zeros(0)
+        var_r = np.zeros(0)
+    if ne:
+        t = -ge - np.einsum("rec,r->ec", Hre, d_r) if nr else -ge
+        d_e = np.matmul(np.swapaxes(Linv, 1, 2), np.matmul(Linv, t[:, :, None]))[..., 0]
+        var_e = np.einsum("edc,edc->ec", Linv, Linv)  # diag(L^-T L^-1)
+        if Sinv is not None and A is not None:
+            # marginal: + diag(L^-T A^T S^-1 A L^-1)
+            Bm = np.matmul(np.swapaxes(Linv, 1, 2), A.reshape(nr, ne, b).transpose(1, 2, 0))  # (ne,b,nr)
+            var_e = var_e + np.einsum("ecr,ecr->ec", Bm @ Sinv, Bm)
+    else:
+        d_e = np.zeros((0, 0))
+        var_e = np.zeros((0, 0))
+    return d_r, d_e, var_r, var_e
+
+
+def levenberg_marquardt(problem: LeastSquaresProblem, state, options: LMOptions | None = None) -> LMResult:
+    """Minimise ``problem.cost`` from ``state`` by damped Gauss-Newton with a Schur complement.
+
+    The problem linearises at the current state and the step is applied through
+    ``problem.retract`` (so rotations can be updated on the manifold). The loop stops when
+    a convergence test of :class:`LMOptions` passes, when no step can reduce the cost
+    further (damping beyond 1e16: the cost is at its numerical floor), or after
+    ``max_iterations``; ``LMResult.stop_reason`` says which.
+    """
+    opt = options or LMOptions()
+    sys = problem.linearize(state)
+    cost = sys.cost
+    history = [cost]
+    lam = opt.initial_lambda
+    nu = 2.0
+    it = 1
+    reason = f"maximum number of iterations ({opt.max_iterations}) reached without convergence"
+    converged = False
+    while it <= opt.max_iterations:
+        dr, de = _scales(sys)
+        Hrr, Hre, Hee, gr, ge = _scaled(sys, dr, de)
+        gmax = max(np.max(np.abs(gr), initial=0.0), np.max(np.abs(ge), initial=0.0))
+        if gmax <= opt.gradient_tol * np.sqrt(max(2.0 * cost, 1e-300)) or cost <= 1e-300:
+            reason = "converged: gradient is zero to working precision"
+            converged = True
+            break
+        sol = _schur_solve(Hrr, Hre, Hee, gr, ge, lam, want_var=True)
+        if sol is None:
+            lam = max(lam * nu, 1e-12)
+            nu *= 2.0
+            if lam > 1e16:
+                reason = "normal equations are not positive definite (singular problem)"
+                break
+            continue
+        d_r_s, d_e_s, var_r, var_e = sol
+        d_r = d_r_s / dr
+        d_e = d_e_s / de if d_e_s.size else d_e_s
+        new_state = problem.retract(state, d_r, d_e)
+        new_cost = problem.cost(new_state)
+        # predicted reduction of the scaled quadratic model
+        pred = -(gr @ d_r_s + np.sum(ge * d_e_s)) - 0.5 * (
+            d_r_s @ (Hrr @ d_r_s)
+            + np.einsum("ec,ecd,ed->", d_e_s, Hee, d_e_s)
+            + 2.0 * np.einsum("r,rec,ec->", d_r_s, Hre, d_e_s)
+        )
+        actual = cost - new_cost
+        if np.isfinite(new_cost) and actual > 0:
+            rho = actual / pred if pred > 0 else 1.0
+            state = new_state
+            old_cost = cost
+            sys = problem.linearize(state)
+            cost = sys.cost
+            history.append(cost)
+            it += 1
+            lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+            lam = max(lam, 1e-15)
+            nu = 2.0
+            # largest step in units of its (marginal) standard deviation
+            sigma0 = np.sqrt(2.0 * cost / max(opt.redundancy, 1))
+            step = max(
+                np.max(np.abs(d_r_s) / np.sqrt(np.maximum(var_r, 1e-300)), initial=0.0),
+                np.max(np.abs(d_e_s) / np.sqrt(np.maximum(var_e, 1e-300)), initial=0.0),
+            )
+            if _DEBUG:
+                print(f"lm: iteration {it} cost {cost:.9e} step/sigma {step / max(sigma0, 1e-300):.3e} lam {lam:.1e}")
+            if step < opt.step_sigma_tol * sigma0:
+                reason = f"converged: largest step below {opt.step_sigma_tol:g} of its standard deviation"
+                converged = True
+                break
+            if (old_cost - cost) <= opt.cost_rtol * old_cost:
+                reason = "converged: relative cost reduction below tolerance"
+                converged = True
+                break
+        else:
+            lam *= nu
+            nu *= 2.0
+            if lam > 1e16:
+                if cost <= 1e-20 * max(history[0], 1e-300) or np.max(np.abs(d_r_s), initial=0) < 1e-10:
+                    reason = "converged: cost at its numerical floor (no further decrease possible)"
+                    converged = True
+                else:
+                    reason = "converged: no step reduces the cost further"
+                    converged = True
+                break
+    return LMResult(state, cost, it, converged, reason, sys, history)
+
+
+def schur_covariance(sys: SchurSystem, *, eliminated: bool = True):
+    """Inverse of the normal matrix ``J^T J`` in block form (unscaled; multiply by sigma0^2).
+
+    Returns
+    -------
+    cov_rr
+        (n_r, n_r) marginal covariance of the reduced parameters (``S^-1``).
+    cov_ee
+        (n_e, b, b) marginal covariance blocks of the eliminated parameters (None if not
+        requested).
+    rank_ok
+        False if the reduced Schur complement is singular (then the covariances are pseudo-
+        inverses restricted to the observable subspace and must not be trusted).
+    null_vector
+        Scaled null direction of ``S`` when singular (for a diagnostic message), else None.
+    """
+    dr, de = _scales(sys)
+    Hrr, Hre, Hee, gr, ge = _scaled(sys, dr, de)
+    nr = Hrr.shape[0]
+    ne = Hee.shape[0] if Hee.size else 0
+    if ne:
+        b = Hee.shape[1]
+        L = np.linalg.cholesky(Hee + 1e-300 * np.eye(b))
+        Linv = np.linalg.inv(L)
+        A = np.einsum("rec,edc->red", Hre, Linv)
+        S = Hrr - A.reshape(nr, ne * b) @ A.reshape(nr, ne * b).T
+    else:
+        S = Hrr
+        A = None
+    rank_ok = True
+    null_vec = None
+    if nr:
+        w, Q = np.linalg.eigh(S)
+        if w[0] <= 1e-12 * max(w[-1], 1e-300):
+            rank_ok = False
+            null_vec = Q[:, 0] / dr
+            null_vec /= np.linalg.norm(null_vec)
+            winv = np.where(w > 1e-12 * max(w[-1], 1e-300), 1.0 / np.where(w > 0, w, 1.0), 0.0)
+            Sinv = (Q * winv) @ Q.T
+        else:
+            Sinv = (Q / w) @ Q.T
+        cov_rr = Sinv / np.outer(dr, dr)
+    else:
+        Sinv = np.zeros((0, 0))
+        cov_rr = Sinv
+    cov_ee = None
+    if eliminated and ne:
+        Hee_inv = np.einsum("edc,edf->ecf", Linv, Linv)  # L^-T L^-1
+        if nr:
+            # V^-1 W^T = L^-T A^T, so cov_ee_e = V_e^-1 + L_e^-T A_e^T S^-1 A_e L_e^-1
+            B = np.einsum("edc,red->ecr", Linv, A)  # (ne, b, nr)
+            cov_ee = Hee_inv + np.einsum("ecr,rs,eds->ecd", B, Sinv, B)
+        else:
+            cov_ee = Hee_inv
+        cov_ee = cov_ee / (de[:, :, None] * de[:, None, :])
+    return cov_rr, cov_ee, rank_ok, null_vec

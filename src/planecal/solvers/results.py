@@ -1,0 +1,209 @@
+"""Result type of single-camera calibration and its versioned JSON file (``planecal-camera``)."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .._errors import FileFormatError
+from .._util import write_json
+from ..geometry.frames import exterior_from_cam_from_world
+from ..geometry.pose import Pose
+from ..models.camera import Camera
+from ..models.photogrammetric import to_paper_frame
+
+__all__ = ["CalibrationResult", "CAMERA_FORMAT", "RESULT_VERSION"]
+
+CAMERA_FORMAT = "planecal-camera"
+RESULT_VERSION = 1
+
+
+@dataclass
+class CalibrationResult:
+    """Calibration of one camera from views of a planar target.
+
+    Attributes
+    ----------
+    camera
+        The calibrated :class:`~planecal.models.Camera` (model, parameters, image size).
+    std
+        Standard deviation of every model parameter by name (``fx``, ``fy``, ``cx``, ``cy``,
+        ``skew``, ``k1``, ...); 0 for fixed parameters. sigma0^2-scaled (Zhang Y-J §2.3).
+    free_names
+        Names of the estimated parameters, the order of ``covariance``.
+    covariance
+        Covariance of the free parameters (sigma0^2 scaled).
+    rms
+        Reprojection RMS in pixels, ``sqrt(sum |r|^2 / n_points)`` (as OpenCV reports it).
+    sigma0
+        A-posteriori standard deviation of unit weight, ``sqrt(v^T P v / redundancy)``; for unit
+        image weights, the per-coordinate residual sigma in pixels.
+    redundancy
+        Number of observations minus number of unknowns.
+    view_names, per_view_rms
+        Per view: name and RMS (pixels).
+    poses
+        Per view ``cam_from_board`` (:class:`~planecal.geometry.Pose`).
+    pose_std
+        (V, 6) standard deviations of each pose: rotation (rad, about the camera axes, left
+        increment) and translation (board units).
+    residuals
+        Per view (N_v, 2) residuals ``projected - measured`` (pixels).
+    iterations, converged, stop_reason
+        Optimiser record.
+    init
+        Initialisation record (method, initial f and principal point, principal lines...).
+    board, board_std
+        Refined board coordinates and their standard deviations (rigorous mode), else None.
+    outliers
+        ``(view, point index, residual norm px)`` of points with a residual above 3 sigma0
+        per coordinate (data snooping); they are reported, not removed.
+    options
+        The options of the call, for the record.
+    """
+
+    camera: Camera
+    std: dict[str, float]
+    free_names: list[str]
+    covariance: np.ndarray
+    rms: float
+    sigma0: float
+    redundancy: int
+    view_names: list[str]
+    per_view_rms: np.ndarray
+    poses: list[Pose]
+    pose_std: np.ndarray
+    residuals: list[np.ndarray]
+    iterations: int
+    converged: bool
+    stop_reason: str
+    init: dict = field(default_factory=dict)
+    board: np.ndarray | None = None
+    board_std: np.ndarray | None = None
+    outliers: list[tuple[str, int, float]] = field(default_factory=list)
+    options: dict = field(default_factory=dict)
+
+    # ------------------------------------------------------------------ convenience
+    @property
+    def K(self) -> np.ndarray:
+        """3x3 intrinsic matrix."""
+        return self.camera.K
+
+    @property
+    def dist(self) -> np.ndarray:
+        """Distortion coefficients in OpenCV order (see :attr:`Camera.dist`)."""
+        return self.camera.dist
+
+    @property
+    def params(self) -> dict[str, float]:
+        """Every model parameter by name."""
+        return dict(zip(self.camera.param_names, self.camera.params.tolist()))
+
+    @property
+    def n_points(self) -> int:
+        return int(sum(len(r) for r in self.residuals))
+
+    def worst_views(self, n: int = 3) -> list[tuple[str, float]]:
+        """The ``n`` views with the largest RMS, worst first."""
+        k = np.argsort(-self.per_view_rms)[:n]
+        return [(self.view_names[i], float(self.per_view_rms[i])) for i in k]
+
+    def paper_frame(self) -> dict | None:
+        """For the photogrammetric model: interior orientation in the paper's frame (y up)."""
+        if self.camera.model != "photogrammetric":
+            return None
+        d = to_paper_frame(self.camera.params)
+        s = to_paper_frame(np.array([self.std[n] for n in self.camera.param_names]))
+        return {k: float(v) for k, v in d.items()} | {f"{k}_std": float(abs(v)) for k, v in s.items()}
+
+    # ------------------------------------------------------------------ file
+    def to_dict(self) -> dict:
+        views = []
+        for i, name in enumerate(self.view_names):
+            ext = exterior_from_cam_from_world(self.poses[i])
+            views.append(
+                {
+                    "name": name,
+                    "rms": float(self.per_view_rms[i]),
+                    "n_points": int(len(self.residuals[i])),
+                    "cam_from_board": self.poses[i].to_dict(),
+                    "pose_std": self.pose_std[i].tolist(),
+                    "exterior_photogrammetric": {
+                        "phi": ext["phi"],
+                        "omega": ext["omega"],
+                        "kappa": ext["kappa"],
+                        "S": ext["S"].tolist(),
+                    },
+                    "residuals": np.round(self.residuals[i], 6).tolist(),
+                }
+            )
+        d = {
+            "format": CAMERA_FORMAT,
+            "version": RESULT_VERSION,
+            "camera": self.camera.to_dict(),
+            "K": self.K.tolist(),
+            "dist": self.dist.tolist(),
+            "std": self.std,
+            "free_parameters": self.free_names,
+            "covariance": self.covariance.tolist(),
+            "rms": self.rms,
+            "sigma0": self.sigma0,
+            "redundancy": self.redundancy,
+            "iterations": self.iterations,
+            "converged": self.converged,
+            "stop_reason": self.stop_reason,
+            "views": views,
+            "init": self.init,
+            "outliers": [list(o) for o in self.outliers],
+            "options": self.options,
+        }
+        pf = self.paper_frame()
+        if pf is not None:
+            d["paper_frame"] = pf
+        if self.board is not None:
+            d["board"] = {"points": self.board.tolist(), "std": self.board_std.tolist()}
+        return d
+
+    def save(self, path: str | os.PathLike, *, force: bool = False) -> Path:
+        """Write the result as a ``planecal-camera`` JSON file, atomically."""
+        return write_json(path, self.to_dict(), force=force)
+
+    @classmethod
+    def from_dict(cls, d: dict, where: str = "result") -> CalibrationResult:
+        if d.get("format") != CAMERA_FORMAT:
+            raise FileFormatError(f"{where}: format is {d.get('format')!r}, expected {CAMERA_FORMAT!r}")
+        if d.get("version") != RESULT_VERSION:
+            raise FileFormatError(f"{where}: unsupported version {d.get('version')!r}")
+        try:
+            cam = Camera.from_dict(d["camera"])
+            views = d["views"]
+            board = d.get("board")
+            return cls(
+                camera=cam,
+                std={k: float(v) for k, v in d["std"].items()},
+                free_names=list(d["free_parameters"]),
+                covariance=np.asarray(d["covariance"], dtype=np.float64).reshape(
+                    len(d["free_parameters"]), len(d["free_parameters"])
+                ),
+                rms=float(d["rms"]),
+                sigma0=float(d["sigma0"]),
+                redundancy=int(d["redundancy"]),
+                view_names=[v["name"] for v in views],
+                per_view_rms=np.array([v["rms"] for v in views], dtype=np.float64),
+                poses=[Pose.from_dict(v["cam_from_board"]) for v in views],
+                pose_std=np.array([v["pose_std"] for v in views], dtype=np.float64).reshape(-1, 6),
+                residuals=[np.asarray(v["residuals"], dtype=np.float64).reshape(-1, 2) for v in views],
+                iterations=int(d["iterations"]),
+                converged=bool(d["converged"]),
+                stop_reason=str(d["stop_reason"]),
+                init=d.get("init", {}),
+                board=None if board is None else np.asarray(board["points"], dtype=np.float64),
+                board_std=None if board is None else np.asarray(board["std"], dtype=np.float64),
+                outliers=[tuple(o) for o in d.get("outliers", [])],
+                options=d.get("options", {}),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise FileFormatError(f"{where}: malformed camera result ({exc})") from None

@@ -1,0 +1,31 @@
+"""Shared fixtures and the comparison helper of the test suite."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+DATA = Path(__file__).resolve().parent.parent / "data"
+
+
+def confirm_equal(x, ref, *, atol=0.0, rtol=0.0, what=""):
+    """Assert ``|x - ref| <= atol + rtol |ref|`` elementwise, with a message naming ``what``."""
+    x = np.asarray(x, dtype=np.float64)
+    ref = np.asarray(ref, dtype=np.float64)
+    err = np.abs(x - ref)
+    tol = atol + rtol * np.abs(ref)
+    bad = err > tol
+    if np.any(bad):
+        i = np.unravel_index(np.argmax(err - tol), err.shape) if err.ndim else ()
+        raise AssertionError(
+            f"{what}: |{x[i] if err.ndim else x} - {ref[i] if err.ndim else ref}| = "
+            f"{err[i] if err.ndim else err:.3g} > {tol[i] if err.ndim else tol:.3g} "
+            f"({int(bad.sum())} of {bad.size} entries)"
+        )
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(20261212)
