@@ -12,9 +12,15 @@ File format (JSON, versioned; ``planecal detect`` writes it, ``planecal calibrat
         {"name": "left01.jpg",
          "object_points": [[X, Y, Z], ...],   # N x 3, board frame (Z = 0 on a flat board)
          "image_points": [[u, v], ...],       # N x 2, pixels, (0, 0) = centre of top-left pixel
-         "ids": [0, 1, ...]}                  # optional: N board-point indices
+         "ids": [0, 1, ...],                  # optional: N board-point indices
+         "world_from_board": {"R": [[...]], "t": [...]}}  # optional: known plane pose
       ]
     }
+
+``world_from_board`` is given when the planes are at *known* relative positions (e.g. a
+board moved by a z-raiser to known depths, Wei & Ma 1994): the transform of that view's
+board frame into a common world frame. Methods that need known planes (two-plane model,
+Tsai, M-matrix, classic calibration) require it on every view; the planar methods ignore it.
 
 A rig file (``planecal-rig-observations``) holds ``"cameras": {name: {"image_size": ...,
 "views": [...]}}``; views with the same name in different cameras are the same board pose
@@ -36,7 +42,8 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import FileFormatError, InputError
-from ._util import as_points, write_json
+from ._util import as_points, check_finite, write_json
+from .geometry.pose import Pose
 
 __all__ = ["View", "Observations", "RigObservations", "load_observations"]
 
@@ -67,12 +74,16 @@ class View:
         (N, 2) measured pixels.
     ids
         (N,) integer board-point indices, or None.
+    world_from_board
+        Known pose of this view's board frame in a common world frame (planes at known
+        relative positions), or None.
     """
 
     name: str
     object_points: np.ndarray
     image_points: np.ndarray
     ids: np.ndarray | None = None
+    world_from_board: Pose | None = None
 
     def __post_init__(self) -> None:
         self.name = str(self.name)
@@ -91,6 +102,18 @@ class View:
             if len(np.unique(ids)) != len(ids):
                 raise InputError(f"{where}: ids contain duplicates")
             self.ids = ids.astype(np.int64)
+        if self.world_from_board is not None and not isinstance(self.world_from_board, Pose):
+            raise InputError(f"{where}: world_from_board must be a Pose")
+
+    @property
+    def world_points(self) -> np.ndarray:
+        """(N, 3) object points in the world frame (requires ``world_from_board``)."""
+        if self.world_from_board is None:
+            raise InputError(
+                f"view {self.name!r} has no known plane pose (world_from_board)",
+                hint="this method needs planes at known relative positions",
+            )
+        return self.world_from_board.apply(self.object_points)
 
     def __len__(self) -> int:
         return len(self.image_points)
@@ -103,6 +126,8 @@ class View:
         }
         if self.ids is not None:
             d["ids"] = self.ids.tolist()
+        if self.world_from_board is not None:
+            d["world_from_board"] = self.world_from_board.to_dict()
         return d
 
     @classmethod
@@ -115,8 +140,18 @@ class View:
         for key in ("name", "object_points", "image_points"):
             if key not in d:
                 raise FileFormatError(f"{where}: missing field {key!r}")
+        pose = None
+        if d.get("world_from_board") is not None:
+            wb = d["world_from_board"]
+            try:
+                pose = Pose(np.asarray(wb["R"], dtype=np.float64), np.asarray(wb["t"], dtype=np.float64))
+            except (KeyError, TypeError, ValueError):
+                raise FileFormatError(f"{where}: world_from_board needs R (3x3) and t (3)") from None
+            check_finite(np.concatenate([pose.R.ravel(), pose.t]), f"{where}: world_from_board")
+            if abs(np.linalg.det(pose.R) - 1.0) > 1e-6 or np.abs(pose.R @ pose.R.T - np.eye(3)).max() > 1e-6:
+                raise FileFormatError(f"{where}: world_from_board.R is not a rotation matrix")
         try:
-            return cls(d["name"], d["object_points"], d["image_points"], d.get("ids"))
+            return cls(d["name"], d["object_points"], d["image_points"], d.get("ids"), pose)
         except InputError as exc:
             raise FileFormatError(f"{where}: {exc.message}", exc.hint) from None
 
@@ -205,6 +240,11 @@ class Observations:
     @property
     def n_points(self) -> int:
         return int(sum(len(v) for v in self.views))
+
+    @property
+    def has_known_planes(self) -> bool:
+        """True if every view carries ``world_from_board`` (planes at known positions)."""
+        return bool(self.views) and all(v.world_from_board is not None for v in self.views)
 
     def subset(self, indices: Sequence[int]) -> Observations:
         """Observations restricted to the views at ``indices`` (in that order)."""

@@ -8,7 +8,7 @@ See :mod:`planecal.models.base` for the contract. Registered: ``pinhole``, ``ope
 from . import opencv as _opencv  # noqa: F401  (registers the OpenCV models)
 from . import photogrammetric as _photogrammetric  # noqa: F401
 from .base import INTRINSIC_NAMES, CameraModel, available_models, get_model, register_model
-from .camera import Camera
+from .camera import Camera, PosedCamera
 from .convert import refit_camera
 from .opencv import OPENCV_DIST_NAMES, OpenCVModel
 from .photogrammetric import PhotogrammetricModel, from_paper_frame, to_paper_frame
@@ -20,6 +20,7 @@ __all__ = [
     "CameraModel",
     "OpenCVModel",
     "PhotogrammetricModel",
+    "PosedCamera",
     "available_models",
     "from_paper_frame",
     "get_model",

@@ -7,9 +7,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._errors import FileFormatError
+from ..geometry.pose import Pose
 from .base import CameraModel, get_model
 
-__all__ = ["Camera"]
+__all__ = ["Camera", "PosedCamera"]
 
 
 @dataclass
@@ -121,3 +122,38 @@ class Camera:
                 f"({list(cam.param_names)})"
             )
         return cam
+
+
+@dataclass
+class PosedCamera:
+    """A central camera with a pose: the physical-model side of the line-of-sight interface.
+
+    Every camera that can measure in 3-D (this class, and the two-plane model of Wei & Ma
+    1994) offers ``rays(pixels)`` and ``project_world(points)`` in a common world frame.
+
+    Attributes
+    ----------
+    camera
+        Intrinsics.
+    cam_from_world
+        Pose of the world frame in the camera frame (``X_cam = R X_world + t``).
+    """
+
+    camera: Camera
+    cam_from_world: Pose
+
+    def rays(self, pixels):
+        """Lines of sight of pixels ``(..., 2)`` in the world frame.
+
+        Returns ``(origins (..., 3), unit directions (..., 3), valid (...))``; the origin is
+        the camera centre.
+        """
+        d_cam, valid = self.camera.backproject(pixels)
+        R, t = self.cam_from_world.R, self.cam_from_world.t
+        d = d_cam @ R  # R^T d for row vectors
+        origin = np.broadcast_to(-R.T @ t, d.shape).copy()
+        return origin, d, valid
+
+    def project_world(self, points):
+        """Pixels ``(..., 2)`` of world points ``(..., 3)`` (NaN behind the camera)."""
+        return self.camera.project(self.cam_from_world.apply(points))
