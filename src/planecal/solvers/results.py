@@ -63,6 +63,12 @@ class CalibrationResult:
         per coordinate (data snooping); they are reported, not removed.
     options
         The options of the call, for the record.
+    cam_from_world
+        For calibrations from planes at known positions (``View.world_from_board`` given):
+        the single camera pose in the world frame; ``poses`` are then
+        ``cam_from_world @ world_from_board`` of each view. None otherwise.
+    method
+        Name of the method that produced the result (``"bundle"``, ``"tsai"``, ...).
     """
 
     camera: Camera
@@ -85,6 +91,8 @@ class CalibrationResult:
     board_std: np.ndarray | None = None
     outliers: list[tuple[str, int, float]] = field(default_factory=list)
     options: dict = field(default_factory=dict)
+    cam_from_world: Pose | None = None
+    method: str = "bundle"
 
     # ------------------------------------------------------------------ convenience
     @property
@@ -159,7 +167,10 @@ class CalibrationResult:
             "init": self.init,
             "outliers": [list(o) for o in self.outliers],
             "options": self.options,
+            "method": self.method,
         }
+        if self.cam_from_world is not None:
+            d["cam_from_world"] = self.cam_from_world.to_dict()
         pf = self.paper_frame()
         if pf is not None:
             d["paper_frame"] = pf
@@ -204,6 +215,8 @@ class CalibrationResult:
                 board_std=None if board is None else np.asarray(board["std"], dtype=np.float64),
                 outliers=[tuple(o) for o in d.get("outliers", [])],
                 options=d.get("options", {}),
+                cam_from_world=None if d.get("cam_from_world") is None else Pose.from_dict(d["cam_from_world"]),
+                method=str(d.get("method", "bundle")),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise FileFormatError(f"{where}: malformed camera result ({exc})") from None
