@@ -249,7 +249,8 @@ class BundleProblem:
     def _points(self, s: BundleState, c: int, sl: slice = slice(None)):
         """Board points, R_f X, R_c Y and camera-frame points of camera c's views ``sl``.
 
-        Returns X, B, A (Vk, 3, P) and XcT (3, Vk*P).
+        Returns X, B = R_f X, A = R_c (B + t_f) (each (Vk, 3, P)) and the camera-frame
+        points XcT = A + t_c (3, Vk*P).
         """
         d = self._cam[c]
         if self.board_free:
@@ -261,9 +262,11 @@ class BundleProblem:
         Y = B + s.t_f[fv][:, :, None]
         if self._is_identity(s, c):
             A = Y
+            Xc = Y
         else:
-            A = np.matmul(s.R_c[c], Y) + s.t_c[c][:, None]
-        XcT = np.moveaxis(A, 1, 0).reshape(3, -1)
+            A = np.matmul(s.R_c[c], Y)  # R_c Y (the rotation Jacobian needs it without t_c)
+            Xc = A + s.t_c[c][:, None]
+        XcT = np.moveaxis(Xc, 1, 0).reshape(3, -1)
         return X, B, A, XcT
 
     def _is_identity(self, s: BundleState, c: int) -> bool:

@@ -1,0 +1,1 @@
+"""File formats: importers, exporters and result loading (above the solvers)."""

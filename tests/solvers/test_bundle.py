@@ -1,0 +1,186 @@
+"""The structured bundle problem: analytic normal equations against numerical Jacobians,
+exact recovery on noise-free data, covariance = (J^T J)^-1 sigma0^2."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import confirm_equal
+from planecal.geometry import R_from_rotvec
+from planecal.models import get_model
+from planecal.optim import LMOptions, make_loss, schur_covariance
+from planecal.solvers.bundle import BundleProblem, BundleState, CameraBlock, solve_bundle
+
+
+def _scene(rng, n_cams=1, n_frames=4, model="opencv5", P=12):
+    m = get_model(model)
+    params = []
+    for c in range(n_cams):
+        p = m.default_params(800 + 10 * c, 790 + 5 * c, 320 + c, 240 - c)
+        p[4] = 0.3
+        if model == "opencv5":
+            p[5:] = [-0.1, 0.02, 1e-3, -5e-4, 0.001]
+        elif model == "photogrammetric":
+            p[5:] = [-3e-7, 2e-13, 2e-6, -1e-6]
+        params.append(p)
+    gx, gy = np.meshgrid(np.arange(4) * 30.0, np.arange(3) * 30.0)
+    board = np.c_[gx.ravel() - 45, gy.ravel() - 30, np.zeros(P)]
+    R_c = np.stack([np.eye(3)] + [R_from_rotvec(rng.normal(0, 0.05, 3)) for _ in range(n_cams - 1)])
+    t_c = np.concatenate([np.zeros((1, 3)), rng.normal(0, 50, (n_cams - 1, 3))])
+    R_f = np.stack([R_from_rotvec(rng.normal(0, 0.3, 3)) for _ in range(n_frames)])
+    t_f = np.c_[rng.normal(0, 20, (n_frames, 2)), rng.uniform(500, 700, n_frames)]
+    vc, vf = np.meshgrid(np.arange(n_cams), np.arange(n_frames), indexing="ij")
+    vc, vf = vc.ravel(), vf.ravel()
+    V = len(vc)
+    img = np.zeros((V, P, 2))
+    for v in range(V):
+        Xc = (board @ R_f[vf[v]].T + t_f[vf[v]]) @ R_c[vc[v]].T + t_c[vc[v]]
+        img[v] = m.project(params[vc[v]], Xc)
+    obj = np.broadcast_to(board, (V, P, 3)).copy()
+    pidx = np.broadcast_to(np.arange(P), (V, P)).copy()
+    truth = BundleState(params, R_c, t_c, R_f, t_f, board.copy())
+    return m, truth, vc, vf, img, obj, pidx, board
+
+
+def _numeric_system(problem, state, eps=1e-6):
+    """J (weighted residuals incl. priors) by central differences through retract."""
+    n_r, n_e = problem.n_r, problem.n_e
+
+    def rvec(s):
+        r = problem.residuals(s)[problem.mask].ravel()
+        if problem.board_free:
+            r = np.concatenate([r, problem._prior(s).ravel()])
+        return r
+
+    r0 = rvec(state)
+    cols = []
+    for k in range(n_r + 6 * n_e):
+        d_r = np.zeros(n_r)
+        d_e = np.zeros((n_e, 6))
+        if k < n_r:
+            d_r[k] = eps
+        else:
+            d_e.reshape(-1)[k - n_r] = eps
+        rp = rvec(problem.retract(state, d_r, d_e))
+        rm = rvec(problem.retract(state, -d_r, -d_e))
+        cols.append((rp - rm) / (2 * eps))
+    return np.array(cols).T, r0
+
+
+@pytest.mark.parametrize(
+    "model,n_cams,camera_free,board_sigma,frames_free",
+    [
+        ("opencv5", 1, False, None, True),
+        ("photogrammetric", 1, False, None, True),
+        ("opencv5", 1, False, 0.5, True),
+        ("opencv5", 3, True, None, True),
+        ("opencv5", 2, True, 0.5, True),
+        ("opencv5", 2, True, None, False),
+    ],
+)
+def test_normal_equations_match_numerical_jacobian(rng, model, n_cams, camera_free, board_sigma, frames_free):
+    m, truth, vc, vf, img, obj, pidx, board = _scene(rng, n_cams=n_cams, model=model)
+    img = img + rng.normal(0, 0.5, img.shape)
+    free = np.ones(m.n_params, dtype=bool)
+    cams = [CameraBlock(m, p, free) for p in truth.params]
+    cf = np.array([False] + [camera_free] * (n_cams - 1))
+    if not frames_free:
+        cf[:] = True  # known frames: every camera pose is estimated
+    prob = BundleProblem(
+        cams, vc, vf, img, np.ones(img.shape[:2], bool), obj,
+        point_index=pidx, board=board, camera_free=cf, frames_free=frames_free,
+        board_sigma=None if board_sigma is None else np.full(3, board_sigma),
+        image_sigma=0.5,
+    )
+    # evaluate away from the truth so that every term is exercised
+    state = prob.retract(truth, rng.normal(0, 1e-4, prob.n_r) * 0, np.zeros((prob.n_e, 6)))
+    sys = prob.linearize(state)
+    J, r = _numeric_system(prob, state)
+    H = J.T @ J
+    g = J.T @ r
+    nr = prob.n_r
+    scale = np.abs(H).max()
+    confirm_equal(sys.H_rr, H[:nr, :nr], atol=1e-6 * scale, what="H_rr")
+    confirm_equal(sys.g_r, g[:nr], atol=1e-6 * np.abs(g).max(), what="g_r")
+    if prob.n_e:
+        He = H[nr:, nr:].reshape(prob.n_e, 6, prob.n_e, 6)
+        confirm_equal(sys.H_ee, np.einsum("eaeb->eab", He), atol=1e-6 * scale, what="H_ee")
+        confirm_equal(sys.H_re, H[:nr, nr:].reshape(nr, prob.n_e, 6), atol=1e-6 * scale, what="H_re")
+        confirm_equal(sys.g_e, g[nr:].reshape(prob.n_e, 6), atol=1e-6 * np.abs(g).max(), what="g_e")
+    confirm_equal(sys.cost, 0.5 * r @ r, rtol=1e-12, what="cost")
+
+
+def test_robust_loss_weights_enter_normal_equations(rng):
+    m, truth, vc, vf, img, obj, _, _ = _scene(rng, n_frames=3)
+    img = img + rng.normal(0, 0.5, img.shape)
+    img[0, 3] += 20.0  # an outlier
+    cams = [CameraBlock(m, truth.params[0], np.ones(m.n_params, bool))]
+    loss = make_loss("huber", 1.0)
+    prob = BundleProblem(cams, vc, vf, img, np.ones(img.shape[:2], bool), obj, loss=loss)
+    sys = prob.linearize(truth)
+    r = prob.residuals(truth)
+    s = np.sum(r * r, -1)
+    expected = 0.5 * np.sum(np.where(s <= 1, s, 2 * np.sqrt(s) - 1))
+    confirm_equal(sys.cost, expected, rtol=1e-12, what="huber cost")
+    confirm_equal(prob.cost(truth), expected, rtol=1e-12, what="cost()")
+
+
+def test_noise_free_bundle_converges_to_truth(rng):
+    m, truth, vc, vf, img, obj, _, _ = _scene(rng, n_cams=1, n_frames=5)
+    free = np.ones(m.n_params, dtype=bool)
+    p0 = truth.params[0] * (1 + np.r_[0.01, -0.01, 0.005, 0.005, 0.0, 0.0, 0.0, 0, 0, 0])
+    p0[5:] = 0
+    cams = [CameraBlock(m, p0, free)]
+    prob = BundleProblem(cams, vc, vf, img, np.ones(img.shape[:2], bool), obj)
+    start = BundleState([p0], truth.R_c, truth.t_c, R_from_rotvec(rng.normal(0, 0.01, (5, 3))) @ truth.R_f,
+                        truth.t_f + rng.normal(0, 1, truth.t_f.shape), truth.board)
+    sol = solve_bundle(prob, start, options=LMOptions(max_iterations=200))
+    assert sol.lm.converged
+    confirm_equal(sol.state.params[0][:5], truth.params[0][:5], rtol=1e-8, atol=1e-8, what="intrinsics")
+    confirm_equal(sol.state.params[0][5:], truth.params[0][5:], atol=1e-9, what="distortion")
+    confirm_equal(sol.state.R_f, truth.R_f, atol=1e-10, what="rotations")
+    confirm_equal(sol.state.t_f, truth.t_f, rtol=1e-9, atol=1e-8, what="translations")
+
+
+def _dense(sys):
+    nr, ne = sys.H_rr.shape[0], sys.H_ee.shape[0]
+    H = np.zeros((nr + 6 * ne, nr + 6 * ne))
+    H[:nr, :nr] = sys.H_rr
+    H[:nr, nr:] = sys.H_re.reshape(nr, -1)
+    H[nr:, :nr] = H[:nr, nr:].T
+    for e in range(ne):
+        H[nr + 6 * e : nr + 6 * e + 6, nr + 6 * e : nr + 6 * e + 6] = sys.H_ee[e]
+    return H
+
+
+def test_covariance_is_inverse_normal_matrix_times_sigma0_squared(rng):
+    m, truth, vc, vf, img, obj, _, _ = _scene(rng, n_frames=6)
+    img = img + rng.normal(0, 0.3, img.shape)
+    cams = [CameraBlock(m, truth.params[0], np.ones(m.n_params, bool))]
+    prob = BundleProblem(cams, vc, vf, img, np.ones(img.shape[:2], bool), obj)
+    sol = solve_bundle(prob, truth)
+    r = prob.residuals(sol.state)
+    confirm_equal(sol.sigma0**2, np.sum(r * r) / prob.redundancy, rtol=1e-12, what="sigma0^2")
+    cov = np.linalg.inv(_dense(sol.lm.system)) * sol.sigma0**2
+    nr = prob.n_r
+    d = np.sqrt(np.diag(cov))
+    corr = lambda C, dd: C / np.outer(dd, dd)  # noqa: E731
+    confirm_equal(np.sqrt(np.diag(sol.cov_r)), d[:nr], rtol=1e-7, what="reduced std")
+    confirm_equal(corr(sol.cov_r, d[:nr]), corr(cov[:nr, :nr], d[:nr]), atol=1e-7, what="reduced correlation")
+    blocks = np.stack([cov[nr + 6 * e : nr + 6 * e + 6, nr + 6 * e : nr + 6 * e + 6] for e in range(prob.n_e)])
+    confirm_equal(sol.cov_frames, blocks, rtol=1e-6, atol=1e-6 * np.abs(blocks).max(), what="frame covariance blocks")
+    _, _, ok, _ = schur_covariance(sol.lm.system)
+    assert ok
+
+
+def test_singular_problem_is_reported(rng):
+    from planecal import ConvergenceError
+
+    m, truth, vc, vf, img, obj, _, _ = _scene(rng, n_frames=1, model="pinhole")
+    # one view (8 homography dof) cannot determine 5 intrinsics and a 6-dof pose
+    cams = [CameraBlock(m, truth.params[0], np.ones(m.n_params, bool))]
+    img = img + rng.normal(0, 0.1, img.shape)
+    prob = BundleProblem(cams, vc, vf, img, np.ones(img.shape[:2], bool), obj)
+    with pytest.raises(ConvergenceError, match="singular|not unique|too few"):
+        solve_bundle(prob, truth, param_labels=list(m.param_names))

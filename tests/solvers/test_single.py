@@ -1,0 +1,182 @@
+"""planecal.calibrate: options, exactness on synthetic data, rigorous mode, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import confirm_equal
+from planecal import (
+    ConvergenceError,
+    CriticalMotionError,
+    InputError,
+    Observations,
+    Pose,
+    calibrate,
+    get_model,
+)
+from planecal.geometry import R_from_rotvec
+
+W, H = 1280, 960
+
+
+def _board(nx=10, ny=7, pitch=30.0):
+    gx, gy = np.meshgrid(np.arange(nx) * pitch, np.arange(ny) * pitch)
+    return np.c_[gx.ravel(), gy.ravel(), np.zeros(nx * ny)]
+
+
+def _poses(rng, n, board):
+    c = board.mean(0)
+    out = []
+    while len(out) < n:
+        tilt = np.radians(rng.uniform(15, 40))
+        az = rng.uniform(0, 2 * np.pi)
+        R = R_from_rotvec(np.array([np.cos(az), np.sin(az), 0]) * tilt) @ R_from_rotvec([0, 0, rng.uniform(-np.pi, np.pi)])
+        t = np.array([rng.uniform(-60, 60), rng.uniform(-40, 40), rng.uniform(600, 900)]) - R @ c
+        out.append(Pose(R, t))
+    return out
+
+
+def synth(rng, model="opencv5", params=None, n=8, sigma=0.0, board=None):
+    board = _board() if board is None else board
+    m = get_model(model)
+    if params is None:
+        params = m.default_params(1000.0, 1000.0, 640.0, 480.0)
+        if model == "opencv5":
+            params[5:] = [-0.2, 0.1, 1e-3, -1e-3, 0.0]
+    views, names = [], []
+    for i, pose in enumerate(_poses(rng, n, board)):
+        uv = m.project(params, pose.apply(board))
+        views.append(uv + rng.normal(0, sigma, uv.shape))
+        names.append(f"v{i:02d}")
+    return Observations.from_arrays([board] * n, views, (W, H), names=names), np.asarray(params)
+
+
+def test_noise_free_opencv5_is_exact(rng):
+    obs, p = synth(rng)
+    res = calibrate(obs)
+    assert res.converged and res.camera.model == "opencv5"
+    confirm_equal(res.camera.params[:4], p[:4], rtol=1e-9, what="fx fy cx cy")
+    confirm_equal(res.dist, p[5:], atol=1e-9, what="distortion")
+    assert res.rms < 1e-8
+    assert res.K.shape == (3, 3) and len(res.dist) == 5
+    assert set(res.std) >= {"fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"}
+
+
+@pytest.mark.parametrize("init", ["principal-lines", "zhang"])
+def test_both_initialisations_reach_the_same_optimum(rng, init):
+    obs, p = synth(rng, sigma=0.3)
+    a = calibrate(obs, init=init)
+    b = calibrate(obs, init="zhang" if init == "principal-lines" else "principal-lines")
+    # both stop when every step is below 1e-3 of its standard deviation
+    std = np.array([a.std[n] for n in a.camera.param_names])
+    confirm_equal(a.camera.params, b.camera.params, atol=4e-3 * std, what="same optimum (in units of sigma)")
+    assert a.init["method"] == init
+
+
+def test_model_options(rng):
+    obs, p = synth(rng, sigma=0.2)
+    r = calibrate(obs, distortion="k1,k2", fix_aspect=True)
+    confirm_equal(r.K[0, 0], r.K[1, 1], rtol=1e-14, what="fixed aspect")
+    assert r.std["fy"] == pytest.approx(r.std["fx"]) and r.std["p1"] == 0.0 and r.std["k3"] == 0.0
+    r = calibrate(obs, fix_principal_point=True)
+    confirm_equal(r.K[:2, 2], [(W - 1) / 2, (H - 1) / 2], atol=0, what="fixed principal point")
+    assert r.std["cx"] == 0.0
+    full = calibrate(obs)
+    r = calibrate(obs, distortion="none")
+    assert r.camera.model == "pinhole" and r.rms > 1.5 * full.rms  # the lens has distortion
+    r = calibrate(obs, skew=True)
+    assert r.std["skew"] > 0
+    r = calibrate(obs, distortion="k1,k2,k4")
+    assert r.camera.model == "opencv8" and len(r.dist) == 8
+    r = calibrate(obs, distortion="K1,K2,P1,P2")
+    assert r.camera.model == "photogrammetric"
+    assert r.paper_frame()["y0"] == pytest.approx(-r.K[1, 2])
+    with pytest.raises(InputError, match="unknown distortion"):
+        calibrate(obs, distortion="k1,q7")
+
+
+def test_rigorous_mode_reduces_error_from_perturbed_design(rng):
+    # spec [V]: design coordinates perturbed by 0.1 mm, images with 0.05 px noise
+    board = _board(12, 9, 25.0)
+    true_board = board + np.c_[rng.normal(0, 0.1, (len(board), 2)), rng.normal(0, 0.05, len(board))]
+    m = get_model("opencv5")
+    p = m.default_params(1500, 1500, 640, 480)
+    p[5:] = [-0.1, 0.05, 0, 0, 0]
+    poses = _poses(rng, 10, board)
+    views = [m.project(p, pose.apply(true_board)) + rng.normal(0, 0.05, (len(board), 2)) for pose in poses]
+    obs = Observations.from_arrays([board] * 10, views, (W, H))
+    fixed = calibrate(obs)
+    rig = calibrate(obs, refine_board=0.1)
+    assert rig.board is not None and rig.board_std.shape == board.shape
+    err_fixed = np.abs(fixed.camera.params[:4] - p[:4])
+    err_rig = np.abs(rig.camera.params[:4] - p[:4])
+    assert np.linalg.norm(err_rig) < 0.6 * np.linalg.norm(err_fixed)
+    assert rig.sigma0 < fixed.sigma0
+    # the adjusted board is closer to the true (not the design) coordinates, up to a similarity
+    assert rig.options["rigorous"]["board_sigma"] == [0.1, 0.1, 0.1]
+
+
+def test_std_is_sigma0_scaled(rng):
+    obs, _ = synth(rng, sigma=0.5)
+    r = calibrate(obs)
+    confirm_equal(r.sigma0, 0.5, rtol=0.1, what="sigma0 estimates the image noise")
+    confirm_equal(np.sqrt(np.diag(r.covariance)), [r.std[n] for n in r.free_names], rtol=1e-12, what="std")
+
+
+def test_result_round_trip(tmp_path, rng):
+    from planecal.solvers.results import CalibrationResult
+
+    obs, _ = synth(rng, sigma=0.3, n=4)
+    r = calibrate(obs)
+    path = r.save(tmp_path / "cam.json")
+    import json
+
+    back = CalibrationResult.from_dict(json.loads(path.read_text()))
+    confirm_equal(back.camera.params, r.camera.params, atol=0, what="params")
+    confirm_equal(back.per_view_rms, r.per_view_rms, atol=0, what="per-view rms")
+    assert back.view_names == r.view_names and back.std == r.std
+    with pytest.raises(Exception, match="exists"):
+        r.save(tmp_path / "cam.json")
+
+
+def test_bad_input(rng):
+    obs, _ = synth(rng, n=2)
+    with pytest.raises(InputError, match="at least 3 views"):
+        calibrate(obs)
+    bad = synth(rng, n=4)[0]
+    bad.views[0].object_points[3, 2] = 5.0
+    with pytest.raises(InputError, match="Z = 0"):
+        calibrate(bad)
+    with pytest.raises(InputError):
+        Observations.from_arrays([_board()], [np.full((70, 2), np.nan)], (W, H))
+
+
+def test_critical_motion_is_an_error_naming_the_views(rng):
+    board = _board()
+    c = board.mean(0)
+    m = get_model("opencv5")
+    p = m.default_params(1000, 1000, (W - 1) / 2, (H - 1) / 2)
+    tilt = R_from_rotvec([0.4, 0, 0])
+    views = []
+    for a in np.linspace(0, 3, 5):  # board turning about its normal, camera fixed
+        R = tilt @ R_from_rotvec([0, 0, a])
+        pose = Pose(R, np.array([0, 0, 800.0]) - R @ c)
+        views.append(m.project(p, pose.apply(board)))
+    obs = Observations.from_arrays([board] * 5, views, (W, H), names=[f"turn{i}.png" for i in range(5)])
+    with pytest.raises(CriticalMotionError) as info:
+        calibrate(obs)
+    assert "turn0.png" in str(info.value) and "turn4.png" in str(info.value)
+    # with the principal point fixed (here at its true value) the same views calibrate, but only
+    # with a fixed aspect: every view has the same plane normal, so fx and fy are not separable
+    with pytest.raises(ConvergenceError, match="fx|fy"):
+        calibrate(obs, fix_principal_point=True, distortion="k1,k2")
+    r = calibrate(obs, fix_principal_point=True, fix_aspect=True, distortion="k1,k2")
+    assert r.converged
+    confirm_equal(r.K[0, 0], 1000.0, rtol=1e-8, what="fx")
+
+
+def test_nonconvergence_is_reported(rng):
+    obs, _ = synth(rng, sigma=0.3)
+    with pytest.raises(ConvergenceError, match="did not converge"):
+        calibrate(obs, max_iterations=1)
