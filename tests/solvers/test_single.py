@@ -31,7 +31,8 @@ def _poses(rng, n, board):
     while len(out) < n:
         tilt = np.radians(rng.uniform(15, 40))
         az = rng.uniform(0, 2 * np.pi)
-        R = R_from_rotvec(np.array([np.cos(az), np.sin(az), 0]) * tilt) @ R_from_rotvec([0, 0, rng.uniform(-np.pi, np.pi)])
+        roll = R_from_rotvec([0, 0, rng.uniform(-np.pi, np.pi)])
+        R = R_from_rotvec(np.array([np.cos(az), np.sin(az), 0]) * tilt) @ roll
         t = np.array([rng.uniform(-60, 60), rng.uniform(-40, 40), rng.uniform(600, 900)]) - R @ c
         out.append(Pose(R, t))
     return out
