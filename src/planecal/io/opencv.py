@@ -1,0 +1,83 @@
+"""Export to OpenCV's YAML (``cv2.FileStorage``) and to planecal's compact intrinsics JSON."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .._errors import InputError, OutputExistsError
+from .._util import write_json
+from ..models.camera import Camera
+
+__all__ = ["write_opencv_yaml", "write_intrinsics_json", "INTRINSICS_FORMAT"]
+
+INTRINSICS_FORMAT = "planecal-intrinsics"
+
+
+def _atomic_filestorage(path: Path, force: bool, write) -> Path:
+    """Run ``write(fs)`` on a cv2.FileStorage of a temporary file, then rename it to ``path``."""
+    if path.exists() and not force:
+        raise OutputExistsError(f"output file {path} exists", hint="pass --force to overwrite it")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise InputError(f"output folder {parent} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix or ".yml", dir=parent)
+    os.close(fd)
+    try:
+        fs = cv2.FileStorage(tmp, cv2.FILE_STORAGE_WRITE)
+        if not fs.isOpened():
+            raise InputError(f"cannot write {path}")
+        write(fs)
+        fs.release()
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return path
+
+
+def write_opencv_yaml(
+    path: str | os.PathLike, camera: Camera, *, extra: dict | None = None, force: bool = False
+) -> Path:
+    """Write ``camera_matrix``, ``distortion_coefficients``, ``image_width``, ``image_height``.
+
+    The file is what ``cv2.FileStorage(path, cv2.FILE_STORAGE_READ)`` reads (OpenCV's sample
+    calibration format). A non-OpenCV lens model is re-fitted as ``opencv5`` first (the fit RMS
+    is stored as ``refit_rms_px``). ``extra`` scalars (e.g. ``avg_reprojection_error``) are
+    written too.
+    """
+    path = Path(path)
+    cam = camera.opencv_equivalent()
+
+    def write(fs):
+        fs.write("image_width", int(cam.image_size[0]))
+        fs.write("image_height", int(cam.image_size[1]))
+        fs.write("camera_matrix", cam.K)
+        fs.write("distortion_coefficients", np.asarray(cam.dist, dtype=np.float64).reshape(1, -1))
+        fs.write("planecal_model", camera.model)
+        if cam is not camera:
+            fs.write("refit_rms_px", float(camera.opencv_refit_rms))
+        for k, v in (extra or {}).items():
+            fs.write(k, float(v) if np.isscalar(v) else np.asarray(v, dtype=np.float64))
+
+    return _atomic_filestorage(path, force, write)
+
+
+def write_intrinsics_json(
+    path: str | os.PathLike, camera: Camera, *, std: dict | None = None, rms: float | None = None, force: bool = False
+) -> Path:
+    """Compact intrinsics file (``planecal-intrinsics``): model, parameters, K, dist, std, size."""
+    d = {"format": INTRINSICS_FORMAT, "version": 1, **camera.to_dict()}
+    d.update(K=camera.K.tolist(), dist=camera.dist.tolist())
+    if std is not None:
+        d["std"] = std
+    if rms is not None:
+        d["rms"] = rms
+    return write_json(path, d, force=force)

@@ -1,0 +1,1 @@
+"""Reports: text summaries (and, later, HTML reports) of calibration results."""

@@ -1,0 +1,53 @@
+"""Plain-text summaries of calibration results (what the CLI prints)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..solvers.results import CalibrationResult
+
+__all__ = ["format_calibration", "format_value"]
+
+
+def format_value(value: float, std: float | None = None) -> str:
+    """``value ± std`` with as many digits as the uncertainty warrants (2 significant in std)."""
+    if std is None or not np.isfinite(std) or std <= 0:
+        return f"{value:.6g}"
+    digits = max(0, int(-np.floor(np.log10(std))) + 1)
+    if digits > 12 or abs(value) < 1e-3 or abs(value) >= 1e7:
+        return f"{value:.4e} ± {std:.2e}"
+    return f"{value:.{digits}f} ± {std:.{digits}f}"
+
+
+def format_calibration(result: CalibrationResult, *, worst: int = 3) -> str:
+    """Summary: model, parameters ± sigma, RMS, sigma0, worst views, stop reason, outliers."""
+    cam = result.camera
+    lines = [
+        f"model {cam.model}, image {cam.image_size[0]} x {cam.image_size[1]} px, "
+        f"{len(result.view_names)} views, {result.n_points} points",
+    ]
+    width = max(len(n) for n in cam.param_names)
+    for name, value in zip(cam.param_names, cam.params):
+        s = result.std.get(name, 0.0)
+        if name not in result.free_names:
+            if value == 0.0 and name not in ("fx", "fy", "cx", "cy"):
+                continue
+            lines.append(f"  {name:<{width}}  {value:.6g}  (fixed)")
+        else:
+            lines.append(f"  {name:<{width}}  {format_value(value, s)}")
+    pf = result.paper_frame()
+    if pf is not None:
+        lines.append(
+            "  paper frame (y up): x0 = {:.3f}, y0 = {:.3f}, P2 = {:.4e}".format(pf["x0"], pf["y0"], pf["P2"])
+        )
+    lines.append(f"RMS reprojection error {result.rms:.4f} px, sigma0 {result.sigma0:.4f} px "
+                 f"(redundancy {result.redundancy})")
+    ws = ", ".join(f"{n} {r:.3f} px" for n, r in result.worst_views(worst))
+    lines.append(f"worst views: {ws}")
+    lines.append(f"optimiser: {result.stop_reason} after {result.iterations} iterations")
+    if result.outliers:
+        lines.append(f"{len(result.outliers)} point(s) with a residual above 3 sigma0 (kept; see the result file)")
+    if result.board is not None:
+        bs = result.board_std
+        lines.append(f"board refined: {len(result.board)} points, median std {np.median(bs):.3g} (board units)")
+    return "\n".join(lines)
