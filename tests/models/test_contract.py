@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import confirm_equal
 from planecal.models import available_models, get_model
+
+from conftest import confirm_equal
 
 # one realistic parameter vector per model (pixels; distortion of a few pixels to ~40 px)
 EXAMPLES = {
@@ -16,6 +17,7 @@ EXAMPLES = {
     "opencv12": [800.0, 810.0, 320.0, 240.0, 0.5, -0.2, 0.05, 1e-3, -2e-3, 0.01, 0.1, -0.02, 0.01,
                  1e-3, -1e-3, 2e-3, 1e-4],
     "photogrammetric": [800.0, 810.0, 320.0, 240.0, 0.5, -7e-7, 4e-13, 6e-6, -6e-6],
+    "radial_correction": [800.0, 1000.0, 320.0, 240.0, 0.5, 2e-7],
 }
 
 

@@ -6,11 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import confirm_equal
 from planecal.geometry import R_from_rotvec
 from planecal.models import get_model
 from planecal.optim import LMOptions, make_loss, schur_covariance
 from planecal.solvers.bundle import BundleProblem, BundleState, CameraBlock, solve_bundle
+
+from conftest import confirm_equal
 
 
 def _scene(rng, n_cams=1, n_frames=4, model="opencv5", P=12):

@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import confirm_equal
 from planecal import CriticalMotionError
 from planecal.geometry import Pose, R_from_rotvec, exterior_from_cam_from_world
 from planecal.geometry.homography import homography_dlt
@@ -17,6 +16,8 @@ from planecal.solvers.principal_lines import (
     principal_lines,
     principal_point_from_lines,
 )
+
+from conftest import confirm_equal
 
 F, U0, V0 = 4457.0, 650.0, 515.0
 K = np.array([[F, 0, U0], [0, F, V0], [0, 0, 1.0]])

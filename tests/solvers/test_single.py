@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import confirm_equal
 from planecal import (
     ConvergenceError,
     CriticalMotionError,
@@ -16,6 +15,8 @@ from planecal import (
     get_model,
 )
 from planecal.geometry import R_from_rotvec
+
+from conftest import confirm_equal
 
 W, H = 1280, 960
 

@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import confirm_equal
 from planecal import DegenerateGeometryError, InputError
 from planecal.geometry import Pose, R_from_rotvec
 from planecal.solvers.plane_pose import poses_from_homographies
 from planecal.solvers.zhang_iac import zhang_intrinsics
+
+from conftest import confirm_equal
 
 K = np.array([[1250.0, 1.09, 255.0], [0.0, 900.0, 250.0], [0.0, 0.0, 1.0]])
 

@@ -175,8 +175,8 @@ def _dlt(prep: _Prepared, weight: np.ndarray) -> np.ndarray:
     w, Q = np.linalg.eigh(M)
     # degenerate (collinear) point sets: two (near-)null singular values
     ratio = np.sqrt(np.maximum(w[:, 1], 0.0) / np.maximum(w[:, -1], 1e-300))
-    if np.any(ratio < 1e-10):
-        bad = np.flatnonzero(ratio < 1e-10).tolist()
+    if np.any(ratio < 1e-6):
+        bad = np.flatnonzero(ratio < 1e-6).tolist()
         raise DegenerateGeometryError(
             f"homography: the plane points of views {bad} are collinear or coincident",
             hint="use views in which the target's points span two directions",
@@ -215,9 +215,10 @@ def _check_counts(mask: np.ndarray) -> None:
         raise InputError(f"homography: views {bad} have fewer than 4 points")
 
 
-def _refine(prep: _Prepared, Hn: np.ndarray, *, robust: bool, max_iter: int):
+def _refine(prep: _Prepared, Hn: np.ndarray, *, robust: bool, max_iter: int, mask=None):
     """LM on the normalised image residual; returns (Hn, per-view robust sigma or None)."""
-    x, y, u, v, mask = prep.x, prep.y, prep.u, prep.v, prep.mask
+    x, y, u, v = prep.x, prep.y, prep.u, prep.v
+    mask = prep.mask if mask is None else mask
     V = Hn.shape[0]
 
     def resid(Hx):
@@ -234,9 +235,11 @@ def _refine(prep: _Prepared, Hn: np.ndarray, *, robust: bool, max_iter: int):
         sig = np.maximum(med / 1.1774, 1e-12)  # Rayleigh: median norm = 1.1774 sigma
         c2 = (2.5 * sig[:, None]) ** 2
 
+    w_plain = mask.astype(np.float64)
+
     def weights(e2):
         if not robust:
-            return prep.w
+            return w_plain
         return np.where(e2 > c2, np.sqrt(c2 / np.maximum(e2, 1e-300)), 1.0) * mask
 
     ww = weights(e2)
@@ -281,15 +284,31 @@ def _refine(prep: _Prepared, Hn: np.ndarray, *, robust: bool, max_iter: int):
     return Hn, sig
 
 
-def _fit(prep: _Prepared, H: np.ndarray, sig, outlier_sigma: float, min_outlier_px: float, robust: bool):
+def _inliers(prep: _Prepared, Hn: np.ndarray, sig, outlier_sigma: float, min_outlier_px: float) -> np.ndarray:
+    """Points within ``max(outlier_sigma * sigma, min_outlier_px)`` pixels of the fit."""
+    pu, pv, _ = _apply_xy(Hn, prep.x, prep.y)
+    e2 = ((pu - prep.u) ** 2 + (pv - prep.v) ** 2) / prep.Td[:, 0, 0, None] ** 2  # pixels^2
+    thr = np.maximum(outlier_sigma * sig / prep.Td[:, 0, 0], min_outlier_px)
+    return prep.mask & (e2 <= (thr * thr)[:, None])
+
+
+def _robust_refine(prep: _Prepared, Hn: np.ndarray, *, robust: bool, max_iter: int, outlier_sigma, min_outlier_px):
+    """Huber IRLS, then (robust) rejection of the mismatches and a plain refit on the inliers."""
+    Hn, sig = _refine(prep, Hn, robust=robust, max_iter=max_iter)
+    if not robust:
+        return Hn, prep.mask
+    inl = _inliers(prep, Hn, sig, outlier_sigma, min_outlier_px)
+    if (inl != prep.mask).any():
+        Hn, _ = _refine(prep, Hn, robust=False, max_iter=max_iter, mask=inl)
+        inl = _inliers(prep, Hn, sig, outlier_sigma, min_outlier_px)
+    return Hn, inl
+
+
+def _fit(prep: _Prepared, H: np.ndarray, inl: np.ndarray):
     pu, pv, _ = _apply_xy(H, prep.X, prep.Y)
     ru = np.where(prep.mask, pu - prep.U, 0.0)
     rv = np.where(prep.mask, pv - prep.Vp, 0.0)
     e2 = ru * ru + rv * rv
-    inl = prep.mask.copy()
-    if robust and sig is not None:
-        thr = np.maximum(outlier_sigma * sig / prep.Td[:, 0, 0], min_outlier_px)
-        inl &= e2 <= (thr * thr)[:, None]
     rms = np.sqrt(np.sum(e2 * inl, 1) / np.maximum(inl.sum(1), 1))
     res = np.stack([-ru, -rv], -1)  # observed - predicted
     return HomographyFit(H, rms, inl, res)
@@ -310,9 +329,10 @@ def refine_homographies(
 
     Batched over views (one 9x9 system per view and iteration). With ``robust`` the residuals
     are reweighted by Huber's function (threshold 2.5 sigma) with a per-view scale sigma from
-    the median residual norm of the initial fit, and points whose final residual exceeds
-    ``max(outlier_sigma * sigma, min_outlier_px)`` are flagged as mismatches
-    (``HomographyFit.inliers``). The gauge ``||H||_F = 1`` is kept by an augmented normal
+    the median residual norm of the initial fit; then points whose residual exceeds
+    ``max(outlier_sigma * sigma, min_outlier_px)`` are rejected as mismatches
+    (``HomographyFit.inliers``) and the homography is refitted on the inliers. The gauge
+    ``||H||_F = 1`` is kept by an augmented normal
     matrix ``J^T J + h h^T``.
 
     Parameters
@@ -326,8 +346,10 @@ def refine_homographies(
     _check_counts(mask)
     prep = _Prepared(src, dst, mask)
     Hn = prep.normalise(np.asarray(H, dtype=np.float64).reshape(-1, 3, 3))
-    Hn, sig = _refine(prep, Hn, robust=robust, max_iter=max_iter)
-    fit = _fit(prep, prep.denormalise(Hn), sig, outlier_sigma, min_outlier_px, robust)
+    Hn, inl = _robust_refine(
+        prep, Hn, robust=robust, max_iter=max_iter, outlier_sigma=outlier_sigma, min_outlier_px=min_outlier_px
+    )
+    fit = _fit(prep, prep.denormalise(Hn), inl)
     return _unbatch(fit, single)
 
 
@@ -354,8 +376,10 @@ def estimate_homographies(
     prep = _Prepared(src, dst, mask)
     Hn = _dlt(prep, prep.w)
     Hn /= np.linalg.norm(Hn, axis=(1, 2), keepdims=True)
-    sig = None
+    inl = prep.mask
     if refine:
-        Hn, sig = _refine(prep, Hn, robust=robust, max_iter=max_iter)
-    fit = _fit(prep, prep.denormalise(Hn), sig, outlier_sigma, min_outlier_px, robust and refine)
+        Hn, inl = _robust_refine(
+            prep, Hn, robust=robust, max_iter=max_iter, outlier_sigma=outlier_sigma, min_outlier_px=min_outlier_px
+        )
+    fit = _fit(prep, prep.denormalise(Hn), inl)
     return _unbatch(fit, single)

@@ -110,11 +110,11 @@ def rotvec_from_R(R) -> np.ndarray:
     """
     R = np.asarray(R, dtype=np.float64)
     tr = np.trace(R, axis1=-2, axis2=-1)
-    cos = np.clip((tr - 1.0) / 2.0, -1.0, 1.0)
-    ang = np.arccos(cos)
     w = np.stack(
         [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1
     )
+    # atan2 of (sin, cos) is accurate at every angle (arccos loses half the digits near 0 and pi)
+    ang = np.arctan2(0.5 * np.linalg.norm(w, axis=-1), (tr - 1.0) / 2.0)
     sin = np.sin(ang)
     small = ang < 1e-6
     # regular branch
@@ -122,7 +122,9 @@ def rotvec_from_R(R) -> np.ndarray:
     out = fac[..., None] * w
     near_pi = ang > np.pi - 1e-4
     if np.any(near_pi):
-        B = (R[near_pi] + np.eye(3)) / 2.0
+        Rn = R[near_pi]
+        # symmetric part only: (R + R^T)/2 + I = (1 + cos a) I + (1 - cos a) n n^T
+        B = (Rn + np.swapaxes(Rn, -1, -2)) / 4.0 + np.eye(3) / 2.0
         col = np.argmax(np.linalg.norm(B, axis=-2), axis=-1)
         n = np.take_along_axis(B, col[:, None, None], axis=-1)[..., 0]
         n /= np.linalg.norm(n, axis=-1, keepdims=True)

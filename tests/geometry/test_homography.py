@@ -1,0 +1,83 @@
+"""Batched homography estimation: exactness, robustness to mismatches, sign, degeneracy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planecal import DegenerateGeometryError, InputError
+from planecal.geometry import apply_homography, estimate_homographies, homography_dlt, refine_homographies
+
+from conftest import confirm_equal
+
+
+def _H(rng, n):
+    """Homographies K [r1 r2 t] of a board about 600 mm in front of a 900 px camera."""
+    from planecal.geometry import R_from_rotvec
+
+    K = np.array([[900.0, 0, 320], [0, 900.0, 240], [0, 0, 1]])
+    R = R_from_rotvec(rng.normal(0, 0.4, (n, 3)))
+    t = np.c_[rng.normal(0, 20, (n, 2)), np.full(n, 600.0)]
+    return K @ np.concatenate([R[:, :, :2], t[:, :, None]], 2)
+
+
+def test_dlt_is_exact_and_sign_fixed(rng):
+    H = _H(rng, 6)
+    src = rng.uniform(-100, 100, (6, 40, 2))
+    dst = apply_homography(H, src)
+    He = homography_dlt(src, dst)
+    Ht = H / np.linalg.norm(H, axis=(1, 2), keepdims=True)
+    Ht *= np.sign(Ht[:, 2:, 2:])
+    confirm_equal(He, Ht, atol=1e-10, what="normalised DLT")
+    w = He[:, 2, 0, None] * src[..., 0] + He[:, 2, 1, None] * src[..., 1] + He[:, 2, 2, None]
+    assert np.all(w > 0)  # cheirality sign
+
+
+def test_padding_mask_is_respected(rng):
+    H = _H(rng, 3)
+    src = rng.uniform(-100, 100, (3, 30, 2))
+    dst = apply_homography(H, src)
+    mask = np.ones((3, 30), bool)
+    mask[1, 20:] = False
+    dst[1, 20:] = 1e6  # garbage on padding
+    fit = estimate_homographies(src, dst, mask)
+    confirm_equal(fit.residuals[mask], 0.0, atol=1e-8, what="residuals")
+    assert not fit.inliers[1, 20:].any()
+
+
+def test_refinement_reaches_the_ml_fit_and_rejects_mismatches(rng):
+    H = _H(rng, 4)
+    src = rng.uniform(-100, 100, (4, 60, 2))
+    dst = apply_homography(H, src) + rng.normal(0, 0.2, (4, 60, 2))
+    bad = dst.copy()
+    bad[0, :3] += [[25.0, -10.0], [-15.0, 30.0], [40.0, 5.0]]  # mis-detected points
+    fit = estimate_homographies(src, bad)
+    assert not fit.inliers[0, :3].any() and fit.inliers[0, 3:].all() and fit.inliers[1:].all()
+    clean = estimate_homographies(src[:, 3:], dst[:, 3:], robust=False)
+    # the robust fit with the mismatches is close to the clean fit without them
+    p_r = apply_homography(fit.H[0], src[0, 3:])
+    p_c = apply_homography(clean.H[0], src[0, 3:])
+    assert np.abs(p_r - p_c).max() < 0.1
+    # the plain DLT is pulled away by the mismatches
+    p_d = apply_homography(homography_dlt(src[0], bad[0]), src[0, 3:])
+    assert np.abs(p_d - p_c).max() > 0.3
+
+
+def test_refinement_does_not_increase_the_reprojection_error(rng):
+    H = _H(rng, 5)
+    src = rng.uniform(-100, 100, (5, 50, 2))
+    dst = apply_homography(H, src) + rng.normal(0, 0.5, (5, 50, 2))
+    H0 = homography_dlt(src, dst)
+    e0 = np.linalg.norm(apply_homography(H0, src) - dst, axis=-1)
+    fit = refine_homographies(H0, src, dst, robust=False)
+    e1 = np.linalg.norm(apply_homography(fit.H, src) - dst, axis=-1)
+    assert np.all((e1**2).sum(1) <= (e0**2).sum(1) + 1e-9)
+    confirm_equal(fit.rms, np.sqrt((e1**2).mean(1)), rtol=1e-10, what="rms")
+
+
+def test_degenerate_inputs():
+    src = np.c_[np.linspace(0, 10, 8), np.linspace(0, 5, 8)]
+    with pytest.raises(DegenerateGeometryError, match="collinear"):
+        homography_dlt(src, src * 2)
+    with pytest.raises(InputError, match="fewer than 4"):
+        homography_dlt(src[:3], src[:3])
