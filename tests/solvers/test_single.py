@@ -182,3 +182,41 @@ def test_nonconvergence_is_reported(rng):
     obs, _ = synth(rng, sigma=0.3)
     with pytest.raises(ConvergenceError, match="did not converge"):
         calibrate(obs, max_iterations=1)
+
+
+def test_mirrored_planar_pose_is_detected_and_fixed(rng):
+    """A pose started on the wrong side of the planar two-fold ambiguity is a local minimum
+    for tilts of ~30 deg (noise-free rms ~3 px); the check after the bundle must fix it."""
+    from planecal.optim import LMOptions
+    from planecal.solvers.bundle import BundleProblem, BundleState, CameraBlock, solve_bundle
+    from planecal.solvers.single import _unstick_mirrored_poses, mirrored_pose
+
+    board = _board(6, 5, 20.0)
+    m = get_model("opencv5")
+    p = m.default_params(1000, 1000, 640, 480)
+    poses = []
+    for k in range(6):
+        R = R_from_rotvec([0.5 * np.cos(k), 0.5 * np.sin(k), 0.3 * k])
+        poses.append(Pose(R, np.array([20.0 * k - 50, 10.0, 600.0]) - R @ board.mean(0)))
+    img = np.stack([m.project(p, q.apply(board)) + rng.normal(0, 0.05, (30, 2)) for q in poses])
+    V = len(poses)
+    obj = np.broadcast_to(board, (V, 30, 3)).copy()
+    mask = np.ones((V, 30), bool)
+    R = np.stack([q.R for q in poses])
+    t = np.stack([q.t for q in poses])
+    R2, t2 = mirrored_pose(R[:1], t[:1], board.mean(0)[None])
+    c_cam = R[0] @ board.mean(0) + t[0]
+    v = c_cam / np.linalg.norm(c_cam)
+    n = R[0][:, 2]
+    confirm_equal(R2[0][:, 2], 2 * (n @ v) * v - n, atol=1e-12, what="normal reflected about the line of sight")
+    confirm_equal(R2[0] @ board.mean(0) + t2[0], c_cam, atol=1e-9, what="board centre kept")
+    R[0], t[0] = R2[0], t2[0]
+    cb = CameraBlock(m, p, np.zeros(m.n_params, bool))
+    prob = BundleProblem([cb], np.zeros(V, int), np.arange(V), img, mask, obj)
+    sol = solve_bundle(prob, BundleState([p], np.eye(3)[None], np.zeros((1, 3)), R, t, np.zeros((0, 3))),
+                       options=LMOptions(max_iterations=50))
+    stuck = np.sqrt(np.mean(np.sum(sol.residuals[0] ** 2, -1)))
+    assert stuck > 1.0  # the mirrored basin is a local minimum here
+    fixed = _unstick_mirrored_poses(prob, sol, obj, mask)
+    assert fixed == [0]
+    confirm_equal(sol.state.R_f[0], poses[0].R, atol=1e-3, what="rotation after the fix")

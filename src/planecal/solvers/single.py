@@ -24,7 +24,13 @@ from ..optim.lm import LMOptions
 from ..optim.loss import make_loss
 from .bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, solve_bundle
 from .plane_pose import poses_from_homographies
-from .principal_lines import initialize_principal_lines, principal_lines, principal_point_from_lines
+from .principal_lines import (
+    FRONTO_PARALLEL_THRESHOLD,
+    foreshortening,
+    initialize_principal_lines,
+    principal_lines,
+    principal_point_from_lines,
+)
 from .results import CalibrationResult
 from .zhang_iac import zhang_intrinsics
 
@@ -205,8 +211,6 @@ def calibrate(
 
     # critical-motion test (independent of the initialisation method)
     if not fix_principal_point:
-        from .principal_lines import FRONTO_PARALLEL_THRESHOLD, foreshortening
-
         L = principal_lines(H)
         fs = foreshortening(H, obj, mask)
         L = np.where((fs >= FRONTO_PARALLEL_THRESHOLD)[:, None], L, np.nan)
@@ -222,25 +226,9 @@ def calibrate(
         K0 = lens.K_from_params(p0)
         R0, t0 = poses_from_homographies(K0, H)
         init_rec["method"] = "given"
-    elif init == "principal-lines":
-        pl = initialize_principal_lines(H, obj, mask, names, fixed_pp=centre if fix_principal_point else None)
-        p0 = lens.default_params(pl.f, pl.f, pl.pp[0], pl.pp[1])
-        R0, t0 = pl.R, pl.t
-        init_rec.update(
-            f=pl.f,
-            pp=pl.pp.tolist(),
-            s_min=pl.s_min,
-            lines_used=[n for n, u in zip(names, pl.used) if u],
-        )
     else:
-        K0 = zhang_intrinsics(H, obs.image_size, skew=skew, fix_aspect=fix_aspect)
-        if fix_principal_point:
-            K0[0, 2], K0[1, 2] = centre
-        p0 = lens.default_params(K0[0, 0], K0[1, 1], K0[0, 2], K0[1, 2])
-        if skew:
-            p0[4] = K0[0, 1]
-        R0, t0 = poses_from_homographies(lens.K_from_params(p0), H)
-        init_rec.update(K=K0.tolist())
+        p0, R0, t0 = _initialise(init, lens, H, obj, mask, names, obs.image_size, centre, skew, fix_aspect,
+                                 fix_principal_point, init_rec)
     if fix_aspect and initial_camera is None and p0[0] != p0[1]:
         p0[1] = p0[0]
     init_rec["params"] = p0.tolist()
@@ -268,6 +256,11 @@ def calibrate(
     opts = LMOptions(max_iterations=max_iterations)
     sol = solve_bundle(problem, state, options=opts, param_labels=_labels(problem, ["camera"]))
     _require_converged(sol, max_iterations)
+    flipped = _unstick_mirrored_poses(problem, sol, obj, mask)
+    if flipped:
+        init_rec["mirrored_poses_fixed"] = [names[i] for i in flipped]
+        sol = solve_bundle(problem, sol.state, options=opts, param_labels=_labels(problem, ["camera"]))
+        _require_converged(sol, max_iterations)
     rigorous = None
     if refine_board is not None:
         if not (refine_board > 0):
@@ -312,6 +305,126 @@ def calibrate(
         loss=loss,
         loss_scale=loss_scale,
     ), hfit)
+
+
+def _plausible(f: float, pp, image_size) -> bool:
+    """Initial values worth starting from: f > 0 and the principal point within the image +/- 50 %."""
+    W, H = image_size
+    return bool(f > 0 and -0.5 * W <= pp[0] <= 1.5 * W and -0.5 * H <= pp[1] <= 1.5 * H)
+
+
+def _initialise(init, lens, H, obj, mask, names, image_size, centre, skew, fix_aspect, fix_pp, rec):
+    """Closed-form initial intrinsics and poses, with a fallback chain.
+
+    ``principal-lines`` (the paper) -> the same with the principal point at the image centre
+    (eq. 11/12 only; the choice OpenCV always makes) -> Zhang's IAC; ``zhang`` -> principal
+    lines -> centre. Weak perspective (nearly fronto-parallel views) and strong distortion can
+    make one closed form fail or give implausible values; a fallback is recorded in
+    ``rec["fallback"]``. Critical motion sequences are detected before and are not "fallen
+    back" from.
+    """
+    from .._errors import DegenerateGeometryError
+
+    def by_lines(fixed):
+        pl = initialize_principal_lines(H, obj, mask, names, fixed_pp=fixed)
+        if not _plausible(pl.f, pl.pp, image_size):
+            raise DegenerateGeometryError(
+                f"principal lines give implausible initial values (f = {pl.f:.1f}, pp = {pl.pp.round(1).tolist()})"
+            )
+        p0 = lens.default_params(pl.f, pl.f, pl.pp[0], pl.pp[1])
+        rec.update(f=pl.f, pp=pl.pp.tolist(), s_min=pl.s_min, lines_used=[n for n, u in zip(names, pl.used) if u])
+        return p0, pl.R, pl.t
+
+    def by_zhang():
+        K0 = zhang_intrinsics(H, image_size, skew=skew, fix_aspect=fix_aspect)
+        if fix_pp:
+            K0[0, 2], K0[1, 2] = centre
+        if not _plausible(min(K0[0, 0], K0[1, 1]), K0[:2, 2], image_size):
+            raise DegenerateGeometryError(f"Zhang's closed form gives implausible intrinsics {K0.round(1).tolist()}")
+        p0 = lens.default_params(K0[0, 0], K0[1, 1], K0[0, 2], K0[1, 2])
+        if skew:
+            p0[4] = K0[0, 1]
+        R0, t0 = poses_from_homographies(lens.K_from_params(p0), H)
+        rec.update(K=K0.tolist())
+        return p0, R0, t0
+
+    steps = {
+        "principal-lines": [("principal-lines", lambda: by_lines(centre if fix_pp else None)),
+                            ("principal point at the image centre", lambda: by_lines(centre)),
+                            ("zhang", by_zhang)],
+        "zhang": [("zhang", by_zhang),
+                  ("principal-lines", lambda: by_lines(centre if fix_pp else None)),
+                  ("principal point at the image centre", lambda: by_lines(centre))],
+    }[init]
+    errors = []
+    for label, fn in steps:
+        try:
+            out = fn()
+        except DegenerateGeometryError as exc:
+            errors.append(f"{label}: {exc.message}")
+            continue
+        if errors:
+            rec["fallback"] = label
+            rec["fallback_reason"] = "; ".join(errors)
+        return out
+    raise DegenerateGeometryError(
+        "no closed-form initialisation succeeded (" + "; ".join(errors) + ")",
+        hint="use views with more perspective (tilt the board 20-45 degrees in varied directions)",
+    )
+
+
+def mirrored_pose(R: np.ndarray, t: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The other planar pose of the two-fold ambiguity: the board normal reflected about the
+    line of sight through the board centre, the centre itself kept in place.
+
+    R, t: (V, 3, 3), (V, 3) ``cam_from_board``; centre: (V, 3) board centres (board frame).
+    """
+    c_cam = np.einsum("vij,vj->vi", R, centre) + t
+    v = c_cam / np.linalg.norm(c_cam, axis=1, keepdims=True)
+    n = R[:, :, 2]
+    n2 = 2.0 * np.sum(n * v, 1, keepdims=True) * v - n
+    # rotation by pi about the line of sight maps n to n2 (and keeps v): Q = 2 v v^T - I
+    Q = 2.0 * v[:, :, None] * v[:, None, :] - np.eye(3)
+    R2 = Q @ R
+    # Q maps n -> 2(n.v)v - n = n2 but also turns the board in its plane by pi; undo that turn
+    R2 = R2 @ np.diag([-1.0, -1.0, 1.0])
+    t2 = c_cam - np.einsum("vij,vj->vi", R2, centre)
+    return R2, t2
+
+
+def _unstick_mirrored_poses(problem: BundleProblem, sol: BundleSolution, obj, mask) -> list[int]:
+    """Views whose residual is far above the rest may sit in the mirrored planar solution
+    (a local minimum that a pose started on the wrong side of the ambiguity cannot leave).
+    Try the mirrored pose for those views with the intrinsics fixed; keep it where it fits
+    better. Returns the indices of the views changed.
+    """
+    res = sol.residuals
+    sq = np.sum(res * res, -1)
+    n = np.maximum(mask.sum(1), 1)
+    rms = np.sqrt(np.sum(sq * mask, 1) / n)
+    thr = max(3.0 * float(np.median(rms)), 1e-9)
+    cand = np.flatnonzero(rms > thr)
+    if not len(cand):
+        return []
+    st = sol.state
+    w = mask[cand].astype(np.float64)
+    centre = (obj[cand] * w[..., None]).sum(1) / np.maximum(w.sum(1), 1)[:, None]
+    R2, t2 = mirrored_pose(st.R_f[cand], st.t_f[cand], centre)
+    cb = problem.cameras[0]
+    fixed = CameraBlock(cb.model, st.params[0], np.zeros(cb.model.n_params, dtype=bool))
+    sub = BundleProblem([fixed], np.zeros(len(cand), dtype=np.int64), np.arange(len(cand)),
+                        problem.img[cand], mask[cand], obj[cand])
+    trial = solve_bundle(sub, BundleState(st.params, st.R_c, st.t_c, R2, t2, st.board),
+                         options=LMOptions(max_iterations=50), raise_on_singular=False)
+    sq2 = np.sum(trial.residuals**2, -1)
+    rms2 = np.sqrt(np.sum(sq2 * mask[cand], 1) / n[cand])
+    better = rms2 < 0.5 * rms[cand]
+    if not better.any():
+        return []
+    idx = cand[better]
+    st.R_f[idx] = trial.state.R_f[better]
+    st.t_f[idx] = trial.state.t_f[better]
+    return idx.tolist()
 
 
 def _require_converged(sol: BundleSolution, max_iterations: int) -> None:
