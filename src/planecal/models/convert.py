@@ -18,7 +18,7 @@ from .base import get_model
 __all__ = ["refit_camera"]
 
 
-def refit_camera(camera, target_model: str, *, grid: int = 40, margin: float = 0.0):
+def refit_camera(camera, target_model: str, *, grid: int = 40, margin: float = 0.0, free_intrinsics: bool = False):
     """Re-fit ``camera`` (a :class:`~planecal.models.camera.Camera`) as ``target_model``.
 
     Parameters
@@ -27,6 +27,9 @@ def refit_camera(camera, target_model: str, *, grid: int = 40, margin: float = 0
         Samples per image axis.
     margin
         Fraction of the image excluded at each border.
+    free_intrinsics
+        Also re-fit ``fx fy cx cy skew`` (default: keep them; only the distortion is fitted,
+        as in CONVENTIONS §5.8, so K keeps its meaning).
 
     Returns
     -------
@@ -48,16 +51,26 @@ def refit_camera(camera, target_model: str, *, grid: int = 40, margin: float = 0
     tm = get_model(target_model)
     p0 = tm.default_params(*camera.params[:4])
     p0[4] = camera.params[4]
+    free = np.arange(tm.n_params) if free_intrinsics else np.arange(5, tm.n_params)
 
-    def fun(p):
-        return (tm.project(p, rays) - pix).ravel()
+    def full(z):
+        p = p0.copy()
+        p[free] = z
+        return p
 
-    def jac(p):
-        _, Jp, _ = tm.project(p, rays, jacobians=True)
-        return Jp.reshape(-1, tm.n_params)
+    def fun(z):
+        return (tm.project(full(z), rays) - pix).ravel()
 
-    sol = scipy.optimize.least_squares(fun, p0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
-    res = sol.fun.reshape(-1, 2)
+    def jac(z):
+        _, Jp, _ = tm.project(full(z), rays, jacobians=True)
+        return Jp.reshape(-1, tm.n_params)[:, free]
+
+    if len(free):
+        sol = scipy.optimize.least_squares(fun, p0[free], jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        p = full(sol.x)
+    else:
+        p = p0
+    res = (tm.project(p, rays) - pix).reshape(-1, 2)
     e = np.linalg.norm(res, axis=1)
-    cam = Camera(target_model, sol.x, camera.image_size)
+    cam = Camera(target_model, p, camera.image_size)
     return cam, {"rms": float(np.sqrt(np.mean(e**2))), "max": float(e.max())}
