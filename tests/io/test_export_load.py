@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import cv2
-import numpy as np
 import pytest
-from conftest import confirm_equal
 
 from planecal import Camera, FileFormatError, OutputExistsError
 from planecal.io.opencv import write_intrinsics_json, write_opencv_yaml
 from planecal.io.results import load
 from planecal.models import from_paper_frame
+
+from conftest import confirm_equal
 
 
 def test_opencv_yaml_round_trip(tmp_path):

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import cv2
-import numpy as np
 import pytest
-from conftest import DATA, confirm_equal
 
 from planecal import FileFormatError, calibrate
 from planecal.io.zhang1998 import read_zhang1998
+
+from conftest import DATA, confirm_equal
 
 ZHANG = DATA / "zhang1998"
 # completecalibration.txt (Zhang's page): alpha gamma beta u0 v0, then k1 k2

@@ -381,13 +381,11 @@ def mirrored_pose(R: np.ndarray, t: np.ndarray, centre: np.ndarray) -> tuple[np.
     """
     c_cam = np.einsum("vij,vj->vi", R, centre) + t
     v = c_cam / np.linalg.norm(c_cam, axis=1, keepdims=True)
-    n = R[:, :, 2]
-    n2 = 2.0 * np.sum(n * v, 1, keepdims=True) * v - n
-    # rotation by pi about the line of sight maps n to n2 (and keeps v): Q = 2 v v^T - I
+    # the rotation by pi about the line of sight, Q = 2 v v^T - I, maps the normal n to the
+    # reflected 2 (n.v) v - n; it also turns the board in its plane by pi, which the
+    # diag(-1, -1, 1) on the board side undoes (the corners keep their image positions)
     Q = 2.0 * v[:, :, None] * v[:, None, :] - np.eye(3)
-    R2 = Q @ R
-    # Q maps n -> 2(n.v)v - n = n2 but also turns the board in its plane by pi; undo that turn
-    R2 = R2 @ np.diag([-1.0, -1.0, 1.0])
+    R2 = Q @ R @ np.diag([-1.0, -1.0, 1.0])
     t2 = c_cam - np.einsum("vij,vj->vi", R2, centre)
     return R2, t2
 
