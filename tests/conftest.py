@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-DATA = Path(__file__).resolve().parent.parent / "data"
+DATA = Path(os.environ.get("PLANECAL_TEST_DATA", Path(__file__).resolve().parent.parent / "data"))
 
 
 def confirm_equal(x, ref, *, atol=0.0, rtol=0.0, what=""):

@@ -1,0 +1,141 @@
+"""The real `planecal` command, run as a subprocess: outputs, messages, exit codes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from conftest import DATA, confirm_equal
+
+ZHANG = DATA / "zhang1998"
+
+
+def run(*args, cwd=None):
+    """Run ``python -m planecal ARGS``; returns (exit code, stdout, stderr)."""
+    p = subprocess.run([sys.executable, "-m", "planecal", *map(str, args)], capture_output=True, text=True, cwd=cwd)
+    return p.returncode, p.stdout, p.stderr
+
+
+def no_traceback(err: str) -> None:
+    assert "Traceback" not in err, err
+
+
+@pytest.fixture(scope="module")
+def zhang_obs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("z") / "obs.json"
+    code, stdout, err = run("convert", "zhang1998", ZHANG, "-o", out)
+    assert code == 0, err
+    assert "5 view(s), 1280 points" in stdout
+    return out
+
+
+def test_calibrate_and_export_opencv(tmp_path, zhang_obs):
+    cam = tmp_path / "camera.json"
+    code, out, err = run("calibrate", zhang_obs, "-o", cam, "--distortion", "k1,k2", "--skew")
+    assert code == 0, err
+    assert "fx" in out and "RMS reprojection error 0.336" in out and "worst views" in out
+    d = json.loads(cam.read_text())
+    assert d["format"] == "planecal-camera" and d["camera"]["model"] == "opencv5"
+    confirm_equal(d["K"][0][0], 832.5, rtol=1e-5, what="alpha")
+    yml = tmp_path / "camera.yml"
+    code, _, err = run("export", cam, "--format", "opencv", "-o", yml)
+    assert code == 0, err
+    fs = cv2.FileStorage(str(yml), cv2.FILE_STORAGE_READ)
+    confirm_equal(fs.getNode("camera_matrix").mat(), d["K"], atol=0, what="K in the YAML")
+    assert fs.getNode("distortion_coefficients").mat().size == 5
+    fs.release()
+    js = tmp_path / "intrinsics.json"
+    code, _, err = run("export", cam, "--format", "json", "-o", js)
+    assert code == 0 and json.loads(js.read_text())["format"] == "planecal-intrinsics"
+
+
+def test_existing_output_is_not_overwritten(tmp_path, zhang_obs):
+    out = tmp_path / "camera.json"
+    out.write_text("precious")
+    code, _, err = run("calibrate", zhang_obs, "-o", out)
+    assert code == 2 and "exists" in err and "--force" in err
+    no_traceback(err)
+    assert out.read_text() == "precious"
+    code, _, err = run("calibrate", zhang_obs, "-o", out, "--force", "--distortion", "k1,k2")
+    assert code == 0 and json.loads(out.read_text())["format"] == "planecal-camera"
+
+
+def _obs_json(tmp_path, zhang_obs, edit):
+    d = json.loads(Path(zhang_obs).read_text())
+    edit(d)
+    p = tmp_path / "edited.json"
+    p.write_text(json.dumps(d).replace("12345.678", "NaN"))
+    return p
+
+
+def test_nan_in_observations_file(tmp_path, zhang_obs):
+    def edit(d):
+        d["views"][2]["image_points"][7][1] = 12345.678
+
+    bad = _obs_json(tmp_path, zhang_obs, edit)
+    code, _, err = run("calibrate", bad, "-o", tmp_path / "c.json")
+    assert code == 2 and "data3" in err and "non-finite" in err and "index (7, 1)" in err
+    no_traceback(err)
+    assert not (tmp_path / "c.json").exists()
+
+
+def test_one_view_only(tmp_path, zhang_obs):
+    def edit(d):
+        d["views"] = d["views"][:1]
+
+    bad = _obs_json(tmp_path, zhang_obs, edit)
+    code, _, err = run("calibrate", bad, "-o", tmp_path / "c.json")
+    assert code == 2 and "at least 3 views" in err and "hint:" in err
+    no_traceback(err)
+    assert not (tmp_path / "c.json").exists()
+
+
+def test_renamed_field_and_wrong_format(tmp_path, zhang_obs):
+    def edit(d):
+        d["views"][0]["imagePoints"] = d["views"][0].pop("image_points")
+
+    code, _, err = run("calibrate", _obs_json(tmp_path, zhang_obs, edit), "-o", tmp_path / "c.json")
+    assert code == 2 and "'imagePoints' is now called 'image_points'" in err
+    junk = tmp_path / "junk.json"
+    junk.write_text("[1, 2")
+    code, _, err = run("calibrate", junk, "-o", tmp_path / "c.json")
+    assert code == 2 and "not valid JSON" in err
+    no_traceback(err)
+
+
+def test_critical_motion_views_exit_with_a_named_error(tmp_path):
+    from planecal import Observations, Pose, get_model
+    from planecal.geometry import R_from_rotvec
+
+    gx, gy = np.meshgrid(np.arange(9) * 30.0, np.arange(6) * 30.0)
+    board = np.c_[gx.ravel(), gy.ravel(), np.zeros(54)]
+    m = get_model("opencv5")
+    p = m.default_params(800, 800, 320, 240)
+    views = []
+    for a in np.linspace(0, 2.5, 4):
+        R = R_from_rotvec([0.5, 0, 0]) @ R_from_rotvec([0, 0, a])
+        views.append(m.project(p, Pose(R, np.array([0, 0, 700.0]) - R @ board.mean(0)).apply(board)))
+    obs = Observations.from_arrays([board] * 4, views, (640, 480), names=[f"turntable{i}.png" for i in range(4)])
+    path = obs.save(tmp_path / "cms.json")
+    code, _, err = run("calibrate", path, "-o", tmp_path / "c.json")
+    assert code == 2 and "critical motion" in err and "turntable0.png" in err and "tilt" in err
+    no_traceback(err)
+
+
+def test_images_without_target_argument(tmp_path):
+    code, _, err = run("calibrate", "a.jpg", "b.jpg", "-o", tmp_path / "c.json")
+    assert code == 2 and "--target" in err
+    no_traceback(err)
+
+
+def test_help_and_version():
+    code, out, _ = run("--help")
+    assert code == 0 and "calibrate" in out and "detect" in out
+    code, out, _ = run("--version")
+    assert code == 0 and "planecal" in out
