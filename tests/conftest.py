@@ -5,6 +5,11 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+# Small dense solves inside the optimiser get much slower with multi-threaded BLAS on a loaded
+# machine (oversubscription); the tests measure correctness, so pin BLAS to one thread.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 import numpy as np
 import pytest
 

@@ -9,7 +9,7 @@ SRC = Path(__file__).resolve().parent.parent / "src" / "planecal"
 
 # low -> high; a module may import from its own layer or any lower one
 LAYERS = [
-    {"_errors", "_util", "_perf"},
+    {"_errors", "_util", "_perf", "_version"},
     {"geometry"},
     {"models"},
     {"optim"},

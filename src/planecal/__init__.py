@@ -24,15 +24,16 @@ from ._errors import (
     PlanecalError,
 )
 from ._perf import tune_allocator as _tune_allocator
+from ._version import __version__
 from .geometry import Pose
 from .models import Camera, available_models, get_model
 from .observations import Observations, RigObservations, View, load_observations
+from .solvers.measure import Measurement, measure
 from .solvers.results import CalibrationResult
 from .solvers.single import calibrate
+from .solvers.twoplane import TwoPlaneCamera, TwoPlaneResult, calibrate_twoplane
 
 _tune_allocator()
-
-__version__ = "0.1.0"
 
 __all__ = [
     "CalibrationResult",
@@ -53,4 +54,10 @@ __all__ = [
     "calibrate",
     "get_model",
     "load_observations",
+    "Measurement",
+    "TwoPlaneCamera",
+    "TwoPlaneResult",
+    "__version__",
+    "calibrate_twoplane",
+    "measure",
 ]

@@ -274,7 +274,7 @@ def cmd_simulate(a) -> int:
 
 # ----------------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
-    from .. import __version__
+    from .._version import __version__
 
     p = argparse.ArgumentParser(
         prog="planecal", description="Geometric camera calibration from planar targets.",

@@ -1,0 +1,525 @@
+"""Calibration of the implicit two-plane model from two planes at known relative positions.
+
+Wei & Ma 1994 §II-III (seed ``002``), spec ``two_plane.md`` §2-§5.
+
+Without the perspectivity (TP1, TP2 in the paper's §V): four independent mappings, each fitted
+by :func:`~planecal.solvers.twoplane.mapping.fit_rational_map` (normalised linear 1st-order start,
+LM on the destination residual): ``A`` (image -> plane 1, mm), ``B`` (image -> plane 2), ``Abar``
+and ``Bbar`` (plane -> image, pixels). The centre is the least-squares intersection of the lines
+of sight of a pixel grid over the calibrated region (§2.6).
+
+With the perspectivity (TP1pers, TP2pers): ``B = C A`` (eq. 30) with ``C = reshape(N gamma)`` on
+the null space of the coordinate-free constraints (§3.4); ``(A, gamma)`` minimise (§3.5)::
+
+    E = sum_pi1 |(X1, Y1) - pi(A uhat)|^2 + sum_pi2 |(X2, Y2) - pi(C A uhat)|^2      (mm^2)
+
+by LM with analytic Jacobians (both blocks of unit norm), started from the 1st-order ``A`` of the
+plane-1 points and the homography ``C0`` between the plane-1 images of the plane-2 points and
+their plane-2 coordinates, projected on the constraint space. The centre follows by Lemma 3
+(eq. 37; by the ray intersection when ``k1`` or ``k2`` is near 0), and a single ``Bbar`` is fitted
+to the plane-2 points and the plane-1 points mapped by ``C`` (eqs. 38, 39, §3.7). With order 1,
+Lemma 4 gives the camera matrix and ``K, R, t`` in closed form (§4).
+
+Preconditions: two views whose ``world_from_board`` is known (board points on ``Z = 0``), with at
+least 4/9/15 non-collinear points per plane and mapping for order 1/2/3 (with the
+perspectivity: 4 per plane and 6/10/16 in all), neither plane through the camera centre.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from itertools import combinations
+
+import numpy as np
+
+from ..._errors import DegenerateGeometryError, InputError
+from ...geometry.pose import Pose
+from ...models.camera import Camera, PosedCamera
+from ...observations import Observations, View
+from .camera import TwoPlaneCamera
+from .mapping import (
+    ORDERS,
+    RationalMap,
+    ValidRegion,
+    _apply_similarity,
+    _dehom_jac,
+    _first_order_normalised,
+    check_no_pole,
+    embed_first_order,
+    finish_map,
+    fit_rational_map,
+    map_residuals,
+    min_points,
+    monomials,
+    n_monomials,
+    run_sphere_lm,
+    similarity_normaliser,
+)
+from .perspectivity import (
+    PARALLEL_TOL,
+    CameraMatrix,
+    PerspectivityCheck,
+    camera_matrix_lemma4,
+    constraint_matrix,
+    constraint_residuals,
+    ls_centre,
+    perspective_centre,
+    perspectivity_basis,
+    planes_parallel,
+)
+
+__all__ = ["calibrate_twoplane", "TwoPlaneResult", "PhysicalParameters", "select_planes"]
+
+_ORD = {1: "1st", 2: "2nd", 3: "3rd"}
+
+
+@dataclass
+class PhysicalParameters:
+    """Lemma 4: physical parameters from the 1st-order model with the perspectivity (spec §4).
+
+    Attributes
+    ----------
+    K
+        (3, 3) intrinsics (pixels), ``[[fx, s, cx], [0, fy, cy], [0, 0, 1]]``.
+    cam_from_world
+        Camera pose, ``X_cam = R X_world + t`` (mm; world = frame of ``world_from_board``).
+    P
+        (3, 4) camera matrix ``K [R | t]`` in world coordinates.
+    P_plane1
+        (3, 4) the same in ``O1`` coordinates (the matrix of Lemma 4).
+    """
+
+    K: np.ndarray
+    cam_from_world: Pose
+    P: np.ndarray
+    P_plane1: np.ndarray
+
+    def posed_camera(self, image_size: tuple[int, int]) -> PosedCamera:
+        """The pinhole :class:`~planecal.models.PosedCamera` with these parameters."""
+        K = self.K
+        cam = Camera("pinhole", np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1]]), image_size)
+        return PosedCamera(cam, self.cam_from_world)
+
+
+@dataclass
+class TwoPlaneResult:
+    """Result of :func:`calibrate_twoplane`.
+
+    Attributes
+    ----------
+    camera
+        The calibrated :class:`TwoPlaneCamera`.
+    planes
+        Names of the calibration views (plane 1 = frame ``O1``, plane 2).
+    backprojection_rms_mm, backprojection_max_mm
+        Per plane, RMS and maximum of ``|A(u) - (X1, Y1)|`` / ``|B(u) - (X2, Y2)|`` (mm).
+    projection_rms_px, projection_max_px
+        Per plane, RMS and maximum image residual of the projection mappings (pixels): plane 1
+        by ``Abar`` (or ``Bbar`` of ``C x``, eq. 38, with the perspectivity), plane 2 by ``Bbar``.
+    constraints
+        Perspectivity diagnostics of ``C`` (with the perspectivity: of the fitted C, 0 up to
+        rounding; without: of the homography best relating the two back-projections).
+    centre
+        (3,) perspective centre, world frame (mm).
+    centre_method
+        ``"lemma3"`` (eq. 37) or ``"rays"`` (least-squares intersection of lines of sight).
+    physical
+        Lemma 4 parameters when ``order == 1`` and the perspectivity is used, else None.
+    iterations
+        LM linearisations per estimated block (``"A,C"``, ``"A"``, ``"B"``, ``"Abar"``, ``"Bbar"``).
+    converged
+        True if every LM run met a convergence test.
+    """
+
+    camera: TwoPlaneCamera
+    planes: tuple[str, str]
+    backprojection_rms_mm: tuple[float, float]
+    backprojection_max_mm: tuple[float, float]
+    projection_rms_px: tuple[float, float]
+    projection_max_px: tuple[float, float]
+    constraints: PerspectivityCheck
+    centre: np.ndarray
+    centre_method: str
+    physical: PhysicalParameters | None = None
+    iterations: dict[str, int] = field(default_factory=dict)
+    converged: bool = True
+
+
+# ----------------------------------------------------------------------------- input checks
+def _plane_separation(a: View, b: View) -> float:
+    na, nb = a.world_from_board.R[:, 2], b.world_from_board.R[:, 2]
+    n = na + (nb if na @ nb >= 0 else -nb)
+    n /= np.linalg.norm(n)
+    return abs(n @ (b.world_points.mean(0) - a.world_points.mean(0)))
+
+
+def select_planes(observations: Observations, planes: Sequence[str] | None = None) -> tuple[View, View]:
+    """The two calibration views: by name, or the pair farthest apart along the common normal.
+
+    Raises
+    ------
+    InputError
+        Unknown names, fewer than two views, or views without ``world_from_board``.
+    """
+    if not isinstance(observations, Observations):
+        raise InputError(
+            f"calibrate_twoplane needs the Observations of one camera, got {type(observations).__name__}",
+            hint="calibrate each camera of a rig separately",
+        )
+    views = {v.name: v for v in observations.views}
+    if planes is not None:
+        planes = list(planes)
+        if len(planes) != 2 or planes[0] == planes[1]:
+            raise InputError(f"planes must name two different views, got {planes!r}")
+        missing = [p for p in planes if p not in views]
+        if missing:
+            raise InputError(
+                f"no view named {', '.join(map(repr, missing))}; the views are {', '.join(views)}",
+            )
+        chosen = [views[p] for p in planes]
+    else:
+        if len(observations.views) < 2:
+            raise InputError(
+                f"the two-plane model needs two views of planes at known positions, got {len(observations.views)}"
+            )
+        chosen = list(observations.views)
+    unknown = [v.name for v in chosen if v.world_from_board is None]
+    if unknown:
+        raise InputError(
+            f"views without known plane transforms (world_from_board): {', '.join(unknown)}",
+            hint="the two-plane model needs planes at known relative positions (e.g. a z-raiser): "
+            "give world_from_board for the calibration views, or pick two that have it with planes=(a, b)",
+        )
+    if planes is not None:
+        return chosen[0], chosen[1]
+    if len(chosen) == 2:
+        return chosen[0], chosen[1]
+    best = max(combinations(range(len(chosen)), 2), key=lambda ij: _plane_separation(chosen[ij[0]], chosen[ij[1]]))
+    return chosen[best[0]], chosen[best[1]]
+
+
+def _check_spread(points: np.ndarray, what: str) -> bool:
+    """True if the 2-D points span two directions."""
+    c = points - points.mean(0)
+    sv = np.linalg.svd(c, compute_uv=False)
+    return bool(sv[0] > 0 and sv[1] > 1e-8 * sv[0])
+
+
+def _plane_data(view: View, order: int, perspectivity: bool) -> tuple[np.ndarray, np.ndarray]:
+    obj, img = view.object_points, view.image_points
+    ext = max(float(np.max(np.abs(obj[:, :2]), initial=0.0)), 1.0)
+    if np.max(np.abs(obj[:, 2]), initial=0.0) > 1e-9 * ext:
+        raise InputError(
+            f"view {view.name!r}: the board points must lie on the board plane Z = 0 "
+            f"(max |Z| = {np.max(np.abs(obj[:, 2])):.3g})",
+            hint="the two-plane model calibrates from planar targets; express each plane in its own frame",
+        )
+    need = 4 if perspectivity else min_points(order)
+    if len(img) < need:
+        raise InputError(
+            f"view {view.name!r}: {len(img)} points are too few for an order-{order} mapping "
+            f"(needs at least {need} per plane{'' if not perspectivity else ' with the perspectivity'})",
+            hint="use more calibration points or a lower order",
+        )
+    xy = obj[:, :2]
+    if not _check_spread(xy, view.name):
+        raise DegenerateGeometryError(
+            f"view {view.name!r}: the calibration points are collinear",
+            hint="use points that span two directions on each plane",
+        )
+    if not _check_spread(img, view.name):
+        raise DegenerateGeometryError(
+            f"view {view.name!r}: the image points are collinear although the plane points are not: "
+            "the camera centre lies on (or very near) this calibration plane, or the points cover one "
+            "image line only",
+            hint="use calibration planes that do not pass through the camera",
+        )
+    return img, xy
+
+
+# ----------------------------------------------------------------------------- constrained fit
+def constrained_residuals(A, g, N, M1, d1, M2, d2, jac: bool):
+    """Residuals of E (spec §3.5) in normalised coordinates and their Jacobians.
+
+    Parameters
+    ----------
+    A
+        (3, m) back-projection to normalised plane-1 coordinates.
+    g
+        (4,) ``gamma``; ``vec(C_n) = N gamma`` (row-major), ``C_n`` maps normalised plane-1 to
+        normalised plane-2 coordinates.
+    N
+        (9, 4) null-space basis of the perspectivity constraints.
+    M1, M2
+        (N1, m), (N2, m) image monomials of the plane-1 and plane-2 points.
+    d1, d2
+        (N1, 2), (N2, 2) normalised plane coordinates.
+
+    Returns
+    -------
+    r
+        (2 N1 + 2 N2,) ``[pi(A M1) - d1, pi(C_n A M2) - d2]`` (interleaved x, y per point).
+    [J_A, J_gamma]
+        (R, 3m) and (R, 4) Jacobians (None unless ``jac``).
+    """
+    Cn = (N @ g).reshape(3, 3)
+    r1, J1 = map_residuals(A, M1, d1, jac)
+    zz = M2 @ A.T  # (N2, 3) homogeneous normalised pi1 points
+    p, Jd = _dehom_jac(zz @ Cn.T)
+    r = np.concatenate([r1, (p - d2).ravel()])
+    if not jac:
+        return r, None
+    JdC = Jd @ Cn  # (N2, 2, 3): d p / d (A M)
+    J2a = (JdC[:, :, :, None] * M2[:, None, None, :]).reshape(2 * len(M2), -1)
+    dy_dg = np.einsum("kij,nj->nik", N.T.reshape(4, 3, 3), zz)  # (N2, 3, 4)
+    J2g = np.matmul(Jd, dy_dg).reshape(2 * len(M2), 4)
+    return r, [np.vstack([J1, J2a]), np.vstack([np.zeros((len(r1), 4)), J2g])]
+
+
+@dataclass
+class _Constrained:
+    A: RationalMap
+    B: RationalMap
+    C: np.ndarray
+    iterations: int
+    converged: bool
+    T1: np.ndarray
+    T2: np.ndarray
+
+
+def _fit_constrained(u1, X1, u2, X2, p1_from_p2: Pose, order: int, parallel: bool, max_iterations: int):
+    """LM on E over (A, gamma) (spec §3.5) in normalised coordinates."""
+    Ts = similarity_normaliser(np.vstack([u1, u2]))
+    c1, c2 = X1.mean(0), X2.mean(0)
+    md = np.mean(np.concatenate([np.hypot(*(X1 - c1).T), np.hypot(*(X2 - c2).T)]))
+    sc = np.sqrt(2.0) / md
+    T1, T2 = similarity_normaliser(X1, sc), similarity_normaliser(X2, sc)
+    Phi = constraint_matrix(
+        p1_from_p2, parallel=parallel, centre_xy=c1, radius=float(np.max(np.hypot(*(X1 - c1).T)))
+    )
+    N = perspectivity_basis(Phi, T1, T2)  # vec(C_n) = N gamma
+    s1, s2 = _apply_similarity(Ts, u1), _apply_similarity(Ts, u2)
+    d1, d2 = _apply_similarity(T1, X1), _apply_similarity(T2, X2)
+    # initialisation (spec §3.5): 1st-order A from pi1, C0 from the pi1 images of the pi2 points
+    A1 = _first_order_normalised(s1, d1)
+    z = np.column_stack([s2, np.ones(len(s2))]) @ A1.T
+    z = z[:, :2] / z[:, 2:]
+    C0 = _first_order_normalised(z, d2)
+    g0 = N.T @ (C0.ravel() / np.linalg.norm(C0))
+    An0 = embed_first_order(A1, order)
+    M1, M2 = monomials(s1, order), monomials(s2, order)
+    m = M1.shape[1]
+
+    def fun(blocks, jac):
+        return constrained_residuals(blocks[0].reshape(3, m), blocks[1], N, M1, d1, M2, d2, jac)
+
+    (a, g), res = run_sphere_lm(fun, [An0.ravel(), g0], 2 * (len(u1) + len(u2)), max_iterations)
+    An = a.reshape(3, m)
+    Cn = (N @ g).reshape(3, 3)
+    allu = np.vstack([u1, u2])
+    A = finish_map(order, Ts, np.linalg.inv(T1) @ An, allu)
+    B = finish_map(order, Ts, np.linalg.inv(T2) @ Cn @ An, allu)
+    C = np.linalg.inv(T2) @ Cn @ T1
+    C /= np.linalg.norm(C)
+    if np.sum(np.column_stack([X1, np.ones(len(X1))]) @ C[2] > 0) * 2 < len(X1):
+        C = -C
+    return _Constrained(A, B, C, res.iterations, res.converged, T1, T2)
+
+
+def _homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Metric 3x3 normalised-DLT homography ``dst ~ H src``."""
+    Ts, Td = similarity_normaliser(src), similarity_normaliser(dst)
+    Hn = _first_order_normalised(_apply_similarity(Ts, src), _apply_similarity(Td, dst))
+    H = np.linalg.inv(Td) @ Hn @ Ts
+    return H / np.linalg.norm(H)
+
+
+def _stats(res: np.ndarray) -> tuple[float, float]:
+    e = np.hypot(res[:, 0], res[:, 1])
+    return float(np.sqrt(np.mean(e * e))), float(np.max(e))
+
+
+# ----------------------------------------------------------------------------- entry point
+def calibrate_twoplane(
+    observations: Observations,
+    *,
+    planes: Sequence[str] | None = None,
+    order: int = 2,
+    perspectivity: bool = True,
+    parallel: bool | None = None,
+    margin: float = 0.0,
+    max_iterations: int = 100,
+) -> TwoPlaneResult:
+    """Calibrate the implicit two-plane camera model (Wei & Ma 1994; spec ``two_plane.md``).
+
+    Parameters
+    ----------
+    observations
+        One camera's views; the two calibration views need ``world_from_board`` (board points
+        on ``Z = 0``, mm). ``O1`` is the board frame of the first calibration plane, ``O2`` of the
+        second; ``Rbar, tbar`` (eq. 16) is ``world_from_board1^-1 @ world_from_board2``.
+    planes
+        Names of the two calibration views (plane 1 first). Default: the two views whose
+        planes are farthest apart along their common normal (in view order), or the only two.
+    order
+        Mapping order n: 1, 2 or 3 (the paper's TP1, TP2; 3 is exact for the distortion model
+        of CONVENTIONS §5.2).
+    perspectivity
+        Impose the pinhole constraint (TP1pers / TP2pers, §3).
+    parallel
+        Whether the planes are parallel (C1p-C5p) or in ordinary position (C1-C5); default:
+        decided from the transforms (``|rbar_13|, |rbar_23| < 1e-6``). A value that contradicts
+        the transforms is an error.
+    margin
+        Pixels by which the calibrated image region is grown when the camera tests validity
+        (:attr:`TwoPlaneCamera.margin`; 0 = no extrapolation).
+    max_iterations
+        LM iteration limit per estimation.
+
+    Returns
+    -------
+    TwoPlaneResult
+        The :class:`TwoPlaneCamera` (rays and projections in the world frame of
+        ``world_from_board``) and residuals, constraint diagnostics, the centre, Lemma 4.
+
+    Raises
+    ------
+    InputError
+        Views without known plane transforms, too few points, non-planar board points,
+        ``parallel`` contradicting the transforms.
+    DegenerateGeometryError
+        Collinear points, coincident planes, the centre on a calibration plane, or a mapping
+        with a pole inside the calibrated region.
+    """
+    if order not in ORDERS:
+        raise InputError(f"order must be 1, 2 or 3, got {order!r}", hint="the paper uses 1 (TP1) and 2 (TP2)")
+    v1, v2 = select_planes(observations, planes)
+    u1, X1 = _plane_data(v1, order, perspectivity)
+    u2, X2 = _plane_data(v2, order, perspectivity)
+    p1_from_p2 = v1.world_from_board.inverse() @ v2.world_from_board
+    Rb, tb = p1_from_p2.R, p1_from_p2.t
+    is_par = planes_parallel(p1_from_p2)
+    angle = np.degrees(np.arccos(np.clip(abs(Rb[2, 2]), -1.0, 1.0)))
+    names = f"{v1.name!r} and {v2.name!r}"
+    if parallel is False and is_par:
+        raise InputError(
+            f"the calibration planes {names} are parallel (angle {angle:.2g} deg) but parallel=False was given",
+            hint="pass parallel=True (constraints C1p-C5p) or leave it to be decided from the transforms",
+        )
+    if parallel is True and not is_par:
+        raise InputError(
+            f"the calibration planes {names} are not parallel (angle {angle:.3g} deg, |rbar_13|, |rbar_23| "
+            f">= {PARALLEL_TOL:g}) but parallel=True was given",
+            hint="pass parallel=False (constraints C1-C5) or leave it to be decided from the transforms",
+        )
+    extent = max(np.ptp(X1, axis=0).max(), np.ptp(X2, axis=0).max())
+    if is_par and abs(Rb[:, 2] @ tb) <= 1e-9 * max(extent, np.linalg.norm(tb)):
+        raise DegenerateGeometryError(
+            f"the calibration planes {names} coincide (separation {abs(Rb[:, 2] @ tb):.3g} mm)",
+            hint="use two calibration planes at different positions (the paper's best pair is 35 cm apart)",
+        )
+    if perspectivity:
+        m = n_monomials(order)
+        need = (3 * m + 3) // 2
+        if len(u1) + len(u2) < need:
+            raise InputError(
+                f"{len(u1) + len(u2)} points on the planes {names} are too few for the order-{order} model "
+                f"with the perspectivity ({3 * m - 1} + 3 unknowns: needs at least {need})",
+                hint="use more calibration points or a lower order",
+            )
+    iters: dict[str, int] = {}
+    conv = True
+    ordname = _ORD[order]
+    if perspectivity:
+        fit = _fit_constrained(u1, X1, u2, X2, p1_from_p2, order, is_par, max_iterations)
+        iters["A,C"] = fit.iterations
+        conv &= fit.converged
+        A, B, C = fit.A, fit.B, fit.C
+        region = ValidRegion.hull(np.vstack([u1, u2]))
+        check_no_pole(A, region, f"the {ordname}-order back-projection to plane {v1.name!r}")
+        check_no_pole(B, region, f"the {ordname}-order back-projection to plane {v2.name!r}")
+        centre1, method = perspective_centre(C, p1_from_p2, region_xy=X1)
+        cons = constraint_residuals(
+            C, p1_from_p2, parallel=is_par, scale=float(np.max(np.abs(X1))), T1=fit.T1, T2=fit.T2
+        )
+        xc = np.column_stack([X1, np.ones(len(X1))]) @ C.T
+        X1in2 = xc[:, :2] / xc[:, 2:]
+        bsrc = np.vstack([X2, X1in2])
+        bfit = fit_rational_map(bsrc, np.vstack([u2, u1]), order, max_iterations=max_iterations,
+                                what=f"the projection from plane {v2.name!r}")
+        Bbar, Abar = bfit.mapping, None
+        iters["Bbar"] = bfit.iterations
+        conv &= bfit.converged
+        proj_region = ValidRegion.hull(bsrc)
+        check_no_pole(Bbar, proj_region, f"the {ordname}-order projection from plane {v2.name!r}")
+        proj_res = (Bbar(X1in2) - u1, Bbar(X2) - u2)
+    else:
+        fits = {}
+        for key, src, dst, pl in (("A", u1, X1, v1), ("B", u2, X2, v2), ("Abar", X1, u1, v1), ("Bbar", X2, u2, v2)):
+            kind = "back-projection to" if key in ("A", "B") else "projection from"
+            what = f"the {ordname}-order {kind} plane {pl.name!r}"
+            f = fit_rational_map(src, dst, order, max_iterations=max_iterations, what=what)
+            check_no_pole(f.mapping, ValidRegion.hull(src), what)
+            fits[key] = f
+            iters[key] = f.iterations
+            conv &= f.converged
+        A, B, Abar, Bbar, C = fits["A"].mapping, fits["B"].mapping, fits["Abar"].mapping, fits["Bbar"].mapping, None
+        region = ValidRegion.hull(u1, u2)
+        proj_region = ValidRegion.hull(X2)
+        grid = region.grid(30)
+        P1 = np.column_stack([A(grid), np.zeros(len(grid))])
+        P2 = p1_from_p2.apply(np.column_stack([B(grid), np.zeros(len(grid))]))
+        centre1, method = ls_centre(P1, P2 - P1), "rays"
+        Cest = _homography(A(grid), B(grid))
+        cons = constraint_residuals(Cest, p1_from_p2, parallel=is_par, scale=float(np.max(np.abs(X1))))
+        proj_res = (fits["Abar"].residuals, fits["Bbar"].residuals)
+    # the centre must lie on neither plane
+    d1 = abs(centre1[2])
+    d2 = abs(Rb[:, 2] @ (centre1 - tb))
+    depth = np.linalg.norm(centre1 - np.append(X1.mean(0), 0.0))
+    if min(d1, d2) <= 1e-6 * depth:
+        raise DegenerateGeometryError(
+            f"the perspective centre lies on calibration plane {v1.name if d1 <= d2 else v2.name!r}",
+            hint="use calibration planes that do not pass through the camera",
+        )
+    camera = TwoPlaneCamera(
+        image_size=observations.image_size,
+        order=order,
+        perspectivity=perspectivity,
+        parallel=is_par,
+        world_from_plane1=v1.world_from_board,
+        plane1_from_plane2=p1_from_p2,
+        A=A,
+        B=B,
+        Bbar=Bbar,
+        centre_plane1=centre1,
+        region=region,
+        projection_region=proj_region,
+        Abar=Abar,
+        C=C,
+        planes=(v1.name, v2.name),
+        margin=margin,
+    )
+    physical = None
+    if order == 1 and perspectivity:
+        cm: CameraMatrix = camera_matrix_lemma4(A.expanded(), centre1)
+        p1_from_world = v1.world_from_board.inverse()
+        cam_from_world = cm.cam_from_plane1 @ p1_from_world
+        physical = PhysicalParameters(cm.K, cam_from_world, cm.P @ p1_from_world.matrix(), cm.P)
+    bp = (_stats(A(u1) - X1), _stats(B(u2) - X2))
+    pr = (_stats(proj_res[0]), _stats(proj_res[1]))
+    return TwoPlaneResult(
+        camera=camera,
+        planes=(v1.name, v2.name),
+        backprojection_rms_mm=(bp[0][0], bp[1][0]),
+        backprojection_max_mm=(bp[0][1], bp[1][1]),
+        projection_rms_px=(pr[0][0], pr[1][0]),
+        projection_max_px=(pr[0][1], pr[1][1]),
+        constraints=cons,
+        centre=camera.centre,
+        centre_method=method,
+        physical=physical,
+        iterations=iters,
+        converged=bool(conv),
+    )

@@ -1,0 +1,342 @@
+"""The implicit two-plane camera model (Wei & Ma 1994) and its file format ``planecal-twoplane``.
+
+Spec ``two_plane.md`` §2.6, §3.7. A :class:`TwoPlaneCamera` offers the line-of-sight interface of
+every measuring camera (:class:`planecal.models.PosedCamera`): ``rays(pixels)`` and
+``project_world(points)`` in the world frame of the observations (the frame of
+``View.world_from_board``).
+
+* Line of sight of pixel ``(u, v)`` (§2.6): ``P1 = (A(u, v), 0)`` on plane 1 (frame ``O1``) and
+  ``P2 = Rbar (B(u, v), 0) + tbar`` on plane 2; with the perspectivity ``B = C A`` (eq. 30).
+* Projection of a 3-D point ``P`` (§2.6, §3.7): intersect the line ``(Cc, P)`` with plane 2 and map
+  the intersection to the image with ``Bbar`` (eqs. 12-14, 39). ``Cc`` is the Lemma 3 centre
+  (with the perspectivity) or the least-squares centre of the lines of sight (§2.6).
+* Validity (the model is an interpolation): pixels outside the image region covered by the
+  calibration points (grown by ``margin`` pixels, default 0) are invalid, NaN and a False
+  mask, unless ``extrapolate=True``; so are projections whose plane-2 point lies outside the
+  domain of ``Bbar``'s fitting points (a rational map folds back far outside its domain) or
+  whose pixel lies outside the region.
+
+File format (JSON, versioned)::
+
+    {"format": "planecal-twoplane", "version": 1,
+     "image_size": [w, h], "order": 2, "perspectivity": true, "parallel": true,
+     "planes": ["Dis36", "Dis71"],                       # names of the calibration views
+     "world_from_plane1": {"R": ..., "t": ...},          # O1 -> world (mm)
+     "plane1_from_plane2": {"R": ..., "t": ...},         # (Rbar, tbar), eq. 16
+     "centre_plane1": [x, y, z],                         # perspective centre in O1 (mm)
+     "A": mapping, "B": mapping, "C": 3x3 | null, "Abar": mapping | null, "Bbar": mapping,
+     "image_region": [polygon, ...],                     # pixels, convex, counter-clockwise
+     "projection_region": [polygon, ...],                # plane-2 (X2, Y2) mm: Bbar's domain
+     "margin": 0.0}                                      # pixels the regions are grown by
+
+with ``mapping = {"order", "monomials", "src_transform", "coefficients"}`` (see
+:class:`~planecal.solvers.twoplane.mapping.RationalMap`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..._errors import FileFormatError, InputError
+from ..._util import write_json
+from ...geometry.pose import Pose
+from .mapping import RationalMap, ValidRegion
+
+__all__ = ["TwoPlaneCamera", "TWOPLANE_FORMAT", "TWOPLANE_VERSION"]
+
+TWOPLANE_FORMAT = "planecal-twoplane"
+TWOPLANE_VERSION = 1
+
+
+def _pixels(pixels, name: str) -> tuple[np.ndarray, tuple]:
+    p = np.asarray(pixels, dtype=np.float64)
+    if p.ndim == 0 or p.shape[-1] != 2:
+        raise InputError(f"{name}: expected shape (..., 2), got {p.shape}")
+    return p.reshape(-1, 2), p.shape[:-1]
+
+
+@dataclass
+class TwoPlaneCamera:
+    """Implicit two-plane camera: n-th order mappings between the image and two planes.
+
+    Frames: ``O1``/``O2`` are the board frames of the two calibration views (``Z = 0`` on each
+    plane, mm); ``world`` is the frame of ``View.world_from_board``.
+
+    Attributes
+    ----------
+    image_size
+        ``(width, height)`` pixels.
+    order
+        Mapping order n (1, 2, 3).
+    perspectivity
+        True if the pinhole constraint is imposed (``B = C A``, projection by ``Bbar`` only).
+    parallel
+        True if the calibration planes are parallel (C1p-C5p), else ordinary (C1-C5).
+    world_from_plane1
+        Pose of ``O1`` in the world frame.
+    plane1_from_plane2
+        ``(Rbar, tbar)``: ``X1 = Rbar X2 + tbar`` (eq. 16).
+    A, B
+        Back-projection mappings: pixels -> ``(X1, Y1)`` and pixels -> ``(X2, Y2)`` (mm).
+    Bbar
+        Projection mapping ``(X2, Y2)`` (mm) -> pixels.
+    Abar
+        Projection mapping ``(X1, Y1)`` -> pixels (None with the perspectivity).
+    C
+        (3, 3) perspectivity ``pi1 -> pi2`` (metric), or None.
+    centre_plane1
+        (3,) perspective centre in ``O1`` (mm).
+    region
+        Image region covered by the calibration points (pixels): the convex hull of the image
+        points of both planes (with the perspectivity) or the intersection of the two hulls.
+    projection_region
+        Plane-2 region (mm, ``O2``) covered by the points ``Bbar`` was fitted to.
+    planes
+        Names of the two calibration views.
+    margin
+        Pixels by which ``region`` is grown when testing validity (0: strict interpolation);
+        ``projection_region`` is grown by the corresponding length on plane 2.
+    """
+
+    image_size: tuple[int, int]
+    order: int
+    perspectivity: bool
+    parallel: bool
+    world_from_plane1: Pose
+    plane1_from_plane2: Pose
+    A: RationalMap
+    B: RationalMap
+    Bbar: RationalMap
+    centre_plane1: np.ndarray
+    region: ValidRegion
+    projection_region: ValidRegion
+    Abar: RationalMap | None = None
+    C: np.ndarray | None = None
+    planes: tuple[str, str] = ("plane1", "plane2")
+    margin: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.image_size = (int(self.image_size[0]), int(self.image_size[1]))
+        self.centre_plane1 = np.asarray(self.centre_plane1, dtype=np.float64).reshape(3)
+        if self.C is not None:
+            self.C = np.asarray(self.C, dtype=np.float64).reshape(3, 3)
+        self.planes = (str(self.planes[0]), str(self.planes[1]))
+        self.perspectivity = bool(self.perspectivity)
+        self.parallel = bool(self.parallel)
+        self.margin = float(self.margin)
+        if not np.isfinite(self.margin) or self.margin < 0:
+            raise InputError(f"margin must be a non-negative number of pixels, got {self.margin!r}")
+
+    # ------------------------------------------------------------------ frames
+    @property
+    def world_from_plane2(self) -> Pose:
+        return self.world_from_plane1 @ self.plane1_from_plane2
+
+    @property
+    def centre(self) -> np.ndarray:
+        """(3,) perspective centre in the world frame (mm)."""
+        return self.world_from_plane1.apply(self.centre_plane1)
+
+    @property
+    def valid_region(self) -> ValidRegion:
+        """The image region covered by the calibration points (alias of ``region``)."""
+        return self.region
+
+    def in_region(self, pixels, margin: float | None = None) -> np.ndarray:
+        """Mask ``(...)``: pixels ``(..., 2)`` inside the calibrated image region.
+
+        The region is grown by ``margin`` pixels (default: the camera's ``margin``).
+        """
+        p, lead = _pixels(pixels, "pixels")
+        return self.region.contains(p, self.margin if margin is None else margin).reshape(lead)
+
+    # ------------------------------------------------------------------ lines of sight
+    def plane_points(self, pixels) -> tuple[np.ndarray, np.ndarray]:
+        """``(X1, Y1)`` and ``(X2, Y2)`` (mm, ``O1`` / ``O2``) of pixels ``(..., 2)`` (eqs. 5, 6, 30)."""
+        p, lead = _pixels(pixels, "pixels")
+        return self.A(p).reshape(lead + (2,)), self.B(p).reshape(lead + (2,))
+
+    def rays(self, pixels, *, extrapolate: bool = False):
+        """Lines of sight of pixels ``(..., 2)`` in the world frame (spec §2.6).
+
+        Returns
+        -------
+        origins
+            ``(..., 3)`` the point of each line on calibration plane 1 (world, mm).
+        dirs
+            ``(..., 3)`` unit directions, pointing away from the camera.
+        valid
+            ``(...)`` False (and NaN rays) outside the calibrated region grown by ``margin``
+            (unless ``extrapolate``) or where a mapping is not finite.
+        """
+        p, lead = _pixels(pixels, "pixels")
+        with np.errstate(divide="ignore", invalid="ignore"):
+            X1 = self.A(p)
+            X2 = self.B(p)
+            P1 = np.column_stack([X1, np.zeros(len(p))])
+            P2 = self.plane1_from_plane2.apply(np.column_stack([X2, np.zeros(len(p))]))
+            d = P2 - P1
+            d = d / np.linalg.norm(d, axis=1, keepdims=True)
+            d *= np.where(np.einsum("ij,ij->i", P1 - self.centre_plane1, d) < 0, -1.0, 1.0)[:, None]
+        valid = np.all(np.isfinite(d), axis=1) & np.all(np.isfinite(P1), axis=1)
+        if not extrapolate:
+            valid &= self.region.contains(p, self.margin)
+        o = self.world_from_plane1.apply(P1)
+        dw = d @ self.world_from_plane1.R.T
+        o[~valid] = np.nan
+        dw[~valid] = np.nan
+        return o.reshape(lead + (3,)), dw.reshape(lead + (3,)), valid.reshape(lead)
+
+    def backproject(self, pixels, *, extrapolate: bool = False):
+        """Alias of :meth:`rays`."""
+        return self.rays(pixels, extrapolate=extrapolate)
+
+    # ------------------------------------------------------------------ projection
+    def project_plane(self, points_xy, plane: int = 2) -> np.ndarray:
+        """Pixels ``(..., 2)`` of points ``(..., 2)`` on calibration plane 1 or 2 (own frame, mm)."""
+        p, lead = _pixels(points_xy, "points_xy")
+        if plane == 2:
+            return self.Bbar(p).reshape(lead + (2,))
+        if plane != 1:
+            raise InputError(f"plane must be 1 or 2, got {plane!r}")
+        if self.Abar is not None:
+            return self.Abar(p).reshape(lead + (2,))
+        x = np.column_stack([p, np.ones(len(p))]) @ self.C.T  # eq. 38
+        return self.Bbar(x[:, :2] / x[:, 2:]).reshape(lead + (2,))
+
+    def project_world(self, points, *, extrapolate: bool = False) -> np.ndarray:
+        """Pixels ``(..., 2)`` of world points ``(..., 3)`` (spec §2.6, §3.7).
+
+        The line from the centre through the point meets plane 2; ``Bbar`` maps the
+        intersection to the image. NaN for points behind the centre, and (unless
+        ``extrapolate``) where the plane-2 point lies outside ``projection_region`` or the pixel
+        outside ``region`` (both grown by ``margin``).
+        """
+        X = np.asarray(points, dtype=np.float64)
+        if X.ndim == 0 or X.shape[-1] != 3:
+            raise InputError(f"points: expected shape (..., 3), got {X.shape}")
+        lead = X.shape[:-1]
+        X = X.reshape(-1, 3)
+        p2_from_world = self.world_from_plane2.inverse()
+        Q = p2_from_world.apply(X)
+        c2 = p2_from_world.apply(self.centre)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = -c2[2] / (Q[:, 2] - c2[2])
+            xy = c2[:2] + s[:, None] * (Q[:, :2] - c2[:2])
+            uv = self.Bbar(xy)
+        ok = np.isfinite(s) & (s > 0) & np.all(np.isfinite(uv), axis=1)
+        if not extrapolate:
+            mm_per_px = self.projection_region.scale / self.region.scale
+            ok &= self.projection_region.contains(xy, self.margin * mm_per_px)
+            ok &= self.region.contains(uv, self.margin)
+        uv[~ok] = np.nan
+        return uv.reshape(lead + (2,))
+
+    # ------------------------------------------------------------------ files
+    def to_dict(self) -> dict:
+        """JSON-ready dictionary of the ``planecal-twoplane`` format (module docstring)."""
+        return {
+            "format": TWOPLANE_FORMAT,
+            "version": TWOPLANE_VERSION,
+            "image_size": list(self.image_size),
+            "order": self.order,
+            "perspectivity": self.perspectivity,
+            "parallel": self.parallel,
+            "planes": list(self.planes),
+            "world_from_plane1": self.world_from_plane1.to_dict(),
+            "plane1_from_plane2": self.plane1_from_plane2.to_dict(),
+            "centre_plane1": self.centre_plane1.tolist(),
+            "A": self.A.to_dict(),
+            "B": self.B.to_dict(),
+            "C": None if self.C is None else self.C.tolist(),
+            "Abar": None if self.Abar is None else self.Abar.to_dict(),
+            "Bbar": self.Bbar.to_dict(),
+            "image_region": self.region.to_dict(),
+            "projection_region": self.projection_region.to_dict(),
+            "margin": self.margin,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict, where: str = "two-plane camera") -> TwoPlaneCamera:
+        """Inverse of :meth:`to_dict`; raises :class:`FileFormatError` naming the bad field."""
+        if not isinstance(d, dict):
+            raise FileFormatError(f"{where}: expected a JSON object")
+        if d.get("format") != TWOPLANE_FORMAT:
+            raise FileFormatError(
+                f"{where}: format is {d.get('format')!r}, expected {TWOPLANE_FORMAT!r}",
+                hint="physical cameras are 'planecal-camera' files; load them with CalibrationResult.load",
+            )
+        if d.get("version") != TWOPLANE_VERSION:
+            raise FileFormatError(
+                f"{where}: unsupported {TWOPLANE_FORMAT} version {d.get('version')!r} "
+                f"(this planecal reads {TWOPLANE_VERSION})"
+            )
+        need = ("image_size", "order", "perspectivity", "parallel", "planes", "world_from_plane1",
+                "plane1_from_plane2", "centre_plane1", "A", "B", "Bbar", "image_region", "projection_region")
+        for key in need:
+            if key not in d:
+                raise FileFormatError(f"{where}: missing field {key!r}")
+
+        def pose(key):
+            try:
+                p = Pose.from_dict(d[key])
+            except (KeyError, TypeError, ValueError):
+                raise FileFormatError(f"{where}: {key} needs R (3x3) and t (3)") from None
+            if abs(np.linalg.det(p.R) - 1.0) > 1e-6 or np.abs(p.R @ p.R.T - np.eye(3)).max() > 1e-6:
+                raise FileFormatError(f"{where}: {key}.R is not a rotation matrix")
+            return p
+
+        try:
+            C = None if d.get("C") is None else np.asarray(d["C"], dtype=np.float64).reshape(3, 3)
+            centre = np.asarray(d["centre_plane1"], dtype=np.float64).reshape(3)
+            cam = cls(
+                image_size=tuple(d["image_size"]),
+                order=int(d["order"]),
+                perspectivity=bool(d["perspectivity"]),
+                parallel=bool(d["parallel"]),
+                world_from_plane1=pose("world_from_plane1"),
+                plane1_from_plane2=pose("plane1_from_plane2"),
+                A=RationalMap.from_dict(d["A"], f"{where}: A"),
+                B=RationalMap.from_dict(d["B"], f"{where}: B"),
+                Bbar=RationalMap.from_dict(d["Bbar"], f"{where}: Bbar"),
+                centre_plane1=centre,
+                region=ValidRegion.from_dict(d["image_region"], f"{where}: image_region"),
+                projection_region=ValidRegion.from_dict(d["projection_region"], f"{where}: projection_region"),
+                Abar=None if d.get("Abar") is None else RationalMap.from_dict(d["Abar"], f"{where}: Abar"),
+                C=C,
+                planes=tuple(d["planes"]),
+                margin=float(d.get("margin", 0.0)),
+            )
+        except FileFormatError:
+            raise
+        except (TypeError, ValueError) as exc:
+            raise FileFormatError(f"{where}: invalid value ({exc})") from None
+        if cam.perspectivity and cam.C is None:
+            raise FileFormatError(f"{where}: a model with the perspectivity needs the matrix 'C'")
+        if not cam.perspectivity and cam.Abar is None:
+            raise FileFormatError(f"{where}: a model without the perspectivity needs the mapping 'Abar'")
+        if any(m.order != cam.order for m in (cam.A, cam.B, cam.Bbar)):
+            raise FileFormatError(f"{where}: the mappings' orders differ from 'order' ({cam.order})")
+        return cam
+
+    def save(self, path: str | os.PathLike, *, force: bool = False) -> Path:
+        """Write the model atomically (refuses to overwrite unless ``force``)."""
+        return write_json(path, self.to_dict(), force=force)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> TwoPlaneCamera:
+        """Read a ``planecal-twoplane`` file."""
+        p = Path(path)
+        if not p.is_file():
+            raise FileFormatError(f"{p}: no such file")
+        try:
+            d = json.loads(p.read_text(encoding="utf-8"), parse_constant=lambda c: math.nan)
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise FileFormatError(f"{p}: not a readable JSON file ({exc})") from None
+        return cls.from_dict(d, str(p))

@@ -1,0 +1,143 @@
+"""Tests of 3-D measurement by intersecting lines of sight (planecal.solvers.measure)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_twoplane import PAR, PINHOLE, SynthCamera, obs_from_pixels
+
+from planecal._errors import InputError
+from planecal.geometry import Pose
+from planecal.models import Camera, PosedCamera
+from planecal.solvers.measure import intersect_lines, measure
+from planecal.solvers.twoplane import calibrate_twoplane
+
+from conftest import confirm_equal
+
+LEFT = dict(fx=929.7, fy=1428.3, u0=261.3, v0=238.8, rpy=(-1.13, 9.79, -0.28), t=(-277.2, -100.8, 70.6))
+RIGHT = dict(fx=934.7, fy=1436.4, u0=241.7, v0=225.3, rpy=(-1.06, -7.12, 0.14), t=(-95.8, -100.5, 9.6))
+
+
+class _Lines:
+    """A 'camera' with fixed lines of sight (the rays interface only)."""
+
+    def __init__(self, origins, dirs):
+        self.o, self.d = np.asarray(origins, float), np.asarray(dirs, float)
+
+    def rays(self, pixels):
+        return self.o, self.d, np.ones(len(self.o), dtype=bool)
+
+
+def _posed(sc: SynthCamera) -> PosedCamera:
+    cam = Camera("pinhole", np.array([sc.fx, sc.fy, sc.u0, sc.v0, sc.skew]), (512, 512))
+    return PosedCamera(cam, Pose(sc.R, sc.t))
+
+
+def _scene_points(rng, n=300):
+    """Points 450-650 mm deep seen by both Table II cameras away from the image borders."""
+    L, R = SynthCamera(**LEFT, **PINHOLE), SynthCamera(**RIGHT, **PINHOLE)
+    c, d = L.ray_world(rng.uniform(30, 480, (3 * n, 2)))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    X = c + d * rng.uniform(450, 650, (3 * n, 1))
+    X = X[np.all((R.project_forward(X) > 30) & (R.project_forward(X) < 480), axis=1)]
+    assert len(X) >= n
+    return X[:n]
+
+
+def test_common_perpendicular_of_two_hand_made_lines():
+    h = 3.0
+    a = _Lines([[0, 0, 0], [5, 1, 2]], [[1, 0, 0], [0, 1, 0]])
+    b = _Lines([[0, 0, h], [5, 1, 2 + h]], [[0, 2, 0], [1, 0, 0]])
+    m = measure([a, b], [np.zeros((2, 2))] * 2)
+    assert m.valid.all() and m.n_rays.tolist() == [2, 2]
+    confirm_equal(m.points, [[0, 0, h / 2], [5, 1, 2 + h / 2]], atol=1e-14, what="midpoints")
+    confirm_equal(m.distance, [h, h], atol=1e-14, what="common perpendicular length")
+    # three lines: RMS distance of the point from the lines
+    c = _Lines([[0, 0, -h], [5, 1, 2]], [[1, 1, 0], [0, 0, 1]])
+    m3 = measure([a, b, c], [np.zeros((2, 2))] * 3)
+    X = m3.points[0]
+    d = [np.linalg.norm(np.cross(X - o, u / np.linalg.norm(u))) for o, u in
+         (([0, 0, 0], [1, 0, 0]), ([0, 0, h], [0, 1, 0]), ([0, 0, -h], [1, 1, 0]))]
+    confirm_equal(m3.distance[0], np.sqrt(np.mean(np.square(d))), rtol=1e-12, what="RMS distance")
+
+
+def test_parallel_rays_are_invalid_not_garbage():
+    o1 = [[0, 0, 0], [0, 0, 0]]
+    d = [[0, 0, 1], [0, 0, 1]]
+    o2 = [[10, 0, 0], [10, 0, 0]]
+    d2 = [[0, 0, 1], [1e-3, 0, 1]]
+    m = measure([_Lines(o1, d), _Lines(o2, d2)], [np.zeros((2, 2))] * 2)
+    assert m.valid.tolist() == [False, True]
+    assert np.isnan(m.points[0]).all() and np.isnan(m.distance[0])
+    confirm_equal(m.points[1], [0, 0, -1e4], rtol=1e-9, atol=1e-6, what="nearly parallel but determined")
+    # a missing observation (NaN pixel / invalid ray) leaves fewer than two rays
+    r = intersect_lines(np.array([o1, o2]), np.array([d, d2]), np.array([[True, True], [False, True]]))
+    assert r.valid.tolist() == [False, True] and r.n_rays.tolist() == [1, 2]
+
+
+def test_two_pinhole_cameras_triangulate_exactly(rng):
+    L, R = SynthCamera(**LEFT, **PINHOLE), SynthCamera(**RIGHT, **PINHOLE)
+    X = _scene_points(rng)
+    cams = [_posed(L), _posed(R)]
+    m = measure(cams, [c.project_world(X) for c in cams])
+    assert m.valid.all()
+    confirm_equal(m.points, X, atol=1e-9, what="triangulated points")
+    confirm_equal(m.distance, 0, atol=1e-9, what="closest approach")
+
+
+def test_two_twoplane_cameras_triangulate_exactly(rng):
+    L, R = SynthCamera(**LEFT), SynthCamera(**RIGHT)
+    tps = [calibrate_twoplane(obs_from_pixels(c, PAR, n=14), order=3).camera for c in (L, R)]
+    X = _scene_points(rng)
+    pix = [c.project_correction(X) for c in (L, R)]
+    m = measure(tps, pix)
+    assert m.valid.mean() > 0.8  # a few points fall outside a calibrated region
+    confirm_equal(m.points[m.valid], X[m.valid], atol=1e-8, what="two-plane triangulation")
+    confirm_equal(m.distance[m.valid], 0, atol=1e-8, what="closest approach")
+    out = ~np.all([tp.in_region(p) for tp, p in zip(tps, pix)], axis=0)
+    assert (out == ~m.valid).all()
+    # mixed: a physical camera (distortion-free twin) and a two-plane camera
+    Lp, Rp = SynthCamera(**LEFT, **PINHOLE), SynthCamera(**RIGHT)
+    mix = measure([_posed(Lp), tps[1]], [_posed(Lp).project_world(X), Rp.project_correction(X)])
+    confirm_equal(mix.points[mix.valid], X[mix.valid], atol=1e-8, what="PosedCamera + TwoPlaneCamera")
+    # a wrong correspondence shows in the closest-approach distance
+    bad = measure(tps, [pix[0], pix[1][::-1]])
+    assert np.nanmedian(bad.distance) > 1.0
+
+
+def test_noise_gives_the_predicted_error(rng):
+    L, R = SynthCamera(**LEFT, **PINHOLE), SynthCamera(**RIGHT, **PINHOLE)
+    cams = [_posed(L), _posed(R)]
+    X = _scene_points(rng, 4000)
+    pix = [c.project_world(X) for c in cams]
+    sigma = 0.1
+    noisy = [p + sigma * rng.standard_normal(p.shape) for p in pix]
+    err2 = np.sum((measure(cams, noisy).points - X) ** 2, axis=1)
+    # first-order prediction: sigma^2 |d X / d pixels|_F^2 per point (central differences)
+    h = 1e-4
+    pred = np.zeros(len(X))
+    for k in range(2):
+        for j in range(2):
+            dp = np.zeros_like(pix[k])
+            dp[:, j] = h
+            plus = [p + dp if i == k else p for i, p in enumerate(pix)]
+            minus = [p - dp if i == k else p for i, p in enumerate(pix)]
+            dX = (measure(cams, plus).points - measure(cams, minus).points) / (2 * h)
+            pred += sigma**2 * np.sum(dX * dX, axis=1)
+    ratio = err2.mean() / pred.mean()
+    assert 0.9 < ratio < 1.1, ratio
+    assert 0.05 < np.sqrt(pred.mean()) < 5.0  # about a tenth of a mm to a mm at 0.1 px
+
+
+def test_bad_input():
+    a = _Lines([[0, 0, 0]], [[1, 0, 0]])
+    with pytest.raises(InputError, match="at least two cameras"):
+        measure([a], [np.zeros((1, 2))])
+    with pytest.raises(InputError, match="has no rays"):
+        measure([a, object()], [np.zeros((1, 2))] * 2)
+    with pytest.raises(InputError, match="2 cameras but 3 pixel arrays"):
+        measure([a, a], [np.zeros((1, 2))] * 3)
+    with pytest.raises(InputError, match="same shape"):
+        measure([a, a], [np.zeros((1, 2)), np.zeros((2, 2))])
+    with pytest.raises(InputError, match=r"\(K, N, 3\)"):
+        intersect_lines(np.zeros((2, 3)), np.zeros((2, 3)))
