@@ -20,6 +20,7 @@ def confirm_equal(x, ref, *, atol=0.0, rtol=0.0, what=""):
     """Assert ``|x - ref| <= atol + rtol |ref|`` elementwise, with a message naming ``what``."""
     x = np.asarray(x, dtype=np.float64)
     ref = np.asarray(ref, dtype=np.float64)
+    x, ref = np.broadcast_arrays(x, ref)
     err = np.abs(x - ref)
     tol = atol + rtol * np.abs(ref)
     bad = err > tol

@@ -136,7 +136,7 @@ class LMResult:
 
 def _scales(sys: SchurSystem) -> tuple[np.ndarray, np.ndarray]:
     dr = np.sqrt(np.maximum(np.diag(sys.H_rr), 0.0))
-    de = np.sqrt(np.maximum(np.einsum("eii->ei", sys.H_ee), 0.0)) if sys.H_ee.size else np.zeros((0, 0))
+    de = np.sqrt(np.maximum(np.einsum("eii->ei", sys.H_ee), 0.0)) if sys.H_ee.size else np.zeros(sys.g_e.shape)
     tiny_r = dr <= 1e-150
     dr = np.where(tiny_r, 1.0, dr)
     de = np.where(de <= 1e-150, 1.0, de)
@@ -208,8 +208,8 @@ def _schur_solve(Hrr, Hre, Hee, gr, ge, lam: float, want_var: bool = False):
             Bm = np.matmul(np.swapaxes(Linv, 1, 2), A.reshape(nr, ne, b).transpose(1, 2, 0))  # (ne,b,nr)
             var_e = var_e + np.einsum("ecr,ecr->ec", Bm @ Sinv, Bm)
     else:
-        d_e = np.zeros((0, 0))
-        var_e = np.zeros((0, 0))
+        d_e = np.zeros_like(ge)
+        var_e = np.zeros_like(ge)
     return d_r, d_e, var_r, var_e
 
 

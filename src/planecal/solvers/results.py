@@ -15,10 +15,29 @@ from ..geometry.pose import Pose
 from ..models.camera import Camera
 from ..models.photogrammetric import to_paper_frame
 
-__all__ = ["CalibrationResult", "CAMERA_FORMAT", "RESULT_VERSION"]
+__all__ = ["CalibrationResult", "CAMERA_FORMAT", "RESULT_VERSION", "nan_to_none"]
 
 CAMERA_FORMAT = "planecal-camera"
 RESULT_VERSION = 1
+
+
+def nan_to_none(obj):
+    """JSON has no NaN: write "not estimated" (NaN) values as null, recursively."""
+    if isinstance(obj, float):
+        return None if not np.isfinite(obj) else obj
+    if isinstance(obj, np.ndarray):
+        return nan_to_none(obj.tolist())
+    if isinstance(obj, np.floating):
+        return nan_to_none(float(obj))
+    if isinstance(obj, dict):
+        return {k: nan_to_none(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [nan_to_none(v) for v in obj]
+    return obj
+
+
+def _float(v) -> float:
+    return float("nan") if v is None else float(v)
 
 
 @dataclass
@@ -176,7 +195,7 @@ class CalibrationResult:
             d["paper_frame"] = pf
         if self.board is not None:
             d["board"] = {"points": self.board.tolist(), "std": self.board_std.tolist()}
-        return d
+        return nan_to_none(d)
 
     def save(self, path: str | os.PathLike, *, force: bool = False) -> Path:
         """Write the result as a ``planecal-camera`` JSON file, atomically."""
@@ -194,13 +213,13 @@ class CalibrationResult:
             board = d.get("board")
             return cls(
                 camera=cam,
-                std={k: float(v) for k, v in d["std"].items()},
+                std={k: _float(v) for k, v in d["std"].items()},
                 free_names=list(d["free_parameters"]),
                 covariance=np.asarray(d["covariance"], dtype=np.float64).reshape(
                     len(d["free_parameters"]), len(d["free_parameters"])
                 ),
-                rms=float(d["rms"]),
-                sigma0=float(d["sigma0"]),
+                rms=_float(d["rms"]),
+                sigma0=_float(d["sigma0"]),
                 redundancy=int(d["redundancy"]),
                 view_names=[v["name"] for v in views],
                 per_view_rms=np.array([v["rms"] for v in views], dtype=np.float64),

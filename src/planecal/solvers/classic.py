@@ -1,0 +1,222 @@
+"""Classic full nonlinear calibration from planes at known relative positions (baselines.md B5).
+
+Wei & Ma 1994's "Classic" method (their ref. [25], Weng et al.): one camera, several planes
+whose rigid transforms ``world_from_board`` are known (e.g. a z-raiser), unknowns ``R, T``
+(the single camera pose ``cam_from_world``), ``f_x, f_y, u0, v0`` and the radial correction
+``k1'`` about the principal point with ``k = f_y/f_x`` (model ``radial_correction``,
+CONVENTIONS §5.4)::
+
+    ubar = u + k1' du (k^2 du^2 + dv^2),   vbar = v + k1' dv (k^2 du^2 + dv^2)
+    (ubar, vbar) = (f_x x_c/z_c + u0, f_y y_c/z_c + v0),   X_c = R X_w + T
+
+minimised as an image-space residual ``project(X_c) - m`` (the model projects by the radial
+cubic in closed form), starting from the M-matrix on the raw points (baselines.md B4) with
+``k1' = 0``. At least 6 points (11 unknowns) on at least two planes (non-coplanar, for the
+initialisation).
+
+Implementation: the structured bundle of :mod:`planecal.solvers.bundle` with the reference
+frame = the world frame, the frames fixed to each view's ``world_from_board`` and the camera
+pose free. The other lens models of :func:`planecal.calibrate` (``--distortion`` terms) are
+accepted too; Wei-Ma note that the non-radial terms did not converge on their data.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .._errors import ConvergenceError, InputError
+from ..geometry.pose import Pose
+from ..geometry.rotation import skew as skew_matrix
+from ..models import radial_correction as _radial_correction  # noqa: F401  (registers the model)
+from ..models.base import CameraModel, get_model
+from ..models.camera import Camera
+from ..observations import Observations
+from ..optim.lm import LMOptions
+from .bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, solve_bundle
+from .mmatrix import estimate_mmatrix, known_plane_points
+from .results import CalibrationResult
+from .single import _labels, select_model
+
+__all__ = ["classic", "known_plane_bundle", "bundle_result", "classic_model"]
+
+
+def classic_model(distortion: Sequence[str] | str | None, model: str | None = None) -> tuple[str, tuple[str, ...]]:
+    """Lens model and free distortion terms: ``"k1p"`` (default) selects ``radial_correction``.
+
+    Any other value is interpreted as by :func:`planecal.solvers.single.select_model`.
+    """
+    if distortion is None or (isinstance(distortion, str) and distortion.strip() == "k1p"):
+        names: tuple[str, ...] = ("k1p",)
+    elif not isinstance(distortion, str) and tuple(distortion) == ("k1p",):
+        names = ("k1p",)
+    else:
+        return select_model(distortion, model)
+    chosen = model or "radial_correction"
+    if "k1p" not in get_model(chosen).param_names:
+        raise InputError(f"model {chosen!r} has no term k1p")
+    return chosen, names
+
+
+def known_plane_bundle(
+    observations: Observations,
+    lens: CameraModel,
+    p0: np.ndarray,
+    free: np.ndarray,
+    ties: list[tuple[int, int, float]],
+    cam_from_world: Pose,
+    *,
+    max_iterations: int = 100,
+) -> BundleSolution:
+    """Bundle over one camera (intrinsics + pose) with the planes fixed at ``world_from_board``."""
+    obs = observations
+    V = len(obs)
+    obj, img, mask, _ = obs.padded(with_index=False)
+    R_f = np.stack([v.world_from_board.R for v in obs.views])
+    t_f = np.stack([v.world_from_board.t for v in obs.views])
+    cb = CameraBlock(lens, p0, free, ties)
+    problem = BundleProblem(
+        [cb],
+        np.zeros(V, dtype=np.int64),
+        np.arange(V),
+        img,
+        mask,
+        obj,
+        camera_free=np.array([True]),
+        frames_free=False,
+    )
+    state = BundleState(
+        [cb.apply_ties(np.asarray(p0, dtype=np.float64).copy())],
+        cam_from_world.R[None].copy(),
+        cam_from_world.t[None].copy(),
+        R_f,
+        t_f,
+        np.zeros((0, 3)),
+    )
+    sol = solve_bundle(problem, state, options=LMOptions(max_iterations=max_iterations),
+                       param_labels=_labels(problem, ["camera"]))
+    if not sol.lm.converged:
+        raise ConvergenceError(
+            f"the known-plane bundle did not converge: {sol.lm.stop_reason}",
+            hint="check the plane transforms and the point correspondences, or raise max_iterations",
+        )
+    return sol
+
+
+def bundle_result(
+    observations: Observations, sol: BundleSolution, *, method: str, init: dict, options: dict
+) -> CalibrationResult:
+    """:class:`CalibrationResult` of a :func:`known_plane_bundle` solution."""
+    obs = observations
+    st = sol.state
+    cb = sol.problem.cameras[0]
+    lens = cb.model
+    cam = Camera(lens.name, st.params[0], obs.image_size)
+    std = {n: float(s) for n, s in zip(lens.param_names, sol.camera_std(0))}
+    free_names = [lens.param_names[i] for i in cb.free_idx]
+    mask = sol.problem.mask
+    res = sol.residuals
+    sq = np.sum(res * res, -1)
+    n_v = mask.sum(1)
+    per_view = np.sqrt(np.sum(sq * mask, 1) / np.maximum(n_v, 1))
+    rms = float(np.sqrt(np.sum(sq * mask) / max(mask.sum(), 1)))
+    R_c, t_c = st.R_c[0], st.t_c[0]
+    cam_from_world = Pose(R_c, t_c)
+    cov_ext = sol.extrinsic_cov(0)
+    pose_std = np.zeros((len(obs), 6))
+    for i, v in enumerate(obs.views):
+        # view pose = cam_from_world @ world_from_board: d t_v = -[R_c t_f]_x d rot + d t
+        J = np.eye(6)
+        J[3:, :3] = -skew_matrix(R_c @ v.world_from_board.t)
+        pose_std[i] = np.sqrt(np.maximum(np.diag(J @ cov_ext @ J.T), 0.0))
+    outliers = []
+    thr = 3.0 * sol.sigma0
+    if thr > 0:
+        big = (np.abs(res).max(-1) > thr) & mask
+        for i, k in zip(*np.nonzero(big)):
+            outliers.append((obs.names[i], int(k), float(np.sqrt(sq[i, k]))))
+    return CalibrationResult(
+        camera=cam,
+        std=std,
+        free_names=free_names,
+        covariance=sol.camera_cov(0),
+        rms=rms,
+        sigma0=sol.sigma0,
+        redundancy=int(sol.problem.redundancy),
+        view_names=obs.names,
+        per_view_rms=per_view,
+        poses=[cam_from_world @ v.world_from_board for v in obs.views],
+        pose_std=pose_std,
+        residuals=[res[i, : n_v[i]] for i in range(len(obs))],
+        iterations=sol.lm.iterations,
+        converged=sol.lm.converged,
+        stop_reason=sol.lm.stop_reason,
+        init=init,
+        outliers=outliers,
+        options=options,
+        cam_from_world=cam_from_world,
+        method=method,
+    )
+
+
+def classic(
+    observations: Observations,
+    *,
+    distortion: Sequence[str] | str | None = "k1p",
+    model: str | None = None,
+    skew: bool = False,
+    fix: Sequence[str] = (),
+    max_iterations: int = 100,
+) -> CalibrationResult:
+    """Classic nonlinear calibration with radial ``k1'`` from planes at known positions (B5).
+
+    Parameters
+    ----------
+    observations
+        Views of planes whose ``world_from_board`` is known; the points of all views together
+        must not be coplanar (the M-matrix initialisation needs two or more planes).
+    distortion
+        ``"k1p"`` (default; model ``radial_correction``, Wei-Ma's Classic) or any
+        ``--distortion`` list of :func:`planecal.calibrate` (OpenCV ``k1 k2 p1 p2 k3 ...``, the
+        photogrammetric ``K1 K2 P1 P2``, or ``none``).
+    model
+        Force a lens model (default from ``distortion``).
+    skew
+        Estimate the skew (default fixed at 0).
+    fix
+        Parameter names kept at their initial values.
+    max_iterations
+        LM iteration limit.
+
+    Returns
+    -------
+    CalibrationResult
+        ``method="classic"``; ``cam_from_world`` the camera pose in the world frame of the
+        planes; ``std`` from the sigma0^2-scaled covariance; ``init["mmatrix"]`` the
+        initialisation.
+
+    Raises
+    ------
+    InputError
+        Unknown plane transforms, coplanar points, too few points.
+    ConvergenceError
+        Singular normal equations or no convergence.
+    """
+    world = known_plane_points(observations, "the classic calibration")
+    obs = observations
+    est = estimate_mmatrix(np.concatenate(world), np.concatenate([v.image_points for v in obs.views]))
+    model_name, dist_terms = classic_model(distortion, model)
+    lens = get_model(model_name)
+    p0 = lens.default_params(est.alpha_u, est.alpha_v, est.u0, est.v0)
+    free = np.zeros(lens.n_params, dtype=bool)
+    free[:4] = True
+    free[4] = skew
+    for n in dist_terms:
+        free[lens.index(n)] = True
+    for n in fix:
+        free[lens.index(n)] = False
+    sol = known_plane_bundle(obs, lens, p0, free, [], est.cam_from_world, max_iterations=max_iterations)
+    init = {"method": "mmatrix", "mmatrix": est.to_dict(), "params": p0.tolist()}
+    options = {"model": model_name, "distortion": list(dist_terms), "skew": skew, "fix": list(fix)}
+    return bundle_result(obs, sol, method="classic", init=init, options=options)

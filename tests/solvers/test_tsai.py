@@ -1,0 +1,123 @@
+"""Tsai's RAC method (baselines.md B3): Lenz-Tsai centre, 3-D and 2-D RAC exact in the linear
+stage, (f, T_z, kappa1) exact after the nonlinear stage; Jacobian of the centre search."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_mmatrix import weima_scene
+
+from planecal import InputError
+from planecal.geometry import Pose, rotation_angle
+from planecal.observations import Observations, View
+from planecal.solvers.tsai import kappa_stage_residuals, rac_residuals, rac_solve, tsai
+
+from conftest import confirm_equal
+
+
+def _linear_stage_checks(res, tr, work_from_world):
+    rac = res.init["rac"]
+    p = tr["params"]
+    confirm_equal(rac["centre"], p[2:4], atol=1e-8, what="Lenz-Tsai centre (px)")
+    # R, T_x, T_y of the RAC stage are in the working frame: compare with the true pose there
+    true_work = tr["pose"] @ work_from_world.inverse()
+    assert rotation_angle(np.array(rac["R"]), true_work.R) < 1e-12
+    confirm_equal([rac["Tx"], rac["Ty"]], true_work.t[:2], rtol=1e-10, what="T_x, T_y")
+    return rac, true_work
+
+
+def test_3d_rac_linear_stage_exact_and_nonlinear_stage_exact():
+    obs, tr = weima_scene((360, 710))
+    p = tr["params"]
+    res = tsai(obs)
+    wfw = Pose.from_dict(res.init["rac"]["work_from_world"])
+    rac, true_work = _linear_stage_checks(res, tr, wfw)
+    confirm_equal(rac["sx"], p[0] / p[1], rtol=1e-12, what="s_x = f_x/f_y")
+    # the linear f ignores the distortion (spec: 1430.3 against 1428 for its point set)
+    assert abs(rac["f_linear"] - p[1]) > 1.0
+    confirm_equal(res.camera.params, p, rtol=1e-10, atol=1e-20, what="f, kappa1, centre after the nonlinear stage")
+    confirm_equal(res.init["nonlinear"]["Tz"], true_work.t[2], rtol=1e-10, what="T_z")
+    assert rotation_angle(res.cam_from_world.R, tr["pose"].R) < 1e-12
+    confirm_equal(res.cam_from_world.t, tr["pose"].t, atol=1e-8, what="T (mm)")
+    assert res.rms < 1e-9 and res.method == "tsai" and res.camera.model == "radial_correction"
+    assert np.all(np.isnan(res.pose_std))
+
+
+def test_2d_rac_single_plane_with_known_sx():
+    obs, tr = weima_scene((560,))
+    p = tr["params"]
+    res = tsai(obs, sx=p[0] / p[1])
+    wfw = Pose.from_dict(res.init["rac"]["work_from_world"])
+    _linear_stage_checks(res, tr, wfw)
+    confirm_equal(res.camera.params, p, rtol=1e-9, atol=1e-19, what="2-D RAC + nonlinear stage")
+    assert rotation_angle(res.cam_from_world.R, tr["pose"].R) < 1e-11
+    confirm_equal(res.cam_from_world.t, tr["pose"].t, atol=1e-7, what="T (mm)")
+
+
+def test_full_optimisation_with_noise_is_within_its_std(rng):
+    obs, tr = weima_scene((360, 540, 710), noise=0.05, rng=rng)
+    res = tsai(obs, full=True)
+    p = tr["params"]
+    std = np.array([res.std[n] for n in res.camera.param_names])
+    err = res.camera.params - p
+    assert np.all(np.abs(err)[[0, 1, 2, 3, 5]] < 5 * std[[0, 1, 2, 3, 5]])
+    assert res.sigma0 == pytest.approx(0.05, rel=0.15)
+    # the fixed-centre variant is worse than the searched one when the centre is off
+    off = tsai(obs, centre=(256.0, 256.0))
+    assert off.rms > res.rms
+
+
+def test_rac_residual_vanishes_at_the_true_centre_and_its_jacobian():
+    obs, tr = weima_scene((400, 650))
+    X = np.concatenate([v.world_points for v in obs.views])
+    uv = np.concatenate([v.image_points for v in obs.views])
+    X = X - X[0]  # keep T_y away from 0
+    e0 = rac_residuals(tr["params"][2:4], X, uv, mode="3d")
+    confirm_equal(e0, 0.0, atol=1e-9, what="RAC residual at the true centre (px)")
+    for mode, sx, Xm, uvm in (("3d", None, X, uv), ("2d", tr["params"][0] / tr["params"][1], None, None)):
+        if mode == "2d":
+            v = obs.views[0]
+            Xm = v.object_points - v.object_points[0]
+            uvm = v.image_points
+        c = np.array([250.0, 245.0])
+        e, J = rac_residuals(c, Xm, uvm, mode=mode, sx=sx, jacobian=True)
+        assert np.abs(e).max() > 1e-3
+        for k in range(2):
+            d = np.zeros(2)
+            d[k] = 1e-3  # the residual carries lstsq rounding of ~1e-13: do not go smaller
+            plus = rac_residuals(c + d, Xm, uvm, mode=mode, sx=sx)
+            num = (plus - rac_residuals(c - d, Xm, uvm, mode=mode, sx=sx)) / 2e-3
+            confirm_equal(J[:, k], num, atol=1e-7 * np.abs(num).max(), what=f"{mode} RAC d e/d C{k}")
+
+
+def test_bad_input():
+    obs, tr = weima_scene((400, 650))
+    bare = Observations(obs.image_size, [View(v.name, v.object_points, v.image_points) for v in obs.views])
+    with pytest.raises(InputError, match="unknown plane transforms"):
+        tsai(bare)
+    with pytest.raises(InputError, match="do not pass sx"):
+        tsai(obs, sx=0.65)
+    single = obs.subset([0])
+    with pytest.raises(InputError, match="needs the scale factor s_x"):
+        tsai(single)
+    few = Observations(obs.image_size, [View("v", obs.views[0].object_points[:5], obs.views[0].image_points[:5],
+                                             world_from_board=obs.views[0].world_from_board)])
+    with pytest.raises(InputError, match="at least 9 points"):
+        tsai(few, sx=1.0)
+    with pytest.raises(InputError, match="unknown centre option"):
+        tsai(obs, centre="middle")
+
+
+def test_kappa_stage_jacobian():
+    obs, tr = weima_scene((400, 650))
+    X = np.concatenate([v.world_points for v in obs.views])
+    uv = np.concatenate([v.image_points for v in obs.views])
+    X = X - X[0]
+    rac = rac_solve(X, uv, tr["params"][2:4], mode="3d")
+    x = np.array([rac.f * 1.01, rac.Tz * 0.98, 0.9e-7])
+    _, J = kappa_stage_residuals(x, X, uv, rac, jacobian=True)
+    for k, h in enumerate((1e-3, 1e-3, 1e-13)):
+        d = np.zeros(3)
+        d[k] = h
+        num = (kappa_stage_residuals(x + d, X, uv, rac) - kappa_stage_residuals(x - d, X, uv, rac)) / (2 * h)
+        confirm_equal(J[:, k], num, atol=1e-6 * np.abs(num).max(), what=f"(f, Tz, kappa1) stage d/dx{k}")
