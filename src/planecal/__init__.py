@@ -32,6 +32,7 @@ from .solvers.measure import Measurement, measure
 from .solvers.results import CalibrationResult
 from .solvers.single import calibrate
 from .solvers.twoplane import TwoPlaneCamera, TwoPlaneResult, calibrate_twoplane
+from .targets import Target, detect_images, parse_target
 
 _tune_allocator()
 
@@ -55,6 +56,9 @@ __all__ = [
     "get_model",
     "load_observations",
     "Measurement",
+    "Target",
+    "detect_images",
+    "parse_target",
     "TwoPlaneCamera",
     "TwoPlaneResult",
     "__version__",
