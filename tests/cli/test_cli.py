@@ -139,3 +139,48 @@ def test_help_and_version():
     assert code == 0 and "calibrate" in out and "detect" in out
     code, out, _ = run("--version")
     assert code == 0 and "planecal" in out
+
+
+LEFT = sorted((DATA / "opencv_stereo_chessboard").glob("left*.jpg"))
+
+
+def test_calibrate_from_images_with_a_corrupt_one(tmp_path):
+    import shutil
+
+    imgs = []
+    for p in LEFT[:6]:
+        q = tmp_path / p.name
+        shutil.copy(p, q)
+        imgs.append(q)
+    bad = tmp_path / "left99.jpg"
+    bad.write_bytes(b"\xff\xd8\xff\xe0 this is not a jpeg at all")
+    out = tmp_path / "camera.json"
+    code, stdout, err = run("calibrate", *imgs, bad, "--target", "chessboard:9x6:30mm", "-o", out,
+                            "--distortion", "k1,k2")
+    assert code == 0, err
+    assert "warning" in err and "left99.jpg" in err
+    assert "detecting" in err  # the progress bar
+    d = json.loads(out.read_text())
+    assert [v["name"] for v in d["views"]] == [p.name for p in imgs]
+    assert d["rms"] < 0.5
+    no_traceback(err)
+
+
+def test_wrong_pattern_size_finds_no_views(tmp_path):
+    out = tmp_path / "camera.json"
+    code, _, err = run("calibrate", *LEFT[:4], "--target", "chessboard:10x7:30mm", "-o", out)
+    assert code == 2 and "inner corners" in err
+    no_traceback(err)
+    assert not out.exists()
+
+
+def test_detect_writes_observations(tmp_path):
+    out = tmp_path / "obs.json"
+    code, stdout, err = run("detect", *LEFT[:3], "--target", "chessboard:9x6:30mm", "-o", out)
+    assert code == 0, err
+    d = json.loads(out.read_text())
+    assert d["format"] == "planecal-observations" and d["target"] == "chessboard:9x6:30mm" and d["units"] == "mm"
+    assert len(d["views"]) == 3 and len(d["views"][0]["image_points"]) == 54
+    code, stdout, err = run("calibrate", out, "-o", tmp_path / "c.json", "--distortion", "k1,k2")
+    assert code == 0, err
+    assert json.loads((tmp_path / "c.json").read_text())["rms"] < 0.5

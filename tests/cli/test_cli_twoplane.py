@@ -1,0 +1,266 @@
+"""The real `planecal` commands of issue 4 (calibrate-twoplane, correct-radial, measure), run as subprocesses."""
+
+from __future__ import annotations
+
+import copy
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planecal.geometry.pose import Pose
+from planecal.geometry.rotation import Rx
+from planecal.models.camera import PosedCamera
+from planecal.observations import Observations, View
+from planecal.sim.experiments.weima1994 import ReplicaConfig, replica_project, simulate_replica
+from planecal.solvers.measure import measure
+from planecal.solvers.radial_invariants import RadialCorrection, cm_matrix, estimate_radial_correction
+from planecal.solvers.tsai import tsai
+from planecal.solvers.twoplane import TwoPlaneCamera, calibrate_twoplane
+
+from conftest import confirm_equal
+
+
+def run(*args, cwd=None):
+    """Run ``python -m planecal ARGS``; returns (exit code, stdout, stderr)."""
+    p = subprocess.run([sys.executable, "-m", "planecal", *map(str, args)], capture_output=True, text=True, cwd=cwd)
+    return p.returncode, p.stdout, p.stderr
+
+
+def bad(args, *needles, out: Path | None = None):
+    """The command fails with exit code 2, every needle in its stderr, no traceback, no output file."""
+    code, stdout, err = run(*args)
+    assert code == 2, (code, stdout, err)
+    assert "Traceback" not in err and err.startswith("error: "), err
+    for n in needles:
+        assert n in err, (n, err)
+    if out is not None:
+        assert not out.exists()
+    return err
+
+
+CAL = ("Dis36", "Dis71")
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    """The replica's two cameras (0.05 px noise), their observation files and Dis56 image points."""
+    d = tmp_path_factory.mktemp("wm")
+    rep = simulate_replica(ReplicaConfig(planes_cm=(36, 56, 71)), np.random.default_rng(4))
+    files = {}
+    for c, obs in rep.observations.items():
+        files[c] = d / f"{c}.json"
+        obs.save(files[c])
+    ids = rep.common_ids("Dis56")
+    pix = [rep.pixels(c, "Dis56", ids) for c in ("left", "right")]
+    pts = d / "points.json"
+    pts.write_text(json.dumps({"format": "planecal-image-points", "version": 1,
+                               "points": [p.tolist() for p in pix], "ids": ids.tolist()}))
+    return {"dir": d, "rep": rep, "obs": files, "points": pts, "pix": pix, "ids": ids}
+
+
+def _edit_obs(src: Path, dst: Path, edit) -> Path:
+    d = json.loads(src.read_text())
+    edit(d)
+    dst.write_text(json.dumps(d))
+    return dst
+
+
+def test_calibrate_twoplane_measure_round_trip(data, tmp_path):
+    models = {}
+    for c in ("left", "right"):
+        models[c] = tmp_path / f"tp_{c}.json"
+        code, out, err = run("calibrate-twoplane", data["obs"][c], "--planes", "Dis36,Dis71", "--margin", "60",
+                             "-o", models[c])
+        assert code == 0, err
+        assert "order 2, with the perspectivity" in out and "1 = Dis36, 2 = Dis71" in out and "parallel" in out
+        assert "back-projection" in out and " mm" in out and " px" in out and "Lemma 3" in out
+        assert json.loads(models[c].read_text())["format"] == "planecal-twoplane"
+        # the file is the model the API computes from the same observations
+        api = calibrate_twoplane(Observations.load(data["obs"][c]), planes=CAL, margin=60).camera
+        cam = TwoPlaneCamera.load(models[c])
+        confirm_equal(cam.centre, api.centre, atol=1e-9, what="centre from the file vs the API")
+        # and the perspective centre is the true camera centre (0.05 px noise: within a few mm)
+        true = data["rep"].config.cameras[0 if c == "left" else 1].cam_from_world.center
+        confirm_equal(cam.centre, true, atol=3.0, what=f"{c} centre vs truth (mm)")
+    out3 = tmp_path / "p3.json"
+    code, out, err = run("measure", "--camera", models["left"], "--camera", models["right"], data["points"],
+                         "-o", out3)
+    assert code == 0, err
+    n = len(data["ids"])
+    assert f"{n}/{n} points measured" in out and "closest-approach distance" in out
+    d = json.loads(out3.read_text())
+    assert d["format"] == "planecal-points3d" and d["ids"] == data["ids"].tolist() and all(d["valid"])
+    api = measure([TwoPlaneCamera.load(models["left"]), TwoPlaneCamera.load(models["right"])], data["pix"])
+    confirm_equal(np.array(d["points"]), api.points, atol=1e-9, what="CLI points vs the API")
+    confirm_equal(np.array(d["distance"]), api.distance, atol=1e-9, what="CLI distances vs the API")
+    truth = data["rep"].recorded_points("Dis56", data["ids"])
+    err3 = np.linalg.norm(api.points - truth, axis=1)
+    assert err3.mean() < 0.3 and err3.max() < 1.0, (err3.mean(), err3.max())
+    # an existing output is not overwritten
+    bad(["measure", "--camera", models["left"], "--camera", models["right"], data["points"], "-o", out3],
+        "exists", "--force")
+
+
+def test_measure_known_plane_cameras(data, tmp_path):
+    """planecal-camera results with cam_from_world (Tsai; C'M-matrix with its correction) and a two-plane model."""
+    files, cams = {}, {}
+    for c in ("left", "right"):
+        obs = Observations.load(data["obs"][c])
+        cal = Observations(obs.image_size, [v for v in obs.views if v.name in CAL])
+        r = tsai(cal)
+        files[f"tsai_{c}"] = r.save(tmp_path / f"tsai_{c}.json")
+        cams[f"tsai_{c}"] = PosedCamera(r.camera, r.cam_from_world)
+        corr = estimate_radial_correction(Observations(obs.image_size, [v for v in obs.views if v.name == "Dis56"]))
+        cm = cm_matrix(cal, corr)
+        files[f"cm_{c}"] = cm.result.save(tmp_path / f"cm_{c}.json")
+        cams[f"cm_{c}"] = cm.posed_camera()
+    tp_right = calibrate_twoplane(Observations.load(data["obs"]["right"]), planes=CAL, margin=60).camera
+    files["tp_right"] = tp_right.save(tmp_path / "tp_right.json")
+    cams["tp_right"] = tp_right
+    for a_, b_ in (("tsai_left", "tsai_right"), ("cm_left", "tp_right")):
+        out3 = tmp_path / f"{a_}_{b_}.json"
+        code, out, err = run("measure", "--camera", files[a_], "--camera", files[b_], data["points"], "-o", out3,
+                             "-q")
+        assert code == 0 and out == "", err
+        got = np.array(json.loads(out3.read_text())["points"])
+        api = measure([cams[a_], cams[b_]], data["pix"])
+        confirm_equal(got, api.points, atol=1e-9, what=f"{a_} + {b_}: CLI vs API")
+        truth = data["rep"].recorded_points("Dis56", data["ids"])
+        assert np.linalg.norm(got - truth, axis=1).max() < 2.0
+
+
+def test_correct_radial(data, tmp_path):
+    out = tmp_path / "corr.json"
+    code, stdout, err = run("correct-radial", data["obs"]["left"], "--views", "Dis56", "-o", out)
+    assert code == 0, err
+    assert "distortion centre" in stdout and "k1' =" in stdout and "condition" in stdout and "before" in stdout
+    corr = RadialCorrection.load(out)
+    obs = Observations.load(data["obs"]["left"])
+    api = estimate_radial_correction(Observations(obs.image_size, [v for v in obs.views if v.name == "Dis56"]))
+    confirm_equal(corr.centre, api.centre, atol=1e-9, what="centre, CLI vs API")
+    confirm_equal(corr.k1p, api.k1p, rtol=1e-12, what="k1', CLI vs API")
+    # the replica's left camera: k1' = 1.307e-7 (decentering and noise bias it by a few per cent)
+    confirm_equal(corr.k1p, 1.307e-7, rtol=0.1, what="k1' vs truth")
+    confirm_equal(corr.k, 1428.3 / 929.7, rtol=0.05, what="k = fy/fx vs truth")
+    bad(["correct-radial", data["obs"]["left"], "--views", "Dis99", "-o", tmp_path / "x.json"],
+        "no view named 'Dis99'", out=tmp_path / "x.json")
+
+
+# ----------------------------------------------------------------------------- bad input
+def test_parallel_planes_given_as_ordinary(data, tmp_path):
+    out = tmp_path / "m.json"
+    bad(["calibrate-twoplane", data["obs"]["left"], "--planes", "Dis36,Dis71", "--ordinary", "-o", out],
+        "--ordinary was given", "are parallel", "--parallel", out=out)
+
+
+def test_ordinary_planes_given_as_parallel(tmp_path):
+    """Plane Dis71 tilted by 10 deg about X: --parallel must be refused."""
+    cfg = ReplicaConfig(p1=0.0, p2=0.0, sigma_px=0.0)
+    cam = cfg.cameras[0]
+    board = cfg.board()
+    poses = {"Dis36": Pose(np.eye(3), [0.0, 0.0, 360.0]), "Dis71": Pose(Rx(np.radians(10.0)), [0.0, 0.0, 710.0])}
+    views = []
+    for n, p in poses.items():
+        uv = replica_project(cam, cfg, p.apply(board))
+        keep = np.all((uv >= 0) & (uv <= 511), 1)
+        views.append(View(n, board[keep], uv[keep], world_from_board=p))
+    src = Observations((512, 512), views).save(tmp_path / "tilted.json")
+    out = tmp_path / "m.json"
+    bad(["calibrate-twoplane", src, "--parallel", "-o", out], "--parallel was given", "not parallel", "10 deg",
+        "--ordinary", out=out)
+    code, stdout, err = run("calibrate-twoplane", src, "--ordinary", "-o", out)  # the right choice works
+    assert code == 0 and "ordinary position (C1-C5)" in stdout, err
+
+
+def test_too_few_points_for_the_order(data, tmp_path):
+    def keep8(d):
+        for v in d["views"]:
+            for k in ("object_points", "image_points", "ids"):
+                v[k] = v[k][::7][:8]
+
+    src = _edit_obs(data["obs"]["left"], tmp_path / "few.json", keep8)
+    out = tmp_path / "m.json"
+    bad(["calibrate-twoplane", src, "--order", "2", "--no-perspectivity", "-o", out], "8 points are too few",
+        "order-2", out=out)
+    code, _, err = run("calibrate-twoplane", src, "--order", "1", "--no-perspectivity", "-o", out)
+    assert code == 0, err
+
+
+def test_collinear_points_only(data, tmp_path):
+    def one_row(d):
+        v = d["views"][0]
+        rows = [i for i, p in enumerate(v["object_points"]) if p[1] == 0.0]
+        for k in ("object_points", "image_points", "ids"):
+            v[k] = [v[k][i] for i in rows]
+
+    src = _edit_obs(data["obs"]["left"], tmp_path / "row.json", one_row)
+    out = tmp_path / "m.json"
+    bad(["calibrate-twoplane", src, "--planes", "Dis36,Dis71", "-o", out], "'Dis36'", "collinear", out=out)
+
+
+def test_unknown_plane_transforms(data, tmp_path):
+    def strip(d):
+        for v in d["views"]:
+            v.pop("world_from_board")
+
+    src = _edit_obs(data["obs"]["left"], tmp_path / "bare.json", strip)
+    out = tmp_path / "m.json"
+    bad(["calibrate-twoplane", src, "-o", out], "without known plane transforms", "world_from_board", out=out)
+
+
+def test_camera_file_of_the_wrong_kind(data, tmp_path):
+    out = tmp_path / "p3.json"
+    obs = Observations.load(data["obs"]["left"])
+    r = tsai(Observations(obs.image_size, [v for v in obs.views if v.name in CAL]))
+    good = r.save(tmp_path / "tsai.json")
+    d = copy.deepcopy(r.to_dict())
+    d["cam_from_world"] = None
+    unposed = tmp_path / "unposed.json"
+    unposed.write_text(json.dumps(d))
+    bad(["measure", "--camera", data["obs"]["left"], "--camera", good, data["points"], "-o", out],
+        "is not a camera that can measure", "Observations", out=out)
+    bad(["measure", "--camera", unposed, "--camera", good, data["points"], "-o", out],
+        "no world pose (cam_from_world)", out=out)
+    bad(["measure", "--camera", f"{good}:left", "--camera", good, data["points"], "-o", out],
+        "selects a camera of a rig result", out=out)
+    bad(["measure", "--camera", good, data["points"]], "at least two cameras")
+
+
+def test_mismatched_point_counts(data, tmp_path):
+    obs = Observations.load(data["obs"]["left"])
+    r = tsai(Observations(obs.image_size, [v for v in obs.views if v.name in CAL]))
+    cam = r.save(tmp_path / "tsai.json")
+    pts = json.loads(data["points"].read_text())
+    pts["points"][1] = pts["points"][1][:-3]
+    f = tmp_path / "short.json"
+    f.write_text(json.dumps(pts))
+    out = tmp_path / "p3.json"
+    n = len(data["ids"])
+    bad(["measure", "--camera", cam, "--camera", cam, f, "-o", out], "different numbers of points",
+        f"{n}, {n - 3}", out=out)
+    bad(["measure", "--camera", cam, "--camera", cam, "--camera", cam, data["points"], "-o", out],
+        "image points of 2 camera(s) but 3 cameras", out=out)
+
+
+def test_measure_with_rig_cameras(tmp_path):
+    """``rig.json:NAME`` selects a camera of a rig result; the points come out in the rig frame."""
+    from planecal.sim.rig_scene import synthesize, ueshiba_scene
+    from planecal.solvers.rig import calibrate_rig
+
+    sc = ueshiba_scene(n_cameras=2)
+    rig = calibrate_rig(synthesize(sc, 0.0, np.random.default_rng(0)), distortion="none")
+    f = rig.save(tmp_path / "rig.json")
+    X = np.column_stack([np.random.default_rng(1).uniform(-60, 60, (12, 2)), np.full(12, 480.0)])
+    pix = [cam.project(pose.apply(X)).tolist() for cam, pose in zip(sc.cameras, sc.cam_from_ref)]
+    pts = tmp_path / "pts.json"
+    pts.write_text(json.dumps({"format": "planecal-image-points", "version": 1, "points": pix}))
+    out = tmp_path / "p3.json"
+    n1, n2 = sc.names
+    code, stdout, err = run("measure", "--camera", f"{f}:{n1}", "--camera", f"{f}:{n2}", pts, "-o", out)
+    assert code == 0 and "12/12 points measured" in stdout, err
+    confirm_equal(np.array(json.loads(out.read_text())["points"]), X, atol=1e-6, what="rig-frame points")
+    bad(["measure", "--camera", f, "--camera", f"{f}:{n2}", pts], "is a rig result with cameras", f"{f}:{n1}")
