@@ -16,6 +16,20 @@ import pytest
 DATA = Path(os.environ.get("PLANECAL_TEST_DATA", Path(__file__).resolve().parent.parent / "data"))
 
 
+def run_cli(*args, cwd=None):
+    """Run the real command ``python -m planecal ARGS``; returns (exit code, stdout, stderr)."""
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-m", "planecal", *map(str, args)], capture_output=True, text=True, cwd=cwd)
+    return p.returncode, p.stdout, p.stderr
+
+
+def no_traceback(err: str) -> None:
+    """Bad input must give a message, never a Python traceback."""
+    assert "Traceback" not in err, err
+
+
 def confirm_equal(x, ref, *, atol=0.0, rtol=0.0, what=""):
     """Assert ``|x - ref| <= atol + rtol |ref|`` elementwise, with a message naming ``what``."""
     x = np.asarray(x, dtype=np.float64)

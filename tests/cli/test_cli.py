@@ -3,27 +3,16 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
-from conftest import DATA, confirm_equal
+from conftest import DATA, confirm_equal, no_traceback
+from conftest import run_cli as run
 
 ZHANG = DATA / "zhang1998"
-
-
-def run(*args, cwd=None):
-    """Run ``python -m planecal ARGS``; returns (exit code, stdout, stderr)."""
-    p = subprocess.run([sys.executable, "-m", "planecal", *map(str, args)], capture_output=True, text=True, cwd=cwd)
-    return p.returncode, p.stdout, p.stderr
-
-
-def no_traceback(err: str) -> None:
-    assert "Traceback" not in err, err
 
 
 @pytest.fixture(scope="module")

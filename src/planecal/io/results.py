@@ -7,61 +7,49 @@ import os
 from .._errors import FileFormatError
 from ..models.camera import Camera
 from ..observations import FORMAT as OBS_FORMAT
-from ..observations import RIG_FORMAT, Observations, RigObservations, _read_json
+from ..observations import RIG_FORMAT as RIG_OBS_FORMAT
+from ..observations import Observations, RigObservations, _read_json
+from ..solvers.radial_invariants import RADIAL_FORMAT, RadialCorrection
 from ..solvers.results import CAMERA_FORMAT, CalibrationResult
+from ..solvers.rig import RIG_FORMAT, RigResult
+from ..solvers.twoplane import TWOPLANE_FORMAT, TwoPlaneCamera
 from .opencv import INTRINSICS_FORMAT
 
 __all__ = ["load", "known_formats"]
 
-
-def _loaders() -> dict:
-    loaders = {
-        CAMERA_FORMAT: lambda d, p: CalibrationResult.from_dict(d, str(p)),
-        INTRINSICS_FORMAT: lambda d, p: Camera.from_dict(d),
-        OBS_FORMAT: lambda d, p: Observations.load(p),
-        RIG_FORMAT: lambda d, p: RigObservations.load(p),
-    }
-    # optional solvers register their formats here (imported lazily: they are large)
-    try:
-        from ..solvers.rig import RIG_RESULT_FORMAT, RigResult
-
-        loaders[RIG_RESULT_FORMAT] = lambda d, p: RigResult.from_dict(d, str(p))
-    except ImportError:
-        pass
-    try:
-        from ..solvers.twoplane import TWOPLANE_FORMAT, TwoPlaneCamera
-
-        loaders[TWOPLANE_FORMAT] = lambda d, p: TwoPlaneCamera.from_dict(d)
-    except ImportError:
-        pass
-    try:
-        from ..solvers.radial_invariants import RADIAL_FORMAT, RadialCorrection
-
-        loaders[RADIAL_FORMAT] = lambda d, p: RadialCorrection.from_dict(d)
-    except ImportError:
-        pass
-    return loaders
+_LOADERS = {
+    CAMERA_FORMAT: lambda d, p: CalibrationResult.from_dict(d, str(p)),
+    RIG_FORMAT: lambda d, p: RigResult.from_dict(d, str(p)),
+    TWOPLANE_FORMAT: lambda d, p: TwoPlaneCamera.from_dict(d),
+    RADIAL_FORMAT: lambda d, p: RadialCorrection.from_dict(d),
+    INTRINSICS_FORMAT: lambda d, p: Camera.from_dict(d),
+    OBS_FORMAT: lambda d, p: Observations.load(p),
+    RIG_OBS_FORMAT: lambda d, p: RigObservations.load(p),
+}
 
 
 def known_formats() -> list[str]:
     """The ``format`` values :func:`load` understands."""
-    return sorted(_loaders())
+    return sorted(_LOADERS)
 
 
 def load(path: str | os.PathLike):
-    """Read a planecal file (camera result, rig result, two-plane model, radial correction,
-    intrinsics, observations) and return the matching object.
+    """Read a planecal file and return the matching object.
+
+    ``planecal-camera`` -> :class:`~planecal.CalibrationResult`, ``planecal-rig`` ->
+    :class:`~planecal.solvers.rig.RigResult`, ``planecal-twoplane`` ->
+    :class:`~planecal.TwoPlaneCamera`, ``planecal-radial-correction`` ->
+    :class:`~planecal.solvers.radial_invariants.RadialCorrection`, ``planecal-intrinsics`` ->
+    :class:`~planecal.Camera`, observations files -> :class:`~planecal.Observations` /
+    :class:`~planecal.RigObservations`.
 
     Raises
     ------
     FileFormatError
-        Not a planecal file, or a malformed one; the message names the format expected.
+        Not a planecal file, or a malformed one; the message names the formats understood.
     """
     d = _read_json(path)
     fmt = d.get("format")
-    loaders = _loaders()
-    if fmt not in loaders:
-        raise FileFormatError(
-            f"{path}: unknown format {fmt!r}", hint=f"planecal reads: {', '.join(sorted(loaders))}"
-        )
-    return loaders[fmt](d, path)
+    if fmt not in _LOADERS:
+        raise FileFormatError(f"{path}: unknown format {fmt!r}", hint=f"planecal reads: {', '.join(known_formats())}")
+    return _LOADERS[fmt](d, path)

@@ -18,7 +18,16 @@ from .base import get_model
 __all__ = ["refit_camera"]
 
 
-def refit_camera(camera, target_model: str, *, grid: int = 40, margin: float = 0.0, free_intrinsics: bool = False):
+def refit_camera(
+    camera,
+    target_model: str,
+    *,
+    grid: int = 40,
+    margin: float = 0.0,
+    free_intrinsics: bool = False,
+    free=None,
+    drop_skew: bool = False,
+):
     """Re-fit ``camera`` (a :class:`~planecal.models.camera.Camera`) as ``target_model``.
 
     Parameters
@@ -30,6 +39,12 @@ def refit_camera(camera, target_model: str, *, grid: int = 40, margin: float = 0
     free_intrinsics
         Also re-fit ``fx fy cx cy skew`` (default: keep them; only the distortion is fitted,
         as in CONVENTIONS §5.8, so K keeps its meaning).
+    free
+        Names of the target parameters to fit (overrides ``free_intrinsics``); the others keep
+        their starting values (the source's ``fx fy cx cy skew``, zero distortion).
+    drop_skew
+        Start from zero skew (for targets that cannot represent it, e.g. Kalibr's radtan);
+        pass ``fx fy cx cy`` in ``free`` to let K absorb it.
 
     Returns
     -------
@@ -50,8 +65,11 @@ def refit_camera(camera, target_model: str, *, grid: int = 40, margin: float = 0
     rays = rays[valid]
     tm = get_model(target_model)
     p0 = tm.default_params(*camera.params[:4])
-    p0[4] = camera.params[4]
-    free = np.arange(tm.n_params) if free_intrinsics else np.arange(5, tm.n_params)
+    p0[4] = 0.0 if drop_skew else camera.params[4]
+    if free is not None:
+        free = np.array([tm.index(n) for n in free], dtype=np.int64)
+    else:
+        free = np.arange(tm.n_params) if free_intrinsics else np.arange(5, tm.n_params)
 
     def full(z):
         p = p0.copy()

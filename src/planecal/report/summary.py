@@ -51,3 +51,39 @@ def format_calibration(result: CalibrationResult, *, worst: int = 3) -> str:
         bs = result.board_std
         lines.append(f"board refined: {len(result.board)} points, median std {np.median(bs):.3g} (board units)")
     return "\n".join(lines)
+
+
+def format_rig(rig) -> str:
+    """Summary of a :class:`~planecal.solvers.rig.RigResult`: per camera intrinsics ± sigma,
+    poses relative to the reference with their sigma, RMS per camera and the worst frames."""
+    lines = [
+        f"rig of {len(rig.cameras)} cameras, {len(rig.frames)} frames, method {rig.method}, "
+        f"reference {rig.reference}",
+    ]
+    for name, cam in rig.cameras.items():
+        c = cam.camera
+        lines.append(f"camera {name}: model {c.model}, {c.image_size[0]} x {c.image_size[1]} px, "
+                     f"{len(cam.view_names)} views, RMS {cam.rms:.4f} px")
+        for pname, value in zip(c.param_names, c.params):
+            if pname in cam.free_names:
+                lines.append(f"  {pname:<5} {format_value(value, cam.std.get(pname))}")
+        if name != rig.reference:
+            p = rig.cam_from_ref[name]
+            s = rig.std[name]
+            rv = np.degrees(p.rotvec)
+            lines.append(
+                "  cam_from_ref: rotvec [deg] "
+                + ", ".join(format_value(v, e) for v, e in zip(rv, s["rotvec_deg"]))
+            )
+            lines.append("                t " + ", ".join(format_value(v, e) for v, e in zip(p.t, s["t"])))
+            lines.append(f"                baseline {np.linalg.norm(p.center):.4f}")
+    worst = sorted(rig.frame_rms.items(), key=lambda kv: -kv[1])[:3]
+    lines.append(f"RMS reprojection error {rig.rms:.4f} px, sigma0 {rig.sigma0:.4f} px (redundancy {rig.redundancy})")
+    lines.append("worst frames: " + ", ".join(f"{n} {r:.3f} px" for n, r in worst))
+    lines.append(f"optimiser: {rig.stop_reason} after {rig.iterations} iterations")
+    fb = rig.init.get("fallback") if isinstance(rig.init, dict) else None
+    if fb:
+        lines.append(f"note: initialisation fell back to {fb}")
+    if rig.outliers:
+        lines.append(f"{len(rig.outliers)} point(s) with a residual above 3 sigma0 (kept; see the result file)")
+    return "\n".join(lines)

@@ -1,0 +1,141 @@
+"""``planecal calibrate-rig``: multi-camera rig calibration (Ueshiba & Tomita 2003).
+
+    planecal calibrate-rig --camera left=left*.jpg --camera right=right*.jpg --target T -o rig.json
+    planecal calibrate-rig rig_observations.json -o rig.json
+
+Frames are matched across cameras by the number in the file name (``left03.jpg`` <-> ``right03.jpg``);
+a frame seen by only some cameras still counts.
+"""
+
+from __future__ import annotations
+
+import glob
+import re
+from pathlib import Path
+
+from .._errors import DetectionError, InputError
+from .main import ProgressBar, add_model_options, add_output, check_output, command, eprint
+
+__all__ = ["frame_id", "rig_observations_from_images"]
+
+
+def frame_id(path: str | Path) -> str:
+    """The frame id of an image: the last number in its file name (``left03.jpg`` -> ``"3"``)."""
+    nums = re.findall(r"\d+", Path(path).stem)
+    if not nums:
+        raise InputError(
+            f"cannot match {Path(path).name} to a frame: its name has no number",
+            hint="name the images of one board pose with the same number in every camera, e.g. left03.jpg, right03.jpg",
+        )
+    return str(int(nums[-1]))
+
+
+def _parse_camera(spec: str) -> tuple[str, list[str]]:
+    if "=" not in spec:
+        raise InputError(f"--camera needs NAME=GLOB, got {spec!r}", hint="e.g. --camera left='data/left*.jpg'")
+    name, pattern = spec.split("=", 1)
+    name = name.strip()
+    if not name:
+        raise InputError(f"--camera {spec!r}: empty camera name")
+    files = sorted(glob.glob(pattern)) if any(ch in pattern for ch in "*?[") else [pattern]
+    files = [f for f in files if Path(f).is_file()]
+    if not files:
+        raise InputError(f"--camera {name}: no files match {pattern!r}")
+    return name, files
+
+
+def rig_observations_from_images(specs: list[str], target: str, *, quiet: bool = False):
+    """Detect the target in every camera's images and name the views by frame id."""
+    from ..observations import RigObservations
+    from ..targets import detect_images, parse_target
+
+    t = parse_target(target)
+    cams = {}
+    for spec in specs:
+        name, files = _parse_camera(spec)
+        if name in cams:
+            raise InputError(f"camera {name!r} given twice")
+        ids = [frame_id(f) for f in files]
+        dup = sorted({i for i in ids if ids.count(i) > 1}, key=int)
+        if dup:
+            raise InputError(f"camera {name}: several images for frame(s) {', '.join(dup)}")
+        try:
+            obs = detect_images(files, t, progress=ProgressBar(f"{name}: detecting", quiet), min_views=1,
+                                warn=lambda m: eprint(f"warning: {m}"))
+        except DetectionError as exc:
+            raise DetectionError(
+                f"camera {name} never sees the target {t.spec} in its {len(files)} image(s)",
+                hint=exc.hint or "check the --camera glob and the pattern size (chessboards count inner corners)",
+            ) from None
+        by_name = {Path(f).name: i for f, i in zip(files, ids)}
+        for v in obs.views:
+            v.name = by_name[v.name]
+        if obs.skipped and not quiet:
+            eprint(f"{name}: target not found in {len(obs.skipped)} image(s), skipped: {', '.join(obs.skipped)}")
+        cams[name] = obs
+    if len(cams) < 2:
+        raise InputError("a rig needs at least two --camera arguments")
+    return RigObservations(cams)
+
+
+def _setup(p):
+    p.add_argument("observations", nargs="?", help="a rig observations file (instead of --camera)")
+    p.add_argument("--camera", action="append", default=[], metavar="NAME=GLOB",
+                   help="a camera and its images (repeat for every camera)")
+    p.add_argument("--target", default=None, help="target of the images, e.g. chessboard:9x6:30mm")
+    p.add_argument("--reference", default=None, help="camera whose frame is the rig frame (default: the first)")
+    p.add_argument("--method", default="factorization", choices=["factorization", "smz"],
+                   help="linear initialisation: the paper's factorisation (default) or the per-camera SMZ baseline")
+    p.add_argument("--no-skew", action="store_true", help="fix the skew at 0 (the rig default estimates it)")
+    p.add_argument("--save-observations", default=None, help="also write the detected rig observations")
+    add_output(p)
+    add_model_options(p)
+    p.add_argument("-q", "--quiet", action="store_true")
+
+
+@command("calibrate-rig", _setup)
+def cmd_calibrate_rig(a) -> int:
+    """Calibrate a camera rig (factorisation of homographies + joint refinement)."""
+    from ..observations import RigObservations
+    from ..report.summary import format_rig
+    from ..solvers.rig import calibrate_rig
+
+    check_output(a.output, a.force)
+    check_output(a.save_observations, a.force)
+    if a.observations and a.camera:
+        raise InputError("give either a rig observations file or --camera arguments, not both")
+    if a.observations:
+        rig_obs = RigObservations.load(a.observations)
+    elif a.camera:
+        if not a.target:
+            raise InputError("--camera images need --target", hint="e.g. --target chessboard:9x6:30mm")
+        rig_obs = rig_observations_from_images(a.camera, a.target, quiet=a.quiet)
+        if a.save_observations:
+            rig_obs.save(a.save_observations, force=a.force)
+    else:
+        raise InputError("no input", hint="pass --camera NAME=GLOB (twice or more) with --target, or a rig observations file")
+    res = calibrate_rig(
+        rig_obs,
+        reference=a.reference,
+        method=a.method,
+        distortion=a.distortion,
+        model=a.model,
+        skew=not a.no_skew,
+        fix_aspect=a.fix_aspect,
+        fix_principal_point=a.fix_principal_point,
+        fix=[s.strip() for s in a.fix.split(",") if s.strip()],
+        refine_board=a.refine_board,
+        board_sigma_z=a.board_sigma_z,
+        image_sigma=a.image_sigma,
+        loss=a.loss,
+        loss_scale=a.loss_scale,
+        max_iterations=a.max_iterations,
+    )
+    units = {o.units for o in rig_obs.cameras.values()}
+    if len(units) == 1 and None not in units:
+        res.options.setdefault("units", units.pop())
+    res.save(a.output, force=a.force)
+    if not a.quiet:
+        print(format_rig(res))
+        print(f"-> {a.output}")
+    return 0

@@ -1,0 +1,148 @@
+"""`planecal calibrate-rig` and the rig exports, run as the real command."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from conftest import DATA, confirm_equal, no_traceback
+from conftest import run_cli as run
+
+STEREO = DATA / "opencv_stereo_chessboard"
+TARGET = "chessboard:9x6:30mm"
+
+
+@pytest.fixture(scope="module")
+def rig_json(tmp_path_factory):
+    d = tmp_path_factory.mktemp("rig")
+    out = d / "rig.json"
+    code, stdout, err = run("calibrate-rig", "--camera", f"left={STEREO}/left*.jpg", "--camera",
+                            f"right={STEREO}/right*.jpg", "--target", TARGET, "-o", out,
+                            "--save-observations", d / "rig_obs.json")
+    assert code == 0, err
+    assert "baseline" in stdout and "camera right" in stdout
+    return out
+
+
+def test_rig_result_file(rig_json):
+    d = json.loads(rig_json.read_text())
+    assert d["format"] == "planecal-rig" and d["reference"] == "left"
+    assert sorted(d["cameras"]) == ["left", "right"] and len(d["frames"]) == 13
+    t = np.asarray(d["cam_from_ref"]["right"]["t"])
+    assert 95 < np.linalg.norm(t) < 105  # Bouguet's stereo rig: about 10 cm
+    assert d["rms"] < 0.3
+
+
+def test_rig_from_observations_file_gives_the_same_result(rig_json, tmp_path):
+    out = tmp_path / "again.json"
+    code, _, err = run("calibrate-rig", rig_json.parent / "rig_obs.json", "-o", out, "-q")
+    assert code == 0, err
+    a = json.loads(rig_json.read_text())
+    b = json.loads(out.read_text())
+    confirm_equal(b["cam_from_ref"]["right"]["t"], a["cam_from_ref"]["right"]["t"], atol=1e-9, what="t")
+
+
+def test_export_opencv_stereo(rig_json, tmp_path):
+    out = tmp_path / "stereo.yml"
+    code, _, err = run("export", rig_json, "--format", "opencv-stereo", "-o", out)
+    assert code == 0, err
+    fs = cv2.FileStorage(str(out), cv2.FILE_STORAGE_READ)
+    R, T = fs.getNode("R").mat(), fs.getNode("T").mat().ravel()
+    K1, K2 = fs.getNode("K1").mat(), fs.getNode("K2").mat()
+    E, F = fs.getNode("E").mat(), fs.getNode("F").mat()
+    fs.release()
+    d = json.loads(rig_json.read_text())
+    confirm_equal(K1, d["cameras"]["left"]["K"], atol=0, what="K1")
+    confirm_equal(K2, d["cameras"]["right"]["K"], atol=0, what="K2")
+    # X_right = R X_left + T (stereoCalibrate): the reference is left, so R, T = cam_from_ref[right]
+    confirm_equal(R, d["cam_from_ref"]["right"]["R"], atol=1e-12, what="R")
+    confirm_equal(T, d["cam_from_ref"]["right"]["t"], atol=1e-9, what="T")
+    # the epipolar constraint x_r^T E x_l = 0 holds for the undistorted corners of every pair
+    obs = json.loads((rig_json.parent / "rig_obs.json").read_text())
+    D1 = np.asarray(d["cameras"]["left"]["dist"])
+    D2 = np.asarray(d["cameras"]["right"]["dist"])
+    for vl, vr in zip(obs["cameras"]["left"]["views"], obs["cameras"]["right"]["views"]):
+        assert vl["name"] == vr["name"]
+        xl = cv2.undistortPoints(np.asarray(vl["image_points"])[:, None], K1, D1).reshape(-1, 2)
+        xr = cv2.undistortPoints(np.asarray(vr["image_points"])[:, None], K2, D2).reshape(-1, 2)
+        hl, hr = np.c_[xl, np.ones(len(xl))], np.c_[xr, np.ones(len(xr))]
+        lines = hl @ E.T  # epipolar lines in the right image (normalised)
+        dist = np.abs(np.sum(hr * lines, 1)) / np.hypot(lines[:, 0], lines[:, 1])
+        assert np.sqrt(np.mean(dist**2)) * K2[0, 0] < 0.5  # pixels
+    assert np.linalg.matrix_rank(E) == 2 and np.isfinite(F).all()
+
+
+def test_export_kalibr(rig_json, tmp_path):
+    out = tmp_path / "camchain.yaml"
+    code, _, err = run("export", rig_json, "--format", "kalibr", "-o", out)
+    assert code == 0, err
+    y = yaml.safe_load(out.read_text())
+    assert set(y) == {"cam0", "cam1"}
+    assert y["cam0"]["camera_model"] == "pinhole" and y["cam0"]["distortion_model"] == "radtan"
+    assert len(y["cam0"]["intrinsics"]) == 4 and len(y["cam1"]["distortion_coeffs"]) == 4
+    T = np.asarray(y["cam1"]["T_cn_cnm1"])
+    d = json.loads(rig_json.read_text())
+    confirm_equal(T[:3, :3], d["cam_from_ref"]["right"]["R"], atol=1e-12, what="rotation")
+    confirm_equal(T[:3, 3], np.asarray(d["cam_from_ref"]["right"]["t"]) * 1e-3, atol=1e-12, what="metres")
+
+
+def test_single_camera_formats_refuse_rig_results(rig_json, tmp_path):
+    code, _, err = run("export", rig_json, "--format", "opencv", "-o", tmp_path / "x.yml")
+    assert code == 2 and "opencv-stereo" in err
+    no_traceback(err)
+
+
+def _copy(src_names, dst, rename):
+    dst.mkdir(parents=True, exist_ok=True)
+    for n in src_names:
+        shutil.copy(STEREO / n, dst / rename(n))
+
+
+def test_camera_that_never_sees_the_board(tmp_path):
+    boof = DATA / "boofcv_circle_grids" / "Sony_DSC-HX5V_CircleRegular"
+    out = tmp_path / "rig.json"
+    code, _, err = run("calibrate-rig", "--camera", f"left={STEREO}/left0*.jpg", "--camera",
+                       f"circles={boof}/image*.jpg", "--target", TARGET, "-o", out)
+    assert code == 2 and "camera circles never sees the target" in err
+    no_traceback(err)
+    assert not out.exists()
+
+
+def test_frame_names_that_match_nothing(tmp_path):
+    _copy([f"left0{i}.jpg" for i in range(1, 6)], tmp_path / "a", lambda n: n)
+    _copy([f"right0{i}.jpg" for i in range(1, 6)], tmp_path / "b", lambda n: n.replace("right0", "right5"))
+    out = tmp_path / "rig.json"
+    code, _, err = run("calibrate-rig", "--camera", f"left={tmp_path}/a/*.jpg", "--camera",
+                       f"right={tmp_path}/b/*.jpg", "--target", TARGET, "-o", out)
+    assert code == 2 and ("frame" in err or "disconnected" in err.lower())
+    no_traceback(err)
+    assert not out.exists()
+
+
+def test_disconnected_rig(tmp_path):
+    _copy([f"left0{i}.jpg" for i in range(1, 6)], tmp_path / "a", lambda n: n)
+    _copy([f"right0{i}.jpg" for i in range(1, 6)], tmp_path / "b", lambda n: n)
+    _copy([f"left0{i}.jpg" for i in range(5, 10)], tmp_path / "c", lambda n: n.replace("left0", "third2"))
+    _copy([f"right0{i}.jpg" for i in range(5, 10)], tmp_path / "d", lambda n: n.replace("right0", "fourth2"))
+    out = tmp_path / "rig.json"
+    code, _, err = run("calibrate-rig", "--camera", f"l={tmp_path}/a/*.jpg", "--camera", f"r={tmp_path}/b/*.jpg",
+                       "--camera", f"t={tmp_path}/c/*.jpg", "--camera", f"f={tmp_path}/d/*.jpg",
+                       "--target", TARGET, "-o", out)
+    assert code == 2 and "connected" in err.lower()
+    assert "l" in err and "t" in err
+    no_traceback(err)
+    assert not out.exists()
+
+
+def test_images_without_a_frame_number(tmp_path):
+    _copy(["left01.jpg", "left02.jpg", "left03.jpg"], tmp_path / "a", lambda n: n.replace("left0", "img_"))
+    shutil.copy(STEREO / "left04.jpg", tmp_path / "a" / "board.jpg")
+    code, _, err = run("calibrate-rig", "--camera", f"a={tmp_path}/a/*.jpg", "--camera", f"b={STEREO}/right0*.jpg",
+                       "--target", TARGET, "-o", tmp_path / "r.json")
+    assert code == 2 and "board.jpg" in err and "number" in err
+    no_traceback(err)
