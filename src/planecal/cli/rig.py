@@ -113,7 +113,9 @@ def cmd_calibrate_rig(a) -> int:
         if a.save_observations:
             rig_obs.save(a.save_observations, force=a.force)
     else:
-        raise InputError("no input", hint="pass --camera NAME=GLOB (twice or more) with --target, or a rig observations file")
+        raise InputError(
+            "no input", hint="pass --camera NAME=GLOB (twice or more) with --target, or a rig observations file"
+        )
     res = calibrate_rig(
         rig_obs,
         reference=a.reference,

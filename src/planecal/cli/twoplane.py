@@ -1,0 +1,457 @@
+"""CLI commands of issue 4 (Wei & Ma 1994): the two-plane model, the explicit radial correction, 3-D measurement.
+
+    planecal calibrate-twoplane observations.json [--order 2] [--no-perspectivity] [--planes A,B]
+                                [--parallel | --ordinary] [--margin PX] [--camera NAME] -o model.json
+    planecal correct-radial observations.json [--views A,B] [--centre U,V] [--refine] -o correction.json
+    planecal measure --camera left.json --camera right.json points.json [-o points3d.json]
+
+``measure`` takes two or more cameras of any kind in one world frame: a ``planecal-twoplane``
+model, a ``planecal-camera`` result with ``cam_from_world`` (a calibration from planes at known
+positions: Tsai, Classic, M-matrix, C'M-matrix; the C'M-matrix result carries its radial
+correction and is applied to corrected pixels), or one camera of a ``planecal-rig`` result as
+``rig.json:NAME``. The image points file (``planecal-image-points``)::
+
+    {"format": "planecal-image-points", "version": 1,
+     "points": [[[u, v], ...],        # camera 1 (the first --camera), N points
+                [[u, v], ...]],       # camera 2, the same N points in the same order
+     "ids": [0, 1, ...]}              # optional: N labels written to the output
+
+``null`` in place of ``[u, v]`` marks a point the camera does not see. The output
+(``planecal-points3d``) holds ``points`` (N x 3, world frame of the cameras, ``null`` where
+undetermined), ``distance`` (closest-approach distance, same unit), ``valid`` and ``n_rays``.
+Commands register themselves with :func:`planecal.cli.main.command`.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .._errors import FileFormatError, InputError
+from .._util import write_json
+from .main import add_output, check_output, command, eprint
+
+__all__ = ["IMAGE_POINTS_FORMAT", "POINTS3D_FORMAT", "load_measuring_camera", "read_image_points"]
+
+IMAGE_POINTS_FORMAT = "planecal-image-points"
+POINTS3D_FORMAT = "planecal-points3d"
+_VERSION = 1
+
+
+# ----------------------------------------------------------------------------- shared helpers
+def _read_observations(path: str, camera: str | None):
+    """One camera's Observations from a single-camera or rig observations file."""
+    from ..observations import RIG_FORMAT, Observations, RigObservations, _read_json
+
+    d = _read_json(path)
+    if d.get("format") == RIG_FORMAT:
+        rig = RigObservations.load(path)
+        if camera is None:
+            raise InputError(
+                f"{path} holds the observations of several cameras ({', '.join(rig.cameras)})",
+                hint="pick one with --camera NAME; each camera is calibrated separately",
+            )
+        if camera not in rig.cameras:
+            raise InputError(f"{path}: no camera named {camera!r} (cameras: {', '.join(rig.cameras)})")
+        return rig.cameras[camera]
+    if camera is not None:
+        raise InputError(f"--camera {camera}: {path} holds the observations of a single camera")
+    return Observations.load(path)
+
+
+def _names(text: str | None, option: str) -> list[str] | None:
+    if text is None:
+        return None
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    if not names:
+        raise InputError(f"{option} needs comma-separated view names, got {text!r}")
+    return names
+
+
+def _fmt_xyz(p) -> str:
+    return "(" + ", ".join(f"{x:.3f}" for x in p) + ")"
+
+
+# ----------------------------------------------------------------------------- calibrate-twoplane
+def _setup_calibrate_twoplane(p):
+    p.add_argument("observations", help="observations file whose calibration views have world_from_board")
+    p.add_argument("--order", type=int, default=2, choices=[1, 2, 3],
+                   help="order n of the projective mappings (the paper's TP1, TP2; default %(default)s)")
+    p.add_argument("--no-perspectivity", action="store_true",
+                   help="do not impose the pinhole constraint B = C A (four independent mappings)")
+    p.add_argument("--planes", default=None, metavar="A,B",
+                   help="names of the two calibration views (plane 1 first); default: the pair farthest apart")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--parallel", dest="parallel", action="store_const", const=True, default=None,
+                   help="the planes are parallel (constraints C1p-C5p); checked against the transforms")
+    g.add_argument("--ordinary", dest="parallel", action="store_const", const=False,
+                   help="the planes are in ordinary position (C1-C5); checked against the transforms")
+    p.add_argument("--margin", type=float, default=0.0, metavar="PX",
+                   help="pixels by which the valid image region is grown (default %(default)s: no extrapolation)")
+    p.add_argument("--camera", default=None, metavar="NAME", help="the camera of a rig observations file")
+    p.add_argument("--max-iterations", type=int, default=100, help="LM iteration limit per mapping")
+    add_output(p)
+    p.add_argument("-q", "--quiet", action="store_true")
+
+
+def format_twoplane(res, path: str | None = None) -> str:
+    """Plain-text summary of a :class:`~planecal.solvers.twoplane.TwoPlaneResult`."""
+    cam = res.camera
+    kind = "parallel (C1p-C5p)" if cam.parallel else "ordinary position (C1-C5)"
+    lines = [
+        f"two-plane model: order {cam.order}, {'with' if cam.perspectivity else 'without'} the perspectivity, "
+        f"image {cam.image_size[0]} x {cam.image_size[1]} px",
+        f"calibration planes: 1 = {res.planes[0]}, 2 = {res.planes[1]} ({kind}, separation "
+        f"{abs(cam.plane1_from_plane2.R[:, 2] @ cam.plane1_from_plane2.t):.6g} mm along plane 2's normal)",
+        "residuals            plane 1 RMS / max      plane 2 RMS / max",
+        f"  back-projection    {res.backprojection_rms_mm[0]:.4g} / {res.backprojection_max_mm[0]:.4g} mm"
+        f"{'':6}{res.backprojection_rms_mm[1]:.4g} / {res.backprojection_max_mm[1]:.4g} mm",
+        f"  projection         {res.projection_rms_px[0]:.4g} / {res.projection_max_px[0]:.4g} px"
+        f"{'':6}{res.projection_rms_px[1]:.4g} / {res.projection_max_px[1]:.4g} px",
+        f"perspective centre (world): {_fmt_xyz(res.centre)} mm "
+        f"({'Lemma 3' if res.centre_method == 'lemma3' else 'ray intersection'})",
+    ]
+    c = res.constraints
+    worst = int(np.argmax(c.relative)) if len(c.relative) else 0
+    state = "imposed" if cam.perspectivity else "not imposed; of the best homography between the back-projections"
+    lines.append(
+        f"perspectivity constraints ({state}): max relative violation {c.max_relative:.2e}"
+        + (f" ({c.names[worst]})" if len(c.names) else "") + f", coordinate-free {c.coordinate_free:.2e}"
+    )
+    if res.physical is not None:
+        K = res.physical.K
+        lines.append(f"Lemma 4: fx {K[0, 0]:.6g}, fy {K[1, 1]:.6g}, cx {K[0, 2]:.6g}, cy {K[1, 2]:.6g}, "
+                     f"skew {K[0, 1]:.3g} px")
+    lines.append(f"valid region margin {cam.margin:g} px; LM iterations "
+                 + ", ".join(f"{k} {v}" for k, v in res.iterations.items())
+                 + ("" if res.converged else " (NOT all converged)"))
+    if path:
+        lines.append(f"-> {path}")
+    return "\n".join(lines)
+
+
+def _check_position(obs, planes, parallel: bool) -> None:
+    """``--parallel`` / ``--ordinary`` must match the plane transforms (in the command's words)."""
+    from ..solvers.twoplane import planes_parallel, select_planes
+
+    v1, v2 = select_planes(obs, planes)
+    rel = v1.world_from_board.inverse() @ v2.world_from_board
+    is_par = planes_parallel(rel)
+    if parallel == is_par:
+        return
+    angle = float(np.degrees(np.arccos(np.clip(abs(rel.R[2, 2]), 0.0, 1.0))))
+    if parallel:
+        raise InputError(
+            f"--parallel was given, but the calibration planes {v1.name!r} and {v2.name!r} are not parallel "
+            f"(their normals differ by {angle:.3g} deg)",
+            hint="use --ordinary (constraints C1-C5), or omit both to decide from the plane transforms",
+        )
+    raise InputError(
+        f"--ordinary was given, but the calibration planes {v1.name!r} and {v2.name!r} are parallel "
+        f"(their normals differ by {angle:.2g} deg)",
+        hint="use --parallel (constraints C1p-C5p), or omit both to decide from the plane transforms",
+    )
+
+
+@command("calibrate-twoplane", _setup_calibrate_twoplane)
+def cmd_calibrate_twoplane(a) -> int:
+    """Calibrate the implicit two-plane camera model (Wei & Ma 1994) from two planes at known positions."""
+    from ..solvers.twoplane import calibrate_twoplane
+
+    check_output(a.output, a.force)
+    if not (math.isfinite(a.margin) and a.margin >= 0):
+        raise InputError(f"--margin must be a non-negative number of pixels, got {a.margin}")
+    obs = _read_observations(a.observations, a.camera)
+    planes = _names(a.planes, "--planes")
+    if a.parallel is not None:
+        _check_position(obs, planes, a.parallel)
+    res = calibrate_twoplane(
+        obs,
+        planes=planes,
+        order=a.order,
+        perspectivity=not a.no_perspectivity,
+        parallel=a.parallel,
+        margin=a.margin,
+        max_iterations=a.max_iterations,
+    )
+    if not res.converged:
+        eprint("warning: an LM estimation stopped at its iteration limit (see the iterations below)")
+    res.camera.save(a.output, force=a.force)
+    if not a.quiet:
+        print(format_twoplane(res, a.output))
+    return 0
+
+
+# ----------------------------------------------------------------------------- correct-radial
+def _setup_correct_radial(p):
+    p.add_argument("observations", help="observations of a grid target (its rows and columns are the collinear sets)")
+    p.add_argument("--views", default=None, metavar="A,B,...", help="use only these views (default: all, pooled)")
+    p.add_argument("--camera", default=None, metavar="NAME", help="the camera of a rig observations file")
+    p.add_argument("--centre", default=None, metavar="U,V", help="start of the centre search (default: frame centre)")
+    p.add_argument("--centre-residual", default="sampson", choices=["sampson", "paper"],
+                   help="step A residual: Sampson distance (default) or the paper's eq. 43")
+    p.add_argument("--parametrisation", default="paper", choices=["paper", "alpha-beta"],
+                   help="step B unknowns: (k1', k) with the special first step (default) or (k1' k^2, k1')")
+    p.add_argument("--min-line-distance", type=float, default=0.1,
+                   help="step A uses lines at least this fraction of the half diagonal from the centre")
+    p.add_argument("--refine", action="store_true", help="joint refinement of all four parameters (extension)")
+    add_output(p)
+    p.add_argument("-q", "--quiet", action="store_true")
+
+
+def format_radial(corr, path: str | None = None) -> str:
+    """Plain-text summary of a :class:`~planecal.solvers.radial_invariants.RadialCorrection`."""
+    d = corr.diagnostics
+    lines = [f"distortion centre (u0~, v0~): ({corr.centre[0]:.3f}, {corr.centre[1]:.3f}) px",
+             f"k1' = {corr.k1p:.6e} px^-2, k = {corr.k:.6f}"]
+    if d is not None:
+        cs = d.centre_std
+        lines += [
+            f"data: {d.n_lines} collinear sets, {d.n_quadruples} quadruples (step A), {d.n_triplets} triplets (step B)",
+            f"step A: {d.centre_residual} residual RMS {d.centre_rms:.3g}, condition {d.centre_condition:.3g}, "
+            f"centre std ({cs[0]:.3g}, {cs[1]:.3g}) px, {d.centre_iterations} iterations"
+            + ("" if d.centre_determined else " -- centre UNDETERMINED"),
+            f"step B: collinearity RMS {d.k_rms:.3g} px, condition {d.k_condition:.3g}, std k1' {d.k_std[0]:.3g}, "
+            f"k {d.k_std[1]:.3g}, {d.k_iterations} iterations",
+            f"line straightness (RMS from the fitted line): {d.collinearity_rms_before:.3f} px before, "
+            f"{d.collinearity_rms_after:.3f} px after the correction",
+        ]
+        if d.refined:
+            lines.append(f"joint refinement: RMS {d.joint_rms:.3g}")
+        lines += [f"note: {m}" for m in d.messages]
+    if path:
+        lines.append(f"-> {path}")
+    return "\n".join(lines)
+
+
+def _pair(text: str, option: str) -> tuple[float, float]:
+    try:
+        u, v = (float(x) for x in text.split(","))
+    except ValueError:
+        raise InputError(f"{option} must look like 255.5,255.5, got {text!r}") from None
+    if not (math.isfinite(u) and math.isfinite(v)):
+        raise InputError(f"{option} must be finite, got {text!r}")
+    return u, v
+
+
+@command("correct-radial", _setup_correct_radial)
+def cmd_correct_radial(a) -> int:
+    """Explicit radial-distortion correction by cross ratios and collinearity (Wei & Ma 1994 §IV)."""
+    from ..observations import Observations
+    from ..solvers.radial_invariants import estimate_radial_correction
+
+    check_output(a.output, a.force)
+    obs = _read_observations(a.observations, a.camera)
+    views = _names(a.views, "--views")
+    if views is not None:
+        missing = [n for n in views if n not in obs.names]
+        if missing:
+            raise InputError(f"--views: no view named {', '.join(map(repr, missing))} "
+                             f"(views: {', '.join(obs.names)})")
+        obs = Observations(obs.image_size, [v for v in obs.views if v.name in views], obs.target, obs.units)
+    corr = estimate_radial_correction(
+        obs,
+        centre0=None if a.centre is None else _pair(a.centre, "--centre"),
+        centre_residual=a.centre_residual,
+        parametrisation=a.parametrisation,
+        min_line_distance=a.min_line_distance,
+        refine=a.refine,
+    )
+    corr.save(a.output, force=a.force)
+    if not a.quiet:
+        print(format_radial(corr, a.output))
+    return 0
+
+
+# ----------------------------------------------------------------------------- measure
+def _load_any(path: str, load):
+    """``planecal.io.results.load``, plus rig results (``planecal-rig``) read directly.
+
+    (``io.results`` looks for ``solvers.rig.RIG_RESULT_FORMAT``, which the rig module names
+    ``RIG_FORMAT``, so it does not recognise rig results yet.)
+    """
+    from ..observations import _read_json
+
+    d = _read_json(path)
+    try:
+        from ..solvers.rig import RIG_FORMAT, RigResult
+    except ImportError:  # pragma: no cover
+        return load(path)
+    if d.get("format") == RIG_FORMAT:
+        return RigResult.from_dict(d, str(path))
+    return load(path)
+
+
+def load_measuring_camera(spec: str):
+    """A camera with ``rays`` in a world frame from ``FILE`` or ``FILE:NAME`` (rig camera).
+
+    Accepted: ``planecal-twoplane`` (:class:`~planecal.solvers.twoplane.TwoPlaneCamera`);
+    ``planecal-camera`` with ``cam_from_world`` (:class:`~planecal.models.PosedCamera`, or the
+    C'M-matrix camera on corrected pixels when the result holds a radial correction);
+    ``planecal-rig`` with ``:NAME``.
+
+    Raises
+    ------
+    InputError
+        A file of another kind, a camera without a world pose, an unknown rig camera.
+    """
+    from ..io.results import load
+    from ..models.camera import PosedCamera
+    from ..solvers.results import CalibrationResult
+
+    path, name = spec, None
+    if not Path(spec).is_file() and ":" in spec:
+        head, tail = spec.rsplit(":", 1)
+        if Path(head).is_file():
+            path, name = head, tail
+    obj = _load_any(path, load)
+    kind = type(obj).__name__
+    try:
+        from ..solvers.twoplane import TwoPlaneCamera
+    except ImportError:  # pragma: no cover - the two-plane solver is part of the package
+        TwoPlaneCamera = ()  # noqa: N806
+    try:
+        from ..solvers.rig import RigResult
+    except ImportError:  # pragma: no cover
+        RigResult = ()  # noqa: N806
+    if RigResult and isinstance(obj, RigResult):
+        if name is None:
+            raise InputError(
+                f"camera {path} is a rig result with cameras {', '.join(obj.cameras)}",
+                hint=f"name one of them: --camera {path}:{next(iter(obj.cameras))}",
+            )
+        return obj.posed_camera(name)
+    if name is not None:
+        raise InputError(f"camera {spec}: ':{name}' selects a camera of a rig result, but {path} is a {kind}")
+    if TwoPlaneCamera and isinstance(obj, TwoPlaneCamera):
+        return obj
+    if isinstance(obj, CalibrationResult):
+        if obj.cam_from_world is None:
+            raise InputError(
+                f"camera {path} has no world pose (cam_from_world): it was calibrated from a board at unknown "
+                "poses, so its lines of sight are not in a common world frame",
+                hint="use a calibration from planes at known positions (Tsai, Classic, M-matrix), a two-plane "
+                "model, or a camera of a rig result (rig.json:NAME)",
+            )
+        rc = obj.options.get("radial_correction") if isinstance(obj.options, dict) else None
+        if rc is not None:
+            from ..solvers.radial_invariants import CorrectedPosedCamera, RadialCorrection
+
+            return CorrectedPosedCamera(RadialCorrection.from_dict(rc, f"{path}: radial_correction"), obj.camera,
+                                        obj.cam_from_world)
+        return PosedCamera(obj.camera, obj.cam_from_world)
+    raise InputError(
+        f"{path} is not a camera that can measure (it holds {kind})",
+        hint="pass a planecal-twoplane model, a planecal-camera result with cam_from_world, or rig.json:NAME",
+    )
+
+
+def read_image_points(path: str, n_cameras: int) -> tuple[list[np.ndarray], list | None]:
+    """Per camera (N, 2) pixels (NaN = not seen) and the optional ids of a ``planecal-image-points`` file."""
+    from ..observations import _read_json
+
+    d = _read_json(path)
+    if d.get("format") != IMAGE_POINTS_FORMAT:
+        raise FileFormatError(f"{path}: format is {d.get('format')!r}, expected {IMAGE_POINTS_FORMAT!r}",
+                              hint='write {"format": "planecal-image-points", "version": 1, '
+                              '"points": [[[u, v], ...] per camera]}')
+    if d.get("version") != _VERSION:
+        raise FileFormatError(f"{path}: unsupported {IMAGE_POINTS_FORMAT} version {d.get('version')!r}")
+    pts = d.get("points")
+    if not isinstance(pts, list) or not all(isinstance(p, list) for p in pts):
+        raise FileFormatError(f"{path}: 'points' must be a list with one list of [u, v] per camera")
+    if len(pts) != n_cameras:
+        raise InputError(f"{path} holds image points of {len(pts)} camera(s) but {n_cameras} cameras were given",
+                         hint="give one --camera per list of points, in the same order")
+    counts = [len(p) for p in pts]
+    if len(set(counts)) != 1:
+        raise InputError(
+            f"{path}: the cameras have different numbers of points ({', '.join(map(str, counts))}): "
+            "point k of every camera must be the same world point",
+            hint="use null for a point a camera does not see",
+        )
+    out = []
+    for c, p in enumerate(pts):
+        arr = np.full((len(p), 2), np.nan)
+        for k, uv in enumerate(p):
+            if uv is None:
+                continue
+            if not (isinstance(uv, list) and len(uv) == 2):
+                raise FileFormatError(f"{path}: camera {c + 1}, point {k}: expected [u, v] or null, got {uv!r}")
+            try:
+                arr[k] = [float(uv[0]), float(uv[1])]
+            except (TypeError, ValueError):
+                raise FileFormatError(f"{path}: camera {c + 1}, point {k}: not numbers: {uv!r}") from None
+        out.append(arr)
+    if counts[0] == 0:
+        raise InputError(f"{path}: no image points")
+    ids = d.get("ids")
+    if ids is not None and (not isinstance(ids, list) or len(ids) != counts[0]):
+        raise FileFormatError(f"{path}: 'ids' must be a list of {counts[0]} labels")
+    return out, ids
+
+
+def _setup_measure(p):
+    p.add_argument("points", help="planecal-image-points file: the corresponding pixels of each camera")
+    p.add_argument("--camera", action="append", required=True, metavar="FILE[:NAME]",
+                   help="a camera (give it two or more times): planecal-twoplane, planecal-camera with "
+                   "cam_from_world, or rig.json:NAME")
+    add_output(p, required=False)
+    p.add_argument("-q", "--quiet", action="store_true")
+
+
+@command("measure", _setup_measure)
+def cmd_measure(a) -> int:
+    """Triangulate corresponding image points of two or more calibrated cameras (3-D measurement)."""
+    from ..solvers.measure import measure
+
+    check_output(a.output, a.force)
+    if len(a.camera) < 2:
+        raise InputError(f"measure needs at least two cameras, got {len(a.camera)}",
+                         hint="give --camera once per camera, e.g. --camera left.json --camera right.json")
+    cams = [load_measuring_camera(s) for s in a.camera]
+    pix, ids = read_image_points(a.points, len(cams))
+    m = measure(cams, pix)
+    n = len(m.points)
+    if a.output:
+        payload = {
+            "format": POINTS3D_FORMAT,
+            "version": _VERSION,
+            "cameras": list(a.camera),
+            "units": "the world unit of the cameras (mm for the paper's set-up)",
+            "points": [p.tolist() if ok else None for p, ok in zip(m.points, m.valid)],
+            "distance": [float(x) if ok else None for x, ok in zip(m.distance, m.valid)],
+            "valid": m.valid.tolist(),
+            "n_rays": m.n_rays.tolist(),
+        }
+        if ids is not None:
+            payload["ids"] = ids
+        write_json(a.output, payload, force=a.force)
+    if not a.quiet:
+        labels = ids if ids is not None else list(range(n))
+        show = range(n) if n <= 50 else list(range(10))
+        print(f"{'point':>8} {'X':>12} {'Y':>12} {'Z':>12} {'distance':>10} rays")
+        for k in show:
+            if m.valid[k]:
+                X = m.points[k]
+                print(f"{str(labels[k]):>8} {X[0]:12.4f} {X[1]:12.4f} {X[2]:12.4f} {m.distance[k]:10.4f} "
+                      f"{m.n_rays[k]:>4}")
+            else:
+                print(f"{str(labels[k]):>8} {'-':>12} {'-':>12} {'-':>12} {'-':>10} {m.n_rays[k]:>4}")
+        if n > 50:
+            print(f"... ({n - 10} more; write them with -o)")
+        nv = int(m.valid.sum())
+        if nv:
+            dist = m.distance[m.valid]
+            print(f"{nv}/{n} points measured; closest-approach distance median {np.median(dist):.4g}, "
+                  f"max {np.max(dist):.4g} (world units)")
+        else:
+            print(f"0/{n} points measured")
+        if nv < n:
+            eprint(f"warning: {n - nv} point(s) not measured (fewer than two valid lines of sight: outside a "
+                   "camera's valid region, not seen, or parallel rays)")
+        if a.output:
+            print(f"-> {a.output}")
+    return 0
