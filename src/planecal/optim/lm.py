@@ -351,7 +351,7 @@ def schur_covariance(sys: SchurSystem, *, eliminated: bool = True):
         if nr:
             # V^-1 W^T = L^-T A^T, so cov_ee_e = V_e^-1 + L_e^-T A_e^T S^-1 A_e L_e^-1
             B = np.einsum("edc,red->ecr", Linv, A)  # (ne, b, nr)
-            cov_ee = Hee_inv + np.einsum("ecr,rs,eds->ecd", B, Sinv, B)
+            cov_ee = Hee_inv + np.matmul(B @ Sinv, np.swapaxes(B, 1, 2))
         else:
             cov_ee = Hee_inv
         cov_ee = cov_ee / (de[:, :, None] * de[:, None, :])

@@ -1,0 +1,1 @@
+"""Simulation layer: synthetic scenes, Cramér-Rao bounds, Monte-Carlo runs and paper experiments."""

@@ -1,0 +1,376 @@
+"""Synthetic scenes: planar grids, camera poses and noisy observations with known truth.
+
+The simulator behind the experiments of :mod:`planecal.sim.experiments` and the project's
+synthetic-truth tests. Everything follows CONVENTIONS.md:
+
+* board points in the board frame, ``Z = 0`` on a flat board (mm);
+* poses are ``cam_from_board`` (``X_cam = R X_board + t``), CV camera frame (x right, y down,
+  z forward);
+* pixels ``(u, v)`` with the centre of the top-left pixel at (0, 0), so a ``W x H`` image
+  covers ``[-0.5, W - 0.5] x [-0.5, H - 0.5]``.
+
+The Zhang Yong-jun 2003 set-up (spec ``planar_dlt_bundle.md`` §5; the poses are the spec's
+"our choice"): :func:`paper_camera`, :func:`paper_board`, :func:`paper_poses`,
+:func:`random_views`. The Table 2 camera with its lens distortion: :func:`table2_camera`.
+
+Construction of a pose (:func:`look_at`): the optical axis ``z_c`` points from the camera
+centre ``C`` to the target; ``x_c = normalise(z_c x up)``, ``y_c = z_c x x_c``, so the world
+direction ``up`` appears upwards (towards -v) in the image; then the camera is rolled about its
+optical axis: ``R = Rz(roll) R_0``. A positive roll turns the image of the scene from the
+u axis towards the v axis (clockwise on the screen).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._errors import InputError
+from ..geometry.pose import Pose
+from ..geometry.rotation import Rz
+from ..models.base import get_model
+from ..models.camera import Camera
+from ..models.photogrammetric import from_paper_frame
+from ..observations import Observations, View
+
+__all__ = [
+    "Scene",
+    "planar_grid",
+    "look_at",
+    "view_on_sphere",
+    "project_board",
+    "inside_image",
+    "visible_fraction",
+    "random_views",
+    "synthesize",
+    "paper_camera",
+    "table2_camera",
+    "paper_board",
+    "paper_poses",
+    "paper_scene",
+    "PAPER_F",
+    "PAPER_PP",
+    "PAPER_IMAGE_SIZE",
+    "PAPER_CENTERS",
+    "PAPER_ROLLS",
+    "TABLE2_INTERIOR",
+]
+
+#: Zhang Y-J 2003 §3.1 simulated camera: focal length (px), principal point (u0, v0) (px), image size.
+PAPER_F = 4457.0
+PAPER_PP = (650.0, 515.0)
+PAPER_IMAGE_SIZE = (1300, 1030)
+#: Camera centres (mm, board frame) of the five fixed poses of spec §5 ("our choice").
+PAPER_CENTERS = np.array(
+    [[600.0, 300.0, 1900.0], [-700.0, 200.0, 1850.0], [100.0, -800.0, 1800.0], [-300.0, -500.0, 1950.0],
+     [500.0, -400.0, 1900.0]]
+)
+#: Rolls (rad) about the optical axis of the five fixed poses (spec §5).
+PAPER_ROLLS = np.array([0.2, -0.4, 1.0, 2.3, -2.0])
+#: Table 2 of the paper (estimated interior orientation, photogrammetric frame, y up; P2 in that frame).
+TABLE2_INTERIOR = {
+    "f_x": 4426.135,
+    "f_y": 4418.137,
+    "x0": 652.120,
+    "y0": 514.730,
+    "K1": -7.4160e-9,
+    "K2": -4.5220e-15,
+    "P1": 6.4890e-7,
+    "P2": 6.6840e-7,
+}
+
+
+@dataclass
+class Scene:
+    """A camera, its poses and a board: everything needed to synthesise observations.
+
+    Attributes
+    ----------
+    camera
+        True intrinsics (any registered model).
+    poses
+        ``cam_from_board`` of every view.
+    board
+        (N, 3) true board points (board frame, mm).
+    design
+        (N, 3) design (nominal) board coordinates written into the observations, or None for
+        ``design == board`` (a perfect target).
+    """
+
+    camera: Camera
+    poses: list[Pose]
+    board: np.ndarray
+    design: np.ndarray | None = None
+
+    def observe(self, sigma: float, rng: np.random.Generator, *, drop_outside: bool = True) -> Observations:
+        """Noisy observations of this scene (see :func:`synthesize`)."""
+        return synthesize(self.camera, self.poses, self.board, sigma, rng, drop_outside=drop_outside,
+                          design=self.design)
+
+
+def planar_grid(nx: int, ny: int, pitch: float, *, centered: bool = True) -> np.ndarray:
+    """Points of an ``nx x ny`` planar grid in its plane ``Z = 0``.
+
+    Parameters
+    ----------
+    nx, ny
+        Number of points along X and Y (at least 2 each).
+    pitch
+        Spacing (length unit of the board, e.g. mm).
+    centered
+        Put the grid's centre at the origin (default); otherwise the first point is at the
+        origin and the grid extends along +X and +Y.
+
+    Returns
+    -------
+    (nx * ny, 3) array; X varies fastest (point ``k`` is at column ``k % nx``, row ``k // nx``).
+    """
+    if int(nx) < 2 or int(ny) < 2:
+        raise InputError(f"a grid needs at least 2 x 2 points, got {nx} x {ny}")
+    if not (pitch > 0):
+        raise InputError(f"grid pitch must be positive, got {pitch}")
+    nx, ny = int(nx), int(ny)
+    X, Y = np.meshgrid(np.arange(nx) * float(pitch), np.arange(ny) * float(pitch))
+    P = np.stack([X.ravel(), Y.ravel(), np.zeros(nx * ny)], -1)
+    if centered:
+        P[:, 0] -= (nx - 1) * pitch / 2.0
+        P[:, 1] -= (ny - 1) * pitch / 2.0
+    return P
+
+
+def look_at(center, target, up=(0.0, 1.0, 0.0), roll: float = 0.0) -> Pose:
+    """``cam_from_world`` of a camera at ``center`` looking at ``target`` (CV frame).
+
+    Parameters
+    ----------
+    center, target
+        (3,) camera centre and the point on the optical axis (world frame).
+    up
+        (3,) world direction that appears upwards (towards -v) in the image before the roll;
+        must not be parallel to the viewing direction. The default (+Y) suits a camera above
+        a board in ``Z = 0``: at zero roll the board's +X axis points right and +Y up.
+    roll
+        Rotation about the optical axis (rad): ``R = Rz(roll) R_0``.
+
+    Returns
+    -------
+    Pose
+        With ``pose.center == center`` and ``pose.R @ (target - center)`` along +z.
+    """
+    C = np.asarray(center, dtype=np.float64).reshape(3)
+    T = np.asarray(target, dtype=np.float64).reshape(3)
+    u = np.asarray(up, dtype=np.float64).reshape(3)
+    z = T - C
+    nz = np.linalg.norm(z)
+    if not nz > 0:
+        raise InputError("look_at: the camera centre coincides with the target")
+    z = z / nz
+    x = np.cross(z, u)
+    nx = np.linalg.norm(x)
+    if not nx > 1e-9 * max(np.linalg.norm(u), 1e-300):
+        raise InputError("look_at: the up vector is parallel to the viewing direction",
+                         hint="choose another up direction")
+    x = x / nx
+    y = np.cross(z, x)
+    R = Rz(float(roll)) @ np.stack([x, y, z])
+    return Pose(R, -R @ C)
+
+
+def view_on_sphere(target, distance: float, tilt: float, azimuth: float, roll: float = 0.0,
+                   up=(0.0, 1.0, 0.0)) -> Pose:
+    """Camera on a sphere about ``target`` above the plane ``Z = 0``, looking at ``target``.
+
+    The centre is ``target + distance (sin(tilt) cos(az), sin(tilt) sin(az), cos(tilt))``:
+    ``tilt`` (rad) is the angle between the optical axis and the board normal, ``azimuth``
+    (rad) the direction of the tilt in the board plane, measured from +X towards +Y.
+    """
+    T = np.asarray(target, dtype=np.float64).reshape(3)
+    d = np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), np.cos(tilt)])
+    return look_at(T + float(distance) * d, T, up, roll)
+
+
+def project_board(camera: Camera, pose: Pose, board) -> np.ndarray:
+    """Pixels ``(N, 2)`` of board points ``(N, 3)`` seen from ``pose`` (NaN behind the camera)."""
+    return camera.project(pose.apply(np.asarray(board, dtype=np.float64)))
+
+
+def inside_image(uv, image_size: tuple[int, int]) -> np.ndarray:
+    """Mask of pixels ``(..., 2)`` inside a ``(W, H)`` image, ``[-0.5, W-0.5] x [-0.5, H-0.5]``."""
+    uv = np.asarray(uv, dtype=np.float64)
+    W, H = image_size
+    with np.errstate(invalid="ignore"):
+        return (
+            np.isfinite(uv).all(-1)
+            & (uv[..., 0] >= -0.5) & (uv[..., 0] <= W - 0.5)
+            & (uv[..., 1] >= -0.5) & (uv[..., 1] <= H - 0.5)
+        )
+
+
+def visible_fraction(camera: Camera, pose: Pose, board, image_size: tuple[int, int] | None = None) -> float:
+    """Fraction of the board points whose noise-free projection falls inside the image."""
+    size = camera.image_size if image_size is None else image_size
+    return float(inside_image(project_board(camera, pose, board), size).mean())
+
+
+def random_views(
+    rng: np.random.Generator,
+    n: int,
+    camera: Camera,
+    board,
+    *,
+    tilt_deg: tuple[float, float] = (15.0, 35.0),
+    azimuth_deg: tuple[float, float] = (0.0, 360.0),
+    roll_deg: tuple[float, float] = (-180.0, 180.0),
+    distance: tuple[float, float] = (1900.0, 2100.0),
+    target=(0.0, 0.0, 0.0),
+    min_visible: float = 0.8,
+    max_attempts: int = 10000,
+) -> list[Pose]:
+    """Random camera poses above a board, per spec ``planar_dlt_bundle.md`` §5.
+
+    Each view: tilt uniform in ``tilt_deg``, azimuth uniform in ``azimuth_deg``, roll uniform
+    in ``roll_deg`` (all degrees), distance from ``target`` uniform in ``distance`` (mm; ours:
+    1.9-2.1 m, the range of the five fixed poses), camera looking at ``target`` (the grid
+    origin) with ``up = +Y`` (see :func:`view_on_sphere`). A draw in which fewer than
+    ``min_visible`` of the board points project inside the image is rejected and redrawn.
+
+    Raises
+    ------
+    InputError
+        If ``max_attempts`` draws do not give ``n`` acceptable views (board too large).
+    """
+    board = np.asarray(board, dtype=np.float64)
+    poses: list[Pose] = []
+    attempts = 0
+    while len(poses) < n:
+        if attempts >= max_attempts:
+            raise InputError(
+                f"random_views: only {len(poses)} of {n} views had {min_visible:.0%} of the points in the "
+                f"image after {max_attempts} draws",
+                hint="move the camera further away or use a smaller board",
+            )
+        attempts += 1
+        tilt, az, roll = np.radians([rng.uniform(*tilt_deg), rng.uniform(*azimuth_deg), rng.uniform(*roll_deg)])
+        d = rng.uniform(*distance)
+        pose = view_on_sphere(target, d, tilt, az, roll)
+        if visible_fraction(camera, pose, board) >= min_visible:
+            poses.append(pose)
+    return poses
+
+
+def synthesize(
+    camera: Camera,
+    poses: Sequence[Pose],
+    board,
+    sigma: float,
+    rng: np.random.Generator | None,
+    image_size: tuple[int, int] | None = None,
+    drop_outside: bool = True,
+    *,
+    design=None,
+    names: Sequence[str] | None = None,
+) -> Observations:
+    """Observations of ``board`` by ``camera`` from each pose, with Gaussian pixel noise.
+
+    Parameters
+    ----------
+    camera
+        True camera (any registered model; distortion is applied by its ``project``).
+    poses
+        ``cam_from_board`` of every view.
+    board
+        (N, 3) true board points.
+    sigma
+        Standard deviation (pixels) of the i.i.d. zero-mean Gaussian noise added to u and v.
+    rng
+        Random generator (may be None when ``sigma == 0``).
+    image_size
+        ``(W, H)``; default ``camera.image_size``.
+    drop_outside
+        Drop the points whose *noise-free* projection is outside the image (or behind the
+        camera), so the set of observed points does not depend on the noise; points behind
+        the camera are always dropped.
+    design
+        (N, 3) design coordinates written as the object points (default: ``board``), e.g. a
+        perturbed copy of the true board for the rigorous-bundle simulations.
+    names
+        View names (default ``img01``, ``img02``, ...).
+
+    Returns
+    -------
+    Observations
+        With ``ids`` = board-point indices, so the board points can be refined.
+    """
+    board = np.asarray(board, dtype=np.float64)
+    if board.ndim != 2 or board.shape[1] != 3:
+        raise InputError(f"board must have shape (N, 3), got {board.shape}")
+    design = board if design is None else np.asarray(design, dtype=np.float64)
+    if design.shape != board.shape:
+        raise InputError(f"design points {design.shape} do not match the board {board.shape}")
+    if not (sigma >= 0):
+        raise InputError(f"noise sigma must be >= 0, got {sigma}")
+    if sigma > 0 and rng is None:
+        raise InputError("a random generator is needed for sigma > 0")
+    size = camera.image_size if image_size is None else tuple(int(s) for s in image_size)
+    names = [f"img{i + 1:02d}" for i in range(len(poses))] if names is None else list(names)
+    if len(names) != len(poses):
+        raise InputError(f"{len(names)} names for {len(poses)} poses")
+    views = []
+    ids_all = np.arange(len(board))
+    for name, pose in zip(names, poses):
+        uv = project_board(camera, pose, board)
+        keep = inside_image(uv, size) if drop_outside else np.isfinite(uv).all(-1)
+        m = uv[keep]
+        if sigma > 0:
+            m = m + rng.normal(0.0, sigma, m.shape)
+        views.append(View(name, design[keep], m, ids_all[keep]))
+    return Observations(size, views, target=f"synthetic:{len(board)}pts", units="mm")
+
+
+# ---------------------------------------------------------------------- the paper's set-up
+def paper_camera(model: str = "photogrammetric") -> Camera:
+    """The simulated camera of Zhang Y-J 2003 §3.1: f = 4457 px, (u0, v0) = (650, 515), 1300 x 1030.
+
+    Square pixels, zero skew, no distortion. The default model is ``photogrammetric`` (the
+    estimator's model, distortion zero); any registered model may be asked for.
+    """
+    p = get_model(model).default_params(PAPER_F, PAPER_F, *PAPER_PP)
+    return Camera(model, p, PAPER_IMAGE_SIZE)
+
+
+def table2_camera() -> Camera:
+    """Camera with the interior orientation of the paper's Table 2 (model ``photogrammetric``).
+
+    The paper's ``(x0, y0) = (652.120, 514.730)`` is used as the pixel principal point
+    ``(u0, v0)`` (its sign convention for y is unknown, CONVENTIONS §3.3); ``K1, K2, P1, P2`` are
+    the paper's values in its y-up frame, converted by :func:`from_paper_frame`
+    (``P2_pix = -P2``). Image 1300 x 1030.
+    """
+    t = TABLE2_INTERIOR
+    p = from_paper_frame(t["f_x"], t["f_y"], t["x0"], -t["y0"], t["K1"], t["K2"], t["P1"], t["P2"])
+    return Camera("photogrammetric", p, PAPER_IMAGE_SIZE)
+
+
+def paper_board(nx: int = 25, ny: int = 20, pitch: float = 18.0) -> np.ndarray:
+    """The simulated grid: 25 x 20 = 500 points at 18 mm (432 x 342 mm), centred, Z = 0 (spec §5)."""
+    return planar_grid(nx, ny, pitch, centered=True)
+
+
+def paper_poses(centers=None, rolls=None, target=(0.0, 0.0, 0.0)) -> list[Pose]:
+    """The five fixed poses of spec §5.
+
+    Camera centres :data:`PAPER_CENTERS` (mm), each looking at ``target`` (default: exactly
+    the grid origin, the centre of :func:`paper_board`) with ``up = +Y`` and the rolls
+    :data:`PAPER_ROLLS` (rad) about the optical axis (:func:`look_at`). Tilts 16.6-24.1 deg,
+    distances 1.97-2.04 m; views 4 and 5 (rolls 2.3 and -2.0 rad) have ``|kappa| > 90 deg``.
+    """
+    C = PAPER_CENTERS if centers is None else np.asarray(centers, dtype=np.float64)
+    r = PAPER_ROLLS if rolls is None else np.asarray(rolls, dtype=np.float64)
+    return [look_at(c, target, (0.0, 1.0, 0.0), float(k)) for c, k in zip(C, r)]
+
+
+def paper_scene(camera: Camera | None = None) -> Scene:
+    """Camera (default :func:`paper_camera`), the five fixed poses and the 500-point grid."""
+    return Scene(paper_camera() if camera is None else camera, paper_poses(), paper_board())

@@ -1,0 +1,201 @@
+"""Tests of planecal.sim.scene: grids, look-at poses, random views and synthesis."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planecal import InputError
+from planecal.geometry.frames import exterior_from_cam_from_world
+from planecal.models.camera import Camera
+from planecal.sim.scene import (
+    PAPER_CENTERS,
+    PAPER_ROLLS,
+    inside_image,
+    look_at,
+    paper_board,
+    paper_camera,
+    paper_poses,
+    paper_scene,
+    planar_grid,
+    project_board,
+    random_views,
+    synthesize,
+    table2_camera,
+    view_on_sphere,
+    visible_fraction,
+)
+
+from conftest import confirm_equal
+
+
+def test_planar_grid_layout():
+    g = planar_grid(4, 3, 10.0, centered=False)
+    assert g.shape == (12, 3)
+    confirm_equal(g[:4, 0], [0, 10, 20, 30], what="X varies fastest")
+    confirm_equal(g[::4, 1], [0, 10, 20], what="Y by rows")
+    confirm_equal(g[:, 2], 0.0, what="Z = 0")
+    c = planar_grid(4, 3, 10.0)
+    confirm_equal(c.mean(0), 0.0, atol=1e-12, what="centred")
+    confirm_equal(c - c[0], g - g[0], atol=1e-12, what="same shape")
+    b = paper_board()
+    assert b.shape == (500, 3)
+    confirm_equal(np.ptp(b[:, :2], 0), [432.0, 342.0], atol=1e-12, what="25x20 at 18 mm")
+    with pytest.raises(InputError):
+        planar_grid(1, 5, 1.0)
+    with pytest.raises(InputError):
+        planar_grid(3, 3, 0.0)
+
+
+def test_look_at_geometry():
+    C = np.array([300.0, -200.0, 1500.0])
+    T = np.array([10.0, 20.0, 0.0])
+    pose = look_at(C, T, roll=0.0)
+    confirm_equal(pose.R @ pose.R.T, np.eye(3), atol=1e-14, what="orthonormal")
+    confirm_equal(np.linalg.det(pose.R), 1.0, atol=1e-14, what="proper rotation")
+    confirm_equal(pose.center, C, atol=1e-10, what="camera centre")
+    Xt = pose.apply(T)
+    confirm_equal(Xt[:2], 0.0, atol=1e-10, what="target on the optical axis")
+    assert Xt[2] > 0
+    # the up direction (+Y) appears upwards in the image: smaller v, same side in u
+    up = pose.apply(T + [0.0, 1.0, 0.0]) - Xt
+    assert up[1] < 0 and abs(up[0]) < 1e-12
+    # roll rotates the image from the u axis towards the v axis by +roll
+    roll = 0.7
+    pr = look_at(C, T, roll=roll)
+    X = np.array([[50.0, 30.0, 0.0], [-20.0, 80.0, 0.0]])
+    a = pose.apply(X)
+    b = pr.apply(X)
+    ang = np.arctan2(b[:, 1], b[:, 0]) - np.arctan2(a[:, 1], a[:, 0])
+    confirm_equal(np.angle(np.exp(1j * ang)), roll, atol=1e-12, what="roll angle in the image")
+    with pytest.raises(InputError):
+        look_at([0, 0, 10], [0, 0, 0], up=(0, 0, 1))
+    with pytest.raises(InputError):
+        look_at([1, 2, 3], [1, 2, 3])
+
+
+def test_look_at_roll_is_kappa():
+    # with up = +Y the photogrammetric kappa (CONVENTIONS §3.4) equals the roll exactly
+    for roll in (0.0, 0.3, -1.2, 2.5, -3.0):
+        pose = look_at([200.0, -500.0, 1800.0], [0, 0, 0], roll=roll)
+        confirm_equal(exterior_from_cam_from_world(pose)["kappa"], roll, atol=1e-12, what="kappa")
+
+
+def test_view_on_sphere_tilt_and_distance():
+    pose = view_on_sphere([5.0, -3.0, 0.0], 2000.0, np.radians(25.0), np.radians(130.0), 0.4)
+    z_axis = pose.R[2]  # optical axis in board coordinates
+    confirm_equal(np.degrees(np.arccos(-z_axis[2])), 25.0, atol=1e-10, what="tilt")
+    confirm_equal(np.linalg.norm(pose.center - [5.0, -3.0, 0.0]), 2000.0, atol=1e-9, what="distance")
+    d = pose.center[:2] - [5.0, -3.0]
+    confirm_equal(np.degrees(np.arctan2(d[1], d[0])), 130.0, atol=1e-10, what="azimuth")
+
+
+def test_paper_poses():
+    cam = paper_camera()
+    B = paper_board()
+    poses = paper_poses()
+    assert len(poses) == 5
+    kappas = []
+    for pose, C in zip(poses, PAPER_CENTERS):
+        confirm_equal(pose.center, C, atol=1e-9, what="centre")
+        confirm_equal(pose.apply(np.zeros(3))[:2], 0.0, atol=1e-9, what="looks at the grid origin")
+        tilt = np.degrees(np.arccos(-pose.R[2, 2]))
+        assert 15.0 < tilt < 25.0
+        kappas.append(exterior_from_cam_from_world(pose)["kappa"])
+        assert visible_fraction(cam, pose, B) > 0.95
+    confirm_equal(kappas, PAPER_ROLLS, atol=1e-12, what="kappa = roll")
+    assert sum(abs(k) > np.pi / 2 for k in kappas) == 2
+    confirm_equal(cam.params[:5], [4457.0, 4457.0, 650.0, 515.0, 0.0], what="paper camera")
+    assert cam.image_size == (1300, 1030)
+    sc = paper_scene()
+    assert len(sc.poses) == 5 and sc.board.shape == (500, 3)
+
+
+def test_inside_image_convention():
+    uv = np.array([[-0.5, -0.5], [1299.5, 1029.5], [-0.51, 3.0], [3.0, 1029.6], [np.nan, 1.0]])
+    assert inside_image(uv, (1300, 1030)).tolist() == [True, True, False, False, False]
+
+
+@pytest.mark.parametrize("camera", [paper_camera(), table2_camera()], ids=["paper", "table2"])
+def test_synthesize_noise_free_is_the_projection(camera):
+    B = paper_board()
+    poses = paper_poses()
+    obs = synthesize(camera, poses, B, 0.0, None)
+    assert len(obs) == 5 and obs.image_size == (1300, 1030)
+    for v, pose in zip(obs.views, poses):
+        Xc = pose.apply(B[v.ids])
+        confirm_equal(v.object_points, B[v.ids], what="object points = board")
+        confirm_equal(v.image_points, camera.project(Xc), atol=1e-9, what="image points")
+        # independent check of the lens model: correcting the measured points gives the pinhole image
+        if camera.model == "photogrammetric":
+            ideal = camera.lens.correct(camera.params, v.image_points)
+            pin = Xc[:, :2] / Xc[:, 2:] * camera.params[[0, 1]] + camera.params[[2, 3]]
+            confirm_equal(ideal, pin, atol=1e-8, what="correction of the synthesised points")
+        # exactly the points inside the image are kept
+        all_uv = project_board(camera, pose, B)
+        assert set(v.ids.tolist()) == set(np.flatnonzero(inside_image(all_uv, obs.image_size)).tolist())
+    # the distorted camera moves the corner points by several pixels
+    if camera.model == "photogrammetric" and camera.params[5] != 0.0:
+        d = obs.views[0].image_points - paper_camera().project(poses[0].apply(B[obs.views[0].ids]))
+        assert np.abs(d).max() > 2.0
+
+
+def test_synthesize_noise_statistics():
+    rng = np.random.default_rng(7)
+    cam = paper_camera()
+    B = paper_board()
+    poses = paper_poses()
+    clean = synthesize(cam, poses, B, 0.0, None)
+    noisy = synthesize(cam, poses, B, 0.3, rng)
+    e = np.concatenate([n.image_points - c.image_points for n, c in zip(noisy.views, clean.views)])
+    n = e.size
+    # sample variance of n i.i.d. N(0, 0.09): relative sd sqrt(2/n) ~ 0.01; 5 sd tolerance
+    confirm_equal(np.mean(e**2), 0.09, rtol=5 * np.sqrt(2.0 / n), what="noise variance")
+    confirm_equal(np.mean(e), 0.0, atol=5 * 0.3 / np.sqrt(n), what="noise mean")
+    assert abs(np.corrcoef(e[:, 0], e[:, 1])[0, 1]) < 5 / np.sqrt(len(e))
+    # reproducible
+    again = synthesize(cam, poses, B, 0.3, np.random.default_rng(7))
+    confirm_equal(again.views[3].image_points, noisy.views[3].image_points, what="same seed")
+
+
+def test_synthesize_drop_outside_and_design():
+    cam = paper_camera()
+    B = planar_grid(40, 40, 18.0)  # larger than the field of view
+    pose = paper_poses()[0]
+    kept = synthesize(cam, [pose], B, 0.0, None).views[0]
+    full = synthesize(cam, [pose], B, 0.0, None, drop_outside=False).views[0]
+    assert len(kept) < len(full) == 1600
+    assert inside_image(kept.image_points, cam.image_size).all()
+    design = B + 0.25
+    v = synthesize(cam, [pose], B, 0.0, None, design=design).views[0]
+    confirm_equal(v.object_points, design[v.ids], what="design coordinates written")
+    confirm_equal(v.image_points, kept.image_points, what="images of the true board")
+    with pytest.raises(InputError):
+        synthesize(cam, [pose], B, 0.5, None)
+    with pytest.raises(InputError):
+        synthesize(cam, [pose], B[:, :2], 0.0, None)
+
+
+def test_random_views_follow_the_spec():
+    cam = paper_camera()
+    B = paper_board()
+    poses = random_views(np.random.default_rng(3), 40, cam, B)
+    tilts = np.array([np.degrees(np.arccos(-p.R[2, 2])) for p in poses])
+    assert tilts.min() >= 15.0 and tilts.max() <= 35.0
+    dist = np.array([np.linalg.norm(p.center) for p in poses])
+    assert dist.min() >= 1900.0 and dist.max() <= 2100.0
+    assert min(visible_fraction(cam, p, B) for p in poses) >= 0.8
+    az = np.degrees(np.arctan2([p.center[1] for p in poses], [p.center[0] for p in poses]))
+    assert np.ptp(az) > 180.0  # azimuths spread over the circle
+    again = random_views(np.random.default_rng(3), 40, cam, B)
+    confirm_equal(again[-1].R, poses[-1].R, what="reproducible")
+    with pytest.raises(InputError):
+        random_views(np.random.default_rng(0), 2, cam, planar_grid(60, 60, 30.0), max_attempts=20)
+
+
+def test_synthesize_any_model():
+    cam = Camera("opencv5", [4457.0, 4457.0, 650.0, 515.0, 0.0, -0.1, 0.0, 0.0, 0.0, 0.0], (1300, 1030))
+    obs = synthesize(cam, paper_poses()[:2], paper_board(), 0.0, None)
+    v = obs.views[1]
+    confirm_equal(v.image_points, cam.project(paper_poses()[1].apply(v.object_points)), atol=1e-9,
+                  what="opencv5 projection")
