@@ -26,10 +26,12 @@ from ._errors import (
 from ._perf import tune_allocator as _tune_allocator
 from ._version import __version__
 from .geometry import Pose
+from .io.results import load
 from .models import Camera, available_models, get_model
 from .observations import Observations, RigObservations, View, load_observations
 from .solvers.measure import Measurement, measure
 from .solvers.results import CalibrationResult
+from .solvers.rig import RigResult, calibrate_rig
 from .solvers.single import calibrate
 from .solvers.twoplane import TwoPlaneCamera, TwoPlaneResult, calibrate_twoplane
 from .targets import Target, detect_images, parse_target
@@ -63,5 +65,8 @@ __all__ = [
     "TwoPlaneResult",
     "__version__",
     "calibrate_twoplane",
+    "RigResult",
+    "calibrate_rig",
+    "load",
     "measure",
 ]

@@ -78,6 +78,7 @@ def atomic_write_text(path: str | os.PathLike, text: str, *, force: bool = False
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 files; give the usual permissions
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -86,6 +87,12 @@ def atomic_write_text(path: str | os.PathLike, text: str, *, force: bool = False
             pass
         raise
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def write_json(path: str | os.PathLike, payload: dict, *, force: bool = False) -> Path:

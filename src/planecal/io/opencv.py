@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 
 from .._errors import InputError, OutputExistsError
-from .._util import write_json
+from .._util import _umask, write_json
 from ..models.camera import Camera
 
 __all__ = ["write_opencv_yaml", "write_intrinsics_json", "INTRINSICS_FORMAT"]
@@ -33,6 +33,7 @@ def _atomic_filestorage(path: Path, force: bool, write) -> Path:
             raise InputError(f"cannot write {path}")
         write(fs)
         fs.release()
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         try:

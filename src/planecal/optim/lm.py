@@ -204,9 +204,11 @@ def _schur_solve(Hrr, Hre, Hee, gr, ge, lam: float, want_var: bool = False):
         d_e = np.matmul(np.swapaxes(Linv, 1, 2), np.matmul(Linv, t[:, :, None]))[..., 0]
         var_e = np.einsum("edc,edc->ec", Linv, Linv)  # diag(L^-T L^-1)
         if Sinv is not None and A is not None:
-            # marginal: + diag(L^-T A^T S^-1 A L^-1)
-            Bm = np.matmul(np.swapaxes(Linv, 1, 2), A.reshape(nr, ne, b).transpose(1, 2, 0))  # (ne,b,nr)
-            var_e = var_e + np.einsum("ecr,ecr->ec", Bm @ Sinv, Bm)
+            # marginal: + diag(B S^-1 B^T) with B = L^-T A^T (ne, b, nr); with S = L_S L_S^T this is
+            # the squared column norms of L_S^-1 B^T (one triangular solve instead of B S^-1 B^T)
+            Bm = np.matmul(np.swapaxes(Linv, 1, 2), A.reshape(nr, ne, b).transpose(1, 2, 0))
+            Z = scipy.linalg.solve_triangular(cf[0], Bm.reshape(-1, nr).T, lower=cf[1], check_finite=False)
+            var_e = var_e + np.sum(Z * Z, axis=0).reshape(ne, b)
     else:
         d_e = np.zeros_like(ge)
         var_e = np.zeros_like(ge)

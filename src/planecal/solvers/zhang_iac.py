@@ -102,7 +102,7 @@ def zhang_intrinsics(H, image_size, *, skew: bool = True, fix_aspect: bool = Fal
         extra.append(big * np.array([1.0, 0, -1.0, 0, 0, 0]))
     if extra:
         A = np.concatenate([A, np.array(extra)], 0)
-    _, sv, Vt = np.linalg.svd(A)
+    _, sv, Vt = np.linalg.svd(A, full_matrices=False)
     if sv[-2] < 1e-9 * sv[0]:
         raise DegenerateGeometryError(
             "Zhang's closed form: the views give fewer than 5 independent IAC constraints "
