@@ -173,3 +173,36 @@ def test_detect_writes_observations(tmp_path):
     code, stdout, err = run("calibrate", out, "-o", tmp_path / "c.json", "--distortion", "k1,k2")
     assert code == 0, err
     assert json.loads((tmp_path / "c.json").read_text())["rms"] < 0.5
+
+
+@pytest.fixture(scope="module")
+def known_planes_obs(tmp_path_factory):
+    """The Wei & Ma replica's left camera: 15 planes at known depths (world_from_board)."""
+    from planecal.sim.experiments.weima1994 import VARIANTS, simulate_replica
+
+    rep = simulate_replica(VARIANTS["radial"], np.random.default_rng(5))
+    obs = rep.observations["left"]
+    keep = [i for i, v in enumerate(obs.views) if v.name in ("Dis36", "Dis50", "Dis62", "Dis71")]
+    path = tmp_path_factory.mktemp("wm") / "planes.json"
+    obs.subset(keep).save(path)
+    return path
+
+
+@pytest.mark.parametrize("method", ["tsai", "mmatrix", "classic"])
+def test_calibrate_baseline_methods(tmp_path, known_planes_obs, method):
+    out = tmp_path / f"{method}.json"
+    code, stdout, err = run("calibrate", known_planes_obs, "--method", method, "-o", out)
+    assert code == 0, err
+    d = json.loads(out.read_text())
+    assert d["method"].startswith(method[:4]) or method in d["method"].lower()
+    assert "cam_from_world" in d
+    # the replica's left camera (Table II Classic row): fx 929.7, fy 1428.3
+    tol = 0.02 if method == "mmatrix" else 0.002  # the M-matrix ignores the distortion
+    confirm_equal([d["K"][0][0], d["K"][1][1]], [929.7, 1428.3], rtol=tol, what=f"{method} fx fy")
+
+
+def test_baseline_methods_need_known_planes(tmp_path, zhang_obs):
+    code, _, err = run("calibrate", zhang_obs, "--method", "tsai", "-o", tmp_path / "t.json")
+    assert code == 2 and "known relative positions" in err and "world_from_board" in err
+    no_traceback(err)
+    assert not (tmp_path / "t.json").exists()

@@ -82,9 +82,9 @@ def add_model_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("model options (the same names as the Python API)")
     g.add_argument(
         "--distortion",
-        default="k1,k2,p1,p2,k3",
+        default=None,
         help="distortion terms to estimate: OpenCV names k1,k2,p1,p2,k3,k4,k5,k6,s1,s2,s3,s4, "
-        "the paper's K1,K2,P1,P2, or 'none' (default: %(default)s)",
+        "the paper's K1,K2,P1,P2, Wei & Ma's k1p, or 'none' (default: k1,k2,p1,p2,k3; k1p for --method classic)",
     )
     g.add_argument("--model", default=None, help="force a lens model (default: chosen from --distortion)")
     g.add_argument("--skew", action="store_true", help="estimate the skew (default: fixed at 0)")
@@ -104,7 +104,7 @@ def add_model_options(p: argparse.ArgumentParser) -> None:
 
 def model_kwargs(a: argparse.Namespace) -> dict:
     return dict(
-        distortion=a.distortion,
+        distortion="k1,k2,p1,p2,k3" if a.distortion is None else a.distortion,
         model=a.model,
         skew=a.skew,
         fix_aspect=a.fix_aspect,
@@ -165,9 +165,42 @@ def cmd_detect(a) -> int:
 def _setup_calibrate(p):
     p.add_argument("inputs", nargs="+", help="images (with --target) or one observations.json")
     p.add_argument("--target", default=None, help="target of the images, e.g. chessboard:9x6:30mm")
+    p.add_argument(
+        "--method",
+        default="bundle",
+        choices=["bundle", "tsai", "mmatrix", "classic"],
+        help="bundle: the planar method (Zhang Y-J 2003, default); tsai, mmatrix, classic: the baselines of "
+        "Wei & Ma 1994, which need planes at known positions (world_from_board in the observations file)",
+    )
+    p.add_argument("--sx", type=float, default=None, help="tsai with coplanar points: the known scale factor s_x")
+    p.add_argument("--full", action="store_true", help="tsai: end with a full nonlinear optimisation")
     add_output(p)
     add_model_options(p)
     p.add_argument("-q", "--quiet", action="store_true")
+
+
+def _baseline(a, obs):
+    """The Wei & Ma 1994 baselines, on observations of planes at known relative positions."""
+    if not obs.has_known_planes:
+        missing = [v.name for v in obs.views if v.world_from_board is None]
+        raise InputError(
+            f"--method {a.method} needs planes at known relative positions, but views "
+            f"{', '.join(missing[:5])}{' ...' if len(missing) > 5 else ''} have no world_from_board",
+            hint="give the plane poses in the observations file (see docs/file_formats.md), or use --method bundle",
+        )
+    if a.method == "tsai":
+        from ..solvers.tsai import tsai
+
+        return tsai(obs, sx=a.sx, full=a.full, max_iterations=a.max_iterations)
+    if a.method == "mmatrix":
+        from ..solvers.mmatrix import mmatrix
+
+        return mmatrix(obs)
+    from ..solvers.classic import classic
+
+    fix = [s.strip() for s in a.fix.split(",") if s.strip()]
+    return classic(obs, distortion="k1p" if a.distortion is None else a.distortion, model=a.model, skew=a.skew,
+                   fix=fix, max_iterations=a.max_iterations)
 
 
 @command("calibrate", _setup_calibrate)
@@ -177,7 +210,7 @@ def cmd_calibrate(a) -> int:
 
     check_output(a.output, a.force)
     obs = read_inputs(a.inputs, a.target, a.quiet)
-    res = calibrate(obs, **model_kwargs(a))
+    res = calibrate(obs, **model_kwargs(a)) if a.method == "bundle" else _baseline(a, obs)
     res.save(a.output, force=a.force)
     if not a.quiet:
         print(format_calibration(res))

@@ -120,7 +120,7 @@ def cmd_calibrate_rig(a) -> int:
         rig_obs,
         reference=a.reference,
         method=a.method,
-        distortion=a.distortion,
+        distortion="k1,k2,p1,p2,k3" if a.distortion is None else a.distortion,
         model=a.model,
         skew=not a.no_skew,
         fix_aspect=a.fix_aspect,
