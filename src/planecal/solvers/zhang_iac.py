@@ -102,7 +102,10 @@ def zhang_intrinsics(H, image_size, *, skew: bool = True, fix_aspect: bool = Fal
         extra.append(big * np.array([1.0, 0, -1.0, 0, 0, 0]))
     if extra:
         A = np.concatenate([A, np.array(extra)], 0)
-    _, sv, Vt = np.linalg.svd(A, full_matrices=False)
+    # the null vector is the last right singular vector of the full 6x6 V (A may have < 6 rows)
+    _, sv, Vt = np.linalg.svd(A, full_matrices=A.shape[0] < 6)
+    if len(sv) < 6:
+        sv = np.concatenate([sv, np.zeros(6 - len(sv))])
     if sv[-2] < 1e-9 * sv[0]:
         raise DegenerateGeometryError(
             "Zhang's closed form: the views give fewer than 5 independent IAC constraints "
