@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -10,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from ._errors import InputError, OutputExistsError
+from ._errors import FileFormatError, InputError, OutputExistsError
 
-__all__ = ["as_points", "check_finite", "atomic_write_text", "write_json", "json_default"]
+__all__ = ["as_points", "check_finite", "atomic_path", "atomic_write_text", "write_json", "read_json", "json_default"]
 
 
 def as_points(a: Any, dim: int, name: str, *, min_count: int = 0) -> np.ndarray:
@@ -56,10 +58,12 @@ def json_default(obj: Any) -> Any:
     raise TypeError(f"cannot serialise {type(obj).__name__}")
 
 
-def atomic_write_text(path: str | os.PathLike, text: str, *, force: bool = False) -> Path:
-    """Write ``text`` to ``path`` atomically (temporary file in the same folder + rename).
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, *, force: bool = False, suffix: str = ".tmp"):
+    """Yield a temporary path in the folder of ``path``; on success rename it to ``path``.
 
-    A reader never sees a half-written file, and a failure leaves no partial output.
+    A reader never sees a half-written file, and a failure (or an exception in the block)
+    leaves no partial output. The file gets the permissions of the umask (not mkstemp's 0600).
 
     Raises
     ------
@@ -72,21 +76,26 @@ def atomic_write_text(path: str | os.PathLike, text: str, *, force: bool = False
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise InputError(f"output folder {parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=parent)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
+        yield tmp
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path: str | os.PathLike, text: str, *, force: bool = False) -> Path:
+    """Write ``text`` to ``path`` atomically (see :func:`atomic_path`)."""
+    with atomic_path(path, force=force) as tmp:
+        with open(tmp, "w", encoding="utf-8") as f:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 files; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
+    return Path(path)
 
 
 def _umask() -> int:
@@ -99,3 +108,24 @@ def write_json(path: str | os.PathLike, payload: dict, *, force: bool = False) -
     """Serialise ``payload`` as indented JSON and write it atomically (see atomic_write_text)."""
     text = json.dumps(payload, indent=1, default=json_default, allow_nan=False)
     return atomic_write_text(path, text + "\n", force=force)
+
+
+def read_json(path: str | os.PathLike) -> dict:
+    """Read a JSON object from a file; every failure is a :class:`FileFormatError` naming it.
+
+    ``NaN``/``Infinity`` literals are read as NaN (so that validation can name them).
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileFormatError(f"{p}: no such file")
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FileFormatError(f"{p}: cannot be read as UTF-8 text ({exc})") from None
+    try:
+        d = json.loads(text, parse_constant=lambda c: math.nan)
+    except json.JSONDecodeError as exc:
+        raise FileFormatError(f"{p}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    if not isinstance(d, dict):
+        raise FileFormatError(f"{p}: expected a JSON object at the top level")
+    return d

@@ -32,8 +32,6 @@ the same points) comes from ``ids`` when present, else from equal object coordin
 
 from __future__ import annotations
 
-import json
-import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -42,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import FileFormatError, InputError
-from ._util import as_points, check_finite, write_json
+from ._util import as_points, check_finite, read_json, write_json
 from .geometry.pose import Pose
 
 __all__ = ["View", "Observations", "RigObservations", "load_observations"]
@@ -357,7 +355,7 @@ class Observations:
     @classmethod
     def load(cls, path: str | os.PathLike) -> Observations:
         """Read a single-camera observations file (see the module docstring for the format)."""
-        d = _read_json(path)
+        d = read_json(path)
         fmt = d.get("format")
         if fmt == RIG_FORMAT:
             raise FileFormatError(
@@ -401,7 +399,7 @@ class RigObservations:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> RigObservations:
-        d = _read_json(path)
+        d = read_json(path)
         _check_header(d, RIG_FORMAT, path)
         cams = d.get("cameras")
         if not isinstance(cams, dict) or not cams:
@@ -415,23 +413,6 @@ def _natural_key(s: str):
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", s)]
 
 
-def _read_json(path) -> dict:
-    p = Path(path)
-    if not p.is_file():
-        raise FileFormatError(f"{p}: no such file")
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FileFormatError(f"{p}: cannot be read as UTF-8 text ({exc})") from None
-    try:
-        d = json.loads(text, parse_constant=lambda c: math.nan)
-    except json.JSONDecodeError as exc:
-        raise FileFormatError(f"{p}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
-    if not isinstance(d, dict):
-        raise FileFormatError(f"{p}: expected a JSON object at the top level")
-    return d
-
-
 def _check_header(d: dict, fmt: str, path) -> None:
     got = d.get("format")
     if got != fmt:
@@ -443,7 +424,7 @@ def _check_header(d: dict, fmt: str, path) -> None:
 
 def load_observations(path: str | os.PathLike) -> Observations | RigObservations:
     """Read a single-camera or rig observations file, whichever it is."""
-    d = _read_json(path)
+    d = read_json(path)
     if d.get("format") == RIG_FORMAT:
         return RigObservations.load(path)
     return Observations.load(path)

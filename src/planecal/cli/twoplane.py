@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import FileFormatError, InputError
-from .._util import write_json
+from .._util import read_json, write_json
 from .main import add_output, check_output, command, eprint
 
 __all__ = ["IMAGE_POINTS_FORMAT", "POINTS3D_FORMAT", "load_measuring_camera", "read_image_points"]
@@ -43,9 +43,9 @@ _VERSION = 1
 # ----------------------------------------------------------------------------- shared helpers
 def _read_observations(path: str, camera: str | None):
     """One camera's Observations from a single-camera or rig observations file."""
-    from ..observations import RIG_FORMAT, Observations, RigObservations, _read_json
+    from ..observations import RIG_FORMAT, Observations, RigObservations
 
-    d = _read_json(path)
+    d = read_json(path)
     if d.get("format") == RIG_FORMAT:
         rig = RigObservations.load(path)
         if camera is None:
@@ -272,9 +272,7 @@ def _load_any(path: str, load):
     (``io.results`` looks for ``solvers.rig.RIG_RESULT_FORMAT``, which the rig module names
     ``RIG_FORMAT``, so it does not recognise rig results yet.)
     """
-    from ..observations import _read_json
-
-    d = _read_json(path)
+    d = read_json(path)
     try:
         from ..solvers.rig import RIG_FORMAT, RigResult
     except ImportError:  # pragma: no cover
@@ -350,9 +348,7 @@ def load_measuring_camera(spec: str):
 
 def read_image_points(path: str, n_cameras: int) -> tuple[list[np.ndarray], list | None]:
     """Per camera (N, 2) pixels (NaN = not seen) and the optional ids of a ``planecal-image-points`` file."""
-    from ..observations import _read_json
-
-    d = _read_json(path)
+    d = read_json(path)
     if d.get("format") != IMAGE_POINTS_FORMAT:
         raise FileFormatError(f"{path}: format is {d.get('format')!r}, expected {IMAGE_POINTS_FORMAT!r}",
                               hint='write {"format": "planecal-image-points", "version": 1, '

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from .._errors import InputError, OutputExistsError
-from .._util import _umask, write_json
+from .._errors import InputError
+from .._util import atomic_path, write_json
 from ..models.camera import Camera
 
 __all__ = ["write_opencv_yaml", "write_intrinsics_json", "INTRINSICS_FORMAT"]
@@ -20,27 +19,12 @@ INTRINSICS_FORMAT = "planecal-intrinsics"
 
 def _atomic_filestorage(path: Path, force: bool, write) -> Path:
     """Run ``write(fs)`` on a cv2.FileStorage of a temporary file, then rename it to ``path``."""
-    if path.exists() and not force:
-        raise OutputExistsError(f"output file {path} exists", hint="pass --force to overwrite it")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise InputError(f"output folder {parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix or ".yml", dir=parent)
-    os.close(fd)
-    try:
+    with atomic_path(path, force=force, suffix=path.suffix or ".yml") as tmp:
         fs = cv2.FileStorage(tmp, cv2.FILE_STORAGE_WRITE)
         if not fs.isOpened():
             raise InputError(f"cannot write {path}")
         write(fs)
         fs.release()
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
     return path
 
 

@@ -5,10 +5,11 @@ from __future__ import annotations
 import os
 
 from .._errors import FileFormatError
+from .._util import read_json
 from ..models.camera import Camera
 from ..observations import FORMAT as OBS_FORMAT
 from ..observations import RIG_FORMAT as RIG_OBS_FORMAT
-from ..observations import Observations, RigObservations, _read_json
+from ..observations import Observations, RigObservations
 from ..solvers.radial_invariants import RADIAL_FORMAT, RadialCorrection
 from ..solvers.results import CAMERA_FORMAT, CalibrationResult
 from ..solvers.rig import RIG_FORMAT, RigResult
@@ -48,7 +49,7 @@ def load(path: str | os.PathLike):
     FileFormatError
         Not a planecal file, or a malformed one; the message names the formats understood.
     """
-    d = _read_json(path)
+    d = read_json(path)
     fmt = d.get("format")
     if fmt not in _LOADERS:
         raise FileFormatError(f"{path}: unknown format {fmt!r}", hint=f"planecal reads: {', '.join(known_formats())}")

@@ -35,7 +35,7 @@ from ..models.base import CameraModel
 from ..optim.lm import LMOptions, LMResult, SchurSystem, levenberg_marquardt, schur_covariance
 from ..optim.loss import Loss
 
-__all__ = ["CameraBlock", "BundleState", "BundleProblem", "BundleSolution", "solve_bundle"]
+__all__ = ["CameraBlock", "BundleState", "BundleProblem", "BundleSolution", "solve_bundle", "camera_block"]
 
 #: Views per work chunk of the linearisation: small enough for the temporaries to stay in
 #: cache, large enough to amortise the Python overhead (measured best at 64-128).
@@ -114,6 +114,41 @@ class CameraBlock:
             k = int(np.searchsorted(self.free_idx, src))
             J[..., k] += ratio * Jp[..., dst]
         return J
+
+
+def camera_block(
+    lens: CameraModel,
+    p0: np.ndarray,
+    dist_terms,
+    *,
+    skew: bool,
+    fix_aspect: bool,
+    fix_principal_point: bool,
+    fix=(),
+    free_intrinsics: bool = True,
+) -> CameraBlock:
+    """Bundle parametrisation of one camera with the options of :func:`~planecal.solvers.single.calibrate`.
+
+    ``fx fy cx cy`` free, ``skew`` if asked, the listed distortion terms, minus the principal
+    point (``fix_principal_point``) and the names in ``fix``; ``fix_aspect`` ties ``fy`` to
+    ``fx`` at the initial ratio. ``free_intrinsics=False``: everything fixed.
+    """
+    free = np.zeros(lens.n_params, dtype=bool)
+    ties = []
+    if free_intrinsics:
+        free[[0, 1, 2, 3]] = True
+        if skew:
+            free[4] = True
+        for n in dist_terms:
+            free[lens.index(n)] = True
+        if fix_principal_point:
+            free[[2, 3]] = False
+        for n in fix:
+            free[lens.index(n)] = False
+        if fix_aspect:
+            free[1] = False
+            ties.append((1, 0, p0[1] / p0[0]))
+    return CameraBlock(lens, p0, free, ties)
 
 
 @dataclass

@@ -31,12 +31,11 @@ from ..geometry.pose import Pose
 from ..geometry.rotation import skew as skew_matrix
 from ..models import radial_correction as _radial_correction  # noqa: F401  (registers the model)
 from ..models.base import CameraModel, get_model
-from ..models.camera import Camera
 from ..observations import Observations
 from ..optim.lm import LMOptions
-from .bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, solve_bundle
+from .bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, camera_block, solve_bundle
 from .mmatrix import estimate_mmatrix, known_plane_points
-from .results import CalibrationResult
+from .results import CalibrationResult, result_from_bundle
 from .single import _labels, select_model
 
 __all__ = ["classic", "known_plane_bundle", "bundle_result", "classic_model"]
@@ -110,17 +109,6 @@ def bundle_result(
     """:class:`CalibrationResult` of a :func:`known_plane_bundle` solution."""
     obs = observations
     st = sol.state
-    cb = sol.problem.cameras[0]
-    lens = cb.model
-    cam = Camera(lens.name, st.params[0], obs.image_size)
-    std = {n: float(s) for n, s in zip(lens.param_names, sol.camera_std(0))}
-    free_names = [lens.param_names[i] for i in cb.free_idx]
-    mask = sol.problem.mask
-    res = sol.residuals
-    sq = np.sum(res * res, -1)
-    n_v = mask.sum(1)
-    per_view = np.sqrt(np.sum(sq * mask, 1) / np.maximum(n_v, 1))
-    rms = float(np.sqrt(np.sum(sq * mask) / max(mask.sum(), 1)))
     R_c, t_c = st.R_c[0], st.t_c[0]
     cam_from_world = Pose(R_c, t_c)
     cov_ext = sol.extrinsic_cov(0)
@@ -130,33 +118,9 @@ def bundle_result(
         J = np.eye(6)
         J[3:, :3] = -skew_matrix(R_c @ v.world_from_board.t)
         pose_std[i] = np.sqrt(np.maximum(np.diag(J @ cov_ext @ J.T), 0.0))
-    outliers = []
-    thr = 3.0 * sol.sigma0
-    if thr > 0:
-        big = (np.abs(res).max(-1) > thr) & mask
-        for i, k in zip(*np.nonzero(big)):
-            outliers.append((obs.names[i], int(k), float(np.sqrt(sq[i, k]))))
-    return CalibrationResult(
-        camera=cam,
-        std=std,
-        free_names=free_names,
-        covariance=sol.camera_cov(0),
-        rms=rms,
-        sigma0=sol.sigma0,
-        redundancy=int(sol.problem.redundancy),
-        view_names=obs.names,
-        per_view_rms=per_view,
-        poses=[cam_from_world @ v.world_from_board for v in obs.views],
-        pose_std=pose_std,
-        residuals=[res[i, : n_v[i]] for i in range(len(obs))],
-        iterations=sol.lm.iterations,
-        converged=sol.lm.converged,
-        stop_reason=sol.lm.stop_reason,
-        init=init,
-        outliers=outliers,
-        options=options,
-        cam_from_world=cam_from_world,
-        method=method,
+    return result_from_bundle(
+        obs, sol, poses=[cam_from_world @ v.world_from_board for v in obs.views], pose_std=pose_std,
+        init=init, options=options, method=method, cam_from_world=cam_from_world,
     )
 
 
@@ -209,14 +173,8 @@ def classic(
     model_name, dist_terms = classic_model(distortion, model)
     lens = get_model(model_name)
     p0 = lens.default_params(est.alpha_u, est.alpha_v, est.u0, est.v0)
-    free = np.zeros(lens.n_params, dtype=bool)
-    free[:4] = True
-    free[4] = skew
-    for n in dist_terms:
-        free[lens.index(n)] = True
-    for n in fix:
-        free[lens.index(n)] = False
-    sol = known_plane_bundle(obs, lens, p0, free, [], est.cam_from_world, max_iterations=max_iterations)
+    cb = camera_block(lens, p0, dist_terms, skew=skew, fix_aspect=False, fix_principal_point=False, fix=fix)
+    sol = known_plane_bundle(obs, lens, p0, cb.free, cb.ties, est.cam_from_world, max_iterations=max_iterations)
     init = {"method": "mmatrix", "mmatrix": est.to_dict(), "params": p0.tolist()}
     options = {"model": model_name, "distortion": list(dist_terms), "skew": skew, "fix": list(fix)}
     return bundle_result(obs, sol, method="classic", init=init, options=options)

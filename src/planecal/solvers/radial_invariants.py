@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import FileFormatError, InputError
-from .._util import write_json
+from .._util import read_json, write_json
 from ..geometry.pose import Pose
 from ..models import radial_correction as _radial_correction  # noqa: F401  (registers the model)
 from ..models.camera import Camera
@@ -852,16 +852,8 @@ class RadialCorrection:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> RadialCorrection:
-        import json
-
-        p = Path(path)
-        if not p.is_file():
-            raise FileFormatError(f"{p}: no such file")
-        try:
-            d = json.loads(p.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise FileFormatError(f"{p}: not a readable JSON file ({exc})") from None
-        return cls.from_dict(d, str(p))
+        """Read a file written by :meth:`save`."""
+        return cls.from_dict(read_json(path), str(path))
 
 
 def _joint_fun(Pq, cq, wq, T):

@@ -15,7 +15,7 @@ from ..geometry.pose import Pose
 from ..models.camera import Camera
 from ..models.photogrammetric import to_paper_frame
 
-__all__ = ["CalibrationResult", "CAMERA_FORMAT", "RESULT_VERSION", "nan_to_none"]
+__all__ = ["CalibrationResult", "CAMERA_FORMAT", "RESULT_VERSION", "nan_to_none", "result_from_bundle"]
 
 CAMERA_FORMAT = "planecal-camera"
 RESULT_VERSION = 1
@@ -239,3 +239,59 @@ class CalibrationResult:
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise FileFormatError(f"{where}: malformed camera result ({exc})") from None
+
+
+def result_from_bundle(
+    observations,
+    sol,
+    *,
+    poses: list[Pose],
+    pose_std: np.ndarray,
+    init: dict,
+    options: dict,
+    method: str = "bundle",
+    cam_from_world: Pose | None = None,
+) -> CalibrationResult:
+    """:class:`CalibrationResult` of a one-camera :class:`~planecal.solvers.bundle.BundleSolution`.
+
+    Computes what every single-camera method reports the same way: the camera and its
+    standard deviations, the RMS (overall and per view, ``sqrt(sum |r|^2 / n_points)``), the
+    residuals, and the points above 3 sigma0 per coordinate (data snooping; reported, not
+    removed). The caller gives the per-view poses and their standard deviations.
+    """
+    obs = observations
+    cb = sol.problem.cameras[0]
+    lens = cb.model
+    cam = Camera(lens.name, sol.state.params[0], obs.image_size)
+    res = sol.residuals
+    mask = sol.problem.mask
+    sq = np.sum(res * res, -1)
+    n_v = mask.sum(1)
+    outliers = []
+    thr = 3.0 * sol.sigma0
+    if thr > 0:
+        big = (np.abs(res).max(-1) > thr) & mask
+        for i, k in zip(*np.nonzero(big)):
+            outliers.append((obs.names[i], int(k), float(np.sqrt(sq[i, k]))))
+    return CalibrationResult(
+        camera=cam,
+        std={n: float(s) for n, s in zip(lens.param_names, sol.camera_std(0))},
+        free_names=[lens.param_names[i] for i in cb.free_idx],
+        covariance=sol.camera_cov(0),
+        rms=float(np.sqrt(np.sum(sq * mask) / max(mask.sum(), 1))),
+        sigma0=sol.sigma0,
+        redundancy=int(sol.problem.redundancy),
+        view_names=obs.names,
+        per_view_rms=np.sqrt(np.sum(sq * mask, 1) / np.maximum(n_v, 1)),
+        poses=poses,
+        pose_std=pose_std,
+        residuals=[res[i, : n_v[i]] for i in range(len(obs))],
+        iterations=sol.lm.iterations,
+        converged=sol.lm.converged,
+        stop_reason=sol.lm.stop_reason,
+        init=init,
+        outliers=outliers,
+        options=options,
+        cam_from_world=cam_from_world,
+        method=method,
+    )

@@ -49,7 +49,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import ConvergenceError, DegenerateGeometryError, FileFormatError, InputError, PlanecalError
-from .._util import write_json
+from .._util import read_json, write_json
 from ..geometry.homography import HomographyFit, estimate_homographies
 from ..geometry.pose import Pose
 from ..geometry.rotation import left_jacobian_inverse, nearest_rotation, rotvec_from_R
@@ -389,16 +389,8 @@ class RigResult:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> RigResult:
-        import json
-
-        p = Path(path)
-        if not p.is_file():
-            raise FileFormatError(f"{p}: no such file")
-        try:
-            d = json.loads(p.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise FileFormatError(f"{p}: cannot be read as a JSON rig result ({exc})") from None
-        return cls.from_dict(d, str(p))
+        """Read a file written by :meth:`save`."""
+        return cls.from_dict(read_json(path), str(path))
 
 
 # =============================================================================== data

@@ -22,7 +22,7 @@ from ..models.opencv import OPENCV_DIST_NAMES
 from ..observations import Observations
 from ..optim.lm import LMOptions
 from ..optim.loss import make_loss
-from .bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, solve_bundle
+from .bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, camera_block, solve_bundle
 from .plane_pose import poses_from_homographies
 from .principal_lines import (
     FRONTO_PARALLEL_THRESHOLD,
@@ -31,7 +31,7 @@ from .principal_lines import (
     principal_lines,
     principal_point_from_lines,
 )
-from .results import CalibrationResult
+from .results import CalibrationResult, result_from_bundle
 from .zhang_iac import zhang_intrinsics
 
 __all__ = ["calibrate", "select_model", "DEFAULT_DISTORTION", "PHOTOGRAMMETRIC_DIST_NAMES"]
@@ -233,23 +233,9 @@ def calibrate(
         p0[1] = p0[0]
     init_rec["params"] = p0.tolist()
 
-    # free-parameter mask
-    free = np.zeros(lens.n_params, dtype=bool)
-    free[[0, 1, 2, 3]] = True
-    if skew:
-        free[4] = True
-    for n in dist_terms:
-        free[lens.index(n)] = True
-    if fix_principal_point:
-        free[[2, 3]] = False
-    for n in fix:
-        free[lens.index(n)] = False
-    ties = []
-    if fix_aspect:
-        free[1] = False
-        ties.append((1, 0, p0[1] / p0[0]))
-
-    cb = CameraBlock(lens, p0, free, ties)
+    cb = camera_block(lens, p0, dist_terms, skew=skew, fix_aspect=fix_aspect,
+                      fix_principal_point=fix_principal_point, fix=fix)
+    free, ties = cb.free, cb.ties
     V = len(obs)
     state = BundleState([cb.apply_ties(p0.copy())], np.eye(3)[None], np.zeros((1, 3)), R0, t0, np.zeros((0, 3)))
     problem = BundleProblem([cb], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj, loss=lossf)
@@ -292,7 +278,7 @@ def calibrate(
                            param_labels=_labels(problem2, ["camera"]))
         _require_converged(sol, max_iterations)
         rigorous = {"board_sigma": [refine_board, refine_board, sz], "image_sigma": isig}
-    return _make_result(obs, sol, lens, dist_terms, init_rec, rigorous, dict(
+    return _make_result(obs, sol, init_rec, rigorous, dict(
         model=model_name,
         distortion=list(dist_terms),
         skew=skew,
@@ -434,53 +420,16 @@ def _require_converged(sol: BundleSolution, max_iterations: int) -> None:
         )
 
 
-def _make_result(obs, sol: BundleSolution, lens, dist_terms, init_rec, rigorous, options, hfit) -> CalibrationResult:
+def _make_result(obs, sol: BundleSolution, init_rec, rigorous, options, hfit) -> CalibrationResult:
     st = sol.state
-    cam = Camera(lens.name, st.params[0], obs.image_size)
-    std_vec = sol.camera_std(0)
-    std = {n: float(s) for n, s in zip(lens.param_names, std_vec)}
-    cb = sol.problem.cameras[0]
-    free_names = [lens.param_names[i] for i in cb.free_idx]
-    res = sol.residuals
-    mask = sol.problem.mask
-    sq = np.sum(res * res, -1)
-    n_v = mask.sum(1)
-    per_view = np.sqrt(np.sum(sq * mask, 1) / np.maximum(n_v, 1))
-    rms = float(np.sqrt(np.sum(sq * mask) / max(mask.sum(), 1)))
     poses = [Pose(st.R_f[i], st.t_f[i]) for i in range(len(obs))]
     if sol.cov_frames is not None:
         pose_std = np.sqrt(np.maximum(np.einsum("eii->ei", sol.cov_frames), 0.0))
     else:
         pose_std = np.zeros((len(obs), 6))
-    residuals = [res[i, : n_v[i]] for i in range(len(obs))]
-    outliers = []
-    thr = 3.0 * sol.sigma0
-    if thr > 0:
-        big = (np.abs(res).max(-1) > thr) & mask
-        for i, k in zip(*np.nonzero(big)):
-            outliers.append((obs.names[i], int(k), float(np.sqrt(sq[i, k]))))
     init_rec = dict(init_rec)
     init_rec["homography_rms"] = hfit.rms.tolist()
-    result = CalibrationResult(
-        camera=cam,
-        std=std,
-        free_names=free_names,
-        covariance=sol.camera_cov(0),
-        rms=rms,
-        sigma0=sol.sigma0,
-        redundancy=int(sol.problem.redundancy),
-        view_names=obs.names,
-        per_view_rms=per_view,
-        poses=poses,
-        pose_std=pose_std,
-        residuals=residuals,
-        iterations=sol.lm.iterations,
-        converged=sol.lm.converged,
-        stop_reason=sol.lm.stop_reason,
-        init=init_rec,
-        outliers=outliers,
-        options=options,
-    )
+    result = result_from_bundle(obs, sol, poses=poses, pose_std=pose_std, init=init_rec, options=options)
     if rigorous is not None:
         result.board = st.board.copy()
         result.board_std = sol.board_std()

@@ -33,11 +33,11 @@ from .._errors import ConvergenceError, DegenerateGeometryError, InputError
 from ..geometry.homography import estimate_homographies
 from ..geometry.pose import Pose
 from ..geometry.rotation import nearest_rotation
-from ..models.base import CameraModel, get_model
+from ..models.base import get_model
 from ..models.camera import Camera
 from ..observations import Observations
 from ..optim.lm import LMOptions
-from .bundle import BundleProblem, BundleState, CameraBlock, solve_bundle
+from .bundle import BundleProblem, BundleState, camera_block, solve_bundle
 from .plane_pose import poses_from_homographies, relative_pose_average
 from .single import DEFAULT_DISTORTION, select_model
 from .zhang_iac import zhang_intrinsics
@@ -52,41 +52,6 @@ __all__ = [
     "average_poses",
     "spanning_tree",
 ]
-
-
-def camera_block(
-    lens: CameraModel,
-    p0: np.ndarray,
-    dist_terms,
-    *,
-    skew: bool,
-    fix_aspect: bool,
-    fix_principal_point: bool,
-    fix=(),
-    free_intrinsics: bool = True,
-) -> CameraBlock:
-    """Bundle parametrisation of one camera with the options of :func:`~planecal.solvers.single.calibrate`.
-
-    ``fx fy cx cy`` free, ``skew`` if asked, the listed distortion terms, minus the principal
-    point (``fix_principal_point``) and the names in ``fix``; ``fix_aspect`` ties ``fy`` to
-    ``fx`` at the initial ratio. ``free_intrinsics=False``: everything fixed.
-    """
-    free = np.zeros(lens.n_params, dtype=bool)
-    ties = []
-    if free_intrinsics:
-        free[[0, 1, 2, 3]] = True
-        if skew:
-            free[4] = True
-        for n in dist_terms:
-            free[lens.index(n)] = True
-        if fix_principal_point:
-            free[[2, 3]] = False
-        for n in fix:
-            free[lens.index(n)] = False
-        if fix_aspect:
-            free[1] = False
-            ties.append((1, 0, p0[1] / p0[0]))
-    return CameraBlock(lens, p0, free, ties)
 
 
 @dataclass

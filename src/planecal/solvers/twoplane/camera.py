@@ -35,8 +35,6 @@ with ``mapping = {"order", "monomials", "src_transform", "coefficients"}`` (see
 
 from __future__ import annotations
 
-import json
-import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from ..._errors import FileFormatError, InputError
-from ..._util import write_json
+from ..._util import read_json, write_json
 from ...geometry.pose import Pose
 from .mapping import RationalMap, ValidRegion
 
@@ -332,11 +330,4 @@ class TwoPlaneCamera:
     @classmethod
     def load(cls, path: str | os.PathLike) -> TwoPlaneCamera:
         """Read a ``planecal-twoplane`` file."""
-        p = Path(path)
-        if not p.is_file():
-            raise FileFormatError(f"{p}: no such file")
-        try:
-            d = json.loads(p.read_text(encoding="utf-8"), parse_constant=lambda c: math.nan)
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise FileFormatError(f"{p}: not a readable JSON file ({exc})") from None
-        return cls.from_dict(d, str(p))
+        return cls.from_dict(read_json(path), str(path))
