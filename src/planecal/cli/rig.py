@@ -14,7 +14,7 @@ import re
 from pathlib import Path
 
 from .._errors import DetectionError, InputError
-from .main import ProgressBar, add_model_options, add_output, check_output, command, eprint
+from .main import ProgressBar, add_model_options, add_output, check_output, command, eprint, model_kwargs
 
 __all__ = ["frame_id", "rig_observations_from_images"]
 
@@ -116,23 +116,10 @@ def cmd_calibrate_rig(a) -> int:
         raise InputError(
             "no input", hint="pass --camera NAME=GLOB (twice or more) with --target, or a rig observations file"
         )
-    res = calibrate_rig(
-        rig_obs,
-        reference=a.reference,
-        method=a.method,
-        distortion="k1,k2,p1,p2,k3" if a.distortion is None else a.distortion,
-        model=a.model,
-        skew=not a.no_skew,
-        fix_aspect=a.fix_aspect,
-        fix_principal_point=a.fix_principal_point,
-        fix=[s.strip() for s in a.fix.split(",") if s.strip()],
-        refine_board=a.refine_board,
-        board_sigma_z=a.board_sigma_z,
-        image_sigma=a.image_sigma,
-        loss=a.loss,
-        loss_scale=a.loss_scale,
-        max_iterations=a.max_iterations,
-    )
+    kw = model_kwargs(a)
+    kw.pop("init")  # the rig has its own linear start (--method)
+    kw["skew"] = not a.no_skew  # the rig estimates the skew by default, as the paper does
+    res = calibrate_rig(rig_obs, reference=a.reference, method=a.method, **kw)
     units = {o.units for o in rig_obs.cameras.values()}
     if len(units) == 1 and None not in units:
         res.options.setdefault("units", units.pop())
