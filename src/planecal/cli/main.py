@@ -99,7 +99,8 @@ def add_model_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--image-sigma", type=float, default=None, help="a-priori image sigma (px) for --refine-board")
     g.add_argument("--loss", default="linear", choices=["linear", "huber", "cauchy"], help="robust loss")
     g.add_argument("--loss-scale", type=float, default=1.0, help="robust loss scale in pixels")
-    g.add_argument("--max-iterations", type=int, default=100, help="bundle-adjustment iteration limit")
+    g.add_argument("--max-iterations", type=int, default=None,
+                   help="bundle-adjustment iteration limit (default: the method's, 100; 200 for rigs)")
 
 
 def model_kwargs(a: argparse.Namespace) -> dict:
@@ -116,8 +117,7 @@ def model_kwargs(a: argparse.Namespace) -> dict:
         image_sigma=a.image_sigma,
         loss=a.loss,
         loss_scale=a.loss_scale,
-        max_iterations=a.max_iterations,
-    )
+    ) | ({} if a.max_iterations is None else {"max_iterations": a.max_iterations})
 
 
 def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: int = 3):
@@ -191,7 +191,7 @@ def _baseline(a, obs):
     if a.method == "tsai":
         from ..solvers.tsai import tsai
 
-        return tsai(obs, sx=a.sx, full=a.full, max_iterations=a.max_iterations)
+        return tsai(obs, sx=a.sx, full=a.full, max_iterations=a.max_iterations or 100)
     if a.method == "mmatrix":
         from ..solvers.mmatrix import mmatrix
 
@@ -200,7 +200,7 @@ def _baseline(a, obs):
 
     fix = [s.strip() for s in a.fix.split(",") if s.strip()]
     return classic(obs, distortion="k1p" if a.distortion is None else a.distortion, model=a.model, skew=a.skew,
-                   fix=fix, max_iterations=a.max_iterations)
+                   fix=fix, max_iterations=a.max_iterations or 100)
 
 
 @command("calibrate", _setup_calibrate)
