@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._errors import FileFormatError, InputError
+from .._errors import ConvergenceError, FileFormatError, InputError
 from .._util import read_json, write_json
 from .main import add_output, check_output, command, eprint
 
@@ -177,7 +177,11 @@ def cmd_calibrate_twoplane(a) -> int:
         max_iterations=a.max_iterations,
     )
     if not res.converged:
-        eprint("warning: an LM estimation stopped at its iteration limit (see the iterations below)")
+        raise ConvergenceError(
+            f"a mapping's Levenberg-Marquardt estimation stopped at its iteration limit ({a.max_iterations}); "
+            f"iterations: {res.iterations}",
+            hint="raise --max-iterations, or check the plane transforms and the point correspondences",
+        )
     res.camera.save(a.output, force=a.force)
     if not a.quiet:
         print(format_twoplane(res, a.output))
