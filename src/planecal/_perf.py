@@ -1,4 +1,6 @@
-"""Process-level performance setting: keep large numpy temporaries on the heap.
+"""Process-level performance settings: the allocator, and BLAS threads inside the solvers.
+
+Allocator: keep large numpy temporaries on the heap.
 
 The vectorised solvers create many short-lived arrays of a few megabytes. With glibc's
 default dynamic thresholds such blocks are served by ``mmap`` and returned with ``munmap``,
@@ -13,12 +15,14 @@ off by setting the environment variable ``PLANECAL_NO_MALLOC_TUNING=1`` before t
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
+import functools
 import os
 import sys
 
-__all__ = ["tune_allocator"]
+__all__ = ["tune_allocator", "blas_threads", "single_threaded_blas"]
 
 _M_TRIM_THRESHOLD = -1
 _M_MMAP_THRESHOLD = -3
@@ -43,3 +47,53 @@ def tune_allocator(mmap_threshold: int = 32 * 1024 * 1024) -> bool:
     )
     _done = ok
     return ok
+
+
+# ----------------------------------------------------------------------------- BLAS threads
+_controller = None
+
+
+def _blas_controller():
+    global _controller
+    if _controller is None:
+        try:
+            from threadpoolctl import ThreadpoolController
+        except ImportError:  # optional at run time: without it BLAS keeps its own setting
+            _controller = False
+        else:
+            import scipy.linalg  # noqa: F401  (load scipy's BLAS too, so both are controlled)
+
+            _controller = ThreadpoolController()
+    return _controller
+
+
+@contextlib.contextmanager
+def blas_threads(n: int | None = None):
+    """Limit the BLAS thread pools (numpy's and scipy's OpenBLAS) to ``n`` threads in a block.
+
+    planecal's linear algebra is many small dense problems (6x6 blocks, Schur complements of
+    at most a few hundred unknowns) and its own linearisation already runs on a thread pool;
+    a multi-threaded BLAS on top is oversubscribed and, measured on a 2-core machine, makes
+    small triangular and Cholesky solves 100-1000 times slower. ``n`` defaults to 1, or to the
+    environment variable ``PLANECAL_BLAS_THREADS``. The previous setting is restored on exit,
+    so the user's own numpy code is not affected.
+    """
+    if n is None:
+        n = int(os.environ.get("PLANECAL_BLAS_THREADS", "1"))
+    ctl = _blas_controller()
+    if not ctl:
+        yield
+        return
+    with ctl.limit(limits=n, user_api="blas"):
+        yield
+
+
+def single_threaded_blas(fn):
+    """Decorator: run ``fn`` inside :func:`blas_threads` (for the public solver entry points)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with blas_threads():
+            return fn(*args, **kwargs)
+
+    return wrapper

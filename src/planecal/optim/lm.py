@@ -207,7 +207,10 @@ def _schur_solve(Hrr, Hre, Hee, gr, ge, lam: float, want_var: bool = False):
             # marginal: + diag(B S^-1 B^T) with B = L^-T A^T (ne, b, nr); with S = L_S L_S^T this is
             # the squared column norms of L_S^-1 B^T (one triangular solve instead of B S^-1 B^T)
             Bm = np.matmul(np.swapaxes(Linv, 1, 2), A.reshape(nr, ne, b).transpose(1, 2, 0))
-            Z = scipy.linalg.solve_triangular(cf[0], Bm.reshape(-1, nr).T, lower=cf[1], check_finite=False)
+            # (an explicit inverse of the small factor: OpenBLAS' threaded trsm with thousands of
+            # right-hand sides is ~600x slower than this matmul on 2 cores)
+            LS_inv = np.linalg.inv(np.tril(cf[0]) if cf[1] else np.triu(cf[0]).T)
+            Z = LS_inv @ Bm.reshape(-1, nr).T
             var_e = var_e + np.sum(Z * Z, axis=0).reshape(ne, b)
     else:
         d_e = np.zeros_like(ge)

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import InputError
+from .._perf import single_threaded_blas
 from ..geometry.pose import Pose
 from ..models.base import get_model
 from ..models.camera import Camera
@@ -107,6 +108,7 @@ def _camera_in_model(camera: Camera, model: str | None) -> Camera:
     return Camera(model, p, camera.image_size)
 
 
+@single_threaded_blas
 def crlb(
     camera: Camera,
     poses: Sequence[Pose],

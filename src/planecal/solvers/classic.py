@@ -27,6 +27,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .._errors import ConvergenceError, InputError
+from .._perf import single_threaded_blas
 from ..geometry.pose import Pose
 from ..geometry.rotation import skew as skew_matrix
 from ..models import radial_correction as _radial_correction  # noqa: F401  (registers the model)
@@ -124,6 +125,7 @@ def bundle_result(
     )
 
 
+@single_threaded_blas
 def classic(
     observations: Observations,
     *,

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import InputError
+from .._perf import single_threaded_blas
 
 __all__ = ["Measurement", "intersect_lines", "measure"]
 
@@ -100,6 +101,7 @@ def intersect_lines(origins, dirs, valid=None, *, rcond: float = 1e-12) -> Measu
     return Measurement(X, dist, good, n_rays)
 
 
+@single_threaded_blas
 def measure(cameras: Sequence, pixels, *, rcond: float = 1e-12) -> Measurement:
     """Triangulate corresponding pixels of two or more cameras (any kind with ``rays``).
 

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import InputError
+from .._perf import single_threaded_blas
 from ..geometry.pose import Pose
 from ..geometry.rotation import nearest_rotation
 from ..models.camera import Camera
@@ -390,6 +391,7 @@ def estimate_mmatrix(world_points, pixels) -> MMatrixEstimate:
     return MMatrixEstimate(M, u0, v0, au, av, R_raw, R, t, ortho, N)
 
 
+@single_threaded_blas
 def mmatrix(observations: Observations, *, image_points: list[np.ndarray] | None = None) -> CalibrationResult:
     """Calibrate a pinhole camera (zero skew) by the M-matrix from planes at known positions.
 

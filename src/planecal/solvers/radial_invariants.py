@@ -54,6 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import FileFormatError, InputError
+from .._perf import single_threaded_blas
 from .._util import read_json, write_json
 from ..geometry.pose import Pose
 from ..models import radial_correction as _radial_correction  # noqa: F401  (registers the model)
@@ -871,6 +872,7 @@ def _joint_fun(Pq, cq, wq, T):
     return fun
 
 
+@single_threaded_blas
 def estimate_radial_correction(
     observations: Observations,
     *,
@@ -1087,6 +1089,7 @@ class CMMatrixResult:
         return CorrectedPosedCamera(self.correction, self.result.camera, self.result.cam_from_world)
 
 
+@single_threaded_blas
 def cm_matrix(observations: Observations, correction: RadialCorrection) -> CMMatrixResult:
     """C'M-matrix: the M-matrix (baselines.md B4) on radially corrected points (spec step D).
 

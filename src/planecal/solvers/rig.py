@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import ConvergenceError, DegenerateGeometryError, FileFormatError, InputError, PlanecalError
+from .._perf import single_threaded_blas
 from .._util import read_json, write_json
 from ..geometry.homography import HomographyFit, estimate_homographies
 from ..geometry.pose import Pose
@@ -953,6 +954,7 @@ def pose_covariance(pose: Pose, cov_increment: np.ndarray | None) -> PoseCovaria
     return PoseCovariance(J @ cov_increment @ J.T, Jc @ cov_increment @ Jc.T)
 
 
+@single_threaded_blas
 def calibrate_rig(
     observations,
     *,

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .._errors import ConvergenceError, InputError
+from .._perf import single_threaded_blas
 from ..geometry.homography import estimate_homographies
 from ..geometry.pose import Pose
 from ..models.base import get_model
@@ -109,6 +110,7 @@ def _labels(problem: BundleProblem, cam_names: list[str], frame_names: list[str]
     return labels
 
 
+@single_threaded_blas
 def calibrate(
     observations: Observations,
     *,

@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import DegenerateGeometryError, InputError
+from .._perf import single_threaded_blas
 from ..geometry.pose import Pose
 from ..geometry.rotation import nearest_rotation
 from ..models.camera import Camera
@@ -288,6 +289,7 @@ def _plane_frame(X: np.ndarray) -> Pose:
     return Pose(np.stack([e1, e2, n], 1), c)
 
 
+@single_threaded_blas
 def tsai(
     observations: Observations,
     *,

@@ -34,6 +34,7 @@ from itertools import combinations
 import numpy as np
 
 from ..._errors import DegenerateGeometryError, InputError
+from ..._perf import single_threaded_blas
 from ...geometry.pose import Pose
 from ...models.camera import Camera, PosedCamera
 from ...observations import Observations, View
@@ -341,6 +342,7 @@ def _stats(res: np.ndarray) -> tuple[float, float]:
 
 
 # ----------------------------------------------------------------------------- entry point
+@single_threaded_blas
 def calibrate_twoplane(
     observations: Observations,
     *,
