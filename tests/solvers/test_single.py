@@ -220,3 +220,77 @@ def test_mirrored_planar_pose_is_detected_and_fixed(rng):
     fixed = _unstick_mirrored_poses(prob, sol, obj, mask)
     assert fixed == [0]
     confirm_equal(sol.state.R_f[0], poses[0].R, atol=1e-3, what="rotation after the fix")
+
+
+def test_focal_search_is_the_last_resort_start(rng):
+    from planecal.geometry.homography import homography_dlt
+    from planecal.solvers.single import focal_by_search
+
+    board = _board()
+    K = np.array([[800.0, 0, 639.5], [0, 800.0, 479.5], [0, 0, 1]])
+    H = []
+    for pose in _poses(rng, 6, board):
+        Xc = pose.apply(board)
+        uv = (Xc @ K.T)[:, :2] / Xc[:, 2:]
+        H.append(homography_dlt(board[:, :2], uv))
+    confirm_equal(focal_by_search(np.array(H), (639.5, 479.5), (W, H_ := 960)), 800.0, rtol=1e-6,
+                  what="f from the orthonormality search")
+    del H_
+
+
+def _weak_perspective_views(rng, n, m, p, pitch=15.0):
+    """Wide-angle lens, a small centred 10x7 board 0.6-1.2 m away, tilts 5-25 deg, rolls +-30 deg,
+    anywhere in the image (benchmarks/bench_single.py's ``wide-small-board``), 0.3 px noise."""
+    from planecal.geometry import Rz
+
+    gx, gy = np.meshgrid(np.arange(10) * pitch, np.arange(7) * pitch)
+    board = np.c_[gx.ravel(), gy.ravel(), np.zeros(70)]
+    board[:, :2] -= board[:, :2].mean(0)
+    fx, fy, cx, cy = p[:4]
+    R_all, t_all, views = [], [], []
+    while len(views) < n:
+        tilt, axis, roll = np.radians([rng.uniform(5, 25), rng.uniform(0, 360), rng.uniform(-30, 30)])
+        R = R_from_rotvec(tilt * np.array([np.cos(axis), np.sin(axis), 0.0])) @ Rz(roll)
+        u, v, z = rng.uniform(0.05 * W, 0.95 * W), rng.uniform(0.05 * H, 0.95 * H), rng.uniform(600, 1200)
+        t = z * np.array([(u - cx) / fx, (v - cy) / fy, 1.0])
+        uv = m.project(p, board @ R.T + t)
+        if np.all((uv[:, 0] >= 5) & (uv[:, 0] <= W - 6) & (uv[:, 1] >= 5) & (uv[:, 1] <= H - 6)):
+            R_all.append(R)
+            t_all.append(t)
+            views.append(uv)
+    views = [uv + rng.normal(0, 0.3, uv.shape) for uv in views]
+    return Observations.from_arrays([board] * n, views, (W, H)), np.array(R_all), np.array(t_all)
+
+
+def test_weak_perspective_with_strong_distortion_still_calibrates():
+    # every closed form fails on these distorted homographies (eqs. 11/12 and Zhang give no
+    # positive solution); the 1-D focal search at the centre starts the bundle, which converges
+    m = get_model("opencv5")
+    p = m.default_params(800.0, 800.0, 652.0, 471.0)
+    p[5:] = [-0.30, 0.10, 8e-4, -6e-4, -0.02]
+    obs, _, _ = _weak_perspective_views(np.random.default_rng([20240611, 3, 5]), 150, m, p)
+    r = calibrate(obs)
+    assert r.init["fallback"].startswith("focal length by a 1-D search")
+    assert r.converged and r.rms < 0.5
+    confirm_equal(r.K[0, 0], 800.0, rtol=0.02, what="fx")
+
+
+def test_no_view_stays_in_the_mirrored_basin():
+    # the same weak-perspective set-up with 500 views: some views start mirrored
+    m = get_model("opencv5")
+    p = m.default_params(800.0, 800.0, 652.0, 471.0)
+    p[5:] = [-0.30, 0.10, 8e-4, -6e-4, -0.02]
+    obs, R_true, t_true = _weak_perspective_views(np.random.default_rng([20240611, 3, 0]), 500, m, p)
+    r = calibrate(obs)
+    assert len(r.init.get("mirrored_poses_fixed", [])) >= 1
+    # the noise-only optimum: the bundle started from the truth (intrinsics and poses)
+    from planecal.optim import LMOptions
+    from planecal.solvers.bundle import BundleProblem, BundleState, camera_block, solve_bundle
+
+    obj, img, mask, _ = obs.padded(with_index=False)
+    cb = camera_block(m, p, ("k1", "k2", "p1", "p2", "k3"), skew=False, fix_aspect=False, fix_principal_point=False)
+    prob = BundleProblem([cb], np.zeros(len(obs), int), np.arange(len(obs)), img, mask, obj)
+    ref = solve_bundle(prob, BundleState([p], np.eye(3)[None], np.zeros((1, 3)), R_true, t_true, np.zeros((0, 3))),
+                       options=LMOptions(max_iterations=200))
+    confirm_equal(r.rms, np.sqrt(np.sum(ref.residuals**2) / mask.sum()), rtol=1e-9, what="RMS = noise-only optimum")
+    confirm_equal(r.camera.params, ref.state.params[0], rtol=1e-6, atol=1e-9, what="same optimum")

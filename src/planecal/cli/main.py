@@ -100,7 +100,7 @@ def add_model_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--loss", default="linear", choices=["linear", "huber", "cauchy"], help="robust loss")
     g.add_argument("--loss-scale", type=float, default=1.0, help="robust loss scale in pixels")
     g.add_argument("--max-iterations", type=int, default=None,
-                   help="bundle-adjustment iteration limit (default: the method's, 100; 200 for rigs)")
+                   help="bundle-adjustment iteration limit (default: the method's, 200 for the bundles)")
 
 
 def model_kwargs(a: argparse.Namespace) -> dict:

@@ -44,10 +44,14 @@ _POOL: ThreadPoolExecutor | None = None
 
 
 def _n_threads() -> int:
+    """Worker threads of the linearisation: ``PLANECAL_THREADS`` (default 1).
+
+    Measured on 2 cores, threads did not pay off (the chunks' numpy calls are too short to
+    release the GIL for long): 500 views 0.12 s single-threaded vs 0.14 s with 2 threads, and
+    no gain on an 8-camera x 500-pose rig. The option stays for machines where they do.
+    """
     env = os.environ.get("PLANECAL_THREADS")
-    if env:
-        return max(1, int(env))
-    return max(1, min(os.cpu_count() or 1, 4))
+    return max(1, int(env)) if env else 1
 
 
 def _parallel_map(fn, items: list) -> list:

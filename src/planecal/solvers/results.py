@@ -269,10 +269,11 @@ def result_from_bundle(
     n_v = mask.sum(1)
     outliers = []
     thr = 3.0 * sol.sigma0
+    names = obs.names
     if thr > 0:
         big = (np.abs(res).max(-1) > thr) & mask
         for i, k in zip(*np.nonzero(big)):
-            outliers.append((obs.names[i], int(k), float(np.sqrt(sq[i, k]))))
+            outliers.append((names[i], int(k), float(np.sqrt(sq[i, k]))))
     return CalibrationResult(
         camera=cam,
         std={n: float(s) for n, s in zip(lens.param_names, sol.camera_std(0))},
@@ -281,7 +282,7 @@ def result_from_bundle(
         rms=float(np.sqrt(np.sum(sq * mask) / max(mask.sum(), 1))),
         sigma0=sol.sigma0,
         redundancy=int(sol.problem.redundancy),
-        view_names=obs.names,
+        view_names=names,
         per_view_rms=np.sqrt(np.sum(sq * mask, 1) / np.maximum(n_v, 1)),
         poses=poses,
         pose_std=pose_std,

@@ -127,7 +127,7 @@ def calibrate(
     image_sigma: float | None = None,
     loss: str = "linear",
     loss_scale: float = 1.0,
-    max_iterations: int = 100,
+    max_iterations: int = 200,
     min_views: int = 3,
 ) -> CalibrationResult:
     """Calibrate one camera from views of a planar target.
@@ -244,11 +244,16 @@ def calibrate(
     opts = LMOptions(max_iterations=max_iterations)
     sol = solve_bundle(problem, state, options=opts, param_labels=_labels(problem, ["camera"]))
     _require_converged(sol, max_iterations)
-    flipped = _unstick_mirrored_poses(problem, sol, obj, mask)
-    if flipped:
-        init_rec["mirrored_poses_fixed"] = [names[i] for i in flipped]
+    fixed_views: list[str] = []
+    for _round in range(3):  # a fixed pose changes the intrinsics, which may free further views
+        flipped = _unstick_mirrored_poses(problem, sol, obj, mask)
+        if not flipped:
+            break
+        fixed_views += [names[i] for i in flipped]
         sol = solve_bundle(problem, sol.state, options=opts, param_labels=_labels(problem, ["camera"]))
         _require_converged(sol, max_iterations)
+    if fixed_views:
+        init_rec["mirrored_poses_fixed"] = fixed_views
     rigorous = None
     if refine_board is not None:
         if not (refine_board > 0):
@@ -301,15 +306,52 @@ def _plausible(f: float, pp, image_size) -> bool:
     return bool(f > 0 and -0.5 * W <= pp[0] <= 1.5 * W and -0.5 * H <= pp[1] <= 1.5 * H)
 
 
+def focal_by_search(H, pp, image_size) -> float:
+    """Focal length (px) minimising the non-orthonormality of ``K^-1 H`` over all views.
+
+    The last-resort start for weak perspective and strong distortion, where the closed forms
+    (eqs. 11/12, Zhang's IAC) have no positive solution: for ``K = [[f, 0, u0], [0, f, v0]]``
+    the first two columns of ``K^-1 H`` must be orthogonal and of equal length; the mean of
+    ``cos^2`` of their angle plus their squared relative length difference is minimised over a
+    geometric grid of f from 0.2 to 5 image widths, then refined by golden-section search.
+    """
+    H = np.asarray(H, dtype=np.float64)
+    W, Hh = image_size
+
+    def score(f):
+        Kinv = np.array([[1.0 / f, 0.0, -pp[0] / f], [0.0, 1.0 / f, -pp[1] / f], [0.0, 0.0, 1.0]])
+        M = Kinv @ H
+        a, b = M[:, :, 0], M[:, :, 1]
+        na, nb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
+        cos = np.sum(a * b, 1) / (na * nb)
+        rel = (na - nb) / (na + nb)
+        return float(np.mean(cos * cos + rel * rel))
+
+    base = float(max(W, Hh))
+    grid = base * np.geomspace(0.2, 5.0, 61)
+    vals = [score(f) for f in grid]
+    k = int(np.argmin(vals))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    g = (np.sqrt(5.0) - 1.0) / 2.0
+    a, b = np.log(lo), np.log(hi)
+    for _ in range(40):  # golden section in log f
+        c, d = b - g * (b - a), a + g * (b - a)
+        if score(np.exp(c)) < score(np.exp(d)):
+            b = d
+        else:
+            a = c
+    return float(np.exp(0.5 * (a + b)))
+
+
 def _initialise(init, lens, H, obj, mask, names, image_size, centre, skew, fix_aspect, fix_pp, rec):
     """Closed-form initial intrinsics and poses, with a fallback chain.
 
     ``principal-lines`` (the paper) -> the same with the principal point at the image centre
-    (eq. 11/12 only; the choice OpenCV always makes) -> Zhang's IAC; ``zhang`` -> principal
-    lines -> centre. Weak perspective (nearly fronto-parallel views) and strong distortion can
-    make one closed form fail or give implausible values; a fallback is recorded in
-    ``rec["fallback"]``. Critical motion sequences are detected before and are not "fallen
-    back" from.
+    (eq. 11/12 only; the choice OpenCV always makes) -> Zhang's IAC -> a 1-D search for f at the
+    centre (:func:`focal_by_search`); ``zhang`` -> principal lines -> centre -> search. Weak
+    perspective (nearly fronto-parallel views) and strong distortion can make one closed form
+    fail or give implausible values; a fallback is recorded in ``rec["fallback"]``. Critical
+    motion sequences are detected before and are not "fallen back" from.
     """
     from .._errors import DegenerateGeometryError
 
@@ -336,13 +378,21 @@ def _initialise(init, lens, H, obj, mask, names, image_size, centre, skew, fix_a
         rec.update(K=K0.tolist())
         return p0, R0, t0
 
+    def by_search():
+        f = focal_by_search(H, centre, image_size)
+        p0 = lens.default_params(f, f, centre[0], centre[1])
+        R0, t0 = poses_from_homographies(lens.K_from_params(p0), H)
+        rec.update(f=f, pp=list(centre))
+        return p0, R0, t0
+
+    search = ("focal length by a 1-D search, principal point at the image centre", by_search)
     steps = {
         "principal-lines": [("principal-lines", lambda: by_lines(centre if fix_pp else None)),
                             ("principal point at the image centre", lambda: by_lines(centre)),
-                            ("zhang", by_zhang)],
+                            ("zhang", by_zhang), search],
         "zhang": [("zhang", by_zhang),
                   ("principal-lines", lambda: by_lines(centre if fix_pp else None)),
-                  ("principal point at the image centre", lambda: by_lines(centre))],
+                  ("principal point at the image centre", lambda: by_lines(centre)), search],
     }[init]
     errors = []
     for label, fn in steps:
@@ -379,32 +429,37 @@ def mirrored_pose(R: np.ndarray, t: np.ndarray, centre: np.ndarray) -> tuple[np.
 
 
 def _unstick_mirrored_poses(problem: BundleProblem, sol: BundleSolution, obj, mask) -> list[int]:
-    """Views whose residual is far above the rest may sit in the mirrored planar solution
-    (a local minimum that a pose started on the wrong side of the ambiguity cannot leave).
-    Try the mirrored pose for those views with the intrinsics fixed; keep it where it fits
-    better. Returns the indices of the views changed.
+    """Move views out of the mirrored planar solution.
+
+    A pose started on the wrong side of the two-fold planar ambiguity is a local minimum
+    that the bundle cannot leave (its residual may be only 1.5-3x the others'). Every view's
+    mirrored pose is evaluated once with the current intrinsics; where it starts no worse than
+    1.1x the view's current RMS (or the view is far above the median), it is optimised with
+    the intrinsics fixed and kept if it fits better. Returns the indices of the views changed.
     """
-    res = sol.residuals
-    sq = np.sum(res * res, -1)
+    st = sol.state
     n = np.maximum(mask.sum(1), 1)
-    rms = np.sqrt(np.sum(sq * mask, 1) / n)
-    thr = max(3.0 * float(np.median(rms)), 1e-9)
-    cand = np.flatnonzero(rms > thr)
+
+    def view_rms(res):
+        return np.sqrt(np.sum(np.sum(res * res, -1) * mask, 1) / n)
+
+    rms = view_rms(sol.residuals)
+    w = mask.astype(np.float64)
+    centre = (obj * w[..., None]).sum(1) / np.maximum(w.sum(1), 1)[:, None]
+    R2, t2 = mirrored_pose(st.R_f, st.t_f, centre)
+    start = view_rms(problem.residuals(BundleState(st.params, st.R_c, st.t_c, R2, t2, st.board)))
+    with np.errstate(invalid="ignore"):
+        cand = np.flatnonzero((start < 1.1 * rms) | (rms > 3.0 * max(float(np.median(rms)), 1e-12)))
     if not len(cand):
         return []
-    st = sol.state
-    w = mask[cand].astype(np.float64)
-    centre = (obj[cand] * w[..., None]).sum(1) / np.maximum(w.sum(1), 1)[:, None]
-    R2, t2 = mirrored_pose(st.R_f[cand], st.t_f[cand], centre)
     cb = problem.cameras[0]
     fixed = CameraBlock(cb.model, st.params[0], np.zeros(cb.model.n_params, dtype=bool))
     sub = BundleProblem([fixed], np.zeros(len(cand), dtype=np.int64), np.arange(len(cand)),
                         problem.img[cand], mask[cand], obj[cand])
-    trial = solve_bundle(sub, BundleState(st.params, st.R_c, st.t_c, R2, t2, st.board),
+    trial = solve_bundle(sub, BundleState(st.params, st.R_c, st.t_c, R2[cand], t2[cand], st.board),
                          options=LMOptions(max_iterations=50), raise_on_singular=False)
-    sq2 = np.sum(trial.residuals**2, -1)
-    rms2 = np.sqrt(np.sum(sq2 * mask[cand], 1) / n[cand])
-    better = rms2 < 0.5 * rms[cand]
+    rms2 = np.sqrt(np.sum(np.sum(trial.residuals**2, -1) * mask[cand], 1) / n[cand])
+    better = np.isfinite(rms2) & (rms2 < rms[cand] * (1.0 - 1e-6))
     if not better.any():
         return []
     idx = cand[better]
