@@ -26,7 +26,14 @@ import numpy as np
 
 from .._errors import InputError
 
-__all__ = ["CameraModel", "register_model", "get_model", "available_models", "INTRINSIC_NAMES"]
+__all__ = [
+    "CameraModel",
+    "register_model",
+    "get_model",
+    "available_models",
+    "INTRINSIC_NAMES",
+    "correction_model_jacobians",
+]
 
 INTRINSIC_NAMES = ("fx", "fy", "cx", "cy", "skew")
 
@@ -168,3 +175,47 @@ def get_model(name: str) -> CameraModel:
 def available_models() -> list[str]:
     """Names of all registered models."""
     return sorted(_REGISTRY)
+
+
+def correction_model_jacobians(dF, A00, A01, A10, A11, params, x, y, iz):
+    """Jacobians of a correction model's projection by the implicit-function theorem.
+
+    A correction model projects by solving ``F(m, theta) = m + D(m; theta) - ideal(theta) = 0``
+    for the measured pixel m, with ``ideal = (fx x + skew y + cx, fy y + cy)`` and
+    ``(x, y) = (X/Z, Y/Z)``. Then ``dm/dtheta = -A^-1 dF/dtheta`` and
+    ``dm/dX = A^-1 d ideal/dX`` with ``A = I + dD/dm``.
+
+    Parameters
+    ----------
+    dF
+        (n_params, 2, M) ``dF/dtheta`` at the solution.
+    A00, A01, A10, A11
+        (M,) entries of ``A = I + dD/dm``.
+    params
+        The parameter vector (``fx fy cx cy skew`` first).
+    x, y, iz
+        (M,) normalised coordinates and ``1/Z``.
+
+    Returns
+    -------
+    JpT (n_params, 2, M), JXT (3, 2, M)
+    """
+    fx, fy, sk = params[0], params[1], params[4]
+    det = A00 * A11 - A01 * A10
+    i00, i01, i10, i11 = A11 / det, -A01 / det, -A10 / det, A00 / det
+    JpT = np.empty_like(dF)
+    JpT[:, 0] = -(i00 * dF[:, 0] + i01 * dF[:, 1])
+    JpT[:, 1] = -(i10 * dF[:, 0] + i11 * dF[:, 1])
+    g00 = fx * iz
+    g01 = sk * iz
+    g02 = -(fx * x + sk * y) * iz
+    g11 = fy * iz
+    g12 = -fy * y * iz
+    JXT = np.empty((3,) + dF.shape[1:])
+    JXT[0, 0] = i00 * g00
+    JXT[1, 0] = i00 * g01 + i01 * g11
+    JXT[2, 0] = i00 * g02 + i01 * g12
+    JXT[0, 1] = i10 * g00
+    JXT[1, 1] = i10 * g01 + i11 * g11
+    JXT[2, 1] = i10 * g02 + i11 * g12
+    return JpT, JXT

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import CameraModel, register_model
+from .base import CameraModel, correction_model_jacobians, register_model
 
 __all__ = ["PhotogrammetricModel", "to_paper_frame", "from_paper_frame"]
 
@@ -110,11 +110,6 @@ class PhotogrammetricModel(CameraModel):
         # F(m, theta) = m + D(m; theta) - ideal(theta) = 0  =>  dm = -A^-1 dF, A = I + dD/dm
         A00 = 1.0 + a
         A11 = 1.0 + d
-        det = A00 * A11 - b * c
-        i00 = A11 / det
-        i01 = -b / det
-        i10 = -c / det
-        i11 = A00 / det
         M = x.shape[0]
         n = self.n_params
         dF = np.zeros((n, 2, M))
@@ -126,21 +121,7 @@ class PhotogrammetricModel(CameraModel):
         dF[3, 0] = -b
         dF[3, 1] = -A11
         dF[5:9] = np.moveaxis(Jk, (-2, -1), (1, 0))
-        JpT = np.empty_like(dF)
-        JpT[:, 0] = -(i00 * dF[:, 0] + i01 * dF[:, 1])
-        JpT[:, 1] = -(i10 * dF[:, 0] + i11 * dF[:, 1])
-        g00 = fx * iz
-        g01 = sk * iz
-        g02 = -(fx * x + sk * y) * iz
-        g11 = fy * iz
-        g12 = -fy * y * iz
-        JXT = np.empty((3, 2, M))
-        JXT[0, 0] = i00 * g00
-        JXT[1, 0] = i00 * g01 + i01 * g11
-        JXT[2, 0] = i00 * g02 + i01 * g12
-        JXT[0, 1] = i10 * g00
-        JXT[1, 1] = i10 * g01 + i11 * g11
-        JXT[2, 1] = i10 * g02 + i11 * g12
+        JpT, JXT = correction_model_jacobians(dF, A00, b, c, A11, p, x, y, iz)
         return mT, JpT, JXT
 
     def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):

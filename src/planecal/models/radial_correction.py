@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import CameraModel, register_model
+from .base import CameraModel, correction_model_jacobians, register_model
 
 __all__ = ["RadialCorrectionModel", "radial_correct", "radial_distort", "RADIAL_CORRECTION"]
 
@@ -135,11 +135,6 @@ class RadialCorrectionModel(CameraModel):
         A01 = 2.0 * k1p * du * dv
         A10 = 2.0 * k1p * k * k * du * dv
         A11 = 1.0 + k1p * (S + 2.0 * dv * dv)
-        det = A00 * A11 - A01 * A10
-        i00 = A11 / det
-        i01 = -A01 / det
-        i10 = -A10 / det
-        i11 = A00 / det
         M = x.shape[0]
         # dF/dtheta with F = m + D(m; theta) - ideal(theta)
         dDdk_u = 2.0 * k * k1p * du * du * du  # d D_u / d k
@@ -156,21 +151,7 @@ class RadialCorrectionModel(CameraModel):
         dF[4, 0] = -y
         dF[5, 0] = du * S
         dF[5, 1] = dv * S
-        JpT = np.empty_like(dF)
-        JpT[:, 0] = -(i00 * dF[:, 0] + i01 * dF[:, 1])
-        JpT[:, 1] = -(i10 * dF[:, 0] + i11 * dF[:, 1])
-        g00 = fx * iz
-        g01 = sk * iz
-        g02 = -(fx * x + sk * y) * iz
-        g11 = fy * iz
-        g12 = -fy * y * iz
-        JXT = np.empty((3, 2, M))
-        JXT[0, 0] = i00 * g00
-        JXT[1, 0] = i00 * g01 + i01 * g11
-        JXT[2, 0] = i00 * g02 + i01 * g12
-        JXT[0, 1] = i10 * g00
-        JXT[1, 1] = i10 * g01 + i11 * g11
-        JXT[2, 1] = i10 * g02 + i11 * g12
+        JpT, JXT = correction_model_jacobians(dF, A00, A01, A10, A11, p, x, y, iz)
         return mT, JpT, JXT
 
     def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):

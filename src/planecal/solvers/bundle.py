@@ -284,6 +284,21 @@ class BundleProblem:
                 )
             self._cam.append(d)
 
+    def param_labels(self, camera_names: list[str]) -> list[str]:
+        """A name for every reduced parameter (``fx``, ``right.k1``, ``right.tx``, ``board[3].Y``),
+        in the column order of the normal equations; for messages about undetermined parameters."""
+        single = len(self.cameras) == 1
+        labels: list[str] = []
+        for c, cb in enumerate(self.cameras):
+            prefix = "" if single else f"{camera_names[c]}."
+            labels += [prefix + cb.model.param_names[i] for i in cb.free_idx]
+        for c, cols in enumerate(self.ext_cols):
+            if cols is not None:
+                labels += [f"{camera_names[c]}.{n}" for n in ("rx", "ry", "rz", "tx", "ty", "tz")]
+        if self.board_free:
+            labels += [f"board[{j}].{a}" for j in range(self.M) for a in "XYZ"]
+        return labels
+
     # -------------------------------------------------------------- residuals
     def _points(self, s: BundleState, c: int, sl: slice = slice(None)):
         """Board points, R_f X, R_c Y and camera-frame points of camera c's views ``sl``.

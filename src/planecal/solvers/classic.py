@@ -37,7 +37,7 @@ from ..optim.lm import LMOptions
 from .bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, camera_block, solve_bundle
 from .mmatrix import estimate_mmatrix, known_plane_points
 from .results import CalibrationResult, result_from_bundle
-from .single import _labels, select_model
+from .single import select_model
 
 __all__ = ["classic", "known_plane_bundle", "bundle_result", "classic_model"]
 
@@ -95,7 +95,7 @@ def known_plane_bundle(
         np.zeros((0, 3)),
     )
     sol = solve_bundle(problem, state, options=LMOptions(max_iterations=max_iterations),
-                       param_labels=_labels(problem, ["camera"]))
+                       param_labels=problem.param_labels(["camera"]))
     if not sol.lm.converged:
         raise ConvergenceError(
             f"the known-plane bundle did not converge: {sol.lm.stop_reason}",

@@ -898,18 +898,6 @@ _DEFAULTS = {
 
 
 # =============================================================================== refinement
-def _rig_labels(problem: BundleProblem, names: list[str]) -> list[str]:
-    labels: list[str] = []
-    for c, cb in enumerate(problem.cameras):
-        labels += [f"{names[c]}.{cb.model.param_names[i]}" for i in cb.free_idx]
-    for c, cols in enumerate(problem.ext_cols):
-        if cols is not None:
-            labels += [f"{names[c]}.{n}" for n in ("rx", "ry", "rz", "tx", "ty", "tz")]
-    if problem.board_free:
-        labels += [f"board[{j}].{a}" for j in range(problem.M) for a in "XYZ"]
-    return labels
-
-
 @dataclass
 class PoseCovariance:
     """Covariances of a ``cam_from_ref`` pose in the parametrisations users report.
@@ -1165,7 +1153,7 @@ def calibrate_rig(
     }
     if mode == "none":
         return _result_unrefined(data, problem, state0, names, ref_name, init, initial, options, method)
-    labels = _rig_labels(problem, names)
+    labels = problem.param_labels(names)
     sol = solve_bundle(problem, state0, options=LMOptions(max_iterations=max_iterations), param_labels=labels)
     _require_converged(sol)
     rigorous = None
@@ -1177,7 +1165,7 @@ def calibrate_rig(
         st = sol.state
         st = BundleState(st.params, st.R_c, st.t_c, st.R_f, st.t_f, board.copy())
         sol = solve_bundle(problem2, st, options=LMOptions(max_iterations=max_iterations),
-                           param_labels=_rig_labels(problem2, names))
+                           param_labels=problem2.param_labels(names))
         _require_converged(sol)
         rigorous = {"board_sigma": [refine_board, refine_board, sz], "image_sigma": isig}
         options["rigorous"] = rigorous

@@ -97,19 +97,6 @@ def _check_planar(obs: Observations) -> None:
             )
 
 
-def _labels(problem: BundleProblem, cam_names: list[str], frame_names: list[str] | None = None) -> list[str]:
-    labels: list[str] = []
-    for c, cb in enumerate(problem.cameras):
-        prefix = f"{cam_names[c]}." if len(problem.cameras) > 1 else ""
-        labels += [prefix + cb.model.param_names[i] for i in cb.free_idx]
-    for c, cols in enumerate(problem.ext_cols):
-        if cols is not None:
-            labels += [f"{cam_names[c]}.{n}" for n in ("rx", "ry", "rz", "tx", "ty", "tz")]
-    if problem.board_free:
-        labels += [f"board[{j}].{a}" for j in range(problem.M) for a in "XYZ"]
-    return labels
-
-
 @single_threaded_blas
 def calibrate(
     observations: Observations,
@@ -242,7 +229,7 @@ def calibrate(
     state = BundleState([cb.apply_ties(p0.copy())], np.eye(3)[None], np.zeros((1, 3)), R0, t0, np.zeros((0, 3)))
     problem = BundleProblem([cb], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj, loss=lossf)
     opts = LMOptions(max_iterations=max_iterations)
-    sol = solve_bundle(problem, state, options=opts, param_labels=_labels(problem, ["camera"]))
+    sol = solve_bundle(problem, state, options=opts, param_labels=problem.param_labels(["camera"]))
     _require_converged(sol, max_iterations)
     fixed_views: list[str] = []
     for _round in range(3):  # a fixed pose changes the intrinsics, which may free further views
@@ -250,7 +237,7 @@ def calibrate(
         if not flipped:
             break
         fixed_views += [names[i] for i in flipped]
-        sol = solve_bundle(problem, sol.state, options=opts, param_labels=_labels(problem, ["camera"]))
+        sol = solve_bundle(problem, sol.state, options=opts, param_labels=problem.param_labels(["camera"]))
         _require_converged(sol, max_iterations)
     if fixed_views:
         init_rec["mirrored_poses_fixed"] = fixed_views
@@ -282,7 +269,7 @@ def calibrate(
         st = sol.state
         st = BundleState(st.params, st.R_c, st.t_c, st.R_f, st.t_f, board.copy())
         sol = solve_bundle(problem2, st, options=LMOptions(max_iterations=max_iterations),
-                           param_labels=_labels(problem2, ["camera"]))
+                           param_labels=problem2.param_labels(["camera"]))
         _require_converged(sol, max_iterations)
         rigorous = {"board_sigma": [refine_board, refine_board, sz], "image_sigma": isig}
     return _make_result(obs, sol, init_rec, rigorous, dict(
