@@ -206,3 +206,11 @@ def test_baseline_methods_need_known_planes(tmp_path, zhang_obs):
     assert code == 2 and "known relative positions" in err and "world_from_board" in err
     no_traceback(err)
     assert not (tmp_path / "t.json").exists()
+
+
+def test_nonconvergence_exits_3_without_output(tmp_path, zhang_obs):
+    out = tmp_path / "c.json"
+    code, _, err = run("calibrate", zhang_obs, "-o", out, "--max-iterations", "1")
+    assert code == 3 and "did not converge" in err and "--max-iterations" in err
+    no_traceback(err)
+    assert not out.exists()
