@@ -294,3 +294,11 @@ def test_no_view_stays_in_the_mirrored_basin():
                        options=LMOptions(max_iterations=200))
     confirm_equal(r.rms, np.sqrt(np.sum(ref.residuals**2) / mask.sum()), rtol=1e-9, what="RMS = noise-only optimum")
     confirm_equal(r.camera.params, ref.state.params[0], rtol=1e-6, atol=1e-9, what="same optimum")
+
+
+def test_rigorous_mode_options_are_validated_before_any_work(rng):
+    obs, _ = synth(rng, n=4)
+    for kw in ({"refine_board": 0.0}, {"refine_board": -1.0}, {"refine_board": 0.1, "board_sigma_z": 0.0},
+               {"refine_board": 0.1, "image_sigma": float("nan")}):
+        with pytest.raises(InputError, match="positive"):
+            calibrate(obs, **kw)

@@ -185,6 +185,10 @@ def calibrate(
         raise InputError(f"views {', '.join(small)} have fewer than 4 points")
     if init not in ("principal-lines", "zhang"):
         raise InputError(f"unknown init {init!r}; use principal-lines or zhang")
+    for name, val in (("--refine-board sigma", refine_board), ("--board-sigma-z", board_sigma_z),
+                      ("--image-sigma", image_sigma)):
+        if val is not None and not (np.isfinite(val) and val > 0):
+            raise InputError(f"{name} must be a positive number, got {val}")
     _check_planar(obs)
     model_name, dist_terms = select_model(distortion, model)
     lens = get_model(model_name)
@@ -243,8 +247,6 @@ def calibrate(
         init_rec["mirrored_poses_fixed"] = fixed_views
     rigorous = None
     if refine_board is not None:
-        if not (refine_board > 0):
-            raise InputError(f"--refine-board sigma must be positive, got {refine_board}")
         sz = refine_board if board_sigma_z is None else board_sigma_z
         isig = sol.sigma0 if image_sigma is None else image_sigma
         isig = max(isig, 1e-6)
