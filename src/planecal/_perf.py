@@ -79,7 +79,10 @@ def blas_threads(n: int | None = None):
     so the user's own numpy code is not affected.
     """
     if n is None:
-        n = int(os.environ.get("PLANECAL_BLAS_THREADS", "1"))
+        try:
+            n = max(1, int(os.environ.get("PLANECAL_BLAS_THREADS", "1")))
+        except ValueError:
+            n = 1
     ctl = _blas_controller()
     if not ctl:
         yield

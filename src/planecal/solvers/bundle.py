@@ -50,8 +50,10 @@ def _n_threads() -> int:
     release the GIL for long): 500 views 0.12 s single-threaded vs 0.14 s with 2 threads, and
     no gain on an 8-camera x 500-pose rig. The option stays for machines where they do.
     """
-    env = os.environ.get("PLANECAL_THREADS")
-    return max(1, int(env)) if env else 1
+    try:
+        return max(1, int(os.environ.get("PLANECAL_THREADS", "1")))
+    except ValueError:
+        return 1
 
 
 def _parallel_map(fn, items: list) -> list:
