@@ -62,7 +62,7 @@ from ..optim.loss import make_loss
 from .bundle import BundleProblem, BundleSolution, BundleState, solve_bundle
 from .factorization import FactorizationResult, _rq_camera, factorize_homographies, image_normalizer
 from .plane_pose import poses_from_homographies, relative_pose_average
-from .single import DEFAULT_DISTORTION, select_model
+from .single import DEFAULT_DISTORTION, check_views, select_model
 from .smz import average_poses, camera_block, smz_initialize
 from .zhang_iac import zhang_intrinsics
 
@@ -457,17 +457,7 @@ def _prepare(rig: RigObservations) -> _RigData:
                 f"camera {n!r} never sees the board: it has no views{skipped}",
                 hint="check that camera's images (and the target description), or remove the camera",
             )
-        small = [v.name for v in o.views if len(v) < 4]
-        if small:
-            raise InputError(f"camera {n!r}: views {', '.join(small)} have fewer than 4 points")
-        for v in o.views:
-            z = v.object_points[:, 2]
-            scale = max(float(np.abs(v.object_points[:, :2]).max(initial=0.0)), 1.0)
-            if np.abs(z).max(initial=0.0) > 1e-9 * scale:
-                raise InputError(
-                    f"camera {n!r}, view {v.name!r}: board points must lie in the plane Z = 0",
-                    hint="express the target in its own plane frame",
-                )
+        check_views(o, where=f"camera {n!r}: ")
     frames = rig.frames
     fi = {f: j for j, f in enumerate(frames)}
     C, F = len(names), len(frames)

@@ -85,13 +85,20 @@ def select_model(distortion: Sequence[str] | str | None, model: str | None = Non
     return chosen, names
 
 
-def _check_planar(obs: Observations) -> None:
+def check_views(obs: Observations, where: str = "") -> None:
+    """Every view has at least 4 points (a homography) and its board lies in the plane Z = 0.
+
+    ``where`` prefixes the messages (e.g. ``"camera 'left': "`` for a rig).
+    """
+    small = [v.name for v in obs.views if len(v) < 4]
+    if small:
+        raise InputError(f"{where}views {', '.join(small)} have fewer than 4 points")
     for v in obs.views:
         z = v.object_points[:, 2]
         scale = max(float(np.abs(v.object_points[:, :2]).max(initial=0.0)), 1.0)
         if np.abs(z).max(initial=0.0) > 1e-9 * scale:
             raise InputError(
-                f"view {v.name!r}: board points must lie in the plane Z = 0 (max |Z| = {np.abs(z).max():g})",
+                f"{where}view {v.name!r}: board points must lie in the plane Z = 0 (max |Z| = {np.abs(z).max():g})",
                 hint="express the target in its own plane frame; for planes at known relative "
                 "positions use the two-plane or classic calibration",
             )
@@ -180,16 +187,13 @@ def calibrate(
             f"calibration needs at least {min_views} views of the target, got {len(obs)}",
             hint="add images showing the target in different orientations",
         )
-    small = [v.name for v in obs.views if len(v) < 4]
-    if small:
-        raise InputError(f"views {', '.join(small)} have fewer than 4 points")
     if init not in ("principal-lines", "zhang"):
         raise InputError(f"unknown init {init!r}; use principal-lines or zhang")
     for name, val in (("--refine-board sigma", refine_board), ("--board-sigma-z", board_sigma_z),
                       ("--image-sigma", image_sigma)):
         if val is not None and not (np.isfinite(val) and val > 0):
             raise InputError(f"{name} must be a positive number, got {val}")
-    _check_planar(obs)
+    check_views(obs)
     model_name, dist_terms = select_model(distortion, model)
     lens = get_model(model_name)
     lossf = make_loss(loss, loss_scale)
