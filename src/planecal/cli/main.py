@@ -105,7 +105,7 @@ def add_model_options(p: argparse.ArgumentParser) -> None:
 
 def model_kwargs(a: argparse.Namespace) -> dict:
     return dict(
-        distortion="k1,k2,p1,p2,k3" if a.distortion is None else a.distortion,
+        distortion=a.distortion,
         model=a.model,
         skew=a.skew,
         fix_aspect=a.fix_aspect,
@@ -199,7 +199,7 @@ def _baseline(a, obs):
     from ..solvers.classic import classic
 
     fix = [s.strip() for s in a.fix.split(",") if s.strip()]
-    return classic(obs, distortion="k1p" if a.distortion is None else a.distortion, model=a.model, skew=a.skew,
+    return classic(obs, distortion=a.distortion, model=a.model, skew=a.skew,
                    fix=fix, max_iterations=a.max_iterations or 100)
 
 
@@ -256,16 +256,13 @@ def cmd_export(a) -> int:
 
     check_output(a.output, a.force)
     obj = load(a.result)
+    notes: list[str] = []
     if isinstance(obj, CalibrationResult):
         if a.format == "opencv":
             from ..io.opencv import write_opencv_yaml
 
-            write_opencv_yaml(a.output, obj.camera, extra={"avg_reprojection_error": obj.rms}, force=a.force)
-            if obj.camera.model not in ("pinhole",) and not obj.camera.model.startswith("opencv"):
-                eprint(
-                    f"note: model {obj.camera.model} re-fitted as opencv5 "
-                    f"(fit RMS {obj.camera.opencv_refit_rms:.3g} px over the image)"
-                )
+            write_opencv_yaml(a.output, obj.camera, extra={"avg_reprojection_error": obj.rms}, force=a.force,
+                              notes=notes)
         elif a.format == "json":
             from ..io.opencv import write_intrinsics_json
 
@@ -275,7 +272,9 @@ def cmd_export(a) -> int:
     else:
         from ..io import rig_export
 
-        rig_export.export(obj, a.format, a.output, force=a.force, cameras=a.cameras)
+        rig_export.export(obj, a.format, a.output, force=a.force, cameras=a.cameras, notes=notes)
+    for n in notes:
+        eprint(f"note: {n}")
     print(f"-> {a.output}")
     return 0
 

@@ -7,8 +7,9 @@
   ``intrinsics: [fu, fv, pu, pv]``, ``distortion_model: radtan``, ``distortion_coeffs: [k1, k2,
   r1, r2]``, ``resolution``, and for ``cam_n`` (n >= 1) ``T_cn_cnm1``, the 4x4 transform from camera
   n-1 to camera n, translation in metres, as Kalibr expects). Kalibr's radtan model is OpenCV's
-  four-coefficient model without skew: other models are re-fitted to it over the image (K kept,
-  the fit RMS printed and written as a comment).
+  four-coefficient model without skew: cameras without an exact Kalibr form (the registry's
+  :func:`~planecal.models.to_foreign`) are re-fitted to it over the image (K kept unless it must
+  absorb a skew; the fit RMS printed and written as a comment).
 """
 
 from __future__ import annotations
@@ -22,9 +23,9 @@ from .._errors import InputError
 from .._util import atomic_write_text
 from ..geometry.pose import Pose
 from ..models.camera import Camera
-from ..models.convert import refit_camera
+from ..models.convert import to_foreign
 from ..solvers.rig import RigResult
-from .opencv import _atomic_filestorage
+from .opencv import _atomic_filestorage, refit_note
 
 __all__ = ["export", "write_opencv_stereo", "write_kalibr"]
 
@@ -50,10 +51,23 @@ def _pair(rig: RigResult, cameras: str | None) -> tuple[str, str]:
     return pair[0], pair[1]
 
 
-def write_opencv_stereo(path, rig: RigResult, *, cameras: str | None = None, force: bool = False) -> Path:
-    """OpenCV stereo calibration file of two cameras of a rig (``stereoCalibrate``'s R, T, E, F)."""
+def _opencv_form(camera: Camera, notes: list[str] | None) -> Camera:
+    form = to_foreign(camera, "opencv", ignore=("skew",))
+    if not form.exact and notes is not None:
+        notes.append(refit_note(camera, form))
+    return form.camera
+
+
+def write_opencv_stereo(
+    path, rig: RigResult, *, cameras: str | None = None, force: bool = False, notes: list[str] | None = None
+) -> Path:
+    """OpenCV stereo calibration file of two cameras of a rig (``stereoCalibrate``'s R, T, E, F).
+
+    Cameras without an exact OpenCV form are re-fitted; ``notes`` (if given) receives a line each.
+    """
     a, b = _pair(rig, cameras)
-    ca, cb = rig.cameras[a].camera.opencv_equivalent(), rig.cameras[b].camera.opencv_equivalent()
+    ca = _opencv_form(rig.cameras[a].camera, notes)
+    cb = _opencv_form(rig.cameras[b].camera, notes)
     rel = rig.relative_pose(b, a)  # X_b = R X_a + T
     T = rel.t
     tx = np.array([[0, -T[2], T[1]], [T[2], 0, -T[0]], [-T[1], T[0], 0]])
@@ -81,25 +95,18 @@ def write_opencv_stereo(path, rig: RigResult, *, cameras: str | None = None, for
     return _atomic_filestorage(Path(path), force, write)
 
 
-def _radtan(camera: Camera) -> tuple[Camera, float]:
-    """The camera as Kalibr's pinhole-radtan (k1 k2 p1 p2, no skew), re-fitted if needed."""
-    p = camera.params
-    exact = camera.model in ("pinhole", "opencv5") and p[4] == 0.0 and (camera.model == "pinhole" or p[9] == 0.0)
-    if exact:
-        q = np.zeros(10)
-        q[: len(p)] = p
-        return Camera("opencv5", q, camera.image_size), 0.0
-    names = ("k1", "k2", "p1", "p2") if p[4] == 0.0 else ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2")
-    cam, stats = refit_camera(camera, "opencv5", free=names, drop_skew=True)
-    return cam, stats["rms"]
-
-
 def _fmt(v) -> str:
     return "[" + ", ".join(f"{float(x):.17g}" for x in v) + "]"
 
 
-def write_kalibr(path, rig: RigResult, *, units: str | None = None, force: bool = False) -> Path:
-    """Kalibr camchain YAML of all cameras, in the rig's camera order (reference first)."""
+def write_kalibr(
+    path, rig: RigResult, *, units: str | None = None, force: bool = False, notes: list[str] | None = None
+) -> Path:
+    """Kalibr camchain YAML of all cameras, in the rig's camera order (reference first).
+
+    Each camera is written in its exact Kalibr model, or re-fitted to Kalibr's pinhole-radtan
+    (:func:`planecal.models.to_foreign`); a re-fit is a comment in the file and a line in ``notes``.
+    """
     names = [rig.reference] + [n for n in rig.camera_names if n != rig.reference]
     unit = units or rig.options.get("units")
     if unit not in _TO_METRES:
@@ -111,16 +118,19 @@ def write_kalibr(path, rig: RigResult, *, units: str | None = None, force: bool 
     lines = [f"# planecal rig export (Kalibr camchain); board unit {unit} converted to metres"]
     prev: Pose | None = None
     for i, n in enumerate(names):
-        cam, rms = _radtan(rig.cameras[n].camera)
-        k = cam.params
+        form = to_foreign(rig.cameras[n].camera, "kalibr")
+        camera_model, distortion_model = form.name.split("-", 1)
         lines.append(f"cam{i}:")
-        if rms:
-            lines.append(f"  # re-fitted from model {rig.cameras[n].camera.model} as radtan: {rms:.3g} px RMS")
-        lines.append("  camera_model: pinhole")
-        lines.append(f"  intrinsics: {_fmt(k[:4])}")
-        lines.append("  distortion_model: radtan")
-        lines.append(f"  distortion_coeffs: {_fmt(k[5:9])}")
-        lines.append(f"  resolution: [{cam.image_size[0]}, {cam.image_size[1]}]")
+        if not form.exact:
+            if notes is not None:
+                notes.append(f"{n}: " + refit_note(rig.cameras[n].camera, form))
+            lines.append(f"  # re-fitted from model {rig.cameras[n].camera.model} as {form.name}: "
+                         f"{form.fit_rms:.3g} px RMS")
+        lines.append(f"  camera_model: {camera_model}")
+        lines.append(f"  intrinsics: {_fmt(form.values[:4])}")
+        lines.append(f"  distortion_model: {distortion_model}")
+        lines.append(f"  distortion_coeffs: {_fmt(form.values[4:])}")
+        lines.append(f"  resolution: [{form.camera.image_size[0]}, {form.camera.image_size[1]}]")
         lines.append(f"  rostopic: /{n}/image_raw")
         cur = rig.cam_from_ref[n]
         if prev is not None:
@@ -133,12 +143,20 @@ def write_kalibr(path, rig: RigResult, *, units: str | None = None, force: bool 
     return atomic_write_text(path, "\n".join(lines) + "\n", force=force)
 
 
-def export(rig: RigResult, fmt: str, path: str | os.PathLike, *, force: bool = False, cameras: str | None = None):
+def export(
+    rig: RigResult,
+    fmt: str,
+    path: str | os.PathLike,
+    *,
+    force: bool = False,
+    cameras: str | None = None,
+    notes: list[str] | None = None,
+):
     """Dispatch for ``planecal export rig.json --format opencv-stereo|kalibr|json``."""
     if fmt == "opencv-stereo":
-        return write_opencv_stereo(path, rig, cameras=cameras, force=force)
+        return write_opencv_stereo(path, rig, cameras=cameras, force=force, notes=notes)
     if fmt == "kalibr":
-        return write_kalibr(path, rig, force=force)
+        return write_kalibr(path, rig, force=force, notes=notes)
     if fmt == "json":
         return rig.save(path, force=force)
     raise InputError(f"--format {fmt} is for single-camera results; a rig exports to opencv-stereo, kalibr or json")

@@ -6,12 +6,21 @@ registry knows every model's name, parameter names and capabilities (mrcal / COL
 
 Adding a model is a short checklist:
 
-1. subclass :class:`CameraModel`, implement :meth:`project` (with analytic Jacobians) and
+1. subclass :class:`CameraModel`, implement :meth:`project_t` (with analytic Jacobians) and
    :meth:`unproject` (with a validity mask);
-2. give it ``name``, ``param_names``, ``kind`` ("forward" or "correction");
-3. call :func:`register_model` with one instance;
+2. declare what the rest of planecal asks about it (class attributes, see :class:`CameraModel`):
+   ``name``, ``param_names``, ``kind`` ("forward" or "correction"), ``family`` ("perspective" or
+   "wide"), ``default_terms`` (the distortion estimated when only the model is named),
+   ``by_terms`` (whether a ``distortion=`` list may select it), ``extends`` (the smaller model it
+   reduces to when its extra terms are zero) and ``foreign`` (its exact equivalents in other
+   tools, :class:`ForeignModel`);
+3. call :func:`register_model` with one instance (in its module) and import the module in
+   ``models/__init__.py``;
 4. it joins the shared contract tests in ``tests/models/test_contract.py`` automatically
    (round trips, Jacobians against central differences, principal-axis ray).
+
+Nothing outside ``models/`` tests a model's name: solvers and exporters ask the registry
+(:func:`model_for_terms`, :func:`exact_form`, :func:`foreign_models`).
 
 Frames: points are given in the camera frame (x right, y down, z forward, CONVENTIONS §2);
 pixels are ``(u, v)`` with the centre of the top-left pixel at (0, 0).
@@ -20,6 +29,7 @@ pixels are ``(u, v)`` with the centre of the top-left pixel at (0, 0).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
@@ -28,14 +38,48 @@ from .._errors import InputError
 
 __all__ = [
     "CameraModel",
+    "ForeignModel",
     "register_model",
     "get_model",
     "available_models",
+    "model_for_terms",
+    "foreign_models",
+    "exact_form",
+    "default_form",
+    "chain",
     "INTRINSIC_NAMES",
     "correction_model_jacobians",
 ]
 
 INTRINSIC_NAMES = ("fx", "fy", "cx", "cy", "skew")
+
+
+@dataclass(frozen=True)
+class ForeignModel:
+    """A lens model of another tool that is *exactly* a planecal model (same formula).
+
+    Attributes
+    ----------
+    tool
+        The other tool, as planecal's exporters name it: ``"opencv"`` (calib3d's
+        ``distCoeffs``), ``"opencv-fisheye"`` (``cv2.fisheye``), ``"kalibr"``, ``"colmap"``,
+        ``"mrcal"``, ``"ros"``.
+    name
+        That tool's name of the model (``"pinhole-radtan"``, ``"OPENCV"``, ``"plumb_bob"``...).
+    params
+        The planecal parameters the tool stores, in the tool's order. Every other parameter of
+        the camera must be zero for the form to be exact (e.g. Kalibr's radtan has no ``k3`` and
+        no skew; OpenCV's calib3d functions ignore the skew entry of K, so ``"opencv"`` forms
+        leave ``skew`` out).
+    default
+        This form is what cameras of the declaring model's :attr:`CameraModel.family` are
+        re-fitted to when the tool has no exact form for them.
+    """
+
+    tool: str
+    name: str
+    params: tuple[str, ...]
+    default: bool = False
 
 
 class CameraModel(ABC):
@@ -51,11 +95,33 @@ class CameraModel(ABC):
         ``"forward"`` if distortion maps ideal to distorted coordinates (OpenCV), or
         ``"correction"`` if it maps measured to ideal coordinates (photogrammetric models);
         the latter project by an iterative inversion.
+    family
+        ``"perspective"``: a pinhole with distortion, whose views of a plane are homographies
+        up to the distortion (initialised from homographies of the raw points); ``"wide"``:
+        fisheye and omnidirectional models (rays beyond 90 degrees possible), initialised by a
+        wide-angle method.
+    default_terms
+        Distortion terms estimated when a solver is given this model and no term list.
+    by_terms
+        True if :func:`model_for_terms` may choose this model for a list of term names (the
+        perspective models whose term names are unambiguous); fisheye models, whose ``k1..k4``
+        mean something else than OpenCV's, are chosen only by name.
+    extends
+        Name of the smaller model this one equals when its extra terms are zero (``opencv8``
+        extends ``opencv5``, which extends ``pinhole``); models linked this way share the
+        meaning of every parameter name (:func:`chain`).
+    foreign
+        Exact equivalents in other tools (:class:`ForeignModel`).
     """
 
     name: ClassVar[str]
     param_names: ClassVar[tuple[str, ...]]
     kind: ClassVar[str] = "forward"
+    family: ClassVar[str] = "perspective"
+    default_terms: ClassVar[tuple[str, ...]] = ()
+    by_terms: ClassVar[bool] = False
+    extends: ClassVar[str | None] = None
+    foreign: ClassVar[tuple[ForeignModel, ...]] = ()
 
     @property
     def n_params(self) -> int:
@@ -153,11 +219,34 @@ _REGISTRY: dict[str, CameraModel] = {}
 
 
 def register_model(model: CameraModel) -> CameraModel:
-    """Add a model instance to the registry (its ``name`` must be new)."""
+    """Add a model instance to the registry (its ``name`` must be new).
+
+    The declarations are checked here, so that a mistake shows when the module is imported:
+    the parameters start with ``fx fy cx cy skew``, ``default_terms`` and every foreign form's
+    ``params`` are parameters of the model, ``family`` and ``kind`` are known values, and an
+    extended model is registered and its parameters are a subset of the model's, and a tool has
+    at most one ``default`` form per family.
+    """
     if model.name in _REGISTRY:
         raise ValueError(f"camera model {model.name!r} is already registered")
     if tuple(model.param_names[:5]) != INTRINSIC_NAMES:
         raise ValueError("camera model parameters must start with fx, fy, cx, cy, skew")
+    if model.kind not in ("forward", "correction"):
+        raise ValueError(f"camera model {model.name!r}: kind must be 'forward' or 'correction'")
+    if model.family not in ("perspective", "wide"):
+        raise ValueError(f"camera model {model.name!r}: family must be 'perspective' or 'wide'")
+    unknown = [n for n in model.default_terms if n not in model.distortion_names]
+    for f in model.foreign:
+        unknown += [n for n in f.params if n not in model.param_names]
+    if unknown:
+        raise ValueError(f"camera model {model.name!r} declares unknown parameters {unknown}")
+    if model.extends is not None:
+        base = _REGISTRY.get(model.extends)
+        if base is None or not set(base.param_names) <= set(model.param_names):
+            raise ValueError(f"camera model {model.name!r} cannot extend {model.extends!r}")
+    for f in model.foreign:
+        if f.default and default_form(f.tool, model.family) is not None:
+            raise ValueError(f"camera model {model.name!r}: {f.tool} already has a default {model.family} form")
     _REGISTRY[model.name] = model
     return model
 
@@ -172,9 +261,117 @@ def get_model(name: str) -> CameraModel:
         ) from None
 
 
-def available_models() -> list[str]:
-    """Names of all registered models."""
-    return sorted(_REGISTRY)
+def available_models(family: str | None = None) -> list[str]:
+    """Names of all registered models (of one ``family``, ``"perspective"`` or ``"wide"``, if given)."""
+    return sorted(n for n, m in _REGISTRY.items() if family is None or m.family == family)
+
+
+def model_for_terms(terms: tuple[str, ...]) -> str:
+    """The smallest model that may be chosen by term names (``by_terms``) and has all ``terms``.
+
+    ``()`` gives ``pinhole``; ``("k1", "k2")`` ``opencv5``; ``("k4",)`` ``opencv8``;
+    ``("K1", "P1")`` ``photogrammetric``; ``("k1p",)`` ``radial_correction``. Ties in size go to
+    the model registered first.
+
+    Raises
+    ------
+    InputError
+        No such model; the message names the unknown terms and the terms each model has.
+    """
+    fits = [m for m in _REGISTRY.values() if m.by_terms and set(terms) <= set(m.distortion_names)]
+    if fits:
+        return min(fits, key=lambda m: m.n_params).name
+    selectable = [m for m in _REGISTRY.values() if m.by_terms]
+    known = {n for m in selectable for n in m.distortion_names}
+    unknown = [n for n in terms if n not in known]
+    groups = "; ".join(f"{m.name}: {_new_terms(m)}" for m in selectable if m.distortion_names)
+    if unknown:
+        others = sorted(m.name for m in _REGISTRY.values() if not m.by_terms and set(unknown) & set(m.distortion_names))
+        extra = f" (terms of {', '.join(others)}: name the model)" if others else ""
+        raise InputError(f"unknown distortion term(s) {', '.join(unknown)}{extra}", hint=f"terms by model: {groups}")
+    raise InputError(
+        f"no single model has all the terms {', '.join(terms)}",
+        hint=f"terms of different models cannot be mixed; terms by model: {groups}",
+    )
+
+
+def _new_terms(m: CameraModel) -> str:
+    """``m``'s distortion terms, those of the model it extends left out (``"+ k4, k5, k6"``)."""
+    if m.extends is None:
+        return ", ".join(m.distortion_names)
+    old = set(_REGISTRY[m.extends].distortion_names)
+    new = [n for n in m.distortion_names if n not in old]
+    return ("+ " if old else "") + ", ".join(new)
+
+
+def chain(name: str) -> list[str]:
+    """Names of the models linked to ``name`` by ``extends`` (both ways), ``name`` included.
+
+    Inside a chain every parameter name means the same term, so a camera converts exactly to
+    any model of its chain that has all its non-zero parameters.
+    """
+    links: dict[str, set[str]] = {n: set() for n in _REGISTRY}
+    for n, m in _REGISTRY.items():
+        if m.extends is not None:
+            links[n].add(m.extends)
+            links[m.extends].add(n)
+    get_model(name)
+    seen, todo = {name}, [name]
+    while todo:
+        for k in links[todo.pop()]:
+            if k not in seen:
+                seen.add(k)
+                todo.append(k)
+    return sorted(seen, key=lambda n: _REGISTRY[n].n_params)
+
+
+def foreign_models(tool: str) -> list[tuple[str, ForeignModel]]:
+    """Every ``(planecal model name, ForeignModel)`` of ``tool``, smallest planecal model first."""
+    out = [(m.name, f) for m in _REGISTRY.values() for f in m.foreign if f.tool == tool]
+    return sorted(out, key=lambda mf: (len(mf[1].params), _REGISTRY[mf[0]].n_params))
+
+
+def default_form(tool: str, family: str) -> tuple[str, ForeignModel] | None:
+    """The form of ``tool`` that cameras of ``family`` are re-fitted to when none is exact."""
+    for m in _REGISTRY.values():
+        if m.family == family:
+            for f in m.foreign:
+                if f.tool == tool and f.default:
+                    return m.name, f
+    return None
+
+
+def exact_form(model: str, params, tool: str, *, ignore: tuple[str, ...] = ()):
+    """The smallest exact form of a camera in ``tool``'s model set, or None.
+
+    Parameters
+    ----------
+    model, params
+        The camera's model name and parameter vector.
+    tool
+        See :attr:`ForeignModel.tool`.
+    ignore
+        Parameters whose value is carried some other way and need not be zero (e.g. the skew,
+        which an OpenCV file stores in K although calib3d's functions ignore it).
+
+    Returns
+    -------
+    (planecal model name, ForeignModel, values) or None
+        ``values`` are the camera's parameters in the order of ``ForeignModel.params``.
+    """
+    m = get_model(model)
+    p = m.check_params(params)
+    nonzero = {n for n, v in zip(m.param_names, p) if v != 0.0} | {"fx", "fy", "cx", "cy"}
+    nonzero -= set(ignore)
+    linked = set(chain(model))
+    forms = foreign_models(tool)
+    # the model's own form first (an opencv8 camera stays 8 coefficients), then the smallest
+    forms = [mf for mf in forms if mf[0] == model] + [mf for mf in forms if mf[0] != model]
+    for name, f in forms:
+        if name in linked and nonzero <= set(f.params):
+            values = [float(p[m.index(n)]) if n in m.param_names else 0.0 for n in f.params]
+            return name, f, values
+    return None
 
 
 def correction_model_jacobians(dF, A00, A01, A10, A11, params, x, y, iz):

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
 from .._errors import FileFormatError
 from ..geometry.pose import Pose
 from .base import CameraModel, get_model
+from .convert import to_foreign
 
 __all__ = ["Camera", "PosedCamera"]
 
@@ -20,8 +22,7 @@ class Camera:
     Attributes
     ----------
     model
-        Registry name of the lens model (``pinhole``, ``opencv5``, ``opencv8``, ``opencv12``,
-        ``photogrammetric``).
+        Registry name of the lens model (:func:`~planecal.models.available_models`).
     params
         Flat parameter vector ``fx fy cx cy skew ...`` (pixels; see the model).
     image_size
@@ -31,7 +32,6 @@ class Camera:
     model: str
     params: np.ndarray
     image_size: tuple[int, int]
-    _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         m = get_model(self.model)
@@ -53,40 +53,43 @@ class Camera:
         return CameraModel.K_from_params(self.params)
 
     @property
-    def dist(self) -> np.ndarray:
-        """Distortion in OpenCV order (k1 k2 p1 p2 k3 [k4 k5 k6 [s1 s2 s3 s4]]).
+    def has_opencv_dist(self) -> bool:
+        """True if the model's distortion vector *is* OpenCV's ``distCoeffs`` (no conversion)."""
+        return any(f.tool == "opencv" for f in self.lens.foreign)
 
-        Native for the OpenCV models (at least 5 entries). For a correction model the
-        coefficients come from a dense least-squares re-fit of ``opencv5`` over the image
-        (:func:`planecal.models.convert.refit_camera`); their fit RMS is in
-        ``self.opencv_refit_rms``.
+    @property
+    def dist(self) -> np.ndarray:
+        """Distortion in OpenCV order (k1 k2 p1 p2 k3 [k4 k5 k6 [s1 s2 s3 s4]]), at least 5 entries.
+
+        The native parameters of the models whose distortion is OpenCV's (:attr:`has_opencv_dist`:
+        ``pinhole``, ``opencv5/8/12``). Other models have no such vector: convert explicitly with
+        ``planecal.models.to_foreign(camera, "opencv")`` (a re-fit whose RMS it reports). For
+        them this property still answers, with that re-fit and a :class:`DeprecationWarning`.
         """
-        if self.model.startswith("opencv") or self.model == "pinhole":
+        if self.has_opencv_dist:
             d = np.zeros(max(5, len(self.params) - 5))
             d[: len(self.params) - 5] = self.params[5:]
             return d
-        cam = self.opencv_equivalent()
-        return cam.params[5:].copy()
+        warnings.warn(
+            f"Camera.dist of a {self.model!r} camera re-fits an OpenCV model; call "
+            "planecal.models.to_foreign(camera, 'opencv') instead",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return to_foreign(self, "opencv", ignore=("skew",)).camera.params[5:].copy()
 
     @property
     def opencv_refit_rms(self) -> float:
-        """Pixel RMS of the OpenCV re-fit behind :attr:`dist` (0 for OpenCV models)."""
-        if self.model.startswith("opencv") or self.model == "pinhole":
-            return 0.0
-        self.opencv_equivalent()
-        return self._cache["opencv_rms"]
+        """Deprecated: ``planecal.models.to_foreign(camera, "opencv").fit_rms``."""
+        warnings.warn("Camera.opencv_refit_rms is deprecated; use planecal.models.to_foreign(camera, 'opencv')"
+                      ".fit_rms", DeprecationWarning, stacklevel=2)
+        return to_foreign(self, "opencv", ignore=("skew",)).fit_rms
 
     def opencv_equivalent(self) -> Camera:
-        """This camera re-fitted as ``opencv5`` (identity for OpenCV models)."""
-        if self.model.startswith("opencv") or self.model == "pinhole":
-            return self
-        if "opencv" not in self._cache:
-            from .convert import refit_camera
-
-            cam, stats = refit_camera(self, "opencv5")
-            self._cache["opencv"] = cam
-            self._cache["opencv_rms"] = stats["rms"]
-        return self._cache["opencv"]
+        """Deprecated: ``planecal.models.to_foreign(camera, "opencv").camera``."""
+        warnings.warn("Camera.opencv_equivalent is deprecated; use planecal.models.to_foreign(camera, 'opencv')"
+                      ".camera", DeprecationWarning, stacklevel=2)
+        return to_foreign(self, "opencv", ignore=("skew",)).camera
 
     def project(self, points, *, jacobians: bool = False):
         """Pixels ``(..., 2)`` of camera-frame points ``(..., 3)`` (see CameraModel.project)."""
@@ -102,6 +105,7 @@ class Camera:
         return rays / np.linalg.norm(rays, axis=-1, keepdims=True), valid
 
     def to_dict(self) -> dict:
+        """``{"model", "param_names", "params", "image_size"}`` (the camera entry of every result file)."""
         return {
             "model": self.model,
             "param_names": list(self.param_names),

@@ -1,21 +1,71 @@
-"""Conversion of a calibrated camera between lens models by dense least-squares re-fit.
+"""Conversion of a calibrated camera between lens models and into other tools' models.
 
-Distortion models of different families (forward/correction, normalised/pixel) are not
-exactly convertible (CONVENTIONS.md §5.8); the exact parts (frames, signs) are handled by
-:mod:`planecal.models.photogrammetric`. The re-fit samples a dense grid over the image,
-computes each pixel's ray with the source model, and fits the target model's intrinsics and
-distortion to reproduce those pixels, minimising the pixel error with analytic Jacobians.
+Three operations, each an explicit call (nothing converts behind a property):
+
+* :func:`express_in` re-writes a camera exactly in another model of its chain
+  (:func:`~planecal.models.base.chain`: ``pinhole < opencv5 < opencv8 < opencv12``, and the
+  correction models whose terms are zero): no fit, an error where it is not exact.
+* :func:`refit_camera` fits another model to a camera by dense least squares over the image.
+  Distortion models of different families (forward/correction, normalised/pixel) are not
+  exactly convertible (docs/conventions.md, "Converting between models"); the exact parts
+  (frames, signs) are handled by :mod:`planecal.models.photogrammetric`. The re-fit samples a
+  grid over the image, computes each pixel's ray with the source model, and fits the target
+  model's parameters to reproduce those pixels, minimising the pixel error with analytic
+  Jacobians.
+* :func:`to_foreign` gives a camera in a model of another tool (OpenCV, Kalibr, COLMAP, mrcal,
+  ROS), exactly when the registry has an exact form (:func:`~planecal.models.base.exact_form`),
+  else by a re-fit to the tool's default form for the camera's family, with the fit RMS.
+
+This module builds cameras with ``type(camera)(...)``, so it depends on the registry only and
+:mod:`planecal.models.camera` can import it without a cycle.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
-import scipy.optimize
 
 from .._errors import InputError
-from .base import get_model
+from .base import INTRINSIC_NAMES, chain, default_form, exact_form, get_model
 
-__all__ = ["refit_camera"]
+__all__ = ["refit_camera", "express_in", "to_foreign", "ForeignForm"]
+
+
+def express_in(camera, model: str, *, strict: bool = True):
+    """``camera`` written in ``model`` without a fit (same pixels for every ray).
+
+    Parameters
+    ----------
+    camera
+        A :class:`~planecal.models.camera.Camera`.
+    model
+        Target model name. Parameters of ``model`` that ``camera`` lacks are 0.
+    strict
+        True: a non-zero parameter of ``camera`` that ``model`` cannot hold, or a model outside
+        the camera's chain, is an error. False: such distortion terms are dropped (for starting
+        values, e.g. intrinsics of another model as a start); ``fx fy cx cy skew`` always carry.
+
+    Raises
+    ------
+    InputError
+        ``strict`` and the conversion is not exact.
+    """
+    if model == camera.model:
+        return camera
+    m = get_model(model)
+    p = m.default_params(*camera.params[:4])
+    p[4] = camera.params[4]
+    same_chain = model in chain(camera.model)
+    for i, n in enumerate(camera.param_names[5:], start=5):
+        if same_chain and n in m.param_names:
+            p[m.index(n)] = camera.params[i]
+        elif camera.params[i] != 0.0 and strict:
+            raise InputError(
+                f"the camera's {n} = {camera.params[i]:g} ({camera.model}) cannot be expressed in model {model!r}",
+                hint="use planecal.models.refit_camera for an approximate conversion",
+            )
+    return type(camera)(model, p, camera.image_size)
 
 
 def refit_camera(
@@ -38,7 +88,7 @@ def refit_camera(
         Fraction of the image excluded at each border.
     free_intrinsics
         Also re-fit ``fx fy cx cy skew`` (default: keep them; only the distortion is fitted,
-        as in CONVENTIONS §5.8, so K keeps its meaning).
+        so K keeps its meaning).
     free
         Names of the target parameters to fit (overrides ``free_intrinsics``); the others keep
         their starting values (the source's ``fx fy cx cy skew``, zero distortion).
@@ -51,8 +101,6 @@ def refit_camera(
     camera, stats
         The fitted camera and ``{"rms": px, "max": px}`` of the fit over the grid.
     """
-    from .camera import Camera
-
     w, h = camera.image_size
     us = np.linspace(margin * (w - 1), (1 - margin) * (w - 1), grid)
     vs = np.linspace(margin * (h - 1), (1 - margin) * (h - 1), grid)
@@ -84,11 +132,93 @@ def refit_camera(
         return Jp.reshape(-1, tm.n_params)[:, free]
 
     if len(free):
+        import scipy.optimize  # here, not at import: planecal's start-up stays light
+
         sol = scipy.optimize.least_squares(fun, p0[free], jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
         p = full(sol.x)
     else:
         p = p0
     res = (tm.project(p, rays) - pix).reshape(-1, 2)
     e = np.linalg.norm(res, axis=1)
-    cam = Camera(target_model, p, camera.image_size)
+    cam = type(camera)(target_model, p, camera.image_size)
     return cam, {"rms": float(np.sqrt(np.mean(e**2))), "max": float(e.max())}
+
+
+@dataclass(frozen=True)
+class ForeignForm:
+    """A camera in another tool's model (see :func:`to_foreign`).
+
+    Attributes
+    ----------
+    tool, name
+        The tool and its model name (:class:`~planecal.models.base.ForeignModel`).
+    param_names
+        The planecal names of ``values``, in the tool's order.
+    values
+        The parameters the tool stores.
+    camera
+        The same camera as a planecal camera of the form's model (the fitted one if re-fitted).
+    exact
+        True if no fit was needed.
+    fit_rms, fit_max
+        Pixel RMS and maximum of the re-fit over the image (0 when exact).
+    """
+
+    tool: str
+    name: str
+    param_names: tuple[str, ...]
+    values: np.ndarray
+    camera: object
+    exact: bool
+    fit_rms: float = 0.0
+    fit_max: float = 0.0
+
+    def value(self, name: str) -> float:
+        """The value of the planecal parameter ``name`` in this form."""
+        return float(self.values[self.param_names.index(name)])
+
+
+def to_foreign(camera, tool: str, *, ignore: tuple[str, ...] = (), grid: int = 40) -> ForeignForm:
+    """``camera`` in a model of ``tool``: exact where the registry has a form, else re-fitted.
+
+    Parameters
+    ----------
+    camera
+        A :class:`~planecal.models.camera.Camera`.
+    tool
+        ``"opencv"``, ``"opencv-fisheye"``, ``"kalibr"``, ``"colmap"``, ``"mrcal"``, ``"ros"``.
+    ignore
+        Parameters the caller carries some other way (e.g. ``("skew",)`` for an OpenCV file,
+        which stores the skew in K); they neither prevent an exact form nor are fitted away.
+    grid
+        Samples per image axis of a re-fit.
+
+    Returns
+    -------
+    ForeignForm
+
+    Raises
+    ------
+    InputError
+        ``tool`` has no model for cameras of this family (e.g. a fisheye camera in OpenCV's
+        calib3d model, or a pinhole camera in ``cv2.fisheye``'s).
+    """
+    hit = exact_form(camera.model, camera.params, tool, ignore=ignore)
+    if hit is not None:
+        name, f, values = hit
+        return ForeignForm(tool, f.name, f.params, np.array(values), express_in(camera, name), True)
+    family = camera.lens.family
+    target = default_form(tool, family)
+    if target is None:
+        raise InputError(
+            f"{tool} has no model for a {family} camera like this {camera.model!r} camera",
+            hint="export it to a format of its own family (e.g. opencv-fisheye for a fisheye lens)",
+        )
+    model, f = target
+    free = [n for n in f.params if n not in INTRINSIC_NAMES]
+    drop_skew = "skew" not in f.params and "skew" not in ignore and camera.params[4] != 0.0
+    if drop_skew:
+        free = [n for n in f.params if n != "skew"]  # K absorbs the skew
+    cam, stats = refit_camera(camera, model, free=free, drop_skew=drop_skew, grid=grid)
+    values = np.array([cam.params[cam.lens.index(n)] for n in f.params])
+    return ForeignForm(tool, f.name, f.params, values, cam, False, stats["rms"], stats["max"])

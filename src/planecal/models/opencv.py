@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import CameraModel, register_model
+from .base import CameraModel, ForeignModel, register_model
 
 __all__ = ["OpenCVModel", "OPENCV_DIST_NAMES"]
 
@@ -102,15 +102,58 @@ def _distort(c: np.ndarray, n: int, x: np.ndarray, y: np.ndarray, want_jac: bool
     return xd, yd, ((dxd_dx, dxd_dy, dyd_dx, dyd_dy), Jc)
 
 
+_K = ("fx", "fy", "cx", "cy")
+
+
+def _forms(n_dist: int) -> tuple[ForeignModel, ...]:
+    """The exact equivalents of the ``n_dist``-coefficient model in other tools.
+
+    OpenCV's calib3d functions ignore the skew entry of K, and Kalibr, COLMAP, mrcal and ROS
+    have no skew: no form holds ``skew`` (an exporter that keeps it says so).
+    """
+    d = OPENCV_DIST_NAMES[:n_dist]
+    if n_dist == 0:
+        return (
+            ForeignModel("opencv", "pinhole", _K),
+            ForeignModel("colmap", "PINHOLE", _K),
+            ForeignModel("mrcal", "LENSMODEL_PINHOLE", _K),
+        )
+    if n_dist == 5:
+        return (
+            ForeignModel("opencv", "opencv5", _K + d, default=True),
+            ForeignModel("kalibr", "pinhole-radtan", _K + d[:4], default=True),
+            ForeignModel("colmap", "OPENCV", _K + d[:4], default=True),
+            ForeignModel("mrcal", "LENSMODEL_OPENCV4", _K + d[:4]),
+            ForeignModel("mrcal", "LENSMODEL_OPENCV5", _K + d, default=True),
+            ForeignModel("ros", "plumb_bob", _K + d, default=True),
+        )
+    if n_dist == 8:
+        return (
+            ForeignModel("opencv", "opencv8", _K + d),
+            ForeignModel("colmap", "FULL_OPENCV", _K + d),
+            ForeignModel("mrcal", "LENSMODEL_OPENCV8", _K + d),
+            ForeignModel("ros", "rational_polynomial", _K + d),
+        )
+    return (
+        ForeignModel("opencv", "opencv12", _K + d),
+        ForeignModel("mrcal", "LENSMODEL_OPENCV12", _K + d),
+    )
+
+
 class OpenCVModel(CameraModel):
     """Pinhole camera with OpenCV's Brown-Conrady distortion of ``n_dist`` coefficients."""
 
     kind = "forward"
+    family = "perspective"
+    by_terms = True
 
-    def __init__(self, name: str, n_dist: int) -> None:
+    def __init__(self, name: str, n_dist: int, extends: str | None = None) -> None:
         self.name = name  # type: ignore[misc]
         self.n_dist = n_dist
         self.param_names = ("fx", "fy", "cx", "cy", "skew") + OPENCV_DIST_NAMES[:n_dist]  # type: ignore[misc]
+        self.default_terms = OPENCV_DIST_NAMES[:n_dist]  # type: ignore[misc]
+        self.extends = extends  # type: ignore[misc]
+        self.foreign = _forms(n_dist)  # type: ignore[misc]
 
     def _coeffs(self, p: np.ndarray) -> np.ndarray:
         c = np.zeros(12)
@@ -227,6 +270,6 @@ class OpenCVModel(CameraModel):
 
 
 PINHOLE = register_model(OpenCVModel("pinhole", 0))
-OPENCV5 = register_model(OpenCVModel("opencv5", 5))
-OPENCV8 = register_model(OpenCVModel("opencv8", 8))
-OPENCV12 = register_model(OpenCVModel("opencv12", 12))
+OPENCV5 = register_model(OpenCVModel("opencv5", 5, extends="pinhole"))
+OPENCV8 = register_model(OpenCVModel("opencv8", 8, extends="opencv5"))
+OPENCV12 = register_model(OpenCVModel("opencv12", 12, extends="opencv8"))

@@ -58,6 +58,10 @@ class PhotogrammetricModel(CameraModel):
     name = "photogrammetric"
     param_names = ("fx", "fy", "cx", "cy", "skew", "K1", "K2", "P1", "P2")
     kind = "correction"
+    family = "perspective"
+    default_terms = ("K1", "K2", "P1", "P2")
+    by_terms = True
+    extends = "pinhole"
 
     def correct(self, params, pixels):
         """Ideal (corrected) pixels ``m + D(m)`` of measured pixels ``(..., 2)``."""

@@ -102,6 +102,10 @@ class RadialCorrectionModel(CameraModel):
     name = "radial_correction"
     param_names = ("fx", "fy", "cx", "cy", "skew", "k1p")
     kind = "correction"
+    family = "perspective"
+    default_terms = ("k1p",)
+    by_terms = True
+    extends = "pinhole"
 
     def correct(self, params, pixels) -> np.ndarray:
         """Ideal pixels of measured pixels ``(..., 2)`` (eqs. 48-49 with k = fy/fx)."""

@@ -32,8 +32,8 @@ import numpy as np
 from .._errors import InputError
 from .._perf import single_threaded_blas
 from ..geometry.pose import Pose
-from ..models.base import get_model
 from ..models.camera import Camera
+from ..models.convert import express_in
 from ..observations import Observations
 from ..optim.lm import schur_covariance
 from ..solvers.bundle import BundleProblem, BundleState, CameraBlock
@@ -95,17 +95,7 @@ class CRLB:
 
 
 def _camera_in_model(camera: Camera, model: str | None) -> Camera:
-    if model is None or model == camera.model:
-        return camera
-    m = get_model(model)
-    p = m.default_params(*camera.params[:4])
-    p[4] = camera.params[4]
-    for i, n in enumerate(camera.param_names[5:], start=5):
-        if n in m.param_names:
-            p[m.index(n)] = camera.params[i]
-        elif camera.params[i] != 0.0:
-            raise InputError(f"the camera's {n} = {camera.params[i]:g} cannot be expressed in model {model!r}")
-    return Camera(model, p, camera.image_size)
+    return camera if model is None else express_in(camera, model)
 
 
 @single_threaded_blas

@@ -26,11 +26,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .._errors import ConvergenceError, InputError
+from .._errors import ConvergenceError
 from .._perf import single_threaded_blas
 from ..geometry.pose import Pose
 from ..geometry.rotation import skew as skew_matrix
-from ..models import radial_correction as _radial_correction  # noqa: F401  (registers the model)
 from ..models.base import CameraModel, get_model
 from ..observations import Observations
 from ..optim.lm import LMOptions
@@ -39,24 +38,21 @@ from .mmatrix import estimate_mmatrix, known_plane_points
 from .results import CalibrationResult, result_from_bundle
 from .single import select_model
 
-__all__ = ["classic", "known_plane_bundle", "bundle_result", "classic_model"]
+__all__ = ["classic", "known_plane_bundle", "bundle_result", "classic_model", "CLASSIC_DISTORTION"]
+
+#: Wei & Ma's Classic: one radial term about the principal point.
+CLASSIC_DISTORTION = ("k1p",)
 
 
 def classic_model(distortion: Sequence[str] | str | None, model: str | None = None) -> tuple[str, tuple[str, ...]]:
-    """Lens model and free distortion terms: ``"k1p"`` (default) selects ``radial_correction``.
+    """Lens model and free distortion terms of the classic calibration.
 
-    Any other value is interpreted as by :func:`planecal.solvers.single.select_model`.
+    As :func:`planecal.solvers.single.select_model`, except that with neither terms nor a model
+    the default is Wei-Ma's Classic, ``k1p`` (the registry's ``radial_correction`` model).
     """
-    if distortion is None or (isinstance(distortion, str) and distortion.strip() == "k1p"):
-        names: tuple[str, ...] = ("k1p",)
-    elif not isinstance(distortion, str) and tuple(distortion) == ("k1p",):
-        names = ("k1p",)
-    else:
-        return select_model(distortion, model)
-    chosen = model or "radial_correction"
-    if "k1p" not in get_model(chosen).param_names:
-        raise InputError(f"model {chosen!r} has no term k1p")
-    return chosen, names
+    if distortion is None and model is None:
+        distortion = CLASSIC_DISTORTION
+    return select_model(distortion, model)
 
 
 def known_plane_bundle(
@@ -129,7 +125,7 @@ def bundle_result(
 def classic(
     observations: Observations,
     *,
-    distortion: Sequence[str] | str | None = "k1p",
+    distortion: Sequence[str] | str | None = None,
     model: str | None = None,
     skew: bool = False,
     fix: Sequence[str] = (),
@@ -143,9 +139,9 @@ def classic(
         Views of planes whose ``world_from_board`` is known; the points of all views together
         must not be coplanar (the M-matrix initialisation needs two or more planes).
     distortion
-        ``"k1p"`` (default; model ``radial_correction``, Wei-Ma's Classic) or any
-        ``--distortion`` list of :func:`planecal.calibrate` (OpenCV ``k1 k2 p1 p2 k3 ...``, the
-        photogrammetric ``K1 K2 P1 P2``, or ``none``).
+        None (default): ``k1p`` (model ``radial_correction``, Wei-Ma's Classic), or with a
+        ``model`` its default terms; or any ``distortion`` list of :func:`planecal.calibrate`
+        (OpenCV ``k1 k2 p1 p2 k3 ...``, the photogrammetric ``K1 K2 P1 P2``, ``k1p``, or ``none``).
     model
         Force a lens model (default from ``distortion``).
     skew

@@ -172,7 +172,7 @@ class CalibrationResult:
             "version": RESULT_VERSION,
             "camera": self.camera.to_dict(),
             "K": self.K.tolist(),
-            "dist": self.dist.tolist(),
+            **({"dist": self.dist.tolist()} if self.camera.has_opencv_dist else {}),
             "std": self.std,
             "free_parameters": self.free_names,
             "covariance": self.covariance.tolist(),

@@ -62,7 +62,7 @@ from ..optim.loss import make_loss
 from .bundle import BundleProblem, BundleSolution, BundleState, solve_bundle
 from .factorization import FactorizationResult, _rq_camera, factorize_homographies, image_normalizer
 from .plane_pose import poses_from_homographies, relative_pose_average
-from .single import DEFAULT_DISTORTION, check_views, select_model
+from .single import check_views, select_model
 from .smz import average_poses, camera_block, smz_initialize
 from .zhang_iac import zhang_intrinsics
 
@@ -151,7 +151,7 @@ class RigCamera:
 
     @property
     def dist(self) -> np.ndarray:
-        """Distortion coefficients in OpenCV order."""
+        """Distortion coefficients in OpenCV order (see :attr:`~planecal.models.Camera.dist`)."""
         return self.camera.dist
 
     @property
@@ -166,7 +166,7 @@ class RigCamera:
         return {
             "camera": self.camera.to_dict(),
             "K": self.K.tolist(),
-            "dist": self.dist.tolist(),
+            **({"dist": self.dist.tolist()} if self.camera.has_opencv_dist else {}),
             "image_size": list(self.camera.image_size),
             "std": self.std,
             "free_parameters": self.free_names,
@@ -878,7 +878,7 @@ def _per_camera(value, names: list[str], option: str) -> list:
 
 
 _DEFAULTS = {
-    "distortion": DEFAULT_DISTORTION,
+    "distortion": None,
     "model": None,
     "skew": True,
     "fix_aspect": False,
@@ -938,7 +938,7 @@ def calibrate_rig(
     *,
     reference: str | None = None,
     method: str = "factorization",
-    distortion: Sequence[str] | str | None | Mapping = DEFAULT_DISTORTION,
+    distortion: Sequence[str] | str | None | Mapping = None,
     model: str | None | Mapping = None,
     skew: bool | Mapping[str, bool] = True,
     fix_aspect: bool | Mapping[str, bool] = False,

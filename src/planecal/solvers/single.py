@@ -17,9 +17,9 @@ from .._errors import ConvergenceError, InputError
 from .._perf import single_threaded_blas
 from ..geometry.homography import estimate_homographies
 from ..geometry.pose import Pose
-from ..models.base import get_model
+from ..models.base import get_model, model_for_terms
 from ..models.camera import Camera
-from ..models.opencv import OPENCV_DIST_NAMES
+from ..models.convert import express_in
 from ..observations import Observations
 from ..optim.lm import LMOptions
 from ..optim.loss import make_loss
@@ -35,54 +35,64 @@ from .principal_lines import (
 from .results import CalibrationResult, result_from_bundle
 from .zhang_iac import zhang_intrinsics
 
-__all__ = ["calibrate", "select_model", "DEFAULT_DISTORTION", "PHOTOGRAMMETRIC_DIST_NAMES"]
+__all__ = ["calibrate", "select_model", "parse_terms", "DEFAULT_DISTORTION"]
 
+#: The distortion terms estimated when neither terms nor a model are given (OpenCV's default).
 DEFAULT_DISTORTION = ("k1", "k2", "p1", "p2", "k3")
-PHOTOGRAMMETRIC_DIST_NAMES = ("K1", "K2", "P1", "P2")
+
+
+def parse_terms(distortion: Sequence[str] | str | None) -> tuple[str, ...] | None:
+    """Distortion term names from a list or a comma-separated string; None stays None.
+
+    ``"none"`` (alone) is the empty list: a pure pinhole.
+    """
+    if distortion is None:
+        return None
+    if isinstance(distortion, str):
+        if distortion.strip().lower() in ("", "none"):
+            return ()
+        return tuple(s.strip() for s in distortion.split(",") if s.strip())
+    names = tuple(distortion)
+    if not all(isinstance(n, str) for n in names):
+        raise InputError(f"distortion terms must be names (strings), got {list(names)!r}")
+    return names
 
 
 def select_model(distortion: Sequence[str] | str | None, model: str | None = None) -> tuple[str, tuple[str, ...]]:
-    """Lens model and estimated distortion terms for a ``--distortion`` list.
+    """Lens model and estimated distortion terms for a ``distortion`` list and an optional model.
 
-    ``distortion`` names OpenCV terms (``k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3 s4``) or the paper's
-    photogrammetric terms (``K1 K2 P1 P2``); ``"none"`` or an empty list is a pure pinhole.
-    Without an explicit ``model`` the smallest model holding the terms is chosen
-    (pinhole, opencv5, opencv8, opencv12, photogrammetric).
+    ``distortion`` names terms of a registered model (OpenCV's ``k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3
+    s4``, the paper's photogrammetric ``K1 K2 P1 P2``, Wei & Ma's ``k1p``, ...); ``"none"`` or an
+    empty list is a pure pinhole; None means the model's default terms
+    (:attr:`~planecal.models.CameraModel.default_terms`), and without a model
+    :data:`DEFAULT_DISTORTION`. Without an explicit ``model`` the registry chooses the smallest
+    model holding the terms (:func:`~planecal.models.base.model_for_terms`).
+
+    Raises
+    ------
+    InputError
+        A term listed twice, unknown, of another model than ``model``, or terms of several models.
     """
-    if distortion is None:
-        distortion = DEFAULT_DISTORTION
-    if isinstance(distortion, str):
-        distortion = [] if distortion.strip().lower() in ("", "none") else [
-            s.strip() for s in distortion.split(",") if s.strip()
-        ]
-    names = tuple(distortion)
+    names = parse_terms(distortion)
+    if model is None:
+        names = DEFAULT_DISTORTION if names is None else names
+        _check_unique(names)
+        return model_for_terms(names), names
+    m = get_model(model)
+    names = m.default_terms if names is None else names
+    _check_unique(names)
+    missing = [n for n in names if n not in m.distortion_names]
+    if missing:
+        raise InputError(
+            f"model {model!r} has no term(s) {', '.join(missing)}",
+            hint=f"its terms are {', '.join(m.distortion_names) or 'none'}",
+        )
+    return model, names
+
+
+def _check_unique(names: tuple[str, ...]) -> None:
     if len(set(names)) != len(names):
         raise InputError(f"distortion terms listed twice: {', '.join(names)}")
-    if any(n in PHOTOGRAMMETRIC_DIST_NAMES for n in names):
-        bad = [n for n in names if n not in PHOTOGRAMMETRIC_DIST_NAMES]
-        if bad:
-            raise InputError(
-                f"cannot mix the photogrammetric terms K1,K2,P1,P2 with OpenCV terms {', '.join(bad)}"
-            )
-        chosen = model or "photogrammetric"
-    else:
-        bad = [n for n in names if n not in OPENCV_DIST_NAMES]
-        if bad:
-            raise InputError(
-                f"unknown distortion term(s) {', '.join(bad)}",
-                hint="use k1,k2,p1,p2,k3 (OpenCV), k4,k5,k6 (rational), s1,s2,s3,s4 "
-                "(thin prism), K1,K2,P1,P2 (photogrammetric) or none",
-            )
-        if model is None:
-            top = max((OPENCV_DIST_NAMES.index(n) for n in names), default=-1)
-            chosen = "pinhole" if top < 0 else "opencv5" if top < 5 else "opencv8" if top < 8 else "opencv12"
-        else:
-            chosen = model
-    m = get_model(chosen)
-    missing = [n for n in names if n not in m.param_names]
-    if missing:
-        raise InputError(f"model {chosen!r} has no term(s) {', '.join(missing)}")
-    return chosen, names
 
 
 def check_views(obs: Observations, where: str = "") -> None:
@@ -108,7 +118,7 @@ def check_views(obs: Observations, where: str = "") -> None:
 def calibrate(
     observations: Observations,
     *,
-    distortion: Sequence[str] | str | None = DEFAULT_DISTORTION,
+    distortion: Sequence[str] | str | None = None,
     model: str | None = None,
     skew: bool = False,
     fix_aspect: bool = False,
@@ -132,8 +142,9 @@ def calibrate(
         Views of the target (board points in its plane ``Z = 0``; pixels).
     distortion
         Distortion terms to estimate (OpenCV names ``k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3 s4``,
-        or the paper's ``K1 K2 P1 P2``); ``"none"`` for a pure pinhole. The other terms of the
-        chosen model are fixed at zero.
+        the paper's ``K1 K2 P1 P2``, Wei & Ma's ``k1p``); ``"none"`` for a pure pinhole; None
+        (default): the model's default terms, or ``k1 k2 p1 p2 k3`` without a model. The other
+        terms of the chosen model are fixed at zero.
     model
         Force a lens model (default: chosen from ``distortion``, see :func:`select_model`).
     skew
@@ -215,11 +226,7 @@ def calibrate(
 
     init_rec: dict = {"method": init}
     if initial_camera is not None:
-        p0 = lens.default_params(*initial_camera.params[:4])
-        p0[4] = initial_camera.params[4]
-        common = [n for n in initial_camera.param_names[5:] if n in lens.param_names]
-        for n in common:
-            p0[lens.index(n)] = initial_camera.params[initial_camera.lens.index(n)]
+        p0 = express_in(initial_camera, model_name, strict=False).params.copy()
         K0 = lens.K_from_params(p0)
         R0, t0 = poses_from_homographies(K0, H)
         init_rec["method"] = "given"

@@ -39,7 +39,7 @@ from ..observations import Observations
 from ..optim.lm import LMOptions
 from .bundle import BundleProblem, BundleState, camera_block, solve_bundle
 from .plane_pose import poses_from_homographies, relative_pose_average
-from .single import DEFAULT_DISTORTION, select_model
+from .single import select_model
 from .zhang_iac import zhang_intrinsics
 
 __all__ = [
@@ -84,7 +84,7 @@ class SMZCamera:
 def zhang_camera(
     obs: Observations,
     *,
-    distortion=DEFAULT_DISTORTION,
+    distortion=None,
     model: str | None = None,
     skew: bool = True,
     fix_aspect: bool = False,
