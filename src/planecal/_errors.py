@@ -17,6 +17,7 @@ __all__ = [
     "CriticalMotionError",
     "ConvergenceError",
     "OutputExistsError",
+    "OutputError",
 ]
 
 
@@ -82,3 +83,8 @@ class ConvergenceError(PlanecalError):
 
 class OutputExistsError(PlanecalError):
     """The output file exists and overwriting was not requested."""
+
+
+class OutputError(InputError):
+    """An output path that cannot be written: a folder, a device, FIFO or socket, a missing or
+    unwritable folder, an empty path, the same file as another output or an input."""

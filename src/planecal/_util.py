@@ -6,15 +6,27 @@ import contextlib
 import json
 import math
 import os
+import stat
 import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ._errors import FileFormatError, InputError, OutputExistsError
+from ._errors import FileFormatError, InputError, OutputError, OutputExistsError
 
-__all__ = ["as_points", "check_finite", "atomic_path", "atomic_write_text", "write_json", "read_json", "json_default"]
+__all__ = [
+    "as_points",
+    "check_finite",
+    "check_bool",
+    "check_int",
+    "check_output_path",
+    "atomic_path",
+    "atomic_write_text",
+    "write_json",
+    "read_json",
+    "json_default",
+]
 
 
 def as_points(a: Any, dim: int, name: str, *, min_count: int = 0) -> np.ndarray:
@@ -39,8 +51,10 @@ def check_finite(arr: np.ndarray, name: str) -> None:
     bad = ~np.isfinite(arr)
     if bad.any():
         idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        v = arr[idx]
+        kind = "NaN" if np.isnan(v) else "Infinity" if v > 0 else "-Infinity"
         raise InputError(
-            f"{name}: non-finite value ({arr[idx]}) at index {idx}",
+            f"{name}: non-finite value ({kind}) at index {idx}",
             hint="remove or re-measure that point; NaN and Inf are not accepted",
         )
 
@@ -58,30 +72,145 @@ def json_default(obj: Any) -> Any:
     raise TypeError(f"cannot serialise {type(obj).__name__}")
 
 
+def check_bool(value: Any, name: str) -> bool:
+    """``value`` as a bool, or :class:`InputError` if it is not one (``"no"`` and ``1`` are refused).
+
+    Every public entry point runs its boolean options through this: a string such as ``"no"``
+    is truthy in Python, and silently taking it as True (or 1 as True) is a wrong answer.
+    """
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    raise InputError(f"{name} must be True or False, got {value!r}")
+
+
+def check_int(value: Any, name: str, *, minimum: int | None = None) -> int:
+    """``value`` as an int (a Python or numpy integer, not a bool, float or string), at least ``minimum``."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
+        raise InputError(f"{name} must be an integer, got {value!r}")
+    if minimum is not None and value < minimum:
+        raise InputError(f"{name} must be at least {minimum}, got {value}")
+    return int(value)
+
+
+# ----------------------------------------------------------------------------- output files
+_KINDS = (
+    (stat.S_ISCHR, "character device"),
+    (stat.S_ISBLK, "block device"),
+    (stat.S_ISFIFO, "FIFO (named pipe)"),
+    (stat.S_ISSOCK, "socket"),
+)
+
+
+def check_output_path(path: str | os.PathLike, *, force: bool = False, probe: bool = True) -> Path:
+    """Validate an output path and return the regular file that writing it replaces or creates.
+
+    The rules (docs/bad_input.md, "Command line, options and output files"):
+
+    * only a regular file is replaced (with ``force``), or a new one created;
+    * a symbolic link is followed: its final target is written (the link is kept);
+    * a folder, a device, a FIFO or a socket is never replaced, whatever ``force`` says;
+    * the folder of the file must exist and (``probe``: tested by creating and removing a
+      temporary file in it) take new files.
+
+    Raises
+    ------
+    OutputError
+        Empty path, a folder, a special file, a symlink loop, a missing or unwritable folder.
+    OutputExistsError
+        The file exists and ``force`` is false.
+    """
+    force = check_bool(force, "force")
+    text = os.fspath(path)
+    if text == "":
+        raise OutputError("the output path is empty", hint="name the file to write, e.g. -o camera.json")
+    if text.endswith(("/", os.sep)) and not os.path.isdir(text):
+        raise OutputError(f"output {text} ends with '/': it names a folder, not a file",
+                          hint="name the file to write, without the trailing '/'")
+    real = Path(os.path.realpath(text)) if os.path.islink(text) else Path(text)
+    try:
+        st = os.stat(real)
+    except (FileNotFoundError, NotADirectoryError):
+        st = None
+    except OSError as exc:  # ELOOP and the like
+        if os.path.islink(real):
+            raise OutputError(f"output {text} is a symbolic link that does not resolve ({exc.strerror})",
+                              hint="fix or remove the link, or name another file") from None
+        raise OutputError(f"cannot use output {text}: {exc.strerror or exc}") from None
+    if st is None and os.path.islink(real):
+        raise OutputError(f"output {text} is a symbolic link that does not resolve (a loop)",
+                          hint="fix or remove the link, or name another file")
+    if st is not None:
+        if stat.S_ISDIR(st.st_mode):
+            raise OutputError(f"output {text} is a folder",
+                              hint=f"name a file inside it, e.g. {Path(text) / 'out.json'}")
+        if not stat.S_ISREG(st.st_mode):
+            kind = next((k for test, k in _KINDS if test(st.st_mode)), "special file")
+            where = f" (the link points to {real})" if real != Path(text) else ""
+            raise OutputError(
+                f"output {text} is a {kind}{where}, not a regular file: planecal never replaces one",
+                hint="name a regular file",
+            )
+        if not force:
+            raise OutputExistsError(f"output file {text} exists", hint="pass --force to overwrite it")
+    parent = real.parent
+    if not parent.exists():
+        raise OutputError(f"output folder {parent} does not exist", hint="create it first, or name another folder")
+    if not parent.is_dir():
+        raise OutputError(f"output folder {parent} is not a folder")
+    if probe:
+        fd, tmp = _mkstemp(real, ".probe")
+        os.close(fd)
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+    return real
+
+
+def _mkstemp(real: Path, suffix: str) -> tuple[int, str]:
+    """A new temporary file beside ``real`` (``OutputError`` if the folder takes no new files)."""
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{real.name}.", suffix=suffix, dir=real.parent)
+    except OSError as exc:
+        raise OutputError(f"cannot create files in the output folder {real.parent} ({exc.strerror or exc})",
+                          hint="name a file in a folder you can write to") from None
+    return fd, tmp
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, *, force: bool = False, suffix: str = ".tmp"):
-    """Yield a temporary path in the folder of ``path``; on success rename it to ``path``.
+    """Yield a temporary path in the folder of the file to write; on success rename it over that file.
 
-    A reader never sees a half-written file, and a failure (or an exception in the block)
-    leaves no partial output. The file gets the permissions of the umask (not mkstemp's 0600).
+    The file written is ``path`` itself, or the final target of a symbolic link (the link is
+    kept, and the temporary file lives in the target's folder so that the rename is atomic);
+    see :func:`check_output_path` for what is refused. A reader never sees a half-written file,
+    and a failure (or an exception in the block) leaves no partial output. A new file gets the
+    permissions of the umask (not mkstemp's 0600); a replaced file keeps its permissions.
 
     Raises
     ------
     OutputExistsError
-        If ``path`` exists and ``force`` is false.
+        If the file exists and ``force`` is false.
+    OutputError
+        A path that :func:`check_output_path` refuses, or a write that fails (no space, ...).
     """
-    path = Path(path)
-    if path.exists() and not force:
-        raise OutputExistsError(f"output file {path} exists", hint="pass --force to overwrite it")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise InputError(f"output folder {parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=parent)
+    real = check_output_path(path, force=force, probe=False)
+    fd, tmp = _mkstemp(real, suffix)
     os.close(fd)
     try:
         yield tmp
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
+        try:
+            mode = stat.S_IMODE(os.stat(real).st_mode)
+        except FileNotFoundError:
+            mode = 0o666 & ~_umask()
+        os.chmod(tmp, mode)
+        # the path may have changed since the check: never rename over anything but a regular file
+        with contextlib.suppress(FileNotFoundError):
+            if not stat.S_ISREG(os.lstat(real).st_mode):
+                check_output_path(real, force=True)
+        os.replace(tmp, real)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise OutputError(f"cannot write {os.fspath(path)}: {exc.strerror or exc}") from None
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
@@ -110,10 +239,15 @@ def write_json(path: str | os.PathLike, payload: dict, *, force: bool = False) -
     return atomic_write_text(path, text + "\n", force=force)
 
 
+_JSON_CONSTANTS = {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}
+
+
 def read_json(path: str | os.PathLike) -> dict:
     """Read a JSON object from a file; every failure is a :class:`FileFormatError` naming it.
 
-    ``NaN``/``Infinity`` literals are read as NaN (so that validation can name them).
+    The literals ``NaN``, ``Infinity`` and ``-Infinity`` are read as the float values they name
+    (so that validation can name them); a document nested too deeply for the parser is a
+    :class:`FileFormatError` too.
     """
     p = Path(path)
     if not p.is_file():
@@ -123,9 +257,12 @@ def read_json(path: str | os.PathLike) -> dict:
     except (OSError, UnicodeDecodeError) as exc:
         raise FileFormatError(f"{p}: cannot be read as UTF-8 text ({exc})") from None
     try:
-        d = json.loads(text, parse_constant=lambda c: math.nan)
+        d = json.loads(text, parse_constant=_JSON_CONSTANTS.__getitem__)
     except json.JSONDecodeError as exc:
         raise FileFormatError(f"{p}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    except RecursionError:
+        raise FileFormatError(f"{p}: nested too deeply to be a planecal file",
+                              hint="planecal files nest a few levels (lists of points in views)") from None
     if not isinstance(d, dict):
         raise FileFormatError(f"{p}: expected a JSON object at the top level")
     return d
