@@ -116,6 +116,10 @@ class View:
     def __len__(self) -> int:
         return len(self.image_points)
 
+    def __repr__(self) -> str:  # a summary: printing a view must not dump every point
+        extra = (", ids" if self.ids is not None else "") + (", world_from_board" if self.world_from_board else "")
+        return f"View({self.name!r}, {len(self)} points{extra})"
+
     def to_dict(self) -> dict:
         d = {
             "name": self.name,
@@ -230,6 +234,12 @@ class Observations:
     # ------------------------------------------------------------------ access
     def __len__(self) -> int:
         return len(self.views)
+
+    def __repr__(self) -> str:  # a summary: printing observations must not dump every point
+        w, h = self.image_size
+        extra = "".join(f", {k}={v!r}" for k, v in (("target", self.target), ("units", self.units)) if v)
+        skipped = f", {len(self.skipped)} skipped" if self.skipped else ""
+        return f"Observations({w}x{h} px, {len(self)} views, {self.n_points} points{extra}{skipped})"
 
     @property
     def names(self) -> list[str]:
@@ -380,6 +390,10 @@ class RigObservations:
         if not self.cameras:
             raise InputError("a rig needs at least one camera")
         self.cameras = {str(k): v for k, v in self.cameras.items()}
+
+    def __repr__(self) -> str:  # a summary: printing observations must not dump every point
+        cams = ", ".join(f"{k}: {len(v)} views" for k, v in self.cameras.items())
+        return f"RigObservations({len(self.cameras)} cameras ({cams}), {len(self.frames)} frames)"
 
     @property
     def frames(self) -> list[str]:

@@ -203,3 +203,17 @@ def test_target_is_hashable_and_frozen():
     assert {t: 1}[parse_target("chessboard:9x6:30.0mm")] == 1
     with pytest.raises(AttributeError):
         t.cols = 3
+
+
+@pytest.mark.parametrize("spec", ["chessboard:9x6:1e308m", "chessboard:9x6:1e308", "circles:4x11:1e-300mm",
+                                  "chessboard:9x6:500m", "chessboard:99999x6:1mm", "chessboard:9x6:1e7",
+                                  "acircles:4x100001:1mm"])
+def test_absurd_sizes_are_input_errors(spec):
+    with pytest.raises(InputError, match="target"):
+        parse_target(spec)
+
+
+def test_large_but_sensible_targets_are_accepted():
+    assert parse_target("chessboard:9x6:1m").size == 1.0
+    assert parse_target("chessboard:40x30:0.5mm").n_points == 1200
+    assert parse_target("circles:4x11:25").unit is None

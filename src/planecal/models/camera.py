@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._errors import FileFormatError
+from .._errors import FileFormatError, InputError
 from ..geometry.pose import Pose
 from .base import CameraModel, get_model
 
@@ -26,6 +26,10 @@ class Camera:
         Flat parameter vector ``fx fy cx cy skew ...`` (pixels; see the model).
     image_size
         ``(width, height)`` in pixels.
+
+    Construction validates (one rule for files, exports and the API): every parameter finite,
+    ``fx, fy > 0``, the image size two positive whole numbers; else :class:`InputError`
+    (:class:`FileFormatError` from :meth:`from_dict`).
     """
 
     model: str
@@ -36,7 +40,24 @@ class Camera:
     def __post_init__(self) -> None:
         m = get_model(self.model)
         self.params = m.check_params(self.params).copy()
-        self.image_size = (int(self.image_size[0]), int(self.image_size[1]))
+        bad = ~np.isfinite(self.params)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise InputError(f"camera {m.param_names[i]} is not a finite number ({self.params[i]})")
+        for i in (0, 1):
+            if not self.params[i] > 0:
+                raise InputError(f"camera {m.param_names[i]} must be positive (pixels), got {self.params[i]:g}",
+                                 hint="a focal length in pixels is > 0; check the file or the calibration")
+        try:
+            w, h = self.image_size
+            ok = all(isinstance(x, int | np.integer | float | np.floating) and not isinstance(x, bool)
+                     and float(x) == int(x) for x in (w, h))
+        except (TypeError, ValueError, OverflowError):
+            ok = False
+        if not ok or int(w) < 1 or int(h) < 1:
+            raise InputError(f"camera image size must be two positive whole numbers of pixels (width, height), "
+                             f"got {self.image_size!r}")
+        self.image_size = (int(w), int(h))
 
     @property
     def lens(self) -> CameraModel:
@@ -115,6 +136,8 @@ class Camera:
             cam = cls(d["model"], np.asarray(d["params"], dtype=np.float64), tuple(d["image_size"]))
         except KeyError as exc:
             raise FileFormatError(f"camera entry lacks the field {exc}") from None
+        except (TypeError, ValueError) as exc:  # InputError is a ValueError
+            raise FileFormatError(f"invalid camera: {getattr(exc, 'message', exc)}") from None
         names = d.get("param_names")
         if names is not None and tuple(names) != cam.param_names:
             raise FileFormatError(

@@ -28,6 +28,7 @@ import numpy as np
 
 from .._errors import ConvergenceError, InputError
 from .._perf import single_threaded_blas
+from .._util import check_bool, check_int
 from ..geometry.pose import Pose
 from ..geometry.rotation import skew as skew_matrix
 from ..models import radial_correction as _radial_correction  # noqa: F401  (registers the model)
@@ -37,22 +38,25 @@ from ..optim.lm import LMOptions
 from .bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, camera_block, solve_bundle
 from .mmatrix import estimate_mmatrix, known_plane_points
 from .results import CalibrationResult, result_from_bundle
-from .single import select_model
+from .single import check_fix, select_model
 
 __all__ = ["classic", "known_plane_bundle", "bundle_result", "classic_model"]
 
 
-def classic_model(distortion: Sequence[str] | str | None, model: str | None = None) -> tuple[str, tuple[str, ...]]:
+def classic_model(
+    distortion: Sequence[str] | str | None, model: str | None = None, *, names: dict[str, str] | None = None
+) -> tuple[str, tuple[str, ...]]:
     """Lens model and free distortion terms: ``"k1p"`` (default) selects ``radial_correction``.
 
-    Any other value is interpreted as by :func:`planecal.solvers.single.select_model`.
+    Any other value is interpreted as by :func:`planecal.solvers.single.select_model` (``names``
+    spells the options in its messages).
     """
     if distortion is None or (isinstance(distortion, str) and distortion.strip() == "k1p"):
         names: tuple[str, ...] = ("k1p",)
     elif not isinstance(distortion, str) and tuple(distortion) == ("k1p",):
         names = ("k1p",)
     else:
-        return select_model(distortion, model)
+        return select_model(distortion, model, names=names)
     chosen = model or "radial_correction"
     if "k1p" not in get_model(chosen).param_names:
         raise InputError(f"model {chosen!r} has no term k1p")
@@ -169,11 +173,14 @@ def classic(
     ConvergenceError
         Singular normal equations or no convergence.
     """
+    skew = check_bool(skew, "skew")
+    check_int(max_iterations, "max_iterations", minimum=1)
+    model_name, dist_terms = classic_model(distortion, model)
+    lens = get_model(model_name)
+    fix = check_fix(lens.param_names, dist_terms, fix, skew=skew, fix_aspect=False, fix_principal_point=False)
     world = known_plane_points(observations, "the classic calibration")
     obs = observations
     est = estimate_mmatrix(np.concatenate(world), np.concatenate([v.image_points for v in obs.views]))
-    model_name, dist_terms = classic_model(distortion, model)
-    lens = get_model(model_name)
     p0 = lens.default_params(est.alpha_u, est.alpha_v, est.u0, est.v0)
     cb = camera_block(lens, p0, dist_terms, skew=skew, fix_aspect=False, fix_principal_point=False, fix=fix)
     sol = known_plane_bundle(obs, lens, p0, cb.free, cb.ties, est.cam_from_world, max_iterations=max_iterations)

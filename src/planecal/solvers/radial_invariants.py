@@ -55,7 +55,7 @@ import numpy as np
 
 from .._errors import FileFormatError, InputError
 from .._perf import single_threaded_blas
-from .._util import read_json, write_json
+from .._util import check_bool, check_int, read_json, write_json
 from ..geometry.pose import Pose
 from ..models import radial_correction as _radial_correction  # noqa: F401  (registers the model)
 from ..models.camera import Camera
@@ -928,6 +928,12 @@ def estimate_radial_correction(
     """
     if not isinstance(observations, Observations):
         raise InputError(f"expected Observations, got {type(observations).__name__}")
+    refine = check_bool(refine, "refine")
+    check_int(max_iterations, "max_iterations", minimum=1)
+    if not (isinstance(min_line_distance, int | float | np.number) and not isinstance(min_line_distance, bool)
+            and 0.0 <= min_line_distance < 1.0):
+        raise InputError(
+            f"min_line_distance must be a fraction in [0, 1) of the half diagonal, got {min_line_distance!r}")
     W, H = observations.image_size
     o0 = np.array([(W - 1) / 2.0, (H - 1) / 2.0]) if centre0 is None else np.asarray(centre0, float).reshape(2)
     diag = float(np.hypot(W, H))

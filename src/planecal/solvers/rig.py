@@ -50,7 +50,7 @@ import numpy as np
 
 from .._errors import ConvergenceError, DegenerateGeometryError, FileFormatError, InputError, PlanecalError
 from .._perf import single_threaded_blas
-from .._util import read_json, write_json
+from .._util import check_bool, read_json, write_json
 from ..geometry.homography import HomographyFit, estimate_homographies
 from ..geometry.pose import Pose
 from ..geometry.rotation import left_jacobian_inverse, nearest_rotation, rotvec_from_R
@@ -62,7 +62,7 @@ from ..optim.loss import make_loss
 from .bundle import BundleProblem, BundleSolution, BundleState, solve_bundle
 from .factorization import FactorizationResult, _rq_camera, factorize_homographies, image_normalizer
 from .plane_pose import poses_from_homographies, relative_pose_average
-from .single import DEFAULT_DISTORTION, check_views, select_model
+from .single import DEFAULT_DISTORTION, check_common_options, check_fix, check_views, select_model
 from .smz import average_poses, camera_block, smz_initialize
 from .zhang_iac import zhang_intrinsics
 
@@ -960,8 +960,9 @@ def calibrate_rig(
     observations
         :class:`~planecal.observations.RigObservations`, or a dict camera name ->
         :class:`~planecal.observations.Observations` whose view names are frame ids (views
-        with the same name are the same board pose). Each camera may see only some frames, as
-        long as the camera-frame graph is connected.
+        with the same name are the same board pose). At least two cameras (one camera is
+        :func:`planecal.calibrate`); each may see only some frames, as long as the
+        camera-frame graph is connected.
     reference
         Camera whose frame is the rig frame (default: the first camera).
     method
@@ -969,8 +970,9 @@ def calibrate_rig(
         (per-camera Zhang + Sturm relative poses, the paper's baseline).
     distortion, model, skew, fix_aspect, fix_principal_point, fix
         Camera model options, as for :func:`planecal.solvers.single.calibrate`, for all
-        cameras or as a dict camera name -> value. Unlike the single-camera default, the skew
-        is free by default (as in the paper).
+        cameras or as a dict camera name -> value (booleans must be ``bool``; ``fix`` is
+        checked per camera by :func:`~planecal.solvers.single.check_fix`). Unlike the
+        single-camera default, the skew is free by default (as in the paper).
     refine
         ``True`` (the method's default: ``"full"`` for the factorisation, ``"poses"`` for SMZ),
         ``"full"`` (all intrinsics, camera and board poses), ``"poses"`` (intrinsics fixed at
@@ -1009,25 +1011,44 @@ def calibrate_rig(
         mode = "full" if method == "factorization" else "poses"
     elif refine is False:
         mode = "none"
-    elif refine in ("full", "poses", "none"):
+    elif isinstance(refine, str) and refine in ("full", "poses", "none"):
         mode = refine
     else:
         raise InputError(f"unknown refine mode {refine!r}; use full, poses or none")
+    refine_mu = check_bool(refine_mu, "refine_mu")
+    if refine_board is not None and mode != "full":
+        raise InputError(f"board refinement needs the full joint refinement (refine='full'), not refine={refine!r}")
+    check_common_options(loss=loss, loss_scale=loss_scale, refine_board=refine_board, board_sigma_z=board_sigma_z,
+                         image_sigma=image_sigma, max_iterations=max_iterations)
     lossf = make_loss(loss, loss_scale)
     rig = _as_rig(observations)
-    data = _prepare(rig)
-    names = data.names
-    ref_name = _resolve_reference(names, reference)
-    ref = names.index(ref_name)
+    names = list(rig.cameras)
+    if len(names) < 2:
+        raise InputError(
+            f"a rig needs at least two cameras, got {len(names)} ({', '.join(names)})",
+            hint="calibrate a single camera with planecal.calibrate (command line: planecal calibrate)",
+        )
     opts = {
         "distortion": _per_camera(distortion, names, "distortion"),
         "model": _per_camera(model, names, "model"),
-        "skew": [bool(s) for s in _per_camera(skew, names, "skew")],
-        "fix_aspect": [bool(s) for s in _per_camera(fix_aspect, names, "fix_aspect")],
-        "fix_principal_point": [bool(s) for s in _per_camera(fix_principal_point, names, "fix_principal_point")],
-        "fix": [tuple(f) for f in _per_camera(fix, names, "fix")],
+        "skew": [check_bool(v, f"skew[{n!r}]") for n, v in zip(names, _per_camera(skew, names, "skew"))],
+        "fix_aspect": [check_bool(v, f"fix_aspect[{n!r}]")
+                       for n, v in zip(names, _per_camera(fix_aspect, names, "fix_aspect"))],
+        "fix_principal_point": [check_bool(v, f"fix_principal_point[{n!r}]")
+                                for n, v in zip(names, _per_camera(fix_principal_point, names, "fix_principal_point"))],
     }
     models = [select_model(opts["distortion"][c], opts["model"][c]) for c in range(len(names))]
+    opts["fix"] = []
+    for c, (n, f) in enumerate(zip(names, _per_camera(fix, names, "fix"))):
+        try:
+            opts["fix"].append(check_fix(get_model(models[c][0]).param_names, models[c][1], f, skew=opts["skew"][c],
+                                         fix_aspect=opts["fix_aspect"][c],
+                                         fix_principal_point=opts["fix_principal_point"][c]))
+        except InputError as exc:
+            raise InputError(f"camera {n!r}: {exc.message}", exc.hint) from None
+    ref_name = _resolve_reference(names, reference)
+    ref = names.index(ref_name)
+    data = _prepare(rig)
 
     # ---------------------------------------------------------------- initialisation
     if method == "factorization":
@@ -1104,10 +1125,6 @@ def calibrate_rig(
     kw: dict = {}
     board = None
     if refine_board is not None:
-        if mode != "full":
-            raise InputError("board refinement needs the full joint refinement (refine='full')")
-        if not (refine_board > 0):
-            raise InputError(f"refine_board sigma must be positive, got {refine_board}")
         tmp = Observations(
             data.obs[0].image_size,
             [View(f"{c}/{v.name}", v.object_points, v.image_points, v.ids) for c, v in zip(vc_list, views)],

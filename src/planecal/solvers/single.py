@@ -15,6 +15,7 @@ import numpy as np
 
 from .._errors import ConvergenceError, InputError
 from .._perf import single_threaded_blas
+from .._util import check_bool, check_int
 from ..geometry.homography import estimate_homographies
 from ..geometry.pose import Pose
 from ..models.base import get_model
@@ -35,38 +36,83 @@ from .principal_lines import (
 from .results import CalibrationResult, result_from_bundle
 from .zhang_iac import zhang_intrinsics
 
-__all__ = ["calibrate", "select_model", "DEFAULT_DISTORTION", "PHOTOGRAMMETRIC_DIST_NAMES"]
+__all__ = [
+    "calibrate",
+    "select_model",
+    "check_fix",
+    "check_common_options",
+    "API_NAMES",
+    "DEFAULT_DISTORTION",
+    "PHOTOGRAMMETRIC_DIST_NAMES",
+]
 
 DEFAULT_DISTORTION = ("k1", "k2", "p1", "p2", "k3")
 PHOTOGRAMMETRIC_DIST_NAMES = ("K1", "K2", "P1", "P2")
 
 
-def select_model(distortion: Sequence[str] | str | None, model: str | None = None) -> tuple[str, tuple[str, ...]]:
+# How the option validators name the options in their messages: the API spelling by default;
+# the CLI passes its flag names (planecal.cli.main.FLAG_NAMES).
+API_NAMES = {
+    "skew": "skew=True",
+    "no_skew": "skew=False",
+    "fix_aspect": "fix_aspect=True",
+    "fix_principal_point": "fix_principal_point=True",
+}
+
+
+def _namer(names: dict[str, str] | None):
+    words = API_NAMES | dict(names or {})
+    return lambda key: words.get(key, key)
+
+
+def select_model(
+    distortion: Sequence[str] | str | None,
+    model: str | None = None,
+    *,
+    names: dict[str, str] | None = None,
+) -> tuple[str, tuple[str, ...]]:
     """Lens model and estimated distortion terms for a ``--distortion`` list.
 
     ``distortion`` names OpenCV terms (``k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3 s4``) or the paper's
-    photogrammetric terms (``K1 K2 P1 P2``); ``"none"`` or an empty list is a pure pinhole.
-    Without an explicit ``model`` the smallest model holding the terms is chosen
-    (pinhole, opencv5, opencv8, opencv12, photogrammetric).
+    photogrammetric terms (``K1 K2 P1 P2``) as a sequence or a comma-separated string;
+    ``"none"`` (alone) or an empty sequence is a pure pinhole. An empty string is an error (it
+    is a typo, not a choice). Without an explicit ``model`` the smallest model holding the
+    terms is chosen (pinhole, opencv5, opencv8, opencv12, photogrammetric). ``names`` spells
+    the options in the messages (see :data:`API_NAMES`).
     """
+    n = _namer(names)
     if distortion is None:
         distortion = DEFAULT_DISTORTION
     if isinstance(distortion, str):
-        distortion = [] if distortion.strip().lower() in ("", "none") else [
-            s.strip() for s in distortion.split(",") if s.strip()
-        ]
-    names = tuple(distortion)
-    if len(set(names)) != len(names):
-        raise InputError(f"distortion terms listed twice: {', '.join(names)}")
-    if any(n in PHOTOGRAMMETRIC_DIST_NAMES for n in names):
-        bad = [n for n in names if n not in PHOTOGRAMMETRIC_DIST_NAMES]
+        terms = [s.strip() for s in distortion.split(",") if s.strip()]
+        if not terms:
+            raise InputError(f"{n('distortion')} is empty",
+                             hint="name the terms to estimate, e.g. k1,k2, or 'none' for a pure pinhole")
+    else:
+        terms = list(distortion)
+        bad = [t for t in terms if not isinstance(t, str)]
+        if bad:
+            raise InputError(f"{n('distortion')} must name terms (strings), got {bad[0]!r}")
+    if any(t.lower() == "none" for t in terms):
+        others = [t for t in terms if t.lower() != "none"]
+        if others or len(terms) > 1:
+            raise InputError(
+                f"{n('distortion')}: 'none' cannot be combined with other terms ({', '.join(terms)})",
+                hint="give either 'none' (a pure pinhole) or the terms to estimate",
+            )
+        terms = []
+    names_ = tuple(terms)
+    if len(set(names_)) != len(names_):
+        raise InputError(f"distortion terms listed twice: {', '.join(names_)}")
+    if any(t in PHOTOGRAMMETRIC_DIST_NAMES for t in names_):
+        bad = [t for t in names_ if t not in PHOTOGRAMMETRIC_DIST_NAMES]
         if bad:
             raise InputError(
                 f"cannot mix the photogrammetric terms K1,K2,P1,P2 with OpenCV terms {', '.join(bad)}"
             )
         chosen = model or "photogrammetric"
     else:
-        bad = [n for n in names if n not in OPENCV_DIST_NAMES]
+        bad = [t for t in names_ if t not in OPENCV_DIST_NAMES]
         if bad:
             raise InputError(
                 f"unknown distortion term(s) {', '.join(bad)}",
@@ -74,15 +120,95 @@ def select_model(distortion: Sequence[str] | str | None, model: str | None = Non
                 "(thin prism), K1,K2,P1,P2 (photogrammetric) or none",
             )
         if model is None:
-            top = max((OPENCV_DIST_NAMES.index(n) for n in names), default=-1)
+            top = max((OPENCV_DIST_NAMES.index(t) for t in names_), default=-1)
             chosen = "pinhole" if top < 0 else "opencv5" if top < 5 else "opencv8" if top < 8 else "opencv12"
         else:
             chosen = model
     m = get_model(chosen)
-    missing = [n for n in names if n not in m.param_names]
+    missing = [t for t in names_ if t not in m.param_names]
     if missing:
         raise InputError(f"model {chosen!r} has no term(s) {', '.join(missing)}")
-    return chosen, names
+    return chosen, names_
+
+
+def check_fix(
+    param_names: Sequence[str],
+    dist_terms: Sequence[str],
+    fix: Sequence[str] | str,
+    *,
+    skew: bool,
+    fix_aspect: bool,
+    fix_principal_point: bool,
+    names: dict[str, str] | None = None,
+) -> tuple[str, ...]:
+    """The names of ``fix`` (a sequence or a comma-separated string), checked against what is estimated.
+
+    Fixing a parameter that is not estimated has no effect, so it is an error naming the
+    option that already holds it: a distortion term not in ``distortion``, the skew without
+    ``skew=True`` (and with it: a contradiction), ``cx``/``cy`` under ``fix_principal_point``,
+    ``fy`` under ``fix_aspect`` (tied to ``fx``). Repeated names count once.
+    """
+    n = _namer(names)
+    items = [s.strip() for s in fix.split(",") if s.strip()] if isinstance(fix, str) else list(fix)
+    out: list[str] = []
+    for f in items:
+        if not isinstance(f, str):
+            raise InputError(f"{n('fix')} must name parameters (strings), got {f!r}")
+        if f in out:
+            continue
+        if f not in param_names:
+            raise InputError(f"{n('fix')} {f}: the model has no parameter {f!r} (it has {', '.join(param_names)})")
+        if f == "skew":
+            if skew:
+                raise InputError(f"{n('fix')} skew conflicts with {n('skew')}: the skew cannot be estimated and fixed",
+                                 hint=f"to keep the skew at 0 use {n('no_skew')}, to estimate it drop {n('fix')} skew")
+            raise InputError(f"{n('fix')} skew: the skew is not estimated (it is fixed at 0 without {n('skew')})",
+                             hint=f"drop {n('fix')} skew")
+        if f in ("cx", "cy") and fix_principal_point:
+            raise InputError(f"{n('fix')} {f}: {f} is already fixed by {n('fix_principal_point')}",
+                             hint=f"drop {n('fix')} {f}")
+        if f == "fy" and fix_aspect:
+            raise InputError(f"{n('fix')} fy conflicts with {n('fix_aspect')}: fy is tied to fx",
+                             hint=f"to fix both focal lengths use {n('fix')} fx,fy without {n('fix_aspect')}")
+        if f not in ("fx", "fy", "cx", "cy") and f not in dist_terms:
+            raise InputError(
+                f"{n('fix')} {f}: {f} is not estimated ({n('distortion')} {','.join(dist_terms) or 'none'}), "
+                "so fixing it has no effect",
+                hint=f"drop it from {n('fix')}, or add it to {n('distortion')} to hold it at its initial value",
+            )
+        out.append(f)
+    return tuple(out)
+
+
+def check_common_options(
+    *,
+    loss: str = "linear",
+    loss_scale: float = 1.0,
+    refine_board: float | None = None,
+    board_sigma_z: float | None = None,
+    image_sigma: float | None = None,
+    max_iterations: int = 200,
+    names: dict[str, str] | None = None,
+) -> None:
+    """Options shared by the bundle methods: types, ranges and options that need another one."""
+    n = _namer(names)
+    check_int(max_iterations, n("max_iterations"), minimum=1)
+    for key, val in (("refine_board", refine_board), ("board_sigma_z", board_sigma_z),
+                     ("image_sigma", image_sigma)):
+        if val is None:
+            continue
+        if isinstance(val, bool) or not isinstance(val, int | float | np.integer | np.floating):
+            raise InputError(f"{n(key)} must be a number, got {val!r}")
+        if not (np.isfinite(val) and val > 0):
+            raise InputError(f"{n(key)} must be a positive number, got {val}")
+        if key != "refine_board" and refine_board is None:
+            raise InputError(f"{n(key)} needs {n('refine_board')}: it weights the board priors of the rigorous bundle",
+                             hint=f"add {n('refine_board')} SIGMA, or drop {n(key)}")
+    if loss == "linear" and loss_scale != 1.0:
+        raise InputError(f"{n('loss_scale')} needs a robust {n('loss')} (huber or cauchy): "
+                         "the linear loss has no scale",
+                         hint=f"add {n('loss')} huber, or drop {n('loss_scale')}")
+    make_loss(loss, loss_scale)
 
 
 def check_views(obs: Observations, where: str = "") -> None:
@@ -113,7 +239,7 @@ def calibrate(
     skew: bool = False,
     fix_aspect: bool = False,
     fix_principal_point: bool = False,
-    fix: Sequence[str] = (),
+    fix: Sequence[str] | str = (),
     init: str = "principal-lines",
     initial_camera: Camera | None = None,
     refine_board: float | None = None,
@@ -143,7 +269,10 @@ def calibrate(
     fix_principal_point
         Keep ``(cx, cy)`` at the image centre ``((W-1)/2, (H-1)/2)`` (or ``initial_camera``'s).
     fix
-        Further parameter names to keep at their initial values.
+        Further parameter names to keep at their initial values (a sequence or a
+        comma-separated string). Each must be estimated otherwise: fixing a term that is not
+        in ``distortion``, the skew, ``cx``/``cy`` under ``fix_principal_point`` or ``fy``
+        under ``fix_aspect`` is an :class:`InputError` (:func:`check_fix`).
     init
         ``"principal-lines"`` (the paper's method) or ``"zhang"`` (IAC closed form).
     initial_camera
@@ -153,14 +282,15 @@ def calibrate(
         A-priori sigma (board units, e.g. mm) of the board's design X, Y coordinates: runs
         the rigorous bundle with the board points as weighted unknowns.
     board_sigma_z
-        A-priori sigma of the board's flatness (default: ``refine_board``).
+        A-priori sigma of the board's flatness (default: ``refine_board``; needs ``refine_board``).
     image_sigma
         A-priori sigma of the image points (pixels) that weights the board priors; default:
-        sigma0 of the fixed-board solution.
+        sigma0 of the fixed-board solution (needs ``refine_board``).
     loss, loss_scale
-        Robust loss (``linear``, ``huber``, ``cauchy``) and its scale in pixels.
+        Robust loss (``linear``, ``huber``, ``cauchy``) and its scale in pixels (a scale other
+        than 1 needs a robust loss).
     max_iterations
-        Iteration limit of the bundle adjustment.
+        Iteration limit of the bundle adjustment (an integer >= 1).
     min_views
         Minimum number of views (3 by default; 2 is accepted for experiments).
 
@@ -181,21 +311,24 @@ def calibrate(
     """
     if not isinstance(observations, Observations):
         raise InputError(f"expected Observations, got {type(observations).__name__}")
+    skew = check_bool(skew, "skew")
+    fix_aspect = check_bool(fix_aspect, "fix_aspect")
+    fix_principal_point = check_bool(fix_principal_point, "fix_principal_point")
+    if init not in ("principal-lines", "zhang"):
+        raise InputError(f"unknown init {init!r}; use principal-lines or zhang")
+    check_common_options(loss=loss, loss_scale=loss_scale, refine_board=refine_board, board_sigma_z=board_sigma_z,
+                         image_sigma=image_sigma, max_iterations=max_iterations)
+    model_name, dist_terms = select_model(distortion, model)
+    lens = get_model(model_name)
+    fix = check_fix(lens.param_names, dist_terms, fix, skew=skew, fix_aspect=fix_aspect,
+                    fix_principal_point=fix_principal_point)
     obs = observations
     if len(obs) < min_views:
         raise InputError(
             f"calibration needs at least {min_views} views of the target, got {len(obs)}",
             hint="add images showing the target in different orientations",
         )
-    if init not in ("principal-lines", "zhang"):
-        raise InputError(f"unknown init {init!r}; use principal-lines or zhang")
-    for name, val in (("--refine-board sigma", refine_board), ("--board-sigma-z", board_sigma_z),
-                      ("--image-sigma", image_sigma)):
-        if val is not None and not (np.isfinite(val) and val > 0):
-            raise InputError(f"{name} must be a positive number, got {val}")
     check_views(obs)
-    model_name, dist_terms = select_model(distortion, model)
-    lens = get_model(model_name)
     lossf = make_loss(loss, loss_scale)
     names = obs.names
     W, Hh = obs.image_size

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._errors import ConvergenceError, DegenerateGeometryError, InputError
+from .._util import check_bool
 from ..geometry.homography import estimate_homographies
 from ..geometry.pose import Pose
 from ..geometry.rotation import nearest_rotation
@@ -102,6 +103,8 @@ def zhang_camera(
     ConvergenceError
         The bundle adjustment does not converge.
     """
+    skew, fix_aspect = check_bool(skew, "skew"), check_bool(fix_aspect, "fix_aspect")
+    fix_principal_point = check_bool(fix_principal_point, "fix_principal_point")
     model_name, dist_terms = select_model(distortion, model)
     lens = get_model(model_name)
     obj, img, mask, _ = obs.padded(with_index=False)

@@ -47,6 +47,7 @@ import numpy as np
 
 from .._errors import DegenerateGeometryError, InputError
 from .._perf import single_threaded_blas
+from .._util import check_bool, check_int
 from ..geometry.pose import Pose
 from ..geometry.rotation import nearest_rotation
 from ..models.camera import Camera
@@ -327,6 +328,8 @@ def tsai(
     InputError
         Unknown plane transforms, too few points, ``sx`` missing for coplanar points.
     """
+    full = check_bool(full, "full")
+    check_int(max_iterations, "max_iterations", minimum=1)
     world = known_plane_points(observations, "Tsai's method")
     obs = observations
     Xw = np.concatenate(world)

@@ -9,7 +9,9 @@ A target is written ``KIND:COLSxROWS:SIZE[UNIT]``:
 * ``acircles:4x11:20mm`` — an asymmetric (staggered) circle grid in OpenCV's convention, 4
   circles per row and 11 rows; row ``i`` is shifted by ``SIZE`` for odd ``i``.
 
-``UNIT`` is one of ``mm``, ``cm``, ``m``, ``in`` or absent (unit-less board coordinates). The
+``UNIT`` is one of ``mm``, ``cm``, ``m``, ``in`` or absent (unit-less board coordinates, taken as
+millimetres for the range check: the spacing must be at least 1 micrometre, the board at most
+1 km across, at most 1000 points per row and column). The
 board coordinates (:meth:`Target.object_points`) are in that unit, on the plane ``Z = 0`` of
 the board frame, in exactly the order in which :func:`planecal.targets.detect` returns the
 image points (row by row, ``k = i * cols + j`` for row ``i``, column ``j``):
@@ -47,6 +49,10 @@ __all__ = ["Target", "parse_target", "KINDS", "UNITS"]
 
 KINDS = ("chessboard", "circles", "acircles")
 UNITS = ("mm", "cm", "m", "in")
+MAX_GRID = 1000  # points per row or column
+MIN_SPACING_M = 1e-6  # one micrometre
+MAX_EXTENT_M = 1000.0  # a kilometre across
+_METRES = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "in": 0.0254}
 
 _SYNTAX = "KIND:COLSxROWS:SIZE[UNIT] with KIND in chessboard, circles, acircles and UNIT in mm, cm, m, in"
 _EXAMPLES = "e.g. chessboard:9x6:30mm (9 x 6 inner corners, 30 mm squares) or acircles:4x11:2cm"
@@ -109,6 +115,20 @@ class Target:
             raise InputError(
                 f"unknown target unit {self.unit!r}; expected one of {', '.join(UNITS)} or none",
                 hint=_EXAMPLES,
+            )
+        # physical limits (docs/bad_input.md): keep every board coordinate and its square far from
+        # overflow and underflow, and the point count within what a detector can return
+        if max(self.cols, self.rows) > MAX_GRID:
+            raise InputError(
+                f"target grid {self.cols}x{self.rows} is too large: at most {MAX_GRID} points per row and column",
+                hint=_EXAMPLES)
+        metres = size * _METRES.get(self.unit, 1e-3)  # a unit-less size is taken as millimetres here
+        extent = metres * (2 * self.cols + self.rows)
+        if metres < MIN_SPACING_M or extent > MAX_EXTENT_M:
+            raise InputError(
+                f"target size {size:g}{self.unit or ''} is outside the physical range: the spacing must be at least "
+                f"1 micrometre and the board at most {MAX_EXTENT_M:g} m across",
+                hint=f"{_EXAMPLES}; the size is one square (or the circle spacing), not the whole board",
             )
 
     # ------------------------------------------------------------------ description

@@ -35,6 +35,7 @@ import numpy as np
 
 from ..._errors import DegenerateGeometryError, InputError
 from ..._perf import single_threaded_blas
+from ..._util import check_bool, check_int
 from ...geometry.pose import Pose
 from ...models.camera import Camera, PosedCamera
 from ...observations import Observations, View
@@ -396,6 +397,10 @@ def calibrate_twoplane(
     """
     if order not in ORDERS:
         raise InputError(f"order must be 1, 2 or 3, got {order!r}", hint="the paper uses 1 (TP1) and 2 (TP2)")
+    perspectivity = check_bool(perspectivity, "perspectivity")
+    if parallel is not None and not isinstance(parallel, bool | np.bool_):
+        raise InputError(f"parallel must be True, False or None, got {parallel!r}")
+    check_int(max_iterations, "max_iterations", minimum=1)
     v1, v2 = select_planes(observations, planes)
     u1, X1 = _plane_data(v1, order, perspectivity)
     u2, X2 = _plane_data(v2, order, perspectivity)
