@@ -9,20 +9,26 @@
 
 Every command exits 0 on success, 2 on bad input (with ``error:`` and ``hint:`` lines on
 stderr, no traceback), 3 when an optimisation does not converge, 130 when interrupted.
-Outputs are written atomically and an existing file is not overwritten without ``--force``.
+Every output path is checked before any work (:func:`check_outputs`); outputs are written
+atomically, only over regular files (a symlink is written through to its target), and an
+existing file is not overwritten without ``--force``. An option that a command or method does
+not use is an error, not silently ignored (docs/bad_input.md).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
-from .._errors import InputError, OutputExistsError, PlanecalError
+from .._errors import InputError, OutputError, PlanecalError
+from .._util import check_output_path
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "check_outputs", "FLAG_NAMES"]
 
 _COMMANDS: dict[str, tuple[Callable, Callable]] = {}
 
@@ -42,12 +48,48 @@ def eprint(*args, **kw) -> None:
     print(*args, file=sys.stderr, **kw)
 
 
+def _identity(path: str) -> tuple:
+    """What makes two paths the same file: (device, inode) of an existing file, else its real path."""
+    try:
+        st = os.stat(path)
+        return (st.st_dev, st.st_ino)
+    except OSError:
+        return (os.path.realpath(path),)
+
+
+def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[str | os.PathLike] = ()) -> None:
+    """Check every output of a command before any work (one rule for every command).
+
+    ``outputs`` maps the option (``-o``, ``--csv``, ...) to its path (None: not given). Each
+    must be a regular file or a new path in a folder that takes new files (a symlink counts
+    as its target; folders, devices, FIFOs and sockets are refused; see
+    :func:`planecal._util.check_output_path`), not exist unless ``force``, and be neither
+    the same file as another output nor as one of ``inputs``.
+
+    Raises
+    ------
+    OutputError, OutputExistsError
+        The first problem found, naming the option and the path.
+    """
+    seen: dict[tuple, str] = {}
+    ins = {_identity(os.fspath(p)): os.fspath(p) for p in inputs if p is not None and os.fspath(p)}
+    for opt, path in outputs.items():
+        if path is None:
+            continue
+        check_output_path(path, force=force)
+        key = _identity(path)
+        if key in seen:
+            raise OutputError(f"{seen[key]} and {opt} name the same file {path}",
+                              hint="give each output its own file")
+        if key in ins:
+            raise OutputError(f"output {opt} {path} is also an input file of this command ({ins[key]})",
+                              hint="write the output to another file")
+        seen[key] = opt
+
+
 def check_output(path: str | None, force: bool) -> None:
-    """Fail before any work if the output exists (and --force is not given)."""
-    if path and Path(path).exists() and not force:
-        raise OutputExistsError(f"output file {path} exists", hint="pass --force to overwrite it")
-    if path and not Path(path).resolve().parent.is_dir():
-        raise InputError(f"output folder {Path(path).parent} does not exist")
+    """``check_outputs(force, {"-o": path})`` (kept for the commands that have one output)."""
+    check_outputs(force, {"-o": path})
 
 
 class ProgressBar:
@@ -73,51 +115,209 @@ class ProgressBar:
             eprint(msg)
 
 
-def add_output(p: argparse.ArgumentParser, required: bool = True) -> None:
-    p.add_argument("-o", "--output", required=required, help="output file (written atomically)")
-    p.add_argument("--force", action="store_true", help="overwrite the output file if it exists")
+# ----------------------------------------------------------------------------- argument types
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {v}")
+    return v
 
 
-def add_model_options(p: argparse.ArgumentParser) -> None:
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+    return v
+
+
+def fraction(text: str) -> float:
+    """argparse type: a number in [0, 1)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not (0.0 <= v < 1.0):
+        raise argparse.ArgumentTypeError(f"must be a fraction in [0, 1), got {text!r}")
+    return v
+
+
+def add_output(p: argparse.ArgumentParser, required: bool = True, what: str = "output file") -> None:
+    p.add_argument("-o", "--output", required=required, metavar="FILE",
+                   help=f"{what}; written atomically (a symlink is written through to its target)")
+    p.add_argument("--force", action="store_true", help="overwrite the output file(s) if they exist")
+
+
+def add_quiet(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but warnings and errors")
+
+
+#: How the option validators of the solvers spell the options on the command line.
+FLAG_NAMES = {
+    "distortion": "--distortion",
+    "model": "--model",
+    "skew": "--skew",
+    "no_skew": "--no-skew",
+    "fix_aspect": "--fix-aspect",
+    "fix_principal_point": "--fix-principal-point",
+    "fix": "--fix",
+    "init": "--init",
+    "refine_board": "--refine-board",
+    "board_sigma_z": "--board-sigma-z",
+    "image_sigma": "--image-sigma",
+    "loss": "--loss",
+    "loss_scale": "--loss-scale",
+    "max_iterations": "--max-iterations",
+}
+
+
+def _model_names() -> str:
+    from ..models import available_models
+
+    return ", ".join(available_models())
+
+
+def add_model_options(p: argparse.ArgumentParser, *, rig: bool = False) -> None:
+    """The model options of ``calibrate`` and ``calibrate-rig`` (the names of the Python API).
+
+    The rig estimates the skew by default, a single camera does not; ``--skew`` and
+    ``--no-skew`` exclude each other. ``--init`` is for a single camera only (the rig has its
+    own linear start, ``--method``).
+    """
     g = p.add_argument_group("model options (the same names as the Python API)")
     g.add_argument(
         "--distortion",
         default=None,
+        metavar="TERMS",
         help="distortion terms to estimate: OpenCV names k1,k2,p1,p2,k3,k4,k5,k6,s1,s2,s3,s4, "
-        "the paper's K1,K2,P1,P2, Wei & Ma's k1p, or 'none' (default: k1,k2,p1,p2,k3; k1p for --method classic)",
+        "the paper's K1,K2,P1,P2" + ("" if rig else ", Wei & Ma's k1p (--method classic)")
+        + ", or 'none' (default: k1,k2,p1,p2,k3" + (")" if rig else "; k1p for --method classic)"),
     )
-    g.add_argument("--model", default=None, help="force a lens model (default: chosen from --distortion)")
-    g.add_argument("--skew", action="store_true", help="estimate the skew (default: fixed at 0)")
-    g.add_argument("--fix-aspect", action="store_true", help="keep fy/fx at its initial value")
+    skew_default = rig
+    g.add_argument("--model", default=None, metavar="NAME",
+                   help=f"force a lens model, one of {_model_names()} (default: the smallest model holding "
+                   "the --distortion terms)")
+    sk = g.add_mutually_exclusive_group()
+    sk.add_argument("--skew", dest="skew", action="store_const", const=True, default=None,
+                    help="estimate the skew" + (" (default)" if skew_default else ""))
+    sk.add_argument("--no-skew", dest="skew", action="store_const", const=False,
+                    help="fix the skew at 0" + ("" if skew_default else " (default)"))
+    g.add_argument("--fix-aspect", action="store_true", help="keep fy/fx at its initial value (fy tied to fx)")
     g.add_argument("--fix-principal-point", action="store_true", help="keep (cx, cy) at the image centre")
-    g.add_argument("--fix", default="", help="comma-separated parameter names to keep at their initial values")
-    g.add_argument("--init", default="principal-lines", choices=["principal-lines", "zhang"],
-                   help="initialisation: the paper's principal lines (default) or Zhang's IAC closed form")
-    g.add_argument("--refine-board", type=float, default=None, metavar="SIGMA",
+    g.add_argument("--fix", action="append", default=[], metavar="NAMES",
+                   help="parameters to keep at their initial values, comma-separated; may be repeated "
+                   "(--fix k1 --fix k2 = --fix k1,k2); each must be estimated otherwise")
+    if not rig:
+        g.add_argument("--init", default=None, choices=["principal-lines", "zhang"],
+                       help="initialisation: principal-lines (the paper's, default) or zhang (Zhang's IAC "
+                       "closed form)")
+    g.add_argument("--refine-board", type=positive_float, default=None, metavar="SIGMA",
                    help="rigorous bundle: board points are weighted unknowns with this a-priori sigma (board units)")
-    g.add_argument("--board-sigma-z", type=float, default=None, help="a-priori sigma of the board flatness")
-    g.add_argument("--image-sigma", type=float, default=None, help="a-priori image sigma (px) for --refine-board")
-    g.add_argument("--loss", default="linear", choices=["linear", "huber", "cauchy"], help="robust loss")
-    g.add_argument("--loss-scale", type=float, default=1.0, help="robust loss scale in pixels")
-    g.add_argument("--max-iterations", type=int, default=None,
+    g.add_argument("--board-sigma-z", type=positive_float, default=None, metavar="SIGMA",
+                   help="a-priori sigma of the board flatness (board units; needs --refine-board, "
+                   "default: its SIGMA)")
+    g.add_argument("--image-sigma", type=positive_float, default=None, metavar="PX",
+                   help="a-priori image sigma in pixels that weights the board priors (needs --refine-board; "
+                   "default: sigma0 of the fixed-board solution)")
+    g.add_argument("--loss", default=None, choices=["linear", "huber", "cauchy"],
+                   help="loss on each point's residual: linear (least squares, default), huber or cauchy (robust)")
+    g.add_argument("--loss-scale", type=positive_float, default=None, metavar="PX",
+                   help="scale of the robust loss in pixels (needs --loss huber or cauchy; default 1)")
+    g.add_argument("--max-iterations", type=positive_int, default=None, metavar="N",
                    help="bundle-adjustment iteration limit (default: the method's, 200 for the bundles)")
 
 
-def model_kwargs(a: argparse.Namespace) -> dict:
-    return dict(
+def fix_list(values: list[str] | str | None) -> list[str]:
+    """``--fix`` values (repeated and/or comma-separated) as one list."""
+    if values is None:
+        return []
+    if isinstance(values, str):
+        values = [values]
+    return [s.strip() for v in values for s in v.split(",") if s.strip()]
+
+
+def model_kwargs(a: argparse.Namespace, *, skew_default: bool = False) -> dict:
+    """The Python API's keyword arguments of the model options (defaults filled in)."""
+    kw = dict(
         distortion="k1,k2,p1,p2,k3" if a.distortion is None else a.distortion,
         model=a.model,
-        skew=a.skew,
+        skew=skew_default if a.skew is None else a.skew,
         fix_aspect=a.fix_aspect,
         fix_principal_point=a.fix_principal_point,
-        fix=[s.strip() for s in a.fix.split(",") if s.strip()],
-        init=a.init,
+        fix=fix_list(a.fix),
         refine_board=a.refine_board,
         board_sigma_z=a.board_sigma_z,
         image_sigma=a.image_sigma,
-        loss=a.loss,
-        loss_scale=a.loss_scale,
-    ) | ({} if a.max_iterations is None else {"max_iterations": a.max_iterations})
+        loss=a.loss or "linear",
+        loss_scale=1.0 if a.loss_scale is None else a.loss_scale,
+    )
+    if hasattr(a, "init"):
+        kw["init"] = a.init or "principal-lines"
+    if a.max_iterations is not None:
+        kw["max_iterations"] = a.max_iterations
+    return kw
+
+
+def check_model_options(kw: dict, names: dict[str, str] | None = None) -> None:
+    """Validate the model keyword arguments ``kw`` before any work, in the words of the command line.
+
+    The same validators as the solvers' entry points (:mod:`planecal.solvers.single`), with the
+    flag names. Options that need another one are found here too: ``--loss-scale`` without a
+    robust ``--loss``, ``--board-sigma-z`` / ``--image-sigma`` without ``--refine-board``.
+    """
+    from ..models import get_model
+    from ..solvers.single import check_common_options, check_fix, select_model
+
+    names = FLAG_NAMES | dict(names or {})
+    model_name, terms = select_model(kw["distortion"], kw["model"], names=names)
+    check_fix(get_model(model_name).param_names, terms, kw["fix"], skew=kw["skew"], fix_aspect=kw["fix_aspect"],
+              fix_principal_point=kw["fix_principal_point"], names=names)
+    check_common_options(loss=kw["loss"], loss_scale=kw["loss_scale"], refine_board=kw["refine_board"],
+                         board_sigma_z=kw["board_sigma_z"], image_sigma=kw["image_sigma"],
+                         max_iterations=kw.get("max_iterations", 200), names=names)
+
+
+def given(a: argparse.Namespace, dest: str) -> bool:
+    """True if the option ``dest`` was given on the command line (its default is None, False or [])."""
+    v = getattr(a, dest, None)
+    return v is not None and v is not False and v != []
+
+
+def flag(a: argparse.Namespace, dest: str) -> str:
+    """The flag of ``dest`` as given (``--skew`` / ``--no-skew`` for the skew)."""
+    if dest == "skew":
+        return "--skew" if a.skew else "--no-skew"
+    return "--" + dest.replace("_", "-")
+
+
+def refuse_unused(a: argparse.Namespace, context: str, uses: set[str], users: dict[str, list[str]]) -> None:
+    """An option given but not used in ``context`` (e.g. ``--method mmatrix``) is an error naming both.
+
+    ``uses``: the options ``context`` takes; ``users``: option -> the contexts that take it.
+    """
+    for dest, where in users.items():
+        if dest not in uses and given(a, dest):
+            raise InputError(
+                f"{flag(a, dest)} has no effect with {context}",
+                hint=f"{flag(a, dest)} applies to {', '.join(where)}; drop it" if where else f"drop {flag(a, dest)}",
+            )
+
+
+def translate(exc: PlanecalError, words: dict[str, str]) -> PlanecalError:
+    """``exc`` with the Python API's argument spellings in its message and hint replaced by the CLI's."""
+    for api, cli in words.items():
+        exc.message = exc.message.replace(api, cli)
+        if exc.hint:
+            exc.hint = exc.hint.replace(api, cli)
+    exc.args = (exc.message,)
+    return exc
 
 
 def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: int = 3):
@@ -146,14 +346,17 @@ def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: i
 # ----------------------------------------------------------------------------- detect
 def _setup_detect(p):
     p.add_argument("images", nargs="+", help="image files")
-    p.add_argument("--target", required=True, help="e.g. chessboard:9x6:30mm, circles:4x11:20mm, acircles:4x11:20mm")
-    add_output(p)
-    p.add_argument("-q", "--quiet", action="store_true")
+    p.add_argument("--target", required=True,
+                   help="the board: KIND:COLSxROWS:SIZE[UNIT], KIND chessboard (inner corners), circles or "
+                   "acircles, e.g. chessboard:9x6:30mm, circles:4x11:20mm, acircles:4x11:20mm")
+    add_output(p, what="observations file to write")
+    add_quiet(p)
 
 
 @command("detect", _setup_detect)
 def cmd_detect(a) -> int:
-    check_output(a.output, a.force)
+    """Detect the target in images and write an observations file (the input of calibrate)."""
+    check_outputs(a.force, {"-o": a.output}, inputs=a.images)
     obs = read_inputs(a.images, a.target, a.quiet, min_views=1)
     obs.save(a.output, force=a.force)
     if not a.quiet:
@@ -162,21 +365,55 @@ def cmd_detect(a) -> int:
 
 
 # ----------------------------------------------------------------------------- calibrate
+# the options each --method uses (the others are refused, not ignored)
+_MODEL_OPTIONS = {"distortion", "model", "skew", "fix_aspect", "fix_principal_point", "fix", "init", "refine_board",
+                  "board_sigma_z", "image_sigma", "loss", "loss_scale", "max_iterations"}
+METHOD_OPTIONS = {
+    "bundle": _MODEL_OPTIONS,
+    "tsai": {"sx", "full", "max_iterations"},
+    "mmatrix": set(),
+    "classic": {"distortion", "model", "skew", "fix", "max_iterations"},
+}
+
+
+def _users(table: dict[str, set[str]], prefix: str) -> dict[str, list[str]]:
+    """Option -> the contexts of ``table`` that use it (``prefix`` + context name)."""
+    every = sorted(set().union(*table.values()))
+    return {o: [f"{prefix}{m}" for m, uses in table.items() if o in uses] for o in every}
+
+
 def _setup_calibrate(p):
     p.add_argument("inputs", nargs="+", help="images (with --target) or one observations.json")
-    p.add_argument("--target", default=None, help="target of the images, e.g. chessboard:9x6:30mm")
+    p.add_argument("--target", default=None,
+                   help="target of the images, e.g. chessboard:9x6:30mm (see planecal detect --help)")
     p.add_argument(
         "--method",
         default="bundle",
-        choices=["bundle", "tsai", "mmatrix", "classic"],
+        choices=list(METHOD_OPTIONS),
         help="bundle: the planar method (Zhang Y-J 2003, default); tsai, mmatrix, classic: the baselines of "
         "Wei & Ma 1994, which need planes at known positions (world_from_board in the observations file)",
     )
-    p.add_argument("--sx", type=float, default=None, help="tsai with coplanar points: the known scale factor s_x")
-    p.add_argument("--full", action="store_true", help="tsai: end with a full nonlinear optimisation")
-    add_output(p)
+    p.add_argument("--sx", type=positive_float, default=None,
+                   help="--method tsai with coplanar points: the known scale factor s_x = fx/fy")
+    p.add_argument("--full", action="store_true", help="--method tsai: end with a full nonlinear optimisation")
+    add_output(p, what="result file to write (planecal-camera)")
     add_model_options(p)
-    p.add_argument("-q", "--quiet", action="store_true")
+    add_quiet(p)
+
+
+def _check_calibrate_options(a) -> None:
+    """Every option of ``calibrate`` checked against the method and each other, before any work."""
+    refuse_unused(a, f"--method {a.method}", METHOD_OPTIONS[a.method], _users(METHOD_OPTIONS, "--method "))
+    if a.method == "bundle":
+        check_model_options(model_kwargs(a))
+    elif a.method == "classic":
+        from ..models import get_model
+        from ..solvers.classic import classic_model
+        from ..solvers.single import check_fix
+
+        name, terms = classic_model(a.distortion, a.model, names=FLAG_NAMES)
+        check_fix(get_model(name).param_names, terms, fix_list(a.fix), skew=bool(a.skew), fix_aspect=False,
+                  fix_principal_point=False, names=FLAG_NAMES)
 
 
 def _baseline(a, obs):
@@ -188,27 +425,29 @@ def _baseline(a, obs):
             f"{', '.join(missing[:5])}{' ...' if len(missing) > 5 else ''} have no world_from_board",
             hint="give the plane poses in the observations file (see docs/file_formats.md), or use --method bundle",
         )
+    iterations = 100 if a.max_iterations is None else a.max_iterations
     if a.method == "tsai":
         from ..solvers.tsai import tsai
 
-        return tsai(obs, sx=a.sx, full=a.full, max_iterations=a.max_iterations or 100)
+        return tsai(obs, sx=a.sx, full=a.full, max_iterations=iterations)
     if a.method == "mmatrix":
         from ..solvers.mmatrix import mmatrix
 
         return mmatrix(obs)
     from ..solvers.classic import classic
 
-    fix = [s.strip() for s in a.fix.split(",") if s.strip()]
-    return classic(obs, distortion="k1p" if a.distortion is None else a.distortion, model=a.model, skew=a.skew,
-                   fix=fix, max_iterations=a.max_iterations or 100)
+    return classic(obs, distortion="k1p" if a.distortion is None else a.distortion, model=a.model,
+                   skew=bool(a.skew), fix=fix_list(a.fix), max_iterations=iterations)
 
 
 @command("calibrate", _setup_calibrate)
 def cmd_calibrate(a) -> int:
+    """Calibrate one camera from images of a planar target or from an observations file."""
     from ..report.summary import format_calibration
     from ..solvers.single import calibrate
 
-    check_output(a.output, a.force)
+    _check_calibrate_options(a)
+    check_outputs(a.force, {"-o": a.output}, inputs=a.inputs)
     obs = read_inputs(a.inputs, a.target, a.quiet)
     res = calibrate(obs, **model_kwargs(a)) if a.method == "bundle" else _baseline(a, obs)
     res.save(a.output, force=a.force)
@@ -220,21 +459,27 @@ def cmd_calibrate(a) -> int:
 
 # ----------------------------------------------------------------------------- convert
 def _setup_convert(p):
-    p.add_argument("source_format", choices=["zhang1998"], help="format of the input")
+    p.add_argument("source_format", choices=["zhang1998"],
+                   help="format of the input: zhang1998 (Zhang's Model.txt + data1.txt ... of MSR-TR-98-71)")
     p.add_argument("path", help="input folder (zhang1998: Model.txt + data*.txt)")
-    p.add_argument("--image-size", default="640x480", help="WIDTHxHEIGHT of the images (default %(default)s)")
-    add_output(p)
+    p.add_argument("--image-size", default="640x480", metavar="WxH",
+                   help="WIDTHxHEIGHT of the images in pixels (default %(default)s)")
+    add_output(p, what="observations file to write")
 
 
 @command("convert", _setup_convert)
 def cmd_convert(a) -> int:
+    """Convert calibration data of another tool into a planecal observations file."""
     from ..io.zhang1998 import read_zhang1998
 
-    check_output(a.output, a.force)
     try:
         w, h = (int(x) for x in a.image_size.lower().split("x"))
     except ValueError:
         raise InputError(f"--image-size must look like 640x480, got {a.image_size!r}") from None
+    if w < 1 or h < 1:
+        raise InputError(f"--image-size must be positive, got {a.image_size!r}")
+    folder = Path(a.path)
+    check_outputs(a.force, {"-o": a.output}, inputs=sorted(folder.iterdir()) if folder.is_dir() else [a.path])
     obs = read_zhang1998(a.path, image_size=(w, h))
     obs.save(a.output, force=a.force)
     print(f"{len(obs)} view(s), {obs.n_points} points -> {a.output}")
@@ -242,40 +487,88 @@ def cmd_convert(a) -> int:
 
 
 # ----------------------------------------------------------------------------- export
+EXPORT_FORMATS = {
+    "opencv": "OpenCV YAML of one camera (camera_matrix, distortion_coefficients; cv2.FileStorage)",
+    "json": "planecal's compact intrinsics JSON of one camera, or the whole rig result",
+    "opencv-stereo": "OpenCV stereo YAML of two rig cameras (K1 D1 K2 D2 R T E F, as cv2.stereoCalibrate)",
+    "kalibr": "Kalibr camchain YAML of all rig cameras (pinhole-radtan, T_cn_cnm1 in metres)",
+}
+
+
 def _setup_export(p):
-    p.add_argument("result", help="a planecal result file (camera.json, rig.json)")
-    p.add_argument("--format", required=True, choices=["opencv", "json", "opencv-stereo", "kalibr"])
+    p.add_argument("result", help="a planecal calibration: camera.json (planecal-camera), an intrinsics file "
+                   "(planecal-intrinsics) or rig.json (planecal-rig)")
+    p.add_argument("--format", required=True, choices=list(EXPORT_FORMATS),
+                   help="; ".join(f"{k}: {v}" for k, v in EXPORT_FORMATS.items()))
     add_output(p)
-    p.add_argument("--cameras", default=None, help="opencv-stereo: the two camera names, e.g. left,right")
+    p.add_argument("--cameras", default=None, metavar="A,B",
+                   help="opencv-stereo: the two camera names, e.g. left,right (default: the reference camera and "
+                   "the other one of a two-camera rig)")
+    p.add_argument("--units", default=None, choices=["mm", "cm", "m", "in"],
+                   help="kalibr: the board unit (mm, cm, m or in) when the rig result does not record it")
+
+
+def _not_exportable(path: str, obj) -> InputError:
+    """The refusal for a planecal file that holds no camera calibration."""
+    kind = type(obj).__name__
+    what = {
+        "Observations": ("an observations file (detected image points, no calibration)",
+                         f"calibrate it first: planecal calibrate {path} -o camera.json"),
+        "RigObservations": ("a rig observations file (detected image points, no calibration)",
+                            f"calibrate it first: planecal calibrate-rig {path} -o rig.json"),
+        "TwoPlaneCamera": ("a two-plane camera model (planecal-twoplane): it has no intrinsic matrix or "
+                           "distortion coefficients to export",
+                           "the file itself is the exchange format (docs/file_formats.md); for an OpenCV camera "
+                           "calibrate with planecal calibrate --method classic"),
+        "RadialCorrection": ("a radial correction (planecal-radial-correction), not a camera calibration",
+                             "calibrate the camera (e.g. planecal calibrate --method classic) and export that result"),
+    }.get(kind, (f"a {kind}", "export a camera result (planecal-camera) or a rig result (planecal-rig)"))
+    return InputError(f"{path} is {what[0]}: there is no camera to export", hint=what[1])
 
 
 @command("export", _setup_export)
 def cmd_export(a) -> int:
+    """Export a camera or rig calibration to OpenCV, Kalibr or planecal's intrinsics JSON."""
     from ..io.results import load
+    from ..models.camera import Camera
     from ..solvers.results import CalibrationResult
+    from ..solvers.rig import RigResult
 
-    check_output(a.output, a.force)
+    if a.cameras is not None and a.format != "opencv-stereo":
+        raise InputError(f"--cameras has no effect with --format {a.format}",
+                         hint="--cameras is for --format opencv-stereo")
+    if a.units is not None and a.format != "kalibr":
+        raise InputError(f"--units has no effect with --format {a.format}", hint="--units is for --format kalibr")
+    check_outputs(a.force, {"-o": a.output}, inputs=[a.result])
     obj = load(a.result)
-    if isinstance(obj, CalibrationResult):
+    if isinstance(obj, CalibrationResult | Camera):
+        cam = obj.camera if isinstance(obj, CalibrationResult) else obj
         if a.format == "opencv":
             from ..io.opencv import write_opencv_yaml
 
-            write_opencv_yaml(a.output, obj.camera, extra={"avg_reprojection_error": obj.rms}, force=a.force)
-            if obj.camera.model not in ("pinhole",) and not obj.camera.model.startswith("opencv"):
+            extra = {"avg_reprojection_error": obj.rms} if isinstance(obj, CalibrationResult) else {}
+            write_opencv_yaml(a.output, cam, extra=extra, force=a.force)
+            if cam.model not in ("pinhole",) and not cam.model.startswith("opencv"):
                 eprint(
-                    f"note: model {obj.camera.model} re-fitted as opencv5 "
-                    f"(fit RMS {obj.camera.opencv_refit_rms:.3g} px over the image)"
+                    f"note: model {cam.model} re-fitted as opencv5 "
+                    f"(fit RMS {cam.opencv_refit_rms:.3g} px over the image)"
                 )
         elif a.format == "json":
             from ..io.opencv import write_intrinsics_json
 
-            write_intrinsics_json(a.output, obj.camera, std=obj.std, rms=obj.rms, force=a.force)
+            if isinstance(obj, CalibrationResult):
+                write_intrinsics_json(a.output, cam, std=obj.std, rms=obj.rms, force=a.force)
+            else:
+                write_intrinsics_json(a.output, cam, force=a.force)
         else:
-            raise InputError(f"--format {a.format} needs a rig result, {a.result} is a single-camera result")
-    else:
+            raise InputError(f"--format {a.format} needs a rig result, {a.result} is a single-camera result",
+                             hint="use --format opencv or json for one camera")
+    elif isinstance(obj, RigResult):
         from ..io import rig_export
 
-        rig_export.export(obj, a.format, a.output, force=a.force, cameras=a.cameras)
+        rig_export.export(obj, a.format, a.output, force=a.force, cameras=a.cameras, units=a.units)
+    else:
+        raise _not_exportable(a.result, obj)
     print(f"-> {a.output}")
     return 0
 
@@ -292,9 +585,12 @@ def _setup_simulate(p):
 
 @command("simulate", _setup_simulate)
 def cmd_simulate(a) -> int:
+    """Run a simulation experiment of the papers and print its table beside the published one."""
     from ..sim.experiments import get_experiment
 
-    check_output(a.csv, a.force)
+    check_outputs(a.force, {"--csv": a.csv})
+    if a.seed < 0:
+        raise InputError(f"--seed must be a non-negative integer, got {a.seed}")
     if a.trials is not None and a.trials < 1:
         raise InputError(f"--trials must be at least 1, got {a.trials}")
     exp = get_experiment(a.experiment)
@@ -308,19 +604,25 @@ def cmd_simulate(a) -> int:
 
 # ----------------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``planecal``; ``parser.subcommands`` maps each command name to its parser."""
     from .._version import __version__
 
     p = argparse.ArgumentParser(
         prog="planecal", description="Geometric camera calibration from planar targets.",
+        epilog="planecal COMMAND --help describes a command.",
     )
     p.add_argument("--version", action="version", version=f"planecal {__version__}")
     p.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     _load_extensions()
+    p.subcommands = {}
     for name, (setup, fn) in _COMMANDS.items():
-        sp = sub.add_parser(name, help=(fn.__doc__ or "").strip().split("\n")[0] or None)
+        doc = (fn.__doc__ or "").strip()
+        summary = doc.split("\n")[0].rstrip(".")
+        sp = sub.add_parser(name, help=summary or None, description=doc.split("\n\n")[0] or None)
         setup(sp)
         sp.set_defaults(func=fn)
+        p.subcommands[name] = sp
     return p
 
 
@@ -338,7 +640,10 @@ def _load_extensions() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    a = parser.parse_args(argv)
+    a, extra = parser.parse_known_args(argv)
+    if extra:  # with the usage of the command they were given to
+        parser.subcommands.get(getattr(a, "command", None), parser).error(
+            f"unrecognized arguments: {' '.join(extra)}")
     if not getattr(a, "command", None):
         parser.print_help()
         return 2

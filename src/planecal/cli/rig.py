@@ -14,7 +14,19 @@ import re
 from pathlib import Path
 
 from .._errors import DetectionError, InputError
-from .main import ProgressBar, add_model_options, add_output, check_output, command, eprint, model_kwargs
+from .main import (
+    FLAG_NAMES,
+    ProgressBar,
+    add_model_options,
+    add_output,
+    add_quiet,
+    check_model_options,
+    check_outputs,
+    command,
+    eprint,
+    model_kwargs,
+    refuse_unused,
+)
 
 __all__ = ["frame_id", "rig_observations_from_images"]
 
@@ -78,48 +90,95 @@ def rig_observations_from_images(specs: list[str], target: str, *, quiet: bool =
     return RigObservations(cams)
 
 
+# the options each (--method, --refine) combination uses; the others are refused, not ignored
+_ALL = {"distortion", "model", "skew", "fix_aspect", "fix_principal_point", "fix", "refine_board", "board_sigma_z",
+        "image_sigma", "loss", "loss_scale", "max_iterations"}
+_START = {"skew", "fix_aspect", "fix_principal_point"}  # applied to the linear start
+_SMZ = {"distortion", "model", "skew", "fix_aspect", "fix_principal_point", "fix", "max_iterations"}
+RIG_OPTIONS = {
+    ("factorization", "full"): _ALL,
+    ("factorization", "poses"): _START | {"loss", "loss_scale", "max_iterations"},
+    ("factorization", "none"): _START,
+    ("smz", "full"): _ALL,
+    ("smz", "poses"): _SMZ | {"loss", "loss_scale"},
+    ("smz", "none"): _SMZ,
+}
+DEFAULT_REFINE = {"factorization": "full", "smz": "poses"}
+
+
 def _setup(p):
-    p.add_argument("observations", nargs="?", help="a rig observations file (instead of --camera)")
+    p.add_argument("observations", nargs="?",
+                   help="a rig observations file (planecal-rig-observations), instead of --camera")
     p.add_argument("--camera", action="append", default=[], metavar="NAME=GLOB",
-                   help="a camera and its images (repeat for every camera)")
-    p.add_argument("--target", default=None, help="target of the images, e.g. chessboard:9x6:30mm")
-    p.add_argument("--reference", default=None, help="camera whose frame is the rig frame (default: the first)")
+                   help="a camera and its images (repeat for every camera; a rig has at least two)")
+    p.add_argument("--target", default=None,
+                   help="target of the --camera images, e.g. chessboard:9x6:30mm (see planecal detect --help)")
+    p.add_argument("--reference", default=None, metavar="NAME",
+                   help="camera whose frame is the rig frame (default: the first)")
     p.add_argument("--method", default="factorization", choices=["factorization", "smz"],
-                   help="linear initialisation: the paper's factorisation (default) or the per-camera SMZ baseline")
-    p.add_argument("--no-skew", action="store_true", help="fix the skew at 0 (the rig default estimates it)")
-    p.add_argument("--save-observations", default=None, help="also write the detected rig observations")
-    add_output(p)
-    add_model_options(p)
-    p.add_argument("-q", "--quiet", action="store_true")
+                   help="linear start: factorization (the paper's factorisation of all homographies, default) or "
+                   "smz (per-camera Zhang calibrations and relative poses, the paper's baseline)")
+    p.add_argument("--refine", default=None, choices=["full", "poses", "none"],
+                   help="joint refinement: full (intrinsics, camera and board poses; the default of --method "
+                   "factorization), poses (intrinsics kept at the linear start; the default of --method smz) or "
+                   "none (report the linear start)")
+    p.add_argument("--save-observations", default=None, metavar="FILE",
+                   help="also write the rig observations detected in the --camera images")
+    add_output(p, what="result file to write (planecal-rig)")
+    add_model_options(p, rig=True)
+    add_quiet(p)
+
+
+def _check_options(a) -> list[tuple[str, list[str]]]:
+    """Every argument of ``calibrate-rig`` checked before any work; returns the parsed --camera specs."""
+    if a.observations and a.camera:
+        raise InputError("give either a rig observations file or --camera arguments, not both")
+    if not a.observations and not a.camera:
+        raise InputError(
+            "no input", hint="pass --camera NAME=GLOB (twice or more) with --target, or a rig observations file"
+        )
+    if a.save_observations and not a.camera:
+        raise InputError(f"--save-observations writes the observations detected in --camera images; "
+                         f"{a.observations} is already an observations file", hint="drop --save-observations")
+    if a.camera and not a.target:
+        raise InputError("--camera images need --target", hint="e.g. --target chessboard:9x6:30mm")
+    specs = [_parse_camera(spec) for spec in a.camera]
+    names = [n for n, _ in specs]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise InputError(f"camera {dup[0]!r} given twice", hint="give each camera one --camera NAME=GLOB")
+    if len(specs) == 1:
+        raise InputError(f"a rig needs at least two cameras, got one (--camera {names[0]}=...)",
+                         hint="give --camera once per camera; calibrate a single camera with planecal calibrate")
+    mode = a.refine or DEFAULT_REFINE[a.method]
+    context = f"--method {a.method} --refine {mode}" + ("" if a.refine else " (the default)")
+    refuse_unused(a, context, RIG_OPTIONS[(a.method, mode)], {o: ["--refine full"] for o in sorted(_ALL)})
+    skew = {} if a.skew is not None else {"skew": "--skew (the calibrate-rig default)"}
+    check_model_options(model_kwargs(a, skew_default=True), names=FLAG_NAMES | skew)
+    return specs
 
 
 @command("calibrate-rig", _setup)
 def cmd_calibrate_rig(a) -> int:
-    """Calibrate a camera rig (factorisation of homographies + joint refinement)."""
+    """Calibrate a camera rig (factorisation of homographies + joint refinement, Ueshiba & Tomita 2003)."""
     from ..observations import RigObservations
     from ..report.summary import format_rig
     from ..solvers.rig import calibrate_rig
 
-    check_output(a.output, a.force)
-    check_output(a.save_observations, a.force)
-    if a.observations and a.camera:
-        raise InputError("give either a rig observations file or --camera arguments, not both")
+    specs = _check_options(a)
+    inputs = [a.observations] + [f for _, files in specs for f in files]
+    check_outputs(a.force, {"-o": a.output, "--save-observations": a.save_observations}, inputs=inputs)
     if a.observations:
+        if a.target:
+            eprint(f"note: --target is ignored for the observations file {a.observations}")
         rig_obs = RigObservations.load(a.observations)
-    elif a.camera:
-        if not a.target:
-            raise InputError("--camera images need --target", hint="e.g. --target chessboard:9x6:30mm")
-        rig_obs = rig_observations_from_images(a.camera, a.target, quiet=a.quiet)
-        if a.save_observations:
-            rig_obs.save(a.save_observations, force=a.force)
     else:
-        raise InputError(
-            "no input", hint="pass --camera NAME=GLOB (twice or more) with --target, or a rig observations file"
-        )
-    kw = model_kwargs(a)
-    kw.pop("init")  # the rig has its own linear start (--method)
-    kw["skew"] = not a.no_skew  # the rig estimates the skew by default, as the paper does
-    res = calibrate_rig(rig_obs, reference=a.reference, method=a.method, **kw)
+        rig_obs = rig_observations_from_images(a.camera, a.target, quiet=a.quiet)
+        if a.save_observations:  # written as soon as detected: a calibration that fails keeps them
+            rig_obs.save(a.save_observations, force=a.force)
+    kw = model_kwargs(a, skew_default=True)
+    res = calibrate_rig(rig_obs, reference=a.reference, method=a.method,
+                        refine=True if a.refine is None else a.refine, **kw)
     units = {o.units for o in rig_obs.cameras.values()}
     if len(units) == 1 and None not in units:
         res.options.setdefault("units", units.pop())

@@ -31,7 +31,7 @@ import numpy as np
 
 from .._errors import ConvergenceError, FileFormatError, InputError
 from .._util import read_json, write_json
-from .main import add_output, check_output, command, eprint
+from .main import add_output, add_quiet, check_outputs, command, eprint, fraction, positive_int, translate
 
 __all__ = ["IMAGE_POINTS_FORMAT", "POINTS3D_FORMAT", "load_measuring_camera", "read_image_points"]
 
@@ -78,7 +78,7 @@ def _fmt_xyz(p) -> str:
 def _setup_calibrate_twoplane(p):
     p.add_argument("observations", help="observations file whose calibration views have world_from_board")
     p.add_argument("--order", type=int, default=2, choices=[1, 2, 3],
-                   help="order n of the projective mappings (the paper's TP1, TP2; default %(default)s)")
+                   help="order n of the projective mappings: 1, 2 (the paper's TP1, TP2) or 3 (default %(default)s)")
     p.add_argument("--no-perspectivity", action="store_true",
                    help="do not impose the pinhole constraint B = C A (four independent mappings)")
     p.add_argument("--planes", default=None, metavar="A,B",
@@ -91,9 +91,10 @@ def _setup_calibrate_twoplane(p):
     p.add_argument("--margin", type=float, default=0.0, metavar="PX",
                    help="pixels by which the valid image region is grown (default %(default)s: no extrapolation)")
     p.add_argument("--camera", default=None, metavar="NAME", help="the camera of a rig observations file")
-    p.add_argument("--max-iterations", type=int, default=100, help="LM iteration limit per mapping")
-    add_output(p)
-    p.add_argument("-q", "--quiet", action="store_true")
+    p.add_argument("--max-iterations", type=positive_int, default=100, metavar="N",
+                   help="LM iteration limit per mapping (default %(default)s)")
+    add_output(p, what="two-plane model file to write (planecal-twoplane)")
+    add_quiet(p)
 
 
 def format_twoplane(res, path: str | None = None) -> str:
@@ -132,6 +133,12 @@ def format_twoplane(res, path: str | None = None) -> str:
     return "\n".join(lines)
 
 
+# the Python API's argument spellings in the solvers' messages, and the flags of these commands
+_TWOPLANE_WORDS = {"planes=(a, b)": "--planes A,B", "planes must": "--planes must", "parallel=True": "--parallel",
+                   "parallel=False": "--ordinary", "parallel=None": "neither --parallel nor --ordinary"}
+_RADIAL_WORDS = {"lines=": "a grid target", "centre0": "--centre", "refine=True": "--refine"}
+
+
 def _check_position(obs, planes, parallel: bool) -> None:
     """``--parallel`` / ``--ordinary`` must match the plane transforms (in the command's words)."""
     from ..solvers.twoplane import planes_parallel, select_planes
@@ -160,22 +167,25 @@ def cmd_calibrate_twoplane(a) -> int:
     """Calibrate the implicit two-plane camera model (Wei & Ma 1994) from two planes at known positions."""
     from ..solvers.twoplane import calibrate_twoplane
 
-    check_output(a.output, a.force)
     if not (math.isfinite(a.margin) and a.margin >= 0):
         raise InputError(f"--margin must be a non-negative number of pixels, got {a.margin}")
-    obs = _read_observations(a.observations, a.camera)
     planes = _names(a.planes, "--planes")
-    if a.parallel is not None:
-        _check_position(obs, planes, a.parallel)
-    res = calibrate_twoplane(
-        obs,
-        planes=planes,
-        order=a.order,
-        perspectivity=not a.no_perspectivity,
-        parallel=a.parallel,
-        margin=a.margin,
-        max_iterations=a.max_iterations,
-    )
+    check_outputs(a.force, {"-o": a.output}, inputs=[a.observations])
+    obs = _read_observations(a.observations, a.camera)
+    try:
+        if a.parallel is not None:
+            _check_position(obs, planes, a.parallel)
+        res = calibrate_twoplane(
+            obs,
+            planes=planes,
+            order=a.order,
+            perspectivity=not a.no_perspectivity,
+            parallel=a.parallel,
+            margin=a.margin,
+            max_iterations=a.max_iterations,
+        )
+    except InputError as exc:
+        raise translate(exc, _TWOPLANE_WORDS) from None
     if not res.converged:
         raise ConvergenceError(
             f"a mapping's Levenberg-Marquardt estimation stopped at its iteration limit ({a.max_iterations}); "
@@ -195,14 +205,16 @@ def _setup_correct_radial(p):
     p.add_argument("--camera", default=None, metavar="NAME", help="the camera of a rig observations file")
     p.add_argument("--centre", default=None, metavar="U,V", help="start of the centre search (default: frame centre)")
     p.add_argument("--centre-residual", default="sampson", choices=["sampson", "paper"],
-                   help="step A residual: Sampson distance (default) or the paper's eq. 43")
+                   help="step A residual: sampson (the Sampson distance, default) or paper (eq. 43 as printed)")
     p.add_argument("--parametrisation", default="paper", choices=["paper", "alpha-beta"],
-                   help="step B unknowns: (k1', k) with the special first step (default) or (k1' k^2, k1')")
-    p.add_argument("--min-line-distance", type=float, default=0.1,
-                   help="step A uses lines at least this fraction of the half diagonal from the centre")
+                   help="step B unknowns: paper ((k1', k) with the special first step, default) or alpha-beta "
+                   "((k1' k^2, k1'))")
+    p.add_argument("--min-line-distance", type=fraction, default=0.1, metavar="FRACTION",
+                   help="step A uses lines at least this fraction (in [0, 1)) of the half diagonal from the centre "
+                   "(default %(default)s)")
     p.add_argument("--refine", action="store_true", help="joint refinement of all four parameters (extension)")
-    add_output(p)
-    p.add_argument("-q", "--quiet", action="store_true")
+    add_output(p, what="radial correction file to write (planecal-radial-correction)")
+    add_quiet(p)
 
 
 def format_radial(corr, path: str | None = None) -> str:
@@ -246,23 +258,27 @@ def cmd_correct_radial(a) -> int:
     from ..observations import Observations
     from ..solvers.radial_invariants import estimate_radial_correction
 
-    check_output(a.output, a.force)
-    obs = _read_observations(a.observations, a.camera)
     views = _names(a.views, "--views")
+    centre0 = None if a.centre is None else _pair(a.centre, "--centre")
+    check_outputs(a.force, {"-o": a.output}, inputs=[a.observations])
+    obs = _read_observations(a.observations, a.camera)
     if views is not None:
         missing = [n for n in views if n not in obs.names]
         if missing:
             raise InputError(f"--views: no view named {', '.join(map(repr, missing))} "
                              f"(views: {', '.join(obs.names)})")
         obs = Observations(obs.image_size, [v for v in obs.views if v.name in views], obs.target, obs.units)
-    corr = estimate_radial_correction(
-        obs,
-        centre0=None if a.centre is None else _pair(a.centre, "--centre"),
-        centre_residual=a.centre_residual,
-        parametrisation=a.parametrisation,
-        min_line_distance=a.min_line_distance,
-        refine=a.refine,
-    )
+    try:
+        corr = estimate_radial_correction(
+            obs,
+            centre0=centre0,
+            centre_residual=a.centre_residual,
+            parametrisation=a.parametrisation,
+            min_line_distance=a.min_line_distance,
+            refine=a.refine,
+        )
+    except InputError as exc:
+        raise translate(exc, _RADIAL_WORDS) from None
     corr.save(a.output, force=a.force)
     if not a.quiet:
         print(format_radial(corr, a.output))
@@ -351,7 +367,11 @@ def load_measuring_camera(spec: str):
 
 
 def read_image_points(path: str, n_cameras: int) -> tuple[list[np.ndarray], list | None]:
-    """Per camera (N, 2) pixels (NaN = not seen) and the optional ids of a ``planecal-image-points`` file."""
+    """Per camera (N, 2) pixels (NaN = not seen) and the optional ids of a ``planecal-image-points`` file.
+
+    In the file a point a camera does not see is ``null``; a coordinate must be a finite JSON
+    number (``NaN``, ``Infinity``, booleans and strings are refused, naming the camera and point).
+    """
     d = read_json(path)
     if d.get("format") != IMAGE_POINTS_FORMAT:
         raise FileFormatError(f"{path}: format is {d.get('format')!r}, expected {IMAGE_POINTS_FORMAT!r}",
@@ -380,10 +400,12 @@ def read_image_points(path: str, n_cameras: int) -> tuple[list[np.ndarray], list
                 continue
             if not (isinstance(uv, list) and len(uv) == 2):
                 raise FileFormatError(f"{path}: camera {c + 1}, point {k}: expected [u, v] or null, got {uv!r}")
-            try:
-                arr[k] = [float(uv[0]), float(uv[1])]
-            except (TypeError, ValueError):
-                raise FileFormatError(f"{path}: camera {c + 1}, point {k}: not numbers: {uv!r}") from None
+            if not all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in uv):
+                raise FileFormatError(
+                    f"{path}: camera {c + 1}, point {k}: expected two finite numbers [u, v], got {uv!r}",
+                    hint="write null (not NaN) for a point the camera does not see",
+                )
+            arr[k] = uv
         out.append(arr)
     if counts[0] == 0:
         raise InputError(f"{path}: no image points")
@@ -398,8 +420,8 @@ def _setup_measure(p):
     p.add_argument("--camera", action="append", required=True, metavar="FILE[:NAME]",
                    help="a camera (give it two or more times): planecal-twoplane, planecal-camera with "
                    "cam_from_world, or rig.json:NAME")
-    add_output(p, required=False)
-    p.add_argument("-q", "--quiet", action="store_true")
+    add_output(p, required=False, what="points file to write (planecal-points3d; default: print only)")
+    add_quiet(p)
 
 
 @command("measure", _setup_measure)
@@ -407,12 +429,13 @@ def cmd_measure(a) -> int:
     """Triangulate corresponding image points of two or more calibrated cameras (3-D measurement)."""
     from ..solvers.measure import measure
 
-    check_output(a.output, a.force)
     if len(a.camera) < 2:
         raise InputError(f"measure needs at least two cameras, got {len(a.camera)}",
                          hint="give --camera once per camera, e.g. --camera left.json --camera right.json")
+    camera_files = [s if Path(s).is_file() or ":" not in s else s.rsplit(":", 1)[0] for s in a.camera]
+    check_outputs(a.force, {"-o": a.output}, inputs=[a.points, *camera_files])
+    pix, ids = read_image_points(a.points, len(a.camera))
     cams = [load_measuring_camera(s) for s in a.camera]
-    pix, ids = read_image_points(a.points, len(cams))
     m = measure(cams, pix)
     n = len(m.points)
     if a.output:

@@ -37,6 +37,9 @@ def _pair(rig: RigResult, cameras: str | None) -> tuple[str, str]:
         pair = [s.strip() for s in cameras.split(",") if s.strip()]
         if len(pair) != 2:
             raise InputError(f"--cameras needs two names, got {cameras!r}")
+        if pair[0] == pair[1]:
+            raise InputError(f"--cameras names the camera {pair[0]!r} twice: a stereo pair is two different cameras",
+                             hint=f"name two of the rig's cameras ({', '.join(names)})")
     elif len(names) == 2:
         pair = [rig.reference, next(n for n in names if n != rig.reference)]
     else:
@@ -102,10 +105,18 @@ def write_kalibr(path, rig: RigResult, *, units: str | None = None, force: bool 
     """Kalibr camchain YAML of all cameras, in the rig's camera order (reference first)."""
     names = [rig.reference] + [n for n in rig.camera_names if n != rig.reference]
     unit = units or rig.options.get("units")
+    if unit is None:
+        raise InputError(
+            "Kalibr needs translations in metres, but the rig result does not record the unit of the board "
+            "(its target size was given without a unit)",
+            hint="pass --units mm (or cm, m, in: the unit of the target size), or calibrate with a target size "
+            "that has a unit (e.g. chessboard:9x6:30mm)",
+        )
     if unit not in _TO_METRES:
         raise InputError(
-            f"Kalibr needs translations in metres, but the rig's board unit is {unit!r}",
-            hint="calibrate with a target size that has a unit (e.g. chessboard:9x6:30mm)",
+            f"Kalibr needs translations in metres, but the board unit {unit!r} is not one of "
+            f"{', '.join(_TO_METRES)}",
+            hint="pass --units with the unit of the target size",
         )
     scale = _TO_METRES[unit]
     lines = [f"# planecal rig export (Kalibr camchain); board unit {unit} converted to metres"]
@@ -133,12 +144,16 @@ def write_kalibr(path, rig: RigResult, *, units: str | None = None, force: bool 
     return atomic_write_text(path, "\n".join(lines) + "\n", force=force)
 
 
-def export(rig: RigResult, fmt: str, path: str | os.PathLike, *, force: bool = False, cameras: str | None = None):
-    """Dispatch for ``planecal export rig.json --format opencv-stereo|kalibr|json``."""
+def export(rig: RigResult, fmt: str, path: str | os.PathLike, *, force: bool = False, cameras: str | None = None,
+           units: str | None = None):
+    """Dispatch for ``planecal export rig.json --format opencv-stereo|kalibr|json``.
+
+    ``units`` (Kalibr) is the board unit when the result does not record it.
+    """
     if fmt == "opencv-stereo":
         return write_opencv_stereo(path, rig, cameras=cameras, force=force)
     if fmt == "kalibr":
-        return write_kalibr(path, rig, force=force)
+        return write_kalibr(path, rig, units=units, force=force)
     if fmt == "json":
         return rig.save(path, force=force)
     raise InputError(f"--format {fmt} is for single-camera results; a rig exports to opencv-stereo, kalibr or json")

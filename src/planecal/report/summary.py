@@ -6,7 +6,7 @@ import numpy as np
 
 from ..solvers.results import CalibrationResult
 
-__all__ = ["format_calibration", "format_value"]
+__all__ = ["format_calibration", "format_rig", "format_value", "parameter_lines", "baseline"]
 
 
 def format_value(value: float, std: float | None = None) -> str:
@@ -19,22 +19,37 @@ def format_value(value: float, std: float | None = None) -> str:
     return f"{value:.{digits}f} ± {std:.{digits}f}"
 
 
+def parameter_lines(camera, free_names, std: dict, *, tied_aspect: bool = False, indent: str = "  ") -> list[str]:
+    """One line per model parameter: ``value ± std`` if estimated, else ``value (fixed)``.
+
+    Every parameter of the model is listed, the fixed ones too (skew and distortion terms held
+    at 0 included); with ``tied_aspect`` (``fix_aspect``) ``fy`` moves with ``fx`` and is shown
+    as "(tied to fx)".
+    """
+    names = list(camera.param_names)
+    width = max(len(n) for n in names)
+    out = []
+    for name, value in zip(names, camera.params):
+        if name in free_names:
+            out.append(f"{indent}{name:<{width}}  {format_value(value, std.get(name))}")
+        elif name == "fy" and tied_aspect:
+            s = std.get(name)
+            text = format_value(value, s) if s is not None and np.isfinite(s) and s > 0 else f"{value:.6g}"
+            out.append(f"{indent}{name:<{width}}  {text}  (tied to fx, fy/fx fixed)")
+        else:
+            out.append(f"{indent}{name:<{width}}  {value:.6g}  (fixed)")
+    return out
+
+
 def format_calibration(result: CalibrationResult, *, worst: int = 3) -> str:
-    """Summary: model, parameters ± sigma, RMS, sigma0, worst views, stop reason, outliers."""
+    """Summary: model, every parameter (± sigma, or fixed), RMS, sigma0, worst views, stop reason, outliers."""
     cam = result.camera
     lines = [
         f"model {cam.model}, image {cam.image_size[0]} x {cam.image_size[1]} px, "
         f"{len(result.view_names)} views, {result.n_points} points",
     ]
-    width = max(len(n) for n in cam.param_names)
-    for name, value in zip(cam.param_names, cam.params):
-        s = result.std.get(name, 0.0)
-        if name not in result.free_names:
-            if value == 0.0 and name not in ("fx", "fy", "cx", "cy"):
-                continue
-            lines.append(f"  {name:<{width}}  {value:.6g}  (fixed)")
-        else:
-            lines.append(f"  {name:<{width}}  {format_value(value, s)}")
+    opts = result.options if isinstance(result.options, dict) else {}
+    lines += parameter_lines(cam, result.free_names, result.std, tied_aspect=bool(opts.get("fix_aspect")))
     pf = result.paper_frame()
     if pf is not None:
         lines.append(
@@ -53,20 +68,46 @@ def format_calibration(result: CalibrationResult, *, worst: int = 3) -> str:
     return "\n".join(lines)
 
 
+def baseline(rig, name: str) -> tuple[float, float]:
+    """Distance of camera ``name``'s centre from the reference camera's, and its standard deviation.
+
+    The centre is ``-R^T t`` of ``cam_from_ref``, so the distance is ``|t|``; its variance is
+    ``u^T Cov(t) u`` with ``u = t/|t|`` (first order), from the (6, 6) extrinsic covariance.
+    Board units; NaN std when no covariance is available.
+    """
+    t = np.asarray(rig.cam_from_ref[name].t, dtype=np.float64)
+    d = float(np.linalg.norm(t))
+    cov = rig.extrinsic_cov.get(name) if isinstance(rig.extrinsic_cov, dict) else None
+    if cov is None or d == 0:
+        return d, float("nan")
+    u = t / d
+    var = float(u @ np.asarray(cov, dtype=np.float64)[3:, 3:] @ u)
+    return d, float(np.sqrt(var)) if var >= 0 else float("nan")
+
+
 def format_rig(rig) -> str:
-    """Summary of a :class:`~planecal.solvers.rig.RigResult`: per camera intrinsics ± sigma,
-    poses relative to the reference with their sigma, RMS per camera and the worst frames."""
+    """Summary of a :class:`~planecal.solvers.rig.RigResult`: per camera every intrinsic (± sigma or
+    fixed), poses relative to the reference with their sigma, the baseline with its unit and sigma,
+    RMS per camera and the worst frames."""
+    opts = rig.options if isinstance(rig.options, dict) else {}
+    unit = opts.get("units") or "board units"
     lines = [
         f"rig of {len(rig.cameras)} cameras, {len(rig.frames)} frames, method {rig.method}, "
         f"reference {rig.reference}",
     ]
+    refine = opts.get("refine")
+    if refine == "poses":
+        start = "per-camera SMZ calibrations" if rig.method == "smz" else "linear start"
+        lines.append(f"intrinsics held at the {start} in the joint refinement (--refine full refines them)")
+    elif refine == "none":
+        lines.append("no joint refinement: the linear start (--refine full refines it)")
     for name, cam in rig.cameras.items():
         c = cam.camera
         lines.append(f"camera {name}: model {c.model}, {c.image_size[0]} x {c.image_size[1]} px, "
                      f"{len(cam.view_names)} views, RMS {cam.rms:.4f} px")
-        for pname, value in zip(c.param_names, c.params):
-            if pname in cam.free_names:
-                lines.append(f"  {pname:<5} {format_value(value, cam.std.get(pname))}")
+        tied = opts.get("fix_aspect", {})
+        tied = bool(tied.get(name)) if isinstance(tied, dict) else bool(tied)
+        lines += parameter_lines(c, cam.free_names, cam.std, tied_aspect=tied)
         if name != rig.reference:
             p = rig.cam_from_ref[name]
             s = rig.std[name]
@@ -75,8 +116,9 @@ def format_rig(rig) -> str:
                 "  cam_from_ref: rotvec [deg] "
                 + ", ".join(format_value(v, e) for v, e in zip(rv, s["rotvec_deg"]))
             )
-            lines.append("                t " + ", ".join(format_value(v, e) for v, e in zip(p.t, s["t"])))
-            lines.append(f"                baseline {np.linalg.norm(p.center):.4f}")
+            lines.append(f"                t [{unit}] " + ", ".join(format_value(v, e) for v, e in zip(p.t, s["t"])))
+            b, bs = baseline(rig, name)
+            lines.append(f"                baseline {format_value(b, bs)} {unit}")
     worst = sorted(rig.frame_rms.items(), key=lambda kv: -kv[1])[:3]
     lines.append(f"RMS reprojection error {rig.rms:.4f} px, sigma0 {rig.sigma0:.4f} px (redundancy {rig.redundancy})")
     lines.append("worst frames: " + ", ".join(f"{n} {r:.3f} px" for n, r in worst))
