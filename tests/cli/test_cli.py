@@ -12,17 +12,6 @@ import pytest
 from conftest import DATA, confirm_equal, no_traceback
 from conftest import run_cli as run
 
-ZHANG = DATA / "zhang1998"
-
-
-@pytest.fixture(scope="module")
-def zhang_obs(tmp_path_factory):
-    out = tmp_path_factory.mktemp("z") / "obs.json"
-    code, stdout, err = run("convert", "zhang1998", ZHANG, "-o", out)
-    assert code == 0, err
-    assert "5 view(s), 1280 points" in stdout
-    return out
-
 
 def test_calibrate_and_export_opencv(tmp_path, zhang_obs):
     cam = tmp_path / "camera.json"
@@ -173,19 +162,6 @@ def test_detect_writes_observations(tmp_path):
     code, stdout, err = run("calibrate", out, "-o", tmp_path / "c.json", "--distortion", "k1,k2")
     assert code == 0, err
     assert json.loads((tmp_path / "c.json").read_text())["rms"] < 0.5
-
-
-@pytest.fixture(scope="module")
-def known_planes_obs(tmp_path_factory):
-    """The Wei & Ma replica's left camera: 15 planes at known depths (world_from_board)."""
-    from planecal.sim.experiments.weima1994 import VARIANTS, simulate_replica
-
-    rep = simulate_replica(VARIANTS["radial"], np.random.default_rng(5))
-    obs = rep.observations["left"]
-    keep = [i for i, v in enumerate(obs.views) if v.name in ("Dis36", "Dis50", "Dis62", "Dis71")]
-    path = tmp_path_factory.mktemp("wm") / "planes.json"
-    obs.subset(keep).save(path)
-    return path
 
 
 @pytest.mark.parametrize("method", ["tsai", "mmatrix", "classic"])

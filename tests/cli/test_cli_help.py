@@ -11,19 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import DATA, no_traceback
+from .conftest import refused
 from conftest import run_cli as run
 
-ZHANG = DATA / "zhang1998"
 ROOT = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope="module")
-def zhang_obs(tmp_path_factory):
-    out = tmp_path_factory.mktemp("z") / "obs.json"
-    code, _, err = run("convert", "zhang1998", ZHANG, "-o", out)
-    assert code == 0, err
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -56,14 +47,7 @@ def rig_json(rig_obs):
     return out, stdout
 
 
-def bad(*args, needles=()):
-    code, out, err = run(*args)
-    assert code == 2, (code, out, err)
-    assert "internal error" not in err
-    no_traceback(err)
-    for n in needles:
-        assert n in err, (n, err)
-    return err
+bad = refused
 
 
 # ----------------------------------------------------------------------------- help texts

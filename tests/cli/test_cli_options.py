@@ -8,58 +8,29 @@ import json
 import numpy as np
 import pytest
 
-from conftest import DATA, no_traceback
+from .conftest import refused
+from conftest import DATA
 from conftest import run_cli as run
 
-ZHANG = DATA / "zhang1998"
 STEREO = DATA / "opencv_stereo_chessboard"
 TARGET = "chessboard:9x6:30mm"
 
 
-@pytest.fixture(scope="module")
-def zhang_obs(tmp_path_factory):
-    out = tmp_path_factory.mktemp("z") / "obs.json"
-    code, _, err = run("convert", "zhang1998", ZHANG, "-o", out)
-    assert code == 0, err
-    return out
-
-
-@pytest.fixture(scope="module")
-def planes_obs(tmp_path_factory):
-    """Planes at known positions (the Wei & Ma replica's left camera, four planes)."""
-    from planecal.sim.experiments.weima1994 import VARIANTS, simulate_replica
-
-    rep = simulate_replica(VARIANTS["radial"], np.random.default_rng(5))
-    obs = rep.observations["left"]
-    keep = [i for i, v in enumerate(obs.views) if v.name in ("Dis36", "Dis50", "Dis62", "Dis71")]
-    path = tmp_path_factory.mktemp("wm") / "planes.json"
-    obs.subset(keep).save(path)
-    return path
-
-
-def bad(*args, needles=(), cwd=None):
-    """Exit 2 with every needle in stderr, no traceback, and no output file ``out.json``."""
-    code, out, err = run(*args, cwd=cwd)
-    assert code == 2, (code, out, err)
-    assert "internal error" not in err
-    no_traceback(err)
-    for n in needles:
-        assert n in err, (n, err)
-    return err
+bad = refused
 
 
 # ----------------------------------------------------------------------------- --max-iterations
 @pytest.mark.parametrize("value", ["0", "-3"])
 @pytest.mark.parametrize("method", ["bundle", "tsai", "classic"])
-def test_max_iterations_must_be_positive_in_calibrate(tmp_path, planes_obs, method, value):
-    bad("calibrate", planes_obs, "--method", method, "--max-iterations", value, "-o", tmp_path / "c.json",
-        needles=("--max-iterations", "at least 1"))
+def test_max_iterations_must_be_positive_in_calibrate(tmp_path, known_planes_obs, method, value):
+    bad("calibrate", known_planes_obs, "--method", method, "--max-iterations", value, "-o", tmp_path / "c.json",
+        needles=("--max-iterations", "of at least 1"))
     assert not (tmp_path / "c.json").exists()
 
 
 @pytest.mark.parametrize("cmd", [["calibrate-rig", "rigobs.json"], ["calibrate-twoplane", "planes.json"]])
 def test_max_iterations_must_be_positive_elsewhere(tmp_path, cmd):
-    bad(*cmd, "--max-iterations", "0", "-o", "out.json", cwd=tmp_path, needles=("--max-iterations", "at least 1"))
+    bad(*cmd, "--max-iterations", "0", "-o", "out.json", cwd=tmp_path, needles=("--max-iterations", "of at least 1"))
 
 
 # ----------------------------------------------------------------------------- --fix
@@ -107,8 +78,8 @@ def test_conflicting_model_options(tmp_path, zhang_obs, args, needles):
     ("classic", ["--loss", "huber"]),
     ("classic", ["--init", "zhang"]),
 ])
-def test_baseline_methods_refuse_options_they_do_not_use(tmp_path, planes_obs, method, args):
-    bad("calibrate", planes_obs, "--method", method, *args, "-o", tmp_path / "c.json",
+def test_baseline_methods_refuse_options_they_do_not_use(tmp_path, known_planes_obs, method, args):
+    bad("calibrate", known_planes_obs, "--method", method, *args, "-o", tmp_path / "c.json",
         needles=(f"--method {method}", args[0]))
 
 
@@ -184,16 +155,9 @@ def test_deeply_nested_observations_file(tmp_path):
     bad("calibrate", f, "-o", tmp_path / "c.json", needles=("deep.json", "nested"))
 
 
-def test_measure_rejects_nan_and_takes_null_for_missing(tmp_path):
-    from planecal.sim.rig_scene import synthesize, ueshiba_scene
-    from planecal.solvers.rig import calibrate_rig
-
-    sc = ueshiba_scene(n_cameras=2)
-    rig = calibrate_rig(synthesize(sc, 0.0, np.random.default_rng(0)), distortion="none")
-    f = rig.save(tmp_path / "rig.json")
-    X = np.column_stack([np.random.default_rng(1).uniform(-60, 60, (5, 2)), np.full(5, 480.0)])
-    pix = [cam.project(pose.apply(X)).tolist() for cam, pose in zip(sc.cameras, sc.cam_from_ref)]
-    n1, n2 = sc.names
+def test_measure_rejects_nan_and_takes_null_for_missing(tmp_path, measuring_rig):
+    f, (n1, n2), pixels = measuring_rig
+    pix = pixels(np.column_stack([np.random.default_rng(1).uniform(-60, 60, (5, 2)), np.full(5, 480.0)]))
     pix[1][2] = None  # not seen by the second camera
     pts = tmp_path / "pts.json"
     pts.write_text(json.dumps({"format": "planecal-image-points", "version": 1, "points": pix}))

@@ -12,17 +12,8 @@ import pytest
 from conftest import DATA, no_traceback
 from conftest import run_cli as run
 
-ZHANG = DATA / "zhang1998"
 STEREO = DATA / "opencv_stereo_chessboard"
 TARGET = "chessboard:9x6:30mm"
-
-
-@pytest.fixture(scope="module")
-def zhang_obs(tmp_path_factory):
-    out = tmp_path_factory.mktemp("z") / "obs.json"
-    code, _, err = run("convert", "zhang1998", ZHANG, "-o", out)
-    assert code == 0, err
-    return out
 
 
 def _bad(code, out, err, *words):

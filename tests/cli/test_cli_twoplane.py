@@ -246,20 +246,14 @@ def test_mismatched_point_counts(data, tmp_path):
         "image points of 2 camera(s) but 3 cameras", out=out)
 
 
-def test_measure_with_rig_cameras(tmp_path):
+def test_measure_with_rig_cameras(tmp_path, measuring_rig):
     """``rig.json:NAME`` selects a camera of a rig result; the points come out in the rig frame."""
-    from planecal.sim.rig_scene import synthesize, ueshiba_scene
-    from planecal.solvers.rig import calibrate_rig
-
-    sc = ueshiba_scene(n_cameras=2)
-    rig = calibrate_rig(synthesize(sc, 0.0, np.random.default_rng(0)), distortion="none")
-    f = rig.save(tmp_path / "rig.json")
+    f, (n1, n2), pixels = measuring_rig
     X = np.column_stack([np.random.default_rng(1).uniform(-60, 60, (12, 2)), np.full(12, 480.0)])
-    pix = [cam.project(pose.apply(X)).tolist() for cam, pose in zip(sc.cameras, sc.cam_from_ref)]
+    pix = pixels(X)
     pts = tmp_path / "pts.json"
     pts.write_text(json.dumps({"format": "planecal-image-points", "version": 1, "points": pix}))
     out = tmp_path / "p3.json"
-    n1, n2 = sc.names
     code, stdout, err = run("measure", "--camera", f"{f}:{n1}", "--camera", f"{f}:{n2}", pts, "-o", out)
     assert code == 0 and "12/12 points measured" in stdout, err
     confirm_equal(np.array(json.loads(out.read_text())["points"]), X, atol=1e-6, what="rig-frame points")

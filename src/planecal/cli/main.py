@@ -116,37 +116,25 @@ class ProgressBar:
 
 
 # ----------------------------------------------------------------------------- argument types
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {v}")
-    return v
+def _number_type(convert: Callable, ok: Callable, what: str) -> Callable:
+    """An argparse type: ``convert(text)`` that ``ok`` accepts, else an error saying it must be ``what``."""
+
+    def parse(text: str):
+        try:
+            v = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}") from None
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
+        return v
+
+    return parse
 
 
-def positive_float(text: str) -> float:
-    """argparse type: a finite number > 0."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
-    return v
-
-
-def fraction(text: str) -> float:
-    """argparse type: a number in [0, 1)."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not (0.0 <= v < 1.0):
-        raise argparse.ArgumentTypeError(f"must be a fraction in [0, 1), got {text!r}")
-    return v
+#: argparse types: an integer >= 1, a finite number > 0, a number in [0, 1)
+positive_int = _number_type(int, lambda v: v >= 1, "an integer of at least 1")
+positive_float = _number_type(float, lambda v: math.isfinite(v) and v > 0, "a positive finite number")
+fraction = _number_type(float, lambda v: 0.0 <= v < 1.0, "a fraction in [0, 1)")
 
 
 def add_output(p: argparse.ArgumentParser, required: bool = True, what: str = "output file") -> None:
