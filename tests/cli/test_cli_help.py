@@ -217,3 +217,17 @@ def test_export_refuses_an_invalid_camera(tmp_path, camera_json, edit, needle):
     for fmt in ("opencv", "json"):
         bad("export", cam, "--format", fmt, "-o", tmp_path / "x.out", needles=(needle,))
     assert not (tmp_path / "x.out").exists()
+
+
+def test_an_intrinsics_file_can_be_exported(tmp_path, camera_json):
+    intr = tmp_path / "intrinsics.json"
+    code, _, err = run("export", camera_json, "--format", "json", "-o", intr)
+    assert code == 0, err
+    code, _, err = run("export", intr, "--format", "opencv", "-o", tmp_path / "c.yml")
+    assert code == 0, err
+    import cv2
+
+    fs = cv2.FileStorage(str(tmp_path / "c.yml"), cv2.FILE_STORAGE_READ)
+    K = fs.getNode("camera_matrix").mat()
+    fs.release()
+    assert np.allclose(K, json.loads(camera_json.read_text())["K"], rtol=0, atol=0)

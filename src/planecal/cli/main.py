@@ -69,7 +69,7 @@ def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[
     Raises
     ------
     OutputError, OutputExistsError
-        The first problem found, naming the option and the path.
+        The first problem found, naming the path (and the options, for two that clash).
     """
     seen: dict[tuple, str] = {}
     ins = {_identity(os.fspath(p)): os.fspath(p) for p in inputs if p is not None and os.fspath(p)}

@@ -136,7 +136,7 @@ def format_twoplane(res, path: str | None = None) -> str:
 # the Python API's argument spellings in the solvers' messages, and the flags of these commands
 _TWOPLANE_WORDS = {"planes=(a, b)": "--planes A,B", "planes must": "--planes must", "parallel=True": "--parallel",
                    "parallel=False": "--ordinary", "parallel=None": "neither --parallel nor --ordinary"}
-_RADIAL_WORDS = {"lines=": "a grid target", "centre0": "--centre", "refine=True": "--refine"}
+_RADIAL_WORDS = {", or pass lines= explicitly": "", "min_line_distance": "--min-line-distance"}
 
 
 def _check_position(obs, planes, parallel: bool) -> None:
