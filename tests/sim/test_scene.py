@@ -9,6 +9,7 @@ from planecal import InputError
 from planecal.geometry.frames import exterior_from_cam_from_world
 from planecal.models.camera import Camera
 from planecal.sim.scene import (
+    BOARD_UP,
     PAPER_CENTERS,
     PAPER_ROLLS,
     inside_image,
@@ -50,7 +51,7 @@ def test_planar_grid_layout():
 def test_look_at_geometry():
     C = np.array([300.0, -200.0, 1500.0])
     T = np.array([10.0, 20.0, 0.0])
-    pose = look_at(C, T, roll=0.0)
+    pose = look_at(C, T, BOARD_UP, roll=0.0)
     confirm_equal(pose.R @ pose.R.T, np.eye(3), atol=1e-14, what="orthonormal")
     confirm_equal(np.linalg.det(pose.R), 1.0, atol=1e-14, what="proper rotation")
     confirm_equal(pose.center, C, atol=1e-10, what="camera centre")
@@ -62,7 +63,7 @@ def test_look_at_geometry():
     assert up[1] < 0 and abs(up[0]) < 1e-12
     # roll rotates the image from the u axis towards the v axis by +roll
     roll = 0.7
-    pr = look_at(C, T, roll=roll)
+    pr = look_at(C, T, BOARD_UP, roll=roll)
     X = np.array([[50.0, 30.0, 0.0], [-20.0, 80.0, 0.0]])
     a = pose.apply(X)
     b = pr.apply(X)
@@ -77,8 +78,26 @@ def test_look_at_geometry():
 def test_look_at_roll_is_kappa():
     # with up = +Y the photogrammetric kappa (CONVENTIONS §3.4) equals the roll exactly
     for roll in (0.0, 0.3, -1.2, 2.5, -3.0):
-        pose = look_at([200.0, -500.0, 1800.0], [0, 0, 0], roll=roll)
+        pose = look_at([200.0, -500.0, 1800.0], [0, 0, 0], BOARD_UP, roll=roll)
         confirm_equal(exterior_from_cam_from_world(pose)["kappa"], roll, atol=1e-12, what="kappa")
+
+
+def test_look_at_default_up_is_minus_y_of_a_cv_world():
+    """One convention for every simulator: world frames are CV frames, so the default up is -Y."""
+    confirm_equal(look_at([0.0, 0.0, 0.0], [0.0, 0.0, 5.0]).R, np.eye(3), atol=0, what="looking along +Z is R = I")
+    pose = look_at([40.0, -10.0, 0.0], [0.0, 0.0, 500.0])
+    down = pose.apply([0.0, 0.0, 500.0] + np.array([0.0, 1.0, 0.0])) - pose.apply([0.0, 0.0, 500.0])
+    assert down[1] > 0, "world +Y appears downwards (growing v)"
+    # the board views pass BOARD_UP: the same formula with the opposite up
+    flipped = look_at([40.0, -10.0, 0.0], [0.0, 0.0, 500.0], up=BOARD_UP)
+    confirm_equal(flipped.R, np.diag([-1.0, -1.0, 1.0]) @ pose.R, atol=1e-15, what="up = +Y: rolled by 180 deg")
+
+
+def test_rig_scene_uses_the_same_grid_and_look_at():
+    from planecal.sim import rig_scene
+
+    assert rig_scene.look_at is look_at
+    confirm_equal(rig_scene.grid_board(4, 3, 10.0), planar_grid(4, 3, 10.0), atol=0, what="deprecated alias")
 
 
 def test_view_on_sphere_tilt_and_distance():

@@ -1,11 +1,13 @@
-"""A small Monte-Carlo harness: independent, reproducible trials and their error statistics.
+"""Error statistics of independent, reproducible trials (estimates against known truths).
 
 A *trial function* ``trial(rng, index) -> Trial`` draws one synthetic data set with the
 generator it is given, runs an estimator and returns the estimates, the truths and,
 optionally, the Cramér-Rao bound (standard deviations) of that trial's configuration.
-:func:`run_trials` derives one independent generator per trial from a single master seed by
-``np.random.SeedSequence(seed).spawn(n)``: trial ``i`` sees the same random numbers whatever
-the number of trials, the order of execution or the other trials' failures.
+:func:`run_trials` runs such trials on the Monte-Carlo harness (:mod:`planecal.sim.harness`:
+one independent generator per trial from a single master seed by
+``np.random.SeedSequence(seed).spawn``, on any executor) and :func:`summarize` collects their
+errors. Trial ``i`` sees the same random numbers whatever the number of trials, the order of
+execution, the executor or the other trials' failures.
 
 Statistics over the successful trials, per quantity ``q`` with error ``e_i = est_i - truth_i``:
 
@@ -31,9 +33,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._errors import InputError, PlanecalError
+from .._errors import InputError
+from .harness import Runner, Study, TrialFailure, trial_seeds
 
-__all__ = ["Trial", "TrialFailure", "MonteCarloSummary", "run_trials", "trial_seeds"]
+__all__ = ["Trial", "TrialFailure", "MonteCarloSummary", "run_trials", "summarize", "trial_seeds"]
 
 
 @dataclass
@@ -55,15 +58,6 @@ class Trial:
     truth: dict[str, float]
     bound: dict[str, float] | None = None
     extra: dict = field(default_factory=dict)
-
-
-@dataclass
-class TrialFailure:
-    """A trial whose estimator raised a planecal error."""
-
-    index: int
-    error_type: str
-    message: str
 
 
 @dataclass
@@ -144,57 +138,18 @@ class MonteCarloSummary:
         return [f"trial {f.index}: {f.error_type}: {f.message}" for f in self.failures]
 
 
-def trial_seeds(seed: int | np.random.SeedSequence, n: int) -> list[np.random.SeedSequence]:
-    """``n`` independent child seeds of a master seed (``SeedSequence.spawn``).
+def summarize(outcomes: Sequence, names: Sequence[str] | None = None) -> MonteCarloSummary:
+    """Statistics of the outcomes of one setting (:class:`Trial` or :class:`TrialFailure`, in trial order).
 
-    A :class:`numpy.random.SeedSequence` may be passed (e.g. one child per swept value of an
-    experiment); it is not modified (the children are derived from its entropy and spawn
-    key, not by advancing its spawn counter).
+    ``names``: the quantities to collect (default: the keys of the first successful trial's
+    estimate).
     """
-    if isinstance(seed, np.random.SeedSequence):
-        base = seed
-    else:
-        base = np.random.SeedSequence(int(seed))
-    return [np.random.SeedSequence(base.entropy, spawn_key=tuple(base.spawn_key) + (i,)) for i in range(n)]
-
-
-def run_trials(
-    trial: Callable[[np.random.Generator, int], Trial],
-    n_trials: int,
-    seed: int | np.random.SeedSequence,
-    *,
-    names: Sequence[str] | None = None,
-) -> MonteCarloSummary:
-    """Run ``n_trials`` independent trials and collect their errors.
-
-    Parameters
-    ----------
-    trial
-        ``trial(rng, index) -> Trial``; may raise :class:`~planecal.PlanecalError` (counted
-        as a failure).
-    n_trials
-        Number of trials (>= 1).
-    seed
-        Master seed (int or SeedSequence); trial ``i`` uses ``default_rng(trial_seeds(seed, n)[i])``.
-    names
-        Quantities to collect (default: the keys of the first successful trial's estimate).
-
-    Returns
-    -------
-    MonteCarloSummary
-    """
-    if int(n_trials) < 1:
-        raise InputError(f"n_trials must be >= 1, got {n_trials}")
-    seeds = trial_seeds(seed, int(n_trials))
     rows, brows, idx, extras = [], [], [], []
     failures: list[TrialFailure] = []
     keys = list(names) if names is not None else None
-    for i, ss in enumerate(seeds):
-        rng = np.random.default_rng(ss)
-        try:
-            out = trial(rng, i)
-        except PlanecalError as exc:
-            failures.append(TrialFailure(i, type(exc).__name__, exc.message))
+    for i, out in enumerate(outcomes):
+        if isinstance(out, TrialFailure):
+            failures.append(out)
             continue
         if keys is None:
             keys = list(out.estimate)
@@ -207,10 +162,45 @@ def run_trials(
     k = len(keys)
     return MonteCarloSummary(
         keys,
-        int(n_trials),
+        len(outcomes),
         np.asarray(rows, dtype=np.float64).reshape(-1, k),
         np.asarray(brows, dtype=np.float64).reshape(-1, k),
         np.asarray(idx, dtype=np.int64),
         failures,
         extras,
     )
+
+
+def run_trials(
+    trial: Callable[[np.random.Generator, int], Trial],
+    n_trials: int,
+    seed: int | np.random.SeedSequence,
+    *,
+    names: Sequence[str] | None = None,
+    runner: Runner | None = None,
+) -> MonteCarloSummary:
+    """Run ``n_trials`` independent trials and collect their errors.
+
+    Parameters
+    ----------
+    trial
+        ``trial(rng, index) -> Trial``; may raise :class:`~planecal.PlanecalError` (counted
+        as a failure). To run on other processes it must be picklable (a module-level
+        function or a ``functools.partial`` of one).
+    n_trials
+        Number of trials (>= 1).
+    seed
+        Master seed (int or SeedSequence); trial ``i`` uses ``default_rng(trial_seeds(seed, n)[i])``.
+    names
+        Quantities to collect (default: the keys of the first successful trial's estimate).
+    runner
+        Where and how the trials run (:class:`~planecal.sim.harness.Runner`; default in-process).
+
+    Returns
+    -------
+    MonteCarloSummary
+    """
+    if isinstance(n_trials, bool) or not isinstance(n_trials, int | np.integer) or int(n_trials) < 1:
+        raise InputError(f"n_trials must be >= 1, got {n_trials}")
+    outcomes = (runner or Runner()).run(Study(trial, int(n_trials), seed))[0]
+    return summarize(outcomes, names)

@@ -14,7 +14,9 @@
   same :class:`~planecal.solvers.bundle.BundleProblem` the joint refinement uses.
 
 Frames: rig frame = camera 0 (``cam_from_ref[0] = I``); boards ``ref_from_board`` with the
-board points on ``Z = 0``; pixels with the centre of the top-left pixel at (0, 0).
+board points on ``Z = 0``; pixels with the centre of the top-left pixel at (0, 0). Grids and
+camera poses come from :func:`~planecal.sim.scene.planar_grid` and
+:func:`~planecal.sim.scene.look_at` (default ``up = -y``: image v grows with rig y).
 """
 
 from __future__ import annotations
@@ -32,14 +34,13 @@ from ..observations import Observations, RigObservations, View
 from ..optim.lm import schur_covariance
 from ..solvers.bundle import BundleProblem, BundleState, CameraBlock
 from ..solvers.rig import pose_covariance
+from .scene import look_at, planar_grid
 
 __all__ = [
     "RigScene",
     "ueshiba_K",
     "ueshiba_scene",
     "random_rig_scene",
-    "look_at",
-    "grid_board",
     "synthesize",
     "RigCRLB",
     "rig_crlb",
@@ -93,29 +94,8 @@ def ueshiba_K(k: float = 900.0, a: float = 1.3888, s: float = 0.001212, u0: floa
 
 
 def grid_board(cols: int, rows: int, pitch: float, *, centred: bool = True) -> np.ndarray:
-    """(cols*rows, 3) grid points on ``Z = 0``, x fastest; centred on the pattern centre if asked."""
-    gx, gy = np.meshgrid(np.arange(cols) * pitch, np.arange(rows) * pitch)
-    pts = np.c_[gx.ravel(), gy.ravel(), np.zeros(gx.size)]
-    if centred:
-        pts[:, :2] -= [(cols - 1) * pitch / 2.0, (rows - 1) * pitch / 2.0]
-    return pts
-
-
-def look_at(centre, target, up=(0.0, -1.0, 0.0)) -> Pose:
-    """``cam_from_ref`` of a camera at ``centre`` looking at ``target`` (CV frame: x right, y down).
-
-    ``up`` is the rig direction that should appear upwards in the image (default: rig -y,
-    i.e. image y ~ rig y).
-    """
-    C = np.asarray(centre, dtype=np.float64)
-    z = np.asarray(target, dtype=np.float64) - C
-    z /= np.linalg.norm(z)
-    down = -np.asarray(up, dtype=np.float64)
-    x = np.cross(down, z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    R = np.stack([x, y, z])
-    return Pose(R, -R @ C)
+    """Deprecated name of :func:`planecal.sim.scene.planar_grid` (``cols x rows`` points, x fastest)."""
+    return planar_grid(cols, rows, pitch, centered=centred)
 
 
 def _rebase(cam_from_rig: list[Pose], rig_from_board: list[Pose]):
@@ -202,7 +182,7 @@ def ueshiba_scene(
         cam_from_ref=cams,
         frames=frames,
         frame_names=[f"{j + 1:03d}" for j in range(n_planes)],
-        board=grid_board(cols, rows, pitch),
+        board=planar_grid(cols, rows, pitch),
         visibility=np.ones((n_cameras, n_planes), dtype=bool),
     )
 
@@ -261,7 +241,7 @@ def random_rig_scene(
         pose = look_at(C, target)
         roll = R_from_rotvec(pose.R[2] * rng.uniform(-0.1, 0.1))
         cam_rig.append(Pose(roll @ pose.R, roll @ pose.t))
-    board = grid_board(cols, rows, pitch)
+    board = planar_grid(cols, rows, pitch)
     frames = []
     tries = 0
     while len(frames) < n_frames:

@@ -13,11 +13,19 @@ The Zhang Yong-jun 2003 set-up (spec ``planar_dlt_bundle.md`` §5; the poses are
 "our choice"): :func:`paper_camera`, :func:`paper_board`, :func:`paper_poses`,
 :func:`random_views`. The Table 2 camera with its lens distortion: :func:`table2_camera`.
 
-Construction of a pose (:func:`look_at`): the optical axis ``z_c`` points from the camera
-centre ``C`` to the target; ``x_c = normalise(z_c x up)``, ``y_c = z_c x x_c``, so the world
-direction ``up`` appears upwards (towards -v) in the image; then the camera is rolled about its
-optical axis: ``R = Rz(roll) R_0``. A positive roll turns the image of the scene from the
-u axis towards the v axis (clockwise on the screen).
+Construction of a pose (:func:`look_at`, the one pose helper of the simulators): the optical
+axis ``z_c`` points from the camera centre ``C`` to the target; ``x_c = normalise(z_c x up)``,
+``y_c = z_c x x_c``, so the world direction ``up`` appears upwards (towards -v) in the image;
+then the camera is rolled about its optical axis: ``R = Rz(roll) R_0``. A positive roll turns
+the image of the scene from the u axis towards the v axis (clockwise on the screen).
+
+The convention of ``up``: the default is ``-Y`` because world frames are CV frames (x right,
+y down, z forward, docs/conventions.md), so that a camera at the origin looking along ``+Z``
+has ``R = I`` and, generally, image ``v`` grows with world ``y``, as in the rig frames of
+:mod:`planecal.sim.rig_scene`. The views of a board in ``Z = 0`` seen from above (the
+Zhang Y-J 2003 set-up: :func:`paper_poses`, :func:`view_on_sphere`, :func:`random_views`)
+pass ``up = +Y`` (:data:`BOARD_UP`) explicitly, so that at zero roll the board's +X axis
+points right and +Y up in the image.
 """
 
 from __future__ import annotations
@@ -39,6 +47,7 @@ __all__ = [
     "Scene",
     "planar_grid",
     "look_at",
+    "BOARD_UP",
     "view_on_sphere",
     "project_board",
     "inside_image",
@@ -58,6 +67,8 @@ __all__ = [
     "TABLE2_INTERIOR",
 ]
 
+#: ``up`` of the views of a board in ``Z = 0`` from above: +Y appears upwards in the image.
+BOARD_UP = (0.0, 1.0, 0.0)
 #: Zhang Y-J 2003 §3.1 simulated camera: focal length (px), principal point (u0, v0) (px), image size.
 PAPER_F = 4457.0
 PAPER_PP = (650.0, 515.0)
@@ -111,7 +122,7 @@ class Scene:
 
 
 def planar_grid(nx: int, ny: int, pitch: float, *, centered: bool = True) -> np.ndarray:
-    """Points of an ``nx x ny`` planar grid in its plane ``Z = 0``.
+    """Points of an ``nx x ny`` planar grid in its plane ``Z = 0`` (the one grid of the simulators).
 
     Parameters
     ----------
@@ -140,7 +151,7 @@ def planar_grid(nx: int, ny: int, pitch: float, *, centered: bool = True) -> np.
     return P
 
 
-def look_at(center, target, up=(0.0, 1.0, 0.0), roll: float = 0.0) -> Pose:
+def look_at(center, target, up=(0.0, -1.0, 0.0), roll: float = 0.0) -> Pose:
     """``cam_from_world`` of a camera at ``center`` looking at ``target`` (CV frame).
 
     Parameters
@@ -149,8 +160,10 @@ def look_at(center, target, up=(0.0, 1.0, 0.0), roll: float = 0.0) -> Pose:
         (3,) camera centre and the point on the optical axis (world frame).
     up
         (3,) world direction that appears upwards (towards -v) in the image before the roll;
-        must not be parallel to the viewing direction. The default (+Y) suits a camera above
-        a board in ``Z = 0``: at zero roll the board's +X axis points right and +Y up.
+        must not be parallel to the viewing direction. The default ``-Y`` (world frames are
+        CV frames, y down): a camera at the origin looking along +Z has ``R = I``. For a
+        camera above a board in ``Z = 0`` pass :data:`BOARD_UP` (+Y): at zero roll the
+        board's +X axis then points right and +Y up.
     roll
         Rotation about the optical axis (rad): ``R = Rz(roll) R_0``.
 
@@ -179,12 +192,13 @@ def look_at(center, target, up=(0.0, 1.0, 0.0), roll: float = 0.0) -> Pose:
 
 
 def view_on_sphere(target, distance: float, tilt: float, azimuth: float, roll: float = 0.0,
-                   up=(0.0, 1.0, 0.0)) -> Pose:
+                   up=BOARD_UP) -> Pose:
     """Camera on a sphere about ``target`` above the plane ``Z = 0``, looking at ``target``.
 
     The centre is ``target + distance (sin(tilt) cos(az), sin(tilt) sin(az), cos(tilt))``:
     ``tilt`` (rad) is the angle between the optical axis and the board normal, ``azimuth``
-    (rad) the direction of the tilt in the board plane, measured from +X towards +Y.
+    (rad) the direction of the tilt in the board plane, measured from +X towards +Y; ``up``
+    as in :func:`look_at` (default :data:`BOARD_UP`).
     """
     T = np.asarray(target, dtype=np.float64).reshape(3)
     d = np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), np.cos(tilt)])
@@ -368,7 +382,7 @@ def paper_poses(centers=None, rolls=None, target=(0.0, 0.0, 0.0)) -> list[Pose]:
     """
     C = PAPER_CENTERS if centers is None else np.asarray(centers, dtype=np.float64)
     r = PAPER_ROLLS if rolls is None else np.asarray(rolls, dtype=np.float64)
-    return [look_at(c, target, (0.0, 1.0, 0.0), float(k)) for c, k in zip(C, r)]
+    return [look_at(c, target, BOARD_UP, float(k)) for c, k in zip(C, r)]
 
 
 def paper_scene(camera: Camera | None = None) -> Scene:

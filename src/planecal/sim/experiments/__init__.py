@@ -1,36 +1,26 @@
 """Reproductions of the papers' experiments on synthetic data (one module per paper).
 
-``get_experiment(name)`` returns what ``planecal simulate NAME`` runs: an object with
-``run(trials=..., seed=...) -> rows``, ``format_table(rows) -> str`` and
-``to_csv(rows, path, force=False)``. ``experiments()`` lists the names with a description.
+``get_experiment(name)`` returns what ``planecal simulate NAME`` runs: an
+:class:`~planecal.sim.harness.Experiment` with ``run(trials=..., seed=..., runner=...) -> rows``,
+``format_table(rows) -> str`` and ``to_csv(rows, path=None, force=False) -> str``.
+``experiments()`` lists the names with a description. Every experiment declares its trials
+as a :class:`~planecal.sim.harness.Study` and runs them on the one Monte-Carlo harness
+(:mod:`planecal.sim.harness`), in-process or on Dask.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
-
 from ..._errors import InputError
+from ..harness import Experiment
 
 __all__ = ["Experiment", "get_experiment", "experiments"]
-
-
-@dataclass(frozen=True)
-class Experiment:
-    """One ``planecal simulate`` experiment."""
-
-    name: str
-    description: str
-    run: Callable[..., list]
-    format_table: Callable
-    to_csv: Callable
 
 
 def _zhang2003() -> dict[str, Experiment]:
     from . import zhang2003 as z
 
     def fig2(reading):
-        return lambda trials=100, seed=20032: z.fig2(trials, seed, reading=reading)
+        return lambda trials=100, seed=20032, runner=None: z.fig2(trials, seed, reading=reading, runner=runner)
 
     table = [
         ("zhang2003-fig1", "E1 (Fig. 1): RMS of f, x0, y0 vs image noise 0.1-1.5 px, 5 views", z.fig1),
@@ -39,14 +29,14 @@ def _zhang2003() -> dict[str, Experiment]:
         ("zhang2003-fig2-fixed-y0", "E2, the other reading: x0 displaced, y0 = 515 fixed", fig2("fixed-y0")),
         ("zhang2003-table1", "E3 (Table 1): RMS of f, x0, y0 vs the number of images 2-15, 0.5 px", z.table1),
     ]
-    return {n: Experiment(n, d, f, z.format_table, z.to_csv) for n, d, f in table}
+    return {n: Experiment(n, d, f, z.format_table, z.csv_table) for n, d, f in table}
 
 
 def _ueshiba2003() -> dict[str, Experiment]:
     from . import ueshiba2003 as u
 
     return {
-        n: Experiment(n, (f.__doc__ or "").strip().split("\n")[0], f, u.format_table, u.to_csv)
+        n: Experiment(n, (f.__doc__ or "").strip().split("\n")[0], f, u.format_table, u.csv_table)
         for n, f in u.EXPERIMENTS.items()
     }
 
@@ -54,7 +44,7 @@ def _ueshiba2003() -> dict[str, Experiment]:
 def _weima1994() -> dict[str, Experiment]:
     from . import weima1994 as w
 
-    return {n: Experiment(n, e.description, e.run, e.format_table, e.to_csv) for n, e in w.EXPERIMENTS.items()}
+    return dict(w.EXPERIMENTS)
 
 
 _SOURCES = {"zhang2003": _zhang2003, "ueshiba2003": _ueshiba2003, "weima1994": _weima1994}

@@ -39,8 +39,6 @@ d = 0), :func:`fig8` (E4, focal length vs theta).
 
 from __future__ import annotations
 
-import csv
-import io
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -48,10 +46,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..._errors import InputError, PlanecalError
-from ..._util import atomic_write_text
 from ...geometry.pose import Pose
 from ...solvers.rig import calibrate_rig
-from ..montecarlo import trial_seeds
+from ..harness import Runner, Study, TrialFailure, write_csv
 from ..rig_scene import RigScene, paper_intrinsics, pose_errors, rig_crlb, synthesize, ueshiba_scene
 
 __all__ = [
@@ -64,6 +61,7 @@ __all__ = [
     "fig7",
     "fig8",
     "EXPERIMENTS",
+    "csv_table",
     "to_csv",
     "format_table",
     "plot_rows",
@@ -162,6 +160,48 @@ def _bound(scene: RigScene, sigma: float) -> tuple[dict[str, float], dict[str, f
     return rms, mae
 
 
+@dataclass(frozen=True)
+class _SweepValue:
+    """A setting of a sweep: the scene, the noise, the truth and the methods."""
+
+    scene: RigScene
+    sigma: float
+    truth: dict[str, float]
+    methods: tuple[str, ...]
+
+
+def _rig_trial(st: _SweepValue, rng: np.random.Generator, index: int):
+    """One noise realisation, calibrated by every method.
+
+    Returns ``(failures, done)``: ``failures`` the ``(method, message)`` of the methods that
+    raised, ``done`` the ``(method, fallback, sigma5/sigma4, errors)`` of the others (the
+    linear solution of a refinement read from its recorded start, see the module docstring).
+    """
+    scene = st.scene
+    obs = synthesize(scene, st.sigma, rng)
+    done: dict[str, tuple] = {}
+    fails = []
+    for m in st.methods:
+        if m in done:
+            continue
+        try:
+            res = calibrate_rig(obs, distortion="none", skew=True, **METHODS[m])
+        except PlanecalError as exc:
+            fails.append((m, f"trial {index}: {type(exc).__name__}: {exc.message}"))
+            continue
+        fb = res.init.get("fallback")
+        fr = res.init.get("factorization", {}).get("sigma5_over_sigma4")
+        p0 = res.cameras[scene.names[0]].camera.params
+        done[m] = (fb, fr, _errors(p0, res.cam_from_ref, scene, st.truth))
+        lin = _LINEAR_OF.get(m)
+        if lin in st.methods and lin not in done:
+            # the linear solution this refinement started from (same computation as refine=False)
+            ini = res.initial
+            poses = {n: Pose.from_dict(d) for n, d in ini["cam_from_ref"].items()}
+            done[lin] = (fb, fr, _errors(ini["params"][scene.names[0]], poses, scene, st.truth))
+    return fails, [(m, *v) for m, v in done.items()]
+
+
 def run_sweep(
     variable: str,
     values: Sequence[float],
@@ -174,6 +214,7 @@ def run_sweep(
     methods: Sequence[str] = ("L", "NL", "SMZ"),
     quantities: Sequence[str] | None = None,
     scene_options: dict | None = None,
+    runner: Runner | None = None,
 ) -> list[RigExperimentRow]:
     """Monte-Carlo sweep of one variable of the paper's set-up.
 
@@ -184,9 +225,9 @@ def run_sweep(
     values
         Values of the swept variable.
     trials
-        Trials per value (paper: 100). Each value gets an independent seed
-        (:func:`~planecal.sim.montecarlo.trial_seeds`); trial i of a value sees the same noise
-        for every method.
+        Trials per value (paper: 100). Each value gets an independent seed (the
+        :mod:`~planecal.sim.harness` sweep); trial i of a value sees the same noise for every
+        method.
     sigma, d, theta_deg
         The fixed values of the other variables.
     methods
@@ -195,6 +236,8 @@ def run_sweep(
         Reported quantities (default: all).
     scene_options
         Further keyword arguments of :func:`~planecal.sim.rig_scene.ueshiba_scene`.
+    runner
+        Where the trials run (:class:`~planecal.sim.harness.Runner`; default in-process).
     """
     if variable not in ("sigma_px", "d_mm", "theta_deg"):
         raise InputError(f"unknown swept variable {variable!r}")
@@ -203,8 +246,8 @@ def run_sweep(
         raise InputError(f"unknown method(s) {', '.join(bad)}; use {', '.join(METHODS)}")
     if int(trials) < 1:
         raise InputError(f"trials must be >= 1, got {trials}")
-    rows = []
-    for value, ss in zip(values, trial_seeds(seed, len(values))):
+    settings, bounds = [], []
+    for value in values:
         sg, dd, th = sigma, d, theta_deg
         if variable == "sigma_px":
             sg = float(value)
@@ -213,34 +256,24 @@ def run_sweep(
         else:
             th = float(value)
         scene = ueshiba_scene(d=dd, theta_deg=th, **(scene_options or {}))
-        truth = _truth(scene)
-        crlb_rms, crlb_mae = _bound(scene, sg)
+        settings.append(_SweepValue(scene, sg, _truth(scene), tuple(methods)))
+        bounds.append(_bound(scene, sg))
+    out = (runner or Runner()).run(Study(_rig_trial, int(trials), seed, settings))
+    rows = []
+    for value, (crlb_rms, crlb_mae), outcomes in zip(values, bounds, out):
         qs = list(quantities) if quantities is not None else list(crlb_rms)
         errs = {m: [] for m in methods}
         fails = {m: [] for m in methods}
         ratios = {m: [] for m in methods}
-        for i, child in enumerate(trial_seeds(ss, int(trials))):
-            obs = synthesize(scene, sg, np.random.default_rng(child))
-            done: dict[str, tuple] = {}
-            for m in methods:
-                if m in done:
-                    continue
-                try:
-                    res = calibrate_rig(obs, distortion="none", skew=True, **METHODS[m])
-                except PlanecalError as exc:
-                    fails[m].append(f"trial {i}: {type(exc).__name__}: {exc.message}")
-                    continue
-                fb = res.init.get("fallback")
-                fr = res.init.get("factorization", {}).get("sigma5_over_sigma4")
-                p0 = res.cameras[scene.names[0]].camera.params
-                done[m] = (fb, fr, _errors(p0, res.cam_from_ref, scene, truth))
-                lin = _LINEAR_OF.get(m)
-                if lin in methods and lin not in done:
-                    # the linear solution this refinement started from (same computation as refine=False)
-                    ini = res.initial
-                    poses = {n: Pose.from_dict(d) for n, d in ini["cam_from_ref"].items()}
-                    done[lin] = (fb, fr, _errors(ini["params"][scene.names[0]], poses, scene, truth))
-            for m, (fb, fr, e) in done.items():
+        for i, oc in enumerate(outcomes):
+            if isinstance(oc, TrialFailure):  # the simulation itself failed: every method fails
+                for m in methods:
+                    fails[m].append(str(oc))
+                continue
+            trial_fails, done = oc
+            for m, msg in trial_fails:
+                fails[m].append(msg)
+            for m, fb, fr, e in done:
                 if fb and m != "SMZ":
                     fails[m].append(f"trial {i}: factorisation fallback: {fb}")
                     continue
@@ -335,8 +368,22 @@ def _columns(rows: Sequence[RigExperimentRow]) -> list[tuple[str, str, str]]:
     return cols
 
 
-def _fmt(v: float) -> str:
-    return "" if v is None or not np.isfinite(v) else f"{v:.6g}"
+def csv_table(rows: Sequence[RigExperimentRow]) -> tuple[list[str], list[list]]:
+    """CSV columns and records of experiment rows (see :func:`to_csv`)."""
+    cols = _columns(rows)
+    records = []
+    for r in rows:
+        rec = [r.value]
+        for _, kind, key in cols:
+            if kind == "mae":
+                m, q = key.split("\x00")
+                rec.append(r.mae[m][q])
+            elif kind == "crlb_mae":
+                rec.append(r.crlb_mae[key])
+            else:
+                rec.append(int(r.failures[key]))
+        records.append(rec)
+    return [rows[0].variable] + [c[0] for c in cols], records
 
 
 def to_csv(rows: Sequence[RigExperimentRow], path: str | os.PathLike | None = None, *, force: bool = False) -> str:
@@ -345,30 +392,13 @@ def to_csv(rows: Sequence[RigExperimentRow], path: str | os.PathLike | None = No
     Columns ``<method>:<quantity>`` hold the mean absolute error over the successful trials
     (units of :data:`QUANTITY_UNITS`), ``CRLB:<quantity>`` the mean absolute error of an
     efficient estimator at the Cramér-Rao bound, ``<method>:failures`` the failure counts.
-    Written atomically to ``path`` if given (refusing to overwrite unless ``force``); the text
-    is returned.
+    Written atomically to ``path`` if given (refusing to overwrite unless ``force``;
+    :func:`~planecal.sim.harness.write_csv`); the text is returned.
     """
     if not rows:
         raise InputError("no rows to write")
-    cols = _columns(rows)
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow([rows[0].variable] + [c[0] for c in cols])
-    for r in rows:
-        vals = [f"{r.value:g}"]
-        for _, kind, key in cols:
-            if kind == "mae":
-                m, q = key.split("\x00")
-                vals.append(_fmt(r.mae[m][q]))
-            elif kind == "crlb_mae":
-                vals.append(_fmt(r.crlb_mae[key]))
-            else:
-                vals.append(str(r.failures[key]))
-        w.writerow(vals)
-    text = buf.getvalue()
-    if path is not None:
-        atomic_write_text(path, text, force=force)
-    return text
+    header, records = csv_table(rows)
+    return write_csv(header, records, path, force=force)
 
 
 def format_table(rows: Sequence[RigExperimentRow]) -> str:

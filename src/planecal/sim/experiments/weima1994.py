@@ -6,18 +6,12 @@ explicit method); methods ``two_plane.md`` §2-§3 (TP1, TP2, TP2pers), ``baseli
 
 **Replica (two_plane.md §6, "our proposal").** Two cameras with the Table II "Classic"
 parameters, ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (world to camera) and ``X_c = R X_w + T``, image
-512 x 512, the radial correction model of CONVENTIONS §5.4 about ``(u0, v0)`` (the registered
-model ``radial_correction``, parameters ``fx fy u0 v0 0 k1'``), optionally decentering
-(CONVENTIONS §5.2) of ``p1, p2`` in mm^-1 on a CCD of pitch ``d_y = 16 mm / f_y`` (the 16 mm
-lens of §V-A; ``d_x = k d_y``). In frame-buffer pixels, with ``du = u - u0``, ``dv = v - v0``,
-``S = k^2 du^2 + dv^2``, ``P1 = p1 d_y``, ``P2 = p2 d_y`` (px^-1)::
-
-    ubar = u + k1' du S + P1 (3 k^2 du^2 + dv^2)/k + 2 P2 du dv
-    vbar = v + k1' dv S + 2 P1 k du dv + P2 (k^2 du^2 + 3 dv^2)
-
-(the CCD-mm model 5.2 divided by ``d_x``, ``d_y``; ``(ubar, vbar)`` is the pinhole projection).
-The measured pixel ``(u, v)`` of a world point solves this for the ideal one: the radial cubic
-in closed form (``radial_correction.project``), then Newton on the full correction. Planes
+512 x 512, the radial correction model of CONVENTIONS §5.4 about ``(u0, v0)``, optionally with
+decentering (CONVENTIONS §5.2) of ``p1, p2`` in mm^-1 on a CCD of pitch ``d_y = 16 mm / f_y``
+(the 16 mm lens of §V-A; ``d_x = k d_y``): the registered camera model ``radial_decentering``
+(:mod:`planecal.models.radial_decentering`) with parameters ``fx fy u0 v0 0 k1' p1 d_y p2 d_y``
+(:meth:`ReplicaCamera.lens_camera`; without decentering it is the model ``radial_correction``).
+The measured pixel ``(u, v)`` of a world point is that camera's projection. Planes
 Dis36 ... Dis71 at ``Z = 36 ... 71`` cm (world frame, board frame translated along ``Z``), points
 on a 20 mm grid over ``X`` in [-200, 600], ``Y`` in [-200, 400] mm, a point being kept by a camera
 where its noise-free image lies in ``[0, 511]^2``; Gaussian centroid noise of 0.05 px (our
@@ -52,21 +46,20 @@ Experiments (``planecal simulate NAME``; :data:`EXPERIMENTS`):
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from functools import partial
 from itertools import combinations
 
 import numpy as np
 
 from ..._errors import InputError, PlanecalError
-from ..._util import atomic_write_text
 from ...geometry.pose import Pose
 from ...geometry.rotation import R_from_rpy
-from ...models import radial_correction as _radial_correction  # noqa: F401  (registers the model)
+from ...models import radial_correction as _radial_correction  # noqa: F401  (registers the models)
+from ...models import radial_decentering as _radial_decentering  # noqa: F401
 from ...models.camera import Camera, PosedCamera
 from ...observations import Observations, View
 from ...solvers.classic import classic
@@ -75,7 +68,7 @@ from ...solvers.mmatrix import mmatrix
 from ...solvers.radial_invariants import cm_matrix, estimate_radial_correction
 from ...solvers.tsai import tsai
 from ...solvers.twoplane import calibrate_twoplane
-from ..montecarlo import trial_seeds
+from ..harness import Experiment, Runner, Study, TrialFailure, write_csv
 
 __all__ = [
     "PLANES_CM",
@@ -106,9 +99,9 @@ __all__ = [
     "conclusions_pairs",
     "conclusions_points",
     "conclusions_projection",
+    "csv_table",
     "to_csv",
     "format_table",
-    "Experiment",
     "EXPERIMENTS",
     "DEFAULT_PAIRS",
     "DEFAULT_POINT_COUNTS",
@@ -171,6 +164,16 @@ class ReplicaCamera:
     def camera(self, image_size: tuple[int, int] = (512, 512)) -> Camera:
         """The radial part as the registered ``radial_correction`` camera."""
         return Camera("radial_correction", [self.fx, self.fy, self.u0, self.v0, 0.0, self.k1p], image_size)
+
+    def lens_camera(self, config: ReplicaConfig) -> Camera:
+        """The replica's lens (radial + the config's decentering) as a ``radial_decentering`` camera.
+
+        The decentering coefficients ``p1, p2`` (mm^-1 on the CCD) become ``p1 d_y``, ``p2 d_y``
+        (px^-1) with ``d_y = config.focal_mm / f_y``.
+        """
+        d_y = config.focal_mm / self.fy
+        return Camera("radial_decentering", [self.fx, self.fy, self.u0, self.v0, 0.0, self.k1p, config.p1 * d_y,
+                                             config.p2 * d_y], config.image_size)
 
 
 #: Table II, "Classic" rows (the spec's replica cameras).
@@ -240,60 +243,18 @@ class ReplicaConfig:
 VARIANTS = {"decentered": ReplicaConfig(), "radial": ReplicaConfig(p1=0.0, p2=0.0)}
 
 
-def _correction_terms(m: np.ndarray, cam: ReplicaCamera, P1: float, P2: float, jac: bool):
-    """``D(m)`` (..., 2) of the correction ``ubar = m + D(m)`` and, with ``jac``, ``dD/dm`` (..., 2, 2)."""
-    k = cam.k
-    du = m[..., 0] - cam.u0
-    dv = m[..., 1] - cam.v0
-    S = k * k * du * du + dv * dv
-    Du = cam.k1p * du * S + P1 * (3 * k * k * du * du + dv * dv) / k + 2 * P2 * du * dv
-    Dv = cam.k1p * dv * S + 2 * P1 * k * du * dv + P2 * (k * k * du * du + 3 * dv * dv)
-    D = np.stack([Du, Dv], -1)
-    if not jac:
-        return D, None
-    J = np.empty(m.shape + (2,))
-    J[..., 0, 0] = cam.k1p * (S + 2 * k * k * du * du) + 6 * P1 * k * du + 2 * P2 * dv
-    J[..., 0, 1] = 2 * cam.k1p * du * dv + 2 * P1 * dv / k + 2 * P2 * du
-    J[..., 1, 0] = 2 * cam.k1p * k * k * du * dv + 2 * P1 * k * dv + 2 * P2 * k * k * du
-    J[..., 1, 1] = cam.k1p * (S + 2 * dv * dv) + 2 * P1 * k * du + 6 * P2 * dv
-    return D, J
-
-
 def replica_correct(pixels, cam: ReplicaCamera, config: ReplicaConfig) -> np.ndarray:
     """Ideal pixels ``(..., 2)`` of measured pixels under the replica's correction model."""
-    m = np.asarray(pixels, dtype=np.float64)
-    d_y = config.focal_mm / cam.fy
-    D, _ = _correction_terms(m, cam, config.p1 * d_y, config.p2 * d_y, False)
-    return m + D
+    lens = cam.lens_camera(config)
+    return lens.lens.correct(lens.params, pixels)
 
 
 def replica_project(cam: ReplicaCamera, config: ReplicaConfig, X_world) -> np.ndarray:
     """Noise-free measured pixels ``(..., 2)`` of world points ``(..., 3)`` (NaN behind the camera).
 
-    The radial cubic in closed form (model ``radial_correction``), then, with decentering,
-    Newton on ``m + D(m) = ideal`` to machine precision.
+    The projection of the registered ``radial_decentering`` camera (:meth:`ReplicaCamera.lens_camera`).
     """
-    X = np.asarray(X_world, dtype=np.float64)
-    m = cam.camera(config.image_size).project(cam.cam_from_world.apply(X))
-    if config.p1 == 0.0 and config.p2 == 0.0:
-        return m
-    K = np.array([[cam.fx, 0.0, cam.u0], [0.0, cam.fy, cam.v0], [0.0, 0.0, 1.0]])
-    Xc = cam.cam_from_world.apply(X)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        h = Xc @ K.T
-        ideal = h[..., :2] / h[..., 2:]
-    d_y = config.focal_mm / cam.fy
-    P1, P2 = config.p1 * d_y, config.p2 * d_y
-    for _ in range(30):
-        D, J = _correction_terms(m, cam, P1, P2, True)
-        F = m + D - ideal
-        J[..., 0, 0] += 1.0
-        J[..., 1, 1] += 1.0
-        step = np.linalg.solve(J, F[..., None])[..., 0]
-        m = m - step
-        if not np.any(np.abs(step) > 1e-12 * (1.0 + np.abs(m))):
-            break
-    return m
+    return cam.lens_camera(config).project(cam.cam_from_world.apply(np.asarray(X_world, dtype=np.float64)))
 
 
 @dataclass
@@ -613,36 +574,111 @@ class Conclusion:
             self.agrees = bool(self.agrees)
 
 
-class _Acc:
-    """Per-key accumulator of per-trial (mean, std, max)."""
+def _measure(e: np.ndarray, invalid: int = 0) -> tuple[tuple[float, float, float], int, int]:
+    """One trial's ``((mean, std, max), points counted, invalid)`` of the errors ``e`` of a cell."""
+    return _stats(e), int(np.sum(np.isfinite(e)) + invalid), int(invalid)
 
-    def __init__(self) -> None:
-        self.v: dict = {}
-        self.n: dict = {}
-        self.inv: dict = {}
-        self.fail: dict = {}
-        self.msg: dict = {}
 
-    def add(self, key, e: np.ndarray, invalid: int = 0) -> None:
-        self.v.setdefault(key, []).append(_stats(e))
-        self.n[key] = int(np.sum(np.isfinite(e)) + invalid)
-        self.inv[key] = self.inv.get(key, 0) + invalid
+@dataclass
+class _Summary:
+    """The statistics of a cell (plane, method, ...) over the trials."""
 
-    def failed(self, key, message: str) -> None:
-        self.fail[key] = self.fail.get(key, 0) + 1
-        if message not in self.msg.setdefault(key, []):
-            self.msg[key].append(message)
+    mean: float
+    std: float
+    max: float
+    n_points: int
+    invalid: int
+    trials: int
+    failures: int
+    messages: list[str]
 
-    def get(self, key):
-        vals = np.array(self.v.get(key, []), dtype=np.float64).reshape(-1, 3)
+
+@dataclass
+class _Cell:
+    """Per-trial ``(mean, std, max)`` of one cell and its failures, accumulated in trial order."""
+
+    stats: list = field(default_factory=list)
+    n_points: int = 0
+    invalid: int = 0
+    failures: int = 0
+    messages: list[str] = field(default_factory=list)
+
+    def add(self, measured: tuple[tuple[float, float, float], int, int]) -> None:
+        st, n, inv = measured
+        self.stats.append(st)
+        self.n_points = n  # the same in every trial (the kept points do not depend on the noise)
+        self.invalid += inv
+
+    def failed(self, message: str) -> None:
+        self.failures += 1
+        if message not in self.messages:
+            self.messages.append(message)
+
+    def summary(self) -> _Summary:
+        """Averages over the trials of the per-trial mean, std and maximum (NaN if no trial succeeded)."""
+        vals = np.array(self.stats, dtype=np.float64).reshape(-1, 3)
         with np.errstate(all="ignore"):
             s = np.nanmean(vals, 0) if len(vals) and np.isfinite(vals).any() else np.full(3, np.nan)
-        return (float(s[0]), float(s[1]), float(s[2]), self.n.get(key, 0), self.inv.get(key, 0), len(vals),
-                self.fail.get(key, 0), list(self.msg.get(key, [])))
+        return _Summary(float(s[0]), float(s[1]), float(s[2]), self.n_points, self.invalid, len(vals), self.failures,
+                        list(self.messages))
+
+
+class _Cells(dict):
+    """Key -> :class:`_Cell`, created on first use."""
+
+    def __missing__(self, key) -> _Cell:
+        cell = self[key] = _Cell()
+        return cell
+
+    def record(self, key, outcome) -> None:
+        """Add one trial's outcome of a cell: a failure message or a measurement."""
+        if isinstance(outcome, str):
+            self[key].failed(outcome)
+        else:
+            self[key].add(outcome)
+
+
+def _failure_message(f: TrialFailure) -> str:
+    return f"{f.error_type}: {f.message}"
 
 
 # ---------------------------------------------------------------------------------------------
 # E1 + E2: 3-D reconstruction
+@dataclass(frozen=True)
+class _Plan:
+    """What every trial of a Wei-Ma experiment does (picklable)."""
+
+    config: ReplicaConfig
+    methods: tuple[str, ...]
+    calibration: tuple[str, str] = ("Dis36", "Dis71")
+    correction_planes: tuple[str, ...] = ("Dis58",)
+    margin: float = 60.0
+    pairs: tuple[tuple[float, float], ...] = ()
+    counts: tuple[int, ...] = ()
+    test_plane: str = "Dis56"
+
+
+def _run_plan(trial, plan: _Plan, trials: int, seed, runner: Runner | None) -> list:
+    """The outcomes of ``trials`` realisations of the replica, trial ``i`` from child ``i`` of the seed."""
+    if isinstance(trials, bool) or not isinstance(trials, int | np.integer) or trials < 1:
+        raise InputError(f"trials must be at least 1, got {trials}")
+    return (runner or Runner()).run(Study(partial(trial, plan), int(trials), seed))[0]
+
+
+def _trial_3d(plan: _Plan, rng: np.random.Generator, index: int) -> dict:
+    """One realisation: per method a failure message or, per plane, the 3-D, depth and lateral errors."""
+    rep = simulate_replica(plan.config, rng)
+    cams, fails = _calibrate_all(rep, plan.methods, plan.calibration, plan.correction_planes, plan.margin)
+    out: dict = dict(fails)
+    for m, cm in cams.items():
+        per_plane = []
+        for n in rep.plane_names:
+            e, inv, dz, dxy = _stereo_errors(rep, cm, n, components=True)
+            per_plane.append((_measure(e, inv), _measure(dz), _measure(dxy)))
+        out[m] = per_plane
+    return out
+
+
 def run_3d(
     trials: int = 3,
     seed: int = 1994,
@@ -652,6 +688,7 @@ def run_3d(
     config: ReplicaConfig | None = None,
     correction_planes: Sequence[str] = ("Dis58",),
     margin: float = 60.0,
+    runner: Runner | None = None,
 ) -> list[ErrorRow]:
     """E2 (Fig. 6) and, with ``calibration=("Dis62", "Dis71")``, Fig. 5: 3-D error per plane and method.
 
@@ -671,6 +708,8 @@ def run_3d(
         Planes of the explicit radial correction (``CMmatrix``).
     margin
         Valid-region margin of the two-plane cameras (px).
+    runner
+        Where the trials run (:class:`~planecal.sim.harness.Runner`; default in-process).
 
     Returns
     -------
@@ -678,29 +717,41 @@ def run_3d(
         One row per (plane, method), planes in increasing ``Z``.
     """
     cfg = ReplicaConfig() if config is None else config
-    if trials < 1:
-        raise InputError(f"trials must be at least 1, got {trials}")
-    acc = _Acc()
+    plan = _Plan(cfg, tuple(methods), tuple(calibration), tuple(correction_planes), margin)
+    cells = _Cells()
     names = [plane_name(z) for z in cfg.planes_cm]
-    for ss in trial_seeds(seed, trials):
-        rep = simulate_replica(cfg, np.random.default_rng(ss))
-        cams, fails = _calibrate_all(rep, methods, calibration, correction_planes, margin)
-        for m, msg in fails.items():
-            for n in names:
-                acc.failed((n, m), msg)
-        for m, cm in cams.items():
-            for n in names:
-                e, inv, dz, dxy = _stereo_errors(rep, cm, n, components=True)
-                acc.add((n, m), e, inv)
-                acc.add((n, m, "depth"), dz)
-                acc.add((n, m, "lateral"), dxy)
+    for oc in _run_plan(_trial_3d, plan, trials, seed, runner):
+        for m in methods:
+            res = _failure_message(oc) if isinstance(oc, TrialFailure) else oc[m]
+            for k, n in enumerate(names):
+                if isinstance(res, str):
+                    cells[(n, m)].failed(res)
+                    continue
+                err, dz, dxy = res[k]
+                cells[(n, m)].add(err)
+                cells[(n, m, "depth")].add(dz)
+                cells[(n, m, "lateral")].add(dxy)
     rows = []
     for z, n in zip(cfg.planes_cm, names):
         for m in methods:
-            mean, std, mx, npts, inv, ok, nf, msg = acc.get((n, m))
-            rows.append(ErrorRow(float(z), m, mean, std, mx, npts, inv, ok, nf, tuple(calibration), msg,
-                                 cfg.describe(), acc.get((n, m, "depth"))[0], acc.get((n, m, "lateral"))[0]))
+            c = cells[(n, m)].summary()
+            rows.append(ErrorRow(float(z), m, c.mean, c.std, c.max, c.n_points, c.invalid, c.trials, c.failures,
+                                 tuple(calibration), c.messages, cfg.describe(), cells[(n, m, "depth")].summary().mean,
+                                 cells[(n, m, "lateral")].summary().mean))
     return rows
+
+
+def _trial_pairs(plan: _Plan, rng: np.random.Generator, index: int) -> dict:
+    """One realisation: per pair and method a failure message or the errors on every plane."""
+    rep = simulate_replica(plan.config, rng)
+    out = {}
+    for z1, z2 in plan.pairs:
+        cams, fails = _calibrate_all(rep, plan.methods, (plane_name(z1), plane_name(z2)), (), plan.margin)
+        for m, msg in fails.items():
+            out[(z1, z2, m)] = msg
+        for m, cm in cams.items():
+            out[(z1, z2, m)] = [_measure(*_stereo_errors(rep, cm, n)) for n in rep.plane_names]
+    return out
 
 
 def run_pairs(
@@ -711,35 +762,33 @@ def run_pairs(
     methods: Sequence[str] = ("TP1", "TP2", "TP2pers"),
     config: ReplicaConfig | None = None,
     margin: float = 60.0,
+    runner: Runner | None = None,
 ) -> list[PairRow]:
     """E1: the implicit methods for pairs of calibration planes; 3-D error on every plane.
 
     ``pairs`` of plane positions (cm), default all 105 pairs of :data:`PLANES_CM` (nearer plane
-    first). The same noise realisations serve all pairs.
+    first). The same noise realisations serve all pairs. ``runner``: where the trials run.
     """
     cfg = ReplicaConfig() if config is None else config
     if pairs is None:
         pairs = list(combinations(cfg.planes_cm, 2))
+    pairs = tuple((z1, z2) for z1, z2 in pairs)
     names = [plane_name(z) for z in cfg.planes_cm]
-    acc = _Acc()
-    for ss in trial_seeds(seed, trials):
-        rep = simulate_replica(cfg, np.random.default_rng(ss))
+    plan = _Plan(cfg, tuple(methods), margin=margin, pairs=pairs)
+    cells = _Cells()
+    for oc in _run_plan(_trial_pairs, plan, trials, seed, runner):
         for z1, z2 in pairs:
-            cal = (plane_name(z1), plane_name(z2))
-            cams, fails = _calibrate_all(rep, methods, cal, (), margin)
-            for m, msg in fails.items():
-                for n in names:
-                    acc.failed((z1, z2, n, m), msg)
-            for m, cm in cams.items():
-                for n in names:
-                    e, inv = _stereo_errors(rep, cm, n)
-                    acc.add((z1, z2, n, m), e, inv)
+            for m in methods:
+                res = _failure_message(oc) if isinstance(oc, TrialFailure) else oc[(z1, z2, m)]
+                for k, n in enumerate(names):
+                    cells.record((z1, z2, n, m), res if isinstance(res, str) else res[k])
     rows = []
     for z1, z2 in pairs:
         for z, n in zip(cfg.planes_cm, names):
             for m in methods:
-                mean, std, mx, _, _, ok, nf, _ = acc.get((z1, z2, n, m))
-                rows.append(PairRow(float(z1), float(z2), float(z), m, mean, std, mx, ok, nf, cfg.describe()))
+                c = cells[(z1, z2, n, m)].summary()
+                rows.append(PairRow(float(z1), float(z2), float(z), m, c.mean, c.std, c.max, c.trials, c.failures,
+                                    cfg.describe()))
     return rows
 
 
@@ -760,6 +809,25 @@ def _resampled(obs: Observations, calibration: Sequence[str], n_total: int) -> O
 DEFAULT_POINT_COUNTS = (6, 8, 9, 10, 12, 14, 16, 18, 20, 24, 30, 40, 60, 100, 0)
 
 
+def _trial_points(plan: _Plan, rng: np.random.Generator, index: int) -> dict:
+    """One realisation: per point count and method a failure message or the errors on the test plane."""
+    rep = simulate_replica(plan.config, rng)
+    out = {}
+    for n in plan.counts:
+        sub = {}
+        for c, obs in rep.observations.items():
+            cal = _resampled(obs, plan.calibration, n) if n > 0 else _subset(obs, plan.calibration)
+            others = [v for v in obs.views if v.name not in plan.calibration]
+            sub[c] = Observations(obs.image_size, list(cal.views) + others, obs.target, obs.units)
+        r2 = replace(rep, observations=sub)
+        cams, fails = _calibrate_all(r2, plan.methods, plan.calibration, (), plan.margin)
+        for m, msg in fails.items():
+            out[(n, m)] = msg
+        for m, cm in cams.items():
+            out[(n, m)] = _measure(*_stereo_errors(r2, cm, plan.test_plane))
+    return out
+
+
 def run_points(
     trials: int = 3,
     seed: int = 1994,
@@ -770,42 +838,54 @@ def run_points(
     test_plane: str = "Dis56",
     config: ReplicaConfig | None = None,
     margin: float = 60.0,
+    runner: Runner | None = None,
 ) -> list[PointsRow]:
     """E3 (Fig. 7): 3-D error on ``test_plane`` against the number of calibration points.
 
     ``counts``: total numbers of calibration points over both planes (0 = all points). A
     method that rejects a count (too few points, a degenerate or pole-crossing fit) is counted
-    as a failure for that count; the message is kept.
+    as a failure for that count; the message is kept. ``runner``: where the trials run.
     """
     cfg = ReplicaConfig() if config is None else config
-    acc = _Acc()
-    for ss in trial_seeds(seed, trials):
-        rep = simulate_replica(cfg, np.random.default_rng(ss))
-        for n in counts:
-            sub = {}
-            for c, obs in rep.observations.items():
-                cal = _resampled(obs, calibration, n) if n > 0 else _subset(obs, calibration)
-                others = [v for v in obs.views if v.name not in calibration]
-                sub[c] = Observations(obs.image_size, list(cal.views) + others, obs.target, obs.units)
-            r2 = replace(rep, observations=sub)
-            cams, fails = _calibrate_all(r2, methods, calibration, (), margin)
-            for m, msg in fails.items():
-                acc.failed((n, m), msg)
-            for m, cm in cams.items():
-                e, inv = _stereo_errors(r2, cm, test_plane)
-                acc.add((n, m), e, inv)
+    plan = _Plan(cfg, tuple(methods), tuple(calibration), (), margin, counts=tuple(int(n) for n in counts),
+                 test_plane=test_plane)
+    cells = _Cells()
+    for oc in _run_plan(_trial_points, plan, trials, seed, runner):
+        for n in plan.counts:
+            for m in methods:
+                cells.record((n, m), _failure_message(oc) if isinstance(oc, TrialFailure) else oc[(n, m)])
     total = {c: sum(len(obs.views[obs.names.index(p)]) for p in calibration)
              for c, obs in simulate_replica(replace(cfg, sigma_px=0.0, z_sigma_mm=0.0)).observations.items()}
     rows = []
-    for n in counts:
+    for n in plan.counts:
         for m in methods:
-            mean, std, mx, _, _, ok, nf, msg = acc.get((n, m))
-            rows.append(PointsRow(n if n > 0 else min(total.values()), m, mean, std, mx, ok, nf, msg, cfg.describe()))
+            c = cells[(n, m)].summary()
+            rows.append(PointsRow(n if n > 0 else min(total.values()), m, c.mean, c.std, c.max, c.trials, c.failures,
+                                  c.messages, cfg.describe()))
     return rows
 
 
 # ---------------------------------------------------------------------------------------------
 # E5: generating image coordinates
+def _trial_projection(plan: _Plan, rng: np.random.Generator, index: int) -> dict:
+    """One realisation: per method a failure message or, per plane, the projection errors of both cameras."""
+    rep = simulate_replica(plan.config, rng)
+    cams, fails = _calibrate_all(rep, plan.methods, plan.calibration, plan.correction_planes, plan.margin)
+    out: dict = dict(fails)
+    for m, cm in cams.items():
+        per_plane = []
+        for n in rep.plane_names:
+            errs = []
+            for c, cam in cm.items():
+                v = rep.view(c, n)
+                uv = cam.project_world(rep.recorded_points(n, v.ids))
+                errs.append(np.linalg.norm(uv - v.image_points, axis=1))
+            e = np.concatenate(errs)
+            per_plane.append(_measure(e, int(np.sum(~np.isfinite(e)))))
+        out[m] = per_plane
+    return out
+
+
 def run_projection(
     trials: int = 3,
     seed: int = 1994,
@@ -815,36 +895,30 @@ def run_projection(
     config: ReplicaConfig | None = None,
     correction_planes: Sequence[str] = ("Dis58",),
     margin: float = 60.0,
+    runner: Runner | None = None,
 ) -> list[ProjectionRow]:
     """E5 (Fig. 8): errors (px) of the generated image coordinates of all points of every plane.
 
     Each camera projects the recorded world points of every plane it sees
     (``project_world``: the two-plane projection through ``Bbar``, §2.6 / §3.7, or the explicit
     model with the radial cubic, B5); the error is the distance to the measured pixel.
+    ``runner``: where the trials run.
     """
     cfg = ReplicaConfig() if config is None else config
-    acc = _Acc()
+    plan = _Plan(cfg, tuple(methods), tuple(calibration), tuple(correction_planes), margin)
+    cells = _Cells()
     names = [plane_name(z) for z in cfg.planes_cm]
-    for ss in trial_seeds(seed, trials):
-        rep = simulate_replica(cfg, np.random.default_rng(ss))
-        cams, fails = _calibrate_all(rep, methods, calibration, correction_planes, margin)
-        for m, msg in fails.items():
-            for n in names:
-                acc.failed((n, m), msg)
-        for m, cm in cams.items():
-            for n in names:
-                errs = []
-                for c, cam in cm.items():
-                    v = rep.view(c, n)
-                    uv = cam.project_world(rep.recorded_points(n, v.ids))
-                    errs.append(np.linalg.norm(uv - v.image_points, axis=1))
-                e = np.concatenate(errs)
-                acc.add((n, m), e, int(np.sum(~np.isfinite(e))))
+    for oc in _run_plan(_trial_projection, plan, trials, seed, runner):
+        for m in methods:
+            res = _failure_message(oc) if isinstance(oc, TrialFailure) else oc[m]
+            for k, n in enumerate(names):
+                cells.record((n, m), res if isinstance(res, str) else res[k])
     rows = []
     for z, n in zip(cfg.planes_cm, names):
         for m in methods:
-            mean, std, mx, npts, inv, ok, nf, msg = acc.get((n, m))
-            rows.append(ProjectionRow(float(z), m, mean, std, mx, npts - inv, inv, ok, nf, msg, cfg.describe()))
+            c = cells[(n, m)].summary()
+            rows.append(ProjectionRow(float(z), m, c.mean, c.std, c.max, c.n_points - c.invalid, c.invalid, c.trials,
+                                      c.failures, c.messages, cfg.describe()))
     return rows
 
 
@@ -1051,15 +1125,10 @@ def conclusions_projection(rows: Sequence[ProjectionRow]) -> list[Conclusion]:
 
 # ---------------------------------------------------------------------------------------------
 # output
-def _fmt(v) -> str:
-    if isinstance(v, str):
-        return v
-    if isinstance(v, int | np.integer):
-        return str(int(v))
-    v = float(v)
-    if not np.isfinite(v):
-        return ""
-    return f"{v:.6g}"
+def csv_table(rows: Sequence) -> tuple[list[str], list[list]]:
+    """CSV columns (``type(rows[0]).CSV_COLUMNS``) and records of experiment rows."""
+    cols = list(type(rows[0]).CSV_COLUMNS)
+    return cols, [[getattr(r, c) for c in cols] for r in rows]
 
 
 def to_csv(rows: Sequence, path: str | os.PathLike | None = None, *, force: bool = False) -> str:
@@ -1067,20 +1136,13 @@ def to_csv(rows: Sequence, path: str | os.PathLike | None = None, *, force: bool
 
     :class:`ErrorRow`: exactly ``plane_z_cm,method,mean_mm,std_mm,max_mm`` (mm). An existing
     file is replaced only with ``force`` (:class:`~planecal.OutputExistsError` otherwise).
-    Failed entries (no successful trial) have empty numbers.
+    Failed entries (no successful trial) have empty numbers
+    (:func:`~planecal.sim.harness.write_csv`).
     """
     if not rows:
         raise InputError("no rows to write")
-    cols = type(rows[0]).CSV_COLUMNS
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(cols)
-    for r in rows:
-        w.writerow([_fmt(getattr(r, c)) for c in cols])
-    text = buf.getvalue()
-    if path is not None:
-        atomic_write_text(path, text, force=force)
-    return text
+    header, records = csv_table(rows)
+    return write_csv(header, records, path, force=force)
 
 
 def _grid(rows, key_row: str, value: str, unit: str, digits: int = 3) -> list[str]:
@@ -1171,57 +1233,49 @@ def format_table(rows: Sequence) -> str:
 
 # ---------------------------------------------------------------------------------------------
 # registration with `planecal simulate`
-@dataclass(frozen=True)
-class Experiment:
-    """An experiment of ``planecal simulate``: ``run(trials, seed) -> rows``, ``format_table``, ``to_csv``."""
-
-    name: str
-    description: str
-    run: Callable[..., list]
-    format_table: Callable[[Sequence], str] = format_table
-    to_csv: Callable[..., str] = to_csv
-
-
 #: Calibration pairs of the ``weima1994-pairs`` experiment (cm): wide, near, far and close pairs.
 DEFAULT_PAIRS = ((36, 71), (36, 56), (36, 48), (36, 40), (44, 52), (48, 56), (52, 60), (56, 71), (62, 71), (68, 71))
 
 
 def _register() -> dict[str, Experiment]:
+    def exp(name, description, run):
+        return Experiment(name, description, run, format_table, csv_table)
+
     exps = {}
     for variant, suffix in (("decentered", ""), ("radial", "-radial")):
         cfg = VARIANTS[variant]
         note = "" if not suffix else " (pure radial replica: Classic/Tsai are the generating model)"
-        exps[f"weima1994-3d{suffix}"] = Experiment(
+        exps[f"weima1994-3d{suffix}"] = exp(
             f"weima1994-3d{suffix}",
             "E1/E2 (Fig. 6): 3-D error per plane, TP1 TP2 TP2pers Classic Tsai Mmatrix CMmatrix, "
             "calibration planes Dis36+Dis71" + note,
-            lambda trials=3, seed=1994, cfg=cfg: run_3d(trials, seed, config=cfg),
+            lambda trials=3, seed=1994, runner=None, cfg=cfg: run_3d(trials, seed, config=cfg, runner=runner),
         )
-        exps[f"weima1994-points{suffix}"] = Experiment(
+        exps[f"weima1994-points{suffix}"] = exp(
             f"weima1994-points{suffix}",
             "E3 (Fig. 7): 3-D error on Dis56 vs the number of calibration points on Dis36+Dis71" + note,
-            lambda trials=3, seed=1994, cfg=cfg: run_points(trials, seed, config=cfg),
+            lambda trials=3, seed=1994, runner=None, cfg=cfg: run_points(trials, seed, config=cfg, runner=runner),
         )
-        exps[f"weima1994-projection{suffix}"] = Experiment(
+        exps[f"weima1994-projection{suffix}"] = exp(
             f"weima1994-projection{suffix}",
             "E5 (Fig. 8): errors of the generated image coordinates (px) per plane" + note,
-            lambda trials=3, seed=1994, cfg=cfg: run_projection(trials, seed, config=cfg),
+            lambda trials=3, seed=1994, runner=None, cfg=cfg: run_projection(trials, seed, config=cfg, runner=runner),
         )
-    exps["weima1994-pairs"] = Experiment(
+    exps["weima1994-pairs"] = exp(
         "weima1994-pairs",
         "E1: TP1, TP2, TP2pers for 10 calibration pairs; 3-D error on all planes",
-        lambda trials=1, seed=1994: run_pairs(trials, seed, pairs=DEFAULT_PAIRS),
+        lambda trials=1, seed=1994, runner=None: run_pairs(trials, seed, pairs=DEFAULT_PAIRS, runner=runner),
     )
-    exps["weima1994-explicit"] = Experiment(
+    exps["weima1994-explicit"] = exp(
         "weima1994-explicit",
         "E3 of the explicit method (Fig. 5): Mmatrix, CMmatrix (Dis58 correction), Classic; planes Dis62+Dis71",
-        lambda trials=3, seed=1994: run_3d(trials, seed, calibration=("Dis62", "Dis71"),
-                                           methods=("Mmatrix", "CMmatrix", "Classic")),
+        lambda trials=3, seed=1994, runner=None: run_3d(trials, seed, calibration=("Dis62", "Dis71"),
+                                                        methods=("Mmatrix", "CMmatrix", "Classic"), runner=runner),
     )
     return exps
 
 
-#: ``planecal simulate`` names -> :class:`Experiment` (``weima1994-3d``, ``-points``, ``-projection``
-#: on the default replica, the same with ``-radial`` on the pure radial replica,
-#: ``weima1994-pairs`` and ``weima1994-explicit``).
+#: ``planecal simulate`` names -> :class:`~planecal.sim.harness.Experiment` (``weima1994-3d``,
+#: ``-points``, ``-projection`` on the default replica, the same with ``-radial`` on the pure
+#: radial replica, ``weima1994-pairs`` and ``weima1994-explicit``).
 EXPERIMENTS: dict[str, Experiment] = _register()

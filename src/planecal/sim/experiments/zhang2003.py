@@ -34,21 +34,20 @@ Experiments:
 
 from __future__ import annotations
 
-import csv
-import io
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
-from ..._util import atomic_write_text
 from ...geometry.pose import Pose
 from ...models.camera import Camera
 from ...solvers.principal_lines import principal_lines
 from ...solvers.single import calibrate
 from ..crlb import crlb
-from ..montecarlo import MonteCarloSummary, Trial, run_trials, trial_seeds
+from ..harness import Runner, Study, write_csv
+from ..montecarlo import MonteCarloSummary, Trial, run_trials, summarize
 from ..scene import (
     PAPER_PP,
     paper_board,
@@ -78,6 +77,7 @@ __all__ = [
     "crlb_vs_tilt",
     "table2_poses",
     "table2_sim",
+    "csv_table",
     "to_csv",
     "format_table",
     "format_table2",
@@ -200,18 +200,29 @@ def _row(variable: str, value: float, s: MonteCarloSummary, paper=None) -> Exper
                          failure_messages=s.failure_messages(), **vals)
 
 
-def _fixed_pose_trial(camera: Camera, poses: list[Pose], board: np.ndarray, sigma: float, options: dict
-                      ) -> Callable[[np.random.Generator, int], Trial]:
+@dataclass(frozen=True)
+class _FixedPoses:
+    """A setting of E1/E2: the camera, the fixed poses, the grid, the noise and the bound."""
+
+    camera: Camera
+    poses: list[Pose]
+    board: np.ndarray
+    sigma: float
+    options: dict
+    bound: dict[str, float]
+    truth: dict[str, float]
+
+
+def _fixed_poses(camera: Camera, poses: list[Pose], board: np.ndarray, sigma: float, options: dict) -> _FixedPoses:
     bound = crlb(camera, poses, board, sigma)
-    b = {q: bound[q] for q in QUANTITIES}
-    truth = paper_quantities(camera.params)
+    return _FixedPoses(camera, poses, board, sigma, options, {q: bound[q] for q in QUANTITIES},
+                       paper_quantities(camera.params))
 
-    def trial(rng: np.random.Generator, index: int) -> Trial:
-        obs = synthesize(camera, poses, board, sigma, rng)
-        res = estimate_paper(obs, **options)
-        return Trial(paper_quantities(res.camera.params), truth, b, {"sigma0": res.sigma0})
 
-    return trial
+def _fixed_pose_trial(st: _FixedPoses, rng: np.random.Generator, index: int) -> Trial:
+    obs = synthesize(st.camera, st.poses, st.board, st.sigma, rng)
+    res = estimate_paper(obs, **st.options)
+    return Trial(paper_quantities(res.camera.params), st.truth, st.bound, {"sigma0": res.sigma0})
 
 
 # ---------------------------------------------------------------------- E1
@@ -224,6 +235,7 @@ def fig1(
     poses: Sequence[Pose] | None = None,
     board=None,
     options: dict | None = None,
+    runner: Runner | None = None,
 ) -> list[ExperimentRow]:
     """E1 (Fig. 1): RMS errors of f, x0, y0 versus the image noise, 5 fixed images.
 
@@ -239,17 +251,16 @@ def fig1(
         Default :func:`paper_camera`, :func:`paper_poses`, :func:`paper_board`.
     options
         Overrides of :data:`ESTIMATOR_OPTIONS`.
+    runner
+        Where the trials run (:class:`~planecal.sim.harness.Runner`; default in-process).
     """
     sig = np.round(np.arange(1, 16) * 0.1, 10) if sigmas is None else np.asarray(sigmas, dtype=np.float64)
     cam = paper_camera() if camera is None else camera
     P = paper_poses() if poses is None else list(poses)
     B = paper_board() if board is None else np.asarray(board, dtype=np.float64)
-    seeds = trial_seeds(seed, len(sig))
-    rows = []
-    for s, ss in zip(sig, seeds):
-        summ = run_trials(_fixed_pose_trial(cam, P, B, float(s), options or {}), trials, ss, names=QUANTITIES)
-        rows.append(_row("sigma_px", s, summ))
-    return rows
+    settings = [_fixed_poses(cam, P, B, float(s), options or {}) for s in sig]
+    out = (runner or Runner()).run(Study(_fixed_pose_trial, trials, seed, settings))
+    return [_row("sigma_px", s, summarize(o, QUANTITIES)) for s, o in zip(sig, out)]
 
 
 # ---------------------------------------------------------------------- E2
@@ -284,25 +295,25 @@ def fig2(
     poses: Sequence[Pose] | None = None,
     board=None,
     options: dict | None = None,
+    runner: Runner | None = None,
 ) -> list[ExperimentRow]:
     """E2 (Fig. 2): RMS errors versus the displacement of the principal point, sigma 0.3 px.
 
     See :func:`fig2_principal_point` for the two readings of the paper's set-up. The poses
-    (default :func:`paper_poses`) stay fixed; the camera's principal point moves.
+    (default :func:`paper_poses`) stay fixed; the camera's principal point moves. ``runner``:
+    where the trials run.
     """
     P = paper_poses() if poses is None else list(poses)
     B = paper_board() if board is None else np.asarray(board, dtype=np.float64)
-    seeds = trial_seeds(seed, len(offsets))
-    rows = []
-    for d, ss in zip(offsets, seeds):
+    settings = []
+    for d in offsets:
         u0, v0 = fig2_principal_point(d, reading, poses=P)
         base = paper_camera()
         p = base.params.copy()
         p[2], p[3] = u0, v0
-        cam = Camera(base.model, p, base.image_size)
-        summ = run_trials(_fixed_pose_trial(cam, P, B, sigma, options or {}), trials, ss, names=QUANTITIES)
-        rows.append(_row("pp_offset_px", d, summ))
-    return rows
+        settings.append(_fixed_poses(Camera(base.model, p, base.image_size), P, B, sigma, options or {}))
+    out = (runner or Runner()).run(Study(_fixed_pose_trial, trials, seed, settings))
+    return [_row("pp_offset_px", d, summarize(o, QUANTITIES)) for d, o in zip(offsets, out)]
 
 
 # ---------------------------------------------------------------------- E3
@@ -316,6 +327,7 @@ def table1(
     view_options: dict | None = None,
     options: dict | None = None,
     summaries: list | None = None,
+    runner: Runner | None = None,
 ) -> list[ExperimentRow]:
     """E3 (Table 1): RMS errors versus the number of images, sigma 0.5 px.
 
@@ -324,28 +336,43 @@ def table1(
     image; ``view_options`` overrides). The CRLB column is ``sqrt(mean CRLB_i^2)`` over the
     successful trials, each trial's bound computed at its own poses. If ``summaries`` is a
     list, the :class:`~planecal.sim.montecarlo.MonteCarloSummary` of every image count is
-    appended to it (per-trial errors and bounds, for diagnostics).
+    appended to it (per-trial errors and bounds, for diagnostics). ``runner``: where the
+    trials run.
     """
     cam = paper_camera()
     B = paper_board() if board is None else np.asarray(board, dtype=np.float64)
     truth = paper_quantities(cam.params)
-    vopt = view_options or {}
-    seeds = trial_seeds(seed, len(n_images))
+    settings = [_RandomPoses(cam, B, int(n), sigma, view_options or {}, options or {}, truth) for n in n_images]
+    out = (runner or Runner()).run(Study(_random_pose_trial, trials, seed, settings))
     rows = []
-    for n, ss in zip(n_images, seeds):
-        def trial(rng: np.random.Generator, index: int, n=int(n)) -> Trial:
-            P = random_views(rng, n, cam, B, **vopt)
-            bound = crlb(cam, P, B, sigma)
-            obs = synthesize(cam, P, B, sigma, rng)
-            res = estimate_paper(obs, **(options or {}))
-            return Trial(paper_quantities(res.camera.params), truth, {q: bound[q] for q in QUANTITIES},
-                         {"sigma0": res.sigma0})
-
-        summ = run_trials(trial, trials, ss, names=QUANTITIES)
+    for n, o in zip(n_images, out):
+        summ = summarize(o, QUANTITIES)
         if summaries is not None:
             summaries.append(summ)
         rows.append(_row("n_images", n, summ, TABLE1_PAPER.get(int(n))))
     return rows
+
+
+@dataclass(frozen=True)
+class _RandomPoses:
+    """A setting of E3: ``n`` new random views in every trial."""
+
+    camera: Camera
+    board: np.ndarray
+    n: int
+    sigma: float
+    view_options: dict
+    options: dict
+    truth: dict[str, float]
+
+
+def _random_pose_trial(st: _RandomPoses, rng: np.random.Generator, index: int) -> Trial:
+    P = random_views(rng, st.n, st.camera, st.board, **st.view_options)
+    bound = crlb(st.camera, P, st.board, st.sigma)
+    obs = synthesize(st.camera, P, st.board, st.sigma, rng)
+    res = estimate_paper(obs, **st.options)
+    return Trial(paper_quantities(res.camera.params), st.truth, {q: bound[q] for q in QUANTITIES},
+                 {"sigma0": res.sigma0})
 
 
 # ---------------------------------------------------------------------- bound vs tilt
@@ -454,6 +481,7 @@ def table2_sim(
     design_sigma: float = 0.1,
     n_views: int = 8,
     grid: tuple[int, int, float] = (30, 30, 15.0),
+    runner: Runner | None = None,
 ) -> Table2Summary:
     """E4: simulated Table 2 with the rigorous bundle (board points as weighted unknowns).
 
@@ -472,17 +500,8 @@ def table2_sim(
     names = ("fx", "fy", "cx", "cy", "K1", "K2", "P1", "P2")
     idx = [cam.lens.index(n) for n in names]
     truth = {n: float(cam.params[i]) for n, i in zip(names, idx)}
-
-    def trial(rng: np.random.Generator, index: int) -> Trial:
-        board = design + rng.normal(0.0, design_sigma, design.shape)
-        obs = synthesize(cam, P, board, sigma, rng, design=design)
-        res = estimate_paper(obs, refine_board=design_sigma, image_sigma=sigma)
-        est = {n: float(res.camera.params[i]) for n, i in zip(names, idx)}
-        extra = {"sigma0": res.sigma0, "rms": res.rms, "per_view_rms_max": float(np.max(res.per_view_rms)),
-                 "std": {n: res.std[n] for n in names}, "points": obs.n_points / len(obs)}
-        return Trial(est, truth, {n: bound[n] for n in names}, extra)
-
-    s = run_trials(trial, trials, seed, names=names)
+    trial = partial(_table2_trial, cam, P, design, sigma, design_sigma, names, truth, {n: bound[n] for n in names})
+    s = run_trials(trial, trials, seed, names=names, runner=runner)
     rows = []
     for n in names:
         mean_std = float(np.mean([e["std"][n] for e in s.extras])) if s.extras else float("nan")
@@ -497,6 +516,17 @@ def table2_sim(
                          default=float("nan"))), s.n_trials, len(s.failures), s.failure_messages(), _mean("points"))
 
 
+def _table2_trial(cam: Camera, P: list[Pose], design: np.ndarray, sigma: float, design_sigma: float,
+                  names: tuple[str, ...], truth: dict, bound: dict, rng: np.random.Generator, index: int) -> Trial:
+    board = design + rng.normal(0.0, design_sigma, design.shape)
+    obs = synthesize(cam, P, board, sigma, rng, design=design)
+    res = estimate_paper(obs, refine_board=design_sigma, image_sigma=sigma)
+    est = {n: float(res.camera.params[cam.lens.index(n)]) for n in names}
+    extra = {"sigma0": res.sigma0, "rms": res.rms, "per_view_rms_max": float(np.max(res.per_view_rms)),
+             "std": {n: res.std[n] for n in names}, "points": obs.n_points / len(obs)}
+    return Trial(est, truth, bound, extra)
+
+
 # ---------------------------------------------------------------------- output
 def _columns(rows: Sequence[ExperimentRow], diagnostics: bool) -> list[str]:
     var = rows[0].variable
@@ -509,43 +539,31 @@ def _columns(rows: Sequence[ExperimentRow], diagnostics: bool) -> list[str]:
     return cols
 
 
-def _fmt(v) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, int | np.integer):
-        return str(int(v))
-    v = float(v)
-    if v.is_integer() and abs(v) < 1e6:
-        return str(int(v)) if abs(v) >= 1 or v == 0 else repr(v)
-    return f"{v:.6g}"
+def csv_table(rows: Sequence[ExperimentRow], *, diagnostics: bool = False) -> tuple[list[str], list[list]]:
+    """CSV columns and records of experiment rows (see :func:`to_csv`)."""
+    cols = _columns(rows, diagnostics)
+    records = []
+    for r in rows:
+        records.append([(int(r.value) if c == "n_images" else r.value) if c == r.variable else getattr(r, c)
+                        for c in cols])
+    return cols, records
 
 
-def to_csv(rows: Sequence[ExperimentRow], path: str | os.PathLike, *, force: bool = False,
-           diagnostics: bool = False) -> None:
-    """Write experiment rows as CSV, atomically.
+def to_csv(rows: Sequence[ExperimentRow], path: str | os.PathLike | None = None, *, force: bool = False,
+           diagnostics: bool = False) -> str:
+    """CSV text of experiment rows (:func:`~planecal.sim.harness.write_csv`), written atomically to ``path``.
 
     Columns: the swept variable (``sigma_px``, ``pp_offset_px`` or ``n_images``), then
     ``f_rms,x0_rms,y0_rms,f_crlb,x0_crlb,y0_crlb``, then ``f_paper,x0_paper,y0_paper`` if any
     row has published values, then ``failures``; with ``diagnostics`` also ``trials``, the
-    biases, the normalised RMS values and the effective trial counts. Pixels throughout. An existing file is replaced
-    only with ``force`` (:class:`~planecal.OutputExistsError` otherwise).
+    biases, the normalised RMS values and the effective trial counts. Pixels throughout; a
+    statistic over no successful trial is an empty cell. An existing file is replaced only
+    with ``force`` (:class:`~planecal.OutputExistsError` otherwise).
     """
     if not rows:
         raise ValueError("no rows to write")
-    cols = _columns(rows, diagnostics)
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(cols)
-    for r in rows:
-        vals = []
-        for c in cols:
-            if c == r.variable:
-                v = r.value
-                vals.append(_fmt(int(v)) if c == "n_images" else f"{v:g}")
-            else:
-                vals.append(_fmt(getattr(r, c)))
-        w.writerow(vals)
-    atomic_write_text(path, buf.getvalue(), force=force)
+    header, records = csv_table(rows, diagnostics=diagnostics)
+    return write_csv(header, records, path, force=force)
 
 
 def format_table(rows: Sequence[ExperimentRow]) -> str:

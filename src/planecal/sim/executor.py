@@ -1,0 +1,252 @@
+"""Where the trials of an experiment and the calibrations of a batch run: here, or on Dask.
+
+This module is planecal's only contact with Dask (``dask.distributed``, the optional extra
+``pip install 'planecal[distributed]'``). The Monte-Carlo harness (:mod:`planecal.sim.harness`)
+and ``planecal batch`` hand it a module-level function and a list of picklable items; an
+:class:`Executor` runs ``fn(item)`` for every item and gives the results back, each with the
+position of its item, as they finish. No solver knows about it.
+
+* :class:`InProcessExecutor` (the default): one item after the other, in this process.
+* :class:`DaskExecutor`: every item is one Dask task. :func:`open_executor` starts a
+  ``LocalCluster`` of ``workers`` worker processes (one thread each) or connects to the
+  scheduler of an existing cluster at ``scheduler``.
+
+Failures of the machinery, not of the work: a worker that dies (killed, out of memory, its
+machine lost) takes its running task with it; the scheduler re-runs that task on another
+worker (up to ``distributed.scheduler.allowed-failures`` times, default 3). A task that raises
+is retried ``retries`` times (default 1) before its exception reaches the caller, with the
+remaining tasks cancelled; the caller then writes nothing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import uuid
+import warnings
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import CancelledError
+from typing import Any
+
+from .._errors import InputError, PlanecalError
+
+__all__ = ["Executor", "InProcessExecutor", "DaskExecutor", "open_executor", "EXTRA", "CONNECT_TIMEOUT_S"]
+
+#: The optional dependency that provides Dask.
+EXTRA = "planecal[distributed]"
+#: Seconds to wait for an existing scheduler before giving up.
+CONNECT_TIMEOUT_S = 5.0
+#: Chunks per worker by default: enough to balance uneven trials, few enough to keep the
+#: per-task overhead of the scheduler negligible (docs/benchmarks.md, "Distributed runs").
+CHUNKS_PER_WORKER = 4
+
+
+class Executor:
+    """Runs ``fn(item)`` for every item of a list (see the module docstring).
+
+    Attributes
+    ----------
+    workers
+        Number of items that can run at the same time (1 in-process).
+    description
+        One line saying where the work runs (for the user).
+    """
+
+    workers: int = 1
+    description: str = "in this process"
+
+    def as_completed(self, fn: Callable[[Any], Any], items: Sequence) -> Iterator[tuple[int, Any]]:
+        """Yield ``(position, fn(items[position]))`` for every item, in the order they finish.
+
+        An exception of ``fn`` propagates (after the executor's retries); the other items are
+        then abandoned.
+        """
+        raise NotImplementedError
+
+    def map(self, fn: Callable[[Any], Any], items: Sequence,
+            progress: Callable[[int, int], None] | None = None) -> list:
+        """``[fn(item) for item in items]``, computed by this executor; ``progress(done, total)`` per item."""
+        out: list = [None] * len(items)
+        for done, (k, res) in enumerate(self.as_completed(fn, items), 1):
+            out[k] = res
+            if progress is not None:
+                progress(done, len(items))
+        return out
+
+    def chunk_size(self, n_tasks: int) -> int:
+        """Default number of trials per task for ``n_tasks`` trials."""
+        return max(1, math.ceil(n_tasks / (CHUNKS_PER_WORKER * max(self.workers, 1))))
+
+    def close(self) -> None:
+        """Release the workers (a no-op in-process)."""
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class InProcessExecutor(Executor):
+    """Runs every item in this process, one after the other (the default)."""
+
+    def as_completed(self, fn, items):
+        for k, item in enumerate(items):
+            yield k, fn(item)
+
+    def chunk_size(self, n_tasks: int) -> int:
+        """One trial per task: the progress advances trial by trial, and chunking costs nothing here."""
+        return 1
+
+
+def _import_distributed():
+    try:
+        import distributed
+    except ImportError:
+        raise InputError(
+            f"running on Dask needs the optional dependency {EXTRA} (dask and distributed), which is not installed",
+            hint=f"pip install '{EXTRA}', or run in-process (without workers or a scheduler)",
+        ) from None
+    return distributed
+
+
+class DaskExecutor(Executor):
+    """Runs every item as one task on a Dask cluster.
+
+    Parameters
+    ----------
+    client
+        A connected ``distributed.Client``.
+    cluster
+        The ``LocalCluster`` this executor started and closes with the client, or None.
+    retries
+        Re-runs of a task that raised before its exception is passed on (a lost worker is
+        handled by the scheduler, independently of this number).
+    """
+
+    def __init__(self, client, *, cluster=None, retries: int = 1) -> None:
+        self.client = client
+        self.cluster = cluster
+        self.retries = int(retries)
+        where = "local cluster" if cluster is not None else f"cluster at {client.scheduler.address}"
+        self.description = f"Dask {where}, {self.workers} worker(s)"
+
+    @property
+    def workers(self) -> int:
+        """Worker threads currently connected (at least 1)."""
+        info = self.client.scheduler_info()
+        n = sum(int(w.get("nthreads", 1)) for w in info.get("workers", {}).values())
+        return max(n, 1)
+
+    @property
+    def dashboard_link(self) -> str | None:
+        """Address of Dask's dashboard (None if it is not served, e.g. without bokeh)."""
+        try:
+            import bokeh  # noqa: F401
+        except ImportError:
+            return None
+        return self.client.dashboard_link
+
+    def as_completed(self, fn, items):
+        distributed = _import_distributed()
+        tag = uuid.uuid4().hex[:10]
+        name = getattr(fn, "__name__", "task").strip("_") or "task"
+        keys = [f"planecal-{name}-{tag}-{k}" for k in range(len(items))]
+        futures = self.client.map(fn, list(items), key=keys, retries=self.retries, pure=False)
+        position = {f.key: k for k, f in enumerate(futures)}
+        try:
+            for fut in distributed.as_completed(futures):
+                try:
+                    res = fut.result()
+                except CancelledError:
+                    raise PlanecalError(
+                        "a task was cancelled on the Dask cluster (the scheduler restarted or dropped it); "
+                        "nothing was written", hint="run the command again") from None
+                except distributed.KilledWorker as exc:
+                    raise PlanecalError(
+                        f"a task killed the Dask workers it ran on several times ({exc}); nothing was written",
+                        hint="look for a worker running out of memory (the dashboard's worker logs)") from None
+                yield position[fut.key], res
+        finally:
+            with contextlib.suppress(Exception):
+                self.client.cancel(futures)
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self.client.close()
+        if self.cluster is not None:
+            with contextlib.suppress(Exception):
+                self.cluster.close()
+
+
+def open_executor(
+    workers: int | None = None,
+    scheduler: str | None = None,
+    *,
+    echo: Callable[[str], None] | None = None,
+    retries: int = 1,
+) -> Executor:
+    """The executor the user asked for: in-process, a local Dask cluster, or an existing one.
+
+    Parameters
+    ----------
+    workers
+        Start a ``LocalCluster`` of this many worker processes (one thread each).
+    scheduler
+        Address of the scheduler of a running Dask cluster (``tcp://host:8786``); an error
+        if nothing answers within :data:`CONNECT_TIMEOUT_S` seconds.
+    echo
+        Called with one line naming the cluster and, for a local cluster, the dashboard's
+        address (nothing is printed when None).
+    retries
+        See :class:`DaskExecutor`.
+
+    Returns
+    -------
+    Executor
+        Use it as a context manager, so that a local cluster is shut down.
+
+    Raises
+    ------
+    InputError
+        Both or an invalid value given; Dask not installed (naming the extra
+        :data:`EXTRA`); no scheduler at ``scheduler``.
+    """
+    if workers is not None and scheduler is not None:
+        raise InputError("give either workers (a local cluster) or scheduler (an existing cluster), not both")
+    if workers is None and scheduler is None:
+        return InProcessExecutor()
+    if workers is not None and int(workers) < 1:
+        raise InputError(f"the number of workers must be at least 1, got {workers}")
+    distributed = _import_distributed()
+    if workers is not None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # e.g. "port 8787 is already in use" (another one is picked)
+            cluster = distributed.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                                               silence_logs=logging.ERROR)
+            client = distributed.Client(cluster)
+        ex = DaskExecutor(client, cluster=cluster, retries=retries)
+        if echo is not None:
+            link = ex.dashboard_link
+            echo(f"Dask: local cluster of {int(workers)} worker process(es); dashboard "
+                 + (link if link else "not available (it needs bokeh)"))
+        return ex
+    addr = str(scheduler).strip()
+    if not addr:
+        raise InputError("the scheduler address is empty", hint="e.g. tcp://10.0.0.5:8786")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            client = distributed.Client(addr, timeout=f"{CONNECT_TIMEOUT_S:g}s")
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise InputError(
+            f"no Dask scheduler answers at {addr} within {CONNECT_TIMEOUT_S:g} s ({first})",
+            hint="start one (dask scheduler, then dask worker ADDRESS on each machine) or check the address",
+        ) from None
+    ex = DaskExecutor(client, retries=retries)
+    if echo is not None:
+        echo(f"Dask: cluster at {addr}, {len(client.scheduler_info().get('workers', {}))} worker(s) connected; "
+             f"dashboard {client.dashboard_link}")
+    return ex

@@ -1,0 +1,123 @@
+"""Executors on a real Dask LocalCluster of 2 worker processes (CI-sized; no mocks).
+
+The same experiment CSV, bit for bit, in-process and on the cluster; a worker killed in the
+middle of a sweep costs its chunk, which is recomputed, not the sweep; a scheduler nobody
+listens at and a missing Dask give one-line errors.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from planecal import InputError
+from planecal.sim.executor import CONNECT_TIMEOUT_S, DaskExecutor, InProcessExecutor, open_executor
+from planecal.sim.experiments import get_experiment
+from planecal.sim.harness import Runner
+
+
+@pytest.fixture(scope="module")
+def dask2():
+    import distributed
+
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                       silence_logs=logging.ERROR)
+    ex = DaskExecutor(distributed.Client(cluster), cluster=cluster)
+    yield ex
+    ex.close()
+
+
+def _pid_after(seconds):
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def _square(x):
+    return x * x
+
+
+def test_map_runs_on_two_processes_and_keeps_the_order(dask2):
+    assert dask2.workers == 2 and "local cluster" in dask2.description
+    assert dask2.map(_square, list(range(20))) == [x * x for x in range(20)]
+    pids = dask2.map(_pid_after, [0.3] * 6)
+    assert len(set(pids)) == 2 and os.getpid() not in pids
+    assert dask2.chunk_size(100) == 13 and InProcessExecutor().chunk_size(100) == 1
+
+
+@pytest.mark.parametrize("name", ["zhang2003-fig1", "weima1994-explicit"])
+def test_simulate_on_the_cluster_is_bit_identical(dask2, name):
+    exp = get_experiment(name)
+    ref_rows = exp.run(trials=2, seed=3)
+    ref, table = exp.to_csv(ref_rows), exp.format_table(ref_rows)
+    for chunk in (None, 1, 4):
+        rows = exp.run(trials=2, seed=3, runner=Runner(dask2, chunk_size=chunk))
+        assert exp.to_csv(rows) == ref, f"chunk size {chunk}"
+        assert exp.format_table(rows) == table
+
+
+def test_a_killed_worker_costs_its_chunk_not_the_sweep(dask2):
+    """SIGKILL a busy worker process after the first chunk is back: the CSV is complete and identical."""
+    import psutil
+
+    exp = get_experiment("ueshiba2003-fig8")  # 7 settings x 2 trials, about 0.3 s per trial
+    ref = exp.to_csv(exp.run(trials=2, seed=5))
+    client = dask2.client
+    killed = []
+
+    def progress(done, total):
+        if killed:
+            return
+        busy = [w for w, keys in client.processing().items() if keys]
+        assert busy, "the sweep is still running on some worker"
+        pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
+        os.kill(pid, signal.SIGKILL)
+        killed.append((done, total, pid))
+
+    rows = exp.run(trials=2, seed=5, runner=Runner(dask2, chunk_size=1, progress=progress))
+    assert killed and killed[0][0] < killed[0][1], "a worker was killed in the middle of the sweep"
+    assert not psutil.pid_exists(killed[0][2]) or psutil.Process(killed[0][2]).status() == psutil.STATUS_ZOMBIE
+    assert exp.to_csv(rows) == ref
+    client.wait_for_workers(2, timeout=60)  # the nanny restarts the worker for the other tests
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_no_scheduler_at_the_address_is_an_error_within_10_s():
+    t0 = time.perf_counter()
+    with pytest.raises(InputError, match=r"no Dask scheduler answers at tcp://127\.0\.0\.1:\d+ within") as e:
+        open_executor(scheduler=f"tcp://127.0.0.1:{_free_port()}")
+    assert time.perf_counter() - t0 < 10.0 and CONNECT_TIMEOUT_S < 10.0
+    assert "\n" not in e.value.message and e.value.hint
+
+
+def test_bad_executor_arguments():
+    assert isinstance(open_executor(), InProcessExecutor)
+    with pytest.raises(InputError, match="not both"):
+        open_executor(2, "tcp://127.0.0.1:8786")
+    with pytest.raises(InputError, match="at least 1"):
+        open_executor(0)
+
+
+def test_without_dask_the_error_names_the_extra():
+    """Dask's import is made to fail (as on a machine without the extra)."""
+    code = ("import sys; sys.modules['distributed'] = None; sys.modules['dask'] = None\n"
+            "from planecal import InputError\n"
+            "from planecal.sim.executor import open_executor\n"
+            "assert open_executor().__class__.__name__ == 'InProcessExecutor'\n"
+            "try:\n    open_executor(2)\nexcept InputError as e:\n    print(e.message); print(e.hint)\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    msg, hint = p.stdout.strip().splitlines()
+    assert "planecal[distributed]" in msg and "not installed" in msg
+    assert "pip install 'planecal[distributed]'" in hint
