@@ -280,32 +280,6 @@ def cmd_export(a) -> int:
     return 0
 
 
-# ----------------------------------------------------------------------------- simulate
-def _setup_simulate(p):
-    p.add_argument("experiment", help="e.g. zhang2003-fig1, zhang2003-fig2, zhang2003-table1")
-    p.add_argument("--trials", type=int, default=None,
-                   help="Monte-Carlo trials per setting (default: the experiment's, 100 for zhang2003-*)")
-    p.add_argument("--csv", default=None, help="also write the table as CSV")
-    p.add_argument("--seed", type=int, default=0, help="master random seed (default %(default)s)")
-    p.add_argument("--force", action="store_true", help="overwrite the CSV file if it exists")
-
-
-@command("simulate", _setup_simulate)
-def cmd_simulate(a) -> int:
-    from ..sim.experiments import get_experiment
-
-    check_output(a.csv, a.force)
-    if a.trials is not None and a.trials < 1:
-        raise InputError(f"--trials must be at least 1, got {a.trials}")
-    exp = get_experiment(a.experiment)
-    rows = exp.run(seed=a.seed) if a.trials is None else exp.run(trials=a.trials, seed=a.seed)
-    print(exp.format_table(rows))
-    if a.csv:
-        exp.to_csv(rows, a.csv, force=a.force)
-        print(f"-> {a.csv}")
-    return 0
-
-
 # ----------------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     from .._version import __version__
@@ -328,7 +302,7 @@ def _load_extensions() -> None:
     """Commands of the later issues live in their own modules and register themselves."""
     import importlib
 
-    for mod in ("planecal.cli.rig", "planecal.cli.twoplane"):
+    for mod in ("planecal.cli.rig", "planecal.cli.twoplane", "planecal.cli.simulate", "planecal.cli.batch"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:

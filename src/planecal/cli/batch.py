@@ -1,0 +1,391 @@
+"""``planecal batch MANIFEST -o DIR``: calibrate many cameras and rigs, each as its own task.
+
+    planecal batch fleet.toml -o results/                # in this process
+    planecal batch fleet.toml -o results/ --workers 8    # a local Dask cluster
+    planecal batch fleet.toml -o results/ --scheduler tcp://10.0.0.5:8786
+
+The manifest (TOML; docs/user_guide.md, "Batches") lists ``[[camera]]`` and ``[[rig]]`` entries
+with their inputs, target and model options, under the names and with the meaning of the
+options of ``planecal calibrate`` and ``planecal calibrate-rig``; ``[defaults]`` applies to every
+entry. Each entry is calibrated as one task (:mod:`planecal.sim.executor`); its result is
+written atomically to ``DIR/NAME.json`` as soon as it comes back, and ``DIR/summary.csv`` lists
+every entry (status, RMS, key parameters, sigma, warnings, time). A failing entry is recorded
+with its message and does not stop the others; an entry whose result exists is skipped unless
+``--force``, so an interrupted batch resumes.
+
+The manifest is TOML: it is strictly typed (no YAML-style ``no`` -> false or ``1e3`` -> text
+surprises in camera names and options), its parser is in the standard library from Python 3.11
+(``tomllib``) and is the ``tomli`` package on 3.10 (the same code, a dependency of planecal only
+there).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import glob
+import io
+import re
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .._errors import FileFormatError, InputError, PlanecalError
+from .main import _setup_calibrate, command
+from .rig import _setup as _setup_rig
+from .simulate import TaskProgress, add_executor_options, cli_executor
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+__all__ = ["Entry", "read_manifest", "run_entry", "SUMMARY_COLUMNS", "EXIT_SOME_FAILED"]
+
+#: Columns of ``DIR/summary.csv``.
+SUMMARY_COLUMNS = ("name", "kind", "status", "rms_px", "sigma0_px", "views", "fx", "fy", "cx", "cy", "sigma_fx",
+                   "sigma_fy", "sigma_cx", "sigma_cy", "warnings", "message", "time_s", "output")
+#: Exit status when some entries failed (the others are written; see summary.csv).
+EXIT_SOME_FAILED = 4
+
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+# argparse destinations that are not manifest keys (output handling, and the inputs, given otherwise)
+_NOT_KEYS = {"inputs", "output", "force", "quiet", "observations", "camera", "save_observations", "help"}
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are :class:`InputError` (the manifest's, not the command line's)."""
+
+    def error(self, message):
+        raise InputError(message)
+
+
+def _parser(kind: str) -> _Parser:
+    p = _Parser(prog=f"manifest {kind}", add_help=False)
+    (_setup_calibrate if kind == "camera" else _setup_rig)(p)
+    return p
+
+
+def _option_actions(p: argparse.ArgumentParser) -> dict[str, argparse.Action]:
+    return {a.dest: a for a in p._actions if a.dest not in _NOT_KEYS and a.option_strings}
+
+
+#: Manifest keys of each entry kind besides the command's options.
+_OWN_KEYS = {"camera": ("name", "inputs"), "rig": ("name", "cameras", "observations")}
+
+
+@dataclass
+class Entry:
+    """One camera or rig of a manifest, ready to run (picklable).
+
+    Attributes
+    ----------
+    kind
+        ``"camera"`` or ``"rig"``.
+    name
+        Unique name, also the result's file name ``NAME.json``.
+    inputs
+        Camera: images, folders, videos or one observations file (paths or glob patterns,
+        relative to the manifest's folder). Rig: ``NAME=PATTERN`` per camera, or one rig
+        observations file.
+    args
+        The options, parsed as ``planecal calibrate`` / ``calibrate-rig`` parses its flags.
+    """
+
+    kind: str
+    name: str
+    inputs: list[str]
+    args: argparse.Namespace
+    rig_observations: str | None = None
+    warnings: list[str] = field(default_factory=list)
+
+
+def _where(kind: str, k: int, raw: dict) -> str:
+    name = raw.get("name")
+    return f"[[{kind}]] {name!r}" if isinstance(name, str) else f"[[{kind}]] number {k + 1}"
+
+
+def _argv(where: str, opts: dict, actions: dict[str, argparse.Action]) -> list[str]:
+    argv: list[str] = []
+    for key, val in opts.items():
+        act = actions[key]
+        flag = max(act.option_strings, key=len)
+        if isinstance(act, argparse._StoreTrueAction):
+            if not isinstance(val, bool):
+                raise InputError(f"manifest {where}: {key} must be true or false, got {val!r}")
+            argv += [flag] if val else []
+            continue
+        if isinstance(val, list) and all(isinstance(v, str) for v in val):
+            val = ",".join(val)
+        if isinstance(val, bool) or not isinstance(val, str | int | float):
+            raise InputError(f"manifest {where}: {key} must be a string or a number, got {val!r}")
+        argv += [flag, str(val)]
+    return argv
+
+
+def _entry(kind: str, k: int, raw, defaults: dict, base: Path) -> Entry:
+    if not isinstance(raw, dict):
+        raise InputError(f"manifest: every [[{kind}]] must be a table, got {raw!r}")
+    where = _where(kind, k, raw)
+    p = _parser(kind)
+    actions = _option_actions(p)
+    own = _OWN_KEYS[kind]
+    unknown = [key for key in raw if key not in actions and key not in own]
+    if unknown:
+        raise InputError(f"manifest {where}: unknown key {unknown[0]!r}",
+                         hint=f"a {kind} takes: {', '.join(list(own) + sorted(actions))}")
+    name = raw.get("name")
+    if not isinstance(name, str) or not _NAME.match(name) or name == "summary":
+        raise InputError(f"manifest {where}: needs a name made of letters, digits, '.', '_' or '-' "
+                         f"(it names the result file), got {name!r}")
+    opts = {key: v for key, v in defaults.items() if key in actions} | {key: v for key, v in raw.items()
+                                                                          if key in actions}
+    obs_file = None
+    if kind == "camera":
+        inputs = raw.get("inputs")
+        if isinstance(inputs, str):
+            inputs = [inputs]
+        if not inputs or not isinstance(inputs, list) or not all(isinstance(s, str) and s.strip() for s in inputs):
+            raise InputError(f"manifest {where}: no inputs",
+                             hint='give inputs = ["images/*.png"] (images, folders, videos or an observations file)')
+        inputs = [str(base / s) for s in inputs]
+        placeholder = ["-"]
+    else:
+        cams, obs_file = raw.get("cameras"), raw.get("observations")
+        if (cams is None) == (obs_file is None):
+            raise InputError(f"manifest {where}: no inputs" if cams is None else
+                             f"manifest {where}: give either cameras or observations, not both",
+                             hint='give cameras = { left = "left*.png", right = "right*.png" } or '
+                                  'observations = "rig_observations.json"')
+        if obs_file is not None:
+            if not isinstance(obs_file, str) or not obs_file.strip():
+                raise InputError(f"manifest {where}: observations must be a file name, got {obs_file!r}")
+            obs_file = str(base / obs_file)
+            inputs = []
+        else:
+            if not isinstance(cams, dict) or len(cams) < 2 or not all(
+                    isinstance(v, str) and v.strip() for v in cams.values()):
+                raise InputError(f"manifest {where}: cameras must name at least two cameras, each with a "
+                                 f"pattern of its images, got {cams!r}")
+            inputs = [f"{c}={base / pat}" for c, pat in cams.items()]
+        placeholder = []
+    try:
+        args = p.parse_args(placeholder + ["-o", "-"] + _argv(where, opts, actions))
+    except InputError as exc:
+        raise InputError(f"manifest {where}: {exc.message}") from None
+    if kind == "rig" and obs_file is None and not args.target:
+        raise InputError(f"manifest {where}: images need a target", hint='e.g. target = "chessboard:9x6:30mm"')
+    return Entry(kind, name, inputs, args, obs_file)
+
+
+def read_manifest(path: str | Path) -> list[Entry]:
+    """The entries of a manifest, validated (every error names the entry and the key)."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"manifest {p}: no such file")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise FileFormatError(f"manifest {p}: not valid TOML ({exc})") from None
+    unknown = [k for k in data if k not in ("defaults", "camera", "rig")]
+    if unknown:
+        raise InputError(f"manifest {p}: unknown key {unknown[0]!r}",
+                         hint="the manifest has [defaults], [[camera]] and [[rig]] entries")
+    defaults = data.get("defaults", {})
+    if not isinstance(defaults, dict):
+        raise InputError(f"manifest {p}: [defaults] must be a table")
+    known = set(_option_actions(_parser("camera"))) | set(_option_actions(_parser("rig")))
+    bad = [k for k in defaults if k not in known]
+    if bad:
+        raise InputError(f"manifest {p}: unknown key {bad[0]!r} in [defaults]",
+                         hint=f"defaults take the options of the entries: {', '.join(sorted(known))}")
+    base = p.resolve().parent
+    entries = []
+    for kind in ("camera", "rig"):
+        raw = data.get(kind, [])
+        if not isinstance(raw, list):
+            raise InputError(f"manifest {p}: {kind} entries are written [[{kind}]]")
+        entries += [_entry(kind, k, r, defaults, base) for k, r in enumerate(raw)]
+    if not entries:
+        raise InputError(f"manifest {p}: no [[camera]] or [[rig]] entry")
+    names = [e.name for e in entries]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise InputError(f"manifest {p}: the name {dup[0]!r} is used twice", hint="every entry needs its own name")
+    return entries
+
+
+# ---------------------------------------------------------------------- one task
+def _expand(pattern: str) -> list[str]:
+    if not any(ch in pattern for ch in "*?["):
+        return [pattern]
+    files = sorted(glob.glob(pattern))
+    if not files:
+        raise InputError(f"no files match {pattern!r}")
+    return files
+
+
+def _camera_row(name: str, kind: str, camera, std: dict, rms: float, sigma0: float, views: int) -> dict:
+    p = dict(zip(camera.param_names, camera.params))
+    q = ("fx", "fy", "cx", "cy")
+    return {"name": name, "kind": kind, "rms_px": rms, "sigma0_px": sigma0, "views": views,
+            **{k: p[k] for k in q}, **{f"sigma_{k}": std.get(k) for k in q}}
+
+
+def _calibrate(entry: Entry) -> tuple[dict, list[dict], list[str]]:
+    """The result (as its file's dictionary), the summary rows and the warnings of an entry."""
+    from .main import _baseline, model_kwargs, read_inputs
+
+    a = entry.args
+    notes: list[str] = []
+    if entry.kind == "camera":
+        from ..solvers.single import calibrate
+
+        inputs = [f for pat in entry.inputs for f in _expand(pat)]
+        obs = read_inputs(inputs, a.target, True)
+        if getattr(obs, "skipped", None):
+            notes.append(f"target not found in {len(obs.skipped)} image(s): {', '.join(obs.skipped[:5])}"
+                         + (" ..." if len(obs.skipped) > 5 else ""))
+        res = calibrate(obs, **model_kwargs(a)) if a.method == "bundle" else _baseline(a, obs)
+        if res.outliers:
+            notes.append(f"{len(res.outliers)} point(s) with a residual above 3 sigma0 (reported, not removed)")
+        row = _camera_row(entry.name, "camera", res.camera, res.std, res.rms, res.sigma0, len(res.view_names))
+        return res.to_dict(), [row], notes
+    from ..observations import RigObservations
+    from ..solvers.rig import calibrate_rig
+    from .rig import rig_observations_from_images
+
+    if entry.rig_observations is not None:
+        rig_obs = RigObservations.load(entry.rig_observations)
+    else:
+        rig_obs = rig_observations_from_images(entry.inputs, a.target, quiet=True)
+    # as planecal calibrate-rig does
+    kw = model_kwargs(a)
+    kw.pop("init")
+    kw["skew"] = not a.no_skew
+    res = calibrate_rig(rig_obs, reference=a.reference, method=a.method, **kw)
+    units = {o.units for o in rig_obs.cameras.values()}
+    if len(units) == 1 and None not in units:
+        res.options.setdefault("units", units.pop())
+    if res.outliers:
+        notes.append(f"{len(res.outliers)} point(s) with a residual above 3 sigma0 (reported, not removed)")
+    rows = [{"name": entry.name, "kind": "rig", "rms_px": res.rms, "sigma0_px": res.sigma0, "views": len(res.frames)}]
+    for cam, rc in res.cameras.items():
+        rows.append(_camera_row(f"{entry.name}:{cam}", "rig camera", rc.camera, rc.std, res.rms, res.sigma0,
+                                len(rig_obs.cameras[cam].views)))
+    return res.to_dict(), rows, notes
+
+
+def run_entry(entry: Entry) -> dict:
+    """Calibrate one entry (the task run by the executor); never raises for the entry's own failure.
+
+    Returns ``{"name", "status": "done"|"failed", "result": dict|None, "rows": [...],
+    "warnings": [...], "message": str, "time_s": float}``; the warnings are those the input
+    reader prints and Python warnings, collected while the entry runs.
+    """
+    t0 = time.perf_counter()
+    err = io.StringIO()
+    out = {"name": entry.name, "status": "failed", "result": None, "rows": [], "warnings": [], "message": ""}
+    with warnings.catch_warnings(record=True) as caught, contextlib.redirect_stderr(err):
+        warnings.simplefilter("always")
+        try:
+            result, rows, notes = _calibrate(entry)
+            out.update(status="done", result=result, rows=rows)
+            out["warnings"] += notes
+        except PlanecalError as exc:
+            out["message"] = exc.message + (f" (hint: {exc.hint})" if exc.hint else "")
+        except Exception as exc:  # a bug or an unreadable input: this entry fails, the batch goes on
+            out["message"] = f"internal error: {type(exc).__name__}: {exc}"
+    lines = [s.strip() for s in err.getvalue().splitlines() if s.strip()]
+    out["warnings"] = [s.removeprefix("warning: ") for s in lines if s.startswith("warning:")] + out["warnings"]
+    out["warnings"] += [f"{w.category.__name__}: {w.message}" for w in caught]
+    out["time_s"] = time.perf_counter() - t0
+    return out
+
+
+# ---------------------------------------------------------------------- the command
+def _summary_rows(entry: Entry, outcome: dict, status: str, output: str) -> list[dict]:
+    rows = outcome.get("rows") or [{"name": entry.name, "kind": entry.kind}]
+    extra = {"status": status, "warnings": "; ".join(outcome.get("warnings", [])),
+             "message": outcome.get("message", ""), "time_s": outcome.get("time_s"), "output": output}
+    return [r | extra for r in rows]
+
+
+def _existing(entry: Entry, path: Path) -> list[dict] | None:
+    """Summary rows of an entry whose result file exists (None if it cannot be read: then it is redone)."""
+    from ..io.results import load
+
+    try:
+        res = load(path)
+    except PlanecalError:
+        return None
+    out = {"rows": [], "message": "result exists (pass --force to redo it)"}
+    if entry.kind == "camera" and hasattr(res, "camera"):
+        out["rows"] = [_camera_row(entry.name, "camera", res.camera, res.std, res.rms, res.sigma0,
+                                   len(res.view_names))]
+    elif entry.kind == "rig" and hasattr(res, "cameras"):
+        out["rows"] = [{"name": entry.name, "kind": "rig", "rms_px": res.rms, "sigma0_px": res.sigma0,
+                        "views": len(res.frames)}] + [
+            _camera_row(f"{entry.name}:{c}", "rig camera", rc.camera, rc.std, res.rms, res.sigma0, None)
+            for c, rc in res.cameras.items()]
+    else:
+        return None
+    return _summary_rows(entry, out, "skipped", path.name)
+
+
+def _setup(p):
+    p.add_argument("manifest", help="a TOML manifest of [[camera]] and [[rig]] entries (docs/user_guide.md)")
+    p.add_argument("-o", "--output", required=True, metavar="DIR",
+                   help="output folder: NAME.json per entry and summary.csv (created if missing)")
+    p.add_argument("--force", action="store_true", help="redo the entries whose result exists")
+    add_executor_options(p)
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress, no summary on the terminal")
+
+
+@command("batch", _setup)
+def cmd_batch(a) -> int:
+    """Calibrate the cameras and rigs of a manifest, each as its own task (in-process or on Dask)."""
+    from .._util import write_json
+    from ..sim.harness import write_csv
+
+    entries = read_manifest(a.manifest)
+    out = Path(a.output)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"output {out} exists and is not a folder")
+    if not out.resolve().parent.is_dir():
+        raise InputError(f"the folder of the output {out} does not exist")
+    rows: dict[str, list[dict]] = {}
+    todo = []
+    for e in entries:
+        path = out / f"{e.name}.json"
+        done = None if a.force or not path.exists() else _existing(e, path)
+        if done is None:
+            todo.append(e)
+        else:
+            rows[e.name] = done
+    n_failed = 0
+    out.mkdir(exist_ok=True)
+    if todo:
+        with cli_executor(a) as ex:
+            bar = TaskProgress("batch", "entries", a.quiet)
+            for n_done, (k, res) in enumerate(ex.as_completed(run_entry, todo), 1):
+                e = todo[k]
+                if res["status"] == "done":
+                    write_json(out / f"{e.name}.json", res["result"], force=True)
+                    rows[e.name] = _summary_rows(e, res, "done", f"{e.name}.json")
+                else:
+                    n_failed += 1
+                    rows[e.name] = _summary_rows(e, res, "failed", "")
+                bar(n_done, len(todo))
+    table = [r for e in entries for r in rows[e.name]]
+    write_csv(SUMMARY_COLUMNS, [[r.get(c) for c in SUMMARY_COLUMNS] for r in table], out / "summary.csv", force=True)
+    if not a.quiet:
+        skipped = len(entries) - len(todo)
+        print(f"{len(todo) - n_failed} done, {n_failed} failed, {skipped} skipped (result exists) -> {out}")
+        for e in entries:
+            r = rows[e.name][0]
+            if r["status"] == "failed":
+                print(f"  failed: {e.name}: {r['message']}")
+    return EXIT_SOME_FAILED if n_failed else 0

@@ -1,0 +1,116 @@
+"""``planecal simulate EXPERIMENT``: the papers' Monte-Carlo experiments, here or on Dask.
+
+    planecal simulate zhang2003-table1 --trials 100 --csv table1.csv
+    planecal simulate zhang2003-table1 --trials 100 --workers 2 --csv table1.csv   # local Dask cluster
+    planecal simulate zhang2003-table1 --scheduler tcp://10.0.0.5:8786 --csv t.csv  # existing cluster
+
+The trials run in chunks on the executor of :mod:`planecal.sim.executor`; the CSV is the same,
+byte for byte, whatever the executor, the number of workers or the chunk size, and is written
+only when every chunk has come back.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from .._errors import InputError
+from .main import check_output, command, eprint
+
+__all__ = ["add_executor_options", "cli_executor", "TaskProgress"]
+
+
+def add_executor_options(p: argparse.ArgumentParser) -> None:
+    """``--workers N`` / ``--scheduler ADDRESS`` (shared by ``simulate`` and ``batch``)."""
+    g = p.add_argument_group("where the work runs (default: in this process; Dask needs planecal[distributed])")
+    g.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="start a local Dask cluster of N worker processes")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="use the running Dask cluster whose scheduler is at ADDRESS, e.g. tcp://10.0.0.5:8786")
+
+
+def cli_executor(a: argparse.Namespace):
+    """The executor of ``--workers`` / ``--scheduler`` (flag names in the errors); prints the dashboard."""
+    from ..sim.executor import open_executor
+
+    if a.workers is not None and a.scheduler is not None:
+        raise InputError("give either --workers (a local Dask cluster) or --scheduler (an existing one), not both")
+    if a.workers is not None and a.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {a.workers}")
+    if a.scheduler is not None and not a.scheduler.strip():
+        raise InputError("--scheduler needs an address", hint="e.g. --scheduler tcp://10.0.0.5:8786")
+    quiet = getattr(a, "quiet", False)
+    return open_executor(a.workers, a.scheduler, echo=None if quiet else eprint)
+
+
+class TaskProgress:
+    """``label [#####.....] done/total unit`` on stderr, redrawn in place on a terminal; silent if quiet."""
+
+    def __init__(self, label: str, unit: str, quiet: bool = False) -> None:
+        self.label = label
+        self.unit = unit
+        self.quiet = quiet
+        self.tty = sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+        self._last = -1.0
+        self._decile = -1
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.quiet:
+            return
+        now = time.perf_counter()
+        if done < total:
+            if self.tty and now - self._last < 0.2:
+                return  # a terminal: redraw at most five times a second
+            if not self.tty and 10 * done // max(total, 1) == self._decile:
+                return  # a log file: one line per tenth of the work
+        self._last = now
+        self._decile = 10 * done // max(total, 1)
+        width = 30
+        k = int(width * done / max(total, 1))
+        msg = f"{self.label} [{'#' * k}{'.' * (width - k)}] {done}/{total} {self.unit} ({now - self.t0:.0f} s)"
+        if self.tty:
+            eprint("\r" + msg.ljust(100), end="" if done < total else "\n", flush=True)
+        else:
+            eprint(msg)
+
+
+def _setup(p):
+    p.add_argument("experiment", help="e.g. zhang2003-fig1, zhang2003-table1, ueshiba2003-fig5, weima1994-3d")
+    p.add_argument("--trials", type=int, default=None,
+                   help="Monte-Carlo trials per setting (default: the experiment's, 100 for zhang2003-*)")
+    p.add_argument("--csv", default=None, help="also write the table as CSV")
+    p.add_argument("--seed", type=int, default=0, help="master random seed, >= 0 (default %(default)s)")
+    p.add_argument("--force", action="store_true", help="overwrite the CSV file if it exists")
+    p.add_argument("--chunk-size", type=int, default=None, metavar="N",
+                   help="trials per task (default: one in-process, about a quarter of a worker's share on Dask)")
+    add_executor_options(p)
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+
+
+@command("simulate", _setup)
+def cmd_simulate(a) -> int:
+    """Run a reproduction of a paper's simulation experiment (in-process or on Dask)."""
+    from ..sim.experiments import get_experiment
+    from ..sim.harness import Runner
+
+    check_output(a.csv, a.force)
+    if a.trials is not None and a.trials < 1:
+        raise InputError(f"--trials must be at least 1, got {a.trials}")
+    if a.seed < 0:
+        raise InputError(f"--seed must be a non-negative integer, got {a.seed}")
+    if a.chunk_size is not None and a.chunk_size < 1:
+        raise InputError(f"--chunk-size must be at least 1, got {a.chunk_size}")
+    exp = get_experiment(a.experiment)
+    with cli_executor(a) as ex:
+        runner = Runner(ex, a.chunk_size, TaskProgress(exp.name, "trials", a.quiet))
+        kw = {"seed": a.seed, "runner": runner} | ({} if a.trials is None else {"trials": a.trials})
+        rows = exp.run(**kw)
+    if not a.quiet:
+        print(exp.format_table(rows))
+    if a.csv:
+        exp.to_csv(rows, a.csv, force=a.force)
+        if not a.quiet:
+            print(f"-> {a.csv}")
+    return 0

@@ -1,0 +1,140 @@
+"""``planecal batch``: cameras and rigs of a manifest, each its own task, on 2 Dask workers or in-process."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from planecal import load
+from planecal.models.camera import Camera
+from planecal.sim.rig_scene import synthesize as rig_synthesize
+from planecal.sim.rig_scene import ueshiba_scene
+from planecal.sim.scene import planar_grid, random_views, synthesize
+
+from conftest import confirm_equal, no_traceback
+from conftest import run_cli as run
+
+
+def _cameras(folder, n=10, corrupt=3):
+    """``n`` synthetic cameras (observations files, 0.2 px noise); camera ``corrupt`` gets a truncated file."""
+    rng = np.random.default_rng(1313)
+    board = planar_grid(9, 6, 30.0)
+    truth = {}
+    for k in range(n):
+        name = f"cam{k:02d}"
+        f = rng.uniform(600.0, 900.0)
+        cam = Camera("opencv5", [f, f * 1.01, 320 + rng.uniform(-10, 10), 240 + rng.uniform(-10, 10), 0.0,
+                                 -0.1, 0.02, 0.0, 0.0, 0.0], (640, 480))
+        poses = random_views(rng, 8, cam, board, distance=(700.0, 1000.0), tilt_deg=(15.0, 40.0), min_visible=1.0)
+        obs = synthesize(cam, poses, board, 0.2, rng)
+        path = folder / f"{name}.json"
+        obs.save(path)
+        if k == corrupt:
+            path.write_text(path.read_text()[:300])
+        truth[name] = cam
+    return truth
+
+
+def _manifest(folder, names, extra=""):
+    lines = ['[defaults]', 'distortion = "k1,k2"', ""]
+    for n in names:
+        lines += ["[[camera]]", f'name = "{n}"', f'inputs = ["{n}.json"]', ""]
+    p = folder / "fleet.toml"
+    p.write_text("\n".join(lines) + extra)
+    return p
+
+
+def _summary(out):
+    with open(out / "summary.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_ten_cameras_on_two_workers_one_corrupt_then_resume(tmp_path):
+    truth = _cameras(tmp_path)
+    manifest = _manifest(tmp_path, sorted(truth))
+    out = tmp_path / "results"
+    code, stdout, err = run("batch", manifest, "-o", out, "--workers", "2")
+    no_traceback(err)
+    assert code == 4, err  # some entries failed: the others are written
+    assert "9 done, 1 failed, 0 skipped" in stdout and "dashboard" in err and "10/10 entries" in err
+    rows = _summary(out)
+    assert [r["name"] for r in rows] == sorted(truth)
+    status = {r["name"]: r["status"] for r in rows}
+    assert status.pop("cam03") == "failed" and set(status.values()) == {"done"}
+    bad = next(r for r in rows if r["name"] == "cam03")
+    assert "cam03.json" in bad["message"] and bad["output"] == "" and not (out / "cam03.json").exists()
+    for r in rows:
+        if r["status"] != "done":
+            continue
+        res = load(out / r["output"])
+        cam = truth[r["name"]]
+        confirm_equal(float(r["fx"]), res.camera.params[0], rtol=1e-5, what="summary fx is the result's")
+        confirm_equal(res.camera.params[:4], cam.params[:4], atol=8 * max(res.std["fx"], res.std["cx"]),
+                      what=f"{r['name']} intrinsics within their sigma")
+        assert float(r["sigma_fx"]) == pytest.approx(res.std["fx"], rel=1e-5) and float(r["rms_px"]) < 0.4
+        assert float(r["time_s"]) > 0 and r["views"] == "8"
+    first = {p.name: p.read_bytes() for p in out.glob("cam*.json")}
+    # a re-run skips what exists (the corrupt one is tried again); --force redoes it, in-process, same bytes
+    code, stdout, _ = run("batch", manifest, "-o", out)
+    assert code == 4 and "0 done, 1 failed, 9 skipped" in stdout
+    assert [r["status"] for r in _summary(out)].count("skipped") == 9
+    assert {p.name: p.read_bytes() for p in out.glob("cam*.json")} == first
+    code, stdout, _ = run("batch", manifest, "-o", out, "--force", "-q")
+    assert code == 4 and stdout == ""
+    assert {p.name: p.read_bytes() for p in out.glob("cam*.json")} == first, "in-process = on Dask"
+
+
+def test_a_rig_and_a_camera_in_process(tmp_path):
+    truth = _cameras(tmp_path, n=1, corrupt=-1)
+    scene = ueshiba_scene()
+    rig_synthesize(scene, 0.1, np.random.default_rng(3)).save(tmp_path / "rig.json")
+    extra = '\n[[rig]]\nname = "trinocular"\nobservations = "rig.json"\ndistortion = "none"\n'
+    manifest = _manifest(tmp_path, sorted(truth), extra)
+    out = tmp_path / "r"
+    code, stdout, err = run("batch", manifest, "-o", out)
+    assert code == 0, err
+    rows = _summary(out)
+    assert [(r["name"], r["kind"], r["status"]) for r in rows] == [
+        ("cam00", "camera", "done"), ("trinocular", "rig", "done"), ("trinocular:cam1", "rig camera", "done"),
+        ("trinocular:cam2", "rig camera", "done"), ("trinocular:cam3", "rig camera", "done")]
+    rig = load(out / "trinocular.json")
+    confirm_equal(rig.cameras["cam1"].camera.params[1], 900.0, atol=10.0, what="the rig's focal length k")
+    assert float(rows[1]["rms_px"]) == pytest.approx(rig.rms, rel=1e-5)
+
+
+@pytest.mark.parametrize("body,message", [
+    ('[[camera]]\nname = "a"\ninputs = ["a.json"]\ndistorsion = "k1"\n', "[[camera]] 'a': unknown key 'distorsion'"),
+    ('[[camera]]\nname = "a"\n', "[[camera]] 'a': no inputs"),
+    ('[[camera]]\nname = "a"\ninputs = []\n', "[[camera]] 'a': no inputs"),
+    ('[[rig]]\nname = "r"\ntarget = "chessboard:9x6:30mm"\n', "[[rig]] 'r': no inputs"),
+    ('[[cameras]]\nname = "a"\ninputs = ["a.json"]\n', "unknown key 'cameras'"),
+    ('[[camera]]\nname = "a b"\ninputs = ["a.json"]\n', "needs a name"),
+    ('[[camera]]\nname = "a"\ninputs = ["a.json"]\n[[camera]]\nname = "a"\ninputs = ["b.json"]\n', "used twice"),
+    ('[[camera]]\nname = "a"\ninputs = ["a.json"]\nloss = "l2"\n', "invalid choice: 'l2'"),
+    ('[[camera]]\nname = "a"\ninputs = ["a.json"]\nskew = "yes"\n', "skew must be true or false"),
+    ('[defaults]\nmodle = "opencv5"\n[[camera]]\nname = "a"\ninputs = ["a.json"]\n', "unknown key 'modle'"),
+    ('[[camera]\nname = "a"\n', "not valid TOML"),
+    ('', "no [[camera]] or [[rig]] entry"),
+])
+def test_bad_manifests_exit_2_and_write_nothing(tmp_path, body, message):
+    manifest = tmp_path / "m.toml"
+    manifest.write_text(body)
+    out = tmp_path / "out"
+    code, stdout, err = run("batch", manifest, "-o", out)
+    no_traceback(err)
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert lines[0].startswith("error: manifest ") and message in lines[0], lines[0]
+    assert all(s.startswith(("error: ", "hint: ")) for s in lines)
+    assert not out.exists() and stdout == ""
+
+
+def test_missing_manifest_and_output_is_a_file(tmp_path):
+    code, _, err = run("batch", tmp_path / "none.toml", "-o", tmp_path / "o")
+    assert code == 2 and "no such file" in err and not (tmp_path / "o").exists()
+    (tmp_path / "f").write_text("x")
+    m = _manifest(tmp_path, ["a"])
+    code, _, err = run("batch", m, "-o", tmp_path / "f")
+    assert code == 2 and "not a folder" in err

@@ -1,0 +1,80 @@
+"""``planecal simulate``: the same CSV on a local Dask cluster as in-process; bad input exits 2."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+
+import pytest
+
+from conftest import no_traceback
+from conftest import run_cli as run
+
+
+def _table(out: str) -> str:
+    return "\n".join(line for line in out.splitlines() if not line.startswith("-> "))
+
+
+def test_two_workers_give_the_same_csv_and_table(tmp_path):
+    a, b, c = tmp_path / "a.csv", tmp_path / "b.csv", tmp_path / "c.csv"
+    code, out1, err1 = run("simulate", "zhang2003-fig1", "--trials", "2", "--seed", "3", "--csv", a)
+    assert code == 0, err1
+    code, out2, err2 = run("simulate", "zhang2003-fig1", "--trials", "2", "--seed", "3", "--csv", b, "--workers", "2")
+    assert code == 0, err2
+    assert a.read_bytes() == b.read_bytes() and _table(out1) == _table(out2)
+    assert "Dask: local cluster of 2 worker process(es); dashboard http" in err2
+    assert "30/30 trials" in err1 and "30/30 trials" in err2, "progress over the whole sweep"
+    # chunking changes nothing either; -q prints nothing
+    code, out3, err3 = run("simulate", "zhang2003-fig1", "--trials", "2", "--seed", "3", "--csv", c, "--chunk-size",
+                           "7", "-q")
+    assert code == 0 and out3 == "" and err3 == "" and c.read_bytes() == a.read_bytes()
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--seed", "-1"], "--seed must be a non-negative integer, got -1"),
+    (["--trials", "0"], "--trials must be at least 1, got 0"),
+    (["--chunk-size", "0"], "--chunk-size must be at least 1"),
+    (["--workers", "0"], "--workers must be at least 1"),
+    (["--workers", "2", "--scheduler", "tcp://127.0.0.1:8786"], "not both"),
+    (["--scheduler", "tcp://127.0.0.1:PORT"], "no Dask scheduler answers at tcp://127.0.0.1:"),
+])
+def test_bad_input_exits_2_and_writes_nothing(tmp_path, args, message):
+    args = [s.replace("PORT", str(_free_port())) for s in args]
+    out = tmp_path / "t.csv"
+    code, stdout, err = run("simulate", "zhang2003-fig1", "--trials", "1", "--csv", out, *args)
+    no_traceback(err)
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert lines[0].startswith("error: ") and message in lines[0]
+    assert all(s.startswith(("error: ", "hint: ")) for s in lines)
+    assert not out.exists() and stdout == ""
+
+
+def test_unknown_experiment_and_existing_csv(tmp_path):
+    code, _, err = run("simulate", "zhang2003-fig9")
+    assert code == 2 and "unknown experiment 'zhang2003-fig9'" in err and "zhang2003-table1" in err
+    out = tmp_path / "t.csv"
+    out.write_text("keep")
+    code, _, err = run("simulate", "zhang2003-fig1", "--trials", "1", "--csv", out)
+    assert code == 2 and "exists" in err and out.read_text() == "keep"
+
+
+def test_without_dask_the_workers_option_names_the_extra(tmp_path):
+    """Dask's import is made to fail, as on a machine without planecal[distributed]."""
+    code = ("import sys; sys.modules['distributed'] = None; sys.modules['dask'] = None\n"
+            "from planecal.cli.main import main\n"
+            f"sys.exit(main(['simulate', 'zhang2003-fig1', '--trials', '1', '--workers', '2', '--csv', "
+            f"{str(tmp_path / 'x.csv')!r}]))\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    no_traceback(p.stderr)
+    assert p.returncode == 2
+    first = p.stderr.strip().splitlines()[0]
+    assert first.startswith("error: ") and "planecal[distributed]" in first
+    assert not (tmp_path / "x.csv").exists()
