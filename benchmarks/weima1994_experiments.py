@@ -17,6 +17,7 @@ Writes (``docs/data``, ``docs/figures``; columns of :func:`planecal.sim.experime
 Usage::
 
     .venv/bin/python benchmarks/weima1994_experiments.py [--trials 20] [--pair-trials 2] [--quick] [--force]
+        [--workers N | --scheduler ADDRESS]
 
 It prints every table with the paper's conclusions beside ours. One BLAS thread is used (the
 small dense solves of the two-plane LM slow down with several threads on a loaded machine).
@@ -147,7 +148,14 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1994)
     ap.add_argument("--quick", action="store_true", help="2 trials, 12 pairs: a smoke run (outputs to /tmp)")
     ap.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    ap.add_argument("--workers", type=int, default=None, help="run the trials on a local Dask cluster of N processes")
+    ap.add_argument("--scheduler", default=None, help="run the trials on the Dask cluster at this address")
     a = ap.parse_args()
+    from planecal.sim.executor import open_executor
+    from planecal.sim.harness import Runner
+
+    executor = open_executor(a.workers, a.scheduler, echo=print)
+    R = Runner(executor)
     data = ROOT / "docs" / "data"
     figs = ROOT / "docs" / "figures"
     if a.quick:
@@ -173,41 +181,45 @@ def main() -> None:
             plot(rows)
         return rows
 
-    step("E2 / Fig. 6: Dis36 + Dis71, decentered replica", lambda: w.run_3d(T, S, config=dec), "weima1994_3d.csv",
+    step("E2 / Fig. 6: Dis36 + Dis71, decentered replica", lambda: w.run_3d(T, S, config=dec, runner=R),
+         "weima1994_3d.csv",
          lambda r: _plot_planes(r, figs / "weima1994_fig6.png",
                                 f"3-D error, calibration planes Dis36 + Dis71 ({T} trials).\n{dec.describe()}", "mm"))
-    step("E2 / Fig. 6: Dis36 + Dis71, pure radial replica", lambda: w.run_3d(T, S, config=rad),
+    step("E2 / Fig. 6: Dis36 + Dis71, pure radial replica", lambda: w.run_3d(T, S, config=rad, runner=R),
          "weima1994_3d_radial.csv",
          lambda r: _plot_planes(r, figs / "weima1994_fig6_radial.png",
                                 f"3-D error, calibration planes Dis36 + Dis71 ({T} trials).\n{rad.describe()}", "mm"))
     step("E2: the spec's decentering magnitude 1e-5 mm^-1",
-         lambda: w.run_3d(T, S, config=replace(dec, p1=1e-5, p2=1e-5)), "weima1994_3d_p1e-5.csv")
+         lambda: w.run_3d(T, S, config=replace(dec, p1=1e-5, p2=1e-5), runner=R), "weima1994_3d_p1e-5.csv")
     step("E2: decentered replica with 0.1 mm errors in the plane Z readings",
-         lambda: w.run_3d(T, S, config=replace(dec, z_sigma_mm=0.1)), "weima1994_3d_zread.csv")
+         lambda: w.run_3d(T, S, config=replace(dec, z_sigma_mm=0.1), runner=R), "weima1994_3d_zread.csv")
     step("Fig. 5: explicit methods, Dis62 + Dis71",
          lambda: w.run_3d(T, S, calibration=("Dis62", "Dis71"), methods=("Mmatrix", "CMmatrix", "Classic"),
-                          config=dec), "weima1994_explicit.csv",
+                          config=dec, runner=R), "weima1994_explicit.csv",
          lambda r: _plot_planes(r, figs / "weima1994_fig5.png",
                                 f"3-D error of the explicit methods, calibration planes Dis62 + Dis71, C'M correction "
                                 f"from Dis58 ({T} trials).\n{dec.describe()}", "mm"))
     pairs = None if not a.quick else list(w.DEFAULT_PAIRS) + [(40, 44), (46, 65)]
     step("E1: pair sweep", lambda: w.run_pairs(a.pair_trials, S, pairs=pairs,
-                                                methods=("TP1", "TP2", "TP2pers", "Classic", "Tsai"), config=dec),
+                                                methods=("TP1", "TP2", "TP2pers", "Classic", "Tsai"), config=dec,
+                                                runner=R),
          "weima1994_pairs.csv",
          lambda r: _plot_pairs(r, figs / "weima1994_e1_pairs.png",
                                f"E1: effect of the perspectivity, all calibration pairs ({a.pair_trials} trial(s)). "
                                f"\n{dec.describe()}"))
-    step("E3 / Fig. 7: number of calibration points", lambda: w.run_points(max(T // 2, 1), S, config=dec),
+    step("E3 / Fig. 7: number of calibration points", lambda: w.run_points(max(T // 2, 1), S, config=dec, runner=R),
          "weima1994_points.csv",
          lambda r: _plot_points(r, figs / "weima1994_fig7.png",
                                 f"3-D error on Dis56 vs the number of calibration points ({max(T // 2, 1)} trials). "
                                 f"\n{dec.describe()}"))
-    step("E5 / Fig. 8: generating image coordinates", lambda: w.run_projection(T, S, config=dec),
+    step("E5 / Fig. 8: generating image coordinates", lambda: w.run_projection(T, S, config=dec, runner=R),
          "weima1994_projection.csv",
          lambda r: _plot_planes(r, figs / "weima1994_fig8.png",
                                 f"errors of the generated image coordinates, Dis36 + Dis71 ({T} trials).\n"
                                 f"{dec.describe()}", "px"))
-    step("E5: pure radial replica", lambda: w.run_projection(T, S, config=rad), "weima1994_projection_radial.csv")
+    step("E5: pure radial replica", lambda: w.run_projection(T, S, config=rad, runner=R),
+         "weima1994_projection_radial.csv")
+    executor.close()
     print(f"\ntotal {time.perf_counter() - t_all:.0f} s")
 
 

@@ -12,21 +12,18 @@ simulation of Table 2, with 100 trials per swept value by default, and writes
 
 Usage::
 
-    .venv/bin/python benchmarks/zhang2003_experiments.py [--trials 100] [--jobs 2] [--skip-e4]
+    .venv/bin/python benchmarks/zhang2003_experiments.py [--trials 100] [--workers 2] [--skip-e4]
 
-``--jobs 2`` runs the experiments in two processes (one numpy thread each); use it only when
-the machine is otherwise idle. It prints every table and the "within 15 % of the CRLB" check.
+``--workers N`` runs the trials on a local Dask cluster of N processes (``--scheduler ADDRESS``:
+an existing cluster; both need ``planecal[distributed]``); the tables are the same bytes as
+in-process. It prints every table and the "within 15 % of the CRLB" check.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
-import io
-import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -58,29 +55,29 @@ def _tails(label: str, summary) -> str:
     return "\n".join(lines)
 
 
-def _run(name: str, trials: int, seed: int, e4_trials: int):
+def _run(name: str, trials: int, seed: int, e4_trials: int, runner=None):
     from planecal.sim.experiments import zhang2003 as z
 
     t0 = time.perf_counter()
     if name == "fig1":
-        out = z.fig1(trials=trials, seed=seed + 1)
+        out = z.fig1(trials=trials, seed=seed + 1, runner=runner)
     elif name == "fig2a":
-        out = z.fig2(trials=trials, seed=seed + 2, reading="principal-line")
+        out = z.fig2(trials=trials, seed=seed + 2, reading="principal-line", runner=runner)
     elif name == "fig2b":
-        out = z.fig2(trials=trials, seed=seed + 3, reading="fixed-y0")
+        out = z.fig2(trials=trials, seed=seed + 3, reading="fixed-y0", runner=runner)
     elif name == "table1":
         summ: list = []
-        out = z.table1(trials=trials, seed=seed + 4, summaries=summ)
+        out = z.table1(trials=trials, seed=seed + 4, summaries=summ, runner=runner)
         out = (out, [_tails(f"n_images={r.value:g}", s) for r, s in zip(out, summ) if min(
             r.f_neff, r.x0_neff, r.y0_neff) < 20])
     elif name == "table2":
-        out = z.table2_sim(trials=e4_trials, seed=seed + 5)
+        out = z.table2_sim(trials=e4_trials, seed=seed + 5, runner=runner)
     else:
         raise ValueError(name)
     return name, out, time.perf_counter() - t0
 
 
-def _confirm(cells: list[tuple[str, float]], trials: int, seed: int) -> list:
+def _confirm(cells: list[tuple[str, float]], trials: int, seed: int, runner=None) -> list:
     """Re-run single cells (experiment, swept value) with more trials and an independent seed."""
     from planecal.sim.experiments import zhang2003 as z
 
@@ -88,13 +85,13 @@ def _confirm(cells: list[tuple[str, float]], trials: int, seed: int) -> list:
     for k, (name, v) in enumerate(cells):
         sd = seed + 1000 + k
         if name == "fig1":
-            rows = z.fig1(trials=trials, seed=sd, sigmas=[v])
+            rows = z.fig1(trials=trials, seed=sd, sigmas=[v], runner=runner)
         elif name in ("fig2a", "fig2b"):
             rows = z.fig2(trials=trials, seed=sd, offsets=[v],
-                          reading="principal-line" if name == "fig2a" else "fixed-y0")
+                          reading="principal-line" if name == "fig2a" else "fixed-y0", runner=runner)
         elif name == "table1":
             summ: list = []
-            rows = z.table1(trials=trials, seed=sd, n_images=[int(v)], summaries=summ)
+            rows = z.table1(trials=trials, seed=sd, n_images=[int(v)], summaries=summ, runner=runner)
             print(_tails(f"re-run n_images={v:g}", summ[0]))
         else:
             raise ValueError(f"cannot confirm {name}")
@@ -103,16 +100,13 @@ def _confirm(cells: list[tuple[str, float]], trials: int, seed: int) -> list:
 
 
 def _confirm_csv(confirmed, path: Path) -> None:
-    from planecal._util import atomic_write_text
+    from planecal.sim.harness import write_csv
 
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
     cols = ["f_rms", "x0_rms", "y0_rms", "f_crlb", "x0_crlb", "y0_crlb", "failures", "trials", "f_nrms", "x0_nrms",
             "y0_nrms", "f_neff", "x0_neff", "y0_neff"]
-    w.writerow(["experiment", "variable", "value"] + cols)
-    for name, r in confirmed:
-        w.writerow([name, r.variable, f"{r.value:g}"] + [f"{getattr(r, c):.6g}" for c in cols])
-    atomic_write_text(path, buf.getvalue(), force=True)
+    write_csv(["experiment", "variable", "value"] + cols,
+              [[name, r.variable, f"{r.value:g}"] + [f"{getattr(r, c):.6g}" for c in cols] for name, r in confirmed],
+              path, force=True)
 
 
 def _check_15(rows) -> list[str]:
@@ -200,39 +194,33 @@ def _plot(results, figdir: Path) -> None:
 
 
 def _table2_csv(summary, path: Path) -> None:
-    from planecal._util import atomic_write_text
+    from planecal.sim.harness import write_csv
 
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["param", "truth", "rms", "mean_std", "crlb", "paper_std", "trials", "failures", "sigma0_mean",
-                "points_per_view"])
-    for r in summary.rows:
-        w.writerow([r.name, f"{r.truth:.10g}", f"{r.rms:.6g}", f"{r.mean_std:.6g}", f"{r.crlb:.6g}",
-                    f"{r.paper_std:.6g}", summary.trials, summary.failures, f"{summary.sigma0_mean:.6g}",
-                    f"{summary.points_per_view:.1f}"])
-    atomic_write_text(path, buf.getvalue(), force=True)
+    write_csv(["param", "truth", "rms", "mean_std", "crlb", "paper_std", "trials", "failures", "sigma0_mean",
+               "points_per_view"],
+              [[r.name, f"{r.truth:.10g}", f"{r.rms:.6g}", f"{r.mean_std:.6g}", f"{r.crlb:.6g}", f"{r.paper_std:.6g}",
+                summary.trials, summary.failures, f"{summary.sigma0_mean:.6g}", f"{summary.points_per_view:.1f}"]
+               for r in summary.rows], path, force=True)
 
 
 def _tilt_table(path: Path | None) -> str:
     """CRLB of f, x0, y0 vs the tilt of 5 views (8- and 4-parameter interior models), sigma 0.5."""
-    from planecal._util import atomic_write_text
     from planecal.sim.experiments import zhang2003 as z
+    from planecal.sim.harness import write_csv
 
     rows8 = z.crlb_vs_tilt()
     rows4 = z.crlb_vs_tilt(free=("fx", "fy", "cx", "cy"))
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["tilt_deg", "f_crlb", "x0_crlb", "y0_crlb", "f_crlb_4par", "x0_crlb_4par", "y0_crlb_4par",
-                "min_visible"])
+    records = []
     lines = ["CRLB (px) of 5 views at equal tilt, sigma 0.5 px; 8-parameter | 4-parameter (no distortion) model",
              f"{'tilt':>5} | {'f':>6} {'x0':>6} {'y0':>6} | {'f':>6} {'x0':>6} {'y0':>6} | visible"]
     for a, b in zip(rows8, rows4):
-        w.writerow([f"{a.tilt_deg:g}", f"{a.f:.4f}", f"{a.x0:.4f}", f"{a.y0:.4f}", f"{b.f:.4f}", f"{b.x0:.4f}",
-                    f"{b.y0:.4f}", f"{a.min_visible:.3f}"])
+        records.append([f"{a.tilt_deg:g}", f"{a.f:.4f}", f"{a.x0:.4f}", f"{a.y0:.4f}", f"{b.f:.4f}", f"{b.x0:.4f}",
+                        f"{b.y0:.4f}", f"{a.min_visible:.3f}"])
         lines.append(f"{a.tilt_deg:5g} | {a.f:6.2f} {a.x0:6.2f} {a.y0:6.2f} | {b.f:6.2f} {b.x0:6.2f} {b.y0:6.2f} | "
                      f"{a.min_visible:.2f}")
     if path is not None:
-        atomic_write_text(path, buf.getvalue(), force=True)
+        write_csv(["tilt_deg", "f_crlb", "x0_crlb", "y0_crlb", "f_crlb_4par", "x0_crlb_4par", "y0_crlb_4par",
+                   "min_visible"], records, path, force=True)
     return "\n".join(lines)
 
 
@@ -241,7 +229,8 @@ def main(argv=None) -> int:
     ap.add_argument("--trials", type=int, default=100, help="trials per swept value (paper: 100)")
     ap.add_argument("--e4-trials", type=int, default=20, help="trials of the E4 (Table 2) simulation")
     ap.add_argument("--seed", type=int, default=2003, help="master seed")
-    ap.add_argument("--jobs", type=int, default=1, help="worker processes (1 or 2)")
+    ap.add_argument("--workers", type=int, default=None, help="run the trials on a local Dask cluster of N processes")
+    ap.add_argument("--scheduler", default=None, help="run the trials on the Dask cluster at this address")
     ap.add_argument("--skip-e4", action="store_true", help="do not run the slow E4 simulation")
     ap.add_argument("--only", default="fig1,fig2a,fig2b,table1,table2", help="comma-separated experiments")
     ap.add_argument("--suffix", default="", help="suffix of the output names (e.g. _400 for a longer run)")
@@ -257,25 +246,17 @@ def main(argv=None) -> int:
     names = [n for n in args.only.split(",") if n]
     if args.skip_e4 and "table2" in names:
         names.remove("table2")
-    # longest first, so two workers balance
-    order = {"table1": 0, "table2": 1, "fig1": 2, "fig2a": 3, "fig2b": 4}
-    names.sort(key=lambda n: order[n])
+    from planecal.sim.executor import open_executor
+    from planecal.sim.harness import Runner
+
     t0 = time.perf_counter()
     results, times = {}, {}
-    if args.jobs > 1:
-        os.environ["PLANECAL_THREADS"] = "1"
-        os.environ.setdefault("OMP_NUM_THREADS", "1")
-        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-        with ProcessPoolExecutor(max_workers=args.jobs) as ex:
-            futs = [ex.submit(_run, n, args.trials, args.seed, args.e4_trials) for n in names]
-            for f in futs:
-                n, out, dt = f.result()
-                results[n], times[n] = out, dt
-    else:
-        for n in names:
-            _, out, dt = _run(n, args.trials, args.seed, args.e4_trials)
-            results[n], times[n] = out, dt
-            print(f"{n}: {dt:.0f} s", file=sys.stderr)
+    executor = open_executor(args.workers, args.scheduler, echo=lambda m: print(m, file=sys.stderr))
+    runner = Runner(executor)
+    for n in names:
+        _, out, dt = _run(n, args.trials, args.seed, args.e4_trials, runner)
+        results[n], times[n] = out, dt
+        print(f"{n}: {dt:.0f} s", file=sys.stderr)
 
     data = ROOT / "docs" / "data"
     figs = ROOT / "docs" / "figures"
@@ -325,7 +306,7 @@ def main(argv=None) -> int:
         flagged = [(c.split(":")[0], float(c.split(":")[1])) for c in args.confirm.split(",") if c]
     if flagged and args.confirm_trials > 0:
         t1 = time.perf_counter()
-        confirmed = _confirm(flagged, args.confirm_trials, args.seed)
+        confirmed = _confirm(flagged, args.confirm_trials, args.seed, runner)
         print(f"\nre-run of the cells outside 15 %, {args.confirm_trials} trials each, independent seeds "
               f"[{time.perf_counter() - t1:.0f} s]")
         for name, r in confirmed:
@@ -337,6 +318,7 @@ def main(argv=None) -> int:
     if not args.no_write and not args.suffix:
         _plot(results, figs)
     print("\n" + _tilt_table(None if args.no_write else data / "zhang2003_crlb_tilt.csv"))
+    executor.close()
     print(f"\ntotal {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     return 0
 

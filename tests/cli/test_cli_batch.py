@@ -102,6 +102,22 @@ def test_a_rig_and_a_camera_in_process(tmp_path):
     rig = load(out / "trinocular.json")
     confirm_equal(rig.cameras["cam1"].camera.params[1], 900.0, atol=10.0, what="the rig's focal length k")
     assert float(rows[1]["rms_px"]) == pytest.approx(rig.rms, rel=1e-5)
+    code, stdout, _ = run("batch", manifest, "-o", out)
+    again = _summary(out)
+    assert code == 0 and "0 done, 0 failed, 2 skipped" in stdout
+    assert [r["status"] for r in again] == ["skipped"] * 5 and again[2]["fx"] == rows[2]["fx"]
+
+
+def test_a_scheduler_nobody_listens_at_writes_nothing(tmp_path):
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    manifest = _manifest(tmp_path, ["a"])
+    code, _, err = run("batch", manifest, "-o", tmp_path / "out", "--scheduler", f"tcp://127.0.0.1:{port}")
+    no_traceback(err)
+    assert code == 2 and err.startswith("error: no Dask scheduler answers at") and not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize("body,message", [

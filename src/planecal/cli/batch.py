@@ -37,11 +37,6 @@ from .main import _setup_calibrate, command
 from .rig import _setup as _setup_rig
 from .simulate import TaskProgress, add_executor_options, cli_executor
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
-
 __all__ = ["Entry", "read_manifest", "run_entry", "SUMMARY_COLUMNS", "EXIT_SOME_FAILED"]
 
 #: Columns of ``DIR/summary.csv``.
@@ -182,6 +177,11 @@ def _entry(kind: str, k: int, raw, defaults: dict, base: Path) -> Entry:
 
 def read_manifest(path: str | Path) -> list[Entry]:
     """The entries of a manifest, validated (every error names the entry and the key)."""
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # Python 3.10: the same parser as the package tomli (a dependency there)
+        import tomli as tomllib
+
     p = Path(path)
     if not p.is_file():
         raise InputError(f"manifest {p}: no such file")
@@ -366,9 +366,11 @@ def cmd_batch(a) -> int:
         else:
             rows[e.name] = done
     n_failed = 0
-    out.mkdir(exist_ok=True)
-    if todo:
-        with cli_executor(a) as ex:
+    if not todo:
+        out.mkdir(exist_ok=True)
+    else:
+        with cli_executor(a) as ex:  # a scheduler that does not answer stops here: nothing is written
+            out.mkdir(exist_ok=True)
             bar = TaskProgress("batch", "entries", a.quiet)
             for n_done, (k, res) in enumerate(ex.as_completed(run_entry, todo), 1):
                 e = todo[k]
