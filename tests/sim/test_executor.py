@@ -43,12 +43,18 @@ def _square(x):
     return x * x
 
 
+def _buggy(x):
+    return 1 // (x - x)
+
+
 def test_map_runs_on_two_processes_and_keeps_the_order(dask2):
     assert dask2.workers == 2 and "local cluster" in dask2.description
     assert dask2.map(_square, list(range(20))) == [x * x for x in range(20)]
     pids = dask2.map(_pid_after, [0.3] * 6)
     assert len(set(pids)) == 2 and os.getpid() not in pids
     assert dask2.chunk_size(100) == 13 and InProcessExecutor().chunk_size(100) == 1
+    with pytest.raises(ZeroDivisionError):  # a bug in a task reaches the caller (after one retry)
+        dask2.map(_buggy, [1, 2, 3])
 
 
 @pytest.mark.parametrize("name", ["zhang2003-fig1", "weima1994-explicit"])
@@ -82,7 +88,11 @@ def test_a_killed_worker_costs_its_chunk_not_the_sweep(dask2):
 
     rows = exp.run(trials=2, seed=5, runner=Runner(dask2, chunk_size=1, progress=progress))
     assert killed and killed[0][0] < killed[0][1], "a worker was killed in the middle of the sweep"
-    assert not psutil.pid_exists(killed[0][2]) or psutil.Process(killed[0][2]).status() == psutil.STATUS_ZOMBIE
+    try:
+        gone = psutil.Process(killed[0][2]).status() == psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        gone = True
+    assert gone, "the worker process is dead"
     assert exp.to_csv(rows) == ref
     client.wait_for_workers(2, timeout=60)  # the nanny restarts the worker for the other tests
 

@@ -665,18 +665,23 @@ def _run_plan(trial, plan: _Plan, trials: int, seed, runner: Runner | None) -> l
     return (runner or Runner()).run(Study(partial(trial, plan), int(trials), seed))[0]
 
 
-def _trial_3d(plan: _Plan, rng: np.random.Generator, index: int) -> dict:
-    """One realisation: per method a failure message or, per plane, the 3-D, depth and lateral errors."""
+def _trial_planes(plan: _Plan, rng: np.random.Generator, index: int, *, per_plane) -> dict:
+    """One realisation: per method a failure message or ``per_plane(replica, cameras, plane)`` of every plane."""
     rep = simulate_replica(plan.config, rng)
     cams, fails = _calibrate_all(rep, plan.methods, plan.calibration, plan.correction_planes, plan.margin)
     out: dict = dict(fails)
     for m, cm in cams.items():
-        per_plane = []
-        for n in rep.plane_names:
-            e, inv, dz, dxy = _stereo_errors(rep, cm, n, components=True)
-            per_plane.append((_measure(e, inv), _measure(dz), _measure(dxy)))
-        out[m] = per_plane
+        out[m] = [per_plane(rep, cm, n) for n in rep.plane_names]
     return out
+
+
+def _plane_3d(rep: Replica, cams: dict, plane: str) -> tuple:
+    """The 3-D, depth and lateral errors of a plane's stereo points (:func:`_measure` each)."""
+    e, inv, dz, dxy = _stereo_errors(rep, cams, plane, components=True)
+    return _measure(e, inv), _measure(dz), _measure(dxy)
+
+
+_trial_3d = partial(_trial_planes, per_plane=_plane_3d)
 
 
 def run_3d(
@@ -867,23 +872,18 @@ def run_points(
 
 # ---------------------------------------------------------------------------------------------
 # E5: generating image coordinates
-def _trial_projection(plan: _Plan, rng: np.random.Generator, index: int) -> dict:
-    """One realisation: per method a failure message or, per plane, the projection errors of both cameras."""
-    rep = simulate_replica(plan.config, rng)
-    cams, fails = _calibrate_all(rep, plan.methods, plan.calibration, plan.correction_planes, plan.margin)
-    out: dict = dict(fails)
-    for m, cm in cams.items():
-        per_plane = []
-        for n in rep.plane_names:
-            errs = []
-            for c, cam in cm.items():
-                v = rep.view(c, n)
-                uv = cam.project_world(rep.recorded_points(n, v.ids))
-                errs.append(np.linalg.norm(uv - v.image_points, axis=1))
-            e = np.concatenate(errs)
-            per_plane.append(_measure(e, int(np.sum(~np.isfinite(e)))))
-        out[m] = per_plane
-    return out
+def _plane_projection(rep: Replica, cams: dict, plane: str) -> tuple:
+    """The errors of the generated image coordinates of a plane's points, both cameras pooled (:func:`_measure`)."""
+    errs = []
+    for c, cam in cams.items():
+        v = rep.view(c, plane)
+        uv = cam.project_world(rep.recorded_points(plane, v.ids))
+        errs.append(np.linalg.norm(uv - v.image_points, axis=1))
+    e = np.concatenate(errs)
+    return _measure(e, int(np.sum(~np.isfinite(e))))
+
+
+_trial_projection = partial(_trial_planes, per_plane=_plane_projection)
 
 
 def run_projection(
