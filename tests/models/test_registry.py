@@ -68,7 +68,7 @@ def test_select_model_refuses_terms_of_another_model():
     assert "K1, K2, P1, P2" in e.value.hint
     with pytest.raises(InputError, match="listed twice"):
         select_model("k1,k1")
-    with pytest.raises(InputError, match="must be names"):
+    with pytest.raises(InputError, match="must name terms"):
         select_model([1, 2])
 
 
