@@ -15,6 +15,7 @@ from planecal.solvers.factorization import (
     image_normalizer,
     mu_appendix_b,
     mu_sigma2,
+    _sigma2_objective,
     relative_homographies,
 )
 
@@ -85,16 +86,56 @@ def test_appendix_b_degenerates_on_a_nearly_diagonal_homology():
 
 
 def test_relative_homography_is_a_planar_homology():
-    """App. A: G = (A^j)^-1 A^1 has eigenvalues (1, 1, 1 + f^T e) once the scale mu is removed."""
+    """App. A: G = (A^j)^-1 A^1 is mu (I + e f^T), so G/mu - I has rank 1.
+
+    The rank is tested, not the double eigenvalue 1: a double eigenvalue moves by ~sqrt(|dG|)
+    under a perturbation dG (1e-8 for rounding errors of 1e-16), so it says nothing at 1e-8,
+    while sigma_2(G/mu - I) moves by |dG| only. Bound on sigma_2: Gt is a product of four
+    homographies, two of them inverted, so its relative rounding error is of order
+    eps (kappa(H_ij) + kappa(H_11)) (first-order perturbation of an inverse); we allow
+    4 eps times the sum of the four condition numbers (here ~3e-11; measured ~1e-15 on the
+    SkylakeX, Haswell, Sandybridge and Prescott OpenBLAS kernels, see docs/testing.md). A
+    wrong mu of relative error d gives sigma_2 ~ d, which is why the old refinement's 3.9e-8
+    (issue 7) fails it.
+    """
     sc = ueshiba_scene()
     obs = synthesize(sc, 0.0, np.random.default_rng(0))
     H = _homographies(sc, obs, np.random.default_rng(3))
     G = relative_homographies(H).reshape(-1, 3, 3)
     mu = mu_sigma2(G)
-    for g, m in zip(G, mu):
-        ev = np.sort(np.linalg.eigvals(g / m).real)
-        close = np.sort(np.abs(ev - 1.0))[:2]
-        confirm_equal(close, [0, 0], atol=1e-8, what="double eigenvalue 1 of the homology")
+    kappa = np.linalg.cond(H)  # (I, J)
+    eps = np.finfo(np.float64).eps
+    k = 0
+    for i in range(1, H.shape[0]):
+        for j in range(1, H.shape[1]):
+            s = np.linalg.svd(G[k] / mu[k] - np.eye(3), compute_uv=False)
+            tol = 4 * eps * (kappa[0, j] + kappa[i, j] + kappa[i, 0] + kappa[0, 0]) * s[0]
+            assert s[0] > 1e3 * tol  # a genuine homology, not the identity
+            confirm_equal(s[1:], [0, 0], atol=tol, what=f"sigma_2,3 of G/mu - I (camera {i}, pose {j})")
+            k += 1
+
+
+def test_sigma2_refinement_never_worse_than_its_seeds_on_exact_homologies():
+    """Issue 7: on exact homologies with a strong homology part (|e||f| up to 1e3) the old
+    golden-section search ended in a bracket that excluded the exact Appendix-B mu (its
+    eigenvalue-based coarse phase cannot resolve sigma_2 below ~sqrt(eps) sigma_1), and only
+    the seeds inside the bracket competed: mu was off by up to 7e-6 (relative) where
+    Appendix B is exact. Now every seed competes. Tolerance: G = mu (I + e f^T) is rounded to
+    ~eps |mu| (1 + |e||f|) per entry, which determines mu to the same relative order; we allow
+    20 eps (1 + |e||f|) (measured <= 0.6 of it on four OpenBLAS kernels)."""
+    rng = np.random.default_rng(13)
+    eps = np.finfo(np.float64).eps
+    for fs in (1.0, 10.0, 100.0, 1e3):
+        n = 100
+        e = rng.normal(size=(n, 3))
+        f = rng.normal(size=(n, 3)) * fs
+        mu = rng.uniform(0.2, 5.0, n) * rng.choice([-1.0, 1.0], n)
+        G = mu[:, None, None] * (np.eye(3) + e[:, :, None] * f[:, None, :])
+        r = np.linalg.norm(e, axis=1) * np.linalg.norm(f, axis=1)
+        mb = mu_appendix_b(G)
+        ms = mu_sigma2(G, mb)
+        confirm_equal(ms, mu, rtol=20 * eps * (1 + r), what=f"sigma_2 mu, |f| ~ {fs:g}")
+        assert np.all(_sigma2_objective(G, ms) <= _sigma2_objective(G, mb))
 
 
 @pytest.mark.parametrize("n_cameras", [3, 5])

@@ -216,10 +216,14 @@ def mu_sigma2(G: np.ndarray, mu0: np.ndarray | None = None, *, iterations: int =
     ``Gt - mu I = mu e f^T`` has rank 1 at the true ``mu``. Seeds: the Appendix-B value
     ``mu0``, the real parts of the three eigenvalues and the mean of the two closest ones;
     the best seed ``c`` is refined by a golden-section search on ``[0.7 c, 1.3 c]``, batched over
-    the homologies (``iterations`` in all, the first 30 with the cheaper eigenvalue-based
-    sigma_2; bracket ``0.6 * 0.618^42 |c| = 1e-9 |c|``); finally the bracket's midpoint
-    competes with the seeds that fall inside the bracket (on exact data the double eigenvalue
-    is the exact minimiser, where the objective is 0).
+    the homologies (``iterations`` in all; bracket ``0.6 * 0.618^42 |c| = 1e-9 |c|``). The first
+    20 steps use the cheaper eigenvalue-based sigma_2, which resolves sigma_2 only to
+    ``~sqrt(eps) sigma_1``; they stop at a bracket of ``4e-5 |c|``, where the objective still
+    differs across the bracket by far more than that resolution, and the exact SVD-based sigma_2
+    takes over. Finally the bracket's midpoint competes with **every** seed: on exact data the
+    Appendix-B value and the double eigenvalue are exact minimisers (objective ~eps), while the
+    bracket can only localise a V-shaped minimum to its width, so the refinement never returns
+    a worse value of the objective than its best seed.
 
     Parameters
     ----------
@@ -252,13 +256,12 @@ def mu_sigma2(G: np.ndarray, mu0: np.ndarray | None = None, *, iterations: int =
     obj = _sigma2_objective(G, cand)
     obj = np.where(np.isfinite(obj), obj, np.inf)
     c = cand[np.arange(n), np.argmin(obj, 1)]
-    coarse = min(30, iterations)
+    coarse = min(20, iterations)
     a, b = _golden(G, c - 0.3 * np.abs(c), c + 0.3 * np.abs(c), coarse, exact=False)
     a, b = _golden(G, a, b, iterations - coarse, exact=True)
-    mid = 0.5 * (a + b)
-    inside = (cand >= a[:, None]) & (cand <= b[:, None])
-    fin = np.concatenate([mid[:, None], np.where(inside, cand, mid[:, None])], 1)
+    fin = np.concatenate([(0.5 * (a + b))[:, None], cand], 1)
     fo = _sigma2_objective(G, fin)
+    fo = np.where(np.isfinite(fo), fo, np.inf)
     return fin[np.arange(n), np.argmin(fo, 1)]
 
 
