@@ -10,12 +10,12 @@ from planecal import DegenerateGeometryError, InputError
 from planecal.geometry import R_from_rotvec, estimate_homographies
 from planecal.sim.rig_scene import random_rig_scene, synthesize, ueshiba_scene
 from planecal.solvers.factorization import (
+    _sigma2_objective,
     board_normalizer,
     factorize_homographies,
     image_normalizer,
     mu_appendix_b,
     mu_sigma2,
-    _sigma2_objective,
     relative_homographies,
 )
 

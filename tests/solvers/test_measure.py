@@ -7,7 +7,7 @@ import pytest
 from test_twoplane import PAR, PINHOLE, SynthCamera, obs_from_pixels
 
 from planecal._errors import InputError
-from planecal.geometry import Pose
+from planecal.geometry import Pose, R_from_rotvec
 from planecal.models import Camera, PosedCamera
 from planecal.solvers.measure import intersect_lines, measure
 from planecal.solvers.twoplane import calibrate_twoplane
@@ -66,13 +66,61 @@ def test_parallel_rays_are_invalid_not_garbage():
     d = [[0, 0, 1], [0, 0, 1]]
     o2 = [[10, 0, 0], [10, 0, 0]]
     d2 = [[0, 0, 1], [1e-3, 0, 1]]
-    m = measure([_Lines(o1, d), _Lines(o2, d2)], [np.zeros((2, 2))] * 2)
+    m = measure([_Lines(o1, d), _Lines(o2, d2)], [np.zeros((2, 2))] * 2, min_angle_deg=0.0)
     assert m.valid.tolist() == [False, True]
     assert np.isnan(m.points[0]).all() and np.isnan(m.distance[0])
+    assert "parallel" in m.reason[0] and m.reason[1] == ""
     confirm_equal(m.points[1], [0, 0, -1e4], rtol=1e-9, atol=1e-6, what="nearly parallel but determined")
+    # ... but at 0.057 deg it is below the default triangulation angle (1 deg): invalid, with the reason
+    m = measure([_Lines(o1, d), _Lines(o2, d2)], [np.zeros((2, 2))] * 2)
+    assert m.valid.tolist() == [False, False]
+    confirm_equal(m.angle_deg[1], np.degrees(1e-3), rtol=1e-6, what="triangulation angle")
+    assert "triangulation angle 0.0573 deg below min_angle_deg = 1" in m.reason[1]
     # a missing observation (NaN pixel / invalid ray) leaves fewer than two rays
-    r = intersect_lines(np.array([o1, o2]), np.array([d, d2]), np.array([[True, True], [False, True]]))
+    r = intersect_lines(np.array([o1, o2]), np.array([d, d2]), np.array([[True, True], [False, True]]),
+                        min_angle_deg=0.0)
     assert r.valid.tolist() == [False, True] and r.n_rays.tolist() == [1, 2]
+    assert r.reason[0] == "fewer than two valid lines of sight (1)" and np.isnan(r.angle_deg[0])
+
+
+def test_same_camera_twice_or_at_one_place_measures_nothing(rng):
+    """Issue 7: the same camera twice (different pixels) gave its centre with valid = True and
+    distance 0; two cameras at one place give parallel lines of sight. Both have a
+    triangulation angle of 0 and are invalid, with the reason."""
+    L = _posed(SynthCamera(**LEFT, **PINHOLE))
+    X = _scene_points(rng, 50)
+    p = L.project_world(X)
+    m = measure([L, L], [p, p[::-1]])
+    assert not m.valid.any() and np.isnan(m.points).all() and np.isnan(m.distance).all()
+    confirm_equal(m.angle_deg, 0.0, atol=1e-6, what="angle at a common centre")
+    assert all("triangulation angle" in r for r in m.reason)
+    # a second camera at the same centre, turned by 10 degrees: correct correspondences
+    turn = Pose(R_from_rotvec([0.0, np.radians(10.0), 0.0]), np.zeros(3)) @ L.cam_from_world
+    M = PosedCamera(L.camera, turn)
+    m2 = measure([L, M], [p, M.project_world(X)])
+    assert not m2.valid.any()
+    assert np.nanmax(m2.angle_deg) < 1e-4
+
+
+def test_triangulation_angle_threshold():
+    """Two cameras 1 m from the points; baselines for 0.5 and 2 degrees: the default (1 degree)
+    rejects the first; min_angle_deg is an argument; nonsense values are refused."""
+    cam = Camera("pinhole", np.array([1000.0, 1000.0, 320.0, 240.0, 0.0]), (640, 480))
+    X = np.array([[0.0, 0.0, 1000.0], [20.0, -10.0, 1000.0]])
+    for deg, ok in ((0.5, False), (2.0, True)):
+        b = 2 * 1000.0 * np.tan(np.radians(deg) / 2)
+        A = PosedCamera(cam, Pose(np.eye(3), [b / 2, 0.0, 0.0]))
+        B = PosedCamera(cam, Pose(np.eye(3), [-b / 2, 0.0, 0.0]))
+        m = measure([A, B], [A.project_world(X), B.project_world(X)])
+        confirm_equal(m.angle_deg[0], deg, rtol=1e-9, what="angle on the axis")
+        assert m.valid.tolist() == [ok, ok]
+        if ok:
+            confirm_equal(m.points, X, atol=1e-8, what="triangulated")
+        loose = measure([A, B], [A.project_world(X), B.project_world(X)], min_angle_deg=0.25)
+        assert loose.valid.all()
+    for bad in (-1.0, 90.0, float("nan"), "one", True):
+        with pytest.raises(InputError, match="min_angle_deg"):
+            measure([A, B], [X[:, :2]] * 2, min_angle_deg=bad)
 
 
 def test_two_pinhole_cameras_triangulate_exactly(rng):

@@ -18,7 +18,8 @@ correction and is applied to corrected pixels), or one camera of a ``planecal-ri
 
 ``null`` in place of ``[u, v]`` marks a point the camera does not see. The output
 (``planecal-points3d``) holds ``points`` (N x 3, world frame of the cameras, ``null`` where
-undetermined), ``distance`` (closest-approach distance, same unit), ``valid`` and ``n_rays``.
+undetermined), ``distance`` (closest-approach distance, same unit), ``valid``, ``n_rays``,
+``reason`` (why a point is invalid) and ``angle_deg`` (triangulation angle).
 Commands register themselves with :func:`planecal.cli.main.command`.
 """
 
@@ -425,6 +426,8 @@ def cmd_measure(a) -> int:
             "distance": [float(x) if ok else None for x, ok in zip(m.distance, m.valid)],
             "valid": m.valid.tolist(),
             "n_rays": m.n_rays.tolist(),
+            "reason": list(m.reason),
+            "angle_deg": [float(x) if np.isfinite(x) else None for x in m.angle_deg],
         }
         if ids is not None:
             payload["ids"] = ids
@@ -450,8 +453,8 @@ def cmd_measure(a) -> int:
         else:
             print(f"0/{n} points measured")
         if nv < n:
-            eprint(f"warning: {n - nv} point(s) not measured (fewer than two valid lines of sight: outside a "
-                   "camera's valid region, not seen, or parallel rays)")
+            eprint(f"warning: {n - nv} point(s) not measured, e.g. point {labels[int(np.argmin(m.valid))]}: "
+                   f"{m.reason[int(np.argmin(m.valid))]}")
         if a.output:
             print(f"-> {a.output}")
     return 0

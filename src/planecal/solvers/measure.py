@@ -12,8 +12,20 @@ For each point, with the valid rays ``(o_k, d_k)`` (``|d_k| = 1``)::
 
 For two rays ``X`` is the midpoint of their common perpendicular. The reported distance is the
 length of that perpendicular (two rays) or the RMS distance of ``X`` from the rays (more).
-Points with fewer than two valid rays, or whose rays are (nearly) parallel (the 3x3 system is
-singular to ``rcond``), are invalid: NaN and ``valid = False``.
+
+A point is **invalid** (NaN, ``valid = False``, and ``reason`` says why) when
+
+* fewer than two valid lines of sight remain (not seen, outside a camera's valid region);
+* the 3x3 system is singular to ``rcond`` (exactly parallel lines of sight);
+* its **triangulation angle** is below ``min_angle_deg`` (default
+  :data:`MIN_TRIANGULATION_ANGLE_DEG` = 1 degree). The triangulation angle of a point is the
+  largest angle, over the pairs of its cameras, between the lines from the point to the two
+  perspective centres (the cameras' ``centre``, or the centre of a ``cam_from_world`` pose;
+  for a camera without either, its line-of-sight direction). It is 0 for the same camera
+  given twice or two cameras at one place, whatever the pixels: their lines of sight then
+  meet at the common centre (distance 0), an answer that measures nothing. The depth error
+  grows as ``1/angle``: at 1 degree, 0.1 px of noise at f = 1000 px already gives ~1 % of
+  the distance.
 """
 
 from __future__ import annotations
@@ -26,7 +38,9 @@ import numpy as np
 from .._errors import InputError
 from .._perf import single_threaded_blas
 
-__all__ = ["Measurement", "intersect_lines", "measure"]
+__all__ = ["Measurement", "MIN_TRIANGULATION_ANGLE_DEG", "intersect_lines", "measure"]
+
+MIN_TRIANGULATION_ANGLE_DEG = 1.0
 
 
 @dataclass
@@ -41,18 +55,27 @@ class Measurement:
         (N,) closest-approach distance (mm): for two rays the length of the common
         perpendicular, for more the RMS distance of the point from its rays.
     valid
-        (N,) False where fewer than two valid rays remain or the rays are parallel (NaN there).
+        (N,) False where fewer than two valid rays remain, the rays are parallel or the
+        triangulation angle is below the threshold (NaN there).
     n_rays
         (N,) number of valid rays used per point.
+    angle_deg
+        (N,) triangulation angle (degrees; see the module docstring), NaN with fewer than two
+        rays.
+    reason
+        (N,) why each point is invalid (``""`` for a valid point).
     """
 
     points: np.ndarray
     distance: np.ndarray
     valid: np.ndarray
     n_rays: np.ndarray
+    angle_deg: np.ndarray | None = None
+    reason: list[str] | None = None
 
 
-def intersect_lines(origins, dirs, valid=None, *, rcond: float = 1e-12) -> Measurement:
+def intersect_lines(origins, dirs, valid=None, *, rcond: float = 1e-12, centres=None,
+                    min_angle_deg: float = MIN_TRIANGULATION_ANGLE_DEG) -> Measurement:
     """Least-squares intersection of K lines per point, vectorised over N points.
 
     Parameters
@@ -64,6 +87,12 @@ def intersect_lines(origins, dirs, valid=None, *, rcond: float = 1e-12) -> Measu
     rcond
         Relative smallest eigenvalue of the 3x3 normal matrix below which the point is
         undetermined (parallel rays: ``1 - cos(angle) < rcond``).
+    centres
+        (K, 3) or (K, N, 3) perspective centres of the lines' cameras (world), NaN where
+        unknown: the triangulation angle is measured between the lines from the point to the
+        centres; without a centre, the line's direction is used.
+    min_angle_deg
+        Smallest accepted triangulation angle (degrees, >= 0); see the module docstring.
 
     Returns
     -------
@@ -73,7 +102,13 @@ def intersect_lines(origins, dirs, valid=None, *, rcond: float = 1e-12) -> Measu
     d = np.asarray(dirs, dtype=np.float64)
     if o.ndim != 3 or o.shape[-1] != 3 or d.shape != o.shape:
         raise InputError(f"origins and dirs must have the same shape (K, N, 3), got {o.shape} and {d.shape}")
-    with np.errstate(invalid="ignore", divide="ignore"):
+    try:
+        min_angle = float(min_angle_deg)
+    except (TypeError, ValueError):
+        min_angle = float("nan")
+    if isinstance(min_angle_deg, bool) or not (0.0 <= min_angle < 90.0):
+        raise InputError(f"min_angle_deg must be a number of degrees in [0, 90), got {min_angle_deg!r}")
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         d = d / np.linalg.norm(d, axis=-1, keepdims=True)
     ok = np.all(np.isfinite(o), -1) & np.all(np.isfinite(d), -1)
     if valid is not None:
@@ -86,10 +121,12 @@ def intersect_lines(origins, dirs, valid=None, *, rcond: float = 1e-12) -> Measu
     b = np.einsum("knij,knj->ni", P, o)
     n_rays = ok.sum(0)
     ev = np.linalg.eigvalsh(A)
-    good = (n_rays >= 2) & (ev[:, 0] > rcond * np.maximum(ev[:, 2], 1e-300))
+    solvable = (n_rays >= 2) & (ev[:, 0] > rcond * np.maximum(ev[:, 2], 1e-300))
     X = np.full((A.shape[0], 3), np.nan)
-    if good.any():
-        X[good] = np.linalg.solve(A[good], b[good][..., None])[..., 0]
+    if solvable.any():
+        X[solvable] = np.linalg.solve(A[solvable], b[solvable][..., None])[..., 0]
+    angle = _triangulation_angle(X, d, ok, centres)
+    good = solvable & (angle >= min_angle)
     r = X[None] - o
     perp = r - np.einsum("kni,kni->kn", r, d)[..., None] * d
     dist2 = np.where(ok, np.einsum("kni,kni->kn", perp, perp), 0.0)
@@ -98,11 +135,47 @@ def intersect_lines(origins, dirs, valid=None, *, rcond: float = 1e-12) -> Measu
         two = np.sqrt(dist2).sum(0)
     dist = np.where(n_rays == 2, two, rms)
     dist[~good] = np.nan
-    return Measurement(X, dist, good, n_rays)
+    X[~good] = np.nan
+    reason = [""] * len(good)
+    for k in np.flatnonzero(~good):  # invalid points only, to word their reason
+        if n_rays[k] < 2:
+            reason[k] = f"fewer than two valid lines of sight ({int(n_rays[k])})"
+        elif not solvable[k]:
+            reason[k] = "parallel lines of sight: the intersection is undetermined"
+        else:
+            reason[k] = (f"triangulation angle {angle[k]:.3g} deg below min_angle_deg = {min_angle:g} "
+                         "(the same camera twice, cameras at one place, or a point too far away)")
+    return Measurement(X, dist, good, n_rays, angle, reason)
+
+
+def _triangulation_angle(X, d, ok, centres) -> np.ndarray:
+    """(N,) largest angle (deg, in [0, 90]) between the lines of sight of each point's pairs of rays.
+
+    The line of ray k is taken from the point X to its camera centre where the centre is known
+    (and X is), else along the ray's direction ``d`` (K, N, 3). 0 when a centre coincides with
+    X (a point at a camera centre is not measured by that camera).
+    """
+    u = d.copy()
+    if centres is not None:
+        c = np.asarray(centres, dtype=np.float64)
+        c = np.broadcast_to(c[:, None, :] if c.ndim == 2 else c, d.shape)
+        have = np.all(np.isfinite(c), -1) & np.all(np.isfinite(X), -1)[None]
+        u = np.where(have[..., None], c - np.where(np.isfinite(X), X, 0.0)[None], d)
+    K = u.shape[0]
+    best = np.full(u.shape[1], np.nan)
+    for i in range(K):  # K (cameras) is small; vectorised over the points
+        for j in range(i + 1, K):
+            s = np.linalg.norm(np.cross(u[i], u[j]), axis=-1)
+            cth = np.abs(np.einsum("ni,ni->n", u[i], u[j]))
+            a = np.degrees(np.arctan2(s, cth))
+            a = np.where(ok[i] & ok[j], a, np.nan)
+            best = np.fmax(best, a)
+    return best
 
 
 @single_threaded_blas
-def measure(cameras: Sequence, pixels, *, rcond: float = 1e-12) -> Measurement:
+def measure(cameras: Sequence, pixels, *, rcond: float = 1e-12,
+            min_angle_deg: float = MIN_TRIANGULATION_ANGLE_DEG) -> Measurement:
     """Triangulate corresponding pixels of two or more cameras (any kind with ``rays``).
 
     Parameters
@@ -114,8 +187,10 @@ def measure(cameras: Sequence, pixels, *, rcond: float = 1e-12) -> Measurement:
     pixels
         K arrays (N, 2) of corresponding pixels (or one (K, N, 2) array); NaN marks a missing
         observation.
-    rcond
-        See :func:`intersect_lines`.
+    rcond, min_angle_deg
+        See :func:`intersect_lines`: points whose lines of sight are parallel or meet at a
+        triangulation angle below ``min_angle_deg`` (default 1 degree) are invalid, with the
+        reason in :attr:`Measurement.reason`.
 
     Returns
     -------
@@ -141,9 +216,23 @@ def measure(cameras: Sequence, pixels, *, rcond: float = 1e-12) -> Measurement:
     if len(shapes) != 1 or pix[0].ndim != 2 or pix[0].shape[1] != 2:
         raise InputError(f"pixels: expected K arrays of the same shape (N, 2), got {sorted(shapes)}")
     o, d, v = [], [], []
+    centres = np.stack([_centre(c) for c in cams])
     for cam, p in zip(cams, pix):
         oo, dd, vv = cam.rays(p)
         o.append(np.asarray(oo, dtype=np.float64))
         d.append(np.asarray(dd, dtype=np.float64))
         v.append(np.asarray(vv, dtype=bool) & np.all(np.isfinite(p), axis=1))
-    return intersect_lines(np.stack(o), np.stack(d), np.stack(v), rcond=rcond)
+    return intersect_lines(np.stack(o), np.stack(d), np.stack(v), rcond=rcond, centres=centres,
+                           min_angle_deg=min_angle_deg)
+
+
+def _centre(cam) -> np.ndarray:
+    """(3,) perspective centre of a camera in the world frame, NaN if it has none."""
+    c = getattr(cam, "centre", None)
+    if c is None and getattr(cam, "cam_from_world", None) is not None:
+        c = cam.cam_from_world.center
+    try:
+        c = np.asarray(c, dtype=np.float64).reshape(3)
+    except (TypeError, ValueError):
+        return np.full(3, np.nan)
+    return c
