@@ -43,7 +43,7 @@ from ._errors import FileFormatError, InputError
 from ._util import as_points, check_finite, read_json, write_json
 from .geometry.pose import Pose
 
-__all__ = ["View", "Observations", "RigObservations", "load_observations"]
+__all__ = ["View", "Observations", "RigObservations", "index_board", "load_observations"]
 
 FORMAT = "planecal-observations"
 RIG_FORMAT = "planecal-rig-observations"
@@ -253,8 +253,9 @@ class Observations:
     def board_index(self) -> tuple[np.ndarray, list[np.ndarray]]:
         """Unique board points and, per view, the index of each observed point in them.
 
-        Uses ``ids`` when every view has them; otherwise identifies points by equal object
-        coordinates (to 1e-9 relative).
+        Uses ``ids`` when every view has them (and checks that an id has the same object
+        coordinates in every view); otherwise identifies points by equal object coordinates
+        (to 1e-9 relative). See :func:`index_board`.
 
         Returns
         -------
@@ -262,33 +263,13 @@ class Observations:
             (M, 3) board points.
         index
             list of (N_v,) integer arrays.
+
+        Raises
+        ------
+        InputError
+            The same id with different object coordinates in two views (named).
         """
-        if self.views and all(v.ids is not None for v in self.views):
-            all_ids = np.concatenate([v.ids for v in self.views])
-            all_pts = np.concatenate([v.object_points for v in self.views])
-            uniq, first = np.unique(all_ids, return_index=True)
-            board = all_pts[first]
-            # consistency check: same id, same coordinates
-            pos = np.searchsorted(uniq, all_ids)
-            scale = max(np.abs(all_pts).max(), 1.0)
-            if np.abs(board[pos] - all_pts).max() > 1e-9 * scale:
-                raise InputError("the same point id has different object coordinates in different views")
-            out, k = [], 0
-            for v in self.views:
-                out.append(pos[k : k + len(v)])
-                k += len(v)
-            return board, out
-        all_pts = np.concatenate([v.object_points for v in self.views]) if self.views else np.zeros((0, 3))
-        scale = max(float(np.abs(all_pts).max(initial=0.0)), 1.0)
-        q = np.round(all_pts / (scale * 1e-9)).astype(np.int64)
-        _, first, inv = np.unique(q, axis=0, return_index=True, return_inverse=True)
-        board = all_pts[first]
-        inv = inv.reshape(-1)
-        out, k = [], 0
-        for v in self.views:
-            out.append(inv[k : k + len(v)])
-            k += len(v)
-        return board, out
+        return index_board(self.views, [f"view {v.name!r}" for v in self.views])
 
     def padded(self, *, with_index: bool = True):
         """Views padded to a common point count.
@@ -387,6 +368,14 @@ class RigObservations:
         names = {n for obs in self.cameras.values() for n in obs.names}
         return sorted(names, key=_natural_key)
 
+    def board_index(self) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Unique board points over every camera and view, and per view (cameras in order, then
+        their views) the index of each point; checks that the cameras agree on the board
+        (:func:`index_board`, the messages name camera, view and id)."""
+        views = [v for obs in self.cameras.values() for v in obs.views]
+        labels = [f"camera {c!r}, view {v.name!r}" for c, obs in self.cameras.items() for v in obs.views]
+        return index_board(views, labels)
+
     def to_dict(self) -> dict:
         return {
             "format": RIG_FORMAT,
@@ -405,6 +394,53 @@ class RigObservations:
         if not isinstance(cams, dict) or not cams:
             raise FileFormatError(f"{path}: 'cameras' must be a non-empty object")
         return cls({k: Observations.from_dict(v, f"{path}, camera {k!r}") for k, v in cams.items()})
+
+
+def index_board(views: Sequence[View], labels: Sequence[str]) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Unique board points of ``views`` and, per view, the index of each point in them.
+
+    With ``ids`` on every view, a point is identified by its id, and every occurrence of an id
+    must have the same object coordinates (to 1e-9 of the board's extent); otherwise points are
+    identified by equal object coordinates. ``labels`` name the views in the message (e.g.
+    ``"camera 'left', view '03'"``). This is the one consistency check of the board
+    description, for one camera (:meth:`Observations.board_index`) and for a rig
+    (:meth:`RigObservations.board_index`).
+
+    Raises
+    ------
+    InputError
+        The same id with different object coordinates in two views, naming the id, both views
+        and both coordinates.
+    """
+    views = list(views)
+    counts = np.array([len(v) for v in views], dtype=np.int64)
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    all_pts = np.concatenate([v.object_points for v in views]) if views else np.zeros((0, 3))
+    scale = max(float(np.abs(all_pts).max(initial=0.0)), 1.0)
+    if views and all(v.ids is not None for v in views):
+        all_ids = np.concatenate([v.ids for v in views])
+        _, first, pos = np.unique(all_ids, return_index=True, return_inverse=True)
+        pos = pos.reshape(-1)
+        board = all_pts[first]
+        dev = np.abs(board[pos] - all_pts).max(1, initial=0.0)
+        bad = np.flatnonzero(dev > 1e-9 * scale)
+        if len(bad):
+            k = int(bad[0])
+            k0 = int(first[pos[k]])
+            v0, v1 = (int(np.searchsorted(offsets, i, side="right")) - 1 for i in (k0, k))
+            raise InputError(
+                f"board point id {int(all_ids[k])} has object coordinates {np.round(all_pts[k0], 6).tolist()} "
+                f"in {labels[v0]} but {np.round(all_pts[k], 6).tolist()} in {labels[v1]} "
+                f"({len(np.unique(all_ids[bad]))} id(s) disagree)",
+                hint="every view (and every camera of a rig) must describe the same board: check the target "
+                "size and layout given for each camera",
+            )
+    else:
+        q = np.round(all_pts / (scale * 1e-9)).astype(np.int64)
+        _, first, pos = np.unique(q, axis=0, return_index=True, return_inverse=True)
+        pos = pos.reshape(-1)
+        board = all_pts[first]
+    return board, [pos[offsets[i] : offsets[i + 1]] for i in range(len(views))]
 
 
 def _natural_key(s: str):

@@ -38,3 +38,18 @@ def test_measure_with_the_same_camera_twice_measures_nothing(small_rig, tmp_path
     assert d["valid"] == [False, False] and d["points"] == [None, None]
     assert all("triangulation angle" in r for r in d["reason"])
     assert "0/2 points measured" in stdout and "triangulation angle" in err
+
+
+def test_rig_whose_cameras_disagree_on_the_board_is_refused(small_rig, tmp_path):
+    _, obs = small_rig
+    d = json.loads(obs.read_text())
+    for v in d["cameras"]["right"]["views"]:
+        v["object_points"] = [[2 * x, 2 * y, z] for x, y, z in v["object_points"]]
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(d))
+    out = tmp_path / "r.json"
+    code, _, err = run("calibrate-rig", bad, "-o", out)
+    no_traceback(err)
+    assert code == 2 and not out.exists()
+    assert "board point id 1 has object coordinates" in err
+    assert "camera 'left', view '1'" in err and "camera 'right', view '1'" in err

@@ -347,6 +347,32 @@ def test_too_few_poses_and_bad_arguments():
         calibrate_rig([1, 2])
 
 
+def test_cameras_that_disagree_on_the_board_are_refused():
+    """Issue 7: the same point ids with different object coordinates in two cameras (here
+    the board of camera cam2 described at twice its size) calibrated with exit 0 and a wrong
+    rig; now refused, naming the id, the cameras and the views (one check with the single
+    camera's board_index)."""
+    obs = _paper_obs()
+    cams = {}
+    for n, o in obs.cameras.items():
+        s = 2.0 if n == "cam2" else 1.0
+        cams[n] = Observations(o.image_size, [View(v.name, s * v.object_points, v.image_points, np.arange(len(v)))
+                                              for v in o.views])
+    with pytest.raises(InputError, match=r"board point id 0 has object coordinates .* in camera 'cam1', "
+                       r"view '001' but .* in camera 'cam2', view '001'") as exc:
+        calibrate_rig(cams)
+    assert "same board" in exc.value.hint
+    for method in ("smz",):
+        with pytest.raises(InputError, match="board point id"):
+            calibrate_rig(cams, method=method)
+    # consistent ids are accepted (and give the same result as coordinates without ids)
+    same = {n: Observations(o.image_size, [View(v.name, v.object_points, v.image_points, np.arange(len(v)))
+                                           for v in o.views]) for n, o in obs.cameras.items()}
+    a = calibrate_rig(same, distortion="none", refine=False)
+    b = calibrate_rig(obs, distortion="none", refine=False)
+    confirm_equal(a.cameras["cam2"].K, b.cameras["cam2"].K, atol=0, what="ids or coordinates")
+
+
 def test_accepts_dict_and_rig_observations():
     obs = _paper_obs()
     a = calibrate_rig(obs, distortion="none", refine=False)

@@ -56,7 +56,7 @@ from ..geometry.pose import Pose
 from ..geometry.rotation import left_jacobian_inverse, nearest_rotation, rotvec_from_R
 from ..models.base import get_model
 from ..models.camera import Camera, PosedCamera
-from ..observations import Observations, RigObservations, View
+from ..observations import Observations, RigObservations
 from ..optim.lm import LMOptions
 from ..optim.loss import make_loss
 from .bundle import BundleProblem, BundleSolution, BundleState, solve_bundle
@@ -458,6 +458,7 @@ def _prepare(rig: RigObservations) -> _RigData:
                 hint="check that camera's images (and the target description), or remove the camera",
             )
         check_views(o, where=f"camera {n!r}: ")
+    rig.board_index()  # the cameras must agree on the board (same id, same coordinates)
     frames = rig.frames
     fi = {f: j for j, f in enumerate(frames)}
     C, F = len(names), len(frames)
@@ -1108,11 +1109,7 @@ def calibrate_rig(
             raise InputError("board refinement needs the full joint refinement (refine='full')")
         if not (refine_board > 0):
             raise InputError(f"refine_board sigma must be positive, got {refine_board}")
-        tmp = Observations(
-            data.obs[0].image_size,
-            [View(f"{c}/{v.name}", v.object_points, v.image_points, v.ids) for c, v in zip(vc_list, views)],
-        )
-        board, index = tmp.board_index()
+        board, index = rig.board_index()  # views in the order of vc_list: cameras, then their views
         pidx = np.full(mask.shape, -1, dtype=np.int64)
         for i, ix in enumerate(index):
             pidx[i, : len(ix)] = ix
