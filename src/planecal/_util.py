@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import math
 import os
@@ -20,18 +21,85 @@ __all__ = ["as_points", "check_finite", "atomic_path", "atomic_write_text", "wri
 def as_points(a: Any, dim: int, name: str, *, min_count: int = 0) -> np.ndarray:
     """Return ``a`` as a float64 array of shape (N, dim), or raise :class:`InputError`.
 
-    The message gives the expected and the actual shape, and names the argument.
+    Only real numbers are accepted (see :func:`as_real_array`: no booleans, strings or other
+    objects, which numpy would silently turn into numbers); the message gives the expected and
+    the actual shape, or the offending value and its index, and names the argument.
     """
-    try:
-        arr = np.asarray(a, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name}: expected a numeric array of shape (N, {dim}): {exc}") from None
+    arr = as_real_array(a, name, f"a numeric array of shape (N, {dim})")
     if arr.ndim != 2 or arr.shape[1] != dim:
         raise InputError(f"{name}: expected shape (N, {dim}), got {arr.shape}")
     if arr.shape[0] < min_count:
         raise InputError(f"{name}: expected at least {min_count} points, got {arr.shape[0]}")
     check_finite(arr, name)
     return arr
+
+
+_NOT_NUMBERS = {"b": "booleans", "U": "strings", "S": "byte strings", "c": "complex numbers",
+                "M": "dates", "m": "time differences", "V": "records"}
+
+
+def _is_real(x: Any) -> bool:
+    return isinstance(x, int | float | np.integer | np.floating) and not isinstance(x, bool | np.bool_)
+
+
+def as_real_array(a: Any, name: str, expected: str = "a numeric array") -> np.ndarray:
+    """``a`` as a float64 array, accepting real numbers only, or raise :class:`InputError`.
+
+    ``np.asarray(..., dtype=float)`` turns ``True`` into 1, ``"3.5"`` into 3.5 and a JSON
+    ``[true, false]`` into a point: a coordinate that is a boolean, a string, ``null`` or an
+    object is refused here, naming the value and its index. An ndarray is checked by its dtype
+    (no cost); a nested list by the types of its items (C-level ``map``; only an invalid input
+    is searched for the index of its first bad item).
+    """
+    if isinstance(a, np.ndarray) and a.dtype.kind in "iuf":
+        return a.astype(np.float64, copy=False)
+    if isinstance(a, np.ndarray) and a.dtype.kind in _NOT_NUMBERS:
+        raise InputError(f"{name}: expected {expected}, got an array of {_NOT_NUMBERS[a.dtype.kind]}")
+    if isinstance(a, list | tuple):
+        try:
+            items = list(itertools.chain.from_iterable(a))
+        except TypeError:  # a flat sequence (or a mix of numbers and sequences)
+            items = list(a)
+        types = set(map(type, items))
+        ok_types = int | float | np.integer | np.floating | list | tuple | np.ndarray
+        if any(issubclass(t, bool | np.bool_) or not issubclass(t, ok_types) for t in types) or (
+                np.ndarray in types and _has_non_real_array(items)):
+            idx, value = _first_non_real(a)
+            what = "a boolean" if isinstance(value, bool | np.bool_) else "a string" if isinstance(value, str) else \
+                "null" if value is None else f"a {type(value).__name__}"
+            raise InputError(f"{name}: expected {expected}, got {value!r} ({what}) at index {idx}",
+                             hint="coordinates must be JSON numbers (not true/false, strings or null)")
+    try:
+        arr = np.asarray(a)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: expected {expected}: {exc}") from None
+    if arr.dtype.kind in "iuf":
+        return arr.astype(np.float64, copy=False)
+    if arr.dtype.kind == "O":
+        try:
+            idx, value = _first_non_real(a)
+        except TypeError:
+            raise InputError(f"{name}: expected {expected} (rows of equal length)") from None
+        raise InputError(f"{name}: expected {expected}, got {value!r} at index {idx}")
+    raise InputError(f"{name}: expected {expected}, got {_NOT_NUMBERS.get(arr.dtype.kind, arr.dtype.name)}")
+
+
+def _has_non_real_array(items) -> bool:
+    return any(isinstance(x, np.ndarray) and x.dtype.kind not in "iuf" for x in items)
+
+
+def _first_non_real(a: Any, prefix: tuple = ()) -> tuple[tuple, Any]:
+    """Index and value of the first item of a nested sequence that is not a real number
+    (error path only); raises TypeError if every item is a number (ragged nesting)."""
+    for i, x in enumerate(a):
+        if isinstance(x, list | tuple | np.ndarray) and not isinstance(x, str):
+            try:
+                return _first_non_real(x, prefix + (i,))
+            except TypeError:
+                continue
+        if not _is_real(x):
+            return prefix + (i,), x
+    raise TypeError("all items are numbers")
 
 
 def check_finite(arr: np.ndarray, name: str) -> None:

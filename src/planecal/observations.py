@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import FileFormatError, InputError
-from ._util import as_points, check_finite, read_json, write_json
+from ._util import as_points, as_real_array, check_finite, read_json, write_json
 from .geometry.pose import Pose
 
 __all__ = ["View", "Observations", "RigObservations", "index_board", "load_observations"]
@@ -94,6 +94,7 @@ class View:
                 f"{len(self.image_points)} image points"
             )
         if self.ids is not None:
+            as_real_array(self.ids, f"{where}: ids", "integers")  # no booleans or strings
             ids = np.asarray(self.ids)
             if ids.shape != (len(self.object_points),) or not np.issubdtype(ids.dtype, np.integer):
                 raise InputError(f"{where}: ids must be {len(self.object_points)} integers")
@@ -142,7 +143,10 @@ class View:
         if d.get("world_from_board") is not None:
             wb = d["world_from_board"]
             try:
-                pose = Pose(np.asarray(wb["R"], dtype=np.float64), np.asarray(wb["t"], dtype=np.float64))
+                pose = Pose(as_real_array(wb["R"], f"{where}: world_from_board.R"),
+                            as_real_array(wb["t"], f"{where}: world_from_board.t"))
+            except InputError as exc:
+                raise FileFormatError(exc.message, exc.hint) from None
             except (KeyError, TypeError, ValueError):
                 raise FileFormatError(f"{where}: world_from_board needs R (3x3) and t (3)") from None
             check_finite(np.concatenate([pose.R.ravel(), pose.t]), f"{where}: world_from_board")
@@ -179,17 +183,12 @@ class Observations:
     skipped: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        try:
-            w, h = (int(x) for x in self.image_size)
-        except (TypeError, ValueError):
-            raise InputError(f"image_size must be (width, height), got {self.image_size!r}") from None
-        if w <= 0 or h <= 0:
-            raise InputError(f"image_size must be positive, got {self.image_size!r}")
-        self.image_size = (w, h)
+        self.image_size = check_image_size(self.image_size)
         names = [v.name for v in self.views]
         dup = {n for n in names if names.count(n) > 1}
         if dup:
             raise InputError(f"duplicate view names: {sorted(dup)}")
+        check_inside_image(self.views, self.image_size)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -225,7 +224,7 @@ class Observations:
             View(n, np.asarray(o, dtype=np.float64).reshape(-1, 3), np.asarray(i, dtype=np.float64).reshape(-1, 2), d)
             for n, o, i, d in zip(names, object_points, image_points, ids)
         ]
-        return cls(tuple(image_size), views, **kw)
+        return cls(image_size, views, **kw)
 
     # ------------------------------------------------------------------ access
     def __len__(self) -> int:
@@ -394,6 +393,65 @@ class RigObservations:
         if not isinstance(cams, dict) or not cams:
             raise FileFormatError(f"{path}: 'cameras' must be a non-empty object")
         return cls({k: Observations.from_dict(v, f"{path}, camera {k!r}") for k, v in cams.items()})
+
+
+MAX_IMAGE_SIDE = 1 << 20
+"""Largest accepted image width or height (pixels): beyond any sensor, and small enough that
+pixel arithmetic stays far from overflow."""
+
+IMAGE_MARGIN_PX = 0.5
+IMAGE_MARGIN_FRACTION = 0.01
+"""A point may lie outside the image area ``[-0.5, W - 0.5] x [-0.5, H - 0.5]`` (pixel centres
+at integers) by at most ``IMAGE_MARGIN_PX + IMAGE_MARGIN_FRACTION * W`` (resp. ``H``): sub-pixel
+detectors and undistortion can place a corner slightly beyond the border, while a point
+further out means a wrong ``image_size`` (or points in other units)."""
+
+
+def check_image_size(value) -> tuple[int, int]:
+    """``(width, height)`` as two positive integers (pixels), or :class:`InputError`.
+
+    Booleans, strings, fractions and sizes above :data:`MAX_IMAGE_SIDE` are refused.
+    """
+    msg = f"image_size must be (width, height): two positive integers (pixels), got {value!r}"
+    if isinstance(value, str | bytes | dict) or value is None:
+        raise InputError(msg)
+    try:
+        size = as_real_array(list(value), "image_size", "(width, height)")
+    except InputError:
+        raise InputError(msg) from None
+    except TypeError:
+        raise InputError(msg) from None
+    if size.shape != (2,) or not np.all(np.isfinite(size)) or np.any(size != np.round(size)) or np.any(size <= 0):
+        raise InputError(msg)
+    if np.any(size > MAX_IMAGE_SIDE):
+        raise InputError(f"image_size {value!r} is larger than {MAX_IMAGE_SIDE} pixels on a side",
+                         hint="give the image size in pixels")
+    return int(size[0]), int(size[1])
+
+
+def check_inside_image(views: Sequence[View], image_size: tuple[int, int]) -> None:
+    """Every image point lies inside the image (with the margin of :data:`IMAGE_MARGIN_FRACTION`).
+
+    Raises
+    ------
+    InputError
+        Naming the first view with a point outside, the point and the image size.
+    """
+    if not views:
+        return
+    size = np.asarray(image_size, dtype=np.float64)
+    margin = IMAGE_MARGIN_PX + IMAGE_MARGIN_FRACTION * size
+    lo, hi = -0.5 - margin, size - 0.5 + margin
+    for v in views:  # one vectorised test per view
+        out = np.any((v.image_points < lo) | (v.image_points > hi), axis=1)
+        if out.any():
+            k = int(np.argmax(out))
+            u, w = v.image_points[k]
+            raise InputError(
+                f"view {v.name!r}: image point {k} ({u:.6g}, {w:.6g}) lies outside the declared "
+                f"{image_size[0]} x {image_size[1]} image ({int(out.sum())} of its {len(v)} points do)",
+                hint="check image_size (width, height in pixels) and that the image points are pixels",
+            )
 
 
 def index_board(views: Sequence[View], labels: Sequence[str]) -> tuple[np.ndarray, list[np.ndarray]]:

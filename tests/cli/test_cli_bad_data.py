@@ -53,3 +53,41 @@ def test_rig_whose_cameras_disagree_on_the_board_is_refused(small_rig, tmp_path)
     assert code == 2 and not out.exists()
     assert "board point id 1 has object coordinates" in err
     assert "camera 'left', view '1'" in err and "camera 'right', view '1'" in err
+
+
+ZHANG = DATA / "zhang1998"
+
+
+@pytest.fixture(scope="module")
+def zhang_obs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("zhang") / "obs.json"
+    code, _, err = run("convert", "zhang1998", ZHANG, "-o", out)
+    assert code == 0, err
+    return out
+
+
+def test_boolean_or_string_coordinate_is_refused(zhang_obs, tmp_path):
+    for bad, word in (([True, False], "a boolean"), (["310.5", 200.0], "a string")):
+        d = json.loads(zhang_obs.read_text())
+        d["views"][0]["image_points"][3] = bad
+        path = tmp_path / "bad.json"
+        path.write_text(json.dumps(d))
+        out = tmp_path / "c.json"
+        code, _, err = run("calibrate", path, "-o", out)
+        no_traceback(err)
+        assert code == 2 and not out.exists(), err
+        assert "view 'data1'" in err and "image_points" in err and f"({word}) at index (3, 0)" in err
+
+
+def test_points_outside_the_declared_image_are_refused(zhang_obs, tmp_path):
+    out = tmp_path / "z.json"
+    code, _, err = run("convert", "zhang1998", ZHANG, "--image-size", "10x10", "-o", out)
+    no_traceback(err)
+    assert code == 2 and not out.exists()
+    assert "view 'data1'" in err and "outside the declared 10 x 10 image" in err
+    d = json.loads(zhang_obs.read_text())
+    d["image_size"] = [64, 48]
+    path = tmp_path / "small.json"
+    path.write_text(json.dumps(d))
+    code, _, err = run("calibrate", path, "-o", out)
+    assert code == 2 and not out.exists() and "outside the declared 64 x 48 image" in err

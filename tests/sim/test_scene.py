@@ -163,8 +163,10 @@ def test_synthesize_drop_outside_and_design():
     B = planar_grid(40, 40, 18.0)  # larger than the field of view
     pose = paper_poses()[0]
     kept = synthesize(cam, [pose], B, 0.0, None).views[0]
-    full = synthesize(cam, [pose], B, 0.0, None, drop_outside=False).views[0]
-    assert len(kept) < len(full) == 1600
+    # issue 7: observations hold points inside the declared image only (one rule for every path)
+    with pytest.raises(InputError, match="view 'img01': image point .* outside the declared 1300 x 1030 image"):
+        synthesize(cam, [pose], B, 0.0, None, drop_outside=False)
+    assert len(kept) < 1600
     assert inside_image(kept.image_points, cam.image_size).all()
     design = B + 0.25
     v = synthesize(cam, [pose], B, 0.0, None, design=design).views[0]

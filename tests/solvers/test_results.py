@@ -25,7 +25,7 @@ def test_linear_result_with_nan_std_round_trips(tmp_path, rng):
     gx, gy = np.meshgrid(np.arange(8) * 20.0 - 70, np.arange(6) * 20.0 - 50)
     board = np.c_[gx.ravel(), gy.ravel(), np.zeros(48)]
     m = get_model("pinhole")
-    p = [900.0, 1200.0, 256.0, 250.0, 0.0]
+    p = [900.0, 1200.0, 330.0, 330.0, 0.0]  # every point inside the 512 x 512 image
     cam = Pose(R_from_rotvec([0.1, -0.15, 0.02]), np.array([10.0, -5.0, 0.0]))
     views = []
     for z in (400.0, 600.0):
