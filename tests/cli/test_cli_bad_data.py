@@ -91,3 +91,26 @@ def test_points_outside_the_declared_image_are_refused(zhang_obs, tmp_path):
     path.write_text(json.dumps(d))
     code, _, err = run("calibrate", path, "-o", out)
     assert code == 2 and not out.exists() and "outside the declared 64 x 48 image" in err
+
+
+def test_fifty_pixel_noise_gives_warnings_in_summary_and_file(tmp_path):
+    """Issue 7: 50 px noise calibrated with exit 0 and no warning; the numbers are still
+    written (exit 0) but the summary and the result file say why not to trust them."""
+    import numpy as np
+
+    from planecal.models.camera import Camera
+    from planecal.sim.scene import planar_grid, random_views, synthesize
+
+    cam = Camera("opencv5", np.array([800.0, 800.0, 639.5, 479.5, 0, 0, 0, 0, 0, 0]), (1280, 960))
+    B = planar_grid(9, 6, 30.0)
+    rng = np.random.default_rng(7)
+    poses = random_views(rng, 10, cam, B, distance=(500, 700), tilt_deg=(20, 40), min_visible=1.0)
+    obs = tmp_path / "noisy.json"
+    synthesize(cam, poses, B, 50.0, rng).save(obs)
+    out = tmp_path / "cam.json"
+    code, stdout, err = run("calibrate", obs, "-o", out)
+    no_traceback(err)
+    assert code == 0, err
+    warnings = json.loads(out.read_text())["warnings"]
+    assert any("reprojection RMS" in w for w in warnings) and any("poorly determined" in w for w in warnings)
+    assert stdout.count("WARNING: ") == len(warnings)

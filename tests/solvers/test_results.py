@@ -43,3 +43,60 @@ def test_linear_result_with_nan_std_round_trips(tmp_path, rng):
         assert (math.isnan(s) and math.isnan(back.std[k])) or s == back.std[k]
     np.testing.assert_array_equal(back.camera.params, res.camera.params)
     assert back.cam_from_world is not None and back.method == res.method
+
+
+# ------------------------------------------------------------------ warnings (issue 7)
+def _noisy_calibration(sigma):
+    """10 views of a 9 x 6 board by an 800 px camera (1280 x 960), pixel noise ``sigma``."""
+    from planecal import calibrate
+    from planecal.models.camera import Camera
+    from planecal.sim.scene import planar_grid, random_views, synthesize
+
+    cam = Camera("opencv5", np.array([800.0, 800.0, 639.5, 479.5, 0, 0, 0, 0, 0, 0]), (1280, 960))
+    B = planar_grid(9, 6, 30.0)
+    rng = np.random.default_rng(7)
+    poses = random_views(rng, 10, cam, B, distance=(500, 700), tilt_deg=(20, 40), min_visible=1.0)
+    return calibrate(synthesize(cam, poses, B, sigma, rng))
+
+
+def test_a_result_far_from_plausible_carries_warnings(tmp_path):
+    """Issue 7: 50 px noise gave fx far from the truth with exit 0 and no warning. Now the
+    result (and its file, and the summary) says: RMS 129 x detector noise, fx and fy poorly
+    determined (40 % std), implausible aspect. At 0.3 px noise there is no warning."""
+    from planecal.report.summary import format_calibration
+
+    good = _noisy_calibration(0.3)
+    assert good.warnings == []
+    bad = _noisy_calibration(50.0)
+    text = "\n".join(bad.warnings)
+    assert "reprojection RMS 64.5 px is 129 times the noise" in text
+    assert "fx = 2429 ± 981 px is poorly determined (40% standard deviation)" in text
+    assert "aspect ratio" in text
+    summary = format_calibration(bad)
+    assert summary.count("WARNING: ") == len(bad.warnings) == 4
+    back = CalibrationResult.from_dict(json.loads(bad.save(tmp_path / "bad.json").read_text()))
+    assert back.warnings == bad.warnings
+    # a file written before the field existed loads, without warnings
+    d = json.loads((tmp_path / "bad.json").read_text())
+    del d["warnings"]
+    assert CalibrationResult.from_dict(d).warnings == []
+
+
+def test_quality_warning_thresholds():
+    from planecal.models.camera import Camera
+    from planecal.solvers.results import quality_warnings
+
+    def cam(fx, fy, cx, cy):
+        return Camera("pinhole", np.array([fx, fy, cx, cy, 0.0]), (640, 480))
+
+    assert quality_warnings(cam(800, 800, 320, 240), {"fx": 8.0, "fy": 8.0}, 4.9) == []
+    w = quality_warnings(cam(271, 271, 320, -103), {"fx": 61.0, "fy": 1.0}, 0.4, where="camera 'a': ")
+    assert len(w) == 2
+    assert w[0].startswith("camera 'a': the principal point (320.0, -103.0) lies outside the 640 x 480 image")
+    assert "fx = 271 ± 61 px is poorly determined (23% standard deviation)" in w[1]
+    assert quality_warnings(cam(800, 800, -0.5, 479.5), {}, 0.1) == []  # on the border of the image area
+    assert "outside" in quality_warnings(cam(800, 800, 639.6, 240), {}, 0.1)[0]
+    assert "RMS 5.1 px is 10 times" in quality_warnings(cam(800, 800, 320, 240), {}, 5.1)[0]
+    assert "non-positive focal length" in quality_warnings(cam(-800, 800, 320, 240), {}, 0.1)[0]
+    assert "aspect ratio fy/fx = 0.4" in quality_warnings(cam(800, 320, 320, 240), {}, 0.1)[0]
+    assert quality_warnings(cam(800, 800, 320, 240), {"fx": float("nan")}, float("nan")) == []

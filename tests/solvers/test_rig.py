@@ -373,6 +373,30 @@ def test_cameras_that_disagree_on_the_board_are_refused():
     confirm_equal(a.cameras["cam2"].K, b.cameras["cam2"].K, atol=0, what="ids or coordinates")
 
 
+def test_rig_result_with_far_too_large_residuals_carries_warnings(tmp_path):
+    """Issue 7: 8 px noise (RMS ~11 px) is not detector noise; every camera's result says so,
+    in the result, its file and the summary. The noise-free rig has no warning."""
+    from planecal.report.summary import format_rig
+
+    obs = _paper_obs()
+    assert calibrate_rig(obs, distortion="none", refine=False).warnings == []
+    rng = np.random.default_rng(5)
+    cams = {}
+    for n, o in obs.cameras.items():
+        views = []
+        for v in o.views:
+            img = v.image_points + rng.normal(0, 8.0, v.image_points.shape)
+            keep = np.all((img > 0) & (img < 511), axis=1)
+            views.append(View(v.name, v.object_points[keep], img[keep]))
+        cams[n] = Observations(o.image_size, views)
+    res = calibrate_rig(cams, distortion="none")
+    rms_warn = [w for w in res.warnings if "reprojection RMS" in w]
+    assert [w.split(":")[0] for w in rms_warn] == ["camera 'cam1'", "camera 'cam2'", "camera 'cam3'"]
+    assert format_rig(res).count("WARNING: ") == len(res.warnings)
+    back = RigResult.load(res.save(tmp_path / "rig.json"))
+    assert back.warnings == res.warnings
+
+
 def test_accepts_dict_and_rig_observations():
     obs = _paper_obs()
     a = calibrate_rig(obs, distortion="none", refine=False)

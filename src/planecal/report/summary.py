@@ -50,6 +50,7 @@ def format_calibration(result: CalibrationResult, *, worst: int = 3) -> str:
     if result.board is not None:
         bs = result.board_std
         lines.append(f"board refined: {len(result.board)} points, median std {np.median(bs):.3g} (board units)")
+    lines += [f"WARNING: {w}" for w in result.warnings]
     return "\n".join(lines)
 
 
@@ -86,4 +87,5 @@ def format_rig(rig) -> str:
         lines.append(f"note: initialisation fell back to {fb}")
     if rig.outliers:
         lines.append(f"{len(rig.outliers)} point(s) with a residual above 3 sigma0 (kept; see the result file)")
+    lines += [f"WARNING: {w}" for w in rig.warnings]
     return "\n".join(lines)

@@ -44,7 +44,7 @@ from ..geometry.rotation import nearest_rotation
 from ..models.camera import Camera
 from ..observations import Observations
 from ..optim.lm import LMOptions, SchurSystem, levenberg_marquardt, schur_covariance
-from .results import CalibrationResult
+from .results import CalibrationResult, quality_warnings
 
 __all__ = [
     "MMatrixEstimate",
@@ -239,6 +239,7 @@ def linear_result(
         options=options,
         cam_from_world=cam_from_world,
         method=method,
+        warnings=quality_warnings(camera, std, rms),
     )
 
 

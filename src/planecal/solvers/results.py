@@ -15,10 +15,57 @@ from ..geometry.pose import Pose
 from ..models.camera import Camera
 from ..models.photogrammetric import to_paper_frame
 
-__all__ = ["CalibrationResult", "CAMERA_FORMAT", "RESULT_VERSION", "nan_to_none", "result_from_bundle"]
+__all__ = ["CalibrationResult", "CAMERA_FORMAT", "RESULT_VERSION", "nan_to_none", "quality_warnings",
+           "result_from_bundle"]
 
 CAMERA_FORMAT = "planecal-camera"
 RESULT_VERSION = 1
+
+# Thresholds of the result warnings (docs/user_guide.md, "Warnings in a result").
+DETECTOR_NOISE_PX = 0.5
+"""Noise of a sub-pixel corner detector on sharp images: at most about 0.5 px (typically 0.02-0.3 px)."""
+RMS_WARNING_FACTOR = 10.0
+"""A reprojection RMS above ``RMS_WARNING_FACTOR * DETECTOR_NOISE_PX`` (5 px) is not detector noise:
+wrong detections or correspondences, a wrong target size, or a lens model that does not fit."""
+FOCAL_REL_STD_WARNING = 0.05
+"""A focal length whose standard deviation exceeds 5 % of it is not determined by the views (a
+good calibration gives 0.1-1 %); the value may be many sigma from the truth."""
+ASPECT_RANGE = (0.5, 2.0)
+"""Plausible range of ``fy / fx`` (pixel aspect ratio): outside it the estimate is implausible."""
+
+
+def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where: str = "") -> list[str]:
+    """Warnings about a calibration that converged but whose numbers should not be trusted.
+
+    Checks (thresholds in this module): the principal point lies outside the image area
+    ``[-0.5, W - 0.5] x [-0.5, H - 0.5]``; a non-positive focal length or an aspect ratio
+    ``fy/fx`` outside :data:`ASPECT_RANGE`; the reprojection RMS exceeds
+    ``RMS_WARNING_FACTOR * DETECTOR_NOISE_PX``; the relative standard deviation of ``fx`` or
+    ``fy`` exceeds :data:`FOCAL_REL_STD_WARNING`. ``where`` prefixes each message (e.g.
+    ``"camera 'left': "``).
+    """
+    out = []
+    K = camera.K
+    fx, fy, cx, cy = float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2])
+    W, H = camera.image_size
+    if not (-0.5 <= cx <= W - 0.5 and -0.5 <= cy <= H - 0.5):
+        out.append(f"{where}the principal point ({cx:.1f}, {cy:.1f}) lies outside the {W} x {H} image: the "
+                   "views do not determine it (add views tilted in varied directions, or fix it at the centre)")
+    if not (fx > 0 and fy > 0):
+        out.append(f"{where}non-positive focal length (fx = {fx:.4g}, fy = {fy:.4g})")
+    elif not (ASPECT_RANGE[0] <= fy / fx <= ASPECT_RANGE[1]):
+        out.append(f"{where}implausible aspect ratio fy/fx = {fy / fx:.3g} (fx = {fx:.4g}, fy = {fy:.4g})")
+    limit = RMS_WARNING_FACTOR * DETECTOR_NOISE_PX
+    if np.isfinite(rms) and rms > limit:
+        out.append(f"{where}the reprojection RMS {rms:.3g} px is {rms / DETECTOR_NOISE_PX:.0f} times the noise of a "
+                   f"sub-pixel corner detector (<= {DETECTOR_NOISE_PX} px): check the detections, the target size "
+                   "and the lens model")
+    for name, f in (("fx", fx), ("fy", fy)):
+        s = std.get(name)
+        if s is not None and np.isfinite(s) and f > 0 and s > FOCAL_REL_STD_WARNING * f:
+            out.append(f"{where}{name} = {f:.4g} ± {s:.3g} px is poorly determined ({s / f:.0%} standard deviation): "
+                       "the estimate may be far from the truth")
+    return out
 
 
 def nan_to_none(obj):
@@ -88,6 +135,10 @@ class CalibrationResult:
         ``cam_from_world @ world_from_board`` of each view. None otherwise.
     method
         Name of the method that produced the result (``"bundle"``, ``"tsai"``, ...).
+    warnings
+        Reasons not to trust the numbers although the optimiser converged (principal point
+        outside the image, RMS far above detector noise, poorly determined focal length; see
+        :func:`quality_warnings`). Saved in the file; empty for a sound result.
     """
 
     camera: Camera
@@ -112,6 +163,7 @@ class CalibrationResult:
     options: dict = field(default_factory=dict)
     cam_from_world: Pose | None = None
     method: str = "bundle"
+    warnings: list[str] = field(default_factory=list)
 
     # ------------------------------------------------------------------ convenience
     @property
@@ -187,6 +239,7 @@ class CalibrationResult:
             "outliers": [list(o) for o in self.outliers],
             "options": self.options,
             "method": self.method,
+            "warnings": list(self.warnings),
         }
         if self.cam_from_world is not None:
             d["cam_from_world"] = self.cam_from_world.to_dict()
@@ -236,6 +289,7 @@ class CalibrationResult:
                 options=d.get("options", {}),
                 cam_from_world=None if d.get("cam_from_world") is None else Pose.from_dict(d["cam_from_world"]),
                 method=str(d.get("method", "bundle")),
+                warnings=[str(w) for w in d.get("warnings", [])],  # absent in older files: none
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise FileFormatError(f"{where}: malformed camera result ({exc})") from None
@@ -274,12 +328,14 @@ def result_from_bundle(
         big = (np.abs(res).max(-1) > thr) & mask
         for i, k in zip(*np.nonzero(big)):
             outliers.append((names[i], int(k), float(np.sqrt(sq[i, k]))))
+    std = {n: float(s) for n, s in zip(lens.param_names, sol.camera_std(0))}
+    rms = float(np.sqrt(np.sum(sq * mask) / max(mask.sum(), 1)))
     return CalibrationResult(
         camera=cam,
-        std={n: float(s) for n, s in zip(lens.param_names, sol.camera_std(0))},
+        std=std,
         free_names=[lens.param_names[i] for i in cb.free_idx],
         covariance=sol.camera_cov(0),
-        rms=float(np.sqrt(np.sum(sq * mask) / max(mask.sum(), 1))),
+        rms=rms,
         sigma0=sol.sigma0,
         redundancy=int(sol.problem.redundancy),
         view_names=names,
@@ -295,4 +351,5 @@ def result_from_bundle(
         options=options,
         cam_from_world=cam_from_world,
         method=method,
+        warnings=quality_warnings(cam, std, rms),
     )

@@ -62,6 +62,7 @@ from ..optim.loss import make_loss
 from .bundle import BundleProblem, BundleSolution, BundleState, solve_bundle
 from .factorization import FactorizationResult, _rq_camera, factorize_homographies, image_normalizer
 from .plane_pose import poses_from_homographies, relative_pose_average
+from .results import quality_warnings
 from .single import DEFAULT_DISTORTION, check_views, select_model
 from .smz import average_poses, camera_block, smz_initialize
 from .zhang_iac import zhang_intrinsics
@@ -246,6 +247,9 @@ class RigResult:
         ``"factorization"`` or ``"smz"``.
     board, board_std
         Refined board points and their standard deviations (board refinement), else None.
+    warnings
+        Reasons not to trust the numbers although the refinement converged, per camera
+        (:func:`~planecal.solvers.results.quality_warnings`); saved in the file.
     """
 
     cameras: dict[str, RigCamera]
@@ -269,6 +273,7 @@ class RigResult:
     method: str = "factorization"
     board: np.ndarray | None = None
     board_std: np.ndarray | None = None
+    warnings: list[str] = field(default_factory=list)
 
     # ------------------------------------------------------------------ convenience
     @property
@@ -339,6 +344,7 @@ class RigResult:
             "initial": self.initial,
             "outliers": [list(o) for o in self.outliers],
             "options": self.options,
+            "warnings": list(self.warnings),
         }
         if self.board is not None:
             d["board"] = {"points": self.board.tolist(), "std": self.board_std.tolist()}
@@ -384,6 +390,7 @@ class RigResult:
                 method=str(d.get("method", "factorization")),
                 board=None if board is None else np.asarray(board["points"], dtype=np.float64),
                 board_std=None if board is None else np.asarray(board["std"], dtype=np.float64),
+                warnings=[str(w) for w in d.get("warnings", [])],  # absent in older files: none
             )
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise FileFormatError(f"{where}: malformed rig result ({type(exc).__name__}: {exc})") from None
@@ -1208,6 +1215,11 @@ def _rig_cameras(data, problem, params, res, per_view, n_v, cam_rms, names, opti
     return out
 
 
+def _rig_warnings(cams: dict[str, RigCamera]) -> list[str]:
+    """:func:`~planecal.solvers.results.quality_warnings` of every camera, named."""
+    return [w for n, c in cams.items() for w in quality_warnings(c.camera, c.std, c.rms, where=f"camera {n!r}: ")]
+
+
 def _init_record(init: RigInit) -> dict:
     return dict(init.diagnostics)
 
@@ -1241,6 +1253,7 @@ def _result_unrefined(data, problem, state, names, ref_name, init, initial, opti
         outliers=[],
         options=options,
         method=method,
+        warnings=_rig_warnings(cams),
     )
 
 
@@ -1289,6 +1302,7 @@ def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, opti
         outliers=outliers,
         options=options,
         method=method,
+        warnings=_rig_warnings(cams),
     )
     if problem.board_free:
         result.board = st.board.copy()
