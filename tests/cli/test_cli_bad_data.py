@@ -114,3 +114,16 @@ def test_fifty_pixel_noise_gives_warnings_in_summary_and_file(tmp_path):
     warnings = json.loads(out.read_text())["warnings"]
     assert any("reprojection RMS" in w for w in warnings) and any("poorly determined" in w for w in warnings)
     assert stdout.count("WARNING: ") == len(warnings)
+
+
+def test_identical_poses_with_fixed_principal_point_are_degenerate(zhang_obs, tmp_path):
+    d = json.loads(zhang_obs.read_text())
+    v = d["views"][0]
+    d["views"] = [dict(v, name=f"copy{i}") for i in range(5)]
+    path = tmp_path / "same.json"
+    path.write_text(json.dumps(d))
+    out = tmp_path / "c.json"
+    code, _, err = run("calibrate", path, "--fix-principal-point", "-o", out)
+    no_traceback(err)
+    assert code == 2 and not out.exists(), err
+    assert "5 views show only 1 different board pose" in err and "max-iterations" not in err

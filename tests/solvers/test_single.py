@@ -302,3 +302,55 @@ def test_rigorous_mode_options_are_validated_before_any_work(rng):
                {"refine_board": 0.1, "image_sigma": float("nan")}):
         with pytest.raises(InputError, match="positive"):
             calibrate(obs, **kw)
+
+
+def _identical_views(tilt_deg, sigma, seed, n=5):
+    from planecal.models.camera import Camera
+    from planecal.sim.scene import planar_grid, synthesize, view_on_sphere
+
+    cam = Camera("opencv5", np.array([800.0, 800.0, 319.5, 239.5, 0, 0, 0, 0, 0, 0]), (640, 480))
+    pose = view_on_sphere((0, 0, 0), 600, np.radians(tilt_deg), 0.3)
+    return synthesize(cam, [pose] * n, planar_grid(9, 6, 30.0), sigma, np.random.default_rng(seed))
+
+
+def test_identical_poses_are_degenerate_not_a_convergence_problem():
+    """Issue 7: five images of one (fronto-parallel) board pose with the principal point fixed
+    ended in "did not converge ... raise --max-iterations" (more iterations cannot help); now
+    the views are named as one pose. Also for a tilted pose (it used to "calibrate" from one
+    pose with underestimated sigmas) and with a free principal point."""
+    from planecal import DegenerateGeometryError
+
+    for tilt, fix_pp in ((0.0, True), (20.0, True), (20.0, False)):
+        with pytest.raises(DegenerateGeometryError, match=r"the 5 views show only 1 different board pose\(s\) "
+                           r"\(img01, img02, img03, img04, \.\.\.\)") as exc:
+            calibrate(_identical_views(tilt, 0.1, 4), fix_principal_point=fix_pp)
+        assert "max-iterations" not in exc.value.hint and "move or tilt the board" in exc.value.hint
+    # two distinct poses among three views are not enough either; three are
+    from planecal.observations import View
+
+    obs = _identical_views(20.0, 0.1, 4)
+    other = _identical_views(30.0, 0.1, 5).views[0]
+    two = Observations(obs.image_size, obs.views[:2] + [View("other", other.object_points, other.image_points)])
+    with pytest.raises(DegenerateGeometryError, match="only 2 different"):
+        calibrate(two)
+    obs, _ = synth(np.random.default_rng(3), sigma=0.2, n=4)
+    v = obs.views[0]  # one repeated image among distinct poses is harmless
+    obs = Observations(obs.image_size, obs.views + [View("copy", v.object_points, v.image_points)])
+    assert calibrate(obs).converged
+
+
+def test_fronto_parallel_views_with_fixed_principal_point_are_degenerate():
+    """Distinct but fronto-parallel views do not determine f (only f / distance): a singular
+    or non-converging bundle is reported as degenerate views, not as a convergence problem."""
+    from planecal import DegenerateGeometryError
+    from planecal.models.camera import Camera
+    from planecal.sim.scene import planar_grid, synthesize, view_on_sphere
+
+    cam = Camera("opencv5", np.array([800.0, 800.0, 319.5, 239.5, 0, 0, 0, 0, 0, 0]), (640, 480))
+    rng = np.random.default_rng(1)
+    poses = [view_on_sphere((rng.uniform(-40, 40), rng.uniform(-30, 30), 0), rng.uniform(550, 700), 0.0, 0.0,
+                            roll=rng.uniform(-3, 3)) for _ in range(5)]
+    obs = synthesize(cam, poses, planar_grid(9, 6, 30.0), 0.1, rng)
+    with pytest.raises(DegenerateGeometryError, match="every view .* is nearly fronto-parallel") as exc:
+        calibrate(obs, fix_principal_point=True)
+    assert "tilted" in exc.value.hint

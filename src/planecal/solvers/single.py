@@ -206,6 +206,7 @@ def calibrate(
     hfit = estimate_homographies(obj[..., :2], img, mask, max_iter=3)
     H = hfit.H
 
+    check_distinct_poses(H, obj, mask, hfit.rms, names, min_views)
     # critical-motion test (independent of the initialisation method)
     if not fix_principal_point:
         L = principal_lines(H)
@@ -237,8 +238,12 @@ def calibrate(
     state = BundleState([cb.apply_ties(p0.copy())], np.eye(3)[None], np.zeros((1, 3)), R0, t0, np.zeros((0, 3)))
     problem = BundleProblem([cb], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj, loss=lossf)
     opts = LMOptions(max_iterations=max_iterations)
-    sol = solve_bundle(problem, state, options=opts, param_labels=problem.param_labels(["camera"]))
-    _require_converged(sol, max_iterations)
+    fs_all = foreshortening(H, obj, mask)
+    try:
+        sol = solve_bundle(problem, state, options=opts, param_labels=problem.param_labels(["camera"]))
+    except ConvergenceError as exc:  # singular normal equations: degenerate views?
+        raise _fronto_parallel_error(fs_all, names, exc.message) or exc from None
+    _require_converged(sol, max_iterations, fs_all=fs_all, names=names)
     fixed_views: list[str] = []
     for _round in range(3):  # a fixed pose changes the intrinsics, which may free further views
         flipped = _unstick_mirrored_poses(problem, sol, obj, mask)
@@ -461,7 +466,74 @@ def _unstick_mirrored_poses(problem: BundleProblem, sol: BundleSolution, obj, ma
     return idx.tolist()
 
 
-def _require_converged(sol: BundleSolution, max_iterations: int) -> None:
+def check_distinct_poses(H, obj, mask, rms, names: Sequence[str], min_views: int) -> None:
+    """At least ``min_views`` different board poses among the views.
+
+    Two views show the same pose when their homographies map the board points of one of them
+    to the same pixels within the noise: RMS difference at most 3 times the larger
+    homography-fit RMS, and at least 0.01 px (noise-free data). Repeated images (or a board
+    that did not move) add no information, and a calibration from fewer poses than
+    ``min_views`` is degenerate (with the principal point fixed, e.g., the focal length of a
+    fronto-parallel pose is undetermined, and the bundle would only fail to converge).
+    At most ``min_views`` passes, each vectorised over the views.
+
+    Raises
+    ------
+    DegenerateGeometryError
+        Naming the views that show the same pose.
+    """
+    from .._errors import DegenerateGeometryError
+
+    H = np.asarray(H, dtype=np.float64)
+    rms = np.asarray(rms, dtype=np.float64)
+    remaining = np.arange(len(H))
+    groups = []
+    while len(remaining) and len(groups) < min_views:
+        r = int(remaining[0])
+        x = np.c_[obj[r][mask[r], :2], np.ones(int(mask[r].sum()))]
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            p = np.einsum("vij,nj->vni", H[remaining], x)
+            p = p[..., :2] / p[..., 2:]
+            d = np.sqrt(np.mean(np.sum((p - p[0]) ** 2, -1), 1))
+        tol = np.maximum(3.0 * np.maximum(rms[remaining], rms[r]), 0.01)
+        same = d <= tol  # NaN (a degenerate homography): not the same
+        same[0] = True
+        groups.append(remaining[same])
+        remaining = remaining[~same]
+    if len(remaining) == 0 and len(groups) < min_views:
+        desc = "; ".join(", ".join(names[i] for i in g[:4]) + (", ..." if len(g) > 4 else "") for g in groups)
+        raise DegenerateGeometryError(
+            f"the {len(H)} views show only {len(groups)} different board pose(s) ({desc}): views of the "
+            f"same pose count as one, and calibration needs at least {min_views} different poses",
+            hint="move or tilt the board between images (in varied directions); do not repeat an image",
+        )
+
+
+def _fronto_parallel_error(fs_all, names, what: str):
+    """A :class:`DegenerateGeometryError` explaining a failed bundle (``what``) when every view is
+    nearly fronto-parallel (foreshortening ``fs_all`` below the principal-lines threshold), which
+    more iterations cannot fix; None otherwise."""
+    from .._errors import DegenerateGeometryError
+
+    fs_all = np.asarray(fs_all, dtype=np.float64)
+    if fs_all.size == 0 or not np.all(fs_all < FRONTO_PARALLEL_THRESHOLD):
+        return None
+    names = list(names)
+    return DegenerateGeometryError(
+        f"{what}: the views are degenerate: every view ({', '.join(names[:4])}{', ...' if len(names) > 4 else ''}) "
+        f"is nearly fronto-parallel (perspective foreshortening at most {np.max(fs_all):.3g}, need "
+        f"{FRONTO_PARALLEL_THRESHOLD}), so the focal length and the board distance are not determined separately",
+        hint="add views with the board tilted by 20-45 degrees in varied directions",
+    )
+
+
+def _require_converged(sol: BundleSolution, max_iterations: int, *, fs_all=None, names=()) -> None:
+    """Raise :class:`ConvergenceError` if the bundle did not converge, or
+    :class:`DegenerateGeometryError` if that is because every view is nearly fronto-parallel."""
+    if not sol.lm.converged and fs_all is not None:
+        err = _fronto_parallel_error(fs_all, names, "the bundle adjustment did not converge")
+        if err is not None:
+            raise err
     if not sol.lm.converged:
         raise ConvergenceError(
             f"the bundle adjustment did not converge: {sol.lm.stop_reason} "
