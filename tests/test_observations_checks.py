@@ -120,3 +120,10 @@ def test_points_outside_the_declared_image_are_refused_naming_the_view():
     with pytest.raises(InputError, match="view '01'.*outside the declared 64 x 48"):
         RigObservations(rig | {"right": Observations.from_arrays([BOARD], [100.0 + 2.0 * BOARD[:, :2]], (64, 48),
                                                                   names=["01"])})
+
+
+def test_absurd_board_coordinates_are_refused():
+    """Coordinates x1e300 overflowed in the solvers (RuntimeWarning, then an internal error)."""
+    with pytest.raises(InputError, match=r"view 'a': object_points: value 3e\+301 at index \(1, 1\) is beyond 1e\+12"):
+        View("a", BOARD * 1e300, BOARD[:, :2])
+    View("a", BOARD * 1e9, BOARD[:, :2])  # a km-sized board in mm is odd but fine

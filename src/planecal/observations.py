@@ -88,6 +88,14 @@ class View:
         where = f"view {self.name!r}"
         self.object_points = as_points(self.object_points, 3, f"{where}: object_points")
         self.image_points = as_points(self.image_points, 2, f"{where}: image_points")
+        big = np.abs(self.object_points) > MAX_BOARD_COORDINATE
+        if big.any():
+            k = tuple(int(i) for i in np.argwhere(big)[0])
+            raise InputError(
+                f"{where}: object_points: value {self.object_points[k]:.3g} at index {k} is beyond "
+                f"{MAX_BOARD_COORDINATE:g} board units",
+                hint="give the board coordinates in its length unit (e.g. mm)",
+            )
         if len(self.object_points) != len(self.image_points):
             raise InputError(
                 f"{where}: {len(self.object_points)} object points but "
@@ -394,6 +402,10 @@ class RigObservations:
             raise FileFormatError(f"{path}: 'cameras' must be a non-empty object")
         return cls({k: Observations.from_dict(v, f"{path}, camera {k!r}") for k, v in cams.items()})
 
+
+MAX_BOARD_COORDINATE = 1e12
+"""Largest accepted magnitude of a board coordinate (a million km in mm): larger values are a
+unit error, and their squares overflow in the solvers."""
 
 MAX_IMAGE_SIDE = 1 << 20
 """Largest accepted image width or height (pixels): beyond any sensor, and small enough that

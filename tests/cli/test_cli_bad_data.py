@@ -127,3 +127,17 @@ def test_identical_poses_with_fixed_principal_point_are_degenerate(zhang_obs, tm
     no_traceback(err)
     assert code == 2 and not out.exists(), err
     assert "5 views show only 1 different board pose" in err and "max-iterations" not in err
+
+
+def test_image_coordinates_times_1e300_with_fixed_principal_point(zhang_obs, tmp_path):
+    """Issue 7: "internal error: SVD did not converge"; now refused, naming the view."""
+    d = json.loads(zhang_obs.read_text())
+    for v in d["views"]:
+        v["image_points"] = [[1e300 * u, 1e300 * w] for u, w in v["image_points"]]
+    path = tmp_path / "huge.json"
+    path.write_text(json.dumps(d))
+    out = tmp_path / "c.json"
+    code, _, err = run("calibrate", path, "--fix-principal-point", "-o", out)
+    no_traceback(err)
+    assert code == 2 and not out.exists() and "internal error" not in err
+    assert "view 'data1': image point 0" in err and "outside the declared 640 x 480 image" in err

@@ -100,3 +100,16 @@ def test_quality_warning_thresholds():
     assert "non-positive focal length" in quality_warnings(cam(-800, 800, 320, 240), {}, 0.1)[0]
     assert "aspect ratio fy/fx = 0.4" in quality_warnings(cam(800, 320, 320, 240), {}, 0.1)[0]
     assert quality_warnings(cam(800, 800, 320, 240), {"fx": float("nan")}, float("nan")) == []
+
+
+def test_points_in_a_quarter_of_the_declared_image_give_a_warning():
+    """Issue 7: a rig camera declared 1280 x 960 with the points of 640 x 480 images is
+    accepted (the points are inside); the result says that image_size looks wrong."""
+    from planecal.models.camera import Camera
+    from planecal.solvers.results import quality_warnings
+
+    cam = Camera("pinhole", np.array([800.0, 800.0, 639.5, 479.5, 0.0]), (1280, 960))
+    pts = np.random.default_rng(0).uniform([20, 15], [620, 465], (200, 2))
+    w = quality_warnings(cam, {}, 0.2, points=pts)
+    assert len(w) == 1 and "top-left quarter of the declared 1280 x 960 image" in w[0]
+    assert quality_warnings(cam, {}, 0.2, points=pts + [400, 300]) == []  # a small board in the middle: fine

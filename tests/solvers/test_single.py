@@ -354,3 +354,24 @@ def test_fronto_parallel_views_with_fixed_principal_point_are_degenerate():
     with pytest.raises(DegenerateGeometryError, match="every view .* is nearly fronto-parallel") as exc:
         calibrate(obs, fix_principal_point=True)
     assert "tilted" in exc.value.hint
+
+
+def test_absurd_scales_are_input_errors_not_numeric_warnings():
+    """Issue 7: extreme inputs gave RuntimeWarnings and internal errors (SVD did not converge,
+    overflow); now each is an InputError naming the view (run with -W error::RuntimeWarning)."""
+    import warnings
+
+    from planecal.observations import View
+
+    obs, _ = synth(np.random.default_rng(8), n=4, sigma=0.1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tiny = Observations(obs.image_size, [View(v.name, v.object_points * 1e-300, v.image_points) for v in obs.views])
+        with pytest.raises(InputError, match=r"view 'v00': the board points span only 2.7e-298 board units"):
+            calibrate(tiny, fix_principal_point=True)
+        spot = Observations(obs.image_size, [View(v.name, v.object_points, 300 + 1e-12 * v.image_points)
+                                             for v in obs.views])
+        with pytest.raises(InputError, match=r"view 'v00': the image points span only .* px \(less than 1 px\)"):
+            calibrate(spot, fix_principal_point=True)
+        with pytest.raises(InputError, match="outside the declared 1280 x 960 image"):
+            Observations(obs.image_size, [View(v.name, v.object_points, 1e300 * v.image_points) for v in obs.views])

@@ -239,7 +239,7 @@ def linear_result(
         options=options,
         cam_from_world=cam_from_world,
         method=method,
-        warnings=quality_warnings(camera, std, rms),
+        warnings=quality_warnings(camera, std, rms, points=np.concatenate([v.image_points for v in obs.views])),
     )
 
 

@@ -34,14 +34,17 @@ ASPECT_RANGE = (0.5, 2.0)
 """Plausible range of ``fy / fx`` (pixel aspect ratio): outside it the estimate is implausible."""
 
 
-def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where: str = "") -> list[str]:
+def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where: str = "",
+                     points: np.ndarray | None = None) -> list[str]:
     """Warnings about a calibration that converged but whose numbers should not be trusted.
 
     Checks (thresholds in this module): the principal point lies outside the image area
     ``[-0.5, W - 0.5] x [-0.5, H - 0.5]``; a non-positive focal length or an aspect ratio
     ``fy/fx`` outside :data:`ASPECT_RANGE`; the reprojection RMS exceeds
     ``RMS_WARNING_FACTOR * DETECTOR_NOISE_PX``; the relative standard deviation of ``fx`` or
-    ``fy`` exceeds :data:`FOCAL_REL_STD_WARNING`. ``where`` prefixes each message (e.g.
+    ``fy`` exceeds :data:`FOCAL_REL_STD_WARNING`; the image ``points`` (all views, (N, 2)) all
+    lie in the top-left quarter of the image (a wrong ``image_size``, e.g. declared at twice
+    the resolution of the images). ``where`` prefixes each message (e.g.
     ``"camera 'left': "``).
     """
     out = []
@@ -60,6 +63,12 @@ def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where
         out.append(f"{where}the reprojection RMS {rms:.3g} px is {rms / DETECTOR_NOISE_PX:.0f} times the noise of a "
                    f"sub-pixel corner detector (<= {DETECTOR_NOISE_PX} px): check the detections, the target size "
                    "and the lens model")
+    if points is not None and len(points):
+        lo, hi = np.min(points, 0), np.max(points, 0)
+        if hi[0] < 0.5 * W and hi[1] < 0.5 * H:
+            out.append(f"{where}the image points of all views lie in the top-left quarter of the declared {W} x {H} "
+                       f"image (within [{lo[0]:.0f}, {hi[0]:.0f}] x [{lo[1]:.0f}, {hi[1]:.0f}]): check image_size "
+                       "(the size of the images, in pixels)")
     for name, f in (("fx", fx), ("fy", fy)):
         s = std.get(name)
         if s is not None and np.isfinite(s) and f > 0 and s > FOCAL_REL_STD_WARNING * f:
@@ -351,5 +360,5 @@ def result_from_bundle(
         options=options,
         cam_from_world=cam_from_world,
         method=method,
-        warnings=quality_warnings(cam, std, rms),
+        warnings=quality_warnings(cam, std, rms, points=np.concatenate([v.image_points for v in obs.views])),
     )

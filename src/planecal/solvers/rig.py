@@ -1215,9 +1215,11 @@ def _rig_cameras(data, problem, params, res, per_view, n_v, cam_rms, names, opti
     return out
 
 
-def _rig_warnings(cams: dict[str, RigCamera]) -> list[str]:
+def _rig_warnings(cams: dict[str, RigCamera], data: _RigData) -> list[str]:
     """:func:`~planecal.solvers.results.quality_warnings` of every camera, named."""
-    return [w for n, c in cams.items() for w in quality_warnings(c.camera, c.std, c.rms, where=f"camera {n!r}: ")]
+    return [w for (n, c), o in zip(cams.items(), data.obs)
+            for w in quality_warnings(c.camera, c.std, c.rms, where=f"camera {n!r}: ",
+                                      points=np.concatenate([v.image_points for v in o.views]))]
 
 
 def _init_record(init: RigInit) -> dict:
@@ -1253,7 +1255,7 @@ def _result_unrefined(data, problem, state, names, ref_name, init, initial, opti
         outliers=[],
         options=options,
         method=method,
-        warnings=_rig_warnings(cams),
+        warnings=_rig_warnings(cams, data),
     )
 
 
@@ -1302,7 +1304,7 @@ def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, opti
         outliers=outliers,
         options=options,
         method=method,
-        warnings=_rig_warnings(cams),
+        warnings=_rig_warnings(cams, data),
     )
     if problem.board_free:
         result.board = st.board.copy()

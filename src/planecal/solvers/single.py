@@ -38,6 +38,9 @@ from .zhang_iac import zhang_intrinsics
 __all__ = ["calibrate", "select_model", "DEFAULT_DISTORTION", "PHOTOGRAMMETRIC_DIST_NAMES"]
 
 DEFAULT_DISTORTION = ("k1", "k2", "p1", "p2", "k3")
+MIN_BOARD_EXTENT = 1e-9
+"""Smallest accepted extent of a view's board points (board units): smaller is a unit error
+(and the normalisation of the homographies, ``1/extent``, overflows near 1e-300)."""
 PHOTOGRAMMETRIC_DIST_NAMES = ("K1", "K2", "P1", "P2")
 
 
@@ -94,6 +97,17 @@ def check_views(obs: Observations, where: str = "") -> None:
     if small:
         raise InputError(f"{where}views {', '.join(small)} have fewer than 4 points")
     for v in obs.views:
+        extent = float(np.ptp(v.object_points[:, :2], axis=0).max(initial=0.0))
+        if 0.0 < extent < MIN_BOARD_EXTENT:
+            raise InputError(
+                f"{where}view {v.name!r}: the board points span only {extent:.3g} board units "
+                f"(less than {MIN_BOARD_EXTENT:g})",
+                hint="give the board coordinates in its length unit (e.g. mm)",
+            )
+        span = float(np.ptp(v.image_points, axis=0).max(initial=0.0))
+        if span < 1.0:
+            raise InputError(f"{where}view {v.name!r}: the image points span only {span:.3g} px (less than 1 px)",
+                             hint="check that the image points are pixels")
         z = v.object_points[:, 2]
         scale = max(float(np.abs(v.object_points[:, :2]).max(initial=0.0)), 1.0)
         if np.abs(z).max(initial=0.0) > 1e-9 * scale:
@@ -470,8 +484,10 @@ def check_distinct_poses(H, obj, mask, rms, names: Sequence[str], min_views: int
     """At least ``min_views`` different board poses among the views.
 
     Two views show the same pose when their homographies map the board points of one of them
-    to the same pixels within the noise: RMS difference at most 3 times the larger
-    homography-fit RMS, and at least 0.01 px (noise-free data). Repeated images (or a board
+    to the same pixels within the noise: a homography fitted to N points with noise sigma
+    predicts them with an RMS error of ``sigma sqrt(8/N)`` (8 parameters, 2N coordinates), so
+    two fits of one pose differ by about ``sigma sqrt(16/N)``; views closer than 3 times that
+    (sigma: the larger homography-fit RMS), or than 0.01 px (noise-free data), are one pose. Repeated images (or a board
     that did not move) add no information, and a calibration from fewer poses than
     ``min_views`` is degenerate (with the principal point fixed, e.g., the focal length of a
     fronto-parallel pose is undetermined, and the bundle would only fail to converge).
@@ -495,7 +511,7 @@ def check_distinct_poses(H, obj, mask, rms, names: Sequence[str], min_views: int
             p = np.einsum("vij,nj->vni", H[remaining], x)
             p = p[..., :2] / p[..., 2:]
             d = np.sqrt(np.mean(np.sum((p - p[0]) ** 2, -1), 1))
-        tol = np.maximum(3.0 * np.maximum(rms[remaining], rms[r]), 0.01)
+        tol = np.maximum(3.0 * np.maximum(rms[remaining], rms[r]) * np.sqrt(16.0 / max(len(x), 1)), 0.01)
         same = d <= tol  # NaN (a degenerate homography): not the same
         same[0] = True
         groups.append(remaining[same])
