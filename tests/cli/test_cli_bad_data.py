@@ -141,3 +141,14 @@ def test_image_coordinates_times_1e300_with_fixed_principal_point(zhang_obs, tmp
     no_traceback(err)
     assert code == 2 and not out.exists() and "internal error" not in err
     assert "view 'data1': image point 0" in err and "outside the declared 640 x 480 image" in err
+
+
+def test_correct_radial_with_a_centre_far_outside_the_image(zhang_obs, tmp_path):
+    """Issue 7: exit 0 with "no measurable radial distortion" for lines that bend."""
+    out = tmp_path / "r.json"
+    code, stdout, err = run("correct-radial", zhang_obs, "--centre", "1e9,1e9", "-o", out)
+    no_traceback(err)
+    assert code == 2 and not out.exists()
+    assert "lies far outside the 640 x 480 image" in err and "no measurable" not in stdout + err
+    code, stdout, err = run("correct-radial", zhang_obs, "-o", out)
+    assert code == 0 and "no measurable" not in stdout, err

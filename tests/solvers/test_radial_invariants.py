@@ -25,6 +25,7 @@ from planecal.solvers.radial_invariants import (
     estimate_distortion_centre,
     estimate_radial_correction,
     grid_lines,
+    line_bending,
     quadruples,
     triplets,
 )
@@ -212,6 +213,48 @@ def test_no_distortion_centre_is_reported_undetermined(rng):
         m = obs.views[0].image_points
         assert np.abs(rc.displacement(m)).max() < 0.05  # the correction is (near) the identity
         assert RadialCorrection.from_dict(rc.to_dict()).diagnostics.centre_std == [np.inf, np.inf]
+
+
+def test_no_measurable_distortion_is_said_only_of_straight_lines(scene, rng):
+    """Issue 7: an undetermined centre was always explained as "the lines are straight to the
+    noise level (no measurable radial distortion)", also for lines that bend 0.74 px. The
+    straightness is now tested against the lines' own noise (line_bending)."""
+    obs0, _ = weima_scene(PLANES, k1p=0.0, noise=0.05, rng=rng)
+    d0 = estimate_radial_correction(obs0).diagnostics
+    assert not d0.lines_bent and any("no measurable radial distortion" in m for m in d0.messages)
+    confirm_equal(d0.line_noise_rms, 0.05, rtol=0.15, what="noise of the straight lines")
+    obs, _ = scene  # distorted: the lines bend
+    # a centre declared undetermined (here by an impossible std limit) must not claim "no distortion"
+    d = estimate_radial_correction(obs, max_centre_std=1e-9).diagnostics
+    assert not d.centre_determined and d.lines_bent and d.line_bend_rms > 0.5
+    assert not any("no measurable" in m for m in d.messages)
+    assert any("IS measurable" in m and "undetermined" in m for m in d.messages)
+
+
+def test_line_bending_against_the_noise():
+    rng = np.random.default_rng(11)
+    t = np.linspace(-100, 100, 15)
+    false_alarms = 0
+    for _trial in range(200):
+        sets = []
+        for _ in range(10):
+            P = np.c_[t, 0.3 * t + 5] + rng.normal(0, 0.1, (15, 2))
+            sets.append(type("S", (), {"image_points": P})())
+        false_alarms += line_bending(sets)[2]
+    assert false_alarms <= 3  # p = 1e-3 per test: 0.2 expected in 200
+    bow = [type("S", (), {"image_points": np.c_[t, 2e-5 * t**2 + rng.normal(0, 0.1, 15)]})() for _ in range(10)]
+    bend, noise, bent = line_bending(bow)
+    assert bent and 0.07 < noise < 0.13 and bend > noise
+
+
+def test_a_centre_start_far_outside_the_image_is_refused(scene):
+    """Issue 7: correct-radial --centre 1e9,1e9 "found no measurable radial distortion"."""
+    obs, _ = scene
+    for c0 in ((1e9, 1e9), (-300.0, 200.0), (float("nan"), 0.0)):
+        with pytest.raises(InputError, match="centre0 .* lies far outside the 512 x 512 image"):
+            estimate_radial_correction(obs, centre0=c0)
+    rc = estimate_radial_correction(obs, centre0=(100.0, 400.0))  # inside: accepted, converges
+    assert np.all(np.abs(rc.centre - CENTRE) < 1e-6)
 
 
 def test_too_few_lines_and_collinear_only_data(scene):

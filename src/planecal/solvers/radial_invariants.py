@@ -74,6 +74,7 @@ __all__ = [
     "estimate_radial_correction",
     "estimate_distortion_centre",
     "estimate_k1_k",
+    "line_bending",
     "cross_ratio_residuals",
     "collinearity_residuals",
     "quadruples",
@@ -476,10 +477,10 @@ def estimate_distortion_centre(
     )
     msg = ""
     if not determined:
-        msg = (
-            f"distortion centre undetermined (implied std {std.max():.3g} px, condition {cond:.3g}): "
-            "the lines are straight to the noise level (no measurable radial distortion)"
-        )
+        moved = float(np.linalg.norm(o - o0)) if np.all(np.isfinite(o)) else np.inf
+        why = (f"the search moved {moved:.3g} px from its start, more than twice the extent of the points"
+               if moved > 2.0 * span else "the cross ratios do not locate it")
+        msg = f"distortion centre undetermined (implied std {std.max():.3g} px, condition {cond:.3g}): {why}"
         o = o0.copy()
     return CentreFit(o, std, rms, cond, determined, fit.iterations, fit.converged, n_used, residual, msg)
 
@@ -693,6 +694,10 @@ class RadialDiagnostics:
         from their total-least-squares line, before and after correction.
     messages
         Warnings (undetermined centre, no distortion...).
+    line_bend_rms, line_noise_rms, lines_bent
+        Straightness test of the collinear sets before correction (:func:`line_bending`): RMS
+        distance from straight lines, noise RMS (cubic fits), and whether they bend beyond the
+        noise. "No measurable radial distortion" is only said when they do not.
     """
 
     n_lines: int
@@ -718,6 +723,9 @@ class RadialDiagnostics:
     line_rms_before: list[float] = field(default_factory=list)
     line_rms_after: list[float] = field(default_factory=list)
     messages: list[str] = field(default_factory=list)
+    line_bend_rms: float | None = None
+    line_noise_rms: float | None = None
+    lines_bent: bool | None = None
 
     @property
     def collinearity_rms_after(self) -> float:
@@ -754,6 +762,58 @@ def _finite_or_none(v):
     if isinstance(v, np.bool_):
         return bool(v)
     return v
+
+
+LINE_BEND_P_VALUE = 1e-3
+"""Significance level of the straightness test of :func:`line_bending`."""
+
+
+def line_bending(sets: Sequence[CollinearSet]) -> tuple[float, float, bool]:
+    """Are the collinear sets bent beyond their own noise?
+
+    Each set of ``n >= 5`` points is expressed in the frame of its total-least-squares line
+    (``t`` along, ``d`` across) and ``d`` is fitted by a line (2 parameters) and by a cubic in
+    ``t`` (4 parameters: the bow of radial distortion is even and odd in ``t``). Pooled over
+    the sets, the cubic's residual gives the noise and the F test of the two extra terms
+    decides whether the sets bend (p < :data:`LINE_BEND_P_VALUE`).
+
+    Returns
+    -------
+    bend_rms
+        RMS distance of the points from their straight lines (pixels).
+    noise_rms
+        RMS residual of the cubic fits, corrected for their degrees of freedom (pixels).
+    bent
+        True if the bending is significant.
+    """
+    from scipy.stats import f as f_dist
+
+    rss1 = rss3 = 0.0
+    n1 = n3 = n_pts = 0
+    for ln in sets:  # one small least-squares fit per line (not per point)
+        P = ln.image_points
+        if len(P) < 5:
+            continue
+        c = P - P.mean(0)
+        _, _, vt = np.linalg.svd(c, full_matrices=False)
+        t, d = c @ vt[0], c @ vt[1]
+        t = t / max(float(np.abs(t).max()), 1e-300)
+        A = np.vander(t, 4, increasing=True)
+        r1 = d - A[:, :2] @ np.linalg.lstsq(A[:, :2], d, rcond=None)[0]
+        r3 = d - A @ np.linalg.lstsq(A, d, rcond=None)[0]
+        rss1 += float(r1 @ r1)
+        rss3 += float(r3 @ r3)
+        n1 += len(P) - 2
+        n3 += len(P) - 4
+        n_pts += len(P)
+    if n3 <= 0:
+        return float("nan"), float("nan"), False
+    bend = float(np.sqrt(rss1 / n_pts))
+    noise = float(np.sqrt(rss3 / n3))
+    if rss3 <= 1e-30 * max(rss1, 1e-300):  # exactly cubic (noise-free): bent iff rss1 > 0 measurably
+        return bend, noise, bool(rss1 > 1e-20 * n_pts)
+    F = ((rss1 - rss3) / (n1 - n3)) / (rss3 / n3)
+    return bend, noise, bool(f_dist.sf(F, n1 - n3, n3) < LINE_BEND_P_VALUE)
 
 
 def _line_rms(pts: np.ndarray) -> float:
@@ -933,6 +993,12 @@ def estimate_radial_correction(
     diag = float(np.hypot(W, H))
     if max_centre_std is None:
         max_centre_std = 0.1 * diag
+    if not (np.all(np.isfinite(o0)) and -0.5 * W <= o0[0] <= 1.5 * W and -0.5 * H <= o0[1] <= 1.5 * H):
+        raise InputError(
+            f"centre0 {tuple(float(x) for x in o0)} lies far outside the {W} x {H} image: the distortion "
+            "centre of a lens is near the image centre, and the search only converges from nearby",
+            hint="start at the image centre (the default) or at a point inside the image",
+        )
     sets = grid_lines(observations, min_points=3) if lines is None else _explicit_lines(observations, lines)
     if not sets:
         raise InputError(
@@ -948,6 +1014,10 @@ def estimate_radial_correction(
             "not determine the centre)",
         )
     Tp, _ = triplets(sets, triplet_mode)
+    bend_rms, noise_rms, bent = line_bending(sets)
+    straight = (f"the lines bend by {bend_rms:.3g} px RMS against {noise_rms:.3g} px of noise, so radial distortion "
+                "IS measurable" if bent else "the lines are straight to their noise level (no measurable radial "
+                "distortion)")
     messages: list[str] = []
     cf = estimate_distortion_centre(
         Pq,
@@ -959,15 +1029,16 @@ def estimate_radial_correction(
         max_iterations=max_iterations,
     )
     if cf.message:
-        messages.append(cf.message)
+        messages.append(f"{cf.message}; {straight}" + ("" if not bent else
+                        ": the centre is left at the start point, the correction may be poor"))
     kf = estimate_k1_k(Tp, cf.centre, parametrisation=parametrisation, max_iterations=max_iterations)
     centre_determined = cf.determined
     if cf.determined and not kf.distortion_detected:
         # no significant distortion: whatever point step A converged to is not a centre
         centre_determined = False
         messages.append(
-            "distortion centre undetermined: k1' is not significant (no measurable radial distortion); "
-            "the centre is left at the start point and the correction is near the identity"
+            f"distortion centre undetermined: k1' is not significant; {straight}; the centre is left at the "
+            "start point and the correction is near the identity"
         )
         kf = estimate_k1_k(Tp, o0, parametrisation=parametrisation, max_iterations=max_iterations)
     if kf.message:
@@ -1021,6 +1092,9 @@ def estimate_radial_correction(
         line_rms_before=before,
         line_rms_after=after,
         messages=messages,
+        line_bend_rms=bend_rms,
+        line_noise_rms=noise_rms,
+        lines_bent=bent,
     )
     return RadialCorrection(centre, k1p, k, observations.image_size, diag_rec)
 
