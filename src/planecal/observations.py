@@ -33,6 +33,7 @@ the same points) comes from ``ids`` when present, else from equal object coordin
 from __future__ import annotations
 
 import os
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -193,7 +194,7 @@ class Observations:
     def __post_init__(self) -> None:
         self.image_size = check_image_size(self.image_size)
         names = [v.name for v in self.views]
-        dup = {n for n in names if names.count(n) > 1}
+        dup = {n for n, k in Counter(names).items() if k > 1}  # (list.count was quadratic in the views)
         if dup:
             raise InputError(f"duplicate view names: {sorted(dup)}")
         check_inside_image(self.views, self.image_size)
@@ -454,16 +455,21 @@ def check_inside_image(views: Sequence[View], image_size: tuple[int, int]) -> No
     size = np.asarray(image_size, dtype=np.float64)
     margin = IMAGE_MARGIN_PX + IMAGE_MARGIN_FRACTION * size
     lo, hi = -0.5 - margin, size - 0.5 + margin
-    for v in views:  # one vectorised test per view
-        out = np.any((v.image_points < lo) | (v.image_points > hi), axis=1)
-        if out.any():
-            k = int(np.argmax(out))
-            u, w = v.image_points[k]
-            raise InputError(
-                f"view {v.name!r}: image point {k} ({u:.6g}, {w:.6g}) lies outside the declared "
-                f"{image_size[0]} x {image_size[1]} image ({int(out.sum())} of its {len(v)} points do)",
-                hint="check image_size (width, height in pixels) and that the image points are pixels",
-            )
+    pts = np.concatenate([v.image_points for v in views])
+    out = np.any((pts < lo) | (pts > hi), axis=1)
+    if out.any():
+        offsets = np.cumsum([len(v) for v in views])
+        first = int(np.argmax(out))
+        i = int(np.searchsorted(offsets, first, side="right"))
+        v = views[i]
+        k = first - (int(offsets[i - 1]) if i else 0)
+        n_out = int(out[offsets[i] - len(v) : offsets[i]].sum())
+        u, w = v.image_points[k]
+        raise InputError(
+            f"view {v.name!r}: image point {k} ({u:.6g}, {w:.6g}) lies outside the declared "
+            f"{image_size[0]} x {image_size[1]} image ({n_out} of its {len(v)} points do)",
+            hint="check image_size (width, height in pixels) and that the image points are pixels",
+        )
 
 
 def index_board(views: Sequence[View], labels: Sequence[str]) -> tuple[np.ndarray, list[np.ndarray]]:

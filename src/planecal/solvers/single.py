@@ -89,33 +89,43 @@ def select_model(distortion: Sequence[str] | str | None, model: str | None = Non
 
 
 def check_views(obs: Observations, where: str = "") -> None:
-    """Every view has at least 4 points (a homography) and its board lies in the plane Z = 0.
+    """Every view has at least 4 points (a homography), its board lies in the plane Z = 0 and
+    spans at least :data:`MIN_BOARD_EXTENT` board units, and its image points span at least 1 px.
 
-    ``where`` prefixes the messages (e.g. ``"camera 'left': "`` for a rig).
+    ``where`` prefixes the messages (e.g. ``"camera 'left': "`` for a rig). Vectorised over the
+    views (per-view reductions of the concatenated points).
     """
     small = [v.name for v in obs.views if len(v) < 4]
     if small:
         raise InputError(f"{where}views {', '.join(small)} have fewer than 4 points")
-    for v in obs.views:
-        extent = float(np.ptp(v.object_points[:, :2], axis=0).max(initial=0.0))
-        if 0.0 < extent < MIN_BOARD_EXTENT:
-            raise InputError(
-                f"{where}view {v.name!r}: the board points span only {extent:.3g} board units "
-                f"(less than {MIN_BOARD_EXTENT:g})",
-                hint="give the board coordinates in its length unit (e.g. mm)",
-            )
-        span = float(np.ptp(v.image_points, axis=0).max(initial=0.0))
-        if span < 1.0:
-            raise InputError(f"{where}view {v.name!r}: the image points span only {span:.3g} px (less than 1 px)",
-                             hint="check that the image points are pixels")
-        z = v.object_points[:, 2]
-        scale = max(float(np.abs(v.object_points[:, :2]).max(initial=0.0)), 1.0)
-        if np.abs(z).max(initial=0.0) > 1e-9 * scale:
-            raise InputError(
-                f"{where}view {v.name!r}: board points must lie in the plane Z = 0 (max |Z| = {np.abs(z).max():g})",
-                hint="express the target in its own plane frame; for planes at known relative "
-                "positions use the two-plane or classic calibration",
-            )
+    if not obs.views:
+        return
+    starts = np.cumsum([0] + [len(v) for v in obs.views[:-1]])
+    obj = np.concatenate([v.object_points for v in obs.views])
+    img = np.concatenate([v.image_points for v in obs.views])
+
+    def span(a):  # (V,) largest per-view extent of the columns of a
+        return (np.maximum.reduceat(a, starts) - np.minimum.reduceat(a, starts)).max(1)
+
+    absz = np.maximum.reduceat(np.abs(obj[:, 2]), starts)
+    scale = np.maximum(np.maximum.reduceat(np.abs(obj[:, :2]), starts).max(1), 1.0)
+    for i in np.flatnonzero(absz > 1e-9 * scale)[:1]:
+        raise InputError(
+            f"{where}view {obs.views[i].name!r}: board points must lie in the plane Z = 0 (max |Z| = {absz[i]:g})",
+            hint="express the target in its own plane frame; for planes at known relative "
+            "positions use the two-plane or classic calibration",
+        )
+    extent = span(obj[:, :2])
+    for i in np.flatnonzero((extent > 0) & (extent < MIN_BOARD_EXTENT))[:1]:
+        raise InputError(
+            f"{where}view {obs.views[i].name!r}: the board points span only {extent[i]:.3g} board units "
+            f"(less than {MIN_BOARD_EXTENT:g})",
+            hint="give the board coordinates in its length unit (e.g. mm)",
+        )
+    pix = span(img)
+    for i in np.flatnonzero(pix < 1.0)[:1]:
+        raise InputError(f"{where}view {obs.views[i].name!r}: the image points span only {pix[i]:.3g} px "
+                         "(less than 1 px)", hint="check that the image points are pixels")
 
 
 @single_threaded_blas
@@ -491,7 +501,8 @@ def check_distinct_poses(H, obj, mask, rms, names: Sequence[str], min_views: int
     that did not move) add no information, and a calibration from fewer poses than
     ``min_views`` is degenerate (with the principal point fixed, e.g., the focal length of a
     fronto-parallel pose is undetermined, and the bundle would only fail to converge).
-    At most ``min_views`` passes, each vectorised over the views.
+    At most ``min_views - 1`` passes, each vectorised over the views (on up to 16 of the
+    reference view's points).
 
     Raises
     ------
@@ -504,14 +515,16 @@ def check_distinct_poses(H, obj, mask, rms, names: Sequence[str], min_views: int
     rms = np.asarray(rms, dtype=np.float64)
     remaining = np.arange(len(H))
     groups = []
-    while len(remaining) and len(groups) < min_views:
+    while len(remaining) and len(groups) < min_views - 1:  # views left after min_views - 1 groups: enough
         r = int(remaining[0])
         x = np.c_[obj[r][mask[r], :2], np.ones(int(mask[r].sum()))]
+        n_pts = len(x)
+        x = x[np.linspace(0, n_pts - 1, min(n_pts, 16)).astype(int)]  # the RMS over <= 16 of them estimates it
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            p = np.einsum("vij,nj->vni", H[remaining], x)
+            p = np.matmul(H[remaining], x.T).transpose(0, 2, 1)  # (views, points, 3); matmul, not einsum (30x)
             p = p[..., :2] / p[..., 2:]
             d = np.sqrt(np.mean(np.sum((p - p[0]) ** 2, -1), 1))
-        tol = np.maximum(3.0 * np.maximum(rms[remaining], rms[r]) * np.sqrt(16.0 / max(len(x), 1)), 0.01)
+        tol = np.maximum(3.0 * np.maximum(rms[remaining], rms[r]) * np.sqrt(16.0 / max(n_pts, 1)), 0.01)
         same = d <= tol  # NaN (a degenerate homography): not the same
         same[0] = True
         groups.append(remaining[same])
