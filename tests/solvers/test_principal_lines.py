@@ -58,8 +58,14 @@ def test_true_principal_point_lies_on_every_principal_line():
 
 
 def test_principal_line_is_homogeneous_in_H():
+    """Up to rounding: -3.7 H / ||3.7 H|| differs from H / ||H|| by about an ulp per entry, and
+    Lc = N / (h7^2 + h8^2) amplifies relative errors by its condition number (a sum of products of
+    mixed signs, ~10 here) over some ten rounding steps. The old absolute 1e-12 on Lc = 655 px was
+    4.5 eps relative and failed with OpenBLAS' Sandybridge kernel (measured 18 eps); we allow
+    1000 eps relative to each entry (2e-13 relative, 1.5e-10 px on Lc)."""
     H, _ = views([look_at(CENTRES[0], ROLLS[0])])
-    confirm_equal(principal_lines(-3.7 * H), principal_lines(H), atol=1e-12, what="scale invariance")
+    L = principal_lines(H)
+    confirm_equal(principal_lines(-3.7 * H), L, rtol=1e3 * np.finfo(float).eps, what="scale invariance")
 
 
 def test_principal_point_focal_and_exterior_are_exact():
