@@ -478,8 +478,12 @@ def estimate_distortion_centre(
     msg = ""
     if not determined:
         moved = float(np.linalg.norm(o - o0)) if np.all(np.isfinite(o)) else np.inf
-        why = (f"the search moved {moved:.3g} px from its start, more than twice the extent of the points"
-               if moved > 2.0 * span else "the cross ratios do not locate it")
+        if moved > 2.0 * span:
+            why = f"the search moved {moved:.3g} px from its start, more than twice the extent of the points"
+        elif np.all(np.isfinite(std)) and cond < 1e14 and float(std.max()) > max_centre_std:
+            why = f"its implied std is above max_centre_std = {max_centre_std:.3g} px"
+        else:
+            why = "the cross ratios do not locate it (singular normal equations)"
         msg = f"distortion centre undetermined (implied std {std.max():.3g} px, condition {cond:.3g}): {why}"
         o = o0.copy()
     return CentreFit(o, std, rms, cond, determined, fit.iterations, fit.converged, n_used, residual, msg)
