@@ -442,6 +442,15 @@ def check_image_size(value) -> tuple[int, int]:
     return int(size[0]), int(size[1])
 
 
+def outside_image(points, image_size) -> np.ndarray:
+    """(N,) mask of the pixels ``(N, 2)`` outside the image with the margin of
+    :data:`IMAGE_MARGIN_FRACTION` (NaN rows are not outside: they are missing)."""
+    size = np.asarray(image_size, dtype=np.float64)
+    margin = IMAGE_MARGIN_PX + IMAGE_MARGIN_FRACTION * size
+    pts = np.asarray(points, dtype=np.float64)
+    return np.any((pts < -0.5 - margin) | (pts > size - 0.5 + margin), axis=1)
+
+
 def check_inside_image(views: Sequence[View], image_size: tuple[int, int]) -> None:
     """Every image point lies inside the image (with the margin of :data:`IMAGE_MARGIN_FRACTION`).
 
@@ -452,11 +461,7 @@ def check_inside_image(views: Sequence[View], image_size: tuple[int, int]) -> No
     """
     if not views:
         return
-    size = np.asarray(image_size, dtype=np.float64)
-    margin = IMAGE_MARGIN_PX + IMAGE_MARGIN_FRACTION * size
-    lo, hi = -0.5 - margin, size - 0.5 + margin
-    pts = np.concatenate([v.image_points for v in views])
-    out = np.any((pts < lo) | (pts > hi), axis=1)
+    out = outside_image(np.concatenate([v.image_points for v in views]), image_size)
     if out.any():
         offsets = np.cumsum([len(v) for v in views])
         first = int(np.argmax(out))

@@ -97,7 +97,10 @@ def test_same_camera_twice_or_at_one_place_measures_nothing(rng):
     # a second camera at the same centre, turned by 10 degrees: correct correspondences
     turn = Pose(R_from_rotvec([0.0, np.radians(10.0), 0.0]), np.zeros(3)) @ L.cam_from_world
     M = PosedCamera(L.camera, turn)
-    m2 = measure([L, M], [p, M.project_world(X)])
+    q = M.project_world(X)
+    seen = np.all((q > 0) & (q < 511), axis=1)
+    assert seen.sum() > 10
+    m2 = measure([L, M], [p[seen], q[seen]])
     assert not m2.valid.any()
     assert np.nanmax(m2.angle_deg) < 1e-4
 
@@ -120,7 +123,7 @@ def test_triangulation_angle_threshold():
         assert loose.valid.all()
     for bad in (-1.0, 90.0, float("nan"), "one", True):
         with pytest.raises(InputError, match="min_angle_deg"):
-            measure([A, B], [X[:, :2]] * 2, min_angle_deg=bad)
+            measure([A, B], [A.project_world(X), B.project_world(X)], min_angle_deg=bad)
 
 
 def test_two_pinhole_cameras_triangulate_exactly(rng):
@@ -175,6 +178,19 @@ def test_noise_gives_the_predicted_error(rng):
     ratio = err2.mean() / pred.mean()
     assert 0.9 < ratio < 1.1, ratio
     assert 0.05 < np.sqrt(pred.mean()) < 5.0  # about a tenth of a mm to a mm at 0.1 px
+
+
+def test_pixels_outside_the_image_or_infinite_are_refused():
+    """Pixels x1e308 overflowed in the undistortion (RuntimeWarning); now refused, naming the
+    camera and the point. NaN still marks a point a camera does not see."""
+    L = _posed(SynthCamera(**LEFT, **PINHOLE))
+    R = _posed(SynthCamera(**RIGHT, **PINHOLE))
+    good = np.array([[100.0, 200.0], [300.0, 250.0]])
+    for bad in ([-1e308, 1e308], [np.inf, 0.0], [600.0, 100.0]):
+        with pytest.raises(InputError, match=r"pixels of camera 1: point 1 \(.*\) lies outside its 512 x 512 image"):
+            measure([L, R], [good, np.array([good[0], bad])])
+    m = measure([L, R], [good, np.array([good[0], [np.nan, np.nan]])])
+    assert m.n_rays.tolist() == [2, 1] and m.reason[1] == "fewer than two valid lines of sight (1)"
 
 
 def test_bad_input():

@@ -37,6 +37,7 @@ import numpy as np
 
 from .._errors import InputError
 from .._perf import single_threaded_blas
+from ..observations import outside_image
 
 __all__ = ["Measurement", "MIN_TRIANGULATION_ANGLE_DEG", "intersect_lines", "measure"]
 
@@ -215,6 +216,17 @@ def measure(cameras: Sequence, pixels, *, rcond: float = 1e-12,
     shapes = {p.shape for p in pix}
     if len(shapes) != 1 or pix[0].ndim != 2 or pix[0].shape[1] != 2:
         raise InputError(f"pixels: expected K arrays of the same shape (N, 2), got {sorted(shapes)}")
+    for i, (cam, p) in enumerate(zip(cams, pix)):
+        size = getattr(cam, "image_size", None) or getattr(getattr(cam, "camera", None), "image_size", None)
+        bad = np.isinf(p).any(1)
+        if size is not None:
+            bad |= outside_image(p, size)
+        if bad.any():
+            k = int(np.argmax(bad))
+            where = f" outside its {size[0]} x {size[1]} image" if size is not None else " not finite"
+            raise InputError(f"pixels of camera {i}: point {k} ({p[k, 0]:.6g}, {p[k, 1]:.6g}) lies{where}",
+                             hint="give pixels of each camera's image; NaN (null in a file) marks a point it "
+                             "does not see")
     o, d, v = [], [], []
     centres = np.stack([_centre(c) for c in cams])
     for cam, p in zip(cams, pix):

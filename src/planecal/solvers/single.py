@@ -531,8 +531,10 @@ def check_distinct_poses(H, obj, mask, rms, names: Sequence[str], min_views: int
         remaining = remaining[~same]
     if len(remaining) == 0 and len(groups) < min_views:
         desc = "; ".join(", ".join(names[i] for i in g[:4]) + (", ..." if len(g) > 4 else "") for g in groups)
+        noise = f" (within the noise of their homography fits, RMS up to {np.max(rms):.3g} px)" \
+            if np.max(rms) > 0.1 else ""
         raise DegenerateGeometryError(
-            f"the {len(H)} views show only {len(groups)} different board pose(s) ({desc}): views of the "
+            f"the {len(H)} views show only {len(groups)} different board pose(s) ({desc}){noise}: views of the "
             f"same pose count as one, and calibration needs at least {min_views} different poses",
             hint="move or tilt the board between images (in varied directions); do not repeat an image",
         )
