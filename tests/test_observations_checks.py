@@ -103,13 +103,13 @@ def test_image_size_must_be_two_positive_integers(size):
 # ------------------------------------------------------------------ points inside the image (issue 7)
 def test_points_outside_the_declared_image_are_refused_naming_the_view():
     """A 64 x 48 image with points up to x = 640 gave cx = 339; now refused. The margin is
-    0.5 px + 1 % of the size around the image area [-0.5, W - 0.5] x [-0.5, H - 0.5]."""
+    0.5 px + 10 % of the size around the image area [-0.5, W - 0.5] x [-0.5, H - 0.5]."""
     with pytest.raises(InputError, match=r"view 'b': image point 0 \(100, 100\) lies outside the declared 64 x 48 "
                        r"image \(12 of its 12 points do\)") as exc:
         Observations((64, 48), [View("a", BOARD, 10 + 0.1 * BOARD[:, :2]), _view("b")])
     assert "image_size" in exc.value.hint
     W, H = 640, 480
-    edge = np.array([[-1.0 - 0.01 * W, -1.0 - 0.01 * H], [W + 0.01 * W, H + 0.01 * H]])
+    edge = np.array([[-1.0 - 0.1 * W, -1.0 - 0.1 * H], [W + 0.1 * W, H + 0.1 * H]])
     Observations((W, H), [View("a", BOARD[:2], edge)])  # on the margin: accepted
     for k, j, step in ((0, 0, -1e-6), (0, 1, -1e-6), (1, 0, 1e-6), (1, 1, 1e-6)):
         e = edge.copy()

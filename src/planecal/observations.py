@@ -413,11 +413,13 @@ MAX_IMAGE_SIDE = 1 << 20
 pixel arithmetic stays far from overflow."""
 
 IMAGE_MARGIN_PX = 0.5
-IMAGE_MARGIN_FRACTION = 0.01
+IMAGE_MARGIN_FRACTION = 0.1
 """A point may lie outside the image area ``[-0.5, W - 0.5] x [-0.5, H - 0.5]`` (pixel centres
-at integers) by at most ``IMAGE_MARGIN_PX + IMAGE_MARGIN_FRACTION * W`` (resp. ``H``): sub-pixel
-detectors and undistortion can place a corner slightly beyond the border, while a point
-further out means a wrong ``image_size`` (or points in other units)."""
+at integers) by at most ``IMAGE_MARGIN_PX + IMAGE_MARGIN_FRACTION * W`` (resp. ``H``). Detected
+corners are inside the image; the margin admits the papers' simulations, which do not clip to
+the image (the Ueshiba-Tomita replica puts points up to 7 % of the width outside its 512 x 512
+image, docs/experiments/ueshiba2003.md). A wrong ``image_size`` (images declared at half their
+resolution, points in other units) puts points 100 % or more outside."""
 
 
 def check_image_size(value) -> tuple[int, int]:
