@@ -502,8 +502,18 @@ def index_board(views: Sequence[View], labels: Sequence[str]) -> tuple[np.ndarra
     scale = max(float(np.abs(all_pts).max(initial=0.0)), 1.0)
     if views and all(v.ids is not None for v in views):
         all_ids = np.concatenate([v.ids for v in views])
-        _, first, pos = np.unique(all_ids, return_index=True, return_inverse=True)
-        pos = pos.reshape(-1)
+        n = len(all_ids)
+        if n and all_ids.min() >= 0 and all_ids.max() < 4 * n + 1024:  # small ids: O(n) by a lookup table
+            table = np.full(int(all_ids.max()) + 1, n, dtype=np.int64)
+            np.minimum.at(table, all_ids, np.arange(n))
+            used = np.flatnonzero(table < n)
+            first = table[used]
+            rank = np.zeros(len(table), dtype=np.int64)
+            rank[used] = np.arange(len(used))
+            pos = rank[all_ids]
+        else:
+            _, first, pos = np.unique(all_ids, return_index=True, return_inverse=True)
+            pos = pos.reshape(-1)
         board = all_pts[first]
         dev = np.abs(board[pos] - all_pts).max(1, initial=0.0)
         bad = np.flatnonzero(dev > 1e-9 * scale)

@@ -465,7 +465,8 @@ def _prepare(rig: RigObservations) -> _RigData:
                 hint="check that camera's images (and the target description), or remove the camera",
             )
         check_views(o, where=f"camera {n!r}: ")
-    rig.board_index()  # the cameras must agree on the board (same id, same coordinates)
+    if all(v.ids is not None for o in obs for v in o.views):
+        rig.board_index()  # the cameras must agree on the board (same id, same coordinates)
     frames = rig.frames
     fi = {f: j for j, f in enumerate(frames)}
     C, F = len(names), len(frames)
