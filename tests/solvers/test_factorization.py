@@ -234,6 +234,10 @@ def test_input_validation():
         factorize_homographies(H, [(640, 480)], np.zeros((4, 2)) + np.arange(4)[:, None])
     with pytest.raises(InputError, match="shape"):
         factorize_homographies(np.eye(3), [(640, 480)], np.zeros((4, 2)))
+    H3 = np.tile(np.eye(3), (2, 3, 1, 1))
+    for sizes in (None, [(640, 480)], [(640, 480), (0, 480)], "640x480"):  # None was a ValueError
+        with pytest.raises(InputError, match="image_sizes must be 2 positive"):
+            factorize_homographies(H3, sizes, np.zeros((4, 2)) + np.arange(4)[:, None])
 
 
 def test_normalisers_are_similarities():

@@ -395,7 +395,14 @@ def factorize_homographies(
             f"factorisation needs at least {min_planes} board poses seen by every camera of the block, got {n_pl}",
             hint="add board poses seen by all cameras, or fix the skew",
         )
-    sizes = np.asarray(image_sizes, dtype=np.float64).reshape(n_cam, 2)
+    try:
+        sizes = np.asarray(image_sizes, dtype=np.float64).reshape(n_cam, 2)
+    except (TypeError, ValueError):
+        sizes = np.full((n_cam, 2), np.nan)
+    if not np.all(np.isfinite(sizes) & (sizes > 0)):
+        raise InputError(
+            f"factorisation: image_sizes must be {n_cam} positive (width, height) pairs, got {image_sizes!r}"
+        )
     Ni = np.stack([image_normalizer(s) for s in sizes])
     Np = board_normalizer(board_xy)
     Np_inv = np.linalg.inv(Np)
