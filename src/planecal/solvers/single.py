@@ -38,9 +38,6 @@ from .zhang_iac import zhang_intrinsics
 __all__ = ["calibrate", "select_model", "DEFAULT_DISTORTION", "PHOTOGRAMMETRIC_DIST_NAMES"]
 
 DEFAULT_DISTORTION = ("k1", "k2", "p1", "p2", "k3")
-MIN_BOARD_EXTENT = 1e-9
-"""Smallest accepted extent of a view's board points (board units): smaller is a unit error
-(and the normalisation of the homographies, ``1/extent``, overflows near 1e-300)."""
 PHOTOGRAMMETRIC_DIST_NAMES = ("K1", "K2", "P1", "P2")
 
 
@@ -86,6 +83,11 @@ def select_model(distortion: Sequence[str] | str | None, model: str | None = Non
     if missing:
         raise InputError(f"model {chosen!r} has no term(s) {', '.join(missing)}")
     return chosen, names
+
+
+MIN_BOARD_EXTENT = 1e-9
+"""Smallest accepted extent of a view's board points (board units): smaller is a unit error
+(and the normalisation of the homographies, ``1/extent``, overflows near 1e-300)."""
 
 
 def check_views(obs: Observations, where: str = "") -> None:
