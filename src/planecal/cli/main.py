@@ -4,7 +4,7 @@
     planecal calibrate IMAGES... --target T -o camera.json
     planecal calibrate observations.json -o camera.json
     planecal convert zhang1998 DIR -o observations.json
-    planecal export camera.json --format opencv|json -o camera.yml
+    planecal export camera.json --format opencv|opencv-fisheye|json -o camera.yml
     planecal simulate EXPERIMENT [--trials N] [--csv FILE]
 
 Every command exits 0 on success, 2 on bad input (with ``error:`` and ``hint:`` lines on
@@ -86,7 +86,9 @@ def add_model_options(p: argparse.ArgumentParser) -> None:
         help="distortion terms to estimate: OpenCV names k1,k2,p1,p2,k3,k4,k5,k6,s1,s2,s3,s4, "
         "the paper's K1,K2,P1,P2, Wei & Ma's k1p, or 'none' (default: k1,k2,p1,p2,k3; k1p for --method classic)",
     )
-    g.add_argument("--model", default=None, help="force a lens model (default: chosen from --distortion)")
+    g.add_argument("--model", default=None,
+                   help="force a lens model (default: chosen from --distortion); 'auto': try the perspective and "
+                   "the wide-angle models and keep the best on held-out views")
     g.add_argument("--skew", action="store_true", help="estimate the skew (default: fixed at 0)")
     g.add_argument("--fix-aspect", action="store_true", help="keep fy/fx at its initial value")
     g.add_argument("--fix-principal-point", action="store_true", help="keep (cx, cy) at the image centre")
@@ -118,6 +120,23 @@ def model_kwargs(a: argparse.Namespace) -> dict:
         loss=a.loss,
         loss_scale=a.loss_scale,
     ) | ({} if a.max_iterations is None else {"max_iterations": a.max_iterations})
+
+
+def parse_start(text: str) -> dict[str, float]:
+    """``"xi=1,alpha=0.6"`` -> ``{"xi": 1.0, "alpha": 0.6}`` (``--start``)."""
+    out = {}
+    for item in (s.strip() for s in text.split(",")):
+        if not item:
+            continue
+        name, eq, value = item.partition("=")
+        try:
+            if not eq:
+                raise ValueError
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise InputError(f"--start needs NAME=VALUE pairs, got {item!r}",
+                             hint="e.g. --start xi=1,alpha=0.6") from None
+    return out
 
 
 def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: int = 3):
@@ -174,6 +193,8 @@ def _setup_calibrate(p):
     )
     p.add_argument("--sx", type=float, default=None, help="tsai with coplanar points: the known scale factor s_x")
     p.add_argument("--full", action="store_true", help="tsai: end with a full nonlinear optimisation")
+    p.add_argument("--start", default=None, metavar="NAME=VALUE,...",
+                   help="start values of model parameters, e.g. xi=1 (with --fix xi they are kept)")
     add_output(p)
     add_model_options(p)
     p.add_argument("-q", "--quiet", action="store_true")
@@ -210,7 +231,8 @@ def cmd_calibrate(a) -> int:
 
     check_output(a.output, a.force)
     obs = read_inputs(a.inputs, a.target, a.quiet)
-    res = calibrate(obs, **model_kwargs(a)) if a.method == "bundle" else _baseline(a, obs)
+    kw = model_kwargs(a) | ({"start": parse_start(a.start)} if a.start else {})
+    res = calibrate(obs, **kw) if a.method == "bundle" else _baseline(a, obs)
     res.save(a.output, force=a.force)
     if not a.quiet:
         print(format_calibration(res))
@@ -244,7 +266,7 @@ def cmd_convert(a) -> int:
 # ----------------------------------------------------------------------------- export
 def _setup_export(p):
     p.add_argument("result", help="a planecal result file (camera.json, rig.json)")
-    p.add_argument("--format", required=True, choices=["opencv", "json", "opencv-stereo", "kalibr"])
+    p.add_argument("--format", required=True, choices=["opencv", "opencv-fisheye", "json", "opencv-stereo", "kalibr"])
     add_output(p)
     p.add_argument("--cameras", default=None, help="opencv-stereo: the two camera names, e.g. left,right")
 
@@ -263,6 +285,11 @@ def cmd_export(a) -> int:
 
             write_opencv_yaml(a.output, obj.camera, extra={"avg_reprojection_error": obj.rms}, force=a.force,
                               notes=notes)
+        elif a.format == "opencv-fisheye":
+            from ..io.opencv import write_opencv_fisheye_yaml
+
+            write_opencv_fisheye_yaml(a.output, obj.camera, extra={"avg_reprojection_error": obj.rms},
+                                      force=a.force, notes=notes)
         elif a.format == "json":
             from ..io.opencv import write_intrinsics_json
 

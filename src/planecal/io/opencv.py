@@ -1,4 +1,5 @@
-"""Export to OpenCV's YAML (``cv2.FileStorage``) and to planecal's compact intrinsics JSON."""
+"""Export to OpenCV's YAML (``cv2.FileStorage``: calib3d and ``cv2.fisheye``) and to planecal's
+compact intrinsics JSON."""
 
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ from .._util import atomic_path, write_json
 from ..models.camera import Camera
 from ..models.convert import to_foreign
 
-__all__ = ["write_opencv_yaml", "write_intrinsics_json", "refit_note", "INTRINSICS_FORMAT"]
+__all__ = ["write_opencv_yaml", "write_opencv_fisheye_yaml", "write_intrinsics_json", "refit_note",
+           "INTRINSICS_FORMAT"]
 
 INTRINSICS_FORMAT = "planecal-intrinsics"
 
@@ -62,6 +64,52 @@ def write_opencv_yaml(
         fs.write("image_height", int(cam.image_size[1]))
         fs.write("camera_matrix", cam.K)
         fs.write("distortion_coefficients", np.asarray(cam.dist, dtype=np.float64).reshape(1, -1))
+        fs.write("planecal_model", camera.model)
+        if not form.exact:
+            fs.write("refit_rms_px", float(form.fit_rms))
+        for k, v in (extra or {}).items():
+            fs.write(k, float(v) if np.isscalar(v) else np.asarray(v, dtype=np.float64))
+
+    return _atomic_filestorage(path, force, write)
+
+
+def write_opencv_fisheye_yaml(
+    path: str | os.PathLike,
+    camera: Camera,
+    *,
+    extra: dict | None = None,
+    force: bool = False,
+    notes: list[str] | None = None,
+) -> Path:
+    """Write ``K``, ``D`` (4 x 1), ``image_width``, ``image_height`` for ``cv2.fisheye``.
+
+    ``K`` and ``D`` are what ``cv2.fisheye.projectPoints``, ``undistortPoints``,
+    ``initUndistortRectifyMap`` and ``calibrate`` take: ``D = (k1, k2, k3, k4)`` of the
+    Kannala-Brandt model (docs/methods/wide_angle.md). The skew is stored as ``K[0, 1]`` (as
+    ``cv2.fisheye.calibrate`` returns it, ``alpha = K[0, 1] / K[0, 0]``); ``projectPoints`` needs
+    that ``alpha`` passed explicitly and the other functions ignore it. ``planecal_model: kb4``
+    (or the camera's own model with ``refit_rms_px`` when a wide-angle camera of another model
+    was re-fitted, :func:`planecal.models.to_foreign`; ``notes`` receives a line). ``extra``
+    scalars are written too.
+
+    Raises
+    ------
+    InputError
+        The camera is not a wide-angle camera (``cv2.fisheye`` has no model for it; export it
+        with :func:`write_opencv_yaml`). Nothing is written.
+    """
+    path = Path(path)
+    form = to_foreign(camera, "opencv-fisheye", ignore=("skew",))
+    cam = form.camera
+    if not form.exact and notes is not None:
+        notes.append(refit_note(camera, form))
+
+    def write(fs):
+        fs.write("image_width", int(cam.image_size[0]))
+        fs.write("image_height", int(cam.image_size[1]))
+        fs.write("K", cam.K)
+        fs.write("D", np.asarray(form.distortion, dtype=np.float64).reshape(-1, 1))
+        fs.write("distortion_model", "fisheye")
         fs.write("planecal_model", camera.model)
         if not form.exact:
             fs.write("refit_rms_px", float(form.fit_rms))

@@ -3,13 +3,18 @@
 * ``opencv-stereo``: ``K1, D1, K2, D2, R, T`` (and ``E``, ``F``, image sizes) in the convention
   of ``cv2.stereoCalibrate``: ``X_2 = R X_1 + T`` with camera 1 the first of the pair, T in the
   board unit. Readable with ``cv2.FileStorage``.
-* ``kalibr``: a camchain YAML (``cam0``, ``cam1``, ... with ``camera_model: pinhole``,
-  ``intrinsics: [fu, fv, pu, pv]``, ``distortion_model: radtan``, ``distortion_coeffs: [k1, k2,
-  r1, r2]``, ``resolution``, and for ``cam_n`` (n >= 1) ``T_cn_cnm1``, the 4x4 transform from camera
-  n-1 to camera n, translation in metres, as Kalibr expects). Kalibr's radtan model is OpenCV's
-  four-coefficient model without skew: cameras without an exact Kalibr form (the registry's
-  :func:`~planecal.models.to_foreign`) are re-fitted to it over the image (K kept unless it must
-  absorb a skew; the fit RMS printed and written as a comment).
+* ``kalibr``: a camchain YAML (``cam0``, ``cam1``, ... with ``camera_model``, ``intrinsics``,
+  ``distortion_model``, ``distortion_coeffs`` in Kalibr's order, ``resolution``, and for
+  ``cam_n`` (n >= 1) ``T_cn_cnm1``, the 4x4 transform from camera n-1 to camera n, translation in
+  metres, as Kalibr expects). The registry names each camera's exact Kalibr form
+  (:func:`~planecal.models.to_foreign`): ``pinhole-radtan`` (``[fu, fv, pu, pv]``,
+  ``[k1, k2, r1, r2]``: OpenCV's four coefficients without skew), ``pinhole-equi`` (kb4:
+  ``[k1, k2, k3, k4]``), ``omni-radtan`` (``[xi, fu, fv, pu, pv]``), ``ds-none``
+  (``[xi, alpha, fu, fv, pu, pv]``, ``[]``), ``eucm-none`` (``[alpha, beta, fu, fv, pu, pv]``,
+  ``[]``). Cameras without an exact form are re-fitted over the image to the default form of
+  their family (pinhole-radtan, or pinhole-equi for a wide-angle camera; K kept for a
+  perspective camera unless it must absorb a skew; the fit RMS printed and written as a
+  comment).
 """
 
 from __future__ import annotations
@@ -104,8 +109,9 @@ def write_kalibr(
 ) -> Path:
     """Kalibr camchain YAML of all cameras, in the rig's camera order (reference first).
 
-    Each camera is written in its exact Kalibr model, or re-fitted to Kalibr's pinhole-radtan
-    (:func:`planecal.models.to_foreign`); a re-fit is a comment in the file and a line in ``notes``.
+    Each camera is written in its exact Kalibr model, or re-fitted to Kalibr's default model of
+    its family (:func:`planecal.models.to_foreign`); a re-fit is a comment in the file and a line
+    in ``notes``. The intrinsics / distortion split is the form's ``n_intrinsics``.
     """
     names = [rig.reference] + [n for n in rig.camera_names if n != rig.reference]
     unit = units or rig.options.get("units")
@@ -127,9 +133,9 @@ def write_kalibr(
             lines.append(f"  # re-fitted from model {rig.cameras[n].camera.model} as {form.name}: "
                          f"{form.fit_rms:.3g} px RMS")
         lines.append(f"  camera_model: {camera_model}")
-        lines.append(f"  intrinsics: {_fmt(form.values[:4])}")
+        lines.append(f"  intrinsics: {_fmt(form.intrinsics)}")
         lines.append(f"  distortion_model: {distortion_model}")
-        lines.append(f"  distortion_coeffs: {_fmt(form.values[4:])}")
+        lines.append(f"  distortion_coeffs: {_fmt(form.distortion)}")
         lines.append(f"  resolution: [{form.camera.image_size[0]}, {form.camera.image_size[1]}]")
         lines.append(f"  rostopic: /{n}/image_raw")
         cur = rig.cam_from_ref[n]

@@ -8,6 +8,7 @@ tools' models are explicit calls (:mod:`planecal.models.convert`).
 from . import opencv as _opencv  # noqa: F401  (registers the OpenCV models)
 from . import photogrammetric as _photogrammetric  # noqa: F401
 from . import radial_correction as _radial_correction  # noqa: F401
+from . import wide as _wide  # noqa: F401  (registers kb4, ds, eucm, omni)
 from .base import (
     INTRINSIC_NAMES,
     CameraModel,
@@ -25,12 +26,18 @@ from .convert import ForeignForm, express_in, refit_camera, to_foreign
 from .opencv import OPENCV_DIST_NAMES, OpenCVModel
 from .photogrammetric import PhotogrammetricModel, from_paper_frame, to_paper_frame
 from .radial_correction import RadialCorrectionModel, radial_correct, radial_distort
+from .wide import EUCM, DoubleSphere, KannalaBrandt4, OmniRadtan, WideModel
 
 __all__ = [
     "INTRINSIC_NAMES",
     "OPENCV_DIST_NAMES",
     "Camera",
     "CameraModel",
+    "DoubleSphere",
+    "EUCM",
+    "KannalaBrandt4",
+    "OmniRadtan",
+    "WideModel",
     "ForeignForm",
     "ForeignModel",
     "OpenCVModel",

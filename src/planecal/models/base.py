@@ -6,18 +6,21 @@ registry knows every model's name, parameter names and capabilities (mrcal / COL
 
 Adding a model is a short checklist:
 
-1. subclass :class:`CameraModel`, implement :meth:`project_t` (with analytic Jacobians) and
-   :meth:`unproject` (with a validity mask);
+1. subclass :class:`CameraModel`, implement :meth:`project_t` (with analytic Jacobians, NaN where
+   the model has no projection), :meth:`unproject` (with a validity mask) and, if the model
+   projects more than the half-space ``Z > 0`` (or less), :meth:`valid`;
 2. declare what the rest of planecal asks about it (class attributes, see :class:`CameraModel`):
    ``name``, ``param_names``, ``kind`` ("forward" or "correction"), ``family`` ("perspective" or
    "wide"), ``default_terms`` (the distortion estimated when only the model is named),
    ``by_terms`` (whether a ``distortion=`` list may select it), ``extends`` (the smaller model it
-   reduces to when its extra terms are zero) and ``foreign`` (its exact equivalents in other
-   tools, :class:`ForeignModel`);
+   reduces to when its extra terms are zero), ``foreign`` (its exact equivalents in other
+   tools, :class:`ForeignModel`) and ``param_ranges`` (the interval of a parameter that is not
+   free on the whole real line, e.g. the double sphere's ``xi`` in [-1, 1]);
 3. call :func:`register_model` with one instance (in its module) and import the module in
    ``models/__init__.py``;
 4. it joins the shared contract tests in ``tests/models/test_contract.py`` automatically
-   (round trips, Jacobians against central differences, principal-axis ray).
+   (round trips, Jacobians against central differences, principal-axis ray, the validity
+   region against the projection, rays beyond 90 degrees where the model has them).
 
 Nothing outside ``models/`` tests a model's name: solvers and exporters ask the registry
 (:func:`model_for_terms`, :func:`exact_form`, :func:`foreign_models`).
@@ -74,12 +77,19 @@ class ForeignModel:
     default
         This form is what cameras of the declaring model's :attr:`CameraModel.family` are
         re-fitted to when the tool has no exact form for them.
+    n_intrinsics
+        How many leading entries of ``params`` the tool keeps in its intrinsic vector, the rest
+        being its distortion vector: Kalibr's ``intrinsics`` / ``distortion_coeffs`` (4 for
+        ``pinhole-*``: ``fu fv pu pv``; 5 for ``omni-radtan``: ``xi fu fv pu pv``; 6 for
+        ``ds-none`` and ``eucm-none``); for the tools that store K and a distortion vector
+        (OpenCV, ROS) it is 4.
     """
 
     tool: str
     name: str
     params: tuple[str, ...]
     default: bool = False
+    n_intrinsics: int = 4
 
 
 class CameraModel(ABC):
@@ -112,6 +122,11 @@ class CameraModel(ABC):
         meaning of every parameter name (:func:`chain`).
     foreign
         Exact equivalents in other tools (:class:`ForeignModel`).
+    param_ranges
+        Parameter name -> closed interval ``(lo, hi)`` of the values the model is defined for
+        (``inf`` for an open end); parameters not listed are free on the real line. A start
+        outside its interval is refused (:meth:`check_ranges`); during an optimisation a step
+        that leaves it makes every point invalid, so the step is rejected.
     """
 
     name: ClassVar[str]
@@ -122,6 +137,7 @@ class CameraModel(ABC):
     by_terms: ClassVar[bool] = False
     extends: ClassVar[str | None] = None
     foreign: ClassVar[tuple[ForeignModel, ...]] = ()
+    param_ranges: ClassVar[dict[str, tuple[float, float]]] = {}
 
     @property
     def n_params(self) -> int:
@@ -155,6 +171,62 @@ class CameraModel(ABC):
             )
         return p
 
+    def check_ranges(self, params, what: str = ""):
+        """``params`` if each parameter lies in :attr:`param_ranges`.
+
+        ``params`` is a full vector (validated as :meth:`check_params`) or a dict name -> value
+        of some parameters (their names must be the model's, their values finite).
+
+        Raises
+        ------
+        InputError
+            A parameter outside its interval; the message names it, its value and the interval
+            (``what`` prefixes it, e.g. ``"initial_camera: "``).
+        """
+        if isinstance(params, dict):
+            items = []
+            for name, v in params.items():
+                self.index(name)
+                try:
+                    v = float(v)
+                except (TypeError, ValueError):
+                    raise InputError(f"{what}{name} = {v!r} is not a number") from None
+                if not np.isfinite(v):
+                    raise InputError(f"{what}{name} = {v} is not a finite number")
+                items.append((name, v))
+            p = dict(items)
+        else:
+            p = self.check_params(params)
+            items = [(name, float(p[self.index(name)])) for name in self.param_ranges]
+        for name, v in items:
+            lo, hi = self.param_ranges.get(name, (-np.inf, np.inf))
+            if not (lo <= v <= hi):
+                raise InputError(
+                    f"{what}model {self.name!r}: {name} = {v:g} is outside its range [{lo:g}, {hi:g}]",
+                    hint=f"give a start with {name} in [{lo:g}, {hi:g}] (docs/methods/wide_angle.md, conventions)",
+                )
+        return p
+
+    def in_ranges(self, params) -> bool:
+        """True if every parameter of :attr:`param_ranges` lies in its interval (no error)."""
+        p = np.asarray(params, dtype=np.float64)
+        return all(lo <= p[self.index(n)] <= hi for n, (lo, hi) in self.param_ranges.items())
+
+    def valid(self, params, points) -> np.ndarray:
+        """Mask ``(...)`` of the camera-frame points ``(..., 3)`` the model projects.
+
+        ``project`` gives finite pixels exactly where this is True (NaN elsewhere). The
+        default evaluates the projection: within ``Z > 0`` for the perspective models (and, for
+        the correction models, where their iterative inversion converges). The wide-angle
+        models override it with their validity region in closed form (e.g.
+        ``theta < theta_max`` for Kannala-Brandt, docs/methods/wide_angle.md).
+        """
+        X = np.asarray(points, dtype=np.float64)
+        if X.shape[-1] != 3:
+            raise InputError(f"points must have shape (..., 3), got {X.shape}")
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            return np.isfinite(self.project(params, X)).all(-1)
+
     @staticmethod
     def K_from_params(params) -> np.ndarray:
         """3x3 intrinsic matrix ``[[fx, skew, cx], [0, fy, cy], [0, 0, 1]]``."""
@@ -166,7 +238,8 @@ class CameraModel(ABC):
 
         With ``jacobians=True`` returns ``(pixels, J_params, J_points)`` with shapes
         ``(..., 2, n_params)`` and ``(..., 2, 3)`` (possibly non-contiguous views). Points
-        with ``Z <= 0`` give NaN.
+        outside the model's validity region (:meth:`valid`; for the perspective models
+        ``Z <= 0``) give NaN.
         """
         p = self.check_params(params)
         X = np.asarray(points, dtype=np.float64)
@@ -205,10 +278,12 @@ class CameraModel(ABC):
 
     @abstractmethod
     def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):
-        """Rays of pixels ``(..., 2)``: returns ``(rays (..., 3) with z = 1, valid (...))``.
+        """Rays of pixels ``(..., 2)``: returns ``(rays (..., 3), valid (...))``.
 
-        ``valid`` is False where an iterative inversion did not converge or the model is not
-        invertible there; those rays are NaN.
+        The rays have ``z = 1`` for the perspective family and unit length for the wide family
+        (whose rays may point sideways or backwards, ``z <= 0``). ``valid`` is False where an
+        iterative inversion did not converge or the model is not invertible there (outside the
+        image of its validity region); those rays are NaN.
         """
 
     def __repr__(self) -> str:
@@ -222,9 +297,10 @@ def register_model(model: CameraModel) -> CameraModel:
     """Add a model instance to the registry (its ``name`` must be new).
 
     The declarations are checked here, so that a mistake shows when the module is imported:
-    the parameters start with ``fx fy cx cy skew``, ``default_terms`` and every foreign form's
-    ``params`` are parameters of the model, ``family`` and ``kind`` are known values, and an
-    extended model is registered and its parameters are a subset of the model's, and a tool has
+    the parameters start with ``fx fy cx cy skew``; ``default_terms``, ``param_ranges`` and every
+    foreign form's ``params`` are parameters of the model (and its ``n_intrinsics`` fits them);
+    ``family`` and ``kind`` are known values; an extended model is registered and its parameters
+    are a subset of the model's; and a tool has
     at most one ``default`` form per family.
     """
     if model.name in _REGISTRY:
@@ -236,10 +312,15 @@ def register_model(model: CameraModel) -> CameraModel:
     if model.family not in ("perspective", "wide"):
         raise ValueError(f"camera model {model.name!r}: family must be 'perspective' or 'wide'")
     unknown = [n for n in model.default_terms if n not in model.distortion_names]
+    unknown += [n for n in model.param_ranges if n not in model.param_names]
     for f in model.foreign:
         unknown += [n for n in f.params if n not in model.param_names]
     if unknown:
         raise ValueError(f"camera model {model.name!r} declares unknown parameters {unknown}")
+    for f in model.foreign:
+        if not 0 <= f.n_intrinsics <= len(f.params):
+            raise ValueError(f"camera model {model.name!r}: {f.tool} {f.name} has n_intrinsics {f.n_intrinsics} "
+                             f"for {len(f.params)} parameters")
     if model.extends is not None:
         base = _REGISTRY.get(model.extends)
         if base is None or not set(base.param_names) <= set(model.param_names):

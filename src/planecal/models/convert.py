@@ -12,9 +12,11 @@ Three operations, each an explicit call (nothing converts behind a property):
   grid over the image, computes each pixel's ray with the source model, and fits the target
   model's parameters to reproduce those pixels, minimising the pixel error with analytic
   Jacobians.
-* :func:`to_foreign` gives a camera in a model of another tool (OpenCV, Kalibr, COLMAP, mrcal,
-  ROS), exactly when the registry has an exact form (:func:`~planecal.models.base.exact_form`),
-  else by a re-fit to the tool's default form for the camera's family, with the fit RMS.
+* :func:`to_foreign` gives a camera in a model of another tool (OpenCV, ``cv2.fisheye``, Kalibr,
+  COLMAP, mrcal, ROS), exactly when the registry has an exact form
+  (:func:`~planecal.models.base.exact_form`), else by a re-fit to the tool's default form for
+  the camera's family, with the fit RMS; a tool without a model for the family is an error.
+  Between wide-angle models the re-fit also fits ``fx, fy`` (their meaning differs per model).
 
 This module builds cameras with ``type(camera)(...)``, so it depends on the registry only and
 :mod:`planecal.models.camera` can import it without a cycle.
@@ -27,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import InputError
-from .base import INTRINSIC_NAMES, chain, default_form, exact_form, get_model
+from .base import INTRINSIC_NAMES, available_models, chain, default_form, exact_form, get_model
 
 __all__ = ["refit_camera", "express_in", "to_foreign", "ForeignForm"]
 
@@ -96,6 +98,14 @@ def refit_camera(
         Start from zero skew (for targets that cannot represent it, e.g. Kalibr's radtan);
         pass ``fx fy cx cy`` in ``free`` to let K absorb it.
 
+    Notes
+    -----
+    A wide-angle target (``family == "wide"``) does not start from the source's K: its ``fx``
+    means something else in every wide model (the double sphere's paraxial focal length is
+    ``fx / (1 + xi)``, the unified model's ``fx / (1 + xi)``). It starts from the fit of its
+    radial profile to the source's rays (:meth:`~planecal.models.wide.WideModel.fit_profile`),
+    K included, and the grid keeps only the rays that start projects.
+
     Returns
     -------
     camera, stats
@@ -112,7 +122,14 @@ def refit_camera(
     pix = pix[valid]
     rays = rays[valid]
     tm = get_model(target_model)
-    p0 = tm.default_params(*camera.params[:4])
+    if tm.family == "wide":
+        p0 = _profile_start(camera, tm, pix, rays)
+        keep = tm.valid(p0, rays)
+        if keep.sum() < 20:
+            raise InputError(f"refit: model {target_model!r} cannot represent the field of view of this camera")
+        pix, rays = pix[keep], rays[keep]
+    else:
+        p0 = tm.default_params(*camera.params[:4])
     p0[4] = 0.0 if drop_skew else camera.params[4]
     if free is not None:
         free = np.array([tm.index(n) for n in free], dtype=np.int64)
@@ -125,11 +142,12 @@ def refit_camera(
         return p
 
     def fun(z):
-        return (tm.project(full(z), rays) - pix).ravel()
+        # a step out of the target's validity region costs 1e6 px per point (MINPACK rejects it)
+        return np.nan_to_num((tm.project(full(z), rays) - pix).ravel(), nan=1e6)
 
     def jac(z):
         _, Jp, _ = tm.project(full(z), rays, jacobians=True)
-        return Jp.reshape(-1, tm.n_params)[:, free]
+        return np.nan_to_num(Jp.reshape(-1, tm.n_params)[:, free], nan=0.0)
 
     if len(free):
         import scipy.optimize  # here, not at import: planecal's start-up stays light
@@ -142,6 +160,21 @@ def refit_camera(
     e = np.linalg.norm(res, axis=1)
     cam = type(camera)(target_model, p, camera.image_size)
     return cam, {"rms": float(np.sqrt(np.mean(e**2))), "max": float(e.max())}
+
+
+def _profile_start(camera, tm, pix, rays) -> np.ndarray:
+    """Start of a wide-angle re-fit: ``tm``'s radial profile fitted to the source's rays.
+
+    The angle of every ray from the optical axis against its pixel's radius from the source's
+    principal point (the v offset scaled by ``fx/fy``, skew ignored: a start only).
+    """
+    fx, fy, cx, cy = camera.params[:4]
+    theta = np.arccos(np.clip(rays[:, 2] / np.linalg.norm(rays, axis=1), -1.0, 1.0))
+    rho = np.hypot(pix[:, 0] - cx, (pix[:, 1] - cy) * fx / fy)
+    p0, rms = tm.fit_profile(theta, rho, cx, cy, aspect=fy / fx)
+    if not np.isfinite(rms):
+        raise InputError(f"refit: no start of model {tm.name!r} projects the rays of this camera")
+    return p0
 
 
 @dataclass(frozen=True)
@@ -162,6 +195,9 @@ class ForeignForm:
         True if no fit was needed.
     fit_rms, fit_max
         Pixel RMS and maximum of the re-fit over the image (0 when exact).
+    n_intrinsics
+        How many leading ``values`` the tool keeps in its intrinsic vector
+        (:attr:`~planecal.models.base.ForeignModel.n_intrinsics`).
     """
 
     tool: str
@@ -172,10 +208,21 @@ class ForeignForm:
     exact: bool
     fit_rms: float = 0.0
     fit_max: float = 0.0
+    n_intrinsics: int = 4
 
     def value(self, name: str) -> float:
         """The value of the planecal parameter ``name`` in this form."""
         return float(self.values[self.param_names.index(name)])
+
+    @property
+    def intrinsics(self) -> np.ndarray:
+        """The tool's intrinsic vector (Kalibr ``intrinsics``: e.g. ``xi alpha fu fv pu pv``)."""
+        return self.values[: self.n_intrinsics]
+
+    @property
+    def distortion(self) -> np.ndarray:
+        """The tool's distortion vector (Kalibr ``distortion_coeffs``; empty for ``ds-none``)."""
+        return self.values[self.n_intrinsics :]
 
 
 def to_foreign(camera, tool: str, *, ignore: tuple[str, ...] = (), grid: int = 40) -> ForeignForm:
@@ -206,19 +253,24 @@ def to_foreign(camera, tool: str, *, ignore: tuple[str, ...] = (), grid: int = 4
     hit = exact_form(camera.model, camera.params, tool, ignore=ignore)
     if hit is not None:
         name, f, values = hit
-        return ForeignForm(tool, f.name, f.params, np.array(values), express_in(camera, name), True)
+        return ForeignForm(tool, f.name, f.params, np.array(values), express_in(camera, name), True,
+                           n_intrinsics=f.n_intrinsics)
     family = camera.lens.family
     target = default_form(tool, family)
     if target is None:
+        tools = sorted({f.tool for m in available_models(family) for f in get_model(m).foreign if f.default})
         raise InputError(
             f"{tool} has no model for a {family} camera like this {camera.model!r} camera",
-            hint="export it to a format of its own family (e.g. opencv-fisheye for a fisheye lens)",
+            hint=f"export it to a format with a model for {family} cameras: {', '.join(tools) or 'none'}",
         )
     model, f = target
     free = [n for n in f.params if n not in INTRINSIC_NAMES]
+    if get_model(model).family == "wide":
+        free = ["fx", "fy"] + free  # fx means something else in every wide model (see refit_camera)
     drop_skew = "skew" not in f.params and "skew" not in ignore and camera.params[4] != 0.0
     if drop_skew:
         free = [n for n in f.params if n != "skew"]  # K absorbs the skew
     cam, stats = refit_camera(camera, model, free=free, drop_skew=drop_skew, grid=grid)
     values = np.array([cam.params[cam.lens.index(n)] for n in f.params])
-    return ForeignForm(tool, f.name, f.params, values, cam, False, stats["rms"], stats["max"])
+    return ForeignForm(tool, f.name, f.params, values, cam, False, stats["rms"], stats["max"],
+                       n_intrinsics=f.n_intrinsics)

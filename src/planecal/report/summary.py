@@ -50,6 +50,15 @@ def format_calibration(result: CalibrationResult, *, worst: int = 3) -> str:
     if result.board is not None:
         bs = result.board_std
         lines.append(f"board refined: {len(result.board)} points, median std {np.median(bs):.3g} (board units)")
+    sel = (result.init or {}).get("model_selection")
+    if sel:
+        lines.append(f"model chosen automatically: {sel['chosen']}, {sel['reason']}")
+        lines.append("  candidate        RMS px   sigma0 px   held-out RMS px")
+        for c in sel["candidates"]:
+            if "error" in c:
+                lines.append(f"  {c['model']:<14} failed: {c['error']}")
+            else:
+                lines.append(f"  {c['model']:<14} {c['rms']:8.4f}   {c['sigma0']:9.4f}   {c['held_out_rms']:15.4f}")
     return "\n".join(lines)
 
 

@@ -29,7 +29,7 @@ import numpy as np
 
 from .._errors import InputError
 from ..geometry.pose import Pose
-from ..geometry.rotation import Rz
+from ..geometry.rotation import R_from_rotvec, Rz
 from ..models.base import get_model
 from ..models.camera import Camera
 from ..models.photogrammetric import from_paper_frame
@@ -44,6 +44,8 @@ __all__ = [
     "inside_image",
     "visible_fraction",
     "random_views",
+    "random_views_fov",
+    "wide_camera",
     "synthesize",
     "paper_camera",
     "table2_camera",
@@ -256,6 +258,96 @@ def random_views(
         d = rng.uniform(*distance)
         pose = view_on_sphere(target, d, tilt, az, roll)
         if visible_fraction(camera, pose, board) >= min_visible:
+            poses.append(pose)
+    return poses
+
+
+def wide_camera(model: str, fov_deg: float, image_size: tuple[int, int] = (1280, 960), *,
+                distortion=None, aspect: float = 1.002, pp_offset=(3.2, -2.1)) -> Camera:
+    """A wide-angle camera whose image circle of ``fov_deg`` touches the image's left and right sides.
+
+    The focal length is chosen so that a ray ``fov_deg / 2`` from the optical axis lands at
+    the radius ``W / 2`` (along u) from the principal point ``((W-1)/2, (H-1)/2) + pp_offset``;
+    ``fy = aspect fx``, no skew. ``distortion`` (the model's parameters after ``fx fy cx cy
+    skew``) defaults to a typical lens of that model: kb4 ``(0.02, -0.005, 0.001, -1e-4)``,
+    ds ``(xi, alpha) = (-0.2, 0.6)``, eucm ``(alpha, beta) = (0.6, 1.1)``, omni
+    ``(xi, k1, k2, p1, p2) = (1.3, -0.05, 0.01, 2e-4, -1e-4)``.
+    """
+    defaults = {"kb4": (0.02, -0.005, 0.001, -1e-4), "ds": (-0.2, 0.6), "eucm": (0.6, 1.1),
+                "omni": (1.3, -0.05, 0.01, 2e-4, -1e-4)}
+    lens = get_model(model)
+    q = np.asarray(defaults.get(model, ()) if distortion is None else distortion, dtype=np.float64)
+    W, H = image_size
+    c = np.array([(W - 1) / 2.0, (H - 1) / 2.0]) + np.asarray(pp_offset, dtype=np.float64)
+    p = lens.default_params(1.0, aspect, c[0], c[1])
+    p[5:] = q
+    th = np.radians(fov_deg / 2.0)
+    u = lens.project(p, [np.sin(th), 0.0, np.cos(th)])[0] - c[0]
+    if not (np.isfinite(u) and u > 0):
+        raise InputError(f"model {model!r} with distortion {q.tolist()} does not see {fov_deg} degrees")
+    f = (W / 2.0) / u
+    p[0], p[1] = f, aspect * f
+    return Camera(model, p, image_size)
+
+
+def random_views_fov(
+    rng: np.random.Generator,
+    n: int,
+    camera: Camera,
+    board,
+    *,
+    fov_deg: float,
+    distance: tuple[float, float] = (300.0, 700.0),
+    tilt_deg: tuple[float, float] = (0.0, 50.0),
+    min_visible: float = 1.0,
+    max_attempts: int = 20000,
+) -> list[Pose]:
+    """Random board poses spread over a (wide) field of view, up to its border.
+
+    The board centre lies in a direction uniform over the cone of half-angle ``fov_deg / 2``
+    about the optical axis (uniform in solid angle), at a distance uniform in ``distance``;
+    the board faces the camera, tilted from the line of sight by an angle uniform in
+    ``tilt_deg`` about a random axis, and turned in its plane at random. A draw is kept when at
+    least ``min_visible`` of the points are seen: inside the image, projected by the camera's
+    model and within ``fov_deg / 2`` of the axis (what the lens sees).
+
+    Returns
+    -------
+    list of ``cam_from_board`` poses.
+
+    Raises
+    ------
+    InputError
+        ``max_attempts`` draws give fewer than ``n`` views.
+    """
+    board = np.asarray(board, dtype=np.float64)
+    half = np.radians(fov_deg / 2.0)
+    poses: list[Pose] = []
+    attempts = 0
+    while len(poses) < n:
+        if attempts >= max_attempts:
+            raise InputError(
+                f"random_views_fov: only {len(poses)} of {n} views were seen after {max_attempts} draws",
+                hint="use a smaller board, a larger distance or a lower min_visible",
+            )
+        attempts += 1
+        cos_t = rng.uniform(np.cos(half), 1.0)
+        az = rng.uniform(0.0, 2.0 * np.pi)
+        s = np.sqrt(max(1.0 - cos_t * cos_t, 0.0))
+        ray = np.array([s * np.cos(az), s * np.sin(az), cos_t])
+        normal = -ray  # board +Z towards the camera
+        axis = np.cross(ray, rng.normal(size=3))
+        axis /= np.linalg.norm(axis)
+        normal = R_from_rotvec(axis * np.radians(rng.uniform(*tilt_deg))) @ normal
+        x = np.cross(normal, rng.normal(size=3))
+        x /= np.linalg.norm(x)
+        R = np.stack([x, np.cross(normal, x), normal], 1)
+        pose = Pose(R, ray * rng.uniform(*distance))
+        Xc = pose.apply(board)
+        uv = camera.project(Xc)
+        ang = np.arccos(np.clip(Xc[:, 2] / np.linalg.norm(Xc, axis=1), -1.0, 1.0))
+        seen = inside_image(uv, camera.image_size) & (ang <= half)
+        if seen.mean() >= min_visible:
             poses.append(pose)
     return poses
 

@@ -62,8 +62,8 @@ from ..optim.loss import make_loss
 from .bundle import BundleProblem, BundleSolution, BundleState, solve_bundle
 from .factorization import FactorizationResult, _rq_camera, factorize_homographies, image_normalizer
 from .plane_pose import poses_from_homographies, relative_pose_average
-from .single import check_views, select_model
-from .smz import average_poses, camera_block, smz_initialize
+from .single import calibrate, check_views, select_model
+from .smz import average_poses, camera_block, smz_initialize, spanning_tree
 from .zhang_iac import zhang_intrinsics
 
 __all__ = [
@@ -841,6 +841,58 @@ def _initialize_factorization(data: _RigData, ref: int, skew: list[bool], refine
     return _finish_init(data, ref, Ks, cams, frames, diag, fact)
 
 
+def _initialize_per_camera(data: _RigData, ref_name: str, opts: dict, models, max_iterations: int):
+    """Rig start for rigs with a wide-angle camera: every camera calibrated alone, then the
+    relative poses chained along the camera graph.
+
+    The raw image points of a fisheye lens are not related to the board by a homography, so the
+    factorisation (and Zhang's closed form) do not apply to it. Each camera is calibrated alone
+    with :func:`~planecal.solvers.single.calibrate` (a wide-angle camera by its own
+    initialisation, docs/methods/wide_angle.md; a perspective camera by the principal lines),
+    which gives its intrinsics and ``cam_from_board`` for each of its frames; the relative poses
+    are averaged over the shared frames along a maximum spanning tree of the camera graph
+    (:func:`~planecal.solvers.smz.spanning_tree`, ``relative_pose_average``), and every frame's
+    ``ref_from_board`` is the average over the cameras that see it. Needs >= 3 views per camera.
+
+    Returns ``(RigInit, initial parameters by camera name)``.
+    """
+    names = data.names
+    calibs = {}
+    for c, n in enumerate(names):
+        model, terms = models[c]
+        try:
+            calibs[n] = calibrate(
+                data.obs[c], model=model, distortion=list(terms), skew=opts["skew"][c],
+                fix_aspect=opts["fix_aspect"][c], fix_principal_point=opts["fix_principal_point"][c],
+                fix=opts["fix"][c], max_iterations=max_iterations,
+            )
+        except PlanecalError as exc:
+            raise type(exc)(f"camera {n!r} (calibrated alone to start the rig): {exc.message}", exc.hint) from None
+    plane = {n: dict(zip(calibs[n].view_names, calibs[n].poses)) for n in names}
+    frames_of = {n: set(plane[n]) for n in names}
+    tree = spanning_tree(names, frames_of, ref_name)
+    cam_from_ref = {ref_name: Pose.identity()}
+    for parent, child, _ in tree:
+        common = sorted(frames_of[parent] & frames_of[child])
+        R, t = relative_pose_average(
+            np.stack([plane[child][f].R for f in common]), np.stack([plane[child][f].t for f in common]),
+            np.stack([plane[parent][f].R for f in common]), np.stack([plane[parent][f].t for f in common]))
+        cam_from_ref[child] = Pose(R, t) @ cam_from_ref[parent]
+    frames = {f: average_poses([cam_from_ref[n].inverse() @ plane[n][f] for n in names if f in plane[n]])
+              for f in data.frames}
+    init = RigInit(
+        K={n: calibs[n].camera.K for n in names},
+        params={},
+        cam_from_ref={n: cam_from_ref[n] for n in names},
+        frames=frames,
+        diagnostics={"method": "per-camera calibration + relative poses (a wide-angle camera in the rig)",
+                     "tree": [list(e) for e in tree],
+                     "per_camera_rms": {n: calibs[n].rms for n in names},
+                     "per_camera_init": {n: calibs[n].init.get("method") for n in names}},
+    )
+    return init, {n: calibs[n].camera.params.copy() for n in names}
+
+
 def _finish_init(data, ref, Ks, cams, frames, diag, fact=None) -> RigInit:
     """Express everything relative to the reference camera."""
     ref_from_b = cams[ref]
@@ -1030,7 +1082,9 @@ def calibrate_rig(
     models = [select_model(opts["distortion"][c], opts["model"][c]) for c in range(len(names))]
 
     # ---------------------------------------------------------------- initialisation
-    if method == "factorization":
+    if any(get_model(m).family == "wide" for m, _ in models):  # no homographies for a fisheye
+        init, init_params = _initialize_per_camera(data, ref_name, opts, models, max_iterations)
+    elif method == "factorization":
         init = _initialize_factorization(data, ref, opts["skew"], refine_mu)
         init_params = {}
         for c, n in enumerate(names):

@@ -24,6 +24,7 @@ from ..observations import Observations
 from ..optim.lm import LMOptions
 from ..optim.loss import make_loss
 from .bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, camera_block, solve_bundle
+from .model_choice import choose_model
 from .plane_pose import poses_from_homographies
 from .principal_lines import (
     FRONTO_PARALLEL_THRESHOLD,
@@ -33,6 +34,7 @@ from .principal_lines import (
     principal_point_from_lines,
 )
 from .results import CalibrationResult, result_from_bundle
+from .wide_init import initialize_wide_camera
 from .zhang_iac import zhang_intrinsics
 
 __all__ = ["calibrate", "select_model", "parse_terms", "DEFAULT_DISTORTION"]
@@ -126,6 +128,7 @@ def calibrate(
     fix: Sequence[str] = (),
     init: str = "principal-lines",
     initial_camera: Camera | None = None,
+    start: dict[str, float] | None = None,
     refine_board: float | None = None,
     board_sigma_z: float | None = None,
     image_sigma: float | None = None,
@@ -146,7 +149,10 @@ def calibrate(
         (default): the model's default terms, or ``k1 k2 p1 p2 k3`` without a model. The other
         terms of the chosen model are fixed at zero.
     model
-        Force a lens model (default: chosen from ``distortion``, see :func:`select_model`).
+        Force a lens model (default: chosen from ``distortion``, see :func:`select_model`);
+        ``"auto"`` calibrates the candidates of the perspective and the wide-angle families
+        and keeps the one with the lowest held-out-view RMS
+        (:func:`~planecal.solvers.model_choice.choose_model`).
     skew
         Estimate the skew (default fixed at 0).
     fix_aspect
@@ -159,7 +165,10 @@ def calibrate(
         ``"principal-lines"`` (the paper's method) or ``"zhang"`` (IAC closed form).
     initial_camera
         Start from these intrinsics instead of the closed-form initialisation (the poses are
-        still computed from the homographies).
+        still computed from the homographies, or for a wide-angle model from the rays).
+    start
+        Start values of some parameters by name (e.g. ``{"xi": 1.0}``); the initialisation
+        fits the others around them. With ``fix`` naming them they keep these values.
     refine_board
         A-priori sigma (board units, e.g. mm) of the board's design X, Y coordinates: runs
         the rigorous bundle with the board points as weighted unknowns.
@@ -192,6 +201,12 @@ def calibrate(
     """
     if not isinstance(observations, Observations):
         raise InputError(f"expected Observations, got {type(observations).__name__}")
+    if model == "auto":
+        return choose_model(calibrate, observations, dict(
+            distortion=distortion, skew=skew, fix_aspect=fix_aspect, fix_principal_point=fix_principal_point,
+            fix=fix, init=init, initial_camera=initial_camera, start=start, refine_board=refine_board,
+            board_sigma_z=board_sigma_z, image_sigma=image_sigma, loss=loss, loss_scale=loss_scale,
+            max_iterations=max_iterations, min_views=min_views))
     obs = observations
     if len(obs) < min_views:
         raise InputError(
@@ -207,25 +222,31 @@ def calibrate(
     check_views(obs)
     model_name, dist_terms = select_model(distortion, model)
     lens = get_model(model_name)
+    start = lens.check_ranges(dict(start or {}), "start: ")
     lossf = make_loss(loss, loss_scale)
     names = obs.names
     W, Hh = obs.image_size
     centre = np.array([(W - 1) / 2.0, (Hh - 1) / 2.0])
 
     obj, img, mask, _ = obs.padded(with_index=False)
+    # a wide-angle lens does not map the board by a homography: its own initialisation
+    wide = lens.family == "wide"
     # a few robust LM iterations suffice for initial values (the bundle does the rest)
-    hfit = estimate_homographies(obj[..., :2], img, mask, max_iter=3)
-    H = hfit.H
+    hfit = None if wide else estimate_homographies(obj[..., :2], img, mask, max_iter=3)
+    H = None if wide else hfit.H
 
     # critical-motion test (independent of the initialisation method)
-    if not fix_principal_point:
+    if not fix_principal_point and not wide:
         L = principal_lines(H)
         fs = foreshortening(H, obj, mask)
         L = np.where((fs >= FRONTO_PARALLEL_THRESHOLD)[:, None], L, np.nan)
         principal_point_from_lines(L, names)
 
     init_rec: dict = {"method": init}
-    if initial_camera is not None:
+    if wide:
+        p0, R0, t0 = initialize_wide_camera(lens, obj, img, mask, obs.image_size, centre if fix_principal_point
+                                            else None, initial_camera, start, init_rec)
+    elif initial_camera is not None:
         p0 = express_in(initial_camera, model_name, strict=False).params.copy()
         K0 = lens.K_from_params(p0)
         R0, t0 = poses_from_homographies(K0, H)
@@ -235,6 +256,8 @@ def calibrate(
                                  fix_principal_point, init_rec)
     if fix_aspect and initial_camera is None and p0[0] != p0[1]:
         p0[1] = p0[0]
+    for n, v in start.items():
+        p0[lens.index(n)] = v
     init_rec["params"] = p0.tolist()
 
     cb = camera_block(lens, p0, dist_terms, skew=skew, fix_aspect=fix_aspect,
@@ -485,7 +508,8 @@ def _make_result(obs, sol: BundleSolution, init_rec, rigorous, options, hfit) ->
     else:
         pose_std = np.zeros((len(obs), 6))
     init_rec = dict(init_rec)
-    init_rec["homography_rms"] = hfit.rms.tolist()
+    if hfit is not None:
+        init_rec["homography_rms"] = hfit.rms.tolist()
     result = result_from_bundle(obs, sol, poses=poses, pose_std=pose_std, init=init_rec, options=options)
     if rigorous is not None:
         result.board = st.board.copy()

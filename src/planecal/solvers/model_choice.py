@@ -1,0 +1,152 @@
+"""Choosing the lens model: ``calibrate(observations, model="auto")`` (``--model auto``).
+
+docs/methods/wide_angle.md, "Choosing a model". Every candidate -- the perspective family's
+default (:data:`~planecal.solvers.single.DEFAULT_DISTORTION`, OpenCV's five terms) and every
+registered wide-angle model (:func:`~planecal.models.available_models` ``("wide")``) -- is
+calibrated on the training views; each held-out view's pose is then fitted with that
+candidate's intrinsics fixed (a start from the rays, :func:`~.wide_init.poses_from_rays`, then
+the bundle over the pose alone), and the candidate with the lowest RMS over the held-out points
+wins. The held-out views are every fifth view (views 2, 7, 12, ...; one view when there are
+fewer than ten), so the choice is reproducible. A candidate within 1 % of the best held-out
+RMS with fewer parameters is preferred (the data cannot tell them apart). The winner is then
+calibrated on all views; its result records every candidate (``init["model_selection"]``).
+
+The held-out error measures what matters -- how well the model predicts views it was not
+fitted to -- where the training RMS always favours the model with more parameters and
+``sigma0`` assumes the model is right.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from .._errors import InputError, PlanecalError
+from ..models.base import available_models, get_model, model_for_terms
+from ..models.camera import Camera
+from ..observations import Observations
+from ..optim.lm import LMOptions
+from .bundle import BundleProblem, BundleState, CameraBlock, solve_bundle
+from .wide_init import poses_from_rays
+
+__all__ = ["choose_model", "candidate_models", "held_out_rms", "TIE_TOLERANCE"]
+
+#: Relative held-out RMS difference below which the smaller model is preferred.
+TIE_TOLERANCE = 0.01
+_PERSPECTIVE_TERMS = ("k1", "k2", "p1", "p2", "k3")
+
+
+def candidate_models() -> list[str]:
+    """The models ``model="auto"`` tries: the perspective default, then every wide-angle model."""
+    return [model_for_terms(_PERSPECTIVE_TERMS)] + available_models("wide")
+
+
+def held_out_rms(camera: Camera, obs: Observations) -> tuple[float, np.ndarray]:
+    """RMS (px) of views whose poses are fitted with ``camera``'s intrinsics fixed.
+
+    Returns the RMS over all points and the per-view RMS (inf where the pose cannot be found).
+    """
+    lens = camera.lens
+    obj, img, mask, _ = obs.padded(with_index=False)
+    rays, ok = camera.unproject(img)
+    R, t = poses_from_rays(rays, obj, mask & ok)
+    V = len(obs)
+    block = CameraBlock(lens, camera.params, np.zeros(lens.n_params, dtype=bool))
+    problem = BundleProblem([block], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj)
+    state = BundleState([camera.params.copy()], np.eye(3)[None], np.zeros((1, 3)), R, t, np.zeros((0, 3)))
+    sol = solve_bundle(problem, state, options=LMOptions(max_iterations=50), raise_on_singular=False)
+    sq = np.sum(sol.residuals**2, -1) * mask
+    per_view = np.sqrt(sq.sum(1) / np.maximum(mask.sum(1), 1))
+    per_view = np.where(np.isfinite(per_view), per_view, np.inf)
+    return float(np.sqrt(np.sum(sq) / max(int(mask.sum()), 1))), per_view
+
+
+def _split(n: int) -> np.ndarray:
+    """Indices of the held-out views: every fifth from the third, at least one."""
+    held = np.arange(2, n, 5) if n >= 10 else np.array([n // 2])
+    return held
+
+
+def choose_model(calibrate: Callable, observations: Observations, options: dict):
+    """``calibrate(observations, model="auto", **options)``: see the module docstring.
+
+    Parameters
+    ----------
+    calibrate
+        :func:`planecal.solvers.single.calibrate` (passed in, so that this module does not
+        import it).
+    options
+        The other keyword arguments of the call; ``distortion``, ``fix``, ``start`` and
+        ``initial_camera`` name terms of one model and cannot be combined with ``"auto"``.
+
+    Returns
+    -------
+    CalibrationResult
+        Of the chosen model on all views, with ``init["model_selection"]``: the candidates
+        (model, training RMS, sigma0, held-out RMS, error if it failed), the held-out views,
+        the choice and the reason.
+
+    Raises
+    ------
+    InputError
+        An option that cannot go with ``"auto"``, too few views to hold some out, or no
+        candidate could be calibrated (the message lists why each failed).
+    """
+    for name in ("distortion", "fix", "start", "initial_camera"):
+        if options.get(name):
+            raise InputError(
+                f"model='auto' chooses the model and its terms itself; {name}= cannot go with it",
+                hint="name a model (e.g. model='kb4') to pass distortion terms, fixed parameters or starts",
+            )
+    obs = observations
+    min_views = int(options.get("min_views", 3))
+    held = _split(len(obs))
+    train_idx = np.setdiff1d(np.arange(len(obs)), held)
+    if len(train_idx) < min_views:
+        raise InputError(
+            f"model='auto' holds out {len(held)} of the {len(obs)} views and needs {min_views} others to "
+            "calibrate each candidate",
+            hint=f"give at least {min_views + 1} views, or name the model",
+        )
+    train, test = obs.subset(train_idx.tolist()), obs.subset(held.tolist())
+    kw = {k: v for k, v in options.items() if k not in ("distortion", "fix", "start", "initial_camera")}
+    rows = []
+    for name in candidate_models():
+        row: dict = {"model": name, "family": get_model(name).family, "n_params": None}
+        try:
+            r = calibrate(train, model=name, **kw)
+            h, per_view = held_out_rms(r.camera, test)
+            row.update(rms=r.rms, sigma0=r.sigma0, held_out_rms=h, n_params=len(r.free_names),
+                       held_out_per_view=per_view.tolist())
+        except PlanecalError as exc:
+            row.update(error=exc.message)
+        rows.append(row)
+    ok = [r for r in rows if "error" not in r and np.isfinite(r["held_out_rms"])]
+    if not ok:
+        raise InputError(
+            "model='auto': no candidate model could be calibrated ("
+            + "; ".join(f"{r['model']}: {r.get('error', 'held-out views not fitted')}" for r in rows) + ")",
+            hint="check the target description and the detections, or name a model",
+        )
+    best = min(ok, key=lambda r: r["held_out_rms"])
+    close = [r for r in ok if r["held_out_rms"] <= best["held_out_rms"] * (1.0 + TIE_TOLERANCE)]
+    chosen = min(close, key=lambda r: (r["n_params"], r["held_out_rms"]))
+    others = ", ".join(f"{r['model']} {r['held_out_rms']:.4g} px" for r in ok if r is not chosen)
+    failed = ", ".join(f"{r['model']} failed ({r['error']})" for r in rows if "error" in r)
+    reason = f"lowest held-out RMS ({chosen['held_out_rms']:.4g} px on {len(held)} held-out views"
+    if chosen is not best:
+        reason += (f"; within {TIE_TOLERANCE:.0%} of {best['model']}'s {best['held_out_rms']:.4g} px "
+                   "with fewer parameters")
+    reason += f"; others: {others or 'none'}" + (f"; {failed}" if failed else "") + ")"
+    result = calibrate(obs, model=chosen["model"], **kw)
+    result.init = dict(result.init)
+    result.init["model_selection"] = {
+        "candidates": rows,
+        "held_out_views": [obs.names[i] for i in held],
+        "chosen": chosen["model"],
+        "reason": reason,
+    }
+    result.options = dict(result.options)
+    result.options["model_selection"] = "auto"
+    return result
