@@ -30,6 +30,18 @@ def frame_id(path: str | Path) -> str:
     return str(int(nums[-1]))
 
 
+def _parse_per_camera(text: str, flag: str) -> list[tuple[str, str]]:
+    """``"fish=kb4,front=opencv5"`` -> ``[("fish", "kb4"), ("front", "opencv5")]``."""
+    out = []
+    for item in (s.strip() for s in text.split(",") if s.strip()):
+        name, eq, value = item.partition("=")
+        if not eq or not name.strip() or not value.strip():
+            raise InputError(f"{flag} {text!r}: expected NAME=VALUE pairs or one value for all cameras",
+                             hint=f"e.g. {flag} fish=kb4,front=opencv5")
+        out.append((name.strip(), value.strip()))
+    return out
+
+
 def _parse_camera(spec: str) -> tuple[str, list[str]]:
     if "=" not in spec:
         raise InputError(f"--camera needs NAME=GLOB, got {spec!r}", hint="e.g. --camera left='data/left*.jpg'")
@@ -119,6 +131,8 @@ def cmd_calibrate_rig(a) -> int:
     kw = model_kwargs(a)
     kw.pop("init")  # the rig has its own linear start (--method)
     kw["skew"] = not a.no_skew  # the rig estimates the skew by default, as the paper does
+    if kw["model"] and "=" in kw["model"]:  # per camera: --model fish=kb4,front=opencv5
+        kw["model"] = dict(_parse_per_camera(kw["model"], "--model"))
     res = calibrate_rig(rig_obs, reference=a.reference, method=a.method, **kw)
     units = {o.units for o in rig_obs.cameras.values()}
     if len(units) == 1 and None not in units:

@@ -56,6 +56,10 @@ __all__ = ["WideInit", "initialize_wide", "initialize_wide_camera", "poses_from_
 
 #: Degree terms of the generic profile f(rho) (rho normalised by the half image diagonal).
 _POWERS = (0, 2, 3, 4)
+#: Views whose boards all lie within this angle (deg) of the image plane leave the profile's scale
+#: undetermined (its equations are homogeneous without a tilt): refused. An aspect ratio
+#: ``fy/fx = 1 + e`` (taken as 1 here) shows as a tilt of about ``sqrt(2 e)``: 8 deg for e = 1 %.
+MIN_TILT_DEG = 10.0
 
 
 @dataclass
@@ -315,7 +319,9 @@ def _monotone_profile(alpha, powers, rho_max, n=64):
     r = np.linspace(0.0, rho_max, n + 1)[1:]
     f = sum(al * r**k for al, k in zip(alpha, powers))
     th = np.arctan2(r, f)
-    if not (alpha[0] > 0 and np.all(np.diff(th) > 0) and th[-1] < np.pi):
+    # a0 is the paraxial focal length over the half diagonal: (0, 1e3) or the views did not fix
+    # the profile's scale (fronto-parallel boards only: the profile equations are homogeneous)
+    if not (1e-3 < alpha[0] < 1e3 and np.all(np.diff(th) > 0) and th[-1] < np.pi):
         return None
     return th, r
 
@@ -520,6 +526,14 @@ def initialize_wide(
         centre = np.asarray(principal_point, dtype=np.float64)
     rec["centre"] = centre.tolist()
     b, a, c = _radial_alignment(obj, img, mask, centre, scale)
+    tilt = np.degrees(np.arcsin(np.minimum(np.hypot(c[:, 0], c[:, 1]), 1.0)))  # board vs image plane
+    rec["max_tilt_deg"] = float(tilt.max())
+    if tilt.max() < MIN_TILT_DEG:
+        raise DegenerateGeometryError(
+            f"every board is nearly parallel to the image plane (largest tilt {tilt.max():.1f} degrees): "
+            "the views do not determine the lens' focal length",
+            hint="show the board tilted (20-60 degrees) in several views, also away from the image centre",
+        )
     rho = np.hypot(img[..., 0] - centre[0], img[..., 1] - centre[1]) / scale
     rho_max = float(rho[mask].max())
     sol = None
@@ -605,7 +619,8 @@ def initialize_wide_camera(lens: CameraModel, obj, img, mask, image_size, princi
         return wi.params.copy(), wi.R, wi.t
     cam = initial_camera
     if cam.model != lens.name:
-        cam, stats = refit_camera(cam, lens.name, free_intrinsics=True)
+        free = [n for n in lens.param_names if n != "skew"]
+        cam, stats = refit_camera(cam, lens.name, free=free)
         rec["initial_camera_refit_rms_px"] = stats["rms"]
     p0 = lens.check_ranges(cam.params, "initial_camera: ").copy()
     rays, ok = lens.unproject(p0, img)

@@ -1,0 +1,83 @@
+"""Exports of wide-angle cameras: OpenCV fisheye YAML (read back by cv2) and Kalibr camchains."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from planecal import Camera, InputError
+from planecal.geometry.pose import Pose
+from planecal.io.opencv import write_opencv_fisheye_yaml
+from planecal.io.rig_export import write_kalibr
+from planecal.solvers.rig import RigCamera, RigResult
+
+from conftest import confirm_equal
+
+KB4 = Camera("kb4", [350.0, 352.0, 640.0, 400.0, 0.4, -0.02, 0.004, -0.001, 2e-4], (1280, 800))
+
+
+def test_opencv_fisheye_yaml_is_what_cv2_fisheye_projects(tmp_path, rng):
+    path = write_opencv_fisheye_yaml(tmp_path / "f.yml", KB4, extra={"avg_reprojection_error": 0.3})
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    K, D = fs.getNode("K").mat(), fs.getNode("D").mat()
+    assert fs.getNode("planecal_model").string() == "kb4" and fs.getNode("distortion_model").string() == "fisheye"
+    assert int(fs.getNode("image_width").real()) == 1280 and fs.getNode("refit_rms_px").empty()
+    fs.release()
+    assert D.shape == (4, 1)
+    confirm_equal(K, KB4.K, atol=0, what="K")
+    X = rng.normal(size=(500, 3)) + [0, 0, 3]
+    X = X[X[:, 2] > 0.1]  # cv2.fisheye projects X/Z: rays up to 90 degrees only
+    uv, _ = cv2.fisheye.projectPoints(X.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, D, alpha=K[0, 1] / K[0, 0])
+    confirm_equal(uv.reshape(-1, 2), KB4.project(X), atol=1e-10, what="cv2.fisheye with the file's K, D")
+
+
+def test_opencv_fisheye_export_refuses_a_perspective_camera(tmp_path):
+    cam = Camera("opencv5", [800.0, 800.0, 320.0, 240.0, 0.0, -0.2, 0.05, 0, 0, 0], (640, 480))
+    with pytest.raises(InputError, match="opencv-fisheye has no model for a perspective camera") as e:
+        write_opencv_fisheye_yaml(tmp_path / "f.yml", cam)
+    assert "opencv" in e.value.hint
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_opencv_fisheye_export_refits_other_wide_models(tmp_path):
+    ds = Camera("ds", [300.0, 301.0, 640.0, 400.0, 0.0, -0.2, 0.6], (1280, 800))
+    notes: list[str] = []
+    path = write_opencv_fisheye_yaml(tmp_path / "ds.yml", ds, notes=notes)
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    assert fs.getNode("planecal_model").string() == "ds" and 0 < fs.getNode("refit_rms_px").real() < 0.01
+    fs.release()
+    assert len(notes) == 1 and "re-fitted as opencv-fisheye fisheye" in notes[0]
+
+
+def _rig(cameras: dict[str, Camera]) -> RigResult:
+    names = list(cameras)
+    poses = {n: Pose.from_rotvec([0.0, 0.1 * i, 0.0], [-100.0 * i, 0.0, 0.0]) for i, n in enumerate(names)}
+    z = {"rotvec_deg": [0.0] * 3, "t": [0.0] * 3, "center": [0.0] * 3}
+    rc = {n: RigCamera(n, c, {k: 0.0 for k in c.param_names}, [], np.zeros((0, 0)), 0.1, 10, [], np.zeros(0))
+          for n, c in cameras.items()}
+    return RigResult(rc, names[0], poses, {n: z for n in names}, {n: np.zeros((6, 6)) for n in names}, {}, {}, {},
+                     0.1, 0.1, 10, 1, True, "converged", options={"units": "mm"})
+
+
+def test_kalibr_camchain_names_every_wide_model(tmp_path):
+    cams = {
+        "eq": KB4,
+        "ds": Camera("ds", [300.0, 301.0, 640.0, 400.0, 0.0, -0.2, 0.6], (1280, 800)),
+        "eucm": Camera("eucm", [400.0, 401.0, 640.0, 400.0, 0.0, 0.6, 1.1], (1280, 800)),
+        "omni": Camera("omni", [700.0, 702.0, 640.0, 400.0, 0.0, 1.2, -0.1, 0.02, 1e-3, -1e-3], (1280, 800)),
+        "pin": Camera("opencv5", [800.0, 801.0, 320.0, 240.0, 0.0, -0.2, 0.05, 1e-3, -2e-3, 0.0], (640, 480)),
+    }
+    notes: list[str] = []
+    path = write_kalibr(tmp_path / "camchain.yaml", _rig(cams), notes=notes)
+    d = yaml.safe_load(path.read_text())
+    got = {k: (v["camera_model"], v["distortion_model"], v["intrinsics"], v["distortion_coeffs"]) for k, v in d.items()}
+    assert got["cam1"] == ("ds", "none", [-0.2, 0.6, 300.0, 301.0, 640.0, 400.0], [])
+    assert got["cam2"] == ("eucm", "none", [0.6, 1.1, 400.0, 401.0, 640.0, 400.0], [])
+    assert got["cam3"] == ("omni", "radtan", [1.2, 700.0, 702.0, 640.0, 400.0], [-0.1, 0.02, 1e-3, -1e-3])
+    assert got["cam4"] == ("pinhole", "radtan", [800.0, 801.0, 320.0, 240.0], [-0.2, 0.05, 1e-3, -2e-3])
+    # the kb4 camera has a skew: not exact in pinhole-equi, re-fitted (K absorbs it), said so
+    assert got["cam0"][:2] == ("pinhole", "equi") and len(got["cam0"][3]) == 4
+    assert len(notes) == 1 and notes[0].startswith("eq: model kb4 re-fitted as kalibr pinhole-equi")
+    assert "# re-fitted from model kb4 as pinhole-equi" in path.read_text()
