@@ -2,9 +2,11 @@
 
 Usage::
 
-    python benchmarks/bench_fisheye.py                      # everything (about 25 min on 2 shared cores)
+    python benchmarks/bench_fisheye.py                      # everything (about 40 min on 2 shared cores)
     python benchmarks/bench_fisheye.py --quick              # smoke run (a few minutes)
     python benchmarks/bench_fisheye.py --parts speed,opencv --markdown --json out.json
+    python benchmarks/bench_fisheye.py --parts crlb --update   # re-run one part into docs/data/bench_fisheye.json
+    python benchmarks/bench_fisheye.py --report docs/data/bench_fisheye.json --markdown
 
 Parts (all seeded; the JSON file is written atomically, default docs/data/bench_fisheye.json):
 
@@ -22,8 +24,12 @@ Parts (all seeded; the JSON file is written atomically, default docs/data/bench_
    (``CALIB_RECOMPUTE_EXTRINSIC | CALIB_FIX_SKEW``, OpenCV's test criteria ``(3, 20, 1e-6)``).
    planecal *fails* on an exception or an optimum worse than the reference's; a lower optimum in
    another basin (the double sphere's ``xi > 0`` solution) is counted separately. The figure:
-   per parameter ``sqrt(mean(error^2)) / sqrt(mean(bound^2))`` over the data sets (1 = the bound).
+   per parameter ``sqrt(mean((error / bound)^2))`` over the data sets, each error divided by its own
+   data set's bound (1 = the bound; sampling error about ``1/sqrt(2 n)``, 7 % at 100 data sets).
    OpenCV fails on an exception or an RMS above 1.5 x planecal's.
+   ``crlb``: the classical version, one fixed scene per lens and ``--noise-trials`` noise draws
+   (default 300, sampling error of the ratio about 4 %); an estimate more than 10 bounds away
+   counts as the other basin when its cost is below the truth-started optimum's, else as a failure.
 3. ``opencv``: OpenCV's fisheye test set (``--data``, default the shared copy; the corner files
    are also in data/): K, D, RMS against test_fisheye.cpp's gold values, the stereo pair against
    its stereoCalibrate values, planecal's sigma beside EstimateUncertainties, and K from the images
@@ -38,6 +44,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import re
 import sys
 import time
@@ -208,11 +215,16 @@ def _mc_config(model, fov, trials, seed):
         elif model == "kb4":
             rec["cv2_err"].append(p_cv[[0, 1, 2, 3, 5, 6, 7, 8]] - truth)
             rec["cv2_bound"].append(sd)
-    ratio = lambda e, b: (np.sqrt(np.mean(np.square(e), 0)) / np.sqrt(np.mean(np.square(b), 0))).tolist()  # noqa: E731
+    # the figure: per parameter the RMS over the data sets of error / that data set's bound (1 = the
+    # bound; its sampling error is about 1/sqrt(2 n), 7 % for 100 data sets); also the pooled ratio
+    ratio = lambda e, b: np.sqrt(np.mean(np.square(np.asarray(e) / np.asarray(b)), 0)).tolist()  # noqa: E731
+    pooled = lambda e, b: (np.sqrt(np.mean(np.square(e), 0)) / np.sqrt(np.mean(np.square(b), 0))).tolist()  # noqa: E731
     out = {"model": model, "fov": fov, "trials": trials, "names": list(names),
            "failures": rec["fail"], "failure_messages": rec["fail_msgs"][:5], "other_basin": rec["other_basin"],
            "rms_over_crlb": ratio(rec["err"], rec["bound"]) if rec["err"] else None,
            "rms_over_crlb_same_basin": ratio(rec["err_same"], rec["bound_same"]) if rec["err_same"] else None,
+           "pooled_ratio_same_basin": pooled(rec["err_same"], rec["bound_same"]) if rec["err_same"] else None,
+           "z": (np.asarray(rec["err"]) / np.asarray(rec["bound"])).tolist() if rec["err"] else [],
            "time_median_s": float(np.median(rec["time"])) if rec["time"] else None,
            "cv2_failures": rec["cv2_fail"], "cv2_time_median_s": float(np.median(rec["cv2_time"])),
            "cv2_rms_over_crlb": ratio(rec["cv2_err"], rec["cv2_bound"]) if rec["cv2_err"] else None}
@@ -244,10 +256,61 @@ def report_montecarlo(r, md) -> str:
                      f"{c['cv2_time_median_s'] * 1e3:.0f}",
                      "-" if cv is None else ", ".join(f"{v:.2f}" for v in cv)])
     return format_table(
-        "Monte-Carlo RMS / Cramer-Rao bound (20 views, 0.3 px; in the truth's basin)",
+        "Monte-Carlo RMS of error / Cramer-Rao bound (20 views, 0.3 px; in the truth's basin)",
         ["lens", "planecal failures", "other basin (lower optimum)", "RMS / CRLB per parameter", "max |ratio - 1|",
          "max RMS / CRLB, all data sets", "planecal ms (median)", "cv2.fisheye failures", "cv2 ms (median)",
          "cv2 RMS / CRLB (kb4)"], rows, markdown=md)
+
+
+def part_crlb(args) -> dict:
+    """One fixed scene per lens, ``--noise-trials`` noise draws: the classical Monte-Carlo figure."""
+    rows = []
+    for model in ("kb4", "ds", "eucm"):
+        for fov in (120.0, 180.0, 195.0):
+            t0 = time.time()
+            cam = wide_camera(model, fov)
+            lens = cam.lens
+            names = ("fx", "fy", "cx", "cy") + lens.default_terms
+            truth = np.array([cam.params[lens.index(n)] for n in names])
+            poses = random_views_fov(np.random.default_rng([args.seed, int(fov), len(model)]), 20, cam, BOARD,
+                                     fov_deg=fov)
+            sd = np.array([crlb(cam, poses, BOARD, 0.3, free=names).std[n] for n in names])
+            err, fail, other = [], 0, 0
+            for k in range(args.noise_trials):
+                obs = synthesize(cam, poses, BOARD, 0.3, np.random.default_rng([args.seed, 7, int(fov), len(model), k]))
+                try:
+                    res = planecal.calibrate(obs, model=model)
+                except PlanecalError:
+                    fail += 1
+                    continue
+                e = np.array([res.params[n] for n in names]) - truth
+                if np.max(np.abs(e / sd)) > 10:  # another basin: keep it if it is the lower optimum
+                    ref = planecal.calibrate(obs, model=model, initial_camera=cam)
+                    if res.rms < ref.rms * (1 - 1e-9):
+                        other += 1
+                    else:
+                        fail += 1
+                    continue
+                err.append(e)
+            z = np.asarray(err) / sd
+            rows.append({"model": model, "fov": fov, "trials": args.noise_trials, "names": list(names),
+                         "failures": fail, "other_basin": other, "crlb": sd.tolist(),
+                         "rms_over_crlb": np.sqrt(np.mean(z**2, 0)).tolist(), "mean_over_crlb": z.mean(0).tolist()})
+            print(f"  crlb {model} {fov:g}: {time.time() - t0:.0f} s", file=sys.stderr)
+    return {"sigma_px": 0.3, "views": 20, "configs": rows}
+
+
+def report_crlb(r, md) -> str:
+    rows = []
+    for c in r["configs"]:
+        ratio = c["rms_over_crlb"]
+        rows.append([f"{c['model']} {c['fov']:g}", f"{c['failures']}/{c['trials']}", c["other_basin"],
+                     ", ".join(f"{n} {v:.2f}" for n, v in zip(c["names"], ratio)),
+                     f"{max(abs(v - 1) for v in ratio):.0%}",
+                     ", ".join(f"{v:+.2f}" for v in c["mean_over_crlb"])])
+    return format_table("Monte-Carlo RMS / Cramer-Rao bound, one scene per lens (20 views, 0.3 px)",
+                        ["lens", "failures", "other basin (lower optimum)", "RMS / CRLB per parameter",
+                         "max |ratio - 1|", "bias / CRLB"], rows, markdown=md)
 
 
 # ------------------------------------------------------------------------------ 3. OpenCV's test set
@@ -361,6 +424,7 @@ def report_speed(r, md) -> str:
 
 
 PARTS = {"equivalence": (part_equivalence, report_equivalence), "montecarlo": (part_montecarlo, report_montecarlo),
+         "crlb": (part_crlb, report_crlb),
          "opencv": (part_opencv, report_opencv), "speed": (part_speed, report_speed)}
 
 
@@ -369,25 +433,37 @@ def main(argv=None) -> int:
     ap.add_argument("--parts", default=",".join(PARTS), help="comma-separated: " + ", ".join(PARTS))
     ap.add_argument("--quick", action="store_true", help="smoke run: 5 Monte-Carlo trials, 2 repeats, 20/100 views")
     ap.add_argument("--trials", type=int, default=100, help="Monte-Carlo data sets per lens (default 100)")
+    ap.add_argument("--noise-trials", type=int, default=300, help="crlb: noise draws per fixed scene (default 300)")
     ap.add_argument("--repeats", type=int, default=7, help="timed repeats per tool (default 7)")
     ap.add_argument("--views", default="20,500", help="speed: view counts (default 20,500)")
     ap.add_argument("--data", default=str(SHARED), help="OpenCV's fisheye test set (corner files, images)")
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--json", default=None, help=f"write the results (default {DEFAULT_JSON} for a full run)")
     ap.add_argument("--markdown", action="store_true", help="print Markdown tables")
+    ap.add_argument("--update", action="store_true", help="replace only the parts run in the existing JSON file")
+    ap.add_argument("--report", default=None, metavar="JSON", help="print the tables of a saved run and exit")
     args = ap.parse_args(argv)
     args.views = [int(v) for v in args.views.split(",")]
     if args.quick:
-        args.trials, args.repeats, args.views = 5, 2, [20, 100]
+        args.trials, args.noise_trials, args.repeats, args.views = 5, 10, 2, [20, 100]
     parts = [p.strip() for p in args.parts.split(",") if p.strip()]
-    results = {"date": datetime.datetime.now().isoformat(timespec="seconds"), "machine": machine_info(),
-               "args": {k: v for k, v in vars(args).items()}}
+    if args.report:
+        saved = json.loads(Path(args.report).read_text())
+        for p in PARTS:
+            if p in saved:
+                print(PARTS[p][1](saved[p], args.markdown))
+        return 0
+    path = args.json or (None if args.quick else DEFAULT_JSON)
+    stamp = {"date": datetime.datetime.now().isoformat(timespec="seconds"), "machine": machine_info(),
+             "args": {k: v for k, v in vars(args).items()}}
+    results = json.loads(Path(path).read_text()) if args.update and path and Path(path).exists() else {}
+    results.update(stamp if not results else {})
     for p in parts:
         t = time.time()
         results[p] = PARTS[p][0](args)
         results[p]["seconds"] = time.time() - t
+        results[p]["run"] = stamp
         print(PARTS[p][1](results[p], args.markdown))
-    path = args.json or (None if args.quick else DEFAULT_JSON)
     if path:
         write_results(path, results)
         print(f"-> {path}")

@@ -4,7 +4,8 @@
     planecal calibrate-rig rig_observations.json -o rig.json
 
 Frames are matched across cameras by the number in the file name (``left03.jpg`` <-> ``right03.jpg``);
-a frame seen by only some cameras still counts.
+a frame seen by only some cameras still counts. ``--model fish=kb4,front=opencv5`` gives each camera
+its own model (a mixed rig); ``--model kb4`` one model for all.
 """
 
 from __future__ import annotations

@@ -53,17 +53,27 @@ def write_opencv_yaml(
     scalars (e.g. ``avg_reprojection_error``) are written too. A re-fit is described in
     ``notes`` (a list the caller prints), if given.
     """
-    path = Path(path)
-    form = to_foreign(camera, "opencv", ignore=("skew",))
-    cam = form.camera
+    def fields(form):
+        cam = form.camera
+        return {"camera_matrix": cam.K,
+                "distortion_coefficients": np.asarray(cam.dist, dtype=np.float64).reshape(1, -1)}
+
+    return _write_form(Path(path), camera, "opencv", fields, extra, force, notes)
+
+
+def _write_form(path: Path, camera: Camera, tool: str, fields, extra, force: bool, notes) -> Path:
+    """Write ``camera`` in ``tool``'s form (exact or re-fitted, :func:`planecal.models.to_foreign`):
+    the image size, ``fields(form)`` (name -> value), ``planecal_model``, ``refit_rms_px`` after a
+    re-fit, and the ``extra`` scalars; atomically."""
+    form = to_foreign(camera, tool, ignore=("skew",))
     if not form.exact and notes is not None:
         notes.append(refit_note(camera, form))
 
     def write(fs):
-        fs.write("image_width", int(cam.image_size[0]))
-        fs.write("image_height", int(cam.image_size[1]))
-        fs.write("camera_matrix", cam.K)
-        fs.write("distortion_coefficients", np.asarray(cam.dist, dtype=np.float64).reshape(1, -1))
+        fs.write("image_width", int(form.camera.image_size[0]))
+        fs.write("image_height", int(form.camera.image_size[1]))
+        for k, v in fields(form).items():
+            fs.write(k, v)
         fs.write("planecal_model", camera.model)
         if not form.exact:
             fs.write("refit_rms_px", float(form.fit_rms))
@@ -98,25 +108,11 @@ def write_opencv_fisheye_yaml(
         The camera is not a wide-angle camera (``cv2.fisheye`` has no model for it; export it
         with :func:`write_opencv_yaml`). Nothing is written.
     """
-    path = Path(path)
-    form = to_foreign(camera, "opencv-fisheye", ignore=("skew",))
-    cam = form.camera
-    if not form.exact and notes is not None:
-        notes.append(refit_note(camera, form))
+    def fields(form):
+        return {"K": form.camera.K, "D": np.asarray(form.distortion, dtype=np.float64).reshape(-1, 1),
+                "distortion_model": "fisheye"}
 
-    def write(fs):
-        fs.write("image_width", int(cam.image_size[0]))
-        fs.write("image_height", int(cam.image_size[1]))
-        fs.write("K", cam.K)
-        fs.write("D", np.asarray(form.distortion, dtype=np.float64).reshape(-1, 1))
-        fs.write("distortion_model", "fisheye")
-        fs.write("planecal_model", camera.model)
-        if not form.exact:
-            fs.write("refit_rms_px", float(form.fit_rms))
-        for k, v in (extra or {}).items():
-            fs.write(k, float(v) if np.isscalar(v) else np.asarray(v, dtype=np.float64))
-
-    return _atomic_filestorage(path, force, write)
+    return _write_form(Path(path), camera, "opencv-fisheye", fields, extra, force, notes)
 
 
 def write_intrinsics_json(

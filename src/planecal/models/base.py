@@ -300,8 +300,7 @@ def register_model(model: CameraModel) -> CameraModel:
     the parameters start with ``fx fy cx cy skew``; ``default_terms``, ``param_ranges`` and every
     foreign form's ``params`` are parameters of the model (and its ``n_intrinsics`` fits them);
     ``family`` and ``kind`` are known values; an extended model is registered and its parameters
-    are a subset of the model's; and a tool has
-    at most one ``default`` form per family.
+    are a subset of the model's; and a tool has at most one ``default`` form per family.
     """
     if model.name in _REGISTRY:
         raise ValueError(f"camera model {model.name!r} is already registered")

@@ -53,6 +53,17 @@ def fold_cosine(alpha: float) -> float:
     return (1.0 - alpha) / alpha
 
 
+def _quotient_jacobians(m, iden, dden_X, dden_q):
+    """Jacobians of ``m = (x, y) / den``: ``dm/dX_k = e_k / den - m (d den/dX_k) / den`` (3, 2, M)
+    and ``dm/dq_j = -m (d den/dq_j) / den`` (len(dden_q), 2, M), from ``1/den`` and the
+    derivatives of ``den`` (lists of (M,) arrays)."""
+    dmX = -m[None] * (np.stack(dden_X)[:, None] * iden)
+    dmX[0, 0] += iden
+    dmX[1, 1] += iden
+    dmq = -m[None] * (np.stack(dden_q)[:, None] * iden)
+    return dmX, dmq
+
+
 class WideModel(CameraModel):
     """Common part of the wide-angle models: the pixel affinity, its Jacobians, the ray lift.
 
@@ -463,17 +474,7 @@ class DoubleSphere(WideModel):
         dzx = [xi * X * id1, xi * Y * id1, xi * Z * id1 + 1.0]
         own = [X, Y, 0.0]
         dden = [al * (own[k] + zx * dzx[k]) * id2 + (1.0 - al) * dzx[k] for k in range(3)]
-        dmX = np.empty((3, 2) + X.shape)
-        for k in range(3):
-            dmX[k, 0] = -m[0] * dden[k] * iden
-            dmX[k, 1] = -m[1] * dden[k] * iden
-        dmX[0, 0] += iden
-        dmX[1, 1] += iden
-        dden_q = [al * zx * d1 * id2 + (1.0 - al) * d1, d2 - zx]
-        dmq = np.empty((2, 2) + X.shape)
-        for k in range(2):
-            dmq[k, 0] = -m[0] * dden_q[k] * iden
-            dmq[k, 1] = -m[1] * dden_q[k] * iden
+        dmX, dmq = _quotient_jacobians(m, iden, dden, [al * zx * d1 * id2 + (1.0 - al) * d1, d2 - zx])
         return m, dmX, dmq
 
     def _lift(self, q, m, max_iter, tol):
@@ -523,17 +524,7 @@ class EUCM(WideModel):
             return m, None, None
         idd = 1.0 / np.where(d > 0, d, 1.0)
         dden = [al * be * X * idd, al * be * Y * idd, al * Z * idd + 1.0 - al]
-        dmX = np.empty((3, 2) + X.shape)
-        for k in range(3):
-            dmX[k, 0] = -m[0] * dden[k] * iden
-            dmX[k, 1] = -m[1] * dden[k] * iden
-        dmX[0, 0] += iden
-        dmX[1, 1] += iden
-        dden_q = [d - Z, 0.5 * al * rho2 * idd]
-        dmq = np.empty((2, 2) + X.shape)
-        for k in range(2):
-            dmq[k, 0] = -m[0] * dden_q[k] * iden
-            dmq[k, 1] = -m[1] * dden_q[k] * iden
+        dmX, dmq = _quotient_jacobians(m, iden, dden, [d - Z, 0.5 * al * rho2 * idd])
         return m, dmX, dmq
 
     def _lift(self, q, m, max_iter, tol):
@@ -591,17 +582,13 @@ class OmniRadtan(WideModel):
         (a, b, c, e), Jc = jac
         idd = 1.0 / np.where(d > 0, d, 1.0)
         dden = [xi * X * idd, xi * Y * idd, 1.0 + xi * Z * idd]
+        duX, duxi = _quotient_jacobians(np.stack([xu, yu]), iden, dden, [d])  # of (x_u, y_u)
         dmX = np.empty((3, 2) + X.shape)
-        for k in range(3):
-            dxu = -xu * dden[k] * iden + (iden if k == 0 else 0.0)
-            dyu = -yu * dden[k] * iden + (iden if k == 1 else 0.0)
-            dmX[k, 0] = a * dxu + b * dyu
-            dmX[k, 1] = c * dxu + e * dyu
+        dmX[:, 0] = a * duX[:, 0] + b * duX[:, 1]  # chained with the distortion's Jacobian
+        dmX[:, 1] = c * duX[:, 0] + e * duX[:, 1]
         dmq = np.empty((5, 2) + X.shape)
-        dxu = -xu * d * iden
-        dyu = -yu * d * iden
-        dmq[0, 0] = a * dxu + b * dyu
-        dmq[0, 1] = c * dxu + e * dyu
+        dmq[0, 0] = a * duxi[0, 0] + b * duxi[0, 1]
+        dmq[0, 1] = c * duxi[0, 0] + e * duxi[0, 1]
         dmq[1:] = Jc[:4]
         return m, dmX, dmq
 

@@ -26,6 +26,12 @@ Pipeline of :func:`calibrate_rig` (spec ``factorization.md``; docs/methods/facto
 
    ``method="smz"``: the baseline of :mod:`planecal.solvers.smz` (per camera Zhang + bundle, B2
    relative poses along a maximum spanning tree).
+
+   A rig with a wide-angle camera (``family == "wide"``: no homographies of raw fisheye points)
+   is started camera by camera instead, with either method: each camera calibrated alone by
+   :func:`~planecal.solvers.single.calibrate` (its own model's initialisation,
+   docs/methods/wide_angle.md), relative poses averaged along a maximum spanning tree
+   (:func:`_initialize_per_camera`).
 4. **Joint refinement** (NL-proposed, eq. 16): :class:`~planecal.solvers.bundle.BundleProblem`
    with every camera's intrinsics (model options as in :func:`~planecal.solvers.single.calibrate`,
    skew and aspect free by default as in the paper), all camera poses ``cam_from_ref`` except the

@@ -5,6 +5,8 @@ principal lines (default; spec ``planar_dlt_bundle.md`` §3) or by Zhang's IAC c
 (baselines.md B1) -> bundle adjustment of the intrinsics, distortion and every board pose
 (Schur complement over the poses) -> optionally the rigorous bundle with the board points as
 weighted unknowns (paper §3.2) -> standard deviations from the sigma0^2-scaled covariance.
+A wide-angle model (``family == "wide"``) replaces the homographies and the closed forms by its
+own initialisation (:mod:`planecal.solvers.wide_init`, docs/methods/wide_angle.md).
 """
 
 from __future__ import annotations
@@ -162,7 +164,8 @@ def calibrate(
     fix
         Further parameter names to keep at their initial values.
     init
-        ``"principal-lines"`` (the paper's method) or ``"zhang"`` (IAC closed form).
+        ``"principal-lines"`` (the paper's method) or ``"zhang"`` (IAC closed form); a wide-angle
+        model always uses :func:`~planecal.solvers.wide_init.initialize_wide`.
     initial_camera
         Start from these intrinsics instead of the closed-form initialisation (the poses are
         still computed from the homographies, or for a wide-angle model from the rays).

@@ -1,41 +1,42 @@
 """Closed-form initialisation of a wide-angle camera from views of a planar target.
 
-docs/methods/wide_angle.md, "Initialisation". Homographies of the raw image points do not hold
-for a fisheye lens (the projection of a plane is no longer a projective map), so the start of
-the bundle adjustment comes from a *generic radial* camera: every pixel at radius ``rho`` from
-the distortion centre sees the ray ``(u, v, f(rho))`` (Scaramuzza, Martinelli & Siegwart 2006,
-eqs. 1-12; OCamCalib), which holds for any radially symmetric central lens, rays beyond 90
-degrees included (``f(rho) < 0`` there). Steps, each a linear least-squares problem:
+docs/methods/wide_angle.md, "Initialisation from planar targets". Homographies of the raw image
+points do not hold for a fisheye lens (the projection of a plane is no longer a projective map),
+so the start of the bundle adjustment comes from a *generic radial* camera: every pixel at
+radius ``rho`` from the distortion centre sees the ray ``(u, v, f(rho))`` (Scaramuzza, Martinelli
+& Siegwart 2006, eqs. 1-12), which holds for any radially symmetric central lens, rays beyond 90
+degrees included (``f(rho) < 0`` there). Entry point: :func:`initialize_wide` (the single-camera
+pipeline calls :func:`initialize_wide_camera`). Steps:
 
-1. **Radial alignment** (Tsai 1987's radial alignment constraint, RAC): the image direction of a
-   point from the centre ``c`` is the direction of its camera ``(x, y)``, whatever the radial
-   distortion: ``u (r21 X + r22 Y + t2) - v (r11 X + r12 Y + t1) = 0`` for board points ``(X, Y)``
-   and centred pixels ``(u, v)``. Per view, the six unknowns are the null vector of a
-   ``P x 6`` system (eq. 6); the orthonormality of the rotation's columns gives ``r31, r32``
-   up to a common sign and the scale (eqs. 7-8); the sign of the first rows makes the image
-   directions agree with the camera's ``(x, y)``.
-2. **Radial profile**: with ``(x_c, y_c)`` known, the two remaining equations of
+1. **Distortion centre**: the common left null vector of the views' radial fundamental matrices
+   ``F = [e]_x H`` (``p^T F P = 0``; Hartley & Kang 2007, §4), then a pattern search minimising the
+   radial-alignment residual of step 2 (exact only at the true centre), unless it is given.
+2. **Radial alignment** (Tsai 1987's RAC): the image direction of a point from the centre is the
+   direction of its camera ``(x, y)``, whatever the distortion:
+   ``u (r21 X + r22 Y + t2) - v (r11 X + r12 Y + t1) = 0``. Per view the six unknowns are the
+   null vector of a ``P x 6`` system; the orthonormality of the rotation's columns gives
+   ``r31, r32`` up to a common sign and the scale; the sign of the first rows makes the image
+   directions agree with the camera's ``(x, y)``. Views whose boards are all within
+   :data:`MIN_TILT_DEG` of the image plane are refused.
+3. **Radial profile**: with ``(x_c, y_c)`` known, the two remaining equations of
    ``(u, v, f(rho)) x (x_c, y_c, z_c) = 0`` are linear in the coefficients of
    ``f(rho) = a0 + a2 rho^2 + a3 rho^3 + a4 rho^4`` (shared by all views) and in every view's
-   ``t3`` (eq. 10); the ``t3`` are eliminated in closed form (one Schur complement per view).
-   The common sign of ``(r31, r32)`` is the reflection ``z -> -z`` of the camera frame: it
-   flips ``(f, t3)``, so each view takes the sign that agrees with the shared profile
-   (``a0 > 0``: the rays near the centre look forward), alternating with the joint solve until
-   no view changes.
-3. **The model**: the profile ``theta(rho) = atan2(rho, f(rho))`` is sampled over the observed
-   radii and the model's radial terms and focal length are fitted to it
-   (:meth:`~planecal.models.wide.WideModel.fit_profile`: a closed-form focal length from each of
-   a few neutral starts, then Levenberg-Marquardt on a 1-D curve of 64 samples).
-4. **Poses**: every view's pose from the rays of its points under that model, by the planar
-   DLT on bearing vectors (``d x H (X, Y, 1) = 0``, which needs no ``z > 0``)
-   (:func:`poses_from_rays`), or step 1-2's pose where that reprojects better.
+   ``t3``; the ``t3`` are eliminated in closed form (one Schur complement per view). The common
+   sign of ``(r31, r32)`` is the reflection ``z -> -z`` of the camera frame: it negates
+   ``(f, t3)``, so each view takes the sign that agrees with the shared profile (``a0 > 0``),
+   alternating with the joint solve until no view changes.
+4. **The model and the poses**: ``theta(rho) = atan2(rho, f(rho))``, sampled over the observed
+   radii, is fitted by the Kannala-Brandt polynomial (:data:`~planecal.models.wide.GENERIC`, in
+   closed form), and each view's pose follows from its rays by the planar DLT on bearing vectors
+   (:func:`poses_from_rays`: no ``z > 0`` assumption) or from steps 2-3, whichever reprojects
+   better. For kb4 that is the start. For the other models a kb4 bundle runs first; their
+   profile is fitted to the kb4 camera's (every minimum from a few neutral starts,
+   :meth:`~planecal.models.wide.WideModel.profile_minima`), and a short bundle from each minimum
+   within reach decides on the image data (the double sphere often has two).
 
-The distortion centre is found first by minimising the radial-alignment residual of all views
-over a coarse-to-fine grid of candidate centres (the constraint is exact only at the true
-centre; OCamCalib's centre search), unless the principal point is fixed. Nothing needs a user
-guess: the focal length, ``xi`` / ``alpha`` / ``beta`` and ``k1..k4`` all come from the profile.
-Preconditions: views with tilted boards (fronto-parallel views alone leave the profile's scale
-undetermined), at least 6 points per view, not all on a line through the centre.
+Nothing needs a user guess: the centre, the focal length, ``xi`` / ``alpha`` / ``beta`` and
+``k1..k4`` all come from the data. Preconditions: tilted boards in some views, at least 6 points
+per view, the points of a view not all on a line through the centre.
 """
 
 from __future__ import annotations
