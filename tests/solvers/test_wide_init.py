@@ -167,3 +167,19 @@ def test_noisy_data_reach_the_optimum_within_the_bound(model, fov):
         bound = crlb(cam, poses, BOARD, 0.3, free=names)
         z = [(res.params[n] - cam.params[cam.lens.index(n)]) / bound.std[n] for n in names]
         assert np.max(np.abs(z)) < 5.0, f"{model} {fov}: errors {np.round(z, 1)} sigma"
+
+
+def test_terms_not_estimated_keep_their_neutral_value():
+    """kb4 with k1, k2 only (k3 = k4 = 0, as OpenCV's CALIB_FIX_K3 | CALIB_FIX_K4 from zero), and
+    EUCM with beta fixed at 1: the unified camera model."""
+    rng = np.random.default_rng(3)
+    cam = wide_camera("kb4", 180.0, distortion=(0.02, -0.005, 0.0, 0.0))
+    obs = synthesize(cam, random_views_fov(rng, 15, cam, BOARD, fov_deg=180.0), BOARD, 0.0, None)
+    res = planecal.calibrate(obs, model="kb4", distortion="k1,k2")
+    assert res.free_names == ["fx", "fy", "cx", "cy", "k1", "k2"] and res.camera.params[7:].tolist() == [0.0, 0.0]
+    confirm_equal(res.camera.params, cam.params, rtol=1e-8, atol=1e-8, what="kb4 k1 k2")
+    ucm = wide_camera("eucm", 180.0, distortion=(0.6, 1.0))
+    obs = synthesize(ucm, random_views_fov(rng, 15, ucm, BOARD, fov_deg=180.0), BOARD, 0.0, None)
+    res = planecal.calibrate(obs, model="eucm", distortion="alpha")
+    assert res.camera.params[6] == 1.0 and "beta" not in res.free_names
+    confirm_equal(res.camera.params, ucm.params, rtol=1e-8, atol=1e-8, what="unified camera model")

@@ -122,6 +122,9 @@ class CameraModel(ABC):
         meaning of every parameter name (:func:`chain`).
     foreign
         Exact equivalents in other tools (:class:`ForeignModel`).
+    neutral_values
+        Distortion term -> the value it keeps when it is not estimated (default 0): EUCM's
+        ``beta`` is 1 (``--model eucm --distortion alpha`` is the unified camera model).
     param_ranges
         Parameter name -> closed interval ``(lo, hi)`` of the values the model is defined for
         (``inf`` for an open end); parameters not listed are free on the real line. A start
@@ -138,6 +141,7 @@ class CameraModel(ABC):
     extends: ClassVar[str | None] = None
     foreign: ClassVar[tuple[ForeignModel, ...]] = ()
     param_ranges: ClassVar[dict[str, tuple[float, float]]] = {}
+    neutral_values: ClassVar[dict[str, float]] = {}
 
     @property
     def n_params(self) -> int:
@@ -311,7 +315,7 @@ def register_model(model: CameraModel) -> CameraModel:
     if model.family not in ("perspective", "wide"):
         raise ValueError(f"camera model {model.name!r}: family must be 'perspective' or 'wide'")
     unknown = [n for n in model.default_terms if n not in model.distortion_names]
-    unknown += [n for n in model.param_ranges if n not in model.param_names]
+    unknown += [n for n in (*model.param_ranges, *model.neutral_values) if n not in model.param_names]
     for f in model.foreign:
         unknown += [n for n in f.params if n not in model.param_names]
     if unknown:

@@ -504,6 +504,7 @@ class EUCM(WideModel):
     radial_terms = ("alpha", "beta")
     radial_starts = tuple((al, be) for al in (0.4, 0.5, 0.6, 0.7) for be in (0.7, 1.0, 1.4))
     param_ranges = {"alpha": (0.0, 1.0), "beta": (0.0, np.inf)}
+    neutral_values = {"beta": 1.0}  # beta = 1: the unified camera model
     foreign = (ForeignModel("kalibr", "eucm-none", ("alpha", "beta") + _K, n_intrinsics=6),)
 
     def _valid(self, q, XT):

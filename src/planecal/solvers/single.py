@@ -147,9 +147,10 @@ def calibrate(
         Views of the target (board points in its plane ``Z = 0``; pixels).
     distortion
         Distortion terms to estimate (OpenCV names ``k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3 s4``,
-        the paper's ``K1 K2 P1 P2``, Wei & Ma's ``k1p``); ``"none"`` for a pure pinhole; None
-        (default): the model's default terms, or ``k1 k2 p1 p2 k3`` without a model. The other
-        terms of the chosen model are fixed at zero.
+        the paper's ``K1 K2 P1 P2``, Wei & Ma's ``k1p``; a wide-angle model's own terms);
+        ``"none"`` for a pure pinhole; None (default): the model's default terms, or
+        ``k1 k2 p1 p2 k3`` without a model. The other terms of the chosen model are fixed at
+        zero (at :attr:`~planecal.models.CameraModel.neutral_values`: EUCM's ``beta`` at 1).
     model
         Force a lens model (default: chosen from ``distortion``, see :func:`select_model`);
         ``"auto"`` calibrates the candidates of the perspective and the wide-angle families
@@ -246,9 +247,10 @@ def calibrate(
         principal_point_from_lines(L, names)
 
     init_rec: dict = {"method": init}
-    if wide:
+    if wide:  # terms not estimated keep their neutral value (0; EUCM's beta 1) unless started
+        held = {n: lens.neutral_values.get(n, 0.0) for n in lens.distortion_names if n not in dist_terms}
         p0, R0, t0 = initialize_wide_camera(lens, obj, img, mask, obs.image_size, centre if fix_principal_point
-                                            else None, initial_camera, start, init_rec)
+                                            else None, initial_camera, held | start, init_rec)
     elif initial_camera is not None:
         p0 = express_in(initial_camera, model_name, strict=False).params.copy()
         K0 = lens.K_from_params(p0)

@@ -597,14 +597,14 @@ def initialize_wide(
 
 
 def initialize_wide_camera(lens: CameraModel, obj, img, mask, image_size, principal_point=None,
-                           initial_camera=None, start: dict[str, float] | None = None,
+                           initial_camera=None, fixed: dict[str, float] | None = None,
                            record: dict | None = None):
     """The wide-angle start of :func:`planecal.solvers.single.calibrate`: ``(params, R, t)``.
 
     From ``initial_camera`` (re-fitted to ``lens`` if it is another model; its parameters must
     lie in their ranges) with the poses from its rays (:func:`poses_from_rays`), else
-    :func:`initialize_wide` with ``start`` kept fixed in the profile fit. ``record`` (a dict)
-    receives the diagnostics.
+    :func:`initialize_wide` with the ``fixed`` values (user starts, terms not estimated) kept in
+    the profile fit. ``record`` (a dict) receives the diagnostics.
 
     Raises
     ------
@@ -615,7 +615,7 @@ def initialize_wide_camera(lens: CameraModel, obj, img, mask, image_size, princi
     """
     rec = {} if record is None else record
     if initial_camera is None:
-        wi = initialize_wide(lens, obj, img, mask, image_size, principal_point=principal_point, fixed=start)
+        wi = initialize_wide(lens, obj, img, mask, image_size, principal_point=principal_point, fixed=fixed)
         rec.update(wi.record)
         return wi.params.copy(), wi.R, wi.t
     cam = initial_camera
