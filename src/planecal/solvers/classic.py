@@ -28,6 +28,7 @@ import numpy as np
 
 from .._errors import ConvergenceError
 from .._perf import single_threaded_blas
+from .._util import check_bool, check_int
 from ..geometry.pose import Pose
 from ..geometry.rotation import skew as skew_matrix
 from ..models.base import CameraModel, get_model
@@ -36,7 +37,7 @@ from ..optim.lm import LMOptions
 from .bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, camera_block, solve_bundle
 from .mmatrix import estimate_mmatrix, known_plane_points
 from .results import CalibrationResult, result_from_bundle
-from .single import select_model
+from .single import check_fix, select_model
 
 __all__ = ["classic", "known_plane_bundle", "bundle_result", "classic_model", "CLASSIC_DISTORTION"]
 
@@ -44,15 +45,18 @@ __all__ = ["classic", "known_plane_bundle", "bundle_result", "classic_model", "C
 CLASSIC_DISTORTION = ("k1p",)
 
 
-def classic_model(distortion: Sequence[str] | str | None, model: str | None = None) -> tuple[str, tuple[str, ...]]:
+def classic_model(
+    distortion: Sequence[str] | str | None, model: str | None = None, *, names: dict[str, str] | None = None
+) -> tuple[str, tuple[str, ...]]:
     """Lens model and free distortion terms of the classic calibration.
 
-    As :func:`planecal.solvers.single.select_model`, except that with neither terms nor a model
-    the default is Wei-Ma's Classic, ``k1p`` (the registry's ``radial_correction`` model).
+    As :func:`planecal.solvers.single.select_model` (``names`` spells the options in its
+    messages), except that with neither terms nor a model the default is Wei-Ma's Classic,
+    ``k1p`` (the registry's ``radial_correction`` model).
     """
     if distortion is None and model is None:
         distortion = CLASSIC_DISTORTION
-    return select_model(distortion, model)
+    return select_model(distortion, model, names=names)
 
 
 def known_plane_bundle(
@@ -165,11 +169,14 @@ def classic(
     ConvergenceError
         Singular normal equations or no convergence.
     """
+    skew = check_bool(skew, "skew")
+    check_int(max_iterations, "max_iterations", minimum=1)
+    model_name, dist_terms = classic_model(distortion, model)
+    lens = get_model(model_name)
+    fix = check_fix(lens.param_names, dist_terms, fix, skew=skew, fix_aspect=False, fix_principal_point=False)
     world = known_plane_points(observations, "the classic calibration")
     obs = observations
     est = estimate_mmatrix(np.concatenate(world), np.concatenate([v.image_points for v in obs.views]))
-    model_name, dist_terms = classic_model(distortion, model)
-    lens = get_model(model_name)
     p0 = lens.default_params(est.alpha_u, est.alpha_v, est.u0, est.v0)
     cb = camera_block(lens, p0, dist_terms, skew=skew, fix_aspect=False, fix_principal_point=False, fix=fix)
     sol = known_plane_bundle(obs, lens, p0, cb.free, cb.ties, est.cam_from_world, max_iterations=max_iterations)

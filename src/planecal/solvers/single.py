@@ -17,6 +17,7 @@ import numpy as np
 
 from .._errors import ConvergenceError, InputError
 from .._perf import single_threaded_blas
+from .._util import check_bool, check_int
 from ..geometry.homography import estimate_homographies
 from ..geometry.pose import Pose
 from ..models.base import get_model, model_for_terms
@@ -39,35 +40,81 @@ from .results import CalibrationResult, result_from_bundle
 from .wide_init import initialize_wide_camera
 from .zhang_iac import zhang_intrinsics
 
-__all__ = ["calibrate", "select_model", "parse_terms", "DEFAULT_DISTORTION"]
+__all__ = [
+    "calibrate",
+    "select_model",
+    "parse_terms",
+    "check_fix",
+    "check_common_options",
+    "API_NAMES",
+    "DEFAULT_DISTORTION",
+]
 
 #: The distortion terms estimated when neither terms nor a model are given (OpenCV's default).
 DEFAULT_DISTORTION = ("k1", "k2", "p1", "p2", "k3")
 
 
-def parse_terms(distortion: Sequence[str] | str | None) -> tuple[str, ...] | None:
-    """Distortion term names from a list or a comma-separated string; None stays None.
+# How the option validators name the options in their messages: the API spelling by default;
+# the CLI passes its flag names (planecal.cli.main.FLAG_NAMES).
+API_NAMES = {
+    "skew": "skew=True",
+    "no_skew": "skew=False",
+    "fix_aspect": "fix_aspect=True",
+    "fix_principal_point": "fix_principal_point=True",
+}
 
-    ``"none"`` (alone) is the empty list: a pure pinhole.
+
+def _namer(names: dict[str, str] | None):
+    words = API_NAMES | dict(names or {})
+    return lambda key: words.get(key, key)
+
+
+def parse_terms(
+    distortion: Sequence[str] | str | None, *, names: dict[str, str] | None = None
+) -> tuple[str, ...] | None:
+    """Distortion term names from a sequence or a comma-separated string; None stays None.
+
+    ``"none"`` (alone) or an empty sequence is the empty list, a pure pinhole; an empty string is
+    an error (a typo, not a choice), and so is ``none`` combined with terms. ``names`` spells the
+    options in the messages (see :data:`API_NAMES`).
     """
+    n = _namer(names)
     if distortion is None:
         return None
     if isinstance(distortion, str):
-        if distortion.strip().lower() in ("", "none"):
-            return ()
-        return tuple(s.strip() for s in distortion.split(",") if s.strip())
-    names = tuple(distortion)
-    if not all(isinstance(n, str) for n in names):
-        raise InputError(f"distortion terms must be names (strings), got {list(names)!r}")
-    return names
+        terms = [s.strip() for s in distortion.split(",") if s.strip()]
+        if not terms:
+            raise InputError(f"{n('distortion')} is empty",
+                             hint="name the terms to estimate, e.g. k1,k2, or 'none' for a pure pinhole")
+    else:
+        terms = list(distortion)
+        bad = [t for t in terms if not isinstance(t, str)]
+        if bad:
+            raise InputError(f"{n('distortion')} must name terms (strings), got {bad[0]!r}")
+    if any(t.lower() == "none" for t in terms):
+        if len(terms) > 1:
+            raise InputError(
+                f"{n('distortion')}: 'none' cannot be combined with other terms ({', '.join(terms)})",
+                hint="give either 'none' (a pure pinhole) or the terms to estimate",
+            )
+        return ()
+    out = tuple(terms)
+    if len(set(out)) != len(out):
+        raise InputError(f"distortion terms listed twice: {', '.join(out)}")
+    return out
 
 
-def select_model(distortion: Sequence[str] | str | None, model: str | None = None) -> tuple[str, tuple[str, ...]]:
+def select_model(
+    distortion: Sequence[str] | str | None,
+    model: str | None = None,
+    *,
+    names: dict[str, str] | None = None,
+) -> tuple[str, tuple[str, ...]]:
     """Lens model and estimated distortion terms for a ``distortion`` list and an optional model.
 
     ``distortion`` names terms of a registered model (OpenCV's ``k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3
-    s4``, the paper's photogrammetric ``K1 K2 P1 P2``, Wei & Ma's ``k1p``, ...); ``"none"`` or an
-    empty list is a pure pinhole; None means the model's default terms
+    s4``, the paper's photogrammetric ``K1 K2 P1 P2``, Wei & Ma's ``k1p``, ...) as a sequence or a
+    comma-separated string (:func:`parse_terms`); None means the model's default terms
     (:attr:`~planecal.models.CameraModel.default_terms`), and without a model
     :data:`DEFAULT_DISTORTION`. Without an explicit ``model`` the registry chooses the smallest
     model holding the terms (:func:`~planecal.models.base.model_for_terms`).
@@ -75,28 +122,102 @@ def select_model(distortion: Sequence[str] | str | None, model: str | None = Non
     Raises
     ------
     InputError
-        A term listed twice, unknown, of another model than ``model``, or terms of several models.
+        An empty or malformed list, a term listed twice, unknown, of another model than
+        ``model``, or terms of several models.
     """
-    names = parse_terms(distortion)
+    terms = parse_terms(distortion, names=names)
     if model is None:
-        names = DEFAULT_DISTORTION if names is None else names
-        _check_unique(names)
-        return model_for_terms(names), names
+        terms = DEFAULT_DISTORTION if terms is None else terms
+        return model_for_terms(terms), terms
     m = get_model(model)
-    names = m.default_terms if names is None else names
-    _check_unique(names)
-    missing = [n for n in names if n not in m.distortion_names]
+    terms = m.default_terms if terms is None else terms
+    missing = [t for t in terms if t not in m.distortion_names]
     if missing:
         raise InputError(
             f"model {model!r} has no term(s) {', '.join(missing)}",
             hint=f"its terms are {', '.join(m.distortion_names) or 'none'}",
         )
-    return model, names
+    return model, terms
 
 
-def _check_unique(names: tuple[str, ...]) -> None:
-    if len(set(names)) != len(names):
-        raise InputError(f"distortion terms listed twice: {', '.join(names)}")
+def check_fix(
+    param_names: Sequence[str],
+    dist_terms: Sequence[str],
+    fix: Sequence[str] | str,
+    *,
+    skew: bool,
+    fix_aspect: bool,
+    fix_principal_point: bool,
+    names: dict[str, str] | None = None,
+) -> tuple[str, ...]:
+    """The names of ``fix`` (a sequence or a comma-separated string), checked against what is estimated.
+
+    Fixing a parameter that is not estimated has no effect, so it is an error naming the
+    option that already holds it: a distortion term not in ``distortion``, the skew without
+    ``skew=True`` (and with it: a contradiction), ``cx``/``cy`` under ``fix_principal_point``,
+    ``fy`` under ``fix_aspect`` (tied to ``fx``). Repeated names count once.
+    """
+    n = _namer(names)
+    items = [s.strip() for s in fix.split(",") if s.strip()] if isinstance(fix, str) else list(fix)
+    out: list[str] = []
+    for f in items:
+        if not isinstance(f, str):
+            raise InputError(f"{n('fix')} must name parameters (strings), got {f!r}")
+        if f in out:
+            continue
+        if f not in param_names:
+            raise InputError(f"{n('fix')} {f}: the model has no parameter {f!r} (it has {', '.join(param_names)})")
+        if f == "skew":
+            if skew:
+                raise InputError(f"{n('fix')} skew conflicts with {n('skew')}: the skew cannot be estimated and fixed",
+                                 hint=f"to keep the skew at 0 use {n('no_skew')}, to estimate it drop {n('fix')} skew")
+            raise InputError(f"{n('fix')} skew: the skew is not estimated (it is fixed at 0 without {n('skew')})",
+                             hint=f"drop {n('fix')} skew")
+        if f in ("cx", "cy") and fix_principal_point:
+            raise InputError(f"{n('fix')} {f}: {f} is already fixed by {n('fix_principal_point')}",
+                             hint=f"drop {n('fix')} {f}")
+        if f == "fy" and fix_aspect:
+            raise InputError(f"{n('fix')} fy conflicts with {n('fix_aspect')}: fy is tied to fx",
+                             hint=f"to fix both focal lengths use {n('fix')} fx,fy without {n('fix_aspect')}")
+        if f not in ("fx", "fy", "cx", "cy") and f not in dist_terms:
+            raise InputError(
+                f"{n('fix')} {f}: {f} is not estimated ({n('distortion')} {','.join(dist_terms) or 'none'}), "
+                "so fixing it has no effect",
+                hint=f"drop it from {n('fix')}, or add it to {n('distortion')} to hold it at its initial value",
+            )
+        out.append(f)
+    return tuple(out)
+
+
+def check_common_options(
+    *,
+    loss: str = "linear",
+    loss_scale: float = 1.0,
+    refine_board: float | None = None,
+    board_sigma_z: float | None = None,
+    image_sigma: float | None = None,
+    max_iterations: int = 200,
+    names: dict[str, str] | None = None,
+) -> None:
+    """Options shared by the bundle methods: types, ranges and options that need another one."""
+    n = _namer(names)
+    check_int(max_iterations, n("max_iterations"), minimum=1)
+    for key, val in (("refine_board", refine_board), ("board_sigma_z", board_sigma_z),
+                     ("image_sigma", image_sigma)):
+        if val is None:
+            continue
+        if isinstance(val, bool) or not isinstance(val, int | float | np.integer | np.floating):
+            raise InputError(f"{n(key)} must be a number, got {val!r}")
+        if not (np.isfinite(val) and val > 0):
+            raise InputError(f"{n(key)} must be a positive number, got {val}")
+        if key != "refine_board" and refine_board is None:
+            raise InputError(f"{n(key)} needs {n('refine_board')}: it weights the board priors of the rigorous bundle",
+                             hint=f"add {n('refine_board')} SIGMA, or drop {n(key)}")
+    if loss == "linear" and loss_scale != 1.0:
+        raise InputError(f"{n('loss_scale')} needs a robust {n('loss')} (huber or cauchy): "
+                         "the linear loss has no scale",
+                         hint=f"add {n('loss')} huber, or drop {n('loss_scale')}")
+    make_loss(loss, loss_scale)
 
 
 def check_views(obs: Observations, where: str = "") -> None:
@@ -127,7 +248,7 @@ def calibrate(
     skew: bool = False,
     fix_aspect: bool = False,
     fix_principal_point: bool = False,
-    fix: Sequence[str] = (),
+    fix: Sequence[str] | str = (),
     init: str = "principal-lines",
     initial_camera: Camera | None = None,
     start: dict[str, float] | None = None,
@@ -163,7 +284,10 @@ def calibrate(
     fix_principal_point
         Keep ``(cx, cy)`` at the image centre ``((W-1)/2, (H-1)/2)`` (or ``initial_camera``'s).
     fix
-        Further parameter names to keep at their initial values.
+        Further parameter names to keep at their initial values (a sequence or a
+        comma-separated string). Each must be estimated otherwise: fixing a term that is not
+        in ``distortion``, the skew, ``cx``/``cy`` under ``fix_principal_point`` or ``fy``
+        under ``fix_aspect`` is an :class:`InputError` (:func:`check_fix`).
     init
         ``"principal-lines"`` (the paper's method) or ``"zhang"`` (IAC closed form); a wide-angle
         model always uses :func:`~planecal.solvers.wide_init.initialize_wide`.
@@ -177,14 +301,15 @@ def calibrate(
         A-priori sigma (board units, e.g. mm) of the board's design X, Y coordinates: runs
         the rigorous bundle with the board points as weighted unknowns.
     board_sigma_z
-        A-priori sigma of the board's flatness (default: ``refine_board``).
+        A-priori sigma of the board's flatness (default: ``refine_board``; needs ``refine_board``).
     image_sigma
         A-priori sigma of the image points (pixels) that weights the board priors; default:
-        sigma0 of the fixed-board solution.
+        sigma0 of the fixed-board solution (needs ``refine_board``).
     loss, loss_scale
-        Robust loss (``linear``, ``huber``, ``cauchy``) and its scale in pixels.
+        Robust loss (``linear``, ``huber``, ``cauchy``) and its scale in pixels (a scale other
+        than 1 needs a robust loss).
     max_iterations
-        Iteration limit of the bundle adjustment.
+        Iteration limit of the bundle adjustment (an integer >= 1).
     min_views
         Minimum number of views (3 by default; 2 is accepted for experiments).
 
@@ -211,22 +336,25 @@ def calibrate(
             fix=fix, init=init, initial_camera=initial_camera, start=start, refine_board=refine_board,
             board_sigma_z=board_sigma_z, image_sigma=image_sigma, loss=loss, loss_scale=loss_scale,
             max_iterations=max_iterations, min_views=min_views))
+    skew = check_bool(skew, "skew")
+    fix_aspect = check_bool(fix_aspect, "fix_aspect")
+    fix_principal_point = check_bool(fix_principal_point, "fix_principal_point")
+    if init not in ("principal-lines", "zhang"):
+        raise InputError(f"unknown init {init!r}; use principal-lines or zhang")
+    check_common_options(loss=loss, loss_scale=loss_scale, refine_board=refine_board, board_sigma_z=board_sigma_z,
+                         image_sigma=image_sigma, max_iterations=max_iterations)
+    model_name, dist_terms = select_model(distortion, model)
+    lens = get_model(model_name)
+    fix = check_fix(lens.param_names, dist_terms, fix, skew=skew, fix_aspect=fix_aspect,
+                    fix_principal_point=fix_principal_point)
+    start = lens.check_ranges(dict(start or {}), "start: ")
     obs = observations
     if len(obs) < min_views:
         raise InputError(
             f"calibration needs at least {min_views} views of the target, got {len(obs)}",
             hint="add images showing the target in different orientations",
         )
-    if init not in ("principal-lines", "zhang"):
-        raise InputError(f"unknown init {init!r}; use principal-lines or zhang")
-    for name, val in (("--refine-board sigma", refine_board), ("--board-sigma-z", board_sigma_z),
-                      ("--image-sigma", image_sigma)):
-        if val is not None and not (np.isfinite(val) and val > 0):
-            raise InputError(f"{name} must be a positive number, got {val}")
     check_views(obs)
-    model_name, dist_terms = select_model(distortion, model)
-    lens = get_model(model_name)
-    start = lens.check_ranges(dict(start or {}), "start: ")
     lossf = make_loss(loss, loss_scale)
     names = obs.names
     W, Hh = obs.image_size
