@@ -4,7 +4,7 @@
     planecal calibrate IMAGES... --target T -o camera.json
     planecal calibrate observations.json -o camera.json
     planecal convert zhang1998 DIR -o observations.json
-    planecal export camera.json --format opencv|json -o camera.yml
+    planecal export camera.json --format opencv|opencv-fisheye|json -o camera.yml
     planecal simulate EXPERIMENT [--trials N] [--csv FILE]
 
 Every command exits 0 on success, 2 on bad input (with ``error:`` and ``hint:`` lines on
@@ -191,7 +191,10 @@ def add_model_options(p: argparse.ArgumentParser, *, rig: bool = False) -> None:
     skew_default = rig
     g.add_argument("--model", default=None, metavar="NAME",
                    help=f"force a lens model, one of {_model_names()} (default: the smallest model holding "
-                   "the --distortion terms; a model alone estimates all its terms)")
+                   "the --distortion terms; a model alone estimates all its terms)" + (
+                       "; NAME=MODEL,... gives each camera its own" if rig else
+                       "; 'auto': calibrate the perspective and the wide-angle models and keep the one that "
+                       "predicts held-out views best"))
     sk = g.add_mutually_exclusive_group()
     sk.add_argument("--skew", dest="skew", action="store_const", const=True, default=None,
                     help="estimate the skew" + (" (default)" if skew_default else ""))
@@ -264,9 +267,18 @@ def check_model_options(kw: dict, names: dict[str, str] | None = None) -> None:
     from ..solvers.single import check_common_options, check_fix, select_model
 
     names = FLAG_NAMES | dict(names or {})
-    model_name, terms = select_model(kw["distortion"], kw["model"], names=names)
-    check_fix(get_model(model_name).param_names, terms, kw["fix"], skew=kw["skew"], fix_aspect=kw["fix_aspect"],
-              fix_principal_point=kw["fix_principal_point"], names=names)
+    if kw["model"] == "auto":  # the candidates' terms are the choice's
+        for opt in ("distortion", "fix", "start"):
+            if kw.get(opt):
+                raise InputError(f"--model auto chooses the model and its terms itself; --{opt} cannot go with it",
+                                 hint="name a model (e.g. --model kb4) to pass terms, fixed parameters or starts")
+    else:
+        model_name, terms = select_model(kw["distortion"], kw["model"], names=names)
+        lens = get_model(model_name)
+        check_fix(lens.param_names, terms, kw["fix"], skew=kw["skew"], fix_aspect=kw["fix_aspect"],
+                  fix_principal_point=kw["fix_principal_point"], names=names)
+        if kw.get("start"):
+            lens.check_ranges(kw["start"], "--start: ")
     check_common_options(loss=kw["loss"], loss_scale=kw["loss_scale"], refine_board=kw["refine_board"],
                          board_sigma_z=kw["board_sigma_z"], image_sigma=kw["image_sigma"],
                          max_iterations=kw.get("max_iterations", 200), names=names)
@@ -306,6 +318,23 @@ def translate(exc: PlanecalError, words: dict[str, str]) -> PlanecalError:
             exc.hint = exc.hint.replace(api, cli)
     exc.args = (exc.message,)
     return exc
+
+
+def parse_start(text: str) -> dict[str, float]:
+    """``"xi=1,alpha=0.6"`` -> ``{"xi": 1.0, "alpha": 0.6}`` (``--start``)."""
+    out = {}
+    for item in (s.strip() for s in text.split(",")):
+        if not item:
+            continue
+        name, eq, value = item.partition("=")
+        try:
+            if not eq:
+                raise ValueError
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise InputError(f"--start needs NAME=VALUE pairs, got {item!r}",
+                             hint="e.g. --start xi=1,alpha=0.6") from None
+    return out
 
 
 def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: int = 3):
@@ -355,7 +384,7 @@ def cmd_detect(a) -> int:
 # ----------------------------------------------------------------------------- calibrate
 # the options each --method uses (the others are refused, not ignored)
 _MODEL_OPTIONS = {"distortion", "model", "skew", "fix_aspect", "fix_principal_point", "fix", "init", "refine_board",
-                  "board_sigma_z", "image_sigma", "loss", "loss_scale", "max_iterations"}
+                  "board_sigma_z", "image_sigma", "loss", "loss_scale", "max_iterations", "start"}
 METHOD_OPTIONS = {
     "bundle": _MODEL_OPTIONS,
     "tsai": {"sx", "full", "max_iterations"},
@@ -384,6 +413,8 @@ def _setup_calibrate(p):
     p.add_argument("--sx", type=positive_float, default=None,
                    help="--method tsai with coplanar points: the known scale factor s_x = fx/fy")
     p.add_argument("--full", action="store_true", help="--method tsai: end with a full nonlinear optimisation")
+    p.add_argument("--start", default=None, metavar="NAME=VALUE,...",
+                   help="start values of model parameters, e.g. xi=1 (with --fix xi they are kept)")
     add_output(p, what="result file to write (planecal-camera)")
     add_model_options(p)
     add_quiet(p)
@@ -393,7 +424,7 @@ def _check_calibrate_options(a) -> None:
     """Every option of ``calibrate`` checked against the method and each other, before any work."""
     refuse_unused(a, f"--method {a.method}", METHOD_OPTIONS[a.method], _users(METHOD_OPTIONS, "--method "))
     if a.method == "bundle":
-        check_model_options(model_kwargs(a))
+        check_model_options(model_kwargs(a) | ({"start": parse_start(a.start)} if a.start else {}))
     elif a.method == "classic":
         from ..models import get_model
         from ..solvers.classic import classic_model
@@ -437,7 +468,8 @@ def cmd_calibrate(a) -> int:
     _check_calibrate_options(a)
     check_outputs(a.force, {"-o": a.output}, inputs=a.inputs)
     obs = read_inputs(a.inputs, a.target, a.quiet)
-    res = calibrate(obs, **model_kwargs(a)) if a.method == "bundle" else _baseline(a, obs)
+    kw = model_kwargs(a) | ({"start": parse_start(a.start)} if a.start else {})
+    res = calibrate(obs, **kw) if a.method == "bundle" else _baseline(a, obs)
     res.save(a.output, force=a.force)
     if not a.quiet:
         print(format_calibration(res))
@@ -477,9 +509,11 @@ def cmd_convert(a) -> int:
 # ----------------------------------------------------------------------------- export
 EXPORT_FORMATS = {
     "opencv": "OpenCV YAML of one camera (camera_matrix, distortion_coefficients; cv2.FileStorage)",
+    "opencv-fisheye": "cv2.fisheye YAML of one wide-angle camera (K, D = k1..k4; kb4, others re-fitted)",
     "json": "planecal's compact intrinsics JSON of one camera, or the whole rig result",
     "opencv-stereo": "OpenCV stereo YAML of two rig cameras (K1 D1 K2 D2 R T E F, as cv2.stereoCalibrate)",
-    "kalibr": "Kalibr camchain YAML of all rig cameras (pinhole-radtan, T_cn_cnm1 in metres)",
+    "kalibr": "Kalibr camchain YAML of all rig cameras (pinhole-radtan/-equi, omni-radtan, ds-none, eucm-none; "
+    "T_cn_cnm1 in metres)",
 }
 
 
@@ -537,6 +571,11 @@ def cmd_export(a) -> int:
 
             extra = {"avg_reprojection_error": obj.rms} if isinstance(obj, CalibrationResult) else {}
             write_opencv_yaml(a.output, cam, extra=extra, force=a.force, notes=notes)
+        elif a.format == "opencv-fisheye":
+            from ..io.opencv import write_opencv_fisheye_yaml
+
+            extra = {"avg_reprojection_error": obj.rms} if isinstance(obj, CalibrationResult) else {}
+            write_opencv_fisheye_yaml(a.output, cam, extra=extra, force=a.force, notes=notes)
         elif a.format == "json":
             from ..io.opencv import write_intrinsics_json
 
@@ -546,7 +585,7 @@ def cmd_export(a) -> int:
                 write_intrinsics_json(a.output, cam, force=a.force)
         else:
             raise InputError(f"--format {a.format} needs a rig result, {a.result} is a single-camera result",
-                             hint="use --format opencv or json for one camera")
+                             hint="use --format opencv, opencv-fisheye or json for one camera")
     elif isinstance(obj, RigResult):
         from ..io import rig_export
 
