@@ -6,7 +6,10 @@ Public API (everything documented in docs/):
 * single camera: :func:`calibrate` -> :class:`CalibrationResult`;
 * camera models: :class:`Camera`, :func:`get_model`, :func:`available_models`;
 * geometry: :class:`Pose` and the rotation helpers in :mod:`planecal.geometry`;
-* files: :func:`load` reads any planecal result file;
+* files: :func:`load` reads any planecal file or another tool's camera file (OpenCV, Kalibr,
+  mrcal, COLMAP, ROS), :func:`load_camera` a camera from any of them (``PATH:NAME`` for one
+  camera of a rig);
+* images: :func:`undistort_map` and :func:`rectify` (maps for every camera model);
 * errors: :class:`PlanecalError` and its subclasses.
 
 Conventions (pixel centres, frames, rotations, distortion): see :mod:`planecal.geometry`
@@ -26,8 +29,9 @@ from ._errors import (
 from ._perf import tune_allocator as _tune_allocator
 from ._version import __version__
 from .geometry import Pose
-from .io.results import load
+from .io import load, load_camera, rectify
 from .models import Camera, available_models, get_model
+from .models.maps import undistort_map
 from .observations import Observations, RigObservations, View, load_observations
 from .solvers.measure import Measurement, measure
 from .solvers.results import CalibrationResult
@@ -68,5 +72,8 @@ __all__ = [
     "RigResult",
     "calibrate_rig",
     "load",
+    "load_camera",
     "measure",
+    "rectify",
+    "undistort_map",
 ]

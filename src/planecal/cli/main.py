@@ -4,7 +4,9 @@
     planecal calibrate IMAGES... --target T -o camera.json
     planecal calibrate observations.json -o camera.json
     planecal convert zhang1998 DIR -o observations.json
-    planecal export camera.json --format opencv|json -o camera.yml
+    planecal export camera.json --format opencv|json|kalibr|mrcal|colmap|ros -o camera.yml
+    planecal undistort CAMERA IMAGES... -o DIR [--alpha A]
+    planecal rectify RIG --cameras A,B IMAGES... -o DIR
     planecal simulate EXPERIMENT [--trials N] [--csv FILE]
 
 Every command exits 0 on success, 2 on bad input (with ``error:`` and ``hint:`` lines on
@@ -27,6 +29,7 @@ from pathlib import Path
 
 from .._errors import InputError, OutputError, PlanecalError
 from .._util import check_output_path
+from .progress import Progress
 
 __all__ = ["main", "build_parser", "check_outputs", "FLAG_NAMES"]
 
@@ -92,27 +95,12 @@ def check_output(path: str | None, force: bool) -> None:
     check_outputs(force, {"-o": path})
 
 
-class ProgressBar:
-    """A one-line progress bar on stderr (redrawn in place on a terminal)."""
+class ProgressBar(Progress):
+    """A progress bar on stderr (tqdm on a terminal; nothing with ``quiet``; one closing line in a log).
 
-    def __init__(self, label: str, quiet: bool = False) -> None:
-        self.label = label
-        self.quiet = quiet
-        self.tty = sys.stderr.isatty()
-        self.found = 0
-
-    def __call__(self, i: int, n: int, name: str, found: bool) -> None:
-        self.found += bool(found)
-        if self.quiet:
-            return
-        width = 30
-        done = int(width * (i + 1) / max(n, 1))
-        bar = "#" * done + "." * (width - done)
-        msg = f"{self.label} [{bar}] {i + 1}/{n} {name}: {'found' if found else 'not found'}"
-        if self.tty:
-            eprint("\r" + msg[:110].ljust(110), end="" if i + 1 < n else "\n", flush=True)
-        else:
-            eprint(msg)
+    ``ProgressBar(label, quiet)(i, n, name, found)`` after item ``i`` of ``n``: see
+    :class:`planecal.cli.progress.Progress`.
+    """
 
 
 # ----------------------------------------------------------------------------- argument types
@@ -475,25 +463,30 @@ def cmd_convert(a) -> int:
 
 
 # ----------------------------------------------------------------------------- export
-EXPORT_FORMATS = {
-    "opencv": "OpenCV YAML of one camera (camera_matrix, distortion_coefficients; cv2.FileStorage)",
-    "json": "planecal's compact intrinsics JSON of one camera, or the whole rig result",
-    "opencv-stereo": "OpenCV stereo YAML of two rig cameras (K1 D1 K2 D2 R T E F, as cv2.stereoCalibrate)",
-    "kalibr": "Kalibr camchain YAML of all rig cameras (pinhole-radtan, T_cn_cnm1 in metres)",
-}
+def _export_formats() -> dict:
+    from ..io.export import FORMATS
+
+    return FORMATS
 
 
 def _setup_export(p):
-    p.add_argument("result", help="a planecal calibration: camera.json (planecal-camera), an intrinsics file "
-                   "(planecal-intrinsics) or rig.json (planecal-rig)")
-    p.add_argument("--format", required=True, choices=list(EXPORT_FORMATS),
-                   help="; ".join(f"{k}: {v}" for k, v in EXPORT_FORMATS.items()))
-    add_output(p)
+    p.add_argument("result", metavar="INPUT",
+                   help="a calibration: camera.json (planecal-camera), an intrinsics file, rig.json (planecal-rig), "
+                   "rig.json:NAME for one camera of a rig, or another tool's camera file (OpenCV YAML/XML, Kalibr "
+                   "camchain[:camN], mrcal .cameramodel, COLMAP cameras.txt[:ID], ROS camera_info)")
+    p.add_argument("--format", required=True, choices=list(_export_formats()),
+                   help="; ".join(f"{k}: {v.description}" for k, v in _export_formats().items()))
+    add_output(p, what="output file (for --format mrcal or ros of a rig: a folder, created if missing)")
     p.add_argument("--cameras", default=None, metavar="A,B",
-                   help="opencv-stereo: the two camera names, e.g. left,right (default: the reference camera and "
-                   "the other one of a two-camera rig)")
+                   help="opencv-stereo and ros of a rig: the two camera names, e.g. left,right (default: the "
+                   "reference camera and the other one of a two-camera rig)")
     p.add_argument("--units", default=None, choices=["mm", "cm", "m", "in"],
-                   help="kalibr: the board unit (mm, cm, m or in) when the rig result does not record it")
+                   help="kalibr, ros stereo: the board unit (mm, cm, m or in) when the rig result does not record it")
+    p.add_argument("--max-refit-rms", type=_number_type(float, lambda v: math.isfinite(v) and v >= 0,
+                                                         "a non-negative number of pixels"),
+                   default=None, metavar="PX",
+                   help="a camera the format cannot hold exactly (a skew, a correction model) is re-fitted over the "
+                   "image; accept a re-fit up to PX pixels RMS (default 0.01; a worse one is refused)")
 
 
 def _not_exportable(path: str, obj) -> InputError:
@@ -514,48 +507,81 @@ def _not_exportable(path: str, obj) -> InputError:
     return InputError(f"{path} is {what[0]}: there is no camera to export", hint=what[1])
 
 
+#: the Python API's words in export messages, as the command line spells them
+EXPORT_WORDS = {
+    "max_refit_rms=": "--max-refit-rms ",
+    "skew=False (the skew fixed at 0)": "--no-skew",
+    "distortion=": "--distortion ",
+    "cameras='NAME1,NAME2'": "--cameras NAME1,NAME2",
+    "cameras='left,right'": "--cameras left,right",
+    "pass units='mm'": "pass --units mm",
+    "pass units=": "pass --units",
+    "cameras has no effect": "--cameras has no effect",
+    "cameras is for": "--cameras is for",
+    "cameras names the camera": "--cameras names the camera",
+    "cameras needs two names": "--cameras needs two names",
+    "units has no effect": "--units has no effect",
+    "units is for": "--units is for",
+}
+
+
+def _export_error(exc: PlanecalError) -> PlanecalError:
+    """An export error in the command line's words (``format kalibr`` -> ``--format kalibr``, ...)."""
+    import re
+
+    exc = translate(exc, EXPORT_WORDS)
+    names = "|".join(re.escape(f) for f in sorted(_export_formats(), key=len, reverse=True))
+    flag = re.compile(rf"(?<![-\w])format (?=(?:{names})\b)")
+    exc.message = flag.sub("--format ", exc.message)
+    exc.hint = flag.sub("--format ", exc.hint) if exc.hint else exc.hint
+    exc.args = (exc.message,)
+    return exc
+
+
 @command("export", _setup_export)
 def cmd_export(a) -> int:
-    """Export a camera or rig calibration to OpenCV, Kalibr or planecal's intrinsics JSON."""
+    """Export a camera or rig calibration to OpenCV, Kalibr, mrcal, COLMAP, ROS or planecal's intrinsics JSON.
+
+    A camera a format cannot hold exactly (a skew: OpenCV's functions ignore K[0,1]; a correction
+    model) is re-fitted over the image and the fit printed, or refused when the fit is worse than
+    --max-refit-rms (0.01 px); nothing is written that the other tool would silently read wrong.
+    """
+    from ..io.export import FORMATS, export, output_paths
+    from ..io.forms import MAX_REFIT_RMS
+    from ..io.readers import split_spec
     from ..io.results import load
+    from ..io.rigs import CameraRig
     from ..models.camera import Camera
     from ..solvers.results import CalibrationResult
     from ..solvers.rig import RigResult
 
-    if a.cameras is not None and a.format != "opencv-stereo":
+    if a.cameras is not None and a.format not in ("opencv-stereo", "ros"):
         raise InputError(f"--cameras has no effect with --format {a.format}",
-                         hint="--cameras is for --format opencv-stereo")
-    if a.units is not None and a.format != "kalibr":
-        raise InputError(f"--units has no effect with --format {a.format}", hint="--units is for --format kalibr")
-    check_outputs(a.force, {"-o": a.output}, inputs=[a.result])
-    obj = load(a.result)
+                         hint="--cameras is for --format opencv-stereo and ros of a rig")
+    if a.units is not None and a.format not in ("kalibr", "ros"):
+        raise InputError(f"--units has no effect with --format {a.format}",
+                         hint="--units is for --format kalibr and ros (stereo)")
+    path, name = split_spec(a.result)
+    folder = FORMATS[a.format].rig_output == "folder" and os.path.isdir(a.output)
+    if not folder:
+        check_outputs(a.force, {"-o": a.output}, inputs=[path])
+    obj = load(path)
+    if not isinstance(obj, CalibrationResult | Camera | RigResult | CameraRig):
+        raise _not_exportable(str(path), obj)
+    limit = MAX_REFIT_RMS if a.max_refit_rms is None else a.max_refit_rms
     notes: list[str] = []
-    if isinstance(obj, CalibrationResult | Camera):
-        cam = obj.camera if isinstance(obj, CalibrationResult) else obj
-        if a.format == "opencv":
-            from ..io.opencv import write_opencv_yaml
-
-            extra = {"avg_reprojection_error": obj.rms} if isinstance(obj, CalibrationResult) else {}
-            write_opencv_yaml(a.output, cam, extra=extra, force=a.force, notes=notes)
-        elif a.format == "json":
-            from ..io.opencv import write_intrinsics_json
-
-            if isinstance(obj, CalibrationResult):
-                write_intrinsics_json(a.output, cam, std=obj.std, rms=obj.rms, force=a.force)
-            else:
-                write_intrinsics_json(a.output, cam, force=a.force)
-        else:
-            raise InputError(f"--format {a.format} needs a rig result, {a.result} is a single-camera result",
-                             hint="use --format opencv or json for one camera")
-    elif isinstance(obj, RigResult):
-        from ..io import rig_export
-
-        rig_export.export(obj, a.format, a.output, force=a.force, cameras=a.cameras, units=a.units, notes=notes)
-    else:
-        raise _not_exportable(a.result, obj)
+    try:
+        outs = output_paths(obj, a.format, a.output, camera=name, cameras=a.cameras, where=str(path))
+        if outs != [Path(a.output)] and os.path.isdir(a.output):
+            check_outputs(a.force, {str(p): str(p) for p in outs}, inputs=[path])
+        export(obj, a.format, a.output, camera=name, cameras=a.cameras, units=a.units, force=a.force, notes=notes,
+               max_refit_rms=limit, where=str(path))
+    except PlanecalError as exc:
+        raise _export_error(exc) from None
     for n in notes:
         eprint(f"note: {n}")
-    print(f"-> {a.output}")
+    for p in outs:
+        print(f"-> {p}")
     return 0
 
 
@@ -616,7 +642,7 @@ def _load_extensions() -> None:
     """Commands of the later issues live in their own modules and register themselves."""
     import importlib
 
-    for mod in ("planecal.cli.rig", "planecal.cli.twoplane"):
+    for mod in ("planecal.cli.rig", "planecal.cli.twoplane", "planecal.cli.images"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:

@@ -1,1 +1,21 @@
-"""File formats: importers, exporters and result loading (above the solvers)."""
+"""File formats: importers, exporters and result loading (above the solvers).
+
+* :func:`load` reads any file planecal reads: its own JSON files (by their ``format``) and the
+  other tools' camera files (by content: OpenCV YAML/XML, Kalibr camchain, mrcal .cameramodel,
+  COLMAP cameras.txt, ROS camera_info);
+* :func:`load_camera` / :func:`load_rig` give a camera (``PATH`` or ``PATH:NAME``) or a rig
+  (:class:`CameraRig`) from any of them;
+* :func:`export` writes any of them (:data:`~planecal.io.export.FORMATS`), every camera
+  through one rule for parameters a format cannot hold (:mod:`planecal.io.forms`);
+* :func:`rectify` rectifies two cameras of a rig (:mod:`planecal.models.maps`).
+
+docs/file_formats.md describes every format: its fields, what maps to what, what is refused.
+"""
+
+from .export import FORMATS, export
+from .forms import MAX_REFIT_RMS
+from .readers import load_camera, load_rig
+from .results import load
+from .rigs import CameraRig, rectify
+
+__all__ = ["FORMATS", "MAX_REFIT_RMS", "CameraRig", "export", "load", "load_camera", "load_rig", "rectify"]

@@ -1,4 +1,16 @@
-"""Export to OpenCV's YAML (``cv2.FileStorage``) and to planecal's compact intrinsics JSON."""
+"""OpenCV's YAML/XML (``cv2.FileStorage``), mono and stereo, read and written; planecal's intrinsics JSON.
+
+Mono (OpenCV's ``calibration.cpp`` sample layout): ``image_width``, ``image_height``,
+``camera_matrix`` (3x3), ``distortion_coefficients`` (1 x 4, 5, 8, 12 or 14). Stereo
+(``cv2.stereoCalibrate``'s outputs): ``K1 D1 K2 D2 R T E F`` with ``X_2 = R X_1 + T``, camera 1
+the first of the pair, ``T`` in the board unit, and per camera ``image_width1`` ... . The
+extension picks the syntax (``.xml`` XML, ``.yml``/``.yaml`` YAML, ``.gz`` compressed), as
+``cv2.FileStorage`` does. docs/file_formats.md, "OpenCV YAML/XML", lists every field.
+
+Writing follows the export rule of :mod:`planecal.io.forms`: calib3d's functions ignore
+``K[0, 1]``, so a skewed camera is re-fitted without its skew (or refused when that fit is
+worse than 0.01 px), never written with a skew OpenCV would silently drop.
+"""
 
 from __future__ import annotations
 
@@ -8,19 +20,40 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .._errors import InputError
+from .._errors import FileFormatError, InputError
 from .._util import atomic_path, write_json
+from ..models.base import foreign_models
 from ..models.camera import Camera
-from ..models.convert import to_foreign
+from .forms import MAX_REFIT_RMS, camera_from_form, export_form, pose_from_file, refit_note
+from .rigs import CameraRig, as_camera_rig
 
-__all__ = ["write_opencv_yaml", "write_intrinsics_json", "refit_note", "INTRINSICS_FORMAT"]
+__all__ = [
+    "write_opencv_yaml",
+    "write_opencv_stereo",
+    "read_opencv",
+    "write_intrinsics_json",
+    "refit_note",
+    "stereo_pair",
+    "INTRINSICS_FORMAT",
+]
 
 INTRINSICS_FORMAT = "planecal-intrinsics"
+
+#: the numbers of distortion coefficients OpenCV's calib3d takes (14: with the tilt tauX, tauY)
+_OPENCV_COUNTS = (0, 4, 5, 8, 12, 14)
+
+
+def _suffix(path: Path) -> str:
+    """The extension cv2.FileStorage reads the syntax from (``.yml.gz`` kept whole)."""
+    s = path.suffixes
+    if s and s[-1] == ".gz":
+        return "".join(s[-2:])
+    return path.suffix or ".yml"
 
 
 def _atomic_filestorage(path: Path, force: bool, write) -> Path:
     """Run ``write(fs)`` on a cv2.FileStorage of a temporary file, then rename it to ``path``."""
-    with atomic_path(path, force=force, suffix=path.suffix or ".yml") as tmp:
+    with atomic_path(path, force=force, suffix=_suffix(path)) as tmp:
         fs = cv2.FileStorage(tmp, cv2.FILE_STORAGE_WRITE)
         if not fs.isOpened():
             raise InputError(f"cannot write {path}")
@@ -29,10 +62,16 @@ def _atomic_filestorage(path: Path, force: bool, write) -> Path:
     return path
 
 
-def refit_note(camera: Camera, form) -> str:
-    """One line saying that ``camera`` was re-fitted for an export, and how well."""
-    return (f"model {camera.model} re-fitted as {form.tool} {form.name} "
-            f"(fit RMS {form.fit_rms:.3g} px, max {form.fit_max:.3g} px over the image)")
+def _dist(form) -> np.ndarray:
+    """OpenCV's ``distCoeffs`` of a form (``1 x n``, at least 5 entries; the pinhole: 5 zeros)."""
+    d = np.zeros(max(5, len(form.values) - 4))
+    d[: len(form.values) - 4] = form.values[4:]
+    return d.reshape(1, -1)
+
+
+def _K(form) -> np.ndarray:
+    fx, fy, cx, cy = (form.value(n) for n in ("fx", "fy", "cx", "cy"))
+    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
 
 
 def write_opencv_yaml(
@@ -42,26 +81,25 @@ def write_opencv_yaml(
     extra: dict | None = None,
     force: bool = False,
     notes: list[str] | None = None,
+    max_refit_rms: float = MAX_REFIT_RMS,
 ) -> Path:
     """Write ``camera_matrix``, ``distortion_coefficients``, ``image_width``, ``image_height``.
 
     The file is what ``cv2.FileStorage(path, cv2.FILE_STORAGE_READ)`` reads (OpenCV's sample
-    calibration format). A lens model without an exact OpenCV form is re-fitted first
-    (:func:`planecal.models.to_foreign`; the fit RMS is stored as ``refit_rms_px``). ``extra``
-    scalars (e.g. ``avg_reprojection_error``) are written too. A re-fit is described in
-    ``notes`` (a list the caller prints), if given.
+    calibration format; XML for ``.xml``). A camera without an exact OpenCV form (a skew, a
+    correction model) is re-fitted first under the rule of :mod:`planecal.io.forms` (the fit
+    RMS is stored as ``refit_rms_px`` and described in ``notes``); a fit worse than
+    ``max_refit_rms`` px is refused. ``extra`` scalars (e.g. ``avg_reprojection_error``) are
+    written too; ``planecal_model`` names the model the file was written from.
     """
     path = Path(path)
-    form = to_foreign(camera, "opencv", ignore=("skew",))
-    cam = form.camera
-    if not form.exact and notes is not None:
-        notes.append(refit_note(camera, form))
+    form = export_form(camera, "opencv", notes=notes, max_refit_rms=max_refit_rms)
 
     def write(fs):
-        fs.write("image_width", int(cam.image_size[0]))
-        fs.write("image_height", int(cam.image_size[1]))
-        fs.write("camera_matrix", cam.K)
-        fs.write("distortion_coefficients", np.asarray(cam.dist, dtype=np.float64).reshape(1, -1))
+        fs.write("image_width", int(camera.image_size[0]))
+        fs.write("image_height", int(camera.image_size[1]))
+        fs.write("camera_matrix", _K(form))
+        fs.write("distortion_coefficients", _dist(form))
         fs.write("planecal_model", camera.model)
         if not form.exact:
             fs.write("refit_rms_px", float(form.fit_rms))
@@ -69,6 +107,226 @@ def write_opencv_yaml(
             fs.write(k, float(v) if np.isscalar(v) else np.asarray(v, dtype=np.float64))
 
     return _atomic_filestorage(path, force, write)
+
+
+def stereo_pair(rig: CameraRig, cameras: str | list[str] | tuple[str, ...] | None) -> tuple[str, str]:
+    """The two camera names of a stereo export: ``"A,B"`` (or a pair), or the two cameras of a two-camera rig."""
+    names = rig.camera_names
+    if cameras:
+        pair = [s.strip() for s in cameras.split(",") if s.strip()] if isinstance(cameras, str) else list(cameras)
+        if len(pair) != 2:
+            raise InputError(f"cameras needs two names, got {cameras!r}", hint="e.g. cameras='left,right'")
+        if pair[0] == pair[1]:
+            raise InputError(f"cameras names the camera {pair[0]!r} twice: a stereo pair is two different cameras",
+                             hint=f"name two of the rig's cameras ({', '.join(names)})")
+    elif len(names) == 2:
+        pair = [rig.reference, next(n for n in names if n != rig.reference)]
+    else:
+        raise InputError(
+            f"the rig has {len(names)} cameras ({', '.join(names)}); a stereo pair is two",
+            hint="pass cameras='NAME1,NAME2'",
+        )
+    for n in pair:
+        if n not in rig.cameras:
+            raise InputError(f"no camera {n!r} in the rig (cameras: {', '.join(names)})",
+                             hint=f"name two of the rig's cameras ({', '.join(names)})")
+    return pair[0], pair[1]
+
+
+def write_opencv_stereo(
+    path,
+    rig,
+    *,
+    cameras: str | None = None,
+    force: bool = False,
+    notes: list[str] | None = None,
+    max_refit_rms: float = MAX_REFIT_RMS,
+) -> Path:
+    """OpenCV stereo calibration file of two cameras of a rig (``stereoCalibrate``'s R, T, E, F).
+
+    ``rig`` is a rig result or a :class:`~planecal.io.CameraRig`. Cameras without an exact
+    OpenCV form are re-fitted under the rule of :mod:`planecal.io.forms` (``notes`` receives a
+    line each; ``refit_rms_px1`` / ``2`` are written), or refused.
+    """
+    rig = as_camera_rig(rig)
+    a, b = stereo_pair(rig, cameras)
+    fa = export_form(rig.camera(a), "opencv", notes=notes, max_refit_rms=max_refit_rms, who=f"camera {a}")
+    fb = export_form(rig.camera(b), "opencv", notes=notes, max_refit_rms=max_refit_rms, who=f"camera {b}")
+    rel = rig.relative_pose(b, a)  # X_b = R X_a + T
+    T = rel.t
+    tx = np.array([[0, -T[2], T[1]], [T[2], 0, -T[0]], [-T[1], T[0], 0]])
+    E = tx @ rel.R
+    K1, K2 = _K(fa), _K(fb)
+    F = np.linalg.inv(K2).T @ E @ np.linalg.inv(K1)
+    F = F / F[2, 2] if abs(F[2, 2]) > 1e-300 else F
+
+    def write(fs):
+        fs.write("camera1", a)
+        fs.write("camera2", b)
+        for i, n in enumerate((a, b), start=1):
+            size = rig.camera(n).image_size
+            fs.write(f"image_width{i}", int(size[0]))
+            fs.write(f"image_height{i}", int(size[1]))
+        fs.write("K1", K1)
+        fs.write("D1", _dist(fa))
+        fs.write("K2", K2)
+        fs.write("D2", _dist(fb))
+        fs.write("R", rel.R)
+        fs.write("T", T.reshape(3, 1))
+        fs.write("E", E)
+        fs.write("F", F)
+        if rig.units:
+            fs.write("units", rig.units)
+        if rig.rms is not None:
+            fs.write("rms", float(rig.rms))
+        for i, f in enumerate((fa, fb), start=1):
+            if not f.exact:
+                fs.write(f"refit_rms_px{i}", float(f.fit_rms))
+
+    return _atomic_filestorage(Path(path), force, write)
+
+
+# ----------------------------------------------------------------------------- reading
+def _open(path) -> cv2.FileStorage:
+    p = Path(path)
+    if not p.is_file():
+        raise FileFormatError(f"{p}: no such file")
+    try:
+        fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
+    except cv2.error as exc:
+        msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else "parse error"
+        raise FileFormatError(f"{p}: not a readable OpenCV YAML/XML file ({msg})") from None
+    if not fs.isOpened():
+        raise FileFormatError(f"{p}: not a readable OpenCV YAML/XML file")
+    return fs
+
+
+def _node(fs, *names: str):
+    for n in names:
+        node = fs.getNode(n)
+        if not node.empty() and not node.isNone():
+            return n, node
+    return None, None
+
+
+def _matrix(fs, where: str, names: tuple[str, ...], *, required: bool = True) -> tuple[str, np.ndarray | None]:
+    name, node = _node(fs, *names)
+    if node is None:
+        if required:
+            raise FileFormatError(f"{where}: no {names[0]}", hint=f"an OpenCV camera file has {', '.join(names[:1])}")
+        return names[0], None
+    if node.isSeq():
+        m = np.array([node.at(i).real() for i in range(node.size())], dtype=np.float64)
+    else:
+        m = node.mat()
+        if m is None:
+            raise FileFormatError(f"{where}: {name} is not a matrix")
+    return name, np.asarray(m, dtype=np.float64)
+
+
+def _check_K(K: np.ndarray, where: str, name: str) -> np.ndarray:
+    if K.shape != (3, 3):
+        shape = "x".join(str(s) for s in K.shape) if K.ndim == 2 else f"of {K.size} values"
+        raise FileFormatError(f"{where}: {name} is {shape}, expected a 3x3 camera matrix",
+                              hint="an OpenCV camera matrix is [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]")
+    if not np.isfinite(K).all():
+        raise FileFormatError(f"{where}: {name} has a non-finite entry")
+    if abs(K[1, 0]) > 1e-12 or abs(K[2, 0]) > 1e-12 or abs(K[2, 1]) > 1e-12 or abs(K[2, 2] - 1.0) > 1e-12:
+        raise FileFormatError(f"{where}: {name} is not a camera matrix (its last rows must be [0, fy, cy], [0, 0, 1])",
+                              hint="an OpenCV camera matrix is [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]")
+    return K
+
+
+def _camera(K: np.ndarray, D: np.ndarray | None, size, where: str, prefer: str | None = None) -> Camera:
+    d = np.zeros(0) if D is None else D.ravel()
+    if d.size not in _OPENCV_COUNTS:
+        raise FileFormatError(f"{where}: {d.size} distortion coefficients; OpenCV's calib3d takes 4, 5, 8, 12 or 14")
+    forms = foreign_models("opencv")
+    longest = max(len(f.params) - 4 for _, f in forms)
+    if d.size > longest:
+        if np.any(d[longest:] != 0.0):
+            raise FileFormatError(
+                f"{where}: coefficients {longest + 1}-{d.size} (OpenCV's tilted-sensor tauX, tauY) are not zero; "
+                "planecal has no model holding them", hint="calibrate without CALIB_TILTED_MODEL")
+        d = d[:longest]
+    model, form = next((m, f) for m, f in forms if len(f.params) - 4 >= d.size)
+    values = [K[0, 0], K[1, 1], K[0, 2], K[1, 2], *d]
+    return camera_from_form(model, form, values, size, skew=float(K[0, 1]), where=where, prefer=prefer)
+
+
+def _size(fs, where: str, suffix: str = "") -> tuple[int, int]:
+    _, w = _node(fs, f"image_width{suffix}")
+    _, h = _node(fs, f"image_height{suffix}")
+    if w is not None and h is not None:
+        return _whole(w.real(), where), _whole(h.real(), where)
+    name, node = _node(fs, f"image_size{suffix}", f"imageSize{suffix}")
+    if node is not None:
+        v = node.mat() if not node.isSeq() else np.array([node.at(i).real() for i in range(node.size())])
+        v = np.asarray(v, dtype=np.float64).ravel()
+        if v.size == 2:
+            return _whole(v[0], where), _whole(v[1], where)
+        raise FileFormatError(f"{where}: {name} must be [width, height]")
+    raise FileFormatError(f"{where}: no image size (image_width{suffix}, image_height{suffix})",
+                          hint="add image_width and image_height (pixels) to the file")
+
+
+def _whole(x: float, where: str) -> int:
+    if not (np.isfinite(x) and x == int(x) and x >= 1):
+        raise FileFormatError(f"{where}: the image size must be positive whole numbers of pixels, got {x:g}")
+    return int(x)
+
+
+def _string(fs, name: str) -> str | None:
+    _, node = _node(fs, name)
+    return node.string() if node is not None and node.isString() else None
+
+
+def read_opencv(path: str | os.PathLike) -> Camera | CameraRig:
+    """Read an OpenCV YAML/XML camera file: a :class:`~planecal.Camera` (mono) or a :class:`CameraRig` (stereo).
+
+    Mono: ``camera_matrix`` (also ``cameraMatrix``, ``K``), ``distortion_coefficients`` (also
+    ``distCoeffs``, ``dist_coeffs``, ``D``; none: a pinhole camera), ``image_width`` and
+    ``image_height`` (or ``image_size`` / ``imageSize`` = [w, h]). Stereo: ``K1``/``M1``, ``D1``,
+    ``K2``/``M2``, ``D2``, ``R``, ``T`` and per camera ``image_width1`` ... (or one shared size);
+    the cameras are named by ``camera1``/``camera2`` if present, else ``cam1``/``cam2``; the rig
+    frame is camera 1's. ``K[0, 1]`` is read as the skew (calib3d itself ignores it). The model
+    is the smallest OpenCV model holding the coefficients (``planecal_model``, if written by
+    planecal and exact, is kept).
+
+    Raises
+    ------
+    FileFormatError
+        Not an OpenCV file, a matrix of the wrong shape (``camera_matrix is 2x2, expected a 3x3
+        camera matrix``), a missing field, a non-zero tilt.
+    """
+    from ..geometry.pose import Pose
+
+    fs = _open(path)
+    where = str(path)
+    try:
+        if _node(fs, "K1", "M1")[1] is not None:
+            names = (_string(fs, "camera1") or "cam1", _string(fs, "camera2") or "cam2")
+            if names[0] == names[1]:
+                raise FileFormatError(f"{where}: camera1 and camera2 are both named {names[0]!r}")
+            cams = {}
+            for i, n in enumerate(names, start=1):
+                kn, K = _matrix(fs, where, (f"K{i}", f"M{i}"))
+                _, D = _matrix(fs, where, (f"D{i}",), required=False)
+                try:
+                    size = _size(fs, where, str(i))
+                except FileFormatError:
+                    size = _size(fs, where)
+                cams[n] = _camera(_check_K(K, where, kn), D, size, f"{where}: camera {n}")
+            _, R = _matrix(fs, where, ("R",))
+            _, T = _matrix(fs, where, ("T",))
+            rel = pose_from_file(R, T, f"{where}: R, T")
+            units = _string(fs, "units")
+            return CameraRig(cams, {names[0]: Pose.identity(), names[1]: rel}, names[0], units, where)
+        kn, K = _matrix(fs, where, ("camera_matrix", "cameraMatrix", "K"))
+        _, D = _matrix(fs, where, ("distortion_coefficients", "distCoeffs", "dist_coeffs", "D"), required=False)
+        return _camera(_check_K(K, where, kn), D, _size(fs, where), where, prefer=_string(fs, "planecal_model"))
+    finally:
+        fs.release()
 
 
 def write_intrinsics_json(

@@ -1,8 +1,26 @@
-"""Read any planecal file back: ``planecal.load(path)`` dispatches on the ``format`` field."""
+"""Read any file planecal reads: ``planecal.load(path)``, by the file's content.
+
+planecal's own JSON files dispatch on their ``format`` field. The other tools' files are
+recognised by their content (never by the file name), in this order:
+
+* gzip, ``%YAML``, ``<?xml``/``<opencv_storage>``, or JSON whose nodes are OpenCV matrices:
+  OpenCV's ``cv2.FileStorage`` (:func:`planecal.io.opencv.read_opencv`);
+* a Python-literal dict with ``'lensmodel'``: mrcal's ``.cameramodel``;
+* a YAML mapping with ``cam0``: Kalibr's camchain; with ``camera_matrix`` ``rows``/``cols``/
+  ``data``: ROS's camera_info;
+* lines ``ID MODEL WIDTH HEIGHT PARAMS...``: COLMAP's cameras.txt.
+
+A file of one camera (OpenCV mono, mrcal, ROS) loads as a :class:`~planecal.Camera`, a file of
+several (OpenCV stereo, Kalibr, COLMAP) as a :class:`~planecal.io.CameraRig`.
+:func:`planecal.io.load_camera` and :func:`planecal.io.load_rig` take the same files (and
+``FILE:NAME`` for one camera of a rig). docs/file_formats.md.
+"""
 
 from __future__ import annotations
 
+import json
 import os
+from pathlib import Path
 
 from .._errors import FileFormatError
 from .._util import read_json
@@ -16,7 +34,7 @@ from ..solvers.rig import RIG_FORMAT, RigResult
 from ..solvers.twoplane import TWOPLANE_FORMAT, TwoPlaneCamera
 from .opencv import INTRINSICS_FORMAT
 
-__all__ = ["load", "known_formats"]
+__all__ = ["load", "known_formats", "sniff", "FOREIGN_FORMATS"]
 
 _LOADERS = {
     CAMERA_FORMAT: lambda d, p: CalibrationResult.from_dict(d, str(p)),
@@ -29,26 +47,130 @@ _LOADERS = {
 }
 
 
+def _read_opencv(p):
+    from .opencv import read_opencv
+
+    return read_opencv(p)
+
+
+def _read_mrcal(p):
+    from .mrcal import read_cameramodel
+
+    return read_cameramodel(p)[0]
+
+
+def _read_kalibr(p):
+    from .kalibr import read_kalibr
+
+    return read_kalibr(p)
+
+
+def _read_ros(p):
+    from .ros import read_camera_info
+
+    return read_camera_info(p).camera
+
+
+def _read_colmap(p):
+    from .colmap import read_colmap_cameras
+
+    return read_colmap_cameras(p)
+
+
+#: the other tools' formats :func:`load` recognises, and their readers
+FOREIGN_FORMATS = {
+    "opencv": ("OpenCV YAML/XML (cv2.FileStorage)", _read_opencv),
+    "mrcal": ("mrcal .cameramodel", _read_mrcal),
+    "kalibr": ("Kalibr camchain YAML", _read_kalibr),
+    "ros": ("ROS camera_info YAML", _read_ros),
+    "colmap": ("COLMAP cameras.txt", _read_colmap),
+}
+
+_HEAD = 1 << 16
+
+
 def known_formats() -> list[str]:
-    """The ``format`` values :func:`load` understands."""
+    """The planecal ``format`` values :func:`load` understands (the other tools' are :data:`FOREIGN_FORMATS`)."""
     return sorted(_LOADERS)
 
 
-def load(path: str | os.PathLike):
-    """Read a planecal file and return the matching object.
+def _opencv_json(d: dict) -> bool:
+    return any(isinstance(v, dict) and v.get("type_id") == "opencv-matrix" for v in d.values())
 
-    ``planecal-camera`` -> :class:`~planecal.CalibrationResult`, ``planecal-rig`` ->
-    :class:`~planecal.solvers.rig.RigResult`, ``planecal-twoplane`` ->
-    :class:`~planecal.TwoPlaneCamera`, ``planecal-radial-correction`` ->
-    :class:`~planecal.solvers.radial_invariants.RadialCorrection`, ``planecal-intrinsics`` ->
-    :class:`~planecal.Camera`, observations files -> :class:`~planecal.Observations` /
-    :class:`~planecal.RigObservations`.
+
+def sniff(path: str | os.PathLike) -> str:
+    """What ``path`` holds: ``"planecal"`` (a JSON file with a ``format``) or a key of :data:`FOREIGN_FORMATS`.
 
     Raises
     ------
     FileFormatError
-        Not a planecal file, or a malformed one; the message names the formats understood.
+        No such file, not text, or none of the formats planecal reads.
     """
+    p = Path(path)
+    if not p.is_file():
+        raise FileFormatError(f"{p}: no such file")
+    try:
+        with open(p, "rb") as f:
+            raw = f.read(_HEAD)
+    except OSError as exc:
+        raise FileFormatError(f"{p}: cannot be read ({exc.strerror or exc})") from None
+    if raw[:2] == b"\x1f\x8b":
+        return "opencv"  # cv2.FileStorage reads .yml.gz / .xml.gz
+    head = raw.decode("utf-8", errors="replace").lstrip("\ufeff").lstrip()
+    if head.startswith(("%YAML", "<?xml", "<opencv_storage")):
+        return "opencv"
+    from .mrcal import looks_like_cameramodel
+
+    if looks_like_cameramodel(head):
+        return "mrcal"
+    if head.startswith(("{", "[")):
+        try:
+            d = json.loads(p.read_text(encoding="utf-8"))
+        except (ValueError, UnicodeDecodeError, RecursionError):
+            return "planecal"  # read_json names the problem
+        return "opencv" if isinstance(d, dict) and "format" not in d and _opencv_json(d) else "planecal"
+    from .colmap import looks_like_colmap
+
+    try:
+        import yaml
+
+        y = yaml.safe_load(p.read_text(encoding="utf-8"))
+    except Exception:  # noqa: BLE001 - any parse failure means: not YAML
+        y = None
+    if isinstance(y, dict):
+        if "cam0" in y:
+            return "kalibr"
+        cm = y.get("camera_matrix")
+        if isinstance(cm, dict) and "data" in cm:
+            return "ros"
+    try:
+        if looks_like_colmap(p.read_text(encoding="utf-8")):
+            return "colmap"
+    except UnicodeDecodeError:
+        pass
+    kinds = "planecal JSON, " + ", ".join(d for d, _ in FOREIGN_FORMATS.values())
+    raise FileFormatError(f"{p}: not a file planecal reads", hint=f"planecal reads {kinds}")
+
+
+def load(path: str | os.PathLike):
+    """Read a planecal file, or another tool's camera file, and return the matching object.
+
+    planecal files (by their ``format``): ``planecal-camera`` -> :class:`~planecal.CalibrationResult`,
+    ``planecal-rig`` -> :class:`~planecal.solvers.rig.RigResult`, ``planecal-twoplane`` ->
+    :class:`~planecal.TwoPlaneCamera`, ``planecal-radial-correction`` ->
+    :class:`~planecal.solvers.radial_invariants.RadialCorrection`, ``planecal-intrinsics`` ->
+    :class:`~planecal.Camera`, observations files -> :class:`~planecal.Observations` /
+    :class:`~planecal.RigObservations`. Other tools' files (see the module): a
+    :class:`~planecal.Camera` (one camera) or a :class:`~planecal.io.CameraRig` (several).
+
+    Raises
+    ------
+    FileFormatError
+        Not a file planecal reads, or a malformed one; the message names the problem in one line.
+    """
+    kind = sniff(path)
+    if kind != "planecal":
+        return FOREIGN_FORMATS[kind][1](path)
     d = read_json(path)
     fmt = d.get("format")
     if fmt not in _LOADERS:

@@ -20,7 +20,8 @@ Adding a model is a short checklist:
    (round trips, Jacobians against central differences, principal-axis ray).
 
 Nothing outside ``models/`` tests a model's name: solvers and exporters ask the registry
-(:func:`model_for_terms`, :func:`exact_form`, :func:`foreign_models`).
+(:func:`model_for_terms`, :func:`exact_form`, :func:`refit_form`, :func:`foreign_models`), and
+importers map another tool's model name back with :func:`form_by_name`.
 
 Frames: points are given in the camera frame (x right, y down, z forward, CONVENTIONS §2);
 pixels are ``(u, v)`` with the centre of the top-left pixel at (0, 0).
@@ -46,6 +47,8 @@ __all__ = [
     "foreign_models",
     "exact_form",
     "default_form",
+    "refit_form",
+    "form_by_name",
     "chain",
     "INTRINSIC_NAMES",
     "correction_model_jacobians",
@@ -339,6 +342,62 @@ def default_form(tool: str, family: str) -> tuple[str, ForeignModel] | None:
                 if f.tool == tool and f.default:
                     return m.name, f
     return None
+
+
+def form_by_name(tool: str, name: str) -> tuple[str, ForeignModel]:
+    """The planecal model and form that ``tool`` calls ``name`` (the importers' lookup).
+
+    Parameters
+    ----------
+    tool
+        See :attr:`ForeignModel.tool`.
+    name
+        The tool's model name as it appears in its files (``"OPENCV"``, ``"plumb_bob"``,
+        ``"LENSMODEL_OPENCV8"``, ``"pinhole-radtan"``).
+
+    Returns
+    -------
+    (planecal model name, ForeignModel)
+        If several planecal models declare the name, the smallest.
+
+    Raises
+    ------
+    InputError
+        ``tool`` has no model of that name; the message lists the names planecal knows for it.
+    """
+    forms = foreign_models(tool)
+    for model, f in forms:
+        if f.name == name:
+            return model, f
+    known = sorted({f.name for _, f in forms})
+    if not known:
+        raise InputError(f"planecal knows no models of the tool {tool!r}",
+                         hint=f"tools: {', '.join(sorted({f.tool for m in _REGISTRY.values() for f in m.foreign}))}")
+    raise InputError(f"{tool} model {name!r} is not one planecal reads",
+                     hint=f"planecal reads these {tool} models: {', '.join(known)}")
+
+
+def refit_form(model: str, params, tool: str) -> tuple[str, ForeignModel] | None:
+    """The form of ``tool`` that a camera without an exact form is re-fitted to.
+
+    If only intrinsic parameters stand in the way (the skew: no tool's model holds it), the
+    smallest form of the camera's chain (:func:`chain`) that holds all its other non-zero
+    parameters, so that nothing but the skew is fitted away (an ``opencv8`` camera with a skew
+    becomes an ``opencv8`` camera without, K absorbing what it can). If distortion terms stand
+    in the way (a correction model's terms, ``k3`` for Kalibr's radtan), the tool's
+    :func:`default_form` for the camera's family. None if the tool has no model of that family.
+    """
+    m = get_model(model)
+    p = m.check_params(params)
+    linked = set(chain(model))
+    forms = [mf for mf in foreign_models(tool) if mf[0] in linked]
+    holdable = {n for _, f in forms for n in f.params}
+    nonzero = {n for n, v in zip(m.param_names, p) if v != 0.0} | {"fx", "fy", "cx", "cy"}
+    if not (nonzero - holdable) - set(INTRINSIC_NAMES):
+        for name, f in forms:
+            if nonzero & holdable <= set(f.params):
+                return name, f
+    return default_form(tool, m.family)
 
 
 def exact_form(model: str, params, tool: str, *, ignore: tuple[str, ...] = ()):

@@ -14,7 +14,9 @@ Three operations, each an explicit call (nothing converts behind a property):
   Jacobians.
 * :func:`to_foreign` gives a camera in a model of another tool (OpenCV, Kalibr, COLMAP, mrcal,
   ROS), exactly when the registry has an exact form (:func:`~planecal.models.base.exact_form`),
-  else by a re-fit to the tool's default form for the camera's family, with the fit RMS.
+  else by a re-fit to the form :func:`~planecal.models.base.refit_form` chooses (the camera's
+  own terms without the skew, or the tool's default form for the camera's family), with the
+  fit RMS.
 
 This module builds cameras with ``type(camera)(...)``, so it depends on the registry only and
 :mod:`planecal.models.camera` can import it without a cycle.
@@ -27,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import InputError
-from .base import INTRINSIC_NAMES, chain, default_form, exact_form, get_model
+from .base import INTRINSIC_NAMES, chain, exact_form, get_model, refit_form
 
 __all__ = ["refit_camera", "express_in", "to_foreign", "ForeignForm"]
 
@@ -208,7 +210,7 @@ def to_foreign(camera, tool: str, *, ignore: tuple[str, ...] = (), grid: int = 4
         name, f, values = hit
         return ForeignForm(tool, f.name, f.params, np.array(values), express_in(camera, name), True)
     family = camera.lens.family
-    target = default_form(tool, family)
+    target = refit_form(camera.model, camera.params, tool)
     if target is None:
         raise InputError(
             f"{tool} has no model for a {family} camera like this {camera.model!r} camera",

@@ -1,0 +1,210 @@
+"""``planecal undistort`` and ``planecal rectify``: remapped images and their maps, for every camera model.
+
+    planecal undistort CAMERA IMAGES... -o DIR [--alpha A]
+    planecal rectify RIG --cameras A,B IMAGES... -o DIR [--alpha A]
+
+CAMERA is any camera file planecal reads (``camera.json``, ``rig.json:left``, an OpenCV YAML,
+``camchain.yaml:cam0``, a ``.cameramodel``, ...), RIG any rig file (``rig.json``, an OpenCV
+stereo YAML, a Kalibr camchain). The images keep their names in DIR (created if missing; its
+folder must exist); the maps are written beside them (:mod:`planecal.io.maps`). Every output
+path is checked, and the camera, the rig and the camera names, before any image is read.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from .._errors import InputError, OutputError
+from .main import _number_type, add_quiet, check_outputs, command, eprint
+
+__all__ = ["assign_images", "check_output_folder"]
+
+_alpha = _number_type(float, lambda v: 0.0 <= v <= 1.0, "a number in [0, 1] (0: no black border, 1: every "
+                      "source pixel kept)")
+
+
+def check_output_folder(folder: str, files: list[Path], inputs: list[str], force: bool) -> None:
+    """Check the output folder ``-o`` and every file to be written in it, before any work.
+
+    The folder exists or can be created (its parent exists and takes new files); the files
+    follow :func:`planecal.cli.main.check_outputs` (not existing unless ``--force``, no two the
+    same, none an input).
+    """
+    from .._util import check_output_path
+
+    p = Path(folder)
+    if folder == "":
+        raise OutputError("the output folder is empty", hint="name a folder, e.g. -o undistorted")
+    if os.path.lexists(p) and not p.is_dir():
+        raise OutputError(f"output {folder} is not a folder", hint="name a folder (it is created if missing)")
+    if not p.is_dir():
+        check_output_path(p, force=False)  # a new path in a folder that exists and takes files
+    names: dict[str, str] = {}
+    for f in files:
+        if f.name in names:
+            raise OutputError(f"two outputs would be {f}: {names[f.name]} and {f.name} have the same name",
+                              hint="undistort images of one name in separate runs, or rename one")
+        names[f.name] = f.name
+    if p.is_dir():
+        check_outputs(force, {str(f): str(f) for f in files}, inputs=inputs)
+
+
+def _setup_undistort(p):
+    p.add_argument("camera", metavar="CAMERA",
+                   help="a camera file: camera.json, an intrinsics file, rig.json:NAME, an OpenCV YAML/XML, "
+                   "camchain.yaml:camN, a mrcal .cameramodel, cameras.txt:ID or a ROS camera_info")
+    p.add_argument("images", nargs="+", metavar="IMAGES", help="images of that camera, at its calibrated size")
+    p.add_argument("-o", "--output", required=True, metavar="DIR",
+                   help="folder for the undistorted images (same names) and the maps (created if missing)")
+    p.add_argument("--alpha", type=_alpha, default=None, metavar="A",
+                   help="scale of the undistorted image: 0 only pixels every part of the image covers (no black "
+                   "border), 1 every source pixel kept (default: the camera's own fx, fy, cx, cy, as cv2.undistort)")
+    p.add_argument("--force", action="store_true", help="overwrite files in DIR")
+    add_quiet(p)
+
+
+def _remap_all(items, force: bool, quiet: bool, label: str) -> int:
+    """Remap every ``(path, pixel map, output path)``; unreadable or odd-sized images are skipped with a warning."""
+    from ..io.maps import read_image, write_image
+    from .main import ProgressBar
+
+    bar = ProgressBar(label, quiet)
+    done = 0
+    for i, (src, m, out) in enumerate(items):
+        img = read_image(src)
+        ok = False
+        if img is None:
+            eprint(f"warning: {src} cannot be read as an image; skipped")
+        elif img.shape[1::-1] != tuple(m.camera.image_size):
+            eprint(f"warning: {src} is {img.shape[1]}x{img.shape[0]} pixels, the camera's images are "
+                   f"{m.camera.image_size[0]}x{m.camera.image_size[1]}; skipped")
+        else:
+            write_image(out, m.apply(img), force=force)
+            done += 1
+            ok = True
+        bar(i, len(items), Path(src).name, ok)
+    if not done:
+        raise InputError("no image could be remapped", hint="give images of the calibrated camera at its size")
+    return done
+
+
+def _inputs(images: list[str]) -> None:
+    for f in images:
+        if not Path(f).is_file():
+            raise InputError(f"no such image file: {f}")
+
+
+@command("undistort", _setup_undistort)
+def cmd_undistort(a) -> int:
+    """Undistort images of a camera (any model) and write the maps (.npz, OpenCV-readable TIFF and YAML)."""
+    from ..io.maps import map_paths, write_map
+    from ..io.readers import load_camera, split_spec
+    from ..models.maps import undistort_map
+
+    out = Path(a.output)
+    files = [out / Path(f).name for f in a.images] + map_paths(out, "undistort")
+    check_output_folder(a.output, files, [*a.images, str(split_spec(a.camera)[0])], a.force)
+    camera = load_camera(a.camera)
+    _inputs(a.images)
+    m = undistort_map(camera, alpha=a.alpha)
+    from ..io.forms import output_folder
+
+    output_folder(out)
+    written = write_map(out, "undistort", m, force=a.force)
+    n = _remap_all([(f, m, out / Path(f).name) for f in a.images], a.force, a.quiet, "undistorting")
+    if not a.quiet:
+        K = m.K
+        print(f"{n} image(s) undistorted ({camera.model} -> pinhole fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} "
+              f"cx {K[0, 2]:.2f} cy {K[1, 2]:.2f}) -> {out}/")
+        print(f"maps -> {', '.join(str(p) for p in written)}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- rectify
+def assign_images(images: list[str], names: tuple[str, str]) -> dict[str, str]:
+    """Image path -> camera name, by the camera name in the file name (else in the nearest folder name).
+
+    ``left03.jpg`` goes to ``left``, ``cam1/0001.png`` to ``cam1``; when one name contains the
+    other (``cam1``, ``cam10``) the longer match wins.
+
+    Raises
+    ------
+    InputError
+        An image whose path names neither camera, or both.
+    """
+    out = {}
+    for f in images:
+        parts = [Path(f).name] + [q.name for q in Path(f).parents if q.name][:3]
+        hit = None
+        for part in parts:
+            found = [n for n in names if n in part]
+            found = [n for n in found if not any(n != m and n in m for m in found)]
+            if len(found) == 1:
+                hit = found[0]
+                break
+            if len(found) > 1:
+                raise InputError(f"cannot tell which camera took {f}: its name contains both {names[0]!r} and "
+                                 f"{names[1]!r}", hint="name each image (or its folder) after one camera")
+        if hit is None:
+            raise InputError(f"cannot tell which camera took {f}: neither {names[0]!r} nor {names[1]!r} is in its "
+                             "name or folder", hint=f"name the images after the cameras, e.g. {names[0]}01.png and "
+                             f"{names[1]}01.png, or put them in folders {names[0]}/ and {names[1]}/")
+        out[f] = hit
+    return out
+
+
+def _setup_rectify(p):
+    p.add_argument("rig", metavar="RIG", help="a rig file: rig.json (planecal calibrate-rig), an OpenCV stereo "
+                   "YAML/XML or a Kalibr camchain")
+    p.add_argument("--cameras", required=True, metavar="A,B",
+                   help="the two cameras to rectify, e.g. left,right (A's rectified frame is the stereo frame)")
+    p.add_argument("images", nargs="+", metavar="IMAGES",
+                   help="images of both cameras; each goes to the camera whose name is in its file name (left03.jpg) "
+                   "or folder (left/03.jpg)")
+    p.add_argument("-o", "--output", required=True, metavar="DIR",
+                   help="folder for the rectified images (same names), the maps and rectification.yml "
+                   "(created if missing)")
+    p.add_argument("--alpha", type=_alpha, default=None, metavar="A",
+                   help="0: only pixels both cameras see (no black border), 1: every pixel of both images kept "
+                   "(default: the cameras' focal length, the image centres in view)")
+    p.add_argument("--force", action="store_true", help="overwrite files in DIR")
+    add_quiet(p)
+
+
+@command("rectify", _setup_rectify)
+def cmd_rectify(a) -> int:
+    """Rectify images of two rig cameras (epipolar lines become rows) and write the maps and R1 R2 P1 P2 Q."""
+    from ..io.forms import output_folder
+    from ..io.maps import RECTIFICATION_FILE, map_paths, write_map, write_rectification
+    from ..io.readers import load_rig, split_spec
+    from ..io.rigs import rectify
+
+    names = tuple(s.strip() for s in a.cameras.split(",") if s.strip())
+    if len(names) != 2:
+        raise InputError(f"--cameras needs two names, got {a.cameras!r}", hint="e.g. --cameras left,right")
+    if names[0] == names[1]:
+        raise InputError(f"--cameras names the camera {names[0]!r} twice: a stereo pair is two different cameras")
+    out = Path(a.output)
+    files = ([out / Path(f).name for f in a.images] + map_paths(out, f"rectify_{names[0]}")
+             + map_paths(out, f"rectify_{names[1]}") + [out / RECTIFICATION_FILE])
+    check_output_folder(a.output, files, [*a.images, str(split_spec(a.rig)[0])], a.force)
+    rig = load_rig(a.rig)
+    for n in names:
+        if n not in rig.cameras:
+            raise InputError(f"no camera {n!r} in the rig {a.rig} (cameras: {', '.join(rig.camera_names)})",
+                             hint=f"name two of {', '.join(rig.camera_names)} in --cameras")
+    who = assign_images(a.images, names)
+    _inputs(a.images)
+    rect = rectify(rig, names[0], names[1], alpha=a.alpha)
+    output_folder(out)
+    written = [write_rectification(out, rect, force=a.force)]
+    for n in names:
+        written += write_map(out, f"rectify_{n}", rect.map(n), force=a.force)
+    count = _remap_all([(f, rect.map(who[f]), out / Path(f).name) for f in a.images], a.force, a.quiet, "rectifying")
+    if not a.quiet:
+        f = rect.P1[0, 0]
+        print(f"{count} image(s) rectified ({names[0]}, {names[1]}: {'vertical' if rect.vertical else 'horizontal'} "
+              f"pair, f {f:.2f} px, baseline {rect.baseline:.4g}{' ' + rig.units if rig.units else ''}) -> {out}/")
+        print(f"maps -> {', '.join(str(p) for p in written)}")
+    return 0

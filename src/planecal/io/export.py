@@ -1,0 +1,175 @@
+"""``planecal export``: one dispatch over every format, for a camera, a camera of a rig, or a rig.
+
+:data:`FORMATS` lists what each format holds. What is exported is a camera
+(:class:`~planecal.Camera`, a single-camera result) or a rig (a rig result or a
+:class:`~planecal.io.CameraRig` read from another tool), and optionally the ``camera`` name of
+one camera of the rig. Every camera goes through the export rule of :mod:`planecal.io.forms`.
+:func:`output_paths` gives the files an export will write, so that the CLI checks them all
+before any work.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from .._errors import InputError
+from .._util import atomic_write_text
+from ..solvers.results import CalibrationResult
+from ..solvers.rig import RigResult
+from .forms import MAX_REFIT_RMS, output_folder
+from .rigs import CameraRig, as_camera_rig
+
+__all__ = ["FORMATS", "ExportFormat", "export", "output_paths"]
+
+
+@dataclass(frozen=True)
+class ExportFormat:
+    """What an export format holds: ``camera`` (one), ``rig`` (a pair or all), and its description."""
+
+    description: str
+    camera: bool
+    rig: bool
+    rig_output: str = "file"  # "file" or "folder": what -o names for a rig
+
+
+FORMATS = {
+    "opencv": ExportFormat("OpenCV YAML/XML of one camera (camera_matrix, distortion_coefficients; cv2.FileStorage; "
+                           ".xml for XML)", True, False),
+    "opencv-stereo": ExportFormat("OpenCV stereo YAML/XML of two rig cameras (K1 D1 K2 D2 R T E F, as "
+                                  "cv2.stereoCalibrate)", False, True),
+    "kalibr": ExportFormat("Kalibr camchain YAML of all rig cameras (T_cn_cnm1 in metres), or of one camera",
+                           True, True),
+    "mrcal": ExportFormat("mrcal .cameramodel of one camera; of a rig, a folder with NAME.cameramodel per camera",
+                          True, True, "folder"),
+    "colmap": ExportFormat("COLMAP cameras.txt of one camera or of all rig cameras (ids 1, 2, ...)", True, True),
+    "ros": ExportFormat("ROS camera_info YAML of one camera; of a rig, a folder with NAME.yaml for each camera of "
+                        "the rectified stereo pair (R, P)", True, True, "folder"),
+    "json": ExportFormat("planecal's compact intrinsics JSON of one camera, or the whole rig result", True, True),
+}
+
+
+def _check(fmt: str) -> ExportFormat:
+    if fmt not in FORMATS:
+        raise InputError(f"unknown export format {fmt!r}", hint=f"formats: {', '.join(FORMATS)}")
+    return FORMATS[fmt]
+
+
+def _subject(obj, camera: str | None, fmt: str, where: str):
+    """``("camera", Camera, pose, rig, name)`` or ``("rig", CameraRig, None, None, None)`` for ``fmt``."""
+    from .readers import camera_of
+
+    info = _check(fmt)
+    is_rig = isinstance(obj, RigResult | CameraRig)
+    if not is_rig or camera is not None:
+        cam, pose, rig = camera_of(obj, camera, where)
+        if not info.camera:
+            raise InputError(f"format {fmt} needs a rig result, {where} is a single-camera result"
+                             if not is_rig else f"format {fmt} holds a pair of cameras, not one ({where}:{camera})",
+                             hint=f"export the whole rig ({where}), or use format opencv or json for one camera")
+        return "camera", cam, pose, rig, camera
+    if not info.rig:
+        raise InputError(f"format {fmt} holds one camera, {where} is a rig",
+                         hint=f"use format opencv-stereo for a pair, or name one camera ({where}:NAME)")
+    return "rig", as_camera_rig(obj, where), None, None, None
+
+
+def output_paths(obj, fmt: str, path, *, camera: str | None = None, cameras: str | None = None,
+                 where: str = "input") -> list[Path]:
+    """The files :func:`export` will write (the CLI checks each before any work)."""
+    kind, subject, _, _, _ = _subject(obj, camera, fmt, where)
+    if kind == "rig" and FORMATS[fmt].rig_output == "folder":
+        if fmt == "ros":
+            from .ros import ros_stereo_paths
+
+            return ros_stereo_paths(path, subject, cameras)
+        return [Path(path) / f"{n}.cameramodel" for n in subject.camera_names]
+    return [Path(path)]
+
+
+def export(
+    obj,
+    fmt: str,
+    path: str | os.PathLike,
+    *,
+    camera: str | None = None,
+    cameras: str | None = None,
+    units: str | None = None,
+    force: bool = False,
+    notes: list[str] | None = None,
+    max_refit_rms: float = MAX_REFIT_RMS,
+    where: str = "input",
+) -> list[Path]:
+    """Export ``obj`` (a camera, a single-camera result, a rig result or a CameraRig) as ``fmt``.
+
+    Parameters
+    ----------
+    camera
+        One camera of a rig (for the one-camera formats, or one camera in a multi-camera format).
+    cameras
+        ``"A,B"``: the stereo pair of ``opencv-stereo`` and ``ros`` (default: the two cameras of a
+        two-camera rig, reference first).
+    units
+        The board unit when the rig does not record it (Kalibr and ROS need metres).
+    force, notes, max_refit_rms
+        Overwrite; receives a line per re-fitted camera; the largest accepted re-fit RMS (px).
+    where
+        Names ``obj`` in messages (its file).
+
+    Returns
+    -------
+    list of Path
+        The files written (:func:`output_paths`).
+    """
+    from . import colmap, kalibr, mrcal, opencv, ros
+
+    kind, subject, pose, rig, name = _subject(obj, camera, fmt, where)
+    if cameras is not None and not (kind == "rig" and fmt in ("opencv-stereo", "ros")):
+        one = f" of one camera ({where}:{name})" if name else ""
+        raise InputError(f"cameras has no effect with format {fmt}{one}",
+                         hint="cameras is for format opencv-stereo and ros of a rig")
+    if units is not None and not (fmt == "kalibr" or (fmt == "ros" and kind == "rig")):
+        raise InputError(f"units has no effect with format {fmt}", hint="units is for format kalibr and ros (stereo)")
+    kw = dict(force=force, notes=notes, max_refit_rms=max_refit_rms)
+    out = output_paths(obj, fmt, path, camera=camera, cameras=cameras, where=where)
+    if fmt == "json":
+        from .opencv import write_intrinsics_json
+
+        if kind == "rig":
+            if not isinstance(obj, RigResult):
+                raise InputError(f"{where} is a rig read from another tool: it has no planecal rig result to write",
+                                 hint="export it to opencv-stereo, kalibr, ros or colmap, or one camera to json")
+            obj.save(path, force=force)
+        elif isinstance(obj, CalibrationResult):
+            write_intrinsics_json(path, subject, std=obj.std, rms=obj.rms, force=force)
+        elif isinstance(obj, RigResult):
+            rc = obj.cameras[name]
+            write_intrinsics_json(path, subject, std=rc.std, rms=rc.rms, force=force)
+        else:
+            write_intrinsics_json(path, subject, force=force)
+    elif fmt == "opencv":
+        extra = {"avg_reprojection_error": obj.rms} if isinstance(obj, CalibrationResult) else {}
+        opencv.write_opencv_yaml(path, subject, extra=extra, **kw)
+    elif fmt == "opencv-stereo":
+        opencv.write_opencv_stereo(path, subject, cameras=cameras, **kw)
+    elif fmt == "kalibr":
+        kalibr.write_kalibr(path, subject, units=units, **kw)
+    elif fmt == "colmap":
+        colmap.write_colmap_cameras(path, subject.cameras if kind == "rig" else {name or "camera": subject}, **kw)
+    elif fmt == "mrcal":
+        if kind == "rig":  # every camera converted (or refused) before any file is written
+            texts = [mrcal.cameramodel_text(subject.camera(n), cam_from_ref=subject.pose(n) if subject.cam_from_ref
+                                            else None, units=subject.units, who=f"camera {n}", notes=notes,
+                                            max_refit_rms=max_refit_rms) for n in subject.camera_names]
+            output_folder(path)
+            for p, text in zip(out, texts):
+                atomic_write_text(p, text, force=force)
+        else:
+            mrcal.write_cameramodel(path, subject, cam_from_ref=pose, units=rig.units if rig else None, **kw)
+    elif fmt == "ros":
+        if kind == "rig":
+            ros.write_ros_stereo(path, subject, cameras=cameras, units=units, **kw)
+        else:
+            ros.write_camera_info(path, subject, name=name or "camera", **kw)
+    return out

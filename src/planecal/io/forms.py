@@ -1,0 +1,264 @@
+"""The one rule by which every exporter puts a camera into another tool's model.
+
+An exporter asks :func:`export_form` for the camera in the tool's model. The registry answers
+(:func:`planecal.models.to_foreign`): the exact form when the tool has one, else a re-fit over
+the image without the parameters the tool cannot hold (the skew: OpenCV's ``projectPoints``,
+``undistortPoints`` and ``initUndistortRectifyMap`` ignore ``K[0, 1]``, and Kalibr, COLMAP, mrcal
+and ROS have none; a correction model's terms). The rule (docs/file_formats.md, "Parameters a
+format cannot hold"):
+
+* an exact form is written as it is;
+* a re-fit whose RMS over the image is at most ``max_refit_rms`` (0.01 px by default) is
+  written, and a line in ``notes`` says so with the RMS and maximum (the CLI prints it);
+* a worse re-fit is refused with an :class:`~planecal.InputError` naming the parameters the
+  format cannot hold, the RMS, and the fix (calibrate without them, or accept the fit with a
+  larger ``max_refit_rms``).
+
+Nothing is written with a parameter that the reading tool would silently ignore.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._errors import FileFormatError, InputError
+from ..models.base import ForeignModel, get_model
+from ..models.camera import Camera
+from ..models.convert import ForeignForm, express_in, to_foreign
+
+__all__ = ["MAX_REFIT_RMS", "export_form", "refit_note", "check_max_refit_rms", "camera_from_form", "pose_from_file",
+           "read_text", "read_yaml", "numbers", "output_folder"]
+
+#: Largest re-fit RMS (pixels, over the image) an export accepts without being asked to.
+MAX_REFIT_RMS = 0.01
+
+
+def check_max_refit_rms(value) -> float:
+    """``max_refit_rms`` as a non-negative finite float, else :class:`InputError`."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"max_refit_rms must be a number of pixels, got {value!r}") from None
+    if isinstance(value, bool) or not math.isfinite(v) or v < 0:
+        raise InputError(f"max_refit_rms must be a non-negative finite number of pixels, got {value!r}")
+    return v
+
+
+def refit_note(camera: Camera, form: ForeignForm) -> str:
+    """One line saying that ``camera`` was re-fitted for an export, and how well."""
+    return (f"model {camera.model} re-fitted as {form.tool} {form.name}{_dropped(camera, form)} "
+            f"(fit RMS {form.fit_rms:.3g} px, max {form.fit_max:.3g} px over the image)")
+
+
+def _unheld(camera: Camera, form: ForeignForm) -> list[str]:
+    """The camera's non-zero parameters that ``form`` does not hold."""
+    return [f"{n} {v:.4g}" for n, v in zip(camera.param_names, camera.params)
+            if v != 0.0 and n not in form.param_names and n not in ("fx", "fy", "cx", "cy")]
+
+
+def _dropped(camera: Camera, form: ForeignForm) -> str:
+    lost = _unheld(camera, form)
+    return f" without {', '.join(lost)}" if lost else ""
+
+
+def export_form(
+    camera: Camera,
+    tool: str,
+    *,
+    notes: list[str] | None = None,
+    max_refit_rms: float = MAX_REFIT_RMS,
+    who: str = "",
+) -> ForeignForm:
+    """``camera`` in ``tool``'s model under the export rule of this module.
+
+    Parameters
+    ----------
+    camera
+        The camera to export.
+    tool
+        ``"opencv"``, ``"opencv-fisheye"``, ``"kalibr"``, ``"colmap"``, ``"mrcal"``, ``"ros"``
+        (:attr:`planecal.models.ForeignModel.tool`).
+    notes
+        Receives a line for a re-fit (prefixed with ``who``).
+    max_refit_rms
+        Largest accepted re-fit RMS in pixels.
+    who
+        Names the camera in messages (e.g. ``"camera right"``); empty for a single camera.
+
+    Raises
+    ------
+    InputError
+        The tool has no model of the camera's family, or the re-fit is worse than ``max_refit_rms``.
+    """
+    limit = check_max_refit_rms(max_refit_rms)
+    form = to_foreign(camera, tool)
+    if form.exact:
+        return form
+    prefix = f"{who}: " if who else ""
+    if form.fit_rms > limit:
+        lost = _unheld(camera, form)
+        what = ", ".join(lost) if lost else "the model's terms"
+        fixes = []
+        if any(s.startswith("skew ") for s in lost):
+            fixes.append("skew=False (the skew fixed at 0)")
+        if any(not s.startswith("skew ") for s in lost) or not lost:
+            terms = [n for n in form.param_names if n not in ("fx", "fy", "cx", "cy")]
+            fixes.append(f"distortion={','.join(terms) or 'none'} (the terms {tool} {form.name} holds)")
+        fix = f"calibrate with {' and '.join(fixes)} so that the export is exact"
+        raise InputError(
+            f"{prefix}{tool} cannot hold this {camera.model} camera's {what}: the re-fit as {form.name} is off by "
+            f"{form.fit_rms:.3g} px RMS ({form.fit_max:.3g} px max) over the image, more than {limit:g} px",
+            hint=f"{fix}, or accept the re-fit with max_refit_rms={_ceil(form.fit_rms)}",
+        )
+    if notes is not None:
+        notes.append(prefix + refit_note(camera, form))
+    return form
+
+
+def _ceil(x: float) -> str:
+    """A round number just above ``x`` (for a hint)."""
+    e = 10.0 ** math.floor(math.log10(x)) if x > 0 else 0.01
+    return f"{math.ceil(x / e * 1.0001) * e:.2g}"
+
+
+def camera_from_form(
+    model: str,
+    form: ForeignModel,
+    values,
+    image_size,
+    *,
+    skew: float = 0.0,
+    where: str = "file",
+    prefer: str | None = None,
+) -> Camera:
+    """The planecal camera of another tool's model and values (the importers' common step).
+
+    Parameters
+    ----------
+    model, form
+        The planecal model and the form (:func:`planecal.models.base.form_by_name`).
+    values
+        The tool's parameters, in the order of ``form.params``; missing trailing values are 0.
+    image_size
+        ``(width, height)`` in pixels.
+    skew
+        ``K[0, 1]`` where the format stores one (OpenCV's K).
+    where
+        Names the file (and entry) in messages.
+    prefer
+        A planecal model the file says it was written from (e.g. OpenCV's ``planecal_model``):
+        used when the camera is exactly expressible in it (a ``pinhole`` camera written with
+        five zero coefficients reads back as ``pinhole``).
+
+    Raises
+    ------
+    FileFormatError
+        Too many values, or values that make no valid camera (the message names ``where``).
+    """
+    v = np.asarray(values, dtype=np.float64).ravel()
+    if v.size > len(form.params):
+        raise FileFormatError(f"{where}: {v.size} parameters for the model {form.name}, which has {len(form.params)}")
+    m = get_model(model)
+    p = np.zeros(m.n_params)
+    for n, x in zip(form.params, v):
+        p[m.index(n)] = x
+    p[m.index("skew")] = skew
+    try:
+        cam = Camera(model, p, tuple(image_size))
+    except InputError as exc:
+        raise FileFormatError(f"{where}: {exc.message}", hint=exc.hint) from None
+    if prefer is not None and prefer != model:
+        try:
+            cam = express_in(cam, prefer)
+        except InputError:
+            pass  # the file's values are not exactly that model: keep the form's model
+    return cam
+
+
+def pose_from_file(R, t, where: str):
+    """A :class:`~planecal.geometry.Pose` from a file's rotation and translation, checked.
+
+    ``R`` must be a rotation to 1e-6 (text files round); it is re-orthonormalised.
+    """
+    from ..geometry.pose import Pose
+    from ..geometry.rotation import nearest_rotation
+
+    try:
+        R = np.asarray(R, dtype=np.float64)
+        t = np.asarray(t, dtype=np.float64).ravel()
+    except (TypeError, ValueError):
+        raise FileFormatError(f"{where}: the rotation and translation must be numbers") from None
+    if R.shape != (3, 3) or t.shape != (3,):
+        raise FileFormatError(f"{where}: expected a 3x3 rotation and a 3-vector translation, "
+                              f"got shapes {R.shape} and {t.shape}")
+    if not (np.isfinite(R).all() and np.isfinite(t).all()):
+        raise FileFormatError(f"{where}: the pose has a non-finite entry")
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise FileFormatError(f"{where}: the matrix is not a rotation (R^T R is not the identity to 1e-6)")
+    return Pose(nearest_rotation(R), t)
+
+
+def read_text(path, what: str = "file") -> str:
+    """The UTF-8 text of ``path``; a missing or unreadable file is a :class:`FileFormatError`."""
+    from pathlib import Path
+
+    p = Path(path)
+    if not p.is_file():
+        raise FileFormatError(f"{p}: no such file")
+    try:
+        return p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FileFormatError(f"{p}: cannot be read as UTF-8 text ({exc})") from None
+
+
+def read_yaml(path) -> dict:
+    """A YAML mapping (Kalibr's camchain, ROS's camera_info) by PyYAML's safe loader, errors as one line."""
+    import yaml
+
+    text = read_text(path)
+    try:
+        d = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" (line {mark.line + 1})" if mark is not None else ""
+        raise FileFormatError(f"{path}: not valid YAML{where}") from None
+    if not isinstance(d, dict):
+        raise FileFormatError(f"{path}: expected a YAML mapping at the top level")
+    return d
+
+
+def numbers(value, where: str, count: int | None = None) -> np.ndarray:
+    """``value`` as a flat float array of finite numbers (of ``count`` entries if given), else FileFormatError."""
+    if isinstance(value, bool) or not isinstance(value, list | tuple | int | float):
+        raise FileFormatError(f"{where}: expected numbers, got {value!r}"[:200])
+    vals = value if isinstance(value, list | tuple) else [value]
+    if any(isinstance(v, bool) or not isinstance(v, int | float) for v in vals):
+        raise FileFormatError(f"{where}: expected numbers, got {value!r}"[:200])
+    a = np.asarray(vals, dtype=np.float64)
+    if not np.isfinite(a).all():
+        raise FileFormatError(f"{where}: non-finite number in {value!r}"[:200])
+    if count is not None and a.size != count:
+        raise FileFormatError(f"{where}: expected {count} numbers, got {a.size}")
+    return a
+
+
+def output_folder(path) -> None:
+    """Create the output folder ``path`` if it does not exist (its parent must); else :class:`OutputError`."""
+    import os
+    from pathlib import Path
+
+    from .._errors import OutputError
+
+    p = Path(path)
+    if p.is_dir():
+        return
+    if os.path.lexists(p):
+        raise OutputError(f"output {p} is not a folder", hint="name a folder (it is created if missing)")
+    if not p.parent.is_dir():
+        raise OutputError(f"output folder {p.parent} does not exist", hint="create it first, or name another folder")
+    try:
+        p.mkdir()
+    except OSError as exc:
+        raise OutputError(f"cannot create the output folder {p} ({exc.strerror or exc})") from None

@@ -1,0 +1,111 @@
+"""A camera or a rig from any file planecal reads: ``load_camera(spec)``, ``load_rig(spec)``.
+
+``spec`` is a path, or ``PATH:NAME`` for one camera of a file of several (``rig.json:left``,
+``camchain.yaml:cam0``, ``stereo.yml:right``, ``cameras.txt:2``). The file is read by
+:func:`planecal.load` (by content: planecal's JSON files and the other tools' formats), so
+every command and function that takes a camera file takes all of them.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from .._errors import FileFormatError, InputError
+from ..geometry.pose import Pose
+from ..models.camera import Camera
+from ..solvers.results import CalibrationResult
+from ..solvers.rig import RigResult
+from .results import load
+from .rigs import CameraRig, as_camera_rig
+
+__all__ = ["load_camera", "load_rig", "split_spec", "camera_of", "CAMERA_FILES"]
+
+#: what a camera file may be (for messages)
+CAMERA_FILES = ("a planecal result (camera.json, rig.json:NAME) or intrinsics file, an OpenCV YAML/XML, "
+                "a Kalibr camchain (camchain.yaml:cam0), a mrcal .cameramodel, a COLMAP cameras.txt or a ROS "
+                "camera_info")
+
+
+def split_spec(spec: str | os.PathLike) -> tuple[Path, str | None]:
+    """``(path, camera name or None)`` of ``PATH`` or ``PATH:NAME`` (an existing file wins: ``a:b.yml`` is a file)."""
+    text = os.fspath(spec)
+    if Path(text).is_file() or ":" not in text:
+        return Path(text), None
+    path, name = text.rsplit(":", 1)
+    if not name or not Path(path).is_file():
+        return Path(text), None
+    return Path(path), name
+
+
+def _what(obj) -> str:
+    names = {"Observations": "an observations file (detected image points, no calibration)",
+             "RigObservations": "a rig observations file (detected image points, no calibration)",
+             "TwoPlaneCamera": "a two-plane camera model (no intrinsic matrix or distortion)",
+             "RadialCorrection": "a radial correction, not a camera calibration"}
+    return names.get(type(obj).__name__, f"a {type(obj).__name__}")
+
+
+def camera_of(obj, name: str | None, where: str) -> tuple[Camera, Pose | None, CameraRig | None]:
+    """The camera ``name`` of a loaded object: ``(camera, cam_from_ref or None, rig or None)``.
+
+    A rig (result or file) of several cameras needs ``name``; a single camera takes none.
+    """
+    if isinstance(obj, CalibrationResult | Camera):
+        if name is not None:
+            raise InputError(f"{where} holds one camera: there is no camera {name!r} to pick",
+                             hint=f"drop ':{name}'")
+        return (obj.camera if isinstance(obj, CalibrationResult) else obj), None, None
+    if isinstance(obj, RigResult | CameraRig):
+        rig = as_camera_rig(obj, where)
+        if name is None:
+            if len(rig.cameras) != 1:
+                raise InputError(f"{where} holds {len(rig.cameras)} cameras ({', '.join(rig.cameras)})",
+                                 hint=f"name one: {where}:{rig.camera_names[0]}")
+            name = rig.camera_names[0]
+        cam = rig.camera(name)
+        return cam, (rig.pose(name) if rig.cam_from_ref is not None else None), rig
+    raise InputError(f"{where} is {_what(obj)}: it holds no camera", hint=f"give {CAMERA_FILES}")
+
+
+def load_camera(spec: str | os.PathLike) -> Camera:
+    """The camera of a camera file, or of ``PATH:NAME`` for one camera of a rig file.
+
+    Parameters
+    ----------
+    spec
+        ``camera.json``, ``intrinsics.json``, ``camera.yml`` (OpenCV), ``left.cameramodel``,
+        ``left.yaml`` (ROS), ``rig.json:left``, ``stereo.yml:right``, ``camchain.yaml:cam0``,
+        ``cameras.txt:1`` (see :func:`planecal.load` for the formats).
+
+    Raises
+    ------
+    FileFormatError, InputError
+        The file is not a camera file, malformed (one line naming the problem), or of several
+        cameras without ``:NAME``, or has no camera of that name.
+    """
+    path, name = split_spec(spec)
+    return camera_of(load(path), name, str(path))[0]
+
+
+def load_rig(spec: str | os.PathLike) -> CameraRig:
+    """The rig of a rig file: ``rig.json`` (planecal), an OpenCV stereo YAML/XML, a Kalibr camchain, cameras.txt.
+
+    Raises
+    ------
+    InputError
+        The file holds one camera or none (the message says what it holds).
+    """
+    path, name = split_spec(spec)
+    if name is not None:
+        raise InputError(f"{spec}: a rig is a whole file; ':{name}' picks one camera", hint=f"give {path}")
+    obj = load(path)
+    if isinstance(obj, RigResult | CameraRig):
+        return as_camera_rig(obj, str(path))
+    if isinstance(obj, CalibrationResult | Camera):
+        raise InputError(f"{path} is a single camera, not a rig",
+                         hint="give a rig file: planecal calibrate-rig's rig.json, an OpenCV stereo YAML or a Kalibr "
+                         "camchain")
+    raise FileFormatError(f"{path} is {_what(obj)}: it holds no rig",
+                          hint="give a rig file: planecal calibrate-rig's rig.json, an OpenCV stereo YAML or a Kalibr "
+                          "camchain")

@@ -1,0 +1,196 @@
+"""ROS ``camera_info`` YAML in camera_calibration_parsers' layout, read and written.
+
+Fields: ``image_width``, ``image_height``, ``camera_name``, ``camera_matrix`` (K),
+``distortion_model`` (``plumb_bob``, ``rational_polynomial``, ``equidistant``...: the registry
+maps the name to a planecal model), ``distortion_coefficients`` (D), ``rectification_matrix`` (R)
+and ``projection_matrix`` (P), each matrix as ``rows``, ``cols``, ``data`` (row-major). ROS's
+pixel convention is OpenCV's and planecal's.
+
+* A mono camera: R = I and P = [K' | 0] with K' the undistorted image's camera matrix at
+  ``alpha`` (0 by default, as ROS's camera_calibration: no black border;
+  :func:`planecal.models.maps.new_camera_matrix`).
+* Each camera of a rectified stereo pair: R its rectifying rotation and P its projection in the
+  rectified frame of the first camera, ``P[0, 3] = -fx' B`` for the second (B the baseline in
+  metres), as ``stereo_image_proc`` expects (:func:`planecal.models.maps.rectify_pair`).
+
+docs/file_formats.md, "ROS camera_info".
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .._errors import FileFormatError, InputError
+from .._util import atomic_write_text
+from ..models.base import form_by_name
+from ..models.camera import Camera
+from ..models.maps import check_alpha, new_camera_matrix, rectify_pair
+from .forms import MAX_REFIT_RMS, camera_from_form, export_form, numbers, output_folder, read_yaml
+from .kalibr import metres_per_unit
+from .opencv import stereo_pair
+from .rigs import as_camera_rig
+
+__all__ = ["CameraInfo", "write_camera_info", "write_ros_stereo", "read_camera_info", "ros_stereo_paths"]
+
+
+@dataclass
+class CameraInfo:
+    """A ROS camera_info: the camera, its name, and the rectification R and projection P."""
+
+    camera: Camera
+    name: str
+    R: np.ndarray
+    P: np.ndarray
+
+
+def _matrix(name: str, M: np.ndarray) -> list[str]:
+    M = np.atleast_2d(M)
+    return [f"{name}:", f"  rows: {M.shape[0]}", f"  cols: {M.shape[1]}",
+            "  data: [" + ", ".join(f"{float(x):.17g}" for x in M.ravel()) + "]"]
+
+
+def _text(form, name: str, size, R: np.ndarray, P: np.ndarray, comment: str) -> str:
+    fx, fy, cx, cy = (form.value(n) for n in ("fx", "fy", "cx", "cy"))
+    K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    D = np.array([v for n, v in zip(form.param_names, form.values) if n not in ("fx", "fy", "cx", "cy")])
+    lines = [f"# {comment}", f"image_width: {size[0]}", f"image_height: {size[1]}", f"camera_name: {name}"]
+    lines += _matrix("camera_matrix", K)
+    lines.append(f"distortion_model: {form.name}")
+    lines += _matrix("distortion_coefficients", D.reshape(1, -1))
+    lines += _matrix("rectification_matrix", R)
+    lines += _matrix("projection_matrix", P)
+    return "\n".join(lines) + "\n"
+
+
+def _name(name: str) -> str:
+    if not re.fullmatch(r"[A-Za-z0-9_]+", name):
+        raise InputError(f"ROS camera name {name!r} must be letters, digits and underscores",
+                         hint="pass another camera name")
+    return name
+
+
+def write_camera_info(
+    path: str | os.PathLike,
+    camera: Camera,
+    *,
+    name: str = "camera",
+    alpha: float = 0.0,
+    force: bool = False,
+    notes: list[str] | None = None,
+    max_refit_rms: float = MAX_REFIT_RMS,
+) -> Path:
+    """Write a mono camera's camera_info (R = I, P = [K' | 0], K' at ``alpha``; see the module)."""
+    a = check_alpha(alpha)
+    form = export_form(camera, "ros", notes=notes, max_refit_rms=max_refit_rms)
+    K_new = new_camera_matrix(form.camera, a)
+    text = _text(form, _name(name), camera.image_size, np.eye(3), np.c_[K_new, np.zeros(3)],
+                 f"planecal export of a {camera.model} camera" + ("" if form.exact else
+                                                                  f", re-fitted as {form.name}: "
+                                                                  f"{form.fit_rms:.3g} px RMS"))
+    return atomic_write_text(path, text, force=force)
+
+
+def ros_stereo_paths(folder, rig, cameras) -> list[Path]:
+    """The two files :func:`write_ros_stereo` writes: ``FOLDER/<first>.yaml``, ``FOLDER/<second>.yaml``."""
+    a, b = stereo_pair(as_camera_rig(rig), cameras)
+    return [Path(folder) / f"{a}.yaml", Path(folder) / f"{b}.yaml"]
+
+
+def write_ros_stereo(
+    folder: str | os.PathLike,
+    rig,
+    *,
+    cameras: str | None = None,
+    units: str | None = None,
+    alpha: float | None = 0.0,
+    force: bool = False,
+    notes: list[str] | None = None,
+    max_refit_rms: float = MAX_REFIT_RMS,
+) -> list[Path]:
+    """Write the camera_info of both cameras of a rectified stereo pair (``FOLDER/<name>.yaml`` each).
+
+    ``cameras`` ``"A,B"`` picks the pair (A is the first: its rectified frame is the stereo
+    frame); ``alpha`` as :func:`planecal.models.maps.rectify_pair` (ROS's default 0);
+    translations are converted to metres (``units`` gives the board unit when the rig does not
+    record it). Each camera follows the export rule of :mod:`planecal.io.forms`.
+    """
+    rig = as_camera_rig(rig)
+    a, b = stereo_pair(rig, cameras)
+    scale = metres_per_unit(units or rig.units, "ROS")
+    fa = export_form(rig.camera(a), "ros", notes=notes, max_refit_rms=max_refit_rms, who=f"camera {a}")
+    fb = export_form(rig.camera(b), "ros", notes=notes, max_refit_rms=max_refit_rms, who=f"camera {b}")
+    rel = rig.relative_pose(b, a)
+    from ..geometry.pose import Pose
+
+    rect = rectify_pair(fa.camera, fb.camera, Pose(rel.R, rel.t * scale), alpha=alpha, names=(a, b))
+    out = ros_stereo_paths(folder, rig, (a, b))
+    texts = []
+    for (n, f, R, P), path in zip(((a, fa, rect.R1, rect.P1), (b, fb, rect.R2, rect.P2)), out):
+        note = f"planecal export of camera {n} ({rig.camera(n).model}) of the stereo pair {a}, {b}"
+        if not f.exact:
+            note += f", re-fitted as {f.name}: {f.fit_rms:.3g} px RMS"
+        texts.append((path, _text(f, _name(n), rig.camera(n).image_size, R, P, note)))
+    output_folder(folder)
+    for path, text in texts:  # both checked and computed before either is written
+        atomic_write_text(path, text, force=force)
+    return out
+
+
+def _read_matrix(d: dict, key: str, shape: tuple[int, int], where: str, *, required: bool = True):
+    if key not in d:
+        if required:
+            raise FileFormatError(f"{where}: no {key}")
+        return None
+    m = d[key]
+    if not isinstance(m, dict) or "data" not in m:
+        raise FileFormatError(f"{where}: {key} must have rows, cols and data")
+    data = numbers(m["data"], f"{where}: {key}")
+    rows, cols = m.get("rows"), m.get("cols")
+    if not isinstance(rows, int) or not isinstance(cols, int) or rows * cols != data.size:
+        raise FileFormatError(f"{where}: {key} has rows {rows!r}, cols {cols!r} and {data.size} values")
+    if shape[0] and (rows, cols) != shape:
+        raise FileFormatError(f"{where}: {key} is {rows}x{cols}, expected {shape[0]}x{shape[1]}")
+    return data.reshape(rows, cols)
+
+
+def read_camera_info(path: str | os.PathLike) -> CameraInfo:
+    """Read a camera_info YAML: the raw camera (K, D), its name, R and P.
+
+    Raises
+    ------
+    FileFormatError
+        A missing field, a matrix of the wrong shape (``camera_matrix is 2x2, expected 3x3``), a
+        distortion model planecal does not have (the message lists those it reads).
+    """
+    d = read_yaml(path)
+    where = str(path)
+    for k in ("image_width", "image_height", "camera_matrix"):
+        if k not in d:
+            raise FileFormatError(f"{where}: no {k}: not a ROS camera_info file")
+    K = _read_matrix(d, "camera_matrix", (3, 3), where)
+    if abs(K[1, 0]) > 1e-12 or abs(K[2, 0]) > 1e-12 or abs(K[2, 1]) > 1e-12 or abs(K[2, 2] - 1) > 1e-12:
+        raise FileFormatError(f"{where}: camera_matrix is not a camera matrix "
+                              "(rows 2, 3 must be [0, fy, cy], [0, 0, 1])")
+    D = _read_matrix(d, "distortion_coefficients", (0, 0), where, required=False)
+    D = np.zeros(0) if D is None else D.ravel()
+    model_name = d.get("distortion_model", "plumb_bob")
+    try:
+        model, form = form_by_name("ros", str(model_name))
+    except InputError as exc:
+        raise FileFormatError(f"{where}: {exc.message}", hint=exc.hint) from None
+    n = len(form.params) - 4
+    if D.size > n and np.any(D[n:] != 0):
+        raise FileFormatError(f"{where}: {D.size} distortion coefficients for {model_name}, which has {n}")
+    size = (numbers(d["image_width"], f"{where}: image_width", 1)[0], numbers(d["image_height"],
+                                                                                f"{where}: image_height", 1)[0])
+    cam = camera_from_form(model, form, np.r_[K[0, 0], K[1, 1], K[0, 2], K[1, 2], D[:n]], size,
+                           skew=float(K[0, 1]), where=where)
+    R = _read_matrix(d, "rectification_matrix", (3, 3), where, required=False)
+    P = _read_matrix(d, "projection_matrix", (3, 4), where, required=False)
+    return CameraInfo(cam, str(d.get("camera_name", Path(path).stem)), np.eye(3) if R is None else R,
+                      np.c_[cam.K, np.zeros(3)] if P is None else P)
