@@ -22,10 +22,16 @@ def test_calibrate_and_export_opencv(tmp_path, zhang_obs):
     assert d["format"] == "planecal-camera" and d["camera"]["model"] == "opencv5"
     confirm_equal(d["K"][0][0], 832.5, rtol=1e-5, what="alpha")
     yml = tmp_path / "camera.yml"
+    # OpenCV's functions ignore K[0, 1]: the skewed camera is refused (its re-fit is worse than 0.01 px) ...
     code, _, err = run("export", cam, "--format", "opencv", "-o", yml)
-    assert code == 0, err
+    assert code == 2 and "skew" in err and "--no-skew" in err and not yml.exists(), err
+    # ... or re-fitted without the skew when the user accepts the fit
+    code, _, err = run("export", cam, "--format", "opencv", "-o", yml, "--max-refit-rms", "0.1")
+    assert code == 0 and "re-fitted as opencv opencv5 without skew" in err, err
     fs = cv2.FileStorage(str(yml), cv2.FILE_STORAGE_READ)
-    confirm_equal(fs.getNode("camera_matrix").mat(), d["K"], atol=0, what="K in the YAML")
+    K = fs.getNode("camera_matrix").mat()
+    assert K[0, 1] == 0.0 and 0 < fs.getNode("refit_rms_px").real() < 0.1
+    confirm_equal(K, d["K"], rtol=1e-2, atol=1.0, what="K in the YAML")
     assert fs.getNode("distortion_coefficients").mat().size == 5
     fs.release()
     js = tmp_path / "intrinsics.json"

@@ -162,7 +162,7 @@ def test_kalibr_without_a_board_unit(rig_obs, tmp_path):
               needles=("unit", "--units"))
     assert "None" not in err
     code, _, err = run("export", tmp_path / "rig.json", "--format", "kalibr", "--units", "mm", "-o",
-                       tmp_path / "k.yaml")
+                       tmp_path / "k.yaml", "--max-refit-rms", "1")
     assert code == 0, err
     bad("export", tmp_path / "rig.json", "--format", "opencv-stereo", "--units", "mm", "-o", tmp_path / "s.yml",
         needles=("--units", "kalibr"))

@@ -29,6 +29,15 @@ def rig_json(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def rig_noskew_json(rig_json):
+    """The same rig with the skew fixed at 0 (as cv2.stereoCalibrate): its OpenCV export is exact."""
+    out = rig_json.parent / "rig_noskew.json"
+    code, _, err = run("calibrate-rig", rig_json.parent / "rig_obs.json", "--no-skew", "-o", out, "-q")
+    assert code == 0, err
+    return out
+
+
 def test_rig_result_file(rig_json):
     d = json.loads(rig_json.read_text())
     assert d["format"] == "planecal-rig" and d["reference"] == "left"
@@ -47,8 +56,12 @@ def test_rig_from_observations_file_gives_the_same_result(rig_json, tmp_path):
     confirm_equal(b["cam_from_ref"]["right"]["t"], a["cam_from_ref"]["right"]["t"], atol=1e-9, what="t")
 
 
-def test_export_opencv_stereo(rig_json, tmp_path):
+def test_export_opencv_stereo(rig_json, rig_noskew_json, tmp_path):
     out = tmp_path / "stereo.yml"
+    # the default rig estimates the skew, which OpenCV ignores: refused (its re-fit is worse than 0.01 px)
+    code, _, err = run("export", rig_json, "--format", "opencv-stereo", "-o", out)
+    assert code == 2 and "skew" in err and "--no-skew" in err and not out.exists(), err
+    rig_json = rig_noskew_json
     code, _, err = run("export", rig_json, "--format", "opencv-stereo", "-o", out)
     assert code == 0, err
     fs = cv2.FileStorage(str(out), cv2.FILE_STORAGE_READ)
@@ -77,10 +90,14 @@ def test_export_opencv_stereo(rig_json, tmp_path):
     assert np.linalg.matrix_rank(E) == 2 and np.isfinite(F).all()
 
 
-def test_export_kalibr(rig_json, tmp_path):
+def test_export_kalibr(rig_noskew_json, tmp_path):
+    rig_json = rig_noskew_json
     out = tmp_path / "camchain.yaml"
+    # Kalibr's radtan has no k3: the re-fit (0.2 px) is refused unless accepted
     code, _, err = run("export", rig_json, "--format", "kalibr", "-o", out)
-    assert code == 0, err
+    assert code == 2 and "k3" in err and "--distortion k1,k2,p1,p2" in err and not out.exists(), err
+    code, _, err = run("export", rig_json, "--format", "kalibr", "-o", out, "--max-refit-rms", "0.5")
+    assert code == 0 and "re-fitted as kalibr pinhole-radtan without k3" in err, err
     y = yaml.safe_load(out.read_text())
     assert set(y) == {"cam0", "cam1"}
     assert y["cam0"]["camera_model"] == "pinhole" and y["cam0"]["distortion_model"] == "radtan"

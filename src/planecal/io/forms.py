@@ -53,9 +53,13 @@ def refit_note(camera: Camera, form: ForeignForm) -> str:
 
 
 def _unheld(camera: Camera, form: ForeignForm) -> list[str]:
-    """The camera's non-zero parameters that ``form`` does not hold."""
+    """The camera's non-zero parameters that the form's model has but the form drops (``skew``, Kalibr's ``k3``).
+
+    A correction model's terms are not listed: they are converted by the re-fit, not dropped.
+    """
+    model_names = set(form.camera.param_names)
     return [f"{n} {v:.4g}" for n, v in zip(camera.param_names, camera.params)
-            if v != 0.0 and n not in form.param_names and n not in ("fx", "fy", "cx", "cy")]
+            if v != 0.0 and n in model_names and n not in form.param_names]
 
 
 def _dropped(camera: Camera, form: ForeignForm) -> str:
@@ -99,7 +103,7 @@ def export_form(
     prefix = f"{who}: " if who else ""
     if form.fit_rms > limit:
         lost = _unheld(camera, form)
-        what = ", ".join(lost) if lost else "the model's terms"
+        what = f" (it cannot hold {', '.join(lost)})" if lost else ""
         fixes = []
         if any(s.startswith("skew ") for s in lost):
             fixes.append("skew=False (the skew fixed at 0)")
@@ -108,7 +112,7 @@ def export_form(
             fixes.append(f"distortion={','.join(terms) or 'none'} (the terms {tool} {form.name} holds)")
         fix = f"calibrate with {' and '.join(fixes)} so that the export is exact"
         raise InputError(
-            f"{prefix}{tool} cannot hold this {camera.model} camera's {what}: the re-fit as {form.name} is off by "
+            f"{prefix}{tool} has no exact form of this {camera.model} camera{what}: the re-fit as {form.name} is off by "
             f"{form.fit_rms:.3g} px RMS ({form.fit_max:.3g} px max) over the image, more than {limit:g} px",
             hint=f"{fix}, or accept the re-fit with max_refit_rms={_ceil(form.fit_rms)}",
         )
