@@ -193,8 +193,9 @@ def _open(path) -> cv2.FileStorage:
         raise FileFormatError(f"{p}: no such file")
     try:
         fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
-    except cv2.error as exc:
-        msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else "parse error"
+    except (cv2.error, SystemError) as exc:  # a parse error (cv2 5 raises it as SystemError from the constructor)
+        text = str(getattr(exc, "__cause__", None) or exc)
+        msg = "a parse error" if "Parsing error" in text or "parse" in text.lower() else "cv2.FileStorage fails"
         raise FileFormatError(f"{p}: not a readable OpenCV YAML/XML file ({msg})") from None
     if not fs.isOpened():
         raise FileFormatError(f"{p}: not a readable OpenCV YAML/XML file")

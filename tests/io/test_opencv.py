@@ -1,0 +1,158 @@
+"""OpenCV YAML/XML, mono and stereo: written, read back by planecal and by cv2.FileStorage; refusals."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from planecal import Camera, FileFormatError, InputError
+from planecal.geometry import Pose
+from planecal.geometry.rotation import R_from_rotvec
+from planecal.io import CameraRig, load, load_camera, load_rig
+from planecal.io.opencv import read_opencv, write_opencv_stereo, write_opencv_yaml
+
+from conftest import confirm_equal
+
+CAM5 = Camera("opencv5", [800.0, 805.0, 320.5, 240.25, 0.0, -0.2, 0.05, 1e-3, -2e-3, 0.01], (640, 480))
+CAM8 = Camera("opencv8", [700.0, 702.0, 330.0, 250.0, 0.0, 0.1, -0.02, 1e-3, 2e-3, 0.001, 0.05, 0.001, 1e-4],
+              (640, 480))
+CAM12 = Camera("opencv12", [700.0, 702.0, 330.0, 250.0, 0.0, 0.1, -0.02, 1e-3, 2e-3, 0.001, 0.05, 0.001, 1e-4,
+                            1e-3, -1e-3, 2e-3, 1e-4], (640, 480))
+PIN = Camera("pinhole", [500.0, 501.0, 319.5, 239.5, 0.0], (640, 480))
+
+
+@pytest.mark.parametrize("cam", [PIN, CAM5, CAM8, CAM12], ids=lambda c: c.model)
+@pytest.mark.parametrize("ext", [".yml", ".xml", ".yml.gz"])
+def test_mono_round_trip_and_cv2_reads_it(tmp_path, cam, ext):
+    path = write_opencv_yaml(tmp_path / f"c{ext}", cam)
+    back = read_opencv(path)
+    assert back.model == cam.model and back.image_size == cam.image_size
+    confirm_equal(back.params, cam.params, atol=0, what="parameters")
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)  # the other tool
+    confirm_equal(fs.getNode("camera_matrix").mat(), cam.K, atol=0, what="camera_matrix")
+    d = fs.getNode("distortion_coefficients").mat().ravel()
+    confirm_equal(d[: len(cam.params) - 5], cam.params[5:], atol=0, what="distortion_coefficients")
+    fs.release()
+    assert isinstance(load(path), Camera)  # planecal.load sniffs the content
+
+
+def test_cv2_projects_the_written_camera_as_planecal_does(tmp_path):
+    path = write_opencv_yaml(tmp_path / "c.yml", CAM8)
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    K, D = fs.getNode("camera_matrix").mat(), fs.getNode("distortion_coefficients").mat()
+    fs.release()
+    X = np.random.default_rng(1).uniform([-1, -0.8, 2], [1, 0.8, 4], (50, 3))
+    uv, _ = cv2.projectPoints(X, np.zeros(3), np.zeros(3), K, D)
+    confirm_equal(uv.reshape(-1, 2), CAM8.project(X), atol=1e-9, what="cv2.projectPoints")
+
+
+def test_a_file_written_by_opencv_is_read(tmp_path):
+    # the layout of OpenCV's calibration sample, 4 coefficients, written by cv2 itself
+    p = str(tmp_path / "out_camera_data.xml")
+    fs = cv2.FileStorage(p, cv2.FILE_STORAGE_WRITE)
+    fs.write("image_width", 1280)
+    fs.write("image_height", 720)
+    fs.write("camera_matrix", np.array([[900.0, 0, 640], [0, 905.0, 360], [0, 0, 1]]))
+    fs.write("distortion_coefficients", np.array([[0.1, -0.05, 0.001, 0.002]]))
+    fs.release()
+    cam = load_camera(p)
+    assert cam.model == "opencv5" and cam.image_size == (1280, 720)
+    confirm_equal(cam.params, [900, 905, 640, 360, 0, 0.1, -0.05, 0.001, 0.002, 0.0], atol=0, what="params")
+
+
+def _write(tmp_path, **nodes):
+    p = str(tmp_path / "x.yml")
+    fs = cv2.FileStorage(p, cv2.FILE_STORAGE_WRITE)
+    for k, v in nodes.items():
+        fs.write(k, v)
+    fs.release()
+    return p
+
+
+def test_malformed_files_are_one_line_errors(tmp_path):
+    base = dict(image_width=640, image_height=480, distortion_coefficients=np.zeros((1, 5)))
+    p = _write(tmp_path, camera_matrix=np.eye(2), **base)
+    with pytest.raises(FileFormatError, match="camera_matrix is 2x2, expected a 3x3 camera matrix"):
+        read_opencv(p)
+    p = _write(tmp_path, camera_matrix=np.array([[500.0, 0, 320], [0, 500, 240], [0, 1, 1]]), **base)
+    with pytest.raises(FileFormatError, match="not a camera matrix"):
+        read_opencv(p)
+    K = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]])
+    p = _write(tmp_path, camera_matrix=K, image_width=640, image_height=480, distortion_coefficients=np.zeros((1, 6)))
+    with pytest.raises(FileFormatError, match="6 distortion coefficients"):
+        read_opencv(p)
+    tilt = np.zeros((1, 14))
+    tilt[0, 13] = 0.01
+    p = _write(tmp_path, camera_matrix=K, image_width=640, image_height=480, distortion_coefficients=tilt)
+    with pytest.raises(FileFormatError, match="tilted"):
+        read_opencv(p)
+    p = _write(tmp_path, camera_matrix=K, distortion_coefficients=np.zeros((1, 5)))
+    with pytest.raises(FileFormatError, match="no image size"):
+        read_opencv(p)
+    p = _write(tmp_path, camera_matrix=np.array([[-500.0, 0, 320], [0, 500, 240], [0, 0, 1]]), **base)
+    with pytest.raises(FileFormatError, match="fx must be positive"):
+        read_opencv(p)
+    (tmp_path / "bad.yml").write_text("%YAML:1.0\ncamera_matrix: [1, 2\n")
+    with pytest.raises(FileFormatError, match="bad.yml"):
+        read_opencv(tmp_path / "bad.yml")
+
+
+def test_a_skew_is_never_written_for_opencv_to_ignore(tmp_path):
+    skewed = Camera("opencv5", [800.0, 805.0, 320.5, 240.25, 0.5, -0.2, 0.05, 1e-3, -2e-3, 0.01], (640, 480))
+    with pytest.raises(InputError, match=r"cannot hold skew 0.5.*more than 0.01 px") as e:
+        write_opencv_yaml(tmp_path / "s.yml", skewed)
+    assert "skew=False" in e.value.hint and "max_refit_rms=" in e.value.hint
+    assert not (tmp_path / "s.yml").exists()
+    notes = []
+    path = write_opencv_yaml(tmp_path / "s.yml", skewed, notes=notes, max_refit_rms=0.5)
+    assert len(notes) == 1 and "without skew 0.5" in notes[0]
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    K, D, rms = fs.getNode("camera_matrix").mat(), fs.getNode("distortion_coefficients").mat(), \
+        fs.getNode("refit_rms_px").real()
+    fs.release()
+    assert K[0, 1] == 0.0
+    # what OpenCV computes with the file is within the stated fit of the skewed camera
+    g = np.stack(np.meshgrid(np.linspace(0, 639, 30), np.linspace(0, 479, 20)), -1).reshape(-1, 2)
+    rays, _ = skewed.unproject(g)
+    uv, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), K, D)
+    err = np.linalg.norm(uv.reshape(-1, 2) - g, axis=1)
+    assert np.sqrt(np.mean(err**2)) <= rms * 1.5 and rms < 0.5
+
+
+def _rig():
+    a = CAM5
+    b = Camera("opencv5", [810.0, 812.0, 318.0, 242.0, 0.0, -0.18, 0.04, -1e-3, 1e-3, 0.0], (640, 480))
+    rel = Pose(R_from_rotvec([0.01, -0.02, 0.005]), [-120.0, 1.5, 0.8])
+    return CameraRig({"left": a, "right": b}, {"left": Pose.identity(), "right": rel}, "left", "mm", "test rig")
+
+
+@pytest.mark.parametrize("ext", [".yml", ".xml"])
+def test_stereo_round_trip_and_cv2_reads_it(tmp_path, ext):
+    rig = _rig()
+    path = write_opencv_stereo(tmp_path / f"stereo{ext}", rig)
+    back = load_rig(path)
+    assert back.camera_names == ["left", "right"] and back.units == "mm"
+    for n in ("left", "right"):
+        confirm_equal(back.camera(n).params, rig.camera(n).params, atol=0, what=n)
+    rel = back.relative_pose("right", "left")
+    confirm_equal(rel.R, rig.pose("right").R, atol=1e-12, what="R")
+    confirm_equal(rel.t, rig.pose("right").t, atol=1e-12, what="T")
+    confirm_equal(load_camera(f"{path}:right").params, rig.camera("right").params, atol=0, what="stereo.yml:right")
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    R, T, E = fs.getNode("R").mat(), fs.getNode("T").mat(), fs.getNode("E").mat()
+    fs.release()
+    tx = np.array([[0, -T[2, 0], T[1, 0]], [T[2, 0], 0, -T[0, 0]], [-T[1, 0], T[0, 0], 0]])
+    confirm_equal(E, tx @ R, atol=1e-12, what="E = [T]x R")
+
+
+def test_stereo_files_of_opencvs_own_sample_names(tmp_path):
+    K = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]])
+    p = _write(tmp_path, M1=K, D1=np.zeros((1, 5)), M2=K, D2=np.zeros((1, 5)), R=np.eye(3),
+               T=np.array([[-100.0], [0], [0]]), image_size=np.array([[640.0, 480.0]]))
+    rig = load_rig(p)
+    assert rig.camera_names == ["cam1", "cam2"] and rig.camera("cam2").image_size == (640, 480)
+    p = _write(tmp_path, M1=K, D1=np.zeros((1, 5)), M2=K, D2=np.zeros((1, 5)), R=2 * np.eye(3),
+               T=np.zeros((3, 1)), image_width=640, image_height=480)
+    with pytest.raises(FileFormatError, match="not a rotation"):
+        load_rig(p)

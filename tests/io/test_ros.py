@@ -1,0 +1,114 @@
+"""ROS camera_info (camera_calibration_parsers' layout): mono and rectified stereo, read back by planecal
+and by camera_calibration_parsers itself where Debian's python3-camera-calibration-parsers is installed."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from planecal import Camera, FileFormatError, InputError
+from planecal.geometry import Pose
+from planecal.geometry.rotation import R_from_rotvec
+from planecal.io import CameraRig, load, load_camera
+from planecal.io.ros import read_camera_info, write_camera_info, write_ros_stereo
+from planecal.models import foreign_models, get_model
+from planecal.models.maps import new_camera_matrix
+
+from conftest import confirm_equal
+
+ROS_PYTHON = "/usr/bin/python3"
+LEFT = Camera("opencv5", [800.0, 805.0, 320.5, 240.25, 0.0, -0.2, 0.05, 1e-3, -2e-3, 0.01], (640, 480))
+RIGHT = Camera("opencv8", [810, 812, 318, 242, 0, -0.18, 0.04, -1e-3, 1e-3, 0, 0.01, 0, 0], (640, 480))
+
+
+def _camera_of_form(model, form):
+    m = get_model(model)
+    p = m.default_params(500.0, 501.0, 319.5, 239.5)
+    for j, n in enumerate(form.params):
+        if n not in ("fx", "fy", "cx", "cy"):
+            p[m.index(n)] = 1e-3 * (j + 1) * (-1) ** j
+    return Camera(model, p, (640, 480))
+
+
+def test_every_ros_model_of_the_registry_round_trips_mono(tmp_path):
+    """plumb_bob, rational_polynomial, and equidistant once a fisheye model declares it."""
+    forms = foreign_models("ros")
+    assert {"plumb_bob", "rational_polynomial"} <= {f.name for _, f in forms}
+    for model, form in forms:
+        cam = _camera_of_form(model, form)
+        path = write_camera_info(tmp_path / f"{form.name}.yaml", cam, name="front")
+        info = read_camera_info(path)
+        assert info.name == "front" and info.camera.model == model, form.name
+        confirm_equal(info.camera.params, cam.params, atol=0, what=form.name)
+        confirm_equal(info.R, np.eye(3), atol=0, what="R")
+        confirm_equal(info.P[:, :3], new_camera_matrix(cam, 0.0), atol=1e-9, what="P = [K' | 0] at alpha 0")
+        assert not info.P[:, 3].any()
+        assert isinstance(load(path), Camera)
+
+
+def _rig():
+    rel = Pose(R_from_rotvec([0.01, -0.02, 0.005]), [-120.0, 1.5, 0.8])
+    return CameraRig({"left": LEFT, "right": RIGHT}, {"left": Pose.identity(), "right": rel}, "left", "mm")
+
+
+def test_stereo_pair_r_and_p(tmp_path):
+    rig = _rig()
+    paths = write_ros_stereo(tmp_path / "stereo", rig)
+    assert [p.name for p in paths] == ["left.yaml", "right.yaml"]
+    left, right = (read_camera_info(p) for p in paths)
+    confirm_equal(left.camera.params, LEFT.params, atol=0, what="left")
+    confirm_equal(right.camera.params, RIGHT.params, atol=0, what="right")
+    # both rectified frames share one orientation: R2 (R X_left + t) and R1 X_left differ by a translation only
+    rel = rig.relative_pose("right", "left")
+    confirm_equal(right.R @ rel.R, left.R, atol=1e-12, what="R2 R = R1")
+    confirm_equal(left.P[:, :3], right.P[:, :3], atol=0, what="one rectified camera matrix")
+    baseline_m = np.linalg.norm(rel.t) * 1e-3
+    confirm_equal(right.P[0, 3], -right.P[0, 0] * baseline_m, rtol=1e-12, what="Tx = -fx B (metres)")
+    assert left.P[0, 3] == 0 and right.P[1, 3] == 0
+    assert load_camera(paths[1]).model == "opencv8"
+
+
+def _has_parsers() -> bool:
+    if shutil.which(ROS_PYTHON) is None:
+        return False
+    return subprocess.run([ROS_PYTHON, "-c", "import camera_calibration_parsers"], capture_output=True).returncode == 0
+
+
+@pytest.mark.skipif(not _has_parsers(), reason="python3-camera-calibration-parsers (Debian) is not installed")
+def test_camera_calibration_parsers_read_them(tmp_path):
+    mono = write_camera_info(tmp_path / "mono.yaml", LEFT, name="front")
+    paths = [mono] + write_ros_stereo(tmp_path / "stereo", _rig())
+    for p in paths:
+        code = ("import json, camera_calibration_parsers as c\n"
+                f"name, ci = c.readCalibration({str(p)!r})\n"
+                "print(json.dumps({'name': name, 'w': ci.width, 'h': ci.height, 'model': ci.distortion_model, "
+                "'K': list(ci.K), 'D': list(ci.D), 'R': list(ci.R), 'P': list(ci.P)}))\n")
+        r = subprocess.run([ROS_PYTHON, "-c", code], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        got = json.loads(r.stdout)
+        ours = read_camera_info(p)
+        assert got["name"] == ours.name and (got["w"], got["h"]) == ours.camera.image_size
+        assert got["model"] == ("rational_polynomial" if ours.camera.model == "opencv8" else "plumb_bob")
+        confirm_equal(got["K"], ours.camera.K.ravel(), atol=0, what="K")
+        confirm_equal(got["D"], ours.camera.params[5:], atol=0, what="D")
+        confirm_equal(got["R"], ours.R.ravel(), atol=0, what="R")
+        confirm_equal(got["P"], ours.P.ravel(), atol=0, what="P")
+
+
+def test_refusals(tmp_path):
+    with pytest.raises(InputError, match="ROS needs translations in metres"):
+        write_ros_stereo(tmp_path / "s", CameraRig(_rig().cameras, _rig().cam_from_ref, "left", None))
+    assert not (tmp_path / "s").exists()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("image_width: 640\nimage_height: 480\ncamera_matrix:\n  rows: 2\n  cols: 2\n  data: [1, 0, 0, 1]\n"
+                   "distortion_model: plumb_bob\n")
+    with pytest.raises(FileFormatError, match="camera_matrix is 2x2, expected 3x3"):
+        read_camera_info(bad)
+    bad.write_text("image_width: 640\nimage_height: 480\ncamera_matrix:\n  rows: 3\n  cols: 3\n"
+                   "  data: [500, 0, 320, 0, 500, 240, 0, 0, 1]\ndistortion_model: fov\n")
+    with pytest.raises(FileFormatError, match="ros model 'fov' is not one planecal reads"):
+        read_camera_info(bad)
