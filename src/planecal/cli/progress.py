@@ -10,10 +10,22 @@ after item ``i`` (0-based) of ``n``; ``planecal.cli.main.ProgressBar`` is this c
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
 __all__ = ["Progress"]
+
+
+def _size() -> dict:
+    """tqdm's size arguments: follow the terminal, or 80 x 24 where it reports no size (tqdm then draws nothing)."""
+    try:
+        size = os.get_terminal_size(sys.stderr.fileno())
+        if size.columns > 0 and size.lines > 0:
+            return {"dynamic_ncols": True}
+    except (OSError, ValueError):
+        pass
+    return {"ncols": 80, "nrows": 24}
 
 
 class Progress:
@@ -48,7 +60,7 @@ class Progress:
             if self._bar is None:
                 from tqdm import tqdm  # here: the import costs ~30 ms, paid only with a bar to draw
 
-                self._bar = tqdm(total=n, desc=self.label, file=sys.stderr, unit="", leave=True, dynamic_ncols=True)
+                self._bar = tqdm(total=n, desc=self.label, file=sys.stderr, unit="", leave=True, **_size())
             self._bar.set_postfix_str(f"{name}: {'found' if found else 'not found'}" if name else "", refresh=False)
             self._bar.update(i + 1 - self._bar.n)
             if i + 1 >= n:

@@ -1,0 +1,101 @@
+"""`planecal export` to every format, and foreign files as inputs, run as the real command."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from planecal.io import load_camera, load_rig
+
+from .conftest import refused
+from conftest import confirm_equal
+from conftest import run_cli as run
+
+FORMATS = {"opencv": "c.yml", "kalibr": "k.yaml", "mrcal": "c.cameramodel", "colmap": "cameras.txt",
+           "ros": "c.yaml", "json": "c.json"}
+
+
+@pytest.fixture(scope="module")
+def camera_json(zhang_obs):
+    cam = zhang_obs.parent / "camera_formats.json"
+    code, _, err = run("calibrate", zhang_obs, "--distortion", "k1,k2", "-o", cam, "-q")
+    assert code == 0, err
+    return cam
+
+
+@pytest.mark.parametrize("fmt", list(FORMATS))
+def test_export_every_format_and_read_it_back(tmp_path, camera_json, fmt):
+    out = tmp_path / FORMATS[fmt]
+    code, stdout, err = run("export", camera_json, "--format", fmt, "-o", out)
+    assert code == 0, err
+    assert f"-> {out}" in stdout and "note:" not in err  # an opencv5 camera without skew is exact everywhere
+    ref = json.loads(camera_json.read_text())["camera"]
+    cam = load_camera(out)
+    X = np.array([[0.2, -0.1, 1.0], [-0.3, 0.25, 1.0]])
+    from planecal import Camera
+
+    confirm_equal(cam.project(X), Camera.from_dict(ref).project(X), atol=1e-9, what=fmt)
+
+
+def test_foreign_files_are_inputs(tmp_path, camera_json):
+    yml = tmp_path / "c.yml"
+    assert run("export", camera_json, "--format", "opencv", "-o", yml)[0] == 0
+    chain = tmp_path / "camchain.yaml"
+    code, _, err = run("export", yml, "--format", "kalibr", "-o", chain)
+    assert code == 0, err
+    code, _, err = run("export", f"{chain}:cam0", "--format", "mrcal", "-o", tmp_path / "c.cameramodel")
+    assert code == 0, err
+    confirm_equal(load_camera(tmp_path / "c.cameramodel").params, load_camera(yml).params, atol=1e-12,
+                  what="OpenCV -> Kalibr -> mrcal")
+
+
+def test_rig_exports_to_folders_and_stereo(tmp_path, measuring_rig):
+    rig, names, _ = measuring_rig  # Ueshiba's synthetic cameras have a skew of about 1 px
+    args = ("--cameras", ",".join(names), "--units", "mm", "-o", tmp_path / "ros")
+    refused("export", rig, "--format", "ros", *args, needles=("skew", "--max-refit-rms"))
+    assert not (tmp_path / "ros").exists()
+    code, stdout, err = run("export", rig, "--format", "ros", *args, "--max-refit-rms", "0.5")
+    assert code == 0 and err.count("note:") == 2, err
+    for n in names:
+        assert (tmp_path / "ros" / f"{n}.yaml").is_file() and f"{n}.yaml" in stdout
+    code, _, err = run("export", rig, "--format", "mrcal", "-o", tmp_path / "mrcal", "--max-refit-rms", "0.5")
+    assert code == 0, err
+    assert sorted(p.name for p in (tmp_path / "mrcal").iterdir()) == sorted(f"{n}.cameramodel" for n in names)
+    code, _, err = run("export", rig, "--format", "opencv-stereo", "-o", tmp_path / "s.xml", "--max-refit-rms", "0.5")
+    assert code == 0, err
+    r = load_rig(tmp_path / "s.xml")
+    assert r.camera_names == names
+    code, _, err = run("export", f"{rig}:{names[1]}", "--format", "opencv", "-o", tmp_path / "one.yml",
+                       "--max-refit-rms", "0.5")
+    assert code == 0, err
+
+
+def _K(tmp_path, K):
+    p = str(tmp_path / "k2.yml")
+    fs = cv2.FileStorage(p, cv2.FILE_STORAGE_WRITE)
+    fs.write("image_width", 640)
+    fs.write("image_height", 480)
+    fs.write("camera_matrix", K)
+    fs.write("distortion_coefficients", np.zeros((1, 5)))
+    fs.release()
+    return p
+
+
+def test_bad_input(tmp_path, camera_json, zhang_obs):
+    p = _K(tmp_path, np.eye(2))
+    err = refused("export", p, "--format", "kalibr", "-o", tmp_path / "x.yaml",
+                  needles=("camera_matrix is 2x2, expected a 3x3 camera matrix",))
+    assert len(err.strip().splitlines()) <= 2  # error and hint lines only
+    skewed = tmp_path / "skewed.json"
+    assert run("calibrate", zhang_obs, "--distortion", "k1,k2", "--skew", "-o", skewed, "-q")[0] == 0
+    refused("export", skewed, "--format", "mrcal", "-o", tmp_path / "x.cameramodel",
+            needles=("skew", "--no-skew", "--max-refit-rms"))
+    refused("export", camera_json, "--format", "opencv", "-o", tmp_path / "nope" / "c.yml", needles=("does not exist",))
+    refused("export", camera_json, "--format", "opencv-stereo", "-o", tmp_path / "x.yml",
+            needles=("needs a rig result",))
+    refused("export", camera_json, "--format", "ros", "--max-refit-rms", "-1", "-o", tmp_path / "x.yml",
+            needles=("--max-refit-rms",))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["k2.yml", "skewed.json"]

@@ -1,0 +1,145 @@
+"""Undistortion and rectification maps (docs/user_guide.md, "Undistort and rectify")."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from planecal import Camera, InputError
+from planecal.geometry import Pose
+from planecal.geometry.rotation import R_from_rotvec
+from planecal.models import available_models, from_paper_frame, get_model
+from planecal.models.maps import INVALID, camera_map, new_camera_matrix, rectify_pair, undistort_map
+
+from conftest import confirm_equal
+
+OPENCV = [
+    Camera("opencv5", [533.7, 533.6, 342.4, 234.0, 0.0, -0.28, 0.07, 1e-3, -2e-4, 0.04], (640, 480)),
+    Camera("opencv8", [533.7, 533.6, 342.4, 234.0, 0.0, 0.3, 0.07, 1e-3, -2e-4, 0.04, 0.6, 0.1, 0.01], (640, 480)),
+    Camera("opencv12", [533.7, 533.6, 342.4, 234.0, 0.0, -0.28, 0.07, 1e-3, -2e-4, 0.04, 0, 0, 0, 1e-3, -1e-4,
+                        2e-3, 1e-4], (640, 480)),
+]
+
+
+@pytest.mark.parametrize("cam", OPENCV, ids=lambda c: c.model)
+@pytest.mark.parametrize("alpha", [0.0, 0.5, 1.0])
+def test_maps_equal_opencvs_to_a_thousandth_of_a_pixel(cam, alpha):
+    R = R_from_rotvec([0.02, -0.03, 0.01])
+    K_new = new_camera_matrix(cam, alpha, R=R)
+    m = camera_map(cam, K_new, R)
+    mx, my = cv2.initUndistortRectifyMap(cam.K, cam.params[5:], R, K_new, cam.image_size, cv2.CV_32FC1)
+    confirm_equal(m.map_x[m.valid], mx[m.valid], atol=1e-3, what="map_x")
+    confirm_equal(m.map_y[m.valid], my[m.valid], atol=1e-3, what="map_y")
+    assert m.valid.mean() > 0.99  # every output ray is in front of a perspective camera here
+
+
+def test_undistort_defaults_and_alpha():
+    cam = OPENCV[0]
+    m = undistort_map(cam)
+    confirm_equal(m.K, [[533.7, 0, 342.4], [0, 533.6, 234.0], [0, 0, 1]], atol=0, what="default K_new = K")
+    mx, my = cv2.initUndistortRectifyMap(cam.K, cam.params[5:], None, cam.K, cam.image_size, cv2.CV_32FC1)
+    confirm_equal(m.map_x, mx, atol=1e-3, what="cv2.undistort's map")
+    # alpha 0: every output pixel comes from inside the source image; alpha 1: every source pixel is in the output
+    m0, m1 = undistort_map(cam, alpha=0), undistort_map(cam, alpha=1)
+    w, h = cam.image_size
+    assert m0.map_x.min() >= -0.5 and m0.map_x.max() <= w - 0.5 and m0.map_y.min() >= -0.5 and m0.map_y.max() <= h - 0.5
+    edge = np.array([[0, 0], [w - 1, 0], [0, h - 1], [w - 1, h - 1], [w / 2, 0], [0, h / 2]])
+    fw = m1.forward(edge)
+    assert (fw >= -0.5).all() and (fw[:, 0] <= w - 0.5).all() and (fw[:, 1] <= h - 0.5).all()
+    # the same definition as OpenCV's getOptimalNewCameraMatrix (which samples 9 points per side)
+    K0, _ = cv2.getOptimalNewCameraMatrix(cam.K, cam.params[5:], cam.image_size, 0)
+    confirm_equal(m0.K, K0, rtol=2e-3, what="alpha 0 vs OpenCV")
+
+
+@pytest.mark.parametrize("model", available_models())
+def test_every_model_maps_each_output_pixel_to_its_ray(model):
+    """For any model: the source pixel of an output pixel unprojects to the output pixel's ray."""
+    m = get_model(model)
+    if model == "photogrammetric":
+        p = from_paper_frame(520.0, 521.0, 320.0, -240.0, -2e-7, 1e-13, 3e-7, -2e-7)
+    else:
+        p = m.default_params(520.0, 521.0, 320.0, 240.0)
+        for i, n in enumerate(m.distortion_names):
+            p[m.index(n)] = {"k1": -0.2, "k2": 0.05, "k1p": -4e-7}.get(n, 1e-3 * (-1) ** i)
+    cam = Camera(model, p, (640, 480))
+    um = undistort_map(cam, alpha=0.5)
+    vv, uu = np.mgrid[0:480:37, 0:640:41]
+    src = np.stack([um.map_x[vv, uu], um.map_y[vv, uu]], -1).astype(np.float64)
+    ok = um.valid[vv, uu]
+    assert ok.all()
+    rays, good = cam.unproject(src)
+    K = um.K
+    uv = (rays @ K.T)[..., :2] / (rays @ K.T)[..., 2:]
+    confirm_equal(uv[good], np.stack([uu, vv], -1)[good], atol=2e-3, what=f"{model} map round trip")  # float32 map
+
+
+def test_bad_arguments():
+    cam = OPENCV[0]
+    for bad in (2, -0.1, "0.5", True, float("nan")):
+        with pytest.raises(InputError, match="alpha must be"):
+            undistort_map(cam, alpha=bad)
+    with pytest.raises(InputError, match="rotation"):
+        camera_map(cam, cam.K, 2 * np.eye(3))
+    with pytest.raises(InputError, match="alpha or K_new"):
+        undistort_map(cam, alpha=0.5, K_new=cam.K)
+    with pytest.raises(InputError, match="the image is 320x240 pixels"):
+        undistort_map(cam).apply(np.zeros((240, 320), np.uint8))
+
+
+def test_invalid_rays_are_marked():
+    cam = OPENCV[0]
+    R = R_from_rotvec([0.0, np.radians(80), 0.0])  # the output camera looks far to the side
+    m = camera_map(cam, cam.K, R)
+    assert (~m.valid).any() and (m.map_x[~m.valid] == INVALID).all()
+
+
+def _pair():
+    a, b = OPENCV[0], OPENCV[1]
+    return a, b, Pose(R_from_rotvec([0.01, -0.02, 0.005]), [-100.0, 1.5, 0.8])
+
+
+def test_rectification_rotations_are_opencvs():
+    a, b, rel = _pair()
+    rect = rectify_pair(a, b, rel, alpha=0)
+    R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(a.K, a.params[5:], b.K, b.params[5:], a.image_size, rel.R,
+                                                 rel.t.reshape(3, 1), alpha=0)
+    confirm_equal(rect.R1, R1, atol=1e-12, what="R1")
+    confirm_equal(rect.R2, R2, atol=1e-12, what="R2")
+    confirm_equal(P2[0, 3] / P2[0, 0], rect.P2[0, 3] / rect.P2[0, 0], rtol=1e-12, what="baseline")
+    # one camera matrix for both, as OpenCV's (whose focal length rule is its own)
+    confirm_equal(rect.P1[:, :3], rect.P2[:, :3], atol=0, what="K1 = K2")
+    confirm_equal(rect.P1[0, 0], P1[0, 0], rtol=2e-3, what="f at alpha 0")
+    # the maps equal OpenCV's for these R and P
+    for cam, R, m in ((a, rect.R1, rect.maps[0]), (b, rect.R2, rect.maps[1])):
+        mx, my = cv2.initUndistortRectifyMap(cam.K, cam.params[5:], R, rect.P1, cam.image_size, cv2.CV_32FC1)
+        confirm_equal(m.map_x[m.valid], mx[m.valid], atol=1e-3, what="rectify map_x")
+        confirm_equal(m.map_y[m.valid], my[m.valid], atol=1e-3, what="rectify map_y")
+
+
+@pytest.mark.parametrize("alpha", [None, 0.0, 1.0])
+@pytest.mark.parametrize("vertical", [False, True])
+def test_rectified_points_share_rows_exactly_without_noise(alpha, vertical, rng):
+    a, b, rel = _pair()
+    if vertical:
+        rel = Pose(rel.R, [1.5, -100.0, 0.8])
+    rect = rectify_pair(a, b, rel, alpha=alpha, names=("a", "b"))
+    assert rect.vertical == vertical
+    X = rng.uniform([-400, -300, 800], [400, 300, 2000], (200, 3))  # in camera a's frame
+    ua, ub = a.project(X), b.project(rel.apply(X))
+    ra, rb = rect.map("a").forward(ua), rect.map("b").forward(ub)
+    i = 0 if vertical else 1
+    confirm_equal(ra[:, i], rb[:, i], atol=1e-6, what="rows (columns for a vertical pair)")
+    # depth from disparity through Q
+    d = ra[:, 1 - i] - rb[:, 1 - i]
+    if not vertical:
+        H = np.c_[ra, d, np.ones(len(d))] @ rect.Q.T
+        Xr = H[:, :3] / H[:, 3:]
+        confirm_equal(Xr, X @ rect.R1.T, rtol=1e-6, atol=1e-6, what="Q reprojects to the rectified frame")
+    assert rect.baseline == pytest.approx(np.linalg.norm(rel.t), rel=1e-12)
+
+
+def test_rectify_refuses_a_pair_without_baseline():
+    a, b, rel = _pair()
+    with pytest.raises(InputError, match="same centre"):
+        rectify_pair(a, b, Pose(rel.R, np.zeros(3)))
