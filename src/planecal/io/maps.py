@@ -78,6 +78,7 @@ def write_map(folder, prefix: str, m: PixelMap, *, force: bool = False) -> list[
         fs.write("image_height", int(m.size[1]))
         fs.write("camera_matrix", m.K)
         fs.write("distortion_coefficients", np.zeros((1, 5)))
+        fs.write("planecal_model", "pinhole")
         fs.write("rectification_matrix", m.R)
         fs.write("map_x_file", tx.name)
         fs.write("map_y_file", ty.name)
