@@ -380,12 +380,13 @@ def form_by_name(tool: str, name: str) -> tuple[str, ForeignModel]:
 def refit_form(model: str, params, tool: str) -> tuple[str, ForeignModel] | None:
     """The form of ``tool`` that a camera without an exact form is re-fitted to.
 
-    If only intrinsic parameters stand in the way (the skew: no tool's model holds it), the
-    smallest form of the camera's chain (:func:`chain`) that holds all its other non-zero
-    parameters, so that nothing but the skew is fitted away (an ``opencv8`` camera with a skew
-    becomes an ``opencv8`` camera without, K absorbing what it can). If distortion terms stand
-    in the way (a correction model's terms, ``k3`` for Kalibr's radtan), the tool's
-    :func:`default_form` for the camera's family. None if the tool has no model of that family.
+    The smallest form of the camera's chain (:func:`chain`) that holds every non-zero parameter
+    some form of the chain holds, so that only what the tool cannot hold is fitted away: the
+    skew (no tool's model has one; K absorbs what it can), Kalibr's missing ``k3``, OpenCV 12's
+    thin-prism terms in COLMAP (an ``opencv8`` camera with a skew stays an ``opencv8`` camera).
+    When none of the camera's non-zero distortion terms is held (a correction model, whose terms
+    mean something else), the tool's :func:`default_form` for the camera's family. None if the
+    tool has no model of that family.
     """
     m = get_model(model)
     p = m.check_params(params)
@@ -393,7 +394,8 @@ def refit_form(model: str, params, tool: str) -> tuple[str, ForeignModel] | None
     forms = [mf for mf in foreign_models(tool) if mf[0] in linked]
     holdable = {n for _, f in forms for n in f.params}
     nonzero = {n for n, v in zip(m.param_names, p) if v != 0.0} | {"fx", "fy", "cx", "cy"}
-    if not (nonzero - holdable) - set(INTRINSIC_NAMES):
+    distortion = nonzero - set(INTRINSIC_NAMES)
+    if not distortion or distortion & holdable:
         for name, f in forms:
             if nonzero & holdable <= set(f.params):
                 return name, f
