@@ -23,8 +23,8 @@ TARGET = "chessboard:9x6:30mm"
 def rig_json(tmp_path_factory):
     d = tmp_path_factory.mktemp("rig")
     out = d / "rig.json"
-    code, _, err = run("calibrate-rig", "--camera", f"left={STEREO}/left*.jpg", "--camera", f"right={STEREO}/right*.jpg",
-                       "--target", TARGET, "-o", out, "-q")
+    code, _, err = run("calibrate-rig", "--camera", f"left={STEREO}/left*.jpg", "--camera",
+                       f"right={STEREO}/right*.jpg", "--target", TARGET, "-o", out, "-q")
     assert code == 0, err
     return out
 

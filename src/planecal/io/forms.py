@@ -112,8 +112,8 @@ def export_form(
             fixes.append(f"distortion={','.join(terms) or 'none'} (the terms {tool} {form.name} holds)")
         fix = f"calibrate with {' and '.join(fixes)} so that the export is exact"
         raise InputError(
-            f"{prefix}{tool} has no exact form of this {camera.model} camera{what}: the re-fit as {form.name} is off by "
-            f"{form.fit_rms:.3g} px RMS ({form.fit_max:.3g} px max) over the image, more than {limit:g} px",
+            f"{prefix}{tool} has no exact form of this {camera.model} camera{what}: the re-fit as {form.name} is "
+            f"off by {form.fit_rms:.3g} px RMS ({form.fit_max:.3g} px max) over the image, more than {limit:g} px",
             hint=f"{fix}, or accept the re-fit with max_refit_rms={_ceil(form.fit_rms)}",
         )
     if notes is not None:

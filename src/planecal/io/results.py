@@ -124,10 +124,12 @@ def sniff(path: str | os.PathLike) -> str:
     if looks_like_cameramodel(head):
         return "mrcal"
     if head.startswith(("{", "[")):
+        if "opencv-matrix" not in head:
+            return "planecal"  # read_json parses it (once) and names any problem
         try:
             d = json.loads(p.read_text(encoding="utf-8"))
         except (ValueError, UnicodeDecodeError, RecursionError):
-            return "planecal"  # read_json names the problem
+            return "planecal"
         return "opencv" if isinstance(d, dict) and "format" not in d and _opencv_json(d) else "planecal"
     from .colmap import looks_like_colmap
 
