@@ -181,6 +181,8 @@ def test_calibrate_rig_with_a_fisheye_and_a_pinhole(mixed_rig, tmp_path):
     assert r["init"]["method"].startswith("per-camera")
     confirm_equal(r["cam_from_ref"]["pin"]["t"], rel.t, atol=0.5, what="t (mm)")
     code, _, err = run("export", out, "--format", "kalibr", "-o", tmp_path / "camchain.yaml")
+    assert code == 2 and "cannot hold k3" in err  # the pinhole camera's k3: refused, not silently dropped
+    code, _, err = run("export", out, "--format", "kalibr", "-o", tmp_path / "camchain.yaml", "--max-refit-rms", "1")
     assert code == 0, err
     chain = yaml.safe_load((tmp_path / "camchain.yaml").read_text())
     assert (chain["cam0"]["camera_model"], chain["cam0"]["distortion_model"]) == ("pinhole", "equi")

@@ -9,13 +9,14 @@ import yaml
 
 from planecal import Camera, InputError
 from planecal.geometry.pose import Pose
+from planecal.io.kalibr import write_kalibr
 from planecal.io.opencv import write_opencv_fisheye_yaml
-from planecal.io.rig_export import write_kalibr
 from planecal.solvers.rig import RigCamera, RigResult
 
 from conftest import confirm_equal
 
-KB4 = Camera("kb4", [350.0, 352.0, 640.0, 400.0, 0.4, -0.02, 0.004, -0.001, 2e-4], (1280, 800))
+KB4 = Camera("kb4", [350.0, 352.0, 640.0, 400.0, 0.0, -0.02, 0.004, -0.001, 2e-4], (1280, 800))
+SKEWED = Camera("kb4", [350.0, 352.0, 640.0, 400.0, 0.4, -0.02, 0.004, -0.001, 2e-4], (1280, 800))
 
 
 def test_opencv_fisheye_yaml_is_what_cv2_fisheye_projects(tmp_path, rng):
@@ -29,8 +30,22 @@ def test_opencv_fisheye_yaml_is_what_cv2_fisheye_projects(tmp_path, rng):
     confirm_equal(K, KB4.K, atol=0, what="K")
     X = rng.normal(size=(500, 3)) + [0, 0, 3]
     X = X[X[:, 2] > 0.1]  # cv2.fisheye projects X/Z: rays up to 90 degrees only
-    uv, _ = cv2.fisheye.projectPoints(X.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, D, alpha=K[0, 1] / K[0, 0])
+    uv, _ = cv2.fisheye.projectPoints(X.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, D)
     confirm_equal(uv.reshape(-1, 2), KB4.project(X), atol=1e-10, what="cv2.fisheye with the file's K, D")
+
+
+def test_a_skew_cv2_fisheye_would_ignore_is_refitted_or_refused(tmp_path):
+    """cv2.fisheye's undistortPoints and initUndistortRectifyMap ignore alpha: one export rule
+    (planecal.io.forms) re-fits the skew away, and refuses when that costs more than 0.01 px."""
+    with pytest.raises(InputError, match="skew"):
+        write_opencv_fisheye_yaml(tmp_path / "s.yml", SKEWED)
+    assert list(tmp_path.iterdir()) == []
+    notes: list[str] = []
+    path = write_opencv_fisheye_yaml(tmp_path / "s.yml", SKEWED, notes=notes, max_refit_rms=1.0)
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    assert fs.getNode("K").mat()[0, 1] == 0.0 and 0 < fs.getNode("refit_rms_px").real() < 1.0
+    fs.release()
+    assert len(notes) == 1 and "without skew 0.4" in notes[0]
 
 
 def test_opencv_fisheye_export_refuses_a_perspective_camera(tmp_path):
@@ -63,14 +78,14 @@ def _rig(cameras: dict[str, Camera]) -> RigResult:
 
 def test_kalibr_camchain_names_every_wide_model(tmp_path):
     cams = {
-        "eq": KB4,
+        "eq": SKEWED,
         "ds": Camera("ds", [300.0, 301.0, 640.0, 400.0, 0.0, -0.2, 0.6], (1280, 800)),
         "eucm": Camera("eucm", [400.0, 401.0, 640.0, 400.0, 0.0, 0.6, 1.1], (1280, 800)),
         "omni": Camera("omni", [700.0, 702.0, 640.0, 400.0, 0.0, 1.2, -0.1, 0.02, 1e-3, -1e-3], (1280, 800)),
         "pin": Camera("opencv5", [800.0, 801.0, 320.0, 240.0, 0.0, -0.2, 0.05, 1e-3, -2e-3, 0.0], (640, 480)),
     }
     notes: list[str] = []
-    path = write_kalibr(tmp_path / "camchain.yaml", _rig(cams), notes=notes)
+    path = write_kalibr(tmp_path / "camchain.yaml", _rig(cams), notes=notes, max_refit_rms=1.0)
     d = yaml.safe_load(path.read_text())
     got = {k: (v["camera_model"], v["distortion_model"], v["intrinsics"], v["distortion_coeffs"]) for k, v in d.items()}
     assert got["cam1"] == ("ds", "none", [-0.2, 0.6, 300.0, 301.0, 640.0, 400.0], [])
@@ -79,5 +94,5 @@ def test_kalibr_camchain_names_every_wide_model(tmp_path):
     assert got["cam4"] == ("pinhole", "radtan", [800.0, 801.0, 320.0, 240.0], [-0.2, 0.05, 1e-3, -2e-3])
     # the kb4 camera has a skew: not exact in pinhole-equi, re-fitted (K absorbs it), said so
     assert got["cam0"][:2] == ("pinhole", "equi") and len(got["cam0"][3]) == 4
-    assert len(notes) == 1 and notes[0].startswith("eq: model kb4 re-fitted as kalibr pinhole-equi")
+    assert len(notes) == 1 and notes[0].startswith("camera eq: model kb4 re-fitted as kalibr pinhole-equi without skew")
     assert "# re-fitted from model kb4 as pinhole-equi" in path.read_text()

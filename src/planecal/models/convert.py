@@ -14,9 +14,11 @@ Three operations, each an explicit call (nothing converts behind a property):
   Jacobians.
 * :func:`to_foreign` gives a camera in a model of another tool (OpenCV, ``cv2.fisheye``, Kalibr,
   COLMAP, mrcal, ROS), exactly when the registry has an exact form
-  (:func:`~planecal.models.base.exact_form`), else by a re-fit to the tool's default form for
-  the camera's family, with the fit RMS; a tool without a model for the family is an error.
-  Between wide-angle models the re-fit also fits ``fx, fy`` (their meaning differs per model).
+  (:func:`~planecal.models.base.exact_form`), else by a re-fit to the form
+  :func:`~planecal.models.base.refit_form` chooses (the camera's own terms without the skew, or
+  the tool's default form for the camera's family), with the fit RMS; a tool without a model for
+  the family is an error. Between wide-angle models the re-fit also fits ``fx, fy`` (their meaning
+  differs per model).
 
 This module builds cameras with ``type(camera)(...)``, so it depends on the registry only and
 :mod:`planecal.models.camera` can import it without a cycle.
@@ -29,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import InputError
-from .base import INTRINSIC_NAMES, available_models, chain, default_form, exact_form, get_model
+from .base import INTRINSIC_NAMES, available_models, chain, exact_form, get_model, refit_form
 
 __all__ = ["refit_camera", "express_in", "to_foreign", "ForeignForm"]
 
@@ -256,7 +258,7 @@ def to_foreign(camera, tool: str, *, ignore: tuple[str, ...] = (), grid: int = 4
         return ForeignForm(tool, f.name, f.params, np.array(values), express_in(camera, name), True,
                            n_intrinsics=f.n_intrinsics)
     family = camera.lens.family
-    target = default_form(tool, family)
+    target = refit_form(camera.model, camera.params, tool)
     if target is None:
         tools = sorted({f.tool for m in available_models(family) for f in get_model(m).foreign if f.default})
         raise InputError(
