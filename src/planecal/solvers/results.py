@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -9,13 +10,17 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import FileFormatError
-from .._util import write_json
+from .._util import atomic_write_text, json_default
 from ..geometry.frames import exterior_from_cam_from_world
 from ..geometry.pose import Pose
 from ..models.camera import Camera
 from ..models.photogrammetric import to_paper_frame
+from ..observations import FORMAT as OBSERVATIONS_FORMAT
+from ..observations import VERSION as OBSERVATIONS_VERSION
+from ..observations import Observations
 
-__all__ = ["CalibrationResult", "CAMERA_FORMAT", "RESULT_VERSION", "nan_to_none", "result_from_bundle"]
+__all__ = ["CalibrationResult", "CAMERA_FORMAT", "RESULT_VERSION", "embedded_observations", "nan_to_none",
+           "result_from_bundle", "write_result_json"]
 
 CAMERA_FORMAT = "planecal-camera"
 RESULT_VERSION = 1
@@ -88,6 +93,12 @@ class CalibrationResult:
         ``cam_from_world @ world_from_board`` of each view. None otherwise.
     method
         Name of the method that produced the result (``"bundle"``, ``"tsai"``, ...).
+    observations
+        The observations the result was computed from (image points, board points, ids), saved
+        in the file so that everything in the result can be recomputed from it (the residual
+        vectors at their image positions, the coverage, the full joint covariance of
+        :func:`planecal.projection_uncertainty`; docs/report.md). None in files written before
+        they were saved.
     """
 
     camera: Camera
@@ -112,6 +123,7 @@ class CalibrationResult:
     options: dict = field(default_factory=dict)
     cam_from_world: Pose | None = None
     method: str = "bundle"
+    observations: Observations | None = None
 
     # ------------------------------------------------------------------ convenience
     @property
@@ -195,11 +207,14 @@ class CalibrationResult:
             d["paper_frame"] = pf
         if self.board is not None:
             d["board"] = {"points": self.board.tolist(), "std": self.board_std.tolist()}
-        return nan_to_none(d)
+        d = nan_to_none(d)
+        if self.observations is not None:  # finite by construction: no NaN to translate
+            d["observations"] = self.observations.to_dict()
+        return d
 
     def save(self, path: str | os.PathLike, *, force: bool = False) -> Path:
         """Write the result as a ``planecal-camera`` JSON file, atomically."""
-        return write_json(path, self.to_dict(), force=force)
+        return write_result_json(path, self.to_dict(), force=force)
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "result") -> CalibrationResult:
@@ -236,9 +251,56 @@ class CalibrationResult:
                 options=d.get("options", {}),
                 cam_from_world=None if d.get("cam_from_world") is None else Pose.from_dict(d["cam_from_world"]),
                 method=str(d.get("method", "bundle")),
+                observations=embedded_observations(d, where),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise FileFormatError(f"{where}: malformed camera result ({exc})") from None
+
+
+def _views_per_line(obj, indent: str) -> str:
+    """JSON of an observations block with every view on one line (``views`` lists, also per camera)."""
+    if isinstance(obj, dict):
+        inner = indent + " "
+        items = []
+        for k, v in obj.items():
+            if k == "views" and isinstance(v, list):
+                body = (",\n" + inner + " ").join(json.dumps(x, allow_nan=False, default=json_default) for x in v)
+                text = "[\n" + inner + " " + body + "\n" + inner + "]" if v else "[]"
+            else:
+                text = _views_per_line(v, inner)
+            items.append(f"{inner}{json.dumps(k)}: {text}")
+        return "{\n" + ",\n".join(items) + "\n" + indent + "}" if items else "{}"
+    return json.dumps(obj, allow_nan=False, default=json_default)
+
+
+def write_result_json(path: str | os.PathLike, payload: dict, *, force: bool = False) -> Path:
+    """Write a result dictionary as indented JSON, atomically, with its ``observations`` block compact.
+
+    Everything is indented as :func:`planecal._util.write_json` does, except the embedded
+    observations, whose views take one line each: indenting every coordinate on a line of its own
+    would triple the size of a 500-view result (docs/report.md, "Recomputable results").
+    """
+    d = dict(payload)
+    obs = d.pop("observations", None)
+    text = json.dumps(d, indent=1, default=json_default, allow_nan=False)
+    if obs is not None:
+        text = text[: text.rindex("}")].rstrip() + ',\n "observations": ' + _views_per_line(obs, " ") + "\n}"
+    return atomic_write_text(path, text + "\n", force=force)
+
+
+def embedded_observations(d: dict, where: str) -> Observations | None:
+    """The observations saved in a result dictionary (field ``observations``, an observations
+    document with its own ``format`` and ``version``), or None for files written without them."""
+    block = d.get("observations")
+    if block is None:
+        return None
+    if not isinstance(block, dict) or block.get("format") != OBSERVATIONS_FORMAT:
+        got = block.get("format") if isinstance(block, dict) else type(block).__name__
+        raise FileFormatError(f"{where}: the saved observations have format {got!r}, expected "
+                              f"{OBSERVATIONS_FORMAT!r}")
+    if block.get("version") != OBSERVATIONS_VERSION:
+        raise FileFormatError(f"{where}: unsupported version {block.get('version')!r} of the saved observations")
+    return Observations.from_dict(block, f"{where}: observations")
 
 
 def result_from_bundle(
@@ -295,4 +357,5 @@ def result_from_bundle(
         options=options,
         cam_from_world=cam_from_world,
         method=method,
+        observations=obs,
     )

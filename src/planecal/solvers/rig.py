@@ -50,18 +50,21 @@ import numpy as np
 
 from .._errors import ConvergenceError, DegenerateGeometryError, FileFormatError, InputError, PlanecalError
 from .._perf import single_threaded_blas
-from .._util import check_bool, read_json, write_json
+from .._util import check_bool, read_json
 from ..geometry.homography import HomographyFit, estimate_homographies
 from ..geometry.pose import Pose
 from ..geometry.rotation import left_jacobian_inverse, nearest_rotation, rotvec_from_R
 from ..models.base import get_model
 from ..models.camera import Camera, PosedCamera
+from ..observations import RIG_FORMAT as RIG_OBSERVATIONS_FORMAT
+from ..observations import VERSION as OBSERVATIONS_VERSION
 from ..observations import Observations, RigObservations, View
 from ..optim.lm import LMOptions
 from ..optim.loss import make_loss
 from .bundle import BundleProblem, BundleSolution, BundleState, solve_bundle
 from .factorization import FactorizationResult, _rq_camera, factorize_homographies, image_normalizer
 from .plane_pose import poses_from_homographies, relative_pose_average
+from .results import write_result_json
 from .single import check_common_options, check_fix, check_views, select_model
 from .smz import average_poses, camera_block, smz_initialize
 from .zhang_iac import zhang_intrinsics
@@ -246,6 +249,11 @@ class RigResult:
         ``"factorization"`` or ``"smz"``.
     board, board_std
         Refined board points and their standard deviations (board refinement), else None.
+    observations
+        The rig observations the result was computed from, saved in the file so that everything
+        in the result can be recomputed from it (residual vectors at their image positions,
+        coverage, the full joint covariance of :func:`planecal.projection_uncertainty`;
+        docs/report.md). None in files written before they were saved.
     """
 
     cameras: dict[str, RigCamera]
@@ -269,6 +277,7 @@ class RigResult:
     method: str = "factorization"
     board: np.ndarray | None = None
     board_std: np.ndarray | None = None
+    observations: RigObservations | None = None
 
     # ------------------------------------------------------------------ convenience
     @property
@@ -342,11 +351,13 @@ class RigResult:
         }
         if self.board is not None:
             d["board"] = {"points": self.board.tolist(), "std": self.board_std.tolist()}
+        if self.observations is not None:
+            d["observations"] = self.observations.to_dict()
         return d
 
     def save(self, path: str | os.PathLike, *, force: bool = False) -> Path:
         """Write the result as a ``planecal-rig`` JSON file atomically (refuses to overwrite unless ``force``)."""
-        return write_json(path, self.to_dict(), force=force)
+        return write_result_json(path, self.to_dict(), force=force)
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "rig result") -> RigResult:
@@ -384,6 +395,7 @@ class RigResult:
                 method=str(d.get("method", "factorization")),
                 board=None if board is None else np.asarray(board["points"], dtype=np.float64),
                 board_std=None if board is None else np.asarray(board["std"], dtype=np.float64),
+                observations=_embedded_rig_observations(d, where),
             )
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise FileFormatError(f"{where}: malformed rig result ({type(exc).__name__}: {exc})") from None
@@ -392,6 +404,25 @@ class RigResult:
     def load(cls, path: str | os.PathLike) -> RigResult:
         """Read a file written by :meth:`save`."""
         return cls.from_dict(read_json(path), str(path))
+
+
+def _embedded_rig_observations(d: dict, where: str) -> RigObservations | None:
+    """The rig observations saved in a rig result (field ``observations``, a rig observations
+    document with its own ``format`` and ``version``), or None for files written without them."""
+    block = d.get("observations")
+    if block is None:
+        return None
+    if not isinstance(block, dict) or block.get("format") != RIG_OBSERVATIONS_FORMAT:
+        got = block.get("format") if isinstance(block, dict) else type(block).__name__
+        raise FileFormatError(f"{where}: the saved observations have format {got!r}, expected "
+                              f"{RIG_OBSERVATIONS_FORMAT!r}")
+    if block.get("version") != OBSERVATIONS_VERSION:
+        raise FileFormatError(f"{where}: unsupported version {block.get('version')!r} of the saved observations")
+    cams = block.get("cameras")
+    if not isinstance(cams, dict) or not cams:
+        raise FileFormatError(f"{where}: the saved observations need a non-empty 'cameras' object")
+    return RigObservations({k: Observations.from_dict(v, f"{where}: observations of camera {k!r}")
+                            for k, v in cams.items()})
 
 
 # =============================================================================== data
@@ -1261,7 +1292,13 @@ def _result_unrefined(data, problem, state, names, ref_name, init, initial, opti
         outliers=[],
         options=options,
         method=method,
+        observations=_observations_of(data),
     )
+
+
+def _observations_of(data: _RigData) -> RigObservations:
+    """The observations a rig result was computed from (one entry per camera, in camera order)."""
+    return RigObservations({n: data.obs[c] for c, n in enumerate(data.names)})
 
 
 def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, options, method) -> RigResult:
@@ -1309,6 +1346,7 @@ def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, opti
         outliers=outliers,
         options=options,
         method=method,
+        observations=_observations_of(data),
     )
     if problem.board_free:
         result.board = st.board.copy()

@@ -507,6 +507,7 @@ def calibrate_twoplane(
         C=C,
         planes=(v1.name, v2.name),
         margin=margin,
+        observations=Observations(observations.image_size, [v1, v2], observations.target, observations.units),
     )
     physical = None
     if order == 1 and perspectivity:

@@ -27,7 +27,9 @@ File format (JSON, versioned)::
      "A": mapping, "B": mapping, "C": 3x3 | null, "Abar": mapping | null, "Bbar": mapping,
      "image_region": [polygon, ...],                     # pixels, convex, counter-clockwise
      "projection_region": [polygon, ...],                # plane-2 (X2, Y2) mm: Bbar's domain
-     "margin": 0.0}                                      # pixels the regions are grown by
+     "margin": 0.0,                                      # pixels the regions are grown by
+     "observations": {...}}                              # optional: the two calibration views
+                                                         # (a planecal-observations document)
 
 with ``mapping = {"order", "monomials", "src_transform", "coefficients"}`` (see
 :class:`~planecal.solvers.twoplane.mapping.RationalMap`).
@@ -42,8 +44,10 @@ from pathlib import Path
 import numpy as np
 
 from ..._errors import FileFormatError, InputError
-from ..._util import read_json, write_json
+from ..._util import read_json
 from ...geometry.pose import Pose
+from ...observations import Observations
+from ..results import embedded_observations, write_result_json
 from .mapping import RationalMap, ValidRegion
 
 __all__ = ["TwoPlaneCamera", "TWOPLANE_FORMAT", "TWOPLANE_VERSION"]
@@ -100,6 +104,10 @@ class TwoPlaneCamera:
     margin
         Pixels by which ``region`` is grown when testing validity (0: strict interpolation);
         ``projection_region`` is grown by the corresponding length on plane 2.
+    observations
+        The two calibration views (image points, board points, ``world_from_board``) the model was
+        fitted to, saved so that its residuals and coverage can be recomputed (docs/report.md);
+        None in files written before they were saved.
     """
 
     image_size: tuple[int, int]
@@ -118,6 +126,7 @@ class TwoPlaneCamera:
     C: np.ndarray | None = None
     planes: tuple[str, str] = ("plane1", "plane2")
     margin: float = 0.0
+    observations: Observations | None = None
 
     def __post_init__(self) -> None:
         self.image_size = (int(self.image_size[0]), int(self.image_size[1]))
@@ -239,7 +248,7 @@ class TwoPlaneCamera:
     # ------------------------------------------------------------------ files
     def to_dict(self) -> dict:
         """JSON-ready dictionary of the ``planecal-twoplane`` format (module docstring)."""
-        return {
+        d = {
             "format": TWOPLANE_FORMAT,
             "version": TWOPLANE_VERSION,
             "image_size": list(self.image_size),
@@ -259,6 +268,9 @@ class TwoPlaneCamera:
             "projection_region": self.projection_region.to_dict(),
             "margin": self.margin,
         }
+        if self.observations is not None:
+            d["observations"] = self.observations.to_dict()
+        return d
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "two-plane camera") -> TwoPlaneCamera:
@@ -310,6 +322,7 @@ class TwoPlaneCamera:
                 C=C,
                 planes=tuple(d["planes"]),
                 margin=float(d.get("margin", 0.0)),
+                observations=embedded_observations(d, where),
             )
         except FileFormatError:
             raise
@@ -325,7 +338,7 @@ class TwoPlaneCamera:
 
     def save(self, path: str | os.PathLike, *, force: bool = False) -> Path:
         """Write the model atomically (refuses to overwrite unless ``force``)."""
-        return write_json(path, self.to_dict(), force=force)
+        return write_result_json(path, self.to_dict(), force=force)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> TwoPlaneCamera:
