@@ -1,0 +1,334 @@
+"""Projection uncertainty of a calibration (docs/report.md, "Projection uncertainty").
+
+The question answered: a point is seen at pixel ``q`` at distance ``d`` from the camera; if the
+calibration were repeated with new noise on the same observations, how far would the projection
+of *that point* move? "That point" must be fixed in something that does not move with the
+calibration. The camera frame does move (a perturbation of the intrinsics and of the poses moves
+the camera relative to the observed board frames), so, as mrcal does (its "mean-frames"
+method), the point is fixed relative to the board frames taken together:
+
+1. ``p_c = d * unproject(q)`` in camera ``c``'s frame, ``p_r = R_c^T (p_c - t_c)`` in the rig
+   (reference) frame (``R_c, t_c`` = ``cam_from_ref``; identity for a single camera);
+2. in every board frame ``f`` (``ref_from_board`` = ``R_f, t_f``): ``p_f = R_f^T (p_r - t_f)``;
+3. after a perturbation of the calibration (superscript +): ``p_r+ = mean_f (R_f+ p_f + t_f+)``,
+   ``p_c+ = R_c+ p_r+ + t_c+`` and ``q+ = project(theta+, p_c+)``.
+
+To first order ``q+ - q = G dx`` with ``dx`` the increment of every estimated parameter
+(intrinsics, camera poses, board poses, refined board points), so
+``Var(q) = G Cov(x) G^T`` with the full joint covariance ``Cov(x) = sigma0^2 (J^T J)^-1`` of the
+bundle adjustment, rebuilt from the observations saved in the result
+(:func:`planecal.solvers.reconstruct.rebuild_bundle`). The product is formed block-wise through
+the Schur complement over the board poses, so its cost is linear in the number of views.
+At infinite distance only rotations act (the translations drop out).
+
+:func:`monte_carlo_projection` checks this by re-calibration: the result's fitted image points are
+re-noised with sigma0, the bundle is solved again from the saved solution, and the spread of
+``q+`` over the trials is measured.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._errors import ConvergenceError, InputError
+from .._perf import blas_threads
+from ..optim.lm import LMOptions
+from ..solvers.bundle import BundleState, solve_bundle
+from ..solvers.reconstruct import RebuiltBundle, rebuild_bundle
+
+__all__ = [
+    "ProjectionUncertainty",
+    "projection_uncertainty",
+    "reproject",
+    "monte_carlo_projection",
+    "MonteCarloProjection",
+    "rms_stdev",
+]
+
+_CHUNK = 192  # pixels per block of the gradient (memory ~ chunk x frames x 12 doubles)
+
+
+def rms_stdev(cov: np.ndarray) -> np.ndarray:
+    """``sqrt(trace(cov) / 2)`` of (..., 2, 2) covariances: the standard deviation per pixel coordinate."""
+    cov = np.asarray(cov, dtype=np.float64)
+    return np.sqrt(np.maximum(0.5 * (cov[..., 0, 0] + cov[..., 1, 1]), 0.0))
+
+
+def _skew(a: np.ndarray) -> np.ndarray:
+    """(..., 3) -> (..., 3, 3) cross-product matrices ``[a]_x``."""
+    z = np.zeros(a.shape[:-1])
+    return np.stack([np.stack([z, -a[..., 2], a[..., 1]], -1),
+                     np.stack([a[..., 2], z, -a[..., 0]], -1),
+                     np.stack([-a[..., 1], a[..., 0], z], -1)], -2)
+
+
+def _pixels(pixels) -> tuple[np.ndarray, tuple]:
+    q = np.asarray(pixels, dtype=np.float64)
+    if q.ndim == 0 or q.shape[-1] != 2:
+        raise InputError(f"pixels must have shape (..., 2), got {q.shape}")
+    return q.reshape(-1, 2), q.shape[:-1]
+
+
+def _distance(distance) -> float:
+    if distance is None:
+        return np.inf
+    try:
+        d = float(distance)
+    except (TypeError, ValueError):
+        raise InputError(f"distance must be a positive number (board units) or None for infinity, "
+                         f"got {distance!r}") from None
+    if not d > 0:
+        raise InputError(f"distance must be positive (board units), got {distance!r}",
+                         hint="give the distance from the camera at which the point is seen, or None for infinity")
+    return d
+
+
+def _camera_points(state: BundleState, lens, c: int, q: np.ndarray, d: float):
+    """``p_c`` (N, 3) of pixels q at distance d (inf: unit directions) and the validity mask."""
+    rays, valid = lens.unproject(state.params[c], q)
+    with np.errstate(invalid="ignore"):
+        u = rays / np.linalg.norm(rays, axis=-1, keepdims=True)
+    u = np.where(valid[:, None], u, np.nan)
+    return (u if np.isinf(d) else d * u), valid
+
+
+def reproject(rebuilt: RebuiltBundle, perturbed: BundleState, pixels, distance=None, *, camera: str | None = None):
+    """``q+`` of the module docstring: where the point seen at ``pixels`` (distance ``distance``, board
+    units; None = infinity) in the calibration ``rebuilt`` projects in the calibration ``perturbed``
+    (a state of the same problem, e.g. a re-solve with other noise). Returns (..., 2) pixels."""
+    q, lead = _pixels(pixels)
+    d = _distance(distance)
+    w = 0.0 if np.isinf(d) else 1.0
+    s0 = rebuilt.state
+    c = rebuilt.camera_index(camera)
+    lens = rebuilt.problem.cameras[c].model
+    P, _ = _camera_points(s0, lens, c, q, d)
+    p_r = (P - w * s0.t_c[c]) @ s0.R_c[c]  # R_c^T (P - t_c)
+    if rebuilt.problem.frames_free and len(s0.R_f):
+        # p_f = R_f^T (p_r - t_f);  p_r+ = mean_f (R_f+ p_f + t_f+)
+        p_f = np.einsum("fki,nfk->nfi", s0.R_f, p_r[:, None, :] - w * s0.t_f[None])
+        p_r = np.einsum("fik,nfk->nfi", perturbed.R_f, p_f).mean(1) + w * perturbed.t_f.mean(0)
+    P2 = p_r @ perturbed.R_c[c].T + w * perturbed.t_c[c]
+    return lens.project(perturbed.params[c], P2).reshape(lead + (2,))
+
+
+class ProjectionUncertainty:
+    """The linearised projection uncertainty of one camera of a result (module docstring).
+
+    Builds the bundle problem of ``result`` at its solution once (the Schur complement and the
+    inverse of the board-pose blocks); :meth:`covariance` then evaluates any pixels.
+
+    Parameters
+    ----------
+    result
+        A :class:`~planecal.CalibrationResult` (bundle or classic method) or a
+        :class:`~planecal.RigResult` with a joint refinement, holding its observations.
+    camera
+        The camera of a rig (None for a single camera).
+
+    Raises
+    ------
+    NoObservationsError, InputError
+        See :func:`~planecal.solvers.reconstruct.rebuild_bundle`.
+    ConvergenceError
+        The normal equations are singular at the solution (some parameter undetermined).
+    """
+
+    def __init__(self, result, camera: str | None = None) -> None:
+        self.rebuilt = rb = rebuild_bundle(result)
+        self.c = rb.camera_index(camera)
+        self.camera = None if len(rb.camera_names) == 1 else rb.camera_names[self.c]
+        if not np.isfinite(rb.sigma0):
+            raise InputError("the result has no a-posteriori sigma0: its covariance is not defined")
+        with blas_threads():
+            self._factor(rb.problem.linearize(rb.state))
+
+    def _factor(self, sys) -> None:
+        dr = np.sqrt(np.maximum(np.diag(sys.H_rr), 0.0))
+        self.dr = np.where(dr > 1e-150, dr, 1.0)
+        n_r = len(self.dr)
+        Hrr = sys.H_rr / np.outer(self.dr, self.dr)
+        if sys.H_ee.size:
+            de = np.sqrt(np.maximum(np.einsum("eii->ei", sys.H_ee), 0.0))
+            self.de = np.where(de > 1e-150, de, 1.0)
+            Hee = sys.H_ee / (self.de[:, :, None] * self.de[:, None, :])
+            Hre = sys.H_re / (self.dr[:, None, None] * self.de[None])
+            L = np.linalg.cholesky(Hee)
+            Linv = np.linalg.inv(L)
+            self.Vinv = np.einsum("fkc,fkd->fcd", Linv, Linv)  # (L L^T)^-1 = L^-T L^-1
+            self.B = np.einsum("fab,rfb->far", self.Vinv, Hre)  # V^-1 W^T, (F, 6, n_r)
+            S = Hrr - np.einsum("rfa,fas->rs", Hre, self.B)
+        else:
+            self.de = np.zeros((0, 6))
+            self.Vinv = np.zeros((0, 6, 6))
+            self.B = np.zeros((0, 6, n_r))
+            S = Hrr
+        if n_r:
+            wv, Q = np.linalg.eigh(S)
+            if wv[0] <= 1e-12 * max(wv[-1], 1e-300):
+                raise ConvergenceError("the normal equations of the result are singular: its covariance is not defined",
+                                       hint="fix the undetermined parameters and calibrate again")
+            self.Sinv = (Q / wv) @ Q.T
+        else:
+            self.Sinv = np.zeros((0, 0))
+
+    def gradient(self, pixels, distance=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``G`` of the module docstring for pixels (N, 2): ``(G_r (N, 2, n_r), G_e (N, F, 2, 6), valid (N,))``.
+
+        Columns follow the problem's layout: ``G_r`` over the reduced parameters (intrinsics of
+        every camera, free camera poses, refined board points), ``G_e`` over each board pose's
+        (rotation increment, translation); all increments are the solver's (left rotation
+        increments, :meth:`~planecal.solvers.bundle.BundleProblem.retract`).
+        """
+        q, _ = _pixels(pixels)
+        d = _distance(distance)
+        w = 0.0 if np.isinf(d) else 1.0
+        rb = self.rebuilt
+        prob, s = rb.problem, rb.state
+        c = self.c
+        cb = prob.cameras[c]
+        P, valid = _camera_points(s, cb.model, c, q, d)
+        Pz = np.where(valid[:, None], P, np.array([0.0, 0.0, 1.0]))  # harmless values where invalid
+        _, Jp, JX = cb.model.project(s.params[c], Pz, jacobians=True)
+        N = len(q)
+        G_r = np.zeros((N, 2, prob.n_r))
+        G_r[:, :, prob.cam_cols[c]] = cb.reduce_jacobian(np.ascontiguousarray(Jp))
+        ext = prob.ext_cols[c]
+        a = Pz - w * s.t_c[c]  # R_c p_r
+        if ext is not None:  # p_c+ = exp(w_c) R_c p_r + t_c + tau_c
+            G_r[:, :, ext[:3]] = -JX @ _skew(a)
+            G_r[:, :, ext[3:]] = w * JX
+        n_e = prob.n_e
+        G_e = np.zeros((N, n_e, 2, 6))
+        if n_e:
+            p_r = a @ s.R_c[c]
+            JXR = JX @ s.R_c[c]  # d q / d p_r
+            b = p_r[:, None, :] - w * s.t_f[None]  # (N, F, 3) = R_f p_f
+            # p_r+ = mean_f (exp(w_f) R_f p_f + t_f + tau_f)
+            G_e[..., :3] = -np.einsum("nik,nfkl->nfil", JXR, _skew(b)) / n_e
+            G_e[..., 3:] = (w / n_e) * JXR[:, None]
+        return G_r, G_e, valid
+
+    def covariance(self, pixels, distance=None) -> np.ndarray:
+        """(..., 2, 2) covariance of the projection (pixels^2); NaN where a pixel cannot be unprojected."""
+        q, lead = _pixels(pixels)
+        out = np.full((len(q), 2, 2), np.nan)
+        s2 = self.rebuilt.sigma0 ** 2
+        with blas_threads():
+            for k in range(0, len(q), _CHUNK):
+                G_r, G_e, valid = self.gradient(q[k : k + _CHUNK], distance)
+                Gr = G_r / self.dr
+                if G_e.shape[1]:
+                    Ge = G_e / self.de[None, :, None, :]
+                    A = Gr - np.einsum("nfia,far->nir", Ge, self.B)
+                    V = np.einsum("nfia,fab,nfjb->nij", Ge, self.Vinv, Ge, optimize=True)
+                else:
+                    A, V = Gr, 0.0
+                cov = np.einsum("nir,rs,njs->nij", A, self.Sinv, A, optimize=True) + V
+                out[k : k + _CHUNK] = np.where(valid[:, None, None], s2 * cov, np.nan)
+        return out.reshape(lead + (2, 2))
+
+    def stdev(self, pixels, distance=None) -> np.ndarray:
+        """(...) standard deviation per pixel coordinate, ``sqrt(trace(Var q) / 2)`` (pixels)."""
+        return rms_stdev(self.covariance(pixels, distance))
+
+
+def projection_uncertainty(result, pixels, distance=None, *, camera: str | None = None, covariance: bool = False):
+    """Standard deviation of the projection of the point seen at ``pixels`` at ``distance``.
+
+    The mrcal way (docs/report.md, "Projection uncertainty"): the point is held fixed relative to
+    the observed board frames while the calibration is perturbed, and the perturbation is
+    propagated from the *full* joint covariance of the intrinsics and all poses.
+
+    Parameters
+    ----------
+    result
+        A :class:`~planecal.CalibrationResult` (methods ``bundle``, ``classic``) or a
+        :class:`~planecal.RigResult` with a joint refinement; it must hold its observations
+        (every result written by this planecal does).
+    pixels
+        (..., 2) pixels (centre of the top-left pixel = (0, 0)).
+    distance
+        Distance of the point from the camera centre, in board units (e.g. mm); None: at infinity.
+    camera
+        Camera of a rig (required for a rig).
+    covariance
+        Return the (..., 2, 2) covariance (pixels^2) instead of the standard deviation.
+
+    Returns
+    -------
+    numpy.ndarray
+        (...) ``sqrt(trace(Var q) / 2)`` in pixels (the standard deviation per coordinate; the
+        expected length of the projection error is ``sqrt(2)`` times it), NaN where a pixel
+        cannot be unprojected; or the covariances.
+
+    Examples
+    --------
+    >>> sigma = planecal.projection_uncertainty(result, [[640, 480], [20, 20]], 1000.0)  # doctest: +SKIP
+    """
+    pu = ProjectionUncertainty(result, camera)
+    return pu.covariance(pixels, distance) if covariance else pu.stdev(pixels, distance)
+
+
+@dataclass
+class MonteCarloProjection:
+    """Outcome of :func:`monte_carlo_projection`.
+
+    Attributes
+    ----------
+    stdev
+        (...) empirical ``sqrt(trace(Cov q+) / 2)`` over the trials (pixels).
+    covariance
+        (..., 2, 2) empirical covariance of ``q+``.
+    predicted
+        (...) the linearised :func:`projection_uncertainty` at the same pixels.
+    trials
+        Number of re-calibrations.
+    sigma
+        Noise added to every image coordinate (pixels).
+    """
+
+    stdev: np.ndarray
+    covariance: np.ndarray
+    predicted: np.ndarray
+    trials: int
+    sigma: float
+
+
+def monte_carlo_projection(result, pixels, distance=None, *, camera: str | None = None, trials: int = 100,
+                           sigma: float | None = None, seed: int = 0) -> MonteCarloProjection:
+    """Projection uncertainty by re-calibration from re-noised observations (a parametric bootstrap).
+
+    Every trial adds independent Gaussian noise ``sigma`` (default: the result's sigma0) to the
+    image points the result predicts (its observations plus its residuals), solves the same bundle
+    adjustment again from the saved solution, and moves the points seen at ``pixels`` through the
+    re-solved calibration (:func:`reproject`). The spread of those projections is what
+    :func:`projection_uncertainty` predicts to first order.
+    """
+    if not (isinstance(trials, int | np.integer) and trials >= 2):
+        raise InputError(f"trials must be an integer of at least 2, got {trials!r}")
+    pu = ProjectionUncertainty(result, camera)
+    rb = pu.rebuilt
+    sig = rb.sigma0 if sigma is None else float(sigma)
+    if not sig > 0:
+        raise InputError(f"sigma must be positive (pixels), got {sig!r}")
+    q, lead = _pixels(pixels)
+    mask = rb.problem.mask[..., None]
+    fitted = np.where(mask, rb.problem.img + rb.residuals, 0.0)
+    rng = np.random.default_rng(seed)
+    samples = np.empty((trials, len(q), 2))
+    with blas_threads():
+        for k in range(trials):
+            img = np.where(mask, fitted + rng.normal(0.0, sig, fitted.shape), 0.0)
+            s0 = rb.state
+            start = BundleState([p.copy() for p in s0.params], s0.R_c.copy(), s0.t_c.copy(), s0.R_f.copy(),
+                                s0.t_f.copy(), s0.board.copy())
+            sol = solve_bundle(rb.with_image_points(img), start, options=LMOptions(max_iterations=100))
+            samples[k] = reproject(rb, sol.state, q, distance, camera=pu.camera)
+    dev = samples - samples.mean(0)
+    cov = np.einsum("tni,tnj->nij", dev, dev) / (trials - 1)
+    pred = pu.stdev(q, distance) * (sig / rb.sigma0)
+    return MonteCarloProjection(rms_stdev(cov).reshape(lead), cov.reshape(lead + (2, 2)), pred.reshape(lead),
+                                int(trials), sig)
