@@ -7,6 +7,7 @@ Public API (everything documented in docs/):
 * camera models: :class:`Camera`, :func:`get_model`, :func:`available_models`;
 * geometry: :class:`Pose` and the rotation helpers in :mod:`planecal.geometry`;
 * files: :func:`load` reads any planecal result file;
+* diagnostics: :func:`projection_uncertainty` (docs/report.md);
 * errors: :class:`PlanecalError` and its subclasses.
 
 Conventions (pixel centres, frames, rotations, distortion): see :mod:`planecal.geometry`
@@ -29,6 +30,7 @@ from .geometry import Pose
 from .io.results import load
 from .models import Camera, available_models, get_model
 from .observations import Observations, RigObservations, View, load_observations
+from .report.uncertainty import projection_uncertainty
 from .solvers.measure import Measurement, measure
 from .solvers.results import CalibrationResult
 from .solvers.rig import RigResult, calibrate_rig
@@ -69,4 +71,5 @@ __all__ = [
     "calibrate_rig",
     "load",
     "measure",
+    "projection_uncertainty",
 ]

@@ -230,6 +230,40 @@ class ProjectionUncertainty:
                 out[k : k + _CHUNK] = np.where(valid[:, None, None], s2 * cov, np.nan)
         return out.reshape(lead + (2, 2))
 
+    def covariance_apply(self, pixels, Y: np.ndarray, distance=None) -> np.ndarray:
+        """``Sigma Y``: the joint (2N x 2N) covariance of the projections of all N ``pixels`` (their
+        correlations included) times ``Y`` (N, 2, k), without forming ``Sigma``: returns (N, 2, k).
+
+        ``Sigma = sigma0^2 G H^-1 G^T``; ``H^-1`` is applied through the Schur complement, so the
+        cost is linear in the number of pixels and of board poses.
+        """
+        q, _ = _pixels(pixels)
+        Y = np.asarray(Y, dtype=np.float64)
+        if Y.shape[:2] != (len(q), 2) or Y.ndim != 3:
+            raise InputError(f"Y must have shape ({len(q)}, 2, k), got {Y.shape}")
+        k = Y.shape[2]
+        n_r, n_e = len(self.dr), self.B.shape[0]
+        z_r, z_e = np.zeros((n_r, k)), np.zeros((n_e, 6, k))
+        chunks = range(0, len(q), _CHUNK)
+        with blas_threads():
+            for s in chunks:  # z = G^T Y (scaled parameters)
+                G_r, G_e, valid = self.gradient(q[s : s + _CHUNK], distance)
+                y = np.where(valid[:, None, None], Y[s : s + _CHUNK], 0.0)
+                z_r += np.einsum("nir,nik->rk", G_r / self.dr, y)
+                if n_e:
+                    z_e += np.einsum("nfia,nik->fak", G_e / self.de[None, :, None, :], y)
+            # x = H^-1 z by the Schur complement: x_r = S^-1 (z_r - W V^-1 z_e), x_e = V^-1 z_e - V^-1 W^T x_r
+            x_r = self.Sinv @ (z_r - np.einsum("far,fak->rk", self.B, z_e))
+            x_e = np.einsum("fab,fbk->fak", self.Vinv, z_e) - np.einsum("far,rk->fak", self.B, x_r)
+            out = np.zeros(Y.shape)
+            for s in chunks:  # G x
+                G_r, G_e, valid = self.gradient(q[s : s + _CHUNK], distance)
+                o = np.einsum("nir,rk->nik", G_r / self.dr, x_r)
+                if n_e:
+                    o += np.einsum("nfia,fak->nik", G_e / self.de[None, :, None, :], x_e)
+                out[s : s + _CHUNK] = np.where(valid[:, None, None], o, np.nan)
+        return self.rebuilt.sigma0 ** 2 * out
+
     def stdev(self, pixels, distance=None) -> np.ndarray:
         """(...) standard deviation per pixel coordinate, ``sqrt(trace(Var q) / 2)`` (pixels)."""
         return rms_stdev(self.covariance(pixels, distance))

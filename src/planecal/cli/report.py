@@ -1,0 +1,240 @@
+"""CLI commands of issue 12 (seeing and trusting a calibration): ``report``, ``show`` and ``diff``.
+
+    planecal report RESULT.json -o report.html [--distance D]
+    planecal show RESULT.json
+    planecal diff A.json[:CAMERA] B.json[:CAMERA] [-o diff.html] [--grid NXxNY]
+
+``report`` writes one self-contained HTML page (no network access when opened; docs/report.md) of
+a camera, rig or two-plane result; ``show`` prints the text summary of any planecal file;
+``diff`` compares two calibrations of one camera (the best-fitting rotation between their camera
+frames removed) beside the difference their uncertainties predict. A rig camera is named
+``rig.json:NAME``. Commands register themselves with :func:`planecal.cli.main.command`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+from .._errors import InputError
+from .main import add_output, add_quiet, check_outputs, command, eprint
+
+__all__ = ["describe_file", "split_camera_spec"]
+
+
+def _load(path: str):
+    from ..io.results import load
+
+    return load(path)
+
+
+def describe_file(path: str, obj) -> InputError:
+    """The refusal of a planecal file that holds no calibration result (for ``report``/``diff``)."""
+    kind = type(obj).__name__
+    what = {
+        "Observations": ("an observations file (detected image points, no calibration)",
+                         f"calibrate it first: planecal calibrate {path} -o camera.json"),
+        "RigObservations": ("a rig observations file (detected image points, no calibration)",
+                            f"calibrate it first: planecal calibrate-rig {path} -o rig.json"),
+        "Camera": ("an intrinsics file (planecal-intrinsics): it has no observations, residuals or covariance",
+                   "report the calibration result it was exported from (planecal-camera)"),
+        "RadialCorrection": ("a radial correction (planecal-radial-correction), not a camera calibration",
+                             "calibrate the camera and report that result"),
+    }.get(kind, (f"a {kind}", "give a camera result (planecal-camera), a rig result (planecal-rig) or a two-plane "
+                             "model (planecal-twoplane)"))
+    return InputError(f"{path} is {what[0]}: there is no calibration to report", hint=what[1])
+
+
+def _is_result(obj) -> bool:
+    from ..solvers.results import CalibrationResult
+    from ..solvers.rig import RigResult
+    from ..solvers.twoplane import TwoPlaneCamera
+
+    return isinstance(obj, CalibrationResult | RigResult | TwoPlaneCamera)
+
+
+def _positive(text: str) -> float:
+    import argparse
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive distance, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive distance, got {text!r}")
+    return v
+
+
+# ----------------------------------------------------------------------------- report
+def _setup_report(p):
+    p.add_argument("result", help="a calibration result: camera.json (planecal-camera), rig.json (planecal-rig) or "
+                   "a two-plane model (planecal-twoplane)")
+    add_output(p, what="HTML file to write (one self-contained page)")
+    p.add_argument("--distance", type=_positive, default=None, metavar="D",
+                   help="distance from the camera (board units, e.g. mm) of the first projection-uncertainty map "
+                   "(default: the median distance of the observed boards; the second map is at infinity)")
+    add_quiet(p)
+
+
+@command("report", _setup_report)
+def cmd_report(a) -> int:
+    """Write the HTML report of a calibration: parameters, residuals, coverage, distortion, uncertainty, poses."""
+    from ..report.figures import require_matplotlib
+    from ..report.html import write_report
+
+    check_outputs(a.force, {"-o": a.output}, inputs=[a.result])
+    require_matplotlib()
+    obj = _load(a.result)
+    if not _is_result(obj):
+        raise describe_file(a.result, obj)
+    write_report(obj, a.output, force=a.force, distance=a.distance,
+                 title=f"{Path(a.result).name}: calibration report")
+    if not a.quiet:
+        print(f"-> {a.output}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- show
+def _setup_show(p):
+    p.add_argument("file", help="any planecal file: a camera, rig or two-plane result, an intrinsics file, a radial "
+                   "correction or observations")
+
+
+def _show_twoplane(cam, path: str) -> str:
+    from .twoplane import format_twoplane
+
+    if cam.observations is not None:
+        from ..report.twoplane import refit_twoplane
+
+        return format_twoplane(refit_twoplane(cam, cam.observations), None)
+    from ..report.twoplane import twoplane_diagnostics
+
+    diag = twoplane_diagnostics(cam, trials=0)
+    lines = [f"{k}: {v}" for k, v in diag.facts]
+    lines.append("(the file holds no observations of its calibration planes: no residuals to show)")
+    return "\n".join(lines)
+
+
+def _show_observations(obj) -> str:
+    from ..observations import RigObservations
+
+    if isinstance(obj, RigObservations):
+        lines = [f"rig observations: {len(obj.cameras)} cameras, {len(obj.frames)} frames"]
+        for n, o in obj.cameras.items():
+            lines.append(f"  {n}: {o.image_size[0]} x {o.image_size[1]} px, {len(o)} views, {o.n_points} points")
+        return "\n".join(lines)
+    w, h = obj.image_size
+    extra = f", target {obj.target}" if obj.target else ""
+    return f"observations: {w} x {h} px, {len(obj)} views, {obj.n_points} points{extra}"
+
+
+@command("show", _setup_show)
+def cmd_show(a) -> int:
+    """Print the text summary of a saved planecal file (result, intrinsics, correction or observations)."""
+    from ..models.camera import Camera
+    from ..observations import Observations, RigObservations
+    from ..report.summary import format_calibration, format_rig, parameter_lines
+    from ..solvers.radial_invariants import RadialCorrection
+    from ..solvers.results import CalibrationResult
+    from ..solvers.rig import RigResult
+    from ..solvers.twoplane import TwoPlaneCamera
+
+    obj = _load(a.file)
+    if isinstance(obj, CalibrationResult):
+        text = format_calibration(obj)
+    elif isinstance(obj, RigResult):
+        text = format_rig(obj)
+    elif isinstance(obj, TwoPlaneCamera):
+        text = _show_twoplane(obj, a.file)
+    elif isinstance(obj, Camera):
+        text = "\n".join([f"intrinsics: model {obj.model}, image {obj.image_size[0]} x {obj.image_size[1]} px",
+                          *parameter_lines(obj, obj.param_names, {})])
+    elif isinstance(obj, RadialCorrection):
+        from .twoplane import format_radial
+
+        text = format_radial(obj)
+    elif isinstance(obj, Observations | RigObservations):
+        text = _show_observations(obj)
+    else:  # a format planecal.load knows but show does not: say what it is
+        text = f"{a.file}: a {type(obj).__name__}"
+    print(text)
+    return 0
+
+
+# ----------------------------------------------------------------------------- diff
+def split_camera_spec(spec: str) -> tuple[str, str | None]:
+    """``rig.json:NAME`` -> (``rig.json``, ``NAME``); a path that exists as given has no camera name."""
+    if os.path.exists(spec) or ":" not in spec:
+        return spec, None
+    path, name = spec.rsplit(":", 1)
+    if not name:
+        raise InputError(f"{spec!r}: empty camera name after ':'", hint="write rig.json:NAME")
+    return path, name
+
+
+def _grid(text: str) -> tuple[int, int]:
+    import argparse
+
+    try:
+        nx, ny = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must look like 40x30, got {text!r}") from None
+    if not (2 <= nx <= 400 and 2 <= ny <= 400):
+        raise argparse.ArgumentTypeError(f"each grid count must be 2 to 400, got {text!r}")
+    return nx, ny
+
+
+def _setup_diff(p):
+    p.add_argument("a", help="first calibration: camera.json, an intrinsics file, or rig.json:CAMERA")
+    p.add_argument("b", help="second calibration of the same camera (same forms)")
+    p.add_argument("-o", "--output", default=None, metavar="FILE",
+                   help="also write the maps as a self-contained HTML page; written atomically")
+    p.add_argument("--force", action="store_true", help="overwrite the output file if it exists")
+    p.add_argument("--grid", type=_grid, default=(40, 30), metavar="NXxNY",
+                   help="grid of pixels the difference is evaluated and fitted on (default %(default)s)")
+
+
+def _calibration(spec: str):
+    from ..models.camera import Camera
+
+    path, name = split_camera_spec(spec)
+    obj = _load(path)
+    if not (_is_result(obj) or isinstance(obj, Camera)) or type(obj).__name__ == "TwoPlaneCamera":
+        kind = type(obj).__name__
+        if kind == "TwoPlaneCamera":
+            raise InputError(f"{path} is a two-plane model: it has no camera frame to compare",
+                             hint="diff compares central cameras (planecal-camera, rig cameras, intrinsics files)")
+        raise describe_file(path, obj)
+    return path, name, obj
+
+
+@command("diff", _setup_diff)
+def cmd_diff(a) -> int:
+    """Compare two calibrations of one camera: projection difference (best-fitting rotation removed) and
+    the difference their uncertainties predict."""
+    from ..report.diff import projection_diff
+    from ..report.html import diff_rows, render_diff_page
+
+    check_outputs(a.force, {"-o": a.output}, inputs=[split_camera_spec(a.a)[0], split_camera_spec(a.b)[0]])
+    if a.output:
+        from ..report.figures import require_matplotlib
+
+        require_matplotlib()
+    _, cam_a, obj_a = _calibration(a.a)
+    _, cam_b, obj_b = _calibration(a.b)
+    d = projection_diff(obj_a, obj_b, camera_a=cam_a, camera_b=cam_b, grid=a.grid)
+    pred = d.predicted is not None
+    header = f"{'':46}{'difference':>12}" + (f"{'predicted':>12}" if pred else "")
+    print(f"projection difference B - A (pixels): A = {a.a}, B = {a.b}")
+    print(header)
+    for row in diff_rows(d):
+        print(f"{row[0]:46}" + "".join(f"{x:>12}" for x in row[1:]))
+    for n in d.notes:
+        eprint(f"note: {n}")
+    if a.output:
+        from .._util import atomic_write_text
+
+        atomic_write_text(a.output, render_diff_page(d, a.a, a.b), force=a.force)
+        print(f"-> {a.output}")
+    return 0
