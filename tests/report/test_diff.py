@@ -1,0 +1,68 @@
+"""Projection difference of two calibrations (src/planecal/report/diff.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import planecal
+from conftest import confirm_equal
+from planecal.models import Camera
+from planecal.report.diff import image_grid, projection_diff
+
+from .conftest import single_scene
+
+
+def test_a_calibration_against_itself_differs_by_nothing(single_result):
+    d = projection_diff(single_result, single_result, grid=(16, 12))
+    assert np.nanmax(d.magnitude) < 1e-9
+    assert d.rotation_deg < 1e-9
+    assert d.weighted and d.predicted is not None and d.covered is not None
+
+
+def test_a_rotation_of_the_camera_frame_is_removed():
+    """A principal point moved by 5 px is, to first order, a rotation of the camera frame by about
+    atan(5 / f): the fit takes most of it out (without it, every pixel would differ by 5 px); what
+    remains is the second-order difference of a shift and a rotation, spread over the image by the
+    least-squares fit."""
+    a = Camera("pinhole", np.array([500.0, 500.0, 320.0, 240.0, 0.0]), (640, 480))
+    b = Camera("pinhole", np.array([500.0, 500.0, 325.0, 240.0, 0.0]), (640, 480))
+    d = projection_diff(a, b, grid=(24, 18))
+    assert abs(d.rotation_deg - np.degrees(np.arctan(5.0 / 500.0))) < 0.2 * np.degrees(np.arctan(5.0 / 500.0))
+    assert d.centre()["difference"] < 1.0
+    assert np.nanmedian(d.magnitude) < 1.0
+    assert d.notes and not d.weighted and d.predicted is None  # intrinsics files carry no covariance
+    R = d.R
+    confirm_equal(R @ R.T, np.eye(3), atol=1e-12, what="a rotation")
+
+
+def test_two_independent_calibrations_differ_as_predicted():
+    """Pairs of calibrations from different views and noise: over many pairs the mean squared difference
+    in the observed region matches the prediction after the rotation fit (to the sampling error of
+    20 pairs, about 25 %)."""
+    meas, pred = [], []
+    for k in range(20):
+        _, oa = single_scene(100 + 2 * k, n_views=10)
+        _, ob = single_scene(101 + 2 * k, n_views=10)
+        d = projection_diff(planecal.calibrate(oa, distortion="k1,k2"), planecal.calibrate(ob, distortion="k1,k2"),
+                            grid=(12, 9))
+        m = d.covered & np.isfinite(d.magnitude)
+        meas.append(np.mean(d.magnitude[m] ** 2))
+        pred.append(np.mean(d.predicted[m] ** 2))
+    ratio = np.sqrt(np.sum(meas) / np.sum(pred))
+    assert 0.75 < ratio < 1.3, ratio
+
+
+def test_diff_of_different_image_sizes_is_refused():
+    a = Camera("pinhole", np.array([500.0, 500.0, 320.0, 240.0, 0.0]), (640, 480))
+    b = Camera("pinhole", np.array([500.0, 500.0, 320.0, 240.0, 0.0]), (800, 600))
+    with pytest.raises(planecal.InputError, match="different image sizes"):
+        projection_diff(a, b)
+
+
+def test_rig_cameras_need_a_name(rig_result):
+    with pytest.raises(planecal.InputError, match="name one"):
+        projection_diff(rig_result, rig_result)
+    cams = list(rig_result.cameras)
+    d = projection_diff(rig_result, rig_result, camera_a=cams[0], camera_b=cams[0], grid=(8, 6))
+    confirm_equal(np.nan_to_num(d.magnitude), 0.0, atol=1e-9, what="same rig camera")

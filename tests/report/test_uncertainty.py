@@ -1,0 +1,162 @@
+"""Projection uncertainty (src/planecal/report/uncertainty.py): its Jacobian, its block-wise covariance
+against a dense one, and the prediction against Monte-Carlo re-calibrations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import planecal
+from conftest import confirm_equal
+from planecal.report.uncertainty import ProjectionUncertainty, monte_carlo_projection, reproject, rms_stdev
+from planecal.solvers.reconstruct import NoObservationsError, rebuild_bundle
+
+from .conftest import single_scene
+
+PIXELS = np.array([[320.0, 240.0], [120.0, 100.0], [540.0, 400.0], [60.0, 420.0]])
+
+
+def _fd_check(pu: ProjectionUncertainty, distance):
+    """Largest relative difference between the analytic gradient and central differences of reproject()."""
+    rb = pu.rebuilt
+    prob = rb.problem
+    G_r, G_e, _ = pu.gradient(PIXELS, distance)
+    h = 1e-6
+    worst = 0.0
+
+    def q_of(dr, de):
+        return reproject(rb, prob.retract(rb.state, dr, de), PIXELS, distance, camera=pu.camera)
+
+    zr, ze = np.zeros(prob.n_r), np.zeros((prob.n_e, 6))
+    for k in range(prob.n_r):
+        d = zr.copy()
+        d[k] = h
+        num = (q_of(d, ze) - q_of(-d, ze)) / (2 * h)
+        worst = max(worst, np.abs(num - G_r[:, :, k]).max() / max(np.abs(G_r[:, :, k]).max(), 1e-9))
+    for f in (0, prob.n_e - 1):
+        for j in range(6):
+            d = ze.copy()
+            d[f, j] = h
+            num = (q_of(zr, d) - q_of(zr, -d)) / (2 * h)
+            worst = max(worst, np.abs(num - G_e[:, f, :, j]).max() / max(np.abs(G_e[:, f, :, j]).max(), 1e-9))
+    return worst
+
+
+@pytest.mark.parametrize("distance", [400.0, None])
+def test_gradient_matches_central_differences_single(single_result, distance):
+    assert _fd_check(ProjectionUncertainty(single_result), distance) < 1e-5
+
+
+@pytest.mark.parametrize("distance", [500.0, None])
+def test_gradient_matches_central_differences_rig(rig_result, distance):
+    # a camera that is not the reference: its pose is estimated too
+    cam = [n for n in rig_result.cameras if n != rig_result.reference][0]
+    assert _fd_check(ProjectionUncertainty(rig_result, cam), distance) < 1e-5
+
+
+def test_reproject_at_the_solution_is_the_identity(single_result):
+    rb = rebuild_bundle(single_result)
+    for d in (300.0, None):
+        confirm_equal(reproject(rb, rb.state, PIXELS, d), PIXELS, atol=1e-9, what="q+ at the solution")
+
+
+def _dense(pu: ProjectionUncertainty, distance):
+    """sigma0^2 G H^-1 G^T formed densely from the same normal equations."""
+    rb = pu.rebuilt
+    sys = rb.problem.linearize(rb.state)
+    nr, ne = sys.H_rr.shape[0], sys.H_ee.shape[0]
+    n = nr + 6 * ne
+    H = np.zeros((n, n))
+    H[:nr, :nr] = sys.H_rr
+    H[:nr, nr:] = sys.H_re.reshape(nr, 6 * ne)
+    H[nr:, :nr] = H[:nr, nr:].T
+    for f in range(ne):
+        H[nr + 6 * f : nr + 6 * f + 6, nr + 6 * f : nr + 6 * f + 6] = sys.H_ee[f]
+    G_r, G_e, _ = pu.gradient(PIXELS, distance)
+    G = np.concatenate([G_r, G_e.transpose(0, 2, 1, 3).reshape(len(PIXELS), 2, 6 * ne)], -1).reshape(-1, n)
+    return rb.sigma0**2 * G @ np.linalg.solve(H, G.T)
+
+
+@pytest.mark.parametrize("distance", [400.0, None])
+def test_blockwise_covariance_equals_the_dense_one(single_result, distance):
+    pu = ProjectionUncertainty(single_result)
+    dense = _dense(pu, distance)
+    blocks = pu.covariance(PIXELS, distance)
+    for i in range(len(PIXELS)):
+        confirm_equal(blocks[i], dense[2 * i : 2 * i + 2, 2 * i : 2 * i + 2], rtol=1e-7,
+                      atol=1e-10 * np.abs(dense).max(), what=f"2x2 block {i}")
+    Y = np.random.default_rng(3).normal(size=(len(PIXELS), 2, 3))
+    confirm_equal(pu.covariance_apply(PIXELS, Y, distance).reshape(-1, 3), dense @ Y.reshape(-1, 3), rtol=1e-7,
+                  atol=1e-10 * np.abs(dense).max() * 3, what="Sigma Y")
+
+
+def test_public_api_shapes_and_values(single_result):
+    q = np.stack([PIXELS[:3], PIXELS[1:]])  # (2, 3, 2)
+    sd = planecal.projection_uncertainty(single_result, q, 400.0)
+    cov = planecal.projection_uncertainty(single_result, q, 400.0, covariance=True)
+    assert sd.shape == (2, 3) and cov.shape == (2, 3, 2, 2)
+    confirm_equal(sd, rms_stdev(cov), rtol=1e-12, what="stdev = sqrt(trace / 2)")
+    confirm_equal(sd[0, 1:], sd[1, :2], rtol=1e-12, what="same pixels, same sigma")
+    assert np.all(np.isfinite(sd)) and np.all(sd > 0)
+
+
+def test_uncertainty_grows_away_from_the_observed_region(single_result):
+    # the boards cover the image centre; the corners are extrapolated
+    centre, corner = planecal.projection_uncertainty(single_result, [[320.0, 240.0], [100.0, 100.0]], None)
+    assert corner > 2 * centre
+
+
+def test_monte_carlo_recalibration_single_camera():
+    """The prediction against full re-calibrations (planecal.calibrate, initialisation included) from
+    new noise on the same views, seen through the frame-fixed mapping of the module docstring."""
+    poses, obs0 = single_scene(21, n_views=12, sigma=0.2)
+    from planecal.sim.scene import synthesize
+
+    from .conftest import BOARD, CAMERA
+
+    res0 = planecal.calibrate(obs0)
+    rb0 = rebuild_bundle(res0)
+    q = PIXELS[:3]
+    pred = {d: planecal.projection_uncertainty(res0, q, d) for d in (400.0, None)}
+    rng = np.random.default_rng(5)
+    samples = {d: [] for d in pred}
+    trials = 100
+    for _ in range(trials):
+        res = planecal.calibrate(synthesize(CAMERA, poses, BOARD, 0.2, rng))
+        st = rebuild_bundle(res).state
+        for d in pred:
+            samples[d].append(reproject(rb0, st, q, d))
+    for d, s in samples.items():
+        dev = np.array(s) - np.mean(s, 0)
+        mc = rms_stdev(np.einsum("tni,tnj->nij", dev, dev) / (trials - 1))
+        # 100 trials estimate a standard deviation to ~5 %: 15 % is three of those
+        confirm_equal(mc, pred[d] * (0.2 / res0.sigma0), rtol=0.15, what=f"Monte-Carlo sigma at distance {d}")
+
+
+def test_monte_carlo_bootstrap_rig(rig_result):
+    """A non-reference camera at a finite distance, where its estimated pose enters the uncertainty."""
+    cam = [n for n in rig_result.cameras if n != rig_result.reference][-1]
+    q = np.array([[255.0, 255.0], [60.0, 80.0], [450.0, 430.0]])
+    mc = monte_carlo_projection(rig_result, q, 500.0, camera=cam, trials=120, seed=4)
+    confirm_equal(mc.stdev, mc.predicted, rtol=0.15, what=f"rig camera {cam}")
+
+
+def test_bad_arguments(single_result, rig_result):
+    with pytest.raises(planecal.InputError, match=r"shape \(\.\.\., 2\)"):
+        planecal.projection_uncertainty(single_result, [1.0, 2.0, 3.0], 100.0)
+    with pytest.raises(planecal.InputError, match="distance must be positive"):
+        planecal.projection_uncertainty(single_result, PIXELS, -1.0)
+    with pytest.raises(planecal.InputError, match="several cameras"):
+        planecal.projection_uncertainty(rig_result, PIXELS, 100.0)
+    with pytest.raises(planecal.InputError, match="no camera named 'nope'"):
+        planecal.projection_uncertainty(rig_result, PIXELS, 100.0, camera="nope")
+    with pytest.raises(planecal.InputError, match="trials"):
+        monte_carlo_projection(single_result, PIXELS, None, trials=1)
+
+
+def test_result_without_observations_says_so(single_result):
+    d = single_result.to_dict()
+    del d["observations"]  # a file written before results carried their observations
+    old = planecal.CalibrationResult.from_dict(d)
+    with pytest.raises(NoObservationsError, match="holds no observations"):
+        planecal.projection_uncertainty(old, PIXELS, None)
