@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 import planecal
-from conftest import confirm_equal
 from planecal.models import Camera
-from planecal.report.diff import image_grid, projection_diff
+from planecal.report.diff import projection_diff
 
 from .conftest import single_scene
+from conftest import confirm_equal
 
 
 def test_a_calibration_against_itself_differs_by_nothing(single_result):

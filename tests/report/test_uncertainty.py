@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 import planecal
-from conftest import confirm_equal
 from planecal.report.uncertainty import ProjectionUncertainty, monte_carlo_projection, reproject, rms_stdev
 from planecal.solvers.reconstruct import NoObservationsError, rebuild_bundle
 
 from .conftest import single_scene
+from conftest import confirm_equal
 
 PIXELS = np.array([[320.0, 240.0], [120.0, 100.0], [540.0, 400.0], [60.0, 420.0]])
 

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 import planecal
-from conftest import confirm_equal
 from planecal.models import Camera
 from planecal.optim.lm import schur_covariance
 from planecal.sim.scene import planar_grid, random_views, synthesize
 from planecal.solvers.reconstruct import NoObservationsError, rebuild_bundle
+
+from conftest import confirm_equal
 
 CAM = Camera("opencv5", np.array([600.0, 602.0, 330.0, 245.0, 0.0, -0.2, 0.05, 0.0, 0.0, 0.0]), (640, 480))
 BOARD = planar_grid(8, 6, 30.0)

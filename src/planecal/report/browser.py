@@ -30,7 +30,8 @@ class BrowserRun:
     """What Chromium made of a page: the serialised DOM, its console messages, whether the network was cut.
 
     ``console`` holds every message the page wrote to the console (Chromium logs them all at one
-    level, so errors, CSP violations and plain logs are not told apart: a report writes none).
+    level, so errors, CSP violations and plain logs are not told apart: a report writes none);
+    messages of Chromium's own ``chrome://`` pages are left out.
     """
 
     dom: str
@@ -98,5 +99,6 @@ def open_in_chromium(page: str | os.PathLike, *, screenshot: str | os.PathLike |
             raise PlanecalError(f"chromium did not finish loading {page} in {timeout:g} s") from None
     if p.returncode != 0 or "<body" not in p.stdout:
         raise PlanecalError(f"chromium could not load {page}: {p.stderr.strip()[-200:]}")
-    console = [line for line in p.stderr.splitlines() if "CONSOLE" in line]
+    # the page's messages; Chromium's own pages (chrome://...) log a few of their own
+    console = [line for line in p.stderr.splitlines() if "CONSOLE" in line and "source: chrome://" not in line]
     return BrowserRun(p.stdout, console, bool(prefix))

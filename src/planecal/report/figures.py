@@ -24,6 +24,12 @@ MAX_ARROWS = 2500
 """Residual vectors drawn one by one up to this count; beyond, mean vectors per image cell."""
 MAX_POINTS = 20000
 """Observation points drawn one by one up to this count; beyond, only the count map."""
+MAX_BARS = 150
+"""Bars drawn one by one up to this count; beyond, one filled step curve."""
+MAX_OVERLAY = 3000
+"""Observed points drawn over a map (evenly subsampled beyond this count)."""
+MAX_BOARDS_3D = 150
+"""Board outlines drawn in 3-D (evenly subsampled beyond this count)."""
 
 _COUNTER = itertools.count()
 
@@ -95,8 +101,14 @@ def bars(labels, values, *, ylabel: str, title: str, highlight: int = 5, width: 
     fig = _figure(width, 3.2)
     ax = fig.add_subplot()
     worst = set(np.argsort(-np.nan_to_num(values, nan=-1))[: min(highlight, n)].tolist())
-    colors = ["tab:red" if i in worst else "tab:blue" for i in range(n)]
-    ax.bar(np.arange(n), values, color=colors, width=0.8 if n < 200 else 1.0)
+    if n <= MAX_BARS:
+        colors = ["tab:red" if i in worst else "tab:blue" for i in range(n)]
+        ax.bar(np.arange(n), values, color=colors, width=0.8)
+    else:  # one artist for many bars
+        x = np.arange(n)
+        ax.fill_between(x, 0, np.nan_to_num(values), step="mid", color="tab:blue", lw=0, rasterized=True)
+        w = sorted(worst)
+        ax.plot(w, values[w], "v", color="tab:red", ms=4)
     if n <= 40:
         ax.set_xticks(np.arange(n), [str(s) for s in labels], rotation=60, ha="right", fontsize=7)
     else:
@@ -148,9 +160,9 @@ def residual_views(views, image_size, *, title: str) -> str:
     for i, (name, pts, res, rms) in enumerate(views):
         ax = fig.add_subplot(rows, cols, i + 1)
         _image_axes(ax, image_size, f"{name}: RMS {rms:.3f} px")
-        ax.plot(pts[:, 0], pts[:, 1], ".", ms=1.5, color="0.5")
+        ax.plot(pts[:, 0], pts[:, 1], ".", ms=1.5, color="0.5", rasterized=len(pts) > 500)
         ax.quiver(pts[:, 0], pts[:, 1], res[:, 0] * scale, res[:, 1] * scale, angles="xy", scale_units="xy",
-                  scale=1.0, color="tab:red", width=0.004)
+                  scale=1.0, color="tab:red", width=0.004, rasterized=len(pts) > 500)
         ax.tick_params(labelsize=6)
         ax.xaxis.label.set_size(7)
         ax.yaxis.label.set_size(7)
@@ -185,7 +197,7 @@ def residuals_pooled(pts, res, image_size, *, title: str) -> str:
         scale = _arrow_scale(res, image_size)
         _image_axes(ax, image_size, f"{title}: {len(pts)} residuals, magnified {scale:.3g} x")
         ax.quiver(pts[:, 0], pts[:, 1], res[:, 0] * scale, res[:, 1] * scale, angles="xy", scale_units="xy",
-                  scale=1.0, color="tab:red", width=0.002)
+                  scale=1.0, color="tab:red", width=0.002, rasterized=len(pts) > 1000)
     else:
         U, V, means, cnt, (nx, ny) = _cell_means(pts, np.column_stack([res, np.sum(res * res, 1)]), image_size)
         rms = np.sqrt(means[:, 2]).reshape(ny, nx)
@@ -237,10 +249,11 @@ def coverage(pts, image_size, *, title: str, outlines=None) -> str:
     fig.colorbar(im, ax=ax, shrink=0.8, label="observed points per cell")
     _image_axes(ax, image_size, f"{title}: {len(pts)} points, {frac:.0%} of the {nx} x {ny} cells observed")
     if outlines is not None and len(outlines) <= 60:
-        for o in outlines:
-            ax.plot(np.append(o[:, 0], o[0, 0]), np.append(o[:, 1], o[0, 1]), "-", lw=0.6, color="tab:blue")
+        from matplotlib.collections import LineCollection
+
+        ax.add_collection(LineCollection([np.vstack([o, o[:1]]) for o in outlines], lw=0.6, color="tab:blue"))
     if len(pts) <= MAX_POINTS:
-        ax.plot(pts[:, 0], pts[:, 1], ".", ms=1.2, color="k")
+        ax.plot(pts[:, 0], pts[:, 1], ".", ms=1.2, color="k", rasterized=len(pts) > 1000)
     return svg(fig)
 
 
@@ -294,8 +307,8 @@ def scalar_map(grid, values, image_size, *, title: str, label: str, points=None,
                         linewidths=0.6)
         ax.clabel(cs, fontsize=6, fmt="%.2g")
     if points is not None and len(points):
-        p = points if len(points) <= MAX_POINTS else points[:: len(points) // MAX_POINTS + 1]
-        ax.plot(p[:, 0], p[:, 1], ".", ms=0.8, color="r", alpha=0.5)
+        p = points if len(points) <= MAX_OVERLAY else points[:: len(points) // MAX_OVERLAY + 1]
+        ax.plot(p[:, 0], p[:, 1], ".", ms=0.8, color="r", alpha=0.5, rasterized=len(p) > 500)
     _image_axes(ax, image_size, title)
     return svg(fig)
 
@@ -326,6 +339,12 @@ def scene_3d(boards, cameras, *, title: str, unit: str) -> str:
     ``(name, R, t)`` with ``cam_from_plot_frame`` poses. The plot frame is the camera frame (single
     camera), the rig frame or the world frame; it is drawn with its z axis forward and -y up.
     """
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    n_boards = len(boards)
+    if n_boards > MAX_BOARDS_3D:
+        boards = [boards[i] for i in np.linspace(0, n_boards - 1, MAX_BOARDS_3D).round().astype(int)]
+        title = f"{title} ({len(boards)} of {n_boards} drawn)"
     fig = _figure(10.0, 4.8)
     pts = np.concatenate([b for b in boards] + [np.array([-R.T @ t for _, R, t in cameras])])
     span = float(np.max(np.ptp(pts, axis=0))) if len(pts) > 1 else 1.0
@@ -335,8 +354,8 @@ def scene_3d(boards, cameras, *, title: str, unit: str) -> str:
     mid, r = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 1e-9)
     for k, (elev, azim, name) in enumerate(((20, -60, "oblique view"), (89, -90, "from above (x-z plane)"))):
         ax = fig.add_subplot(1, 2, k + 1, projection="3d")
-        for b in boards:
-            ax.plot(*_up(np.vstack([b, b[:1]])).T, color="tab:blue", lw=0.6, alpha=0.7)
+        ax.add_collection3d(Line3DCollection([_up(np.vstack([b, b[:1]])) for b in boards], colors="tab:blue",
+                                             linewidths=0.6, alpha=0.7))
         for i, (cname, R, t) in enumerate(cameras):
             _frustum(ax, R, t, 0.05 * span, colors[i % len(colors)], cname)
         ax.view_init(elev=elev, azim=azim)

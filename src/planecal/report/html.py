@@ -31,7 +31,8 @@ from .diff import image_grid
 from .summary import format_calibration, format_rig, format_value
 from .uncertainty import ProjectionUncertainty
 
-__all__ = ["render_report", "write_report", "render_diff_page", "diff_rows", "report_sections", "SINGLE_SECTIONS", "RIG_SECTIONS",
+__all__ = ["render_report", "write_report", "render_diff_page", "diff_rows", "report_sections", "SINGLE_SECTIONS",
+           "RIG_SECTIONS",
            "TWOPLANE_SECTIONS", "WORST_VIEWS"]
 
 WORST_VIEWS = 6

@@ -168,7 +168,8 @@ def twoplane_diagnostics(cam, *, distance: float | None = None, trials: int = 40
         note = ("no projection uncertainty: the implicit model's uncertainty comes from re-fitting its saved "
                 "calibration planes, which this file does not hold")
     mappings = []
-    for name, m in (("A (image -> plane 1)", cam.A), ("B (image -> plane 2)", cam.B), ("Bbar (plane 2 -> image)", cam.Bbar)):
+    for name, m in (("A (image -> plane 1)", cam.A), ("B (image -> plane 2)", cam.B),
+                    ("Bbar (plane 2 -> image)", cam.Bbar)):
         mappings.append((name, [[n, *(f"{c:.6g}" for c in m.coef[:, i])]
                                 for i, n in enumerate(monomial_names(m.order, "s_u", "s_v"))]))
     if cam.Abar is not None:

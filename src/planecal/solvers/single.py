@@ -65,7 +65,8 @@ def _namer(names: dict[str, str] | None):
     return lambda key: words.get(key, key)
 
 
-def parse_terms(distortion: Sequence[str] | str | None, *, names: dict[str, str] | None = None) -> tuple[str, ...] | None:
+def parse_terms(distortion: Sequence[str] | str | None, *,
+                names: dict[str, str] | None = None) -> tuple[str, ...] | None:
     """Distortion term names from a sequence or a comma-separated string; None stays None.
 
     ``"none"`` (alone) or an empty sequence is the empty list, a pure pinhole; an empty string is

@@ -1,0 +1,111 @@
+"""`planecal report`, `show` and `diff`, run as the real command on the OpenCV sample images."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import pytest
+
+from .conftest import refused
+from conftest import DATA
+from conftest import run_cli as run
+
+LEFT = sorted(str(p) for p in (DATA / "opencv_stereo_chessboard").glob("left*.jpg"))
+
+
+@pytest.fixture(scope="module")
+def sample(tmp_path_factory):
+    """The OpenCV sample camera calibrated from all its left images, and from two disjoint halves."""
+    d = tmp_path_factory.mktemp("sample")
+    out = {}
+    for name, files in (("all", LEFT), ("even", LEFT[0::2]), ("odd", LEFT[1::2])):
+        code, stdout, err = run("calibrate", *files, "--target", "chessboard:9x6:30mm", "-o", d / f"{name}.json")
+        assert code == 0, err
+        out[name] = (d / f"{name}.json", stdout)
+    code, _, err = run("detect", *LEFT[:4], "--target", "chessboard:9x6:30mm", "-o", d / "obs.json", "-q")
+    assert code == 0, err
+    out["obs"] = (d / "obs.json", "")
+    return d, out
+
+
+def test_report_writes_one_page_with_every_section(sample):
+    d, files = sample
+    out = d / "report.html"
+    code, stdout, err = run("report", files["all"][0], "-o", out)
+    assert code == 0, err
+    html = out.read_text()
+    for name in ("summary", "parameters", "view-errors", "residuals-per-view", "residuals-pooled", "histogram",
+                 "coverage", "distortion", "uncertainty", "poses"):
+        assert f'data-section="{name}"' in html
+    assert not re.findall(r'(?:src|href)\s*=\s*["\']https?:', html)
+    assert f"-> {out}" in stdout
+
+
+def test_show_reprints_the_summary_of_calibrate(sample):
+    _, files = sample
+    path, printed = files["all"]
+    code, stdout, err = run("show", path)
+    assert code == 0, err
+    assert stdout.strip() == printed.replace(f"-> {path}", "").strip()
+
+
+def test_show_of_observations_and_of_an_intrinsics_file(sample, tmp_path):
+    _, files = sample
+    code, stdout, _ = run("show", files["obs"][0])
+    assert code == 0 and "4 views" in stdout
+    code, _, err = run("export", files["all"][0], "--format", "json", "-o", tmp_path / "k.json")
+    assert code == 0, err
+    code, stdout, _ = run("show", tmp_path / "k.json")
+    assert code == 0 and "intrinsics: model opencv5" in stdout and "fx" in stdout
+
+
+def test_diff_of_two_halves_prints_the_difference_beside_the_prediction(sample, tmp_path):
+    _, files = sample
+    page = tmp_path / "diff.html"
+    code, stdout, err = run("diff", files["even"][0], files["odd"][0], "-o", page)
+    assert code == 0, err
+    assert "predicted" in stdout and "where both observed" in stdout and "fitted rotation" in stdout
+    centre = re.search(r"at the image centre \(\d+, \d+\)\s+([\d.e+-]+)\s+([\d.e+-]+)", stdout)
+    diff, pred = float(centre.group(1)), float(centre.group(2))
+    assert 0 <= diff < 1.0 and 0 < pred < 1.0
+    assert 'data-section="diff-map"' in page.read_text()
+
+
+def test_report_of_a_file_that_is_no_result_is_refused(sample, tmp_path):
+    _, files = sample
+    out = tmp_path / "r.html"
+    err = refused("report", files["obs"][0], "-o", out, needles=["observations file", "calibrate it first"])
+    assert len([line for line in err.splitlines() if line.startswith("error:")]) == 1
+    assert not out.exists()
+    junk = tmp_path / "junk.json"
+    junk.write_text(json.dumps({"hello": 1}))
+    refused("report", junk, "-o", out, needles=["unknown format"])
+    assert not out.exists()
+
+
+def test_report_into_a_missing_folder_is_refused(sample, tmp_path):
+    _, files = sample
+    refused("report", files["all"][0], "-o", tmp_path / "nowhere" / "r.html", needles=["does not exist"])
+    assert not (tmp_path / "nowhere").exists()
+
+
+def test_report_does_not_overwrite_without_force(sample, tmp_path):
+    _, files = sample
+    out = tmp_path / "r.html"
+    out.write_text("keep")
+    refused("report", files["all"][0], "-o", out, needles=["exists"])
+    assert out.read_text() == "keep"
+
+
+def test_diff_bad_inputs(sample, tmp_path):
+    _, files = sample
+    refused("diff", files["all"][0], files["obs"][0], needles=["observations file"])
+    refused("diff", files["all"][0], str(files["all"][0]) + ":left", needles=["single-camera result has no camera"])
+    refused("diff", files["all"][0], files["odd"][0], "--grid", "1x5", needles=["--grid"])
+    other = tmp_path / "other.json"
+    d = json.loads(files["all"][0].read_text())
+    d.pop("observations")
+    d["camera"]["image_size"] = [1280, 960]
+    other.write_text(json.dumps(d))
+    refused("diff", files["all"][0], other, needles=["different image sizes"])

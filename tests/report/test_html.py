@@ -1,0 +1,92 @@
+"""The HTML report (src/planecal/report/html.py): every section of every kind of result, no network
+reference, aggregation for many views, older files without observations."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+import planecal
+from planecal.report.html import RIG_SECTIONS, SINGLE_SECTIONS, TWOPLANE_SECTIONS, render_report, write_report
+
+
+def _sections(html: str) -> dict[str, str]:
+    parts = re.split(r'(?=<section id=")', html)
+    out = {}
+    for p in parts[1:]:
+        name = re.match(r'<section id="([^"]+)"', p).group(1)
+        out[name] = p[: p.index("</section>")]
+    return out
+
+
+def _check_page(html: str, expected: list[str]) -> dict[str, str]:
+    assert html.startswith("<!DOCTYPE html>")
+    assert "default-src 'none'" in html  # the page may not load anything
+    assert not re.findall(r'(?:src|href)\s*=\s*["\'](?:https?:)?//', html), "a network reference"
+    assert "<script src" not in html and "<link" not in html
+    secs = _sections(html)
+    assert list(secs) == expected
+    for name, body in secs.items():
+        assert re.search(r"<svg|<table|<pre|class=\"note\"", body), f"section {name} is empty"
+    return secs
+
+
+def test_single_camera_report_has_every_section_with_a_figure(single_result):
+    secs = _check_page(render_report(single_result), SINGLE_SECTIONS)
+    for name in SINGLE_SECTIONS[1:]:
+        if name != "parameters":
+            assert "<svg" in secs[name], name
+    assert "k1" in secs["parameters"] and "correlation" in secs["parameters"]
+    assert "worst views" in secs["view-errors"]
+
+
+def test_rig_report_has_the_rig_sections(rig_result):
+    secs = _check_page(render_report(rig_result), RIG_SECTIONS)
+    for name in ("camera-errors", "frame-errors", "rig-top-view", "uncertainty", "coverage"):
+        assert "<svg" in secs[name], name
+    assert "1-sigma ellipses" in secs["rig-top-view"]
+    for cam in rig_result.cameras:
+        assert cam in secs["uncertainty"]
+
+
+def test_twoplane_report_has_every_section(twoplane_camera):
+    secs = _check_page(render_report(twoplane_camera, bootstrap_trials=8), TWOPLANE_SECTIONS)
+    assert "<svg" in secs["uncertainty"] and "re-fits" in secs["uncertainty"]
+    assert "centre X" in secs["parameters"] and "±" in secs["parameters"]
+
+
+def test_result_without_observations_still_reports_and_says_why(single_result):
+    d = single_result.to_dict()
+    del d["observations"]
+    old = planecal.CalibrationResult.from_dict(d)
+    secs = _check_page(render_report(old), SINGLE_SECTIONS)
+    for name in ("coverage", "uncertainty", "residuals-pooled"):
+        assert "does not hold" in secs[name] and "<svg" not in secs[name]
+
+
+def test_many_views_are_aggregated(tmp_path):
+    """600 views: the report stays one page of bounded size (aggregated residuals and coverage)."""
+    from planecal.sim.scene import random_views, synthesize
+
+    from .conftest import BOARD, CAMERA
+
+    rng = np.random.default_rng(8)
+    poses = random_views(rng, 600, CAMERA, BOARD, distance=(350.0, 600.0))
+    res = planecal.calibrate(synthesize(CAMERA, poses, BOARD, 0.2, rng), distortion="k1,k2,p1,p2")
+    path = write_report(res, tmp_path / "big.html")
+    html = path.read_text()
+    secs = _check_page(html, SINGLE_SECTIONS)
+    assert len(html) < 6_000_000
+    assert "mean vector per cell" in secs["residuals-pooled"]
+    assert "the 6 worst of 600 views" in secs["residuals-per-view"]
+
+
+def test_not_a_result_is_refused(tmp_path):
+    with pytest.raises(planecal.InputError, match="not a calibration result"):
+        render_report(planecal.Camera("pinhole", np.array([500.0, 500.0, 320.0, 240.0, 0.0]), (640, 480)))
+    with pytest.raises(planecal.InputError, match="distance"):
+        from .conftest import single_scene
+
+        render_report(planecal.calibrate(single_scene(3)[1]), distance=-5.0)
