@@ -109,3 +109,18 @@ def test_diff_bad_inputs(sample, tmp_path):
     d["camera"]["image_size"] = [1280, 960]
     other.write_text(json.dumps(d))
     refused("diff", files["all"][0], other, needles=["different image sizes"])
+
+
+def test_report_without_matplotlib_names_the_extra(sample, tmp_path):
+    """Without the report extra: one line naming it, exit 2, nothing written."""
+    import subprocess
+    import sys
+
+    _, files = sample
+    out = tmp_path / "r.html"
+    code = ("import sys; sys.modules['matplotlib'] = None; from planecal.cli.main import main; "
+            f"sys.exit(main(['report', {str(files['all'][0])!r}, '-o', {str(out)!r}]))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 2, p.stderr
+    assert "need matplotlib (planecal's 'report' extra)" in p.stderr and "pip install 'planecal[report]'" in p.stderr
+    assert "Traceback" not in p.stderr and not out.exists()

@@ -45,7 +45,7 @@ def require_matplotlib():
         from matplotlib.figure import Figure  # noqa: F401
     except ImportError:
         raise MissingDependencyError(
-            "the HTML report and the diff map need matplotlib, which is not installed",
+            "the HTML report and the diff map need matplotlib (planecal's 'report' extra), which is not installed",
             hint="pip install 'planecal[report]'",
         ) from None
     return matplotlib
