@@ -74,10 +74,16 @@ def twoplane():
     return planecal.calibrate_twoplane(obs.subset(keep)).camera
 
 
-def screenshot(html_path: Path, png: Path, height: int = 2600) -> None:
+def screenshot(html_path: Path, png: Path, height: int = 2600, hide: tuple[str, ...] = ()) -> None:
+    """A screenshot of the top of the page, optionally with some sections hidden (a copy is shot)."""
     from PIL import Image
 
     raw = png.with_suffix(".raw.png")
+    if hide:
+        css = "".join(f"#{h}{{display:none}}" for h in hide)
+        shown = html_path.with_name(html_path.stem + ".shown.html")
+        shown.write_text(html_path.read_text().replace("</style>", css + "</style>", 1))
+        html_path = shown
     run = open_in_chromium(html_path, screenshot=raw, window=(1400, height))
     if run.console:
         sys.exit(f"console messages in {html_path}: {run.console[:2]}")
@@ -180,7 +186,8 @@ def main() -> int:
         with tempfile.TemporaryDirectory() as tmp:
             for kind, res in (("single", single), ("rig", rig), ("twoplane", twoplane())):
                 page = write_report(res, Path(tmp) / f"{kind}.html")
-                screenshot(page, FIG / f"report_{kind}.png")
+                # for the rig, its own sections (per camera, per frame) rather than its parameter tables
+                screenshot(page, FIG / f"report_{kind}.png", hide=("parameters",) if kind == "rig" else ())
     diff_experiment(left, not a.skip_screenshots)
     mc_synthetic(a.trials)
     mc_bootstrap(single, "OpenCV sample camera (13 left images)", a.trials, distances=(None, 400.0))

@@ -124,3 +124,29 @@ def test_report_without_matplotlib_names_the_extra(sample, tmp_path):
     assert p.returncode == 2, p.stderr
     assert "need matplotlib (planecal's 'report' extra)" in p.stderr and "pip install 'planecal[report]'" in p.stderr
     assert "Traceback" not in p.stderr and not out.exists()
+
+
+def test_show_of_rig_and_two_plane_results(tmp_path, measuring_rig):
+    import numpy as np
+
+    import planecal
+    from planecal.sim.experiments.weima1994 import VARIANTS, simulate_replica
+
+    rig_path, names, _ = measuring_rig
+    code, stdout, err = run("show", rig_path)
+    assert code == 0 and "rig of 2 cameras" in stdout and f"camera {names[1]}" in stdout, err
+    rep = simulate_replica(VARIANTS["radial"], np.random.default_rng(5))
+    obs = rep.observations["left"]
+    keep = [i for i, v in enumerate(obs.views) if v.name in ("Dis36", "Dis71")]
+    res = planecal.calibrate_twoplane(obs.subset(keep))
+    path = res.camera.save(tmp_path / "tp.json")
+    code, stdout, err = run("show", path)
+    assert code == 0, err
+    from planecal.cli.twoplane import format_twoplane
+
+    assert stdout.strip() == format_twoplane(res).strip()  # the summary calibrate-twoplane printed
+    d = json.loads(path.read_text())
+    del d["observations"]  # a file of an older planecal
+    (tmp_path / "old.json").write_text(json.dumps(d))
+    code, stdout, err = run("show", tmp_path / "old.json")
+    assert code == 0 and "holds no observations" in stdout, err
