@@ -185,3 +185,15 @@ def test_singular_problem_is_reported(rng):
     prob = BundleProblem(cams, vc, vf, img, np.ones(img.shape[:2], bool), obj)
     with pytest.raises(ConvergenceError, match="singular|not unique|too few"):
         solve_bundle(prob, truth, param_labels=list(m.param_names))
+
+
+def test_a_non_positive_focal_length_is_degenerate_not_a_camera():
+    from planecal import DegenerateGeometryError
+    from planecal.solvers.bundle import BundleState, _check_focal_lengths
+
+    st = BundleState([np.array([-800.0, 800.0, 320.0, 240.0, 0.0])], np.eye(3)[None], np.zeros((1, 3)),
+                     np.eye(3)[None], np.zeros((1, 3)), np.zeros((0, 3)))
+    with pytest.raises(DegenerateGeometryError, match="non-positive focal length .*fx = -800"):
+        _check_focal_lengths(st, None)
+    st.params[0][0] = 800.0
+    _check_focal_lengths(st, None)

@@ -347,6 +347,56 @@ def test_too_few_poses_and_bad_arguments():
         calibrate_rig([1, 2])
 
 
+def test_cameras_that_disagree_on_the_board_are_refused():
+    """Issue 7: the same point ids with different object coordinates in two cameras (here
+    the board of camera cam2 described at twice its size) calibrated with exit 0 and a wrong
+    rig; now refused, naming the id, the cameras and the views (one check with the single
+    camera's board_index)."""
+    obs = _paper_obs()
+    cams = {}
+    for n, o in obs.cameras.items():
+        s = 2.0 if n == "cam2" else 1.0
+        cams[n] = Observations(o.image_size, [View(v.name, s * v.object_points, v.image_points, np.arange(len(v)))
+                                              for v in o.views])
+    with pytest.raises(InputError, match=r"board point id 0 has object coordinates .* in camera 'cam1', "
+                       r"view '001' but .* in camera 'cam2', view '001'") as exc:
+        calibrate_rig(cams)
+    assert "same board" in exc.value.hint
+    for method in ("smz",):
+        with pytest.raises(InputError, match="board point id"):
+            calibrate_rig(cams, method=method)
+    # consistent ids are accepted (and give the same result as coordinates without ids)
+    same = {n: Observations(o.image_size, [View(v.name, v.object_points, v.image_points, np.arange(len(v)))
+                                           for v in o.views]) for n, o in obs.cameras.items()}
+    a = calibrate_rig(same, distortion="none", refine=False)
+    b = calibrate_rig(obs, distortion="none", refine=False)
+    confirm_equal(a.cameras["cam2"].K, b.cameras["cam2"].K, atol=0, what="ids or coordinates")
+
+
+def test_rig_result_with_far_too_large_residuals_carries_warnings(tmp_path):
+    """Issue 7: 8 px noise (RMS ~11 px) is not detector noise; every camera's result says so,
+    in the result, its file and the summary. The noise-free rig has no warning."""
+    from planecal.report.summary import format_rig
+
+    obs = _paper_obs()
+    assert calibrate_rig(obs, distortion="none", refine=False).warnings == []
+    rng = np.random.default_rng(5)
+    cams = {}
+    for n, o in obs.cameras.items():
+        views = []
+        for v in o.views:
+            img = v.image_points + rng.normal(0, 8.0, v.image_points.shape)
+            keep = np.all((img > 0) & (img < 511), axis=1)
+            views.append(View(v.name, v.object_points[keep], img[keep]))
+        cams[n] = Observations(o.image_size, views)
+    res = calibrate_rig(cams, distortion="none")
+    rms_warn = [w for w in res.warnings if "reprojection RMS" in w]
+    assert [w.split(":")[0] for w in rms_warn] == ["camera 'cam1'", "camera 'cam2'", "camera 'cam3'"]
+    assert format_rig(res).count("WARNING: ") == len(res.warnings)
+    back = RigResult.load(res.save(tmp_path / "rig.json"))
+    assert back.warnings == res.warnings
+
+
 def test_accepts_dict_and_rig_observations():
     obs = _paper_obs()
     a = calibrate_rig(obs, distortion="none", refine=False)

@@ -158,12 +158,27 @@ def _check_options(a) -> list[tuple[str, list[str]]]:
     return specs
 
 
+def calibrate_rig_from_args(a, rig_obs):
+    """``calibrate_rig`` with the options of ``planecal calibrate-rig`` (also used by ``planecal batch``).
+
+    The result records the board unit when every camera's observations agree on one.
+    """
+    from ..solvers.rig import calibrate_rig
+
+    kw = model_kwargs(a, skew_default=True)
+    res = calibrate_rig(rig_obs, reference=a.reference, method=a.method,
+                        refine=True if a.refine is None else a.refine, **kw)
+    units = {o.units for o in rig_obs.cameras.values()}
+    if len(units) == 1 and None not in units:
+        res.options.setdefault("units", units.pop())
+    return res
+
+
 @command("calibrate-rig", _setup)
 def cmd_calibrate_rig(a) -> int:
     """Calibrate a camera rig (factorisation of homographies + joint refinement, Ueshiba & Tomita 2003)."""
     from ..observations import RigObservations
     from ..report.summary import format_rig
-    from ..solvers.rig import calibrate_rig
 
     specs = _check_options(a)
     inputs = [a.observations] + [f for _, files in specs for f in files]
@@ -176,12 +191,7 @@ def cmd_calibrate_rig(a) -> int:
         rig_obs = rig_observations_from_images(a.camera, a.target, quiet=a.quiet)
         if a.save_observations:  # written as soon as detected: a calibration that fails keeps them
             rig_obs.save(a.save_observations, force=a.force)
-    kw = model_kwargs(a, skew_default=True)
-    res = calibrate_rig(rig_obs, reference=a.reference, method=a.method,
-                        refine=True if a.refine is None else a.refine, **kw)
-    units = {o.units for o in rig_obs.cameras.values()}
-    if len(units) == 1 and None not in units:
-        res.options.setdefault("units", units.pop())
+    res = calibrate_rig_from_args(a, rig_obs)
     res.save(a.output, force=a.force)
     if not a.quiet:
         print(format_rig(res))

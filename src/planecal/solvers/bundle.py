@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse
 
-from .._errors import ConvergenceError, InputError
+from .._errors import ConvergenceError, DegenerateGeometryError, InputError
 from ..geometry.rotation import R_from_rotvec
 from ..models.base import CameraModel
 from ..optim.lm import LMOptions, LMResult, SchurSystem, levenberg_marquardt, schur_covariance
@@ -640,6 +640,8 @@ def solve_bundle(
     opt = options or LMOptions()
     opt.redundancy = problem.redundancy
     lm = levenberg_marquardt(problem, state, opt)
+    if raise_on_singular:
+        _check_focal_lengths(lm.state, param_labels)
     if "not positive definite" in lm.stop_reason and raise_on_singular:
         raise ConvergenceError(
             "the bundle adjustment's normal equations are singular: " + _null_message(problem, lm, param_labels),
@@ -662,6 +664,21 @@ def solve_bundle(
     return BundleSolution(
         lm.state, lm, res, sigma0, cov_r * s2, None if cov_e is None else cov_e * s2, rank_ok, null_vec, problem
     )
+
+
+def _check_focal_lengths(state: BundleState, labels: list[str] | None) -> None:
+    """A solution with a non-positive focal length is no camera: the views do not determine it.
+
+    (Every model's parameters start with ``fx fy``, docs of :mod:`planecal.models.base`.)
+    """
+    for c, p in enumerate(state.params):
+        if not (p[0] > 0 and p[1] > 0):
+            who = "" if len(state.params) == 1 else f" of camera {c}"
+            raise DegenerateGeometryError(
+                f"the bundle adjustment reached a non-positive focal length{who} (fx = {p[0]:.4g}, fy = {p[1]:.4g}): "
+                "the views do not determine the camera",
+                hint="add views tilted 20-45 degrees in varied directions, or start from known intrinsics",
+            )
 
 
 def _describe_null(null_vec, labels) -> str:

@@ -58,13 +58,13 @@ from ..models.base import get_model
 from ..models.camera import Camera, PosedCamera
 from ..observations import RIG_FORMAT as RIG_OBSERVATIONS_FORMAT
 from ..observations import VERSION as OBSERVATIONS_VERSION
-from ..observations import Observations, RigObservations, View
+from ..observations import Observations, RigObservations
 from ..optim.lm import LMOptions
 from ..optim.loss import make_loss
 from .bundle import BundleProblem, BundleSolution, BundleState, solve_bundle
 from .factorization import FactorizationResult, _rq_camera, factorize_homographies, image_normalizer
 from .plane_pose import poses_from_homographies, relative_pose_average
-from .results import write_result_json
+from .results import quality_warnings, write_result_json
 from .single import check_common_options, check_fix, check_views, select_model
 from .smz import average_poses, camera_block, smz_initialize
 from .zhang_iac import zhang_intrinsics
@@ -249,6 +249,9 @@ class RigResult:
         ``"factorization"`` or ``"smz"``.
     board, board_std
         Refined board points and their standard deviations (board refinement), else None.
+    warnings
+        Reasons not to trust the numbers although the refinement converged, per camera
+        (:func:`~planecal.solvers.results.quality_warnings`); saved in the file.
     observations
         The rig observations the result was computed from, saved in the file so that everything
         in the result can be recomputed from it (residual vectors at their image positions,
@@ -277,6 +280,7 @@ class RigResult:
     method: str = "factorization"
     board: np.ndarray | None = None
     board_std: np.ndarray | None = None
+    warnings: list[str] = field(default_factory=list)
     observations: RigObservations | None = None
 
     # ------------------------------------------------------------------ convenience
@@ -348,6 +352,7 @@ class RigResult:
             "initial": self.initial,
             "outliers": [list(o) for o in self.outliers],
             "options": self.options,
+            "warnings": list(self.warnings),
         }
         if self.board is not None:
             d["board"] = {"points": self.board.tolist(), "std": self.board_std.tolist()}
@@ -395,6 +400,7 @@ class RigResult:
                 method=str(d.get("method", "factorization")),
                 board=None if board is None else np.asarray(board["points"], dtype=np.float64),
                 board_std=None if board is None else np.asarray(board["std"], dtype=np.float64),
+                warnings=[str(w) for w in d.get("warnings", [])],  # absent in older files: none
                 observations=_embedded_rig_observations(d, where),
             )
         except (KeyError, TypeError, ValueError, IndexError) as exc:
@@ -489,6 +495,8 @@ def _prepare(rig: RigObservations) -> _RigData:
                 hint="check that camera's images (and the target description), or remove the camera",
             )
         check_views(o, where=f"camera {n!r}: ")
+    if all(v.ids is not None for o in obs for v in o.views):
+        rig.board_index()  # the cameras must agree on the board (same id, same coordinates)
     frames = rig.frames
     fi = {f: j for j, f in enumerate(frames)}
     C, F = len(names), len(frames)
@@ -1156,11 +1164,7 @@ def calibrate_rig(
     kw: dict = {}
     board = None
     if refine_board is not None:
-        tmp = Observations(
-            data.obs[0].image_size,
-            [View(f"{c}/{v.name}", v.object_points, v.image_points, v.ids) for c, v in zip(vc_list, views)],
-        )
-        board, index = tmp.board_index()
+        board, index = rig.board_index()  # views in the order of vc_list: cameras, then their views
         pidx = np.full(mask.shape, -1, dtype=np.int64)
         for i, ix in enumerate(index):
             pidx[i, : len(ix)] = ix
@@ -1259,6 +1263,13 @@ def _rig_cameras(data, problem, params, res, per_view, n_v, cam_rms, names, opti
     return out
 
 
+def _rig_warnings(cams: dict[str, RigCamera], data: _RigData) -> list[str]:
+    """:func:`~planecal.solvers.results.quality_warnings` of every camera, named."""
+    return [w for (n, c), o in zip(cams.items(), data.obs)
+            for w in quality_warnings(c.camera, c.std, c.rms, where=f"camera {n!r}: ",
+                                      points=np.concatenate([v.image_points for v in o.views]))]
+
+
 def _init_record(init: RigInit) -> dict:
     return dict(init.diagnostics)
 
@@ -1292,6 +1303,7 @@ def _result_unrefined(data, problem, state, names, ref_name, init, initial, opti
         outliers=[],
         options=options,
         method=method,
+        warnings=_rig_warnings(cams, data),
         observations=_observations_of(data),
     )
 
@@ -1346,6 +1358,7 @@ def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, opti
         outliers=outliers,
         options=options,
         method=method,
+        warnings=_rig_warnings(cams, data),
         observations=_observations_of(data),
     )
     if problem.board_free:
