@@ -10,6 +10,7 @@ Public API (everything documented in docs/):
   mrcal, COLMAP, ROS), :func:`load_camera` a camera from any of them (``PATH:NAME`` for one
   camera of a rig);
 * images: :func:`undistort_map` and :func:`rectify` (maps for every camera model);
+* diagnostics: :func:`projection_uncertainty` (docs/report.md);
 * errors: :class:`PlanecalError` and its subclasses.
 
 Conventions (pixel centres, frames, rotations, distortion): see :mod:`planecal.geometry`
@@ -33,6 +34,7 @@ from .io import load, load_camera, rectify
 from .models import Camera, available_models, get_model
 from .models.maps import undistort_map
 from .observations import Observations, RigObservations, View, load_observations
+from .report.uncertainty import projection_uncertainty
 from .solvers.measure import Measurement, measure
 from .solvers.results import CalibrationResult
 from .solvers.rig import RigResult, calibrate_rig
@@ -76,4 +78,5 @@ __all__ = [
     "measure",
     "rectify",
     "undistort_map",
+    "projection_uncertainty",
 ]

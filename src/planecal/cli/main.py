@@ -646,7 +646,7 @@ def _load_extensions() -> None:
     import importlib
 
     for mod in ("planecal.cli.rig", "planecal.cli.twoplane", "planecal.cli.simulate", "planecal.cli.batch",
-                "planecal.cli.images"):
+                "planecal.cli.images", "planecal.cli.report"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:
