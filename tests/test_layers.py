@@ -10,6 +10,7 @@ SRC = Path(__file__).resolve().parent.parent / "src" / "planecal"
 # low -> high; a module may import from its own layer or any lower one
 LAYERS = [
     {"_errors", "_util", "_perf", "_version"},
+    {"sources"},  # image files, folders, videos and the worker pool (imports only the layer below, numpy, cv2)
     {"geometry"},
     {"models"},
     {"optim"},

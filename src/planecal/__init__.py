@@ -11,7 +11,17 @@ Public API (everything documented in docs/):
 
 Conventions (pixel centres, frames, rotations, distortion): see :mod:`planecal.geometry`
 and docs/conventions.md.
+
+The names are imported on first use (PEP 562 module ``__getattr__``): ``import planecal`` itself
+loads only the errors and the version, so that the command line starts in a fraction of a second
+(``planecal --help`` needs neither numpy nor scipy); ``planecal.calibrate`` or
+``from planecal import calibrate`` imports the solver then.
 """
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
 
 from ._errors import (
     ConvergenceError,
@@ -25,16 +35,57 @@ from ._errors import (
 )
 from ._perf import tune_allocator as _tune_allocator
 from ._version import __version__
-from .geometry import Pose
-from .io.results import load
-from .models import Camera, available_models, get_model
-from .observations import Observations, RigObservations, View, load_observations
-from .solvers.measure import Measurement, measure
-from .solvers.results import CalibrationResult
-from .solvers.rig import RigResult, calibrate_rig
-from .solvers.single import calibrate
-from .solvers.twoplane import TwoPlaneCamera, TwoPlaneResult, calibrate_twoplane
-from .targets import Target, detect_images, parse_target
+
+# public name -> module that defines it
+_LAZY = {
+    "Pose": ".geometry",
+    "load": ".io.results",
+    "Camera": ".models",
+    "available_models": ".models",
+    "get_model": ".models",
+    "Observations": ".observations",
+    "RigObservations": ".observations",
+    "View": ".observations",
+    "load_observations": ".observations",
+    "Measurement": ".solvers.measure",
+    "measure": ".solvers.measure",
+    "CalibrationResult": ".solvers.results",
+    "RigResult": ".solvers.rig",
+    "calibrate_rig": ".solvers.rig",
+    "calibrate": ".solvers.single",
+    "TwoPlaneCamera": ".solvers.twoplane",
+    "TwoPlaneResult": ".solvers.twoplane",
+    "calibrate_twoplane": ".solvers.twoplane",
+    "Target": ".targets",
+    "detect_images": ".targets",
+    "parse_target": ".targets",
+}
+
+if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
+    from .geometry import Pose
+    from .io.results import load
+    from .models import Camera, available_models, get_model
+    from .observations import Observations, RigObservations, View, load_observations
+    from .solvers.measure import Measurement, measure
+    from .solvers.results import CalibrationResult
+    from .solvers.rig import RigResult, calibrate_rig
+    from .solvers.single import calibrate
+    from .solvers.twoplane import TwoPlaneCamera, TwoPlaneResult, calibrate_twoplane
+    from .targets import Target, detect_images, parse_target
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'planecal' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 _tune_allocator()
 

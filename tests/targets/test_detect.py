@@ -67,10 +67,10 @@ def test_chessboard_found_in_all_26_images(stereo):
     for name, d in stereo.detections.items():
         assert d.points.shape == (54, 2) and d.points.dtype == np.float64, name
         assert d.canonical and not d.mirrored, name
-        assert d.method.startswith("findChessboardCornersSB"), name
         assert 5 <= d.subpix_window <= 9, name
         assert np.all(_cross(d.points, CHESS) > 0), name  # right-handed board frame
-    assert all(d.method == "findChessboardCornersSB" for d in stereo.detections.values())
+    # the first, fast detector (classic, full size at 640 x 480) finds every board
+    assert all(d.method == "findChessboardCorners" for d in stereo.detections.values())
     obs = stereo.observations()
     assert isinstance(obs, Observations) and len(obs) == 26 and obs.image_size == (640, 480)
     assert obs.target == "chessboard:9x6:30mm" and obs.units == "mm" and obs.skipped == []
@@ -135,15 +135,19 @@ def test_turned_image_gives_the_same_physical_corners(stereo):
 
 def test_half_scale_corners_map_back_to_full_scale(stereo):
     """The half-scale attempt maps corners by u = 2 u' + 1/2 (2x2 pixel blocks, pixel centres)."""
-    from planecal.targets.detect import _chessboard_attempts
+    from planecal.targets.detect import _chessboard_attempts, _Levels, _to_level
 
-    label, find, must_refine = _chessboard_attempts("sb")[1]
-    assert label == "findChessboardCornersSB (half scale)" and must_refine
+    name, find, budget, mult = _chessboard_attempts("sb")[1]
+    assert name == "findChessboardCornersSB" and mult == 2
     errors = []
     for f in _files(STEREO, "left*.jpg"):
-        half = find(cv2.imread(str(f), cv2.IMREAD_GRAYSCALE), CHESS)
+        levels = _Levels(cv2.imread(str(f), cv2.IMREAD_GRAYSCALE))
+        assert levels.factor(budget) == 1
+        half = find(levels[2], CHESS)
         if half is None:
             continue
+        half = _to_level(half, 2, 1)
+        confirm_equal(half, 2 * find(levels[2], CHESS) + 0.5, atol=1e-12, what="u = 2 u' + 1/2")
         full = stereo.detections[f.name].points
         if np.linalg.norm(half[0] - full[0]) > np.linalg.norm(half[-1] - full[0]):
             half = half[::-1]
@@ -340,7 +344,11 @@ def test_rendered_chessboard_corner_accuracy(angles, rng):
     truth = apply_homography(H, t.object_points()[:, :2])
     img = _noisy(_render(H, size, t), rng, 2.0)
     d = detect(img, t)
-    assert d.found and d.canonical and d.method == "findChessboardCornersSB"
+    assert d.found and d.canonical and d.method == "findChessboardCorners"
+    # the refined corners do not depend on the detector that found the board
+    sb = detect(img, t, detector="sb")
+    assert sb.method == "findChessboardCornersSB"
+    confirm_equal(sb.points, d.points, atol=0.01, what="SB start vs classic start, refined")
     err = d.points - truth
     rms = np.sqrt(np.mean(np.sum(err**2, axis=1)))
     # measured: rms 0.030 - 0.034 px, largest error 0.07 px, mean (bias) below 0.004 px
@@ -467,7 +475,7 @@ def test_bad_file_lists(tmp_path):
         detect_images([], CHESS)
     with pytest.raises(InputError, match="does not exist"):
         detect_images([tmp_path / "nothing.jpg"], CHESS)
-    with pytest.raises(InputError, match="is a folder"):
+    with pytest.raises(InputError, match="holds no image files"):  # folders are read, but this one is empty
         detect_images([tmp_path], CHESS)
     (tmp_path / "a").mkdir()
     for d in (tmp_path, tmp_path / "a"):

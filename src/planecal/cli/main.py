@@ -120,8 +120,58 @@ def model_kwargs(a: argparse.Namespace) -> dict:
     ) | ({} if a.max_iterations is None else {"max_iterations": a.max_iterations})
 
 
-def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: int = 3):
-    """Observations from one observations file, or from images detected with --target."""
+def add_input_options(p: argparse.ArgumentParser, *, min_views: int | None = None) -> None:
+    """Options of the image inputs (images, folders, videos): ``--every``, ``-j`` [, ``--min-views``]."""
+    g = p.add_argument_group("image inputs (image files, folders of images, videos)")
+    g.add_argument("--every", type=int, default=1, metavar="N",
+                   help="videos: use every N-th frame (frames 0, N, 2N, ...; default 1, every frame)")
+    g.add_argument("-j", "--jobs", type=int, default=None, metavar="N",
+                   help="detect in N worker processes (default: one per core)")
+    if min_views is not None:
+        g.add_argument("--min-views", type=int, default=min_views, metavar="N",
+                       help=f"fewest images in which the target must be found (default {min_views})")
+
+
+def check_input_options(a: argparse.Namespace) -> None:
+    """Refuse out-of-range input options before any work."""
+    if a.every < 1:
+        raise InputError(f"--every must be at least 1 (the frame step of videos), got {a.every}",
+                         hint="--every 1 uses every frame, --every 10 every tenth")
+    if a.jobs is not None and a.jobs < 1:
+        raise InputError(f"-j/--jobs must be at least 1, got {a.jobs}", hint="omit it to use every core")
+    if getattr(a, "min_views", 1) < 1:
+        raise InputError(f"--min-views must be at least 1, got {a.min_views}")
+
+
+def cli_hint(hint: str | None) -> str | None:
+    """An API hint with the API argument names replaced by the CLI's option names."""
+    return None if hint is None else hint.replace("min_views=", "--min-views ")
+
+
+def scan_inputs(inputs: list[str], target, *, quiet: bool, label: str = "detecting", every: int = 1,
+                jobs: int | None = None):
+    """Detect ``target`` in images, folders and videos (progress bar, warnings, skipped list).
+
+    Detection always runs in worker processes (``jobs`` of them, default one per core), so that
+    Ctrl-C ends the run at once even while OpenCV works.
+    """
+    from ..sources import resolve_jobs
+    from ..targets import scan_images
+
+    bar = ProgressBar(label, quiet)
+    scan = scan_images(inputs, target, progress=bar, warn=lambda m: eprint(f"warning: {m}"), every=every,
+                       jobs=resolve_jobs(jobs))
+    missing = scan.not_found  # unreadable files were warned about one by one
+    if missing and not quiet:
+        prefix = "" if label == "detecting" else label.removesuffix("detecting").rstrip(": ") + ": "
+        eprint(f"{prefix}target not found in {len(missing)} image(s), skipped: {', '.join(missing)}")
+    return scan
+
+
+def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: int = 3, *, every: int = 1,
+                jobs: int | None = None):
+    """Observations from one observations file, or from images, folders and videos detected with --target."""
+    from .._errors import DetectionError
     from ..observations import Observations
 
     if len(inputs) == 1 and inputs[0].lower().endswith(".json"):
@@ -133,28 +183,30 @@ def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: i
             "images need a target description",
             hint="pass --target, e.g. --target chessboard:9x6:30mm (inner corners), or give an observations.json",
         )
-    from ..targets import detect_images, parse_target
+    from ..targets import parse_target
 
-    t = parse_target(target)
-    bar = ProgressBar("detecting", quiet)
-    obs = detect_images(inputs, t, progress=bar, min_views=min_views, warn=lambda m: eprint(f"warning: {m}"))
-    if obs.skipped and not quiet:
-        eprint(f"target not found in {len(obs.skipped)} image(s), skipped: {', '.join(obs.skipped)}")
-    return obs
+    scan = scan_inputs(inputs, parse_target(target), quiet=quiet, every=every, jobs=jobs)
+    try:
+        return scan.observations(min_views=min_views)
+    except DetectionError as exc:
+        raise DetectionError(exc.message, cli_hint(exc.hint)) from None
 
 
 # ----------------------------------------------------------------------------- detect
 def _setup_detect(p):
-    p.add_argument("images", nargs="+", help="image files")
+    p.add_argument("images", nargs="+", help="image files, folders of images or video files")
     p.add_argument("--target", required=True, help="e.g. chessboard:9x6:30mm, circles:4x11:20mm, acircles:4x11:20mm")
     add_output(p)
+    add_input_options(p)
     p.add_argument("-q", "--quiet", action="store_true")
 
 
 @command("detect", _setup_detect)
 def cmd_detect(a) -> int:
+    """Detect the target in images, folders and videos; write an observations file."""
     check_output(a.output, a.force)
-    obs = read_inputs(a.images, a.target, a.quiet, min_views=1)
+    check_input_options(a)
+    obs = read_inputs(a.images, a.target, a.quiet, min_views=1, every=a.every, jobs=a.jobs)
     obs.save(a.output, force=a.force)
     if not a.quiet:
         print(f"{len(obs)} view(s), {obs.n_points} points -> {a.output}")
@@ -163,8 +215,9 @@ def cmd_detect(a) -> int:
 
 # ----------------------------------------------------------------------------- calibrate
 def _setup_calibrate(p):
-    p.add_argument("inputs", nargs="+", help="images (with --target) or one observations.json")
+    p.add_argument("inputs", nargs="+", help="images, folders or videos (with --target), or one observations.json")
     p.add_argument("--target", default=None, help="target of the images, e.g. chessboard:9x6:30mm")
+    add_input_options(p, min_views=3)
     p.add_argument(
         "--method",
         default="bundle",
@@ -209,7 +262,8 @@ def cmd_calibrate(a) -> int:
     from ..solvers.single import calibrate
 
     check_output(a.output, a.force)
-    obs = read_inputs(a.inputs, a.target, a.quiet)
+    check_input_options(a)
+    obs = read_inputs(a.inputs, a.target, a.quiet, min_views=a.min_views, every=a.every, jobs=a.jobs)
     res = calibrate(obs, **model_kwargs(a)) if a.method == "bundle" else _baseline(a, obs)
     res.save(a.output, force=a.force)
     if not a.quiet:

@@ -1,20 +1,33 @@
 """``planecal calibrate-rig``: multi-camera rig calibration (Ueshiba & Tomita 2003).
 
     planecal calibrate-rig --camera left=left*.jpg --camera right=right*.jpg --target T -o rig.json
+    planecal calibrate-rig --camera cam0=cam_0.mp4 --camera cam1=cam_1.mp4 --target T -o rig.json
     planecal calibrate-rig rig_observations.json -o rig.json
 
-Frames are matched across cameras by the number in the file name (``left03.jpg`` <-> ``right03.jpg``);
-a frame seen by only some cameras still counts.
+Each ``--camera NAME=INPUT`` takes an image glob, a folder of images or a video (read by
+:mod:`planecal.sources`). Frames are matched across cameras by frame number: the last number in
+an image's file name (``left03.jpg`` <-> ``right03.jpg``), the frame number in a video (frame 123
+of ``cam_0.mp4`` <-> frame 123 of ``cam_1.mp4``, so the videos must start together). A frame seen
+by only some cameras still counts.
 """
 
 from __future__ import annotations
 
-import glob
 import re
 from pathlib import Path
 
 from .._errors import DetectionError, InputError
-from .main import ProgressBar, add_model_options, add_output, check_output, command, eprint, model_kwargs
+from .main import (
+    add_input_options,
+    add_model_options,
+    add_output,
+    check_input_options,
+    check_output,
+    cli_hint,
+    command,
+    model_kwargs,
+    scan_inputs,
+)
 
 __all__ = ["frame_id", "rig_observations_from_images"]
 
@@ -30,24 +43,30 @@ def frame_id(path: str | Path) -> str:
     return str(int(nums[-1]))
 
 
-def _parse_camera(spec: str) -> tuple[str, list[str]]:
+def _parse_camera(spec: str) -> tuple[str, list[Path]]:
+    """``NAME=INPUT`` -> the camera name and its image and video files (globs and folders expanded)."""
+    from ..sources import expand_inputs
+
     if "=" not in spec:
-        raise InputError(f"--camera needs NAME=GLOB, got {spec!r}", hint="e.g. --camera left='data/left*.jpg'")
+        raise InputError(f"--camera needs NAME=INPUT, got {spec!r}",
+                         hint="e.g. --camera left='data/left*.jpg', --camera left=left_folder, --camera left=left.mp4")
     name, pattern = spec.split("=", 1)
     name = name.strip()
     if not name:
         raise InputError(f"--camera {spec!r}: empty camera name")
-    files = sorted(glob.glob(pattern)) if any(ch in pattern for ch in "*?[") else [pattern]
-    files = [f for f in files if Path(f).is_file()]
-    if not files:
-        raise InputError(f"--camera {name}: no files match {pattern!r}")
+    try:
+        files = expand_inputs([pattern])
+    except InputError as exc:
+        raise InputError(f"--camera {name}: {exc.message}", exc.hint) from None
     return name, files
 
 
-def rig_observations_from_images(specs: list[str], target: str, *, quiet: bool = False):
-    """Detect the target in every camera's images and name the views by frame id."""
+def rig_observations_from_images(specs: list[str], target: str, *, quiet: bool = False, every: int = 1,
+                                 jobs: int | None = None):
+    """Detect the target in every camera's images and videos and name the views by frame id."""
     from ..observations import RigObservations
-    from ..targets import detect_images, parse_target
+    from ..sources import VIDEO_SUFFIXES
+    from ..targets import parse_target
 
     t = parse_target(target)
     cams = {}
@@ -55,23 +74,29 @@ def rig_observations_from_images(specs: list[str], target: str, *, quiet: bool =
         name, files = _parse_camera(spec)
         if name in cams:
             raise InputError(f"camera {name!r} given twice")
-        ids = [frame_id(f) for f in files]
+        images = [f for f in files if f.suffix.lower() not in VIDEO_SUFFIXES]
+        ids = [frame_id(f) for f in images]
         dup = sorted({i for i in ids if ids.count(i) > 1}, key=int)
         if dup:
             raise InputError(f"camera {name}: several images for frame(s) {', '.join(dup)}")
+        scan = scan_inputs(files, t, quiet=quiet, label=f"{name}: detecting", every=every, jobs=jobs)
         try:
-            obs = detect_images(files, t, progress=ProgressBar(f"{name}: detecting", quiet), min_views=1,
-                                warn=lambda m: eprint(f"warning: {m}"))
+            obs = scan.observations(min_views=1)
         except DetectionError as exc:
             raise DetectionError(
-                f"camera {name} never sees the target {t.spec} in its {len(files)} image(s)",
-                hint=exc.hint or "check the --camera glob and the pattern size (chessboards count inner corners)",
+                f"camera {name} never sees the target {t.spec} in its {len(scan.detections)} image(s)",
+                hint=cli_hint(exc.hint) or "check the --camera input and the pattern size (chessboards count inner "
+                "corners)",
             ) from None
-        by_name = {Path(f).name: i for f, i in zip(files, ids)}
+        by_name = {n: str(scan.frames[n]) if n in scan.frames else frame_id(scan.paths[n]) for n in scan.detections}
+        seen: dict[str, str] = {}
+        for n in obs.names:
+            if by_name[n] in seen:
+                raise InputError(f"camera {name}: {seen[by_name[n]]} and {n} are both frame {by_name[n]}",
+                                 hint="give each camera one video, or images numbered once per frame")
+            seen[by_name[n]] = n
         for v in obs.views:
             v.name = by_name[v.name]
-        if obs.skipped and not quiet:
-            eprint(f"{name}: target not found in {len(obs.skipped)} image(s), skipped: {', '.join(obs.skipped)}")
         cams[name] = obs
     if len(cams) < 2:
         raise InputError("a rig needs at least two --camera arguments")
@@ -80,8 +105,8 @@ def rig_observations_from_images(specs: list[str], target: str, *, quiet: bool =
 
 def _setup(p):
     p.add_argument("observations", nargs="?", help="a rig observations file (instead of --camera)")
-    p.add_argument("--camera", action="append", default=[], metavar="NAME=GLOB",
-                   help="a camera and its images (repeat for every camera)")
+    p.add_argument("--camera", action="append", default=[], metavar="NAME=INPUT",
+                   help="a camera and its images: a glob, a folder or a video (repeat for every camera)")
     p.add_argument("--target", default=None, help="target of the images, e.g. chessboard:9x6:30mm")
     p.add_argument("--reference", default=None, help="camera whose frame is the rig frame (default: the first)")
     p.add_argument("--method", default="factorization", choices=["factorization", "smz"],
@@ -89,6 +114,7 @@ def _setup(p):
     p.add_argument("--no-skew", action="store_true", help="fix the skew at 0 (the rig default estimates it)")
     p.add_argument("--save-observations", default=None, help="also write the detected rig observations")
     add_output(p)
+    add_input_options(p)
     add_model_options(p)
     p.add_argument("-q", "--quiet", action="store_true")
 
@@ -102,6 +128,7 @@ def cmd_calibrate_rig(a) -> int:
 
     check_output(a.output, a.force)
     check_output(a.save_observations, a.force)
+    check_input_options(a)
     if a.observations and a.camera:
         raise InputError("give either a rig observations file or --camera arguments, not both")
     if a.observations:
@@ -109,12 +136,12 @@ def cmd_calibrate_rig(a) -> int:
     elif a.camera:
         if not a.target:
             raise InputError("--camera images need --target", hint="e.g. --target chessboard:9x6:30mm")
-        rig_obs = rig_observations_from_images(a.camera, a.target, quiet=a.quiet)
+        rig_obs = rig_observations_from_images(a.camera, a.target, quiet=a.quiet, every=a.every, jobs=a.jobs)
         if a.save_observations:
             rig_obs.save(a.save_observations, force=a.force)
     else:
         raise InputError(
-            "no input", hint="pass --camera NAME=GLOB (twice or more) with --target, or a rig observations file"
+            "no input", hint="pass --camera NAME=INPUT (twice or more) with --target, or a rig observations file"
         )
     kw = model_kwargs(a)
     kw.pop("init")  # the rig has its own linear start (--method)

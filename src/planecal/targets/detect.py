@@ -7,37 +7,60 @@ in ``u`` and ``v`` (RMS 0.03 px), and detecting on an image turned by 180 degree
 back with ``(u, v) -> (W - 1 - u, H - 1 - v)`` returns the same points to 1e-3 px (a half-pixel
 offset of the convention would show there as a 1 px shift).
 
+Bounded work, any image size. Every OpenCV detector runs on an image of bounded size: the image
+reduced by an integer factor ``k`` (``k x k`` pixel blocks averaged; the centre ``u'`` of a
+reduced pixel is ``u = k u' + (k - 1) / 2`` in the full image, exact in the pixel-centre
+convention), ``k`` the smallest factor that brings the image within the detector's pixel budget.
+The points found there are refined on the full image (coarse to fine, see below), so a 48 MP
+image is answered in seconds and its corners are as accurate as those of a full-resolution
+detection. The budgets follow from the detectors' cost on images without a board (one core,
+uniform noise, the worst case measured): ``findChessboardCorners`` 0.2 s at 640 x 480, 3.6 s at
+1280 x 960, 23 s at 2000 x 1500, more than 15 CPU-minutes at 8000 x 6000 (it grows faster than
+the pixel count); ``findChessboardCornersSB`` 0.1 s, 0.4 s, 0.6 s; ``findCirclesGrid`` 0.3 s,
+1.3 s, 2.8 s and 12 s at 4000 x 3000.
+
 Chessboards (``chessboard:COLSxROWS``, inner corners) are tried in this order:
 
-1. ``cv2.findChessboardCornersSB`` with ``CALIB_CB_ACCURACY | CALIB_CB_NORMALIZE_IMAGE``;
-2. the same on the image reduced to half size by 2x2 averaging (corners mapped back by
-   ``u = 2 u' + 1/2``, exact in the pixel-centre convention);
-3. the classic ``cv2.findChessboardCorners`` (adaptive threshold, normalised image).
+1. ``cv2.findChessboardCorners`` (adaptive threshold, normalised image, ``CALIB_CB_FAST_CHECK``)
+   on the image reduced to at most :data:`CLASSIC_PIXELS` (640 x 512): 4 - 7 ms on the OpenCV
+   sample images, where it finds every board;
+2. ``cv2.findChessboardCornersSB`` with ``CALIB_CB_NORMALIZE_IMAGE`` on the image reduced to at
+   most :data:`SB_PIXELS` (2048 x 1536), for the boards the first misses (blur, strong
+   distortion, small squares); 35 ms at 640 x 480;
+3. the same with twice the reduction factor (for large squares or blur).
 
-On the 26 OpenCV stereo images, SB finds all boards with these flags (0.15 s per image); with
-no flags it misses 4, and adding ``CALIB_CB_EXHAUSTIVE`` misses 1 (right09) and doubles the
-time spent on an image without the board (0.6 s instead of 0.3 s), so it is not used.
+``CALIB_CB_ACCURACY`` (4 times the cost of SB) is used only when the corners are not refined
+(``refine=False``), as the refinement below replaces SB's own. ``CALIB_CB_EXHAUSTIVE`` is not
+used: on the 26 OpenCV stereo images it finds no board the cascade misses and it doubles the
+time spent on an image without a board.
 
-The corners are then refined with ``cv2.cornerSubPix`` (``refine=True``, the default; always
-after 2 and 3) with a half window ``w = round(0.25 d)`` clipped to [2, 15], ``d`` the smallest
-distance between neighbouring corners, so the ``(2w+1)``-pixel window reaches no other corner. A
-corner that would move more than ``w`` keeps its unrefined position (and then usually fails
-the corner check below). On the 13 left OpenCV images this refinement lowers the RMS of an
-OpenCV calibration (5 distortion terms) from 0.256 to 0.184 px: SB's corners next to the
-board's left and right edges, where the white margin is narrow, are off by up to 1.4 px. On
-rendered boards (tests) the refined corners have an RMS error of 0.03 px, SB's own 0.09 px.
+Refinement (``refine=True``, the default; always when the board was found on a reduced image or by
+the classic detector): ``cv2.cornerSubPix`` with a half window ``w = round(0.25 d)`` clipped to
+[2, 15], ``d`` the smallest distance between neighbouring corners, so the ``(2w+1)``-pixel
+window reaches no other corner; from a reduced image it runs coarse to fine, on images reduced
+by ``k // 4``, ``k // 16``, ... and last on the full image. A corner that would move more than
+``w`` keeps its start (and then usually fails the corner check below). The refined corners do
+not depend on the detector that found the board: classic and SB starts give the same corners to
+0.001 px on the 13 left OpenCV images (0.08 px at most on the right ones). On those 13 images
+this refinement lowers the RMS of an OpenCV calibration (5 distortion terms) from 0.256 px
+(SB's own ``CALIB_CB_ACCURACY`` corners) to 0.184 px: SB's corners next to the board's left and
+right edges, where the white margin is narrow, are off by up to 1.4 px. On rendered boards
+(tests) the refined corners have an RMS error of 0.03 px, SB's own 0.09 px.
 
 Circle grids use ``cv2.findCirclesGrid`` with ``CALIB_CB_SYMMETRIC_GRID`` (``circles``) or
 ``CALIB_CB_ASYMMETRIC_GRID`` (``acircles``), then with ``CALIB_CB_CLUSTERING``, then with a blob
 detector accepting blob areas from 9 px to ``W H / N``, then on the inverted image (light
-circles on a dark ground). The centres are the blob centres (not refined).
+circles on a dark ground), on the image reduced to at most :data:`CIRCLES_PIXELS` (1280 x 1024).
+The centres are the blob centres; from a reduced image they are refined on the full image as the
+grey-value-weighted centroid of each circle (:func:`_refine_centres`).
 
 Every candidate grid must be the *whole* pattern: OpenCV returns a sub-grid of a larger board
 when the pattern size is too small (``findChessboardCornersSB`` finds 8x5 or 3x3 corners on a
 9x6 board, ``findCirclesGrid`` finds 9x8 or 5x5 circles on a 10x8 grid). The grid is extended
 by one step on each side through the homography fitted to the detected points; if the pattern
 continues there (chessboard: the squares beyond the border alternate in colour like the
-board; circles: there are circles at the predicted places) the candidate is rejected.
+board; circles: there are circles at the predicted places) the candidate is rejected. The
+chessboard check runs on the full image with the refined corners.
 
 Point order. OpenCV returns the points row by row in the order of
 :meth:`Target.object_points`, but which end of the board comes first follows the image, and
@@ -55,12 +78,18 @@ OpenCV's order is physical already. For the other patterns (symmetric circle gri
 chessboards with ``cols + rows`` even, acircles with even ``rows``) the order cannot be tied
 to the board from one image: ``Detection.canonical`` is False and the order (up to the
 handedness fix) is OpenCV's, so two cameras of a rig may number the points differently.
+
+Many images: :func:`scan_images` / :func:`detect_images` read their inputs (image files,
+folders, videos) through :mod:`planecal.sources` and detect in its worker pool, one image per
+worker process at a time, results in input order.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import warnings
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -71,16 +100,25 @@ import numpy as np
 from .._errors import DetectionError, InputError
 from ..geometry.homography import apply_homography, estimate_homographies
 from ..observations import Observations, View
+from ..sources import FrameSource, WorkerDied, WorkerPool, as_gray8, read_image
 from .target import Target, parse_target
 
-__all__ = ["Detection", "ImageScan", "detect", "scan_images", "detect_images"]
+__all__ = ["CIRCLES_PIXELS", "CLASSIC_PIXELS", "SB_PIXELS", "Detection", "ImageScan", "detect", "detect_images",
+           "scan_images"]
 
-_SB_FLAGS = cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
-_CLASSIC_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+_SB_FLAGS = cv2.CALIB_CB_NORMALIZE_IMAGE
+_SB_RAW_FLAGS = cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
+_CLASSIC_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 40, 1e-3)
 # side scores (1 = exactly like the pattern, 0 = plain ground) above which a pattern continues
 _CIRCLES_CONTINUE = 0.7
 _DETECTORS = ("auto", "sb", "classic")
+#: Pixel budget of ``cv2.findChessboardCorners`` (the image is reduced to at most this many pixels).
+CLASSIC_PIXELS = 640 * 512
+#: Pixel budget of ``cv2.findChessboardCornersSB``.
+SB_PIXELS = 2048 * 1536
+#: Pixel budget of ``cv2.findCirclesGrid``.
+CIRCLES_PIXELS = 1280 * 1024
 
 
 @dataclass(frozen=True)
@@ -120,38 +158,9 @@ class Detection:
         return self.points is not None
 
 
+
+
 # ----------------------------------------------------------------------------- images
-def _as_gray(image: np.ndarray) -> np.ndarray:
-    """8-bit single-channel image (BGR/BGRA converted to grey; other dtypes rescaled min..max)."""
-    if not isinstance(image, np.ndarray):
-        raise InputError(f"image must be a numpy array, got {type(image).__name__}")
-    if image.ndim == 3 and image.shape[2] == 1:
-        image = image[:, :, 0]
-    if image.ndim == 3 and image.shape[2] in (3, 4):
-        if image.dtype != np.uint8:
-            image = _to_uint8(image)
-        code = cv2.COLOR_BGR2GRAY if image.shape[2] == 3 else cv2.COLOR_BGRA2GRAY
-        image = cv2.cvtColor(image, code)
-    if image.ndim != 2:
-        raise InputError(f"image must be (H, W) grey or (H, W, 3) BGR, got shape {image.shape}")
-    if min(image.shape) < 8:
-        raise InputError(f"image of shape {image.shape} is too small")
-    if image.dtype != np.uint8:
-        image = _to_uint8(image)
-    return np.ascontiguousarray(image)
-
-
-def _to_uint8(image: np.ndarray) -> np.ndarray:
-    if image.dtype == bool or not np.issubdtype(image.dtype, np.number):
-        raise InputError(f"image must be numeric, got dtype {image.dtype}")
-    a = image.astype(np.float64)
-    if not np.isfinite(a).all():
-        raise InputError("image has non-finite pixel values")
-    lo, hi = float(a.min()), float(a.max())
-    scale = 255.0 / (hi - lo) if hi > lo else 0.0
-    return np.round((a - lo) * scale).astype(np.uint8)
-
-
 def _sample(gray: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """Bilinear grey values at pixels ``uv (..., 2)``; NaN outside the image."""
     h, w = gray.shape
@@ -428,17 +437,68 @@ def _dark_first(gray: np.ndarray, pts: np.ndarray, target: Target) -> bool | Non
     return bool(dark0)
 
 
-def _sb(gray: np.ndarray, target: Target) -> np.ndarray | None:
-    ok, c = cv2.findChessboardCornersSB(gray, target.pattern_size, flags=_SB_FLAGS)
+
+
+# ----------------------------------------------------------------------------- image pyramid
+def _factor(shape: tuple[int, int], budget: int) -> int:
+    """Smallest integer ``k`` with ``(W // k) (H // k) <= budget``."""
+    h, w = shape
+    k = max(1, int(np.sqrt(h * w / budget)))
+    while (w // k) * (h // k) > budget:
+        k += 1
+    while k > 1 and (w // (k - 1)) * (h // (k - 1)) <= budget:
+        k -= 1
+    return k
+
+
+class _Levels:
+    """An image and its reductions by integer factors ``k`` (``k x k`` block means), cached.
+
+    Point ``u'`` of level ``k`` is ``u = k u' + (k - 1) / 2`` on the full image.
+    """
+
+    def __init__(self, gray: np.ndarray) -> None:
+        self.full = gray
+        self._cache: dict[int, np.ndarray] = {1: gray}
+
+    def __getitem__(self, k: int) -> np.ndarray:
+        if k not in self._cache:
+            base = max(j for j in self._cache if k % j == 0)  # reduce the nearest finer level
+            src, m = self._cache[base], k // base
+            h, w = src.shape[0] // m, src.shape[1] // m
+            self._cache[k] = cv2.resize(src[: h * m, : w * m], (w, h), interpolation=cv2.INTER_AREA)
+        return self._cache[k]
+
+    def factor(self, budget: int) -> int:
+        return _factor(self.full.shape, budget)
+
+
+def _to_level(pts: np.ndarray, k_from: int, k_to: int) -> np.ndarray:
+    """Points of level ``k_from`` in the pixel coordinates of level ``k_to``."""
+    if k_from == k_to:
+        return pts
+    return (k_from * pts + 0.5 * (k_from - k_to)) / k_to
+
+
+
+
+def _refine_from(levels: _Levels, pts: np.ndarray, k: int, target: Target) -> tuple[np.ndarray, int]:
+    """Corners of level ``k`` refined on levels ``k // 4``, ``k // 16``, ... and the full image.
+
+    Returns the corners on the full image and the half window of the last refinement.
+    """
+    if k == 1:
+        return _subpix(levels.full, pts, target)
+    while k > 1:
+        nk = max(1, k // 4)
+        pts, w = _subpix(levels[nk], _to_level(pts, k, nk), target)
+        k = nk
+    return pts, w
+
+
+def _sb(gray: np.ndarray, target: Target, flags: int = _SB_FLAGS) -> np.ndarray | None:
+    ok, c = cv2.findChessboardCornersSB(gray, target.pattern_size, flags=flags)
     return c.reshape(-1, 2).astype(np.float64) if ok else None
-
-
-def _half_scale_sb(gray: np.ndarray, target: Target) -> np.ndarray | None:
-    """SB on the image reduced by 2x2 averaging; pixel centre ``u'`` of the small image is ``2 u' + 1/2``."""
-    h2, w2 = gray.shape[0] // 2, gray.shape[1] // 2
-    half = cv2.resize(gray[: 2 * h2, : 2 * w2], (w2, h2), interpolation=cv2.INTER_AREA)
-    p = _sb(half, target)
-    return None if p is None else 2.0 * p + 0.5
 
 
 def _classic(gray: np.ndarray, target: Target) -> np.ndarray | None:
@@ -446,42 +506,57 @@ def _classic(gray: np.ndarray, target: Target) -> np.ndarray | None:
     return c.reshape(-1, 2).astype(np.float64) if ok else None
 
 
-def _chessboard_attempts(detector: str):
-    """``(name, find(gray, target) -> corners or None, needs_refinement)`` in the order tried."""
-    sb = [("findChessboardCornersSB", _sb, False), ("findChessboardCornersSB (half scale)", _half_scale_sb, True)]
-    classic = [("findChessboardCorners", _classic, True)]
-    return {"auto": sb + classic, "sb": sb, "classic": classic}[detector]
+def _chessboard_attempts(detector: str, refine: bool = True):
+    """``(name, find(gray, target) -> corners or None, pixel budget, factor multiplier)`` in the
+    order tried; the attempt runs on the image reduced by ``multiplier x`` the budget's factor."""
+    sb = functools.partial(_sb, flags=_SB_FLAGS if refine else _SB_RAW_FLAGS)
+    classic = [("findChessboardCorners", _classic, CLASSIC_PIXELS, 1)]
+    sbs = [("findChessboardCornersSB", sb, SB_PIXELS, 1), ("findChessboardCornersSB", sb, SB_PIXELS, 2)]
+    return {"auto": classic + sbs, "sb": sbs, "classic": classic}[detector]
 
 
-def _detect_chessboard(gray: np.ndarray, target: Target, refine: bool, detector: str) -> Detection:
+def _scaled(name: str, k: int) -> str:
+    return name if k == 1 else f"{name} (1/{k} scale)"
+
+
+def _detect_chessboard(levels: _Levels, target: Target, refine: bool, detector: str) -> Detection:
     tried, rejected = [], []
-    for name, find, must_refine in _chessboard_attempts(detector):
-        tried.append(name)
-        pts = find(gray, target)
+    for name, find, budget, mult in _chessboard_attempts(detector, refine):
+        k = levels.factor(budget) * mult
+        label = _scaled(name, k)
+        if label in tried:
+            continue
+        tried.append(label)
+        img = levels[k]
+        if min(img.shape) < 8:
+            continue
+        pts = find(img, target)
         if pts is None:
             continue
         window = None
-        if refine or must_refine:
-            pts, window = _subpix(gray, pts, target)
-        bad = _check_chessboard(gray, target, pts, window or _window(pts, target))
+        if refine or k > 1 or name == "findChessboardCorners":
+            pts, window = _refine_from(levels, pts, k, target)
+        bad = _check_chessboard(levels.full, target, pts, window or _window(pts, target))
         if bad is not None:
-            rejected.append(f"{name}: {bad}")
+            rejected.append(f"{label}: {bad}")
             continue
         pts, mirrored = _right_handed(pts, target)
         canonical, flipped = False, False
         if target.has_unique_order:
-            dark0 = _dark_first(gray, pts, target)
+            dark0 = _dark_first(levels.full, pts, target)
             if dark0 is not None:
                 canonical, flipped = True, dark0
                 if flipped:
                     pts = pts[::-1].copy()
-        return Detection(pts, name, None, canonical, flipped, mirrored, window)
+        return Detection(pts, label, None, canonical, flipped, mirrored, window)
     reason = f"chessboard of {target.cols}x{target.rows} inner corners not found (tried {', '.join(tried)})"
     if rejected:
         reason += "; " + "; ".join(rejected)
     return Detection(None, None, reason)
 
 
+
+# ----------------------------------------------------------------------------- circle grids
 # ----------------------------------------------------------------------------- circle grids
 def _wide_blob_detector(gray: np.ndarray, target: Target):
     p = cv2.SimpleBlobDetector_Params()
@@ -510,23 +585,84 @@ def _circle_attempts(gray: np.ndarray, target: Target):
     yield "findCirclesGrid (inverted image, clustering)", inv, run(inv, grid | cv2.CALIB_CB_CLUSTERING)
 
 
-def _detect_circles(gray: np.ndarray, target: Target) -> Detection:
+
+
+def _neighbour_distance(pts: np.ndarray, target: Target) -> np.ndarray:
+    """Distance of every grid point to its nearest grid neighbour (along a row or a column)."""
+    q = pts.reshape(target.rows, target.cols, 2)
+    big = np.full((target.rows, target.cols), np.inf)
+    d = big.copy()
+    if target.cols > 1:
+        dr = np.linalg.norm(np.diff(q, axis=1), axis=2)
+        d[:, :-1] = np.minimum(d[:, :-1], dr)
+        d[:, 1:] = np.minimum(d[:, 1:], dr)
+    if target.rows > 1:
+        dc = np.linalg.norm(np.diff(q, axis=0), axis=2)
+        d[:-1] = np.minimum(d[:-1], dc)
+        d[1:] = np.minimum(d[1:], dc)
+    return d.reshape(-1)
+
+
+def _refine_centres(gray: np.ndarray, pts: np.ndarray, target: Target, light: bool, iterations: int = 3) -> np.ndarray:
+    """Circle centres refined on ``gray`` as grey-value-weighted centroids.
+
+    Each circle is sampled in a disc of radius 0.45 times the distance to its nearest grid
+    neighbour (so no other circle enters; circles do not touch), on at most 97 x 97 pixels; the
+    weight of a pixel is how much darker (``light``: lighter) it is than the mid level between
+    the disc's 5th and 95th percentile. A symmetric blob inside the disc has its centroid at
+    its centre whatever the disc's position, so three re-centred passes remove the start's
+    error (the reduction factor of the image the grid was found on). A centre without
+    contrast, or that would move by more than a third of the disc, keeps its start.
+    """
+    h, w = gray.shape
+    radius = 0.45 * _neighbour_distance(pts, target)
+    rmax = int(np.ceil(radius.max()))
+    step = max(1, int(np.ceil(rmax / 48)))
+    o = np.arange(-rmax, rmax + 1, step)
+    off = np.stack(np.meshgrid(o, o), axis=-1).reshape(-1, 2)
+    start = pts.copy()
+    c = pts.copy()
+    for _ in range(iterations):
+        xy = np.rint(c)[:, None, :] + off[None]  # (M, P, 2) pixel centres
+        inside = (xy[..., 0] >= 0) & (xy[..., 1] >= 0) & (xy[..., 0] <= w - 1) & (xy[..., 1] <= h - 1)
+        disc = np.sum((xy - c[:, None, :]) ** 2, axis=2) <= radius[:, None] ** 2
+        xi = np.clip(xy[..., 0], 0, w - 1).astype(np.intp)
+        yi = np.clip(xy[..., 1], 0, h - 1).astype(np.intp)
+        vals = np.where(inside & disc, gray[yi, xi].astype(np.float64), np.nan)
+        lo, hi = np.nanpercentile(vals, [5, 95], axis=1)
+        mid = 0.5 * (lo + hi)[:, None]
+        wgt = np.nan_to_num(vals - mid if light else mid - vals, nan=0.0).clip(0.0, None)
+        total = wgt.sum(axis=1)
+        ok = (total > 0) & (hi - lo > 10.0)
+        new = (wgt[..., None] * xy).sum(axis=1) / np.where(total > 0, total, 1.0)[:, None]
+        c = np.where(ok[:, None], new, c)
+    far = np.linalg.norm(c - start, axis=1) > radius / 3
+    c[far] = start[far]
+    return c
+
+
+def _detect_circles(levels: _Levels, target: Target) -> Detection:
     tried, rejected = [], []
+    k = levels.factor(CIRCLES_PIXELS)
+    gray = levels[k]
     for name, img, pts in _circle_attempts(gray, target):
-        tried.append(name)
+        label = _scaled(name, k)
+        tried.append(label)
         if pts is None:
             continue
         bad = _irregular(pts, target)
         if bad is not None:
-            rejected.append(f"{name}: {bad}")
+            rejected.append(f"{label}: {bad}")
             continue
         side = _circles_continue(img, target, pts)
         if side is not None:
-            rejected.append(f"{name} found {target.cols}x{target.rows} circles of a larger grid (it continues "
+            rejected.append(f"{label} found {target.cols}x{target.rows} circles of a larger grid (it continues "
                             f"beyond the {side} side)")
             continue
+        if k > 1:
+            pts = _refine_centres(levels.full, _to_level(pts, k, 1), target, light=img is not gray)
         pts, mirrored = _right_handed(pts, target)
-        return Detection(pts, name, None, target.has_unique_order, False, mirrored, None)
+        return Detection(pts, label, None, target.has_unique_order, False, mirrored, None)
     what = "symmetric" if target.kind == "circles" else "asymmetric"
     reason = f"{what} circle grid of {target.cols}x{target.rows} not found (tried {', '.join(tried)})"
     if rejected:
@@ -535,6 +671,17 @@ def _detect_circles(gray: np.ndarray, target: Target) -> Detection:
 
 
 # ----------------------------------------------------------------------------- public API
+def _check_detector(detector: str) -> None:
+    if detector not in _DETECTORS:
+        raise InputError(f"detector must be one of {', '.join(_DETECTORS)}, got {detector!r}")
+
+
+def _detect_levels(levels: _Levels, target: Target, refine: bool, detector: str) -> Detection:
+    if target.kind == "chessboard":
+        return _detect_chessboard(levels, target, refine, detector)
+    return _detect_circles(levels, target)
+
+
 def detect(image: np.ndarray, target: Target | str, *, refine: bool = True, detector: str = "auto") -> Detection:
     """Find ``target`` in one image.
 
@@ -542,14 +689,15 @@ def detect(image: np.ndarray, target: Target | str, *, refine: bool = True, dete
     ----------
     image
         (H, W) grey or (H, W, 3) BGR image; 8-bit (other numeric types are rescaled from their
-        min..max to 0..255).
+        min..max to 0..255). Any size: the detectors run on a reduced copy of a large image and
+        the points are refined on the full one (see the module docstring).
     target
         A :class:`Target` or its description (``chessboard:9x6:30mm``).
     refine
         Refine chessboard corners with ``cv2.cornerSubPix`` (see the module docstring).
     detector
-        Chessboards: ``"auto"`` (SB, then the classic detector), ``"sb"`` (only
-        ``findChessboardCornersSB``, full and half scale) or ``"classic"`` (only
+        Chessboards: ``"auto"`` (the classic detector, then SB), ``"sb"`` (only
+        ``findChessboardCornersSB``, at two scales) or ``"classic"`` (only
         ``findChessboardCorners``, always refined). Ignored for circle grids.
 
     Returns
@@ -559,17 +707,13 @@ def detect(image: np.ndarray, target: Target | str, *, refine: bool = True, dete
         ``target.object_points()``; or ``points=None`` with the ``reason``.
     """
     target = parse_target(target)
-    if detector not in _DETECTORS:
-        raise InputError(f"detector must be one of {', '.join(_DETECTORS)}, got {detector!r}")
-    gray = _as_gray(image)
-    if target.kind == "chessboard":
-        return _detect_chessboard(gray, target, refine, detector)
-    return _detect_circles(gray, target)
+    _check_detector(detector)
+    return _detect_levels(_Levels(as_gray8(image)), target, refine, detector)
 
 
 @dataclass
 class ImageScan:
-    """Detections in a list of image files (:func:`scan_images`).
+    """Detections in a list of images, folders and videos (:func:`scan_images`).
 
     Attributes
     ----------
@@ -578,16 +722,21 @@ class ImageScan:
     image_size
         ``(width, height)`` of the images (all equal), or None if none could be read.
     detections
-        View name (file base name) -> :class:`Detection`, in input order. Unreadable files
-        have ``points=None`` and the read error as ``reason``.
+        View name (file base name, or ``frame000123`` for a video frame) -> :class:`Detection`,
+        in input order. Unreadable files have ``points=None`` and ``unreadable: <problem>`` as
+        ``reason``.
     paths
-        View name -> file path.
+        View name -> file path (the video file for a video frame).
+    frames
+        View name -> frame number, for the views that are video frames.
     """
 
     target: Target
     image_size: tuple[int, int] | None
     detections: dict[str, Detection] = field(default_factory=dict)
     paths: dict[str, Path] = field(default_factory=dict)
+    frames: dict[str, int] = field(default_factory=dict)
+    _thumbnails: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
     @property
     def found(self) -> list[str]:
@@ -595,8 +744,19 @@ class ImageScan:
 
     @property
     def skipped(self) -> dict[str, str]:
-        """Name -> reason for every image without a detection."""
+        """Name -> reason for every image without a detection (not found or unreadable)."""
         return {n: d.reason or "not found" for n, d in self.detections.items() if not d.found}
+
+    @property
+    def unreadable(self) -> list[str]:
+        """Names of the images that could not be read (a subset of :attr:`skipped`)."""
+        return [n for n, r in self.skipped.items() if r.startswith(_UNREADABLE)]
+
+    @property
+    def not_found(self) -> list[str]:
+        """Names of the images that were read but show no (whole) target."""
+        bad = set(self.unreadable)
+        return [n for n in self.skipped if n not in bad]
 
     def observations(self, *, min_views: int = 3) -> Observations:
         """The detections as :class:`Observations` (float64 points, ``ids`` = point index).
@@ -621,46 +781,32 @@ class ImageScan:
         )
 
 
+_UNREADABLE = "unreadable: "
+_N_THUMBNAILS = 3  # failed images kept (reduced) for the pattern-size suggestion
+
+
 def _check_min_views(min_views) -> int:
     if isinstance(min_views, bool) or not isinstance(min_views, int | np.integer) or min_views < 1:
         raise InputError(f"min_views must be a positive integer, got {min_views!r}")
     return int(min_views)
 
 
-def _read_gray(path: Path) -> tuple[np.ndarray | None, str | None]:
-    """Grey 8-bit image as stored (EXIF orientation ignored), or None and the problem."""
-    try:
-        data = np.fromfile(path, dtype=np.uint8)
-    except OSError as exc:
-        return None, f"cannot be read ({exc.strerror or exc})"
-    if data.size == 0:
-        return None, "is an empty file"
-    img = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_IGNORE_ORIENTATION)
-    if img is None or img.size == 0:
-        return None, "is not a readable image (corrupt or unsupported format)"
-    return img, None
+def _scan_one(payload, target: Target, refine: bool, detector: str):
+    """Worker task: read (a path) or take (a decoded video frame) one image and detect.
 
-
-def _normalise_paths(paths) -> list[Path]:
-    if isinstance(paths, str | os.PathLike):
-        paths = [paths]
-    out = [Path(p) for p in paths]
-    if not out:
-        raise InputError("no image files given", hint="pass the images, e.g. images/*.jpg")
-    for p in out:
-        if p.is_dir():
-            raise InputError(f"{p} is a folder, not an image", hint=f"pass the image files, e.g. {p}/*.jpg")
-        if not p.exists():
-            raise InputError(f"image file {p} does not exist")
-    seen: dict[str, Path] = {}
-    for p in out:
-        if p.name in seen:
-            raise InputError(
-                f"two images have the same file name {p.name!r}: {seen[p.name]} and {p}",
-                hint="views are named by file name; rename one of them",
-            )
-        seen[p.name] = p
-    return out
+    Returns ``(detection, (width, height) or None, problem or None, thumbnail or None)``; the
+    thumbnail (the image reduced to :data:`CLASSIC_PIXELS`) only when the target was not found.
+    """
+    if isinstance(payload, np.ndarray):
+        gray, problem = payload, None
+    else:
+        gray, problem = read_image(payload)
+    if gray is None:
+        return Detection(None, None, _UNREADABLE + problem), None, problem, None
+    levels = _Levels(gray)
+    det = _detect_levels(levels, target, refine, detector)
+    thumb = None if det.found else levels[levels.factor(CLASSIC_PIXELS)]
+    return det, (int(gray.shape[1]), int(gray.shape[0])), None, thumb
 
 
 def scan_images(
@@ -671,41 +817,61 @@ def scan_images(
     warn: Callable[[str], None] | None = None,
     refine: bool = True,
     detector: str = "auto",
+    every: int = 1,
+    jobs: int | None = None,
 ) -> ImageScan:
-    """Detect ``target`` in every image file; see :func:`detect_images` for the arguments.
+    """Detect ``target`` in every image, folder and video; see :func:`detect_images` for the arguments.
 
     Returns every per-image :class:`Detection` (with the reasons of the failures), without
     requiring a minimum number of views.
     """
     target = parse_target(target)
-    if detector not in _DETECTORS:
-        raise InputError(f"detector must be one of {', '.join(_DETECTORS)}, got {detector!r}")
-    files = _normalise_paths(paths)
+    _check_detector(detector)
+    source = FrameSource(paths, every=every)
     warn = warn if warn is not None else (lambda msg: warnings.warn(msg, UserWarning, stacklevel=3))
     scan = ImageScan(target, None)
     first: Path | None = None
-    n = len(files)
-    for k, path in enumerate(files):
-        name = path.name
-        scan.paths[name] = path
-        gray, problem = _read_gray(path)
-        if gray is None:
-            warn(f"{path} {problem}; skipped")
-            scan.detections[name] = Detection(None, None, f"unreadable: {problem}")
-        else:
-            size = (int(gray.shape[1]), int(gray.shape[0]))
-            if scan.image_size is None:
-                scan.image_size, first = size, path
+    frames: deque = deque()
+    produced = [0, False]  # frames handed out; source exhausted
+
+    def payloads():
+        for frame, payload in source:
+            frames.append(frame)
+            produced[0] += 1
+            yield payload
+        produced[1] = True
+
+    task = functools.partial(_scan_one, target=target, refine=refine, detector=detector)
+    with WorkerPool(task, jobs) as pool:
+        for k, (ok, value) in enumerate(pool.map(payloads())):
+            frame = frames.popleft()
+            name, path = frame.name, frame.path
+            what = path if frame.index is None else f"{path} frame {frame.index}"
+            if not ok:
+                if not isinstance(value, WorkerDied):
+                    raise value
+                value = (Detection(None, None, f"{_UNREADABLE}detection failed: {value}"), None, str(value), None)
+            det, size, problem, thumb = value
+            scan.paths[name] = path
+            if frame.index is not None:
+                scan.frames[name] = frame.index
+            if problem is not None:
+                warn(f"{what} {problem}; skipped")
+            elif scan.image_size is None:
+                scan.image_size, first = size, what
             elif size != scan.image_size:
                 raise InputError(
-                    f"image {path} is {size[0]}x{size[1]} pixels but {first} is "
+                    f"image {what} is {size[0]}x{size[1]} pixels but {first} is "
                     f"{scan.image_size[0]}x{scan.image_size[1]}",
                     hint="all images of one camera must have the same size; remove the odd file or "
                     "calibrate it separately",
                 )
-            scan.detections[name] = detect(gray, target, refine=refine, detector=detector)
-        if progress is not None:
-            progress(k, n, name, scan.detections[name].found)
+            scan.detections[name] = det
+            if thumb is not None and len(scan._thumbnails) < _N_THUMBNAILS:
+                scan._thumbnails[name] = thumb
+            if progress is not None:
+                n = produced[0] if produced[1] else max(source.estimate, produced[0])
+                progress(k, n, name, det.found)
     return scan
 
 
@@ -718,25 +884,35 @@ def detect_images(
     warn: Callable[[str], None] | None = None,
     refine: bool = True,
     detector: str = "auto",
+    every: int = 1,
+    jobs: int | None = None,
 ) -> Observations:
-    """Detect ``target`` in image files and collect the views as :class:`Observations`.
+    """Detect ``target`` in images, folders and videos and collect the views as :class:`Observations`.
 
     Parameters
     ----------
     paths
         Image files (any format OpenCV reads; read as 8-bit grey, EXIF orientation ignored so
-        that the pixel grid is the sensor's). Views are named by file base name, which must be
-        unique.
+        that the pixel grid is the sensor's; more than 8 bits scaled by the data's range),
+        folders (every image inside, in natural order) and video files (every ``every``-th
+        frame; views ``frame000123``), see :mod:`planecal.sources`. Views are named by file base
+        name, which must be unique.
     target
         A :class:`Target` or its description.
     progress
-        ``progress(i, n, name, found)``, called after image ``i`` (0-based) of ``n``.
+        ``progress(i, n, name, found)``, called after image ``i`` (0-based) of ``n``, in input
+        order (``n`` is estimated from the container for videos, exact at the last frame).
     min_views
         Minimum number of images in which the target must be found.
     warn
         ``warn(message)`` for files that cannot be read (default: :func:`warnings.warn`).
     refine, detector
         Chessboard options of :func:`detect`.
+    every
+        Frame step of videos (1 = every frame).
+    jobs
+        Worker processes (default: every core this process may use; 0 = detect in the calling
+        process).
 
     Returns
     -------
@@ -748,15 +924,17 @@ def detect_images(
     Raises
     ------
     InputError
-        No files, a missing file or a folder, duplicate file names, or images of different
-        sizes (the message names the odd file).
+        No files, a missing file, a folder without images, a video that cannot be opened or has
+        no frame, duplicate file names, images of different sizes (the message names the odd
+        file), ``every`` or ``jobs`` out of range.
     DetectionError
         The target was found in fewer than ``min_views`` images; the message lists every image
         and why it failed, the hint says how to count the pattern (and suggests a pattern
         size that is found, if a neighbouring one is).
     """
     min_views = _check_min_views(min_views)
-    scan = scan_images(paths, target, progress=progress, warn=warn, refine=refine, detector=detector)
+    scan = scan_images(paths, target, progress=progress, warn=warn, refine=refine, detector=detector,
+                       every=every, jobs=jobs)
     return scan.observations(min_views=min_views)
 
 
@@ -771,26 +949,26 @@ def _neighbour_sizes(target: Target) -> list[Target]:
     return out
 
 
-def _suggest(scan: ImageScan, tries: int = 3) -> str | None:
-    """A neighbouring pattern size found (whole) in one of the first failed images, if any."""
-    failed = [n for n, d in scan.detections.items() if not d.found and not (d.reason or "").startswith("unreadable")]
-    for name in failed[:tries]:
-        gray, _ = _read_gray(scan.paths[name])
-        if gray is None:
-            continue
+def _suggest(scan: ImageScan) -> str | None:
+    """A neighbouring pattern size found (whole) in one of the first failed images, if any.
+
+    Runs on the reduced copies the workers returned (at most :data:`CLASSIC_PIXELS`), so each
+    try is bounded; circle grids are tried on the first failed image only (5 attempts each).
+    """
+    items = list(scan._thumbnails.items())
+    if scan.target.kind != "chessboard":
+        items = items[:1]
+    for name, small in items:
+        levels = _Levels(small)
         for cand in _neighbour_sizes(scan.target):
             if cand.kind == "chessboard":
-                ok, c = cv2.findChessboardCorners(
-                    gray, cand.pattern_size, flags=_CLASSIC_FLAGS | cv2.CALIB_CB_FAST_CHECK
-                )
-                if ok:
-                    pts, w = _subpix(gray, c.reshape(-1, 2).astype(np.float64), cand)
-                    if _check_chessboard(gray, cand, pts, w) is None:
+                pts = _classic(small, cand)
+                if pts is not None:
+                    pts, w = _subpix(small, pts, cand)
+                    if _check_chessboard(small, cand, pts, w) is None:
                         return f"{cand.spec} is found in {name}"
-            else:
-                d = _detect_circles(gray, cand)
-                if d.found:
-                    return f"{cand.spec} is found in {name}"
+            elif _detect_circles(levels, cand).found:
+                return f"{cand.spec} is found in {name}"
     return None
 
 
@@ -800,10 +978,17 @@ def _too_few(scan: ImageScan, min_views: int) -> DetectionError:
     lines = [f"  {name}: {reason}" for name, reason in scan.skipped.items()]
     if len(lines) > 20:
         lines = lines[:20] + [f"  ... and {len(lines) - 20} more"]
-    msg = (
-        f"target {t.spec} found in {k} of {n} image(s), at least {min_views} needed; "
-        f"images without a detection:\n" + "\n".join(lines)
-    )
+    if n and len(scan.unreadable) == n:
+        return DetectionError(
+            f"none of the {n} image(s) could be read:\n" + "\n".join(lines),
+            hint="pass image files OpenCV can read (JPEG, PNG, TIFF, BMP, ...), a folder of them or a video",
+        )
+    msg = f"target {t.spec} found in {k} of {n} image(s), at least {min_views} needed"
+    if lines:
+        msg += "; images without a detection:\n" + "\n".join(lines)
+    fewer = f"lower the required number of views with min_views={k} (found in: {', '.join(scan.found)})"
+    if not scan.not_found:  # every image read shows the board: the pattern is right, the images are too few
+        return DetectionError(msg, "add images that show the whole board" + (f"; or {fewer}" if k else ""))
     if t.kind == "chessboard":
         hint = (
             "chessboard sizes count inner corners: a board of 10x7 squares is 9x6; check COLSxROWS "
@@ -820,5 +1005,5 @@ def _too_few(scan: ImageScan, min_views: int) -> DetectionError:
     if suggestion:
         hint += f"; {suggestion}"
     if k:
-        hint += f"; or lower the required number of views (found in: {', '.join(scan.found)})"
+        hint += f"; or {fewer}"
     return DetectionError(msg, hint)

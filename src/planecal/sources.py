@@ -1,0 +1,781 @@
+"""Image sources: image files, folders and videos read as one sequence of frames, and the
+worker pool that processes them on all cores.
+
+Every command that reads images (``detect``, ``calibrate``, ``calibrate-rig``) and the Python
+API (:func:`planecal.targets.detect_images`) go through this module, so they accept the same
+inputs and read them the same way:
+
+* **image files** — any format OpenCV reads; a view is named by the file's base name;
+* **folders** — every image file directly inside (by suffix, hidden files skipped), in natural
+  order (``img2`` before ``img10``);
+* **video files** — anything ``cv2.VideoCapture`` opens (by suffix: :data:`VIDEO_SUFFIXES`);
+  frame ``n`` (0-based, in decoding order) is the view ``frame{n:06d}``, e.g. ``frame000123``,
+  so synchronised videos of a rig match by frame number; ``every=N`` keeps frames 0, N, 2N, ...
+  With several videos in one input list the names are ``{video stem}_frame000123``.
+* **glob patterns** that the shell did not expand (``'left*.jpg'`` in quotes), in natural order.
+
+Reading (:func:`read_image`): 8-bit grey, EXIF orientation ignored (the pixel grid is the
+sensor's). Images of more than 8 bits (16-bit PNG/TIFF, float TIFF) are scaled by the range of
+their data (min..max to 0..255), so that 10- or 12-bit data in a 16-bit file keeps all its
+levels instead of being cut to its top 8 bits (a 10-bit image would keep only 4 grey levels).
+Before anything is decoded, the size the file's header claims is checked against
+:func:`max_image_pixels` (default 2**28 = 268 MP, e.g. 16384 x 16384; environment variable
+``PLANECAL_MAX_IMAGE_PIXELS``): a file claiming more is skipped like any unreadable file, with a
+warning, instead of being decoded. The header is parsed for PNG, JPEG, BMP, GIF, WebP, TIFF,
+PNM/PAM/PFM, Sun raster, Radiance HDR, JPEG 2000 (JP2) and AVIF; other formats are decoded
+under OpenCV's own limit (2**30 pixels), and any decoder error is a skip with a warning.
+
+Worker pool (:class:`WorkerPool`): the per-frame work runs in ``jobs`` worker processes (default:
+every core the process may use; ``jobs=0`` runs it in the calling process). Workers read their
+image files themselves; video frames are decoded in the calling process (decoding is
+sequential) and sent to the workers. Results come back in input order. The workers ignore
+SIGINT: on Ctrl-C (or any exception) the calling process kills them at once, so an interrupt
+ends the run within milliseconds even while OpenCV is busy inside a worker (a Python signal
+handler cannot run while a C function like ``cv2.findChessboardCorners`` works). Workers use
+one OpenCV thread each and, on Linux, die with the calling process.
+
+Layer: below ``geometry``; imports only ``_errors`` and numpy/cv2.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import glob
+import multiprocessing
+import multiprocessing.connection
+import os
+import re
+import signal
+import struct
+import sys
+import traceback
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from ._errors import InputError
+
+__all__ = [
+    "IMAGE_SUFFIXES",
+    "VIDEO_SUFFIXES",
+    "Frame",
+    "FrameSource",
+    "WorkerPool",
+    "WorkerDied",
+    "as_gray8",
+    "expand_inputs",
+    "frame_name",
+    "header_size",
+    "max_image_pixels",
+    "natural_key",
+    "open_inputs",
+    "read_image",
+    "resolve_jobs",
+]
+
+#: File suffixes taken as images when a folder is expanded (OpenCV's image codecs).
+IMAGE_SUFFIXES = frozenset(
+    ".jpg .jpeg .jpe .jfif .png .bmp .dib .tif .tiff .webp .pbm .pgm .ppm .pxm .pnm .pam .pfm "
+    ".sr .ras .hdr .pic .jp2 .avif .gif .exr".split()
+)
+#: File suffixes read as videos through ``cv2.VideoCapture``.
+VIDEO_SUFFIXES = frozenset(
+    ".mp4 .m4v .avi .mkv .mov .webm .mpg .mpeg .mts .m2ts .ts .wmv .flv .ogv .3gp .mjpeg .mjpg .y4m".split()
+)
+_DEFAULT_MAX_PIXELS = 2**28
+
+
+# ----------------------------------------------------------------------------- names and lists
+def natural_key(text: str) -> tuple:
+    """Sort key ordering embedded numbers by value: ``img2`` < ``img10`` (case-insensitive)."""
+    parts = re.split(r"(\d+)", text)
+    return tuple(int(p) if i % 2 else p.lower() for i, p in enumerate(parts)), text
+
+
+def frame_name(index: int, video: Path | None = None) -> str:
+    """View name of frame ``index`` of a video: ``frame000123`` (``{stem}_frame000123`` if ``video``)."""
+    base = f"frame{index:06d}"
+    return base if video is None else f"{video.stem}_{base}"
+
+
+def _is_video(path: Path) -> bool:
+    return path.suffix.lower() in VIDEO_SUFFIXES
+
+
+def _folder_images(folder: Path) -> list[Path]:
+    try:
+        entries = list(folder.iterdir())
+    except OSError as exc:
+        raise InputError(f"folder {folder} cannot be read ({exc.strerror or exc})") from None
+    files = [p for p in entries if p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith(".") and p.is_file()]
+    if not files:
+        videos = sorted((p for p in entries if _is_video(p)), key=lambda p: natural_key(p.name))
+        hint = (f"pass the video file itself, e.g. {videos[0]}" if videos
+                else f"image files are recognised by their suffix ({', '.join(sorted(IMAGE_SUFFIXES)[:6])}, ...)")
+        raise InputError(f"folder {folder} holds no image files", hint=hint)
+    return sorted(files, key=lambda p: natural_key(p.name))
+
+
+def expand_inputs(inputs: Sequence[str | os.PathLike] | str | os.PathLike) -> list[Path]:
+    """Image and video files of ``inputs``: files as given, folders expanded, globs expanded.
+
+    Raises
+    ------
+    InputError
+        No input, a path that does not exist, a glob that matches nothing, a folder without
+        image files.
+    """
+    if isinstance(inputs, str | os.PathLike):
+        inputs = [inputs]
+    out: list[Path] = []
+    for item in inputs:
+        p = Path(item)
+        if p.is_dir():
+            out += _folder_images(p)
+        elif p.is_file():
+            out.append(p)
+        elif any(ch in str(item) for ch in "*?["):
+            matches = sorted((Path(m) for m in glob.glob(str(item))), key=lambda q: natural_key(str(q)))
+            files = [m for m in matches if m.is_file()]
+            if not files:
+                raise InputError(f"no file matches {str(item)!r}")
+            out += files
+        elif p.exists():
+            raise InputError(f"{p} is not a regular file (a device, FIFO or socket)")
+        else:
+            raise InputError(f"image file {p} does not exist")
+    if not out:
+        raise InputError("no image files given", hint="pass the images, e.g. images/*.jpg, a folder or a video")
+    return out
+
+
+# ----------------------------------------------------------------------------- image headers
+def max_image_pixels() -> int:
+    """Largest image (width x height) that is decoded: ``PLANECAL_MAX_IMAGE_PIXELS`` or 2**28."""
+    try:
+        n = int(os.environ.get("PLANECAL_MAX_IMAGE_PIXELS", _DEFAULT_MAX_PIXELS))
+    except ValueError:
+        return _DEFAULT_MAX_PIXELS
+    return n if n > 0 else _DEFAULT_MAX_PIXELS
+
+
+def _png(b: bytes):
+    if b[:8] == b"\x89PNG\r\n\x1a\n" and b[12:16] == b"IHDR" and len(b) >= 24:
+        return struct.unpack(">II", b[16:24])
+    return None
+
+
+def _jpeg(b: bytes):
+    if b[:2] != b"\xff\xd8":
+        return None
+    i, n = 2, len(b)
+    while i + 4 <= n:
+        if b[i] != 0xFF:
+            return None
+        marker = b[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        if marker in (0x01, 0xD8) or 0xD0 <= marker <= 0xD7:  # no length
+            i += 2
+            continue
+        (length,) = struct.unpack(">H", b[i + 2 : i + 4])
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            if i + 9 > n:
+                return None
+            h, w = struct.unpack(">HH", b[i + 5 : i + 9])
+            return w, h
+        if marker in (0xD9, 0xDA):  # end of image / start of scan before any frame header
+            return None
+        i += 2 + length
+    return None
+
+
+def _bmp(b: bytes):
+    if b[:2] != b"BM" or len(b) < 26:
+        return None
+    (size,) = struct.unpack("<I", b[14:18])
+    if size == 12:
+        return struct.unpack("<HH", b[18:22])
+    w, h = struct.unpack("<ii", b[18:26])
+    return abs(w), abs(h)
+
+
+def _gif(b: bytes):
+    if b[:6] in (b"GIF87a", b"GIF89a") and len(b) >= 10:
+        return struct.unpack("<HH", b[6:10])
+    return None
+
+
+def _webp(b: bytes):
+    if b[:4] != b"RIFF" or b[8:12] != b"WEBP" or len(b) < 30:
+        return None
+    kind = b[12:16]
+    if kind == b"VP8X":
+        w = int.from_bytes(b[24:27], "little") + 1
+        h = int.from_bytes(b[27:30], "little") + 1
+        return w, h
+    if kind == b"VP8L" and b[20] == 0x2F:
+        bits = int.from_bytes(b[21:25], "little")
+        return (bits & 0x3FFF) + 1, ((bits >> 14) & 0x3FFF) + 1
+    if kind == b"VP8 " and b[23:26] == b"\x9d\x01\x2a":
+        w, h = struct.unpack("<HH", b[26:30])
+        return w & 0x3FFF, h & 0x3FFF
+    return None
+
+
+def _tiff(b: bytes):
+    if b[:4] == b"II*\x00":
+        e = "<"
+    elif b[:4] == b"MM\x00*":
+        e = ">"
+    else:
+        return None
+    (off,) = struct.unpack(e + "I", b[4:8])
+    if off + 2 > len(b):
+        return None
+    (count,) = struct.unpack(e + "H", b[off : off + 2])
+    dims = {}
+    for k in range(count):
+        p = off + 2 + 12 * k
+        if p + 12 > len(b):
+            break
+        tag, typ = struct.unpack(e + "HH", b[p : p + 4])
+        if tag in (256, 257):
+            val = struct.unpack(e + ("H" if typ == 3 else "I"), b[p + 8 : p + (10 if typ == 3 else 12)])[0]
+            dims[tag] = val
+    if 256 in dims and 257 in dims:
+        return dims[256], dims[257]
+    return None
+
+
+def _pnm(b: bytes):
+    if len(b) < 3 or b[0:1] != b"P":
+        return None
+    kind = b[1:2]
+    head = b[:4096].decode("latin-1")
+    if kind == b"7":  # PAM
+        w = re.search(r"\bWIDTH\s+(\d+)", head)
+        h = re.search(r"\bHEIGHT\s+(\d+)", head)
+        return (int(w.group(1)), int(h.group(1))) if w and h else None
+    if kind not in (b"1", b"2", b"3", b"4", b"5", b"6", b"F", b"f"):
+        return None
+    text = re.sub(r"#[^\n]*", " ", head[2:])
+    nums = re.findall(r"\S+", text)[:2]
+    if len(nums) == 2 and all(n.isdigit() for n in nums):
+        return int(nums[0]), int(nums[1])
+    return None
+
+
+def _sunras(b: bytes):
+    if b[:4] == b"\x59\xa6\x6a\x95" and len(b) >= 12:
+        return struct.unpack(">II", b[4:12])
+    return None
+
+
+def _hdr(b: bytes):
+    if not (b.startswith(b"#?RADIANCE") or b.startswith(b"#?RGBE")):
+        return None
+    m = re.search(rb"\n([-+])Y (\d+) ([-+])X (\d+)", b[:8192])
+    return (int(m.group(4)), int(m.group(2))) if m else None
+
+
+def _box_search(b: bytes):
+    """JPEG 2000 (``ihdr`` box: height, width) and AVIF/HEIF (``ispe`` box: width, height)."""
+    if b[4:8] == b"jP  ":
+        k = b.find(b"ihdr", 0, 65536)
+        if k > 0 and k + 12 <= len(b):
+            h, w = struct.unpack(">II", b[k + 4 : k + 12])
+            return w, h
+    if b[4:8] == b"ftyp" and b[8:12] in (b"avif", b"avis", b"heic", b"mif1", b"msf1"):
+        k = b.find(b"ispe", 0, 65536)
+        if k > 0 and k + 16 <= len(b):
+            return struct.unpack(">II", b[k + 8 : k + 16])
+    return None
+
+
+_HEADERS = (_png, _jpeg, _bmp, _gif, _webp, _tiff, _pnm, _sunras, _hdr, _box_search)
+
+
+def header_size(data: bytes) -> tuple[int, int] | None:
+    """``(width, height)`` claimed by an image file's header, or None if the format is not parsed.
+
+    ``data`` is the file's bytes (the whole file, or at least its first 64 KB).
+    """
+    for parse in _HEADERS:
+        try:
+            wh = parse(data)
+        except (struct.error, IndexError, ValueError):
+            wh = None
+        if wh is not None:
+            return int(wh[0]), int(wh[1])
+    return None
+
+
+# ----------------------------------------------------------------------------- pixels
+def as_gray8(image: Any) -> np.ndarray:
+    """An image array as contiguous 8-bit grey.
+
+    (H, W), (H, W, 1), (H, W, 3) BGR or (H, W, 4) BGRA; 8-bit images are used as they are,
+    other numeric types (16-bit, float) are scaled from their min..max to 0..255.
+
+    Raises
+    ------
+    InputError
+        Not a numeric array of one of these shapes, smaller than 8 pixels, or with non-finite
+        values.
+    """
+    if not isinstance(image, np.ndarray):
+        raise InputError(f"image must be a numpy array, got {type(image).__name__}")
+    if image.dtype == bool or not np.issubdtype(image.dtype, np.number) or np.iscomplexobj(image):
+        raise InputError(f"image must be numeric, got dtype {image.dtype}")
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[:, :, 0]
+    if image.ndim == 3 and image.shape[2] in (3, 4):
+        image = _to_uint8(image)
+        code = cv2.COLOR_BGR2GRAY if image.shape[2] == 3 else cv2.COLOR_BGRA2GRAY
+        image = cv2.cvtColor(np.ascontiguousarray(image), code)
+    if image.ndim != 2:
+        raise InputError(f"image must be (H, W) grey or (H, W, 3) BGR, got shape {image.shape}")
+    if min(image.shape) < 8:
+        raise InputError(f"image of shape {image.shape} is too small")
+    return np.ascontiguousarray(_to_uint8(image))
+
+
+def _to_uint8(image: np.ndarray) -> np.ndarray:
+    """8-bit copy scaled from the data's min..max to 0..255 (8-bit input unchanged)."""
+    if image.dtype == np.uint8:
+        return image
+    if np.issubdtype(image.dtype, np.floating) and not np.isfinite(image).all():
+        raise InputError("image has non-finite pixel values")
+    a = np.ascontiguousarray(image)
+    if a.dtype in (np.uint16, np.int16, np.int8, np.int32, np.float32, np.float64):
+        # OpenCV's min-max scaling (single pass, no float64 copy of a 48 MP image); the channels
+        # share one range
+        flat = a.reshape(a.shape[0], -1)
+        return cv2.normalize(flat, None, 0, 255, cv2.NORM_MINMAX, dtype=cv2.CV_8U).reshape(a.shape)
+    f = a.astype(np.float64)
+    lo, hi = float(f.min()), float(f.max())
+    scale = 255.0 / (hi - lo) if hi > lo else 0.0
+    return np.round((f - lo) * scale).astype(np.uint8)
+
+
+def read_image(path: str | os.PathLike, max_pixels: int | None = None) -> tuple[np.ndarray | None, str | None]:
+    """Read an image file as 8-bit grey (EXIF orientation ignored), or return why it cannot be.
+
+    Returns
+    -------
+    (image, None) or (None, problem)
+        ``image`` (H, W) uint8; ``problem`` a phrase to follow the file name, e.g. ``"is not a
+        readable image (corrupt or unsupported format)"``. Never raises for a bad file.
+    """
+    limit = max_image_pixels() if max_pixels is None else int(max_pixels)
+    try:
+        data = np.fromfile(path, dtype=np.uint8)
+    except (OSError, MemoryError) as exc:
+        return None, f"cannot be read ({getattr(exc, 'strerror', None) or exc})"
+    if data.size == 0:
+        return None, "is an empty file"
+    wh = header_size(data[:65536].tobytes())
+    if wh is not None and wh[0] * wh[1] > limit:
+        return None, (f"claims {wh[0]}x{wh[1]} pixels in its header, more than the limit of {limit / 1e6:.0f} MP "
+                      f"(PLANECAL_MAX_IMAGE_PIXELS)")
+    try:
+        img = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_IGNORE_ORIENTATION)
+    except (cv2.error, MemoryError) as exc:
+        return None, f"is not a readable image ({str(exc).strip().splitlines()[-1][:80]})"
+    if img is None or img.size == 0:
+        return None, "is not a readable image (corrupt or unsupported format)"
+    if img.shape[0] * img.shape[1] > limit:
+        return None, f"is {img.shape[1]}x{img.shape[0]} pixels, more than the limit of {limit / 1e6:.0f} MP"
+    try:
+        return as_gray8(img), None
+    except InputError as exc:
+        return None, f"is not usable ({exc.message})"
+
+
+# ----------------------------------------------------------------------------- frames
+@dataclass(frozen=True)
+class Frame:
+    """One view to process.
+
+    Attributes
+    ----------
+    name
+        View name: the image file's base name, or ``frame000123`` for frame 123 of a video.
+    path
+        The image file, or the video file.
+    index
+        Frame number in the video (0-based, decoding order), or None for an image file.
+    """
+
+    name: str
+    path: Path
+    index: int | None = None
+
+
+@contextlib.contextmanager
+def _quiet_opencv():
+    """OpenCV's and FFmpeg's own log lines off while a video is opened or read."""
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # read by OpenCV when FFmpeg is first used
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    try:
+        yield
+    finally:
+        cv2.utils.logging.setLogLevel(level)
+
+
+def _open_video(path: Path, limit: int) -> tuple[cv2.VideoCapture, int]:
+    """An opened capture and its announced frame count (0 if unknown); InputError if unusable."""
+    with _quiet_opencv():
+        cap = cv2.VideoCapture(str(path))
+        if not cap.isOpened():
+            raise InputError(
+                f"video {path} cannot be opened (not a video, corrupt, or a codec this OpenCV build lacks)",
+                hint="convert it, e.g. ffmpeg -i IN -c:v mjpeg OUT.avi, or extract the frames as images",
+            )
+        w = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH))
+        h = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        n = int(max(cap.get(cv2.CAP_PROP_FRAME_COUNT), 0))
+    if w * h > limit:
+        cap.release()
+        raise InputError(f"video {path} has {w}x{h} frames, more than the limit of {limit / 1e6:.0f} MP",
+                         hint="raise PLANECAL_MAX_IMAGE_PIXELS")
+    return cap, n
+
+
+class FrameSource:
+    """The frames of a list of inputs (see the module docstring), in order.
+
+    Iterating yields ``(frame, payload)``: ``payload`` is the image file's path (to be read
+    with :func:`read_image`, typically by a worker) or a video frame already decoded to 8-bit
+    grey. Videos are opened when the source is built (so that one that cannot be opened is
+    an error before any work) and decoded lazily.
+
+    Parameters
+    ----------
+    inputs
+        Image files, folders, video files or glob patterns.
+    every
+        Keep every ``every``-th frame of each video (1 = all).
+
+    Attributes
+    ----------
+    paths
+        The files (images and videos) in order.
+    estimate
+        Number of frames, exact for images, from the container's frame count for videos.
+    """
+
+    def __init__(self, inputs: Sequence[str | os.PathLike] | str | os.PathLike, *, every: int = 1) -> None:
+        if isinstance(every, bool) or not isinstance(every, int | np.integer) or every < 1:
+            raise InputError(f"every must be a positive integer (the frame step of videos), got {every!r}",
+                             hint="every=1 keeps every frame, every=10 every tenth")
+        self.every = int(every)
+        self.paths = expand_inputs(inputs)
+        self._limit = max_image_pixels()
+        videos = [p for p in self.paths if _is_video(p)]
+        self._prefix = len(videos) > 1
+        self._counts: dict[Path, int] = {}
+        for v in videos:
+            cap, n = _open_video(v, self._limit)
+            cap.release()
+            self._counts[v] = n
+        self.estimate = sum(
+            -(-self._counts[p] // self.every) if p in self._counts else 1 for p in self.paths
+        )
+        self.has_video = bool(videos)
+        self.video_frames: dict[Path, int] = {}  # frames kept, per video, once decoded
+        self._check_names()
+
+    def _check_names(self) -> None:
+        seen: dict[str, Path] = {}
+        for p in self.paths:
+            if p in self._counts:
+                continue
+            if p.name in seen:
+                raise InputError(
+                    f"two images have the same file name {p.name!r}: {seen[p.name]} and {p}",
+                    hint="views are named by file name; rename one of them",
+                )
+            seen[p.name] = p
+        stems = [p.stem for p in self._counts]
+        if self._prefix and len(set(stems)) < len(stems):
+            raise InputError("two videos have the same file name stem", hint="views are named by it; rename one")
+
+    def __iter__(self) -> Iterator[tuple[Frame, Any]]:
+        for p in self.paths:
+            if p in self._counts:
+                yield from self._video(p)
+            else:
+                yield Frame(p.name, p, None), p
+
+    def _video(self, path: Path) -> Iterator[tuple[Frame, np.ndarray]]:
+        cap, _ = _open_video(path, self._limit)
+        kept = 0
+        try:
+            index = 0
+            while True:
+                with _quiet_opencv():
+                    if index % self.every:
+                        ok = cap.grab()
+                        frame = None
+                    else:
+                        ok, frame = cap.read()
+                if not ok:
+                    break
+                if frame is not None:
+                    kept += 1
+                    yield Frame(frame_name(index, path if self._prefix else None), path, index), as_gray8(frame)
+                index += 1
+        finally:
+            cap.release()
+            self.video_frames[path] = kept
+        if kept == 0:
+            raise InputError(f"video {path} has no frame that can be decoded",
+                             hint="check the file plays, or convert it (e.g. ffmpeg -i IN -c:v mjpeg OUT.avi)")
+
+
+def open_inputs(inputs, *, every: int = 1) -> FrameSource:
+    """:class:`FrameSource` of ``inputs`` (see there)."""
+    return FrameSource(inputs, every=every)
+
+
+# ----------------------------------------------------------------------------- worker pool
+def resolve_jobs(jobs: int | None) -> int:
+    """Number of worker processes: ``None`` -> every core this process may use; 0 -> in-process.
+
+    Raises
+    ------
+    InputError
+        ``jobs`` negative or not an integer.
+    """
+    if jobs is None:
+        try:
+            return max(1, len(os.sched_getaffinity(0)))
+        except (AttributeError, OSError):
+            return max(1, os.cpu_count() or 1)
+    if isinstance(jobs, bool) or not isinstance(jobs, int | np.integer) or jobs < 0:
+        raise InputError(f"jobs must be a non-negative integer (0 = no worker processes), got {jobs!r}")
+    return int(jobs)
+
+
+class WorkerDied(RuntimeError):
+    """A worker process ended while it processed an item (killed, out of memory, crash)."""
+
+
+class _RemoteTraceback(Exception):
+    def __init__(self, tb: str) -> None:
+        super().__init__(tb)
+        self.tb = tb
+
+    def __str__(self) -> str:
+        return self.tb
+
+
+def _pack_exception(exc: BaseException) -> tuple:
+    import pickle
+
+    tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    state = (type(exc), exc.args, dict(getattr(exc, "__dict__", {})))
+    try:
+        pickle.loads(pickle.dumps(state))
+    except Exception:
+        state = (RuntimeError, (f"{type(exc).__name__}: {exc}",), {})
+    return (*state, tb)
+
+
+def _unpack_exception(packed: tuple) -> BaseException:
+    cls, args, state, tb = packed
+    exc = cls.__new__(cls, *args)
+    exc.args = args
+    exc.__dict__.update(state)
+    exc.__cause__ = _RemoteTraceback(tb)
+    return exc
+
+
+def _die_with_parent() -> None:
+    """Linux: the kernel sends SIGKILL to this process when its parent ends."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _worker_main(fn: Callable[[Any], Any], conn) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides; it kills us on Ctrl-C
+    _die_with_parent()
+    if cv2.getNumThreads() != 1:  # spawned workers (forked ones inherit the parent's setting, 1)
+        cv2.setNumThreads(1)
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        idx, payload = msg
+        try:
+            out = (idx, True, fn(payload))
+        except BaseException as exc:  # noqa: BLE001  (sent to the parent, raised there)
+            out = (idx, False, _pack_exception(exc))
+        try:
+            conn.send(out)
+        except (OSError, ValueError):
+            return
+
+
+def _context():
+    methods = multiprocessing.get_all_start_methods()
+    # fork: a worker starts in milliseconds with numpy and OpenCV already loaded (spawn would
+    # import them again in every worker, ~0.2 s); elsewhere (macOS, Windows) spawn
+    return multiprocessing.get_context("fork" if "fork" in methods and sys.platform.startswith("linux") else "spawn")
+
+
+class _Worker:
+    __slots__ = ("process", "conn", "task")
+
+    def __init__(self, process, conn) -> None:
+        self.process, self.conn, self.task = process, conn, None
+
+
+class WorkerPool:
+    """Run ``fn(payload)`` over a sequence of payloads in worker processes, results in order.
+
+    Use as a context manager; leaving the block (normally, by an exception or by Ctrl-C)
+    ends every worker::
+
+        with WorkerPool(fn, jobs=4) as pool:
+            for ok, value in pool.map(payloads):
+                ...
+
+    Parameters
+    ----------
+    fn
+        Picklable callable (a module-level function or a ``functools.partial`` of one).
+    jobs
+        Worker processes (see :func:`resolve_jobs`); 0 runs ``fn`` in the calling process.
+        Workers are started as payloads arrive, never more than there are payloads.
+    window
+        Most payloads handed out but not yet returned in order (bounds memory for videos);
+        default ``2 jobs + 2``.
+    """
+
+    def __init__(self, fn: Callable[[Any], Any], jobs: int | None = None, *, window: int | None = None) -> None:
+        self.fn = fn
+        self.jobs = resolve_jobs(jobs)
+        self.window = window or 2 * self.jobs + 2
+        self._workers: list[_Worker] = []
+        self._ctx = _context() if self.jobs else None
+        self._cv_threads: int | None = None
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close(kill=exc[0] is not None)
+
+    def _start(self) -> _Worker:
+        if self._cv_threads is None:
+            # No OpenCV worker thread may exist when we fork: a child inherits a thread pool whose
+            # threads are gone, and its first parallel call or cv2.setNumThreads (which destroys
+            # condition variables the lost threads wait on) blocks for ever. With one thread
+            # OpenCV joins its pool; the setting is restored when the pool closes.
+            self._cv_threads = cv2.getNumThreads()
+            cv2.setNumThreads(1)
+        parent, child = self._ctx.Pipe(duplex=True)
+        p = self._ctx.Process(target=_worker_main, args=(self.fn, child), daemon=True, name="planecal-worker")
+        p.start()
+        child.close()
+        w = _Worker(p, parent)
+        self._workers.append(w)
+        return w
+
+    def map(self, payloads: Iterable[Any]) -> Iterator[tuple[bool, Any]]:
+        """Yield ``(True, fn(payload))`` or ``(False, exception)`` for every payload, in order.
+
+        An exception raised by ``fn`` is returned (with the worker's traceback as its
+        ``__cause__``), not raised; a worker that dies yields ``(False, WorkerDied(...))``.
+        """
+        if not self.jobs:
+            for payload in payloads:
+                try:
+                    yield True, self.fn(payload)
+                except Exception as exc:  # noqa: BLE001  (returned, as from a worker)
+                    yield False, exc
+            return
+        it = iter(payloads)
+        done: dict[int, tuple[bool, Any]] = {}
+        submitted = emitted = 0
+        exhausted = False
+        while True:
+            while not exhausted and submitted - emitted < self.window:
+                idle = [w for w in self._workers if w.task is None]
+                if not idle and len(self._workers) >= self.jobs:
+                    break
+                try:
+                    payload = next(it)
+                except StopIteration:
+                    exhausted = True
+                    break
+                w = idle[0] if idle else self._start()
+                w.conn.send((submitted, payload))
+                w.task = submitted
+                submitted += 1
+            while emitted in done:
+                yield done.pop(emitted)
+                emitted += 1
+            if exhausted and emitted == submitted:
+                return
+            busy = [w for w in self._workers if w.task is not None]
+            if not busy:
+                continue
+            ready = multiprocessing.connection.wait([w.conn for w in busy] + [w.process.sentinel for w in busy])
+            for w in busy:
+                if w.conn in ready or (w.process.sentinel in ready and w.conn.poll()):
+                    try:
+                        idx, ok, value = w.conn.recv()
+                    except (EOFError, OSError):
+                        self._died(w, done)
+                        continue
+                    done[idx] = (True, value) if ok else (False, _unpack_exception(value))
+                    w.task = None
+                elif w.process.sentinel in ready:
+                    self._died(w, done)
+
+    def _died(self, w: _Worker, done: dict) -> None:
+        w.process.join(0.1)
+        code = w.process.exitcode
+        how = f"killed by signal {-code}" if code is not None and code < 0 else f"exit code {code}"
+        done[w.task] = (False, WorkerDied(f"the worker process ended ({how}; out of memory?)"))
+        w.conn.close()
+        self._workers.remove(w)
+
+    def close(self, kill: bool = False) -> None:
+        """End the workers: ask them to stop (or kill them at once with ``kill``)."""
+        for w in self._workers:
+            if not kill and w.task is None:
+                with contextlib.suppress(OSError, ValueError):
+                    w.conn.send(None)
+            else:
+                with contextlib.suppress(OSError, AttributeError):
+                    w.process.kill()
+        for w in self._workers:
+            w.process.join(1.0)
+            if w.process.is_alive():
+                w.process.kill()
+                w.process.join(1.0)
+            w.conn.close()
+        self._workers = []
+        if self._cv_threads is not None:
+            cv2.setNumThreads(self._cv_threads)
+            self._cv_threads = None
