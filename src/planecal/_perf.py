@@ -51,19 +51,26 @@ def tune_allocator(mmap_threshold: int = 32 * 1024 * 1024) -> bool:
 
 # ----------------------------------------------------------------------------- BLAS threads
 _controller = None
+_controller_scipy = False
 
 
 def _blas_controller():
-    global _controller
-    if _controller is None:
+    """A threadpoolctl controller of the BLAS libraries loaded now (cached).
+
+    scipy brings its own OpenBLAS; it is controlled once ``scipy.linalg`` is loaded (the
+    controller is rebuilt then). scipy is not imported here: the single-camera solvers do not
+    need it, and importing it would cost ~0.15 s of every command's start-up.
+    """
+    global _controller, _controller_scipy
+    scipy_loaded = "scipy.linalg" in sys.modules
+    if _controller is None or (_controller and scipy_loaded != _controller_scipy):
         try:
             from threadpoolctl import ThreadpoolController
         except ImportError:  # optional at run time: without it BLAS keeps its own setting
             _controller = False
         else:
-            import scipy.linalg  # noqa: F401  (load scipy's BLAS too, so both are controlled)
-
             _controller = ThreadpoolController()
+            _controller_scipy = scipy_loaded
     return _controller
 
 

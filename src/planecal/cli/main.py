@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
 import traceback
 from collections.abc import Callable
 from pathlib import Path
@@ -148,18 +149,48 @@ def cli_hint(hint: str | None) -> str | None:
     return None if hint is None else hint.replace("min_views=", "--min-views ")
 
 
+def preload(*modules: str) -> threading.Thread:
+    """Import ``modules`` in a background thread and return it (join it before using them).
+
+    The calibrating commands start this once the detection workers run, so that the solver
+    modules load while the workers detect (the main process would only wait) instead of after.
+    """
+
+    def run():
+        import importlib
+
+        for m in modules:
+            try:
+                importlib.import_module(m)
+            except BaseException:  # noqa: BLE001  (the main thread's own import reports it)
+                return
+
+    t = threading.Thread(target=run, name="planecal-preload", daemon=True)
+    t.start()
+    return t
+
+
 def scan_inputs(inputs: list[str], target, *, quiet: bool, label: str = "detecting", every: int = 1,
-                jobs: int | None = None):
+                jobs: int | None = None, on_start: Callable[[], object] | None = None):
     """Detect ``target`` in images, folders and videos (progress bar, warnings, skipped list).
 
     Detection always runs in worker processes (``jobs`` of them, default one per core), so that
-    Ctrl-C ends the run at once even while OpenCV works.
+    Ctrl-C ends the run at once even while OpenCV works. ``on_start()`` is called once, when the
+    first image is done (the workers have started then).
     """
     from ..sources import resolve_jobs
     from ..targets import scan_images
 
     bar = ProgressBar(label, quiet)
-    scan = scan_images(inputs, target, progress=bar, warn=lambda m: eprint(f"warning: {m}"), every=every,
+
+    def progress(i: int, n: int, name: str, found: bool) -> None:
+        nonlocal on_start
+        if on_start is not None:
+            on_start, start = None, on_start
+            start()
+        bar(i, n, name, found)
+
+    scan = scan_images(inputs, target, progress=progress, warn=lambda m: eprint(f"warning: {m}"), every=every,
                        jobs=resolve_jobs(jobs))
     missing = scan.not_found  # unreadable files were warned about one by one
     if missing and not quiet:
@@ -169,8 +200,9 @@ def scan_inputs(inputs: list[str], target, *, quiet: bool, label: str = "detecti
 
 
 def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: int = 3, *, every: int = 1,
-                jobs: int | None = None):
-    """Observations from one observations file, or from images, folders and videos detected with --target."""
+                jobs: int | None = None, on_start: Callable[[], object] | None = None):
+    """Observations from one observations file, or from images, folders and videos detected with --target
+    (see :func:`scan_inputs` for ``on_start``)."""
     from .._errors import DetectionError
     from ..observations import Observations
 
@@ -185,7 +217,7 @@ def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: i
         )
     from ..targets import parse_target
 
-    scan = scan_inputs(inputs, parse_target(target), quiet=quiet, every=every, jobs=jobs)
+    scan = scan_inputs(inputs, parse_target(target), quiet=quiet, every=every, jobs=jobs, on_start=on_start)
     try:
         return scan.observations(min_views=min_views)
     except DetectionError as exc:
@@ -258,12 +290,16 @@ def _baseline(a, obs):
 
 @command("calibrate", _setup_calibrate)
 def cmd_calibrate(a) -> int:
+    check_output(a.output, a.force)
+    check_input_options(a)
+    loader = []
+    obs = read_inputs(a.inputs, a.target, a.quiet, min_views=a.min_views, every=a.every, jobs=a.jobs,
+                      on_start=lambda: loader.append(preload("planecal.solvers.single", "planecal.report.summary")))
+    for t in loader:
+        t.join()
     from ..report.summary import format_calibration
     from ..solvers.single import calibrate
 
-    check_output(a.output, a.force)
-    check_input_options(a)
-    obs = read_inputs(a.inputs, a.target, a.quiet, min_views=a.min_views, every=a.every, jobs=a.jobs)
     res = calibrate(obs, **model_kwargs(a)) if a.method == "bundle" else _baseline(a, obs)
     res.save(a.output, force=a.force)
     if not a.quiet:

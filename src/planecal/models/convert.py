@@ -10,7 +10,6 @@ distortion to reproduce those pixels, minimising the pixel error with analytic J
 from __future__ import annotations
 
 import numpy as np
-import scipy.optimize
 
 from .._errors import InputError
 from .base import get_model
@@ -84,6 +83,8 @@ def refit_camera(
         return Jp.reshape(-1, tm.n_params)[:, free]
 
     if len(free):
+        import scipy.optimize  # here, not at import: scipy.optimize costs ~0.3 s of start-up
+
         sol = scipy.optimize.least_squares(fun, p0[free], jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
         p = full(sol.x)
     else:

@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-import scipy.linalg
 
 _DEBUG = bool(os.environ.get("PLANECAL_DEBUG_LM"))
 
@@ -184,15 +183,21 @@ def _schur_solve(Hrr, Hre, Hee, gr, ge, lam: float, want_var: bool = False):
         rhs = -gr
     Sinv = None
     if nr:
+        # numpy's Cholesky (not scipy.linalg's cho_factor: importing scipy.linalg costs ~0.15 s of
+        # start-up); the two triangular solves go through LU of the factor, backward stable
         try:
-            cf = scipy.linalg.cho_factor(S, lower=True, check_finite=False)
-        except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
+            LS = np.linalg.cholesky(S)
+        except np.linalg.LinAlgError:
             return None
-        d_r = scipy.linalg.cho_solve(cf, rhs, check_finite=False)
+        if not np.all(np.isfinite(LS)):
+            return None
+        d_r = np.linalg.solve(LS.T, np.linalg.solve(LS, rhs))
         if not np.all(np.isfinite(d_r)):
             return None
+        LS_inv = None
         if want_var and nr <= 200:
-            Sinv = scipy.linalg.cho_solve(cf, np.eye(nr), check_finite=False)
+            LS_inv = np.linalg.inv(LS)
+            Sinv = LS_inv.T @ LS_inv
             var_r = np.diag(Sinv).copy()
         else:
             var_r = 1.0 / (np.diag(Hrr) + lam)
@@ -209,7 +214,7 @@ def _schur_solve(Hrr, Hre, Hee, gr, ge, lam: float, want_var: bool = False):
             Bm = np.matmul(np.swapaxes(Linv, 1, 2), A.reshape(nr, ne, b).transpose(1, 2, 0))
             # (an explicit inverse of the small factor: OpenBLAS' threaded trsm with thousands of
             # right-hand sides is ~600x slower than this matmul on 2 cores)
-            LS_inv = np.linalg.inv(np.tril(cf[0]) if cf[1] else np.triu(cf[0]).T)
+            LS_inv = np.linalg.inv(LS) if LS_inv is None else LS_inv
             Z = LS_inv @ Bm.reshape(-1, nr).T
             var_e = var_e + np.sum(Z * Z, axis=0).reshape(ne, b)
     else:

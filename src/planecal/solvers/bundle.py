@@ -27,7 +27,6 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse
 
 from .._errors import ConvergenceError, InputError
 from ..geometry.rotation import R_from_rotvec
@@ -278,6 +277,8 @@ class BundleProblem:
                 "imgT": np.ascontiguousarray(np.moveaxis(self.img[vs], -1, 0)),
             }
             if self.board_free:
+                import scipy.sparse  # only the rigorous mode needs it (start-up time)
+
                 pid = self.pidx[vs]
                 d["pid"] = pid
                 rows = np.flatnonzero(m.reshape(-1))
