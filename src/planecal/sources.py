@@ -382,7 +382,7 @@ def read_image(path: str | os.PathLike, max_pixels: int | None = None) -> tuple[
         return None, "is an empty file"
     wh = header_size(data[:65536].tobytes())
     if wh is not None and wh[0] * wh[1] > limit:
-        return None, (f"claims {wh[0]}x{wh[1]} pixels in its header, more than the limit of {limit / 1e6:.0f} MP "
+        return None, (f"claims {wh[0]}x{wh[1]} pixels in its header, more than the limit of {limit / 1e6:.3g} MP "
                       f"(PLANECAL_MAX_IMAGE_PIXELS)")
     try:
         img = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_IGNORE_ORIENTATION)
@@ -391,7 +391,7 @@ def read_image(path: str | os.PathLike, max_pixels: int | None = None) -> tuple[
     if img is None or img.size == 0:
         return None, "is not a readable image (corrupt or unsupported format)"
     if img.shape[0] * img.shape[1] > limit:
-        return None, f"is {img.shape[1]}x{img.shape[0]} pixels, more than the limit of {limit / 1e6:.0f} MP"
+        return None, f"is {img.shape[1]}x{img.shape[0]} pixels, more than the limit of {limit / 1e6:.3g} MP"
     try:
         return as_gray8(img), None
     except InputError as exc:
@@ -444,7 +444,7 @@ def _open_video(path: Path, limit: int) -> tuple[cv2.VideoCapture, int]:
         n = int(max(cap.get(cv2.CAP_PROP_FRAME_COUNT), 0))
     if w * h > limit:
         cap.release()
-        raise InputError(f"video {path} has {w}x{h} frames, more than the limit of {limit / 1e6:.0f} MP",
+        raise InputError(f"video {path} has {w}x{h} frames, more than the limit of {limit / 1e6:.3g} MP",
                          hint="raise PLANECAL_MAX_IMAGE_PIXELS")
     return cap, n
 

@@ -36,16 +36,20 @@ time spent on an image without a board.
 
 Refinement (``refine=True``, the default; always when the board was found on a reduced image or by
 the classic detector): ``cv2.cornerSubPix`` with a half window ``w = round(0.25 d)`` clipped to
-[2, 15], ``d`` the smallest distance between neighbouring corners, so the ``(2w+1)``-pixel
-window reaches no other corner; from a reduced image it runs coarse to fine, on images reduced
-by ``k // 4``, ``k // 16``, ... and last on the full image. A corner that would move more than
-``w`` keeps its start (and then usually fails the corner check below). The refined corners do
-not depend on the detector that found the board: classic and SB starts give the same corners to
-0.001 px on the 13 left OpenCV images (0.08 px at most on the right ones). On those 13 images
-this refinement lowers the RMS of an OpenCV calibration (5 distortion terms) from 0.256 px
-(SB's own ``CALIB_CB_ACCURACY`` corners) to 0.184 px: SB's corners next to the board's left and
-right edges, where the white margin is narrow, are off by up to 1.4 px. On rendered boards
-(tests) the refined corners have an RMS error of 0.03 px, SB's own 0.09 px.
+[2, 128], ``d`` the smallest distance between neighbouring corners, so the ``(2w+1)``-pixel
+window reaches no other corner and covers the same part of a square at any resolution; from a
+reduced image it runs coarse to fine, on images reduced by ``k // 4``, ``k // 16``, ... and last
+on the full image. A window fixed in pixels is not scale-invariant: with the former upper limit
+of 15 px, corners of left01 scaled up 12.5 times (8000 x 6000) were off by up to 15 px; with the
+window scaling with the squares they agree with the scaled corners of the original (see the
+tests). A corner that would move more than ``w`` keeps its start (and then usually fails the
+corner check below). The refined corners do not depend on the detector that found the board:
+classic and SB starts give the same corners to 0.001 px on the 13 left OpenCV images (0.08 px
+at most on the right ones). On those 13 images this refinement lowers the RMS of an OpenCV
+calibration (5 distortion terms) from 0.256 px (SB's own ``CALIB_CB_ACCURACY`` corners) to 0.184
+px: SB's corners next to the board's left and right edges, where the white margin is narrow,
+are off by up to 1.4 px. On rendered boards (tests) the refined corners have an RMS error of
+0.03 px, SB's own 0.09 px.
 
 Circle grids use ``cv2.findCirclesGrid`` with ``CALIB_CB_SYMMETRIC_GRID`` (``circles``) or
 ``CALIB_CB_ASYMMETRIC_GRID`` (``acircles``), then with ``CALIB_CB_CLUSTERING``, then with a blob
@@ -113,6 +117,8 @@ _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 40, 1e-3)
 # side scores (1 = exactly like the pattern, 0 = plain ground) above which a pattern continues
 _CIRCLES_CONTINUE = 0.7
 _DETECTORS = ("auto", "sb", "classic")
+# largest half window of cornerSubPix: the window scales with the squares (see the module docstring)
+_MAX_WINDOW = 128
 #: Pixel budget of ``cv2.findChessboardCorners`` (the image is reduced to at most this many pixels).
 CLASSIC_PIXELS = 640 * 512
 #: Pixel budget of ``cv2.findChessboardCornersSB``.
@@ -391,8 +397,8 @@ def _min_spacing(pts: np.ndarray, target: Target) -> float:
 
 
 def _window(pts: np.ndarray, target: Target) -> int:
-    """Half window of ``cornerSubPix``: a quarter of the smallest corner spacing, in [2, 15]."""
-    return int(np.clip(round(0.25 * _min_spacing(pts, target)), 2, 15))
+    """Half window of ``cornerSubPix``: a quarter of the smallest corner spacing, in [2, 128]."""
+    return int(np.clip(round(0.25 * _min_spacing(pts, target)), 2, _MAX_WINDOW))
 
 
 def _subpix(gray: np.ndarray, pts: np.ndarray, target: Target) -> tuple[np.ndarray, int]:

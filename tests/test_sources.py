@@ -1,0 +1,311 @@
+"""planecal.sources: input lists, image headers and decoding, videos, the worker pool."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import struct
+import time
+import zlib
+
+import cv2
+import numpy as np
+import pytest
+
+from planecal import InputError
+from planecal.sources import (
+    FrameSource,
+    WorkerDied,
+    WorkerPool,
+    as_gray8,
+    expand_inputs,
+    frame_name,
+    header_size,
+    max_image_pixels,
+    natural_key,
+    read_image,
+    resolve_jobs,
+)
+
+from conftest import DATA
+
+STEREO = DATA / "opencv_stereo_chessboard"
+
+
+def huge_png(width: int = 60000, height: int = 60000) -> bytes:
+    """A PNG whose header claims ``width x height`` 8-bit grey pixels (the data is a few bytes)."""
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    idat = chunk(b"IDAT", zlib.compress(b"\0" * 1000))
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + idat + chunk(b"IEND", b"")
+
+
+def write_video(path, frames, fourcc="MJPG", fps=10.0):
+    h, w = frames[0].shape[:2]
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), fps, (w, h))
+    assert out.isOpened(), f"this OpenCV build cannot write {fourcc} to {path.suffix}"
+    for f in frames:
+        out.write(f if f.ndim == 3 else cv2.cvtColor(f, cv2.COLOR_GRAY2BGR))
+    out.release()
+    return path
+
+
+# ------------------------------------------------------------------------------------ names and lists
+def test_natural_order():
+    names = ["img10.png", "img2.png", "IMG1.png", "img2b.png", "a.png"]
+    assert sorted(names, key=natural_key) == ["a.png", "IMG1.png", "img2.png", "img2b.png", "img10.png"]
+    assert frame_name(123) == "frame000123" and frame_name(1234567) == "frame1234567"
+
+
+def test_folders_globs_and_files(tmp_path):
+    src = sorted(STEREO.glob("left0*.jpg"))[:3]
+    folder = tmp_path / "shots"
+    folder.mkdir()
+    for i, f in zip((10, 2, 1), src):
+        shutil.copy(f, folder / f"view{i}.jpg")
+    (folder / "notes.txt").write_text("not an image")
+    (folder / ".hidden.jpg").write_bytes(b"")
+    (folder / "sub").mkdir()
+    files = expand_inputs([folder])
+    assert [p.name for p in files] == ["view1.jpg", "view2.jpg", "view10.jpg"]  # natural order, images only
+    # a glob the shell did not expand, and plain files in the given order
+    assert [p.name for p in expand_inputs([str(folder / "view*.jpg")])] == ["view1.jpg", "view2.jpg", "view10.jpg"]
+    assert [p.name for p in expand_inputs([folder / "view10.jpg", folder / "view1.jpg"])] == ["view10.jpg", "view1.jpg"]
+    assert expand_inputs(folder / "view2.jpg") == [folder / "view2.jpg"]
+
+
+def test_bad_input_lists(tmp_path):
+    with pytest.raises(InputError, match="no image files given"):
+        expand_inputs([])
+    with pytest.raises(InputError, match="does not exist"):
+        expand_inputs([tmp_path / "missing.jpg"])
+    with pytest.raises(InputError, match="no file matches"):
+        expand_inputs([str(tmp_path / "*.jpg")])
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(InputError, match="holds no image files") as info:
+        expand_inputs([empty])
+    assert "suffix" in info.value.hint
+    (empty / "take1.mp4").write_bytes(b"")
+    with pytest.raises(InputError, match="holds no image files") as info:
+        expand_inputs([empty])
+    assert "take1.mp4" in info.value.hint  # a folder with a video: pass the video itself
+    os.mkfifo(tmp_path / "pipe.png")
+    with pytest.raises(InputError, match="not a regular file"):
+        expand_inputs([tmp_path / "pipe.png"])
+
+
+# ------------------------------------------------------------------------------------ headers
+@pytest.mark.parametrize("ext", [".png", ".jpg", ".bmp", ".tif", ".webp", ".pgm", ".ppm", ".pfm", ".ras", ".hdr",
+                                 ".jp2", ".gif"])
+def test_header_size_of_every_parsed_format(ext, rng):
+    img = rng.integers(0, 256, (37, 53, 3), dtype=np.uint8)
+    if ext in (".pgm",):
+        img = img[:, :, 0]
+    if ext in (".pfm", ".hdr"):
+        img = img.astype(np.float32) / 255
+    ok, buf = cv2.imencode(ext, img)
+    assert ok, ext
+    assert header_size(buf.tobytes()) == (53, 37), ext
+
+
+def test_header_size_unknown_and_truncated():
+    assert header_size(b"") is None
+    assert header_size(b"hello world, not an image") is None
+    assert header_size(b"\x89PNG\r\n\x1a\n\x00\x00") is None  # truncated before IHDR
+    assert header_size(b"\xff\xd8\xff\xe0\x00\x10JFIF") is None  # JPEG cut before its frame header
+    assert header_size(huge_png()) == (60000, 60000)
+
+
+# ------------------------------------------------------------------------------------ reading
+def test_huge_header_is_refused_before_decoding(tmp_path, monkeypatch):
+    path = tmp_path / "huge.png"
+    path.write_bytes(huge_png())
+    calls = []
+    monkeypatch.setattr(cv2, "imdecode", lambda *a: calls.append(a))
+    img, problem = read_image(path)
+    assert img is None and not calls  # never handed to the decoder
+    assert "claims 60000x60000 pixels" in problem and "268 MP" in problem
+    monkeypatch.setenv("PLANECAL_MAX_IMAGE_PIXELS", "1000")
+    assert max_image_pixels() == 1000
+    small = tmp_path / "small.png"
+    cv2.imwrite(str(small), np.zeros((40, 40), np.uint8))
+    assert "limit of 0.001 MP" in read_image(small)[1]
+    monkeypatch.setenv("PLANECAL_MAX_IMAGE_PIXELS", "lots")
+    assert max_image_pixels() == 2**28
+
+
+def test_huge_header_in_a_format_that_is_not_parsed_is_a_problem_not_an_error(tmp_path):
+    # OpenCV's own limit (2**30 pixels) raises cv2.error inside imdecode: caught, reported
+    data = bytearray(huge_png(40000, 40000))
+    path = tmp_path / "odd.png"
+    path.write_bytes(bytes(data))
+    img, problem = read_image(path, max_pixels=2**40)
+    assert img is None and problem.startswith("is not a readable image")
+
+
+def test_sixteen_bit_image_keeps_its_levels(tmp_path):
+    """10-bit data in a 16-bit PNG: scaled by its range, not cut to its top 8 bits."""
+    ramp = np.tile(np.arange(1024, dtype=np.uint16), (16, 1))  # 0..1023, every level once per row
+    path = tmp_path / "ten_bit.png"
+    assert cv2.imwrite(str(path), ramp)
+    assert cv2.imread(str(path), cv2.IMREAD_UNCHANGED).dtype == np.uint16
+    assert len(np.unique(cv2.imread(str(path), cv2.IMREAD_GRAYSCALE))) == 4  # what OpenCV's 8-bit read gives
+    img, problem = read_image(path)
+    assert problem is None and img.dtype == np.uint8
+    assert len(np.unique(img)) == 256
+    np.testing.assert_array_equal(img[0], np.round(np.arange(1024) * 255 / 1023).astype(np.uint8))
+    # a 16-bit colour image and a float TIFF take the same route
+    colour = tmp_path / "colour.png"
+    cv2.imwrite(str(colour), np.dstack([ramp] * 3))
+    assert len(np.unique(read_image(colour)[0])) == 256
+    flt = tmp_path / "float.tif"
+    cv2.imwrite(str(flt), (ramp / 1023.0).astype(np.float32))
+    assert len(np.unique(read_image(flt)[0])) == 256
+
+
+def test_unreadable_files_are_problems(tmp_path, rng):
+    (tmp_path / "empty.png").write_bytes(b"")
+    (tmp_path / "noise.jpg").write_bytes(rng.integers(0, 256, 3000, dtype=np.uint8).tobytes())
+    assert read_image(tmp_path / "empty.png") == (None, "is an empty file")
+    assert read_image(tmp_path / "noise.jpg")[1] == "is not a readable image (corrupt or unsupported format)"
+    assert read_image(tmp_path / "missing.png")[1].startswith("cannot be read")
+    tiny = tmp_path / "tiny.png"
+    cv2.imwrite(str(tiny), np.zeros((4, 4), np.uint8))
+    assert "too small" in read_image(tiny)[1]
+
+
+def test_as_gray8():
+    g = np.arange(100, dtype=np.uint8).reshape(10, 10)
+    assert as_gray8(g) is not None and np.shares_memory(as_gray8(g), g)
+    np.testing.assert_array_equal(as_gray8(np.dstack([g] * 3)), g)
+    np.testing.assert_array_equal(as_gray8(g[:, :, None]), g)
+    stretched = np.round(g.astype(float) * 255 / 99).astype(np.uint8)  # min..max to 0..255
+    np.testing.assert_array_equal(as_gray8(g.astype(np.uint16) * 257), stretched)
+    np.testing.assert_array_equal(as_gray8(np.full((9, 9), 7.5)), np.zeros((9, 9), np.uint8))  # no range: zeros
+    np.testing.assert_array_equal(as_gray8(g.astype(np.int64)), stretched)
+    for bad, msg in (([[1]], "numpy array"), (np.zeros((9, 9), bool), "numeric"), (np.zeros((9, 9, 2)), "shape"),
+                     (np.zeros((5, 50)), "too small"), (np.full((9, 9), np.inf), "non-finite")):
+        with pytest.raises(InputError, match=msg):
+            as_gray8(bad)
+
+
+# ------------------------------------------------------------------------------------ videos
+@pytest.fixture(scope="module")
+def left_frames():
+    return [cv2.imread(str(f)) for f in sorted(STEREO.glob("left*.jpg"))]
+
+
+@pytest.mark.parametrize("ext, fourcc", [(".avi", "MJPG"), (".mp4", "mp4v"), (".mkv", "FFV1"), (".mov", "mp4v")])
+def test_video_frames_are_views_named_by_number(tmp_path, left_frames, ext, fourcc):
+    video = write_video(tmp_path / f"take{ext}", left_frames, fourcc)
+    src = FrameSource([video])
+    assert src.has_video and src.estimate == 13
+    frames = list(src)
+    assert [f.name for f, _ in frames] == [f"frame{i:06d}" for i in range(13)]
+    assert all(f.index == i and f.path == video for i, (f, _) in enumerate(frames))
+    assert all(a.shape == (480, 640) and a.dtype == np.uint8 for _, a in frames)
+    assert src.video_frames[video] == 13
+    if fourcc == "FFV1":  # lossless: the frames are the images
+        grey = [cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in left_frames]
+        assert all(np.abs(a.astype(int) - g).max() <= 1 for (_, a), g in zip(frames, grey))
+    every = FrameSource([video], every=5)
+    assert every.estimate == 3 and [f.index for f, _ in every] == [0, 5, 10]
+
+
+def test_several_videos_and_images(tmp_path, left_frames):
+    a = write_video(tmp_path / "a.avi", left_frames[:2])
+    b = write_video(tmp_path / "b.avi", left_frames[:3])
+    img = tmp_path / "still.jpg"
+    shutil.copy(STEREO / "left01.jpg", img)
+    names = [f.name for f, _ in FrameSource([a, img, b])]
+    assert names == ["a_frame000000", "a_frame000001", "still.jpg", "b_frame000000", "b_frame000001",
+                     "b_frame000002"]
+    payloads = [p for _, p in FrameSource([img])]
+    assert payloads == [img]  # images are read by the worker, not here
+
+
+def test_bad_videos(tmp_path, left_frames):
+    fake = tmp_path / "fake.mp4"
+    fake.write_bytes(b"not a video" * 100)
+    with pytest.raises(InputError, match="cannot be opened") as info:
+        FrameSource([fake])
+    assert "ffmpeg" in info.value.hint
+    with pytest.raises(InputError, match="every must be a positive integer"):
+        FrameSource([fake], every=0)
+    with pytest.raises(InputError, match="every"):
+        FrameSource([fake], every=True)
+    ok = write_video(tmp_path / "ok.avi", left_frames[:2])
+    sub = tmp_path / "x"
+    sub.mkdir()
+    twin = write_video(sub / "ok.mkv", left_frames[:2], "FFV1")
+    with pytest.raises(InputError, match="same file name stem"):
+        FrameSource([ok, twin])
+
+
+# ------------------------------------------------------------------------------------ worker pool
+def _square(x):
+    return x * x
+
+
+def _fail_on_three(x):
+    if x == 3:
+        raise InputError("three is bad", hint="use four")
+    return x
+
+
+def _die_on_two(x):
+    if x == 2:
+        os._exit(7)
+    return x
+
+
+def _slow(x):
+    time.sleep(x)
+    return os.getpid()
+
+
+@pytest.mark.parametrize("jobs", [0, 1, 3])
+def test_pool_results_in_input_order(jobs):
+    with WorkerPool(_square, jobs) as pool:
+        out = list(pool.map(iter(range(20))))
+    assert out == [(True, i * i) for i in range(20)]
+    assert pool._workers == []  # closed
+
+
+def test_pool_returns_exceptions_with_their_type_and_hint():
+    with WorkerPool(_fail_on_three, 2) as pool:
+        out = list(pool.map(range(5)))
+    ok, exc = out[3]
+    assert not ok and isinstance(exc, InputError) and exc.message == "three is bad" and exc.hint == "use four"
+    assert "_fail_on_three" in str(exc.__cause__)  # the worker's traceback
+    assert [v for ok, v in out if ok] == [0, 1, 2, 4]
+
+
+def test_pool_reports_a_worker_that_dies():
+    with WorkerPool(_die_on_two, 2) as pool:
+        out = list(pool.map(range(6)))
+    assert isinstance(out[2][1], WorkerDied) and "exit code 7" in str(out[2][1])
+    assert [v for ok, v in out if ok] == [0, 1, 3, 4, 5]  # a new worker took over
+
+
+def test_pool_kills_busy_workers_when_the_caller_stops():
+    with pytest.raises(RuntimeError, match="stop"), WorkerPool(_slow, 2) as pool:
+        it = pool.map([0.0, 60.0, 60.0, 60.0])
+        next(it)
+        pids = [w.process.pid for w in pool._workers]
+        assert len(pids) == 2
+        raise RuntimeError("stop")  # as an InputError or Ctrl-C in the caller would
+    for pid in pids:  # killed and reaped, not left sleeping for a minute
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+
+
+def test_resolve_jobs():
+    assert resolve_jobs(None) >= 1 and resolve_jobs(0) == 0 and resolve_jobs(3) == 3
+    for bad in (-1, 1.5, True, "2"):
+        with pytest.raises(InputError, match="jobs"):
+            resolve_jobs(bad)
