@@ -1,0 +1,282 @@
+"""The real command on every kind of image input: folders, videos (single camera and synchronised
+rigs), 16-bit files, unreadable files, bad input options, Ctrl-C while OpenCV works, start-up."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from test_sources import huge_png, write_video
+
+from conftest import DATA, confirm_equal, no_traceback
+from conftest import run_cli as run
+
+STEREO = DATA / "opencv_stereo_chessboard"
+LEFT = sorted(STEREO.glob("left*.jpg"))
+RIGHT = sorted(STEREO.glob("right*.jpg"))
+TARGET = "chessboard:9x6:30mm"
+
+
+def _errors(err: str) -> list[str]:
+    return [line for line in err.splitlines() if line.startswith("error:")]
+
+
+@pytest.fixture(scope="module")
+def videos(tmp_path_factory):
+    """The 13 OpenCV stereo pairs as two synchronised videos (frame i = pair i), lossless and lossy."""
+    d = tmp_path_factory.mktemp("videos")
+    left = [cv2.imread(str(f)) for f in LEFT]
+    right = [cv2.imread(str(f)) for f in RIGHT]
+    return {
+        "left.mkv": write_video(d / "left.mkv", left, "FFV1"),
+        "right.mkv": write_video(d / "right.mkv", right, "FFV1"),
+        "left.avi": write_video(d / "left.avi", left, "MJPG"),
+        "right.mp4": write_video(d / "right.mp4", right, "mp4v"),
+    }
+
+
+# ------------------------------------------------------------------------------------ folders and videos
+def test_calibrate_a_folder_like_its_files(tmp_path):
+    folder = tmp_path / "left"
+    folder.mkdir()
+    for f in LEFT[:6]:
+        shutil.copy(f, folder / f.name.replace("left0", "shot"))  # shot1 ... shot6
+    (folder / "README.txt").write_text("not an image")
+    code, _, err = run("calibrate", folder, "--target", TARGET, "-o", tmp_path / "a.json", "-q")
+    assert code == 0, err
+    code, _, err = run("calibrate", *LEFT[:6], "--target", TARGET, "-o", tmp_path / "b.json", "-q")
+    assert code == 0, err
+    a, b = (json.loads((tmp_path / n).read_text()) for n in ("a.json", "b.json"))
+    assert [v["name"] for v in a["views"]] == [f"shot{i}.jpg" for i in range(1, 7)]
+    confirm_equal(a["K"], b["K"], atol=1e-9, what="K from the folder vs from the files")
+
+
+def test_detect_a_video_every_other_frame(tmp_path, videos):
+    out = tmp_path / "obs.json"
+    code, stdout, err = run("detect", videos["left.avi"], "--target", TARGET, "--every", "2", "-j", "2", "-o", out)
+    assert code == 0, err
+    views = json.loads(out.read_text())["views"]
+    assert [v["name"] for v in views] == [f"frame{i:06d}" for i in range(0, 13, 2)]
+    assert "7 view(s)" in stdout and "detecting" in err
+
+
+def test_calibrate_a_video(tmp_path, videos):
+    code, _, err = run("calibrate", videos["left.mkv"], "--target", TARGET, "-o", tmp_path / "v.json", "-q")
+    assert code == 0, err
+    code, _, err = run("calibrate", *LEFT, "--target", TARGET, "-o", tmp_path / "i.json", "-q")
+    assert code == 0, err
+    v, i = (json.loads((tmp_path / n).read_text()) for n in ("v.json", "i.json"))
+    assert len(v["views"]) == 13
+    # FFV1 keeps the frames (grey levels +-1 through YUV): the same calibration to 0.05 %
+    confirm_equal(v["K"], i["K"], rtol=5e-4, atol=0.05, what="K from the video vs from the images")
+
+
+def test_rig_from_two_synchronised_videos(tmp_path, videos):
+    """Frames match by number: frame i of left.avi with frame i of right.mp4 (lossy codecs)."""
+    out = tmp_path / "rig.json"
+    code, stdout, err = run("calibrate-rig", "--camera", f"cam0={videos['left.avi']}", "--camera",
+                            f"cam1={videos['right.mp4']}", "--target", TARGET, "-o", out,
+                            "--save-observations", tmp_path / "rigobs.json")
+    assert code == 0, err
+    obs = json.loads((tmp_path / "rigobs.json").read_text())
+    names = {c: [v["name"] for v in d["views"]] for c, d in obs["cameras"].items()}
+    assert names["cam0"] == [str(i) for i in range(13)] and names["cam1"] == names["cam0"]
+    ref = tmp_path / "rig_images.json"
+    code, _, err = run("calibrate-rig", "--camera", f"cam0={STEREO}/left*.jpg", "--camera",
+                       f"cam1={STEREO}/right*.jpg", "--target", TARGET, "-o", ref)
+    assert code == 0, err
+    a, b = json.loads(out.read_text()), json.loads(ref.read_text())
+    for cam in ("cam0", "cam1"):
+        confirm_equal(a["cameras"][cam]["K"], b["cameras"][cam]["K"], rtol=5e-3, atol=0.5,
+                      what=f"{cam} K: videos vs images")
+    baseline = [np.linalg.norm(d["cam_from_ref"]["cam1"]["t"]) for d in (a, b)]
+    confirm_equal(baseline[0], baseline[1], rtol=5e-3, what="baseline: videos vs images")
+
+
+def test_rig_camera_from_a_folder(tmp_path):
+    for side, files in (("l", LEFT[:5]), ("r", RIGHT[:5])):
+        (tmp_path / side).mkdir()
+        for f in files:
+            shutil.copy(f, tmp_path / side / f.name)
+    code, _, err = run("calibrate-rig", "--camera", f"left={tmp_path / 'l'}", "--camera", f"right={tmp_path / 'r'}",
+                       "--target", TARGET, "-o", tmp_path / "rig.json", "-q")
+    assert code == 0, err
+
+
+# ------------------------------------------------------------------------------------ bad input
+def test_video_that_cannot_be_opened(tmp_path):
+    fake = tmp_path / "broken.mp4"
+    fake.write_bytes(b"this is not a video" * 50)
+    out = tmp_path / "obs.json"
+    for cmd in (["detect", fake], ["calibrate", fake]):
+        code, _, err = run(*cmd, "--target", TARGET, "-o", out)
+        assert code == 2 and len(_errors(err)) == 1 and "broken.mp4 cannot be opened" in err, err
+        assert "moov" not in err and "[ERROR" not in err  # FFmpeg's and OpenCV's own log lines are silenced
+        no_traceback(err)
+        assert not out.exists()
+    code, _, err = run("calibrate-rig", "--camera", f"a={fake}", "--camera", f"b={fake}", "--target", TARGET,
+                       "-o", out)
+    assert code == 2 and "broken.mp4 cannot be opened" in err
+    assert not out.exists()
+
+
+def test_video_without_the_board_in_any_frame(tmp_path):
+    frames = [np.full((240, 320, 3), 60 + 20 * i, np.uint8) for i in range(5)]
+    video = write_video(tmp_path / "wall.avi", frames)
+    out = tmp_path / "obs.json"
+    code, _, err = run("detect", video, "--target", TARGET, "-o", out)
+    assert code == 2 and len(_errors(err)) == 1 and "found in 0 of 5 image(s)" in err
+    assert "frame000004" in err
+    no_traceback(err)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("option, value, message", [
+    ("--every", "0", "--every must be at least 1"),
+    ("--every", "-3", "--every must be at least 1"),
+    ("-j", "0", "-j/--jobs must be at least 1"),
+    ("--min-views", "0", "--min-views must be at least 1"),
+])
+def test_bad_input_options(tmp_path, option, value, message):
+    out = tmp_path / "c.json"
+    code, _, err = run("calibrate", *LEFT[:3], "--target", TARGET, option, value, "-o", out)
+    assert code == 2 and message in err and len(_errors(err)) == 1, err
+    assert "detecting" not in err  # refused before any work
+    assert not out.exists()
+
+
+def test_corrupt_image_is_not_also_listed_as_not_found(tmp_path):
+    bad = tmp_path / "left99.jpg"
+    bad.write_bytes(b"\xff\xd8\xff\xe0 not a jpeg")
+    circles = DATA / "boofcv_circle_grids" / "Sony_DSC-HX5V_CircleRegular" / "image00000.jpg"
+    code, _, err = run("calibrate", *LEFT[:4], bad, circles, "--target", TARGET, "-o", tmp_path / "c.json")
+    assert code == 0, err
+    warned = [line for line in err.splitlines() if line.startswith("warning:")]
+    assert len(warned) == 1 and "left99.jpg" in warned[0]
+    missing = [line for line in err.splitlines() if "target not found in" in line]
+    assert missing == ["target not found in 1 image(s), skipped: image00000.jpg"]
+
+
+def test_every_image_unreadable(tmp_path):
+    files = []
+    for i in range(3):
+        files.append(tmp_path / f"img{i}.png")
+        files[-1].write_bytes(b"\x89PNG broken")
+    code, _, err = run("calibrate", *files, "--target", TARGET, "-o", tmp_path / "c.json")
+    assert code == 2 and "none of the 3 image(s) could be read" in err
+    assert "inner corners" not in err and "min-views" not in err
+    no_traceback(err)
+
+
+def test_too_few_views_hint_names_the_option(tmp_path):
+    code, _, err = run("calibrate", *LEFT[:2], "--target", TARGET, "-o", tmp_path / "c.json")
+    assert code == 2 and "found in 2 of 2 image(s), at least 3 needed" in err
+    assert "--min-views 2" in err and "min_views" not in err
+
+
+def test_huge_png_header_is_skipped(tmp_path):
+    """Issue 7 item 4: a PNG claiming 60000 x 60000 among good images: skipped with a warning."""
+    huge = tmp_path / "huge.png"
+    huge.write_bytes(huge_png())
+    out = tmp_path / "c.json"
+    code, _, err = run("calibrate", *LEFT[:6], huge, "--target", TARGET, "-o", out)
+    assert code == 0, err
+    assert "warning:" in err and "huge.png claims 60000x60000 pixels" in err
+    assert "internal error" not in err and "cv2.error" not in err
+    assert [v["name"] for v in json.loads(out.read_text())["views"]] == [f.name for f in LEFT[:6]]
+    code, _, err = run("detect", huge, "--target", TARGET, "-o", tmp_path / "o.json")
+    assert code == 2 and "none of the 1 image(s) could be read" in err
+
+
+def test_ten_bit_png_calibrates_like_the_8_bit_images(tmp_path):
+    """Issue 7 item 2: 10-bit data in 16-bit PNGs is scaled by its range, not cut to 4 grey levels."""
+    files = []
+    for f in LEFT[:6]:
+        g = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE).astype(np.uint16) * 4 + 2  # 2 .. 1022
+        files.append(tmp_path / f.with_suffix(".png").name)
+        cv2.imwrite(str(files[-1]), g)
+    code, _, err = run("calibrate", *files, "--target", TARGET, "-o", tmp_path / "ten.json", "-q")
+    assert code == 0, err
+    code, _, err = run("calibrate", *LEFT[:6], "--target", TARGET, "-o", tmp_path / "eight.json", "-q")
+    assert code == 0, err
+    ten, eight = (json.loads((tmp_path / n).read_text()) for n in ("ten.json", "eight.json"))
+    confirm_equal(ten["K"], eight["K"], rtol=1e-4, atol=0.02, what="K from 10-bit PNGs vs 8-bit JPEGs")
+
+
+# ------------------------------------------------------------------------------------ Ctrl-C
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                out.append(int(d.name))
+    return out
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_ctrl_c_stops_detection_at_once(tmp_path):
+    """SIGINT while the workers are inside OpenCV on 12 MP images: exit 130 within 2 s, no output,
+    no worker left behind (without the interrupt the run takes many seconds: 8 such images)."""
+    noise = np.random.default_rng(5).integers(0, 256, (3000, 4000), dtype=np.uint8)
+    first = tmp_path / "noise0.jpg"
+    cv2.imwrite(str(first), noise, [cv2.IMWRITE_JPEG_QUALITY, 90])
+    files = [first] + [tmp_path / f"noise{i}.jpg" for i in range(1, 8)]
+    for f in files[1:]:
+        os.symlink(first, f)
+    out = tmp_path / "obs.json"
+    p = subprocess.Popen([sys.executable, "-m", "planecal", "detect", *map(str, files), "--target", TARGET,
+                          "-o", str(out), "-j", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while len(_children(p.pid)) < 2 and time.monotonic() < deadline and p.poll() is None:
+            time.sleep(0.05)
+        workers = _children(p.pid)
+        assert len(workers) == 2, "the detection workers did not start"
+        time.sleep(1.0)  # decoding done, inside findChessboardCorners / findChessboardCornersSB now
+        assert p.poll() is None
+        t0 = time.monotonic()
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=30)
+        elapsed = time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130 and "interrupted" in err, err
+    no_traceback(err)
+    assert elapsed < 2.0, f"took {elapsed:.1f} s to stop"
+    assert not out.exists() and sorted(f.name for f in tmp_path.iterdir()) == sorted(f.name for f in files)
+    time.sleep(0.2)
+    for pid in workers:
+        assert not Path(f"/proc/{pid}").exists() or "Z" in Path(f"/proc/{pid}/stat").read_text().split()[2]
+
+
+# ------------------------------------------------------------------------------------ start-up
+def test_help_needs_no_scipy_opencv_or_solvers():
+    code = ("import sys, planecal.cli.main as m; m.build_parser(); "
+            "print(sorted(k for k in sys.modules if k.split('.')[0] in ('scipy', 'cv2', 'threadpoolctl') "
+            "or k.startswith(('planecal.solvers', 'planecal.targets', 'planecal.models', 'planecal.optim'))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+    code, stdout, _ = run("--help")
+    assert code == 0 and "calibrate-rig" in stdout
+
+
+def test_input_options_in_help():
+    for cmd in ("detect", "calibrate", "calibrate-rig"):
+        code, stdout, _ = run(cmd, "--help")
+        assert code == 0 and "--every N" in stdout and "-j N, --jobs N" in stdout, cmd
+    assert "--min-views N" in run("calibrate", "--help")[1]

@@ -1,0 +1,33 @@
+"""The package root: every public name resolves (imported on first use), nothing heavy at import."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+
+def test_import_planecal_loads_no_heavy_module():
+    code = ("import sys, planecal; "
+            "print(sorted(k for k in sys.modules if k.split('.')[0] in ('numpy', 'scipy', 'cv2') "
+            "or k.count('.') and k.startswith('planecal.') and not k.startswith(('planecal._',))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_every_public_name_resolves():
+    import planecal
+
+    for name in planecal.__all__:
+        assert getattr(planecal, name) is not None, name
+        assert name in dir(planecal)
+    from planecal import Observations, calibrate, detect_images  # the from-import form too
+    from planecal.observations import Observations as O2
+    from planecal.solvers.single import calibrate as c2
+    from planecal.targets import detect_images as d2
+
+    assert Observations is O2 and calibrate is c2 and detect_images is d2
+    assert issubclass(planecal.InputError, planecal.PlanecalError)
+    with pytest.raises(AttributeError, match="no attribute 'nothing_here'"):
+        planecal.nothing_here  # noqa: B018
