@@ -32,8 +32,8 @@ def left_scan():
 # ------------------------------------------------------------------------------------ reduced images
 def test_reduction_factor_and_point_mapping():
     assert _factor((480, 640), CLASSIC_PIXELS) == 1
-    assert _factor((960, 1280), CLASSIC_PIXELS) == 2
-    assert _factor((6000, 8000), CLASSIC_PIXELS) == 13 and _factor((6000, 8000), SB_PIXELS) == 4
+    assert _factor((960, 1280), CLASSIC_PIXELS) == 1 and _factor((1080, 1920), CLASSIC_PIXELS) == 2
+    assert _factor((6000, 8000), CLASSIC_PIXELS) == 7 and _factor((6000, 8000), SB_PIXELS) == 4
     assert _factor((3000, 4000), CIRCLES_PIXELS) == 4
     for shape, budget in (((6000, 8000), 12345), ((7, 10_000), 500), ((1080, 1920), SB_PIXELS)):
         k = _factor(shape, budget)
@@ -76,7 +76,7 @@ def test_large_image_found_with_full_resolution_accuracy(left_scan):
     s = 5
     big = cv2.resize(src, (640 * s, 480 * s), interpolation=cv2.INTER_CUBIC)  # 3200 x 2400
     d = detect(big, CHESS)
-    assert d.found and d.canonical and d.method == "findChessboardCorners (1/5 scale)"
+    assert d.found and d.canonical and d.method == "findChessboardCorners (1/3 scale)"
     expect = (left_scan.detections[LEFT[0].name].points + 0.5) * s - 0.5  # pixel-centre scaling
     err = np.linalg.norm(d.points - expect, axis=1)
     # measured: median 0.28 px, largest 1.02 px of the 3200 x 2400 image (0.06 and 0.2 px of the

@@ -22,8 +22,12 @@ the pixel count); ``findChessboardCornersSB`` 0.1 s, 0.4 s, 0.6 s; ``findCircles
 Chessboards (``chessboard:COLSxROWS``, inner corners) are tried in this order:
 
 1. ``cv2.findChessboardCorners`` (adaptive threshold, normalised image, ``CALIB_CB_FAST_CHECK``)
-   on the image reduced to at most :data:`CLASSIC_PIXELS` (640 x 512): 4 - 7 ms on the OpenCV
-   sample images, where it finds every board;
+   on the image reduced to at most :data:`CLASSIC_PIXELS` (1280 x 1024): 4 - 7 ms on the OpenCV
+   sample images (640 x 480), where it finds every board, 6 - 15 ms at 1280 x 960; on an image
+   without a board ``CALIB_CB_FAST_CHECK`` cuts its time from 79 to 16 ms (mean of the 15 BoofCV
+   circle-grid photos, 640 x 480), and the budget bounds its worst case (uniform noise) to 4 s;
+   a smaller budget would save little there but miss boards with small squares (15 - 20 px at
+   1280 x 960: not found at half size, then found by SB at 20 times the cost);
 2. ``cv2.findChessboardCornersSB`` with ``CALIB_CB_NORMALIZE_IMAGE`` on the image reduced to at
    most :data:`SB_PIXELS` (2048 x 1536), for the boards the first misses (blur, strong
    distortion, small squares); 35 ms at 640 x 480;
@@ -120,11 +124,13 @@ _DETECTORS = ("auto", "sb", "classic")
 # largest half window of cornerSubPix: the window scales with the squares (see the module docstring)
 _MAX_WINDOW = 128
 #: Pixel budget of ``cv2.findChessboardCorners`` (the image is reduced to at most this many pixels).
-CLASSIC_PIXELS = 640 * 512
+CLASSIC_PIXELS = 1280 * 1024
 #: Pixel budget of ``cv2.findChessboardCornersSB``.
 SB_PIXELS = 2048 * 1536
 #: Pixel budget of ``cv2.findCirclesGrid``.
 CIRCLES_PIXELS = 1280 * 1024
+# size of the copies of failed images kept for the pattern-size suggestion (bounds its work)
+_SUGGEST_PIXELS = 640 * 512
 
 
 @dataclass(frozen=True)
@@ -801,7 +807,7 @@ def _scan_one(payload, target: Target, refine: bool, detector: str):
     """Worker task: read (a path) or take (a decoded video frame) one image and detect.
 
     Returns ``(detection, (width, height) or None, problem or None, thumbnail or None)``; the
-    thumbnail (the image reduced to :data:`CLASSIC_PIXELS`) only when the target was not found.
+    thumbnail (the image reduced to at most 640 x 512 pixels) only when the target was not found.
     """
     if isinstance(payload, np.ndarray):
         gray, problem = payload, None
@@ -811,7 +817,7 @@ def _scan_one(payload, target: Target, refine: bool, detector: str):
         return Detection(None, None, _UNREADABLE + problem), None, problem, None
     levels = _Levels(gray)
     det = _detect_levels(levels, target, refine, detector)
-    thumb = None if det.found else levels[levels.factor(CLASSIC_PIXELS)]
+    thumb = None if det.found else levels[levels.factor(_SUGGEST_PIXELS)]
     return det, (int(gray.shape[1]), int(gray.shape[0])), None, thumb
 
 
@@ -958,7 +964,7 @@ def _neighbour_sizes(target: Target) -> list[Target]:
 def _suggest(scan: ImageScan) -> str | None:
     """A neighbouring pattern size found (whole) in one of the first failed images, if any.
 
-    Runs on the reduced copies the workers returned (at most :data:`CLASSIC_PIXELS`), so each
+    Runs on the reduced copies the workers returned (at most 640 x 512 pixels), so each
     try is bounded; circle grids are tried on the first failed image only (5 attempts each).
     """
     items = list(scan._thumbnails.items())
