@@ -203,7 +203,7 @@ def time_detector(tool: str, path: Path, timeout: float) -> dict:
 def part_big(tmp: Path, quick: bool) -> dict:
     size = (2000, 1500) if quick else (8000, 6000)
     scale = size[0] / 640
-    timeout = 60 if quick else 900
+    timeout = 60 if quick else 300
     rng = np.random.default_rng(0)
     images = {}
     noise = np.random.default_rng(0).integers(0, 256, (size[1], size[0]), dtype=np.uint8)

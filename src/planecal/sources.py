@@ -115,7 +115,7 @@ def _folder_images(folder: Path) -> list[Path]:
     if not files:
         videos = sorted((p for p in entries if _is_video(p)), key=lambda p: natural_key(p.name))
         hint = (f"pass the video file itself, e.g. {videos[0]}" if videos
-                else f"image files are recognised by their suffix ({', '.join(sorted(IMAGE_SUFFIXES)[:6])}, ...)")
+                else "image files are recognised by their suffix (.jpg, .png, .tif, .bmp, .webp, ...)")
         raise InputError(f"folder {folder} holds no image files", hint=hint)
     return sorted(files, key=lambda p: natural_key(p.name))
 

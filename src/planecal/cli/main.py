@@ -195,7 +195,8 @@ def scan_inputs(inputs: list[str], target, *, quiet: bool, label: str = "detecti
     missing = scan.not_found  # unreadable files were warned about one by one
     if missing and not quiet:
         prefix = "" if label == "detecting" else label.removesuffix("detecting").rstrip(": ") + ": "
-        eprint(f"{prefix}target not found in {len(missing)} image(s), skipped: {', '.join(missing)}")
+        names = ", ".join(missing[:10]) + (f", ... ({len(missing)} in all)" if len(missing) > 10 else "")
+        eprint(f"{prefix}target not found in {len(missing)} image(s), skipped: {names}")
     return scan
 
 
