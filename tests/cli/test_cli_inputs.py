@@ -275,6 +275,16 @@ def test_help_needs_no_scipy_opencv_or_solvers():
     assert code == 0 and "calibrate-rig" in stdout
 
 
+def test_version_without_the_parser():
+    out = subprocess.run([sys.executable, "-c", "import sys, planecal.cli.main as m; m.main(['--version']); "
+                          "print('numpy' in sys.modules)"], capture_output=True, text=True, check=True).stdout
+    from planecal import __version__
+
+    assert out.split("\n")[:2] == [f"planecal {__version__}", "False"]
+    code, stdout, _ = run("--debug", "--version")  # through the parser: the same answer
+    assert code == 0 and stdout.strip() == f"planecal {__version__}"
+
+
 def test_input_options_in_help():
     for cmd in ("detect", "calibrate", "calibrate-rig"):
         code, stdout, _ = run(cmd, "--help")

@@ -428,8 +428,14 @@ def _load_extensions() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else list(argv)
+    if args == ["--version"]:  # answered before the parser (and numpy, which its commands import) is built
+        from .._version import __version__
+
+        print(f"planecal {__version__}")
+        return 0
     parser = build_parser()
-    a = parser.parse_args(argv)
+    a = parser.parse_args(args)
     if not getattr(a, "command", None):
         parser.print_help()
         return 2
