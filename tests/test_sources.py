@@ -304,6 +304,22 @@ def test_pool_kills_busy_workers_when_the_caller_stops():
             os.kill(pid, 0)
 
 
+def _pool_in_a_daemon(q):
+    with WorkerPool(_square, 2) as pool:
+        q.put((pool.jobs, [v for _, v in pool.map(range(4))]))
+
+
+def test_pool_inside_a_daemonic_process_works_in_place():
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=_pool_in_a_daemon, args=(q,), daemon=True)
+    p.start()
+    assert q.get(timeout=60) == (0, [0, 1, 4, 9])
+    p.join(10)
+
+
 def test_resolve_jobs():
     assert resolve_jobs(None) >= 1 and resolve_jobs(0) == 0 and resolve_jobs(3) == 3
     for bad in (-1, 1.5, True, "2"):

@@ -663,8 +663,9 @@ class WorkerPool:
     fn
         Picklable callable (a module-level function or a ``functools.partial`` of one).
     jobs
-        Worker processes (see :func:`resolve_jobs`); 0 runs ``fn`` in the calling process.
-        Workers are started as payloads arrive, never more than there are payloads.
+        Worker processes (see :func:`resolve_jobs`); 0 runs ``fn`` in the calling process (as
+        does any ``jobs`` inside a daemonic process, which may not start processes). Workers are
+        started as payloads arrive, never more than there are payloads.
     window
         Most payloads handed out but not yet returned in order (bounds memory for videos);
         default ``2 jobs + 2``.
@@ -673,6 +674,8 @@ class WorkerPool:
     def __init__(self, fn: Callable[[Any], Any], jobs: int | None = None, *, window: int | None = None) -> None:
         self.fn = fn
         self.jobs = resolve_jobs(jobs)
+        if self.jobs and multiprocessing.current_process().daemon:
+            self.jobs = 0  # a daemonic process (e.g. a pool worker) may not start processes: work in place
         self.window = window or 2 * self.jobs + 2
         self._workers: list[_Worker] = []
         self._ctx = _context() if self.jobs else None
