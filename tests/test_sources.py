@@ -246,6 +246,33 @@ def test_bad_videos(tmp_path, left_frames):
         FrameSource([ok, twin])
 
 
+def test_video_without_a_decodable_frame(tmp_path, monkeypatch):
+    """A container that opens but yields no frame (as a truncated stream does)."""
+
+    class Empty:
+        def isOpened(self):
+            return True
+
+        def get(self, prop):
+            return {cv2.CAP_PROP_FRAME_WIDTH: 640, cv2.CAP_PROP_FRAME_HEIGHT: 480}.get(prop, 0)
+
+        def read(self):
+            return False, None
+
+        grab = read
+
+        def release(self):
+            pass
+
+    video = tmp_path / "empty.mp4"
+    video.write_bytes(b"\0" * 100)
+    monkeypatch.setattr(cv2, "VideoCapture", lambda *a: Empty())
+    src = FrameSource([video])
+    assert src.estimate == 0
+    with pytest.raises(InputError, match="has no frame that can be decoded"):
+        list(src)
+
+
 # ------------------------------------------------------------------------------------ worker pool
 def _square(x):
     return x * x

@@ -130,6 +130,18 @@ def test_video_that_cannot_be_opened(tmp_path):
     assert not out.exists()
 
 
+def test_rig_camera_with_two_videos(tmp_path, videos):
+    """Two videos for one camera: their frame numbers repeat, so frames cannot be matched."""
+    for name in ("take1.avi", "take2.avi"):
+        shutil.copy(videos["left.avi"], tmp_path / name)
+    out = tmp_path / "rig.json"
+    code, _, err = run("calibrate-rig", "--camera", f"cam0={tmp_path}/take*.avi", "--camera",
+                       f"cam1={videos['right.mp4']}", "--target", TARGET, "-o", out)
+    assert code == 2 and "camera cam0: take1_frame000000 and take2_frame000000 are both frame 0" in err, err
+    no_traceback(err)
+    assert not out.exists()
+
+
 def test_video_without_the_board_in_any_frame(tmp_path):
     frames = [np.full((240, 320, 3), 60 + 20 * i, np.uint8) for i in range(5)]
     video = write_video(tmp_path / "wall.avi", frames)
@@ -141,17 +153,14 @@ def test_video_without_the_board_in_any_frame(tmp_path):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("option, value, message", [
-    ("--every", "0", "--every must be at least 1"),
-    ("--every", "-3", "--every must be at least 1"),
-    ("-j", "0", "-j/--jobs must be at least 1"),
-    ("--min-views", "0", "--min-views must be at least 1"),
-])
-def test_bad_input_options(tmp_path, option, value, message):
+@pytest.mark.parametrize("option, value", [("--every", "0"), ("--every", "-3"), ("-j", "0"), ("--min-views", "0"),
+                                           ("--every", "two")])
+def test_bad_input_options(tmp_path, option, value):
     out = tmp_path / "c.json"
     code, _, err = run("calibrate", *LEFT[:3], "--target", TARGET, option, value, "-o", out)
-    assert code == 2 and message in err and len(_errors(err)) == 1, err
-    assert "detecting" not in err  # refused before any work
+    assert code == 2 and "must be an integer of at least 1" in err and f"got '{value}'" in err, err
+    assert err.count("error:") == 1 and "detecting" not in err  # refused before any work
+    no_traceback(err)
     assert not out.exists()
 
 
