@@ -277,7 +277,7 @@ def test_ctrl_c_stops_detection_at_once(tmp_path):
 def test_help_needs_no_scipy_opencv_or_solvers():
     code = ("import sys, planecal.cli.main as m; m.build_parser(); "
             "print(sorted(k for k in sys.modules if k.split('.')[0] in ('scipy', 'cv2', 'threadpoolctl') "
-            "or k.startswith(('planecal.solvers', 'planecal.targets', 'planecal.models', 'planecal.optim'))))")
+            "or k.startswith(('planecal.solvers', 'planecal.targets', 'planecal.optim', 'planecal.sources'))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
     code, stdout, _ = run("--help")

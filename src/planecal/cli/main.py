@@ -27,7 +27,6 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from .._errors import InputError, OutputError, PlanecalError
-from .._util import check_output_path
 
 __all__ = ["main", "build_parser", "check_outputs", "FLAG_NAMES"]
 
@@ -72,6 +71,8 @@ def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[
     OutputError, OutputExistsError
         The first problem found, naming the path (and the options, for two that clash).
     """
+    from .._util import check_output_path  # here: _util loads numpy, which planecal --version does not need
+
     seen: dict[tuple, str] = {}
     ins = {_identity(os.fspath(p)): os.fspath(p) for p in inputs if p is not None and os.fspath(p)}
     for opt, path in outputs.items():
