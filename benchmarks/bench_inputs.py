@@ -18,7 +18,7 @@ Issue 9 items 5 and 10 and issue 7 item 5, "Must show". Usage::
    Accuracy: corner error against the truth (rendered board) and against the scaled corners of
    the original (``left01``).
 2. **Batch** (``batch``): 100 images of 1280 x 960 (25 rendered board poses x 4 noise draws, the
-   board 25-60 % of the image width, tilts up to 50 deg, blur 0.8 px, noise 2 grey levels,
+   corner grid 11-23 % of the image width, tilts up to 34 deg, blur 0.8 px, noise 2 grey levels,
    vignetting), written as PNG. Whole processes, alternated, 3 repeats: ``planecal detect DIR -j 2``
    and a plain OpenCV loop (``findChessboardCorners`` with its default flags + ``cornerSubPix``
    11 x 11, the usual tutorial code, one process). Corner RMS error against the truth for both.
