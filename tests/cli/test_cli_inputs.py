@@ -164,6 +164,40 @@ def test_bad_input_options(tmp_path, option, value):
     assert not out.exists()
 
 
+def test_input_options_that_cannot_take_effect(tmp_path, videos):
+    out = tmp_path / "c.json"
+    err = _refused(tmp_path, "calibrate", *LEFT[:3], "--target", TARGET, "--every", "5", "-o", out)
+    assert "--every 5 has no effect: none of the inputs is a video" in err
+    code, _, err = run("detect", LEFT[0], "--target", TARGET, "--every", "1", "-o", out)  # the default: harmless
+    assert code == 0, err
+    code, _, err = run("detect", videos["left.avi"], LEFT[0], "--target", TARGET, "--every", "5", "-o",
+                       tmp_path / "mixed.json")
+    assert code == 0, err  # a video among the inputs: --every applies to it
+    obs = tmp_path / "obs.json"
+    shutil.copy(out, obs)
+    for option in (["--every", "2"], ["-j", "2"], ["--min-views", "2"]):
+        err = _refused(tmp_path, "calibrate", obs, *option, "-o", tmp_path / "c2.json")
+        assert f"{option[0]}" in err and "has no effect with an observations file" in err
+    rig_obs = tmp_path / "rig_obs.json"
+    code, _, err = run("calibrate-rig", "--camera", f"a={STEREO}/left0[1-4].jpg", "--camera",
+                       f"b={STEREO}/right0[1-4].jpg", "--target", TARGET, "--save-observations", rig_obs,
+                       "-o", tmp_path / "r.json", "-q")
+    assert code == 0, err
+    err = _refused(tmp_path, "calibrate-rig", rig_obs, "-j", "2", "-o", tmp_path / "r2.json")
+    assert "-j/--jobs has no effect with an observations file" in err
+    err = _refused(tmp_path, "calibrate-rig", "--camera", f"a={STEREO}/left0[1-4].jpg", "--camera",
+                   f"b={STEREO}/right0[1-4].jpg", "--target", TARGET, "--every", "3", "-o", tmp_path / "r3.json")
+    assert "none of the inputs is a video" in err
+
+
+def _refused(tmp_path, *args):
+    code, _, err = run(*args)
+    assert code == 2 and err.count("error:") == 1 and "detecting" not in err, err
+    no_traceback(err)
+    assert not any(tmp_path.glob("c2.json")) and not any(tmp_path.glob("r[23].json"))
+    return err
+
+
 def test_corrupt_image_is_not_also_listed_as_not_found(tmp_path):
     bad = tmp_path / "left99.jpg"
     bad.write_bytes(b"\xff\xd8\xff\xe0 not a jpeg")

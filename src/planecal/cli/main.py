@@ -311,15 +311,39 @@ def translate(exc: PlanecalError, words: dict[str, str]) -> PlanecalError:
 
 
 def add_input_options(p: argparse.ArgumentParser, *, min_views: int | None = None) -> None:
-    """Options of the image inputs (images, folders, videos): ``--every``, ``-j`` [, ``--min-views``]."""
+    """Options of the image inputs (images, folders, videos): ``--every``, ``-j`` [, ``--min-views``].
+
+    Their defaults are None (not given; see :func:`check_input_options`): ``--every`` 1,
+    ``-j`` one worker per core, ``--min-views`` ``min_views``.
+    """
     g = p.add_argument_group("image inputs (image files, folders of images, videos)")
-    g.add_argument("--every", type=positive_int, default=1, metavar="N",
+    g.add_argument("--every", type=positive_int, default=None, metavar="N",
                    help="videos: use every N-th frame (frames 0, N, 2N, ...; default 1, every frame)")
     g.add_argument("-j", "--jobs", type=positive_int, default=None, metavar="N",
                    help="detect in N worker processes (default: one per core)")
     if min_views is not None:
-        g.add_argument("--min-views", type=positive_int, default=min_views, metavar="N",
+        g.add_argument("--min-views", type=positive_int, default=None, metavar="N",
                        help=f"fewest images in which the target must be found (default {min_views})")
+
+
+def check_input_options(a: argparse.Namespace, inputs: list[str | os.PathLike], observations: bool) -> None:
+    """The input options that cannot take effect are errors, before any work.
+
+    ``--every``, ``-j`` and ``--min-views`` with an observations file (``observations``), and an
+    ``--every`` other than 1 when no input is a video.
+    """
+    given = [(f, getattr(a, d, None)) for f, d in (("--every", "every"), ("-j/--jobs", "jobs"),
+                                                    ("--min-views", "min_views"))]
+    given = [(f, v) for f, v in given if v is not None]
+    if observations and given:
+        raise InputError(f"{given[0][0]} has no effect with an observations file (the points are detected already)",
+                         hint=f"{given[0][0]} applies to images and videos; drop it")
+    if not observations and getattr(a, "every", None) not in (None, 1):
+        from ..sources import VIDEO_SUFFIXES, expand_inputs
+
+        if not any(Path(f).suffix.lower() in VIDEO_SUFFIXES for f in expand_inputs(list(inputs))):
+            raise InputError(f"--every {a.every} has no effect: none of the inputs is a video",
+                             hint="--every N keeps every N-th frame of a video; drop it for image files")
 
 
 def cli_hint(hint: str | None) -> str | None:
@@ -378,14 +402,19 @@ def scan_inputs(inputs: list[str], target, *, quiet: bool, label: str = "detecti
     return scan
 
 
-def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: int = 3, *, every: int = 1,
-                jobs: int | None = None, on_start: Callable[[], object] | None = None):
+def is_observations_file(inputs: list[str]) -> bool:
+    """True if ``inputs`` is one observations file (``*.json``) rather than images."""
+    return len(inputs) == 1 and str(inputs[0]).lower().endswith(".json")
+
+
+def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: int | None = 3, *,
+                every: int | None = 1, jobs: int | None = None, on_start: Callable[[], object] | None = None):
     """Observations from one observations file, or from images, folders and videos detected with --target
-    (see :func:`scan_inputs` for ``on_start``)."""
+    (see :func:`scan_inputs` for ``on_start``; None for ``min_views`` / ``every`` is 3 / 1)."""
     from .._errors import DetectionError
     from ..observations import Observations
 
-    if len(inputs) == 1 and inputs[0].lower().endswith(".json"):
+    if is_observations_file(inputs):
         if target:
             eprint(f"note: --target is ignored for the observations file {inputs[0]}")
         return Observations.load(inputs[0])
@@ -396,9 +425,9 @@ def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: i
         )
     from ..targets import parse_target
 
-    scan = scan_inputs(inputs, parse_target(target), quiet=quiet, every=every, jobs=jobs, on_start=on_start)
+    scan = scan_inputs(inputs, parse_target(target), quiet=quiet, every=every or 1, jobs=jobs, on_start=on_start)
     try:
-        return scan.observations(min_views=min_views)
+        return scan.observations(min_views=3 if min_views is None else min_views)
     except DetectionError as exc:
         raise DetectionError(exc.message, cli_hint(exc.hint)) from None
 
@@ -418,6 +447,7 @@ def _setup_detect(p):
 def cmd_detect(a) -> int:
     """Detect the target in images, folders and videos and write an observations file (the input of calibrate)."""
     check_outputs(a.force, {"-o": a.output}, inputs=a.images)
+    check_input_options(a, a.images, observations=is_observations_file(a.images))
     obs = read_inputs(a.images, a.target, a.quiet, min_views=1, every=a.every, jobs=a.jobs)
     obs.save(a.output, force=a.force)
     if not a.quiet:
@@ -508,6 +538,7 @@ def cmd_calibrate(a) -> int:
     """Calibrate one camera from images of a planar target (files, folders, videos) or from an observations file."""
     _check_calibrate_options(a)
     check_outputs(a.force, {"-o": a.output}, inputs=a.inputs)
+    check_input_options(a, a.inputs, observations=is_observations_file(a.inputs))
     loader = []
     obs = read_inputs(a.inputs, a.target, a.quiet, min_views=a.min_views, every=a.every, jobs=a.jobs,
                       on_start=lambda: loader.append(preload("planecal.solvers.single", "planecal.report.summary")))
@@ -638,35 +669,6 @@ def cmd_export(a) -> int:
     return 0
 
 
-# ----------------------------------------------------------------------------- simulate
-def _setup_simulate(p):
-    p.add_argument("experiment", help="e.g. zhang2003-fig1, zhang2003-fig2, zhang2003-table1")
-    p.add_argument("--trials", type=int, default=None,
-                   help="Monte-Carlo trials per setting (default: the experiment's, 100 for zhang2003-*)")
-    p.add_argument("--csv", default=None, help="also write the table as CSV")
-    p.add_argument("--seed", type=int, default=0, help="master random seed (default %(default)s)")
-    p.add_argument("--force", action="store_true", help="overwrite the CSV file if it exists")
-
-
-@command("simulate", _setup_simulate)
-def cmd_simulate(a) -> int:
-    """Run a simulation experiment of the papers and print its table beside the published one."""
-    from ..sim.experiments import get_experiment
-
-    check_outputs(a.force, {"--csv": a.csv})
-    if a.seed < 0:
-        raise InputError(f"--seed must be a non-negative integer, got {a.seed}")
-    if a.trials is not None and a.trials < 1:
-        raise InputError(f"--trials must be at least 1, got {a.trials}")
-    exp = get_experiment(a.experiment)
-    rows = exp.run(seed=a.seed) if a.trials is None else exp.run(trials=a.trials, seed=a.seed)
-    print(exp.format_table(rows))
-    if a.csv:
-        exp.to_csv(rows, a.csv, force=a.force)
-        print(f"-> {a.csv}")
-    return 0
-
-
 # ----------------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     """The parser of ``planecal``; ``parser.subcommands`` maps each command name to its parser."""
@@ -695,7 +697,7 @@ def _load_extensions() -> None:
     """Commands of the later issues live in their own modules and register themselves."""
     import importlib
 
-    for mod in ("planecal.cli.rig", "planecal.cli.twoplane"):
+    for mod in ("planecal.cli.rig", "planecal.cli.twoplane", "planecal.cli.simulate", "planecal.cli.batch"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:

@@ -8,6 +8,7 @@ tools' models are explicit calls (:mod:`planecal.models.convert`).
 from . import opencv as _opencv  # noqa: F401  (registers the OpenCV models)
 from . import photogrammetric as _photogrammetric  # noqa: F401
 from . import radial_correction as _radial_correction  # noqa: F401
+from . import radial_decentering as _radial_decentering  # noqa: F401
 from .base import (
     INTRINSIC_NAMES,
     CameraModel,
