@@ -233,3 +233,20 @@ def test_video_without_the_board(tmp_path):
     with pytest.raises(DetectionError) as info:
         detect_images([video], CHESS, min_views=1, jobs=2)
     assert "found in 0 of 4 image(s)" in info.value.message and "frame000003" in info.value.message
+
+
+def test_a_detection_of_part_of_the_target_is_a_view_of_its_points(left_scan):
+    """The extension point for targets seen in part (point ids): the view holds those points only."""
+    import dataclasses
+
+    from planecal.targets import ImageScan
+
+    full = left_scan.detections[LEFT[0].name]
+    ids = np.array([0, 1, 9, 10, 20, 33, 52])
+    part = dataclasses.replace(full, points=full.points[ids], ids=ids)
+    scan = ImageScan(CHESS, (640, 480), {"a": full, "b": part})
+    obs = scan.observations(min_views=2)
+    np.testing.assert_array_equal(obs.views[1].ids, ids)
+    confirm_equal(obs.views[1].object_points, CHESS.object_points()[ids], atol=0, what="object points of the part")
+    confirm_equal(obs.views[1].image_points, full.points[ids], atol=0, what="image points of the part")
+    assert len(obs.views[0].ids) == 54

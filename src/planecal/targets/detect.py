@@ -155,6 +155,10 @@ class Detection:
         :func:`_right_handed`).
     subpix_window
         Half window ``w`` of the ``cornerSubPix`` refinement (chessboards), or None.
+    ids
+        (N,) int64 point ids of ``points`` (indices into :meth:`Target.object_points`) for a
+        target seen in part, or None: every point, in order (chessboards and circle grids are
+        found whole).
     """
 
     points: np.ndarray | None
@@ -164,6 +168,7 @@ class Detection:
     flipped: bool = False
     mirrored: bool = False
     subpix_window: int | None = None
+    ids: np.ndarray | None = None
 
     @property
     def found(self) -> bool:
@@ -771,7 +776,8 @@ class ImageScan:
         return [n for n in self.skipped if n not in bad]
 
     def observations(self, *, min_views: int = 3) -> Observations:
-        """The detections as :class:`Observations` (float64 points, ``ids`` = point index).
+        """The detections as :class:`Observations` (float64 points, ``ids`` = point index; a
+        detection with ``ids`` gives a view of those points only).
 
         Raises
         ------
@@ -782,8 +788,12 @@ class ImageScan:
         if len(self.found) < min_views:
             raise _too_few(self, min_views)
         obj = self.target.object_points()
-        ids = np.arange(self.target.n_points, dtype=np.int64)
-        views = [View(n, obj.copy(), self.detections[n].points.copy(), ids.copy()) for n in self.found]
+        every = np.arange(self.target.n_points, dtype=np.int64)
+        views = []
+        for n in self.found:
+            d = self.detections[n]
+            ids = every if d.ids is None else np.asarray(d.ids, dtype=np.int64)
+            views.append(View(n, obj[ids].copy(), d.points.copy(), ids.copy()))
         return Observations(
             self.image_size,
             views,
