@@ -104,6 +104,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import numpy.ma  # noqa: F401  (np.median imports it on first use: here, before the workers fork, not in each)
 
 from .._errors import DetectionError, InputError
 from ..geometry.homography import apply_homography, estimate_homographies
