@@ -33,6 +33,7 @@ the same points) comes from ``ids`` when present, else from equal object coordin
 from __future__ import annotations
 
 import os
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,10 +41,10 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import FileFormatError, InputError
-from ._util import as_points, check_finite, read_json, write_json
+from ._util import as_points, as_real_array, check_finite, read_json, write_json
 from .geometry.pose import Pose
 
-__all__ = ["View", "Observations", "RigObservations", "load_observations"]
+__all__ = ["View", "Observations", "RigObservations", "index_board", "load_observations"]
 
 FORMAT = "planecal-observations"
 RIG_FORMAT = "planecal-rig-observations"
@@ -88,12 +89,21 @@ class View:
         where = f"view {self.name!r}"
         self.object_points = as_points(self.object_points, 3, f"{where}: object_points")
         self.image_points = as_points(self.image_points, 2, f"{where}: image_points")
+        big = np.abs(self.object_points) > MAX_BOARD_COORDINATE
+        if big.any():
+            k = tuple(int(i) for i in np.argwhere(big)[0])
+            raise InputError(
+                f"{where}: object_points: value {self.object_points[k]:.3g} at index {k} is beyond "
+                f"{MAX_BOARD_COORDINATE:g} board units",
+                hint="give the board coordinates in its length unit (e.g. mm)",
+            )
         if len(self.object_points) != len(self.image_points):
             raise InputError(
                 f"{where}: {len(self.object_points)} object points but "
                 f"{len(self.image_points)} image points"
             )
         if self.ids is not None:
+            as_real_array(self.ids, f"{where}: ids", "integers")  # no booleans or strings
             ids = np.asarray(self.ids)
             if ids.shape != (len(self.object_points),) or not np.issubdtype(ids.dtype, np.integer):
                 raise InputError(f"{where}: ids must be {len(self.object_points)} integers")
@@ -146,7 +156,10 @@ class View:
         if d.get("world_from_board") is not None:
             wb = d["world_from_board"]
             try:
-                pose = Pose(np.asarray(wb["R"], dtype=np.float64), np.asarray(wb["t"], dtype=np.float64))
+                pose = Pose(as_real_array(wb["R"], f"{where}: world_from_board.R"),
+                            as_real_array(wb["t"], f"{where}: world_from_board.t"))
+            except InputError as exc:
+                raise FileFormatError(exc.message, exc.hint) from None
             except (KeyError, TypeError, ValueError):
                 raise FileFormatError(f"{where}: world_from_board needs R (3x3) and t (3)") from None
             check_finite(np.concatenate([pose.R.ravel(), pose.t]), f"{where}: world_from_board")
@@ -183,17 +196,12 @@ class Observations:
     skipped: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        try:
-            w, h = (int(x) for x in self.image_size)
-        except (TypeError, ValueError):
-            raise InputError(f"image_size must be (width, height), got {self.image_size!r}") from None
-        if w <= 0 or h <= 0:
-            raise InputError(f"image_size must be positive, got {self.image_size!r}")
-        self.image_size = (w, h)
+        self.image_size = check_image_size(self.image_size)
         names = [v.name for v in self.views]
-        dup = {n for n in names if names.count(n) > 1}
+        dup = {n for n, k in Counter(names).items() if k > 1}  # (list.count was quadratic in the views)
         if dup:
             raise InputError(f"duplicate view names: {sorted(dup)}")
+        check_inside_image(self.views, self.image_size)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -229,7 +237,7 @@ class Observations:
             View(n, np.asarray(o, dtype=np.float64).reshape(-1, 3), np.asarray(i, dtype=np.float64).reshape(-1, 2), d)
             for n, o, i, d in zip(names, object_points, image_points, ids)
         ]
-        return cls(tuple(image_size), views, **kw)
+        return cls(image_size, views, **kw)
 
     # ------------------------------------------------------------------ access
     def __len__(self) -> int:
@@ -263,8 +271,9 @@ class Observations:
     def board_index(self) -> tuple[np.ndarray, list[np.ndarray]]:
         """Unique board points and, per view, the index of each observed point in them.
 
-        Uses ``ids`` when every view has them; otherwise identifies points by equal object
-        coordinates (to 1e-9 relative).
+        Uses ``ids`` when every view has them (and checks that an id has the same object
+        coordinates in every view); otherwise identifies points by equal object coordinates
+        (to 1e-9 relative). See :func:`index_board`.
 
         Returns
         -------
@@ -272,33 +281,13 @@ class Observations:
             (M, 3) board points.
         index
             list of (N_v,) integer arrays.
+
+        Raises
+        ------
+        InputError
+            The same id with different object coordinates in two views (named).
         """
-        if self.views and all(v.ids is not None for v in self.views):
-            all_ids = np.concatenate([v.ids for v in self.views])
-            all_pts = np.concatenate([v.object_points for v in self.views])
-            uniq, first = np.unique(all_ids, return_index=True)
-            board = all_pts[first]
-            # consistency check: same id, same coordinates
-            pos = np.searchsorted(uniq, all_ids)
-            scale = max(np.abs(all_pts).max(), 1.0)
-            if np.abs(board[pos] - all_pts).max() > 1e-9 * scale:
-                raise InputError("the same point id has different object coordinates in different views")
-            out, k = [], 0
-            for v in self.views:
-                out.append(pos[k : k + len(v)])
-                k += len(v)
-            return board, out
-        all_pts = np.concatenate([v.object_points for v in self.views]) if self.views else np.zeros((0, 3))
-        scale = max(float(np.abs(all_pts).max(initial=0.0)), 1.0)
-        q = np.round(all_pts / (scale * 1e-9)).astype(np.int64)
-        _, first, inv = np.unique(q, axis=0, return_index=True, return_inverse=True)
-        board = all_pts[first]
-        inv = inv.reshape(-1)
-        out, k = [], 0
-        for v in self.views:
-            out.append(inv[k : k + len(v)])
-            k += len(v)
-        return board, out
+        return index_board(self.views, [f"view {v.name!r}" for v in self.views])
 
     def padded(self, *, with_index: bool = True):
         """Views padded to a common point count.
@@ -401,6 +390,14 @@ class RigObservations:
         names = {n for obs in self.cameras.values() for n in obs.names}
         return sorted(names, key=_natural_key)
 
+    def board_index(self) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Unique board points over every camera and view, and per view (cameras in order, then
+        their views) the index of each point; checks that the cameras agree on the board
+        (:func:`index_board`, the messages name camera, view and id)."""
+        views = [v for obs in self.cameras.values() for v in obs.views]
+        labels = [f"camera {c!r}, view {v.name!r}" for c, obs in self.cameras.items() for v in obs.views]
+        return index_board(views, labels)
+
     def to_dict(self) -> dict:
         return {
             "format": RIG_FORMAT,
@@ -419,6 +416,138 @@ class RigObservations:
         if not isinstance(cams, dict) or not cams:
             raise FileFormatError(f"{path}: 'cameras' must be a non-empty object")
         return cls({k: Observations.from_dict(v, f"{path}, camera {k!r}") for k, v in cams.items()})
+
+
+MAX_BOARD_COORDINATE = 1e12
+"""Largest accepted magnitude of a board coordinate (a million km in mm): larger values are a
+unit error, and their squares overflow in the solvers."""
+
+MAX_IMAGE_SIDE = 1 << 20
+"""Largest accepted image width or height (pixels): beyond any sensor, and small enough that
+pixel arithmetic stays far from overflow."""
+
+IMAGE_MARGIN_PX = 0.5
+IMAGE_MARGIN_FRACTION = 0.1
+"""A point may lie outside the image area ``[-0.5, W - 0.5] x [-0.5, H - 0.5]`` (pixel centres
+at integers) by at most ``IMAGE_MARGIN_PX + IMAGE_MARGIN_FRACTION * W`` (resp. ``H``). Detected
+corners are inside the image; the margin admits the papers' simulations, which do not clip to
+the image (the Ueshiba-Tomita replica puts points up to 7 % of the width outside its 512 x 512
+image, docs/experiments/ueshiba2003.md). A wrong ``image_size`` (images declared at half their
+resolution, points in other units) puts points 100 % or more outside."""
+
+
+def check_image_size(value) -> tuple[int, int]:
+    """``(width, height)`` as two positive integers (pixels), or :class:`InputError`.
+
+    Booleans, strings, fractions and sizes above :data:`MAX_IMAGE_SIDE` are refused.
+    """
+    msg = f"image_size must be (width, height): two positive integers (pixels), got {value!r}"
+    if isinstance(value, str | bytes | dict) or value is None:
+        raise InputError(msg)
+    try:
+        size = as_real_array(list(value), "image_size", "(width, height)")
+    except InputError:
+        raise InputError(msg) from None
+    except TypeError:
+        raise InputError(msg) from None
+    if size.shape != (2,) or not np.all(np.isfinite(size)) or np.any(size != np.round(size)) or np.any(size <= 0):
+        raise InputError(msg)
+    if np.any(size > MAX_IMAGE_SIDE):
+        raise InputError(f"image_size {value!r} is larger than {MAX_IMAGE_SIDE} pixels on a side",
+                         hint="give the image size in pixels")
+    return int(size[0]), int(size[1])
+
+
+def outside_image(points, image_size) -> np.ndarray:
+    """(N,) mask of the pixels ``(N, 2)`` outside the image with the margin of
+    :data:`IMAGE_MARGIN_FRACTION` (NaN rows are not outside: they are missing)."""
+    size = np.asarray(image_size, dtype=np.float64)
+    margin = IMAGE_MARGIN_PX + IMAGE_MARGIN_FRACTION * size
+    pts = np.asarray(points, dtype=np.float64)
+    return np.any((pts < -0.5 - margin) | (pts > size - 0.5 + margin), axis=1)
+
+
+def check_inside_image(views: Sequence[View], image_size: tuple[int, int]) -> None:
+    """Every image point lies inside the image (with the margin of :data:`IMAGE_MARGIN_FRACTION`).
+
+    Raises
+    ------
+    InputError
+        Naming the first view with a point outside, the point and the image size.
+    """
+    if not views:
+        return
+    out = outside_image(np.concatenate([v.image_points for v in views]), image_size)
+    if out.any():
+        offsets = np.cumsum([len(v) for v in views])
+        first = int(np.argmax(out))
+        i = int(np.searchsorted(offsets, first, side="right"))
+        v = views[i]
+        k = first - (int(offsets[i - 1]) if i else 0)
+        n_out = int(out[offsets[i] - len(v) : offsets[i]].sum())
+        u, w = v.image_points[k]
+        raise InputError(
+            f"view {v.name!r}: image point {k} ({u:.6g}, {w:.6g}) lies outside the declared "
+            f"{image_size[0]} x {image_size[1]} image ({n_out} of its {len(v)} points do)",
+            hint="check image_size (width, height in pixels) and that the image points are pixels",
+        )
+
+
+def index_board(views: Sequence[View], labels: Sequence[str]) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Unique board points of ``views`` and, per view, the index of each point in them.
+
+    With ``ids`` on every view, a point is identified by its id, and every occurrence of an id
+    must have the same object coordinates (to 1e-9 of the board's extent); otherwise points are
+    identified by equal object coordinates. ``labels`` name the views in the message (e.g.
+    ``"camera 'left', view '03'"``). This is the one consistency check of the board
+    description, for one camera (:meth:`Observations.board_index`) and for a rig
+    (:meth:`RigObservations.board_index`).
+
+    Raises
+    ------
+    InputError
+        The same id with different object coordinates in two views, naming the id, both views
+        and both coordinates.
+    """
+    views = list(views)
+    counts = np.array([len(v) for v in views], dtype=np.int64)
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    all_pts = np.concatenate([v.object_points for v in views]) if views else np.zeros((0, 3))
+    scale = max(float(np.abs(all_pts).max(initial=0.0)), 1.0)
+    if views and all(v.ids is not None for v in views):
+        all_ids = np.concatenate([v.ids for v in views])
+        n = len(all_ids)
+        if n and all_ids.min() >= 0 and all_ids.max() < 4 * n + 1024:  # small ids: O(n) by a lookup table
+            table = np.full(int(all_ids.max()) + 1, n, dtype=np.int64)
+            np.minimum.at(table, all_ids, np.arange(n))
+            used = np.flatnonzero(table < n)
+            first = table[used]
+            rank = np.zeros(len(table), dtype=np.int64)
+            rank[used] = np.arange(len(used))
+            pos = rank[all_ids]
+        else:
+            _, first, pos = np.unique(all_ids, return_index=True, return_inverse=True)
+            pos = pos.reshape(-1)
+        board = all_pts[first]
+        dev = np.abs(board[pos] - all_pts).max(1, initial=0.0)
+        bad = np.flatnonzero(dev > 1e-9 * scale)
+        if len(bad):
+            k = int(bad[0])
+            k0 = int(first[pos[k]])
+            v0, v1 = (int(np.searchsorted(offsets, i, side="right")) - 1 for i in (k0, k))
+            raise InputError(
+                f"board point id {int(all_ids[k])} has object coordinates {np.round(all_pts[k0], 6).tolist()} "
+                f"in {labels[v0]} but {np.round(all_pts[k], 6).tolist()} in {labels[v1]} "
+                f"({len(np.unique(all_ids[bad]))} id(s) disagree)",
+                hint="every view (and every camera of a rig) must describe the same board: check the target "
+                "size and layout given for each camera",
+            )
+    else:
+        q = np.round(all_pts / (scale * 1e-9)).astype(np.int64)
+        _, first, pos = np.unique(q, axis=0, return_index=True, return_inverse=True)
+        pos = pos.reshape(-1)
+        board = all_pts[first]
+    return board, [pos[offsets[i] : offsets[i + 1]] for i in range(len(views))]
 
 
 def _natural_key(s: str):

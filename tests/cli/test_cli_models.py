@@ -12,14 +12,6 @@ from conftest import run_cli as run
 STEREO = DATA / "opencv_stereo_chessboard"
 
 
-@pytest.fixture(scope="module")
-def zhang_obs(tmp_path_factory):
-    out = tmp_path_factory.mktemp("z") / "obs.json"
-    code, _, err = run("convert", "zhang1998", DATA / "zhang1998", "-o", out)
-    assert code == 0, err
-    return out
-
-
 @pytest.mark.parametrize(
     "args, model, free",
     [

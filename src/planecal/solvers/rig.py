@@ -56,12 +56,13 @@ from ..geometry.pose import Pose
 from ..geometry.rotation import left_jacobian_inverse, nearest_rotation, rotvec_from_R
 from ..models.base import get_model
 from ..models.camera import Camera, PosedCamera
-from ..observations import Observations, RigObservations, View
+from ..observations import Observations, RigObservations
 from ..optim.lm import LMOptions
 from ..optim.loss import make_loss
 from .bundle import BundleProblem, BundleSolution, BundleState, solve_bundle
 from .factorization import FactorizationResult, _rq_camera, factorize_homographies, image_normalizer
 from .plane_pose import poses_from_homographies, relative_pose_average
+from .results import quality_warnings
 from .single import check_common_options, check_fix, check_views, select_model
 from .smz import average_poses, camera_block, smz_initialize
 from .zhang_iac import zhang_intrinsics
@@ -246,6 +247,9 @@ class RigResult:
         ``"factorization"`` or ``"smz"``.
     board, board_std
         Refined board points and their standard deviations (board refinement), else None.
+    warnings
+        Reasons not to trust the numbers although the refinement converged, per camera
+        (:func:`~planecal.solvers.results.quality_warnings`); saved in the file.
     """
 
     cameras: dict[str, RigCamera]
@@ -269,6 +273,7 @@ class RigResult:
     method: str = "factorization"
     board: np.ndarray | None = None
     board_std: np.ndarray | None = None
+    warnings: list[str] = field(default_factory=list)
 
     # ------------------------------------------------------------------ convenience
     @property
@@ -339,6 +344,7 @@ class RigResult:
             "initial": self.initial,
             "outliers": [list(o) for o in self.outliers],
             "options": self.options,
+            "warnings": list(self.warnings),
         }
         if self.board is not None:
             d["board"] = {"points": self.board.tolist(), "std": self.board_std.tolist()}
@@ -384,6 +390,7 @@ class RigResult:
                 method=str(d.get("method", "factorization")),
                 board=None if board is None else np.asarray(board["points"], dtype=np.float64),
                 board_std=None if board is None else np.asarray(board["std"], dtype=np.float64),
+                warnings=[str(w) for w in d.get("warnings", [])],  # absent in older files: none
             )
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise FileFormatError(f"{where}: malformed rig result ({type(exc).__name__}: {exc})") from None
@@ -458,6 +465,8 @@ def _prepare(rig: RigObservations) -> _RigData:
                 hint="check that camera's images (and the target description), or remove the camera",
             )
         check_views(o, where=f"camera {n!r}: ")
+    if all(v.ids is not None for o in obs for v in o.views):
+        rig.board_index()  # the cameras must agree on the board (same id, same coordinates)
     frames = rig.frames
     fi = {f: j for j, f in enumerate(frames)}
     C, F = len(names), len(frames)
@@ -1125,11 +1134,7 @@ def calibrate_rig(
     kw: dict = {}
     board = None
     if refine_board is not None:
-        tmp = Observations(
-            data.obs[0].image_size,
-            [View(f"{c}/{v.name}", v.object_points, v.image_points, v.ids) for c, v in zip(vc_list, views)],
-        )
-        board, index = tmp.board_index()
+        board, index = rig.board_index()  # views in the order of vc_list: cameras, then their views
         pidx = np.full(mask.shape, -1, dtype=np.int64)
         for i, ix in enumerate(index):
             pidx[i, : len(ix)] = ix
@@ -1228,6 +1233,13 @@ def _rig_cameras(data, problem, params, res, per_view, n_v, cam_rms, names, opti
     return out
 
 
+def _rig_warnings(cams: dict[str, RigCamera], data: _RigData) -> list[str]:
+    """:func:`~planecal.solvers.results.quality_warnings` of every camera, named."""
+    return [w for (n, c), o in zip(cams.items(), data.obs)
+            for w in quality_warnings(c.camera, c.std, c.rms, where=f"camera {n!r}: ",
+                                      points=np.concatenate([v.image_points for v in o.views]))]
+
+
 def _init_record(init: RigInit) -> dict:
     return dict(init.diagnostics)
 
@@ -1261,6 +1273,7 @@ def _result_unrefined(data, problem, state, names, ref_name, init, initial, opti
         outliers=[],
         options=options,
         method=method,
+        warnings=_rig_warnings(cams, data),
     )
 
 
@@ -1309,6 +1322,7 @@ def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, opti
         outliers=outliers,
         options=options,
         method=method,
+        warnings=_rig_warnings(cams, data),
     )
     if problem.board_free:
         result.board = st.board.copy()

@@ -216,23 +216,49 @@ def check_common_options(
     make_loss(loss, loss_scale)
 
 
-def check_views(obs: Observations, where: str = "") -> None:
-    """Every view has at least 4 points (a homography) and its board lies in the plane Z = 0.
+MIN_BOARD_EXTENT = 1e-9
+"""Smallest accepted extent of a view's board points (board units): smaller is a unit error
+(and the normalisation of the homographies, ``1/extent``, overflows near 1e-300)."""
 
-    ``where`` prefixes the messages (e.g. ``"camera 'left': "`` for a rig).
+
+def check_views(obs: Observations, where: str = "") -> None:
+    """Every view has at least 4 points (a homography), its board lies in the plane Z = 0 and
+    spans at least :data:`MIN_BOARD_EXTENT` board units, and its image points span at least 1 px.
+
+    ``where`` prefixes the messages (e.g. ``"camera 'left': "`` for a rig). Vectorised over the
+    views (per-view reductions of the concatenated points).
     """
     small = [v.name for v in obs.views if len(v) < 4]
     if small:
         raise InputError(f"{where}views {', '.join(small)} have fewer than 4 points")
-    for v in obs.views:
-        z = v.object_points[:, 2]
-        scale = max(float(np.abs(v.object_points[:, :2]).max(initial=0.0)), 1.0)
-        if np.abs(z).max(initial=0.0) > 1e-9 * scale:
-            raise InputError(
-                f"{where}view {v.name!r}: board points must lie in the plane Z = 0 (max |Z| = {np.abs(z).max():g})",
-                hint="express the target in its own plane frame; for planes at known relative "
-                "positions use the two-plane or classic calibration",
-            )
+    if not obs.views:
+        return
+    starts = np.cumsum([0] + [len(v) for v in obs.views[:-1]])
+    obj = np.concatenate([v.object_points for v in obs.views])
+    img = np.concatenate([v.image_points for v in obs.views])
+
+    def span(a):  # (V,) largest per-view extent of the columns of a
+        return (np.maximum.reduceat(a, starts) - np.minimum.reduceat(a, starts)).max(1)
+
+    absz = np.maximum.reduceat(np.abs(obj[:, 2]), starts)
+    scale = np.maximum(np.maximum.reduceat(np.abs(obj[:, :2]), starts).max(1), 1.0)
+    for i in np.flatnonzero(absz > 1e-9 * scale)[:1]:
+        raise InputError(
+            f"{where}view {obs.views[i].name!r}: board points must lie in the plane Z = 0 (max |Z| = {absz[i]:g})",
+            hint="express the target in its own plane frame; for planes at known relative "
+            "positions use the two-plane or classic calibration",
+        )
+    extent = span(obj[:, :2])
+    for i in np.flatnonzero((extent > 0) & (extent < MIN_BOARD_EXTENT))[:1]:
+        raise InputError(
+            f"{where}view {obs.views[i].name!r}: the board points span only {extent[i]:.3g} board units "
+            f"(less than {MIN_BOARD_EXTENT:g})",
+            hint="give the board coordinates in its length unit (e.g. mm)",
+        )
+    pix = span(img)
+    for i in np.flatnonzero(pix < 1.0)[:1]:
+        raise InputError(f"{where}view {obs.views[i].name!r}: the image points span only {pix[i]:.3g} px "
+                         "(less than 1 px)", hint="check that the image points are pixels")
 
 
 @single_threaded_blas
@@ -345,6 +371,7 @@ def calibrate(
     hfit = estimate_homographies(obj[..., :2], img, mask, max_iter=3)
     H = hfit.H
 
+    check_distinct_poses(H, obj, mask, hfit.rms, names, min_views)
     # critical-motion test (independent of the initialisation method)
     if not fix_principal_point:
         L = principal_lines(H)
@@ -372,8 +399,12 @@ def calibrate(
     state = BundleState([cb.apply_ties(p0.copy())], np.eye(3)[None], np.zeros((1, 3)), R0, t0, np.zeros((0, 3)))
     problem = BundleProblem([cb], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj, loss=lossf)
     opts = LMOptions(max_iterations=max_iterations)
-    sol = solve_bundle(problem, state, options=opts, param_labels=problem.param_labels(["camera"]))
-    _require_converged(sol, max_iterations)
+    fs_all = foreshortening(H, obj, mask)
+    try:
+        sol = solve_bundle(problem, state, options=opts, param_labels=problem.param_labels(["camera"]))
+    except ConvergenceError as exc:  # singular normal equations: degenerate views?
+        raise _fronto_parallel_error(fs_all, names, exc.message) or exc from None
+    _require_converged(sol, max_iterations, fs_all=fs_all, names=names)
     fixed_views: list[str] = []
     for _round in range(3):  # a fixed pose changes the intrinsics, which may free further views
         flipped = _unstick_mirrored_poses(problem, sol, obj, mask)
@@ -596,7 +627,81 @@ def _unstick_mirrored_poses(problem: BundleProblem, sol: BundleSolution, obj, ma
     return idx.tolist()
 
 
-def _require_converged(sol: BundleSolution, max_iterations: int) -> None:
+def check_distinct_poses(H, obj, mask, rms, names: Sequence[str], min_views: int) -> None:
+    """At least ``min_views`` different board poses among the views.
+
+    Two views show the same pose when their homographies map the board points of one of them
+    to the same pixels within the noise: a homography fitted to N points with noise sigma
+    predicts them with an RMS error of ``sigma sqrt(8/N)`` (8 parameters, 2N coordinates), so
+    two fits of one pose differ by about ``sigma sqrt(16/N)``; views closer than 3 times that
+    (sigma: the larger homography-fit RMS), or than 0.01 px (noise-free data), are one pose. Repeated images (or a board
+    that did not move) add no information, and a calibration from fewer poses than
+    ``min_views`` is degenerate (with the principal point fixed, e.g., the focal length of a
+    fronto-parallel pose is undetermined, and the bundle would only fail to converge).
+    At most ``min_views - 1`` passes, each vectorised over the views (on up to 16 of the
+    reference view's points).
+
+    Raises
+    ------
+    DegenerateGeometryError
+        Naming the views that show the same pose.
+    """
+    from .._errors import DegenerateGeometryError
+
+    H = np.asarray(H, dtype=np.float64)
+    rms = np.asarray(rms, dtype=np.float64)
+    remaining = np.arange(len(H))
+    groups = []
+    while len(remaining) and len(groups) < min_views - 1:  # views left after min_views - 1 groups: enough
+        r = int(remaining[0])
+        x = np.c_[obj[r][mask[r], :2], np.ones(int(mask[r].sum()))]
+        n_pts = len(x)
+        x = x[np.linspace(0, n_pts - 1, min(n_pts, 16)).astype(int)]  # the RMS over <= 16 of them estimates it
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            p = np.matmul(H[remaining], x.T).transpose(0, 2, 1)  # (views, points, 3); matmul, not einsum (30x)
+            p = p[..., :2] / p[..., 2:]
+            d = np.sqrt(np.mean(np.sum((p - p[0]) ** 2, -1), 1))
+        tol = np.maximum(3.0 * np.maximum(rms[remaining], rms[r]) * np.sqrt(16.0 / max(n_pts, 1)), 0.01)
+        same = d <= tol  # NaN (a degenerate homography): not the same
+        same[0] = True
+        groups.append(remaining[same])
+        remaining = remaining[~same]
+    if len(remaining) == 0 and len(groups) < min_views:
+        desc = "; ".join(", ".join(names[i] for i in g[:4]) + (", ..." if len(g) > 4 else "") for g in groups)
+        noise = f" (within the noise of their homography fits, RMS up to {np.max(rms):.3g} px)" \
+            if np.max(rms) > 0.1 else ""
+        raise DegenerateGeometryError(
+            f"the {len(H)} views show only {len(groups)} different board pose(s) ({desc}){noise}: views of the "
+            f"same pose count as one, and calibration needs at least {min_views} different poses",
+            hint="move or tilt the board between images (in varied directions); do not repeat an image",
+        )
+
+
+def _fronto_parallel_error(fs_all, names, what: str):
+    """A :class:`DegenerateGeometryError` explaining a failed bundle (``what``) when every view is
+    nearly fronto-parallel (foreshortening ``fs_all`` below the principal-lines threshold), which
+    more iterations cannot fix; None otherwise."""
+    from .._errors import DegenerateGeometryError
+
+    fs_all = np.asarray(fs_all, dtype=np.float64)
+    if fs_all.size == 0 or not np.all(fs_all < FRONTO_PARALLEL_THRESHOLD):
+        return None
+    names = list(names)
+    return DegenerateGeometryError(
+        f"{what}: the views are degenerate: every view ({', '.join(names[:4])}{', ...' if len(names) > 4 else ''}) "
+        f"is nearly fronto-parallel (perspective foreshortening at most {np.max(fs_all):.3g}, need "
+        f"{FRONTO_PARALLEL_THRESHOLD}), so the focal length and the board distance are not determined separately",
+        hint="add views with the board tilted by 20-45 degrees in varied directions",
+    )
+
+
+def _require_converged(sol: BundleSolution, max_iterations: int, *, fs_all=None, names=()) -> None:
+    """Raise :class:`ConvergenceError` if the bundle did not converge, or
+    :class:`DegenerateGeometryError` if that is because every view is nearly fronto-parallel."""
+    if not sol.lm.converged and fs_all is not None:
+        err = _fronto_parallel_error(fs_all, names, "the bundle adjustment did not converge")
+        if err is not None:
+            raise err
     if not sol.lm.converged:
         raise ConvergenceError(
             f"the bundle adjustment did not converge: {sol.lm.stop_reason} "
