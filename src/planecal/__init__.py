@@ -6,7 +6,10 @@ Public API (everything documented in docs/):
 * single camera: :func:`calibrate` -> :class:`CalibrationResult`;
 * camera models: :class:`Camera`, :func:`get_model`, :func:`available_models`;
 * geometry: :class:`Pose` and the rotation helpers in :mod:`planecal.geometry`;
-* files: :func:`load` reads any planecal result file;
+* files: :func:`load` reads any planecal file or another tool's camera file (OpenCV, Kalibr,
+  mrcal, COLMAP, ROS), :func:`load_camera` a camera from any of them (``PATH:NAME`` for one
+  camera of a rig);
+* images: :func:`undistort_map` and :func:`rectify` (maps for every camera model);
 * errors: :class:`PlanecalError` and its subclasses.
 
 Conventions (pixel centres, frames, rotations, distortion): see :mod:`planecal.geometry`
@@ -39,10 +42,13 @@ from ._version import __version__
 # public name -> module that defines it
 _LAZY = {
     "Pose": ".geometry",
-    "load": ".io.results",
+    "load": ".io",
+    "load_camera": ".io",
+    "rectify": ".io",
     "Camera": ".models",
     "available_models": ".models",
     "get_model": ".models",
+    "undistort_map": ".models.maps",
     "Observations": ".observations",
     "RigObservations": ".observations",
     "View": ".observations",
@@ -63,8 +69,9 @@ _LAZY = {
 
 if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
     from .geometry import Pose
-    from .io.results import load
+    from .io import load, load_camera, rectify
     from .models import Camera, available_models, get_model
+    from .models.maps import undistort_map
     from .observations import Observations, RigObservations, View, load_observations
     from .solvers.measure import Measurement, measure
     from .solvers.results import CalibrationResult
@@ -119,5 +126,8 @@ __all__ = [
     "RigResult",
     "calibrate_rig",
     "load",
+    "load_camera",
     "measure",
+    "rectify",
+    "undistort_map",
 ]

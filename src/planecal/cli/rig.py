@@ -9,6 +9,8 @@ Each ``--camera NAME=INPUT`` takes an image glob, a folder of images or a video 
 an image's file name (``left03.jpg`` <-> ``right03.jpg``), the frame number in a video (frame 123
 of ``cam_0.mp4`` <-> frame 123 of ``cam_1.mp4``, so the videos must start together). A frame seen
 by only some cameras still counts.
+``--model fish=kb4,front=opencv5`` gives each camera its own model (a mixed rig); ``--model kb4``
+one model for all.
 """
 
 from __future__ import annotations
@@ -46,6 +48,18 @@ def frame_id(path: str | Path) -> str:
             hint="name the images of one board pose with the same number in every camera, e.g. left03.jpg, right03.jpg",
         )
     return str(int(nums[-1]))
+
+
+def _parse_per_camera(text: str, flag: str) -> list[tuple[str, str]]:
+    """``"fish=kb4,front=opencv5"`` -> ``[("fish", "kb4"), ("front", "opencv5")]``."""
+    out = []
+    for item in (s.strip() for s in text.split(",") if s.strip()):
+        name, eq, value = item.partition("=")
+        if not eq or not name.strip() or not value.strip():
+            raise InputError(f"{flag} {text!r}: expected NAME=VALUE pairs or one value for all cameras",
+                             hint=f"e.g. {flag} fish=kb4,front=opencv5")
+        out.append((name.strip(), value.strip()))
+    return out
 
 
 def _parse_camera(spec: str) -> tuple[str, list[Path]]:
@@ -174,8 +188,19 @@ def _check_options(a) -> list[tuple[str, list[Path]]]:
     context = f"--method {a.method} --refine {mode}" + ("" if a.refine else " (the default)")
     refuse_unused(a, context, RIG_OPTIONS[(a.method, mode)], {o: ["--refine full"] for o in sorted(_ALL)})
     skew = {} if a.skew is not None else {"skew": "--skew (the calibrate-rig default)"}
-    check_model_options(model_kwargs(a, skew_default=True), names=FLAG_NAMES | skew)
+    kw = _rig_model_kwargs(a)
+    for model in kw["model"].values() if isinstance(kw["model"], dict) else [kw["model"]]:
+        check_model_options(kw | {"model": model}, names=FLAG_NAMES | skew)
     return specs
+
+
+def _rig_model_kwargs(a) -> dict:
+    """The model keyword arguments of ``calibrate_rig``; ``--model fish=kb4,front=opencv5`` gives
+    each camera its own model (a dict camera name -> model)."""
+    kw = model_kwargs(a, skew_default=True)
+    if kw["model"] and "=" in kw["model"]:
+        kw["model"] = dict(_parse_per_camera(kw["model"], "--model"))
+    return kw
 
 
 def calibrate_rig_from_args(a, rig_obs):
@@ -185,9 +210,8 @@ def calibrate_rig_from_args(a, rig_obs):
     """
     from ..solvers.rig import calibrate_rig
 
-    kw = model_kwargs(a, skew_default=True)
     res = calibrate_rig(rig_obs, reference=a.reference, method=a.method,
-                        refine=True if a.refine is None else a.refine, **kw)
+                        refine=True if a.refine is None else a.refine, **_rig_model_kwargs(a))
     units = {o.units for o in rig_obs.cameras.values()}
     if len(units) == 1 and None not in units:
         res.options.setdefault("units", units.pop())

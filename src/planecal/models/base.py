@@ -6,21 +6,25 @@ registry knows every model's name, parameter names and capabilities (mrcal / COL
 
 Adding a model is a short checklist:
 
-1. subclass :class:`CameraModel`, implement :meth:`project_t` (with analytic Jacobians) and
-   :meth:`unproject` (with a validity mask);
+1. subclass :class:`CameraModel`, implement :meth:`project_t` (with analytic Jacobians, NaN where
+   the model has no projection), :meth:`unproject` (with a validity mask) and, if the model
+   projects more than the half-space ``Z > 0`` (or less), :meth:`valid`;
 2. declare what the rest of planecal asks about it (class attributes, see :class:`CameraModel`):
    ``name``, ``param_names``, ``kind`` ("forward" or "correction"), ``family`` ("perspective" or
    "wide"), ``default_terms`` (the distortion estimated when only the model is named),
    ``by_terms`` (whether a ``distortion=`` list may select it), ``extends`` (the smaller model it
-   reduces to when its extra terms are zero) and ``foreign`` (its exact equivalents in other
-   tools, :class:`ForeignModel`);
+   reduces to when its extra terms are zero), ``foreign`` (its exact equivalents in other
+   tools, :class:`ForeignModel`) and ``param_ranges`` (the interval of a parameter that is not
+   free on the whole real line, e.g. the double sphere's ``xi`` in [-1, 1]);
 3. call :func:`register_model` with one instance (in its module) and import the module in
    ``models/__init__.py``;
 4. it joins the shared contract tests in ``tests/models/test_contract.py`` automatically
-   (round trips, Jacobians against central differences, principal-axis ray).
+   (round trips, Jacobians against central differences, principal-axis ray, the validity
+   region against the projection, rays beyond 90 degrees where the model has them).
 
 Nothing outside ``models/`` tests a model's name: solvers and exporters ask the registry
-(:func:`model_for_terms`, :func:`exact_form`, :func:`foreign_models`).
+(:func:`model_for_terms`, :func:`exact_form`, :func:`refit_form`, :func:`foreign_models`), and
+importers map another tool's model name back with :func:`form_by_name`.
 
 Frames: points are given in the camera frame (x right, y down, z forward, CONVENTIONS §2);
 pixels are ``(u, v)`` with the centre of the top-left pixel at (0, 0).
@@ -46,6 +50,8 @@ __all__ = [
     "foreign_models",
     "exact_form",
     "default_form",
+    "refit_form",
+    "form_by_name",
     "chain",
     "INTRINSIC_NAMES",
     "correction_model_jacobians",
@@ -74,12 +80,19 @@ class ForeignModel:
     default
         This form is what cameras of the declaring model's :attr:`CameraModel.family` are
         re-fitted to when the tool has no exact form for them.
+    n_intrinsics
+        How many leading entries of ``params`` the tool keeps in its intrinsic vector, the rest
+        being its distortion vector: Kalibr's ``intrinsics`` / ``distortion_coeffs`` (4 for
+        ``pinhole-*``: ``fu fv pu pv``; 5 for ``omni-radtan``: ``xi fu fv pu pv``; 6 for
+        ``ds-none`` and ``eucm-none``); for the tools that store K and a distortion vector
+        (OpenCV, ROS) it is 4.
     """
 
     tool: str
     name: str
     params: tuple[str, ...]
     default: bool = False
+    n_intrinsics: int = 4
 
 
 class CameraModel(ABC):
@@ -112,6 +125,14 @@ class CameraModel(ABC):
         meaning of every parameter name (:func:`chain`).
     foreign
         Exact equivalents in other tools (:class:`ForeignModel`).
+    neutral_values
+        Distortion term -> the value it keeps when it is not estimated (default 0): EUCM's
+        ``beta`` is 1 (``--model eucm --distortion alpha`` is the unified camera model).
+    param_ranges
+        Parameter name -> closed interval ``(lo, hi)`` of the values the model is defined for
+        (``inf`` for an open end); parameters not listed are free on the real line. A start
+        outside its interval is refused (:meth:`check_ranges`); during an optimisation a step
+        that leaves it makes every point invalid, so the step is rejected.
     """
 
     name: ClassVar[str]
@@ -122,6 +143,8 @@ class CameraModel(ABC):
     by_terms: ClassVar[bool] = False
     extends: ClassVar[str | None] = None
     foreign: ClassVar[tuple[ForeignModel, ...]] = ()
+    param_ranges: ClassVar[dict[str, tuple[float, float]]] = {}
+    neutral_values: ClassVar[dict[str, float]] = {}
 
     @property
     def n_params(self) -> int:
@@ -155,6 +178,62 @@ class CameraModel(ABC):
             )
         return p
 
+    def check_ranges(self, params, what: str = ""):
+        """``params`` if each parameter lies in :attr:`param_ranges`.
+
+        ``params`` is a full vector (validated as :meth:`check_params`) or a dict name -> value
+        of some parameters (their names must be the model's, their values finite).
+
+        Raises
+        ------
+        InputError
+            A parameter outside its interval; the message names it, its value and the interval
+            (``what`` prefixes it, e.g. ``"initial_camera: "``).
+        """
+        if isinstance(params, dict):
+            items = []
+            for name, v in params.items():
+                self.index(name)
+                try:
+                    v = float(v)
+                except (TypeError, ValueError):
+                    raise InputError(f"{what}{name} = {v!r} is not a number") from None
+                if not np.isfinite(v):
+                    raise InputError(f"{what}{name} = {v} is not a finite number")
+                items.append((name, v))
+            p = dict(items)
+        else:
+            p = self.check_params(params)
+            items = [(name, float(p[self.index(name)])) for name in self.param_ranges]
+        for name, v in items:
+            lo, hi = self.param_ranges.get(name, (-np.inf, np.inf))
+            if not (lo <= v <= hi):
+                raise InputError(
+                    f"{what}model {self.name!r}: {name} = {v:g} is outside its range [{lo:g}, {hi:g}]",
+                    hint=f"give a start with {name} in [{lo:g}, {hi:g}] (docs/methods/wide_angle.md, conventions)",
+                )
+        return p
+
+    def in_ranges(self, params) -> bool:
+        """True if every parameter of :attr:`param_ranges` lies in its interval (no error)."""
+        p = np.asarray(params, dtype=np.float64)
+        return all(lo <= p[self.index(n)] <= hi for n, (lo, hi) in self.param_ranges.items())
+
+    def valid(self, params, points) -> np.ndarray:
+        """Mask ``(...)`` of the camera-frame points ``(..., 3)`` the model projects.
+
+        ``project`` gives finite pixels exactly where this is True (NaN elsewhere). The
+        default evaluates the projection: within ``Z > 0`` for the perspective models (and, for
+        the correction models, where their iterative inversion converges). The wide-angle
+        models override it with their validity region in closed form (e.g.
+        ``theta < theta_max`` for Kannala-Brandt, docs/methods/wide_angle.md).
+        """
+        X = np.asarray(points, dtype=np.float64)
+        if X.shape[-1] != 3:
+            raise InputError(f"points must have shape (..., 3), got {X.shape}")
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            return np.isfinite(self.project(params, X)).all(-1)
+
     @staticmethod
     def K_from_params(params) -> np.ndarray:
         """3x3 intrinsic matrix ``[[fx, skew, cx], [0, fy, cy], [0, 0, 1]]``."""
@@ -166,7 +245,8 @@ class CameraModel(ABC):
 
         With ``jacobians=True`` returns ``(pixels, J_params, J_points)`` with shapes
         ``(..., 2, n_params)`` and ``(..., 2, 3)`` (possibly non-contiguous views). Points
-        with ``Z <= 0`` give NaN.
+        outside the model's validity region (:meth:`valid`; for the perspective models
+        ``Z <= 0``) give NaN.
         """
         p = self.check_params(params)
         X = np.asarray(points, dtype=np.float64)
@@ -205,10 +285,12 @@ class CameraModel(ABC):
 
     @abstractmethod
     def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):
-        """Rays of pixels ``(..., 2)``: returns ``(rays (..., 3) with z = 1, valid (...))``.
+        """Rays of pixels ``(..., 2)``: returns ``(rays (..., 3), valid (...))``.
 
-        ``valid`` is False where an iterative inversion did not converge or the model is not
-        invertible there; those rays are NaN.
+        The rays have ``z = 1`` for the perspective family and unit length for the wide family
+        (whose rays may point sideways or backwards, ``z <= 0``). ``valid`` is False where an
+        iterative inversion did not converge or the model is not invertible there (outside the
+        image of its validity region); those rays are NaN.
         """
 
     def __repr__(self) -> str:
@@ -222,10 +304,10 @@ def register_model(model: CameraModel) -> CameraModel:
     """Add a model instance to the registry (its ``name`` must be new).
 
     The declarations are checked here, so that a mistake shows when the module is imported:
-    the parameters start with ``fx fy cx cy skew``, ``default_terms`` and every foreign form's
-    ``params`` are parameters of the model, ``family`` and ``kind`` are known values, and an
-    extended model is registered and its parameters are a subset of the model's, and a tool has
-    at most one ``default`` form per family.
+    the parameters start with ``fx fy cx cy skew``; ``default_terms``, ``param_ranges`` and every
+    foreign form's ``params`` are parameters of the model (and its ``n_intrinsics`` fits them);
+    ``family`` and ``kind`` are known values; an extended model is registered and its parameters
+    are a subset of the model's; and a tool has at most one ``default`` form per family.
     """
     if model.name in _REGISTRY:
         raise ValueError(f"camera model {model.name!r} is already registered")
@@ -236,10 +318,15 @@ def register_model(model: CameraModel) -> CameraModel:
     if model.family not in ("perspective", "wide"):
         raise ValueError(f"camera model {model.name!r}: family must be 'perspective' or 'wide'")
     unknown = [n for n in model.default_terms if n not in model.distortion_names]
+    unknown += [n for n in (*model.param_ranges, *model.neutral_values) if n not in model.param_names]
     for f in model.foreign:
         unknown += [n for n in f.params if n not in model.param_names]
     if unknown:
         raise ValueError(f"camera model {model.name!r} declares unknown parameters {unknown}")
+    for f in model.foreign:
+        if not 0 <= f.n_intrinsics <= len(f.params):
+            raise ValueError(f"camera model {model.name!r}: {f.tool} {f.name} has n_intrinsics {f.n_intrinsics} "
+                             f"for {len(f.params)} parameters")
     if model.extends is not None:
         base = _REGISTRY.get(model.extends)
         if base is None or not set(base.param_names) <= set(model.param_names):
@@ -339,6 +426,64 @@ def default_form(tool: str, family: str) -> tuple[str, ForeignModel] | None:
                 if f.tool == tool and f.default:
                     return m.name, f
     return None
+
+
+def form_by_name(tool: str, name: str) -> tuple[str, ForeignModel]:
+    """The planecal model and form that ``tool`` calls ``name`` (the importers' lookup).
+
+    Parameters
+    ----------
+    tool
+        See :attr:`ForeignModel.tool`.
+    name
+        The tool's model name as it appears in its files (``"OPENCV"``, ``"plumb_bob"``,
+        ``"LENSMODEL_OPENCV8"``, ``"pinhole-radtan"``).
+
+    Returns
+    -------
+    (planecal model name, ForeignModel)
+        If several planecal models declare the name, the smallest.
+
+    Raises
+    ------
+    InputError
+        ``tool`` has no model of that name; the message lists the names planecal knows for it.
+    """
+    forms = foreign_models(tool)
+    for model, f in forms:
+        if f.name == name:
+            return model, f
+    known = sorted({f.name for _, f in forms})
+    if not known:
+        raise InputError(f"planecal knows no models of the tool {tool!r}",
+                         hint=f"tools: {', '.join(sorted({f.tool for m in _REGISTRY.values() for f in m.foreign}))}")
+    raise InputError(f"{tool} model {name!r} is not one planecal reads",
+                     hint=f"planecal reads these {tool} models: {', '.join(known)}")
+
+
+def refit_form(model: str, params, tool: str) -> tuple[str, ForeignModel] | None:
+    """The form of ``tool`` that a camera without an exact form is re-fitted to.
+
+    The smallest form of the camera's chain (:func:`chain`) that holds every non-zero parameter
+    some form of the chain holds, so that only what the tool cannot hold is fitted away: the
+    skew (no tool's model has one; K absorbs what it can), Kalibr's missing ``k3``, OpenCV 12's
+    thin-prism terms in COLMAP (an ``opencv8`` camera with a skew stays an ``opencv8`` camera).
+    When none of the camera's non-zero distortion terms is held (a correction model, whose terms
+    mean something else), the tool's :func:`default_form` for the camera's family. None if the
+    tool has no model of that family.
+    """
+    m = get_model(model)
+    p = m.check_params(params)
+    linked = set(chain(model))
+    forms = [mf for mf in foreign_models(tool) if mf[0] in linked]
+    holdable = {n for _, f in forms for n in f.params}
+    nonzero = {n for n, v in zip(m.param_names, p) if v != 0.0} | {"fx", "fy", "cx", "cy"}
+    distortion = nonzero - set(INTRINSIC_NAMES)
+    if not distortion or distortion & holdable:
+        for name, f in forms:
+            if nonzero & holdable <= set(f.params):
+                return name, f
+    return default_form(tool, m.family)
 
 
 def exact_form(model: str, params, tool: str, *, ignore: tuple[str, ...] = ()):

@@ -5,6 +5,8 @@ principal lines (default; spec ``planar_dlt_bundle.md`` §3) or by Zhang's IAC c
 (baselines.md B1) -> bundle adjustment of the intrinsics, distortion and every board pose
 (Schur complement over the poses) -> optionally the rigorous bundle with the board points as
 weighted unknowns (paper §3.2) -> standard deviations from the sigma0^2-scaled covariance.
+A wide-angle model (``family == "wide"``) replaces the homographies and the closed forms by its
+own initialisation (:mod:`planecal.solvers.wide_init`, docs/methods/wide_angle.md).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from ..observations import Observations
 from ..optim.lm import LMOptions
 from ..optim.loss import make_loss
 from .bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, camera_block, solve_bundle
+from .model_choice import choose_model
 from .plane_pose import poses_from_homographies
 from .principal_lines import (
     FRONTO_PARALLEL_THRESHOLD,
@@ -34,6 +37,7 @@ from .principal_lines import (
     principal_point_from_lines,
 )
 from .results import CalibrationResult, result_from_bundle
+from .wide_init import initialize_wide_camera
 from .zhang_iac import zhang_intrinsics
 
 __all__ = [
@@ -273,6 +277,7 @@ def calibrate(
     fix: Sequence[str] | str = (),
     init: str = "principal-lines",
     initial_camera: Camera | None = None,
+    start: dict[str, float] | None = None,
     refine_board: float | None = None,
     board_sigma_z: float | None = None,
     image_sigma: float | None = None,
@@ -289,11 +294,15 @@ def calibrate(
         Views of the target (board points in its plane ``Z = 0``; pixels).
     distortion
         Distortion terms to estimate (OpenCV names ``k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3 s4``,
-        the paper's ``K1 K2 P1 P2``, Wei & Ma's ``k1p``); ``"none"`` for a pure pinhole; None
-        (default): the model's default terms, or ``k1 k2 p1 p2 k3`` without a model. The other
-        terms of the chosen model are fixed at zero.
+        the paper's ``K1 K2 P1 P2``, Wei & Ma's ``k1p``; a wide-angle model's own terms);
+        ``"none"`` for a pure pinhole; None (default): the model's default terms, or
+        ``k1 k2 p1 p2 k3`` without a model. The other terms of the chosen model are fixed at
+        zero (at :attr:`~planecal.models.CameraModel.neutral_values`: EUCM's ``beta`` at 1).
     model
-        Force a lens model (default: chosen from ``distortion``, see :func:`select_model`).
+        Force a lens model (default: chosen from ``distortion``, see :func:`select_model`);
+        ``"auto"`` calibrates the candidates of the perspective and the wide-angle families
+        and keeps the one with the lowest held-out-view RMS
+        (:func:`~planecal.solvers.model_choice.choose_model`).
     skew
         Estimate the skew (default fixed at 0).
     fix_aspect
@@ -306,10 +315,14 @@ def calibrate(
         in ``distortion``, the skew, ``cx``/``cy`` under ``fix_principal_point`` or ``fy``
         under ``fix_aspect`` is an :class:`InputError` (:func:`check_fix`).
     init
-        ``"principal-lines"`` (the paper's method) or ``"zhang"`` (IAC closed form).
+        ``"principal-lines"`` (the paper's method) or ``"zhang"`` (IAC closed form); a wide-angle
+        model always uses :func:`~planecal.solvers.wide_init.initialize_wide`.
     initial_camera
         Start from these intrinsics instead of the closed-form initialisation (the poses are
-        still computed from the homographies).
+        still computed from the homographies, or for a wide-angle model from the rays).
+    start
+        Start values of some parameters by name (e.g. ``{"xi": 1.0}``); the initialisation
+        fits the others around them. With ``fix`` naming them they keep these values.
     refine_board
         A-priori sigma (board units, e.g. mm) of the board's design X, Y coordinates: runs
         the rigorous bundle with the board points as weighted unknowns.
@@ -343,6 +356,12 @@ def calibrate(
     """
     if not isinstance(observations, Observations):
         raise InputError(f"expected Observations, got {type(observations).__name__}")
+    if model == "auto":
+        return choose_model(calibrate, observations, dict(
+            distortion=distortion, skew=skew, fix_aspect=fix_aspect, fix_principal_point=fix_principal_point,
+            fix=fix, init=init, initial_camera=initial_camera, start=start, refine_board=refine_board,
+            board_sigma_z=board_sigma_z, image_sigma=image_sigma, loss=loss, loss_scale=loss_scale,
+            max_iterations=max_iterations, min_views=min_views))
     skew = check_bool(skew, "skew")
     fix_aspect = check_bool(fix_aspect, "fix_aspect")
     fix_principal_point = check_bool(fix_principal_point, "fix_principal_point")
@@ -354,6 +373,7 @@ def calibrate(
     lens = get_model(model_name)
     fix = check_fix(lens.param_names, dist_terms, fix, skew=skew, fix_aspect=fix_aspect,
                     fix_principal_point=fix_principal_point)
+    start = lens.check_ranges(dict(start or {}), "start: ")
     obs = observations
     if len(obs) < min_views:
         raise InputError(
@@ -367,20 +387,27 @@ def calibrate(
     centre = np.array([(W - 1) / 2.0, (Hh - 1) / 2.0])
 
     obj, img, mask, _ = obs.padded(with_index=False)
+    # a wide-angle lens does not map the board by a homography: its own initialisation
+    wide = lens.family == "wide"
     # a few robust LM iterations suffice for initial values (the bundle does the rest)
-    hfit = estimate_homographies(obj[..., :2], img, mask, max_iter=3)
-    H = hfit.H
+    hfit = None if wide else estimate_homographies(obj[..., :2], img, mask, max_iter=3)
+    H = None if wide else hfit.H
 
-    check_distinct_poses(H, obj, mask, hfit.rms, names, min_views)
+    if not wide:  # (the wide-angle initialisation refuses its own degenerate view sets)
+        check_distinct_poses(H, obj, mask, hfit.rms, names, min_views)
     # critical-motion test (independent of the initialisation method)
-    if not fix_principal_point:
+    if not fix_principal_point and not wide:
         L = principal_lines(H)
         fs = foreshortening(H, obj, mask)
         L = np.where((fs >= FRONTO_PARALLEL_THRESHOLD)[:, None], L, np.nan)
         principal_point_from_lines(L, names)
 
     init_rec: dict = {"method": init}
-    if initial_camera is not None:
+    if wide:  # terms not estimated keep their neutral value (0; EUCM's beta 1) unless started
+        held = {n: lens.neutral_values.get(n, 0.0) for n in lens.distortion_names if n not in dist_terms}
+        p0, R0, t0 = initialize_wide_camera(lens, obj, img, mask, obs.image_size, centre if fix_principal_point
+                                            else None, initial_camera, held | start, init_rec)
+    elif initial_camera is not None:
         p0 = express_in(initial_camera, model_name, strict=False).params.copy()
         K0 = lens.K_from_params(p0)
         R0, t0 = poses_from_homographies(K0, H)
@@ -390,6 +417,8 @@ def calibrate(
                                  fix_principal_point, init_rec)
     if fix_aspect and initial_camera is None and p0[0] != p0[1]:
         p0[1] = p0[0]
+    for n, v in start.items():
+        p0[lens.index(n)] = v
     init_rec["params"] = p0.tolist()
 
     cb = camera_block(lens, p0, dist_terms, skew=skew, fix_aspect=fix_aspect,
@@ -399,7 +428,7 @@ def calibrate(
     state = BundleState([cb.apply_ties(p0.copy())], np.eye(3)[None], np.zeros((1, 3)), R0, t0, np.zeros((0, 3)))
     problem = BundleProblem([cb], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj, loss=lossf)
     opts = LMOptions(max_iterations=max_iterations)
-    fs_all = foreshortening(H, obj, mask)
+    fs_all = None if wide else foreshortening(H, obj, mask)  # (the fronto-parallel diagnosis needs homographies)
     try:
         sol = solve_bundle(problem, state, options=opts, param_labels=problem.param_labels(["camera"]))
     except ConvergenceError as exc:  # singular normal equations: degenerate views?
@@ -683,6 +712,8 @@ def _fronto_parallel_error(fs_all, names, what: str):
     more iterations cannot fix; None otherwise."""
     from .._errors import DegenerateGeometryError
 
+    if fs_all is None:
+        return None
     fs_all = np.asarray(fs_all, dtype=np.float64)
     if fs_all.size == 0 or not np.all(fs_all < FRONTO_PARALLEL_THRESHOLD):
         return None
@@ -718,7 +749,8 @@ def _make_result(obs, sol: BundleSolution, init_rec, rigorous, options, hfit) ->
     else:
         pose_std = np.zeros((len(obs), 6))
     init_rec = dict(init_rec)
-    init_rec["homography_rms"] = hfit.rms.tolist()
+    if hfit is not None:
+        init_rec["homography_rms"] = hfit.rms.tolist()
     result = result_from_bundle(obs, sol, poses=poses, pose_std=pose_std, init=init_rec, options=options)
     if rigorous is not None:
         result.board = st.board.copy()
