@@ -23,12 +23,12 @@ import argparse
 import math
 import os
 import sys
+import threading
 import traceback
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from .._errors import InputError, OutputError, PlanecalError
-from .._util import check_output_path
 from .progress import Progress
 
 __all__ = ["main", "build_parser", "check_outputs", "FLAG_NAMES"]
@@ -74,6 +74,8 @@ def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[
     OutputError, OutputExistsError
         The first problem found, naming the path (and the options, for two that clash).
     """
+    from .._util import check_output_path  # here: _util loads numpy, which planecal --version does not need
+
     seen: dict[tuple, str] = {}
     ins = {_identity(os.fspath(p)): os.fspath(p) for p in inputs if p is not None and os.fspath(p)}
     for opt, path in outputs.items():
@@ -325,11 +327,111 @@ def parse_start(text: str) -> dict[str, float]:
     return out
 
 
-def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: int = 3):
-    """Observations from one observations file, or from images detected with --target."""
+def add_input_options(p: argparse.ArgumentParser, *, min_views: int | None = None) -> None:
+    """Options of the image inputs (images, folders, videos): ``--every``, ``-j`` [, ``--min-views``].
+
+    Their defaults are None (not given; see :func:`check_input_options`): ``--every`` 1,
+    ``-j`` one worker per core, ``--min-views`` ``min_views``.
+    """
+    g = p.add_argument_group("image inputs (image files, folders of images, videos)")
+    g.add_argument("--every", type=positive_int, default=None, metavar="N",
+                   help="videos: use every N-th frame (frames 0, N, 2N, ...; default 1, every frame)")
+    g.add_argument("-j", "--jobs", type=positive_int, default=None, metavar="N",
+                   help="detect in N worker processes (default: one per core)")
+    if min_views is not None:
+        g.add_argument("--min-views", type=positive_int, default=None, metavar="N",
+                       help=f"fewest images in which the target must be found (default {min_views})")
+
+
+def check_input_options(a: argparse.Namespace, inputs: list[str | os.PathLike], observations: bool) -> None:
+    """The input options that cannot take effect are errors, before any work.
+
+    ``--every``, ``-j`` and ``--min-views`` with an observations file (``observations``), and an
+    ``--every`` other than 1 when no input is a video.
+    """
+    given = [(f, getattr(a, d, None)) for f, d in (("--every", "every"), ("-j/--jobs", "jobs"),
+                                                    ("--min-views", "min_views"))]
+    given = [(f, v) for f, v in given if v is not None]
+    if observations and given:
+        raise InputError(f"{given[0][0]} has no effect with an observations file (the points are detected already)",
+                         hint=f"{given[0][0]} applies to images and videos; drop it")
+    if not observations and getattr(a, "every", None) not in (None, 1):
+        from ..sources import VIDEO_SUFFIXES, expand_inputs
+
+        if not any(Path(f).suffix.lower() in VIDEO_SUFFIXES for f in expand_inputs(list(inputs))):
+            raise InputError(f"--every {a.every} has no effect: none of the inputs is a video",
+                             hint="--every N keeps every N-th frame of a video; drop it for image files")
+
+
+def cli_hint(hint: str | None) -> str | None:
+    """An API hint with the API argument names replaced by the CLI's option names."""
+    return None if hint is None else hint.replace("min_views=", "--min-views ")
+
+
+def preload(*modules: str) -> threading.Thread:
+    """Import ``modules`` in a background thread and return it (join it before using them).
+
+    The calibrating commands start this once the detection workers run, so that the solver
+    modules load while the workers detect (the main process would only wait) instead of after.
+    """
+
+    def run():
+        import importlib
+
+        for m in modules:
+            try:
+                importlib.import_module(m)
+            except BaseException:  # noqa: BLE001  (the main thread's own import reports it)
+                return
+
+    t = threading.Thread(target=run, name="planecal-preload", daemon=True)
+    t.start()
+    return t
+
+
+def scan_inputs(inputs: list[str], target, *, quiet: bool, label: str = "detecting", every: int = 1,
+                jobs: int | None = None, on_start: Callable[[], object] | None = None):
+    """Detect ``target`` in images, folders and videos (progress bar, warnings, skipped list).
+
+    Detection always runs in worker processes (``jobs`` of them, default one per core), so that
+    Ctrl-C ends the run at once even while OpenCV works. ``on_start()`` is called once, when the
+    first image is done (the workers have started then).
+    """
+    from ..sources import resolve_jobs
+    from ..targets import scan_images
+
+    bar = ProgressBar(label, quiet)
+
+    def progress(i: int, n: int, name: str, found: bool) -> None:
+        nonlocal on_start
+        if on_start is not None:
+            on_start, start = None, on_start
+            start()
+        bar(i, n, name, found)
+
+    scan = scan_images(inputs, target, progress=progress, warn=lambda m: eprint(f"warning: {m}"), every=every,
+                       jobs=resolve_jobs(jobs))
+    missing = scan.not_found  # unreadable files were warned about one by one
+    if missing and not quiet:
+        prefix = "" if label == "detecting" else label.removesuffix("detecting").rstrip(": ") + ": "
+        names = ", ".join(missing[:10]) + (f", ... ({len(missing)} in all)" if len(missing) > 10 else "")
+        eprint(f"{prefix}target not found in {len(missing)} image(s), skipped: {names}")
+    return scan
+
+
+def is_observations_file(inputs: list[str]) -> bool:
+    """True if ``inputs`` is one observations file (``*.json``) rather than images."""
+    return len(inputs) == 1 and str(inputs[0]).lower().endswith(".json")
+
+
+def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: int | None = 3, *,
+                every: int | None = 1, jobs: int | None = None, on_start: Callable[[], object] | None = None):
+    """Observations from one observations file, or from images, folders and videos detected with --target
+    (see :func:`scan_inputs` for ``on_start``; None for ``min_views`` / ``every`` is 3 / 1)."""
+    from .._errors import DetectionError
     from ..observations import Observations
 
-    if len(inputs) == 1 and inputs[0].lower().endswith(".json"):
+    if is_observations_file(inputs):
         if target:
             eprint(f"note: --target is ignored for the observations file {inputs[0]}")
         return Observations.load(inputs[0])
@@ -338,31 +440,32 @@ def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: i
             "images need a target description",
             hint="pass --target, e.g. --target chessboard:9x6:30mm (inner corners), or give an observations.json",
         )
-    from ..targets import detect_images, parse_target
+    from ..targets import parse_target
 
-    t = parse_target(target)
-    bar = ProgressBar("detecting", quiet)
-    obs = detect_images(inputs, t, progress=bar, min_views=min_views, warn=lambda m: eprint(f"warning: {m}"))
-    if obs.skipped and not quiet:
-        eprint(f"target not found in {len(obs.skipped)} image(s), skipped: {', '.join(obs.skipped)}")
-    return obs
+    scan = scan_inputs(inputs, parse_target(target), quiet=quiet, every=every or 1, jobs=jobs, on_start=on_start)
+    try:
+        return scan.observations(min_views=3 if min_views is None else min_views)
+    except DetectionError as exc:
+        raise DetectionError(exc.message, cli_hint(exc.hint)) from None
 
 
 # ----------------------------------------------------------------------------- detect
 def _setup_detect(p):
-    p.add_argument("images", nargs="+", help="image files")
+    p.add_argument("images", nargs="+", help="image files, folders of images or video files")
     p.add_argument("--target", required=True,
                    help="the board: KIND:COLSxROWS:SIZE[UNIT], KIND chessboard (inner corners), circles or "
                    "acircles, e.g. chessboard:9x6:30mm, circles:4x11:20mm, acircles:4x11:20mm")
     add_output(p, what="observations file to write")
+    add_input_options(p)
     add_quiet(p)
 
 
 @command("detect", _setup_detect)
 def cmd_detect(a) -> int:
-    """Detect the target in images and write an observations file (the input of calibrate)."""
+    """Detect the target in images, folders and videos and write an observations file (the input of calibrate)."""
     check_outputs(a.force, {"-o": a.output}, inputs=a.images)
-    obs = read_inputs(a.images, a.target, a.quiet, min_views=1)
+    check_input_options(a, a.images, observations=is_observations_file(a.images))
+    obs = read_inputs(a.images, a.target, a.quiet, min_views=1, every=a.every, jobs=a.jobs)
     obs.save(a.output, force=a.force)
     if not a.quiet:
         print(f"{len(obs)} view(s), {obs.n_points} points -> {a.output}")
@@ -388,9 +491,11 @@ def _users(table: dict[str, set[str]], prefix: str) -> dict[str, list[str]]:
 
 
 def _setup_calibrate(p):
-    p.add_argument("inputs", nargs="+", help="images (with --target) or one observations.json")
+    p.add_argument("inputs", nargs="+",
+                   help="images, folders of images or videos (with --target), or one observations.json")
     p.add_argument("--target", default=None,
                    help="target of the images, e.g. chessboard:9x6:30mm (see planecal detect --help)")
+    add_input_options(p, min_views=3)
     p.add_argument(
         "--method",
         default="bundle",
@@ -449,13 +554,18 @@ def _baseline(a, obs):
 
 @command("calibrate", _setup_calibrate)
 def cmd_calibrate(a) -> int:
-    """Calibrate one camera from images of a planar target or from an observations file."""
+    """Calibrate one camera from images of a planar target (files, folders, videos) or from an observations file."""
+    _check_calibrate_options(a)
+    check_outputs(a.force, {"-o": a.output}, inputs=a.inputs)
+    check_input_options(a, a.inputs, observations=is_observations_file(a.inputs))
+    loader = []
+    obs = read_inputs(a.inputs, a.target, a.quiet, min_views=a.min_views, every=a.every, jobs=a.jobs,
+                      on_start=lambda: loader.append(preload("planecal.solvers.single", "planecal.report.summary")))
+    for t in loader:
+        t.join()
     from ..report.summary import format_calibration
     from ..solvers.single import calibrate
 
-    _check_calibrate_options(a)
-    check_outputs(a.force, {"-o": a.output}, inputs=a.inputs)
-    obs = read_inputs(a.inputs, a.target, a.quiet)
     kw = model_kwargs(a) | ({"start": parse_start(a.start)} if a.start else {})
     res = calibrate(obs, **kw) if a.method == "bundle" else _baseline(a, obs)
     res.save(a.output, force=a.force)
@@ -496,7 +606,7 @@ def cmd_convert(a) -> int:
 
 # ----------------------------------------------------------------------------- export
 def _export_formats() -> dict:
-    from ..io.export import FORMATS
+    from ..io.export_formats import FORMATS
 
     return FORMATS
 
@@ -655,8 +765,14 @@ def _load_extensions() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else list(argv)
+    if args == ["--version"]:  # answered before the parser (and numpy, which its commands import) is built
+        from .._version import __version__
+
+        print(f"planecal {__version__}")
+        return 0
     parser = build_parser()
-    a, extra = parser.parse_known_args(argv)
+    a, extra = parser.parse_known_args(args)
     if extra:  # with the usage of the command they were given to
         parser.subcommands.get(getattr(a, "command", None), parser).error(
             f"unrecognized arguments: {' '.join(extra)}")

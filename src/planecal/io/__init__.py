@@ -12,10 +12,43 @@
 docs/file_formats.md describes every format: its fields, what maps to what, what is refused.
 """
 
-from .export import FORMATS, export
-from .forms import MAX_REFIT_RMS
-from .readers import load_camera, load_rig
-from .results import load
-from .rigs import CameraRig, rectify
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+# public name -> module that defines it; imported on first use (PEP 562), so that
+# ``planecal.io.export_formats`` (the CLI's help) loads without the solvers
+_LAZY = {
+    "FORMATS": ".export_formats",
+    "MAX_REFIT_RMS": ".forms",
+    "CameraRig": ".rigs",
+    "export": ".export",
+    "load": ".results",
+    "load_camera": ".readers",
+    "load_rig": ".readers",
+    "rectify": ".rigs",
+}
+
+if TYPE_CHECKING:
+    from .export import export
+    from .export_formats import FORMATS
+    from .forms import MAX_REFIT_RMS
+    from .readers import load_camera, load_rig
+    from .results import load
+    from .rigs import CameraRig, rectify
 
 __all__ = ["FORMATS", "MAX_REFIT_RMS", "CameraRig", "export", "load", "load_camera", "load_rig", "rectify"]
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'planecal.io' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
