@@ -71,6 +71,9 @@ import numpy as np
 from .._errors import DetectionError, InputError
 from ..geometry.homography import apply_homography, estimate_homographies
 from ..observations import Observations, View
+from .refine import sample as _sample
+from .refine import x_corner_harmonics as _x_corner_harmonics
+from .refine import x_corner_ok as _x_corner_ok
 from .target import Target, parse_target
 
 __all__ = ["Detection", "ImageScan", "detect", "scan_images", "detect_images"]
@@ -105,6 +108,9 @@ class Detection:
         :func:`_right_handed`).
     subpix_window
         Half window ``w`` of the ``cornerSubPix`` refinement (chessboards), or None.
+    ids
+        (N,) point ids (indices into ``target.object_points()``) of the boards with identified
+        points (ChArUco, AprilGrid: any subset of the board), or None: all points, in order.
     """
 
     points: np.ndarray | None
@@ -114,6 +120,7 @@ class Detection:
     flipped: bool = False
     mirrored: bool = False
     subpix_window: int | None = None
+    ids: np.ndarray | None = None
 
     @property
     def found(self) -> bool:
@@ -150,25 +157,6 @@ def _to_uint8(image: np.ndarray) -> np.ndarray:
     lo, hi = float(a.min()), float(a.max())
     scale = 255.0 / (hi - lo) if hi > lo else 0.0
     return np.round((a - lo) * scale).astype(np.uint8)
-
-
-def _sample(gray: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """Bilinear grey values at pixels ``uv (..., 2)``; NaN outside the image."""
-    h, w = gray.shape
-    u, v = uv[..., 0], uv[..., 1]
-    inside = (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1)
-    uc = np.clip(u, 0, w - 1.000001)
-    vc = np.clip(v, 0, h - 1.000001)
-    u0 = np.floor(uc).astype(np.intp)
-    v0 = np.floor(vc).astype(np.intp)
-    fu, fv = uc - u0, vc - v0
-    val = (
-        gray[v0, u0] * (1 - fu) * (1 - fv)
-        + gray[v0, u0 + 1] * fu * (1 - fv)
-        + gray[v0 + 1, u0] * (1 - fu) * fv
-        + gray[v0 + 1, u0 + 1] * fu * fv
-    )
-    return np.where(inside, val, np.nan)
 
 
 def _patch_means(gray: np.ndarray, H: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
@@ -257,33 +245,6 @@ def _ring(target: Target) -> dict[str, np.ndarray]:
         "left": at(np.arange(r), np.full(r, -1)),
         "right": at(np.arange(r), np.full(r, c)),
     }
-
-
-def _x_corner_harmonics(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarray) -> np.ndarray:
-    """First and second angular harmonic of the grey values around image points.
-
-    Samples 16 directions on board-plane circles of radius 0.2, 0.3, 0.4 squares (``ex``,
-    ``ey`` (M, 2): image vectors of one square along board X and Y). An X-corner of a
-    chessboard is point-symmetric (also under perspective, locally affine), so its first
-    harmonic vanishes and the second is large; where the squares end at the board's edge the
-    first harmonic is as large as the second. Returns (M, 2) ``[|h1|, |h2|]`` (NaN where a
-    sample is outside the image).
-    """
-    th = np.arange(16) * (2 * np.pi / 16)
-    rad = np.array([0.2, 0.3, 0.4])
-    d = np.cos(th)[:, None, None] * ex[:, None, None, :] + np.sin(th)[:, None, None] * ey[:, None, None, :]
-    pts = uv[:, None, None, :] + rad[None, None, :, None] * d  # (M, 16, 3, 2)
-    f = _sample(gray, pts).mean(axis=2)  # (M, 16)
-    h1 = np.abs((f * np.exp(-1j * th)).sum(axis=1))
-    h2 = np.abs((f * np.exp(-2j * th)).sum(axis=1))
-    return np.stack([h1, h2], axis=1)
-
-
-def _x_corner_ok(hh: np.ndarray, ref: float) -> np.ndarray:
-    """Which ``[|h1|, |h2|]`` rows are X-corners: strong (``h2 > 0.4 ref``) and point-symmetric
-    (``h1 < 0.4 h2``). On the 26 OpenCV images every detected corner has ``h1 / h2 < 0.14`` and
-    ``h2 > 0.69`` times the median."""
-    return (hh[:, 1] > 0.4 * ref) & (hh[:, 0] < 0.4 * hh[:, 1])
 
 
 def _check_chessboard(gray: np.ndarray, target: Target, pts: np.ndarray, window: int) -> str | None:
@@ -564,7 +525,17 @@ def detect(image: np.ndarray, target: Target | str, *, refine: bool = True, dete
     gray = _as_gray(image)
     if target.kind == "chessboard":
         return _detect_chessboard(gray, target, refine, detector)
+    if target.kind in ("charuco", "aprilgrid"):
+        return _detect_identified(gray, target)
     return _detect_circles(gray, target)
+
+
+def _detect_identified(gray: np.ndarray, target) -> Detection:
+    """ChArUco and AprilGrid (:mod:`planecal.targets.boards`): any subset of identified points."""
+    pts, ids, what = target.detect(gray)
+    if pts is None:
+        return Detection(None, None, what)
+    return Detection(pts, what, None, True, False, False, None, ids)
 
 
 @dataclass
@@ -611,7 +582,11 @@ class ImageScan:
             raise _too_few(self, min_views)
         obj = self.target.object_points()
         ids = np.arange(self.target.n_points, dtype=np.int64)
-        views = [View(n, obj.copy(), self.detections[n].points.copy(), ids.copy()) for n in self.found]
+        views = []
+        for n in self.found:
+            d = self.detections[n]
+            k = ids if d.ids is None else np.asarray(d.ids, dtype=np.int64)
+            views.append(View(n, obj[k].copy(), d.points.copy(), k.copy()))
         return Observations(
             self.image_size,
             views,
@@ -816,7 +791,10 @@ def _too_few(scan: ImageScan, min_views: int) -> DetectionError:
             "asymmetric grids (OpenCV convention) count the circles of one row (COLS) and the rows (ROWS), "
             "e.g. OpenCV's acircles_pattern.png is acircles:4x11; check COLSxROWS against an image"
         )
-    suggestion = _suggest(scan)
+    if t.kind in ("charuco", "aprilgrid"):
+        hint = (f"check the {t.kind} description ({t.spec}): board size, dictionary"
+                f"{' and legacy layout' if t.kind == 'charuco' else ''}; at least 4 corners must be seen")
+    suggestion = None if t.kind in ("charuco", "aprilgrid") else _suggest(scan)
     if suggestion:
         hint += f"; {suggestion}"
     if k:

@@ -36,12 +36,16 @@ point is which) depends on the pattern's symmetry, see :attr:`Target.has_unique_
 from __future__ import annotations
 
 import math
+import os
 import re
 from dataclasses import dataclass
 
 import numpy as np
 
 from .._errors import InputError
+from .aprilgrid import AprilGridTarget, parse_aprilgrid
+from .charuco import CharucoTarget, parse_charuco
+from .files import is_target_file, target_spec_from_file
 
 __all__ = ["Target", "parse_target", "KINDS", "UNITS"]
 
@@ -197,8 +201,13 @@ class Target:
         return [np.asarray(line, dtype=np.int64) for line in lines if len(line) >= min_points]
 
 
-def parse_target(spec: str) -> Target:
+def parse_target(spec: str) -> Target | CharucoTarget | AprilGridTarget:
     """Parse ``KIND:COLSxROWS:SIZE[UNIT]`` (e.g. ``chessboard:9x6:30mm``) into a :class:`Target`.
+
+    ``charuco:...`` and ``aprilgrid:...`` give a :class:`~planecal.targets.charuco.CharucoTarget`
+    or :class:`~planecal.targets.aprilgrid.AprilGridTarget`; the name of a target file (Kalibr
+    target YAML, planecal target JSON, :mod:`planecal.targets.files`) gives the target it
+    describes.
 
     ``KIND`` is ``chessboard`` (COLS x ROWS inner corners), ``circles`` or ``acircles``
     (COLS circles per row, ROWS rows); ``SIZE`` is a positive number with an optional unit
@@ -210,10 +219,17 @@ def parse_target(spec: str) -> Target:
     InputError
         If the text does not follow that syntax; the message shows the syntax and an example.
     """
-    if isinstance(spec, Target):
+    if isinstance(spec, Target | CharucoTarget | AprilGridTarget):
         return spec
+    if isinstance(spec, os.PathLike) or (isinstance(spec, str) and is_target_file(spec)):
+        spec = target_spec_from_file(spec)
     if not isinstance(spec, str):
         raise InputError(f"target description must be a string, got {type(spec).__name__}", hint=_EXAMPLES)
+    head = spec.split(":", 1)[0].strip().lower()
+    if head == "charuco":
+        return parse_charuco(spec)
+    if head == "aprilgrid":
+        return parse_aprilgrid(spec)
     m = _SPEC_RE.match(spec)
     if m is None:
         parts = spec.split(":")

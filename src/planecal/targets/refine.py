@@ -1,0 +1,245 @@
+"""Sub-pixel X-corner localisation and the X-corner test shared by every corner target.
+
+An X-corner (where two dark and two light squares meet: chessboards, ChArUco boards, the
+corner squares of an AprilGrid) is refined by fitting a model of the blurred junction to the
+grey values around it (:func:`fit_xcorners`, the "edge-model fit" of ``docs/targets.md``
+§ Corner refinement). The two edges through the corner are straight lines at angles
+``theta1``, ``theta2`` through the corner ``c``; with ``d_i = n_i . (x - c)`` the signed
+distance to line ``i`` (``n_i = (-sin theta_i, cos theta_i)``) the model is
+
+    I(x) = m + A erf(d_1 / (sqrt(2) sigma)) erf(d_2 / (sqrt(2) sigma)),
+
+which is the exact image of an ideal junction of perpendicular edges blurred by a Gaussian of
+width ``sigma`` (the blurred step of each edge is an ``erf``, and the junction is their product
+in the frame of the edges); under perspective the edges are not perpendicular, and the model is
+then exact along the edges and near the corner, where the information is. The 7 parameters
+``(cu, cv, theta1, theta2, m, A, log sigma)`` of all corners are fitted together by damped
+Gauss-Newton (batched 7x7 normal equations, analytic Jacobian) on the pixels of a window of
+half size ``w`` — a fraction of the local square size, so the window holds only the four
+squares meeting at the corner — with Gaussian weights. Unlike ``cv2.cornerSubPix``, which finds
+the point where the gradients are orthogonal to the lines to it and is biased when blur
+spreads the gradients of neighbouring edges into the window, the fit models the blur.
+
+Pixel convention: grey value ``gray[v, u]`` is the sample at ``(u, v)``, ``(0, 0)`` the centre of
+the top-left pixel (CONVENTIONS.md §1).
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+from scipy.special import erf
+
+__all__ = ["sample", "x_corner_harmonics", "x_corner_ok", "fit_xcorners", "subpix", "local_window"]
+
+_SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 40, 1e-3)
+_SQRT2 = math.sqrt(2.0)
+_TWO_OVER_SQRT_PI = 2.0 / math.sqrt(math.pi)
+
+
+def sample(gray: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Bilinear grey values at pixels ``uv (..., 2)``; NaN outside the image."""
+    h, w = gray.shape
+    u, v = uv[..., 0], uv[..., 1]
+    inside = (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1)
+    uc = np.clip(np.nan_to_num(u, nan=-1.0), 0, w - 1.000001)
+    vc = np.clip(np.nan_to_num(v, nan=-1.0), 0, h - 1.000001)
+    u0 = np.floor(uc).astype(np.intp)
+    v0 = np.floor(vc).astype(np.intp)
+    fu, fv = uc - u0, vc - v0
+    val = (
+        gray[v0, u0] * (1 - fu) * (1 - fv)
+        + gray[v0, u0 + 1] * fu * (1 - fv)
+        + gray[v0 + 1, u0] * (1 - fu) * fv
+        + gray[v0 + 1, u0 + 1] * fu * fv
+    )
+    return np.where(inside, val, np.nan)
+
+
+def x_corner_harmonics(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarray,
+                       radii=(0.2, 0.3, 0.4)) -> np.ndarray:
+    """First and second angular harmonic of the grey values around image points.
+
+    Samples 16 directions on board-plane circles of ``radii`` squares (``ex``, ``ey`` (M, 2):
+    image vectors of one square along board X and Y). An X-corner is point-symmetric (also
+    under perspective, locally affine), so its first harmonic vanishes and the second is
+    large; where the squares end at a board's edge the first harmonic is as large as the
+    second. Returns (M, 2) ``[|h1|, |h2|]`` (NaN where a sample is outside the image).
+    """
+    th = np.arange(16) * (2 * np.pi / 16)
+    rad = np.asarray(radii, dtype=np.float64)
+    d = np.cos(th)[:, None, None] * ex[:, None, None, :] + np.sin(th)[:, None, None] * ey[:, None, None, :]
+    pts = uv[:, None, None, :] + rad[None, None, :, None] * d  # (M, 16, R, 2)
+    f = sample(gray, pts).mean(axis=2)  # (M, 16)
+    h1 = np.abs((f * np.exp(-1j * th)).sum(axis=1))
+    h2 = np.abs((f * np.exp(-2j * th)).sum(axis=1))
+    return np.stack([h1, h2], axis=1)
+
+
+def x_corner_ok(hh: np.ndarray, ref: float) -> np.ndarray:
+    """Which ``[|h1|, |h2|]`` rows are X-corners: strong (``h2 > 0.4 ref``) and point-symmetric
+    (``h1 < 0.4 h2``). On the 26 OpenCV images every detected corner has ``h1 / h2 < 0.14`` and
+    ``h2 > 0.69`` times the median."""
+    return (hh[:, 1] > 0.4 * ref) & (hh[:, 0] < 0.4 * hh[:, 1])
+
+
+def local_window(ex: np.ndarray, ey: np.ndarray, *, fraction: float = 0.25, lo: int = 2, hi: int = 15) -> np.ndarray:
+    """Half window per corner: ``fraction`` of the shorter image side of its local square, in [lo, hi]."""
+    side = np.minimum(np.linalg.norm(ex, axis=-1), np.linalg.norm(ey, axis=-1))
+    side = np.where(np.isfinite(side), side, 4 * lo)
+    return np.clip(np.round(fraction * side), lo, hi).astype(np.int64)
+
+
+def subpix(gray: np.ndarray, uv: np.ndarray, window: int) -> np.ndarray:
+    """``cv2.cornerSubPix`` with half window ``window``; a corner that leaves its window keeps its start."""
+    start = np.ascontiguousarray(uv.reshape(-1, 1, 2), dtype=np.float32)
+    ref = cv2.cornerSubPix(gray, start.copy(), (int(window), int(window)), (-1, -1), _SUBPIX_CRITERIA)
+    ref = ref.reshape(-1, 2).astype(np.float64)
+    moved = ~(np.linalg.norm(ref - uv, axis=1) <= window)
+    ref[moved] = uv[moved]
+    return ref
+
+
+def _model(p: np.ndarray, x: np.ndarray, y: np.ndarray, jac: bool):
+    """Model values (N, P) and, with ``jac``, the Jacobian (N, P, 7) at offsets ``x, y`` (N, P)."""
+    cu, cv, t1, t2, m, A, ls = (p[:, k : k + 1] for k in range(7))
+    s = np.exp(ls)
+    dx, dy = x - cu, y - cv
+    s1, c1, s2, c2 = np.sin(t1), np.cos(t1), np.sin(t2), np.cos(t2)
+    d1 = -s1 * dx + c1 * dy
+    d2 = -s2 * dx + c2 * dy
+    k = 1.0 / (_SQRT2 * s)
+    E1, E2 = erf(d1 * k), erf(d2 * k)
+    f = m + A * E1 * E2
+    if not jac:
+        return f, None
+    G1 = _TWO_OVER_SQRT_PI * k * np.exp(-((d1 * k) ** 2))
+    G2 = _TWO_OVER_SQRT_PI * k * np.exp(-((d2 * k) ** 2))
+    a1, a2 = A * G1 * E2, A * E1 * G2
+    J = np.empty(f.shape + (7,))
+    J[..., 0] = a1 * s1 + a2 * s2  # d/dcu: d(d_i)/dcu = sin(theta_i)
+    J[..., 1] = -a1 * c1 - a2 * c2  # d/dcv: -cos(theta_i)
+    J[..., 2] = a1 * (-c1 * dx - s1 * dy)
+    J[..., 3] = a2 * (-c2 * dx - s2 * dy)
+    J[..., 4] = 1.0
+    J[..., 5] = E1 * E2
+    J[..., 6] = -(a1 * d1 + a2 * d2)  # d/dlog(sigma)
+    return f, J
+
+
+def fit_xcorners(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarray, *,
+                 window: np.ndarray | int | None = None, extent: float | None = None, iterations: int = 12):
+    """Refine X-corners by fitting the blurred-junction model (module docstring).
+
+    Parameters
+    ----------
+    gray
+        (H, W) grey image (any real dtype).
+    uv
+        (N, 2) starting corners (pixels, within about a quarter square of the corner).
+    ex, ey
+        (N, 2) image vectors of one square along the board's X and Y at each corner (their
+        directions start the edge angles, their lengths set the window).
+    window
+        Half window (pixels), scalar or (N,); default :func:`local_window` with a fraction of
+        0.4 of the local square, at most 12 px. Ignored with ``extent``.
+    extent
+        If given, the pixels used are those of the parallelogram ``|a|, |b| <= extent`` around
+        the start, ``(a, b)`` the pixel offset in units of ``ex``, ``ey`` (board-aligned: the
+        clean junction of a ChArUco corner or an AprilGrid tag corner is such a region), its
+        bounding box at most 12 px from the start.
+    iterations
+        Gauss-Newton iterations.
+
+    Returns
+    -------
+    uv_refined : (N, 2) float64
+    ok : (N,) bool
+        The fit converged to a junction within the window (others keep their start).
+    sigma : (N,) float64
+        The fitted blur (pixels), NaN where not ok.
+    """
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    N = len(uv)
+    if N == 0:
+        return uv.copy(), np.zeros(0, bool), np.zeros(0)
+    ex = np.asarray(ex, dtype=np.float64).reshape(-1, 2)
+    ey = np.asarray(ey, dtype=np.float64).reshape(-1, 2)
+    if window is None:
+        window = local_window(ex, ey, fraction=0.4, lo=2, hi=12)
+    M = np.stack([ex, ey], axis=2)  # (N, 2, 2): columns ex, ey
+    if extent is not None:
+        half = extent * (np.abs(ex) + np.abs(ey))  # bounding box of the parallelogram
+        window = np.clip(np.ceil(half.max(1)), 2, 12).astype(np.int64)
+    w = np.broadcast_to(np.asarray(window, dtype=np.int64), (N,))
+    W = int(w.max())
+    off = np.arange(-W, W + 1)
+    oy, ox = np.meshgrid(off, off, indexing="ij")
+    ox, oy = ox.ravel().astype(np.float64), oy.ravel().astype(np.float64)
+    h, wd = gray.shape
+    base = np.round(uv)
+    X = base[:, 0:1] + ox[None]
+    Y = base[:, 1:2] + oy[None]
+    r2 = ox[None] ** 2 + oy[None] ** 2
+    inside = (X >= 0) & (Y >= 0) & (X <= wd - 1) & (Y <= h - 1)
+    inwin = (np.abs(ox)[None] <= w[:, None]) & (np.abs(oy)[None] <= w[:, None])
+    if extent is not None:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            Minv = np.linalg.inv(M)
+        rel = np.stack([base[:, 0:1] + ox[None] - uv[:, 0:1], base[:, 1:2] + oy[None] - uv[:, 1:2]], -1)
+        ab = np.einsum("nij,npj->npi", Minv, rel)
+        inwin &= (np.abs(ab) <= extent).all(-1)
+        wt = np.exp(-(ab**2).sum(-1) / (2.0 * (0.6 * extent) ** 2)) * (inside & inwin)
+    else:
+        wt = np.exp(-r2 / (2.0 * (0.6 * w[:, None]) ** 2)) * (inside & inwin)
+    Xi = np.clip(X, 0, wd - 1).astype(np.intp)
+    Yi = np.clip(Y, 0, h - 1).astype(np.intp)
+    I = gray[Yi, Xi].astype(np.float64)
+
+    # start: edge angles from the board axes (the edges run along X and Y); contrast from the quadrants
+    t1 = np.arctan2(ex[:, 1], ex[:, 0])
+    t2 = np.arctan2(ey[:, 1], ey[:, 0])
+    p = np.zeros((N, 7))
+    p[:, 0], p[:, 1], p[:, 2], p[:, 3] = uv[:, 0], uv[:, 1], t1, t2
+    x_rel, y_rel = X - uv[:, 0:1], Y - uv[:, 1:2]
+    d1 = -np.sin(t1)[:, None] * x_rel + np.cos(t1)[:, None] * y_rel
+    d2 = -np.sin(t2)[:, None] * x_rel + np.cos(t2)[:, None] * y_rel
+    sgn = np.sign(d1 * d2)
+    wsum = np.maximum(wt.sum(1), 1e-12)
+    p[:, 4] = (wt * I).sum(1) / wsum
+    p[:, 5] = (wt * sgn * (I - p[:, 4:5])).sum(1) / np.maximum((wt * np.abs(sgn)).sum(1), 1e-12)
+    p[:, 6] = 0.0
+    lam = np.full(N, 1e-3)
+    f, J = _model(p, X, Y, True)
+    cost = (wt * (I - f) ** 2).sum(1)
+    for _ in range(iterations):
+        r = I - f
+        JW = J * wt[..., None]
+        Hm = np.einsum("npi,npj->nij", JW, J)
+        g = np.einsum("npi,np->ni", JW, r)
+        diag = np.einsum("nii->ni", Hm)
+        A = Hm + (lam[:, None] * (diag + 1e-9))[:, :, None] * np.eye(7)[None]
+        try:
+            step = np.linalg.solve(A, g[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            step = np.zeros_like(g)
+            for i in range(N):
+                step[i] = np.linalg.lstsq(A[i], g[i], rcond=None)[0]
+        step = np.where(np.isfinite(step), step, 0.0)
+        pn = p + step
+        pn[:, 6] = np.clip(pn[:, 6], math.log(0.15), math.log(0.5 * W + 1))
+        fn, Jn = _model(pn, X, Y, True)
+        cn = (wt * (I - fn) ** 2).sum(1)
+        better = cn < cost
+        p[better], f[better], J[better], cost[better] = pn[better], fn[better], Jn[better], cn[better]
+        lam = np.where(better, lam * 0.3, lam * 10.0)
+    out = p[:, :2].copy()
+    moved = np.abs(out - uv).max(1)
+    ang = np.abs(np.sin(p[:, 2] - p[:, 3]))
+    sigma = np.exp(p[:, 6])
+    ok = np.isfinite(out).all(1) & (moved <= 0.5 * w + 1.0) & (ang > 0.2) & (np.abs(p[:, 5]) > 1e-6)
+    ok &= ((inside & inwin).sum(1) >= 0.75 * inwin.sum(1)) & (inwin.sum(1) >= 12)
+    out[~ok] = uv[~ok]
+    return out, ok, np.where(ok, sigma, np.nan)
