@@ -8,6 +8,8 @@ File format (JSON, versioned; ``planecal detect`` writes it, ``planecal calibrat
       "image_size": [width, height],          # pixels
       "target": "chessboard:9x6:30mm",        # optional, informative
       "units": "mm",                          # optional unit of the board coordinates
+      "skipped": ["img07.jpg"],               # optional: images/views left out
+      "skipped_reasons": {"img07.jpg": "..."},  # optional: why
       "views": [
         {"name": "left01.jpg",
          "object_points": [[X, Y, Z], ...],   # N x 3, board frame (Z = 0 on a flat board)
@@ -170,6 +172,8 @@ class Observations:
         Length unit of the board coordinates, informative.
     skipped
         Names of images in which the target was not found (filled by detection).
+    skipped_reasons
+        Name -> why that image or view was skipped (file field ``skipped_reasons``).
     """
 
     image_size: tuple[int, int]
@@ -177,6 +181,7 @@ class Observations:
     target: str | None = None
     units: str | None = None
     skipped: list[str] = field(default_factory=list)
+    skipped_reasons: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         try:
@@ -247,7 +252,8 @@ class Observations:
     def subset(self, indices: Sequence[int]) -> Observations:
         """Observations restricted to the views at ``indices`` (in that order)."""
         return Observations(
-            self.image_size, [self.views[i] for i in indices], self.target, self.units, list(self.skipped)
+            self.image_size, [self.views[i] for i in indices], self.target, self.units, list(self.skipped),
+            dict(self.skipped_reasons),
         )
 
     def board_index(self) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -328,6 +334,8 @@ class Observations:
             d["units"] = self.units
         if self.skipped:
             d["skipped"] = list(self.skipped)
+        if self.skipped_reasons:
+            d["skipped_reasons"] = dict(self.skipped_reasons)
         d["views"] = [v.to_dict() for v in self.views]
         return d
 
@@ -344,7 +352,11 @@ class Observations:
             raise FileFormatError(f"{where}: 'views' must be a list")
         views = [View.from_dict(v, f"{where}, view {i}") for i, v in enumerate(d["views"])]
         try:
-            return cls(tuple(d["image_size"]), views, d.get("target"), d.get("units"), list(d.get("skipped", [])))
+            reasons = d.get("skipped_reasons", {})
+            if not isinstance(reasons, dict):
+                raise FileFormatError(f"{where}: 'skipped_reasons' must be an object (name -> reason)")
+            return cls(tuple(d["image_size"]), views, d.get("target"), d.get("units"), list(d.get("skipped", [])),
+                       {str(k): str(v) for k, v in reasons.items()})
         except InputError as exc:
             raise FileFormatError(f"{where}: {exc.message}", exc.hint) from None
 

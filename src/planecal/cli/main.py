@@ -139,7 +139,9 @@ def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: i
     bar = ProgressBar("detecting", quiet)
     obs = detect_images(inputs, t, progress=bar, min_views=min_views, warn=lambda m: eprint(f"warning: {m}"))
     if obs.skipped and not quiet:
-        eprint(f"target not found in {len(obs.skipped)} image(s), skipped: {', '.join(obs.skipped)}")
+        eprint(f"target not found or unusable in {len(obs.skipped)} image(s), skipped: "
+               + ", ".join(f"{n} ({obs.skipped_reasons[n]})" if obs.skipped_reasons.get(n, "").startswith("left out")
+                           else n for n in obs.skipped))
     return obs
 
 

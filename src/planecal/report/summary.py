@@ -45,6 +45,8 @@ def format_calibration(result: CalibrationResult, *, worst: int = 3) -> str:
     ws = ", ".join(f"{n} {r:.3f} px" for n, r in result.worst_views(worst))
     lines.append(f"worst views: {ws}")
     lines.append(f"optimiser: {result.stop_reason} after {result.iterations} iterations")
+    for name, why in (result.init or {}).get("skipped_views", {}).items():
+        lines.append(f"view {name} left out: {why}")
     if result.outliers:
         lines.append(f"{len(result.outliers)} point(s) with a residual above 3 sigma0 (kept; see the result file)")
     if result.board is not None:

@@ -449,7 +449,9 @@ def visibility_components(vis: np.ndarray) -> list[np.ndarray]:
 
 def _prepare(rig: RigObservations) -> _RigData:
     names = list(rig.cameras)
-    obs = [rig.cameras[n] for n in names]
+    # degenerate views (too few points, one row of the board) are left out, not fatal
+    obs = [check_views(rig.cameras[n], where=f"camera {n!r}: ")[0] for n in names]
+    rig = RigObservations(dict(zip(names, obs)))
     for n, o in zip(names, obs):
         if len(o) == 0:
             skipped = f" (target not found in {len(o.skipped)} images)" if o.skipped else ""
@@ -457,7 +459,6 @@ def _prepare(rig: RigObservations) -> _RigData:
                 f"camera {n!r} never sees the board: it has no views{skipped}",
                 hint="check that camera's images (and the target description), or remove the camera",
             )
-        check_views(o, where=f"camera {n!r}: ")
     frames = rig.frames
     fi = {f: j for j, f in enumerate(frames)}
     C, F = len(names), len(frames)

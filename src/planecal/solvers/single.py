@@ -95,14 +95,44 @@ def _check_unique(names: tuple[str, ...]) -> None:
         raise InputError(f"distortion terms listed twice: {', '.join(names)}")
 
 
-def check_views(obs: Observations, where: str = "") -> None:
-    """Every view has at least 4 points (a homography) and its board lies in the plane Z = 0.
+#: A view needs at least this many points (a homography has 8 degrees of freedom; 6 points leave
+#: a little redundancy against a wrong corner).
+MIN_VIEW_POINTS = 6
 
-    ``where`` prefixes the messages (e.g. ``"camera 'left': "`` for a rig).
+
+def view_problem(view) -> str | None:
+    """Why a view cannot enter a planar calibration (None if it can).
+
+    Fewer than :data:`MIN_VIEW_POINTS` points, or board points that span less than two
+    directions (one row of a partly seen board: the homography, hence the pose, is then
+    undetermined). The board points are exact design coordinates, so the test is strict: the
+    second singular value of the centred board XY below 1e-6 of the first.
     """
-    small = [v.name for v in obs.views if len(v) < 4]
-    if small:
-        raise InputError(f"{where}views {', '.join(small)} have fewer than 4 points")
+    n = len(view)
+    if n < MIN_VIEW_POINTS:
+        return f"{n} points, at least {MIN_VIEW_POINTS} needed"
+    xy = view.object_points[:, :2] - view.object_points[:, :2].mean(0)
+    sv = np.linalg.svd(xy, compute_uv=False)
+    if not sv[1] > 1e-6 * sv[0]:
+        return "the points lie on one line of the board"
+    return None
+
+
+def check_views(obs: Observations, where: str = "") -> tuple[Observations, dict[str, str]]:
+    """The views usable for a planar calibration, and the reason for each view left out.
+
+    A view with too few points or collinear board points (:func:`view_problem`) is dropped,
+    not fatal: the run goes on with the others. A board not in the plane Z = 0 is an error.
+    ``where`` prefixes the messages (e.g. ``"camera 'left': "`` for a rig).
+
+    Returns
+    -------
+    observations
+        ``obs`` without the dropped views (the same object if none is dropped); the dropped
+        names are appended to its ``skipped`` with their reasons in ``skipped_reasons``.
+    dropped
+        View name -> reason.
+    """
     for v in obs.views:
         z = v.object_points[:, 2]
         scale = max(float(np.abs(v.object_points[:, :2]).max(initial=0.0)), 1.0)
@@ -112,6 +142,14 @@ def check_views(obs: Observations, where: str = "") -> None:
                 hint="express the target in its own plane frame; for planes at known relative "
                 "positions use the two-plane or classic calibration",
             )
+    dropped = {v.name: p for v in obs.views if (p := view_problem(v)) is not None}
+    if not dropped:
+        return obs, {}
+    keep = [i for i, v in enumerate(obs.views) if v.name not in dropped]
+    out = obs.subset(keep)
+    out.skipped = list(obs.skipped) + [n for n in dropped if n not in obs.skipped]
+    out.skipped_reasons = {**obs.skipped_reasons, **dropped}
+    return out, dropped
 
 
 @single_threaded_blas
@@ -192,10 +230,12 @@ def calibrate(
     """
     if not isinstance(observations, Observations):
         raise InputError(f"expected Observations, got {type(observations).__name__}")
-    obs = observations
+    obs, dropped = check_views(observations)
     if len(obs) < min_views:
+        left_out = f" ({len(dropped)} left out: " + "; ".join(f"{n}: {r}" for n, r in dropped.items()) + ")" \
+            if dropped else ""
         raise InputError(
-            f"calibration needs at least {min_views} views of the target, got {len(obs)}",
+            f"calibration needs at least {min_views} views of the target, got {len(obs)}{left_out}",
             hint="add images showing the target in different orientations",
         )
     if init not in ("principal-lines", "zhang"):
@@ -204,7 +244,6 @@ def calibrate(
                       ("--image-sigma", image_sigma)):
         if val is not None and not (np.isfinite(val) and val > 0):
             raise InputError(f"{name} must be a positive number, got {val}")
-    check_views(obs)
     model_name, dist_terms = select_model(distortion, model)
     lens = get_model(model_name)
     lossf = make_loss(loss, loss_scale)
@@ -225,6 +264,8 @@ def calibrate(
         principal_point_from_lines(L, names)
 
     init_rec: dict = {"method": init}
+    if dropped:
+        init_rec["skipped_views"] = dict(dropped)
     if initial_camera is not None:
         p0 = express_in(initial_camera, model_name, strict=False).params.copy()
         K0 = lens.K_from_params(p0)

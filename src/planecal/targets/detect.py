@@ -580,19 +580,27 @@ class ImageScan:
         min_views = _check_min_views(min_views)
         if len(self.found) < min_views:
             raise _too_few(self, min_views)
+        from ..solvers.single import view_problem
+
         obj = self.target.object_points()
         ids = np.arange(self.target.n_points, dtype=np.int64)
-        views = []
+        views, degenerate = [], {}
         for n in self.found:
             d = self.detections[n]
             k = ids if d.ids is None else np.asarray(d.ids, dtype=np.int64)
-            views.append(View(n, obj[k].copy(), d.points.copy(), k.copy()))
+            v = View(n, obj[k].copy(), d.points.copy(), k.copy())
+            problem = view_problem(v)
+            if problem is None:
+                views.append(v)
+            else:
+                degenerate[n] = f"left out: {problem}"
         return Observations(
             self.image_size,
             views,
             target=self.target.spec,
             units=self.target.unit,
-            skipped=list(self.skipped),
+            skipped=list(self.skipped) + list(degenerate),
+            skipped_reasons={**self.skipped, **degenerate},
         )
 
 
