@@ -329,7 +329,7 @@ def _load_extensions() -> None:
     """Commands of the later issues live in their own modules and register themselves."""
     import importlib
 
-    for mod in ("planecal.cli.rig", "planecal.cli.twoplane"):
+    for mod in ("planecal.cli.rig", "planecal.cli.twoplane", "planecal.cli.target"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:

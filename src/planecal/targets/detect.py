@@ -71,6 +71,7 @@ import numpy as np
 from .._errors import DetectionError, InputError
 from ..geometry.homography import apply_homography, estimate_homographies
 from ..observations import Observations, View
+from .refine import fit_xcorners
 from .refine import sample as _sample
 from .refine import x_corner_harmonics as _x_corner_harmonics
 from .refine import x_corner_ok as _x_corner_ok
@@ -348,12 +349,23 @@ def _window(pts: np.ndarray, target: Target) -> int:
 
 
 def _subpix(gray: np.ndarray, pts: np.ndarray, target: Target) -> tuple[np.ndarray, int]:
+    """``cornerSubPix`` (half window ``w``), then the edge-model fit of :mod:`planecal.targets.refine`.
+
+    The local square (image vectors along the board's X and Y) of every corner comes from its
+    grid neighbours; the fit's window is 0.4 of it (at most 12 px). A corner whose fit fails
+    keeps its ``cornerSubPix`` position.
+    """
     w = _window(pts, target)
     start = np.ascontiguousarray(pts.reshape(-1, 1, 2), dtype=np.float32)
     ref = cv2.cornerSubPix(gray, start.copy(), (w, w), (-1, -1), _SUBPIX_CRITERIA).reshape(-1, 2)
     ref = ref.astype(np.float64)
     moved = np.linalg.norm(ref - pts, axis=1) > w  # left its window: keep the start (then checked)
     ref[moved] = pts[moved]
+    q = ref.reshape(target.rows, target.cols, 2)
+    ex = np.gradient(q, axis=1).reshape(-1, 2)
+    ey = np.gradient(q, axis=0).reshape(-1, 2)
+    fit, ok, _ = fit_xcorners(gray, ref, ex, ey)
+    ref[ok] = fit[ok]
     return ref, w
 
 

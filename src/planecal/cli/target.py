@@ -1,0 +1,36 @@
+"""``planecal target``: a printable target at exact physical scale.
+
+    planecal target charuco:5x7:30mm:22mm:DICT_5X5_100 -o board.pdf [--paper A4|A3|letter|WxHmm]
+    planecal target aprilgrid:6x6:30mm:0.3 -o board.svg
+
+See :mod:`planecal.targets.printable` and ``docs/targets.md``.
+"""
+
+from __future__ import annotations
+
+from .main import add_output, check_output, command
+
+__all__: list[str] = []
+
+
+def _setup_target(p):
+    p.add_argument("target", help="target description (chessboard:9x6:30mm, charuco:..., aprilgrid:...) or a "
+                   "target file (Kalibr YAML, planecal target JSON)")
+    add_output(p)
+    p.add_argument("--paper", default="A4",
+                   help="A4 (default), A3, A2, letter, legal or WIDTHxHEIGHTmm; landscape is used if only it fits")
+
+
+@command("target", _setup_target)
+def cmd_target(a) -> int:
+    """Write a printable target (SVG or PDF by the output's suffix) at exact physical scale."""
+    from ..targets import parse_target
+    from ..targets.printable import page_layout, write_printable
+
+    check_output(a.output, a.force)
+    t = parse_target(a.target)
+    lay = page_layout(t, a.paper)  # fails before any output if it does not fit
+    write_printable(t, a.output, paper=a.paper, force=a.force)
+    w, h = lay["page"]
+    print(f"{t.spec} on {w:g} x {h:g} mm -> {a.output} (print at 100 %, check the 100 mm bar)")
+    return 0
