@@ -31,9 +31,10 @@ import numpy as np
 from .._errors import InputError
 from ..geometry.pose import Pose
 from ..models.camera import Camera
+from .scene import look_at
 from ..targets.layout import Pattern, target_pattern
 
-__all__ = ["Occluder", "render", "truth", "visible"]
+__all__ = ["Occluder", "render", "truth", "visible", "front_view"]
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,21 @@ class Occluder:
     v: float
     radius: float
     value: float = 90.0
+
+
+def front_view(target, centre, distance: float, tilt: float, azimuth: float, roll: float = 0.0) -> Pose:
+    """``cam_from_board`` of a camera that sees the *printed* side of ``target``.
+
+    As :func:`planecal.sim.scene.view_on_sphere` (``tilt`` from the board normal, ``azimuth`` of the
+    tilt, ``roll`` about the optical axis), on the side of the board its printed face points to:
+    ``Z < 0`` for the boards whose Z axis points into the board (chessboards, circle grids, ChArUco:
+    planecal's and OpenCV's convention), ``Z > 0`` for Kalibr's AprilGrid (``printed_side = +1``).
+    A camera on the other side would see the print mirrored.
+    """
+    side = float(getattr(target, "printed_side", -1))
+    T = np.asarray(centre, dtype=np.float64).reshape(3)
+    d = np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), side * np.cos(tilt)])
+    return look_at(T + float(distance) * d, T, (0.0, 1.0, 0.0), roll)
 
 
 def truth(target, camera: Camera, pose: Pose) -> np.ndarray:

@@ -69,6 +69,8 @@ class AprilGridTarget:
 
     kind = "aprilgrid"
     has_unique_order = True
+    #: the board's Z axis points out of the printed side (Kalibr's frame)
+    printed_side = 1
 
     def __post_init__(self) -> None:
         for name in ("tag_cols", "tag_rows"):
