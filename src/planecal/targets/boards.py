@@ -89,8 +89,14 @@ def _refine(gray, uv, ex, ey, frac):
     return np.where(ok2[:, None], out2, uv), ok2
 
 
-def _xcheck(gray, uv, ex, ey, frac, ref=None):
-    """X-corner test on circles of 0.35, 0.55, 0.75 junction half-widths; returns (ok, ref)."""
+def _xcheck(gray, uv, ex, ey, frac, ref=None, *, strict=True):
+    """X-corner test on circles of 0.35, 0.55, 0.75 junction half-widths; returns (ok, ref).
+
+    ``strict`` (a point whose id rests on its place alone): :func:`x_corner_ok`; otherwise (the
+    id is decoded: an OpenCV marker or tag, or a tag whose bits were checked) only clearly not
+    point-symmetric or contrast-less places are refused (``h1 < 0.6 h2``, ``h2 > 0.15 ref``):
+    the junctions at the outer corners of a board are weaker (the sheet ends nearby).
+    """
     radii = np.array([0.35, 0.55, 0.75]) * frac
     hh = x_corner_harmonics(gray, uv, ex, ey, radii=radii)
     fin = np.isfinite(hh).all(1)
@@ -98,7 +104,8 @@ def _xcheck(gray, uv, ex, ey, frac, ref=None):
         ref = float(np.median(hh[fin, 1])) if fin.any() else 0.0
     ok = np.zeros(len(uv), bool)
     if ref > 0:
-        ok[fin] = x_corner_ok(hh[fin], ref)
+        h = hh[fin]
+        ok[fin] = x_corner_ok(h, ref) if strict else (h[:, 1] > 0.15 * ref) & (h[:, 0] < 0.6 * h[:, 1])
     return ok, ref
 
 
@@ -109,17 +116,19 @@ def _refine_found(gray, obj_xy, ids, uv, unit, frac):
     H = local_homographies(obj_xy[ids], uv, obj_xy[ids])
     ex, ey = _axes(H, obj_xy[ids], unit)
     ref_uv, ok = _refine(gray, uv, ex, ey, frac)
-    good, ref = _xcheck(gray, ref_uv, ex, ey, frac)
+    good, ref = _xcheck(gray, ref_uv, ex, ey, frac, strict=False)
     keep = ok & good
     return ids[keep], ref_uv[keep], ref
 
 
-def _grow(gray, obj_xy, ids, uv, unit, frac, ref, *, neighbour_dist, groups=None, verify=None, rounds=50):
+def _grow(gray, obj_xy, ids, uv, unit, frac, ref, *, neighbour_dist, groups=None, verify=None, rounds=50,
+          strict=True):
     """Add the points predicted by their found neighbours that are X-corners there (module docstring).
 
     ``groups (G, g)``: point ids that are accepted or rejected together (AprilGrid: the 4
     corners of a tag), with ``verify(group_index, uv (g, 2)) -> bool`` (the tag decodes); None:
-    every point on its own.
+    every point on its own. ``strict``: the X-corner test of :func:`_xcheck` (False where the
+    id is known otherwise: a decoded tag).
     """
     n = len(obj_xy)
     if groups is None:
@@ -154,7 +163,7 @@ def _grow(gray, obj_xy, ids, uv, unit, frac, ref, *, neighbour_dist, groups=None
         ref_uv, ok = _refine(gray, pred_c, ex, ey, frac)
         side = np.minimum(np.linalg.norm(ex, axis=1), np.linalg.norm(ey, axis=1))
         near = np.linalg.norm(ref_uv - pred_c, axis=1) <= 0.2 * frac * side + 0.5
-        good, _ = _xcheck(gray, ref_uv, ex, ey, frac, ref)
+        good, _ = _xcheck(gray, ref_uv, ex, ey, frac, ref, strict=strict)
         accept = (inside & ok & near & good).reshape(len(cand), -1).all(1)
         import os
         if os.environ.get("DBG"): print("grow", len(cand), inside.sum(), ok.sum(), near.sum(), good.sum(), accept.sum())
@@ -285,9 +294,11 @@ def detect_aprilgrid(target, gray: np.ndarray):
     seen = corner_ids[known[corner_ids].any(1)].ravel()
     lone = seen[~known[seen]]
     if len(lone):
-        ids, uv = _grow(img, obj_xy, ids, uv, unit, frac, ref, neighbour_dist=reach, groups=lone[:, None], rounds=1)
+        ids, uv = _grow(img, obj_xy, ids, uv, unit, frac, ref, neighbour_dist=reach, groups=lone[:, None], rounds=1,
+                        strict=False)
     # tags OpenCV missed: all four corners at their predicted places, and the bits match
-    ids, uv = _grow(img, obj_xy, ids, uv, unit, frac, ref, neighbour_dist=reach, groups=corner_ids, verify=verify)
+    ids, uv = _grow(img, obj_xy, ids, uv, unit, frac, ref, neighbour_dist=reach, groups=corner_ids, verify=verify,
+                    strict=False)
     order = np.argsort(ids)
     return uv[order], ids[order], name
 
