@@ -248,12 +248,54 @@ def _ring(target: Target) -> dict[str, np.ndarray]:
     }
 
 
+def _board_axes(H: np.ndarray, s: float):
+    """``axes(xy) -> (ex, ey)``: image vectors of one square along board X and Y at board points ``xy``."""
+
+    def axes(xy):
+        ex = apply_homography(H, xy + [0.5 * s, 0]) - apply_homography(H, xy - [0.5 * s, 0])
+        ey = apply_homography(H, xy + [0, 0.5 * s]) - apply_homography(H, xy - [0, 0.5 * s])
+        return ex, ey
+
+    return axes
+
+
+def _x_corners(gray: np.ndarray, target: Target, pts: np.ndarray) -> np.ndarray:
+    """Per point: an X-corner by the test of :func:`_check_chessboard` (False where unmeasurable)."""
+    H = _fit_board_homography(target, pts)
+    hh = _x_corner_harmonics(gray, pts, *_board_axes(H, target.size)(target.object_points()[:, :2]))
+    ok = np.isfinite(hh).all(axis=1)
+    out = np.zeros(len(pts), bool)
+    if ok.any():
+        local = _local_reference(hh[:, 1], target)
+        out[ok] = _x_corner_ok(hh[ok], local[ok])
+    return out
+
+
+def _local_reference(h2: np.ndarray, target: Target, half: int = 2) -> np.ndarray:
+    """Median second harmonic over each corner's ``(2 half + 1)^2`` grid neighbourhood.
+
+    The harmonics are sampled at a fixed fraction of the local square, so where the squares are
+    only a few pixels wide (a board turned far away, the image border under barrel distortion)
+    blur lowers them: on rendered boards ``|h2|`` follows the local square size with a
+    correlation of 0.99. Compared with its neighbours, of about the same size and blur, a
+    corner's strength test scales with the local square size.
+    """
+    g = np.pad(h2.reshape(target.rows, target.cols), half, constant_values=np.nan)
+    win = np.stack([g[i : i + target.rows, j : j + target.cols] for i in range(2 * half + 1)
+                    for j in range(2 * half + 1)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmedian(win, axis=0).ravel()
+
+
 def _check_chessboard(gray: np.ndarray, target: Target, pts: np.ndarray, window: int) -> str | None:
     """Why ``pts`` are not the whole chessboard (None if they are).
 
     1. the points form a grid (:func:`_irregular`);
-    2. every point is an X-corner (:func:`_x_corner_harmonics`): OpenCV's SB detector sometimes
-       returns grids that take in board edges or stripes on clothing;
+    2. every point is an X-corner (:func:`_x_corner_harmonics`, strength measured against the
+       corner's grid neighbours, :func:`_local_reference`, so that the test scales with the
+       local square size): OpenCV's SB detector sometimes returns grids that take in board edges
+       or stripes on clothing;
     3. the grid is not part of a larger board: the next row of corners beyond each side is
        predicted through the homography of the detected corners, refined with
        ``cornerSubPix``, and must not be X-corners (on a whole board those places lie on the
@@ -263,19 +305,14 @@ def _check_chessboard(gray: np.ndarray, target: Target, pts: np.ndarray, window:
     if bad is not None:
         return bad
     H = _fit_board_homography(target, pts)
-    s = target.size
-
-    def axes(xy):
-        ex = apply_homography(H, xy + [0.5 * s, 0]) - apply_homography(H, xy - [0.5 * s, 0])
-        ey = apply_homography(H, xy + [0, 0.5 * s]) - apply_homography(H, xy - [0, 0.5 * s])
-        return ex, ey
-
+    axes = _board_axes(H, target.size)
     hh = _x_corner_harmonics(gray, pts, *axes(target.object_points()[:, :2]))
     ok = np.isfinite(hh).all(axis=1)
     ref = float(np.median(hh[ok, 1])) if ok.any() else 0.0
     if ref <= 0:
         return "no contrast at the corners"
-    n_bad = int((~_x_corner_ok(hh[ok], ref)).sum())
+    local = _local_reference(hh[:, 1], target)
+    n_bad = int((~_x_corner_ok(hh[ok], local[ok])).sum())
     if n_bad:
         return f"{n_bad} of the points are not chessboard corners"
     h, w = gray.shape
@@ -352,7 +389,8 @@ def _subpix(gray: np.ndarray, pts: np.ndarray, target: Target) -> tuple[np.ndarr
     """``cornerSubPix`` (half window ``w``), then the edge-model fit of :mod:`planecal.targets.refine`.
 
     The local square (image vectors along the board's X and Y) of every corner comes from its
-    grid neighbours; the fit's window is 0.4 of it (at most 12 px). A corner whose fit fails
+    grid neighbours; the fit's window is 0.4 of it (at most 12 px). A corner whose fit from the
+    ``cornerSubPix`` position fails is fitted from the detector's position; if that fails too it
     keeps its ``cornerSubPix`` position.
     """
     w = _window(pts, target)
@@ -365,6 +403,13 @@ def _subpix(gray: np.ndarray, pts: np.ndarray, target: Target) -> tuple[np.ndarr
     ex = np.gradient(q, axis=1).reshape(-1, 2)
     ey = np.gradient(q, axis=0).reshape(-1, 2)
     fit, ok, _ = fit_xcorners(gray, ref, ex, ey)
+    if not ok.all():
+        # cornerSubPix can leave a small, blurred junction (its window holds the neighbouring
+        # edges); fit those from the detector's own position instead
+        bad = np.flatnonzero(~ok)
+        fit2, ok2, _ = fit_xcorners(gray, pts[bad], ex[bad], ey[bad])
+        fit[bad[ok2]] = fit2[ok2]
+        ok[bad[ok2]] = True
     ref[ok] = fit[ok]
     return ref, w
 
@@ -435,7 +480,12 @@ def _detect_chessboard(gray: np.ndarray, target: Target, refine: bool, detector:
             continue
         window = None
         if refine or must_refine:
+            raw = pts
             pts, window = _subpix(gray, pts, target)
+            if _irregular(pts, target) is None and _irregular(raw, target) is None:
+                # a refinement that spoils a junction (a few pixels wide, blurred) is undone there
+                undo = ~_x_corners(gray, target, pts) & _x_corners(gray, target, raw)
+                pts[undo] = raw[undo]
         bad = _check_chessboard(gray, target, pts, window or _window(pts, target))
         if bad is not None:
             rejected.append(f"{name}: {bad}")

@@ -165,8 +165,8 @@ def chessboard_pattern(cols: int, rows: int, size: float, *, margin: float | Non
     :func:`planecal.targets.detect`). ``margin``: light border around the squares (default one
     square).
     """
-    a = np.arange(-1, cols + 1)
-    b = np.arange(-1, rows + 1)
+    a = np.arange(-1, cols)
+    b = np.arange(-1, rows)
     dark = ((a[None, :] + b[:, None]) % 2) == 1
     m = size if margin is None else margin
     sheet = (-size - m, -size - m, cols * size + m, rows * size + m)

@@ -78,10 +78,10 @@ def x_corner_harmonics(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.
     return np.stack([h1, h2], axis=1)
 
 
-def x_corner_ok(hh: np.ndarray, ref: float) -> np.ndarray:
-    """Which ``[|h1|, |h2|]`` rows are X-corners: strong (``h2 > 0.4 ref``) and point-symmetric
-    (``h1 < 0.4 h2``). On the 26 OpenCV images every detected corner has ``h1 / h2 < 0.14`` and
-    ``h2 > 0.69`` times the median."""
+def x_corner_ok(hh: np.ndarray, ref) -> np.ndarray:
+    """Which ``[|h1|, |h2|]`` rows are X-corners: strong (``h2 > 0.4 ref``; ``ref`` a scalar or one
+    per row) and point-symmetric (``h1 < 0.4 h2``). On the 26 OpenCV images every detected corner
+    has ``h1 / h2 < 0.14`` and ``h2 > 0.69`` times the median."""
     return (hh[:, 1] > 0.4 * ref) & (hh[:, 0] < 0.4 * hh[:, 1])
 
 
