@@ -1,0 +1,65 @@
+"""The renderer: truth in the pixel convention, any camera model, the knobs."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from planecal._errors import InputError
+from planecal.models.camera import Camera
+from planecal.sim.render import Occluder, _backproject_lattice, front_view, render, truth
+from planecal.targets import parse_target
+from planecal.targets.layout import target_pattern
+
+CAM = Camera("opencv5", np.array([700.0, 690.0, 320.3, 241.1, 0.0, -0.3, 0.08, 0.001, -0.002, 0.0]), (640, 480))
+
+
+def test_backprojection_is_exact():
+    lat = np.stack(np.meshgrid(np.arange(0, 640, 3.5), np.arange(0, 480, 2.5)), -1)
+    x = _backproject_lattice(CAM, lat)
+    uv = CAM.project(np.concatenate([x, np.ones(x.shape[:-1] + (1,))], -1))
+    assert np.nanmax(np.abs(uv - lat)) < 1e-4 and np.isfinite(x).mean() > 0.99
+
+
+def test_chessboard_corners_where_the_truth_says(rng):
+    """A sharp render: cornerSubPix on the image lands on the projected truth (pixel-centre convention)."""
+    t = parse_target("chessboard:7x5:30mm")
+    pose = front_view(t, (90.0, 60.0, 0.0), 600.0, np.radians(25), 0.5, 0.3)
+    img = render(t, CAM, pose, supersample=6)
+    uv = truth(t, CAM, pose)
+    ok, c = cv2.findChessboardCorners(img, (7, 5))
+    assert ok
+    c = cv2.cornerSubPix(img, c, (5, 5), (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4))
+    e = np.min(np.linalg.norm(c.reshape(-1, 2)[:, None] - uv[None], axis=2), axis=1)
+    assert np.median(e) < 0.05
+
+
+def test_pattern_sampling_and_options(rng):
+    t = parse_target("charuco:4x4:20mm:14mm:DICT_4X4_50")
+    pose = front_view(t, (40.0, 40.0, 0.0), 250.0, 0.2, 0.0, 0.0)
+    a = render(t, CAM, pose, dtype=np.float64)
+    b = render(t, CAM, pose, dtype=np.float64, invert=True)
+    pure = (a == 30.0) | (a == 220.0)  # pixels wholly on a dark or a light part
+    assert pure.mean() > 0.3
+    np.testing.assert_allclose(b[pure], 250.0 - a[pure])  # inverted print: dark <-> light
+    occ = render(t, CAM, pose, occluders=(Occluder(320, 240, 30, 90.0),))
+    assert (occ[235:245, 315:325] == 90).all()
+    v = render(t, CAM, pose, vignetting=0.5, dtype=np.float64)
+    assert v[5, 5] < a[5, 5]
+    n = render(t, CAM, pose, noise=3.0, rng=rng, dtype=np.float64)
+    assert 2.5 < np.std(n - a) < 3.5
+    with pytest.raises(InputError):
+        render(t, CAM, pose, noise=1.0)
+
+
+def test_pattern_of_every_kind():
+    for spec in ("chessboard:3x3:1mm", "circles:3x3:1mm", "acircles:3x5:1mm", "aprilgrid:2x2:1mm:0.3",
+                 "charuco:3x3:1mm:0.7mm:DICT_4X4_50"):
+        p = target_pattern(parse_target(spec))
+        assert p.dark(np.array([[1e6, 1e6]]))[0] == False  # noqa: E712
+        assert p.rectangles().shape[1] == 4
+    cb = target_pattern(parse_target("chessboard:3x3:1mm"))
+    # square (-1, -1) (diagonally outside corner 0) light, square (0, -1) dark; 4 x 4 squares
+    assert not cb.dark(np.array([[-0.5, -0.5]]))[0] and cb.dark(np.array([[0.5, -0.5]]))[0]
+    assert cb.extent == (-1.0, -1.0, 3.0, 3.0)

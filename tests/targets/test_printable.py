@@ -1,0 +1,110 @@
+"""Printable targets: rasterise the written SVG / PDF, detect the board, recover the scale to 0.1 %."""
+
+from __future__ import annotations
+
+import re
+
+import cv2
+import numpy as np
+import pytest
+
+from planecal._errors import InputError
+from planecal.geometry.homography import estimate_homographies
+from planecal.targets import detect, parse_target
+from planecal.targets.printable import page_layout, write_printable
+
+PX_PER_MM = 8.0
+SHIFT = 8  # cv2.fillPoly sub-pixel bits
+
+
+def _fill(img, polys):
+    if polys:
+        pts = [np.round(np.asarray(p) * PX_PER_MM * (1 << SHIFT) - 0.5 * (1 << SHIFT)).astype(np.int32) for p in polys]
+        cv2.fillPoly(img, pts, 0, lineType=cv2.LINE_AA, shift=SHIFT)
+
+
+def raster_svg(path):
+    """A rasteriser of the SVG planecal writes (rect and circle elements in mm)."""
+    text = path.read_text()
+    w, h = (float(x) for x in re.search(r'viewBox="0 0 ([0-9.]+) ([0-9.]+)"', text).groups())
+    img = np.full((int(round(h * PX_PER_MM)), int(round(w * PX_PER_MM))), 255, np.uint8)
+    polys = []
+    for x, y, rw, rh in re.findall(r'<rect x="([-0-9.]+)" y="([-0-9.]+)" width="([0-9.]+)" height="([0-9.]+)"/>', text):
+        x, y, rw, rh = map(float, (x, y, rw, rh))
+        if rw >= w - 1e-6:
+            continue  # the white page
+        polys.append([[x, y], [x + rw, y], [x + rw, y + rh], [x, y + rh]])
+    th = np.linspace(0, 2 * np.pi, 96, endpoint=False)
+    for cx, cy, r in re.findall(r'<circle cx="([-0-9.]+)" cy="([-0-9.]+)" r="([0-9.]+)"/>', text):
+        cx, cy, r = map(float, (cx, cy, r))
+        polys.append(np.c_[cx + r * np.cos(th), cy + r * np.sin(th)])
+    _fill(img, polys)
+    return img
+
+
+def raster_pdf(path):
+    """A rasteriser of the PDF planecal writes (its content stream: re, m/c paths, f; points)."""
+    data = path.read_bytes()
+    W, H = (float(x) for x in re.search(rb"/MediaBox \[0 0 ([0-9.]+) ([0-9.]+)\]", data).groups())
+    stream = re.search(rb"stream\n(.*?)endstream", data, re.S).group(1).decode("latin-1")
+    k = 25.4 / 72.0
+    img = np.full((int(round(H * k * PX_PER_MM)), int(round(W * k * PX_PER_MM))), 255, np.uint8)
+    polys, cur = [], []
+    for line in stream.splitlines():
+        tok = line.split()
+        if not tok or line.startswith("BT"):
+            continue
+        if tok[-1] == "re" or (len(tok) == 6 and tok[-2] == "re"):
+            x, y, w, h = map(float, tok[:4])
+            polys.append([[x, y], [x + w, y], [x + w, y + h], [x, y + h]])
+        elif tok[-1] == "m":
+            cur = [tuple(map(float, tok[:2]))]
+        elif tok[-1] == "c":
+            x0, y0 = cur[-1]
+            c = list(map(float, tok[:6]))
+            t = np.linspace(0, 1, 17)[1:, None]
+            P = np.array([[x0, y0], c[0:2], c[2:4], c[4:6]])
+            cur += list(map(tuple, (1 - t) ** 3 * P[0] + 3 * (1 - t) ** 2 * t * P[1] + 3 * (1 - t) * t**2 * P[2]
+                             + t**3 * P[3]))
+        elif tok[-1] == "f" and cur:
+            polys.append(cur)
+            cur = []
+    polys = [[(x * k, (H - y) * k) for x, y in p] for p in polys]
+    _fill(img, polys)
+    return img
+
+
+@pytest.mark.parametrize("spec", ["chessboard:9x6:20mm", "charuco:5x7:25mm:18mm:DICT_5X5_100",
+                                  "aprilgrid:4x5:30mm:0.3", "acircles:4x11:12mm"])
+@pytest.mark.parametrize("fmt", ["svg", "pdf"])
+def test_printed_board_has_exact_scale(tmp_path, spec, fmt):
+    t = parse_target(spec)
+    out = tmp_path / f"board.{fmt}"
+    write_printable(t, out, paper="A4")
+    img = (raster_svg if fmt == "svg" else raster_pdf)(out)
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    d = detect(img, t)
+    assert d.found, d.reason
+    ids = np.arange(t.n_points) if d.ids is None else d.ids
+    assert len(ids) == t.n_points  # the whole board
+    fit = estimate_homographies(t.object_points()[ids, :2], d.points, refine=False)
+    Hm = fit.H[0] if fit.H.ndim == 3 else fit.H
+    A = Hm[:2, :2] / Hm[2, 2]
+    sv = np.linalg.svd(A, compute_uv=False)
+    assert abs(Hm[2, 0]) + abs(Hm[2, 1]) < 1e-6 * np.abs(A).max()  # an affine map: no perspective
+    np.testing.assert_allclose(sv, PX_PER_MM, rtol=1e-3)  # the printed unit is 1 mm, to 0.1 %
+    if t.kind == "aprilgrid":
+        assert np.linalg.det(A) < 0  # Kalibr's Y runs up the page
+    else:
+        assert np.linalg.det(A) > 0
+
+
+def test_does_not_fit_is_an_error_and_nothing_is_written(tmp_path):
+    t = parse_target("chessboard:9x6:50mm")
+    out = tmp_path / "board.pdf"
+    with pytest.raises(InputError, match="does not fit on A4"):
+        write_printable(t, out, paper="A4")
+    assert not out.exists()
+    assert page_layout(t, "A2")["page"] == (594.0, 420.0)  # landscape A2 holds it
+    with pytest.raises(InputError, match="no length unit"):
+        page_layout(parse_target("chessboard:9x6:50"), "A4")
