@@ -37,20 +37,21 @@ def test_chessboard_corners_where_the_truth_says(rng):
 
 def test_pattern_sampling_and_options(rng):
     t = parse_target("charuco:4x4:20mm:14mm:DICT_4X4_50")
+    cam = Camera("opencv5", np.array([350.0, 345.0, 160.2, 120.6, 0.0, -0.3, 0.08, 0.001, -0.002, 0.0]), (320, 240))
     pose = front_view(t, (40.0, 40.0, 0.0), 250.0, 0.2, 0.0, 0.0)
-    a = render(t, CAM, pose, dtype=np.float64)
-    b = render(t, CAM, pose, dtype=np.float64, invert=True)
+    a = render(t, cam, pose, dtype=np.float64)
+    b = render(t, cam, pose, dtype=np.float64, invert=True)
     pure = (a == 30.0) | (a == 220.0)  # pixels wholly on a dark or a light part
     assert pure.mean() > 0.3
     np.testing.assert_allclose(b[pure], 250.0 - a[pure])  # inverted print: dark <-> light
-    occ = render(t, CAM, pose, occluders=(Occluder(320, 240, 30, 90.0),))
-    assert (occ[235:245, 315:325] == 90).all()
-    v = render(t, CAM, pose, vignetting=0.5, dtype=np.float64)
+    occ = render(t, cam, pose, occluders=(Occluder(160, 120, 15, 90.0),))
+    assert (occ[115:125, 155:165] == 90).all()
+    v = render(t, cam, pose, vignetting=0.5, dtype=np.float64)
     assert v[5, 5] < a[5, 5]
-    n = render(t, CAM, pose, noise=3.0, rng=rng, dtype=np.float64)
+    n = render(t, cam, pose, noise=3.0, rng=rng, dtype=np.float64)
     assert 2.5 < np.std(n - a) < 3.5
     with pytest.raises(InputError):
-        render(t, CAM, pose, noise=1.0)
+        render(t, cam, pose, noise=1.0)
 
 
 def test_pattern_of_every_kind():

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from planecal.models.camera import Camera
-from planecal.observations import Observations, RigObservations, View
+from planecal.observations import Observations, View
 from planecal.sim.scene import planar_grid, random_views, synthesize
 from planecal.solvers.rig import calibrate_rig
 from planecal.solvers.single import check_views, view_problem

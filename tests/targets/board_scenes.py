@@ -26,7 +26,8 @@ def scenes(target, rng: np.random.Generator, n: int):
         tilt = np.radians(rng.uniform(0, 55))
         dist = span * rng.uniform(1.4, 2.0)
         off = rng.uniform(-0.25, 0.25, 2) * span if k % 3 == 1 else np.zeros(2)  # partly out of frame
-        pose = front_view(target, centre + np.r_[off, 0], dist, tilt, rng.uniform(0, 2 * np.pi), rng.uniform(0, 2 * np.pi))
+        az, roll = rng.uniform(0, 2 * np.pi, 2)
+        pose = front_view(target, centre + np.r_[off, 0], dist, tilt, az, roll)
         uv = truth(target, cam, pose)
         occ = ()
         if k % 3 == 2:

@@ -8,11 +8,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-
 from board_scenes import scenes
-from conftest import DATA
+
 from planecal._errors import InputError
 from planecal.targets import detect, parse_target
+
+from conftest import DATA
 
 SPEC = "aprilgrid:4x3:40mm:0.3"
 
@@ -72,7 +73,8 @@ REAL = Path(DATA) / "yac_aprilgrid_6x6"
 def _yac(ts: str) -> np.ndarray:
     with open(REAL / "grid0" / f"{ts}.csv") as f:
         rows = list(csv.DictReader(f))
-    return np.array([[float(r["kp_x"]), float(r["kp_y"]), 1000 * float(r["p_x"]), 1000 * float(r["p_y"])] for r in rows])
+    return np.array([[float(r["kp_x"]), float(r["kp_y"]), 1000 * float(r["p_x"]), 1000 * float(r["p_y"])]
+                     for r in rows])
 
 
 def test_real_frames_agree_with_the_source():

@@ -7,12 +7,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-
 from board_scenes import scenes
-from conftest import DATA
+
 from planecal._errors import InputError
 from planecal.targets import detect, parse_target
 from planecal.targets.layout import target_pattern
+
+from conftest import DATA
 
 SPEC = "charuco:6x8:30mm:22mm:DICT_5X5_100"
 

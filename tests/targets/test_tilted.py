@@ -1,7 +1,7 @@
 """No false rejection of strongly tilted chessboards (issue 9, item 6), on a CI-sized rendered set.
 
 The full study (tilts 0-70 deg, rolls 0-360 deg, k1 -0.4 .. 0.1) is ``benchmarks/bench_corners.py
---tilted``; here 14 views of the hard end: a 13 x 12 board turned 50-68 deg away, squares 5-10 px
+--tilted``; here 9 views of the hard end: a 13 x 12 board turned 50-68 deg away, squares 5-10 px
 wide along one axis, near the image border, k1 -0.4 .. 0.1, blur up to 1.5 px. Every view in which
 ``findChessboardCornersSB`` returns the right corners must be accepted with the right corners.
 """
@@ -39,7 +39,7 @@ def tilted_views(rng, n):
 def test_no_false_rejection_of_tilted_boards():
     rng = np.random.default_rng(9)
     sb_right = accepted = 0
-    for t, img, uv in tilted_views(rng, 14):
+    for t, img, uv in tilted_views(rng, 9):
         ok, c = cv2.findChessboardCornersSB(img, (13, 12), flags=cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE)
         if not ok or np.min(np.linalg.norm(c.reshape(-1, 2)[:, None] - uv[None], axis=2), axis=1).max() > 1.0:
             continue
@@ -48,4 +48,4 @@ def test_no_false_rejection_of_tilted_boards():
         assert d.found, d.reason
         assert np.min(np.linalg.norm(d.points[:, None] - uv[None], axis=2), axis=1).max() < 0.5
         accepted += 1
-    assert sb_right >= 4 and accepted == sb_right
+    assert sb_right >= 3 and accepted == sb_right

@@ -17,7 +17,8 @@ The back-projection is evaluated on a lattice of half-pixel steps; a pixel whose
 samples (corners, edge midpoints, centre) see the same thing is uniform, the others (edges) are
 super-sampled, their sub-sample rays interpolated bilinearly from the pixel's corner rays (the
 model is smooth: the interpolation error is ``h^2 / 8`` times its second derivative, below
-1e-4 px here; the pixel of every lattice ray is checked to 1e-4 px). Details of the print smaller than half a pixel can be missed. Everything is
+1e-4 px here; the pixel of every lattice ray is checked to 1e-4 px). Details of the print
+smaller than half a pixel can be missed. Everything is
 vectorised.
 """
 
@@ -31,8 +32,8 @@ import numpy as np
 from .._errors import InputError
 from ..geometry.pose import Pose
 from ..models.camera import Camera
-from .scene import look_at
 from ..targets.layout import Pattern, target_pattern
+from .scene import look_at
 
 __all__ = ["Occluder", "render", "truth", "visible", "front_view"]
 

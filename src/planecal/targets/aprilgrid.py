@@ -193,7 +193,8 @@ class AprilGridTarget:
         X, Y = np.meshgrid(o[0] + c, o[1] + c)  # rows along +Y, columns along +X
         gap = 0.5 * self.spacing * s
         mid = o + 0.5 * s
-        ring = np.array([[mid[0], o[1] - gap], [mid[0], o[1] + s + gap], [o[0] - gap, mid[1]], [o[0] + s + gap, mid[1]]])
+        ring = np.array([[mid[0], o[1] - gap], [mid[0], o[1] + s + gap],
+                         [o[0] - gap, mid[1]], [o[0] + s + gap, mid[1]]])
         pts = np.concatenate([np.stack([X.ravel(), Y.ravel()], 1), ring])
         h = np.concatenate([pts, np.ones((len(pts), 1))], 1) @ H.T
         uv = h[:, :2] / h[:, 2:3]

@@ -165,8 +165,6 @@ def _grow(gray, obj_xy, ids, uv, unit, frac, ref, *, neighbour_dist, groups=None
         near = np.linalg.norm(ref_uv - pred_c, axis=1) <= 0.2 * frac * side + 0.5
         good, _ = _xcheck(gray, ref_uv, ex, ey, frac, ref, strict=strict)
         accept = (inside & ok & near & good).reshape(len(cand), -1).all(1)
-        import os
-        if os.environ.get("DBG"): print("grow", len(cand), inside.sum(), ok.sum(), near.sum(), good.sum(), accept.sum())
         ref_uv = ref_uv.reshape(len(cand), -1, 2)
         if verify is not None:
             for i in np.flatnonzero(accept):
@@ -249,7 +247,8 @@ def detect_aprilgrid(target, gray: np.ndarray):
     """AprilGrid corners in an 8-bit grey image: ``(points (M, 2), Kalibr ids (M,) ascending, method)``,
     or ``(None, None, reason)``."""
     best = None
-    for img, name in ((gray, "ArucoDetector APRILTAG_36h11"), (255 - gray, "ArucoDetector APRILTAG_36h11 (inverted image)")):
+    for img, name in ((gray, "ArucoDetector APRILTAG_36h11"),
+                      (255 - gray, "ArucoDetector APRILTAG_36h11 (inverted image)")):
         quads = _tag_quads(img, target.n_tags)
         if best is None or len(quads) > len(best[0]):
             best = (quads, img, name)

@@ -39,7 +39,8 @@ from .layout import CellGrid, Pattern
 __all__ = ["CharucoTarget", "parse_charuco", "DICTIONARIES"]
 
 #: OpenCV's predefined dictionaries, by name.
-DICTIONARIES = tuple(sorted(n for n in dir(cv2.aruco) if n.startswith("DICT_") and isinstance(getattr(cv2.aruco, n), int)))
+DICTIONARIES = tuple(sorted(n for n in dir(cv2.aruco)
+                            if n.startswith("DICT_") and isinstance(getattr(cv2.aruco, n), int)))
 _SYNTAX = "charuco:SXxSY:SQUARE:MARKER:DICT[:legacy], e.g. charuco:4x5:54mm:40.5mm:DICT_4X4_1000"
 _TO_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
 UNITS = tuple(_TO_MM)  # the units of planecal.targets.target.UNITS
@@ -103,7 +104,8 @@ class CharucoTarget:
                 + ", ".join(close or ["DICT_4X4_50", "DICT_5X5_1000", "DICT_6X6_250", "DICT_APRILTAG_36h11"]),
             )
         if not (math.isfinite(self.square) and self.square > 0 and math.isfinite(self.marker) and self.marker > 0):
-            raise InputError(f"ChArUco board: square and marker sides must be positive, got {self.square}, {self.marker}")
+            raise InputError(
+                f"ChArUco board: square and marker sides must be positive, got {self.square}, {self.marker}")
         if not self.marker < self.square:
             raise InputError(
                 f"ChArUco board: the marker ({self.marker:g}{self.unit or ''}) must be smaller than the square "

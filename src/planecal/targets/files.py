@@ -162,6 +162,7 @@ def target_spec_from_file(path: str | os.PathLike) -> str:
         t = d.get("target")
         if not isinstance(t, str) or not t.strip():
             raise FileFormatError(f"target file {p}: missing key 'target' (the target description)",
-                                  hint='e.g. {"format": "planecal-target", "version": 1, "target": "chessboard:9x6:30mm"}')
+                                  hint='e.g. {"format": "planecal-target", "version": 1, '
+                                  '"target": "chessboard:9x6:30mm"}')
         return t
     return _from_kalibr(read_simple_yaml(text, str(p)), str(p))

@@ -44,7 +44,8 @@ def paper_size(paper: str) -> tuple[float, float]:
             return v
     m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*[xX]\s*([0-9]*\.?[0-9]+)\s*mm\s*", paper)
     if m is None or not (float(m[1]) > 0 and float(m[2]) > 0):
-        raise InputError(f"unknown paper {paper!r}", hint="use A4, A3, A2, letter, legal or WIDTHxHEIGHTmm, e.g. 500x700mm")
+        raise InputError(f"unknown paper {paper!r}",
+                         hint="use A4, A3, A2, letter, legal or WIDTHxHEIGHTmm, e.g. 500x700mm")
     return float(m[1]), float(m[2])
 
 
@@ -130,7 +131,8 @@ def _svg(target, paper: str) -> str:
     out += [f'<circle cx="{x:.5f}" cy="{y:.5f}" r="{r:.5f}"/>' for x, y, r in discs]
     out.append("</g>")
     out.append(f'<g fill="#000000"><rect x="{x_bar:.4f}" y="{y_bar:.4f}" width="{SCALE_BAR:g}" height="1.5"/>')
-    out += [f'<rect x="{x_bar + 10 * k - 0.15:.4f}" y="{y_bar - 2.5:.4f}" width="0.3" height="2.5"/>' for k in range(11)]
+    out += [f'<rect x="{x_bar + 10 * k - 0.15:.4f}" y="{y_bar - 2.5:.4f}" width="0.3" height="2.5"/>'
+            for k in range(11)]
     out.append("</g>")
     out.append(f'<text x="{pw / 2:.4f}" y="{y_bar + 6.5:.4f}" font-family="Helvetica, Arial, sans-serif" '
                f'font-size="3.5" text-anchor="middle" fill="#000000">{_xml(text)}</text>')
@@ -190,7 +192,8 @@ def _pdf(target, paper: str) -> bytes:
     xref = len(out)
     out += f"xref\n0 {len(objs) + 1}\n0000000000 65535 f \n".encode()
     out += b"".join(f"{o:010d} 00000 n \n".encode() for o in offsets)
-    out += f"trailer\n<< /Size {len(objs) + 1} /Root 1 0 R /Info {len(objs)} 0 R >>\nstartxref\n{xref}\n%%EOF\n".encode()
+    n = len(objs)
+    out += f"trailer\n<< /Size {n + 1} /Root 1 0 R /Info {n} 0 R >>\nstartxref\n{xref}\n%%EOF\n".encode()
     return bytes(out)
 
 
@@ -221,4 +224,5 @@ def write_printable(target, path: str | os.PathLike, *, paper: str = "A4", force
         return write_svg(target, path, paper=paper, force=force)
     if suffix == ".pdf":
         return write_pdf(target, path, paper=paper, force=force)
-    raise InputError(f"cannot write a printable target as {Path(path).name!r}", hint="name the output board.svg or board.pdf")
+    raise InputError(f"cannot write a printable target as {Path(path).name!r}",
+                     hint="name the output board.svg or board.pdf")
