@@ -3,6 +3,7 @@ and the false-rejection study of strongly tilted chessboards (item 6, ``--tilted
 
     python benchmarks/bench_corners.py            # the accuracy table (docs/benchmarks.md)
     python benchmarks/bench_corners.py --tilted   # 0 false rejections on the tilted set
+    python benchmarks/bench_corners.py --hard     # the fixed grid of hard tilted views
 
 Accuracy: chessboard ``9x6:25mm`` and ChArUco ``6x8:30mm:22mm:DICT_5X5_100`` rendered by
 :func:`planecal.sim.render.render` (4 x 4 super-sampling, 640 x 480, f = 800 px, k1 = -0.2,
@@ -151,14 +152,44 @@ def tilted(n: int, seed: int):
           f"{wrong} wrong")
 
 
+def hard(blur: float = 1.5, seed: int = 5):
+    """The hard end of item 6 on a fixed grid: tilt 60 deg, k1 = -0.25, blur 1.5 px, squares 5-7 px wide."""
+    import itertools
+
+    rng = np.random.default_rng(seed)
+    t = parse_target("chessboard:13x12:20mm")
+    cam = Camera("opencv5", np.array([600.0, 600.0, 319.5, 239.5, 0.0, -0.25, 0, 0, 0, 0]), (640, 480))
+    sb_right = accepted = 0
+    for roll, az, (ax, ay), dist in itertools.product(np.radians([0, 40, 80, 130]), np.radians([0, 90]),
+                                                      [(18, 0), (0, 24), (-18, 0), (0, -24)], [900, 1000]):
+        pose = front_view(t, (130.0, 120.0, 0.0), dist, np.radians(60), az, roll)
+        R = Rx(np.radians(ax)) @ Ry(np.radians(ay))
+        pose = Pose(R @ pose.R, R @ pose.t)
+        uv = truth(t, cam, pose)
+        if not (np.isfinite(uv).all() and (uv > 3).all() and (uv[:, 0] < 636).all() and (uv[:, 1] < 476).all()):
+            continue
+        img = render(t, cam, pose, blur=blur, noise=2.0, rng=rng)
+        ok, c = cv2.findChessboardCornersSB(img, (13, 12), flags=cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE)
+        if not ok or _nearest(c.reshape(-1, 2), uv)[1].max() > 1.0:
+            continue
+        sb_right += 1
+        d = detect(img, t)
+        accepted += bool(d.found and _nearest(d.points, uv)[1].max() < 0.5)
+    print(f"hard grid: findChessboardCornersSB right in {sb_right} views; planecal accepts {accepted} "
+          f"({sb_right - accepted} false rejections)")
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--trials", type=int, default=12, help="views per blur level and board (default 12)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--tilted", type=int, nargs="?", const=200, default=None, metavar="N",
                     help="run the false-rejection study on N tilted views (default 200)")
+    ap.add_argument("--hard", action="store_true", help="the fixed grid of hard tilted views (item 6)")
     a = ap.parse_args()
-    if a.tilted:
+    if a.hard:
+        hard()
+    elif a.tilted:
         tilted(a.tilted, a.seed)
     else:
         accuracy(a.trials, a.seed)

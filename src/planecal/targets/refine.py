@@ -167,13 +167,21 @@ def fit_xcorners(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarra
         return uv.copy(), np.zeros(0, bool), np.zeros(0)
     ex = np.asarray(ex, dtype=np.float64).reshape(-1, 2)
     ey = np.asarray(ey, dtype=np.float64).reshape(-1, 2)
-    if window is None:
-        window = local_window(ex, ey, fraction=0.4, lo=2, hi=12)
     M = np.stack([ex, ey], axis=2)  # (N, 2, 2): columns ex, ey
-    if extent is not None:
+    if extent is not None and window is None:
         half = extent * (np.abs(ex) + np.abs(ey))  # bounding box of the parallelogram
         window = np.clip(np.ceil(half.max(1)), 2, 12).astype(np.int64)
+    if window is None:
+        window = local_window(ex, ey, fraction=0.4, lo=2, hi=12)
     w = np.broadcast_to(np.asarray(window, dtype=np.int64), (N,))
+    sizes = np.unique(w)
+    if len(sizes) > 1:  # one batch per window size: no work on the pixels of a larger window
+        out, ok, sig = uv.copy(), np.zeros(N, bool), np.full(N, np.nan)
+        for size in sizes:
+            i = np.flatnonzero(w == size)
+            out[i], ok[i], sig[i] = fit_xcorners(gray, uv[i], ex[i], ey[i], window=int(size), extent=extent,
+                                                 iterations=iterations)
+        return out, ok, sig
     W = int(w.max())
     off = np.arange(-W, W + 1)
     oy, ox = np.meshgrid(off, off, indexing="ij")
@@ -217,8 +225,9 @@ def fit_xcorners(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarra
     for _ in range(iterations):
         r = I - f
         JW = J * wt[..., None]
-        Hm = np.einsum("npi,npj->nij", JW, J)
-        g = np.einsum("npi,np->ni", JW, r)
+        JWt = JW.transpose(0, 2, 1)
+        Hm = JWt @ J
+        g = (JWt @ r[..., None])[..., 0]
         diag = np.einsum("nii->ni", Hm)
         A = Hm + (lam[:, None] * (diag + 1e-9))[:, :, None] * np.eye(7)[None]
         try:
@@ -235,6 +244,8 @@ def fit_xcorners(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarra
         better = cn < cost
         p[better], f[better], J[better], cost[better] = pn[better], fn[better], Jn[better], cn[better]
         lam = np.where(better, lam * 0.3, lam * 10.0)
+        if np.all(np.abs(step[:, :2]).max(1) < 1e-4):
+            break
     out = p[:, :2].copy()
     moved = np.abs(out - uv).max(1)
     ang = np.abs(np.sin(p[:, 2] - p[:, 3]))
