@@ -12,17 +12,6 @@ import pytest
 from conftest import DATA, confirm_equal, no_traceback
 from conftest import run_cli as run
 
-ZHANG = DATA / "zhang1998"
-
-
-@pytest.fixture(scope="module")
-def zhang_obs(tmp_path_factory):
-    out = tmp_path_factory.mktemp("z") / "obs.json"
-    code, stdout, err = run("convert", "zhang1998", ZHANG, "-o", out)
-    assert code == 0, err
-    assert "5 view(s), 1280 points" in stdout
-    return out
-
 
 def test_calibrate_and_export_opencv(tmp_path, zhang_obs):
     cam = tmp_path / "camera.json"
@@ -33,10 +22,16 @@ def test_calibrate_and_export_opencv(tmp_path, zhang_obs):
     assert d["format"] == "planecal-camera" and d["camera"]["model"] == "opencv5"
     confirm_equal(d["K"][0][0], 832.5, rtol=1e-5, what="alpha")
     yml = tmp_path / "camera.yml"
+    # OpenCV's functions ignore K[0, 1]: the skewed camera is refused (its re-fit is worse than 0.01 px) ...
     code, _, err = run("export", cam, "--format", "opencv", "-o", yml)
-    assert code == 0, err
+    assert code == 2 and "skew" in err and "--no-skew" in err and not yml.exists(), err
+    # ... or re-fitted without the skew when the user accepts the fit
+    code, _, err = run("export", cam, "--format", "opencv", "-o", yml, "--max-refit-rms", "0.1")
+    assert code == 0 and "re-fitted as opencv opencv5 without skew" in err, err
     fs = cv2.FileStorage(str(yml), cv2.FILE_STORAGE_READ)
-    confirm_equal(fs.getNode("camera_matrix").mat(), d["K"], atol=0, what="K in the YAML")
+    K = fs.getNode("camera_matrix").mat()
+    assert K[0, 1] == 0.0 and 0 < fs.getNode("refit_rms_px").real() < 0.1
+    confirm_equal(K, d["K"], rtol=1e-2, atol=1.0, what="K in the YAML")
     assert fs.getNode("distortion_coefficients").mat().size == 5
     fs.release()
     js = tmp_path / "intrinsics.json"
@@ -173,19 +168,6 @@ def test_detect_writes_observations(tmp_path):
     code, stdout, err = run("calibrate", out, "-o", tmp_path / "c.json", "--distortion", "k1,k2")
     assert code == 0, err
     assert json.loads((tmp_path / "c.json").read_text())["rms"] < 0.5
-
-
-@pytest.fixture(scope="module")
-def known_planes_obs(tmp_path_factory):
-    """The Wei & Ma replica's left camera: 15 planes at known depths (world_from_board)."""
-    from planecal.sim.experiments.weima1994 import VARIANTS, simulate_replica
-
-    rep = simulate_replica(VARIANTS["radial"], np.random.default_rng(5))
-    obs = rep.observations["left"]
-    keep = [i for i, v in enumerate(obs.views) if v.name in ("Dis36", "Dis50", "Dis62", "Dis71")]
-    path = tmp_path_factory.mktemp("wm") / "planes.json"
-    obs.subset(keep).save(path)
-    return path
 
 
 @pytest.mark.parametrize("method", ["tsai", "mmatrix", "classic"])

@@ -13,11 +13,19 @@ The Zhang Yong-jun 2003 set-up (spec ``planar_dlt_bundle.md`` §5; the poses are
 "our choice"): :func:`paper_camera`, :func:`paper_board`, :func:`paper_poses`,
 :func:`random_views`. The Table 2 camera with its lens distortion: :func:`table2_camera`.
 
-Construction of a pose (:func:`look_at`): the optical axis ``z_c`` points from the camera
-centre ``C`` to the target; ``x_c = normalise(z_c x up)``, ``y_c = z_c x x_c``, so the world
-direction ``up`` appears upwards (towards -v) in the image; then the camera is rolled about its
-optical axis: ``R = Rz(roll) R_0``. A positive roll turns the image of the scene from the
-u axis towards the v axis (clockwise on the screen).
+Construction of a pose (:func:`look_at`, the one pose helper of the simulators): the optical
+axis ``z_c`` points from the camera centre ``C`` to the target; ``x_c = normalise(z_c x up)``,
+``y_c = z_c x x_c``, so the world direction ``up`` appears upwards (towards -v) in the image;
+then the camera is rolled about its optical axis: ``R = Rz(roll) R_0``. A positive roll turns
+the image of the scene from the u axis towards the v axis (clockwise on the screen).
+
+The convention of ``up``: the default is ``-Y`` because world frames are CV frames (x right,
+y down, z forward, docs/conventions.md), so that a camera at the origin looking along ``+Z``
+has ``R = I`` and, generally, image ``v`` grows with world ``y``, as in the rig frames of
+:mod:`planecal.sim.rig_scene`. The views of a board in ``Z = 0`` seen from above (the
+Zhang Y-J 2003 set-up: :func:`paper_poses`, :func:`view_on_sphere`, :func:`random_views`)
+pass ``up = +Y`` (:data:`BOARD_UP`) explicitly, so that at zero roll the board's +X axis
+points right and +Y up in the image.
 """
 
 from __future__ import annotations
@@ -29,7 +37,7 @@ import numpy as np
 
 from .._errors import InputError
 from ..geometry.pose import Pose
-from ..geometry.rotation import Rz
+from ..geometry.rotation import R_from_rotvec, Rz
 from ..models.base import get_model
 from ..models.camera import Camera
 from ..models.photogrammetric import from_paper_frame
@@ -39,11 +47,14 @@ __all__ = [
     "Scene",
     "planar_grid",
     "look_at",
+    "BOARD_UP",
     "view_on_sphere",
     "project_board",
     "inside_image",
     "visible_fraction",
     "random_views",
+    "random_views_fov",
+    "wide_camera",
     "synthesize",
     "paper_camera",
     "table2_camera",
@@ -58,6 +69,8 @@ __all__ = [
     "TABLE2_INTERIOR",
 ]
 
+#: ``up`` of the views of a board in ``Z = 0`` from above: +Y appears upwards in the image.
+BOARD_UP = (0.0, 1.0, 0.0)
 #: Zhang Y-J 2003 §3.1 simulated camera: focal length (px), principal point (u0, v0) (px), image size.
 PAPER_F = 4457.0
 PAPER_PP = (650.0, 515.0)
@@ -111,7 +124,7 @@ class Scene:
 
 
 def planar_grid(nx: int, ny: int, pitch: float, *, centered: bool = True) -> np.ndarray:
-    """Points of an ``nx x ny`` planar grid in its plane ``Z = 0``.
+    """Points of an ``nx x ny`` planar grid in its plane ``Z = 0`` (the one grid of the simulators).
 
     Parameters
     ----------
@@ -140,7 +153,7 @@ def planar_grid(nx: int, ny: int, pitch: float, *, centered: bool = True) -> np.
     return P
 
 
-def look_at(center, target, up=(0.0, 1.0, 0.0), roll: float = 0.0) -> Pose:
+def look_at(center, target, up=(0.0, -1.0, 0.0), roll: float = 0.0) -> Pose:
     """``cam_from_world`` of a camera at ``center`` looking at ``target`` (CV frame).
 
     Parameters
@@ -149,8 +162,10 @@ def look_at(center, target, up=(0.0, 1.0, 0.0), roll: float = 0.0) -> Pose:
         (3,) camera centre and the point on the optical axis (world frame).
     up
         (3,) world direction that appears upwards (towards -v) in the image before the roll;
-        must not be parallel to the viewing direction. The default (+Y) suits a camera above
-        a board in ``Z = 0``: at zero roll the board's +X axis points right and +Y up.
+        must not be parallel to the viewing direction. The default ``-Y`` (world frames are
+        CV frames, y down): a camera at the origin looking along +Z has ``R = I``. For a
+        camera above a board in ``Z = 0`` pass :data:`BOARD_UP` (+Y): at zero roll the
+        board's +X axis then points right and +Y up.
     roll
         Rotation about the optical axis (rad): ``R = Rz(roll) R_0``.
 
@@ -179,12 +194,13 @@ def look_at(center, target, up=(0.0, 1.0, 0.0), roll: float = 0.0) -> Pose:
 
 
 def view_on_sphere(target, distance: float, tilt: float, azimuth: float, roll: float = 0.0,
-                   up=(0.0, 1.0, 0.0)) -> Pose:
+                   up=BOARD_UP) -> Pose:
     """Camera on a sphere about ``target`` above the plane ``Z = 0``, looking at ``target``.
 
     The centre is ``target + distance (sin(tilt) cos(az), sin(tilt) sin(az), cos(tilt))``:
     ``tilt`` (rad) is the angle between the optical axis and the board normal, ``azimuth``
-    (rad) the direction of the tilt in the board plane, measured from +X towards +Y.
+    (rad) the direction of the tilt in the board plane, measured from +X towards +Y; ``up``
+    as in :func:`look_at` (default :data:`BOARD_UP`).
     """
     T = np.asarray(target, dtype=np.float64).reshape(3)
     d = np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), np.cos(tilt)])
@@ -256,6 +272,96 @@ def random_views(
         d = rng.uniform(*distance)
         pose = view_on_sphere(target, d, tilt, az, roll)
         if visible_fraction(camera, pose, board) >= min_visible:
+            poses.append(pose)
+    return poses
+
+
+def wide_camera(model: str, fov_deg: float, image_size: tuple[int, int] = (1280, 960), *,
+                distortion=None, aspect: float = 1.002, pp_offset=(3.2, -2.1)) -> Camera:
+    """A wide-angle camera whose image circle of ``fov_deg`` touches the image's left and right sides.
+
+    The focal length is chosen so that a ray ``fov_deg / 2`` from the optical axis lands at
+    the radius ``W / 2`` (along u) from the principal point ``((W-1)/2, (H-1)/2) + pp_offset``;
+    ``fy = aspect fx``, no skew. ``distortion`` (the model's parameters after ``fx fy cx cy
+    skew``) defaults to a typical lens of that model: kb4 ``(0.02, -0.005, 0.001, -1e-4)``,
+    ds ``(xi, alpha) = (-0.2, 0.6)``, eucm ``(alpha, beta) = (0.6, 1.1)``, omni
+    ``(xi, k1, k2, p1, p2) = (1.3, -0.05, 0.01, 2e-4, -1e-4)``.
+    """
+    defaults = {"kb4": (0.02, -0.005, 0.001, -1e-4), "ds": (-0.2, 0.6), "eucm": (0.6, 1.1),
+                "omni": (1.3, -0.05, 0.01, 2e-4, -1e-4)}
+    lens = get_model(model)
+    q = np.asarray(defaults.get(model, ()) if distortion is None else distortion, dtype=np.float64)
+    W, H = image_size
+    c = np.array([(W - 1) / 2.0, (H - 1) / 2.0]) + np.asarray(pp_offset, dtype=np.float64)
+    p = lens.default_params(1.0, aspect, c[0], c[1])
+    p[5:] = q
+    th = np.radians(fov_deg / 2.0)
+    u = lens.project(p, [np.sin(th), 0.0, np.cos(th)])[0] - c[0]
+    if not (np.isfinite(u) and u > 0):
+        raise InputError(f"model {model!r} with distortion {q.tolist()} does not see {fov_deg} degrees")
+    f = (W / 2.0) / u
+    p[0], p[1] = f, aspect * f
+    return Camera(model, p, image_size)
+
+
+def random_views_fov(
+    rng: np.random.Generator,
+    n: int,
+    camera: Camera,
+    board,
+    *,
+    fov_deg: float,
+    distance: tuple[float, float] = (300.0, 700.0),
+    tilt_deg: tuple[float, float] = (0.0, 50.0),
+    min_visible: float = 1.0,
+    max_attempts: int = 20000,
+) -> list[Pose]:
+    """Random board poses spread over a (wide) field of view, up to its border.
+
+    The board centre lies in a direction uniform over the cone of half-angle ``fov_deg / 2``
+    about the optical axis (uniform in solid angle), at a distance uniform in ``distance``;
+    the board faces the camera, tilted from the line of sight by an angle uniform in
+    ``tilt_deg`` about a random axis, and turned in its plane at random. A draw is kept when at
+    least ``min_visible`` of the points are seen: inside the image, projected by the camera's
+    model and within ``fov_deg / 2`` of the axis (what the lens sees).
+
+    Returns
+    -------
+    list of ``cam_from_board`` poses.
+
+    Raises
+    ------
+    InputError
+        ``max_attempts`` draws give fewer than ``n`` views.
+    """
+    board = np.asarray(board, dtype=np.float64)
+    half = np.radians(fov_deg / 2.0)
+    poses: list[Pose] = []
+    attempts = 0
+    while len(poses) < n:
+        if attempts >= max_attempts:
+            raise InputError(
+                f"random_views_fov: only {len(poses)} of {n} views were seen after {max_attempts} draws",
+                hint="use a smaller board, a larger distance or a lower min_visible",
+            )
+        attempts += 1
+        cos_t = rng.uniform(np.cos(half), 1.0)
+        az = rng.uniform(0.0, 2.0 * np.pi)
+        s = np.sqrt(max(1.0 - cos_t * cos_t, 0.0))
+        ray = np.array([s * np.cos(az), s * np.sin(az), cos_t])
+        normal = -ray  # board +Z towards the camera
+        axis = np.cross(ray, rng.normal(size=3))
+        axis /= np.linalg.norm(axis)
+        normal = R_from_rotvec(axis * np.radians(rng.uniform(*tilt_deg))) @ normal
+        x = np.cross(normal, rng.normal(size=3))
+        x /= np.linalg.norm(x)
+        R = np.stack([x, np.cross(normal, x), normal], 1)
+        pose = Pose(R, ray * rng.uniform(*distance))
+        Xc = pose.apply(board)
+        uv = camera.project(Xc)
+        ang = np.arccos(np.clip(Xc[:, 2] / np.linalg.norm(Xc, axis=1), -1.0, 1.0))
+        seen = inside_image(uv, camera.image_size) & (ang <= half)
+        if seen.mean() >= min_visible:
             poses.append(pose)
     return poses
 
@@ -368,7 +474,7 @@ def paper_poses(centers=None, rolls=None, target=(0.0, 0.0, 0.0)) -> list[Pose]:
     """
     C = PAPER_CENTERS if centers is None else np.asarray(centers, dtype=np.float64)
     r = PAPER_ROLLS if rolls is None else np.asarray(rolls, dtype=np.float64)
-    return [look_at(c, target, (0.0, 1.0, 0.0), float(k)) for c, k in zip(C, r)]
+    return [look_at(c, target, BOARD_UP, float(k)) for c, k in zip(C, r)]
 
 
 def paper_scene(camera: Camera | None = None) -> Scene:

@@ -26,6 +26,12 @@ Pipeline of :func:`calibrate_rig` (spec ``factorization.md``; docs/methods/facto
 
    ``method="smz"``: the baseline of :mod:`planecal.solvers.smz` (per camera Zhang + bundle, B2
    relative poses along a maximum spanning tree).
+
+   A rig with a wide-angle camera (``family == "wide"``: no homographies of raw fisheye points)
+   is started camera by camera instead, with either method: each camera calibrated alone by
+   :func:`~planecal.solvers.single.calibrate` (its own model's initialisation,
+   docs/methods/wide_angle.md), relative poses averaged along a maximum spanning tree
+   (:func:`_initialize_per_camera`).
 4. **Joint refinement** (NL-proposed, eq. 16): :class:`~planecal.solvers.bundle.BundleProblem`
    with every camera's intrinsics (model options as in :func:`~planecal.solvers.single.calibrate`,
    skew and aspect free by default as in the paper), all camera poses ``cam_from_ref`` except the
@@ -50,20 +56,23 @@ import numpy as np
 
 from .._errors import ConvergenceError, DegenerateGeometryError, FileFormatError, InputError, PlanecalError
 from .._perf import single_threaded_blas
-from .._util import read_json, write_json
+from .._util import check_bool, read_json
 from ..geometry.homography import HomographyFit, estimate_homographies
 from ..geometry.pose import Pose
 from ..geometry.rotation import left_jacobian_inverse, nearest_rotation, rotvec_from_R
 from ..models.base import get_model
 from ..models.camera import Camera, PosedCamera
-from ..observations import Observations, RigObservations, View
+from ..observations import RIG_FORMAT as RIG_OBSERVATIONS_FORMAT
+from ..observations import VERSION as OBSERVATIONS_VERSION
+from ..observations import Observations, RigObservations
 from ..optim.lm import LMOptions
 from ..optim.loss import make_loss
 from .bundle import BundleProblem, BundleSolution, BundleState, solve_bundle
 from .factorization import FactorizationResult, _rq_camera, factorize_homographies, image_normalizer
 from .plane_pose import poses_from_homographies, relative_pose_average
-from .single import check_views, select_model
-from .smz import average_poses, camera_block, smz_initialize
+from .results import quality_warnings, write_result_json
+from .single import calibrate, check_common_options, check_fix, check_views, select_model
+from .smz import average_poses, camera_block, smz_initialize, spanning_tree
 from .zhang_iac import zhang_intrinsics
 
 __all__ = [
@@ -246,6 +255,14 @@ class RigResult:
         ``"factorization"`` or ``"smz"``.
     board, board_std
         Refined board points and their standard deviations (board refinement), else None.
+    warnings
+        Reasons not to trust the numbers although the refinement converged, per camera
+        (:func:`~planecal.solvers.results.quality_warnings`); saved in the file.
+    observations
+        The rig observations the result was computed from, saved in the file so that everything
+        in the result can be recomputed from it (residual vectors at their image positions,
+        coverage, the full joint covariance of :func:`planecal.projection_uncertainty`;
+        docs/report.md). None in files written before they were saved.
     """
 
     cameras: dict[str, RigCamera]
@@ -269,6 +286,8 @@ class RigResult:
     method: str = "factorization"
     board: np.ndarray | None = None
     board_std: np.ndarray | None = None
+    warnings: list[str] = field(default_factory=list)
+    observations: RigObservations | None = None
 
     # ------------------------------------------------------------------ convenience
     @property
@@ -339,14 +358,17 @@ class RigResult:
             "initial": self.initial,
             "outliers": [list(o) for o in self.outliers],
             "options": self.options,
+            "warnings": list(self.warnings),
         }
         if self.board is not None:
             d["board"] = {"points": self.board.tolist(), "std": self.board_std.tolist()}
+        if self.observations is not None:
+            d["observations"] = self.observations.to_dict()
         return d
 
     def save(self, path: str | os.PathLike, *, force: bool = False) -> Path:
         """Write the result as a ``planecal-rig`` JSON file atomically (refuses to overwrite unless ``force``)."""
-        return write_json(path, self.to_dict(), force=force)
+        return write_result_json(path, self.to_dict(), force=force)
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "rig result") -> RigResult:
@@ -384,6 +406,8 @@ class RigResult:
                 method=str(d.get("method", "factorization")),
                 board=None if board is None else np.asarray(board["points"], dtype=np.float64),
                 board_std=None if board is None else np.asarray(board["std"], dtype=np.float64),
+                warnings=[str(w) for w in d.get("warnings", [])],  # absent in older files: none
+                observations=_embedded_rig_observations(d, where),
             )
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise FileFormatError(f"{where}: malformed rig result ({type(exc).__name__}: {exc})") from None
@@ -392,6 +416,25 @@ class RigResult:
     def load(cls, path: str | os.PathLike) -> RigResult:
         """Read a file written by :meth:`save`."""
         return cls.from_dict(read_json(path), str(path))
+
+
+def _embedded_rig_observations(d: dict, where: str) -> RigObservations | None:
+    """The rig observations saved in a rig result (field ``observations``, a rig observations
+    document with its own ``format`` and ``version``), or None for files written without them."""
+    block = d.get("observations")
+    if block is None:
+        return None
+    if not isinstance(block, dict) or block.get("format") != RIG_OBSERVATIONS_FORMAT:
+        got = block.get("format") if isinstance(block, dict) else type(block).__name__
+        raise FileFormatError(f"{where}: the saved observations have format {got!r}, expected "
+                              f"{RIG_OBSERVATIONS_FORMAT!r}")
+    if block.get("version") != OBSERVATIONS_VERSION:
+        raise FileFormatError(f"{where}: unsupported version {block.get('version')!r} of the saved observations")
+    cams = block.get("cameras")
+    if not isinstance(cams, dict) or not cams:
+        raise FileFormatError(f"{where}: the saved observations need a non-empty 'cameras' object")
+    return RigObservations({k: Observations.from_dict(v, f"{where}: observations of camera {k!r}")
+                            for k, v in cams.items()})
 
 
 # =============================================================================== data
@@ -459,6 +502,8 @@ def _prepare(rig: RigObservations) -> _RigData:
                 f"camera {n!r} never sees the board: it has no views{skipped}",
                 hint="check that camera's images (and the target description), or remove the camera",
             )
+    if all(v.ids is not None for o in obs for v in o.views):
+        rig.board_index()  # the cameras must agree on the board (same id, same coordinates)
     frames = rig.frames
     fi = {f: j for j, f in enumerate(frames)}
     C, F = len(names), len(frames)
@@ -842,6 +887,58 @@ def _initialize_factorization(data: _RigData, ref: int, skew: list[bool], refine
     return _finish_init(data, ref, Ks, cams, frames, diag, fact)
 
 
+def _initialize_per_camera(data: _RigData, ref_name: str, opts: dict, models, max_iterations: int):
+    """Rig start for rigs with a wide-angle camera: every camera calibrated alone, then the
+    relative poses chained along the camera graph.
+
+    The raw image points of a fisheye lens are not related to the board by a homography, so the
+    factorisation (and Zhang's closed form) do not apply to it. Each camera is calibrated alone
+    with :func:`~planecal.solvers.single.calibrate` (a wide-angle camera by its own
+    initialisation, docs/methods/wide_angle.md; a perspective camera by the principal lines),
+    which gives its intrinsics and ``cam_from_board`` for each of its frames; the relative poses
+    are averaged over the shared frames along a maximum spanning tree of the camera graph
+    (:func:`~planecal.solvers.smz.spanning_tree`, ``relative_pose_average``), and every frame's
+    ``ref_from_board`` is the average over the cameras that see it. Needs >= 3 views per camera.
+
+    Returns ``(RigInit, initial parameters by camera name)``.
+    """
+    names = data.names
+    calibs = {}
+    for c, n in enumerate(names):
+        model, terms = models[c]
+        try:
+            calibs[n] = calibrate(
+                data.obs[c], model=model, distortion=list(terms), skew=opts["skew"][c],
+                fix_aspect=opts["fix_aspect"][c], fix_principal_point=opts["fix_principal_point"][c],
+                fix=opts["fix"][c], max_iterations=max_iterations,
+            )
+        except PlanecalError as exc:
+            raise type(exc)(f"camera {n!r} (calibrated alone to start the rig): {exc.message}", exc.hint) from None
+    plane = {n: dict(zip(calibs[n].view_names, calibs[n].poses)) for n in names}
+    frames_of = {n: set(plane[n]) for n in names}
+    tree = spanning_tree(names, frames_of, ref_name)
+    cam_from_ref = {ref_name: Pose.identity()}
+    for parent, child, _ in tree:
+        common = sorted(frames_of[parent] & frames_of[child])
+        R, t = relative_pose_average(
+            np.stack([plane[child][f].R for f in common]), np.stack([plane[child][f].t for f in common]),
+            np.stack([plane[parent][f].R for f in common]), np.stack([plane[parent][f].t for f in common]))
+        cam_from_ref[child] = Pose(R, t) @ cam_from_ref[parent]
+    frames = {f: average_poses([cam_from_ref[n].inverse() @ plane[n][f] for n in names if f in plane[n]])
+              for f in data.frames}
+    init = RigInit(
+        K={n: calibs[n].camera.K for n in names},
+        params={},
+        cam_from_ref={n: cam_from_ref[n] for n in names},
+        frames=frames,
+        diagnostics={"method": "per-camera calibration + relative poses (a wide-angle camera in the rig)",
+                     "tree": [list(e) for e in tree],
+                     "per_camera_rms": {n: calibs[n].rms for n in names},
+                     "per_camera_init": {n: calibs[n].init.get("method") for n in names}},
+    )
+    return init, {n: calibs[n].camera.params.copy() for n in names}
+
+
 def _finish_init(data, ref, Ks, cams, frames, diag, fact=None) -> RigInit:
     """Express everything relative to the reference camera."""
     ref_from_b = cams[ref]
@@ -961,8 +1058,9 @@ def calibrate_rig(
     observations
         :class:`~planecal.observations.RigObservations`, or a dict camera name ->
         :class:`~planecal.observations.Observations` whose view names are frame ids (views
-        with the same name are the same board pose). Each camera may see only some frames, as
-        long as the camera-frame graph is connected.
+        with the same name are the same board pose). At least two cameras (one camera is
+        :func:`planecal.calibrate`); each may see only some frames, as long as the
+        camera-frame graph is connected.
     reference
         Camera whose frame is the rig frame (default: the first camera).
     method
@@ -970,8 +1068,9 @@ def calibrate_rig(
         (per-camera Zhang + Sturm relative poses, the paper's baseline).
     distortion, model, skew, fix_aspect, fix_principal_point, fix
         Camera model options, as for :func:`planecal.solvers.single.calibrate`, for all
-        cameras or as a dict camera name -> value. Unlike the single-camera default, the skew
-        is free by default (as in the paper).
+        cameras or as a dict camera name -> value (booleans must be ``bool``; ``fix`` is
+        checked per camera by :func:`~planecal.solvers.single.check_fix`). Unlike the
+        single-camera default, the skew is free by default (as in the paper).
     refine
         ``True`` (the method's default: ``"full"`` for the factorisation, ``"poses"`` for SMZ),
         ``"full"`` (all intrinsics, camera and board poses), ``"poses"`` (intrinsics fixed at
@@ -1010,28 +1109,49 @@ def calibrate_rig(
         mode = "full" if method == "factorization" else "poses"
     elif refine is False:
         mode = "none"
-    elif refine in ("full", "poses", "none"):
+    elif isinstance(refine, str) and refine in ("full", "poses", "none"):
         mode = refine
     else:
         raise InputError(f"unknown refine mode {refine!r}; use full, poses or none")
+    refine_mu = check_bool(refine_mu, "refine_mu")
+    if refine_board is not None and mode != "full":
+        raise InputError(f"board refinement needs the full joint refinement (refine='full'), not refine={refine!r}")
+    check_common_options(loss=loss, loss_scale=loss_scale, refine_board=refine_board, board_sigma_z=board_sigma_z,
+                         image_sigma=image_sigma, max_iterations=max_iterations)
     lossf = make_loss(loss, loss_scale)
     rig = _as_rig(observations)
-    data = _prepare(rig)
-    names = data.names
-    ref_name = _resolve_reference(names, reference)
-    ref = names.index(ref_name)
+    names = list(rig.cameras)
+    if len(names) < 2:
+        raise InputError(
+            f"a rig needs at least two cameras, got {len(names)} ({', '.join(names)})",
+            hint="calibrate a single camera with planecal.calibrate (command line: planecal calibrate)",
+        )
     opts = {
         "distortion": _per_camera(distortion, names, "distortion"),
         "model": _per_camera(model, names, "model"),
-        "skew": [bool(s) for s in _per_camera(skew, names, "skew")],
-        "fix_aspect": [bool(s) for s in _per_camera(fix_aspect, names, "fix_aspect")],
-        "fix_principal_point": [bool(s) for s in _per_camera(fix_principal_point, names, "fix_principal_point")],
-        "fix": [tuple(f) for f in _per_camera(fix, names, "fix")],
+        "skew": [check_bool(v, f"skew[{n!r}]") for n, v in zip(names, _per_camera(skew, names, "skew"))],
+        "fix_aspect": [check_bool(v, f"fix_aspect[{n!r}]")
+                       for n, v in zip(names, _per_camera(fix_aspect, names, "fix_aspect"))],
+        "fix_principal_point": [check_bool(v, f"fix_principal_point[{n!r}]")
+                                for n, v in zip(names, _per_camera(fix_principal_point, names, "fix_principal_point"))],
     }
     models = [select_model(opts["distortion"][c], opts["model"][c]) for c in range(len(names))]
+    opts["fix"] = []
+    for c, (n, f) in enumerate(zip(names, _per_camera(fix, names, "fix"))):
+        try:
+            opts["fix"].append(check_fix(get_model(models[c][0]).param_names, models[c][1], f, skew=opts["skew"][c],
+                                         fix_aspect=opts["fix_aspect"][c],
+                                         fix_principal_point=opts["fix_principal_point"][c]))
+        except InputError as exc:
+            raise InputError(f"camera {n!r}: {exc.message}", exc.hint) from None
+    ref_name = _resolve_reference(names, reference)
+    ref = names.index(ref_name)
+    data = _prepare(rig)
 
     # ---------------------------------------------------------------- initialisation
-    if method == "factorization":
+    if any(get_model(m).family == "wide" for m, _ in models):  # no homographies for a fisheye
+        init, init_params = _initialize_per_camera(data, ref_name, opts, models, max_iterations)
+    elif method == "factorization":
         init = _initialize_factorization(data, ref, opts["skew"], refine_mu)
         init_params = {}
         for c, n in enumerate(names):
@@ -1105,15 +1225,7 @@ def calibrate_rig(
     kw: dict = {}
     board = None
     if refine_board is not None:
-        if mode != "full":
-            raise InputError("board refinement needs the full joint refinement (refine='full')")
-        if not (refine_board > 0):
-            raise InputError(f"refine_board sigma must be positive, got {refine_board}")
-        tmp = Observations(
-            data.obs[0].image_size,
-            [View(f"{c}/{v.name}", v.object_points, v.image_points, v.ids) for c, v in zip(vc_list, views)],
-        )
-        board, index = tmp.board_index()
+        board, index = rig.board_index()  # views in the order of vc_list: cameras, then their views
         pidx = np.full(mask.shape, -1, dtype=np.int64)
         for i, ix in enumerate(index):
             pidx[i, : len(ix)] = ix
@@ -1212,6 +1324,13 @@ def _rig_cameras(data, problem, params, res, per_view, n_v, cam_rms, names, opti
     return out
 
 
+def _rig_warnings(cams: dict[str, RigCamera], data: _RigData) -> list[str]:
+    """:func:`~planecal.solvers.results.quality_warnings` of every camera, named."""
+    return [w for (n, c), o in zip(cams.items(), data.obs)
+            for w in quality_warnings(c.camera, c.std, c.rms, where=f"camera {n!r}: ",
+                                      points=np.concatenate([v.image_points for v in o.views]))]
+
+
 def _init_record(init: RigInit) -> dict:
     return dict(init.diagnostics)
 
@@ -1245,7 +1364,14 @@ def _result_unrefined(data, problem, state, names, ref_name, init, initial, opti
         outliers=[],
         options=options,
         method=method,
+        warnings=_rig_warnings(cams, data),
+        observations=_observations_of(data),
     )
+
+
+def _observations_of(data: _RigData) -> RigObservations:
+    """The observations a rig result was computed from (one entry per camera, in camera order)."""
+    return RigObservations({n: data.obs[c] for c, n in enumerate(data.names)})
 
 
 def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, options, method) -> RigResult:
@@ -1293,6 +1419,8 @@ def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, opti
         outliers=outliers,
         options=options,
         method=method,
+        warnings=_rig_warnings(cams, data),
+        observations=_observations_of(data),
     )
     if problem.board_free:
         result.board = st.board.copy()
