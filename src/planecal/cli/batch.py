@@ -249,7 +249,7 @@ def _calibrate(entry: Entry) -> tuple[dict, list[dict], list[str]]:
         from ..solvers.single import calibrate
 
         inputs = [f for pat in entry.inputs for f in _expand(pat)]
-        obs = read_inputs(inputs, a.target, True)
+        obs = read_inputs(inputs, a.target, True, min_views=a.min_views, every=a.every, jobs=a.jobs)
         if getattr(obs, "skipped", None):
             notes.append(f"target not found in {len(obs.skipped)} image(s): {', '.join(obs.skipped[:5])}"
                          + (" ..." if len(obs.skipped) > 5 else ""))
@@ -264,7 +264,7 @@ def _calibrate(entry: Entry) -> tuple[dict, list[dict], list[str]]:
     if entry.rig_observations is not None:
         rig_obs = RigObservations.load(entry.rig_observations)
     else:
-        rig_obs = rig_observations_from_images(entry.inputs, a.target, quiet=True)
+        rig_obs = rig_observations_from_images(entry.inputs, a.target, quiet=True, every=a.every or 1, jobs=a.jobs)
     res = calibrate_rig_from_args(a, rig_obs)
     if res.outliers:
         notes.append(f"{len(res.outliers)} point(s) with a residual above 3 sigma0 (reported, not removed)")

@@ -1,32 +1,39 @@
 """``planecal calibrate-rig``: multi-camera rig calibration (Ueshiba & Tomita 2003).
 
     planecal calibrate-rig --camera left=left*.jpg --camera right=right*.jpg --target T -o rig.json
+    planecal calibrate-rig --camera cam0=cam_0.mp4 --camera cam1=cam_1.mp4 --target T -o rig.json
     planecal calibrate-rig rig_observations.json -o rig.json
 
-Frames are matched across cameras by the number in the file name (``left03.jpg`` <-> ``right03.jpg``);
-a frame seen by only some cameras still counts. ``--model fish=kb4,front=opencv5`` gives each camera
-its own model (a mixed rig); ``--model kb4`` one model for all.
+Each ``--camera NAME=INPUT`` takes an image glob, a folder of images or a video (read by
+:mod:`planecal.sources`). Frames are matched across cameras by frame number: the last number in
+an image's file name (``left03.jpg`` <-> ``right03.jpg``), the frame number in a video (frame 123
+of ``cam_0.mp4`` <-> frame 123 of ``cam_1.mp4``, so the videos must start together). A frame seen
+by only some cameras still counts.
+``--model fish=kb4,front=opencv5`` gives each camera its own model (a mixed rig); ``--model kb4``
+one model for all.
 """
 
 from __future__ import annotations
 
-import glob
 import re
 from pathlib import Path
 
 from .._errors import DetectionError, InputError
 from .main import (
     FLAG_NAMES,
-    ProgressBar,
+    add_input_options,
     add_model_options,
     add_output,
     add_quiet,
+    check_input_options,
     check_model_options,
     check_outputs,
+    cli_hint,
     command,
     eprint,
     model_kwargs,
     refuse_unused,
+    scan_inputs,
 )
 
 __all__ = ["frame_id", "rig_observations_from_images"]
@@ -55,24 +62,30 @@ def _parse_per_camera(text: str, flag: str) -> list[tuple[str, str]]:
     return out
 
 
-def _parse_camera(spec: str) -> tuple[str, list[str]]:
+def _parse_camera(spec: str) -> tuple[str, list[Path]]:
+    """``NAME=INPUT`` -> the camera name and its image and video files (globs and folders expanded)."""
+    from ..sources import expand_inputs
+
     if "=" not in spec:
-        raise InputError(f"--camera needs NAME=GLOB, got {spec!r}", hint="e.g. --camera left='data/left*.jpg'")
+        raise InputError(f"--camera needs NAME=INPUT, got {spec!r}",
+                         hint="e.g. --camera left='data/left*.jpg', --camera left=left_folder, --camera left=left.mp4")
     name, pattern = spec.split("=", 1)
     name = name.strip()
     if not name:
         raise InputError(f"--camera {spec!r}: empty camera name")
-    files = sorted(glob.glob(pattern)) if any(ch in pattern for ch in "*?[") else [pattern]
-    files = [f for f in files if Path(f).is_file()]
-    if not files:
-        raise InputError(f"--camera {name}: no files match {pattern!r}")
+    try:
+        files = expand_inputs([pattern])
+    except InputError as exc:
+        raise InputError(f"--camera {name}: {exc.message}", exc.hint) from None
     return name, files
 
 
-def rig_observations_from_images(specs: list[str], target: str, *, quiet: bool = False):
-    """Detect the target in every camera's images and name the views by frame id."""
+def rig_observations_from_images(specs: list[str], target: str, *, quiet: bool = False, every: int = 1,
+                                 jobs: int | None = None):
+    """Detect the target in every camera's images and videos and name the views by frame id."""
     from ..observations import RigObservations
-    from ..targets import detect_images, parse_target
+    from ..sources import VIDEO_SUFFIXES
+    from ..targets import parse_target
 
     t = parse_target(target)
     cams = {}
@@ -80,23 +93,29 @@ def rig_observations_from_images(specs: list[str], target: str, *, quiet: bool =
         name, files = _parse_camera(spec)
         if name in cams:
             raise InputError(f"camera {name!r} given twice")
-        ids = [frame_id(f) for f in files]
+        images = [f for f in files if f.suffix.lower() not in VIDEO_SUFFIXES]
+        ids = [frame_id(f) for f in images]
         dup = sorted({i for i in ids if ids.count(i) > 1}, key=int)
         if dup:
             raise InputError(f"camera {name}: several images for frame(s) {', '.join(dup)}")
+        scan = scan_inputs(files, t, quiet=quiet, label=f"{name}: detecting", every=every, jobs=jobs)
         try:
-            obs = detect_images(files, t, progress=ProgressBar(f"{name}: detecting", quiet), min_views=1,
-                                warn=lambda m: eprint(f"warning: {m}"))
+            obs = scan.observations(min_views=1)
         except DetectionError as exc:
             raise DetectionError(
-                f"camera {name} never sees the target {t.spec} in its {len(files)} image(s)",
-                hint=exc.hint or "check the --camera glob and the pattern size (chessboards count inner corners)",
+                f"camera {name} never sees the target {t.spec} in its {len(scan.detections)} image(s)",
+                hint=cli_hint(exc.hint) or "check the --camera input and the pattern size (chessboards count inner "
+                "corners)",
             ) from None
-        by_name = {Path(f).name: i for f, i in zip(files, ids)}
+        by_name = {n: str(scan.frames[n]) if n in scan.frames else frame_id(scan.paths[n]) for n in scan.detections}
+        seen: dict[str, str] = {}
+        for n in obs.names:
+            if by_name[n] in seen:
+                raise InputError(f"camera {name}: {seen[by_name[n]]} and {n} are both frame {by_name[n]}",
+                                 hint="give each camera one video, or images numbered once per frame")
+            seen[by_name[n]] = n
         for v in obs.views:
             v.name = by_name[v.name]
-        if obs.skipped and not quiet:
-            eprint(f"{name}: target not found in {len(obs.skipped)} image(s), skipped: {', '.join(obs.skipped)}")
         cams[name] = obs
     if len(cams) < 2:
         raise InputError("a rig needs at least two --camera arguments")
@@ -122,8 +141,9 @@ DEFAULT_REFINE = {"factorization": "full", "smz": "poses"}
 def _setup(p):
     p.add_argument("observations", nargs="?",
                    help="a rig observations file (planecal-rig-observations), instead of --camera")
-    p.add_argument("--camera", action="append", default=[], metavar="NAME=GLOB",
-                   help="a camera and its images (repeat for every camera; a rig has at least two)")
+    p.add_argument("--camera", action="append", default=[], metavar="NAME=INPUT",
+                   help="a camera and its images: an image glob, a folder of images or a video (repeat for "
+                   "every camera; a rig has at least two)")
     p.add_argument("--target", default=None,
                    help="target of the --camera images, e.g. chessboard:9x6:30mm (see planecal detect --help)")
     p.add_argument("--reference", default=None, metavar="NAME",
@@ -138,17 +158,18 @@ def _setup(p):
     p.add_argument("--save-observations", default=None, metavar="FILE",
                    help="also write the rig observations detected in the --camera images")
     add_output(p, what="result file to write (planecal-rig)")
+    add_input_options(p)
     add_model_options(p, rig=True)
     add_quiet(p)
 
 
-def _check_options(a) -> list[tuple[str, list[str]]]:
+def _check_options(a) -> list[tuple[str, list[Path]]]:
     """Every argument of ``calibrate-rig`` checked before any work; returns the parsed --camera specs."""
     if a.observations and a.camera:
         raise InputError("give either a rig observations file or --camera arguments, not both")
     if not a.observations and not a.camera:
         raise InputError(
-            "no input", hint="pass --camera NAME=GLOB (twice or more) with --target, or a rig observations file"
+            "no input", hint="pass --camera NAME=INPUT (twice or more) with --target, or a rig observations file"
         )
     if a.save_observations and not a.camera:
         raise InputError(f"--save-observations writes the observations detected in --camera images; "
@@ -159,7 +180,7 @@ def _check_options(a) -> list[tuple[str, list[str]]]:
     names = [n for n, _ in specs]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
-        raise InputError(f"camera {dup[0]!r} given twice", hint="give each camera one --camera NAME=GLOB")
+        raise InputError(f"camera {dup[0]!r} given twice", hint="give each camera one --camera NAME=INPUT")
     if len(specs) == 1:
         raise InputError(f"a rig needs at least two cameras, got one (--camera {names[0]}=...)",
                          hint="give --camera once per camera; calibrate a single camera with planecal calibrate")
@@ -206,12 +227,13 @@ def cmd_calibrate_rig(a) -> int:
     specs = _check_options(a)
     inputs = [a.observations] + [f for _, files in specs for f in files]
     check_outputs(a.force, {"-o": a.output, "--save-observations": a.save_observations}, inputs=inputs)
+    check_input_options(a, inputs[1:], observations=bool(a.observations))
     if a.observations:
         if a.target:
             eprint(f"note: --target is ignored for the observations file {a.observations}")
         rig_obs = RigObservations.load(a.observations)
     else:
-        rig_obs = rig_observations_from_images(a.camera, a.target, quiet=a.quiet)
+        rig_obs = rig_observations_from_images(a.camera, a.target, quiet=a.quiet, every=a.every or 1, jobs=a.jobs)
         if a.save_observations:  # written as soon as detected: a calibration that fails keeps them
             rig_obs.save(a.save_observations, force=a.force)
     res = calibrate_rig_from_args(a, rig_obs)

@@ -11,45 +11,17 @@ before any work.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
 from .._errors import InputError
 from .._util import atomic_write_text
 from ..solvers.results import CalibrationResult
 from ..solvers.rig import RigResult
+from .export_formats import FORMATS, ExportFormat
 from .forms import MAX_REFIT_RMS, output_folder
 from .rigs import CameraRig, as_camera_rig
 
 __all__ = ["FORMATS", "ExportFormat", "export", "output_paths"]
-
-
-@dataclass(frozen=True)
-class ExportFormat:
-    """What an export format holds: ``camera`` (one), ``rig`` (a pair or all), and its description."""
-
-    description: str
-    camera: bool
-    rig: bool
-    rig_output: str = "file"  # "file" or "folder": what -o names for a rig
-
-
-FORMATS = {
-    "opencv": ExportFormat("OpenCV YAML/XML of one camera (camera_matrix, distortion_coefficients; cv2.FileStorage; "
-                           ".xml for XML)", True, False),
-    "opencv-fisheye": ExportFormat("cv2.fisheye YAML of one wide-angle camera (K, D = k1..k4 of kb4; other wide-angle "
-                                   "models re-fitted)", True, False),
-    "opencv-stereo": ExportFormat("OpenCV stereo YAML/XML of two rig cameras (K1 D1 K2 D2 R T E F, as "
-                                  "cv2.stereoCalibrate)", False, True),
-    "kalibr": ExportFormat("Kalibr camchain YAML of all rig cameras (T_cn_cnm1 in metres), or of one camera",
-                           True, True),
-    "mrcal": ExportFormat("mrcal .cameramodel of one camera; of a rig, a folder with NAME.cameramodel per camera",
-                          True, True, "folder"),
-    "colmap": ExportFormat("COLMAP cameras.txt of one camera or of all rig cameras (ids 1, 2, ...)", True, True),
-    "ros": ExportFormat("ROS camera_info YAML of one camera; of a rig, a folder with NAME.yaml for each camera of "
-                        "the rectified stereo pair (R, P)", True, True, "folder"),
-    "json": ExportFormat("planecal's compact intrinsics JSON of one camera, or the whole rig result", True, True),
-}
 
 
 def _check(fmt: str) -> ExportFormat:
