@@ -444,9 +444,14 @@ def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: i
 
     scan = scan_inputs(inputs, parse_target(target), quiet=quiet, every=every or 1, jobs=jobs, on_start=on_start)
     try:
-        return scan.observations(min_views=3 if min_views is None else min_views)
+        obs = scan.observations(min_views=3 if min_views is None else min_views)
     except DetectionError as exc:
         raise DetectionError(exc.message, cli_hint(exc.hint)) from None
+    left_out = {n: r.removeprefix("left out: ") for n, r in obs.skipped_reasons.items() if r.startswith("left out")}
+    if left_out and not quiet:
+        eprint(f"target unusable in {len(left_out)} image(s), left out: "
+               + ", ".join(f"{n} ({r})" for n, r in left_out.items()))
+    return obs
 
 
 # ----------------------------------------------------------------------------- detect
@@ -755,8 +760,8 @@ def _load_extensions() -> None:
     """Commands of the later issues live in their own modules and register themselves."""
     import importlib
 
-    for mod in ("planecal.cli.rig", "planecal.cli.twoplane", "planecal.cli.simulate", "planecal.cli.batch",
-                "planecal.cli.images", "planecal.cli.report"):
+    for mod in ("planecal.cli.rig", "planecal.cli.twoplane", "planecal.cli.target", "planecal.cli.simulate",
+                "planecal.cli.batch", "planecal.cli.images", "planecal.cli.report"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:

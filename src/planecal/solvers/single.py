@@ -225,19 +225,52 @@ MIN_BOARD_EXTENT = 1e-9
 (and the normalisation of the homographies, ``1/extent``, overflows near 1e-300)."""
 
 
-def check_views(obs: Observations, where: str = "") -> None:
-    """Every view has at least 4 points (a homography), its board lies in the plane Z = 0 and
-    spans at least :data:`MIN_BOARD_EXTENT` board units, and its image points span at least 1 px.
+#: A view needs at least this many points (a homography has 8 degrees of freedom; 6 points leave
+#: a little redundancy against a wrong corner).
+MIN_VIEW_POINTS = 6
 
-    ``where`` prefixes the messages (e.g. ``"camera 'left': "`` for a rig). Vectorised over the
-    views (per-view reductions of the concatenated points).
+
+def view_problem(view) -> str | None:
+    """Why a view cannot enter a planar calibration (None if it can).
+
+    Fewer than :data:`MIN_VIEW_POINTS` points, or board points that span less than two
+    directions (one row of a partly seen board: the homography, hence the pose, is then
+    undetermined). The board points are exact design coordinates, so the test is strict: the
+    second singular value of the centred board XY below 1e-6 of the first.
     """
-    small = [v.name for v in obs.views if len(v) < 4]
-    if small:
-        raise InputError(f"{where}views {', '.join(small)} have fewer than 4 points")
+    n = len(view)
+    if n < MIN_VIEW_POINTS:
+        return f"{n} points, at least {MIN_VIEW_POINTS} needed"
+    xy = view.object_points[:, :2] - view.object_points[:, :2].mean(0)
+    sv = np.linalg.svd(xy, compute_uv=False)
+    if not sv[1] > 1e-6 * sv[0]:
+        return "the points lie on one line of the board"
+    return None
+
+
+def check_views(obs: Observations, where: str = "") -> tuple[Observations, dict[str, str]]:
+    """The views usable for a planar calibration, and the reason for each view left out.
+
+    A view with too few points or collinear board points (:func:`view_problem`) is dropped,
+    not fatal: the run goes on with the others. Errors: a board not in the plane Z = 0, a kept
+    view whose board points span less than :data:`MIN_BOARD_EXTENT` board units (a unit error)
+    or whose image points span less than 1 px. ``where`` prefixes the messages (e.g.
+    ``"camera 'left': "`` for a rig). The checks are per-view reductions of the concatenated points.
+
+    Returns
+    -------
+    observations
+        ``obs`` without the dropped views (the same object if none is dropped); the dropped
+        names are appended to its ``skipped`` with their reasons in ``skipped_reasons``.
+    dropped
+        View name -> reason.
+    """
     if not obs.views:
-        return
-    starts = np.cumsum([0] + [len(v) for v in obs.views[:-1]])
+        return obs, {}
+    sizes = [len(v) for v in obs.views]
+    if min(sizes) == 0:
+        raise InputError(f"{where}view {obs.views[sizes.index(0)].name!r} has no points")
+    starts = np.cumsum([0] + sizes[:-1])
     obj = np.concatenate([v.object_points for v in obs.views])
     img = np.concatenate([v.image_points for v in obs.views])
 
@@ -252,17 +285,25 @@ def check_views(obs: Observations, where: str = "") -> None:
             hint="express the target in its own plane frame; for planes at known relative "
             "positions use the two-plane or classic calibration",
         )
+    dropped = {v.name: p for v in obs.views if (p := view_problem(v)) is not None}
+    keep = np.array([v.name not in dropped for v in obs.views])
     extent = span(obj[:, :2])
-    for i in np.flatnonzero((extent > 0) & (extent < MIN_BOARD_EXTENT))[:1]:
+    for i in np.flatnonzero(keep & (extent > 0) & (extent < MIN_BOARD_EXTENT))[:1]:
         raise InputError(
             f"{where}view {obs.views[i].name!r}: the board points span only {extent[i]:.3g} board units "
             f"(less than {MIN_BOARD_EXTENT:g})",
             hint="give the board coordinates in its length unit (e.g. mm)",
         )
     pix = span(img)
-    for i in np.flatnonzero(pix < 1.0)[:1]:
+    for i in np.flatnonzero(keep & (pix < 1.0))[:1]:
         raise InputError(f"{where}view {obs.views[i].name!r}: the image points span only {pix[i]:.3g} px "
                          "(less than 1 px)", hint="check that the image points are pixels")
+    if not dropped:
+        return obs, {}
+    out = obs.subset(list(np.flatnonzero(keep)))
+    out.skipped = list(obs.skipped) + [n for n in dropped if n not in obs.skipped]
+    out.skipped_reasons = {**obs.skipped_reasons, **dropped}
+    return out, dropped
 
 
 @single_threaded_blas
@@ -374,13 +415,14 @@ def calibrate(
     fix = check_fix(lens.param_names, dist_terms, fix, skew=skew, fix_aspect=fix_aspect,
                     fix_principal_point=fix_principal_point)
     start = lens.check_ranges(dict(start or {}), "start: ")
-    obs = observations
+    obs, dropped = check_views(observations)
     if len(obs) < min_views:
+        left_out = f" ({len(dropped)} left out: " + "; ".join(f"{n}: {r}" for n, r in dropped.items()) + ")" \
+            if dropped else ""
         raise InputError(
-            f"calibration needs at least {min_views} views of the target, got {len(obs)}",
+            f"calibration needs at least {min_views} views of the target, got {len(obs)}{left_out}",
             hint="add images showing the target in different orientations",
         )
-    check_views(obs)
     lossf = make_loss(loss, loss_scale)
     names = obs.names
     W, Hh = obs.image_size
@@ -403,6 +445,8 @@ def calibrate(
         principal_point_from_lines(L, names)
 
     init_rec: dict = {"method": init}
+    if dropped:
+        init_rec["skipped_views"] = dict(dropped)
     if wide:  # terms not estimated keep their neutral value (0; EUCM's beta 1) unless started
         held = {n: lens.neutral_values.get(n, 0.0) for n in lens.distortion_names if n not in dist_terms}
         p0, R0, t0 = initialize_wide_camera(lens, obj, img, mask, obs.image_size, centre if fix_principal_point

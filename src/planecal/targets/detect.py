@@ -31,10 +31,13 @@ Chessboards (``chessboard:COLSxROWS``, inner corners) are tried in this order:
 2. ``cv2.findChessboardCornersSB`` with ``CALIB_CB_NORMALIZE_IMAGE`` on the image reduced to at
    most :data:`SB_PIXELS` (2048 x 1536), for the boards the first misses (blur, strong
    distortion, small squares); 35 ms at 640 x 480;
-3. the same with twice the reduction factor (for large squares or blur).
+3. the same with twice the reduction factor (for large squares or blur);
+4. on an image of at most :data:`SB_PIXELS` (not reduced), SB with ``CALIB_CB_ACCURACY`` too,
+   which up-samples the image and so finds boards of small, strongly foreshortened squares that
+   the plain SB misses (steeply tilted boards: ``tests/targets/test_tilted.py``).
 
-``CALIB_CB_ACCURACY`` (4 times the cost of SB) is used only when the corners are not refined
-(``refine=False``), as the refinement below replaces SB's own. ``CALIB_CB_EXHAUSTIVE`` is not
+``CALIB_CB_ACCURACY`` (4 times the cost of SB) is otherwise used only when the corners are not
+refined (``refine=False``), as the refinement below replaces SB's own. ``CALIB_CB_EXHAUSTIVE`` is not
 used: on the 26 OpenCV stereo images it finds no board the cascade misses and it doubles the
 time spent on an image without a board.
 
@@ -110,6 +113,10 @@ from .._errors import DetectionError, InputError
 from ..geometry.homography import apply_homography, estimate_homographies
 from ..observations import Observations, View
 from ..sources import FrameSource, WorkerDied, WorkerPool, as_gray8, read_image
+from .refine import fit_xcorners
+from .refine import sample as _sample
+from .refine import x_corner_harmonics as _x_corner_harmonics
+from .refine import x_corner_ok as _x_corner_ok
 from .target import Target, parse_target
 
 __all__ = ["CIRCLES_PIXELS", "CLASSIC_PIXELS", "SB_PIXELS", "Detection", "ImageScan", "detect", "detect_images",
@@ -157,9 +164,8 @@ class Detection:
     subpix_window
         Half window ``w`` of the ``cornerSubPix`` refinement (chessboards), or None.
     ids
-        (N,) int64 point ids of ``points`` (indices into :meth:`Target.object_points`) for a
-        target seen in part, or None: every point, in order (chessboards and circle grids are
-        found whole).
+        (N,) point ids (indices into ``target.object_points()``) of the boards with identified
+        points (ChArUco, AprilGrid: any subset of the board), or None: all points, in order.
     """
 
     points: np.ndarray | None
@@ -177,25 +183,7 @@ class Detection:
 
 
 
-
 # ----------------------------------------------------------------------------- images
-def _sample(gray: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """Bilinear grey values at pixels ``uv (..., 2)``; NaN outside the image."""
-    h, w = gray.shape
-    u, v = uv[..., 0], uv[..., 1]
-    inside = (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1)
-    uc = np.clip(u, 0, w - 1.000001)
-    vc = np.clip(v, 0, h - 1.000001)
-    u0 = np.floor(uc).astype(np.intp)
-    v0 = np.floor(vc).astype(np.intp)
-    fu, fv = uc - u0, vc - v0
-    val = (
-        gray[v0, u0] * (1 - fu) * (1 - fv)
-        + gray[v0, u0 + 1] * fu * (1 - fv)
-        + gray[v0 + 1, u0] * (1 - fu) * fv
-        + gray[v0 + 1, u0 + 1] * fu * fv
-    )
-    return np.where(inside, val, np.nan)
 
 
 def _patch_means(gray: np.ndarray, H: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
@@ -286,39 +274,54 @@ def _ring(target: Target) -> dict[str, np.ndarray]:
     }
 
 
-def _x_corner_harmonics(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarray) -> np.ndarray:
-    """First and second angular harmonic of the grey values around image points.
+def _board_axes(H: np.ndarray, s: float):
+    """``axes(xy) -> (ex, ey)``: image vectors of one square along board X and Y at board points ``xy``."""
 
-    Samples 16 directions on board-plane circles of radius 0.2, 0.3, 0.4 squares (``ex``,
-    ``ey`` (M, 2): image vectors of one square along board X and Y). An X-corner of a
-    chessboard is point-symmetric (also under perspective, locally affine), so its first
-    harmonic vanishes and the second is large; where the squares end at the board's edge the
-    first harmonic is as large as the second. Returns (M, 2) ``[|h1|, |h2|]`` (NaN where a
-    sample is outside the image).
+    def axes(xy):
+        ex = apply_homography(H, xy + [0.5 * s, 0]) - apply_homography(H, xy - [0.5 * s, 0])
+        ey = apply_homography(H, xy + [0, 0.5 * s]) - apply_homography(H, xy - [0, 0.5 * s])
+        return ex, ey
+
+    return axes
+
+
+def _x_corners(gray: np.ndarray, target: Target, pts: np.ndarray) -> np.ndarray:
+    """Per point: an X-corner by the test of :func:`_check_chessboard` (False where unmeasurable)."""
+    H = _fit_board_homography(target, pts)
+    hh = _x_corner_harmonics(gray, pts, *_board_axes(H, target.size)(target.object_points()[:, :2]))
+    ok = np.isfinite(hh).all(axis=1)
+    out = np.zeros(len(pts), bool)
+    if ok.any():
+        local = _local_reference(hh[:, 1], target)
+        out[ok] = _x_corner_ok(hh[ok], local[ok])
+    return out
+
+
+def _local_reference(h2: np.ndarray, target: Target, half: int = 2) -> np.ndarray:
+    """Median second harmonic over each corner's ``(2 half + 1)^2`` grid neighbourhood.
+
+    The harmonics are sampled at a fixed fraction of the local square, so where the squares are
+    only a few pixels wide (a board turned far away, the image border under barrel distortion)
+    blur lowers them: on rendered boards ``|h2|`` follows the local square size with a
+    correlation of 0.99. Compared with its neighbours, of about the same size and blur, a
+    corner's strength test scales with the local square size.
     """
-    th = np.arange(16) * (2 * np.pi / 16)
-    rad = np.array([0.2, 0.3, 0.4])
-    d = np.cos(th)[:, None, None] * ex[:, None, None, :] + np.sin(th)[:, None, None] * ey[:, None, None, :]
-    pts = uv[:, None, None, :] + rad[None, None, :, None] * d  # (M, 16, 3, 2)
-    f = _sample(gray, pts).mean(axis=2)  # (M, 16)
-    h1 = np.abs((f * np.exp(-1j * th)).sum(axis=1))
-    h2 = np.abs((f * np.exp(-2j * th)).sum(axis=1))
-    return np.stack([h1, h2], axis=1)
-
-
-def _x_corner_ok(hh: np.ndarray, ref: float) -> np.ndarray:
-    """Which ``[|h1|, |h2|]`` rows are X-corners: strong (``h2 > 0.4 ref``) and point-symmetric
-    (``h1 < 0.4 h2``). On the 26 OpenCV images every detected corner has ``h1 / h2 < 0.14`` and
-    ``h2 > 0.69`` times the median."""
-    return (hh[:, 1] > 0.4 * ref) & (hh[:, 0] < 0.4 * hh[:, 1])
+    g = np.pad(h2.reshape(target.rows, target.cols), half, constant_values=np.nan)
+    win = np.stack([g[i : i + target.rows, j : j + target.cols] for i in range(2 * half + 1)
+                    for j in range(2 * half + 1)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmedian(win, axis=0).ravel()
 
 
 def _check_chessboard(gray: np.ndarray, target: Target, pts: np.ndarray, window: int) -> str | None:
     """Why ``pts`` are not the whole chessboard (None if they are).
 
     1. the points form a grid (:func:`_irregular`);
-    2. every point is an X-corner (:func:`_x_corner_harmonics`): OpenCV's SB detector sometimes
-       returns grids that take in board edges or stripes on clothing;
+    2. every point is an X-corner (:func:`_x_corner_harmonics`, strength measured against the
+       corner's grid neighbours, :func:`_local_reference`, so that the test scales with the
+       local square size): OpenCV's SB detector sometimes returns grids that take in board edges
+       or stripes on clothing;
     3. the grid is not part of a larger board: the next row of corners beyond each side is
        predicted through the homography of the detected corners, refined with
        ``cornerSubPix``, and must not be X-corners (on a whole board those places lie on the
@@ -328,19 +331,14 @@ def _check_chessboard(gray: np.ndarray, target: Target, pts: np.ndarray, window:
     if bad is not None:
         return bad
     H = _fit_board_homography(target, pts)
-    s = target.size
-
-    def axes(xy):
-        ex = apply_homography(H, xy + [0.5 * s, 0]) - apply_homography(H, xy - [0.5 * s, 0])
-        ey = apply_homography(H, xy + [0, 0.5 * s]) - apply_homography(H, xy - [0, 0.5 * s])
-        return ex, ey
-
+    axes = _board_axes(H, target.size)
     hh = _x_corner_harmonics(gray, pts, *axes(target.object_points()[:, :2]))
     ok = np.isfinite(hh).all(axis=1)
     ref = float(np.median(hh[ok, 1])) if ok.any() else 0.0
     if ref <= 0:
         return "no contrast at the corners"
-    n_bad = int((~_x_corner_ok(hh[ok], ref)).sum())
+    local = _local_reference(hh[:, 1], target)
+    n_bad = int((~_x_corner_ok(hh[ok], local[ok])).sum())
     if n_bad:
         return f"{n_bad} of the points are not chessboard corners"
     h, w = gray.shape
@@ -414,12 +412,31 @@ def _window(pts: np.ndarray, target: Target) -> int:
 
 
 def _subpix(gray: np.ndarray, pts: np.ndarray, target: Target) -> tuple[np.ndarray, int]:
+    """``cornerSubPix`` (half window ``w``), then the edge-model fit of :mod:`planecal.targets.refine`.
+
+    The local square (image vectors along the board's X and Y) of every corner comes from its
+    grid neighbours; the fit's window is 0.4 of it (at most 12 px). A corner whose fit from the
+    ``cornerSubPix`` position fails is fitted from the detector's position; if that fails too it
+    keeps its ``cornerSubPix`` position.
+    """
     w = _window(pts, target)
     start = np.ascontiguousarray(pts.reshape(-1, 1, 2), dtype=np.float32)
     ref = cv2.cornerSubPix(gray, start.copy(), (w, w), (-1, -1), _SUBPIX_CRITERIA).reshape(-1, 2)
     ref = ref.astype(np.float64)
     moved = np.linalg.norm(ref - pts, axis=1) > w  # left its window: keep the start (then checked)
     ref[moved] = pts[moved]
+    q = ref.reshape(target.rows, target.cols, 2)
+    ex = np.gradient(q, axis=1).reshape(-1, 2)
+    ey = np.gradient(q, axis=0).reshape(-1, 2)
+    fit, ok, _ = fit_xcorners(gray, ref, ex, ey)
+    if not ok.all():
+        # cornerSubPix can leave a small, blurred junction (its window holds the neighbouring
+        # edges); fit those from the detector's own position instead
+        bad = np.flatnonzero(~ok)
+        fit2, ok2, _ = fit_xcorners(gray, pts[bad], ex[bad], ey[bad])
+        fit[bad[ok2]] = fit2[ok2]
+        ok[bad[ok2]] = True
+    ref[ok] = fit[ok]
     return ref, w
 
 
@@ -453,7 +470,6 @@ def _dark_first(gray: np.ndarray, pts: np.ndarray, target: Target) -> bool | Non
     if right.mean() < 0.9:
         return None
     return bool(dark0)
-
 
 
 
@@ -530,7 +546,12 @@ def _chessboard_attempts(detector: str, refine: bool = True):
     sb = functools.partial(_sb, flags=_SB_FLAGS if refine else _SB_RAW_FLAGS)
     classic = [("findChessboardCorners", _classic, CLASSIC_PIXELS, 1)]
     sbs = [("findChessboardCornersSB", sb, SB_PIXELS, 1), ("findChessboardCornersSB", sb, SB_PIXELS, 2)]
+    if refine:  # (without refine, the first SB attempt has the accuracy flag already)
+        sbs.append((_SB_ACCURACY, functools.partial(_sb, flags=_SB_RAW_FLAGS), SB_PIXELS, 1))
     return {"auto": classic + sbs, "sb": sbs, "classic": classic}[detector]
+
+
+_SB_ACCURACY = "findChessboardCornersSB (accuracy)"  # attempt 4: only on an image not reduced
 
 
 def _scaled(name: str, k: int) -> str:
@@ -542,7 +563,7 @@ def _detect_chessboard(levels: _Levels, target: Target, refine: bool, detector: 
     for name, find, budget, mult in _chessboard_attempts(detector, refine):
         k = levels.factor(budget) * mult
         label = _scaled(name, k)
-        if label in tried:
+        if label in tried or (name == _SB_ACCURACY and k != 1):
             continue
         tried.append(label)
         img = levels[k]
@@ -553,7 +574,12 @@ def _detect_chessboard(levels: _Levels, target: Target, refine: bool, detector: 
             continue
         window = None
         if refine or k > 1 or name == "findChessboardCorners":
+            raw = pts
             pts, window = _refine_from(levels, pts, k, target)
+            if k == 1 and _irregular(pts, target) is None and _irregular(raw, target) is None:
+                # a refinement that spoils a junction (a few pixels wide, blurred) is undone there
+                undo = ~_x_corners(levels.full, target, pts) & _x_corners(levels.full, target, raw)
+                pts[undo] = raw[undo]
         bad = _check_chessboard(levels.full, target, pts, window or _window(pts, target))
         if bad is not None:
             rejected.append(f"{label}: {bad}")
@@ -571,7 +597,6 @@ def _detect_chessboard(levels: _Levels, target: Target, refine: bool, detector: 
     if rejected:
         reason += "; " + "; ".join(rejected)
     return Detection(None, None, reason)
-
 
 
 # ----------------------------------------------------------------------------- circle grids
@@ -697,6 +722,8 @@ def _check_detector(detector: str) -> None:
 def _detect_levels(levels: _Levels, target: Target, refine: bool, detector: str) -> Detection:
     if target.kind == "chessboard":
         return _detect_chessboard(levels, target, refine, detector)
+    if target.kind in ("charuco", "aprilgrid"):
+        return _detect_identified(levels.full, target)
     return _detect_circles(levels, target)
 
 
@@ -727,6 +754,14 @@ def detect(image: np.ndarray, target: Target | str, *, refine: bool = True, dete
     target = parse_target(target)
     _check_detector(detector)
     return _detect_levels(_Levels(as_gray8(image)), target, refine, detector)
+
+
+def _detect_identified(gray: np.ndarray, target) -> Detection:
+    """ChArUco and AprilGrid (:mod:`planecal.targets.boards`): any subset of identified points."""
+    pts, ids, what = target.detect(gray)
+    if pts is None:
+        return Detection(None, None, what)
+    return Detection(pts, what, None, True, False, False, None, ids)
 
 
 @dataclass
@@ -788,19 +823,27 @@ class ImageScan:
         min_views = _check_min_views(min_views)
         if len(self.found) < min_views:
             raise _too_few(self, min_views)
+        from ..solvers.single import view_problem
+
         obj = self.target.object_points()
-        every = np.arange(self.target.n_points, dtype=np.int64)
-        views = []
+        ids = np.arange(self.target.n_points, dtype=np.int64)
+        views, degenerate = [], {}
         for n in self.found:
             d = self.detections[n]
-            ids = every if d.ids is None else np.asarray(d.ids, dtype=np.int64)
-            views.append(View(n, obj[ids].copy(), d.points.copy(), ids.copy()))
+            k = ids if d.ids is None else np.asarray(d.ids, dtype=np.int64)
+            v = View(n, obj[k].copy(), d.points.copy(), k.copy())
+            problem = view_problem(v)
+            if problem is None:
+                views.append(v)
+            else:
+                degenerate[n] = f"left out: {problem}"
         return Observations(
             self.image_size,
             views,
             target=self.target.spec,
             units=self.target.unit,
-            skipped=list(self.skipped),
+            skipped=list(self.skipped) + list(degenerate),
+            skipped_reasons={**self.skipped, **degenerate},
         )
 
 
@@ -1024,7 +1067,10 @@ def _too_few(scan: ImageScan, min_views: int) -> DetectionError:
             "asymmetric grids (OpenCV convention) count the circles of one row (COLS) and the rows (ROWS), "
             "e.g. OpenCV's acircles_pattern.png is acircles:4x11; check COLSxROWS against an image"
         )
-    suggestion = _suggest(scan)
+    if t.kind in ("charuco", "aprilgrid"):
+        hint = (f"check the {t.kind} description ({t.spec}): board size, dictionary"
+                f"{' and legacy layout' if t.kind == 'charuco' else ''}; at least 4 corners must be seen")
+    suggestion = None if t.kind in ("charuco", "aprilgrid") else _suggest(scan)
     if suggestion:
         hint += f"; {suggestion}"
     if k:
