@@ -70,22 +70,24 @@ def test_every_detector_runs_within_its_pixel_budget(monkeypatch):
     assert all(px <= budget[n] for n, px in seen), seen
 
 
-def test_large_image_found_with_full_resolution_accuracy(left_scan):
-    """left01 scaled up 5x: found on a reduced copy, the corners refined on the full image."""
+@pytest.mark.parametrize("s", [5, 12.5])
+def test_large_image_found_with_full_resolution_accuracy(left_scan, s):
+    """left01 scaled up 5x and 12.5x (8000 x 6000): found on a reduced copy, the corners refined on
+    the full image agree with those of the original, scaled, to a fraction of a pixel."""
     src = cv2.imread(str(LEFT[0]), cv2.IMREAD_GRAYSCALE)
-    s = 5
-    big = cv2.resize(src, (640 * s, 480 * s), interpolation=cv2.INTER_CUBIC)  # 3200 x 2400
+    big = cv2.resize(src, (round(640 * s), round(480 * s)), interpolation=cv2.INTER_CUBIC)
     d = detect(big, CHESS)
-    assert d.found and d.canonical and d.method == "findChessboardCorners (1/3 scale)"
+    assert d.found and d.canonical and d.method == f"findChessboardCorners (1/{3 if s == 5 else 7} scale)"
     expect = (left_scan.detections[LEFT[0].name].points + 0.5) * s - 0.5  # pixel-centre scaling
     err = np.linalg.norm(d.points - expect, axis=1)
-    # measured: median 0.28 px, largest 1.02 px of the 3200 x 2400 image (0.06 and 0.2 px of the
-    # original): the corner estimator on the scaled-up image is not the one on the original (the
-    # window covers the same part of a square, but the gradients are taken over 1/5 of a pixel)
-    assert np.median(err) < 0.5 and err.max() < 1.5
-    # the same corners as a detection at full resolution (SB on the whole image, refined)
-    full = _full_resolution_sb(big)
-    assert np.abs(d.points - full).max() < 0.05
+    # measured: median 0.05 / 0.12 px, largest 0.25 / 0.59 px of the scaled image (0.05 px of the
+    # original at most): the edge-model fit runs where the squares are at most 60 px wide, so it
+    # sees the same part of a square at any resolution; the residue is the resampling (cubic up,
+    # area down) and cornerSubPix's start
+    assert np.median(err) < 0.05 * s and err.max() < 0.1 * s
+    if s == 5:  # the same corners as a detection at full resolution (SB on the whole image, refined)
+        full = _full_resolution_sb(big)
+        assert np.abs(d.points - full).max() < 0.05
 
 
 def _full_resolution_sb(gray):

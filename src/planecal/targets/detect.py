@@ -411,13 +411,23 @@ def _window(pts: np.ndarray, target: Target) -> int:
     return int(np.clip(round(0.25 * _min_spacing(pts, target)), 2, _MAX_WINDOW))
 
 
+#: the edge-model fit's window is ``_FIT_FRACTION`` of the local square, at most ``_FIT_MAX`` px
+_FIT_FRACTION, _FIT_MAX = 0.4, 24
+
+
 def _subpix(gray: np.ndarray, pts: np.ndarray, target: Target) -> tuple[np.ndarray, int]:
     """``cornerSubPix`` (half window ``w``), then the edge-model fit of :mod:`planecal.targets.refine`.
 
     The local square (image vectors along the board's X and Y) of every corner comes from its
-    grid neighbours; the fit's window is 0.4 of it (at most 12 px). A corner whose fit from the
-    ``cornerSubPix`` position fails is fitted from the detector's position; if that fails too it
-    keeps its ``cornerSubPix`` position.
+    grid neighbours; the fit's window is 0.4 of it. Where that exceeds 24 px (squares wider than
+    60 px), the fit runs on the image reduced by the integer factor ``f`` that brings the median
+    square to at most 60 px, so that it always sees the same part of a square: the corners then
+    hardly depend on the image's resolution (``left01.jpg`` scaled up to 8000 x 6000 gives the
+    corners of the 640 x 480 original, scaled, to 0.53 px, 0.04 px of the original), and a board
+    rendered at 48 MP keeps its full-resolution accuracy (RMS 0.014 px against the truth;
+    docs/benchmarks.md). A
+    corner whose fit from the ``cornerSubPix`` position fails is fitted from the detector's
+    position; if that fails too it keeps its ``cornerSubPix`` position.
     """
     w = _window(pts, target)
     start = np.ascontiguousarray(pts.reshape(-1, 1, 2), dtype=np.float32)
@@ -428,15 +438,22 @@ def _subpix(gray: np.ndarray, pts: np.ndarray, target: Target) -> tuple[np.ndarr
     q = ref.reshape(target.rows, target.cols, 2)
     ex = np.gradient(q, axis=1).reshape(-1, 2)
     ey = np.gradient(q, axis=0).reshape(-1, 2)
-    fit, ok, _ = fit_xcorners(gray, ref, ex, ey)
+    side = np.nanmedian(np.minimum(np.linalg.norm(ex, axis=1), np.linalg.norm(ey, axis=1)))
+    f = max(1, int(np.ceil(_FIT_FRACTION * side / _FIT_MAX))) if np.isfinite(side) else 1
+    small = gray
+    if f > 1:
+        h, wd = gray.shape[0] // f, gray.shape[1] // f
+        small = cv2.resize(gray[: h * f, : wd * f], (wd, h), interpolation=cv2.INTER_AREA)
+    ref_f, pts_f, ex_f, ey_f = _to_level(ref, 1, f), _to_level(pts, 1, f), ex / f, ey / f
+    fit, ok, _ = fit_xcorners(small, ref_f, ex_f, ey_f)
     if not ok.all():
         # cornerSubPix can leave a small, blurred junction (its window holds the neighbouring
         # edges); fit those from the detector's own position instead
         bad = np.flatnonzero(~ok)
-        fit2, ok2, _ = fit_xcorners(gray, pts[bad], ex[bad], ey[bad])
+        fit2, ok2, _ = fit_xcorners(small, pts_f[bad], ex_f[bad], ey_f[bad])
         fit[bad[ok2]] = fit2[ok2]
         ok[bad[ok2]] = True
-    ref[ok] = fit[ok]
+    ref[ok] = _to_level(fit, f, 1)[ok]
     return ref, w
 
 
