@@ -222,29 +222,33 @@ def fit_xcorners(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarra
     lam = np.full(N, 1e-3)
     f, J = _model(p, X, Y, True)
     cost = (wt * (I - f) ** 2).sum(1)
+    active = np.arange(N)  # corners still moving: the others are left out of further iterations
     for _ in range(iterations):
-        r = I - f
-        JW = J * wt[..., None]
+        a = active
+        r = I[a] - f[a]
+        JW = J[a] * wt[a, :, None]
         JWt = JW.transpose(0, 2, 1)
-        Hm = JWt @ J
+        Hm = JWt @ J[a]
         g = (JWt @ r[..., None])[..., 0]
         diag = np.einsum("nii->ni", Hm)
-        A = Hm + (lam[:, None] * (diag + 1e-9))[:, :, None] * np.eye(7)[None]
+        Am = Hm + (lam[a, None] * (diag + 1e-9))[:, :, None] * np.eye(7)[None]
         try:
-            step = np.linalg.solve(A, g[..., None])[..., 0]
+            step = np.linalg.solve(Am, g[..., None])[..., 0]
         except np.linalg.LinAlgError:
             step = np.zeros_like(g)
-            for i in range(N):
-                step[i] = np.linalg.lstsq(A[i], g[i], rcond=None)[0]
+            for i in range(len(a)):
+                step[i] = np.linalg.lstsq(Am[i], g[i], rcond=None)[0]
         step = np.where(np.isfinite(step), step, 0.0)
-        pn = p + step
+        pn = p[a] + step
         pn[:, 6] = np.clip(pn[:, 6], math.log(0.15), math.log(0.5 * W + 1))
-        fn, Jn = _model(pn, X, Y, True)
-        cn = (wt * (I - fn) ** 2).sum(1)
-        better = cn < cost
-        p[better], f[better], J[better], cost[better] = pn[better], fn[better], Jn[better], cn[better]
-        lam = np.where(better, lam * 0.3, lam * 10.0)
-        if np.all(np.abs(step[:, :2]).max(1) < 1e-4):
+        fn, Jn = _model(pn, X[a], Y[a], True)
+        cn = (wt[a] * (I[a] - fn) ** 2).sum(1)
+        better = cn < cost[a]
+        b = a[better]
+        p[b], f[b], J[b], cost[b] = pn[better], fn[better], Jn[better], cn[better]
+        lam[a] = np.where(better, lam[a] * 0.3, lam[a] * 10.0)
+        active = a[~(np.abs(step[:, :2]).max(1) < 1e-4)]
+        if not len(active):
             break
     out = p[:, :2].copy()
     moved = np.abs(out - uv).max(1)
