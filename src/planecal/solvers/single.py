@@ -28,17 +28,16 @@ from ..optim.lm import LMOptions
 from ..optim.loss import make_loss
 from .bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, camera_block, solve_bundle
 from .model_choice import choose_model
+from .multistart import Start, best_start, closed_form_starts, focal_by_search
 from .plane_pose import poses_from_homographies
 from .principal_lines import (
     FRONTO_PARALLEL_THRESHOLD,
     foreshortening,
-    initialize_principal_lines,
     principal_lines,
     principal_point_from_lines,
 )
 from .results import CalibrationResult, result_from_bundle
 from .wide_init import initialize_wide_camera
-from .zhang_iac import zhang_intrinsics
 
 __all__ = [
     "calibrate",
@@ -407,43 +406,65 @@ def calibrate(
         held = {n: lens.neutral_values.get(n, 0.0) for n in lens.distortion_names if n not in dist_terms}
         p0, R0, t0 = initialize_wide_camera(lens, obj, img, mask, obs.image_size, centre if fix_principal_point
                                             else None, initial_camera, held | start, init_rec)
-    elif initial_camera is not None:
-        p0 = express_in(initial_camera, model_name, strict=False).params.copy()
-        K0 = lens.K_from_params(p0)
-        R0, t0 = poses_from_homographies(K0, H)
-        init_rec["method"] = "given"
+        starts = [Start(init_rec["method"], p0, R0, t0, {})]
     else:
-        p0, R0, t0 = _initialise(init, lens, H, obj, mask, names, obs.image_size, centre, skew, fix_aspect,
-                                 fix_principal_point, init_rec)
-    if fix_aspect and initial_camera is None and p0[0] != p0[1]:
-        p0[1] = p0[0]
-    for n, v in start.items():
-        p0[lens.index(n)] = v
-    init_rec["params"] = p0.tolist()
+        starts = _starts(init, lens, H, obj, mask, names, obs.image_size, centre, skew, fix_aspect,
+                         fix_principal_point, initial_camera, start, fix, init_rec)
+    for s in starts:
+        if fix_aspect and s.label != "given" and s.p0[0] != s.p0[1]:
+            s.p0[1] = s.p0[0]
 
-    cb = camera_block(lens, p0, dist_terms, skew=skew, fix_aspect=fix_aspect,
+    cb = camera_block(lens, starts[0].p0, dist_terms, skew=skew, fix_aspect=fix_aspect,
                       fix_principal_point=fix_principal_point, fix=fix)
     free, ties = cb.free, cb.ties
     V = len(obs)
-    state = BundleState([cb.apply_ties(p0.copy())], np.eye(3)[None], np.zeros((1, 3)), R0, t0, np.zeros((0, 3)))
     problem = BundleProblem([cb], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj, loss=lossf)
     opts = LMOptions(max_iterations=max_iterations)
+    labels = problem.param_labels(["camera"])
     fs_all = None if wide else foreshortening(H, obj, mask)  # (the fronto-parallel diagnosis needs homographies)
-    try:
-        sol = solve_bundle(problem, state, options=opts, param_labels=problem.param_labels(["camera"]))
-    except ConvergenceError as exc:  # singular normal equations: degenerate views?
-        raise _fronto_parallel_error(fs_all, names, exc.message) or exc from None
-    _require_converged(sol, max_iterations, fs_all=fs_all, names=names)
-    fixed_views: list[str] = []
-    for _round in range(3):  # a fixed pose changes the intrinsics, which may free further views
-        flipped = _unstick_mirrored_poses(problem, sol, obj, mask)
-        if not flipped:
-            break
-        fixed_views += [names[i] for i in flipped]
-        sol = solve_bundle(problem, sol.state, options=opts, param_labels=problem.param_labels(["camera"]))
+
+    def state_of(x):
+        if isinstance(x, BundleSolution):
+            return x.state
+        return BundleState([cb.apply_ties(x.p0.copy())], np.eye(3)[None], np.zeros((1, 3)), x.R0.copy(),
+                           x.t0.copy(), np.zeros((0, 3)))
+
+    def solve(x, iterations):
+        return solve_bundle(problem, state_of(x), options=LMOptions(max_iterations=iterations or max_iterations),
+                            raise_on_singular=False, param_labels=labels)
+
+    flips: dict[int, list[str]] = {}
+
+    def finish(sol):
+        fixed_views: list[str] = []
+        for _round in range(3):  # a fixed pose changes the intrinsics, which may free further views
+            if not (sol.lm.converged and sol.rank_ok):
+                break
+            flipped = _unstick_mirrored_poses(problem, sol, obj, mask)
+            if not flipped:
+                break
+            fixed_views += [names[i] for i in flipped]
+            sol = solve(sol, None)
+        flips[id(sol)] = fixed_views
+        return sol
+
+    sol, won, rows = best_start(starts, solve, finish, lambda x: problem.cost(x.state), obs.image_size)
+    if sol is None:  # no start gave a usable solution: the first one's error, as one bundle reports it
+        try:
+            sol = solve_bundle(problem, state_of(starts[0]), options=opts, param_labels=labels)
+        except ConvergenceError as exc:  # singular normal equations: degenerate views?
+            raise _fronto_parallel_error(fs_all, names, exc.message) or exc from None
+        _require_converged(sol, max_iterations, fs_all=fs_all, names=names)
+        sol = finish(sol)
         _require_converged(sol, max_iterations)
-    if fixed_views:
-        init_rec["mirrored_poses_fixed"] = fixed_views
+        won = starts[0]
+    init_rec.update(won.rec)
+    init_rec["params"] = won.p0.tolist()
+    if len(starts) > 1 or not wide:
+        init_rec["start"] = won.label
+        init_rec["starts"] = rows
+    if flips.get(id(sol)):
+        init_rec["mirrored_poses_fixed"] = flips[id(sol)]
     rigorous = None
     if refine_board is not None:
         sz = refine_board if board_sigma_z is None else board_sigma_z
@@ -488,115 +509,54 @@ def calibrate(
     ), hfit)
 
 
-def _plausible(f: float, pp, image_size) -> bool:
-    """Initial values worth starting from: f > 0 and the principal point within the image +/- 50 %."""
-    W, H = image_size
-    return bool(f > 0 and -0.5 * W <= pp[0] <= 1.5 * W and -0.5 * H <= pp[1] <= 1.5 * H)
+#: Parameters a ``start`` value turns into a start of its own (the poses follow from them).
+_INTRINSIC_NAMES = ("fx", "fy", "cx", "cy", "skew")
 
 
-def focal_by_search(H, pp, image_size) -> float:
-    """Focal length (px) minimising the non-orthonormality of ``K^-1 H`` over all views.
+def _starts(init, lens, H, obj, mask, names, image_size, centre, skew, fix_aspect, fix_pp, initial_camera,
+            start, fix, rec) -> list[Start]:
+    """The starts of the bundle in order of preference (:mod:`planecal.solvers.multistart`).
 
-    The last-resort start for weak perspective and strong distortion, where the closed forms
-    (eqs. 11/12, Zhang's IAC) have no positive solution: for ``K = [[f, 0, u0], [0, f, v0]]``
-    the first two columns of ``K^-1 H`` must be orthogonal and of equal length; the mean of
-    ``cos^2`` of their angle plus their squared relative length difference is minimised over a
-    geometric grid of f from 0.2 to 5 image widths, then refined by golden-section search.
-    """
-    H = np.asarray(H, dtype=np.float64)
-    W, Hh = image_size
-
-    def score(f):
-        Kinv = np.array([[1.0 / f, 0.0, -pp[0] / f], [0.0, 1.0 / f, -pp[1] / f], [0.0, 0.0, 1.0]])
-        M = Kinv @ H
-        a, b = M[:, :, 0], M[:, :, 1]
-        na, nb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
-        cos = np.sum(a * b, 1) / (na * nb)
-        rel = (na - nb) / (na + nb)
-        return float(np.mean(cos * cos + rel * rel))
-
-    base = float(max(W, Hh))
-    grid = base * np.geomspace(0.2, 5.0, 61)
-    vals = [score(f) for f in grid]
-    k = int(np.argmin(vals))
-    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
-    g = (np.sqrt(5.0) - 1.0) / 2.0
-    a, b = np.log(lo), np.log(hi)
-    for _ in range(40):  # golden section in log f
-        c, d = b - g * (b - a), a + g * (b - a)
-        if score(np.exp(c)) < score(np.exp(d)):
-            b = d
-        else:
-            a = c
-    return float(np.exp(0.5 * (a + b)))
-
-
-def _initialise(init, lens, H, obj, mask, names, image_size, centre, skew, fix_aspect, fix_pp, rec):
-    """Closed-form initial intrinsics and poses, with a fallback chain.
-
-    ``principal-lines`` (the paper) -> the same with the principal point at the image centre
-    (eq. 11/12 only; the choice OpenCV always makes) -> Zhang's IAC -> a 1-D search for f at the
-    centre (:func:`focal_by_search`); ``zhang`` -> principal lines -> centre -> search. Weak
-    perspective (nearly fronto-parallel views) and strong distortion can make one closed form
-    fail or give implausible values; a fallback is recorded in ``rec["fallback"]``. Critical
-    motion sequences are detected before and are not "fallen back" from.
+    The user's first: ``initial_camera`` (``"given"``), or the values of ``start`` that name
+    intrinsics (``"start"``, the other values from the first closed form); then every closed form
+    that succeeds. ``start`` values of distortion terms, and of intrinsics named in ``fix``, are
+    set in every start. When ``init``'s own closed form fails, ``rec["fallback"]`` names the first
+    that succeeded and ``rec["fallback_reason"]`` why the others failed; when none succeeds and
+    the user gave no start, :class:`DegenerateGeometryError`. Critical motion sequences are
+    detected before and are not "fallen back" from.
     """
     from .._errors import DegenerateGeometryError
 
-    def by_lines(fixed):
-        pl = initialize_principal_lines(H, obj, mask, names, fixed_pp=fixed)
-        if not _plausible(pl.f, pl.pp, image_size):
-            raise DegenerateGeometryError(
-                f"principal lines give implausible initial values (f = {pl.f:.1f}, pp = {pl.pp.round(1).tolist()})"
-            )
-        p0 = lens.default_params(pl.f, pl.f, pl.pp[0], pl.pp[1])
-        rec.update(f=pl.f, pp=pl.pp.tolist(), s_min=pl.s_min, lines_used=[n for n, u in zip(names, pl.used) if u])
-        return p0, pl.R, pl.t
-
-    def by_zhang():
-        K0 = zhang_intrinsics(H, image_size, skew=skew, fix_aspect=fix_aspect)
-        if fix_pp:
-            K0[0, 2], K0[1, 2] = centre
-        if not _plausible(min(K0[0, 0], K0[1, 1]), K0[:2, 2], image_size):
-            raise DegenerateGeometryError(f"Zhang's closed form gives implausible intrinsics {K0.round(1).tolist()}")
-        p0 = lens.default_params(K0[0, 0], K0[1, 1], K0[0, 2], K0[1, 2])
-        if skew:
-            p0[4] = K0[0, 1]
-        R0, t0 = poses_from_homographies(lens.K_from_params(p0), H)
-        rec.update(K=K0.tolist())
-        return p0, R0, t0
-
-    def by_search():
-        f = focal_by_search(H, centre, image_size)
-        p0 = lens.default_params(f, f, centre[0], centre[1])
-        R0, t0 = poses_from_homographies(lens.K_from_params(p0), H)
-        rec.update(f=f, pp=list(centre))
-        return p0, R0, t0
-
-    search = ("focal length by a 1-D search, principal point at the image centre", by_search)
-    steps = {
-        "principal-lines": [("principal-lines", lambda: by_lines(centre if fix_pp else None)),
-                            ("principal point at the image centre", lambda: by_lines(centre)),
-                            ("zhang", by_zhang), search],
-        "zhang": [("zhang", by_zhang),
-                  ("principal-lines", lambda: by_lines(centre if fix_pp else None)),
-                  ("principal point at the image centre", lambda: by_lines(centre)), search],
-    }[init]
-    errors = []
-    for label, fn in steps:
-        try:
-            out = fn()
-        except DegenerateGeometryError as exc:
-            errors.append(f"{label}: {exc.message}")
-            continue
-        if errors:
-            rec["fallback"] = label
-            rec["fallback_reason"] = "; ".join(errors)
-        return out
-    raise DegenerateGeometryError(
-        "no closed-form initialisation succeeded (" + "; ".join(errors) + ")",
-        hint="use views with more perspective (tilt the board 20-45 degrees in varied directions)",
-    )
+    closed, errors = closed_form_starts(init, lens, H, obj, mask, names, image_size, centre, skew=skew,
+                                        fix_aspect=fix_aspect, fix_pp=fix_pp)
+    everywhere = {n: v for n, v in start.items() if n not in _INTRINSIC_NAMES or n in fix}
+    own = {n: v for n, v in start.items() if n not in everywhere}
+    for s in closed:
+        for n, v in everywhere.items():
+            s.p0[lens.index(n)] = v
+    user = []
+    if initial_camera is not None:
+        p0 = express_in(initial_camera, lens.name, strict=False).params.copy()
+        p0[[lens.index(n) for n in start]] = list(start.values())
+        user.append(Start("given", p0, *poses_from_homographies(lens.K_from_params(p0), H)))
+        rec["method"] = "given"
+    elif own:
+        if not closed:
+            p0 = lens.default_params(1.0, 1.0, centre[0], centre[1])
+            p0[:2] = own.get("fx", own.get("fy", focal_by_search(H, centre, image_size)))
+        else:
+            p0 = closed[0].p0.copy()
+        p0[[lens.index(n) for n in own]] = list(own.values())
+        user.append(Start("start", p0, *poses_from_homographies(lens.K_from_params(p0), H)))
+    if not closed and not user:
+        raise DegenerateGeometryError(
+            "no closed-form initialisation succeeded (" + "; ".join(errors) + ")",
+            hint="use views with more perspective (tilt the board 20-45 degrees in varied directions)",
+        )
+    if closed and closed[0].label != init:
+        rec["fallback"] = closed[0].label
+        rec["fallback_reason"] = "; ".join(errors)
+    return user + closed
 
 
 def mirrored_pose(R: np.ndarray, t: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -616,13 +576,25 @@ def mirrored_pose(R: np.ndarray, t: np.ndarray, centre: np.ndarray) -> tuple[np.
     return R2, t2
 
 
+#: A view whose RMS exceeds this factor times the median view RMS has its mirrored pose tried
+#: (besides the views whose mirrored pose starts no worse): the RMS of a view of n points scatters
+#: by about 1/sqrt(4 n) relative, so 1.25 flags a few per cent of sound views of a small board
+#: (each costs a pose-only fit) and every view stuck with a misfit of a quarter of the noise.
+UNSTICK_RMS_FACTOR = 1.25
+#: Up to this many views every view's mirrored pose is tried: a view of few points stuck in its
+#: mirrored minimum may fit only a few per cent worse than the truth, below any RMS threshold,
+#: and a pose-only fit of 100 small views costs a few milliseconds.
+UNSTICK_ALL_VIEWS = 100
+
+
 def _unstick_mirrored_poses(problem: BundleProblem, sol: BundleSolution, obj, mask) -> list[int]:
     """Move views out of the mirrored planar solution.
 
     A pose started on the wrong side of the two-fold planar ambiguity is a local minimum
     that the bundle cannot leave (its residual may be only 1.5-3x the others'). Every view's
     mirrored pose is evaluated once with the current intrinsics; where it starts no worse than
-    1.1x the view's current RMS (or the view is far above the median), it is optimised with
+    1.1x the view's current RMS (or the view's RMS is above :data:`UNSTICK_RMS_FACTOR` times the
+    median, or there are at most :data:`UNSTICK_ALL_VIEWS` views), it is optimised with
     the intrinsics fixed and kept if it fits better. Returns the indices of the views changed.
     """
     st = sol.state
@@ -637,7 +609,8 @@ def _unstick_mirrored_poses(problem: BundleProblem, sol: BundleSolution, obj, ma
     R2, t2 = mirrored_pose(st.R_f, st.t_f, centre)
     start = view_rms(problem.residuals(BundleState(st.params, st.R_c, st.t_c, R2, t2, st.board)))
     with np.errstate(invalid="ignore"):
-        cand = np.flatnonzero((start < 1.1 * rms) | (rms > 3.0 * max(float(np.median(rms)), 1e-12)))
+        cand = np.flatnonzero((start < 1.1 * rms) | (rms > UNSTICK_RMS_FACTOR * max(float(np.median(rms)), 1e-12))
+                              | (len(rms) <= UNSTICK_ALL_VIEWS))
     if not len(cand):
         return []
     cb = problem.cameras[0]
