@@ -5,10 +5,10 @@ tilt -- the closed forms disagree and the bundle's cost has several minima: one 
 at fx = 430 px where another reaches 860 px with a lower cost. :func:`closed_form_starts` builds
 every start planecal knows (the paper's principal lines, the same with the principal point at
 the image centre, Zhang's IAC, the principal point at the centre with the focal length from a
-1-D search, and the user's); :func:`best_start` screens them with a few iterations of the
-bundle, refines the promising ones fully and keeps the lowest cost. Starts whose intrinsics
-agree within :data:`SAME_START_F` / :data:`SAME_START_PP` are one start (they lie in one basin),
-so well-conditioned data cost one bundle as before.
+1-D search, and the user's); :func:`best_start` refines the first, skips the starts that lie in
+the basin of the best solution so far (:data:`BASIN_F`, :data:`BASIN_PP`), screens the others
+with a few iterations of the bundle, refines the promising ones fully and keeps the lowest cost.
+On well-conditioned data every start lies in the first one's basin: one bundle, as before.
 """
 
 from __future__ import annotations
@@ -24,16 +24,16 @@ from .principal_lines import initialize_principal_lines
 from .zhang_iac import zhang_intrinsics
 
 __all__ = ["Start", "closed_form_starts", "best_start", "focal_by_search", "SCREEN_ITERATIONS",
-           "PROMISING_FACTOR", "SAME_START_F", "SAME_START_PP", "SEARCH_LABEL", "CENTRE_LABEL"]
+           "PROMISING_FACTOR", "BASIN_F", "BASIN_PP", "SEARCH_LABEL", "CENTRE_LABEL"]
 
 #: LM iterations of the screening of a start (the bundle converges in 5-20 from a good start).
 SCREEN_ITERATIONS = 6
 #: A screened start is refined fully when its cost is at most this factor times the best screened cost.
 PROMISING_FACTOR = 3.0
-#: Two starts are one when their focal lengths differ by less than this fraction ...
-SAME_START_F = 0.03
-#: ... and their principal points by less than this fraction of the larger image side.
-SAME_START_PP = 0.03
+#: A start lies in the basin of a solution when its focal lengths differ by less than this fraction ...
+BASIN_F = 0.25
+#: ... and its principal point by less than this fraction of the larger image side.
+BASIN_PP = 0.12
 #: Relative cost difference below which two refined starts reached the same optimum (the earlier wins).
 SAME_COST = 1e-6
 SEARCH_LABEL = "focal length by a 1-D search, principal point at the image centre"
@@ -43,19 +43,61 @@ CENTRE_LABEL = "principal point at the image centre"
 @dataclass
 class Start:
     """One start of the bundle: intrinsics ``p0`` (model parameter vector), per-view poses
-    ``R0`` (V, 3, 3), ``t0`` (V, 3) (``cam_from_board``) and the record of how it was found."""
+    ``R0`` (V, 3, 3), ``t0`` (V, 3) (``cam_from_board``) and the record of how it was found.
+
+    A start may be built lazily: ``complete() -> (p0, R0, t0, rec)`` then gives the final values
+    (``p0`` is a cheap estimate until then, enough to tell whether the start lies in the basin
+    of a solution already found); :meth:`ready` calls it once, then ``fixup`` (:meth:`adjust`).
+    """
 
     label: str
     p0: np.ndarray
-    R0: np.ndarray
-    t0: np.ndarray
+    R0: np.ndarray | None = None
+    t0: np.ndarray | None = None
     rec: dict = field(default_factory=dict)
+    complete: Callable | None = None
+    fixup: Callable | None = None
+
+    def adjust(self, fixup: Callable) -> None:
+        """Apply ``fixup(p0) -> p0`` (e.g. the user's start values) now and after :meth:`ready`."""
+        self.fixup = fixup
+        self.p0 = fixup(self.p0)
+
+    def ready(self) -> Start:
+        if self.complete is not None:
+            p0, self.R0, self.t0, extra = self.complete()
+            self.p0 = p0 if self.fixup is None else self.fixup(p0)
+            self.rec.update(extra)
+            self.complete = None
+        return self
 
 
 def _plausible(f: float, pp, image_size) -> bool:
     """Initial values worth starting from: f > 0 and the principal point within the image +/- 50 %."""
     W, H = image_size
     return bool(f > 0 and -0.5 * W <= pp[0] <= 1.5 * W and -0.5 * H <= pp[1] <= 1.5 * H)
+
+
+def _orthonormality(H: np.ndarray, pp, f: np.ndarray) -> np.ndarray:
+    """Mean over the views of ``cos^2`` of the angle between the first two columns of ``K^-1 H``
+    plus their squared relative length difference, for each focal length of ``f`` (G,)."""
+    f = np.asarray(f, dtype=np.float64).reshape(-1)
+    Kinv = np.zeros((len(f), 3, 3))
+    Kinv[:, 0, 0] = Kinv[:, 1, 1] = 1.0 / f
+    Kinv[:, 0, 2], Kinv[:, 1, 2], Kinv[:, 2, 2] = -pp[0] / f, -pp[1] / f, 1.0
+    M = np.matmul(Kinv[:, None], H[None])  # (G, V, 3, 3)
+    a, b = M[..., 0], M[..., 1]
+    na, nb = np.linalg.norm(a, axis=-1), np.linalg.norm(b, axis=-1)
+    cos = np.sum(a * b, -1) / (na * nb)
+    rel = (na - nb) / (na + nb)
+    return np.mean(cos * cos + rel * rel, axis=-1)
+
+
+def _focal_grid(H, pp, image_size) -> tuple[float, float, float]:
+    """The best focal length of a geometric grid of 61 from 0.2 to 5 image widths, and its neighbours."""
+    grid = float(max(image_size)) * np.geomspace(0.2, 5.0, 61)
+    k = int(np.argmin(_orthonormality(H, pp, grid)))
+    return grid[k], grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
 
 
 def focal_by_search(H, pp, image_size) -> float:
@@ -68,27 +110,13 @@ def focal_by_search(H, pp, image_size) -> float:
     from 0.2 to 5 image widths, then refined by golden-section search.
     """
     H = np.asarray(H, dtype=np.float64)
-    W, Hh = image_size
-
-    def score(f):
-        Kinv = np.array([[1.0 / f, 0.0, -pp[0] / f], [0.0, 1.0 / f, -pp[1] / f], [0.0, 0.0, 1.0]])
-        M = Kinv @ H
-        a, b = M[:, :, 0], M[:, :, 1]
-        na, nb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
-        cos = np.sum(a * b, 1) / (na * nb)
-        rel = (na - nb) / (na + nb)
-        return float(np.mean(cos * cos + rel * rel))
-
-    base = float(max(W, Hh))
-    grid = base * np.geomspace(0.2, 5.0, 61)
-    vals = [score(f) for f in grid]
-    k = int(np.argmin(vals))
-    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    _, lo, hi = _focal_grid(H, pp, image_size)
     g = (np.sqrt(5.0) - 1.0) / 2.0
     a, b = np.log(lo), np.log(hi)
     for _ in range(40):  # golden section in log f
         c, d = b - g * (b - a), a + g * (b - a)
-        if score(np.exp(c)) < score(np.exp(d)):
+        sc, sd = _orthonormality(H, pp, np.exp([c, d]))
+        if sc < sd:
             b = d
         else:
             a = c
@@ -124,14 +152,19 @@ def closed_form_starts(init, lens, H, obj, mask, names, image_size, centre, *, s
         p0 = lens.default_params(K0[0, 0], K0[1, 1], K0[0, 2], K0[1, 2])
         if skew:
             p0[4] = K0[0, 1]
-        R0, t0 = poses_from_homographies(lens.K_from_params(p0), H)
-        return p0, R0, t0, dict(K=K0.tolist())
+        return p0, None, None, dict(K=K0.tolist())
 
-    def by_search():
+    def by_search():  # the grid's focal length tells the basin; the golden section only if it is tried
+        f = _focal_grid(np.asarray(H, dtype=np.float64), centre, image_size)[0]
+        return lens.default_params(f, f, centre[0], centre[1]), None, None, {}
+
+    def search_complete():
         f = focal_by_search(H, centre, image_size)
         p0 = lens.default_params(f, f, centre[0], centre[1])
-        R0, t0 = poses_from_homographies(lens.K_from_params(p0), H)
-        return p0, R0, t0, dict(f=f, pp=list(centre))
+        return (p0, *poses_from_homographies(lens.K_from_params(p0), H), dict(f=f, pp=list(centre)))
+
+    def poses_of(p0):
+        return lambda: (p0, *poses_from_homographies(lens.K_from_params(p0), H), {})
 
     lines = [("principal-lines", lambda: by_lines(centre if fix_pp else None))]
     if not fix_pp:
@@ -145,45 +178,40 @@ def closed_form_starts(init, lens, H, obj, mask, names, image_size, centre, *, s
         except DegenerateGeometryError as exc:
             errors.append(f"{label}: {exc.message}")
             continue
-        starts.append(Start(label, p0, R0, t0, rec))
+        complete = search_complete if label == SEARCH_LABEL else None if R0 is not None else poses_of(p0)
+        starts.append(Start(label, p0, R0, t0, rec, complete))
     return starts, errors
 
 
-def _same(a: np.ndarray, b: np.ndarray, size: float) -> bool:
-    """Two starts' intrinsics (fx fy cx cy first) within :data:`SAME_START_F` / :data:`SAME_START_PP`."""
-    return bool(np.all(np.abs(a[:2] - b[:2]) <= SAME_START_F * np.abs(b[:2]))
-                and np.all(np.abs(a[2:4] - b[2:4]) <= SAME_START_PP * size))
-
-
-def distinct(starts: list[Start], image_size) -> tuple[list[Start], dict[str, str]]:
-    """The starts that differ from every earlier one, and which start each dropped one repeats."""
-    size = float(max(image_size))
-    kept: list[Start] = []
-    same: dict[str, str] = {}
-    for s in starts:
-        twin = next((k for k in kept if _same(s.p0, k.p0, size)), None)
-        if twin is None:
-            kept.append(s)
-        else:
-            same[s.label] = twin.label
-    return kept, same
+def _near(p: np.ndarray, q: np.ndarray, size: float) -> bool:
+    """Start intrinsics ``p`` in the basin of the solution ``q`` (fx fy cx cy first): focal lengths
+    within :data:`BASIN_F` and principal points within :data:`BASIN_PP` of the larger image side."""
+    return bool(np.all(np.abs(p[:2] - q[:2]) <= BASIN_F * np.abs(q[:2]))
+                and np.all(np.abs(p[2:4] - q[2:4]) <= BASIN_PP * size))
 
 
 def best_start(starts: list[Start], solve: Callable, finish: Callable, cost: Callable,
                image_size) -> tuple[object, Start, list[dict]]:
     """Refine the starts and return the solution of the lowest cost, its start and a row per start.
 
+    The first start is refined fully (the one bundle of well-conditioned data). Each further
+    start is skipped when its intrinsics lie in the basin of the best solution so far
+    (:func:`_near`: the closed forms of good data, biased by the lens distortion, scatter by
+    up to 20 % about the optimum and all lead there); otherwise it is screened with
+    :data:`SCREEN_ITERATIONS` iterations and refined fully when its cost is then at most
+    :data:`PROMISING_FACTOR` times the best cost; a refined start wins with a cost lower by more
+    than :data:`SAME_COST` relative.
+
     Parameters
     ----------
     starts
-        In order of preference (a later start wins only with a cost lower by more than
-        :data:`SAME_COST` relative).
+        In order of preference.
     solve
         ``solve(start_or_solution, max_iterations | None) -> BundleSolution`` (None: the full
         limit); it must not raise on singular normal equations (``raise_on_singular=False``).
     finish
         ``finish(solution) -> solution``: the post-processing of a fully refined start (the
-        mirrored-pose check); may raise :class:`~planecal._errors.PlanecalError`.
+        mirrored-pose check).
     cost
         ``cost(solution) -> float`` (the loss the bundle minimises).
 
@@ -191,45 +219,41 @@ def best_start(starts: list[Start], solve: Callable, finish: Callable, cost: Cal
     -------
     (solution, start, rows)
         ``rows``: per start its label, initial ``fx fy cx cy``, screened and final cost, RMS and
-        status (``won``, ``refined``, ``screened out``, ``same as <label>``, ``failed: ...``).
-        The solution is None when no start converged to a usable solution (the caller then
-        re-runs the first start to raise its error).
+        status (``won``, ``refined``, ``screened out``, ``in the basin of <label>``,
+        ``failed: ...``). The solution is None when no start converged to a usable solution (the
+        caller then re-runs the first start to raise its error).
     """
-    kept, same = distinct(starts, image_size)
+    size = float(max(image_size))
     rows = {s.label: {"start": s.label, "intrinsics": [float(v) for v in s.p0[:4]]} for s in starts}
-    for lab, twin in same.items():
-        rows[lab]["status"] = f"same as {twin}"
 
     def usable(sol) -> bool:
         p = sol.state.params[0]
         return bool(np.isfinite(cost(sol)) and p[0] > 0 and p[1] > 0)
 
-    screened: list[tuple[Start, object, float]] = []
-    if len(kept) == 1:
-        screened = [(kept[0], kept[0], 0.0)]
-    else:
-        for s in kept:
-            try:
-                sol = solve(s, SCREEN_ITERATIONS)
-            except (PlanecalError, np.linalg.LinAlgError) as exc:  # (a start that diverges to inf/NaN)
-                rows[s.label]["status"] = f"failed: {getattr(exc, 'message', 'diverged')}"
-                continue
-            c = cost(sol) if usable(sol) else np.inf
-            rows[s.label]["screen_cost"] = float(c)
-            if np.isfinite(c):
-                screened.append((s, sol, c))
-            else:
-                rows[s.label]["status"] = "failed: no finite cost with positive focal lengths"
-    best_screen = min((c for _, _, c in screened), default=np.inf)
-    results: list[tuple[Start, object, float]] = []
-    for s, sol, c in screened:
-        if c > PROMISING_FACTOR * best_screen:
-            rows[s.label]["status"] = "screened out"
+    def fail(s, exc):
+        rows[s.label]["status"] = f"failed: {getattr(exc, 'message', 'diverged')}"
+
+    best: tuple[Start, object, float] | None = None
+    for s in starts:
+        if best is not None and _near(s.p0, best[1].state.params[0], size):
+            rows[s.label]["status"] = f"in the basin of {best[0].label}"
             continue
+        x = s.ready()
+        if best is not None:
+            try:
+                x = solve(s, SCREEN_ITERATIONS)
+            except (PlanecalError, np.linalg.LinAlgError) as exc:  # (a start that diverges to inf/NaN)
+                fail(s, exc)
+                continue
+            c = cost(x) if usable(x) else np.inf
+            rows[s.label]["screen_cost"] = float(c)
+            if not c <= PROMISING_FACTOR * best[2]:
+                rows[s.label]["status"] = "screened out"
+                continue
         try:
-            sol = finish(solve(sol, None))
+            sol = finish(solve(x, None))
         except (PlanecalError, np.linalg.LinAlgError) as exc:
-            rows[s.label]["status"] = f"failed: {getattr(exc, 'message', 'diverged')}"
+            fail(s, exc)
             continue
         ok = sol.lm.converged and sol.rank_ok and usable(sol)
         c = cost(sol) if ok else np.inf
@@ -239,12 +263,9 @@ def best_start(starts: list[Start], solve: Callable, finish: Callable, cost: Cal
                                                     else sol.lm.stop_reason)
             continue
         rows[s.label]["status"] = "refined"
-        results.append((s, sol, c))
-    if not results:
-        return None, kept[0], [rows[s.label] for s in starts]
-    win = results[0]
-    for r in results[1:]:
-        if r[2] < win[2] * (1.0 - SAME_COST):
-            win = r
-    rows[win[0].label]["status"] = "won"
-    return win[1], win[0], [rows[s.label] for s in starts]
+        if best is None or c < best[2] * (1.0 - SAME_COST):
+            best = (s, sol, c)
+    if best is None:
+        return None, starts[0], [rows[s.label] for s in starts]
+    rows[best[0].label]["status"] = "won"
+    return best[1], best[0], [rows[s.label] for s in starts]

@@ -410,9 +410,11 @@ def calibrate(
     else:
         starts = _starts(init, lens, H, obj, mask, names, obs.image_size, centre, skew, fix_aspect,
                          fix_principal_point, initial_camera, start, fix, init_rec)
-    for s in starts:
-        if fix_aspect and s.label != "given" and s.p0[0] != s.p0[1]:
-            s.p0[1] = s.p0[0]
+    if wide:
+        if fix_aspect and initial_camera is None and p0[0] != p0[1]:
+            p0[1] = p0[0]
+        for n, v in start.items():
+            p0[lens.index(n)] = v
 
     cb = camera_block(lens, starts[0].p0, dist_terms, skew=skew, fix_aspect=fix_aspect,
                       fix_principal_point=fix_principal_point, fix=fix)
@@ -451,7 +453,7 @@ def calibrate(
     sol, won, rows = best_start(starts, solve, finish, lambda x: problem.cost(x.state), obs.image_size)
     if sol is None:  # no start gave a usable solution: the first one's error, as one bundle reports it
         try:
-            sol = solve_bundle(problem, state_of(starts[0]), options=opts, param_labels=labels)
+            sol = solve_bundle(problem, state_of(starts[0].ready()), options=opts, param_labels=labels)
         except ConvergenceError as exc:  # singular normal equations: degenerate views?
             raise _fronto_parallel_error(fs_all, names, exc.message) or exc from None
         _require_converged(sol, max_iterations, fs_all=fs_all, names=names)
@@ -531,9 +533,16 @@ def _starts(init, lens, H, obj, mask, names, image_size, centre, skew, fix_aspec
                                         fix_aspect=fix_aspect, fix_pp=fix_pp)
     everywhere = {n: v for n, v in start.items() if n not in _INTRINSIC_NAMES or n in fix}
     own = {n: v for n, v in start.items() if n not in everywhere}
-    for s in closed:
+    def fixup(p0):
+        p0 = p0.copy()
         for n, v in everywhere.items():
-            s.p0[lens.index(n)] = v
+            p0[lens.index(n)] = v
+        if fix_aspect:
+            p0[1] = p0[0]
+        return p0
+
+    for s in closed:
+        s.adjust(fixup)
     user = []
     if initial_camera is not None:
         p0 = express_in(initial_camera, lens.name, strict=False).params.copy()
@@ -545,8 +554,10 @@ def _starts(init, lens, H, obj, mask, names, image_size, centre, skew, fix_aspec
             p0 = lens.default_params(1.0, 1.0, centre[0], centre[1])
             p0[:2] = own.get("fx", own.get("fy", focal_by_search(H, centre, image_size)))
         else:
-            p0 = closed[0].p0.copy()
+            p0 = closed[0].ready().p0.copy()
         p0[[lens.index(n) for n in own]] = list(own.values())
+        if fix_aspect and "fy" not in own:
+            p0[1] = p0[0]
         user.append(Start("start", p0, *poses_from_homographies(lens.K_from_params(p0), H)))
     if not closed and not user:
         raise DegenerateGeometryError(
@@ -576,15 +587,10 @@ def mirrored_pose(R: np.ndarray, t: np.ndarray, centre: np.ndarray) -> tuple[np.
     return R2, t2
 
 
-#: A view whose RMS exceeds this factor times the median view RMS has its mirrored pose tried
-#: (besides the views whose mirrored pose starts no worse): the RMS of a view of n points scatters
-#: by about 1/sqrt(4 n) relative, so 1.25 flags a few per cent of sound views of a small board
-#: (each costs a pose-only fit) and every view stuck with a misfit of a quarter of the noise.
-UNSTICK_RMS_FACTOR = 1.25
-#: Up to this many views every view's mirrored pose is tried: a view of few points stuck in its
-#: mirrored minimum may fit only a few per cent worse than the truth, below any RMS threshold,
-#: and a pose-only fit of 100 small views costs a few milliseconds.
-UNSTICK_ALL_VIEWS = 100
+#: A view's mirrored pose is tried when, with the current intrinsics, it starts at most this factor
+#: times the view's RMS: the mirrored start of a sound view is 3x or more (measured on good data;
+#: docs/weak_data.md), of a view of few points stuck in its mirrored minimum 1.2-1.5x.
+MIRROR_START_FACTOR = 2.0
 
 
 def _unstick_mirrored_poses(problem: BundleProblem, sol: BundleSolution, obj, mask) -> list[int]:
@@ -593,8 +599,8 @@ def _unstick_mirrored_poses(problem: BundleProblem, sol: BundleSolution, obj, ma
     A pose started on the wrong side of the two-fold planar ambiguity is a local minimum
     that the bundle cannot leave (its residual may be only 1.5-3x the others'). Every view's
     mirrored pose is evaluated once with the current intrinsics; where it starts no worse than
-    1.1x the view's current RMS (or the view's RMS is above :data:`UNSTICK_RMS_FACTOR` times the
-    median, or there are at most :data:`UNSTICK_ALL_VIEWS` views), it is optimised with
+    :data:`MIRROR_START_FACTOR` times the view's current RMS (or the view is far above the
+    median), it is optimised with
     the intrinsics fixed and kept if it fits better. Returns the indices of the views changed.
     """
     st = sol.state
@@ -609,8 +615,7 @@ def _unstick_mirrored_poses(problem: BundleProblem, sol: BundleSolution, obj, ma
     R2, t2 = mirrored_pose(st.R_f, st.t_f, centre)
     start = view_rms(problem.residuals(BundleState(st.params, st.R_c, st.t_c, R2, t2, st.board)))
     with np.errstate(invalid="ignore"):
-        cand = np.flatnonzero((start < 1.1 * rms) | (rms > UNSTICK_RMS_FACTOR * max(float(np.median(rms)), 1e-12))
-                              | (len(rms) <= UNSTICK_ALL_VIEWS))
+        cand = np.flatnonzero((start < MIRROR_START_FACTOR * rms) | (rms > 3.0 * max(float(np.median(rms)), 1e-12)))
     if not len(cand):
         return []
     cb = problem.cameras[0]
