@@ -18,6 +18,7 @@ from ..models.photogrammetric import to_paper_frame
 from ..observations import FORMAT as OBSERVATIONS_FORMAT
 from ..observations import VERSION as OBSERVATIONS_VERSION
 from ..observations import Observations
+from .observability import FOCAL_REL_STD, board_fraction, findings
 
 __all__ = ["CalibrationResult", "CAMERA_FORMAT", "RESULT_VERSION", "embedded_observations", "nan_to_none",
            "quality_warnings", "result_from_bundle", "write_result_json"]
@@ -31,7 +32,7 @@ DETECTOR_NOISE_PX = 0.5
 RMS_WARNING_FACTOR = 10.0
 """A reprojection RMS above ``RMS_WARNING_FACTOR * DETECTOR_NOISE_PX`` (5 px) is not detector noise:
 wrong detections or correspondences, a wrong target size, or a lens model that does not fit."""
-FOCAL_REL_STD_WARNING = 0.05
+FOCAL_REL_STD_WARNING = FOCAL_REL_STD
 """A focal length whose standard deviation exceeds 5 % of it is not determined by the views (a
 good calibration gives 0.1-1 %); the value may be many sigma from the truth."""
 ASPECT_RANGE = (0.5, 2.0)
@@ -39,7 +40,8 @@ ASPECT_RANGE = (0.5, 2.0)
 
 
 def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where: str = "",
-                     points: np.ndarray | None = None) -> list[str]:
+                     points: np.ndarray | None = None, covariance: np.ndarray | None = None,
+                     free_names: list[str] | None = None, board_fraction: float | None = None) -> list[str]:
     """Warnings about a calibration that converged but whose numbers should not be trusted.
 
     Checks (thresholds in this module): the principal point lies outside the image area
@@ -48,7 +50,9 @@ def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where
     ``RMS_WARNING_FACTOR * DETECTOR_NOISE_PX``; the relative standard deviation of ``fx`` or
     ``fy`` exceeds :data:`FOCAL_REL_STD_WARNING`; the image ``points`` (all views, (N, 2)) all
     lie in the top-left quarter of the image (a wrong ``image_size``, e.g. declared at twice
-    the resolution of the images). ``where`` prefixes each message (e.g.
+    the resolution of the images); every parameter the views do not determine, with what to
+    add (:func:`planecal.solvers.observability.findings`, given ``covariance``, ``free_names``
+    for the correlations and ``board_fraction``). ``where`` prefixes each message (e.g.
     ``"camera 'left': "``).
     """
     out = []
@@ -72,11 +76,8 @@ def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where
             out.append(f"{where}the image points of all views lie in the top-left quarter of the declared {W} x {H} "
                        f"image (within [{lo[0]:.0f}, {hi[0]:.0f}] x [{lo[1]:.0f}, {hi[1]:.0f}]): check image_size "
                        "(the size of the images, in pixels)")
-    for name, f in (("fx", fx), ("fy", fy)):
-        s = std.get(name)
-        if s is not None and np.isfinite(s) and f > 0 and s > FOCAL_REL_STD_WARNING * f:
-            out.append(f"{where}{name} = {f:.4g} ± {s:.3g} px is poorly determined ({s / f:.0%} standard deviation): "
-                       "the estimate may be far from the truth")
+    out += [f.message for f in findings(camera, std, covariance, free_names, board_fraction=board_fraction,
+                                        where=where)]
     return out
 
 
@@ -157,6 +158,10 @@ class CalibrationResult:
         vectors at their image positions, the coverage, the full joint covariance of
         :func:`planecal.projection_uncertainty`; docs/report.md). None in files written before
         they were saved.
+    removed_points
+        ``(view, point id, residual px, round)`` of every point removed by ``reject_outliers``
+        (:mod:`planecal.solvers.outliers`); the result is computed without them, and
+        ``observations`` no longer hold them. Empty without outlier rejection.
     """
 
     camera: Camera
@@ -183,6 +188,7 @@ class CalibrationResult:
     method: str = "bundle"
     warnings: list[str] = field(default_factory=list)
     observations: Observations | None = None
+    removed_points: list[tuple[str, int, float, int]] = field(default_factory=list)
 
     # ------------------------------------------------------------------ convenience
     @property
@@ -259,6 +265,7 @@ class CalibrationResult:
             "options": self.options,
             "method": self.method,
             "warnings": list(self.warnings),
+            "removed_points": [list(p) for p in self.removed_points],
         }
         if self.cam_from_world is not None:
             d["cam_from_world"] = self.cam_from_world.to_dict()
@@ -313,6 +320,7 @@ class CalibrationResult:
                 method=str(d.get("method", "bundle")),
                 warnings=[str(w) for w in d.get("warnings", [])],  # absent in older files: none
                 observations=embedded_observations(d, where),
+                removed_points=[tuple(p) for p in d.get("removed_points", [])],  # absent in older files
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise FileFormatError(f"{where}: malformed camera result ({exc})") from None
@@ -420,6 +428,8 @@ def result_from_bundle(
         options=options,
         cam_from_world=cam_from_world,
         method=method,
-        warnings=quality_warnings(cam, std, rms, points=np.concatenate([v.image_points for v in obs.views])),
+        warnings=quality_warnings(cam, std, rms, points=np.concatenate([v.image_points for v in obs.views]),
+                                  covariance=sol.camera_cov(0), free_names=[lens.param_names[i] for i in cb.free_idx],
+                                  board_fraction=board_fraction(obs)),
         observations=obs,
     )

@@ -29,6 +29,9 @@ from ..optim.loss import make_loss
 from .bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, camera_block, solve_bundle
 from .model_choice import choose_model
 from .multistart import Start, best_start, closed_form_starts, focal_by_search
+from .observability import board_fraction, check_strict, findings
+from .outliers import check_reject_outliers
+from .outliers import reject_outliers as reject_outliers_loop
 from .plane_pose import poses_from_homographies
 from .principal_lines import (
     FRONTO_PARALLEL_THRESHOLD,
@@ -284,6 +287,8 @@ def calibrate(
     loss_scale: float = 1.0,
     max_iterations: int = 200,
     min_views: int = 3,
+    strict: bool = False,
+    reject_outliers: float | None = None,
 ) -> CalibrationResult:
     """Calibrate one camera from views of a planar target.
 
@@ -337,6 +342,16 @@ def calibrate(
         Iteration limit of the bundle adjustment (an integer >= 1).
     min_views
         Minimum number of views (3 by default; 2 is accepted for experiments).
+    strict
+        Refuse a result in which the views do not determine a parameter (its standard deviation
+        large against its plausible range, or a correlation near +-1; the result's warnings
+        name them otherwise): :class:`~planecal.solvers.observability.UndeterminedError`
+        (docs/weak_data.md).
+    reject_outliers
+        K > 0: remove the points with a residual above K sigma0 and solve again until none is
+        left (:func:`~planecal.solvers.outliers.reject_outliers`); the result lists them in
+        ``removed_points``. Default None: every point is kept (and the ones above 3 sigma0 are
+        reported in ``outliers``).
 
     Returns
     -------
@@ -352,9 +367,28 @@ def calibrate(
         The initialisation fails on degenerate views.
     ConvergenceError
         Singular normal equations or no convergence.
+    UndeterminedError
+        ``strict`` and a parameter the views do not determine.
     """
     if not isinstance(observations, Observations):
         raise InputError(f"expected Observations, got {type(observations).__name__}")
+    strict = check_bool(strict, "strict")
+    k_out = check_reject_outliers(reject_outliers)
+    if k_out is not None or strict:
+        kw = dict(distortion=distortion, model=model, skew=skew, fix_aspect=fix_aspect,
+                  fix_principal_point=fix_principal_point, fix=fix, init=init, initial_camera=initial_camera,
+                  start=start, refine_board=refine_board, board_sigma_z=board_sigma_z, image_sigma=image_sigma,
+                  loss=loss, loss_scale=loss_scale, max_iterations=max_iterations, min_views=min_views)
+
+        def once(o):
+            return calibrate(o, **kw)
+
+        result = once(observations) if k_out is None else reject_outliers_loop(once, observations, k_out)
+        if strict:
+            check_strict(findings(result.camera, result.std, result.covariance, result.free_names,
+                                  board_fraction=board_fraction(result.observations)), True)
+        result.options = dict(result.options) | {"strict": strict}
+        return result
     if model == "auto":
         return choose_model(calibrate, observations, dict(
             distortion=distortion, skew=skew, fix_aspect=fix_aspect, fix_principal_point=fix_principal_point,

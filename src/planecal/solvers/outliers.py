@@ -1,0 +1,106 @@
+"""Outlier rejection: remove points whose residual exceeds K sigma0 and re-solve (issue 10 item 3).
+
+docs/weak_data.md, "Outlier rejection". ``reject_outliers=K`` (``--reject-outliers K``): after a
+solve, in every view the worst point with a residual coordinate above ``K * sigma0`` (the test of
+the outlier report, :func:`~planecal.solvers.results.result_from_bundle`, at K instead of 3) is
+removed and the problem solved again, until no point is above (at most :data:`MAX_ROUNDS`
+rounds). One point per view and round: a gross error drags its view's pose, and the neighbours it
+pushes over the threshold come back under it once it is gone. A view left with fewer than 4
+points is removed whole (its remaining points are listed too). The result
+lists every removed point as ``(view, point id, residual px, round)``. Off by default: removing
+points changes the estimate, and on clean data a K below about 4 removes sound points.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import replace
+
+import numpy as np
+
+from .._errors import InputError
+from ..observations import Observations
+
+__all__ = ["check_reject_outliers", "reject_outliers", "remove_points", "MAX_ROUNDS"]
+
+#: Most re-solves of :func:`reject_outliers`.
+MAX_ROUNDS = 8
+
+
+def check_reject_outliers(k, name: str = "reject_outliers") -> float | None:
+    """``k`` as a float: None (off) or a finite number > 0; else a one-line :class:`InputError`."""
+    if k is None:
+        return None
+    if isinstance(k, bool) or not isinstance(k, int | float | np.integer | np.floating):
+        raise InputError(f"{name} must be a number (the threshold in sigma0), got {k!r}")
+    if not (np.isfinite(k) and k > 0):
+        raise InputError(f"{name} must be a positive number (the threshold in units of sigma0), got {k}",
+                         hint="e.g. 4; points with a residual above K sigma0 are removed")
+    return float(k)
+
+
+def remove_points(obs: Observations, flagged: dict[str, np.ndarray]) -> Observations:
+    """``obs`` without the points ``flagged[view name]`` (a boolean mask over the view's points)."""
+    views = []
+    for v in obs.views:
+        bad = flagged.get(v.name)
+        if bad is None or not bad.any():
+            views.append(v)
+            continue
+        keep = ~bad
+        if keep.any():  # (a view without points is dropped)
+            views.append(replace(v, object_points=v.object_points[keep], image_points=v.image_points[keep],
+                                 ids=None if v.ids is None else v.ids[keep]))
+    return Observations(obs.image_size, views, obs.target, obs.units, list(obs.skipped))
+
+
+def _flags(result, k: float) -> tuple[dict[str, np.ndarray], list[tuple[str, int, float]]]:
+    """Per view the points above ``k * sigma0`` (any coordinate) and the removed-point rows;
+    a view that would keep fewer than 4 points loses all."""
+    thr = k * result.sigma0
+    flagged, rows = {}, []
+    obs = result.observations
+    for name, res, v in zip(result.view_names, result.residuals, obs.views):
+        norm = np.sqrt(np.sum(res * res, -1))
+        above = np.abs(res).max(-1) > thr
+        if not above.any():
+            continue
+        # the worst point of the view only: a gross error drags its view's pose, which pushes
+        # sound neighbours over the threshold until it is gone
+        bad = np.zeros(len(v), dtype=bool)
+        bad[int(np.argmax(np.where(above, norm, -1.0)))] = True
+        if len(v) - int(bad.sum()) < 4:
+            bad = np.ones(len(v), dtype=bool)
+        ids = np.arange(len(v)) if v.ids is None else v.ids
+        flagged[name] = bad
+        rows += [(name, int(i), float(r)) for i, r in zip(ids[bad], norm[bad])]
+    return flagged, rows
+
+
+def reject_outliers(solve: Callable[[Observations], object], obs: Observations, k: float):
+    """Solve, remove the points above ``k`` sigma0, solve again, until none (``MAX_ROUNDS`` at most).
+
+    ``solve(observations) -> CalibrationResult`` (a result with ``observations``, ``residuals``,
+    ``view_names`` and ``sigma0``). Returns the last result with ``removed_points`` set: every
+    removed point as ``(view, id, residual px, round)``, the residual of the solve that removed
+    it; ``options["reject_outliers"]`` records K and the rounds.
+    """
+    result = solve(obs)
+    removed: list[tuple[str, int, float, int]] = []
+    rounds = 0
+    while rounds < MAX_ROUNDS:
+        flagged, rows = _flags(result, k)
+        if not rows:
+            break
+        rounds += 1
+        removed += [(n, i, r, rounds) for n, i, r in rows]
+        obs = remove_points(obs, flagged)
+        result = solve(obs)
+    result.removed_points = removed
+    result.options = dict(result.options)
+    left = bool(_flags(result, k)[1])
+    result.options["reject_outliers"] = {"k": k, "rounds": rounds, "converged": not left}
+    if left:
+        result.warnings = list(result.warnings) + [
+            f"outlier rejection stopped after {MAX_ROUNDS} rounds with points still above {k:g} sigma0"]
+    return result
