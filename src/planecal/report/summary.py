@@ -65,6 +65,17 @@ def format_calibration(result: CalibrationResult, *, worst: int = 3) -> str:
     if result.board is not None:
         bs = result.board_std
         lines.append(f"board refined: {len(result.board)} points, median std {np.median(bs):.3g} (board units)")
+    starts = (result.init or {}).get("starts") or []
+    if len(starts) > 1:
+        def cost(r):
+            return f"cost {r['cost']:.6g}" if np.isfinite(r.get("cost", np.nan)) else r.get("status", "")
+
+        lines.append(f"start: {result.init.get('start')} won; " + "; ".join(f"{r['start']}: {cost(r)}" for r in starts))
+    if result.removed_points:
+        lines.append(f"{len(result.removed_points)} point(s) removed as outliers (removed_points in the result file)")
+    pick = (result.init or {}).get("distortion_selection")
+    if pick:
+        lines.append(f"distortion chosen automatically: {','.join(pick['chosen']) or 'none'} ({pick['reason']})")
     sel = (result.init or {}).get("model_selection")
     if sel:
         lines.append(f"model chosen automatically: {sel['chosen']}, {sel['reason']}")

@@ -30,7 +30,8 @@ from ..optim.lm import LMOptions
 from .bundle import BundleProblem, BundleState, CameraBlock, solve_bundle
 from .wide_init import poses_from_rays
 
-__all__ = ["choose_model", "candidate_models", "held_out_rms", "TIE_TOLERANCE"]
+__all__ = ["choose_model", "choose_distortion", "candidate_models", "held_out_rms", "TIE_TOLERANCE",
+           "DISTORTION_LADDER", "SIGNIFICANCE"]
 
 #: Relative held-out RMS difference below which the smaller model is preferred.
 TIE_TOLERANCE = 0.01
@@ -149,4 +150,87 @@ def choose_model(calibrate: Callable, observations: Observations, options: dict)
     }
     result.options = dict(result.options)
     result.options["model_selection"] = "auto"
+    return result
+
+
+#: The distortion terms ``distortion="auto"`` tries, simplest first (docs/weak_data.md).
+DISTORTION_LADDER = ((), ("k1",), ("k1", "k2"), ("k1", "k2", "p1", "p2"), ("k1", "k2", "p1", "p2", "k3"))
+#: A term is determined when it lies more than this many standard deviations from zero.
+SIGNIFICANCE = 3.0
+
+
+def choose_distortion(calibrate: Callable, observations: Observations, options: dict):
+    """``calibrate(observations, distortion="auto", **options)``: the richest distortion the data determine.
+
+    Each rung of :data:`DISTORTION_LADDER` (``none < k1 < k1,k2 < k1,k2,p1,p2 < k1,k2,p1,p2,k3``) is
+    calibrated on the training views (the held-out split of :func:`choose_model`) and its held-out
+    views' RMS measured with its intrinsics fixed (:func:`held_out_rms`). Going up the ladder, a
+    rung replaces the current choice when every one of its terms lies more than
+    :data:`SIGNIFICANCE` standard deviations from zero and its held-out RMS is not worse than the
+    current choice's; the choice is then calibrated on all views. The result records every rung
+    (``init["distortion_selection"]``: terms, training RMS, held-out RMS, the smallest
+    ``|value| / sigma`` of its terms, or why it failed) and the reason of the choice.
+
+    Raises
+    ------
+    InputError
+        ``model`` other than OpenCV's, ``fix`` or ``start`` naming distortion terms, too few views
+        to hold some out, or no rung could be calibrated.
+    """
+    model = options.get("model")
+    if model not in (None, "opencv5", "opencv8", "opencv"):
+        raise InputError(f"distortion='auto' chooses among OpenCV's terms k1,k2,p1,p2,k3; model={model!r} cannot go "
+                         "with it", hint="drop model, or name the distortion terms")
+    for name in ("fix", "start"):
+        val = options.get(name) or ()
+        names = [s.strip() for s in val.split(",")] if isinstance(val, str) else list(val)
+        bad = [n for n in names if n in DISTORTION_LADDER[-1]]
+        if bad:
+            raise InputError(f"distortion='auto' chooses the distortion terms itself; {name}= names {', '.join(bad)}",
+                             hint="name the distortion terms to fix or start them")
+    obs = observations
+    min_views = int(options.get("min_views", 3))
+    held = _split(len(obs))
+    train_idx = np.setdiff1d(np.arange(len(obs)), held)
+    if len(train_idx) < min_views:
+        raise InputError(
+            f"distortion='auto' holds out {len(held)} of the {len(obs)} views and needs {min_views} others to "
+            "calibrate each candidate",
+            hint=f"give at least {min_views + 1} views, or name the distortion terms",
+        )
+    train, test = obs.subset(train_idx.tolist()), obs.subset(held.tolist())
+    kw = {k: v for k, v in options.items() if k not in ("distortion", "model")}
+    kw["model"] = "opencv5"
+    rows, chosen = [], None
+    for terms in DISTORTION_LADDER:
+        row: dict = {"terms": list(terms)}
+        try:
+            r = calibrate(train, distortion=list(terms) or "none", **kw)
+            h, _ = held_out_rms(r.camera, test)
+            z = min((abs(r.params[t]) / r.std[t] if r.std[t] > 0 else np.inf for t in terms), default=np.inf)
+            row.update(rms=r.rms, held_out_rms=h, min_z=float(z))
+        except PlanecalError as exc:
+            row.update(error=exc.message)
+        rows.append(row)
+        if "error" in row or not np.isfinite(row["held_out_rms"]):
+            continue
+        if chosen is None or (row["min_z"] > SIGNIFICANCE and row["held_out_rms"] <= chosen["held_out_rms"]):
+            chosen = row
+    if chosen is None:
+        raise InputError("distortion='auto': no candidate could be calibrated ("
+                         + "; ".join(f"{','.join(r['terms']) or 'none'}: {r.get('error', 'held-out views not fitted')}"
+                                     for r in rows) + ")",
+                         hint="check the target description and the detections, or name the distortion terms")
+    richer = [r for r in rows[rows.index(chosen) + 1:] if "error" not in r]
+    why = [f"{','.join(r['terms'])}: " + (f"a term within {SIGNIFICANCE:g} sigma of zero (|value|/sigma "
+                                          f"{r['min_z']:.2g})" if r["min_z"] <= SIGNIFICANCE else
+                                          f"held-out RMS {r['held_out_rms']:.4g} px not better") for r in richer]
+    reason = (f"held-out RMS {chosen['held_out_rms']:.4g} px on {len(held)} held-out views, every term beyond "
+              f"{SIGNIFICANCE:g} sigma" + (f"; not richer: {'; '.join(why)}" if why else ""))
+    result = calibrate(obs, distortion=chosen["terms"] or "none", **kw)
+    result.init = dict(result.init)
+    result.init["distortion_selection"] = {"candidates": rows, "held_out_views": [obs.names[i] for i in held],
+                                           "chosen": chosen["terms"], "reason": reason}
+    result.options = dict(result.options)
+    result.options["distortion_selection"] = "auto"
     return result

@@ -27,7 +27,7 @@ from ..observations import Observations
 from ..optim.lm import LMOptions
 from ..optim.loss import make_loss
 from .bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, camera_block, solve_bundle
-from .model_choice import choose_model
+from .model_choice import choose_distortion, choose_model
 from .multistart import Start, best_start, closed_form_starts, focal_by_search
 from .observability import board_fraction, check_strict, findings
 from .outliers import check_reject_outliers
@@ -389,6 +389,15 @@ def calibrate(
                                   board_fraction=board_fraction(result.observations)), True)
         result.options = dict(result.options) | {"strict": strict}
         return result
+    if isinstance(distortion, str) and distortion.strip().lower() == "auto":
+        if model == "auto":
+            raise InputError("distortion='auto' and model='auto' cannot go together",
+                             hint="choose the model first (model='auto'), then its terms with distortion='auto'")
+        return choose_distortion(calibrate, observations, dict(
+            model=model, skew=skew, fix_aspect=fix_aspect, fix_principal_point=fix_principal_point,
+            fix=fix, init=init, initial_camera=initial_camera, start=start, refine_board=refine_board,
+            board_sigma_z=board_sigma_z, image_sigma=image_sigma, loss=loss, loss_scale=loss_scale,
+            max_iterations=max_iterations, min_views=min_views, strict=strict, reject_outliers=reject_outliers))
     if model == "auto":
         return choose_model(calibrate, observations, dict(
             distortion=distortion, skew=skew, fix_aspect=fix_aspect, fix_principal_point=fix_principal_point,
