@@ -68,14 +68,16 @@ def test_a_result_far_from_plausible_carries_warnings(tmp_path):
     from planecal.report.summary import format_calibration
 
     good = _noisy_calibration(0.3)
-    assert good.warnings == []
+    # 10 views of a board in the middle determine the camera, but not the 5 distortion terms at the
+    # image corners (issue 10: that is said, with the unreliable standard deviations)
+    assert [w for w in good.warnings if "image corners" not in w and "unreliable" not in w] == []
     bad = _noisy_calibration(50.0)
     text = "\n".join(bad.warnings)
     assert "reprojection RMS 64.5 px is 129 times the noise" in text
     assert "fx = 2429 ± 981 px is poorly determined (40% standard deviation)" in text
     assert "aspect ratio" in text
     summary = format_calibration(bad)
-    assert summary.count("WARNING: ") == len(bad.warnings) == 4
+    assert summary.count("WARNING: ") == len(bad.warnings) >= 4
     back = CalibrationResult.from_dict(json.loads(bad.save(tmp_path / "bad.json").read_text()))
     assert back.warnings == bad.warnings
     # a file written before the field existed loads, without warnings
@@ -93,7 +95,7 @@ def test_quality_warning_thresholds():
 
     assert quality_warnings(cam(800, 800, 320, 240), {"fx": 8.0, "fy": 8.0}, 4.9) == []
     w = quality_warnings(cam(271, 271, 320, -103), {"fx": 61.0, "fy": 1.0}, 0.4, where="camera 'a': ")
-    assert len(w) == 2
+    assert len(w) == 3 and "standard deviations are unreliable" in w[2]  # (issue 10: with the finding on fx)
     assert w[0].startswith("camera 'a': the principal point (320.0, -103.0) lies outside the 640 x 480 image")
     assert "fx = 271 ± 61 px is poorly determined (23% standard deviation)" in w[1]
     assert quality_warnings(cam(800, 800, -0.5, 479.5), {}, 0.1) == []  # on the border of the image area

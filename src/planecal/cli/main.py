@@ -151,6 +151,8 @@ FLAG_NAMES = {
     "loss": "--loss",
     "loss_scale": "--loss-scale",
     "max_iterations": "--max-iterations",
+    "reject_outliers": "--reject-outliers",
+    "strict": "--strict",
 }
 
 
@@ -173,7 +175,8 @@ def add_model_options(p: argparse.ArgumentParser, *, rig: bool = False) -> None:
         default=None,
         metavar="TERMS",
         help="distortion terms to estimate: OpenCV names k1,k2,p1,p2,k3,k4,k5,k6,s1,s2,s3,s4, "
-        "the paper's K1,K2,P1,P2, Wei & Ma's k1p, or 'none' (default: all terms of --model, else "
+        "the paper's K1,K2,P1,P2, Wei & Ma's k1p, 'none', or 'auto' (the richest OpenCV terms the data "
+        "determine) (default: all terms of --model, else "
         "k1,k2,p1,p2,k3" + (")" if rig else "; k1p for --method classic)"),
     )
     skew_default = rig
@@ -255,6 +258,11 @@ def check_model_options(kw: dict, names: dict[str, str] | None = None) -> None:
     from ..solvers.single import check_common_options, check_fix, select_model
 
     names = FLAG_NAMES | dict(names or {})
+    if str(kw.get("distortion")).strip().lower() == "auto":  # the terms are the choice's
+        if kw["model"] == "auto":
+            raise InputError("--distortion auto and --model auto cannot go together",
+                             hint="choose the model with --model auto, or its OpenCV terms with --distortion auto")
+        kw = kw | {"distortion": None}
     if kw["model"] == "auto":  # the candidates' terms are the choice's
         for opt in ("distortion", "fix", "start"):
             if kw.get(opt):
@@ -372,7 +380,8 @@ def cmd_detect(a) -> int:
 # ----------------------------------------------------------------------------- calibrate
 # the options each --method uses (the others are refused, not ignored)
 _MODEL_OPTIONS = {"distortion", "model", "skew", "fix_aspect", "fix_principal_point", "fix", "init", "refine_board",
-                  "board_sigma_z", "image_sigma", "loss", "loss_scale", "max_iterations", "start"}
+                  "board_sigma_z", "image_sigma", "loss", "loss_scale", "max_iterations", "start", "strict",
+                  "reject_outliers"}
 METHOD_OPTIONS = {
     "bundle": _MODEL_OPTIONS,
     "tsai": {"sx", "full", "max_iterations"},
@@ -402,10 +411,34 @@ def _setup_calibrate(p):
                    help="--method tsai with coplanar points: the known scale factor s_x = fx/fy")
     p.add_argument("--full", action="store_true", help="--method tsai: end with a full nonlinear optimisation")
     p.add_argument("--start", default=None, metavar="NAME=VALUE,...",
-                   help="start values of model parameters, e.g. xi=1 (with --fix xi they are kept)")
+                   help="start values of model parameters, e.g. xi=1 (with --fix xi they are kept); intrinsics "
+                   "(fx=860,cx=640) make a start of their own beside the closed forms, the lowest cost wins")
+    add_weak_data_options(p)
     add_output(p, what="result file to write (planecal-camera)")
     add_model_options(p)
     add_quiet(p)
+
+
+def add_weak_data_options(p: argparse.ArgumentParser) -> None:
+    """``--strict`` and ``--reject-outliers K`` (calibrate and calibrate-rig; docs/weak_data.md)."""
+    p.add_argument("--strict", action="store_true",
+                   help="refuse (exit 3, nothing written) a result in which the views do not determine a parameter "
+                   "(the warnings name it otherwise)")
+    p.add_argument("--reject-outliers", type=_number_type(float, lambda v: math.isfinite(v) and v > 0,
+                                                          "a positive number (K, in units of sigma0)"),
+                   default=None, metavar="K",
+                   help="remove the points with a residual above K sigma0 and re-solve until none is left (off by "
+                   "default; the result lists the removed points)")
+
+
+def weak_data_kwargs(a: argparse.Namespace) -> dict:
+    """The API arguments of :func:`add_weak_data_options` that were given."""
+    kw = {}
+    if getattr(a, "strict", False):
+        kw["strict"] = True
+    if getattr(a, "reject_outliers", None) is not None:
+        kw["reject_outliers"] = a.reject_outliers
+    return kw
 
 
 def _check_calibrate_options(a) -> None:
@@ -456,8 +489,12 @@ def cmd_calibrate(a) -> int:
     _check_calibrate_options(a)
     check_outputs(a.force, {"-o": a.output}, inputs=a.inputs)
     obs = read_inputs(a.inputs, a.target, a.quiet)
-    kw = model_kwargs(a) | ({"start": parse_start(a.start)} if a.start else {})
-    res = calibrate(obs, **kw) if a.method == "bundle" else _baseline(a, obs)
+    kw = model_kwargs(a) | ({"start": parse_start(a.start)} if a.start else {}) | weak_data_kwargs(a)
+    try:
+        res = calibrate(obs, **kw) if a.method == "bundle" else _baseline(a, obs)
+    except PlanecalError as exc:
+        raise translate(exc, {"strict:": "--strict:", "drop strict": "drop --strict",
+                              "(distortion auto)": "(--distortion auto)"}) from None
     res.save(a.output, force=a.force)
     if not a.quiet:
         print(format_calibration(res))

@@ -76,8 +76,12 @@ def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where
             out.append(f"{where}the image points of all views lie in the top-left quarter of the declared {W} x {H} "
                        f"image (within [{lo[0]:.0f}, {hi[0]:.0f}] x [{lo[1]:.0f}, {hi[1]:.0f}]): check image_size "
                        "(the size of the images, in pixels)")
-    out += [f.message for f in findings(camera, std, covariance, free_names, board_fraction=board_fraction,
-                                        where=where)]
+    found = findings(camera, std, covariance, free_names, board_fraction=board_fraction, where=where)
+    out += [f.message for f in found]
+    if found:
+        out.append(f"{where}the standard deviations are unreliable here: they are linearised at a solution the views "
+                   "do not determine well (on weak synthetic sets the error of fx was 1.6 times its standard "
+                   "deviation; docs/benchmarks.md, 'Weak data')")
     return out
 
 

@@ -1,0 +1,108 @@
+"""Observability findings, strict, outlier rejection and distortion='auto' (issue 10 items 2-3)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planecal import InputError, calibrate
+from planecal.models.camera import Camera
+from planecal.sim.scene import planar_grid, random_views, synthesize
+from planecal.sim.weak import weak_dataset
+from planecal.solvers.observability import CORNER_PX, UndeterminedError, findings
+
+from conftest import confirm_equal
+
+
+def _good(rng, n=20, dist=(-0.2, 0.05, 0, 0, 0)):
+    cam = Camera("opencv5", np.array([1000.0, 1001.0, 645.0, 478.0, 0, *dist]), (1280, 960))
+    B = planar_grid(10, 7, 30.0)
+    poses = random_views(rng, n, cam, B, distance=(500, 800), tilt_deg=(20, 45), min_visible=1.0)
+    return cam, synthesize(cam, poses, B, 0.3, rng)
+
+
+def test_a_well_determined_calibration_has_no_finding(rng):
+    _, obs = _good(rng)
+    r = calibrate(obs, strict=True)  # strict accepts it
+    assert r.warnings == [] and r.options["strict"] is True
+
+
+def test_each_threshold_names_the_parameter_and_the_views_to_add():
+    cam = Camera("opencv5", np.array([900.0, 900.0, 640.0, 360.0, 0, -0.1, 0.02, 0, 0, 0]), (1280, 720))
+    base = {"fx": 1.0, "fy": 1.0, "cx": 1.0, "cy": 1.0, "k1": 1e-4, "k2": 1e-4, "p1": 0.0, "p2": 0.0, "k3": 0.0}
+    assert findings(cam, base) == []
+    f = findings(cam, base | {"fx": 60.0})  # 6.7 % of fx
+    assert [x.parameter for x in f] == ["fx"] and "tilted 20-45 degrees" in f[0].message
+    f = findings(cam, base | {"cx": 40.0})  # 3.1 % of the width
+    assert [x.parameter for x in f] == ["cx"] and "vertical image axis" in f[0].message
+    f = findings(cam, base | {"cy": 22.0}, board_fraction=0.12)  # 3.1 % of the height, a small board
+    assert "horizontal image axis" in f[0].message and "a larger board (the board spans 12%" in f[0].message
+    # k1 +- 0.01 moves the ray through the corner (distorted radius r_d = 0.816) by f * 0.01 * r_u^3,
+    # r_u its undistorted radius: r_d = r_u (1 - 0.1 r_u^2 + 0.02 r_u^4)
+    f = findings(cam, base | {"k1": 0.01})
+    assert [x.parameter for x in f] == ["k1,k2"] and "image corners" in f[0].message
+    px = float(f[0].message.split("standard deviation ")[1].split(" px")[0])
+    r_d = np.hypot(640.5, 360.5) / 900.0
+    r_u = r_d
+    for _ in range(50):
+        r_u = r_d / (1 - 0.1 * r_u**2 + 0.02 * r_u**4)
+    confirm_equal(px, 900.0 * 0.01 * r_u**3, atol=0.05, what="sigma of the corner pixel from k1")
+    assert findings(cam, base | {"k1": 0.5 * CORNER_PX / (900 * r_u**3)}) == []
+    # a correlation near 1 (not fx with fy)
+    names = ["fx", "fy", "cx", "k1"]
+    C = np.diag([1.0, 1.0, 1.0, 1e-8])
+    C[0, 1] = C[1, 0] = 0.9999
+    assert findings(cam, base, C, names) == []
+    C[0, 2] = C[2, 0] = 0.999
+    f = findings(cam, base, C, names)
+    assert [x.parameter for x in f] == ["fx,cx"] and "+0.9990" in f[0].message
+
+
+def test_weak_data_is_flagged_and_strict_refuses_it():
+    obs = weak_dataset(0).observations
+    r = calibrate(obs)
+    assert any("image corners" in w for w in r.warnings) and any(w.startswith("cy ") for w in r.warnings)
+    with pytest.raises(UndeterminedError) as e:
+        calibrate(obs, strict=True)
+    assert e.value.exit_code == 3 and "cy" in e.value.message and "k1" in e.value.message
+
+
+def test_reject_outliers_removes_the_gross_errors_only(rng):
+    cam, obs = _good(rng, n=12)
+    clean = calibrate(obs)
+    bad = [(2, 5, (12.0, -7.0)), (6, 30, (0.0, 9.0)), (6, 31, (-6.0, 0.0))]
+    for v, k, d in bad:
+        obs.views[v].image_points[k] += d
+    kept = calibrate(obs)
+    r = calibrate(obs, reject_outliers=4.0)
+    got = {(n, i) for n, i, _, _ in r.removed_points}
+    assert got == {(obs.views[v].name, int(obs.views[v].ids[k])) for v, k, _ in bad}
+    assert r.options["reject_outliers"]["converged"] and r.options["reject_outliers"]["rounds"] >= 2
+    assert r.observations.n_points == obs.n_points - 3
+    confirm_equal(r.camera.params[:4], clean.camera.params[:4], atol=0.5 * np.array(
+        [clean.std[n] for n in ("fx", "fy", "cx", "cy")]), what="intrinsics as without the outliers")
+    assert abs(kept.params["fx"] - clean.params["fx"]) > abs(r.params["fx"] - clean.params["fx"])
+    # off by default; the report of points above 3 sigma0 stays
+    assert kept.removed_points == [] and kept.outliers
+
+
+@pytest.mark.parametrize("k", [0, -1.0, float("nan"), "4", True])
+def test_reject_outliers_needs_a_positive_number(rng, k):
+    _, obs = _good(rng, n=5)
+    with pytest.raises(InputError, match="reject_outliers must be a"):
+        calibrate(obs, reject_outliers=k)
+
+
+def test_distortion_auto_picks_what_the_data_determine(rng):
+    _, obs = _good(rng, n=25, dist=(-0.3, 0.4, 0, 0, 0))
+    r = calibrate(obs, distortion="auto")
+    sel = r.init["distortion_selection"]
+    assert sel["chosen"] == ["k1", "k2"], sel["reason"]  # p1 p2 k3 are 0: within 3 sigma of zero
+    assert r.free_names == ["fx", "fy", "cx", "cy", "k1", "k2"]
+    assert [c["terms"] for c in sel["candidates"]][0] == []
+    _, obs = _good(rng, n=25, dist=(0, 0, 0, 0, 0))
+    assert calibrate(obs, distortion="auto").init["distortion_selection"]["chosen"] == []
+    with pytest.raises(InputError, match="cannot go together"):
+        calibrate(obs, distortion="auto", model="auto")
+    with pytest.raises(InputError, match="names k2"):
+        calibrate(obs, distortion="auto", fix="k2")
