@@ -1,0 +1,94 @@
+"""Several starts of the single-camera bundle (issue 10 item 1)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planecal import calibrate
+from planecal.models.camera import Camera
+from planecal.sim.scene import planar_grid, random_views, synthesize
+from planecal.sim.weak import weak_dataset
+from planecal.solvers.multistart import IAC_CENTRE_LABEL, SEARCH_LABEL, focal_by_search
+
+
+def test_good_data_cost_one_bundle(rng):
+    cam = Camera("opencv5", np.array([1100.0, 1098.0, 652.0, 471.0, 0, -0.28, 0.09, 8e-4, -6e-4, -0.012]),
+                 (1280, 960))
+    B = planar_grid(10, 7, 30.0)
+    obs = synthesize(cam, random_views(rng, 20, cam, B, distance=(500, 900), tilt_deg=(5, 45)), B, 0.3, rng)
+    r = calibrate(obs)
+    rows = r.init["starts"]
+    assert r.init["start"] == rows[0]["start"] == "principal-lines"
+    assert sum("cost" in s for s in rows) == 1  # the others lie in its basin (closed forms biased by k1 = -0.28)
+    assert all(s["status"].startswith("in the basin of") for s in rows[1:])
+
+
+def test_a_start_in_a_worse_minimum_loses_to_a_closed_form():
+    """The issue's case: a start at fx = 430, cx = 1178 (what one start gave on a 12-corner ChArUco
+    filmed by a 720p webcam) refined alone stops in a worse minimum; beside it the 1-D focal
+    search or the closed form at the image centre reaches a lower cost, nearer the truth (weak set
+    22: 12 corners, 52 partial views)."""
+    ds = weak_dataset(22)
+    c = Camera("opencv5", np.array([430.0, 430.0, 1178.0, 360.0, 0, 0, 0, 0, 0, 0]), (1280, 720))
+    r = calibrate(ds.observations, initial_camera=c)
+    rows = {s["start"]: s for s in r.init["starts"]}
+    assert rows["given"]["status"] == "refined" and r.init["start"] in (SEARCH_LABEL, IAC_CENTRE_LABEL)
+    assert rows[r.init["start"]]["cost"] < rows["given"]["cost"] * (1 - 1e-3)
+    given_alone = calibrate(ds.observations.subset(range(len(ds.observations))), initial_camera=c)
+    assert given_alone.rms == r.rms  # (the same call: the record is what decides)
+    assert abs(r.params["fx"] - ds.camera.params[0]) < 0.05 * ds.camera.params[0]
+
+
+def test_a_user_start_competes_with_the_closed_forms():
+    ds = weak_dataset(2)
+    r = calibrate(ds.observations, start={"fx": 3000.0, "fy": 3000.0})
+    rows = r.init["starts"]
+    assert rows[0]["start"] == "start" and rows[0]["intrinsics"][:2] == [3000.0, 3000.0]
+    plain = calibrate(ds.observations)
+    assert r.rms <= plain.rms * (1 + 1e-6)  # a bad user start cannot make it worse
+
+
+def test_focal_search_recovers_a_noise_free_focal_length():
+    K = np.array([[800.0, 0, 639.5], [0, 800.0, 479.5], [0, 0, 1]])
+    Hs = []
+    for a in (0.3, -0.4, 0.5):
+        c, s = np.cos(a), np.sin(a)
+        R = np.array([[1, 0, 0], [0, c, -s], [0, s, c]]) @ np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+        Hs.append(K @ np.c_[R[:, :2], [10.0, -5.0, 1000.0]])
+    assert abs(focal_by_search(np.array(Hs), (639.5, 479.5), (1280, 960)) - 800.0) < 1e-3
+    assert SEARCH_LABEL.startswith("focal length by a 1-D search")
+
+
+def test_focal_lengths_at_the_centre_in_closed_form(rng):
+    """Noise-free homographies of a pinhole with the principal point at the image centre: the
+    closed form (OpenCV's start) recovers fx != fy, and with ``fix_aspect`` fx = fy, to rounding."""
+    from planecal.geometry.rotation import R_from_rotvec
+    from planecal.solvers.multistart import focal_at_centre
+
+    c = np.array([639.5, 359.5])
+    for fx, fy, fix_aspect in ((910.0, 905.0, False), (910.0, 910.0, True)):
+        K = np.array([[fx, 0, c[0]], [0, fy, c[1]], [0, 0, 1.0]])
+        Hs = []
+        for _ in range(6):
+            R = R_from_rotvec(rng.normal(0, 0.4, 3))
+            Hs.append(K @ np.column_stack([R[:, 0], R[:, 1], [*rng.normal(0, 50, 2), 800.0]]))
+        assert np.allclose(focal_at_centre(np.array(Hs), c, fix_aspect=fix_aspect), (fx, fy), rtol=1e-9)
+
+
+def test_weak_sets_where_every_closed_form_failed_reach_opencvs_optimum():
+    """Weak sets 50 and 6 (k1 = -0.35 and -0.30, 56 partial views): the closed forms give no start
+    in the right basin (the 1-D search finds f = 300 px for a true 990 px) and the bundle from it
+    does not converge; the staged refinement (focal length and k1 first) and the focal-length grid
+    reach cv2.calibrateCamera's optimum (set 50) or a lower one (set 6, where OpenCV stops at
+    RMS 3.0 px with fx = 247 for a true 913)."""
+    import cv2
+
+    for seed in (50, 6):
+        ds = weak_dataset(seed)
+        obs = ds.observations
+        o = [v.object_points.astype(np.float64) for v in obs.views]
+        i = [v.image_points.astype(np.float64) for v in obs.views]
+        rms_cv = cv2.calibrateCamera(o, i, obs.image_size, None, None)[0]
+        r = calibrate(obs)
+        assert r.rms <= rms_cv * (1 + 1e-6), (seed, r.rms, rms_cv)
+        assert abs(r.params["fx"] - ds.camera.params[0]) < 0.05 * ds.camera.params[0]
