@@ -25,10 +25,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from planecal import tune_allocator
 from planecal.geometry import rotation_angle
 from planecal.sim.experiments import ueshiba2003 as U
 from planecal.sim.rig_scene import random_rig_scene, synthesize, ueshiba_scene
 from planecal.solvers.rig import calibrate_rig
+
+# a benchmark times planecal as the planecal command runs it: with its allocator setting
+# (planecal._perf; importing planecal alone leaves the allocator at glibc's defaults)
+tune_allocator()
 
 DIST = ("k1", "k2", "p1", "p2", "k3")
 

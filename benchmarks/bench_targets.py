@@ -23,9 +23,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from planecal import tune_allocator
 from planecal.observations import Observations, View
 from planecal.solvers.single import calibrate
 from planecal.targets import detect, parse_target
+
+# a benchmark times planecal as the planecal command runs it: with its allocator setting
+# (planecal._perf; importing planecal alone leaves the allocator at glibc's defaults)
+tune_allocator()
 
 
 def _cv_calib(obj, img, size):

@@ -33,6 +33,12 @@ from typing import Any
 
 import numpy as np
 
+from planecal import tune_allocator
+
+# a benchmark times planecal as the planecal command runs it: with its allocator setting
+# (planecal._perf; importing planecal alone leaves the allocator at glibc's defaults)
+tune_allocator()
+
 __all__ = [
     "Timing",
     "time_interleaved",

@@ -11,7 +11,9 @@ Public API (everything documented in docs/):
   camera of a rig);
 * images: :func:`undistort_map` and :func:`rectify` (maps for every camera model);
 * diagnostics: :func:`projection_uncertainty` (docs/report.md);
-* errors: :class:`PlanecalError` and its subclasses.
+* errors: :class:`PlanecalError` and its subclasses;
+* performance: :func:`tune_allocator` raises glibc's malloc thresholds for the calling process
+  (importing planecal changes nothing in the host process; the ``planecal`` command calls it).
 
 Conventions (pixel centres, frames, rotations, distortion): see :mod:`planecal.geometry`
 and docs/conventions.md.
@@ -37,7 +39,6 @@ from ._errors import (
     OutputExistsError,
     PlanecalError,
 )
-from ._perf import tune_allocator as _tune_allocator
 from ._version import __version__
 
 # public name -> module that defines it
@@ -64,12 +65,14 @@ _LAZY = {
     "TwoPlaneResult": ".solvers.twoplane",
     "calibrate_twoplane": ".solvers.twoplane",
     "projection_uncertainty": ".report.uncertainty",
+    "tune_allocator": "._perf",
     "Target": ".targets",
     "detect_images": ".targets",
     "parse_target": ".targets",
 }
 
 if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
+    from ._perf import tune_allocator
     from .geometry import Pose
     from .io import load, load_camera, rectify
     from .models import Camera, available_models, get_model
@@ -96,8 +99,6 @@ def __getattr__(name: str):
 def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_LAZY))
 
-
-_tune_allocator()
 
 __all__ = [
     "CalibrationResult",
@@ -134,4 +135,5 @@ __all__ = [
     "rectify",
     "undistort_map",
     "projection_uncertainty",
+    "tune_allocator",
 ]

@@ -9,8 +9,10 @@ factor of 2-5 in wall time. Raising ``M_MMAP_THRESHOLD`` and ``M_TRIM_THRESHOLD`
 allocator reuse freed memory instead. The only cost is that freed memory is returned to the
 operating system later (at exit, or when the heap top is free).
 
-It is applied once when planecal is imported, on Linux with glibc only, and can be turned
-off by setting the environment variable ``PLANECAL_NO_MALLOC_TUNING=1`` before the import.
+Importing planecal does not change the host process: the setting is an explicit call,
+:func:`tune_allocator` (``planecal.tune_allocator()``), which the ``planecal`` command makes
+for its own process (:mod:`planecal.cli`). It applies on Linux with glibc only, once per
+process, and the environment variable ``PLANECAL_NO_MALLOC_TUNING=1`` turns it off.
 """
 
 from __future__ import annotations
@@ -30,7 +32,24 @@ _done = False
 
 
 def tune_allocator(mmap_threshold: int = 32 * 1024 * 1024) -> bool:
-    """Raise glibc's mmap/trim thresholds (see the module docstring). Returns True if applied."""
+    """Raise glibc's mmap and trim thresholds for this process (see the module docstring).
+
+    A process-wide setting, so a library does not make it on import: call it once from a
+    program that runs large calibrations (the ``planecal`` command does). Blocks below
+    ``mmap_threshold`` bytes come from the heap, and the heap is trimmed only when twice that
+    is free at its top.
+
+    Parameters
+    ----------
+    mmap_threshold
+        Bytes (default 32 MiB).
+
+    Returns
+    -------
+    bool
+        True if applied now or earlier in this process; False on another platform or C
+        library, or with ``PLANECAL_NO_MALLOC_TUNING`` set.
+    """
     global _done
     if _done:
         return True
