@@ -5,6 +5,7 @@ from .lm import (
     LMOptions,
     LMResult,
     SchurSystem,
+    Stop,
     levenberg_marquardt,
     schur_covariance,
 )
@@ -16,6 +17,7 @@ __all__ = [
     "LeastSquaresProblem",
     "Loss",
     "SchurSystem",
+    "Stop",
     "levenberg_marquardt",
     "make_loss",
     "schur_covariance",

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Protocol
 
 import numpy as np
@@ -27,6 +28,7 @@ import numpy as np
 _DEBUG = bool(os.environ.get("PLANECAL_DEBUG_LM"))
 
 __all__ = [
+    "Stop",
     "SchurSystem",
     "LMOptions",
     "LMResult",
@@ -34,6 +36,46 @@ __all__ = [
     "levenberg_marquardt",
     "schur_covariance",
 ]
+
+
+class Stop(StrEnum):
+    """Why :func:`levenberg_marquardt` stopped (``LMResult.stop``).
+
+    The first four are convergence (``LMResult.converged`` is True), the others are not.
+    """
+
+    GRADIENT = "gradient"
+    """The scaled gradient is zero to working precision (or the cost is zero)."""
+    STEP = "step"
+    """The largest accepted step is below ``step_sigma_tol`` of its standard deviation."""
+    COST = "cost"
+    """An accepted step reduced the cost by less than ``cost_rtol`` (relative)."""
+    FLOOR = "floor"
+    """No step reduces the cost, and the least-damped step tried predicts no reduction above
+    the rounding level of the cost or moves the weighted residuals by less than 1e-10: the
+    cost is at its numerical floor."""
+    STALLED = "stalled"
+    """No step reduces the cost although the least-damped step tried predicts a reduction
+    above the rounding level and moves the residuals measurably: the Jacobian does not match
+    the cost, or the cost is not smooth there."""
+    SINGULAR = "singular"
+    """The damped normal equations could not be factorised even with the largest damping
+    (non-finite or not positive definite)."""
+    MAX_ITERATIONS = "max_iterations"
+    """``max_iterations`` linearisations without meeting a convergence test."""
+
+
+_CONVERGED = frozenset({Stop.GRADIENT, Stop.STEP, Stop.COST, Stop.FLOOR})
+
+# largest damping (relative to the unit diagonal of the scaled system) before giving up
+_MAX_LAMBDA = 1e16
+# a predicted reduction below this fraction of the cost is lost in the rounding of the cost
+# (a sum of n squares carries a relative rounding error up to ~n * eps; 1e-10 covers n ~ 1e6)
+_FLOOR_RTOL = 1e-10
+# a step whose scaled components are below this moves the weighted residuals by less than it
+# (the scaled step of parameter k is its change times the norm of its Jacobian column): far
+# below the resolution of any measurement (pixels for image residuals), e.g. on noise-free data
+_FLOOR_STEP = 1e-10
 
 
 @dataclass
@@ -115,7 +157,8 @@ class LMResult:
     iterations
         Number of linearisations.
     converged
-        True if a convergence criterion was met.
+        True if a convergence criterion was met (``stop`` is one of ``Stop.GRADIENT``,
+        ``Stop.STEP``, ``Stop.COST``, ``Stop.FLOOR``).
     stop_reason
         Human-readable reason for stopping.
     system
@@ -131,6 +174,8 @@ class LMResult:
     stop_reason: str
     system: SchurSystem
     history: list[float] = field(default_factory=list)
+    stop: Stop = Stop.MAX_ITERATIONS
+    """Machine-readable reason for stopping (:class:`Stop`)."""
 
 
 def _scales(sys: SchurSystem) -> tuple[np.ndarray, np.ndarray]:
@@ -228,9 +273,13 @@ def levenberg_marquardt(problem: LeastSquaresProblem, state, options: LMOptions 
 
     The problem linearises at the current state and the step is applied through
     ``problem.retract`` (so rotations can be updated on the manifold). The loop stops when
-    a convergence test of :class:`LMOptions` passes, when no step can reduce the cost
-    further (damping beyond 1e16: the cost is at its numerical floor), or after
-    ``max_iterations``; ``LMResult.stop_reason`` says which.
+    a convergence test of :class:`LMOptions` passes, when no step reduces the cost (the
+    damping passes 1e16), when the damped system cannot be factorised, or after
+    ``max_iterations``; ``LMResult.stop`` (a :class:`Stop`) and ``LMResult.stop_reason`` say
+    which. When no step reduces the cost, the result counts as converged only if the
+    undamped quadratic model predicts no reduction above the rounding level of the cost
+    (``Stop.FLOOR``); otherwise the cost is not at a minimum and the stop is
+    ``Stop.STALLED`` (not converged).
     """
     opt = options or LMOptions()
     sys = problem.linearize(state)
@@ -239,22 +288,24 @@ def levenberg_marquardt(problem: LeastSquaresProblem, state, options: LMOptions 
     lam = opt.initial_lambda
     nu = 2.0
     it = 1
+    stop = Stop.MAX_ITERATIONS
     reason = f"maximum number of iterations ({opt.max_iterations}) reached without convergence"
-    converged = False
+    # predicted reduction and largest scaled component of the least-damped step rejected
+    # since the last accepted one
+    pred_rejected = step_rejected = None
     while it <= opt.max_iterations:
         dr, de = _scales(sys)
         Hrr, Hre, Hee, gr, ge = _scaled(sys, dr, de)
         gmax = max(np.max(np.abs(gr), initial=0.0), np.max(np.abs(ge), initial=0.0))
         if gmax <= opt.gradient_tol * np.sqrt(max(2.0 * cost, 1e-300)) or cost <= 1e-300:
-            reason = "converged: gradient is zero to working precision"
-            converged = True
+            stop, reason = Stop.GRADIENT, "converged: gradient is zero to working precision"
             break
         sol = _schur_solve(Hrr, Hre, Hee, gr, ge, lam, want_var=True)
         if sol is None:
             lam = max(lam * nu, 1e-12)
             nu *= 2.0
-            if lam > 1e16:
-                reason = "normal equations are not positive definite (singular problem)"
+            if lam > _MAX_LAMBDA:
+                stop, reason = Stop.SINGULAR, "normal equations are not positive definite (singular problem)"
                 break
             continue
         d_r_s, d_e_s, var_r, var_e = sol
@@ -280,6 +331,7 @@ def levenberg_marquardt(problem: LeastSquaresProblem, state, options: LMOptions 
             lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             lam = max(lam, 1e-15)
             nu = 2.0
+            pred_rejected = step_rejected = None
             # largest step in units of its (marginal) standard deviation
             sigma0 = np.sqrt(2.0 * cost / max(opt.redundancy, 1))
             step = max(
@@ -289,25 +341,32 @@ def levenberg_marquardt(problem: LeastSquaresProblem, state, options: LMOptions 
             if _DEBUG:
                 print(f"lm: iteration {it} cost {cost:.9e} step/sigma {step / max(sigma0, 1e-300):.3e} lam {lam:.1e}")
             if step < opt.step_sigma_tol * sigma0:
+                stop = Stop.STEP
                 reason = f"converged: largest step below {opt.step_sigma_tol:g} of its standard deviation"
-                converged = True
                 break
             if (old_cost - cost) <= opt.cost_rtol * old_cost:
-                reason = "converged: relative cost reduction below tolerance"
-                converged = True
+                stop, reason = Stop.COST, "converged: relative cost reduction below tolerance"
                 break
         else:
+            if pred_rejected is None:
+                pred_rejected = float(pred)
+                step_rejected = max(np.max(np.abs(d_r_s), initial=0.0), np.max(np.abs(d_e_s), initial=0.0))
             lam *= nu
             nu *= 2.0
-            if lam > 1e16:
-                if cost <= 1e-20 * max(history[0], 1e-300) or np.max(np.abs(d_r_s), initial=0) < 1e-10:
+            if lam > _MAX_LAMBDA:
+                if (cost <= 1e-20 * max(history[0], 1e-300) or not pred_rejected > _FLOOR_RTOL * cost
+                        or step_rejected <= _FLOOR_STEP):
+                    stop = Stop.FLOOR
                     reason = "converged: cost at its numerical floor (no further decrease possible)"
-                    converged = True
                 else:
-                    reason = "converged: no step reduces the cost further"
-                    converged = True
+                    stop = Stop.STALLED
+                    reason = (
+                        "stopped: no step reduces the cost although the linear model predicts a "
+                        f"reduction of {pred_rejected / cost:.1e} of it (the Jacobian does not match "
+                        "the cost, or the cost is not smooth here)"
+                    )
                 break
-    return LMResult(state, cost, it, converged, reason, sys, history)
+    return LMResult(state, cost, it, stop in _CONVERGED, reason, sys, history, stop)
 
 
 def schur_covariance(sys: SchurSystem, *, eliminated: bool = True):
