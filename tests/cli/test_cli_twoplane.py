@@ -1,11 +1,9 @@
-"""The real `planecal` commands of issue 4 (calibrate-twoplane, correct-radial, measure), run as subprocesses."""
+"""The real `planecal` commands calibrate-twoplane, correct-radial and measure, run as subprocesses."""
 
 from __future__ import annotations
 
 import copy
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,12 +20,7 @@ from planecal.solvers.tsai import tsai
 from planecal.solvers.twoplane import TwoPlaneCamera, calibrate_twoplane
 
 from conftest import confirm_equal
-
-
-def run(*args, cwd=None):
-    """Run ``python -m planecal ARGS``; returns (exit code, stdout, stderr)."""
-    p = subprocess.run([sys.executable, "-m", "planecal", *map(str, args)], capture_output=True, text=True, cwd=cwd)
-    return p.returncode, p.stdout, p.stderr
+from conftest import run_cli as run
 
 
 def bad(args, *needles, out: Path | None = None):

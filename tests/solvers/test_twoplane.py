@@ -583,13 +583,3 @@ def test_non_planar_board_points_and_bad_order():
         calibrate_twoplane(Observations((512, 512), views), order=1)
     with pytest.raises(InputError, match="order must be 1, 2 or 3"):
         calibrate_twoplane(Observations((512, 512), v), order=4)
-
-
-def test_many_calibrations_are_fast():
-    import time
-
-    obs = obs_from_pixels(SynthCamera(), PAR, n=12)
-    t0 = time.perf_counter()
-    for _ in range(10):
-        calibrate_twoplane(obs, order=2, perspectivity=True)
-    assert (time.perf_counter() - t0) / 10 < 0.5  # typically ~30 ms

@@ -181,7 +181,10 @@ def test_sb_and_classic_corners_agree(stereo, stereo_classic):
 
 def test_classic_orders_are_turned_to_the_canonical_one(stereo_classic):
     flipped = [d.flipped for d in stereo_classic.detections.values()]
-    assert all(flipped)  # the classic detector starts at the dark corner on these upright images
+    # the classic detector starts at the dark corner on these upright images: every one of the
+    # 26 is turned (an empty list would make all() vacuous)
+    assert len(flipped) == 26 and all(flipped)
+    assert all(d.canonical for d in stereo_classic.detections.values())
 
 
 # ------------------------------------------------------------------------------------ BoofCV circle grids
