@@ -251,3 +251,12 @@ def test_measure_with_rig_cameras(tmp_path, measuring_rig):
     assert code == 0 and "12/12 points measured" in stdout, err
     confirm_equal(np.array(json.loads(out.read_text())["points"]), X, atol=1e-6, what="rig-frame points")
     bad(["measure", "--camera", f, "--camera", f"{f}:{n2}", pts], "is a rig result with cameras", f"{f}:{n1}")
+
+
+def test_calibrate_twoplane_unconverged_exits_3_naming_the_flag(data, tmp_path):
+    out = tmp_path / "tp.json"
+    code, _, err = run("calibrate-twoplane", data["obs"]["left"], "--planes", "Dis36,Dis71", "--max-iterations", "1",
+                       "-o", out)
+    assert code == 3, err
+    assert err.startswith("error: the two-plane calibration did not converge") and "--max-iterations 1)" in err
+    assert "hint: raise --max-iterations" in err and "max_iterations" not in err and not out.exists()

@@ -66,3 +66,28 @@ def test_planecal_results_and_errors(tmp_path):
     weird.write_bytes(p.read_bytes())
     assert split_spec(weird) == (weird, None)
     assert isinstance(load_camera(weird), Camera)
+
+
+def test_load_measuring_camera_gives_lines_of_sight(tmp_path):
+    from planecal.io.readers import load_measuring_camera
+    from planecal.models import LineOfSight, PosedCamera
+    from planecal.sim.experiments.weima1994 import simulate_replica
+    from planecal.solvers.tsai import tsai
+    from planecal.solvers.twoplane import TwoPlaneCamera, calibrate_twoplane
+
+    obs = simulate_replica(rng=np.random.default_rng(3)).observations["left"]
+    tp = tmp_path / "tp.json"
+    calibrate_twoplane(obs, planes=("Dis36", "Dis71"), order=1).camera.save(tp)
+    cam = load_measuring_camera(tp)
+    assert isinstance(cam, TwoPlaneCamera) and isinstance(cam, LineOfSight)
+    ts = tmp_path / "tsai.json"
+    tsai(obs.subset([obs.names.index("Dis36"), obs.names.index("Dis71")])).save(ts)
+    posed = load_measuring_camera(str(ts))
+    assert isinstance(posed, PosedCamera) and isinstance(posed, LineOfSight)
+    with pytest.raises(InputError, match="selects a camera of a rig result"):
+        load_measuring_camera(f"{tp}:left")
+    o = tmp_path / "obs.json"
+    obs.save(o)
+    with pytest.raises(InputError, match="is not a camera that can measure") as e:
+        load_measuring_camera(o)
+    assert "rig.json:NAME" in e.value.hint

@@ -44,3 +44,16 @@ def test_a_bad_camera_file_is_a_file_format_error(tmp_path):
 def test_good_camera():
     cam = Camera("pinhole", GOOD, (640, 480))
     assert cam.image_size == (640, 480) and cam.params[0] == 800.0
+
+
+def test_line_of_sight_protocol_is_what_the_measuring_cameras_offer():
+    from planecal.geometry import Pose
+    from planecal.models import Camera, LineOfSight, PosedCamera
+
+    cam = PosedCamera(Camera("pinhole", np.array([500.0, 500.0, 320.0, 240.0, 0.0]), (640, 480)),
+                      Pose(np.eye(3), np.array([0.0, 0.0, 5.0])))
+    assert isinstance(cam, LineOfSight)
+    o, d, ok = cam.rays(np.array([[320.0, 240.0]]))
+    np.testing.assert_allclose(o, [[0.0, 0.0, -5.0]])
+    np.testing.assert_allclose(d, [[0.0, 0.0, 1.0]])
+    assert ok.all() and not isinstance(cam.camera, LineOfSight)  # a camera without a pose has no world rays

@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from planecal._errors import DegenerateGeometryError, FileFormatError, InputError, OutputExistsError
+from planecal._errors import ConvergenceError, DegenerateGeometryError, FileFormatError, InputError, OutputExistsError
 from planecal.geometry import Pose, R_from_rpy, Rx, Ry, Rz
 from planecal.observations import Observations, View
 from planecal.solvers.twoplane import (
@@ -583,3 +583,13 @@ def test_non_planar_board_points_and_bad_order():
         calibrate_twoplane(Observations((512, 512), views), order=1)
     with pytest.raises(InputError, match="order must be 1, 2 or 3"):
         calibrate_twoplane(Observations((512, 512), v), order=4)
+
+
+def test_an_unconverged_estimation_raises_unless_accepted():
+    obs = obs_from_pixels(SynthCamera(), PAR, n=12)
+    with pytest.raises(ConvergenceError, match=r"did not converge: .*estimation of A,C.*max_iterations=1\)") as e:
+        calibrate_twoplane(obs, order=2, perspectivity=True, max_iterations=1)
+    assert "raise max_iterations" in e.value.hint
+    res = calibrate_twoplane(obs, order=2, perspectivity=True, max_iterations=1, accept_unconverged=True)
+    assert not res.converged and res.iterations["A,C"] == 2
+    assert calibrate_twoplane(obs, order=2, perspectivity=True).converged

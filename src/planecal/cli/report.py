@@ -107,7 +107,7 @@ def _show_twoplane(cam, path: str) -> str:
     if cam.observations is not None:
         from ..report.twoplane import refit_twoplane
 
-        return format_twoplane(refit_twoplane(cam, cam.observations), None)
+        return format_twoplane(refit_twoplane(cam, cam.observations, accept_unconverged=True), None)
     from ..report.twoplane import twoplane_diagnostics
 
     diag = twoplane_diagnostics(cam, trials=0)

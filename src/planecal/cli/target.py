@@ -8,7 +8,8 @@ See :mod:`planecal.targets.printable` and ``docs/targets.md``.
 
 from __future__ import annotations
 
-from .main import add_output, check_output, command
+from .._errors import InputError
+from .main import add_output, check_output, command, translate
 
 __all__: list[str] = []
 
@@ -29,7 +30,10 @@ def cmd_target(a) -> int:
 
     check_output(a.output, a.force)
     t = parse_target(a.target)
-    lay = page_layout(t, a.paper)  # fails before any output if it does not fit
+    try:
+        lay = page_layout(t, a.paper)  # fails before any output if it does not fit
+    except InputError as exc:
+        raise translate(exc, {'paper="A3", "A2" or "WIDTHxHEIGHTmm"': "--paper A3, A2 or WIDTHxHEIGHTmm"}) from None
     write_printable(t, a.output, paper=a.paper, force=a.force)
     w, h = lay["page"]
     print(f"{t.spec} on {w:g} x {h:g} mm -> {a.output} (print at 100 %, check the 100 mm bar)")

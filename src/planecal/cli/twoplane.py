@@ -1,4 +1,4 @@
-"""CLI commands of issue 4 (Wei & Ma 1994): the two-plane model, the explicit radial correction, 3-D measurement.
+"""CLI commands of the Wei & Ma 1994 methods: the two-plane model, the explicit radial correction, 3-D measurement.
 
     planecal calibrate-twoplane observations.json [--order 2] [--no-perspectivity] [--planes A,B]
                                 [--parallel | --ordinary] [--margin PX] [--camera NAME] -o model.json
@@ -9,17 +9,9 @@
 model, a ``planecal-camera`` result with ``cam_from_world`` (a calibration from planes at known
 positions: Tsai, Classic, M-matrix, C'M-matrix; the C'M-matrix result carries its radial
 correction and is applied to corrected pixels), or one camera of a ``planecal-rig`` result as
-``rig.json:NAME``. The image points file (``planecal-image-points``)::
-
-    {"format": "planecal-image-points", "version": 1,
-     "points": [[[u, v], ...],        # camera 1 (the first --camera), N points
-                [[u, v], ...]],       # camera 2, the same N points in the same order
-     "ids": [0, 1, ...]}              # optional: N labels written to the output
-
-``null`` in place of ``[u, v]`` marks a point the camera does not see. The output
-(``planecal-points3d``) holds ``points`` (N x 3, world frame of the cameras, ``null`` where
-undetermined), ``distance`` (closest-approach distance, same unit), ``valid``, ``n_rays``,
-``reason`` (why a point is invalid) and ``angle_deg`` (triangulation angle).
+``rig.json:NAME`` (:func:`planecal.io.readers.load_measuring_camera`). The image points
+and the output are the formats of :mod:`planecal.io.points` (``planecal-image-points``,
+``planecal-points3d``; docs/file_formats.md).
 Commands register themselves with :func:`planecal.cli.main.command`.
 """
 
@@ -30,15 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .._errors import ConvergenceError, FileFormatError, InputError
-from .._util import read_json, write_json
+from .._errors import ConvergenceError, InputError
+from .._util import read_json
 from .main import add_output, add_quiet, check_outputs, command, eprint, fraction, positive_int, translate
 
-__all__ = ["IMAGE_POINTS_FORMAT", "POINTS3D_FORMAT", "load_measuring_camera", "read_image_points"]
-
-IMAGE_POINTS_FORMAT = "planecal-image-points"
-POINTS3D_FORMAT = "planecal-points3d"
-_VERSION = 1
+__all__: list[str] = []
 
 
 # ----------------------------------------------------------------------------- shared helpers
@@ -136,7 +124,8 @@ def format_twoplane(res, path: str | None = None) -> str:
 
 # the Python API's argument spellings in the solvers' messages, and the flags of these commands
 _TWOPLANE_WORDS = {"planes=(a, b)": "--planes A,B", "planes must": "--planes must", "parallel=True": "--parallel",
-                   "parallel=False": "--ordinary", "parallel=None": "neither --parallel nor --ordinary"}
+                   "parallel=False": "--ordinary", "parallel=None": "neither --parallel nor --ordinary",
+                   "max_iterations=": "--max-iterations ", "max_iterations": "--max-iterations"}
 _RADIAL_WORDS = {", or pass lines= explicitly": "", "min_line_distance": "--min-line-distance"}
 
 
@@ -185,14 +174,8 @@ def cmd_calibrate_twoplane(a) -> int:
             margin=a.margin,
             max_iterations=a.max_iterations,
         )
-    except InputError as exc:
+    except (InputError, ConvergenceError) as exc:
         raise translate(exc, _TWOPLANE_WORDS) from None
-    if not res.converged:
-        raise ConvergenceError(
-            f"a mapping's Levenberg-Marquardt estimation stopped at its iteration limit ({a.max_iterations}); "
-            f"iterations: {res.iterations}",
-            hint="raise --max-iterations, or check the plane transforms and the point correspondences",
-        )
     res.camera.save(a.output, force=a.force)
     if not a.quiet:
         print(format_twoplane(res, a.output))
@@ -287,133 +270,9 @@ def cmd_correct_radial(a) -> int:
 
 
 # ----------------------------------------------------------------------------- measure
-def _load_any(path: str, load):
-    """``planecal.io.results.load``, plus rig results (``planecal-rig``) read directly.
-
-    (``io.results`` looks for ``solvers.rig.RIG_RESULT_FORMAT``, which the rig module names
-    ``RIG_FORMAT``, so it does not recognise rig results yet.)
-    """
-    d = read_json(path)
-    try:
-        from ..solvers.rig import RIG_FORMAT, RigResult
-    except ImportError:  # pragma: no cover
-        return load(path)
-    if d.get("format") == RIG_FORMAT:
-        return RigResult.from_dict(d, str(path))
-    return load(path)
-
-
-def load_measuring_camera(spec: str):
-    """A camera with ``rays`` in a world frame from ``FILE`` or ``FILE:NAME`` (rig camera).
-
-    Accepted: ``planecal-twoplane`` (:class:`~planecal.solvers.twoplane.TwoPlaneCamera`);
-    ``planecal-camera`` with ``cam_from_world`` (:class:`~planecal.models.PosedCamera`, or the
-    C'M-matrix camera on corrected pixels when the result holds a radial correction);
-    ``planecal-rig`` with ``:NAME``.
-
-    Raises
-    ------
-    InputError
-        A file of another kind, a camera without a world pose, an unknown rig camera.
-    """
-    from ..io.results import load
-    from ..models.camera import PosedCamera
-    from ..solvers.results import CalibrationResult
-
-    path, name = spec, None
-    if not Path(spec).is_file() and ":" in spec:
-        head, tail = spec.rsplit(":", 1)
-        if Path(head).is_file():
-            path, name = head, tail
-    obj = _load_any(path, load)
-    kind = type(obj).__name__
-    try:
-        from ..solvers.twoplane import TwoPlaneCamera
-    except ImportError:  # pragma: no cover - the two-plane solver is part of the package
-        TwoPlaneCamera = ()  # noqa: N806
-    try:
-        from ..solvers.rig import RigResult
-    except ImportError:  # pragma: no cover
-        RigResult = ()  # noqa: N806
-    if RigResult and isinstance(obj, RigResult):
-        if name is None:
-            raise InputError(
-                f"camera {path} is a rig result with cameras {', '.join(obj.cameras)}",
-                hint=f"name one of them: --camera {path}:{next(iter(obj.cameras))}",
-            )
-        return obj.posed_camera(name)
-    if name is not None:
-        raise InputError(f"camera {spec}: ':{name}' selects a camera of a rig result, but {path} is a {kind}")
-    if TwoPlaneCamera and isinstance(obj, TwoPlaneCamera):
-        return obj
-    if isinstance(obj, CalibrationResult):
-        if obj.cam_from_world is None:
-            raise InputError(
-                f"camera {path} has no world pose (cam_from_world): it was calibrated from a board at unknown "
-                "poses, so its lines of sight are not in a common world frame",
-                hint="use a calibration from planes at known positions (Tsai, Classic, M-matrix), a two-plane "
-                "model, or a camera of a rig result (rig.json:NAME)",
-            )
-        rc = obj.options.get("radial_correction") if isinstance(obj.options, dict) else None
-        if rc is not None:
-            from ..solvers.radial_invariants import CorrectedPosedCamera, RadialCorrection
-
-            return CorrectedPosedCamera(RadialCorrection.from_dict(rc, f"{path}: radial_correction"), obj.camera,
-                                        obj.cam_from_world)
-        return PosedCamera(obj.camera, obj.cam_from_world)
-    raise InputError(
-        f"{path} is not a camera that can measure (it holds {kind})",
-        hint="pass a planecal-twoplane model, a planecal-camera result with cam_from_world, or rig.json:NAME",
-    )
-
-
-def read_image_points(path: str, n_cameras: int) -> tuple[list[np.ndarray], list | None]:
-    """Per camera (N, 2) pixels (NaN = not seen) and the optional ids of a ``planecal-image-points`` file.
-
-    In the file a point a camera does not see is ``null``; a coordinate must be a finite JSON
-    number (``NaN``, ``Infinity``, booleans and strings are refused, naming the camera and point).
-    """
-    d = read_json(path)
-    if d.get("format") != IMAGE_POINTS_FORMAT:
-        raise FileFormatError(f"{path}: format is {d.get('format')!r}, expected {IMAGE_POINTS_FORMAT!r}",
-                              hint='write {"format": "planecal-image-points", "version": 1, '
-                              '"points": [[[u, v], ...] per camera]}')
-    if d.get("version") != _VERSION:
-        raise FileFormatError(f"{path}: unsupported {IMAGE_POINTS_FORMAT} version {d.get('version')!r}")
-    pts = d.get("points")
-    if not isinstance(pts, list) or not all(isinstance(p, list) for p in pts):
-        raise FileFormatError(f"{path}: 'points' must be a list with one list of [u, v] per camera")
-    if len(pts) != n_cameras:
-        raise InputError(f"{path} holds image points of {len(pts)} camera(s) but {n_cameras} cameras were given",
-                         hint="give one --camera per list of points, in the same order")
-    counts = [len(p) for p in pts]
-    if len(set(counts)) != 1:
-        raise InputError(
-            f"{path}: the cameras have different numbers of points ({', '.join(map(str, counts))}): "
-            "point k of every camera must be the same world point",
-            hint="use null for a point a camera does not see",
-        )
-    out = []
-    for c, p in enumerate(pts):
-        arr = np.full((len(p), 2), np.nan)
-        for k, uv in enumerate(p):
-            if uv is None:
-                continue
-            if not (isinstance(uv, list) and len(uv) == 2):
-                raise FileFormatError(f"{path}: camera {c + 1}, point {k}: expected [u, v] or null, got {uv!r}")
-            if not all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in uv):
-                raise FileFormatError(
-                    f"{path}: camera {c + 1}, point {k}: expected two finite numbers [u, v], got {uv!r}",
-                    hint="write null (not NaN) for a point the camera does not see",
-                )
-            arr[k] = uv
-        out.append(arr)
-    if counts[0] == 0:
-        raise InputError(f"{path}: no image points")
-    ids = d.get("ids")
-    if ids is not None and (not isinstance(ids, list) or len(ids) != counts[0]):
-        raise FileFormatError(f"{path}: 'ids' must be a list of {counts[0]} labels")
-    return out, ids
+# the API's wording in the point files' and camera loader's messages, and the command's flags
+_MEASURE_WORDS = {"pass one camera per list of points": "give one --camera per list of points",
+                  "name one of them: ": "name one of them: --camera "}
 
 
 def _setup_measure(p):
@@ -428,6 +287,8 @@ def _setup_measure(p):
 @command("measure", _setup_measure)
 def cmd_measure(a) -> int:
     """Triangulate corresponding image points of two or more calibrated cameras (3-D measurement)."""
+    from ..io.points import read_image_points, write_points3d
+    from ..io.readers import load_measuring_camera
     from ..solvers.measure import measure
 
     if len(a.camera) < 2:
@@ -435,26 +296,15 @@ def cmd_measure(a) -> int:
                          hint="give --camera once per camera, e.g. --camera left.json --camera right.json")
     camera_files = [s if Path(s).is_file() or ":" not in s else s.rsplit(":", 1)[0] for s in a.camera]
     check_outputs(a.force, {"-o": a.output}, inputs=[a.points, *camera_files])
-    pix, ids = read_image_points(a.points, len(a.camera))
-    cams = [load_measuring_camera(s) for s in a.camera]
+    try:
+        pix, ids = read_image_points(a.points, len(a.camera))
+        cams = [load_measuring_camera(s) for s in a.camera]
+    except InputError as exc:
+        raise translate(exc, _MEASURE_WORDS) from None
     m = measure(cams, pix)
     n = len(m.points)
     if a.output:
-        payload = {
-            "format": POINTS3D_FORMAT,
-            "version": _VERSION,
-            "cameras": list(a.camera),
-            "units": "the world unit of the cameras (mm for the paper's set-up)",
-            "points": [p.tolist() if ok else None for p, ok in zip(m.points, m.valid)],
-            "distance": [float(x) if ok else None for x, ok in zip(m.distance, m.valid)],
-            "valid": m.valid.tolist(),
-            "n_rays": m.n_rays.tolist(),
-            "reason": list(m.reason),
-            "angle_deg": [float(x) if np.isfinite(x) else None for x in m.angle_deg],
-        }
-        if ids is not None:
-            payload["ids"] = ids
-        write_json(a.output, payload, force=a.force)
+        write_points3d(a.output, m, a.camera, ids, force=a.force)
     if not a.quiet:
         labels = ids if ids is not None else list(range(n))
         show = range(n) if n <= 50 else list(range(10))

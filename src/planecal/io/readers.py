@@ -13,13 +13,14 @@ from pathlib import Path
 
 from .._errors import FileFormatError, InputError
 from ..geometry.pose import Pose
-from ..models.camera import Camera
+from ..models.camera import Camera, PosedCamera
 from ..solvers.results import CalibrationResult
 from ..solvers.rig import RigResult
+from ..solvers.twoplane import TwoPlaneCamera
 from .results import load
 from .rigs import CameraRig, as_camera_rig
 
-__all__ = ["load_camera", "load_rig", "split_spec", "camera_of", "CAMERA_FILES"]
+__all__ = ["load_camera", "load_rig", "load_measuring_camera", "split_spec", "camera_of", "CAMERA_FILES"]
 
 #: what a camera file may be (for messages)
 CAMERA_FILES = ("a planecal result (camera.json, rig.json:NAME) or intrinsics file, an OpenCV YAML/XML, "
@@ -109,3 +110,54 @@ def load_rig(spec: str | os.PathLike) -> CameraRig:
     raise FileFormatError(f"{path} is {_what(obj)}: it holds no rig",
                           hint="give a rig file: planecal calibrate-rig's rig.json, an OpenCV stereo YAML or a Kalibr "
                           "camchain")
+
+
+def load_measuring_camera(spec: str | os.PathLike):
+    """A camera with lines of sight in a world frame (:class:`~planecal.models.LineOfSight`).
+
+    ``spec`` is ``FILE``, or ``FILE:NAME`` for one camera of a rig result. Accepted:
+    ``planecal-twoplane`` (:class:`~planecal.solvers.twoplane.TwoPlaneCamera`);
+    ``planecal-camera`` with ``cam_from_world`` (:class:`~planecal.models.PosedCamera`, or the
+    C'M-matrix camera on corrected pixels,
+    :class:`~planecal.solvers.radial_invariants.CorrectedPosedCamera`, when the result holds a
+    radial correction); ``planecal-rig`` with ``:NAME`` (the camera in the rig's frame).
+
+    Raises
+    ------
+    FileFormatError, InputError
+        A file of another kind, a camera without a world pose, a rig without ``:NAME`` or
+        without that camera.
+    """
+    path, name = split_spec(spec)
+    obj = load(path)
+    kind = type(obj).__name__
+    if isinstance(obj, RigResult):
+        if name is None:
+            raise InputError(
+                f"camera {path} is a rig result with cameras {', '.join(obj.cameras)}",
+                hint=f"name one of them: {path}:{next(iter(obj.cameras))}",
+            )
+        return obj.posed_camera(name)
+    if name is not None:
+        raise InputError(f"camera {spec}: ':{name}' selects a camera of a rig result, but {path} is a {kind}")
+    if isinstance(obj, TwoPlaneCamera):
+        return obj
+    if isinstance(obj, CalibrationResult):
+        if obj.cam_from_world is None:
+            raise InputError(
+                f"camera {path} has no world pose (cam_from_world): it was calibrated from a board at unknown "
+                "poses, so its lines of sight are not in a common world frame",
+                hint="use a calibration from planes at known positions (Tsai, Classic, M-matrix), a two-plane "
+                "model, or a camera of a rig result (rig.json:NAME)",
+            )
+        rc = obj.options.get("radial_correction") if isinstance(obj.options, dict) else None
+        if rc is not None:
+            from ..solvers.radial_invariants import CorrectedPosedCamera, RadialCorrection
+
+            return CorrectedPosedCamera(RadialCorrection.from_dict(rc, f"{path}: radial_correction"), obj.camera,
+                                        obj.cam_from_world)
+        return PosedCamera(obj.camera, obj.cam_from_world)
+    raise InputError(
+        f"{path} is not a camera that can measure (it holds {kind})",
+        hint="pass a planecal-twoplane model, a planecal-camera result with cam_from_world, or rig.json:NAME",
+    )

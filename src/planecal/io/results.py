@@ -33,6 +33,7 @@ from ..solvers.results import CAMERA_FORMAT, CalibrationResult
 from ..solvers.rig import RIG_FORMAT, RigResult
 from ..solvers.twoplane import TWOPLANE_FORMAT, TwoPlaneCamera
 from .opencv import INTRINSICS_FORMAT
+from .points import IMAGE_POINTS_FORMAT, POINTS3D_FORMAT, ImagePoints, Points3D
 
 __all__ = ["load", "known_formats", "sniff", "FOREIGN_FORMATS"]
 
@@ -44,6 +45,8 @@ _LOADERS = {
     INTRINSICS_FORMAT: lambda d, p: Camera.from_dict(d),
     OBS_FORMAT: lambda d, p: Observations.load(p),
     RIG_OBS_FORMAT: lambda d, p: RigObservations.load(p),
+    IMAGE_POINTS_FORMAT: lambda d, p: ImagePoints.from_dict(d, str(p)),
+    POINTS3D_FORMAT: lambda d, p: Points3D.from_dict(d, str(p)),
 }
 
 
@@ -162,7 +165,9 @@ def load(path: str | os.PathLike):
     :class:`~planecal.TwoPlaneCamera`, ``planecal-radial-correction`` ->
     :class:`~planecal.solvers.radial_invariants.RadialCorrection`, ``planecal-intrinsics`` ->
     :class:`~planecal.Camera`, observations files -> :class:`~planecal.Observations` /
-    :class:`~planecal.RigObservations`. Other tools' files (see the module): a
+    :class:`~planecal.RigObservations`, ``planecal-image-points`` ->
+    :class:`~planecal.io.points.ImagePoints`, ``planecal-points3d`` ->
+    :class:`~planecal.io.points.Points3D`. Other tools' files (see the module): a
     :class:`~planecal.Camera` (one camera) or a :class:`~planecal.io.CameraRig` (several).
 
     Raises

@@ -22,7 +22,7 @@ from .base import (
     model_for_terms,
     register_model,
 )
-from .camera import Camera, PosedCamera
+from .camera import Camera, LineOfSight, PosedCamera
 from .convert import ForeignForm, express_in, refit_camera, to_foreign
 from .opencv import OPENCV_DIST_NAMES, OpenCVModel
 from .photogrammetric import PhotogrammetricModel, from_paper_frame, to_paper_frame
@@ -37,6 +37,7 @@ __all__ = [
     "DoubleSphere",
     "EUCM",
     "KannalaBrandt4",
+    "LineOfSight",
     "OmniRadtan",
     "WideModel",
     "ForeignForm",

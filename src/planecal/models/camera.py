@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -12,7 +13,7 @@ from ..geometry.pose import Pose
 from .base import CameraModel, get_model
 from .convert import to_foreign
 
-__all__ = ["Camera", "PosedCamera"]
+__all__ = ["Camera", "LineOfSight", "PosedCamera"]
 
 
 @dataclass
@@ -151,12 +152,31 @@ class Camera:
         return cam
 
 
+@runtime_checkable
+class LineOfSight(Protocol):
+    """A camera that can measure in 3-D: lines of sight and projection in a world frame.
+
+    Implemented by :class:`PosedCamera` (a physical model with a pose),
+    :class:`~planecal.solvers.twoplane.TwoPlaneCamera` (the implicit two-plane model of Wei &
+    Ma 1994) and :class:`~planecal.solvers.radial_invariants.CorrectedPosedCamera` (a pinhole
+    camera on radially corrected pixels); :func:`planecal.measure` takes any of them. A camera
+    may also offer ``centre`` ((3,) perspective centre, world) or ``cam_from_world``, which
+    :func:`planecal.measure` uses for the triangulation angle.
+    """
+
+    def rays(self, pixels) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Lines of sight of pixels ``(..., 2)``: origins ``(..., 3)`` (world), unit directions
+        ``(..., 3)`` pointing away from the camera, and ``valid (...)`` (NaN rays where False)."""
+        ...
+
+    def project_world(self, points) -> np.ndarray:
+        """Pixels ``(..., 2)`` of world points ``(..., 3)``, NaN where a point does not image."""
+        ...
+
+
 @dataclass
 class PosedCamera:
-    """A central camera with a pose: the physical-model side of the line-of-sight interface.
-
-    Every camera that can measure in 3-D (this class, and the two-plane model of Wei & Ma
-    1994) offers ``rays(pixels)`` and ``project_world(points)`` in a common world frame.
+    """A central camera with a pose: the physical-model side of :class:`LineOfSight`.
 
     Attributes
     ----------

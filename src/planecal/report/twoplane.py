@@ -58,10 +58,14 @@ class TwoPlaneDiagnostics:
     notes: list[str] = field(default_factory=list)
 
 
-def refit_twoplane(cam, observations: Observations):
-    """Fit the two-plane model again with ``cam``'s settings to other observations of its planes."""
+def refit_twoplane(cam, observations: Observations, *, accept_unconverged: bool = False):
+    """Fit the two-plane model again with ``cam``'s settings to other observations of its planes.
+
+    Raises :class:`~planecal.ConvergenceError` on an estimation that does not converge, unless
+    ``accept_unconverged`` (then ``TwoPlaneResult.converged`` says so).
+    """
     return calibrate_twoplane(observations, planes=list(cam.planes), order=cam.order, perspectivity=cam.perspectivity,
-                              parallel=cam.parallel, margin=cam.margin)
+                              parallel=cam.parallel, margin=cam.margin, accept_unconverged=accept_unconverged)
 
 
 def _plane_diagnostics(cam) -> list[PlaneDiagnostics]:

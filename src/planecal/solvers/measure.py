@@ -3,8 +3,9 @@
 Wei & Ma 1994 §V-B (stereo reconstruction by the midpoint of the common perpendicular),
 spec ``two_plane.md`` §2.6. Any camera that implements the line-of-sight interface
 ``rays(pixels) -> (origins (N, 3), unit dirs (N, 3), valid (N,))`` in a common world frame
-takes part: :class:`planecal.models.PosedCamera` (physical models) and
-:class:`planecal.solvers.twoplane.TwoPlaneCamera` (implicit model).
+(:class:`planecal.models.LineOfSight`) takes part: :class:`planecal.models.PosedCamera`
+(physical models), :class:`planecal.solvers.twoplane.TwoPlaneCamera` (implicit model) and
+:class:`planecal.solvers.radial_invariants.CorrectedPosedCamera` (corrected pixels).
 
 For each point, with the valid rays ``(o_k, d_k)`` (``|d_k| = 1``)::
 
@@ -37,6 +38,7 @@ import numpy as np
 
 from .._errors import InputError
 from .._perf import single_threaded_blas
+from ..models.camera import LineOfSight
 from ..observations import outside_image
 
 __all__ = ["Measurement", "MIN_TRIANGULATION_ANGLE_DEG", "intersect_lines", "measure"]
@@ -175,16 +177,17 @@ def _triangulation_angle(X, d, ok, centres) -> np.ndarray:
 
 
 @single_threaded_blas
-def measure(cameras: Sequence, pixels, *, rcond: float = 1e-12,
+def measure(cameras: Sequence[LineOfSight], pixels, *, rcond: float = 1e-12,
             min_angle_deg: float = MIN_TRIANGULATION_ANGLE_DEG) -> Measurement:
-    """Triangulate corresponding pixels of two or more cameras (any kind with ``rays``).
+    """Triangulate corresponding pixels of two or more cameras (any :class:`~planecal.models.LineOfSight`).
 
     Parameters
     ----------
     cameras
         K >= 2 cameras in one world frame, each with ``rays(pixels (N, 2)) -> (origins (N, 3),
-        dirs (N, 3), valid (N,))`` (:class:`~planecal.models.PosedCamera`,
-        :class:`~planecal.solvers.twoplane.TwoPlaneCamera`).
+        dirs (N, 3), valid (N,))``: :class:`~planecal.models.PosedCamera`,
+        :class:`~planecal.solvers.twoplane.TwoPlaneCamera`,
+        :class:`~planecal.solvers.radial_invariants.CorrectedPosedCamera`.
     pixels
         K arrays (N, 2) of corresponding pixels (or one (K, N, 2) array); NaN marks a missing
         observation.
@@ -205,7 +208,8 @@ def measure(cameras: Sequence, pixels, *, rcond: float = 1e-12,
         if not callable(getattr(c, "rays", None)):
             raise InputError(
                 f"camera {i} ({type(c).__name__}) has no rays(pixels) method",
-                hint="pass PosedCamera or TwoPlaneCamera objects (a calibrated camera with its pose)",
+                hint="pass cameras with lines of sight in one world frame (planecal.models.LineOfSight: "
+                "PosedCamera, TwoPlaneCamera, CorrectedPosedCamera)",
             )
     try:
         pix = [np.asarray(p, dtype=np.float64) for p in pixels]

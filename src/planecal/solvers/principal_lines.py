@@ -109,7 +109,7 @@ def principal_point_from_lines(lines, names: Sequence[str] | None = None, *, thr
         "left-right in some images and up-down in others, or roll the camera between shots); "
         "a board that only turns about its own normal, or tilts that all lie in one plane "
         "through the optical axis, cannot locate the principal point. Alternatively pass "
-        "--fix-principal-point to keep it at the image centre."
+        "fix_principal_point=True to keep it at the image centre."
     )
     if ok.sum() < 2:
         raise CriticalMotionError(

@@ -1115,8 +1115,7 @@ def estimate_radial_correction(
 class CorrectedPosedCamera:
     """A pinhole camera on radially corrected pixels, with a pose: the C'M-matrix camera.
 
-    Offers the line-of-sight interface of :class:`~planecal.models.PosedCamera`:
-    :meth:`rays` and :meth:`project_world`.
+    Implements :class:`~planecal.models.LineOfSight`: :meth:`rays` and :meth:`project_world`.
 
     Attributes
     ----------

@@ -136,7 +136,7 @@ def _single(result):
     _need_observations(result.observations, "camera result")
     if result.method not in _BUNDLE_METHODS:
         raise InputError(f"a {result.method!r} result has no bundle adjustment whose covariance could be recomputed",
-                         hint="use a result of planecal calibrate --method bundle (the default) or classic")
+                         hint="use a result of the bundle adjustment (calibrate, the default) or of classic")
     obs = result.observations
     opts = result.options if isinstance(result.options, dict) else {}
     cam = result.camera
@@ -170,7 +170,7 @@ def _rig(result):
     mode = opts.get("refine", "full")
     if mode == "none" or not np.isfinite(result.sigma0):
         raise InputError("the rig result is the linear start without a joint refinement: it has no covariance",
-                         hint="calibrate the rig with --refine full or poses")
+                         hint='calibrate the rig with refine="full" or refine="poses"')
     names = list(result.cameras)
     frames = list(result.frames)
     fidx = {f: j for j, f in enumerate(frames)}

@@ -122,7 +122,7 @@ def zhang_intrinsics(H, image_size, *, skew: bool = True, fix_aspect: bool = Fal
         raise DegenerateGeometryError(
             "Zhang's closed form: the image of the absolute conic is not positive definite "
             "(near-degenerate views or too much noise)",
-            hint="add views with larger, varied tilts, or use --init principal-lines",
+            hint='add views with larger, varied tilts, or use init="principal-lines"',
         )
     K = intrinsics_from_iac(B / B[2, 2] if abs(B[2, 2]) > 0 else B)
     if not np.all(np.isfinite(K)):

@@ -83,7 +83,7 @@ def page_layout(target, paper: str = "A4"):
         raise InputError(
             f"target {target.spec} needs {need[0]:.1f} x {need[1]:.1f} mm with margins and scale bar; "
             f"it does not fit on {paper} ({pw:g} x {ph:g} mm)",
-            hint="choose a larger paper (--paper A3, A2 or WIDTHxHEIGHTmm) or a smaller target",
+            hint='choose a larger paper (paper="A3", "A2" or "WIDTHxHEIGHTmm") or a smaller target',
         )
     flip = getattr(target, "kind", "") == "aprilgrid"
     left = (page[0] - w) / 2

@@ -33,7 +33,7 @@ from itertools import combinations
 
 import numpy as np
 
-from ..._errors import DegenerateGeometryError, InputError
+from ..._errors import ConvergenceError, DegenerateGeometryError, InputError
 from ..._perf import single_threaded_blas
 from ..._util import check_bool, check_int
 from ...geometry.pose import Pose
@@ -353,6 +353,7 @@ def calibrate_twoplane(
     parallel: bool | None = None,
     margin: float = 0.0,
     max_iterations: int = 100,
+    accept_unconverged: bool = False,
 ) -> TwoPlaneResult:
     """Calibrate the implicit two-plane camera model (Wei & Ma 1994; spec ``two_plane.md``).
 
@@ -379,6 +380,9 @@ def calibrate_twoplane(
         (:attr:`TwoPlaneCamera.margin`; 0 = no extrapolation).
     max_iterations
         LM iteration limit per estimation.
+    accept_unconverged
+        Return a result whose estimations did not all converge (``TwoPlaneResult.converged``
+        False) instead of raising :class:`ConvergenceError`.
 
     Returns
     -------
@@ -394,6 +398,8 @@ def calibrate_twoplane(
     DegenerateGeometryError
         Collinear points, coincident planes, the centre on a calibration plane, or a mapping
         with a pole inside the calibrated region.
+    ConvergenceError
+        A Levenberg-Marquardt estimation did not converge (unless ``accept_unconverged``).
     """
     if order not in ORDERS:
         raise InputError(f"order must be 1, 2 or 3, got {order!r}", hint="the paper uses 1 (TP1) and 2 (TP2)")
@@ -401,6 +407,7 @@ def calibrate_twoplane(
     if parallel is not None and not isinstance(parallel, bool | np.bool_):
         raise InputError(f"parallel must be True, False or None, got {parallel!r}")
     check_int(max_iterations, "max_iterations", minimum=1)
+    accept_unconverged = check_bool(accept_unconverged, "accept_unconverged")
     v1, v2 = select_planes(observations, planes)
     u1, X1 = _plane_data(v1, order, perspectivity)
     u2, X2 = _plane_data(v2, order, perspectivity)
@@ -436,12 +443,13 @@ def calibrate_twoplane(
                 hint="use more calibration points or a lower order",
             )
     iters: dict[str, int] = {}
-    conv = True
+    unconverged: list[str] = []
     ordname = _ORD[order]
     if perspectivity:
         fit = _fit_constrained(u1, X1, u2, X2, p1_from_p2, order, is_par, max_iterations)
         iters["A,C"] = fit.iterations
-        conv &= fit.converged
+        if not fit.converged:
+            unconverged.append("A,C")
         A, B, C = fit.A, fit.B, fit.C
         region = ValidRegion.hull(np.vstack([u1, u2]))
         check_no_pole(A, region, f"the {ordname}-order back-projection to plane {v1.name!r}")
@@ -457,7 +465,8 @@ def calibrate_twoplane(
                                 what=f"the projection from plane {v2.name!r}")
         Bbar, Abar = bfit.mapping, None
         iters["Bbar"] = bfit.iterations
-        conv &= bfit.converged
+        if not bfit.converged:
+            unconverged.append("Bbar")
         proj_region = ValidRegion.hull(bsrc)
         check_no_pole(Bbar, proj_region, f"the {ordname}-order projection from plane {v2.name!r}")
         proj_res = (Bbar(X1in2) - u1, Bbar(X2) - u2)
@@ -470,7 +479,8 @@ def calibrate_twoplane(
             check_no_pole(f.mapping, ValidRegion.hull(src), what)
             fits[key] = f
             iters[key] = f.iterations
-            conv &= f.converged
+            if not f.converged:
+                unconverged.append(key)
         A, B, Abar, Bbar, C = fits["A"].mapping, fits["B"].mapping, fits["Abar"].mapping, fits["Bbar"].mapping, None
         region = ValidRegion.hull(u1, u2)
         proj_region = ValidRegion.hull(X2)
@@ -489,6 +499,13 @@ def calibrate_twoplane(
         raise DegenerateGeometryError(
             f"the perspective centre lies on calibration plane {v1.name if d1 <= d2 else v2.name!r}",
             hint="use calibration planes that do not pass through the camera",
+        )
+    if unconverged and not accept_unconverged:
+        raise ConvergenceError(
+            f"the two-plane calibration did not converge: the Levenberg-Marquardt estimation of "
+            f"{', '.join(unconverged)} stopped without converging (iterations: "
+            + ", ".join(f"{k} {v}" for k, v in iters.items()) + f"; max_iterations={max_iterations})",
+            hint="raise max_iterations, or check the plane transforms and the point correspondences",
         )
     camera = TwoPlaneCamera(
         image_size=observations.image_size,
@@ -529,5 +546,5 @@ def calibrate_twoplane(
         centre_method=method,
         physical=physical,
         iterations=iters,
-        converged=bool(conv),
+        converged=not unconverged,
     )

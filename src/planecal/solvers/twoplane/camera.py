@@ -68,7 +68,8 @@ class TwoPlaneCamera:
     """Implicit two-plane camera: n-th order mappings between the image and two planes.
 
     Frames: ``O1``/``O2`` are the board frames of the two calibration views (``Z = 0`` on each
-    plane, mm); ``world`` is the frame of ``View.world_from_board``.
+    plane, mm); ``world`` is the frame of ``View.world_from_board``. Implements
+    :class:`~planecal.models.LineOfSight` (:meth:`rays`, :meth:`project_world`).
 
     Attributes
     ----------
