@@ -10,7 +10,7 @@ from planecal import InputError
 from planecal.geometry import Pose, R_from_rotvec, R_from_rpy, rotation_angle
 from planecal.models.radial_correction import RADIAL_CORRECTION, radial_distort
 from planecal.observations import Observations, View
-from planecal.solvers.mmatrix import dense_lm, estimate_mmatrix, mmatrix
+from planecal.solvers.mmatrix import estimate_mmatrix, mmatrix
 
 from conftest import confirm_equal
 
@@ -129,25 +129,3 @@ def test_unknown_plane_transforms_are_rejected():
 def test_too_few_points():
     with pytest.raises(InputError, match="at least 6"):
         estimate_mmatrix(np.eye(3) * 100 + 500, np.zeros((3, 2)))
-
-
-def test_dense_lm_recovers_truth_and_covariance(rng):
-    t = np.linspace(0, 2, 40)
-    x_true = np.array([2.0, -1.3, 0.5])
-
-    def fun(x, jac, y):
-        e = np.exp(x[1] * t)
-        r = x[0] * e + x[2] - y
-        if not jac:
-            return r
-        return r, np.stack([e, x[0] * t * e, np.ones_like(t)], 1)
-
-    y0 = x_true[0] * np.exp(x_true[1] * t) + x_true[2]
-    fit = dense_lm(lambda x, j: fun(x, j, y0), [1.0, 0.0, 0.0])
-    confirm_equal(fit.x, x_true, rtol=1e-10, what="noise-free LM")
-    y = y0 + rng.normal(0, 0.01, t.shape)
-    fit = dense_lm(lambda x, j: fun(x, j, y), [1.0, 0.0, 0.0])
-    _, J = fun(fit.x, True, y)
-    cov = fit.sigma0**2 * np.linalg.inv(J.T @ J)
-    confirm_equal(fit.covariance, cov, rtol=1e-8, what="covariance = sigma0^2 (J^T J)^-1")
-    assert fit.converged and fit.rank_ok

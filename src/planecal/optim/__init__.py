@@ -1,5 +1,6 @@
-"""Optimiser layer: sparse Levenberg-Marquardt (Schur complement), robust losses, covariances."""
+"""Optimiser layer: sparse Levenberg-Marquardt (Schur complement), its dense adapter, robust losses, covariances."""
 
+from .dense import DenseFit, DenseProblem, dense_lm, dense_system
 from .lm import (
     LeastSquaresProblem,
     LMOptions,
@@ -12,6 +13,10 @@ from .lm import (
 from .loss import Loss, make_loss
 
 __all__ = [
+    "DenseFit",
+    "DenseProblem",
+    "dense_lm",
+    "dense_system",
     "LMOptions",
     "LMResult",
     "LeastSquaresProblem",

@@ -24,15 +24,14 @@ planes suffice). Without distortion correction the estimate is biased by lens di
 (baselines.md B4); the C'M-matrix applies the explicit radial correction first
 (:func:`planecal.solvers.radial_invariants.cm_matrix`).
 
-This module also holds two helpers shared by the baseline solvers (Tsai, Classic, the
-radial invariants): :func:`dense_lm`, the project's Levenberg-Marquardt on a small dense
-problem, and :func:`known_plane_points`, the world points of observations of planes at known
-relative positions.
+This module also holds a helper shared by the baseline solvers (Tsai, Classic, the radial
+invariants): :func:`known_plane_points`, the world points of observations of planes at known
+relative positions. (:func:`dense_lm`, the Levenberg-Marquardt on a small dense problem, is
+:func:`planecal.optim.dense.dense_lm`; the name stays importable from here.)
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,7 +42,7 @@ from ..geometry.pose import Pose
 from ..geometry.rotation import nearest_rotation
 from ..models.camera import Camera
 from ..observations import Observations
-from ..optim.lm import LMOptions, SchurSystem, levenberg_marquardt, schur_covariance
+from ..optim.dense import DenseFit, dense_lm
 from .results import CalibrationResult, quality_warnings
 
 __all__ = [
@@ -63,96 +62,6 @@ COPLANAR_TOL = 1e-6
 
 # ---------------------------------------------------------------------------------------------
 # shared helpers
-@dataclass
-class DenseFit:
-    """Outcome of :func:`dense_lm`.
-
-    Attributes
-    ----------
-    x
-        (n,) solution.
-    residuals
-        (m,) residuals at the solution.
-    jacobian
-        (m, n) Jacobian at the solution.
-    covariance
-        (n, n) ``sigma0^2 (J^T J)^-1`` (pseudo-inverse restricted to the observable subspace if
-        singular; then ``rank_ok`` is False).
-    sigma0
-        ``sqrt(r^T r / (m - n))``.
-    condition
-        Condition number of ``J^T J`` after Jacobi scaling (unit diagonal).
-    rank_ok, iterations, converged, stop_reason
-        Optimiser record.
-    """
-
-    x: np.ndarray
-    residuals: np.ndarray
-    jacobian: np.ndarray
-    covariance: np.ndarray
-    sigma0: float
-    condition: float
-    rank_ok: bool
-    iterations: int
-    converged: bool
-    stop_reason: str
-
-    @property
-    def std(self) -> np.ndarray:
-        return np.sqrt(np.maximum(np.diag(self.covariance), 0.0))
-
-    @property
-    def rms(self) -> float:
-        return float(np.sqrt(np.mean(self.residuals**2))) if self.residuals.size else 0.0
-
-
-class _DenseProblem:
-    """A dense least-squares problem in the form :func:`levenberg_marquardt` expects."""
-
-    def __init__(self, fun: Callable, n: int) -> None:
-        self.fun = fun
-        self.n = n
-
-    def cost(self, x) -> float:
-        r = self.fun(x, False)
-        c = 0.5 * float(r @ r)
-        return c if np.isfinite(c) else np.inf
-
-    def linearize(self, x) -> SchurSystem:
-        r, J = self.fun(x, True)
-        n = self.n
-        empty = np.zeros((0, 0))
-        return SchurSystem(J.T @ J, np.zeros((n, 0, 0)), np.zeros((0, 0, 0)), J.T @ r, empty, 0.5 * float(r @ r))
-
-    def retract(self, x, d_r, d_e):
-        return x + d_r
-
-
-def dense_lm(fun: Callable, x0, *, max_iterations: int = 100) -> DenseFit:
-    """Levenberg-Marquardt (:mod:`planecal.optim.lm`) on a small dense problem.
-
-    Parameters
-    ----------
-    fun
-        ``fun(x, jac) -> r`` (m,) if not ``jac``, else ``(r, J)`` with ``J`` (m, n) analytic.
-    x0
-        (n,) start.
-    """
-    x0 = np.asarray(x0, dtype=np.float64)
-    prob = _DenseProblem(fun, len(x0))
-    r0 = fun(x0, False)
-    redundancy = max(len(r0) - len(x0), 1)
-    lm = levenberg_marquardt(prob, x0, LMOptions(max_iterations=max_iterations, redundancy=redundancy))
-    r, J = fun(lm.state, True)
-    sigma0 = float(np.sqrt(r @ r / redundancy))
-    cov, _, rank_ok, _ = schur_covariance(lm.system, eliminated=False)
-    H = J.T @ J
-    d = np.sqrt(np.maximum(np.diag(H), 1e-300))
-    ev = np.linalg.eigvalsh(H / np.outer(d, d))
-    cond = float(ev[-1] / ev[0]) if ev[0] > 0 else np.inf
-    return DenseFit(lm.state, r, J, cov * sigma0**2, sigma0, cond, rank_ok, lm.iterations, lm.converged, lm.stop_reason)
-
-
 def known_plane_points(observations: Observations, method: str) -> list[np.ndarray]:
     """Per view (N_v, 3) world points ``world_from_board @ object_points``.
 

@@ -61,7 +61,8 @@ from ..models import radial_correction as _radial_correction  # noqa: F401  (reg
 from ..models.camera import Camera
 from ..models.radial_correction import radial_correct, radial_distort
 from ..observations import Observations
-from .mmatrix import MMatrixEstimate, dense_lm, estimate_mmatrix, known_plane_points, linear_result
+from ..optim.dense import dense_lm
+from .mmatrix import MMatrixEstimate, estimate_mmatrix, known_plane_points, linear_result
 from .results import CalibrationResult
 
 __all__ = [

@@ -53,8 +53,9 @@ from ..geometry.rotation import nearest_rotation
 from ..models.camera import Camera
 from ..models.radial_correction import RADIAL_CORRECTION
 from ..observations import Observations
+from ..optim.dense import dense_lm
 from .classic import bundle_result, known_plane_bundle
-from .mmatrix import COPLANAR_TOL, coplanarity, dense_lm, known_plane_points, linear_result
+from .mmatrix import COPLANAR_TOL, coplanarity, known_plane_points, linear_result
 from .results import CalibrationResult
 
 __all__ = ["RACSolution", "rac_residuals", "rac_solve", "lenz_tsai_centre", "kappa_stage_residuals", "tsai",

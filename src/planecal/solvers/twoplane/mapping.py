@@ -35,6 +35,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from ..._errors import DegenerateGeometryError, FileFormatError, InputError
+from ...optim.dense import dense_system
 from ...optim.lm import LMOptions, SchurSystem, levenberg_marquardt
 
 __all__ = [
@@ -425,10 +426,7 @@ class SphereProblem:
         blocks = self._split(state)
         r, Js = self.fun(blocks, True)
         Jt = np.concatenate([J @ _tangent_basis(b) for J, b in zip(Js, blocks)], 1)
-        n = Jt.shape[1]
-        return SchurSystem(
-            Jt.T @ Jt, np.zeros((n, 0, 0)), np.zeros((0, 0, 0)), Jt.T @ r, np.zeros((0, 0)), 0.5 * float(r @ r)
-        )
+        return dense_system(r, Jt)
 
     def retract(self, state: np.ndarray, d_r: np.ndarray, d_e: np.ndarray) -> np.ndarray:
         out = []
