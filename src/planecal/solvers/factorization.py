@@ -42,7 +42,7 @@ import scipy.linalg
 
 from .._errors import DegenerateGeometryError, InputError
 from ..geometry.rotation import nearest_rotation
-from .zhang_iac import iac_constraints
+from .zhang_iac import iac_constraints, solve_iac
 
 __all__ = [
     "FactorizationResult",
@@ -287,15 +287,7 @@ def _iac(p: np.ndarray, q: np.ndarray, N1: np.ndarray, zero_skew: bool):
     H[:, :, 0] = p @ N1.T
     H[:, :, 1] = q @ N1.T
     H[:, :, 2] = H[:, :, 0]  # unused by the constraints
-    A = iac_constraints(H)
-    if zero_skew:
-        A = np.concatenate([A, np.sqrt(J) * 10.0 * np.array([[0, 1.0, 0, 0, 0, 0]])], 0)
-    _, sv, Vt = np.linalg.svd(A)
-    b = Vt[-1]
-    w = np.array([[b[0], b[1], b[3]], [b[1], b[2], b[4]], [b[3], b[4], b[5]]])
-    if np.trace(w) < 0:
-        w = -w
-    return w, sv
+    return solve_iac(iac_constraints(H), zero_skew=zero_skew)
 
 
 

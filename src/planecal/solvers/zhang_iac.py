@@ -20,7 +20,7 @@ import numpy as np
 
 from .._errors import DegenerateGeometryError, InputError
 
-__all__ = ["iac_constraints", "intrinsics_from_iac", "zhang_intrinsics"]
+__all__ = ["iac_constraints", "intrinsics_from_iac", "solve_iac", "zhang_intrinsics"]
 
 
 def _v(H: np.ndarray, i: int, j: int) -> np.ndarray:
@@ -44,6 +44,41 @@ def iac_constraints(H) -> np.ndarray:
     H = np.asarray(H, dtype=np.float64).reshape(-1, 3, 3)
     H = H / np.linalg.norm(H, axis=(1, 2), keepdims=True)
     return np.concatenate([_v(H, 0, 1), _v(H, 0, 0) - _v(H, 1, 1)], 0)
+
+
+def solve_iac(A: np.ndarray, *, zero_skew: bool = False, unit_aspect: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The IAC closed form: the symmetric ``w`` whose 6-vector spans the null space of ``A``.
+
+    Parameters
+    ----------
+    A
+        (2V, 6) constraints of :func:`iac_constraints` (in normalised image coordinates).
+    zero_skew, unit_aspect
+        Add the priors ``w_12 = 0`` (zero skew) and ``w_11 = w_22`` (unit aspect ratio), each
+        weighted ``10 sqrt(V)`` so that they hold to the noise of the V views.
+
+    Returns
+    -------
+    w
+        (3, 3) symmetric, signed so that its trace is positive (positive definite for views
+        that determine it; the caller checks).
+    singular_values
+        Singular values of the stacked system, descending (fewer than 6 if it has fewer rows):
+        the second smallest of six near 0 means fewer than 5 independent constraints.
+    """
+    big = np.sqrt(A.shape[0] / 2) * 10.0
+    extra = []
+    if zero_skew:
+        extra.append(big * np.array([0, 1.0, 0, 0, 0, 0]))
+    if unit_aspect:
+        extra.append(big * np.array([1.0, 0, -1.0, 0, 0, 0]))
+    if extra:
+        A = np.concatenate([A, np.array(extra)], 0)
+    # the null vector is the last right singular vector of the full 6x6 V (A may have < 6 rows)
+    _, sv, Vt = np.linalg.svd(A, full_matrices=A.shape[0] < 6)
+    b = Vt[-1]
+    w = np.array([[b[0], b[1], b[3]], [b[1], b[2], b[4]], [b[3], b[4], b[5]]])
+    return (-w if np.trace(w) < 0 else w), sv
 
 
 def intrinsics_from_iac(B: np.ndarray) -> np.ndarray:
@@ -93,17 +128,7 @@ def zhang_intrinsics(H, image_size, *, skew: bool = True, fix_aspect: bool = Fal
     s = 2.0 / max(w, h)
     N = np.array([[s, 0, -s * (w - 1) / 2], [0, s, -s * (h - 1) / 2], [0, 0, 1.0]])
     Hn = N @ H
-    A = iac_constraints(Hn)
-    extra = []
-    big = np.sqrt(H.shape[0]) * 10.0
-    if not skew:
-        extra.append(big * np.array([0, 1.0, 0, 0, 0, 0]))
-    if fix_aspect:
-        extra.append(big * np.array([1.0, 0, -1.0, 0, 0, 0]))
-    if extra:
-        A = np.concatenate([A, np.array(extra)], 0)
-    # the null vector is the last right singular vector of the full 6x6 V (A may have < 6 rows)
-    _, sv, Vt = np.linalg.svd(A, full_matrices=A.shape[0] < 6)
+    Bn, sv = solve_iac(iac_constraints(Hn), zero_skew=not skew, unit_aspect=fix_aspect)
     if len(sv) < 6:
         sv = np.concatenate([sv, np.zeros(6 - len(sv))])
     if sv[-2] < 1e-9 * sv[0]:
@@ -112,10 +137,6 @@ def zhang_intrinsics(H, image_size, *, skew: bool = True, fix_aspect: bool = Fal
             "(parallel or near-parallel board poses)",
             hint="tilt the board in different directions between views",
         )
-    b = Vt[-1]
-    Bn = np.array([[b[0], b[1], b[3]], [b[1], b[2], b[4]], [b[3], b[4], b[5]]])
-    if Bn[0, 0] < 0:
-        Bn = -Bn
     B = N.T @ Bn @ N
     ev = np.linalg.eigvalsh(Bn)
     if np.any(ev <= 0):
