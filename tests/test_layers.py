@@ -70,3 +70,82 @@ def test_no_upward_imports():
             if _layer(target) > mine:
                 bad.append(f"{path.relative_to(SRC)}:{line} imports {target} (layer {_layer(target)} > {mine})")
     assert not bad, "upward imports:\n" + "\n".join(bad)
+
+
+def _module_graph() -> dict[str, set[str]]:
+    """Module -> the planecal modules it imports, at any depth (function-level imports too).
+
+    ``from .pkg import name`` points at ``pkg.name`` when that is a module, else at ``pkg``.
+    """
+    mods = {}
+    for f in SRC.rglob("*.py"):
+        rel = f.relative_to(SRC.parent).with_suffix("")
+        mods[".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)] = f
+    graph: dict[str, set[str]] = {m: set() for m in mods}
+    for m, f in mods.items():
+        pkg = m if f.name == "__init__.py" else m.rpartition(".")[0]
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    parts = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
+                    base = ".".join(parts + ([base] if base else []))
+                for alias in node.names:
+                    target = f"{base}.{alias.name}" if f"{base}.{alias.name}" in mods else base
+                    if target in mods and target != m:
+                        graph[m].add(target)
+            elif isinstance(node, ast.Import):
+                graph[m].update(a.name for a in node.names if a.name in mods and a.name != m)
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]], packages: set[str]) -> list[list[str]]:
+    """Strongly connected components of more than one module (Tarjan), leaving out the edges
+    into package ``__init__`` modules: a package re-exporting its children is no cycle of ideas."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w in packages:
+                continue
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_import_cycle_counting_function_level_imports():
+    graph = _module_graph()
+    packages = {m for m in graph if (SRC.parent / m.replace(".", "/") / "__init__.py").is_file()}
+    assert graph["planecal.models.camera"] and "planecal.solvers.single" in graph["planecal.cli.main"]  # it sees imports
+    cycles = _cycles(graph, packages)
+    assert not cycles, "import cycles:\n" + "\n".join(" <-> ".join(c) for c in cycles)
+
+
+def test_the_cycle_finder_finds_a_cycle_through_a_function_level_import():
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}, "p": {"a"}, "a2": {"p"}}
+    assert _cycles(graph, packages={"p"}) == [["a", "b", "c"]]
+    assert _cycles({"x": {"y"}, "y": set()}, packages=set()) == []
