@@ -43,6 +43,13 @@ POINTS3D_FORMAT = "planecal-points3d"
 _VERSION = 1
 
 
+def _check_header(d: dict, fmt: str, where: str, hint: str | None = None) -> None:
+    if d.get("format") != fmt:
+        raise FileFormatError(f"{where}: format is {d.get('format')!r}, expected {fmt!r}", hint=hint)
+    if d.get("version") != _VERSION:
+        raise FileFormatError(f"{where}: unsupported {fmt} version {d.get('version')!r}")
+
+
 @dataclass
 class ImagePoints:
     """Corresponding pixels of several cameras (a ``planecal-image-points`` file).
@@ -69,12 +76,8 @@ class ImagePoints:
     @classmethod
     def from_dict(cls, d: dict, where: str = "image points", n_cameras: int | None = None) -> ImagePoints:
         """Validate a parsed file; ``n_cameras`` (if given) is the number of cameras it must hold."""
-        if d.get("format") != IMAGE_POINTS_FORMAT:
-            raise FileFormatError(f"{where}: format is {d.get('format')!r}, expected {IMAGE_POINTS_FORMAT!r}",
-                                  hint='write {"format": "planecal-image-points", "version": 1, '
-                                  '"points": [[[u, v], ...] per camera]}')
-        if d.get("version") != _VERSION:
-            raise FileFormatError(f"{where}: unsupported {IMAGE_POINTS_FORMAT} version {d.get('version')!r}")
+        _check_header(d, IMAGE_POINTS_FORMAT, where, hint='write {"format": "planecal-image-points", "version": 1, '
+                      '"points": [[[u, v], ...] per camera]}')
         pts = d.get("points")
         if not isinstance(pts, list) or not all(isinstance(p, list) for p in pts):
             raise FileFormatError(f"{where}: 'points' must be a list with one list of [u, v] per camera")
@@ -177,10 +180,7 @@ class Points3D:
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "points") -> Points3D:
-        if d.get("format") != POINTS3D_FORMAT:
-            raise FileFormatError(f"{where}: format is {d.get('format')!r}, expected {POINTS3D_FORMAT!r}")
-        if d.get("version") != _VERSION:
-            raise FileFormatError(f"{where}: unsupported {POINTS3D_FORMAT} version {d.get('version')!r}")
+        _check_header(d, POINTS3D_FORMAT, where)
         try:
             valid = np.array([bool(v) for v in d["valid"]], dtype=bool)
             n = len(valid)
