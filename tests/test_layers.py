@@ -140,7 +140,8 @@ def _cycles(graph: dict[str, set[str]], packages: set[str]) -> list[list[str]]:
 def test_no_import_cycle_counting_function_level_imports():
     graph = _module_graph()
     packages = {m for m in graph if (SRC.parent / m.replace(".", "/") / "__init__.py").is_file()}
-    assert graph["planecal.models.camera"] and "planecal.solvers.single" in graph["planecal.cli.main"]  # it sees imports
+    # it sees imports, also those inside functions (cli.main imports the solvers there)
+    assert graph["planecal.models.camera"] and "planecal.solvers.single" in graph["planecal.cli.main"]
     cycles = _cycles(graph, packages)
     assert not cycles, "import cycles:\n" + "\n".join(" <-> ".join(c) for c in cycles)
 
