@@ -219,7 +219,7 @@ def check_output_path(path: str | os.PathLike, *, force: bool = False, probe: bo
                 hint="name a regular file",
             )
         if not force:
-            raise OutputExistsError(f"output file {text} exists", hint="pass --force to overwrite it")
+            raise OutputExistsError(f"output file {text} exists", hint="pass force=True to overwrite it")
     parent = real.parent
     if not parent.exists():
         raise OutputError(f"output folder {parent} does not exist", hint="create it first, or name another folder")

@@ -1,11 +1,9 @@
-"""The real `planecal` commands of issue 4 (calibrate-twoplane, correct-radial, measure), run as subprocesses."""
+"""The real `planecal` commands calibrate-twoplane, correct-radial and measure, run as subprocesses."""
 
 from __future__ import annotations
 
 import copy
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,12 +20,7 @@ from planecal.solvers.tsai import tsai
 from planecal.solvers.twoplane import TwoPlaneCamera, calibrate_twoplane
 
 from conftest import confirm_equal
-
-
-def run(*args, cwd=None):
-    """Run ``python -m planecal ARGS``; returns (exit code, stdout, stderr)."""
-    p = subprocess.run([sys.executable, "-m", "planecal", *map(str, args)], capture_output=True, text=True, cwd=cwd)
-    return p.returncode, p.stdout, p.stderr
+from conftest import run_cli as run
 
 
 def bad(args, *needles, out: Path | None = None):
@@ -258,3 +251,12 @@ def test_measure_with_rig_cameras(tmp_path, measuring_rig):
     assert code == 0 and "12/12 points measured" in stdout, err
     confirm_equal(np.array(json.loads(out.read_text())["points"]), X, atol=1e-6, what="rig-frame points")
     bad(["measure", "--camera", f, "--camera", f"{f}:{n2}", pts], "is a rig result with cameras", f"{f}:{n1}")
+
+
+def test_calibrate_twoplane_unconverged_exits_3_naming_the_flag(data, tmp_path):
+    out = tmp_path / "tp.json"
+    code, _, err = run("calibrate-twoplane", data["obs"]["left"], "--planes", "Dis36,Dis71", "--max-iterations", "1",
+                       "-o", out)
+    assert code == 3, err
+    assert err.startswith("error: the two-plane calibration did not converge") and "--max-iterations 1)" in err
+    assert "hint: raise --max-iterations" in err and "max_iterations" not in err and not out.exists()

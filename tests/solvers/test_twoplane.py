@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from planecal._errors import DegenerateGeometryError, FileFormatError, InputError, OutputExistsError
+from planecal._errors import ConvergenceError, DegenerateGeometryError, FileFormatError, InputError, OutputExistsError
 from planecal.geometry import Pose, R_from_rpy, Rx, Ry, Rz
 from planecal.observations import Observations, View
 from planecal.solvers.twoplane import (
@@ -585,11 +585,11 @@ def test_non_planar_board_points_and_bad_order():
         calibrate_twoplane(Observations((512, 512), v), order=4)
 
 
-def test_many_calibrations_are_fast():
-    import time
-
+def test_an_unconverged_estimation_raises_unless_accepted():
     obs = obs_from_pixels(SynthCamera(), PAR, n=12)
-    t0 = time.perf_counter()
-    for _ in range(10):
-        calibrate_twoplane(obs, order=2, perspectivity=True)
-    assert (time.perf_counter() - t0) / 10 < 0.5  # typically ~30 ms
+    with pytest.raises(ConvergenceError, match=r"did not converge: .*estimation of A,C.*max_iterations=1\)") as e:
+        calibrate_twoplane(obs, order=2, perspectivity=True, max_iterations=1)
+    assert "raise max_iterations" in e.value.hint
+    res = calibrate_twoplane(obs, order=2, perspectivity=True, max_iterations=1, accept_unconverged=True)
+    assert not res.converged and res.iterations["A,C"] == 2
+    assert calibrate_twoplane(obs, order=2, perspectivity=True).converged

@@ -308,6 +308,38 @@ def refuse_unused(a: argparse.Namespace, context: str, uses: set[str], users: di
             )
 
 
+_API_ARG = None
+
+
+def api_to_cli(text: str) -> str:
+    """The Python API's argument spellings in a message replaced by the CLI's options.
+
+    ``fix_principal_point=True`` -> ``--fix-principal-point``, ``init="zhang"`` -> ``--init zhang``,
+    ``max_iterations=500`` -> ``--max-iterations 500``, ``force=True`` -> ``--force``, for every
+    argument of :data:`FLAG_NAMES` (solvers name their arguments; the command line names its options).
+    """
+    import re
+
+    global _API_ARG
+    names = FLAG_NAMES | {"force": "--force", "min_views": "--min-views", "every": "--every"}
+    if _API_ARG is None:
+        alt = "|".join(sorted(map(re.escape, names), key=len, reverse=True))
+        _API_ARG = re.compile(rf"(?<![\w.\-])({alt})=(True\b|False\b|\"([^\"]*)\"|'([^']*)'|)")
+
+    def sub(m):
+        flag = names[m.group(1)]
+        value = m.group(2)
+        if value == "True":
+            return flag
+        if value == "False":
+            return names.get(f"no_{m.group(1)}", f"{flag} false")
+        if value.startswith(("\"", "'")):
+            return f"{flag} {m.group(3) if m.group(3) is not None else m.group(4)}"
+        return f"{flag} "
+
+    return _API_ARG.sub(sub, text)
+
+
 def translate(exc: PlanecalError, words: dict[str, str]) -> PlanecalError:
     """``exc`` with the Python API's argument spellings in its message and hint replaced by the CLI's."""
     for api, cli in words.items():
@@ -824,9 +856,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(a.func(a) or 0)
     except PlanecalError as exc:
-        eprint(f"error: {exc.message}")
+        eprint(f"error: {api_to_cli(exc.message)}")
         if exc.hint:
-            eprint(f"hint: {exc.hint}")
+            eprint(f"hint: {api_to_cli(exc.hint)}")
         return exc.exit_code
     except KeyboardInterrupt:
         eprint("interrupted")

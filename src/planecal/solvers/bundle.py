@@ -636,7 +636,7 @@ def solve_bundle(
     if problem.redundancy <= 0:
         raise InputError(
             f"too few observations: {2 * problem.n_obs} coordinates for {problem.n_params} unknowns",
-            hint="add views or points, or fix parameters (e.g. --distortion k1,k2)",
+            hint='add views or points, or fix parameters (e.g. distortion="k1,k2")',
         )
     opt = options or LMOptions()
     opt.redundancy = problem.redundancy

@@ -61,7 +61,8 @@ from ..models import radial_correction as _radial_correction  # noqa: F401  (reg
 from ..models.camera import Camera
 from ..models.radial_correction import radial_correct, radial_distort
 from ..observations import Observations
-from .mmatrix import MMatrixEstimate, dense_lm, estimate_mmatrix, known_plane_points, linear_result
+from ..optim.dense import dense_lm
+from .mmatrix import MMatrixEstimate, estimate_mmatrix, known_plane_points, linear_result
 from .results import CalibrationResult
 
 __all__ = [
@@ -1115,8 +1116,7 @@ def estimate_radial_correction(
 class CorrectedPosedCamera:
     """A pinhole camera on radially corrected pixels, with a pose: the C'M-matrix camera.
 
-    Offers the line-of-sight interface of :class:`~planecal.models.PosedCamera`:
-    :meth:`rays` and :meth:`project_world`.
+    Implements :class:`~planecal.models.LineOfSight`: :meth:`rays` and :meth:`project_world`.
 
     Attributes
     ----------

@@ -837,7 +837,7 @@ def _require_converged(sol: BundleSolution, max_iterations: int, *, fs_all=None,
         raise ConvergenceError(
             f"the bundle adjustment did not converge: {sol.lm.stop_reason} "
             f"(RMS {np.sqrt(np.sum(sol.residuals**2) / max(sol.problem.n_obs, 1)):.3g} px)",
-            hint="check the target size and the detections, or raise --max-iterations",
+            hint=f"check the target size and the detections, or raise max_iterations={2 * max_iterations}",
         )
 
 
