@@ -8,7 +8,7 @@ from planecal import calibrate
 from planecal.models.camera import Camera
 from planecal.sim.scene import planar_grid, random_views, synthesize
 from planecal.sim.weak import weak_dataset
-from planecal.solvers.multistart import IAC_CENTRE_LABEL, SEARCH_LABEL, focal_by_search
+from planecal.solvers.multistart import SEARCH_LABEL, focal_by_search
 
 
 def test_good_data_cost_one_bundle(rng):
@@ -26,13 +26,13 @@ def test_good_data_cost_one_bundle(rng):
 def test_a_start_in_a_worse_minimum_loses_to_a_closed_form():
     """The issue's case: a start at fx = 430, cx = 1178 (what one start gave on a 12-corner ChArUco
     filmed by a 720p webcam) refined alone stops in a worse minimum; beside it the 1-D focal
-    search or the closed form at the image centre reaches a lower cost, nearer the truth (weak set
-    22: 12 corners, 52 partial views)."""
+    search, the closed form at the image centre and the principal lines, all refined fully on such
+    weak data, reach a lower cost, nearer the truth (weak set 22: 12 corners, 52 partial views)."""
     ds = weak_dataset(22)
     c = Camera("opencv5", np.array([430.0, 430.0, 1178.0, 360.0, 0, 0, 0, 0, 0, 0]), (1280, 720))
     r = calibrate(ds.observations, initial_camera=c)
     rows = {s["start"]: s for s in r.init["starts"]}
-    assert rows["given"]["status"] == "refined" and r.init["start"] in (SEARCH_LABEL, IAC_CENTRE_LABEL)
+    assert rows["given"]["status"] == "refined" and r.init["start"] != "given"
     assert rows[r.init["start"]]["cost"] < rows["given"]["cost"] * (1 - 1e-3)
     given_alone = calibrate(ds.observations.subset(range(len(ds.observations))), initial_camera=c)
     assert given_alone.rms == r.rms  # (the same call: the record is what decides)

@@ -35,6 +35,8 @@ PROMISING_FACTOR = 3.0
 BASIN_F = 0.25
 #: ... and its principal point by less than this fraction of the larger image side.
 BASIN_PP = 0.12
+#: The basin rule skips a start only when the best solution's fx, fy have sigma below this fraction.
+FIRM_F = 0.01
 #: Relative cost difference below which two refined starts reached the same optimum (the earlier wins).
 SAME_COST = 1e-6
 SEARCH_LABEL = "focal length by a 1-D search, principal point at the image centre"
@@ -247,10 +249,13 @@ def best_start(starts: list[Start], solve: Callable, finish: Callable, cost: Cal
     The first start is refined fully (the one bundle of well-conditioned data). Each further
     start is skipped when its intrinsics lie in the basin of the best solution so far
     (:func:`_near`: the closed forms of good data, biased by the lens distortion, scatter by
-    up to 20 % about the optimum and all lead there); otherwise it is screened with
+    up to 20 % about the optimum and all lead there) and that solution is well determined
+    (sigma of fx, fy below :data:`FIRM_F`); otherwise it is screened with
     :data:`SCREEN_ITERATIONS` iterations and refined fully when its cost is then at most
-    :data:`PROMISING_FACTOR` times the best cost; a refined start wins with a cost lower by more
-    than :data:`SAME_COST` relative.
+    :data:`PROMISING_FACTOR` times the best cost. Beside a solution that is not well determined
+    (weak data: the minima lie close together, and a start that looks worse after a few
+    iterations can end lower) every start is refined fully. A refined start wins with a cost
+    lower by more than :data:`SAME_COST` relative.
 
     Parameters
     ----------
@@ -283,13 +288,19 @@ def best_start(starts: list[Start], solve: Callable, finish: Callable, cost: Cal
     def fail(s, exc):
         rows[s.label]["status"] = f"failed: {getattr(exc, 'message', 'diverged')}"
 
+    def firm(sol) -> bool:
+        """The basin rule applies to well-determined solutions only (sigma of fx, fy below
+        :data:`FIRM_F` of their values): on weak data nearby starts may reach other minima."""
+        std = sol.camera_std(0)[:2]
+        return bool(np.all(np.isfinite(std)) and np.all(std <= FIRM_F * np.abs(sol.state.params[0][:2])))
+
     best: tuple[Start, object, float] | None = None
     for s in starts:
-        if best is not None and _near(s.p0, best[1].state.params[0], size):
+        if best is not None and _near(s.p0, best[1].state.params[0], size) and firm(best[1]):
             rows[s.label]["status"] = f"in the basin of {best[0].label}"
             continue
         x = s.ready()
-        if best is not None:
+        if best is not None and firm(best[1]):  # (on weak data every start is refined fully)
             try:
                 x = solve(s, SCREEN_ITERATIONS)
             except (PlanecalError, np.linalg.LinAlgError) as exc:  # (a start that diverges to inf/NaN)
