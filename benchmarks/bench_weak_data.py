@@ -73,7 +73,9 @@ def kinds(warnings: list[str]) -> set[str]:
     """What the warnings flag, by kind."""
     out = set()
     for w in warnings:
-        if "lens distortion is not determined" in w:
+        if "standard deviations are unreliable" in w:
+            out.add("sigma unreliable")
+        elif "lens distortion is not determined" in w:
             out.add("distortion at the corners")
         elif w.startswith(("cx ", "cy ")):
             out.add("principal point")
@@ -163,8 +165,8 @@ def main(argv=None) -> int:
     ap.add_argument("--report", default=None, help="reprint the summary of a saved run")
     a = ap.parse_args(argv)
     cv2.setNumThreads(1)
-    if a.report:
-        print(markdown(json.loads(Path(a.report).read_text())["summary"]))
+    if a.report:  # the summary again from the saved rows (with this version's summary rules)
+        print(markdown(summarise(json.loads(Path(a.report).read_text())["rows"])))
         return 0
     rows = []
     for seed in range(a.sets):

@@ -80,7 +80,7 @@ def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where
     out += [f.message for f in found]
     if found:
         out.append(f"{where}the standard deviations are unreliable here: they are linearised at a solution the views "
-                   "do not determine well (on weak synthetic sets the error of fx was 1.6 times its standard "
+                   "do not determine well (on weak synthetic sets the error of fx was about 1.8 times its standard "
                    "deviation; docs/benchmarks.md, 'Weak data')")
     return out
 
