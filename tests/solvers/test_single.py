@@ -263,14 +263,15 @@ def _weak_perspective_views(rng, n, m, p, pitch=15.0):
 
 
 def test_weak_perspective_with_strong_distortion_still_calibrates():
-    # every closed form fails on these distorted homographies (eqs. 11/12 and Zhang give no
-    # positive solution); the 1-D focal search at the centre starts the bundle, which converges
+    # the principal lines and Zhang fail on these distorted homographies (eqs. 11/12 and the IAC
+    # give no positive solution); a start at the image centre (the closed-form focal lengths or
+    # the 1-D focal search) starts the bundle, which converges
     m = get_model("opencv5")
     p = m.default_params(800.0, 800.0, 652.0, 471.0)
     p[5:] = [-0.30, 0.10, 8e-4, -6e-4, -0.02]
     obs, _, _ = _weak_perspective_views(np.random.default_rng([20240611, 3, 5]), 150, m, p)
     r = calibrate(obs)
-    assert r.init["fallback"].startswith("focal length by a 1-D search")
+    assert r.init["fallback"].startswith(("focal length by a 1-D search", "focal lengths in closed form"))
     assert r.converged and r.rms < 0.5
     confirm_equal(r.K[0, 0], 800.0, rtol=0.02, what="fx")
 

@@ -222,6 +222,10 @@ def check_common_options(
     make_loss(loss, loss_scale)
 
 
+#: Relative standard deviation of fx above which a solution from views that are all nearly
+#: fronto-parallel is refused as degenerate (:func:`_fronto_parallel_error`).
+FRONTO_PARALLEL_MAX_F_STD = 0.1
+
 MIN_BOARD_EXTENT = 1e-9
 """Smallest accepted extent of a view's board points (board units): smaller is a unit error
 (and the normalisation of the homographies, ``1/extent``, overflows near 1e-300)."""
@@ -582,6 +586,14 @@ def calibrate(
         sol = finish(sol)
         _require_converged(sol, max_iterations)
         won = starts[0]
+    # a bundle that converged although every view is nearly fronto-parallel: the focal length is
+    # then only determined by the noise (e.g. fx = 13600 +- 6500 px for a true 800)
+    f_std = sol.camera_std(0)[0] / abs(sol.state.params[0][0])
+    if not f_std <= FRONTO_PARALLEL_MAX_F_STD:
+        err = _fronto_parallel_error(fs_all, names, f"the focal length is not determined (fx = "
+                                     f"{sol.state.params[0][0]:.4g} px, {100 * f_std:.0f} % standard deviation)")
+        if err is not None:
+            raise err
     init_rec.update(won.rec)
     init_rec["params"] = won.p0.tolist()
     if len(starts) > 1 or not wide:
