@@ -14,12 +14,13 @@ from pathlib import Path
 from .._errors import FileFormatError, InputError
 from ..geometry.pose import Pose
 from ..models.camera import Camera
+from ..solvers.known_intrinsics import KnownIntrinsics, register_intrinsics_reader
 from ..solvers.results import CalibrationResult
 from ..solvers.rig import RigResult
 from .results import load
 from .rigs import CameraRig, as_camera_rig
 
-__all__ = ["load_camera", "load_rig", "split_spec", "camera_of", "CAMERA_FILES"]
+__all__ = ["load_camera", "load_intrinsics", "load_rig", "split_spec", "camera_of", "CAMERA_FILES"]
 
 #: what a camera file may be (for messages)
 CAMERA_FILES = ("a planecal result (camera.json, rig.json:NAME) or intrinsics file, an OpenCV YAML/XML, "
@@ -86,6 +87,37 @@ def load_camera(spec: str | os.PathLike) -> Camera:
     """
     path, name = split_spec(spec)
     return camera_of(load(path), name, str(path))[0]
+
+
+def load_intrinsics(spec: str | os.PathLike) -> KnownIntrinsics:
+    """The camera of a camera file (as :func:`load_camera`) with the covariance of its parameters
+    when the file carries one (planecal's camera and rig results do; OpenCV, Kalibr and the other
+    tools' files do not).
+
+    Used by ``calibrate_rig(intrinsics={name: file})`` and ``planecal calibrate-rig --intrinsics
+    NAME=FILE`` (registered with the solvers on import).
+
+    Raises
+    ------
+    FileFormatError, InputError
+        As :func:`load_camera`.
+    """
+    path, name = split_spec(spec)
+    obj = load(path)
+    cam = camera_of(obj, name, str(path))[0]
+    source = os.fspath(spec)
+    holder = obj if isinstance(obj, CalibrationResult) else None
+    if isinstance(obj, RigResult):
+        holder = obj.cameras[name if name is not None else next(iter(obj.cameras))]
+    if holder is not None:
+        known = KnownIntrinsics(cam, holder.covariance, list(holder.free_names), source)
+        if known.covariance is not None and not known.covariance.any():  # an unrefined result: no covariance
+            known = KnownIntrinsics(cam, source=source)
+        return known
+    return KnownIntrinsics(cam, source=source)
+
+
+register_intrinsics_reader(load_intrinsics)
 
 
 def load_rig(spec: str | os.PathLike) -> CameraRig:

@@ -67,12 +67,14 @@ from ..observations import VERSION as OBSERVATIONS_VERSION
 from ..observations import Observations, RigObservations
 from ..optim.lm import LMOptions
 from ..optim.loss import make_loss
-from .bundle import BundleProblem, BundleSolution, BundleState, solve_bundle
+from .bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, solve_bundle
 from .factorization import FactorizationResult, _rq_camera, factorize_homographies, image_normalizer
+from .known_intrinsics import KnownIntrinsics, PriorBundleProblem, as_known_intrinsics, rescale_sigma0
 from .plane_pose import poses_from_homographies, relative_pose_average
+from .pose_graph import average_rig_poses, pnp_poses
 from .results import quality_warnings, write_result_json
-from .single import calibrate, check_common_options, check_fix, check_views, select_model
-from .smz import average_poses, camera_block, smz_initialize, spanning_tree
+from .single import _plausible, calibrate, check_common_options, check_fix, check_views, select_model
+from .smz import average_poses, camera_block, smz_initialize
 from .zhang_iac import zhang_intrinsics
 
 __all__ = [
@@ -297,6 +299,11 @@ class RigResult:
     @property
     def frame_names(self) -> list[str]:
         return list(self.frames)
+
+    @property
+    def fixed_intrinsics(self) -> list[str]:
+        """Cameras whose intrinsics were given (``intrinsics=``) and kept fixed."""
+        return [n for n, k in self.options.get("intrinsics", {}).items() if k.get("fixed")]
 
     @property
     def camera_rms(self) -> dict[str, float]:
@@ -886,56 +893,80 @@ def _initialize_factorization(data: _RigData, ref: int, skew: list[bool], refine
     return _finish_init(data, ref, Ks, cams, frames, diag, fact)
 
 
-def _initialize_per_camera(data: _RigData, ref_name: str, opts: dict, models, max_iterations: int):
-    """Rig start for rigs with a wide-angle camera: every camera calibrated alone, then the
-    relative poses chained along the camera graph.
+def _initialize_per_camera(data: _RigData, ref_name: str, opts: dict, models, max_iterations: int,
+                           known: Mapping[str, KnownIntrinsics] | None = None, reason: str | None = None):
+    """Rig start camera by camera: each camera's board poses alone, then the camera and board
+    poses robustly averaged over the visibility graph.
 
-    The raw image points of a fisheye lens are not related to the board by a homography, so the
-    factorisation (and Zhang's closed form) do not apply to it. Each camera is calibrated alone
-    with :func:`~planecal.solvers.single.calibrate` (a wide-angle camera by its own
-    initialisation, docs/methods/wide_angle.md; a perspective camera by the principal lines),
-    which gives its intrinsics and ``cam_from_board`` for each of its frames; the relative poses
-    are averaged over the shared frames along a maximum spanning tree of the camera graph
-    (:func:`~planecal.solvers.smz.spanning_tree`, ``relative_pose_average``), and every frame's
-    ``ref_from_board`` is the average over the cameras that see it. Needs >= 3 views per camera.
+    Used for rigs with known intrinsics, rigs with a wide-angle camera and as the fallback when
+    the linear start gives a camera no plausible intrinsics (``reason``). A camera with known
+    intrinsics gets the pose of every view by planar PnP (:func:`~planecal.solvers.pose_graph.pnp_poses`;
+    one view is enough). Any other camera is calibrated alone with
+    :func:`~planecal.solvers.single.calibrate` (a wide-angle camera by its own initialisation,
+    docs/methods/wide_angle.md; a perspective camera by the principal lines and its other starts),
+    which gives its intrinsics and ``cam_from_board`` for each of its frames (>= 3 views). The
+    relative poses are then chained along a maximum spanning tree of the camera graph from
+    robust (chordal L1 / geometric median) means and refined by alternating robust averaging over
+    every shared frame (:func:`~planecal.solvers.pose_graph.average_rig_poses`).
 
     Returns ``(RigInit, initial parameters by camera name)``.
     """
     names = data.names
-    calibs = {}
+    known = dict(known or {})
+    plane, params, how, rms = {}, {}, {}, {}
     for c, n in enumerate(names):
+        if n in known:
+            cam = known[n].camera
+            poses, view_rms = pnp_poses(cam, data.obs[c], where=f"camera {n!r}: ")
+            params[n] = cam.params.copy()
+            rms[n] = float(np.sqrt(np.mean(view_rms**2)))
+            how[n] = "PnP with the known intrinsics"
+            plane[n] = dict(zip(data.obs[c].names, poses))
+            continue
         model, terms = models[c]
         try:
-            calibs[n] = calibrate(
+            cal = calibrate(
                 data.obs[c], model=model, distortion=list(terms), skew=opts["skew"][c],
                 fix_aspect=opts["fix_aspect"][c], fix_principal_point=opts["fix_principal_point"][c],
                 fix=opts["fix"][c], max_iterations=max_iterations,
             )
         except PlanecalError as exc:
             raise type(exc)(f"camera {n!r} (calibrated alone to start the rig): {exc.message}", exc.hint) from None
-    plane = {n: dict(zip(calibs[n].view_names, calibs[n].poses)) for n in names}
-    frames_of = {n: set(plane[n]) for n in names}
-    tree = spanning_tree(names, frames_of, ref_name)
-    cam_from_ref = {ref_name: Pose.identity()}
-    for parent, child, _ in tree:
-        common = sorted(frames_of[parent] & frames_of[child])
-        R, t = relative_pose_average(
-            np.stack([plane[child][f].R for f in common]), np.stack([plane[child][f].t for f in common]),
-            np.stack([plane[parent][f].R for f in common]), np.stack([plane[parent][f].t for f in common]))
-        cam_from_ref[child] = Pose(R, t) @ cam_from_ref[parent]
-    frames = {f: average_poses([cam_from_ref[n].inverse() @ plane[n][f] for n in names if f in plane[n]])
-              for f in data.frames}
+        params[n] = cal.camera.params.copy()
+        rms[n] = cal.rms
+        how[n] = f"calibrated alone ({cal.init.get('method')})"
+        plane[n] = dict(zip(cal.view_names, cal.poses))
+    cam_from_ref, frames, graph = average_rig_poses(plane, ref_name)
+    if reason:
+        method = "per-camera start + robust pose averaging (fallback)"
+    elif known:
+        method = "known intrinsics: PnP + robust pose averaging"
+    else:
+        method = "per-camera calibration + robust pose averaging (a wide-angle camera in the rig)"
+    diag = {"method": method, "tree": graph["tree"], "averaging": {k: v for k, v in graph.items() if k != "tree"},
+            "per_camera_rms": rms, "how": {"cameras": how}}
+    if reason:
+        diag["fallback"] = reason
     init = RigInit(
-        K={n: calibs[n].camera.K for n in names},
+        K={n: Camera(models[c][0], params[n], data.obs[c].image_size).K for c, n in enumerate(names)},
         params={},
         cam_from_ref={n: cam_from_ref[n] for n in names},
-        frames=frames,
-        diagnostics={"method": "per-camera calibration + relative poses (a wide-angle camera in the rig)",
-                     "tree": [list(e) for e in tree],
-                     "per_camera_rms": {n: calibs[n].rms for n in names},
-                     "per_camera_init": {n: calibs[n].init.get("method") for n in names}},
+        frames={f: frames[f] for f in data.frames},
+        diagnostics=diag,
     )
-    return init, {n: calibs[n].camera.params.copy() for n in names}
+    return init, params
+
+
+def _implausible_cameras(init_params: dict[str, np.ndarray], data: _RigData) -> list[str]:
+    """Cameras whose initial intrinsics are no camera: ``fx, fy <= 0``, not finite, or the
+    principal point outside the image by more than half its size (a bundle started there ends
+    in singular normal equations or a non-positive focal length)."""
+    bad = []
+    for c, n in enumerate(data.names):
+        p = np.asarray(init_params[n], dtype=np.float64)
+        if not (np.all(np.isfinite(p)) and p[1] > 0 and _plausible(p[0], p[2:4], data.obs[c].image_size)):
+            bad.append(f"{n} (fx = {p[0]:.4g}, fy = {p[1]:.4g}, cx = {p[2]:.4g}, cy = {p[3]:.4g})")
+    return bad
 
 
 def _finish_init(data, ref, Ks, cams, frames, diag, fact=None) -> RigInit:
@@ -1049,6 +1080,8 @@ def calibrate_rig(
     loss_scale: float = 1.0,
     max_iterations: int = 200,
     refine_mu: bool = True,
+    intrinsics: Mapping[str, Any] | None = None,
+    refine_intrinsics: bool = False,
 ) -> RigResult:
     """Calibrate a multi-camera rig from views of a planar target (Ueshiba & Tomita 2003).
 
@@ -1084,15 +1117,33 @@ def calibrate_rig(
         near-degenerate configuration, e.g. theta = 5 deg, LM may need over 100 iterations).
     refine_mu
         Refine the scale factors by the sigma_2 minimisation (spec §5); False = Appendix B only.
+    intrinsics
+        Camera name -> intrinsics calibrated beforehand: a :class:`~planecal.models.Camera`, a
+        :class:`~planecal.solvers.results.CalibrationResult`, a :class:`RigCamera`, a
+        :class:`~planecal.solvers.known_intrinsics.KnownIntrinsics`, or the name of any camera
+        file :func:`planecal.load_camera` reads (``camera.json``, an OpenCV YAML/XML,
+        ``camchain.yaml:cam0``, ``rig.json:left``, ...). Those cameras keep their model and
+        parameters (their model options must not be given per camera); the rig starts from
+        per-view PnP poses averaged robustly over the visibility graph (docs/methods/factorization.md,
+        "Rigs with known intrinsics"). The image size must be the camera's.
+    refine_intrinsics
+        Refine the known intrinsics too (needs ``refine="full"``): they are the start and, when
+        the source carries a covariance (planecal's results do), a Gaussian prior with that
+        covariance, weighted by ``image_sigma`` (default: sigma0 of the solution with the
+        intrinsics fixed). Without a covariance fx, fy, cx, cy and the terms that are not at
+        their neutral value are refined freely.
 
     Returns
     -------
     RigResult
+        ``options["intrinsics"]`` and :attr:`RigResult.fixed_intrinsics` say which cameras'
+        intrinsics were known, fixed or refined, and with which prior.
 
     Raises
     ------
     InputError
-        Invalid option, a camera that never sees the board (no views), too few points.
+        Invalid option, a camera that never sees the board (no views), too few points; an
+        ``intrinsics`` entry for no camera of the rig, of another image size, or that is no camera.
     UnmatchedFramesError
         No frame name is shared between cameras.
     DisconnectedRigError
@@ -1145,11 +1196,23 @@ def calibrate_rig(
             raise InputError(f"camera {n!r}: {exc.message}", exc.hint) from None
     ref_name = _resolve_reference(names, reference)
     ref = names.index(ref_name)
+    refine_intrinsics = check_bool(refine_intrinsics, "refine_intrinsics")
+    known = _known_intrinsics(intrinsics, rig, {"distortion": distortion, "model": model, "skew": skew,
+                                                "fix_aspect": fix_aspect, "fix": fix,
+                                                "fix_principal_point": fix_principal_point})
+    if refine_intrinsics and not known:
+        raise InputError("refine_intrinsics refines intrinsics given by intrinsics=, but none were given",
+                         hint="give intrinsics={camera: file} or drop refine_intrinsics")
+    if refine_intrinsics and mode != "full":
+        raise InputError(f"refine_intrinsics needs the full joint refinement (refine='full'), not refine={refine!r}")
+    for c, n in enumerate(names):
+        if n in known:
+            models[c] = (known[n].camera.model, ())
     data = _prepare(rig)
 
     # ---------------------------------------------------------------- initialisation
-    if any(get_model(m).family == "wide" for m, _ in models):  # no homographies for a fisheye
-        init, init_params = _initialize_per_camera(data, ref_name, opts, models, max_iterations)
+    if known or any(get_model(m).family == "wide" for m, _ in models):  # no homographies for a fisheye
+        init, init_params = _initialize_per_camera(data, ref_name, opts, models, max_iterations, known)
     elif method == "factorization":
         init = _initialize_factorization(data, ref, opts["skew"], refine_mu)
         init_params = {}
@@ -1175,8 +1238,14 @@ def calibrate_rig(
             smz=smz,
         )
         init_params = {n: smz.calibrations[n].camera.params.copy() for n in names}
+    bad = _implausible_cameras(init_params, data) if not known else []
+    if bad:  # never start the bundle from a camera that is none (issue 10: fx = 0, singular equations)
+        reason = f"the {method} start gave camera(s) {'; '.join(bad)} no plausible intrinsics"
+        init, init_params = _initialize_per_camera(data, ref_name, opts, models, max_iterations, reason=reason)
     # model constraints on the initial values
     for c, n in enumerate(names):
+        if n in known:
+            continue
         p = init_params[n]
         W, Hh = data.obs[c].image_size
         if not opts["skew"][c]:
@@ -1196,6 +1265,10 @@ def calibrate_rig(
     blocks = []
     for c, n in enumerate(names):
         lens = get_model(models[c][0])
+        if n in known:  # fixed; refined (stage 2 below) only with refine_intrinsics
+            blocks.append(camera_block(lens, init_params[n], (), skew=False, fix_aspect=False,
+                                       fix_principal_point=False, free_intrinsics=False))
+            continue
         blocks.append(camera_block(lens, init_params[n], models[c][1], skew=opts["skew"][c],
                                    fix_aspect=opts["fix_aspect"][c], fix_principal_point=opts["fix_principal_point"][c],
                                    fix=opts["fix"][c], free_intrinsics=mode == "full"))
@@ -1253,25 +1326,113 @@ def calibrate_rig(
         "loss_scale": loss_scale,
         "refine_mu": refine_mu,
     }
+    if known:
+        options["intrinsics"] = {n: {"source": k.source, "fixed": not refine_intrinsics,
+                                     "covariance": k.covariance is not None} for n, k in known.items()}
+        options["refine_intrinsics"] = refine_intrinsics
+        for n in known:  # the model options of a known camera are its own
+            c = names.index(n)
+            options["distortion"][n] = []
+            options["skew"][n] = options["fix_aspect"][n] = options["fix_principal_point"][n] = False
+            options["fix"][n] = []
     if mode == "none":
         return _result_unrefined(data, problem, state0, names, ref_name, init, initial, options, method)
     labels = problem.param_labels(names)
     sol = solve_bundle(problem, state0, options=LMOptions(max_iterations=max_iterations), param_labels=labels)
     _require_converged(sol)
+    priors: dict = {}
+    prior_sigma = 1.0
+    if refine_intrinsics:  # stage 2: the known intrinsics free, from the stage-1 solution
+        prior_sigma = max(sol.sigma0 if image_sigma is None else image_sigma, 1e-6)
+        for n, k in known.items():
+            c = names.index(n)
+            blocks[c], prior = _known_block(k, sol.state.params[c])
+            if prior is not None:
+                priors[c] = prior
+            options["intrinsics"][n].update(
+                refined=[blocks[c].model.param_names[i] for i in blocks[c].free_idx],
+                prior=[] if prior is None else [blocks[c].model.param_names[i] for i in prior[0]])
+        options["intrinsics_prior_sigma"] = prior_sigma if priors else None
+        problem = _bundle_problem(blocks, vc, vf, img, mask, obj, priors, prior_sigma, camera_free=camera_free,
+                                  frames_free=True, loss=lossf)
+        sol = rescale_sigma0(solve_bundle(problem, sol.state, options=LMOptions(max_iterations=max_iterations),
+                                          param_labels=problem.param_labels(names)))
+        _require_converged(sol)
     rigorous = None
     if refine_board is not None:
         sz = refine_board if board_sigma_z is None else board_sigma_z
         isig = max(sol.sigma0 if image_sigma is None else image_sigma, 1e-6)
-        problem2 = BundleProblem(blocks, vc, vf, img, mask, obj, camera_free=camera_free, loss=lossf,
-                                 board_sigma=np.array([refine_board, refine_board, sz]), image_sigma=isig, **kw)
+        problem2 = _bundle_problem(blocks, vc, vf, img, mask, obj, priors, prior_sigma, camera_free=camera_free,
+                                   loss=lossf, board_sigma=np.array([refine_board, refine_board, sz]),
+                                   image_sigma=isig, **kw)
         st = sol.state
         st = BundleState(st.params, st.R_c, st.t_c, st.R_f, st.t_f, board.copy())
-        sol = solve_bundle(problem2, st, options=LMOptions(max_iterations=max_iterations),
-                           param_labels=problem2.param_labels(names))
+        sol = rescale_sigma0(solve_bundle(problem2, st, options=LMOptions(max_iterations=max_iterations),
+                                          param_labels=problem2.param_labels(names)))
         _require_converged(sol)
         rigorous = {"board_sigma": [refine_board, refine_board, sz], "image_sigma": isig}
         options["rigorous"] = rigorous
     return _make_result(data, sol, names, ref_name, init, initial, options, method)
+
+
+def _known_intrinsics(intrinsics, rig: RigObservations, per_camera: dict) -> dict[str, KnownIntrinsics]:
+    """The ``intrinsics=`` argument checked: camera name -> :class:`KnownIntrinsics`."""
+    if intrinsics is None:
+        return {}
+    if not isinstance(intrinsics, Mapping):
+        raise InputError(f"intrinsics must be a dict camera name -> camera or file, got {type(intrinsics).__name__}",
+                         hint="e.g. intrinsics={'cam0': 'cam0.yml'}")
+    names = list(rig.cameras)
+    out = {}
+    for n, value in intrinsics.items():
+        if n not in rig.cameras:
+            raise InputError(f"intrinsics given for {n!r}, which is not a camera of the rig "
+                             f"(cameras: {', '.join(names)})", hint="name the cameras as in the observations")
+        k = as_known_intrinsics(value, f"intrinsics[{n!r}]")
+        size = tuple(rig.cameras[n].image_size)
+        if tuple(k.camera.image_size) != size:
+            raise InputError(
+                f"the intrinsics of camera {n!r} ({k.source}) are for images of {k.camera.image_size[0]}x"
+                f"{k.camera.image_size[1]} px, but its observations are {size[0]}x{size[1]} px",
+                hint="give the intrinsics calibrated at this camera's resolution")
+        for opt, v in per_camera.items():
+            if isinstance(v, Mapping) and n in v:
+                raise InputError(f"option {opt!r} is given for camera {n!r}, whose intrinsics are known "
+                                 f"({k.source}): its model and parameters are those of the intrinsics",
+                                 hint=f"drop {opt!r} for {n!r}")
+        out[n] = k
+    return out
+
+
+def _known_block(known: KnownIntrinsics, p0: np.ndarray):
+    """Bundle block of a known camera whose intrinsics are refined, and its prior (or None).
+
+    Free: the parameters of the covariance when there is one (what its calibration estimated),
+    else fx, fy, cx, cy and every term away from the model's neutral value.
+    """
+    lens = known.camera.lens
+    names = lens.param_names
+    free = np.zeros(lens.n_params, dtype=bool)
+    if known.covariance is not None:
+        free[[names.index(n) for n in known.cov_names]] = True
+    else:
+        neutral = lens.default_params(*known.camera.params[:4])
+        free[:4] = True
+        free[4:] = known.camera.params[4:] != neutral[4:]
+    block = CameraBlock(lens, p0, free)
+    pr = known.prior([names[i] for i in np.flatnonzero(free)])
+    if pr is None:
+        return block, None
+    keep, L = pr
+    pos = np.array([names.index(n) for n in keep], dtype=np.int64)
+    return block, (pos, known.camera.params[pos].copy(), L)
+
+
+def _bundle_problem(blocks, vc, vf, img, mask, obj, priors, prior_sigma, **kw) -> BundleProblem:
+    """The rig's bundle problem, with the known intrinsics' priors when there are any."""
+    if priors:
+        return PriorBundleProblem(blocks, vc, vf, img, mask, obj, priors=priors, prior_sigma=prior_sigma, **kw)
+    return BundleProblem(blocks, vc, vf, img, mask, obj, **kw)
 
 
 def _require_converged(sol: BundleSolution) -> None:
