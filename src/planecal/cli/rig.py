@@ -5,7 +5,9 @@
 
 Frames are matched across cameras by the number in the file name (``left03.jpg`` <-> ``right03.jpg``);
 a frame seen by only some cameras still counts. ``--model fish=kb4,front=opencv5`` gives each camera
-its own model (a mixed rig); ``--model kb4`` one model for all.
+its own model (a mixed rig); ``--model kb4`` one model for all. ``--intrinsics left=left.yml`` keeps a
+camera's intrinsics calibrated beforehand (any camera file: planecal's, an OpenCV YAML/XML,
+``camchain.yaml:cam0``, ...); ``--refine-intrinsics`` refines them with their covariance as a prior.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import glob
 import re
 from pathlib import Path
 
-from .._errors import DetectionError, InputError
+from .._errors import DetectionError, InputError, PlanecalError
 from .main import (
     FLAG_NAMES,
     ProgressBar,
@@ -27,6 +29,7 @@ from .main import (
     eprint,
     model_kwargs,
     refuse_unused,
+    translate,
 )
 
 __all__ = ["frame_id", "rig_observations_from_images"]
@@ -135,6 +138,13 @@ def _setup(p):
                    help="joint refinement: full (intrinsics, camera and board poses; the default of --method "
                    "factorization), poses (intrinsics kept at the linear start; the default of --method smz) or "
                    "none (report the linear start)")
+    p.add_argument("--intrinsics", action="append", default=[], metavar="NAME=FILE",
+                   help="intrinsics of camera NAME calibrated beforehand, kept fixed (repeat per camera): any camera "
+                   "file planecal reads (camera.json, an OpenCV YAML/XML written by cv2.FileStorage, "
+                   "camchain.yaml:cam0, rig.json:left, ...); the rig then starts from PnP poses")
+    p.add_argument("--refine-intrinsics", action="store_true",
+                   help="refine the --intrinsics cameras too, from their values and, when the file has a covariance "
+                   "(planecal results do), with it as a prior")
     p.add_argument("--save-observations", default=None, metavar="FILE",
                    help="also write the rig observations detected in the --camera images")
     add_output(p, what="result file to write (planecal-rig)")
@@ -165,12 +175,41 @@ def _check_options(a) -> list[tuple[str, list[str]]]:
                          hint="give --camera once per camera; calibrate a single camera with planecal calibrate")
     mode = a.refine or DEFAULT_REFINE[a.method]
     context = f"--method {a.method} --refine {mode}" + ("" if a.refine else " (the default)")
+    a.known = _parse_intrinsics(a.intrinsics, names)
+    if a.refine_intrinsics and not a.intrinsics:
+        raise InputError("--refine-intrinsics refines the cameras given by --intrinsics, but there are none",
+                         hint="add --intrinsics NAME=FILE or drop --refine-intrinsics")
+    if a.refine_intrinsics and mode != "full":
+        raise InputError(f"--refine-intrinsics has no effect with {context}", hint="use --refine full")
     refuse_unused(a, context, RIG_OPTIONS[(a.method, mode)], {o: ["--refine full"] for o in sorted(_ALL)})
     skew = {} if a.skew is not None else {"skew": "--skew (the calibrate-rig default)"}
     kw = _rig_model_kwargs(a)
     for model in kw["model"].values() if isinstance(kw["model"], dict) else [kw["model"]]:
         check_model_options(kw | {"model": model}, names=FLAG_NAMES | skew)
     return specs
+
+
+def _parse_intrinsics(items: list[str], names: list[str]) -> dict:
+    """``--intrinsics NAME=FILE`` (repeated) -> camera name -> KnownIntrinsics, every file read now
+    (a file that is no camera fails before any detection); ``names``: the --camera names, if any."""
+    from ..io.readers import load_intrinsics
+
+    out = {}
+    for item in items:
+        name, eq, spec = item.partition("=")
+        name, spec = name.strip(), spec.strip()
+        if not eq or not name or not spec:
+            raise InputError(f"--intrinsics needs NAME=FILE, got {item!r}", hint="e.g. --intrinsics left=left.yml")
+        if name in out:
+            raise InputError(f"--intrinsics {name}=... given twice", hint="give each camera one --intrinsics")
+        if names and name not in names:
+            raise InputError(f"--intrinsics {name}=...: {name!r} is not a camera of the rig (cameras: "
+                             f"{', '.join(names)})", hint="use a NAME of --camera NAME=GLOB")
+        try:
+            out[name] = load_intrinsics(spec)
+        except PlanecalError as exc:
+            raise type(exc)(f"--intrinsics {name}={spec}: {exc.message}", exc.hint) from None
+    return out
 
 
 def _rig_model_kwargs(a) -> dict:
@@ -189,8 +228,19 @@ def calibrate_rig_from_args(a, rig_obs):
     """
     from ..solvers.rig import calibrate_rig
 
-    res = calibrate_rig(rig_obs, reference=a.reference, method=a.method,
-                        refine=True if a.refine is None else a.refine, **_rig_model_kwargs(a))
+    known = getattr(a, "known", None)
+    if known is None:  # planecal batch: the --intrinsics files read here
+        known = _parse_intrinsics(getattr(a, "intrinsics", []) or [], [])
+    unknown = [n for n in known if n not in rig_obs.cameras]
+    if unknown:
+        raise InputError(f"--intrinsics {unknown[0]}=...: {unknown[0]!r} is not a camera of the rig (cameras: "
+                         f"{', '.join(rig_obs.cameras)})", hint="use a camera name of the observations")
+    try:
+        res = calibrate_rig(rig_obs, reference=a.reference, method=a.method,
+                            refine=True if a.refine is None else a.refine, intrinsics=known or None,
+                            refine_intrinsics=bool(getattr(a, "refine_intrinsics", False)), **_rig_model_kwargs(a))
+    except PlanecalError as exc:
+        raise translate(exc, {"refine_intrinsics": "--refine-intrinsics", "intrinsics=": "--intrinsics"}) from None
     units = {o.units for o in rig_obs.cameras.values()}
     if len(units) == 1 and None not in units:
         res.options.setdefault("units", units.pop())

@@ -77,7 +77,8 @@ def webcam(rng: np.random.Generator, image_size: tuple[int, int] = (1280, 720)) 
     W, H = image_size
     f = rng.uniform(860.0, 940.0)
     lens = get_model("opencv5")
-    p = lens.default_params(f * rng.uniform(0.995, 1.005), f, W / 2 + rng.uniform(-20, 20), H / 2 + rng.uniform(-15, 15))
+    p = lens.default_params(f * rng.uniform(0.995, 1.005), f, W / 2 + rng.uniform(-20, 20),
+                            H / 2 + rng.uniform(-15, 15))
     p[5:9] = [rng.uniform(-0.3, 0.1), rng.uniform(-0.05, 0.15), rng.normal(0, 5e-4), rng.normal(0, 5e-4)]
     return Camera("opencv5", p, image_size)
 

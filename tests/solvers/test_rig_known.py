@@ -1,0 +1,199 @@
+"""calibrate_rig with intrinsics known beforehand, partial-view rigs, the start's plausibility check."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planecal import InputError
+from planecal.models import Camera
+from planecal.observations import Observations, RigObservations, View
+from planecal.sim.rig_scene import pose_errors, random_rig_scene, synthesize
+from planecal.sim.ring import ring_rig
+from planecal.solvers import rig as rig_module
+from planecal.solvers.bundle import BundleState, camera_block
+from planecal.solvers.known_intrinsics import KnownIntrinsics, PriorBundleProblem
+from planecal.solvers.rig import calibrate_rig
+
+from conftest import confirm_equal
+
+
+@pytest.fixture(scope="module")
+def partial_scene():
+    rng = np.random.default_rng(11)
+    sc = random_rig_scene(4, 18, rng, visibility="partial", model="opencv5", skew=False)
+    return sc, rng
+
+
+def test_known_intrinsics_noise_free_rig_is_exact(partial_scene):
+    sc, rng = partial_scene
+    obs = synthesize(sc, 0.0, rng)
+    known = {n: sc.cameras[c] for c, n in enumerate(sc.names)}
+    for refine in (False, True):  # the PnP + averaging start alone, and after the bundle
+        res = calibrate_rig(obs, intrinsics=known, refine=refine)
+        pos, ang = pose_errors([res.cam_from_ref[n] for n in sc.names], sc)
+        assert pos.max() < 1e-6 and ang.max() < 1e-8, (pos, ang)
+        for c, n in enumerate(sc.names):  # fixed: exactly the given parameters
+            assert np.array_equal(res.cameras[n].camera.params, sc.cameras[c].params)
+    assert res.fixed_intrinsics == sc.names
+    assert res.init["method"].startswith("known intrinsics")
+    assert all(h == "PnP with the known intrinsics" for h in res.init["how"]["cameras"].values())
+
+
+def test_one_known_camera_and_the_others_calibrated(partial_scene):
+    sc, rng = partial_scene
+    obs = synthesize(sc, 0.2, rng)
+    res = calibrate_rig(obs, intrinsics={"cam1": sc.cameras[1]}, skew=False, distortion="k1,k2,p1,p2")
+    assert res.fixed_intrinsics == ["cam1"]
+    assert np.array_equal(res.cameras["cam1"].camera.params, sc.cameras[1].params)
+    assert res.cameras["cam1"].free_names == []
+    assert res.cameras["cam0"].free_names[:4] == ["fx", "fy", "cx", "cy"]
+    pos, ang = pose_errors([res.cam_from_ref[n] for n in sc.names], sc)
+    assert pos.max() < 5.0 and ang.max() < 0.3, (pos, ang)
+    assert res.rms < 0.3
+
+
+@pytest.fixture(scope="module")
+def ring():
+    return ring_rig(3, n_frames=70)
+
+
+def test_ring_rig_partial_views_all_used(ring):
+    """Different corner ids per camera in one frame, frames seen by one camera: all in the bundle."""
+    sc, obs = ring.scene, ring.observations
+    vis = sc.visibility
+    assert (vis.sum(0) == 1).any() and (vis.sum(0) >= 2).any()
+    partial = [v for o in obs.cameras.values() for v in o.views if len(v) < len(sc.board)]
+    assert partial
+    res = calibrate_rig(obs, intrinsics=ring.closeup)
+    seen = [sc.frame_names[j] for j in np.flatnonzero(vis.any(0))]
+    assert sorted(res.frames) == sorted(seen)
+    assert sum(c.n_points for c in res.cameras.values()) == sum(len(v) for o in obs.cameras.values() for v in o.views)
+    pos, ang = pose_errors([res.cam_from_ref[n] for n in sc.names], sc)
+    assert pos.max() < 60.0 and ang.max() < 1.5, (pos, ang)  # the close-up intrinsics' errors dominate
+
+
+def test_refine_intrinsics_with_the_close_up_prior(ring):
+    sc, obs = ring.scene, ring.observations
+    fixed = calibrate_rig(obs, intrinsics=ring.closeup)
+    res = calibrate_rig(obs, intrinsics=ring.closeup, refine_intrinsics=True)
+    assert res.fixed_intrinsics == []
+    for n, info in res.options["intrinsics"].items():
+        assert info["covariance"] and info["prior"] == ring.closeup[n].free_names
+    # the prior's sigma is the rig's image sigma with the intrinsics fixed (0.3 px simulated)
+    assert 0.25 < res.options["intrinsics_prior_sigma"] < 0.35
+    assert 0.25 < res.sigma0 < 0.35
+    p_fix, _ = pose_errors([fixed.cam_from_ref[n] for n in sc.names], sc)
+    p_ref, _ = pose_errors([res.cam_from_ref[n] for n in sc.names], sc)
+    assert np.sqrt(np.mean(p_ref**2)) < np.sqrt(np.mean(p_fix**2))
+    # the refined focal lengths are nearer the truth than the close-up ones, on average
+    e_close = [abs(ring.closeup[n].K[0, 0] - sc.cameras[c].K[0, 0]) for c, n in enumerate(sc.names)]
+    e_rig = [abs(res.cameras[n].K[0, 0] - sc.cameras[c].K[0, 0]) for c, n in enumerate(sc.names)]
+    assert np.mean(e_rig) < np.mean(e_close)
+    # and their sigma is below the close-up's (the prior plus the rig's views)
+    for n in sc.names:
+        assert res.cameras[n].std["fx"] < ring.closeup[n].std["fx"]
+
+
+def test_prior_gradient_and_normal_matrix_against_central_differences():
+    rng = np.random.default_rng(5)
+    sc = random_rig_scene(2, 6, rng, model="opencv5", skew=False)
+    obs = synthesize(sc, 0.3, rng)
+    lens = sc.cameras[0].lens
+    p0 = sc.cameras[0].params.copy()
+    blocks = [camera_block(lens, p0 + 0.0, ("k1", "k2"), skew=False, fix_aspect=False, fix_principal_point=False),
+              camera_block(sc.cameras[1].lens, sc.cameras[1].params, (), skew=False, fix_aspect=False,
+                           fix_principal_point=False, free_intrinsics=False)]
+    views = [(c, j, v) for c, n in enumerate(sc.names) for j, v in enumerate(obs.cameras[n].views)]
+    P = len(sc.board)
+    img = np.stack([v.image_points for _, _, v in views])
+    obj = np.stack([v.object_points for _, _, v in views])
+    A = rng.normal(size=(6, 6))
+    cov = A @ A.T + 6 * np.eye(6)
+    names = ["fx", "fy", "cx", "cy", "k1", "k2"]
+    known = KnownIntrinsics(sc.cameras[0], cov, names, "test")
+    keep, L = known.prior(names)
+    assert keep == names
+    confirm_equal(L.T @ L, np.linalg.inv(cov), atol=1e-12, rtol=1e-9, what="L^T L")
+    pos = np.array([lens.index(n) for n in names])
+    prior_mean = p0[pos] + rng.normal(size=6)
+    problem = PriorBundleProblem(blocks, [c for c, _, _ in views], [j for _, j, _ in views], img,
+                                 np.ones((len(views), P), bool), obj, camera_free=np.array([False, True]),
+                                 priors={0: (pos, prior_mean, L)}, prior_sigma=0.4)
+    state = BundleState([p0.copy(), sc.cameras[1].params.copy()], np.stack([p.R for p in sc.cam_from_ref]),
+                        np.stack([p.t for p in sc.cam_from_ref]), np.stack([f.R for f in sc.frames]),
+                        np.stack([f.t for f in sc.frames]), np.zeros((0, 3)))
+    sys = problem.linearize(state)
+    assert abs(sys.cost - problem.cost(state)) <= 1e-9 * sys.cost
+    cols = problem.cam_cols[0]
+    h = 1e-4 * np.maximum(np.abs(p0[blocks[0].free_idx]), 1e-2)
+    for k, col in enumerate(cols):  # gradient of the cost w.r.t. camera 0's free parameters
+        d = np.zeros(problem.n_r)
+        d[col] = h[k]
+        ne = np.zeros((problem.n_e, 6))
+        num = (problem.cost(problem.retract(state, d, ne)) - problem.cost(problem.retract(state, -d, ne))) / (2 * h[k])
+        confirm_equal(sys.g_r[col], num, atol=1e-6 * max(abs(num), 1.0), rtol=1e-5, what=f"gradient {k}")
+    # the prior's own normal-matrix block is (s L)^T (s L), constant
+    plain = rig_module.BundleProblem(blocks, [c for c, _, _ in views], [j for _, j, _ in views], img,
+                                     np.ones((len(views), P), bool), obj, camera_free=np.array([False, True]))
+    diff = sys.H_rr - plain.linearize(state).H_rr
+    ix = cols[np.searchsorted(blocks[0].free_idx, pos)]
+    confirm_equal(diff[np.ix_(ix, ix)], 0.16 * (L.T @ L), atol=1e-9, rtol=1e-9, what="prior block")
+    assert problem.redundancy == plain.redundancy + 6
+
+
+def test_implausible_linear_start_falls_back_to_the_per_camera_start(monkeypatch, partial_scene):
+    """Issue 10: a start with fx = 0 for one camera ended in singular normal equations."""
+    sc, rng = partial_scene
+    full = random_rig_scene(3, 10, np.random.default_rng(2), model="pinhole", skew=False)
+    obs = synthesize(full, 0.2, rng)
+    original = rig_module._initialize_factorization
+
+    def broken(*args, **kwargs):
+        init = original(*args, **kwargs)
+        init.K["cam1"] = np.diag([0.0, 0.0, 1.0])
+        return init
+
+    good = calibrate_rig(obs, skew=False)
+    assert "fallback" not in good.init
+    monkeypatch.setattr(rig_module, "_initialize_factorization", broken)
+    res = calibrate_rig(obs, skew=False)
+    assert "cam1 (fx = 0" in res.init["fallback"]
+    assert abs(res.rms - good.rms) < 1e-6 * good.rms  # the same optimum, from another start
+    for n in full.names:
+        confirm_equal(res.cam_from_ref[n].t, good.cam_from_ref[n].t, atol=1e-4, what=f"{n} t")
+
+
+def test_bad_known_intrinsics(partial_scene, tmp_path):
+    sc, rng = partial_scene
+    obs = synthesize(sc, 0.0, rng)
+    cam = sc.cameras[0]
+    with pytest.raises(InputError, match="'nope', which is not a camera of the rig"):
+        calibrate_rig(obs, intrinsics={"nope": cam})
+    other = Camera(cam.model, cam.params, (1280, 720))
+    with pytest.raises(InputError, match="images of 1280x720 px, but its observations are 640x480 px"):
+        calibrate_rig(obs, intrinsics={"cam0": other})
+    with pytest.raises(InputError, match="expected a Camera"):
+        calibrate_rig(obs, intrinsics={"cam0": 3.0})
+    with pytest.raises(InputError, match="refine_intrinsics refines"):
+        calibrate_rig(obs, refine_intrinsics=True)
+    with pytest.raises(InputError, match="needs the full joint refinement"):
+        calibrate_rig(obs, intrinsics={"cam0": cam}, refine_intrinsics=True, refine="poses")
+    with pytest.raises(InputError, match="option 'distortion' is given for camera 'cam0', whose intrinsics"):
+        calibrate_rig(obs, intrinsics={"cam0": cam}, distortion={"cam0": "k1"})
+    with pytest.raises(InputError, match="intrinsics must be a dict"):
+        calibrate_rig(obs, intrinsics=[cam])
+    obsf = Observations((640, 480), [View("a", [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], np.zeros((4, 2)))])
+    with pytest.raises(InputError, match="holds no camera"):  # a file that is no camera
+        p = obsf.save(tmp_path / "obs.json")
+        calibrate_rig(obs, intrinsics={"cam0": p})
+
+
+def test_known_intrinsics_from_a_result_carry_its_covariance(ring, tmp_path):
+    close = ring.closeup["cam0"]
+    path = close.save(tmp_path / "cam0.json")
+    res = calibrate_rig(RigObservations(dict(ring.observations.cameras)), intrinsics={"cam0": str(path)},
+                        skew=False, distortion="k1,k2,p1,p2")
+    info = res.options["intrinsics"]["cam0"]
+    assert info == {"source": str(path), "fixed": True, "covariance": True}
+    confirm_equal(res.cameras["cam0"].camera.params, close.camera.params, atol=1e-12, rtol=1e-12, what="params")
