@@ -7,9 +7,9 @@ carried by hand through a cube of ``volume`` mm side. A ChArUco board is printed
 so a camera sees it only from the front (the angle between the board normal and the direction
 to the camera below ``max_view_angle_deg``); the corners outside the image and, in a fraction
 ``occlusion`` of the views, the corners on one side of a random line (the hand) are missing;
-a view with fewer than ``min_points`` corners is not detected. So each camera sees some 40-60 %
-of the frames, most of them partially, and the visibility graph is a ring (neighbours share
-frames, opposite cameras none).
+a view with fewer than ``min_points`` corners, or with nearly collinear ones, is not detected.
+So each camera sees some 30-50 % of the frames (many of them partially), and the visibility
+graph is a ring (neighbours share frames, opposite cameras hardly any).
 
 The intrinsics "known beforehand" come from a separate simulated close-up calibration of every
 camera (:func:`closeup_calibration`: the same board at 0.35-0.6 m, ``closeup_views`` views
@@ -161,6 +161,13 @@ def _partial(uv: np.ndarray, board: np.ndarray, size, rng, occlusion: float) -> 
     return keep
 
 
+def _spread(points: np.ndarray) -> bool:
+    """The corners span both board directions (not nearly collinear: a detector's pose check)."""
+    xy = points[:, :2] - points[:, :2].mean(0)
+    s = np.linalg.svd(xy, compute_uv=False)
+    return bool(s[-1] > 0.25 * s[0])
+
+
 def ring_observations(scene: RigScene, sigma: float, rng: np.random.Generator, *, occlusion: float = 0.3,
                       min_points: int = 5) -> RigObservations:
     """Detected partial views of a ring scene with Gaussian pixel noise ``sigma`` (px).
@@ -177,7 +184,7 @@ def ring_observations(scene: RigScene, sigma: float, rng: np.random.Generator, *
                 continue
             uv = scene.project(c, f)
             keep = _partial(uv, scene.board, scene.cameras[c].image_size, rng, occlusion)
-            if keep.sum() < min_points:
+            if keep.sum() < min_points or not _spread(scene.board[keep]):
                 continue
             ids = np.flatnonzero(keep)
             noisy = uv[ids] + rng.normal(0.0, sigma, (len(ids), 2))

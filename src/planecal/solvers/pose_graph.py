@@ -4,7 +4,8 @@ visibility graph (docs/methods/factorization.md, "Rigs with known intrinsics").
 * :func:`pnp_poses`: ``cam_from_board`` of every view of a camera whose intrinsics are known:
   the image points are unprojected with the camera's own model (any lens of the registry) to
   normalised coordinates, and the planar pose is IPPE (Collins & Bartoli 2014, both solutions of
-  the two-fold planar ambiguity, the lower reprojection error kept) refined by
+  the two-fold planar ambiguity, the lower reprojection error kept; SQPnP, Terzakis & Lourakis
+  2020, where IPPE finds none) refined by
   Levenberg-Marquardt (``cv2.solvePnPGeneric`` / ``cv2.solvePnPRefineLM`` on the normalised
   points, identity camera matrix);
 * :func:`robust_rotation_mean`, :func:`geometric_median`, :func:`robust_pose_mean`: the
@@ -40,7 +41,7 @@ __all__ = ["pnp_poses", "robust_rotation_mean", "geometric_median", "robust_pose
 _EPS = 1e-12
 
 
-def pnp_poses(camera: Camera, obs: Observations, where: str = "") -> tuple[list[Pose], np.ndarray]:
+def pnp_poses(camera: Camera, obs: Observations, where: str = "") -> tuple[list[Pose | None], np.ndarray]:
     """``cam_from_board`` of every view of ``obs`` seen by ``camera`` (intrinsics known).
 
     Parameters
@@ -55,12 +56,14 @@ def pnp_poses(camera: Camera, obs: Observations, where: str = "") -> tuple[list[
     Returns
     -------
     poses, rms
-        One pose per view and the reprojection RMS of each (pixels, with the camera's model).
+        One pose per view and the reprojection RMS of each (pixels, with the camera's model);
+        None and ``inf`` for a view whose points do not determine a pose in front of the camera
+        (e.g. a partial view of nearly collinear corners), which the caller leaves out of the start.
 
     Raises
     ------
     DegenerateGeometryError
-        A view whose points the model cannot unproject, or whose pose PnP cannot determine.
+        A view whose points the model cannot unproject (intrinsics of another camera).
     """
     poses, rms = [], []
     for v in obs.views:
@@ -74,6 +77,8 @@ def pnp_poses(camera: Camera, obs: Observations, where: str = "") -> tuple[list[
         obj = np.ascontiguousarray(v.object_points[valid])
         xn = np.ascontiguousarray(rays[valid, :2] / rays[valid, 2:3])
         ok, rv, tv, _ = cv2.solvePnPGeneric(obj, xn, np.eye(3), None, flags=cv2.SOLVEPNP_IPPE)
+        if not ok:  # IPPE finds no solution for some near-degenerate sets (4 collinear + 1): SQPnP
+            ok, rv, tv, _ = cv2.solvePnPGeneric(obj, xn, np.eye(3), None, flags=cv2.SOLVEPNP_SQPNP)
         best = None
         for r, t in zip(rv if ok else (), tv if ok else ()):
             r, t = cv2.solvePnPRefineLM(obj, xn, np.eye(3), None, r.copy(), t.copy())
@@ -85,13 +90,8 @@ def pnp_poses(camera: Camera, obs: Observations, where: str = "") -> tuple[list[
             err = float(np.sqrt(np.mean(np.sum(e * e, 1))))
             if np.isfinite(err) and (best is None or err < best[1]):
                 best = (pose, err)
-        if best is None:
-            raise DegenerateGeometryError(
-                f"{where}view {v.name!r}: no board pose in front of the camera reproduces its points",
-                hint="check that the intrinsics file belongs to this camera and the board description",
-            )
-        poses.append(best[0])
-        rms.append(best[1])
+        poses.append(None if best is None else best[0])
+        rms.append(np.inf if best is None else best[1])
     return poses, np.array(rms)
 
 

@@ -918,10 +918,16 @@ def _initialize_per_camera(data: _RigData, ref_name: str, opts: dict, models, ma
         if n in known:
             cam = known[n].camera
             poses, view_rms = pnp_poses(cam, data.obs[c], where=f"camera {n!r}: ")
+            ok = np.isfinite(view_rms)
+            if not ok.any():
+                raise DegenerateGeometryError(
+                    f"camera {n!r}: no view gives a board pose in front of the camera with the known intrinsics",
+                    hint="check that the intrinsics file belongs to this camera and the board description")
             params[n] = cam.params.copy()
-            rms[n] = float(np.sqrt(np.mean(view_rms**2)))
-            how[n] = "PnP with the known intrinsics"
-            plane[n] = dict(zip(data.obs[c].names, poses))
+            rms[n] = float(np.sqrt(np.mean(view_rms[ok] ** 2)))
+            how[n] = "PnP with the known intrinsics" + ("" if ok.all() else f" ({int((~ok).sum())} view(s) "
+                                                        "without a pose left out of the start)")
+            plane[n] = {f: p for f, p in zip(data.obs[c].names, poses) if p is not None}
             continue
         model, terms = models[c]
         try:
@@ -937,6 +943,11 @@ def _initialize_per_camera(data: _RigData, ref_name: str, opts: dict, models, ma
         how[n] = f"calibrated alone ({cal.init.get('method')})"
         plane[n] = dict(zip(cal.view_names, cal.poses))
     cam_from_ref, frames, graph = average_rig_poses(plane, ref_name)
+    lost = [f for f in data.frames if f not in frames]
+    if lost:
+        raise DegenerateGeometryError(
+            f"frame(s) {', '.join(lost[:5])}: no view determines the board's pose (too few or nearly collinear "
+            "points in every camera that sees it)", hint="remove those views or detect more corners in them")
     if reason:
         method = "per-camera start + robust pose averaging (fallback)"
     elif known:
