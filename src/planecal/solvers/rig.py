@@ -1252,7 +1252,14 @@ def calibrate_rig(
     bad = _implausible_cameras(init_params, data) if not known else []
     if bad:  # never start the bundle from a camera that is none (issue 10: fx = 0, singular equations)
         reason = f"the {method} start gave camera(s) {'; '.join(bad)} no plausible intrinsics"
-        init, init_params = _initialize_per_camera(data, ref_name, opts, models, max_iterations, reason=reason)
+        try:
+            init, init_params = _initialize_per_camera(data, ref_name, opts, models, max_iterations, reason=reason)
+        except PlanecalError as exc:
+            focal_ok = all(np.all(np.isfinite(init_params[n][:4])) and init_params[n][0] > 0 and init_params[n][1] > 0
+                           for n in names)
+            if not focal_ok:  # no camera to start from: say which and why the fallback failed too
+                raise type(exc)(f"{reason}, and the per-camera start failed: {exc.message}", exc.hint) from None
+            init.diagnostics["implausible_start"] = f"{reason}; kept (the per-camera start failed: {exc.message})"
     # model constraints on the initial values
     for c, n in enumerate(names):
         if n in known:
