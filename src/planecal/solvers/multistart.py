@@ -25,7 +25,7 @@ from .zhang_iac import zhang_intrinsics
 
 __all__ = ["Start", "closed_form_starts", "best_start", "focal_by_search", "SCREEN_ITERATIONS",
            "PROMISING_FACTOR", "BASIN_F", "BASIN_PP", "SEARCH_LABEL", "CENTRE_LABEL",
-           "IAC_CENTRE_LABEL", "focal_at_centre"]
+           "IAC_CENTRE_LABEL", "focal_at_centre", "plausible"]
 
 #: LM iterations of the screening of a start (the bundle converges in 5-20 from a good start).
 SCREEN_ITERATIONS = 6
@@ -76,7 +76,7 @@ class Start:
         return self
 
 
-def _plausible(f: float, pp, image_size) -> bool:
+def plausible(f: float, pp, image_size) -> bool:
     """Initial values worth starting from: f > 0 and the principal point within the image +/- 50 %."""
     W, H = image_size
     return bool(f > 0 and -0.5 * W <= pp[0] <= 1.5 * W and -0.5 * H <= pp[1] <= 1.5 * H)
@@ -175,12 +175,12 @@ def closed_form_starts(init, lens, H, obj, mask, names, image_size, centre, *, s
     centre (eqs. 11/12 only) -> Zhang's IAC -> the focal lengths in closed form at the centre
     (:func:`focal_at_centre`, OpenCV's start) -> a 1-D search for f at the centre
     (:func:`focal_by_search`); ``zhang`` puts Zhang's IAC first. A start whose values are
-    implausible (:func:`_plausible`) fails. With ``fix_pp`` the principal-lines start already
+    implausible (:func:`plausible`) fails. With ``fix_pp`` the principal-lines start already
     uses the centre, so the centre start is not repeated.
     """
     def by_lines(fixed):
         pl = initialize_principal_lines(H, obj, mask, names, fixed_pp=fixed)
-        if not _plausible(pl.f, pl.pp, image_size):
+        if not plausible(pl.f, pl.pp, image_size):
             raise DegenerateGeometryError(
                 f"principal lines give implausible initial values (f = {pl.f:.1f}, pp = {pl.pp.round(1).tolist()})"
             )
@@ -192,7 +192,7 @@ def closed_form_starts(init, lens, H, obj, mask, names, image_size, centre, *, s
         K0 = zhang_intrinsics(H, image_size, skew=skew, fix_aspect=fix_aspect)
         if fix_pp:
             K0[0, 2], K0[1, 2] = centre
-        if not _plausible(min(K0[0, 0], K0[1, 1]), K0[:2, 2], image_size):
+        if not plausible(min(K0[0, 0], K0[1, 1]), K0[:2, 2], image_size):
             raise DegenerateGeometryError(f"Zhang's closed form gives implausible intrinsics {K0.round(1).tolist()}")
         p0 = lens.default_params(K0[0, 0], K0[1, 1], K0[0, 2], K0[1, 2])
         if skew:
@@ -201,7 +201,7 @@ def closed_form_starts(init, lens, H, obj, mask, names, image_size, centre, *, s
 
     def by_iac_centre():
         fx, fy = focal_at_centre(H, centre, fix_aspect=fix_aspect)
-        if not _plausible(min(fx, fy), centre, image_size):
+        if not plausible(min(fx, fy), centre, image_size):
             raise DegenerateGeometryError(f"implausible focal lengths {fx:.1f}, {fy:.1f}")
         return lens.default_params(fx, fy, centre[0], centre[1]), None, None, dict(fx=fx, fy=fy, pp=list(centre))
 
