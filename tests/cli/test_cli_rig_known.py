@@ -55,11 +55,13 @@ def test_calibrate_rig_with_intrinsics_files(ring_files, tmp_path):
     assert info["cam3"]["source"] == f"{camchain}:cam0"
     for n in ("cam1", "cam2"):  # kept exactly as read from the OpenCV file
         assert np.array_equal(np.array(res["cameras"][n]["K"]), rr.closeup[n].K)
-    code, _, err = run("calibrate-rig", d / "obs.json", "--intrinsics", f"cam0={close0}", "--intrinsics",
+    assert f"camera cam1: intrinsics given ({d / 'cam1.yml'}), kept fixed" in stdout  # the summary says so
+    code, stdout, err = run("calibrate-rig", d / "obs.json", "--intrinsics", f"cam0={close0}", "--intrinsics",
                        f"cam1={d / 'cam1.yml'}", "--refine-intrinsics", "--no-skew", "-o", tmp_path / "r2.json")
     assert code == 0, err
     info = json.loads((tmp_path / "r2.json").read_text())["options"]["intrinsics"]
     assert info["cam0"]["prior"] and not info["cam1"]["prior"] and not info["cam0"]["fixed"]
+    assert "camera cam0: intrinsics given" in stdout and "with the file's covariance as a prior" in stdout
 
 
 def _bad(args, tmp_path, match):

@@ -124,6 +124,14 @@ def format_rig(rig) -> str:
         lines.append(f"intrinsics held at the {start} in the joint refinement (--refine full refines them)")
     elif refine == "none":
         lines.append("no joint refinement: the linear start (--refine full refines it)")
+    for name, k in (opts.get("intrinsics") or {}).items():  # intrinsics calibrated beforehand
+        if k.get("fixed"):
+            how = "kept fixed"
+        elif k.get("prior"):
+            how = "refined, with the file's covariance as a prior"
+        else:
+            how = "refined from them"
+        lines.append(f"camera {name}: intrinsics given ({k.get('source')}), {how}")
     for name, cam in rig.cameras.items():
         c = cam.camera
         lines.append(f"camera {name}: model {c.model}, {c.image_size[0]} x {c.image_size[1]} px, "
