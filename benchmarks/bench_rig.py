@@ -47,7 +47,7 @@ def _timed(fn):
 def _errors(scene, K, poses):
     """Max focal error (px), max centre error (mm), max rotation error (deg) over the cameras."""
     ef = max(abs(K[c][0, 0] - scene.cameras[c].K[0, 0]) for c in range(len(K)))
-    ep = max(np.linalg.norm(poses[c][1] - scene.cam_from_ref[c].center) for c in range(len(K)))
+    ep = max(np.linalg.norm(poses[c][1] - scene.cam_from_ref[c].centre) for c in range(len(K)))
     er = max(np.degrees(rotation_angle(poses[c][0], scene.cam_from_ref[c].R)) for c in range(len(K)))
     return ef, ep, er
 
@@ -55,7 +55,7 @@ def _errors(scene, K, poses):
 def _planecal(scene, obs):
     res, wall, cpu = _timed(lambda: calibrate_rig(obs, distortion=DIST, skew=False))
     K = [res.cameras[n].K for n in scene.names]
-    poses = [(res.cam_from_ref[n].R, res.cam_from_ref[n].center) for n in scene.names]
+    poses = [(res.cam_from_ref[n].R, res.cam_from_ref[n].centre) for n in scene.names]
     return wall, cpu, res.rms, _errors(scene, K, poses), res.iterations
 
 
@@ -159,11 +159,11 @@ def accuracy(trials: int = 100, sigmas=(0.5, 1.0), seed: int = 7) -> None:
                 ret = cv2.stereoCalibrate(op, ip["cam1"], ip[n], cal["cam1"][0], cal["cam1"][1], cal[n][0],
                                           cal[n][1], (512, 512), flags=cv2.CALIB_FIX_INTRINSIC)
                 R, T = ret[5], ret[6]
-                row.append(np.linalg.norm((-R.T @ T).ravel() - sc.cam_from_ref[c].center))
+                row.append(np.linalg.norm((-R.T @ T).ravel() - sc.cam_from_ref[c].centre))
             e["cv"].append(row)
             for key, kw in (("smz", dict(method="smz")), ("nl", {})):
                 res = calibrate_rig(obs, distortion="none", **kw)
-                e[key].append([np.linalg.norm(res.cam_from_ref[sc.names[c]].center - sc.cam_from_ref[c].center)
+                e[key].append([np.linalg.norm(res.cam_from_ref[sc.names[c]].centre - sc.cam_from_ref[c].centre)
                                for c in (1, 2)])
         for k in e:
             e[k] = np.sqrt(np.mean(np.square(e[k]), 0))

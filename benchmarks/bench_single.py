@@ -38,7 +38,7 @@ initialisation included. The ground truth is projected with ``cv2.projectPoints`
    stuck views, the global RMS divided by the noise-only optimum's, and the principal-point
    and focal-length bias against that optimum, for OpenCV and planecal (and whether
    planecal's guard ``init["mirrored_poses_fixed"]`` triggered).
-4. **Two views** (``twoview``): Zhang Y-J 2003 §3.1 (spec ``planar_dlt_bundle.md`` §5):
+4. **Two views** (``twoview``): Zhang Y-J 2003 §3.1 (docs/experiments/zhang2003.md §2):
    f = 4457 px, pp (650, 515), 1300 x 1030, 25 x 20 grid at 18 mm, camera 1.9-2.1 m from the
    grid centre, tilts 15-35 deg in random directions, random rolls, >= 80 % of the points
    in the image, sigma = 0.5 px, no distortion in the truth. Models: pinhole; 4 distortion
@@ -849,7 +849,8 @@ PAPER_SIZE = (1300, 1030)
 
 
 def paper_two_views(rng: np.random.Generator, board: np.ndarray, pp=PAPER_PP) -> Dataset:
-    """Two views of the spec §5 set-up (see the module docstring); points outside dropped."""
+    """Two views of the Zhang Yong-jun set-up (docs/experiments/zhang2003.md §2; see the module docstring);
+    points outside dropped."""
     cam = CameraTruth(PAPER_SIZE, (PAPER_F, PAPER_F, *pp, 0.0, 0.0, 0.0, 0.0, 0.0))
     W, H = PAPER_SIZE
     Rs, ts, objs, imgs = [], [], [], []

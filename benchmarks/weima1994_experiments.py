@@ -1,10 +1,10 @@
-"""Full runs of the Wei & Ma 1994 §V experiments on the synthetic replica (two_plane.md §6).
+"""Full runs of the Wei & Ma 1994 §V experiments on the synthetic replica (docs/experiments/weima1994.md).
 
 Writes (``docs/data``, ``docs/figures``; columns of :func:`planecal.sim.experiments.weima1994.to_csv`):
 
 * ``weima1994_3d.csv`` -- E2 / Fig. 6 (and E1a), calibration planes Dis36 + Dis71, all seven
   methods, the default (decentered) replica; ``weima1994_3d_radial.csv`` the pure radial
-  replica; ``weima1994_3d_p1e-5.csv`` the spec's decentering magnitude (1e-5 mm^-1);
+  replica; ``weima1994_3d_p1e-5.csv`` the suggested decentering magnitude (1e-5 mm^-1);
   ``weima1994_3d_zread.csv`` the default replica with 0.1 mm errors in the plane Z readings;
 * ``weima1994_explicit.csv`` -- Fig. 5: M-matrix, C'M-matrix (Dis58 correction), Classic,
   calibration planes Dis62 + Dis71;
@@ -189,7 +189,7 @@ def main() -> None:
          "weima1994_3d_radial.csv",
          lambda r: _plot_planes(r, figs / "weima1994_fig6_radial.png",
                                 f"3-D error, calibration planes Dis36 + Dis71 ({T} trials).\n{rad.describe()}", "mm"))
-    step("E2: the spec's decentering magnitude 1e-5 mm^-1",
+    step("E2: the suggested decentering magnitude 1e-5 mm^-1",
          lambda: w.run_3d(T, S, config=replace(dec, p1=1e-5, p2=1e-5), runner=R), "weima1994_3d_p1e-5.csv")
     step("E2: decentered replica with 0.1 mm errors in the plane Z readings",
          lambda: w.run_3d(T, S, config=replace(dec, z_sigma_mm=0.1), runner=R), "weima1994_3d_zread.csv")

@@ -18,3 +18,56 @@ def test_ruff_clean():
         pytest.skip("ruff is not installed (pip install -e '.[test]' installs it)")
     out = subprocess.run([exe, "check", "src", "tests", "benchmarks"], cwd=ROOT, capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def _sources():
+    files = sorted((ROOT / "src").rglob("*.py"))
+    assert files, "no sources found"
+    return files
+
+
+def test_no_reference_outside_the_repository():
+    """Code cites docs/ (or a paper), never the development spec a user of the repository lacks."""
+    import re
+
+    bad = re.compile(r"\.\./shared|shared/spec|CONVENTIONS(\.md)? ?§|\bspec ?§|\bspec ``|spec_notes")
+    hits = [f"{p.relative_to(ROOT)}:{i}: {line.strip()}" for p in _sources()
+            for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1) if bad.search(line)]
+    assert not hits, "cite docs/... sections instead:\n" + "\n".join(hits)
+
+
+def _numbered_headings(doc: Path) -> set[str]:
+    """Section numbers of a docs page: ``## 3. Title`` -> "3", ``### 2.1 Title`` -> "2.1", ``## B4. Title`` -> "B4"."""
+    import re
+
+    found, code = set(), False
+    for line in doc.read_text(encoding="utf-8").splitlines():
+        if line.startswith("```"):
+            code = not code
+        m = None if code else re.match(r"#{2,4} ([A-Z]?\d+(?:\.\d+)*)\.? ", line)
+        if m:
+            found.add(m.group(1))
+    return found
+
+
+def test_every_docs_section_citation_resolves():
+    """Every ``docs/X.md §N`` (also ``§N-§M``, ``§N, §M``) in src/ names an existing numbered heading."""
+    import re
+
+    cite = re.compile(r"docs/([\w/]+\.md)((?:[ ,;+\-–and]*§[A-Z]?\d+(?:\.\d+)*)+)")
+    headings: dict[str, set[str]] = {}
+    missing, n = [], 0
+    for p in _sources():
+        text = p.read_text(encoding="utf-8")
+        for m in cite.finditer(re.sub(r"\n\s*", " ", text)):
+            doc = ROOT / "docs" / m.group(1)
+            if not doc.exists():
+                missing.append(f"{p.relative_to(ROOT)}: docs/{m.group(1)} does not exist")
+                continue
+            have = headings.setdefault(m.group(1), _numbered_headings(doc))
+            for sec in re.findall(r"§([A-Z]?\d+(?:\.\d+)*)", m.group(2)):
+                n += 1
+                if sec not in have:
+                    missing.append(f"{p.relative_to(ROOT)}: docs/{m.group(1)} has no section §{sec}")
+    assert n > 50, f"only {n} section citations found: the pattern no longer matches the code"
+    assert not missing, "\n".join(missing)

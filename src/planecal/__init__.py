@@ -1,9 +1,15 @@
 """planecal: geometric camera calibration from planar targets.
 
-Public API (everything documented in docs/):
+Public API (``__all__``; everything documented in docs/):
 
-* data: :class:`Observations`, :class:`RigObservations`, :class:`View`;
+* data: :class:`Observations`, :class:`RigObservations`, :class:`View`,
+  :func:`load_observations`;
+* targets: :class:`Target`, :func:`parse_target`, :func:`detect_images`;
 * single camera: :func:`calibrate` -> :class:`CalibrationResult`;
+* rigs: :func:`calibrate_rig` -> :class:`RigResult`;
+* the two-plane model (Wei & Ma 1994): :func:`calibrate_twoplane` -> :class:`TwoPlaneResult`,
+  :class:`TwoPlaneCamera`;
+* 3-D measurement: :func:`measure` -> :class:`Measurement` (intersects lines of sight);
 * camera models: :class:`Camera`, :func:`get_model`, :func:`available_models`;
 * geometry: :class:`Pose` and the rotation helpers in :mod:`planecal.geometry`;
 * files: :func:`load` reads any planecal file or another tool's camera file (OpenCV, Kalibr,
@@ -11,9 +17,12 @@ Public API (everything documented in docs/):
   camera of a rig);
 * images: :func:`undistort_map` and :func:`rectify` (maps for every camera model);
 * diagnostics: :func:`projection_uncertainty` (docs/report.md);
-* errors: :class:`PlanecalError` and its subclasses;
+* errors: :class:`PlanecalError` and its subclasses :class:`InputError`,
+  :class:`FileFormatError`, :class:`OutputExistsError`, :class:`DetectionError`,
+  :class:`ConvergenceError`, :class:`DegenerateGeometryError`, :class:`CriticalMotionError`;
 * performance: :func:`tune_allocator` raises glibc's malloc thresholds for the calling process
-  (importing planecal changes nothing in the host process; the ``planecal`` command calls it).
+  (importing planecal changes nothing in the host process; the ``planecal`` command calls it);
+* :data:`__version__`.
 
 Conventions (pixel centres, frames, rotations, distortion): see :mod:`planecal.geometry`
 and docs/conventions.md.

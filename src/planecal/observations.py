@@ -49,7 +49,9 @@ from .geometry.pose import Pose
 __all__ = ["View", "Observations", "RigObservations", "index_board", "load_observations"]
 
 FORMAT = "planecal-observations"
-RIG_FORMAT = "planecal-rig-observations"
+RIG_OBSERVATIONS_FORMAT = "planecal-rig-observations"
+#: Old name of :data:`RIG_OBSERVATIONS_FORMAT` (``solvers.rig.RIG_RESULT_FORMAT`` is the rig result's).
+RIG_FORMAT = RIG_OBSERVATIONS_FORMAT
 VERSION = 1
 _RENAMED = {
     "objectPoints": "object_points",
@@ -368,7 +370,7 @@ class Observations:
         """Read a single-camera observations file (see the module docstring for the format)."""
         d = read_json(path)
         fmt = d.get("format")
-        if fmt == RIG_FORMAT:
+        if fmt == RIG_OBSERVATIONS_FORMAT:
             raise FileFormatError(
                 f"{path} holds rig observations (several cameras)",
                 hint="use planecal calibrate-rig, or RigObservations.load",
@@ -412,7 +414,7 @@ class RigObservations:
 
     def to_dict(self) -> dict:
         return {
-            "format": RIG_FORMAT,
+            "format": RIG_OBSERVATIONS_FORMAT,
             "version": VERSION,
             "cameras": {k: v.to_dict(header=False) for k, v in self.cameras.items()},
         }
@@ -423,7 +425,7 @@ class RigObservations:
     @classmethod
     def load(cls, path: str | os.PathLike) -> RigObservations:
         d = read_json(path)
-        _check_header(d, RIG_FORMAT, path)
+        _check_header(d, RIG_OBSERVATIONS_FORMAT, path)
         cams = d.get("cameras")
         if not isinstance(cams, dict) or not cams:
             raise FileFormatError(f"{path}: 'cameras' must be a non-empty object")
@@ -580,6 +582,6 @@ def _check_header(d: dict, fmt: str, path) -> None:
 def load_observations(path: str | os.PathLike) -> Observations | RigObservations:
     """Read a single-camera or rig observations file, whichever it is."""
     d = read_json(path)
-    if d.get("format") == RIG_FORMAT:
+    if d.get("format") == RIG_OBSERVATIONS_FORMAT:
         return RigObservations.load(path)
     return Observations.load(path)

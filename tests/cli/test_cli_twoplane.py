@@ -77,7 +77,7 @@ def test_calibrate_twoplane_measure_round_trip(data, tmp_path):
         cam = TwoPlaneCamera.load(models[c])
         confirm_equal(cam.centre, api.centre, atol=1e-9, what="centre from the file vs the API")
         # and the perspective centre is the true camera centre (0.05 px noise: within a few mm)
-        true = data["rep"].config.cameras[0 if c == "left" else 1].cam_from_world.center
+        true = data["rep"].config.cameras[0 if c == "left" else 1].cam_from_world.centre
         confirm_equal(cam.centre, true, atol=3.0, what=f"{c} centre vs truth (mm)")
     out3 = tmp_path / "p3.json"
     code, out, err = run("measure", "--camera", models["left"], "--camera", models["right"], data["points"],

@@ -18,13 +18,13 @@ from planecal.geometry import (
     Rz,
     cam_from_world_from_exterior,
     exterior_from_cam_from_world,
+    hat,
     left_jacobian_inverse,
     nearest_rotation,
     opk_from_R,
     rotation_angle,
     rotvec_from_R,
     rpy_from_R,
-    skew,
 )
 from planecal.models import from_paper_frame, get_model, to_paper_frame
 
@@ -48,7 +48,7 @@ def test_pose_composition_reads_like_the_names(rng):
     confirm_equal((a_from_b @ b_from_c).apply(X), a_from_b.apply(b_from_c.apply(X)), atol=1e-14, what="compose")
     confirm_equal((a_from_b @ a_from_b.inverse()).matrix(), np.eye(4), atol=1e-14, what="inverse")
     # camera centre of cam_from_world: C = -R^T t maps to the camera origin
-    confirm_equal(a_from_b.apply(a_from_b.center), 0.0, atol=1e-14, what="centre")
+    confirm_equal(a_from_b.apply(a_from_b.centre), 0.0, atol=1e-14, what="centre")
 
 
 def test_rodrigues_round_trip_including_near_pi(rng):
@@ -61,7 +61,7 @@ def test_rodrigues_round_trip_including_near_pi(rng):
     # Rodrigues formula vs matrix exponential
     from scipy.linalg import expm
 
-    confirm_equal(R[10], expm(skew(r[10])), atol=1e-14, what="Rodrigues = expm([r]_x)")
+    confirm_equal(R[10], expm(hat(r[10])), atol=1e-14, what="Rodrigues = expm([r]_x)")
 
 
 def test_left_jacobian_inverse_matches_differences(rng):
@@ -84,7 +84,7 @@ def test_phi_omega_kappa_matches_the_written_elements(rng):
         [c(om) * s(ka), c(om) * c(ka), -s(om)],
         [s(phi) * c(ka) + c(phi) * s(om) * s(ka), -s(phi) * s(ka) + c(phi) * s(om) * c(ka), c(phi) * c(om)],
     ]
-    confirm_equal(R, expected, atol=1e-15, what="CONVENTIONS 3.4 element table")
+    confirm_equal(R, expected, atol=1e-15, what="docs/conventions.md §3.4 element table")
     confirm_equal(opk_from_R(R), [phi, om, ka], atol=1e-14, what="extraction")
     # the paper's printed tan(phi) = a3/c3 returns -phi
     confirm_equal(np.arctan(R[0, 2] / R[2, 2]), -phi, atol=1e-14, what="printed formula gives -phi")
@@ -111,7 +111,7 @@ def test_nearest_rotation_and_angle(rng):
 
 
 def test_photogrammetric_and_cv_cameras_project_to_the_same_pixel(rng):
-    # CONVENTIONS 3.3: x = u, y = -v, R_cv = D R_pg^T, t = -R_cv S, Zc = -Zbar
+    # docs/conventions.md §3.3: x = u, y = -v, R_cv = D R_pg^T, t = -R_cv S, Zc = -Zbar
     f, x0, y0 = 4457.0, 650.0, -515.0
     phi, om, ka = 0.2, -0.3, 2.1
     S = np.array([600.0, 300.0, 1900.0])

@@ -29,7 +29,7 @@ def test_opencv_yaml_round_trip(tmp_path):
 
 def test_photogrammetric_model_is_refitted_for_opencv(tmp_path):
     # Zhang Y-J Table 2 camera with its principal point (652.12, 514.73) in pixels (the paper's
-    # y0 = 514.73 is measured from the bottom edge: CONVENTIONS 3.3), so y0 = -514.73 here.
+    # y0 = 514.73 is measured from the bottom edge: docs/conventions.md §3.3), so y0 = -514.73 here.
     # The spec reports the opencv5 re-fit k1 0.14498, p1 3.007e-3, p2 -2.927e-3 at 0.0034 px RMS.
     p = from_paper_frame(4426.135, 4418.137, 652.120, -514.730, -7.416e-9, -4.522e-15, 6.489e-7, 6.684e-7)
     cam = Camera("photogrammetric", p, (1300, 1030))

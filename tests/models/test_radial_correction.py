@@ -56,7 +56,7 @@ def test_correction_is_eqs_48_49_and_its_inverse(rng):
 
 
 def test_tsai_equations_give_the_same_projection(rng):
-    # Tsai (CONVENTIONS §5.5): X_u = X_d (1 + kappa1 r_d^2), u = s_x X_d + C_x, v = Y_d + C_y
+    # Tsai (docs/conventions.md §5.5): X_u = X_d (1 + kappa1 r_d^2), u = s_x X_d + C_x, v = Y_d + C_y
     p = PARAMS["weima"]
     f, sx, kap = p[1], p[0] / p[1], p[5]
     X = _points(rng)
@@ -116,5 +116,5 @@ def test_camera_file_round_trip_and_correct_distort():
     d, ok = M.distort(cam.params, ideal)
     assert ok.all()
     confirm_equal(d, m, atol=1e-10, what="distort(correct(m))")
-    # about 10 px of distortion at the corners of the 512 x 512 frame (CONVENTIONS §5.9)
+    # about 10 px of distortion at the corners of the 512 x 512 frame (Wei & Ma 1994, Table I)
     assert 8.0 < np.hypot(*(ideal[0] - m[0])) < 14.0

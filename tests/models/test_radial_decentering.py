@@ -27,7 +27,7 @@ def test_without_decentering_it_is_the_radial_model(rng):
 
 
 def test_correction_is_the_ccd_model_divided_by_the_pitches():
-    """CCD millimetres (docs/conventions.md, distortion models): k1 r^2 radial + (p1, p2) decentering."""
+    """CCD millimetres (docs/conventions.md §5.2): k1 r^2 radial + (p1, p2) decentering."""
     m = get_model("radial_decentering")
     fx, fy, u0, v0, _, k1p, p1p, p2p = P
     k = fy / fx

@@ -96,7 +96,7 @@ def test_chain_links_models_that_share_term_meanings():
 
 
 def test_express_in_chain_is_exact():
-    """docs/conventions.md, Converting between models: exact re-writing inside a chain."""
+    """docs/conventions.md §5.9: exact re-writing inside a chain."""
     cam = Camera("opencv5", [500.0, 510.0, 320.0, 240.0, 0.5, -0.2, 0.05, 1e-3, -2e-3, 0.0], (640, 480))
     big = express_in(cam, "opencv12")
     X = np.random.default_rng(3).uniform([-0.4, -0.3, 1.0], [0.4, 0.3, 2.0], (50, 3))
@@ -133,7 +133,7 @@ def test_exact_form_prefers_the_own_model_then_the_smallest():
 
 
 def test_to_foreign_exact_and_refit():
-    """docs/conventions.md, Converting between models: exact forms and re-fits with their RMS."""
+    """docs/conventions.md §5.9: exact forms and re-fits with their RMS."""
     cam = Camera("opencv5", [500, 500, 320, 240, 0, -0.2, 0.05, 1e-3, -2e-3, 0.0], (640, 480))
     f = to_foreign(cam, "kalibr")
     assert f.exact and f.name == "pinhole-radtan" and f.fit_rms == 0.0

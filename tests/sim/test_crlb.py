@@ -168,7 +168,7 @@ def test_crlb_matches_monte_carlo_covariance():
 
 
 def test_critical_motion_gives_infinite_bound_and_near_critical_a_finite_one():
-    # turntable (spec §3 Step 3): the board turns about its own normal, so every view has the
+    # turntable (docs/methods/planar_dlt_bundle.md §1.3): the board turns about its own normal, so every view has the
     # same principal line and f and the principal point along it are not determined
     from planecal.geometry.pose import Pose
     from planecal.geometry.rotation import Rx, Rz

@@ -10,7 +10,7 @@ from planecal.geometry.frames import exterior_from_cam_from_world
 from planecal.models.camera import Camera
 from planecal.sim.scene import (
     BOARD_UP,
-    PAPER_CENTERS,
+    PAPER_CENTRES,
     PAPER_ROLLS,
     inside_image,
     look_at,
@@ -31,7 +31,7 @@ from conftest import confirm_equal
 
 
 def test_planar_grid_layout():
-    g = planar_grid(4, 3, 10.0, centered=False)
+    g = planar_grid(4, 3, 10.0, centred=False)
     assert g.shape == (12, 3)
     confirm_equal(g[:4, 0], [0, 10, 20, 30], what="X varies fastest")
     confirm_equal(g[::4, 1], [0, 10, 20], what="Y by rows")
@@ -54,7 +54,7 @@ def test_look_at_geometry():
     pose = look_at(C, T, BOARD_UP, roll=0.0)
     confirm_equal(pose.R @ pose.R.T, np.eye(3), atol=1e-14, what="orthonormal")
     confirm_equal(np.linalg.det(pose.R), 1.0, atol=1e-14, what="proper rotation")
-    confirm_equal(pose.center, C, atol=1e-10, what="camera centre")
+    confirm_equal(pose.centre, C, atol=1e-10, what="camera centre")
     Xt = pose.apply(T)
     confirm_equal(Xt[:2], 0.0, atol=1e-10, what="target on the optical axis")
     assert Xt[2] > 0
@@ -76,7 +76,7 @@ def test_look_at_geometry():
 
 
 def test_look_at_roll_is_kappa():
-    # with up = +Y the photogrammetric kappa (CONVENTIONS §3.4) equals the roll exactly
+    # with up = +Y the photogrammetric kappa (docs/conventions.md §3.4) equals the roll exactly
     for roll in (0.0, 0.3, -1.2, 2.5, -3.0):
         pose = look_at([200.0, -500.0, 1800.0], [0, 0, 0], BOARD_UP, roll=roll)
         confirm_equal(exterior_from_cam_from_world(pose)["kappa"], roll, atol=1e-12, what="kappa")
@@ -104,8 +104,8 @@ def test_view_on_sphere_tilt_and_distance():
     pose = view_on_sphere([5.0, -3.0, 0.0], 2000.0, np.radians(25.0), np.radians(130.0), 0.4)
     z_axis = pose.R[2]  # optical axis in board coordinates
     confirm_equal(np.degrees(np.arccos(-z_axis[2])), 25.0, atol=1e-10, what="tilt")
-    confirm_equal(np.linalg.norm(pose.center - [5.0, -3.0, 0.0]), 2000.0, atol=1e-9, what="distance")
-    d = pose.center[:2] - [5.0, -3.0]
+    confirm_equal(np.linalg.norm(pose.centre - [5.0, -3.0, 0.0]), 2000.0, atol=1e-9, what="distance")
+    d = pose.centre[:2] - [5.0, -3.0]
     confirm_equal(np.degrees(np.arctan2(d[1], d[0])), 130.0, atol=1e-10, what="azimuth")
 
 
@@ -115,8 +115,8 @@ def test_paper_poses():
     poses = paper_poses()
     assert len(poses) == 5
     kappas = []
-    for pose, C in zip(poses, PAPER_CENTERS):
-        confirm_equal(pose.center, C, atol=1e-9, what="centre")
+    for pose, C in zip(poses, PAPER_CENTRES):
+        confirm_equal(pose.centre, C, atol=1e-9, what="centre")
         confirm_equal(pose.apply(np.zeros(3))[:2], 0.0, atol=1e-9, what="looks at the grid origin")
         tilt = np.degrees(np.arccos(-pose.R[2, 2]))
         assert 15.0 < tilt < 25.0
@@ -203,10 +203,10 @@ def test_random_views_follow_the_spec():
     poses = random_views(np.random.default_rng(3), 40, cam, B)
     tilts = np.array([np.degrees(np.arccos(-p.R[2, 2])) for p in poses])
     assert tilts.min() >= 15.0 and tilts.max() <= 35.0
-    dist = np.array([np.linalg.norm(p.center) for p in poses])
+    dist = np.array([np.linalg.norm(p.centre) for p in poses])
     assert dist.min() >= 1900.0 and dist.max() <= 2100.0
     assert min(visible_fraction(cam, p, B) for p in poses) >= 0.8
-    az = np.degrees(np.arctan2([p.center[1] for p in poses], [p.center[0] for p in poses]))
+    az = np.degrees(np.arctan2([p.centre[1] for p in poses], [p.centre[0] for p in poses]))
     assert np.ptp(az) > 180.0  # azimuths spread over the circle
     again = random_views(np.random.default_rng(3), 40, cam, B)
     confirm_equal(again[-1].R, poses[-1].R, what="reproducible")

@@ -1,4 +1,4 @@
-"""Ueshiba & Tomita 2003 experiments (spec factorization.md §6), fast versions.
+"""Ueshiba & Tomita 2003 experiments (docs/experiments/ueshiba2003.md), fast versions.
 
 The full runs (100 trials per level) are in benchmarks/bench_rig.py and docs/experiments/
 ueshiba2003.md. Statistical tolerances: with N trials, the RMS of an efficient estimator divided
@@ -116,7 +116,7 @@ def test_scene_reconstruction_matches_spec():
     sc = ueshiba_scene()
     K = sc.cameras[0].K
     assert abs(K[0, 0] - 1249.92) < 1e-9 and abs(K[0, 1] - 1.0908) < 1e-9
-    centres = np.array([p.center for p in sc.cam_from_ref])
+    centres = np.array([p.centre for p in sc.cam_from_ref])
     assert np.allclose(np.linalg.norm(np.diff(centres, axis=0), axis=1), 50.0)
     obs = synthesize(sc, 0.0, np.random.default_rng(0))
     for o in obs.cameras.values():

@@ -1,4 +1,4 @@
-"""Wei & Ma 1994 experiments on the synthetic replica (two_plane.md §6): the replica itself, and fast
+"""Wei & Ma 1994 experiments on the synthetic replica (docs/experiments/weima1994.md §1): the replica itself, and fast
 versions of the paper's conclusions (the full runs are in benchmarks/weima1994_experiments.py)."""
 
 from __future__ import annotations
@@ -56,13 +56,13 @@ def test_table2_cameras():
     confirm_equal(left.k, 1.536, atol=5e-4, what="k = fy/fx (Table II column k)")
     confirm_equal(TABLE2_CLASSIC["right"].k, 1.537, atol=5e-4, what="right k")
     # the cameras look along +Z at the planes; the left centre is ~200 mm left of the right one
-    cl, cr = left.cam_from_world.center, TABLE2_CLASSIC["right"].cam_from_world.center
+    cl, cr = left.cam_from_world.centre, TABLE2_CLASSIC["right"].cam_from_world.centre
     assert cl[2] < 0 and cr[2] < 0
     confirm_equal(np.linalg.norm(cl - cr), 200.0, atol=15.0, what="baseline (paper: about 200 mm)")
 
 
 def test_radial_replica_is_the_registered_model():
-    """Without decentering the replica projects with the radial_correction model (CONVENTIONS §5.4)."""
+    """Without decentering the replica projects with the radial_correction model (docs/conventions.md §5.4)."""
     cfg = VARIANTS["radial"]
     X = np.column_stack([np.random.default_rng(1).uniform(-200, 600, (200, 2)), np.full(200, 500.0)])
     for cam in cfg.cameras:
@@ -74,7 +74,7 @@ def test_radial_replica_is_the_registered_model():
 
 
 def test_decentering_matches_the_ccd_model():
-    """The frame-buffer form equals CONVENTIONS §5.2 evaluated in CCD mm (d_y = 16 mm / f_y, d_x = k d_y)."""
+    """The frame-buffer form equals docs/conventions.md §5.2 evaluated in CCD mm (d_y = 16 mm / f_y, d_x = k d_y)."""
     cfg = ReplicaConfig(p1=3e-4, p2=-2e-4)
     m = _grid_pixels()
     for cam in cfg.cameras:
@@ -93,7 +93,7 @@ def test_decentering_matches_the_ccd_model():
         Xc = cam.cam_from_world.apply(X)
         ideal = np.column_stack([cam.fx * Xc[:, 0] / Xc[:, 2] + cam.u0, cam.fy * Xc[:, 1] / Xc[:, 2] + cam.v0])
         confirm_equal(replica_correct(uv, cam, cfg), ideal, atol=1e-9, what="projection inverts the correction")
-    # the default decentering reaches 0.65 px in the frame buffer; the spec's 1e-5 ten times less
+    # the default decentering reaches 0.65 px in the frame buffer; the suggested 1e-5 ten times less
     cam = cfg.cameras[0]
     for p, expect in ((1e-4, 0.648), (1e-5, 0.0648)):
         a = replica_correct(m, cam, ReplicaConfig(p1=p, p2=p)) - replica_correct(m, cam, VARIANTS["radial"])
@@ -144,7 +144,7 @@ def test_even_subsample():
 
 
 def test_noise_free_exactness():
-    """3rd-order two-plane cameras are exact for the replica's cubic correction model (two_plane.md §2.2);
+    """3rd-order two-plane cameras are exact for the replica's cubic correction model (docs/methods/twoplane.md §1);
     Classic recovers the radial replica's cameras."""
     cfg = ReplicaConfig(sigma_px=0.0, planes_cm=FAST)
     rep = simulate_replica(cfg)

@@ -1,4 +1,4 @@
-"""Classic nonlinear calibration from planes at known positions (baselines.md B5): exact on
+"""Classic nonlinear calibration from planes at known positions (docs/methods/baselines.md §B5): exact on
 noise-free distorted data from the M-matrix start, consistent standard deviations, other
 distortion models, bad input."""
 

@@ -1,4 +1,4 @@
-"""Ueshiba-Tomita factorisation (spec factorization.md §2-§5): homology scale factors, rank 4,
+"""Ueshiba-Tomita factorisation (docs/methods/factorization.md §2-§4): homology scale factors, rank 4,
 exact recovery on noise-free rigs, the d ~ 0 fix, degeneracies."""
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ def test_appendix_b_and_sigma2_recover_mu_of_exact_homologies():
 
 
 def test_appendix_b_degenerates_on_a_nearly_diagonal_homology():
-    """Spec §5: a homology whose axis passes near the image origin and whose vertex is far out
+    """docs/methods/factorization.md §4: a homology whose axis passes near the image origin and whose vertex is far out
     on the u axis is nearly diagonal; Appendix B's h_m (the off-diagonal entries) vanish and its
     mu is noise-dominated, while the sigma_2 minimisation stays at the truth."""
     rng = np.random.default_rng(2)
@@ -174,7 +174,7 @@ def test_sign_normalisation_and_cheirality():
 
 
 def test_d_zero_appendix_b_degenerates_sigma2_does_not():
-    """Spec §5: at d = 0, Gt is nearly diagonal; sigma5/sigma4 with Appendix B is far worse."""
+    """docs/methods/factorization.md §4: at d = 0, Gt is nearly diagonal; sigma5/sigma4 with Appendix B is far worse."""
     sc = ueshiba_scene(d=0.0)
     rng = np.random.default_rng(6)
     rb, rs, kb, ks, off = [], [], [], [], []
@@ -188,7 +188,7 @@ def test_d_zero_appendix_b_degenerates_sigma2_does_not():
         kb.append(abs(a.K[0, 1, 1] - 900))
         ks.append(abs(b.K[0, 1, 1] - 900))
         off.append(np.nanmin(b.offdiag_ratio))
-    assert np.median(rb) > 4 * np.median(rs)  # spec §5: 0.21 vs 0.023
+    assert np.median(rb) > 4 * np.median(rs)  # docs/methods/factorization.md §4: 0.23 vs 0.024
     rms = lambda e: np.sqrt(np.mean(np.square(e)))  # noqa: E731
     assert rms(kb) > 3 * rms(ks)  # Appendix B has gross failures
     assert rms(ks) < 2 * 6.03  # CRLB std of k here is 6.03 px
@@ -215,7 +215,10 @@ def test_parallel_planes_are_degenerate():
 
 
 def test_non_pd_iac_is_reported():
-    """Nearly parallel planes with noise: non-PD IAC raises DegenerateGeometryError (spec §5)."""
+    """Nearly parallel planes with noise: non-PD IAC raises DegenerateGeometryError.
+
+    docs/methods/factorization.md §8.
+    """
     sc = ueshiba_scene(theta_deg=1.0)
     rng = np.random.default_rng(9)
     msgs = []

@@ -1,4 +1,4 @@
-"""Faugeras-Toscani M-matrix (baselines.md B4): exact on distortion-free non-coplanar data,
+"""Faugeras-Toscani M-matrix (docs/methods/baselines.md §B4): exact on distortion-free non-coplanar data,
 invariant to the world frame, coplanar points rejected; the dense LM helper."""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from conftest import confirm_equal
 
 DEG = np.pi / 180.0
 
-# Wei & Ma 1994, Table II, "Classic", left camera (two_plane.md §6 synthetic replica)
+# Wei & Ma 1994, Table II, "Classic", left camera (the synthetic replica, docs/experiments/weima1994.md §1)
 WEIMA_LEFT = {
     "rpy": (-1.13 * DEG, 9.79 * DEG, -0.28 * DEG),
     "T": (-277.2, -100.8, 70.6),

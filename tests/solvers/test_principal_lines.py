@@ -83,7 +83,7 @@ def test_principal_point_focal_and_exterior_are_exact():
         confirm_equal(t[i], pose.t, atol=1e-7, what=f"t view {i}")
         ext = exterior_from_cam_from_world(pose)
         confirm_equal(ang[i], [ext["phi"], ext["omega"], ext["kappa"]], atol=1e-10, what=f"phi omega kappa {i}")
-        confirm_equal(S[i], pose.center, atol=1e-7, what=f"projection centre {i}")
+        confirm_equal(S[i], pose.centre, atol=1e-7, what=f"projection centre {i}")
         assert S[i][2] > 0  # in front of the grid (the paper's kappa rule fails for |kappa| > 90 deg)
 
 

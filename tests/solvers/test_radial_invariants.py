@@ -1,4 +1,4 @@
-"""Explicit radial correction by projective invariants (radial_invariants.md, Wei & Ma 1994 §IV):
+"""Explicit radial correction by projective invariants (docs/methods/radial_invariants.md, Wei & Ma 1994 §IV):
 the cross ratio vanishes at the true centre, the solver converges to it from the frame centre,
 k1' and k are recovered, analytic Jacobians, the C'M-matrix, the correction file, bad input,
 and the OpenCV left*.jpg chessboard images against the single-camera bundle."""

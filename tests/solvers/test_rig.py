@@ -185,9 +185,9 @@ def test_pose_covariance_jacobians_against_finite_differences():
         minus = Pose(R_from_rotvec(d[:3]) @ pose.R, pose.t + d[3:])
         J_r[:3, k] = (rotvec_from_R(plus.R) - rotvec_from_R(minus.R)) / (2 * eps)
         J_r[3:, k] = (plus.t - minus.t) / (2 * eps)
-        J_c[:, k] = (plus.center - minus.center) / (2 * eps)
+        J_c[:, k] = (plus.centre - minus.centre) / (2 * eps)
     confirm_equal(pc.rotvec_t, J_r @ cov @ J_r.T, atol=1e-8, what="rotvec/t covariance")
-    confirm_equal(pc.center, J_c @ cov @ J_c.T, atol=1e-6, what="centre covariance")
+    confirm_equal(pc.centre, J_c @ cov @ J_c.T, atol=1e-6, what="centre covariance")
 
 
 def test_model_options_per_camera_and_distortion():

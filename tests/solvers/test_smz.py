@@ -1,4 +1,4 @@
-"""SMZ baseline (baselines.md B1 + B2): per-camera Zhang + bundle, Sturm relative poses, chaining."""
+"""SMZ baseline (docs/methods/baselines.md §B1 + §B2): per-camera Zhang + bundle, Sturm relative poses, chaining."""
 
 from __future__ import annotations
 
@@ -95,8 +95,8 @@ def test_smz_is_less_accurate_than_the_joint_fit_on_camera_positions():
         obs = synthesize(sc, 0.5, rng)
         smz = calibrate_rig(obs, method="smz", distortion="none")
         nl = calibrate_rig(obs, distortion="none")
-        e_smz.append(np.linalg.norm(smz.cam_from_ref["cam3"].center - sc.cam_from_ref[2].center))
-        e_nl.append(np.linalg.norm(nl.cam_from_ref["cam3"].center - sc.cam_from_ref[2].center))
+        e_smz.append(np.linalg.norm(smz.cam_from_ref["cam3"].centre - sc.cam_from_ref[2].centre))
+        e_nl.append(np.linalg.norm(nl.cam_from_ref["cam3"].centre - sc.cam_from_ref[2].centre))
         assert smz.options["refine"] == "poses"
         # SMZ keeps each camera's own intrinsics (fixed in the pose refinement)
         assert smz.cameras["cam1"].free_names == []

@@ -1,4 +1,4 @@
-"""Tsai's RAC method (baselines.md B3): Lenz-Tsai centre, 3-D and 2-D RAC exact in the linear
+"""Tsai's RAC method (docs/methods/baselines.md §B3): Lenz-Tsai centre, 3-D and 2-D RAC exact in the linear
 stage, (f, T_z, kappa1) exact after the nonlinear stage; Jacobian of the centre search."""
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def test_3d_rac_linear_stage_exact_and_nonlinear_stage_exact():
     wfw = Pose.from_dict(res.init["rac"]["work_from_world"])
     rac, true_work = _linear_stage_checks(res, tr, wfw)
     confirm_equal(rac["sx"], p[0] / p[1], rtol=1e-12, what="s_x = f_x/f_y")
-    # the linear f ignores the distortion (spec: 1430.3 against 1428 for its point set)
+    # the linear f ignores the distortion (1430.3 against 1428 for the replica's point set)
     assert abs(rac["f_linear"] - p[1]) > 1.0
     confirm_equal(res.camera.params, p, rtol=1e-10, atol=1e-20, what="f, kappa1, centre after the nonlinear stage")
     confirm_equal(res.init["nonlinear"]["Tz"], true_work.t[2], rtol=1e-10, what="T_z")

@@ -1,7 +1,7 @@
-"""Tests of the implicit two-plane model (Wei & Ma 1994; spec two_plane.md).
+"""Tests of the implicit two-plane model (Wei & Ma 1994; docs/methods/twoplane.md).
 
 Synthetic ground truth: a pinhole camera (Wei & Ma Table II "Classic" left camera, 16 mm lens)
-with the full distortion model of CONVENTIONS §5.2 (radial + decentering + thin prism,
+with the full distortion model of docs/conventions.md §5.2 (radial + decentering + thin prism,
 correction form in CCD mm). Back-projection data are generated from pixels (exact, no
 inversion); projection data in the forward form of §5.3 (eq. 9) with the same coefficients.
 """
@@ -41,7 +41,7 @@ F = 16.0  # focal length, mm
 
 
 class SynthCamera:
-    """Pinhole + Wei-Ma distortion (CONVENTIONS §5.2) in CCD mm; X_c = R X_w + t."""
+    """Pinhole + Wei-Ma distortion (docs/conventions.md §5.2) in CCD mm; X_c = R X_w + t."""
 
     def __init__(self, fx=929.7, fy=1428.3, u0=261.3, v0=238.8, skew=0.0, dist=(1.0e-3, 2e-4, -1.5e-4, 1e-4, -8e-5),
                  rpy=(-1.13, 9.79, -0.28), t=(-277.2, -100.8, 70.6)):
@@ -216,7 +216,7 @@ def test_third_order_backprojection_is_exact_on_correction_data():
         rms[n] = max(res.backprojection_rms_mm)
         assert res.converged
     assert rms[3] < 1e-10, rms
-    assert rms[1] > 10 * rms[2] > 100 * rms[3], rms  # TP1 0.9 mm, TP2 ~6e-3 mm (spec §2.2)
+    assert rms[1] > 10 * rms[2] > 100 * rms[3], rms  # TP1 0.9 mm, TP2 ~6e-3 mm (docs/methods/twoplane.md §1)
 
 
 def test_third_order_projection_is_exact_on_forward_data():
@@ -232,7 +232,7 @@ def test_linear_second_order_system_has_the_common_factor_null_space():
     uv = pixel_grid(10)
     xy = cam.plane_points(uv, PAR["Dis36"])
     _, sv = linear_rational_fit(uv, xy, 2)
-    assert sv[-4] > 1e-6 and np.all(sv[-3:] < 1e-12), sv[-4:]  # spec §2.5 step 4: 3-dim null space
+    assert sv[-4] > 1e-6 and np.all(sv[-3:] < 1e-12), sv[-4:]  # docs/methods/twoplane.md §1.1, step 2: 3-dim null space
 
 
 def test_pole_inside_the_region_is_rejected():
@@ -322,7 +322,7 @@ def test_calibrated_centre_equals_true_centre(planes):
     confirm_equal(res.centre, cam.centre, atol=1e-8, what="Lemma 3 centre, 3rd order, distorted")
     assert res.constraints.max_relative < 1e-12
     un = calibrate_twoplane(obs_from_pixels(cam, planes), order=3, perspectivity=False)
-    confirm_equal(un.centre, cam.centre, atol=1e-8, what="LS centre (spec §2.6)")
+    confirm_equal(un.centre, cam.centre, atol=1e-8, what="LS centre (docs/methods/twoplane.md §1.2)")
 
 
 def test_centre_by_rays_when_k1_is_zero():

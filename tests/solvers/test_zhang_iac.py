@@ -1,4 +1,4 @@
-"""Zhang / Sturm-Maybank closed form (baselines.md B1) on noise-free data."""
+"""Zhang / Sturm-Maybank closed form (docs/methods/baselines.md §B1) on noise-free data."""
 
 from __future__ import annotations
 

@@ -826,7 +826,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _load_extensions() -> None:
-    """Commands of the later issues live in their own modules and register themselves."""
+    """Import the command modules (rig, two-plane, target, simulate, ...), which register their sub-commands."""
     import importlib
 
     for mod in ("planecal.cli.rig", "planecal.cli.twoplane", "planecal.cli.target", "planecal.cli.simulate",

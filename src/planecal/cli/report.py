@@ -1,4 +1,4 @@
-"""CLI commands of issue 12 (seeing and trusting a calibration): ``report``, ``show`` and ``diff``.
+"""CLI commands for seeing and trusting a calibration (docs/report.md): ``report``, ``show`` and ``diff``.
 
     planecal report RESULT.json -o report.html [--distance D]
     planecal show RESULT.json

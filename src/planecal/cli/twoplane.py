@@ -32,10 +32,10 @@ __all__: list[str] = []
 # ----------------------------------------------------------------------------- shared helpers
 def _read_observations(path: str, camera: str | None):
     """One camera's Observations from a single-camera or rig observations file."""
-    from ..observations import RIG_FORMAT, Observations, RigObservations
+    from ..observations import RIG_OBSERVATIONS_FORMAT, Observations, RigObservations
 
     d = read_json(path)
-    if d.get("format") == RIG_FORMAT:
+    if d.get("format") == RIG_OBSERVATIONS_FORMAT:
         rig = RigObservations.load(path)
         if camera is None:
             raise InputError(

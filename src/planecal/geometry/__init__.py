@@ -36,6 +36,7 @@ from .rotation import (
     Rx,
     Ry,
     Rz,
+    hat,
     left_jacobian_inverse,
     nearest_rotation,
     opk_from_R,
@@ -73,5 +74,6 @@ __all__ = [
     "rotation_angle",
     "rotvec_from_R",
     "rpy_from_R",
+    "hat",
     "skew",
 ]

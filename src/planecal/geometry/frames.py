@@ -1,6 +1,6 @@
 """Exact mapping between the photogrammetric frame of Zhang Yong-jun et al. and the CV frame.
 
-CONVENTIONS.md §3.3, with ``D = diag(1, -1, -1)``:
+docs/conventions.md §3.3, with ``D = diag(1, -1, -1)``:
 
 * image coordinates ``x = u``, ``y = -v``; principal point ``(x0, y0) = (u0, -v0)``;
 * ``R_cv = D R_pg^T``, ``R_pg = R_cv^T D``;
@@ -64,7 +64,7 @@ def exterior_from_cam_from_world(pose: Pose) -> dict:
     """
     R_pg = R_pg_from_R_cv(pose.R)
     phi, omega, kappa = opk_from_R(R_pg)
-    return {"phi": float(phi), "omega": float(omega), "kappa": float(kappa), "S": pose.center}
+    return {"phi": float(phi), "omega": float(omega), "kappa": float(kappa), "S": pose.centre}
 
 
 def cam_from_world_from_exterior(phi: float, omega: float, kappa: float, S) -> Pose:

@@ -1,6 +1,6 @@
 """Plane-to-image homographies: normalised DLT and robust refinement, batched over views.
 
-CONVENTIONS.md §6. A homography ``H`` maps plane points ``(X, Y, 1)`` to image points
+docs/conventions.md §6. A homography ``H`` maps plane points ``(X, Y, 1)`` to image points
 ``(u, v, 1)`` up to scale: ``u = (h1 X + h2 Y + h3)/(h7 X + h8 Y + h9)``, etc.
 
 Every function works on a batch of ``V`` views padded to a common point count ``N``:
@@ -38,7 +38,7 @@ class HomographyFit:
     ----------
     H
         (V, 3, 3) homographies, Frobenius norm 1, sign chosen so that the observed points have
-        positive projective depth ``(H (X, Y, 1))_3 > 0`` (cheirality, CONVENTIONS §6).
+        positive projective depth ``(H (X, Y, 1))_3 > 0`` (cheirality, docs/conventions.md §6).
     rms
         (V,) RMS reprojection error over inliers, pixels (sqrt of mean squared residual norm).
     inliers

@@ -3,11 +3,12 @@
 A :class:`Pose` ``a_from_b`` maps coordinates of frame *b* into frame *a*:
 ``X_a = R X_b + t``. Composition reads like the names: ``a_from_b @ b_from_c == a_from_c``.
 With ``cam_from_world`` the camera centre in the world frame is ``C = -R^T t``
-(CONVENTIONS.md §2).
+(docs/conventions.md §2).
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,9 +60,15 @@ class Pose:
         return rotvec_from_R(self.R)
 
     @property
-    def center(self) -> np.ndarray:
+    def centre(self) -> np.ndarray:
         """Origin of frame *a* expressed in frame *b*: ``-R^T t`` (the camera centre for cam_from_world)."""
         return -self.R.T @ self.t
+
+    @property
+    def center(self) -> np.ndarray:
+        """Deprecated spelling of :attr:`centre`."""
+        warnings.warn("Pose.center is deprecated; use Pose.centre", DeprecationWarning, stacklevel=2)
+        return self.centre
 
     def matrix(self) -> np.ndarray:
         """4x4 homogeneous matrix."""

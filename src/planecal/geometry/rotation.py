@@ -1,4 +1,4 @@
-"""Rotation parametrisations (CONVENTIONS.md §3.4, §3.5, §4, §2.2).
+"""Rotation parametrisations (docs/conventions.md §3.4, §3.5, §4).
 
 All functions are vectorised over leading dimensions: a rotation vector has shape ``(..., 3)``,
 a matrix ``(..., 3, 3)``, an angle ``(...)``. Angles are in radians.
@@ -7,12 +7,14 @@ a matrix ``(..., 3, 3)``, an angle ``(...)``. Angles are in radians.
 * Rodrigues vector ``theta = angle * axis``; ``R = exp([theta]_x)``.
 * phi-omega-kappa, Y primary (Wang Zhizhuo), as used by Zhang Yong-jun et al. 2003:
   ``R_pg = R_phi R_omega R_kappa = Ry(-phi) Rx(omega) Rz(kappa)``; its columns are the
-  photogrammetric image-space axes in world coordinates (CONVENTIONS §3.1).
+  photogrammetric image-space axes in world coordinates (docs/conventions.md §3.1).
 * Roll-pitch-yaw (Wei & Ma 1994 Table II, Tsai's code): ``R = Rz(yaw) Ry(pitch) Rx(roll)``,
   world-to-camera.
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 
@@ -20,6 +22,7 @@ __all__ = [
     "Rx",
     "Ry",
     "Rz",
+    "hat",
     "skew",
     "nearest_rotation",
     "R_from_rotvec",
@@ -62,8 +65,12 @@ def Rz(a) -> np.ndarray:
     return _rot(a, 0, 1)
 
 
-def skew(v) -> np.ndarray:
-    """Cross-product matrix ``[v]_x`` with ``[v]_x w = v x w``; ``(..., 3) -> (..., 3, 3)``."""
+def hat(v) -> np.ndarray:
+    """Cross-product matrix ``[v]_x`` with ``[v]_x w = v x w``; ``(..., 3) -> (..., 3, 3)``.
+
+    The skew-symmetric "hat" map of ``so(3)``; not to be confused with the camera's ``skew``
+    intrinsic parameter.
+    """
     v = np.asarray(v, dtype=np.float64)
     S = np.zeros(v.shape[:-1] + (3, 3))
     S[..., 0, 1] = -v[..., 2]
@@ -75,8 +82,15 @@ def skew(v) -> np.ndarray:
     return S
 
 
+def skew(v) -> np.ndarray:
+    """Deprecated alias of :func:`hat` (the name collided with the skew intrinsic)."""
+    warnings.warn("planecal.geometry.skew is deprecated; use planecal.geometry.hat",
+                  DeprecationWarning, stacklevel=2)
+    return hat(v)
+
+
 def nearest_rotation(M) -> np.ndarray:
-    """Closest rotation in the Frobenius norm: ``U diag(1, 1, det(U V^T)) V^T`` (CONVENTIONS §4.2)."""
+    """Closest rotation in the Frobenius norm: ``U diag(1, 1, det(U V^T)) V^T`` (docs/conventions.md §4.2)."""
     M = np.asarray(M, dtype=np.float64)
     U, _, Vt = np.linalg.svd(M)
     d = np.sign(np.linalg.det(U @ Vt))
@@ -98,7 +112,7 @@ def R_from_rotvec(r) -> np.ndarray:
     ths = np.where(small, 1.0, th)
     a = np.where(small, 1.0 - th2 / 6.0, np.sin(ths) / ths)
     b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(ths)) / (ths * ths))
-    K = skew(r)
+    K = hat(r)
     eye = np.broadcast_to(np.eye(3), K.shape)
     return eye + a[..., None, None] * K + b[..., None, None] * (K @ K)
 
@@ -106,7 +120,7 @@ def R_from_rotvec(r) -> np.ndarray:
 def rotvec_from_R(R) -> np.ndarray:
     """Log map of SO(3): the Rodrigues vector of ``R`` (angle in [0, pi]); ``(..., 3, 3) -> (..., 3)``.
 
-    Near ``pi`` the axis is taken from the largest column of ``(R + I)/2`` (CONVENTIONS §4.3).
+    Near ``pi`` the axis is taken from the largest column of ``(R + I)/2`` (docs/conventions.md §4.3).
     """
     R = np.asarray(R, dtype=np.float64)
     tr = np.trace(R, axis1=-2, axis2=-1)
@@ -152,13 +166,13 @@ def left_jacobian_inverse(r) -> np.ndarray:
         1.0 / 12.0 + th2 / 720.0,
         (1.0 / ths**2) - (1.0 + np.cos(ths)) / (2.0 * ths * np.sin(ths)),
     )
-    K = skew(r)
+    K = hat(r)
     eye = np.broadcast_to(np.eye(3), K.shape)
     return eye - 0.5 * K + c[..., None, None] * (K @ K)
 
 
 def R_from_opk(phi, omega, kappa) -> np.ndarray:
-    """Photogrammetric rotation ``R = R_phi R_omega R_kappa`` (Y primary, CONVENTIONS §3.4).
+    """Photogrammetric rotation ``R = R_phi R_omega R_kappa`` (Y primary, docs/conventions.md §3.4).
 
     ``R_phi = Ry(-phi)``, ``R_omega = Rx(omega)``, ``R_kappa = Rz(kappa)``. The rows of R are the
     world axes in image-space coordinates; ``a3 = -sin(phi) cos(omega)``, ``b3 = -sin(omega)``.

@@ -26,11 +26,11 @@ from .._errors import FileFormatError
 from .._util import read_json
 from ..models.camera import Camera
 from ..observations import FORMAT as OBS_FORMAT
-from ..observations import RIG_FORMAT as RIG_OBS_FORMAT
+from ..observations import RIG_OBSERVATIONS_FORMAT as RIG_OBS_FORMAT
 from ..observations import Observations, RigObservations
 from ..solvers.radial_invariants import RADIAL_FORMAT, RadialCorrection
 from ..solvers.results import CAMERA_FORMAT, CalibrationResult
-from ..solvers.rig import RIG_FORMAT, RigResult
+from ..solvers.rig import RIG_RESULT_FORMAT, RigResult
 from ..solvers.twoplane import TWOPLANE_FORMAT, TwoPlaneCamera
 from .opencv import INTRINSICS_FORMAT
 from .points import IMAGE_POINTS_FORMAT, POINTS3D_FORMAT, ImagePoints, Points3D
@@ -39,7 +39,7 @@ __all__ = ["load", "known_formats", "sniff", "FOREIGN_FORMATS"]
 
 _LOADERS = {
     CAMERA_FORMAT: lambda d, p: CalibrationResult.from_dict(d, str(p)),
-    RIG_FORMAT: lambda d, p: RigResult.from_dict(d, str(p)),
+    RIG_RESULT_FORMAT: lambda d, p: RigResult.from_dict(d, str(p)),
     TWOPLANE_FORMAT: lambda d, p: TwoPlaneCamera.from_dict(d),
     RADIAL_FORMAT: lambda d, p: RadialCorrection.from_dict(d),
     INTRINSICS_FORMAT: lambda d, p: Camera.from_dict(d),

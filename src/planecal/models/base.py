@@ -26,7 +26,7 @@ Nothing outside ``models/`` tests a model's name: solvers and exporters ask the 
 (:func:`model_for_terms`, :func:`exact_form`, :func:`refit_form`, :func:`foreign_models`), and
 importers map another tool's model name back with :func:`form_by_name`.
 
-Frames: points are given in the camera frame (x right, y down, z forward, CONVENTIONS §2);
+Frames: points are given in the camera frame (x right, y down, z forward, docs/conventions.md §2);
 pixels are ``(u, v)`` with the centre of the top-left pixel at (0, 0).
 """
 

@@ -107,7 +107,7 @@ class PixelMap:
     Attributes
     ----------
     map_x, map_y
-        (height, width) float32 source pixel coordinates (CONVENTIONS: (0, 0) is the centre of
+        (height, width) float32 source pixel coordinates (docs/conventions.md §1: (0, 0) is the centre of
         the top-left pixel), :data:`INVALID` where ``valid`` is False. ``cv2.remap(image,
         map_x, map_y, cv2.INTER_LINEAR)`` applies the map.
     valid

@@ -1,6 +1,6 @@
 """Pinhole and OpenCV Brown-Conrady models (forward distortion in normalised coordinates).
 
-CONVENTIONS.md §5.7. With ``x = X/Z``, ``y = Y/Z``, ``r^2 = x^2 + y^2``::
+docs/conventions.md §5.7. With ``x = X/Z``, ``y = Y/Z``, ``r^2 = x^2 + y^2``::
 
     x_d = x (1 + k1 r^2 + k2 r^4 + k3 r^6)/(1 + k4 r^2 + k5 r^4 + k6 r^6)
           + 2 p1 x y + p2 (r^2 + 2 x^2) + s1 r^2 + s2 r^4

@@ -1,6 +1,6 @@
 """The photogrammetric correction model of Zhang Yong-jun et al. 2003, eq. 17.
 
-CONVENTIONS.md §5.1, written in the pixel frame (v down). With the *measured* pixel
+docs/conventions.md §5.1, written in the pixel frame (v down). With the *measured* pixel
 ``(u, v)``, ``ub = u - cx``, ``vb = v - cy`` and ``r^2 = ub^2 + vb^2`` (px^2)::
 
     Du = ub (K1 r^2 + K2 r^4) + P1 (r^2 + 2 ub^2) + 2 P2 ub vb
@@ -143,7 +143,7 @@ def to_paper_frame(params) -> dict:
     """The paper's interior orientation (photogrammetric frame, y up) of pixel-frame params.
 
     Returns ``f_x, f_y, x0, y0, K1, K2, P1, P2`` with ``x0 = cx``, ``y0 = -cy``,
-    ``P2 = -P2_pix`` (CONVENTIONS §3.3, §5.1). Exact.
+    ``P2 = -P2_pix`` (docs/conventions.md §3.3, §5.1). Exact.
     """
     p = np.asarray(params, dtype=np.float64)
     return {

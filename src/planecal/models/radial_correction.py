@@ -1,6 +1,6 @@
 """Pure radial correction in the frame buffer: Wei & Ma 1994 eqs. 44-49, Tsai's kappa1 model.
 
-CONVENTIONS.md §5.4 and §5.5, baselines.md B3 and B5. Parameters ``fx fy cx cy skew k1p``;
+docs/conventions.md §5.4 and §5.5, docs/methods/baselines.md §B3 and §B5. Parameters ``fx fy cx cy skew k1p``;
 the distortion centre is the principal point ``(cx, cy)`` and the scale factor
 ``k = d_x/d_y = fy/fx`` is derived from the parameters (not free). With the *measured* pixel
 ``(u, v)``, ``du = u - cx``, ``dv = v - cy`` and ``S = k^2 du^2 + dv^2`` (px^2)::
@@ -13,7 +13,7 @@ normalised point ``(x, y) = (X/Z, Y/Z)``. ``k1p`` (px^-2) is Wei-Ma's ``k1' = k1
 Tsai's ``kappa1`` in units of v-pixels (``X_d = du/s_x``, ``Y_d = dv``, ``s_x = 1/k``).
 
 Projection solves the radial cubic in closed form ("closed form for the radial case",
-baselines.md B5): in the metric coordinates ``(k du, dv)`` the model is
+docs/methods/baselines.md §B5): in the metric coordinates ``(k du, dv)`` the model is
 ``r_u = r_d (1 + k1p r_d^2)``. With ``t = k1p r_u^2`` the ratio ``w = r_d/r_u`` is the root of
 ``t w^3 + w - 1 = 0`` on the monotonic branch::
 

@@ -21,7 +21,7 @@ axis included where the model allows) to normalised coordinates ``(m_x, m_y)``, 
   ``d = sqrt(beta (x^2 + y^2) + z^2)``, ``m = (x, y) / (alpha d + (1 - alpha) z)``.
 * ``omni`` -- Mei & Rives (2007) unified model with radial-tangential distortion, Kalibr's
   ``omni-radtan``: ``xi k1 k2 p1 p2``; ``(x_u, y_u) = (x, y) / (z + xi |X|)``, then OpenCV's
-  distortion with ``k1 k2 p1 p2`` (CONVENTIONS §5.7, ``k3 = 0``).
+  distortion with ``k1 k2 p1 p2`` (docs/conventions.md §5.7, ``k3 = 0``).
 
 ``unproject`` returns unit rays (their ``z`` may be <= 0); ``project`` gives NaN outside the
 validity region (:meth:`~planecal.models.base.CameraModel.valid`). All Jacobians are analytic.

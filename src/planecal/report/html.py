@@ -253,7 +253,7 @@ def _centre_cov(rig, name) -> np.ndarray:
     T = np.zeros((6, 6))
     T[:3, :3] = Jl
     T[3:, 3:] = np.eye(3)
-    return pose_covariance(pose, T @ C @ T.T).center
+    return pose_covariance(pose, T @ C @ T.T).centre
 
 
 def _rig(rig, distance: float | None) -> list[_Section]:
@@ -361,7 +361,7 @@ def _rig(rig, distance: float | None) -> list[_Section]:
     cams = [(n, rig.cam_from_ref[n].R, rig.cam_from_ref[n].t) for n in names]
     S.append(_Section("poses", _fig(fg.scene_3d(boards, cams, title=f"{len(names)} cameras, {len(frames)} frames "
                                                 "(rig frame = the reference camera's)", unit=unit))))
-    centres = [rig.cam_from_ref[n].center for n in names]
+    centres = [rig.cam_from_ref[n].centre for n in names]
     S.append(_Section("rig-top-view", _fig(fg.rig_top_view(names, centres, [_centre_cov(rig, n) for n in names],
                                                            unit=unit, title="camera centres"))))
     order = {n: i for i, n in enumerate(RIG_SECTIONS)}

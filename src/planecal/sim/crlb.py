@@ -19,7 +19,7 @@ Derived quantities (their gradient applied to the full parameter covariance):
 
 * ``f = (fx + fy) / 2`` -- the paper's single focal length (eqs. 2-16 assume ``fx = fy``);
 * ``x0 = cx``;
-* ``y0 = -cy`` (photogrammetric y up, CONVENTIONS §3.3); its error magnitude equals cy's.
+* ``y0 = -cy`` (photogrammetric y up, docs/conventions.md §3.3); its error magnitude equals cy's.
 """
 
 from __future__ import annotations

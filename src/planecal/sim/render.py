@@ -9,7 +9,7 @@ image of an ideal print with a box pixel. Then, in this order: vignetting (a rad
 the light), a Gaussian blur (the lens' point spread), additive Gaussian noise, 8-bit
 quantisation.
 
-Pixel convention (CONVENTIONS.md §1): ``image[v, u]`` is the pixel centred at ``(u, v)``; the
+Pixel convention (docs/conventions.md §1): ``image[v, u]`` is the pixel centred at ``(u, v)``; the
 truth of a board point is ``camera.project(pose.apply(X))`` (:func:`truth`), in the same
 convention.
 

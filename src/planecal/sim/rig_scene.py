@@ -1,6 +1,6 @@
-"""Synthetic multi-camera rigs viewing a planar target (Ueshiba & Tomita 2003 §4; spec §6).
+"""Synthetic multi-camera rigs viewing a planar target (Ueshiba & Tomita 2003 §4; docs/experiments/ueshiba2003.md §1).
 
-* :func:`ueshiba_scene`: the paper's simulation set-up as reconstructed in the spec (§6):
+* :func:`ueshiba_scene`: the paper's simulation set-up as reconstructed in docs/experiments/ueshiba2003.md §1:
   ``n_cameras`` cameras on a straight line at ``spacing`` mm, all looking at the fixation point
   ``F`` at ``distance`` mm; common intrinsics ``k = 900, u0 = v0 = 255, a = 1.3888,
   s = 0.001212`` (``K = [[a k, s k, u0], [0, k, v0], [0, 0, 1]]``); a 10 x 14 grid at 18 mm; plane
@@ -21,6 +21,7 @@ camera poses come from :func:`~planecal.sim.scene.planar_grid` and
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -89,13 +90,13 @@ class RigScene:
 
 
 def ueshiba_K(k: float = 900.0, a: float = 1.3888, s: float = 0.001212, u0: float = 255.0, v0: float = 255.0):
-    """Ueshiba's intrinsic matrix ``[[a k, s k, u0], [0, k, v0], [0, 0, 1]]`` (CONVENTIONS §2.1)."""
+    """Ueshiba's intrinsic matrix ``[[a k, s k, u0], [0, k, v0], [0, 0, 1]]`` (docs/conventions.md §2.1)."""
     return np.array([[a * k, s * k, u0], [0.0, k, v0], [0.0, 0.0, 1.0]])
 
 
 def grid_board(cols: int, rows: int, pitch: float, *, centred: bool = True) -> np.ndarray:
     """Deprecated name of :func:`planecal.sim.scene.planar_grid` (``cols x rows`` points, x fastest)."""
-    return planar_grid(cols, rows, pitch, centered=centred)
+    return planar_grid(cols, rows, pitch, centred=centred)
 
 
 def _rebase(cam_from_rig: list[Pose], rig_from_board: list[Pose]):
@@ -126,7 +127,7 @@ def ueshiba_scene(
     pitch: float = 18.0,
     order: str = "left-to-right",
 ) -> RigScene:
-    """The paper's simulation set-up (spec §6, our reconstruction of the missing Fig. 4).
+    """The paper's simulation set-up (docs/experiments/ueshiba2003.md §1, our reconstruction of the missing Fig. 4).
 
     Parameters
     ----------
@@ -347,7 +348,7 @@ class RigCRLB:
         Per camera: covariance (5, 5) of the paper's ``(k, a, s, u0, v0)``.
     intrinsics_std
         Per camera dict ``{k, a, s, u0, v0}`` -> standard deviation.
-    center_cov
+    centre_cov
         Per camera (3, 3) covariance of the camera centre in the reference frame (mm^2)
         (Ueshiba's ``t_i``); zero for the reference.
     rotation_cov
@@ -360,13 +361,19 @@ class RigCRLB:
     sigma: float
     intrinsics: list[np.ndarray]
     intrinsics_std: list[dict]
-    center_cov: list[np.ndarray]
+    centre_cov: list[np.ndarray]
     rotation_cov: list[np.ndarray]
     cov_r: np.ndarray
 
+    @property
+    def center_cov(self) -> list[np.ndarray]:
+        """Deprecated spelling of :attr:`centre_cov`."""
+        warnings.warn("center_cov is deprecated; use centre_cov", DeprecationWarning, stacklevel=2)
+        return self.centre_cov
+
     def position_rms(self, c: int) -> float:
         """RMS of ``||t_c - t_c_true||`` at the bound: ``sqrt(trace(cov))``."""
-        return float(np.sqrt(np.trace(self.center_cov[c])))
+        return float(np.sqrt(np.trace(self.centre_cov[c])))
 
     def orientation_rms(self, c: int) -> float:
         return float(np.sqrt(np.trace(self.rotation_cov[c])))
@@ -453,7 +460,7 @@ def rig_crlb(scene: RigScene, sigma: float, *, skew: bool = True) -> RigCRLB:
             rcov.append(np.zeros((3, 3)))
             continue
         ce = cov_r[np.ix_(e, e)]
-        ccov.append(pose_covariance(scene.cam_from_ref[c], ce).center)
+        ccov.append(pose_covariance(scene.cam_from_ref[c], ce).centre)
         rcov.append(ce[:3, :3])
     return RigCRLB(sigma, intr, intr_std, ccov, rcov, cov_r)
 
@@ -462,6 +469,6 @@ def pose_errors(est_cam_from_ref: list[Pose], scene: RigScene) -> tuple[np.ndarr
     """Per camera position error ``||C - C_true||`` (mm) and orientation error (deg)."""
     pos, ang = [], []
     for est, tru in zip(est_cam_from_ref, scene.cam_from_ref):
-        pos.append(np.linalg.norm(est.center - tru.center))
+        pos.append(np.linalg.norm(est.centre - tru.centre))
         ang.append(np.degrees(np.linalg.norm(rotvec_from_R(est.R @ tru.R.T))))
     return np.array(pos), np.array(ang)

@@ -1,7 +1,7 @@
 """Synthetic scenes: planar grids, camera poses and noisy observations with known truth.
 
 The simulator behind the experiments of :mod:`planecal.sim.experiments` and the project's
-synthetic-truth tests. Everything follows CONVENTIONS.md:
+synthetic-truth tests. Everything follows docs/conventions.md:
 
 * board points in the board frame, ``Z = 0`` on a flat board (mm);
 * poses are ``cam_from_board`` (``X_cam = R X_board + t``), CV camera frame (x right, y down,
@@ -9,7 +9,7 @@ synthetic-truth tests. Everything follows CONVENTIONS.md:
 * pixels ``(u, v)`` with the centre of the top-left pixel at (0, 0), so a ``W x H`` image
   covers ``[-0.5, W - 0.5] x [-0.5, H - 0.5]``.
 
-The Zhang Yong-jun 2003 set-up (spec ``planar_dlt_bundle.md`` §5; the poses are the spec's
+The Zhang Yong-jun 2003 set-up (docs/experiments/zhang2003.md §2; the poses are our
 "our choice"): :func:`paper_camera`, :func:`paper_board`, :func:`paper_poses`,
 :func:`random_views`. The Table 2 camera with its lens distortion: :func:`table2_camera`.
 
@@ -30,6 +30,7 @@ points right and +Y up in the image.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -64,7 +65,7 @@ __all__ = [
     "PAPER_F",
     "PAPER_PP",
     "PAPER_IMAGE_SIZE",
-    "PAPER_CENTERS",
+    "PAPER_CENTRES",
     "PAPER_ROLLS",
     "TABLE2_INTERIOR",
 ]
@@ -75,12 +76,12 @@ BOARD_UP = (0.0, 1.0, 0.0)
 PAPER_F = 4457.0
 PAPER_PP = (650.0, 515.0)
 PAPER_IMAGE_SIZE = (1300, 1030)
-#: Camera centres (mm, board frame) of the five fixed poses of spec §5 ("our choice").
-PAPER_CENTERS = np.array(
+#: Camera centres (mm, board frame) of the five fixed poses of docs/experiments/zhang2003.md §2 ("our choice").
+PAPER_CENTRES = np.array(
     [[600.0, 300.0, 1900.0], [-700.0, 200.0, 1850.0], [100.0, -800.0, 1800.0], [-300.0, -500.0, 1950.0],
      [500.0, -400.0, 1900.0]]
 )
-#: Rolls (rad) about the optical axis of the five fixed poses (spec §5).
+#: Rolls (rad) about the optical axis of the five fixed poses (docs/experiments/zhang2003.md §2).
 PAPER_ROLLS = np.array([0.2, -0.4, 1.0, 2.3, -2.0])
 #: Table 2 of the paper (estimated interior orientation, photogrammetric frame, y up; P2 in that frame).
 TABLE2_INTERIOR = {
@@ -123,7 +124,7 @@ class Scene:
                           design=self.design)
 
 
-def planar_grid(nx: int, ny: int, pitch: float, *, centered: bool = True) -> np.ndarray:
+def planar_grid(nx: int, ny: int, pitch: float, *, centred: bool = True, centered: bool | None = None) -> np.ndarray:
     """Points of an ``nx x ny`` planar grid in its plane ``Z = 0`` (the one grid of the simulators).
 
     Parameters
@@ -132,7 +133,7 @@ def planar_grid(nx: int, ny: int, pitch: float, *, centered: bool = True) -> np.
         Number of points along X and Y (at least 2 each).
     pitch
         Spacing (length unit of the board, e.g. mm).
-    centered
+    centred
         Put the grid's centre at the origin (default); otherwise the first point is at the
         origin and the grid extends along +X and +Y.
 
@@ -147,18 +148,21 @@ def planar_grid(nx: int, ny: int, pitch: float, *, centered: bool = True) -> np.
     nx, ny = int(nx), int(ny)
     X, Y = np.meshgrid(np.arange(nx) * float(pitch), np.arange(ny) * float(pitch))
     P = np.stack([X.ravel(), Y.ravel(), np.zeros(nx * ny)], -1)
-    if centered:
+    if centered is not None:
+        warnings.warn("planar_grid(centered=) is deprecated; use centred=", DeprecationWarning, stacklevel=2)
+        centred = centered
+    if centred:
         P[:, 0] -= (nx - 1) * pitch / 2.0
         P[:, 1] -= (ny - 1) * pitch / 2.0
     return P
 
 
-def look_at(center, target, up=(0.0, -1.0, 0.0), roll: float = 0.0) -> Pose:
-    """``cam_from_world`` of a camera at ``center`` looking at ``target`` (CV frame).
+def look_at(centre, target, up=(0.0, -1.0, 0.0), roll: float = 0.0) -> Pose:
+    """``cam_from_world`` of a camera at ``centre`` looking at ``target`` (CV frame).
 
     Parameters
     ----------
-    center, target
+    centre, target
         (3,) camera centre and the point on the optical axis (world frame).
     up
         (3,) world direction that appears upwards (towards -v) in the image before the roll;
@@ -172,9 +176,9 @@ def look_at(center, target, up=(0.0, -1.0, 0.0), roll: float = 0.0) -> Pose:
     Returns
     -------
     Pose
-        With ``pose.center == center`` and ``pose.R @ (target - center)`` along +z.
+        With ``pose.centre == centre`` and ``pose.R @ (target - centre)`` along +z.
     """
-    C = np.asarray(center, dtype=np.float64).reshape(3)
+    C = np.asarray(centre, dtype=np.float64).reshape(3)
     T = np.asarray(target, dtype=np.float64).reshape(3)
     u = np.asarray(up, dtype=np.float64).reshape(3)
     z = T - C
@@ -244,7 +248,7 @@ def random_views(
     min_visible: float = 0.8,
     max_attempts: int = 10000,
 ) -> list[Pose]:
-    """Random camera poses above a board, per spec ``planar_dlt_bundle.md`` §5.
+    """Random camera poses above a board, per docs/experiments/zhang2003.md §2.
 
     Each view: tilt uniform in ``tilt_deg``, azimuth uniform in ``azimuth_deg``, roll uniform
     in ``roll_deg`` (all degrees), distance from ``target`` uniform in ``distance`` (mm; ours:
@@ -450,7 +454,7 @@ def table2_camera() -> Camera:
     """Camera with the interior orientation of the paper's Table 2 (model ``photogrammetric``).
 
     The paper's ``(x0, y0) = (652.120, 514.730)`` is used as the pixel principal point
-    ``(u0, v0)`` (its sign convention for y is unknown, CONVENTIONS §3.3); ``K1, K2, P1, P2`` are
+    ``(u0, v0)`` (its sign convention for y is unknown, docs/conventions.md §3.3); ``K1, K2, P1, P2`` are
     the paper's values in its y-up frame, converted by :func:`from_paper_frame`
     (``P2_pix = -P2``). Image 1300 x 1030.
     """
@@ -460,19 +464,25 @@ def table2_camera() -> Camera:
 
 
 def paper_board(nx: int = 25, ny: int = 20, pitch: float = 18.0) -> np.ndarray:
-    """The simulated grid: 25 x 20 = 500 points at 18 mm (432 x 342 mm), centred, Z = 0 (spec §5)."""
-    return planar_grid(nx, ny, pitch, centered=True)
+    """The simulated grid: 25 x 20 = 500 points at 18 mm (432 x 342 mm), centred, Z = 0.
+
+    docs/experiments/zhang2003.md §2.
+    """
+    return planar_grid(nx, ny, pitch, centred=True)
 
 
-def paper_poses(centers=None, rolls=None, target=(0.0, 0.0, 0.0)) -> list[Pose]:
-    """The five fixed poses of spec §5.
+def paper_poses(centres=None, rolls=None, target=(0.0, 0.0, 0.0), *, centers=None) -> list[Pose]:
+    """The five fixed poses of docs/experiments/zhang2003.md §2.
 
-    Camera centres :data:`PAPER_CENTERS` (mm), each looking at ``target`` (default: exactly
+    Camera centres :data:`PAPER_CENTRES` (mm), each looking at ``target`` (default: exactly
     the grid origin, the centre of :func:`paper_board`) with ``up = +Y`` and the rolls
     :data:`PAPER_ROLLS` (rad) about the optical axis (:func:`look_at`). Tilts 16.6-24.1 deg,
     distances 1.97-2.04 m; views 4 and 5 (rolls 2.3 and -2.0 rad) have ``|kappa| > 90 deg``.
     """
-    C = PAPER_CENTERS if centers is None else np.asarray(centers, dtype=np.float64)
+    if centers is not None:
+        warnings.warn("paper_poses(centers=) is deprecated; use centres=", DeprecationWarning, stacklevel=2)
+        centres = centers
+    C = PAPER_CENTRES if centres is None else np.asarray(centres, dtype=np.float64)
     r = PAPER_ROLLS if rolls is None else np.asarray(rolls, dtype=np.float64)
     return [look_at(c, target, BOARD_UP, float(k)) for c, k in zip(C, r)]
 
@@ -480,3 +490,12 @@ def paper_poses(centers=None, rolls=None, target=(0.0, 0.0, 0.0)) -> list[Pose]:
 def paper_scene(camera: Camera | None = None) -> Scene:
     """Camera (default :func:`paper_camera`), the five fixed poses and the 500-point grid."""
     return Scene(paper_camera() if camera is None else camera, paper_poses(), paper_board())
+
+
+def __getattr__(name: str):
+    """Deprecated module names: ``PAPER_CENTERS`` is :data:`PAPER_CENTRES`."""
+    if name == "PAPER_CENTERS":
+        warnings.warn("planecal.sim.scene.PAPER_CENTERS is deprecated; use PAPER_CENTRES", DeprecationWarning,
+                      stacklevel=2)
+        return PAPER_CENTRES
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

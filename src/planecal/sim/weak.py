@@ -1,4 +1,4 @@
-"""Weak calibration data: small boards, partial hand-held views, 720p webcam lenses (issue 10).
+"""Weak calibration data: small boards, partial hand-held views, 720p webcam lenses (docs/weak_data.md).
 
 The data people actually record with a webcam and a small printed ChArUco board: few corners
 (12-35), views that show only part of the board, the board held by hand 0.8-1.5 m away and
@@ -29,8 +29,8 @@ __all__ = ["WeakDataset", "weak_camera", "weak_board", "weak_poses", "weak_datas
 
 #: Image size of a 720p webcam (W, H).
 WEBCAM_SIZE = (1280, 720)
-#: Inner-corner grids of the small boards (nx, ny): 12 to 35 corners; (4, 3) is the 4 x 5-square
-#: ChArUco of the issue.
+#: Inner-corner grids of the small boards (nx, ny): 12 to 35 corners; (4, 3) is a 4 x 5-square
+#: ChArUco.
 BOARD_SHAPES = ((4, 3), (5, 3), (4, 4), (6, 3), (5, 4), (6, 4), (7, 4), (6, 5), (7, 5))
 #: Fewest corners of a kept view (a ChArUco detector reports a board from about this many).
 MIN_CORNERS = 6
@@ -91,7 +91,7 @@ def weak_camera(rng: np.random.Generator, k1: float | None = None) -> Camera:
 
 def weak_board(rng: np.random.Generator, shape: tuple[int, int] | None = None) -> np.ndarray:
     """Inner corners of a small board (one of :data:`BOARD_SHAPES`, or ``shape``) at a pitch of
-    30-60 mm (54 mm for the issue's 4 x 3); (N, 3) mm, centred."""
+    30-60 mm (54 mm for the 4 x 3 ChArUco); (N, 3) mm, centred."""
     nx, ny = BOARD_SHAPES[rng.integers(len(BOARD_SHAPES))] if shape is None else shape
     pitch = 54.0 if (nx, ny) == (4, 3) else rng.uniform(30.0, 60.0)
     return planar_grid(int(nx), int(ny), pitch)

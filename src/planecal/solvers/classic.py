@@ -1,16 +1,16 @@
-"""Classic full nonlinear calibration from planes at known relative positions (baselines.md B5).
+"""Classic full nonlinear calibration from planes at known relative positions (docs/methods/baselines.md §B5).
 
 Wei & Ma 1994's "Classic" method (their ref. [25], Weng et al.): one camera, several planes
 whose rigid transforms ``world_from_board`` are known (e.g. a z-raiser), unknowns ``R, T``
 (the single camera pose ``cam_from_world``), ``f_x, f_y, u0, v0`` and the radial correction
 ``k1'`` about the principal point with ``k = f_y/f_x`` (model ``radial_correction``,
-CONVENTIONS §5.4)::
+docs/conventions.md §5.4)::
 
     ubar = u + k1' du (k^2 du^2 + dv^2),   vbar = v + k1' dv (k^2 du^2 + dv^2)
     (ubar, vbar) = (f_x x_c/z_c + u0, f_y y_c/z_c + v0),   X_c = R X_w + T
 
 minimised as an image-space residual ``project(X_c) - m`` (the model projects by the radial
-cubic in closed form), starting from the M-matrix on the raw points (baselines.md B4) with
+cubic in closed form), starting from the M-matrix on the raw points (docs/methods/baselines.md §B4) with
 ``k1' = 0``. At least 6 points (11 unknowns) on at least two planes (non-coplanar, for the
 initialisation).
 
@@ -30,7 +30,7 @@ from .._errors import ConvergenceError
 from .._perf import single_threaded_blas
 from .._util import check_bool, check_int
 from ..geometry.pose import Pose
-from ..geometry.rotation import skew as skew_matrix
+from ..geometry.rotation import hat
 from ..models.base import CameraModel, get_model
 from ..observations import Observations
 from ..optim.lm import LMOptions
@@ -117,7 +117,7 @@ def bundle_result(
     for i, v in enumerate(obs.views):
         # view pose = cam_from_world @ world_from_board: d t_v = -[R_c t_f]_x d rot + d t
         J = np.eye(6)
-        J[3:, :3] = -skew_matrix(R_c @ v.world_from_board.t)
+        J[3:, :3] = -hat(R_c @ v.world_from_board.t)
         pose_std[i] = np.sqrt(np.maximum(np.diag(J @ cov_ext @ J.T), 0.0))
     return result_from_bundle(
         obs, sol, poses=[cam_from_world @ v.world_from_board for v in obs.views], pose_std=pose_std,

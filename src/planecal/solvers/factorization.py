@@ -1,7 +1,7 @@
 """Linear multi-camera calibration by factorisation of homographies (Ueshiba & Tomita, ICCV 2003).
 
-Spec: ``shared/spec/factorization.md`` §2-§5 (the paper's §2-§3, eqs. 1-15, Appendices A-B).
-Conventions: CONVENTIONS.md §2.1 (``P_i = K_i R_i^T [I | -t_i]``); the outputs are returned in
+docs/methods/factorization.md §2-§4 (the paper's §2-§3, eqs. 1-15, Appendices A-B).
+Conventions: docs/conventions.md §2.1 (``P_i = K_i R_i^T [I | -t_i]``); the outputs are returned in
 the CV convention (``cam_from_ref``: ``X_cam = R X_ref + t``; ``ref_from_board``), the reference
 being camera 0 of the block (the paper's camera 1).
 
@@ -11,14 +11,14 @@ matrix ``[[p q d], [0 0 1]]``) are rescaled so that the ``3I x 3J`` matrix ``W =
 rank 4 (eqs. 6-8), factorised by SVD (eq. 9) and upgraded to metric with the image of the
 absolute conic of camera 1 and the plane at infinity (eqs. 10-15).
 
-Steps (spec §3; "added" = not in the paper, verified necessary in the spec):
+Steps (docs/methods/factorization.md §3; "added" = not in the paper, shown to be necessary by the tests):
 
 0. homographies (the caller's; normalised DLT + LM);
 1. normalisation ``Hn_i^j = N_i Ht_i^j N_p^-1 / ||.||`` (added);
 2. sign of camera 1's homographies: positive projective depth of the board (added);
 3. scale factors ``mu_i^j`` of the relative homographies ``Gt = Hn_1^j (Hn_i^j)^-1 Hn_i^1
    (Hn_1^1)^-1 = mu G`` (a planar homology, App. A) by Appendix B (eq. 18), refined by the
-   frame-invariant 1-D minimisation of ``sigma_2(Gt - mu I)/|mu|`` (spec §5: fixes d ~ 0);
+   frame-invariant 1-D minimisation of ``sigma_2(Gt - mu I)/|mu|`` (docs/methods/factorization.md §4: fixes d ~ 0);
    ``Hn_i^j <- mu_i^j Hn_i^j`` (eq. 7);
 4. rank-4 SVD ``W = U S V^T``, ``P' = U_4 S_4^1/2``, ``Q' = S_4^1/2 V_4^T`` (eq. 9), un-normalised;
 5. gauge ``P'_1 = [I | 0]`` (``M = [P'_1; n^T]``, ``n`` the null vector of ``P'_1``);
@@ -81,7 +81,7 @@ class FactorizationResult:
         (I, J) scale factors used (1 on row 0 and column 0) and the Appendix-B estimates.
     offdiag_ratio
         (I, J) ``||offdiag(Gt)|| / ||Gt||`` of the relative homologies (NaN on row/column 0).
-        Small values mean a nearly diagonal Gt: the d ~ 0 configuration of spec §5, where the
+        Small values mean a nearly diagonal Gt: the d ~ 0 configuration of docs/methods/factorization.md §4, where the
         Appendix-B estimate degenerates and only the sigma_2 refinement is reliable.
     iac_singular_values
         Singular values of the (normalised) IAC constraint system of camera 1; fewer than 5
@@ -125,7 +125,10 @@ class FactorizationResult:
 
 # ---------------------------------------------------------------------------- normalisation
 def image_normalizer(image_size) -> np.ndarray:
-    """Similarity ``N`` of spec §3 step 1: centre ``((W-1)/2, (H-1)/2)`` to 0, scale ``2/max(W, H)``."""
+    """Similarity ``N`` of docs/methods/factorization.md §3, step 1.
+
+    Centre ``((W-1)/2, (H-1)/2)`` to 0, scale ``2/max(W, H)``.
+    """
     w, h = float(image_size[0]), float(image_size[1])
     s = 2.0 / max(w, h)
     return np.array([[s, 0.0, -s * (w - 1) / 2.0], [0.0, s, -s * (h - 1) / 2.0], [0.0, 0.0, 1.0]])
@@ -151,7 +154,7 @@ def relative_homographies(Hn: np.ndarray) -> np.ndarray:
 
     Returns
     -------
-    (I-1, J-1, 3, 3) relative homographies ``mu_i^j G_i1^j1`` (spec §2.1).
+    (I-1, J-1, 3, 3) relative homographies ``mu_i^j G_i1^j1`` (docs/methods/factorization.md §2.1).
     """
     H1j = Hn[0, 1:][None]  # (1, J-1)
     Hij_inv = np.linalg.inv(Hn[1:, 1:])  # (I-1, J-1)
@@ -163,7 +166,7 @@ def relative_homographies(Hn: np.ndarray) -> np.ndarray:
 def mu_appendix_b(G: np.ndarray) -> np.ndarray:
     """Appendix B (eq. 18): least-squares ``mu`` of ``Gt = mu I + e f^T``; ``(..., 3, 3) -> (...)``.
 
-    Six equations ``g_m + mu h_m = 0`` (spec §2.2 table); the ``h_m`` are the off-diagonal
+    Six equations ``g_m + mu h_m = 0`` (docs/methods/factorization.md §2.2 table); the ``h_m`` are the off-diagonal
     entries of ``Gt``.
     """
     a, b, c = G[..., :, 0], G[..., :, 1], G[..., :, 2]
@@ -211,7 +214,9 @@ def _golden(G, a, b, iterations: int, exact: bool):
 
 
 def mu_sigma2(G: np.ndarray, mu0: np.ndarray | None = None, *, iterations: int = 42) -> np.ndarray:
-    """Frame-invariant scale of planar homologies: ``argmin_mu sigma_2(Gt - mu I)/|mu|`` (spec §5).
+    """Frame-invariant scale of planar homologies: ``argmin_mu sigma_2(Gt - mu I)/|mu|``.
+
+    docs/methods/factorization.md §4.
 
     ``Gt - mu I = mu e f^T`` has rank 1 at the true ``mu``. Seeds: the Appendix-B value
     ``mu0``, the real parts of the three eigenvalues and the mean of the two closest ones;
@@ -281,7 +286,7 @@ def _rq_camera(P: np.ndarray):
 
 
 def _iac(p: np.ndarray, q: np.ndarray, N1: np.ndarray, zero_skew: bool):
-    """Normalised IAC ``w_n`` of camera 1 from the plane columns (spec §3 step 6)."""
+    """Normalised IAC ``w_n`` of camera 1 from the plane columns (docs/methods/factorization.md §3, step 6)."""
     J = p.shape[0]
     H = np.zeros((J, 3, 3))
     H[:, :, 0] = p @ N1.T
@@ -344,7 +349,7 @@ def factorize_homographies(
     refine_mu: bool = True,
     zero_skew: bool = False,
 ) -> FactorizationResult:
-    """Linear rig calibration from a complete ``I x J`` block of plane homographies (spec §3).
+    """Linear rig calibration from a complete ``I x J`` block of plane homographies (docs/methods/factorization.md §3).
 
     Parameters
     ----------
@@ -359,7 +364,7 @@ def factorize_homographies(
         (J, 2) a board point seen by camera 0 in every pose (default: the board centroid),
         for the sign normalisation of step 2.
     refine_mu
-        Refine Appendix B's ``mu`` by the sigma_2 minimisation (spec §5; recommended).
+        Refine Appendix B's ``mu`` by the sigma_2 minimisation (docs/methods/factorization.md §4; recommended).
     zero_skew
         Add the prior ``skew = 0`` to the IAC system of camera 1 (allows J = 2).
 
@@ -373,7 +378,7 @@ def factorize_homographies(
         Fewer than 2 cameras or too few planes.
     DegenerateGeometryError
         Parallel planes (IAC undetermined), non-positive-definite IAC (near-parallel planes or
-        noise; spec §5), or a singular metric upgrade.
+        noise; docs/methods/factorization.md §4), or a singular metric upgrade.
     """
     H = np.asarray(H, dtype=np.float64)
     if H.ndim != 4 or H.shape[2:] != (3, 3):

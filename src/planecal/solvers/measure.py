@@ -1,7 +1,7 @@
 """3-D measurement: least-squares intersection of the lines of sight of two or more cameras.
 
 Wei & Ma 1994 §V-B (stereo reconstruction by the midpoint of the common perpendicular),
-spec ``two_plane.md`` §2.6. Any camera that implements the line-of-sight interface
+docs/methods/twoplane.md §1.2. Any camera that implements the line-of-sight interface
 ``rays(pixels) -> (origins (N, 3), unit dirs (N, 3), valid (N,))`` in a common world frame
 (:class:`planecal.models.LineOfSight`) takes part: :class:`planecal.models.PosedCamera`
 (physical models), :class:`planecal.solvers.twoplane.TwoPlaneCamera` (implicit model) and
@@ -246,7 +246,7 @@ def _centre(cam) -> np.ndarray:
     """(3,) perspective centre of a camera in the world frame, NaN if it has none."""
     c = getattr(cam, "centre", None)
     if c is None and getattr(cam, "cam_from_world", None) is not None:
-        c = cam.cam_from_world.center
+        c = cam.cam_from_world.centre
     try:
         c = np.asarray(c, dtype=np.float64).reshape(3)
     except (TypeError, ValueError):

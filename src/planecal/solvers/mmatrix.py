@@ -1,6 +1,6 @@
 """Faugeras-Toscani linear perspective-matrix ("M-matrix") calibration and its decomposition.
 
-baselines.md B4 (Wei & Ma 1994, Table II "M-matrix"; Faugeras & Toscani 1986). Equation solved,
+docs/methods/baselines.md §B4 (Wei & Ma 1994, Table II "M-matrix"; Faugeras & Toscani 1986). Equation solved,
 for non-coplanar world points ``X_k`` and pixels ``(u_k, v_k)``::
 
     m1.X + m14 - u (m3.X + m34) = 0,     m2.X + m24 - v (m3.X + m34) = 0
@@ -21,7 +21,7 @@ reported. ``k = alpha_v/alpha_u`` (Wei-Ma's scale factor).
 
 Preconditions: at least 6 points, not coplanar (``[X Y Z 1]`` must have rank 4; two distinct
 planes suffice). Without distortion correction the estimate is biased by lens distortion
-(baselines.md B4); the C'M-matrix applies the explicit radial correction first
+(docs/methods/baselines.md §B4); the C'M-matrix applies the explicit radial correction first
 (:func:`planecal.solvers.radial_invariants.cm_matrix`).
 
 This module also holds a helper shared by the baseline solvers (Tsai, Classic, the radial
@@ -161,7 +161,7 @@ def reprojection_residuals(camera: Camera, cam_from_world: Pose, obs: Observatio
 # the M-matrix
 @dataclass
 class MMatrixEstimate:
-    """Perspective matrix and its decomposition (baselines.md B4).
+    """Perspective matrix and its decomposition (docs/methods/baselines.md §B4).
 
     Attributes
     ----------

@@ -1,4 +1,4 @@
-"""Several starts for the single-camera bundle; the lowest cost wins (issue 10 item 1).
+"""Several starts for the single-camera bundle; the lowest cost wins (docs/weak_data.md).
 
 docs/weak_data.md, "Several starts". On weak data -- a small board, partial views, little
 tilt -- the closed forms disagree and the bundle's cost has several minima: one start can stop

@@ -1,4 +1,4 @@
-"""Which camera parameters the views do not determine, and what to add (issue 10 item 2).
+"""Which camera parameters the views do not determine, and what to add.
 
 docs/weak_data.md, "Observability". A calibration can converge and still leave a parameter
 undetermined: its standard deviation is large against the range the parameter plausibly takes,

@@ -1,4 +1,4 @@
-"""Outlier rejection: remove points whose residual exceeds K sigma0 and re-solve (issue 10 item 3).
+"""Outlier rejection: remove points whose residual exceeds K sigma0 and re-solve (docs/weak_data.md).
 
 docs/weak_data.md, "Outlier rejection". ``reject_outliers=K`` (``--reject-outliers K``): after a
 solve, in every view the worst point with a residual coordinate above ``K * sigma0`` (the test of

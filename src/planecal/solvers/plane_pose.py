@@ -1,4 +1,4 @@
-"""Pose of a plane from its homography with known intrinsics (baselines.md B2, Sturm-style).
+"""Pose of a plane from its homography with known intrinsics (docs/methods/baselines.md §B2, Sturm-style).
 
 Single plane, optimal rotation: ``M = K^-1 H``; SVD of its first two columns
 ``M[:, :2] = U S V^T``; ``[r1 r2] = U V^T`` (closest orthonormal pair), ``lambda = (s1+s2)/2``,

@@ -1,6 +1,6 @@
 """Zhang Yong-jun et al. 2003: linear initialisation from 2D-DLT homographies.
 
-Spec: ``planar_dlt_bundle.md`` §2-3 (equation numbers are the paper's).
+docs/methods/planar_dlt_bundle.md §1 (equation numbers are the paper's).
 
 * eq. 13, principal line of one view: ``Lx x0 + Ly y0 = Lc`` with
   ``Lx = h1 h8 - h2 h7``, ``Ly = h4 h8 - h5 h7``,
@@ -8,13 +8,13 @@ Spec: ``planar_dlt_bundle.md`` §2-3 (equation numbers are the paper's).
   point and is homogeneous of degree 2 in H (any scale of H may be used);
 * principal point: least-squares intersection of the row-normalised lines (perpendicular
   distances in pixels), with the critical-motion test on the smaller singular value;
-* eqs. 11-12, focal length: the least-squares combination of spec §2.3 over all views;
+* eqs. 11-12, focal length: the least-squares combination of docs/methods/planar_dlt_bundle.md §1.4 over all views;
 * eqs. 14-16, exterior orientation: rows ``a = lambda u``, ``b = lambda v``, ``c = a x b`` with
   the sign of lambda from cheirality (``sign(lambda) = sign(h7 X + h8 Y + 1)``) instead of the
   paper's kappa rule, and ``S = R (lambda (x0 - h3)/f, lambda (y0 - h6)/f, lambda)^T``.
 
 The principal line, the principal point and f are computed in pixels (they are equivariant
-under the y flip, CONVENTIONS §3.3); the exterior orientation in the photogrammetric frame
+under the y flip, docs/conventions.md §3.3); the exterior orientation in the photogrammetric frame
 ``(x, y) = (u, -v)``, then converted exactly to ``cam_from_board``.
 """
 
@@ -40,11 +40,11 @@ __all__ = [
     "FRONTO_PARALLEL_THRESHOLD",
 ]
 
-#: Minimum normalised smaller singular value of the stacked principal lines (spec §3 Step 3:
+#: Minimum normalised smaller singular value of the stacked principal lines (docs/methods/planar_dlt_bundle.md §1.3:
 #: about 10 degrees between two lines).
 CMS_THRESHOLD = 0.12
 #: Minimum perspective foreshortening ``(max w - min w)/(2 median w)`` over a view's points,
-#: ``w = h7 X + h8 Y + 1``, for its principal line to be used (spec §3 Step 2).
+#: ``w = h7 X + h8 Y + 1``, for its principal line to be used (docs/methods/planar_dlt_bundle.md §1.2).
 FRONTO_PARALLEL_THRESHOLD = 0.02
 
 
@@ -140,8 +140,8 @@ def principal_point_from_lines(lines, names: Sequence[str] | None = None, *, thr
 def focal_from_homographies(H, pp) -> float:
     """Focal length (pixels) from eqs. 11 and 12 combined by least squares over all views.
 
-    ``f^2 = -sum(g1 c1 + g2 c2) / sum(c1^2 + c2^2)`` with ``A1 = h1 - h7 x0`` etc. (spec §2.3);
-    each H is normalised to unit Frobenius norm so every view weighs the same.
+    ``f^2 = -sum(g1 c1 + g2 c2) / sum(c1^2 + c2^2)`` with ``A1 = h1 - h7 x0`` etc.
+    (docs/methods/planar_dlt_bundle.md §1.4); each H is normalised to unit Frobenius norm so every view weighs the same.
 
     Raises
     ------
@@ -223,7 +223,7 @@ def exterior_from_homographies(H_pix, f: float, pp, obj, mask):
     b = lam[:, None] * v
     c = np.cross(a, b)
     R_pg = nearest_rotation(np.stack([a, b, c], 1))
-    # refit lambda against the orthonormal rows (spec §2.5)
+    # refit lambda against the orthonormal rows (docs/methods/planar_dlt_bundle.md §1.5)
     lam = (np.sum(u * R_pg[:, 0], 1) + np.sum(v * R_pg[:, 1], 1)) / (nu**2 + nv**2)
     wvec = np.stack([lam * (x0 - h3) / f, lam * (y0 - h6) / f, lam], -1)
     S = np.einsum("vij,vj->vi", R_pg, wvec)

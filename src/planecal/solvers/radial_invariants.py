@@ -1,6 +1,6 @@
 """Explicit radial-distortion correction by projective invariants (Wei & Ma 1994, §IV).
 
-Spec ``radial_invariants.md`` steps A-D; model CONVENTIONS §5.4 (pure radial correction in the
+docs/methods/radial_invariants.md steps A-D; model docs/conventions.md §5.4 (pure radial correction in the
 frame buffer about a distortion centre ``(u0~, v0~)``, coefficient ``k1'`` in px^-2 and scale
 factor ``k = d_x/d_y``). No pose, focal length or plane position is needed: any set of images of
 a grid works, its rows and columns being the collinear sets.
@@ -37,10 +37,10 @@ for ``alpha = k1' k^2``, ``beta = k1'``, in which the corrected points are linea
 step is needed; ``k = sqrt(alpha/beta)``.
 
 **Step C (eqs. 48-49):** :meth:`RadialCorrection.correct`. **Step D (C'M-matrix):**
-:func:`cm_matrix` runs the M-matrix (baselines.md B4) on the corrected points.
+:func:`cm_matrix` runs the M-matrix (docs/methods/baselines.md §B4) on the corrected points.
 
-**Extension (spec §6, not in the paper):** ``refine=True`` re-estimates ``(u0~, v0~, k1', k)``
-jointly over the Sampson cross-ratio residuals and the collinearity residuals.
+**Extension (docs/methods/radial_invariants.md §6, not in the paper):** ``refine=True``
+re-estimates ``(u0~, v0~, k1', k)`` jointly over the Sampson cross-ratio residuals and the collinearity residuals.
 """
 
 from __future__ import annotations
@@ -391,8 +391,8 @@ def estimate_distortion_centre(
         Quadruples whose chord (first to last point) passes within this distance (pixels) of
         the current centre are left out (re-selected after every pass). Lines through the
         centre carry no information (all ``f_ij -> 0``) and, with noise, attract the solution
-        onto themselves (spec §2: use lines near the border). Default: 5 % of the diagonal of
-        the points' bounding box (10 % of its half diagonal).
+        onto themselves (docs/methods/radial_invariants.md §2: use lines near the border).
+        Default: 5 % of the diagonal of the points' bounding box (10 % of its half diagonal).
     max_centre_std
         The centre is declared undetermined (and ``centre0`` returned) when its implied
         standard deviation exceeds this (pixels).
@@ -400,7 +400,8 @@ def estimate_distortion_centre(
     Returns
     -------
     CentreFit
-        ``std`` is ``sqrt(diag((J^T J)^-1)) * rms`` (the spec's implied standard deviation;
+        ``std`` is ``sqrt(diag((J^T J)^-1)) * rms`` (the implied standard deviation,
+        docs/methods/radial_invariants.md §2;
         rms floored at 1e-12 relative so that noise-free data without distortion are
         recognised as undetermined); ``condition`` the condition number of ``J^T J``.
     """
@@ -692,7 +693,7 @@ class RadialDiagnostics:
     distortion_detected, k_determined
         Significance of ``k1'`` (3 sigma) and of ``k``.
     refined
-        True if the joint refinement (spec §6 extension) was run; ``joint_rms`` its RMS and
+        True if the joint refinement (docs/methods/radial_invariants.md §6 extension) was run; ``joint_rms`` its RMS and
         ``joint_std`` the standard deviations of ``(u0~, v0~, k1', k)``.
     line_labels, line_rms_before, line_rms_after
         Per collinear set (``view:row``/``view:column``): RMS distance (pixels) of its points
@@ -978,7 +979,7 @@ def estimate_radial_correction(
         Implied centre standard deviation (pixels) above which the centre is declared
         undetermined; default 10 % of the image diagonal.
     refine
-        Joint refinement of ``(u0~, v0~, k1', k)`` over both residual sets (spec §6; an
+        Joint refinement of ``(u0~, v0~, k1', k)`` over both residual sets (docs/methods/radial_invariants.md §6; an
         extension, not in the paper).
 
     Returns
@@ -1175,7 +1176,9 @@ class CMMatrixResult:
 
 @single_threaded_blas
 def cm_matrix(observations: Observations, correction: RadialCorrection) -> CMMatrixResult:
-    """C'M-matrix: the M-matrix (baselines.md B4) on radially corrected points (spec step D).
+    """C'M-matrix: the M-matrix (docs/methods/baselines.md §B4) on radially corrected points.
+
+    docs/methods/radial_invariants.md §5.
 
     Parameters
     ----------

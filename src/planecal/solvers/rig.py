@@ -1,6 +1,6 @@
 """Multi-camera rig calibration from views of a planar target (Ueshiba & Tomita 2003).
 
-Pipeline of :func:`calibrate_rig` (spec ``factorization.md``; docs/methods/factorization.md):
+Pipeline of :func:`calibrate_rig` (docs/methods/factorization.md):
 
 1. **Homographies** of every (camera, board pose) view: normalised DLT + robust LM.
 2. **Visibility graph** cameras x frames (a frame = a board pose, identified by the view name
@@ -13,7 +13,7 @@ Pipeline of :func:`calibrate_rig` (spec ``factorization.md``; docs/methods/facto
       :func:`planecal.solvers.factorization.factorize_homographies` (rank-4 SVD of the rescaled
       measurement matrix, metric upgrade);
    b. **growth**: repeatedly (i) every frame seen by a calibrated camera gets its pose from the
-      plane-pose formula (baselines.md B2) with that camera's K, averaged over the calibrated
+      plane-pose formula (docs/methods/baselines.md §B2) with that camera's K, averaged over the calibrated
       cameras that see it; (ii) every uncalibrated camera seeing known frames is calibrated by
       the better (lower reprojection RMS on those frames) of: *resection from known planes*
       (linear DLT of ``P`` from ``H_j ~ P A_j``, ``A_j`` the 4x3 plane matrix, >= 2 known frames),
@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,9 +63,8 @@ from ..geometry.pose import Pose
 from ..geometry.rotation import left_jacobian_inverse, nearest_rotation, rotvec_from_R
 from ..models.base import get_model
 from ..models.camera import Camera, PosedCamera
-from ..observations import RIG_FORMAT as RIG_OBSERVATIONS_FORMAT
+from ..observations import RIG_OBSERVATIONS_FORMAT, Observations, RigObservations
 from ..observations import VERSION as OBSERVATIONS_VERSION
-from ..observations import Observations, RigObservations
 from ..optim.lm import LMOptions
 from ..optim.loss import make_loss
 from .bundle import BundleProblem, BundleSolution, BundleState, solve_bundle
@@ -76,6 +76,7 @@ from .smz import average_poses, camera_block, smz_initialize, spanning_tree
 from .zhang_iac import zhang_intrinsics
 
 __all__ = [
+    "RIG_RESULT_FORMAT",
     "RIG_FORMAT",
     "RIG_VERSION",
     "RigCamera",
@@ -91,7 +92,9 @@ __all__ = [
     "visibility_components",
 ]
 
-RIG_FORMAT = "planecal-rig"
+RIG_RESULT_FORMAT = "planecal-rig"
+#: Deprecated name of :data:`RIG_RESULT_FORMAT` (it collided with the rig observations' format).
+RIG_FORMAT = RIG_RESULT_FORMAT
 RIG_VERSION = 1
 _MODEL_OPTIONS = ("distortion", "model", "skew", "fix_aspect", "fix_principal_point", "fix")
 
@@ -321,12 +324,12 @@ class RigResult:
         return PosedCamera(self.cameras[name].camera, self.cam_from_ref[name])
 
     def paper_extrinsics(self, name: str) -> dict[str, list[float]]:
-        """Ueshiba's parametrisation (CONVENTIONS §2.1): centre ``t_i`` and ``theta_i`` (deg) of the
+        """Ueshiba's parametrisation (docs/conventions.md §2.1): centre ``t_i`` and ``theta_i`` (deg) of the
         camera-to-world rotation ``R_i = R_cv^T``, with standard deviations."""
         p = self.cam_from_ref[name]
         s = self.std[name]
         return {
-            "t": p.center.tolist(),
+            "t": p.centre.tolist(),
             "t_std": list(s["center"]),
             "theta_deg": np.degrees(rotvec_from_R(p.R.T)).tolist(),
             "theta_std_deg": list(s["rotvec_deg"]),
@@ -335,7 +338,7 @@ class RigResult:
     # ------------------------------------------------------------------ file
     def to_dict(self) -> dict:
         d = {
-            "format": RIG_FORMAT,
+            "format": RIG_RESULT_FORMAT,
             "version": RIG_VERSION,
             "method": self.method,
             "reference": self.reference,
@@ -373,11 +376,11 @@ class RigResult:
     @classmethod
     def from_dict(cls, d: dict, where: str = "rig result") -> RigResult:
         """Read a ``planecal-rig`` dictionary (see :meth:`to_dict`)."""
-        if not isinstance(d, dict) or d.get("format") != RIG_FORMAT:
+        if not isinstance(d, dict) or d.get("format") != RIG_RESULT_FORMAT:
             got = d.get("format") if isinstance(d, dict) else type(d).__name__
-            raise FileFormatError(f"{where}: format is {got!r}, expected {RIG_FORMAT!r}")
+            raise FileFormatError(f"{where}: format is {got!r}, expected {RIG_RESULT_FORMAT!r}")
         if d.get("version") != RIG_VERSION:
-            raise FileFormatError(f"{where}: unsupported {RIG_FORMAT} version {d.get('version')!r}")
+            raise FileFormatError(f"{where}: unsupported {RIG_RESULT_FORMAT} version {d.get('version')!r}")
         try:
             cams = {n: RigCamera.from_dict(n, c) for n, c in d["cameras"].items()}
             frames = d["frames"]
@@ -994,20 +997,26 @@ class PoseCovariance:
     ----------
     rotvec_t
         (6, 6) covariance of (Rodrigues vector of R [rad], t [board units]).
-    center
+    centre
         (3, 3) covariance of the camera centre ``C = -R^T t`` in the reference frame.
     """
 
     rotvec_t: np.ndarray
-    center: np.ndarray
+    centre: np.ndarray
+
+    @property
+    def center(self) -> np.ndarray:
+        """Deprecated spelling of :attr:`centre`."""
+        warnings.warn("PoseCovariance.center is deprecated; use .centre", DeprecationWarning, stacklevel=2)
+        return self.centre
 
     def std(self) -> dict[str, list[float]]:
-        """``rotvec_deg``, ``t`` and ``center`` standard deviations."""
+        """``rotvec_deg``, ``t`` and ``center`` (the centre; the key of the rig file) standard deviations."""
         sd = lambda m: np.sqrt(np.maximum(np.diag(m), 0.0))  # noqa: E731
         return {
             "rotvec_deg": np.degrees(sd(self.rotvec_t[:3, :3])).tolist(),
             "t": sd(self.rotvec_t[3:, 3:]).tolist(),
-            "center": sd(self.center).tolist(),
+            "center": sd(self.centre).tolist(),
         }
 
 
@@ -1084,7 +1093,8 @@ def calibrate_rig(
         Iteration limit of the joint refinement (200: from a poor linear estimate in a
         near-degenerate configuration, e.g. theta = 5 deg, LM may need over 100 iterations).
     refine_mu
-        Refine the scale factors by the sigma_2 minimisation (spec §5); False = Appendix B only.
+        Refine the scale factors by the sigma_2 minimisation (docs/methods/factorization.md §4);
+        False = Appendix B only.
 
     Returns
     -------

@@ -1,8 +1,8 @@
 """Single-camera calibration from views of a planar target (Zhang Yong-jun et al. 2003).
 
 Pipeline: per-view 2D-DLT homographies (normalised DLT + robust LM) -> initialisation by
-principal lines (default; spec ``planar_dlt_bundle.md`` §3) or by Zhang's IAC closed form
-(baselines.md B1) -> bundle adjustment of the intrinsics, distortion and every board pose
+principal lines (default; docs/methods/planar_dlt_bundle.md §1) or by Zhang's IAC closed form
+(docs/methods/baselines.md §B1) -> bundle adjustment of the intrinsics, distortion and every board pose
 (Schur complement over the poses) -> optionally the rigorous bundle with the board points as
 weighted unknowns (paper §3.2) -> standard deviations from the sigma0^2-scaled covariance.
 A wide-angle model (``family == "wide"``) replaces the homographies and the closed forms by its

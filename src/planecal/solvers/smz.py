@@ -1,4 +1,4 @@
-"""Baseline "SMZ" rig calibration (Ueshiba & Tomita 2003 §4; baselines.md B1 + B2).
+"""Baseline "SMZ" rig calibration (Ueshiba & Tomita 2003 §4; docs/methods/baselines.md §B1 + §B2).
 
 1. **Per camera (B1):** Zhang / Sturm-Maybank closed form via the image of the absolute conic
    (:func:`~planecal.solvers.zhang_iac.zhang_intrinsics`; fails on a non-positive-definite IAC),

@@ -1,7 +1,7 @@
 """Tsai's radial-alignment-constraint (RAC) calibration with the Lenz-Tsai image centre.
 
-baselines.md B3 (Tsai 1986/87, Lenz & Tsai 1988; Wei & Ma 1994 "Tsai", Table I and II). Model
-(CONVENTIONS §5.5, v-pixel units ``d_x' = d_y = 1``): ``X_c = R X_w + T``,
+docs/methods/baselines.md §B3 (Tsai 1986/87, Lenz & Tsai 1988; Wei & Ma 1994 "Tsai", Table I and II). Model
+(docs/conventions.md §5.5, v-pixel units ``d_x' = d_y = 1``): ``X_c = R X_w + T``,
 ``X_u = f x_c/z_c = X_d (1 + kappa1 r_d^2)``, ``Y_u = f y_c/z_c = Y_d (1 + kappa1 r_d^2)``,
 ``u = s_x X_d + C_x``, ``v = Y_d + C_y``; this is the ``radial_correction`` camera model with
 ``(fx, fy, cx, cy, skew, k1p) = (s_x f, f, C_x, C_y, 0, kappa1)``.
@@ -143,7 +143,7 @@ def rac_residuals(centre, Xw, uv, *, mode: str, sx: float | None = None, jacobia
 
 @dataclass
 class RACSolution:
-    """Outcome of the linear RAC stage (baselines.md B3, steps 1-5).
+    """Outcome of the linear RAC stage (docs/methods/baselines.md §B3, steps 1-5).
 
     Attributes
     ----------

@@ -336,7 +336,7 @@ def poses_from_rays(rays, obj, mask) -> tuple[np.ndarray, np.ndarray]:
     ``H ~ [r1 r2 t]``, whose sign makes the rays agree with ``H (X, Y, 1)`` (no ``z > 0``
     assumption: boards may lie beside or behind the image plane of a fisheye lens); then the
     closest orthonormal ``[r1 r2]`` (SVD), ``t = h3 / mean(singular values)``,
-    ``r3 = r1 x r2`` (baselines.md B2 with ``K = I``).
+    ``r3 = r1 x r2`` (docs/methods/baselines.md §B2 with ``K = I``).
 
     Parameters
     ----------

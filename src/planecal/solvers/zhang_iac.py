@@ -1,4 +1,4 @@
-"""Zhang / Sturm-Maybank closed form via the image of the absolute conic (baselines.md B1).
+"""Zhang / Sturm-Maybank closed form via the image of the absolute conic (docs/methods/baselines.md §B1).
 
 Each homography ``H = [h1 h2 h3]`` of a plane gives two linear constraints on
 ``b = (B11, B12, B22, B13, B23, B33)`` of ``B = K^-T K^-1``::

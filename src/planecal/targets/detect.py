@@ -1,6 +1,6 @@
 """Detection of chessboards and circle grids in images, with a physically fixed point order.
 
-Pixel convention (CONVENTIONS.md §1): the centre of the top-left pixel is ``(0, 0)``. OpenCV's
+Pixel convention (docs/conventions.md §1): the centre of the top-left pixel is ``(0, 0)``. OpenCV's
 corner and circle coordinates follow it; the tests check this twice: corners detected on
 boards rendered in that convention (5 x 5 samples per pixel) have a mean error below 0.004 px
 in ``u`` and ``v`` (RMS 0.03 px), and detecting on an image turned by 180 degrees and mapping

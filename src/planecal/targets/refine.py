@@ -21,7 +21,7 @@ the point where the gradients are orthogonal to the lines to it and is biased wh
 spreads the gradients of neighbouring edges into the window, the fit models the blur.
 
 Pixel convention: grey value ``gray[v, u]`` is the sample at ``(u, v)``, ``(0, 0)`` the centre of
-the top-left pixel (CONVENTIONS.md §1).
+the top-left pixel (docs/conventions.md §1).
 """
 
 from __future__ import annotations

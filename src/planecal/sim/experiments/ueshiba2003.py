@@ -1,4 +1,4 @@
-"""The simulation experiments of Ueshiba & Tomita, ICCV 2003, §4 (spec ``factorization.md`` §6).
+"""The simulation experiments of Ueshiba & Tomita, ICCV 2003, §4 (set-up: docs/experiments/ueshiba2003.md §1).
 
 Set-up (:func:`~planecal.sim.rig_scene.ueshiba_scene`, our reconstruction of the missing Fig. 4):
 three cameras 50 mm apart on a line, all looking at a point 500 mm away; ``k = 900``,
@@ -16,7 +16,7 @@ skew and aspect free):
 * ``SMZ``: per-camera Zhang + refinement, Sturm relative poses with the intrinsics fixed, and
   the joint refinement of all poses with the intrinsics fixed (``method="smz"``);
 * ``L-appB``, ``NL-appB``: as L and NL with the scale factors by Appendix B only (the paper's
-  estimator, for E3: it degenerates at d ~ 0, spec §5);
+  estimator, for E3: it degenerates at d ~ 0, docs/methods/factorization.md §4);
 * ``CRLB``: the Cramér-Rao bound ``sigma^2 (J^T J)^-1`` at the truth with the same bundle
   problem (:func:`~planecal.sim.rig_scene.rig_crlb`), skew free.
 
@@ -154,7 +154,7 @@ def _bound(scene: RigScene, sigma: float) -> tuple[dict[str, float], dict[str, f
         mae[q] = float(np.sqrt(2.0 / np.pi) * rms[q])
     for i in range(1, len(scene.names)):
         rms[f"pos{i + 1}"] = cr.position_rms(i)
-        mae[f"pos{i + 1}"] = cr.norm_mean(cr.center_cov[i])
+        mae[f"pos{i + 1}"] = cr.norm_mean(cr.centre_cov[i])
         rms[f"rot{i + 1}"] = float(np.degrees(cr.orientation_rms(i)))
         mae[f"rot{i + 1}"] = float(np.degrees(cr.norm_mean(cr.rotation_cov[i])))
     return rms, mae
@@ -331,7 +331,7 @@ def fig7(trials: int = 100, seed: int = 2007, *, ds: Sequence[float] | None = No
     """E3 (Fig. 7): focal-length error of camera 1 vs the plane separation d (0 ... 100 mm, theta = 15).
 
     Includes d = 0, where the paper's Appendix-B scale factors degenerate (``L-appB``,
-    ``NL-appB``) and the sigma_2 refinement of spec §5 does not (``L``, ``NL``).
+    ``NL-appB``) and the sigma_2 refinement of docs/methods/factorization.md §4 does not (``L``, ``NL``).
     """
     vals = (0.0, 5.0, 10.0, 25.0, 50.0, 75.0, 100.0) if ds is None else ds
     return run_sweep("d_mm", vals, trials=trials, seed=seed, sigma=sigma, methods=methods, quantities=("k",), **kw)

@@ -1,13 +1,15 @@
-"""The §V experiments of Wei & Ma 1994 (PAMI 16(5)) on the spec's synthetic replica of their set-up.
+"""The §V experiments of Wei & Ma 1994 (PAMI 16(5)) on a synthetic replica of their set-up.
 
-Specs: ``two_plane.md`` §6 (set-up, E1, E2, E3, E5) and ``radial_invariants.md`` §7 (E3 of the
-explicit method); methods ``two_plane.md`` §2-§3 (TP1, TP2, TP2pers), ``baselines.md`` B3
-(Tsai), B4 (M-matrix), B5 (Classic) and ``radial_invariants.md`` steps A-D (C'M-matrix).
+The replica: docs/experiments/weima1994.md §1.
 
-**Replica (two_plane.md §6, "our proposal").** Two cameras with the Table II "Classic"
+Set-up and results: docs/experiments/weima1994.md (§1 the replica; E1, E2, E3, E5 and E3 of the
+explicit method); methods docs/methods/twoplane.md §1-§5 (TP1, TP2, TP2pers), docs/methods/baselines.md §B3
+(Tsai), §B4 (M-matrix), §B5 (Classic) and docs/methods/radial_invariants.md §2-§5 (C'M-matrix).
+
+**Replica (docs/experiments/weima1994.md §1).** Two cameras with the Table II "Classic"
 parameters, ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (world to camera) and ``X_c = R X_w + T``, image
-512 x 512, the radial correction model of CONVENTIONS §5.4 about ``(u0, v0)``, optionally with
-decentering (CONVENTIONS §5.2) of ``p1, p2`` in mm^-1 on a CCD of pitch ``d_y = 16 mm / f_y``
+512 x 512, the radial correction model of docs/conventions.md §5.4 about ``(u0, v0)``, optionally with
+decentering (docs/conventions.md §5.2) of ``p1, p2`` in mm^-1 on a CCD of pitch ``d_y = 16 mm / f_y``
 (the 16 mm lens of §V-A; ``d_x = k d_y``): the registered camera model ``radial_decentering``
 (:mod:`planecal.models.radial_decentering`) with parameters ``fx fy u0 v0 0 k1' p1 d_y p2 d_y``
 (:meth:`ReplicaCamera.lens_camera`; without decentering it is the model ``radial_correction``).
@@ -114,7 +116,7 @@ METHODS = ("TP1", "TP2", "TP2pers", "Classic", "Tsai", "Mmatrix", "CMmatrix")
 #: The two-plane variants: name -> (order, perspectivity).
 TP_METHODS = {"TP1": (1, False), "TP2": (2, False), "TP2pers": (2, True), "TP1pers": (1, True),
               "TP3": (3, False), "TP3pers": (3, True)}
-#: Published conclusions of §V (two_plane.md §6, radial_invariants.md §7); numbers in mm or px.
+#: Published conclusions of §V (docs/experiments/weima1994.md §3); numbers in mm or px.
 PUBLISHED = {
     "max_reduction_tp2pers_classic_mm": 0.59,
     "max_reduction_tp2pers_tsai_mm": 0.67,
@@ -176,7 +178,7 @@ class ReplicaCamera:
                                              config.p2 * d_y], config.image_size)
 
 
-#: Table II, "Classic" rows (the spec's replica cameras).
+#: Table II, "Classic" rows (the replica cameras).
 TABLE2_CLASSIC = {
     "left": ReplicaCamera("left", -1.13, 9.79, -0.28, (-277.2, -100.8, 70.6), 261.3, 238.8, 929.7, 1428.3, 1.307e-7),
     "right": ReplicaCamera("right", -1.06, -7.12, 0.14, (-95.8, -100.5, 9.6), 241.7, 225.3, 934.7, 1436.4, 1.332e-7),
@@ -185,19 +187,19 @@ TABLE2_CLASSIC = {
 
 @dataclass(frozen=True)
 class ReplicaConfig:
-    """Settings of the synthetic replica (two_plane.md §6).
+    """Settings of the synthetic replica (docs/experiments/weima1994.md §1).
 
     Attributes
     ----------
     sigma_px
         Standard deviation of the Gaussian centroid noise on ``u`` and ``v`` (px).
     z_sigma_mm
-        Standard deviation of the errors of the recorded plane ``Z`` readings (mm; the spec's
+        Standard deviation of the errors of the recorded plane ``Z`` readings (mm; the
         optional 0.1 mm).
     p1, p2
-        Decentering (CONVENTIONS §5.2, mm^-1 on the CCD). Default 1e-4 (up to 0.65 px in the
+        Decentering (docs/conventions.md §5.2, mm^-1 on the CCD). Default 1e-4 (up to 0.65 px in the
         frame buffer): a lens error that the radial-only explicit models cannot represent
-        (:data:`VARIANTS`; the spec's "~1e-5" gives 0.065 px, at the level of the noise). 0 = the
+        (:data:`VARIANTS`; the suggested "~1e-5" gives 0.065 px, at the level of the noise). 0 = the
         pure radial replica, in which the Classic model is exact.
     focal_mm
         Lens focal length giving the CCD pitch ``d_y = focal_mm / f_y`` used by ``p1, p2``.

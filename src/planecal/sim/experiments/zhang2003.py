@@ -1,6 +1,6 @@
 """The simulation experiments of Zhang Yong-jun, Zhang Zu-xun & Zhang Jian-qing 2003, §3.1.
 
-Spec: ``planar_dlt_bundle.md`` §5 ("Experiments to reproduce"). Every experiment synthesises
+Set-up and results: docs/experiments/zhang2003.md (§2 the set-up). Every experiment synthesises
 observations of the 500-point grid (:func:`~planecal.sim.scene.paper_board`) by the paper's
 camera (f = 4457 px, (u0, v0) = (650, 515), 1300 x 1030, no distortion), adds i.i.d. Gaussian
 pixel noise and runs the paper's pipeline through the public API::
@@ -24,7 +24,7 @@ Experiments:
   1.5 px in steps of 0.1;
 * E2 :func:`fig2` -- principal point displaced by 0..30 px (step 5), sigma 0.3; ``reading``
   ``"principal-line"``: x0 = 650 + d and y0 on image 1's principal line of the undisplaced
-  truth (spec's interpretation), ``"fixed-y0"``: x0 = 650 + d, y0 = 515;
+  truth (our reading, docs/experiments/zhang2003.md §4), ``"fixed-y0"``: x0 = 650 + d, y0 = 515;
 * E3 :func:`table1` -- 2..15 images, sigma 0.5, new random poses every trial
   (:func:`~planecal.sim.scene.random_views`); :data:`TABLE1_PAPER` holds Table 1 verbatim;
 * E4 :func:`table2_sim` -- the Table 2 camera and distortion, 8 views of a 30 x 30 grid at
@@ -487,7 +487,7 @@ def table2_sim(
 
     Truth: :func:`~planecal.sim.scene.table2_camera`; board: ``grid`` = 30 x 30 points at
     15 mm (centred), whose true coordinates differ from the design by i.i.d.
-    N(0, ``design_sigma``) in X, Y and Z (flatness; the spec's 0.1 mm); 8 fixed views
+    N(0, ``design_sigma``) in X, Y and Z (flatness; 0.1 mm, docs/experiments/zhang2003.md §6); 8 fixed views
     (:func:`table2_poses`); image noise ``sigma``. Estimator: the paper's pipeline with
     ``refine_board=design_sigma`` and the a-priori ``image_sigma=sigma`` weighting the board
     priors. The bound is the CRLB of that rigorous bundle at the true board. The reduced

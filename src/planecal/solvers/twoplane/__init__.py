@@ -1,4 +1,4 @@
-"""Implicit two-plane camera calibration (Wei & Ma 1994, PAMI 16(5), §§II-III; spec ``two_plane.md``).
+"""Implicit two-plane camera calibration (Wei & Ma 1994, PAMI 16(5), §§II-III; docs/methods/twoplane.md).
 
 The camera is modelled without physical parameters by n-th order projective mappings
 (n = 1, 2, 3) between the image and two calibration planes at known relative positions:

@@ -1,6 +1,6 @@
 """Calibration of the implicit two-plane model from two planes at known relative positions.
 
-Wei & Ma 1994 §II-III (seed ``002``), spec ``two_plane.md`` §2-§5.
+Wei & Ma 1994 §II-III (seed ``002``), docs/methods/twoplane.md §1-§6.
 
 Without the perspectivity (TP1, TP2 in the paper's §V): four independent mappings, each fitted
 by :func:`~planecal.solvers.twoplane.mapping.fit_rational_map` (normalised linear 1st-order start,
@@ -78,7 +78,7 @@ _ORD = {1: "1st", 2: "2nd", 3: "3rd"}
 
 @dataclass
 class PhysicalParameters:
-    """Lemma 4: physical parameters from the 1st-order model with the perspectivity (spec §4).
+    """Lemma 4: physical parameters from the 1st-order model with the perspectivity (docs/methods/twoplane.md §6).
 
     Attributes
     ----------
@@ -242,7 +242,7 @@ def _plane_data(view: View, order: int, perspectivity: bool) -> tuple[np.ndarray
 
 # ----------------------------------------------------------------------------- constrained fit
 def constrained_residuals(A, g, N, M1, d1, M2, d2, jac: bool):
-    """Residuals of E (spec §3.5) in normalised coordinates and their Jacobians.
+    """Residuals of E (docs/methods/twoplane.md §3) in normalised coordinates and their Jacobians.
 
     Parameters
     ----------
@@ -291,7 +291,7 @@ class _Constrained:
 
 
 def _fit_constrained(u1, X1, u2, X2, p1_from_p2: Pose, order: int, parallel: bool, max_iterations: int):
-    """LM on E over (A, gamma) (spec §3.5) in normalised coordinates."""
+    """LM on E over (A, gamma) (docs/methods/twoplane.md §3) in normalised coordinates."""
     Ts = similarity_normaliser(np.vstack([u1, u2]))
     c1, c2 = X1.mean(0), X2.mean(0)
     md = np.mean(np.concatenate([np.hypot(*(X1 - c1).T), np.hypot(*(X2 - c2).T)]))
@@ -303,7 +303,7 @@ def _fit_constrained(u1, X1, u2, X2, p1_from_p2: Pose, order: int, parallel: boo
     N = perspectivity_basis(Phi, T1, T2)  # vec(C_n) = N gamma
     s1, s2 = _apply_similarity(Ts, u1), _apply_similarity(Ts, u2)
     d1, d2 = _apply_similarity(T1, X1), _apply_similarity(T2, X2)
-    # initialisation (spec §3.5): 1st-order A from pi1, C0 from the pi1 images of the pi2 points
+    # initialisation (docs/methods/twoplane.md §3): 1st-order A from pi1, C0 from the pi1 images of the pi2 points
     A1 = _first_order_normalised(s1, d1)
     z = np.column_stack([s2, np.ones(len(s2))]) @ A1.T
     z = z[:, :2] / z[:, 2:]
@@ -355,7 +355,7 @@ def calibrate_twoplane(
     max_iterations: int = 100,
     accept_unconverged: bool = False,
 ) -> TwoPlaneResult:
-    """Calibrate the implicit two-plane camera model (Wei & Ma 1994; spec ``two_plane.md``).
+    """Calibrate the implicit two-plane camera model (Wei & Ma 1994; docs/methods/twoplane.md).
 
     Parameters
     ----------
@@ -368,7 +368,7 @@ def calibrate_twoplane(
         planes are farthest apart along their common normal (in view order), or the only two.
     order
         Mapping order n: 1, 2 or 3 (the paper's TP1, TP2; 3 is exact for the distortion model
-        of CONVENTIONS §5.2).
+        of docs/conventions.md §5.2).
     perspectivity
         Impose the pinhole constraint (TP1pers / TP2pers, §3).
     parallel

@@ -1,6 +1,6 @@
 """The implicit two-plane camera model (Wei & Ma 1994) and its file format ``planecal-twoplane``.
 
-Spec ``two_plane.md`` §2.6, §3.7. A :class:`TwoPlaneCamera` offers the line-of-sight interface of
+docs/methods/twoplane.md §1.2, §5. A :class:`TwoPlaneCamera` offers the line-of-sight interface of
 every measuring camera (:class:`planecal.models.PosedCamera`): ``rays(pixels)`` and
 ``project_world(points)`` in the world frame of the observations (the frame of
 ``View.world_from_board``).
@@ -171,7 +171,7 @@ class TwoPlaneCamera:
         return self.A(p).reshape(lead + (2,)), self.B(p).reshape(lead + (2,))
 
     def rays(self, pixels, *, extrapolate: bool = False):
-        """Lines of sight of pixels ``(..., 2)`` in the world frame (spec §2.6).
+        """Lines of sight of pixels ``(..., 2)`` in the world frame (docs/methods/twoplane.md §1.2).
 
         Returns
         -------
@@ -219,7 +219,7 @@ class TwoPlaneCamera:
         return self.Bbar(x[:, :2] / x[:, 2:]).reshape(lead + (2,))
 
     def project_world(self, points, *, extrapolate: bool = False) -> np.ndarray:
-        """Pixels ``(..., 2)`` of world points ``(..., 3)`` (spec §2.6, §3.7).
+        """Pixels ``(..., 2)`` of world points ``(..., 3)`` (docs/methods/twoplane.md §1.2, §5).
 
         The line from the centre through the point meets plane 2; ``Bbar`` maps the
         intersection to the image. NaN for points behind the centre, and (unless

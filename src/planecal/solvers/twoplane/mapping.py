@@ -1,27 +1,27 @@
 """n-th order projective mappings between the image and a plane (Wei & Ma 1994, eqs. 5-8, 10-14).
 
-Spec ``two_plane.md`` §2. A mapping of order ``n`` (1, 2 or 3) sends a 2-D source point
+docs/methods/twoplane.md §1. A mapping of order ``n`` (1, 2 or 3) sends a 2-D source point
 ``s`` to the destination point::
 
     rho (x, y, 1)^T = A shat(s),     shat = (s_u^3, s_u^2 s_v, s_u s_v^2, s_v^3, s_u^2, s_u s_v, s_v^2, s_u, s_v, 1)
 
 (eq. 7 for n = 3; the n = 2 and n = 1 monomial vectors are the suffixes of length 6 and 3).
 ``A`` is 3 x m with ``m = (n+1)(n+2)/2``; the denominator is a full n-th order polynomial
-(``0 <= i+j <= n``: the spec's correction of the OCR'd eq. 11). The back-projection maps the
+(``0 <= i+j <= n``: the OCR'd eq. 11 drops the constant term, docs/methods/twoplane.md §1). The back-projection maps the
 image to a calibration plane (``A``, ``B``), the projection maps a plane to the image
 (``Abar``, ``Bbar``, eq. 12).
 
-Representation: :class:`RationalMap` keeps the source similarity ``T_src`` (spec §2.5, Hartley
+Representation: :class:`RationalMap` keeps the source similarity ``T_src`` (docs/methods/twoplane.md §1.1, Hartley
 normalisation) and the coefficients acting on the monomials of the *normalised* source point,
 with the output in destination units (mm or pixels). :meth:`RationalMap.expanded` gives the
 coefficients on the raw monomials, as printed in the paper.
 
-Estimation (:func:`fit_rational_map`, spec §2.5): normalised linear DLT of the 1st-order mapping,
+Estimation (:func:`fit_rational_map`, docs/methods/twoplane.md §1.1): normalised linear DLT of the 1st-order mapping,
 embedded into the n-th order matrix (zero coefficients for the monomials of order > 1), then
 Levenberg-Marquardt on the destination-space residual with analytic Jacobians and the scale
 gauge ``||A||_F = 1`` (LM on the unit sphere). The n-th order linear system itself
 (:func:`linear_rational_fit`) is not used as a start: for n >= 2 it is (nearly) singular by the
-common-factor gauge (spec §2.5 step 4) and may put a pole inside the image. After fitting, the
+common-factor gauge (docs/methods/twoplane.md §1.1, step 4) and may put a pole inside the image. After fitting, the
 denominator is evaluated on a dense grid over the working region and the fit is rejected if it
 changes sign (:func:`check_no_pole`).
 """
@@ -70,7 +70,7 @@ def n_monomials(order: int) -> int:
 
 
 def min_points(order: int) -> int:
-    """Minimum number of points of one mapping: ``ceil((3m - 1)/2)`` = 4, 9, 15 (spec §2.4)."""
+    """Minimum number of points of one mapping: ``ceil((3m - 1)/2)`` = 4, 9, 15 (docs/methods/twoplane.md §1)."""
     return (3 * n_monomials(order)) // 2
 
 
@@ -312,7 +312,7 @@ class ValidRegion:
 
 
 def check_no_pole(mapping: RationalMap, region: ValidRegion, what: str, *, n: int = 60) -> None:
-    """Reject a mapping whose denominator changes sign (or vanishes) over ``region`` (spec §2.5).
+    """Reject a mapping whose denominator changes sign (or vanishes) over ``region`` (docs/methods/twoplane.md §1.1).
 
     Raises
     ------
@@ -331,7 +331,7 @@ def check_no_pole(mapping: RationalMap, region: ValidRegion, what: str, *, n: in
 
 # ----------------------------------------------------------------------------- linear fit
 def _dlt_system(s: np.ndarray, d: np.ndarray, order: int) -> np.ndarray:
-    """(2N, 3m) rows ``[M, 0, -d_x M]`` and ``[0, M, -d_y M]`` (spec §2.5 step 2)."""
+    """(2N, 3m) rows ``[M, 0, -d_x M]`` and ``[0, M, -d_y M]`` (docs/methods/twoplane.md §1.1, step 2)."""
     M = monomials(s, order)
     Z = np.zeros_like(M)
     r1 = np.concatenate([M, Z, -d[:, :1] * M], 1)
@@ -340,7 +340,7 @@ def _dlt_system(s: np.ndarray, d: np.ndarray, order: int) -> np.ndarray:
 
 
 def linear_rational_fit(src, dst, order: int) -> tuple[RationalMap, np.ndarray]:
-    """Normalised linear (DLT-like) estimate of an n-th order mapping (spec §2.5 steps 1-2).
+    """Normalised linear (DLT-like) estimate of an n-th order mapping (docs/methods/twoplane.md §1.1, steps 1-2).
 
     Parameters
     ----------
@@ -406,7 +406,7 @@ class SphereProblem:
     ``fun(blocks, jac) -> (r (R,), [J_k (R, p_k)])`` gives residuals and their Jacobians with
     respect to each block. The LM step lives in the tangent spaces (orthonormal Householder
     bases), and :meth:`retract` renormalises each block: ``||block||_2 = 1`` after every step
-    (spec §2.5 step 3). Implements :class:`planecal.optim.LeastSquaresProblem` with no
+    (docs/methods/twoplane.md §1.1, step 3). Implements :class:`planecal.optim.LeastSquaresProblem` with no
     eliminated blocks.
     """
 
@@ -519,7 +519,7 @@ def fit_rational_map(
     max_iterations: int = 100,
     what: str = "mapping",
 ) -> MapFit:
-    """Estimate an n-th order mapping ``dst ~ pi(A shat(src))`` (spec §2.5).
+    """Estimate an n-th order mapping ``dst ~ pi(A shat(src))`` (docs/methods/twoplane.md §1.1).
 
     Parameters
     ----------

@@ -1,6 +1,6 @@
 """Perspectivity between two calibration planes, the perspective centre and the camera matrix.
 
-Wei & Ma 1994 §III (eqs. 15-37, Lemmas 1-4); spec ``two_plane.md`` §3-§4.
+Wei & Ma 1994 §III (eqs. 15-37, Lemmas 1-4); docs/methods/twoplane.md §2-§6.
 
 Frames: ``O1`` and ``O2`` are the frames of the calibration planes (``Z = 0`` on each plane),
 related by the known rigid transform ``X1 = Rbar X2 + tbar`` (eq. 16; ``plane1_from_plane2``).
@@ -12,18 +12,19 @@ sight to its ``pi2`` coordinates: ``rho x_w2 = C x_w1``. ``Rhat = (rbar_1, rbar_
   ``k1 = rbar_13``, ``k2 = rbar_23``, ``k3 = -(rbar_13 t1 + rbar_23 t2 + rbar_33 t3)``.
 * Lemma 1: ``C`` is a perspectivity iff ``l`` is pointwise invariant. Lemma 2 (eqs. 20-24):
   constraints C1-C5 (ordinary position); Lemma 2' (eqs. 25-29): C1p-C5p (parallel planes).
-* Coordinate-free implementation (spec §3.4, :func:`constraint_matrix`): for three distinct
+* Coordinate-free implementation (docs/methods/twoplane.md §2.1, :func:`constraint_matrix`): for three distinct
   points ``x`` of ``l`` (points at infinity for parallel planes) the 3-D point
   ``y = [Rhat C x ; c3 . x]`` must be proportional to ``(x1, x2, 0, x3)``: 6 minors each, 18
   rows linear in ``vec(C)``, rank 5; ``C = reshape(N gamma)`` with the 9x4 null-space basis
   ``N`` covers both cases without branching.
 * Lemma 3 (eqs. 33-37, :func:`viewing_matrix`, :func:`perspective_centre`): the viewing vector
-  ``v = (c'1.x - X1 c3.x, c'2.x - Y1 c3.x, c'3.x)`` (eq. 33 as corrected by the spec) equals
-  ``(k.x) V x`` with ``V = [[v11, 0, v13], [0, v11, v23], [0, 0, v33]]`` (eqs. 35, 36), and the
+  ``v = (c'1.x - X1 c3.x, c'2.x - Y1 c3.x, c'3.x)`` (eq. 33 with its OCR error corrected,
+  docs/methods/twoplane.md §4) equals ``(k.x) V x`` with
+  ``V = [[v11, 0, v13], [0, v11, v23], [0, 0, v33]]`` (eqs. 35, 36), and the
   centre is ``Cc = (-v13, -v23, -v33)/v11`` (eq. 37). When ``k1`` or ``k2`` is near 0 in the
   ordinary case (excluded by the paper) the centre is the least-squares intersection of the
-  lines of sight instead (spec §3.6).
-* Lemma 4 (spec §4, our reconstruction; :func:`camera_matrix_lemma4`): with 1st-order
+  lines of sight instead (docs/methods/twoplane.md §4).
+* Lemma 4 (docs/methods/twoplane.md §6, our reconstruction; :func:`camera_matrix_lemma4`): with 1st-order
   mappings and ``H1 = A^-1``, ``P = [h1, h2, -(h1 Cx + h2 Cy + h3)/Cz, h3]`` is the 3x4
   camera matrix in ``O1``; an RQ decomposition gives ``K, R, t``.
 """
@@ -58,7 +59,7 @@ __all__ = [
 ]
 
 PARALLEL_TOL = 1e-6
-"""Planes are parallel when ``|rbar_13|, |rbar_23| < PARALLEL_TOL`` (spec §5)."""
+"""Planes are parallel when ``|rbar_13|, |rbar_23| < PARALLEL_TOL`` (docs/methods/twoplane.md §2)."""
 
 
 def _rhat(plane1_from_plane2: Pose) -> np.ndarray:
@@ -73,7 +74,7 @@ def common_line(plane1_from_plane2: Pose) -> np.ndarray:
 
 
 def planes_parallel(plane1_from_plane2: Pose, tol: float = PARALLEL_TOL) -> bool:
-    """True when ``|rbar_13|, |rbar_23| < tol`` (the planes are parallel, spec §5)."""
+    """True when ``|rbar_13|, |rbar_23| < tol`` (the planes are parallel, docs/methods/twoplane.md §2)."""
     R = plane1_from_plane2.R
     return bool(abs(R[0, 2]) < tol and abs(R[1, 2]) < tol)
 
@@ -112,7 +113,7 @@ def constraint_matrix(
     centre_xy=(0.0, 0.0),
     radius: float = 1.0,
 ) -> np.ndarray:
-    """The 18 x 9 linear perspectivity constraints on row-major ``vec(C)`` (spec §3.4).
+    """The 18 x 9 linear perspectivity constraints on row-major ``vec(C)`` (docs/methods/twoplane.md §2.1).
 
     Parameters
     ----------
@@ -151,7 +152,7 @@ def constraint_matrix(
 
 
 def perspectivity_basis(Phi: np.ndarray, T1: np.ndarray | None = None, T2: np.ndarray | None = None) -> np.ndarray:
-    """Orthonormal 9x4 null-space basis ``N`` of the constraints (spec §3.4 step 4).
+    """Orthonormal 9x4 null-space basis ``N`` of the constraints (docs/methods/twoplane.md §2.1).
 
     With plane normalisers ``T1``, ``T2`` the basis is for ``C_n = T2 C T1^-1`` (normalised
     coordinates), ``vec(C) = (T2^-1 kron T1^T) vec(C_n)``.
@@ -187,7 +188,7 @@ class PerspectivityCheck:
         Each constraint's value divided by the sum of the magnitudes of its terms (unit-free;
         0 for a perspectivity, about 1e-3 for a 0.1 % perturbation).
     coordinate_free
-        ``|Phi vec(C_n)| / |vec(C_n)|`` of the spec §3.4 system in normalised plane coordinates.
+        ``|Phi vec(C_n)| / |vec(C_n)|`` of the docs/methods/twoplane.md §2.1 system in normalised plane coordinates.
     """
 
     parallel: bool
@@ -272,7 +273,7 @@ def constraint_residuals(
 
 
 def perspectivity_from_centre(centre: np.ndarray, plane1_from_plane2: Pose) -> np.ndarray:
-    """``C(Cc) = S M4`` (spec §3.4, alternative parametrisation): the perspectivity of a centre.
+    """``C(Cc) = S M4`` (docs/methods/twoplane.md §2.1, alternative parametrisation): the perspectivity of a centre.
 
     Parameters
     ----------
@@ -412,7 +413,7 @@ def perspective_centre(
 
 
 def ls_centre(origins: np.ndarray, dirs: np.ndarray) -> np.ndarray:
-    """Least-squares intersection ``argmin sum |(I - d d^T)(X - o)|^2`` of many lines (spec §2.6).
+    """Least-squares intersection ``argmin sum |(I - d d^T)(X - o)|^2`` of many lines (docs/methods/twoplane.md §1.2).
 
     Raises
     ------
@@ -462,7 +463,7 @@ def _rq(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def camera_matrix_lemma4(A1: np.ndarray, centre: np.ndarray) -> CameraMatrix:
-    """Lemma 4 (spec §4): ``P = [h1, h2, -(h1 Cx + h2 Cy + h3)/Cz, h3]`` and its decomposition.
+    """Lemma 4 (docs/methods/twoplane.md §6): ``P = [h1, h2, -(h1 Cx + h2 Cy + h3)/Cz, h3]`` and its decomposition.
 
     Parameters
     ----------
