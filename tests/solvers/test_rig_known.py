@@ -13,7 +13,7 @@ from planecal.sim.ring import ring_rig
 from planecal.solvers import rig as rig_module
 from planecal.solvers.bundle import BundleState, camera_block
 from planecal.solvers.known_intrinsics import KnownIntrinsics, PriorBundleProblem
-from planecal.solvers.rig import calibrate_rig
+from planecal import calibrate_rig  # (the public name: it loads the camera-file readers)
 
 from conftest import confirm_equal
 
@@ -197,3 +197,22 @@ def test_known_intrinsics_from_a_result_carry_its_covariance(ring, tmp_path):
     info = res.options["intrinsics"]["cam0"]
     assert info == {"source": str(path), "fixed": True, "covariance": True}
     confirm_equal(res.cameras["cam0"].camera.params, close.camera.params, atol=1e-12, rtol=1e-12, what="params")
+
+
+def test_a_camera_file_is_read_after_a_plain_import(tmp_path):
+    """``import planecal`` loads nothing eagerly; ``planecal.calibrate_rig(intrinsics={name: path})``
+    still reads the file (a fresh interpreter, as a user's script)."""
+    import subprocess
+    import sys
+
+    code = ("import planecal, sys; "
+            "from planecal.solvers.known_intrinsics import as_known_intrinsics; "
+            "planecal.calibrate_rig; "
+            f"k = as_known_intrinsics({str(tmp_path / 'cam.json')!r}, 'cam0'); print(k.camera.params[0])")
+    cam = Camera("opencv5", np.array([700.0, 701.0, 320.0, 240.0, 0, 0.1, 0, 0, 0, 0]), (640, 480))
+    from planecal.io.export import export
+
+    export(cam, "json", tmp_path / "cam.json")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert float(out.stdout) == 700.0

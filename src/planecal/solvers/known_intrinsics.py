@@ -111,9 +111,10 @@ def as_known_intrinsics(value, where: str) -> KnownIntrinsics:
         ok = cov.shape == (len(names), len(names)) and np.all(np.isfinite(cov)) and np.any(cov)
         return KnownIntrinsics(cam, cov if ok else None, names if ok else [], type(value).__name__)
     if isinstance(value, str | os.PathLike):
-        if _READER is None:  # pragma: no cover - planecal/__init__ imports planecal.io
+        if _READER is None:  # planecal.calibrate_rig loads them; planecal.solvers.rig alone does not
             raise InputError(f"{where}: cannot read {value}: the file readers (planecal.io) are not loaded",
-                             hint="import planecal")
+                             hint="call planecal.calibrate_rig, import planecal.io first, or pass "
+                             "planecal.load_camera(path)")
         return _READER(os.fspath(value))
     raise InputError(f"{where}: expected a Camera, a calibration result or a camera file name, "
                      f"got {type(value).__name__}",
