@@ -5,7 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planecal import InputError
+from planecal import (
+    InputError,
+    calibrate_rig,  # (the public name: it loads the camera-file readers)
+)
 from planecal.models import Camera
 from planecal.observations import Observations, RigObservations, View
 from planecal.sim.rig_scene import pose_errors, random_rig_scene, synthesize
@@ -13,7 +16,6 @@ from planecal.sim.ring import ring_rig
 from planecal.solvers import rig as rig_module
 from planecal.solvers.bundle import BundleState, camera_block
 from planecal.solvers.known_intrinsics import KnownIntrinsics, PriorBundleProblem
-from planecal import calibrate_rig  # (the public name: it loads the camera-file readers)
 
 from conftest import confirm_equal
 
