@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import DegenerateGeometryError, InputError
+from .normalise import similarity_normaliser
 
 __all__ = [
     "HomographyFit",
@@ -69,21 +70,6 @@ def _batch(src, dst, mask):
     else:
         mask = np.asarray(mask, dtype=bool)
     return src, dst, mask, single
-
-
-def _normaliser(x: np.ndarray, y: np.ndarray, w: np.ndarray, n: np.ndarray) -> np.ndarray:
-    """Hartley normalisation per view (centroid to 0, mean distance sqrt 2): (V,N) -> (V,3,3)."""
-    cx = (x * w).sum(1) / n
-    cy = (y * w).sum(1) / n
-    md = (np.hypot(x - cx[:, None], y - cy[:, None]) * w).sum(1) / n
-    s = np.sqrt(2.0) / np.where(md > 0, md, 1.0)
-    T = np.zeros((x.shape[0], 3, 3))
-    T[:, 0, 0] = s
-    T[:, 1, 1] = s
-    T[:, 0, 2] = -s * cx
-    T[:, 1, 2] = -s * cy
-    T[:, 2, 2] = 1.0
-    return T
 
 
 def _apply_xy(H: np.ndarray, x: np.ndarray, y: np.ndarray):
@@ -145,13 +131,12 @@ class _Prepared:
     def __init__(self, src, dst, mask):
         self.mask = mask
         self.w = mask.astype(np.float64)
-        self.n = np.maximum(self.w.sum(1), 1.0)
         self.full = bool(mask.all())
         X, Y = np.ascontiguousarray(src[..., 0]), np.ascontiguousarray(src[..., 1])
         U, Vv = np.ascontiguousarray(dst[..., 0]), np.ascontiguousarray(dst[..., 1])
         self.X, self.Y, self.U, self.Vp = X, Y, U, Vv
-        self.Ts = _normaliser(X, Y, self.w, self.n)
-        self.Td = _normaliser(U, Vv, self.w, self.n)
+        self.Ts = similarity_normaliser(src, mask)  # Hartley: centroid 0, mean distance sqrt 2
+        self.Td = similarity_normaliser(dst, mask)
         ss, ds = self.Ts[:, 0, 0, None], self.Td[:, 0, 0, None]
         self.x = X * ss + self.Ts[:, 0, 2, None]
         self.y = Y * ss + self.Ts[:, 1, 2, None]

@@ -41,6 +41,7 @@ import numpy as np
 import scipy.linalg
 
 from .._errors import DegenerateGeometryError, InputError
+from ..geometry.normalise import image_normaliser, similarity_normaliser
 from ..geometry.rotation import nearest_rotation
 from .zhang_iac import iac_constraints, solve_iac
 
@@ -124,20 +125,16 @@ class FactorizationResult:
 
 
 # ---------------------------------------------------------------------------- normalisation
-def image_normalizer(image_size) -> np.ndarray:
-    """Similarity ``N`` of spec §3 step 1: centre ``((W-1)/2, (H-1)/2)`` to 0, scale ``2/max(W, H)``."""
-    w, h = float(image_size[0]), float(image_size[1])
-    s = 2.0 / max(w, h)
-    return np.array([[s, 0.0, -s * (w - 1) / 2.0], [0.0, s, -s * (h - 1) / 2.0], [0.0, 0.0, 1.0]])
+# ``N_i`` of spec §3 step 1 is the image normaliser (centre ``((W-1)/2, (H-1)/2)``, scale
+# ``2/max(W, H)``); ``N_p`` centres the model plane with RMS radius 1 (step 1 leaves the board
+# scale free; a normaliser changes only the rounding). Both are geometry.normalise's;
+# ``image_normalizer`` and ``board_normalizer`` stay as the names of this module's API.
+image_normalizer = image_normaliser
 
 
 def board_normalizer(board_xy) -> np.ndarray:
     """Similarity ``N_p`` of the model plane: centroid to 0, RMS radius to 1 (board units)."""
-    xy = np.asarray(board_xy, dtype=np.float64).reshape(-1, 2)
-    c = xy.mean(0)
-    r = np.sqrt(np.mean(np.sum((xy - c) ** 2, 1)))
-    s = 1.0 / r if r > 0 else 1.0
-    return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
+    return similarity_normaliser(np.asarray(board_xy, dtype=np.float64).reshape(-1, 2), spread="rms")
 
 
 # ---------------------------------------------------------------------------- scale factors

@@ -38,6 +38,7 @@ import numpy as np
 
 from .._errors import InputError
 from .._perf import single_threaded_blas
+from ..geometry.normalise import apply_similarity, similarity_normaliser
 from ..geometry.pose import Pose
 from ..geometry.rotation import nearest_rotation
 from ..models.camera import Camera
@@ -218,12 +219,6 @@ class MMatrixEstimate:
         }
 
 
-def _similarity(P: np.ndarray) -> tuple[np.ndarray, float]:
-    c = P.mean(0)
-    s = float(np.sqrt(np.mean(np.sum((P - c) ** 2, -1)))) or 1.0
-    return c, s
-
-
 def estimate_mmatrix(world_points, pixels) -> MMatrixEstimate:
     """Faugeras-Toscani M-matrix with ``||m3|| = 1`` and its decomposition.
 
@@ -253,10 +248,10 @@ def estimate_mmatrix(world_points, pixels) -> MMatrixEstimate:
             f"(relative thickness {thick:.2g})",
             hint="use points of at least two distinct planes (e.g. two z-raiser positions)",
         )
-    cX, sX = _similarity(X)
-    cu, su = _similarity(uv)
-    Xn = (X - cX) / sX
-    un = (uv - cu) / su
+    TX = similarity_normaliser(X, spread="rms")  # centroid 0, RMS radius 1
+    Tu = similarity_normaliser(uv, spread="rms")
+    Xn = apply_similarity(TX, X)
+    un = apply_similarity(Tu, uv)
     A = np.zeros((2 * N, 9))
     B = np.zeros((2 * N, 3))
     A[0::2, 0:3] = Xn
@@ -279,11 +274,7 @@ def estimate_mmatrix(world_points, pixels) -> MMatrixEstimate:
             [m3[0], m3[1], m3[2], w[8]],
         ]
     )
-    Nw = np.eye(4)
-    Nw[:3, :3] /= sX
-    Nw[:3, 3] = -cX / sX
-    Ni = np.array([[su, 0.0, cu[0]], [0.0, su, cu[1]], [0.0, 0.0, 1.0]])  # inverse image normaliser
-    M = Ni @ Mn @ Nw
+    M = np.linalg.inv(Tu) @ Mn @ TX
     M = M / np.linalg.norm(M[2, :3])
     depth = X @ M[2, :3] + M[2, 3]
     eps = 1.0 if np.median(depth) >= 0 else -1.0

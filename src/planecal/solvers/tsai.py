@@ -48,6 +48,7 @@ import numpy as np
 from .._errors import DegenerateGeometryError, InputError
 from .._perf import single_threaded_blas
 from .._util import check_bool, check_int
+from ..geometry.normalise import similarity_normaliser
 from ..geometry.pose import Pose
 from ..geometry.rotation import nearest_rotation
 from ..models.camera import Camera
@@ -66,9 +67,9 @@ MIN_POINTS = 9
 
 def _world_scale(Xw: np.ndarray) -> float:
     """RMS norm of the world points: scaling them by it is an exact reparametrisation of the RAC
-    least squares (it only improves the conditioning)."""
-    s = float(np.sqrt(np.mean(np.sum(Xw * Xw, -1))))
-    return s if s > 0 else 1.0
+    least squares (it only improves the conditioning). A pure scale about the world origin, not a
+    centring: the RAC unknowns ``T_x, T_y`` are tied to that origin."""
+    return float(1.0 / similarity_normaliser(Xw, spread="rms", centre=False)[0, 0])
 
 
 def _design(Xw: np.ndarray, mode: str, sx: float | None):

@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._errors import DegenerateGeometryError, InputError, PlanecalError
+from ..geometry.normalise import similarity_normaliser
 from ..geometry.rotation import nearest_rotation
 from ..models.base import CameraModel
 from ..models.convert import refit_camera
@@ -87,18 +88,7 @@ class WideInit:
 # ------------------------------------------------------------------------------ step 1
 def _board_normaliser(obj, mask):
     """Per view a similarity ``T`` (V, 3, 3) with ``T (X, Y, 1)`` centred and of unit RMS radius."""
-    w = mask.astype(np.float64)
-    n = np.maximum(w.sum(1), 1.0)
-    c = (obj[..., :2] * w[..., None]).sum(1) / n[:, None]
-    d = obj[..., :2] - c[:, None]
-    s = np.sqrt(((d * d).sum(-1) * w).sum(1) / n)
-    s = 1.0 / np.maximum(s, 1e-300)
-    T = np.zeros((len(obj), 3, 3))
-    T[:, 0, 0] = s
-    T[:, 1, 1] = s
-    T[:, :2, 2] = -s[:, None] * c
-    T[:, 2, 2] = 1.0
-    return T
+    return similarity_normaliser(obj[..., :2], mask, spread="rms")
 
 
 def _rac_system(obj, img, mask, centre, scale, T):

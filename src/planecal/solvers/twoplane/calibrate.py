@@ -36,6 +36,7 @@ import numpy as np
 from ..._errors import ConvergenceError, DegenerateGeometryError, InputError
 from ..._perf import single_threaded_blas
 from ..._util import check_bool, check_int
+from ...geometry.normalise import apply_similarity, similarity_normaliser
 from ...geometry.pose import Pose
 from ...models.camera import Camera, PosedCamera
 from ...observations import Observations, View
@@ -44,7 +45,6 @@ from .mapping import (
     ORDERS,
     RationalMap,
     ValidRegion,
-    _apply_similarity,
     _dehom_jac,
     _first_order_normalised,
     check_no_pole,
@@ -56,7 +56,6 @@ from .mapping import (
     monomials,
     n_monomials,
     run_sphere_lm,
-    similarity_normaliser,
 )
 from .perspectivity import (
     PARALLEL_TOL,
@@ -296,13 +295,13 @@ def _fit_constrained(u1, X1, u2, X2, p1_from_p2: Pose, order: int, parallel: boo
     c1, c2 = X1.mean(0), X2.mean(0)
     md = np.mean(np.concatenate([np.hypot(*(X1 - c1).T), np.hypot(*(X2 - c2).T)]))
     sc = np.sqrt(2.0) / md
-    T1, T2 = similarity_normaliser(X1, sc), similarity_normaliser(X2, sc)
+    T1, T2 = similarity_normaliser(X1, scale=sc), similarity_normaliser(X2, scale=sc)
     Phi = constraint_matrix(
         p1_from_p2, parallel=parallel, centre_xy=c1, radius=float(np.max(np.hypot(*(X1 - c1).T)))
     )
     N = perspectivity_basis(Phi, T1, T2)  # vec(C_n) = N gamma
-    s1, s2 = _apply_similarity(Ts, u1), _apply_similarity(Ts, u2)
-    d1, d2 = _apply_similarity(T1, X1), _apply_similarity(T2, X2)
+    s1, s2 = apply_similarity(Ts, u1), apply_similarity(Ts, u2)
+    d1, d2 = apply_similarity(T1, X1), apply_similarity(T2, X2)
     # initialisation (spec §3.5): 1st-order A from pi1, C0 from the pi1 images of the pi2 points
     A1 = _first_order_normalised(s1, d1)
     z = np.column_stack([s2, np.ones(len(s2))]) @ A1.T
@@ -332,7 +331,7 @@ def _fit_constrained(u1, X1, u2, X2, p1_from_p2: Pose, order: int, parallel: boo
 def _homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     """Metric 3x3 normalised-DLT homography ``dst ~ H src``."""
     Ts, Td = similarity_normaliser(src), similarity_normaliser(dst)
-    Hn = _first_order_normalised(_apply_similarity(Ts, src), _apply_similarity(Td, dst))
+    Hn = _first_order_normalised(apply_similarity(Ts, src), apply_similarity(Td, dst))
     H = np.linalg.inv(Td) @ Hn @ Ts
     return H / np.linalg.norm(H)
 

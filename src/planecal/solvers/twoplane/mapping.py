@@ -35,6 +35,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from ..._errors import DegenerateGeometryError, FileFormatError, InputError
+from ...geometry.normalise import apply_similarity, similarity_normaliser
 from ...optim.dense import dense_system
 from ...optim.lm import LMOptions, SchurSystem, levenberg_marquardt
 
@@ -103,28 +104,6 @@ def monomials(points: np.ndarray, order: int) -> np.ndarray:
     return np.stack([pu[i] * pv[j] for i, j in exps], -1)
 
 
-def similarity_normaliser(points: np.ndarray, scale: float | None = None) -> np.ndarray:
-    """Hartley similarity ``T`` (3x3): centroid to 0, mean distance sqrt 2 (or the given scale).
-
-    Parameters
-    ----------
-    points
-        (N, 2) points.
-    scale
-        Use this scale factor instead of ``sqrt 2 / mean distance``.
-    """
-    p = np.asarray(points, dtype=np.float64)
-    c = p.mean(0)
-    if scale is None:
-        md = np.mean(np.hypot(p[:, 0] - c[0], p[:, 1] - c[1]))
-        scale = np.sqrt(2.0) / md if md > 0 else 1.0
-    return np.array([[scale, 0.0, -scale * c[0]], [0.0, scale, -scale * c[1]], [0.0, 0.0, 1.0]])
-
-
-def _apply_similarity(T: np.ndarray, p: np.ndarray) -> np.ndarray:
-    return p * T[0, 0] + T[:2, 2]
-
-
 def _monomial_transform(T: np.ndarray, order: int) -> np.ndarray:
     """L (m, m) with ``uhat(T x) = L uhat(x)`` for a similarity ``T`` without rotation."""
     s, a, b = T[0, 0], T[0, 2], T[1, 2]
@@ -171,7 +150,7 @@ class RationalMap:
 
     def source_monomials(self, points) -> np.ndarray:
         """``shat(T_src s)`` of source points ``(..., 2)``: ``(..., m)``."""
-        return monomials(_apply_similarity(self.src_transform, np.asarray(points, dtype=np.float64)), self.order)
+        return monomials(apply_similarity(self.src_transform, np.asarray(points, dtype=np.float64)), self.order)
 
     def homogeneous(self, points) -> np.ndarray:
         """Homogeneous destination points ``coef shat`` ``(..., 3)`` of source points ``(..., 2)``."""
@@ -361,7 +340,7 @@ def linear_rational_fit(src, dst, order: int) -> tuple[RationalMap, np.ndarray]:
     src = np.asarray(src, dtype=np.float64)
     dst = np.asarray(dst, dtype=np.float64)
     Ts, Td = similarity_normaliser(src), similarity_normaliser(dst)
-    D = _dlt_system(_apply_similarity(Ts, src), _apply_similarity(Td, dst), order)
+    D = _dlt_system(apply_similarity(Ts, src), apply_similarity(Td, dst), order)
     _, sv, Vt = np.linalg.svd(D, full_matrices=False)
     m = n_monomials(order)
     An = Vt[-1].reshape(3, m)
@@ -550,7 +529,7 @@ def fit_rational_map(
             hint="use more calibration points or a lower order",
         )
     Ts, Td = similarity_normaliser(src), similarity_normaliser(dst)
-    s, d = _apply_similarity(Ts, src), _apply_similarity(Td, dst)
+    s, d = apply_similarity(Ts, src), apply_similarity(Td, dst)
     try:
         A1 = _first_order_normalised(s, d)
     except DegenerateGeometryError as exc:
