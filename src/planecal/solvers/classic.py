@@ -26,7 +26,6 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .._errors import ConvergenceError
 from .._perf import single_threaded_blas
 from .._util import check_bool, check_int
 from ..geometry.pose import Pose
@@ -34,6 +33,7 @@ from ..geometry.rotation import skew as skew_matrix
 from ..models.base import CameraModel, get_model
 from ..observations import Observations
 from ..optim.lm import LMOptions
+from ._converge import require_converged
 from .bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, camera_block, solve_bundle
 from .mmatrix import estimate_mmatrix, known_plane_points
 from .results import CalibrationResult, result_from_bundle
@@ -96,11 +96,8 @@ def known_plane_bundle(
     )
     sol = solve_bundle(problem, state, options=LMOptions(max_iterations=max_iterations),
                        param_labels=problem.param_labels(["camera"]))
-    if not sol.lm.converged:
-        raise ConvergenceError(
-            f"the known-plane bundle did not converge: {sol.lm.stop_reason}",
-            hint="check the plane transforms and the point correspondences, or raise max_iterations",
-        )
+    require_converged(sol.lm, "the known-plane bundle", max_iterations=max_iterations,
+                      hint="check the plane transforms and the point correspondences")
     return sol
 
 

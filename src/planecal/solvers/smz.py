@@ -38,6 +38,7 @@ from ..models.base import get_model
 from ..models.camera import Camera
 from ..observations import Observations
 from ..optim.lm import LMOptions
+from ._converge import require_converged
 from .bundle import BundleProblem, BundleState, camera_block, solve_bundle
 from .plane_pose import poses_from_homographies, relative_pose_average
 from .single import select_model
@@ -125,8 +126,8 @@ def zhang_camera(
     state = BundleState([cb.apply_ties(p0.copy())], np.eye(3)[None], np.zeros((1, 3)), R0, t0, np.zeros((0, 3)))
     problem = BundleProblem([cb], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj)
     sol = solve_bundle(problem, state, options=LMOptions(max_iterations=max_iterations))
-    if not sol.lm.converged:
-        raise ConvergenceError(f"SMZ single-camera refinement did not converge: {sol.lm.stop_reason}")
+    require_converged(sol.lm, "SMZ single-camera refinement", max_iterations=max_iterations,
+                      hint="check the target size and the detections of this camera")
     st = sol.state
     res = sol.residuals
     rms = float(np.sqrt(np.sum(res * res) / max(problem.n_obs, 1)))
