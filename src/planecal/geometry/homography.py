@@ -11,6 +11,20 @@ Implementation note: the 9x9 normal matrices of the DLT and of the Gauss-Newton 
 have the block structure ``[[S0, 0, -Su], [0, S0, -Sv], [-Su, -Sv, Sq]]`` with weighted
 second moments ``S = sum w p p^T`` of ``p = (X, Y, 1)``; they are built from the six
 products of p instead of from the 2N x 9 design matrix.
+
+Why the refinement has its own Levenberg-Marquardt loop (and not ``optim.lm``): it solves V
+independent 9-parameter problems at once, each step one batched ``(V, 9, 9)`` solve with a
+damping and a stop flag per view, where ``optim.lm.levenberg_marquardt`` solves one problem with
+one scalar damping over a Schur-eliminated system (running it per view would be a Python loop
+over views in the hot path of every calibration). The gauge ``||H||_F = 1`` is held by the
+augmented normal matrix ``J^T J + h h^T`` and a renormalisation, not by a retraction; and
+geometry sits below optim in the layer order. Its damping schedule is Marquardt's (1963):
+``lambda * diag(A)`` on the unscaled normal matrix, divided by 10 on an accepted step and
+multiplied by 10 on a rejected one (``_LAMBDA_*`` below); ``optim.lm`` uses Nielsen's gain-ratio
+update on the Jacobi-scaled system, which needs the predicted reduction of every step. Either
+schedule would serve; Marquardt's is kept here because it converges in a few steps on 9 unknowns
+started at the DLT, and because every solver starts from these homographies, so another
+schedule would move every downstream figure at the level of the stopping tolerance.
 """
 
 from __future__ import annotations
@@ -200,6 +214,15 @@ def _check_counts(mask: np.ndarray) -> None:
         raise InputError(f"homography: views {bad} have fewer than 4 points")
 
 
+# Marquardt's damping schedule of the batched refinement (see the module docstring)
+_LAMBDA_START = 1e-4  # initial damping, relative to diag(J^T J)
+_LAMBDA_FACTOR = 10.0  # divide on an accepted step, multiply on a rejected one
+_LAMBDA_MIN = 1e-12
+_LAMBDA_MAX = 1e10  # a view whose damping exceeds this stops (no step reduces its cost)
+_COST_RTOL = 1e-10  # a view stops when an accepted step reduces its cost by less (relative)
+_COST_FLOOR = 1e-28  # ... or when its normalised cost is below this (exact data)
+
+
 def _refine(prep: _Prepared, Hn: np.ndarray, *, robust: bool, max_iter: int, mask=None):
     """LM on the normalised image residual; returns (Hn, per-view robust sigma or None)."""
     x, y, u, v = prep.x, prep.y, prep.u, prep.v
@@ -229,7 +252,7 @@ def _refine(prep: _Prepared, Hn: np.ndarray, *, robust: bool, max_iter: int, mas
 
     ww = weights(e2)
     c0 = np.sum(ww * e2, axis=1)
-    lam = np.full(V, 1e-4)
+    lam = np.full(V, _LAMBDA_START)
     active = np.ones(V, dtype=bool)
     eye9 = np.eye(9)
     P = [x, y, np.ones_like(x)]
@@ -262,8 +285,8 @@ def _refine(prep: _Prepared, Hn: np.ndarray, *, robust: bool, max_iter: int, mas
         ww = np.where(okn, wc, ww)
         rel = np.abs(c0 - c1) / np.maximum(c0, 1e-300)
         c0 = np.where(ok, c1, c0)
-        lam = np.where(ok, np.maximum(lam / 10.0, 1e-12), lam * 10.0)
-        active &= ~((ok & (rel < 1e-10)) | (c0 < 1e-28) | (lam > 1e10))
+        lam = np.where(ok, np.maximum(lam / _LAMBDA_FACTOR, _LAMBDA_MIN), lam * _LAMBDA_FACTOR)
+        active &= ~((ok & (rel < _COST_RTOL)) | (c0 < _COST_FLOOR) | (lam > _LAMBDA_MAX))
         if not active.any():
             break
     return Hn, sig
