@@ -20,6 +20,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from ..geometry.normalise import apply_similarity, similarity_normaliser
 from .refine import fit_xcorners, x_corner_harmonics, x_corner_ok
 
 __all__ = ["local_homographies", "detect_charuco", "detect_aprilgrid"]
@@ -38,10 +39,9 @@ def local_homographies(board_xy: np.ndarray, uv: np.ndarray, query: np.ndarray, 
     nn = np.argsort(d, axis=1)[:, :k]
     P = board_xy[nn]  # (Q, k, 2)
     U = uv[nn]
-    pm, um = P.mean(1, keepdims=True), U.mean(1, keepdims=True)
-    ps = np.sqrt(2) / np.maximum(np.sqrt(((P - pm) ** 2).sum(-1).mean(1)), 1e-12)[:, None, None]
-    us = np.sqrt(2) / np.maximum(np.sqrt(((U - um) ** 2).sum(-1).mean(1)), 1e-12)[:, None, None]
-    p, u = (P - pm) * ps, (U - um) * us
+    Tp = similarity_normaliser(P, spread="rms", radius=np.sqrt(2.0))  # (Q, 3, 3)
+    Tu = similarity_normaliser(U, spread="rms", radius=np.sqrt(2.0))
+    p, u = apply_similarity(Tp, P), apply_similarity(Tu, U)
     Q = len(query)
     A = np.zeros((Q, 2 * k, 9))
     x, y, uu, vv = p[..., 0], p[..., 1], u[..., 0], u[..., 1]
@@ -50,15 +50,7 @@ def local_homographies(board_xy: np.ndarray, uv: np.ndarray, query: np.ndarray, 
     A[:, 1::2, 3], A[:, 1::2, 4], A[:, 1::2, 5] = x, y, 1
     A[:, 1::2, 6], A[:, 1::2, 7], A[:, 1::2, 8] = -vv * x, -vv * y, -vv
     Hn = np.linalg.svd(A)[2][:, -1].reshape(Q, 3, 3)
-    Tp = np.zeros((Q, 3, 3))
-    Tp[:, 0, 0] = Tp[:, 1, 1] = ps[:, 0, 0]
-    Tp[:, :2, 2] = -pm[:, 0] * ps[:, 0]
-    Tp[:, 2, 2] = 1
-    Tu_inv = np.zeros((Q, 3, 3))
-    Tu_inv[:, 0, 0] = Tu_inv[:, 1, 1] = 1 / us[:, 0, 0]
-    Tu_inv[:, :2, 2] = um[:, 0]
-    Tu_inv[:, 2, 2] = 1
-    return Tu_inv @ Hn @ Tp
+    return np.linalg.inv(Tu) @ Hn @ Tp
 
 
 def apply_each(H: np.ndarray, xy: np.ndarray) -> np.ndarray:
