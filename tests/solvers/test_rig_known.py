@@ -10,9 +10,9 @@ from planecal.models import Camera
 from planecal.observations import Observations, RigObservations, View
 from planecal.sim.rig_scene import pose_errors, random_rig_scene, synthesize
 from planecal.sim.ring import ring_rig
-from planecal.solvers import rig as rig_module
 from planecal.solvers.bundle import BundleState, camera_block
 from planecal.solvers.known_intrinsics import KnownIntrinsics, PriorBundleProblem
+from planecal.solvers.rig import calibrate as rig_module  # the module whose names calibrate_rig calls
 from planecal.solvers.rig import calibrate_rig
 
 from conftest import confirm_equal

@@ -1,0 +1,174 @@
+"""Rig data preparation: observations checked and matched into frames, homographies, the
+camera-frame visibility graph, per-camera options.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..._errors import DegenerateGeometryError, InputError
+from ...geometry.homography import HomographyFit, estimate_homographies
+from ...observations import Observations, RigObservations
+from ..single import check_views
+
+_MODEL_OPTIONS = ("distortion", "model", "skew", "fix_aspect", "fix_principal_point", "fix")
+
+
+class DisconnectedRigError(DegenerateGeometryError):
+    """The camera-frame visibility graph has several components (relative poses undetermined).
+
+    Attributes
+    ----------
+    components
+        Camera names of every connected component.
+    """
+
+    def __init__(self, message: str, components: list[list[str]], hint: str | None = None) -> None:
+        super().__init__(message, hint)
+        self.components = [list(c) for c in components]
+
+
+class UnmatchedFramesError(InputError):
+    """No frame (view name) is shared by two cameras: the views cannot be matched across cameras."""
+
+
+
+
+@dataclass
+class _RigData:
+    names: list[str]
+    frames: list[str]
+    obs: list[Observations]
+    vis: np.ndarray  # (C, F) bool
+    view_of: dict[tuple[int, int], int]  # (camera, frame) -> view index within the camera
+    H: list[np.ndarray]  # per camera (V_c, 3, 3)
+    hfit: list[HomographyFit]
+    board_xy: np.ndarray
+    padded: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  # per camera obj (V,P,3), img (V,P,2), mask (V,P)
+
+    def frame_idx(self, c: int) -> np.ndarray:
+        fi = {n: j for j, n in enumerate(self.frames)}
+        return np.array([fi[n] for n in self.obs[c].names], dtype=np.int64)
+
+
+def _as_rig(observations) -> RigObservations:
+    if isinstance(observations, RigObservations):
+        return observations
+    if isinstance(observations, Mapping):
+        for k, v in observations.items():
+            if not isinstance(v, Observations):
+                raise InputError(f"camera {k!r}: expected Observations, got {type(v).__name__}")
+        return RigObservations(dict(observations))
+    raise InputError(
+        "calibrate_rig expects RigObservations or a dict camera name -> Observations, "
+        f"got {type(observations).__name__}"
+    )
+
+
+def visibility_components(vis: np.ndarray) -> list[np.ndarray]:
+    """Connected components of the camera-frame graph, as arrays of camera indices."""
+    C = vis.shape[0]
+    left = set(range(C))
+    comps = []
+    while left:
+        start = min(left)
+        cams = np.zeros(C, bool)
+        cams[start] = True
+        while True:
+            fr = vis[cams].any(0)
+            new = vis[:, fr].any(1) | cams
+            if (new == cams).all():
+                break
+            cams = new
+        idx = np.flatnonzero(cams)
+        comps.append(idx)
+        left -= set(idx.tolist())
+    return comps
+
+
+def _prepare(rig: RigObservations) -> _RigData:
+    names = list(rig.cameras)
+    # degenerate views (too few points, one row of the board) are left out, not fatal
+    obs = [check_views(rig.cameras[n], where=f"camera {n!r}: ")[0] for n in names]
+    rig = RigObservations(dict(zip(names, obs)))
+    for n, o in zip(names, obs):
+        if len(o) == 0:
+            skipped = f" (target not found in {len(o.skipped)} images)" if o.skipped else ""
+            raise InputError(
+                f"camera {n!r} never sees the board: it has no views{skipped}",
+                hint="check that camera's images (and the target description), or remove the camera",
+            )
+    if all(v.ids is not None for o in obs for v in o.views):
+        rig.board_index()  # the cameras must agree on the board (same id, same coordinates)
+    frames = rig.frames
+    fi = {f: j for j, f in enumerate(frames)}
+    C, F = len(names), len(frames)
+    vis = np.zeros((C, F), dtype=bool)
+    view_of = {}
+    for c, o in enumerate(obs):
+        for k, v in enumerate(o.views):
+            vis[c, fi[v.name]] = True
+            view_of[(c, fi[v.name])] = k
+    if C > 1 and not (vis.sum(0) >= 2).any():
+        listing = "; ".join(f"{n}: {', '.join(o.names[:3])}{', ...' if len(o) > 3 else ''}" for n, o in zip(names, obs))
+        raise UnmatchedFramesError(
+            f"no frame name is shared by two cameras ({listing}): views with the same name are the same "
+            "board pose, so these views cannot be matched across cameras",
+            hint="name each view by its frame id in every camera (e.g. left03.jpg and right03.jpg -> '03')",
+        )
+    comps = visibility_components(vis)
+    if len(comps) > 1:
+        groups = [[names[i] for i in comp] for comp in comps]
+        desc = " | ".join(", ".join(g) for g in groups)
+        raise DisconnectedRigError(
+            f"the rig is disconnected: no board pose links the camera groups [{desc}], so their "
+            "relative poses are undetermined",
+            groups,
+            hint="record board poses seen at the same time by cameras of different groups",
+        )
+    H, fits, pads = [], [], []
+    for o in obs:
+        ob, img, mask, _ = o.padded(with_index=False)
+        fit = estimate_homographies(ob[..., :2], img, mask)
+        H.append(fit.H)
+        fits.append(fit)
+        pads.append((ob, img, mask))
+    board_xy = np.concatenate([v.object_points[:, :2] for o in obs for v in o.views])
+    board_xy = np.unique(np.round(board_xy, 9), axis=0)
+    return _RigData(names, frames, obs, vis, view_of, H, fits, board_xy, pads)
+
+
+
+def _resolve_reference(names: list[str], reference: str | None) -> str:
+    if reference is None:
+        return names[0]
+    if reference not in names:
+        raise InputError(f"reference camera {reference!r} is not in the rig (cameras: {', '.join(names)})")
+    return reference
+
+
+def _per_camera(value, names: list[str], option: str) -> list:
+    """An option given once for all cameras or as a dict camera name -> value."""
+    if isinstance(value, Mapping):
+        unknown = [k for k in value if k not in names]
+        if unknown:
+            raise InputError(
+                f"option {option!r} names unknown camera(s) {', '.join(map(str, unknown))} "
+                f"(cameras: {', '.join(names)})"
+            )
+        default = _DEFAULTS[option]
+        return [value.get(n, default) for n in names]
+    return [value] * len(names)
+
+
+_DEFAULTS = {
+    "distortion": None,
+    "model": None,
+    "skew": True,
+    "fix_aspect": False,
+    "fix_principal_point": False,
+    "fix": (),
+}

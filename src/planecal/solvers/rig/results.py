@@ -1,0 +1,544 @@
+"""The rig result (:class:`RigResult`, file format ``planecal-rig``), pose covariances and the
+assembly of a result from the bundle solution.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..._errors import FileFormatError, InputError
+from ..._util import read_json
+from ...geometry.pose import Pose
+from ...geometry.rotation import left_jacobian_inverse, rotvec_from_R
+from ...models.camera import Camera, PosedCamera
+from ...observations import RIG_FORMAT as RIG_OBSERVATIONS_FORMAT
+from ...observations import VERSION as OBSERVATIONS_VERSION
+from ...observations import Observations, RigObservations
+from ..bundle import BundleSolution
+from ..results import quality_warnings, write_result_json
+from .data import _RigData
+from .initialise import RigInit
+
+RIG_FORMAT = "planecal-rig"
+RIG_VERSION = 1
+
+
+@dataclass
+class RigCamera:
+    """One calibrated camera of a rig.
+
+    Attributes
+    ----------
+    name
+        Camera name.
+    camera
+        Intrinsics (:class:`~planecal.models.Camera`: model, parameters, image size).
+    std
+        Standard deviation of every model parameter by name (0 for fixed parameters).
+    free_names, covariance
+        Estimated parameters and their covariance (sigma0^2 scaled).
+    rms
+        Reprojection RMS of this camera (pixels, ``sqrt(sum |r|^2 / n_points)``).
+    n_points
+        Number of image points of this camera.
+    view_names, per_view_rms
+        Frames seen by this camera and the RMS of each view (pixels).
+    residuals
+        Per view (N_v, 2) residuals ``projected - measured`` (pixels).
+    options
+        The model options used for this camera.
+    """
+
+    name: str
+    camera: Camera
+    std: dict[str, float]
+    free_names: list[str]
+    covariance: np.ndarray
+    rms: float
+    n_points: int
+    view_names: list[str]
+    per_view_rms: np.ndarray
+    residuals: list[np.ndarray] = field(default_factory=list)
+    options: dict = field(default_factory=dict)
+
+    @property
+    def K(self) -> np.ndarray:
+        """3x3 intrinsic matrix."""
+        return self.camera.K
+
+    @property
+    def dist(self) -> np.ndarray:
+        """Distortion coefficients in OpenCV order (see :attr:`~planecal.models.Camera.dist`)."""
+        return self.camera.dist
+
+    @property
+    def params(self) -> dict[str, float]:
+        return dict(zip(self.camera.param_names, self.camera.params.tolist()))
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        return self.camera.image_size
+
+    def to_dict(self) -> dict:
+        return {
+            "camera": self.camera.to_dict(),
+            "K": self.K.tolist(),
+            **({"dist": self.dist.tolist()} if self.camera.has_opencv_dist else {}),
+            "image_size": list(self.camera.image_size),
+            "std": self.std,
+            "free_parameters": self.free_names,
+            "covariance": self.covariance.tolist(),
+            "rms": self.rms,
+            "n_points": self.n_points,
+            "options": self.options,
+            "views": [
+                {"name": n, "rms": float(r), "residuals": np.round(res, 6).tolist()}
+                for n, r, res in zip(self.view_names, self.per_view_rms, self.residuals)
+            ],
+        }
+
+    @classmethod
+    def from_dict(cls, name: str, d: dict) -> RigCamera:
+        cam = Camera.from_dict(d["camera"])
+        free = list(d["free_parameters"])
+        views = d.get("views", [])
+        return cls(
+            name=name,
+            camera=cam,
+            std={k: float(v) for k, v in d["std"].items()},
+            free_names=free,
+            covariance=np.asarray(d["covariance"], dtype=np.float64).reshape(len(free), len(free)),
+            rms=float(d["rms"]),
+            n_points=int(d["n_points"]),
+            view_names=[v["name"] for v in views],
+            per_view_rms=np.array([v["rms"] for v in views], dtype=np.float64),
+            residuals=[np.asarray(v.get("residuals", []), dtype=np.float64).reshape(-1, 2) for v in views],
+            options=d.get("options", {}),
+        )
+
+
+@dataclass
+class RigResult:
+    """Calibration of a camera rig.
+
+    Attributes
+    ----------
+    cameras
+        Camera name -> :class:`RigCamera` (``.K``, ``.dist``, ``.std``, ``.camera``).
+    reference
+        Name of the reference camera; its frame is the rig frame.
+    cam_from_ref
+        Camera name -> :class:`~planecal.geometry.Pose` ``X_cam = R X_ref + t`` (board units).
+    std
+        Camera name -> standard deviations of the extrinsics: ``rotvec_deg`` (3, of the
+        Rodrigues vector of ``cam_from_ref.R``, degrees), ``t`` (3, board units), ``center`` (3,
+        camera centre in the rig frame, board units). Zero for the reference (gauge).
+    extrinsic_cov
+        Camera name -> (6, 6) covariance of ``(rotvec [rad], t)`` of ``cam_from_ref``.
+    frames
+        Frame name -> ``ref_from_board``.
+    frame_std
+        Frame name -> (6,) standard deviations: rotation increment (rad, about the rig axes)
+        and translation (board units).
+    frame_rms
+        Frame name -> reprojection RMS over all cameras that see it (pixels).
+    rms
+        Overall reprojection RMS, ``sqrt(sum |r|^2 / n_points)`` over all cameras (pixels).
+    sigma0, redundancy
+        A-posteriori standard deviation of unit weight (NaN without a refinement; ``null`` in the
+        file) and degrees of freedom.
+    iterations, converged, stop_reason
+        Optimiser record of the joint refinement (0 / True / "not refined" without one).
+    init
+        Initialisation diagnostics (method, complete block, sigma5/sigma4, singular values,
+        IAC test, fallback, how each camera and frame was added).
+    initial
+        The initial (linear) solution: per camera ``params`` and ``cam_from_ref``.
+    outliers
+        ``(camera, frame, point index, residual norm px)`` of points with a residual above
+        3 sigma0 per coordinate (reported, not removed).
+    options
+        The options of the call.
+    method
+        ``"factorization"`` or ``"smz"``.
+    board, board_std
+        Refined board points and their standard deviations (board refinement), else None.
+    warnings
+        Reasons not to trust the numbers although the refinement converged, per camera
+        (:func:`~planecal.solvers.results.quality_warnings`); saved in the file.
+    observations
+        The rig observations the result was computed from, saved in the file so that everything
+        in the result can be recomputed from it (residual vectors at their image positions,
+        coverage, the full joint covariance of :func:`planecal.projection_uncertainty`;
+        docs/report.md). None in files written before they were saved.
+    """
+
+    cameras: dict[str, RigCamera]
+    reference: str
+    cam_from_ref: dict[str, Pose]
+    std: dict[str, dict[str, list[float]]]
+    extrinsic_cov: dict[str, np.ndarray]
+    frames: dict[str, Pose]
+    frame_std: dict[str, np.ndarray]
+    frame_rms: dict[str, float]
+    rms: float
+    sigma0: float
+    redundancy: int
+    iterations: int
+    converged: bool
+    stop_reason: str
+    init: dict = field(default_factory=dict)
+    initial: dict = field(default_factory=dict)
+    outliers: list[tuple[str, str, int, float]] = field(default_factory=list)
+    options: dict = field(default_factory=dict)
+    method: str = "factorization"
+    board: np.ndarray | None = None
+    board_std: np.ndarray | None = None
+    warnings: list[str] = field(default_factory=list)
+    observations: RigObservations | None = None
+
+    # ------------------------------------------------------------------ convenience
+    @property
+    def camera_names(self) -> list[str]:
+        return list(self.cameras)
+
+    @property
+    def frame_names(self) -> list[str]:
+        return list(self.frames)
+
+    @property
+    def fixed_intrinsics(self) -> list[str]:
+        """Cameras whose intrinsics were given (``intrinsics=``) and kept fixed."""
+        return [n for n, k in self.options.get("intrinsics", {}).items() if k.get("fixed")]
+
+    @property
+    def camera_rms(self) -> dict[str, float]:
+        """Per camera reprojection RMS (pixels)."""
+        return {n: c.rms for n, c in self.cameras.items()}
+
+    def relative_pose(self, a: str, b: str) -> Pose:
+        """``a_from_b = cam_from_ref[a] @ cam_from_ref[b]^-1``.
+
+        For a stereo pair ``relative_pose(right, left)`` is OpenCV's ``(R, T)`` of
+        ``cv2.stereoCalibrate`` (``X_right = R X_left + T``).
+        """
+        for n in (a, b):
+            if n not in self.cam_from_ref:
+                raise InputError(f"no camera named {n!r} in the rig (cameras: {', '.join(self.cameras)})")
+        return self.cam_from_ref[a] @ self.cam_from_ref[b].inverse()
+
+    def posed_camera(self, name: str) -> PosedCamera:
+        """The camera with its pose in the rig frame (line-of-sight interface)."""
+        if name not in self.cameras:
+            raise InputError(f"no camera named {name!r} in the rig (cameras: {', '.join(self.cameras)})")
+        return PosedCamera(self.cameras[name].camera, self.cam_from_ref[name])
+
+    def paper_extrinsics(self, name: str) -> dict[str, list[float]]:
+        """Ueshiba's parametrisation (CONVENTIONS §2.1): centre ``t_i`` and ``theta_i`` (deg) of the
+        camera-to-world rotation ``R_i = R_cv^T``, with standard deviations."""
+        p = self.cam_from_ref[name]
+        s = self.std[name]
+        return {
+            "t": p.center.tolist(),
+            "t_std": list(s["center"]),
+            "theta_deg": np.degrees(rotvec_from_R(p.R.T)).tolist(),
+            "theta_std_deg": list(s["rotvec_deg"]),
+        }
+
+    # ------------------------------------------------------------------ file
+    def to_dict(self) -> dict:
+        d = {
+            "format": RIG_FORMAT,
+            "version": RIG_VERSION,
+            "method": self.method,
+            "reference": self.reference,
+            "cameras": {n: c.to_dict() for n, c in self.cameras.items()},
+            "cam_from_ref": {n: p.to_dict() for n, p in self.cam_from_ref.items()},
+            "extrinsics_std": self.std,
+            "extrinsics_cov": {n: np.asarray(c).tolist() for n, c in self.extrinsic_cov.items()},
+            "frames": {
+                n: {"ref_from_board": p.to_dict(), "std": np.asarray(self.frame_std[n]).tolist(),
+                    "rms": float(self.frame_rms[n])}
+                for n, p in self.frames.items()
+            },
+            "rms": self.rms,
+            "sigma0": self.sigma0 if np.isfinite(self.sigma0) else None,  # None: not refined
+            "redundancy": self.redundancy,
+            "iterations": self.iterations,
+            "converged": self.converged,
+            "stop_reason": self.stop_reason,
+            "init": self.init,
+            "initial": self.initial,
+            "outliers": [list(o) for o in self.outliers],
+            "options": self.options,
+            "warnings": list(self.warnings),
+        }
+        if self.board is not None:
+            d["board"] = {"points": self.board.tolist(), "std": self.board_std.tolist()}
+        if self.observations is not None:
+            d["observations"] = self.observations.to_dict()
+        return d
+
+    def save(self, path: str | os.PathLike, *, force: bool = False) -> Path:
+        """Write the result as a ``planecal-rig`` JSON file atomically (refuses to overwrite unless ``force``)."""
+        return write_result_json(path, self.to_dict(), force=force)
+
+    @classmethod
+    def from_dict(cls, d: dict, where: str = "rig result") -> RigResult:
+        """Read a ``planecal-rig`` dictionary (see :meth:`to_dict`)."""
+        if not isinstance(d, dict) or d.get("format") != RIG_FORMAT:
+            got = d.get("format") if isinstance(d, dict) else type(d).__name__
+            raise FileFormatError(f"{where}: format is {got!r}, expected {RIG_FORMAT!r}")
+        if d.get("version") != RIG_VERSION:
+            raise FileFormatError(f"{where}: unsupported {RIG_FORMAT} version {d.get('version')!r}")
+        try:
+            cams = {n: RigCamera.from_dict(n, c) for n, c in d["cameras"].items()}
+            frames = d["frames"]
+            board = d.get("board")
+            return cls(
+                cameras=cams,
+                reference=str(d["reference"]),
+                cam_from_ref={n: Pose.from_dict(p) for n, p in d["cam_from_ref"].items()},
+                std={n: {k: [float(x) for x in v] for k, v in s.items()} for n, s in d["extrinsics_std"].items()},
+                extrinsic_cov={
+                    n: np.asarray(c, dtype=np.float64).reshape(6, 6) for n, c in d["extrinsics_cov"].items()
+                },
+                frames={n: Pose.from_dict(f["ref_from_board"]) for n, f in frames.items()},
+                frame_std={n: np.asarray(f["std"], dtype=np.float64).reshape(6) for n, f in frames.items()},
+                frame_rms={n: float(f["rms"]) for n, f in frames.items()},
+                rms=float(d["rms"]),
+                sigma0=float("nan") if d["sigma0"] is None else float(d["sigma0"]),
+                redundancy=int(d["redundancy"]),
+                iterations=int(d["iterations"]),
+                converged=bool(d["converged"]),
+                stop_reason=str(d["stop_reason"]),
+                init=d.get("init", {}),
+                initial=d.get("initial", {}),
+                outliers=[tuple(o) for o in d.get("outliers", [])],
+                options=d.get("options", {}),
+                method=str(d.get("method", "factorization")),
+                board=None if board is None else np.asarray(board["points"], dtype=np.float64),
+                board_std=None if board is None else np.asarray(board["std"], dtype=np.float64),
+                warnings=[str(w) for w in d.get("warnings", [])],  # absent in older files: none
+                observations=_embedded_rig_observations(d, where),
+            )
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
+            raise FileFormatError(f"{where}: malformed rig result ({type(exc).__name__}: {exc})") from None
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> RigResult:
+        """Read a file written by :meth:`save`."""
+        return cls.from_dict(read_json(path), str(path))
+
+
+def _embedded_rig_observations(d: dict, where: str) -> RigObservations | None:
+    """The rig observations saved in a rig result (field ``observations``, a rig observations
+    document with its own ``format`` and ``version``), or None for files written without them."""
+    block = d.get("observations")
+    if block is None:
+        return None
+    if not isinstance(block, dict) or block.get("format") != RIG_OBSERVATIONS_FORMAT:
+        got = block.get("format") if isinstance(block, dict) else type(block).__name__
+        raise FileFormatError(f"{where}: the saved observations have format {got!r}, expected "
+                              f"{RIG_OBSERVATIONS_FORMAT!r}")
+    if block.get("version") != OBSERVATIONS_VERSION:
+        raise FileFormatError(f"{where}: unsupported version {block.get('version')!r} of the saved observations")
+    cams = block.get("cameras")
+    if not isinstance(cams, dict) or not cams:
+        raise FileFormatError(f"{where}: the saved observations need a non-empty 'cameras' object")
+    return RigObservations({k: Observations.from_dict(v, f"{where}: observations of camera {k!r}")
+                            for k, v in cams.items()})
+
+
+
+@dataclass
+class PoseCovariance:
+    """Covariances of a ``cam_from_ref`` pose in the parametrisations users report.
+
+    Attributes
+    ----------
+    rotvec_t
+        (6, 6) covariance of (Rodrigues vector of R [rad], t [board units]).
+    center
+        (3, 3) covariance of the camera centre ``C = -R^T t`` in the reference frame.
+    """
+
+    rotvec_t: np.ndarray
+    center: np.ndarray
+
+    def std(self) -> dict[str, list[float]]:
+        """``rotvec_deg``, ``t`` and ``center`` standard deviations."""
+        sd = lambda m: np.sqrt(np.maximum(np.diag(m), 0.0))  # noqa: E731
+        return {
+            "rotvec_deg": np.degrees(sd(self.rotvec_t[:3, :3])).tolist(),
+            "t": sd(self.rotvec_t[3:, 3:]).tolist(),
+            "center": sd(self.center).tolist(),
+        }
+
+
+def pose_covariance(pose: Pose, cov_increment: np.ndarray | None) -> PoseCovariance:
+    """Propagate the bundle's pose covariance to the reported parametrisations.
+
+    The bundle updates ``R <- exp([d]_x) R``, ``t <- t + dt``; ``cov_increment`` is the (6, 6)
+    covariance of ``(d, dt)``. Then ``d rotvec = J_l(rotvec)^-1 d`` (left Jacobian) and
+    ``dC = -R^T [t]_x d - R^T dt`` for the centre ``C = -R^T t``. None (a fixed pose) gives zeros.
+    """
+    if cov_increment is None:
+        return PoseCovariance(np.zeros((6, 6)), np.zeros((3, 3)))
+    r = rotvec_from_R(pose.R)
+    J = np.zeros((6, 6))
+    J[:3, :3] = left_jacobian_inverse(r)
+    J[3:, 3:] = np.eye(3)
+    R, t = pose.R, pose.t
+    tx = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0.0]])
+    Jc = np.hstack([-R.T @ tx, -R.T])
+    return PoseCovariance(J @ cov_increment @ J.T, Jc @ cov_increment @ Jc.T)
+
+
+
+def _residual_tables(data, problem, res, names):
+    mask = problem.mask
+    sq = np.sum(res * res, -1) * mask
+    n_v = mask.sum(1)
+    per_view = np.sqrt(sq.sum(1) / np.maximum(n_v, 1))
+    cam_rms, frame_rms = {}, {}
+    for c, n in enumerate(names):
+        m = problem.vc == c
+        cam_rms[n] = float(np.sqrt(sq[m].sum() / max(n_v[m].sum(), 1)))
+    for j, f in enumerate(data.frames):
+        m = problem.vf == j
+        frame_rms[f] = float(np.sqrt(sq[m].sum() / max(n_v[m].sum(), 1)))
+    rms = float(np.sqrt(sq.sum() / max(n_v.sum(), 1)))
+    return sq, n_v, per_view, cam_rms, frame_rms, rms
+
+
+def _rig_cameras(data, problem, params, res, per_view, n_v, cam_rms, names, options, stds=None, covs=None):
+    out = {}
+    for c, n in enumerate(names):
+        cb = problem.cameras[c]
+        lens = cb.model
+        vs = np.flatnonzero(problem.vc == c)
+        std = {k: 0.0 for k in lens.param_names} if stds is None else dict(zip(lens.param_names, stds[c].tolist()))
+        out[n] = RigCamera(
+            name=n,
+            camera=Camera(lens.name, params[c], data.obs[c].image_size),
+            std={k: float(v) for k, v in std.items()},
+            free_names=[lens.param_names[i] for i in cb.free_idx],
+            covariance=np.zeros((cb.n_free, cb.n_free)) if covs is None else covs[c],
+            rms=cam_rms[n],
+            n_points=int(n_v[vs].sum()),
+            view_names=list(data.obs[c].names),
+            per_view_rms=per_view[vs],
+            residuals=[res[v, : n_v[v]] for v in vs],
+            options={k: (options[k][n] if isinstance(options.get(k), dict) else options.get(k))
+                     for k in ("model", "distortion", "skew", "fix_aspect", "fix_principal_point", "fix")},
+        )
+    return out
+
+
+def _rig_warnings(cams: dict[str, RigCamera], data: _RigData) -> list[str]:
+    """:func:`~planecal.solvers.results.quality_warnings` of every camera, named."""
+    return [w for (n, c), o in zip(cams.items(), data.obs)
+            for w in quality_warnings(c.camera, c.std, c.rms, where=f"camera {n!r}: ",
+                                      points=np.concatenate([v.image_points for v in o.views]))]
+
+
+def _init_record(init: RigInit) -> dict:
+    return dict(init.diagnostics)
+
+
+def _result_unrefined(data, problem, state, names, ref_name, init, initial, options, method) -> RigResult:
+    res = problem.residuals(state)
+    sq, n_v, per_view, cam_rms, frame_rms, rms = _residual_tables(data, problem, res, names)
+    cams = _rig_cameras(data, problem, state.params, res, per_view, n_v, cam_rms, names, options)
+    z6 = np.zeros(6)
+    ext_cov, std = {}, {}
+    for n in names:
+        pc = pose_covariance(init.cam_from_ref[n], None)
+        ext_cov[n], std[n] = pc.rotvec_t, pc.std()
+    return RigResult(
+        cameras=cams,
+        reference=ref_name,
+        cam_from_ref=dict(init.cam_from_ref),
+        std=std,
+        extrinsic_cov=ext_cov,
+        frames={f: init.frames[f] for f in data.frames},
+        frame_std={f: z6.copy() for f in data.frames},
+        frame_rms=frame_rms,
+        rms=rms,
+        sigma0=float("nan"),
+        redundancy=int(problem.redundancy),
+        iterations=0,
+        converged=True,
+        stop_reason="not refined (initial solution)",
+        init=_init_record(init),
+        initial=initial,
+        outliers=[],
+        options=options,
+        method=method,
+        warnings=_rig_warnings(cams, data),
+        observations=_observations_of(data),
+    )
+
+
+def _observations_of(data: _RigData) -> RigObservations:
+    """The observations a rig result was computed from (one entry per camera, in camera order)."""
+    return RigObservations({n: data.obs[c] for c, n in enumerate(data.names)})
+
+
+def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, options, method) -> RigResult:
+    st = sol.state
+    problem = sol.problem
+    res = sol.residuals
+    sq, n_v, per_view, cam_rms, frame_rms, rms = _residual_tables(data, problem, res, names)
+    stds = [sol.camera_std(c) for c in range(len(names))]
+    covs = [sol.camera_cov(c) for c in range(len(names))]
+    cams = _rig_cameras(data, problem, st.params, res, per_view, n_v, cam_rms, names, options, stds, covs)
+    cam_from_ref, ext_cov, std = {}, {}, {}
+    for c, n in enumerate(names):
+        pose = Pose(st.R_c[c], st.t_c[c]) if c != names.index(ref_name) else Pose.identity()
+        cam_from_ref[n] = pose
+        pc = pose_covariance(pose, sol.extrinsic_cov(c))
+        ext_cov[n], std[n] = pc.rotvec_t, pc.std()
+    frames = {f: Pose(st.R_f[j], st.t_f[j]) for j, f in enumerate(data.frames)}
+    if sol.cov_frames is not None:
+        fstd = np.sqrt(np.maximum(np.einsum("eii->ei", sol.cov_frames), 0.0))
+    else:
+        fstd = np.zeros((len(data.frames), 6))
+    outliers = []
+    thr = 3.0 * sol.sigma0
+    if thr > 0:
+        big = (np.abs(res).max(-1) > thr) & problem.mask
+        for v, k in zip(*np.nonzero(big)):
+            outliers.append((names[problem.vc[v]], data.frames[problem.vf[v]], int(k), float(np.sqrt(sq[v, k]))))
+    result = RigResult(
+        cameras=cams,
+        reference=ref_name,
+        cam_from_ref=cam_from_ref,
+        std=std,
+        extrinsic_cov=ext_cov,
+        frames=frames,
+        frame_std={f: fstd[j] for j, f in enumerate(data.frames)},
+        frame_rms=frame_rms,
+        rms=rms,
+        sigma0=sol.sigma0,
+        redundancy=int(problem.redundancy),
+        iterations=sol.lm.iterations,
+        converged=sol.lm.converged,
+        stop_reason=sol.lm.stop_reason,
+        init=_init_record(init),
+        initial=initial,
+        outliers=outliers,
+        options=options,
+        method=method,
+        warnings=_rig_warnings(cams, data),
+        observations=_observations_of(data),
+    )
+    if problem.board_free:
+        result.board = st.board.copy()
+        result.board_std = sol.board_std()
+    return result
