@@ -10,10 +10,10 @@ from planecal.models import Camera
 from planecal.observations import Observations, RigObservations, View
 from planecal.sim.rig_scene import pose_errors, random_rig_scene, synthesize
 from planecal.sim.ring import ring_rig
-from planecal.solvers.bundle import BundleState, camera_block
+from planecal.solvers.bundle import BundleProblem, BundleState, camera_block
 from planecal.solvers.known_intrinsics import KnownIntrinsics, PriorBundleProblem
-from planecal.solvers.rig import calibrate as rig_module  # the module whose names calibrate_rig calls
 from planecal.solvers.rig import calibrate_rig
+from planecal.solvers.rig import initialise as rig_module  # the module whose names calibrate_rig calls
 
 from conftest import confirm_equal
 
@@ -134,7 +134,7 @@ def test_prior_gradient_and_normal_matrix_against_central_differences():
         num = (problem.cost(problem.retract(state, d, ne)) - problem.cost(problem.retract(state, -d, ne))) / (2 * h[k])
         confirm_equal(sys.g_r[col], num, atol=1e-6 * max(abs(num), 1.0), rtol=1e-5, what=f"gradient {k}")
     # the prior's own normal-matrix block is (s L)^T (s L), constant
-    plain = rig_module.BundleProblem(blocks, [c for c, _, _ in views], [j for _, j, _ in views], img,
+    plain = BundleProblem(blocks, [c for c, _, _ in views], [j for _, j, _ in views], img,
                                      np.ones((len(views), P), bool), obj, camera_free=np.array([False, True]))
     diff = sys.H_rr - plain.linearize(state).H_rr
     ix = cols[np.searchsorted(blocks[0].free_idx, pos)]

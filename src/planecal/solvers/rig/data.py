@@ -172,3 +172,32 @@ _DEFAULTS = {
     "fix_principal_point": False,
     "fix": (),
 }
+
+
+def bundle_views(data: _RigData):
+    """Every view of the rig as the bundle's arrays, cameras in order, then their views.
+
+    Returns
+    -------
+    vc, vf
+        (V,) camera and frame index of each view.
+    img, mask, obj
+        (V, P, 2) image points [px], (V, P) bool, (V, P, 3) board points, padded to the largest view.
+    """
+    vc_list, vf_list, views = [], [], []
+    for c in range(len(data.names)):
+        fidx = data.frame_idx(c)
+        for k, v in enumerate(data.obs[c].views):
+            vc_list.append(c)
+            vf_list.append(int(fidx[k]))
+            views.append(v)
+    V = len(views)
+    P = max(len(v) for v in views)
+    obj = np.zeros((V, P, 3))
+    img = np.zeros((V, P, 2))
+    mask = np.zeros((V, P), dtype=bool)
+    for i, v in enumerate(views):
+        obj[i, : len(v)] = v.object_points
+        img[i, : len(v)] = v.image_points
+        mask[i, : len(v)] = True
+    return np.array(vc_list, dtype=np.int64), np.array(vf_list, dtype=np.int64), img, mask, obj

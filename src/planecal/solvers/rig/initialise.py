@@ -14,6 +14,7 @@ import numpy as np
 from ..._errors import DegenerateGeometryError, InputError, PlanecalError
 from ...geometry.pose import Pose
 from ...geometry.rotation import nearest_rotation
+from ...models.base import get_model
 from ...models.camera import Camera
 from ..factorization import FactorizationResult, _rq_camera, factorize_homographies, image_normalizer
 from ..known_intrinsics import KnownIntrinsics
@@ -21,9 +22,9 @@ from ..multistart import plausible
 from ..plane_pose import poses_from_homographies, relative_pose_average
 from ..pose_graph import average_rig_poses, pnp_poses
 from ..single import calibrate
-from ..smz import average_poses
+from ..smz import average_poses, smz_initialize
 from ..zhang_iac import zhang_intrinsics
-from .data import _as_rig, _per_camera, _prepare, _resolve_reference, _RigData
+from .data import _MODEL_OPTIONS, _as_rig, _per_camera, _prepare, _resolve_reference, _RigData
 
 
 @dataclass
@@ -469,3 +470,95 @@ def _finish_init(data, ref, Ks, cams, frames, diag, fact=None) -> RigInit:
     for j, n in enumerate(data.frames):
         f_out[n] = ref_from_b @ frames[j]
     return RigInit(K_out, p_out, c_out, f_out, diag, fact)
+
+
+def initial_solution(data: _RigData, ref: int, method: str, opts: dict, models: list, known: dict,
+                     max_iterations: int, refine_mu: bool) -> tuple[RigInit, dict[str, np.ndarray]]:
+    """The start of the joint bundle (step 3 of :mod:`planecal.solvers.rig`), screened and constrained.
+
+    The per-camera start for wide-angle models and known intrinsics, else the ``method``'s; a
+    start that gives a camera no plausible intrinsics is replaced by the per-camera start; then
+    the model constraints (skew, principal point, aspect) are set on the initial values.
+
+    Returns
+    -------
+    init, init_params
+        ``init.params`` is ``init_params``: camera name -> initial parameter vector.
+    """
+    names = data.names
+    ref_name = names[ref]
+    if known or any(get_model(m).family == "wide" for m, _ in models):  # no homographies for a fisheye
+        init, init_params = _initialize_per_camera(data, ref_name, opts, models, max_iterations, known)
+    elif method == "factorization":
+        init = _initialize_factorization(data, ref, opts["skew"], refine_mu)
+        init_params = _params_of_K(init, names, models)
+    else:
+        init, init_params = _initialize_smz(data, ref_name, opts, max_iterations)
+    if not known:
+        init, init_params = _screen_start(data, ref_name, method, opts, models, max_iterations, init, init_params)
+    _constrain_start(data, method, opts, known, init_params)
+    init.params = init_params
+    return init, init_params
+
+
+def _params_of_K(init: RigInit, names: list[str], models: list) -> dict[str, np.ndarray]:
+    """Each camera's model parameters at its linear ``K`` (distortion neutral)."""
+    init_params = {}
+    for c, n in enumerate(names):
+        lens = get_model(models[c][0])
+        K = init.K[n]
+        p = lens.default_params(K[0, 0], K[1, 1], K[0, 2], K[1, 2])
+        p[4] = K[0, 1]
+        init_params[n] = p
+    return init_params
+
+
+def _initialize_smz(data: _RigData, ref_name: str, opts: dict, max_iterations: int):
+    """The SMZ baseline start (:func:`~planecal.solvers.smz.smz_initialize`)."""
+    names = data.names
+    cam_opts = {
+        n: {k: opts[k][c] for k in _MODEL_OPTIONS} for c, n in enumerate(names)
+    }
+    smz = smz_initialize({n: data.obs[c] for c, n in enumerate(names)}, ref_name,
+                         camera_options=cam_opts, max_iterations=max_iterations)
+    init = RigInit(
+        K={n: smz.calibrations[n].K for n in names},
+        params={},
+        cam_from_ref=dict(smz.cam_from_ref),
+        frames={f: smz.frames[f] for f in data.frames},
+        diagnostics={"method": "smz", "tree": [list(e) for e in smz.tree],
+                     "per_camera_rms": {n: smz.calibrations[n].rms for n in names}},
+        smz=smz,
+    )
+    return init, {n: smz.calibrations[n].camera.params.copy() for n in names}
+
+
+def _screen_start(data, ref_name, method, opts, models, max_iterations, init, init_params):
+    """Replace a start with a camera of no plausible intrinsics by the per-camera start."""
+    bad = _implausible_cameras(init_params, data)
+    if bad:  # never start the bundle from a camera that is none (issue 10: fx = 0, singular equations)
+        reason = f"the {method} start gave camera(s) {'; '.join(bad)} no plausible intrinsics"
+        try:
+            init, init_params = _initialize_per_camera(data, ref_name, opts, models, max_iterations, reason=reason)
+        except PlanecalError as exc:
+            focal_ok = all(np.all(np.isfinite(init_params[n][:4])) and init_params[n][0] > 0 and init_params[n][1] > 0
+                           for n in data.names)
+            if not focal_ok:  # no camera to start from: say which and why the fallback failed too
+                raise type(exc)(f"{reason}, and the per-camera start failed: {exc.message}", exc.hint) from None
+            init.diagnostics["implausible_start"] = f"{reason}; kept (the per-camera start failed: {exc.message})"
+    return init, init_params
+
+
+def _constrain_start(data: _RigData, method: str, opts: dict, known: dict, init_params: dict) -> None:
+    """The model constraints on the initial values (in place; a known camera keeps its own)."""
+    for c, n in enumerate(data.names):
+        if n in known:
+            continue
+        p = init_params[n]
+        W, Hh = data.obs[c].image_size
+        if not opts["skew"][c]:
+            p[4] = 0.0
+        if opts["fix_principal_point"][c] and method == "factorization":
+            p[2], p[3] = (W - 1) / 2.0, (Hh - 1) / 2.0
+        if opts["fix_aspect"][c] and method == "factorization" and p[0] != p[1]:
+            p[1] = p[0]

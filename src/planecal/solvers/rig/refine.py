@@ -1,5 +1,6 @@
-"""The joint bundle of a rig: bundle blocks of known intrinsics, the problem with priors, the
-convergence check.
+"""The joint bundle of a rig (step 4 of :mod:`planecal.solvers.rig`): the camera blocks, the start
+state, stage 1 (the bundle), stage 2 (known intrinsics refined under their priors), stage 3 (the
+board points as weighted unknowns), the convergence check.
 """
 
 from __future__ import annotations
@@ -7,8 +8,109 @@ from __future__ import annotations
 import numpy as np
 
 from ..._errors import ConvergenceError
-from ..bundle import BundleProblem, BundleSolution, CameraBlock
-from ..known_intrinsics import KnownIntrinsics, PriorBundleProblem
+from ...models.base import get_model
+from ...optim.lm import LMOptions
+from ..bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, solve_bundle
+from ..known_intrinsics import KnownIntrinsics, PriorBundleProblem, rescale_sigma0
+from ..smz import camera_block
+from .data import _RigData
+from .initialise import RigInit
+
+
+def camera_blocks(names: list[str], models: list, opts: dict, known: dict, init_params: dict,
+                  mode: str) -> list[CameraBlock]:
+    """Each camera's bundle block: its model options; a known camera fixed (stage 2 frees it)."""
+    blocks = []
+    for c, n in enumerate(names):
+        lens = get_model(models[c][0])
+        if n in known:  # fixed; refined (stage 2) only with refine_intrinsics
+            blocks.append(camera_block(lens, init_params[n], (), skew=False, fix_aspect=False,
+                                       fix_principal_point=False, free_intrinsics=False))
+            continue
+        blocks.append(camera_block(lens, init_params[n], models[c][1], skew=opts["skew"][c],
+                                   fix_aspect=opts["fix_aspect"][c], fix_principal_point=opts["fix_principal_point"][c],
+                                   fix=opts["fix"][c], free_intrinsics=mode == "full"))
+    return blocks
+
+
+def initial_state(data: _RigData, init: RigInit, blocks: list[CameraBlock]) -> BundleState:
+    """The bundle's start: the initial parameters (model ties applied), camera and board poses."""
+    names = data.names
+    R_c = np.stack([init.cam_from_ref[n].R for n in names])
+    t_c = np.stack([init.cam_from_ref[n].t for n in names])
+    R_f = np.stack([init.frames[f].R for f in data.frames])
+    t_f = np.stack([init.frames[f].t for f in data.frames])
+    params0 = [blocks[c].apply_ties(init.params[n].copy()) for c, n in enumerate(names)]
+    return BundleState(params0, R_c, t_c, R_f, t_f, np.zeros((0, 3)))
+
+
+def solve_rig_bundle(problem: BundleProblem, state: BundleState, names: list[str],
+                     max_iterations: int) -> BundleSolution:
+    """Stage 1: the joint bundle, required to converge."""
+    labels = problem.param_labels(names)
+    sol = solve_bundle(problem, state, options=LMOptions(max_iterations=max_iterations), param_labels=labels)
+    _require_converged(sol)
+    return sol
+
+
+def refine_known_intrinsics(sol: BundleSolution, blocks: list[CameraBlock], known: dict[str, KnownIntrinsics],
+                            names: list[str], options: dict, image_sigma: float | None, max_iterations: int,
+                            **kw) -> tuple[BundleSolution, dict, float]:
+    """Stage 2: the known intrinsics free (under their covariance priors), from the stage-1 solution.
+
+    Replaces the known cameras' entries of ``blocks`` and records in ``options`` what was refined
+    and with which prior. ``kw``: the problem's ``camera_free`` and ``loss``.
+
+    Returns
+    -------
+    sol, priors, prior_sigma
+        The solution; camera index -> prior ``(positions, mean, L)``; the priors' image sigma [px].
+    """
+    priors: dict = {}
+    prior_sigma = max(sol.sigma0 if image_sigma is None else image_sigma, 1e-6)
+    for n, k in known.items():
+        c = names.index(n)
+        blocks[c], prior = _known_block(k, sol.state.params[c])
+        if prior is not None:
+            priors[c] = prior
+        options["intrinsics"][n].update(
+            refined=[blocks[c].model.param_names[i] for i in blocks[c].free_idx],
+            prior=[] if prior is None else [blocks[c].model.param_names[i] for i in prior[0]])
+    options["intrinsics_prior_sigma"] = prior_sigma if priors else None
+    p = sol.problem
+    problem = _bundle_problem(blocks, p.vc, p.vf, p.img, p.mask, p.obj, priors, prior_sigma, frames_free=True, **kw)
+    sol = rescale_sigma0(solve_bundle(problem, sol.state, options=LMOptions(max_iterations=max_iterations),
+                                      param_labels=problem.param_labels(names)))
+    _require_converged(sol)
+    return sol, priors, prior_sigma
+
+
+def refine_rig_board(sol: BundleSolution, board_index: tuple[np.ndarray, list[np.ndarray]],
+                     blocks: list[CameraBlock], priors: dict, prior_sigma: float, names: list[str],
+                     refine_board: float, board_sigma_z: float | None, image_sigma: float | None,
+                     max_iterations: int, **kw) -> tuple[BundleSolution, dict]:
+    """Stage 3 (rigorous mode): the board points as weighted unknowns, from the previous solution.
+
+    ``board_index``: :meth:`RigObservations.board_index` (views in the order of the bundle: cameras,
+    then their views). ``kw``: the problem's ``camera_free`` and ``loss``. Returns the solution and
+    the record of the a-priori sigmas (``options["rigorous"]``).
+    """
+    board, index = board_index
+    p = sol.problem
+    pidx = np.full(p.mask.shape, -1, dtype=np.int64)
+    for i, ix in enumerate(index):
+        pidx[i, : len(ix)] = ix
+    sz = refine_board if board_sigma_z is None else board_sigma_z
+    isig = max(sol.sigma0 if image_sigma is None else image_sigma, 1e-6)
+    problem2 = _bundle_problem(blocks, p.vc, p.vf, p.img, p.mask, p.obj, priors, prior_sigma,
+                               board_sigma=np.array([refine_board, refine_board, sz]),
+                               image_sigma=isig, point_index=pidx, board=board, **kw)
+    st = sol.state
+    st = BundleState(st.params, st.R_c, st.t_c, st.R_f, st.t_f, board.copy())
+    sol = rescale_sigma0(solve_bundle(problem2, st, options=LMOptions(max_iterations=max_iterations),
+                                      param_labels=problem2.param_labels(names)))
+    _require_converged(sol)
+    return sol, {"board_sigma": [refine_board, refine_board, sz], "image_sigma": isig}
 
 
 def _known_block(known: KnownIntrinsics, p0: np.ndarray):
