@@ -46,7 +46,7 @@ from ._errors import FileFormatError, InputError
 from ._util import as_points, as_real_array, check_finite, read_json, write_json
 from .geometry.pose import Pose
 
-__all__ = ["View", "Observations", "RigObservations", "index_board", "load_observations"]
+__all__ = ["View", "Observations", "RigObservations", "index_board", "load_observations", "pad_views"]
 
 FORMAT = "planecal-observations"
 RIG_FORMAT = "planecal-rig-observations"
@@ -304,21 +304,7 @@ class Observations:
             ``point_index`` indexes :meth:`board_index`'s board (-1 on padding); None unless
             ``with_index``.
         """
-        V = len(self.views)
-        P = max((len(v) for v in self.views), default=0)
-        obj = np.zeros((V, P, 3))
-        img = np.zeros((V, P, 2))
-        mask = np.zeros((V, P), dtype=bool)
-        idx = np.full((V, P), -1, dtype=np.int64) if with_index else None
-        index = self.board_index()[1] if with_index else None
-        for i, v in enumerate(self.views):
-            n = len(v)
-            obj[i, :n] = v.object_points
-            img[i, :n] = v.image_points
-            mask[i, :n] = True
-            if with_index:
-                idx[i, :n] = index[i]
-        return obj, img, mask, idx
+        return pad_views(self.views, self.board_index()[1] if with_index else None)
 
     # ------------------------------------------------------------------ files
     def to_dict(self, *, header: bool = True) -> dict:
@@ -503,6 +489,37 @@ def check_inside_image(views: Sequence[View], image_size: tuple[int, int]) -> No
             f"{image_size[0]} x {image_size[1]} image ({n_out} of its {len(v)} points do)",
             hint="check image_size (width, height in pixels) and that the image points are pixels",
         )
+
+
+def pad_views(views: Sequence[View], index: Sequence[np.ndarray] | None = None):
+    """Views padded to a common point count (the arrays of a bundle problem).
+
+    Parameters
+    ----------
+    views
+        The views, in the order of the rows.
+    index
+        Per view the index of each point in a board (:func:`index_board`), or None.
+
+    Returns
+    -------
+    obj (V, P, 3), img (V, P, 2), mask (V, P) bool, point_index (V, P) int
+        ``point_index`` is ``index`` padded with -1; None without ``index``.
+    """
+    V = len(views)
+    P = max((len(v) for v in views), default=0)
+    obj = np.zeros((V, P, 3))
+    img = np.zeros((V, P, 2))
+    mask = np.zeros((V, P), dtype=bool)
+    idx = None if index is None else np.full((V, P), -1, dtype=np.int64)
+    for i, v in enumerate(views):
+        n = len(v)
+        obj[i, :n] = v.object_points
+        img[i, :n] = v.image_points
+        mask[i, :n] = True
+        if idx is not None:
+            idx[i, :n] = index[i]
+    return obj, img, mask, idx
 
 
 def index_board(views: Sequence[View], labels: Sequence[str]) -> tuple[np.ndarray, list[np.ndarray]]:

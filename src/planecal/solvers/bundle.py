@@ -23,6 +23,7 @@ is linear in the number of frames.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -34,7 +35,8 @@ from ..models.base import CameraModel
 from ..optim.lm import LMOptions, LMResult, SchurSystem, levenberg_marquardt, schur_covariance
 from ..optim.loss import Loss
 
-__all__ = ["CameraBlock", "BundleState", "BundleProblem", "BundleSolution", "solve_bundle", "camera_block"]
+__all__ = ["CameraBlock", "BundleState", "BundleProblem", "BundleSolution", "solve_bundle", "camera_block",
+           "refine_board_points"]
 
 #: Views per work chunk of the linearisation: small enough for the temporaries to stay in
 #: cache, large enough to amortise the Python overhead (measured best at 64-128).
@@ -614,6 +616,58 @@ class BundleSolution:
             return None
         bo = self.problem.board_off
         return np.sqrt(np.maximum(np.diag(self.cov_r)[bo:], 0.0)).reshape(-1, 3)
+
+
+def refine_board_points(
+    make_problem: Callable[..., BundleProblem],
+    sol: BundleSolution,
+    board: np.ndarray,
+    point_index: np.ndarray,
+    *,
+    sigma: float,
+    sigma_z: float | None,
+    image_sigma: float | None,
+    max_iterations: int,
+    names: Sequence[str],
+) -> tuple[BundleSolution, dict]:
+    """The rigorous bundle (``refine_board``): the board points as weighted unknowns, from ``sol``.
+
+    The board points are unknowns with a-priori standard deviations ``(sigma, sigma, sigma_z)``
+    [board units] about ``board``, weighted against the image residuals of standard deviation
+    ``image_sigma`` [px]; the start is ``sol``'s state with the board at ``board``.
+
+    Parameters
+    ----------
+    make_problem
+        ``make_problem(**board_kw)``: the problem of ``sol`` with the board arguments of
+        :class:`BundleProblem` added (``point_index``, ``board``, ``board_sigma``, ``image_sigma``).
+    sol
+        The solution with the board fixed.
+    board, point_index
+        (M, 3) board points and (V, P) index of each observed point in them (-1 on padding), as
+        :meth:`~planecal.observations.Observations.padded` gives them.
+    sigma, sigma_z
+        A-priori sigma of the board points in the board's plane and across it (default ``sigma``).
+    image_sigma
+        Image sigma [px] (default: ``sol.sigma0``; at least 1e-6).
+    max_iterations, names
+        Iteration limit; camera names for the parameter labels.
+
+    Returns
+    -------
+    sol, record
+        The solution (its convergence is the caller's to check) and ``{"board_sigma": [sx, sy,
+        sz], "image_sigma": s}``.
+    """
+    sz = sigma if sigma_z is None else sigma_z
+    isig = max(sol.sigma0 if image_sigma is None else image_sigma, 1e-6)
+    problem = make_problem(point_index=point_index, board=board, board_sigma=np.array([sigma, sigma, sz]),
+                           image_sigma=isig)
+    st = sol.state
+    st = BundleState(st.params, st.R_c, st.t_c, st.R_f, st.t_f, board.copy())
+    out = solve_bundle(problem, st, options=LMOptions(max_iterations=max_iterations),
+                       param_labels=problem.param_labels(list(names)))
+    return out, {"board_sigma": [sigma, sigma, sz], "image_sigma": isig}
 
 
 def solve_bundle(

@@ -23,10 +23,18 @@ from ..geometry.pose import Pose
 from ..models.base import get_model, model_for_terms
 from ..models.camera import Camera
 from ..models.convert import express_in
-from ..observations import Observations
+from ..observations import Observations, pad_views
 from ..optim.lm import LMOptions
 from ..optim.loss import make_loss
-from .bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, camera_block, solve_bundle
+from .bundle import (
+    BundleProblem,
+    BundleSolution,
+    BundleState,
+    CameraBlock,
+    camera_block,
+    refine_board_points,
+    solve_bundle,
+)
 from .model_choice import choose_distortion, choose_model
 from .multistart import Start, best_start, closed_form_starts, focal_by_search
 from .observability import board_fraction, check_strict, findings
@@ -603,33 +611,17 @@ def calibrate(
         init_rec["mirrored_poses_fixed"] = flips[id(sol)]
     rigorous = None
     if refine_board is not None:
-        sz = refine_board if board_sigma_z is None else board_sigma_z
-        isig = sol.sigma0 if image_sigma is None else image_sigma
-        isig = max(isig, 1e-6)
         board, index = obs.board_index()
-        pidx = np.full(mask.shape, -1, dtype=np.int64)
-        for i, ix in enumerate(index):
-            pidx[i, : len(ix)] = ix
-        cb2 = CameraBlock(lens, sol.state.params[0], free, ties)
-        problem2 = BundleProblem(
-            [cb2],
-            np.zeros(V, dtype=np.int64),
-            np.arange(V),
-            img,
-            mask,
-            obj,
-            point_index=pidx,
-            board=board,
-            board_sigma=np.array([refine_board, refine_board, sz]),
-            image_sigma=isig,
-            loss=lossf,
-        )
-        st = sol.state
-        st = BundleState(st.params, st.R_c, st.t_c, st.R_f, st.t_f, board.copy())
-        sol = solve_bundle(problem2, st, options=LMOptions(max_iterations=max_iterations),
-                           param_labels=problem2.param_labels(["camera"]))
+        p_fixed = sol.state.params[0]
+
+        def with_board(**board_kw) -> BundleProblem:
+            return BundleProblem([CameraBlock(lens, p_fixed, free, ties)], np.zeros(V, dtype=np.int64), np.arange(V),
+                                 img, mask, obj, loss=lossf, **board_kw)
+
+        sol, rigorous = refine_board_points(with_board, sol, board, pad_views(obs.views, index)[3], sigma=refine_board,
+                                            sigma_z=board_sigma_z, image_sigma=image_sigma,
+                                            max_iterations=max_iterations, names=["camera"])
         _require_converged(sol, max_iterations)
-        rigorous = {"board_sigma": [refine_board, refine_board, sz], "image_sigma": isig}
     return _make_result(obs, sol, init_rec, rigorous, dict(
         model=model_name,
         distortion=list(dist_terms),

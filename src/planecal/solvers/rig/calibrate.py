@@ -140,12 +140,11 @@ def calibrate_rig(
     initial = _initial_record(init, names)
 
     blocks = camera_blocks(names, models, opts, known, init_params, mode)
-    vc, vf, img, mask, obj = bundle_views(data)
+    vc, vf, img, mask, obj, board = bundle_views(data, with_board=refine_board is not None)
     camera_free = np.ones(len(names), dtype=bool)
     camera_free[ref] = False
     if mode == "none":
         camera_free[:] = False
-    board_index = rig.board_index() if refine_board is not None else None
     state0 = initial_state(data, init, blocks)
     problem = BundleProblem(blocks, vc, vf, img, mask, obj, camera_free=camera_free,
                             frames_free=mode != "none", loss=lossf)
@@ -161,7 +160,7 @@ def calibrate_rig(
         sol, priors, prior_sigma = refine_known_intrinsics(sol, blocks, known, names, options, image_sigma,
                                                            max_iterations, camera_free=camera_free, loss=lossf)
     if refine_board is not None:  # stage 3: the board points as weighted unknowns
-        sol, options["rigorous"] = refine_rig_board(sol, board_index, blocks, priors, prior_sigma, names, refine_board,
+        sol, options["rigorous"] = refine_rig_board(sol, board, blocks, priors, prior_sigma, names, refine_board,
                                                     board_sigma_z, image_sigma, max_iterations,
                                                     camera_free=camera_free, loss=lossf)
     return _make_result(data, sol, names, ref_name, init, initial, options, method)

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..._errors import DegenerateGeometryError, InputError
 from ...geometry.homography import HomographyFit, estimate_homographies
-from ...observations import Observations, RigObservations
+from ...observations import Observations, RigObservations, pad_views
 from ..single import check_views
 
 _MODEL_OPTIONS = ("distortion", "model", "skew", "fix_aspect", "fix_principal_point", "fix")
@@ -174,7 +174,7 @@ _DEFAULTS = {
 }
 
 
-def bundle_views(data: _RigData):
+def bundle_views(data: _RigData, *, with_board: bool = False):
     """Every view of the rig as the bundle's arrays, cameras in order, then their views.
 
     Returns
@@ -183,6 +183,9 @@ def bundle_views(data: _RigData):
         (V,) camera and frame index of each view.
     img, mask, obj
         (V, P, 2) image points [px], (V, P) bool, (V, P, 3) board points, padded to the largest view.
+    board
+        None, or with ``with_board`` the tuple (board (M, 3), point_index (V, P)) of the rigorous
+        bundle (:meth:`RigObservations.board_index` of the views used).
     """
     vc_list, vf_list, views = [], [], []
     for c in range(len(data.names)):
@@ -191,13 +194,7 @@ def bundle_views(data: _RigData):
             vc_list.append(c)
             vf_list.append(int(fidx[k]))
             views.append(v)
-    V = len(views)
-    P = max(len(v) for v in views)
-    obj = np.zeros((V, P, 3))
-    img = np.zeros((V, P, 2))
-    mask = np.zeros((V, P), dtype=bool)
-    for i, v in enumerate(views):
-        obj[i, : len(v)] = v.object_points
-        img[i, : len(v)] = v.image_points
-        mask[i, : len(v)] = True
-    return np.array(vc_list, dtype=np.int64), np.array(vf_list, dtype=np.int64), img, mask, obj
+    board, index = RigObservations(dict(zip(data.names, data.obs))).board_index() if with_board else (None, None)
+    obj, img, mask, pidx = pad_views(views, index)
+    vc, vf = np.array(vc_list, dtype=np.int64), np.array(vf_list, dtype=np.int64)
+    return vc, vf, img, mask, obj, None if board is None else (board, pidx)

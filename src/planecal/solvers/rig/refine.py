@@ -10,7 +10,7 @@ import numpy as np
 from ..._errors import ConvergenceError
 from ...models.base import get_model
 from ...optim.lm import LMOptions
-from ..bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, solve_bundle
+from ..bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, refine_board_points, solve_bundle
 from ..known_intrinsics import KnownIntrinsics, PriorBundleProblem, rescale_sigma0
 from ..smz import camera_block
 from .data import _RigData
@@ -85,32 +85,27 @@ def refine_known_intrinsics(sol: BundleSolution, blocks: list[CameraBlock], know
     return sol, priors, prior_sigma
 
 
-def refine_rig_board(sol: BundleSolution, board_index: tuple[np.ndarray, list[np.ndarray]],
-                     blocks: list[CameraBlock], priors: dict, prior_sigma: float, names: list[str],
-                     refine_board: float, board_sigma_z: float | None, image_sigma: float | None,
-                     max_iterations: int, **kw) -> tuple[BundleSolution, dict]:
-    """Stage 3 (rigorous mode): the board points as weighted unknowns, from the previous solution.
+def refine_rig_board(sol: BundleSolution, board: tuple[np.ndarray, np.ndarray], blocks: list[CameraBlock],
+                     priors: dict, prior_sigma: float, names: list[str], refine_board: float,
+                     board_sigma_z: float | None, image_sigma: float | None, max_iterations: int,
+                     **kw) -> tuple[BundleSolution, dict]:
+    """Stage 3 (rigorous mode): the board points as weighted unknowns, from the previous solution
+    (:func:`~planecal.solvers.bundle.refine_board_points`).
 
-    ``board_index``: :meth:`RigObservations.board_index` (views in the order of the bundle: cameras,
-    then their views). ``kw``: the problem's ``camera_free`` and ``loss``. Returns the solution and
-    the record of the a-priori sigmas (``options["rigorous"]``).
+    ``board``: (board points, point index) of :func:`~.data.bundle_views`. ``kw``: the problem's
+    ``camera_free`` and ``loss``. Returns the solution and the record of the a-priori sigmas
+    (``options["rigorous"]``).
     """
-    board, index = board_index
     p = sol.problem
-    pidx = np.full(p.mask.shape, -1, dtype=np.int64)
-    for i, ix in enumerate(index):
-        pidx[i, : len(ix)] = ix
-    sz = refine_board if board_sigma_z is None else board_sigma_z
-    isig = max(sol.sigma0 if image_sigma is None else image_sigma, 1e-6)
-    problem2 = _bundle_problem(blocks, p.vc, p.vf, p.img, p.mask, p.obj, priors, prior_sigma,
-                               board_sigma=np.array([refine_board, refine_board, sz]),
-                               image_sigma=isig, point_index=pidx, board=board, **kw)
-    st = sol.state
-    st = BundleState(st.params, st.R_c, st.t_c, st.R_f, st.t_f, board.copy())
-    sol = rescale_sigma0(solve_bundle(problem2, st, options=LMOptions(max_iterations=max_iterations),
-                                      param_labels=problem2.param_labels(names)))
+
+    def with_board(**board_kw) -> BundleProblem:
+        return _bundle_problem(blocks, p.vc, p.vf, p.img, p.mask, p.obj, priors, prior_sigma, **board_kw, **kw)
+
+    sol, record = refine_board_points(with_board, sol, *board, sigma=refine_board, sigma_z=board_sigma_z,
+                                      image_sigma=image_sigma, max_iterations=max_iterations, names=names)
+    sol = rescale_sigma0(sol)
     _require_converged(sol)
-    return sol, {"board_sigma": [refine_board, refine_board, sz], "image_sigma": isig}
+    return sol, record
 
 
 def _known_block(known: KnownIntrinsics, p0: np.ndarray):
