@@ -425,38 +425,22 @@ def calibrate(
     """
     if not isinstance(observations, Observations):
         raise InputError(f"expected Observations, got {type(observations).__name__}")
+    args = dict(distortion=distortion, model=model, skew=skew, fix_aspect=fix_aspect,
+                fix_principal_point=fix_principal_point, fix=fix, init=init, initial_camera=initial_camera,
+                start=start, refine_board=refine_board, board_sigma_z=board_sigma_z, image_sigma=image_sigma,
+                loss=loss, loss_scale=loss_scale, max_iterations=max_iterations, min_views=min_views)
     strict = check_bool(strict, "strict")
     k_out = check_reject_outliers(reject_outliers)
     if k_out is not None or strict:
-        kw = dict(distortion=distortion, model=model, skew=skew, fix_aspect=fix_aspect,
-                  fix_principal_point=fix_principal_point, fix=fix, init=init, initial_camera=initial_camera,
-                  start=start, refine_board=refine_board, board_sigma_z=board_sigma_z, image_sigma=image_sigma,
-                  loss=loss, loss_scale=loss_scale, max_iterations=max_iterations, min_views=min_views)
-
-        def once(o):
-            return calibrate(o, **kw)
-
-        result = once(observations) if k_out is None else reject_outliers_loop(once, observations, k_out)
-        if strict:
-            check_strict(findings(result.camera, result.std, result.covariance, result.free_names,
-                                  board_fraction=board_fraction(result.observations)), True)
-        result.options = dict(result.options) | {"strict": strict}
-        return result
+        return _strict_or_without_outliers(observations, args, k_out, strict)
     if isinstance(distortion, str) and distortion.strip().lower() == "auto":
         if model == "auto":
             raise InputError("distortion='auto' and model='auto' cannot go together",
                              hint="choose the model first (model='auto'), then its terms with distortion='auto'")
-        return choose_distortion(calibrate, observations, dict(
-            model=model, skew=skew, fix_aspect=fix_aspect, fix_principal_point=fix_principal_point,
-            fix=fix, init=init, initial_camera=initial_camera, start=start, refine_board=refine_board,
-            board_sigma_z=board_sigma_z, image_sigma=image_sigma, loss=loss, loss_scale=loss_scale,
-            max_iterations=max_iterations, min_views=min_views, strict=strict, reject_outliers=reject_outliers))
+        return choose_distortion(calibrate, observations, _without(args, "distortion") | dict(
+            strict=strict, reject_outliers=reject_outliers))
     if model == "auto":
-        return choose_model(calibrate, observations, dict(
-            distortion=distortion, skew=skew, fix_aspect=fix_aspect, fix_principal_point=fix_principal_point,
-            fix=fix, init=init, initial_camera=initial_camera, start=start, refine_board=refine_board,
-            board_sigma_z=board_sigma_z, image_sigma=image_sigma, loss=loss, loss_scale=loss_scale,
-            max_iterations=max_iterations, min_views=min_views))
+        return choose_model(calibrate, observations, _without(args, "model"))
     skew = check_bool(skew, "skew")
     fix_aspect = check_bool(fix_aspect, "fix_aspect")
     fix_principal_point = check_bool(fix_principal_point, "fix_principal_point")
@@ -469,14 +453,7 @@ def calibrate(
     fix = check_fix(lens.param_names, dist_terms, fix, skew=skew, fix_aspect=fix_aspect,
                     fix_principal_point=fix_principal_point)
     start = lens.check_ranges(dict(start or {}), "start: ")
-    obs, dropped = check_views(observations)
-    if len(obs) < min_views:
-        left_out = f" ({len(dropped)} left out: " + "; ".join(f"{n}: {r}" for n, r in dropped.items()) + ")" \
-            if dropped else ""
-        raise InputError(
-            f"calibration needs at least {min_views} views of the target, got {len(obs)}{left_out}",
-            hint="add images showing the target in different orientations",
-        )
+    obs, dropped = _usable_views(observations, min_views)
     lossf = make_loss(loss, loss_scale)
     names = obs.names
     W, Hh = obs.image_size
@@ -488,48 +465,23 @@ def calibrate(
     # a few robust LM iterations suffice for initial values (the bundle does the rest)
     hfit = None if wide else estimate_homographies(obj[..., :2], img, mask, max_iter=3)
     H = None if wide else hfit.H
-
     if not wide:  # (the wide-angle initialisation refuses its own degenerate view sets)
-        check_distinct_poses(H, obj, mask, hfit.rms, names, min_views)
-    # critical-motion test (independent of the initialisation method)
-    if not fix_principal_point and not wide:
-        L = principal_lines(H)
-        fs = foreshortening(H, obj, mask)
-        L = np.where((fs >= FRONTO_PARALLEL_THRESHOLD)[:, None], L, np.nan)
-        principal_point_from_lines(L, names)
+        _check_view_geometry(H, hfit, obj, mask, names, min_views, fix_principal_point)
 
     init_rec: dict = {"method": init}
     if dropped:
         init_rec["skipped_views"] = dict(dropped)
-    if wide:  # terms not estimated keep their neutral value (0; EUCM's beta 1) unless started
-        held = {n: lens.neutral_values.get(n, 0.0) for n in lens.distortion_names if n not in dist_terms}
-        p0, R0, t0 = initialize_wide_camera(lens, obj, img, mask, obs.image_size, centre if fix_principal_point
-                                            else None, initial_camera, held | start, init_rec)
-        starts = [Start(init_rec["method"], p0, R0, t0, {})]
+    if wide:
+        starts = _wide_start(lens, obj, img, mask, obs.image_size, centre, dist_terms, fix_aspect,
+                             fix_principal_point, initial_camera, start, init_rec)
     else:
         starts = _starts(init, lens, H, obj, mask, names, obs.image_size, centre, skew, fix_aspect,
                          fix_principal_point, initial_camera, start, fix, init_rec)
-    if wide:
-        if fix_aspect and initial_camera is None and p0[0] != p0[1]:
-            p0[1] = p0[0]
-        for n, v in start.items():
-            p0[lens.index(n)] = v
 
     cb = camera_block(lens, starts[0].p0, dist_terms, skew=skew, fix_aspect=fix_aspect,
                       fix_principal_point=fix_principal_point, fix=fix)
-    free, ties = cb.free, cb.ties
     V = len(obs)
     problem = BundleProblem([cb], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj, loss=lossf)
-    opts = LMOptions(max_iterations=max_iterations)
-    labels = problem.param_labels(["camera"])
-    fs_all = None if wide else foreshortening(H, obj, mask)  # (the fronto-parallel diagnosis needs homographies)
-
-    def state_of(x):
-        if isinstance(x, BundleSolution):
-            return x.state
-        return BundleState([cb.apply_ties(x.p0.copy())], np.eye(3)[None], np.zeros((1, 3)), x.R0.copy(),
-                           x.t0.copy(), np.zeros((0, 3)))
-
     # the staged fallback of a start whose full bundle fails: first the focal lengths, the first
     # distortion term and the poses (principal point and the other terms held), then everything
     problem0 = None
@@ -537,6 +489,117 @@ def calibrate(
         cb0 = camera_block(lens, starts[0].p0, dist_terms[:1], skew=False, fix_aspect=fix_aspect,
                            fix_principal_point=True, fix=[n for n in fix if n == dist_terms[0]])
         problem0 = BundleProblem([cb0], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj, loss=lossf)
+    fs_all = None if wide else foreshortening(H, obj, mask)  # (the fronto-parallel diagnosis needs homographies)
+
+    sol, won, rows, mirrored = _solve_from_starts(problem, problem0, cb, starts, lens, H, obs.image_size, centre,
+                                                  names, obj, mask, fs_all, max_iterations,
+                                                  grid=not wide and initial_camera is None)
+    _check_focal_determined(sol, fs_all, names)
+    init_rec.update(won.rec)
+    init_rec["params"] = won.p0.tolist()
+    if len(starts) > 1 or not wide:
+        init_rec["start"] = won.label
+        init_rec["starts"] = rows
+    if mirrored:
+        init_rec["mirrored_poses_fixed"] = mirrored
+    rigorous = None
+    if refine_board is not None:
+        sol, rigorous = _refine_board(obs, sol, cb, img, mask, obj, lossf, refine_board, board_sigma_z, image_sigma,
+                                      max_iterations)
+    return _make_result(obs, sol, init_rec, rigorous, dict(
+        model=model_name,
+        distortion=list(dist_terms),
+        skew=skew,
+        fix_aspect=fix_aspect,
+        fix_principal_point=fix_principal_point,
+        fix=list(fix),
+        init=init,
+        refine_board=refine_board,
+        board_sigma_z=board_sigma_z,
+        loss=loss,
+        loss_scale=loss_scale,
+    ), hfit)
+
+
+def _without(args: dict, *keys: str) -> dict:
+    return {k: v for k, v in args.items() if k not in keys}
+
+
+def _strict_or_without_outliers(observations: Observations, args: dict, k_out: float | None,
+                                strict: bool) -> CalibrationResult:
+    """:func:`calibrate` with outlier rejection (``k_out``) and/or the ``strict`` check of the result."""
+    def once(o):
+        return calibrate(o, **args)
+
+    result = once(observations) if k_out is None else reject_outliers_loop(once, observations, k_out)
+    if strict:
+        check_strict(findings(result.camera, result.std, result.covariance, result.free_names,
+                              board_fraction=board_fraction(result.observations)), True)
+    result.options = dict(result.options) | {"strict": strict}
+    return result
+
+
+def _usable_views(observations: Observations, min_views: int) -> tuple[Observations, dict[str, str]]:
+    """The views :func:`check_views` keeps, at least ``min_views`` of them."""
+    obs, dropped = check_views(observations)
+    if len(obs) < min_views:
+        left_out = f" ({len(dropped)} left out: " + "; ".join(f"{n}: {r}" for n, r in dropped.items()) + ")" \
+            if dropped else ""
+        raise InputError(
+            f"calibration needs at least {min_views} views of the target, got {len(obs)}{left_out}",
+            hint="add images showing the target in different orientations",
+        )
+    return obs, dropped
+
+
+def _check_view_geometry(H, hfit, obj, mask, names, min_views: int, fix_principal_point: bool) -> None:
+    """Distinct board poses, and (principal point free) the critical-motion test of the principal lines."""
+    check_distinct_poses(H, obj, mask, hfit.rms, names, min_views)
+    # critical-motion test (independent of the initialisation method)
+    if not fix_principal_point:
+        L = principal_lines(H)
+        fs = foreshortening(H, obj, mask)
+        L = np.where((fs >= FRONTO_PARALLEL_THRESHOLD)[:, None], L, np.nan)
+        principal_point_from_lines(L, names)
+
+
+def _wide_start(lens, obj, img, mask, image_size, centre, dist_terms, fix_aspect, fix_principal_point,
+                initial_camera, start, init_rec) -> list[Start]:
+    """The one start of a wide-angle model (its own initialisation, docs/methods/wide_angle.md)."""
+    # terms not estimated keep their neutral value (0; EUCM's beta 1) unless started
+    held = {n: lens.neutral_values.get(n, 0.0) for n in lens.distortion_names if n not in dist_terms}
+    p0, R0, t0 = initialize_wide_camera(lens, obj, img, mask, image_size, centre if fix_principal_point
+                                        else None, initial_camera, held | start, init_rec)
+    starts = [Start(init_rec["method"], p0, R0, t0, {})]
+    if fix_aspect and initial_camera is None and p0[0] != p0[1]:
+        p0[1] = p0[0]
+    for n, v in start.items():
+        p0[lens.index(n)] = v
+    return starts
+
+
+def _solve_from_starts(problem, problem0, cb, starts, lens, H, image_size, centre, names, obj, mask, fs_all,
+                       max_iterations: int, *, grid: bool):
+    """The best bundle solution over the starts (:func:`~planecal.solvers.multistart.best_start`).
+
+    Each start is solved with the staged fallback (``problem0``) and mirrored poses unstuck; when
+    none converges and ``grid``, a grid of focal lengths at the image centre is tried; when that
+    fails too, the first start's error is raised as one bundle reports it.
+
+    Returns
+    -------
+    sol, won, rows, mirrored
+        The solution, its start, the table of starts, the names of the views whose mirrored pose
+        was fixed.
+    """
+    opts = LMOptions(max_iterations=max_iterations)
+    labels = problem.param_labels(["camera"])
+
+    def state_of(x):
+        if isinstance(x, BundleSolution):
+            return x.state
+        return BundleState([cb.apply_ties(x.p0.copy())], np.eye(3)[None], np.zeros((1, 3)), x.R0.copy(),
+                           x.t0.copy(), np.zeros((0, 3)))
 
     def solve(x, iterations):
         opts_x = LMOptions(max_iterations=iterations or max_iterations)
@@ -573,15 +636,15 @@ def calibrate(
         flips[id(sol)] = fixed_views
         return sol
 
-    sol, won, rows = best_start(starts, solve, finish, lambda x: problem.cost(x.state), obs.image_size)
-    if sol is None and not wide and initial_camera is None:
+    sol, won, rows = best_start(starts, solve, finish, lambda x: problem.cost(x.state), image_size)
+    if sol is None and grid:
         # no closed-form start converged (weak data, strong distortion): focal lengths from 0.4 to
         # 2.5 image widths at the image centre, each with the staged fallback
-        grid = [Start(f"focal length {f:.0f} px (grid), principal point at the image centre", p,
-                      *poses_from_homographies(lens.K_from_params(p), H), {"f": f})
-                for f in float(max(obs.image_size)) * np.geomspace(0.4, 2.5, 6)
-                for p in [lens.default_params(f, f, centre[0], centre[1])]]
-        sol, won_g, rows_g = best_start(grid, solve, finish, lambda x: problem.cost(x.state), obs.image_size)
+        grid_starts = [Start(f"focal length {f:.0f} px (grid), principal point at the image centre", p,
+                             *poses_from_homographies(lens.K_from_params(p), H), {"f": f})
+                       for f in float(max(image_size)) * np.geomspace(0.4, 2.5, 6)
+                       for p in [lens.default_params(f, f, centre[0], centre[1])]]
+        sol, won_g, rows_g = best_start(grid_starts, solve, finish, lambda x: problem.cost(x.state), image_size)
         rows = rows + rows_g
         if sol is not None:
             won = won_g
@@ -594,47 +657,36 @@ def calibrate(
         sol = finish(sol)
         _require_converged(sol, max_iterations)
         won = starts[0]
-    # a bundle that converged although every view is nearly fronto-parallel: the focal length is
-    # then only determined by the noise (e.g. fx = 13600 +- 6500 px for a true 800)
+    return sol, won, rows, flips.get(id(sol))
+
+
+def _check_focal_determined(sol: BundleSolution, fs_all, names) -> None:
+    """Refuse a bundle that converged although every view is nearly fronto-parallel: the focal
+    length is then only determined by the noise (e.g. fx = 13600 +- 6500 px for a true 800)."""
     f_std = sol.camera_std(0)[0] / abs(sol.state.params[0][0])
     if not f_std <= FRONTO_PARALLEL_MAX_F_STD:
         err = _fronto_parallel_error(fs_all, names, f"the focal length is not determined (fx = "
                                      f"{sol.state.params[0][0]:.4g} px, {100 * f_std:.0f} % standard deviation)")
         if err is not None:
             raise err
-    init_rec.update(won.rec)
-    init_rec["params"] = won.p0.tolist()
-    if len(starts) > 1 or not wide:
-        init_rec["start"] = won.label
-        init_rec["starts"] = rows
-    if flips.get(id(sol)):
-        init_rec["mirrored_poses_fixed"] = flips[id(sol)]
-    rigorous = None
-    if refine_board is not None:
-        board, index = obs.board_index()
-        p_fixed = sol.state.params[0]
 
-        def with_board(**board_kw) -> BundleProblem:
-            return BundleProblem([CameraBlock(lens, p_fixed, free, ties)], np.zeros(V, dtype=np.int64), np.arange(V),
-                                 img, mask, obj, loss=lossf, **board_kw)
 
-        sol, rigorous = refine_board_points(with_board, sol, board, pad_views(obs.views, index)[3], sigma=refine_board,
-                                            sigma_z=board_sigma_z, image_sigma=image_sigma,
-                                            max_iterations=max_iterations, names=["camera"])
-        _require_converged(sol, max_iterations)
-    return _make_result(obs, sol, init_rec, rigorous, dict(
-        model=model_name,
-        distortion=list(dist_terms),
-        skew=skew,
-        fix_aspect=fix_aspect,
-        fix_principal_point=fix_principal_point,
-        fix=list(fix),
-        init=init,
-        refine_board=refine_board,
-        board_sigma_z=board_sigma_z,
-        loss=loss,
-        loss_scale=loss_scale,
-    ), hfit)
+def _refine_board(obs: Observations, sol: BundleSolution, cb: CameraBlock, img, mask, obj, lossf, refine_board: float,
+                  board_sigma_z: float | None, image_sigma: float | None, max_iterations: int):
+    """The rigorous bundle (:func:`~planecal.solvers.bundle.refine_board_points`) from the solution ``sol``."""
+    board, index = obs.board_index()
+    p_fixed = sol.state.params[0]
+    V = len(obs)
+
+    def with_board(**board_kw) -> BundleProblem:
+        return BundleProblem([CameraBlock(cb.model, p_fixed, cb.free, cb.ties)], np.zeros(V, dtype=np.int64),
+                             np.arange(V), img, mask, obj, loss=lossf, **board_kw)
+
+    sol, rigorous = refine_board_points(with_board, sol, board, pad_views(obs.views, index)[3], sigma=refine_board,
+                                        sigma_z=board_sigma_z, image_sigma=image_sigma,
+                                        max_iterations=max_iterations, names=["camera"])
+    _require_converged(sol, max_iterations)
+    return sol, rigorous
 
 
 #: Parameters a ``start`` value turns into a start of its own (the poses follow from them).
