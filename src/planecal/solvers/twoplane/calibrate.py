@@ -401,17 +401,77 @@ def calibrate_twoplane(
     ConvergenceError
         A Levenberg-Marquardt estimation did not converge (unless ``accept_unconverged``).
     """
+    perspectivity, accept_unconverged = _check_arguments(order, perspectivity, parallel, max_iterations,
+                                                         accept_unconverged)
+    v1, v2 = select_planes(observations, planes)
+    u1, X1 = _plane_data(v1, order, perspectivity)
+    u2, X2 = _plane_data(v2, order, perspectivity)
+    p1_from_p2 = v1.world_from_board.inverse() @ v2.world_from_board
+    is_par = _check_plane_pair(v1, v2, p1_from_p2, u1, X1, u2, X2, parallel, order, perspectivity)
+    if perspectivity:
+        m = _fit_with_perspectivity(v1, v2, u1, X1, u2, X2, p1_from_p2, order, is_par, max_iterations)
+    else:
+        m = _fit_free(v1, v2, u1, X1, u2, X2, p1_from_p2, order, is_par, max_iterations)
+    _check_centre_off_planes(m.centre1, p1_from_p2, X1, v1, v2)
+    if m.unconverged and not accept_unconverged:
+        raise ConvergenceError(
+            f"the two-plane calibration did not converge: the Levenberg-Marquardt estimation of "
+            f"{', '.join(m.unconverged)} stopped without converging (iterations: "
+            + ", ".join(f"{k} {v}" for k, v in m.iters.items()) + f"; max_iterations={max_iterations})",
+            hint="raise max_iterations, or check the plane transforms and the point correspondences",
+        )
+    camera = TwoPlaneCamera(
+        image_size=observations.image_size,
+        order=order,
+        perspectivity=perspectivity,
+        parallel=is_par,
+        world_from_plane1=v1.world_from_board,
+        plane1_from_plane2=p1_from_p2,
+        A=m.A,
+        B=m.B,
+        Bbar=m.Bbar,
+        centre_plane1=m.centre1,
+        region=m.region,
+        projection_region=m.proj_region,
+        Abar=m.Abar,
+        C=m.C,
+        planes=(v1.name, v2.name),
+        margin=margin,
+        observations=Observations(observations.image_size, [v1, v2], observations.target, observations.units),
+    )
+    physical = _physical_parameters(m.A, m.centre1, v1) if order == 1 and perspectivity else None
+    bp = (_stats(m.A(u1) - X1), _stats(m.B(u2) - X2))
+    pr = (_stats(m.proj_res[0]), _stats(m.proj_res[1]))
+    return TwoPlaneResult(
+        camera=camera,
+        planes=(v1.name, v2.name),
+        backprojection_rms_mm=(bp[0][0], bp[1][0]),
+        backprojection_max_mm=(bp[0][1], bp[1][1]),
+        projection_rms_px=(pr[0][0], pr[1][0]),
+        projection_max_px=(pr[0][1], pr[1][1]),
+        constraints=m.cons,
+        centre=camera.centre,
+        centre_method=m.method,
+        physical=physical,
+        iterations=m.iters,
+        converged=not m.unconverged,
+    )
+
+
+def _check_arguments(order, perspectivity, parallel, max_iterations, accept_unconverged) -> tuple[bool, bool]:
+    """The scalar arguments of :func:`calibrate_twoplane` checked; ``perspectivity``, ``accept_unconverged``."""
     if order not in ORDERS:
         raise InputError(f"order must be 1, 2 or 3, got {order!r}", hint="the paper uses 1 (TP1) and 2 (TP2)")
     perspectivity = check_bool(perspectivity, "perspectivity")
     if parallel is not None and not isinstance(parallel, bool | np.bool_):
         raise InputError(f"parallel must be True, False or None, got {parallel!r}")
     check_int(max_iterations, "max_iterations", minimum=1)
-    accept_unconverged = check_bool(accept_unconverged, "accept_unconverged")
-    v1, v2 = select_planes(observations, planes)
-    u1, X1 = _plane_data(v1, order, perspectivity)
-    u2, X2 = _plane_data(v2, order, perspectivity)
-    p1_from_p2 = v1.world_from_board.inverse() @ v2.world_from_board
+    return perspectivity, check_bool(accept_unconverged, "accept_unconverged")
+
+
+def _check_plane_pair(v1: View, v2: View, p1_from_p2: Pose, u1, X1, u2, X2, parallel: bool | None, order: int,
+                      perspectivity: bool) -> bool:
+    """Whether the two planes are parallel, checked against ``parallel``; distinct planes; enough points."""
     Rb, tb = p1_from_p2.R, p1_from_p2.t
     is_par = planes_parallel(p1_from_p2)
     angle = np.degrees(np.arccos(np.clip(abs(Rb[2, 2]), -1.0, 1.0)))
@@ -442,56 +502,91 @@ def calibrate_twoplane(
                 f"with the perspectivity ({3 * m - 1} + 3 unknowns: needs at least {need})",
                 hint="use more calibration points or a lower order",
             )
+    return is_par
+
+
+@dataclass
+class _Mappings:
+    """The fitted mappings of :func:`calibrate_twoplane`, their regions, centre and diagnostics."""
+
+    A: RationalMap
+    B: RationalMap
+    Abar: RationalMap | None
+    Bbar: RationalMap
+    C: np.ndarray | None
+    region: ValidRegion
+    proj_region: ValidRegion
+    centre1: np.ndarray
+    method: str
+    cons: PerspectivityCheck
+    proj_res: tuple[np.ndarray, np.ndarray]
+    iters: dict[str, int]
+    unconverged: list[str]
+
+
+def _fit_with_perspectivity(v1, v2, u1, X1, u2, X2, p1_from_p2, order, is_par, max_iterations) -> _Mappings:
+    """A and C = B A^-1 under the perspectivity constraints, the centre by Lemma 3, one projection Bbar."""
     iters: dict[str, int] = {}
     unconverged: list[str] = []
     ordname = _ORD[order]
-    if perspectivity:
-        fit = _fit_constrained(u1, X1, u2, X2, p1_from_p2, order, is_par, max_iterations)
-        iters["A,C"] = fit.iterations
-        if not fit.converged:
-            unconverged.append("A,C")
-        A, B, C = fit.A, fit.B, fit.C
-        region = ValidRegion.hull(np.vstack([u1, u2]))
-        check_no_pole(A, region, f"the {ordname}-order back-projection to plane {v1.name!r}")
-        check_no_pole(B, region, f"the {ordname}-order back-projection to plane {v2.name!r}")
-        centre1, method = perspective_centre(C, p1_from_p2, region_xy=X1)
-        cons = constraint_residuals(
-            C, p1_from_p2, parallel=is_par, scale=float(np.max(np.abs(X1))), T1=fit.T1, T2=fit.T2
-        )
-        xc = np.column_stack([X1, np.ones(len(X1))]) @ C.T
-        X1in2 = xc[:, :2] / xc[:, 2:]
-        bsrc = np.vstack([X2, X1in2])
-        bfit = fit_rational_map(bsrc, np.vstack([u2, u1]), order, max_iterations=max_iterations,
-                                what=f"the projection from plane {v2.name!r}")
-        Bbar, Abar = bfit.mapping, None
-        iters["Bbar"] = bfit.iterations
-        if not bfit.converged:
-            unconverged.append("Bbar")
-        proj_region = ValidRegion.hull(bsrc)
-        check_no_pole(Bbar, proj_region, f"the {ordname}-order projection from plane {v2.name!r}")
-        proj_res = (Bbar(X1in2) - u1, Bbar(X2) - u2)
-    else:
-        fits = {}
-        for key, src, dst, pl in (("A", u1, X1, v1), ("B", u2, X2, v2), ("Abar", X1, u1, v1), ("Bbar", X2, u2, v2)):
-            kind = "back-projection to" if key in ("A", "B") else "projection from"
-            what = f"the {ordname}-order {kind} plane {pl.name!r}"
-            f = fit_rational_map(src, dst, order, max_iterations=max_iterations, what=what)
-            check_no_pole(f.mapping, ValidRegion.hull(src), what)
-            fits[key] = f
-            iters[key] = f.iterations
-            if not f.converged:
-                unconverged.append(key)
-        A, B, Abar, Bbar, C = fits["A"].mapping, fits["B"].mapping, fits["Abar"].mapping, fits["Bbar"].mapping, None
-        region = ValidRegion.hull(u1, u2)
-        proj_region = ValidRegion.hull(X2)
-        grid = region.grid(30)
-        P1 = np.column_stack([A(grid), np.zeros(len(grid))])
-        P2 = p1_from_p2.apply(np.column_stack([B(grid), np.zeros(len(grid))]))
-        centre1, method = ls_centre(P1, P2 - P1), "rays"
-        Cest = _homography(A(grid), B(grid))
-        cons = constraint_residuals(Cest, p1_from_p2, parallel=is_par, scale=float(np.max(np.abs(X1))))
-        proj_res = (fits["Abar"].residuals, fits["Bbar"].residuals)
-    # the centre must lie on neither plane
+    fit = _fit_constrained(u1, X1, u2, X2, p1_from_p2, order, is_par, max_iterations)
+    iters["A,C"] = fit.iterations
+    if not fit.converged:
+        unconverged.append("A,C")
+    A, B, C = fit.A, fit.B, fit.C
+    region = ValidRegion.hull(np.vstack([u1, u2]))
+    check_no_pole(A, region, f"the {ordname}-order back-projection to plane {v1.name!r}")
+    check_no_pole(B, region, f"the {ordname}-order back-projection to plane {v2.name!r}")
+    centre1, method = perspective_centre(C, p1_from_p2, region_xy=X1)
+    cons = constraint_residuals(
+        C, p1_from_p2, parallel=is_par, scale=float(np.max(np.abs(X1))), T1=fit.T1, T2=fit.T2
+    )
+    xc = np.column_stack([X1, np.ones(len(X1))]) @ C.T
+    X1in2 = xc[:, :2] / xc[:, 2:]
+    bsrc = np.vstack([X2, X1in2])
+    bfit = fit_rational_map(bsrc, np.vstack([u2, u1]), order, max_iterations=max_iterations,
+                            what=f"the projection from plane {v2.name!r}")
+    Bbar = bfit.mapping
+    iters["Bbar"] = bfit.iterations
+    if not bfit.converged:
+        unconverged.append("Bbar")
+    proj_region = ValidRegion.hull(bsrc)
+    check_no_pole(Bbar, proj_region, f"the {ordname}-order projection from plane {v2.name!r}")
+    proj_res = (Bbar(X1in2) - u1, Bbar(X2) - u2)
+    return _Mappings(A, B, None, Bbar, C, region, proj_region, centre1, method, cons, proj_res, iters, unconverged)
+
+
+def _fit_free(v1, v2, u1, X1, u2, X2, p1_from_p2, order, is_par, max_iterations) -> _Mappings:
+    """The four mappings A, B, Abar, Bbar fitted independently, the centre from the rays."""
+    iters: dict[str, int] = {}
+    unconverged: list[str] = []
+    ordname = _ORD[order]
+    fits = {}
+    for key, src, dst, pl in (("A", u1, X1, v1), ("B", u2, X2, v2), ("Abar", X1, u1, v1), ("Bbar", X2, u2, v2)):
+        kind = "back-projection to" if key in ("A", "B") else "projection from"
+        what = f"the {ordname}-order {kind} plane {pl.name!r}"
+        f = fit_rational_map(src, dst, order, max_iterations=max_iterations, what=what)
+        check_no_pole(f.mapping, ValidRegion.hull(src), what)
+        fits[key] = f
+        iters[key] = f.iterations
+        if not f.converged:
+            unconverged.append(key)
+    A, B, Abar, Bbar = fits["A"].mapping, fits["B"].mapping, fits["Abar"].mapping, fits["Bbar"].mapping
+    region = ValidRegion.hull(u1, u2)
+    proj_region = ValidRegion.hull(X2)
+    grid = region.grid(30)
+    P1 = np.column_stack([A(grid), np.zeros(len(grid))])
+    P2 = p1_from_p2.apply(np.column_stack([B(grid), np.zeros(len(grid))]))
+    centre1, method = ls_centre(P1, P2 - P1), "rays"
+    Cest = _homography(A(grid), B(grid))
+    cons = constraint_residuals(Cest, p1_from_p2, parallel=is_par, scale=float(np.max(np.abs(X1))))
+    proj_res = (fits["Abar"].residuals, fits["Bbar"].residuals)
+    return _Mappings(A, B, Abar, Bbar, None, region, proj_region, centre1, method, cons, proj_res, iters, unconverged)
+
+
+def _check_centre_off_planes(centre1: np.ndarray, p1_from_p2: Pose, X1: np.ndarray, v1: View, v2: View) -> None:
+    """The perspective centre must lie on neither calibration plane."""
+    Rb, tb = p1_from_p2.R, p1_from_p2.t
     d1 = abs(centre1[2])
     d2 = abs(Rb[:, 2] @ (centre1 - tb))
     depth = np.linalg.norm(centre1 - np.append(X1.mean(0), 0.0))
@@ -500,51 +595,11 @@ def calibrate_twoplane(
             f"the perspective centre lies on calibration plane {v1.name if d1 <= d2 else v2.name!r}",
             hint="use calibration planes that do not pass through the camera",
         )
-    if unconverged and not accept_unconverged:
-        raise ConvergenceError(
-            f"the two-plane calibration did not converge: the Levenberg-Marquardt estimation of "
-            f"{', '.join(unconverged)} stopped without converging (iterations: "
-            + ", ".join(f"{k} {v}" for k, v in iters.items()) + f"; max_iterations={max_iterations})",
-            hint="raise max_iterations, or check the plane transforms and the point correspondences",
-        )
-    camera = TwoPlaneCamera(
-        image_size=observations.image_size,
-        order=order,
-        perspectivity=perspectivity,
-        parallel=is_par,
-        world_from_plane1=v1.world_from_board,
-        plane1_from_plane2=p1_from_p2,
-        A=A,
-        B=B,
-        Bbar=Bbar,
-        centre_plane1=centre1,
-        region=region,
-        projection_region=proj_region,
-        Abar=Abar,
-        C=C,
-        planes=(v1.name, v2.name),
-        margin=margin,
-        observations=Observations(observations.image_size, [v1, v2], observations.target, observations.units),
-    )
-    physical = None
-    if order == 1 and perspectivity:
-        cm: CameraMatrix = camera_matrix_lemma4(A.expanded(), centre1)
-        p1_from_world = v1.world_from_board.inverse()
-        cam_from_world = cm.cam_from_plane1 @ p1_from_world
-        physical = PhysicalParameters(cm.K, cam_from_world, cm.P @ p1_from_world.matrix(), cm.P)
-    bp = (_stats(A(u1) - X1), _stats(B(u2) - X2))
-    pr = (_stats(proj_res[0]), _stats(proj_res[1]))
-    return TwoPlaneResult(
-        camera=camera,
-        planes=(v1.name, v2.name),
-        backprojection_rms_mm=(bp[0][0], bp[1][0]),
-        backprojection_max_mm=(bp[0][1], bp[1][1]),
-        projection_rms_px=(pr[0][0], pr[1][0]),
-        projection_max_px=(pr[0][1], pr[1][1]),
-        constraints=cons,
-        centre=camera.centre,
-        centre_method=method,
-        physical=physical,
-        iterations=iters,
-        converged=not unconverged,
-    )
+
+
+def _physical_parameters(A: RationalMap, centre1: np.ndarray, v1: View) -> PhysicalParameters:
+    """K, R, t and the camera matrix of a first-order model with the perspectivity (Lemma 4)."""
+    cm: CameraMatrix = camera_matrix_lemma4(A.expanded(), centre1)
+    p1_from_world = v1.world_from_board.inverse()
+    cam_from_world = cm.cam_from_plane1 @ p1_from_world
+    return PhysicalParameters(cm.K, cam_from_world, cm.P @ p1_from_world.matrix(), cm.P)
