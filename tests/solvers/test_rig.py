@@ -237,6 +237,25 @@ def test_board_refinement_runs_and_reports_board_std():
         calibrate_rig(obs, distortion="none", refine_board=0.05, refine="poses")
 
 
+def test_board_refinement_with_a_view_left_out():
+    """The board index follows the views the bundle uses: a view check_views leaves out (too few
+    points) once shifted the index of every later view (IndexError)."""
+    rng = np.random.default_rng(38)
+    sc = random_rig_scene(2, 8, rng)
+    obs = synthesize(sc, 0.2, rng)
+    cams = dict(obs.cameras)
+    o = cams["cam0"]
+    v0 = o.views[0]
+    few = View(v0.name, object_points=v0.object_points[:4], image_points=v0.image_points[:4])
+    cams["cam0"] = Observations(o.image_size, [few, *o.views[1:]], o.target, o.units)
+    res = calibrate_rig(RigObservations(cams), distortion="none", refine_board=0.05)
+    full = calibrate_rig(obs, distortion="none", refine_board=0.05)
+    assert res.board.shape == full.board.shape == (54, 3)
+    assert len(res.cameras["cam0"].view_names) == len(full.cameras["cam0"].view_names) - 1
+    assert res.rms < 0.3 and res.options["rigorous"]["board_sigma"] == [0.05, 0.05, 0.05]
+    confirm_equal(res.board, full.board, atol=0.05, what="board points")
+
+
 def test_reference_camera_choice():
     rng = np.random.default_rng(39)
     sc = random_rig_scene(3, 8, rng)
