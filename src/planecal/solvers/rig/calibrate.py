@@ -1,0 +1,296 @@
+"""Rig calibration: :func:`calibrate_rig` (pipeline in :mod:`planecal.solvers.rig`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..._errors import InputError
+from ..._perf import single_threaded_blas
+from ..._util import check_bool
+from ...models.base import get_model
+from ...observations import RigObservations
+from ...optim.loss import make_loss
+from ..bundle import BundleProblem
+from ..known_intrinsics import KnownIntrinsics, as_known_intrinsics
+from ..single import check_common_options, check_fix, select_model
+from .data import _as_rig, _per_camera, _prepare, _resolve_reference, bundle_views
+from .initialise import initial_solution
+from .refine import camera_blocks, initial_state, refine_known_intrinsics, refine_rig_board, solve_rig_bundle
+from .results import RigResult, _make_result, _result_unrefined
+
+
+@single_threaded_blas
+def calibrate_rig(
+    observations,
+    *,
+    reference: str | None = None,
+    method: str = "factorization",
+    distortion: Sequence[str] | str | None | Mapping = None,
+    model: str | None | Mapping = None,
+    skew: bool | Mapping[str, bool] = True,
+    fix_aspect: bool | Mapping[str, bool] = False,
+    fix_principal_point: bool | Mapping[str, bool] = False,
+    fix: Sequence[str] | Mapping = (),
+    refine: bool | str = True,
+    refine_board: float | None = None,
+    board_sigma_z: float | None = None,
+    image_sigma: float | None = None,
+    loss: str = "linear",
+    loss_scale: float = 1.0,
+    max_iterations: int = 200,
+    refine_mu: bool = True,
+    intrinsics: Mapping[str, Any] | None = None,
+    refine_intrinsics: bool = False,
+) -> RigResult:
+    """Calibrate a multi-camera rig from views of a planar target (Ueshiba & Tomita 2003).
+
+    Parameters
+    ----------
+    observations
+        :class:`~planecal.observations.RigObservations`, or a dict camera name ->
+        :class:`~planecal.observations.Observations` whose view names are frame ids (views
+        with the same name are the same board pose). At least two cameras (one camera is
+        :func:`planecal.calibrate`); each may see only some frames, as long as the
+        camera-frame graph is connected.
+    reference
+        Camera whose frame is the rig frame (default: the first camera).
+    method
+        ``"factorization"`` (linear factorisation + growth, the paper's proposal) or ``"smz"``
+        (per-camera Zhang + Sturm relative poses, the paper's baseline).
+    distortion, model, skew, fix_aspect, fix_principal_point, fix
+        Camera model options, as for :func:`planecal.solvers.single.calibrate`, for all
+        cameras or as a dict camera name -> value (booleans must be ``bool``; ``fix`` is
+        checked per camera by :func:`~planecal.solvers.single.check_fix`). Unlike the
+        single-camera default, the skew is free by default (as in the paper).
+    refine
+        ``True`` (the method's default: ``"full"`` for the factorisation, ``"poses"`` for SMZ),
+        ``"full"`` (all intrinsics, camera and board poses), ``"poses"`` (intrinsics fixed at
+        the initial values), or ``False``/``"none"`` (return the initial solution).
+    refine_board, board_sigma_z, image_sigma
+        Rigorous mode: board points as weighted unknowns with a-priori sigma (board units); see
+        :func:`~planecal.solvers.single.calibrate`.
+    loss, loss_scale
+        Robust loss (``linear``, ``huber``, ``cauchy``) and its scale (pixels).
+    max_iterations
+        Iteration limit of the joint refinement (200: from a poor linear estimate in a
+        near-degenerate configuration, e.g. theta = 5 deg, LM may need over 100 iterations).
+    refine_mu
+        Refine the scale factors by the sigma_2 minimisation (docs/methods/factorization.md §4);
+        False = Appendix B only.
+    intrinsics
+        Camera name -> intrinsics calibrated beforehand: a :class:`~planecal.models.Camera`, a
+        :class:`~planecal.solvers.results.CalibrationResult`, a :class:`RigCamera`, a
+        :class:`~planecal.solvers.known_intrinsics.KnownIntrinsics`, or the name of any camera
+        file :func:`planecal.load_camera` reads (``camera.json``, an OpenCV YAML/XML,
+        ``camchain.yaml:cam0``, ``rig.json:left``, ...). Those cameras keep their model and
+        parameters (their model options must not be given per camera); the rig starts from
+        per-view PnP poses averaged robustly over the visibility graph (docs/methods/factorization.md,
+        "Rigs with known intrinsics"). The image size must be the camera's.
+    refine_intrinsics
+        Refine the known intrinsics too (needs ``refine="full"``): they are the start and, when
+        the source carries a covariance (planecal's results do), a Gaussian prior with that
+        covariance, weighted by ``image_sigma`` (default: sigma0 of the solution with the
+        intrinsics fixed). Without a covariance fx, fy, cx, cy and the terms that are not at
+        their neutral value are refined freely.
+
+    Returns
+    -------
+    RigResult
+        ``options["intrinsics"]`` and :attr:`RigResult.fixed_intrinsics` say which cameras'
+        intrinsics were known, fixed or refined, and with which prior.
+
+    Raises
+    ------
+    InputError
+        Invalid option, a camera that never sees the board (no views), too few points; an
+        ``intrinsics`` entry for no camera of the rig, of another image size, or that is no camera.
+    UnmatchedFramesError
+        No frame name is shared between cameras.
+    DisconnectedRigError
+        The visibility graph is disconnected (lists the camera groups).
+    DegenerateGeometryError
+        The views do not determine the rig (too few or parallel board poses).
+    ConvergenceError
+        The joint refinement does not converge or its normal equations are singular.
+    """
+    mode = _refine_mode(method, refine)
+    refine_mu = check_bool(refine_mu, "refine_mu")
+    if refine_board is not None and mode != "full":
+        raise InputError(f"board refinement needs the full joint refinement (refine='full'), not refine={refine!r}")
+    check_common_options(loss=loss, loss_scale=loss_scale, refine_board=refine_board, board_sigma_z=board_sigma_z,
+                         image_sigma=image_sigma, max_iterations=max_iterations)
+    lossf = make_loss(loss, loss_scale)
+    rig = _as_rig(observations)
+    names = _camera_names(rig)
+    opts, models = _camera_options(names, distortion, model, skew, fix_aspect, fix_principal_point, fix)
+    ref_name = _resolve_reference(names, reference)
+    ref = names.index(ref_name)
+    refine_intrinsics = check_bool(refine_intrinsics, "refine_intrinsics")
+    known = _known_intrinsics(intrinsics, rig, {"distortion": distortion, "model": model, "skew": skew,
+                                                "fix_aspect": fix_aspect, "fix": fix,
+                                                "fix_principal_point": fix_principal_point})
+    _check_refine_intrinsics(refine_intrinsics, known, mode, refine)
+    _use_known_models(models, names, known)
+    data = _prepare(rig)
+
+    init, init_params = initial_solution(data, ref, method, opts, models, known, max_iterations, refine_mu)
+    initial = _initial_record(init, names)
+
+    blocks = camera_blocks(names, models, opts, known, init_params, mode)
+    vc, vf, img, mask, obj, board = bundle_views(data, with_board=refine_board is not None)
+    camera_free = np.ones(len(names), dtype=bool)
+    camera_free[ref] = False
+    if mode == "none":
+        camera_free[:] = False
+    state0 = initial_state(data, init, blocks)
+    problem = BundleProblem(blocks, vc, vf, img, mask, obj, camera_free=camera_free,
+                            frames_free=mode != "none", loss=lossf)
+    options = _options_record(names, models, opts, known, method=method, reference=ref_name, refine=mode,
+                              refine_board=refine_board, board_sigma_z=board_sigma_z, loss=loss,
+                              loss_scale=loss_scale, refine_mu=refine_mu, refine_intrinsics=refine_intrinsics)
+    if mode == "none":
+        return _result_unrefined(data, problem, state0, names, ref_name, init, initial, options, method)
+
+    sol = solve_rig_bundle(problem, state0, names, max_iterations)
+    priors, prior_sigma = {}, 1.0
+    if refine_intrinsics:  # stage 2: the known intrinsics free, from the stage-1 solution
+        sol, priors, prior_sigma = refine_known_intrinsics(sol, blocks, known, names, options, image_sigma,
+                                                           max_iterations, camera_free=camera_free, loss=lossf)
+    if refine_board is not None:  # stage 3: the board points as weighted unknowns
+        sol, options["rigorous"] = refine_rig_board(sol, board, blocks, priors, prior_sigma, names, refine_board,
+                                                    board_sigma_z, image_sigma, max_iterations,
+                                                    camera_free=camera_free, loss=lossf)
+    return _make_result(data, sol, names, ref_name, init, initial, options, method)
+
+
+def _refine_mode(method: str, refine: bool | str) -> str:
+    """The refinement mode (``full``, ``poses``, ``none``) of the arguments ``method`` and ``refine``."""
+    if method not in ("factorization", "smz"):
+        raise InputError(f"unknown rig method {method!r}; use factorization or smz")
+    if refine is True:
+        return "full" if method == "factorization" else "poses"
+    if refine is False:
+        return "none"
+    if isinstance(refine, str) and refine in ("full", "poses", "none"):
+        return refine
+    raise InputError(f"unknown refine mode {refine!r}; use full, poses or none")
+
+
+def _camera_names(rig: RigObservations) -> list[str]:
+    """The rig's camera names, at least two."""
+    names = list(rig.cameras)
+    if len(names) < 2:
+        raise InputError(
+            f"a rig needs at least two cameras, got {len(names)} ({', '.join(names)})",
+            hint="calibrate a single camera with planecal.calibrate (command line: planecal calibrate)",
+        )
+    return names
+
+
+def _camera_options(names, distortion, model, skew, fix_aspect, fix_principal_point, fix):
+    """The model options checked per camera, and per camera the model (name, distortion terms)."""
+    opts = {
+        "distortion": _per_camera(distortion, names, "distortion"),
+        "model": _per_camera(model, names, "model"),
+        "skew": [check_bool(v, f"skew[{n!r}]") for n, v in zip(names, _per_camera(skew, names, "skew"))],
+        "fix_aspect": [check_bool(v, f"fix_aspect[{n!r}]")
+                       for n, v in zip(names, _per_camera(fix_aspect, names, "fix_aspect"))],
+        "fix_principal_point": [check_bool(v, f"fix_principal_point[{n!r}]")
+                                for n, v in zip(names, _per_camera(fix_principal_point, names, "fix_principal_point"))],
+    }
+    models = [select_model(opts["distortion"][c], opts["model"][c]) for c in range(len(names))]
+    opts["fix"] = []
+    for c, (n, f) in enumerate(zip(names, _per_camera(fix, names, "fix"))):
+        try:
+            opts["fix"].append(check_fix(get_model(models[c][0]).param_names, models[c][1], f, skew=opts["skew"][c],
+                                         fix_aspect=opts["fix_aspect"][c],
+                                         fix_principal_point=opts["fix_principal_point"][c]))
+        except InputError as exc:
+            raise InputError(f"camera {n!r}: {exc.message}", exc.hint) from None
+    return opts, models
+
+
+def _check_refine_intrinsics(refine_intrinsics: bool, known: dict, mode: str, refine) -> None:
+    if refine_intrinsics and not known:
+        raise InputError("refine_intrinsics refines intrinsics given by intrinsics=, but none were given",
+                         hint="give intrinsics={camera: file} or drop refine_intrinsics")
+    if refine_intrinsics and mode != "full":
+        raise InputError(f"refine_intrinsics needs the full joint refinement (refine='full'), not refine={refine!r}")
+
+
+def _use_known_models(models: list, names: list[str], known: dict) -> None:
+    """A camera with known intrinsics keeps its own model (in place)."""
+    for c, n in enumerate(names):
+        if n in known:
+            models[c] = (known[n].camera.model, ())
+
+
+def _initial_record(init, names: list[str]) -> dict:
+    """The initial solution as recorded in :attr:`RigResult.initial`."""
+    return {
+        "params": {n: init.params[n].tolist() for n in names},
+        "K": {n: np.asarray(init.K[n]).tolist() for n in names},
+        "cam_from_ref": {n: init.cam_from_ref[n].to_dict() for n in names},
+    }
+
+
+def _options_record(names, models, opts, known, *, refine_intrinsics: bool, **scalars) -> dict:
+    """The options as recorded in :attr:`RigResult.options` (a known camera's model options are its own)."""
+    options = {
+        "method": scalars["method"],
+        "reference": scalars["reference"],
+        "refine": scalars["refine"],
+        "distortion": {n: list(models[c][1]) for c, n in enumerate(names)},
+        "model": {n: models[c][0] for c, n in enumerate(names)},
+        "skew": dict(zip(names, opts["skew"])),
+        "fix_aspect": dict(zip(names, opts["fix_aspect"])),
+        "fix_principal_point": dict(zip(names, opts["fix_principal_point"])),
+        "fix": {n: list(f) for n, f in zip(names, opts["fix"])},
+        "refine_board": scalars["refine_board"],
+        "board_sigma_z": scalars["board_sigma_z"],
+        "loss": scalars["loss"],
+        "loss_scale": scalars["loss_scale"],
+        "refine_mu": scalars["refine_mu"],
+    }
+    if known:
+        options["intrinsics"] = {n: {"source": k.source, "fixed": not refine_intrinsics,
+                                     "covariance": k.covariance is not None} for n, k in known.items()}
+        options["refine_intrinsics"] = refine_intrinsics
+        for n in known:  # the model options of a known camera are its own
+            options["distortion"][n] = []
+            options["skew"][n] = options["fix_aspect"][n] = options["fix_principal_point"][n] = False
+            options["fix"][n] = []
+    return options
+
+
+def _known_intrinsics(intrinsics, rig: RigObservations, per_camera: dict) -> dict[str, KnownIntrinsics]:
+    """The ``intrinsics=`` argument checked: camera name -> :class:`KnownIntrinsics`."""
+    if intrinsics is None:
+        return {}
+    if not isinstance(intrinsics, Mapping):
+        raise InputError(f"intrinsics must be a dict camera name -> camera or file, got {type(intrinsics).__name__}",
+                         hint="e.g. intrinsics={'cam0': 'cam0.yml'}")
+    names = list(rig.cameras)
+    out = {}
+    for n, value in intrinsics.items():
+        if n not in rig.cameras:
+            raise InputError(f"intrinsics given for {n!r}, which is not a camera of the rig "
+                             f"(cameras: {', '.join(names)})", hint="name the cameras as in the observations")
+        k = as_known_intrinsics(value, f"intrinsics[{n!r}]")
+        size = tuple(rig.cameras[n].image_size)
+        if tuple(k.camera.image_size) != size:
+            raise InputError(
+                f"the intrinsics of camera {n!r} ({k.source}) are for images of {k.camera.image_size[0]}x"
+                f"{k.camera.image_size[1]} px, but its observations are {size[0]}x{size[1]} px",
+                hint="give the intrinsics calibrated at this camera's resolution")
+        for opt, v in per_camera.items():
+            if isinstance(v, Mapping) and n in v:
+                raise InputError(f"option {opt!r} is given for camera {n!r}, whose intrinsics are known "
+                                 f"({k.source}): its model and parameters are those of the intrinsics",
+                                 hint=f"drop {opt!r} for {n!r}")
+        out[n] = k
+    return out
