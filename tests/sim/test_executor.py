@@ -131,3 +131,19 @@ def test_without_dask_the_error_names_the_extra():
     msg, hint = p.stdout.strip().splitlines()
     assert "planecal[distributed]" in msg and "not installed" in msg
     assert "pip install 'planecal[distributed]'" in hint
+
+
+def _allocator_tuned() -> bool:
+    from planecal import _perf
+
+    return _perf._done
+
+
+def test_a_local_cluster_tunes_the_allocator_of_its_workers_also_a_replacement():
+    """The workers of a cluster planecal starts get the command line's allocator setting (without
+    it a worker spent 1.7 times the CPU of an in-process run), also after a restart."""
+    with open_executor(workers=2) as ex:
+        assert set(ex.client.run(_allocator_tuned).values()) == {True}
+        ex.client.restart()
+        ex.client.wait_for_workers(2, timeout=60)
+        assert set(ex.client.run(_allocator_tuned).values()) == {True}

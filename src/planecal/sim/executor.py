@@ -111,6 +111,20 @@ def _import_distributed():
     return distributed
 
 
+def _AllocatorPlugin(distributed):
+    """A worker plugin that calls :func:`planecal._perf.tune_allocator` in every worker process."""
+
+    class AllocatorPlugin(distributed.WorkerPlugin):
+        name = "planecal-allocator"
+
+        def setup(self, worker) -> None:
+            from .._perf import tune_allocator
+
+            tune_allocator()
+
+    return AllocatorPlugin()
+
+
 class DaskExecutor(Executor):
     """Runs every item as one task on a Dask cluster.
 
@@ -226,6 +240,10 @@ def open_executor(
             cluster = distributed.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
                                                silence_logs=logging.ERROR)
             client = distributed.Client(cluster)
+            # the workers of a cluster planecal starts are its own processes: they get the
+            # allocator setting the command line makes for itself (planecal._perf), also a worker
+            # that replaces a lost one (without it a worker spent 1.7x the CPU of an in-process run)
+            client.register_plugin(_AllocatorPlugin(distributed))
         ex = DaskExecutor(client, cluster=cluster, retries=retries)
         if echo is not None:
             link = ex.dashboard_link
