@@ -13,7 +13,7 @@ def test_ring_rig_matches_the_described_set_up():
     assert len(sc.names) == 4 and all(c.image_size == (1280, 720) for c in sc.cameras)
     assert charuco_corners().shape == (12, 3) and np.ptp(charuco_corners()[:, 0]) == 2 * 54.0
     X = np.stack([f.t for f in sc.frames])
-    centres = np.stack([p.center for p in sc.cam_from_ref])
+    centres = np.stack([p.centre for p in sc.cam_from_ref])
     mid = centres.mean(0)  # the ring's centre = the volume's centre (+-50 mm of aim and height)
     assert np.linalg.norm(X - mid, axis=1).max() < 0.5 * np.sqrt(3) * 1000.0 + 120.0  # inside the 1 m cube
     assert np.allclose(np.linalg.norm(centres - mid, axis=1), 1300.0, atol=120.0)  # ring radius
