@@ -63,3 +63,30 @@ def test_rig_calibration_is_not_lost_to_a_collinear_view():
     rig.cameras[name] = Observations(o.image_size, views, target=o.target)
     res = calibrate_rig(rig, distortion="none")
     assert res.rms < 1.0
+
+
+def test_the_vectorised_view_check_agrees_with_an_svd_per_view():
+    """``view_problems`` (closed-form 2x2 scatter per view) against the SVD of each view's centred
+    board XY: random views, exactly collinear ones, repeated points, near-collinear (1e-9) and
+    tiny (1e-290) coordinates."""
+    from planecal.solvers.single import MIN_VIEW_POINTS, view_problems
+
+    rng = np.random.default_rng(0)
+    views = []
+    for k in range(300):
+        n = int(rng.integers(1, 20))
+        xy = rng.normal(size=(n, 2)) * rng.uniform(0.001, 1000) * (1e-290 if k % 13 == 0 else 1.0)
+        if k % 5 == 0:
+            xy[:, 1] = 3 * xy[:, 0] + 1
+        if k % 7 == 0:
+            xy[:] = xy[0]
+        if k % 11 == 0:
+            xy[:, 1] = 2 * xy[:, 0] + rng.normal(size=n) * 1e-9 * np.abs(xy[:, 0]).max()
+        views.append(xy)
+    got = view_problems(np.concatenate(views), np.array([len(v) for v in views]))
+    for xy, g in zip(views, got):
+        if len(xy) < MIN_VIEW_POINTS:
+            assert g == f"{len(xy)} points, at least {MIN_VIEW_POINTS} needed"
+            continue
+        sv = np.linalg.svd(xy - xy.mean(0), compute_uv=False)
+        assert (g is None) == bool(sv[1] > 1e-6 * sv[0]), (xy, g, sv)

@@ -253,14 +253,32 @@ def view_problem(view) -> str | None:
     undetermined). The board points are exact design coordinates, so the test is strict: the
     second singular value of the centred board XY below 1e-6 of the first.
     """
-    n = len(view)
-    if n < MIN_VIEW_POINTS:
-        return f"{n} points, at least {MIN_VIEW_POINTS} needed"
-    xy = view.object_points[:, :2] - view.object_points[:, :2].mean(0)
-    sv = np.linalg.svd(xy, compute_uv=False)
-    if not sv[1] > 1e-6 * sv[0]:
-        return "the points lie on one line of the board"
-    return None
+    xy = np.asarray(view.object_points, dtype=np.float64)[:, :2]
+    return view_problems(xy, np.array([len(xy)]))[0]
+
+
+def view_problems(xy: np.ndarray, sizes: np.ndarray) -> list[str | None]:
+    """:func:`view_problem` of every view at once: ``xy`` (N, 2) the board XY of all views
+    concatenated, ``sizes`` (V,) the points per view (each >= 1).
+
+    The singular values of a view's centred XY are the square roots of the eigenvalues of its
+    2 x 2 scatter matrix of the coordinates scaled by the view's extent, computed in closed form
+    per view (the smaller one as det / larger, free of cancellation).
+    """
+    sizes = np.asarray(sizes, dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    mean = np.add.reduceat(xy, starts) / sizes[:, None]
+    d = xy - np.repeat(mean, sizes, axis=0)
+    extent = np.maximum.reduceat(np.abs(d).max(1), starts)  # per view: O(1) coordinates, no underflow
+    d = d / np.repeat(np.where(extent > 0, extent, 1.0), sizes)[:, None]
+    sxx, syy, sxy = (np.add.reduceat(a, starts) for a in (d[:, 0] ** 2, d[:, 1] ** 2, d[:, 0] * d[:, 1]))
+    lmax = 0.5 * (sxx + syy) + np.sqrt((0.5 * (sxx - syy)) ** 2 + sxy**2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lmin = (sxx * syy - sxy**2) / lmax
+    line = ~(lmin > 1e-12 * lmax)  # sigma_2 <= 1e-6 sigma_1 (also all points equal: lmax = 0)
+    return [f"{n} points, at least {MIN_VIEW_POINTS} needed" if n < MIN_VIEW_POINTS
+            else "the points lie on one line of the board" if ln else None
+            for n, ln in zip(sizes.tolist(), line.tolist())]
 
 
 def check_views(obs: Observations, where: str = "") -> tuple[Observations, dict[str, str]]:
@@ -300,7 +318,8 @@ def check_views(obs: Observations, where: str = "") -> tuple[Observations, dict[
             hint="express the target in its own plane frame; for planes at known relative "
             "positions use the two-plane or classic calibration",
         )
-    dropped = {v.name: p for v in obs.views if (p := view_problem(v)) is not None}
+    problems = view_problems(obj[:, :2], np.array(sizes))
+    dropped = {v.name: p for v, p in zip(obs.views, problems) if p is not None}
     keep = np.array([v.name not in dropped for v in obs.views])
     extent = span(obj[:, :2])
     for i in np.flatnonzero(keep & (extent > 0) & (extent < MIN_BOARD_EXTENT))[:1]:
