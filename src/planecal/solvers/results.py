@@ -361,19 +361,24 @@ def write_result_json(path: str | os.PathLike, payload: dict, *, force: bool = F
     return atomic_write_text(path, text + "\n", force=force)
 
 
-def embedded_observations(d: dict, where: str) -> Observations | None:
-    """The observations saved in a result dictionary (field ``observations``, an observations
-    document with its own ``format`` and ``version``), or None for files written without them."""
+def embedded_block(d: dict, where: str, fmt: str) -> dict | None:
+    """The observations document saved in a result dictionary (field ``observations``, with its
+    own ``format``, which must be ``fmt``, and ``version``), or None for files written without it."""
     block = d.get("observations")
     if block is None:
         return None
-    if not isinstance(block, dict) or block.get("format") != OBSERVATIONS_FORMAT:
+    if not isinstance(block, dict) or block.get("format") != fmt:
         got = block.get("format") if isinstance(block, dict) else type(block).__name__
-        raise FileFormatError(f"{where}: the saved observations have format {got!r}, expected "
-                              f"{OBSERVATIONS_FORMAT!r}")
+        raise FileFormatError(f"{where}: the saved observations have format {got!r}, expected {fmt!r}")
     if block.get("version") != OBSERVATIONS_VERSION:
         raise FileFormatError(f"{where}: unsupported version {block.get('version')!r} of the saved observations")
-    return Observations.from_dict(block, f"{where}: observations")
+    return block
+
+
+def embedded_observations(d: dict, where: str) -> Observations | None:
+    """The observations saved in a result dictionary (:func:`embedded_block`), or None."""
+    block = embedded_block(d, where, OBSERVATIONS_FORMAT)
+    return None if block is None else Observations.from_dict(block, f"{where}: observations")
 
 
 def result_from_bundle(

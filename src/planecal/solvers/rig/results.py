@@ -17,9 +17,8 @@ from ...geometry.pose import Pose
 from ...geometry.rotation import left_jacobian_inverse, rotvec_from_R
 from ...models.camera import Camera, PosedCamera
 from ...observations import RIG_OBSERVATIONS_FORMAT, Observations, RigObservations
-from ...observations import VERSION as OBSERVATIONS_VERSION
 from ..bundle import BundleSolution
-from ..results import quality_warnings, write_result_json
+from ..results import embedded_block, quality_warnings, write_result_json
 from .data import _RigData
 from .initialise import RigInit
 
@@ -340,15 +339,9 @@ class RigResult:
 def _embedded_rig_observations(d: dict, where: str) -> RigObservations | None:
     """The rig observations saved in a rig result (field ``observations``, a rig observations
     document with its own ``format`` and ``version``), or None for files written without them."""
-    block = d.get("observations")
+    block = embedded_block(d, where, RIG_OBSERVATIONS_FORMAT)
     if block is None:
         return None
-    if not isinstance(block, dict) or block.get("format") != RIG_OBSERVATIONS_FORMAT:
-        got = block.get("format") if isinstance(block, dict) else type(block).__name__
-        raise FileFormatError(f"{where}: the saved observations have format {got!r}, expected "
-                              f"{RIG_OBSERVATIONS_FORMAT!r}")
-    if block.get("version") != OBSERVATIONS_VERSION:
-        raise FileFormatError(f"{where}: unsupported version {block.get('version')!r} of the saved observations")
     cams = block.get("cameras")
     if not isinstance(cams, dict) or not cams:
         raise FileFormatError(f"{where}: the saved observations need a non-empty 'cameras' object")
