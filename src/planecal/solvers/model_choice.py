@@ -69,6 +69,20 @@ def _split(n: int) -> np.ndarray:
     return held
 
 
+
+def _train_test(obs, min_views: int, what: str, alternative: str):
+    """The training views, the held-out views (:func:`_split`) and their indices for a choice
+    ``what``; an error when fewer than ``min_views`` views remain to calibrate each candidate."""
+    held = _split(len(obs))
+    train_idx = np.setdiff1d(np.arange(len(obs)), held)
+    if len(train_idx) < min_views:
+        raise InputError(
+            f"{what} holds out {len(held)} of the {len(obs)} views and needs {min_views} others to "
+            "calibrate each candidate",
+            hint=f"give at least {min_views + 1} views, or {alternative}",
+        )
+    return obs.subset(train_idx.tolist()), obs.subset(held.tolist()), held
+
 def choose_model(calibrate: Callable, observations: Observations, options: dict):
     """``calibrate(observations, model="auto", **options)``: see the module docstring.
 
@@ -101,16 +115,7 @@ def choose_model(calibrate: Callable, observations: Observations, options: dict)
                 hint="name a model (e.g. model='kb4') to pass distortion terms, fixed parameters or starts",
             )
     obs = observations
-    min_views = int(options.get("min_views", 3))
-    held = _split(len(obs))
-    train_idx = np.setdiff1d(np.arange(len(obs)), held)
-    if len(train_idx) < min_views:
-        raise InputError(
-            f"model='auto' holds out {len(held)} of the {len(obs)} views and needs {min_views} others to "
-            "calibrate each candidate",
-            hint=f"give at least {min_views + 1} views, or name the model",
-        )
-    train, test = obs.subset(train_idx.tolist()), obs.subset(held.tolist())
+    train, test, held = _train_test(obs, int(options.get("min_views", 3)), "model='auto'", "name the model")
     kw = {k: v for k, v in options.items() if k not in ("distortion", "fix", "start", "initial_camera")}
     rows = []
     for name in candidate_models():
@@ -189,16 +194,8 @@ def choose_distortion(calibrate: Callable, observations: Observations, options: 
             raise InputError(f"distortion='auto' chooses the distortion terms itself; {name}= names {', '.join(bad)}",
                              hint="name the distortion terms to fix or start them")
     obs = observations
-    min_views = int(options.get("min_views", 3))
-    held = _split(len(obs))
-    train_idx = np.setdiff1d(np.arange(len(obs)), held)
-    if len(train_idx) < min_views:
-        raise InputError(
-            f"distortion='auto' holds out {len(held)} of the {len(obs)} views and needs {min_views} others to "
-            "calibrate each candidate",
-            hint=f"give at least {min_views + 1} views, or name the distortion terms",
-        )
-    train, test = obs.subset(train_idx.tolist()), obs.subset(held.tolist())
+    train, test, held = _train_test(obs, int(options.get("min_views", 3)), "distortion='auto'",
+                                    "name the distortion terms")
     kw = {k: v for k, v in options.items() if k not in ("distortion", "model")}
     kw["model"] = "opencv5"
     rows, chosen = [], None
