@@ -42,15 +42,20 @@ def _nearest(p, uv):
     return d.argmin(1), d.min(1)
 
 
-def chessboard_trial(rng, blur):
-    t = parse_target("chessboard:9x6:25mm")
+def _rendered_view(t, centre, rng, blur):
+    """A random pose (tilt 0-70 deg) whose corners lie 8 px inside the image, its truth and image."""
     for _ in range(50):
-        pose = front_view(t, (100.0, 62.5, 0.0), rng.uniform(450, 650), np.radians(rng.uniform(0, 70)),
+        pose = front_view(t, centre, rng.uniform(450, 650), np.radians(rng.uniform(0, 70)),
                           rng.uniform(0, 2 * np.pi), rng.uniform(0, 2 * np.pi))
         uv = truth(t, CAM, pose)
         if np.isfinite(uv).all() and (uv > 8).all() and (uv[:, 0] < 632).all() and (uv[:, 1] < 472).all():
             break
-    img = render(t, CAM, pose, blur=blur, noise=2.0, vignetting=0.3, rng=rng)
+    return uv, render(t, CAM, pose, blur=blur, noise=2.0, vignetting=0.3, rng=rng)
+
+
+def chessboard_trial(rng, blur):
+    t = parse_target("chessboard:9x6:25mm")
+    uv, img = _rendered_view(t, (100.0, 62.5, 0.0), rng, blur)
     res = {}
     d = detect(img, t)
     res["planecal"] = d.points if d.found else None
@@ -64,13 +69,7 @@ def chessboard_trial(rng, blur):
 
 def charuco_trial(rng, blur):
     t = parse_target("charuco:6x8:30mm:22mm:DICT_5X5_100")
-    for _ in range(50):
-        pose = front_view(t, (90.0, 120.0, 0.0), rng.uniform(450, 650), np.radians(rng.uniform(0, 70)),
-                          rng.uniform(0, 2 * np.pi), rng.uniform(0, 2 * np.pi))
-        uv = truth(t, CAM, pose)
-        if np.isfinite(uv).all() and (uv > 8).all() and (uv[:, 0] < 632).all() and (uv[:, 1] < 472).all():
-            break
-    img = render(t, CAM, pose, blur=blur, noise=2.0, vignetting=0.3, rng=rng)
+    uv, img = _rendered_view(t, (90.0, 120.0, 0.0), rng, blur)
     res = {}
     d = detect(img, t)
     res["planecal"] = (d.points, d.ids) if d.found else None
