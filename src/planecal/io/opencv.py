@@ -94,21 +94,28 @@ def write_opencv_yaml(
     ``max_refit_rms`` px is refused. ``extra`` scalars (e.g. ``avg_reprojection_error``) are
     written too; ``planecal_model`` names the model the file was written from.
     """
-    path = Path(path)
     form = export_form(camera, "opencv", notes=notes, max_refit_rms=max_refit_rms)
+    return _write_camera(path, camera, form, [("camera_matrix", _K(form)), ("distortion_coefficients", _dist(form))],
+                         extra, force)
+
+
+def _write_camera(path, camera: Camera, form, fields: list[tuple[str, object]], extra: dict | None,
+                  force: bool) -> Path:
+    """One camera's FileStorage file: the image size, ``fields`` (the model's own entries, in
+    order), ``planecal_model``, the re-fit RMS of an inexact form and the ``extra`` scalars."""
 
     def write(fs):
         fs.write("image_width", int(camera.image_size[0]))
         fs.write("image_height", int(camera.image_size[1]))
-        fs.write("camera_matrix", _K(form))
-        fs.write("distortion_coefficients", _dist(form))
+        for k, v in fields:
+            fs.write(k, v)
         fs.write("planecal_model", camera.model)
         if not form.exact:
             fs.write("refit_rms_px", float(form.fit_rms))
         for k, v in (extra or {}).items():
             fs.write(k, float(v) if np.isscalar(v) else np.asarray(v, dtype=np.float64))
 
-    return _atomic_filestorage(path, force, write)
+    return _atomic_filestorage(Path(path), force, write)
 
 
 def write_opencv_fisheye_yaml(
@@ -136,22 +143,10 @@ def write_opencv_fisheye_yaml(
         The camera is not a wide-angle camera (``cv2.fisheye`` has no model for it; export it
         with :func:`write_opencv_yaml`), or its re-fit is too poor. Nothing is written.
     """
-    path = Path(path)
     form = export_form(camera, "opencv-fisheye", notes=notes, max_refit_rms=max_refit_rms)
-
-    def write(fs):
-        fs.write("image_width", int(camera.image_size[0]))
-        fs.write("image_height", int(camera.image_size[1]))
-        fs.write("K", _K(form))
-        fs.write("D", np.asarray(form.distortion, dtype=np.float64).reshape(-1, 1))
-        fs.write("distortion_model", "fisheye")
-        fs.write("planecal_model", camera.model)
-        if not form.exact:
-            fs.write("refit_rms_px", float(form.fit_rms))
-        for k, v in (extra or {}).items():
-            fs.write(k, float(v) if np.isscalar(v) else np.asarray(v, dtype=np.float64))
-
-    return _atomic_filestorage(path, force, write)
+    return _write_camera(path, camera, form, [("K", _K(form)),
+                                              ("D", np.asarray(form.distortion, dtype=np.float64).reshape(-1, 1)),
+                                              ("distortion_model", "fisheye")], extra, force)
 
 
 def stereo_pair(rig: CameraRig, cameras: str | list[str] | tuple[str, ...] | None) -> tuple[str, str]:
