@@ -705,14 +705,22 @@ def _setup_export(p):
                    "image; accept a re-fit up to PX pixels RMS (default 0.01; a worse one is refused)")
 
 
-def _not_exportable(path: str, obj) -> InputError:
-    """The refusal for a planecal file that holds no camera calibration."""
-    kind = type(obj).__name__
-    what = {
+def observations_refusals(path: str) -> dict[str, tuple[str, str]]:
+    """What a file of detected points is and what to do with it, by class name (for the commands
+    that need a calibration: ``export``, ``report``, ``diff``)."""
+    return {
         "Observations": ("an observations file (detected image points, no calibration)",
                          f"calibrate it first: planecal calibrate {path} -o camera.json"),
         "RigObservations": ("a rig observations file (detected image points, no calibration)",
                             f"calibrate it first: planecal calibrate-rig {path} -o rig.json"),
+    }
+
+
+def _not_exportable(path: str, obj) -> InputError:
+    """The refusal for a planecal file that holds no camera calibration."""
+    kind = type(obj).__name__
+    what = {
+        **observations_refusals(path),
         "TwoPlaneCamera": ("a two-plane camera model (planecal-twoplane): it has no intrinsic matrix or "
                            "distortion coefficients to export",
                            "the file itself is the exchange format (docs/file_formats.md); for an OpenCV camera "

@@ -18,7 +18,7 @@ import os
 from pathlib import Path
 
 from .._errors import InputError
-from .main import add_output, add_quiet, check_outputs, command, eprint
+from .main import add_output, add_quiet, check_outputs, command, eprint, observations_refusals
 
 __all__ = ["describe_file", "split_camera_spec"]
 
@@ -33,10 +33,7 @@ def describe_file(path: str, obj) -> InputError:
     """The refusal of a planecal file that holds no calibration result (for ``report``/``diff``)."""
     kind = type(obj).__name__
     what = {
-        "Observations": ("an observations file (detected image points, no calibration)",
-                         f"calibrate it first: planecal calibrate {path} -o camera.json"),
-        "RigObservations": ("a rig observations file (detected image points, no calibration)",
-                            f"calibrate it first: planecal calibrate-rig {path} -o rig.json"),
+        **observations_refusals(path),
         "Camera": ("an intrinsics file (planecal-intrinsics): it has no observations, residuals or covariance",
                    "report the calibration result it was exported from (planecal-camera)"),
         "RadialCorrection": ("a radial correction (planecal-radial-correction), not a camera calibration",
