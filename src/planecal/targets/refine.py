@@ -30,13 +30,34 @@ import math
 
 import cv2
 import numpy as np
-from scipy.special import erf
 
 __all__ = ["sample", "x_corner_harmonics", "x_corner_ok", "fit_xcorners", "subpix", "local_window"]
 
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 40, 1e-3)
 _SQRT2 = math.sqrt(2.0)
-_TWO_OVER_SQRT_PI = 2.0 / math.sqrt(math.pi)
+#: erf(z) = 1 - t (a1 + a2 t + ... + a5 t^4) exp(-z^2), t = 1 / (1 + p z), z >= 0: Hastings'
+#: approximation (Abramowitz & Stegun 7.1.26), absolute error below 1.5e-7 (max 1.39e-7)
+_ERF_P = 0.3275911
+_ERF_A = (0.254829592, -0.284496736, 1.421413741, -1.453152027, 1.061405429)
+
+
+def _erf_gauss(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``erf(z)`` by the approximation above (absolute error < 1.5e-7) and its exact derivative.
+
+    The edge model needs both; numpy has no ``erf``, and ``scipy.special`` costs a third of a
+    second to import on the detection path. An error of 1.5e-7 of the contrast is 1e-5 of a grey
+    level on an 8-bit image, four orders of magnitude below its quantisation: it moves a fitted
+    corner by about 1e-7 px. The derivative is that of the approximation (not the Gaussian), so
+    that the fit's Jacobian is exactly the one of the model it fits (it differs from
+    ``2 / sqrt(pi) exp(-z^2)`` by less than 1e-5).
+    """
+    az = np.abs(z)
+    g = np.exp(-z * z)
+    t = 1.0 / (1.0 + _ERF_P * az)
+    a1, a2, a3, a4, a5 = _ERF_A
+    S = t * (a1 + t * (a2 + t * (a3 + t * (a4 + t * a5))))  # erfc(|z|) = S g
+    dS = a1 + t * (2 * a2 + t * (3 * a3 + t * (4 * a4 + t * 5 * a5)))  # dS / dt
+    return np.copysign(1.0 - S * g, z), g * (_ERF_P * t * t * dS + 2.0 * az * S)
 
 
 def sample(gray: np.ndarray, uv: np.ndarray) -> np.ndarray:
@@ -111,12 +132,12 @@ def _model(p: np.ndarray, x: np.ndarray, y: np.ndarray, jac: bool):
     d1 = -s1 * dx + c1 * dy
     d2 = -s2 * dx + c2 * dy
     k = 1.0 / (_SQRT2 * s)
-    E1, E2 = erf(d1 * k), erf(d2 * k)
+    (E1, G1), (E2, G2) = _erf_gauss(d1 * k), _erf_gauss(d2 * k)
     f = m + A * E1 * E2
     if not jac:
         return f, None
-    G1 = _TWO_OVER_SQRT_PI * k * np.exp(-((d1 * k) ** 2))
-    G2 = _TWO_OVER_SQRT_PI * k * np.exp(-((d2 * k) ** 2))
+    G1 *= k  # d erf(d_i k) / d d_i
+    G2 *= k
     a1, a2 = A * G1 * E2, A * E1 * G2
     J = np.empty(f.shape + (7,))
     J[..., 0] = a1 * s1 + a2 * s2  # d/dcu: d(d_i)/dcu = sin(theta_i)
@@ -127,6 +148,77 @@ def _model(p: np.ndarray, x: np.ndarray, y: np.ndarray, jac: bool):
     J[..., 5] = E1 * E2
     J[..., 6] = -(a1 * d1 + a2 * d2)  # d/dlog(sigma)
     return f, J
+
+
+#: the fit's stop: no corner coordinate moves by more than this (pixels) in a step
+_FINE_TOL = 1e-4
+
+
+def _gauss_newton(p: np.ndarray, X: np.ndarray, Y: np.ndarray, I: np.ndarray, wt: np.ndarray, W: int,
+                  iterations: int, tol: float) -> np.ndarray:
+    """Damped Gauss-Newton on the weighted model residuals of every corner at once.
+
+    ``p (N, 7)`` the start, ``X, Y, I, wt (N, P)`` the pixels, their grey values and weights.
+    A corner whose step moves its position by less than ``tol`` px leaves the batch; returns the
+    parameters (N, 7).
+    """
+    p = p.copy()
+    N = len(p)
+    lam = np.full(N, 1e-3)
+    f, J = _model(p, X, Y, True)
+    cost = (wt * (I - f) ** 2).sum(1)
+    active = np.arange(N)  # corners still moving: the others are left out of further iterations
+    eye = np.eye(7)
+    for _ in range(iterations):
+        a = active
+        if len(a) == N:  # every corner: views, not copies
+            Xa, Ya, Ia, wa, fa, Ja, la, ca = X, Y, I, wt, f, J, lam, cost
+        else:
+            Xa, Ya, Ia, wa, fa, Ja, la, ca = X[a], Y[a], I[a], wt[a], f[a], J[a], lam[a], cost[a]
+        JWt = (Ja * wa[:, :, None]).transpose(0, 2, 1)
+        Hm = JWt @ Ja
+        g = (JWt @ (Ia - fa)[..., None])[..., 0]
+        diag = np.einsum("nii->ni", Hm)
+        Am = Hm + (la[:, None] * (diag + 1e-9))[:, :, None] * eye
+        try:
+            step = np.linalg.solve(Am, g[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            step = np.zeros_like(g)
+            for i in range(len(a)):
+                step[i] = np.linalg.lstsq(Am[i], g[i], rcond=None)[0]
+        step = np.where(np.isfinite(step), step, 0.0)
+        pn = p[a] + step
+        pn[:, 6] = np.clip(pn[:, 6], math.log(0.15), math.log(0.5 * W + 1))
+        fn, Jn = _model(pn, Xa, Ya, True)
+        cn = (wa * (Ia - fn) ** 2).sum(1)
+        better = cn < ca
+        b = a[better]
+        p[b], f[b], J[b], cost[b] = pn[better], fn[better], Jn[better], cn[better]
+        lam[a] = np.where(better, la * 0.3, la * 10.0)
+        active = a[~(np.abs(step[:, :2]).max(1) < tol)]
+        if not len(active):
+            break
+    return p
+
+
+def _window_groups(w: np.ndarray, waste: float = 1.5) -> list[np.ndarray]:
+    """Corners (indices) batched by half window ``w (N,)``: largest windows first, a smaller
+    size joins the batch while the batch's pixels (every corner on the largest window of the
+    batch, the others masked) stay within ``waste`` times the pixels of the corners' own windows.
+    Fewer batches mean fewer passes of numpy calls; the result does not depend on the batching
+    (every corner has its own window mask and weights)."""
+    sizes, counts = np.unique(w, return_counts=True)
+    groups, start = [], len(sizes) - 1
+    while start >= 0:
+        big, own, n, stop = (2 * sizes[start] + 1) ** 2, 0, 0, start
+        while stop >= 0:
+            own_next = own + counts[stop] * (2 * sizes[stop] + 1) ** 2
+            if (n + counts[stop]) * big > waste * own_next:
+                break
+            own, n, stop = own_next, n + counts[stop], stop - 1
+        groups.append(np.flatnonzero(np.isin(w, sizes[stop + 1 : start + 1])))
+        start = stop
+    return groups
 
 
 def fit_xcorners(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarray, *,
@@ -151,7 +243,7 @@ def fit_xcorners(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarra
         clean junction of a ChArUco corner or an AprilGrid tag corner is such a region), its
         bounding box at most 12 px from the start.
     iterations
-        Gauss-Newton iterations.
+        Gauss-Newton iterations, at most.
 
     Returns
     -------
@@ -174,12 +266,11 @@ def fit_xcorners(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarra
     if window is None:
         window = local_window(ex, ey, fraction=0.4, lo=2, hi=12)
     w = np.broadcast_to(np.asarray(window, dtype=np.int64), (N,))
-    sizes = np.unique(w)
-    if len(sizes) > 1:  # one batch per window size: no work on the pixels of a larger window
+    groups = _window_groups(w)
+    if len(groups) > 1:  # batches of similar windows: little work on the pixels of a larger window
         out, ok, sig = uv.copy(), np.zeros(N, bool), np.full(N, np.nan)
-        for size in sizes:
-            i = np.flatnonzero(w == size)
-            out[i], ok[i], sig[i] = fit_xcorners(gray, uv[i], ex[i], ey[i], window=int(size), extent=extent,
+        for i in groups:
+            out[i], ok[i], sig[i] = fit_xcorners(gray, uv[i], ex[i], ey[i], window=w[i], extent=extent,
                                                  iterations=iterations)
         return out, ok, sig
     W = int(w.max())
@@ -219,37 +310,7 @@ def fit_xcorners(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarra
     p[:, 4] = (wt * I).sum(1) / wsum
     p[:, 5] = (wt * sgn * (I - p[:, 4:5])).sum(1) / np.maximum((wt * np.abs(sgn)).sum(1), 1e-12)
     p[:, 6] = 0.0
-    lam = np.full(N, 1e-3)
-    f, J = _model(p, X, Y, True)
-    cost = (wt * (I - f) ** 2).sum(1)
-    active = np.arange(N)  # corners still moving: the others are left out of further iterations
-    for _ in range(iterations):
-        a = active
-        r = I[a] - f[a]
-        JW = J[a] * wt[a, :, None]
-        JWt = JW.transpose(0, 2, 1)
-        Hm = JWt @ J[a]
-        g = (JWt @ r[..., None])[..., 0]
-        diag = np.einsum("nii->ni", Hm)
-        Am = Hm + (lam[a, None] * (diag + 1e-9))[:, :, None] * np.eye(7)[None]
-        try:
-            step = np.linalg.solve(Am, g[..., None])[..., 0]
-        except np.linalg.LinAlgError:
-            step = np.zeros_like(g)
-            for i in range(len(a)):
-                step[i] = np.linalg.lstsq(Am[i], g[i], rcond=None)[0]
-        step = np.where(np.isfinite(step), step, 0.0)
-        pn = p[a] + step
-        pn[:, 6] = np.clip(pn[:, 6], math.log(0.15), math.log(0.5 * W + 1))
-        fn, Jn = _model(pn, X[a], Y[a], True)
-        cn = (wt[a] * (I[a] - fn) ** 2).sum(1)
-        better = cn < cost[a]
-        b = a[better]
-        p[b], f[b], J[b], cost[b] = pn[better], fn[better], Jn[better], cn[better]
-        lam[a] = np.where(better, lam[a] * 0.3, lam[a] * 10.0)
-        active = a[~(np.abs(step[:, :2]).max(1) < 1e-4)]
-        if not len(active):
-            break
+    p = _gauss_newton(p, X, Y, I, wt, W, iterations, _FINE_TOL)
     out = p[:, :2].copy()
     moved = np.abs(out - uv).max(1)
     ang = np.abs(np.sin(p[:, 2] - p[:, 3]))
