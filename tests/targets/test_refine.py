@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import math
+import subprocess
+import sys
+
 import cv2
 import numpy as np
 import pytest
@@ -9,7 +13,51 @@ import pytest
 from planecal.models.camera import Camera
 from planecal.sim.render import front_view, render, truth
 from planecal.targets import detect, parse_target
-from planecal.targets.refine import _model, fit_xcorners
+from planecal.targets.refine import _erf_gauss, _model, _window_groups, fit_xcorners
+
+
+def test_erf_within_its_bound_and_its_derivative_exact():
+    """Hastings' erf: |error| < 1.5e-7 against math.erf; the derivative is the approximation's own."""
+    z = np.linspace(-7.0, 7.0, 28001)
+    e, de = _erf_gauss(z)
+    exact = np.array([math.erf(v) for v in z])
+    assert np.abs(e - exact).max() < 1.5e-7
+    assert np.abs(de - 2 / math.sqrt(math.pi) * np.exp(-z * z)).max() < 1e-5
+    h = 1e-5
+    zz = z[np.abs(z) > 2 * h]  # away from the 2e-9 step of the approximation at 0
+    num = (_erf_gauss(zz + h)[0] - _erf_gauss(zz - h)[0]) / (2 * h)
+    np.testing.assert_allclose(_erf_gauss(zz)[1], num, rtol=0, atol=1e-9)
+
+
+def test_window_batches_do_not_change_the_fit(rng):
+    """Corners of different windows fitted in one batch or each alone: the same corners."""
+    w = np.array([3, 3, 4, 7, 8, 12, 12, 2])
+    groups = _window_groups(w)
+    assert sorted(np.concatenate(groups).tolist()) == list(range(len(w)))
+    assert 1 < len(groups) < len(np.unique(w))
+    yy, xx = np.mgrid[0:60, 0:200].astype(np.float64)
+    centres = np.column_stack([10 + 24 * np.arange(len(w)), np.full(len(w), 30.0)])
+    img = np.full(xx.shape, 128.0)
+    for c in centres:  # a junction in each 24 px cell
+        p = np.array([[c[0], c[1], 0.1, 1.7, 0.0, 90.0, np.log(1.2)]])
+        cell = np.abs(xx - c[0]) <= 12
+        img[cell] = 128.0 + _model(p, xx[cell][None], yy[cell][None], False)[0][0]
+    img += rng.normal(0, 2.0, img.shape)
+    start = centres + rng.uniform(-0.5, 0.5, centres.shape)
+    ex = np.tile(10 * np.array([np.cos(0.1), np.sin(0.1)]), (len(w), 1))
+    ey = np.tile(10 * np.array([np.cos(1.7), np.sin(1.7)]), (len(w), 1))
+    together = fit_xcorners(img, start, ex, ey, window=w)
+    alone = [fit_xcorners(img, start[i : i + 1], ex[i : i + 1], ey[i : i + 1], window=int(w[i])) for i in range(len(w))]
+    np.testing.assert_allclose(together[0], np.concatenate([a[0] for a in alone]), atol=1e-9)
+    assert together[1].all() and np.abs(together[0] - centres).max() < 0.3
+
+
+def test_detection_path_does_not_import_scipy():
+    """Importing the detectors loads no scipy (its import costs ~0.4 s of every `calibrate`)."""
+    code = ("import sys, planecal.targets.detect, planecal.targets.boards\n"
+            "print(any(m.startswith('scipy') for m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
 
 
 def test_model_jacobian_matches_central_differences(rng):
