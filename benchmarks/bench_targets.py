@@ -147,5 +147,9 @@ if __name__ == "__main__":
     ap.add_argument("--shared", default=str(Path(__file__).resolve().parents[1].parent / "shared" / "datasets"))
     a = ap.parse_args()
     root = Path(a.shared)
+    for sub in ("pycamset_charuco_20x20", "yac_aprilgrid_6x6"):
+        if not (root / sub).is_dir():
+            raise SystemExit(f"bench_targets: {root / sub} is not a folder; pass --shared DIR, the folder that holds "
+                             "the two data sets (e.g. /work/shared/datasets)")
     charuco(root / "pycamset_charuco_20x20")
     aprilgrid(root / "yac_aprilgrid_6x6")
