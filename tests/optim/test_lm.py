@@ -71,6 +71,34 @@ def test_step_test_stops_a_noisy_fit_at_the_reference_minimum():
     assert res.history == sorted(res.history, reverse=True)
 
 
+def test_without_the_final_linearisation_the_same_minimum_one_linearisation_less():
+    t, y = _exp_data()
+    seen = []
+
+    class Counting(Problem):
+        def linearize(self, x):
+            seen.append(np.array(x))
+            return super().linearize(x)
+
+    ref = levenberg_marquardt(Problem(_exp_fun(t, y)), np.array([1.0, -0.5]), _opts())
+    res = levenberg_marquardt(Counting(_exp_fun(t, y)), np.array([1.0, -0.5]), _opts(linearize_final=False))
+    assert res.stop is Stop.STEP and res.converged and ref.stop is Stop.STEP
+    # the same steps, hence bit-identical state and cost; one linearisation less
+    np.testing.assert_array_equal(res.state, ref.state)
+    assert res.cost == ref.cost and res.history == ref.history
+    assert res.iterations == ref.iterations - 1 == len(seen)
+    # the normal equations are those of the state before the last step ...
+    last = Problem(_exp_fun(t, y)).linearize(seen[-1])
+    np.testing.assert_array_equal(res.system.H_rr, last.H_rr)
+    assert not np.array_equal(seen[-1], res.state)
+    # ... and give the covariance at the final state to far below its precision (the last step is
+    # below 1e-3 sigma; the relative change of J over one sigma is ~1e-2 here: 1e-5 bounds it)
+    cov, _, ok, _ = schur_covariance(res.system)
+    cov_ref, _, _, _ = schur_covariance(ref.system)
+    assert ok
+    np.testing.assert_allclose(cov, cov_ref, rtol=1e-5)
+
+
 def test_gradient_test_stops_at_once_at_a_linear_minimum():
     rng = np.random.default_rng(2)
     A = rng.standard_normal((30, 3))

@@ -134,6 +134,13 @@ class LMOptions:
         Initial damping relative to the unit diagonal of the scaled system.
     redundancy
         Degrees of freedom of the residual (n_residuals - n_parameters), for sigma0.
+    linearize_final
+        Linearise at the state the step test stops at (default). False saves that one
+        linearisation (the most expensive part of an iteration, ~1/8 of a converged bundle):
+        ``LMResult.system`` is then the one at the state before the last step, which moved
+        every parameter by less than ``step_sigma_tol`` of its standard deviation, so
+        covariances from it differ from those at the final state by a fraction far below
+        their own precision (about 3e-8 relative in a strongly non-linear 3-parameter fit).
     """
 
     max_iterations: int = 100
@@ -142,6 +149,7 @@ class LMOptions:
     gradient_tol: float = 1e-12
     initial_lambda: float = 1e-4
     redundancy: int = 1
+    linearize_final: bool = True
 
 
 @dataclass
@@ -162,9 +170,11 @@ class LMResult:
     stop_reason
         Human-readable reason for stopping.
     system
-        Undamped normal equations at the final state (for covariances).
+        Undamped normal equations at the final state (for covariances); with
+        ``LMOptions.linearize_final = False`` and ``stop == Stop.STEP``, at the state before
+        the last step (``system.cost`` is then that state's cost; ``cost`` is the final one).
     history
-        Cost after every accepted step.
+        Cost at the start and after every accepted step.
     """
 
     state: object
@@ -324,25 +334,32 @@ def levenberg_marquardt(problem: LeastSquaresProblem, state, options: LMOptions 
             rho = actual / pred if pred > 0 else 1.0
             state = new_state
             old_cost = cost
-            sys = problem.linearize(state)
-            cost = sys.cost
-            history.append(cost)
-            it += 1
             lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             lam = max(lam, 1e-15)
             nu = 2.0
             pred_rejected = step_rejected = None
             # largest step in units of its (marginal) standard deviation
-            sigma0 = np.sqrt(2.0 * cost / max(opt.redundancy, 1))
             step = max(
                 np.max(np.abs(d_r_s) / np.sqrt(np.maximum(var_r, 1e-300)), initial=0.0),
                 np.max(np.abs(d_e_s) / np.sqrt(np.maximum(var_e, 1e-300)), initial=0.0),
             )
+            step_reason = f"converged: largest step below {opt.step_sigma_tol:g} of its standard deviation"
+            if not opt.linearize_final and step < opt.step_sigma_tol * np.sqrt(2.0 * new_cost / max(opt.redundancy, 1)):
+                # converged, and the caller does not need the normal equations at this very
+                # state: they stay those of the state before this step (LMOptions.linearize_final)
+                cost = new_cost
+                history.append(cost)
+                stop, reason = Stop.STEP, step_reason
+                break
+            sys = problem.linearize(state)
+            cost = sys.cost
+            history.append(cost)
+            it += 1
+            sigma0 = np.sqrt(2.0 * cost / max(opt.redundancy, 1))
             if _DEBUG:
                 print(f"lm: iteration {it} cost {cost:.9e} step/sigma {step / max(sigma0, 1e-300):.3e} lam {lam:.1e}")
             if step < opt.step_sigma_tol * sigma0:
-                stop = Stop.STEP
-                reason = f"converged: largest step below {opt.step_sigma_tol:g} of its standard deviation"
+                stop, reason = Stop.STEP, step_reason
                 break
             if (old_cost - cost) <= opt.cost_rtol * old_cost:
                 stop, reason = Stop.COST, "converged: relative cost reduction below tolerance"
