@@ -20,7 +20,7 @@ import numpy as np
 
 from .._errors import DegenerateGeometryError, PlanecalError
 from .plane_pose import poses_from_homographies
-from .principal_lines import initialize_principal_lines
+from .principal_lines import focal_from_homographies, initialize_principal_lines
 from .zhang_iac import zhang_intrinsics
 
 __all__ = ["Start", "closed_form_starts", "best_start", "focal_by_search", "SCREEN_ITERATIONS",
@@ -86,13 +86,17 @@ def _orthonormality(H: np.ndarray, pp, f: np.ndarray) -> np.ndarray:
     """Mean over the views of ``cos^2`` of the angle between the first two columns of ``K^-1 H``
     plus their squared relative length difference, for each focal length of ``f`` (G,)."""
     f = np.asarray(f, dtype=np.float64).reshape(-1)
-    Kinv = np.zeros((len(f), 3, 3))
-    Kinv[:, 0, 0] = Kinv[:, 1, 1] = 1.0 / f
-    Kinv[:, 0, 2], Kinv[:, 1, 2], Kinv[:, 2, 2] = -pp[0] / f, -pp[1] / f, 1.0
-    M = np.matmul(Kinv[:, None], H[None])  # (G, V, 3, 3)
-    a, b = M[..., 0], M[..., 1]
-    na, nb = np.linalg.norm(a, axis=-1), np.linalg.norm(b, axis=-1)
-    cos = np.sum(a * b, -1) / (na * nb)
+    # K^-1 h = ((h0 - u0 h2) / f, (h1 - v0 h2) / f, h2) for a column h: with s = 1 / f^2 the dot
+    # products of the columns a, b are s (image part) + (h2 part), per view, for every f at once
+    c = H[:, :2, :2] - np.asarray(pp, dtype=np.float64)[None, :, None] * H[:, 2:, :2]  # (V, 2, 2)
+    img = np.einsum("vka,vkb->vab", c, c)  # (V, 2, 2): columns' image-part dot products
+    far = H[:, 2, :2, None] * H[:, 2, None, :2]  # (V, 2, 2)
+    s = 1.0 / (f * f)[:, None]  # (G, 1)
+    aa = s * img[:, 0, 0] + far[:, 0, 0]
+    bb = s * img[:, 1, 1] + far[:, 1, 1]
+    ab = s * img[:, 0, 1] + far[:, 0, 1]
+    na, nb = np.sqrt(aa), np.sqrt(bb)
+    cos = ab / (na * nb)
     rel = (na - nb) / (na + nb)
     return np.mean(cos * cos + rel * rel, axis=-1)
 
@@ -177,16 +181,30 @@ def closed_form_starts(init, lens, H, obj, mask, names, image_size, centre, *, s
     (:func:`focal_by_search`); ``zhang`` puts Zhang's IAC first. A start whose values are
     implausible (:func:`plausible`) fails. With ``fix_pp`` the principal-lines start already
     uses the centre, so the centre start is not repeated.
+
+    Only the paper's start (principal point estimated) is built in full here. The others are
+    lazy (:attr:`Start.complete`): their intrinsics are computed now, which is all the basin
+    rule of :func:`best_start` needs to skip them, and their poses (for the 1-D search also its
+    golden-section refinement of the grid's f) only when they are tried.
     """
+    def implausible(f, pp):
+        return DegenerateGeometryError(
+            f"principal lines give implausible initial values (f = {f:.1f}, pp = {np.round(pp, 1).tolist()})")
+
     def by_lines(fixed):
         pl = initialize_principal_lines(H, obj, mask, names, fixed_pp=fixed)
         if not plausible(pl.f, pl.pp, image_size):
-            raise DegenerateGeometryError(
-                f"principal lines give implausible initial values (f = {pl.f:.1f}, pp = {pl.pp.round(1).tolist()})"
-            )
+            raise implausible(pl.f, pl.pp)
         p0 = lens.default_params(pl.f, pl.f, pl.pp[0], pl.pp[1])
         rec = dict(f=pl.f, pp=pl.pp.tolist(), s_min=pl.s_min, lines_used=[n for n, u in zip(names, pl.used) if u])
         return p0, pl.R, pl.t, rec
+
+    def by_lines_at(pp):  # f now (eqs. 11/12: what the basin rule needs), the exterior if it is tried
+        pp = np.asarray(pp, dtype=np.float64)
+        f = focal_from_homographies(H, pp)
+        if not plausible(f, pp, image_size):
+            raise implausible(f, pp)
+        return lens.default_params(f, f, pp[0], pp[1]), None, None, {}, lambda: by_lines(pp)
 
     def by_zhang():
         K0 = zhang_intrinsics(H, image_size, skew=skew, fix_aspect=fix_aspect)
@@ -197,17 +215,18 @@ def closed_form_starts(init, lens, H, obj, mask, names, image_size, centre, *, s
         p0 = lens.default_params(K0[0, 0], K0[1, 1], K0[0, 2], K0[1, 2])
         if skew:
             p0[4] = K0[0, 1]
-        return p0, None, None, dict(K=K0.tolist())
+        return p0, None, None, dict(K=K0.tolist()), poses_of(p0)
 
     def by_iac_centre():
         fx, fy = focal_at_centre(H, centre, fix_aspect=fix_aspect)
         if not plausible(min(fx, fy), centre, image_size):
             raise DegenerateGeometryError(f"implausible focal lengths {fx:.1f}, {fy:.1f}")
-        return lens.default_params(fx, fy, centre[0], centre[1]), None, None, dict(fx=fx, fy=fy, pp=list(centre))
+        p0 = lens.default_params(fx, fy, centre[0], centre[1])
+        return p0, None, None, dict(fx=fx, fy=fy, pp=list(centre)), poses_of(p0)
 
     def by_search():  # the grid's focal length tells the basin; the golden section only if it is tried
         f = _focal_grid(np.asarray(H, dtype=np.float64), centre, image_size)[0]
-        return lens.default_params(f, f, centre[0], centre[1]), None, None, {}
+        return lens.default_params(f, f, centre[0], centre[1]), None, None, {}, search_complete
 
     def search_complete():
         f = focal_by_search(H, centre, image_size)
@@ -217,20 +236,19 @@ def closed_form_starts(init, lens, H, obj, mask, names, image_size, centre, *, s
     def poses_of(p0):
         return lambda: (p0, *poses_from_homographies(lens.K_from_params(p0), H), {})
 
-    lines = [("principal-lines", lambda: by_lines(centre if fix_pp else None))]
+    lines = [("principal-lines", (lambda: by_lines_at(centre)) if fix_pp else (lambda: (*by_lines(None), None)))]
     if not fix_pp:
-        lines.append((CENTRE_LABEL, lambda: by_lines(centre)))
+        lines.append((CENTRE_LABEL, lambda: by_lines_at(centre)))
     zhang = [("zhang", by_zhang)]
     steps = ((lines + zhang if init == "principal-lines" else zhang + lines)
              + [(IAC_CENTRE_LABEL, by_iac_centre), (SEARCH_LABEL, by_search)])
     starts, errors = [], []
     for label, fn in steps:
         try:
-            p0, R0, t0, rec = fn()
+            p0, R0, t0, rec, complete = fn()
         except DegenerateGeometryError as exc:
             errors.append(f"{label}: {exc.message}")
             continue
-        complete = search_complete if label == SEARCH_LABEL else None if R0 is not None else poses_of(p0)
         starts.append(Start(label, p0, R0, t0, rec, complete))
     return starts, errors
 
