@@ -92,3 +92,51 @@ def test_weak_sets_where_every_closed_form_failed_reach_opencvs_optimum():
         r = calibrate(obs)
         assert r.rms <= rms_cv * (1 + 1e-6), (seed, r.rms, rms_cv)
         assert abs(r.params["fx"] - ds.camera.params[0]) < 0.05 * ds.camera.params[0]
+
+
+def test_the_extra_starts_are_built_only_when_tried(rng):
+    """Only the paper's start has its poses before it is tried; a lazy start gives, when tried,
+    exactly what building it in full gives (the principal lines with the principal point at the
+    image centre: f, the exterior and the record)."""
+    from planecal.geometry.homography import estimate_homographies
+    from planecal.models import get_model
+    from planecal.solvers.multistart import CENTRE_LABEL, closed_form_starts
+    from planecal.solvers.principal_lines import initialize_principal_lines
+
+    cam = Camera("opencv5", np.array([1100.0, 1098.0, 652.0, 471.0, 0, -0.28, 0.09, 8e-4, -6e-4, -0.012]),
+                 (1280, 960))
+    B = planar_grid(10, 7, 30.0)
+    obs = synthesize(cam, random_views(rng, 12, cam, B, distance=(500, 900), tilt_deg=(5, 45)), B, 0.3, rng)
+    obj, img, mask, _ = obs.padded(with_index=False)
+    H = estimate_homographies(obj[..., :2], img, mask, max_iter=3).H
+    centre = np.array([639.5, 479.5])
+    starts, errors = closed_form_starts("principal-lines", get_model("opencv5"), H, obj, mask, obs.names,
+                                        obs.image_size, centre, skew=False, fix_aspect=False, fix_pp=False)
+    assert not errors and starts[0].label == "principal-lines" and starts[0].R0 is not None
+    assert all(s.R0 is None and s.complete is not None for s in starts[1:])
+    s = next(s for s in starts if s.label == CENTRE_LABEL)
+    p0 = s.p0.copy()
+    s.ready()
+    pl = initialize_principal_lines(H, obj, mask, obs.names, fixed_pp=centre)
+    np.testing.assert_array_equal(s.p0, p0)
+    np.testing.assert_array_equal(p0[:4], [pl.f, pl.f, *centre])
+    np.testing.assert_array_equal(s.R0, pl.R)
+    np.testing.assert_array_equal(s.t0, pl.t)
+    assert s.rec["lines_used"] == [n for n, u in zip(obs.names, pl.used) if u] and s.complete is None
+
+
+def test_orthonormality_of_the_focal_search_is_that_of_k_inverse_h(rng):
+    """The measure the 1-D search minimises, from per-view dot products, against its definition:
+    the columns of ``K^-1 H`` formed explicitly (to rounding)."""
+    from planecal.solvers.multistart import _orthonormality
+
+    H = rng.normal(size=(7, 3, 3))
+    pp = np.array([600.0, 350.0])
+    f = np.array([300.0, 900.0, 2500.0])
+    ref = []
+    for fi in f:
+        Kinv = np.linalg.inv(np.array([[fi, 0, pp[0]], [0, fi, pp[1]], [0, 0, 1.0]]))
+        a, b = (Kinv @ H)[:, :, 0], (Kinv @ H)[:, :, 1]
+        na, nb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
+        ref.append(np.mean((np.sum(a * b, 1) / (na * nb)) ** 2 + ((na - nb) / (na + nb)) ** 2))
+    np.testing.assert_allclose(_orthonormality(H, pp, f), ref, rtol=1e-12)

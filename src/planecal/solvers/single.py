@@ -485,8 +485,10 @@ def calibrate(
     # a few robust LM iterations suffice for initial values (the bundle does the rest)
     hfit = None if wide else estimate_homographies(obj[..., :2], img, mask, max_iter=3)
     H = None if wide else hfit.H
+    # (the fronto-parallel diagnosis and the critical-motion test need the foreshortening)
+    fs_all = None if wide else foreshortening(H, obj, mask)
     if not wide:  # (the wide-angle initialisation refuses its own degenerate view sets)
-        _check_view_geometry(H, hfit, obj, mask, names, min_views, fix_principal_point)
+        _check_view_geometry(H, hfit, fs_all, obj, mask, names, min_views, fix_principal_point)
 
     init_rec: dict = {"method": init}
     if dropped:
@@ -509,7 +511,6 @@ def calibrate(
         cb0 = camera_block(lens, starts[0].p0, dist_terms[:1], skew=False, fix_aspect=fix_aspect,
                            fix_principal_point=True, fix=[n for n in fix if n == dist_terms[0]])
         problem0 = BundleProblem([cb0], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj, loss=lossf)
-    fs_all = None if wide else foreshortening(H, obj, mask)  # (the fronto-parallel diagnosis needs homographies)
 
     sol, won, rows, mirrored = _solve_from_starts(problem, problem0, cb, starts, lens, H, obs.image_size, centre,
                                                   names, obj, mask, fs_all, max_iterations,
@@ -572,13 +573,13 @@ def _usable_views(observations: Observations, min_views: int) -> tuple[Observati
     return obs, dropped
 
 
-def _check_view_geometry(H, hfit, obj, mask, names, min_views: int, fix_principal_point: bool) -> None:
-    """Distinct board poses, and (principal point free) the critical-motion test of the principal lines."""
+def _check_view_geometry(H, hfit, fs, obj, mask, names, min_views: int, fix_principal_point: bool) -> None:
+    """Distinct board poses, and (principal point free) the critical-motion test of the principal
+    lines (``fs``: the views' :func:`~planecal.solvers.principal_lines.foreshortening`)."""
     check_distinct_poses(H, obj, mask, hfit.rms, names, min_views)
     # critical-motion test (independent of the initialisation method)
     if not fix_principal_point:
         L = principal_lines(H)
-        fs = foreshortening(H, obj, mask)
         L = np.where((fs >= FRONTO_PARALLEL_THRESHOLD)[:, None], L, np.nan)
         principal_point_from_lines(L, names)
 
