@@ -788,8 +788,11 @@ def mirrored_pose(R: np.ndarray, t: np.ndarray, centre: np.ndarray) -> tuple[np.
 
 
 #: A view's mirrored pose is tried when, with the current intrinsics, it starts at most this factor
-#: times the view's RMS: the mirrored start of a sound view is 3x or more (measured on good data;
-#: docs/weak_data.md), of a view of few points stuck in its mirrored minimum 1.2-1.5x.
+#: times the view's RMS (docs/weak_data.md). The mirrored start of a sound view of good data is
+#: mostly 3x or more (of the 500-view benchmark set one view is within 2x, at 1.85x), of a view of
+#: few points stuck in its mirrored minimum 0.5-2x: on the 200 weak sets of
+#: ``benchmarks/bench_weak_data.py`` the trial moved 233 of 3200 candidate views, started at
+#: 0.50-1.97x (seven at 1.6-1.97x), so a tighter factor would leave stuck views behind.
 MIRROR_START_FACTOR = 2.0
 
 
