@@ -71,32 +71,45 @@ def test_step_test_stops_a_noisy_fit_at_the_reference_minimum():
     assert res.history == sorted(res.history, reverse=True)
 
 
-def test_without_the_final_linearisation_the_same_minimum_one_linearisation_less():
+def test_steps_evaluated_by_their_linearisation_reach_the_same_minimum_with_fewer_costs():
     t, y = _exp_data()
-    seen = []
 
     class Counting(Problem):
+        calls = {"cost": 0, "linearize": 0}
+
+        def cost(self, x):
+            self.calls["cost"] += 1
+            return super().cost(x)
+
         def linearize(self, x):
-            seen.append(np.array(x))
+            self.calls["linearize"] += 1
             return super().linearize(x)
 
-    ref = levenberg_marquardt(Problem(_exp_fun(t, y)), np.array([1.0, -0.5]), _opts())
-    res = levenberg_marquardt(Counting(_exp_fun(t, y)), np.array([1.0, -0.5]), _opts(linearize_final=False))
-    assert res.stop is Stop.STEP and res.converged and ref.stop is Stop.STEP
-    # the same steps, hence bit-identical state and cost; one linearisation less
+    ref_p, p = Counting(_exp_fun(t, y)), Counting(_exp_fun(t, y))
+    ref_p.calls, p.calls = {"cost": 0, "linearize": 0}, {"cost": 0, "linearize": 0}
+    x0 = np.array([1.0, -0.5])
+    ref = levenberg_marquardt(ref_p, x0, _opts())
+    res = levenberg_marquardt(p, x0, _opts(linearize_steps=True))
+    # the same steps (this problem's cost and linearisation sum the cost alike): the same states
+    assert res.stop is ref.stop is Stop.STEP
     np.testing.assert_array_equal(res.state, ref.state)
-    assert res.cost == ref.cost and res.history == ref.history
-    assert res.iterations == ref.iterations - 1 == len(seen)
-    # the normal equations are those of the state before the last step ...
-    last = Problem(_exp_fun(t, y)).linearize(seen[-1])
-    np.testing.assert_array_equal(res.system.H_rr, last.H_rr)
-    assert not np.array_equal(seen[-1], res.state)
-    # ... and give the covariance at the final state to far below its precision (the last step is
-    # below 1e-3 sigma; the relative change of J over one sigma is ~1e-2 here: 1e-5 bounds it)
-    cov, _, ok, _ = schur_covariance(res.system)
-    cov_ref, _, _, _ = schur_covariance(ref.system)
-    assert ok
-    np.testing.assert_allclose(cov, cov_ref, rtol=1e-5)
+    assert res.history == ref.history and res.iterations == ref.iterations
+    np.testing.assert_array_equal(res.system.H_rr, ref.system.H_rr)
+    # every accepted step after the first well-predicted one needed no cost evaluation of its own
+    assert ref_p.calls["linearize"] == ref.iterations and ref_p.calls["cost"] >= ref.iterations - 1
+    assert p.calls["cost"] < ref_p.calls["cost"]
+    assert p.calls["cost"] + p.calls["linearize"] < ref_p.calls["cost"] + ref_p.calls["linearize"]
+
+
+def test_a_rejected_step_after_a_trusted_one_still_stops_at_the_floor():
+    t, y = _exp_data()
+    # every other test off: the loop runs until no step reduces the cost, so steps are rejected
+    kw = dict(step_sigma_tol=0.0, cost_rtol=0.0, gradient_tol=0.0, max_iterations=500)
+    ref = levenberg_marquardt(Problem(_exp_fun(t, y)), np.array([1.0, -0.5]), _opts(**kw))
+    res = levenberg_marquardt(Problem(_exp_fun(t, y)), np.array([1.0, -0.5]), _opts(linearize_steps=True, **kw))
+    assert res.stop is ref.stop is Stop.FLOOR and res.converged
+    np.testing.assert_array_equal(res.state, ref.state)
+    assert res.cost == ref.cost
 
 
 def test_gradient_test_stops_at_once_at_a_linear_minimum():

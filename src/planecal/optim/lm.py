@@ -134,13 +134,14 @@ class LMOptions:
         Initial damping relative to the unit diagonal of the scaled system.
     redundancy
         Degrees of freedom of the residual (n_residuals - n_parameters), for sigma0.
-    linearize_final
-        Linearise at the state the step test stops at (default). False saves that one
-        linearisation (the most expensive part of an iteration, ~1/8 of a converged bundle):
-        ``LMResult.system`` is then the one at the state before the last step, which moved
-        every parameter by less than ``step_sigma_tol`` of its standard deviation, so
-        covariances from it differ from those at the final state by a fraction far below
-        their own precision (about 3e-8 relative in a strongly non-linear 3-parameter fit).
+    linearize_steps
+        Evaluate a step by linearising the problem at it (the linearisation gives the cost too)
+        instead of computing its cost alone, while the previous step was accepted with a
+        reduction of at least half the predicted one: near a minimum every step is accepted, and
+        each then costs one evaluation of the residuals instead of two. A step rejected then
+        costs a linearisation instead of a cost. The states, and so the minimum, are those of
+        the default, up to the rounding of the cost (the problem's ``linearize`` and ``cost``
+        may sum it in another order).
     """
 
     max_iterations: int = 100
@@ -149,7 +150,7 @@ class LMOptions:
     gradient_tol: float = 1e-12
     initial_lambda: float = 1e-4
     redundancy: int = 1
-    linearize_final: bool = True
+    linearize_steps: bool = False
 
 
 @dataclass
@@ -163,18 +164,16 @@ class LMResult:
     cost
         Final cost ``0.5 * sum(r^2)``.
     iterations
-        Number of linearisations.
+        Number of linearisations at accepted states (the start and every accepted step).
     converged
         True if a convergence criterion was met (``stop`` is one of ``Stop.GRADIENT``,
         ``Stop.STEP``, ``Stop.COST``, ``Stop.FLOOR``).
     stop_reason
         Human-readable reason for stopping.
     system
-        Undamped normal equations at the final state (for covariances); with
-        ``LMOptions.linearize_final = False`` and ``stop == Stop.STEP``, at the state before
-        the last step (``system.cost`` is then that state's cost; ``cost`` is the final one).
+        Undamped normal equations at the final state (for covariances).
     history
-        Cost at the start and after every accepted step.
+        Cost after every accepted step.
     """
 
     state: object
@@ -303,6 +302,7 @@ def levenberg_marquardt(problem: LeastSquaresProblem, state, options: LMOptions 
     # predicted reduction and largest scaled component of the least-damped step rejected
     # since the last accepted one
     pred_rejected = step_rejected = None
+    trusted = False  # the last step was accepted with rho > 1/2 (LMOptions.linearize_steps)
     while it <= opt.max_iterations:
         dr, de = _scales(sys)
         Hrr, Hre, Hee, gr, ge = _scaled(sys, dr, de)
@@ -322,7 +322,8 @@ def levenberg_marquardt(problem: LeastSquaresProblem, state, options: LMOptions 
         d_r = d_r_s / dr
         d_e = d_e_s / de if d_e_s.size else d_e_s
         new_state = problem.retract(state, d_r, d_e)
-        new_cost = problem.cost(new_state)
+        new_sys = problem.linearize(new_state) if trusted else None
+        new_cost = problem.cost(new_state) if new_sys is None else new_sys.cost
         # predicted reduction of the scaled quadratic model
         pred = -(gr @ d_r_s + np.sum(ge * d_e_s)) - 0.5 * (
             d_r_s @ (Hrr @ d_r_s)
@@ -334,37 +335,32 @@ def levenberg_marquardt(problem: LeastSquaresProblem, state, options: LMOptions 
             rho = actual / pred if pred > 0 else 1.0
             state = new_state
             old_cost = cost
+            sys = problem.linearize(state) if new_sys is None else new_sys
+            trusted = opt.linearize_steps and rho > 0.5
+            cost = sys.cost
+            history.append(cost)
+            it += 1
             lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             lam = max(lam, 1e-15)
             nu = 2.0
             pred_rejected = step_rejected = None
             # largest step in units of its (marginal) standard deviation
+            sigma0 = np.sqrt(2.0 * cost / max(opt.redundancy, 1))
             step = max(
                 np.max(np.abs(d_r_s) / np.sqrt(np.maximum(var_r, 1e-300)), initial=0.0),
                 np.max(np.abs(d_e_s) / np.sqrt(np.maximum(var_e, 1e-300)), initial=0.0),
             )
-            step_reason = f"converged: largest step below {opt.step_sigma_tol:g} of its standard deviation"
-            if not opt.linearize_final and step < opt.step_sigma_tol * np.sqrt(2.0 * new_cost / max(opt.redundancy, 1)):
-                # converged, and the caller does not need the normal equations at this very
-                # state: they stay those of the state before this step (LMOptions.linearize_final)
-                cost = new_cost
-                history.append(cost)
-                stop, reason = Stop.STEP, step_reason
-                break
-            sys = problem.linearize(state)
-            cost = sys.cost
-            history.append(cost)
-            it += 1
-            sigma0 = np.sqrt(2.0 * cost / max(opt.redundancy, 1))
             if _DEBUG:
                 print(f"lm: iteration {it} cost {cost:.9e} step/sigma {step / max(sigma0, 1e-300):.3e} lam {lam:.1e}")
             if step < opt.step_sigma_tol * sigma0:
-                stop, reason = Stop.STEP, step_reason
+                stop = Stop.STEP
+                reason = f"converged: largest step below {opt.step_sigma_tol:g} of its standard deviation"
                 break
             if (old_cost - cost) <= opt.cost_rtol * old_cost:
                 stop, reason = Stop.COST, "converged: relative cost reduction below tolerance"
                 break
         else:
+            trusted = False
             if pred_rejected is None:
                 pred_rejected = float(pred)
                 step_rejected = max(np.max(np.abs(d_r_s), initial=0.0), np.max(np.abs(d_e_s), initial=0.0))

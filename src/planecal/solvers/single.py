@@ -623,8 +623,8 @@ def _solve_from_starts(problem, problem0, cb, starts, lens, H, image_size, centr
                            x.t0.copy(), np.zeros((0, 3)))
 
     def solve(x, iterations):
-        # (the covariances need no linearisation at the state the step test stops at: LMOptions)
-        opts_x = LMOptions(max_iterations=iterations or max_iterations, linearize_final=False)
+        # (near the minimum a step is evaluated by its linearisation: LMOptions.linearize_steps)
+        opts_x = LMOptions(max_iterations=iterations or max_iterations, linearize_steps=True)
         try:
             sol = solve_bundle(problem, state_of(x), options=opts_x, raise_on_singular=False, param_labels=labels)
         except (PlanecalError, np.linalg.LinAlgError):  # (diverged to inf/NaN)
@@ -826,7 +826,7 @@ def _unstick_mirrored_poses(problem: BundleProblem, sol: BundleSolution, obj, ma
     sub = BundleProblem([fixed], np.zeros(len(cand), dtype=np.int64), np.arange(len(cand)),
                         problem.img[cand], mask[cand], obj[cand])
     trial = solve_bundle(sub, BundleState(st.params, st.R_c, st.t_c, R2[cand], t2[cand], st.board),
-                         options=LMOptions(max_iterations=50, linearize_final=False), raise_on_singular=False)
+                         options=LMOptions(max_iterations=50, linearize_steps=True), raise_on_singular=False)
     rms2 = np.sqrt(np.sum(np.sum(trial.residuals**2, -1) * mask[cand], 1) / n[cand])
     better = np.isfinite(rms2) & (rms2 < rms[cand] * (1.0 - 1e-6))
     if not better.any():
