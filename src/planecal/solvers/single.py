@@ -506,13 +506,15 @@ def calibrate(
     problem = BundleProblem([cb], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj, loss=lossf)
     # the staged fallback of a start whose full bundle fails: first the focal lengths, the first
     # distortion term and the poses (principal point and the other terms held), then everything
-    problem0 = None
+    # (built when a start needs it: good data never does)
+    staged = None
     if not wide and dist_terms:
-        cb0 = camera_block(lens, starts[0].p0, dist_terms[:1], skew=False, fix_aspect=fix_aspect,
-                           fix_principal_point=True, fix=[n for n in fix if n == dist_terms[0]])
-        problem0 = BundleProblem([cb0], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj, loss=lossf)
+        def staged() -> BundleProblem:
+            cb0 = camera_block(lens, starts[0].p0, dist_terms[:1], skew=False, fix_aspect=fix_aspect,
+                               fix_principal_point=True, fix=[n for n in fix if n == dist_terms[0]])
+            return BundleProblem([cb0], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj, loss=lossf)
 
-    sol, won, rows, mirrored = _solve_from_starts(problem, problem0, cb, starts, lens, H, obs.image_size, centre,
+    sol, won, rows, mirrored = _solve_from_starts(problem, staged, cb, starts, lens, H, obs.image_size, centre,
                                                   names, obj, mask, fs_all, max_iterations,
                                                   grid=not wide and initial_camera is None)
     _check_focal_determined(sol, fs_all, names)
@@ -599,11 +601,12 @@ def _wide_start(lens, obj, img, mask, image_size, centre, dist_terms, fix_aspect
     return starts
 
 
-def _solve_from_starts(problem, problem0, cb, starts, lens, H, image_size, centre, names, obj, mask, fs_all,
+def _solve_from_starts(problem, staged, cb, starts, lens, H, image_size, centre, names, obj, mask, fs_all,
                        max_iterations: int, *, grid: bool):
     """The best bundle solution over the starts (:func:`~planecal.solvers.multistart.best_start`).
 
-    Each start is solved with the staged fallback (``problem0``) and mirrored poses unstuck; when
+    Each start is solved with the staged fallback (the problem ``staged()`` builds; None: no
+    fallback) and mirrored poses unstuck; when
     none converges and ``grid``, a grid of focal lengths at the image centre is tried; when that
     fails too, the first start's error is raised as one bundle reports it.
 
@@ -615,6 +618,7 @@ def _solve_from_starts(problem, problem0, cb, starts, lens, H, image_size, centr
     """
     opts = LMOptions(max_iterations=max_iterations)
     labels = problem.param_labels(["camera"])
+    built: dict[str, BundleProblem] = {}  # the staged problem, once a start needed it
 
     def state_of(x):
         if isinstance(x, BundleSolution):
@@ -628,12 +632,14 @@ def _solve_from_starts(problem, problem0, cb, starts, lens, H, image_size, centr
         try:
             sol = solve_bundle(problem, state_of(x), options=opts_x, raise_on_singular=False, param_labels=labels)
         except (PlanecalError, np.linalg.LinAlgError):  # (diverged to inf/NaN)
-            if iterations is not None or problem0 is None or isinstance(x, BundleSolution):
+            if iterations is not None or staged is None or isinstance(x, BundleSolution):
                 raise
             sol = None
-        if iterations is None and problem0 is not None and not isinstance(x, BundleSolution) \
+        if iterations is None and staged is not None and not isinstance(x, BundleSolution) \
                 and (sol is None or not (sol.lm.converged and sol.rank_ok)):
-            pre = solve_bundle(problem0, state_of(x), options=opts_x, raise_on_singular=False)
+            if "problem0" not in built:
+                built["problem0"] = staged()
+            pre = solve_bundle(built["problem0"], state_of(x), options=opts_x, raise_on_singular=False)
             if pre.rank_ok and np.isfinite(problem.cost(pre.state)):
                 again = solve_bundle(problem, pre.state, options=opts_x, raise_on_singular=False, param_labels=labels)
                 if again.lm.converged and again.rank_ok:
