@@ -134,6 +134,14 @@ class LMOptions:
         Initial damping relative to the unit diagonal of the scaled system.
     redundancy
         Degrees of freedom of the residual (n_residuals - n_parameters), for sigma0.
+    linearize_steps
+        Evaluate a step by linearising the problem at it (the linearisation gives the cost too)
+        instead of computing its cost alone, while the previous step was accepted with a
+        reduction of at least half the predicted one: near a minimum every step is accepted, and
+        each then costs one evaluation of the residuals instead of two. A step rejected then
+        costs a linearisation instead of a cost. The states, and so the minimum, are those of
+        the default, up to the rounding of the cost (the problem's ``linearize`` and ``cost``
+        may sum it in another order).
     """
 
     max_iterations: int = 100
@@ -142,6 +150,7 @@ class LMOptions:
     gradient_tol: float = 1e-12
     initial_lambda: float = 1e-4
     redundancy: int = 1
+    linearize_steps: bool = False
 
 
 @dataclass
@@ -155,7 +164,7 @@ class LMResult:
     cost
         Final cost ``0.5 * sum(r^2)``.
     iterations
-        Number of linearisations.
+        Number of linearisations at accepted states (the start and every accepted step).
     converged
         True if a convergence criterion was met (``stop`` is one of ``Stop.GRADIENT``,
         ``Stop.STEP``, ``Stop.COST``, ``Stop.FLOOR``).
@@ -293,6 +302,7 @@ def levenberg_marquardt(problem: LeastSquaresProblem, state, options: LMOptions 
     # predicted reduction and largest scaled component of the least-damped step rejected
     # since the last accepted one
     pred_rejected = step_rejected = None
+    trusted = False  # the last step was accepted with rho > 1/2 (LMOptions.linearize_steps)
     while it <= opt.max_iterations:
         dr, de = _scales(sys)
         Hrr, Hre, Hee, gr, ge = _scaled(sys, dr, de)
@@ -312,7 +322,8 @@ def levenberg_marquardt(problem: LeastSquaresProblem, state, options: LMOptions 
         d_r = d_r_s / dr
         d_e = d_e_s / de if d_e_s.size else d_e_s
         new_state = problem.retract(state, d_r, d_e)
-        new_cost = problem.cost(new_state)
+        new_sys = problem.linearize(new_state) if trusted else None
+        new_cost = problem.cost(new_state) if new_sys is None else new_sys.cost
         # predicted reduction of the scaled quadratic model
         pred = -(gr @ d_r_s + np.sum(ge * d_e_s)) - 0.5 * (
             d_r_s @ (Hrr @ d_r_s)
@@ -324,7 +335,8 @@ def levenberg_marquardt(problem: LeastSquaresProblem, state, options: LMOptions 
             rho = actual / pred if pred > 0 else 1.0
             state = new_state
             old_cost = cost
-            sys = problem.linearize(state)
+            sys = problem.linearize(state) if new_sys is None else new_sys
+            trusted = opt.linearize_steps and rho > 0.5
             cost = sys.cost
             history.append(cost)
             it += 1
@@ -348,6 +360,7 @@ def levenberg_marquardt(problem: LeastSquaresProblem, state, options: LMOptions 
                 stop, reason = Stop.COST, "converged: relative cost reduction below tolerance"
                 break
         else:
+            trusted = False
             if pred_rejected is None:
                 pred_rejected = float(pred)
                 step_rejected = max(np.max(np.abs(d_r_s), initial=0.0), np.max(np.abs(d_e_s), initial=0.0))

@@ -485,8 +485,10 @@ def calibrate(
     # a few robust LM iterations suffice for initial values (the bundle does the rest)
     hfit = None if wide else estimate_homographies(obj[..., :2], img, mask, max_iter=3)
     H = None if wide else hfit.H
+    # (the fronto-parallel diagnosis and the critical-motion test need the foreshortening)
+    fs_all = None if wide else foreshortening(H, obj, mask)
     if not wide:  # (the wide-angle initialisation refuses its own degenerate view sets)
-        _check_view_geometry(H, hfit, obj, mask, names, min_views, fix_principal_point)
+        _check_view_geometry(H, hfit, fs_all, obj, mask, names, min_views, fix_principal_point)
 
     init_rec: dict = {"method": init}
     if dropped:
@@ -504,14 +506,15 @@ def calibrate(
     problem = BundleProblem([cb], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj, loss=lossf)
     # the staged fallback of a start whose full bundle fails: first the focal lengths, the first
     # distortion term and the poses (principal point and the other terms held), then everything
-    problem0 = None
+    # (built when a start needs it: good data never does)
+    staged = None
     if not wide and dist_terms:
-        cb0 = camera_block(lens, starts[0].p0, dist_terms[:1], skew=False, fix_aspect=fix_aspect,
-                           fix_principal_point=True, fix=[n for n in fix if n == dist_terms[0]])
-        problem0 = BundleProblem([cb0], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj, loss=lossf)
-    fs_all = None if wide else foreshortening(H, obj, mask)  # (the fronto-parallel diagnosis needs homographies)
+        def staged() -> BundleProblem:
+            cb0 = camera_block(lens, starts[0].p0, dist_terms[:1], skew=False, fix_aspect=fix_aspect,
+                               fix_principal_point=True, fix=[n for n in fix if n == dist_terms[0]])
+            return BundleProblem([cb0], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj, loss=lossf)
 
-    sol, won, rows, mirrored = _solve_from_starts(problem, problem0, cb, starts, lens, H, obs.image_size, centre,
+    sol, won, rows, mirrored = _solve_from_starts(problem, staged, cb, starts, lens, H, obs.image_size, centre,
                                                   names, obj, mask, fs_all, max_iterations,
                                                   grid=not wide and initial_camera is None)
     _check_focal_determined(sol, fs_all, names)
@@ -572,13 +575,13 @@ def _usable_views(observations: Observations, min_views: int) -> tuple[Observati
     return obs, dropped
 
 
-def _check_view_geometry(H, hfit, obj, mask, names, min_views: int, fix_principal_point: bool) -> None:
-    """Distinct board poses, and (principal point free) the critical-motion test of the principal lines."""
+def _check_view_geometry(H, hfit, fs, obj, mask, names, min_views: int, fix_principal_point: bool) -> None:
+    """Distinct board poses, and (principal point free) the critical-motion test of the principal
+    lines (``fs``: the views' :func:`~planecal.solvers.principal_lines.foreshortening`)."""
     check_distinct_poses(H, obj, mask, hfit.rms, names, min_views)
     # critical-motion test (independent of the initialisation method)
     if not fix_principal_point:
         L = principal_lines(H)
-        fs = foreshortening(H, obj, mask)
         L = np.where((fs >= FRONTO_PARALLEL_THRESHOLD)[:, None], L, np.nan)
         principal_point_from_lines(L, names)
 
@@ -598,11 +601,12 @@ def _wide_start(lens, obj, img, mask, image_size, centre, dist_terms, fix_aspect
     return starts
 
 
-def _solve_from_starts(problem, problem0, cb, starts, lens, H, image_size, centre, names, obj, mask, fs_all,
+def _solve_from_starts(problem, staged, cb, starts, lens, H, image_size, centre, names, obj, mask, fs_all,
                        max_iterations: int, *, grid: bool):
     """The best bundle solution over the starts (:func:`~planecal.solvers.multistart.best_start`).
 
-    Each start is solved with the staged fallback (``problem0``) and mirrored poses unstuck; when
+    Each start is solved with the staged fallback (the problem ``staged()`` builds; None: no
+    fallback) and mirrored poses unstuck; when
     none converges and ``grid``, a grid of focal lengths at the image centre is tried; when that
     fails too, the first start's error is raised as one bundle reports it.
 
@@ -614,6 +618,7 @@ def _solve_from_starts(problem, problem0, cb, starts, lens, H, image_size, centr
     """
     opts = LMOptions(max_iterations=max_iterations)
     labels = problem.param_labels(["camera"])
+    built: dict[str, BundleProblem] = {}  # the staged problem, once a start needed it
 
     def state_of(x):
         if isinstance(x, BundleSolution):
@@ -622,16 +627,19 @@ def _solve_from_starts(problem, problem0, cb, starts, lens, H, image_size, centr
                            x.t0.copy(), np.zeros((0, 3)))
 
     def solve(x, iterations):
-        opts_x = LMOptions(max_iterations=iterations or max_iterations)
+        # (near the minimum a step is evaluated by its linearisation: LMOptions.linearize_steps)
+        opts_x = LMOptions(max_iterations=iterations or max_iterations, linearize_steps=True)
         try:
             sol = solve_bundle(problem, state_of(x), options=opts_x, raise_on_singular=False, param_labels=labels)
         except (PlanecalError, np.linalg.LinAlgError):  # (diverged to inf/NaN)
-            if iterations is not None or problem0 is None or isinstance(x, BundleSolution):
+            if iterations is not None or staged is None or isinstance(x, BundleSolution):
                 raise
             sol = None
-        if iterations is None and problem0 is not None and not isinstance(x, BundleSolution) \
+        if iterations is None and staged is not None and not isinstance(x, BundleSolution) \
                 and (sol is None or not (sol.lm.converged and sol.rank_ok)):
-            pre = solve_bundle(problem0, state_of(x), options=opts_x, raise_on_singular=False)
+            if "problem0" not in built:
+                built["problem0"] = staged()
+            pre = solve_bundle(built["problem0"], state_of(x), options=opts_x, raise_on_singular=False)
             if pre.rank_ok and np.isfinite(problem.cost(pre.state)):
                 again = solve_bundle(problem, pre.state, options=opts_x, raise_on_singular=False, param_labels=labels)
                 if again.lm.converged and again.rank_ok:
@@ -786,8 +794,11 @@ def mirrored_pose(R: np.ndarray, t: np.ndarray, centre: np.ndarray) -> tuple[np.
 
 
 #: A view's mirrored pose is tried when, with the current intrinsics, it starts at most this factor
-#: times the view's RMS: the mirrored start of a sound view is 3x or more (measured on good data;
-#: docs/weak_data.md), of a view of few points stuck in its mirrored minimum 1.2-1.5x.
+#: times the view's RMS (docs/weak_data.md). The mirrored start of a sound view of good data is
+#: mostly 3x or more (of the 500-view benchmark set one view is within 2x, at 1.85x), of a view of
+#: few points stuck in its mirrored minimum 0.5-2x: on the 200 weak sets of
+#: ``benchmarks/bench_weak_data.py`` the trial moved 233 of 3200 candidate views, started at
+#: 0.50-1.97x (seven at 1.6-1.97x), so a tighter factor would leave stuck views behind.
 MIRROR_START_FACTOR = 2.0
 
 
@@ -821,7 +832,7 @@ def _unstick_mirrored_poses(problem: BundleProblem, sol: BundleSolution, obj, ma
     sub = BundleProblem([fixed], np.zeros(len(cand), dtype=np.int64), np.arange(len(cand)),
                         problem.img[cand], mask[cand], obj[cand])
     trial = solve_bundle(sub, BundleState(st.params, st.R_c, st.t_c, R2[cand], t2[cand], st.board),
-                         options=LMOptions(max_iterations=50), raise_on_singular=False)
+                         options=LMOptions(max_iterations=50, linearize_steps=True), raise_on_singular=False)
     rms2 = np.sqrt(np.sum(np.sum(trial.residuals**2, -1) * mask[cand], 1) / n[cand])
     better = np.isfinite(rms2) & (rms2 < rms[cand] * (1.0 - 1e-6))
     if not better.any():
