@@ -139,11 +139,39 @@ def _allocator_tuned() -> bool:
     return _perf._done
 
 
-def test_a_local_cluster_tunes_the_allocator_of_its_workers_also_a_replacement():
+def _worker_settings(dask_worker) -> tuple:
+    """What a worker runs besides its tasks: the profiler's callbacks and the periodic intervals."""
+    import dask
+
+    return ("profile" in dask_worker.periodic_callbacks,
+            dask.config.get("distributed.worker.profile.enabled"),
+            dask.config.get("distributed.admin.tick.interval"),
+            dask.config.get("distributed.admin.system-monitor.interval"),
+            dask.config.get("distributed.worker.memory.monitor-interval"))
+
+
+def test_a_local_cluster_tunes_its_workers_also_a_replacement():
     """The workers of a cluster planecal starts get the command line's allocator setting (without
-    it a worker spent 1.7 times the CPU of an in-process run), also after a restart."""
+    it a worker spent 1.7 times the CPU of an in-process run) and planecal's Dask settings (no
+    stack sampling, slower periodic callbacks), also after a restart; this process's Dask
+    configuration is left as it was."""
+    import dask
+    import distributed  # noqa: F401  (loads Dask's distributed defaults)
+
+    from planecal.sim.executor import LOCAL_CLUSTER_CONFIG
+
+    before = dask.config.get("distributed.worker.profile.enabled")
+    cfg = LOCAL_CLUSTER_CONFIG
+    expected = (False, False, cfg["distributed.admin.tick.interval"], cfg["distributed.admin.system-monitor.interval"],
+                cfg["distributed.worker.memory.monitor-interval"])
+    assert before is True and expected[2:] != ("20ms", "500ms", "100ms")  # Dask's defaults differ
     with open_executor(workers=2) as ex:
-        assert set(ex.client.run(_allocator_tuned).values()) == {True}
-        ex.client.restart()
-        ex.client.wait_for_workers(2, timeout=60)
-        assert set(ex.client.run(_allocator_tuned).values()) == {True}
+        for _ in range(2):
+            assert set(ex.client.run(_allocator_tuned).values()) == {True}
+            assert set(ex.client.run(_worker_settings).values()) == {expected}
+            ex.client.restart()
+            ex.client.wait_for_workers(2, timeout=60)
+        scheduler_tick = ex.client.run_on_scheduler(
+            lambda dask_scheduler: dask_scheduler.periodic_callbacks["tick"].callback_time)
+        assert scheduler_tick == 1000.0  # ms: the scheduler runs in this process, created under the settings
+    assert dask.config.get("distributed.worker.profile.enabled") is True

@@ -21,6 +21,7 @@ remaining tasks cancelled; the caller then writes nothing.
 from __future__ import annotations
 
 import contextlib
+import copy
 import logging
 import math
 import uuid
@@ -31,7 +32,8 @@ from typing import Any
 
 from .._errors import InputError, PlanecalError
 
-__all__ = ["Executor", "InProcessExecutor", "DaskExecutor", "open_executor", "EXTRA", "CONNECT_TIMEOUT_S"]
+__all__ = ["Executor", "InProcessExecutor", "DaskExecutor", "open_executor", "EXTRA", "CONNECT_TIMEOUT_S",
+           "LOCAL_CLUSTER_CONFIG"]
 
 #: The optional dependency that provides Dask.
 EXTRA = "planecal[distributed]"
@@ -40,6 +42,21 @@ CONNECT_TIMEOUT_S = 5.0
 #: Chunks per worker by default: enough to balance uneven trials, few enough to keep the
 #: per-task overhead of the scheduler negligible (docs/benchmarks.md, "Distributed runs").
 CHUNKS_PER_WORKER = 4
+
+#: Dask settings of a local cluster planecal starts (its scheduler, nannies and workers; a
+#: cluster named by ``--scheduler`` keeps its own). Dask's defaults suit interactive work: every
+#: worker samples its own stack every 10 ms for the dashboard's profile page, every process runs
+#: a 20 ms event-loop tick, the nannies and workers poll the workers' memory every 100 ms and
+#: the system monitor every 500 ms. Idle, that is 7 % of a core in the command's process and
+#: 5 % in each worker; during a sweep, 13 % of the workers' time besides the trials. Measured
+#: in docs/benchmarks.md, "Distributed runs"; the dashboard is served all the same (without its
+#: profile page), and a worker over its memory limit is still stopped, within half a second.
+LOCAL_CLUSTER_CONFIG: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "500ms",
+}
 
 
 class Executor:
@@ -235,10 +252,15 @@ def open_executor(
         raise InputError(f"the number of workers must be at least 1, got {workers}")
     distributed = _import_distributed()
     if workers is not None:
-        with warnings.catch_warnings():
+        import dask
+
+        with warnings.catch_warnings(), dask.config.set(LOCAL_CLUSTER_CONFIG):
             warnings.simplefilter("ignore")  # e.g. "port 8787 is already in use" (another one is picked)
+            # the scheduler reads the settings now; the nannies hand their ``config`` to every worker
+            # process they start, a replacement of a lost one too, so it must be a copy (the nested
+            # dicts of the global configuration are restored in place when this block ends)
             cluster = distributed.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                                               silence_logs=logging.ERROR)
+                                               silence_logs=logging.ERROR, config=copy.deepcopy(dask.config.config))
             client = distributed.Client(cluster)
             # the workers of a cluster planecal starts are its own processes: they get the
             # allocator setting the command line makes for itself (planecal._perf), also a worker
