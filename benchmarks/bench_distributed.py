@@ -9,6 +9,13 @@ Three measurements (docs/benchmarks.md, "Distributed runs"):
   of one no-op task at a time (submit, wait, result), the time per task of a batch of no-op
   tasks submitted together, and the CPU time the workers spend on real trials against the same
   trials in-process (CPU time does not depend on the machine's load as wall time does);
+* ``cpu``: where the CPU time of a ``--workers 2`` run goes, process by process: idle (the
+  periodic callbacks of the scheduler, nannies and workers), then during a sweep the command's
+  process (scheduler, nannies, client), each worker's CPU inside the trials and besides them,
+  and when each chunk ran (the tail); ``--dask-defaults`` for the same with Dask's settings
+  instead of planecal's (:data:`planecal.sim.executor.LOCAL_CLUSTER_CONFIG`);
+* ``contention``: CPU time of an in-process run of half the trials alone and of two such runs
+  at once (both cores busy, as on a cluster of 2 workers), alternated;
 * ``tasks``: CPU seconds per trial of every experiment of ``planecal simulate`` (in-process,
   one BLAS thread, a few trials each; CPU time, so that the load of a shared machine does not
   enter), and from them the CPU time of all experiments at 1000 trials and the time of the
@@ -18,6 +25,8 @@ Usage::
 
     python benchmarks/bench_distributed.py speedup [--trials 100] [--repeat 2]
     python benchmarks/bench_distributed.py overhead [--tasks 400]
+    python benchmarks/bench_distributed.py cpu [--trials 30] [--idle 5] [--dask-defaults]
+    python benchmarks/bench_distributed.py contention [--trials 15] [--repeat 2]
     python benchmarks/bench_distributed.py tasks [--trials 3] [--nodes 100]
 """
 
@@ -139,6 +148,103 @@ def overhead(n_tasks: int) -> None:
         ex.close()
 
 
+def _cpu_of(proc) -> float:
+    t = proc.cpu_times()
+    return t.user + t.system
+
+
+def _timed_chunk(chunk):
+    """The harness's chunk, with the worker's pid, start/end time and CPU (its thread, its process)."""
+    from planecal.sim.harness import _run_chunk
+
+    w0, c0, p0 = time.time(), time.thread_time(), time.process_time()
+    out = _run_chunk(chunk)
+    return (os.getpid(), w0, time.time(), time.thread_time() - c0, time.process_time() - p0, len(chunk.tasks)), out
+
+
+def cpu(trials: int, idle: float, experiment: str, dask_defaults: bool) -> None:
+    import psutil
+
+    from planecal import tune_allocator
+    from planecal.sim import executor as E
+    from planecal.sim.experiments import get_experiment
+    from planecal.sim.harness import Runner
+
+    tune_allocator()  # as the planecal command does for its own process
+    if dask_defaults:
+        E.LOCAL_CLUSTER_CONFIG = {}
+    me = psutil.Process()
+    exp = get_experiment(experiment)
+    print(f"{experiment} --trials {trials}, a local cluster of 2 workers with "
+          f"{'Dask defaults' if dask_defaults else 'planecal settings'}; {_load()}", flush=True)
+    c0, t0 = _cpu_of(me), time.perf_counter()
+    ex = E.open_executor(workers=2)
+    print(f"cluster start: {time.perf_counter() - t0:.2f} s wall, {_cpu_of(me) - c0:.2f} s CPU in this process")
+    try:
+        workers = {pid: psutil.Process(pid) for pid in ex.client.run(os.getpid).values()}
+        w0, m0 = {p: _cpu_of(w) for p, w in workers.items()}, _cpu_of(me)
+        time.sleep(idle)
+        print(f"idle {idle:g} s: this process (scheduler, nannies, client) {100 * (_cpu_of(me) - m0) / idle:.1f} % "
+              f"of a core, workers " + ", ".join(f"{100 * (_cpu_of(w) - w0[p]) / idle:.1f} %" for p, w in
+                                                 workers.items()))
+        stats = []
+
+        class Timed(E.Executor):
+            """The cluster's executor, keeping the timings _timed_chunk sends back."""
+
+            workers = ex.workers
+
+            def as_completed(self, fn, items):
+                for k, (st, res) in ex.as_completed(_timed_chunk, items):
+                    stats.append(st)
+                    yield k, res
+
+            def chunk_size(self, n):
+                return ex.chunk_size(n)
+
+        w0, m0, t1 = {p: _cpu_of(w) for p, w in workers.items()}, _cpu_of(me), time.time()
+        exp.run(trials=trials, seed=0, runner=Runner(Timed()))
+        wall = time.time() - t1
+        dm = _cpu_of(me) - m0
+        print(f"sweep: {wall:.1f} s wall; this process {dm:.2f} s CPU ({100 * dm / wall:.1f} % of a core)")
+        for pid, w in workers.items():
+            mine = [st for st in stats if st[0] == pid]
+            n, thread, proc = sum(st[5] for st in mine), sum(st[3] for st in mine), sum(st[4] for st in mine)
+            total = _cpu_of(w) - w0[pid]
+            print(f"  worker {pid}: {n} trials in {len(mine)} chunks, {total:.2f} s CPU: {thread:.2f} s in the "
+                  f"trials ({1e3 * thread / max(n, 1):.1f} ms per trial), {proc - thread:.2f} s in its other threads "
+                  f"during them, {total - proc:.2f} s between them; busy from +{min(st[1] for st in mine) - t1:.2f} "
+                  f"to +{max(st[2] for st in mine) - t1:.2f} s")
+        ends = sorted(max(st[2] for st in stats if st[0] == pid) - t1 for pid in workers)
+        print(f"  tail: the first worker to run out of chunks waited {ends[-1] - ends[0]:.2f} s for the last one")
+    finally:
+        ex.close()
+
+
+def contention(trials: int, repeat: int, experiment: str) -> None:
+    code = ("import time, sys\nfrom planecal import tune_allocator\nfrom planecal.sim.experiments import "
+            "get_experiment\ntune_allocator()\nexp = get_experiment(sys.argv[1])\nc = time.process_time()\n"
+            "exp.run(trials=int(sys.argv[2]), seed=0)\nprint(time.process_time() - c)\n")
+    cmd = [sys.executable, "-c", code, experiment, str(trials)]
+
+    def run(n: int) -> list[float]:
+        ps = [subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True) for _ in range(n)]
+        return [float(p.communicate()[0]) for p in ps]
+
+    print(f"{experiment} --trials {trials} in-process (CPU s of the trials); {_load()}", flush=True)
+    alone, pair = [], []
+    for k in range(repeat):
+        for mode in (("alone", "pair") if k % 2 == 0 else ("pair", "alone")):
+            if mode == "alone":
+                alone += run(1)
+                print(f"  alone: {alone[-1]:.2f} s   ({_load()})", flush=True)
+            else:
+                pair += run(2)
+                print(f"  two at once: {pair[-2]:.2f} s and {pair[-1]:.2f} s   ({_load()})", flush=True)
+    a, b = sum(alone) / len(alone), sum(pair) / len(pair)
+    print(f"mean CPU of one run: alone {a:.2f} s, with the other core busy {b:.2f} s ({100 * (b / a - 1):+.1f} %)")
+
+
 def tasks(trials: int, nodes: int, chunks_per_worker: int) -> None:
     from planecal.sim.executor import CHUNKS_PER_WORKER
     from planecal.sim.experiments import experiments, get_experiment
@@ -182,6 +288,15 @@ def main() -> None:
     s.add_argument("--experiment", default="zhang2003-table1")
     o = sub.add_parser("overhead")
     o.add_argument("--tasks", type=int, default=400)
+    c = sub.add_parser("cpu")
+    c.add_argument("--trials", type=int, default=30)
+    c.add_argument("--idle", type=float, default=5.0)
+    c.add_argument("--experiment", default="zhang2003-table1")
+    c.add_argument("--dask-defaults", action="store_true")
+    k = sub.add_parser("contention")
+    k.add_argument("--trials", type=int, default=15)
+    k.add_argument("--repeat", type=int, default=2)
+    k.add_argument("--experiment", default="zhang2003-table1")
     t = sub.add_parser("tasks")
     t.add_argument("--trials", type=int, default=3)
     t.add_argument("--nodes", type=int, default=100)
@@ -191,6 +306,10 @@ def main() -> None:
         speedup(a.trials, a.repeat, a.experiment)
     elif a.cmd == "overhead":
         overhead(a.tasks)
+    elif a.cmd == "cpu":
+        cpu(a.trials, a.idle, a.experiment, a.dask_defaults)
+    elif a.cmd == "contention":
+        contention(a.trials, a.repeat, a.experiment)
     else:
         tasks(a.trials, a.nodes, a.chunks_per_worker)
 
