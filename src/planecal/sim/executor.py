@@ -8,8 +8,9 @@ position of its item, as they finish. No solver knows about it.
 
 * :class:`InProcessExecutor` (the default): one item after the other, in this process.
 * :class:`DaskExecutor`: every item is one Dask task. :func:`open_executor` starts a
-  ``LocalCluster`` of ``workers`` worker processes (one thread each) or connects to the
-  scheduler of an existing cluster at ``scheduler``.
+  ``LocalCluster`` of ``workers`` worker processes (one thread each; Dask settings
+  :data:`LOCAL_CLUSTER_CONFIG`) or connects to the scheduler of an existing cluster at
+  ``scheduler``.
 
 Failures of the machinery, not of the work: a worker that dies (killed, out of memory, its
 machine lost) takes its running task with it; the scheduler re-runs that task on another
@@ -44,13 +45,14 @@ CONNECT_TIMEOUT_S = 5.0
 CHUNKS_PER_WORKER = 4
 
 #: Dask settings of a local cluster planecal starts (its scheduler, nannies and workers; a
-#: cluster named by ``--scheduler`` keeps its own). Dask's defaults suit interactive work: every
+#: cluster named by ``scheduler`` keeps its own). Dask's defaults suit interactive work: every
 #: worker samples its own stack every 10 ms for the dashboard's profile page, every process runs
 #: a 20 ms event-loop tick, the nannies and workers poll the workers' memory every 100 ms and
-#: the system monitor every 500 ms. Idle, that is 7 % of a core in the command's process and
-#: 5 % in each worker; during a sweep, 13 % of the workers' time besides the trials. Measured
-#: in docs/benchmarks.md, "Distributed runs"; the dashboard is served all the same (without its
-#: profile page), and a worker over its memory limit is still stopped, within half a second.
+#: the system monitor runs every 500 ms. During a sweep that cost the workers 9 % of their
+#: trials' CPU time in their other threads and the command's process 4 % of a core; with these
+#: settings 1 % and 1.3 % (docs/benchmarks.md, "Distributed runs"). The dashboard is served all
+#: the same (its profile page stays empty), and a worker over its memory limit is still
+#: stopped, within half a second.
 LOCAL_CLUSTER_CONFIG: dict[str, Any] = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
