@@ -7,7 +7,6 @@ listens at and a missing Dask give one-line errors.
 
 from __future__ import annotations
 
-import logging
 import os
 import signal
 import socket
@@ -25,11 +24,9 @@ from planecal.sim.harness import Runner
 
 @pytest.fixture(scope="module")
 def dask2():
-    import distributed
-
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                       silence_logs=logging.ERROR)
-    ex = DaskExecutor(distributed.Client(cluster), cluster=cluster)
+    """The local cluster ``--workers 2`` starts (planecal's Dask settings, LOCAL_CLUSTER_CONFIG)."""
+    ex = open_executor(workers=2)
+    assert isinstance(ex, DaskExecutor) and ex.cluster is not None
     yield ex
     ex.close()
 
