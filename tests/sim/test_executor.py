@@ -7,6 +7,7 @@ listens at and a missing Dask give one-line errors.
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import socket
@@ -17,7 +18,7 @@ import time
 import pytest
 
 from planecal import InputError
-from planecal.sim.executor import CONNECT_TIMEOUT_S, DaskExecutor, InProcessExecutor, open_executor
+from planecal.sim.executor import CHUNKS_PER_WORKER, CONNECT_TIMEOUT_S, DaskExecutor, InProcessExecutor, open_executor
 from planecal.sim.experiments import get_experiment
 from planecal.sim.harness import Runner
 
@@ -49,7 +50,8 @@ def test_map_runs_on_two_processes_and_keeps_the_order(dask2):
     assert dask2.map(_square, list(range(20))) == [x * x for x in range(20)]
     pids = dask2.map(_pid_after, [0.3] * 6)
     assert len(set(pids)) == 2 and os.getpid() not in pids
-    assert dask2.chunk_size(100) == 13 and InProcessExecutor().chunk_size(100) == 1
+    assert dask2.chunk_size(100) == math.ceil(100 / (CHUNKS_PER_WORKER * 2))
+    assert InProcessExecutor().chunk_size(100) == 1
     with pytest.raises(ZeroDivisionError):  # a bug in a task reaches the caller (after one retry)
         dask2.map(_buggy, [1, 2, 3])
 
@@ -171,4 +173,6 @@ def test_a_local_cluster_tunes_its_workers_also_a_replacement():
         scheduler_tick = ex.client.run_on_scheduler(
             lambda dask_scheduler: dask_scheduler.periodic_callbacks["tick"].callback_time)
         assert scheduler_tick == 1000.0  # ms: the scheduler runs in this process, created under the settings
+        saturation = ex.client.run_on_scheduler(lambda dask_scheduler: dask_scheduler.WORKER_SATURATION)
+        assert saturation == cfg["distributed.scheduler.worker-saturation"] == 1.0  # one chunk per worker at a time
     assert dask.config.get("distributed.worker.profile.enabled") is True

@@ -40,9 +40,12 @@ __all__ = ["Executor", "InProcessExecutor", "DaskExecutor", "open_executor", "EX
 EXTRA = "planecal[distributed]"
 #: Seconds to wait for an existing scheduler before giving up.
 CONNECT_TIMEOUT_S = 5.0
-#: Chunks per worker by default: enough to balance uneven trials, few enough to keep the
-#: per-task overhead of the scheduler negligible (docs/benchmarks.md, "Distributed runs").
-CHUNKS_PER_WORKER = 4
+#: Chunks per worker by default: enough that the last chunk is short (the run ends when the
+#: slowest worker finishes it; workers of one machine run at different speeds too), few enough to
+#: keep the scheduler's per-task overhead (about 10 ms) negligible (docs/benchmarks.md,
+#: "Distributed runs"). With 4, a worker that was 20 % slower per trial kept the other waiting
+#: 2 s at the end of a 12 s sweep; with 16 (and one task per worker at a time), 0.4 s.
+CHUNKS_PER_WORKER = 16
 
 #: Dask settings of a local cluster planecal starts (its scheduler, nannies and workers; a
 #: cluster named by ``scheduler`` keeps its own). Dask's defaults suit interactive work: every
@@ -52,9 +55,12 @@ CHUNKS_PER_WORKER = 4
 #: trials' CPU time in their other threads and the command's process 4 % of a core; with these
 #: settings 1 % and 1.3 % (docs/benchmarks.md, "Distributed runs"). The dashboard is served all
 #: the same (its profile page stays empty), and a worker over its memory limit is still
-#: stopped, within half a second.
+#: stopped, within half a second. A worker is given one chunk at a time (``worker-saturation``
+#: 1.0; Dask's 1.1 hands a worker of one thread a second chunk to queue), so that a chunk waits
+#: on the scheduler for the first worker that is free, not in a slow worker's queue.
 LOCAL_CLUSTER_CONFIG: dict[str, Any] = {
     "distributed.worker.profile.enabled": False,
+    "distributed.scheduler.worker-saturation": 1.0,
     "distributed.admin.tick.interval": "1s",
     "distributed.admin.system-monitor.interval": "1s",
     "distributed.worker.memory.monitor-interval": "500ms",
