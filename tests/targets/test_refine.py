@@ -30,16 +30,18 @@ def test_erf_within_its_bound_and_its_derivative_exact():
 
 
 def test_window_batches_do_not_change_the_fit(rng):
-    """Corners of different windows fitted in one batch or each alone: the same corners."""
-    w = np.array([3, 3, 4, 7, 8, 12, 12, 2])
+    """Corners of different windows fitted in one batch or each alone: the same corners (also the
+    blurred one whose sigma reaches its own window's bound, not the batch's)."""
+    w = np.array([3, 3, 3, 7, 8, 12, 12, 2])  # the 2 px window is batched with the 3 px ones
     groups = _window_groups(w)
     assert sorted(np.concatenate(groups).tolist()) == list(range(len(w)))
     assert 1 < len(groups) < len(np.unique(w))
     yy, xx = np.mgrid[0:60, 0:200].astype(np.float64)
     centres = np.column_stack([10 + 24 * np.arange(len(w)), np.full(len(w), 30.0)])
     img = np.full(xx.shape, 128.0)
-    for c in centres:  # a junction in each 24 px cell
-        p = np.array([[c[0], c[1], 0.1, 1.7, 0.0, 90.0, np.log(1.2)]])
+    blur = np.where(w == 2, 3.0, 1.2)  # the 2 px window's sigma is bounded by 0.5 w + 1 = 2 px
+    for c, b in zip(centres, blur):  # a junction in each 24 px cell
+        p = np.array([[c[0], c[1], 0.1, 1.7, 0.0, 90.0, np.log(b)]])
         cell = np.abs(xx - c[0]) <= 12
         img[cell] = 128.0 + _model(p, xx[cell][None], yy[cell][None], False)[0][0]
     img += rng.normal(0, 2.0, img.shape)
@@ -49,7 +51,9 @@ def test_window_batches_do_not_change_the_fit(rng):
     together = fit_xcorners(img, start, ex, ey, window=w)
     alone = [fit_xcorners(img, start[i : i + 1], ex[i : i + 1], ey[i : i + 1], window=int(w[i])) for i in range(len(w))]
     np.testing.assert_allclose(together[0], np.concatenate([a[0] for a in alone]), atol=1e-9)
-    assert together[1].all() and np.abs(together[0] - centres).max() < 0.3
+    np.testing.assert_allclose(together[2], np.concatenate([a[2] for a in alone]), atol=1e-9, equal_nan=True)
+    sharp = w != 2
+    assert together[1][sharp].all() and np.abs(together[0][sharp] - centres[sharp]).max() < 0.3
 
 
 def test_detection_path_does_not_import_scipy():

@@ -154,12 +154,13 @@ def _model(p: np.ndarray, x: np.ndarray, y: np.ndarray, jac: bool):
 _FINE_TOL = 1e-4
 
 
-def _gauss_newton(p: np.ndarray, X: np.ndarray, Y: np.ndarray, I: np.ndarray, wt: np.ndarray, W: int,
-                  iterations: int, tol: float) -> np.ndarray:
+def _gauss_newton(p: np.ndarray, X: np.ndarray, Y: np.ndarray, I: np.ndarray, wt: np.ndarray,
+                  log_sigma_max: np.ndarray, iterations: int, tol: float) -> np.ndarray:
     """Damped Gauss-Newton on the weighted model residuals of every corner at once.
 
-    ``p (N, 7)`` the start, ``X, Y, I, wt (N, P)`` the pixels, their grey values and weights.
-    A corner whose step moves its position by less than ``tol`` px leaves the batch; returns the
+    ``p (N, 7)`` the start, ``X, Y, I, wt (N, P)`` the pixels, their grey values and weights,
+    ``log_sigma_max (N,)`` the upper bound of each corner's ``log sigma`` (its own window's). A
+    corner whose step moves its position by less than ``tol`` px leaves the batch; returns the
     parameters (N, 7).
     """
     p = p.copy()
@@ -188,7 +189,7 @@ def _gauss_newton(p: np.ndarray, X: np.ndarray, Y: np.ndarray, I: np.ndarray, wt
                 step[i] = np.linalg.lstsq(Am[i], g[i], rcond=None)[0]
         step = np.where(np.isfinite(step), step, 0.0)
         pn = p[a] + step
-        pn[:, 6] = np.clip(pn[:, 6], math.log(0.15), math.log(0.5 * W + 1))
+        pn[:, 6] = np.clip(pn[:, 6], math.log(0.15), log_sigma_max[a])
         fn, Jn = _model(pn, Xa, Ya, True)
         cn = (wa * (Ia - fn) ** 2).sum(1)
         better = cn < ca
@@ -310,7 +311,7 @@ def fit_xcorners(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarra
     p[:, 4] = (wt * I).sum(1) / wsum
     p[:, 5] = (wt * sgn * (I - p[:, 4:5])).sum(1) / np.maximum((wt * np.abs(sgn)).sum(1), 1e-12)
     p[:, 6] = 0.0
-    p = _gauss_newton(p, X, Y, I, wt, W, iterations, _FINE_TOL)
+    p = _gauss_newton(p, X, Y, I, wt, np.log(0.5 * w + 1.0), iterations, _FINE_TOL)
     out = p[:, :2].copy()
     moved = np.abs(out - uv).max(1)
     ang = np.abs(np.sin(p[:, 2] - p[:, 3]))
