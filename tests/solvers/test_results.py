@@ -118,3 +118,17 @@ def test_points_in_a_quarter_of_the_declared_image_give_a_warning():
     w = quality_warnings(cam, {}, 0.2, points=pts)
     assert len(w) == 1 and "top-left quarter of the declared 1280 x 960 image" in w[0]
     assert quality_warnings(cam, {}, 0.2, points=pts + [400, 300]) == []  # a small board in the middle: fine
+
+
+def test_results_give_their_cameras_quantities():
+    """K, dist, params and image_size of a single-camera and a rig camera's result are the camera's."""
+    from planecal.models.camera import Camera
+    from planecal.solvers.results import CameraQuantities
+    from planecal.solvers.rig import RigCamera
+
+    cam = Camera("opencv5", np.array([800.0, 790.0, 320.0, 240.0, 0.0, -0.2, 0.05, 1e-3, -2e-3, 0.01]), (640, 480))
+    rig_cam = RigCamera("c0", cam, {}, [], np.zeros((0, 0)), 0.1, 0, [], np.zeros(0))
+    assert isinstance(rig_cam, CameraQuantities) and issubclass(CalibrationResult, CameraQuantities)
+    assert np.array_equal(rig_cam.K, cam.K) and np.array_equal(rig_cam.dist, cam.dist)
+    assert rig_cam.image_size == (640, 480)
+    assert rig_cam.params == dict(zip(cam.param_names, cam.params.tolist()))

@@ -104,8 +104,38 @@ def _float(v) -> float:
     return float("nan") if v is None else float(v)
 
 
+class CameraQuantities:
+    """``K``, ``dist``, ``params`` and ``image_size`` of a result's ``camera`` (a :class:`Camera`).
+
+    A base of the result classes that hold one calibrated camera (:class:`CalibrationResult`,
+    :class:`~planecal.solvers.rig.RigCamera`): the quantities are the camera's, never copies.
+    """
+
+    __slots__ = ()
+
+    @property
+    def K(self) -> np.ndarray:
+        """3x3 intrinsic matrix."""
+        return self.camera.K
+
+    @property
+    def dist(self) -> np.ndarray:
+        """Distortion coefficients in OpenCV order (see :attr:`Camera.dist`)."""
+        return self.camera.dist
+
+    @property
+    def params(self) -> dict[str, float]:
+        """Every model parameter by name."""
+        return dict(zip(self.camera.param_names, self.camera.params.tolist()))
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(width, height) of the camera's images, pixels."""
+        return self.camera.image_size
+
+
 @dataclass
-class CalibrationResult:
+class CalibrationResult(CameraQuantities):
     """Calibration of one camera from views of a planar target.
 
     Attributes
@@ -195,21 +225,7 @@ class CalibrationResult:
     removed_points: list[tuple[str, int, float, int]] = field(default_factory=list)
 
     # ------------------------------------------------------------------ convenience
-    @property
-    def K(self) -> np.ndarray:
-        """3x3 intrinsic matrix."""
-        return self.camera.K
-
-    @property
-    def dist(self) -> np.ndarray:
-        """Distortion coefficients in OpenCV order (see :attr:`Camera.dist`)."""
-        return self.camera.dist
-
-    @property
-    def params(self) -> dict[str, float]:
-        """Every model parameter by name."""
-        return dict(zip(self.camera.param_names, self.camera.params.tolist()))
-
+    # (K, dist, params, image_size: CameraQuantities)
     @property
     def n_points(self) -> int:
         return int(sum(len(r) for r in self.residuals))

@@ -41,6 +41,7 @@ from ..optim.lm import LMOptions
 from ._converge import require_converged
 from .bundle import BundleProblem, BundleState, camera_block, solve_bundle
 from .plane_pose import poses_from_homographies, relative_pose_average
+from .results import CameraQuantities
 from .single import select_model
 from .zhang_iac import zhang_intrinsics
 
@@ -57,7 +58,7 @@ __all__ = [
 
 
 @dataclass
-class SMZCamera:
+class SMZCamera(CameraQuantities):
     """One camera calibrated alone (Zhang closed form + bundle adjustment).
 
     Attributes
@@ -77,10 +78,6 @@ class SMZCamera:
     poses: dict[str, Pose]
     rms: float
     sigma0: float
-
-    @property
-    def K(self) -> np.ndarray:
-        return self.camera.K
 
 
 def zhang_camera(

@@ -18,7 +18,7 @@ from ...geometry.rotation import left_jacobian_inverse, rotvec_from_R
 from ...models.camera import Camera, PosedCamera
 from ...observations import RIG_OBSERVATIONS_FORMAT, Observations, RigObservations
 from ..bundle import BundleSolution
-from ..results import embedded_block, quality_warnings, write_result_json
+from ..results import CameraQuantities, embedded_block, quality_warnings, write_result_json
 from .data import _RigData
 from .initialise import RigInit
 
@@ -29,7 +29,7 @@ RIG_VERSION = 1
 
 
 @dataclass
-class RigCamera:
+class RigCamera(CameraQuantities):
     """One calibrated camera of a rig.
 
     Attributes
@@ -65,24 +65,6 @@ class RigCamera:
     per_view_rms: np.ndarray
     residuals: list[np.ndarray] = field(default_factory=list)
     options: dict = field(default_factory=dict)
-
-    @property
-    def K(self) -> np.ndarray:
-        """3x3 intrinsic matrix."""
-        return self.camera.K
-
-    @property
-    def dist(self) -> np.ndarray:
-        """Distortion coefficients in OpenCV order (see :attr:`~planecal.models.Camera.dist`)."""
-        return self.camera.dist
-
-    @property
-    def params(self) -> dict[str, float]:
-        return dict(zip(self.camera.param_names, self.camera.params.tolist()))
-
-    @property
-    def image_size(self) -> tuple[int, int]:
-        return self.camera.image_size
 
     def to_dict(self) -> dict:
         return {
