@@ -13,20 +13,22 @@ import pytest
 from planecal.models.camera import Camera
 from planecal.sim.render import front_view, render, truth
 from planecal.targets import detect, parse_target
-from planecal.targets.refine import _erf_gauss, _model, _window_groups, fit_xcorners
+from planecal.targets.refine import _FINE_TOL, _erf, _model, _window_groups, fit_xcorners
 
 
-def test_erf_within_its_bound_and_its_derivative_exact():
-    """Hastings' erf: |error| < 1.5e-7 against math.erf; the derivative is the approximation's own."""
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_erf_within_its_bound_and_the_gaussian_returned(dtype):
+    """Hastings' erf: |error| < 1.5e-7 against math.erf, plus the rounding of about eight float
+    operations on values <= 1 (8 eps: 1e-6 in float32, 1e-4 of a grey level at a contrast of 100);
+    the second value is exp(-z^2), so that 2 / sqrt(pi) times it is erf's derivative."""
     z = np.linspace(-7.0, 7.0, 28001)
-    e, de = _erf_gauss(z)
-    exact = np.array([math.erf(v) for v in z])
-    assert np.abs(e - exact).max() < 1.5e-7
-    assert np.abs(de - 2 / math.sqrt(math.pi) * np.exp(-z * z)).max() < 1e-5
-    h = 1e-5
-    zz = z[np.abs(z) > 2 * h]  # away from the 2e-9 step of the approximation at 0
-    num = (_erf_gauss(zz + h)[0] - _erf_gauss(zz - h)[0]) / (2 * h)
-    np.testing.assert_allclose(_erf_gauss(zz)[1], num, rtol=0, atol=1e-9)
+    e, g = _erf(z.astype(dtype))
+    assert e.dtype == dtype and g.dtype == dtype
+    exact = np.array([math.erf(v) for v in z.astype(dtype).astype(np.float64)])
+    assert np.abs(e - exact).max() < 1.5e-7 + 8 * np.finfo(dtype).eps
+    zz = z.astype(dtype).astype(np.float64)
+    exact_g = np.exp(-zz**2)  # rounding z^2 (relative eps) changes exp(-z^2) by a relative z^2 eps
+    assert (np.abs(g - exact_g) <= 2 * np.finfo(dtype).eps * (1 + zz**2) * exact_g).all()
 
 
 def test_window_batches_do_not_change_the_fit(rng):
@@ -50,8 +52,10 @@ def test_window_batches_do_not_change_the_fit(rng):
     ey = np.tile(10 * np.array([np.cos(1.7), np.sin(1.7)]), (len(w), 1))
     together = fit_xcorners(img, start, ex, ey, window=w)
     alone = [fit_xcorners(img, start[i : i + 1], ex[i : i + 1], ey[i : i + 1], window=int(w[i])) for i in range(len(w))]
-    np.testing.assert_allclose(together[0], np.concatenate([a[0] for a in alone]), atol=1e-9)
-    np.testing.assert_allclose(together[2], np.concatenate([a[2] for a in alone]), atol=1e-9, equal_nan=True)
+    # the same pixels and bounds; the float32 sums may round differently, which changes a corner
+    # by less than the fit's stop (a step of 1e-4 px), and its blur by far less than 0.1 %
+    np.testing.assert_allclose(together[0], np.concatenate([a[0] for a in alone]), rtol=0, atol=2 * _FINE_TOL)
+    np.testing.assert_allclose(together[2], np.concatenate([a[2] for a in alone]), rtol=1e-3, equal_nan=True)
     sharp = w != 2
     assert together[1][sharp].all() and np.abs(together[0][sharp] - centres[sharp]).max() < 0.3
 
@@ -65,16 +69,24 @@ def test_detection_path_does_not_import_scipy():
 
 
 def test_model_jacobian_matches_central_differences(rng):
+    """The Jacobian rows (N, 7, P) against central differences of the model; the rows use erf's
+    exact derivative, which differs from the approximation's by < 1e-5 (relative to the row's
+    scale); in float32 the same to float32's resolution."""
     p = np.array([[3.2, -1.1, 0.3, 1.9, 120.0, -80.0, np.log(0.9)], [0.0, 0.5, -0.4, 1.2, 90.0, 60.0, np.log(1.4)]])
     x = rng.uniform(-5, 5, (2, 30))
     y = rng.uniform(-5, 5, (2, 30))
     _, J = _model(p, x, y, True)
+    assert J.shape == (2, 7, 30)
     h = 1e-6
     for k in range(7):
         dp = np.zeros_like(p)
         dp[:, k] = h
         num = (_model(p + dp, x, y, False)[0] - _model(p - dp, x, y, False)[0]) / (2 * h)
-        np.testing.assert_allclose(J[..., k], num, rtol=1e-6, atol=1e-6 * np.abs(num).max())
+        np.testing.assert_allclose(J[:, k], num, rtol=0, atol=2e-5 * np.abs(num).max())
+    v32, J32 = _model(p, x.astype(np.float32), y.astype(np.float32), True, np.float32)
+    assert J32.dtype == np.float32
+    np.testing.assert_allclose(J32, J, rtol=0, atol=1e-5 * np.abs(J).max())
+    np.testing.assert_allclose(v32, _model(p, x, y, False)[0], rtol=0, atol=1e-4)
 
 
 def test_fit_recovers_a_sharp_corner_exactly(rng):

@@ -14,7 +14,8 @@ width ``sigma`` (the blurred step of each edge is an ``erf``, and the junction i
 in the frame of the edges); under perspective the edges are not perpendicular, and the model is
 then exact along the edges and near the corner, where the information is. The 7 parameters
 ``(cu, cv, theta1, theta2, m, A, log sigma)`` of all corners are fitted together by damped
-Gauss-Newton (batched 7x7 normal equations, analytic Jacobian) on the pixels of a window of
+Gauss-Newton (batched 7x7 normal equations, analytic Jacobian; the pixels in float32, see
+:func:`_gauss_newton`) on the pixels of a window of
 half size ``w`` — a fraction of the local square size, so the window holds only the four
 squares meeting at the corner — with Gaussian weights. Unlike ``cv2.cornerSubPix``, which finds
 the point where the gradients are orthogonal to the lines to it and is biased when blur
@@ -35,29 +36,42 @@ __all__ = ["sample", "x_corner_harmonics", "x_corner_ok", "fit_xcorners", "subpi
 
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 40, 1e-3)
 _SQRT2 = math.sqrt(2.0)
+_TWO_OVER_SQRTPI = 2.0 / math.sqrt(math.pi)
 #: erf(z) = 1 - t (a1 + a2 t + ... + a5 t^4) exp(-z^2), t = 1 / (1 + p z), z >= 0: Hastings'
 #: approximation (Abramowitz & Stegun 7.1.26), absolute error below 1.5e-7 (max 1.39e-7)
 _ERF_P = 0.3275911
 _ERF_A = (0.254829592, -0.284496736, 1.421413741, -1.453152027, 1.061405429)
 
 
-def _erf_gauss(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``erf(z)`` by the approximation above (absolute error < 1.5e-7) and its exact derivative.
+def _erf(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``erf(z)`` by the approximation above (absolute error < 1.5e-7) and ``exp(-z^2)``, in the
+    dtype of ``z`` (float32 or float64).
 
-    The edge model needs both; numpy has no ``erf``, and ``scipy.special`` costs a third of a
-    second to import on the detection path. An error of 1.5e-7 of the contrast is 1e-5 of a grey
-    level on an 8-bit image, four orders of magnitude below its quantisation: it moves a fitted
-    corner by about 1e-7 px. The derivative is that of the approximation (not the Gaussian), so
-    that the fit's Jacobian is exactly the one of the model it fits (it differs from
-    ``2 / sqrt(pi) exp(-z^2)`` by less than 1e-5).
+    The edge model needs both (``d erf / dz = 2 / sqrt(pi) exp(-z^2)``); numpy has no ``erf``,
+    and ``scipy.special`` costs a third of a second to import on the detection path. An error
+    of 1.5e-7 of the contrast is 1e-5 of a grey level on an 8-bit image, four orders of
+    magnitude below its quantisation: it moves a fitted corner by about 1e-7 px. The fit's
+    Jacobian uses the exact derivative of ``erf``, which differs from the derivative of the
+    approximation by less than 1e-5: a Gauss-Newton fixed point then moves by about 1e-5 of
+    the corner's standard deviation (the gradient is off by that fraction of its noise).
     """
-    az = np.abs(z)
-    g = np.exp(-z * z)
-    t = 1.0 / (1.0 + _ERF_P * az)
-    a1, a2, a3, a4, a5 = _ERF_A
-    S = t * (a1 + t * (a2 + t * (a3 + t * (a4 + t * a5))))  # erfc(|z|) = S g
-    dS = a1 + t * (2 * a2 + t * (3 * a3 + t * (4 * a4 + t * 5 * a5)))  # dS / dt
-    return np.copysign(1.0 - S * g, z), g * (_ERF_P * t * t * dS + 2.0 * az * S)
+    f = z.dtype.type
+    g = np.square(z)
+    np.negative(g, out=g)
+    np.exp(g, out=g)
+    t = np.abs(z)
+    t *= f(_ERF_P)
+    t += f(1.0)
+    np.reciprocal(t, out=t)
+    a1, a2, a3, a4, a5 = (f(c) for c in _ERF_A)
+    e = t * a5
+    for c in (a4, a3, a2, a1):
+        e += c
+        e *= t
+    e *= g  # erfc(|z|)
+    np.subtract(f(1.0), e, out=e)
+    np.copysign(e, z, out=e)
+    return e, g
 
 
 def sample(gray: np.ndarray, uv: np.ndarray) -> np.ndarray:
@@ -123,82 +137,128 @@ def subpix(gray: np.ndarray, uv: np.ndarray, window: int) -> np.ndarray:
     return ref
 
 
-def _model(p: np.ndarray, x: np.ndarray, y: np.ndarray, jac: bool):
-    """Model values (N, P) and, with ``jac``, the Jacobian (N, P, 7) at offsets ``x, y`` (N, P)."""
+def _model(p: np.ndarray, x: np.ndarray, y: np.ndarray, jac: bool, dtype=np.float64):
+    """Model values ``(N, P)`` and, with ``jac``, the Jacobian ``(N, 7, P)`` (one row per parameter).
+
+    ``p (N, 7)`` the parameters (float64; the corner relative to the pixel offsets' origin),
+    ``x, y (N, P)`` or ``(1, P)`` the pixel offsets; the per-pixel work is done in ``dtype``.
+    With ``z_i = d_i / (sqrt(2) sigma)``: ``df/dz_1 = A erf'(z_1) erf(z_2)``, and ``z_i`` depends on
+    the corner through ``d_i``, on ``theta_i`` through ``n_i``, on ``log sigma`` as ``-z_i``.
+    """
+    f = dtype
     cu, cv, t1, t2, m, A, ls = (p[:, k : k + 1] for k in range(7))
-    s = np.exp(ls)
-    dx, dy = x - cu, y - cv
-    s1, c1, s2, c2 = np.sin(t1), np.cos(t1), np.sin(t2), np.cos(t2)
-    d1 = -s1 * dx + c1 * dy
-    d2 = -s2 * dx + c2 * dy
-    k = 1.0 / (_SQRT2 * s)
-    (E1, G1), (E2, G2) = _erf_gauss(d1 * k), _erf_gauss(d2 * k)
-    f = m + A * E1 * E2
+    k = 1.0 / (_SQRT2 * np.exp(ls))
+    S1, C1 = (np.sin(t1) * k).astype(f), (np.cos(t1) * k).astype(f)
+    S2, C2 = (np.sin(t2) * k).astype(f), (np.cos(t2) * k).astype(f)
+    dx = x - cu.astype(f)
+    dy = y - cv.astype(f)
+    z1 = C1 * dy
+    z1 -= S1 * dx
+    z2 = C2 * dy
+    z2 -= S2 * dx
+    E1, g1 = _erf(z1)
+    E2, g2 = _erf(z2)
+    J = np.empty(dx.shape[:1] + (7,) + dx.shape[1:], f) if jac else None
+    E12 = np.multiply(E1, E2, out=J[:, 5] if jac else None)
+    val = A.astype(f) * E12
+    val += m.astype(f)
     if not jac:
-        return f, None
-    G1 *= k  # d erf(d_i k) / d d_i
-    G2 *= k
-    a1, a2 = A * G1 * E2, A * E1 * G2
-    J = np.empty(f.shape + (7,))
-    J[..., 0] = a1 * s1 + a2 * s2  # d/dcu: d(d_i)/dcu = sin(theta_i)
-    J[..., 1] = -a1 * c1 - a2 * c2  # d/dcv: -cos(theta_i)
-    J[..., 2] = a1 * (-c1 * dx - s1 * dy)
-    J[..., 3] = a2 * (-c2 * dx - s2 * dy)
-    J[..., 4] = 1.0
-    J[..., 5] = E1 * E2
-    J[..., 6] = -(a1 * d1 + a2 * d2)  # d/dlog(sigma)
-    return f, J
+        return val, None
+    Ac = (A * _TWO_OVER_SQRTPI).astype(f)
+    b1, b2 = g1, g2  # df/dz_1, df/dz_2 (in place)
+    b1 *= E2
+    b1 *= Ac
+    b2 *= E1
+    b2 *= Ac
+    for row, (b, c, s) in ((0, (b1, S1, S2)), (1, (b1, C1, C2))):
+        np.multiply(b, c, out=J[:, row])
+        J[:, row] += b2 * s
+    np.negative(J[:, 1], out=J[:, 1])
+    for row, b, C, S in ((2, b1, C1, S1), (3, b2, C2, S2)):  # dz/dtheta = -(C dx + S dy)
+        t = J[:, row]
+        np.multiply(C, dx, out=t)
+        t += S * dy
+        t *= b
+        np.negative(t, out=t)
+    J[:, 4] = 1.0
+    np.multiply(b1, z1, out=J[:, 6])
+    J[:, 6] += b2 * z2
+    np.negative(J[:, 6], out=J[:, 6])
+    return val, J
+
+
+def _normal_equations(p: np.ndarray, x: np.ndarray, y: np.ndarray, I: np.ndarray, wt: np.ndarray, dtype):
+    """Weighted cost ``(N,)``, normal matrix ``H (N, 7, 7)`` and gradient ``g (N, 7)`` (float64) of
+    the model at ``p``; the per-pixel products in ``dtype``, the cost summed in float64 (its
+    changes near convergence are below float32's resolution of a sum of squares)."""
+    val, J = _model(p, x, y, True, dtype)
+    r = np.subtract(I, val, out=val)
+    wr = wt * r
+    cost = np.einsum("np,np->n", wr.astype(np.float64), r.astype(np.float64))
+    g = np.einsum("nkp,np->nk", J, wr).astype(np.float64)
+    Jw = J * wt[:, None, :]
+    H = np.einsum("nip,njp->nij", Jw, J).astype(np.float64)
+    return cost, H, g
 
 
 #: the fit's stop: no corner coordinate moves by more than this (pixels) in a step
 _FINE_TOL = 1e-4
 
 
-def _gauss_newton(p: np.ndarray, X: np.ndarray, Y: np.ndarray, I: np.ndarray, wt: np.ndarray,
-                  log_sigma_max: np.ndarray, iterations: int, tol: float) -> np.ndarray:
+def _gauss_newton(p: np.ndarray, x: np.ndarray, y: np.ndarray, I: np.ndarray, wt: np.ndarray,
+                  log_sigma_max: np.ndarray, iterations: int, tol: float, dtype=np.float32) -> np.ndarray:
     """Damped Gauss-Newton on the weighted model residuals of every corner at once.
 
-    ``p (N, 7)`` the start, ``X, Y, I, wt (N, P)`` the pixels, their grey values and weights,
-    ``log_sigma_max (N,)`` the upper bound of each corner's ``log sigma`` (its own window's). A
-    corner whose step moves its position by less than ``tol`` px leaves the batch; returns the
-    parameters (N, 7).
+    ``p (N, 7)`` the start (the corner relative to the offsets' origin), ``x, y`` the pixel
+    offsets ``(N, P)`` or ``(1, P)``, ``I, wt (N, P)`` the grey values and weights (all in
+    ``dtype``), ``log_sigma_max (N,)`` the upper bound of each corner's ``log sigma`` (its own
+    window's). A corner whose next step would move its position by less than ``tol`` px leaves
+    the batch without that step (it changes the corner by less than ``tol``), so every model
+    evaluation but the first serves a step that matters; ``iterations`` bounds the steps.
+    Returns the parameters (N, 7).
+
+    The pixels are evaluated in float32 by default: the offsets are at most a few tens of
+    pixels, the grey values 8-bit, so the model is computed to ~1e-5 grey levels, two orders
+    below the noise of any image; sums (normal equations, cost) of at most ~1000 pixels keep
+    a relative accuracy of ~1e-5, which affects the steps, not the fixed point, beyond ~1e-6 px.
     """
     p = p.copy()
     N = len(p)
     lam = np.full(N, 1e-3)
-    f, J = _model(p, X, Y, True)
-    cost = (wt * (I - f) ** 2).sum(1)
+    cost, H, g = _normal_equations(p, x, y, I, wt, dtype)
+    per_corner = x.shape[0] == N and N > 1
     active = np.arange(N)  # corners still moving: the others are left out of further iterations
     eye = np.eye(7)
     for _ in range(iterations):
         a = active
-        if len(a) == N:  # every corner: views, not copies
-            Xa, Ya, Ia, wa, fa, Ja, la, ca = X, Y, I, wt, f, J, lam, cost
-        else:
-            Xa, Ya, Ia, wa, fa, Ja, la, ca = X[a], Y[a], I[a], wt[a], f[a], J[a], lam[a], cost[a]
-        JWt = (Ja * wa[:, :, None]).transpose(0, 2, 1)
-        Hm = JWt @ Ja
-        g = (JWt @ (Ia - fa)[..., None])[..., 0]
-        diag = np.einsum("nii->ni", Hm)
-        Am = Hm + (la[:, None] * (diag + 1e-9))[:, :, None] * eye
+        full = len(a) == N
+        Ha, ga, la = (H, g, lam) if full else (H[a], g[a], lam[a])
+        diag = np.einsum("nii->ni", Ha)
+        Am = Ha + (la[:, None] * (diag + 1e-9))[:, :, None] * eye
         try:
-            step = np.linalg.solve(Am, g[..., None])[..., 0]
+            step = np.linalg.solve(Am, ga[..., None])[..., 0]
         except np.linalg.LinAlgError:
-            step = np.zeros_like(g)
+            step = np.zeros_like(ga)
             for i in range(len(a)):
-                step[i] = np.linalg.lstsq(Am[i], g[i], rcond=None)[0]
+                step[i] = np.linalg.lstsq(Am[i], ga[i], rcond=None)[0]
         step = np.where(np.isfinite(step), step, 0.0)
+        moving = ~(np.abs(step[:, :2]).max(1) < tol)
+        if not moving.all():
+            a, step, la, full = a[moving], step[moving], la[moving], False
+            if not len(a):
+                break
         pn = p[a] + step
         pn[:, 6] = np.clip(pn[:, 6], math.log(0.15), log_sigma_max[a])
-        fn, Jn = _model(pn, Xa, Ya, True)
-        cn = (wa * (Ia - fn) ** 2).sum(1)
-        better = cn < ca
+        if full:
+            cn, Hn, gn = _normal_equations(pn, x, y, I, wt, dtype)
+        else:
+            xa, ya = (x[a], y[a]) if per_corner else (x, y)
+            cn, Hn, gn = _normal_equations(pn, xa, ya, I[a], wt[a], dtype)
+        better = cn < cost[a]
         b = a[better]
-        p[b], f[b], J[b], cost[b] = pn[better], fn[better], Jn[better], cn[better]
+        p[b], H[b], g[b], cost[b] = pn[better], Hn[better], gn[better], cn[better]
         lam[a] = np.where(better, la * 0.3, la * 10.0)
-        active = a[~(np.abs(step[:, :2]).max(1) < tol)]
-        if not len(active):
-            break
+        active = a
     return p
 
 
@@ -302,7 +362,7 @@ def fit_xcorners(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarra
     t1 = np.arctan2(ex[:, 1], ex[:, 0])
     t2 = np.arctan2(ey[:, 1], ey[:, 0])
     p = np.zeros((N, 7))
-    p[:, 0], p[:, 1], p[:, 2], p[:, 3] = uv[:, 0], uv[:, 1], t1, t2
+    p[:, 0], p[:, 1], p[:, 2], p[:, 3] = uv[:, 0] - base[:, 0], uv[:, 1] - base[:, 1], t1, t2
     x_rel, y_rel = X - uv[:, 0:1], Y - uv[:, 1:2]
     d1 = -np.sin(t1)[:, None] * x_rel + np.cos(t1)[:, None] * y_rel
     d2 = -np.sin(t2)[:, None] * x_rel + np.cos(t2)[:, None] * y_rel
@@ -311,8 +371,18 @@ def fit_xcorners(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarra
     p[:, 4] = (wt * I).sum(1) / wsum
     p[:, 5] = (wt * sgn * (I - p[:, 4:5])).sum(1) / np.maximum((wt * np.abs(sgn)).sum(1), 1e-12)
     p[:, 6] = 0.0
-    p = _gauss_newton(p, X, Y, I, wt, np.log(0.5 * w + 1.0), iterations, _FINE_TOL)
-    out = p[:, :2].copy()
+    # the fit works on offsets from each corner's pixel ``base`` (small numbers: float32 holds them
+    # to 1e-6 px); pixels of zero weight (outside a parallelogram or the image) are left out
+    xs, ys = ox[None].astype(np.float32), oy[None].astype(np.float32)
+    used = wt > 0
+    K = int(used.sum(1).max())
+    if K < 0.85 * used.shape[1]:
+        keep = np.argsort(~used, axis=1, kind="stable")[:, :K]  # each corner's pixels, in order
+        xs, ys = xs[0][keep], ys[0][keep]
+        I, wt = np.take_along_axis(I, keep, 1), np.take_along_axis(wt, keep, 1)
+    p = _gauss_newton(p, xs, ys, I.astype(np.float32), wt.astype(np.float32), np.log(0.5 * w + 1.0),
+                      iterations, _FINE_TOL)
+    out = p[:, :2] + base
     moved = np.abs(out - uv).max(1)
     ang = np.abs(np.sin(p[:, 2] - p[:, 3]))
     sigma = np.exp(p[:, 6])
