@@ -195,9 +195,9 @@ def _normal_equations(p: np.ndarray, x: np.ndarray, y: np.ndarray, I: np.ndarray
     r = np.subtract(I, val, out=val)
     wr = wt * r
     cost = np.einsum("np,np->n", wr.astype(np.float64), r.astype(np.float64))
-    g = np.einsum("nkp,np->nk", J, wr).astype(np.float64)
+    g = np.matmul(J, wr[:, :, None])[..., 0].astype(np.float64)
     Jw = J * wt[:, None, :]
-    H = np.einsum("nip,njp->nij", Jw, J).astype(np.float64)
+    H = np.matmul(Jw, J.transpose(0, 2, 1)).astype(np.float64)  # BLAS on the transposed view
     return cost, H, g
 
 
