@@ -528,3 +528,22 @@ def test_no_warnings_on_good_images(tmp_path):
         warnings.simplefilter("error")
         obs = detect_images(_files(ASYM)[1:4], "acircles:4x5:3cm")
     assert len(obs) == 3
+
+
+def test_local_reference_is_the_nan_median_of_the_neighbourhood(rng):
+    """The X-corner test's local reference: the median of the finite second harmonics in each
+    corner's 5 x 5 grid neighbourhood (NaN where none is finite), as np.nanmedian gives it."""
+    import sys
+
+    local_reference = sys.modules["planecal.targets.detect"]._local_reference
+    t = parse_target("chessboard:9x6:30mm")
+    for _ in range(50):
+        h = rng.random(54)
+        h[rng.random(54) < rng.random()] = np.nan
+        g = np.pad(h.reshape(6, 9), 2, constant_values=np.nan)
+        win = np.stack([g[i : i + 6, j : j + 9] for i in range(5) for j in range(5)])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN neighbourhoods
+            expected = np.nanmedian(win, axis=0).ravel()
+        np.testing.assert_allclose(local_reference(h, t), expected, rtol=1e-15, atol=0, equal_nan=True)
+    assert np.isnan(local_reference(np.full(54, np.nan), t)).all()
