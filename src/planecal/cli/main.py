@@ -31,7 +31,7 @@ from pathlib import Path
 from .._errors import InputError, OutputError, PlanecalError
 from .progress import Progress
 
-__all__ = ["main", "build_parser", "check_outputs", "FLAG_NAMES"]
+__all__ = ["main", "build_parser", "command_of", "check_outputs", "FLAG_NAMES", "COMMAND_MODULES"]
 
 _COMMANDS: dict[str, tuple[Callable, Callable]] = {}
 
@@ -810,8 +810,36 @@ def cmd_export(a) -> int:
 
 
 # ----------------------------------------------------------------------------- main
-def build_parser() -> argparse.ArgumentParser:
-    """The parser of ``planecal``; ``parser.subcommands`` maps each command name to its parser."""
+#: The module that defines each sub-command not defined here, in the order of ``planecal --help``
+#: (after this module's own). Importing a module registers its commands (:func:`command`); a run
+#: imports only the module of its command (:func:`build_parser`), ``planecal --help`` all of them.
+COMMAND_MODULES = {
+    "calibrate-rig": "planecal.cli.rig",
+    "calibrate-twoplane": "planecal.cli.twoplane",
+    "correct-radial": "planecal.cli.twoplane",
+    "measure": "planecal.cli.twoplane",
+    "target": "planecal.cli.target",
+    "simulate": "planecal.cli.simulate",
+    "batch": "planecal.cli.batch",
+    "undistort": "planecal.cli.images",
+    "rectify": "planecal.cli.images",
+    "report": "planecal.cli.report",
+    "show": "planecal.cli.report",
+    "diff": "planecal.cli.report",
+}
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser of ``planecal``; ``parser.subcommands`` maps each command name to its parser.
+
+    Parameters
+    ----------
+    command
+        A sub-command name: only its parser is made and only its module imported (all that a
+        run of it needs; its ``--help`` and errors are the same as with every command). None,
+        or a name that is no command: every command's parser (``planecal --help``, the list of
+        choices of an unknown command).
+    """
     from .._version import __version__
 
     p = argparse.ArgumentParser(
@@ -821,9 +849,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"planecal {__version__}")
     p.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    _load_extensions()
+    if command in _COMMANDS:
+        names = [command]
+    elif command in COMMAND_MODULES:
+        _load_extensions([COMMAND_MODULES[command]])
+        names = [command]
+    else:
+        _load_extensions(list(dict.fromkeys(COMMAND_MODULES.values())))
+        names = list(_COMMANDS)
     p.subcommands = {}
-    for name, (setup, fn) in _COMMANDS.items():
+    for name in names:
+        setup, fn = _COMMANDS[name]
         doc = (fn.__doc__ or "").strip()
         summary = doc.split("\n")[0].rstrip(".")
         sp = sub.add_parser(name, help=summary or None, description=doc.split("\n\n")[0] or None)
@@ -833,17 +869,30 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _load_extensions() -> None:
-    """Import the command modules (rig, two-plane, target, simulate, ...), which register their sub-commands."""
+def _load_extensions(modules: list[str]) -> None:
+    """Import the command modules ``modules`` (rig, two-plane, target, ...), which register their sub-commands."""
     import importlib
 
-    for mod in ("planecal.cli.rig", "planecal.cli.twoplane", "planecal.cli.target", "planecal.cli.simulate",
-                "planecal.cli.batch", "planecal.cli.images", "planecal.cli.report"):
+    for mod in modules:
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:
             if exc.name != mod:
                 raise
+
+
+def command_of(args: list[str]) -> str | None:
+    """The sub-command that the command line ``args`` runs, when that is clear without the parser.
+
+    The first argument after the top-level ``--debug`` (also abbreviated), if it names a command;
+    None for anything else (``--help``, ``--version``, no command, an unknown one), which the
+    parser with every command answers.
+    """
+    for arg in args:
+        if len(arg) > 2 and "--debug".startswith(arg):
+            continue
+        return arg if arg in _COMMANDS or arg in COMMAND_MODULES else None
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -853,7 +902,7 @@ def main(argv: list[str] | None = None) -> int:
 
         print(f"planecal {__version__}")
         return 0
-    parser = build_parser()
+    parser = build_parser(command_of(args))
     a, extra = parser.parse_known_args(args)
     if extra:  # with the usage of the command they were given to
         parser.subcommands.get(getattr(a, "command", None), parser).error(

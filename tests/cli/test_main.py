@@ -1,0 +1,77 @@
+"""planecal.cli.main: a run builds the parser of its own command only (issue 9, start-up cost)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from planecal.cli import main as m
+
+#: the command modules every run imports (the entry point and its progress bar)
+BASE = {"planecal.cli", "planecal.cli.main", "planecal.cli.progress"}
+
+
+def _loaded_commands(name: str | None) -> tuple[set[str], list[str]]:
+    """In a fresh interpreter: the planecal.cli modules beside BASE that build_parser(name) imports, and
+    the commands of the parser."""
+    code = ("import sys, planecal.cli.main as m\n"
+            f"p = m.build_parser({name!r})\n"
+            "print(sorted(k for k in sys.modules if k.startswith('planecal.cli')))\n"
+            "print(list(p.subcommands))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.splitlines()
+    return set(eval(out[0])) - BASE, eval(out[1])
+
+
+@pytest.mark.parametrize("name, modules", [
+    ("calibrate", set()),
+    ("detect", set()),
+    ("calibrate-rig", {"planecal.cli.rig"}),
+    ("measure", {"planecal.cli.twoplane"}),
+    ("report", {"planecal.cli.report"}),
+])
+def test_the_parser_of_one_command_imports_only_its_module(name, modules):
+    assert _loaded_commands(name) == (modules, [name])
+
+
+def test_the_parser_of_every_command_imports_every_command_module():
+    modules, names = _loaded_commands(None)
+    assert modules == set(m.COMMAND_MODULES.values())
+    assert names == ["detect", "calibrate", "convert", "export", *m.COMMAND_MODULES]
+
+
+def test_command_modules_names_the_module_of_every_command():
+    full = m.build_parser()
+    own = [n for n, (_, fn) in m._COMMANDS.items() if fn.__module__ == m.__name__]
+    assert list(full.subcommands) == own + list(m.COMMAND_MODULES)
+    for name, module in m.COMMAND_MODULES.items():
+        assert m._COMMANDS[name][1].__module__ == module, name
+
+
+def test_the_parser_of_one_command_is_that_of_the_full_parser():
+    """Its --help (and so its options, usage and errors) are the same as with every command loaded."""
+    full = m.build_parser()
+    for name, sp in full.subcommands.items():
+        one = m.build_parser(name)
+        assert list(one.subcommands) == [name]
+        assert one.subcommands[name].format_help() == sp.format_help(), name
+        assert one.subcommands[name].prog == sp.prog == f"planecal {name}"
+    assert m.build_parser("no-such-command").format_help() == full.format_help()
+
+
+@pytest.mark.parametrize("args, name", [
+    (["calibrate", "a.jpg", "--target", "chessboard:9x6:30mm"], "calibrate"),
+    (["calibrate-rig", "--help"], "calibrate-rig"),
+    (["--debug", "show", "camera.json"], "show"),
+    (["--deb", "--debug", "diff"], "diff"),
+    (["--help"], None),
+    (["-h", "calibrate"], None),
+    (["--version"], None),
+    (["--", "calibrate"], None),
+    (["calibrat"], None),
+    (["camera.json"], None),
+    ([], None),
+])
+def test_command_of_finds_the_command_or_leaves_it_to_the_full_parser(args, name):
+    assert m.command_of(args) == name
