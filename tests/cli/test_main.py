@@ -75,3 +75,20 @@ def test_the_parser_of_one_command_is_that_of_the_full_parser():
 ])
 def test_command_of_finds_the_command_or_leaves_it_to_the_full_parser(args, name):
     assert m.command_of(args) == name
+
+
+def test_the_program_freezes_what_is_left_for_its_exit_and_a_caller_of_main_keeps_its_collector():
+    """Run as the program (argv None), main ends with gc.freeze (the interpreter's final collections
+    over the objects left cost ~40 ms of a calibrate run), also when argparse exits; main(argv), in
+    a process that goes on, does not."""
+    code = ("import gc, sys, planecal.cli.main as m\n"
+            "print(m.main(['--version']), gc.get_freeze_count())\n"
+            "sys.argv = ['planecal', sys.argv[1]]\n"
+            "try:\n"
+            "    print(m.main(), gc.get_freeze_count() > 0)\n"
+            "except SystemExit as exc:\n"
+            "    print(exc.code, gc.get_freeze_count() > 0)\n")
+    for arg, code_of_run in (("--version", 0), ("--help", 0), ("--no-such-option", 2)):
+        p = subprocess.run([sys.executable, "-c", code, arg], capture_output=True, text=True, check=True)
+        lines = p.stdout.splitlines()
+        assert lines[1] == "0 0" and lines[-1] == f"{code_of_run} True", p.stdout[-300:]

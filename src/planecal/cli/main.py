@@ -20,6 +20,7 @@ not use is an error, not silently ignored (docs/bad_input.md).
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import os
 import sys
@@ -896,7 +897,22 @@ def command_of(args: list[str]) -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else list(argv)
+    """Run ``planecal`` with the arguments ``argv`` (default: the program's); return the exit code.
+
+    Run as the program (``argv`` None: the console script, ``python -m planecal``), the objects
+    still alive at the end are frozen (:func:`gc.freeze`): the process ends right after, and the
+    interpreter's final cyclic-garbage collections over them took ~40 ms of a ``calibrate`` run.
+    Every output is written and closed by then; none waits for a collection to be finalised.
+    """
+    if argv is not None:
+        return _run(list(argv))
+    try:
+        return _run(sys.argv[1:])
+    finally:
+        gc.freeze()
+
+
+def _run(args: list[str]) -> int:
     if args == ["--version"]:  # answered before the parser (and numpy, which its commands import) is built
         from .._version import __version__
 
