@@ -9,6 +9,8 @@ import pytest
 
 from planecal.cli import main as m
 
+from conftest import DATA
+
 #: the command modules every run imports (the entry point and its progress bar)
 BASE = {"planecal.cli", "planecal.cli.main", "planecal.cli.progress"}
 
@@ -92,3 +94,35 @@ def test_the_program_freezes_what_is_left_for_its_exit_and_a_caller_of_main_keep
         p = subprocess.run([sys.executable, "-c", code, arg], capture_output=True, text=True, check=True)
         lines = p.stdout.splitlines()
         assert lines[1] == "0 0" and lines[-1] == f"{code_of_run} True", p.stdout[-300:]
+
+
+def test_the_option_check_of_calibrate_imports_no_solver():
+    """The options are checked before the detection with the light validators (planecal.solvers.options):
+    the solver modules load while the workers detect (preload), not before."""
+    code = ("import sys, planecal.cli.main as m\n"
+            "p = m.build_parser('calibrate')\n"
+            "for extra in ([], ['--loss-scale', '2']):\n"
+            "    a = p.parse_args(['calibrate', 'x.jpg', '--target', 'chessboard:9x6:30mm', '-o', 'c.json', *extra])\n"
+            "    try:\n"
+            "        m._check_calibrate_options(a)\n"
+            "        print('ok')\n"
+            "    except m.InputError as exc:\n"
+            "        print(exc.message)\n"
+            "print(sorted(k for k in sys.modules if k.startswith('planecal.solvers')))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.splitlines()
+    assert out[0] == "ok" and out[1].startswith("--loss-scale needs a robust --loss"), out
+    assert eval(out[2]) == ["planecal.solvers", "planecal.solvers.options"]
+
+
+def test_calibrate_from_images_imports_no_scipy(tmp_path):
+    """The whole `planecal calibrate IMAGES` process: detection, solver, result file (scipy's import
+    would cost ~0.15-0.4 s of every run; tests/targets/test_refine.py checks the detectors alone)."""
+    images = [str(p) for p in sorted((DATA / "opencv_stereo_chessboard").glob("left*.jpg"))[:4]]
+    code = ("import sys, planecal.cli.main as m\n"
+            "code = m.main(sys.argv[1:])\n"
+            "print(code, sorted({k.split('.')[0] for k in sys.modules if k.startswith('scipy')}))\n")
+    out = tmp_path / "camera.json"
+    p = subprocess.run([sys.executable, "-c", code, "calibrate", *images, "--target", "chessboard:9x6:30mm",
+                        "-o", str(out), "-q"], capture_output=True, text=True, check=True)
+    assert p.stdout.splitlines()[-1] == "0 []", p.stdout + p.stderr
+    assert out.is_file()

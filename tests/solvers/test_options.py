@@ -130,3 +130,11 @@ def test_smz_camera_booleans(rig):
 
     with pytest.raises(InputError, match="skew must be True or False"):
         zhang_camera(next(iter(rig.cameras.values())), skew="no")
+
+
+def test_the_validators_are_those_of_planecal_solvers_options():
+    """planecal.solvers.single re-exports the validators of the light module the command line uses."""
+    from planecal.solvers import options, single
+
+    for name in options.__all__:
+        assert getattr(single, name) is getattr(options, name), name

@@ -253,12 +253,12 @@ def model_kwargs(a: argparse.Namespace, *, skew_default: bool = False) -> dict:
 def check_model_options(kw: dict, names: dict[str, str] | None = None) -> None:
     """Validate the model keyword arguments ``kw`` before any work, in the words of the command line.
 
-    The same validators as the solvers' entry points (:mod:`planecal.solvers.single`), with the
+    The validators of the solvers' entry points (:mod:`planecal.solvers.options`), with the
     flag names. Options that need another one are found here too: ``--loss-scale`` without a
     robust ``--loss``, ``--board-sigma-z`` / ``--image-sigma`` without ``--refine-board``.
     """
     from ..models import get_model
-    from ..solvers.single import check_common_options, check_fix, select_model
+    from ..solvers.options import check_common_options, check_fix, select_model
 
     names = FLAG_NAMES | dict(names or {})
     if str(kw.get("distortion")).strip().lower() == "auto":  # the terms are the choice's
@@ -592,7 +592,7 @@ def _check_calibrate_options(a) -> None:
     elif a.method == "classic":
         from ..models import get_model
         from ..solvers.classic import classic_model
-        from ..solvers.single import check_fix
+        from ..solvers.options import check_fix
 
         name, terms = classic_model(a.distortion, a.model, names=FLAG_NAMES)
         check_fix(get_model(name).param_names, terms, fix_list(a.fix), skew=bool(a.skew), fix_aspect=False,

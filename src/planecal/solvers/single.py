@@ -17,10 +17,10 @@ import numpy as np
 
 from .._errors import ConvergenceError, InputError, PlanecalError
 from .._perf import single_threaded_blas
-from .._util import check_bool, check_int
+from .._util import check_bool
 from ..geometry.homography import estimate_homographies
 from ..geometry.pose import Pose
-from ..models.base import get_model, model_for_terms
+from ..models.base import get_model
 from ..models.camera import Camera
 from ..models.convert import express_in
 from ..observations import Observations, pad_views
@@ -39,6 +39,14 @@ from .bundle import (
 from .model_choice import choose_distortion, choose_model
 from .multistart import Start, best_start, closed_form_starts, focal_by_search
 from .observability import board_fraction, check_strict, findings
+from .options import (  # the validators live there, light to import for the command line
+    API_NAMES,
+    DEFAULT_DISTORTION,
+    check_common_options,
+    check_fix,
+    parse_terms,
+    select_model,
+)
 from .outliers import check_reject_outliers
 from .outliers import reject_outliers as reject_outliers_loop
 from .plane_pose import poses_from_homographies
@@ -60,176 +68,6 @@ __all__ = [
     "API_NAMES",
     "DEFAULT_DISTORTION",
 ]
-
-#: The distortion terms estimated when neither terms nor a model are given (OpenCV's default).
-DEFAULT_DISTORTION = ("k1", "k2", "p1", "p2", "k3")
-
-
-# How the option validators name the options in their messages: the API spelling by default;
-# the CLI passes its flag names (planecal.cli.main.FLAG_NAMES).
-API_NAMES = {
-    "skew": "skew=True",
-    "no_skew": "skew=False",
-    "fix_aspect": "fix_aspect=True",
-    "fix_principal_point": "fix_principal_point=True",
-}
-
-
-def _namer(names: dict[str, str] | None):
-    words = API_NAMES | dict(names or {})
-    return lambda key: words.get(key, key)
-
-
-def parse_terms(
-    distortion: Sequence[str] | str | None, *, names: dict[str, str] | None = None
-) -> tuple[str, ...] | None:
-    """Distortion term names from a sequence or a comma-separated string; None stays None.
-
-    ``"none"`` (alone) or an empty sequence is the empty list, a pure pinhole; an empty string is
-    an error (a typo, not a choice), and so is ``none`` combined with terms. ``names`` spells the
-    options in the messages (see :data:`API_NAMES`).
-    """
-    n = _namer(names)
-    if distortion is None:
-        return None
-    if isinstance(distortion, str):
-        terms = [s.strip() for s in distortion.split(",") if s.strip()]
-        if not terms:
-            raise InputError(f"{n('distortion')} is empty",
-                             hint="name the terms to estimate, e.g. k1,k2, or 'none' for a pure pinhole")
-    else:
-        terms = list(distortion)
-        bad = [t for t in terms if not isinstance(t, str)]
-        if bad:
-            raise InputError(f"{n('distortion')} must name terms (strings), got {bad[0]!r}")
-    if any(t.lower() == "none" for t in terms):
-        if len(terms) > 1:
-            raise InputError(
-                f"{n('distortion')}: 'none' cannot be combined with other terms ({', '.join(terms)})",
-                hint="give either 'none' (a pure pinhole) or the terms to estimate",
-            )
-        return ()
-    out = tuple(terms)
-    if len(set(out)) != len(out):
-        raise InputError(f"distortion terms listed twice: {', '.join(out)}")
-    return out
-
-
-def select_model(
-    distortion: Sequence[str] | str | None,
-    model: str | None = None,
-    *,
-    names: dict[str, str] | None = None,
-) -> tuple[str, tuple[str, ...]]:
-    """Lens model and estimated distortion terms for a ``distortion`` list and an optional model.
-
-    ``distortion`` names terms of a registered model (OpenCV's ``k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3
-    s4``, the paper's photogrammetric ``K1 K2 P1 P2``, Wei & Ma's ``k1p``, ...) as a sequence or a
-    comma-separated string (:func:`parse_terms`); None means the model's default terms
-    (:attr:`~planecal.models.CameraModel.default_terms`), and without a model
-    :data:`DEFAULT_DISTORTION`. Without an explicit ``model`` the registry chooses the smallest
-    model holding the terms (:func:`~planecal.models.base.model_for_terms`).
-
-    Raises
-    ------
-    InputError
-        An empty or malformed list, a term listed twice, unknown, of another model than
-        ``model``, or terms of several models.
-    """
-    terms = parse_terms(distortion, names=names)
-    if model is None:
-        terms = DEFAULT_DISTORTION if terms is None else terms
-        return model_for_terms(terms), terms
-    m = get_model(model)
-    terms = m.default_terms if terms is None else terms
-    missing = [t for t in terms if t not in m.distortion_names]
-    if missing:
-        raise InputError(
-            f"model {model!r} has no term(s) {', '.join(missing)}",
-            hint=f"its terms are {', '.join(m.distortion_names) or 'none'}",
-        )
-    return model, terms
-
-
-def check_fix(
-    param_names: Sequence[str],
-    dist_terms: Sequence[str],
-    fix: Sequence[str] | str,
-    *,
-    skew: bool,
-    fix_aspect: bool,
-    fix_principal_point: bool,
-    names: dict[str, str] | None = None,
-) -> tuple[str, ...]:
-    """The names of ``fix`` (a sequence or a comma-separated string), checked against what is estimated.
-
-    Fixing a parameter that is not estimated has no effect, so it is an error naming the
-    option that already holds it: a distortion term not in ``distortion``, the skew without
-    ``skew=True`` (and with it: a contradiction), ``cx``/``cy`` under ``fix_principal_point``,
-    ``fy`` under ``fix_aspect`` (tied to ``fx``). Repeated names count once.
-    """
-    n = _namer(names)
-    items = [s.strip() for s in fix.split(",") if s.strip()] if isinstance(fix, str) else list(fix)
-    out: list[str] = []
-    for f in items:
-        if not isinstance(f, str):
-            raise InputError(f"{n('fix')} must name parameters (strings), got {f!r}")
-        if f in out:
-            continue
-        if f not in param_names:
-            raise InputError(f"{n('fix')} {f}: the model has no parameter {f!r} (it has {', '.join(param_names)})")
-        if f == "skew":
-            if skew:
-                raise InputError(f"{n('fix')} skew conflicts with {n('skew')}: the skew cannot be estimated and fixed",
-                                 hint=f"to keep the skew at 0 use {n('no_skew')}, to estimate it drop {n('fix')} skew")
-            raise InputError(f"{n('fix')} skew: the skew is not estimated (it is fixed at 0 without {n('skew')})",
-                             hint=f"drop {n('fix')} skew")
-        if f in ("cx", "cy") and fix_principal_point:
-            raise InputError(f"{n('fix')} {f}: {f} is already fixed by {n('fix_principal_point')}",
-                             hint=f"drop {n('fix')} {f}")
-        if f == "fy" and fix_aspect:
-            raise InputError(f"{n('fix')} fy conflicts with {n('fix_aspect')}: fy is tied to fx",
-                             hint=f"to fix both focal lengths use {n('fix')} fx,fy without {n('fix_aspect')}")
-        if f not in ("fx", "fy", "cx", "cy") and f not in dist_terms:
-            raise InputError(
-                f"{n('fix')} {f}: {f} is not estimated ({n('distortion')} {','.join(dist_terms) or 'none'}), "
-                "so fixing it has no effect",
-                hint=f"drop it from {n('fix')}, or add it to {n('distortion')} to hold it at its initial value",
-            )
-        out.append(f)
-    return tuple(out)
-
-
-def check_common_options(
-    *,
-    loss: str = "linear",
-    loss_scale: float = 1.0,
-    refine_board: float | None = None,
-    board_sigma_z: float | None = None,
-    image_sigma: float | None = None,
-    max_iterations: int = 200,
-    names: dict[str, str] | None = None,
-) -> None:
-    """Options shared by the bundle methods: types, ranges and options that need another one."""
-    n = _namer(names)
-    check_int(max_iterations, n("max_iterations"), minimum=1)
-    for key, val in (("refine_board", refine_board), ("board_sigma_z", board_sigma_z),
-                     ("image_sigma", image_sigma)):
-        if val is None:
-            continue
-        if isinstance(val, bool) or not isinstance(val, int | float | np.integer | np.floating):
-            raise InputError(f"{n(key)} must be a number, got {val!r}")
-        if not (np.isfinite(val) and val > 0):
-            raise InputError(f"{n(key)} must be a positive number, got {val}")
-        if key != "refine_board" and refine_board is None:
-            raise InputError(f"{n(key)} needs {n('refine_board')}: it weights the board priors of the rigorous bundle",
-                             hint=f"add {n('refine_board')} SIGMA, or drop {n(key)}")
-    if loss == "linear" and loss_scale != 1.0:
-        raise InputError(f"{n('loss_scale')} needs a robust {n('loss')} (huber or cauchy): "
-                         "the linear loss has no scale",
-                         hint=f"add {n('loss')} huber, or drop {n('loss_scale')}")
-    make_loss(loss, loss_scale)
-
 
 #: Relative standard deviation of fx above which a solution from views that are all nearly
 #: fronto-parallel is refused as degenerate (:func:`_fronto_parallel_error`).
