@@ -24,7 +24,7 @@ import functools
 import os
 import sys
 
-__all__ = ["tune_allocator", "blas_threads", "single_threaded_blas"]
+__all__ = ["tune_allocator", "blas_threads", "find_blas", "single_threaded_blas"]
 
 _M_TRIM_THRESHOLD = -1
 _M_MMAP_THRESHOLD = -3
@@ -91,6 +91,12 @@ def _blas_controller():
             _controller = ThreadpoolController()
             _controller_scipy = scipy_loaded
     return _controller
+
+
+def find_blas() -> None:
+    """Find the BLAS libraries loaded now, for :func:`blas_threads` (threadpoolctl looks at every
+    loaded library: ~5 ms with OpenCV's); e.g. in a thread while other work runs."""
+    _blas_controller()
 
 
 @contextlib.contextmanager

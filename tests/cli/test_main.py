@@ -126,3 +126,14 @@ def test_calibrate_from_images_imports_no_scipy(tmp_path):
                         "-o", str(out), "-q"], capture_output=True, text=True, check=True)
     assert p.stdout.splitlines()[-1] == "0 []", p.stdout + p.stderr
     assert out.is_file()
+
+
+def test_preload_imports_the_modules_and_finds_the_blas_libraries():
+    """The thread started while the workers detect leaves the first solve nothing to load (the BLAS
+    controller of planecal._perf included)."""
+    code = ("import sys, planecal._perf as perf, planecal.cli.main as m\n"
+            "assert 'planecal.report.summary' not in sys.modules and perf._controller is None\n"
+            "m.preload('planecal.report.summary').join()\n"
+            "print('planecal.report.summary' in sys.modules, perf._controller is not None)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["True", "True"]

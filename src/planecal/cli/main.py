@@ -414,6 +414,9 @@ def preload(*modules: str) -> threading.Thread:
 
     The calibrating commands start this once the detection workers run, so that the solver
     modules load while the workers detect (the main process would only wait) instead of after.
+    The thread then also finds the BLAS libraries the solvers limit to one thread
+    (:func:`planecal._perf.find_blas`: threadpoolctl's look at the ~100 libraries loaded with
+    OpenCV, ~5 ms that the first solve would wait for).
     """
 
     def run():
@@ -424,6 +427,9 @@ def preload(*modules: str) -> threading.Thread:
                 importlib.import_module(m)
             except BaseException:  # noqa: BLE001  (the main thread's own import reports it)
                 return
+        from .._perf import find_blas
+
+        find_blas()
 
     t = threading.Thread(target=run, name="planecal-preload", daemon=True)
     t.start()
