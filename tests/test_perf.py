@@ -60,6 +60,14 @@ def test_import_leaves_the_allocator_alone_and_the_call_and_the_cli_tune_it():
     assert _probe("call", {"PLANECAL_NO_MALLOC_TUNING": "1"}) == ["False", "1"]
 
 
+@pytest.mark.skipif(not _has_mallinfo2(), reason="needs glibc (libc.so.6)")
+def test_the_cli_tunes_the_allocator_without_running_ldconfig():
+    """glibc is found by its name: ctypes.util.find_library would run ldconfig -p at every start."""
+    code = "import sys, planecal.cli, planecal._perf as p; print(p._done, 'ctypes.util' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["True", "False"]
+
+
 def test_tune_allocator_respects_the_opt_out(monkeypatch):
     import planecal._perf as perf
 

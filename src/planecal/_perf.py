@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import ctypes.util
 import functools
 import os
 import sys
@@ -56,8 +55,7 @@ def tune_allocator(mmap_threshold: int = 32 * 1024 * 1024) -> bool:
     if not sys.platform.startswith("linux") or os.environ.get("PLANECAL_NO_MALLOC_TUNING"):
         return False
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
+        mallopt = _libc().mallopt
     except (OSError, AttributeError):
         return False
     mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
@@ -66,6 +64,17 @@ def tune_allocator(mmap_threshold: int = 32 * 1024 * 1024) -> bool:
     )
     _done = ok
     return ok
+
+
+def _libc() -> ctypes.CDLL:
+    """The C library: glibc by its name, else what ``ctypes.util.find_library`` finds (it runs
+    ``ldconfig -p``: ~3 ms of every start of the command, so only when the name is not there)."""
+    try:
+        return ctypes.CDLL("libc.so.6")
+    except OSError:
+        from ctypes.util import find_library
+
+        return ctypes.CDLL(find_library("c") or "libc.so.6")
 
 
 # ----------------------------------------------------------------------------- BLAS threads
