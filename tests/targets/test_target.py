@@ -217,3 +217,21 @@ def test_large_but_sensible_targets_are_accepted():
     assert parse_target("chessboard:9x6:1m").size == 1.0
     assert parse_target("chessboard:40x30:0.5mm").n_points == 1200
     assert parse_target("circles:4x11:25").unit is None
+
+
+def test_a_chessboard_needs_no_aruco_board_module_and_board_targets_pass_through():
+    """parse_target imports the ChArUco and AprilGrid modules (OpenCV's ArUco boards) only for their
+    descriptions; a target object of any kind is returned as it is."""
+    import subprocess
+    import sys
+
+    code = ("import sys\n"
+            "from planecal.targets import parse_target\n"
+            "t = parse_target('chessboard:9x6:30mm')\n"
+            "print(sorted(m for m in ('planecal.targets.charuco', 'planecal.targets.aprilgrid', "
+            "'planecal.targets.boards') if m in sys.modules))\n"
+            "for spec in ('charuco:5x7:40mm:30mm:DICT_4X4_50', 'aprilgrid:6x6:88mm:0.3'):\n"
+            "    b = parse_target(spec)\n"
+            "    print(type(b).__name__, parse_target(b) is b)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.splitlines()
+    assert out == ["[]", "CharucoTarget True", "AprilGridTarget True"]

@@ -40,14 +40,18 @@ from __future__ import annotations
 import math
 import os
 import re
+import sys
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .._errors import InputError
-from .aprilgrid import AprilGridTarget, parse_aprilgrid
-from .charuco import CharucoTarget, parse_charuco
 from .files import is_target_file, target_spec_from_file
+
+if TYPE_CHECKING:
+    from .aprilgrid import AprilGridTarget
+    from .charuco import CharucoTarget
 
 __all__ = ["Target", "parse_target", "KINDS", "UNITS"]
 
@@ -221,6 +225,16 @@ class Target:
         return [np.asarray(line, dtype=np.int64) for line in lines if len(line) >= min_points]
 
 
+#: The modules and classes of the targets with identified markers: imported by :func:`parse_target`
+#: when a description names them (with OpenCV's ArUco boards, ~10 ms a chessboard run does not need).
+_BOARD_CLASSES = (("planecal.targets.charuco", "CharucoTarget"), ("planecal.targets.aprilgrid", "AprilGridTarget"))
+
+
+def _loaded_board_classes() -> tuple[type, ...]:
+    """The classes of :data:`_BOARD_CLASSES` whose module is loaded (an object of one needs its module)."""
+    return tuple(getattr(sys.modules[m], c) for m, c in _BOARD_CLASSES if m in sys.modules)
+
+
 def parse_target(spec: str) -> Target | CharucoTarget | AprilGridTarget:
     """Parse ``KIND:COLSxROWS:SIZE[UNIT]`` (e.g. ``chessboard:9x6:30mm``) into a :class:`Target`.
 
@@ -239,7 +253,7 @@ def parse_target(spec: str) -> Target | CharucoTarget | AprilGridTarget:
     InputError
         If the text does not follow that syntax; the message shows the syntax and an example.
     """
-    if isinstance(spec, Target | CharucoTarget | AprilGridTarget):
+    if isinstance(spec, (Target, *_loaded_board_classes())):
         return spec
     if isinstance(spec, os.PathLike) or (isinstance(spec, str) and is_target_file(spec)):
         spec = target_spec_from_file(spec)
@@ -247,8 +261,12 @@ def parse_target(spec: str) -> Target | CharucoTarget | AprilGridTarget:
         raise InputError(f"target description must be a string, got {type(spec).__name__}", hint=_EXAMPLES)
     head = spec.split(":", 1)[0].strip().lower()
     if head == "charuco":
+        from .charuco import parse_charuco
+
         return parse_charuco(spec)
     if head == "aprilgrid":
+        from .aprilgrid import parse_aprilgrid
+
         return parse_aprilgrid(spec)
     m = _SPEC_RE.match(spec)
     if m is None:
