@@ -19,12 +19,11 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import ctypes.util
 import functools
 import os
 import sys
 
-__all__ = ["tune_allocator", "blas_threads", "single_threaded_blas"]
+__all__ = ["tune_allocator", "blas_threads", "find_blas", "single_threaded_blas"]
 
 _M_TRIM_THRESHOLD = -1
 _M_MMAP_THRESHOLD = -3
@@ -56,8 +55,7 @@ def tune_allocator(mmap_threshold: int = 32 * 1024 * 1024) -> bool:
     if not sys.platform.startswith("linux") or os.environ.get("PLANECAL_NO_MALLOC_TUNING"):
         return False
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
+        mallopt = _libc().mallopt
     except (OSError, AttributeError):
         return False
     mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
@@ -66,6 +64,17 @@ def tune_allocator(mmap_threshold: int = 32 * 1024 * 1024) -> bool:
     )
     _done = ok
     return ok
+
+
+def _libc() -> ctypes.CDLL:
+    """The C library: glibc by its name, else what ``ctypes.util.find_library`` finds (it runs
+    ``ldconfig -p``: ~3 ms of every start of the command, so only when the name is not there)."""
+    try:
+        return ctypes.CDLL("libc.so.6")
+    except OSError:
+        from ctypes.util import find_library
+
+        return ctypes.CDLL(find_library("c") or "libc.so.6")
 
 
 # ----------------------------------------------------------------------------- BLAS threads
@@ -91,6 +100,12 @@ def _blas_controller():
             _controller = ThreadpoolController()
             _controller_scipy = scipy_loaded
     return _controller
+
+
+def find_blas() -> None:
+    """Find the BLAS libraries loaded now, for :func:`blas_threads` (threadpoolctl looks at every
+    loaded library: ~5 ms with OpenCV's); e.g. in a thread while other work runs."""
+    _blas_controller()
 
 
 @contextlib.contextmanager

@@ -20,6 +20,7 @@ not use is an error, not silently ignored (docs/bad_input.md).
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import os
 import sys
@@ -31,7 +32,7 @@ from pathlib import Path
 from .._errors import InputError, OutputError, PlanecalError
 from .progress import Progress
 
-__all__ = ["main", "build_parser", "check_outputs", "FLAG_NAMES"]
+__all__ = ["main", "build_parser", "command_of", "check_outputs", "FLAG_NAMES", "COMMAND_MODULES"]
 
 _COMMANDS: dict[str, tuple[Callable, Callable]] = {}
 
@@ -252,12 +253,12 @@ def model_kwargs(a: argparse.Namespace, *, skew_default: bool = False) -> dict:
 def check_model_options(kw: dict, names: dict[str, str] | None = None) -> None:
     """Validate the model keyword arguments ``kw`` before any work, in the words of the command line.
 
-    The same validators as the solvers' entry points (:mod:`planecal.solvers.single`), with the
+    The validators of the solvers' entry points (:mod:`planecal.solvers.options`), with the
     flag names. Options that need another one are found here too: ``--loss-scale`` without a
     robust ``--loss``, ``--board-sigma-z`` / ``--image-sigma`` without ``--refine-board``.
     """
     from ..models import get_model
-    from ..solvers.single import check_common_options, check_fix, select_model
+    from ..solvers.options import check_common_options, check_fix, select_model
 
     names = FLAG_NAMES | dict(names or {})
     if str(kw.get("distortion")).strip().lower() == "auto":  # the terms are the choice's
@@ -413,6 +414,9 @@ def preload(*modules: str) -> threading.Thread:
 
     The calibrating commands start this once the detection workers run, so that the solver
     modules load while the workers detect (the main process would only wait) instead of after.
+    The thread then also finds the BLAS libraries the solvers limit to one thread
+    (:func:`planecal._perf.find_blas`: threadpoolctl's look at the ~100 libraries loaded with
+    OpenCV, ~5 ms that the first solve would wait for).
     """
 
     def run():
@@ -423,6 +427,9 @@ def preload(*modules: str) -> threading.Thread:
                 importlib.import_module(m)
             except BaseException:  # noqa: BLE001  (the main thread's own import reports it)
                 return
+        from .._perf import find_blas
+
+        find_blas()
 
     t = threading.Thread(target=run, name="planecal-preload", daemon=True)
     t.start()
@@ -591,7 +598,7 @@ def _check_calibrate_options(a) -> None:
     elif a.method == "classic":
         from ..models import get_model
         from ..solvers.classic import classic_model
-        from ..solvers.single import check_fix
+        from ..solvers.options import check_fix
 
         name, terms = classic_model(a.distortion, a.model, names=FLAG_NAMES)
         check_fix(get_model(name).param_names, terms, fix_list(a.fix), skew=bool(a.skew), fix_aspect=False,
@@ -810,8 +817,36 @@ def cmd_export(a) -> int:
 
 
 # ----------------------------------------------------------------------------- main
-def build_parser() -> argparse.ArgumentParser:
-    """The parser of ``planecal``; ``parser.subcommands`` maps each command name to its parser."""
+#: The module that defines each sub-command not defined here, in the order of ``planecal --help``
+#: (after this module's own). Importing a module registers its commands (:func:`command`); a run
+#: imports only the module of its command (:func:`build_parser`), ``planecal --help`` all of them.
+COMMAND_MODULES = {
+    "calibrate-rig": "planecal.cli.rig",
+    "calibrate-twoplane": "planecal.cli.twoplane",
+    "correct-radial": "planecal.cli.twoplane",
+    "measure": "planecal.cli.twoplane",
+    "target": "planecal.cli.target",
+    "simulate": "planecal.cli.simulate",
+    "batch": "planecal.cli.batch",
+    "undistort": "planecal.cli.images",
+    "rectify": "planecal.cli.images",
+    "report": "planecal.cli.report",
+    "show": "planecal.cli.report",
+    "diff": "planecal.cli.report",
+}
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser of ``planecal``; ``parser.subcommands`` maps each command name to its parser.
+
+    Parameters
+    ----------
+    command
+        A sub-command name: only its parser is made and only its module imported (all that a
+        run of it needs; its ``--help`` and errors are the same as with every command). None,
+        or a name that is no command: every command's parser (``planecal --help``, the list of
+        choices of an unknown command).
+    """
     from .._version import __version__
 
     p = argparse.ArgumentParser(
@@ -821,9 +856,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"planecal {__version__}")
     p.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    _load_extensions()
+    if command in _COMMANDS:
+        names = [command]
+    elif command in COMMAND_MODULES:
+        _load_extensions([COMMAND_MODULES[command]])
+        names = [command]
+    else:
+        _load_extensions(list(dict.fromkeys(COMMAND_MODULES.values())))
+        names = list(_COMMANDS)
     p.subcommands = {}
-    for name, (setup, fn) in _COMMANDS.items():
+    for name in names:
+        setup, fn = _COMMANDS[name]
         doc = (fn.__doc__ or "").strip()
         summary = doc.split("\n")[0].rstrip(".")
         sp = sub.add_parser(name, help=summary or None, description=doc.split("\n\n")[0] or None)
@@ -833,12 +876,11 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _load_extensions() -> None:
-    """Import the command modules (rig, two-plane, target, simulate, ...), which register their sub-commands."""
+def _load_extensions(modules: list[str]) -> None:
+    """Import the command modules ``modules`` (rig, two-plane, target, ...), which register their sub-commands."""
     import importlib
 
-    for mod in ("planecal.cli.rig", "planecal.cli.twoplane", "planecal.cli.target", "planecal.cli.simulate",
-                "planecal.cli.batch", "planecal.cli.images", "planecal.cli.report"):
+    for mod in modules:
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:
@@ -846,14 +888,43 @@ def _load_extensions() -> None:
                 raise
 
 
+def command_of(args: list[str]) -> str | None:
+    """The sub-command that the command line ``args`` runs, when that is clear without the parser.
+
+    The first argument after the top-level ``--debug`` (also abbreviated), if it names a command;
+    None for anything else (``--help``, ``--version``, no command, an unknown one), which the
+    parser with every command answers.
+    """
+    for arg in args:
+        if len(arg) > 2 and "--debug".startswith(arg):
+            continue
+        return arg if arg in _COMMANDS or arg in COMMAND_MODULES else None
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else list(argv)
+    """Run ``planecal`` with the arguments ``argv`` (default: the program's); return the exit code.
+
+    Run as the program (``argv`` None: the console script, ``python -m planecal``), the objects
+    still alive at the end are frozen (:func:`gc.freeze`): the process ends right after, and the
+    interpreter's final cyclic-garbage collections over them took ~40 ms of a ``calibrate`` run.
+    Every output is written and closed by then; none waits for a collection to be finalised.
+    """
+    if argv is not None:
+        return _run(list(argv))
+    try:
+        return _run(sys.argv[1:])
+    finally:
+        gc.freeze()
+
+
+def _run(args: list[str]) -> int:
     if args == ["--version"]:  # answered before the parser (and numpy, which its commands import) is built
         from .._version import __version__
 
         print(f"planecal {__version__}")
         return 0
-    parser = build_parser()
+    parser = build_parser(command_of(args))
     a, extra = parser.parse_known_args(args)
     if extra:  # with the usage of the command they were given to
         parser.subcommands.get(getattr(a, "command", None), parser).error(

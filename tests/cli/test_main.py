@@ -1,0 +1,139 @@
+"""planecal.cli.main: a run builds the parser of its own command only (issue 9, start-up cost)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from planecal.cli import main as m
+
+from conftest import DATA
+
+#: the command modules every run imports (the entry point and its progress bar)
+BASE = {"planecal.cli", "planecal.cli.main", "planecal.cli.progress"}
+
+
+def _loaded_commands(name: str | None) -> tuple[set[str], list[str]]:
+    """In a fresh interpreter: the planecal.cli modules beside BASE that build_parser(name) imports, and
+    the commands of the parser."""
+    code = ("import sys, planecal.cli.main as m\n"
+            f"p = m.build_parser({name!r})\n"
+            "print(sorted(k for k in sys.modules if k.startswith('planecal.cli')))\n"
+            "print(list(p.subcommands))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.splitlines()
+    return set(eval(out[0])) - BASE, eval(out[1])
+
+
+@pytest.mark.parametrize("name, modules", [
+    ("calibrate", set()),
+    ("detect", set()),
+    ("calibrate-rig", {"planecal.cli.rig"}),
+    ("measure", {"planecal.cli.twoplane"}),
+    ("report", {"planecal.cli.report"}),
+])
+def test_the_parser_of_one_command_imports_only_its_module(name, modules):
+    assert _loaded_commands(name) == (modules, [name])
+
+
+def test_the_parser_of_every_command_imports_every_command_module():
+    modules, names = _loaded_commands(None)
+    assert modules == set(m.COMMAND_MODULES.values())
+    assert names == ["detect", "calibrate", "convert", "export", *m.COMMAND_MODULES]
+
+
+def test_command_modules_names_the_module_of_every_command():
+    full = m.build_parser()
+    own = [n for n, (_, fn) in m._COMMANDS.items() if fn.__module__ == m.__name__]
+    assert list(full.subcommands) == own + list(m.COMMAND_MODULES)
+    for name, module in m.COMMAND_MODULES.items():
+        assert m._COMMANDS[name][1].__module__ == module, name
+
+
+def test_the_parser_of_one_command_is_that_of_the_full_parser():
+    """Its --help (and so its options, usage and errors) are the same as with every command loaded."""
+    full = m.build_parser()
+    for name, sp in full.subcommands.items():
+        one = m.build_parser(name)
+        assert list(one.subcommands) == [name]
+        assert one.subcommands[name].format_help() == sp.format_help(), name
+        assert one.subcommands[name].prog == sp.prog == f"planecal {name}"
+    assert m.build_parser("no-such-command").format_help() == full.format_help()
+
+
+@pytest.mark.parametrize("args, name", [
+    (["calibrate", "a.jpg", "--target", "chessboard:9x6:30mm"], "calibrate"),
+    (["calibrate-rig", "--help"], "calibrate-rig"),
+    (["--debug", "show", "camera.json"], "show"),
+    (["--deb", "--debug", "diff"], "diff"),
+    (["--help"], None),
+    (["-h", "calibrate"], None),
+    (["--version"], None),
+    (["--", "calibrate"], None),
+    (["calibrat"], None),
+    (["camera.json"], None),
+    ([], None),
+])
+def test_command_of_finds_the_command_or_leaves_it_to_the_full_parser(args, name):
+    assert m.command_of(args) == name
+
+
+def test_the_program_freezes_what_is_left_for_its_exit_and_a_caller_of_main_keeps_its_collector():
+    """Run as the program (argv None), main ends with gc.freeze (the interpreter's final collections
+    over the objects left cost ~40 ms of a calibrate run), also when argparse exits; main(argv), in
+    a process that goes on, does not."""
+    code = ("import gc, sys, planecal.cli.main as m\n"
+            "print(m.main(['--version']), gc.get_freeze_count())\n"
+            "sys.argv = ['planecal', sys.argv[1]]\n"
+            "try:\n"
+            "    print(m.main(), gc.get_freeze_count() > 0)\n"
+            "except SystemExit as exc:\n"
+            "    print(exc.code, gc.get_freeze_count() > 0)\n")
+    for arg, code_of_run in (("--version", 0), ("--help", 0), ("--no-such-option", 2)):
+        p = subprocess.run([sys.executable, "-c", code, arg], capture_output=True, text=True, check=True)
+        lines = p.stdout.splitlines()
+        assert lines[1] == "0 0" and lines[-1] == f"{code_of_run} True", p.stdout[-300:]
+
+
+def test_the_option_check_of_calibrate_imports_no_solver():
+    """The options are checked before the detection with the light validators (planecal.solvers.options):
+    the solver modules load while the workers detect (preload), not before."""
+    code = ("import sys, planecal.cli.main as m\n"
+            "p = m.build_parser('calibrate')\n"
+            "for extra in ([], ['--loss-scale', '2']):\n"
+            "    a = p.parse_args(['calibrate', 'x.jpg', '--target', 'chessboard:9x6:30mm', '-o', 'c.json', *extra])\n"
+            "    try:\n"
+            "        m._check_calibrate_options(a)\n"
+            "        print('ok')\n"
+            "    except m.InputError as exc:\n"
+            "        print(exc.message)\n"
+            "print(sorted(k for k in sys.modules if k.startswith('planecal.solvers')))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.splitlines()
+    assert out[0] == "ok" and out[1].startswith("--loss-scale needs a robust --loss"), out
+    assert eval(out[2]) == ["planecal.solvers", "planecal.solvers.options"]
+
+
+def test_calibrate_from_images_imports_no_scipy(tmp_path):
+    """The whole `planecal calibrate IMAGES` process: detection, solver, result file (scipy's import
+    would cost ~0.15-0.4 s of every run; tests/targets/test_refine.py checks the detectors alone)."""
+    images = [str(p) for p in sorted((DATA / "opencv_stereo_chessboard").glob("left*.jpg"))[:4]]
+    code = ("import sys, planecal.cli.main as m\n"
+            "code = m.main(sys.argv[1:])\n"
+            "print(code, sorted({k.split('.')[0] for k in sys.modules if k.startswith('scipy')}))\n")
+    out = tmp_path / "camera.json"
+    p = subprocess.run([sys.executable, "-c", code, "calibrate", *images, "--target", "chessboard:9x6:30mm",
+                        "-o", str(out), "-q"], capture_output=True, text=True, check=True)
+    assert p.stdout.splitlines()[-1] == "0 []", p.stdout + p.stderr
+    assert out.is_file()
+
+
+def test_preload_imports_the_modules_and_finds_the_blas_libraries():
+    """The thread started while the workers detect leaves the first solve nothing to load (the BLAS
+    controller of planecal._perf included)."""
+    code = ("import sys, planecal._perf as perf, planecal.cli.main as m\n"
+            "assert 'planecal.report.summary' not in sys.modules and perf._controller is None\n"
+            "m.preload('planecal.report.summary').join()\n"
+            "print('planecal.report.summary' in sys.modules, perf._controller is not None)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["True", "True"]
