@@ -598,8 +598,10 @@ def _detect_chessboard(levels: _Levels, target: Target, refine: bool, detector: 
             pts, window = _refine_from(levels, pts, k, target)
             if k == 1 and _irregular(pts, target) is None and _irregular(raw, target) is None:
                 # a refinement that spoils a junction (a few pixels wide, blurred) is undone there
-                undo = ~_x_corners(levels.full, target, pts) & _x_corners(levels.full, target, raw)
-                pts[undo] = raw[undo]
+                spoilt = ~_x_corners(levels.full, target, pts)
+                if spoilt.any():  # (the detector's corners need testing only then)
+                    undo = spoilt & _x_corners(levels.full, target, raw)
+                    pts[undo] = raw[undo]
         bad = _check_chessboard(levels.full, target, pts, window or _window(pts, target))
         if bad is not None:
             rejected.append(f"{label}: {bad}")
