@@ -43,6 +43,22 @@ def test_the_parser_of_every_command_imports_every_command_module():
     assert names == ["detect", "calibrate", "convert", "export", *m.COMMAND_MODULES]
 
 
+def test_every_command_is_listed_in_its_order_whatever_was_imported_first():
+    """planecal --help's order does not depend on which command modules a process imported before."""
+    code = ("import planecal.cli.twoplane, planecal.cli.report, planecal.cli.main as m\n"
+            "print(list(m.build_parser().subcommands))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert eval(out) == ["detect", "calibrate", "convert", "export", *m.COMMAND_MODULES]
+
+
+def test_a_command_whose_module_is_missing_is_an_unknown_choice():
+    """(An installation without a command module: argparse's one-line error, not a KeyError.)"""
+    code = ("import sys\nsys.modules['planecal.cli.images'] = None\n"
+            "from planecal.cli.main import main\nsys.exit(main(['rectify', '--help']))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 2 and "invalid choice: 'rectify'" in p.stderr and "Traceback" not in p.stderr
+
+
 def test_command_modules_names_the_module_of_every_command():
     full = m.build_parser()
     own = [n for n, (_, fn) in m._COMMANDS.items() if fn.__module__ == m.__name__]

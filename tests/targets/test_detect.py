@@ -531,8 +531,8 @@ def test_no_warnings_on_good_images(tmp_path):
 
 
 def test_local_reference_is_the_nan_median_of_the_neighbourhood(rng):
-    """The X-corner test's local reference: the median of the finite second harmonics in each
-    corner's 5 x 5 grid neighbourhood (NaN where none is finite), as np.nanmedian gives it."""
+    """The X-corner test's local reference: the median of the second harmonics that are not NaN in
+    each corner's 5 x 5 grid neighbourhood (NaN where all are), as np.nanmedian gives it."""
     import sys
 
     local_reference = sys.modules["planecal.targets.detect"]._local_reference
@@ -540,6 +540,7 @@ def test_local_reference_is_the_nan_median_of_the_neighbourhood(rng):
     for _ in range(50):
         h = rng.random(54)
         h[rng.random(54) < rng.random()] = np.nan
+        h[rng.integers(0, 54, 2)] = [np.inf, -np.inf]  # values, as np.nanmedian counts them
         g = np.pad(h.reshape(6, 9), 2, constant_values=np.nan)
         win = np.stack([g[i : i + 6, j : j + 9] for i in range(5) for j in range(5)])
         with warnings.catch_warnings():

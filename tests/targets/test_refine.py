@@ -52,10 +52,11 @@ def test_window_batches_do_not_change_the_fit(rng):
     ey = np.tile(10 * np.array([np.cos(1.7), np.sin(1.7)]), (len(w), 1))
     together = fit_xcorners(img, start, ex, ey, window=w)
     alone = [fit_xcorners(img, start[i : i + 1], ex[i : i + 1], ey[i : i + 1], window=int(w[i])) for i in range(len(w))]
-    # the same pixels and bounds; the float32 sums may round differently, which changes a corner
-    # by less than the fit's stop (a step of 1e-4 px), and its blur by far less than 0.1 %
-    np.testing.assert_allclose(together[0], np.concatenate([a[0] for a in alone]), rtol=0, atol=2 * _FINE_TOL)
-    np.testing.assert_allclose(together[2], np.concatenate([a[2] for a in alone]), rtol=1e-3, equal_nan=True)
+    # the same pixels and bounds; the float32 sums over a larger box may round differently (the
+    # corners then differ by 2e-8 to 2e-7 px, seeds 0-4); a step more or less would move a corner by
+    # at most the fit's stop, which is far below what a batching error (wrong pixels or bounds) does
+    np.testing.assert_allclose(together[0], np.concatenate([a[0] for a in alone]), rtol=0, atol=1e-5)
+    np.testing.assert_allclose(together[2], np.concatenate([a[2] for a in alone]), rtol=1e-5, equal_nan=True)
     sharp = w != 2
     assert together[1][sharp].all() and np.abs(together[0][sharp] - centres[sharp]).max() < 0.3
 
@@ -101,6 +102,20 @@ def test_fit_recovers_a_sharp_corner_exactly(rng):
     assert ok[0] and np.abs(out[0] - truth_c).max() < 1e-6 and abs(sigma[0] - 1.1) < 1e-6
 
 
+@pytest.mark.parametrize("blur", [0.6, 1.6])
+def test_blur_is_fitted_also_from_a_start_at_the_corner(blur):
+    """A start already within the position tolerance still fits the blur (the stop asks both the
+    position and log sigma to settle): the model's own sigma to 0.1 %, the corner to 1e-4 px."""
+    yy, xx = np.mgrid[0:41, 0:41].astype(np.float64)
+    c = np.array([20.3, 19.6])
+    p = np.array([[c[0], c[1], 0.2, 1.9, 128.0, 90.0, np.log(blur)]])
+    img = _model(p, xx.ravel()[None], yy.ravel()[None], False)[0].reshape(41, 41)
+    ex = 12 * np.array([[np.cos(0.2), np.sin(0.2)]])
+    ey = 12 * np.array([[np.cos(1.9), np.sin(1.9)]])
+    out, ok, sigma = fit_xcorners(img, c[None], ex, ey)
+    assert ok[0] and abs(sigma[0] / blur - 1) < 1e-3 and np.abs(out[0] - c).max() < _FINE_TOL
+
+
 @pytest.mark.parametrize("blur", [0.5, 1.5])
 def test_chessboard_corners_at_most_half_opencvs_error(blur, rng):
     """Rendered 9x6 boards (tilt up to 60 deg, k1 = -0.2, noise 2): planecal <= 0.5 x OpenCV's best RMS."""
@@ -123,3 +138,19 @@ def test_chessboard_corners_at_most_half_opencvs_error(blur, rng):
         err["sb"].append(e(c.reshape(-1, 2).astype(float)))
     rms = {k: float(np.sqrt(np.mean(np.concatenate(v) ** 2))) for k, v in err.items()}
     assert rms["planecal"] <= 0.5 * min(rms["subpix11"], rms["sb"]), rms
+
+
+def test_a_nan_start_is_not_ok_and_leaves_the_others_alone(rng):
+    """A corner without a start (NaN) is returned as it came, not ok; the others of its batch are
+    fitted as if alone."""
+    yy, xx = np.mgrid[0:41, 0:41].astype(np.float64)
+    c = np.array([20.3, 19.6])
+    p = np.array([[c[0], c[1], 0.2, 1.9, 128.0, 90.0, np.log(1.1)]])
+    img = _model(p, xx.ravel()[None], yy.ravel()[None], False)[0].reshape(41, 41) + rng.normal(0, 2.0, (41, 41))
+    ex = np.tile(12 * np.array([np.cos(0.2), np.sin(0.2)]), (2, 1))
+    ey = np.tile(12 * np.array([np.cos(1.9), np.sin(1.9)]), (2, 1))
+    start = np.array([[np.nan, 5.0], c + [0.4, -0.3]])
+    out, ok, sigma = fit_xcorners(img, start, ex, ey)
+    alone = fit_xcorners(img, start[1:], ex[1:], ey[1:])
+    assert not ok[0] and np.isnan(out[0, 0]) and out[0, 1] == 5.0 and np.isnan(sigma[0])
+    assert ok[1] and np.abs(out[1] - alone[0][0]).max() < 1e-5

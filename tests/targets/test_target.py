@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -235,3 +237,12 @@ def test_a_chessboard_needs_no_aruco_board_module_and_board_targets_pass_through
             "    print(type(b).__name__, parse_target(b) is b)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.splitlines()
     assert out == ["[]", "CharucoTarget True", "AprilGridTarget True"]
+
+
+def test_a_board_module_being_imported_does_not_break_other_targets(monkeypatch):
+    """While another thread imports the ChArUco module (in sys.modules, its classes not defined yet),
+    a chessboard description still parses."""
+    import types
+
+    monkeypatch.setitem(sys.modules, "planecal.targets.charuco", types.ModuleType("planecal.targets.charuco"))
+    assert parse_target("chessboard:9x6:30mm").kind == "chessboard"

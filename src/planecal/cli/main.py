@@ -856,14 +856,15 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"planecal {__version__}")
     p.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    if command in COMMAND_MODULES and command not in _COMMANDS:
+        _load_extensions([COMMAND_MODULES[command]])
     if command in _COMMANDS:
         names = [command]
-    elif command in COMMAND_MODULES:
-        _load_extensions([COMMAND_MODULES[command]])
-        names = [command]
-    else:
+    else:  # every command (also when a command's module is missing: argparse then names the choices)
         _load_extensions(list(dict.fromkeys(COMMAND_MODULES.values())))
-        names = list(_COMMANDS)
+        # in the order of planecal --help, whatever order their modules were imported in
+        names = [n for n in _COMMANDS if n not in COMMAND_MODULES] + [n for n in COMMAND_MODULES if n in _COMMANDS]
+        names += [n for n in _COMMANDS if n not in names]
     p.subcommands = {}
     for name in names:
         setup, fn = _COMMANDS[name]

@@ -309,12 +309,13 @@ def _local_reference(h2: np.ndarray, target: Target, half: int = 2) -> np.ndarra
     g = np.pad(h2.reshape(target.rows, target.cols), half, constant_values=np.nan)
     win = np.stack([g[i : i + target.rows, j : j + target.cols] for i in range(2 * half + 1)
                     for j in range(2 * half + 1)]).reshape((2 * half + 1) ** 2, -1)
-    # the median of the finite values of each column (np.nanmedian's, without its per-column path)
+    # the median of the values of each column that are not NaN (np.nanmedian's, without its per-column path)
     srt = np.sort(win, axis=0)  # NaN last
-    n = np.isfinite(win).sum(axis=0)
+    n = (~np.isnan(win)).sum(axis=0)
     lo = np.take_along_axis(srt, np.maximum(n - 1, 0)[None] // 2, 0)[0]
     hi = np.take_along_axis(srt, np.minimum(n // 2, len(win) - 1)[None], 0)[0]
-    return np.where(n > 0, 0.5 * (lo + hi), np.nan)
+    with np.errstate(invalid="ignore"):  # (-inf and inf in the middle: NaN, as np.nanmedian)
+        return np.where(n > 0, 0.5 * (lo + hi), np.nan)
 
 
 def _check_chessboard(gray: np.ndarray, target: Target, pts: np.ndarray, window: int) -> str | None:

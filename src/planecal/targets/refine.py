@@ -203,6 +203,8 @@ def _normal_equations(p: np.ndarray, x: np.ndarray, y: np.ndarray, I: np.ndarray
 
 #: the fit's stop: no corner coordinate moves by more than this (pixels) in a step
 _FINE_TOL = 1e-4
+#: ... and the blur by less than this fraction (the change of log sigma)
+_SIGMA_RTOL = 1e-3
 
 
 def _gauss_newton(p: np.ndarray, x: np.ndarray, y: np.ndarray, I: np.ndarray, wt: np.ndarray,
@@ -212,9 +214,10 @@ def _gauss_newton(p: np.ndarray, x: np.ndarray, y: np.ndarray, I: np.ndarray, wt
     ``p (N, 7)`` the start (the corner relative to the offsets' origin), ``x, y`` the pixel
     offsets ``(N, P)`` or ``(1, P)``, ``I, wt (N, P)`` the grey values and weights (all in
     ``dtype``), ``log_sigma_max (N,)`` the upper bound of each corner's ``log sigma`` (its own
-    window's). A corner whose next step would move its position by less than ``tol`` px leaves
-    the batch without that step (it changes the corner by less than ``tol``), so every model
-    evaluation but the first serves a step that matters; ``iterations`` bounds the steps.
+    window's). A corner whose next step would move its position by less than ``tol`` px and its
+    blur by less than ``_SIGMA_RTOL`` (relative) leaves the batch without that step (it changes
+    the corner by less than ``tol``), so every model evaluation but the first serves a step that
+    matters; ``iterations`` bounds the steps.
     Returns the parameters (N, 7).
 
     The pixels are evaluated in float32 by default: the offsets are at most a few tens of
@@ -242,13 +245,13 @@ def _gauss_newton(p: np.ndarray, x: np.ndarray, y: np.ndarray, I: np.ndarray, wt
             for i in range(len(a)):
                 step[i] = np.linalg.lstsq(Am[i], ga[i], rcond=None)[0]
         step = np.where(np.isfinite(step), step, 0.0)
-        moving = ~(np.abs(step[:, :2]).max(1) < tol)
-        if not moving.all():
-            a, step, la, full = a[moving], step[moving], la[moving], False
-            if not len(a):
-                break
         pn = p[a] + step
         pn[:, 6] = np.clip(pn[:, 6], math.log(0.15), log_sigma_max[a])
+        moving = ~((np.abs(step[:, :2]).max(1) < tol) & (np.abs(pn[:, 6] - p[a, 6]) < _SIGMA_RTOL))
+        if not moving.all():
+            a, pn, la, full = a[moving], pn[moving], la[moving], False
+            if not len(a):
+                break
         if full:
             cn, Hn, gn = _normal_equations(pn, x, y, I, wt, dtype)
         else:
@@ -339,7 +342,7 @@ def fit_xcorners(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarra
     oy, ox = np.meshgrid(off, off, indexing="ij")
     ox, oy = ox.ravel().astype(np.float64), oy.ravel().astype(np.float64)
     h, wd = gray.shape
-    base = np.round(uv)
+    base = np.where(np.isfinite(uv), np.round(uv), -1e6)  # a NaN start: no pixel, not ok
     X = base[:, 0:1] + ox[None]
     Y = base[:, 1:2] + oy[None]
     r2 = ox[None] ** 2 + oy[None] ** 2

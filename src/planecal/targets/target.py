@@ -232,7 +232,9 @@ _BOARD_CLASSES = (("planecal.targets.charuco", "CharucoTarget"), ("planecal.targ
 
 def _loaded_board_classes() -> tuple[type, ...]:
     """The classes of :data:`_BOARD_CLASSES` whose module is loaded (an object of one needs its module)."""
-    return tuple(getattr(sys.modules[m], c) for m, c in _BOARD_CLASSES if m in sys.modules)
+    # (None while a module is still being imported, e.g. in another thread: no object of it exists yet)
+    found = (getattr(sys.modules[m], c, None) for m, c in _BOARD_CLASSES if m in sys.modules)
+    return tuple(k for k in found if k is not None)
 
 
 def parse_target(spec: str) -> Target | CharucoTarget | AprilGridTarget:
