@@ -74,9 +74,12 @@ def _axes(H: np.ndarray, xy: np.ndarray, unit: float):
 def _refine(gray, uv, ex, ey, frac):
     """Edge-model fit on the clean junction (``frac`` of ``ex``, ``ey`` around the corner); returns (uv, ok)."""
     out, ok, _ = fit_xcorners(gray, uv, ex, ey, extent=0.9 * frac)
-    # again from there: the window centred on the corner
-    out2, ok2, _ = fit_xcorners(gray, out, ex, ey, extent=0.9 * frac)
-    ok2 &= ok & (np.linalg.norm(out2 - uv, axis=1) <= 0.5 * frac * np.minimum(
+    # again from there, the corners that converged: the window centred on the corner
+    out2, ok2 = out.copy(), ok.copy()
+    j = np.flatnonzero(ok)
+    if len(j):
+        out2[j], ok2[j], _ = fit_xcorners(gray, out[j], ex[j], ey[j], extent=0.9 * frac)
+    ok2 &= (np.linalg.norm(out2 - uv, axis=1) <= 0.5 * frac * np.minimum(
         np.linalg.norm(ex, axis=1), np.linalg.norm(ey, axis=1)) + 1.0)
     return np.where(ok2[:, None], out2, uv), ok2
 
