@@ -15,7 +15,9 @@ Three measurements (docs/benchmarks.md, "Distributed runs"):
   and when each chunk ran (the tail); ``--dask-defaults`` for the same with Dask's settings
   instead of planecal's (:data:`planecal.sim.executor.LOCAL_CLUSTER_CONFIG`);
 * ``contention``: CPU time of an in-process run of half the trials alone and of two such runs
-  at once (both cores busy, as on a cluster of 2 workers), alternated;
+  at once (both cores busy, as on a cluster of 2 workers), alternated; ``--pin`` pins run k to
+  core k, ``--python`` times a pure-Python loop instead (what two busy cores cost the machine
+  itself, without numpy's memory traffic);
 * ``tasks``: CPU seconds per trial of every experiment of ``planecal simulate`` (in-process,
   one BLAS thread, a few trials each; CPU time, so that the load of a shared machine does not
   enter), and from them the CPU time of all experiments at 1000 trials and the time of the
@@ -26,7 +28,7 @@ Usage::
     python benchmarks/bench_distributed.py speedup [--trials 100] [--repeat 2]
     python benchmarks/bench_distributed.py overhead [--tasks 400]
     python benchmarks/bench_distributed.py cpu [--trials 30] [--idle 5] [--dask-defaults]
-    python benchmarks/bench_distributed.py contention [--trials 15] [--repeat 2]
+    python benchmarks/bench_distributed.py contention [--trials 15] [--repeat 2] [--pin] [--python]
     python benchmarks/bench_distributed.py tasks [--trials 3] [--nodes 100]
 """
 
@@ -221,17 +223,26 @@ def cpu(trials: int, idle: float, experiment: str, dask_defaults: bool) -> None:
         ex.close()
 
 
-def contention(trials: int, repeat: int, experiment: str) -> None:
+#: ``contention --python``: a pure-Python loop (no numpy, no memory traffic), CPU seconds
+_PY_LOOP = ("import time\nc = time.process_time()\nx = 0\nfor i in range(6_000_000):\n    x += i * i % 7\n"
+            "print(time.process_time() - c)\n")
+
+
+def contention(trials: int, repeat: int, experiment: str, pin: bool = False, python: bool = False) -> None:
     code = ("import time, sys\nfrom planecal import tune_allocator\nfrom planecal.sim.experiments import "
             "get_experiment\ntune_allocator()\nexp = get_experiment(sys.argv[1])\nc = time.process_time()\n"
             "exp.run(trials=int(sys.argv[2]), seed=0)\nprint(time.process_time() - c)\n")
-    cmd = [sys.executable, "-c", code, experiment, str(trials)]
+    cmd = [sys.executable, "-c", _PY_LOOP] if python else [sys.executable, "-c", code, experiment, str(trials)]
 
     def run(n: int) -> list[float]:
-        ps = [subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True) for _ in range(n)]
+        # with ``pin`` run k on core k (os.sched_setaffinity): the kernel cannot move them around
+        ps = [subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True,
+                               preexec_fn=(lambda k=k: os.sched_setaffinity(0, {k})) if pin else None)
+              for k in range(n)]
         return [float(p.communicate()[0]) for p in ps]
 
-    print(f"{experiment} --trials {trials} in-process (CPU s of the trials); {_load()}", flush=True)
+    what = "a pure-Python loop" if python else f"{experiment} --trials {trials} in-process"
+    print(f"{what} (CPU s){', pinned to cores 0 and 1' if pin else ''}; {_load()}", flush=True)
     alone, pair = [], []
     for k in range(repeat):
         for mode in (("alone", "pair") if k % 2 == 0 else ("pair", "alone")):
@@ -297,6 +308,8 @@ def main() -> None:
     k.add_argument("--trials", type=int, default=15)
     k.add_argument("--repeat", type=int, default=2)
     k.add_argument("--experiment", default="zhang2003-table1")
+    k.add_argument("--pin", action="store_true", help="run k on core k (alone: core 0)")
+    k.add_argument("--python", action="store_true", help="a pure-Python loop instead of the experiment")
     t = sub.add_parser("tasks")
     t.add_argument("--trials", type=int, default=3)
     t.add_argument("--nodes", type=int, default=100)
@@ -309,7 +322,7 @@ def main() -> None:
     elif a.cmd == "cpu":
         cpu(a.trials, a.idle, a.experiment, a.dask_defaults)
     elif a.cmd == "contention":
-        contention(a.trials, a.repeat, a.experiment)
+        contention(a.trials, a.repeat, a.experiment, a.pin, a.python)
     else:
         tasks(a.trials, a.nodes, a.chunks_per_worker)
 
