@@ -25,6 +25,9 @@ __all__ = ["PhotogrammetricModel", "to_paper_frame", "from_paper_frame"]
 
 
 def _correction(p: np.ndarray, u: np.ndarray, v: np.ndarray, want_jac: bool):
+    """``(Du, Dv, jac)`` at measured pixels ``(u, v)``; ``jac`` is ``(dDu/du, dDu/dv, dDv/du,
+    dDv/dv)`` or None, and ``(ub, vb, r2)`` for :func:`_term_jacobians` (the derivatives with
+    respect to ``K1, K2, P1, P2``, needed only at the solution, not in Newton's iterations)."""
     cx, cy, K1, K2, P1, P2 = p[2], p[3], p[5], p[6], p[7], p[8]
     ub = u - cx
     vb = v - cy
@@ -39,17 +42,19 @@ def _correction(p: np.ndarray, u: np.ndarray, v: np.ndarray, want_jac: bool):
     dDu_dv = 2.0 * ub * vb * drad + 2.0 * P1 * vb + 2.0 * P2 * ub
     dDv_du = 2.0 * ub * vb * drad + 2.0 * P2 * ub + 2.0 * P1 * vb
     dDv_dv = rad + 2.0 * vb * vb * drad + 6.0 * P2 * vb + 2.0 * P1 * ub
-    # derivatives w.r.t. (K1, K2, P1, P2)
-    Jk = np.empty(u.shape + (2, 4))
-    Jk[..., 0, 0] = ub * r2
-    Jk[..., 0, 1] = ub * r2 * r2
-    Jk[..., 0, 2] = r2 + 2.0 * ub * ub
-    Jk[..., 0, 3] = 2.0 * ub * vb
-    Jk[..., 1, 0] = vb * r2
-    Jk[..., 1, 1] = vb * r2 * r2
-    Jk[..., 1, 2] = 2.0 * ub * vb
-    Jk[..., 1, 3] = r2 + 2.0 * vb * vb
-    return Du, Dv, ((dDu_du, dDu_dv, dDv_du, dDv_dv), Jk)
+    return Du, Dv, ((dDu_du, dDu_dv, dDv_du, dDv_dv), (ub, vb, r2))
+
+
+def _term_jacobians(out: np.ndarray, ub: np.ndarray, vb: np.ndarray, r2: np.ndarray) -> None:
+    """``out (4, 2, M)``: the derivatives of ``(Du, Dv)`` with respect to ``(K1, K2, P1, P2)``."""
+    out[0, 0] = ub * r2
+    out[1, 0] = ub * r2 * r2
+    out[2, 0] = r2 + 2.0 * ub * ub
+    out[3, 0] = 2.0 * ub * vb
+    out[0, 1] = vb * r2
+    out[1, 1] = vb * r2 * r2
+    out[2, 1] = 2.0 * ub * vb
+    out[3, 1] = r2 + 2.0 * vb * vb
 
 
 class PhotogrammetricModel(CameraModel):
@@ -110,7 +115,7 @@ class PhotogrammetricModel(CameraModel):
         mT = np.ascontiguousarray(m.T)
         if not jacobians:
             return mT
-        Du, Dv, ((a, b, c, d), Jk) = _correction(p, mT[0], mT[1], True)
+        Du, Dv, ((a, b, c, d), (ub, vb, r2)) = _correction(p, mT[0], mT[1], True)
         # F(m, theta) = m + D(m; theta) - ideal(theta) = 0  =>  dm = -A^-1 dF, A = I + dD/dm
         A00 = 1.0 + a
         A11 = 1.0 + d
@@ -124,7 +129,7 @@ class PhotogrammetricModel(CameraModel):
         dF[2, 1] = -c
         dF[3, 0] = -b
         dF[3, 1] = -A11
-        dF[5:9] = np.moveaxis(Jk, (-2, -1), (1, 0))
+        _term_jacobians(dF[5:9], ub, vb, r2)
         JpT, JXT = correction_model_jacobians(dF, A00, b, c, A11, p, x, y, iz)
         return mT, JpT, JXT
 
