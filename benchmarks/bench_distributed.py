@@ -1,6 +1,6 @@
 """Distributed runs on Dask: speed-up, per-task overhead, and the cost of every experiment.
 
-Three measurements (docs/benchmarks.md, "Distributed runs"):
+The measurements (docs/benchmarks.md, "Distributed runs"):
 
 * ``speedup``: wall time of ``planecal simulate zhang2003-table1 --trials 100`` in-process and
   with ``--workers 2`` (a local cluster, its start included), alternated ``--repeat`` times so
@@ -18,6 +18,10 @@ Three measurements (docs/benchmarks.md, "Distributed runs"):
   at once (both cores busy, as on a cluster of 2 workers), alternated; ``--pin`` pins run k to
   core k, ``--python`` times a pure-Python loop instead (what two busy cores cost the machine
   itself, without numpy's memory traffic);
+* ``tail``: on one local cluster of 2 workers, sweeps with the default (shrinking) chunks and
+  with chunks of one size (``--uniform N`` trials), alternated: per sweep its wall time, the
+  chunks, each worker's busy time (Dask's task stream) and the tail, the time from the first
+  worker's last chunk to the end of the sweep;
 * ``tasks``: CPU seconds per trial of every experiment of ``planecal simulate`` (in-process,
   one BLAS thread, a few trials each; CPU time, so that the load of a shared machine does not
   enter), and from them the CPU time of all experiments at 1000 trials and the time of the
@@ -29,6 +33,7 @@ Usage::
     python benchmarks/bench_distributed.py overhead [--tasks 400]
     python benchmarks/bench_distributed.py cpu [--trials 30] [--idle 5] [--dask-defaults]
     python benchmarks/bench_distributed.py contention [--trials 15] [--repeat 2] [--pin] [--python]
+    python benchmarks/bench_distributed.py tail [--trials 100] [--uniform 44] [--repeat 2]
     python benchmarks/bench_distributed.py tasks [--trials 3] [--nodes 100]
 """
 
@@ -256,6 +261,35 @@ def contention(trials: int, repeat: int, experiment: str, pin: bool = False, pyt
     print(f"mean CPU of one run: alone {a:.2f} s, with the other core busy {b:.2f} s ({100 * (b / a - 1):+.1f} %)")
 
 
+def tail(trials: int, uniform: int, repeat: int, experiment: str) -> None:
+    import distributed
+
+    from planecal.sim.executor import open_executor
+    from planecal.sim.experiments import get_experiment
+    from planecal.sim.harness import Runner
+
+    exp = get_experiment(experiment)
+    print(f"{experiment} --trials {trials}; {_load()}", flush=True)
+    with open_executor(workers=2) as ex:
+        exp.run(trials=1, seed=1, runner=Runner(ex))  # the workers import planecal
+        for k in range(repeat):
+            for size in ((None, uniform) if k % 2 == 0 else (uniform, None)):
+                with distributed.get_task_stream(ex.client) as ts:
+                    t0 = time.perf_counter()
+                    exp.run(trials=trials, seed=0, runner=Runner(ex, chunk_size=size))
+                    wall = time.perf_counter() - t0
+                spans: dict[str, list[tuple[float, float]]] = {}
+                for rec in ts.data:
+                    for ss in rec["startstops"]:
+                        if ss["action"] == "compute":
+                            spans.setdefault(rec["worker"], []).append((ss["start"], ss["stop"]))
+                ends = sorted(max(e for _, e in v) for v in spans.values())
+                busy = ", ".join(f"{sum(e - b for b, e in v):.1f}" for v in spans.values())
+                label = "shrinking" if size is None else f"{size} each"
+                print(f"  {label:>10}: {wall:6.2f} s wall, {sum(len(v) for v in spans.values())} chunks, workers busy "
+                      f"{busy} s, tail {ends[-1] - ends[0]:.2f} s   ({_load()})", flush=True)
+
+
 def tasks(trials: int, nodes: int, chunks_per_worker: int) -> None:
     from planecal.sim.executor import CHUNKS_PER_WORKER
     from planecal.sim.experiments import experiments, get_experiment
@@ -310,6 +344,11 @@ def main() -> None:
     k.add_argument("--experiment", default="zhang2003-table1")
     k.add_argument("--pin", action="store_true", help="run k on core k (alone: core 0)")
     k.add_argument("--python", action="store_true", help="a pure-Python loop instead of the experiment")
+    tl = sub.add_parser("tail")
+    tl.add_argument("--trials", type=int, default=100)
+    tl.add_argument("--uniform", type=int, default=44, help="trials per chunk of the one-size chunking")
+    tl.add_argument("--repeat", type=int, default=2)
+    tl.add_argument("--experiment", default="zhang2003-table1")
     t = sub.add_parser("tasks")
     t.add_argument("--trials", type=int, default=3)
     t.add_argument("--nodes", type=int, default=100)
@@ -323,6 +362,8 @@ def main() -> None:
         cpu(a.trials, a.idle, a.experiment, a.dask_defaults)
     elif a.cmd == "contention":
         contention(a.trials, a.repeat, a.experiment, a.pin, a.python)
+    elif a.cmd == "tail":
+        tail(a.trials, a.uniform, a.repeat, a.experiment)
     else:
         tasks(a.trials, a.nodes, a.chunks_per_worker)
 

@@ -52,6 +52,10 @@ def test_map_runs_on_two_processes_and_keeps_the_order(dask2):
     assert len(set(pids)) == 2 and os.getpid() not in pids
     assert dask2.chunk_size(100) == math.ceil(100 / (CHUNKS_PER_WORKER * 2))
     assert InProcessExecutor().chunk_size(100) == 1
+    sizes = dask2.chunk_sizes(1400)  # guided: 88 trials first, shrinking to a quarter of the mean size
+    assert sum(sizes) == 1400 and sizes[0] == math.ceil(1400 / (CHUNKS_PER_WORKER // 2 * 2))
+    assert min(sizes[:-1]) == math.ceil(1400 / (4 * CHUNKS_PER_WORKER * 2)) and sizes == sorted(sizes, reverse=True)
+    assert InProcessExecutor().chunk_sizes(5) == [1] * 5
     with pytest.raises(ZeroDivisionError):  # a bug in a task reaches the caller (after one retry)
         dask2.map(_buggy, [1, 2, 3])
 

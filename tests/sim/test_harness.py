@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 
 from planecal import DegenerateGeometryError, InputError, OutputExistsError
-from planecal.sim.executor import Executor, InProcessExecutor
+from planecal.sim.executor import CHUNKS_PER_WORKER, Executor, InProcessExecutor
 from planecal.sim.harness import (
     Experiment,
     Runner,
     Study,
     TrialFailure,
+    _spread_order,
     format_cell,
     run_study,
     trial_seeds,
@@ -88,6 +89,45 @@ def test_strided_chunks_cover_every_trial_once():
     run_study(Study(_draw, 5, 1, settings=[0, 1, 2]), Spy(), chunk_size=4)
     assert len(seen) == 4 and sorted(t for c in seen for t in c) == [(s, i) for s in range(3) for i in range(5)]
     assert seen[0] == [(0, 0), (0, 4), (1, 3), (2, 2)], "every n-th trial: chunks of similar cost"
+
+
+def test_guided_chunks_shrink_cover_every_trial_once_and_change_no_result():
+    """The default chunking of a cluster: long chunks first, short ones last, each spread over the sweep."""
+    study = Study(_draw, 50, 77, settings=list(range(6)))  # 300 trials
+    ex = _Reversed()  # 3 workers
+    sizes = ex.chunk_sizes(300)
+    assert sum(sizes) == 300 and sizes == sorted(sizes, reverse=True)
+    assert sizes[0] == -(-300 // (CHUNKS_PER_WORKER // 2 * 3)) and sizes[0] > 2 * sizes[-2]
+    seen = []
+
+    class Spy(_Reversed):
+        def as_completed(self, fn, items):
+            seen.extend(list(c.tasks) for c in items)
+            yield from super().as_completed(fn, items)
+
+    out = run_study(study, Spy())
+    assert out == run_study(study, chunk_size=1)
+    assert [len(c) for c in seen] == sizes
+    assert sorted(t for c in seen for t in c) == study.tasks()
+    for c in seen:  # a chunk of 12 or more trials reaches every setting, not one part of the sweep
+        if len(c) >= 12:
+            assert {s for s, _ in c} == set(range(6)), c
+    assert any(len(c) >= 12 for c in seen)
+    assert _spread_order(8).tolist() == [0, 4, 2, 6, 1, 5, 3, 7]
+    for n in (1, 2, 5, 1000):
+        assert sorted(_spread_order(n).tolist()) == list(range(n))
+
+
+def test_in_process_runs_trials_one_by_one_in_order():
+    seen = []
+
+    class Spy(InProcessExecutor):
+        def as_completed(self, fn, items):
+            seen.extend(list(c.tasks) for c in items)
+            yield from super().as_completed(fn, items)
+
+    run_study(Study(_draw, 2, 1, settings=[0, 1]), Spy())
+    assert seen == [[(0, 0)], [(0, 1)], [(1, 0)], [(1, 1)]]
 
 
 def test_failures_become_trial_failures_and_bugs_propagate():

@@ -40,11 +40,13 @@ __all__ = ["Executor", "InProcessExecutor", "DaskExecutor", "open_executor", "EX
 EXTRA = "planecal[distributed]"
 #: Seconds to wait for an existing scheduler before giving up.
 CONNECT_TIMEOUT_S = 5.0
-#: Chunks per worker by default: enough that the last chunk is short (the run ends when the
-#: slowest worker finishes it; workers of one machine run at different speeds too), few enough to
-#: keep the scheduler's per-task overhead (about 10 ms) negligible (docs/benchmarks.md,
-#: "Distributed runs"). With 4, a worker that was 20 % slower per trial kept the other waiting
-#: 2 s at the end of a 12 s sweep; with 16 (and one task per worker at a time), 0.4 s.
+#: Chunks per worker by default, counted as if they were all of one size: enough that the
+#: last chunks are short (the run ends when the slowest worker finishes its last one; workers of
+#: one machine run at different speeds too), few enough to keep the scheduler's per-task
+#: overhead (about 10 ms) negligible (docs/benchmarks.md, "Distributed runs"). With 4, a worker
+#: that was 20 % slower per trial kept the other waiting 2 s at the end of a 12 s sweep; with 16
+#: (and one task per worker at a time), 0.4 s. The chunks shrink towards the end of a sweep
+#: (:meth:`Executor.chunk_sizes`), down to a quarter of that size.
 CHUNKS_PER_WORKER = 16
 
 #: Dask settings of a local cluster planecal starts (its scheduler, nannies and workers; a
@@ -100,8 +102,31 @@ class Executor:
         return out
 
     def chunk_size(self, n_tasks: int) -> int:
-        """Default number of trials per task for ``n_tasks`` trials."""
+        """Trials per task of ``n_tasks`` trials cut into chunks of one size (the mean size of
+        :meth:`chunk_sizes`' chunks)."""
         return max(1, math.ceil(n_tasks / (CHUNKS_PER_WORKER * max(self.workers, 1))))
+
+    def chunk_sizes(self, n_tasks: int) -> list[int]:
+        """Trials per task, in the order the tasks are sent, for ``n_tasks`` trials (sum ``n_tasks``).
+
+        Guided: each chunk takes ``1 / (CHUNKS_PER_WORKER / 2 * workers)`` of the trials not yet
+        given out, and no chunk is smaller than a quarter of :meth:`chunk_size`. The workers
+        take the tasks in this order, so the first are long and the last short: the sweep ends
+        at most one short chunk after the first worker runs out of work (with chunks of one
+        size, one long chunk). For 1400 trials on 2 workers: 88 trials first, 11 near the end,
+        48 chunks in all (32 chunks of 44 trials with one size).
+        """
+        n = int(n_tasks)
+        w = max(self.workers, 1)
+        smallest = max(1, math.ceil(n / (4 * CHUNKS_PER_WORKER * w)))
+        share = max(1, CHUNKS_PER_WORKER // 2) * w
+        sizes: list[int] = []
+        left = n
+        while left > 0:
+            k = min(left, max(smallest, math.ceil(left / share)))
+            sizes.append(k)
+            left -= k
+        return sizes
 
     def close(self) -> None:
         """Release the workers (a no-op in-process)."""
@@ -123,6 +148,10 @@ class InProcessExecutor(Executor):
     def chunk_size(self, n_tasks: int) -> int:
         """One trial per task: the progress advances trial by trial, and chunking costs nothing here."""
         return 1
+
+    def chunk_sizes(self, n_tasks: int) -> list[int]:
+        """One trial per task (see :meth:`chunk_size`)."""
+        return [1] * int(n_tasks)
 
 
 def _import_distributed():

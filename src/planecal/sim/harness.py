@@ -164,9 +164,11 @@ class Runner:
     executor
         Where the trials run (default: in this process).
     chunk_size
-        Trials per task (default: the executor's, :meth:`Executor.chunk_size`). A chunk takes
-        every n-th trial (strided), so that chunks of a sweep whose trials grow in cost along
-        the settings are equally heavy.
+        Trials per task, all chunks of one size; by default the executor's
+        :meth:`~planecal.sim.executor.Executor.chunk_sizes`, chunks that shrink towards the end
+        of the sweep. Either way a chunk takes trials spread over the whole sweep (every n-th,
+        or a run of the bit-reversed order), so that chunks of a sweep whose trials grow in
+        cost along the settings are as heavy per trial.
     progress
         ``progress(trials_done, trials_total)``, called in this process as chunks come back.
     """
@@ -178,6 +180,34 @@ class Runner:
     def run(self, study: Study) -> list[list]:
         """See :func:`run_study`."""
         return run_study(study, self.executor, chunk_size=self.chunk_size, progress=self.progress)
+
+
+def _spread_order(n: int) -> np.ndarray:
+    """``0 .. n-1`` in bit-reversed order: any run of consecutive entries is spread evenly over
+    the range (the first ``2^k`` entries are every ``2^(b-k)``-th index), so that a chunk cut
+    from it holds trials of every part of a sweep whatever its size."""
+    bits = max(1, (n - 1).bit_length())
+    idx = np.arange(1 << bits, dtype=np.int64)
+    rev = np.zeros_like(idx)
+    for b in range(bits):  # over the bits of an index, not over the trials
+        rev |= ((idx >> b) & 1) << (bits - 1 - b)
+    return rev[rev < n]
+
+
+def _guided_chunks(n: int, sizes: Sequence[int]) -> list:
+    """The trials (task positions) of chunks of the given sizes, in the order they are sent.
+
+    Chunks of one trial keep the natural order (in-process); larger chunks are consecutive runs
+    of :func:`_spread_order`, so that each of them is as heavy per trial as the whole sweep
+    whose trials grow in cost along the settings."""
+    sizes = [int(k) for k in sizes]
+    if sum(sizes) != n or min(sizes, default=1) < 1:
+        raise ValueError(f"chunk sizes {sizes} do not cut {n} tasks")  # an executor's bug
+    if max(sizes, default=1) == 1:
+        return [range(t, t + 1) for t in range(n)]
+    order = _spread_order(n).tolist()
+    ends = np.cumsum(sizes).tolist()
+    return [order[a:b] for a, b in zip([0] + ends[:-1], ends)]
 
 
 def run_study(
@@ -200,20 +230,25 @@ def run_study(
     executor
         Default :class:`~planecal.sim.executor.InProcessExecutor`.
     chunk_size
-        Trials per task (>= 1; default the executor's).
+        Trials per task (>= 1), every ``n``-th trial in a chunk; default the executor's
+        :meth:`~planecal.sim.executor.Executor.chunk_sizes`, chunks that shrink towards the end.
     progress
         ``progress(trials_done, trials_total)``.
     """
     ex = InProcessExecutor() if executor is None else executor
     tasks = study.tasks()
-    size = ex.chunk_size(len(tasks)) if chunk_size is None else int(chunk_size)
-    if size < 1:
-        raise InputError(f"the chunk size must be at least 1, got {chunk_size}")
-    n_chunks = -(-len(tasks) // size)
+    if chunk_size is None:
+        pieces = _guided_chunks(len(tasks), ex.chunk_sizes(len(tasks)))
+    else:
+        size = int(chunk_size)
+        if size < 1:
+            raise InputError(f"the chunk size must be at least 1, got {chunk_size}")
+        n_chunks = -(-len(tasks) // size)
+        pieces = [range(c, len(tasks), n_chunks) for c in range(n_chunks)]
     base = master_seed(study.seed)
     chunks = []
-    for c in range(n_chunks):
-        mine = tasks[c::n_chunks]
+    for piece in pieces:
+        mine = [tasks[t] for t in piece]
         settings = None if study.settings is None else {s: study.settings[s] for s in sorted({s for s, _ in mine})}
         chunks.append(_Chunk(study.trial, base.entropy, tuple(base.spawn_key), settings, mine))
     out: list[list] = [[None] * int(study.trials) for _ in range(study.n_settings)]
