@@ -148,7 +148,7 @@ def overhead(n_tasks: int) -> None:
             w0, c0, t0 = [sum(p.cpu_times()[:2]) for p in procs], time.process_time(), time.perf_counter()
             exp.run(trials=6, seed=0, runner=Runner(ex))
             w = sum(sum(p.cpu_times()[:2]) for p in procs) - sum(w0)
-            print(f"zhang2003-fig1, 6 trials (90 trials in {ex.chunk_size(90)}-trial chunks): CPU in-process "
+            print(f"zhang2003-fig1, 6 trials (90 trials in {len(ex.chunk_sizes(90))} chunks): CPU in-process "
                   f"{inproc:.1f} s; on 2 workers {w:.1f} s in the workers + {time.process_time() - c0:.1f} s in this "
                   f"process (scheduler, client), wall {time.perf_counter() - t0:.1f} s   ({_load()})")
     finally:

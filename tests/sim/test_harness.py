@@ -12,6 +12,7 @@ from planecal.sim.harness import (
     Runner,
     Study,
     TrialFailure,
+    _guided_chunks,
     _spread_order,
     format_cell,
     run_study,
@@ -116,6 +117,25 @@ def test_guided_chunks_shrink_cover_every_trial_once_and_change_no_result():
     assert _spread_order(8).tolist() == [0, 4, 2, 6, 1, 5, 3, 7]
     for n in (1, 2, 5, 1000):
         assert sorted(_spread_order(n).tolist()) == list(range(n))
+
+
+@pytest.mark.parametrize("workers", [1, 2, 3, 100])
+@pytest.mark.parametrize("n", [1, 2, 3, 7, 100, 1400, 15000])
+def test_chunk_sizes_shrink_to_a_floor_and_sum_to_the_trials(n, workers):
+    class Fake(Executor):
+        pass
+
+    ex = Fake()
+    ex.workers = workers
+    sizes = ex.chunk_sizes(n)
+    floor = max(1, -(-ex.chunk_size(n) // 4))
+    assert sum(sizes) == n and min(sizes) >= 1 and sizes == sorted(sizes, reverse=True)
+    assert min(sizes[:-1], default=floor) >= floor, "only the last chunk may be below the floor"
+    assert sizes[0] == max(floor, min(n, -(-n // (CHUNKS_PER_WORKER // 2 * workers))))
+    chunks = _guided_chunks(n, sizes)
+    assert sorted(t for c in chunks for t in c) == list(range(n))
+    with pytest.raises(ValueError):
+        _guided_chunks(n + 1, sizes)
 
 
 def test_in_process_runs_trials_one_by_one_in_order():

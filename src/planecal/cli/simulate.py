@@ -84,8 +84,8 @@ def _setup(p):
     p.add_argument("--seed", type=int, default=0, help="master random seed, >= 0 (default %(default)s)")
     p.add_argument("--force", action="store_true", help="overwrite the CSV file if it exists")
     p.add_argument("--chunk-size", type=int, default=None, metavar="N",
-                   help="trials per task, all chunks of one size (default: one in-process; on Dask chunks "
-                        "shrinking from 1/8 to 1/64 of a worker's share)")
+                   help="at most N trials per task, chunks of (nearly) one size (default: one in-process; "
+                        "on Dask chunks shrinking from 1/8 to 1/64 of a worker's share)")
     add_executor_options(p)
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
 

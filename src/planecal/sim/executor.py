@@ -102,23 +102,25 @@ class Executor:
         return out
 
     def chunk_size(self, n_tasks: int) -> int:
-        """Trials per task of ``n_tasks`` trials cut into chunks of one size (the mean size of
-        :meth:`chunk_sizes`' chunks)."""
+        """Trials per task if ``n_tasks`` trials were cut into chunks of one size,
+        :data:`CHUNKS_PER_WORKER` per worker; :meth:`chunk_sizes` cuts them into chunks that
+        shrink, down to a quarter of this size."""
         return max(1, math.ceil(n_tasks / (CHUNKS_PER_WORKER * max(self.workers, 1))))
 
     def chunk_sizes(self, n_tasks: int) -> list[int]:
         """Trials per task, in the order the tasks are sent, for ``n_tasks`` trials (sum ``n_tasks``).
 
         Guided: each chunk takes ``1 / (CHUNKS_PER_WORKER / 2 * workers)`` of the trials not yet
-        given out, and no chunk is smaller than a quarter of :meth:`chunk_size`. The workers
-        take the tasks in this order, so the first are long and the last short: the sweep ends
-        at most one short chunk after the first worker runs out of work (with chunks of one
-        size, one long chunk). For 1400 trials on 2 workers: 88 trials first, 11 near the end,
-        48 chunks in all (32 chunks of 44 trials with one size).
+        given out, and no chunk but the last is smaller than a quarter of :meth:`chunk_size`
+        (the last takes what is left). The workers take the tasks in this order, so the first
+        are long and the last short: the sweep ends at most one short chunk after the first
+        worker runs out of work (with chunks of one size, one long chunk). For 1400 trials on 2
+        workers: 88 trials first, 11 near the end, 48 chunks in all (32 of 44 trials with one
+        size).
         """
         n = int(n_tasks)
         w = max(self.workers, 1)
-        smallest = max(1, math.ceil(n / (4 * CHUNKS_PER_WORKER * w)))
+        smallest = max(1, math.ceil(self.chunk_size(n) / 4))
         share = max(1, CHUNKS_PER_WORKER // 2) * w
         sizes: list[int] = []
         left = n

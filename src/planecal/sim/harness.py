@@ -164,7 +164,7 @@ class Runner:
     executor
         Where the trials run (default: in this process).
     chunk_size
-        Trials per task, all chunks of one size; by default the executor's
+        At most this many trials per task, the chunks of (nearly) one size; by default the executor's
         :meth:`~planecal.sim.executor.Executor.chunk_sizes`, chunks that shrink towards the end
         of the sweep. Either way a chunk takes trials spread over the whole sweep (every n-th,
         or a run of the bit-reversed order), so that chunks of a sweep whose trials grow in
@@ -184,8 +184,10 @@ class Runner:
 
 def _spread_order(n: int) -> np.ndarray:
     """``0 .. n-1`` in bit-reversed order: any run of consecutive entries is spread evenly over
-    the range (the first ``2^k`` entries are every ``2^(b-k)``-th index), so that a chunk cut
-    from it holds trials of every part of a sweep whatever its size."""
+    the range (for ``n`` a power of two ``2^b``, the first ``2^k`` entries are every
+    ``2^(b-k)``-th index; nearly so for other ``n``, whose order is that of ``2^b > n`` with the
+    indices ``>= n`` left out), so that a chunk cut from it holds trials of every part of a
+    sweep whatever its size."""
     bits = max(1, (n - 1).bit_length())
     idx = np.arange(1 << bits, dtype=np.int64)
     rev = np.zeros_like(idx)
@@ -230,7 +232,8 @@ def run_study(
     executor
         Default :class:`~planecal.sim.executor.InProcessExecutor`.
     chunk_size
-        Trials per task (>= 1), every ``n``-th trial in a chunk; default the executor's
+        At most this many trials per task (>= 1), chunks of (nearly) one size, each of every
+        ``n``-th trial; default the executor's
         :meth:`~planecal.sim.executor.Executor.chunk_sizes`, chunks that shrink towards the end.
     progress
         ``progress(trials_done, trials_total)``.
