@@ -1,7 +1,10 @@
-"""planecal.observations: printing a set of observations gives a summary, not every point."""
+"""planecal.observations: printing a set of observations gives a summary, not every point; rig camera names."""
 
 from __future__ import annotations
 
+import pytest
+
+from planecal import InputError
 from planecal.io.zhang1998 import read_zhang1998
 
 from conftest import DATA
@@ -16,3 +19,28 @@ def test_repr_of_observations_is_a_summary():
     assert len(repr(obs.views[0])) < 120 and "256 points" in repr(obs.views[0]), repr(obs.views[0])
     rig = RigObservations({"a": obs, "b": obs})
     assert len(repr(rig)) < 200 and "2 cameras" in repr(rig), repr(rig)
+
+
+def test_rig_camera_names_must_be_addressable():
+    from planecal.observations import RigObservations, check_camera_name
+
+    assert check_camera_name("cam 0") == "cam 0"
+    for bad, why in (("a:b", "holds ':'"), ("a=b", "holds '='"), ("l,r", "holds ','"), ("l/r", "holds '/'"),
+                     ("", "is empty"), (" cam", "spaces at an end")):
+        with pytest.raises(InputError, match=why):
+            check_camera_name(bad)
+        with pytest.raises(InputError, match=why):
+            RigObservations({bad: None, "other": None})
+
+
+def test_board_units_are_known_and_one_per_rig():
+    from planecal.observations import Observations, RigObservations
+
+    obs = read_zhang1998(DATA / "zhang1998")
+    with pytest.raises(InputError, match="the board unit 'furlong' is not one of mm, cm, m, in"):
+        Observations(obs.image_size, obs.views, units="furlong")
+    mm = Observations(obs.image_size, obs.views, units="mm")
+    cm = Observations(obs.image_size, obs.views, units="cm")
+    with pytest.raises(InputError, match=r"different units \(a: mm, b: cm\)"):
+        RigObservations({"a": mm, "b": cm})
+    assert len(RigObservations({"a": mm, "b": Observations(obs.image_size, obs.views)}).cameras) == 2

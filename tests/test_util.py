@@ -149,6 +149,16 @@ def test_read_json_deeply_nested_is_a_file_format_error(tmp_path):
         read_json(p)
 
 
+def test_read_json_refuses_overlong_numbers_and_reads_a_byte_order_mark(tmp_path):
+    p = tmp_path / "long.json"
+    p.write_text('{"a": 1' + "0" * 5000 + "}")
+    with pytest.raises(FileFormatError, match="too long"):
+        read_json(p)
+    q = tmp_path / "bom.json"
+    q.write_bytes(b"\xef\xbb\xbf" + b'{"a": 1}')
+    assert read_json(q) == {"a": 1}
+
+
 def test_read_json_keeps_infinity_apart_from_nan(tmp_path):
     p = tmp_path / "c.json"
     p.write_text('{"a": [1, Infinity, -Infinity, NaN]}')

@@ -321,13 +321,16 @@ def read_json(path: str | os.PathLike) -> dict:
     if not p.is_file():
         raise FileFormatError(f"{p}: no such file")
     try:
-        text = p.read_text(encoding="utf-8")
+        text = p.read_text(encoding="utf-8-sig")  # (a byte-order mark some editors write is dropped)
     except (OSError, UnicodeDecodeError) as exc:
         raise FileFormatError(f"{p}: cannot be read as UTF-8 text ({exc})") from None
     try:
         d = json.loads(text, parse_constant=_JSON_CONSTANTS.__getitem__)
     except json.JSONDecodeError as exc:
         raise FileFormatError(f"{p}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    except ValueError as exc:  # an integer of more digits than Python converts (sys.set_int_max_str_digits)
+        raise FileFormatError(f"{p}: not a planecal file: a number in it is too long to read ({exc})",
+                              hint="numbers in planecal files have at most 17 significant digits") from None
     except RecursionError:
         raise FileFormatError(f"{p}: nested too deeply to be a planecal file",
                               hint="planecal files nest a few levels (lists of points in views)") from None

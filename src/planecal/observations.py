@@ -46,7 +46,11 @@ from ._errors import FileFormatError, InputError
 from ._util import as_points, as_real_array, check_finite, read_json, write_json
 from .geometry.pose import Pose
 
-__all__ = ["View", "Observations", "RigObservations", "index_board", "load_observations", "pad_views"]
+__all__ = ["View", "Observations", "RigObservations", "check_camera_name", "index_board", "load_observations",
+           "pad_views"]
+
+#: Units of board coordinates (a target's ``SIZE`` unit, an observations file's ``units``).
+BOARD_UNITS = ("mm", "cm", "m", "in")
 
 FORMAT = "planecal-observations"
 RIG_OBSERVATIONS_FORMAT = "planecal-rig-observations"
@@ -204,6 +208,9 @@ class Observations:
 
     def __post_init__(self) -> None:
         self.image_size = check_image_size(self.image_size)
+        if self.units is not None and self.units not in BOARD_UNITS:
+            raise InputError(f"the board unit {self.units!r} is not one of {', '.join(BOARD_UNITS)}",
+                             hint="give the unit of the board coordinates (e.g. \"units\": \"mm\"), or leave it out")
         names = [v.name for v in self.views]
         dup = {n for n, k in Counter(names).items() if k > 1}  # (list.count was quadratic in the views)
         if dup:
@@ -365,6 +372,29 @@ class Observations:
         return cls.from_dict(d, str(path))
 
 
+#: Characters a rig camera's name cannot hold: they separate the name from what follows it in
+#: ``rig.json:NAME``, ``--camera NAME=INPUT``, ``--cameras A,B`` and file paths.
+_NAME_SEPARATORS = ":=,/\\"
+
+
+def check_camera_name(name: object, where: str = "camera name") -> str:
+    """``name`` as a rig camera's name, or an :class:`InputError` naming the problem.
+
+    A name is a non-empty string without ``: = , / \\`` (see :data:`_NAME_SEPARATORS`) and
+    without leading or trailing spaces, so that ``rig.json:NAME`` and ``--camera NAME=...``
+    address it.
+    """
+    text = str(name)
+    bad = sorted({c for c in text if c in _NAME_SEPARATORS})
+    if not text.strip() or text != text.strip() or bad:
+        why = ("is empty" if not text.strip() else "has spaces at an end" if text != text.strip()
+               else f"holds {' '.join(repr(c) for c in bad)}")
+        raise InputError(f"{where} {text!r} {why}: a camera could not be named by it afterwards "
+                         "(rig.json:NAME, --camera NAME=..., --cameras A,B)",
+                         hint="name cameras with letters, digits, '-', '_' or '.', e.g. cam0, left")
+    return text
+
+
 @dataclass
 class RigObservations:
     """Observations of the same target poses by several cameras.
@@ -378,7 +408,12 @@ class RigObservations:
     def __post_init__(self) -> None:
         if not self.cameras:
             raise InputError("a rig needs at least one camera")
-        self.cameras = {str(k): v for k, v in self.cameras.items()}
+        self.cameras = {check_camera_name(k): v for k, v in self.cameras.items()}
+        units = {n: getattr(o, "units", None) for n, o in self.cameras.items()}
+        if len({u for u in units.values() if u is not None}) > 1:
+            raise InputError("the cameras' board coordinates are in different units ("
+                             + ", ".join(f"{n}: {u}" for n, u in units.items() if u is not None) + ")",
+                             hint="give every camera's board points in one unit")
 
     def __repr__(self) -> str:  # a summary: printing observations must not dump every point
         cams = ", ".join(f"{k}: {len(v)} views" for k, v in self.cameras.items())

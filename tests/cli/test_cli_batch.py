@@ -131,6 +131,12 @@ def test_a_scheduler_nobody_listens_at_writes_nothing(tmp_path):
     ('[[camera]]\nname = "a"\ninputs = ["a.json"]\nloss = "l2"\n', "invalid choice: 'l2'"),
     ('[[camera]]\nname = "a"\ninputs = ["a.json"]\nskew = "yes"\n', "skew must be true or false"),
     ('[defaults]\nmodle = "opencv5"\n[[camera]]\nname = "a"\ninputs = ["a.json"]\n', "unknown key 'modle'"),
+    ('[[camera]]\nname = "summary"\ninputs = ["a.json"]\n', "the name 'summary' is taken by the batch's summary.csv"),
+    ('[[camera]]\nname = "a"\ninputs = ["a.json"]\ndistortion = "k9"\n', "unknown distortion term(s) k9"),
+    ('[[camera]]\nname = "a"\ninputs = ["a.json"]\nskew = true\nfix = "skew"\n', "--fix skew conflicts with --skew"),
+    ('[[camera]]\nname = "a"\ninputs = ["a.json"]\nevery = 5\n', "--every has no effect with an observations file"),
+    ('[defaults]\ntarget = "chessboard:1x1:30mm"\n[[camera]]\nname = "a"\ninputs = ["x.jpg"]\n',
+     "needs at least 3 inner corners"),
     ('[[camera]\nname = "a"\n', "not valid TOML"),
     ('', "no [[camera]] or [[rig]] entry"),
 ])
@@ -143,6 +149,7 @@ def test_bad_manifests_exit_2_and_write_nothing(tmp_path, body, message):
     assert code == 2, err
     lines = err.strip().splitlines()
     assert lines[0].startswith("error: manifest ") and message in lines[0], lines[0]
+    assert lines[0].count("manifest ") == 1, lines[0]  # the entry is named once
     assert all(s.startswith(("error: ", "hint: ")) for s in lines)
     assert not out.exists() and stdout == ""
 

@@ -121,3 +121,23 @@ def test_bad_input_writes_nothing(tmp_path, rig_json, pngs):
     (out / pngs[1].name).write_text("precious")
     refused("undistort", f"{rig_json}:left", *pngs, "-o", out, needles=("exists", "--force"))
     assert sorted(p.name for p in out.iterdir()) == [pngs[1].name]
+
+
+def test_no_image_remapped_writes_no_maps_and_keeps_an_earlier_run(tmp_path, rig_json, pngs):
+    """Maps are written only with the first remapped image: a run that remaps none leaves nothing behind."""
+    big = tmp_path / "big.png"
+    cv2.imwrite(str(big), np.zeros((720, 1280), np.uint8))  # not the camera's 640 x 480
+    out = tmp_path / "u"
+    refused("undistort", f"{rig_json}:left", big, "-o", out, needles=("no image could be remapped", "nothing"))
+    assert not out.exists()
+    left = tmp_path / "left"
+    left.mkdir()
+    shutil.copy(big, left / "01.png")
+    refused("rectify", rig_json, "--cameras", "left,right", left / "01.png", "-o", out,
+            needles=("no image could be remapped",))
+    assert not out.exists()
+    code, _, err = run("undistort", f"{rig_json}:left", pngs[0], "-o", out, "-q")
+    assert code == 0, err
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    refused("undistort", f"{rig_json}:right", big, "-o", out, "--force", needles=("no image could be remapped",))
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before, "the earlier run's maps are kept"

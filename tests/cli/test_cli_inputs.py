@@ -222,9 +222,9 @@ def test_every_image_unreadable(tmp_path):
 
 
 def test_too_few_views_hint_names_the_option(tmp_path):
-    code, _, err = run("calibrate", *LEFT[:2], "--target", TARGET, "-o", tmp_path / "c.json")
-    assert code == 2 and "found in 2 of 2 image(s), at least 3 needed" in err
-    assert "--min-views 2" in err and "min_views" not in err
+    code, _, err = run("calibrate", *LEFT[:4], "--target", TARGET, "--min-views", "5", "-o", tmp_path / "c.json")
+    assert code == 2 and "found in 4 of 4 image(s), at least 5 needed" in err
+    assert "--min-views 4" in err and "min_views" not in err
 
 
 def test_huge_png_header_is_skipped(tmp_path):
@@ -333,3 +333,46 @@ def test_input_options_in_help():
         code, stdout, _ = run(cmd, "--help")
         assert code == 0 and "--every N" in stdout and "-j N, --jobs N" in stdout, cmd
     assert "--min-views N" in run("calibrate", "--help")[1]
+
+
+def test_an_observations_file_among_images_or_against_its_target_is_refused(tmp_path):
+    from .conftest import refused
+
+    obs = tmp_path / "obs.json"
+    code, _, err = run("detect", *LEFT[:4], "--target", TARGET, "-o", obs, "-q")
+    assert code == 0, err
+    out = tmp_path / "c.json"
+    refused("calibrate", obs, *LEFT[:3], "--target", TARGET, "-o", out,
+            needles=("is an observations file among 4 inputs", "either one observations file or images"))
+    refused("calibrate", obs, obs, "-o", out, needles=("observations file among 2 inputs",))
+    refused("calibrate", obs, "--target", "chessboard:9x6:20mm", "-o", out,
+            needles=("contradicts the observations file", "chessboard:9x6:30mm", "drop --target"))
+    assert not out.exists()
+    code, _, err = run("calibrate", obs, "--target", TARGET, "-o", out)  # the file's own target: a note
+    assert code == 0 and "--target is not used" in err, err
+
+
+def test_two_images_tell_to_add_images_not_to_lower_min_views_below_three(tmp_path):
+    from .conftest import refused
+
+    err = refused("calibrate", *LEFT[:2], "--target", TARGET, "-o", tmp_path / "c.json",
+                  needles=("found in 2 of 2 image(s), at least 3 needed", "add images"))
+    assert "--min-views" not in err
+
+
+def test_the_same_images_as_two_rig_cameras_are_refused(tmp_path):
+    from .conftest import refused
+
+    out = tmp_path / "rig.json"
+    refused("calibrate-rig", "--camera", f"left={STEREO}/left0*.jpg", "--camera", f"right={STEREO}/left0*.jpg",
+            "--target", TARGET, "--no-skew", "-o", out,
+            needles=("cameras 'left' and 'right' have the same image points", "one camera's images given twice"))
+    refused("calibrate-rig", "--camera", f"a:b={STEREO}/left0*.jpg", "--camera", f"right={STEREO}/right0*.jpg",
+            "--target", TARGET, "-o", out, needles=("camera name 'a:b' holds ':'",))
+    refused("calibrate-rig", "--camera", "left=", "--camera", f"right={STEREO}/right0*.jpg",
+            "--target", TARGET, "-o", out, needles=("no input after '='",))
+    err = refused("calibrate-rig", "--camera", f"left={STEREO}/left0*.jpg", "--camera", f"right={STEREO}/right0*.jpg",
+                  "--target", TARGET, "--reference", "nope", "-o", out,
+                  needles=("--reference 'nope' is not a camera of the rig (cameras: left, right)",))
+    assert "detecting" not in err, "refused before the detection"
+    assert not out.exists()

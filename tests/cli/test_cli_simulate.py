@@ -57,6 +57,12 @@ def test_bad_input_exits_2_and_writes_nothing(tmp_path, args, message):
     assert not out.exists() and stdout == ""
 
 
+def test_force_without_csv_is_refused():
+    code, stdout, err = run("simulate", "zhang2003-fig1", "--trials", "1", "--force")
+    no_traceback(err)
+    assert code == 2 and "--force has no effect without --csv" in err and stdout == "", err
+
+
 def test_unknown_experiment_and_existing_csv(tmp_path):
     code, _, err = run("simulate", "zhang2003-fig9")
     assert code == 2 and "unknown experiment 'zhang2003-fig9'" in err and "zhang2003-table1" in err

@@ -56,7 +56,7 @@ def test_pattern_sampling_and_options(rng):
 
 def test_pattern_of_every_kind():
     for spec in ("chessboard:3x3:1mm", "circles:3x3:1mm", "acircles:3x5:1mm", "aprilgrid:2x2:1mm:0.3",
-                 "charuco:3x3:1mm:0.7mm:DICT_4X4_50"):
+                 "charuco:3x4:1mm:0.7mm:DICT_4X4_50"):
         p = target_pattern(parse_target(spec))
         assert p.dark(np.array([[1e6, 1e6]]))[0] == False  # noqa: E712
         assert p.rectangles().shape[1] == 4

@@ -132,3 +132,57 @@ def test_results_give_their_cameras_quantities():
     assert np.array_equal(rig_cam.K, cam.K) and np.array_equal(rig_cam.dist, cam.dist)
     assert rig_cam.image_size == (640, 480)
     assert rig_cam.params == dict(zip(cam.param_names, cam.params.tolist()))
+
+
+def test_malformed_results_name_the_problem(tmp_path):
+    """No views, warnings as a bare string, a missing key: a FileFormatError naming it, not a crash later."""
+    from planecal import FileFormatError
+    from planecal.io.zhang1998 import read_zhang1998
+    from planecal.solvers.single import calibrate
+
+    from conftest import DATA
+
+    res = calibrate(read_zhang1998(DATA / "zhang1998"), distortion="k1,k2")
+    d = json.loads(json.dumps(res.to_dict()))
+    for edit, needle in ((lambda x: x.update(views=[]), "no views"),
+                         (lambda x: x.update(warnings="oops"), "'warnings' must be a list of texts"),
+                         (lambda x: x.pop("camera"), "missing key 'camera'")):
+        bad = json.loads(json.dumps(d))
+        edit(bad)
+        with pytest.raises(FileFormatError, match=needle):
+            CalibrationResult.from_dict(bad, "r.json")
+
+
+def test_malformed_rig_results_name_the_problem():
+    from planecal import FileFormatError
+    from planecal.sim.rig_scene import random_rig_scene
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+    from planecal.solvers.rig import RigResult, calibrate_rig
+
+    scene = random_rig_scene(2, 5, np.random.default_rng(3), skew=False)
+    d = json.loads(json.dumps(calibrate_rig(rig_synthesize(scene, 0.1, np.random.default_rng(4))).to_dict()))
+    assert RigResult.from_dict(json.loads(json.dumps(d))).frames
+    for edit, needle in ((lambda x: x.update(frames={}), "no frames"), (lambda x: x.update(frames=[]), "no frames"),
+                         (lambda x: x.update(warnings="oops"), "'warnings' must be a list of texts"),
+                         (lambda x: x.pop("cam_from_ref"), "missing key 'cam_from_ref'"),
+                         (lambda x: x.update(cam_from_ref=[1, 2]), "malformed rig result")):
+        bad = json.loads(json.dumps(d))
+        edit(bad)
+        with pytest.raises(FileFormatError, match=needle):
+            RigResult.from_dict(bad, "rig.json")
+
+
+def test_a_view_given_twice_is_named_in_the_warnings():
+    from planecal import Observations
+    from planecal.io.zhang1998 import read_zhang1998
+    from planecal.observations import View
+    from planecal.solvers.single import calibrate
+
+    from conftest import DATA
+
+    obs = read_zhang1998(DATA / "zhang1998")
+    assert not [w for w in calibrate(obs, distortion="k1,k2").warnings if "same image points" in w]
+    v = obs.views[1]
+    twice = Observations(obs.image_size, obs.views + [View("copy", v.object_points, v.image_points.copy())])
+    found = [w for w in calibrate(twice, distortion="k1,k2").warnings if "same image points" in w]
+    assert len(found) == 1 and f"views {v.name!r} and 'copy'" in found[0]

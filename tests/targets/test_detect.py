@@ -436,6 +436,35 @@ def test_too_few_views_names_the_found_ones():
     assert "lower the required number" in info.value.hint
     obs = detect_images(files, "circles:10x8:2.5cm", min_views=2)
     assert len(obs) == 2 and obs.units == "cm" and obs.target == "circles:10x8:2.5cm"
+    scan = scan_images(files, "circles:10x8:2.5cm")
+    with pytest.raises(DetectionError) as info:  # a caller that needs 3 views is not told to ask for 2
+        scan.observations(min_views=3, least=3)
+    assert "lower the required number" not in info.value.hint
+
+
+def test_views_found_but_unusable_do_not_make_observations():
+    """A ChArUco seen as one row of corners is found but left out: with no usable view, an error, not 0 views."""
+    from planecal.targets.detect import ImageScan
+
+    t = parse_target("charuco:6x5:30mm:22mm:DICT_4X4_50")
+    row = np.arange(5)  # the first row of inner corners: one line of the board
+    scan = ImageScan(t, (640, 480), {"a.png": Detection(np.c_[100.0 + 30 * row, np.full(5, 200.0)], "charuco",
+                                                        ids=row)})
+    with pytest.raises(DetectionError) as info:
+        scan.observations(min_views=1)
+    assert "found in 1 of 1 image(s) but usable in 0, at least 1 needed" in info.value.message
+    assert "a.png: 5 points" in info.value.message and "at least 6 points" in info.value.hint
+
+
+def test_boards_too_small_for_a_view_are_refused():
+    for spec in ("circles:2x2:20mm", "acircles:2x2:20mm", "charuco:3x3:10mm:7mm:DICT_4X4_50"):
+        with pytest.raises(InputError, match="a view needs at least 6"):
+            parse_target(spec)
+    from planecal.solvers.single import MIN_VIEW_POINTS
+    from planecal.targets.target import MIN_BOARD_POINTS
+
+    assert MIN_BOARD_POINTS == MIN_VIEW_POINTS
+    assert len(parse_target("charuco:3x4:10mm:7mm:DICT_4X4_50").object_points()) == 6
 
 
 def test_corrupt_file_is_skipped_with_a_warning(tmp_path, rng):

@@ -50,6 +50,9 @@ def test_planecal_target_json(tmp_path):
          "must be an integer"),
         ("f.json", '{"format": "planecal-target", "version": 1}', "missing key 'target'"),
         ("g.json", "{not json", "not valid JSON"),
+        ("h.yaml", "target_type: aprilgrid\ntagCols: 6\ntagRows: 6\ntagSize: 0.088\ntagSpacing: 0.3\ntagCols: 7\n",
+         "key 'tagCols' given twice"),
+        ("i.json", '{"format": "planecal-target", "version": 1, "target": 1' + "0" * 5000 + "}", "not a target file"),
     ],
 )
 def test_bad_files_one_line_errors(tmp_path, name, text, words):

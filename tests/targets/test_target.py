@@ -51,7 +51,7 @@ def test_canonical_spec_text():
         ("chessboard:9x:30mm", "bad grid size"),
         ("checkerboard:9x6:30mm", "unknown kind 'checkerboard'"),
         ("chessboard:9x6:30km", "unknown unit 'km'"),
-        ("chessboard:9x6:-30mm", "does not follow"),
+        ("chessboard:9x6:-30mm", "negative SIZE"),
         ("chessboard:9x6:0mm", "positive"),
         ("chessboard:2x6:30mm", "at least 3 inner corners"),
         ("circles:1x6:30mm", "at least 2 circles"),

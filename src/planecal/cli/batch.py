@@ -137,7 +137,10 @@ def _entry(kind: str, k: int, raw, defaults: dict, base: Path) -> Entry:
         raise InputError(f"manifest {where}: unknown key {unknown[0]!r}",
                          hint=f"a {kind} takes: {', '.join(list(own) + sorted(actions))}")
     name = raw.get("name")
-    if not isinstance(name, str) or not _NAME.match(name) or name == "summary":
+    if name == "summary":
+        raise InputError(f"manifest {where}: the name 'summary' is taken by the batch's summary.csv",
+                         hint="name the entry otherwise")
+    if not isinstance(name, str) or not _NAME.match(name):
         raise InputError(f"manifest {where}: needs a name made of letters, digits, '.', '_' or '-' "
                          f"(it names the result file), got {name!r}")
     opts = {key: v for key, v in defaults.items() if key in actions} | {key: v for key, v in raw.items()
@@ -171,13 +174,33 @@ def _entry(kind: str, k: int, raw, defaults: dict, base: Path) -> Entry:
                                  f"pattern of its images, got {cams!r}")
             inputs = [f"{c}={base / pat}" for c, pat in cams.items()]
         placeholder = []
+    argv = _argv(where, opts, actions)  # (its errors name the entry already)
     try:
-        args = p.parse_args(placeholder + ["-o", "-"] + _argv(where, opts, actions))
+        args = p.parse_args(placeholder + ["-o", "-"] + argv)
     except InputError as exc:
-        raise InputError(f"manifest {where}: {exc.message}") from None
+        raise InputError(f"manifest {where}: {exc.message}", exc.hint) from None
     if kind == "rig" and obs_file is None and not args.target:
         raise InputError(f"manifest {where}: images need a target", hint='e.g. target = "chessboard:9x6:30mm"')
+    _check_values(kind, where, inputs, args)
     return Entry(kind, name, inputs, args, obs_file)
+
+
+def _check_values(kind: str, where: str, inputs: list[str], args: argparse.Namespace) -> None:
+    """The entry's option values checked as the command checks them, before any entry runs (a bad
+    value stops the batch with exit 2 instead of failing that entry after its detection)."""
+    from .main import _check_calibrate_options, check_input_options, is_observations_file
+
+    try:
+        if args.target:
+            from ..targets import parse_target
+
+            parse_target(args.target)
+        if kind == "camera":
+            if is_observations_file(inputs):
+                check_input_options(args, inputs, observations=True)
+            _check_calibrate_options(args)
+    except InputError as exc:
+        raise InputError(f"manifest {where}: {exc.message}", exc.hint) from None
 
 
 def read_manifest(path: str | Path) -> list[Entry]:
@@ -249,7 +272,7 @@ def _calibrate(entry: Entry) -> tuple[dict, list[dict], list[str]]:
         from ..solvers.single import calibrate
 
         inputs = [f for pat in entry.inputs for f in _expand(pat)]
-        obs = read_inputs(inputs, a.target, True, min_views=a.min_views, every=a.every, jobs=a.jobs)
+        obs = read_inputs(inputs, a.target, True, min_views=a.min_views, every=a.every, jobs=a.jobs, least=3)
         if getattr(obs, "skipped", None):
             notes.append(f"target not found in {len(obs.skipped)} image(s): {', '.join(obs.skipped[:5])}"
                          + (" ..." if len(obs.skipped) > 5 else ""))

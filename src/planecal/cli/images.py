@@ -64,13 +64,19 @@ def _setup_undistort(p):
     add_quiet(p)
 
 
-def _remap_all(items, force: bool, quiet: bool, label: str) -> int:
-    """Remap every ``(path, pixel map, output path)``; unreadable or odd-sized images are skipped with a warning."""
+def _remap_all(items, force: bool, quiet: bool, label: str, first) -> tuple[int, list]:
+    """Remap every ``(path, pixel map, output path)``; unreadable or odd-sized images are skipped with a warning.
+
+    ``first()`` (which creates the folder and writes the maps, returning their paths) is called
+    just before the first remapped image is written, so that a run in which no image can be
+    remapped writes nothing (and leaves the maps of an earlier run in place). Returns the number
+    of images written and what ``first()`` returned.
+    """
     from ..io.maps import read_image, write_image
     from .main import ProgressBar
 
     bar = ProgressBar(label, quiet)
-    done = 0
+    done, written = 0, []
     for i, (src, m, out) in enumerate(items):
         img = read_image(src)
         ok = False
@@ -80,13 +86,17 @@ def _remap_all(items, force: bool, quiet: bool, label: str) -> int:
             eprint(f"warning: {src} is {img.shape[1]}x{img.shape[0]} pixels, the camera's images are "
                    f"{m.camera.image_size[0]}x{m.camera.image_size[1]}; skipped")
         else:
-            write_image(out, m.apply(img), force=force)
+            remapped = m.apply(img)
+            if not done:
+                written = first()
+            write_image(out, remapped, force=force)
             done += 1
             ok = True
         bar(i, len(items), Path(src).name, ok)
     if not done:
-        raise InputError("no image could be remapped", hint="give images of the calibrated camera at its size")
-    return done
+        raise InputError("no image could be remapped; nothing was written",
+                         hint="give images of the calibrated camera at its size")
+    return done, written
 
 
 def _inputs(images: list[str]) -> None:
@@ -110,9 +120,12 @@ def cmd_undistort(a) -> int:
     m = undistort_map(camera, alpha=a.alpha)
     from ..io.forms import output_folder
 
-    output_folder(out)
-    written = write_map(out, "undistort", m, force=a.force)
-    n = _remap_all([(f, m, out / Path(f).name) for f in a.images], a.force, a.quiet, "undistorting")
+
+    def first():
+        output_folder(out)
+        return write_map(out, "undistort", m, force=a.force)
+
+    n, written = _remap_all([(f, m, out / Path(f).name) for f in a.images], a.force, a.quiet, "undistorting", first)
     if not a.quiet:
         K = m.K
         print(f"{n} image(s) undistorted ({camera.model} -> pinhole fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} "
@@ -197,11 +210,16 @@ def cmd_rectify(a) -> int:
     who = assign_images(a.images, names)
     _inputs(a.images)
     rect = rectify(rig, names[0], names[1], alpha=a.alpha)
-    output_folder(out)
-    written = [write_rectification(out, rect, force=a.force)]
-    for n in names:
-        written += write_map(out, f"rectify_{n}", rect.map(n), force=a.force)
-    count = _remap_all([(f, rect.map(who[f]), out / Path(f).name) for f in a.images], a.force, a.quiet, "rectifying")
+
+    def first():
+        output_folder(out)
+        written = [write_rectification(out, rect, force=a.force)]
+        for n in names:
+            written += write_map(out, f"rectify_{n}", rect.map(n), force=a.force)
+        return written
+
+    count, written = _remap_all([(f, rect.map(who[f]), out / Path(f).name) for f in a.images], a.force, a.quiet,
+                                "rectifying", first)
     if not a.quiet:
         f = rect.P1[0, 0]
         print(f"{count} image(s) rectified ({names[0]}, {names[1]}: {'vertical' if rect.vertical else 'horizontal'} "

@@ -472,16 +472,32 @@ def is_observations_file(inputs: list[str]) -> bool:
 
 
 def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: int | None = 3, *,
-                every: int | None = 1, jobs: int | None = None, on_start: Callable[[], object] | None = None):
+                every: int | None = 1, jobs: int | None = None, on_start: Callable[[], object] | None = None,
+                least: int = 1):
     """Observations from one observations file, or from images, folders and videos detected with --target
-    (see :func:`scan_inputs` for ``on_start``; None for ``min_views`` / ``every`` is 3 / 1)."""
+    (see :func:`scan_inputs` for ``on_start``; None for ``min_views`` / ``every`` is 3 / 1; ``least``: the
+    fewest views the command can use, the lowest ``--min-views`` a hint may suggest)."""
     from .._errors import DetectionError
     from ..observations import Observations
 
     if is_observations_file(inputs):
+        obs = Observations.load(inputs[0])
         if target:
-            eprint(f"note: --target is ignored for the observations file {inputs[0]}")
-        return Observations.load(inputs[0])
+            from ..targets import parse_target
+
+            given = parse_target(target).spec
+            if obs.target and given != obs.target:
+                raise InputError(f"--target {target} contradicts the observations file {inputs[0]}, whose target is "
+                                 f"{obs.target}", hint="drop --target (the file's points are used as they are)")
+            if not quiet:
+                eprint(f"note: --target is not used for the observations file {inputs[0]} (its points are)")
+        return obs
+    jsons = [f for f in inputs if str(f).lower().endswith(".json")]
+    if jsons:
+        raise InputError(f"{jsons[0]} is an observations file among {len(inputs)} inputs: give either one "
+                         "observations file or images, folders and videos",
+                         hint="calibrate the observations file alone, or detect the images into one file first "
+                         "(planecal detect)")
     if not target:
         raise InputError(
             "images need a target description",
@@ -491,7 +507,7 @@ def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: i
 
     scan = scan_inputs(inputs, parse_target(target), quiet=quiet, every=every or 1, jobs=jobs, on_start=on_start)
     try:
-        obs = scan.observations(min_views=3 if min_views is None else min_views)
+        obs = scan.observations(min_views=3 if min_views is None else min_views, least=least)
     except DetectionError as exc:
         raise DetectionError(exc.message, cli_hint(exc.hint)) from None
     left_out = {n: r.removeprefix("left out: ") for n, r in obs.skipped_reasons.items() if r.startswith("left out")}
@@ -637,7 +653,8 @@ def cmd_calibrate(a) -> int:
     check_input_options(a, a.inputs, observations=is_observations_file(a.inputs))
     loader = []
     obs = read_inputs(a.inputs, a.target, a.quiet, min_views=a.min_views, every=a.every, jobs=a.jobs,
-                      on_start=lambda: loader.append(preload("planecal.solvers.single", "planecal.report.summary")))
+                      on_start=lambda: loader.append(preload("planecal.solvers.single", "planecal.report.summary")),
+                      least=3)
     for t in loader:
         t.join()
     from ..report.summary import format_calibration

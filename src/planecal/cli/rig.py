@@ -73,10 +73,16 @@ def _parse_camera(spec: str) -> tuple[str, list[Path]]:
     if "=" not in spec:
         raise InputError(f"--camera needs NAME=INPUT, got {spec!r}",
                          hint="e.g. --camera left='data/left*.jpg', --camera left=left_folder, --camera left=left.mp4")
+    from ..observations import check_camera_name
+
     name, pattern = spec.split("=", 1)
     name = name.strip()
     if not name:
         raise InputError(f"--camera {spec!r}: empty camera name")
+    check_camera_name(name, f"--camera {spec!r}: the camera name")
+    if not pattern.strip():
+        raise InputError(f"--camera {spec!r}: no input after '='",
+                         hint=f"e.g. --camera {name}='data/{name}*.jpg', a folder or a video")
     try:
         files = expand_inputs([pattern])
     except InputError as exc:
@@ -195,6 +201,9 @@ def _check_options(a) -> list[tuple[str, list[Path]]]:
     if len(specs) == 1:
         raise InputError(f"a rig needs at least two cameras, got one (--camera {names[0]}=...)",
                          hint="give --camera once per camera; calibrate a single camera with planecal calibrate")
+    if names and a.reference is not None and a.reference not in names:
+        raise InputError(f"--reference {a.reference!r} is not a camera of the rig (cameras: {', '.join(names)})",
+                         hint=f"name one of {', '.join(names)}")
     mode = a.refine or DEFAULT_REFINE[a.method]
     context = f"--method {a.method} --refine {mode}" + ("" if a.refine else " (the default)")
     a.known = _parse_intrinsics(a.intrinsics, names)

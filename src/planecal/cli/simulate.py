@@ -96,6 +96,9 @@ def cmd_simulate(a) -> int:
     from ..sim.experiments import get_experiment
     from ..sim.harness import Runner
 
+    if a.force and not a.csv:
+        raise InputError("--force has no effect without --csv (only the CSV file is written)",
+                         hint="add --csv FILE, or drop --force")
     check_outputs(a.force, {"--csv": a.csv})
     if a.trials is not None and a.trials < 1:
         raise InputError(f"--trials must be at least 1, got {a.trials}")

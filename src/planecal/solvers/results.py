@@ -39,6 +39,26 @@ ASPECT_RANGE = (0.5, 2.0)
 """Plausible range of ``fy / fx`` (pixel aspect ratio): outside it the estimate is implausible."""
 
 
+def duplicate_view_warnings(views, where: str = "") -> list[str]:
+    """One warning per view whose image points equal an earlier view's, pixel for pixel.
+
+    Two images of a real camera never give bit-identical corners, so such a view is one image
+    given twice (under two names): it counts twice in the adjustment and makes the reported
+    standard deviations too small (by sqrt(2) where every view is doubled). ``views``: the
+    :class:`~planecal.observations.View` list; ``where`` prefixes each message.
+    """
+    first: dict[bytes, str] = {}
+    out = []
+    for v in views:  # (a hash per view, not per point)
+        key = np.ascontiguousarray(v.image_points, dtype=np.float64).tobytes()
+        if key in first:
+            out.append(f"{where}views {first[key]!r} and {v.name!r} have the same image points, pixel for pixel: one "
+                       "image given twice counts twice and makes the standard deviations too small; remove the copy")
+        else:
+            first[key] = v.name
+    return out
+
+
 def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where: str = "",
                      points: np.ndarray | None = None, covariance: np.ndarray | None = None,
                      free_names: list[str] | None = None, board_fraction: float | None = None) -> list[str]:
@@ -309,6 +329,9 @@ class CalibrationResult(CameraQuantities):
             raise FileFormatError(f"{where}: format is {d.get('format')!r}, expected {CAMERA_FORMAT!r}")
         if d.get("version") != RESULT_VERSION:
             raise FileFormatError(f"{where}: unsupported version {d.get('version')!r}")
+        if "views" in d and (not isinstance(d["views"], list) or not d["views"]):
+            raise FileFormatError(f"{where}: malformed camera result (no views: a calibration has at least one; "
+                                  "the file was edited or truncated)")
         try:
             cam = Camera.from_dict(d["camera"])
             views = d["views"]
@@ -338,12 +361,22 @@ class CalibrationResult(CameraQuantities):
                 options=d.get("options", {}),
                 cam_from_world=None if d.get("cam_from_world") is None else Pose.from_dict(d["cam_from_world"]),
                 method=str(d.get("method", "bundle")),
-                warnings=[str(w) for w in d.get("warnings", [])],  # absent in older files: none
+                warnings=_string_list(d.get("warnings", []), "warnings"),  # absent in older files: none
                 observations=embedded_observations(d, where),
                 removed_points=[tuple(p) for p in d.get("removed_points", [])],  # absent in older files
             )
-        except (KeyError, TypeError, ValueError) as exc:
+        except KeyError as exc:
+            raise FileFormatError(f"{where}: malformed camera result (missing key {exc.args[0]!r})") from None
+        except (TypeError, ValueError, IndexError, AttributeError) as exc:
             raise FileFormatError(f"{where}: malformed camera result ({exc})") from None
+
+
+def _string_list(v, key: str) -> list[str]:
+    """A result file's list of texts (``warnings``); a bare string or another type is malformed
+    (a ``TypeError``, which the readers report as a malformed result naming the file)."""
+    if not isinstance(v, list) or not all(isinstance(w, str) for w in v):
+        raise TypeError(f"{key!r} must be a list of texts, got {type(v).__name__}")
+    return list(v)
 
 
 def _views_per_line(obj, indent: str) -> str:
@@ -455,6 +488,6 @@ def result_from_bundle(
         method=method,
         warnings=quality_warnings(cam, std, rms, points=np.concatenate([v.image_points for v in obs.views]),
                                   covariance=sol.camera_cov(0), free_names=[lens.param_names[i] for i in cb.free_idx],
-                                  board_fraction=board_fraction(obs)),
+                                  board_fraction=board_fraction(obs)) + duplicate_view_warnings(obs.views),
         observations=obs,
     )

@@ -117,7 +117,7 @@ from .refine import fit_xcorners
 from .refine import sample as _sample
 from .refine import x_corner_harmonics as _x_corner_harmonics
 from .refine import x_corner_ok as _x_corner_ok
-from .target import Target, parse_target
+from .target import MIN_BOARD_POINTS, Target, parse_target
 
 __all__ = ["CIRCLES_PIXELS", "CLASSIC_PIXELS", "SB_PIXELS", "Detection", "ImageScan", "detect", "detect_images",
            "scan_images"]
@@ -834,9 +834,12 @@ class ImageScan:
         bad = set(self.unreadable)
         return [n for n in self.skipped if n not in bad]
 
-    def observations(self, *, min_views: int = 3) -> Observations:
+    def observations(self, *, min_views: int = 3, least: int = 1) -> Observations:
         """The detections as :class:`Observations` (float64 points, ``ids`` = point index; a
         detection with ``ids`` gives a view of those points only).
+
+        ``least`` is the smallest ``min_views`` the caller's work accepts (a calibration: 3):
+        the error's hint suggests a lower ``min_views`` only down to it.
 
         Raises
         ------
@@ -845,7 +848,7 @@ class ImageScan:
         """
         min_views = _check_min_views(min_views)
         if len(self.found) < min_views:
-            raise _too_few(self, min_views)
+            raise _too_few(self, min_views, least)
         from ..solvers.single import view_problem
 
         obj = self.target.object_points()
@@ -860,6 +863,15 @@ class ImageScan:
                 views.append(v)
             else:
                 degenerate[n] = f"left out: {problem}"
+        if len(views) < min_views:
+            shown = [f"  {n}: {r.removeprefix('left out: ')}" for n, r in degenerate.items()]
+            if len(shown) > 20:
+                shown = shown[:20] + [f"  ... and {len(shown) - 20} more"]
+            raise DetectionError(
+                f"target {self.target.spec} found in {len(self.found)} of {len(self.detections)} image(s) but usable "
+                f"in {len(views)}, at least {min_views} needed; left out:\n" + "\n".join(shown),
+                hint=f"add images that show more of the board (at least {MIN_BOARD_POINTS} points, not all on one "
+                     "line, in a view)")
         return Observations(
             self.image_size,
             views,
@@ -1061,7 +1073,7 @@ def _suggest(scan: ImageScan) -> str | None:
     return None
 
 
-def _too_few(scan: ImageScan, min_views: int) -> DetectionError:
+def _too_few(scan: ImageScan, min_views: int, least: int = 1) -> DetectionError:
     t = scan.target
     n, k = len(scan.detections), len(scan.found)
     lines = [f"  {name}: {reason}" for name, reason in scan.skipped.items()]
@@ -1077,7 +1089,7 @@ def _too_few(scan: ImageScan, min_views: int) -> DetectionError:
         msg += "; images without a detection:\n" + "\n".join(lines)
     fewer = f"lower the required number of views with min_views={k} (found in: {', '.join(scan.found)})"
     if not scan.not_found:  # every image read shows the board: the pattern is right, the images are too few
-        return DetectionError(msg, "add images that show the whole board" + (f"; or {fewer}" if k else ""))
+        return DetectionError(msg, "add images that show the whole board" + (f"; or {fewer}" if k >= least else ""))
     if t.kind == "chessboard":
         hint = (
             "chessboard sizes count inner corners: a board of 10x7 squares is 9x6; check COLSxROWS "
@@ -1092,10 +1104,11 @@ def _too_few(scan: ImageScan, min_views: int) -> DetectionError:
         )
     if t.kind in ("charuco", "aprilgrid"):
         hint = (f"check the {t.kind} description ({t.spec}): board size, dictionary"
-                f"{' and legacy layout' if t.kind == 'charuco' else ''}; at least 4 corners must be seen")
+                f"{' and legacy layout' if t.kind == 'charuco' else ''}; at least {MIN_BOARD_POINTS} corners, "
+                "not all on one line, must be seen in a view")
     suggestion = None if t.kind in ("charuco", "aprilgrid") else _suggest(scan)
     if suggestion:
         hint += f"; {suggestion}"
-    if k:
+    if k >= least:
         hint += f"; or {fewer}"
     return DetectionError(msg, hint)

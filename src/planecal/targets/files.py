@@ -58,6 +58,9 @@ def read_simple_yaml(text: str, where: str) -> dict[str, object]:
         if ":" not in line:
             raise FileFormatError(f"{where}, line {n}: expected 'key: value', got {raw.strip()!r}")
         key, val = (x.strip() for x in line.split(":", 1))
+        if key in out:
+            raise FileFormatError(f"{where}, line {n}: key {key!r} given twice",
+                                  hint="give each key once (YAML keeps only the last value silently)")
         if val[:1] in "'\"" and val[-1:] == val[:1] and len(val) >= 2:
             out[key] = val[1:-1]
             continue
@@ -143,7 +146,7 @@ def target_spec_from_file(path: str | os.PathLike) -> str:
         raise FileFormatError(f"target file {p} does not exist",
                               hint="give a target description such as chessboard:9x6:30mm, or an existing file")
     try:
-        text = p.read_text(encoding="utf-8")
+        text = p.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise FileFormatError(f"target file {p} cannot be read: {exc}") from None
     if p.suffix.lower() == ".json":
@@ -151,6 +154,8 @@ def target_spec_from_file(path: str | os.PathLike) -> str:
             d = json.loads(text)
         except json.JSONDecodeError as exc:
             raise FileFormatError(f"target file {p} is not valid JSON: {exc.msg} (line {exc.lineno})") from None
+        except (ValueError, RecursionError) as exc:
+            raise FileFormatError(f"target file {p} is not a target file ({type(exc).__name__}: {exc})") from None
         if not isinstance(d, dict):
             raise FileFormatError(f"target file {p}: expected a JSON object")
         if d.get("format") != TARGET_FORMAT:

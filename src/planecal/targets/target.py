@@ -47,6 +47,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .._errors import InputError
+from ..observations import BOARD_UNITS
 from .files import is_target_file, target_spec_from_file
 
 if TYPE_CHECKING:
@@ -56,7 +57,7 @@ if TYPE_CHECKING:
 __all__ = ["Target", "parse_target", "KINDS", "UNITS"]
 
 KINDS = ("chessboard", "circles", "acircles")
-UNITS = ("mm", "cm", "m", "in")
+UNITS = BOARD_UNITS  # (planecal.observations: one list for targets and observations files)
 MAX_GRID = 1000  # points per row or column
 MIN_SPACING_M = 1e-6  # one micrometre
 MAX_EXTENT_M = 1000.0  # a kilometre across
@@ -265,16 +266,35 @@ def parse_target(spec: str) -> Target | CharucoTarget | AprilGridTarget:
     if head == "charuco":
         from .charuco import parse_charuco
 
-        return parse_charuco(spec)
+        return _usable(parse_charuco(spec), spec)
     if head == "aprilgrid":
         from .aprilgrid import parse_aprilgrid
 
-        return parse_aprilgrid(spec)
+        return _usable(parse_aprilgrid(spec), spec)
+    return _usable(_parse_grid(spec), spec)
+
+
+#: Points a view needs to be calibrated from (``planecal.solvers.single.MIN_VIEW_POINTS``; a test
+#: checks that they agree): a board with fewer can never give a usable view.
+MIN_BOARD_POINTS = 6
+
+
+def _usable(target, spec: str):
+    n = len(target.object_points())
+    if n < MIN_BOARD_POINTS:
+        raise InputError(f"target {spec!r} has {n} point(s); a view needs at least {MIN_BOARD_POINTS}, so no image "
+                         "of this board could be used", hint="give the board's real size (count its points again)")
+    return target
+
+
+def _parse_grid(spec: str) -> Target:
     m = _SPEC_RE.match(spec)
     if m is None:
         parts = spec.split(":")
         if len(parts) == 2:
             problem = "has no SIZE (square side or circle spacing)"
+        elif len(parts) == 3 and parts[2].strip().startswith("-"):
+            problem = f"has a negative SIZE {parts[2].strip()!r} (a length must be positive)"
         elif len(parts) >= 2 and not re.fullmatch(r"\s*[0-9]+\s*[xX]\s*[0-9]+\s*", parts[1]):
             problem = f"has a bad grid size {parts[1]!r} (expected COLSxROWS, e.g. 9x6)"
         else:

@@ -265,7 +265,7 @@ class RadialCorrection:
                 None if d.get("image_size") is None else tuple(int(x) for x in d["image_size"]),
                 None if diag is None else RadialDiagnostics.from_dict(diag),
             )
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
             raise FileFormatError(f"{where}: malformed radial correction ({exc})") from None
 
     def save(self, path: str | os.PathLike, *, force: bool = False) -> Path:

@@ -126,6 +126,7 @@ def calibrate_rig(
     lossf = make_loss(loss, loss_scale)
     rig = _as_rig(observations)
     names = _camera_names(rig)
+    _distinct_cameras(rig)
     opts, models = _camera_options(names, distortion, model, skew, fix_aspect, fix_principal_point, fix)
     ref_name = _resolve_reference(names, reference)
     ref = names.index(ref_name)
@@ -189,6 +190,24 @@ def _camera_names(rig: RigObservations) -> list[str]:
             hint="calibrate a single camera with planecal.calibrate (command line: planecal calibrate)",
         )
     return names
+
+
+def _distinct_cameras(rig: RigObservations) -> None:
+    """Two cameras whose shared views are all the same points, pixel for pixel, are the same
+    images given twice (two real cameras never measure a view identically): an error, not a rig
+    with a zero baseline."""
+    names = list(rig.cameras)
+    views = {n: {v.name: v for v in rig.cameras[n].views} for n in names}
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            shared = sorted(views[a].keys() & views[b].keys())
+            if shared and all(views[a][f].image_points.shape == views[b][f].image_points.shape
+                              and np.array_equal(views[a][f].image_points, views[b][f].image_points)
+                              for f in shared):
+                raise InputError(
+                    f"cameras {a!r} and {b!r} have the same image points in all {len(shared)} frame(s) they share: "
+                    "they are one camera's images given twice, not two cameras",
+                    hint="give each camera its own images")
 
 
 def _camera_options(names, distortion, model, skew, fix_aspect, fix_principal_point, fix):

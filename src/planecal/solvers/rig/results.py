@@ -18,7 +18,14 @@ from ...geometry.rotation import left_jacobian_inverse, rotvec_from_R
 from ...models.camera import Camera, PosedCamera
 from ...observations import RIG_OBSERVATIONS_FORMAT, Observations, RigObservations
 from ..bundle import BundleSolution
-from ..results import CameraQuantities, embedded_block, quality_warnings, write_result_json
+from ..results import (
+    CameraQuantities,
+    _string_list,
+    duplicate_view_warnings,
+    embedded_block,
+    quality_warnings,
+    write_result_json,
+)
 from .data import _RigData
 from .initialise import RigInit
 
@@ -278,6 +285,9 @@ class RigResult:
             raise FileFormatError(f"{where}: format is {got!r}, expected {RIG_RESULT_FORMAT!r}")
         if d.get("version") != RIG_VERSION:
             raise FileFormatError(f"{where}: unsupported {RIG_RESULT_FORMAT} version {d.get('version')!r}")
+        if "frames" in d and (not isinstance(d["frames"], dict) or not d["frames"]):
+            raise FileFormatError(f"{where}: malformed rig result (no frames: a rig calibration has at least one; "
+                                  "the file was edited or truncated)")
         try:
             cams = {n: RigCamera.from_dict(n, c) for n, c in d["cameras"].items()}
             frames = d["frames"]
@@ -306,10 +316,12 @@ class RigResult:
                 method=str(d.get("method", "factorization")),
                 board=None if board is None else np.asarray(board["points"], dtype=np.float64),
                 board_std=None if board is None else np.asarray(board["std"], dtype=np.float64),
-                warnings=[str(w) for w in d.get("warnings", [])],  # absent in older files: none
+                warnings=_string_list(d.get("warnings", []), "warnings"),  # absent in older files: none
                 observations=_embedded_rig_observations(d, where),
             )
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
+        except KeyError as exc:
+            raise FileFormatError(f"{where}: malformed rig result (missing key {exc.args[0]!r})") from None
+        except (TypeError, ValueError, IndexError, AttributeError) as exc:
             raise FileFormatError(f"{where}: malformed rig result ({type(exc).__name__}: {exc})") from None
 
     @classmethod
@@ -427,7 +439,8 @@ def _rig_warnings(cams: dict[str, RigCamera], data: _RigData) -> list[str]:
     """:func:`~planecal.solvers.results.quality_warnings` of every camera, named."""
     return [w for (n, c), o in zip(cams.items(), data.obs)
             for w in quality_warnings(c.camera, c.std, c.rms, where=f"camera {n!r}: ",
-                                      points=np.concatenate([v.image_points for v in o.views]))]
+                                      points=np.concatenate([v.image_points for v in o.views]))
+            + duplicate_view_warnings(o.views, where=f"camera {n!r}: ")]
 
 
 def _init_record(init: RigInit) -> dict:
