@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from planecal import calibrate
 from planecal.models.camera import Camera
@@ -140,3 +141,18 @@ def test_orthonormality_of_the_focal_search_is_that_of_k_inverse_h(rng):
         na, nb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
         ref.append(np.mean((np.sum(a * b, 1) / (na * nb)) ** 2 + ((na - nb) / (na + nb)) ** 2))
     np.testing.assert_allclose(_orthonormality(H, pp, f), ref, rtol=1e-12)
+
+
+def test_fixed_start_values_hold_in_the_focal_grid_too():
+    """Weak set 6 with k3 fixed at 0.01 is solved from the focal-length grid: k3 stays 0.01 there (the grid's
+    starts had every term at 0, so a fixed value was silently replaced); a start that cannot be a camera or
+    cannot take effect is refused."""
+    from planecal import InputError
+
+    r = calibrate(weak_dataset(6).observations, start={"k3": 0.01}, fix="k3", distortion="k1,k2,p1,p2,k3")
+    assert "(grid)" in r.init["start"] and r.params["k3"] == 0.01 and "k3" not in r.free_names
+    obs = weak_dataset(6).observations
+    with pytest.raises(InputError, match="fx = -5 is not a focal length"):
+        calibrate(obs, start={"fx": -5.0}, fix="fx")
+    with pytest.raises(InputError, match="no effect with fix_principal_point=True"):
+        calibrate(obs, start={"cx": 600.0}, fix_principal_point=True)

@@ -311,6 +311,13 @@ def calibrate(
     fix = check_fix(lens.param_names, dist_terms, fix, skew=skew, fix_aspect=fix_aspect,
                     fix_principal_point=fix_principal_point)
     start = lens.check_ranges(dict(start or {}), "start: ")
+    for n in ("fx", "fy"):
+        if n in start and not start[n] > 0:
+            raise InputError(f"start: {n} = {start[n]:g} is not a focal length (it must be positive, in pixels)")
+    if fix_principal_point and {"cx", "cy"} & set(start):
+        raise InputError("start: cx, cy have no effect with fix_principal_point=True (the principal point is held "
+                         "at the image centre)", hint="drop fix_principal_point to start and fix it elsewhere: "
+                         "start={'cx': ..., 'cy': ...} with fix='cx,cy'")
     obs, dropped = _usable_views(observations, min_views)
     lossf = make_loss(loss, loss_scale)
     names = obs.names
@@ -354,7 +361,9 @@ def calibrate(
 
     sol, won, rows, mirrored = _solve_from_starts(problem, staged, cb, starts, lens, H, obs.image_size, centre,
                                                   names, obj, mask, fs_all, max_iterations,
-                                                  grid=not wide and initial_camera is None)
+                                                  grid=not wide and initial_camera is None,
+                                                  held={n: v for n, v in start.items()
+                                                        if n not in _INTRINSIC_NAMES or n in fix})
     _check_focal_determined(sol, fs_all, names)
     init_rec.update(won.rec)
     init_rec["params"] = won.p0.tolist()
@@ -440,13 +449,14 @@ def _wide_start(lens, obj, img, mask, image_size, centre, dist_terms, fix_aspect
 
 
 def _solve_from_starts(problem, staged, cb, starts, lens, H, image_size, centre, names, obj, mask, fs_all,
-                       max_iterations: int, *, grid: bool):
+                       max_iterations: int, *, grid: bool, held: dict[str, float] | None = None):
     """The best bundle solution over the starts (:func:`~planecal.solvers.multistart.best_start`).
 
     Each start is solved with the staged fallback (the problem ``staged()`` builds; None: no
     fallback) and mirrored poses unstuck; when
-    none converges and ``grid``, a grid of focal lengths at the image centre is tried; when that
-    fails too, the first start's error is raised as one bundle reports it.
+    none converges and ``grid``, a grid of focal lengths at the image centre is tried (with the
+    values ``held``: the ``start`` values every start takes, those of fixed parameters among
+    them); when that fails too, the first start's error is raised as one bundle reports it.
 
     Returns
     -------
@@ -506,10 +516,16 @@ def _solve_from_starts(problem, staged, cb, starts, lens, H, image_size, centre,
     if sol is None and grid:
         # no closed-form start converged (weak data, strong distortion): focal lengths from 0.4 to
         # 2.5 image widths at the image centre, each with the staged fallback
+        def grid_params(f):
+            p = lens.default_params(f, f, centre[0], centre[1])
+            for n, v in (held or {}).items():
+                p[lens.index(n)] = v
+            return p
+
         grid_starts = [Start(f"focal length {f:.0f} px (grid), principal point at the image centre", p,
                              *poses_from_homographies(lens.K_from_params(p), H), {"f": f})
                        for f in float(max(image_size)) * np.geomspace(0.4, 2.5, 6)
-                       for p in [lens.default_params(f, f, centre[0], centre[1])]]
+                       for p in [grid_params(f)]]
         sol, won_g, rows_g = best_start(grid_starts, solve, finish, lambda x: problem.cost(x.state), image_size)
         rows = rows + rows_g
         if sol is not None:
