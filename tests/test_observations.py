@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from planecal import InputError
@@ -44,3 +45,23 @@ def test_board_units_are_known_and_one_per_rig():
     with pytest.raises(InputError, match=r"different units \(a: mm, b: cm\)"):
         RigObservations({"a": mm, "b": cm})
     assert len(RigObservations({"a": mm, "b": Observations(obs.image_size, obs.views)}).cameras) == 2
+
+
+def test_from_arrays_takes_opencv_shapes_and_refuses_the_others():
+    from planecal.observations import Observations
+
+    z = read_zhang1998(DATA / "zhang1998")
+    O, I = [v.object_points for v in z.views], [v.image_points for v in z.views]
+    ref = Observations.from_arrays(O, I, z.image_size)
+    for o, i in (([a[:, None] for a in O], [b[:, None] for b in I]), ([a[:, :2] for a in O], I)):
+        got = Observations.from_arrays(o, i, z.image_size)
+        assert all(np.array_equal(a.object_points, b.object_points) and np.array_equal(a.image_points, b.image_points)
+                   for a, b in zip(got.views, ref.views))
+    with pytest.raises(InputError, match=r"object_points: expected shape \(N, 3\) or \(N, 1, 3\), got \(3, 256\)"):
+        Observations.from_arrays([a.T for a in O], [b.T for b in I], z.image_size)
+    with pytest.raises(InputError, match="1 id arrays for 5 views"):  # (zip dropped the other 4 views)
+        Observations.from_arrays(O, I, z.image_size, ids=[None])
+    with pytest.raises(InputError, match="complex"):
+        Observations.from_arrays([O[0].astype(complex)], [I[0]], z.image_size)
+    with pytest.raises(InputError, match="a list of per-view arrays"):
+        Observations.from_arrays(O[0], I[0], z.image_size)

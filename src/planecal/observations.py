@@ -230,9 +230,14 @@ class Observations:
     ) -> Observations:
         """Build from per-view lists of (N, 3) object and (N, 2) image points (OpenCV style).
 
-        ``object_points`` may also be a single (N, 3) array shared by all views. ``names``
-        defaults to ``view000``, ``view001``, ....
+        Per view, object points (N, 3) or OpenCV's (N, 1, 3), or (N, 2) board XY (Z = 0); image
+        points (N, 2) or (N, 1, 2). ``object_points`` may also be a single (N, 3) array shared
+        by all views. ``names`` defaults to ``view000``, ``view001``, ...; ``names`` and ``ids``
+        (per view an (N,) array of point ids, or None) have one entry per view.
         """
+        if isinstance(image_points, np.ndarray) and image_points.ndim == 2:
+            raise InputError(f"image_points: a list of per-view arrays is expected, got one array of shape "
+                             f"{image_points.shape}", hint="pass [points] for a single view")
         image_points = list(image_points)
         if isinstance(object_points, np.ndarray) and object_points.ndim == 2:
             object_points = [object_points] * len(image_points)
@@ -247,10 +252,12 @@ class Observations:
         if len(names) != len(image_points):
             raise InputError(f"{len(names)} names for {len(image_points)} views")
         ids = list(ids) if ids is not None else [None] * len(image_points)
-        views = [
-            View(n, np.asarray(o, dtype=np.float64).reshape(-1, 3), np.asarray(i, dtype=np.float64).reshape(-1, 2), d)
-            for n, o, i, d in zip(names, object_points, image_points, ids)
-        ]
+        if len(ids) != len(image_points):
+            raise InputError(f"{len(ids)} id arrays for {len(image_points)} views",
+                             hint="give one id array (or None) per view")
+        views = [View(n, _opencv_points(o, 3, f"view {k} ({n!r}): object_points"),
+                      _opencv_points(i, 2, f"view {k} ({n!r}): image_points"), d)
+                 for k, (n, o, i, d) in enumerate(zip(names, object_points, image_points, ids))]
         return cls(image_size, views, **kw)
 
     # ------------------------------------------------------------------ access
@@ -370,6 +377,21 @@ class Observations:
             )
         _check_header(d, FORMAT, path)
         return cls.from_dict(d, str(path))
+
+
+def _opencv_points(a, dim: int, name: str) -> np.ndarray:
+    """One view's points as (N, dim): (N, dim) or OpenCV's (N, 1, dim); object points (N, 2) are
+    board XY with Z = 0. Any other shape (a transposed (dim, N) array, a flat list) is refused,
+    not reshaped."""
+    arr = as_real_array(a, name, f"a numeric array of shape (N, {dim}) or (N, 1, {dim})")
+    if arr.ndim == 3 and arr.shape[1] == 1:
+        arr = arr[:, 0]
+    if dim == 3 and arr.ndim == 2 and arr.shape[1] == 2:
+        arr = np.c_[arr, np.zeros(len(arr))]
+    if arr.ndim != 2 or arr.shape[1] != dim:
+        raise InputError(f"{name}: expected shape (N, {dim}) or (N, 1, {dim}), got {arr.shape}",
+                         hint="one row per point (a transposed array has one row per coordinate)")
+    return arr
 
 
 #: Characters a rig camera's name cannot hold: they separate the name from what follows it in

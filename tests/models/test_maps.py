@@ -92,6 +92,17 @@ def test_bad_arguments():
         undistort_map(cam, alpha=0.5, K_new=cam.K)
     with pytest.raises(InputError, match="the image is 320x240 pixels"):
         undistort_map(cam).apply(np.zeros((240, 320), np.uint8))
+    w, h = cam.image_size
+    m = undistort_map(cam)
+    for img, needle in ((np.zeros((h, w), bool), "array of bool"), (np.zeros((h, w), np.int64), "array of int64"),
+                        (np.zeros((h, w, 6), np.uint8), "with 6 channels")):
+        with pytest.raises(InputError, match=needle):  # (each was a cv2.error)
+            m.apply(img)
+    assert m.apply(np.zeros((h, w, 3), np.float32)).shape == (h, w, 3)
+    with pytest.raises(InputError, match="10000 megapixels"):  # (was a MemoryError of 37 GiB)
+        undistort_map(cam, size=(100000, 100000))
+    with pytest.raises(InputError, match="needs a Camera, got str"):
+        undistort_map("camera.json")
 
 
 def test_invalid_rays_are_marked():

@@ -236,3 +236,19 @@ def test_paper_experiments_are_the_same_on_any_executor(name, trials):
     ref = exp.to_csv(exp.run(trials=trials, seed=11))
     assert exp.to_csv(exp.run(trials=trials, seed=11, runner=Runner(_Reversed(), chunk_size=3))) == ref
     assert exp.to_csv(exp.run(trials=trials, seed=11, runner=Runner(_Reversed(), chunk_size=1))) == ref
+
+
+def test_bad_study_arguments_are_input_errors():
+    """Each was a bare KeyError / TypeError / AttributeError, or (10**9 trials) a hang building the task list."""
+    with pytest.raises(InputError, match="more than 10,000,000 trials"):
+        Study(_plain, 10**9, 0)
+    for settings in ({"a": 1}, {1, 2}, 5, "abc"):
+        with pytest.raises(InputError, match="settings must be a sequence"):
+            Study(_draw, 2, 0, settings=settings)
+    with pytest.raises(InputError, match="must be callable"):
+        Study(None, 2, 0)
+    with pytest.raises(InputError, match="executor must be"):
+        run_study(Study(_plain, 2, 0), "dask")
+    for size in ("a", 1.7, True):
+        with pytest.raises(InputError, match="chunk size must be an integer"):
+            run_study(Study(_plain, 2, 0), chunk_size=size)

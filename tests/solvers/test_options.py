@@ -138,3 +138,24 @@ def test_the_validators_are_those_of_planecal_solvers_options():
 
     for name in options.__all__:
         assert getattr(single, name) is getattr(options, name), name
+
+
+def test_calibrate_keywords_of_the_wrong_type_are_input_errors():
+    """Each was a bare TypeError, ValueError or AttributeError from inside the solver."""
+    from planecal import InputError, calibrate
+    from planecal.io.zhang1998 import read_zhang1998
+
+    from conftest import DATA
+
+    obs = read_zhang1998(DATA / "zhang1998")
+    for kw, needle in ((dict(distortion=5), "distortion must be a comma list"),
+                       (dict(fix=5), "fix must be a comma list"),
+                       (dict(model=["kb4"]), "a camera model is named by a string"),
+                       (dict(start="fx=800"), "start must be a dict"),
+                       (dict(min_views="3"), "min_views must be an integer of at least 2"),
+                       (dict(min_views=0), "min_views must be an integer of at least 2"),
+                       (dict(initial_camera="camera"), "initial_camera must be a Camera"),
+                       (dict(loss="huber", loss_scale="1"), "loss_scale must be a number")):
+        with pytest.raises(InputError, match=needle):
+            calibrate(obs, **kw)
+    assert calibrate(obs, fix=None, distortion="k1").free_names[-1] == "k1"  # None: nothing fixed

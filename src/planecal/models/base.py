@@ -340,6 +340,9 @@ def register_model(model: CameraModel) -> CameraModel:
 
 def get_model(name: str) -> CameraModel:
     """Registered model by name; unknown names raise :class:`InputError` listing the known ones."""
+    if not isinstance(name, str):
+        raise InputError(f"a camera model is named by a string, got {name!r}",
+                         hint=f"known models: {', '.join(sorted(_REGISTRY))}")
     try:
         return _REGISTRY[name]
     except KeyError:

@@ -78,7 +78,15 @@ def _size(size, camera: Camera) -> tuple[int, int]:
         ok = False
     if not ok:
         raise InputError(f"size must be (width, height) in whole pixels >= 1, got {size!r}")
+    if w * h > MAX_MAP_PIXELS:
+        raise InputError(f"size {w}x{h} is {w * h / 1e6:.0f} megapixels: its maps would take "
+                         f"{w * h * 8 / 2**30:.1f} GiB (at most {MAX_MAP_PIXELS // 10**6} megapixels)",
+                         hint="give the size of the output images, e.g. the camera's own")
     return w, h
+
+
+#: Output pixels a map may have (two float32 maps of 8 bytes per pixel: 2 GiB at this size).
+MAX_MAP_PIXELS = 256 * 10**6
 
 
 def _rotation(R) -> np.ndarray:
@@ -149,6 +157,11 @@ class PixelMap:
         if interpolation not in modes:
             raise InputError(f"interpolation must be one of {', '.join(modes)}, got {interpolation!r}")
         img = np.asarray(image)
+        if img.dtype not in _REMAP_DTYPES or (img.ndim == 3 and not 1 <= img.shape[2] <= 4):
+            channels = f" with {img.shape[2]} channels" if img.ndim == 3 else ""
+            raise InputError(f"the image is an array of {img.dtype}{channels}; images are 8- or 16-bit integers or "
+                             "float32/float64, with 1 to 4 channels",
+                             hint="convert it, e.g. image.astype(np.float32)")
         if img.ndim not in (2, 3) or img.shape[1::-1] != tuple(self.camera.image_size):
             shape = "x".join(str(s) for s in img.shape[1::-1]) if img.ndim >= 2 else str(img.shape)
             raise InputError(f"the image is {shape} pixels but the camera's image is "
@@ -165,6 +178,9 @@ class PixelMap:
             uv = X[..., :2] / X[..., 2:3]
         uv[~ok | ~(X[..., 2] > 0)] = np.nan
         return uv
+
+
+_REMAP_DTYPES = tuple(np.dtype(t) for t in (np.uint8, np.int8, np.uint16, np.int16, np.float32, np.float64))
 
 
 def camera_map(camera: Camera, K_new, R=None, size=None) -> PixelMap:
@@ -290,6 +306,11 @@ def undistort_map(camera: Camera, *, alpha: float | None = None, size=None, K_ne
     >>> m.map_x.shape
     (480, 640)
     """
+    if not isinstance(camera, Camera):
+        what = type(camera).__name__
+        raise InputError(f"undistort_map needs a Camera, got {what}",
+                         hint="pass result.camera for a calibration result" if hasattr(camera, "camera") else
+                         "e.g. planecal.load('camera.json').camera")
     a = check_alpha(alpha)
     if K_new is not None and a is not None:
         raise InputError("give alpha or K_new, not both")

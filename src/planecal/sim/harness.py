@@ -114,11 +114,21 @@ class Study:
     settings: Sequence | None = None
 
     def __post_init__(self) -> None:
+        if not callable(self.trial):
+            raise InputError(f"the trial function must be callable, got {self.trial!r}")
         if isinstance(self.trials, bool) or not isinstance(self.trials, int | np.integer) or int(self.trials) < 1:
             raise InputError(f"the number of trials must be an integer >= 1, got {self.trials!r}")
         master_seed(self.seed)
-        if self.settings is not None and len(self.settings) == 0:
-            raise InputError("a sweep needs at least one setting")
+        if self.settings is not None:
+            if isinstance(self.settings, str | bytes | dict) or not isinstance(self.settings, Sequence):
+                raise InputError(f"settings must be a sequence (a list or tuple, one entry per swept value), got "
+                                 f"{type(self.settings).__name__}", hint="e.g. settings=list(values)")
+            if len(self.settings) == 0:
+                raise InputError("a sweep needs at least one setting")
+        if self.n_settings * int(self.trials) > MAX_TASKS:
+            raise InputError(f"{self.n_settings} setting(s) x {int(self.trials)} trials is more than {MAX_TASKS:,} "
+                             "trials in one study", hint="run the study in parts (the seeds of trial i do not depend "
+                             "on the number of trials, so parts with the same seed add up)")
 
     @property
     def n_settings(self) -> int:
@@ -127,6 +137,11 @@ class Study:
     def tasks(self) -> list[tuple[int, int]]:
         """``(setting, trial)`` of every trial, setting-major."""
         return [(s, i) for s in range(self.n_settings) for i in range(int(self.trials))]
+
+
+#: Trials one study may hold (its task list is built in memory): 10 million trials of 1 ms are
+#: almost 3 hours of one core.
+MAX_TASKS = 10_000_000
 
 
 @dataclass
@@ -239,6 +254,11 @@ def run_study(
         ``progress(trials_done, trials_total)``.
     """
     ex = InProcessExecutor() if executor is None else executor
+    if not isinstance(ex, Executor):
+        raise InputError(f"executor must be a planecal.sim.executor.Executor, got {ex!r}",
+                         hint="open one with planecal.sim.executor.open_executor(workers=N)")
+    if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, int | np.integer)):
+        raise InputError(f"the chunk size must be an integer >= 1, got {chunk_size!r}")
     tasks = study.tasks()
     if chunk_size is None:
         pieces = _guided_chunks(len(tasks), ex.chunk_sizes(len(tasks)))

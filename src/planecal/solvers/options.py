@@ -63,6 +63,9 @@ def parse_terms(
             raise InputError(f"{n('distortion')} is empty",
                              hint="name the terms to estimate, e.g. k1,k2, or 'none' for a pure pinhole")
     else:
+        if not isinstance(distortion, list | tuple):
+            raise InputError(f"{n('distortion')} must be a comma list or a list of term names, got "
+                             f"{distortion!r}", hint="e.g. 'k1,k2' or ['k1', 'k2']")
         terms = list(distortion)
         bad = [t for t in terms if not isinstance(t, str)]
         if bad:
@@ -134,6 +137,11 @@ def check_fix(
     ``fy`` under ``fix_aspect`` (tied to ``fx``). Repeated names count once.
     """
     n = _namer(names)
+    if fix is None:
+        fix = ()
+    if not isinstance(fix, str | list | tuple | set | frozenset):
+        raise InputError(f"{n('fix')} must be a comma list or a list of parameter names, got {fix!r}",
+                         hint="e.g. 'k3' or ['cx', 'cy']")
     items = [s.strip() for s in fix.split(",") if s.strip()] if isinstance(fix, str) else list(fix)
     out: list[str] = []
     for f in items:

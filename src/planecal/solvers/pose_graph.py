@@ -76,9 +76,12 @@ def pnp_poses(camera: Camera, obs: Observations, where: str = "") -> tuple[list[
             )
         obj = np.ascontiguousarray(v.object_points[valid])
         xn = np.ascontiguousarray(rays[valid, :2] / rays[valid, 2:3])
-        ok, rv, tv, _ = cv2.solvePnPGeneric(obj, xn, np.eye(3), None, flags=cv2.SOLVEPNP_IPPE)
-        if not ok:  # IPPE finds no solution for some near-degenerate sets (4 collinear + 1): SQPnP
-            ok, rv, tv, _ = cv2.solvePnPGeneric(obj, xn, np.eye(3), None, flags=cv2.SOLVEPNP_SQPNP)
+        try:
+            ok, rv, tv, _ = cv2.solvePnPGeneric(obj, xn, np.eye(3), None, flags=cv2.SOLVEPNP_IPPE)
+            if not ok:  # IPPE finds no solution for some near-degenerate sets (4 collinear + 1): SQPnP
+                ok, rv, tv, _ = cv2.solvePnPGeneric(obj, xn, np.eye(3), None, flags=cv2.SOLVEPNP_SQPNP)
+        except cv2.error:  # rays of (nearly) one direction: intrinsics far from the camera's (f of 1e7 px)
+            ok = False
         best = None
         for r, t in zip(rv if ok else (), tv if ok else ()):
             r, t = cv2.solvePnPRefineLM(obj, xn, np.eye(3), None, r.copy(), t.copy())

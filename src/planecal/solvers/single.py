@@ -283,6 +283,16 @@ def calibrate(
     """
     if not isinstance(observations, Observations):
         raise InputError(f"expected Observations, got {type(observations).__name__}")
+    if start is not None and not isinstance(start, dict):
+        raise InputError(f"start must be a dict of parameter name -> value, got {start!r}",
+                         hint="e.g. start={'fx': 800.0, 'k1': -0.2}")
+    if isinstance(min_views, bool) or not isinstance(min_views, int | np.integer) or min_views < 2:
+        raise InputError(f"min_views must be an integer of at least 2, got {min_views!r}")
+    if initial_camera is not None and not isinstance(initial_camera, Camera):
+        raise InputError(f"initial_camera must be a Camera, got {type(initial_camera).__name__}",
+                         hint="e.g. planecal.load('camera.json').camera")
+    if not isinstance(loss_scale, int | float | np.integer | np.floating) or isinstance(loss_scale, bool):
+        raise InputError(f"loss_scale must be a number (pixels), got {loss_scale!r}")
     args = dict(distortion=distortion, model=model, skew=skew, fix_aspect=fix_aspect,
                 fix_principal_point=fix_principal_point, fix=fix, init=init, initial_camera=initial_camera,
                 start=start, refine_board=refine_board, board_sigma_z=board_sigma_z, image_sigma=image_sigma,
