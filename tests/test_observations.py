@@ -65,3 +65,22 @@ def test_from_arrays_takes_opencv_shapes_and_refuses_the_others():
         Observations.from_arrays([O[0].astype(complex)], [I[0]], z.image_size)
     with pytest.raises(InputError, match="a list of per-view arrays"):
         Observations.from_arrays(O[0], I[0], z.image_size)
+
+
+def test_constructors_refuse_what_is_not_their_type():
+    from planecal import load
+    from planecal.geometry.pose import Pose
+    from planecal.observations import Observations, RigObservations
+
+    z = read_zhang1998(DATA / "zhang1998")
+    for make, needle in ((lambda: Observations((640, 480), None), "views must be a list of View, got NoneType"),
+                         (lambda: Observations(z.image_size, z.views[0]), "got View"),
+                         (lambda: Observations(z.image_size, [{"a": 1}]), "a list holding dict"),
+                         (lambda: RigObservations({"a": 5}), "camera 'a': expected Observations, got int"),
+                         (lambda: RigObservations([1, 2]), "cameras must be a dict"),
+                         (lambda: z.subset([100]), "view index 100 is not one of the 5 views"),
+                         (lambda: load(None), "load needs a file path"),
+                         (lambda: Pose(np.eye(2), [0, 0]), "a pose needs a 3 x 3 rotation")):
+        with pytest.raises(InputError, match=needle):  # (each was a bare TypeError, AttributeError or ValueError)
+            make()
+    assert len(z.subset([0, -1])) == 2 and len(Observations(z.image_size, tuple(z.views))) == 5

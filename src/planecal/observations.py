@@ -208,6 +208,13 @@ class Observations:
 
     def __post_init__(self) -> None:
         self.image_size = check_image_size(self.image_size)
+        if not isinstance(self.views, list | tuple) or not all(isinstance(v, View) for v in self.views):
+            what = type(self.views).__name__ if not isinstance(self.views, list | tuple) else \
+                f"a list holding {type(next(v for v in self.views if not isinstance(v, View))).__name__}"
+            raise InputError(f"views must be a list of View, got {what}",
+                             hint="build them with Observations.from_arrays(object_points, image_points, image_size)")
+        if isinstance(self.views, tuple):
+            self.views = list(self.views)
         if self.units is not None and self.units not in BOARD_UNITS:
             raise InputError(f"the board unit {self.units!r} is not one of {', '.join(BOARD_UNITS)}",
                              hint="give the unit of the board coordinates (e.g. \"units\": \"mm\"), or leave it out")
@@ -285,6 +292,11 @@ class Observations:
 
     def subset(self, indices: Sequence[int]) -> Observations:
         """Observations restricted to the views at ``indices`` (in that order)."""
+        bad = [i for i in indices if isinstance(i, bool) or not isinstance(i, int | np.integer)
+               or not -len(self.views) <= i < len(self.views)]
+        if bad:
+            raise InputError(f"view index {bad[0]!r} is not one of the {len(self.views)} views' (0 to "
+                             f"{len(self.views) - 1})")
         return Observations(
             self.image_size, [self.views[i] for i in indices], self.target, self.units, list(self.skipped),
             dict(self.skipped_reasons),
@@ -430,7 +442,12 @@ class RigObservations:
     def __post_init__(self) -> None:
         if not self.cameras:
             raise InputError("a rig needs at least one camera")
+        if not isinstance(self.cameras, dict):
+            raise InputError(f"cameras must be a dict camera name -> Observations, got {type(self.cameras).__name__}")
         self.cameras = {check_camera_name(k): v for k, v in self.cameras.items()}
+        for n, o in self.cameras.items():
+            if not isinstance(o, Observations):
+                raise InputError(f"camera {n!r}: expected Observations, got {type(o).__name__}")
         units = {n: getattr(o, "units", None) for n, o in self.cameras.items()}
         if len({u for u in units.values() if u is not None}) > 1:
             raise InputError("the cameras' board coordinates are in different units ("

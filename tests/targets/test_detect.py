@@ -577,3 +577,8 @@ def test_local_reference_is_the_nan_median_of_the_neighbourhood(rng):
             expected = np.nanmedian(win, axis=0).ravel()
         np.testing.assert_allclose(local_reference(h, t), expected, rtol=1e-15, atol=0, equal_nan=True)
     assert np.isnan(local_reference(np.full(54, np.nan), t)).all()
+
+
+def test_refine_must_be_a_boolean():
+    with pytest.raises(InputError, match="refine must be True or False, got 'no'"):
+        detect(np.zeros((100, 100), np.uint8), "chessboard:9x6:30mm", refine="no")

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._errors import InputError
 from .rotation import R_from_rotvec, nearest_rotation, rotvec_from_R
 
 __all__ = ["Pose"]
@@ -34,8 +35,11 @@ class Pose:
     t: np.ndarray
 
     def __post_init__(self) -> None:
-        R = np.asarray(self.R, dtype=np.float64).reshape(3, 3)
-        t = np.asarray(self.t, dtype=np.float64).reshape(3)
+        R, t = np.asarray(self.R, dtype=np.float64), np.asarray(self.t, dtype=np.float64)
+        if R.size != 9 or t.size != 3:
+            raise InputError(f"a pose needs a 3 x 3 rotation and 3 translation values, got shapes {R.shape} and "
+                             f"{t.shape}")
+        R, t = R.reshape(3, 3), t.reshape(3)
         object.__setattr__(self, "R", R)
         object.__setattr__(self, "t", t)
 

@@ -22,7 +22,7 @@ import json
 import os
 from pathlib import Path
 
-from .._errors import FileFormatError
+from .._errors import FileFormatError, InputError
 from .._util import read_json
 from ..models.camera import Camera
 from ..observations import FORMAT as OBS_FORMAT
@@ -174,7 +174,11 @@ def load(path: str | os.PathLike):
     ------
     FileFormatError
         Not a file planecal reads, or a malformed one; the message names the problem in one line.
+    InputError
+        ``path`` is not a path (a str or os.PathLike).
     """
+    if not isinstance(path, str | os.PathLike):
+        raise InputError(f"load needs a file path (str or os.PathLike), got {type(path).__name__}")
     kind = sniff(path)
     if kind != "planecal":
         return FOREIGN_FORMATS[kind][1](path)

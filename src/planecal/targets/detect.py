@@ -110,6 +110,7 @@ import numpy as np
 import numpy.ma  # noqa: F401  (np.median imports it on first use: here, before the workers fork, not in each)
 
 from .._errors import DetectionError, InputError
+from .._util import check_bool
 from ..geometry.homography import apply_homography, estimate_homographies
 from ..observations import Observations, View
 from ..sources import FrameSource, WorkerDied, WorkerPool, as_gray8, read_image
@@ -776,6 +777,7 @@ def detect(image: np.ndarray, target: Target | str, *, refine: bool = True, dete
     """
     target = parse_target(target)
     _check_detector(detector)
+    refine = check_bool(refine, "refine")
     return _detect_levels(_Levels(as_gray8(image)), target, refine, detector)
 
 
@@ -928,6 +930,7 @@ def scan_images(
     """
     target = parse_target(target)
     _check_detector(detector)
+    refine = check_bool(refine, "refine")
     source = FrameSource(paths, every=every)
     warn = warn if warn is not None else (lambda msg: warnings.warn(msg, UserWarning, stacklevel=3))
     scan = ImageScan(target, None)
