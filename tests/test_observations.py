@@ -23,15 +23,19 @@ def test_repr_of_observations_is_a_summary():
 
 
 def test_rig_camera_names_must_be_addressable():
+    """Checked where a rig is calibrated; observations (and files of older versions) with such names still load."""
     from planecal.observations import RigObservations, check_camera_name
+    from planecal.solvers.rig.calibrate import _camera_names
 
+    obs = read_zhang1998(DATA / "zhang1998")
     assert check_camera_name("cam 0") == "cam 0"
     for bad, why in (("a:b", "holds ':'"), ("a=b", "holds '='"), ("l,r", "holds ','"), ("l/r", "holds '/'"),
                      ("", "is empty"), (" cam", "spaces at an end")):
         with pytest.raises(InputError, match=why):
             check_camera_name(bad)
+        rig = RigObservations({bad: obs, "other": obs})
         with pytest.raises(InputError, match=why):
-            RigObservations({bad: None, "other": None})
+            _camera_names(rig)
 
 
 def test_board_units_are_known_and_one_per_rig():
@@ -78,9 +82,10 @@ def test_constructors_refuse_what_is_not_their_type():
                          (lambda: Observations(z.image_size, [{"a": 1}]), "a list holding dict"),
                          (lambda: RigObservations({"a": 5}), "camera 'a': expected Observations, got int"),
                          (lambda: RigObservations([1, 2]), "cameras must be a dict"),
-                         (lambda: z.subset([100]), "view index 100 is not one of the 5 views"),
+                         (lambda: z.subset([100]), "view index 100 is not one of the 5 views "),
                          (lambda: load(None), "load needs a file path"),
                          (lambda: Pose(np.eye(2), [0, 0]), "a pose needs a 3 x 3 rotation")):
         with pytest.raises(InputError, match=needle):  # (each was a bare TypeError, AttributeError or ValueError)
             make()
     assert len(z.subset([0, -1])) == 2 and len(Observations(z.image_size, tuple(z.views))) == 5
+    assert len(z.subset(i for i in range(3))) == 3  # (a generator is read once)

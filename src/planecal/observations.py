@@ -292,10 +292,11 @@ class Observations:
 
     def subset(self, indices: Sequence[int]) -> Observations:
         """Observations restricted to the views at ``indices`` (in that order)."""
+        indices = list(indices)  # (a generator is read once)
         bad = [i for i in indices if isinstance(i, bool) or not isinstance(i, int | np.integer)
                or not -len(self.views) <= i < len(self.views)]
         if bad:
-            raise InputError(f"view index {bad[0]!r} is not one of the {len(self.views)} views' (0 to "
+            raise InputError(f"view index {bad[0]!r} is not one of the {len(self.views)} views (0 to "
                              f"{len(self.views) - 1})")
         return Observations(
             self.image_size, [self.views[i] for i in indices], self.target, self.units, list(self.skipped),
@@ -423,8 +424,8 @@ def check_camera_name(name: object, where: str = "camera name") -> str:
     if not text.strip() or text != text.strip() or bad:
         why = ("is empty" if not text.strip() else "has spaces at an end" if text != text.strip()
                else f"holds {' '.join(repr(c) for c in bad)}")
-        raise InputError(f"{where} {text!r} {why}: a camera could not be named by it afterwards "
-                         "(rig.json:NAME, --camera NAME=..., --cameras A,B)",
+        raise InputError(f"{where} {text!r} {why}: the camera could not be named by it afterwards (as in "
+                         "rig.json:NAME, NAME=INPUT or A,B)",
                          hint="name cameras with letters, digits, '-', '_' or '.', e.g. cam0, left")
     return text
 
@@ -444,8 +445,8 @@ class RigObservations:
             raise InputError("a rig needs at least one camera")
         if not isinstance(self.cameras, dict):
             raise InputError(f"cameras must be a dict camera name -> Observations, got {type(self.cameras).__name__}")
-        self.cameras = {check_camera_name(k): v for k, v in self.cameras.items()}
-        for n, o in self.cameras.items():
+        self.cameras = {str(k): v for k, v in self.cameras.items()}  # (names are checked where a rig is
+        for n, o in self.cameras.items():                            # calibrated: files of older versions load)
             if not isinstance(o, Observations):
                 raise InputError(f"camera {n!r}: expected Observations, got {type(o).__name__}")
         units = {n: getattr(o, "units", None) for n, o in self.cameras.items()}

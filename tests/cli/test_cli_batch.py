@@ -134,7 +134,7 @@ def test_a_scheduler_nobody_listens_at_writes_nothing(tmp_path):
     ('[[camera]]\nname = "summary"\ninputs = ["a.json"]\n', "the name 'summary' is taken by the batch's summary.csv"),
     ('[[camera]]\nname = "a"\ninputs = ["a.json"]\ndistortion = "k9"\n', "unknown distortion term(s) k9"),
     ('[[camera]]\nname = "a"\ninputs = ["a.json"]\nskew = true\nfix = "skew"\n', "--fix skew conflicts with --skew"),
-    ('[[camera]]\nname = "a"\ninputs = ["a.json"]\nevery = 5\n', "--every has no effect with an observations file"),
+    ('[[camera]]\nname = "a"\ninputs = ["a.json"]\nevery = 5\n', "every has no effect with an observations file"),
     ('[defaults]\ntarget = "chessboard:1x1:30mm"\n[[camera]]\nname = "a"\ninputs = ["x.jpg"]\n',
      "needs at least 3 inner corners"),
     ('[[camera]\nname = "a"\n', "not valid TOML"),
@@ -161,3 +161,18 @@ def test_missing_manifest_and_output_is_a_file(tmp_path):
     m = _manifest(tmp_path, ["a"])
     code, _, err = run("batch", m, "-o", tmp_path / "f")
     assert code == 2 and "not a folder" in err
+
+
+def test_input_options_of_the_defaults_do_not_stop_an_observations_entry(tmp_path):
+    from planecal.io.zhang1998 import read_zhang1998
+
+    from conftest import DATA
+
+    obs = tmp_path / "z.json"
+    read_zhang1998(DATA / "zhang1998").save(obs)
+    manifest = tmp_path / "m.toml"
+    manifest.write_text(f'[defaults]\njobs = 1\nmin_views = 4\ntarget = "chessboard:9x6:20mm"\n'
+                        f'[[camera]]\nname = "z"\ninputs = ["{obs}"]\n')
+    code, _, err = run("batch", manifest, "-o", tmp_path / "out", "-q")
+    assert code == 0, err
+    assert (tmp_path / "out" / "z.json").is_file()

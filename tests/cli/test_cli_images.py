@@ -141,3 +141,14 @@ def test_no_image_remapped_writes_no_maps_and_keeps_an_earlier_run(tmp_path, rig
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     refused("undistort", f"{rig_json}:right", big, "-o", out, "--force", needles=("no image could be remapped",))
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before, "the earlier run's maps are kept"
+
+
+def test_an_image_opencv_cannot_resample_is_skipped_by_name(tmp_path, rig_json, pngs):
+    odd = tmp_path / "odd.tiff"
+    cv2.imwrite(str(odd), np.zeros((480, 640), np.int32))
+    if cv2.imread(str(odd), cv2.IMREAD_UNCHANGED).dtype != np.int32:
+        pytest.skip("this OpenCV does not write int32 TIFF")
+    out = tmp_path / "u"
+    code, _, err = run("undistort", f"{rig_json}:left", pngs[0], odd, pngs[1], "-o", out)
+    assert code == 0 and "odd.tiff holds int32 pixels" in err and "skipped" in err, err
+    assert sorted(p.name for p in out.iterdir() if p.suffix == ".png") == sorted(p.name for p in pngs[:2])

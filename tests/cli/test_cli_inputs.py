@@ -350,6 +350,11 @@ def test_an_observations_file_among_images_or_against_its_target_is_refused(tmp_
     assert not out.exists()
     code, _, err = run("calibrate", obs, "--target", TARGET, "-o", out)  # the file's own target: a note
     assert code == 0 and "--target is not used" in err, err
+    code, _, err = run("calibrate", obs, "--target", "chessboard:9x6:3cm", "-o", out, "--force")  # the same board
+    assert code == 0, err
+    # another .json a glob caught among the images (a camera result) is skipped as before, not refused
+    code, _, err = run("calibrate", *LEFT[:4], out, "--target", TARGET, "-o", tmp_path / "c2.json")
+    assert code == 0 and "c.json is not a readable image" in err, err
 
 
 def test_two_images_tell_to_add_images_not_to_lower_min_views_below_three(tmp_path):

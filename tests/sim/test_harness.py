@@ -247,6 +247,8 @@ def test_bad_study_arguments_are_input_errors():
             Study(_draw, 2, 0, settings=settings)
     with pytest.raises(InputError, match="must be callable"):
         Study(None, 2, 0)
+    assert len(run_study(Study(_draw, 2, 0, settings=np.linspace(0.1, 1.0, 3)))) == 3  # arrays and ranges are sweeps
+    assert len(run_study(Study(_draw, 2, 0, settings=range(4)))) == 4
     with pytest.raises(InputError, match="executor must be"):
         run_study(Study(_plain, 2, 0), "dask")
     for size in ("a", 1.7, True):

@@ -186,3 +186,18 @@ def test_a_view_given_twice_is_named_in_the_warnings():
     twice = Observations(obs.image_size, obs.views + [View("copy", v.object_points, v.image_points.copy())])
     found = [w for w in calibrate(twice, distortion="k1,k2").warnings if "same image points" in w]
     assert len(found) == 1 and f"views {v.name!r} and 'copy'" in found[0]
+
+
+def test_a_check_inside_a_result_file_keeps_its_message_and_hint_apart():
+    from planecal import FileFormatError
+    from planecal.io.zhang1998 import read_zhang1998
+    from planecal.solvers.single import calibrate
+
+    from conftest import DATA
+
+    d = json.loads(json.dumps(calibrate(read_zhang1998(DATA / "zhang1998"), distortion="k1").to_dict()))
+    d["observations"]["units"] = "furlong"
+    with pytest.raises(FileFormatError) as info:
+        CalibrationResult.from_dict(d, "r.json")
+    assert "furlong" in info.value.message and "hint" not in info.value.message
+    assert info.value.message.count("r.json") == 1 and info.value.hint

@@ -181,14 +181,16 @@ def _entry(kind: str, k: int, raw, defaults: dict, base: Path) -> Entry:
         raise InputError(f"manifest {where}: {exc.message}", exc.hint) from None
     if kind == "rig" and obs_file is None and not args.target:
         raise InputError(f"manifest {where}: images need a target", hint='e.g. target = "chessboard:9x6:30mm"')
-    _check_values(kind, where, inputs, args)
+    _check_values(kind, where, inputs, args, set(raw))
     return Entry(kind, name, inputs, args, obs_file)
 
 
-def _check_values(kind: str, where: str, inputs: list[str], args: argparse.Namespace) -> None:
-    """The entry's option values checked as the command checks them, before any entry runs (a bad
-    value stops the batch with exit 2 instead of failing that entry after its detection)."""
-    from .main import _check_calibrate_options, check_input_options, is_observations_file
+def _check_values(kind: str, where: str, inputs: list[str], args: argparse.Namespace, own: set[str]) -> None:
+    """A camera entry's option values checked as the command checks them, before any entry runs (a
+    bad value stops the batch with exit 2 instead of failing that entry after its detection); the
+    targets of every entry. ``own``: the keys the entry sets itself (an input option of
+    ``[defaults]`` does not apply to an entry that reads an observations file, so it is no error)."""
+    from .main import _check_calibrate_options, is_observations_file
 
     try:
         if args.target:
@@ -196,8 +198,10 @@ def _check_values(kind: str, where: str, inputs: list[str], args: argparse.Names
 
             parse_target(args.target)
         if kind == "camera":
-            if is_observations_file(inputs):
-                check_input_options(args, inputs, observations=True)
+            given = sorted({"every", "jobs", "min_views"} & own)
+            if is_observations_file(inputs) and given:
+                raise InputError(f"{given[0]} has no effect with an observations file (its points are detected "
+                                 "already)", hint=f"drop {given[0]} from this entry")
             _check_calibrate_options(args)
     except InputError as exc:
         raise InputError(f"manifest {where}: {exc.message}", exc.hint) from None
@@ -272,7 +276,11 @@ def _calibrate(entry: Entry) -> tuple[dict, list[dict], list[str]]:
         from ..solvers.single import calibrate
 
         inputs = [f for pat in entry.inputs for f in _expand(pat)]
-        obs = read_inputs(inputs, a.target, True, min_views=a.min_views, every=a.every, jobs=a.jobs, least=3)
+        # (an observations file has its own target: a [defaults] target for the image entries is not compared)
+        from .main import is_observations_file
+
+        target = None if is_observations_file(inputs) else a.target
+        obs = read_inputs(inputs, target, True, min_views=a.min_views, every=a.every, jobs=a.jobs, least=3)
         if getattr(obs, "skipped", None):
             notes.append(f"target not found in {len(obs.skipped)} image(s): {', '.join(obs.skipped[:5])}"
                          + (" ..." if len(obs.skipped) > 5 else ""))

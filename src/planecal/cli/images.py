@@ -73,6 +73,7 @@ def _remap_all(items, force: bool, quiet: bool, label: str, first) -> tuple[int,
     of images written and what ``first()`` returned.
     """
     from ..io.maps import read_image, write_image
+    from ..models.maps import remappable
     from .main import ProgressBar
 
     bar = ProgressBar(label, quiet)
@@ -85,6 +86,9 @@ def _remap_all(items, force: bool, quiet: bool, label: str, first) -> tuple[int,
         elif img.shape[1::-1] != tuple(m.camera.image_size):
             eprint(f"warning: {src} is {img.shape[1]}x{img.shape[0]} pixels, the camera's images are "
                    f"{m.camera.image_size[0]}x{m.camera.image_size[1]}; skipped")
+        elif not remappable(img):
+            eprint(f"warning: {src} holds {img.dtype} pixels{f' in {img.shape[2]} channels' if img.ndim == 3 else ''}, "
+                   "which cannot be resampled (8- or 16-bit or float images of 1 to 4 channels can); skipped")
         else:
             remapped = m.apply(img)
             if not done:

@@ -471,6 +471,32 @@ def is_observations_file(inputs: list[str]) -> bool:
     return len(inputs) == 1 and str(inputs[0]).lower().endswith(".json")
 
 
+def _is_observations(path) -> bool:
+    """Whether ``path`` is a planecal observations file (single camera or rig), by its ``format``."""
+    from ..observations import FORMAT, RIG_OBSERVATIONS_FORMAT
+
+    try:
+        from .._util import read_json
+
+        return read_json(path).get("format") in (FORMAT, RIG_OBSERVATIONS_FORMAT)
+    except PlanecalError:
+        return False
+
+
+def _same_board(a, b) -> bool:
+    """Whether two target descriptions are one board (the same points, in millimetres when both
+    have a unit: ``chessboard:9x6:2.5cm`` is ``chessboard:9x6:25mm``)."""
+    import numpy as np
+
+    mm = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
+    pa, pb = a.object_points(), b.object_points()
+    if pa.shape != pb.shape or type(a) is not type(b):
+        return False
+    ua, ub = getattr(a, "unit", None), getattr(b, "unit", None)
+    fa, fb = (mm[ua], mm[ub]) if ua in mm and ub in mm else (1.0, 1.0)
+    return bool(np.allclose(pa * fa, pb * fb, rtol=1e-9, atol=0.0))
+
+
 def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: int | None = 3, *,
                 every: int | None = 1, jobs: int | None = None, on_start: Callable[[], object] | None = None,
                 least: int = 1):
@@ -485,15 +511,19 @@ def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: i
         if target:
             from ..targets import parse_target
 
-            given = parse_target(target).spec
-            if obs.target and given != obs.target:
+            given = parse_target(target)
+            try:
+                recorded = parse_target(obs.target) if obs.target else None
+            except PlanecalError:  # (a synthetic or foreign target text: compared as text)
+                recorded = None
+            if obs.target and (given.spec != obs.target if recorded is None else not _same_board(given, recorded)):
                 raise InputError(f"--target {target} contradicts the observations file {inputs[0]}, whose target is "
                                  f"{obs.target}", hint="drop --target (the file's points are used as they are)")
             if not quiet:
                 eprint(f"note: --target is not used for the observations file {inputs[0]} (its points are)")
         return obs
-    jsons = [f for f in inputs if str(f).lower().endswith(".json")]
-    if jsons:
+    jsons = [f for f in inputs if str(f).lower().endswith(".json") and _is_observations(f)]
+    if jsons:  # (another .json, e.g. a camera result a glob caught, is skipped as not an image)
         raise InputError(f"{jsons[0]} is an observations file among {len(inputs)} inputs: give either one "
                          "observations file or images, folders and videos",
                          hint="calibrate the observations file alone, or detect the images into one file first "

@@ -112,6 +112,8 @@ def rig_observations_from_images(specs: list[str], target: str, *, quiet: bool =
         try:
             obs = scan.observations(min_views=1)
         except DetectionError as exc:
+            if scan.found:  # found, but no view usable: the scan's own message says why
+                raise DetectionError(f"camera {name}: {exc.message}", cli_hint(exc.hint)) from None
             raise DetectionError(
                 f"camera {name} never sees the target {t.spec} in its {len(scan.detections)} image(s)",
                 hint=cli_hint(exc.hint) or "check the --camera input and the pattern size (chessboards count inner "

@@ -157,10 +157,10 @@ class PixelMap:
         if interpolation not in modes:
             raise InputError(f"interpolation must be one of {', '.join(modes)}, got {interpolation!r}")
         img = np.asarray(image)
-        if img.dtype not in _REMAP_DTYPES or (img.ndim == 3 and not 1 <= img.shape[2] <= 4):
+        if img.ndim in (2, 3) and not remappable(img):
             channels = f" with {img.shape[2]} channels" if img.ndim == 3 else ""
-            raise InputError(f"the image is an array of {img.dtype}{channels}; images are 8- or 16-bit integers or "
-                             "float32/float64, with 1 to 4 channels",
+            raise InputError(f"the image is an array of {img.dtype}{channels}; images are uint8, uint16, int16, "
+                             "float32 or float64, with 1 to 4 channels",
                              hint="convert it, e.g. image.astype(np.float32)")
         if img.ndim not in (2, 3) or img.shape[1::-1] != tuple(self.camera.image_size):
             shape = "x".join(str(s) for s in img.shape[1::-1]) if img.ndim >= 2 else str(img.shape)
@@ -180,7 +180,13 @@ class PixelMap:
         return uv
 
 
-_REMAP_DTYPES = tuple(np.dtype(t) for t in (np.uint8, np.int8, np.uint16, np.int16, np.float32, np.float64))
+#: Image types ``cv2.remap`` takes (not int8, int32, int64, bool).
+_REMAP_DTYPES = tuple(np.dtype(t) for t in (np.uint8, np.uint16, np.int16, np.float32, np.float64))
+
+
+def remappable(img: np.ndarray) -> bool:
+    """Whether :meth:`PixelMap.apply` takes ``img`` (its type and channels)."""
+    return img.dtype in _REMAP_DTYPES and (img.ndim == 2 or (img.ndim == 3 and 1 <= img.shape[2] <= 4))
 
 
 def camera_map(camera: Camera, K_new, R=None, size=None) -> PixelMap:

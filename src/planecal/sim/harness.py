@@ -120,7 +120,8 @@ class Study:
             raise InputError(f"the number of trials must be an integer >= 1, got {self.trials!r}")
         master_seed(self.seed)
         if self.settings is not None:
-            if isinstance(self.settings, str | bytes | dict) or not isinstance(self.settings, Sequence):
+            array = isinstance(self.settings, np.ndarray) and self.settings.ndim >= 1
+            if isinstance(self.settings, str | bytes | dict) or not (array or isinstance(self.settings, Sequence)):
                 raise InputError(f"settings must be a sequence (a list or tuple, one entry per swept value), got "
                                  f"{type(self.settings).__name__}", hint="e.g. settings=list(values)")
             if len(self.settings) == 0:

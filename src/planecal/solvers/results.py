@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._errors import FileFormatError
+from .._errors import FileFormatError, InputError
 from .._util import atomic_write_text, json_default
 from ..geometry.frames import exterior_from_cam_from_world
 from ..geometry.pose import Pose
@@ -365,6 +365,9 @@ class CalibrationResult(CameraQuantities):
                 observations=embedded_observations(d, where),
                 removed_points=[tuple(p) for p in d.get("removed_points", [])],  # absent in older files
             )
+        except InputError as exc:  # (a planecal check of a part: its message names the problem, and its hint)
+            text = exc.message if exc.message.startswith(str(where)) else f"{where}: {exc.message}"
+            raise FileFormatError(text, exc.hint) from None
         except KeyError as exc:
             raise FileFormatError(f"{where}: malformed camera result (missing key {exc.args[0]!r})") from None
         except (TypeError, ValueError, IndexError, AttributeError) as exc:

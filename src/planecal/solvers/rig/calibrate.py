@@ -12,7 +12,7 @@ from ..._errors import InputError
 from ..._perf import single_threaded_blas
 from ..._util import check_bool
 from ...models.base import get_model
-from ...observations import RigObservations
+from ...observations import RigObservations, check_camera_name
 from ...optim.loss import make_loss
 from ..bundle import BundleProblem
 from ..known_intrinsics import KnownIntrinsics, as_known_intrinsics
@@ -182,8 +182,9 @@ def _refine_mode(method: str, refine: bool | str) -> str:
 
 
 def _camera_names(rig: RigObservations) -> list[str]:
-    """The rig's camera names, at least two."""
-    names = list(rig.cameras)
+    """The rig's camera names, at least two, each one a result can be addressed by
+    (:func:`~planecal.observations.check_camera_name`)."""
+    names = [check_camera_name(n) for n in rig.cameras]
     if len(names) < 2:
         raise InputError(
             f"a rig needs at least two cameras, got {len(names)} ({', '.join(names)})",

@@ -319,6 +319,9 @@ class RigResult:
                 warnings=_string_list(d.get("warnings", []), "warnings"),  # absent in older files: none
                 observations=_embedded_rig_observations(d, where),
             )
+        except InputError as exc:  # (a planecal check of a part: its message names the problem, and its hint)
+            text = exc.message if exc.message.startswith(str(where)) else f"{where}: {exc.message}"
+            raise FileFormatError(text, exc.hint) from None
         except KeyError as exc:
             raise FileFormatError(f"{where}: malformed rig result (missing key {exc.args[0]!r})") from None
         except (TypeError, ValueError, IndexError, AttributeError) as exc:
