@@ -88,7 +88,7 @@ def _remap_all(items, force: bool, quiet: bool, label: str, first) -> tuple[int,
                    f"{m.camera.image_size[0]}x{m.camera.image_size[1]}; skipped")
         elif not remappable(img):
             eprint(f"warning: {src} holds {img.dtype} pixels{f' in {img.shape[2]} channels' if img.ndim == 3 else ''}, "
-                   "which cannot be resampled (8- or 16-bit or float images of 1 to 4 channels can); skipped")
+                   "which cannot be resampled (uint8, uint16, int16 or float images of 1 to 4 channels can); skipped")
         else:
             remapped = m.apply(img)
             if not done:
