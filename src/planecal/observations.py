@@ -49,8 +49,10 @@ from .geometry.pose import Pose
 __all__ = ["View", "Observations", "RigObservations", "check_camera_name", "index_board", "load_observations",
            "pad_views"]
 
-#: Units of board coordinates (a target's ``SIZE`` unit, an observations file's ``units``).
-BOARD_UNITS = ("mm", "cm", "m", "in")
+#: Units of board coordinates (a target's ``SIZE`` unit, an observations file's ``units``), each
+#: with its length in millimetres.
+BOARD_UNIT_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
+BOARD_UNITS = tuple(BOARD_UNIT_MM)
 
 FORMAT = "planecal-observations"
 RIG_OBSERVATIONS_FORMAT = "planecal-rig-observations"

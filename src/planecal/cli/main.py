@@ -488,7 +488,8 @@ def _same_board(a, b) -> bool:
     have a unit: ``chessboard:9x6:2.5cm`` is ``chessboard:9x6:25mm``)."""
     import numpy as np
 
-    mm = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
+    from ..observations import BOARD_UNIT_MM as mm
+
     pa, pb = a.object_points(), b.object_points()
     if pa.shape != pb.shape or type(a) is not type(b):
         return False

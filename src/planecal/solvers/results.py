@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from dataclasses import dataclass, field
@@ -332,7 +333,7 @@ class CalibrationResult(CameraQuantities):
         if "views" in d and (not isinstance(d["views"], list) or not d["views"]):
             raise FileFormatError(f"{where}: malformed camera result (no views: a calibration has at least one; "
                                   "the file was edited or truncated)")
-        try:
+        with reading_fields(where, "camera result"):
             cam = Camera.from_dict(d["camera"])
             views = d["views"]
             board = d.get("board")
@@ -365,13 +366,26 @@ class CalibrationResult(CameraQuantities):
                 observations=embedded_observations(d, where),
                 removed_points=[tuple(p) for p in d.get("removed_points", [])],  # absent in older files
             )
-        except InputError as exc:  # (a planecal check of a part: its message names the problem, and its hint)
-            text = exc.message if exc.message.startswith(str(where)) else f"{where}: {exc.message}"
-            raise FileFormatError(text, exc.hint) from None
-        except KeyError as exc:
-            raise FileFormatError(f"{where}: malformed camera result (missing key {exc.args[0]!r})") from None
-        except (TypeError, ValueError, IndexError, AttributeError) as exc:
-            raise FileFormatError(f"{where}: malformed camera result ({exc})") from None
+
+
+@contextlib.contextmanager
+def reading_fields(where: str, what: str, *, type_names: bool = False):
+    """Errors of reading a result dictionary's fields as one :class:`FileFormatError` naming the file.
+
+    A planecal check of a part (an :class:`InputError`) keeps its message (prefixed with ``where``
+    unless it names it already) and its hint; a missing key is named; any other error of a field of
+    the wrong type or shape is ``malformed WHAT (...)``, with the exception's type if ``type_names``.
+    """
+    try:
+        yield
+    except InputError as exc:
+        text = exc.message if exc.message.startswith(str(where)) else f"{where}: {exc.message}"
+        raise FileFormatError(text, exc.hint) from None
+    except KeyError as exc:
+        raise FileFormatError(f"{where}: malformed {what} (missing key {exc.args[0]!r})") from None
+    except (TypeError, ValueError, IndexError, AttributeError) as exc:
+        detail = f"{type(exc).__name__}: {exc}" if type_names else str(exc)
+        raise FileFormatError(f"{where}: malformed {what} ({detail})") from None
 
 
 def _string_list(v, key: str) -> list[str]:

@@ -33,6 +33,7 @@ import cv2
 import numpy as np
 
 from .._errors import InputError
+from ..observations import BOARD_UNIT_MM
 from .boards import detect_charuco
 from .layout import CellGrid, Pattern
 
@@ -42,7 +43,7 @@ __all__ = ["CharucoTarget", "parse_charuco", "DICTIONARIES"]
 DICTIONARIES = tuple(sorted(n for n in dir(cv2.aruco)
                             if n.startswith("DICT_") and isinstance(getattr(cv2.aruco, n), int)))
 _SYNTAX = "charuco:SXxSY:SQUARE:MARKER:DICT[:legacy], e.g. charuco:4x5:54mm:40.5mm:DICT_4X4_1000"
-_TO_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
+_TO_MM = BOARD_UNIT_MM
 UNITS = tuple(_TO_MM)  # the units of planecal.targets.target.UNITS
 _LEN_RE = re.compile(r"^\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*([A-Za-z]*)\s*$")
 

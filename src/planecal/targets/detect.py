@@ -866,9 +866,7 @@ class ImageScan:
             else:
                 degenerate[n] = f"left out: {problem}"
         if len(views) < min_views:
-            shown = [f"  {n}: {r.removeprefix('left out: ')}" for n, r in degenerate.items()]
-            if len(shown) > 20:
-                shown = shown[:20] + [f"  ... and {len(shown) - 20} more"]
+            shown = _listed(f"  {n}: {r.removeprefix('left out: ')}" for n, r in degenerate.items())
             raise DetectionError(
                 f"target {self.target.spec} found in {len(self.found)} of {len(self.detections)} image(s) but usable "
                 f"in {len(views)}, at least {min_views} needed; left out:\n" + "\n".join(shown),
@@ -1076,12 +1074,16 @@ def _suggest(scan: ImageScan) -> str | None:
     return None
 
 
+def _listed(lines, most: int = 20) -> list[str]:
+    """The first ``most`` lines of a per-image list for a message, and how many more there are."""
+    lines = list(lines)
+    return lines if len(lines) <= most else lines[:most] + [f"  ... and {len(lines) - most} more"]
+
+
 def _too_few(scan: ImageScan, min_views: int, least: int = 1) -> DetectionError:
     t = scan.target
     n, k = len(scan.detections), len(scan.found)
-    lines = [f"  {name}: {reason}" for name, reason in scan.skipped.items()]
-    if len(lines) > 20:
-        lines = lines[:20] + [f"  ... and {len(lines) - 20} more"]
+    lines = _listed(f"  {name}: {reason}" for name, reason in scan.skipped.items())
     if n and len(scan.unreadable) == n:
         return DetectionError(
             f"none of the {n} image(s) could be read:\n" + "\n".join(lines),

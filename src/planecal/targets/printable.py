@@ -24,6 +24,7 @@ import numpy as np
 
 from .._errors import InputError
 from .._util import atomic_path
+from ..observations import BOARD_UNIT_MM
 from .layout import target_pattern
 
 __all__ = ["PAPERS", "paper_size", "page_layout", "write_svg", "write_pdf", "write_printable"]
@@ -31,7 +32,7 @@ __all__ = ["PAPERS", "paper_size", "page_layout", "write_svg", "write_pdf", "wri
 #: Paper sizes (width, height) in mm, portrait.
 PAPERS = {"A4": (210.0, 297.0), "A3": (297.0, 420.0), "A2": (420.0, 594.0), "letter": (215.9, 279.4),
           "legal": (215.9, 355.6)}
-_TO_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
+_TO_MM = BOARD_UNIT_MM
 PRINTER_MARGIN = 8.0  # mm kept free at every edge
 FOOTER = 22.0  # mm below the pattern for the target string and the scale bar
 SCALE_BAR = 100.0  # mm

@@ -24,6 +24,7 @@ from ..results import (
     duplicate_view_warnings,
     embedded_block,
     quality_warnings,
+    reading_fields,
     write_result_json,
 )
 from .data import _RigData
@@ -288,7 +289,7 @@ class RigResult:
         if "frames" in d and (not isinstance(d["frames"], dict) or not d["frames"]):
             raise FileFormatError(f"{where}: malformed rig result (no frames: a rig calibration has at least one; "
                                   "the file was edited or truncated)")
-        try:
+        with reading_fields(where, "rig result", type_names=True):
             cams = {n: RigCamera.from_dict(n, c) for n, c in d["cameras"].items()}
             frames = d["frames"]
             board = d.get("board")
@@ -319,13 +320,6 @@ class RigResult:
                 warnings=_string_list(d.get("warnings", []), "warnings"),  # absent in older files: none
                 observations=_embedded_rig_observations(d, where),
             )
-        except InputError as exc:  # (a planecal check of a part: its message names the problem, and its hint)
-            text = exc.message if exc.message.startswith(str(where)) else f"{where}: {exc.message}"
-            raise FileFormatError(text, exc.hint) from None
-        except KeyError as exc:
-            raise FileFormatError(f"{where}: malformed rig result (missing key {exc.args[0]!r})") from None
-        except (TypeError, ValueError, IndexError, AttributeError) as exc:
-            raise FileFormatError(f"{where}: malformed rig result ({type(exc).__name__}: {exc})") from None
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> RigResult:
