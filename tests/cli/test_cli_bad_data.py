@@ -144,3 +144,35 @@ def test_correct_radial_with_a_centre_far_outside_the_image(zhang_obs, tmp_path)
     assert "lies far outside the 640 x 480 image" in err and "no measurable" not in stdout + err
     code, stdout, err = run("correct-radial", zhang_obs, "-o", out)
     assert code == 0 and "no measurable" not in stdout, err
+
+
+def test_files_a_new_users_probe_broke_give_one_line_errors(zhang_obs, tmp_path):
+    """The real command on the files of docs/bad_input.md's "Found by a new user's probe": exit 2, the
+    message, nothing written."""
+    from .conftest import refused
+
+    d = json.loads(zhang_obs.read_text())
+    big = tmp_path / "big.json"
+    big.write_text(zhang_obs.read_text().replace('"version": 1', '"version": 1' + "0" * 5000, 1))
+    out = tmp_path / "c.json"
+    refused("calibrate", big, "-o", out, needles=("a number in it is too long to read",))
+    fur = tmp_path / "fur.json"
+    fur.write_text(json.dumps(dict(d, units="furlong")))
+    refused("calibrate", fur, "-o", out, needles=("the board unit 'furlong' is not one of mm, cm, m, in",))
+    code, _, err = run("calibrate", zhang_obs, "-o", out, "-q")
+    assert code == 0, err
+    res = json.loads(out.read_text())
+    none = tmp_path / "none.json"
+    none.write_text(json.dumps(dict(res, views=[])))
+    refused("report", none, "-o", tmp_path / "r.html", needles=("malformed camera result (no views",))
+    refused("show", none, needles=("malformed camera result (no views",))
+    twice = tmp_path / "twice.json"
+    twice.write_text(json.dumps(dict(d, views=d["views"] + [dict(d["views"][0], name="copy")])))
+    code, stdout, err = run("calibrate", twice, "-o", tmp_path / "t.json")  # (the summary, on stdout)
+    assert code == 0 and "views 'data1' and 'copy' have the same image points, pixel for pixel" in stdout, err
+    yaml = tmp_path / "t.yaml"
+    yaml.write_text("target_type: aprilgrid\ntagCols: 6\ntagRows: 6\ntagSize: 0.088\ntagSpacing: 0.3\ntagCols: 7\n")
+    for target, needle in ((yaml, "key 'tagCols' given twice"), ("chessboard:9x6:-3mm", "has a negative SIZE"),
+                           ("circles:2x2:20mm", "a view needs at least 6")):
+        refused("target", target, "-o", tmp_path / "b.svg", needles=(needle,))
+    assert not (tmp_path / "b.svg").exists() and not (tmp_path / "r.html").exists()
