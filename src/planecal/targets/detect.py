@@ -286,10 +286,17 @@ def _board_axes(H: np.ndarray, s: float):
     return axes
 
 
-def _x_corners(gray: np.ndarray, target: Target, pts: np.ndarray) -> np.ndarray:
-    """Per point: an X-corner by the test of :func:`_check_chessboard` (False where unmeasurable)."""
+def _corner_measures(gray: np.ndarray, target: Target, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The board homography of ``pts`` and the X-corner harmonics ``(N, 2)`` at them (the
+    measurements of :func:`_x_corners` and :func:`_check_chessboard`, computed once for both)."""
     H = _fit_board_homography(target, pts)
-    hh = _x_corner_harmonics(gray, pts, *_board_axes(H, target.size)(target.object_points()[:, :2]))
+    return H, _x_corner_harmonics(gray, pts, *_board_axes(H, target.size)(target.object_points()[:, :2]))
+
+
+def _x_corners(gray: np.ndarray, target: Target, pts: np.ndarray, measures=None) -> np.ndarray:
+    """Per point: an X-corner by the test of :func:`_check_chessboard` (False where unmeasurable);
+    ``measures``: :func:`_corner_measures` of these points, if already taken."""
+    _, hh = measures if measures is not None else _corner_measures(gray, target, pts)
     ok = np.isfinite(hh).all(axis=1)
     out = np.zeros(len(pts), bool)
     if ok.any():
@@ -319,8 +326,10 @@ def _local_reference(h2: np.ndarray, target: Target, half: int = 2) -> np.ndarra
         return np.where(n > 0, 0.5 * (lo + hi), np.nan)
 
 
-def _check_chessboard(gray: np.ndarray, target: Target, pts: np.ndarray, window: int) -> str | None:
-    """Why ``pts`` are not the whole chessboard (None if they are).
+def _check_chessboard(gray: np.ndarray, target: Target, pts: np.ndarray, window: int,
+                      measures=None) -> str | None:
+    """Why ``pts`` are not the whole chessboard (None if they are); ``measures``:
+    :func:`_corner_measures` of ``pts``, if already taken.
 
     1. the points form a grid (:func:`_irregular`);
     2. every point is an X-corner (:func:`_x_corner_harmonics`, strength measured against the
@@ -335,9 +344,8 @@ def _check_chessboard(gray: np.ndarray, target: Target, pts: np.ndarray, window:
     bad = _irregular(pts, target)
     if bad is not None:
         return bad
-    H = _fit_board_homography(target, pts)
+    H, hh = measures if measures is not None else _corner_measures(gray, target, pts)
     axes = _board_axes(H, target.size)
-    hh = _x_corner_harmonics(gray, pts, *axes(target.object_points()[:, :2]))
     ok = np.isfinite(hh).all(axis=1)
     ref = float(np.median(hh[ok, 1])) if ok.any() else 0.0
     if ref <= 0:
@@ -594,17 +602,20 @@ def _detect_chessboard(levels: _Levels, target: Target, refine: bool, detector: 
         pts = find(img, target)
         if pts is None:
             continue
-        window = None
+        window, measures = None, None
         if refine or k > 1 or name == "findChessboardCorners":
             raw = pts
             pts, window = _refine_from(levels, pts, k, target)
             if k == 1 and _irregular(pts, target) is None and _irregular(raw, target) is None:
                 # a refinement that spoils a junction (a few pixels wide, blurred) is undone there
-                spoilt = ~_x_corners(levels.full, target, pts)
+                measures = _corner_measures(levels.full, target, pts)
+                spoilt = ~_x_corners(levels.full, target, pts, measures)
                 if spoilt.any():  # (the detector's corners need testing only then)
                     undo = spoilt & _x_corners(levels.full, target, raw)
-                    pts[undo] = raw[undo]
-        bad = _check_chessboard(levels.full, target, pts, window or _window(pts, target))
+                    if undo.any():
+                        pts[undo] = raw[undo]
+                        measures = None  # (taken at the points before the undo)
+        bad = _check_chessboard(levels.full, target, pts, window or _window(pts, target), measures)
         if bad is not None:
             rejected.append(f"{label}: {bad}")
             continue
