@@ -105,7 +105,9 @@ def test_fit_recovers_a_sharp_corner_exactly(rng):
 @pytest.mark.parametrize("blur", [0.6, 1.6])
 def test_blur_is_fitted_also_from_a_start_at_the_corner(blur):
     """A start already within the position tolerance still fits the blur (the stop asks both the
-    position and log sigma to settle): the model's own sigma to 0.1 %, the corner to 1e-4 px."""
+    position and log sigma to settle): the model's own sigma to 0.1 %, the corner to a tenth of the
+    stop's step (the step below the stop is taken, and on noise-free data the iteration contracts by
+    far more than 10x per step near the fixed point)."""
     yy, xx = np.mgrid[0:41, 0:41].astype(np.float64)
     c = np.array([20.3, 19.6])
     p = np.array([[c[0], c[1], 0.2, 1.9, 128.0, 90.0, np.log(blur)]])
@@ -113,7 +115,7 @@ def test_blur_is_fitted_also_from_a_start_at_the_corner(blur):
     ex = 12 * np.array([[np.cos(0.2), np.sin(0.2)]])
     ey = 12 * np.array([[np.cos(1.9), np.sin(1.9)]])
     out, ok, sigma = fit_xcorners(img, c[None], ex, ey)
-    assert ok[0] and abs(sigma[0] / blur - 1) < 1e-3 and np.abs(out[0] - c).max() < _FINE_TOL
+    assert ok[0] and abs(sigma[0] / blur - 1) < 1e-3 and np.abs(out[0] - c).max() < 0.1 * _FINE_TOL
 
 
 @pytest.mark.parametrize("blur", [0.5, 1.5])
