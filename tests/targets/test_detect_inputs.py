@@ -94,7 +94,7 @@ def _full_resolution_sb(gray):
     from planecal.targets.detect import _dark_first, _right_handed, _sb, _subpix
 
     pts = _sb(gray, CHESS)
-    pts, _ = _subpix(gray, pts, CHESS)
+    pts, _, _ = _subpix(gray, pts, CHESS)
     pts, _ = _right_handed(pts, CHESS)
     return pts[::-1].copy() if _dark_first(gray, pts, CHESS) else pts
 

@@ -49,3 +49,45 @@ def test_no_false_rejection_of_tilted_boards():
         assert np.min(np.linalg.norm(d.points[:, None] - uv[None], axis=2), axis=1).max() < 0.5
         accepted += 1
     assert sb_right >= 3 and accepted == sb_right
+
+
+def _corner_error(points, uv):
+    return np.min(np.linalg.norm(points[:, None] - uv[None], axis=2), axis=1)
+
+
+def test_a_corner_cut_by_the_border_that_no_fit_confirms_is_not_kept_off():
+    """A 13 x 12 board tilted 56 deg with a corner 5.7 px from the left border: findChessboardCorners
+    reports that corner 4.5 px off, no refinement can fit it (its junction is cut by the border),
+    and the whole-board checks pass; the corner is tested against where its fitted neighbours put
+    it, the classic detection refused, and the SB detector's corners (all within 0.5 px) taken."""
+    t = parse_target("chessboard:13x12:20mm")
+    cam = Camera("opencv5", np.array([600.0, 600.0, 319.5, 239.5, 0.0, -0.0863, 0, 0, 0, 0]), (640, 480))
+    pose = front_view(t, (130.0, 120.0, 0.0), 503.45, np.radians(56.257), 5.1845, 5.5257)
+    R = Rx(0.036095) @ Ry(-0.229584)
+    pose = Pose(R @ pose.R, R @ pose.t)
+    uv = truth(t, cam, pose)
+    for seed in range(3):
+        img = render(t, cam, pose, blur=0.974, noise=2.0, rng=np.random.default_rng(seed))
+        d = detect(img, t)
+        assert d.found, d.reason
+        assert _corner_error(d.points, uv).max() < 0.5, (seed, d.method)
+
+
+def test_stray_corner_rule_on_a_perspective_grid():
+    """Unit test of the rule: on the true corners of a tilted, distorted board, a corner no fit
+    confirmed is accepted where it belongs and refused 3 px away (its neighbours' spacing there
+    is 10-25 px); a confirmed corner is never questioned."""
+    import importlib
+
+    d = importlib.import_module("planecal.targets.detect")
+    t = parse_target("chessboard:13x12:20mm")
+    cam = Camera("opencv5", np.array([600.0, 600.0, 319.5, 239.5, 0.0, -0.3, 0, 0, 0, 0]), (640, 480))
+    uv = truth(t, cam, front_view(t, (130.0, 120.0, 0.0), 600.0, np.radians(60.0), 0.4, 0.3))
+    for i in (0, 12, 77, len(uv) - 1):  # two board corners, an interior corner, the last corner
+        fitted = np.ones(len(uv), bool)
+        fitted[i] = False
+        assert d._stray_corner(uv, fitted, t) is None
+        moved = uv.copy()
+        moved[i] += [3.0, 0.0]
+        assert f"corner {i} " in d._stray_corner(moved, fitted, t)
+        assert d._stray_corner(moved, np.ones(len(uv), bool), t) is None

@@ -440,7 +440,8 @@ def _subpix(gray: np.ndarray, pts: np.ndarray, target: Target) -> tuple[np.ndarr
     rendered at 48 MP keeps its full-resolution accuracy (RMS 0.014 px against the truth;
     docs/benchmarks.md). A
     corner whose fit from the ``cornerSubPix`` position fails is fitted from the detector's
-    position; if that fails too it keeps its ``cornerSubPix`` position.
+    position; if that fails too it keeps its ``cornerSubPix`` position. Returns the corners, the
+    ``cornerSubPix`` half window and which corners the fit confirmed ``(N,)`` bool.
     """
     w = _window(pts, target)
     start = np.ascontiguousarray(pts.reshape(-1, 1, 2), dtype=np.float32)
@@ -467,7 +468,71 @@ def _subpix(gray: np.ndarray, pts: np.ndarray, target: Target) -> tuple[np.ndarr
         fit[bad[ok2]] = fit2[ok2]
         ok[bad[ok2]] = True
     ref[ok] = _to_level(fit, f, 1)[ok]
-    return ref, w
+    return ref, w, ok
+
+
+def _grid_prediction(pts: np.ndarray, fitted: np.ndarray, target: Target) -> tuple[np.ndarray, np.ndarray]:
+    """Where the fitted grid neighbours of every corner put it, and their spacing there.
+
+    Returns ``(pred (N, 2), spacing (N,))``: the mean of the interpolations between the two
+    fitted neighbours along the row and the column where there are such pairs, else (at the
+    board's edge, or next to unfitted corners) the median of the extrapolations from each
+    direction: quadratic from three fitted neighbours (exact to second order, so perspective
+    and distortion leave their third differences, a few hundredths of a square), linear from two;
+    ``spacing`` the smallest spacing of those neighbours. NaN where no neighbours predict.
+    """
+    R, C = target.rows, target.cols
+    q = pts.reshape(R, C, 2)
+    pad = np.full((R + 6, C + 6, 2), np.nan)
+    pad[3:-3, 3:-3] = np.where(fitted.reshape(R, C)[..., None], q, np.nan)
+
+    def at(di, dj):  # the fitted corner (i + di, j + dj) of every (i, j); NaN where none
+        return pad[3 + di : 3 + di + R, 3 + dj : 3 + dj + C]
+
+    steps = ((0, -1), (0, 1), (-1, 0), (1, 0))
+    inter = np.stack([0.5 * (at(0, -1) + at(0, 1)), 0.5 * (at(-1, 0) + at(1, 0))])
+    extra = []
+    for di, dj in steps:
+        a1, a2, a3 = at(di, dj), at(2 * di, 2 * dj), at(3 * di, 3 * dj)
+        quad = 3 * a1 - 3 * a2 + a3
+        extra.append(np.where(np.isfinite(quad), quad, 2 * a1 - a2))
+    spacing = np.stack([0.5 * np.linalg.norm(at(0, 1) - at(0, -1), axis=-1),
+                        0.5 * np.linalg.norm(at(1, 0) - at(-1, 0), axis=-1)]
+                       + [np.linalg.norm(at(di, dj) - at(2 * di, 2 * dj), axis=-1) for di, dj in steps])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # (all-NaN slices: no prediction)
+        pred = np.where(np.isfinite(inter).all(-1).any(0)[..., None], np.nanmean(inter, axis=0),
+                        np.nanmedian(np.stack(extra), axis=0))
+        near = np.nanmin(spacing, axis=0)
+    return pred.reshape(-1, 2), near.ravel()
+
+
+def _stray_corner(pts: np.ndarray, fitted: np.ndarray, target: Target) -> str | None:
+    """Why a corner that no fit confirmed is not trusted (None if every such corner is).
+
+    A corner keeps the detector's or ``cornerSubPix``'s position when the edge-model fit fails
+    there (a junction a few pixels wide, or cut by the image border). Such a corner must lie
+    where its fitted grid neighbours put it (:func:`_grid_prediction`), within
+    ``_STRAY_FRACTION`` of their spacing plus 1 px. ``findChessboardCorners`` can return a
+    corner cut by the image border several pixels off, which the whole-board checks let
+    through (a 13 x 12 board tilted 56 deg, a corner 5.7 px from the border reported 4.5 px
+    off; ``tests/targets/test_detect.py``); the next detector is then tried.
+    """
+    if fitted.all():
+        return None
+    pred, near = _grid_prediction(pts, fitted, target)
+    off = np.linalg.norm(pred - pts, axis=1)
+    bad = ~fitted & np.isfinite(off) & (off > _STRAY_FRACTION * np.where(np.isfinite(near), near, 0.0) + 1.0)
+    if not bad.any():
+        return None
+    i = int(np.flatnonzero(bad)[np.argmax(off[bad])])
+    return (f"corner {i} at ({pts[i, 0]:.1f}, {pts[i, 1]:.1f}) could not be refined and lies "
+            f"{off[i]:.1f} px from where its neighbours put it")
+
+
+#: a corner no fit confirmed may lie this fraction of its neighbours' spacing (+ 1 px) from
+#: where they put it (:func:`_stray_corner`)
+_STRAY_FRACTION = 0.1
 
 
 def _dark_first(gray: np.ndarray, pts: np.ndarray, target: Target) -> bool | None:
@@ -546,18 +611,19 @@ def _to_level(pts: np.ndarray, k_from: int, k_to: int) -> np.ndarray:
 
 
 
-def _refine_from(levels: _Levels, pts: np.ndarray, k: int, target: Target) -> tuple[np.ndarray, int]:
+def _refine_from(levels: _Levels, pts: np.ndarray, k: int, target: Target) -> tuple[np.ndarray, int, np.ndarray]:
     """Corners of level ``k`` refined on levels ``k // 4``, ``k // 16``, ... and the full image.
 
-    Returns the corners on the full image and the half window of the last refinement.
+    Returns the corners on the full image, the half window of the last refinement and which
+    corners its fit confirmed.
     """
     if k == 1:
         return _subpix(levels.full, pts, target)
     while k > 1:
         nk = max(1, k // 4)
-        pts, w = _subpix(levels[nk], _to_level(pts, k, nk), target)
+        pts, w, fitted = _subpix(levels[nk], _to_level(pts, k, nk), target)
         k = nk
-    return pts, w
+    return pts, w, fitted
 
 
 def _sb(gray: np.ndarray, target: Target, flags: int = _SB_FLAGS) -> np.ndarray | None:
@@ -605,7 +671,7 @@ def _detect_chessboard(levels: _Levels, target: Target, refine: bool, detector: 
         window, measures = None, None
         if refine or k > 1 or name == "findChessboardCorners":
             raw = pts
-            pts, window = _refine_from(levels, pts, k, target)
+            pts, window, fitted = _refine_from(levels, pts, k, target)
             if k == 1 and _irregular(pts, target) is None and _irregular(raw, target) is None:
                 # a refinement that spoils a junction (a few pixels wide, blurred) is undone there
                 measures = _corner_measures(levels.full, target, pts)
@@ -614,7 +680,12 @@ def _detect_chessboard(levels: _Levels, target: Target, refine: bool, detector: 
                     undo = spoilt & _x_corners(levels.full, target, raw)
                     if undo.any():
                         pts[undo] = raw[undo]
+                        fitted = fitted & ~undo
                         measures = None  # (taken at the points before the undo)
+            stray = _stray_corner(pts, fitted, target)
+            if stray is not None:
+                rejected.append(f"{label}: {stray}")
+                continue
         bad = _check_chessboard(levels.full, target, pts, window or _window(pts, target), measures)
         if bad is not None:
             rejected.append(f"{label}: {bad}")
@@ -1077,7 +1148,7 @@ def _suggest(scan: ImageScan) -> str | None:
             if cand.kind == "chessboard":
                 pts = _classic(small, cand)
                 if pts is not None:
-                    pts, w = _subpix(small, pts, cand)
+                    pts, w, _ = _subpix(small, pts, cand)
                     if _check_chessboard(small, cand, pts, w) is None:
                         return f"{cand.spec} is found in {name}"
             elif _detect_circles(levels, cand).found:
