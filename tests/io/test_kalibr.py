@@ -52,7 +52,9 @@ def test_every_kalibr_form_of_the_registry_round_trips(tmp_path):
         p = m.default_params(500.0, 501.0, 320.0, 240.0)
         for j, n in enumerate(form.params):
             if n not in ("fx", "fy", "cx", "cy"):
-                p[m.index(n)] = 1e-3 * (j + 1) * (-1) ** j
+                v = 1e-3 * (j + 1) * (-1) ** j
+                lo, hi = m.param_ranges.get(n, (-np.inf, np.inf))
+                p[m.index(n)] = v if lo <= v <= hi else -v  # (the ds's alpha >= 0: a camera only in its range)
         cam = Camera(model, p, (640, 480))
         path = write_kalibr(tmp_path / f"{form.name}.yaml", cam)
         back = read_kalibr(path).camera("cam0")

@@ -165,7 +165,7 @@ def test_malformed_rig_results_name_the_problem():
     for edit, needle in ((lambda x: x.update(frames={}), "no frames"), (lambda x: x.update(frames=[]), "no frames"),
                          (lambda x: x.update(warnings="oops"), "'warnings' must be a list of texts"),
                          (lambda x: x.pop("cam_from_ref"), "missing key 'cam_from_ref'"),
-                         (lambda x: x.update(cam_from_ref=[1, 2]), "malformed rig result")):
+                         (lambda x: x.update(cam_from_ref=[1, 2]), "'cam_from_ref' must be an object, got a list")):
         bad = json.loads(json.dumps(d))
         edit(bad)
         with pytest.raises(FileFormatError, match=needle):

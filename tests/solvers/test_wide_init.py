@@ -119,7 +119,10 @@ def test_start_outside_its_range_is_refused_before_any_work():
     obs = synthesize(cam, poses, BOARD, 0.0, None)
     with pytest.raises(InputError, match=r"start: model 'ds': xi = 1.5 is outside its range \[-1, 1\]"):
         planecal.calibrate(obs, model="ds", start={"xi": 1.5})
-    bad = Camera("ds", [300.0, 300.0, 640.0, 480.0, 0.0, -1.2, 0.6], cam.image_size)
+    with pytest.raises(InputError, match=r"camera model 'ds': xi = -1.2 is outside its range \[-1, 1\]"):
+        Camera("ds", [300.0, 300.0, 640.0, 480.0, 0.0, -1.2, 0.6], cam.image_size)
+    bad = Camera("ds", [300.0, 300.0, 640.0, 480.0, 0.0, -0.2, 0.6], cam.image_size)
+    bad.params[5] = -1.2  # (a camera edited in place after its construction is checked again)
     with pytest.raises(InputError, match="initial_camera: model 'ds': xi = -1.2 is outside"):
         planecal.calibrate(obs, model="ds", initial_camera=bad)
 

@@ -16,7 +16,15 @@ import numpy as np
 from .._errors import InputError
 from .rotation import R_from_rotvec, nearest_rotation, rotvec_from_R
 
-__all__ = ["Pose"]
+__all__ = ["Pose", "ROTATION_TOL"]
+
+#: Largest ``max |R^T R - I|`` a :class:`Pose` accepts. A rotation computed in float64 is
+#: orthonormal to ~1e-15; 1e-6 also admits one written with 7 significant digits (a text file,
+#: a printout), and refuses any matrix that is not a rotation (a scale, a shear, a typo).
+ROTATION_TOL = 1e-6
+
+
+_EYE = np.eye(3)
 
 
 @dataclass(frozen=True)
@@ -26,9 +34,17 @@ class Pose:
     Attributes
     ----------
     R
-        (3, 3) rotation matrix.
+        (3, 3) rotation matrix: orthonormal to :data:`ROTATION_TOL` with determinant +1 (it is
+        kept as given, not re-orthonormalised; :meth:`from_matrix` projects onto the rotations).
     t
         (3,) translation, in the length unit of the data (e.g. mm).
+
+    Raises
+    ------
+    InputError
+        ``R`` or ``t`` of the wrong size, a non-finite entry, or ``R`` not a rotation (a
+        reflection, a scale, a shear). The check costs ~5 us: a solver builds one pose per view,
+        not per point or iteration.
     """
 
     R: np.ndarray
@@ -40,6 +56,17 @@ class Pose:
             raise InputError(f"a pose needs a 3 x 3 rotation and 3 translation values, got shapes {R.shape} and "
                              f"{t.shape}")
         R, t = R.reshape(3, 3), t.reshape(3)
+        if not (np.isfinite(R).all() and np.isfinite(t).all()):
+            raise InputError(f"a pose needs finite numbers, got R = {R.tolist()}, t = {t.tolist()}")
+        G = R.T @ R
+        G -= _EYE
+        err = float(np.abs(G).max())
+        if err > ROTATION_TOL or np.linalg.det(R) <= 0:
+            what = "a reflection (det R < 0)" if np.linalg.det(R) < 0 and err <= ROTATION_TOL else (
+                f"not orthonormal: max |R^T R - I| = {err:.2g} > {ROTATION_TOL:g}")
+            raise InputError(f"a pose's R must be a rotation matrix; this one is {what}",
+                             hint="give an orthonormal R with det +1 (Pose.from_rotvec, or Pose.from_matrix, which "
+                             "takes the nearest rotation)")
         object.__setattr__(self, "R", R)
         object.__setattr__(self, "t", t)
 
@@ -101,4 +128,30 @@ class Pose:
 
     @classmethod
     def from_dict(cls, d: dict) -> Pose:
-        return cls(np.asarray(d["R"], dtype=np.float64), np.asarray(d["t"], dtype=np.float64))
+        """The pose of a file's ``{"R": 3 x 3, "t": 3}`` (see :meth:`to_dict`), checked as the constructor does.
+
+        Raises
+        ------
+        InputError
+            Not such an object, entries that are not numbers, or ``R`` not a rotation.
+        """
+        if not isinstance(d, dict) or "R" not in d or "t" not in d:
+            raise InputError(f"a pose must be an object {{\"R\": 3 x 3 numbers, \"t\": 3 numbers}}, got "
+                             f"{repr(d)[:60]}")
+        R, t = d["R"], d["t"]
+        try:
+            R = np.array(R, dtype=np.float64) if _all_numbers(R) else None
+            t = np.array(t, dtype=np.float64) if _all_numbers(t) else None
+        except ValueError:  # a ragged list
+            R = t = None
+        if R is None or t is None or R.shape != (3, 3) or t.shape != (3,):
+            raise InputError(f"a pose must be an object {{\"R\": 3 x 3 numbers, \"t\": 3 numbers}}, got "
+                             f"{repr(d)[:60]}")
+        return cls(R, t)
+
+
+def _all_numbers(v) -> bool:
+    """True if ``v`` is a list (of lists) of JSON numbers only (no text, boolean or null)."""
+    if isinstance(v, list):
+        return all(_all_numbers(x) for x in v)
+    return isinstance(v, int | float) and not isinstance(v, bool)

@@ -13,7 +13,15 @@ from ..geometry.pose import Pose
 from .base import CameraModel, get_model
 from .convert import to_foreign
 
-__all__ = ["Camera", "LineOfSight", "PosedCamera"]
+__all__ = ["Camera", "LineOfSight", "PosedCamera", "PARAM_LIMIT"]
+
+#: Largest magnitude a camera parameter may have. Deliberately generous, a bound of plausibility,
+#: not of physics: the longest real focal lengths (a 2000 mm lens on 1 um pixels) are ~2e6 px,
+#: sensors are < 1e6 px wide and distortion coefficients are O(1) (the pixel-unit correction
+#: models' are tiny), so 1e12 refuses no camera, only values nobody measured (``fx = 1e300`` from
+#: an edited file), whose squares and products would overflow in the projections and their
+#: Jacobians.
+PARAM_LIMIT = 1e12
 
 
 @dataclass
@@ -29,9 +37,14 @@ class Camera:
     image_size
         ``(width, height)`` in pixels.
 
-    Construction validates (one rule for files, exports and the API): every parameter finite,
-    ``fx, fy > 0``, the image size two positive whole numbers; else :class:`InputError`
-    (:class:`FileFormatError` from :meth:`from_dict`).
+    Construction validates (one rule for files, exports and the API): every parameter finite and
+    of magnitude below :data:`PARAM_LIMIT`, ``fx, fy > 0``, each parameter with a hard range in
+    that range (:attr:`~planecal.models.base.CameraModel.param_ranges`: the double sphere's
+    ``xi`` in [-1, 1] and ``alpha`` in [0, 1], EUCM's ``alpha`` in [0, 1] and ``beta >= 0``, the
+    unified model's ``xi >= 0``; outside them every projection is NaN), the image size two
+    positive whole numbers; else :class:`InputError` (:class:`FileFormatError` from
+    :meth:`from_dict`). The solvers keep the ranges (a start outside them is refused, a step
+    that leaves them is rejected), so their cameras always pass.
     """
 
     model: str
@@ -45,10 +58,22 @@ class Camera:
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise InputError(f"camera {m.param_names[i]} is not a finite number ({self.params[i]})")
+        big = np.abs(self.params) >= PARAM_LIMIT
+        if big.any():
+            i = int(np.flatnonzero(big)[0])
+            raise InputError(f"camera {m.param_names[i]} = {self.params[i]:g} is not a plausible value "
+                             f"(|{m.param_names[i]}| must be below {PARAM_LIMIT:g})",
+                             hint="check the file or the calibration: no real camera has such a parameter")
         for i in (0, 1):
             if not self.params[i] > 0:
                 raise InputError(f"camera {m.param_names[i]} must be positive (pixels), got {self.params[i]:g}",
                                  hint="a focal length in pixels is > 0; check the file or the calibration")
+        for name, (lo, hi) in m.param_ranges.items():
+            v = float(self.params[m.index(name)])
+            if not lo <= v <= hi:
+                raise InputError(f"camera model {m.name!r}: {name} = {v:g} is outside its range [{lo:g}, {hi:g}] "
+                                 "(every projection would be NaN)",
+                                 hint=f"give {name} in [{lo:g}, {hi:g}] (docs/methods/wide_angle.md)")
         try:
             w, h = self.image_size
             ok = all(isinstance(x, int | np.integer | float | np.floating) and not isinstance(x, bool)
@@ -57,7 +82,7 @@ class Camera:
             ok = False
         if not ok or int(w) < 1 or int(h) < 1:
             raise InputError(f"camera image size must be two positive whole numbers of pixels (width, height), "
-                             f"got {self.image_size!r}")
+                             f"got {_shown(self.image_size)}")
         self.image_size = (int(w), int(h))
 
     @property
@@ -137,19 +162,59 @@ class Camera:
 
     @classmethod
     def from_dict(cls, d: dict) -> Camera:
+        """The camera of a file's camera entry (``{"model", "params", "image_size"}``, see :meth:`to_dict`).
+
+        Raises
+        ------
+        FileFormatError
+            A missing field, a field of the wrong JSON type or length, or values that make no
+            valid camera; the message names the field and what it must be.
+        """
+        if not isinstance(d, dict):
+            raise FileFormatError(f"the camera entry must be an object with model, params and image_size, "
+                                  f"got {_type_name(d)}")
         try:
-            cam = cls(d["model"], np.asarray(d["params"], dtype=np.float64), tuple(d["image_size"]))
+            model, params, size = d["model"], d["params"], d["image_size"]
         except KeyError as exc:
             raise FileFormatError(f"camera entry lacks the field {exc}") from None
-        except (TypeError, ValueError) as exc:  # InputError is a ValueError
-            raise FileFormatError(f"invalid camera: {getattr(exc, 'message', exc)}") from None
+        try:
+            m = get_model(model) if isinstance(model, str) else None
+        except InputError as exc:
+            raise FileFormatError(exc.message, hint=exc.hint) from None
+        if m is None:
+            raise FileFormatError(f"camera model must be a model name (a text), got {_shown(model)}")
+        n = m.n_params
+        if not (isinstance(params, list) and len(params) == n
+                and all(isinstance(x, int | float) and not isinstance(x, bool) for x in params)):
+            got = f"{len(params)} entries" if isinstance(params, list) and len(params) != n else _shown(params)
+            raise FileFormatError(f"camera params must be a list of {n} numbers ({', '.join(m.param_names)}) for "
+                                  f"model {m.name!r}, got {got}")
+        if not (isinstance(size, list | tuple) and len(size) == 2):
+            raise FileFormatError(f"camera image_size must be a list of two positive integers [width, height], "
+                                  f"got {_shown(size)}")
+        try:
+            cam = cls(m.name, np.asarray(params, dtype=np.float64), tuple(size))
+        except (TypeError, ValueError, OverflowError) as exc:  # InputError is a ValueError
+            raise FileFormatError(getattr(exc, "message", f"camera: {exc}"), hint=getattr(exc, "hint", None)) from None
         names = d.get("param_names")
-        if names is not None and tuple(names) != cam.param_names:
+        if names is not None and (not isinstance(names, list) or tuple(names) != cam.param_names):
             raise FileFormatError(
-                f"camera parameter names {names} do not match model {cam.model!r} "
+                f"camera parameter names {_shown(names)} do not match model {cam.model!r} "
                 f"({list(cam.param_names)})"
             )
         return cam
+
+
+def _type_name(v) -> str:
+    """The JSON type of ``v`` in words (for messages)."""
+    return {dict: "an object", list: "a list", str: "a text", bool: "a boolean", type(None): "null",
+            int: "a number", float: "a number"}.get(type(v), type(v).__name__)
+
+
+def _shown(v, limit: int = 60) -> str:
+    """``v`` in a message: its repr, cut to ``limit`` characters (a long list is not echoed whole)."""
+    text = repr(v)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 @runtime_checkable

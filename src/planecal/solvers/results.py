@@ -326,6 +326,15 @@ class CalibrationResult(CameraQuantities):
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "result") -> CalibrationResult:
+        """Read a ``planecal-camera`` dictionary (see :meth:`to_dict`), every field checked.
+
+        Raises
+        ------
+        FileFormatError
+            A missing field, a field of the wrong JSON type or shape, or a value no calibration
+            gives (a negative RMS or count, ``converged`` not a boolean, a covariance that is
+            not symmetric with a non-negative diagonal, ...): one line naming ``where`` and the field.
+        """
         if d.get("format") != CAMERA_FORMAT:
             raise FileFormatError(f"{where}: format is {d.get('format')!r}, expected {CAMERA_FORMAT!r}")
         if d.get("version") != RESULT_VERSION:
@@ -334,38 +343,227 @@ class CalibrationResult(CameraQuantities):
             raise FileFormatError(f"{where}: malformed camera result (no views: a calibration has at least one; "
                                   "the file was edited or truncated)")
         with reading_fields(where, "camera result"):
-            cam = Camera.from_dict(d["camera"])
-            views = d["views"]
+            cam = Camera.from_dict(d["camera"])  # (its messages name the camera and the field)
+            free = read_free_names(d["free_parameters"], cam)
+            views = [read_object(v, f"views[{i}]") for i, v in enumerate(d["views"])]
             board = d.get("board")
+            if board is not None:
+                board = read_object(board, "board")
+                points = read_array(board["points"], "board.points", (-1, 3))
+                board_std = read_array(board["std"], "board.std", points.shape, null=True, nonneg=True)
+            cam_from_world = d.get("cam_from_world")
             return cls(
                 camera=cam,
-                std={k: _float(v) for k, v in d["std"].items()},
-                free_names=list(d["free_parameters"]),
-                covariance=np.asarray(d["covariance"], dtype=np.float64).reshape(
-                    len(d["free_parameters"]), len(d["free_parameters"])
-                ),
-                rms=_float(d["rms"]),
-                sigma0=_float(d["sigma0"]),
-                redundancy=int(d["redundancy"]),
-                view_names=[v["name"] for v in views],
-                per_view_rms=np.array([v["rms"] for v in views], dtype=np.float64),
-                poses=[Pose.from_dict(v["cam_from_board"]) for v in views],
-                pose_std=np.array([v["pose_std"] for v in views], dtype=np.float64).reshape(-1, 6),
-                residuals=[np.asarray(v["residuals"], dtype=np.float64).reshape(-1, 2) for v in views],
-                iterations=int(d["iterations"]),
-                converged=bool(d["converged"]),
-                stop_reason=str(d["stop_reason"]),
-                init=d.get("init", {}),
-                board=None if board is None else np.asarray(board["points"], dtype=np.float64),
-                board_std=None if board is None else np.asarray(board["std"], dtype=np.float64),
-                outliers=[tuple(o) for o in d.get("outliers", [])],
-                options=d.get("options", {}),
-                cam_from_world=None if d.get("cam_from_world") is None else Pose.from_dict(d["cam_from_world"]),
-                method=str(d.get("method", "bundle")),
+                std=read_std(d["std"], "std"),
+                free_names=free,
+                covariance=read_covariance(d["covariance"], "covariance", len(free)),
+                rms=read_number(d["rms"], "rms", nonneg=True),
+                sigma0=read_number(d["sigma0"], "sigma0", nonneg=True, null=True),
+                redundancy=read_count(d["redundancy"], "redundancy"),
+                view_names=[read_text(v["name"], f"views[{i}].name") for i, v in enumerate(views)],
+                per_view_rms=np.array([read_number(v["rms"], f"views[{i}].rms", nonneg=True)
+                                       for i, v in enumerate(views)], dtype=np.float64),
+                poses=[read_pose(v["cam_from_board"], f"views[{i}].cam_from_board") for i, v in enumerate(views)],
+                pose_std=np.array([read_array(v["pose_std"], f"views[{i}].pose_std", (6,), null=True, nonneg=True)
+                                   for i, v in enumerate(views)], dtype=np.float64).reshape(-1, 6),
+                residuals=[read_array(v["residuals"], f"views[{i}].residuals", (-1, 2), empty=(0, 2))
+                           for i, v in enumerate(views)],
+                iterations=read_count(d["iterations"], "iterations"),
+                converged=read_bool(d["converged"], "converged"),
+                stop_reason=read_text(d["stop_reason"], "stop_reason"),
+                init=read_object(d.get("init", {}), "init"),
+                board=None if board is None else points,
+                board_std=None if board is None else board_std,
+                outliers=[tuple(o) for o in read_rows(d.get("outliers", []), "outliers")],
+                options=read_object(d.get("options", {}), "options"),
+                cam_from_world=None if cam_from_world is None else read_pose(cam_from_world, "cam_from_world"),
+                method=read_text(d.get("method", "bundle"), "method"),
                 warnings=_string_list(d.get("warnings", []), "warnings"),  # absent in older files: none
                 observations=embedded_observations(d, where),
-                removed_points=[tuple(p) for p in d.get("removed_points", [])],  # absent in older files
+                removed_points=[tuple(p) for p in read_rows(d.get("removed_points", []), "removed_points")],
             )
+
+
+# ------------------------------------------------------------------ reading a result's fields
+# Each reader takes a field's JSON value and its name (``views[3].rms``) and returns the value, or
+# raises an InputError naming the field and what it must be; :func:`reading_fields` adds the file.
+_EDITED = "the file was edited or damaged: correct the field, or calibrate again to write a new file"
+
+
+def _kind(v) -> str:
+    """The JSON type of ``v`` in words."""
+    return {dict: "an object", list: "a list", str: "a text", bool: "a boolean", type(None): "null"}.get(
+        type(v), "a number" if isinstance(v, int | float) else type(v).__name__)
+
+
+def _bad(name: str, must: str, v) -> InputError:
+    """``field NAME must be MUST, got V`` (V as JSON spells it: null, true, "yes"; a list or object by its type)."""
+    shown = json.dumps(v) if isinstance(v, int | float | str | bool | type(None)) else _kind(v)
+    return InputError(f"field '{name}' must be {must}, got {shown[:60]}", hint=_EDITED)
+
+
+@contextlib.contextmanager
+def in_field(name: str):
+    """An :class:`InputError` of reading a part (a camera, a pose) prefixed with the field's name."""
+    try:
+        yield
+    except InputError as exc:
+        raise InputError(f"field '{name}': {exc.message}", hint=exc.hint or _EDITED) from None
+
+
+def read_object(v, name: str) -> dict:
+    """A JSON object (a dict)."""
+    if not isinstance(v, dict):
+        raise _bad(name, "an object", v)
+    return v
+
+
+def read_list(v, name: str) -> list:
+    if not isinstance(v, list):
+        raise _bad(name, "a list", v)
+    return v
+
+
+def read_text(v, name: str) -> str:
+    if not isinstance(v, str):
+        raise _bad(name, "a text", v)
+    return v
+
+
+def read_bool(v, name: str) -> bool:
+    """A JSON boolean (``true``/``false``; ``"yes"`` or ``1`` is not one)."""
+    if not isinstance(v, bool):
+        raise _bad(name, "true or false (a JSON boolean)", v)
+    return v
+
+
+def read_number(v, name: str, *, nonneg: bool = False, null: bool = False) -> float:
+    """A finite number (non-negative if ``nonneg``); ``null`` (not estimated: NaN) where ``null``."""
+    if null and (v is None or (isinstance(v, float) and np.isnan(v))):
+        return float("nan")
+    must = ("a non-negative number" if nonneg else "a number") + (" or null" if null else "")
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise _bad(name, must, v)
+    try:
+        x = float(v)
+    except OverflowError:
+        raise _bad(name, must, v) from None
+    if not np.isfinite(x) or (nonneg and x < 0):
+        raise _bad(name, must, v)
+    return x
+
+
+def read_count(v, name: str) -> int:
+    """A whole number >= 0 (a count)."""
+    if isinstance(v, bool) or not isinstance(v, int | float) or not (isinstance(v, int) or float(v).is_integer()) \
+            or v < 0:
+        raise _bad(name, "a whole number >= 0", v)
+    return int(v)
+
+
+def _shape_text(shape) -> str:
+    if len(shape) == 1:
+        return f"a list of {shape[0]} numbers" if shape[0] >= 0 else "a list of numbers"
+    rows = f"{shape[0]} lists" if shape[0] >= 0 else "a list of lists"
+    return f"{rows} of {shape[1]} numbers" if shape[0] < 0 else f"a list of {rows} of {shape[1]} numbers"
+
+
+def read_array(v, name: str, shape, *, null: bool = False, nonneg: bool = False, empty=None) -> np.ndarray:
+    """A (nested) list of numbers of ``shape`` (-1: any length) as a float array.
+
+    ``null`` admits ``null`` entries (not estimated: NaN); ``nonneg`` requires the others >= 0;
+    ``empty`` is the shape of ``[]`` where an empty list is allowed (``(0, 2)`` for no residuals).
+    """
+    must = _shape_text(tuple(shape)) + (" (or null)" if null else "") + (", each >= 0" if nonneg else "")
+    if empty is not None and isinstance(v, list) and not v:
+        return np.zeros(empty)
+    if not isinstance(v, list):
+        raise _bad(name, must, v)
+    try:
+        a = np.array(v, dtype=object)
+    except ValueError:
+        raise _bad(name, must, v) from None
+    if a.ndim != len(shape) or any(n >= 0 and n != m for n, m in zip(shape, a.shape)):
+        raise InputError(f"field '{name}' must be {must}, got shape "
+                         f"{' x '.join(map(str, a.shape))}" if a.dtype != object or a.ndim == len(shape) else
+                         f"field '{name}' must be {must}, got lists of different lengths", hint=_EDITED)
+    flat = a.ravel().tolist()
+    if not all((type(x) is float or type(x) is int) or (null and x is None) for x in flat):
+        bad = next(x for x in flat if not ((type(x) is float or type(x) is int) or (null and x is None)))
+        raise _bad(name, must, bad)
+    try:
+        out = a.astype(np.float64)
+    except OverflowError:
+        raise InputError(f"field '{name}': a number too large for a float", hint=_EDITED) from None
+    finite = np.isfinite(out)
+    if not null and not finite.all() or np.isinf(out).any():
+        raise InputError(f"field '{name}' holds a non-finite number", hint=_EDITED)
+    if nonneg and (out[finite] < 0).any():
+        raise InputError(f"field '{name}' must be {must}, got {out[finite][out[finite] < 0][0]:g}", hint=_EDITED)
+    return out
+
+
+def read_std(v, name: str) -> dict[str, float]:
+    """Standard deviations by parameter name: each >= 0 or null (not estimated)."""
+    v = read_object(v, name)
+    return {k: read_number(x, f"{name}.{k}", nonneg=True, null=True) for k, x in v.items()}
+
+
+def read_free_names(v, camera: Camera, name: str = "free_parameters") -> list[str]:
+    """The names of the estimated parameters: distinct parameter names of ``camera``'s model."""
+    if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+        raise _bad(name, "a list of parameter names", v)
+    unknown = [x for x in v if x not in camera.param_names]
+    if unknown or len(set(v)) != len(v):
+        what = f"{unknown[0]!r} is not a parameter of model {camera.model!r}" if unknown else "a name is given twice"
+        raise InputError(f"field '{name}': {what} ({', '.join(camera.param_names)})", hint=_EDITED)
+    return list(v)
+
+
+#: Tolerances of a covariance read from a file. One written by planecal is computed as
+#: ``Q diag(1/w) Q^T`` (exactly non-negative diagonal; symmetric to a few ulp of sqrt(C_ii C_jj))
+#: or propagated as ``J C J^T`` (a few ulp of the largest variance): 1e-6 relative and 1e-12 of
+#: the largest variance are far above rounding and far below any edit.
+COV_SYM_RTOL = 1e-6
+COV_ATOL = 1e-12
+
+
+def read_covariance(v, name: str, n: int) -> np.ndarray:
+    """An ``n x n`` covariance: symmetric with a non-negative diagonal, or all null (not estimated)."""
+    C = read_array(v, name, (n, n), null=True, empty=(0, 0) if n == 0 else None)
+    if n == 0 or np.isnan(C).all():
+        return C
+    if np.isnan(C).any():
+        raise InputError(f"field '{name}' has null entries among numbers (a covariance is all numbers, or all "
+                         "null when not estimated)", hint=_EDITED)
+    d = np.diag(C)
+    scale = float(np.abs(d).max())
+    if (d < -COV_ATOL * scale).any():
+        i = int(np.argmin(d))
+        raise InputError(f"field '{name}' has the negative variance {d[i]:g} at [{i}][{i}] (a covariance's diagonal "
+                         "is >= 0)", hint=_EDITED)
+    dd = np.sqrt(np.maximum(d, 0.0))
+    off = np.abs(C - C.T) > COV_SYM_RTOL * np.outer(dd, dd) + COV_ATOL * scale
+    if off.any():
+        i, j = map(int, np.argwhere(off)[0])
+        raise InputError(f"field '{name}' is not symmetric: [{i}][{j}] = {C[i, j]:g} but [{j}][{i}] = {C[j, i]:g}",
+                         hint=_EDITED)
+    return C
+
+
+def read_pose(v, name: str) -> Pose:
+    """A pose ``{"R", "t"}`` whose ``R`` is a rotation (:class:`~planecal.geometry.Pose`)."""
+    try:
+        return Pose.from_dict(v)
+    except InputError as exc:
+        raise InputError(f"field '{name}': {exc.message}", hint=_EDITED) from None
+
+
+def read_rows(v, name: str) -> list[list]:
+    """A list of lists (the rows of ``outliers``, ``removed_points``)."""
+    if not isinstance(v, list) or not all(isinstance(r, list) for r in v):
+        raise _bad(name, "a list of lists", v)
+    return v
 
 
 @contextlib.contextmanager

@@ -24,6 +24,18 @@ from ..results import (
     duplicate_view_warnings,
     embedded_block,
     quality_warnings,
+    read_array,
+    read_bool,
+    read_count,
+    read_covariance,
+    read_free_names,
+    read_list,
+    read_number,
+    read_object,
+    read_pose,
+    read_rows,
+    read_std,
+    read_text,
     reading_fields,
     write_result_json,
 )
@@ -94,21 +106,30 @@ class RigCamera(CameraQuantities):
 
     @classmethod
     def from_dict(cls, name: str, d: dict) -> RigCamera:
-        cam = Camera.from_dict(d["camera"])
-        free = list(d["free_parameters"])
-        views = d.get("views", [])
+        """Camera ``name`` of a rig file (its entry of ``cameras``), every field checked (see the readers
+        of :mod:`planecal.solvers.results`)."""
+        at = f"cameras.{name}"
+        d = read_object(d, at)
+        try:
+            cam = Camera.from_dict(d["camera"])
+        except InputError as exc:
+            raise InputError(f"{at}: {exc.message}", hint=exc.hint) from None
+        free = read_free_names(d["free_parameters"], cam, f"{at}.free_parameters")
+        views = [read_object(v, f"{at}.views[{i}]") for i, v in enumerate(read_list(d.get("views", []), f"{at}.views"))]
         return cls(
             name=name,
             camera=cam,
-            std={k: float(v) for k, v in d["std"].items()},
+            std=read_std(d["std"], f"{at}.std"),
             free_names=free,
-            covariance=np.asarray(d["covariance"], dtype=np.float64).reshape(len(free), len(free)),
-            rms=float(d["rms"]),
-            n_points=int(d["n_points"]),
-            view_names=[v["name"] for v in views],
-            per_view_rms=np.array([v["rms"] for v in views], dtype=np.float64),
-            residuals=[np.asarray(v.get("residuals", []), dtype=np.float64).reshape(-1, 2) for v in views],
-            options=d.get("options", {}),
+            covariance=read_covariance(d["covariance"], f"{at}.covariance", len(free)),
+            rms=read_number(d["rms"], f"{at}.rms", nonneg=True),
+            n_points=read_count(d["n_points"], f"{at}.n_points"),
+            view_names=[read_text(v["name"], f"{at}.views[{i}].name") for i, v in enumerate(views)],
+            per_view_rms=np.array([read_number(v["rms"], f"{at}.views[{i}].rms", nonneg=True)
+                                   for i, v in enumerate(views)], dtype=np.float64),
+            residuals=[read_array(v.get("residuals", []), f"{at}.views[{i}].residuals", (-1, 2), empty=(0, 2))
+                       for i, v in enumerate(views)],
+            options=read_object(d.get("options", {}), f"{at}.options"),
         )
 
 
@@ -290,33 +311,47 @@ class RigResult:
             raise FileFormatError(f"{where}: malformed rig result (no frames: a rig calibration has at least one; "
                                   "the file was edited or truncated)")
         with reading_fields(where, "rig result", type_names=True):
-            cams = {n: RigCamera.from_dict(n, c) for n, c in d["cameras"].items()}
-            frames = d["frames"]
+            cams = {n: RigCamera.from_dict(n, c) for n, c in read_object(d["cameras"], "cameras").items()}
+            if not cams:
+                raise InputError("field 'cameras' is empty: a rig result has at least one camera")
+            reference = read_text(d["reference"], "reference")
+            if reference not in cams:
+                raise InputError(f"field 'reference' names {reference!r}, which is not one of the cameras "
+                                 f"({', '.join(cams)})")
+            cam_from_ref = _per_camera(d["cam_from_ref"], "cam_from_ref", cams)
+            ext_std = _per_camera(d["extrinsics_std"], "extrinsics_std", cams)
+            ext_cov = _per_camera(d["extrinsics_cov"], "extrinsics_cov", cams)
+            frames = {n: read_object(f, f"frames.{n}") for n, f in read_object(d["frames"], "frames").items()}
             board = d.get("board")
+            if board is not None:
+                board = read_object(board, "board")
+                points = read_array(board["points"], "board.points", (-1, 3))
+                board_std = read_array(board["std"], "board.std", points.shape, null=True, nonneg=True)
             return cls(
                 cameras=cams,
-                reference=str(d["reference"]),
-                cam_from_ref={n: Pose.from_dict(p) for n, p in d["cam_from_ref"].items()},
-                std={n: {k: [float(x) for x in v] for k, v in s.items()} for n, s in d["extrinsics_std"].items()},
-                extrinsic_cov={
-                    n: np.asarray(c, dtype=np.float64).reshape(6, 6) for n, c in d["extrinsics_cov"].items()
-                },
-                frames={n: Pose.from_dict(f["ref_from_board"]) for n, f in frames.items()},
-                frame_std={n: np.asarray(f["std"], dtype=np.float64).reshape(6) for n, f in frames.items()},
-                frame_rms={n: float(f["rms"]) for n, f in frames.items()},
-                rms=float(d["rms"]),
-                sigma0=float("nan") if d["sigma0"] is None else float(d["sigma0"]),
-                redundancy=int(d["redundancy"]),
-                iterations=int(d["iterations"]),
-                converged=bool(d["converged"]),
-                stop_reason=str(d["stop_reason"]),
-                init=d.get("init", {}),
-                initial=d.get("initial", {}),
-                outliers=[tuple(o) for o in d.get("outliers", [])],
-                options=d.get("options", {}),
-                method=str(d.get("method", "factorization")),
-                board=None if board is None else np.asarray(board["points"], dtype=np.float64),
-                board_std=None if board is None else np.asarray(board["std"], dtype=np.float64),
+                reference=reference,
+                cam_from_ref={n: read_pose(p, f"cam_from_ref.{n}") for n, p in cam_from_ref.items()},
+                std={n: {k: read_array(v, f"extrinsics_std.{n}.{k}", (3,), null=True, nonneg=True).tolist()
+                         for k, v in read_object(s, f"extrinsics_std.{n}").items()}
+                     for n, s in ext_std.items()},
+                extrinsic_cov={n: read_covariance(c, f"extrinsics_cov.{n}", 6) for n, c in ext_cov.items()},
+                frames={n: read_pose(f["ref_from_board"], f"frames.{n}.ref_from_board") for n, f in frames.items()},
+                frame_std={n: read_array(f["std"], f"frames.{n}.std", (6,), null=True, nonneg=True)
+                           for n, f in frames.items()},
+                frame_rms={n: read_number(f["rms"], f"frames.{n}.rms", nonneg=True) for n, f in frames.items()},
+                rms=read_number(d["rms"], "rms", nonneg=True),
+                sigma0=read_number(d["sigma0"], "sigma0", nonneg=True, null=True),  # null: not refined
+                redundancy=read_count(d["redundancy"], "redundancy"),
+                iterations=read_count(d["iterations"], "iterations"),
+                converged=read_bool(d["converged"], "converged"),
+                stop_reason=read_text(d["stop_reason"], "stop_reason"),
+                init=read_object(d.get("init", {}), "init"),
+                initial=read_object(d.get("initial", {}), "initial"),
+                outliers=[tuple(o) for o in read_rows(d.get("outliers", []), "outliers")],
+                options=read_object(d.get("options", {}), "options"),
+                method=read_text(d.get("method", "factorization"), "method"),
+                board=None if board is None else points,
+                board_std=None if board is None else board_std,
                 warnings=_string_list(d.get("warnings", []), "warnings"),  # absent in older files: none
                 observations=_embedded_rig_observations(d, where),
             )
@@ -325,6 +360,16 @@ class RigResult:
     def load(cls, path: str | os.PathLike) -> RigResult:
         """Read a file written by :meth:`save`."""
         return cls.from_dict(read_json(path), str(path))
+
+
+def _per_camera(v, name: str, cams: dict) -> dict:
+    """A rig file's object of one entry per camera (``cam_from_ref``, ...): exactly its cameras."""
+    v = read_object(v, name)
+    if set(v) != set(cams):
+        missing, extra = [n for n in cams if n not in v], [n for n in v if n not in cams]
+        what = f"lacks camera {missing[0]!r}" if missing else f"has {extra[0]!r}, which is not one of the cameras"
+        raise InputError(f"field '{name}' {what} ({', '.join(cams)})")
+    return v
 
 
 def _embedded_rig_observations(d: dict, where: str) -> RigObservations | None:
