@@ -40,14 +40,22 @@ __all__ = ["load", "known_formats", "sniff", "FOREIGN_FORMATS"]
 _LOADERS = {
     CAMERA_FORMAT: lambda d, p: CalibrationResult.from_dict(d, str(p)),
     RIG_RESULT_FORMAT: lambda d, p: RigResult.from_dict(d, str(p)),
-    TWOPLANE_FORMAT: lambda d, p: TwoPlaneCamera.from_dict(d),
-    RADIAL_FORMAT: lambda d, p: RadialCorrection.from_dict(d),
-    INTRINSICS_FORMAT: lambda d, p: Camera.from_dict(d),
+    TWOPLANE_FORMAT: lambda d, p: TwoPlaneCamera.from_dict(d, str(p)),
+    RADIAL_FORMAT: lambda d, p: RadialCorrection.from_dict(d, str(p)),
+    INTRINSICS_FORMAT: lambda d, p: _intrinsics(d, p),
     OBS_FORMAT: lambda d, p: Observations.load(p),
     RIG_OBS_FORMAT: lambda d, p: RigObservations.load(p),
     IMAGE_POINTS_FORMAT: lambda d, p: ImagePoints.from_dict(d, str(p)),
     POINTS3D_FORMAT: lambda d, p: Points3D.from_dict(d, str(p)),
 }
+
+
+def _intrinsics(d: dict, path) -> Camera:
+    """The camera of a ``planecal-intrinsics`` file; a bad field is named with the file."""
+    try:
+        return Camera.from_dict(d)
+    except InputError as exc:
+        raise FileFormatError(f"{path}: {exc.message}", hint=exc.hint) from None
 
 
 def _read_opencv(p):

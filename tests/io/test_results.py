@@ -1,0 +1,169 @@
+"""planecal.load of planecal's own result files: every file planecal writes loads back, and the
+values no calibration gives are refused with one line naming the file and the field."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import numpy as np
+import pytest
+
+import planecal
+from planecal import FileFormatError
+from planecal.models import available_models, get_model
+from planecal.models.camera import Camera
+from planecal.sim.scene import planar_grid, random_views, random_views_fov, synthesize, wide_camera
+
+from conftest import confirm_equal
+
+BOARD = planar_grid(9, 6, 30.0)
+
+#: a typical lens of each perspective model (the wide ones: sim.scene.wide_camera's defaults)
+LENSES = {
+    "pinhole": {},
+    "opencv5": {"k1": -0.2, "k2": 0.05, "p1": 1e-3, "p2": -5e-4, "k3": -0.01},
+    "opencv8": {"k1": -0.2, "k2": 0.05, "k4": 0.01},
+    "opencv12": {"k1": -0.2, "k2": 0.05, "s1": 1e-3},
+    "photogrammetric": {"K1": -2e-7, "K2": 1e-13, "P1": 1e-7, "P2": -1e-7},
+    "radial_correction": {"k1p": 2e-7},
+    "radial_decentering": {"k1p": 2e-7, "p1p": 1e-7, "p2p": -1e-7},
+}
+
+
+def _camera(model: str) -> Camera:
+    """A typical camera of ``model`` (a model registered later without a row in LENSES fails here: add one)."""
+    m = get_model(model)
+    if m.family == "wide":
+        return wide_camera(model, 150.0)
+    p = m.default_params(800.0, 805.0, 639.5, 479.5)
+    for n, v in LENSES[model].items():
+        p[m.index(n)] = v
+    return Camera(model, p, (1280, 960))
+
+
+@pytest.mark.parametrize("model", available_models())
+def test_a_result_of_every_model_loads_back(tmp_path, model):
+    """The checks of a result file refuse nothing planecal writes: a calibration of each model, saved, loads."""
+    cam = _camera(model)
+    rng = np.random.default_rng(len(model))
+    if cam.lens.family == "wide":
+        poses = random_views_fov(rng, 8, cam, BOARD, fov_deg=150.0)
+    else:
+        poses = random_views(rng, 8, cam, BOARD, distance=(500, 700), tilt_deg=(20, 40), min_visible=1.0)
+    obs = synthesize(cam, poses, BOARD, 0.1, rng)
+    res = planecal.calibrate(obs, model=model, distortion=list(LENSES.get(model, cam.lens.default_terms)) or "none")
+    back = planecal.load(res.save(tmp_path / "camera.json"))
+    assert back.camera.model == model
+    confirm_equal(back.camera.params, res.camera.params, atol=0, what=model)
+    confirm_equal(back.covariance, res.covariance, atol=0, what=f"{model} covariance")
+    assert back.converged is res.converged and back.redundancy == res.redundancy
+    for a, b in zip(back.poses, res.poses):
+        confirm_equal(a.R, b.R, atol=0, what=f"{model} pose")
+
+
+def test_linear_and_unrefined_results_load_back(tmp_path):
+    """Results with "not estimated" fields (null std, covariance and sigma0): M-matrix, an unrefined rig."""
+    from planecal.sim.rig_scene import random_rig_scene
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+    from planecal.solvers.mmatrix import mmatrix
+    from planecal.solvers.rig import calibrate_rig
+
+    cam = _camera("pinhole")
+    m = cam.lens
+    views = []
+    from planecal import Observations, Pose
+    from planecal.geometry import R_from_rotvec
+
+    c_from_w = Pose(R_from_rotvec([0.1, -0.15, 0.02]), np.array([10.0, -5.0, 0.0]))
+    for z in (400.0, 600.0):
+        wb = Pose(np.eye(3), np.array([0.0, 0.0, z]))
+        views.append((BOARD, m.project(cam.params, (c_from_w @ wb).apply(BOARD)), wb))
+    obs = Observations.from_arrays([v[0] for v in views], [v[1] for v in views], cam.image_size)
+    for v, (_, _, wb) in zip(obs.views, views):
+        v.world_from_board = wb
+    lin = mmatrix(obs)
+    back = planecal.load(lin.save(tmp_path / "m.json"))
+    assert np.isnan(back.covariance).all() == np.isnan(lin.covariance).all()
+    scene = random_rig_scene(2, 5, np.random.default_rng(3), skew=False)
+    rig_obs = rig_synthesize(scene, 0.1, np.random.default_rng(4))
+    for kw in ({}, {"refine": False}):
+        rig = calibrate_rig(rig_obs, **kw)
+        back = planecal.load(rig.save(tmp_path / "rig.json", force=True))
+        assert back.camera_names == rig.camera_names and back.converged is rig.converged
+        assert np.isnan(back.sigma0) == np.isnan(rig.sigma0)
+
+
+@pytest.fixture(scope="module")
+def camera_file(tmp_path_factory):
+    from planecal.io.zhang1998 import read_zhang1998
+
+    from conftest import DATA
+
+    res = planecal.calibrate(read_zhang1998(DATA / "zhang1998"), distortion="k1,k2")
+    return json.loads(json.dumps(res.to_dict()))
+
+
+def _set(*keys_and_value):
+    *keys, value = keys_and_value
+
+    def edit(d):
+        for k in keys[:-1]:
+            d = d[k]
+        d[keys[-1]] = value
+    return edit
+
+
+# (edit, the message's words): each was loaded as it was, or failed with Python's or numpy's own text
+BAD_CAMERA_RESULTS = [
+    (_set("camera", "params", 0, 1e300), "camera fx = 1e+300 is not a plausible value"),
+    (_set("camera", "params", 2, -1e13), "camera cx = -1e+13 is not a plausible value"),
+    (_set("camera", "params", 1, 0), "camera fy must be positive"),
+    (_set("covariance", 0, 0, None), "'covariance' has null entries among numbers"),
+    (_set("covariance", 1, 1, -1.0), "'covariance' has the negative variance -1 at [1][1]"),
+    (lambda d: d["covariance"][0].__setitem__(1, d["covariance"][0][1] * 2 + 1), "'covariance' is not symmetric"),
+    (lambda d: d["covariance"].pop(), "'covariance' must be a list of 6 lists of 6 numbers (or null), got shape 5 x 6"),
+    (lambda d: d.update(covariance=sum(d["covariance"], [])), "'covariance' must be a list of 6 lists of 6"),
+    (_set("rms", -1), "'rms' must be a non-negative number, got -1"),
+    (_set("rms", None), "'rms' must be a non-negative number, got null"),
+    (_set("rms", float("nan")), "'rms' must be a non-negative number, got NaN"),
+    (_set("sigma0", -0.5), "'sigma0' must be a non-negative number or null, got -0.5"),
+    (_set("converged", "yes"), "'converged' must be true or false (a JSON boolean), got \"yes\""),
+    (_set("converged", 1), "'converged' must be true or false"),
+    (_set("redundancy", -3), "'redundancy' must be a whole number >= 0, got -3"),
+    (_set("iterations", 2.5), "'iterations' must be a whole number >= 0, got 2.5"),
+    (_set("views", 0, "rms", -1), "'views[0].rms' must be a non-negative number"),
+    (_set("std", "fx", -1), "'std.fx' must be a non-negative number or null"),
+    (_set("std", [1, 2]), "'std' must be an object, got a list"),
+    (_set("free_parameters", "fx"), "'free_parameters' must be a list of parameter names, got \"fx\""),
+    (_set("free_parameters", 0, "zz"), "'free_parameters': 'zz' is not a parameter of model"),
+    (lambda d: d["camera"]["params"].pop(),
+     "camera params must be a list of 10 numbers (fx, fy, cx, cy, skew, k1, k2, p1, p2, k3) for model 'opencv5', "
+     "got 9 entries"),
+    (_set("camera", "params", "abc"), "camera params must be a list of 10 numbers"),
+    (_set("camera", [1]), "the camera entry must be an object with model, params and image_size, got a list"),
+    (_set("camera", "image_size", "640x480"),
+     "camera image_size must be a list of two positive integers [width, height], got '640x480'"),
+    (lambda d: d["views"][0]["residuals"][0].pop(), "'views[0].residuals' must be a list of lists of 2 numbers"),
+    (lambda d: d["views"][0]["pose_std"].pop(), "'views[0].pose_std' must be a list of 6 numbers"),
+    (_set("views", 0, "cam_from_board", "R", 0, 0, 5.0), "'views[0].cam_from_board': a pose's R must be a rotation"),
+    (_set("views", 0, "cam_from_board", [1, 2]), "'views[0].cam_from_board': a pose must be an object"),
+    (_set("views", 0, [1]), "'views[0]' must be an object, got a list"),
+    (_set("options", [1]), "'options' must be an object"),
+    (_set("outliers", 5), "'outliers' must be a list of lists, got 5"),
+    (_set("stop_reason", ["x"]), "'stop_reason' must be a text, got a list"),
+]
+
+
+@pytest.mark.parametrize("edit, needle", BAD_CAMERA_RESULTS)
+def test_a_camera_result_of_impossible_values_is_refused_naming_file_and_field(tmp_path, camera_file, edit, needle):
+    d = copy.deepcopy(camera_file)
+    edit(d)
+    f = tmp_path / "r.json"
+    f.write_text(json.dumps(d))
+    with pytest.raises(FileFormatError) as info:
+        planecal.load(f)
+    msg = info.value.message
+    assert needle in msg and msg.startswith(f"{f}: ") and "\n" not in msg, msg
+    for python_text in ("object has no attribute", "reshape", "inhomogeneous", "could not convert", "indices"):
+        assert python_text not in msg
