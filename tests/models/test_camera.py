@@ -7,6 +7,7 @@ import pytest
 
 from planecal._errors import FileFormatError, InputError
 from planecal.io.results import load
+from planecal.models import get_model
 from planecal.models.camera import Camera
 
 GOOD = [800.0, 805.0, 320.0, 240.0, 0.0]
@@ -57,3 +58,73 @@ def test_line_of_sight_protocol_is_what_the_measuring_cameras_offer():
     np.testing.assert_allclose(o, [[0.0, 0.0, -5.0]])
     np.testing.assert_allclose(d, [[0.0, 0.0, 1.0]])
     assert ok.all() and not isinstance(cam.camera, LineOfSight)  # a camera without a pose has no world rays
+
+
+@pytest.mark.parametrize("model, params, needle", [
+    ("ds", [300, 300, 640, 480, 0, 1.5, 0.6], r"'ds': xi = 1.5 is outside its range \[-1, 1\]"),
+    ("ds", [300, 300, 640, 480, 0, -1.01, 0.6], r"'ds': xi = -1.01 is outside its range \[-1, 1\]"),
+    ("ds", [300, 300, 640, 480, 0, 0.2, 1.2], r"'ds': alpha = 1.2 is outside its range \[0, 1\]"),
+    ("ds", [300, 300, 640, 480, 0, 0.2, -0.1], r"'ds': alpha = -0.1 is outside its range \[0, 1\]"),
+    ("eucm", [300, 300, 640, 480, 0, 1.5, 1.0], r"'eucm': alpha = 1.5 is outside its range \[0, 1\]"),
+    ("eucm", [300, 300, 640, 480, 0, 0.5, -1.0], r"'eucm': beta = -1 is outside its range \[0, inf\]"),
+    ("omni", [300, 300, 640, 480, 0, -0.5, 0, 0, 0, 0], r"'omni': xi = -0.5 is outside its range \[0, inf\]"),
+])
+def test_a_wide_model_parameter_outside_its_range_is_refused(model, params, needle):
+    """Outside these ranges every projection of the model is NaN (docs/methods/wide_angle.md)."""
+    with pytest.raises(InputError, match=needle) as info:
+        Camera(model, params, (1280, 960))
+    assert "[" in info.value.hint
+    from planecal.sim.scene import wide_camera
+
+    m = get_model(model)
+    typical = wide_camera(model, 150.0).params
+    for name, (lo, hi) in m.param_ranges.items():  # the ends of each range are cameras
+        for end in (lo, hi):
+            if np.isfinite(end):
+                p = typical.copy()
+                p[m.index(name)] = end
+                Camera(model, p, (1280, 960))
+
+
+@pytest.mark.parametrize("i, value", [(0, 1e300), (1, 1e12), (2, -1e13), (4, 5e15), (5, 1e300)])
+def test_implausible_parameters_are_refused(i, value):
+    p = list(GOOD) + [0.1]
+    p[i] = value
+    with pytest.raises(InputError, match="is not a plausible value"):
+        Camera("radial_correction", p, (640, 480))
+    p[i] = 9.9e11 if value > 0 else -9.9e11  # (a bound of plausibility, not of physics: far above any camera)
+    if i >= 2:
+        Camera("radial_correction", p, (640, 480))
+
+
+def test_an_image_size_as_text_is_named_not_spelled_out():
+    with pytest.raises(InputError, match=r"got '640x480'$"):
+        Camera("pinhole", GOOD, "640x480")
+
+
+@pytest.mark.parametrize("edit, needle", [
+    (lambda d: d.update(image_size="640x480"),
+     "camera image_size must be a list of two positive integers [width, height], got '640x480'"),
+    (lambda d: d.update(image_size=[640]), "camera image_size must be a list of two positive integers"),
+    (lambda d: d.update(params=[800, 800, 320]), "camera params must be a list of 5 numbers (fx, fy, cx, cy, skew) "
+                                                 "for model 'pinhole', got 3 entries"),
+    (lambda d: d.update(params={"fx": 800}), "camera params must be a list of 5 numbers"),
+    (lambda d: d.update(params=[800, 800, 320, 240, True]), "camera params must be a list of 5 numbers"),
+    (lambda d: d.update(model=5), "camera model must be a model name (a text), got 5"),
+    (lambda d: d.update(model="fisheye9"), "unknown camera model 'fisheye9'"),
+    (lambda d: d.update(model="ds", params=[300, 300, 320, 240, 0, 2.0, 0.5]), "xi = 2 is outside its range"),
+])
+def test_camera_files_name_the_field_and_the_file(tmp_path, edit, needle):
+    import json
+
+    from planecal.io.opencv import INTRINSICS_FORMAT
+
+    d = {"format": INTRINSICS_FORMAT, "version": 1, "model": "pinhole", "params": GOOD, "image_size": [640, 480]}
+    edit(d)
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps(d))
+    with pytest.raises(FileFormatError) as info:
+        load(f)
+    assert info.value.message.startswith(f"{f}: ") and needle in info.value.message, info.value.message
+    with pytest.raises(FileFormatError):
+        Camera.from_dict([d])

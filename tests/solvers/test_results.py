@@ -201,3 +201,44 @@ def test_a_check_inside_a_result_file_keeps_its_message_and_hint_apart():
         CalibrationResult.from_dict(d, "r.json")
     assert "furlong" in info.value.message and "hint" not in info.value.message
     assert info.value.message.count("r.json") == 1 and info.value.hint
+
+
+def test_rig_results_of_impossible_values_name_the_field():
+    """The rig result's fields are checked as the camera result's (tests/io/test_results.py): one line each."""
+    from planecal import FileFormatError
+    from planecal.sim.rig_scene import random_rig_scene
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+    from planecal.solvers.rig import RigResult, calibrate_rig
+
+    scene = random_rig_scene(2, 5, np.random.default_rng(3), skew=False)
+    d = json.loads(json.dumps(calibrate_rig(rig_synthesize(scene, 0.1, np.random.default_rng(4))).to_dict()))
+    cam0 = lambda x: x["cameras"]["cam0"]  # noqa: E731
+    frame0 = lambda x: next(iter(x["frames"].values()))  # noqa: E731
+    cases = [
+        (lambda x: cam0(x)["camera"]["params"].__setitem__(0, 1e300), "cameras.cam0: camera fx = 1e+300 is not a"),
+        (lambda x: cam0(x)["camera"].update(image_size="640x480"), "cameras.cam0: camera image_size must be a list"),
+        (lambda x: cam0(x)["covariance"][0].__setitem__(0, -1.0), "'cameras.cam0.covariance' has the negative"),
+        (lambda x: cam0(x)["covariance"].pop(), "'cameras.cam0.covariance' must be a list of 10 lists of 10 numbers"),
+        (lambda x: cam0(x).update(rms=-1), "'cameras.cam0.rms' must be a non-negative number"),
+        (lambda x: cam0(x).update(n_points=-1), "'cameras.cam0.n_points' must be a whole number >= 0"),
+        (lambda x: cam0(x).update(std=[1]), "'cameras.cam0.std' must be an object, got a list"),
+        (lambda x: x.update(cameras=[1]), "'cameras' must be an object, got a list"),
+        (lambda x: x.update(rms=float("nan")), "'rms' must be a non-negative number, got NaN"),
+        (lambda x: x.update(converged="yes"), "'converged' must be true or false"),
+        (lambda x: x.update(redundancy=-1), "'redundancy' must be a whole number >= 0"),
+        (lambda x: x.update(reference="nope"), "'reference' names 'nope', which is not one of the cameras"),
+        (lambda x: x["cam_from_ref"].pop("cam1"), "'cam_from_ref' lacks camera 'cam1'"),
+        (lambda x: x["cam_from_ref"]["cam1"]["R"][0].__setitem__(0, 5.0), "'cam_from_ref.cam1': a pose's R must be"),
+        (lambda x: x["extrinsics_cov"]["cam1"].pop(), "'extrinsics_cov.cam1' must be a list of 6 lists of 6"),
+        (lambda x: x["extrinsics_cov"]["cam1"][0].__setitem__(1, 1.0), "'extrinsics_cov.cam1' is not symmetric"),
+        (lambda x: x["extrinsics_std"]["cam1"].update(t=[1, -2, 3]), "'extrinsics_std.cam1.t' must be a list of 3"),
+        (lambda x: frame0(x)["std"].__setitem__(0, -1.0), ".std' must be a list of 6 numbers (or null), each >= 0"),
+        (lambda x: frame0(x).update(rms=-1), ".rms' must be a non-negative number"),
+    ]
+    for edit, needle in cases:
+        bad = json.loads(json.dumps(d))
+        edit(bad)
+        with pytest.raises(FileFormatError) as info:
+            RigResult.from_dict(bad, "rig.json")
+        msg = info.value.message
+        assert msg.startswith("rig.json: ") and needle in msg and "\n" not in msg, (needle, msg)
