@@ -204,7 +204,7 @@ def test_a_check_inside_a_result_file_keeps_its_message_and_hint_apart():
 
 
 def test_rig_results_of_impossible_values_name_the_field():
-    """The rig result's fields are checked as the camera result's (tests/io/test_results.py): one line each."""
+    """The rig result's fields are checked as the camera result's (tests/io/test_results_load.py): one line each."""
     from planecal import FileFormatError
     from planecal.sim.rig_scene import random_rig_scene
     from planecal.sim.rig_scene import synthesize as rig_synthesize

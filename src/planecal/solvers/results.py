@@ -483,11 +483,12 @@ def read_array(v, name: str, shape, *, null: bool = False, nonneg: bool = False,
         a = np.array(v, dtype=object)
     except ValueError:
         raise _bad(name, must, v) from None
-    if a.ndim != len(shape) or any(n >= 0 and n != m for n, m in zip(shape, a.shape)):
-        raise InputError(f"field '{name}' must be {must}, got shape "
-                         f"{' x '.join(map(str, a.shape))}" if a.dtype != object or a.ndim == len(shape) else
-                         f"field '{name}' must be {must}, got lists of different lengths", hint=_EDITED)
     flat = a.ravel().tolist()
+    if any(isinstance(x, list) for x in flat):
+        raise InputError(f"field '{name}' must be {must}, got lists of different lengths", hint=_EDITED)
+    if a.ndim != len(shape) or any(n >= 0 and n != m for n, m in zip(shape, a.shape)):
+        raise InputError(f"field '{name}' must be {must}, got shape {' x '.join(map(str, a.shape)) or '()'}",
+                         hint=_EDITED)
     if not all((type(x) is float or type(x) is int) or (null and x is None) for x in flat):
         bad = next(x for x in flat if not ((type(x) is float or type(x) is int) or (null and x is None)))
         raise _bad(name, must, bad)
