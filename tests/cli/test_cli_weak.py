@@ -27,6 +27,15 @@ def test_reject_outliers_needs_a_positive_k(weak_file, tmp_path, k):
     assert code == 2 and "--reject-outliers: must be a positive number" in err and not out.exists()
 
 
+@pytest.mark.parametrize("k", ["1e-9", "2"])
+def test_reject_outliers_below_the_bound_is_the_apis_message_in_flag_terms(weak_file, tmp_path, k):
+    out = tmp_path / "cam.json"
+    code, _, err = run("calibrate", weak_file, "-o", out, "--reject-outliers", k)
+    no_traceback(err)
+    assert code == 2 and "error: --reject-outliers must be at least 2.5 (K, in units of sigma0)" in err
+    assert not out.exists()
+
+
 def test_strict_refuses_an_undetermined_parameter(weak_file, tmp_path):
     out = tmp_path / "cam.json"
     code, _, err = run("calibrate", weak_file, "-o", out, "--strict")

@@ -280,7 +280,8 @@ def check_model_options(kw: dict, names: dict[str, str] | None = None) -> None:
             lens.check_ranges(kw["start"], "--start: ")
     check_common_options(loss=kw["loss"], loss_scale=kw["loss_scale"], refine_board=kw["refine_board"],
                          board_sigma_z=kw["board_sigma_z"], image_sigma=kw["image_sigma"],
-                         max_iterations=kw.get("max_iterations", 200), names=names)
+                         max_iterations=kw.get("max_iterations", 200), names=names,
+                         reject_outliers=kw.get("reject_outliers"))
 
 
 def given(a: argparse.Namespace, dest: str) -> bool:
@@ -641,7 +642,8 @@ def _check_calibrate_options(a) -> None:
     """Every option of ``calibrate`` checked against the method and each other, before any work."""
     refuse_unused(a, f"--method {a.method}", METHOD_OPTIONS[a.method], _users(METHOD_OPTIONS, "--method "))
     if a.method == "bundle":
-        check_model_options(model_kwargs(a) | ({"start": parse_start(a.start)} if a.start else {}))
+        check_model_options(model_kwargs(a) | weak_data_kwargs(a)
+                            | ({"start": parse_start(a.start)} if a.start else {}))
     elif a.method == "classic":
         from ..models import get_model
         from ..solvers.classic import classic_model

@@ -22,9 +22,26 @@ __all__ = [
     "parse_terms",
     "check_fix",
     "check_common_options",
+    "check_reject_outliers",
+    "MIN_REJECT_OUTLIERS",
     "API_NAMES",
     "DEFAULT_DISTORTION",
 ]
+
+#: Smallest K of ``reject_outliers`` (``--reject-outliers K``), in units of sigma0. The rule
+#: (:mod:`planecal.solvers.outliers`) removes a point with a coordinate beyond K sigma0 and
+#: re-estimates sigma0 from the points left, so on sound Gaussian residuals it removes per round
+#: the share ``1 - (1 - 2 Q(K))^2`` of the points (Q the normal tail) and, repeated, ends where
+#: the threshold ``c`` (in sigma) satisfies ``c = K sigma_c``, ``sigma_c`` the standard deviation
+#: of the normal truncated at +-c. Share of sound points beyond the threshold in the first round /
+#: removed at that end point: K = 4: 0.013 % / 0.013 %; 3.5: 0.093 % / 0.097 %; 3: 0.54 % / 0.63 %;
+#: 2.5: 2.5 % / 3.8 %; 2.25: 4.8 % / 9.7 %; 2: 8.9 % / 27 %; below sqrt(3) = 1.73 there is no
+#: end point: every point goes (sigma_c -> c / sqrt(3) as c -> 0). Measured on clean synthetic
+#: sets (12 views of 70 points, 0.3 px; 6 draws; ``tests/solvers/test_outliers.py``): K = 2.5
+#: removes 3.5 % of the points in 5-8 rounds, K = 2 hits the round limit in every draw (10.7 %
+#: removed), K = 3 0.5 %, K = 4 0.02 %. Below 2.5 the rule trims a Gaussian sample rather
+#: than finding its outliers, so such a K is refused.
+MIN_REJECT_OUTLIERS = 2.5
 
 #: The distortion terms estimated when neither terms nor a model are given (OpenCV's default).
 DEFAULT_DISTORTION = ("k1", "k2", "p1", "p2", "k3")
@@ -173,6 +190,24 @@ def check_fix(
     return tuple(out)
 
 
+def check_reject_outliers(k, name: str = "reject_outliers") -> float | None:
+    """``k`` as a float: None (off) or a finite number of at least :data:`MIN_REJECT_OUTLIERS`;
+    else a one-line :class:`InputError` naming ``name`` (the API argument or the CLI flag)."""
+    if k is None:
+        return None
+    if isinstance(k, bool) or not isinstance(k, int | float | np.integer | np.floating):
+        raise InputError(f"{name} must be a number (the threshold in sigma0), got {k!r}")
+    if not (np.isfinite(k) and k > 0):
+        raise InputError(f"{name} must be a positive number (the threshold in units of sigma0), got {k}",
+                         hint="e.g. 4; points with a residual above K sigma0 are removed")
+    if k < MIN_REJECT_OUTLIERS:
+        raise InputError(
+            f"{name} must be at least {MIN_REJECT_OUTLIERS:g} (K, in units of sigma0), got {k:g}: below it the "
+            "rule removes sound points round after round (at K = 2, 27 % of a Gaussian sample)",
+            hint="e.g. 4 (0.013 % of sound points beyond it); 3 removes about 0.6 %")
+    return float(k)
+
+
 def check_common_options(
     *,
     loss: str = "linear",
@@ -181,11 +216,14 @@ def check_common_options(
     board_sigma_z: float | None = None,
     image_sigma: float | None = None,
     max_iterations: int = 200,
+    reject_outliers: float | None = None,
     names: dict[str, str] | None = None,
 ) -> None:
-    """Options shared by the bundle methods: types, ranges and options that need another one."""
+    """Options shared by the bundle methods: types, ranges and options that need another one
+    (``reject_outliers``: :func:`check_reject_outliers`; the command line checks it here with the others)."""
     n = _namer(names)
     check_int(max_iterations, n("max_iterations"), minimum=1)
+    check_reject_outliers(reject_outliers, n("reject_outliers"))
     for key, val in (("refine_board", refine_board), ("board_sigma_z", board_sigma_z),
                      ("image_sigma", image_sigma)):
         if val is None:

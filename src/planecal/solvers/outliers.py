@@ -9,6 +9,9 @@ pushes over the threshold come back under it once it is gone. A view left with f
 points is removed whole (its remaining points are listed too). The result
 lists every removed point as ``(view, point id, residual px, round)``. Off by default: removing
 points changes the estimate, and on clean data a K below about 4 removes sound points.
+
+K must be at least :data:`MIN_REJECT_OUTLIERS` = 2.5 (:func:`check_reject_outliers`, which says
+why with the figures): below it the rule trims a Gaussian sample instead of finding its outliers.
 """
 
 from __future__ import annotations
@@ -18,25 +21,13 @@ from dataclasses import replace
 
 import numpy as np
 
-from .._errors import InputError
 from ..observations import Observations
+from .options import MIN_REJECT_OUTLIERS, check_reject_outliers
 
-__all__ = ["check_reject_outliers", "reject_outliers", "remove_points", "MAX_ROUNDS"]
+__all__ = ["check_reject_outliers", "reject_outliers", "remove_points", "MAX_ROUNDS", "MIN_REJECT_OUTLIERS"]
 
 #: Most re-solves of :func:`reject_outliers`.
 MAX_ROUNDS = 8
-
-
-def check_reject_outliers(k, name: str = "reject_outliers") -> float | None:
-    """``k`` as a float: None (off) or a finite number > 0; else a one-line :class:`InputError`."""
-    if k is None:
-        return None
-    if isinstance(k, bool) or not isinstance(k, int | float | np.integer | np.floating):
-        raise InputError(f"{name} must be a number (the threshold in sigma0), got {k!r}")
-    if not (np.isfinite(k) and k > 0):
-        raise InputError(f"{name} must be a positive number (the threshold in units of sigma0), got {k}",
-                         hint="e.g. 4; points with a residual above K sigma0 are removed")
-    return float(k)
 
 
 def remove_points(obs: Observations, flagged: dict[str, np.ndarray]) -> Observations:

@@ -42,12 +42,13 @@ from .observability import board_fraction, check_strict, findings
 from .options import (  # the validators live there, light to import for the command line
     API_NAMES,
     DEFAULT_DISTORTION,
+    MIN_REJECT_OUTLIERS,
     check_common_options,
     check_fix,
+    check_reject_outliers,
     parse_terms,
     select_model,
 )
-from .outliers import check_reject_outliers
 from .outliers import reject_outliers as reject_outliers_loop
 from .plane_pose import poses_from_homographies
 from .principal_lines import (
@@ -65,6 +66,8 @@ __all__ = [
     "parse_terms",
     "check_fix",
     "check_common_options",
+    "check_reject_outliers",
+    "MIN_REJECT_OUTLIERS",
     "API_NAMES",
     "DEFAULT_DISTORTION",
 ]
@@ -259,7 +262,8 @@ def calibrate(
         name them otherwise): :class:`~planecal.solvers.observability.UndeterminedError`
         (docs/weak_data.md).
     reject_outliers
-        K > 0: remove the points with a residual above K sigma0 and solve again until none is
+        K >= :data:`~planecal.solvers.options.MIN_REJECT_OUTLIERS` (2.5; a smaller K is refused:
+        it trims sound points round after round): remove the points with a residual above K sigma0 and solve again until none is
         left (:func:`~planecal.solvers.outliers.reject_outliers`); the result lists them in
         ``removed_points``. Default None: every point is kept (and the ones above 3 sigma0 are
         reported in ``outliers``).
