@@ -7,7 +7,7 @@ import pytest
 
 from planecal import InputError, calibrate
 from planecal.models.camera import Camera
-from planecal.sim.scene import planar_grid, random_views, synthesize
+from planecal.sim.scene import planar_grid, random_views, random_views_fov, synthesize
 from planecal.sim.weak import weak_dataset
 from planecal.solvers.observability import CORNER_PX, UndeterminedError, findings
 
@@ -22,7 +22,14 @@ def _good(rng, n=20, dist=(-0.2, 0.05, 0, 0, 0)):
 
 
 def test_a_well_determined_calibration_has_no_finding(rng):
-    _, obs = _good(rng)
+    # boards out to the image corners (partial views): the distortion is determined there. (The
+    # views of _good reach only about 0.6 of the corner radius: their fitted k2, k3 fold the
+    # distortion back before the corner, where the corner test evaluated NaN and passed silently;
+    # at the corner's pinhole ray they leave 486 px of standard deviation.)
+    cam = Camera("opencv5", np.array([1000.0, 1001.0, 645.0, 478.0, 0, -0.2, 0.05, 0, 0, 0]), (1280, 960))
+    B = planar_grid(10, 7, 30.0)
+    poses = random_views_fov(rng, 20, cam, B, fov_deg=80, distance=(500, 800), tilt_deg=(20, 45), min_visible=0.6)
+    obs = synthesize(cam, poses, B, 0.3, rng)
     r = calibrate(obs, strict=True)  # strict accepts it
     assert r.warnings == [] and r.options["strict"] is True
 

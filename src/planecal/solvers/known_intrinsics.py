@@ -8,6 +8,12 @@
   covariance), or a file name (read by the reader that :mod:`planecal.io` registers with
   :func:`register_intrinsics_reader` when it is imported: the solvers layer does not import
   the file formats above it);
+* :func:`implied_focal`, :func:`check_intrinsics_fit`, :func:`check_pnp_fit`: the focal length the views imply with
+  the given camera's own principal point, aspect and distortion, and the refusal of intrinsics
+  whose focal length is off from it by more than :data:`FOCAL_FIT_FACTOR` (they ended in
+  "singular normal equations" of the bundle, which blames the views; planar PnP fits even
+  f x 100 to 1-7 px, so a reprojection test alone does not tell them apart; it does catch the
+  f x 0.01 with distortion that the focal length test may miss);
 * :class:`PriorBundleProblem`: the bundle with a Gaussian prior on chosen intrinsics
   (``--refine-intrinsics`` with a covariance, docs/methods/factorization.md "Rigs with known
   intrinsics"). The prior residual of camera ``c`` is ``r_c = s L_c (p_c - p0_c)`` over the
@@ -25,13 +31,38 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._errors import InputError
+from .._errors import DegenerateGeometryError, InputError
+from ..geometry.homography import estimate_homographies
 from ..models.camera import Camera
 from ..optim.lm import SchurSystem
 from .bundle import BundleProblem, BundleSolution, BundleState
+from .multistart import focal_at_centre
+from .principal_lines import FRONTO_PARALLEL_THRESHOLD, foreshortening
 
 __all__ = ["KnownIntrinsics", "as_known_intrinsics", "register_intrinsics_reader", "PriorBundleProblem",
-           "rescale_sigma0"]
+           "rescale_sigma0", "implied_focal", "check_intrinsics_fit", "check_pnp_fit", "FOCAL_FIT_FACTOR",
+           "PNP_RMS_LIMIT"]
+
+#: Known intrinsics are refused when their fx differs from the focal length their views imply
+#: (:func:`implied_focal`) by more than this factor either way. Measured on 72 synthetic rigs
+#: (``benchmarks/bench_known_intrinsics_fit.py``: 700-1000 px cameras, pinhole and opencv5,
+#: 3/5/8 frames, tilts up to 10/25/45 degrees, 0.2/1 px noise), given fx / implied: the right
+#: intrinsics 0.75-1.12 (one set of nearly fronto-parallel views: not determined, not checked),
+#: fx x 0.8 0.59-0.90, x 1.2 0.90-1.34, x 2 1.52-2.24, x 0.5 0.36-0.56 (those two still calibrate,
+#: at 8-15 times the noise), x 100 76-112 and x 0.01 0.009-0.54 (both ended in singular normal
+#: equations; 3 of the 72 x 0.01 sets stay within 3x: :data:`PNP_RMS_LIMIT` catches them). 3
+#: leaves a margin of 2.2x (above the worst right set) and 25x (below x 100) either way.
+FOCAL_FIT_FACTOR = 3.0
+
+#: Known intrinsics are refused when planar PnP with them leaves a reprojection RMS above this
+#: (pixels, over the camera's views; :func:`check_pnp_fit`): 100 times a sub-pixel detector's
+#: noise. It catches what the focal-length test cannot measure: fx x 0.01 with the distortion
+#: of the right camera (its polynomial then acts at 100 times the radius, and the undistorted
+#: points are no projective image of the board), where 3 of the 36 synthetic sets of the
+#: measurement above implied a focal length only 0.34-0.54x off, and PnP left 89-119 px (all
+#: x 0.01 sets: 17-170 px). The right intrinsics and x 0.8 / x 1.2 leave at most 1.5x / 6x the
+#: pixel noise (0.2-1 px). x 100 fits to 1-7 px: this test alone does not see it.
+PNP_RMS_LIMIT = 50.0
 
 _READER: Callable[[str], KnownIntrinsics] | None = None
 
@@ -119,6 +150,73 @@ def as_known_intrinsics(value, where: str) -> KnownIntrinsics:
     raise InputError(f"{where}: expected a Camera, a calibration result or a camera file name, "
                      f"got {type(value).__name__}",
                      hint="give planecal.load_camera('camera.yml') or the file name")
+
+
+def implied_focal(camera: Camera, obs) -> float:
+    """The focal length (px) that the views of ``obs`` imply for ``camera``'s own principal point,
+    aspect ratio, skew and distortion; NaN where they do not determine one.
+
+    Every image point is unprojected with ``camera`` and scaled by its ``fx`` (the camera's
+    undistorted pixels, centred on its principal point, square); a homography is fitted per view
+    (normalised DLT + a few robust LM steps) and Zhang's constraints with the principal point
+    known give the focal length by least squares over the views
+    (:func:`~planecal.solvers.multistart.focal_at_centre`, one unknown). With the right intrinsics
+    it is ``fx`` up to the noise; with ``fx`` off by a factor it is the true focal length, so the
+    ratio measures the error. Views with fewer than 6 unprojectable points, and nearly
+    fronto-parallel ones (perspective foreshortening below
+    :data:`~planecal.solvers.principal_lines.FRONTO_PARALLEL_THRESHOLD`, which do not determine a
+    focal length), are left out; NaN when none is left.
+    """
+    obj, img, mask, _ = obs.padded(with_index=False)
+    with np.errstate(all="ignore"):
+        rays, ok = camera.unproject(img)
+        und = camera.K[0, 0] * rays[..., :2] / rays[..., 2:3]
+    m = mask & ok & np.all(np.isfinite(und), -1)
+    use = m.sum(1) >= 6
+    if not use.any():
+        return float("nan")
+    obj, und, m = obj[use], np.where(m[use][..., None], und[use], 0.0), m[use]
+    H = estimate_homographies(obj[..., :2], und, m, max_iter=3).H
+    fs = foreshortening(H, obj, m)
+    keep = np.isfinite(fs) & (fs >= FRONTO_PARALLEL_THRESHOLD) & np.all(np.isfinite(H), (1, 2))
+    if not keep.any():
+        return float("nan")
+    try:
+        return focal_at_centre(H[keep], (0.0, 0.0), fix_aspect=True)[0]
+    except DegenerateGeometryError:
+        return float("nan")
+
+
+def check_intrinsics_fit(known: KnownIntrinsics, obs, name: str) -> float:
+    """Refuse intrinsics whose ``fx`` differs from :func:`implied_focal` by more than
+    :data:`FOCAL_FIT_FACTOR`; returns the implied focal length (NaN: not determined, not checked).
+
+    Raises
+    ------
+    InputError
+        Naming the camera, the given and the implied focal length and their ratio.
+    """
+    fx = float(known.camera.K[0, 0])
+    f = implied_focal(known.camera, obs)
+    if np.isfinite(f) and f > 0 and not (1.0 / FOCAL_FIT_FACTOR <= fx / f <= FOCAL_FIT_FACTOR):
+        raise InputError(
+            f"the given intrinsics of camera {name!r} ({known.source}) do not fit its views: their focal length "
+            f"fx = {fx:.4g} px is {fx / f:.3g} times the {f:.4g} px its views imply with their principal point and "
+            f"distortion (more than {FOCAL_FIT_FACTOR:g}x off)",
+            hint="check that the intrinsics belong to this camera, at this resolution and in pixels; or leave the "
+                 "camera out of intrinsics= to calibrate it with the rig")
+    return f
+
+
+def check_pnp_fit(known: KnownIntrinsics, rms: float, name: str) -> None:
+    """Refuse intrinsics with which planar PnP leaves an RMS ``rms`` (pixels, over the camera's
+    views) above :data:`PNP_RMS_LIMIT`: an :class:`InputError` naming the camera."""
+    if rms > PNP_RMS_LIMIT:
+        raise InputError(
+            f"the given intrinsics of camera {name!r} ({known.source}) do not fit its views: the board poses they "
+            f"allow leave a reprojection RMS of {rms:.3g} px (more than {PNP_RMS_LIMIT:g} px)",
+            hint="check that the intrinsics belong to this camera, at this resolution and in pixels; or leave the "
+                 "camera out of intrinsics= to calibrate it with the rig")
 
 
 class PriorBundleProblem(BundleProblem):

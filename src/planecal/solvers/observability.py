@@ -15,9 +15,17 @@ Thresholds (each against a scale of the parameter itself):
 * ``skew``: sigma above :data:`SKEW_REL_STD` of ``fx``;
 * the distortion terms: the standard deviation of the image position of the ray through the image
   corner farthest from the principal point, propagated from the terms' covariance, exceeds
-  :data:`CORNER_PX` pixels (the distortion where it is largest and least constrained);
+  :data:`CORNER_PX` pixels (the distortion where it is largest and least constrained). Where the
+  fitted distortion maps no ray onto that corner (the polynomial folds back inside the image, as
+  an undetermined ``k3`` of either sign does in about half the noise draws of a weak set), the ray
+  is the corner's pinhole direction ``K^-1 (u, v, 1)`` instead, and a standard deviation that
+  cannot be evaluated at all counts as not determined (it was NaN and passed silently, so the
+  warning came and went with the noise draw);
 * two free parameters with ``|correlation| >`` :data:`CORRELATION_LIMIT`, except ``fx`` with
   ``fy`` (always strongly correlated: the views fix their ratio far better than their scale).
+
+Besides the parameters, :func:`edge_on_warnings` names every view whose board is seen nearly
+edge-on (its normal more than :data:`EDGE_ON_DEG` from the line of sight).
 """
 
 from __future__ import annotations
@@ -29,7 +37,8 @@ import numpy as np
 from .._errors import DegenerateGeometryError
 
 __all__ = ["Finding", "findings", "board_fraction", "check_strict", "UndeterminedError", "FOCAL_REL_STD", "PP_REL_STD",
-           "SKEW_REL_STD", "CORNER_PX", "CORRELATION_LIMIT", "SMALL_BOARD_FRACTION"]
+           "SKEW_REL_STD", "CORNER_PX", "CORRELATION_LIMIT", "SMALL_BOARD_FRACTION", "EDGE_ON_DEG",
+           "edge_on_views", "edge_on_warnings"]
 
 FOCAL_REL_STD = 0.05
 PP_REL_STD = 0.03
@@ -63,18 +72,21 @@ class Finding:
     message: str
 
 
-def _corner_jacobian(camera, names: list[str]) -> np.ndarray:
+def _corner_jacobian(camera, names: list[str]) -> tuple[np.ndarray, bool]:
     """(2, len(names)) derivative of the pixel of the ray through the image corner farthest from
-    the principal point with respect to the distortion terms ``names`` (central differences)."""
+    the principal point with respect to the distortion terms ``names`` (central differences), and
+    whether that ray is the corner's own: False when the camera maps no ray onto the corner (its
+    distortion folds back inside the image) and the pinhole ray ``K^-1 (u, v, 1)`` stands in."""
     W, H = camera.image_size
     K = camera.K
     corners = np.array([[-0.5, -0.5], [W - 0.5, -0.5], [-0.5, H - 0.5], [W - 0.5, H - 0.5]])
     far = corners[np.argmax(np.sum((corners - K[:2, 2]) ** 2, 1))]
     rays, ok = camera.unproject(far[None])
+    own = bool(ok.all() and np.all(np.isfinite(rays)))
+    if not own:
+        rays = np.linalg.solve(K, np.r_[far, 1.0])[None]
     lens = camera.lens
     J = np.full((2, len(names)), np.nan)
-    if not ok.all():
-        return J
     for k, n in enumerate(names):  # (a handful of terms, one ray)
         h = 1e-6 * max(1.0, abs(camera.params[lens.index(n)]))
         p1, p2 = camera.params.copy(), camera.params.copy()
@@ -82,7 +94,7 @@ def _corner_jacobian(camera, names: list[str]) -> np.ndarray:
         p2[lens.index(n)] -= h
         with np.errstate(all="ignore"):
             J[:, k] = (lens.project(p1, rays)[0] - lens.project(p2, rays)[0]) / (2 * h)
-    return J
+    return J, own
 
 
 def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None,
@@ -133,17 +145,22 @@ def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None
     lens = camera.lens
     terms = [n for n in lens.distortion_names if s(n) is not None]
     if terms:  # the distortion where the image holds it largest: its standard deviation at the corner
-        J = _corner_jacobian(camera, terms)
+        J, own = _corner_jacobian(camera, terms)
         if covariance is not None and free_names is not None and all(n in free_names for n in terms):
             ix = [free_names.index(n) for n in terms]
             C = np.asarray(covariance, dtype=np.float64)[np.ix_(ix, ix)]
         else:  # no covariance: the terms as if independent
             C = np.diag([s(n) ** 2 for n in terms])
-        px = float(np.sqrt(max(np.trace(J @ C @ J.T), 0.0)))
-        if np.isfinite(px) and px > CORNER_PX:
+        with np.errstate(invalid="ignore", over="ignore"):
+            px = float(np.sqrt(max(np.trace(J @ C @ J.T), 0.0))) if np.all(np.isfinite(J)) else float("nan")
+        if not px <= CORNER_PX:  # (NaN too: a standard deviation that cannot be evaluated determines nothing)
             shown = ", ".join(f"{n} = {camera.params[lens.index(n)]:.3g} ± {s(n):.2g}" for n in terms)
+            there = (f"standard deviation {px:.1f} px there" if np.isfinite(px) else
+                     "its standard deviation there cannot be evaluated")
+            if not own:
+                there += ", at the corner's pinhole ray: the fitted distortion maps no ray onto the corner"
             out.append(Finding(",".join(terms), f"{where}the lens distortion is not determined by the views at the "
-                                                f"image corners (standard deviation {px:.1f} px there; {shown}): "
+                                                f"image corners ({there}; {shown}): "
                                                 f"{_ADVICE['distortion']}{bigger}, or estimate fewer terms "
                                                 "(distortion auto)"))
     if covariance is not None and free_names is not None and len(free_names) > 1:
@@ -162,6 +179,63 @@ def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None
             out.append(Finding(f"{a},{b}", f"{where}{a} and {b} are not determined separately (correlation "
                                            f"{R[i, j]:+.4f}): {_ADVICE[kind]}{bigger}"))
     return out
+
+
+#: A view whose board normal makes more than this angle (degrees) with the line of sight to the
+#: board's centre is seen nearly edge-on (:func:`edge_on_warnings`). At 85 degrees the board's
+#: image is foreshortened to cos 85 = 8.7 % of its width across (a 9 x 6 board of 25 mm filling
+#: 290 px at 0.5 m: a band about 25 px wide), at 89.9 degrees to a line (0.25 px RMS across, the
+#: noise of the corners): corners are not detected reliably that obliquely, and the view adds next
+#: to nothing but looks like one more view. Views of a calibration are tilted 20-45 degrees.
+EDGE_ON_DEG = 85.0
+
+
+def edge_on_views(R: np.ndarray, t: np.ndarray, views) -> tuple[np.ndarray, np.ndarray]:
+    """Viewing angle and image thickness of every view.
+
+    Parameters
+    ----------
+    R, t
+        (V, 3, 3), (V, 3): ``cam_from_board`` of each view (board units).
+    views
+        The V :class:`~planecal.observations.View` (board points in ``Z = 0``, pixels).
+
+    Returns
+    -------
+    angle, thickness
+        (V,) the angle (degrees, 0-90) between the board normal and the line of sight to the
+        centroid of the view's board points, and the RMS distance (pixels) of the view's image
+        points from their principal line (the smaller singular value of the centred image
+        points over sqrt(N)).
+    """
+    R = np.asarray(R, dtype=np.float64).reshape(-1, 3, 3)
+    t = np.asarray(t, dtype=np.float64).reshape(-1, 3)
+    sizes = np.array([len(v) for v in views], dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    obj = np.concatenate([v.object_points for v in views])
+    img = np.concatenate([v.image_points for v in views])
+    centre = np.add.reduceat(obj, starts) / sizes[:, None]
+    c_cam = np.einsum("vij,vj->vi", R, centre) + t
+    cos = np.abs(np.einsum("vi,vi->v", R[:, :, 2], c_cam)) / np.maximum(np.linalg.norm(c_cam, axis=1), 1e-300)
+    angle = np.degrees(np.arccos(np.clip(cos, 0.0, 1.0)))
+    d = img - np.repeat(np.add.reduceat(img, starts) / sizes[:, None], sizes, axis=0)
+    sxx, syy, sxy = (np.add.reduceat(a, starts) / sizes for a in (d[:, 0] ** 2, d[:, 1] ** 2, d[:, 0] * d[:, 1]))
+    half = 0.5 * (sxx + syy)
+    lmin = np.maximum(half - np.sqrt((0.5 * (sxx - syy)) ** 2 + sxy**2), 0.0)
+    return angle, np.sqrt(lmin)
+
+
+def edge_on_warnings(R: np.ndarray, t: np.ndarray, views, where: str = "") -> list[str]:
+    """One warning per view seen more than :data:`EDGE_ON_DEG` from face-on (:func:`edge_on_views`),
+    naming the view and what to do; ``where`` prefixes each (e.g. ``"camera 'left': "``)."""
+    if not len(views):
+        return []
+    angle, thick = edge_on_views(R, t, views)
+    return [f"{where}view {v.name!r} shows the board nearly edge-on (its normal {a:.1f}° from the line of sight, "
+            f"more than {EDGE_ON_DEG:g}°; its image is a band {th:.2g} px thick across): its corners cannot be "
+            "measured reliably and it adds next to nothing to the calibration; drop the view, or retake it with the "
+            "board tilted 20-45° towards the camera"
+            for v, a, th in zip(views, angle.tolist(), thick.tolist()) if a > EDGE_ON_DEG]
 
 
 def board_fraction(observations) -> float:

@@ -38,7 +38,7 @@ from .bundle import (
 )
 from .model_choice import choose_distortion, choose_model
 from .multistart import Start, best_start, closed_form_starts, focal_by_search
-from .observability import board_fraction, check_strict, findings
+from .observability import board_fraction, check_strict, edge_on_warnings, findings
 from .options import (  # the validators live there, light to import for the command line
     API_NAMES,
     DEFAULT_DISTORTION,
@@ -263,8 +263,9 @@ def calibrate(
         (docs/weak_data.md).
     reject_outliers
         K >= :data:`~planecal.solvers.options.MIN_REJECT_OUTLIERS` (2.5; a smaller K is refused:
-        it trims sound points round after round): remove the points with a residual above K sigma0 and solve again until none is
-        left (:func:`~planecal.solvers.outliers.reject_outliers`); the result lists them in
+        it trims sound points round after round): remove the points with a residual above K sigma0
+        and solve again until none is left (:func:`~planecal.solvers.outliers.reject_outliers`);
+        the result lists them in
         ``removed_points``. Default None: every point is kept (and the ones above 3 sigma0 are
         reported in ``outliers``).
 
@@ -804,6 +805,7 @@ def _make_result(obs, sol: BundleSolution, init_rec, rigorous, options, hfit) ->
     if hfit is not None:
         init_rec["homography_rms"] = hfit.rms.tolist()
     result = result_from_bundle(obs, sol, poses=poses, pose_std=pose_std, init=init_rec, options=options)
+    result.warnings = list(result.warnings) + edge_on_warnings(st.R_f, st.t_f, obs.views)
     if rigorous is not None:
         result.board = st.board.copy()
         result.board_std = sol.board_std()

@@ -15,7 +15,7 @@ from ...models.base import get_model
 from ...observations import RigObservations, check_camera_name
 from ...optim.loss import make_loss
 from ..bundle import BundleProblem
-from ..known_intrinsics import KnownIntrinsics, as_known_intrinsics
+from ..known_intrinsics import KnownIntrinsics, as_known_intrinsics, check_intrinsics_fit
 from ..single import check_common_options, check_fix, select_model
 from .data import _as_rig, _per_camera, _prepare, _resolve_reference, bundle_views
 from .initialise import initial_solution
@@ -107,7 +107,9 @@ def calibrate_rig(
     ------
     InputError
         Invalid option, a camera that never sees the board (no views), too few points; an
-        ``intrinsics`` entry for no camera of the rig, of another image size, or that is no camera.
+        ``intrinsics`` entry for no camera of the rig, of another image size, that is no camera,
+        or whose focal length is more than 3x off the one its views imply
+        (:func:`~planecal.solvers.known_intrinsics.check_intrinsics_fit`).
     UnmatchedFramesError
         No frame name is shared between cameras.
     DisconnectedRigError
@@ -135,6 +137,8 @@ def calibrate_rig(
                                                 "fix_aspect": fix_aspect, "fix": fix,
                                                 "fix_principal_point": fix_principal_point})
     _check_refine_intrinsics(refine_intrinsics, known, mode, refine)
+    for n, k in known.items():  # (before any start: far-off intrinsics ended in singular normal equations)
+        check_intrinsics_fit(k, rig.cameras[n], n)
     _use_known_models(models, names, known)
     data = _prepare(rig)
 

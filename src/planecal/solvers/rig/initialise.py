@@ -18,7 +18,7 @@ from ...geometry.rotation import nearest_rotation
 from ...models.base import get_model
 from ...models.camera import Camera
 from ..factorization import FactorizationResult, _rq_camera, factorize_homographies
-from ..known_intrinsics import KnownIntrinsics
+from ..known_intrinsics import KnownIntrinsics, check_pnp_fit
 from ..multistart import plausible
 from ..plane_pose import poses_from_homographies, relative_pose_average
 from ..pose_graph import average_rig_poses, pnp_poses
@@ -399,6 +399,7 @@ def _initialize_per_camera(data: _RigData, ref_name: str, opts: dict, models, ma
                     hint="check that the intrinsics file belongs to this camera and the board description")
             params[n] = cam.params.copy()
             rms[n] = float(np.sqrt(np.mean(view_rms[ok] ** 2)))
+            check_pnp_fit(known[n], rms[n], n)
             how[n] = "PnP with the known intrinsics" + ("" if ok.all() else f" ({int((~ok).sum())} view(s) "
                                                         "without a pose left out of the start)")
             plane[n] = {f: p for f, p in zip(data.obs[c].names, poses) if p is not None}

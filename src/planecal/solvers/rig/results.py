@@ -18,6 +18,7 @@ from ...geometry.rotation import left_jacobian_inverse, rotvec_from_R
 from ...models.camera import Camera, PosedCamera
 from ...observations import RIG_OBSERVATIONS_FORMAT, Observations, RigObservations
 from ..bundle import BundleSolution
+from ..observability import edge_on_warnings
 from ..results import (
     CameraQuantities,
     _string_list,
@@ -432,12 +433,20 @@ def _rig_cameras(data, problem, params, res, per_view, n_v, cam_rms, names, opti
     return out
 
 
-def _rig_warnings(cams: dict[str, RigCamera], data: _RigData) -> list[str]:
-    """:func:`~planecal.solvers.results.quality_warnings` of every camera, named."""
-    return [w for (n, c), o in zip(cams.items(), data.obs)
-            for w in quality_warnings(c.camera, c.std, c.rms, where=f"camera {n!r}: ",
-                                      points=np.concatenate([v.image_points for v in o.views]))
-            + duplicate_view_warnings(o.views, where=f"camera {n!r}: ")]
+def _rig_warnings(cams: dict[str, RigCamera], data: _RigData, cam_from_ref: dict[str, Pose],
+                  frames: dict[str, Pose]) -> list[str]:
+    """:func:`~planecal.solvers.results.quality_warnings` of every camera, named, and its views
+    seen nearly edge-on (:func:`~planecal.solvers.observability.edge_on_warnings`; a view's
+    ``cam_from_board`` is ``cam_from_ref @ frames[view]``)."""
+    out = []
+    for (n, c), o in zip(cams.items(), data.obs):
+        where = f"camera {n!r}: "
+        out += quality_warnings(c.camera, c.std, c.rms, where=where,
+                                points=np.concatenate([v.image_points for v in o.views]))
+        out += duplicate_view_warnings(o.views, where=where)
+        poses = [cam_from_ref[n] @ frames[v.name] for v in o.views]
+        out += edge_on_warnings(np.array([p.R for p in poses]), np.array([p.t for p in poses]), o.views, where)
+    return out
 
 
 def _init_record(init: RigInit) -> dict:
@@ -473,7 +482,7 @@ def _result_unrefined(data, problem, state, names, ref_name, init, initial, opti
         outliers=[],
         options=options,
         method=method,
-        warnings=_rig_warnings(cams, data),
+        warnings=_rig_warnings(cams, data, init.cam_from_ref, init.frames),
         observations=_observations_of(data),
     )
 
@@ -528,7 +537,7 @@ def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, opti
         outliers=outliers,
         options=options,
         method=method,
-        warnings=_rig_warnings(cams, data),
+        warnings=_rig_warnings(cams, data, cam_from_ref, frames),
         observations=_observations_of(data),
     )
     if problem.board_free:
