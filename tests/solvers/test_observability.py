@@ -113,3 +113,54 @@ def test_distortion_auto_picks_what_the_data_determine(rng):
         calibrate(obs, distortion="auto", model="auto")
     with pytest.raises(InputError, match="names k2"):
         calibrate(obs, distortion="auto", fix="k2")
+
+
+def _three_views_and_an_edge_on_one(seed: int):
+    """3 views tilted 20-40 degrees and one of the board seen 89.9 degrees from face-on (its image a
+    line 0.25 px thick across), a 730 px webcam: the new user's probe case."""
+    from planecal.geometry.pose import Pose
+    from planecal.geometry.rotation import Rx
+
+    cam = Camera("opencv5", np.array([730.0, 730.0, 320.0, 240.0, 0, -0.1, 0.05, 0, 0, 0]), (640, 480))
+    B = planar_grid(9, 6, 25.0)
+    rng = np.random.default_rng(100 + seed)
+    poses = random_views(rng, 3, cam, B, distance=(400, 600), tilt_deg=(20, 40), min_visible=1.0)
+    return synthesize(cam, poses + [Pose(Rx(np.deg2rad(89.9)), np.array([0.0, 0.0, 500.0]))], B, 0.25, rng)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_three_views_and_an_edge_on_one_are_warned_about_in_every_noise_draw(seed):
+    """The corner test fired in 4 of these 8 draws: in the others the fitted k2, k3 fold the distortion back
+    before the image corner, the corner could not be unprojected and its NaN standard deviation passed."""
+    r = calibrate(_three_views_and_an_edge_on_one(seed))
+    edge = [w for w in r.warnings if "edge-on" in w]
+    assert len(edge) == 1 and edge[0].startswith("view 'img04' shows the board nearly edge-on (its normal ")
+    assert 89.0 < float(edge[0].split("its normal ")[1].split("°")[0]) <= 90.0  # (true 89.9, estimated)
+    assert "drop the view, or retake it" in edge[0]
+    dist = [w for w in r.warnings if "not determined by the views at the image corners" in w]
+    assert len(dist) == 1 and "k3 = " in dist[0]
+    with pytest.raises(UndeterminedError):
+        calibrate(_three_views_and_an_edge_on_one(seed), strict=True)
+
+
+def test_a_corner_the_fitted_distortion_cannot_reach_is_evaluated_at_its_pinhole_ray():
+    # k1 = -0.5: r (1 - 0.5 r^2) reaches at most 0.544, the corner of this image is at 0.816
+    cam = Camera("opencv5", np.array([900.0, 900.0, 640.0, 360.0, 0, -0.5, 0.0, 0, 0, 0]), (1280, 720))
+    assert not cam.unproject(np.array([[1279.5, 719.5]]))[1].all()
+    base = {"fx": 1.0, "fy": 1.0, "cx": 1.0, "cy": 1.0, "k1": 1e-2, "k2": 0.0, "p1": 0.0, "p2": 0.0, "k3": 0.0}
+    f = findings(cam, base)
+    # at the pinhole ray r = 0.816: d pixel / d k1 = f r^3 = 489 px, times 1e-2
+    assert [x.parameter for x in f] == ["k1"] and "maps no ray onto the corner" in f[0].message
+    px = float(f[0].message.split("standard deviation ")[1].split(" px")[0])
+    r = np.hypot(640.5, 360.5) / 900.0
+    confirm_equal(px, 900.0 * r**3 * 1e-2, rtol=1e-3, what="sigma at the pinhole ray")
+
+
+def test_views_of_ordinary_tilts_are_not_called_edge_on(rng):
+    from planecal.solvers.observability import EDGE_ON_DEG, edge_on_views
+
+    cam, obs = _good(rng, n=20)
+    r = calibrate(obs)
+    assert not [w for w in r.warnings if "edge-on" in w]
+    angle, thick = edge_on_views(np.array([p.R for p in r.poses]), np.array([p.t for p in r.poses]), obs.views)
+    assert angle.max() < 60.0 < EDGE_ON_DEG and thick.min() > 20.0
