@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from planecal import (
-    DegenerateGeometryError,
     InputError,
     calibrate_rig,  # (the public name: it loads the camera-file readers)
 )
@@ -222,11 +221,11 @@ def test_a_camera_file_is_read_after_a_plain_import(tmp_path):
 
 
 def test_intrinsics_of_a_telescope_for_a_webcam_are_refused_not_a_cv2_error():
-    """A focal length of 1e7 px: every ray of a view has one direction and OpenCV's planar PnP raises; each
-    view then has no pose and the rig says so."""
+    """A focal length of 1e7 px: every ray of a view has one direction and OpenCV's planar PnP raises. The
+    focal-length check (test_known_intrinsics.py) refuses it first: 1.4e4 times what the views imply."""
     scene = random_rig_scene(2, 6, np.random.default_rng(3), skew=False)
     ro = synthesize(scene, 0.1, np.random.default_rng(4))
     n = list(ro.cameras)[0]
     w, h = ro.cameras[n].image_size
-    with pytest.raises(DegenerateGeometryError, match="no view gives a board pose"):
+    with pytest.raises(InputError, match=f"the given intrinsics of camera {n!r} .* do not fit its views"):
         calibrate_rig(ro, intrinsics={n: Camera("pinhole", [1e7, 1e7, w / 2, h / 2, 0], (w, h))})
