@@ -108,3 +108,24 @@ def test_does_not_fit_is_an_error_and_nothing_is_written(tmp_path):
     assert page_layout(t, "A2")["page"] == (594.0, 420.0)  # landscape A2 holds it
     with pytest.raises(InputError, match="no length unit"):
         page_layout(parse_target("chessboard:9x6:50"), "A4")
+
+
+def test_paper_sizes_are_positive_finite_and_of_a_sheet():
+    from planecal.targets.printable import MAX_PAPER, paper_size, printable_format
+
+    assert paper_size("a3") == (297.0, 420.0) and paper_size(" 500 x 700.5mm ") == (500.0, 700.5)
+    assert paper_size("1.5e3x2e3mm") == (1500.0, 2000.0)
+    assert paper_size(f"{MAX_PAPER:g}x{MAX_PAPER:g}mm") == (MAX_PAPER, MAX_PAPER)
+    for paper in ("0x0mm", "-5x300mm", "nanx300mm", "300xinfmm"):
+        with pytest.raises(InputError, match="must be positive numbers of millimetres"):
+            paper_size(paper)
+    with pytest.raises(InputError, match="no printer takes a sheet over 10 m"):
+        paper_size(f"{MAX_PAPER * 1.01:g}x300mm")
+    for paper in ("A9", "300x300", "axbmm", "300x300cm"):
+        with pytest.raises(InputError, match="unknown paper"):
+            paper_size(paper)
+    with pytest.raises(InputError, match="paper must be"):
+        paper_size(None)
+    assert printable_format("b.SVG") == "svg" and printable_format("x/b.pdf") == "pdf"
+    with pytest.raises(InputError, match=r"\.svg or \.pdf"):
+        printable_format("board.xyz")

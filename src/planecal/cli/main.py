@@ -61,14 +61,17 @@ def _identity(path: str) -> tuple:
         return (os.path.realpath(path),)
 
 
-def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[str | os.PathLike] = ()) -> None:
+def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[str | os.PathLike] = (), *,
+                  examples: dict[str, str] | None = None) -> None:
     """Check every output of a command before any work (one rule for every command).
 
     ``outputs`` maps the option (``-o``, ``--csv``, ...) to its path (None: not given). Each
     must be a regular file or a new path in a folder that takes new files (a symlink counts
     as its target; folders, devices, FIFOs and sockets are refused; see
     :func:`planecal._util.check_output_path`), not exist unless ``force``, and be neither
-    the same file as another output nor as one of ``inputs``.
+    the same file as another output nor as one of ``inputs``. ``examples`` maps an option to
+    a file name of what it writes (``--csv``: ``table.csv``), which the refusal of a folder
+    suggests inside it (default: :data:`OUTPUT_EXAMPLES`).
 
     Raises
     ------
@@ -79,9 +82,13 @@ def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[
 
     seen: dict[tuple, str] = {}
     ins = {_identity(os.fspath(p)): os.fspath(p) for p in inputs if p is not None and os.fspath(p)}
+    examples = OUTPUT_EXAMPLES | dict(examples or {})
     for opt, path in outputs.items():
         if path is None:
             continue
+        if opt in examples and os.path.isdir(path):  # (a folder: the hint names a file of the right kind)
+            raise OutputError(f"output {opt} {path} is a folder",
+                              hint=f"name a file inside it, e.g. {Path(path) / examples[opt]}")
         check_output_path(path, force=force)
         key = _identity(path)
         if key in seen:
@@ -91,6 +98,10 @@ def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[
             raise OutputError(f"output {opt} {path} is also an input file of this command ({ins[key]})",
                               hint="write the output to another file")
         seen[key] = opt
+
+
+#: A file name of what each output option writes, for the hint when a folder is given instead.
+OUTPUT_EXAMPLES = {"--csv": "table.csv", "--save-observations": "observations.json"}
 
 
 def check_output(path: str | None, force: bool) -> None:
@@ -562,7 +573,7 @@ def _setup_detect(p):
 @command("detect", _setup_detect)
 def cmd_detect(a) -> int:
     """Detect the target in images, folders and videos and write an observations file (the input of calibrate)."""
-    check_outputs(a.force, {"-o": a.output}, inputs=a.images)
+    check_outputs(a.force, {"-o": a.output}, inputs=a.images, examples={"-o": "observations.json"})
     check_input_options(a, a.images, observations=is_observations_file(a.images))
     obs = read_inputs(a.images, a.target, a.quiet, min_views=1, every=a.every, jobs=a.jobs)
     obs.save(a.output, force=a.force)
@@ -680,7 +691,7 @@ def _baseline(a, obs):
 def cmd_calibrate(a) -> int:
     """Calibrate one camera from images of a planar target (files, folders, videos) or from an observations file."""
     _check_calibrate_options(a)
-    check_outputs(a.force, {"-o": a.output}, inputs=a.inputs)
+    check_outputs(a.force, {"-o": a.output}, inputs=a.inputs, examples={"-o": "camera.json"})
     check_input_options(a, a.inputs, observations=is_observations_file(a.inputs))
     loader = []
     obs = read_inputs(a.inputs, a.target, a.quiet, min_views=a.min_views, every=a.every, jobs=a.jobs,

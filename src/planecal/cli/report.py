@@ -80,7 +80,7 @@ def cmd_report(a) -> int:
     from ..report.figures import require_matplotlib
     from ..report.html import write_report
 
-    check_outputs(a.force, {"-o": a.output}, inputs=[a.result])
+    check_outputs(a.force, {"-o": a.output}, inputs=[a.result], examples={"-o": "report.html"})
     require_matplotlib()
     obj = _load(a.result)
     if not _is_result(obj):
@@ -213,7 +213,8 @@ def cmd_diff(a) -> int:
     from ..report.diff import projection_diff
     from ..report.html import diff_rows, render_diff_page
 
-    check_outputs(a.force, {"-o": a.output}, inputs=[split_camera_spec(a.a)[0], split_camera_spec(a.b)[0]])
+    check_outputs(a.force, {"-o": a.output}, inputs=[split_camera_spec(a.a)[0], split_camera_spec(a.b)[0]],
+                  examples={"-o": "diff.html"})
     if a.output:
         from ..report.figures import require_matplotlib
 

@@ -288,7 +288,8 @@ def cmd_calibrate_rig(a) -> int:
 
     specs = _check_options(a)
     inputs = [a.observations] + [f for _, files in specs for f in files]
-    check_outputs(a.force, {"-o": a.output, "--save-observations": a.save_observations}, inputs=inputs)
+    check_outputs(a.force, {"-o": a.output, "--save-observations": a.save_observations}, inputs=inputs,
+                  examples={"-o": "rig.json", "--save-observations": "rig_observations.json"})
     check_input_options(a, inputs[1:], observations=bool(a.observations))
     if a.observations:
         if a.target:

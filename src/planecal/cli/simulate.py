@@ -99,7 +99,7 @@ def cmd_simulate(a) -> int:
     if a.force and not a.csv:
         raise InputError("--force has no effect without --csv (only the CSV file is written)",
                          hint="add --csv FILE, or drop --force")
-    check_outputs(a.force, {"--csv": a.csv})
+    check_outputs(a.force, {"--csv": a.csv}, examples={"--csv": f"{a.experiment}.csv"})
     if a.trials is not None and a.trials < 1:
         raise InputError(f"--trials must be at least 1, got {a.trials}")
     if a.seed < 0:

@@ -8,8 +8,10 @@ See :mod:`planecal.targets.printable` and ``docs/targets.md``.
 
 from __future__ import annotations
 
+import os
+
 from .._errors import InputError
-from .main import add_output, check_output, command, translate
+from .main import add_output, check_outputs, command, translate
 
 __all__: list[str] = []
 
@@ -26,9 +28,19 @@ def _setup_target(p):
 def cmd_target(a) -> int:
     """Write a printable target (SVG or PDF by the output's suffix) at exact physical scale."""
     from ..targets import parse_target
-    from ..targets.printable import page_layout, write_printable
+    from ..targets.printable import page_layout, paper_size, printable_format, write_printable
 
-    check_output(a.output, a.force)
+    # cheapest first, in the order a user writes them: the output's format (its suffix), the paper,
+    # the output path, the target, and last whether the target fits the paper
+    if not os.path.isdir(a.output):  # (a folder: check_outputs names it so)
+        printable_format(a.output)
+    try:
+        paper_size(a.paper)
+    except InputError as exc:
+        if exc.message.startswith("paper "):
+            exc.message = "--" + exc.message
+        raise translate(exc, {"use A4, A3": "use --paper A4, A3"}) from None
+    check_outputs(a.force, {"-o": a.output}, examples={"-o": "board.svg"})
     t = parse_target(a.target)
     try:
         lay = page_layout(t, a.paper)  # fails before any output if it does not fit

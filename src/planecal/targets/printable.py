@@ -16,6 +16,7 @@ stream and the standard Helvetica font.
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from pathlib import Path
@@ -27,7 +28,8 @@ from .._util import atomic_path
 from ..observations import BOARD_UNIT_MM
 from .layout import target_pattern
 
-__all__ = ["PAPERS", "paper_size", "page_layout", "write_svg", "write_pdf", "write_printable"]
+__all__ = ["PAPERS", "MAX_PAPER", "paper_size", "printable_format", "page_layout", "write_svg", "write_pdf",
+           "write_printable"]
 
 #: Paper sizes (width, height) in mm, portrait.
 PAPERS = {"A4": (210.0, 297.0), "A3": (297.0, 420.0), "A2": (420.0, 594.0), "letter": (215.9, 279.4),
@@ -36,18 +38,49 @@ _TO_MM = BOARD_UNIT_MM
 PRINTER_MARGIN = 8.0  # mm kept free at every edge
 FOOTER = 22.0  # mm below the pattern for the target string and the scale bar
 SCALE_BAR = 100.0  # mm
+#: Largest sheet side (mm) a WIDTHxHEIGHTmm paper may have: grand-format printers take rolls up to
+#: about 5 m wide; a side beyond 10 m is a unit slip (metres or micrometres typed as mm), not a sheet.
+MAX_PAPER = 10000.0
 
 
 def paper_size(paper: str) -> tuple[float, float]:
-    """``"A4"``, ``"A3"``, ``"A2"``, ``"letter"``, ``"legal"`` or ``"WxHmm"`` -> (width, height) mm."""
+    """``"A4"``, ``"A3"``, ``"A2"``, ``"letter"``, ``"legal"`` or ``"WxHmm"`` -> (width, height) mm.
+
+    Raises
+    ------
+    InputError
+        An unknown name; a ``WxHmm`` size that is not positive and finite (``0x0mm``,
+        ``nanxnanmm``), or larger than :data:`MAX_PAPER` on a side (a unit slip, no printer's paper).
+    """
+    if not isinstance(paper, str):
+        raise InputError(f"paper must be a paper name or 'WIDTHxHEIGHTmm', got {type(paper).__name__}")
     for k, v in PAPERS.items():
         if paper.strip().lower() == k.lower():
             return v
-    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*[xX]\s*([0-9]*\.?[0-9]+)\s*mm\s*", paper)
-    if m is None or not (float(m[1]) > 0 and float(m[2]) > 0):
+    m = re.fullmatch(r"\s*(\S+?)\s*[xX]\s*(\S+?)\s*mm\s*", paper)
+    try:
+        w, h = (float(m[1]), float(m[2])) if m else (None, None)
+    except ValueError:
+        w = h = None
+    if w is None:
         raise InputError(f"unknown paper {paper!r}",
                          hint="use A4, A3, A2, letter, legal or WIDTHxHEIGHTmm, e.g. 500x700mm")
-    return float(m[1]), float(m[2])
+    if not (math.isfinite(w) and math.isfinite(h) and w > 0 and h > 0):
+        raise InputError(f"paper {paper!r}: the width and height must be positive numbers of millimetres, "
+                         f"got {w:g} x {h:g}", hint="give the sheet's size, e.g. 500x700mm")
+    if max(w, h) > MAX_PAPER:
+        raise InputError(f"paper {paper!r} is {max(w, h) / 1000:.4g} m on a side: no printer takes a sheet over "
+                         f"{MAX_PAPER / 1000:g} m", hint="give the size in millimetres, e.g. 500x700mm")
+    return w, h
+
+
+def printable_format(path: str | os.PathLike) -> str:
+    """``"svg"`` or ``"pdf"`` by the suffix of ``path`` (checked before any other work), else :class:`InputError`."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in (".svg", ".pdf"):
+        raise InputError(f"cannot write a printable target as {Path(path).name!r}: the output's suffix picks the "
+                         "format, .svg or .pdf", hint="name the output board.svg or board.pdf")
+    return suffix[1:]
 
 
 def page_layout(target, paper: str = "A4"):
@@ -220,10 +253,5 @@ def write_pdf(target, path: str | os.PathLike, *, paper: str = "A4", force: bool
 
 def write_printable(target, path: str | os.PathLike, *, paper: str = "A4", force: bool = False) -> Path:
     """SVG or PDF by the file name's suffix (``.svg``, ``.pdf``)."""
-    suffix = Path(path).suffix.lower()
-    if suffix == ".svg":
-        return write_svg(target, path, paper=paper, force=force)
-    if suffix == ".pdf":
-        return write_pdf(target, path, paper=paper, force=force)
-    raise InputError(f"cannot write a printable target as {Path(path).name!r}",
-                     hint="name the output board.svg or board.pdf")
+    write = write_svg if printable_format(path) == "svg" else write_pdf
+    return write(target, path, paper=paper, force=force)

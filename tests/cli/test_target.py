@@ -1,0 +1,37 @@
+"""planecal.cli.target: bad paper sizes and output names, refused in the order a user makes them."""
+
+from __future__ import annotations
+
+import pytest
+
+from .conftest import refused
+
+
+@pytest.mark.parametrize("paper, words", [
+    ("0x0mm", "must be positive numbers of millimetres, got 0 x 0"),
+    ("-5x300mm", "must be positive numbers of millimetres, got -5 x 300"),
+    ("nanx300mm", "must be positive numbers of millimetres, got nan x 300"),
+    ("infxinfmm", "must be positive numbers of millimetres, got inf x inf"),
+    ("1e9x1e9mm", "is 1e+06 m on a side: no printer takes a sheet over 10 m"),
+    ("A9", "unknown paper 'A9'"),
+])
+def test_a_paper_that_is_no_sheet_is_named_so(tmp_path, paper, words):
+    out = tmp_path / "b.svg"
+    err = refused("target", "chessboard:9x6:30mm", "-o", out, f"--paper={paper}", needles=(words,))
+    assert len(err.strip().splitlines()) == 2 and "--paper" in err  # the error and the hint
+    assert not out.exists()
+
+
+def test_the_output_format_is_checked_before_the_paper_and_the_fit(tmp_path):
+    # the board does not fit on A4 either: the suffix, the user's first mistake, is named
+    err = refused("target", "chessboard:9x6:300mm", "-o", tmp_path / "board.xyz",
+                  needles=("cannot write a printable target as 'board.xyz'", "board.svg or board.pdf"))
+    assert "does not fit" not in err
+    err = refused("target", "chessboard:9x6:300mm", "-o", tmp_path / "board.xyz", "--paper", "0x0mm",
+                  needles=("board.xyz",))
+    assert "paper" not in err.splitlines()[0]
+    # then the paper, before the target and its fit
+    refused("target", "chessboard:9x6:-3mm", "-o", tmp_path / "b.pdf", "--paper", "0x0mm", needles=("--paper '0x0mm'",))
+    # a folder as the output is named a folder, with a file of a printable format in the hint
+    refused("target", "chessboard:9x6:30mm", "-o", tmp_path, needles=("is a folder", "board.svg"))
+    assert list(tmp_path.iterdir()) == []
