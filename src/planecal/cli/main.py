@@ -771,6 +771,24 @@ def _setup_export(p):
                    "image; accept a re-fit up to PX pixels RMS (default 0.01; a worse one is refused)")
 
 
+def refuse_folder(path: str | os.PathLike, command: str, takes: str) -> None:
+    """An :class:`InputError` if ``path`` is a folder: ``command`` takes a file (``takes`` says which).
+
+    The hint names up to three ``.json`` files in the folder (``camera.json`` and ``rig.json``
+    first, which ``calibrate`` and ``calibrate-rig`` are usually told to write), if it has any.
+    """
+    if not os.path.isdir(path):
+        return
+    try:
+        names = sorted((p.name for p in Path(path).iterdir() if p.suffix.lower() == ".json" and p.is_file()),
+                       key=lambda n: (n not in ("camera.json", "rig.json"), n))
+    except OSError:
+        names = []
+    hint = (f"give a file in it, e.g. {', '.join(str(Path(path) / n) for n in names[:3])}" if names else
+            "name the file that planecal calibrate or calibrate-rig wrote (its -o)")
+    raise InputError(f"{path} is a folder: {command} takes {takes}", hint=hint)
+
+
 def observations_refusals(path: str) -> dict[str, tuple[str, str]]:
     """What a file of detected points is and what to do with it, by class name (for the commands
     that need a calibration: ``export``, ``report``, ``diff``)."""
@@ -852,6 +870,8 @@ def cmd_export(a) -> int:
         raise InputError(f"--units has no effect with --format {a.format}",
                          hint="--units is for --format kalibr and ros (stereo)")
     path, name = split_spec(a.result)
+    refuse_folder(path, "export", "a calibration file (camera.json, rig.json, an intrinsics file or another tool's "
+                  "camera file)")
     folder = FORMATS[a.format].rig_output == "folder" and os.path.isdir(a.output)
     if not folder:
         check_outputs(a.force, {"-o": a.output}, inputs=[path])

@@ -18,7 +18,7 @@ import os
 from pathlib import Path
 
 from .._errors import InputError
-from .main import add_output, add_quiet, check_outputs, command, eprint, observations_refusals
+from .main import add_output, add_quiet, check_outputs, command, eprint, observations_refusals, refuse_folder
 
 __all__ = ["describe_file", "split_camera_spec"]
 
@@ -80,6 +80,7 @@ def cmd_report(a) -> int:
     from ..report.figures import require_matplotlib
     from ..report.html import write_report
 
+    refuse_folder(a.result, "report", "a result file (camera.json, rig.json or a two-plane model)")
     check_outputs(a.force, {"-o": a.output}, inputs=[a.result], examples={"-o": "report.html"})
     require_matplotlib()
     obj = _load(a.result)
@@ -137,6 +138,7 @@ def cmd_show(a) -> int:
     from ..solvers.rig import RigResult
     from ..solvers.twoplane import TwoPlaneCamera
 
+    refuse_folder(a.file, "show", "a planecal file (a result, intrinsics, a radial correction or observations)")
     obj = _load(a.file)
     if isinstance(obj, CalibrationResult):
         text = format_calibration(obj)
@@ -213,6 +215,9 @@ def cmd_diff(a) -> int:
     from ..report.diff import projection_diff
     from ..report.html import diff_rows, render_diff_page
 
+    for spec in (a.a, a.b):
+        refuse_folder(split_camera_spec(spec)[0], "diff", "calibration files (camera.json, rig.json:CAMERA or an "
+                      "intrinsics file)")
     check_outputs(a.force, {"-o": a.output}, inputs=[split_camera_spec(a.a)[0], split_camera_spec(a.b)[0]],
                   examples={"-o": "diff.html"})
     if a.output:
