@@ -153,3 +153,18 @@ def test_preload_imports_the_modules_and_finds_the_blas_libraries():
             "print('planecal.report.summary' in sys.modules, perf._controller is not None)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == ["True", "True"]
+
+
+def test_export_to_ros_of_a_lens_without_a_pinhole_view_names_the_model_and_the_formats(tmp_path):
+    from planecal import Camera
+    from planecal.io.opencv import write_intrinsics_json
+
+    from .conftest import refused
+
+    cam = tmp_path / "ds.json"
+    write_intrinsics_json(cam, Camera("ds", [300.0, 300.0, 640.0, 400.0, 0.0, -0.2, 0.6], (1280, 800)))
+    err = refused("export", cam, "--format", "ros", "-o", tmp_path / "c.yaml",
+                  needles=("error: ros cannot hold this ds camera", "plumb_bob, rational_polynomial",
+                           "hint: export it with --format kalibr (ds-none), or --format opencv-fisheye (re-fitted)"))
+    assert "kb4" not in err and "camera matrix" not in err and len(err.strip().splitlines()) == 2
+    assert not (tmp_path / "c.yaml").exists()

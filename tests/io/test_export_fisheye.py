@@ -96,3 +96,29 @@ def test_kalibr_camchain_names_every_wide_model(tmp_path):
     assert got["cam0"][:2] == ("pinhole", "equi") and len(got["cam0"][3]) == 4
     assert len(notes) == 1 and notes[0].startswith("camera eq: model kb4 re-fitted as kalibr pinhole-equi without skew")
     assert "# re-fitted from model kb4 as pinhole-equi" in path.read_text()
+
+
+def test_ros_refuses_a_lens_with_no_pinhole_view_naming_its_model_and_the_formats_that_hold_it(tmp_path):
+    """ROS's P is a pinhole view without black border; a lens seeing 180 degrees or more has none (the
+    error named kb4, the re-fit's model, and a new camera matrix, an argument export does not take)."""
+    from planecal.io.export import export
+    from planecal.io.export_formats import formats_holding
+    from planecal.io.rigs import CameraRig
+
+    ds = Camera("ds", [300.0, 300.0, 640.0, 400.0, 0.0, -0.2, 0.6], (1280, 800))  # 240 degrees across
+    with pytest.raises(InputError) as e:
+        export(ds, "ros", tmp_path / "c.yaml")
+    msg, hint = e.value.message, e.value.hint
+    assert msg.startswith("ros cannot hold this ds camera: a camera_info (distortion models equidistant, plumb_bob, "
+                          "rational_polynomial)") and "kb4" not in msg + hint and "camera matrix" not in msg + hint
+    assert hint == "export it with format kalibr (ds-none), or format opencv-fisheye (re-fitted), or format colmap " \
+                   "(re-fitted)"
+    rig = CameraRig({"a": ds, "b": ds}, {"a": Pose.identity(), "b": Pose(np.eye(3), np.array([-100.0, 0, 0]))}, "a",
+                    "mm")
+    with pytest.raises(InputError, match="ros cannot hold this pair of ds cameras") as e:
+        export(rig, "ros", tmp_path / "ros")
+    assert e.value.hint == "export it with format kalibr (ds-none), or format colmap (re-fitted)"
+    assert list(tmp_path.iterdir()) == []
+    assert formats_holding(KB4) == {"opencv-fisheye": "fisheye", "kalibr": "pinhole-equi", "colmap": "OPENCV_FISHEYE",
+                                    "ros": "equidistant"}
+    assert formats_holding(KB4, rig=True, exclude=("ros",)) == {"kalibr": "pinhole-equi", "colmap": "OPENCV_FISHEYE"}

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["FORMATS", "ExportFormat"]
+__all__ = ["FORMATS", "ExportFormat", "formats_holding"]
 
 
 @dataclass(frozen=True)
@@ -34,3 +34,30 @@ FORMATS = {
                         "the rectified stereo pair (R, P)", True, True, "folder"),
     "json": ExportFormat("planecal's compact intrinsics JSON of one camera, or the whole rig result", True, True),
 }
+
+
+#: The camera-model registry's tool of each format that holds another tool's camera model
+#: (:attr:`planecal.models.ForeignModel.tool`); ``json`` is planecal's own and holds every camera.
+_TOOLS = {"opencv": "opencv", "opencv-fisheye": "opencv-fisheye", "opencv-stereo": "opencv", "kalibr": "kalibr",
+          "mrcal": "mrcal", "colmap": "colmap", "ros": "ros"}
+
+
+def formats_holding(camera, *, rig: bool = False, exclude: tuple[str, ...] = ()) -> dict[str, str | None]:
+    """The export formats that hold ``camera``'s model: format name -> the name of its exact form of
+    the camera (``"kalibr": "ds-none"``), or None when the camera is re-fitted into a model of its
+    family. Only the formats of a rig (``rig``) or of one camera, none of ``exclude``, in the order
+    of :data:`FORMATS`.
+    """
+    from ..models.base import exact_form, refit_form
+
+    out: dict[str, str | None] = {}
+    for fmt, tool in _TOOLS.items():
+        info = FORMATS[fmt]
+        if fmt in exclude or not (info.rig if rig else info.camera):
+            continue
+        hit = exact_form(camera.model, camera.params, tool)
+        if hit is not None:
+            out[fmt] = hit[1].name
+        elif refit_form(camera.model, camera.params, tool) is not None:
+            out[fmt] = None
+    return out

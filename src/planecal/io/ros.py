@@ -27,7 +27,7 @@ import numpy as np
 
 from .._errors import FileFormatError, InputError
 from .._util import atomic_write_text
-from ..models.base import form_by_name
+from ..models.base import foreign_models, form_by_name
 from ..models.camera import Camera
 from ..models.maps import check_alpha, new_camera_matrix, rectify_pair
 from .forms import MAX_REFIT_RMS, camera_from_form, export_form, numbers, output_folder, read_yaml
@@ -87,12 +87,39 @@ def write_camera_info(
     """Write a mono camera's camera_info (R = I, P = [K' | 0], K' at ``alpha``; see the module)."""
     a = check_alpha(alpha)
     form = export_form(camera, "ros", notes=notes, max_refit_rms=max_refit_rms)
-    K_new = new_camera_matrix(form.camera, a)
+    try:
+        K_new = new_camera_matrix(form.camera, a)
+    except InputError:  # (alpha is checked: the camera has no pinhole view without a black border)
+        raise _no_pinhole_view([camera], rig=False) from None
     text = _text(form, _name(name), camera.image_size, np.eye(3), np.c_[K_new, np.zeros(3)],
                  f"planecal export of a {camera.model} camera" + ("" if form.exact else
                                                                   f", re-fitted as {form.name}: "
                                                                   f"{form.fit_rms:.3g} px RMS"))
     return atomic_write_text(path, text, force=force)
+
+
+def _no_pinhole_view(cameras: list[Camera], *, rig: bool) -> InputError:
+    """The refusal of cameras with no pinhole view of their whole image at alpha 0 (ROS's P),
+    naming their models, ROS's models and the formats that hold them."""
+    from .export_formats import formats_holding
+
+    models = sorted({c.model for c in cameras})
+    ros = ", ".join(sorted({f.name for _, f in foreign_models("ros")}))
+    held = [formats_holding(c, rig=rig, exclude=("ros",)) for c in cameras]
+    common = [f for f in held[0] if all(f in h for h in held)]
+    exact = [f"format {f} ({held[0][f]})" for f in common if all(h[f] is not None for h in held)]
+    refit = [f"format {f} (re-fitted)" for f in common if any(h[f] is None for h in held)]
+    which = (f"this {models[0]} camera" if len(cameras) == 1 else
+             f"this pair of {' and '.join(models)} cameras")
+    return InputError(
+        f"ros cannot hold {which}: a camera_info (distortion models {ros}) holds the projection P of a pinhole "
+        "view of the undistorted image without black border (alpha 0, as ROS's camera_calibration), and "
+        + ("this camera has none (its image reaches 90 degrees or more from the optical axis)" if len(cameras) == 1
+           else "this pair has none (an image reaches 90 degrees or more from the rectified axis, or the rectified "
+           "views do not overlap)"),
+        hint=(f"export it with {', or '.join(exact + refit)}" if exact or refit else
+              "export it with format json (planecal's own file holds every model)"),
+    )
 
 
 def ros_stereo_paths(folder, rig, cameras) -> list[Path]:
@@ -127,7 +154,10 @@ def write_ros_stereo(
     rel = rig.relative_pose(b, a)
     from ..geometry.pose import Pose
 
-    rect = rectify_pair(fa.camera, fb.camera, Pose(rel.R, rel.t * scale), alpha=alpha, names=(a, b))
+    try:
+        rect = rectify_pair(fa.camera, fb.camera, Pose(rel.R, rel.t * scale), alpha=alpha, names=(a, b))
+    except InputError:  # (alpha is checked: no rectified pinhole view without a black border)
+        raise _no_pinhole_view([rig.camera(a), rig.camera(b)], rig=True) from None
     out = ros_stereo_paths(folder, rig, (a, b))
     texts = []
     for (n, f, R, P), path in zip(((a, fa, rect.R1, rect.P1), (b, fb, rect.R2, rect.P2)), out):
