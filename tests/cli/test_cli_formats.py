@@ -64,10 +64,11 @@ def test_rig_exports_to_folders_and_stereo(tmp_path, measuring_rig):
     code, _, err = run("export", rig, "--format", "mrcal", "-o", tmp_path / "mrcal", "--max-refit-rms", "0.5")
     assert code == 0, err
     assert sorted(p.name for p in (tmp_path / "mrcal").iterdir()) == sorted(f"{n}.cameramodel" for n in names)
-    code, _, err = run("export", rig, "--format", "opencv-stereo", "-o", tmp_path / "s.xml", "--max-refit-rms", "0.5")
+    code, _, err = run("export", rig, "--format", "opencv-stereo", "-o", tmp_path / "s.xml", "--max-refit-rms", "0.5",
+                       "--units", "mm")  # (the synthetic rig records no unit; the file states the unit of T)
     assert code == 0, err
     r = load_rig(tmp_path / "s.xml")
-    assert r.camera_names == names
+    assert r.camera_names == names and r.units == "mm"
     code, _, err = run("export", f"{rig}:{names[1]}", "--format", "opencv", "-o", tmp_path / "one.yml",
                        "--max-refit-rms", "0.5")
     assert code == 0, err

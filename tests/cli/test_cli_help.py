@@ -164,8 +164,8 @@ def test_kalibr_without_a_board_unit(rig_obs, tmp_path):
     code, _, err = run("export", tmp_path / "rig.json", "--format", "kalibr", "--units", "mm", "-o",
                        tmp_path / "k.yaml", "--max-refit-rms", "1")
     assert code == 0, err
-    bad("export", tmp_path / "rig.json", "--format", "opencv-stereo", "--units", "mm", "-o", tmp_path / "s.yml",
-        needles=("--units", "kalibr"))
+    bad("export", tmp_path / "rig.json", "--format", "colmap", "--units", "mm", "-o", tmp_path / "s.txt",
+        needles=("--units has no effect with --format colmap", "kalibr, opencv-stereo"))
 
 
 def test_quick_start_outputs_are_ignored_by_git():

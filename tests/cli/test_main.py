@@ -168,3 +168,39 @@ def test_export_to_ros_of_a_lens_without_a_pinhole_view_names_the_model_and_the_
                            "hint: export it with --format kalibr (ds-none), or --format opencv-fisheye (re-fitted)"))
     assert "kb4" not in err and "camera matrix" not in err and len(err.strip().splitlines()) == 2
     assert not (tmp_path / "c.yaml").exists()
+
+
+def test_export_opencv_stereo_states_the_unit_of_t_or_refuses(tmp_path, measuring_rig):
+    """The OpenCV stereo file gives T in the rig's unit and states it (docs/file_formats.md): a rig
+    without a unit needs --units; --units contradicting the rig's unit, an unknown unit in the file, and
+    a rig without poses are refused; nothing is written."""
+    import cv2
+
+    from .conftest import refused
+    from .conftest import run as run_cli
+
+    rig, names, _ = measuring_rig  # a synthetic rig without a board unit, cameras with a skew
+    out = tmp_path / "s.yml"
+    args = ("export", rig, "--format", "opencv-stereo", "--max-refit-rms", "0.5")
+    refused(*args, "-o", out, needles=("error: --format opencv-stereo states the unit of T, but", "does not record",
+                                       "hint: pass --units mm"))
+    assert not out.exists()
+    code, _, err = run_cli(*args, "-o", out, "--units", "cm")
+    assert code == 0, err
+    fs = cv2.FileStorage(str(out), cv2.FILE_STORAGE_READ)
+    assert fs.getNode("units").string() == "cm"
+    fs.release()
+    # the file records cm: another unit is a contradiction (T is not converted), for every rig format
+    for fmt, name in (("opencv-stereo", "again.yml"), ("kalibr", "k.yaml")):
+        refused("export", out, "--format", fmt, "--units", "mm", "-o", tmp_path / name,
+                needles=(f"error: --units 'mm' contradicts {out}, whose translations are in cm",
+                         "drop --units: the rig's own unit (cm)"))
+    text = out.read_text().replace("units: cm", "units: furlong")
+    (tmp_path / "furlong.yml").write_text(text)
+    refused("export", tmp_path / "furlong.yml", "--format", "opencv-stereo", "-o", tmp_path / "f.yml",
+            needles=("gives its translations in 'furlong', which is not one of mm, cm, m, in",))
+    code, _, err = run_cli("export", out, "--format", "colmap", "-o", tmp_path / "cameras.txt")
+    assert code == 0, err
+    refused("export", tmp_path / "cameras.txt", "--format", "opencv-stereo", "--units", "mm", "-o", tmp_path / "c.yml",
+            needles=("holds no camera poses",))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cameras.txt", "furlong.yml", "s.yml"]

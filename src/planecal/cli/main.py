@@ -763,7 +763,8 @@ def _setup_export(p):
                    help="opencv-stereo and ros of a rig: the two camera names, e.g. left,right (default: the "
                    "reference camera and the other one of a two-camera rig)")
     p.add_argument("--units", default=None, choices=["mm", "cm", "m", "in"],
-                   help="kalibr, ros stereo: the board unit (mm, cm, m or in) when the rig result does not record it")
+                   help="kalibr, opencv-stereo, ros stereo: the unit of the rig's translations (the board unit: "
+                   "mm, cm, m or in) when the rig does not record it")
     p.add_argument("--max-refit-rms", type=_number_type(float, lambda v: math.isfinite(v) and v >= 0,
                                                          "a non-negative number of pixels"),
                    default=None, metavar="PX",
@@ -829,6 +830,9 @@ EXPORT_WORDS = {
     "cameras names the camera": "--cameras names the camera",
     "cameras needs two names": "--cameras needs two names",
     "units has no effect": "--units has no effect",
+    "units=": "--units ",
+    "drop units:": "drop --units:",
+    "units must be": "--units must be",
     "units is for": "--units is for",
 }
 
@@ -866,9 +870,9 @@ def cmd_export(a) -> int:
     if a.cameras is not None and a.format not in ("opencv-stereo", "ros"):
         raise InputError(f"--cameras has no effect with --format {a.format}",
                          hint="--cameras is for --format opencv-stereo and ros of a rig")
-    if a.units is not None and a.format not in ("kalibr", "ros"):
+    if a.units is not None and a.format not in ("kalibr", "ros", "opencv-stereo"):
         raise InputError(f"--units has no effect with --format {a.format}",
-                         hint="--units is for --format kalibr and ros (stereo)")
+                         hint="--units is for --format kalibr, opencv-stereo and ros (stereo)")
     path, name = split_spec(a.result)
     refuse_folder(path, "export", "a calibration file (camera.json, rig.json, an intrinsics file or another tool's "
                   "camera file)")

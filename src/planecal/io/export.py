@@ -10,6 +10,7 @@ before any work.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 
@@ -49,6 +50,39 @@ def _subject(obj, camera: str | None, fmt: str, where: str):
     return "rig", as_camera_rig(obj, where), None, None, None
 
 
+def _with_units(rig: CameraRig, units: str | None, fmt: str, where: str) -> CameraRig:
+    """``rig`` with the unit of its translations that ``fmt`` writes: the rig's own, or ``units``
+    when it records none (docs/file_formats.md: Kalibr and ROS convert to metres, the OpenCV stereo
+    file states the unit of T in ``units``).
+
+    Raises
+    ------
+    InputError
+        ``units`` contradicts the unit the rig records (the translations would be scaled or
+        labelled wrong: they are in the rig's unit); ``opencv-stereo`` of a rig without a unit
+        (its T would be a number of nothing known) or with a unit that is not a board unit.
+    """
+    from ..observations import BOARD_UNIT_MM
+
+    if units is not None and units not in BOARD_UNIT_MM:
+        raise InputError(f"units must be one of {', '.join(BOARD_UNIT_MM)}, got {units!r}")
+    if units is not None and rig.units is not None and units != rig.units:
+        raise InputError(f"units={units!r} contradicts {where}, whose translations are in {rig.units}",
+                         hint=f"drop units: the rig's own unit ({rig.units}) is the one {fmt} can write")
+    unit = units or rig.units
+    if fmt == "opencv-stereo":
+        if unit is None:
+            raise InputError(
+                f"format opencv-stereo states the unit of T, but {where} does not record the unit of its translations "
+                "(its target size was given without a unit)",
+                hint="pass units='mm' (or cm, m, in: the unit of the target size), or calibrate with a target size "
+                "that has a unit (e.g. chessboard:9x6:30mm)")
+        if unit not in BOARD_UNIT_MM:
+            raise InputError(f"{where} gives its translations in {unit!r}, which is not one of "
+                             f"{', '.join(BOARD_UNIT_MM)}", hint="fix the unit in the file (e.g. units: mm)")
+    return rig if unit == rig.units else dataclasses.replace(rig, units=unit)
+
+
 def output_paths(obj, fmt: str, path, *, camera: str | None = None, cameras: str | None = None,
                  where: str = "input") -> list[Path]:
     """The files :func:`export` will write (the CLI checks each before any work)."""
@@ -85,7 +119,9 @@ def export(
         ``"A,B"``: the stereo pair of ``opencv-stereo`` and ``ros`` (default: the two cameras of a
         two-camera rig, reference first).
     units
-        The board unit when the rig does not record it (Kalibr and ROS need metres).
+        The unit of the rig's translations when it does not record it (Kalibr and ROS need metres;
+        the OpenCV stereo file states it): ``"mm"``, ``"cm"``, ``"m"`` or ``"in"``. A rig without
+        a unit is refused by these formats, and ``units`` contradicting the rig's by every one.
     force, notes, max_refit_rms
         Overwrite; receives a line per re-fitted camera; the largest accepted re-fit RMS (px).
     where
@@ -103,8 +139,11 @@ def export(
         one = f" of one camera ({where}:{name})" if name else ""
         raise InputError(f"cameras has no effect with format {fmt}{one}",
                          hint="cameras is for format opencv-stereo and ros of a rig")
-    if units is not None and not (fmt == "kalibr" or (fmt == "ros" and kind == "rig")):
-        raise InputError(f"units has no effect with format {fmt}", hint="units is for format kalibr and ros (stereo)")
+    if units is not None and not (fmt == "kalibr" or (fmt in ("ros", "opencv-stereo") and kind == "rig")):
+        raise InputError(f"units has no effect with format {fmt}",
+                         hint="units is for format kalibr, opencv-stereo and ros (stereo)")
+    if kind == "rig":
+        subject = _with_units(subject, units, fmt, where)
     kw = dict(force=force, notes=notes, max_refit_rms=max_refit_rms)
     out = output_paths(obj, fmt, path, camera=camera, cameras=cameras, where=where)
     if fmt == "json":
