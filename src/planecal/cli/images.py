@@ -193,7 +193,7 @@ def _setup_rectify(p):
 def cmd_rectify(a) -> int:
     """Rectify images of two rig cameras (epipolar lines become rows) and write the maps and R1 R2 P1 P2 Q."""
     from ..io.forms import output_folder
-    from ..io.maps import RECTIFICATION_FILE, map_paths, write_map, write_rectification
+    from ..io.maps import RECTIFICATION_FILE, check_baseline, map_paths, write_map, write_rectification
     from ..io.readers import load_rig, split_spec
     from ..io.rigs import rectify
 
@@ -211,6 +211,7 @@ def cmd_rectify(a) -> int:
         if n not in rig.cameras:
             raise InputError(f"no camera {n!r} in the rig {a.rig} (cameras: {', '.join(rig.camera_names)})",
                              hint=f"name two of {', '.join(rig.camera_names)} in --cameras")
+    check_baseline(rig.relative_pose(names[1], names[0]).t, rig.units, names, a.rig)
     who = assign_images(a.images, names)
     _inputs(a.images)
     rect = rectify(rig, names[0], names[1], alpha=a.alpha)

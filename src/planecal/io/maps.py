@@ -29,9 +29,39 @@ from .._util import atomic_path
 from ..models.maps import PixelMap, StereoRectification
 from .opencv import _atomic_filestorage
 
-__all__ = ["map_paths", "write_map", "write_rectification", "write_image", "read_image", "RECTIFICATION_FILE"]
+__all__ = ["map_paths", "write_map", "write_rectification", "write_image", "read_image", "RECTIFICATION_FILE",
+           "MIN_BASELINE_MM", "check_baseline"]
 
 RECTIFICATION_FILE = "rectification.yml"
+
+#: The shortest baseline (mm) a stereo pair is rectified with. No two cameras' centres are closer
+#: than about a lens diameter (a few mm even for phone modules); below 0.1 mm the direction of the
+#: baseline, which the rectifying rotations follow, is no longer determined by any calibration (its
+#: translations are known to a tenth of a millimetre at best), and Q's 1/baseline entry explodes
+#: (a depth from a disparity of one pixel of ~f x 0.1 mm).
+MIN_BASELINE_MM = 0.1
+
+
+def check_baseline(t, units: str | None, names: tuple[str, str], where: str) -> float:
+    """The baseline ``|t|`` of a stereo pair (``t`` the second camera's translation from the first,
+    in ``units``), or an :class:`InputError` naming it when it is below :data:`MIN_BASELINE_MM`.
+
+    A rig of unknown unit is taken to be in metres, the largest unit of a board (``m``; ``mm``,
+    ``cm`` and ``in`` are smaller), so that no real pair of any unit is refused: the threshold is
+    then 1e-4 of the file's unit.
+    """
+    from ..observations import BOARD_UNIT_MM
+
+    b = float(np.linalg.norm(np.asarray(t, dtype=np.float64)))
+    limit = MIN_BASELINE_MM / BOARD_UNIT_MM.get(units or "m", BOARD_UNIT_MM["m"])
+    if not b >= limit:  # (also NaN)
+        unit = f" {units}" if units else ""
+        q = f"Q's 1/baseline entry would be {1 / b:.3g}" if b > 0 else "Q's 1/baseline entry would be infinite"
+        raise InputError(
+            f"cameras {names[0]} and {names[1]} of {where} are {b:.3g}{unit} apart, less than the {limit:g}{unit} a "
+            f"stereo pair needs: the direction of their baseline is undetermined and {q}",
+            hint="check the rig's translation (T) of the two cameras, or rectify two cameras that stand apart")
+    return b
 
 
 def map_paths(folder, prefix: str) -> list[Path]:

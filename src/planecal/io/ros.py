@@ -32,6 +32,7 @@ from ..models.camera import Camera
 from ..models.maps import check_alpha, new_camera_matrix, rectify_pair
 from .forms import MAX_REFIT_RMS, camera_from_form, export_form, numbers, output_folder, read_yaml
 from .kalibr import metres_per_unit
+from .maps import check_baseline
 from .opencv import stereo_pair
 from .rigs import as_camera_rig
 
@@ -152,6 +153,7 @@ def write_ros_stereo(
     fa = export_form(rig.camera(a), "ros", notes=notes, max_refit_rms=max_refit_rms, who=f"camera {a}")
     fb = export_form(rig.camera(b), "ros", notes=notes, max_refit_rms=max_refit_rms, who=f"camera {b}")
     rel = rig.relative_pose(b, a)
+    check_baseline(rel.t, units or rig.units, (a, b), rig.source)
     from ..geometry.pose import Pose
 
     try:
