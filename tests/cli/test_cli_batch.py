@@ -133,7 +133,7 @@ def test_a_scheduler_nobody_listens_at_writes_nothing(tmp_path):
     ('[defaults]\nmodle = "opencv5"\n[[camera]]\nname = "a"\ninputs = ["a.json"]\n', "unknown key 'modle'"),
     ('[[camera]]\nname = "summary"\ninputs = ["a.json"]\n', "the name 'summary' is taken by the batch's summary.csv"),
     ('[[camera]]\nname = "a"\ninputs = ["a.json"]\ndistortion = "k9"\n', "unknown distortion term(s) k9"),
-    ('[[camera]]\nname = "a"\ninputs = ["a.json"]\nskew = true\nfix = "skew"\n', "--fix skew conflicts with --skew"),
+    ('[[camera]]\nname = "a"\ninputs = ["a.json"]\nskew = true\nfix = "skew"\n', "fix skew conflicts with skew = true"),
     ('[[camera]]\nname = "a"\ninputs = ["a.json"]\nevery = 5\n', "every has no effect with an observations file"),
     ('[defaults]\ntarget = "chessboard:1x1:30mm"\n[[camera]]\nname = "a"\ninputs = ["x.jpg"]\n',
      "needs at least 3 inner corners"),

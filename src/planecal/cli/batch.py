@@ -72,6 +72,65 @@ def _option_actions(p: argparse.ArgumentParser) -> dict[str, list[argparse.Actio
     return out
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+_WORDS: dict[str, tuple[re.Pattern, dict]] = {}
+
+
+def manifest_words(text: str, kind: str) -> str:
+    """``text`` (a message of the command's option checks) with its flags as the manifest's keys.
+
+    ``--loss huber`` -> ``loss = "huber"`` (a value of the flag's choices), ``--refine-board SIGMA``
+    -> ``refine_board = SIGMA`` (its metavar), ``--every 2`` -> ``every = 2``, ``--target
+    chessboard:9x6:30mm`` -> ``target = "chessboard:9x6:30mm"`` (a value with a digit or ``:``),
+    ``--no-skew`` -> ``skew = false``, any other ``--flag`` -> its key (``drop --loss-scale`` ->
+    ``drop loss_scale``); argparse's ``argument --loss: ...`` -> ``loss: ...``.
+    """
+    if kind not in _WORDS:
+        flags = {o: (key, act) for key, acts in _option_actions(_parser(kind)).items() for act in acts
+                 for o in act.option_strings}
+        flags |= {"-j/--jobs": flags["--jobs"]}
+        alt = "|".join(re.escape(f) for f in sorted(flags, key=len, reverse=True))
+        _WORDS[kind] = (re.compile(rf"(?:argument )?(?<![\w-])({alt})(?![\w-])(?: ([^\s,;)]+?)(?=[\s,;)]|:\s|:?$))?"),
+                        flags)
+    pattern, flags = _WORDS[kind]
+
+    def sub(m: re.Match) -> str:
+        key, act = flags[m.group(1)]
+        value = m.group(2)
+        if isinstance(act, argparse._StoreConstAction):
+            word = f"{key} = {'true' if act.const is True else 'false'}"
+            return word + (f" {value}" if value else "")
+        if value is None:
+            return key
+        if act.choices and value in act.choices:
+            return f'{key} = "{value}"'
+        text = act.type in (None, str) and re.search(r"[\d:=]", value) and not _is_number(value)
+        if isinstance(act, argparse._AppendAction) and (value == act.metavar or text):
+            return f'{key} = ["{value}"]'  # (a list in the manifest: one item per flag given)
+        if value == act.metavar or (_is_number(value) and act.type not in (None, str)):
+            return f"{key} = {value}"
+        if text:
+            return f'{key} = "{value}"'
+        return f"{key} {value}"
+
+    return pattern.sub(sub, text)
+
+
+def _in_manifest_words(exc: PlanecalError, kind: str, where: str | None = None) -> PlanecalError:
+    """``exc`` with its flags as manifest keys (:func:`manifest_words`), prefixed ``manifest WHERE: ``."""
+    exc.message = (f"manifest {where}: " if where else "") + manifest_words(exc.message, kind)
+    exc.hint = manifest_words(exc.hint, kind) if exc.hint else exc.hint
+    exc.args = (exc.message,)
+    return exc
+
+
 #: Manifest keys of each entry kind besides the command's options.
 _OWN_KEYS = {"camera": ("name", "inputs"), "rig": ("name", "cameras", "observations")}
 
@@ -117,12 +176,24 @@ def _argv(where: str, opts: dict, actions: dict[str, list[argparse.Action]]) -> 
             argv += [max(a.option_strings, key=len) for a in acts if a.const is val][:1]
             continue
         flag = max(acts[0].option_strings, key=len)
+        if isinstance(acts[0], argparse._AppendAction) and isinstance(val, list) and all(
+                isinstance(v, str) for v in val):  # a repeated flag (--intrinsics NAME=FILE once per camera)
+            argv += [a for v in val for a in (flag, v)]
+            continue
         if isinstance(val, list) and all(isinstance(v, str) for v in val):
             val = ",".join(val)
         if isinstance(val, bool) or not isinstance(val, str | int | float):
             raise InputError(f"manifest {where}: {key} must be a string or a number, got {val!r}")
         argv += [flag, str(val)]
     return argv
+
+
+def _relative_camera_file(item, base: Path):
+    """``NAME=FILE`` with FILE relative to the manifest's folder ``base`` (anything else as it is)."""
+    if not isinstance(item, str) or "=" not in item:
+        return item
+    name, spec = item.split("=", 1)
+    return f"{name}={base / spec.strip()}" if spec.strip() else item
 
 
 def _entry(kind: str, k: int, raw, defaults: dict, base: Path) -> Entry:
@@ -145,6 +216,9 @@ def _entry(kind: str, k: int, raw, defaults: dict, base: Path) -> Entry:
                          f"(it names the result file), got {name!r}")
     opts = {key: v for key, v in defaults.items() if key in actions} | {key: v for key, v in raw.items()
                                                                           if key in actions}
+    if kind == "rig" and isinstance(opts.get("intrinsics"), str | list):  # files relative to the manifest too
+        opts["intrinsics"] = [_relative_camera_file(v, base) for v in (
+            [opts["intrinsics"]] if isinstance(opts["intrinsics"], str) else opts["intrinsics"])]
     obs_file = None
     if kind == "camera":
         inputs = raw.get("inputs")
@@ -178,33 +252,40 @@ def _entry(kind: str, k: int, raw, defaults: dict, base: Path) -> Entry:
     try:
         args = p.parse_args(placeholder + ["-o", "-"] + argv)
     except InputError as exc:
-        raise InputError(f"manifest {where}: {exc.message}", exc.hint) from None
-    if kind == "rig" and obs_file is None and not args.target:
-        raise InputError(f"manifest {where}: images need a target", hint='e.g. target = "chessboard:9x6:30mm"')
-    _check_values(kind, where, inputs, args, set(raw))
+        raise _in_manifest_words(exc, kind, where) from None
+    _check_values(kind, where, inputs, args, set(raw), obs_file is not None)
     return Entry(kind, name, inputs, args, obs_file)
 
 
-def _check_values(kind: str, where: str, inputs: list[str], args: argparse.Namespace, own: set[str]) -> None:
-    """A camera entry's option values checked as the command checks them, before any entry runs (a
-    bad value stops the batch with exit 2 instead of failing that entry after its detection); the
-    targets of every entry. ``own``: the keys the entry sets itself (an input option of
-    ``[defaults]`` does not apply to an entry that reads an observations file, so it is no error)."""
+def _check_values(kind: str, where: str, inputs: list[str], args: argparse.Namespace, own: set[str],
+                  rig_observations: bool = False) -> None:
+    """An entry's option values checked as its command checks them, before any entry runs (a bad
+    value stops the batch with exit 2, nothing written, instead of failing that entry after its
+    detection, or after other entries ran); the messages in the manifest's keys. ``own``: the keys
+    the entry sets itself (an input option of ``[defaults]`` does not apply to an entry that reads an
+    observations file, so it is no error); ``rig_observations``: a ``[[rig]]`` entry reads one."""
     from .main import _check_calibrate_options, is_observations_file
 
     try:
+        observations = rig_observations if kind == "rig" else is_observations_file(inputs)
+        if not observations and not args.target:
+            raise InputError("images need a target", hint='e.g. target = "chessboard:9x6:30mm"')
         if args.target:
             from ..targets import parse_target
 
             parse_target(args.target)
+        given = sorted({"every", "jobs", "min_views"} & own)
+        if observations and given:
+            raise InputError(f"{given[0]} has no effect with an observations file (its points are detected "
+                             "already)", hint=f"drop {given[0]} from this entry")
         if kind == "camera":
-            given = sorted({"every", "jobs", "min_views"} & own)
-            if is_observations_file(inputs) and given:
-                raise InputError(f"{given[0]} has no effect with an observations file (its points are detected "
-                                 "already)", hint=f"drop {given[0]} from this entry")
             _check_calibrate_options(args)
-    except InputError as exc:
-        raise InputError(f"manifest {where}: {exc.message}", exc.hint) from None
+        else:
+            from .rig import check_rig_options
+
+            check_rig_options(args, [spec.split("=", 1)[0] for spec in inputs])
+    except PlanecalError as exc:
+        raise _in_manifest_words(exc, kind, where) from None
 
 
 def read_manifest(path: str | Path) -> list[Entry]:
@@ -323,6 +404,7 @@ def run_entry(entry: Entry) -> dict:
             out.update(status="done", result=result, rows=rows)
             out["warnings"] += notes
         except PlanecalError as exc:
+            exc = _in_manifest_words(exc, entry.kind)
             out["message"] = exc.message + (f" (hint: {exc.hint})" if exc.hint else "")
         except Exception as exc:  # a bug or an unreadable input: this entry fails, the batch goes on
             out["message"] = f"internal error: {type(exc).__name__}: {exc}"

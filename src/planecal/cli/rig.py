@@ -40,7 +40,7 @@ from .main import (
     translate,
 )
 
-__all__ = ["frame_id", "rig_observations_from_images"]
+__all__ = ["frame_id", "rig_observations_from_images", "check_rig_options"]
 
 
 def frame_id(path: str | Path) -> str:
@@ -203,6 +203,15 @@ def _check_options(a) -> list[tuple[str, list[Path]]]:
     if len(specs) == 1:
         raise InputError(f"a rig needs at least two cameras, got one (--camera {names[0]}=...)",
                          hint="give --camera once per camera; calibrate a single camera with planecal calibrate")
+    check_rig_options(a, names)
+    return specs
+
+
+def check_rig_options(a, names: list[str]) -> None:
+    """The rig's own and model options of ``calibrate-rig`` checked against each other and against the
+    camera ``names`` (when known before the inputs are read; also by ``planecal batch`` for its
+    ``[[rig]]`` entries): ``--reference``, ``--model NAME=MODEL``, ``--intrinsics`` (each file read
+    into ``a.known``), the options the ``--method`` / ``--refine`` combination uses."""
     if names and a.reference is not None and a.reference not in names:
         raise InputError(f"--reference {a.reference!r} is not a camera of the rig (cameras: {', '.join(names)})",
                          hint=f"name one of {', '.join(names)}")
@@ -217,9 +226,13 @@ def _check_options(a) -> list[tuple[str, list[Path]]]:
     refuse_unused(a, context, RIG_OPTIONS[(a.method, mode)], {o: ["--refine full"] for o in sorted(_ALL)})
     skew = {} if a.skew is not None else {"skew": "--skew (the calibrate-rig default)"}
     kw = _rig_model_kwargs(a)
+    if isinstance(kw["model"], dict) and names:
+        stray = [n for n in kw["model"] if n not in names]
+        if stray:
+            raise InputError(f"--model {stray[0]}=...: {stray[0]!r} is not a camera of the rig (cameras: "
+                             f"{', '.join(names)})", hint=f"name one of {', '.join(names)}")
     for model in kw["model"].values() if isinstance(kw["model"], dict) else [kw["model"]]:
         check_model_options(kw | {"model": model}, names=FLAG_NAMES | skew)
-    return specs
 
 
 def _parse_intrinsics(items: list[str], names: list[str]) -> dict:

@@ -1,0 +1,92 @@
+"""planecal.cli.batch: a manifest's errors in its own words, every entry checked before any runs."""
+
+from __future__ import annotations
+
+import pytest
+
+from planecal.cli.batch import manifest_words
+
+from conftest import no_traceback
+from conftest import run_cli as run
+
+CAMERA = '[[camera]]\nname = "a"\ninputs = ["a*.png"]\ntarget = "chessboard:9x6:30mm"\n'
+RIG = '[[rig]]\nname = "r"\ntarget = "chessboard:9x6:30mm"\ncameras = { left = "l*.png", right = "r*.png" }\n'
+
+
+def test_flags_become_manifest_keys():
+    words = {
+        "--loss-scale needs a robust --loss (huber or cauchy)": "loss_scale needs a robust loss (huber or cauchy)",
+        "add --loss huber, or drop --loss-scale": 'add loss = "huber", or drop loss_scale',
+        "add --refine-board SIGMA, or drop --board-sigma-z": "add refine_board = SIGMA, or drop board_sigma_z",
+        "--init has no effect with --method tsai": 'init has no effect with method = "tsai"',
+        "to keep the skew at 0 use --no-skew, to estimate it drop --fix skew":
+            "to keep the skew at 0 use skew = false, to estimate it drop fix skew",
+        "pass --target, e.g. --target chessboard:9x6:30mm (inner":
+            'pass target, e.g. target = "chessboard:9x6:30mm" (inner',
+        "--every 2 has no effect": "every = 2 has no effect",
+        "-j/--jobs has no effect": "jobs has no effect",
+        "argument --max-iterations: must be": "max_iterations: must be",
+        "lower --min-views to 3": "lower min_views to 3",
+        "a---target or --targets stays": "a---target or --targets stays",
+    }
+    for flags, keys in words.items():
+        assert manifest_words(flags, "camera") == keys
+    assert manifest_words("add --intrinsics NAME=FILE or drop --refine-intrinsics", "rig") == \
+        'add intrinsics = ["NAME=FILE"] or drop refine_intrinsics = true'
+
+
+@pytest.mark.parametrize("entry, message, hint", [
+    (CAMERA + "loss_scale = 2\n", "[[camera]] 'a': loss_scale needs a robust loss (huber or cauchy)",
+     'add loss = "huber", or drop loss_scale'),
+    (CAMERA + 'method = "tsai"\ninit = "zhang"\n', "[[camera]] 'a': init has no effect with method = \"tsai\"",
+     'init applies to method = "bundle"'),
+    ('[[camera]]\nname = "a"\ninputs = ["a*.png"]\n', "[[camera]] 'a': images need a target",
+     'target = "chessboard:9x6:30mm"'),
+    (RIG + "refine_intrinsics = true\n", "[[rig]] 'r': refine_intrinsics = true refines the cameras given by "
+     "intrinsics, but there are none", 'add intrinsics = ["NAME=FILE"]'),
+    (RIG + 'reference = "nope"\n', "[[rig]] 'r': reference 'nope' is not a camera of the rig (cameras: left, right)",
+     "name one of left, right"),
+    (RIG + 'model = "fish=kb4"\n', "[[rig]] 'r': model = \"fish=...\": 'fish' is not a camera of the rig",
+     "left, right"),
+    (RIG + 'method = "smz"\nrefine_board = 1\n', "[[rig]] 'r': refine_board has no effect with method = \"smz\" "
+     "refine = \"poses\"", 'refine_board applies to refine = "full"'),
+    (RIG + 'distortion = "k9"\n', "[[rig]] 'r': unknown distortion term(s) k9", "terms by model"),
+    (RIG + 'intrinsics = ["left=nope.yml"]\n', "[[rig]] 'r': intrinsics = [\"left=", "nope.yml: no such file"),
+    ('[[rig]]\nname = "r"\nobservations = "r.json"\nevery = 2\n', "[[rig]] 'r': every has no effect with an "
+     "observations file", "drop every"),
+])
+def test_a_bad_rig_or_camera_entry_stops_the_batch_before_any_entry_runs(tmp_path, entry, message, hint):
+    """The [[camera]] entry before the rig would run (and fail on its images) if the rig's options were
+    checked only when the rig runs; the messages name the manifest's keys, not the flags."""
+    manifest = tmp_path / "m.toml"
+    manifest.write_text((CAMERA if entry.startswith("[[rig]]") else "") + entry)
+    out = tmp_path / "out"
+    code, stdout, err = run("batch", manifest, "-o", out)
+    no_traceback(err)
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert lines[0] == f"error: manifest {message}" or lines[0].startswith(f"error: manifest {message}"), lines
+    assert hint in err and "--" not in err, err
+    assert not out.exists() and stdout == ""
+
+
+def test_intrinsics_files_are_relative_to_the_manifest_and_given_once_per_camera(tmp_path):
+    from planecal import Camera
+    from planecal.io.opencv import write_intrinsics_json
+
+    folder = tmp_path / "site"
+    folder.mkdir()
+    cam = Camera("pinhole", [500.0, 500.0, 320.0, 240.0, 0.0], (640, 480))
+    for n in ("left", "right"):
+        write_intrinsics_json(folder / f"{n}.json", cam)
+    manifest = folder / "m.toml"
+    manifest.write_text(RIG + 'method = "smz"\nintrinsics = ["left=left.json", "right=right.json"]\n'
+                        'cameras_typo = 1\n')
+    code, _, err = run("batch", manifest, "-o", tmp_path / "out", cwd=tmp_path)
+    assert code == 2 and "unknown key 'cameras_typo'" in err  # (checked first: nothing read)
+    manifest.write_text(RIG + 'method = "smz"\nintrinsics = ["left=left.json", "right=right.json"]\n'
+                        'refine_intrinsics = true\n')
+    # both files are read (from the manifest's folder, not the current one), then the option is refused
+    code, _, err = run("batch", manifest, "-o", tmp_path / "out", cwd=tmp_path)
+    assert code == 2 and "refine_intrinsics = true has no effect with method = \"smz\"" in err, err
+    assert not (tmp_path / "out").exists()
