@@ -1,0 +1,44 @@
+"""planecal.cli.rig: a board found in every image but usable in none, through the real command."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .conftest import refused
+
+TARGET = "aprilgrid:3x3:30mm:0.3"
+
+
+def _one_tag_images(folder, names):
+    """Images of an AprilGrid with all but one tag blanked out: the board is found (4 corners), but a
+    view needs 6 points, so every view is left out."""
+    from planecal import Camera
+    from planecal.sim.render import front_view, render, truth
+    from planecal.targets import parse_target
+
+    t = parse_target(TARGET)
+    cam = Camera("pinhole", [600.0, 600.0, 320.0, 240.0, 0.0], (640, 480))
+    pose = front_view(t, t.object_points().mean(0), 300.0, 0.0, 0.0)
+    img = render(t, cam, pose)
+    corners = truth(t, cam, pose)[[0, 1, 6, 7]]  # the four corners of tag 0
+    (x0, y0), (x1, y1) = np.floor(corners.min(0) - 6).astype(int), np.ceil(corners.max(0) + 6).astype(int)
+    one = np.full_like(img, 220)
+    one[y0:y1, x0:x1] = img[y0:y1, x0:x1]
+    for n in names:
+        cv2.imwrite(str(folder / n), one)
+
+
+def test_a_board_found_but_usable_in_no_view_is_one_error_naming_the_camera(tmp_path):
+    _one_tag_images(tmp_path, ["left01.png", "left02.png", "right01.png", "right02.png"])
+    out = tmp_path / "rig.json"
+    err = refused("calibrate-rig", "--camera", f"left={tmp_path}/left*.png", "--camera",
+                  f"right={tmp_path}/right*.png", "--target", TARGET, "-o", out, "-q",
+                  "--save-observations", tmp_path / "obs.json")
+    lines = err.strip().splitlines()
+    assert lines[0] == (f"error: camera left: target {TARGET} found in 2 of 2 image(s) but usable in 0, at least 1 "
+                        "needed; left out:"), lines
+    assert lines[1:3] == ["  left01.png: 4 points, at least 6 needed", "  left02.png: 4 points, at least 6 needed"]
+    assert lines[3] == ("hint: add images that show more of the board (at least 6 points, not all on one line, "
+                        "in a view)")
+    assert len(lines) == 4 and not out.exists() and not (tmp_path / "obs.json").exists()
