@@ -61,14 +61,17 @@ def _identity(path: str) -> tuple:
         return (os.path.realpath(path),)
 
 
-def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[str | os.PathLike] = ()) -> None:
+def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[str | os.PathLike] = (), *,
+                  examples: dict[str, str] | None = None) -> None:
     """Check every output of a command before any work (one rule for every command).
 
     ``outputs`` maps the option (``-o``, ``--csv``, ...) to its path (None: not given). Each
     must be a regular file or a new path in a folder that takes new files (a symlink counts
     as its target; folders, devices, FIFOs and sockets are refused; see
     :func:`planecal._util.check_output_path`), not exist unless ``force``, and be neither
-    the same file as another output nor as one of ``inputs``.
+    the same file as another output nor as one of ``inputs``. ``examples`` maps an option to
+    a file name of what it writes (``--csv``: ``table.csv``), which the refusal of a folder
+    suggests inside it (default: :data:`OUTPUT_EXAMPLES`).
 
     Raises
     ------
@@ -79,9 +82,13 @@ def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[
 
     seen: dict[tuple, str] = {}
     ins = {_identity(os.fspath(p)): os.fspath(p) for p in inputs if p is not None and os.fspath(p)}
+    examples = OUTPUT_EXAMPLES | dict(examples or {})
     for opt, path in outputs.items():
         if path is None:
             continue
+        if opt in examples and os.path.isdir(path):  # (a folder: the hint names a file of the right kind)
+            raise OutputError(f"output {opt} {path} is a folder",
+                              hint=f"name a file inside it, e.g. {Path(path) / examples[opt]}")
         check_output_path(path, force=force)
         key = _identity(path)
         if key in seen:
@@ -91,6 +98,10 @@ def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[
             raise OutputError(f"output {opt} {path} is also an input file of this command ({ins[key]})",
                               hint="write the output to another file")
         seen[key] = opt
+
+
+#: A file name of what each output option writes, for the hint when a folder is given instead.
+OUTPUT_EXAMPLES = {"--csv": "table.csv", "--save-observations": "observations.json"}
 
 
 def check_output(path: str | None, force: bool) -> None:
@@ -563,7 +574,7 @@ def _setup_detect(p):
 @command("detect", _setup_detect)
 def cmd_detect(a) -> int:
     """Detect the target in images, folders and videos and write an observations file (the input of calibrate)."""
-    check_outputs(a.force, {"-o": a.output}, inputs=a.images)
+    check_outputs(a.force, {"-o": a.output}, inputs=a.images, examples={"-o": "observations.json"})
     check_input_options(a, a.images, observations=is_observations_file(a.images))
     obs = read_inputs(a.images, a.target, a.quiet, min_views=1, every=a.every, jobs=a.jobs)
     obs.save(a.output, force=a.force)
@@ -682,7 +693,7 @@ def _baseline(a, obs):
 def cmd_calibrate(a) -> int:
     """Calibrate one camera from images of a planar target (files, folders, videos) or from an observations file."""
     _check_calibrate_options(a)
-    check_outputs(a.force, {"-o": a.output}, inputs=a.inputs)
+    check_outputs(a.force, {"-o": a.output}, inputs=a.inputs, examples={"-o": "camera.json"})
     check_input_options(a, a.inputs, observations=is_observations_file(a.inputs))
     loader = []
     obs = read_inputs(a.inputs, a.target, a.quiet, min_views=a.min_views, every=a.every, jobs=a.jobs,
@@ -754,12 +765,31 @@ def _setup_export(p):
                    help="opencv-stereo and ros of a rig: the two camera names, e.g. left,right (default: the "
                    "reference camera and the other one of a two-camera rig)")
     p.add_argument("--units", default=None, choices=["mm", "cm", "m", "in"],
-                   help="kalibr, ros stereo: the board unit (mm, cm, m or in) when the rig result does not record it")
+                   help="kalibr, opencv-stereo, ros stereo: the unit of the rig's translations (the board unit: "
+                   "mm, cm, m or in) when the rig does not record it")
     p.add_argument("--max-refit-rms", type=_number_type(float, lambda v: math.isfinite(v) and v >= 0,
                                                          "a non-negative number of pixels"),
                    default=None, metavar="PX",
                    help="a camera the format cannot hold exactly (a skew, a correction model) is re-fitted over the "
                    "image; accept a re-fit up to PX pixels RMS (default 0.01; a worse one is refused)")
+
+
+def refuse_folder(path: str | os.PathLike, command: str, takes: str) -> None:
+    """An :class:`InputError` if ``path`` is a folder: ``command`` takes a file (``takes`` says which).
+
+    The hint names up to three ``.json`` files in the folder (``camera.json`` and ``rig.json``
+    first, which ``calibrate`` and ``calibrate-rig`` are usually told to write), if it has any.
+    """
+    if not os.path.isdir(path):
+        return
+    try:
+        names = sorted((p.name for p in Path(path).iterdir() if p.suffix.lower() == ".json" and p.is_file()),
+                       key=lambda n: (n not in ("camera.json", "rig.json"), n))
+    except OSError:
+        names = []
+    hint = (f"give a file in it, e.g. {', '.join(str(Path(path) / n) for n in names[:3])}" if names else
+            "name the file that planecal calibrate or calibrate-rig wrote (its -o)")
+    raise InputError(f"{path} is a folder: {command} takes {takes}", hint=hint)
 
 
 def observations_refusals(path: str) -> dict[str, tuple[str, str]]:
@@ -802,6 +832,9 @@ EXPORT_WORDS = {
     "cameras names the camera": "--cameras names the camera",
     "cameras needs two names": "--cameras needs two names",
     "units has no effect": "--units has no effect",
+    "units=": "--units ",
+    "drop units:": "drop --units:",
+    "units must be": "--units must be",
     "units is for": "--units is for",
 }
 
@@ -839,10 +872,12 @@ def cmd_export(a) -> int:
     if a.cameras is not None and a.format not in ("opencv-stereo", "ros"):
         raise InputError(f"--cameras has no effect with --format {a.format}",
                          hint="--cameras is for --format opencv-stereo and ros of a rig")
-    if a.units is not None and a.format not in ("kalibr", "ros"):
+    if a.units is not None and a.format not in ("kalibr", "ros", "opencv-stereo"):
         raise InputError(f"--units has no effect with --format {a.format}",
-                         hint="--units is for --format kalibr and ros (stereo)")
+                         hint="--units is for --format kalibr, opencv-stereo and ros (stereo)")
     path, name = split_spec(a.result)
+    refuse_folder(path, "export", "a calibration file (camera.json, rig.json, an intrinsics file or another tool's "
+                  "camera file)")
     folder = FORMATS[a.format].rig_output == "folder" and os.path.isdir(a.output)
     if not folder:
         check_outputs(a.force, {"-o": a.output}, inputs=[path])
