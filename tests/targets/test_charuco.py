@@ -138,3 +138,25 @@ def test_real_photos_calibration_agrees_with_opencv(real):
     Kp = res.camera.K
     for i, j in ((0, 0), (1, 1), (0, 2), (1, 2)):
         assert abs(Kp[i, j] - K[i, j]) <= 3e-3 * K[0, 0], (i, j, Kp[i, j], K[i, j])
+
+
+@pytest.mark.parametrize("cut", [5, 10])
+def test_a_view_of_one_row_of_corners_is_not_found_not_an_error(cut):
+    """A board masked down to its first row of corners: OpenCV finds collinear corners, whose local
+    homographies are degenerate (the board axes parallel or not finite); the view is reported as
+    not found, not a LinAlgError or numpy's 'Maximum allowed size exceeded' from the fit."""
+    from planecal.models.camera import Camera
+    from planecal.sim.render import front_view, render, truth
+
+    t = parse_target("charuco:6x5:30mm:22mm:DICT_4X4_50")
+    cam = Camera("pinhole", [600.0, 600.0, 320.0, 240.0, 0.0], (640, 480))
+    pose = front_view(t, t.object_points().mean(0), 400.0, 0.0, 0.0)
+    img = render(t, cam, pose)
+    uv = truth(t, cam, pose)
+    row, below = uv[:5, 1], uv[5, 1]
+    if below > row.max():
+        img[int(below - cut):], img[: int(row.min() - 45)] = 110, 110
+    else:
+        img[: int(below + cut)], img[int(row.max() + 45):] = 110, 110
+    d = detect(img, t)
+    assert not d.found and d.reason

@@ -156,3 +156,22 @@ def test_a_nan_start_is_not_ok_and_leaves_the_others_alone(rng):
     alone = fit_xcorners(img, start[1:], ex[1:], ey[1:])
     assert not ok[0] and np.isnan(out[0, 0]) and out[0, 1] == 5.0 and np.isnan(sigma[0])
     assert ok[1] and np.abs(out[1] - alone[0][0]).max() < 1e-5
+
+
+def test_degenerate_board_axes_are_not_fitted_and_leave_the_others_alone(rng):
+    """Board axes that are parallel, zero or not finite (a local homography of collinear points)
+    give no window: such corners are returned as they came, not ok, and the others are fitted as
+    if alone (no numpy error from a window of NaN size or a singular axis matrix)."""
+    yy, xx = np.mgrid[0:41, 0:41].astype(np.float64)
+    c = np.array([20.3, 19.6])
+    p = np.array([[c[0], c[1], 0.2, 1.9, 128.0, 90.0, np.log(1.1)]])
+    img = _model(p, xx.ravel()[None], yy.ravel()[None], False)[0].reshape(41, 41) + rng.normal(0, 2.0, (41, 41))
+    good_x, good_y = 12 * np.array([np.cos(0.2), np.sin(0.2)]), 12 * np.array([np.cos(1.9), np.sin(1.9)])
+    ex = np.array([good_x, good_x, [0.0, 0.0], [np.inf, 1.0], good_x])
+    ey = np.array([good_x, [np.nan, 1.0], good_y, good_y, good_y])
+    start = np.tile(c + [0.4, -0.3], (5, 1))
+    for extent in (None, 0.3):
+        out, ok, sigma = fit_xcorners(img, start, ex, ey, extent=extent)
+        alone = fit_xcorners(img, start[4:], ex[4:], ey[4:], extent=extent)
+        assert not ok[:4].any() and np.array_equal(out[:4], start[:4]) and np.isnan(sigma[:4]).all()
+        assert ok[4] and np.array_equal(out[4], alone[0][0])

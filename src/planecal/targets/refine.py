@@ -328,6 +328,19 @@ def fit_xcorners(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarra
         return uv.copy(), np.zeros(0, bool), np.zeros(0)
     ex = np.asarray(ex, dtype=np.float64).reshape(-1, 2)
     ey = np.asarray(ey, dtype=np.float64).reshape(-1, 2)
+    with np.errstate(invalid="ignore", over="ignore"):
+        sin = np.abs(ex[:, 0] * ey[:, 1] - ex[:, 1] * ey[:, 0]) / (np.linalg.norm(ex, axis=1) * np.linalg.norm(ey, axis=1))
+    usable = np.isfinite(uv).all(1) & np.isfinite(ex).all(1) & np.isfinite(ey).all(1) & (sin > 0.05)
+    if not usable.all():
+        # no start, or board axes that are not finite or (nearly) parallel (a local homography of
+        # collinear points): no junction to fit there; the others are fitted as if alone
+        out, ok, sig = uv.copy(), np.zeros(N, bool), np.full(N, np.nan)
+        j = np.flatnonzero(usable)
+        if len(j):
+            wj = window if window is None or np.ndim(window) == 0 else np.asarray(window).reshape(-1)[j]
+            out[j], ok[j], sig[j] = fit_xcorners(gray, uv[j], ex[j], ey[j], window=wj, extent=extent,
+                                                 iterations=iterations)
+        return out, ok, sig
     M = np.stack([ex, ey], axis=2)  # (N, 2, 2): columns ex, ey
     if extent is not None and window is None:
         half = extent * (np.abs(ex) + np.abs(ey))  # bounding box of the parallelogram
