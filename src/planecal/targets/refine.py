@@ -328,8 +328,9 @@ def fit_xcorners(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarra
         return uv.copy(), np.zeros(0, bool), np.zeros(0)
     ex = np.asarray(ex, dtype=np.float64).reshape(-1, 2)
     ey = np.asarray(ey, dtype=np.float64).reshape(-1, 2)
-    with np.errstate(invalid="ignore", over="ignore"):
-        sin = np.abs(ex[:, 0] * ey[:, 1] - ex[:, 1] * ey[:, 0]) / (np.linalg.norm(ex, axis=1) * np.linalg.norm(ey, axis=1))
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):  # (judged just below)
+        cross = np.abs(ex[:, 0] * ey[:, 1] - ex[:, 1] * ey[:, 0])
+        sin = cross / (np.linalg.norm(ex, axis=1) * np.linalg.norm(ey, axis=1))
     usable = np.isfinite(uv).all(1) & np.isfinite(ex).all(1) & np.isfinite(ey).all(1) & (sin > 0.05)
     if not usable.all():
         # no start, or board axes that are not finite or (nearly) parallel (a local homography of
