@@ -107,10 +107,18 @@ def export_form(
         fixes = []
         if any(s.startswith("skew ") for s in lost):
             fixes.append("skew=False (the skew fixed at 0)")
-        if any(not s.startswith("skew ") for s in lost) or not lost:
+        target = getattr(form.camera, "model", camera.model)
+        if target != camera.model:  # another family's model: the terms alone do not select it
+            fixes = [f'model="{target}" ({tool} {form.name} is planecal\'s {target})']
+        elif any(not s.startswith("skew ") for s in lost) or not lost:
             terms = [n for n in form.param_names if n not in ("fx", "fy", "cx", "cy")]
             fixes.append(f"distortion={','.join(terms) or 'none'} (the terms {tool} {form.name} holds)")
         fix = f"calibrate with {' and '.join(fixes)} so that the export is exact"
+        from .export_formats import formats_holding
+
+        exact = [f"{fmt} ({name})" for fmt, name in formats_holding(camera).items() if name is not None]
+        if exact:
+            fix += f"; or export to a format that holds this {camera.model} camera exactly: {', '.join(exact)}"
         raise InputError(
             f"{prefix}{tool} has no exact form of this {camera.model} camera{what}: the re-fit as {form.name} is "
             f"off by {form.fit_rms:.3g} px RMS ({form.fit_max:.3g} px max) over the image, more than {limit:g} px",
