@@ -88,6 +88,10 @@ def test_file_with_a_boolean_coordinate_names_view_and_index(tmp_path):
     path.write_text(json.dumps(d))
     with pytest.raises(FileFormatError, match=r"world_from_board.R: .*True \(a boolean\) at index \(2, 2\)"):
         Observations.load(path)
+    d["views"][0]["world_from_board"] = {"R": (2 * np.eye(3)).tolist(), "t": [0, 0, 0]}
+    path.write_text(json.dumps(d))
+    with pytest.raises(FileFormatError, match=r"view 0: world_from_board: a pose's R must be a rotation matrix"):
+        Observations.load(path)
 
 
 @pytest.mark.parametrize("size", [None, (640,), (640, 480, 3), ("640", 480), (True, 480), (640.5, 480), (0, 480),

@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import FileFormatError, InputError
-from ._util import as_points, as_real_array, check_finite, read_json, write_json
+from ._util import as_points, as_real_array, read_json, write_json
 from .geometry.pose import Pose
 
 __all__ = ["View", "Observations", "RigObservations", "check_camera_name", "index_board", "load_observations",
@@ -168,13 +168,11 @@ class View:
             try:
                 pose = Pose(as_real_array(wb["R"], f"{where}: world_from_board.R"),
                             as_real_array(wb["t"], f"{where}: world_from_board.t"))
-            except InputError as exc:
-                raise FileFormatError(exc.message, exc.hint) from None
+            except InputError as exc:  # (Pose checks finiteness and that R is a rotation)
+                msg = exc.message if exc.message.startswith(where) else f"{where}: world_from_board: {exc.message}"
+                raise FileFormatError(msg, exc.hint) from None
             except (KeyError, TypeError, ValueError):
                 raise FileFormatError(f"{where}: world_from_board needs R (3x3) and t (3)") from None
-            check_finite(np.concatenate([pose.R.ravel(), pose.t]), f"{where}: world_from_board")
-            if abs(np.linalg.det(pose.R) - 1.0) > 1e-6 or np.abs(pose.R @ pose.R.T - np.eye(3)).max() > 1e-6:
-                raise FileFormatError(f"{where}: world_from_board.R is not a rotation matrix")
         try:
             return cls(d["name"], d["object_points"], d["image_points"], d.get("ids"), pose)
         except InputError as exc:

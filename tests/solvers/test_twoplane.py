@@ -465,6 +465,11 @@ def test_file_format_errors(tmp_path):
         TwoPlaneCamera.from_dict({**d, "C": None})
     with pytest.raises(FileFormatError, match="no such file"):
         TwoPlaneCamera.load(tmp_path / "missing.json")
+    scaled = {**d["world_from_plane1"], "R": (2 * np.eye(3)).tolist()}
+    with pytest.raises(FileFormatError, match="world_from_plane1: a pose's R must be a rotation matrix"):
+        TwoPlaneCamera.from_dict({**d, "world_from_plane1": scaled})
+    with pytest.raises(FileFormatError, match="plane1_from_plane2: a pose must be an object"):
+        TwoPlaneCamera.from_dict({**d, "plane1_from_plane2": {"R": [1, 2, 3]}})
 
 
 # ----------------------------------------------------------------------------- bad input

@@ -296,12 +296,9 @@ class TwoPlaneCamera:
 
         def pose(key):
             try:
-                p = Pose.from_dict(d[key])
-            except (KeyError, TypeError, ValueError):
-                raise FileFormatError(f"{where}: {key} needs R (3x3) and t (3)") from None
-            if abs(np.linalg.det(p.R) - 1.0) > 1e-6 or np.abs(p.R @ p.R.T - np.eye(3)).max() > 1e-6:
-                raise FileFormatError(f"{where}: {key}.R is not a rotation matrix")
-            return p
+                return Pose.from_dict(d[key])  # (checks that R is a rotation)
+            except InputError as e:
+                raise FileFormatError(f"{where}: {key}: {e}") from None
 
         try:
             C = None if d.get("C") is None else np.asarray(d["C"], dtype=np.float64).reshape(3, 3)
