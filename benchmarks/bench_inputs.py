@@ -20,7 +20,8 @@ Issue 9 items 5 and 10 and issue 7 item 5, "Must show". Usage::
 2. **Batch** (``batch``): 100 images of 1280 x 960 (25 rendered board poses x 4 noise draws, the
    corner grid 11-23 % of the image width, tilts up to 34 deg, blur 0.8 px, noise 2 grey levels,
    vignetting), written as PNG. Whole processes, alternated, 3 repeats: ``planecal detect DIR -j 2``
-   and a plain OpenCV loop (``findChessboardCorners`` with its default flags + ``cornerSubPix``
+   (the trees of part 3: this one, its bytecode-cached copy, ``--before``) and a plain OpenCV
+   loop (``findChessboardCorners`` with its default flags + ``cornerSubPix``
    11 x 11, the usual tutorial code, one process). Corner RMS error against the truth for both.
 3. **End to end** (``e2e``): ``calibrate data/opencv_stereo_chessboard/left*.jpg --target
    chessboard:9x6:30mm -o c.json --force -q``, the whole process, alternated with the plain
@@ -242,7 +243,23 @@ def part_big(tmp: Path, quick: bool) -> dict:
     return {"size": size, "rows": rows}
 
 
-def part_batch(tmp: Path, quick: bool) -> dict:
+def planecal_trees(tmp: Path, before: Path | None) -> dict[str, Path]:
+    """The planecal source trees to time: this one, a copy of it with its bytecode compiled (this
+    machine sets ``PYTHONDONTWRITEBYTECODE=1``: a tree without ``__pycache__`` is compiled at every
+    start, an installed package is not), and ``before`` if given. Made once per run."""
+    compiled = tmp / "compiled_src"
+    if not compiled.exists():
+        shutil.copytree(SRC, compiled, ignore=shutil.ignore_patterns("__pycache__"))
+        env = dict(os.environ)
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        subprocess.run([sys.executable, "-m", "compileall", "-q", str(compiled)], check=True, env=env)
+    trees = {"planecal (this tree)": SRC, "planecal (this tree, bytecode cached)": compiled}
+    if before is not None:
+        trees["planecal (before)"] = before
+    return trees
+
+
+def part_batch(tmp: Path, quick: bool, before: Path | None = None) -> dict:
     n_poses, n_noise = (5, 2) if quick else (25, 4)
     size = (1280, 960)
     rng = np.random.default_rng(1)
@@ -262,23 +279,28 @@ def part_batch(tmp: Path, quick: bool) -> dict:
             k += 1
     script = tmp / "opencv_loop.py"
     script.write_text(OPENCV_LOOP)
-    runs = {"planecal -j 2": [], "OpenCV loop": []}
-    cpu = {"planecal -j 2": [], "OpenCV loop": []}
+    tools = {}
+    for k, (name, src) in enumerate(planecal_trees(tmp, before).items()):
+        tools[name.replace("planecal", "planecal -j 2", 1)] = (
+            [sys.executable, "-m", "planecal", "detect", str(folder), "--target", TARGET,
+             "-o", str(tmp / f"batch{k}.json"), "--force", "-j", "2", "-q"], planecal_env(src))
+    tools["OpenCV loop"] = ([sys.executable, str(script), str(folder), str(tmp / "cv.json")], None)
+    runs = {n: [] for n in tools}
+    cpu = {n: [] for n in tools}
     repeats = 1 if quick else 3
     for _ in range(repeats):
-        w, c, p = run_timed([sys.executable, "-m", "planecal", "detect", str(folder), "--target", TARGET,
-                             "-o", str(tmp / "batch.json"), "--force", "-j", "2", "-q"], env=planecal_env(SRC))
-        assert p.returncode == 0, p.stderr
-        runs["planecal -j 2"].append(w)
-        cpu["planecal -j 2"].append(c)
-        w, c, p = run_timed([sys.executable, str(script), str(folder), str(tmp / "cv.json")])
-        assert p.returncode == 0, p.stderr
-        runs["OpenCV loop"].append(w)
-        cpu["OpenCV loop"].append(c)
-    pc = {v["name"]: np.asarray(v["image_points"]) for v in json.loads((tmp / "batch.json").read_text())["views"]}
-    cv = {n: np.asarray(p) for n, p in json.loads((tmp / "cv.json").read_text()).items()}
+        for name, (cmd, e) in tools.items():
+            w, c, p = run_timed(cmd, env=e)
+            assert p.returncode == 0, (name, p.stderr[-300:])
+            runs[name].append(w)
+            cpu[name].append(c)
+    found_by = {"OpenCV loop": {n: np.asarray(p) for n, p in json.loads((tmp / "cv.json").read_text()).items()}}
+    for k, name in enumerate(tools):
+        if name != "OpenCV loop":
+            views = json.loads((tmp / f"batch{k}.json").read_text())["views"]
+            found_by[name] = {v["name"]: np.asarray(v["image_points"]) for v in views}
     acc = {}
-    for tool, found in (("planecal -j 2", pc), ("OpenCV loop", cv)):
+    for tool, found in found_by.items():
         e = np.concatenate([matched_error(found[n], truth[n]) for n in found]) if found else np.zeros(0)
         acc[tool] = {"found": len(found), "rms": float(np.sqrt(np.mean(e**2))), "max": float(e.max())}
     out = {"images": k, "size": size, "wall": runs, "cpu": cpu, "accuracy": acc}
@@ -303,14 +325,7 @@ def part_e2e(tmp: Path, quick: bool, before: Path | None) -> dict:
         "        O.append(obj); I.append(c)\n"
         "rms, K, d, _, _ = cv2.calibrateCamera(O, I, g.shape[::-1], None, None)\n"
         "print(rms, K[0, 0])\n")
-    compiled = tmp / "compiled_src"
-    shutil.copytree(SRC, compiled, ignore=shutil.ignore_patterns("__pycache__"))
-    env = dict(os.environ)
-    env.pop("PYTHONDONTWRITEBYTECODE", None)
-    subprocess.run([sys.executable, "-m", "compileall", "-q", str(compiled)], check=True, env=env)
-    trees = {"planecal (this tree)": SRC, "planecal (this tree, bytecode cached)": compiled}
-    if before is not None:
-        trees["planecal (before)"] = before
+    trees = planecal_trees(tmp, before)
     tools = {name: ([sys.executable, "-m", "planecal", "calibrate", *imgs, "--target", TARGET, "-o",
                      str(tmp / "c.json"), "--force", "-q"], planecal_env(src)) for name, src in trees.items()}
     tools["OpenCV script"] = ([sys.executable, str(cv_script), str(DATA / "left*.jpg")], None)
@@ -386,7 +401,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--parts", default="big,batch,e2e")
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--before", type=Path, default=None, help="src folder of an older planecal, for e2e")
+    ap.add_argument("--before", type=Path, default=None, help="src folder of an older planecal, for batch and e2e")
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
     ap.add_argument("--_time", nargs=2, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
@@ -400,7 +415,7 @@ def main(argv=None) -> int:
         if "big" in parts:
             res["big"] = part_big(tmp, a.quick)
         if "batch" in parts:
-            res["batch"] = part_batch(tmp, a.quick)
+            res["batch"] = part_batch(tmp, a.quick, a.before)
         if "e2e" in parts:
             res["e2e"] = part_e2e(tmp, a.quick, a.before)
     print(markdown(res))
