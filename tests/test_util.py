@@ -18,6 +18,7 @@ from planecal._util import (
     check_finite,
     check_int,
     check_output_path,
+    json_text,
     read_json,
     write_json,
 )
@@ -200,3 +201,25 @@ def test_force_must_be_a_boolean(tmp_path):
     with pytest.raises(InputError, match="force must be True or False"):
         write_json(p, {}, force="no")
     assert p.read_text() == "keep"
+
+
+def test_json_text_keeps_numbers_together_and_parses_back(rng):
+    """Lists of scalars on one line, lists of them one item per line (also with text holding
+    '], ['), everything else one entry per line; the text parses back to the same values, numpy
+    values converted, NaN refused as json.dumps(allow_nan=False) refuses it."""
+    pts = rng.normal(size=(50, 2))
+    d = {"points": pts, "ids": np.arange(50), "R": np.eye(3), "names": ["a], [b", "c"],
+         "mixed": [["x], [y", 1.5], [2, None]], "nested": [{"k": [1, [2, 3]]}, []], "empty": {}, 7: True,
+         "views": [{"p": [[1, 2]]}, {"p": [[3, 4]]}]}
+    text = json_text(d)
+    back = json.loads(text)
+    assert back["points"] == pts.tolist() and back["ids"] == list(range(50)) and back["R"] == np.eye(3).tolist()
+    assert back["names"] == ["a], [b", "c"] and back["mixed"] == [["x], [y", 1.5], [2, None]]
+    assert back["nested"] == [{"k": [1, [2, 3]]}, []] and back["empty"] == {} and back["7"] is True
+    lines = text.splitlines()
+    assert ' "ids": ' + json.dumps(list(range(50))) + "," in lines  # a list of numbers: one line
+    assert sum(line.startswith("  [") for line in lines) >= 50 + 3  # a point, a matrix row: a line each
+    assert json.loads(json_text(d, one_line_keys=("views",))) == back
+    assert '  {"p": [[1, 2]]},' in json_text(d, one_line_keys=("views",)).splitlines()
+    with pytest.raises(ValueError):
+        json_text({"x": [1.0, float("nan")]})

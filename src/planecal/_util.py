@@ -301,10 +301,58 @@ def _umask() -> int:
     return mask
 
 
+_NUMBER = (int, float, type(None), np.number, np.bool_)  # (bool is an int)
+_SCALAR = (str, *_NUMBER)
+
+
+def _one_line(obj) -> str:
+    return json.dumps(obj, default=json_default, allow_nan=False)
+
+
+def json_text(obj, indent: str = "", *, one_line_keys: tuple[str, ...] = ()) -> str:
+    """``obj`` as JSON, indented one space per level, with the numbers kept together.
+
+    A list of scalars is written on one line and a list of such lists with one item per line
+    (a point ``[u, v]``, a row of a matrix); dictionaries and other lists one entry per line.
+    The items of a list under a key of ``one_line_keys`` take one line each, whatever they hold
+    (the views of an observations block embedded in a result). Each line is encoded by the C
+    encoder of :mod:`json` (``json.dumps`` with ``indent`` runs the pure-Python one: 0.12 s for the
+    observations of 100 views of 54 points); the text parses back to the same values. NaN and
+    infinity are refused (``ValueError``), as ``allow_nan=False`` does; numpy values are converted
+    (:func:`json_default`).
+    """
+    if isinstance(obj, np.ndarray):
+        obj = obj.tolist()
+    inner = indent + " "
+    if isinstance(obj, dict):
+        if not obj:
+            return "{}"
+        items = []
+        for k, v in obj.items():
+            if k in one_line_keys and isinstance(v, list | tuple) and v:
+                text = "[\n" + ",\n".join(inner + " " + _one_line(x) for x in v) + "\n" + inner + "]"
+            else:
+                text = json_text(v, inner, one_line_keys=one_line_keys)
+            items.append(f"{inner}{_one_line(str(k) if not isinstance(k, str) else k)}: {text}")
+        return "{\n" + ",\n".join(items) + "\n" + indent + "}"
+    if isinstance(obj, list | tuple):
+        if not obj or all(isinstance(x, _SCALAR) for x in obj):
+            return _one_line(obj)
+        if all(isinstance(x, list | tuple) and all(isinstance(y, _NUMBER) for y in x) for x in obj):
+            # numbers only (no text that could hold "], ["): one call of the encoder, then a line per item
+            body = _one_line(obj)[1:-1].replace("], [", "],\n" + inner + "[")
+            return "[\n" + inner + body + "\n" + indent + "]"
+        if all(isinstance(x, list | tuple) and all(isinstance(y, _SCALAR) for y in x) for x in obj):
+            return "[\n" + ",\n".join(inner + _one_line(x) for x in obj) + "\n" + indent + "]"
+        return "[\n" + ",\n".join(inner + json_text(x, inner, one_line_keys=one_line_keys) for x in obj) + \
+            "\n" + indent + "]"
+    return _one_line(obj)
+
+
 def write_json(path: str | os.PathLike, payload: dict, *, force: bool = False) -> Path:
-    """Serialise ``payload`` as indented JSON and write it atomically (see atomic_write_text)."""
-    text = json.dumps(payload, indent=1, default=json_default, allow_nan=False)
-    return atomic_write_text(path, text + "\n", force=force)
+    """Serialise ``payload`` as indented JSON (:func:`json_text`) and write it atomically (see
+    :func:`atomic_write_text`)."""
+    return atomic_write_text(path, json_text(payload) + "\n", force=force)
 
 
 _JSON_CONSTANTS = {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}

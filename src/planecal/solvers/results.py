@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import FileFormatError, InputError
-from .._util import atomic_write_text, json_default
+from .._util import atomic_write_text, json_text
 from ..geometry.frames import exterior_from_cam_from_world
 from ..geometry.pose import Pose
 from ..models.camera import Camera
@@ -595,22 +595,6 @@ def _string_list(v, key: str) -> list[str]:
     return list(v)
 
 
-def _views_per_line(obj, indent: str) -> str:
-    """JSON of an observations block with every view on one line (``views`` lists, also per camera)."""
-    if isinstance(obj, dict):
-        inner = indent + " "
-        items = []
-        for k, v in obj.items():
-            if k == "views" and isinstance(v, list):
-                body = (",\n" + inner + " ").join(json.dumps(x, allow_nan=False, default=json_default) for x in v)
-                text = "[\n" + inner + " " + body + "\n" + inner + "]" if v else "[]"
-            else:
-                text = _views_per_line(v, inner)
-            items.append(f"{inner}{json.dumps(k)}: {text}")
-        return "{\n" + ",\n".join(items) + "\n" + indent + "}" if items else "{}"
-    return json.dumps(obj, allow_nan=False, default=json_default)
-
-
 def write_result_json(path: str | os.PathLike, payload: dict, *, force: bool = False) -> Path:
     """Write a result dictionary as indented JSON, atomically, with its ``observations`` block compact.
 
@@ -620,9 +604,10 @@ def write_result_json(path: str | os.PathLike, payload: dict, *, force: bool = F
     """
     d = dict(payload)
     obs = d.pop("observations", None)
-    text = json.dumps(d, indent=1, default=json_default, allow_nan=False)
+    text = json_text(d)
     if obs is not None:
-        text = text[: text.rindex("}")].rstrip() + ',\n "observations": ' + _views_per_line(obs, " ") + "\n}"
+        block = json_text(obs, " ", one_line_keys=("views",))
+        text = (text[: text.rindex("}")].rstrip() + ",\n" if d else "{\n") + ' "observations": ' + block + "\n}"
     return atomic_write_text(path, text + "\n", force=force)
 
 
