@@ -159,4 +159,4 @@ def test_a_view_of_one_row_of_corners_is_not_found_not_an_error(cut):
     else:
         img[: int(below + cut)], img[int(row.max() + 45):] = 110, 110
     d = detect(img, t)
-    assert not d.found and d.reason
+    assert not d.found and "lie on one line of the board" in d.reason

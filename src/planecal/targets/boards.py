@@ -199,6 +199,10 @@ def detect_charuco(target, gray: np.ndarray):
     obj_xy = target.object_points()[:, :2]
     unit = float(target.square)
     frac = float(target.x_extent) / unit
+    xy = obj_xy[ids]
+    if np.linalg.matrix_rank(xy - xy.mean(0), tol=1e-6 * unit) < 2:  # (their local homographies: none)
+        return None, None, (f"ChArUco board {target.spec}: the {len(ids)} corners CharucoDetector found lie on one "
+                            "line of the board")
     ids, uv, ref = _refine_found(img, obj_xy, ids, uv, unit, frac)
     if len(ids) < 4:
         return None, None, "ChArUco corners found by OpenCV are not X-corners"
