@@ -496,7 +496,7 @@ class DoubleSphere(WideModel):
 
 # =============================================================================== EUCM
 class EUCM(WideModel):
-    """Enhanced unified camera model (Khomutenko et al. 2016): ``alpha`` in [0, 1], ``beta`` >= 0 (0: the pinhole image for alpha < 1)."""
+    """Enhanced unified camera model (Khomutenko et al. 2016): ``alpha`` in [0, 1], ``beta`` >= 0 (0: pinhole)."""
 
     name = "eucm"
     param_names = ("fx", "fy", "cx", "cy", "skew", "alpha", "beta")
