@@ -75,8 +75,12 @@ def test_a_corner_cut_by_the_border_that_no_fit_confirms_is_not_kept_off():
 
 def test_stray_corner_rule_on_a_perspective_grid():
     """Unit test of the rule: on the true corners of a tilted, distorted board, a corner no fit
-    confirmed is accepted where it belongs and refused 3 px away (its neighbours' spacing there
-    is 10-25 px); a confirmed corner is never questioned."""
+    confirmed is accepted where it belongs and refused 4.5 px away (the border corner above was
+    4.5-4.8 px off; its local square there 9-16 px, the tolerance 2.1-3.2 px); a confirmed corner is
+    never questioned. A board close to a strongly distorting wide-angle lens (f = 600 px on 1280 x 960,
+    k1 = -0.3, 180 mm away, tilted 65 deg: squares 60-120 px, the grid bent far beyond a homography at
+    the board's corners) keeps every true corner: the tolerance grows with the local homography's
+    misfit."""
     import importlib
 
     d = importlib.import_module("planecal.targets.detect")
@@ -88,6 +92,14 @@ def test_stray_corner_rule_on_a_perspective_grid():
         fitted[i] = False
         assert d._stray_corner(uv, fitted, t) is None
         moved = uv.copy()
-        moved[i] += [3.0, 0.0]
+        moved[i] += [4.5, 0.0]
         assert f"corner {i} " in d._stray_corner(moved, fitted, t)
         assert d._stray_corner(moved, np.ones(len(uv), bool), t) is None
+    t = parse_target("chessboard:9x6:30mm")
+    cam = Camera("opencv5", np.array([600.0, 600.0, 639.5, 479.5, 0.0, -0.3, 0, 0, 0, 0]), (1280, 960))
+    for az in np.linspace(0, 2 * np.pi, 8, endpoint=False):
+        uv = truth(t, cam, front_view(t, (120.0, 75.0, 0.0), 180.0, np.radians(65.0), az, 0.3))
+        for i in range(len(uv)):
+            fitted = np.ones(len(uv), bool)
+            fitted[i] = False
+            assert d._stray_corner(uv, fitted, t) is None, (az, i)

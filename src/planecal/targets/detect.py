@@ -472,39 +472,34 @@ def _subpix(gray: np.ndarray, pts: np.ndarray, target: Target) -> tuple[np.ndarr
 
 
 def _grid_prediction(pts: np.ndarray, fitted: np.ndarray, target: Target) -> tuple[np.ndarray, np.ndarray]:
-    """Where the fitted grid neighbours of every corner put it, and their spacing there.
+    """Where the fitted corners around every unfitted corner put it, and the local square size.
 
-    Returns ``(pred (N, 2), spacing (N,))``: the mean of the interpolations between the two
-    fitted neighbours along the row and the column where there are such pairs, else (at the
-    board's edge, or next to unfitted corners) the median of the extrapolations from each
-    direction: quadratic from three fitted neighbours (exact to second order, so perspective
-    and distortion leave their third differences, a few hundredths of a square), linear from two;
-    ``spacing`` the smallest spacing of those neighbours. NaN where no neighbours predict.
+    Returns ``(pred (N, 2), spacing (N,), misfit (N,))``, NaN at the fitted corners: each unfitted corner is
+    mapped into the image by a homography fitted to the 8 fitted corners nearest to it on the board
+    (:func:`planecal.targets.boards.local_homographies`; exact under perspective, so strongly tilted
+    boards, whose neighbouring squares differ by far more than a tenth, predict as well as frontal
+    ones), ``spacing`` the shorter image side of one square there, ``misfit`` the homography's largest
+    residual on those 8 corners (lens distortion bends the grid beyond a homography; a strong one
+    near the image corners by pixels). NaN everywhere when fewer than 6 corners are fitted.
     """
-    R, C = target.rows, target.cols
-    q = pts.reshape(R, C, 2)
-    pad = np.full((R + 6, C + 6, 2), np.nan)
-    pad[3:-3, 3:-3] = np.where(fitted.reshape(R, C)[..., None], q, np.nan)
+    from .boards import _axes, apply_each, local_homographies
 
-    def at(di, dj):  # the fitted corner (i + di, j + dj) of every (i, j); NaN where none
-        return pad[3 + di : 3 + di + R, 3 + dj : 3 + dj + C]
-
-    steps = ((0, -1), (0, 1), (-1, 0), (1, 0))
-    inter = np.stack([0.5 * (at(0, -1) + at(0, 1)), 0.5 * (at(-1, 0) + at(1, 0))])
-    extra = []
-    for di, dj in steps:
-        a1, a2, a3 = at(di, dj), at(2 * di, 2 * dj), at(3 * di, 3 * dj)
-        quad = 3 * a1 - 3 * a2 + a3
-        extra.append(np.where(np.isfinite(quad), quad, 2 * a1 - a2))
-    spacing = np.stack([0.5 * np.linalg.norm(at(0, 1) - at(0, -1), axis=-1),
-                        0.5 * np.linalg.norm(at(1, 0) - at(-1, 0), axis=-1)]
-                       + [np.linalg.norm(at(di, dj) - at(2 * di, 2 * dj), axis=-1) for di, dj in steps])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # (all-NaN slices: no prediction)
-        pred = np.where(np.isfinite(inter).all(-1).any(0)[..., None], np.nanmean(inter, axis=0),
-                        np.nanmedian(np.stack(extra), axis=0))
-        near = np.nanmin(spacing, axis=0)
-    return pred.reshape(-1, 2), near.ravel()
+    pred = np.full(pts.shape, np.nan)
+    spacing, misfit = np.full(len(pts), np.nan), np.full(len(pts), np.nan)
+    xy = target.object_points()[:, :2]
+    q = np.flatnonzero(~fitted)
+    if fitted.sum() < 6 or not len(q):
+        return pred, spacing, misfit
+    fxy, fuv = xy[fitted], pts[fitted]
+    k = min(_STRAY_NEIGHBOURS, len(fxy))
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        H = local_homographies(fxy, fuv, xy[q], k=k)
+        pred[q] = apply_each(H, xy[q][:, None, :])[:, 0]
+        ex, ey = _axes(H, xy[q], float(target.size))
+        spacing[q] = np.minimum(np.linalg.norm(ex, axis=1), np.linalg.norm(ey, axis=1))
+        nn = np.argsort(np.linalg.norm(xy[q][:, None] - fxy[None], axis=2), axis=1)[:, :k]  # (its neighbours)
+        misfit[q] = np.linalg.norm(apply_each(H, fxy[nn]) - fuv[nn], axis=2).max(1)
+    return pred, spacing, misfit
 
 
 def _stray_corner(pts: np.ndarray, fitted: np.ndarray, target: Target) -> str | None:
@@ -512,17 +507,18 @@ def _stray_corner(pts: np.ndarray, fitted: np.ndarray, target: Target) -> str | 
 
     A corner keeps the detector's or ``cornerSubPix``'s position when the edge-model fit fails
     there (a junction a few pixels wide, or cut by the image border). Such a corner must lie
-    where its fitted grid neighbours put it (:func:`_grid_prediction`), within
-    ``_STRAY_FRACTION`` of their spacing plus 1 px. ``findChessboardCorners`` can return a
+    where the fitted corners around it put it (:func:`_grid_prediction`), within
+    ``_STRAY_FRACTION`` of the local square plus 1 px. ``findChessboardCorners`` can return a
     corner cut by the image border several pixels off, which the whole-board checks let
     through (a 13 x 12 board tilted 56 deg, a corner 5.7 px from the border reported 4.5 px
     off; ``tests/targets/test_detect.py``); the next detector is then tried.
     """
     if fitted.all():
         return None
-    pred, near = _grid_prediction(pts, fitted, target)
+    pred, near, misfit = _grid_prediction(pts, fitted, target)
     off = np.linalg.norm(pred - pts, axis=1)
-    bad = ~fitted & np.isfinite(off) & (off > _STRAY_FRACTION * np.where(np.isfinite(near), near, 0.0) + 1.0)
+    tol = _STRAY_FRACTION * np.where(np.isfinite(near), near, 0.0) + 1.0 + _STRAY_MISFIT * misfit
+    bad = ~fitted & np.isfinite(off) & (off > tol)
     if not bad.any():
         return None
     i = int(np.flatnonzero(bad)[np.argmax(off[bad])])
@@ -530,9 +526,10 @@ def _stray_corner(pts: np.ndarray, fitted: np.ndarray, target: Target) -> str | 
             f"{off[i]:.1f} px from where its neighbours put it")
 
 
-#: a corner no fit confirmed may lie this fraction of its neighbours' spacing (+ 1 px) from
-#: where they put it (:func:`_stray_corner`)
-_STRAY_FRACTION = 0.1
+#: a corner no fit confirmed may lie this fraction of the local square (+ 1 px, + ``_STRAY_MISFIT``
+#: times the local homography's largest residual on its ``_STRAY_NEIGHBOURS`` fitted corners: strong
+#: lens distortion bends the grid beyond a homography) from where they put it (:func:`_stray_corner`)
+_STRAY_FRACTION, _STRAY_MISFIT, _STRAY_NEIGHBOURS = 0.1, 12.0, 8
 
 
 def _dark_first(gray: np.ndarray, pts: np.ndarray, target: Target) -> bool | None:
