@@ -333,7 +333,7 @@ def json_text(obj, indent: str = "", *, one_line_keys: tuple[str, ...] = ()) -> 
                 text = "[\n" + ",\n".join(inner + " " + _one_line(x) for x in v) + "\n" + inner + "]"
             else:
                 text = json_text(v, inner, one_line_keys=one_line_keys)
-            items.append(f"{inner}{_one_line(str(k) if not isinstance(k, str) else k)}: {text}")
+            items.append(f"{inner}{_one_line({k: 0})[1:-4]}: {text}")  # (a key as json spells it, or refuses it)
         return "{\n" + ",\n".join(items) + "\n" + indent + "}"
     if isinstance(obj, list | tuple):
         if not obj or all(isinstance(x, _SCALAR) for x in obj):

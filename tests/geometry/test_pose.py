@@ -54,8 +54,8 @@ def test_a_pose_refuses_a_matrix_that_is_not_a_rotation():
             Pose(bad, np.zeros(3))
     with pytest.raises(InputError, match="finite numbers"):
         Pose(R, [0.0, np.inf, 0.0])
-    # a rotation rounded to 7 significant digits (a text file, a printout) is a rotation; kept as given
-    rounded = np.round(R, 7)
+    # a rotation printed with 6 decimals (C's %f: a text file, a printout) is a rotation; kept as given
+    rounded = np.round(R, 6)
     assert np.abs(rounded.T @ rounded - np.eye(3)).max() <= ROTATION_TOL
     assert np.array_equal(Pose(rounded, np.zeros(3)).R, rounded)
     # composition and inversion of checked poses stay rotations

@@ -152,6 +152,10 @@ BAD_CAMERA_RESULTS = [
     (_set("options", [1]), "'options' must be an object"),
     (_set("outliers", 5), "'outliers' must be a list of lists, got 5"),
     (_set("stop_reason", ["x"]), "'stop_reason' must be a text, got a list"),
+    (lambda d: d["views"][0]["residuals"].pop(), "field 'views[0].residuals' holds 255 points but 'views[0].n_points'"),
+    (lambda d: (d["views"][0]["residuals"].pop(), d["views"][0].update(n_points=255)),
+     "field 'views[0].residuals' holds 255 points but the saved observations of view"),
+    (_set("views", 0, "residuals", []), "field 'views[0].residuals' holds 0 points"),
 ]
 
 
@@ -167,3 +171,11 @@ def test_a_camera_result_of_impossible_values_is_refused_naming_file_and_field(t
     assert needle in msg and msg.startswith(f"{f}: ") and "\n" not in msg, msg
     for python_text in ("object has no attribute", "reshape", "inhomogeneous", "could not convert", "indices"):
         assert python_text not in msg
+
+
+@pytest.mark.parametrize("fmt", [[], {}, 5, None])
+def test_a_format_that_is_no_text_is_unknown(tmp_path, camera_file, fmt):
+    p = tmp_path / "r.json"
+    p.write_text(json.dumps({**camera_file, "format": fmt}))
+    with pytest.raises(FileFormatError, match="unknown format"):
+        planecal.load(p)

@@ -466,8 +466,9 @@ def test_file_format_errors(tmp_path):
     with pytest.raises(FileFormatError, match="no such file"):
         TwoPlaneCamera.load(tmp_path / "missing.json")
     scaled = {**d["world_from_plane1"], "R": (2 * np.eye(3)).tolist()}
-    with pytest.raises(FileFormatError, match="world_from_plane1: a pose's R must be a rotation matrix"):
+    with pytest.raises(FileFormatError, match="world_from_plane1: a pose's R must be a rotation matrix") as e:
         TwoPlaneCamera.from_dict({**d, "world_from_plane1": scaled})
+    assert "\n" not in e.value.message and "correct the field" in e.value.hint
     with pytest.raises(FileFormatError, match="plane1_from_plane2: a pose must be an object"):
         TwoPlaneCamera.from_dict({**d, "plane1_from_plane2": {"R": [1, 2, 3]}})
 

@@ -175,3 +175,6 @@ def test_degenerate_board_axes_are_not_fitted_and_leave_the_others_alone(rng):
         alone = fit_xcorners(img, start[4:], ex[4:], ey[4:], extent=extent)
         assert not ok[:4].any() and np.array_equal(out[:4], start[:4]) and np.isnan(sigma[:4]).all()
         assert ok[4] and np.array_equal(out[4], alone[0][0])
+    for window in (6, np.array([6]), np.full(5, 6)):  # a window of any broadcastable shape
+        out, ok, _ = fit_xcorners(img, start, ex, ey, window=window)
+        assert not ok[:4].any() and ok[4]

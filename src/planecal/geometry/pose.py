@@ -19,9 +19,10 @@ from .rotation import R_from_rotvec, nearest_rotation, rotvec_from_R
 __all__ = ["Pose", "ROTATION_TOL"]
 
 #: Largest ``max |R^T R - I|`` a :class:`Pose` accepts. A rotation computed in float64 is
-#: orthonormal to ~1e-15; 1e-6 also admits one written with 7 significant digits (a text file,
-#: a printout), and refuses any matrix that is not a rotation (a scale, a shear, a typo).
-ROTATION_TOL = 1e-6
+#: orthonormal to ~1e-15; one printed with 6 decimals (C's ``%f``, ``std::cout``) to ~1.5e-6 (1e-6
+#: refused 22 % of random rotations so printed), so 1e-5 admits text files and printouts and still
+#: refuses any matrix that is not a rotation (a scale, a shear, a typo).
+ROTATION_TOL = 1e-5
 
 
 _EYE = np.eye(3)

@@ -192,9 +192,10 @@ def camera_from_form(
 def pose_from_file(R, t, where: str):
     """A :class:`~planecal.geometry.Pose` from a file's rotation and translation, checked.
 
-    ``R`` must be a rotation to 1e-6 (text files round); it is re-orthonormalised.
+    ``R`` must be a rotation to :data:`~planecal.geometry.pose.ROTATION_TOL` (text files round), as
+    every pose; it is re-orthonormalised.
     """
-    from ..geometry.pose import Pose
+    from ..geometry.pose import ROTATION_TOL, Pose
     from ..geometry.rotation import nearest_rotation
 
     try:
@@ -207,8 +208,8 @@ def pose_from_file(R, t, where: str):
                               f"got shapes {R.shape} and {t.shape}")
     if not (np.isfinite(R).all() and np.isfinite(t).all()):
         raise FileFormatError(f"{where}: the pose has a non-finite entry")
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
-        raise FileFormatError(f"{where}: the matrix is not a rotation (R^T R is not the identity to 1e-6)")
+    if np.abs(R.T @ R - np.eye(3)).max() > ROTATION_TOL or np.linalg.det(R) < 0:
+        raise FileFormatError(f"{where}: the matrix is not a rotation (R^T R is not the identity to {ROTATION_TOL:g})")
     return Pose(nearest_rotation(R), t)
 
 

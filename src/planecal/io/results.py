@@ -192,6 +192,6 @@ def load(path: str | os.PathLike):
         return FOREIGN_FORMATS[kind][1](path)
     d = read_json(path)
     fmt = d.get("format")
-    if fmt not in _LOADERS:
+    if not isinstance(fmt, str) or fmt not in _LOADERS:
         raise FileFormatError(f"{path}: unknown format {fmt!r}", hint=f"planecal reads: {', '.join(known_formats())}")
     return _LOADERS[fmt](d, path)

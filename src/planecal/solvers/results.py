@@ -352,7 +352,7 @@ class CalibrationResult(CameraQuantities):
                 points = read_array(board["points"], "board.points", (-1, 3))
                 board_std = read_array(board["std"], "board.std", points.shape, null=True, nonneg=True)
             cam_from_world = d.get("cam_from_world")
-            return cls(
+            result = cls(
                 camera=cam,
                 std=read_std(d["std"], "std"),
                 free_names=free,
@@ -382,6 +382,24 @@ class CalibrationResult(CameraQuantities):
                 observations=embedded_observations(d, where),
                 removed_points=[tuple(p) for p in read_rows(d.get("removed_points", []), "removed_points")],
             )
+            _check_residual_counts(result, views)
+            return result
+
+
+def _check_residual_counts(result: CalibrationResult, views: list) -> None:
+    """Each view's residuals: as many as its ``n_points`` says (when given) and as its points in the
+    embedded observations (when saved); an edited or truncated list failed later, in the report's
+    plots, as an internal error."""
+    obs = None if result.observations is None else {v.name: len(v) for v in result.observations.views}
+    for i, (v, r) in enumerate(zip(views, result.residuals)):
+        if "n_points" in v:
+            n = read_count(v["n_points"], f"views[{i}].n_points")
+            if n != len(r):
+                raise InputError(f"field 'views[{i}].residuals' holds {len(r)} points but 'views[{i}].n_points' is {n}",
+                                 hint=_EDITED)
+        if obs is not None and result.view_names[i] in obs and obs[result.view_names[i]] != len(r):
+            raise InputError(f"field 'views[{i}].residuals' holds {len(r)} points but the saved observations of view "
+                             f"{result.view_names[i]!r} have {obs[result.view_names[i]]}", hint=_EDITED)
 
 
 # ------------------------------------------------------------------ reading a result's fields

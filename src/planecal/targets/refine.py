@@ -338,7 +338,7 @@ def fit_xcorners(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarra
         out, ok, sig = uv.copy(), np.zeros(N, bool), np.full(N, np.nan)
         j = np.flatnonzero(usable)
         if len(j):
-            wj = window if window is None or np.ndim(window) == 0 else np.asarray(window).reshape(-1)[j]
+            wj = None if window is None else np.broadcast_to(np.asarray(window), (N,))[j]
             out[j], ok[j], sig[j] = fit_xcorners(gray, uv[j], ex[j], ey[j], window=wj, extent=extent,
                                                  iterations=iterations)
         return out, ok, sig

@@ -298,7 +298,8 @@ class TwoPlaneCamera:
             try:
                 return Pose.from_dict(d[key])  # (checks that R is a rotation)
             except InputError as e:
-                raise FileFormatError(f"{where}: {key}: {e}") from None
+                hint = "the file was edited or damaged: correct the field, or calibrate again"
+                raise FileFormatError(f"{where}: {key}: {e.message}", hint=hint) from None
 
         try:
             C = None if d.get("C") is None else np.asarray(d["C"], dtype=np.float64).reshape(3, 3)
