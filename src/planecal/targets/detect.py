@@ -428,7 +428,7 @@ def _window(pts: np.ndarray, target: Target) -> int:
 _FIT_FRACTION, _FIT_MAX = 0.4, 24
 
 
-def _subpix(gray: np.ndarray, pts: np.ndarray, target: Target) -> tuple[np.ndarray, int]:
+def _subpix(gray: np.ndarray, pts: np.ndarray, target: Target) -> tuple[np.ndarray, int, np.ndarray]:
     """``cornerSubPix`` (half window ``w``), then the edge-model fit of :mod:`planecal.targets.refine`.
 
     The local square (image vectors along the board's X and Y) of every corner comes from its
@@ -471,7 +471,7 @@ def _subpix(gray: np.ndarray, pts: np.ndarray, target: Target) -> tuple[np.ndarr
     return ref, w, ok
 
 
-def _grid_prediction(pts: np.ndarray, fitted: np.ndarray, target: Target) -> tuple[np.ndarray, np.ndarray]:
+def _grid_prediction(pts: np.ndarray, fitted: np.ndarray, target: Target) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Where the fitted corners around every unfitted corner put it, and the local square size.
 
     Returns ``(pred (N, 2), spacing (N,), misfit (N,))``, NaN at the fitted corners: each unfitted corner is
@@ -508,10 +508,11 @@ def _stray_corner(pts: np.ndarray, fitted: np.ndarray, target: Target) -> str | 
     A corner keeps the detector's or ``cornerSubPix``'s position when the edge-model fit fails
     there (a junction a few pixels wide, or cut by the image border). Such a corner must lie
     where the fitted corners around it put it (:func:`_grid_prediction`), within
-    ``_STRAY_FRACTION`` of the local square plus 1 px. ``findChessboardCorners`` can return a
-    corner cut by the image border several pixels off, which the whole-board checks let
-    through (a 13 x 12 board tilted 56 deg, a corner 5.7 px from the border reported 4.5 px
-    off; ``tests/targets/test_detect.py``); the next detector is then tried.
+    ``_STRAY_FRACTION`` of the local square plus 1 px plus ``_STRAY_MISFIT`` times the local
+    homography's misfit. ``findChessboardCorners`` can return a corner cut by the image border
+    several pixels off, which the whole-board checks let through (a 13 x 12 board tilted 56 deg,
+    a corner 5.7 px from the border reported 4.5 px off, the tolerance there 2.6 px;
+    ``tests/targets/test_tilted.py``); the next detector is then tried.
     """
     if fitted.all():
         return None
