@@ -316,8 +316,8 @@ def json_text(obj, indent: str = "", *, one_line_keys: tuple[str, ...] = ()) -> 
     (a point ``[u, v]``, a row of a matrix); dictionaries and other lists one entry per line.
     The items of a list under a key of ``one_line_keys`` take one line each, whatever they hold
     (the views of an observations block embedded in a result). Each line is encoded by the C
-    encoder of :mod:`json` (``json.dumps`` with ``indent`` runs the pure-Python one: 0.12 s for the
-    observations of 100 views of 54 points); the text parses back to the same values. NaN and
+    encoder of :mod:`json` (``json.dumps`` with ``indent`` runs the pure-Python one: 0.04 s against
+    0.02 s for the observations of 100 views of 54 points); the text parses back to the same values. NaN and
     infinity are refused (``ValueError``), as ``allow_nan=False`` does; numpy values are converted
     (:func:`json_default`).
     """
