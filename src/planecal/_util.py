@@ -140,6 +140,12 @@ def json_default(obj: Any) -> Any:
     raise TypeError(f"cannot serialise {type(obj).__name__}")
 
 
+def same_version(value: Any, expected: int) -> bool:
+    """Whether a file's ``version`` field is the integer ``expected`` (``true`` is not version 1,
+    though ``True == 1`` in Python; ``1.0`` is taken, as JSON does not tell it from ``1``)."""
+    return not isinstance(value, bool) and isinstance(value, int | float) and value == expected
+
+
 def check_bool(value: Any, name: str) -> bool:
     """``value`` as a bool, or :class:`InputError` if it is not one (``"no"`` and ``1`` are refused).
 

@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import FileFormatError, InputError
-from ._util import as_points, as_real_array, read_json, write_json
+from ._util import as_points, as_real_array, read_json, same_version, write_json
 from .geometry.pose import Pose
 
 __all__ = ["View", "Observations", "RigObservations", "check_camera_name", "index_board", "load_observations",
@@ -667,7 +667,7 @@ def _check_header(d: dict, fmt: str, path) -> None:
     if got != fmt:
         raise FileFormatError(f"{path}: format is {got!r}, expected {fmt!r}")
     ver = d.get("version")
-    if ver != VERSION:
+    if not same_version(ver, VERSION):
         raise FileFormatError(f"{path}: unsupported {fmt} version {ver!r} (this planecal reads {VERSION})")
 
 

@@ -179,3 +179,12 @@ def test_a_format_that_is_no_text_is_unknown(tmp_path, camera_file, fmt):
     p.write_text(json.dumps({**camera_file, "format": fmt}))
     with pytest.raises(FileFormatError, match="unknown format"):
         planecal.load(p)
+
+
+@pytest.mark.parametrize("version", [True, "1", [1], 1.5, 2])
+def test_a_version_that_is_not_the_integer_is_refused(tmp_path, camera_file, version):
+    """``true`` is not version 1 (Python's True == 1 let it through)."""
+    p = tmp_path / "r.json"
+    p.write_text(json.dumps({**camera_file, "version": version}))
+    with pytest.raises(FileFormatError, match="unsupported version"):
+        planecal.load(p)

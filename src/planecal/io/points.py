@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import FileFormatError, InputError
-from .._util import read_json, write_json
+from .._util import read_json, same_version, write_json
 from ..solvers.measure import Measurement
 
 __all__ = [
@@ -46,7 +46,7 @@ _VERSION = 1
 def _check_header(d: dict, fmt: str, where: str, hint: str | None = None) -> None:
     if d.get("format") != fmt:
         raise FileFormatError(f"{where}: format is {d.get('format')!r}, expected {fmt!r}", hint=hint)
-    if d.get("version") != _VERSION:
+    if not same_version(d.get("version"), _VERSION):
         raise FileFormatError(f"{where}: unsupported {fmt} version {d.get('version')!r}")
 
 

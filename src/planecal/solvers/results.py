@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import FileFormatError, InputError
-from .._util import atomic_write_text, json_text
+from .._util import atomic_write_text, json_text, same_version
 from ..geometry.frames import exterior_from_cam_from_world
 from ..geometry.pose import Pose
 from ..models.camera import Camera
@@ -337,7 +337,7 @@ class CalibrationResult(CameraQuantities):
         """
         if d.get("format") != CAMERA_FORMAT:
             raise FileFormatError(f"{where}: format is {d.get('format')!r}, expected {CAMERA_FORMAT!r}")
-        if d.get("version") != RESULT_VERSION:
+        if not same_version(d.get("version"), RESULT_VERSION):
             raise FileFormatError(f"{where}: unsupported version {d.get('version')!r}")
         if "views" in d and (not isinstance(d["views"], list) or not d["views"]):
             raise FileFormatError(f"{where}: malformed camera result (no views: a calibration has at least one; "
@@ -638,7 +638,7 @@ def embedded_block(d: dict, where: str, fmt: str) -> dict | None:
     if not isinstance(block, dict) or block.get("format") != fmt:
         got = block.get("format") if isinstance(block, dict) else type(block).__name__
         raise FileFormatError(f"{where}: the saved observations have format {got!r}, expected {fmt!r}")
-    if block.get("version") != OBSERVATIONS_VERSION:
+    if not same_version(block.get("version"), OBSERVATIONS_VERSION):
         raise FileFormatError(f"{where}: unsupported version {block.get('version')!r} of the saved observations")
     return block
 

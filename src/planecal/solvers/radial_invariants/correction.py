@@ -14,7 +14,7 @@ import numpy as np
 
 from ..._errors import FileFormatError, InputError
 from ..._perf import single_threaded_blas
-from ..._util import check_bool, check_int, read_json, write_json
+from ..._util import check_bool, check_int, read_json, same_version, write_json
 from ...models import radial_correction as _radial_correction  # noqa: F401  (registers the model)
 from ...models.radial_correction import radial_correct, radial_distort
 from ...observations import Observations
@@ -251,7 +251,7 @@ class RadialCorrection:
             raise FileFormatError(f"{where}: expected a JSON object")
         if d.get("format") != RADIAL_FORMAT:
             raise FileFormatError(f"{where}: format is {d.get('format')!r}, expected {RADIAL_FORMAT!r}")
-        if d.get("version") != RADIAL_VERSION:
+        if not same_version(d.get("version"), RADIAL_VERSION):
             raise FileFormatError(f"{where}: unsupported version {d.get('version')!r} (this planecal reads 1)")
         for old, new in (("center", "centre"), ("k1", "k1p")):
             if old in d and new not in d:

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..._errors import FileFormatError, InputError
-from ..._util import read_json
+from ..._util import read_json, same_version
 from ...geometry.pose import Pose
 from ...geometry.rotation import left_jacobian_inverse, rotvec_from_R
 from ...models.camera import Camera, PosedCamera
@@ -306,7 +306,7 @@ class RigResult:
         if not isinstance(d, dict) or d.get("format") != RIG_RESULT_FORMAT:
             got = d.get("format") if isinstance(d, dict) else type(d).__name__
             raise FileFormatError(f"{where}: format is {got!r}, expected {RIG_RESULT_FORMAT!r}")
-        if d.get("version") != RIG_VERSION:
+        if not same_version(d.get("version"), RIG_VERSION):
             raise FileFormatError(f"{where}: unsupported {RIG_RESULT_FORMAT} version {d.get('version')!r}")
         if "frames" in d and (not isinstance(d["frames"], dict) or not d["frames"]):
             raise FileFormatError(f"{where}: malformed rig result (no frames: a rig calibration has at least one; "

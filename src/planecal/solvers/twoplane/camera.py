@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from ..._errors import FileFormatError, InputError
-from ..._util import read_json
+from ..._util import read_json, same_version
 from ...geometry.pose import Pose
 from ...observations import Observations
 from ..results import embedded_observations, write_result_json
@@ -283,7 +283,7 @@ class TwoPlaneCamera:
                 f"{where}: format is {d.get('format')!r}, expected {TWOPLANE_FORMAT!r}",
                 hint="physical cameras are 'planecal-camera' files; load them with CalibrationResult.load",
             )
-        if d.get("version") != TWOPLANE_VERSION:
+        if not same_version(d.get("version"), TWOPLANE_VERSION):
             raise FileFormatError(
                 f"{where}: unsupported {TWOPLANE_FORMAT} version {d.get('version')!r} "
                 f"(this planecal reads {TWOPLANE_VERSION})"
