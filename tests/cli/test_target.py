@@ -12,7 +12,8 @@ from .conftest import refused
     ("-5x300mm", "must be positive numbers of millimetres, got -5 x 300"),
     ("nanx300mm", "must be positive numbers of millimetres, got nan x 300"),
     ("infxinfmm", "must be positive numbers of millimetres, got inf x inf"),
-    ("1e9x1e9mm", "is 1e+06 m on a side: no printer takes a sheet over 10 m"),
+    ("1e9x1e9mm", "is 1000000000 mm on a side: no printer takes a sheet over 10000 mm (10 m)"),
+    ("10000.0001x5mm", "is 10000.0001 mm on a side"),
     ("A9", "unknown paper 'A9'"),
 ])
 def test_a_paper_that_is_no_sheet_is_named_so(tmp_path, paper, words):

@@ -119,7 +119,7 @@ def test_paper_sizes_are_positive_finite_and_of_a_sheet():
     for paper in ("0x0mm", "-5x300mm", "nanx300mm", "300xinfmm"):
         with pytest.raises(InputError, match="must be positive numbers of millimetres"):
             paper_size(paper)
-    with pytest.raises(InputError, match="no printer takes a sheet over 10 m"):
+    with pytest.raises(InputError, match=r"is 10100 mm on a side: no printer takes a sheet over 10000 mm \(10 m\)"):
         paper_size(f"{MAX_PAPER * 1.01:g}x300mm")
     for paper in ("A9", "300x300", "axbmm", "300x300cm"):
         with pytest.raises(InputError, match="unknown paper"):

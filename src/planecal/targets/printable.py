@@ -69,8 +69,9 @@ def paper_size(paper: str) -> tuple[float, float]:
         raise InputError(f"paper {paper!r}: the width and height must be positive numbers of millimetres, "
                          f"got {w:g} x {h:g}", hint="give the sheet's size, e.g. 500x700mm")
     if max(w, h) > MAX_PAPER:
-        raise InputError(f"paper {paper!r} is {max(w, h) / 1000:.4g} m on a side: no printer takes a sheet over "
-                         f"{MAX_PAPER / 1000:g} m", hint="give the size in millimetres, e.g. 500x700mm")
+        raise InputError(f"paper {paper!r} is {max(w, h):.12g} mm on a side: no printer takes a sheet over "
+                         f"{MAX_PAPER:g} mm ({MAX_PAPER / 1000:g} m)",
+                         hint="give the size in millimetres, e.g. 500x700mm")
     return w, h
 
 
