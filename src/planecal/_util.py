@@ -140,6 +140,13 @@ def json_default(obj: Any) -> Any:
     raise TypeError(f"cannot serialise {type(obj).__name__}")
 
 
+def json_kind(v: Any) -> str:
+    """The JSON type of ``v`` in words, for messages ("an object", "a list", "a text", "a boolean",
+    "null", "a number"; another Python type by its name)."""
+    return {dict: "an object", list: "a list", str: "a text", bool: "a boolean", type(None): "null"}.get(
+        type(v), "a number" if isinstance(v, int | float) and not isinstance(v, bool) else type(v).__name__)
+
+
 def same_version(value: Any, expected: int) -> bool:
     """Whether a file's ``version`` field is the integer ``expected`` (``true`` is not version 1,
     though ``True == 1`` in Python; ``1.0`` is taken, as JSON does not tell it from ``1``)."""

@@ -9,6 +9,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from .._errors import FileFormatError, InputError
+from .._util import json_kind
 from ..geometry.pose import Pose
 from .base import CameraModel, get_model
 from .convert import to_foreign
@@ -172,7 +173,7 @@ class Camera:
         """
         if not isinstance(d, dict):
             raise FileFormatError(f"the camera entry must be an object with model, params and image_size, "
-                                  f"got {_type_name(d)}")
+                                  f"got {json_kind(d)}")
         try:
             model, params, size = d["model"], d["params"], d["image_size"]
         except KeyError as exc:
@@ -203,12 +204,6 @@ class Camera:
                 f"({list(cam.param_names)})"
             )
         return cam
-
-
-def _type_name(v) -> str:
-    """The JSON type of ``v`` in words (for messages)."""
-    return {dict: "an object", list: "a list", str: "a text", bool: "a boolean", type(None): "null",
-            int: "a number", float: "a number"}.get(type(v), type(v).__name__)
 
 
 def _shown(v, limit: int = 60) -> str:

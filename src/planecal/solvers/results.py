@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import FileFormatError, InputError
-from .._util import atomic_write_text, json_text, same_version
+from .._util import atomic_write_text, json_kind, json_text, same_version
 from ..geometry.frames import exterior_from_cam_from_world
 from ..geometry.pose import Pose
 from ..models.camera import Camera
@@ -408,15 +408,9 @@ def _check_residual_counts(result: CalibrationResult, views: list) -> None:
 _EDITED = "the file was edited or damaged: correct the field, or calibrate again to write a new file"
 
 
-def _kind(v) -> str:
-    """The JSON type of ``v`` in words."""
-    return {dict: "an object", list: "a list", str: "a text", bool: "a boolean", type(None): "null"}.get(
-        type(v), "a number" if isinstance(v, int | float) else type(v).__name__)
-
-
 def _bad(name: str, must: str, v) -> InputError:
     """``field NAME must be MUST, got V`` (V as JSON spells it: null, true, "yes"; a list or object by its type)."""
-    shown = json.dumps(v) if isinstance(v, int | float | str | bool | type(None)) else _kind(v)
+    shown = json.dumps(v) if isinstance(v, int | float | str | bool | type(None)) else json_kind(v)
     return InputError(f"field '{name}' must be {must}, got {shown[:60]}", hint=_EDITED)
 
 
