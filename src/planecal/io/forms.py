@@ -27,6 +27,7 @@ from .._errors import FileFormatError, InputError
 from ..models.base import ForeignModel, get_model
 from ..models.camera import Camera
 from ..models.convert import ForeignForm, express_in, to_foreign
+from .export_formats import formats_holding
 
 __all__ = ["MAX_REFIT_RMS", "export_form", "refit_note", "check_max_refit_rms", "camera_from_form", "pose_from_file",
            "read_text", "read_yaml", "numbers", "output_folder"]
@@ -114,8 +115,6 @@ def export_form(
             terms = [n for n in form.param_names if n not in ("fx", "fy", "cx", "cy")]
             fixes.append(f"distortion={','.join(terms) or 'none'} (the terms {tool} {form.name} holds)")
         fix = f"calibrate with {' and '.join(fixes)} so that the export is exact"
-        from .export_formats import formats_holding
-
         exact = [f"{fmt} ({name})" for fmt, name in formats_holding(camera).items() if name is not None]
         if exact:
             fix += f"; or export to a format that holds this {camera.model} camera exactly: {', '.join(exact)}"

@@ -27,16 +27,24 @@ __all__ = ["local_homographies", "detect_charuco", "detect_aprilgrid"]
 
 
 # ----------------------------------------------------------------------------- geometry
-def local_homographies(board_xy: np.ndarray, uv: np.ndarray, query: np.ndarray, k: int = 8) -> np.ndarray:
+def nearest_points(board_xy: np.ndarray, query: np.ndarray, k: int = 8) -> np.ndarray:
+    """Indices (Q, min(k, N)) of the ``k`` points of ``board_xy (N, 2)`` nearest to each of ``query (Q, 2)``."""
+    d = np.linalg.norm(query[:, None, :] - board_xy[None, :, :], axis=2)
+    return np.argsort(d, axis=1)[:, : int(min(k, len(board_xy)))]
+
+
+def local_homographies(board_xy: np.ndarray, uv: np.ndarray, query: np.ndarray, k: int = 8,
+                       nn: np.ndarray | None = None) -> np.ndarray:
     """Homographies (Q, 3, 3) board -> image, each fitted (DLT) to the ``k`` found points nearest to a query.
 
-    ``board_xy (N, 2)`` and ``uv (N, 2)``: the found points; ``query (Q, 2)`` board points. With
-    lens distortion a homography holds only locally, so each query gets its own from its
-    neighbours; all are solved at once (batched SVD of normalised (2k, 9) systems).
+    ``board_xy (N, 2)`` and ``uv (N, 2)``: the found points; ``query (Q, 2)`` board points; ``nn``:
+    their :func:`nearest_points`, if already taken. With lens distortion a homography holds only
+    locally, so each query gets its own from its neighbours; all are solved at once (batched SVD
+    of normalised (2k, 9) systems).
     """
-    k = int(min(k, len(board_xy)))
-    d = np.linalg.norm(query[:, None, :] - board_xy[None, :, :], axis=2)
-    nn = np.argsort(d, axis=1)[:, :k]
+    if nn is None:
+        nn = nearest_points(board_xy, query, k)
+    k = nn.shape[1]
     P = board_xy[nn]  # (Q, k, 2)
     U = uv[nn]
     Tp = similarity_normaliser(P, spread="rms", radius=np.sqrt(2.0))  # (Q, 3, 3)

@@ -482,7 +482,7 @@ def _grid_prediction(pts: np.ndarray, fitted: np.ndarray, target: Target) -> tup
     residual on those 8 corners (lens distortion bends the grid beyond a homography; a strong one
     near the image corners by pixels). NaN everywhere when fewer than 6 corners are fitted.
     """
-    from .boards import _axes, apply_each, local_homographies
+    from .boards import _axes, apply_each, local_homographies, nearest_points
 
     pred = np.full(pts.shape, np.nan)
     spacing, misfit = np.full(len(pts), np.nan), np.full(len(pts), np.nan)
@@ -491,13 +491,12 @@ def _grid_prediction(pts: np.ndarray, fitted: np.ndarray, target: Target) -> tup
     if fitted.sum() < 6 or not len(q):
         return pred, spacing, misfit
     fxy, fuv = xy[fitted], pts[fitted]
-    k = min(_STRAY_NEIGHBOURS, len(fxy))
+    nn = nearest_points(fxy, xy[q], _STRAY_NEIGHBOURS)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        H = local_homographies(fxy, fuv, xy[q], k=k)
+        H = local_homographies(fxy, fuv, xy[q], nn=nn)
         pred[q] = apply_each(H, xy[q][:, None, :])[:, 0]
         ex, ey = _axes(H, xy[q], float(target.size))
         spacing[q] = np.minimum(np.linalg.norm(ex, axis=1), np.linalg.norm(ey, axis=1))
-        nn = np.argsort(np.linalg.norm(xy[q][:, None] - fxy[None], axis=2), axis=1)[:, :k]  # (its neighbours)
         misfit[q] = np.linalg.norm(apply_each(H, fxy[nn]) - fuv[nn], axis=2).max(1)
     return pred, spacing, misfit
 
