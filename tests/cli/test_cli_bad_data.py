@@ -176,3 +176,50 @@ def test_files_a_new_users_probe_broke_give_one_line_errors(zhang_obs, tmp_path)
                            ("circles:2x2:20mm", "a view needs at least 6")):
         refused("target", target, "-o", tmp_path / "b.svg", needles=(needle,))
     assert not (tmp_path / "b.svg").exists() and not (tmp_path / "r.html").exists()
+
+
+def test_files_and_images_of_the_last_review_give_one_line_errors(zhang_obs, tmp_path):
+    """The real command on this stop's cases of docs/bad_input.md: residuals that disagree with the
+    view, a version `true`, a format that is a list, an omni camera exported to ROS, a ChArUco board
+    seen along one row of corners; exit 2, the message, nothing written."""
+    import cv2
+    import numpy as np
+
+    from planecal.models.camera import Camera
+    from planecal.sim.render import front_view, render, truth
+    from planecal.targets import parse_target
+
+    from .conftest import refused
+
+    out = tmp_path / "c.json"
+    code, _, err = run("calibrate", zhang_obs, "-o", out, "-q")
+    assert code == 0, err
+    res = json.loads(out.read_text())
+    edits = {
+        "short.json": (lambda d: d["views"][0]["residuals"].pop(), "field 'views[0].residuals' holds 255 points"),
+        "ver.json": (lambda d: d.update(version=True), "unsupported version True"),
+        "fmt.json": (lambda d: d.update(format=[]), "unknown format []"),
+    }
+    for name, (edit, needle) in edits.items():
+        d = json.loads(json.dumps(res))
+        edit(d)
+        (tmp_path / name).write_text(json.dumps(d))
+        refused("show", tmp_path / name, needles=(needle,))
+        refused("report", tmp_path / name, "-o", tmp_path / "r.html", needles=(needle,))
+    omni = Camera("omni", np.array([700.0, 702.0, 640.0, 400.0, 0.0, 1.2, -0.1, 0.02, 0.001, -0.001]), (1280, 800))
+    (tmp_path / "omni.json").write_text(json.dumps({"format": "planecal-intrinsics", "version": 1, **omni.to_dict()}))
+    refused("export", tmp_path / "omni.json", "--format", "ros", "-o", tmp_path / "o.yaml",
+            needles=("ros has no exact form of this omni camera", "--model kb4", "kalibr (omni-radtan)"))
+    t = parse_target("charuco:6x5:30mm:22mm:DICT_4X4_50")
+    cam = Camera("pinhole", [600.0, 600.0, 320.0, 240.0, 0.0], (640, 480))
+    pose = front_view(t, t.object_points().mean(0), 400.0, 0.0, 0.0)
+    img, uv = render(t, cam, pose), truth(t, cam, pose)
+    row, below = uv[:5, 1], uv[5, 1]
+    if below > row.max():
+        img[int(below - 10):], img[: int(row.min() - 45)] = 110, 110
+    else:
+        img[: int(below + 10)], img[int(row.max() + 45):] = 110, 110
+    cv2.imwrite(str(tmp_path / "row.png"), img)
+    refused("detect", tmp_path / "row.png", "--target", t.spec, "-o", tmp_path / "obs.json",
+            needles=("lie on one line of the board",))
+    assert not any((tmp_path / n).exists() for n in ("r.html", "o.yaml", "obs.json"))
