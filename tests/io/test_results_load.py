@@ -14,6 +14,7 @@ from planecal import FileFormatError
 from planecal.models import available_models, get_model
 from planecal.models.camera import Camera
 from planecal.sim.scene import planar_grid, random_views, random_views_fov, synthesize, wide_camera
+from planecal.solvers.results import CalibrationResult
 
 from conftest import confirm_equal
 
@@ -150,7 +151,16 @@ BAD_CAMERA_RESULTS = [
     (_set("views", 0, "cam_from_board", [1, 2]), "'views[0].cam_from_board': a pose must be an object"),
     (_set("views", 0, [1]), "'views[0]' must be an object, got a list"),
     (_set("options", [1]), "'options' must be an object"),
-    (_set("outliers", 5), "'outliers' must be a list of lists, got 5"),
+    (_set("outliers", 5), "'outliers' must be a list, got 5"),
+    (_set("outliers", [["view1", 3]]), "'outliers[0]' must be a list [view, point, residual px], got a list"),
+    (_set("outliers", [["view1", "3", 1.5]]), "'outliers[0] (point)' must be a whole number >= 0, got \"3\""),
+    (_set("removed_points", [["view1", 3, -1.5, 1]]),
+     "'removed_points[0] (residual px)' must be a non-negative number, got -1.5"),
+    (_set("removed_points", [[1, 3, 1.5, 1]]), "'removed_points[0] (view)' must be a text, got 1"),
+    # the copies for other tools must agree with the camera (planecal reads the camera's params)
+    (_set("K", 0, 0, 600.0), "field 'K' disagrees with 'camera.params' (K[0][0] is 600, the camera's"),
+    (_set("dist", 1, 0.0), "field 'dist' disagrees with 'camera.params' (dist[1] is 0"),
+    (_set("K", [1, 2]), "field 'K' must be a list of 3 lists of 3 numbers"),
     (_set("stop_reason", ["x"]), "'stop_reason' must be a text, got a list"),
     (lambda d: d["views"][0]["residuals"].pop(), "field 'views[0].residuals' holds 255 points but 'views[0].n_points'"),
     (lambda d: (d["views"][0]["residuals"].pop(), d["views"][0].update(n_points=255)),
@@ -188,3 +198,24 @@ def test_a_version_that_is_not_the_integer_is_refused(tmp_path, camera_file, ver
     p.write_text(json.dumps({**camera_file, "version": version}))
     with pytest.raises(FileFormatError, match="unsupported version"):
         planecal.load(p)
+
+
+def test_an_intrinsics_file_whose_copies_were_edited_is_refused(tmp_path, camera_file):
+    """K and dist of a planecal-intrinsics file are copies of its params: an edit there is named, not ignored."""
+    from planecal.io.opencv import write_intrinsics_json
+
+    cam = CalibrationResult.from_dict(copy.deepcopy(camera_file)).camera
+    f = write_intrinsics_json(tmp_path / "i.json", cam)
+    d = json.loads(f.read_text())
+    assert planecal.load(f).params.tolist() == cam.params.tolist()
+    cases = (("K", lambda x: x["K"][1].__setitem__(1, 1.0), "field 'K' disagrees with 'params' (K[1][1]"),
+             ("dist", lambda x: x["dist"].__setitem__(0, 0.5), "field 'dist' disagrees with 'params'"))
+    for key, edit, needle in cases:
+        bad = copy.deepcopy(d)
+        edit(bad)
+        g = tmp_path / f"{key}.json"
+        g.write_text(json.dumps(bad))
+        with pytest.raises(FileFormatError) as info:
+            planecal.load(g)
+        assert needle in info.value.message and info.value.message.startswith(f"{g}: "), info.value.message
+        assert "params" in info.value.hint

@@ -234,6 +234,11 @@ def test_rig_results_of_impossible_values_name_the_field():
         (lambda x: x["extrinsics_std"]["cam1"].update(t=[1, -2, 3]), "'extrinsics_std.cam1.t' must be a list of 3"),
         (lambda x: frame0(x)["std"].__setitem__(0, -1.0), ".std' must be a list of 6 numbers (or null), each >= 0"),
         (lambda x: frame0(x).update(rms=-1), ".rms' must be a non-negative number"),
+        (lambda x: cam0(x)["K"][0].__setitem__(2, 1.0), "'cameras.cam0.K' disagrees with 'cameras.cam0.camera.params'"),
+        (lambda x: cam0(x).update(image_size=[1, 2]),
+         "'cameras.cam0.image_size' disagrees with 'cameras.cam0.camera.image_size' (cameras.cam0.image_size[0] is 1"),
+        (lambda x: x.update(outliers=[["cam0", "f0", 3]]), "'outliers[0]' must be a list [camera, frame, point, resid"),
+        (lambda x: x.update(outliers=[["cam0", "f0", 3, None]]), "'outliers[0] (residual px)' must be a non-negative"),
     ]
     for edit, needle in cases:
         bad = json.loads(json.dumps(d))

@@ -29,7 +29,7 @@ from ..observations import FORMAT as OBS_FORMAT
 from ..observations import RIG_OBSERVATIONS_FORMAT as RIG_OBS_FORMAT
 from ..observations import Observations, RigObservations
 from ..solvers.radial_invariants import RADIAL_FORMAT, RadialCorrection
-from ..solvers.results import CAMERA_FORMAT, CalibrationResult
+from ..solvers.results import CAMERA_FORMAT, CalibrationResult, check_copies
 from ..solvers.rig import RIG_RESULT_FORMAT, RigResult
 from ..solvers.twoplane import TWOPLANE_FORMAT, TwoPlaneCamera
 from .opencv import INTRINSICS_FORMAT
@@ -53,7 +53,9 @@ _LOADERS = {
 def _intrinsics(d: dict, path) -> Camera:
     """The camera of a ``planecal-intrinsics`` file; a bad field is named with the file."""
     try:
-        return Camera.from_dict(d)
+        camera = Camera.from_dict(d)
+        check_copies(d, camera, camera_at="")
+        return camera
     except InputError as exc:
         raise FileFormatError(f"{path}: {exc.message}", hint=exc.hint) from None
 

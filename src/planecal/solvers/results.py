@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -344,6 +345,7 @@ class CalibrationResult(CameraQuantities):
                                   "the file was edited or truncated)")
         with reading_fields(where, "camera result"):
             cam = Camera.from_dict(d["camera"])  # (its messages name the camera and the field)
+            check_copies(d, cam)
             free = read_free_names(d["free_parameters"], cam)
             views = [read_object(v, f"views[{i}]") for i, v in enumerate(d["views"])]
             board = d.get("board")
@@ -374,13 +376,13 @@ class CalibrationResult(CameraQuantities):
                 init=read_object(d.get("init", {}), "init"),
                 board=None if board is None else points,
                 board_std=None if board is None else board_std,
-                outliers=[tuple(o) for o in read_rows(d.get("outliers", []), "outliers")],
+                outliers=read_rows(d.get("outliers", []), "outliers", OUTLIER_COLUMNS),
                 options=read_object(d.get("options", {}), "options"),
                 cam_from_world=None if cam_from_world is None else read_pose(cam_from_world, "cam_from_world"),
                 method=read_text(d.get("method", "bundle"), "method"),
                 warnings=_string_list(d.get("warnings", []), "warnings"),  # absent in older files: none
                 observations=embedded_observations(d, where),
-                removed_points=[tuple(p) for p in read_rows(d.get("removed_points", []), "removed_points")],
+                removed_points=read_rows(d.get("removed_points", []), "removed_points", REMOVED_COLUMNS),
             )
             _check_residual_counts(result, views)
             return result
@@ -572,11 +574,63 @@ def read_pose(v, name: str) -> Pose:
         raise InputError(f"field '{name}': {exc.message}", hint=_EDITED) from None
 
 
-def read_rows(v, name: str) -> list[list]:
-    """A list of lists (the rows of ``outliers``, ``removed_points``)."""
-    if not isinstance(v, list) or not all(isinstance(r, list) for r in v):
-        raise _bad(name, "a list of lists", v)
-    return v
+_ROW_READERS = {"text": read_text, "count": read_count,
+                "px": lambda v, name: read_number(v, name, nonneg=True)}
+
+
+def read_rows(v, name: str, columns: Sequence[tuple[str, str]]) -> list[tuple]:
+    """The rows of a list of fixed-length lists (``outliers``, ``removed_points``), every cell checked.
+
+    ``columns``: ``(label, kind)`` per column, ``kind`` one of ``"text"``, ``"count"`` (a whole number
+    >= 0) and ``"px"`` (a non-negative number); the labels name the columns in the message.
+    """
+    rows = read_list(v, name)
+    must = f"[{', '.join(label for label, _ in columns)}]"
+    out = []
+    for i, r in enumerate(rows):
+        if not isinstance(r, list) or len(r) != len(columns):
+            raise _bad(f"{name}[{i}]", f"a list {must}", r)
+        out.append(tuple(_ROW_READERS[kind](x, f"{name}[{i}] ({label})") for x, (label, kind) in zip(r, columns)))
+    return out
+
+
+#: the columns of a single camera's ``outliers`` and ``removed_points`` rows
+OUTLIER_COLUMNS = (("view", "text"), ("point", "count"), ("residual px", "px"))
+REMOVED_COLUMNS = OUTLIER_COLUMNS + (("round", "count"),)
+
+
+def check_copies(d: dict, camera: Camera, where: str = "", camera_at: str = "camera.") -> None:
+    """The copies of the camera a file holds for other tools must agree with ``camera``.
+
+    A result or intrinsics file writes ``K`` (and ``dist`` for the models whose distortion is
+    OpenCV's, and a rig camera its ``image_size``) beside the camera's ``params`` so that other
+    programs need not know planecal's models; planecal reads only the ``params``. An edited copy
+    would be ignored without a word, so a copy that differs from ``camera`` beyond the round trip
+    of its numbers (1e-9 relative) is an error naming the field. ``where``: the prefix of the
+    copies' names (``"cameras.cam0."``); ``camera_at``: that of the camera's fields (``""`` when
+    they are at the top level, as in an intrinsics file).
+    """
+    copies = [("K", camera.K)]
+    if camera.has_opencv_dist:
+        copies.append(("dist", camera.dist))
+    if camera_at and "image_size" in d:
+        copies.append(("image_size", np.asarray(camera.image_size, dtype=np.float64)))
+    for key, value in copies:
+        if key not in d:
+            continue
+        name = where + key
+        got = read_array(d[key], name, value.shape)
+        off = np.abs(got - value) > 1e-9 * (1.0 + np.abs(value))
+        if off.any():
+            at = np.unravel_index(int(np.argmax(off)), value.shape)
+            cell = "".join(f"[{int(i)}]" for i in at)
+            field_ = f"{where}{camera_at}{'image_size' if key == 'image_size' else 'params'}"
+            raise InputError(
+                f"field '{name}' disagrees with '{field_}' ({name}{cell} is {got[at]:.12g}, the camera's "
+                f"{value[at]:.12g}): '{key}' is a copy for other tools, planecal reads '{field_}'",
+                hint=f"edit '{field_}'" + ("" if key == "image_size" else
+                                           f" (in the order of '{where}{camera_at}param_names')")
+                + f" instead, and restore or delete '{name}'")
 
 
 @contextlib.contextmanager

@@ -22,6 +22,7 @@ from ..observability import edge_on_warnings
 from ..results import (
     CameraQuantities,
     _string_list,
+    check_copies,
     duplicate_view_warnings,
     embedded_block,
     quality_warnings,
@@ -42,6 +43,9 @@ from ..results import (
 )
 from .data import _RigData
 from .initialise import RigInit
+
+#: the columns of a rig's ``outliers`` rows
+_OUTLIER_COLUMNS = (("camera", "text"), ("frame", "text"), ("point", "count"), ("residual px", "px"))
 
 RIG_RESULT_FORMAT = "planecal-rig"
 #: Deprecated name of :data:`RIG_RESULT_FORMAT` (it collided with the rig observations' format).
@@ -115,6 +119,7 @@ class RigCamera(CameraQuantities):
             cam = Camera.from_dict(d["camera"])
         except InputError as exc:
             raise InputError(f"{at}: {exc.message}", hint=exc.hint) from None
+        check_copies(d, cam, f"{at}.")
         free = read_free_names(d["free_parameters"], cam, f"{at}.free_parameters")
         views = [read_object(v, f"{at}.views[{i}]") for i, v in enumerate(read_list(d.get("views", []), f"{at}.views"))]
         return cls(
@@ -348,7 +353,7 @@ class RigResult:
                 stop_reason=read_text(d["stop_reason"], "stop_reason"),
                 init=read_object(d.get("init", {}), "init"),
                 initial=read_object(d.get("initial", {}), "initial"),
-                outliers=[tuple(o) for o in read_rows(d.get("outliers", []), "outliers")],
+                outliers=read_rows(d.get("outliers", []), "outliers", _OUTLIER_COLUMNS),
                 options=read_object(d.get("options", {}), "options"),
                 method=read_text(d.get("method", "factorization"), "method"),
                 board=None if board is None else points,
