@@ -164,3 +164,34 @@ def test_views_of_ordinary_tilts_are_not_called_edge_on(rng):
     assert not [w for w in r.warnings if "edge-on" in w]
     angle, thick = edge_on_views(np.array([p.R for p in r.poses]), np.array([p.t for p in r.poses]), obs.views)
     assert angle.max() < 60.0 < EDGE_ON_DEG and thick.min() > 20.0
+
+
+def test_a_rig_camera_that_sees_a_frame_edge_on_is_named_and_the_other_is_not():
+    """Frame 'edge' turned 89.9 degrees about the board's y axis from camera cam1's line of sight (its
+    image a band 0.13 px thick), which camera cam0, beside it, sees 79.9 degrees from face-on: the rig's
+    warnings name cam1's view only, with the angle of the estimated poses."""
+    import dataclasses
+
+    from planecal.geometry.pose import Pose
+    from planecal.geometry.rotation import Ry
+    from planecal.sim.rig_scene import random_rig_scene
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+    from planecal.solvers.observability import edge_on_views
+    from planecal.solvers.rig import calibrate_rig
+
+    scene = random_rig_scene(2, 6, np.random.default_rng(3), skew=False)
+    a = np.deg2rad(89.9)  # the board's centre (120, 75) mm on cam1's optical axis
+    edge = scene.cam_from_ref[1].inverse() @ Pose(Ry(a), np.array([-120 * np.cos(a), -75.0, 700 + 120 * np.sin(a)]))
+    scene = dataclasses.replace(scene, frames=scene.frames + [edge], frame_names=scene.frame_names + ["edge"],
+                                visibility=np.hstack([scene.visibility, np.ones((2, 1), bool)]))
+    obs = rig_synthesize(scene, 0.1, np.random.default_rng(4))
+    true = {}
+    for c, name in enumerate(scene.names):
+        p = scene.cam_from_ref[c] @ edge
+        true[name] = float(edge_on_views(p.R[None], p.t[None], [obs.cameras[name].views[-1]])[0][0])
+    assert true["cam1"] > 89.85 and 75.0 < true["cam0"] < 85.0, true
+    r = calibrate_rig(obs)
+    edge_on = [w for w in r.warnings if "edge-on" in w]
+    assert len(edge_on) == 1, edge_on
+    assert edge_on[0].startswith("camera 'cam1': view 'edge' shows the board nearly edge-on")
+    assert abs(float(edge_on[0].split("its normal ")[1].split("°")[0]) - true["cam1"]) < 0.15
