@@ -52,3 +52,44 @@ def test_auto_distortion_and_outliers_are_recorded(weak_file, tmp_path):
     assert "distortion chosen automatically" in stdout and d["init"]["distortion_selection"]["chosen"] is not None
     assert d["options"]["reject_outliers"]["k"] == 4.0 and isinstance(d["removed_points"], list)
     assert d["init"]["start"] and all("status" in s for s in d["init"]["starts"])
+
+
+@pytest.fixture(scope="module")
+def rig_file(tmp_path_factory):
+    """3 cameras, 8 frames, 0.2 px noise and 2 % of the points 15 px off (tests/solvers/test_outliers.py)."""
+    import numpy as np
+
+    from planecal.sim.rig_scene import random_rig_scene
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+
+    p = tmp_path_factory.mktemp("rig") / "rig_obs.json"
+    scene = random_rig_scene(3, 8, np.random.default_rng(3), skew=False, model="opencv5")
+    rig_synthesize(scene, 0.2, np.random.default_rng(4), outliers=0.02, outlier_px=15.0).save(p)
+    return p
+
+
+def test_calibrate_rig_rejects_outliers_and_lists_them(rig_file, tmp_path):
+    out = tmp_path / "rig.json"
+    code, stdout, err = run("calibrate-rig", rig_file, "-o", out, "--reject-outliers", "4", "--no-skew")
+    assert code == 0, err
+    d = json.loads(out.read_text())
+    assert d["options"]["reject_outliers"]["k"] == 4.0 and d["options"]["reject_outliers"]["converged"]
+    rows = d["removed_points"]
+    assert len(rows) >= 15 and all(len(r) == 5 and r[0] in d["cameras"] and r[3] > 5.0 for r in rows)
+    assert f"{len(rows)} point(s) removed as outliers (camera cam0: " in stdout and d["rms"] < 0.5
+
+
+def test_calibrate_rig_strict_and_its_bad_input(rig_file, tmp_path):
+    out = tmp_path / "rig.json"
+    code, _, err = run("calibrate-rig", rig_file, "-o", out, "--strict", "--no-skew", "--distortion", "k1,k2")
+    no_traceback(err)
+    assert code == 3 and "error: --strict: the views do not determine cam0.k1,k2" in err and "drop --strict" in err
+    assert not out.exists()
+    for extra, needle in ((["--reject-outliers", "2"], "error: --reject-outliers must be at least 2.5"),
+                          (["--reject-outliers", "0"], "--reject-outliers: must be a positive number"),
+                          (["--refine", "none", "--strict"], "error: --strict has no effect with --method "
+                           "factorization --refine none"),
+                          (["--refine", "none", "--reject-outliers", "4"], "--refine full, --refine poses; drop it")):
+        code, _, err = run("calibrate-rig", rig_file, "-o", out, *extra)
+        no_traceback(err)
+        assert code == 2 and needle in err and not out.exists(), (extra, err)

@@ -195,3 +195,30 @@ def test_a_rig_camera_that_sees_a_frame_edge_on_is_named_and_the_other_is_not():
     assert len(edge_on) == 1, edge_on
     assert edge_on[0].startswith("camera 'cam1': view 'edge' shows the board nearly edge-on")
     assert abs(float(edge_on[0].split("its normal ")[1].split("°")[0]) - true["cam1"]) < 0.15
+
+
+def test_strict_refuses_a_rig_whose_views_leave_a_cameras_parameter_undetermined():
+    """A rig's strict check refuses what its warnings name (each camera's findings, with the
+    correlations of its covariance): 8 frames determine k1 of these cameras, not k1..k3; a camera
+    whose intrinsics are known has nothing to determine."""
+    from planecal.sim.rig_scene import random_rig_scene
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+    from planecal.solvers.rig import calibrate_rig
+
+    scene = random_rig_scene(3, 8, np.random.default_rng(3), skew=False, model="opencv5")
+    obs = rig_synthesize(scene, 0.2, np.random.default_rng(4))
+    loose = calibrate_rig(obs, skew=False, distortion="k1,k2")
+    named = sorted({w.split("'")[1] for w in loose.warnings if "not determined" in w})
+    assert named == ["cam0", "cam1", "cam2"] and "(e.g. distortion k1,k2)" in loose.warnings[0], loose.warnings
+    with pytest.raises(UndeterminedError) as info:
+        calibrate_rig(obs, skew=False, distortion="k1,k2", strict=True)
+    assert info.value.message.startswith("strict: the views do not determine cam0.k1,k2, cam1.k1,k2, cam2.k1,k2 ("), \
+        info.value.message
+    assert info.value.exit_code == 3
+    with pytest.raises(UndeterminedError) as info:
+        calibrate_rig(obs, skew=False, distortion="k1,k2", strict=True, intrinsics={"cam0": scene.cameras[0]})
+    assert "cam0." not in info.value.message and "cam1.k1,k2" in info.value.message
+    r = calibrate_rig(obs, skew=False, distortion="k1", strict=True)
+    assert r.options["strict"] is True and not [w for w in r.warnings if "not determined" in w]
+    with pytest.raises(InputError, match=r"strict needs the joint refinement, but refine='none'"):
+        calibrate_rig(obs, refine="none", strict=True)

@@ -86,3 +86,96 @@ def test_on_clean_data_the_bound_stops_trimming_and_below_it_goes_on_to_the_roun
         r2 = reject_outliers(lambda o: calibrate(o), obs, 2.0)
         assert r2.options["reject_outliers"]["rounds"] == MAX_ROUNDS and not r2.options["reject_outliers"]["converged"]
         assert len(r2.removed_points) / n > 0.08
+
+
+def test_noise_free_data_loses_no_point():
+    """sigma0 of noise-free data is round-off (~1e-13 px): K sigma0 flagged sound points round after round
+    until MAX_ROUNDS (20 of them, a new user's probe); the threshold is K times at least SIGMA0_FLOOR_PX."""
+    from planecal.solvers.options import SIGMA0_FLOOR_PX
+
+    rng = np.random.default_rng(5)
+    cam = Camera("opencv5", np.array([1000.0, 1001.0, 645.0, 478.0, 0, -0.2, 0.05, 0, 0, 0]), (1280, 960))
+    B = planar_grid(9, 6, 30.0)
+    obs = synthesize(cam, random_views(rng, 12, cam, B, distance=(500, 800), tilt_deg=(20, 45), min_visible=1.0),
+                     B, 0.0, rng)
+    r = calibrate(obs, reject_outliers=2.5)
+    assert r.sigma0 < 1e-3 * SIGMA0_FLOOR_PX
+    assert r.removed_points == [] and r.outliers == [] and r.options["reject_outliers"]["rounds"] == 0
+    assert not [w for w in r.warnings if "outlier" in w]
+
+
+def _rig_with_outliers(seed: int):
+    """A 3-camera rig (opencv5, 8 frames of a 9 x 6 board), 0.2 px noise, 2 % of the points 15 px off;
+    returns the observations and the set of displaced points (camera, frame, id)."""
+    from planecal.sim.rig_scene import random_rig_scene
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+
+    scene = random_rig_scene(3, 8, np.random.default_rng(seed), skew=False, model="opencv5")
+    obs = rig_synthesize(scene, 0.2, np.random.default_rng(seed + 1), outliers=0.02, outlier_px=15.0)
+    off = set()
+    for c, n in enumerate(scene.names):
+        for v in obs.cameras[n].views:
+            d = np.linalg.norm(v.image_points - scene.project(c, scene.frame_names.index(v.name)), axis=1)
+            off |= {(n, v.name, int(i)) for i in np.flatnonzero(d > 5.0)}
+    return obs, off
+
+
+@pytest.mark.parametrize("seed", [3, 11])
+def test_a_rig_loses_exactly_its_displaced_points(seed):
+    """reject_outliers on a rig: each camera's views are tested as a single camera's (one point per view
+    and round, against the rig's sigma0); every displaced point goes and no sound one, and the result is
+    the calibration of the observations without them, to the optimiser's stop."""
+    import json
+
+    from planecal.solvers.outliers import remove_points
+    from planecal.solvers.rig import RigResult, calibrate_rig
+
+    obs, off = _rig_with_outliers(seed)
+    assert len(off) >= 15
+    r = calibrate_rig(obs, reject_outliers=4.0)
+    got = {(c, f, i) for c, f, i, _, _ in r.removed_points}
+    # every displaced point, and at most one sound one (0.013 % of ~1300 points beyond 4 sigma per round)
+    assert off <= got and len(got - off) <= 1, (sorted(got - off), sorted(off - got))
+    assert r.options["reject_outliers"]["converged"] and 1 <= r.options["reject_outliers"]["rounds"] < MAX_ROUNDS
+    assert sum(len(v) for o in r.observations.cameras.values() for v in o.views) == \
+        sum(len(v) for o in obs.cameras.values() for v in o.views) - len(got)
+    clean = type(obs)({n: remove_points(o, {v.name: np.isin(np.arange(len(v)), [i for c, f, i in got
+                                                                                 if c == n and f == v.name])
+                                            for v in o.views}) for n, o in obs.cameras.items()})
+    ref = calibrate_rig(clean)
+    for n in ref.cameras:
+        s = np.array([ref.cameras[n].std[p] for p in ref.cameras[n].camera.param_names])
+        confirm_equal(r.cameras[n].camera.params, ref.cameras[n].camera.params, atol=1e-3 * s + 1e-12, what=n)
+    assert r.rms < 0.5 < calibrate_rig(obs).rms
+    back = RigResult.from_dict(json.loads(json.dumps(r.to_dict())))
+    assert back.removed_points == r.removed_points
+
+
+def test_a_rig_refuses_outlier_rejection_without_a_refinement():
+    from planecal.solvers.rig import calibrate_rig
+
+    obs, _ = _rig_with_outliers(3)
+    with pytest.raises(InputError, match=r"reject_outliers needs the joint refinement, but refine=False"):
+        calibrate_rig(obs, refine=False, reject_outliers=4.0)
+    with pytest.raises(InputError, match="reject_outliers must be at least 2.5"):
+        calibrate_rig(obs, reject_outliers=2.0)
+
+
+def test_removed_points_of_views_without_ids_are_named_by_their_first_index():
+    """A view without ids names a point by its index; after a round removed points the indices of the
+    rest shift, so the rows of later rounds named the wrong points: they are the indices as given."""
+    from dataclasses import replace
+
+    from planecal import Observations
+
+    given = _clean(2)
+    obs = Observations(given.image_size, [replace(v, ids=None) for v in given.views], units=given.units)
+    rng = np.random.default_rng(9)
+    off = set()
+    for v in obs.views[:6]:  # three displaced points in each of six views: removed over three rounds
+        for i in rng.choice(len(v), 3, replace=False):
+            v.image_points[i] += 12.0 * np.array([np.cos(i), np.sin(i)])
+            off.add((v.name, int(i)))
+    r = calibrate(obs, reject_outliers=4.0)
+    assert {(n, i) for n, i, _, _ in r.removed_points} == off
+    assert r.options["reject_outliers"]["rounds"] >= 3

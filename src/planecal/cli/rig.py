@@ -28,6 +28,7 @@ from .main import (
     add_model_options,
     add_output,
     add_quiet,
+    add_weak_data_options,
     check_input_options,
     check_model_options,
     check_outputs,
@@ -38,6 +39,7 @@ from .main import (
     refuse_unused,
     scan_inputs,
     translate,
+    weak_data_kwargs,
 )
 
 __all__ = ["frame_id", "rig_observations_from_images", "check_rig_options"]
@@ -139,12 +141,13 @@ _ALL = {"distortion", "model", "skew", "fix_aspect", "fix_principal_point", "fix
         "image_sigma", "loss", "loss_scale", "max_iterations"}
 _START = {"skew", "fix_aspect", "fix_principal_point"}  # applied to the linear start
 _SMZ = {"distortion", "model", "skew", "fix_aspect", "fix_principal_point", "fix", "max_iterations"}
+_WEAK = {"strict", "reject_outliers"}  # they need a refinement (sigma0, the covariance)
 RIG_OPTIONS = {
-    ("factorization", "full"): _ALL,
-    ("factorization", "poses"): _START | {"loss", "loss_scale", "max_iterations"},
+    ("factorization", "full"): _ALL | _WEAK,
+    ("factorization", "poses"): _START | {"loss", "loss_scale", "max_iterations"} | _WEAK,
     ("factorization", "none"): _START,
-    ("smz", "full"): _ALL,
-    ("smz", "poses"): _SMZ | {"loss", "loss_scale"},
+    ("smz", "full"): _ALL | _WEAK,
+    ("smz", "poses"): _SMZ | {"loss", "loss_scale"} | _WEAK,
     ("smz", "none"): _SMZ,
 }
 DEFAULT_REFINE = {"factorization": "full", "smz": "poses"}
@@ -179,6 +182,7 @@ def _setup(p):
     add_output(p, what="result file to write (planecal-rig)")
     add_input_options(p)
     add_model_options(p, rig=True)
+    add_weak_data_options(p)
     add_quiet(p)
 
 
@@ -223,7 +227,8 @@ def check_rig_options(a, names: list[str]) -> None:
                          hint="add --intrinsics NAME=FILE or drop --refine-intrinsics")
     if a.refine_intrinsics and mode != "full":
         raise InputError(f"--refine-intrinsics has no effect with {context}", hint="use --refine full")
-    refuse_unused(a, context, RIG_OPTIONS[(a.method, mode)], {o: ["--refine full"] for o in sorted(_ALL)})
+    refuse_unused(a, context, RIG_OPTIONS[(a.method, mode)], {o: ["--refine full"] for o in sorted(_ALL)}
+                  | {o: ["--refine full", "--refine poses"] for o in sorted(_WEAK)})
     skew = {} if a.skew is not None else {"skew": "--skew (the calibrate-rig default)"}
     kw = _rig_model_kwargs(a)
     if isinstance(kw["model"], dict) and names:
@@ -232,7 +237,7 @@ def check_rig_options(a, names: list[str]) -> None:
             raise InputError(f"--model {stray[0]}=...: {stray[0]!r} is not a camera of the rig (cameras: "
                              f"{', '.join(names)})", hint=f"name one of {', '.join(names)}")
     for model in kw["model"].values() if isinstance(kw["model"], dict) else [kw["model"]]:
-        check_model_options(kw | {"model": model}, names=FLAG_NAMES | skew)
+        check_model_options(kw | {"model": model} | weak_data_kwargs(a), names=FLAG_NAMES | skew)
 
 
 def _parse_intrinsics(items: list[str], names: list[str]) -> dict:
@@ -284,9 +289,11 @@ def calibrate_rig_from_args(a, rig_obs):
     try:
         res = calibrate_rig(rig_obs, reference=a.reference, method=a.method,
                             refine=True if a.refine is None else a.refine, intrinsics=known or None,
-                            refine_intrinsics=bool(getattr(a, "refine_intrinsics", False)), **_rig_model_kwargs(a))
+                            refine_intrinsics=bool(getattr(a, "refine_intrinsics", False)), **_rig_model_kwargs(a),
+                            **weak_data_kwargs(a))
     except PlanecalError as exc:
-        raise translate(exc, {"refine_intrinsics": "--refine-intrinsics", "intrinsics=": "--intrinsics"}) from None
+        raise translate(exc, {"refine_intrinsics": "--refine-intrinsics", "intrinsics=": "--intrinsics",
+                              "strict:": "--strict:", "drop strict": "drop --strict"}) from None
     units = {o.units for o in rig_obs.cameras.values()}
     if len(units) == 1 and None not in units:
         res.options.setdefault("units", units.pop())

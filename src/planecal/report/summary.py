@@ -159,5 +159,11 @@ def format_rig(rig) -> str:
         lines.append(f"note: initialisation fell back to {fb}")
     if rig.outliers:
         lines.append(f"{len(rig.outliers)} point(s) with a residual above 3 sigma0 (kept; see the result file)")
+    if rig.removed_points:
+        per = {}
+        for p in rig.removed_points:
+            per[p[0]] = per.get(p[0], 0) + 1
+        lines.append(f"{len(rig.removed_points)} point(s) removed as outliers ("
+                     + ", ".join(f"camera {n}: {k}" for n, k in per.items()) + "; removed_points in the result file)")
     lines += [f"WARNING: {w}" for w in rig.warnings]
     return "\n".join(lines)

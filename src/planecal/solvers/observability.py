@@ -99,7 +99,7 @@ def _corner_jacobian(camera, names: list[str]) -> tuple[np.ndarray, bool]:
 
 def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None,
              free_names: list[str] | None = None, *, board_fraction: float | None = None,
-             where: str = "") -> list[Finding]:
+             where: str = "", fewer: str = "distortion auto") -> list[Finding]:
     """The parameters of ``camera`` that the views do not determine (module docstring).
 
     Parameters
@@ -116,6 +116,8 @@ def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None
         :data:`SMALL_BOARD_FRACTION` the advice adds a larger board.
     where
         Prefix of every message (e.g. ``"camera 'left': "``).
+    fewer
+        How to estimate fewer distortion terms, in the advice (a rig has no ``distortion auto``).
     """
     out: list[Finding] = []
     W, H = camera.image_size
@@ -162,7 +164,7 @@ def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None
             out.append(Finding(",".join(terms), f"{where}the lens distortion is not determined by the views at the "
                                                 f"image corners ({there}; {shown}): "
                                                 f"{_ADVICE['distortion']}{bigger}, or estimate fewer terms "
-                                                "(distortion auto)"))
+                                                f"({fewer})"))
     if covariance is not None and free_names is not None and len(free_names) > 1:
         C = np.asarray(covariance, dtype=np.float64)
         d = np.sqrt(np.maximum(np.diag(C), 0.0))

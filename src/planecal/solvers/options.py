@@ -43,6 +43,11 @@ __all__ = [
 #: than finding its outliers, so such a K is refused.
 MIN_REJECT_OUTLIERS = 2.5
 
+#: sigma0 (px) below which residuals are round-off, not noise: the outlier tests (``reject_outliers``
+#: and the report of points above 3 sigma0) use K times at least this. On noise-free data sigma0 is
+#: ~1e-13 px and K sigma0 flagged sound points; the best corner detectors reach 0.01 px.
+SIGMA0_FLOOR_PX = 1e-6
+
 #: The distortion terms estimated when neither terms nor a model are given (OpenCV's default).
 DEFAULT_DISTORTION = ("k1", "k2", "p1", "p2", "k3")
 

@@ -21,8 +21,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..observations import Observations
-from .options import MIN_REJECT_OUTLIERS, check_reject_outliers
+from ..observations import Observations, RigObservations
+from .options import MIN_REJECT_OUTLIERS, SIGMA0_FLOOR_PX, check_reject_outliers
 
 __all__ = ["check_reject_outliers", "reject_outliers", "remove_points", "MAX_ROUNDS", "MIN_REJECT_OUTLIERS"]
 
@@ -45,13 +45,18 @@ def remove_points(obs: Observations, flagged: dict[str, np.ndarray]) -> Observat
     return Observations(obs.image_size, views, obs.target, obs.units, list(obs.skipped))
 
 
-def _flags(result, k: float) -> tuple[dict[str, np.ndarray], list[tuple[str, int, float]]]:
-    """Per view the points above ``k * sigma0`` (any coordinate) and the removed-point rows;
-    a view that would keep fewer than 4 points loses all."""
-    thr = k * result.sigma0
+def _worst_above(views, thr: float, index: dict, camera: str | None = None
+                 ) -> tuple[dict[str, np.ndarray], list[tuple[str, int, float]]]:
+    """``views``: ``(name, residuals (N, 2), view)`` triples. Per view the worst point with a
+    coordinate above ``thr`` (px) as a mask over its points, and the removed-point rows
+    ``(view, id, residual px)``; a view that would keep fewer than 4 points loses all.
+
+    A point's id is its view's id or, for a view without ids, its index in the view as first
+    given: ``index[(camera, view)]`` holds the first indices of the points left in such a view
+    (updated here for the points flagged; absent until the view loses one).
+    """
     flagged, rows = {}, []
-    obs = result.observations
-    for name, res, v in zip(result.view_names, result.residuals, obs.views):
+    for name, res, v in views:
         norm = np.sqrt(np.sum(res * res, -1))
         above = np.abs(res).max(-1) > thr
         if not above.any():
@@ -62,34 +67,72 @@ def _flags(result, k: float) -> tuple[dict[str, np.ndarray], list[tuple[str, int
         bad[int(np.argmax(np.where(above, norm, -1.0)))] = True
         if len(v) - int(bad.sum()) < 4:
             bad = np.ones(len(v), dtype=bool)
-        ids = np.arange(len(v)) if v.ids is None else v.ids
+        if v.ids is not None:
+            ids = v.ids
+        else:
+            ids = index.get((camera, name), np.arange(len(v)))
+            index[(camera, name)] = ids[~bad]
         flagged[name] = bad
         rows += [(name, int(i), float(r)) for i, r in zip(ids[bad], norm[bad])]
     return flagged, rows
 
 
-def reject_outliers(solve: Callable[[Observations], object], obs: Observations, k: float):
+def _threshold(result, k: float) -> float:
+    return k * max(float(result.sigma0), SIGMA0_FLOOR_PX)
+
+
+def _flags(result, k: float, index: dict) -> tuple[dict, list[tuple]]:
+    """The points of a single-camera result above ``k * sigma0`` (:func:`_worst_above`)."""
+    return _worst_above(zip(result.view_names, result.residuals, result.observations.views), _threshold(result, k),
+                        index)
+
+
+def _rig_flags(result, k: float, index: dict) -> tuple[dict, list[tuple]]:
+    """The same for a rig result: per camera its flagged views, rows ``(camera, frame, id, residual px)``
+    (one threshold ``k * sigma0`` for all cameras: sigma0 is the rig's, as in its outlier report)."""
+    flagged, rows = {}, []
+    for n, cam in result.cameras.items():
+        views = {v.name: v for v in result.observations.cameras[n].views}
+        f, r = _worst_above(((m, res, views[m]) for m, res in zip(cam.view_names, cam.residuals)),
+                            _threshold(result, k), index, n)
+        if f:
+            flagged[n] = f
+        rows += [(n, *row) for row in r]
+    return flagged, rows
+
+
+def _remove_rig_points(rig: RigObservations, flagged: dict[str, dict[str, np.ndarray]]) -> RigObservations:
+    return RigObservations({n: remove_points(o, flagged[n]) if n in flagged else o for n, o in rig.cameras.items()})
+
+
+def reject_outliers(solve: Callable, obs: Observations | RigObservations, k: float):
     """Solve, remove the points above ``k`` sigma0, solve again, until none (``MAX_ROUNDS`` at most).
 
     ``solve(observations) -> CalibrationResult`` (a result with ``observations``, ``residuals``,
-    ``view_names`` and ``sigma0``). Returns the last result with ``removed_points`` set: every
-    removed point as ``(view, id, residual px, round)``, the residual of the solve that removed
-    it; ``options["reject_outliers"]`` records K and the rounds.
+    ``view_names`` and ``sigma0``), or for :class:`~planecal.observations.RigObservations`
+    ``solve(rig observations) -> RigResult`` (each camera's views tested as a single camera's,
+    against the rig's sigma0). Returns the last result with ``removed_points`` set: every removed
+    point as ``(view, id, residual px, round)`` (a rig: ``(camera, frame, id, residual px,
+    round)``), the residual of the solve that removed it; ``options["reject_outliers"]`` records K
+    and the rounds.
     """
+    rig = isinstance(obs, RigObservations)
+    flags, remove = (_rig_flags, _remove_rig_points) if rig else (_flags, remove_points)
     result = solve(obs)
-    removed: list[tuple[str, int, float, int]] = []
+    removed: list[tuple] = []
     rounds = 0
+    index: dict = {}  # the first indices of the points left in the views without ids
     while rounds < MAX_ROUNDS:
-        flagged, rows = _flags(result, k)
+        flagged, rows = flags(result, k, index)
         if not rows:
             break
         rounds += 1
-        removed += [(n, i, r, rounds) for n, i, r in rows]
-        obs = remove_points(obs, flagged)
+        removed += [(*row, rounds) for row in rows]
+        obs = remove(obs, flagged)
         result = solve(obs)
     result.removed_points = removed
     result.options = dict(result.options)
-    left = bool(_flags(result, k)[1])
+    left = bool(flags(result, k, {})[1])
     result.options["reject_outliers"] = {"k": k, "rounds": rounds, "converged": not left}
     if left:
         result.warnings = list(result.warnings) + [

@@ -21,6 +21,7 @@ from ..observations import FORMAT as OBSERVATIONS_FORMAT
 from ..observations import VERSION as OBSERVATIONS_VERSION
 from ..observations import Observations
 from .observability import FOCAL_REL_STD, board_fraction, findings
+from .options import SIGMA0_FLOOR_PX
 
 __all__ = ["CalibrationResult", "CAMERA_FORMAT", "RESULT_VERSION", "embedded_observations", "nan_to_none",
            "quality_warnings", "result_from_bundle", "write_result_json"]
@@ -63,7 +64,8 @@ def duplicate_view_warnings(views, where: str = "") -> list[str]:
 
 def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where: str = "",
                      points: np.ndarray | None = None, covariance: np.ndarray | None = None,
-                     free_names: list[str] | None = None, board_fraction: float | None = None) -> list[str]:
+                     free_names: list[str] | None = None, board_fraction: float | None = None,
+                     fewer: str = "distortion auto") -> list[str]:
     """Warnings about a calibration that converged but whose numbers should not be trusted.
 
     Checks (thresholds in this module): the principal point lies outside the image area
@@ -75,7 +77,7 @@ def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where
     the resolution of the images); every parameter the views do not determine, with what to
     add (:func:`planecal.solvers.observability.findings`, given ``covariance``, ``free_names``
     for the correlations and ``board_fraction``). ``where`` prefixes each message (e.g.
-    ``"camera 'left': "``).
+    ``"camera 'left': "``); ``fewer`` says how to estimate fewer distortion terms.
     """
     out = []
     K = camera.K
@@ -98,7 +100,7 @@ def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where
             out.append(f"{where}the image points of all views lie in the top-left quarter of the declared {W} x {H} "
                        f"image (within [{lo[0]:.0f}, {hi[0]:.0f}] x [{lo[1]:.0f}, {hi[1]:.0f}]): check image_size "
                        "(the size of the images, in pixels)")
-    found = findings(camera, std, covariance, free_names, board_fraction=board_fraction, where=where)
+    found = findings(camera, std, covariance, free_names, board_fraction=board_fraction, where=where, fewer=fewer)
     out += [f.message for f in found]
     if found:
         out.append(f"{where}the standard deviations are unreliable here: they are linearised at a solution the views "
@@ -724,7 +726,7 @@ def result_from_bundle(
     sq = np.sum(res * res, -1)
     n_v = mask.sum(1)
     outliers = []
-    thr = 3.0 * sol.sigma0
+    thr = 3.0 * max(float(sol.sigma0), SIGMA0_FLOOR_PX)  # (not round-off of noise-free data)
     names = obs.names
     if thr > 0:
         big = (np.abs(res).max(-1) > thr) & mask

@@ -16,11 +16,14 @@ from ...observations import RigObservations, check_camera_name
 from ...optim.loss import make_loss
 from ..bundle import BundleProblem
 from ..known_intrinsics import KnownIntrinsics, as_known_intrinsics, check_intrinsics_fit
+from ..observability import Finding, check_strict, findings
+from ..options import check_reject_outliers
+from ..outliers import reject_outliers as reject_outliers_loop
 from ..single import check_common_options, check_fix, select_model
 from .data import _as_rig, _per_camera, _prepare, _resolve_reference, bundle_views
 from .initialise import initial_solution
 from .refine import camera_blocks, initial_state, refine_known_intrinsics, refine_rig_board, solve_rig_bundle
-from .results import RigResult, _make_result, _result_unrefined
+from .results import RigResult, _make_result, _result_unrefined, rig_findings_args
 
 
 @single_threaded_blas
@@ -45,6 +48,8 @@ def calibrate_rig(
     refine_mu: bool = True,
     intrinsics: Mapping[str, Any] | None = None,
     refine_intrinsics: bool = False,
+    strict: bool = False,
+    reject_outliers: float | None = None,
 ) -> RigResult:
     """Calibrate a multi-camera rig from views of a planar target (Ueshiba & Tomita 2003).
 
@@ -96,6 +101,15 @@ def calibrate_rig(
         covariance, weighted by ``image_sigma`` (default: sigma0 of the solution with the
         intrinsics fixed). Without a covariance fx, fy, cx, cy and the terms that are not at
         their neutral value are refined freely.
+    strict
+        Refuse (:class:`~planecal.solvers.observability.UndeterminedError`) a result in which the
+        views do not determine a parameter of a camera whose intrinsics are estimated (the
+        findings the warnings name otherwise, docs/weak_data.md); needs a refinement.
+    reject_outliers
+        K >= 2.5 (in units of sigma0): remove, in every camera's views, the worst point with a
+        residual coordinate above K sigma0 and solve again until none is left
+        (:func:`~planecal.solvers.outliers.reject_outliers`); the result lists the points in
+        ``removed_points``. Off (None) by default; needs a refinement.
 
     Returns
     -------
@@ -119,7 +133,16 @@ def calibrate_rig(
     ConvergenceError
         The joint refinement does not converge or its normal equations are singular.
     """
+    args = dict(reference=reference, method=method, distortion=distortion, model=model, skew=skew,
+                fix_aspect=fix_aspect, fix_principal_point=fix_principal_point, fix=fix, refine=refine,
+                refine_board=refine_board, board_sigma_z=board_sigma_z, image_sigma=image_sigma, loss=loss,
+                loss_scale=loss_scale, max_iterations=max_iterations, refine_mu=refine_mu, intrinsics=intrinsics,
+                refine_intrinsics=refine_intrinsics)
     mode = _refine_mode(method, refine)
+    strict = check_bool(strict, "strict")
+    k_out = check_reject_outliers(reject_outliers)
+    if k_out is not None or strict:
+        return _strict_or_without_outliers(observations, args, k_out, strict, mode, refine)
     refine_mu = check_bool(refine_mu, "refine_mu")
     if refine_board is not None and mode != "full":
         raise InputError(f"board refinement needs the full joint refinement (refine='full'), not refine={refine!r}")
@@ -170,6 +193,31 @@ def calibrate_rig(
                                                     board_sigma_z, image_sigma, max_iterations,
                                                     camera_free=camera_free, loss=lossf)
     return _make_result(data, sol, names, ref_name, init, initial, options, method)
+
+
+def _strict_or_without_outliers(observations, args: dict, k_out: float | None, strict: bool, mode: str,
+                                refine) -> RigResult:
+    """:func:`calibrate_rig` with outlier rejection (``k_out``) and/or the ``strict`` check of the
+    result: every camera's findings (:func:`~planecal.solvers.observability.findings`, named by
+    camera; a camera whose intrinsics are fixed has none)."""
+    if mode == "none":
+        used = " and ".join(n for n, on in (("strict", strict), ("reject_outliers", k_out is not None)) if on)
+        raise InputError(f"{used} needs the joint refinement, but refine={refine!r} returns the linear start "
+                         "(it has no sigma0 and no covariance)", hint="use refine='full' or 'poses'")
+    rig = _as_rig(observations)
+
+    def once(o):
+        return calibrate_rig(o, **args)
+
+    result = once(rig) if k_out is None else reject_outliers_loop(once, rig, k_out)
+    if strict:
+        found = []
+        for n, c in result.cameras.items():  # (the findings the result's warnings name)
+            found += [Finding(f"{n}.{f.parameter}", f.message) for f in findings(
+                c.camera, c.std, where=f"camera {n!r}: ", **rig_findings_args(c, result.observations.cameras[n]))]
+        check_strict(found, True)
+    result.options = dict(result.options) | {"strict": strict}
+    return result
 
 
 def _refine_mode(method: str, refine: bool | str) -> str:

@@ -18,7 +18,8 @@ from ...geometry.rotation import left_jacobian_inverse, rotvec_from_R
 from ...models.camera import Camera, PosedCamera
 from ...observations import RIG_OBSERVATIONS_FORMAT, Observations, RigObservations
 from ..bundle import BundleSolution
-from ..observability import edge_on_warnings
+from ..observability import board_fraction, edge_on_warnings
+from ..options import SIGMA0_FLOOR_PX
 from ..results import (
     CameraQuantities,
     _string_list,
@@ -44,8 +45,9 @@ from ..results import (
 from .data import _RigData
 from .initialise import RigInit
 
-#: the columns of a rig's ``outliers`` rows
+#: the columns of a rig's ``outliers`` and ``removed_points`` rows
 _OUTLIER_COLUMNS = (("camera", "text"), ("frame", "text"), ("point", "count"), ("residual px", "px"))
+_REMOVED_COLUMNS = _OUTLIER_COLUMNS + (("round", "count"),)
 
 RIG_RESULT_FORMAT = "planecal-rig"
 #: Deprecated name of :data:`RIG_RESULT_FORMAT` (it collided with the rig observations' format).
@@ -193,6 +195,10 @@ class RigResult:
         in the result can be recomputed from it (residual vectors at their image positions,
         coverage, the full joint covariance of :func:`planecal.projection_uncertainty`;
         docs/report.md). None in files written before they were saved.
+    removed_points
+        ``(camera, frame, point id, residual px, round)`` of every point removed by
+        ``reject_outliers`` (:mod:`planecal.solvers.outliers`); the result is computed without them,
+        and ``observations`` no longer hold them. Empty without outlier rejection.
     """
 
     cameras: dict[str, RigCamera]
@@ -218,6 +224,7 @@ class RigResult:
     board_std: np.ndarray | None = None
     warnings: list[str] = field(default_factory=list)
     observations: RigObservations | None = None
+    removed_points: list[tuple[str, str, int, float, int]] = field(default_factory=list)
 
     # ------------------------------------------------------------------ convenience
     @property
@@ -292,6 +299,7 @@ class RigResult:
             "init": self.init,
             "initial": self.initial,
             "outliers": [list(o) for o in self.outliers],
+            "removed_points": [list(p) for p in self.removed_points],
             "options": self.options,
             "warnings": list(self.warnings),
         }
@@ -354,6 +362,7 @@ class RigResult:
                 init=read_object(d.get("init", {}), "init"),
                 initial=read_object(d.get("initial", {}), "initial"),
                 outliers=read_rows(d.get("outliers", []), "outliers", _OUTLIER_COLUMNS),
+                removed_points=read_rows(d.get("removed_points", []), "removed_points", _REMOVED_COLUMNS),
                 options=read_object(d.get("options", {}), "options"),
                 method=read_text(d.get("method", "factorization"), "method"),
                 board=None if board is None else points,
@@ -483,6 +492,17 @@ def _rig_cameras(data, problem, params, res, per_view, n_v, cam_rms, names, opti
     return out
 
 
+#: a rig has no ``distortion auto``: the advice of a finding names the option that leaves terms out
+RIG_FEWER_TERMS = "e.g. distortion k1,k2"
+
+
+def rig_findings_args(cam: RigCamera, obs: Observations) -> dict:
+    """The arguments of :func:`~planecal.solvers.observability.findings` (and of ``quality_warnings``)
+    for one camera of a rig: its covariance for the correlations, its board's extent, the advice."""
+    return dict(covariance=cam.covariance, free_names=cam.free_names, board_fraction=board_fraction(obs),
+                fewer=RIG_FEWER_TERMS)
+
+
 def _rig_warnings(cams: dict[str, RigCamera], data: _RigData, cam_from_ref: dict[str, Pose],
                   frames: dict[str, Pose]) -> list[str]:
     """:func:`~planecal.solvers.results.quality_warnings` of every camera, named, and its views
@@ -492,7 +512,7 @@ def _rig_warnings(cams: dict[str, RigCamera], data: _RigData, cam_from_ref: dict
     for (n, c), o in zip(cams.items(), data.obs):
         where = f"camera {n!r}: "
         out += quality_warnings(c.camera, c.std, c.rms, where=where,
-                                points=np.concatenate([v.image_points for v in o.views]))
+                                points=np.concatenate([v.image_points for v in o.views]), **rig_findings_args(c, o))
         out += duplicate_view_warnings(o.views, where=where)
         poses = [cam_from_ref[n] @ frames[v.name] for v in o.views]
         out += edge_on_warnings(np.array([p.R for p in poses]), np.array([p.t for p in poses]), o.views, where)
@@ -562,7 +582,7 @@ def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, opti
     else:
         fstd = np.zeros((len(data.frames), 6))
     outliers = []
-    thr = 3.0 * sol.sigma0
+    thr = 3.0 * max(float(sol.sigma0), SIGMA0_FLOOR_PX)  # (not round-off of noise-free data)
     if thr > 0:
         big = (np.abs(res).max(-1) > thr) & problem.mask
         for v, k in zip(*np.nonzero(big)):
