@@ -31,3 +31,16 @@ def test_every_public_name_resolves():
     assert issubclass(planecal.InputError, planecal.PlanecalError)
     with pytest.raises(AttributeError, match="no attribute 'nothing_here'"):
         planecal.nothing_here  # noqa: B018
+
+
+def test_the_subpackages_are_attributes_of_a_fresh_import():
+    """``planecal.models.available_models()`` right after ``import planecal`` (the user guide's forms),
+    in a fresh interpreter: a subpackage was an attribute only once something had imported it."""
+    code = ("import planecal; print(planecal.models.available_models()[0], planecal.io.load_rig.__name__, "
+            "planecal.geometry.Pose.__name__, planecal.sim.__name__)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["ds", "load_rig", "Pose", "planecal.sim"]
+    code = "import planecal; planecal.nothing"
+    err = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stderr
+    assert "module 'planecal' has no attribute 'nothing'" in err

@@ -96,7 +96,15 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
     from .targets import Target, detect_images, parse_target
 
 
+#: the subpackages, reachable as attributes (``planecal.models.available_models()``) without an import
+#: of their own, as every subpackage is after ``import planecal.X``
+_SUBPACKAGES = ("cli", "geometry", "io", "models", "optim", "report", "sim", "solvers", "targets", "observations",
+                "sources")
+
+
 def __getattr__(name: str):
+    if name in _SUBPACKAGES:
+        return importlib.import_module(f".{name}", __name__)  # (the import binds it in this module)
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'planecal' has no attribute {name!r}")

@@ -46,6 +46,10 @@ def as_points(a: Any, dim: int, name: str, *, min_count: int = 0) -> np.ndarray:
     return arr
 
 
+#: Largest accepted image width or height (pixels): beyond any sensor, and small enough that pixel
+#: arithmetic (and an image of that side) stays far from overflow. Observations and cameras use it.
+MAX_IMAGE_SIDE = 1 << 20
+
 _NOT_NUMBERS = {"b": "booleans", "U": "strings", "S": "byte strings", "c": "complex numbers",
                 "M": "dates", "m": "time differences", "V": "records"}
 

@@ -150,3 +150,26 @@ def test_show_of_rig_and_two_plane_results(tmp_path, measuring_rig):
     (tmp_path / "old.json").write_text(json.dumps(d))
     code, stdout, err = run("show", tmp_path / "old.json")
     assert code == 0 and "holds no observations" in stdout, err
+
+
+def test_diff_and_report_of_another_tools_rig_file(sample, tmp_path):
+    """diff takes FILE:CAMERA of an OpenCV stereo file (or a Kalibr camchain) as undistort does; report says
+    what such a file is (it was 'st.yml:right: no such file' / 'st.yml is a CameraRig')."""
+    d, out = sample
+    code, _, err = run("calibrate-rig", "--camera", f"left={DATA / 'opencv_stereo_chessboard'}/left*.jpg",
+                       "--camera", f"right={DATA / 'opencv_stereo_chessboard'}/right*.jpg",
+                       "--target", "chessboard:9x6:30mm", "--no-skew", "-o", tmp_path / "rig.json", "-q")
+    assert code == 0, err
+    code, _, err = run("export", tmp_path / "rig.json", "--format", "opencv-stereo", "-o", tmp_path / "st.yml")
+    assert code == 0, err
+    code, stdout, err = run("diff", f"{tmp_path / 'st.yml'}:right", f"{tmp_path / 'rig.json'}:right")
+    assert code == 0, err
+    rms = float(re.search(r"RMS, whole image \(\d+ grid points\)\s+([0-9.e+-]+)", stdout).group(1))
+    assert rms < 1e-6, stdout
+    refused("diff", tmp_path / "st.yml", f"{tmp_path / 'rig.json'}:right",
+            needles=(f"{tmp_path / 'st.yml'} holds 2 cameras (left, right)",))
+    refused("report", f"{tmp_path / 'st.yml'}:right", "-o", tmp_path / "r.html",
+            needles=(f"{tmp_path / 'st.yml'} is a rig file of another tool",))
+    refused("report", f"{tmp_path / 'rig.json'}:right", "-o", tmp_path / "r.html",
+            needles=("the report of a rig shows all its cameras, it takes no camera name",))
+    assert not (tmp_path / "r.html").exists()

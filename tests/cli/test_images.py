@@ -47,3 +47,28 @@ def test_rectify_refuses_a_baseline_of_about_zero_and_writes_nothing(tmp_path, T
     refused("export", rig, "--format", "ros", "--units", units or "mm", "-o", tmp_path / "ros",
             needles=("cameras left and right of", "apart, less than"))
     assert not (tmp_path / "ros").exists()
+
+
+def test_maps_larger_than_the_pixel_limit_are_refused_before_any_allocation(tmp_path, monkeypatch):
+    """A camera file with image_size 100000 x 100000 ended in a MemoryError (37 GiB) after the first maps;
+    the maps are bounded by the decoder's limit (PLANECAL_MAX_IMAGE_PIXELS), for rectify too."""
+    import json
+
+    cam = tmp_path / "big.json"
+    cam.write_text(json.dumps({"format": "planecal-intrinsics", "version": 1, "model": "pinhole",
+                               "params": [500.0, 500.0, 320.0, 240.0, 0.0], "image_size": [100000, 100000]}))
+    cv2.imwrite(str(tmp_path / "a.png"), np.zeros((48, 64), np.uint8))
+    out = tmp_path / "und"
+    refused("undistort", cam, tmp_path / "a.png", "-o", out,
+            needles=(f"error: {cam}: images of 100000 x 100000 px (1e+04 MP) are larger than the limit of 268.4 MP "
+                     "(PLANECAL_MAX_IMAGE_PIXELS)",))
+    assert not out.exists()
+    rig = _stereo_file(tmp_path / "stereo.yml", [100.0, 0.0, 0.0], "mm")
+    images = []
+    for n in ("left01.png", "right01.png"):
+        cv2.imwrite(str(tmp_path / n), np.zeros((48, 64), np.uint8))
+        images.append(tmp_path / n)
+    monkeypatch.setenv("PLANECAL_MAX_IMAGE_PIXELS", "1000")
+    refused("rectify", rig, "--cameras", "left,right", *images, "-o", out,
+            needles=("camera left images of 64 x 48 px (0.003072 MP) are larger than the limit of 0.001 MP",))
+    assert not out.exists()

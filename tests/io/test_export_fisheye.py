@@ -122,3 +122,38 @@ def test_ros_refuses_a_lens_with_no_pinhole_view_naming_its_model_and_the_format
     assert formats_holding(KB4) == {"opencv-fisheye": "fisheye", "kalibr": "pinhole-equi", "colmap": "OPENCV_FISHEYE",
                                     "ros": "equidistant"}
     assert formats_holding(KB4, rig=True, exclude=("ros",)) == {"kalibr": "pinhole-equi", "colmap": "OPENCV_FISHEYE"}
+
+
+def test_an_opencv_fisheye_file_reads_back_as_the_fisheye_camera(tmp_path):
+    """distortion_model fisheye (planecal's own export; 'equidistant' as ROS names it) is the Kannala-Brandt
+    model: the file was read as calib3d's k1 k2 p1 p2, 7838 px off at the image border."""
+    from planecal import FileFormatError
+    from planecal.io import load_camera
+
+    path = write_opencv_fisheye_yaml(tmp_path / "f.yml", KB4)
+    back = load_camera(path)
+    assert back.model == "kb4" and back.image_size == KB4.image_size
+    confirm_equal(back.params, KB4.params, atol=0, what="kb4 params read back")
+    fs = cv2.FileStorage(str(tmp_path / "ros.yml"), cv2.FILE_STORAGE_WRITE)  # another tool's file, alpha in K
+    K = KB4.K.copy()
+    K[0, 1] = 0.001 * K[0, 0]
+    fs.write("camera_matrix", K)
+    fs.write("distortion_coefficients", np.array([[-0.02, 0.004, -0.001, 2e-4]]))
+    fs.write("distortion_model", "equidistant")
+    fs.write("image_width", 1280)
+    fs.write("image_height", 800)
+    fs.release()
+    other = load_camera(tmp_path / "ros.yml")
+    assert other.model == "kb4" and abs(other.params[4] - 0.001 * K[0, 0]) < 1e-12
+    uv, _ = cv2.fisheye.projectPoints(np.array([[[0.3, -0.2, 1.0]]]), np.zeros(3), np.zeros(3), K,
+                                      np.array([-0.02, 0.004, -0.001, 2e-4]), alpha=0.001)
+    confirm_equal(other.project(np.array([[0.3, -0.2, 1.0]])), uv.reshape(1, 2), atol=1e-9, what="skewed fisheye")
+    fs = cv2.FileStorage(str(tmp_path / "five.yml"), cv2.FILE_STORAGE_WRITE)
+    fs.write("K", KB4.K)
+    fs.write("D", np.zeros((5, 1)))
+    fs.write("distortion_model", "fisheye")
+    fs.write("image_width", 1280)
+    fs.write("image_height", 800)
+    fs.release()
+    with pytest.raises(FileFormatError, match="distortion_model fisheye has 4 coefficients"):
+        load_camera(tmp_path / "five.yml")

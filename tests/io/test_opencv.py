@@ -156,3 +156,26 @@ def test_stereo_files_of_opencvs_own_sample_names(tmp_path):
                T=np.zeros((3, 1)), image_width=640, image_height=480)
     with pytest.raises(FileFormatError, match="not a rotation"):
         load_rig(p)
+
+
+def test_a_quoted_size_a_matrix_of_the_wrong_shape_and_a_huge_size_are_one_line_errors(tmp_path):
+    """FileNode.real() of the text "640" is DBL_MAX (a 309-digit width was read); rows x cols that do not
+    match the data raised OpenCV's assertion; a width of 5e9 px made a camera (and was written as true)."""
+    good = ("%YAML:1.0\n---\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n"
+            "   data: [ 500., 0., 320., 0., 500., 240., 0., 0., 1. ]\n")
+    dist = ("distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: {c}\n   dt: d\n"
+            "   data: [ 0., 0., 0., 0., 0. ]\n")
+    cases = [(good + dist.format(c=5) + 'image_width: "640"\nimage_height: 480\n',
+              "image_width must be a whole number of pixels, got '640'"),
+             (good + dist.format(c=4) + "image_width: 640\nimage_height: 480\n",
+              "distortion_coefficients has rows 1, cols 4 and 5 values"),
+             (good + dist.format(c=5) + "image_width: 5000000000\nimage_height: 480\n",
+              "is larger than 1048576 pixels on a side")]
+    for k, (text, needle) in enumerate(cases):
+        p = tmp_path / f"c{k}.yml"
+        p.write_text(text)
+        with pytest.raises((FileFormatError, InputError)) as info:
+            read_opencv(p)
+        assert needle in info.value.message and "\n" not in info.value.message, info.value.message
+    with pytest.raises(InputError, match="larger than 1048576 pixels on a side"):
+        Camera("pinhole", [500.0, 500.0, 320.0, 240.0, 0.0], (2**40, 480))

@@ -103,6 +103,23 @@ def _remap_all(items, force: bool, quiet: bool, label: str, first) -> tuple[int,
     return done, written
 
 
+def check_map_size(cameras: dict, where: str) -> None:
+    """The maps of every camera (its full image) must be within the decoder's pixel limit
+    (``PLANECAL_MAX_IMAGE_PIXELS``): a camera file with a huge ``image_size`` would otherwise fail
+    with an out-of-memory error after the first allocations."""
+    from ..sources import max_image_pixels
+
+    limit = max_image_pixels()
+    for name, cam in cameras.items():
+        w, h = cam.image_size
+        if w * h > limit:
+            who = f" camera {name}" if name else ""
+            raise InputError(f"{where}:{who} images of {w} x {h} px ({w * h / 1e6:.4g} MP) are larger than the "
+                             f"limit of {limit / 1e6:.4g} MP (PLANECAL_MAX_IMAGE_PIXELS): the maps would not fit in "
+                             "memory",
+                             hint="check image_size in the camera file, or raise PLANECAL_MAX_IMAGE_PIXELS")
+
+
 def _inputs(images: list[str]) -> None:
     for f in images:
         if not Path(f).is_file():
@@ -120,6 +137,7 @@ def cmd_undistort(a) -> int:
     files = [out / Path(f).name for f in a.images] + map_paths(out, "undistort")
     check_output_folder(a.output, files, [*a.images, str(split_spec(a.camera)[0])], a.force)
     camera = load_camera(a.camera)
+    check_map_size({"": camera}, a.camera)
     _inputs(a.images)
     m = undistort_map(camera, alpha=a.alpha)
     from ..io.forms import output_folder
@@ -211,6 +229,7 @@ def cmd_rectify(a) -> int:
         if n not in rig.cameras:
             raise InputError(f"no camera {n!r} in the rig {a.rig} (cameras: {', '.join(rig.camera_names)})",
                              hint=f"name two of {', '.join(rig.camera_names)} in --cameras")
+    check_map_size({n: rig.cameras[n] for n in names}, a.rig)
     check_baseline(rig.relative_pose(names[1], names[0]).t, rig.units, names, a.rig)
     who = assign_images(a.images, names)
     _inputs(a.images)

@@ -38,6 +38,9 @@ def describe_file(path: str, obj) -> InputError:
                    "report the calibration result it was exported from (planecal-camera)"),
         "RadialCorrection": ("a radial correction (planecal-radial-correction), not a camera calibration",
                              "calibrate the camera and report that result"),
+        "CameraRig": ("a rig file of another tool (cameras and their poses, without observations, residuals or "
+                      "covariance)", "report the planecal result it was exported from (planecal-rig); planecal diff "
+                      "compares its cameras (FILE:CAMERA)"),
     }.get(kind, (f"a {kind}", "give a camera result (planecal-camera), a rig result (planecal-rig) or a two-plane "
                              "model (planecal-twoplane)"))
     return InputError(f"{path} is {what[0]}: there is no calibration to report", hint=what[1])
@@ -80,12 +83,16 @@ def cmd_report(a) -> int:
     from ..report.figures import require_matplotlib
     from ..report.html import write_report
 
-    refuse_folder(a.result, "report", "a result file (camera.json, rig.json or a two-plane model)")
-    check_outputs(a.force, {"-o": a.output}, inputs=[a.result], examples={"-o": "report.html"})
+    path, name = split_camera_spec(a.result)
+    refuse_folder(path, "report", "a result file (camera.json, rig.json or a two-plane model)")
+    check_outputs(a.force, {"-o": a.output}, inputs=[path], examples={"-o": "report.html"})
     require_matplotlib()
-    obj = _load(a.result)
+    obj = _load(path)
     if not _is_result(obj):
-        raise describe_file(a.result, obj)
+        raise describe_file(path, obj)
+    if name is not None:
+        raise InputError(f"{a.result}: the report of a rig shows all its cameras, it takes no camera name",
+                         hint=f"give {path}")
     write_report(obj, a.output, force=a.force, distance=a.distance,
                  title=f"{Path(a.result).name}: calibration report")
     if not a.quiet:
@@ -195,10 +202,15 @@ def _setup_diff(p):
 
 
 def _calibration(spec: str):
+    from ..io.rigs import CameraRig
     from ..models.camera import Camera
 
     path, name = split_camera_spec(spec)
     obj = _load(path)
+    if isinstance(obj, CameraRig):  # another tool's rig file (OpenCV stereo, Kalibr camchain): its camera NAME
+        from ..io.readers import load_camera
+
+        return path, None, load_camera(spec)  # (its errors name the rig's cameras)
     if not (_is_result(obj) or isinstance(obj, Camera)) or type(obj).__name__ == "TwoPlaneCamera":
         kind = type(obj).__name__
         if kind == "TwoPlaneCamera":

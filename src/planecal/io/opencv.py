@@ -257,9 +257,19 @@ def _matrix(fs, where: str, names: tuple[str, ...], *, required: bool = True) ->
             raise FileFormatError(f"{where}: no {names[0]}", hint=f"an OpenCV camera file has {', '.join(names[:1])}")
         return names[0], None
     if node.isSeq():
-        m = np.array([node.at(i).real() for i in range(node.size())], dtype=np.float64)
+        items = [node.at(i) for i in range(node.size())]
+        if not all(it.isReal() or it.isInt() for it in items):
+            raise FileFormatError(f"{where}: {name} must be a list of numbers")
+        m = np.array([it.real() for it in items], dtype=np.float64)
     else:
-        m = node.mat()
+        try:
+            m = node.mat()
+        except cv2.error:  # rows x cols that do not match the data: OpenCV's assertion
+            rows, cols, data = (node.getNode(k) for k in ("rows", "cols", "data"))
+            n = data.size() if not data.empty() and data.isSeq() else "no"
+            got = f"rows {rows.real():g}, cols {cols.real():g}" if rows.isInt() and cols.isInt() else "rows and cols"
+            raise FileFormatError(f"{where}: {name} has {got} and {n} values",
+                                  hint="make rows x cols the number of values in data") from None
         if m is None:
             raise FileFormatError(f"{where}: {name} is not a matrix")
     return name, np.asarray(m, dtype=np.float64)
@@ -295,15 +305,36 @@ def _camera(K: np.ndarray, D: np.ndarray | None, size, where: str, prefer: str |
     return camera_from_form(model, form, values, size, skew=float(K[0, 1]), where=where, prefer=prefer)
 
 
+#: ``distortion_model`` values that mark a ``cv2.fisheye`` file (planecal writes ``fisheye``; ROS
+#: and others call the same Kannala-Brandt model ``equidistant``)
+FISHEYE_NAMES = ("fisheye", "equidistant")
+
+
+def _fisheye_camera(K: np.ndarray, D: np.ndarray | None, dn: str, size, where: str, prefer: str | None) -> Camera:
+    """The camera of a ``cv2.fisheye`` file: ``K`` (its ``K[0, 1]`` is ``alpha fx``, the skew as
+    planecal's ``K`` has it) and ``D = (k1, k2, k3, k4)`` of the Kannala-Brandt model."""
+    d = np.zeros(0) if D is None else D.ravel()
+    if d.size != 4:
+        raise FileFormatError(f"{where}: distortion_model fisheye has 4 coefficients (k1 k2 k3 k4), but {dn} has "
+                              f"{d.size}", hint="a cv2.fisheye D is 4 x 1; or remove distortion_model for calib3d")
+    model, form = foreign_models("opencv-fisheye")[0]
+    values = [K[0, 0], K[1, 1], K[0, 2], K[1, 2], *d]
+    return camera_from_form(model, form, values, size, skew=float(K[0, 1]), where=where, prefer=prefer)
+
+
 def _size(fs, where: str, suffix: str = "") -> tuple[int, int]:
-    _, w = _node(fs, f"image_width{suffix}")
-    _, h = _node(fs, f"image_height{suffix}")
+    wn, w = _node(fs, f"image_width{suffix}")
+    hn, h = _node(fs, f"image_height{suffix}")
     if w is not None and h is not None:
+        for n, node in ((wn, w), (hn, h)):
+            if not (node.isInt() or node.isReal()):  # (FileNode.real() of a text is DBL_MAX)
+                shown = repr(node.string()) if node.isString() else "not a number"
+                raise FileFormatError(f"{where}: {n} must be a whole number of pixels, got {shown}",
+                                      hint=f"write {n}: 640 (a number, no quotes)")
         return _whole(w.real(), where), _whole(h.real(), where)
     name, node = _node(fs, f"image_size{suffix}", f"imageSize{suffix}")
     if node is not None:
-        v = node.mat() if not node.isSeq() else np.array([node.at(i).real() for i in range(node.size())])
-        v = np.asarray(v, dtype=np.float64).ravel()
+        v = _matrix(fs, where, (name,))[1].ravel()
         if v.size == 2:
             return _whole(v[0], where), _whole(v[1], where)
         raise FileFormatError(f"{where}: {name} must be [width, height]")
@@ -364,8 +395,11 @@ def read_opencv(path: str | os.PathLike) -> Camera | CameraRig:
             units = _string(fs, "units")
             return CameraRig(cams, {names[0]: Pose.identity(), names[1]: rel}, names[0], units, where)
         kn, K = _matrix(fs, where, ("camera_matrix", "cameraMatrix", "K"))
-        _, D = _matrix(fs, where, ("distortion_coefficients", "distCoeffs", "dist_coeffs", "D"), required=False)
-        return _camera(_check_K(K, where, kn), D, _size(fs, where), where, prefer=_string(fs, "planecal_model"))
+        dn, D = _matrix(fs, where, ("distortion_coefficients", "distCoeffs", "dist_coeffs", "D"), required=False)
+        prefer = _string(fs, "planecal_model")
+        if (_string(fs, "distortion_model") or "").strip().lower() in FISHEYE_NAMES:
+            return _fisheye_camera(_check_K(K, where, kn), D, dn, _size(fs, where), where, prefer)
+        return _camera(_check_K(K, where, kn), D, _size(fs, where), where, prefer=prefer)
     finally:
         fs.release()
 

@@ -9,7 +9,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from .._errors import FileFormatError, InputError
-from .._util import json_kind
+from .._util import MAX_IMAGE_SIDE, json_kind
 from ..geometry.pose import Pose
 from .base import CameraModel, get_model
 from .convert import to_foreign
@@ -84,6 +84,9 @@ class Camera:
         if not ok or int(w) < 1 or int(h) < 1:
             raise InputError(f"camera image size must be two positive whole numbers of pixels (width, height), "
                              f"got {_shown(self.image_size)}")
+        if max(int(w), int(h)) > MAX_IMAGE_SIDE:
+            raise InputError(f"camera image size {int(w)} x {int(h)} is larger than {MAX_IMAGE_SIDE} pixels on a side",
+                             hint="give the image size in pixels (width, height); check the file")
         self.image_size = (int(w), int(h))
 
     @property
