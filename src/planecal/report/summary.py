@@ -157,6 +157,10 @@ def format_rig(rig) -> str:
     fb = rig.init.get("fallback") if isinstance(rig.init, dict) else None
     if fb:
         lines.append(f"note: initialisation fell back to {fb}")
+    turned = rig.init.get("turned_views") if isinstance(rig.init, dict) else None
+    if turned:
+        lines.append("note: the board looks the same turned, so its point order follows each image; turned to agree "
+                     "with the other cameras: " + "; ".join(f"camera {n}: {len(f)} view(s)" for n, f in turned.items()))
     if rig.outliers:
         lines.append(f"{len(rig.outliers)} point(s) with a residual above 3 sigma0 (kept; see the result file)")
     if rig.removed_points:

@@ -181,7 +181,7 @@ def calibrate_rig(
                               refine_board=refine_board, board_sigma_z=board_sigma_z, loss=loss,
                               loss_scale=loss_scale, refine_mu=refine_mu, refine_intrinsics=refine_intrinsics)
     if mode == "none":
-        return _result_unrefined(data, problem, state0, names, ref_name, init, initial, options, method)
+        return _noted(_result_unrefined(data, problem, state0, names, ref_name, init, initial, options, method), data)
 
     sol = solve_rig_bundle(problem, state0, names, max_iterations)
     priors, prior_sigma = {}, 1.0
@@ -192,7 +192,15 @@ def calibrate_rig(
         sol, options["rigorous"] = refine_rig_board(sol, board, blocks, priors, prior_sigma, names, refine_board,
                                                     board_sigma_z, image_sigma, max_iterations,
                                                     camera_free=camera_free, loss=lossf)
-    return _make_result(data, sol, names, ref_name, init, initial, options, method)
+    return _noted(_make_result(data, sol, names, ref_name, init, initial, options, method), data)
+
+
+def _noted(result: RigResult, data) -> RigResult:
+    """The views of a symmetric board whose point order was turned to agree with the other cameras
+    (:mod:`planecal.solvers.rig.orient`), in the initialisation record: camera -> frames."""
+    if data.turned:
+        result.init = dict(result.init) | {"turned_views": {n: list(f) for n, f in data.turned.items()}}
+    return result
 
 
 def _strict_or_without_outliers(observations, args: dict, k_out: float | None, strict: bool, mode: str,

@@ -5,7 +5,7 @@ camera-frame visibility graph, per-camera options.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -13,6 +13,7 @@ from ..._errors import DegenerateGeometryError, InputError
 from ...geometry.homography import HomographyFit, estimate_homographies
 from ...observations import Observations, RigObservations, pad_views
 from ..single import check_views
+from .orient import orient_views
 
 _MODEL_OPTIONS = ("distortion", "model", "skew", "fix_aspect", "fix_principal_point", "fix")
 
@@ -48,6 +49,7 @@ class _RigData:
     hfit: list[HomographyFit]
     board_xy: np.ndarray
     padded: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  # per camera obj (V,P,3), img (V,P,2), mask (V,P)
+    turned: dict[str, list[str]] = field(default_factory=dict)  # camera -> frames re-ordered (orient.py)
 
     def frame_idx(self, c: int) -> np.ndarray:
         fi = {n: j for j, n in enumerate(self.frames)}
@@ -130,15 +132,25 @@ def _prepare(rig: RigObservations) -> _RigData:
             hint="record board poses seen at the same time by cameras of different groups",
         )
     H, fits, pads = [], [], []
-    for o in obs:
+
+    def homographies(o):
         ob, img, mask, _ = o.padded(with_index=False)
         fit = estimate_homographies(ob[..., :2], img, mask)
+        return fit, (ob, img, mask)
+
+    for o in obs:
+        fit, pad = homographies(o)
         H.append(fit.H)
         fits.append(fit)
-        pads.append((ob, img, mask))
+        pads.append(pad)
+    obs, turned = orient_views(names, obs, H)  # a symmetric board's point order, the same in every camera
+    for c, n in enumerate(names):
+        if n in turned:  # (its views changed: their homographies too)
+            fits[c], pads[c] = homographies(obs[c])
+            H[c] = fits[c].H
     board_xy = np.concatenate([v.object_points[:, :2] for o in obs for v in o.views])
     board_xy = np.unique(np.round(board_xy, 9), axis=0)
-    return _RigData(names, frames, obs, vis, view_of, H, fits, board_xy, pads)
+    return _RigData(names, frames, obs, vis, view_of, H, fits, board_xy, pads, turned)
 
 
 

@@ -1,0 +1,85 @@
+"""planecal.solvers.rig.orient: the point order of a symmetric board made the same in every camera of a rig."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from planecal.geometry.pose import Pose
+from planecal.geometry.rotation import Rz
+from planecal.observations import Observations, RigObservations
+from planecal.sim.rig_scene import random_rig_scene
+from planecal.sim.rig_scene import synthesize as rig_synthesize
+from planecal.sim.scene import planar_grid
+from planecal.solvers.rig import calibrate_rig
+from planecal.solvers.rig.orient import board_symmetries
+
+from conftest import confirm_equal
+
+
+def test_the_turns_that_map_a_board_onto_itself():
+    assert [k for k, _ in board_symmetries(planar_grid(8, 6, 30.0)[:, :2])] == [2]
+    assert [k for k, _ in board_symmetries(planar_grid(7, 7, 30.0)[:, :2])] == [1, 2, 3]
+    xy = planar_grid(8, 6, 30.0)[:, :2]
+    for k, p in board_symmetries(xy):
+        d = xy - xy.mean(0)
+        a = 0.5 * np.pi * k
+        turned = d @ np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])
+        confirm_equal(d[p], turned, atol=1e-12, what=f"xy[p] is the turn by {k} x 90 deg")
+    acircles = np.array([[(2 * i + j % 2) * 10.0, j * 10.0] for j in range(5) for i in range(4)])  # rows odd
+    assert board_symmetries(acircles) == []
+    assert board_symmetries(xy[:-1]) == []  # a partial view of it
+
+
+def _rolled_rig(seed: int, cols: int, rows: int, roll_deg: float):
+    """3 cameras, camera cam1 rolled about its axis; returns the scene and the observations with cam1's
+    views in the order a detector gives a symmetric board (following the image), and the true ones."""
+    scene = random_rig_scene(3, 10, np.random.default_rng(seed), skew=False, cols=cols, rows=rows, model="opencv5")
+    roll = Pose(Rz(np.deg2rad(roll_deg)), np.zeros(3))
+    scene = dataclasses.replace(scene, cam_from_ref=[scene.cam_from_ref[0], roll @ scene.cam_from_ref[1],
+                                                     scene.cam_from_ref[2]])
+    true = rig_synthesize(scene, 0.2, np.random.default_rng(seed + 10))
+    k = int(round(roll_deg / 90.0)) % 4
+    p = dict(board_symmetries(scene.board[:, :2]))[k]
+    o = true.cameras["cam1"]
+    # the detector labels point i with the image of the board point the turn puts there: u_det[i] = u[p[i]]
+    views = [dataclasses.replace(v, image_points=v.image_points[p].copy()) for v in o.views]
+    detected = RigObservations(dict(true.cameras) | {"cam1": Observations(o.image_size, views, o.target, o.units)})
+    return scene, true, detected
+
+
+@pytest.mark.parametrize("seed, cols, rows, roll", [(0, 8, 6, 180.0), (2, 8, 6, 180.0), (4, 7, 5, 180.0),
+                                                    (1, 7, 7, 90.0), (3, 7, 7, 270.0)])
+def test_a_rolled_camera_of_a_symmetric_board_gives_the_calibration_of_the_true_order(seed, cols, rows, roll):
+    """Without the turn the rig did not converge (RMS 5.6 px) or stopped at singular normal equations."""
+    scene, true, detected = _rolled_rig(seed, cols, rows, roll)
+    ref = calibrate_rig(true)
+    r = calibrate_rig(detected)
+    assert r.init["turned_views"] == {"cam1": [v.name for v in detected.cameras["cam1"].views]}
+    assert "turned_views" not in ref.init
+    for n in ref.cameras:
+        confirm_equal(r.cameras[n].camera.params, ref.cameras[n].camera.params, rtol=1e-7, atol=1e-9, what=n)
+    rel, truth = r.relative_pose("cam1", "cam0"), scene.cam_from_ref[1] @ scene.cam_from_ref[0].inverse()
+    assert np.degrees(np.arccos(np.clip((np.trace(rel.R.T @ truth.R) - 1) / 2, -1, 1))) < 2.0
+    assert r.rms < 0.35
+    for v, w in zip(r.observations.cameras["cam1"].views, true.cameras["cam1"].views):
+        confirm_equal(v.image_points, w.image_points, atol=0, what=f"view {v.name} in its true order")
+
+
+def test_a_board_with_a_physical_order_is_never_turned():
+    """9 x 6 inner corners (cols + rows odd): the detector orders it by its colours; its points are
+    symmetric, yet every camera agrees with the first and nothing is turned."""
+    scene = random_rig_scene(3, 10, np.random.default_rng(5), skew=False, cols=9, rows=6)
+    r = calibrate_rig(rig_synthesize(scene, 0.3, np.random.default_rng(6)))
+    assert "turned_views" not in r.init
+
+
+def test_the_summary_says_which_views_were_turned():
+    from planecal.report.summary import format_rig
+
+    _, _, detected = _rolled_rig(0, 8, 6, 180.0)
+    text = format_rig(calibrate_rig(detected))
+    assert "note: the board looks the same turned, so its point order follows each image; turned to agree with " \
+           "the other cameras: camera cam1: 10 view(s)" in text
