@@ -161,6 +161,11 @@ BAD_CAMERA_RESULTS = [
     (_set("K", 0, 0, 600.0), "field 'K' disagrees with 'camera.params' (K[0][0] is 600, the camera's"),
     (_set("dist", 1, 0.0), "field 'dist' disagrees with 'camera.params' (dist[1] is 0"),
     (_set("K", [1, 2]), "field 'K' must be a list of 3 lists of 3 numbers"),
+    # the camera's image size against the saved observations; std against the covariance
+    (lambda d: (d["camera"].update(image_size=[1280, 960]), d.pop("K"), d.pop("dist")),
+     "field 'camera.image_size' is 1280 x 960 px but the saved observations are of 640 x 480 px images"),
+    (_set("free_parameters", 0, "skew"), "field 'std.skew' is 0 but the covariance of 'free_parameters' gives skew"),
+    (lambda d: d["std"].update(fx=2 * d["std"]["fx"]), "field 'std.fx' is "),
     (_set("stop_reason", ["x"]), "'stop_reason' must be a text, got a list"),
     (lambda d: d["views"][0]["residuals"].pop(), "field 'views[0].residuals' holds 255 points but 'views[0].n_points'"),
     (lambda d: (d["views"][0]["residuals"].pop(), d["views"][0].update(n_points=255)),

@@ -239,6 +239,9 @@ def test_rig_results_of_impossible_values_name_the_field():
          "'cameras.cam0.image_size' disagrees with 'cameras.cam0.camera.image_size' (cameras.cam0.image_size[0] is 1"),
         (lambda x: x.update(outliers=[["cam0", "f0", 3]]), "'outliers[0]' must be a list [camera, frame, point, resid"),
         (lambda x: x.update(outliers=[["cam0", "f0", 3, None]]), "'outliers[0] (residual px)' must be a non-negative"),
+        (lambda x: x.update(reference="cam1"), "'cam_from_ref.cam1' is not the identity, but 'cam1' is the reference"),
+        (lambda x: x["cam_from_ref"]["cam0"].update(t=[1.0, 0.0, 0.0]), "'cam_from_ref.cam0' is not the identity"),
+        (lambda x: cam0(x)["std"].update(fx=3.0 * cam0(x)["std"]["fx"]), "'cameras.cam0.std.fx' is "),
     ]
     for edit, needle in cases:
         bad = json.loads(json.dumps(d))

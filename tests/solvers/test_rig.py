@@ -509,3 +509,16 @@ def test_zero_skew_rig_with_two_common_poses():
     assert _max_errors({n: res.cameras[n].K for n in sc.names}, res.cam_from_ref, res.frames, sc) < 1e-8
     with pytest.raises(DegenerateGeometryError):
         calibrate_rig(obs, distortion="none", skew=True)  # 2 poses cannot give the skew
+
+
+def test_the_api_records_the_board_unit_as_the_command_does():
+    """planecal.calibrate_rig dropped the unit (only the command line recorded it), so the opencv-stereo and
+    Kalibr exports of an API result said its target size had no unit."""
+    from planecal.sim.rig_scene import random_rig_scene
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+    from planecal.solvers.rig import calibrate_rig
+
+    obs = rig_synthesize(random_rig_scene(2, 6, np.random.default_rng(3), skew=False), 0.1, np.random.default_rng(4))
+    assert {o.units for o in obs.cameras.values()} == {"mm"}
+    assert calibrate_rig(obs).options["units"] == "mm"
+    assert calibrate_rig(obs, refine=False).options["units"] == "mm"

@@ -387,7 +387,29 @@ class CalibrationResult(CameraQuantities):
                 removed_points=read_rows(d.get("removed_points", []), "removed_points", REMOVED_COLUMNS),
             )
             _check_residual_counts(result, views)
+            check_std_covariance(result.std, result.free_names, result.covariance)
+            if result.observations is not None and tuple(result.observations.image_size) != cam.image_size:
+                w, h = result.observations.image_size
+                raise InputError(f"field 'camera.image_size' is {cam.image_size[0]} x {cam.image_size[1]} px but the "
+                                 f"saved observations are of {w} x {h} px images: the camera was calibrated from them",
+                                 hint=_EDITED)
             return result
+
+
+def check_std_covariance(std: dict[str, float], free: list[str], cov: np.ndarray, where: str = "") -> None:
+    """Each estimated parameter's ``std`` must be the root of its covariance's diagonal entry (they are
+    written from it): an edited ``free_parameters`` (another parameter named) or ``std`` was loaded and
+    gave other numbers in the summary and in every propagated uncertainty. ``where``: the fields' prefix."""
+    var = np.diag(np.asarray(cov, dtype=np.float64)) if len(free) else np.zeros(0)
+    for n, v in zip(free, var):
+        s = std.get(n)
+        if s is None or not (np.isfinite(v) and np.isfinite(s)):
+            continue
+        r = float(np.sqrt(max(v, 0.0)))
+        if abs(s - r) > 1e-9 * max(s, r) + 1e-300:
+            raise InputError(f"field '{where}std.{n}' is {s:.12g} but the covariance of '{where}free_parameters' gives "
+                             f"{n} a standard deviation of {r:.12g}: the two were written together",
+                             hint=_EDITED)
 
 
 def _check_residual_counts(result: CalibrationResult, views: list) -> None:

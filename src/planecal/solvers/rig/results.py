@@ -24,6 +24,7 @@ from ..results import (
     CameraQuantities,
     _string_list,
     check_copies,
+    check_std_covariance,
     duplicate_view_warnings,
     embedded_block,
     quality_warnings,
@@ -123,13 +124,16 @@ class RigCamera(CameraQuantities):
             raise InputError(f"{at}: {exc.message}", hint=exc.hint) from None
         check_copies(d, cam, f"{at}.")
         free = read_free_names(d["free_parameters"], cam, f"{at}.free_parameters")
+        std = read_std(d["std"], f"{at}.std")
+        cov = read_covariance(d["covariance"], f"{at}.covariance", len(free))
+        check_std_covariance(std, free, cov, f"{at}.")
         views = [read_object(v, f"{at}.views[{i}]") for i, v in enumerate(read_list(d.get("views", []), f"{at}.views"))]
         return cls(
             name=name,
             camera=cam,
-            std=read_std(d["std"], f"{at}.std"),
+            std=std,
             free_names=free,
-            covariance=read_covariance(d["covariance"], f"{at}.covariance", len(free)),
+            covariance=cov,
             rms=read_number(d["rms"], f"{at}.rms", nonneg=True),
             n_points=read_count(d["n_points"], f"{at}.n_points"),
             view_names=[read_text(v["name"], f"{at}.views[{i}].name") for i, v in enumerate(views)],
@@ -333,6 +337,12 @@ class RigResult:
                 raise InputError(f"field 'reference' names {reference!r}, which is not one of the cameras "
                                  f"({', '.join(cams)})")
             cam_from_ref = _per_camera(d["cam_from_ref"], "cam_from_ref", cams)
+            ref_pose = read_pose(cam_from_ref[reference], f"cam_from_ref.{reference}")
+            if not (np.allclose(ref_pose.R, np.eye(3), atol=1e-9) and np.allclose(ref_pose.t, 0.0, atol=1e-9)):
+                raise InputError(f"field 'cam_from_ref.{reference}' is not the identity, but {reference!r} is the "
+                                 "reference camera, whose frame is the rig frame",
+                                 hint="the file was edited: the reference is the camera with the identity pose; "
+                                 "calibrate again with --reference to change it")
             ext_std = _per_camera(d["extrinsics_std"], "extrinsics_std", cams)
             ext_cov = _per_camera(d["extrinsics_cov"], "extrinsics_cov", cams)
             frames = {n: read_object(f, f"frames.{n}") for n, f in read_object(d["frames"], "frames").items()}
