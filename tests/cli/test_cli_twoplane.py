@@ -260,3 +260,21 @@ def test_calibrate_twoplane_unconverged_exits_3_naming_the_flag(data, tmp_path):
     assert code == 3, err
     assert err.startswith("error: the two-plane calibration did not converge") and "--max-iterations 1)" in err
     assert "hint: raise --max-iterations" in err and "max_iterations" not in err and not out.exists()
+
+
+def test_measure_refuses_cameras_of_two_rigs(tmp_path, measuring_rig):
+    """Each rig's world is its own reference camera: cameras of two rig files (or a rig camera and another
+    file) are not in one frame; 54/54 points were 'measured' from such a pair."""
+    import shutil
+
+    f, (n1, n2), pixels = measuring_rig
+    other = tmp_path / "other.json"
+    shutil.copy(f, other)
+    X = np.column_stack([np.random.default_rng(1).uniform(-60, 60, (5, 2)), np.full(5, 480.0)])
+    pts = tmp_path / "pts.json"
+    pts.write_text(json.dumps({"format": "planecal-image-points", "version": 1, "points": pixels(X)}))
+    code, _, err = run("measure", "--camera", f"{f}:{n1}", "--camera", f"{other}:{n2}", pts)
+    assert code == 2 and f"--camera {f}:{n1} and --camera {other}:{n2} are not in one world frame" in err, err
+    assert "Traceback" not in err
+    code, stdout, err = run("measure", "--camera", f"{f}:{n1}", "--camera", f"{f}:{n2}", pts)
+    assert code == 0 and "5/5 points measured" in stdout, err

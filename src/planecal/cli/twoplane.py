@@ -284,6 +284,25 @@ def _setup_measure(p):
     add_quiet(p)
 
 
+def _one_world(specs: list[str]) -> None:
+    """The cameras' lines of sight must be in one world frame: a rig camera's world is its rig's
+    reference camera, so rig cameras (``rig.json:NAME``, the only form with a name) must all come
+    from one rig file; cameras calibrated on planes at known positions (two-plane models, results
+    with ``cam_from_world``) share the world of those planes and may come from several files."""
+    from ..io.readers import split_spec
+
+    parts = [split_spec(s) for s in specs]
+    rigs = {str(Path(p).resolve()): s for s, (p, n) in zip(specs, parts) if n is not None}
+    if not rigs:
+        return
+    alone = [s for s, (_, n) in zip(specs, parts) if n is None]
+    if len(rigs) > 1 or alone:
+        other = alone[0] if alone else list(rigs.values())[1]
+        raise InputError(f"--camera {specs[0]} and --camera {other} are not in one world frame: a rig camera's world "
+                         "is its own rig's reference camera", hint="measure with cameras of one rig (rig.json:A, "
+                         "rig.json:B), or with cameras calibrated on planes at known positions")
+
+
 @command("measure", _setup_measure)
 def cmd_measure(a) -> int:
     """Triangulate corresponding image points of two or more calibrated cameras (3-D measurement)."""
@@ -301,6 +320,7 @@ def cmd_measure(a) -> int:
         cams = [load_measuring_camera(s) for s in a.camera]
     except InputError as exc:
         raise translate(exc, _MEASURE_WORDS) from None
+    _one_world(a.camera)
     m = measure(cams, pix)
     n = len(m.points)
     if a.output:
