@@ -89,7 +89,9 @@ def _flags(result, k: float, index: dict) -> tuple[dict, list[tuple]]:
 
 def _rig_flags(result, k: float, index: dict) -> tuple[dict, list[tuple]]:
     """The same for a rig result: per camera its flagged views, rows ``(camera, frame, id, residual px)``
-    (one threshold ``k * sigma0`` for all cameras: sigma0 is the rig's, as in its outlier report)."""
+    (one threshold ``k * sigma0`` for all cameras: sigma0 is the rig's, as in its outlier report).
+    One point per camera and view and round, as for a single camera; one per frame (the board pose its
+    cameras share) removed no fewer sound points on the benchmark's rigs and took up to twice the rounds."""
     flagged, rows = {}, []
     for n, cam in result.cameras.items():
         views = {v.name: v for v in result.observations.cameras[n].views}
