@@ -83,3 +83,15 @@ def test_the_summary_says_which_views_were_turned():
     text = format_rig(calibrate_rig(detected))
     assert "note: the board looks the same turned, so its point order follows each image; turned to agree with " \
            "the other cameras: camera cam1: 10 view(s)" in text
+
+
+def test_outlier_rejection_removes_the_displaced_point_of_a_turned_view():
+    """The flags of the rejection index the points of the views the solve used, which a rig turns: they
+    must be removed from those, not from the views as given (it removed the image of another point)."""
+    scene, true, detected = _rolled_rig(0, 8, 6, 180.0)
+    v = detected.cameras["cam1"].views[3]
+    v.image_points[5] += [12.0, -9.0]  # detector index 5: the image of board point p[5] in the true order
+    p = dict(board_symmetries(scene.board[:, :2]))[2]
+    r = calibrate_rig(detected, reject_outliers=4.0)
+    assert [(c, f, i) for c, f, i, _, _ in r.removed_points] == [("cam1", v.name, int(p[5]))]
+    assert r.rms < 0.35

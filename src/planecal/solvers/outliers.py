@@ -130,7 +130,9 @@ def reject_outliers(solve: Callable, obs: Observations | RigObservations, k: flo
             break
         rounds += 1
         removed += [(*row, rounds) for row in rows]
-        obs = remove(obs, flagged)
+        # from the observations the solve used: a rig turns the views of a symmetric board
+        # (planecal.solvers.rig.orient), and the flags index the points of those
+        obs = remove(result.observations, flagged)
         result = solve(obs)
     result.removed_points = removed
     result.options = dict(result.options)
