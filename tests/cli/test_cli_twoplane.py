@@ -278,3 +278,15 @@ def test_measure_refuses_cameras_of_two_rigs(tmp_path, measuring_rig):
     assert "Traceback" not in err
     code, stdout, err = run("measure", "--camera", f"{f}:{n1}", "--camera", f"{f}:{n2}", pts)
     assert code == 0 and "5/5 points measured" in stdout, err
+
+
+def test_the_points_file_names_the_world_unit(tmp_path, measuring_rig):
+    """'units' was fixed prose ('the world unit of the cameras (mm for ...)'); it is the rig's board unit."""
+    f, (n1, n2), pixels = measuring_rig
+    X = np.column_stack([np.random.default_rng(2).uniform(-60, 60, (4, 2)), np.full(4, 480.0)])
+    pts = tmp_path / "pts.json"
+    pts.write_text(json.dumps({"format": "planecal-image-points", "version": 1, "points": pixels(X)}))
+    out = tmp_path / "p3.json"
+    code, _, err = run("measure", "--camera", f"{f}:{n1}", "--camera", f"{f}:{n2}", pts, "-o", out, "-q")
+    assert code == 0, err
+    assert json.loads(out.read_text())["units"] == "mm"

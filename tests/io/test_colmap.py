@@ -74,3 +74,20 @@ def test_refusals(tmp_path):
     with pytest.raises(InputError, match="colmap has no exact form.*skew 0.6"):
         write_colmap_cameras(tmp_path / "s.txt", {"s": skewed})
     assert not (tmp_path / "s.txt").exists()
+
+
+def test_a_width_that_is_no_whole_number_is_named_by_its_line(tmp_path):
+    """It was 'not a file planecal reads': the sniffing took only whole numbers as a COLMAP width."""
+    import planecal
+
+    f = tmp_path / "cameras.txt"
+    f.write_text("# Camera list\n1 PINHOLE 640.5 480 500 500 320 240\n")
+    with pytest.raises(FileFormatError) as e:
+        planecal.load(f)
+    assert e.value.message == f"{f}, line 2: WIDTH and HEIGHT must be whole numbers of pixels, got 640.5 480"
+
+
+def test_numpy_numbers_in_a_camera_message_are_plain():
+    with pytest.raises(InputError) as e:
+        Camera("pinhole", [500.0, 500.0, 320.0, 240.0, 0.0], (np.float64(640.7), np.float64(480.0)))
+    assert "got (640.7, 480.0)" in e.value.message and "np.float64" not in e.value.message

@@ -303,6 +303,25 @@ def _one_world(specs: list[str]) -> None:
                          "rig.json:B), or with cameras calibrated on planes at known positions")
 
 
+def _world_unit(specs: list[str]) -> str | None:
+    """The length unit the cameras' files record for their world (a rig's board unit, the units of a
+    result's or a two-plane model's observations), if they all record the same; else None."""
+    from ..io.readers import split_spec
+    from ..io.results import load
+
+    units = set()
+    for path in dict.fromkeys(split_spec(s)[0] for s in specs):
+        obj = load(path)
+        obs = getattr(obj, "observations", None)
+        u = (getattr(obj, "options", None) or {}).get("units") if isinstance(getattr(obj, "options", None), dict) \
+            else None
+        if u is None and obs is not None:
+            u = getattr(obs, "units", None) if not hasattr(obs, "cameras") else \
+                next((o.units for o in obs.cameras.values() if o.units), None)
+        units.add(u)
+    return units.pop() if len(units) == 1 else None
+
+
 @command("measure", _setup_measure)
 def cmd_measure(a) -> int:
     """Triangulate corresponding image points of two or more calibrated cameras (3-D measurement)."""
@@ -324,7 +343,7 @@ def cmd_measure(a) -> int:
     m = measure(cams, pix)
     n = len(m.points)
     if a.output:
-        write_points3d(a.output, m, a.camera, ids, force=a.force)
+        write_points3d(a.output, m, a.camera, ids, units=_world_unit(a.camera), force=a.force)
     if not a.quiet:
         labels = ids if ids is not None else list(range(n))
         show = range(n) if n <= 50 else list(range(10))

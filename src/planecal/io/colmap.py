@@ -66,13 +66,22 @@ def _data_lines(text: str) -> list[tuple[int, list[str]]]:
             if ln.strip() and not ln.lstrip().startswith("#")]
 
 
+def _number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def looks_like_colmap(text: str) -> bool:
-    """True if every data line of ``text`` reads ``INTEGER WORD INTEGER INTEGER NUMBERS...``."""
+    """True if every data line of ``text`` reads ``INTEGER WORD NUMBER NUMBER NUMBERS...`` (a width
+    that is no whole number is a COLMAP file with a bad field: the reader names it)."""
     rows = _data_lines(text)
     if not rows:
         return False
     for _, f in rows:
-        if len(f) < 5 or not f[0].isdigit() or not f[2].isdigit() or not f[3].isdigit() or not f[1].isupper():
+        if len(f) < 5 or not f[0].isdigit() or not _number(f[2]) or not _number(f[3]) or not f[1].isupper():
             return False
     return True
 
@@ -99,6 +108,8 @@ def read_colmap_cameras(path: str | os.PathLike) -> CameraRig:
             model, form = form_by_name("colmap", f[1])
         except InputError as exc:
             raise FileFormatError(f"{where}: {exc.message}", hint=exc.hint) from None
+        if not (f[2].isdigit() and f[3].isdigit()):
+            raise FileFormatError(f"{where}: WIDTH and HEIGHT must be whole numbers of pixels, got {f[2]} {f[3]}")
         try:
             w, h = int(f[2]), int(f[3])
             values = np.array([float(x) for x in f[4:]])

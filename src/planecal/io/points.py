@@ -157,6 +157,7 @@ class Points3D:
     measurement: Measurement
     cameras: list[str]
     ids: list | None = None
+    units: str | None = None
 
     def to_dict(self) -> dict:
         m = self.measurement
@@ -166,7 +167,7 @@ class Points3D:
             "format": POINTS3D_FORMAT,
             "version": _VERSION,
             "cameras": list(self.cameras),
-            "units": "the world unit of the cameras (mm for the paper's set-up)",
+            "units": self.units,  # the world unit of the cameras; null when their files do not record it
             "points": [p.tolist() if ok else None for p, ok in zip(m.points, m.valid)],
             "distance": [float(x) if ok else None for x, ok in zip(m.distance, m.valid)],
             "valid": np.asarray(m.valid, dtype=bool).tolist(),
@@ -198,7 +199,9 @@ class Points3D:
         ids = d.get("ids")
         if ids is not None and (not isinstance(ids, list) or len(ids) != n):
             raise FileFormatError(f"{where}: 'ids' must be a list of {n} labels")
-        return cls(Measurement(pts, dist, valid, n_rays, angle, reason), cameras, ids)
+        units = d.get("units")
+        return cls(Measurement(pts, dist, valid, n_rays, angle, reason), cameras, ids,
+                   units if isinstance(units, str) else None)
 
 
 def read_points3d(path: str | os.PathLike) -> Points3D:
@@ -207,7 +210,8 @@ def read_points3d(path: str | os.PathLike) -> Points3D:
 
 
 def write_points3d(path: str | os.PathLike, measurement: Measurement, cameras, ids=None, *,
-                   force: bool = False) -> None:
-    """Write a measurement as a ``planecal-points3d`` file (atomically; refuses to overwrite unless ``force``)."""
-    write_json(path, Points3D(measurement, [str(c) for c in cameras], None if ids is None else list(ids)).to_dict(),
-               force=force)
+                   units: str | None = None, force: bool = False) -> None:
+    """Write a measurement as a ``planecal-points3d`` file (atomically; refuses to overwrite unless ``force``);
+    ``units``: the world unit of the cameras (``"mm"``), None if unknown."""
+    write_json(path, Points3D(measurement, [str(c) for c in cameras], None if ids is None else list(ids),
+                              units).to_dict(), force=force)

@@ -210,8 +210,16 @@ class Camera:
 
 
 def _shown(v, limit: int = 60) -> str:
-    """``v`` in a message: its repr, cut to ``limit`` characters (a long list is not echoed whole)."""
-    text = repr(v)
+    """``v`` in a message: its repr (numpy scalars as plain numbers, not ``np.float64(640.7)``), cut to
+    ``limit`` characters (a long list is not echoed whole)."""
+    def plain(x):
+        if isinstance(x, np.generic):
+            return x.item()
+        if isinstance(x, tuple | list):
+            return type(x)(plain(y) for y in x)
+        return x
+
+    text = repr(plain(v))
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
