@@ -137,3 +137,62 @@ def test_existing_output_without_force_is_refused_before_detection(tmp_path):
     _bad(code, out, err, "exists", "--force")
     assert "detecting" not in err
     assert (tmp_path / "obs.json").read_text() == "keep"
+
+
+def _copy_images(folder, names=("left01.jpg", "left02.jpg", "left03.jpg")):
+    import shutil
+
+    folder.mkdir()
+    for n in names:
+        shutil.copy(STEREO / n, folder / n)
+    return {n: (folder / n).read_bytes() for n in names}
+
+
+@pytest.mark.parametrize("command", ["detect", "calibrate"])
+@pytest.mark.parametrize("form", ["folder", "glob"])
+def test_an_image_inside_a_folder_or_glob_input_is_not_overwritten(command, form, tmp_path):
+    """The output is compared with the files a folder or a glob expands to, not with the argument
+    (``detect imgs -o imgs/left01.jpg --force`` replaced the image with JSON)."""
+    before = _copy_images(tmp_path / "imgs")
+    given = "imgs" if form == "folder" else "imgs/left0*.jpg"
+    code, out, err = run(command, given, "--target", TARGET, "-o", "imgs/left02.jpg", "--force", cwd=tmp_path)
+    _bad(code, out, err, "output -o imgs/left02.jpg is also an input file of this command")
+    assert "detecting" not in err  # refused before any work
+    assert {n: (tmp_path / "imgs" / n).read_bytes() for n in before} == before
+
+
+def test_a_target_file_is_an_input(tmp_path):
+    (tmp_path / "t.json").write_text(json.dumps({"format": "planecal-target", "version": 1,
+                                                 "target": "chessboard:9x6:30mm"}))
+    _copy_images(tmp_path / "imgs")
+    code, out, err = run("detect", "imgs", "--target", "t.json", "-o", "t.json", "--force", cwd=tmp_path)
+    _bad(code, out, err, "also an input file")
+    assert "planecal-target" in (tmp_path / "t.json").read_text()
+    code, out, err = run("calibrate-rig", "--camera", f"a={STEREO}/left0[1-3].jpg", "--camera",
+                         f"b={STEREO}/right0[1-3].jpg", "--target", "t.json", "-o", "rig.json",
+                         "--save-observations", "t.json", "--force", cwd=tmp_path)
+    _bad(code, out, err, "--save-observations t.json is also an input file")
+
+
+def test_calibrate_rig_save_observations_into_a_camera_folder(tmp_path):
+    before = _copy_images(tmp_path / "L")
+    code, out, err = run("calibrate-rig", "--camera", "a=L", "--camera", f"b={STEREO}/right0[1-3].jpg",
+                         "--target", TARGET, "-o", "rig.json", "--save-observations", "L/left03.jpg", "--force",
+                         cwd=tmp_path)
+    _bad(code, out, err, "--save-observations L/left03.jpg is also an input file")
+    assert (tmp_path / "L" / "left03.jpg").read_bytes() == before["left03.jpg"]
+
+
+def test_batch_never_writes_a_result_over_an_input_of_an_entry(tmp_path, zhang_obs):
+    """An entry named like its input file, with -o the manifest's folder: its NAME.json was the
+    observations file, replaced by the result even without --force."""
+    import shutil
+
+    shutil.copy(zhang_obs, tmp_path / "obs.json")
+    before = (tmp_path / "obs.json").read_bytes()
+    (tmp_path / "m.toml").write_text('[[camera]]\nname = "obs"\ninputs = ["obs.json"]\n')
+    for force in ([], ["--force"]):
+        code, out, err = run("batch", "m.toml", "-o", ".", "-q", *force, cwd=tmp_path)
+        _bad(code, out, err, "output of [[camera]] 'obs'", "is also an input file")
+        assert (tmp_path / "obs.json").read_bytes() == before
+        assert not (tmp_path / "summary.csv").exists()

@@ -340,6 +340,18 @@ def _expand(pattern: str) -> list[str]:
     return files
 
 
+def _entry_inputs(entry: Entry) -> list[str]:
+    """The input arguments of an entry (files, folders, globs; the rig cameras' patterns, its
+    observations, --intrinsics and --target files), for the check that no output replaces one."""
+    from .main import target_file
+    from .rig import intrinsics_files
+
+    a = entry.args
+    files = [s.split("=", 1)[1] if entry.kind == "rig" else s for s in entry.inputs]
+    return [*files, *([entry.rig_observations] if entry.rig_observations else []),
+            *intrinsics_files(getattr(a, "intrinsics", None) or []), *target_file(getattr(a, "target", None))]
+
+
 def _camera_row(name: str, kind: str, camera, std: dict, rms: float, sigma0: float, views: int) -> dict:
     p = dict(zip(camera.param_names, camera.params))
     q = ("fx", "fy", "cx", "cy")
@@ -475,6 +487,12 @@ def cmd_batch(a) -> int:
             todo.append(e)
         else:
             rows[e.name] = done
+    if out.is_dir():  # no result and no summary.csv may replace an input of an entry (or the manifest)
+        from .main import check_outputs
+
+        check_outputs(True, {f"of [[{e.kind}]] {e.name!r}": str(out / f"{e.name}.json") for e in todo}
+                      | {"summary.csv": str(out / "summary.csv")},
+                      inputs=[a.manifest, *(f for e in entries for f in _entry_inputs(e))])
     n_failed = 0
     if not todo:
         out.mkdir(exist_ok=True)

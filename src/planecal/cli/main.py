@@ -61,6 +61,37 @@ def _identity(path: str) -> tuple:
         return (os.path.realpath(path),)
 
 
+def input_files(inputs: Iterable[str | os.PathLike | None]) -> list[str]:
+    """The files a command reads from its input arguments, for :func:`check_outputs`.
+
+    A folder or a glob pattern stands for the files it expands to (the images of a folder, the
+    files a glob matches: :func:`planecal.sources.expand_inputs`), a file for itself; what does
+    not exist or expands to nothing gives nothing here (the command's reading of its inputs
+    names that problem). None and empty arguments are left out.
+    """
+    out: list[str] = []
+    for item in inputs:
+        if item is None or not os.fspath(item):
+            continue
+        text = os.fspath(item)
+        if os.path.isdir(text) or (not os.path.lexists(text) and any(ch in text for ch in "*?[")):
+            from ..sources import expand_inputs  # (only then: it loads OpenCV)
+
+            try:
+                out += [os.fspath(f) for f in expand_inputs([text])]
+            except InputError:
+                pass
+        else:
+            out.append(text)
+    return out
+
+
+def target_file(target: str | None) -> list[str]:
+    """``[target]`` if the ``--target`` argument names an existing file (a target YAML or JSON), else ``[]``
+    (the file is an input of the command: no output may replace it)."""
+    return [target] if target and os.path.isfile(target) else []
+
+
 def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[str | os.PathLike] = (), *,
                   examples: dict[str, str] | None = None) -> None:
     """Check every output of a command before any work (one rule for every command).
@@ -69,7 +100,8 @@ def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[
     must be a regular file or a new path in a folder that takes new files (a symlink counts
     as its target; folders, devices, FIFOs and sockets are refused; see
     :func:`planecal._util.check_output_path`), not exist unless ``force``, and be neither
-    the same file as another output nor as one of ``inputs``. ``examples`` maps an option to
+    the same file as another output nor as one of ``inputs`` (folders and globs among them
+    stand for the files they expand to: :func:`input_files`). ``examples`` maps an option to
     a file name of what it writes (``--csv``: ``table.csv``), which the refusal of a folder
     suggests inside it (default: :data:`OUTPUT_EXAMPLES`).
 
@@ -81,7 +113,7 @@ def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[
     from .._util import check_output_path  # here: _util loads numpy, which planecal --version does not need
 
     seen: dict[tuple, str] = {}
-    ins = {_identity(os.fspath(p)): os.fspath(p) for p in inputs if p is not None and os.fspath(p)}
+    ins = {_identity(f): f for f in input_files(inputs)}
     examples = OUTPUT_EXAMPLES | dict(examples or {})
     for opt, path in outputs.items():
         if path is None:
@@ -574,7 +606,8 @@ def _setup_detect(p):
 @command("detect", _setup_detect)
 def cmd_detect(a) -> int:
     """Detect the target in images, folders and videos and write an observations file (the input of calibrate)."""
-    check_outputs(a.force, {"-o": a.output}, inputs=a.images, examples={"-o": "observations.json"})
+    check_outputs(a.force, {"-o": a.output}, inputs=[*a.images, *target_file(a.target)],
+                  examples={"-o": "observations.json"})
     check_input_options(a, a.images, observations=is_observations_file(a.images))
     obs = read_inputs(a.images, a.target, a.quiet, min_views=1, every=a.every, jobs=a.jobs)
     obs.save(a.output, force=a.force)
@@ -693,7 +726,8 @@ def _baseline(a, obs):
 def cmd_calibrate(a) -> int:
     """Calibrate one camera from images of a planar target (files, folders, videos) or from an observations file."""
     _check_calibrate_options(a)
-    check_outputs(a.force, {"-o": a.output}, inputs=a.inputs, examples={"-o": "camera.json"})
+    check_outputs(a.force, {"-o": a.output}, inputs=[*a.inputs, *target_file(a.target)],
+                  examples={"-o": "camera.json"})
     check_input_options(a, a.inputs, observations=is_observations_file(a.inputs))
     loader = []
     obs = read_inputs(a.inputs, a.target, a.quiet, min_views=a.min_views, every=a.every, jobs=a.jobs,

@@ -38,6 +38,7 @@ from .main import (
     model_kwargs,
     refuse_unused,
     scan_inputs,
+    target_file,
     translate,
     weak_data_kwargs,
 )
@@ -263,6 +264,14 @@ def _parse_intrinsics(items: list[str], names: list[str]) -> dict:
     return out
 
 
+def intrinsics_files(items: list[str]) -> list[str]:
+    """The files of ``--intrinsics NAME=FILE[:CAMERA]`` arguments (inputs: no output may replace them)."""
+    from ..io.readers import split_spec
+
+    return [str(split_spec(spec.strip())[0]) for _, eq, spec in (i.partition("=") for i in items or [])
+            if eq and spec.strip()]
+
+
 def _rig_model_kwargs(a) -> dict:
     """The model keyword arguments of ``calibrate_rig``; ``--model fish=kb4,front=opencv5`` gives
     each camera its own model (a dict camera name -> model)."""
@@ -307,10 +316,11 @@ def cmd_calibrate_rig(a) -> int:
     from ..report.summary import format_rig
 
     specs = _check_options(a)
-    inputs = [a.observations] + [f for _, files in specs for f in files]
-    check_outputs(a.force, {"-o": a.output, "--save-observations": a.save_observations}, inputs=inputs,
+    images = [f for _, files in specs for f in files]
+    check_outputs(a.force, {"-o": a.output, "--save-observations": a.save_observations},
+                  inputs=[a.observations, *images, *target_file(a.target), *intrinsics_files(a.intrinsics)],
                   examples={"-o": "rig.json", "--save-observations": "rig_observations.json"})
-    check_input_options(a, inputs[1:], observations=bool(a.observations))
+    check_input_options(a, images, observations=bool(a.observations))
     if a.observations:
         if a.target:
             eprint(f"note: --target is ignored for the observations file {a.observations}")
