@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import struct
 import time
@@ -246,6 +247,81 @@ def test_bad_videos(tmp_path, left_frames):
         FrameSource([ok, twin])
 
 
+def _numbered_frames(n):
+    """``n`` frames whose median grey level tells their number (20 + 20 k), with a little seeded noise
+    (so that the frames, not the AVI header, make up the file)."""
+    rng = np.random.default_rng(3)
+    return [(20 + 20 * k + rng.integers(-4, 5, (240, 320))).astype(np.uint8) for k in range(n)]
+
+
+def _number_of(image):
+    return int(round((float(np.median(image)) - 20) / 20))
+
+
+def _zero_jpeg_start(video, k):
+    """The start of frame ``k`` of an MJPG AVI (its JPEG markers and tables) zeroed: it cannot be decoded."""
+    data = bytearray(video.read_bytes())
+    starts = [m.start() for m in re.finditer(b"\xff\xd8\xff", bytes(data))]
+    data[starts[k]:starts[k] + 200] = bytes(200)
+    video.write_bytes(bytes(data))
+
+
+def _read(video, **kw):
+    said = []
+    src = FrameSource([video], warn=said.append, **kw)
+    frames = list(src)
+    return src, frames, said
+
+
+def test_a_frame_that_cannot_be_decoded_renumbers_nothing(tmp_path):
+    """Frame 3 of 8 lost: OpenCV's reader stopped there (3 views), and a decoder that skipped it
+    named frame 4 frame000003. The numbers come from the timestamps; the loss is warned about
+    with the counts and recorded as lost."""
+    video = write_video(tmp_path / "take.avi", _numbered_frames(8))
+    _zero_jpeg_start(video, 3)
+    src, frames, said = _read(video)
+    assert [f.index for f, _ in frames] == [0, 1, 2, 4, 5, 6, 7]
+    assert all(_number_of(img) == f.index for f, img in frames)  # the pixels are those of the named frame
+    assert [f.name for f, _ in frames][3] == "frame000004"
+    assert len(said) == 1 and str(video) in said[0] and "frame(s) 3 could not be decoded (7 of 8 frames)" in said[0]
+    assert [(f.name, f.index) for f, _ in src.lost] == [("frame000003", 3)]
+    src, frames, said = _read(video, every=3)  # every=N counts the video's frames, not the decoded ones
+    assert [f.index for f, _ in frames] == [0, 6] and [f.index for f, _ in src.lost] == [3]
+
+
+def test_frames_lost_without_timestamps_are_counted(tmp_path):
+    """A truncated file: the frames announced but not decoded are named by the counts (the later
+    numbers of a video that lost a frame with its timestamp may be shifted: only the counts tell)."""
+    video = write_video(tmp_path / "take.avi", _numbered_frames(10))
+    data = video.read_bytes()
+    cut = tmp_path / "cut.avi"
+    cut.write_bytes(data[: len(data) // 2])
+    src, frames, said = _read(cut)
+    n = len(frames)
+    assert 0 < n < 10 and [f.index for f, _ in frames] == list(range(n))
+    assert len(said) == 1 and f"video {cut}: {n} of the 10 frames its container announces could be decoded" in said[0]
+    assert "numbered too low" in said[0] and src.lost == []
+
+
+def test_an_intact_video_gives_no_warning(tmp_path):
+    for ext, fourcc in ((".avi", "MJPG"), (".mp4", "mp4v")):
+        video = write_video(tmp_path / f"take{ext}", _numbered_frames(6), fourcc)
+        src, frames, said = _read(video)
+        assert said == [] and src.lost == [] and [f.index for f, _ in frames] == list(range(6))
+
+
+def test_a_lost_frame_is_a_skipped_view_of_the_scan(tmp_path):
+    from planecal.targets import scan_images
+
+    video = write_video(tmp_path / "take.avi", _numbered_frames(5))
+    _zero_jpeg_start(video, 2)
+    said = []
+    scan = scan_images([video], "chessboard:9x6:30mm", warn=said.append, jobs=0)
+    assert scan.skipped["frame000002"] == "unreadable: could not be decoded (the video lost it)"
+    assert scan.frames["frame000002"] == 2 and scan.frames["frame000003"] == 3
+    assert any("frame(s) 2 could not be decoded" in m for m in said)
+
+
 def test_video_without_a_decodable_frame(tmp_path, monkeypatch):
     """A container that opens but yields no frame (as a truncated stream does)."""
 
@@ -259,7 +335,8 @@ def test_video_without_a_decodable_frame(tmp_path, monkeypatch):
         def read(self):
             return False, None
 
-        grab = read
+        def grab(self):
+            return False
 
         def release(self):
             pass

@@ -9,9 +9,16 @@ inputs and read them the same way:
 * **folders** — every image file directly inside (by suffix, hidden files skipped), in natural
   order (``img2`` before ``img10``);
 * **video files** — anything ``cv2.VideoCapture`` opens (by suffix: :data:`VIDEO_SUFFIXES`);
-  frame ``n`` (0-based, in decoding order) is the view ``frame{n:06d}``, e.g. ``frame000123``,
-  so synchronised videos of a rig match by frame number; ``every=N`` keeps frames 0, N, 2N, ...
-  With several videos in one input list the names are ``{video stem}_frame000123``.
+  frame ``n`` (0-based) is the view ``frame{n:06d}``, e.g. ``frame000123``, so synchronised
+  videos of a rig match by frame number; ``every=N`` keeps frames 0, N, 2N, ... With several
+  videos in one input list the names are ``{video stem}_frame000123``. A frame's number is its
+  position in the video, from its timestamp and the frame rate (``CAP_PROP_POS_MSEC`` x
+  ``CAP_PROP_FPS``; OpenCV's ``CAP_PROP_POS_FRAMES`` only counts the frames decoded), so a frame
+  the decoder cannot decode does not renumber the later ones; reading goes on after such a
+  frame. When the number of frames decoded differs from the number the container announces,
+  a warning names the video, both counts and the frames missing by their timestamps (a frame
+  the demuxer loses together with its timestamp shifts the numbers of the later frames: only
+  the counts can tell that).
 * **glob patterns** that the shell did not expand (``'left*.jpg'`` in quotes), in natural order.
 
 Reading (:func:`read_image`): 8-bit grey, EXIF orientation ignored (the pixel grid is the
@@ -49,6 +56,7 @@ import signal
 import struct
 import sys
 import traceback
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -410,7 +418,8 @@ class Frame:
     path
         The image file, or the video file.
     index
-        Frame number in the video (0-based, decoding order), or None for an image file.
+        Frame number in the video (0-based, from the frame's timestamp; see the module
+        docstring), or None for an image file.
     """
 
     name: str
@@ -428,6 +437,42 @@ def _quiet_opencv():
         yield
     finally:
         cv2.utils.logging.setLogLevel(level)
+
+
+#: Failed reads in a row after which a video is taken to end (OpenCV's reader stops at a frame it
+#: cannot decode, though the frames after it may decode; every failed read already skips packets).
+_MAX_FAILED_READS = 4
+
+
+def _frame_index(cap: cv2.VideoCapture, fps: float, last: int) -> int:
+    """Number of the frame just grabbed: its timestamp times the frame rate, if that is a whole
+    number (within a quarter frame) after ``last``; else ``last + 1`` (no timestamp, variable rate)."""
+    if fps > 0:
+        x = cap.get(cv2.CAP_PROP_POS_MSEC) * fps / 1000.0
+        if x == x and abs(x) < 2**53:  # (NaN, infinite)
+            k = round(x)
+            if k > last and abs(x - k) < 0.25:
+                return int(k)
+    return last + 1
+
+
+def _numbers(values: list[int]) -> str:
+    return ", ".join(map(str, values[:10])) + (f", ... ({len(values)} in all)" if len(values) > 10 else "")
+
+
+def _loss_message(path: Path, announced: int, decoded: int, missing: list[int]) -> str | None:
+    """The warning about frames a video lost, or None if it lost none."""
+    if missing and (announced in (0, decoded + len(missing))):
+        return (f"video {path}: frame(s) {_numbers(missing)} could not be decoded ({decoded} of "
+                f"{decoded + len(missing)} frames); the other frames keep their numbers (from their timestamps)")
+    if announced and decoded < announced:
+        gaps = f", frame(s) {_numbers(missing)} missing by their timestamps" if missing else ""
+        return (f"video {path}: {decoded} of the {announced} frames its container announces could be decoded{gaps} "
+                "(the file is damaged or truncated): the frames after a lost one may be numbered too low, and a rig "
+                f"pairs its cameras' frames by number (check the file: ffmpeg -v error -i {path} -f null -)")
+    if announced and decoded > announced:
+        return f"video {path}: {decoded} frames decoded, its container announces {announced}"
+    return None
 
 
 def _open_video(path: Path, limit: int) -> tuple[cv2.VideoCapture, int]:
@@ -463,6 +508,9 @@ class FrameSource:
         Image files, folders, video files or glob patterns.
     every
         Keep every ``every``-th frame of each video (1 = all).
+    warn
+        ``warn(message)`` when a video lost frames (see the module docstring; default
+        :func:`warnings.warn`), once the video is read.
 
     Attributes
     ----------
@@ -470,9 +518,13 @@ class FrameSource:
         The files (images and videos) in order.
     estimate
         Number of frames, exact for images, from the container's frame count for videos.
+    lost
+        ``(frame, reason)`` for each frame to be kept (``every``) that a video lost, as far as
+        the timestamps tell (filled as the videos are read).
     """
 
-    def __init__(self, inputs: Sequence[str | os.PathLike] | str | os.PathLike, *, every: int = 1) -> None:
+    def __init__(self, inputs: Sequence[str | os.PathLike] | str | os.PathLike, *, every: int = 1,
+                 warn: Callable[[str], None] | None = None) -> None:
         if isinstance(every, bool) or not isinstance(every, int | np.integer) or every < 1:
             raise InputError(f"every must be a positive integer (the frame step of videos), got {every!r}",
                              hint="every=1 keeps every frame, every=10 every tenth")
@@ -491,6 +543,8 @@ class FrameSource:
         )
         self.has_video = bool(videos)
         self.video_frames: dict[Path, int] = {}  # frames kept, per video, once decoded
+        self.lost: list[tuple[Frame, str]] = []
+        self._warn = warn if warn is not None else (lambda msg: warnings.warn(msg, UserWarning, stacklevel=3))
         self._check_names()
 
     def _check_names(self) -> None:
@@ -516,34 +570,52 @@ class FrameSource:
                 yield Frame(p.name, p, None), p
 
     def _video(self, path: Path) -> Iterator[tuple[Frame, np.ndarray]]:
-        cap, _ = _open_video(path, self._limit)
-        kept = 0
+        cap, announced = _open_video(path, self._limit)
+        fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+        kept = decoded = failed = 0
+        last = -1
+        missing: list[int] = []
         try:
-            index = 0
             while True:
                 with _quiet_opencv():
-                    if index % self.every:
-                        ok = cap.grab()
-                        frame = None
-                    else:
-                        ok, frame = cap.read()
-                if not ok:
+                    ok = cap.grab()
+                if not ok:  # the end, or a frame that cannot be decoded: the next ones may
+                    failed += 1
+                    if announced and decoded + len(missing) < announced and failed < _MAX_FAILED_READS:
+                        continue
                     break
-                if frame is not None:
-                    kept += 1
-                    yield Frame(frame_name(index, path if self._prefix else None), path, index), as_gray8(frame)
-                index += 1
+                failed = 0
+                index = _frame_index(cap, fps, last)
+                missing += range(last + 1, index)
+                decoded += 1
+                last = index
+                if index % self.every:
+                    continue
+                with _quiet_opencv():
+                    ok, frame = cap.retrieve()
+                if not ok or frame is None:
+                    decoded -= 1
+                    missing.append(index)
+                    continue
+                kept += 1
+                yield Frame(frame_name(index, path if self._prefix else None), path, index), as_gray8(frame)
         finally:
             cap.release()
             self.video_frames[path] = kept
+        missing.sort()
+        self.lost += [(Frame(frame_name(k, path if self._prefix else None), path, k),
+                       "could not be decoded (the video lost it)") for k in missing if k % self.every == 0]
+        message = _loss_message(path, announced, decoded, missing)
+        if message is not None:
+            self._warn(message)
         if kept == 0:
             raise InputError(f"video {path} has no frame that can be decoded",
                              hint="check the file plays, or convert it (e.g. ffmpeg -i IN -c:v mjpeg OUT.avi)")
 
 
-def open_inputs(inputs, *, every: int = 1) -> FrameSource:
+def open_inputs(inputs, *, every: int = 1, warn: Callable[[str], None] | None = None) -> FrameSource:
     """:class:`FrameSource` of ``inputs`` (see there)."""
-    return FrameSource(inputs, every=every)
+    return FrameSource(inputs, every=every, warn=warn)
 
 
 # ----------------------------------------------------------------------------- worker pool

@@ -1008,8 +1008,8 @@ def scan_images(
     target = parse_target(target)
     _check_detector(detector)
     refine = check_bool(refine, "refine")
-    source = FrameSource(paths, every=every)
     warn = warn if warn is not None else (lambda msg: warnings.warn(msg, UserWarning, stacklevel=3))
+    source = FrameSource(paths, every=every, warn=warn)
     scan = ImageScan(target, None)
     first: Path | None = None
     frames: deque = deque()
@@ -1053,6 +1053,10 @@ def scan_images(
             if progress is not None:
                 n = produced[0] if produced[1] else max(source.estimate, produced[0])
                 progress(k, n, name, det.found)
+    for frame, why in source.lost:  # (the video's warning named them): skipped, with the reason
+        scan.detections.setdefault(frame.name, Detection(None, None, _UNREADABLE + why))
+        scan.paths.setdefault(frame.name, frame.path)
+        scan.frames.setdefault(frame.name, frame.index)
     return scan
 
 
