@@ -163,3 +163,18 @@ def test_images_without_a_frame_number(tmp_path):
                        "--target", TARGET, "-o", tmp_path / "r.json")
     assert code == 2 and "board.jpg" in err and "number" in err
     no_traceback(err)
+
+
+def test_a_target_that_contradicts_the_rig_observations_file_is_refused(rig_json, tmp_path):
+    """As calibrate: --target with an observations file is checked against the file's target (it
+    was "ignored with a note" by calibrate-rig, whatever board it named)."""
+    from .conftest import refused
+
+    obs = rig_json.parent / "rig_obs.json"
+    out = tmp_path / "r.json"
+    err = refused("calibrate-rig", obs, "--target", "circles:3x3:1m", "-o", out,
+                  needles=(f"error: --target circles:3x3:1m contradicts the observations file {obs}, whose target "
+                           f"is {TARGET}", "hint: drop --target"))
+    assert len([s for s in err.splitlines() if s.startswith("error:")]) == 1 and not out.exists()
+    code, _, err = run("calibrate-rig", obs, "--target", "chessboard:9x6:3cm", "-o", out)  # the same board
+    assert code == 0 and "note: --target is not used for the observations file" in err, err

@@ -542,6 +542,27 @@ def _same_board(a, b) -> bool:
     return bool(np.allclose(pa * fa, pb * fb, rtol=1e-9, atol=0.0))
 
 
+def check_target_of_file(target: str, recorded: list[str | None], path: str, quiet: bool) -> None:
+    """``--target`` given with an observations file ``path`` whose views were detected with the
+    targets ``recorded`` (one per camera; None: not recorded): an error if it names another board,
+    else a note that it is not used (the file's points are)."""
+    from ..targets import parse_target
+
+    given = parse_target(target)
+    for spec in recorded:
+        if not spec:
+            continue
+        try:
+            board = parse_target(spec)
+        except PlanecalError:  # (a synthetic or foreign target text: compared as text)
+            board = None
+        if given.spec != spec if board is None else not _same_board(given, board):
+            raise InputError(f"--target {target} contradicts the observations file {path}, whose target is {spec}",
+                             hint="drop --target (the file's points are used as they are)")
+    if not quiet:
+        eprint(f"note: --target is not used for the observations file {path} (its points are)")
+
+
 def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: int | None = 3, *,
                 every: int | None = 1, jobs: int | None = None, on_start: Callable[[], object] | None = None,
                 least: int = 1):
@@ -554,18 +575,7 @@ def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: i
     if is_observations_file(inputs):
         obs = Observations.load(inputs[0])
         if target:
-            from ..targets import parse_target
-
-            given = parse_target(target)
-            try:
-                recorded = parse_target(obs.target) if obs.target else None
-            except PlanecalError:  # (a synthetic or foreign target text: compared as text)
-                recorded = None
-            if obs.target and (given.spec != obs.target if recorded is None else not _same_board(given, recorded)):
-                raise InputError(f"--target {target} contradicts the observations file {inputs[0]}, whose target is "
-                                 f"{obs.target}", hint="drop --target (the file's points are used as they are)")
-            if not quiet:
-                eprint(f"note: --target is not used for the observations file {inputs[0]} (its points are)")
+            check_target_of_file(target, [obs.target], inputs[0], quiet)
         return obs
     jsons = [f for f in inputs if str(f).lower().endswith(".json") and _is_observations(f)]
     if jsons:  # (another .json, e.g. a camera result a glob caught, is skipped as not an image)

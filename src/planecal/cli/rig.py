@@ -32,9 +32,9 @@ from .main import (
     check_input_options,
     check_model_options,
     check_outputs,
+    check_target_of_file,
     cli_hint,
     command,
-    eprint,
     model_kwargs,
     refuse_unused,
     scan_inputs,
@@ -322,9 +322,9 @@ def cmd_calibrate_rig(a) -> int:
                   examples={"-o": "rig.json", "--save-observations": "rig_observations.json"})
     check_input_options(a, images, observations=bool(a.observations))
     if a.observations:
-        if a.target:
-            eprint(f"note: --target is ignored for the observations file {a.observations}")
         rig_obs = RigObservations.load(a.observations)
+        if a.target:
+            check_target_of_file(a.target, [o.target for o in rig_obs.cameras.values()], a.observations, a.quiet)
     else:
         rig_obs = rig_observations_from_images(a.camera, a.target, quiet=a.quiet, every=a.every or 1, jobs=a.jobs)
         if a.save_observations:  # written as soon as detected: a calibration that fails keeps them
