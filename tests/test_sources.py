@@ -26,6 +26,7 @@ from planecal.sources import (
     natural_key,
     read_image,
     resolve_jobs,
+    tiff_pages,
 )
 
 from conftest import DATA
@@ -243,8 +244,9 @@ def test_bad_videos(tmp_path, left_frames):
     sub = tmp_path / "x"
     sub.mkdir()
     twin = write_video(sub / "ok.mkv", left_frames[:2], "FFV1")
-    with pytest.raises(InputError, match="same file name stem"):
+    with pytest.raises(InputError, match="same file name stem") as info:
         FrameSource([ok, twin])
+    assert f"'ok': {ok} and {twin}" in info.value.message  # (both named)
 
 
 def _numbered_frames(n):
@@ -262,7 +264,8 @@ def _zero_jpeg_start(video, k):
     """The start of frame ``k`` of an MJPG AVI (its JPEG markers and tables) zeroed: it cannot be decoded."""
     data = bytearray(video.read_bytes())
     starts = [m.start() for m in re.finditer(b"\xff\xd8\xff", bytes(data))]
-    data[starts[k]:starts[k] + 200] = bytes(200)
+    sos = data.index(b"\xff\xda", starts[k])  # (to the start of its scan: the decoder finds no image)
+    data[starts[k]:sos + 64] = bytes(sos + 64 - starts[k])
     video.write_bytes(bytes(data))
 
 
@@ -320,6 +323,17 @@ def test_a_lost_frame_is_a_skipped_view_of_the_scan(tmp_path):
     assert scan.skipped["frame000002"] == "unreadable: could not be decoded (the video lost it)"
     assert scan.frames["frame000002"] == 2 and scan.frames["frame000003"] == 3
     assert any("frame(s) 2 could not be decoded" in m for m in said)
+
+
+def test_tiff_pages(tmp_path):
+    page = np.zeros((16, 24), np.uint8)
+    for n in (1, 3):
+        f = tmp_path / f"p{n}.tif"
+        assert cv2.imwritemulti(str(f), [page] * n)
+        assert tiff_pages(f.read_bytes()) == n
+    assert read_image(tmp_path / "p3.tif")[1].startswith("is a TIFF of 3 pages")
+    assert read_image(tmp_path / "p1.tif")[1] is None
+    assert tiff_pages(b"\x89PNG") == 0 and tiff_pages(b"II*\x00") == 0
 
 
 def test_video_without_a_decodable_frame(tmp_path, monkeypatch):

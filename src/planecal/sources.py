@@ -83,6 +83,7 @@ __all__ = [
     "open_inputs",
     "read_image",
     "resolve_jobs",
+    "tiff_pages",
 ]
 
 #: File suffixes taken as images when a folder is expanded (OpenCV's image codecs).
@@ -306,6 +307,39 @@ def _box_search(b: bytes):
     return None
 
 
+def tiff_pages(data) -> int:
+    """Number of full-resolution images (pages) in a TIFF file's bytes ``data``; 0 if it is no
+    (classic) TIFF. Reduced-resolution pages (thumbnails, pyramid levels: ``NewSubfileType`` bit
+    0) and transparency masks (bit 2) are not counted; the chain of image directories is followed
+    until it ends, leaves the file or loops."""
+    b = memoryview(data).cast("B")
+    if bytes(b[:4]) == b"II*\x00":
+        e = "<"
+    elif bytes(b[:4]) == b"MM\x00*":
+        e = ">"
+    else:
+        return 0
+    if len(b) < 8:
+        return 0
+    n, seen = 0, set()
+    (off,) = struct.unpack_from(e + "I", b, 4)
+    while off and off not in seen and off + 2 <= len(b):
+        seen.add(off)
+        (count,) = struct.unpack_from(e + "H", b, off)
+        end = off + 2 + 12 * count
+        if end + 4 > len(b):
+            return max(n, 1)
+        kind = 0
+        for k in range(count):
+            tag, typ = struct.unpack_from(e + "HH", b, off + 2 + 12 * k)
+            if tag == 254:
+                kind = struct.unpack_from(e + ("H" if typ == 3 else "I"), b, off + 2 + 12 * k + 8)[0]
+                break
+        n += not (kind & 0b101)
+        (off,) = struct.unpack_from(e + "I", b, end)
+    return n
+
+
 _HEADERS = (_png, _jpeg, _bmp, _gif, _webp, _tiff, _pnm, _sunras, _hdr, _box_search)
 
 
@@ -372,6 +406,41 @@ def _to_uint8(image: np.ndarray) -> np.ndarray:
     return np.round((f - lo) * scale).astype(np.uint8)
 
 
+#: True in a worker process of :class:`WorkerPool` (one thread: its stderr may be redirected briefly).
+_IN_WORKER = False
+
+
+@contextlib.contextmanager
+def _decoder_stderr_off():
+    """In a worker process, file descriptor 2 to the null device while the block runs.
+
+    The image codecs print their own lines on a bad file (libpng's ``libpng error: PNG input
+    buffer is incomplete``) before :func:`read_image` reports the file as a skip; the line is
+    noise beside planecal's warning. A file descriptor is the process's, so this is done only
+    in a worker (which runs one task at a time in one thread); in the calling process (jobs=0,
+    an application's threads) the codecs' lines are left alone.
+    """
+    if not _IN_WORKER:
+        yield
+        return
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):
+        yield
+        return
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, 2)
+        finally:
+            os.close(null)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 def read_image(path: str | os.PathLike, max_pixels: int | None = None) -> tuple[np.ndarray | None, str | None]:
     """Read an image file as 8-bit grey (EXIF orientation ignored), or return why it cannot be.
 
@@ -392,8 +461,13 @@ def read_image(path: str | os.PathLike, max_pixels: int | None = None) -> tuple[
     if wh is not None and wh[0] * wh[1] > limit:
         return None, (f"claims {wh[0]}x{wh[1]} pixels in its header, more than the limit of {limit / 1e6:.3g} MP "
                       f"(PLANECAL_MAX_IMAGE_PIXELS)")
+    pages = tiff_pages(data) if data[:2].tobytes() in (b"II", b"MM") else 0
+    if pages > 1:  # (a stack of views: one of them taken as the image would drop the others unseen)
+        return None, (f"is a TIFF of {pages} pages, and planecal reads one image per file (save each page as a file "
+                      "of its own, e.g. with tiffsplit or ImageMagick's convert IN.tif page%02d.png)")
     try:
-        img = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_IGNORE_ORIENTATION)
+        with _decoder_stderr_off():
+            img = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_IGNORE_ORIENTATION)
     except (cv2.error, MemoryError) as exc:
         return None, f"is not a readable image ({str(exc).strip().splitlines()[-1][:80]})"
     if img is None or img.size == 0:
@@ -558,9 +632,25 @@ class FrameSource:
                     hint="views are named by file name; rename one of them",
                 )
             seen[p.name] = p
-        stems = [p.stem for p in self._counts]
-        if self._prefix and len(set(stems)) < len(stems):
-            raise InputError("two videos have the same file name stem", hint="views are named by it; rename one")
+        if self._prefix:
+            stems: dict[str, Path] = {}
+            for v in self._counts:
+                if v.stem in stems:
+                    raise InputError(
+                        f"two videos have the same file name stem {v.stem!r}: {stems[v.stem]} and {v}",
+                        hint=f"their frames are named {v.stem}_frame000123; rename one of them",
+                    )
+                stems[v.stem] = v
+        for v in self._counts:  # an image named like a video frame's view (a suffix-less file frame000003)
+            pattern = re.compile((re.escape(f"{v.stem}_") if self._prefix else "") + r"frame(\d{6,})")  # (frame_name)
+            for name, p in seen.items():
+                m = pattern.fullmatch(name)
+                if m:
+                    raise InputError(
+                        f"the image {p} and frame {int(m.group(1))} of the video {v} would both be the view {name!r}",
+                        hint="views are named by file name and frame number; rename the image (e.g. give it a "
+                             "suffix such as .png)",
+                    )
 
     def __iter__(self) -> Iterator[tuple[Frame, Any]]:
         for p in self.paths:
@@ -684,6 +774,8 @@ def _die_with_parent() -> None:
 
 
 def _worker_main(fn: Callable[[Any], Any], conn) -> None:
+    global _IN_WORKER
+    _IN_WORKER = True
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides; it kills us on Ctrl-C
     _die_with_parent()
     if cv2.getNumThreads() != 1:  # spawned workers (forked ones inherit the parent's setting, 1)

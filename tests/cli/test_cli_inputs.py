@@ -381,3 +381,84 @@ def test_the_same_images_as_two_rig_cameras_are_refused(tmp_path):
                   needles=("--reference 'nope' is not a camera of the rig (cameras: left, right)",))
     assert "detecting" not in err, "refused before the detection"
     assert not out.exists()
+
+
+# ------------------------------------------------------------------------------------ inputs that clash or hide
+def test_two_inputs_giving_one_view_name_are_refused_naming_both(tmp_path, videos):
+    """A suffix-less image named like a video frame replaced that frame's points silently; two
+    videos of one stem were refused without naming them."""
+    from .conftest import refused
+
+    image = tmp_path / "frame000003"
+    shutil.copy(LEFT[0], image)
+    out = tmp_path / "o.json"
+    refused("detect", videos["left.avi"], image, "--target", TARGET, "-o", out,
+            needles=(f"error: the image {image} and frame 3 of the video {videos['left.avi']} would both be the "
+                     "view 'frame000003'", "rename the image"))
+    twin = tmp_path / "left_frame000012"
+    shutil.copy(LEFT[0], twin)
+    refused("detect", videos["left.avi"], videos["right.mp4"], twin, "--target", TARGET, "-o", out,
+            needles=("frame 12 of the video", "'left_frame000012'"))
+    refused("detect", videos["left.avi"], videos["left.mkv"], "--target", TARGET, "-o", out,
+            needles=(f"two videos have the same file name stem 'left': {videos['left.avi']} and {videos['left.mkv']}",))
+    assert not out.exists()
+    code, _, err = run("detect", videos["left.avi"], tmp_path / "frame000003", "--target", TARGET, "-o", out, "-q")
+    assert code == 2  # (the same: the name, not the pixels, decides)
+
+
+def test_a_truncated_png_is_one_warning_without_the_codec_line(tmp_path):
+    """libpng printed its own 'libpng error: PNG input buffer is incomplete' before planecal's warning."""
+    good = tmp_path / "a.png"
+    cv2.imwrite(str(good), cv2.imread(str(LEFT[0]), cv2.IMREAD_GRAYSCALE))
+    data = good.read_bytes()
+    bad = tmp_path / "b.png"
+    bad.write_bytes(data[: len(data) // 2])
+    code, _, err = run("detect", good, bad, *LEFT[1:3], "--target", TARGET, "-o", tmp_path / "o.json", "-q")
+    assert code == 0, err
+    assert "libpng" not in err and err.splitlines() == [
+        f"warning: {bad} is not a readable image (corrupt or unsupported format); skipped"]
+
+
+def test_a_multi_page_tiff_is_skipped_naming_its_pages(tmp_path):
+    """Page 1 was taken as the view and the other pages dropped without a word."""
+    pages = [cv2.imread(str(f), cv2.IMREAD_GRAYSCALE) for f in LEFT[:3]]
+    stack = tmp_path / "stack.tif"
+    assert cv2.imwritemulti(str(stack), pages)
+    out = tmp_path / "o.json"
+    code, _, err = run("detect", stack, *LEFT[3:5], "--target", TARGET, "-o", out, "-q")
+    assert code == 0, err
+    assert f"warning: {stack} is a TIFF of 3 pages, and planecal reads one image per file" in err
+    saved = json.loads(out.read_text())
+    assert [v["name"] for v in saved["views"]] == [LEFT[3].name, LEFT[4].name]
+    assert saved["skipped_reasons"]["stack.tif"].startswith("unreadable: is a TIFF of 3 pages")
+
+
+def test_a_target_file_whose_target_is_no_text(tmp_path):
+    from .conftest import refused
+
+    bad = tmp_path / "t.json"
+    bad.write_text('{"format": "planecal-target", "version": 1, "target": 5}')
+    refused("detect", *LEFT[:3], "--target", bad, "-o", tmp_path / "o.json",
+            needles=(f"error: target file {bad}: 'target' must be a text (the target description), got 5",))
+
+
+def test_a_video_that_lost_a_frame_is_warned_about_and_keeps_its_numbers(tmp_path):
+    """A frame that cannot be decoded ended the video (OpenCV's reader stops there) and a frame
+    lost by the container renumbered the later ones, both without a word."""
+    from test_sources import _zero_jpeg_start
+
+    frames = [cv2.imread(str(f)) for f in LEFT[:6]]
+    video = write_video(tmp_path / "take.avi", frames, "MJPG")
+    _zero_jpeg_start(video, 2)
+    out = tmp_path / "o.json"
+    code, _, err = run("detect", video, "--target", TARGET, "-o", out)
+    assert code == 0, err
+    assert f"warning: video {video}: frame(s) 2 could not be decoded (5 of 6 frames)" in err
+    saved = json.loads(out.read_text())
+    assert [v["name"] for v in saved["views"]] == ["frame000000", "frame000001", "frame000003", "frame000004",
+                                                   "frame000005"]
+    assert saved["skipped"] == ["frame000002"]
+    code, _, err = run("detect", LEFT[3], "--target", TARGET, "-o", tmp_path / "r.json", "-q")
+    assert code == 0, err  # frame 3's points are those of its image, within the video's JPEG loss
+    single = json.loads((tmp_path / "r.json").read_text())["views"][0]["image_points"]
+    confirm_equal(np.array(saved["views"][2]["image_points"]), np.array(single), atol=0.5, what="frame 3's points")

@@ -49,6 +49,8 @@ def test_planecal_target_json(tmp_path):
         ("e.yaml", "target_type: aprilgrid\ntagCols: six\ntagRows: 6\ntagSize: 0.088\ntagSpacing: 0.3\n",
          "must be an integer"),
         ("f.json", '{"format": "planecal-target", "version": 1}', "missing key 'target'"),
+        ("f2.json", '{"format": "planecal-target", "version": 1, "target": 5}', "'target' must be a text"),
+        ("f3.json", '{"format": "planecal-target", "version": 1, "target": " "}', "'target' is empty"),
         ("g.json", "{not json", "not valid JSON"),
         ("h.yaml", "target_type: aprilgrid\ntagCols: 6\ntagRows: 6\ntagSize: 0.088\ntagSpacing: 0.3\ntagCols: 7\n",
          "key 'tagCols' given twice"),

@@ -165,9 +165,13 @@ def target_spec_from_file(path: str | os.PathLike) -> str:
         if d.get("version", 1) != 1:
             raise FileFormatError(f"target file {p}: unsupported version {d.get('version')!r}")
         t = d.get("target")
-        if not isinstance(t, str) or not t.strip():
-            raise FileFormatError(f"target file {p}: missing key 'target' (the target description)",
-                                  hint='e.g. {"format": "planecal-target", "version": 1, '
-                                  '"target": "chessboard:9x6:30mm"}')
+        example = 'e.g. {"format": "planecal-target", "version": 1, "target": "chessboard:9x6:30mm"}'
+        if "target" not in d:
+            raise FileFormatError(f"target file {p}: missing key 'target' (the target description)", hint=example)
+        if not isinstance(t, str):
+            raise FileFormatError(f"target file {p}: 'target' must be a text (the target description), got "
+                                  f"{json.dumps(t)[:40]}", hint=example)
+        if not t.strip():
+            raise FileFormatError(f"target file {p}: 'target' is empty (the target description)", hint=example)
         return t
     return _from_kalibr(read_simple_yaml(text, str(p)), str(p))
