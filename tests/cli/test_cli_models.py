@@ -59,3 +59,42 @@ def test_rig_with_k1p(tmp_path):
     assert code == 0, err
     d = json.loads(out.read_text())
     assert {c["camera"]["model"] for c in d["cameras"].values()} == {"radial_correction"}
+
+
+def test_the_rig_neither_offers_nor_takes_auto(tmp_path, zhang_obs):
+    """calibrate-rig --help offered --distortion auto (shared with calibrate), which the rig refused
+    as 'unknown distortion term(s) auto'."""
+    from .conftest import refused
+
+    code, text, _ = run("calibrate-rig", "--help")
+    assert code == 0 and "'auto'" not in " ".join(text.split())
+    assert "'auto'" in " ".join(run("calibrate", "--help")[1].split())
+    for flag, what in (("--distortion", "terms"), ("--model", "model")):
+        err = refused("calibrate-rig", "--camera", f"a={DATA}/opencv_stereo_chessboard/left0[1-3].jpg", "--camera",
+                      f"b={DATA}/opencv_stereo_chessboard/right0[1-3].jpg", "--target", "chessboard:9x6:30mm",
+                      flag, "auto", "-o", tmp_path / "r.json",
+                      needles=(f"error: {flag} auto is for a single camera (calibrate chooses its {what} from held-out "
+                               f"views); a rig needs the {what} named",
+                               f"calibrate each camera alone with {flag} auto"))
+        assert "detecting" not in err and "unknown" not in err and len(err.strip().splitlines()) == 2
+    assert not (tmp_path / "r.json").exists()
+
+
+def test_api_words_in_auto_messages_are_the_flags(tmp_path, zhang_obs):
+    from .conftest import refused
+
+    out = tmp_path / "c.json"
+    refused("calibrate", zhang_obs, "--distortion", "auto", "--start", "k1=-0.2", "-o", out,
+            needles=("itself; --start names k1",))
+    err = refused("calibrate", zhang_obs, "--distortion", "auto", "--fix", "k1", "-o", out,
+                  needles=("itself; --fix names k1",))
+    assert "  " not in err
+    refused("calibrate", zhang_obs, "--distortion", "auto", "--model", "kb4", "-o", out,
+            needles=("hint: drop --model, or name the distortion terms",))
+
+
+def test_api_to_cli_spacing():
+    from planecal.cli.main import api_to_cli
+
+    assert api_to_cli("fix= names k1; max_iterations=500, start=") == "--fix names k1; --max-iterations 500, --start"
+    assert api_to_cli("(fix=)") == "(--fix)" and api_to_cli('init="zhang"') == "--init zhang"

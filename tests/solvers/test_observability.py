@@ -222,3 +222,17 @@ def test_strict_refuses_a_rig_whose_views_leave_a_cameras_parameter_undetermined
     assert r.options["strict"] is True and not [w for w in r.warnings if "not determined" in w]
     with pytest.raises(InputError, match=r"strict needs the joint refinement, but refine='none'"):
         calibrate_rig(obs, refine="none", strict=True)
+
+
+def test_the_advice_for_fewer_terms_fits_the_model():
+    """distortion='auto' chooses among OpenCV's terms: a wide-angle model's finding (e.g. the eucm
+    that model='auto' chose) advised it although it cannot go with that model."""
+    base = {"fx": 1.0, "fy": 1.0, "cx": 1.0, "cy": 1.0}
+    cam = Camera("opencv5", np.array([900.0, 900.0, 640.0, 360.0, 0, -0.1, 0.02, 0, 0, 0]), (1280, 720))
+    f = findings(cam, base | {"k1": 0.01, "k2": 1e-4, "p1": 0.0, "p2": 0.0, "k3": 0.0})
+    assert f[0].message.endswith("or estimate fewer terms (distortion auto)")
+    wide = Camera("eucm", np.array([500.0, 500.0, 640.0, 360.0, 0, 0.6, 1.1]), (1280, 720))
+    f = findings(wide, base | {"alpha": 0.05, "beta": 10.0})
+    assert [x.parameter for x in f] == ["alpha,beta"]
+    assert f[0].message.endswith('or estimate fewer terms (e.g. model="eucm", fix="beta")')
+    assert "distortion auto" not in f[0].message

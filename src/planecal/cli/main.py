@@ -199,6 +199,7 @@ FLAG_NAMES = {
     "max_iterations": "--max-iterations",
     "reject_outliers": "--reject-outliers",
     "strict": "--strict",
+    "start": "--start",
 }
 
 
@@ -221,9 +222,9 @@ def add_model_options(p: argparse.ArgumentParser, *, rig: bool = False) -> None:
         default=None,
         metavar="TERMS",
         help="distortion terms to estimate: OpenCV names k1,k2,p1,p2,k3,k4,k5,k6,s1,s2,s3,s4, "
-        "the paper's K1,K2,P1,P2, Wei & Ma's k1p, 'none', or 'auto' (the richest OpenCV terms the data "
-        "determine) (default: all terms of --model, else "
-        "k1,k2,p1,p2,k3" + (")" if rig else "; k1p for --method classic)"),
+        "the paper's K1,K2,P1,P2, Wei & Ma's k1p" + (" or 'none'" if rig else ", 'none', or 'auto' (the richest "
+                                                      "OpenCV terms the data determine)")
+        + " (default: all terms of --model, else k1,k2,p1,p2,k3" + (")" if rig else "; k1p for --method classic)"),
     )
     skew_default = rig
     g.add_argument("--model", default=None, metavar="NAME",
@@ -380,7 +381,8 @@ def api_to_cli(text: str) -> str:
             return names.get(f"no_{m.group(1)}", f"{flag} false")
         if value.startswith(("\"", "'")):
             return f"{flag} {m.group(3) if m.group(3) is not None else m.group(4)}"
-        return f"{flag} "
+        after = m.string[m.end():m.end() + 1]  # ``fix= names k1``: the flag alone; ``max_iterations=500``: a space
+        return flag if not after or after.isspace() or after in ",;:)" else f"{flag} "
 
     return _API_ARG.sub(sub, text)
 
@@ -752,7 +754,7 @@ def cmd_calibrate(a) -> int:
     try:
         res = calibrate(obs, **kw) if a.method == "bundle" else _baseline(a, obs)
     except PlanecalError as exc:
-        raise translate(exc, {"strict:": "--strict:", "drop strict": "drop --strict",
+        raise translate(exc, {"strict:": "--strict:", "drop strict": "drop --strict", "drop model,": "drop --model,",
                               "(distortion auto)": "(--distortion auto)"}) from None
     res.save(a.output, force=a.force)
     if not a.quiet:

@@ -232,6 +232,9 @@ def check_rig_options(a, names: list[str]) -> None:
                   | {o: ["--refine full", "--refine poses"] for o in sorted(_WEAK)})
     skew = {} if a.skew is not None else {"skew": "--skew (the calibrate-rig default)"}
     kw = _rig_model_kwargs(a)
+    from ..solvers.rig.calibrate import refuse_single_camera_choices
+
+    refuse_single_camera_choices(kw["distortion"], kw["model"])
     if isinstance(kw["model"], dict) and names:
         stray = [n for n in kw["model"] if n not in names]
         if stray:

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import DegenerateGeometryError
+from ..models.opencv import OPENCV_DIST_NAMES
 
 __all__ = ["Finding", "findings", "board_fraction", "check_strict", "UndeterminedError", "FOCAL_REL_STD", "PP_REL_STD",
            "SKEW_REL_STD", "CORNER_PX", "CORRELATION_LIMIT", "SMALL_BOARD_FRACTION", "EDGE_ON_DEG",
@@ -161,6 +162,9 @@ def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None
                      "its standard deviation there cannot be evaluated")
             if not own:
                 there += ", at the corner's pinhole ray: the fitted distortion maps no ray onto the corner"
+            if fewer == "distortion auto" and not set(terms) <= set(OPENCV_DIST_NAMES):
+                # (distortion='auto' chooses among OpenCV's terms only: it cannot go with this model)
+                fewer = f'e.g. model="{lens.name}", fix="{terms[-1]}"'
             out.append(Finding(",".join(terms), f"{where}the lens distortion is not determined by the views at the "
                                                 f"image corners ({there}; {shown}): "
                                                 f"{_ADVICE['distortion']}{bigger}, or estimate fewer terms "

@@ -26,6 +26,20 @@ from .refine import camera_blocks, initial_state, refine_known_intrinsics, refin
 from .results import RigResult, _make_result, _result_unrefined, rig_findings_args
 
 
+def refuse_single_camera_choices(distortion, model) -> None:
+    """``distortion='auto'`` and ``model='auto'`` (also for one camera of a mapping) choose the
+    terms or the model of a single camera by held-out views (:mod:`planecal.solvers.model_choice`);
+    a rig has no such choice: an :class:`InputError` saying what to give instead."""
+    for arg, value, what, instead in (("distortion", distortion, "terms", "distortion='k1,k2'"),
+                                      ("model", model, "model", "model='kb4'")):
+        values = list(value.values()) if isinstance(value, Mapping) else [value]
+        if any(isinstance(v, str) and v.strip().lower() == "auto" for v in values):
+            raise InputError(f"{arg}='auto' is for a single camera (calibrate chooses its {what} from held-out "
+                             f"views); a rig needs the {what} named",
+                             hint=f"name {'them' if what == 'terms' else 'it'}, e.g. {instead}, or calibrate each "
+                                  f"camera alone with {arg}='auto' and give the rig the {what} it chose")
+
+
 @single_threaded_blas
 def calibrate_rig(
     observations,
@@ -138,6 +152,7 @@ def calibrate_rig(
                 refine_board=refine_board, board_sigma_z=board_sigma_z, image_sigma=image_sigma, loss=loss,
                 loss_scale=loss_scale, max_iterations=max_iterations, refine_mu=refine_mu, intrinsics=intrinsics,
                 refine_intrinsics=refine_intrinsics)
+    refuse_single_camera_choices(distortion, model)
     mode = _refine_mode(method, refine)
     strict = check_bool(strict, "strict")
     k_out = check_reject_outliers(reject_outliers)
