@@ -179,7 +179,15 @@ def test_export_opencv_stereo_states_the_unit_of_t_or_refuses(tmp_path, measurin
     from .conftest import refused
     from .conftest import run as run_cli
 
-    rig, names, _ = measuring_rig  # a synthetic rig without a board unit, cameras with a skew
+    import json
+
+    rig, names, _ = measuring_rig  # a synthetic rig, cameras with a skew; its board unit removed here
+    d = json.loads(rig.read_text())
+    d["options"].pop("units", None)
+    for o in d["observations"]["cameras"].values():
+        o.pop("units", None)
+    rig = tmp_path / "no_unit.json"
+    rig.write_text(json.dumps(d))
     out = tmp_path / "s.yml"
     args = ("export", rig, "--format", "opencv-stereo", "--max-refit-rms", "0.5")
     refused(*args, "-o", out, needles=("error: --format opencv-stereo states the unit of T, but", "does not record",
@@ -203,4 +211,4 @@ def test_export_opencv_stereo_states_the_unit_of_t_or_refuses(tmp_path, measurin
     assert code == 0, err
     refused("export", tmp_path / "cameras.txt", "--format", "opencv-stereo", "--units", "mm", "-o", tmp_path / "c.yml",
             needles=("holds no camera poses",))
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["cameras.txt", "furlong.yml", "s.yml"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cameras.txt", "furlong.yml", "no_unit.json", "s.yml"]
