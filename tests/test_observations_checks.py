@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -31,17 +32,56 @@ def test_index_board_by_ids_and_by_coordinates():
 
 
 def test_same_id_with_different_coordinates_names_the_views():
+    """Refused when the observations are made (was: only when a solver indexed the board, i.e. with
+    refine_board; docs/file_formats.md states the rule without condition)."""
     bad = BOARD.copy()
     bad[5, 0] += 1.0
-    obs = Observations((640, 480), [_view("a"), _view("b", bad)])
     with pytest.raises(InputError, match=r"board point id 5 has object coordinates \[30.0, 60.0, 0.0\] in "
                        r"view 'a' but \[31.0, 60.0, 0.0\] in view 'b' \(1 id\(s\) disagree\)"):
-        obs.board_index()
-    rig = RigObservations({"left": Observations((640, 480), [_view("01")]),
-                           "right": Observations((640, 480), [_view("01", 2 * BOARD)])})
+        Observations((640, 480), [_view("a"), _view("b", bad)])
+    with pytest.raises(InputError, match=r"board point id 5 .* in view 'view000' but .* in view 'view001'"):
+        Observations.from_arrays([BOARD, bad], [100.0 + 2 * BOARD[:, :2]] * 2, (640, 480),
+                                 ids=[np.arange(12)] * 2)
+    swapped = np.arange(12)
+    swapped[[0, 1]] = [1, 0]
+    with pytest.raises(InputError, match=r"board point id 1 .* \(2 id\(s\) disagree\)"):
+        Observations((640, 480), [_view("a"), View("b", BOARD, 100.0 + 2 * BOARD[:, :2], swapped)])
     with pytest.raises(InputError, match=r"board point id 1 .* in camera 'left', view '01' but .* in "
                        r"camera 'right', view '01' \(11 id\(s\) disagree\)"):
-        rig.board_index()
+        RigObservations({"left": Observations((640, 480), [_view("01")]),
+                         "right": Observations((640, 480), [_view("01", 2 * BOARD)])})
+
+
+def test_ids_are_checked_among_the_views_that_have_them_and_to_rounding_only():
+    """A view without ids is identified by coordinates (not checked against ids); a difference at
+    the rounding level (1e-12 relative) is one point, 1e-6 of the extent is two."""
+    moved = BOARD[::-1].copy()
+    Observations((640, 480), [_view("a"), _view("b", moved, ids=False), _view("c", BOARD * (1 + 1e-12))])
+    with pytest.raises(InputError, match=r"id 1 .* in view 'a' but .* in view 'c' \(11 id\(s\)"):
+        Observations((640, 480), [_view("a"), _view("b", moved, ids=False), _view("c", BOARD * (1 + 1e-6))])
+    big = _view("b")
+    big.ids = big.ids + 10**15  # (large ids: sorted, not a lookup table)
+    moved_big = _view("c", BOARD + 1.0)
+    moved_big.ids = big.ids
+    with pytest.raises(InputError, match=rf"id {10**15} .* in view 'b' but .* in view 'c'"):
+        Observations((640, 480), [_view("a"), big, moved_big])
+
+
+def test_a_file_that_contradicts_its_ids_is_refused_naming_the_file(tmp_path):
+    d = Observations((640, 480), [_view("a"), _view("b")]).to_dict()
+    d["views"][1]["ids"][:2] = [1, 0]
+    path = tmp_path / "obs.json"
+    path.write_text(json.dumps(d))
+    with pytest.raises(FileFormatError,
+                       match=rf"^{re.escape(str(path))}: board point id 1 .* in view 'a' but .* in view 'b'"):
+        Observations.load(path)
+    cam = Observations((640, 480), [_view("01")]).to_dict(header=False)
+    other = Observations((640, 480), [_view("01", BOARD + 5.0)]).to_dict(header=False)
+    rig = {"format": "planecal-rig-observations", "version": 1, "cameras": {"left": cam, "right": other}}
+    path.write_text(json.dumps(rig))
+    with pytest.raises(FileFormatError, match=rf"^{re.escape(str(path))}: board point id 0 .* in camera 'left', "
+                       r"view '01' but .* in camera 'right', view '01'"):
+        RigObservations.load(path)
 
 
 # ------------------------------------------------------------------ numbers only (issue 7)

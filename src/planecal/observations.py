@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import os
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -46,8 +46,8 @@ from ._errors import FileFormatError, InputError
 from ._util import as_points, as_real_array, read_json, same_version, write_json
 from .geometry.pose import Pose
 
-__all__ = ["View", "Observations", "RigObservations", "check_camera_name", "index_board", "load_observations",
-           "pad_views"]
+__all__ = ["View", "Observations", "RigObservations", "check_camera_name", "check_ids", "index_board",
+           "load_observations", "pad_views"]
 
 #: Units of board coordinates (a target's ``SIZE`` unit, an observations file's ``units``), each
 #: with its length in millimetres.
@@ -223,6 +223,7 @@ class Observations:
         if dup:
             raise InputError(f"duplicate view names: {sorted(dup)}")
         check_inside_image(self.views, self.image_size)
+        check_ids(self.views, lambda: [f"view {n!r}" for n in names])
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -454,6 +455,8 @@ class RigObservations:
             raise InputError("the cameras' board coordinates are in different units ("
                              + ", ".join(f"{n}: {u}" for n, u in units.items() if u is not None) + ")",
                              hint="give every camera's board points in one unit")
+        check_ids([v for o in self.cameras.values() for v in o.views],
+                  lambda: [f"camera {c!r}, view {v.name!r}" for c, o in self.cameras.items() for v in o.views])
 
     def __repr__(self) -> str:  # a summary: printing observations must not dump every point
         cams = ", ".join(f"{k}: {len(v)} views" for k, v in self.cameras.items())
@@ -490,7 +493,11 @@ class RigObservations:
         cams = d.get("cameras")
         if not isinstance(cams, dict) or not cams:
             raise FileFormatError(f"{path}: 'cameras' must be a non-empty object")
-        return cls({k: Observations.from_dict(v, f"{path}, camera {k!r}") for k, v in cams.items()})
+        cameras = {k: Observations.from_dict(v, f"{path}, camera {k!r}") for k, v in cams.items()}
+        try:
+            return cls(cameras)
+        except InputError as exc:
+            raise FileFormatError(f"{path}: {exc.message}", exc.hint) from None
 
 
 MAX_BOARD_COORDINATE = 1e12
@@ -599,15 +606,97 @@ def pad_views(views: Sequence[View], index: Sequence[np.ndarray] | None = None):
     return obj, img, mask, idx
 
 
+#: Relative tolerance of board coordinates that must be equal (the same id in two views, a file's
+#: points and its target's): coordinates round-trip exactly through JSON, so any difference above
+#: rounding is a contradiction, not noise.
+BOARD_RTOL = 1e-9
+
+
+def board_scale(points: np.ndarray) -> float:
+    """The board's extent for :data:`BOARD_RTOL`: its largest coordinate magnitude (board units), at least 1."""
+    return max(float(np.abs(points).max(initial=0.0)), 1.0)
+
+
+def _id_groups(ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(first, pos)``: the index of each distinct id's first occurrence, in increasing id order, and
+    per entry the rank of its id (``ids[first][pos] == ids``); O(n) for small non-negative ids."""
+    n = len(ids)
+    if n and ids.min() >= 0 and ids.max() < 4 * n + 1024:  # small ids: a lookup table
+        table = np.full(int(ids.max()) + 1, n, dtype=np.int64)
+        np.minimum.at(table, ids, np.arange(n))
+        used = np.flatnonzero(table < n)
+        rank = np.zeros(len(table), dtype=np.int64)
+        rank[used] = np.arange(len(used))
+        return table[used], rank[ids]
+    _, first, pos = np.unique(ids, return_index=True, return_inverse=True)
+    return first, pos.reshape(-1)
+
+
+def _stack(views: Sequence[View]) -> tuple[np.ndarray, np.ndarray]:
+    """All object points of ``views`` (M, 3) and the offsets (V + 1,) of each view's rows."""
+    offsets = np.concatenate([[0], np.cumsum([len(v) for v in views], dtype=np.int64)])
+    pts = np.concatenate([v.object_points for v in views]) if views else np.zeros((0, 3))
+    return pts, offsets
+
+
+def check_ids(views: Sequence[View], labels: Sequence[str] | Callable[[], Sequence[str]]) -> None:
+    """Every id of the views that have ``ids`` names one board point: its object coordinates are the
+    same (to :data:`BOARD_RTOL` of the board's extent) wherever it occurs.
+
+    ``labels`` name the views in the message (e.g. ``"camera 'left', view '03'"``), or is a function
+    returning them (called only for the message). Checked by :class:`Observations` (within one
+    camera) and :class:`RigObservations` (across the cameras), so a file or an API call that
+    contradicts itself is refused before any solver runs. O(n) for ids below ~4 n; about 1 ms for
+    2000 views of 54 points.
+
+    Raises
+    ------
+    InputError
+        Naming the id, both coordinates and both views, and how many ids disagree.
+    """
+    keep = [i for i, v in enumerate(views) if v.ids is not None]
+    if len(keep) == 0:
+        return
+    sub = [views[i] for i in keep]
+    pts, offsets = _stack(sub)
+    ids = np.concatenate([v.ids for v in sub])
+    n = len(ids)
+    if n and ids.min() >= 0 and ids.max() < 4 * n + 1024:  # any one occurrence of each id, compared with all
+        table = np.empty(int(ids.max()) + 1, dtype=np.int64)
+        table[ids] = np.arange(n)
+        diff = np.take(pts, table[ids], axis=0)
+        diff -= pts
+        if np.abs(diff).max(initial=0.0) <= BOARD_RTOL * board_scale(pts):
+            return
+    first, pos = _id_groups(ids)  # (the first occurrences, for the message)
+    every = labels() if callable(labels) else labels
+    _check_groups(pts, ids, first, pos, offsets, [every[i] for i in keep])
+
+
+def _check_groups(pts, ids, first, pos, offsets, labels) -> None:
+    dev = np.abs(pts[first][pos] - pts).max(1, initial=0.0)
+    bad = np.flatnonzero(dev > BOARD_RTOL * board_scale(pts))
+    if len(bad):
+        k = int(bad[0])
+        k0 = int(first[pos[k]])
+        v0, v1 = (int(np.searchsorted(offsets, i, side="right")) - 1 for i in (k0, k))
+        raise InputError(
+            f"board point id {int(ids[k])} has object coordinates {np.round(pts[k0], 6).tolist()} "
+            f"in {labels[v0]} but {np.round(pts[k], 6).tolist()} in {labels[v1]} "
+            f"({len(np.unique(ids[bad]))} id(s) disagree)",
+            hint="an id names one board point, at the same coordinates in every view (and every camera of a "
+            "rig): correct the ids or object_points of the wrong view",
+        )
+
+
 def index_board(views: Sequence[View], labels: Sequence[str]) -> tuple[np.ndarray, list[np.ndarray]]:
     """Unique board points of ``views`` and, per view, the index of each point in them.
 
     With ``ids`` on every view, a point is identified by its id, and every occurrence of an id
-    must have the same object coordinates (to 1e-9 of the board's extent); otherwise points are
-    identified by equal object coordinates. ``labels`` name the views in the message (e.g.
-    ``"camera 'left', view '03'"``). This is the one consistency check of the board
-    description, for one camera (:meth:`Observations.board_index`) and for a rig
-    (:meth:`RigObservations.board_index`).
+    must have the same object coordinates (:func:`check_ids`); otherwise points are identified
+    by equal object coordinates (to :data:`BOARD_RTOL` of the board's extent). ``labels`` name
+    the views in the message (e.g. ``"camera 'left', view '03'"``). Used for one camera
+    (:meth:`Observations.board_index`) and for a rig (:meth:`RigObservations.board_index`).
 
     Raises
     ------
@@ -616,40 +705,14 @@ def index_board(views: Sequence[View], labels: Sequence[str]) -> tuple[np.ndarra
         and both coordinates.
     """
     views = list(views)
-    counts = np.array([len(v) for v in views], dtype=np.int64)
-    offsets = np.concatenate([[0], np.cumsum(counts)])
-    all_pts = np.concatenate([v.object_points for v in views]) if views else np.zeros((0, 3))
-    scale = max(float(np.abs(all_pts).max(initial=0.0)), 1.0)
+    all_pts, offsets = _stack(views)
     if views and all(v.ids is not None for v in views):
         all_ids = np.concatenate([v.ids for v in views])
-        n = len(all_ids)
-        if n and all_ids.min() >= 0 and all_ids.max() < 4 * n + 1024:  # small ids: O(n) by a lookup table
-            table = np.full(int(all_ids.max()) + 1, n, dtype=np.int64)
-            np.minimum.at(table, all_ids, np.arange(n))
-            used = np.flatnonzero(table < n)
-            first = table[used]
-            rank = np.zeros(len(table), dtype=np.int64)
-            rank[used] = np.arange(len(used))
-            pos = rank[all_ids]
-        else:
-            _, first, pos = np.unique(all_ids, return_index=True, return_inverse=True)
-            pos = pos.reshape(-1)
+        first, pos = _id_groups(all_ids)
+        _check_groups(all_pts, all_ids, first, pos, offsets, labels)
         board = all_pts[first]
-        dev = np.abs(board[pos] - all_pts).max(1, initial=0.0)
-        bad = np.flatnonzero(dev > 1e-9 * scale)
-        if len(bad):
-            k = int(bad[0])
-            k0 = int(first[pos[k]])
-            v0, v1 = (int(np.searchsorted(offsets, i, side="right")) - 1 for i in (k0, k))
-            raise InputError(
-                f"board point id {int(all_ids[k])} has object coordinates {np.round(all_pts[k0], 6).tolist()} "
-                f"in {labels[v0]} but {np.round(all_pts[k], 6).tolist()} in {labels[v1]} "
-                f"({len(np.unique(all_ids[bad]))} id(s) disagree)",
-                hint="every view (and every camera of a rig) must describe the same board: check the target "
-                "size and layout given for each camera",
-            )
     else:
-        q = np.round(all_pts / (scale * 1e-9)).astype(np.int64)
+        q = np.round(all_pts / (board_scale(all_pts) * BOARD_RTOL)).astype(np.int64)
         _, first, pos = np.unique(q, axis=0, return_index=True, return_inverse=True)
         pos = pos.reshape(-1)
         board = all_pts[first]
