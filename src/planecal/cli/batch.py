@@ -371,10 +371,11 @@ def _calibrate(entry: Entry) -> tuple[dict, list[dict], list[str]]:
         row = _camera_row(entry.name, "camera", res.camera, res.std, res.rms, res.sigma0, len(res.view_names))
         return res.to_dict(), [row], notes
     from ..observations import RigObservations
+    from ..targets.observed import read_observations
     from .rig import calibrate_rig_from_args, rig_observations_from_images
 
     if entry.rig_observations is not None:
-        rig_obs = RigObservations.load(entry.rig_observations)
+        rig_obs = read_observations(entry.rig_observations, RigObservations)
     else:
         rig_obs = rig_observations_from_images(entry.inputs, a.target, quiet=True, every=a.every or 1, jobs=a.jobs)
     res = calibrate_rig_from_args(a, rig_obs)

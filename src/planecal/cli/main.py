@@ -518,9 +518,10 @@ def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: i
     fewest views the command can use, the lowest ``--min-views`` a hint may suggest)."""
     from .._errors import DetectionError
     from ..observations import Observations
+    from ..targets.observed import read_observations
 
     if is_observations_file(inputs):
-        obs = Observations.load(inputs[0])
+        obs = read_observations(inputs[0], Observations)
         if target:
             from ..targets import parse_target
 

@@ -305,6 +305,7 @@ def cmd_calibrate_rig(a) -> int:
     """Calibrate a camera rig (factorisation of homographies + joint refinement, Ueshiba & Tomita 2003)."""
     from ..observations import RigObservations
     from ..report.summary import format_rig
+    from ..targets.observed import read_observations
 
     specs = _check_options(a)
     inputs = [a.observations] + [f for _, files in specs for f in files]
@@ -314,7 +315,7 @@ def cmd_calibrate_rig(a) -> int:
     if a.observations:
         if a.target:
             eprint(f"note: --target is ignored for the observations file {a.observations}")
-        rig_obs = RigObservations.load(a.observations)
+        rig_obs = read_observations(a.observations, RigObservations)
     else:
         rig_obs = rig_observations_from_images(a.camera, a.target, quiet=a.quiet, every=a.every or 1, jobs=a.jobs)
         if a.save_observations:  # written as soon as detected: a calibration that fails keeps them

@@ -33,10 +33,11 @@ __all__: list[str] = []
 def _read_observations(path: str, camera: str | None):
     """One camera's Observations from a single-camera or rig observations file."""
     from ..observations import RIG_OBSERVATIONS_FORMAT, Observations, RigObservations
+    from ..targets.observed import read_observations
 
     d = read_json(path)
     if d.get("format") == RIG_OBSERVATIONS_FORMAT:
-        rig = RigObservations.load(path)
+        rig = read_observations(path, RigObservations)
         if camera is None:
             raise InputError(
                 f"{path} holds the observations of several cameras ({', '.join(rig.cameras)})",
@@ -47,7 +48,7 @@ def _read_observations(path: str, camera: str | None):
         return rig.cameras[camera]
     if camera is not None:
         raise InputError(f"--camera {camera}: {path} holds the observations of a single camera")
-    return Observations.load(path)
+    return read_observations(path, Observations)
 
 
 def _names(text: str | None, option: str) -> list[str] | None:

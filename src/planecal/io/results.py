@@ -32,6 +32,7 @@ from ..solvers.radial_invariants import RADIAL_FORMAT, RadialCorrection
 from ..solvers.results import CAMERA_FORMAT, CalibrationResult, check_copies
 from ..solvers.rig import RIG_RESULT_FORMAT, RigResult
 from ..solvers.twoplane import TWOPLANE_FORMAT, TwoPlaneCamera
+from ..targets.observed import read_observations
 from .opencv import INTRINSICS_FORMAT
 from .points import IMAGE_POINTS_FORMAT, POINTS3D_FORMAT, ImagePoints, Points3D
 
@@ -43,8 +44,8 @@ _LOADERS = {
     TWOPLANE_FORMAT: lambda d, p: TwoPlaneCamera.from_dict(d, str(p)),
     RADIAL_FORMAT: lambda d, p: RadialCorrection.from_dict(d, str(p)),
     INTRINSICS_FORMAT: lambda d, p: _intrinsics(d, p),
-    OBS_FORMAT: lambda d, p: Observations.load(p),
-    RIG_OBS_FORMAT: lambda d, p: RigObservations.load(p),
+    OBS_FORMAT: lambda d, p: read_observations(p, Observations),
+    RIG_OBS_FORMAT: lambda d, p: read_observations(p, RigObservations),
     IMAGE_POINTS_FORMAT: lambda d, p: ImagePoints.from_dict(d, str(p)),
     POINTS3D_FORMAT: lambda d, p: Points3D.from_dict(d, str(p)),
 }
