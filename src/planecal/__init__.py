@@ -63,7 +63,7 @@ _LAZY = {
     "Observations": ".observations",
     "RigObservations": ".observations",
     "View": ".observations",
-    "load_observations": ".observations",
+    "load_observations": ".targets.observed",  # (checked against the file's target)
     "Measurement": ".solvers.measure",
     "measure": ".solvers.measure",
     "CalibrationResult": ".solvers.results",
@@ -86,7 +86,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
     from .io import load, load_camera, rectify
     from .models import Camera, available_models, get_model
     from .models.maps import undistort_map
-    from .observations import Observations, RigObservations, View, load_observations
+    from .observations import Observations, RigObservations, View
     from .report.uncertainty import projection_uncertainty
     from .solvers.measure import Measurement, measure
     from .solvers.results import CalibrationResult
@@ -94,6 +94,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
     from .solvers.single import calibrate
     from .solvers.twoplane import TwoPlaneCamera, TwoPlaneResult, calibrate_twoplane
     from .targets import Target, detect_images, parse_target
+    from .targets.observed import load_observations
 
 
 def __getattr__(name: str):

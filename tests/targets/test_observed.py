@@ -168,3 +168,12 @@ def test_views_without_ids_are_matched_exactly_when_the_quick_guess_fails(monkey
     with pytest.raises(InputError, match=rf"view 'v1': .* point {k} is at \[120.5, 90.0, 0.0\], its nearest target "
                        r"point at \[120.0, 90.0, 0.0\] \(largest difference 0.5 mm; 1 of 3"):
         check_target_agreement(_obs(shuffled))
+
+
+def test_the_public_reader_checks_too(tmp_path):
+    import planecal
+
+    p = _write(tmp_path, dict(_obs().to_dict(), units="in"))
+    with pytest.raises(FileFormatError, match=r"units 'in' contradicts its target"):
+        planecal.load_observations(p)
+    assert planecal.load_observations(_write(tmp_path, _obs(units=None).to_dict(), "ok.json")).units == "mm"

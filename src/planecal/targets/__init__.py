@@ -4,10 +4,13 @@
   ``acircles:4x11:20mm``: board coordinates, point order, collinear rows and columns;
 * :func:`detect` — one image -> :class:`Detection`;
 * :func:`detect_images` — image files -> :class:`~planecal.observations.Observations`
-  (:func:`scan_images` keeps every per-image result).
+  (:func:`scan_images` keeps every per-image result);
+* :func:`read_observations` — an observations file checked against its own target
+  (:func:`check_target_agreement`: its ``units`` and object points are the target's).
 """
 
 from .detect import Detection, ImageScan, detect, detect_images, scan_images
+from .observed import check_target_agreement, read_observations
 from .target import KINDS, UNITS, Target, parse_target
 
 __all__ = [
@@ -16,8 +19,10 @@ __all__ = [
     "Detection",
     "ImageScan",
     "Target",
+    "check_target_agreement",
     "detect",
     "detect_images",
     "parse_target",
+    "read_observations",
     "scan_images",
 ]

@@ -15,11 +15,12 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .._errors import FileFormatError, InputError, PlanecalError
-from ..observations import BOARD_RTOL, Observations, RigObservations, board_scale, load_observations
+from ..observations import BOARD_RTOL, Observations, RigObservations, board_scale
+from ..observations import load_observations as _load_either
 from .files import is_target_file
 from .target import parse_target
 
-__all__ = ["check_target_agreement", "read_observations"]
+__all__ = ["check_target_agreement", "load_observations", "read_observations"]
 
 _HINT_POINTS = ("a view's object points are its target's points (by id, in the target's unit): correct them, or "
                 "the file's 'target'")
@@ -166,7 +167,7 @@ def read_observations(path: str | os.PathLike, kind: type | None = None) -> Obse
     FileFormatError
         The file is malformed or contradicts itself; the message names the file (and camera).
     """
-    obs = kind.load(path) if kind is not None else load_observations(path)
+    obs = kind.load(path) if kind is not None else _load_either(path)
     try:
         if isinstance(obs, RigObservations):
             for name, cam in obs.cameras.items():
@@ -178,3 +179,9 @@ def read_observations(path: str | os.PathLike, kind: type | None = None) -> Obse
         return check_target_agreement(obs, str(path))
     except InputError as exc:
         raise FileFormatError(exc.message, exc.hint) from None
+
+
+def load_observations(path: str | os.PathLike) -> Observations | RigObservations:
+    """``planecal.load_observations``: a single-camera or rig observations file, whichever it is,
+    checked against its own target (:func:`read_observations`)."""
+    return read_observations(path)
