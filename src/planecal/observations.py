@@ -684,8 +684,8 @@ def _check_groups(pts, ids, first, pos, offsets, labels) -> None:
             f"board point id {int(ids[k])} has object coordinates {np.round(pts[k0], 6).tolist()} "
             f"in {labels[v0]} but {np.round(pts[k], 6).tolist()} in {labels[v1]} "
             f"({len(np.unique(ids[bad]))} id(s) disagree)",
-            hint="an id names one board point, at the same coordinates in every view (and every camera of a "
-            "rig): correct the ids or object_points of the wrong view",
+            hint="an id names one board point: correct the ids or object_points of the wrong view, so that every "
+            "view (and every camera of a rig) describes the same board",
         )
 
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 import os
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .._errors import FileFormatError, InputError, PlanecalError
 from ..observations import BOARD_RTOL, Observations, RigObservations, board_scale
@@ -57,6 +56,8 @@ def _nearest(board: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 def _exact_nearest(board: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """Per point of ``pts`` the index of its nearest point of ``board`` (a k-d tree)."""
+    from scipy.spatial import cKDTree  # (only for a file that fails the quick match: scipy costs ~0.3 s to import)
+
     return cKDTree(board).query(pts)[1]
 
 
