@@ -174,12 +174,12 @@ def test_export_opencv_stereo_states_the_unit_of_t_or_refuses(tmp_path, measurin
     """The OpenCV stereo file gives T in the rig's unit and states it (docs/file_formats.md): a rig
     without a unit needs --units; --units contradicting the rig's unit, an unknown unit in the file, and
     a rig without poses are refused; nothing is written."""
+    import json
+
     import cv2
 
     from .conftest import refused
     from .conftest import run as run_cli
-
-    import json
 
     rig, names, _ = measuring_rig  # a synthetic rig, cameras with a skew; its board unit removed here
     d = json.loads(rig.read_text())

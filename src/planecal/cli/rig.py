@@ -317,6 +317,7 @@ def cmd_calibrate_rig(a) -> int:
     """Calibrate a camera rig (factorisation of homographies + joint refinement, Ueshiba & Tomita 2003)."""
     from ..observations import RigObservations
     from ..report.summary import format_rig
+    from ..targets.observed import read_observations
 
     specs = _check_options(a)
     images = [f for _, files in specs for f in files]
@@ -325,7 +326,7 @@ def cmd_calibrate_rig(a) -> int:
                   examples={"-o": "rig.json", "--save-observations": "rig_observations.json"})
     check_input_options(a, images, observations=bool(a.observations))
     if a.observations:
-        rig_obs = RigObservations.load(a.observations)
+        rig_obs = read_observations(a.observations, RigObservations)
         if a.target:
             check_target_of_file(a.target, [o.target for o in rig_obs.cameras.values()], a.observations, a.quiet)
     else:
