@@ -196,3 +196,22 @@ def test_nonconvergence_exits_3_without_output(tmp_path, zhang_obs):
     assert code == 3 and "did not converge" in err and "--max-iterations" in err
     no_traceback(err)
     assert not out.exists()
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly(tmp_path):
+    """planecal show x | head: 'internal error: BrokenPipeError' was printed; it ends with 141 (128 + SIGPIPE)
+    and says nothing, small outputs (left in the buffer until exit) too."""
+    import subprocess
+    import sys
+
+    from conftest import DATA
+
+    obs = tmp_path / "obs.json"
+    left = sorted(str(p) for p in (DATA / "opencv_stereo_chessboard").glob("left*.jpg"))[:3]
+    assert subprocess.run([sys.executable, "-m", "planecal", "detect", *left, "--target", "chessboard:9x6:30mm",
+                           "-o", obs, "-q"], capture_output=True).returncode == 0
+    p = subprocess.Popen([sys.executable, "-m", "planecal", "show", obs], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE)
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait() == 141 and err == "", err

@@ -100,3 +100,33 @@ def test_bad_input(tmp_path, camera_json, zhang_obs):
     refused("export", camera_json, "--format", "ros", "--max-refit-rms", "-1", "-o", tmp_path / "x.yml",
             needles=("--max-refit-rms",))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["k2.yml", "skewed.json"]
+
+
+def test_a_rig_folder_export_creates_its_folder_and_refuses_a_file(tmp_path, measuring_rig):
+    """The user guide's `-o models/` and `-o ros/` were refused ('ends with /: it names a folder') when
+    the folder did not exist; a regular file as the folder asked for --force, then said it is no folder."""
+    rig, names, _ = measuring_rig
+    code, stdout, err = run("export", rig, "--format", "mrcal", "-o", f"{tmp_path / 'models'}/",
+                            "--max-refit-rms", "0.5")
+    assert code == 0, err
+    assert sorted(p.name for p in (tmp_path / "models").iterdir()) == sorted(f"{n}.cameramodel" for n in names)
+    refused("export", rig, "--format", "mrcal", "-o", f"{tmp_path / 'models'}/", "--max-refit-rms", "0.5",
+            needles=("left.cameramodel exists" if "left" in names else "cameramodel exists", "--force"))
+    (tmp_path / "afile").write_text("x")
+    refused("export", rig, "--format", "mrcal", "-o", tmp_path / "afile", "--force", "--max-refit-rms", "0.5",
+            needles=(f"-o {tmp_path / 'afile'} is a file, but --format mrcal of a rig writes a folder",))
+    assert (tmp_path / "afile").read_text() == "x"
+    refused("export", rig, "--format", "mrcal", "-o", f"{tmp_path / 'no' / 'models'}/", "--max-refit-rms", "0.5",
+            needles=("does not exist",))
+
+
+def test_a_single_camera_to_a_stereo_format_gets_a_hint_that_fits(tmp_path):
+    from conftest import DATA
+
+    cam = tmp_path / "cam.json"
+    left = sorted(str(p) for p in (DATA / "opencv_stereo_chessboard").glob("left*.jpg"))[:5]
+    code, _, err = run("calibrate", *left, "--target", "chessboard:9x6:30mm", "-o", cam, "-q")
+    assert code == 0, err
+    err = refused("export", cam, "--format", "opencv-stereo", "-o", tmp_path / "s.yml",
+                  needles=("needs a rig result", "use --format opencv (or json) for one camera"))
+    assert "export the whole rig" not in err

@@ -214,7 +214,10 @@ def test_an_intrinsics_file_whose_copies_were_edited_is_refused(tmp_path, camera
     d = json.loads(f.read_text())
     assert planecal.load(f).params.tolist() == cam.params.tolist()
     cases = (("K", lambda x: x["K"][1].__setitem__(1, 1.0), "field 'K' disagrees with 'params' (K[1][1]"),
-             ("dist", lambda x: x["dist"].__setitem__(0, 0.5), "field 'dist' disagrees with 'params'"))
+             ("dist", lambda x: x["dist"].__setitem__(0, 0.5), "field 'dist' disagrees with 'params'"),
+             ("std", lambda x: x.update(std={"fx": -1}), "field 'std.fx' must be a non-negative number or null"),
+             ("rms", lambda x: x.update(rms="x"), "field 'rms' must be a non-negative number, got \"x\""),
+             ("stdname", lambda x: x.update(std={"zz": 1.0}), "field 'std': 'zz' is not a parameter of model"))
     for key, edit, needle in cases:
         bad = copy.deepcopy(d)
         edit(bad)
@@ -223,4 +226,4 @@ def test_an_intrinsics_file_whose_copies_were_edited_is_refused(tmp_path, camera
         with pytest.raises(FileFormatError) as info:
             planecal.load(g)
         assert needle in info.value.message and info.value.message.startswith(f"{g}: "), info.value.message
-        assert "params" in info.value.hint
+        assert key not in ("K", "dist") or "params" in info.value.hint

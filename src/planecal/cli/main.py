@@ -907,7 +907,7 @@ def cmd_export(a) -> int:
     model) is re-fitted over the image and the fit printed, or refused when the fit is worse than
     --max-refit-rms (0.01 px); nothing is written that the other tool would silently read wrong.
     """
-    from ..io.export import FORMATS, export, output_paths
+    from ..io.export import export, output_paths
     from ..io.forms import MAX_REFIT_RMS
     from ..io.readers import split_spec
     from ..io.results import load
@@ -925,9 +925,6 @@ def cmd_export(a) -> int:
     path, name = split_spec(a.result)
     refuse_folder(path, "export", "a calibration file (camera.json, rig.json, an intrinsics file or another tool's "
                   "camera file)")
-    folder = FORMATS[a.format].rig_output == "folder" and os.path.isdir(a.output)
-    if not folder:
-        check_outputs(a.force, {"-o": a.output}, inputs=[path])
     obj = load(path)
     if not isinstance(obj, CalibrationResult | Camera | RigResult | CameraRig):
         raise _not_exportable(str(path), obj)
@@ -935,8 +932,18 @@ def cmd_export(a) -> int:
     notes: list[str] = []
     try:
         outs = output_paths(obj, a.format, a.output, camera=name, cameras=a.cameras, where=str(path))
-        if outs != [Path(a.output)] and os.path.isdir(a.output):
-            check_outputs(a.force, {str(p): str(p) for p in outs}, inputs=[path])
+        if outs != [Path(a.output)]:  # a folder of files (a rig as mrcal or ros): created if missing
+            if os.path.lexists(a.output) and not os.path.isdir(a.output):
+                raise OutputError(f"-o {a.output} is a file, but --format {a.format} of a rig writes a folder "
+                                  f"({', '.join(p.name for p in outs)})",
+                                  hint="name a folder (it is created if missing)")
+            if os.path.isdir(a.output):
+                check_outputs(a.force, {str(p): str(p) for p in outs}, inputs=[path])
+            elif not Path(a.output).parent.is_dir():
+                raise OutputError(f"the folder of -o {a.output} does not exist: {Path(a.output).parent}",
+                                  hint="create it first, or name another folder")
+        else:
+            check_outputs(a.force, {"-o": a.output}, inputs=[path])
         export(obj, a.format, a.output, camera=name, cameras=a.cameras, units=a.units, force=a.force, notes=notes,
                max_refit_rms=limit, where=str(path))
     except PlanecalError as exc:
@@ -1046,9 +1053,24 @@ def main(argv: list[str] | None = None) -> int:
     if argv is not None:
         return _run(list(argv))
     try:
-        return _run(sys.argv[1:])
+        code = _run(sys.argv[1:])
+        try:
+            sys.stdout.flush()  # (the last buffered lines: a reader that went away fails here, not at exit)
+        except BrokenPipeError:
+            _stdout_to_devnull()
+            return 141
+        return code
     finally:
         gc.freeze()
+
+
+def _stdout_to_devnull() -> None:
+    try:
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.stdout.fileno())
+        os.close(fd)
+    except (OSError, ValueError):
+        pass
 
 
 def _run(args: list[str]) -> int:
@@ -1075,6 +1097,9 @@ def _run(args: list[str]) -> int:
     except KeyboardInterrupt:
         eprint("interrupted")
         return 130
+    except BrokenPipeError:  # the reader of the output went away (planecal show x | head): end quietly
+        _stdout_to_devnull()  # (else the interpreter's final flush fails again)
+        return 141  # 128 + SIGPIPE, what a command killed by the signal returns
     except Exception as exc:  # a bug: say so plainly, show the traceback only on request
         eprint(f"internal error: {type(exc).__name__}: {exc}")
         if a.debug:

@@ -40,8 +40,11 @@ def _subject(obj, camera: str | None, fmt: str, where: str):
     if not is_rig or camera is not None:
         cam, pose, rig = camera_of(obj, camera, where)
         if not info.camera:
-            raise InputError(f"format {fmt} needs a rig result, {where} is a single-camera result"
-                             if not is_rig else f"format {fmt} holds a pair of cameras, not one ({where}:{camera})",
+            if not is_rig:
+                raise InputError(f"format {fmt} needs a rig result, {where} is a single-camera result",
+                                 hint="use format opencv (or json) for one camera; calibrate a rig "
+                                 "(planecal calibrate-rig) for a stereo pair")
+            raise InputError(f"format {fmt} holds a pair of cameras, not one ({where}:{camera})",
                              hint=f"export the whole rig ({where}), or use format opencv or json for one camera")
         return "camera", cam, pose, rig, camera
     if not info.rig:

@@ -29,7 +29,7 @@ from ..observations import FORMAT as OBS_FORMAT
 from ..observations import RIG_OBSERVATIONS_FORMAT as RIG_OBS_FORMAT
 from ..observations import Observations, RigObservations
 from ..solvers.radial_invariants import RADIAL_FORMAT, RadialCorrection
-from ..solvers.results import CAMERA_FORMAT, CalibrationResult, check_copies
+from ..solvers.results import CAMERA_FORMAT, CalibrationResult, check_copies, read_number, read_std
 from ..solvers.rig import RIG_RESULT_FORMAT, RigResult
 from ..solvers.twoplane import TWOPLANE_FORMAT, TwoPlaneCamera
 from ..targets.observed import read_observations
@@ -56,6 +56,13 @@ def _intrinsics(d: dict, path) -> Camera:
     try:
         camera = Camera.from_dict(d)
         check_copies(d, camera, camera_at="")
+        if "std" in d:  # (written for other tools and people; checked, so that an edit is not passed on)
+            std = read_std(d["std"], "std")
+            unknown = [n for n in std if n not in camera.param_names]
+            if unknown:
+                raise InputError(f"field 'std': {unknown[0]!r} is not a parameter of model {camera.model!r}")
+        if "rms" in d:
+            read_number(d["rms"], "rms", nonneg=True)
         return camera
     except InputError as exc:
         raise FileFormatError(f"{path}: {exc.message}", hint=exc.hint) from None
