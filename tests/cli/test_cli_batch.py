@@ -176,3 +176,68 @@ def test_input_options_of_the_defaults_do_not_stop_an_observations_entry(tmp_pat
     code, _, err = run("batch", manifest, "-o", tmp_path / "out", "-q")
     assert code == 0, err
     assert (tmp_path / "out" / "z.json").is_file()
+
+
+def _opencv5_views(path, *, outlier: bool):
+    """12 random views of an opencv5 camera, 0.3 px noise (the views do not determine k1..k3 to --strict's
+    standard); with ``outlier`` view 3, point 10 is 15 px off in u."""
+    rng = np.random.default_rng(3)
+    cam = Camera("opencv5", [800.0, 810.0, 330.0, 235.0, 0.0, -0.2, 0.05, 0.001, -0.0015, 0.01], (640, 480))
+    board = planar_grid(9, 6, 30.0)
+    obs = synthesize(cam, random_views(rng, 12, cam, board, distance=(500.0, 800.0)), board, 0.3, rng)
+    if outlier:
+        obs.views[3].image_points[10, 0] += 15.0
+    obs.save(path)
+    return path
+
+
+def test_camera_entries_mean_what_the_command_means(tmp_path):
+    """strict, reject_outliers and start of a [[camera]] entry act as planecal calibrate's flags (they were
+    accepted and ignored): the strict entry fails with the command's refusal, reject_outliers removes the
+    point the command removes, start + fix keeps fx; every result equals the command's."""
+    _opencv5_views(tmp_path / "obs.json", outlier=False)
+    _opencv5_views(tmp_path / "obs_out.json", outlier=True)
+    entries = {"strict": ("obs.json", "strict = true", ["--strict"]),
+               "rej": ("obs_out.json", "reject_outliers = 4", ["--reject-outliers", "4"]),
+               "st": ("obs.json", 'start = "fx=500"\nfix = "fx"', ["--start", "fx=500", "--fix", "fx"])}
+    text = "".join(f'[[camera]]\nname = "{n}"\ninputs = ["{f}"]\n{o}\n\n' for n, (f, o, _) in entries.items())
+    (tmp_path / "m.toml").write_text(text)
+    code, stdout, err = run("batch", tmp_path / "m.toml", "-o", tmp_path / "out")
+    no_traceback(err)
+    assert code == 4, err  # the strict entry failed
+    rows = {r["name"]: r for r in _summary(tmp_path / "out")}
+    for name, (file, _, flags) in entries.items():
+        c_code, _, c_err = run("calibrate", tmp_path / file, *flags, "-o", tmp_path / f"{name}_cli.json", "-q")
+        if name == "strict":
+            assert c_code == 3 and "--strict: the views do not determine" in c_err, c_err
+            assert rows[name]["status"] == "failed" and not (tmp_path / "out" / "strict.json").exists()
+            assert rows[name]["message"].startswith("strict = true: the views do not determine"), rows[name]
+            continue
+        assert c_code == 0, c_err
+        mine, cli = load(tmp_path / "out" / f"{name}.json"), load(tmp_path / f"{name}_cli.json")
+        confirm_equal(mine.camera.params, cli.camera.params, atol=1e-9, rtol=1e-9, what=f"{name} vs the command")
+        assert mine.removed_points == cli.removed_points
+    rej = load(tmp_path / "out" / "rej.json")
+    assert [(v, i) for v, i, *_ in rej.removed_points] == [(rej.view_names[3], 10)]
+    assert "1 point(s) removed as outliers" in rows["rej"]["warnings"]
+    assert load(tmp_path / "out" / "st.json").camera.params[0] == 500.0
+
+
+def test_rig_entries_take_reject_outliers_and_strict(tmp_path):
+    """A [[rig]] entry's reject_outliers and strict are calibrate-rig's --reject-outliers and --strict."""
+    obs = rig_synthesize(ueshiba_scene(), 0.1, np.random.default_rng(3))
+    name = list(obs.cameras)[1]
+    cam = obs.cameras[name]
+    cam.views[1].image_points[5, 1] += 20.0
+    obs.save(tmp_path / "rig.json")
+    (tmp_path / "m.toml").write_text('[[rig]]\nname = "r"\nobservations = "rig.json"\ndistortion = "none"\n'
+                                     'reject_outliers = 4\nstrict = true\n')
+    code, _, err = run("batch", tmp_path / "m.toml", "-o", tmp_path / "out")
+    assert code == 0, err
+    c_code, _, c_err = run("calibrate-rig", tmp_path / "rig.json", "--distortion", "none", "--reject-outliers", "4",
+                           "--strict", "-o", tmp_path / "cli.json", "-q")
+    assert c_code == 0, c_err
+    mine, cli = load(tmp_path / "out" / "r.json"), load(tmp_path / "cli.json")
+    assert mine.removed_points == cli.removed_points
+    assert [(c, v, i) for c, v, i, *_ in mine.removed_points] == [(name, cam.views[1].name, 5)]
+    assert mine.options["strict"] is True and mine.options["reject_outliers"]["k"] == 4

@@ -347,15 +347,24 @@ def _camera_row(name: str, kind: str, camera, std: dict, rms: float, sigma0: flo
             **{k: p[k] for k in q}, **{f"sigma_{k}": std.get(k) for k in q}}
 
 
+def _result_notes(res) -> list[str]:
+    """The summary's notes of a camera or rig result: its warnings (those ``planecal calibrate`` prints),
+    the points ``reject_outliers`` removed and the points with a residual above 3 sigma0."""
+    notes = list(res.warnings)
+    if res.removed_points:
+        notes.append(f"{len(res.removed_points)} point(s) removed as outliers (listed in the result)")
+    if res.outliers:
+        notes.append(f"{len(res.outliers)} point(s) with a residual above 3 sigma0 (reported, not removed)")
+    return notes
+
+
 def _calibrate(entry: Entry) -> tuple[dict, list[dict], list[str]]:
     """The result (as its file's dictionary), the summary rows and the warnings of an entry."""
-    from .main import _baseline, model_kwargs, read_inputs
+    from .main import calibrate_from_args, read_inputs
 
     a = entry.args
     notes: list[str] = []
     if entry.kind == "camera":
-        from ..solvers.single import calibrate
-
         inputs = [f for pat in entry.inputs for f in _expand(pat)]
         # (an observations file has its own target: a [defaults] target for the image entries is not compared)
         from .main import is_observations_file
@@ -365,9 +374,8 @@ def _calibrate(entry: Entry) -> tuple[dict, list[dict], list[str]]:
         if getattr(obs, "skipped", None):
             notes.append(f"target not found in {len(obs.skipped)} image(s): {', '.join(obs.skipped[:5])}"
                          + (" ..." if len(obs.skipped) > 5 else ""))
-        res = calibrate(obs, **model_kwargs(a)) if a.method == "bundle" else _baseline(a, obs)
-        if res.outliers:
-            notes.append(f"{len(res.outliers)} point(s) with a residual above 3 sigma0 (reported, not removed)")
+        res = calibrate_from_args(a, obs)  # (the function of planecal calibrate: the same arguments)
+        notes += _result_notes(res)
         row = _camera_row(entry.name, "camera", res.camera, res.std, res.rms, res.sigma0, len(res.view_names))
         return res.to_dict(), [row], notes
     from ..observations import RigObservations
@@ -378,8 +386,7 @@ def _calibrate(entry: Entry) -> tuple[dict, list[dict], list[str]]:
     else:
         rig_obs = rig_observations_from_images(entry.inputs, a.target, quiet=True, every=a.every or 1, jobs=a.jobs)
     res = calibrate_rig_from_args(a, rig_obs)
-    if res.outliers:
-        notes.append(f"{len(res.outliers)} point(s) with a residual above 3 sigma0 (reported, not removed)")
+    notes += _result_notes(res)
     rows = [{"name": entry.name, "kind": "rig", "rms_px": res.rms, "sigma0_px": res.sigma0, "views": len(res.frames)}]
     for cam, rc in res.cameras.items():
         rows.append(_camera_row(f"{entry.name}:{cam}", "rig camera", rc.camera, rc.std, res.rms, res.sigma0,

@@ -653,8 +653,7 @@ def _check_calibrate_options(a) -> None:
     """Every option of ``calibrate`` checked against the method and each other, before any work."""
     refuse_unused(a, f"--method {a.method}", METHOD_OPTIONS[a.method], _users(METHOD_OPTIONS, "--method "))
     if a.method == "bundle":
-        check_model_options(model_kwargs(a) | weak_data_kwargs(a)
-                            | ({"start": parse_start(a.start)} if a.start else {}))
+        check_model_options(calibrate_kwargs(a))
     elif a.method == "classic":
         from ..models import get_model
         from ..solvers.classic import classic_model
@@ -663,6 +662,25 @@ def _check_calibrate_options(a) -> None:
         name, terms = classic_model(a.distortion, a.model, names=FLAG_NAMES)
         check_fix(get_model(name).param_names, terms, fix_list(a.fix), skew=bool(a.skew), fix_aspect=False,
                   fix_principal_point=False, names=FLAG_NAMES)
+
+
+def calibrate_kwargs(a: argparse.Namespace) -> dict:
+    """The keyword arguments of :func:`planecal.solvers.single.calibrate` for the options of ``calibrate``
+    (model, ``--start``, ``--strict``, ``--reject-outliers``); ``planecal batch`` builds its entries'
+    arguments here too, so that an entry means what the command means."""
+    return model_kwargs(a) | ({"start": parse_start(a.start)} if a.start else {}) | weak_data_kwargs(a)
+
+
+def calibrate_from_args(a: argparse.Namespace, obs):
+    """The result of ``planecal calibrate`` with the options ``a`` on the observations ``obs`` (also the
+    one of a ``planecal batch`` ``[[camera]]`` entry); the solver's messages in the flags' words."""
+    from ..solvers.single import calibrate
+
+    try:
+        return calibrate(obs, **calibrate_kwargs(a)) if a.method == "bundle" else _baseline(a, obs)
+    except PlanecalError as exc:
+        raise translate(exc, {"strict:": "--strict:", "drop strict": "drop --strict",
+                              "(distortion auto)": "(--distortion auto)"}) from None
 
 
 def _baseline(a, obs):
@@ -702,14 +720,8 @@ def cmd_calibrate(a) -> int:
     for t in loader:
         t.join()
     from ..report.summary import format_calibration
-    from ..solvers.single import calibrate
 
-    kw = model_kwargs(a) | ({"start": parse_start(a.start)} if a.start else {}) | weak_data_kwargs(a)
-    try:
-        res = calibrate(obs, **kw) if a.method == "bundle" else _baseline(a, obs)
-    except PlanecalError as exc:
-        raise translate(exc, {"strict:": "--strict:", "drop strict": "drop --strict",
-                              "(distortion auto)": "(--distortion auto)"}) from None
+    res = calibrate_from_args(a, obs)
     res.save(a.output, force=a.force)
     if not a.quiet:
         print(format_calibration(res))
