@@ -222,3 +222,14 @@ def test_strict_refuses_a_rig_whose_views_leave_a_cameras_parameter_undetermined
     assert r.options["strict"] is True and not [w for w in r.warnings if "not determined" in w]
     with pytest.raises(InputError, match=r"strict needs the joint refinement, but refine='none'"):
         calibrate_rig(obs, refine="none", strict=True)
+
+
+def test_a_small_radial_correction_term_is_evaluated_at_the_corner():
+    """The corner Jacobian of a radial_correction k1p of 2e-8 px^-2: a central difference with a 1e-6
+    step crossed the fold (k1p - 1e-6 < 0 maps no ray onto the corner), and every Tsai result was told
+    its distortion is not determined ("cannot be evaluated")."""
+    cam = Camera("radial_correction", [1000.0, 1010.0, 650.0, 500.0, 0.0, 2e-8], (1300, 1000))
+    std = {"fx": 0.5, "fy": 0.5, "cx": 0.5, "cy": 0.5, "skew": 0.0, "k1p": 1e-10}
+    assert findings(cam, std) == []
+    big = findings(cam, std | {"k1p": 1e-7})  # (0.9^3 1e-7 * 820^3 px at the corner: far above CORNER_PX)
+    assert len(big) == 1 and "standard deviation" in big[0].message and "cannot be evaluated" not in big[0].message

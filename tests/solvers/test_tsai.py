@@ -121,3 +121,51 @@ def test_kappa_stage_jacobian():
         d[k] = h
         num = (kappa_stage_residuals(x + d, X, uv, rac) - kappa_stage_residuals(x - d, X, uv, rac)) / (2 * h)
         confirm_equal(J[:, k], num, atol=1e-6 * np.abs(num).max(), what=f"(f, Tz, kappa1) stage d/dx{k}")
+
+
+def test_centre_of_a_distortion_free_lens_is_flagged_not_determined():
+    """Without distortion the RAC holds at every centre: the search stops anywhere (here 140 px off on exact
+    data) and its LM std was a few pixels; the result now says the centre is not determined and how to fix
+    it, and full=True finds the exact centre."""
+    obs, tr = weima_scene((360, 710), k1p=0.0)
+    res = tsai(obs)
+    centre = [w for w in res.warnings if "image centre" in w]
+    assert len(centre) == 1 and "not determined" in centre[0] and "full=True" in centre[0], res.warnings
+    assert "centre=(cx, cy)" in centre[0] and "more distortion" in centre[0]
+    assert not any("views tilted about" in w for w in res.warnings)  # (the bundle's advice is not Tsai's remedy)
+    full = tsai(obs, full=True)
+    confirm_equal(full.camera.params[2:4], tr["params"][2:4], atol=1e-6, what="full=True centre (px)")
+    assert not any("image centre" in w for w in full.warnings)
+
+
+@pytest.mark.parametrize("k1p, warned", [(1.307e-7, 0), (3e-8, None), (0.0, 20)])
+def test_centre_std_follows_the_scatter_of_the_centre(k1p, warned):
+    """20 noise draws (0.1 px): the reported cx, cy std is the scatter of the centre (the LM's own std, made
+    of the noise, stayed near 2 px while the centre scattered by 8-80 px); no draw's error exceeds 4 sigma
+    unless its result warns; the Wei-Ma lens (k1' = 1.3e-7) gives no centre warning, a lens without
+    distortion one in every draw."""
+    err, std, flagged = [], [], 0
+    for seed in range(20):
+        obs, tr = weima_scene((360, 710), k1p=k1p, noise=0.1, rng=np.random.default_rng(seed))
+        res = tsai(obs)
+        e = res.camera.params[2:4] - tr["params"][2:4]
+        s = np.array([res.std["cx"], res.std["cy"]])
+        warn = any("image centre" in w for w in res.warnings)
+        flagged += warn
+        assert warn or np.all(np.abs(e) < 4 * s), (seed, e, s)
+        err.append(e)
+        std.append(s)
+    if warned is not None:
+        assert flagged == warned
+    if k1p > 0:  # (rms of the errors against rms of the std: 0.99/1.08, 1.07/1.02 px; 7.7/9.0, 5.6/8.4 px)
+        ratio = np.sqrt(np.mean(np.square(err), 0) / np.mean(np.square(std), 0))
+        assert np.all((ratio > 0.5) & (ratio < 1.6)), ratio
+
+
+def test_tsai_options_name_the_stage_of_each_estimated_parameter():
+    obs, tr = weima_scene((360, 710))
+    res = tsai(obs)
+    assert res.free_names == ["fy", "k1p"]  # (the final LM's; its covariance)
+    assert res.options["estimated_by"] == {"fx": "RAC s_x times f", "cx": "centre search", "cy": "centre search"}
+    given = tsai(obs, centre=tuple(tr["params"][2:4]))
+    assert "cx" not in given.options["estimated_by"] and given.std["cx"] == 0.0

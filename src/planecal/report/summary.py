@@ -19,19 +19,25 @@ def format_value(value: float, std: float | None = None) -> str:
     return f"{value:.{digits}f} ± {std:.{digits}f}"
 
 
-def parameter_lines(camera, free_names, std: dict, *, tied_aspect: bool = False, indent: str = "  ") -> list[str]:
+def parameter_lines(camera, free_names, std: dict, *, tied_aspect: bool = False, indent: str = "  ",
+                    estimated_by: dict | None = None) -> list[str]:
     """One line per model parameter: ``value ± std`` if estimated, else ``value (fixed)``.
 
     Every parameter of the model is listed, the fixed ones too (skew and distortion terms held
     at 0 included); with ``tied_aspect`` (``fix_aspect``) ``fy`` moves with ``fx`` and is shown
-    as "(tied to fx)".
+    as "(tied to fx)". ``estimated_by`` (a result's ``options["estimated_by"]``, written by
+    methods in stages such as Tsai's): parameter -> the stage that estimated it outside the final
+    adjustment (not in ``free_names`` and the covariance); shown ``value ± std (STAGE)``.
     """
     names = list(camera.param_names)
     width = max(len(n) for n in names)
+    stages = estimated_by if isinstance(estimated_by, dict) else {}
     out = []
     for name, value in zip(names, camera.params):
         if name in free_names:
             out.append(f"{indent}{name:<{width}}  {format_value(value, std.get(name))}")
+        elif isinstance(stages.get(name), str):
+            out.append(f"{indent}{name:<{width}}  {format_value(value, std.get(name))}  ({stages[name]})")
         elif name == "fy" and tied_aspect:
             s = std.get(name)
             text = format_value(value, s) if s is not None and np.isfinite(s) and s > 0 else f"{value:.6g}"
@@ -49,7 +55,8 @@ def format_calibration(result: CalibrationResult, *, worst: int = 3) -> str:
         f"{len(result.view_names)} views, {result.n_points} points",
     ]
     opts = result.options if isinstance(result.options, dict) else {}
-    lines += parameter_lines(cam, result.free_names, result.std, tied_aspect=bool(opts.get("fix_aspect")))
+    lines += parameter_lines(cam, result.free_names, result.std, tied_aspect=bool(opts.get("fix_aspect")),
+                             estimated_by=opts.get("estimated_by"))
     pf = result.paper_frame()
     if pf is not None:
         lines.append(

@@ -74,7 +74,7 @@ class Finding:
 
 def _corner_jacobian(camera, names: list[str]) -> tuple[np.ndarray, bool]:
     """(2, len(names)) derivative of the pixel of the ray through the image corner farthest from
-    the principal point with respect to the distortion terms ``names`` (central differences), and
+    the principal point with respect to the distortion terms ``names`` (the model's Jacobian), and
     whether that ray is the corner's own: False when the camera maps no ray onto the corner (its
     distortion folds back inside the image) and the pinhole ray ``K^-1 (u, v, 1)`` stands in."""
     W, H = camera.image_size
@@ -86,15 +86,12 @@ def _corner_jacobian(camera, names: list[str]) -> tuple[np.ndarray, bool]:
     if not own:
         rays = np.linalg.solve(K, np.r_[far, 1.0])[None]
     lens = camera.lens
-    J = np.full((2, len(names)), np.nan)
-    for k, n in enumerate(names):  # (a handful of terms, one ray)
-        h = 1e-6 * max(1.0, abs(camera.params[lens.index(n)]))
-        p1, p2 = camera.params.copy(), camera.params.copy()
-        p1[lens.index(n)] += h
-        p2[lens.index(n)] -= h
-        with np.errstate(all="ignore"):
-            J[:, k] = (lens.project(p1, rays)[0] - lens.project(p2, rays)[0]) / (2 * h)
-    return J, own
+    # (the model's analytic Jacobian: a central difference with a step of 1e-6 crossed the fold of a
+    # radial_correction k1p of 1e-8 px^-2, whose pixels are then NaN, and called every Tsai result's
+    # distortion undetermined)
+    with np.errstate(all="ignore"):
+        _, Jp, _ = lens.project(camera.params, rays, jacobians=True)
+    return np.asarray(Jp[0][:, [lens.index(n) for n in names]], dtype=np.float64), own
 
 
 def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None,

@@ -57,10 +57,10 @@ from ..observations import Observations
 from ..optim.dense import dense_lm
 from .classic import bundle_result, known_plane_bundle
 from .mmatrix import COPLANAR_TOL, coplanarity, known_plane_points, linear_result
-from .results import CalibrationResult
+from .results import CalibrationResult, quality_warnings
 
 __all__ = ["RACSolution", "rac_residuals", "rac_solve", "lenz_tsai_centre", "kappa_stage_residuals", "tsai",
-           "MIN_POINTS"]
+           "MIN_POINTS", "centre_std_at_model", "centre_warnings", "STAGE_RMS_FACTOR"]
 
 MIN_POINTS = 9
 
@@ -266,6 +266,69 @@ def lenz_tsai_centre(Xw, uv, centre0, *, mode: str, sx: float | None = None, max
     return dense_lm(fun, np.asarray(centre0, dtype=np.float64), max_iterations=max_iterations)
 
 
+def centre_std_at_model(centre, Xw, uv_model, sigma: float, *, mode: str, sx: float | None = None) -> np.ndarray:
+    """First-order standard deviation (pixels, (2,)) of the Lenz-Tsai centre, linearised at the
+    noise-free image points ``uv_model`` of the fitted camera (docs/methods/baselines.md §B3,
+    "How well the centre is determined").
+
+    ``sigma`` is the image noise per coordinate (pixels). The RAC holds at *every* centre for a
+    distortion-free camera, so the derivative of the RAC residual with respect to the centre is
+    proportional to the radial distortion: this std grows without bound as the distortion
+    vanishes (``inf`` where the derivative is zero). Linearised at the measured points instead
+    (the LM's own covariance), the derivative is made of the noise itself, and the std stays a
+    few pixels whatever the distortion (on a distortion-free camera with 0.1 px noise: 2 px
+    reported, 25 px actual scatter).
+    """
+    _, J = rac_residuals(centre, Xw, uv_model, mode=mode, sx=sx, jacobian=True)
+    N = J.T @ J
+    scale = float(np.trace(N))
+    if not (np.isfinite(scale) and scale > 0) or np.linalg.cond(N) > 1e12:
+        return np.full(2, np.inf)
+    return sigma * np.sqrt(np.diag(np.linalg.inv(N)))
+
+
+#: The Tsai stages agree when the image RMS of the fitted model is at most this factor times the
+#: RMS expected from the RAC residual of the centre search (``sqrt(2)`` times it: the RAC residual
+#: is one coordinate of the image noise). On correct models the ratio is 1 within a few percent
+#: (about 500 points); at a centre the search settles on wrongly it was 1.5-2.5 and more
+#: (docs/methods/baselines.md §B3).
+STAGE_RMS_FACTOR = 1.25
+#: Pixels below which an RMS is round-off, not a disagreement of the stages.
+STAGE_RMS_FLOOR_PX = 1e-6
+
+
+def centre_warnings(camera: Camera, centre_std, rac_rms: float, rms: float, uv: np.ndarray) -> list[str]:
+    """Warnings of a Tsai result whose Lenz-Tsai centre the data do not determine (docs/methods/baselines.md
+    §B3): its standard deviation (:func:`centre_std_at_model`) above
+    :data:`~planecal.solvers.observability.PP_REL_STD` of the image size, or an image RMS ``rms`` of the
+    fitted model above :data:`STAGE_RMS_FACTOR` ``sqrt(2)`` times the RAC residual ``rac_rms`` (the
+    centre fits the radial alignment but not the images). ``uv``: all image points (N, 2)."""
+    from .observability import PP_REL_STD
+
+    W, H = camera.image_size
+    fx, fy, cx, cy = camera.params[:4]
+    k1p = float(camera.params[5])
+    d = uv - np.array([cx, cy])
+    r = np.sqrt((d[:, 0] * fy / fx) ** 2 + d[:, 1] ** 2)
+    shift = float(np.max(np.abs(k1p) * r**3)) if len(r) else 0.0
+    std = np.asarray(centre_std, dtype=np.float64)
+    loose = [f"{n} = {v:.1f} ± {s:.3g} px" for n, v, s, side in (("cx", cx, std[0], W), ("cy", cy, std[1], H))
+             if not s <= PP_REL_STD * side]
+    expected = np.sqrt(2.0) * rac_rms
+    disagree = rms > STAGE_RMS_FACTOR * expected + STAGE_RMS_FLOOR_PX
+    if not loose and not disagree:
+        return []
+    why = (f"its standard deviation is {', '.join(loose)}" if loose else
+           f"the fitted model's RMS is {rms:.3g} px, but the radial alignment residual at that centre is "
+           f"{rac_rms:.3g} px (a consistent fit has an RMS of at most {STAGE_RMS_FACTOR} sqrt(2) times it): the centre "
+           "fits the alignment but not the images")
+    return [f"the image centre ({cx:.1f}, {cy:.1f}) of Tsai's method is not determined: {why}. The radial "
+            "alignment holds at every centre for a lens without distortion, and the search finds the centre "
+            f"only from the radial distortion, which moves the points by at most {shift:.3g} px here (k1p = "
+            f"{k1p:.3g}): refine every parameter jointly (full=True; planecal calibrate --full), give the centre "
+            "(the API's centre=(cx, cy)), or calibrate a lens with more distortion"]
+
+
 def kappa_stage_residuals(x, Xw, uv, rac: RACSolution, *, jacobian: bool = False):
     """Image residuals ``project - m`` (2N,) of the ``(f, T_z, kappa1)`` stage (B3 step 7).
 
@@ -433,14 +496,28 @@ def tsai(
         return bundle_result(obs, sol, method="tsai", init=init, options=options)
     cam = Camera("radial_correction", params, obs.image_size)
     res = [cam.project(cam_from_world.apply(X)) - v.image_points for v, X in zip(obs.views, world)]
+    n_unknowns = (9 if mode == "3d" else 8) + (2 if centre == "lenz-tsai" else 0)
+    searched = isinstance(centre, str) and centre == "lenz-tsai"
+    warn: list[str] = []
+    if searched:  # the centre's std at the fitted model's noise-free points (the LM's is made of noise)
+        sq = float(np.sum(np.concatenate(res) ** 2))
+        sigma = np.sqrt(sq / max(2 * len(uv) - n_unknowns, 1))
+        uv_model = cam.project((cam_from_work @ work_from_world).apply(Xw))
+        centre_std = centre_std_at_model(C, Xk, uv_model, sigma, mode=mode, sx=sx)
+        init["rac"]["centre_std_lm"] = init["rac"]["centre_std"]
+        init["rac"]["centre_std"] = [float(v) if np.isfinite(v) else None for v in centre_std]
+        warn = centre_warnings(cam, centre_std, rac.rms, float(np.sqrt(np.mean(np.sum(np.concatenate(res) ** 2, -1)))),
+                               uv)
     sf, sk = nl.std[0], nl.std[2]
     std = {"fx": float(sxv * sf), "fy": float(sf), "cx": float(centre_std[0]), "cy": float(centre_std[1]),
            "skew": 0.0, "k1p": float(sk)}
     cov = nl.covariance[np.ix_([0, 2], [0, 2])]
-    options["std"] = "fy, k1p (and fx = sx fy) from the (f, Tz, kappa1) LM; cx, cy from the centre search; " \
-                     "pose std not available (NaN)"
-    n_unknowns = (9 if mode == "3d" else 8) + (2 if centre == "lenz-tsai" else 0)
-    return linear_result(
+    options["std"] = ("fy, k1p from the (f, Tz, kappa1) LM, fx = sx fy with sx held fixed; cx, cy (centre search) "
+                      "linearised at the fitted model's image points; pose std not available (NaN)")
+    options["estimated_by"] = {"fx": "RAC s_x times f" if mode == "3d" else "tied: fx = sx fy, sx given"}
+    if searched:
+        options["estimated_by"] |= {"cx": "centre search", "cy": "centre search"}
+    result = linear_result(
         obs,
         cam,
         cam_from_world,
@@ -456,3 +533,6 @@ def tsai(
         converged=nl.converged,
         stop_reason=nl.stop_reason,
     )
+    if warn:  # (the general principal-point advice, views tilted about an axis, is not Tsai's remedy)
+        result.warnings = quality_warnings(cam, std | {"cx": 0.0, "cy": 0.0}, result.rms, points=uv) + warn
+    return result

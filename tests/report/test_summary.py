@@ -1,0 +1,29 @@
+"""Plain-text summaries (report/summary.py): a parameter is shown as the result file holds it."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planecal.report.summary import format_calibration, format_value
+from planecal.sim.experiments.weima1994 import VARIANTS, simulate_replica
+from planecal.solvers.tsai import tsai
+
+
+def _lines(text: str) -> dict[str, str]:
+    return {ln.split()[0]: ln for ln in text.splitlines() if ln.startswith("  ")}
+
+
+def test_tsai_summary_shows_the_centre_and_fx_as_estimated():
+    """Tsai's cx, cy (centre search) and fx (s_x f) have a std in the file but are not in the final LM's
+    free_parameters: the summary printed them "(fixed)"; it shows value ± std and the stage."""
+    rep = simulate_replica(VARIANTS["radial"], np.random.default_rng(5))
+    obs = rep.observations["left"]
+    res = tsai(obs.subset([i for i, v in enumerate(obs.views) if v.name in ("Dis62", "Dis71")]))
+    lines = _lines(format_calibration(res))
+    for name, stage in (("fx", "RAC s_x times f"), ("cx", "centre search"), ("cy", "centre search")):
+        value = res.camera.params[res.camera.param_names.index(name)]
+        assert res.std[name] > 0 and "(fixed)" not in lines[name], lines[name]
+        assert lines[name].endswith(f"{format_value(value, res.std[name])}  ({stage})"), lines[name]
+    assert "(fixed)" in lines["skew"] and "(fixed)" not in lines["fy"] and "(fixed)" not in lines["k1p"]
+    given = tsai(obs.subset([0, 1]), centre=(261.0, 239.0))
+    assert "(fixed)" in _lines(format_calibration(given))["cx"]
