@@ -509,3 +509,36 @@ def test_zero_skew_rig_with_two_common_poses():
     assert _max_errors({n: res.cameras[n].K for n in sc.names}, res.cam_from_ref, res.frames, sc) < 1e-8
     with pytest.raises(DegenerateGeometryError):
         calibrate_rig(obs, distortion="none", skew=True)  # 2 poses cannot give the skew
+
+
+def test_a_replaced_camera_whose_factorisation_puts_points_behind_it_is_written(tmp_path, monkeypatch):
+    """The factorised camera's RMS is inf when it puts board points behind it (the exploratory test: a
+    camera's frames renumbered by a lost frame); init["repaired_cameras"] held the inf and saving the
+    result failed with 'Out of range float values are not JSON compliant'. It holds null now."""
+    import planecal.solvers.rig.initialise as ini
+
+    rng = np.random.default_rng(4)
+    obs = synthesize(random_rig_scene(3, 10, rng), 0.2, rng)
+    real = ini._reproj_rms
+    calls = []
+
+    def behind_once(data, c, *args):  # the first camera checked by the repair: its points behind it
+        calls.append(c)
+        return np.inf if len(calls) == 1 else real(data, c, *args)
+
+    monkeypatch.setattr(ini, "_reproj_rms", behind_once)
+    res = calibrate_rig(obs)
+    monkeypatch.undo()
+    (name, rec), = res.init["repaired_cameras"].items()
+    assert rec["factorisation_rms"] is None and np.isfinite(rec["replacement_rms"])
+    assert "board points behind it" in res.init["how"]["cameras"][name]
+    res.save(tmp_path / "rig.json")
+    assert RigResult.load(tmp_path / "rig.json").init["repaired_cameras"][name]["factorisation_rms"] is None
+
+
+def test_a_rig_result_writes_non_finite_init_values_as_null(tmp_path):
+    rng = np.random.default_rng(5)
+    res = calibrate_rig(synthesize(random_rig_scene(2, 8, rng), 0.2, rng))
+    res.init["extra"] = {"inf": float("inf"), "nan": [float("nan"), 1.0]}
+    res.save(tmp_path / "rig.json")
+    assert RigResult.load(tmp_path / "rig.json").init["extra"] == {"inf": None, "nan": [None, 1.0]}

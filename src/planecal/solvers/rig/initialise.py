@@ -254,7 +254,9 @@ def _repair_block_cameras(data, bc, bf, Ks, cams, frames, skew, how, diag) -> No
     cameras also on the plane at infinity; in near-degenerate configurations (e.g. d ~ 0 with
     noise) the latter can be far off while the planes are good. A block camera (other than
     camera 1) whose reprojection RMS on the block's views exceeds 3 times (+ 0.1 px) that of the
-    best alternative of :func:`_camera_candidates` is replaced by it; the result records it.
+    best alternative of :func:`_camera_candidates` is replaced by it; the result records it
+    (``init["repaired_cameras"][name]``: ``factorisation_rms``, null when the factorised camera puts
+    board points behind it, ``replacement_rms``, ``by``).
     """
     fixed = {}
     known = [int(j) for j in bf]
@@ -266,8 +268,11 @@ def _repair_block_cameras(data, bc, bf, Ks, cams, frames, skew, how, diag) -> No
         if alt and not (rms <= 3.0 * alt[0][0] + 0.1):
             r2, label, K, pose = alt[0]
             Ks[c], cams[c] = K, pose
-            how["cameras"][data.names[c]] = f"{label} (replaced the factorised camera: rms {rms:.3g} -> {r2:.3g} px)"
-            fixed[data.names[c]] = {"factorisation_rms": float(rms), "replacement_rms": float(r2), "by": label}
+            was = f"rms {rms:.3g}" if np.isfinite(rms) else "board points behind it"
+            how["cameras"][data.names[c]] = f"{label} (replaced the factorised camera: {was} -> {r2:.3g} px)"
+            # factorisation_rms null: the factorised camera puts board points behind it (no RMS to give)
+            fixed[data.names[c]] = {"factorisation_rms": float(rms) if np.isfinite(rms) else None,
+                                    "replacement_rms": float(r2), "by": label}
     if fixed:
         diag["repaired_cameras"] = fixed
 

@@ -26,6 +26,7 @@ from ..results import (
     check_copies,
     duplicate_view_warnings,
     embedded_block,
+    nan_to_none,
     quality_warnings,
     read_array,
     read_bool,
@@ -44,6 +45,7 @@ from ..results import (
 )
 from .data import _RigData
 from .initialise import RigInit
+from .pairing import pairing_warnings
 
 #: the columns of a rig's ``outliers`` and ``removed_points`` rows
 _OUTLIER_COLUMNS = (("camera", "text"), ("frame", "text"), ("point", "count"), ("residual px", "px"))
@@ -296,8 +298,8 @@ class RigResult:
             "iterations": self.iterations,
             "converged": self.converged,
             "stop_reason": self.stop_reason,
-            "init": self.init,
-            "initial": self.initial,
+            "init": nan_to_none(self.init),  # (JSON has no NaN or infinity: null, as a single camera's file)
+            "initial": nan_to_none(self.initial),
             "outliers": [list(o) for o in self.outliers],
             "removed_points": [list(p) for p in self.removed_points],
             "options": self.options,
@@ -607,7 +609,7 @@ def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, opti
         outliers=outliers,
         options=options,
         method=method,
-        warnings=_rig_warnings(cams, data, cam_from_ref, frames),
+        warnings=_rig_warnings(cams, data, cam_from_ref, frames) + pairing_warnings(sol, names, cam_rms),
         observations=_observations_of(data),
     )
     if problem.board_free:

@@ -1,0 +1,74 @@
+"""Whether the views of each camera of a rig fit the rig as well as they fit alone (frame pairing).
+
+A rig matches the views of its cameras by frame name (docs/user_guide.md, "Calibrate a rig"). When
+one camera's frames are numbered differently (a video frame the decoder lost renumbers every later
+frame, a file list shifted by one), the rig pairs images of different board poses: every camera
+still fits its own images well, but no single board pose per frame fits all cameras. The joint
+bundle then converges at an RMS several times the noise, under the 5 px of the RMS warning
+(exploratory test: 4.1 px, baseline 140.7 mm for a true 100 mm, each camera alone 0.01-0.05 px).
+
+:func:`pairing_warnings` re-fits each camera's views alone, from the rig's solution (its intrinsics
+as refined, one board pose per view instead of one per frame; a few LM iterations, so the RMS
+alone is an upper bound of its optimum), and warns for every camera whose RMS in the rig exceeds
+:data:`PAIRING_FACTOR` times its RMS alone plus :data:`PAIRING_FLOOR_PX`. On a correctly paired
+rig the two differ only by the few degrees of freedom the rig removes (ratio 1.00-1.05 measured
+on 0.1-0.5 px noise, docs/methods/factorization.md, "Frame pairing").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ...geometry.pose import Pose
+from ...optim.lm import LMOptions, levenberg_marquardt
+from ..bundle import BundleProblem, BundleSolution, BundleState
+
+__all__ = ["PAIRING_FACTOR", "PAIRING_FLOOR_PX", "PAIRING_ITERATIONS", "alone_rms", "pairing_warnings"]
+
+#: A camera whose RMS in the rig exceeds this factor times its RMS alone (plus the floor) is warned of.
+PAIRING_FACTOR = 1.3
+#: Pixels added to the threshold: below it a difference is the noise of a sub-pixel detector's corners.
+PAIRING_FLOOR_PX = 0.05
+#: LM iterations of the fit alone (it starts at the rig's solution: 3-6 usually suffice).
+PAIRING_ITERATIONS = 15
+
+
+def alone_rms(sol: BundleSolution, c: int) -> float:
+    """RMS (pixels, per point) of camera ``c``'s views fitted alone: its intrinsics and model as in the
+    rig's bundle ``sol`` (free where they are free there), one board pose per view, started at the
+    rig's ``cam_from_ref @ frame`` poses; NaN for a camera with fewer than 2 views."""
+    problem = sol.problem
+    st = sol.state
+    vs = problem.views_of_cam[c]
+    if len(vs) < 2:
+        return float("nan")
+    cam = Pose(st.R_c[c], st.t_c[c])
+    poses = [cam @ Pose(st.R_f[j], st.t_f[j]) for j in problem.vf[vs]]
+    alone = BundleProblem([problem.cameras[c]], np.zeros(len(vs), dtype=np.int64), np.arange(len(vs)),
+                          problem.img[vs], problem.mask[vs], problem.obj[vs], camera_free=np.zeros(1, dtype=bool),
+                          frames_free=True, loss=problem.loss)
+    s0 = BundleState([st.params[c].copy()], np.eye(3)[None], np.zeros((1, 3)), np.stack([p.R for p in poses]),
+                     np.stack([p.t for p in poses]), np.zeros((0, 3)))
+    if alone.redundancy <= 0:
+        return float("nan")
+    lm = levenberg_marquardt(alone, s0, LMOptions(max_iterations=PAIRING_ITERATIONS, redundancy=alone.redundancy))
+    res = alone.residuals(lm.state)
+    n = int(alone.mask.sum())
+    return float(np.sqrt(np.sum(res * res * alone.mask[..., None]) / max(n, 1)))
+
+
+def pairing_warnings(sol: BundleSolution, names: list[str], cam_rms: dict[str, float]) -> list[str]:
+    """Warnings naming the cameras whose views fit the rig far worse than alone (module docstring);
+    ``cam_rms``: each camera's RMS in the rig (pixels)."""
+    alone = {n: alone_rms(sol, c) for c, n in enumerate(names)}
+    bad = [n for n in names if np.isfinite(alone[n]) and cam_rms[n] > PAIRING_FACTOR * alone[n] + PAIRING_FLOOR_PX]
+    if not bad:
+        return []
+    bad.sort(key=lambda n: -cam_rms[n] / alone[n])  # (worst first: with three or more cameras the renumbered one)
+    which = ", ".join(f"{n!r} (RMS {cam_rms[n]:.3g} px in the rig, {alone[n]:.3g} px alone)" for n in bad)
+    cams = "camera" if len(bad) == 1 else "cameras (worst first)"
+    return [f"the views of {cams} {which} fit alone far better than in the rig: one board pose per frame does not "
+            "fit all cameras, so frames of different board poses may be paired (frames are matched by number: a "
+            "dropped, extra or renumbered frame of one camera shifts every later frame), or the cameras were not "
+            "synchronised or moved against each other; check the frame numbering of "
+            + ("that camera" if len(bad) == 1 else "each camera")]
