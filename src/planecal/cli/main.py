@@ -205,7 +205,10 @@ def add_model_options(p: argparse.ArgumentParser, *, rig: bool = False) -> None:
                     help="estimate the skew" + (" (default)" if skew_default else ""))
     sk.add_argument("--no-skew", dest="skew", action="store_const", const=False,
                     help="fix the skew at 0" + ("" if skew_default else " (default)"))
-    g.add_argument("--fix-aspect", action="store_true", help="keep fy/fx at its initial value (fy tied to fx)")
+    g.add_argument("--fix-aspect", action="store_true",
+                   help="hold fy/fx fixed (fy tied to fx) at " + ("1, square pixels (the linear start's estimate is "
+                   "not kept)" if rig else "the ratio of --start fx and fy when both are given, else 1 (square "
+                   "pixels; the closed-form start's estimate is not kept)") + "; a result the views contradict warns")
     g.add_argument("--fix-principal-point", action="store_true", help="keep (cx, cy) at the image centre")
     g.add_argument("--fix", action="append", default=[], metavar="NAMES",
                    help="parameters to keep at their initial values, comma-separated; may be repeated "

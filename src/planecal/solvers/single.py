@@ -27,6 +27,7 @@ from ..observations import Observations, pad_views
 from ..optim.lm import LMOptions
 from ..optim.loss import make_loss
 from ._converge import require_converged
+from .aspect import fixed_aspect_warnings
 from .bundle import (
     BundleProblem,
     BundleSolution,
@@ -224,7 +225,11 @@ def calibrate(
     skew
         Estimate the skew (default fixed at 0).
     fix_aspect
-        Keep ``fy/fx`` at its initial value (1 unless ``initial_camera`` says otherwise).
+        Keep ``fy/fx`` fixed (``fy`` tied to ``fx``) at the ratio the caller gives: ``initial_camera``'s,
+        or ``start``'s when it gives both ``fx`` and ``fy``; else 1 (square pixels), as OpenCV's
+        ``CALIB_FIX_ASPECT_RATIO`` keeps the ratio of the camera matrix it is given. The closed-form
+        starts' own estimate of the ratio is not used. A result whose views contradict the ratio warns
+        (:func:`~planecal.solvers.aspect.fixed_aspect_warnings`).
     fix_principal_point
         Keep ``(cx, cy)`` at the image centre ``((W-1)/2, (H-1)/2)`` (or ``initial_camera``'s).
     fix
@@ -380,6 +385,8 @@ def calibrate(
                                                   held={n: v for n, v in start.items()
                                                         if n not in _INTRINSIC_NAMES or n in fix})
     _check_focal_determined(sol, fs_all, names)
+    aspect = fixed_aspect_warnings(sol, remedy="drop fix_aspect, or give the pixels' ratio (start fx and fy)") \
+        if fix_aspect else []
     init_rec.update(won.rec)
     init_rec["params"] = won.p0.tolist()
     if len(starts) > 1 or not wide:
@@ -391,7 +398,7 @@ def calibrate(
     if refine_board is not None:
         sol, rigorous = _refine_board(obs, sol, cb, img, mask, obj, lossf, refine_board, board_sigma_z, image_sigma,
                                       max_iterations)
-    return _make_result(obs, sol, init_rec, rigorous, dict(
+    result = _make_result(obs, sol, init_rec, rigorous, dict(
         model=model_name,
         distortion=list(dist_terms),
         skew=skew,
@@ -404,6 +411,8 @@ def calibrate(
         loss=loss,
         loss_scale=loss_scale,
     ), hfit)
+    result.warnings += aspect
+    return result
 
 
 def _without(args: dict, *keys: str) -> dict:
@@ -631,8 +640,8 @@ def _starts(init, lens, H, obj, mask, names, image_size, centre, skew, fix_aspec
         else:
             p0 = closed[0].ready().p0.copy()
         p0[[lens.index(n) for n in own]] = list(own.values())
-        if fix_aspect and "fy" not in own:
-            p0[1] = p0[0]
+        if fix_aspect and not {"fx", "fy"} <= set(own):  # the ratio is the start's only when it gives both
+            p0[0] = p0[1] = own.get("fx", own.get("fy", p0[0]))
         user.append(Start("start", p0, *poses_from_homographies(lens.K_from_params(p0), H)))
     if not closed and not user:
         raise DegenerateGeometryError(

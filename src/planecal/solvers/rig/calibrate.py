@@ -14,6 +14,7 @@ from ..._util import check_bool
 from ...models.base import get_model
 from ...observations import RigObservations, check_camera_name
 from ...optim.loss import make_loss
+from ..aspect import fixed_aspect_warnings
 from ..bundle import BundleProblem
 from ..known_intrinsics import KnownIntrinsics, as_known_intrinsics, check_intrinsics_fit
 from ..observability import Finding, check_strict, findings
@@ -184,6 +185,9 @@ def calibrate_rig(
         return _result_unrefined(data, problem, state0, names, ref_name, init, initial, options, method)
 
     sol = solve_rig_bundle(problem, state0, names, max_iterations)
+    # (a rig's fixed aspect is fy = fx: the linear start's ratio is not kept, and a rig has no start)
+    aspect = fixed_aspect_warnings(sol, names, remedy="drop fix_aspect for that camera") \
+        if any(opts["fix_aspect"]) and mode == "full" else []
     priors, prior_sigma = {}, 1.0
     if refine_intrinsics:  # stage 2: the known intrinsics free, from the stage-1 solution
         sol, priors, prior_sigma = refine_known_intrinsics(sol, blocks, known, names, options, image_sigma,
@@ -192,7 +196,9 @@ def calibrate_rig(
         sol, options["rigorous"] = refine_rig_board(sol, board, blocks, priors, prior_sigma, names, refine_board,
                                                     board_sigma_z, image_sigma, max_iterations,
                                                     camera_free=camera_free, loss=lossf)
-    return _make_result(data, sol, names, ref_name, init, initial, options, method)
+    result = _make_result(data, sol, names, ref_name, init, initial, options, method)
+    result.warnings += aspect
+    return result
 
 
 def _strict_or_without_outliers(observations, args: dict, k_out: float | None, strict: bool, mode: str,

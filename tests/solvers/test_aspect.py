@@ -1,0 +1,66 @@
+"""fix_aspect (solvers/aspect.py, docs/weak_data.md "A fixed aspect ratio"): fy/fx held at the ratio the caller
+gives, else 1, for a single camera and every camera of a rig; a ratio the views contradict is named."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planecal import calibrate
+from planecal.models.camera import Camera
+from planecal.sim.rig_scene import random_rig_scene
+from planecal.sim.rig_scene import synthesize as rig_synthesize
+from planecal.sim.scene import planar_grid, random_views, synthesize
+from planecal.solvers.rig import calibrate_rig
+
+WARNING = "the views contradict the fixed aspect ratio"
+BOARD = planar_grid(9, 6, 30.0)
+
+
+def _views(aspect: float, sigma: float, seed: int):
+    rng = np.random.default_rng(seed)
+    cam = Camera("opencv5", [800.0, 800.0 * aspect, 330.0, 235.0, 0.0, -0.2, 0.05, 0.0, 0.0, 0.0], (640, 480))
+    return synthesize(cam, random_views(rng, 12, cam, BOARD, distance=(500.0, 800.0)), BOARD, sigma,
+                      rng if sigma else None)
+
+
+@pytest.mark.parametrize("sigma", [0.0, 0.1, 0.5])
+def test_a_wrong_fixed_aspect_is_named(sigma):
+    """A true ratio of 1.0125 held at 1: the fit converged at 0.25 px RMS on exact data, without a word."""
+    res = calibrate(_views(1.0125, sigma, 3), fix_aspect=True)
+    assert res.camera.params[1] == res.camera.params[0]
+    (w,) = [w for w in res.warnings if WARNING in w]
+    assert "fy/fx = 1 " in w and "with fy free it is 1.01" in w and "start fx and fy" in w, w
+
+
+def test_a_right_fixed_aspect_is_not_named():
+    """True square pixels: no warning in 30 noisy trials (z is |N(0, 1)| there; the threshold is 5)."""
+    for seed in range(10):
+        for sigma in (0.1, 0.3, 0.5):
+            res = calibrate(_views(1.0, sigma, seed), fix_aspect=True)
+            assert not [w for w in res.warnings if WARNING in w], (seed, sigma)
+
+
+def test_the_ratio_is_the_start_s_when_it_gives_fx_and_fy_else_one():
+    obs = _views(1.0125, 0.1, 4)
+    both = calibrate(obs, fix_aspect=True, start={"fx": 790.0, "fy": 790.0 * 1.0125})
+    assert both.camera.params[1] / both.camera.params[0] == pytest.approx(1.0125, rel=1e-12)
+    assert not [w for w in both.warnings if WARNING in w]
+    assert abs(both.camera.params[2] - 330.0) < 3 * both.std["cx"]
+    # (only fy given: it set the ratio fy / closed-form fx, neither the user's nor 1)
+    only_fy = calibrate(obs, fix_aspect=True, start={"fy": 790.0})
+    assert only_fy.camera.params[1] == pytest.approx(only_fy.camera.params[0], rel=1e-12)
+
+
+def test_a_rig_names_the_cameras_whose_fixed_aspect_is_wrong():
+    """A rig holds fy = fx under fix_aspect; of three cameras (the first square, the others 1.03 and 0.975),
+    the two others are named and the square one is not."""
+    rng = np.random.default_rng(2)
+    scene = random_rig_scene(3, 10, rng, model="opencv5")
+    for cam, aspect in zip(scene.cameras, (1.0, 1.03, 0.975)):
+        cam.params[1] = cam.params[0] * aspect
+    res = calibrate_rig(rig_synthesize(scene, 0.3, rng), fix_aspect=True)
+    for c in res.cameras.values():
+        assert c.camera.params[1] == c.camera.params[0]
+    named = [w.split("'")[1] for w in res.warnings if WARNING in w]
+    assert named == [scene.names[1], scene.names[2]], res.warnings
