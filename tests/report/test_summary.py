@@ -27,3 +27,13 @@ def test_tsai_summary_shows_the_centre_and_fx_as_estimated():
     assert "(fixed)" in lines["skew"] and "(fixed)" not in lines["fy"] and "(fixed)" not in lines["k1p"]
     given = tsai(obs.subset([0, 1]), centre=(261.0, 239.0))
     assert "(fixed)" in _lines(format_calibration(given))["cx"]
+
+
+def test_an_unbounded_stage_std_is_said_so():
+    from planecal.models.camera import Camera
+    from planecal.report.summary import parameter_lines
+
+    cam = Camera("radial_correction", [1000.0, 1000.0, 650.0, 500.0, 0.0, 0.0], (1300, 1000))
+    lines = parameter_lines(cam, ["fy", "k1p"], {"fy": 1.0, "cx": float("inf"), "k1p": 1e-9},
+                            estimated_by={"cx": "centre search"})
+    assert "cx    650  (centre search; standard deviation unbounded: not determined)" in lines[2], lines

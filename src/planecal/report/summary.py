@@ -37,7 +37,10 @@ def parameter_lines(camera, free_names, std: dict, *, tied_aspect: bool = False,
         if name in free_names:
             out.append(f"{indent}{name:<{width}}  {format_value(value, std.get(name))}")
         elif isinstance(stages.get(name), str):
-            out.append(f"{indent}{name:<{width}}  {format_value(value, std.get(name))}  ({stages[name]})")
+            s = std.get(name)
+            known = s is not None and np.isfinite(s)  # (an infinite std: the stage did not determine it)
+            out.append(f"{indent}{name:<{width}}  {format_value(value, s)}  ({stages[name]}"
+                       + ("" if known else "; standard deviation unbounded: not determined") + ")")
         elif name == "fy" and tied_aspect:
             s = std.get(name)
             text = format_value(value, s) if s is not None and np.isfinite(s) and s > 0 else f"{value:.6g}"
