@@ -542,3 +542,16 @@ def test_a_rig_result_writes_non_finite_init_values_as_null(tmp_path):
     res.init["extra"] = {"inf": float("inf"), "nan": [float("nan"), 1.0]}
     res.save(tmp_path / "rig.json")
     assert RigResult.load(tmp_path / "rig.json").init["extra"] == {"inf": None, "nan": [None, 1.0]}
+
+
+def test_the_api_records_the_board_unit_as_the_command_does():
+    """planecal.calibrate_rig dropped the unit (only the command line recorded it), so the opencv-stereo and
+    Kalibr exports of an API result said its target size had no unit."""
+    from planecal.sim.rig_scene import random_rig_scene
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+    from planecal.solvers.rig import calibrate_rig
+
+    obs = rig_synthesize(random_rig_scene(2, 6, np.random.default_rng(3), skew=False), 0.1, np.random.default_rng(4))
+    assert {o.units for o in obs.cameras.values()} == {"mm"}
+    assert calibrate_rig(obs).options["units"] == "mm"
+    assert calibrate_rig(obs, refine=False).options["units"] == "mm"

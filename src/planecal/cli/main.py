@@ -61,6 +61,37 @@ def _identity(path: str) -> tuple:
         return (os.path.realpath(path),)
 
 
+def input_files(inputs: Iterable[str | os.PathLike | None]) -> list[str]:
+    """The files a command reads from its input arguments, for :func:`check_outputs`.
+
+    A folder or a glob pattern stands for the files it expands to (the images of a folder, the
+    files a glob matches: :func:`planecal.sources.expand_inputs`), a file for itself; what does
+    not exist or expands to nothing gives nothing here (the command's reading of its inputs
+    names that problem). None and empty arguments are left out.
+    """
+    out: list[str] = []
+    for item in inputs:
+        if item is None or not os.fspath(item):
+            continue
+        text = os.fspath(item)
+        if os.path.isdir(text) or (not os.path.lexists(text) and any(ch in text for ch in "*?[")):
+            from ..sources import expand_inputs  # (only then: it loads OpenCV)
+
+            try:
+                out += [os.fspath(f) for f in expand_inputs([text])]
+            except InputError:
+                pass
+        else:
+            out.append(text)
+    return out
+
+
+def target_file(target: str | None) -> list[str]:
+    """``[target]`` if the ``--target`` argument names an existing file (a target YAML or JSON), else ``[]``
+    (the file is an input of the command: no output may replace it)."""
+    return [target] if target and os.path.isfile(target) else []
+
+
 def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[str | os.PathLike] = (), *,
                   examples: dict[str, str] | None = None) -> None:
     """Check every output of a command before any work (one rule for every command).
@@ -69,7 +100,8 @@ def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[
     must be a regular file or a new path in a folder that takes new files (a symlink counts
     as its target; folders, devices, FIFOs and sockets are refused; see
     :func:`planecal._util.check_output_path`), not exist unless ``force``, and be neither
-    the same file as another output nor as one of ``inputs``. ``examples`` maps an option to
+    the same file as another output nor as one of ``inputs`` (folders and globs among them
+    stand for the files they expand to: :func:`input_files`). ``examples`` maps an option to
     a file name of what it writes (``--csv``: ``table.csv``), which the refusal of a folder
     suggests inside it (default: :data:`OUTPUT_EXAMPLES`).
 
@@ -81,7 +113,7 @@ def check_outputs(force: bool, outputs: dict[str, str | None], inputs: Iterable[
     from .._util import check_output_path  # here: _util loads numpy, which planecal --version does not need
 
     seen: dict[tuple, str] = {}
-    ins = {_identity(os.fspath(p)): os.fspath(p) for p in inputs if p is not None and os.fspath(p)}
+    ins = {_identity(f): f for f in input_files(inputs)}
     examples = OUTPUT_EXAMPLES | dict(examples or {})
     for opt, path in outputs.items():
         if path is None:
@@ -167,6 +199,7 @@ FLAG_NAMES = {
     "max_iterations": "--max-iterations",
     "reject_outliers": "--reject-outliers",
     "strict": "--strict",
+    "start": "--start",
 }
 
 
@@ -189,9 +222,9 @@ def add_model_options(p: argparse.ArgumentParser, *, rig: bool = False) -> None:
         default=None,
         metavar="TERMS",
         help="distortion terms to estimate: OpenCV names k1,k2,p1,p2,k3,k4,k5,k6,s1,s2,s3,s4, "
-        "the paper's K1,K2,P1,P2, Wei & Ma's k1p, 'none', or 'auto' (the richest OpenCV terms the data "
-        "determine) (default: all terms of --model, else "
-        "k1,k2,p1,p2,k3" + (")" if rig else "; k1p for --method classic)"),
+        "the paper's K1,K2,P1,P2, Wei & Ma's k1p" + (" or 'none'" if rig else ", 'none', or 'auto' (the richest "
+                                                      "OpenCV terms the data determine)")
+        + " (default: all terms of --model, else k1,k2,p1,p2,k3" + (")" if rig else "; k1p for --method classic)"),
     )
     skew_default = rig
     g.add_argument("--model", default=None, metavar="NAME",
@@ -351,7 +384,8 @@ def api_to_cli(text: str) -> str:
             return names.get(f"no_{m.group(1)}", f"{flag} false")
         if value.startswith(("\"", "'")):
             return f"{flag} {m.group(3) if m.group(3) is not None else m.group(4)}"
-        return f"{flag} "
+        after = m.string[m.end():m.end() + 1]  # ``fix= names k1``: the flag alone; ``max_iterations=500``: a space
+        return flag if not after or after.isspace() or after in ",;:)" else f"{flag} "
 
     return _API_ARG.sub(sub, text)
 
@@ -513,6 +547,27 @@ def _same_board(a, b) -> bool:
     return bool(np.allclose(pa * fa, pb * fb, rtol=1e-9, atol=0.0))
 
 
+def check_target_of_file(target: str, recorded: list[str | None], path: str, quiet: bool) -> None:
+    """``--target`` given with an observations file ``path`` whose views were detected with the
+    targets ``recorded`` (one per camera; None: not recorded): an error if it names another board,
+    else a note that it is not used (the file's points are)."""
+    from ..targets import parse_target
+
+    given = parse_target(target)
+    for spec in recorded:
+        if not spec:
+            continue
+        try:
+            board = parse_target(spec)
+        except PlanecalError:  # (a synthetic or foreign target text: compared as text)
+            board = None
+        if given.spec != spec if board is None else not _same_board(given, board):
+            raise InputError(f"--target {target} contradicts the observations file {path}, whose target is {spec}",
+                             hint="drop --target (the file's points are used as they are)")
+    if not quiet:
+        eprint(f"note: --target is not used for the observations file {path} (its points are)")
+
+
 def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: int | None = 3, *,
                 every: int | None = 1, jobs: int | None = None, on_start: Callable[[], object] | None = None,
                 least: int = 1):
@@ -525,18 +580,7 @@ def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: i
     if is_observations_file(inputs):
         obs = Observations.load(inputs[0])
         if target:
-            from ..targets import parse_target
-
-            given = parse_target(target)
-            try:
-                recorded = parse_target(obs.target) if obs.target else None
-            except PlanecalError:  # (a synthetic or foreign target text: compared as text)
-                recorded = None
-            if obs.target and (given.spec != obs.target if recorded is None else not _same_board(given, recorded)):
-                raise InputError(f"--target {target} contradicts the observations file {inputs[0]}, whose target is "
-                                 f"{obs.target}", hint="drop --target (the file's points are used as they are)")
-            if not quiet:
-                eprint(f"note: --target is not used for the observations file {inputs[0]} (its points are)")
+            check_target_of_file(target, [obs.target], inputs[0], quiet)
         return obs
     jsons = [f for f in inputs if str(f).lower().endswith(".json") and _is_observations(f)]
     if jsons:  # (another .json, e.g. a camera result a glob caught, is skipped as not an image)
@@ -577,7 +621,8 @@ def _setup_detect(p):
 @command("detect", _setup_detect)
 def cmd_detect(a) -> int:
     """Detect the target in images, folders and videos and write an observations file (the input of calibrate)."""
-    check_outputs(a.force, {"-o": a.output}, inputs=a.images, examples={"-o": "observations.json"})
+    check_outputs(a.force, {"-o": a.output}, inputs=[*a.images, *target_file(a.target)],
+                  examples={"-o": "observations.json"})
     check_input_options(a, a.images, observations=is_observations_file(a.images))
     obs = read_inputs(a.images, a.target, a.quiet, min_views=1, every=a.every, jobs=a.jobs)
     obs.save(a.output, force=a.force)
@@ -682,7 +727,7 @@ def calibrate_from_args(a: argparse.Namespace, obs):
     try:
         return calibrate(obs, **calibrate_kwargs(a)) if a.method == "bundle" else _baseline(a, obs)
     except PlanecalError as exc:
-        raise translate(exc, {"strict:": "--strict:", "drop strict": "drop --strict",
+        raise translate(exc, {"strict:": "--strict:", "drop strict": "drop --strict", "drop model,": "drop --model,",
                               "(distortion auto)": "(--distortion auto)"}) from None
 
 
@@ -714,7 +759,8 @@ def _baseline(a, obs):
 def cmd_calibrate(a) -> int:
     """Calibrate one camera from images of a planar target (files, folders, videos) or from an observations file."""
     _check_calibrate_options(a)
-    check_outputs(a.force, {"-o": a.output}, inputs=a.inputs, examples={"-o": "camera.json"})
+    check_outputs(a.force, {"-o": a.output}, inputs=[*a.inputs, *target_file(a.target)],
+                  examples={"-o": "camera.json"})
     check_input_options(a, a.inputs, observations=is_observations_file(a.inputs))
     loader = []
     obs = read_inputs(a.inputs, a.target, a.quiet, min_views=a.min_views, every=a.every, jobs=a.jobs,

@@ -32,12 +32,13 @@ from .main import (
     check_input_options,
     check_model_options,
     check_outputs,
+    check_target_of_file,
     cli_hint,
     command,
-    eprint,
     model_kwargs,
     refuse_unused,
     scan_inputs,
+    target_file,
     translate,
     weak_data_kwargs,
 )
@@ -231,6 +232,9 @@ def check_rig_options(a, names: list[str]) -> None:
                   | {o: ["--refine full", "--refine poses"] for o in sorted(_WEAK)})
     skew = {} if a.skew is not None else {"skew": "--skew (the calibrate-rig default)"}
     kw = _rig_model_kwargs(a)
+    from ..solvers.rig.calibrate import refuse_single_camera_choices
+
+    refuse_single_camera_choices(kw["distortion"], kw["model"])
     if isinstance(kw["model"], dict) and names:
         stray = [n for n in kw["model"] if n not in names]
         if stray:
@@ -261,6 +265,14 @@ def _parse_intrinsics(items: list[str], names: list[str]) -> dict:
         except PlanecalError as exc:
             raise type(exc)(f"--intrinsics {name}={spec}: {exc.message}", exc.hint) from None
     return out
+
+
+def intrinsics_files(items: list[str]) -> list[str]:
+    """The files of ``--intrinsics NAME=FILE[:CAMERA]`` arguments (inputs: no output may replace them)."""
+    from ..io.readers import split_spec
+
+    return [str(split_spec(spec.strip())[0]) for _, eq, spec in (i.partition("=") for i in items or [])
+            if eq and spec.strip()]
 
 
 def _rig_model_kwargs(a) -> dict:
@@ -307,14 +319,15 @@ def cmd_calibrate_rig(a) -> int:
     from ..report.summary import format_rig
 
     specs = _check_options(a)
-    inputs = [a.observations] + [f for _, files in specs for f in files]
-    check_outputs(a.force, {"-o": a.output, "--save-observations": a.save_observations}, inputs=inputs,
+    images = [f for _, files in specs for f in files]
+    check_outputs(a.force, {"-o": a.output, "--save-observations": a.save_observations},
+                  inputs=[a.observations, *images, *target_file(a.target), *intrinsics_files(a.intrinsics)],
                   examples={"-o": "rig.json", "--save-observations": "rig_observations.json"})
-    check_input_options(a, inputs[1:], observations=bool(a.observations))
+    check_input_options(a, images, observations=bool(a.observations))
     if a.observations:
-        if a.target:
-            eprint(f"note: --target is ignored for the observations file {a.observations}")
         rig_obs = RigObservations.load(a.observations)
+        if a.target:
+            check_target_of_file(a.target, [o.target for o in rig_obs.cameras.values()], a.observations, a.quiet)
     else:
         rig_obs = rig_observations_from_images(a.camera, a.target, quiet=a.quiet, every=a.every or 1, jobs=a.jobs)
         if a.save_observations:  # written as soon as detected: a calibration that fails keeps them

@@ -9,7 +9,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from .._errors import FileFormatError, InputError
-from .._util import json_kind
+from .._util import MAX_IMAGE_SIDE, json_kind
 from ..geometry.pose import Pose
 from .base import CameraModel, get_model
 from .convert import to_foreign
@@ -84,6 +84,9 @@ class Camera:
         if not ok or int(w) < 1 or int(h) < 1:
             raise InputError(f"camera image size must be two positive whole numbers of pixels (width, height), "
                              f"got {_shown(self.image_size)}")
+        if max(int(w), int(h)) > MAX_IMAGE_SIDE:
+            raise InputError(f"camera image size {int(w)} x {int(h)} is larger than {MAX_IMAGE_SIDE} pixels on a side",
+                             hint="give the image size in pixels (width, height); check the file")
         self.image_size = (int(w), int(h))
 
     @property
@@ -207,8 +210,16 @@ class Camera:
 
 
 def _shown(v, limit: int = 60) -> str:
-    """``v`` in a message: its repr, cut to ``limit`` characters (a long list is not echoed whole)."""
-    text = repr(v)
+    """``v`` in a message: its repr (numpy scalars as plain numbers, not ``np.float64(640.7)``), cut to
+    ``limit`` characters (a long list is not echoed whole)."""
+    def plain(x):
+        if isinstance(x, np.generic):
+            return x.item()
+        if isinstance(x, tuple | list):
+            return type(x)(plain(y) for y in x)
+        return x
+
+    text = repr(plain(v))
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 

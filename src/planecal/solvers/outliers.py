@@ -89,7 +89,9 @@ def _flags(result, k: float, index: dict) -> tuple[dict, list[tuple]]:
 
 def _rig_flags(result, k: float, index: dict) -> tuple[dict, list[tuple]]:
     """The same for a rig result: per camera its flagged views, rows ``(camera, frame, id, residual px)``
-    (one threshold ``k * sigma0`` for all cameras: sigma0 is the rig's, as in its outlier report)."""
+    (one threshold ``k * sigma0`` for all cameras: sigma0 is the rig's, as in its outlier report).
+    One point per camera and view and round, as for a single camera; one per frame (the board pose its
+    cameras share) removed no fewer sound points on the benchmark's rigs and took up to twice the rounds."""
     flagged, rows = {}, []
     for n, cam in result.cameras.items():
         views = {v.name: v for v in result.observations.cameras[n].views}
@@ -128,7 +130,9 @@ def reject_outliers(solve: Callable, obs: Observations | RigObservations, k: flo
             break
         rounds += 1
         removed += [(*row, rounds) for row in rows]
-        obs = remove(obs, flagged)
+        # from the observations the solve used: a rig turns the views of a symmetric board
+        # (planecal.solvers.rig.orient), and the flags index the points of those
+        obs = remove(result.observations, flagged)
         result = solve(obs)
     result.removed_points = removed
     result.options = dict(result.options)

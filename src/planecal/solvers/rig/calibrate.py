@@ -27,6 +27,20 @@ from .refine import camera_blocks, initial_state, refine_known_intrinsics, refin
 from .results import RigResult, _make_result, _result_unrefined, rig_findings_args
 
 
+def refuse_single_camera_choices(distortion, model) -> None:
+    """``distortion='auto'`` and ``model='auto'`` (also for one camera of a mapping) choose the
+    terms or the model of a single camera by held-out views (:mod:`planecal.solvers.model_choice`);
+    a rig has no such choice: an :class:`InputError` saying what to give instead."""
+    for arg, value, what, instead in (("distortion", distortion, "terms", "distortion='k1,k2'"),
+                                      ("model", model, "model", "model='kb4'")):
+        values = list(value.values()) if isinstance(value, Mapping) else [value]
+        if any(isinstance(v, str) and v.strip().lower() == "auto" for v in values):
+            raise InputError(f"{arg}='auto' is for a single camera (calibrate chooses its {what} from held-out "
+                             f"views); a rig needs the {what} named",
+                             hint=f"name {'them' if what == 'terms' else 'it'}, e.g. {instead}, or calibrate each "
+                                  f"camera alone with {arg}='auto' and give the rig the {what} it chose")
+
+
 @single_threaded_blas
 def calibrate_rig(
     observations,
@@ -139,6 +153,7 @@ def calibrate_rig(
                 refine_board=refine_board, board_sigma_z=board_sigma_z, image_sigma=image_sigma, loss=loss,
                 loss_scale=loss_scale, max_iterations=max_iterations, refine_mu=refine_mu, intrinsics=intrinsics,
                 refine_intrinsics=refine_intrinsics)
+    refuse_single_camera_choices(distortion, model)
     mode = _refine_mode(method, refine)
     strict = check_bool(strict, "strict")
     k_out = check_reject_outliers(reject_outliers)
@@ -182,7 +197,7 @@ def calibrate_rig(
                               refine_board=refine_board, board_sigma_z=board_sigma_z, loss=loss,
                               loss_scale=loss_scale, refine_mu=refine_mu, refine_intrinsics=refine_intrinsics)
     if mode == "none":
-        return _result_unrefined(data, problem, state0, names, ref_name, init, initial, options, method)
+        return _noted(_result_unrefined(data, problem, state0, names, ref_name, init, initial, options, method), data)
 
     sol = solve_rig_bundle(problem, state0, names, max_iterations)
     # (a rig's fixed aspect is fy = fx: the linear start's ratio is not kept, and a rig has no start)
@@ -196,8 +211,21 @@ def calibrate_rig(
         sol, options["rigorous"] = refine_rig_board(sol, board, blocks, priors, prior_sigma, names, refine_board,
                                                     board_sigma_z, image_sigma, max_iterations,
                                                     camera_free=camera_free, loss=lossf)
-    result = _make_result(data, sol, names, ref_name, init, initial, options, method)
+    result = _noted(_make_result(data, sol, names, ref_name, init, initial, options, method), data)
     result.warnings += aspect
+    return result
+
+
+def _noted(result: RigResult, data) -> RigResult:
+    """The board unit of the observations in ``options["units"]`` (the exports' translations need
+    it), and the views of a symmetric board whose point order was turned to agree with the other
+    cameras (:mod:`planecal.solvers.rig.orient`) in the initialisation record: camera -> frames."""
+    units = next((o.units for o in data.obs if o.units), None)  # (RigObservations refuses two units)
+    if units is not None:
+        result.options = dict(result.options)
+        result.options.setdefault("units", units)
+    if data.turned:
+        result.init = dict(result.init) | {"turned_views": {n: list(f) for n, f in data.turned.items()}}
     return result
 
 
