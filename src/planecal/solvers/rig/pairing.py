@@ -7,12 +7,13 @@ still fits its own images well, but no single board pose per frame fits all came
 bundle then converges at an RMS several times the noise, under the 5 px of the RMS warning
 (exploratory test: 4.1 px, baseline 140.7 mm for a true 100 mm, each camera alone 0.01-0.05 px).
 
-:func:`pairing_warnings` re-fits each camera's views alone, from the rig's solution (its intrinsics
-as refined, one board pose per view instead of one per frame; a few LM iterations, so the RMS
-alone is an upper bound of its optimum), and warns for every camera whose RMS in the rig exceeds
+:func:`pairing_warnings` re-fits each camera's views alone, from the rig's solution: its intrinsics
+as refined, one board pose per view instead of one per frame, at most :data:`PAIRING_MAX_VIEWS`
+views, :data:`PAIRING_ITERATIONS` LM iterations (so the RMS alone is an upper bound of its
+optimum). It warns for every camera whose RMS in the rig (over the same views) exceeds
 :data:`PAIRING_FACTOR` times its RMS alone plus :data:`PAIRING_FLOOR_PX`. On a correctly paired
-rig the two differ only by the few degrees of freedom the rig removes (ratio 1.00-1.05 measured
-on 0.1-0.5 px noise, docs/methods/factorization.md, "Frame pairing").
+rig the two differ only by the few degrees of freedom the rig removes (docs/methods/factorization.md,
+"Frame pairing").
 """
 
 from __future__ import annotations
@@ -23,23 +24,41 @@ from ...geometry.pose import Pose
 from ...optim.lm import LMOptions, levenberg_marquardt
 from ..bundle import BundleProblem, BundleSolution, BundleState
 
-__all__ = ["PAIRING_FACTOR", "PAIRING_FLOOR_PX", "PAIRING_ITERATIONS", "alone_rms", "pairing_warnings"]
+__all__ = ["PAIRING_FACTOR", "PAIRING_FLOOR_PX", "PAIRING_ITERATIONS", "PAIRING_MAX_VIEWS", "alone_rms",
+           "checked_views", "pairing_warnings"]
 
 #: A camera whose RMS in the rig exceeds this factor times its RMS alone (plus the floor) is warned of.
 PAIRING_FACTOR = 1.3
 #: Pixels added to the threshold: below it a difference is the noise of a sub-pixel detector's corners.
 PAIRING_FLOOR_PX = 0.05
-#: LM iterations of the fit alone (it starts at the rig's solution: 3-6 usually suffice).
-PAIRING_ITERATIONS = 15
+#: Views per camera the check refits at most (the cost of a rig of 8 cameras x 500 frames).
+PAIRING_MAX_VIEWS = 40
+#: LM iterations of the fit alone (from the rig's solution; its RMS is then an upper bound of the optimum alone).
+PAIRING_ITERATIONS = 3
+
+
+def checked_views(sol: BundleSolution, c: int) -> np.ndarray:
+    """The views of camera ``c`` the check uses (indices into the bundle's views): all, or
+    :data:`PAIRING_MAX_VIEWS` spread evenly over the camera's views (a lost frame shifts every later
+    one, so an even spread samples them)."""
+    vs = sol.problem.views_of_cam[c]
+    if len(vs) <= PAIRING_MAX_VIEWS:
+        return vs
+    return vs[np.unique(np.round(np.linspace(0, len(vs) - 1, PAIRING_MAX_VIEWS)).astype(np.int64))]
+
+
+def _rms(res: np.ndarray, mask: np.ndarray) -> float:
+    return float(np.sqrt(np.sum(res * res * mask[..., None]) / max(int(mask.sum()), 1)))
 
 
 def alone_rms(sol: BundleSolution, c: int) -> float:
-    """RMS (pixels, per point) of camera ``c``'s views fitted alone: its intrinsics and model as in the
-    rig's bundle ``sol`` (free where they are free there), one board pose per view, started at the
-    rig's ``cam_from_ref @ frame`` poses; NaN for a camera with fewer than 2 views."""
+    """RMS (pixels, per point) of camera ``c``'s views (:func:`checked_views`) fitted alone: its
+    intrinsics and model as in the rig's bundle ``sol`` (free where they are free there), one board
+    pose per view, started at the rig's ``cam_from_ref @ frame`` poses, :data:`PAIRING_ITERATIONS`
+    LM iterations; NaN for a camera with fewer than 2 views."""
     problem = sol.problem
     st = sol.state
-    vs = problem.views_of_cam[c]
+    vs = checked_views(sol, c)
     if len(vs) < 2:
         return float("nan")
     cam = Pose(st.R_c[c], st.t_c[c])
@@ -52,15 +71,17 @@ def alone_rms(sol: BundleSolution, c: int) -> float:
     if alone.redundancy <= 0:
         return float("nan")
     lm = levenberg_marquardt(alone, s0, LMOptions(max_iterations=PAIRING_ITERATIONS, redundancy=alone.redundancy))
-    res = alone.residuals(lm.state)
-    n = int(alone.mask.sum())
-    return float(np.sqrt(np.sum(res * res * alone.mask[..., None]) / max(n, 1)))
+    return _rms(alone.residuals(lm.state), alone.mask)
 
 
-def pairing_warnings(sol: BundleSolution, names: list[str], cam_rms: dict[str, float]) -> list[str]:
-    """Warnings naming the cameras whose views fit the rig far worse than alone (module docstring);
-    ``cam_rms``: each camera's RMS in the rig (pixels)."""
+def pairing_warnings(sol: BundleSolution, names: list[str]) -> list[str]:
+    """Warnings naming the cameras whose views fit the rig far worse than alone (module docstring),
+    both RMS over the same views (:func:`checked_views`)."""
     alone = {n: alone_rms(sol, c) for c, n in enumerate(names)}
+    cam_rms = {}
+    for c, n in enumerate(names):
+        vs = checked_views(sol, c)
+        cam_rms[n] = _rms(sol.residuals[vs], sol.problem.mask[vs])
     bad = [n for n in names if np.isfinite(alone[n]) and cam_rms[n] > PAIRING_FACTOR * alone[n] + PAIRING_FLOOR_PX]
     if not bad:
         return []
