@@ -224,6 +224,17 @@ def test_strict_refuses_a_rig_whose_views_leave_a_cameras_parameter_undetermined
         calibrate_rig(obs, refine="none", strict=True)
 
 
+def test_a_small_radial_correction_term_is_evaluated_at_the_corner():
+    """The corner Jacobian of a radial_correction k1p of 2e-8 px^-2: a central difference with a 1e-6
+    step crossed the fold (k1p - 1e-6 < 0 maps no ray onto the corner), and every Tsai result was told
+    its distortion is not determined ("cannot be evaluated")."""
+    cam = Camera("radial_correction", [1000.0, 1010.0, 650.0, 500.0, 0.0, 2e-8], (1300, 1000))
+    std = {"fx": 0.5, "fy": 0.5, "cx": 0.5, "cy": 0.5, "skew": 0.0, "k1p": 1e-10}
+    assert findings(cam, std) == []
+    big = findings(cam, std | {"k1p": 1e-7})  # (0.9^3 1e-7 * 820^3 px at the corner: far above CORNER_PX)
+    assert len(big) == 1 and "standard deviation" in big[0].message and "cannot be evaluated" not in big[0].message
+
+
 def test_the_advice_for_fewer_terms_fits_the_model():
     """distortion='auto' chooses among OpenCV's terms: a wide-angle model's finding (e.g. the eucm
     that model='auto' chose) advised it although it cannot go with that model."""
