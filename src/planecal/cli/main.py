@@ -922,7 +922,7 @@ def cmd_export(a) -> int:
     model) is re-fitted over the image and the fit printed, or refused when the fit is worse than
     --max-refit-rms (0.01 px); nothing is written that the other tool would silently read wrong.
     """
-    from ..io.export import export, output_paths
+    from ..io.export import FORMATS, export, output_paths
     from ..io.forms import MAX_REFIT_RMS
     from ..io.readers import split_spec
     from ..io.results import load
@@ -940,6 +940,12 @@ def cmd_export(a) -> int:
     path, name = split_spec(a.result)
     refuse_folder(path, "export", "a calibration file (camera.json, rig.json, an intrinsics file or another tool's "
                   "camera file)")
+    # a rig as mrcal or ros is a folder of files: -o names a folder (created if missing), checked once
+    # the file says what it holds; any other output is checked before the file is read
+    maybe_folder = FORMATS[a.format].rig_output == "folder" and (
+        os.path.isdir(a.output) or str(a.output).endswith(("/", os.sep)) or not Path(a.output).suffix)
+    if not maybe_folder:
+        check_outputs(a.force, {"-o": a.output}, inputs=[path])
     obj = load(path)
     if not isinstance(obj, CalibrationResult | Camera | RigResult | CameraRig):
         raise _not_exportable(str(path), obj)
@@ -947,7 +953,7 @@ def cmd_export(a) -> int:
     notes: list[str] = []
     try:
         outs = output_paths(obj, a.format, a.output, camera=name, cameras=a.cameras, where=str(path))
-        if outs != [Path(a.output)]:  # a folder of files (a rig as mrcal or ros): created if missing
+        if outs != [Path(a.output)]:
             if os.path.lexists(a.output) and not os.path.isdir(a.output):
                 raise OutputError(f"-o {a.output} is a file, but --format {a.format} of a rig writes a folder "
                                   f"({', '.join(p.name for p in outs)})",
@@ -957,7 +963,7 @@ def cmd_export(a) -> int:
             elif not Path(a.output).parent.is_dir():
                 raise OutputError(f"the folder of -o {a.output} does not exist: {Path(a.output).parent}",
                                   hint="create it first, or name another folder")
-        else:
+        elif maybe_folder:  # one camera: a file after all
             check_outputs(a.force, {"-o": a.output}, inputs=[path])
         export(obj, a.format, a.output, camera=name, cameras=a.cameras, units=a.units, force=a.force, notes=notes,
                max_refit_rms=limit, where=str(path))
