@@ -443,3 +443,31 @@ def test_resolve_jobs():
     for bad in (-1, 1.5, True, "2"):
         with pytest.raises(InputError, match="jobs"):
             resolve_jobs(bad)
+
+
+def test_frame_numbers_follow_timestamps_only_on_the_frame_grid():
+    """A lost frame of a constant-rate video leaves a gap in the numbers; a video whose frames are not on
+    the grid of its announced rate (24 fps frames in a 30 fps container, variable rate) is counted instead:
+    rounding its timestamps skipped numbers and called frames lost (the reviewer's case)."""
+    import cv2
+
+    from planecal.sources import _frame_index
+
+    class Cap:
+        def __init__(self, ms):
+            self.ms = list(ms)
+
+        def get(self, prop):
+            assert prop == cv2.CAP_PROP_POS_MSEC
+            return self.ms.pop(0)
+
+    def numbers(ms, fps):
+        cap, last, grid, out = Cap(ms), -1, [True], []
+        for _ in ms:
+            last = _frame_index(cap, fps, last, grid)
+            out.append(last)
+        return out
+
+    assert numbers([0.0, 33.3333, 66.6667, 133.3333, 166.6667], 30.0) == [0, 1, 2, 4, 5]
+    assert numbers([i * 1000.0 / 24.0 for i in range(8)], 30.0) == list(range(8))
+    assert numbers([0.0, 40.0, 80.0, float("nan"), 160.0], 25.0) == [0, 1, 2, 3, 4]

@@ -518,15 +518,22 @@ def _quiet_opencv():
 _MAX_FAILED_READS = 4
 
 
-def _frame_index(cap: cv2.VideoCapture, fps: float, last: int) -> int:
+def _frame_index(cap: cv2.VideoCapture, fps: float, last: int, grid: list[bool]) -> int:
     """Number of the frame just grabbed: its timestamp times the frame rate, if that is a whole
-    number (within a quarter frame) after ``last``; else ``last + 1`` (no timestamp, variable rate)."""
-    if fps > 0:
+    number (within a quarter frame) after ``last``; else ``last + 1`` (no timestamp, variable rate).
+
+    ``grid[0]``: every timestamp so far fell on the frame grid. The first that does not (a
+    variable-rate video, or one whose announced rate is not its own: 24 fps frames in a 30 fps
+    container fall 0.25 frames off it) ends the numbering by timestamps for the rest of the video,
+    which then counts frames: else rounding such timestamps would skip numbers and call frames lost.
+    """
+    if fps > 0 and grid[0]:
         x = cap.get(cv2.CAP_PROP_POS_MSEC) * fps / 1000.0
         if x == x and abs(x) < 2**53:  # (NaN, infinite)
             k = round(x)
             if k > last and abs(x - k) < 0.25:
                 return int(k)
+        grid[0] = False
     return last + 1
 
 
@@ -664,6 +671,7 @@ class FrameSource:
         fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
         kept = decoded = failed = 0
         last = -1
+        grid = [True]  # the timestamps fall on the frame grid (_frame_index)
         missing: list[int] = []
         try:
             while True:
@@ -675,7 +683,7 @@ class FrameSource:
                         continue
                     break
                 failed = 0
-                index = _frame_index(cap, fps, last)
+                index = _frame_index(cap, fps, last, grid)
                 missing += range(last + 1, index)
                 decoded += 1
                 last = index

@@ -93,3 +93,35 @@ def test_calibrate_rig_strict_and_its_bad_input(rig_file, tmp_path):
         code, _, err = run("calibrate-rig", rig_file, "-o", out, *extra)
         no_traceback(err)
         assert code == 2 and needle in err and not out.exists(), (extra, err)
+
+
+def test_warnings_are_printed_in_the_command_lines_words(tmp_path):
+    """A result's warnings state their advice as the API does (fix_aspect, start fx and fy); calibrate,
+    calibrate-rig and show print them with the flags (the reviewer's case: a true fy/fx of 1.03)."""
+    import dataclasses
+
+    import numpy as np
+
+    from planecal.sim.rig_scene import random_rig_scene
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+
+    scene = random_rig_scene(2, 12, np.random.default_rng(3), skew=False, cols=9, rows=6, model="opencv5")
+    p = scene.cameras[0].params.copy()
+    p[1] = 1.03 * p[0]
+    scene = dataclasses.replace(scene, cameras=[dataclasses.replace(scene.cameras[0], params=p), scene.cameras[1]])
+    rig = rig_synthesize(scene, 0.1, np.random.default_rng(4))
+    rig.cameras["cam0"].save(tmp_path / "cam0.json")
+    rig.save(tmp_path / "rig_obs.json")
+    code, stdout, err = run("calibrate", tmp_path / "cam0.json", "-o", tmp_path / "c.json", "--fix-aspect")
+    assert code == 0, err
+    line = next(w for w in stdout.splitlines() if "contradict the fixed aspect ratio" in w)
+    assert "(--fix-aspect)" in line and "drop --fix-aspect, or give the pixels' ratio (--start fx=...,fy=...)" in line
+    assert "fix_aspect" not in stdout and "start fx and fy" not in stdout
+    code, shown, err = run("show", tmp_path / "c.json")
+    assert code == 0 and line in shown, err
+    assert "fix_aspect" in json.loads((tmp_path / "c.json").read_text())["warnings"][-1]  # (the file: the API's)
+    code, stdout, err = run("calibrate-rig", tmp_path / "rig_obs.json", "-o", tmp_path / "r.json", "--fix-aspect",
+                            "--no-skew")
+    assert code == 0, err
+    assert "camera 'cam0': the views contradict the fixed aspect ratio" in stdout and "fix_aspect" not in stdout
+    assert "drop --fix-aspect (it holds every camera's ratio on the command line)" in stdout

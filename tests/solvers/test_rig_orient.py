@@ -95,3 +95,21 @@ def test_outlier_rejection_removes_the_displaced_point_of_a_turned_view():
     r = calibrate_rig(detected, reject_outliers=4.0)
     assert [(c, f, i) for c, f, i, _, _ in r.removed_points] == [("cam1", v.name, int(p[5]))]
     assert r.rms < 0.35
+    assert r.init["turned_views"] == {"cam1": [w.name for w in detected.cameras["cam1"].views]}  # (kept)
+
+
+def test_a_camera_of_few_views_does_not_decide_the_orders():
+    """The reviewer's case: camera cam0 sees 3 frames; with its orders as the boards' and a plain count
+    of agreeing candidates, the camera that was not rolled (cam2) was turned and the rig diverged."""
+    scene, true, detected = _rolled_rig(0, 8, 6, 180.0)
+    o = detected.cameras["cam0"]
+    cut = RigObservations(dict(detected.cameras) | {"cam0": Observations(o.image_size, list(o.views[:3]), o.target,
+                                                                            o.units)})
+    t = true.cameras["cam0"]
+    ref = calibrate_rig(RigObservations(dict(true.cameras) | {"cam0": Observations(t.image_size, list(t.views[:3]),
+                                                                                   t.target, t.units)}))
+    r = calibrate_rig(cut)
+    # the camera of most views keeps its orders (cam1, the first of the two with 10): the others are turned
+    assert r.init["turned_views"] == {"cam0": ["000", "001", "002"], "cam2": [f"{i:03d}" for i in range(10)]}
+    for n in ref.cameras:
+        confirm_equal(r.cameras[n].camera.params, ref.cameras[n].camera.params, rtol=1e-7, atol=1e-9, what=n)

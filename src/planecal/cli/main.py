@@ -390,6 +390,25 @@ def api_to_cli(text: str) -> str:
     return _API_ARG.sub(sub, text)
 
 
+#: the API's words in the advice of a result's warnings (saved in files as the API states them) and
+#: the command line's (planecal calibrate / calibrate-rig / show print them)
+_WARNING_WORDS = {
+    "(fix_aspect)": "(--fix-aspect)",
+    "drop fix_aspect for that camera": "drop --fix-aspect (it holds every camera's ratio on the command line)",
+    "drop fix_aspect": "drop --fix-aspect",
+    "(start fx and fy)": "(--start fx=...,fy=...)",
+    "(distortion auto)": "(--distortion auto)",
+    "(e.g. distortion k1,k2)": "(e.g. --distortion k1,k2)",
+}
+
+
+def cli_text(text: str) -> str:
+    """A summary to print on the command line: its warnings' advice in the command line's words."""
+    for api, cli in _WARNING_WORDS.items():
+        text = text.replace(api, cli)
+    return api_to_cli(text)
+
+
 def translate(exc: PlanecalError, words: dict[str, str]) -> PlanecalError:
     """``exc`` with the Python API's argument spellings in its message and hint replaced by the CLI's."""
     for api, cli in words.items():
@@ -774,7 +793,7 @@ def cmd_calibrate(a) -> int:
     res = calibrate_from_args(a, obs)
     res.save(a.output, force=a.force)
     if not a.quiet:
-        print(format_calibration(res))
+        print(cli_text(format_calibration(res)))
         print(f"-> {a.output}")
     return 0
 
@@ -1075,14 +1094,37 @@ def main(argv: list[str] | None = None) -> int:
         return _run(list(argv))
     try:
         code = _run(sys.argv[1:])
-        try:
-            sys.stdout.flush()  # (the last buffered lines: a reader that went away fails here, not at exit)
-        except BrokenPipeError:
-            _stdout_to_devnull()
-            return 141
+        sys.stdout.flush()  # (the last buffered lines: a reader that went away fails here, not at exit)
         return code
+    except BrokenPipeError:  # (--version and --help print outside the commands' handler)
+        if not _stdout_closed():
+            raise
+        _stdout_to_devnull()
+        return 141
     finally:
         gc.freeze()
+
+
+def _stdout_closed() -> bool:
+    """True if standard output is a pipe whose reader has gone (a write to it fails with EPIPE)."""
+    import errno
+    import stat
+
+    try:
+        fd = sys.stdout.fileno()
+        if not stat.S_ISFIFO(os.fstat(fd).st_mode):
+            return False
+        import select
+
+        poller = select.poll()
+        poller.register(fd, select.POLLERR)
+        return any(ev & (select.POLLERR | select.POLLHUP) for _, ev in poller.poll(0))
+    except BrokenPipeError:
+        return True
+    except OSError as exc:
+        return exc.errno == errno.EPIPE
+    except (ValueError, AttributeError):
+        return False
 
 
 def _stdout_to_devnull() -> None:
@@ -1118,7 +1160,10 @@ def _run(args: list[str]) -> int:
     except KeyboardInterrupt:
         eprint("interrupted")
         return 130
-    except BrokenPipeError:  # the reader of the output went away (planecal show x | head): end quietly
+    except BrokenPipeError as exc:  # the reader of the output went away (planecal show x | head): end quietly
+        if not _stdout_closed():  # (another pipe, e.g. to a worker process: a fault, reported as one)
+            eprint(f"internal error: BrokenPipeError: {exc}")
+            return 1
         _stdout_to_devnull()  # (else the interpreter's final flush fails again)
         return 141  # 128 + SIGPIPE, what a command killed by the signal returns
     except Exception as exc:  # a bug: say so plainly, show the traceback only on request

@@ -18,7 +18,7 @@ import os
 from pathlib import Path
 
 from .._errors import InputError
-from .main import add_output, add_quiet, check_outputs, command, eprint, observations_refusals, refuse_folder
+from .main import add_output, add_quiet, check_outputs, cli_text, command, eprint, observations_refusals, refuse_folder
 
 __all__ = ["describe_file", "split_camera_spec"]
 
@@ -91,7 +91,11 @@ def cmd_report(a) -> int:
     if not _is_result(obj):
         raise describe_file(path, obj)
     if name is not None:
-        raise InputError(f"{a.result}: the report of a rig shows all its cameras, it takes no camera name",
+        from ..solvers.rig import RigResult
+
+        raise InputError(f"{a.result}: the report of a rig shows all its cameras, it takes no camera name"
+                         if isinstance(obj, RigResult) else
+                         f"{a.result}: ':{name}' names a camera of a rig, but {path} is a single-camera result",
                          hint=f"give {path}")
     write_report(obj, a.output, force=a.force, distance=a.distance,
                  title=f"{Path(a.result).name}: calibration report")
@@ -148,9 +152,9 @@ def cmd_show(a) -> int:
     refuse_folder(a.file, "show", "a planecal file (a result, intrinsics, a radial correction or observations)")
     obj = _load(a.file)
     if isinstance(obj, CalibrationResult):
-        text = format_calibration(obj)
+        text = cli_text(format_calibration(obj))
     elif isinstance(obj, RigResult):
-        text = format_rig(obj)
+        text = cli_text(format_rig(obj))
     elif isinstance(obj, TwoPlaneCamera):
         text = _show_twoplane(obj, a.file)
     elif isinstance(obj, Camera):

@@ -34,6 +34,7 @@ from .main import (
     check_outputs,
     check_target_of_file,
     cli_hint,
+    cli_text,
     command,
     model_kwargs,
     refuse_unused,
@@ -336,6 +337,6 @@ def cmd_calibrate_rig(a) -> int:
     res = calibrate_rig_from_args(a, rig_obs)
     res.save(a.output, force=a.force)
     if not a.quiet:
-        print(format_rig(res))
+        print(cli_text(format_rig(res)))
         print(f"-> {a.output}")
     return 0

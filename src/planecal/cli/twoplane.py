@@ -313,6 +313,9 @@ def _world_unit(specs: list[str]) -> str | None:
     units = set()
     for path in dict.fromkeys(split_spec(s)[0] for s in specs):
         obj = load(path)
+        if isinstance(getattr(obj, "units", None), str):  # another tool's rig file (a Kalibr camchain: metres)
+            units.add(obj.units)
+            continue
         obs = getattr(obj, "observations", None)
         u = (getattr(obj, "options", None) or {}).get("units") if isinstance(getattr(obj, "options", None), dict) \
             else None

@@ -240,10 +240,17 @@ def _strict_or_without_outliers(observations, args: dict, k_out: float | None, s
                          "(it has no sigma0 and no covariance)", hint="use refine='full' or 'poses'")
     rig = _as_rig(observations)
 
+    turned: dict = {}  # the first solve's turned views (later rounds start from them, already turned)
+
     def once(o):
-        return calibrate_rig(o, **args)
+        res = calibrate_rig(o, **args)
+        if not turned and res.init.get("turned_views"):
+            turned.update(res.init["turned_views"])
+        return res
 
     result = once(rig) if k_out is None else reject_outliers_loop(once, rig, k_out)
+    if turned:
+        result.init = dict(result.init) | {"turned_views": dict(turned)}
     if strict:
         found = []
         for n, c in result.cameras.items():  # (the findings the result's warnings name)

@@ -13,15 +13,17 @@ either fails to converge or converges to a wrong solution.
 board points are the rotations ``S_k`` about the board's centre in its plane that map the point
 set onto itself (a permutation ``p_k``). That the points of a view are symmetric does not mean that
 its order is ambiguous (a chessboard of odd ``cols + rows`` is ordered by its colours, a ChArUco
-board by its markers): where the order is physical, every camera agrees with the first and no view
+board by its markers): where the order is physical, every camera agrees with the others and no view
 is turned, so the test needs no knowledge of the target. A view whose order is turned by ``S_k`` has the estimated pose
 ``cam_from_board S_k``; so, with the rotation ``A_c`` of camera ``c`` in the reference camera's
 frame and ``B_f`` that of frame ``f``'s board, the rotation of its view is
 ``R_cf = A_c B_f S_k``. Cameras are taken in the order of a walk over the camera graph (most shared
-frames first) from the first camera, whose orders are kept and define each frame's board frame
-(``B_f``). For each further camera, every view and every symmetry ``k`` give a candidate
+frames first) from the camera of most views, whose orders are kept and define each frame's board
+frame (``B_f``). For each further camera, every view and every symmetry ``k`` give a candidate
 ``A_c = R_cf S_k^T B_f^T`` from the frames already placed; the candidate that most others agree
-with (within :data:`AGREE_DEG`) is the camera's rotation (their chordal mean), and every view
+with (a soft count: ``1 - (angle / AGREE_DEG)^2`` each, so that the tight cluster of the right order
+wins over the wider one a wrong order forms on frames of similar tilt) is the camera's rotation
+(the chordal mean of those within :data:`AGREE_DEG`), and every view
 takes the symmetry whose candidate is nearest to it, if within :data:`AGREE_DEG` (else its order
 is kept). Frames first seen by this camera get their ``B_f`` from it. Rotations come from the
 views' homographies and a per-camera Zhang closed form (docs/methods/zhang2003.md; invariant
@@ -128,7 +130,7 @@ def orient_views(names: list[str], obs: list[Observations], H: list[np.ndarray] 
     Parameters
     ----------
     names
-        Camera names, in the rig's order (the first keeps its orders).
+        Camera names, in the rig's order (the camera of most views keeps its orders).
     obs
         Per camera its observations (views named by frame).
     H
@@ -152,11 +154,12 @@ def orient_views(names: list[str], obs: list[Observations], H: list[np.ndarray] 
             if sym[key]:
                 per[v.name] = sym[key]
         cand.append(per)
-    if not any(cand[1:]) or not any(cand):
+    if sum(bool(c) for c in cand) == 0:
         return obs, {}
     C = len(obs)
     frames_of = [set(o.names) for o in obs]
-    order, placed = [0], {0}
+    first = int(np.argmax([len(o.views) for o in obs]))  # the camera of most views (the first such) sets the boards
+    order, placed = [first], {first}
     while len(placed) < C:  # next: the camera sharing most frames with the placed ones
         seen = set().union(*(frames_of[c] for c in placed))
         rest = [c for c in range(C) if c not in placed]
@@ -164,13 +167,13 @@ def orient_views(names: list[str], obs: list[Observations], H: list[np.ndarray] 
         order.append(nxt)
         placed.add(nxt)
     rot = [_view_rotations(o, None if H is None else H[c]) for c, o in enumerate(obs)]
-    if rot[0] is None:
+    if rot[first] is None:
         return obs, {}
     frame_ix = {f: j for j, f in enumerate(sorted(set().union(*frames_of)))}
-    B = np.full((len(frame_ix), 3, 3), np.nan)  # per frame its board's rotation in the first camera's frame
+    B = np.full((len(frame_ix), 3, 3), np.nan)  # per frame its board's rotation in that camera's frame
     known = np.zeros(len(frame_ix), dtype=bool)
-    f0 = np.array([frame_ix[n] for n in obs[0].names])
-    B[f0], known[f0] = rot[0], True  # A_0 = I: the first camera's orders define the boards
+    f0 = np.array([frame_ix[n] for n in obs[first].names])
+    B[f0], known[f0] = rot[first], True  # A_first = I: its orders define the boards
     out = list(obs)
     turned: dict[str, list[str]] = {}
     for c in order[1:]:
@@ -194,8 +197,14 @@ def orient_views(names: list[str], obs: list[Observations], H: list[np.ndarray] 
         vp = vi[placed_f]
         pick = np.unique(vp)[np.linspace(0, len(np.unique(vp)) - 1, min(HYPOTHESES, len(np.unique(vp)))).astype(int)]
         hyp = np.flatnonzero(np.isin(vp, pick))
-        close = _angle(cands[hyp][:, None], cands[None]) < AGREE_DEG
-        best = int(np.argmax(close.sum(1)))
+        # a soft count: candidates within a few degrees count fully, those near AGREE_DEG hardly (with few
+        # frames of similar tilt the candidates of a wrong order can agree within AGREE_DEG as often as the
+        # right ones, but they scatter by twice the angles between the boards' normals; the right ones by
+        # the pose errors only)
+        ang_h = _angle(cands[hyp][:, None], cands[None])
+        close = ang_h < AGREE_DEG
+        score = np.sum(np.clip(1.0 - (ang_h / AGREE_DEG) ** 2, 0.0, None), axis=1)
+        best = int(np.argmax(score))
         Ac = nearest_rotation(cands[close[best]].sum(0))
         # each placed view takes its option nearest to A_c (if it agrees with it; else its own order)
         ang = np.where(kk == 0, 0.0, np.inf)  # a view of a frame not placed yet keeps its order
