@@ -113,3 +113,19 @@ def test_a_camera_of_few_views_does_not_decide_the_orders():
     assert r.init["turned_views"] == {"cam0": ["000", "001", "002"], "cam2": [f"{i:03d}" for i in range(10)]}
     for n in ref.cameras:
         confirm_equal(r.cameras[n].camera.params, ref.cameras[n].camera.params, rtol=1e-7, atol=1e-9, what=n)
+
+
+def test_a_camera_linked_by_one_frame_is_recorded_as_untested():
+    """Both orders fit a single shared frame: the camera keeps its own order and the record names it
+    (cam1 sees frames 004, 008, 009; the others see 004 but not 008, 009)."""
+    _, _, detected = _rolled_rig(0, 8, 6, 180.0)
+
+    def only(n, keep):
+        o = detected.cameras[n]
+        return Observations(o.image_size, [v for v in o.views if keep(v.name)], o.target, o.units)
+
+    obs = RigObservations({"cam0": only("cam0", lambda f: f not in ("008", "009")),
+                           "cam1": only("cam1", lambda f: f in ("004", "008", "009")),
+                           "cam2": only("cam2", lambda f: f not in ("008", "009"))})
+    r = calibrate_rig(obs)
+    assert r.init["orders_untested"] == {"cam1": ["004"]}

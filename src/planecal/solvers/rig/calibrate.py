@@ -218,14 +218,17 @@ def calibrate_rig(
 
 def _noted(result: RigResult, data) -> RigResult:
     """The board unit of the observations in ``options["units"]`` (the exports' translations need
-    it), and the views of a symmetric board whose point order was turned to agree with the other
-    cameras (:mod:`planecal.solvers.rig.orient`) in the initialisation record: camera -> frames."""
+    it), the views of a symmetric board whose point order was turned to agree with the other
+    cameras (:mod:`planecal.solvers.rig.orient`) in the initialisation record (camera -> frames), and
+    the cameras whose order one shared frame could not test (``orders_untested``: camera -> that frame)."""
     units = next((o.units for o in data.obs if o.units), None)  # (RigObservations refuses two units)
     if units is not None:
         result.options = dict(result.options)
         result.options.setdefault("units", units)
     if data.turned:
         result.init = dict(result.init) | {"turned_views": {n: list(f) for n, f in data.turned.items()}}
+    if data.undecided:  # (their order could not be tested: one shared frame fits both)
+        result.init = dict(result.init) | {"orders_untested": {n: list(f) for n, f in data.undecided.items()}}
     return result
 
 

@@ -50,6 +50,7 @@ class _RigData:
     board_xy: np.ndarray
     padded: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  # per camera obj (V,P,3), img (V,P,2), mask (V,P)
     turned: dict[str, list[str]] = field(default_factory=dict)  # camera -> frames re-ordered (orient.py)
+    undecided: dict[str, list[str]] = field(default_factory=dict)  # camera -> its one deciding frame (orient.py)
 
     def frame_idx(self, c: int) -> np.ndarray:
         fi = {n: j for j, n in enumerate(self.frames)}
@@ -143,14 +144,14 @@ def _prepare(rig: RigObservations) -> _RigData:
         H.append(fit.H)
         fits.append(fit)
         pads.append(pad)
-    obs, turned = orient_views(names, obs, H)  # a symmetric board's point order, the same in every camera
+    obs, turned, undecided = orient_views(names, obs, H)  # a symmetric board's point order, one in every camera
     for c, n in enumerate(names):
         if n in turned:  # (its views changed: their homographies too)
             fits[c], pads[c] = homographies(obs[c])
             H[c] = fits[c].H
     board_xy = np.concatenate([v.object_points[:, :2] for o in obs for v in o.views])
     board_xy = np.unique(np.round(board_xy, 9), axis=0)
-    return _RigData(names, frames, obs, vis, view_of, H, fits, board_xy, pads, turned)
+    return _RigData(names, frames, obs, vis, view_of, H, fits, board_xy, pads, turned, undecided)
 
 
 

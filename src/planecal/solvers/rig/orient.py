@@ -124,7 +124,7 @@ def _view_rotations(obs: Observations, H: np.ndarray | None = None) -> np.ndarra
 
 
 def orient_views(names: list[str], obs: list[Observations], H: list[np.ndarray] | None = None
-                 ) -> tuple[list[Observations], dict[str, list[str]]]:
+                 ) -> tuple[list[Observations], dict[str, list[str]], dict[str, list[str]]]:
     """Turn the point order of views of a symmetric board so that every camera agrees (module docstring).
 
     Parameters
@@ -142,6 +142,10 @@ def orient_views(names: list[str], obs: list[Observations], H: list[np.ndarray] 
         The observations, with the turned views re-ordered (the others unchanged, the same objects).
     turned
         Camera name -> the frames whose view was turned (only cameras with some).
+    undecided
+        Camera name -> the one frame it shares with the cameras placed before it, for a camera of
+        symmetric views placed by a single frame: both orders fit one frame, so its orders are kept
+        untested (the rig's warnings name it).
     """
     sym: dict[bytes, list] = {}
     cand: list[dict[str, list]] = []  # per camera: frame -> [(k, p)] with k = 0 first
@@ -155,7 +159,7 @@ def orient_views(names: list[str], obs: list[Observations], H: list[np.ndarray] 
                 per[v.name] = sym[key]
         cand.append(per)
     if sum(bool(c) for c in cand) == 0:
-        return obs, {}
+        return obs, {}, {}
     C = len(obs)
     frames_of = [set(o.names) for o in obs]
     first = int(np.argmax([len(o.views) for o in obs]))  # the camera of most views (the first such) sets the boards
@@ -168,7 +172,7 @@ def orient_views(names: list[str], obs: list[Observations], H: list[np.ndarray] 
         placed.add(nxt)
     rot = [_view_rotations(o, None if H is None else H[c]) for c, o in enumerate(obs)]
     if rot[first] is None:
-        return obs, {}
+        return obs, {}, {}
     frame_ix = {f: j for j, f in enumerate(sorted(set().union(*frames_of)))}
     B = np.full((len(frame_ix), 3, 3), np.nan)  # per frame its board's rotation in that camera's frame
     known = np.zeros(len(frame_ix), dtype=bool)
@@ -176,6 +180,7 @@ def orient_views(names: list[str], obs: list[Observations], H: list[np.ndarray] 
     B[f0], known[f0] = rot[first], True  # A_first = I: its orders define the boards
     out = list(obs)
     turned: dict[str, list[str]] = {}
+    undecided: dict[str, list[str]] = {}
     for c in order[1:]:
         if rot[c] is None:
             continue
@@ -191,6 +196,9 @@ def orient_views(names: list[str], obs: list[Observations], H: list[np.ndarray] 
         placed_f = known[fv[vi]]
         if not placed_f.any():
             continue
+        shared = np.unique(fv[vi[placed_f]])
+        if len(shared) == 1 and cand[c]:
+            undecided[names[c]] = [o.names[int(np.flatnonzero(fv == shared[0])[0])]]
         cands = np.einsum("nij,nkj->nik", RS[placed_f], B[fv[vi[placed_f]]])  # A_c = R_cf S_k^T B_f^T
         # the candidates of the views of up to HYPOTHESES frames (evenly spread) are the hypotheses; two options
         # of one view differ by 90 degrees or more, so a hypothesis agrees with at most one option per view
@@ -228,4 +236,4 @@ def orient_views(names: list[str], obs: list[Observations], H: list[np.ndarray] 
             views[i] = replace(v, image_points=img)
         turned[names[c]] = [o.names[i] for i in flip]
         out[c] = Observations(o.image_size, views, o.target, o.units, list(o.skipped))
-    return out, turned
+    return out, turned, undecided

@@ -74,9 +74,11 @@ def alone_rms(sol: BundleSolution, c: int) -> float:
     return _rms(alone.residuals(lm.state), alone.mask)
 
 
-def pairing_warnings(sol: BundleSolution, names: list[str]) -> list[str]:
+def pairing_warnings(sol: BundleSolution, names: list[str], undecided: dict[str, list[str]] | None = None) -> list[str]:
     """Warnings naming the cameras whose views fit the rig far worse than alone (module docstring),
-    both RMS over the same views (:func:`checked_views`)."""
+    both RMS over the same views (:func:`checked_views`). ``undecided``: the cameras whose point order
+    of a symmetric-looking board one shared frame could not test (:func:`planecal.solvers.rig.orient.orient_views`):
+    the warning adds that their views may be numbered the other way round."""
     alone = {n: alone_rms(sol, c) for c, n in enumerate(names)}
     cam_rms = {}
     for c, n in enumerate(names):
@@ -92,4 +94,9 @@ def pairing_warnings(sol: BundleSolution, names: list[str]) -> list[str]:
             "fit all cameras, so frames of different board poses may be paired (frames are matched by number: a "
             "dropped, extra or renumbered frame of one camera shifts every later frame), or the cameras were not "
             "synchronised or moved against each other; check the frame numbering of "
-            + ("that camera" if len(bad) == 1 else "each camera")]
+            + ("that camera" if len(bad) == 1 else "each camera")
+            + "".join(f"; and if the board looks the same turned (a chessboard of even cols + rows, a symmetric circle "
+                      f"grid), the views of camera {n!r} may be numbered the other way round: it shares only frame "
+                      f"{(undecided or {})[n][0]!r} with the cameras placed before it, which both numberings fit "
+                      "(record frames it sees with another camera, or use a board of one orientation)"
+                      for n in bad if n in (undecided or {}))]

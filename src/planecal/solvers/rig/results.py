@@ -619,7 +619,7 @@ def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, opti
         outliers=outliers,
         options=options,
         method=method,
-        warnings=_rig_warnings(cams, data, cam_from_ref, frames) + pairing_warnings(sol, names),
+        warnings=_rig_warnings(cams, data, cam_from_ref, frames) + pairing_warnings(sol, names, data.undecided),
         observations=_observations_of(data),
     )
     if problem.board_free:
