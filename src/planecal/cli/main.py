@@ -1106,13 +1106,14 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _stdout_closed() -> bool:
-    """True if standard output is a pipe whose reader has gone (a write to it fails with EPIPE)."""
+    """True if standard output is a pipe (or socket) whose reader has gone (a write to it fails with EPIPE)."""
     import errno
     import stat
 
     try:
         fd = sys.stdout.fileno()
-        if not stat.S_ISFIFO(os.fstat(fd).st_mode):
+        mode = os.fstat(fd).st_mode
+        if not (stat.S_ISFIFO(mode) or stat.S_ISSOCK(mode)):
             return False
         import select
 
