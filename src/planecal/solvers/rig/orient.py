@@ -145,7 +145,9 @@ def orient_views(names: list[str], obs: list[Observations], H: list[np.ndarray] 
     undecided
         Camera name -> the one frame it shares with the cameras placed before it, for a camera of
         symmetric views placed by a single frame: both orders fit one frame, so its orders are kept
-        untested (the rig's warnings name it).
+        untested (``init["orders_untested"]`` of the rig result; the frame-pairing warning names it
+        when it fits the rig badly). For a board of physical order this is harmless: its orders
+        needed no test.
     """
     sym: dict[bytes, list] = {}
     cand: list[dict[str, list]] = []  # per camera: frame -> [(k, p)] with k = 0 first
