@@ -117,7 +117,7 @@ def pose_error(scene, res) -> tuple[float, float]:
 
 
 def part_rig(seeds: int = 6) -> dict:
-    from planecal.sim.rig_scene import random_rig_scene
+    from planecal.sim.rig_scene import displaced_points, random_rig_scene
     from planecal.sim.rig_scene import synthesize as rig_synthesize
     from planecal.solvers.rig import calibrate_rig
 
@@ -125,11 +125,7 @@ def part_rig(seeds: int = 6) -> dict:
     for seed in range(seeds):
         scene = random_rig_scene(3, 8, np.random.default_rng(seed), skew=False, model="opencv5")
         obs = rig_synthesize(scene, 0.2, np.random.default_rng(seed + 1), outliers=0.02, outlier_px=15.0)
-        off = set()
-        for c, n in enumerate(scene.names):
-            for v in obs.cameras[n].views:
-                d = np.linalg.norm(v.image_points - scene.project(c, scene.frame_names.index(v.name)), axis=1)
-                off |= {(n, v.name, int(i)) for i in np.flatnonzero(d > 5.0)}
+        off = displaced_points(scene, obs)
 
         plain = calibrate_rig(obs)
         r = calibrate_rig(obs, reject_outliers=4.0)

@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import FileFormatError, InputError
-from ._util import as_points, as_real_array, read_json, same_version, write_json
+from ._util import MAX_IMAGE_SIDE, as_points, as_real_array, read_json, same_version, write_json
 from .geometry.pose import Pose
 
 __all__ = ["View", "Observations", "RigObservations", "check_camera_name", "check_ids", "index_board",
@@ -504,9 +504,6 @@ MAX_BOARD_COORDINATE = 1e12
 """Largest accepted magnitude of a board coordinate (a million km in mm): larger values are a
 unit error, and their squares overflow in the solvers."""
 
-MAX_IMAGE_SIDE = 1 << 20
-"""Largest accepted image width or height (pixels): beyond any sensor, and small enough that
-pixel arithmetic stays far from overflow."""
 
 IMAGE_MARGIN_PX = 0.5
 IMAGE_MARGIN_FRACTION = 0.1

@@ -107,17 +107,12 @@ def test_noise_free_data_loses_no_point():
 def _rig_with_outliers(seed: int):
     """A 3-camera rig (opencv5, 8 frames of a 9 x 6 board), 0.2 px noise, 2 % of the points 15 px off;
     returns the observations and the set of displaced points (camera, frame, id)."""
-    from planecal.sim.rig_scene import random_rig_scene
+    from planecal.sim.rig_scene import displaced_points, random_rig_scene
     from planecal.sim.rig_scene import synthesize as rig_synthesize
 
     scene = random_rig_scene(3, 8, np.random.default_rng(seed), skew=False, model="opencv5")
     obs = rig_synthesize(scene, 0.2, np.random.default_rng(seed + 1), outliers=0.02, outlier_px=15.0)
-    off = set()
-    for c, n in enumerate(scene.names):
-        for v in obs.cameras[n].views:
-            d = np.linalg.norm(v.image_points - scene.project(c, scene.frame_names.index(v.name)), axis=1)
-            off |= {(n, v.name, int(i)) for i in np.flatnonzero(d > 5.0)}
-    return obs, off
+    return obs, displaced_points(scene, obs)
 
 
 @pytest.mark.parametrize("seed", [3, 11])

@@ -409,6 +409,10 @@ def cli_text(text: str) -> str:
     return api_to_cli(text)
 
 
+#: the words of the solvers' strict refusal (UndeterminedError) on the command line
+STRICT_WORDS = {"strict:": "--strict:", "drop strict": "drop --strict"}
+
+
 def translate(exc: PlanecalError, words: dict[str, str]) -> PlanecalError:
     """``exc`` with the Python API's argument spellings in its message and hint replaced by the CLI's."""
     for api, cli in words.items():
@@ -747,7 +751,7 @@ def calibrate_from_args(a: argparse.Namespace, obs):
     try:
         return calibrate(obs, **calibrate_kwargs(a)) if a.method == "bundle" else _baseline(a, obs)
     except PlanecalError as exc:
-        raise translate(exc, {"strict:": "--strict:", "drop strict": "drop --strict", "drop model,": "drop --model,",
+        raise translate(exc, {**STRICT_WORDS, "drop model,": "drop --model,",
                               "(distortion auto)": "(--distortion auto)"}) from None
 
 

@@ -24,6 +24,7 @@ from pathlib import Path
 from .._errors import DetectionError, InputError, PlanecalError
 from .main import (
     FLAG_NAMES,
+    STRICT_WORDS,
     add_input_options,
     add_model_options,
     add_output,
@@ -288,7 +289,7 @@ def _rig_model_kwargs(a) -> dict:
 def calibrate_rig_from_args(a, rig_obs):
     """``calibrate_rig`` with the options of ``planecal calibrate-rig`` (also used by ``planecal batch``).
 
-    The result records the board unit when every camera's observations agree on one.
+    The result records the board unit of the observations (:func:`~planecal.solvers.rig.calibrate_rig`).
     """
     from ..solvers.rig import calibrate_rig
 
@@ -306,11 +307,8 @@ def calibrate_rig_from_args(a, rig_obs):
                             **weak_data_kwargs(a))
     except PlanecalError as exc:
         raise translate(exc, {"refine_intrinsics": "--refine-intrinsics", "intrinsics=": "--intrinsics",
-                              "strict:": "--strict:", "drop strict": "drop --strict"}) from None
-    units = {o.units for o in rig_obs.cameras.values()}
-    if len(units) == 1 and None not in units:
-        res.options.setdefault("units", units.pop())
-    return res
+                              **STRICT_WORDS}) from None
+    return res  # (calibrate_rig records the board unit in options["units"])
 
 
 @command("calibrate-rig", _setup)

@@ -42,6 +42,7 @@ __all__ = [
     "ueshiba_K",
     "ueshiba_scene",
     "random_rig_scene",
+    "displaced_points",
     "synthesize",
     "RigCRLB",
     "rig_crlb",
@@ -472,3 +473,15 @@ def pose_errors(est_cam_from_ref: list[Pose], scene: RigScene) -> tuple[np.ndarr
         pos.append(np.linalg.norm(est.centre - tru.centre))
         ang.append(np.degrees(np.linalg.norm(rotvec_from_R(est.R @ tru.R.T))))
     return np.array(pos), np.array(ang)
+
+
+def displaced_points(scene: RigScene, observations, threshold_px: float = 5.0) -> set[tuple[str, str, int]]:
+    """``(camera, frame, point index)`` of every observed point farther than ``threshold_px`` from the
+    scene's noise-free projection: the outliers :func:`synthesize` displaced (by ``outlier_px`` far
+    above the noise), the truth an outlier rejection is scored against."""
+    out = set()
+    for c, n in enumerate(scene.names):
+        for v in observations.cameras[n].views:
+            d = np.linalg.norm(v.image_points - scene.project(c, scene.frame_names.index(v.name)), axis=1)
+            out |= {(n, v.name, int(i)) for i in np.flatnonzero(d > threshold_px)}
+    return out

@@ -43,7 +43,7 @@ import numpy as np
 
 from ..._errors import PlanecalError
 from ...geometry.homography import homography_dlt
-from ...geometry.rotation import nearest_rotation
+from ...geometry.rotation import nearest_rotation, rotation_angle
 from ...observations import Observations, pad_views
 from ..plane_pose import poses_from_homographies
 from ..zhang_iac import zhang_intrinsics
@@ -96,9 +96,8 @@ def _turn(k: int) -> np.ndarray:
 
 
 def _angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
-    """Angles (degrees) between rotations, broadcast."""
-    tr = np.einsum("...ij,...ij->...", Ra, Rb)
-    return np.degrees(np.arccos(np.clip(0.5 * (tr - 1.0), -1.0, 1.0)))
+    """Angles (degrees) between rotations, broadcast (:func:`~planecal.geometry.rotation.rotation_angle`)."""
+    return np.degrees(rotation_angle(Ra, Rb))
 
 
 def _view_rotations(obs: Observations, H: np.ndarray | None = None) -> np.ndarray | None:
