@@ -120,6 +120,23 @@ def test_complete_block_heuristic():
     assert [c.tolist() for c in visibility_components(np.array([[1, 0], [1, 0], [0, 1]], bool))] == [[0, 1], [2]]
 
 
+def test_the_frames_on_which_alone_a_rig_is_linked():
+    from planecal.solvers.rig.data import single_frame_links
+
+    def links(rows):
+        return [(f, [c.tolist() for c in comps]) for f, comps in single_frame_links(np.array(rows, bool))]
+
+    assert links([[1, 1, 0], [1, 1, 1]]) == []  # two shared frames: no single one carries the link
+    assert links([[1, 1, 0, 0], [0, 1, 1, 1], [0, 0, 1, 1]]) == [(1, [[0], [1, 2]])]  # cam0 hangs on frame 1
+    # a chain: 0-1 by frame 0 only, 1-2 by frames 1 and 2: only frame 0 is critical
+    assert links([[1, 0, 0], [1, 1, 1], [0, 1, 1]]) == [(0, [[0], [1, 2]])]
+    # one frame seen by three cameras links three groups; a frame two pairs share is tried once
+    assert links([[1, 1, 1, 0, 0], [1, 1, 0, 1, 0], [0, 0, 1, 1, 1], [0, 0, 0, 0, 1]]) == [(4, [[0, 1, 2], [3]])]
+    assert links([[1, 1, 0], [1, 0, 1], [1, 0, 0]]) == [(0, [[0], [1], [2]])]
+    # a cycle of single links: no one frame splits it
+    assert links([[1, 0, 1], [1, 1, 0], [0, 1, 1]]) == []
+
+
 def test_fallback_when_the_factorisation_fails():
     """Near-parallel poses + noise: non-PD IAC -> per-camera Zhang + plane-pose chaining, recorded."""
     sc = ueshiba_scene(theta_deg=1.5)

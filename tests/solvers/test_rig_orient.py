@@ -129,3 +129,43 @@ def test_a_camera_linked_by_one_frame_is_recorded_as_untested():
                            "cam2": only("cam2", lambda f: f not in ("008", "009"))})
     r = calibrate_rig(obs)
     assert r.init["orders_untested"] == {"cam1": ["004"]}
+
+
+def test_a_camera_linked_by_one_frame_is_warned_of_a_pose_that_may_be_turned():
+    """The case above is confidently wrong when cam1 was rolled: its pose is 180 degrees off about the
+    board with the RMS of the true rig (both orders fit one frame). Nothing can tell them apart, so the
+    warning says so; with two shared frames the order is tested and the warning is not given."""
+    scene, true, detected = _rolled_rig(0, 8, 6, 180.0)
+
+    def only(src, n, keep):
+        o = src.cameras[n]
+        return Observations(o.image_size, [v for v in o.views if keep(v.name)], o.target, o.units)
+
+    def rig(src, frames_of_cam1):
+        return RigObservations({"cam0": only(src, "cam0", lambda f: f not in ("008", "009")),
+                                "cam1": only(src, "cam1", lambda f: f in frames_of_cam1),
+                                "cam2": only(src, "cam2", lambda f: f not in ("008", "009"))})
+
+    r = calibrate_rig(rig(detected, ("004", "008", "009")))
+    link = [w for w in r.warnings if w.startswith("frame '004' alone links the cameras [cam0, cam2] and [cam1]")]
+    assert len(link) == 1 and "180 degrees off about the board" in link[0], r.warnings
+    rel, truth = r.relative_pose("cam1", "cam0"), scene.cam_from_ref[1] @ scene.cam_from_ref[0].inverse()
+    assert np.degrees(np.arccos(np.clip((np.trace(rel.R.T @ truth.R) - 1) / 2, -1, 1))) > 170.0  # (why)
+    r2 = calibrate_rig(rig(detected, ("003", "004", "008", "009")))
+    assert not [w for w in r2.warnings if "alone links" in w]
+    assert "turned_views" in r2.init  # two shared frames: tested and turned
+
+
+def test_a_link_warning_of_views_with_ids_does_not_speak_of_turned_orders():
+    """Points with ids are numbered by the board (ChArUco, AprilGrid): the warning keeps to the frame."""
+    _, true, _ = _rolled_rig(0, 8, 6, 180.0)
+
+    def only(n, keep):
+        o = true.cameras[n]
+        views = [dataclasses.replace(v, ids=np.arange(len(v.object_points))) for v in o.views if keep(v.name)]
+        return Observations(o.image_size, views, o.target, o.units)
+
+    r = calibrate_rig(RigObservations({"cam0": only("cam0", lambda f: f not in ("008", "009")),
+                                       "cam1": only("cam1", lambda f: f in ("004", "008", "009"))}))
+    link = [w for w in r.warnings if "alone links" in w]
+    assert len(link) == 1 and "turned" not in link[0] and "frame '004'" in link[0], r.warnings

@@ -92,6 +92,27 @@ def visibility_components(vis: np.ndarray) -> list[np.ndarray]:
     return comps
 
 
+def single_frame_links(vis: np.ndarray) -> list[tuple[int, list[np.ndarray]]]:
+    """The frames on which alone the rig's connection rests: ``(frame, components)`` for every frame
+    whose removal splits the camera-frame graph ``vis (C, F)`` (connected), ``components`` the camera
+    groups (index arrays) without it, the group of camera 0 first.
+
+    A camera pair that shares two or more frames stays linked whatever one frame is removed, so only
+    the frames that are some pair's only shared frame are tried.
+    """
+    v = np.asarray(vis, dtype=bool)
+    shared = v.astype(np.int64) @ v.T.astype(np.int64)
+    a, b = np.nonzero(np.triu(shared == 1, 1))
+    out = []
+    for f in sorted({int(np.flatnonzero(v[i] & v[j])[0]) for i, j in zip(a, b)}):
+        rest = v.copy()
+        rest[:, f] = False
+        comps = visibility_components(rest)
+        if len(comps) > 1:
+            out.append((f, comps))
+    return out
+
+
 def _prepare(rig: RigObservations) -> _RigData:
     names = list(rig.cameras)
     # degenerate views (too few points, one row of the board) are left out, not fatal

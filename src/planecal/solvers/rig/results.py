@@ -44,8 +44,9 @@ from ..results import (
     reading_fields,
     write_result_json,
 )
-from .data import _RigData
+from .data import _RigData, single_frame_links
 from .initialise import RigInit
+from .orient import board_symmetries
 from .pairing import pairing_warnings
 
 #: the columns of a rig's ``outliers`` and ``removed_points`` rows
@@ -528,6 +529,30 @@ def _rig_warnings(cams: dict[str, RigCamera], data: _RigData, cam_from_ref: dict
         out += duplicate_view_warnings(o.views, where=where)
         poses = [cam_from_ref[n] @ frames[v.name] for v in o.views]
         out += edge_on_warnings(np.array([p.R for p in poses]), np.array([p.t for p in poses]), o.views, where)
+    return out + link_warnings(data)
+
+
+def link_warnings(data: _RigData) -> list[str]:
+    """A warning for every frame on which alone the link between camera groups rests
+    (:func:`~planecal.solvers.rig.data.single_frame_links`): the groups' relative pose comes from
+    that one board pose, and nothing checks it. For views without ids whose points look the same
+    turned (a board whose order a detector may take from the image), the warning adds that their
+    numbering, and with it the pose, may be turned: a camera so linked cannot be oriented
+    (:mod:`planecal.solvers.rig.orient`), both orders fit one frame equally."""
+    out = []
+    for f, comps in single_frame_links(data.vis):
+        name = data.frames[f]
+        groups = " and ".join("[" + ", ".join(data.names[c] for c in comp) + "]" for comp in comps)
+        views = [data.obs[c].views[data.view_of[(c, f)]] for c in np.flatnonzero(data.vis[:, f])]
+        turnable = any(v.ids is None and np.allclose(v.object_points[:, 2], 0.0)
+                       and board_symmetries(v.object_points[:, :2]) for v in views)
+        out.append(
+            f"frame {name!r} alone links the cameras {groups}: their relative pose rests on that one board pose, "
+            "which no other view checks (a frame paired with the wrong board pose would fit as well"
+            + ("; and if the board looks the same turned by 180 degrees (a chessboard of even cols + rows, a "
+               "symmetric circle grid), a camera may number its points the other way round, which fits one frame "
+               "as well and puts that camera's pose 180 degrees off about the board" if turnable else "")
+            + "): record more frames that cameras of these groups see at the same time")
     return out
 
 
