@@ -22,6 +22,9 @@ def test_every_public_name_resolves():
     for name in planecal.__all__:
         assert getattr(planecal, name) is not None, name
         assert name in dir(planecal)
+    # completion offers the API and the subpackages, not the module's own imports
+    assert not {"importlib", "TYPE_CHECKING", "annotations"} & set(dir(planecal))
+    assert {"models", "sim", "io", "__version__"} <= set(dir(planecal))
     from planecal import Observations, calibrate, detect_images  # the from-import form too
     from planecal.observations import Observations as O2
     from planecal.solvers.single import calibrate as c2
