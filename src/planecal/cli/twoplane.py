@@ -304,33 +304,11 @@ def _one_world(specs: list[str]) -> None:
                          "rig.json:B), or with cameras calibrated on planes at known positions")
 
 
-def _world_unit(specs: list[str]) -> str | None:
-    """The length unit the cameras' files record for their world (a rig's board unit, the units of a
-    result's or a two-plane model's observations), if they all record the same; else None."""
-    from ..io.readers import split_spec
-    from ..io.results import load
-
-    units = set()
-    for path in dict.fromkeys(split_spec(s)[0] for s in specs):
-        obj = load(path)
-        if isinstance(getattr(obj, "units", None), str):  # another tool's rig file (a Kalibr camchain: metres)
-            units.add(obj.units)
-            continue
-        obs = getattr(obj, "observations", None)
-        u = (getattr(obj, "options", None) or {}).get("units") if isinstance(getattr(obj, "options", None), dict) \
-            else None
-        if u is None and obs is not None:
-            u = getattr(obs, "units", None) if not hasattr(obs, "cameras") else \
-                next((o.units for o in obs.cameras.values() if o.units), None)
-        units.add(u)
-    return units.pop() if len(units) == 1 else None
-
-
 @command("measure", _setup_measure)
 def cmd_measure(a) -> int:
     """Triangulate corresponding image points of two or more calibrated cameras (3-D measurement)."""
     from ..io.points import read_image_points, write_points3d
-    from ..io.readers import load_measuring_camera
+    from ..io.readers import load_measuring_cameras
     from ..solvers.measure import measure
 
     if len(a.camera) < 2:
@@ -340,14 +318,14 @@ def cmd_measure(a) -> int:
     check_outputs(a.force, {"-o": a.output}, inputs=[a.points, *camera_files])
     try:
         pix, ids = read_image_points(a.points, len(a.camera))
-        cams = [load_measuring_camera(s) for s in a.camera]
+        cams, units = load_measuring_cameras(a.camera)
     except InputError as exc:
         raise translate(exc, _MEASURE_WORDS) from None
     _one_world(a.camera)
     m = measure(cams, pix)
     n = len(m.points)
     if a.output:
-        write_points3d(a.output, m, a.camera, ids, units=_world_unit(a.camera), force=a.force)
+        write_points3d(a.output, m, a.camera, ids, units=units, force=a.force)
     if not a.quiet:
         labels = ids if ids is not None else list(range(n))
         show = range(n) if n <= 50 else list(range(10))

@@ -21,8 +21,8 @@ from ..solvers.twoplane import TwoPlaneCamera
 from .results import load
 from .rigs import CameraRig, as_camera_rig
 
-__all__ = ["load_camera", "load_intrinsics", "load_rig", "load_measuring_camera", "split_spec", "camera_of",
-           "CAMERA_FILES"]
+__all__ = ["load_camera", "load_intrinsics", "load_rig", "load_measuring_camera", "load_measuring_cameras",
+           "split_spec", "camera_of", "CAMERA_FILES"]
 
 #: what a camera file may be (for messages)
 CAMERA_FILES = ("a planecal result (camera.json, rig.json:NAME) or intrinsics file, an OpenCV YAML/XML, "
@@ -162,7 +162,38 @@ def load_measuring_camera(spec: str | os.PathLike):
         without that camera.
     """
     path, name = split_spec(spec)
-    obj = load(path)
+    return _measuring_camera(load(path), path, name, spec)
+
+
+def load_measuring_cameras(specs: list[str]) -> tuple[list, str | None]:
+    """:func:`load_measuring_camera` of every spec (each file read once) and the length unit their
+    files record for the world (a rig's board unit, the unit of a result's or a two-plane model's
+    observations, another tool's rig file's), if they all record the same; else None."""
+    files: dict[str, object] = {}
+    cams, units = [], set()
+    for spec in specs:
+        path, name = split_spec(spec)
+        if path not in files:
+            files[path] = load(path)
+            units.add(_world_unit(files[path]))
+        cams.append(_measuring_camera(files[path], path, name, spec))
+    return cams, (units.pop() if len(units) == 1 else None)
+
+
+def _world_unit(obj) -> str | None:
+    """The length unit a loaded camera file records for its world, or None."""
+    if isinstance(getattr(obj, "units", None), str):  # another tool's rig file (a Kalibr camchain: metres)
+        return obj.units
+    options = getattr(obj, "options", None)
+    u = options.get("units") if isinstance(options, dict) else None
+    obs = getattr(obj, "observations", None)
+    if u is None and obs is not None:
+        u = getattr(obs, "units", None) if not hasattr(obs, "cameras") else \
+            next((o.units for o in obs.cameras.values() if o.units), None)
+    return u
+
+
+def _measuring_camera(obj, path: str, name: str | None, spec):
     kind = type(obj).__name__
     if isinstance(obj, RigResult):
         if name is None:
