@@ -87,7 +87,8 @@ def _fig(svg_text: str, caption: str = "") -> str:
 def _table(header: list[str], rows: list[list], cls: str = "") -> str:
     h = "".join(f"<th>{_esc(c)}</th>" for c in header)
     body = "".join("<tr>" + "".join(f"<td>{_esc(c)}</td>" for c in r) + "</tr>" for r in rows)
-    return f'<table class="{cls}"><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>'
+    head = f"<thead><tr>{h}</tr></thead>" if any(header) else ""  # (a table of facts has no header: no empty row)
+    return f'<table class="{cls}">{head}<tbody>{body}</tbody></table>'
 
 
 # ============================================================================ shared pieces
