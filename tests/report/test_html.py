@@ -40,6 +40,7 @@ def test_single_camera_report_has_every_section_with_a_figure(single_result):
             assert "<svg" in secs[name], name
     assert "k1" in secs["parameters"] and "correlation" in secs["parameters"]
     assert "worst views" in secs["view-errors"]
+    assert "<th></th>" not in secs["summary"]  # (the facts table had an empty header row)
 
 
 def test_rig_report_has_the_rig_sections(rig_result):
