@@ -171,3 +171,19 @@ def test_absurd_board_coordinates_are_refused():
     with pytest.raises(InputError, match=r"view 'a': object_points: value 3e\+301 at index \(1, 1\) is beyond 1e\+12"):
         View("a", BOARD * 1e300, BOARD[:, :2])
     View("a", BOARD * 1e9, BOARD[:, :2])  # a km-sized board in mm is odd but fine
+
+
+def test_a_rig_refuses_a_frame_given_twice_in_one_camera():
+    """A view renamed after its Observations were built (names are checked there) ended the rig in
+    'did not converge' with a hint about the target size; now it is named."""
+    import pytest
+
+    from planecal import InputError, Observations, RigObservations
+    from planecal.sim.scene import planar_grid
+
+    obj = planar_grid(4, 3, 10.0)
+    img = obj[:, :2] * 5 + 100
+    o = Observations.from_arrays([obj, obj], [img, img + 1], (640, 480), names=["1", "2"])
+    o.views[1].name = "1"
+    with pytest.raises(InputError, match="camera 'left': duplicate view names: \\['1'\\]"):
+        RigObservations({"left": o, "right": Observations.from_arrays([obj], [img], (640, 480), names=["1"])})

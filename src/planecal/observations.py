@@ -450,6 +450,10 @@ class RigObservations:
         for n, o in self.cameras.items():                            # calibrated: files of older versions load)
             if not isinstance(o, Observations):
                 raise InputError(f"camera {n!r}: expected Observations, got {type(o).__name__}")
+            dup = {f for f, k in Counter(v.name for v in o.views).items() if k > 1}  # (a view renamed since)
+            if dup:
+                raise InputError(f"camera {n!r}: duplicate view names: {sorted(dup)}",
+                                 hint="a view's name is its frame: give each frame of a camera once")
         units = {n: getattr(o, "units", None) for n, o in self.cameras.items()}
         if len({u for u in units.values() if u is not None}) > 1:
             raise InputError("the cameras' board coordinates are in different units ("
