@@ -215,11 +215,11 @@ def test_camera_file_of_the_wrong_kind(data, tmp_path):
     unposed = tmp_path / "unposed.json"
     unposed.write_text(json.dumps(d))
     bad(["measure", "--camera", data["obs"]["left"], "--camera", good, data["points"], "-o", out],
-        "is not a camera that can measure", "Observations", out=out)
+        "is not a camera that can measure", "(it holds observations)", out=out)
     bad(["measure", "--camera", unposed, "--camera", good, data["points"], "-o", out],
         "no world pose (cam_from_world)", out=out)
     bad(["measure", "--camera", f"{good}:left", "--camera", good, data["points"], "-o", out],
-        "selects a camera of a rig result", out=out)
+        "selects a camera of a rig, but", "is a single-camera result", out=out)
     bad(["measure", "--camera", good, data["points"]], "at least two cameras")
 
 
@@ -239,6 +239,19 @@ def test_mismatched_point_counts(data, tmp_path):
         "image points of 2 camera(s) but 3 cameras", out=out)
 
 
+def test_measure_refuses_cameras_of_two_length_units(data, tmp_path):
+    """A camera calibrated in mm and one in cm gave 30 wrong points, all 'measured', and units null."""
+    files = {}
+    for c, unit in (("left", "mm"), ("right", "cm")):
+        obs = Observations.load(data["obs"][c])
+        model = calibrate_twoplane(Observations(obs.image_size, obs.views, units=unit), planes=CAL, margin=60).camera
+        files[c] = model.save(tmp_path / f"tp_{c}.json")
+    out = tmp_path / "p3.json"
+    err = bad(["measure", "--camera", files["left"], "--camera", files["right"], data["points"], "-o", out],
+              "different length units", "mm", "cm", out=out)
+    assert "one unit" in err
+
+
 def test_measure_with_rig_cameras(tmp_path, measuring_rig):
     """``rig.json:NAME`` selects a camera of a rig result; the points come out in the rig frame."""
     f, (n1, n2), pixels = measuring_rig
@@ -250,7 +263,41 @@ def test_measure_with_rig_cameras(tmp_path, measuring_rig):
     code, stdout, err = run("measure", "--camera", f"{f}:{n1}", "--camera", f"{f}:{n2}", pts, "-o", out)
     assert code == 0 and "12/12 points measured" in stdout, err
     confirm_equal(np.array(json.loads(out.read_text())["points"]), X, atol=1e-6, what="rig-frame points")
-    bad(["measure", "--camera", f, "--camera", f"{f}:{n2}", pts], "is a rig result with cameras", f"{f}:{n1}")
+    bad(["measure", "--camera", f, "--camera", f"{f}:{n2}", pts], "is a rig of cameras", f"{f}:{n1}")
+
+
+@pytest.mark.parametrize("fmt, name, unit, scale", [("opencv-stereo", "stereo.yml", "mm", 1.0),
+                                                   ("kalibr", "camchain.yaml", "m", 1e-3)])
+def test_measure_with_another_tools_rig_file(tmp_path, fmt, name, unit, scale):
+    """The user guide says every command takes stereo.yml:NAME and camchain.yaml:camN; measure refused
+    them ('... but stereo.yml is a CameraRig'). The points come out in the file's unit."""
+    from planecal.sim.rig_scene import random_rig_scene, synthesize
+    from planecal.solvers.rig import calibrate_rig
+
+    sc = random_rig_scene(2, 8, np.random.default_rng(4), skew=False)
+    n1, n2 = sc.names
+    f = calibrate_rig(synthesize(sc, 0.0, np.random.default_rng(5)), distortion="none", skew=False).save(
+        tmp_path / "rig.json")
+
+    def pixels(X):  # X in camera n1's frame, the rig's
+        ref = sc.cam_from_ref[0].inverse().apply(X)
+        return [cam.project(pose.apply(ref)).tolist() for cam, pose in zip(sc.cameras, sc.cam_from_ref)]
+
+    rig_file = tmp_path / name
+    code, _, err = run("export", f, "--format", fmt, "-o", rig_file, "-q")
+    assert code == 0, err
+    names = [n1, n2] if fmt == "opencv-stereo" else ["cam0", "cam1"]
+    X = np.column_stack([np.random.default_rng(3).uniform(-40, 40, (5, 2)), np.full(5, 800.0)])
+    pts = tmp_path / "pts.json"
+    pts.write_text(json.dumps({"format": "planecal-image-points", "version": 1, "points": pixels(X)}))
+    out = tmp_path / "p3.json"
+    code, stdout, err = run("measure", "--camera", f"{rig_file}:{names[0]}", "--camera", f"{rig_file}:{names[1]}",
+                            pts, "-o", out, "-q")
+    assert code == 0, err
+    d = json.loads(out.read_text())
+    assert d["units"] == unit
+    confirm_equal(np.array(d["points"]), X * scale, atol=1e-6 * scale, what=f"points from {name}")
+    bad(["measure", "--camera", rig_file, "--camera", f"{rig_file}:{names[1]}", pts], "is a rig of cameras")
 
 
 def test_calibrate_twoplane_unconverged_exits_3_naming_the_flag(data, tmp_path):

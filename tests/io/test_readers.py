@@ -84,7 +84,7 @@ def test_load_measuring_camera_gives_lines_of_sight(tmp_path):
     tsai(obs.subset([obs.names.index("Dis36"), obs.names.index("Dis71")])).save(ts)
     posed = load_measuring_camera(str(ts))
     assert isinstance(posed, PosedCamera) and isinstance(posed, LineOfSight)
-    with pytest.raises(InputError, match="selects a camera of a rig result"):
+    with pytest.raises(InputError, match="selects a camera of a rig, but .* is a two-plane model"):
         load_measuring_camera(f"{tp}:left")
     o = tmp_path / "obs.json"
     obs.save(o)

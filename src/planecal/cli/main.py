@@ -846,6 +846,7 @@ def _setup_export(p):
     p.add_argument("--format", required=True, choices=list(_export_formats()),
                    help="; ".join(f"{k}: {v.description}" for k, v in _export_formats().items()))
     add_output(p, what="output file (for --format mrcal or ros of a rig: a folder, created if missing)")
+    add_quiet(p)
     p.add_argument("--cameras", default=None, metavar="A,B",
                    help="opencv-stereo and ros of a rig: the two camera names, e.g. left,right (default: the "
                    "reference camera and the other one of a two-camera rig)")
@@ -994,8 +995,9 @@ def cmd_export(a) -> int:
         raise _export_error(exc) from None
     for n in notes:
         eprint(f"note: {n}")
-    for p in outs:
-        print(f"-> {p}")
+    if not a.quiet:
+        for p in outs:
+            print(f"-> {p}")
     return 0
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 
 from .._errors import InputError
-from .main import add_output, check_outputs, command, translate
+from .main import add_output, add_quiet, check_outputs, command, translate
 
 __all__: list[str] = []
 
@@ -20,6 +20,7 @@ def _setup_target(p):
     p.add_argument("target", help="target description (chessboard:9x6:30mm, charuco:..., aprilgrid:...) or a "
                    "target file (Kalibr YAML, planecal target JSON)")
     add_output(p)
+    add_quiet(p)
     p.add_argument("--paper", default="A4",
                    help="A4 (default), A3, A2, letter, legal or WIDTHxHEIGHTmm; landscape is used if only it fits")
 
@@ -48,5 +49,6 @@ def cmd_target(a) -> int:
         raise translate(exc, {'paper="A3", "A2" or "WIDTHxHEIGHTmm"': "--paper A3, A2 or WIDTHxHEIGHTmm"}) from None
     write_printable(t, a.output, paper=a.paper, force=a.force)
     w, h = lay["page"]
-    print(f"{t.spec} on {w:g} x {h:g} mm -> {a.output} (print at 100 %, check the 100 mm bar)")
+    if not a.quiet:
+        print(f"{t.spec} on {w:g} x {h:g} mm -> {a.output} (print at 100 %, check the 100 mm bar)")
     return 0

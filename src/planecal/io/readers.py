@@ -153,7 +153,9 @@ def load_measuring_camera(spec: str | os.PathLike):
     ``planecal-camera`` with ``cam_from_world`` (:class:`~planecal.models.PosedCamera`, or the
     C'M-matrix camera on corrected pixels,
     :class:`~planecal.solvers.radial_invariants.CorrectedPosedCamera`, when the result holds a
-    radial correction); ``planecal-rig`` with ``:NAME`` (the camera in the rig's frame).
+    radial correction); ``planecal-rig`` with ``:NAME`` (the camera in the rig's frame), and
+    another tool's rig file with poses the same way (an OpenCV stereo YAML, ``stereo.yml:right``; a
+    Kalibr camchain, ``camchain.yaml:cam1``; its translations in the file's unit).
 
     Raises
     ------
@@ -168,16 +170,27 @@ def load_measuring_camera(spec: str | os.PathLike):
 def load_measuring_cameras(specs: list[str]) -> tuple[list, str | None]:
     """:func:`load_measuring_camera` of every spec (each file read once) and the length unit their
     files record for the world (a rig's board unit, the unit of a result's or a two-plane model's
-    observations, another tool's rig file's), if they all record the same; else None."""
+    observations, another tool's rig file's), if they all record it; else None.
+
+    Raises
+    ------
+    InputError
+        Two files record different units (their lines of sight would not meet).
+    """
     files: dict[str, object] = {}
-    cams, units = [], set()
+    cams, units = [], {}
     for spec in specs:
         path, name = split_spec(spec)
         if path not in files:
             files[path] = load(path)
-            units.add(_world_unit(files[path]))
+            units[path] = _world_unit(files[path])
         cams.append(_measuring_camera(files[path], path, name, spec))
-    return cams, (units.pop() if len(units) == 1 else None)
+    known = {u for u in units.values() if u is not None}
+    if len(known) > 1:  # (lines of sight in mm and in cm meet nowhere: every point would be wrong)
+        raise InputError("the cameras' worlds are in different length units ("
+                         + ", ".join(f"{p}: {u}" for p, u in units.items() if u is not None) + ")",
+                         hint="calibrate every camera with its board coordinates in one unit")
+    return cams, (known.pop() if len(known) == 1 and None not in units.values() else None)
 
 
 def _world_unit(obj) -> str | None:
@@ -193,17 +206,25 @@ def _world_unit(obj) -> str | None:
     return u
 
 
+#: what a loaded file is, in a message
+_KIND_WORDS = {"CalibrationResult": "a single-camera result", "TwoPlaneCamera": "a two-plane model",
+               "Camera": "a camera's intrinsics", "Observations": "observations", "RigObservations": "rig observations"}
+
+
 def _measuring_camera(obj, path: str, name: str | None, spec):
-    kind = type(obj).__name__
-    if isinstance(obj, RigResult):
+    kind = _KIND_WORDS.get(type(obj).__name__, f"a {type(obj).__name__}")
+    if isinstance(obj, RigResult | CameraRig):  # (planecal's rig result, or another tool's: stereo.yml, camchain)
         if name is None:
             raise InputError(
-                f"camera {path} is a rig result with cameras {', '.join(obj.cameras)}",
+                f"camera {path} is a rig of cameras {', '.join(obj.cameras)}",
                 hint=f"name one of them: {path}:{next(iter(obj.cameras))}",
             )
-        return obj.posed_camera(name)
+        if isinstance(obj, RigResult):
+            return obj.posed_camera(name)
+        return PosedCamera(obj.camera(name), obj.pose(name))
     if name is not None:
-        raise InputError(f"camera {spec}: ':{name}' selects a camera of a rig result, but {path} is a {kind}")
+        raise InputError(f"camera {spec}: ':{name}' selects a camera of a rig, but {path} is {kind}",
+                         hint=f"give {path} without ':{name}'")
     if isinstance(obj, TwoPlaneCamera):
         return obj
     if isinstance(obj, CalibrationResult):
