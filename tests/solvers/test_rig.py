@@ -371,8 +371,12 @@ def test_too_few_poses_and_bad_arguments():
     sc = random_rig_scene(3, 6, rng)
     sc.visibility[2, 1:] = False  # camera 2 sees one pose only
     obs = synthesize(sc, 0.0, rng)
-    with pytest.raises(DegenerateGeometryError, match="could not be initialised"):
+    with pytest.raises(DegenerateGeometryError, match="camera cam2 could not be initialised: it sees too few") as exc:
         calibrate_rig(obs, distortion="none")
+    assert "with that camera" in exc.value.hint
+    sc.visibility[1, 1:] = False  # two such cameras: the plural
+    with pytest.raises(DegenerateGeometryError, match="cameras cam1, cam2 could not be initialised: they see"):
+        calibrate_rig(synthesize(sc, 0.0, rng), distortion="none")
     with pytest.raises(InputError, match="unknown rig method"):
         calibrate_rig(_paper_obs(), method="magic")
     with pytest.raises(InputError, match="refine"):

@@ -239,11 +239,13 @@ def _grow(data: _RigData, Ks: dict[int, np.ndarray], cams: dict[int, Pose], fram
             break
     missing_c = [data.names[c] for c in range(C) if c not in cams]
     if missing_c:
+        one = len(missing_c) == 1
         raise DegenerateGeometryError(
-            f"cameras {', '.join(missing_c)} could not be initialised: they see too few board poses "
+            f"{'camera' if one else 'cameras'} {', '.join(missing_c)} could not be initialised: "
+            f"{'it sees' if one else 'they see'} too few board poses "
             "(a camera needs >= 3 views for Zhang's closed form, or >= 2 views of poses seen by "
             "already calibrated cameras)",
-            hint="record more board poses with those cameras",
+            hint=f"record more board poses with {'that camera' if one else 'those cameras'}",
         )
 
 
