@@ -132,3 +132,47 @@ def test_methods_without_a_bundle_say_so(tmp_path):
     res.observations = rep.observations["left"]
     with pytest.raises(planecal.InputError, match="no bundle adjustment"):
         rebuild_bundle(res)
+
+
+@pytest.mark.parametrize("how", ["prior", "fixed", "free"])
+def test_rig_with_known_intrinsics_covariance_is_recomputed(tmp_path, how):
+    """Known intrinsics fixed, refined freely and refined under their covariance prior: the rebuilt
+    problem is the solver's (the prior was left out, so a strong prior's covariance came back as
+    the one without it)."""
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+    from planecal.sim.rig_scene import ueshiba_scene
+    from planecal.solvers.known_intrinsics import KnownIntrinsics
+
+    sc = ueshiba_scene(n_cameras=3)
+    obs = rig_synthesize(sc, 0.3, np.random.default_rng(3))
+    n0 = sc.names[0]
+    alone = planecal.calibrate(obs.cameras[n0], skew=True, distortion="none")
+    given = {"prior": KnownIntrinsics(alone.camera, alone.covariance * 1e-3, alone.free_names, "strong"),
+             "fixed": alone.camera, "free": alone.camera}[how]
+    rig = planecal.calibrate_rig(obs, distortion="none", intrinsics={n0: given}, refine_intrinsics=how != "fixed")
+    assert bool(rig.options["intrinsics"][n0].get("prior")) == (how == "prior")
+    back = _reloaded(rig, tmp_path)
+    rb = rebuild_bundle(back)
+    cov = _covariance(rb)
+    for c, n in enumerate(rb.camera_names):
+        cols = rb.problem.cam_cols[c]
+        saved = rig.cameras[n].covariance
+        assert cov[np.ix_(cols, cols)].shape == saved.shape
+        confirm_equal(cov[np.ix_(cols, cols)], saved, rtol=1e-6, atol=1e-9 * max(np.abs(saved).max(initial=0), 1e-30),
+                      what=f"{how}: camera {n}")
+    if how == "prior":  # the prior pins camera n0 far below what its views alone give
+        assert rig.cameras[n0].std["fx"] < 0.1 * alone.std["fx"]
+
+
+def test_rig_prior_the_file_does_not_hold_is_refused(tmp_path):
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+    from planecal.sim.rig_scene import ueshiba_scene
+
+    sc = ueshiba_scene(n_cameras=2)
+    obs = rig_synthesize(sc, 0.3, np.random.default_rng(4))
+    n0 = sc.names[0]
+    alone = planecal.calibrate(obs.cameras[n0], skew=True, distortion="none")
+    d = planecal.calibrate_rig(obs, distortion="none", intrinsics={n0: alone}, refine_intrinsics=True).to_dict()
+    del d["options"]["intrinsics"][n0]["prior_covariance"]  # as in a file of an older planecal
+    with pytest.raises(planecal.InputError, match="prior on its intrinsics that the file does not hold"):
+        rebuild_bundle(planecal.RigResult.from_dict(d))

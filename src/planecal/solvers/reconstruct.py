@@ -24,7 +24,9 @@ from .._errors import InputError
 from ..models.base import get_model
 from ..observations import Observations, View
 from ..optim.loss import make_loss
+from ..models.camera import Camera
 from .bundle import BundleProblem, BundleState, CameraBlock
+from .known_intrinsics import KnownIntrinsics, PriorBundleProblem
 
 __all__ = ["RebuiltBundle", "rebuild_bundle", "NoObservationsError", "RESIDUAL_CHECK_PX"]
 
@@ -199,7 +201,12 @@ def _rig(result):
     loss = _loss(opts)
     vc_a, vf_a = np.array(vc, dtype=np.int64), np.array(vf, dtype=np.int64)
 
+    priors, prior_sigma = _rig_priors(opts, names, {n: result.cameras[n].camera for n in names})
+
     def make(im):
+        if priors:
+            return PriorBundleProblem(blocks, vc_a, vf_a, im, mask, obj, camera_free=camera_free, loss=loss,
+                                      priors=priors, prior_sigma=prior_sigma, **kw)
         return BundleProblem(blocks, vc_a, vf_a, im, mask, obj, camera_free=camera_free, loss=loss, **kw)
     R_c = np.stack([result.cam_from_ref[n].R for n in names])
     t_c = np.stack([result.cam_from_ref[n].t for n in names])
@@ -208,6 +215,38 @@ def _rig(result):
     board = result.board.copy() if kw else np.zeros((0, 3))
     state = BundleState([result.cameras[n].camera.params.copy() for n in names], R_c, t_c, R_f, t_f, board)
     return make, img, state, names, frames
+
+
+def _rig_priors(opts: dict, names: list[str], cameras: dict[str, Camera]) -> tuple[dict, float]:
+    """The Gaussian priors on the known intrinsics of a rig calibrated with ``refine_intrinsics``
+    (camera index -> ``(positions, mean, L)`` of :class:`~planecal.solvers.known_intrinsics.PriorBundleProblem`)
+    and their image sigma, as the solver recorded them (``options["intrinsics"][name]``: ``prior``,
+    ``prior_mean``, ``prior_covariance``; ``options["intrinsics_prior_sigma"]``). ``({}, 1.0)`` without any."""
+    info = opts.get("intrinsics")
+    sigma = opts.get("intrinsics_prior_sigma")
+    if not isinstance(info, dict) or sigma is None:
+        return {}, 1.0
+    priors = {}
+    for c, n in enumerate(names):
+        rec = info.get(n)
+        if not isinstance(rec, dict) or not rec.get("prior"):
+            continue
+        pnames = list(rec["prior"])
+        if "prior_covariance" not in rec or "prior_mean" not in rec:
+            raise InputError(f"camera {n!r} was refined under a prior on its intrinsics that the file does not hold "
+                             "(written by an older planecal), so its covariance cannot be recomputed",
+                             hint="calibrate the rig again with this planecal")
+        cam = cameras[n]
+        try:  # (the marginal's factor as the solver formed it: KnownIntrinsics.prior)
+            pr = KnownIntrinsics(cam, np.asarray(rec["prior_covariance"], dtype=np.float64), pnames,
+                                 f"options.intrinsics.{n}").prior(pnames)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"options.intrinsics.{n}: the prior is malformed ({exc})") from None
+        if pr is None:
+            raise InputError(f"options.intrinsics.{n}.prior_covariance is not a covariance (not positive definite)")
+        pos = np.array([cam.param_names.index(q) for q in pr[0]], dtype=np.int64)
+        priors[c] = (pos, np.asarray(rec["prior_mean"], dtype=np.float64), pr[1])
+    return priors, float(sigma)
 
 
 def _saved_residuals(result, problem: BundleProblem, names: list[str]) -> np.ndarray:

@@ -73,9 +73,15 @@ def refine_known_intrinsics(sol: BundleSolution, blocks: list[CameraBlock], know
         blocks[c], prior = _known_block(k, sol.state.params[c])
         if prior is not None:
             priors[c] = prior
+        pnames = [] if prior is None else [blocks[c].model.param_names[i] for i in prior[0]]
+        idx = [k.cov_names.index(q) for q in pnames]
         options["intrinsics"][n].update(
-            refined=[blocks[c].model.param_names[i] for i in blocks[c].free_idx],
-            prior=[] if prior is None else [blocks[c].model.param_names[i] for i in prior[0]])
+            refined=[blocks[c].model.param_names[i] for i in blocks[c].free_idx], prior=pnames,
+            # the prior itself (mean, covariance of its parameters), so that the saved result's bundle
+            # can be rebuilt with it (solvers.reconstruct; without it the rebuilt covariance was the
+            # one without the prior)
+            prior_mean=[] if prior is None else prior[1].tolist(),
+            prior_covariance=[] if prior is None else k.covariance[np.ix_(idx, idx)].tolist())
     options["intrinsics_prior_sigma"] = prior_sigma if priors else None
     p = sol.problem
     problem = _bundle_problem(blocks, p.vc, p.vf, p.img, p.mask, p.obj, priors, prior_sigma, frames_free=True, **kw)
