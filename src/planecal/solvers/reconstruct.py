@@ -22,9 +22,9 @@ import numpy as np
 
 from .._errors import InputError
 from ..models.base import get_model
+from ..models.camera import Camera
 from ..observations import Observations, View
 from ..optim.loss import make_loss
-from ..models.camera import Camera
 from .bundle import BundleProblem, BundleState, CameraBlock
 from .known_intrinsics import KnownIntrinsics, PriorBundleProblem
 
