@@ -134,7 +134,7 @@ def test_methods_without_a_bundle_say_so(tmp_path):
         rebuild_bundle(res)
 
 
-@pytest.mark.parametrize("how", ["prior", "fixed", "free"])
+@pytest.mark.parametrize("how", ["prior", "prior_held", "fixed", "free"])
 def test_rig_with_known_intrinsics_covariance_is_recomputed(tmp_path, how):
     """Known intrinsics fixed, refined freely and refined under their covariance prior: the rebuilt
     problem is the solver's (the prior was left out, so a strong prior's covariance came back as
@@ -147,10 +147,14 @@ def test_rig_with_known_intrinsics_covariance_is_recomputed(tmp_path, how):
     obs = rig_synthesize(sc, 0.3, np.random.default_rng(3))
     n0 = sc.names[0]
     alone = planecal.calibrate(obs.cameras[n0], skew=True, distortion="none")
-    given = {"prior": KnownIntrinsics(alone.camera, alone.covariance * 1e-3, alone.free_names, "strong"),
-             "fixed": alone.camera, "free": alone.camera}[how]
-    rig = planecal.calibrate_rig(obs, distortion="none", intrinsics={n0: given}, refine_intrinsics=how != "fixed")
-    assert bool(rig.options["intrinsics"][n0].get("prior")) == (how == "prior")
+    strong = KnownIntrinsics(alone.camera, alone.covariance * 1e-3, alone.free_names, "strong")
+    given = {"prior": strong, "prior_held": strong, "fixed": alone.camera, "free": alone.camera}[how]
+    held = {"fix_principal_point": True} if how == "prior_held" else {}  # (the scene's cx, cy: 255 of 511 px)
+    rig = planecal.calibrate_rig(obs, distortion="none", intrinsics={n0: given}, refine_intrinsics=how != "fixed",
+                                 **held)
+    assert bool(rig.options["intrinsics"][n0].get("prior")) == how.startswith("prior")
+    if held:  # the prior on fx, fy, skew, conditioned on the held cx, cy
+        assert rig.cameras[n0].free_names == ["fx", "fy", "skew"] == rig.options["intrinsics"][n0]["prior"]
     back = _reloaded(rig, tmp_path)
     rb = rebuild_bundle(back)
     cov = _covariance(rb)
@@ -160,7 +164,7 @@ def test_rig_with_known_intrinsics_covariance_is_recomputed(tmp_path, how):
         assert cov[np.ix_(cols, cols)].shape == saved.shape
         confirm_equal(cov[np.ix_(cols, cols)], saved, rtol=1e-6, atol=1e-9 * max(np.abs(saved).max(initial=0), 1e-30),
                       what=f"{how}: camera {n}")
-    if how == "prior":  # the prior pins camera n0 far below what its views alone give
+    if how.startswith("prior"):  # the prior pins camera n0 far below what its views alone give
         assert rig.cameras[n0].std["fx"] < 0.1 * alone.std["fx"]
 
 

@@ -229,3 +229,58 @@ def test_intrinsics_of_a_telescope_for_a_webcam_are_refused_not_a_cv2_error():
     w, h = ro.cameras[n].image_size
     with pytest.raises(InputError, match=f"the given intrinsics of camera {n!r} .* do not fit its views"):
         calibrate_rig(ro, intrinsics={n: Camera("pinhole", [1e7, 1e7, w / 2, h / 2, 0], (w, h))})
+
+
+def test_options_that_hold_parameters_apply_to_refined_known_intrinsics(partial_scene):
+    """skew=False, fix_aspect, fix_principal_point and fewer distortion terms hold the parameters of
+    a refined known camera as they do for the others, and the record says so (they were ignored,
+    while the record said skew False, distortion [])."""
+    sc, rng = partial_scene
+    obs = synthesize(sc, 0.2, rng)
+    from planecal import calibrate
+
+    c0 = calibrate(obs.cameras["cam0"], skew=True)  # the file: skew and five terms estimated
+    assert "skew" in c0.free_names and "k3" in c0.free_names
+    res = calibrate_rig(obs, intrinsics={"cam0": c0}, refine_intrinsics=True, skew=False, fix_aspect=True,
+                fix_principal_point=True, distortion="k1,k2")
+    cam = res.cameras["cam0"]
+    assert cam.free_names == ["fx", "k1", "k2"]
+    p = dict(zip(cam.camera.param_names, cam.camera.params))
+    W, H = obs.cameras["cam0"].image_size
+    assert p["skew"] == 0.0 and p["fy"] == p["fx"] and (p["cx"], p["cy"]) == ((W - 1) / 2, (H - 1) / 2)
+    assert p["p1"] == p["p2"] == p["k3"] == 0.0
+    assert cam.options == {"model": "opencv5", "distortion": ["k1", "k2"], "skew": False, "fix_aspect": True,
+                           "fix_principal_point": True, "fix": []}
+    info = res.options["intrinsics"]["cam0"]
+    assert info["refined"] == ["fx", "k1", "k2"] and info["prior"] == ["fx", "k1", "k2"]
+    assert set(info["held_by_options"]) == {"cx", "cy", "skew", "p1", "p2", "k3"}
+    # the other cameras get the same options
+    assert res.cameras["cam1"].free_names == ["fx", "k1", "k2"]
+
+
+def test_known_prior_conditioned_on_the_held_parameters():
+    """The prior on the parameters left free is the source's Gaussian conditioned on the held values:
+    its covariance is the inverse of the free block of the source's information matrix, and its mean
+    moves with the correlations (checked here against the information form)."""
+    from planecal.solvers.rig.refine import _known_block
+
+    rng = np.random.default_rng(8)
+    cam = Camera("opencv5", np.array([800.0, 801.0, 330.0, 250.0, 0.0, -0.2, 0.05, 0.0, 0.0, 0.01]), (640, 480))
+    names = ["fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"]
+    A = rng.normal(size=(9, 9))
+    S = A @ A.T * 1e-3 + np.diag([0.5, 0.5, 0.3, 0.3, 1e-4, 1e-4, 1e-6, 1e-6, 1e-3])
+    known = KnownIntrinsics(cam, S, names, "test")
+    block, (pos, mean, L), record = _known_block(known, cam.params, skew=False, fix_principal_point=True,
+                                                 distortion="k1,k2")
+    kept = [names.index(q) for q in ("fx", "fy", "k1", "k2")]
+    held = [names.index(q) for q in ("cx", "cy", "p1", "p2", "k3")]
+    assert [cam.param_names[i] for i in pos] == ["fx", "fy", "k1", "k2"]
+    Lam = np.linalg.inv(S)
+    cov = np.linalg.inv(Lam[np.ix_(kept, kept)])
+    confirm_equal(np.linalg.inv(L.T @ L), cov, rtol=1e-8, atol=1e-14, what="conditional covariance")
+    mu = cam.params[[0, 1, 2, 3, 5, 6, 7, 8, 9]]
+    d = np.array([319.5, 239.5, 0.0, 0.0, 0.0]) - mu[held]
+    confirm_equal(mean, mu[kept] - cov @ Lam[np.ix_(kept, held)] @ d, rtol=1e-10, atol=1e-10, what="conditional mean")
+    assert record["prior_covariance"] and record["held"]["k3"] == 0.0
+    with pytest.raises(InputError, match="camera 'x': distortion applies .* has no term"):
+        _known_block(known, cam.params, distortion="k4", where="camera 'x': ")

@@ -174,7 +174,7 @@ def calibrate_rig(
     refine_intrinsics = check_bool(refine_intrinsics, "refine_intrinsics")
     known = _known_intrinsics(intrinsics, rig, {"distortion": distortion, "model": model, "skew": skew,
                                                 "fix_aspect": fix_aspect, "fix": fix,
-                                                "fix_principal_point": fix_principal_point})
+                                                "fix_principal_point": fix_principal_point}, refine_intrinsics)
     _check_refine_intrinsics(refine_intrinsics, known, mode, refine)
     for n, k in known.items():  # (before any start: far-off intrinsics ended in singular normal equations)
         check_intrinsics_fit(k, rig.cameras[n], n)
@@ -206,7 +206,8 @@ def calibrate_rig(
     priors, prior_sigma = {}, 1.0
     if refine_intrinsics:  # stage 2: the known intrinsics free, from the stage-1 solution
         sol, priors, prior_sigma = refine_known_intrinsics(sol, blocks, known, names, options, image_sigma,
-                                                           max_iterations, camera_free=camera_free, loss=lossf)
+                                                           max_iterations, opts=opts, camera_free=camera_free,
+                                                           loss=lossf)
     if refine_board is not None:  # stage 3: the board points as weighted unknowns
         sol, options["rigorous"] = refine_rig_board(sol, board, blocks, priors, prior_sigma, names, refine_board,
                                                     board_sigma_z, image_sigma, max_iterations,
@@ -376,15 +377,18 @@ def _options_record(names, models, opts, known, *, refine_intrinsics: bool, **sc
         options["intrinsics"] = {n: {"source": k.source, "fixed": not refine_intrinsics,
                                      "covariance": k.covariance is not None} for n, k in known.items()}
         options["refine_intrinsics"] = refine_intrinsics
-        for n in known:  # the model options of a known camera are its own
+        for n in known:  # the model options of a known camera are its own (refined: those applied, stage 2)
             options["distortion"][n] = []
             options["skew"][n] = options["fix_aspect"][n] = options["fix_principal_point"][n] = False
             options["fix"][n] = []
     return options
 
 
-def _known_intrinsics(intrinsics, rig: RigObservations, per_camera: dict) -> dict[str, KnownIntrinsics]:
-    """The ``intrinsics=`` argument checked: camera name -> :class:`KnownIntrinsics`."""
+def _known_intrinsics(intrinsics, rig: RigObservations, per_camera: dict,
+                      refined: bool = False) -> dict[str, KnownIntrinsics]:
+    """The ``intrinsics=`` argument checked: camera name -> :class:`KnownIntrinsics`. A model option
+    given for one known camera is refused (its model is its own), except, when its intrinsics are
+    ``refined``, those that hold parameters (they apply: :func:`~planecal.solvers.rig.refine.refine_known_intrinsics`)."""
     if intrinsics is None:
         return {}
     if not isinstance(intrinsics, Mapping):
@@ -404,7 +408,7 @@ def _known_intrinsics(intrinsics, rig: RigObservations, per_camera: dict) -> dic
                 f"{k.camera.image_size[1]} px, but its observations are {size[0]}x{size[1]} px",
                 hint="give the intrinsics calibrated at this camera's resolution")
         for opt, v in per_camera.items():
-            if isinstance(v, Mapping) and n in v:
+            if isinstance(v, Mapping) and n in v and (opt == "model" or not refined):
                 raise InputError(f"option {opt!r} is given for camera {n!r}, whose intrinsics are known "
                                  f"({k.source}): its model and parameters are those of the intrinsics",
                                  hint=f"drop {opt!r} for {n!r}")

@@ -7,11 +7,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..._errors import InputError
 from ...models.base import get_model
+from ...models.camera import Camera
 from ...optim.lm import LMOptions
 from .._converge import require_converged
 from ..bundle import BundleProblem, BundleSolution, BundleState, CameraBlock, refine_board_points, solve_bundle
 from ..known_intrinsics import KnownIntrinsics, PriorBundleProblem, rescale_sigma0
+from ..options import select_model
 from ..smz import camera_block
 from .data import _RigData
 from .initialise import RigInit
@@ -55,11 +58,15 @@ def solve_rig_bundle(problem: BundleProblem, state: BundleState, names: list[str
 
 def refine_known_intrinsics(sol: BundleSolution, blocks: list[CameraBlock], known: dict[str, KnownIntrinsics],
                             names: list[str], options: dict, image_sigma: float | None, max_iterations: int,
-                            **kw) -> tuple[BundleSolution, dict, float]:
+                            opts: dict | None = None, **kw) -> tuple[BundleSolution, dict, float]:
     """Stage 2: the known intrinsics free (under their covariance priors), from the stage-1 solution.
 
     Replaces the known cameras' entries of ``blocks`` and records in ``options`` what was refined
-    and with which prior. ``kw``: the problem's ``camera_free`` and ``loss``.
+    and with which prior. ``opts``: the per-camera model options (lists in camera order, as
+    :func:`camera_blocks` takes them, with ``distortion`` as given: None keeps the source's terms);
+    those that hold parameters (``skew`` False, ``fix_aspect``, ``fix_principal_point``, ``fix``,
+    fewer ``distortion`` terms) apply to the known cameras too (:func:`_known_block`), and
+    ``options`` records them as applied. ``kw``: the problem's ``camera_free`` and ``loss``.
 
     Returns
     -------
@@ -68,24 +75,31 @@ def refine_known_intrinsics(sol: BundleSolution, blocks: list[CameraBlock], know
     """
     priors: dict = {}
     prior_sigma = max(sol.sigma0 if image_sigma is None else image_sigma, 1e-6)
+    params = [p.copy() for p in sol.state.params]
     for n, k in known.items():
         c = names.index(n)
-        blocks[c], prior = _known_block(k, sol.state.params[c])
+        held = {} if opts is None else {o: opts[o][c] for o in ("skew", "fix_aspect", "fix_principal_point", "fix",
+                                                                 "distortion")}
+        blocks[c], prior, record = _known_block(k, sol.state.params[c], where=f"camera {n!r}: ", **held)
+        params[c] = blocks[c].params.copy()  # (the values the options hold: skew 0, the image centre, ...)
         if prior is not None:
             priors[c] = prior
         pnames = [] if prior is None else [blocks[c].model.param_names[i] for i in prior[0]]
-        idx = [k.cov_names.index(q) for q in pnames]
         options["intrinsics"][n].update(
             refined=[blocks[c].model.param_names[i] for i in blocks[c].free_idx], prior=pnames,
             # the prior itself (mean, covariance of its parameters), so that the saved result's bundle
             # can be rebuilt with it (solvers.reconstruct; without it the rebuilt covariance was the
             # one without the prior)
             prior_mean=[] if prior is None else prior[1].tolist(),
-            prior_covariance=[] if prior is None else k.covariance[np.ix_(idx, idx)].tolist())
+            prior_covariance=[] if prior is None else record.pop("prior_covariance"),
+            held_by_options=record["held"])
+        for o in ("skew", "fix_aspect", "fix_principal_point", "distortion", "fix"):  # (what was applied)
+            options[o][n] = record[o]
     options["intrinsics_prior_sigma"] = prior_sigma if priors else None
     p = sol.problem
     problem = _bundle_problem(blocks, p.vc, p.vf, p.img, p.mask, p.obj, priors, prior_sigma, frames_free=True, **kw)
-    sol = rescale_sigma0(solve_bundle(problem, sol.state, options=LMOptions(max_iterations=max_iterations),
+    start = BundleState(params, sol.state.R_c, sol.state.t_c, sol.state.R_f, sol.state.t_f, sol.state.board)
+    sol = rescale_sigma0(solve_bundle(problem, start, options=LMOptions(max_iterations=max_iterations),
                                       param_labels=problem.param_labels(names)))
     _require_converged(sol)
     return sol, priors, prior_sigma
@@ -114,11 +128,28 @@ def refine_rig_board(sol: BundleSolution, board: tuple[np.ndarray, np.ndarray], 
     return sol, record
 
 
-def _known_block(known: KnownIntrinsics, p0: np.ndarray):
-    """Bundle block of a known camera whose intrinsics are refined, and its prior (or None).
+def _known_block(known: KnownIntrinsics, p0: np.ndarray, *, skew: bool = True, fix_aspect: bool = False,
+                 fix_principal_point: bool = False, fix=(), distortion=None, where: str = ""):
+    """Bundle block of a known camera whose intrinsics are refined, its prior (or None) and the record.
 
     Free: the parameters of the covariance when there is one (what its calibration estimated),
-    else fx, fy, cx, cy and every term away from the model's neutral value.
+    else fx, fy, cx, cy and every term away from the model's neutral value; then the model
+    options hold parameters as they do for any camera of the rig: ``skew=False`` holds the skew
+    at 0, ``fix_principal_point`` (cx, cy) at the image centre, ``fix_aspect`` ties fy = fx, ``fix``
+    holds the named parameters at the given values, ``distortion`` (terms of the camera's own model;
+    None: the source's) estimates those terms only and holds the others at 0 (the model's neutral
+    value). A term ``distortion`` names that the source did not estimate is free without a prior.
+
+    The prior is the source's Gaussian (its values, its covariance) conditioned on what the options
+    hold (the held parameters at their values, fy - fx = 0), on the parameters left free: with
+    ``C p = d`` the held values, mean ``mu + S C^T (C S C^T)^-1 (d - C mu)``, covariance
+    ``S - S C^T (C S C^T)^-1 C S`` (without options: the source's values and the marginal of its
+    covariance).
+
+    Raises
+    ------
+    InputError
+        ``distortion`` or ``fix`` names a parameter the camera's model does not have.
     """
     lens = known.camera.lens
     names = lens.param_names
@@ -129,13 +160,83 @@ def _known_block(known: KnownIntrinsics, p0: np.ndarray):
         neutral = lens.default_params(*known.camera.params[:4])
         free[:4] = True
         free[4:] = known.camera.params[4:] != neutral[4:]
-    block = CameraBlock(lens, p0, free)
-    pr = known.prior([names[i] for i in np.flatnonzero(free)])
+    value = np.asarray(p0, dtype=np.float64).copy()
+    neutral = lens.default_params(*value[:4])
+    if distortion is not None:
+        try:
+            _, terms = select_model(distortion, lens.name)
+        except InputError as exc:
+            raise InputError(f"{where}distortion applies to this camera of known intrinsics ({known.source}), whose "
+                             f"intrinsics are refined: {exc.message}",
+                             hint=f"{exc.hint or 'name terms of its model'}; or give distortion per camera "
+                                  "(distortion={camera: terms})") from None
+        for i, q in enumerate(names):
+            if q in lens.distortion_names:
+                free[i] = q in terms
+                if q not in terms:
+                    value[i] = neutral[i]
+    unknown = [q for q in fix if q not in names]
+    if unknown:
+        raise InputError(f"{where}fix names {', '.join(unknown)}, which the model {lens.name!r} of its known "
+                         f"intrinsics ({known.source}) does not have", hint=f"its parameters are {', '.join(names)}")
+    if not skew:
+        free[4], value[4] = False, 0.0
+    if fix_principal_point:
+        W, H = known.camera.image_size
+        free[2:4], value[2:4] = False, ((W - 1) / 2.0, (H - 1) / 2.0)
+    for q in fix:
+        free[names.index(q)] = False
+    ties = []
+    if fix_aspect:
+        free[1], value[1] = False, value[0]
+        ties = [(1, 0, 1.0)]
+    block = CameraBlock(lens, value, free, ties)
+    held = {q: float(value[i]) for i, q in enumerate(names)  # (fy tied to fx is not held at a value)
+            if not free[i] and not (fix_aspect and i == 1)
+            and (value[i] != p0[i] or (known.covariance is not None and q in known.cov_names))}
+    record = {"skew": bool(free[4]), "fix_aspect": bool(fix_aspect), "fix_principal_point": bool(fix_principal_point),
+              "distortion": [q for i, q in enumerate(names) if q in lens.distortion_names and free[i]],
+              "fix": [q for q in fix], "held": held}
+    if known.covariance is None:
+        return block, None, record
+    cond = _conditioned(known, value, free, fix_aspect)
+    pr = cond.prior([names[i] for i in np.flatnonzero(free)])
     if pr is None:
-        return block, None
+        return block, None, record
     keep, L = pr
     pos = np.array([names.index(n) for n in keep], dtype=np.int64)
-    return block, (pos, known.camera.params[pos].copy(), L)
+    idx = [cond.cov_names.index(q) for q in keep]
+    record["prior_covariance"] = cond.covariance[np.ix_(idx, idx)].tolist()
+    return block, (pos, cond.camera.params[pos].copy(), L), record
+
+
+def _conditioned(known: KnownIntrinsics, value: np.ndarray, free: np.ndarray, tie: bool) -> KnownIntrinsics:
+    """``known`` with its Gaussian conditioned on the parameters of its covariance that are held
+    (``free`` False) at ``value``, and on ``fy = fx`` when ``tie`` (:func:`_known_block`); the
+    camera carries the conditional mean. ``known`` itself when nothing of its covariance is held."""
+    names = known.camera.param_names
+    cn = list(known.cov_names)
+    rows, d = [], []
+    for k, q in enumerate(cn):
+        i = names.index(q)
+        if not free[i] and not (tie and i == 1):
+            rows.append(np.eye(len(cn))[k])
+            d.append(value[i])
+    if tie and "fx" in cn and "fy" in cn:
+        rows.append(np.eye(len(cn))[cn.index("fy")] - np.eye(len(cn))[cn.index("fx")])
+        d.append(0.0)
+    if not rows:
+        return known
+    S = known.covariance
+    C = np.array(rows)
+    mu = known.camera.params[[names.index(q) for q in cn]]
+    G = S @ C.T
+    M = C @ G
+    mu = mu + G @ np.linalg.solve(M, np.asarray(d) - C @ mu)
+    S = S - G @ np.linalg.solve(M, G.T)
+    params = known.camera.params.copy()
+    params[[names.index(q) for q in cn]] = mu
+    return KnownIntrinsics(Camera(known.camera.model, params, known.camera.image_size), S, cn, known.source)
 
 
 def _bundle_problem(blocks, vc, vf, img, mask, obj, priors, prior_sigma, **kw) -> BundleProblem:
