@@ -388,7 +388,8 @@ def _known_intrinsics(intrinsics, rig: RigObservations, per_camera: dict,
                       refined: bool = False) -> dict[str, KnownIntrinsics]:
     """The ``intrinsics=`` argument checked: camera name -> :class:`KnownIntrinsics`. A model option
     given for one known camera is refused (its model is its own), except, when its intrinsics are
-    ``refined``, those that hold parameters (they apply: :func:`~planecal.solvers.rig.refine.refine_known_intrinsics`)."""
+    ``refined``, those that hold parameters (they apply:
+    :func:`~planecal.solvers.rig.refine.refine_known_intrinsics`)."""
     if intrinsics is None:
         return {}
     if not isinstance(intrinsics, Mapping):
