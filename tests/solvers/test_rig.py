@@ -576,3 +576,24 @@ def test_the_api_records_the_board_unit_as_the_command_does():
     assert {o.units for o in obs.cameras.values()} == {"mm"}
     assert calibrate_rig(obs).options["units"] == "mm"
     assert calibrate_rig(obs, refine=False).options["units"] == "mm"
+
+
+@pytest.mark.skipif(_stereo_dir() is None, reason="OpenCV stereo images not available")
+def test_smz_poses_carries_the_findings_of_the_intrinsics_it_holds():
+    """method='smz' (refine='poses'): the intrinsics each camera's calibration alone estimated are held;
+    what the views leave undetermined in them is named, recorded and refused by strict (the result
+    had no warning and strict passed, while refine='full' refused the same views), with the note that
+    the poses' standard deviations hold the intrinsics exact."""
+    from planecal.solvers.observability import UndeterminedError
+
+    obs, _ = _detect_stereo(_stereo_dir())
+    res = calibrate_rig(obs, method="smz")
+    held = res.init["held_intrinsics"]
+    assert set(held) == {"left", "right"}
+    assert held["left"]["std"]["fx"] > 0 and held["left"]["std"]["skew"] > 0  # (the skew is free in a rig)
+    named = [w for w in res.warnings if "(its intrinsics estimated from its views, held in the rig): the lens "
+             "distortion is not determined" in w]
+    assert named and all(q for n in held for q, _ in held[n]["findings"])
+    assert [w for w in res.warnings if "hold the intrinsics of every camera exact (refine='poses')" in w]
+    with pytest.raises(UndeterminedError, match=r"left\.k"):
+        calibrate_rig(obs, method="smz", strict=True)

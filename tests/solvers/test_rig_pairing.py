@@ -71,3 +71,56 @@ def test_a_slow_correctly_paired_rig_is_not_warned():
     scene = _slow(random_rig_scene(3, 6, rng, model="opencv5"), 40)
     res = calibrate_rig(synthesize(scene, 0.3, rng))
     assert not [w for w in res.warnings if WARNING in w], res.camera_rms
+
+
+MISFIT = "do not fit its views: with them held"
+
+
+@pytest.fixture(scope="module")
+def stereo():
+    """The OpenCV sample stereo pair's corners (data/opencv_stereo_chessboard) as planecal detects
+    them (0.16 px RMS alone), detected once; frames named by number."""
+    from planecal import detect_images
+
+    from conftest import DATA
+
+    d = DATA / "opencv_stereo_chessboard"
+    if not (d / "left01.jpg").is_file():
+        pytest.skip("OpenCV stereo images not available")
+    cams = {}
+    for side in ("left", "right"):
+        o = detect_images(sorted(d.glob(f"{side}*.jpg")), "chessboard:9x6:30mm", jobs=0)
+        cams[side] = Observations(o.image_size, [dataclasses.replace(v, name=v.name[len(side):]) for v in o.views],
+                                  target=o.target, units=o.units)
+    return RigObservations(cams)
+
+
+@pytest.mark.parametrize("factor", [1.05, 1.3])
+def test_wrong_fixed_intrinsics_name_their_camera_not_the_others_pairing(stereo, factor):
+    """Given intrinsics with fx, fy 5 % or 30 % off (within the 3x refusal) on the OpenCV sample pair:
+    the camera given them is named (its views fit them at 0.39 px, refitted at 0.16 px), and the other
+    camera, which absorbs the error, is not blamed on its frame numbering (it was, and nothing named
+    the file)."""
+    from planecal.models import Camera
+    from planecal.solvers.single import calibrate
+
+    left = calibrate(stereo.cameras["left"]).camera
+    res = calibrate_rig(stereo, intrinsics={"left": left})
+    assert not [w for w in res.warnings if MISFIT in w or WARNING in w], res.warnings
+    p = left.params.copy()
+    p[:2] *= factor
+    res = calibrate_rig(stereo, intrinsics={"left": Camera(left.model, p, left.image_size)})
+    (w,) = [w for w in res.warnings if MISFIT in w]
+    assert w.startswith("the given intrinsics of camera 'left' (Camera)") and "refine_intrinsics" in w
+    assert not [w for w in res.warnings if WARNING in w]
+
+
+def test_poses_mode_names_the_start_intrinsics_that_do_not_fit(stereo):
+    """refine='poses' with the factorisation holds the linear start's intrinsics (no distortion), which
+    the sample pair's lenses do not fit: said now (rigs #12: 9.5 deg off with a 0.05 deg std, no
+    warning), with the note that the poses' std hold the intrinsics exact."""
+    res = calibrate_rig(stereo, refine="poses")
+    named = [w for w in res.warnings if "held at the linear start's values, without lens distortion" in w
+             and MISFIT in w and "refine='full'" in w]
+    assert len(named) == 2
+    assert [w for w in res.warnings if "hold the intrinsics of every camera exact (refine='poses')" in w]

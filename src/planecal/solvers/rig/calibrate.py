@@ -13,9 +13,10 @@ from ..._perf import single_threaded_blas
 from ..._util import check_bool
 from ...models.base import get_model
 from ...observations import RigObservations, check_camera_name
+from ...optim.lm import schur_covariance
 from ...optim.loss import make_loss
 from ..aspect import fixed_aspect_warnings
-from ..bundle import BundleProblem
+from ..bundle import BundleProblem, camera_block
 from ..known_intrinsics import KnownIntrinsics, as_known_intrinsics, check_intrinsics_fit
 from ..observability import Finding, check_strict, findings
 from ..options import check_reject_outliers
@@ -23,7 +24,14 @@ from ..outliers import reject_outliers as reject_outliers_loop
 from ..single import check_common_options, check_fix, select_model
 from .data import _as_rig, _per_camera, _prepare, _resolve_reference, bundle_views
 from .initialise import initial_solution
-from .refine import camera_blocks, initial_state, refine_known_intrinsics, refine_rig_board, solve_rig_bundle
+from .refine import (
+    _known_block,
+    camera_blocks,
+    initial_state,
+    refine_known_intrinsics,
+    refine_rig_board,
+    solve_rig_bundle,
+)
 from .results import RigResult, _make_result, _result_unrefined, rig_findings_args
 
 
@@ -212,9 +220,89 @@ def calibrate_rig(
         sol, options["rigorous"] = refine_rig_board(sol, board, blocks, priors, prior_sigma, names, refine_board,
                                                     board_sigma_z, image_sigma, max_iterations,
                                                     camera_free=camera_free, loss=lossf)
-    result = _noted(_make_result(data, sol, names, ref_name, init, initial, options, method), data)
+    held = _held_intrinsics(names, models, opts, known, sol, mode, method, refine_intrinsics)
+    result = _noted(_make_result(data, sol, names, ref_name, init, initial, options, method, held=held), data)
     result.warnings += aspect
+    if mode == "poses":
+        _poses_mode_findings(result, data, names, models, opts, known, sol, method, lossf)
     return result
+
+
+def _held_intrinsics(names, models, opts, known, sol, mode: str, method: str,
+                     refine_intrinsics: bool) -> dict[str, tuple[np.ndarray, tuple[str, str]]]:
+    """The cameras whose intrinsics the rig's bundle held fixed, for
+    :func:`~planecal.solvers.rig.pairing.intrinsics_fit_warnings`: name -> (the parameters a refit
+    frees, (where the intrinsics came from, what to do))."""
+    out = {}
+    for c, n in enumerate(names):
+        params = sol.state.params[c]
+        if n in known and not refine_intrinsics:
+            free = _known_block(known[n], params)[0].free  # (what --refine-intrinsics would free)
+            out[n] = (free, (f"the given intrinsics of camera {n!r} ({known[n].source}) do not fit its views",
+                             "check that they belong to this camera, at this resolution, or refine them with the "
+                             "rig's views (refine_intrinsics=True; command line --refine-intrinsics)"))
+        elif n not in known and mode == "poses":
+            lens = get_model(models[c][0])
+            free = camera_block(lens, params, models[c][1], skew=opts["skew"][c], fix_aspect=False,
+                                fix_principal_point=opts["fix_principal_point"][c], fix=opts["fix"][c]).free
+            start = ("the linear start's values, without lens distortion" if method == "factorization"
+                     else "its calibration alone")
+            out[n] = (free, (f"the intrinsics of camera {n!r}, held at {start} (refine='poses'), do not fit its views",
+                             "estimate them with the rig (refine='full'; command line --refine full)"))
+    return out
+
+
+def _poses_mode_findings(result: RigResult, data, names, models, opts, known, sol, method: str, lossf) -> None:
+    """``refine='poses'``: what the views say about the intrinsics the rig held, in place.
+
+    With SMZ the intrinsics of the cameras not given by ``intrinsics=`` were estimated from these
+    views (each camera calibrated alone) and held: their standard deviations are those of the bundle
+    with them free, linearised at the solution (the normal equations of the full refinement, scaled
+    by sigma0). Their findings (:func:`~planecal.solvers.observability.findings`) join the warnings
+    and are recorded in ``init["held_intrinsics"]`` (camera -> ``std``, ``findings`` [[parameter,
+    message]]), which ``strict`` refuses. (The factorisation's linear start estimates no distortion:
+    :func:`~planecal.solvers.rig.pairing.intrinsics_fit_warnings` names a camera it does not fit.)
+    With either method a note says that the poses' standard deviations hold the intrinsics exact.
+    """
+    estimated = [n for n in names if n not in known]
+    if not estimated:
+        return
+    if method == "smz":
+        _held_findings(result, data, names, models, opts, known, sol, lossf)
+    result.warnings.append(
+        "the standard deviations of the camera and board poses hold the intrinsics of "
+        + ("every camera" if len(estimated) == len(names) else "cameras " + ", ".join(estimated))
+        + " exact (refine='poses'): they leave out the intrinsics' own uncertainty"
+        + (" (init['held_intrinsics'] gives it)" if method == "smz" else "")
+        + " and are too small where the views determine the intrinsics poorly; refine='full' estimates both "
+        "(command line --refine full)")
+
+
+def _held_findings(result: RigResult, data, names, models, opts, known, sol, lossf) -> None:
+    """The findings of the intrinsics SMZ estimated and the rig held (:func:`_poses_mode_findings`)."""
+    p = sol.problem
+    params = {n: sol.state.params[c] for c, n in enumerate(names)}
+    blocks = camera_blocks(names, models, opts, known, params, "full")
+    full = BundleProblem(blocks, p.vc, p.vf, p.img, p.mask, p.obj, camera_free=p.camera_free, frames_free=True,
+                         loss=lossf)
+    cov, _, ok, _ = schur_covariance(full.linearize(sol.state), eliminated=False)
+    record = {}
+    for c, n in enumerate(names):
+        if n in known:
+            continue
+        cb = full.cameras[c]
+        cols = full.cam_cols[c]
+        std = np.zeros(cb.model.n_params)
+        std[cb.free_idx] = sol.sigma0 * np.sqrt(np.maximum(np.diag(cov)[cols], 0.0)) if ok else np.nan
+        std_d = dict(zip(cb.model.param_names, std.tolist()))
+        where = f"camera {n!r} (its intrinsics estimated from its views, held in the rig): "
+        args = rig_findings_args(result.cameras[n], data.obs[c])
+        args.update(covariance=cov[np.ix_(cols, cols)] * sol.sigma0**2,
+                    free_names=[cb.model.param_names[i] for i in cb.free_idx])
+        found = findings(result.cameras[n].camera, std_d, where=where, **args)
+        record[n] = {"std": std_d, "findings": [[f.parameter, f.message] for f in found]}
+        result.warnings += [f.message for f in found]
+    result.init = dict(result.init) | {"held_intrinsics": record}
 
 
 def _noted(result: RigResult, data) -> RigResult:
@@ -260,6 +348,8 @@ def _strict_or_without_outliers(observations, args: dict, k_out: float | None, s
         for n, c in result.cameras.items():  # (the findings the result's warnings name)
             found += [Finding(f"{n}.{f.parameter}", f.message) for f in findings(
                 c.camera, c.std, where=f"camera {n!r}: ", **rig_findings_args(c, result.observations.cameras[n]))]
+        for n, rec in result.init.get("held_intrinsics", {}).items():  # (refine='poses': estimated, then held)
+            found += [Finding(f"{n}.{q}", m) for q, m in rec["findings"]]
         check_strict(found, True)
     result.options = dict(result.options) | {"strict": strict}
     return result

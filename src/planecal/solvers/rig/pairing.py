@@ -22,10 +22,10 @@ import numpy as np
 
 from ...geometry.pose import Pose
 from ...optim.lm import LMOptions, levenberg_marquardt
-from ..bundle import BundleProblem, BundleSolution, BundleState
+from ..bundle import BundleProblem, BundleSolution, BundleState, CameraBlock
 
-__all__ = ["PAIRING_FACTOR", "PAIRING_FLOOR_PX", "PAIRING_ITERATIONS", "PAIRING_MAX_VIEWS", "alone_rms",
-           "checked_views", "pairing_warnings"]
+__all__ = ["INTRINSICS_ITERATIONS", "PAIRING_FACTOR", "PAIRING_FLOOR_PX", "PAIRING_ITERATIONS", "PAIRING_MAX_VIEWS",
+           "alone_rms", "checked_views", "intrinsics_fit_warnings", "pairing_warnings"]
 
 #: A camera whose RMS in the rig exceeds this factor times its RMS alone (plus the floor) is warned of.
 PAIRING_FACTOR = 1.3
@@ -35,6 +35,8 @@ PAIRING_FLOOR_PX = 0.05
 PAIRING_MAX_VIEWS = 40
 #: LM iterations of the fit alone (from the rig's solution; its RMS is then an upper bound of the optimum alone).
 PAIRING_ITERATIONS = 3
+#: LM iterations of each fit of :func:`intrinsics_fit_warnings` (intrinsics refitted from values far off).
+INTRINSICS_ITERATIONS = 20
 
 
 def checked_views(sol: BundleSolution, c: int) -> np.ndarray:
@@ -51,11 +53,13 @@ def _rms(res: np.ndarray, mask: np.ndarray) -> float:
     return float(np.sqrt(np.sum(res * res * mask[..., None]) / max(int(mask.sum()), 1)))
 
 
-def alone_rms(sol: BundleSolution, c: int) -> float:
+def alone_rms(sol: BundleSolution, c: int, free: np.ndarray | None = None,
+              iterations: int = PAIRING_ITERATIONS) -> float:
     """RMS (pixels, per point) of camera ``c``'s views (:func:`checked_views`) fitted alone: its
-    intrinsics and model as in the rig's bundle ``sol`` (free where they are free there), one board
-    pose per view, started at the rig's ``cam_from_ref @ frame`` poses, :data:`PAIRING_ITERATIONS`
-    LM iterations; NaN for a camera with fewer than 2 views."""
+    intrinsics and model as in the rig's bundle ``sol`` (free where they are free there, or where
+    ``free``, a mask over the model's parameters, says), one board pose per view, started at the
+    rig's ``cam_from_ref @ frame`` poses, ``iterations`` LM iterations; NaN for a camera with fewer
+    than 2 views."""
     problem = sol.problem
     st = sol.state
     vs = checked_views(sol, c)
@@ -63,22 +67,61 @@ def alone_rms(sol: BundleSolution, c: int) -> float:
         return float("nan")
     cam = Pose(st.R_c[c], st.t_c[c])
     poses = [cam @ Pose(st.R_f[j], st.t_f[j]) for j in problem.vf[vs]]
-    alone = BundleProblem([problem.cameras[c]], np.zeros(len(vs), dtype=np.int64), np.arange(len(vs)),
+    block = problem.cameras[c] if free is None else CameraBlock(problem.cameras[c].model, st.params[c], free)
+    alone = BundleProblem([block], np.zeros(len(vs), dtype=np.int64), np.arange(len(vs)),
                           problem.img[vs], problem.mask[vs], problem.obj[vs], camera_free=np.zeros(1, dtype=bool),
                           frames_free=True, loss=problem.loss)
     s0 = BundleState([st.params[c].copy()], np.eye(3)[None], np.zeros((1, 3)), np.stack([p.R for p in poses]),
                      np.stack([p.t for p in poses]), np.zeros((0, 3)))
     if alone.redundancy <= 0:
         return float("nan")
-    lm = levenberg_marquardt(alone, s0, LMOptions(max_iterations=PAIRING_ITERATIONS, redundancy=alone.redundancy))
+    lm = levenberg_marquardt(alone, s0, LMOptions(max_iterations=iterations, redundancy=alone.redundancy))
     return _rms(alone.residuals(lm.state), alone.mask)
 
 
-def pairing_warnings(sol: BundleSolution, names: list[str], undecided: dict[str, list[str]] | None = None) -> list[str]:
+def intrinsics_fit_warnings(sol: BundleSolution, names: list[str],
+                            held: dict[str, tuple[np.ndarray, str]]) -> tuple[list[str], list[str]]:
+    """Warnings naming the cameras whose intrinsics, held fixed in the rig, do not fit their own views.
+
+    ``held``: camera name -> (the parameters a refit frees, a mask over its model's parameters;
+    the message's account of where the intrinsics came from and what to do). Each such camera's
+    views (:func:`checked_views`) are fitted alone twice, one board pose per view, for
+    :data:`INTRINSICS_ITERATIONS` LM iterations: with the intrinsics as held, and with those
+    parameters free. A held camera is named when the first RMS exceeds :data:`PAIRING_FACTOR` times
+    the second plus :data:`PAIRING_FLOOR_PX` (given fx 5 % off on the OpenCV sample pair: 0.45 px
+    against 0.17 px). Its intrinsics then bias every pose of the rig and make the other cameras fit
+    it worse, which is no sign of their frame pairing (:func:`pairing_warnings` is not to blame them).
+
+    Returns
+    -------
+    warnings, names
+        The warnings and the cameras they name.
+    """
+    out, bad = [], []
+    for n, (free, account) in held.items():
+        c = names.index(n)
+        fixed = alone_rms(sol, c, iterations=INTRINSICS_ITERATIONS)
+        refit = alone_rms(sol, c, free=free, iterations=INTRINSICS_ITERATIONS)
+        if np.isfinite(fixed) and np.isfinite(refit) and fixed > PAIRING_FACTOR * refit + PAIRING_FLOOR_PX:
+            bad.append(n)
+            out.append(f"{account[0]}: with them held, each view of camera {n!r} fitted alone (its own board pose) "
+                       f"leaves {fixed:.3g} px RMS, with them refitted to its views {refit:.3g} px, so every pose of "
+                       f"the rig is biased by them (and the other cameras fit the rig worse for it); {account[1]}")
+    return out, bad
+
+
+def pairing_warnings(sol: BundleSolution, names: list[str], undecided: dict[str, list[str]] | None = None,
+                     held: dict[str, tuple[np.ndarray, str]] | None = None) -> list[str]:
     """Warnings naming the cameras whose views fit the rig far worse than alone (module docstring),
     both RMS over the same views (:func:`checked_views`). ``undecided``: the cameras whose point order
     of a symmetric-looking board one shared frame could not test (:func:`planecal.solvers.rig.orient.orient_views`):
-    the warning adds that their views may be numbered the other way round."""
+    the warning adds that their views may be numbered the other way round. ``held``: the cameras
+    whose intrinsics the rig holds fixed (:func:`intrinsics_fit_warnings`, whose warnings come
+    first); when one of them does not fit its own views, that explains the other cameras' misfit,
+    and they are not blamed on their frame pairing."""
+    first, misfit = intrinsics_fit_warnings(sol, names, held or {})
+    if misfit:  # (nothing held misfits: first is empty)
+        return first
     alone = {n: alone_rms(sol, c) for c, n in enumerate(names)}
     cam_rms = {}
     for c, n in enumerate(names):
@@ -99,4 +142,7 @@ def pairing_warnings(sol: BundleSolution, names: list[str], undecided: dict[str,
                       f"grid), the views of camera {n!r} may be numbered the other way round: it shares only frame "
                       f"{(undecided or {})[n][0]!r} with the cameras placed before it, which both numberings fit "
                       "(record frames it sees with another camera, or use a board of one orientation)"
-                      for n in bad if n in (undecided or {}))]
+                      for n in bad if n in (undecided or {}))
+            + "".join(f"; or the intrinsics held for camera {n!r} fit its own views but not the board poses of the "
+                      f"others (few views determine them poorly): {(held or {})[n][1][1]}"
+                      for n in bad if n in (held or {}))]

@@ -599,7 +599,10 @@ def _observations_of(data: _RigData) -> RigObservations:
     return RigObservations({n: data.obs[c] for c, n in enumerate(data.names)})
 
 
-def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, options, method) -> RigResult:
+def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, options, method,
+                 held: dict | None = None) -> RigResult:
+    """The result of the bundle ``sol``; ``held``: the cameras whose intrinsics it held fixed
+    (:func:`~planecal.solvers.rig.pairing.pairing_warnings`)."""
     st = sol.state
     problem = sol.problem
     res = sol.residuals
@@ -644,7 +647,7 @@ def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, opti
         outliers=outliers,
         options=options,
         method=method,
-        warnings=_rig_warnings(cams, data, cam_from_ref, frames) + pairing_warnings(sol, names, data.undecided),
+        warnings=_rig_warnings(cams, data, cam_from_ref, frames) + pairing_warnings(sol, names, data.undecided, held),
         observations=_observations_of(data),
     )
     if problem.board_free:
