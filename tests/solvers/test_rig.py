@@ -597,3 +597,67 @@ def test_smz_poses_carries_the_findings_of_the_intrinsics_it_holds():
     assert [w for w in res.warnings if "hold the intrinsics of every camera exact (refine='poses')" in w]
     with pytest.raises(UndeterminedError, match=r"left\.k"):
         calibrate_rig(obs, method="smz", strict=True)
+
+
+def _five_camera_rig(seed: int) -> RigObservations:
+    """A 5-camera arc (camera k at (120k, 10k, 0) mm, yawed -8k deg, fx 900 + 30k px, k1 -0.2 - 0.02k)
+    and 40 random poses of an 11 x 8 board of 25 mm, 0.2 px noise, whole views only: with seed 3 the
+    last camera sees 3 frames (the tester's rig of rigs #1)."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    W, H = 1280, 960
+
+    def pose(rv_deg, centre):
+        R = Rotation.from_rotvec(np.radians(rv_deg)).as_matrix()
+        return Pose(R, -R @ np.asarray(centre, float))
+
+    from planecal.models import Camera
+
+    cams = {f"cam{k}": Camera("opencv5", np.array([900 + 30 * k, (900 + 30 * k) * 1.001, 640 + 5 * k, 480 - 4 * k, 0.0,
+                                                   -0.2 - 0.02 * k, 0.05, 0, 0, 0.0]), (W, H)) for k in range(5)}
+    truth = {f"cam{k}": pose([0, -8 * k, 0], [120 * k, 10 * k, 0]) for k in range(5)}
+    obj = np.array([[i * 25.0, j * 25.0, 0] for j in range(8) for i in range(11)])
+    views = {n: [] for n in cams}
+    for f in range(40):
+        rv = rng.normal(0, 20, 3)
+        rv[2] = rng.uniform(-30, 30)
+        R = Rotation.from_rotvec(np.radians(rv)).as_matrix()
+        c = np.array([rng.uniform(-100, 600), rng.uniform(-150, 150), rng.uniform(700, 1100)])
+        rfb = Pose(R, c - R @ np.array([125, 87.5, 0.0]))
+        for n, cam in cams.items():
+            P = truth[n] @ rfb
+            uv = cam.project(obj @ P.R.T + P.t) + rng.normal(0, 0.2, (len(obj), 2))
+            ok = np.isfinite(uv).all(1) & (uv[:, 0] > 0) & (uv[:, 0] < W - 1) & (uv[:, 1] > 0) & (uv[:, 1] < H - 1)
+            if ok.all():
+                views[n].append(View(f"f{f:02d}", obj, uv, np.arange(len(obj))))
+    return RigObservations({n: Observations((W, H), v, units="mm") for n, v in views.items()})
+
+
+def test_a_camera_grown_from_three_frames_is_restarted_from_its_calibration_alone():
+    """rigs #1: the camera of 3 frames, grown by the closed form (5 px at the start), ended at cx 62 px
+    for 660 and 270 mm off at 0.92 px (the others 0.28 px) without a word, while its views alone
+    calibrate at 0.27 px; restarted from that calibration, the rig's cost is lower and it is right."""
+    obs = _five_camera_rig(3)
+    assert len(obs.cameras["cam4"]) == 3
+    res = calibrate_rig(obs, skew=False)
+    r = res.init["restarts"]["cam4"]
+    assert r["kept"] and r["rig_rms"] > 3 * r["alone_rms"] and r["rig_rms_restarted"] < 0.35
+    assert "restarted from its calibration alone" in res.init["how"]["cameras"]["cam4"]
+    assert abs(res.cameras["cam4"].camera.params[2] - 660) < 30 and res.cameras["cam4"].rms < 0.35
+    C = -res.cam_from_ref["cam4"].R.T @ res.cam_from_ref["cam4"].t
+    assert np.linalg.norm(C - [480, 40, 0]) < 10, C
+    assert not [w for w in res.warnings if "fit alone far better" in w]
+
+
+def test_a_camera_left_in_a_wrong_minimum_is_named(monkeypatch):
+    """When the restart does not win (here: it is started at a useless pose), the camera whose RMS in the
+    rig is several times its calibration alone is named, with the local minimum as a cause (the fit alone
+    from the rig's solution stays in the rig's minimum and could not see it)."""
+    from planecal.solvers.rig import calibrate as rig_calibrate
+
+    monkeypatch.setattr(rig_calibrate, "relative_pose_average", lambda *a: (np.eye(3), np.array([0.0, 0.0, -5e3])))
+    res = calibrate_rig(_five_camera_rig(3), skew=False)
+    assert not res.init["restarts"]["cam4"]["kept"]
+    (w,) = [w for w in res.warnings if "fit alone far better" in w]
+    assert "camera 'cam4' (RMS" in w and "wrong local minimum for camera 'cam4'" in w

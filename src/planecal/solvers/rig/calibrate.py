@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from ..._errors import InputError
+from ..._errors import InputError, PlanecalError
 from ..._perf import single_threaded_blas
 from ..._util import check_bool
 from ...models.base import get_model
@@ -16,14 +16,16 @@ from ...observations import RigObservations, check_camera_name
 from ...optim.lm import schur_covariance
 from ...optim.loss import make_loss
 from ..aspect import fixed_aspect_warnings
-from ..bundle import BundleProblem, camera_block
+from ..bundle import BundleProblem, BundleState, camera_block
 from ..known_intrinsics import KnownIntrinsics, as_known_intrinsics, check_intrinsics_fit
 from ..observability import Finding, check_strict, findings
 from ..options import check_reject_outliers
 from ..outliers import reject_outliers as reject_outliers_loop
-from ..single import check_common_options, check_fix, select_model
+from ..plane_pose import relative_pose_average
+from ..single import calibrate, check_common_options, check_fix, select_model
 from .data import _as_rig, _per_camera, _prepare, _resolve_reference, bundle_views
 from .initialise import initial_solution
+from .pairing import PAIRING_FACTOR, PAIRING_FLOOR_PX
 from .refine import (
     _known_block,
     camera_blocks,
@@ -208,6 +210,9 @@ def calibrate_rig(
         return _noted(_result_unrefined(data, problem, state0, names, ref_name, init, initial, options, method), data)
 
     sol = solve_rig_bundle(problem, state0, names, max_iterations)
+    alone = _restart_misfit_cameras(sol, data, names, models, opts, known, init, ref, max_iterations) \
+        if mode == "full" and method == "factorization" else {}
+    sol = alone.pop(None, sol)
     # (a rig's fixed aspect is fy = fx: the linear start's ratio is not kept, and a rig has no start)
     aspect = fixed_aspect_warnings(sol, names, remedy="drop fix_aspect for that camera") \
         if any(opts["fix_aspect"]) and mode == "full" else []
@@ -221,11 +226,90 @@ def calibrate_rig(
                                                     board_sigma_z, image_sigma, max_iterations,
                                                     camera_free=camera_free, loss=lossf)
     held = _held_intrinsics(names, models, opts, known, sol, mode, method, refine_intrinsics)
-    result = _noted(_make_result(data, sol, names, ref_name, init, initial, options, method, held=held), data)
+    result = _noted(_make_result(data, sol, names, ref_name, init, initial, options, method, held=held,
+                                 alone=alone), data)
     result.warnings += aspect
     if mode == "poses":
         _poses_mode_findings(result, data, names, models, opts, known, sol, method, lossf)
     return result
+
+
+def _restart_misfit_cameras(sol, data, names, models, opts, known, init, ref: int, max_iterations: int) -> dict:
+    """Cameras the bundle left in a wrong local minimum, restarted from their calibration alone.
+
+    A camera grown from few frames (:func:`~planecal.solvers.rig.initialise._grow`: 3 frames, the
+    closed form at 5 px RMS) can lead the bundle into a minimum where its intrinsics are wrong
+    (cx 62 px for 660, its pose 270 mm off, at 0.92 px against the others' 0.28 px) while its views
+    alone calibrate at 0.27 px. A camera (not the reference, not of known intrinsics) whose RMS in
+    the rig exceeds :data:`~planecal.solvers.rig.pairing.PAIRING_FACTOR` times the median of the
+    others' plus :data:`~planecal.solvers.rig.pairing.PAIRING_FLOOR_PX` is calibrated alone
+    (:func:`~planecal.solvers.single.calibrate`, its model options); when its rig RMS exceeds the same
+    factor times that RMS plus the floor, the bundle is solved again from the solution with that
+    camera's intrinsics replaced by its calibration alone and its pose by the average over its
+    views of the solved frames (the B2 average), and the lower cost wins. Recorded in
+    ``init["how"]["cameras"]`` and ``init["restarts"]``.
+
+    Returns
+    -------
+    dict
+        Camera name -> its RMS alone (for :func:`~planecal.solvers.rig.pairing.pairing_warnings`),
+        and under the key None the solution to keep when a restart won.
+    """
+    cam_rms = _camera_rms(sol, len(names))
+    out: dict = {}
+    restarts = {}
+    for c, n in enumerate(names):
+        others = np.delete(cam_rms, c)
+        if c == ref or n in known or not cam_rms[c] > PAIRING_FACTOR * float(np.median(others)) + PAIRING_FLOOR_PX:
+            continue
+        model, terms = models[c]
+        try:
+            cal = calibrate(data.obs[c], model=model, distortion=list(terms), skew=opts["skew"][c],
+                            fix_aspect=opts["fix_aspect"][c], fix_principal_point=opts["fix_principal_point"][c],
+                            fix=opts["fix"][c], max_iterations=max_iterations)
+        except PlanecalError:
+            continue
+        out[n] = cal.rms
+        if not cam_rms[c] > PAIRING_FACTOR * cal.rms + PAIRING_FLOOR_PX:
+            continue
+        st = sol.state
+        poses = dict(zip(cal.view_names, cal.poses))
+        frames = [j for j, f in enumerate(data.frames) if f in poses]
+        R, t = relative_pose_average(np.stack([poses[data.frames[j]].R for j in frames]),
+                                     np.stack([poses[data.frames[j]].t for j in frames]),
+                                     st.R_f[frames], st.t_f[frames])
+        params = [p.copy() for p in st.params]
+        params[c] = sol.problem.cameras[c].apply_ties(cal.camera.params.copy())
+        R_c, t_c = st.R_c.copy(), st.t_c.copy()
+        R_c[c], t_c[c] = R, t
+        start = BundleState(params, R_c, t_c, st.R_f, st.t_f, st.board)
+        before = float(sol.lm.cost)
+        try:
+            again = solve_rig_bundle(sol.problem, start, names, max_iterations)
+        except PlanecalError as exc:
+            restarts[n] = {"alone_rms": cal.rms, "rig_rms": float(cam_rms[c]), "kept": False, "why": exc.message}
+            continue
+        won = float(again.lm.cost) < before
+        restarts[n] = {"alone_rms": cal.rms, "rig_rms": float(cam_rms[c]), "kept": won,
+                       "rig_rms_restarted": float(_camera_rms(again, len(names))[c])}
+        how = init.diagnostics.setdefault("how", {}).setdefault("cameras", {})
+        how[n] = (how.get(n, "") + f"; restarted from its calibration alone ({cal.rms:.3g} px): rig RMS of the camera "
+                  f"{cam_rms[c]:.3g} -> {restarts[n]['rig_rms_restarted']:.3g} px, "
+                  + ("kept (lower rig cost)" if won else "not kept (higher rig cost)")).lstrip("; ")
+        if won:
+            sol = again
+            cam_rms = _camera_rms(sol, len(names))
+            out[None] = sol
+    if restarts:
+        init.diagnostics["restarts"] = restarts
+    return out
+
+
+def _camera_rms(sol, n_cameras: int) -> np.ndarray:
+    """Each camera's reprojection RMS (px) in the bundle solution ``sol``."""
+    p = sol.problem
+    sq = np.sum(sol.residuals**2, -1) * p.mask
+    return np.array([np.sqrt(sq[p.vc == c].sum() / max(int(p.mask[p.vc == c].sum()), 1)) for c in range(n_cameras)])
 
 
 def _held_intrinsics(names, models, opts, known, sol, mode: str, method: str,

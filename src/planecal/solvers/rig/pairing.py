@@ -111,18 +111,26 @@ def intrinsics_fit_warnings(sol: BundleSolution, names: list[str],
 
 
 def pairing_warnings(sol: BundleSolution, names: list[str], undecided: dict[str, list[str]] | None = None,
-                     held: dict[str, tuple[np.ndarray, str]] | None = None) -> list[str]:
+                     held: dict[str, tuple[np.ndarray, str]] | None = None,
+                     calibrated: dict[str, float] | None = None) -> list[str]:
     """Warnings naming the cameras whose views fit the rig far worse than alone (module docstring),
     both RMS over the same views (:func:`checked_views`). ``undecided``: the cameras whose point order
     of a symmetric-looking board one shared frame could not test (:func:`planecal.solvers.rig.orient.orient_views`):
     the warning adds that their views may be numbered the other way round. ``held``: the cameras
     whose intrinsics the rig holds fixed (:func:`intrinsics_fit_warnings`, whose warnings come
     first); when one of them does not fit its own views, that explains the other cameras' misfit,
-    and they are not blamed on their frame pairing."""
+    and they are not blamed on their frame pairing. ``calibrated``: the RMS of cameras calibrated
+    alone from scratch (all their views; :func:`planecal.solvers.rig.calibrate._restart_misfit_cameras`):
+    the fit alone from the rig's solution stays in the rig's minimum when that is a wrong one for the
+    camera's intrinsics, the calibration alone does not; the lower of the two is its RMS alone, and
+    when the calibration alone is what names it, the warning adds that the rig may have stopped in a
+    wrong local minimum for it."""
     first, misfit = intrinsics_fit_warnings(sol, names, held or {})
     if misfit:  # (nothing held misfits: first is empty)
         return first
     alone = {n: alone_rms(sol, c) for c, n in enumerate(names)}
+    scratch = {n: r for n, r in (calibrated or {}).items() if n in alone and not r >= alone[n]}  # (NaN alone too)
+    alone |= scratch
     cam_rms = {}
     for c, n in enumerate(names):
         vs = checked_views(sol, c)
@@ -143,6 +151,11 @@ def pairing_warnings(sol: BundleSolution, names: list[str], undecided: dict[str,
                       f"{(undecided or {})[n][0]!r} with the cameras placed before it, which both numberings fit "
                       "(record frames it sees with another camera, or use a board of one orientation)"
                       for n in bad if n in (undecided or {}))
+            + "".join(f"; or the rig's solution stopped in a wrong local minimum for camera {n!r} (its calibration "
+                      f"alone fits its views at {alone[n]:.3g} px): start it from that calibration (intrinsics="
+                      f"{{{n!r}: its calibration}}, refine_intrinsics=True; command line --intrinsics NAME=FILE "
+                      "--refine-intrinsics)"
+                      for n in bad if n in scratch)
             + "".join(f"; or the intrinsics held for camera {n!r} fit its own views but not the board poses of the "
                       f"others (few views determine them poorly): {(held or {})[n][1][1]}"
                       for n in bad if n in (held or {}))]

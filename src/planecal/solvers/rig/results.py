@@ -600,9 +600,9 @@ def _observations_of(data: _RigData) -> RigObservations:
 
 
 def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, options, method,
-                 held: dict | None = None) -> RigResult:
-    """The result of the bundle ``sol``; ``held``: the cameras whose intrinsics it held fixed
-    (:func:`~planecal.solvers.rig.pairing.pairing_warnings`)."""
+                 held: dict | None = None, alone: dict | None = None) -> RigResult:
+    """The result of the bundle ``sol``; ``held``: the cameras whose intrinsics it held fixed,
+    ``alone``: the RMS of cameras calibrated alone (:func:`~planecal.solvers.rig.pairing.pairing_warnings`)."""
     st = sol.state
     problem = sol.problem
     res = sol.residuals
@@ -647,7 +647,8 @@ def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, opti
         outliers=outliers,
         options=options,
         method=method,
-        warnings=_rig_warnings(cams, data, cam_from_ref, frames) + pairing_warnings(sol, names, data.undecided, held),
+        warnings=(_rig_warnings(cams, data, cam_from_ref, frames)
+                  + pairing_warnings(sol, names, data.undecided, held, alone)),
         observations=_observations_of(data),
     )
     if problem.board_free:
