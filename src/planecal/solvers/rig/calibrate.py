@@ -8,22 +8,32 @@ from typing import Any
 
 import numpy as np
 
-from ..._errors import InputError
+from ..._errors import InputError, PlanecalError
 from ..._perf import single_threaded_blas
 from ..._util import check_bool
 from ...models.base import get_model
 from ...observations import RigObservations, check_camera_name
+from ...optim.lm import schur_covariance
 from ...optim.loss import make_loss
 from ..aspect import fixed_aspect_warnings
-from ..bundle import BundleProblem
+from ..bundle import BundleProblem, BundleState, camera_block
 from ..known_intrinsics import KnownIntrinsics, as_known_intrinsics, check_intrinsics_fit
 from ..observability import Finding, check_strict, findings
 from ..options import check_reject_outliers
 from ..outliers import reject_outliers as reject_outliers_loop
-from ..single import check_common_options, check_fix, select_model
+from ..plane_pose import relative_pose_average
+from ..single import calibrate, check_common_options, check_fix, select_model
 from .data import _as_rig, _per_camera, _prepare, _resolve_reference, bundle_views
 from .initialise import initial_solution
-from .refine import camera_blocks, initial_state, refine_known_intrinsics, refine_rig_board, solve_rig_bundle
+from .pairing import PAIRING_FACTOR, PAIRING_FLOOR_PX
+from .refine import (
+    _known_block,
+    camera_blocks,
+    initial_state,
+    refine_known_intrinsics,
+    refine_rig_board,
+    solve_rig_bundle,
+)
 from .results import RigResult, _make_result, _result_unrefined, rig_findings_args
 
 
@@ -174,7 +184,7 @@ def calibrate_rig(
     refine_intrinsics = check_bool(refine_intrinsics, "refine_intrinsics")
     known = _known_intrinsics(intrinsics, rig, {"distortion": distortion, "model": model, "skew": skew,
                                                 "fix_aspect": fix_aspect, "fix": fix,
-                                                "fix_principal_point": fix_principal_point})
+                                                "fix_principal_point": fix_principal_point}, refine_intrinsics)
     _check_refine_intrinsics(refine_intrinsics, known, mode, refine)
     for n, k in known.items():  # (before any start: far-off intrinsics ended in singular normal equations)
         check_intrinsics_fit(k, rig.cameras[n], n)
@@ -200,20 +210,183 @@ def calibrate_rig(
         return _noted(_result_unrefined(data, problem, state0, names, ref_name, init, initial, options, method), data)
 
     sol = solve_rig_bundle(problem, state0, names, max_iterations)
+    alone = _restart_misfit_cameras(sol, data, names, models, opts, known, init, ref, max_iterations) \
+        if mode == "full" and method == "factorization" else {}
+    sol = alone.pop(None, sol)
     # (a rig's fixed aspect is fy = fx: the linear start's ratio is not kept, and a rig has no start)
     aspect = fixed_aspect_warnings(sol, names, remedy="drop fix_aspect for that camera") \
         if any(opts["fix_aspect"]) and mode == "full" else []
     priors, prior_sigma = {}, 1.0
     if refine_intrinsics:  # stage 2: the known intrinsics free, from the stage-1 solution
         sol, priors, prior_sigma = refine_known_intrinsics(sol, blocks, known, names, options, image_sigma,
-                                                           max_iterations, camera_free=camera_free, loss=lossf)
+                                                           max_iterations, opts=opts, camera_free=camera_free,
+                                                           loss=lossf)
     if refine_board is not None:  # stage 3: the board points as weighted unknowns
         sol, options["rigorous"] = refine_rig_board(sol, board, blocks, priors, prior_sigma, names, refine_board,
                                                     board_sigma_z, image_sigma, max_iterations,
                                                     camera_free=camera_free, loss=lossf)
-    result = _noted(_make_result(data, sol, names, ref_name, init, initial, options, method), data)
+    held = _held_intrinsics(names, models, opts, known, sol, mode, method, refine_intrinsics)
+    result = _noted(_make_result(data, sol, names, ref_name, init, initial, options, method, held=held,
+                                 alone=alone), data)
     result.warnings += aspect
+    if mode == "poses":
+        _poses_mode_findings(result, data, names, models, opts, known, sol, method, lossf)
     return result
+
+
+def _restart_misfit_cameras(sol, data, names, models, opts, known, init, ref: int, max_iterations: int) -> dict:
+    """Cameras the bundle left in a wrong local minimum, restarted from their calibration alone.
+
+    A camera grown from few frames (:func:`~planecal.solvers.rig.initialise._grow`: 3 frames, the
+    closed form at 5 px RMS) can lead the bundle into a minimum where its intrinsics are wrong
+    (cx 62 px for 660, its pose 270 mm off, at 0.92 px against the others' 0.28 px) while its views
+    alone calibrate at 0.27 px. A camera (not the reference, not of known intrinsics) whose RMS in
+    the rig exceeds :data:`~planecal.solvers.rig.pairing.PAIRING_FACTOR` times the median of the
+    others' plus :data:`~planecal.solvers.rig.pairing.PAIRING_FLOOR_PX` is calibrated alone
+    (:func:`~planecal.solvers.single.calibrate`, its model options); when its rig RMS exceeds the same
+    factor times that RMS plus the floor, the bundle is solved again from the solution with that
+    camera's intrinsics replaced by its calibration alone and its pose by the average over its
+    views of the solved frames (the B2 average), and the lower cost wins. Recorded in
+    ``init["how"]["cameras"]`` and ``init["restarts"]``.
+
+    Returns
+    -------
+    dict
+        Camera name -> its RMS alone (for :func:`~planecal.solvers.rig.pairing.pairing_warnings`),
+        and under the key None the solution to keep when a restart won.
+    """
+    cam_rms = _camera_rms(sol, len(names))
+    out: dict = {}
+    restarts = {}
+    for c, n in enumerate(names):
+        others = np.delete(cam_rms, c)
+        if c == ref or n in known or not cam_rms[c] > PAIRING_FACTOR * float(np.median(others)) + PAIRING_FLOOR_PX:
+            continue
+        model, terms = models[c]
+        try:
+            cal = calibrate(data.obs[c], model=model, distortion=list(terms), skew=opts["skew"][c],
+                            fix_aspect=opts["fix_aspect"][c], fix_principal_point=opts["fix_principal_point"][c],
+                            fix=opts["fix"][c], max_iterations=max_iterations)
+        except PlanecalError:
+            continue
+        out[n] = cal.rms
+        if not cam_rms[c] > PAIRING_FACTOR * cal.rms + PAIRING_FLOOR_PX:
+            continue
+        st = sol.state
+        poses = dict(zip(cal.view_names, cal.poses))
+        frames = [j for j, f in enumerate(data.frames) if f in poses]
+        R, t = relative_pose_average(np.stack([poses[data.frames[j]].R for j in frames]),
+                                     np.stack([poses[data.frames[j]].t for j in frames]),
+                                     st.R_f[frames], st.t_f[frames])
+        params = [p.copy() for p in st.params]
+        params[c] = sol.problem.cameras[c].apply_ties(cal.camera.params.copy())
+        R_c, t_c = st.R_c.copy(), st.t_c.copy()
+        R_c[c], t_c[c] = R, t
+        start = BundleState(params, R_c, t_c, st.R_f, st.t_f, st.board)
+        before = float(sol.lm.cost)
+        try:
+            again = solve_rig_bundle(sol.problem, start, names, max_iterations)
+        except PlanecalError as exc:
+            restarts[n] = {"alone_rms": cal.rms, "rig_rms": float(cam_rms[c]), "kept": False, "why": exc.message}
+            continue
+        won = float(again.lm.cost) < before
+        restarts[n] = {"alone_rms": cal.rms, "rig_rms": float(cam_rms[c]), "kept": won,
+                       "rig_rms_restarted": float(_camera_rms(again, len(names))[c])}
+        how = init.diagnostics.setdefault("how", {}).setdefault("cameras", {})
+        how[n] = (how.get(n, "") + f"; restarted from its calibration alone ({cal.rms:.3g} px): rig RMS of the camera "
+                  f"{cam_rms[c]:.3g} -> {restarts[n]['rig_rms_restarted']:.3g} px, "
+                  + ("kept (lower rig cost)" if won else "not kept (higher rig cost)")).lstrip("; ")
+        if won:
+            sol = again
+            cam_rms = _camera_rms(sol, len(names))
+            out[None] = sol
+    if restarts:
+        init.diagnostics["restarts"] = restarts
+    return out
+
+
+def _camera_rms(sol, n_cameras: int) -> np.ndarray:
+    """Each camera's reprojection RMS (px) in the bundle solution ``sol``."""
+    p = sol.problem
+    sq = np.sum(sol.residuals**2, -1) * p.mask
+    return np.array([np.sqrt(sq[p.vc == c].sum() / max(int(p.mask[p.vc == c].sum()), 1)) for c in range(n_cameras)])
+
+
+def _held_intrinsics(names, models, opts, known, sol, mode: str, method: str,
+                     refine_intrinsics: bool) -> dict[str, tuple[np.ndarray, tuple[str, str]]]:
+    """The cameras whose intrinsics the rig's bundle held fixed, for
+    :func:`~planecal.solvers.rig.pairing.intrinsics_fit_warnings`: name -> (the parameters a refit
+    frees, (where the intrinsics came from, what to do))."""
+    out = {}
+    for c, n in enumerate(names):
+        params = sol.state.params[c]
+        if n in known and not refine_intrinsics:
+            free = _known_block(known[n], params)[0].free  # (what --refine-intrinsics would free)
+            out[n] = (free, (f"the given intrinsics of camera {n!r} ({known[n].source}) do not fit its views",
+                             "check that they belong to this camera, at this resolution, or refine them with the "
+                             "rig's views (refine_intrinsics=True; command line --refine-intrinsics)"))
+        elif n not in known and mode == "poses":
+            lens = get_model(models[c][0])
+            free = camera_block(lens, params, models[c][1], skew=opts["skew"][c], fix_aspect=False,
+                                fix_principal_point=opts["fix_principal_point"][c], fix=opts["fix"][c]).free
+            start = ("the linear start's values, without lens distortion" if method == "factorization"
+                     else "its calibration alone")
+            out[n] = (free, (f"the intrinsics of camera {n!r}, held at {start} (refine='poses'), do not fit its views",
+                             "estimate them with the rig (refine='full'; command line --refine full)"))
+    return out
+
+
+def _poses_mode_findings(result: RigResult, data, names, models, opts, known, sol, method: str, lossf) -> None:
+    """``refine='poses'``: what the views say about the intrinsics the rig held, in place.
+
+    With SMZ the intrinsics of the cameras not given by ``intrinsics=`` were estimated from these
+    views (each camera calibrated alone) and held: their standard deviations are those of the bundle
+    with them free, linearised at the solution (the normal equations of the full refinement, scaled
+    by sigma0). Their findings (:func:`~planecal.solvers.observability.findings`) join the warnings
+    and are recorded in ``init["held_intrinsics"]`` (camera -> ``std``, ``findings`` [[parameter,
+    message]]), which ``strict`` refuses. (The factorisation's linear start estimates no distortion:
+    :func:`~planecal.solvers.rig.pairing.intrinsics_fit_warnings` names a camera it does not fit.)
+    With either method a note says that the poses' standard deviations hold the intrinsics exact.
+    """
+    estimated = [n for n in names if n not in known]
+    if not estimated:
+        return
+    if method == "smz":
+        _held_findings(result, data, names, models, opts, known, sol, lossf)
+    result.warnings.append(
+        "the standard deviations of the camera and board poses hold the intrinsics of "
+        + ("every camera" if len(estimated) == len(names) else "cameras " + ", ".join(estimated))
+        + " exact (refine='poses'): they leave out the intrinsics' own uncertainty"
+        + (" (init['held_intrinsics'] gives it)" if method == "smz" else "")
+        + " and are too small where the views determine the intrinsics poorly; refine='full' estimates both "
+        "(command line --refine full)")
+
+
+def _held_findings(result: RigResult, data, names, models, opts, known, sol, lossf) -> None:
+    """The findings of the intrinsics SMZ estimated and the rig held (:func:`_poses_mode_findings`)."""
+    p = sol.problem
+    params = {n: sol.state.params[c] for c, n in enumerate(names)}
+    blocks = camera_blocks(names, models, opts, known, params, "full")
+    full = BundleProblem(blocks, p.vc, p.vf, p.img, p.mask, p.obj, camera_free=p.camera_free, frames_free=True,
+                         loss=lossf)
+    cov, _, ok, _ = schur_covariance(full.linearize(sol.state), eliminated=False)
+    record = {}
+    for c, n in enumerate(names):
+        if n in known:
+            continue
+        cb = full.cameras[c]
+        cols = full.cam_cols[c]
+        std = np.zeros(cb.model.n_params)
+        std[cb.free_idx] = sol.sigma0 * np.sqrt(np.maximum(np.diag(cov)[cols], 0.0)) if ok else np.nan
+        std_d = dict(zip(cb.model.param_names, std.tolist()))
+        where = f"camera {n!r} (its intrinsics estimated from its views, held in the rig): "
+        args = rig_findings_args(result.cameras[n], data.obs[c])
+        args.update(covariance=cov[np.ix_(cols, cols)] * sol.sigma0**2,
+                    free_names=[cb.model.param_names[i] for i in cb.free_idx])
+        found = findings(result.cameras[n].camera, std_d, where=where, **args)
+        record[n] = {"std": std_d, "findings": [[f.parameter, f.message] for f in found]}
+        result.warnings += [f.message for f in found]
+    result.init = dict(result.init) | {"held_intrinsics": record}
 
 
 def _noted(result: RigResult, data) -> RigResult:
@@ -259,6 +432,8 @@ def _strict_or_without_outliers(observations, args: dict, k_out: float | None, s
         for n, c in result.cameras.items():  # (the findings the result's warnings name)
             found += [Finding(f"{n}.{f.parameter}", f.message) for f in findings(
                 c.camera, c.std, where=f"camera {n!r}: ", **rig_findings_args(c, result.observations.cameras[n]))]
+        for n, rec in result.init.get("held_intrinsics", {}).items():  # (refine='poses': estimated, then held)
+            found += [Finding(f"{n}.{q}", m) for q, m in rec["findings"]]
         check_strict(found, True)
     result.options = dict(result.options) | {"strict": strict}
     return result
@@ -376,15 +551,19 @@ def _options_record(names, models, opts, known, *, refine_intrinsics: bool, **sc
         options["intrinsics"] = {n: {"source": k.source, "fixed": not refine_intrinsics,
                                      "covariance": k.covariance is not None} for n, k in known.items()}
         options["refine_intrinsics"] = refine_intrinsics
-        for n in known:  # the model options of a known camera are its own
+        for n in known:  # the model options of a known camera are its own (refined: those applied, stage 2)
             options["distortion"][n] = []
             options["skew"][n] = options["fix_aspect"][n] = options["fix_principal_point"][n] = False
             options["fix"][n] = []
     return options
 
 
-def _known_intrinsics(intrinsics, rig: RigObservations, per_camera: dict) -> dict[str, KnownIntrinsics]:
-    """The ``intrinsics=`` argument checked: camera name -> :class:`KnownIntrinsics`."""
+def _known_intrinsics(intrinsics, rig: RigObservations, per_camera: dict,
+                      refined: bool = False) -> dict[str, KnownIntrinsics]:
+    """The ``intrinsics=`` argument checked: camera name -> :class:`KnownIntrinsics`. A model option
+    given for one known camera is refused (its model is its own), except, when its intrinsics are
+    ``refined``, those that hold parameters (they apply:
+    :func:`~planecal.solvers.rig.refine.refine_known_intrinsics`)."""
     if intrinsics is None:
         return {}
     if not isinstance(intrinsics, Mapping):
@@ -404,7 +583,7 @@ def _known_intrinsics(intrinsics, rig: RigObservations, per_camera: dict) -> dic
                 f"{k.camera.image_size[1]} px, but its observations are {size[0]}x{size[1]} px",
                 hint="give the intrinsics calibrated at this camera's resolution")
         for opt, v in per_camera.items():
-            if isinstance(v, Mapping) and n in v:
+            if isinstance(v, Mapping) and n in v and (opt == "model" or not refined):
                 raise InputError(f"option {opt!r} is given for camera {n!r}, whose intrinsics are known "
                                  f"({k.source}): its model and parameters are those of the intrinsics",
                                  hint=f"drop {opt!r} for {n!r}")
