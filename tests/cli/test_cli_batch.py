@@ -102,10 +102,17 @@ def test_a_rig_and_a_camera_in_process(tmp_path):
     rig = load(out / "trinocular.json")
     confirm_equal(rig.cameras["cam1"].camera.params[1], 900.0, atol=10.0, what="the rig's focal length k")
     assert float(rows[1]["rms_px"]) == pytest.approx(rig.rms, rel=1e-5)
+    assert float(rows[1]["sigma0_px"]) == pytest.approx(rig.sigma0, rel=1e-5)
+    for r in rows[2:]:  # each camera's row: its own RMS (not the rig's); sigma0 is the rig's, on the rig row only
+        cam = r["name"].split(":")[1]
+        assert float(r["rms_px"]) == pytest.approx(rig.cameras[cam].rms, rel=1e-5) and r["sigma0_px"] == ""
+        assert r["views"] == str(len(rig.cameras[cam].view_names))
+    assert len({r["rms_px"] for r in rows[1:]}) == 4
     code, stdout, _ = run("batch", manifest, "-o", out)
     again = _summary(out)
     assert code == 0 and "0 done, 0 failed, 2 skipped" in stdout
     assert [r["status"] for r in again] == ["skipped"] * 5 and again[2]["fx"] == rows[2]["fx"]
+    assert [r["rms_px"] for r in again] == [r["rms_px"] for r in rows] and again[2]["views"] == rows[2]["views"]
 
 
 def test_a_scheduler_nobody_listens_at_writes_nothing(tmp_path):
@@ -239,5 +246,12 @@ def test_rig_entries_take_reject_outliers_and_strict(tmp_path):
     assert c_code == 0, c_err
     mine, cli = load(tmp_path / "out" / "r.json"), load(tmp_path / "cli.json")
     assert mine.removed_points == cli.removed_points
+    # the removed point is noted on the rig's row and on its camera's, not on the other cameras' rows
+    rows = {r["name"]: r["warnings"] for r in _summary(tmp_path / "out")}
+    assert "1 point(s) removed as outliers" in rows["r"] and "1 point(s) removed as outliers" in rows[f"r:{name}"]
+    assert not any("removed as outliers" in w for n, w in rows.items() if n not in ("r", f"r:{name}"))
+    for n, w in rows.items():  # a camera row carries only its own camera's warnings
+        if n != "r":
+            assert all(part.startswith(f"camera {n[2:]!r}: ") or "point(s)" in part for part in w.split("; ") if part)
     assert [(c, v, i) for c, v, i, *_ in mine.removed_points] == [(name, cam.views[1].name, 5)]
     assert mine.options["strict"] is True and mine.options["reject_outliers"]["k"] == 4

@@ -359,15 +359,36 @@ def _camera_row(name: str, kind: str, camera, std: dict, rms: float, sigma0: flo
             **{k: p[k] for k in q}, **{f"sigma_{k}": std.get(k) for k in q}}
 
 
-def _result_notes(res) -> list[str]:
+def _result_notes(res, camera: str | None = None) -> list[str]:
     """The summary's notes of a camera or rig result: its warnings (those ``planecal calibrate`` prints),
-    the points ``reject_outliers`` removed and the points with a residual above 3 sigma0."""
-    notes = list(res.warnings)
-    if res.removed_points:
-        notes.append(f"{len(res.removed_points)} point(s) removed as outliers (listed in the result)")
-    if res.outliers:
-        notes.append(f"{len(res.outliers)} point(s) with a residual above 3 sigma0 (reported, not removed)")
+    the points ``reject_outliers`` removed and the points with a residual above 3 sigma0.
+
+    ``camera``: only those of that camera of a rig result (the warnings the rig gives as
+    ``camera 'NAME': ...``, its removed and outlying points); None: all of them.
+    """
+    if camera is None:
+        warns, removed, outliers = list(res.warnings), res.removed_points, res.outliers
+    else:
+        warns = [w for w in res.warnings if w.startswith(f"camera {camera!r}: ")]
+        removed = [p for p in res.removed_points if p[0] == camera]
+        outliers = [o for o in res.outliers if o[0] == camera]
+    notes = warns
+    if removed:
+        notes.append(f"{len(removed)} point(s) removed as outliers (listed in the result)")
+    if outliers:
+        notes.append(f"{len(outliers)} point(s) with a residual above 3 sigma0 (reported, not removed)")
     return notes
+
+
+def _rig_rows(name: str, res, views: dict[str, int | None]) -> list[dict]:
+    """The summary rows of a rig result: the rig's (its RMS and sigma0 over all cameras), then one per
+    camera with that camera's RMS and only its own notes (``"own_warnings"``; :func:`_summary_rows`).
+    The camera rows have no sigma0: the rig has one, over all cameras (its row)."""
+    rows = [{"name": name, "kind": "rig", "rms_px": res.rms, "sigma0_px": res.sigma0, "views": len(res.frames)}]
+    for cam, rc in res.cameras.items():
+        rows.append(_camera_row(f"{name}:{cam}", "rig camera", rc.camera, rc.std, rc.rms, None, views.get(cam))
+                    | {"own_warnings": _result_notes(res, cam)})
+    return rows
 
 
 def _calibrate(entry: Entry) -> tuple[dict, list[dict], list[str]]:
@@ -400,10 +421,7 @@ def _calibrate(entry: Entry) -> tuple[dict, list[dict], list[str]]:
         rig_obs = rig_observations_from_images(entry.inputs, a.target, quiet=True, every=a.every or 1, jobs=a.jobs)
     res = calibrate_rig_from_args(a, rig_obs)
     notes += _result_notes(res)
-    rows = [{"name": entry.name, "kind": "rig", "rms_px": res.rms, "sigma0_px": res.sigma0, "views": len(res.frames)}]
-    for cam, rc in res.cameras.items():
-        rows.append(_camera_row(f"{entry.name}:{cam}", "rig camera", rc.camera, rc.std, res.rms, res.sigma0,
-                                len(rig_obs.cameras[cam].views)))
+    rows = _rig_rows(entry.name, res, {c: len(o.views) for c, o in rig_obs.cameras.items()})
     return res.to_dict(), rows, notes
 
 
@@ -437,10 +455,14 @@ def run_entry(entry: Entry) -> dict:
 
 # ---------------------------------------------------------------------- the command
 def _summary_rows(entry: Entry, outcome: dict, status: str, output: str) -> list[dict]:
+    """The rows of ``summary.csv`` of an entry: the entry's row gets every warning of the entry, the
+    camera rows of a rig only their own (``"own_warnings"`` of :func:`_rig_rows`)."""
     rows = outcome.get("rows") or [{"name": entry.name, "kind": entry.kind}]
-    extra = {"status": status, "warnings": "; ".join(outcome.get("warnings", [])),
-             "message": outcome.get("message", ""), "time_s": outcome.get("time_s"), "output": output}
-    return [r | extra for r in rows]
+    extra = {"status": status, "message": outcome.get("message", ""), "time_s": outcome.get("time_s"),
+             "output": output}
+    every = "; ".join(outcome.get("warnings", []))
+    return [{k: v for k, v in r.items() if k != "own_warnings"} | extra
+            | {"warnings": "; ".join(r["own_warnings"]) if "own_warnings" in r else every} for r in rows]
 
 
 def _existing(entry: Entry, path: Path) -> list[dict] | None:
@@ -456,12 +478,10 @@ def _existing(entry: Entry, path: Path) -> list[dict] | None:
         out["rows"] = [_camera_row(entry.name, "camera", res.camera, res.std, res.rms, res.sigma0,
                                    len(res.view_names))]
     elif entry.kind == "rig" and hasattr(res, "cameras"):
-        out["rows"] = [{"name": entry.name, "kind": "rig", "rms_px": res.rms, "sigma0_px": res.sigma0,
-                        "views": len(res.frames)}] + [
-            _camera_row(f"{entry.name}:{c}", "rig camera", rc.camera, rc.std, res.rms, res.sigma0, None)
-            for c, rc in res.cameras.items()]
+        out["rows"] = _rig_rows(entry.name, res, {c: len(rc.view_names) for c, rc in res.cameras.items()})
     else:
         return None
+    out["warnings"] = _result_notes(res)  # (the result's own; what the reader printed then is not in the file)
     return _summary_rows(entry, out, "skipped", path.name)
 
 
