@@ -204,10 +204,10 @@ def test_corrupt_image_is_not_also_listed_as_not_found(tmp_path):
     circles = DATA / "boofcv_circle_grids" / "Sony_DSC-HX5V_CircleRegular" / "image00000.jpg"
     code, _, err = run("calibrate", *LEFT[:4], bad, circles, "--target", TARGET, "-o", tmp_path / "c.json")
     assert code == 0, err
-    warned = [line for line in err.splitlines() if line.startswith("warning:")]
+    warned = [line for line in err.splitlines() if line.startswith("warning:") and "target not found" not in line]
     assert len(warned) == 1 and "left99.jpg" in warned[0]
     missing = [line for line in err.splitlines() if "target not found in" in line]
-    assert missing == ["target not found in 1 image(s), skipped: image00000.jpg"]
+    assert missing == ["warning: target not found in 1 image(s), skipped: image00000.jpg"]
 
 
 def test_every_image_unreadable(tmp_path):

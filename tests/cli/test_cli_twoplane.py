@@ -266,6 +266,19 @@ def test_measure_with_rig_cameras(tmp_path, measuring_rig):
     bad(["measure", "--camera", f, "--camera", f"{f}:{n2}", pts], "is a rig of cameras", f"{f}:{n1}")
 
 
+def test_measure_warns_of_points_not_measured_also_with_q(tmp_path, measuring_rig):
+    """``-q`` prints nothing but warnings and errors: the warning about points not measured is one."""
+    f, (n1, n2), pixels = measuring_rig
+    X = np.array([[0.0, 0.0, 480.0], [10.0, 5.0, 480.0], [0.0, 0.0, 1e9]])  # the last: rays ~parallel
+    pts = tmp_path / "pts.json"
+    pts.write_text(json.dumps({"format": "planecal-image-points", "version": 1, "points": pixels(X)}))
+    for quiet in ([], ["-q"]):
+        code, stdout, err = run("measure", "--camera", f"{f}:{n1}", "--camera", f"{f}:{n2}", pts, *quiet)
+        assert code == 0, err
+        assert err.startswith("warning: 1 point(s) not measured, e.g. point 2: "), err
+        assert (stdout == "") == bool(quiet) and ("2/3 points measured" in stdout) != bool(quiet)
+
+
 @pytest.mark.parametrize("fmt, name, unit, scale", [("opencv-stereo", "stereo.yml", "mm", 1.0),
                                                    ("kalibr", "camchain.yaml", "m", 1e-3)])
 def test_measure_with_another_tools_rig_file(tmp_path, fmt, name, unit, scale):

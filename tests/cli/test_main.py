@@ -212,3 +212,33 @@ def test_export_opencv_stereo_states_the_unit_of_t_or_refuses(tmp_path, measurin
     refused("export", tmp_path / "cameras.txt", "--format", "opencv-stereo", "--units", "mm", "-o", tmp_path / "c.yml",
             needles=("holds no camera poses",))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cameras.txt", "furlong.yml", "no_unit.json", "s.yml"]
+
+
+# ----------------------------------------------------------------------------- -q: warnings and errors only
+def test_q_prints_the_warnings_of_calibrate_and_of_detect_on_stderr(tmp_path, zhang_obs):
+    """``-q`` promises "nothing but warnings and errors": the result's warnings (here: all points in a
+    quarter of the declared image) and the images without the target still reach stderr; the rest
+    of the summary does not (it hid the warnings too: a scripted run was told nothing)."""
+    import json
+
+    import cv2
+    import numpy as np
+
+    from conftest import run_cli as run
+
+    d = json.loads(zhang_obs.read_text())
+    d["image_size"] = [2 * d["image_size"][0], 2 * d["image_size"][1]]
+    big = tmp_path / "big.json"
+    big.write_text(json.dumps(d))
+    code, loud, loud_err = run("calibrate", big, "-o", tmp_path / "a.json")
+    assert code == 0 and "WARNING: the image points of all views lie in the top-left quarter" in loud, loud_err
+    code, out, err = run("calibrate", big, "-o", tmp_path / "b.json", "-q")
+    assert code == 0 and out == ""
+    warned = [line for line in loud.splitlines() if line.startswith("WARNING: ")]
+    assert warned and err.splitlines() == warned  # the same lines, on stderr
+    images = sorted((DATA / "opencv_stereo_chessboard").glob("left0[1-3].jpg"))
+    blank = tmp_path / "blank.jpg"
+    cv2.imwrite(str(blank), np.full((480, 640, 3), 128, np.uint8))
+    code, out, err = run("detect", *images, blank, "--target", "chessboard:9x6:30mm", "-o", tmp_path / "o.json",
+                         "-q")
+    assert code == 0 and out == "" and err == "warning: target not found in 1 image(s), skipped: blank.jpg\n", err

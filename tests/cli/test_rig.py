@@ -42,3 +42,20 @@ def test_a_board_found_but_usable_in_no_view_is_one_error_naming_the_camera(tmp_
     assert lines[3] == ("hint: add images that show more of the board (at least 6 points, not all on one line, "
                         "in a view)")
     assert len(lines) == 4 and not out.exists() and not (tmp_path / "obs.json").exists()
+
+
+def test_q_prints_the_rig_s_warnings_on_stderr(tmp_path):
+    """``calibrate-rig -q`` printed nothing, also not the result's warnings (which ``-q`` promises)."""
+    from planecal.sim.rig_scene import synthesize, ueshiba_scene
+
+    from conftest import run_cli as run
+
+    obs = synthesize(ueshiba_scene(n_cameras=2), 0.1, np.random.default_rng(3))
+    cam = list(obs.cameras.values())[1]
+    cam.image_size = (2 * cam.image_size[0], 2 * cam.image_size[1])  # the points in its top-left quarter
+    obs.save(tmp_path / "rig_obs.json")
+    code, out, err = run("calibrate-rig", tmp_path / "rig_obs.json", "--distortion", "none", "-o", tmp_path / "r.json",
+                         "-q")
+    assert code == 0 and out == "", err
+    assert err.startswith("WARNING: camera 'cam2': the image points of all views lie in the top-left quarter"), err
+    assert all(line.startswith("WARNING: ") for line in err.splitlines())

@@ -402,11 +402,13 @@ def _calibrate(entry: Entry) -> tuple[dict, list[dict], list[str]]:
         # (an observations file has its own target: a [defaults] target for the image entries is not compared)
         from .main import is_observations_file
 
-        target = None if is_observations_file(inputs) else a.target
+        from_file = is_observations_file(inputs)
+        target = None if from_file else a.target
+        # (images: the reader's warnings, skipped images among them, are collected from its stderr by run_entry)
         obs = read_inputs(inputs, target, True, min_views=a.min_views, every=a.every, jobs=a.jobs, least=3)
-        if getattr(obs, "skipped", None):
-            notes.append(f"target not found in {len(obs.skipped)} image(s): {', '.join(obs.skipped[:5])}"
-                         + (" ..." if len(obs.skipped) > 5 else ""))
+        if from_file and obs.skipped:
+            notes.append(f"{len(obs.skipped)} image(s) skipped when the observations file was made: "
+                         f"{', '.join(obs.skipped[:5])}" + (" ..." if len(obs.skipped) > 5 else ""))
         res = calibrate_from_args(a, obs)  # (the function of planecal calibrate: the same arguments)
         notes += _result_notes(res)
         row = _camera_row(entry.name, "camera", res.camera, res.std, res.rms, res.sigma0, len(res.view_names))

@@ -178,7 +178,8 @@ def add_output(p: argparse.ArgumentParser, required: bool = True, what: str = "o
 
 
 def add_quiet(p: argparse.ArgumentParser) -> None:
-    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but warnings and errors")
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="print nothing but warnings and errors (on stderr)")
 
 
 #: How the option validators of the solvers spell the options on the command line.
@@ -409,6 +410,18 @@ def cli_text(text: str) -> str:
     return api_to_cli(text)
 
 
+def print_summary(text: str, quiet: bool, *, warnings: tuple[str, ...] = ("WARNING: ",)) -> None:
+    """A result's summary ``text`` on stdout; with ``quiet`` (``-q``) only its warning lines (those that
+    start with one of ``warnings``), on stderr, for ``-q`` prints nothing but warnings and errors: a
+    scripted ``-q`` run is still told what is wrong with the result it gets."""
+    if not quiet:
+        print(text)
+        return
+    for line in text.splitlines():
+        if line.startswith(warnings):
+            eprint(line)
+
+
 #: the words of the solvers' strict refusal (UndeterminedError) on the command line
 STRICT_WORDS = {"strict:": "--strict:", "drop strict": "drop --strict"}
 
@@ -531,10 +544,10 @@ def scan_inputs(inputs: list[str], target, *, quiet: bool, label: str = "detecti
     scan = scan_images(inputs, target, progress=progress, warn=lambda m: eprint(f"warning: {m}"), every=every,
                        jobs=resolve_jobs(jobs))
     missing = scan.not_found  # unreadable files were warned about one by one
-    if missing and not quiet:
+    if missing:  # (a warning: also with quiet, which silences only the progress)
         prefix = "" if label == "detecting" else label.removesuffix("detecting").rstrip(": ") + ": "
         names = ", ".join(missing[:10]) + (f", ... ({len(missing)} in all)" if len(missing) > 10 else "")
-        eprint(f"{prefix}target not found in {len(missing)} image(s), skipped: {names}")
+        eprint(f"warning: {prefix}target not found in {len(missing)} image(s), skipped: {names}")
     return scan
 
 
@@ -625,8 +638,8 @@ def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: i
     except DetectionError as exc:
         raise DetectionError(exc.message, cli_hint(exc.hint)) from None
     left_out = {n: r.removeprefix("left out: ") for n, r in obs.skipped_reasons.items() if r.startswith("left out")}
-    if left_out and not quiet:
-        eprint(f"target unusable in {len(left_out)} image(s), left out: "
+    if left_out:  # (a warning: also with quiet)
+        eprint(f"warning: target unusable in {len(left_out)} image(s), left out: "
                + ", ".join(f"{n} ({r})" for n, r in left_out.items()))
     return obs
 
@@ -796,8 +809,8 @@ def cmd_calibrate(a) -> int:
 
     res = calibrate_from_args(a, obs)
     res.save(a.output, force=a.force)
+    print_summary(cli_text(format_calibration(res)), a.quiet)
     if not a.quiet:
-        print(cli_text(format_calibration(res)))
         print(f"-> {a.output}")
     return 0
 

@@ -38,6 +38,7 @@ from .main import (
     cli_text,
     command,
     model_kwargs,
+    print_summary,
     refuse_unused,
     scan_inputs,
     target_file,
@@ -334,7 +335,7 @@ def cmd_calibrate_rig(a) -> int:
             rig_obs.save(a.save_observations, force=a.force)
     res = calibrate_rig_from_args(a, rig_obs)
     res.save(a.output, force=a.force)
+    print_summary(cli_text(format_rig(res)), a.quiet)
     if not a.quiet:
-        print(cli_text(format_rig(res)))
         print(f"-> {a.output}")
     return 0

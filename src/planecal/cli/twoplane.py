@@ -24,7 +24,17 @@ import numpy as np
 
 from .._errors import ConvergenceError, InputError
 from .._util import read_json
-from .main import add_output, add_quiet, check_outputs, command, eprint, fraction, positive_int, translate
+from .main import (
+    add_output,
+    add_quiet,
+    check_outputs,
+    command,
+    eprint,
+    fraction,
+    positive_int,
+    print_summary,
+    translate,
+)
 
 __all__: list[str] = []
 
@@ -178,8 +188,7 @@ def cmd_calibrate_twoplane(a) -> int:
     except (InputError, ConvergenceError) as exc:
         raise translate(exc, _TWOPLANE_WORDS) from None
     res.camera.save(a.output, force=a.force)
-    if not a.quiet:
-        print(format_twoplane(res, a.output))
+    print_summary(format_twoplane(res, a.output), a.quiet)
     return 0
 
 
@@ -265,8 +274,7 @@ def cmd_correct_radial(a) -> int:
     except InputError as exc:
         raise translate(exc, _RADIAL_WORDS) from None
     corr.save(a.output, force=a.force)
-    if not a.quiet:
-        print(format_radial(corr, a.output))
+    print_summary(format_radial(corr, a.output), a.quiet, warnings=("WARNING: ", "note: "))  # (its notes warn)
     return 0
 
 
@@ -346,9 +354,10 @@ def cmd_measure(a) -> int:
                   f"max {np.max(dist):.4g} (world units)")
         else:
             print(f"0/{n} points measured")
-        if nv < n:
-            eprint(f"warning: {n - nv} point(s) not measured, e.g. point {labels[int(np.argmin(m.valid))]}: "
-                   f"{m.reason[int(np.argmin(m.valid))]}")
         if a.output:
             print(f"-> {a.output}")
+    if not m.valid.all():  # (a warning: also with -q)
+        bad = int(np.argmin(m.valid))
+        eprint(f"warning: {n - int(m.valid.sum())} point(s) not measured, e.g. point "
+               f"{(ids if ids is not None else list(range(n)))[bad]}: {m.reason[bad]}")
     return 0
