@@ -58,7 +58,8 @@ def test_ten_cameras_on_two_workers_one_corrupt_then_resume(tmp_path):
     code, stdout, err = run("batch", manifest, "-o", out, "--workers", "2")
     no_traceback(err)
     assert code == 4, err  # some entries failed: the others are written
-    assert "9 done, 1 failed, 0 skipped" in stdout and "dashboard" in err and "10/10 entries" in err
+    assert "9 done, 1 failed, 0 skipped" in stdout and "dashboard" in err
+    assert sum("entries" in line for line in err.splitlines()) == 1 and "batch: 10 entries done in " in err, err
     rows = _summary(out)
     assert [r["name"] for r in rows] == sorted(truth)
     status = {r["name"]: r["status"] for r in rows}

@@ -24,7 +24,11 @@ def test_two_workers_give_the_same_csv_and_table(tmp_path):
     assert code == 0, err2
     assert a.read_bytes() == b.read_bytes() and _table(out1) == _table(out2)
     assert "Dask: local cluster of 2 worker process(es); dashboard http" in err2
-    assert "30/30 trials" in err1 and "30/30 trials" in err2, "progress over the whole sweep"
+    # progress over the whole sweep; stderr is a pipe here: no bar, one closing line (it was a bar line per tenth)
+    assert [line for line in err1.splitlines()] == [next(iter(err1.splitlines()))]
+    assert err1.startswith("zhang2003-fig1: 30 trials done in ") and "[" not in err1
+    assert [line for line in err2.splitlines() if "trials" in line][0].startswith("zhang2003-fig1: 30 trials done in ")
+    assert sum("trials" in line for line in err2.splitlines()) == 1
     # chunking changes nothing either; -q prints nothing
     code, out3, err3 = run("simulate", "zhang2003-fig1", "--trials", "2", "--seed", "3", "--csv", c, "--chunk-size",
                            "7", "-q")

@@ -19,6 +19,16 @@ def test_no_bar_when_stderr_is_not_a_terminal(capsys):
     assert bar.found == 3
 
 
+def test_a_count_gives_one_closing_line_in_a_log(capsys):
+    """simulate and batch count trials of chunks (several at once): in a log one line with the unit,
+    as detection (their own bar wrote a line per tenth into logs)."""
+    bar = Progress("zhang2003-table1", unit="trials")
+    for done in (3, 7, 20, 41, 42):
+        bar.count(done, 42)
+    err = capsys.readouterr().err
+    assert err.startswith("zhang2003-table1: 42 trials done in ") and err.count("\n") == 1
+
+
 def test_quiet_prints_nothing(capsys):
     bar = Progress("detecting", quiet=True)
     for i in range(3):
@@ -26,10 +36,8 @@ def test_quiet_prints_nothing(capsys):
     assert capsys.readouterr().err == "" and bar.found == 3
 
 
-def test_a_bar_on_a_terminal():
-    code = ("from planecal.cli.progress import Progress\n"
-            "p = Progress('detecting')\n"
-            "for i in range(5):\n    p(i, 5, f'img{i}.png', True)\n")
+def _on_a_terminal(code: str) -> str:
+    """What the Python ``code`` writes to stderr when stderr is a terminal (a pseudo-terminal)."""
     master, slave = os.openpty()
     try:
         p = subprocess.run([sys.executable, "-c", code], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
@@ -46,6 +54,19 @@ def test_a_bar_on_a_terminal():
             chunks.append(data)
     finally:
         os.close(master)
-    out = b"".join(chunks).decode(errors="replace")
     assert p.returncode == 0
+    return b"".join(chunks).decode(errors="replace")
+
+
+def test_a_bar_on_a_terminal():
+    out = _on_a_terminal("from planecal.cli.progress import Progress\n"
+                         "p = Progress('detecting')\n"
+                         "for i in range(5):\n    p(i, 5, f'img{i}.png', True)\n")
     assert "detecting" in out and "5/5" in out and "\r" in out and "img4.png: found" in out
+
+
+def test_a_count_draws_the_tqdm_bar_on_a_terminal():
+    out = _on_a_terminal("from planecal.cli.progress import Progress\n"
+                         "p = Progress('zhang2003-fig1', unit='trials')\n"
+                         "for k in (4, 12, 30):\n    p.count(k, 30)\n")
+    assert "zhang2003-fig1: 100%" in out and "30/30" in out and "trials/s" in out and "\r" in out

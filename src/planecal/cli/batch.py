@@ -34,8 +34,9 @@ from pathlib import Path
 
 from .._errors import FileFormatError, InputError, PlanecalError
 from .main import _setup_calibrate, command
+from .progress import Progress
 from .rig import _setup as _setup_rig
-from .simulate import TaskProgress, add_executor_options, cli_executor
+from .simulate import add_executor_options, cli_executor
 
 __all__ = ["Entry", "read_manifest", "run_entry", "SUMMARY_COLUMNS", "EXIT_SOME_FAILED"]
 
@@ -529,7 +530,7 @@ def cmd_batch(a) -> int:
     else:
         with cli_executor(a) as ex:  # a scheduler that does not answer stops here: nothing is written
             out.mkdir(exist_ok=True)
-            bar = TaskProgress("batch", "entries", a.quiet)
+            bar = Progress("batch", a.quiet, unit="entries")
             for n_done, (k, res) in enumerate(ex.as_completed(run_entry, todo), 1):
                 e = todo[k]
                 if res["status"] == "done":
@@ -538,7 +539,7 @@ def cmd_batch(a) -> int:
                 else:
                     n_failed += 1
                     rows[e.name] = _summary_rows(e, res, "failed", "")
-                bar(n_done, len(todo))
+                bar.count(n_done, len(todo), e.name)
     table = [r for e in entries for r in rows[e.name]]
     write_csv(SUMMARY_COLUMNS, [[r.get(c) for c in SUMMARY_COLUMNS] for r in table], out / "summary.csv", force=True)
     if not a.quiet:

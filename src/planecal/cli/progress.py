@@ -5,7 +5,9 @@ One rule for every command (detection, simulate, batch): a bar on a terminal, no
 instead: the count and the time, so that a log still says the work was done).
 
 :class:`Progress` takes the call interface of the detection loop, ``progress(i, n, name, found)``
-after item ``i`` (0-based) of ``n``; ``planecal.cli.main.ProgressBar`` is this class.
+after item ``i`` (0-based) of ``n``, and that of the executors' loops, ``progress.count(done, n)``
+after ``done`` of ``n`` items (trials of the chunks that came back, entries of a batch);
+``planecal.cli.main.ProgressBar`` is this class.
 """
 
 from __future__ import annotations
@@ -29,44 +31,56 @@ def _size() -> dict:
 
 
 class Progress:
-    """A progress bar on stderr: ``Progress(label, quiet)(i, n, name, found)`` after each item.
+    """A progress bar on stderr: ``Progress(label, quiet)(i, n, name, found)`` after each item, or
+    ``.count(done, n)`` after a count of items.
 
     Parameters
     ----------
     label
-        What is being done (``"detecting"``, ``"left: detecting"``, ``"trials"``).
+        What is being done (``"detecting"``, ``"left: detecting"``, ``"zhang2003-table1"``).
     quiet
         Print nothing.
+    unit
+        What is counted (``"trials"``, ``"entries"``; default none): the bar's unit and the
+        closing line's word, ``zhang2003-table1: 42 trials done in 3.1 s``.
 
     Attributes
     ----------
     found
-        How many calls had ``found`` true (images with the target, trials that succeeded).
+        How many calls had ``found`` true (images with the target).
     """
 
-    def __init__(self, label: str, quiet: bool = False) -> None:
+    def __init__(self, label: str, quiet: bool = False, unit: str = "") -> None:
         self.label = label
         self.quiet = quiet
+        self.unit = unit
         self.tty = sys.stderr.isatty()
         self.found = 0
         self._bar = None
         self._start = time.monotonic()
 
     def __call__(self, i: int, n: int, name: str = "", found: bool = True) -> None:
+        """After item ``i`` (0-based) of ``n``, named ``name``, in which the target was ``found`` or not."""
         self.found += bool(found)
+        self.count(i + 1, n, f"{name}: {'found' if found else 'not found'}" if name else "")
+
+    def count(self, done: int, n: int, note: str = "") -> None:
+        """After ``done`` of ``n`` items (a count: several may come at once); ``note`` beside the bar."""
         if self.quiet:
             return
         if self.tty:
             if self._bar is None:
                 from tqdm import tqdm  # here: the import costs ~30 ms, paid only with a bar to draw
 
-                self._bar = tqdm(total=n, desc=self.label, file=sys.stderr, unit="", leave=True, **_size())
-            self._bar.set_postfix_str(f"{name}: {'found' if found else 'not found'}" if name else "", refresh=False)
-            self._bar.update(i + 1 - self._bar.n)
-            if i + 1 >= n:
+                self._bar = tqdm(total=n, desc=self.label, file=sys.stderr, unit=f" {self.unit}" if self.unit else "",
+                                 leave=True, **_size())
+            self._bar.set_postfix_str(note, refresh=False)
+            self._bar.update(done - self._bar.n)
+            if done >= n:
                 self.close()
-        elif i + 1 >= n:
-            sys.stderr.write(f"{self.label}: {n} done in {time.monotonic() - self._start:.1f} s\n")
+        elif done >= n:
+            what = f"{n} {self.unit}" if self.unit else str(n)
+            sys.stderr.write(f"{self.label}: {what} done in {time.monotonic() - self._start:.1f} s\n")
             sys.stderr.flush()
 
     def close(self) -> None:

@@ -12,13 +12,12 @@ only when every chunk has come back.
 from __future__ import annotations
 
 import argparse
-import sys
-import time
 
 from .._errors import InputError
 from .main import check_outputs, command, eprint
+from .progress import Progress
 
-__all__ = ["add_executor_options", "cli_executor", "TaskProgress"]
+__all__ = ["add_executor_options", "cli_executor"]
 
 
 def add_executor_options(p: argparse.ArgumentParser) -> None:
@@ -42,38 +41,6 @@ def cli_executor(a: argparse.Namespace):
         raise InputError("--scheduler needs an address", hint="e.g. --scheduler tcp://10.0.0.5:8786")
     quiet = getattr(a, "quiet", False)
     return open_executor(a.workers, a.scheduler, echo=None if quiet else eprint)
-
-
-class TaskProgress:
-    """``label [#####.....] done/total unit`` on stderr, redrawn in place on a terminal; silent if quiet."""
-
-    def __init__(self, label: str, unit: str, quiet: bool = False) -> None:
-        self.label = label
-        self.unit = unit
-        self.quiet = quiet
-        self.tty = sys.stderr.isatty()
-        self.t0 = time.perf_counter()
-        self._last = -1.0
-        self._decile = -1
-
-    def __call__(self, done: int, total: int) -> None:
-        if self.quiet:
-            return
-        now = time.perf_counter()
-        if done < total:
-            if self.tty and now - self._last < 0.2:
-                return  # a terminal: redraw at most five times a second
-            if not self.tty and 10 * done // max(total, 1) == self._decile:
-                return  # a log file: one line per tenth of the work
-        self._last = now
-        self._decile = 10 * done // max(total, 1)
-        width = 30
-        k = int(width * done / max(total, 1))
-        msg = f"{self.label} [{'#' * k}{'.' * (width - k)}] {done}/{total} {self.unit} ({now - self.t0:.0f} s)"
-        if self.tty:
-            eprint("\r" + msg.ljust(100), end="" if done < total else "\n", flush=True)
-        else:
-            eprint(msg)
 
 
 def _setup(p):
@@ -108,7 +75,7 @@ def cmd_simulate(a) -> int:
         raise InputError(f"--chunk-size must be at least 1, got {a.chunk_size}")
     exp = get_experiment(a.experiment)
     with cli_executor(a) as ex:
-        runner = Runner(ex, a.chunk_size, TaskProgress(exp.name, "trials", a.quiet))
+        runner = Runner(ex, a.chunk_size, Progress(exp.name, a.quiet, unit="trials").count)
         kw = {"seed": a.seed, "runner": runner} | ({} if a.trials is None else {"trials": a.trials})
         rows = exp.run(**kw)
     if not a.quiet:
