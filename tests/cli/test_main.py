@@ -242,3 +242,24 @@ def test_q_prints_the_warnings_of_calibrate_and_of_detect_on_stderr(tmp_path, zh
     code, out, err = run("detect", *images, blank, "--target", "chessboard:9x6:30mm", "-o", tmp_path / "o.json",
                          "-q")
     assert code == 0 and out == "" and err == "warning: target not found in 1 image(s), skipped: blank.jpg\n", err
+
+
+# ----------------------------------------------------------------------------- --target help
+@pytest.mark.parametrize("name, dest", [("detect", "target"), ("calibrate", "target"), ("calibrate-rig", "target"),
+                                        ("target", "target")])
+def test_every_target_argument_names_every_kind_of_target(name, dest):
+    """``detect --help`` listed chessboard, circles and acircles only, and calibrate's pointed to it;
+    ChArUco, AprilGrid and target files work everywhere (parse_target)."""
+    p = m.build_parser(name).subcommands[name]
+    text = next(a.help for a in p._actions if a.dest == dest)
+    for needle in ("chessboard", "circles", "acircles", "charuco:SXxSY:SQUARE:MARKER:DICT", "DICT_5X5_100",
+                   "aprilgrid:COLSxROWS:TAGSIZE:SPACING", "Kalibr target YAML", "planecal target JSON"):
+        assert needle in text, f"planecal {name} {dest}: {needle!r} missing"
+    assert "see planecal detect --help" not in text
+
+
+def test_detect_help_names_charuco_and_aprilgrid():
+    from conftest import run_cli as run
+
+    code, out, _ = run("detect", "--help")
+    assert code == 0 and "charuco:" in out and "aprilgrid:" in out and "Kalibr" in out

@@ -644,12 +644,19 @@ def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: i
     return obs
 
 
+#: What a target argument takes (--target of detect, calibrate, calibrate-rig; planecal target's
+#: TARGET): every kind :func:`planecal.targets.parse_target` reads (docs/targets.md).
+TARGET_HELP = ("KIND:COLSxROWS:SIZE[UNIT] with KIND chessboard (COLSxROWS inner corners), circles or acircles "
+               "(e.g. chessboard:9x6:30mm, acircles:4x11:20mm); charuco:SXxSY:SQUARE:MARKER:DICT (e.g. "
+               "charuco:5x7:30mm:22mm:DICT_5X5_100); aprilgrid:COLSxROWS:TAGSIZE:SPACING (e.g. "
+               "aprilgrid:6x6:88mm:0.3); or a target file: a Kalibr target YAML or a planecal target JSON "
+               "(docs/targets.md)")
+
+
 # ----------------------------------------------------------------------------- detect
 def _setup_detect(p):
     p.add_argument("images", nargs="+", help="image files, folders of images or video files")
-    p.add_argument("--target", required=True,
-                   help="the board: KIND:COLSxROWS:SIZE[UNIT], KIND chessboard (inner corners), circles or "
-                   "acircles, e.g. chessboard:9x6:30mm, circles:4x11:20mm, acircles:4x11:20mm")
+    p.add_argument("--target", required=True, help=f"the board: {TARGET_HELP}")
     add_output(p, what="observations file to write")
     add_input_options(p)
     add_quiet(p)
@@ -690,8 +697,8 @@ def _users(table: dict[str, set[str]], prefix: str) -> dict[str, list[str]]:
 def _setup_calibrate(p):
     p.add_argument("inputs", nargs="+",
                    help="images, folders of images or videos (with --target), or one observations.json")
-    p.add_argument("--target", default=None,
-                   help="target of the images, e.g. chessboard:9x6:30mm (see planecal detect --help)")
+    p.add_argument("--target", default=None, help=f"the board in the images (not with an observations file): "
+                   f"{TARGET_HELP}")
     add_input_options(p, min_views=3)
     p.add_argument(
         "--method",

@@ -25,6 +25,7 @@ from .._errors import DetectionError, InputError, PlanecalError
 from .main import (
     FLAG_NAMES,
     STRICT_WORDS,
+    TARGET_HELP,
     add_input_options,
     add_model_options,
     add_output,
@@ -163,8 +164,7 @@ def _setup(p):
     p.add_argument("--camera", action="append", default=[], metavar="NAME=INPUT",
                    help="a camera and its images: an image glob, a folder of images or a video (repeat for "
                    "every camera; a rig has at least two)")
-    p.add_argument("--target", default=None,
-                   help="target of the --camera images, e.g. chessboard:9x6:30mm (see planecal detect --help)")
+    p.add_argument("--target", default=None, help=f"the board in the --camera images: {TARGET_HELP}")
     p.add_argument("--reference", default=None, metavar="NAME",
                    help="camera whose frame is the rig frame (default: the first)")
     p.add_argument("--method", default="factorization", choices=["factorization", "smz"],

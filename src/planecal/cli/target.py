@@ -11,14 +11,13 @@ from __future__ import annotations
 import os
 
 from .._errors import InputError
-from .main import add_output, add_quiet, check_outputs, command, translate
+from .main import TARGET_HELP, add_output, add_quiet, check_outputs, command, translate
 
 __all__: list[str] = []
 
 
 def _setup_target(p):
-    p.add_argument("target", help="target description (chessboard:9x6:30mm, charuco:..., aprilgrid:...) or a "
-                   "target file (Kalibr YAML, planecal target JSON)")
+    p.add_argument("target", help=f"the board to print: {TARGET_HELP}")
     add_output(p)
     add_quiet(p)
     p.add_argument("--paper", default="A4",
