@@ -263,3 +263,17 @@ def test_detect_help_names_charuco_and_aprilgrid():
 
     code, out, _ = run("detect", "--help")
     assert code == 0 and "charuco:" in out and "aprilgrid:" in out and "Kalibr" in out
+
+
+# ----------------------------------------------------------------------------- the API's words
+def test_one_table_of_the_command_line_s_words_for_summaries_and_refusals():
+    """The advice of the warnings reached the --strict refusal in the API's words ("(e.g. distortion
+    k1,k2)"): the summaries and the refusals translate with one table, each word once, flags untouched."""
+    from planecal.solvers.observability import UndeterminedError
+
+    for api, cli in m.CLI_WORDS.items():
+        text = f"camera 'left': the distortion ... {api} and more"
+        exc = m.cli_error(UndeterminedError(f"strict: {text}", hint=f"or {api}"))
+        assert m.cli_text(text) == exc.message.removeprefix("--strict: ") and cli in exc.message, api
+        assert exc.hint == f"or {cli}"
+    assert m.cli_text("drop --strict, --strict: already flags") == "drop --strict, --strict: already flags"

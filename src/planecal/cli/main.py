@@ -391,23 +391,46 @@ def api_to_cli(text: str) -> str:
     return _API_ARG.sub(sub, text)
 
 
-#: the API's words in the advice of a result's warnings (saved in files as the API states them) and
-#: the command line's (planecal calibrate / calibrate-rig / show print them)
-_WARNING_WORDS = {
+#: The Python API's words in the advice of a result's warnings (saved in files as the API states them)
+#: and in the solvers' refusals (``--strict``'s quotes the warnings), as the command line spells them:
+#: one table for the summaries (calibrate, calibrate-rig, show) and the refusals, so they cannot drift.
+CLI_WORDS = {
     "(fix_aspect)": "(--fix-aspect)",
     "drop fix_aspect for that camera": "drop --fix-aspect (it holds every camera's ratio on the command line)",
     "drop fix_aspect": "drop --fix-aspect",
     "(start fx and fy)": "(--start fx=...,fy=...)",
     "(distortion auto)": "(--distortion auto)",
     "(e.g. distortion k1,k2)": "(e.g. --distortion k1,k2)",
+    "strict:": "--strict:",
+    "drop strict": "drop --strict",
+    "drop model,": "drop --model,",
 }
+_CLI_WORDS_RE = None
+
+
+def _cli_words(text: str) -> str:
+    """``text`` with every :data:`CLI_WORDS` entry replaced, in one pass (longest first), and only where it
+    does not continue a word or a flag (``--strict:`` stays as it is)."""
+    import re
+
+    global _CLI_WORDS_RE
+    if _CLI_WORDS_RE is None:
+        alt = "|".join(map(re.escape, sorted(CLI_WORDS, key=len, reverse=True)))
+        _CLI_WORDS_RE = re.compile(rf"(?<![\w-])(?:{alt})")
+    return _CLI_WORDS_RE.sub(lambda m: CLI_WORDS[m.group(0)], text)
 
 
 def cli_text(text: str) -> str:
     """A summary to print on the command line: its warnings' advice in the command line's words."""
-    for api, cli in _WARNING_WORDS.items():
-        text = text.replace(api, cli)
-    return api_to_cli(text)
+    return api_to_cli(_cli_words(text))
+
+
+def cli_error(exc: PlanecalError, words: dict[str, str] | None = None) -> PlanecalError:
+    """A solver's refusal in the command line's words: :data:`CLI_WORDS` (also in the warnings a
+    ``--strict`` refusal quotes), then the command's own ``words`` (:func:`translate`)."""
+    exc.message = _cli_words(exc.message)
+    exc.hint = _cli_words(exc.hint) if exc.hint else exc.hint
+    return translate(exc, words or {})
 
 
 def print_summary(text: str, quiet: bool, *, warnings: tuple[str, ...] = ("WARNING: ",)) -> None:
@@ -420,10 +443,6 @@ def print_summary(text: str, quiet: bool, *, warnings: tuple[str, ...] = ("WARNI
     for line in text.splitlines():
         if line.startswith(warnings):
             eprint(line)
-
-
-#: the words of the solvers' strict refusal (UndeterminedError) on the command line
-STRICT_WORDS = {"strict:": "--strict:", "drop strict": "drop --strict"}
 
 
 def translate(exc: PlanecalError, words: dict[str, str]) -> PlanecalError:
@@ -771,8 +790,7 @@ def calibrate_from_args(a: argparse.Namespace, obs):
     try:
         return calibrate(obs, **calibrate_kwargs(a)) if a.method == "bundle" else _baseline(a, obs)
     except PlanecalError as exc:
-        raise translate(exc, {**STRICT_WORDS, "drop model,": "drop --model,",
-                              "(distortion auto)": "(--distortion auto)"}) from None
+        raise cli_error(exc) from None
 
 
 def _baseline(a, obs):

@@ -24,7 +24,6 @@ from pathlib import Path
 from .._errors import DetectionError, InputError, PlanecalError
 from .main import (
     FLAG_NAMES,
-    STRICT_WORDS,
     TARGET_HELP,
     add_input_options,
     add_model_options,
@@ -35,6 +34,7 @@ from .main import (
     check_model_options,
     check_outputs,
     check_target_of_file,
+    cli_error,
     cli_hint,
     cli_text,
     command,
@@ -43,7 +43,6 @@ from .main import (
     refuse_unused,
     scan_inputs,
     target_file,
-    translate,
     weak_data_kwargs,
 )
 
@@ -307,8 +306,7 @@ def calibrate_rig_from_args(a, rig_obs):
                             refine_intrinsics=bool(getattr(a, "refine_intrinsics", False)), **_rig_model_kwargs(a),
                             **weak_data_kwargs(a))
     except PlanecalError as exc:
-        raise translate(exc, {"refine_intrinsics": "--refine-intrinsics", "intrinsics=": "--intrinsics",
-                              **STRICT_WORDS}) from None
+        raise cli_error(exc, {"refine_intrinsics": "--refine-intrinsics", "intrinsics=": "--intrinsics"}) from None
     return res  # (calibrate_rig records the board unit in options["units"])
 
 
