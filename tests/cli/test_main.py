@@ -277,3 +277,19 @@ def test_one_table_of_the_command_line_s_words_for_summaries_and_refusals():
         assert m.cli_text(text) == exc.message.removeprefix("--strict: ") and cli in exc.message, api
         assert exc.hint == f"or {cli}"
     assert m.cli_text("drop --strict, --strict: already flags") == "drop --strict, --strict: already flags"
+
+
+def test_the_top_level_help_gives_each_command_s_whole_first_paragraph():
+    """``planecal --help`` cut ``diff``'s summary mid-sentence ("... (best-fitting rotation removed) and"):
+    it took the docstring's first physical line."""
+    from conftest import run_cli as run
+
+    code, out, _ = run("--help")
+    assert code == 0
+    flat = " ".join(out.split())
+    m.build_parser()  # (every command registered)
+    assert "diff" in m._COMMANDS and "calibrate-rig" in m._COMMANDS
+    for name, (_, fn) in m._COMMANDS.items():
+        first = " ".join((fn.__doc__ or "").strip().split("\n\n")[0].split()).rstrip(".")
+        assert first and f"{name} {first}" in flat, f"{name}: {first!r} not whole in planecal --help"
+    assert "the difference their uncertainties predict" in flat

@@ -1091,13 +1091,18 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.subcommands = {}
     for name in names:
         setup, fn = _COMMANDS[name]
-        doc = (fn.__doc__ or "").strip()
-        summary = doc.split("\n")[0].rstrip(".")
-        sp = sub.add_parser(name, help=summary or None, description=doc.split("\n\n")[0] or None)
+        summary = command_summary(fn)
+        sp = sub.add_parser(name, help=summary.rstrip(".") or None, description=summary or None)
         setup(sp)
         sp.set_defaults(func=fn)
         p.subcommands[name] = sp
     return p
+
+
+def command_summary(fn: Callable) -> str:
+    """The summary of a command: the first paragraph of its function's docstring as one line (its
+    physical first line cut ``diff``'s summary in ``planecal --help`` mid-sentence)."""
+    return " ".join((fn.__doc__ or "").strip().split("\n\n")[0].split())
 
 
 def _load_extensions(modules: list[str]) -> None:
