@@ -72,3 +72,93 @@ def test_maps_larger_than_the_pixel_limit_are_refused_before_any_allocation(tmp_
     refused("rectify", rig, "--cameras", "left,right", *images, "-o", out,
             needles=("camera left images of 64 x 48 px (0.003072 MP) are larger than the limit of 0.001 MP",))
     assert not out.exists()
+
+
+def _pair_images(folder, names):
+    out = []
+    for n in names:
+        p = folder / n
+        p.parent.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(p), np.full((48, 64), 100, np.uint8))
+        out.append(p)
+    return out
+
+
+def test_rectify_writes_the_images_of_camera_folders_to_camera_folders(tmp_path):
+    """``rectify --help`` documents left/03.jpg, right/03.jpg, whose names always collide: it refused
+    them ("two outputs would be DIR/03.jpg", hint "undistort images ..."). An image matched by its folder
+    goes to DIR/CAMERA/NAME; one named after its camera keeps its name in DIR."""
+    from conftest import run_cli as run
+
+    rig = _stereo_file(tmp_path / "stereo.yml", [-50.0, 0.0, 0.0], "mm")
+    images = _pair_images(tmp_path, ["pair/left/03.png", "pair/right/03.png", "pair/right04.png"])
+    out = tmp_path / "rect"
+    code, stdout, err = run("rectify", rig, "--cameras", "left,right", *images, "-o", out)
+    assert code == 0, err
+    assert sorted(str(p.relative_to(out)) for p in out.rglob("*.png")) == ["left/03.png", "right/03.png",
+                                                                          "right04.png"]
+    assert "-> " in stdout and "(in left/, right/)" in stdout
+    assert cv2.imread(str(out / "left" / "03.png")).shape[:2] == (48, 64)
+    # a second run checks the files in the camera folders before any work
+    err = refused("rectify", rig, "--cameras", "left,right", *images, "-o", out,
+                  needles=(f"output file {out / 'left' / '03.png'} exists", "--force"))
+    # two images of one camera and one name still collide: the hint names rectify
+    more = _pair_images(tmp_path, ["other/left/03.png"])
+    refused("rectify", rig, "--cameras", "left,right", images[0], *more, "-o", tmp_path / "r2",
+            needles=(f"two outputs would be {tmp_path / 'r2' / 'left' / '03.png'}", "hint: rectify images of one name"))
+    # a file where a camera folder goes is refused before any work
+    (tmp_path / "r3").mkdir()
+    (tmp_path / "r3" / "left").write_text("not a folder")
+    refused("rectify", rig, "--cameras", "left,right", *images[:2], "-o", tmp_path / "r3",
+            needles=(f"output {tmp_path / 'r3' / 'left'} is not a folder",))
+    assert sorted(p.name for p in (tmp_path / "r3").iterdir()) == ["left"]
+
+
+def test_undistort_collision_hint_names_undistort(tmp_path):
+    cam = tmp_path / "cam.json"
+    cam.write_text('{"format": "planecal-intrinsics", "version": 1, "model": "pinhole", '
+                   '"params": [60.0, 60.0, 32.0, 24.0, 0.0], "image_size": [64, 48]}')
+    images = _pair_images(tmp_path, ["a/01.png", "b/01.png"])
+    refused("undistort", cam, *images, "-o", tmp_path / "u",
+            needles=("two outputs would be", "hint: undistort images of one name in separate runs"))
+
+
+def test_alpha_refused_for_a_190_degree_lens_names_what_the_command_line_can_do(tmp_path):
+    """``--alpha 0|1`` on a 190 deg lens: the hint said "give the new camera matrix explicitly", which
+    no option of undistort or rectify does; the command line drops --alpha (its default works)."""
+    import json
+
+    from planecal.sim.scene import wide_camera
+
+    from conftest import run_cli as run
+
+    cam = wide_camera("kb4", 190.0, (320, 240))
+    f = tmp_path / "fish.json"
+    f.write_text(json.dumps({"format": "planecal-intrinsics", "version": 1, "model": "kb4",
+                             "params": cam.params.tolist(), "image_size": list(cam.image_size)}))
+    img = tmp_path / "fish00.png"
+    cv2.imwrite(str(img), np.full((240, 320), 100, np.uint8))
+    for alpha in ("0", "1"):
+        err = refused("undistort", f, img, "-o", tmp_path / "u", "--alpha", alpha, needles=("hint: ", "--alpha"))
+        assert "camera matrix" not in err and "K_new" not in err and "alpha=" not in err, err
+        assert not (tmp_path / "u").exists()
+    code, _, err = run("undistort", f, img, "-o", tmp_path / "u", "-q")  # what the hint says works
+    assert code == 0 and (tmp_path / "u" / "fish00.png").is_file(), err
+
+
+@pytest.mark.parametrize("api, cli", [
+    ("give the new camera matrix explicitly", "drop --alpha (the new camera is then the camera's own focal length "
+                                              "and principal point)"),
+    ("use a larger alpha or give the new camera matrix explicitly", "use a larger --alpha"),
+    ("use alpha=None (the camera's own focal length and principal point) or give K_new",
+     "drop --alpha (the camera's own focal length and principal point)"),
+    ("use alpha=0 (no black border), alpha=None (the camera's own focal length and principal point) or give K_new",
+     "use --alpha 0 (no black border) or no --alpha (the camera's own focal length and principal point)"),
+    ("use alpha=None or a larger alpha", "drop --alpha or use a larger --alpha"),
+])
+def test_the_map_functions_hints_in_the_command_line_s_words(api, cli):
+    from planecal._errors import InputError
+    from planecal.cli.images import map_error
+
+    exc = map_error(InputError("alpha=1 needs ...", hint=api))
+    assert exc.hint == cli and exc.message == "--alpha 1 needs ..."

@@ -6,8 +6,11 @@
 CAMERA is any camera file planecal reads (``camera.json``, ``rig.json:left``, an OpenCV YAML,
 ``camchain.yaml:cam0``, a ``.cameramodel``, ...), RIG any rig file (``rig.json``, an OpenCV
 stereo YAML, a Kalibr camchain). The images keep their names in DIR (created if missing; its
-folder must exist); the maps are written beside them (:mod:`planecal.io.maps`). Every output
-path is checked, and the camera, the rig and the camera names, before any image is read.
+folder must exist), except that ``rectify`` writes an image it matched to its camera by its folder
+(``left/03.jpg``) to ``DIR/left/03.jpg`` (the two cameras' folders hold the same names); the maps
+are written in DIR (:mod:`planecal.io.maps`). Every output path is checked, and the camera, the rig
+and the camera names, before any image is read. The map functions' refusals are given in the
+command line's words (:func:`map_error`).
 """
 
 from __future__ import annotations
@@ -18,18 +21,21 @@ from pathlib import Path
 from .._errors import InputError, OutputError
 from .main import _number_type, add_quiet, check_outputs, command, eprint
 
-__all__ = ["assign_images", "check_output_folder"]
+__all__ = ["assign_images", "match_images", "check_output_folder", "map_error"]
 
 _alpha = _number_type(float, lambda v: 0.0 <= v <= 1.0, "a number in [0, 1] (0: no black border, 1: every "
                       "source pixel kept)")
 
 
-def check_output_folder(folder: str, files: list[Path], inputs: list[str], force: bool) -> None:
+def check_output_folder(folder: str, outputs: list[tuple[Path, str | None]], inputs: list[str], force: bool,
+                        command: str) -> None:
     """Check the output folder ``-o`` and every file to be written in it, before any work.
 
-    The folder exists or can be created (its parent exists and takes new files); the files
-    follow :func:`planecal.cli.main.check_outputs` (not existing unless ``--force``, no two the
-    same, none an input).
+    ``outputs``: each file and the image it is made from (None: a map file); files may lie in
+    ``folder`` or in a subfolder of it (``rectify``'s ``DIR/left/03.jpg``). The folder exists or can be
+    created (its parent exists and takes new files), and so can each subfolder; the files follow
+    :func:`planecal.cli.main.check_outputs` (not existing unless ``--force``, no two the same, none an
+    input). ``command`` names the command in the hint of two images that would give one file.
     """
     from .._util import check_output_path
 
@@ -40,14 +46,25 @@ def check_output_folder(folder: str, files: list[Path], inputs: list[str], force
         raise OutputError(f"output {folder} is not a folder", hint="name a folder (it is created if missing)")
     if not p.is_dir():
         check_output_path(p, force=False)  # a new path in a folder that exists and takes files
-    names: dict[str, str] = {}
-    for f in files:
-        if f.name in names:
-            raise OutputError(f"two outputs would be {f}: {names[f.name]} and {f.name} have the same name",
-                              hint="undistort images of one name in separate runs, or rename one")
-        names[f.name] = f.name
-    if p.is_dir():
-        check_outputs(force, {str(f): str(f) for f in files}, inputs=inputs)
+    seen: dict[Path, str | None] = {}
+    for f, src in outputs:
+        if f in seen:
+            a, b = seen[f], src
+            if a is None or b is None:
+                raise OutputError(f"two outputs would be {f}: the image {a or b} and a map file",
+                                  hint="rename the image")
+            raise OutputError(f"two outputs would be {f}: {a} and {b} have the same name",
+                              hint=f"{command} images of one name in separate runs, or rename one")
+        seen[f] = src
+    for sub in sorted({f.parent for f, _ in outputs} - {p}):
+        if os.path.lexists(sub) and not sub.is_dir():
+            raise OutputError(f"output {sub} is not a folder (the images of camera {sub.name} go there)",
+                              hint="remove or rename it, or name another -o folder")
+        if p.is_dir() and not sub.is_dir():
+            check_output_path(sub, force=False)  # created when the first image is written
+    ready = [f for f, _ in outputs if f.parent.is_dir()]
+    if ready:
+        check_outputs(force, {str(f): str(f) for f in ready}, inputs=inputs)
 
 
 def _setup_undistort(p):
@@ -134,12 +151,15 @@ def cmd_undistort(a) -> int:
     from ..models.maps import undistort_map
 
     out = Path(a.output)
-    files = [out / Path(f).name for f in a.images] + map_paths(out, "undistort")
-    check_output_folder(a.output, files, [*a.images, str(split_spec(a.camera)[0])], a.force)
+    files = [(out / Path(f).name, f) for f in a.images] + [(q, None) for q in map_paths(out, "undistort")]
+    check_output_folder(a.output, files, [*a.images, str(split_spec(a.camera)[0])], a.force, "undistort")
     camera = load_camera(a.camera)
     check_map_size({"": camera}, a.camera)
     _inputs(a.images)
-    m = undistort_map(camera, alpha=a.alpha)
+    try:
+        m = undistort_map(camera, alpha=a.alpha)
+    except InputError as exc:
+        raise map_error(exc) from None
     from ..io.forms import output_folder
 
 
@@ -157,11 +177,12 @@ def cmd_undistort(a) -> int:
 
 
 # ----------------------------------------------------------------------------- rectify
-def assign_images(images: list[str], names: tuple[str, str]) -> dict[str, str]:
-    """Image path -> camera name, by the camera name in the file name (else in the nearest folder name).
+def match_images(images: list[str], names: tuple[str, str]) -> dict[str, tuple[str, bool]]:
+    """Image path -> (camera name, whether its folder named it): by the camera name in the file name,
+    else in the nearest folder name.
 
-    ``left03.jpg`` goes to ``left``, ``cam1/0001.png`` to ``cam1``; when one name contains the
-    other (``cam1``, ``cam10``) the longer match wins.
+    ``left03.jpg`` goes to ``left`` (by its file name), ``cam1/0001.png`` to ``cam1`` (by its folder);
+    when one name contains the other (``cam1``, ``cam10``) the longer match wins.
 
     Raises
     ------
@@ -172,11 +193,11 @@ def assign_images(images: list[str], names: tuple[str, str]) -> dict[str, str]:
     for f in images:
         parts = [Path(f).name] + [q.name for q in Path(f).parents if q.name][:3]
         hit = None
-        for part in parts:
+        for k, part in enumerate(parts):
             found = [n for n in names if n in part]
             found = [n for n in found if not any(n != m and n in m for m in found)]
             if len(found) == 1:
-                hit = found[0]
+                hit = (found[0], k > 0)
                 break
             if len(found) > 1:
                 raise InputError(f"cannot tell which camera took {f}: its name contains both {names[0]!r} and "
@@ -189,17 +210,47 @@ def assign_images(images: list[str], names: tuple[str, str]) -> dict[str, str]:
     return out
 
 
+def assign_images(images: list[str], names: tuple[str, str]) -> dict[str, str]:
+    """Image path -> camera name (:func:`match_images` without how it was matched)."""
+    return {f: cam for f, (cam, _) in match_images(images, names).items()}
+
+
+def map_error(exc: InputError, default: str = "the camera's own focal length and principal point") -> InputError:
+    """A refusal of the map functions (``undistort_map``, ``rectify``) in the command line's words: their
+    hints name ``alpha=...`` and a camera matrix given explicitly (``K_new``), which the command line
+    has no option for; it has ``--alpha A`` and no ``--alpha`` (the command's ``default`` camera)."""
+    import re
+
+    def cli(text: str) -> str:
+        if re.fullmatch(r"\s*give (?:K_new|the new camera matrix explicitly)\s*", text):
+            return f"drop --alpha (the new camera is then {default})"
+        text, cut = re.subn(r",? or give (?:K_new|the new camera matrix explicitly)\b", "", text)
+        if cut and ", " in text and " or " not in text:  # (the list lost its "or" with the matrix)
+            head, _, last = text.rpartition(", ")
+            text = f"{head} or {last}"
+        text = re.sub(r"\buse alpha=None\b", "drop --alpha", text)
+        text = re.sub(r"\balpha=None\b", "no --alpha", text)
+        text = re.sub(r"\balpha=([0-9.]+)", r"--alpha \1", text)
+        text = re.sub(r"\bor a (larger|smaller) alpha\b", r"or use a \1 --alpha", text)
+        return re.sub(r"\ba (larger|smaller) alpha\b", r"a \1 --alpha", text)
+
+    exc.message = re.sub(r"\balpha=([0-9.]+)", r"--alpha \1", exc.message)
+    exc.hint = cli(exc.hint) if exc.hint is not None else exc.hint
+    exc.args = (exc.message,)
+    return exc
+
+
 def _setup_rectify(p):
     p.add_argument("rig", metavar="RIG", help="a rig file: rig.json (planecal calibrate-rig), an OpenCV stereo "
                    "YAML/XML or a Kalibr camchain")
     p.add_argument("--cameras", required=True, metavar="A,B",
                    help="the two cameras to rectify, e.g. left,right (A's rectified frame is the stereo frame)")
     p.add_argument("images", nargs="+", metavar="IMAGES",
-                   help="images of both cameras; each goes to the camera whose name is in its file name (left03.jpg) "
-                   "or folder (left/03.jpg)")
+                   help="images of both cameras; each goes to the camera whose name is in its file name (left03.jpg, "
+                   "written as DIR/left03.jpg) or folder (left/03.jpg, written as DIR/left/03.jpg)")
     p.add_argument("-o", "--output", required=True, metavar="DIR",
-                   help="folder for the rectified images (same names), the maps and rectification.yml "
-                   "(created if missing)")
+                   help="folder for the rectified images (an image named after its camera keeps its name, one in a "
+                   "camera's folder goes to DIR/CAMERA/), the maps and rectification.yml (created if missing)")
     p.add_argument("--alpha", type=_alpha, default=None, metavar="A",
                    help="0: only pixels both cameras see (no black border), 1: every pixel of both images kept "
                    "(default: the cameras' focal length, the image centres in view)")
@@ -221,9 +272,11 @@ def cmd_rectify(a) -> int:
     if names[0] == names[1]:
         raise InputError(f"--cameras names the camera {names[0]!r} twice: a stereo pair is two different cameras")
     out = Path(a.output)
-    files = ([out / Path(f).name for f in a.images] + map_paths(out, f"rectify_{names[0]}")
-             + map_paths(out, f"rectify_{names[1]}") + [out / RECTIFICATION_FILE])
-    check_output_folder(a.output, files, [*a.images, str(split_spec(a.rig)[0])], a.force)
+    matched = match_images(a.images, names)
+    target = {f: out / (cam if by_folder else "") / Path(f).name for f, (cam, by_folder) in matched.items()}
+    files = ([(target[f], f) for f in a.images]
+             + [(q, None) for n in names for q in map_paths(out, f"rectify_{n}")] + [(out / RECTIFICATION_FILE, None)])
+    check_output_folder(a.output, files, [*a.images, str(split_spec(a.rig)[0])], a.force, "rectify")
     rig = load_rig(a.rig)
     for n in names:
         if n not in rig.cameras:
@@ -231,22 +284,28 @@ def cmd_rectify(a) -> int:
                              hint=f"name two of {', '.join(rig.camera_names)} in --cameras")
     check_map_size({n: rig.cameras[n] for n in names}, a.rig)
     check_baseline(rig.relative_pose(names[1], names[0]).t, rig.units, names, a.rig)
-    who = assign_images(a.images, names)
     _inputs(a.images)
-    rect = rectify(rig, names[0], names[1], alpha=a.alpha)
+    try:
+        rect = rectify(rig, names[0], names[1], alpha=a.alpha)
+    except InputError as exc:
+        raise map_error(exc, "the cameras' focal length, with the image centres in view") from None
 
     def first():
         output_folder(out)
+        for sub in sorted({q.parent for q in target.values()} - {out}):  # DIR/left/ of left/03.jpg
+            output_folder(sub)
         written = [write_rectification(out, rect, force=a.force)]
         for n in names:
             written += write_map(out, f"rectify_{n}", rect.map(n), force=a.force)
         return written
 
-    count, written = _remap_all([(f, rect.map(who[f]), out / Path(f).name) for f in a.images], a.force, a.quiet,
+    count, written = _remap_all([(f, rect.map(matched[f][0]), target[f]) for f in a.images], a.force, a.quiet,
                                 "rectifying", first)
     if not a.quiet:
+        subs = sorted({q.parent.name for q in target.values() if q.parent != out})
         f = rect.P1[0, 0]
         print(f"{count} image(s) rectified ({names[0]}, {names[1]}: {'vertical' if rect.vertical else 'horizontal'} "
-              f"pair, f {f:.2f} px, baseline {rect.baseline:.4g}{' ' + rig.units if rig.units else ''}) -> {out}/")
+              f"pair, f {f:.2f} px, baseline {rect.baseline:.4g}{' ' + rig.units if rig.units else ''}) -> {out}/"
+              + (f" (in {', '.join(f'{n}/' for n in subs)})" if subs else ""))
         print(f"maps -> {', '.join(str(p) for p in written)}")
     return 0
