@@ -22,3 +22,58 @@ def test_a_folder_is_named_a_folder_with_the_result_files_in_it(tmp_path):
     refused("diff", results / "camera.json", results, needles=(f"{results} is a folder: diff takes",))
     refused("export", results, "--format", "opencv", "-o", tmp_path / "c.yml", needles=("is a folder: export takes",))
     assert not out.exists() and not (tmp_path / "c.yml").exists()
+
+
+def _stereo_yml(path):
+    """An OpenCV stereo file (what stereoCalibrate gives: K1 D1 K2 D2 R T) of two 640 x 480 cameras 100 mm apart."""
+    import cv2
+    import numpy as np
+
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("camera1", "left")
+    fs.write("camera2", "right")
+    for i, f in ((1, 500.0), (2, 510.0)):
+        fs.write(f"image_width{i}", 640)
+        fs.write(f"image_height{i}", 480)
+        fs.write(f"K{i}", np.array([[f, 0.0, 320.0], [0.0, f, 240.0], [0.0, 0.0, 1.0]]))
+        fs.write(f"D{i}", np.array([[-0.1, 0.01, 0.0, 0.0, 0.0]]))
+    fs.write("R", np.eye(3))
+    fs.write("T", np.array([[-100.0], [0.0], [0.0]]))
+    fs.write("units", "mm")
+    fs.release()
+    return path
+
+
+def test_show_of_another_tools_rig_file_shows_its_cameras_and_poses(tmp_path):
+    """``show stereo.yml`` printed "stereo.yml: a CameraRig" (exit 0) and ``show FILE:NAME`` "no such file"."""
+    from conftest import run_cli as run
+
+    f = _stereo_yml(tmp_path / "stereo.yml")
+    code, out, err = run("show", f)
+    assert code == 0, err
+    assert "CameraRig" not in out and out.startswith("rig of 2 camera(s), reference left, translations in mm")
+    assert "camera left: model opencv5, 640 x 480 px" in out and "camera right: model opencv5" in out
+    assert "fx    510" in out and "t [mm] -100, 0, 0" in out and "baseline 100 mm" in out
+    code, out, err = run("show", f"{f}:right")
+    assert code == 0 and out.startswith("camera right: model opencv5") and "camera left" not in out, err
+    assert "baseline 100 mm" in out
+    refused("show", f"{f}:middle", needles=(f"no camera 'middle' in {f} (cameras: left, right)",))
+
+
+def test_show_takes_file_name_for_a_rig_result_and_summarises_points(tmp_path, measuring_rig):
+    import json
+
+    from conftest import run_cli as run
+
+    f, (n1, n2), _ = measuring_rig
+    code, out, err = run("show", f"{f}:{n2}")
+    assert code == 0, err
+    assert out.startswith(f"camera {n2} of a rig of 2 cameras (reference {n1}): model ") and "±" in out
+    assert "cam_from_ref" in out and "baseline" in out and f"camera {n1}:" not in out
+    refused("show", f"{f}:nope", needles=(f"no camera 'nope' in the rig (cameras: {n1}, {n2})",))
+    pts = tmp_path / "pts.json"
+    pts.write_text(json.dumps({"format": "planecal-image-points", "version": 1,
+                               "points": [[[1.0, 2.0], [3.0, 4.0]], [[1.0, 2.0], None]]}))
+    code, out, err = run("show", pts)
+    assert code == 0 and out == "image points: 2 point(s) in 2 cameras (seen: 2, 1)\n", (out, err)
+    refused("show", f"{pts}:a", needles=(f"{pts}:a: ':a' picks a camera of a rig, but {pts} holds no rig",))

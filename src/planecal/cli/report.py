@@ -106,8 +106,93 @@ def cmd_report(a) -> int:
 
 # ----------------------------------------------------------------------------- show
 def _setup_show(p):
-    p.add_argument("file", help="any planecal file: a camera, rig or two-plane result, an intrinsics file, a radial "
-                   "correction or observations")
+    p.add_argument("file", metavar="FILE[:NAME]",
+                   help="any file planecal reads: a camera, rig or two-plane result, an intrinsics file, a radial "
+                   "correction, observations, image or 3-D points, or another tool's camera or rig file (OpenCV "
+                   "YAML/XML and stereo YAML, Kalibr camchain, mrcal .cameramodel, COLMAP cameras.txt, ROS "
+                   "camera_info); FILE:NAME shows one camera of a rig")
+
+
+def _pose_lines(pose, std: dict | None, unit: str, base: tuple[float, float]) -> list[str]:
+    """A camera's ``cam_from_ref`` (rotation vector in degrees, translation) and its baseline ``base``
+    (distance, std) with the standard deviations when known (``std``: a rig result's
+    ``extrinsics_std`` of the camera; None for another tool's file)."""
+    import numpy as np
+
+    from ..report.summary import format_value
+
+    rv = np.degrees(pose.rotvec)
+    s_rv, s_t = (std["rotvec_deg"], std["t"]) if std else ([None] * 3, [None] * 3)
+    return ["  cam_from_ref: rotvec [deg] " + ", ".join(format_value(v, e) for v, e in zip(rv, s_rv)),
+            f"                t [{unit}] " + ", ".join(format_value(v, e) for v, e in zip(pose.t, s_t)),
+            f"                baseline {format_value(*base)} {unit}"]
+
+
+def _show_camera_rig(rig, path: str, name: str | None = None) -> str:
+    """A rig file of another tool (:class:`planecal.io.rigs.CameraRig`): every camera's parameters and
+    pose (or only camera ``name``'s)."""
+    import numpy as np
+
+    from ..report.summary import parameter_lines
+
+    unit = rig.units or "file units"
+    names = [name] if name is not None else list(rig.cameras)
+    lines = [] if name is not None else [
+        f"rig of {len(rig.cameras)} camera(s), reference {rig.reference}, translations in "
+        + (rig.units or "units the file does not record")
+        + (f", RMS {rig.rms:.4f} px" if rig.rms is not None else "")]
+    if rig.cam_from_ref is None:
+        lines.append(f"(the file holds no camera poses: {path} has the intrinsics only)")
+    for n in names:
+        c = rig.camera(n)
+        lines.append(f"camera {n}: model {c.model}, {c.image_size[0]} x {c.image_size[1]} px"
+                     + (" (the reference)" if n == rig.reference and name is not None else ""))
+        lines += parameter_lines(c, c.param_names, {})
+        if rig.cam_from_ref is not None and n != rig.reference:
+            pose = rig.cam_from_ref[n]
+            lines += _pose_lines(pose, None, unit, (float(np.linalg.norm(pose.t)), None))
+    lines.append("(another tool's file: no standard deviations, residuals or observations)")
+    return "\n".join(lines)
+
+
+def _show_rig_camera(rig, name: str) -> str:
+    """Camera ``name`` of a planecal rig result: its parameters with their standard deviations, RMS
+    and pose (``rig.json:NAME``)."""
+    from ..report.summary import baseline, parameter_lines
+
+    if name not in rig.cameras:
+        raise InputError(f"no camera {name!r} in the rig (cameras: {', '.join(rig.cameras)})",
+                         hint=f"name one of {', '.join(rig.cameras)}")
+    rc = rig.cameras[name]
+    c = rc.camera
+    opts = rig.options if isinstance(rig.options, dict) else {}
+    tied = opts.get("fix_aspect", {})
+    tied = bool(tied.get(name)) if isinstance(tied, dict) else bool(tied)
+    lines = [f"camera {name} of a rig of {len(rig.cameras)} cameras (reference {rig.reference}): model {c.model}, "
+             f"{c.image_size[0]} x {c.image_size[1]} px, {len(rc.view_names)} views, RMS {rc.rms:.4f} px"]
+    lines += parameter_lines(c, rc.free_names, rc.std, tied_aspect=tied)
+    if name != rig.reference:
+        lines += _pose_lines(rig.cam_from_ref[name], rig.std.get(name), opts.get("units") or "board units",
+                             baseline(rig, name))
+    lines += [f"WARNING: {w}" for w in rig.warnings if w.startswith(f"camera {name!r}: ")]
+    return cli_text("\n".join(lines))
+
+
+def _show_points(obj) -> str:
+    """Image points (``planecal-image-points``) or 3-D points (``planecal-points3d``)."""
+    import numpy as np
+
+    from ..io.points import ImagePoints
+
+    if isinstance(obj, ImagePoints):
+        n = len(obj.points[0]) if obj.points else 0
+        seen = ", ".join(str(int(np.isfinite(np.asarray(p, dtype=float)).all(axis=-1).sum())) for p in obj.points)
+        return (f"image points: {n} point(s) in {len(obj.points)} cameras (seen: {seen})"
+                + (", with ids" if obj.ids is not None else ""))
+    m = obj.measurement
+    valid = int(np.asarray(m.valid).sum())
+    return (f"3-D points: {valid} of {len(m.points)} measured, in {obj.units or 'units the file does not record'}, "
+            f"from {', '.join(obj.cameras)}")
 
 
 def _show_twoplane(cam, path: str) -> str:
@@ -141,6 +226,9 @@ def _show_observations(obj) -> str:
 @command("show", _setup_show)
 def cmd_show(a) -> int:
     """Print the text summary of a saved planecal file (result, intrinsics, correction or observations)."""
+    from ..io.points import ImagePoints, Points3D
+    from ..io.readers import camera_of, split_spec
+    from ..io.rigs import CameraRig
     from ..models.camera import Camera
     from ..observations import Observations, RigObservations
     from ..report.summary import format_calibration, format_rig, parameter_lines
@@ -149,8 +237,27 @@ def cmd_show(a) -> int:
     from ..solvers.rig import RigResult
     from ..solvers.twoplane import TwoPlaneCamera
 
-    refuse_folder(a.file, "show", "a planecal file (a result, intrinsics, a radial correction or observations)")
-    obj = _load(a.file)
+    path, name = split_spec(a.file)
+    refuse_folder(path, "show", "a planecal file (a result, intrinsics, a radial correction or observations)")
+    obj = _load(str(path))
+    if name is not None:  # FILE:NAME, one camera of a rig (the form every command takes)
+        if isinstance(obj, RigResult):
+            text = _show_rig_camera(obj, name)
+        elif isinstance(obj, CameraRig):
+            obj.camera(name)  # (no such camera: the rig's cameras named)
+            text = _show_camera_rig(obj, str(path), name)
+        elif isinstance(obj, RigObservations):
+            if name not in obj.cameras:
+                raise InputError(f"no camera {name!r} in {path} (cameras: {', '.join(obj.cameras)})",
+                                 hint=f"name one of {', '.join(obj.cameras)}")
+            text = f"camera {name}: " + _show_observations(obj.cameras[name])
+        elif isinstance(obj, CalibrationResult | Camera):
+            camera_of(obj, name, str(path))  # its refusal: the file holds one camera, drop ':NAME'
+        else:
+            raise InputError(f"{a.file}: ':{name}' picks a camera of a rig, but {path} holds no rig",
+                             hint=f"give {path} alone")
+        print(text)
+        return 0
     if isinstance(obj, CalibrationResult):
         text = cli_text(format_calibration(obj))
     elif isinstance(obj, RigResult):
@@ -166,8 +273,13 @@ def cmd_show(a) -> int:
         text = format_radial(obj)
     elif isinstance(obj, Observations | RigObservations):
         text = _show_observations(obj)
-    else:  # a format planecal.load knows but show does not: say what it is
-        text = f"{a.file}: a {type(obj).__name__}"
+    elif isinstance(obj, CameraRig):
+        text = _show_camera_rig(obj, str(path))
+    elif isinstance(obj, ImagePoints | Points3D):
+        text = _show_points(obj)
+    else:  # a format planecal.load knows but show does not summarise (none today): say so, without a class name
+        raise InputError(f"{path}: show has no summary of this kind of file",
+                         hint="show takes results, intrinsics, corrections, observations, points and rig files")
     print(text)
     return 0
 
