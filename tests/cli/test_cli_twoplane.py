@@ -350,3 +350,24 @@ def test_the_points_file_names_the_world_unit(tmp_path, measuring_rig):
     code, _, err = run("measure", "--camera", f"{f}:{n1}", "--camera", f"{f}:{n2}", pts, "-o", out, "-q")
     assert code == 0, err
     assert json.loads(out.read_text())["units"] == "mm"
+    # the printed table and summary name the unit too (it printed "(world units)" while it knew it)
+    code, stdout, err = run("measure", "--camera", f"{f}:{n1}", "--camera", f"{f}:{n2}", pts)
+    assert code == 0 and "X [mm]" in stdout and stdout.rstrip().endswith("(mm)") and "world units" not in stdout
+
+
+def test_measure_says_when_the_cameras_record_no_unit(tmp_path, measuring_rig):
+    """Cameras whose files record no unit: the summary says so instead of a unit it does not know."""
+    f, (n1, n2), pixels = measuring_rig
+    d = json.loads(Path(f).read_text())
+    d["options"].pop("units", None)
+    for c in (d.get("observations") or {}).get("cameras", {}).values():
+        c.pop("units", None)
+        c.pop("target", None)
+    bare = tmp_path / "rig.json"
+    bare.write_text(json.dumps(d))
+    pts = tmp_path / "pts.json"
+    pts.write_text(json.dumps({"format": "planecal-image-points", "version": 1,
+                               "points": pixels(np.array([[0.0, 0.0, 480.0]]))}))
+    code, stdout, err = run("measure", "--camera", f"{bare}:{n1}", "--camera", f"{bare}:{n2}", pts)
+    assert code == 0, err
+    assert "(world units: the camera files do not record them)" in stdout and "[" not in stdout.splitlines()[0]

@@ -337,7 +337,8 @@ def cmd_measure(a) -> int:
     if not a.quiet:
         labels = ids if ids is not None else list(range(n))
         show = range(n) if n <= 50 else list(range(10))
-        print(f"{'point':>8} {'X':>12} {'Y':>12} {'Z':>12} {'distance':>10} rays")
+        unit = f" [{units}]" if units else ""
+        print(f"{'point':>8} {'X' + unit:>12} {'Y' + unit:>12} {'Z' + unit:>12} {'distance':>10} rays")
         for k in show:
             if m.valid[k]:
                 X = m.points[k]
@@ -351,7 +352,7 @@ def cmd_measure(a) -> int:
         if nv:
             dist = m.distance[m.valid]
             print(f"{nv}/{n} points measured; closest-approach distance median {np.median(dist):.4g}, "
-                  f"max {np.max(dist):.4g} (world units)")
+                  f"max {np.max(dist):.4g} ({units or 'world units: the camera files do not record them'})")
         else:
             print(f"0/{n} points measured")
         if a.output:
