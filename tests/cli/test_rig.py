@@ -59,3 +59,31 @@ def test_q_prints_the_rig_s_warnings_on_stderr(tmp_path):
     assert code == 0 and out == "", err
     assert err.startswith("WARNING: camera 'cam2': the image points of all views lie in the top-left quarter"), err
     assert all(line.startswith("WARNING: ") for line in err.splitlines())
+
+
+def test_per_camera_model_refusals_name_the_flags(tmp_path):
+    """``--model left=kb4 --intrinsics left=...`` said "option 'model' is given for camera 'left'" / "drop
+    'model' for 'left'" (the API's words), and ``--model left=kb4 --fix k4`` "camera 'right': fix k4: ..."
+    (without --, after the detection); both are refused before any work, in the flags' words."""
+    import json
+
+    from planecal.sim.rig_scene import synthesize, ueshiba_scene
+
+    sc = ueshiba_scene(n_cameras=2)
+    obs = synthesize(sc, 0.1, np.random.default_rng(3))
+    n1, n2 = list(obs.cameras)
+    obs.save(tmp_path / "rig_obs.json")
+    cam = sc.cameras[0]
+    (tmp_path / "c1.json").write_text(json.dumps({"format": "planecal-intrinsics", "version": 1, "model": cam.model,
+                                                  "params": cam.params.tolist(),
+                                                  "image_size": list(cam.image_size)}))
+    out = tmp_path / "r.json"
+    err = refused("calibrate-rig", tmp_path / "rig_obs.json", "--model", f"{n1}=kb4", "--intrinsics",
+                  f"{n1}={tmp_path / 'c1.json'}", "-o", out,
+                  needles=(f"error: --model {n1}=kb4: camera '{n1}' has its intrinsics from --intrinsics {n1}=",
+                           f"hint: drop {n1}=kb4 from --model, or drop --intrinsics {n1}=..."))
+    assert "option 'model'" not in err and "drop 'model'" not in err
+    err = refused("calibrate-rig", tmp_path / "rig_obs.json", "--model", f"{n1}=kb4", "--fix", "k4", "-o", out,
+                  needles=(f"error: camera {n2} (model opencv5, the default): --fix k4: the model has no parameter "
+                           "'k4'", "hint: --fix holds the parameter in every camera"))
+    assert not out.exists()

@@ -232,18 +232,57 @@ def check_rig_options(a, names: list[str]) -> None:
         raise InputError(f"--refine-intrinsics has no effect with {context}", hint="use --refine full")
     refuse_unused(a, context, RIG_OPTIONS[(a.method, mode)], {o: ["--refine full"] for o in sorted(_ALL)}
                   | {o: ["--refine full", "--refine poses"] for o in sorted(_WEAK)})
+    check_rig_models(a, names)
+
+
+def check_rig_models(a, names: list[str]) -> None:
+    """The model options of ``calibrate-rig`` checked for every camera's model, in the flags' words:
+    ``--model NAME=MODEL`` of a camera of the rig that has no ``--intrinsics`` (those fix the model),
+    and ``--fix`` / ``--start`` / ... against each model a camera gets, the default one (``--distortion``)
+    of the cameras ``--model`` does not name too. ``names``: the rig's cameras, when known (the
+    ``--camera`` names; the observations' once read, :func:`calibrate_rig_from_args`)."""
     skew = {} if a.skew is not None else {"skew": "--skew (the calibrate-rig default)"}
     kw = _rig_model_kwargs(a)
     from ..solvers.rig.calibrate import refuse_single_camera_choices
 
     refuse_single_camera_choices(kw["distortion"], kw["model"])
-    if isinstance(kw["model"], dict) and names:
-        stray = [n for n in kw["model"] if n not in names]
-        if stray:
-            raise InputError(f"--model {stray[0]}=...: {stray[0]!r} is not a camera of the rig (cameras: "
-                             f"{', '.join(names)})", hint=f"name one of {', '.join(names)}")
-    for model in kw["model"].values() if isinstance(kw["model"], dict) else [kw["model"]]:
-        check_model_options(kw | {"model": model} | weak_data_kwargs(a), names=FLAG_NAMES | skew)
+    known = getattr(a, "known", None) or {}
+    models = kw["model"] if isinstance(kw["model"], dict) else None
+    if models is not None:
+        if names:
+            stray = [n for n in models if n not in names]
+            if stray:
+                raise InputError(f"--model {stray[0]}=...: {stray[0]!r} is not a camera of the rig (cameras: "
+                                 f"{', '.join(names)})", hint=f"name one of {', '.join(names)}")
+        fixed = [n for n in models if n in known]
+        if fixed:
+            n = fixed[0]
+            raise InputError(f"--model {n}={models[n]}: camera {n!r} has its intrinsics from --intrinsics "
+                             f"{n}={known[n].source}, which give its model and parameters",
+                             hint=f"drop {n}={models[n]} from --model, or drop --intrinsics {n}=...")
+    if models is None:
+        todo = [kw["model"]]
+    else:  # each camera's model; the default for the cameras --model does not name (when the cameras are known)
+        todo = list(dict.fromkeys([*models.values(), *([None] if any(
+            n not in models and n not in known for n in names) else [])]))
+    for model in todo:
+        try:
+            check_model_options(kw | {"model": model} | weak_data_kwargs(a), names=FLAG_NAMES | skew)
+        except InputError as exc:
+            if models is None:
+                raise
+            who = [n for n in names if n not in known and models.get(n) == model] or [
+                n for n, m in models.items() if m == model]
+            if model is None:
+                from ..solvers.options import select_model
+
+                what = f"model {select_model(kw['distortion'], None, names=FLAG_NAMES)[0]}, the default"
+            else:
+                what = f"model {model}"
+            hint = exc.hint or ("--fix holds the parameter in every camera: give each camera a model that has it "
+                                "(--model NAME=MODEL,...)" if "--fix" in exc.message else None)
+            raise InputError(f"camera{'s' if len(who) > 1 else ''} {', '.join(who)} ({what}): {exc.message}",
+                             hint=hint) from None
 
 
 def _parse_intrinsics(items: list[str], names: list[str]) -> dict:
@@ -300,6 +339,8 @@ def calibrate_rig_from_args(a, rig_obs):
     if unknown:
         raise InputError(f"--intrinsics {unknown[0]}=...: {unknown[0]!r} is not a camera of the rig (cameras: "
                          f"{', '.join(rig_obs.cameras)})", hint="use a camera name of the observations")
+    a.known = known
+    check_rig_models(a, list(rig_obs.cameras))  # (now that the cameras are known: each one's model)
     try:
         res = calibrate_rig(rig_obs, reference=a.reference, method=a.method,
                             refine=True if a.refine is None else a.refine, intrinsics=known or None,
