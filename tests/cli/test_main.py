@@ -212,3 +212,84 @@ def test_export_opencv_stereo_states_the_unit_of_t_or_refuses(tmp_path, measurin
     refused("export", tmp_path / "cameras.txt", "--format", "opencv-stereo", "--units", "mm", "-o", tmp_path / "c.yml",
             needles=("holds no camera poses",))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cameras.txt", "furlong.yml", "no_unit.json", "s.yml"]
+
+
+# ----------------------------------------------------------------------------- -q: warnings and errors only
+def test_q_prints_the_warnings_of_calibrate_and_of_detect_on_stderr(tmp_path, zhang_obs):
+    """``-q`` promises "nothing but warnings and errors": the result's warnings (here: all points in a
+    quarter of the declared image) and the images without the target still reach stderr; the rest
+    of the summary does not (it hid the warnings too: a scripted run was told nothing)."""
+    import json
+
+    import cv2
+    import numpy as np
+
+    from conftest import run_cli as run
+
+    d = json.loads(zhang_obs.read_text())
+    d["image_size"] = [2 * d["image_size"][0], 2 * d["image_size"][1]]
+    big = tmp_path / "big.json"
+    big.write_text(json.dumps(d))
+    code, loud, loud_err = run("calibrate", big, "-o", tmp_path / "a.json")
+    assert code == 0 and "WARNING: the image points of all views lie in the top-left quarter" in loud, loud_err
+    code, out, err = run("calibrate", big, "-o", tmp_path / "b.json", "-q")
+    assert code == 0 and out == ""
+    warned = [line for line in loud.splitlines() if line.startswith("WARNING: ")]
+    assert warned and err.splitlines() == warned  # the same lines, on stderr
+    images = sorted((DATA / "opencv_stereo_chessboard").glob("left0[1-3].jpg"))
+    blank = tmp_path / "blank.jpg"
+    cv2.imwrite(str(blank), np.full((480, 640, 3), 128, np.uint8))
+    code, out, err = run("detect", *images, blank, "--target", "chessboard:9x6:30mm", "-o", tmp_path / "o.json",
+                         "-q")
+    assert code == 0 and out == "" and err == "warning: target not found in 1 image(s), skipped: blank.jpg\n", err
+
+
+# ----------------------------------------------------------------------------- --target help
+@pytest.mark.parametrize("name, dest", [("detect", "target"), ("calibrate", "target"), ("calibrate-rig", "target"),
+                                        ("target", "target")])
+def test_every_target_argument_names_every_kind_of_target(name, dest):
+    """``detect --help`` listed chessboard, circles and acircles only, and calibrate's pointed to it;
+    ChArUco, AprilGrid and target files work everywhere (parse_target)."""
+    p = m.build_parser(name).subcommands[name]
+    text = next(a.help for a in p._actions if a.dest == dest)
+    for needle in ("chessboard", "circles", "acircles", "charuco:SXxSY:SQUARE:MARKER:DICT", "DICT_5X5_100",
+                   "aprilgrid:COLSxROWS:TAGSIZE:SPACING", "Kalibr target YAML", "planecal target JSON"):
+        assert needle in text, f"planecal {name} {dest}: {needle!r} missing"
+    assert "see planecal detect --help" not in text
+
+
+def test_detect_help_names_charuco_and_aprilgrid():
+    from conftest import run_cli as run
+
+    code, out, _ = run("detect", "--help")
+    assert code == 0 and "charuco:" in out and "aprilgrid:" in out and "Kalibr" in out
+
+
+# ----------------------------------------------------------------------------- the API's words
+def test_one_table_of_the_command_line_s_words_for_summaries_and_refusals():
+    """The advice of the warnings reached the --strict refusal in the API's words ("(e.g. distortion
+    k1,k2)"): the summaries and the refusals translate with one table, each word once, flags untouched."""
+    from planecal.solvers.observability import UndeterminedError
+
+    for api, cli in m.CLI_WORDS.items():
+        text = f"camera 'left': the distortion ... {api} and more"
+        exc = m.cli_error(UndeterminedError(f"strict: {text}", hint=f"or {api}"))
+        assert m.cli_text(text) == exc.message.removeprefix("--strict: ") and cli in exc.message, api
+        assert exc.hint == f"or {cli}"
+    assert m.cli_text("drop --strict, --strict: already flags") == "drop --strict, --strict: already flags"
+
+
+def test_the_top_level_help_gives_each_command_s_whole_first_paragraph():
+    """``planecal --help`` cut ``diff``'s summary mid-sentence ("... (best-fitting rotation removed) and"):
+    it took the docstring's first physical line."""
+    from conftest import run_cli as run
+
+    code, out, _ = run("--help")
+    assert code == 0
+    flat = " ".join(out.split())
+    m.build_parser()  # (every command registered)
+    assert "diff" in m._COMMANDS and "calibrate-rig" in m._COMMANDS
+    for name, (_, fn) in m._COMMANDS.items():
+        first = " ".join((fn.__doc__ or "").strip().split("\n\n")[0].split()).rstrip(".")
+        assert first and f"{name} {first}" in flat, f"{name}: {first!r} not whole in planecal --help"
+    assert "the difference their uncertainties predict" in flat

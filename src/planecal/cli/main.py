@@ -178,7 +178,8 @@ def add_output(p: argparse.ArgumentParser, required: bool = True, what: str = "o
 
 
 def add_quiet(p: argparse.ArgumentParser) -> None:
-    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but warnings and errors")
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="print nothing but warnings and errors (on stderr)")
 
 
 #: How the option validators of the solvers spell the options on the command line.
@@ -390,27 +391,58 @@ def api_to_cli(text: str) -> str:
     return _API_ARG.sub(sub, text)
 
 
-#: the API's words in the advice of a result's warnings (saved in files as the API states them) and
-#: the command line's (planecal calibrate / calibrate-rig / show print them)
-_WARNING_WORDS = {
+#: The Python API's words in the advice of a result's warnings (saved in files as the API states them)
+#: and in the solvers' refusals (``--strict``'s quotes the warnings), as the command line spells them:
+#: one table for the summaries (calibrate, calibrate-rig, show) and the refusals, so they cannot drift.
+CLI_WORDS = {
     "(fix_aspect)": "(--fix-aspect)",
     "drop fix_aspect for that camera": "drop --fix-aspect (it holds every camera's ratio on the command line)",
     "drop fix_aspect": "drop --fix-aspect",
     "(start fx and fy)": "(--start fx=...,fy=...)",
     "(distortion auto)": "(--distortion auto)",
     "(e.g. distortion k1,k2)": "(e.g. --distortion k1,k2)",
+    "strict:": "--strict:",
+    "drop strict": "drop --strict",
+    "drop model,": "drop --model,",
 }
+_CLI_WORDS_RE = None
+
+
+def _cli_words(text: str) -> str:
+    """``text`` with every :data:`CLI_WORDS` entry replaced, in one pass (longest first), and only where it
+    does not continue a word or a flag (``--strict:`` stays as it is)."""
+    import re
+
+    global _CLI_WORDS_RE
+    if _CLI_WORDS_RE is None:
+        alt = "|".join(map(re.escape, sorted(CLI_WORDS, key=len, reverse=True)))
+        _CLI_WORDS_RE = re.compile(rf"(?<![\w-])(?:{alt})")
+    return _CLI_WORDS_RE.sub(lambda m: CLI_WORDS[m.group(0)], text)
 
 
 def cli_text(text: str) -> str:
     """A summary to print on the command line: its warnings' advice in the command line's words."""
-    for api, cli in _WARNING_WORDS.items():
-        text = text.replace(api, cli)
-    return api_to_cli(text)
+    return api_to_cli(_cli_words(text))
 
 
-#: the words of the solvers' strict refusal (UndeterminedError) on the command line
-STRICT_WORDS = {"strict:": "--strict:", "drop strict": "drop --strict"}
+def cli_error(exc: PlanecalError, words: dict[str, str] | None = None) -> PlanecalError:
+    """A solver's refusal in the command line's words: :data:`CLI_WORDS` (also in the warnings a
+    ``--strict`` refusal quotes), then the command's own ``words`` (:func:`translate`)."""
+    exc.message = _cli_words(exc.message)
+    exc.hint = _cli_words(exc.hint) if exc.hint else exc.hint
+    return translate(exc, words or {})
+
+
+def print_summary(text: str, quiet: bool, *, warnings: tuple[str, ...] = ("WARNING: ",)) -> None:
+    """A result's summary ``text`` on stdout; with ``quiet`` (``-q``) only its warning lines (those that
+    start with one of ``warnings``), on stderr, for ``-q`` prints nothing but warnings and errors: a
+    scripted ``-q`` run is still told what is wrong with the result it gets."""
+    if not quiet:
+        print(text)
+        return
+    for line in text.splitlines():
+        if line.startswith(warnings):
+            eprint(line)
 
 
 def translate(exc: PlanecalError, words: dict[str, str]) -> PlanecalError:
@@ -531,10 +563,10 @@ def scan_inputs(inputs: list[str], target, *, quiet: bool, label: str = "detecti
     scan = scan_images(inputs, target, progress=progress, warn=lambda m: eprint(f"warning: {m}"), every=every,
                        jobs=resolve_jobs(jobs))
     missing = scan.not_found  # unreadable files were warned about one by one
-    if missing and not quiet:
+    if missing:  # (a warning: also with quiet, which silences only the progress)
         prefix = "" if label == "detecting" else label.removesuffix("detecting").rstrip(": ") + ": "
         names = ", ".join(missing[:10]) + (f", ... ({len(missing)} in all)" if len(missing) > 10 else "")
-        eprint(f"{prefix}target not found in {len(missing)} image(s), skipped: {names}")
+        eprint(f"warning: {prefix}target not found in {len(missing)} image(s), skipped: {names}")
     return scan
 
 
@@ -625,18 +657,25 @@ def read_inputs(inputs: list[str], target: str | None, quiet: bool, min_views: i
     except DetectionError as exc:
         raise DetectionError(exc.message, cli_hint(exc.hint)) from None
     left_out = {n: r.removeprefix("left out: ") for n, r in obs.skipped_reasons.items() if r.startswith("left out")}
-    if left_out and not quiet:
-        eprint(f"target unusable in {len(left_out)} image(s), left out: "
+    if left_out:  # (a warning: also with quiet)
+        eprint(f"warning: target unusable in {len(left_out)} image(s), left out: "
                + ", ".join(f"{n} ({r})" for n, r in left_out.items()))
     return obs
+
+
+#: What a target argument takes (--target of detect, calibrate, calibrate-rig; planecal target's
+#: TARGET): every kind :func:`planecal.targets.parse_target` reads (docs/targets.md).
+TARGET_HELP = ("KIND:COLSxROWS:SIZE[UNIT] with KIND chessboard (COLSxROWS inner corners), circles or acircles "
+               "(e.g. chessboard:9x6:30mm, acircles:4x11:20mm); charuco:SXxSY:SQUARE:MARKER:DICT (e.g. "
+               "charuco:5x7:30mm:22mm:DICT_5X5_100); aprilgrid:COLSxROWS:TAGSIZE:SPACING (e.g. "
+               "aprilgrid:6x6:88mm:0.3); or a target file: a Kalibr target YAML or a planecal target JSON "
+               "(docs/targets.md)")
 
 
 # ----------------------------------------------------------------------------- detect
 def _setup_detect(p):
     p.add_argument("images", nargs="+", help="image files, folders of images or video files")
-    p.add_argument("--target", required=True,
-                   help="the board: KIND:COLSxROWS:SIZE[UNIT], KIND chessboard (inner corners), circles or "
-                   "acircles, e.g. chessboard:9x6:30mm, circles:4x11:20mm, acircles:4x11:20mm")
+    p.add_argument("--target", required=True, help=f"the board: {TARGET_HELP}")
     add_output(p, what="observations file to write")
     add_input_options(p)
     add_quiet(p)
@@ -677,8 +716,8 @@ def _users(table: dict[str, set[str]], prefix: str) -> dict[str, list[str]]:
 def _setup_calibrate(p):
     p.add_argument("inputs", nargs="+",
                    help="images, folders of images or videos (with --target), or one observations.json")
-    p.add_argument("--target", default=None,
-                   help="target of the images, e.g. chessboard:9x6:30mm (see planecal detect --help)")
+    p.add_argument("--target", default=None, help=f"the board in the images (not with an observations file): "
+                   f"{TARGET_HELP}")
     add_input_options(p, min_views=3)
     p.add_argument(
         "--method",
@@ -751,8 +790,7 @@ def calibrate_from_args(a: argparse.Namespace, obs):
     try:
         return calibrate(obs, **calibrate_kwargs(a)) if a.method == "bundle" else _baseline(a, obs)
     except PlanecalError as exc:
-        raise translate(exc, {**STRICT_WORDS, "drop model,": "drop --model,",
-                              "(distortion auto)": "(--distortion auto)"}) from None
+        raise cli_error(exc) from None
 
 
 def _baseline(a, obs):
@@ -796,8 +834,8 @@ def cmd_calibrate(a) -> int:
 
     res = calibrate_from_args(a, obs)
     res.save(a.output, force=a.force)
+    print_summary(cli_text(format_calibration(res)), a.quiet)
     if not a.quiet:
-        print(cli_text(format_calibration(res)))
         print(f"-> {a.output}")
     return 0
 
@@ -1053,13 +1091,18 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.subcommands = {}
     for name in names:
         setup, fn = _COMMANDS[name]
-        doc = (fn.__doc__ or "").strip()
-        summary = doc.split("\n")[0].rstrip(".")
-        sp = sub.add_parser(name, help=summary or None, description=doc.split("\n\n")[0] or None)
+        summary = command_summary(fn)
+        sp = sub.add_parser(name, help=summary.rstrip(".") or None, description=summary or None)
         setup(sp)
         sp.set_defaults(func=fn)
         p.subcommands[name] = sp
     return p
+
+
+def command_summary(fn: Callable) -> str:
+    """The summary of a command: the first paragraph of its function's docstring as one line (its
+    physical first line cut ``diff``'s summary in ``planecal --help`` mid-sentence)."""
+    return " ".join((fn.__doc__ or "").strip().split("\n\n")[0].split())
 
 
 def _load_extensions(modules: list[str]) -> None:
