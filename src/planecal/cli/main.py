@@ -404,6 +404,7 @@ CLI_WORDS = {
     "strict:": "--strict:",
     "drop strict": "drop --strict",
     "drop model,": "drop --model,",
+    "(refine_intrinsics=True; command line --refine-intrinsics)": "(--refine-intrinsics)",
 }
 _CLI_WORDS_RE = None
 
