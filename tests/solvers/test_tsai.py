@@ -10,7 +10,7 @@ from test_mmatrix import weima_scene
 from planecal import InputError
 from planecal.geometry import Pose, rotation_angle
 from planecal.observations import Observations, View
-from planecal.solvers.tsai import kappa_stage_residuals, rac_residuals, rac_solve, tsai
+from planecal.solvers.tsai import kappa_stage_residuals, rac_residuals, rac_solve, stage_jacobian, tsai
 
 from conftest import confirm_equal
 
@@ -169,3 +169,47 @@ def test_tsai_options_name_the_stage_of_each_estimated_parameter():
     assert res.options["estimated_by"] == {"fx": "RAC s_x times f", "cx": "centre search", "cy": "centre search"}
     given = tsai(obs, centre=tuple(tr["params"][2:4]))
     assert "cx" not in given.options["estimated_by"] and given.std["cx"] == 0.0
+
+
+@pytest.mark.parametrize("k1p", [1.307e-7, 5e-8])
+def test_std_of_every_stage_follows_the_scatter(k1p):
+    """30 noise draws (0.1 px): the error/std of fx, fy, cx, cy and k1p has an RMS of 1 (within the
+    trial count's 3-4 sigma, 1/sqrt(2*30) = 0.13 each). The final LM's own std, conditional on the centre
+    and the RAC stage, gave 2.9 (fx), 2.7 (fy) and 1.7 (k1p) at k1' = 5e-8 (6-9 on a tilted camera)."""
+    z = []
+    for seed in range(30):
+        obs, tr = weima_scene((360, 710), k1p=k1p, noise=0.1, rng=np.random.default_rng(seed))
+        res = tsai(obs)
+        e = res.camera.params[[0, 1, 2, 3, 5]] - tr["params"][[0, 1, 2, 3, 5]]
+        z.append(e / np.array([res.std[n] for n in ("fx", "fy", "cx", "cy", "k1p")]))
+    rms = np.sqrt(np.mean(np.square(z), 0))
+    assert np.all((rms > 0.5) & (rms < 1.5)), rms
+
+
+def test_stage_jacobian_is_the_derivative_of_the_whole_method():
+    """stage_jacobian (the three stages chained) against central differences of tsai() itself, at the
+    fitted model's image points, along random directions of the points."""
+    obs, _ = weima_scene((360, 710), noise=0.1, rng=np.random.default_rng(3))
+    res = tsai(obs)
+    world = [v.world_points for v in obs.views]
+    model = [res.camera.project(res.cam_from_world.apply(X)) for X in world]
+
+    def run(d):
+        views, k = [], 0
+        for v, m in zip(obs.views, model):
+            views.append(View(v.name, v.object_points, m + d[k:k + len(m)], world_from_board=v.world_from_board))
+            k += len(m)
+        return tsai(Observations(obs.image_size, views), max_iterations=500)
+
+    n = sum(len(m) for m in model)
+    r0 = run(np.zeros((n, 2)))
+    Xk = Pose.from_dict(r0.init["rac"]["work_from_world"]).apply(np.concatenate(world))
+    nl = r0.init["nonlinear"]
+    D = stage_jacobian(np.array(r0.init["rac"]["centre"]), Xk, np.concatenate(model),
+                       np.array([nl["f"], nl["Tz"], nl["kappa1"]]), mode="3d")
+    rng = np.random.default_rng(1)
+    for _ in range(2):
+        d = rng.normal(size=(n, 2))
+        t = 1e-4
+        num = (run(t * d).camera.params - run(-t * d).camera.params)[[0, 1, 2, 3, 5]] / (2 * t)
+        confirm_equal(np.einsum("pnk,nk->p", D, d), num, rtol=1e-4, what="d(fx, fy, cx, cy, k1p)/d(points)")

@@ -60,7 +60,7 @@ from .mmatrix import COPLANAR_TOL, coplanarity, known_plane_points, linear_resul
 from .results import CalibrationResult, quality_warnings
 
 __all__ = ["RACSolution", "rac_residuals", "rac_solve", "lenz_tsai_centre", "kappa_stage_residuals", "tsai",
-           "MIN_POINTS", "centre_std_at_model", "centre_warnings", "STAGE_RMS_FACTOR"]
+           "MIN_POINTS", "centre_std_at_model", "stage_jacobian", "centre_warnings", "STAGE_RMS_FACTOR"]
 
 MIN_POINTS = 9
 
@@ -185,6 +185,15 @@ def rac_solve(Xw, uv, centre, *, mode: str, sx: float | None = None) -> RACSolut
     Xw = Xw / scale  # translations below are in scaled units until the end
     P, Q = _design(Xw, mode, sx)
     a, _, Xp, Y = _rac_linear(P, Q, uv, centre)
+    R, Tx, Ty, sx_out, f, Tz = _rac_decompose(a, Xw, Xp, Y, mode=mode, sx=sx)
+    e = rac_residuals(centre, X_in, uv, mode=mode, sx=sx)
+    return RACSolution(mode, centre.copy(), R, float(Tx * scale), float(Ty * scale), sx_out, float(f),
+                       float(Tz * scale), float(np.sqrt(np.mean(e * e))))
+
+
+def _rac_decompose(a, Xw, Xp, Y, *, mode: str, sx: float | None):
+    """``R, T_x, T_y, s_x`` and the linear ``(f, T_z)`` from the RAC unknowns ``a`` (world points ``Xw`` and
+    translations in the scaled units of :func:`rac_solve`; ``Xp, Y`` the centred pixels, for the signs)."""
     far = int(np.argmax(Xp * Xp + Y * Y))
 
     def signs_ok(x, y):
@@ -238,9 +247,7 @@ def rac_solve(Xw, uv, centre, *, mode: str, sx: float | None = None) -> RACSolut
             R = nearest_rotation(np.array([row1, row2, np.cross(row1, row2)]))
             f, Tz = _f_Tz(R, Ty, Xw, Y)
         sx_out = float(sx)
-    e = rac_residuals(centre, X_in, uv, mode=mode, sx=sx)
-    return RACSolution(mode, centre.copy(), R, float(Tx * scale), float(Ty * scale), sx_out, float(f),
-                       float(Tz * scale), float(np.sqrt(np.mean(e * e))))
+    return R, Tx, Ty, sx_out, f, Tz
 
 
 def _f_Tz(R, Ty, Xw, Y):
@@ -285,6 +292,87 @@ def centre_std_at_model(centre, Xw, uv_model, sigma: float, *, mode: str, sx: fl
     if not (np.isfinite(scale) and scale > 0) or np.linalg.cond(N) > 1e12:
         return np.full(2, np.inf)
     return sigma * np.sqrt(np.diag(np.linalg.inv(N)))
+
+
+def stage_jacobian(centre, Xw, uv_model, x, *, mode: str, sx: float | None = None,
+                   centre_searched: bool = True) -> np.ndarray:
+    """Derivative (5, N, 2) of Tsai's estimate ``(fx, fy, cx, cy, k1p)`` with respect to the N image points,
+    through all three stages (docs/methods/baselines.md §B3, "Standard deviations"), linearised at the
+    noise-free image points ``uv_model`` of the fitted camera.
+
+    The stages are chained by the implicit-function theorem: the centre ``C`` (minimiser of the RAC
+    residual ``e``), the RAC unknowns ``a`` (least squares at ``C``; ``R, T_x, T_y, s_x`` follow from them)
+    and ``x = (f, T_z, kappa1)`` (the LM at ``C`` and ``a``). At the model points every residual vanishes,
+    so only first derivatives enter::
+
+        dC = -(J_C^T J_C)^-1 J_C^T de/duv du,    da = (A^T A)^-1 A^T (G du + r_C dC),
+        dx = (J^T J)^-1 J^T (du - M_a da - M_C dC)
+
+    with ``r = X' q - Y p`` the RAC equation residual (``e = r/sqrt(p^2 + q^2)``), ``G`` its derivative with
+    respect to the points at fixed ``a`` (``(q_i, -p_i)`` for point i), ``r_C = -G`` summed over the
+    points, ``J`` the Jacobian of the LM and ``M_a, M_C`` the derivatives of its model points with respect
+    to ``a`` (central differences through the decomposition of ``a``, 7 or 5 directions) and to ``C``.
+    ``sigma^2 D D^T`` (``D`` reshaped to (5, 2N)) is the covariance of the estimate for image noise of
+    ``sigma`` px per coordinate. With ``centre_searched=False`` (a centre given, not estimated) ``dC = 0``.
+    The conditional covariance of the LM alone, ``(J^T J)^-1``, left out the
+    centre's and the RAC stage's errors: its k1p std was 6-9 times too small.
+    """
+    Xw = np.asarray(Xw, dtype=np.float64)
+    uv_model = np.asarray(uv_model, dtype=np.float64)
+    C = np.asarray(centre, dtype=np.float64)
+    scale = _world_scale(Xw)
+    Xs = Xw / scale
+    P, Q = _design(Xs, mode, sx)
+    a, A, Xp, Y = _rac_linear(P, Q, uv_model, C)
+    p = P @ a
+    q = Q @ a + 1.0
+    n = np.sqrt(p * p + q * q)
+    G = np.stack([q, -p], -1)                                   # (N, 2): dr_i/d(u_i, v_i) at fixed a
+    rC = -G                                                      # (N, 2): dr_i/dC at fixed a
+    AtA_inv = np.linalg.inv(A.T @ A)
+    H_apply = A @ AtA_inv                                        # (N, k)
+
+    def project_out(w):                                         # (I - A (A^T A)^-1 A^T) w
+        return w - H_apply @ (A.T @ w)
+
+    Jc = project_out(rC) / n[:, None]                            # (N, 2): de/dC
+    W = project_out(Jc / n[:, None])                             # (N, 2): D^-1 (I - H) applied to Jc
+    if centre_searched:
+        dC = -np.linalg.solve(Jc.T @ Jc, (W.T[:, :, None] * G[None]).reshape(2, -1))   # (2, 2N)
+    else:
+        dC = np.zeros((2, 2 * len(uv_model)))
+    da_u = AtA_inv @ (A.T[:, :, None] * G[None]).reshape(len(a), -1)              # (k, 2N) at fixed C
+    da = da_u + AtA_inv @ (A.T @ rC) @ dC                                        # (k, 2N)
+
+    Xp_, Y_ = Xp, Y
+
+    def rac_at(av):
+        R, Tx, Ty, sxv, _, _ = _rac_decompose(av, Xs, Xp_, Y_, mode=mode, sx=sx)
+        return RACSolution(mode, C, R, float(Tx * scale), float(Ty * scale), sxv, 0.0, 0.0, 0.0)
+
+    rac0 = rac_at(a)
+    m0, J = kappa_stage_residuals(x, Xw, np.zeros_like(uv_model), rac0, jacobian=True)
+    M_a = np.empty((len(m0), len(a)))
+    dsx = np.empty(len(a))
+    for k in range(len(a)):  # (a 5- or 7-vector: central differences through the decomposition)
+        h = 1e-6 * max(abs(a[k]), float(np.linalg.norm(a)) * 1e-3)
+        ap, am = a.copy(), a.copy()
+        ap[k] += h
+        am[k] -= h
+        rp, rm = rac_at(ap), rac_at(am)
+        M_a[:, k] = (kappa_stage_residuals(x, Xw, np.zeros_like(uv_model), rp)
+                     - kappa_stage_residuals(x, Xw, np.zeros_like(uv_model), rm)) / (2 * h)
+        dsx[k] = (rp.sx - rm.sx) / (2 * h)
+    f, _, kap = x
+    p_cam = np.array([rac0.sx * f, f, C[0], C[1], 0.0, kap])
+    Xc = Xw @ rac0.R.T + np.array([rac0.Tx, rac0.Ty, x[1]])
+    _, Jp, _ = RADIAL_CORRECTION.project(p_cam, Xc, jacobians=True)
+    M_C = Jp[..., 2:4].reshape(-1, 2)                            # (2N, 2)
+    L = np.linalg.solve(J.T @ J, J.T)                            # (3, 2N)
+    dx = L - (L @ M_a) @ da - (L @ M_C) @ dC                     # (3, 2N): d(f, T_z, kappa1)/du
+    dsx_u = dsx @ da                                             # (2N,)
+    D = np.stack([rac0.sx * dx[0] + f * dsx_u, dx[0], dC[0], dC[1], dx[2]])
+    return D.reshape(5, -1, 2)
 
 
 #: The Tsai stages agree when the image RMS of the fitted model is at most this factor times the
@@ -498,22 +586,37 @@ def tsai(
     res = [cam.project(cam_from_world.apply(X)) - v.image_points for v, X in zip(obs.views, world)]
     n_unknowns = (9 if mode == "3d" else 8) + (2 if centre == "lenz-tsai" else 0)
     searched = isinstance(centre, str) and centre == "lenz-tsai"
-    warn: list[str] = []
-    if searched:  # the centre's std at the fitted model's noise-free points (the LM's is made of noise)
-        sq = float(np.sum(np.concatenate(res) ** 2))
-        sigma = np.sqrt(sq / max(2 * len(uv) - n_unknowns, 1))
-        uv_model = cam.project((cam_from_work @ work_from_world).apply(Xw))
+    sq = float(np.sum(np.concatenate(res) ** 2))
+    sigma = np.sqrt(sq / max(2 * len(uv) - n_unknowns, 1))
+    uv_model = cam.project(cam_from_world.apply(Xw))
+    # the std of every stage's estimate, propagated through the later stages (the LM's own covariance is
+    # conditional on the centre and the RAC stage), linearised at the fitted model's noise-free points (at
+    # the measured points the centre's derivative is made of the noise itself)
+    centre_ok = True
+    if searched:
         centre_std = centre_std_at_model(C, Xk, uv_model, sigma, mode=mode, sx=sx)
+        centre_ok = bool(np.all(np.isfinite(centre_std)))  # (inf: the centre's derivative vanishes, no distortion)
+    if centre_ok:
+        D = stage_jacobian(C, Xk, uv_model, nl.x, mode=mode, sx=sx, centre_searched=searched).reshape(5, -1)
+        cov5 = sigma**2 * (D @ D.T)
+    else:  # the later stages rest on a centre the data do not determine: their std is unbounded too
+        cov5 = np.full((5, 5), np.inf)
+    s5 = np.sqrt(np.diag(cov5))
+    if searched:
+        if centre_ok:
+            centre_std = s5[2:4]
         init["rac"]["centre_std_lm"] = init["rac"]["centre_std"]
         init["rac"]["centre_std"] = [float(v) if np.isfinite(v) else None for v in centre_std]
         warn = centre_warnings(cam, centre_std, rac.rms, float(np.sqrt(np.mean(np.sum(np.concatenate(res) ** 2, -1)))),
                                uv)
-    sf, sk = nl.std[0], nl.std[2]
-    std = {"fx": float(sxv * sf), "fy": float(sf), "cx": float(centre_std[0]), "cy": float(centre_std[1]),
-           "skew": 0.0, "k1p": float(sk)}
-    cov = nl.covariance[np.ix_([0, 2], [0, 2])]
-    options["std"] = ("fy, k1p from the (f, Tz, kappa1) LM, fx = sx fy with sx held fixed; cx, cy (centre search) "
-                      "linearised at the fitted model's image points; pose std not available (NaN)")
+    else:
+        warn = []
+    std = {"fx": float(s5[0]), "fy": float(s5[1]), "cx": float(centre_std[0]), "cy": float(centre_std[1]),
+           "skew": 0.0, "k1p": float(s5[4])}
+    cov = cov5[np.ix_([1, 4], [1, 4])]
+    init["nonlinear"]["std_conditional"] = init["nonlinear"].pop("std")
+    options["std"] = ("fx, fy, cx, cy, k1p propagated through the three stages (centre search, RAC, the (f, Tz, "
+                      "kappa1) LM), linearised at the fitted model's image points; pose std not available (NaN)")
     options["estimated_by"] = {"fx": "RAC s_x times f" if mode == "3d" else "tied: fx = sx fy, sx given"}
     if searched:
         options["estimated_by"] |= {"cx": "centre search", "cy": "centre search"}
