@@ -29,6 +29,8 @@ from planecal.solvers.radial_invariants import (
     quadruples,
     triplets,
 )
+from planecal.solvers.radial_invariants.centre import residual_point_gradient
+from planecal.solvers.radial_invariants.coefficients import collinearity_point_gradient
 
 from conftest import DATA, confirm_equal
 
@@ -357,8 +359,8 @@ def test_real_images_consistent_with_the_bundle(left_images):
         mag = np.hypot(*db.T).max()
         # measured (k1,k2): displacement up to 25.6 px, difference rms 0.62 px, max 2.0 px
         assert np.sqrt(np.mean(diff**2)) < 1.0 and diff.max() < 0.12 * mag, name
-    # the centre: (343.2, 241.7) +- (1.9, 2.3) px against the bundle's principal point
-    # (342.3, 233.3) +- (0.45, 0.49) px: u agrees, v differs by 8.4 px (3.5 combined sigma;
+    # the centre: (343.2, 241.7) +- (1.5, 2.1) px against the bundle's principal point
+    # (342.3, 233.3) +- (0.45, 0.49) px: u agrees, v differs by 8.4 px (3.8 combined sigma;
     # on synthetic data from the bundle's own camera the same estimator is unbiased, so this is
     # a property of the real lens/corners: the distortion centre is not the principal point)
     res = bundles["k1,k2"]
@@ -378,3 +380,56 @@ def test_real_images_cm_matrix_rms_close_to_the_bundle(left_images):
     # measured: k1 1.146 (joint 1.110), k1,k2 1.203 (joint 1.166)
     assert ratios["k1"] < 1.2 and ratios["k1 joint"] < 1.2 and ratios["k1,k2 joint"] < 1.2
     assert ratios["k1,k2"] < 1.25
+
+
+@pytest.mark.parametrize("refine", [False, True])
+def test_std_follows_the_scatter(refine):
+    """20 draws of 0.05 px on the replica: the RMS of error/std of (u0~, v0~, k1', k) is 1 within the trial
+    count (1/sqrt(40) = 0.16 each). Linearised at the measured points, as if the residuals were independent,
+    it was (1.2, 1.0, 2.4, 2.9) for steps A-B and (7.9, 2.1, 2.5, 2.9) after the joint refinement."""
+    z = []
+    for seed in range(20):
+        obs, _ = weima_scene(PLANES, k1p=K1P, centre=CENTRE, k=K_SCALE, noise=0.05, rng=np.random.default_rng(seed))
+        rc = estimate_radial_correction(obs, refine=refine)
+        d = rc.diagnostics
+        std = d.joint_std if refine else [*d.centre_std, *d.k_std]
+        z.append((np.r_[rc.centre, rc.k1p, rc.k] - np.r_[CENTRE, K1P, K_SCALE]) / np.array(std))
+        assert not any("poorly determined" in m for m in d.messages)
+    rms = np.sqrt(np.mean(np.square(z), 0))
+    assert np.all((rms > 0.6) & (rms < 1.6)), rms
+
+
+def test_a_poorly_determined_centre_says_so(rng):
+    """Less distortion, more noise: the centre's std (about 9 px in u) exceeds 1 % of the image, where step A's
+    estimate stops following its first-order std: a message says so and names the remedies (no message at
+    0.05 px and k1' = 1.33e-7: test_std_follows_the_scatter)."""
+    obs, _ = weima_scene(PLANES, k1p=4e-8, centre=CENTRE, k=K_SCALE, noise=0.1, rng=rng)
+    d = estimate_radial_correction(obs).diagnostics
+    assert d.centre_determined and max(d.centre_std) > 0.01 * 512
+    msg = [m for m in d.messages if "poorly determined" in m]
+    assert len(msg) == 1 and "refine=True" in msg[0] and "border" in msg[0], d.messages
+
+
+def test_point_gradients_of_the_residuals(scene):
+    """residual_point_gradient (both residuals) and collinearity_point_gradient against central differences."""
+    obs, _ = scene
+    sets = grid_lines(obs, min_points=3)
+    P, c, _ = quadruples(sets)
+    T, _ = triplets(sets)
+    o = CENTRE + [3.0, -2.0]
+    h = 1e-5
+    for kw in ({"residual": "paper"}, {"residual": "conic", "weights": np.full(len(c), 0.01)}):
+        g = residual_point_gradient(P, c, o, **kw)
+        for i, j in ((0, 0), (1, 1), (2, 0), (3, 1)):
+            Pp, Pm = P.copy(), P.copy()
+            Pp[:, i, j] += h
+            Pm[:, i, j] -= h
+            num = (cross_ratio_residuals(Pp, c, o, **kw) - cross_ratio_residuals(Pm, c, o, **kw)) / (2 * h)
+            confirm_equal(g[:, i, j], num, rtol=1e-5, atol=1e-9 * np.abs(num).max(), what=f"d{kw['residual']}/dp")
+    g = collinearity_point_gradient(T, o, K1P, K_SCALE)
+    for i, j in ((0, 1), (1, 0), (2, 1)):
+        Tp, Tm = T.copy(), T.copy()
+        Tp[:, i, j] += h
+        Tm[:, i, j] -= h
+        num = (collinearity_residuals(Tp, o, K1P, K_SCALE) - collinearity_residuals(Tm, o, K1P, K_SCALE)) / (2 * h)
+        confirm_equal(g[:, i, j], num, rtol=1e-6, atol=1e-8, what="d collinearity / dp")  # (rounding: 1e-16 px / h)

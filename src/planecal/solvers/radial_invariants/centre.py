@@ -27,22 +27,45 @@ def _f_terms(P: np.ndarray, o):
     return {p: f(*p) for p in pairs}, {p: df(*p) for p in pairs}, a, b
 
 
-def _conic_gradient_norm(P: np.ndarray, c: np.ndarray, o) -> np.ndarray:
-    """``|grad_p R|`` of ``R = c f34 f12 - f13 f24`` w.r.t. the 8 image coordinates."""
-    f, _, a, b = _f_terms(P, o)
-    Q = len(P)
-    g = np.zeros((Q, 4, 2))
-
-    def add(i, j, coef):  # coef * grad f_ij
+def _gradient_of_f_combination(P: np.ndarray, o, coefs: dict) -> np.ndarray:
+    """(Q, 4, 2) ``sum_ij coef_ij grad_p f_ij`` w.r.t. the 8 image coordinates (``coefs``: pair -> (Q,))."""
+    _, _, a, b = _f_terms(P, o)
+    g = np.zeros((len(P), 4, 2))
+    for (i, j), coef in coefs.items():  # f_ij = a_j b_i - a_i b_j
         g[:, i, 0] += coef * -b[:, j]
         g[:, i, 1] += coef * a[:, j]
         g[:, j, 0] += coef * b[:, i]
         g[:, j, 1] += coef * -a[:, i]
+    return g
 
-    add(2, 3, c * f[(0, 1)])
-    add(0, 1, c * f[(2, 3)])
-    add(0, 2, -f[(1, 3)])
-    add(1, 3, -f[(0, 2)])
+
+def _conic_gradient(P: np.ndarray, c: np.ndarray, o) -> np.ndarray:
+    """(Q, 4, 2) ``grad_p R`` of ``R = c f34 f12 - f13 f24`` w.r.t. the 8 image coordinates."""
+    f, _, _, _ = _f_terms(P, o)
+    return _gradient_of_f_combination(P, o, {(2, 3): c * f[(0, 1)], (0, 1): c * f[(2, 3)], (0, 2): -f[(1, 3)],
+                                             (1, 3): -f[(0, 2)]})
+
+
+def residual_point_gradient(P, c, centre, *, residual: str = "paper", weights=None) -> np.ndarray:
+    """(Q, 4, 2) derivative of :func:`cross_ratio_residuals` with respect to the quadruples' image points.
+
+    For ``residual="conic"`` the weights are held fixed: exact where ``R = 0`` (at noise-free points,
+    where it is used: the covariance of the centre, docs/methods/radial_invariants.md §2).
+    """
+    P = np.asarray(P, dtype=np.float64)
+    c = np.asarray(c, dtype=np.float64)
+    if residual == "conic":
+        w = np.ones_like(c) if weights is None else np.asarray(weights, dtype=np.float64)
+        return w[:, None, None] * _conic_gradient(P, c, centre)
+    f, _, _, _ = _f_terms(P, centre)
+    G = f[(0, 2)] * f[(1, 3)] / (f[(2, 3)] * f[(0, 1)])
+    return _gradient_of_f_combination(P, centre, {(0, 2): -G / f[(0, 2)], (1, 3): -G / f[(1, 3)],
+                                                  (2, 3): G / f[(2, 3)], (0, 1): G / f[(0, 1)]})
+
+
+def _conic_gradient_norm(P: np.ndarray, c: np.ndarray, o) -> np.ndarray:
+    """``|grad_p R|`` of ``R = c f34 f12 - f13 f24`` w.r.t. the 8 image coordinates."""
+    g = _conic_gradient(P, c, o)
     return np.sqrt(np.sum(g * g, (1, 2)))
 
 
@@ -95,6 +118,14 @@ def cross_ratio_residuals(P, c, centre, *, residual: str = "paper", weights=None
     return r, w[:, None] * dR
 
 
+def far_from_centre(P: np.ndarray, centre, radius: float) -> np.ndarray:
+    """(Q,) bool: the quadruples whose chord (first to last point) passes at least ``radius`` px from
+    ``centre``. Lines through the centre carry no information and, with noise, attract the solution."""
+    chord = P[:, 3] - P[:, 0]
+    chord_len = np.maximum(np.hypot(chord[:, 0], chord[:, 1]), 1e-300)
+    return np.abs(chord[:, 0] * (centre[1] - P[:, 0, 1]) - chord[:, 1] * (centre[0] - P[:, 0, 0])) / chord_len >= radius
+
+
 @dataclass
 class CentreFit:
     """Outcome of :func:`estimate_distortion_centre` (step A)."""
@@ -109,6 +140,8 @@ class CentreFit:
     n_quadruples: int
     residual: str
     message: str = ""
+    used: np.ndarray | None = None
+    """(Q,) bool: the quadruples of the last pass (the others lie on lines near the centre)."""
 
 
 def estimate_distortion_centre(
@@ -169,11 +202,8 @@ def estimate_distortion_centre(
     passes = max_passes
     keep = np.ones(Q, dtype=bool)
     w = None
-    chord = P[:, 3] - P[:, 0]
-    chord_len = np.maximum(np.hypot(chord[:, 0], chord[:, 1]), 1e-300)
     for _ in range(passes):
-        dist = np.abs(chord[:, 0] * (o[1] - P[:, 0, 1]) - chord[:, 1] * (o[0] - P[:, 0, 0])) / chord_len
-        far = dist >= exclude_radius
+        far = far_from_centre(P, o, exclude_radius)
         if far.sum() < 2:
             raise InputError(
                 f"only {int(far.sum())} quadruples lie on lines farther than {exclude_radius:.3g} px from the "
@@ -233,4 +263,4 @@ def estimate_distortion_centre(
             why = "the cross ratios do not locate it (singular normal equations)"
         msg = f"distortion centre undetermined (implied std {std.max():.3g} px, condition {cond:.3g}): {why}"
         o = o0.copy()
-    return CentreFit(o, std, rms, cond, determined, fit.iterations, fit.converged, n_used, residual, msg)
+    return CentreFit(o, std, rms, cond, determined, fit.iterations, fit.converged, n_used, residual, msg, keep.copy())

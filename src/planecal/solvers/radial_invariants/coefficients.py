@@ -82,6 +82,22 @@ def collinearity_residuals(T, centre, k1p: float, k: float, *, jacobian: bool = 
     return _triplet_residual(ub, vb, dU, dV, jacobian)
 
 
+def collinearity_point_gradient(T, centre, k1p: float, k: float) -> np.ndarray:
+    """(T, 3, 2) derivative of :func:`collinearity_residuals` with respect to the triplets' measured pixels
+    (the correction's own 2x2 derivative at each point, chained through the residual)."""
+    T = np.asarray(T, dtype=np.float64)
+    ub, vb, dU, dV = _corrected_with_derivatives(T, centre, k1p, k)
+    n = len(T)
+    # d(ubar_j, vbar_j)/d(u_j, v_j) = -(d/d(u0, v0)): the point enters through u - u0, v - v0 (and u, v)
+    dUp = np.zeros((n, 3, 6))
+    dVp = np.zeros((n, 3, 6))
+    for j in range(3):  # (the three points of a triplet)
+        dUp[:, j, 2 * j:2 * j + 2] = -dU[:, j, :2]
+        dVp[:, j, 2 * j:2 * j + 2] = -dV[:, j, :2]
+    _, J = _triplet_residual(ub, vb, dUp, dVp, True)
+    return J.reshape(n, 3, 2)
+
+
 def _alpha_beta_residuals(T, centre, ab, jacobian: bool):
     du = T[..., 0] - centre[0]
     dv = T[..., 1] - centre[1]

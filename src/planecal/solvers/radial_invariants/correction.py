@@ -15,13 +15,27 @@ import numpy as np
 from ..._errors import FileFormatError, InputError
 from ..._perf import single_threaded_blas
 from ..._util import check_bool, check_int, read_json, same_version, write_json
+from ...geometry.homography import apply_homography, estimate_homographies
 from ...models import radial_correction as _radial_correction  # noqa: F401  (registers the model)
 from ...models.radial_correction import radial_correct, radial_distort
 from ...observations import Observations
 from ...optim.dense import dense_lm
-from .centre import _conic_gradient_norm, cross_ratio_residuals, estimate_distortion_centre
-from .coefficients import collinearity_residuals, estimate_k1_k
+from ..observability import PP_REL_STD
+from .centre import (
+    _conic_gradient_norm,
+    cross_ratio_residuals,
+    estimate_distortion_centre,
+    far_from_centre,
+    residual_point_gradient,
+)
+from .coefficients import collinearity_point_gradient, collinearity_residuals, estimate_k1_k
 from .lines import CollinearSet, _explicit_lines, grid_lines, quadruples, triplets
+
+#: Step A's centre is called poorly determined when its std exceeds this fraction of the image width or
+#: height (docs/methods/radial_invariants.md §2): beyond it the step-A estimate scatters by more than its
+#: first-order std (RMS error/std 1.5-1.6 at 0.9-1.2 % of the image, 1.9-2.3 with a bias of 2 std at 3-4 %).
+#: After the joint refinement, whose std matched the scatter up to 2 %, the bundle's PP_REL_STD applies.
+CENTRE_REL_STD = 0.01
 
 RADIAL_FORMAT = "planecal-radial-correction"
 RADIAL_VERSION = 1
@@ -278,6 +292,136 @@ class RadialCorrection:
         return cls.from_dict(read_json(path), str(path))
 
 
+def _model_sets(sets: Sequence[CollinearSet], centre, k1p: float, k: float, observations: Observations):
+    """Noise-free image points of the fitted correction and the sets' point identities.
+
+    A view of a planar board (the grid rows and columns): its corrected points are fitted by a homography
+    from the board (least squares in the image), and the board points mapped by it are distorted back by the
+    correction. Other sets (``lines=`` given, 3-D targets): each set's corrected points are fitted by a line
+    and a 1-D projective map from the world positions ``t`` onto it. Returns the sets with those points, the
+    sets whose "points" are the global point ids (twice, to reuse :func:`quadruples` and :func:`triplets`)
+    and the number of distinct points.
+    """
+    ids: dict = {}
+    gid = [np.array([ids.setdefault((ln.view, int(i)), len(ids)) for i in ln.index]) for ln in sets]
+    model = np.full((len(ids), 2), np.nan)
+    views = {v.name: v for v in observations.views}
+    planar = {}
+    for name in {ln.view for ln in sets if ln.kind in ("row", "column")}:  # (one homography per view)
+        v = views[name]
+        P = v.object_points
+        if len(P) >= 4 and np.ptp(P[:, 2]) <= 1e-9 * max(float(np.ptp(P[:, :2])), 1.0):
+            fit = estimate_homographies(P[:, :2], radial_correct(v.image_points, centre, k1p, k), robust=False)
+            planar[name] = radial_distort(apply_homography(fit.H, P[:, :2]), centre, k1p, k)[0]
+    for ln, g in zip(sets, gid):  # (one small fit per other line, as line_bending)
+        if ln.kind in ("row", "column") and ln.view in planar:
+            model[g] = planar[ln.view][ln.index]
+            continue
+        c = radial_correct(ln.image_points, centre, k1p, k)
+        m = c.mean(0)
+        _, _, vt = np.linalg.svd(c - m)
+        s = (c - m) @ vt[0]
+        t = ln.t - ln.t.mean()
+        h = np.linalg.lstsq(np.c_[t, np.ones_like(t), -t * s], s, rcond=None)[0]
+        ideal = m + ((h[0] * t + h[1]) / (h[2] * t + 1.0))[:, None] * vt[0]
+        model[g] = radial_distort(ideal, centre, k1p, k)[0]
+    msets = [CollinearSet(ln.view, ln.kind, model[g], ln.t, ln.index) for ln, g in zip(sets, gid)]
+    isets = [CollinearSet(ln.view, ln.kind, np.c_[g, g].astype(np.float64), ln.t, ln.index) for ln, g in zip(sets, gid)]
+    return msets, isets, len(ids)
+
+
+def _scatter_rows(grad: np.ndarray, pid: np.ndarray, n_points: int) -> np.ndarray:
+    """(R, 2 n_points) derivative of R residuals w.r.t. every point from (R, m, 2) per-residual gradients
+    and the (R, m) ids of their points (a point shared by residuals correlates them)."""
+    G = np.zeros((len(grad), n_points, 2))
+    rows = np.repeat(np.arange(len(grad)), grad.shape[1])
+    np.add.at(G, (rows, pid.reshape(-1).astype(np.int64)), grad.reshape(-1, 2))
+    return G.reshape(len(grad), -1)
+
+
+def _scaled_condition(H: np.ndarray) -> float:
+    """Condition number of a normal matrix after Jacobi scaling (the unknowns differ by 1e9 in size)."""
+    d = np.sqrt(np.abs(np.diag(H)))
+    if not np.all(d > 0):
+        return np.inf
+    return float(np.linalg.cond(H / np.outer(d, d)))
+
+
+def _sandwich_std(J: np.ndarray, G: np.ndarray, r_measured: np.ndarray) -> tuple[np.ndarray, float]:
+    """Standard deviations of a least-squares estimate from the Jacobian ``J`` (n, p) and the residuals'
+    derivative ``G`` (n, 2N) w.r.t. the image points, both at the model points: ``cov = sigma^2 B B^T``,
+    ``B = (J^T J)^-1 J^T G`` (the residuals share points, so they are correlated). ``sigma^2``, the image
+    noise per coordinate, is ``sum r^2 / sum |G_i|^2`` over the residuals at the measured points, times
+    ``n/(n - p)``. Returns ``(std, sigma)``; ``std`` infinite where ``J^T J`` is singular."""
+    n, p = J.shape
+    H = J.T @ J
+    gg = float(np.sum(G * G))
+    if not (np.all(np.isfinite(H)) and gg > 0) or _scaled_condition(H) > 1e14:
+        return np.full(p, np.inf), float("nan")
+    sigma = float(np.sqrt(np.sum(r_measured**2) / gg * n / max(n - p, 1)))
+    B = np.linalg.solve(H, J.T @ G)
+    return sigma * np.sqrt(np.sum(B * B, 1)), sigma
+
+
+def _stage_std_at_model(observations, sets, Pq, cq, Tp, cf, centre, k1p, k, quadruple_mode, triplet_mode):
+    """Standard deviations of step A's centre and of step B's ``(k1', k)`` (which is conditional on that
+    centre), linearised at the fitted correction's noise-free points (docs/methods/radial_invariants.md §2,
+    "How well the centre is determined"): ``dC = -(J_A^T J_A)^-1 J_A^T G_A dp`` and
+    ``d(k1', k) = -(J_B^T J_B)^-1 J_B^T (G_B dp + J_BC dC)``. Returns ``std`` (4,) of ``(u0~, v0~, k1', k)``."""
+    msets, isets, n_pts = _model_sets(sets, centre, k1p, k, observations)
+    Pm, _, _ = quadruples(msets, quadruple_mode)
+    Pid, _, _ = quadruples(isets, quadruple_mode)
+    used = cf.used if cf.used is not None else np.ones(len(cq), dtype=bool)
+    Pm, cm, Pid, Pq = Pm[used], cq[used], Pid[used][..., 0], Pq[used]
+    if cf.residual == "sampson":
+        gn = _conic_gradient_norm(Pm, cm, centre)
+        ok = gn > 1e-12 * np.median(gn)
+        Pm, cm, Pid, Pq, gn = Pm[ok], cm[ok], Pid[ok], Pq[ok], gn[ok]
+        kw = {"residual": "conic", "weights": 1.0 / gn}
+        r_meas = cross_ratio_residuals(Pq, cm, centre, residual="conic",
+                                       weights=1.0 / _conic_gradient_norm(Pq, cm, centre))
+    else:
+        kw = {"residual": "paper"}
+        r_meas = cross_ratio_residuals(Pq, cm, centre, residual="paper")
+    _, Ja = cross_ratio_residuals(Pm, cm, centre, jacobian=True, **kw)
+    Ga = _scatter_rows(residual_point_gradient(Pm, cm, centre, **kw), Pid, n_pts)
+    _, sigma = _sandwich_std(Ja, Ga, r_meas)
+    Ha = Ja.T @ Ja
+    if not np.isfinite(sigma) or _scaled_condition(Ha) > 1e14:
+        return np.full(4, np.inf)
+    dC = -np.linalg.solve(Ha, Ja.T @ Ga)                                  # (2, 2N)
+    Tm, _ = triplets(msets, triplet_mode)
+    Tid, _ = triplets(isets, triplet_mode)
+    _, Jb = collinearity_residuals(Tm, centre, k1p, k, jacobian=True)    # (T, 4): (u0, v0, k1', k)
+    Gb = _scatter_rows(collinearity_point_gradient(Tm, centre, k1p, k), Tid[..., 0], n_pts)
+    Hb = Jb[:, 2:].T @ Jb[:, 2:]
+    if _scaled_condition(Hb) > 1e14:
+        return np.r_[sigma * np.sqrt(np.sum(dC * dC, 1)), np.inf, np.inf]
+    dk = -np.linalg.solve(Hb, Jb[:, 2:].T @ (Gb + Jb[:, :2] @ dC))     # (2, 2N)
+    D = np.concatenate([dC, dk])
+    return sigma * np.sqrt(np.sum(D * D, 1))
+
+
+def _joint_std_at_model(observations, sets, Pq, cq, Tp, x, used, quadruple_mode, triplet_mode):
+    """Standard deviations of the joint refinement's ``(u0~, v0~, k1', k)`` at the model points (``used``:
+    the quadruples of its last pass)."""
+    msets, isets, n_pts = _model_sets(sets, x[:2], x[2], x[3], observations)
+    Pm, _, _ = quadruples(msets, quadruple_mode)
+    Pid, _, _ = quadruples(isets, quadruple_mode)
+    Tm, _ = triplets(msets, triplet_mode)
+    Tid, _ = triplets(isets, triplet_mode)
+    gn = _conic_gradient_norm(Pm, cq, x[:2])
+    ok = used & (gn > 1e-12 * np.median(gn))
+    wq = np.where(ok, 1.0 / np.where(ok, gn, 1.0), 0.0)
+    _, J = _joint_fun(Pm, cq, wq, Tm)(x, True)
+    Gq = _scatter_rows(residual_point_gradient(Pm, cq, x[:2], residual="conic", weights=wq), Pid[..., 0], n_pts)
+    Gt = _scatter_rows(collinearity_point_gradient(Tm, x[:2], x[2], x[3]), Tid[..., 0], n_pts)
+    gm = _conic_gradient_norm(Pq, cq, x[:2])
+    wm = np.where(ok, 1.0 / np.where(ok, gm, 1.0), 0.0)
+    r_meas = _joint_fun(Pq, cq, wm, Tp)(x, False)
+    return _sandwich_std(J, np.concatenate([Gq, Gt]), r_meas)[0]
+
+
 def _joint_fun(Pq, cq, wq, T):
     def fun(x, jac):
         o = x[:2]
@@ -408,6 +552,20 @@ def estimate_radial_correction(
             "start point and the correction is near the identity"
         )
         kf = estimate_k1_k(Tp, o0, parametrisation=parametrisation, max_iterations=max_iterations)
+    centre_std = np.full(2, np.inf)
+    if centre_determined:
+        # the std at the fitted correction's noise-free points: at the measured points the derivative of
+        # the cross ratios w.r.t. the centre is partly made of the noise (2-5x too small a std)
+        stage_std = _stage_std_at_model(observations, sets, Pq, cq, Tp, cf, cf.centre, kf.k1p, kf.k, quadruple_mode,
+                                        triplet_mode)
+        centre_std = stage_std[:2]
+        if not float(np.max(centre_std)) <= max_centre_std:
+            centre_determined = False
+            messages.append(
+                f"distortion centre undetermined (its std is ({centre_std[0]:.3g}, {centre_std[1]:.3g}) px, above "
+                f"max_centre_std = {max_centre_std:.3g} px); {straight}: the centre is left at the start point")
+            kf = estimate_k1_k(Tp, o0, parametrisation=parametrisation, max_iterations=max_iterations)
+            centre_std = np.full(2, np.inf)
     if kf.message:
         messages.append(kf.message)
     centre = cf.centre if centre_determined else o0.copy()
@@ -415,23 +573,38 @@ def estimate_radial_correction(
     refined = False
     joint_rms = joint_std = None
     if refine and centre_determined and kf.distortion_detected:
-        gn = _conic_gradient_norm(Pq, cq, centre)
-        ok = gn > 1e-12 * np.median(gn)
-        wq = np.where(ok, 1.0 / np.where(ok, gn, 1.0), 0.0)
+        radius = min_line_distance * diag / 2
+
+        def sampson_weights(o):  # (as step A: quadruples on lines near the centre are left out)
+            gn = _conic_gradient_norm(Pq, cq, o)
+            ok = (gn > 1e-12 * np.median(gn)) & far_from_centre(Pq, o, radius)
+            return np.where(ok, 1.0 / np.where(ok, gn, 1.0), 0.0)
+
+        wq = sampson_weights(centre)
         x = np.r_[centre, k1p, k]
         for _ in range(10):
             fit = dense_lm(_joint_fun(Pq, cq, wq, Tp), x, max_iterations=max_iterations)
             moved = float(np.linalg.norm(fit.x[:2] - x[:2]))
             x = fit.x
-            gn = _conic_gradient_norm(Pq, cq, x[:2])
-            ok = gn > 1e-12 * np.median(gn)
-            wq = np.where(ok, 1.0 / np.where(ok, gn, 1.0), 0.0)
+            wq = sampson_weights(x[:2])
             if moved < 1e-9:
                 break
         centre, k1p, k = x[:2].copy(), float(x[2]), abs(float(x[3]))
         refined = True
         joint_rms = fit.rms
-        joint_std = fit.std.tolist()
+        # (at the model points, with the correlations of the residuals that share points: the LM's own std,
+        # at the measured points and as if every residual were independent, was 3-70x too small)
+        joint_std = _joint_std_at_model(observations, sets, Pq, cq, Tp, np.r_[centre, k1p, k], wq > 0, quadruple_mode,
+                                        triplet_mode).tolist()
+    final_std = np.asarray(joint_std[:2]) if refined else centre_std
+    limit = PP_REL_STD if refined else CENTRE_REL_STD
+    if centre_determined and (final_std[0] > limit * W or final_std[1] > limit * H):
+        messages.append(
+            f"the distortion centre ({centre[0]:.1f}, {centre[1]:.1f}) is poorly determined: its standard deviation "
+            f"({final_std[0]:.3g}, {final_std[1]:.3g}) px exceeds {limit:.0%} of the image"
+            + ("" if refined else ", and beyond that step A's estimate scatters by more than its std and is biased")
+            + ": the centre is found only from the bending of the lines; use lines nearer the image border, less "
+            "noise or a lens with more distortion" + ("" if refined else ", or refine jointly (refine=True)"))
     labels = [ln.label for ln in sets]
     before = [_line_rms(ln.image_points) for ln in sets]
     after = [_line_rms(radial_correct(ln.image_points, centre, k1p, k)) for ln in sets]
@@ -442,12 +615,12 @@ def estimate_radial_correction(
         centre_residual=centre_residual,
         centre_rms=cf.rms,
         centre_condition=cf.condition,
-        centre_std=cf.std.tolist() if centre_determined else [np.inf, np.inf],
+        centre_std=centre_std.tolist(),
         centre_iterations=cf.iterations,
         centre_determined=centre_determined,
         k_rms=kf.rms,
         k_condition=kf.condition,
-        k_std=kf.std.tolist(),
+        k_std=(stage_std[2:] if centre_determined else kf.std).tolist(),
         k_iterations=kf.iterations,
         distortion_detected=kf.distortion_detected,
         k_determined=kf.k_determined,
