@@ -91,3 +91,19 @@ def test_not_a_result_is_refused(tmp_path):
         from .conftest import single_scene
 
         render_report(planecal.calibrate(single_scene(3)[1]), distance=-5.0)
+
+
+def test_parameters_table_says_how_each_was_estimated():
+    """The HTML parameters table said "fixed" for Tsai's centre (centre search) and the M-matrix's closed form."""
+    from planecal.sim.experiments.weima1994 import VARIANTS, simulate_replica
+    from planecal.solvers.mmatrix import mmatrix
+    from planecal.solvers.tsai import tsai
+
+    rep = simulate_replica(VARIANTS["radial"], np.random.default_rng(5))
+    obs = rep.observations["left"]
+    two = obs.subset([i for i, v in enumerate(obs.views) if v.name in ("Dis62", "Dis71")])
+    for res, how in ((mmatrix(two), {"fx": "closed form, no standard deviation", "skew": "fixed"}),
+                     (tsai(two), {"cx": "centre search", "fy": "estimated", "skew": "fixed"})):
+        page = render_report(res)
+        for name, text in how.items():
+            assert re.search(rf"<tr><td>{name}</td><td>[^<]*</td><td>{re.escape(text)}</td></tr>", page), (name, text)

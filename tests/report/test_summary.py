@@ -37,3 +37,25 @@ def test_an_unbounded_stage_std_is_said_so():
     lines = parameter_lines(cam, ["fy", "k1p"], {"fy": 1.0, "cx": float("inf"), "k1p": 1e-9},
                             estimated_by={"cx": "centre search"})
     assert "cx    650  (centre search; standard deviation unbounded: not determined)" in lines[2], lines
+
+
+def test_closed_form_and_tied_parameters_are_not_called_fixed():
+    """papers #4: the M-matrix's intrinsics (closed form, std NaN) and the 2-D Tsai bundle's fx (tied to fy
+    by the given s_x, std from the tie) were printed "(fixed)"."""
+    from planecal.solvers.mmatrix import mmatrix
+
+    rep = simulate_replica(VARIANTS["radial"], np.random.default_rng(5))
+    obs = rep.observations["left"]
+    two = obs.subset([i for i, v in enumerate(obs.views) if v.name in ("Dis62", "Dis71")])
+    mm = mmatrix(two)
+    lines = _lines(format_calibration(mm))
+    for name in ("fx", "fy", "cx", "cy"):
+        value = mm.camera.params[mm.camera.param_names.index(name)]
+        assert lines[name].endswith(f"{value:.6g}  (closed form, no standard deviation)"), lines[name]
+    assert lines["skew"].endswith("(fixed)")
+    one = obs.subset([i for i, v in enumerate(obs.views) if v.name == "Dis71"])
+    full = tsai(one, sx=mm.camera.params[0] / mm.camera.params[1], full=True)
+    lines = _lines(format_calibration(full))
+    assert full.std["fx"] > 0 and lines["fx"].endswith(
+        f"{format_value(full.camera.params[0], full.std['fx'])}  (tied: fx = sx fy, sx given)"), lines["fx"]
+    assert "(" not in lines["fy"]

@@ -28,7 +28,7 @@ from .._version import __version__
 from ..models.camera import Camera
 from . import figures as fg
 from .diff import image_grid
-from .summary import format_calibration, format_rig, format_value
+from .summary import format_calibration, format_rig, format_value, parameter_entries
 from .uncertainty import ProjectionUncertainty
 
 __all__ = ["render_report", "write_report", "render_diff_page", "diff_rows", "report_sections", "SINGLE_SECTIONS",
@@ -97,17 +97,10 @@ def _no_obs(what: str) -> str:
                  "planecal that did not save them): calibrate again to get them.")
 
 
-def _param_rows(camera: Camera, free_names, std: dict, tied: bool) -> list[list]:
-    rows = []
-    for name, value in zip(camera.param_names, camera.params):
-        s = std.get(name)
-        if name in free_names:
-            rows.append([name, format_value(value, s), "estimated"])
-        elif name == "fy" and tied:
-            rows.append([name, format_value(value, s), "tied to fx (fy/fx fixed)"])
-        else:
-            rows.append([name, f"{value:.6g}", "fixed"])
-    return rows
+def _param_rows(camera: Camera, free_names, std: dict, tied: bool, estimated_by: dict | None = None) -> list[list]:
+    return [[name, text, how or "estimated"]
+            for name, text, how in parameter_entries(camera, free_names, std, tied_aspect=tied,
+                                                     estimated_by=estimated_by)]
 
 
 def _hull(points2d: np.ndarray) -> np.ndarray:
@@ -186,7 +179,8 @@ def _single(res, distance: float | None) -> list[_Section]:
     S.append(_Section("summary", body))
 
     body = _table(["parameter", "value ± sigma", ""], _param_rows(cam, res.free_names, res.std,
-                                                                 bool(opts.get("fix_aspect"))))
+                                                                 bool(opts.get("fix_aspect")),
+                                                                 opts.get("estimated_by")))
     if len(res.free_names) >= 2:
         body += _fig(fg.correlation(res.free_names, res.covariance, title="correlation of the estimated parameters"),
                      "correlation matrix of the estimated intrinsics (from their sigma0^2-scaled covariance)")

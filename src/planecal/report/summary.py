@@ -6,7 +6,7 @@ import numpy as np
 
 from ..solvers.results import CalibrationResult
 
-__all__ = ["format_calibration", "format_rig", "format_value", "parameter_lines", "baseline"]
+__all__ = ["format_calibration", "format_rig", "format_value", "parameter_entries", "parameter_lines", "baseline"]
 
 
 def format_value(value: float, std: float | None = None) -> str:
@@ -19,35 +19,44 @@ def format_value(value: float, std: float | None = None) -> str:
     return f"{value:.{digits}f} ± {std:.{digits}f}"
 
 
-def parameter_lines(camera, free_names, std: dict, *, tied_aspect: bool = False, indent: str = "  ",
-                    estimated_by: dict | None = None) -> list[str]:
-    """One line per model parameter: ``value ± std`` if estimated, else ``value (fixed)``.
+def parameter_entries(camera, free_names, std: dict, *, tied_aspect: bool = False,
+                      estimated_by: dict | None = None) -> list[tuple[str, str, str]]:
+    """``(name, value text, how)`` per model parameter: how it was estimated ("" for a parameter of the
+    final adjustment, in ``free_names`` and the covariance).
 
-    Every parameter of the model is listed, the fixed ones too (skew and distortion terms held
-    at 0 included); with ``tied_aspect`` (``fix_aspect``) ``fy`` moves with ``fx`` and is shown
-    as "(tied to fx)". ``estimated_by`` (a result's ``options["estimated_by"]``, written by
-    methods in stages such as Tsai's): parameter -> the stage that estimated it outside the final
-    adjustment (not in ``free_names`` and the covariance); shown ``value ± std (STAGE)``.
+    ``estimated_by`` (a result's ``options["estimated_by"]``): parameter -> how it was estimated outside
+    the final adjustment, e.g. an earlier stage of Tsai's method ("centre search"), a tie ("tied: fx = sx
+    fy, sx given") or a closed form without covariance ("closed form, no standard deviation"); an infinite
+    std adds "standard deviation unbounded: not determined". With ``tied_aspect`` (``fix_aspect``) ``fy``
+    moves with ``fx``: "tied to fx, fy/fx fixed". Anything else: "fixed" (skew and distortion terms held
+    at 0 included).
     """
-    names = list(camera.param_names)
-    width = max(len(n) for n in names)
     stages = estimated_by if isinstance(estimated_by, dict) else {}
     out = []
-    for name, value in zip(names, camera.params):
+    for name, value in zip(camera.param_names, camera.params):
+        s = std.get(name)
         if name in free_names:
-            out.append(f"{indent}{name:<{width}}  {format_value(value, std.get(name))}")
+            out.append((name, format_value(value, s), ""))
         elif isinstance(stages.get(name), str):
-            s = std.get(name)
-            known = s is not None and np.isfinite(s)  # (an infinite std: the stage did not determine it)
-            out.append(f"{indent}{name:<{width}}  {format_value(value, s)}  ({stages[name]}"
-                       + ("" if known else "; standard deviation unbounded: not determined") + ")")
+            unbounded = s is not None and np.isinf(s)  # (NaN: no std available, which the stage text says)
+            out.append((name, format_value(value, s), stages[name]
+                        + ("; standard deviation unbounded: not determined" if unbounded else "")))
         elif name == "fy" and tied_aspect:
-            s = std.get(name)
             text = format_value(value, s) if s is not None and np.isfinite(s) and s > 0 else f"{value:.6g}"
-            out.append(f"{indent}{name:<{width}}  {text}  (tied to fx, fy/fx fixed)")
+            out.append((name, text, "tied to fx, fy/fx fixed"))
         else:
-            out.append(f"{indent}{name:<{width}}  {value:.6g}  (fixed)")
+            out.append((name, f"{value:.6g}", "fixed"))
     return out
+
+
+def parameter_lines(camera, free_names, std: dict, *, tied_aspect: bool = False, indent: str = "  ",
+                    estimated_by: dict | None = None) -> list[str]:
+    """One line per model parameter: ``value ± std`` if estimated, else ``value (how)``
+    (:func:`parameter_entries`: "fixed", "tied to fx, ...", or the way ``estimated_by`` names)."""
+    width = max(len(n) for n in camera.param_names)
+    return [f"{indent}{name:<{width}}  {text}" + (f"  ({how})" if how else "")
+            for name, text, how in parameter_entries(camera, free_names, std, tied_aspect=tied_aspect,
+                                                     estimated_by=estimated_by)]
 
 
 def format_calibration(result: CalibrationResult, *, worst: int = 3) -> str:

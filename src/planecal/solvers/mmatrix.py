@@ -57,6 +57,10 @@ __all__ = [
     "linear_result",
 ]
 
+#: ``options["estimated_by"]`` of the M-matrix results: the intrinsics come from the closed form, which
+#: gives no covariance (the summary shows them so, not "(fixed)").
+CLOSED_FORM = {n: "closed form, no standard deviation" for n in ("fx", "fy", "cx", "cy")}
+
 #: Points whose world coordinates span less than this relative thickness are coplanar.
 COPLANAR_TOL = 1e-6
 
@@ -309,7 +313,8 @@ def mmatrix(observations: Observations, *, image_points: list[np.ndarray] | None
     -------
     CalibrationResult
         ``method="mmatrix"``, model ``pinhole``; ``std`` is NaN (a linear method gives no
-        covariance); ``init["mmatrix"]`` holds the decomposition record.
+        covariance, ``options["estimated_by"]`` says "closed form, no standard deviation" for
+        ``fx, fy, cx, cy``); ``init["mmatrix"]`` holds the decomposition record.
 
     Raises
     ------
@@ -330,5 +335,5 @@ def mmatrix(observations: Observations, *, image_points: list[np.ndarray] | None
         method="mmatrix",
         n_unknowns=10,
         init={"mmatrix": est.to_dict()},
-        options={"std": "not available: the M-matrix is a linear closed form (NaN)"},
+        options={"std": "not available: the M-matrix is a linear closed form (NaN)", "estimated_by": dict(CLOSED_FORM)},
     )

@@ -580,6 +580,8 @@ def tsai(
         if mode == "2d":
             free[0] = False
             ties = [(0, 1, sxv)]
+        if mode == "2d":  # (fx moves with fy: not "fixed"; its std is the tie's, sx std(fy))
+            options["estimated_by"] = {"fx": "tied: fx = sx fy, sx given"}
         sol = known_plane_bundle(obs, lens, params, free, ties, cam_from_world, max_iterations=max_iterations)
         return bundle_result(obs, sol, method="tsai", init=init, options=options)
     cam = Camera("radial_correction", params, obs.image_size)

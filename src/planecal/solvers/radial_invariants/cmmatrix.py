@@ -12,7 +12,7 @@ from ...geometry.pose import Pose
 from ...models import radial_correction as _radial_correction  # noqa: F401  (registers the model)
 from ...models.camera import Camera
 from ...observations import Observations
-from ..mmatrix import MMatrixEstimate, estimate_mmatrix, known_plane_points, linear_result
+from ..mmatrix import CLOSED_FORM, MMatrixEstimate, estimate_mmatrix, known_plane_points, linear_result
 from ..results import CalibrationResult
 from .correction import RadialCorrection
 
@@ -114,6 +114,7 @@ def cm_matrix(observations: Observations, correction: RadialCorrection) -> CMMat
         init={"mmatrix": est.to_dict()},
         options={
             "std": "not available: the M-matrix is a linear closed form (NaN)",
+            "estimated_by": dict(CLOSED_FORM),
             "image_points": "the camera applies to pixels corrected by radial_correction (eqs. 48-49)",
             "radial_correction": correction.to_dict(),
         },
