@@ -160,3 +160,32 @@ def test_result_without_observations_says_so(single_result):
     old = planecal.CalibrationResult.from_dict(d)
     with pytest.raises(NoObservationsError, match="holds no observations"):
         planecal.projection_uncertainty(old, PIXELS, None)
+
+
+def test_tsai_and_mmatrix_results_hold_their_observations_and_say_they_have_no_covariance(tmp_path):
+    """papers #5 / docs #4: Tsai and M-matrix results held no observations, so the report lost its residual
+    and coverage sections, measure wrote units null, and the uncertainty blamed "a planecal that did not save
+    them" (calibrate again: the same). They now hold them (and their unit), and the uncertainty names the
+    method."""
+    from planecal.report.html import render_report
+    from planecal.sim.experiments.weima1994 import VARIANTS, simulate_replica
+    from planecal.solvers.mmatrix import mmatrix
+    from planecal.solvers.tsai import tsai
+
+    rep = simulate_replica(VARIANTS["radial"], np.random.default_rng(5))
+    obs = rep.observations["left"]
+    obs = planecal.Observations(obs.image_size, obs.views, obs.target, "mm")
+    for res in (mmatrix(obs), tsai(obs)):
+        assert res.observations is not None and res.observations.units == "mm"
+        back = planecal.load(res.save(tmp_path / f"{res.method}.json"))
+        assert back.observations is not None and back.observations.units == "mm"
+        assert [len(v) for v in back.observations.views] == [len(v) for v in obs.views]
+        with pytest.raises(planecal.InputError, match=f"a '{res.method}' result has no bundle adjustment") as e:
+            projection_uncertainty_of(back)
+        assert not isinstance(e.value, NoObservationsError) and "did not save" not in str(e.value)
+        page = render_report(back)
+        assert "did not save" not in page and "Residual vectors" in page
+
+
+def projection_uncertainty_of(result):
+    return planecal.projection_uncertainty(result, [[320.0, 240.0]], 500.0)

@@ -129,6 +129,5 @@ def test_methods_without_a_bundle_say_so(tmp_path):
 
     rep = simulate_replica(VARIANTS["radial"], np.random.default_rng(5))
     res = mmatrix(rep.observations["left"])
-    res.observations = rep.observations["left"]
     with pytest.raises(planecal.InputError, match="no bundle adjustment"):
         rebuild_bundle(res)

@@ -32,7 +32,7 @@ relative positions. (:func:`dense_lm`, the Levenberg-Marquardt on a small dense 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -115,7 +115,9 @@ def linear_result(
     converged: bool = True,
     stop_reason: str = "closed form",
 ) -> CalibrationResult:
-    """A :class:`CalibrationResult` for a known-plane calibration (one camera pose in the world)."""
+    """A :class:`CalibrationResult` for a known-plane calibration (one camera pose in the world), holding
+    ``obs`` (the observations the ``residuals`` refer to: residuals, coverage and the world unit of the
+    report, measure and diff come from them)."""
     n = sum(len(r) for r in residuals)
     sq = np.concatenate([np.sum(r * r, -1) for r in residuals]) if n else np.zeros(0)
     rms = float(np.sqrt(np.mean(sq))) if n else 0.0
@@ -154,6 +156,7 @@ def linear_result(
         cam_from_world=cam_from_world,
         method=method,
         warnings=quality_warnings(camera, std, rms, points=np.concatenate([v.image_points for v in obs.views])),
+        observations=obs,
     )
 
 
@@ -327,8 +330,14 @@ def mmatrix(observations: Observations, *, image_points: list[np.ndarray] | None
     cam = Camera("pinhole", [est.alpha_u, est.alpha_v, est.u0, est.v0, 0.0], observations.image_size)
     pose = est.cam_from_world
     res = [cam.project(pose.apply(X)) - m for X, m in zip(world, pix)]
+    used = observations if image_points is None else Observations(  # (the points the residuals refer to)
+        observations.image_size,
+        [replace(v, image_points=m) for v, m in zip(observations.views, pix)],
+        observations.target,
+        observations.units,
+    )
     return linear_result(
-        observations,
+        used,
         cam,
         pose,
         res,

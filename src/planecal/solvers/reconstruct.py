@@ -133,10 +133,10 @@ def _need_observations(obs, what: str) -> None:
 
 
 def _single(result):
-    _need_observations(result.observations, "camera result")
-    if result.method not in _BUNDLE_METHODS:
+    if result.method not in _BUNDLE_METHODS:  # (before the observations: calibrating again would not help)
         raise InputError(f"a {result.method!r} result has no bundle adjustment whose covariance could be recomputed",
                          hint="use a result of the bundle adjustment (calibrate, the default) or of classic")
+    _need_observations(result.observations, "camera result")
     obs = result.observations
     opts = result.options if isinstance(result.options, dict) else {}
     cam = result.camera
