@@ -337,3 +337,26 @@ def test_the_points_file_names_the_world_unit(tmp_path, measuring_rig):
     code, _, err = run("measure", "--camera", f"{f}:{n1}", "--camera", f"{f}:{n2}", pts, "-o", out, "-q")
     assert code == 0, err
     assert json.loads(out.read_text())["units"] == "mm"
+
+
+def test_calibrate_twoplane_warns_of_planes_close_together(tmp_path):
+    """Planes 0.5 mm apart at 740 mm: the summary ends with a WARNING line naming the separation; with -q the
+    warning goes to stderr (exit 0 both)."""
+    rng = np.random.default_rng(0)
+    K = np.array([[930.0, 0, 331.3], [0, 900.0, 238.7], [0, 0, 1]])
+    cam_from_world = Pose(Rx(0.05), [-150.0, 10.0, 800.0])
+    g = np.stack(np.meshgrid(np.arange(12) * 20.0 - 120, np.arange(10) * 20.0 - 100), -1).reshape(-1, 2)
+    board = np.column_stack([g, np.zeros(len(g))])
+    views = []
+    for i, z in enumerate((0.0, 0.5)):
+        wfb = Pose(np.eye(3), [0.0, 0.0, z])
+        x = cam_from_world.apply(wfb.apply(board))
+        uv = x[:, :2] / x[:, 2:] @ np.diag([930.0, 900.0]) + K[:2, 2]
+        views.append(View(f"plane{i}", board, uv + rng.normal(0, 0.1, uv.shape), world_from_board=wfb))
+    Observations((640, 480), views, units="mm").save(tmp_path / "near.json")
+    code, out, err = run("calibrate-twoplane", tmp_path / "near.json", "--order", "1", "-o", tmp_path / "n.json")
+    assert code == 0, err
+    assert "WARNING: the calibration planes 'plane0' and 'plane1' are 0.5 mm apart" in out and "farther apart" in out
+    code, out, err = run("calibrate-twoplane", tmp_path / "near.json", "--order", "1", "-o", tmp_path / "n.json",
+                         "--force", "-q")
+    assert code == 0 and out == "" and "warning: the calibration planes" in err, (out, err)

@@ -599,3 +599,23 @@ def test_an_unconverged_estimation_raises_unless_accepted():
     res = calibrate_twoplane(obs, order=2, perspectivity=True, max_iterations=1, accept_unconverged=True)
     assert not res.converged and res.iterations["A,C"] == 2
     assert calibrate_twoplane(obs, order=2, perspectivity=True).converged
+
+
+def test_planes_close_together_for_the_working_distance_are_warned_about():
+    """papers #6: planes 0.5 mm apart (0.1 px noise) put the centre 180 mm off without a word. Here (410 mm
+    away) the centre is 29 mm off at 0.5 mm apart, 2.4 mm (0.6 %) at 5 mm, 0.014 mm at 350 mm; the
+    expected error from the lever D/d (centre_lever_warnings) exceeds 1 % of the distance only at 0.5 mm,
+    and the warning names the separation and the fix. On exact data (exact mappings) nothing is warned."""
+    cam = SynthCamera(**PINHOLE)
+    rng = np.random.default_rng(4)
+    for sep, warned in ((0.5, True), (350.0, False)):
+        planes = {"near": Pose(np.eye(3), [0, 0, 360.0]), "far": Pose(np.eye(3), [0, 0, 360.0 + sep])}
+        obs = obs_from_pixels(cam, planes)
+        views = [View(v.name, v.object_points, v.image_points + rng.normal(0, 0.1, v.image_points.shape),
+                      world_from_board=v.world_from_board) for v in obs.views]
+        res = calibrate_twoplane(Observations(obs.image_size, views), order=1, max_iterations=500)
+        assert bool(res.warnings) == warned, (sep, res.warnings)
+        if warned:
+            assert len(res.warnings) == 1 and f"{sep:.3g} mm apart" in res.warnings[0]
+            assert "farther apart" in res.warnings[0] and "perspective centre by about" in res.warnings[0]
+        assert not calibrate_twoplane(obs, order=1).warnings

@@ -118,6 +118,7 @@ def format_twoplane(res, path: str | None = None) -> str:
     lines.append(f"valid region margin {cam.margin:g} px; LM iterations "
                  + ", ".join(f"{k} {v}" for k, v in res.iterations.items())
                  + ("" if res.converged else " (NOT all converged)"))
+    lines += [f"WARNING: {w}" for w in getattr(res, "warnings", [])]
     if path:
         lines.append(f"-> {path}")
     return "\n".join(lines)
@@ -180,6 +181,9 @@ def cmd_calibrate_twoplane(a) -> int:
     res.camera.save(a.output, force=a.force)
     if not a.quiet:
         print(format_twoplane(res, a.output))
+    else:  # (-q: nothing but warnings and errors)
+        for w in res.warnings:
+            eprint(f"warning: {w}")
     return 0
 
 

@@ -131,6 +131,9 @@ class TwoPlaneResult:
         LM linearisations per estimated block (``"A,C"``, ``"A"``, ``"B"``, ``"Abar"``, ``"Bbar"``).
     converged
         True if every LM run met a convergence test.
+    warnings
+        Findings about the data (:func:`centre_lever_warnings`: planes too close together for the working
+        distance).
     """
 
     camera: TwoPlaneCamera
@@ -145,6 +148,46 @@ class TwoPlaneResult:
     physical: PhysicalParameters | None = None
     iterations: dict[str, int] = field(default_factory=dict)
     converged: bool = True
+    warnings: list[str] = field(default_factory=list)
+
+
+#: A warning when the perspective centre's expected error (:func:`centre_lever_warnings`) exceeds this
+#: fraction of the working distance (docs/methods/twoplane.md §4, "Planes close together").
+CENTRE_REL_ERROR = 0.01
+
+
+def centre_lever_warnings(centre1: np.ndarray, p1_from_p2: Pose, X1: np.ndarray, X2: np.ndarray,
+                          backprojection_rms: tuple[float, float], order: int, names: tuple[str, str]) -> list[str]:
+    """A warning when the calibration planes are too close together for the working distance.
+
+    The lines of sight join the two back-projections; the perspective centre lies ``D`` (its distance from
+    plane 1) beyond them, ``D/d`` times their separation ``d`` (the mean distance of plane 2's points from
+    plane 1). A fitted mapping of ``p = 3 m - 1`` parameters from ``n`` points with a back-projection RMS of
+    ``r`` (mm, both coordinates) is itself off by about ``r sqrt(p/(2n))`` per coordinate, so the centre
+    moves by about ``e_lat = (D/d) sqrt(sum_i r_i^2 p/(2 n_i))`` across the lines of sight and
+    ``e_lat D/w`` along them (``w`` the extent of the plane-1 points: the bundle of lines converges with a
+    half-angle of about ``w/(2D)``). Warns when ``sqrt(2 e_lat^2 + (e_lat D/w)^2)`` exceeds
+    :data:`CENTRE_REL_ERROR` of ``D``. Against 8 draws each (one camera 740 mm away, 0.1 px, 240 x 200 mm
+    grid), the estimate was within a factor 2.5 of the actual error from 0.5 to 150 mm apart.
+    """
+    D = float(abs(centre1[2]))
+    P2 = p1_from_p2.apply(np.column_stack([X2, np.zeros(len(X2))]))
+    d = float(np.mean(np.abs(P2[:, 2])))
+    w = float(np.max(np.ptp(X1, axis=0)))
+    if not (np.isfinite(D) and D > 0 and d > 0 and w > 0):
+        return []
+    p = 3 * n_monomials(order) - 1
+    r1, r2 = backprojection_rms
+    e_lat = (D / d) * np.sqrt((r1 * r1 / len(X1) + r2 * r2 / len(X2)) * p / 2.0)
+    e_depth = e_lat * D / w
+    err = float(np.sqrt(2.0 * e_lat * e_lat + e_depth * e_depth))
+    if not err > CENTRE_REL_ERROR * D:
+        return []
+    return [f"the calibration planes {names[0]!r} and {names[1]!r} are {d:.3g} mm apart at a working distance of "
+            f"{D:.4g} mm: the lines of sight are extrapolated {D / d:.3g} times their separation, so the "
+            f"back-projection error ({r1:.3g}, {r2:.3g} mm RMS) moves the perspective centre by about {err:.3g} mm "
+            f"({err / D:.1%} of the distance), and the rays and measurements away from the planes as much; use "
+            "calibration planes farther apart (the paper's best pair is 35 cm apart), or a lower order"]
 
 
 # ----------------------------------------------------------------------------- input checks
@@ -440,6 +483,7 @@ def calibrate_twoplane(
     )
     physical = _physical_parameters(m.A, m.centre1, v1) if order == 1 and perspectivity else None
     bp = (_stats(m.A(u1) - X1), _stats(m.B(u2) - X2))
+    warnings = centre_lever_warnings(m.centre1, p1_from_p2, X1, X2, (bp[0][0], bp[1][0]), order, (v1.name, v2.name))
     pr = (_stats(m.proj_res[0]), _stats(m.proj_res[1]))
     return TwoPlaneResult(
         camera=camera,
@@ -454,6 +498,7 @@ def calibrate_twoplane(
         physical=physical,
         iterations=m.iters,
         converged=not m.unconverged,
+        warnings=warnings,
     )
 
 
