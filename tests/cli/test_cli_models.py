@@ -90,7 +90,9 @@ def test_api_words_in_auto_messages_are_the_flags(tmp_path, zhang_obs):
                   needles=("itself; --fix names k1",))
     assert "  " not in err
     refused("calibrate", zhang_obs, "--distortion", "auto", "--model", "kb4", "-o", out,
-            needles=("hint: drop --model, or name the distortion terms",))
+            needles=("hint: drop --model, or give --model opencv5, or name the distortion terms of --model kb4",))
+    refused("calibrate", zhang_obs, "--distortion", "auto", "--model", "opencv8", "-o", out,  # (was opencv5 silently)
+            needles=("k1,k2,p1,p2,k3 of the opencv5 model; --model opencv8 cannot go with it",))
 
 
 def test_api_to_cli_spacing():

@@ -247,3 +247,29 @@ def test_the_advice_for_fewer_terms_fits_the_model():
     assert [x.parameter for x in f] == ["alpha,beta"]
     assert f[0].message.endswith('or estimate fewer terms (e.g. model="eucm", fix="beta")')
     assert "distortion auto" not in f[0].message
+
+
+@pytest.mark.parametrize("model, terms", [("kb4", ("k1", "k2", "k3", "k4")), ("opencv8", ("k1", "k4", "k6")),
+                                          ("opencv12", ("k1", "s1", "s4"))])
+def test_the_advice_for_fewer_terms_is_decided_by_the_model_not_the_term_names(model, terms):
+    """docs #5: kb4's k1..k4 and opencv12's terms are OpenCV names, so the advice named distortion='auto',
+    which those models refuse; it now names the model and a term to fix."""
+    from planecal.models.base import get_model
+
+    names = get_model(model).param_names
+    p = np.zeros(len(names))
+    p[:4] = [500.0, 500.0, 640.0, 360.0]
+    cam = Camera(model, p, (1280, 720))
+    f = findings(cam, {"fx": 1.0, "fy": 1.0, "cx": 1.0, "cy": 1.0} | {t: 10.0 for t in terms})
+    assert len(f) == 1 and "distortion auto" not in f[0].message, f
+    assert f[0].message.endswith(f'or estimate fewer terms (e.g. model="{model}", fix="{terms[-1]}")')
+
+
+@pytest.mark.parametrize("model", ["opencv8", "opencv12", "kb4"])
+def test_distortion_auto_refuses_every_model_but_opencv5(rng, model):
+    """docs #6: model='opencv8' with distortion='auto' calibrated and recorded opencv5 without a word."""
+    _, obs = _good(rng, n=12, dist=(-0.3, 0.4, 0, 0, 0))
+    with pytest.raises(InputError, match=f"terms k1,k2,p1,p2,k3 of the opencv5 model; model='{model}' cannot go") as e:
+        calibrate(obs, distortion="auto", model=model)
+    assert "drop model, or give model='opencv5'" in e.value.hint
+    assert calibrate(obs, distortion="auto", model="opencv5").camera.model == "opencv5"

@@ -28,6 +28,7 @@ from ..models.camera import Camera
 from ..observations import Observations
 from ..optim.lm import LMOptions
 from .bundle import BundleProblem, BundleState, CameraBlock, solve_bundle
+from .observability import AUTO_DISTORTION_MODEL
 from .wide_init import poses_from_rays
 
 __all__ = ["choose_model", "choose_distortion", "candidate_models", "held_out_rms", "TIE_TOLERANCE",
@@ -179,13 +180,16 @@ def choose_distortion(calibrate: Callable, observations: Observations, options: 
     Raises
     ------
     InputError
-        ``model`` other than OpenCV's, ``fix`` or ``start`` naming distortion terms, too few views
+        ``model`` other than ``opencv5`` (the ladder's terms are opencv5's: ``opencv8`` was calibrated and
+        recorded as ``opencv5`` without a word), ``fix`` or ``start`` naming distortion terms, too few views
         to hold some out, or no rung could be calibrated.
     """
     model = options.get("model")
-    if model not in (None, "opencv5", "opencv8", "opencv"):
-        raise InputError(f"distortion='auto' chooses among OpenCV's terms k1,k2,p1,p2,k3; model={model!r} cannot go "
-                         "with it", hint="drop model, or name the distortion terms")
+    if model not in (None, AUTO_DISTORTION_MODEL):  # (opencv8 was calibrated and recorded as opencv5 without a word)
+        raise InputError(f"distortion='auto' chooses among the terms k1,k2,p1,p2,k3 of the {AUTO_DISTORTION_MODEL} "
+                         f"model; model={model!r} cannot go with it",
+                         hint=f"drop model, or give model='{AUTO_DISTORTION_MODEL}', or name the distortion terms "
+                              f"of model={model!r}")
     for name in ("fix", "start"):
         val = options.get(name) or ()
         names = [s.strip() for s in val.split(",")] if isinstance(val, str) else list(val)
@@ -197,7 +201,7 @@ def choose_distortion(calibrate: Callable, observations: Observations, options: 
     train, test, held = _train_test(obs, int(options.get("min_views", 3)), "distortion='auto'",
                                     "name the distortion terms")
     kw = {k: v for k, v in options.items() if k not in ("distortion", "model")}
-    kw["model"] = "opencv5"
+    kw["model"] = AUTO_DISTORTION_MODEL
     rows, chosen = [], None
     for terms in DISTORTION_LADDER:
         row: dict = {"terms": list(terms)}

@@ -35,14 +35,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import DegenerateGeometryError
-from ..models.opencv import OPENCV_DIST_NAMES
 
 __all__ = ["Finding", "findings", "board_fraction", "check_strict", "UndeterminedError", "FOCAL_REL_STD", "PP_REL_STD",
+           "AUTO_DISTORTION_MODEL",
            "SKEW_REL_STD", "CORNER_PX", "CORRELATION_LIMIT", "SMALL_BOARD_FRACTION", "EDGE_ON_DEG",
            "edge_on_views", "edge_on_warnings"]
 
 FOCAL_REL_STD = 0.05
 PP_REL_STD = 0.03
+#: The one model whose terms ``distortion="auto"`` chooses (:func:`~planecal.solvers.model_choice.choose_distortion`).
+AUTO_DISTORTION_MODEL = "opencv5"
 SKEW_REL_STD = 0.01
 CORNER_PX = 2.0
 CORRELATION_LIMIT = 0.995
@@ -159,8 +161,9 @@ def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None
                      "its standard deviation there cannot be evaluated")
             if not own:
                 there += ", at the corner's pinhole ray: the fitted distortion maps no ray onto the corner"
-            if fewer == "distortion auto" and not set(terms) <= set(OPENCV_DIST_NAMES):
-                # (distortion='auto' chooses among OpenCV's terms only: it cannot go with this model)
+            if fewer == "distortion auto" and lens.name != AUTO_DISTORTION_MODEL:
+                # (distortion='auto' calibrates the opencv5 model only: kb4's k1..k4 and opencv12's are OpenCV
+                # names too, and the advice named an option these models refuse)
                 fewer = f'e.g. model="{lens.name}", fix="{terms[-1]}"'
             out.append(Finding(",".join(terms), f"{where}the lens distortion is not determined by the views at the "
                                                 f"image corners ({there}; {shown}): "
