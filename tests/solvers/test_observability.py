@@ -273,3 +273,32 @@ def test_distortion_auto_refuses_every_model_but_opencv5(rng, model):
         calibrate(obs, distortion="auto", model=model)
     assert "drop model, or give model='opencv5'" in e.value.hint
     assert calibrate(obs, distortion="auto", model="opencv5").camera.model == "opencv5"
+
+
+def test_a_fisheye_whose_corners_lie_outside_its_field_is_evaluated_at_the_edge_of_the_field():
+    """wide #11: a 190-degree kb4 lens in a 1280 x 960 image: the corners are 118.7 degrees off the axis, the
+    lens sees 95; the warning advised views "near the image corners", where no view can put a board. The
+    distortion is now evaluated at the edge of the field (the observed rays' largest angle, at least 90
+    degrees) and the advice says so; a corner within the field (a 150-degree lens) is still the corner."""
+    from planecal.solvers.observability import _corner_jacobian, _off_axis_deg
+
+    p = np.array([373.9, 374.7, 642.7, 477.4, 0.0, 0.02, -0.005, 0.001, -0.0001])
+    cam = Camera("kb4", p, (1280, 960))
+    corner, _ = cam.unproject(np.array([[-0.5, -0.5]]))
+    assert _off_axis_deg(corner)[0] > 118
+    theta = np.radians(np.linspace(5, 94, 30))  # observed rays up to 94 degrees, every direction
+    phi = np.linspace(0, 2 * np.pi, 30)
+    T, P = np.meshgrid(theta, phi)
+    rays = np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), np.cos(T)], -1).reshape(-1, 3)
+    seen = cam.project(rays)
+    _, own, edge = _corner_jacobian(cam, ["k1", "k2", "k3", "k4"], seen)
+    assert own and edge == pytest.approx(94.0, abs=1e-6)
+    assert _corner_jacobian(cam, ["k1"], None)[2] == pytest.approx(90.0)  # (no points: the horizon)
+    std = {"fx": 0.1, "fy": 0.1, "cx": 0.1, "cy": 0.1, "k1": 0.05, "k2": 0.05, "k3": 0.05, "k4": 0.05}
+    f = findings(cam, std, points=seen)
+    msg = [x.message for x in f if x.parameter == "k1,k2,k3,k4"][0]
+    assert "at the edge of the lens's field (94 degrees off the axis; the image corners lie beyond it)" in msg
+    assert "near the edge of the lens's field" in msg and "image corners and edges" not in msg
+    narrow = Camera("kb4", np.array([600.0, 600.0, 640.0, 480.0, 0.0, 0.02, -0.005, 0.001, -0.0001]), (1280, 960))
+    assert _corner_jacobian(narrow, ["k1"], narrow.project(rays[:100]))[2] is None
+    assert "image corners and edges" in findings(narrow, std, points=seen)[0].message

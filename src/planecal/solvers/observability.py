@@ -38,7 +38,7 @@ from .._errors import DegenerateGeometryError
 
 __all__ = ["Finding", "findings", "board_fraction", "check_strict", "UndeterminedError", "FOCAL_REL_STD", "PP_REL_STD",
            "AUTO_DISTORTION_MODEL",
-           "SKEW_REL_STD", "CORNER_PX", "CORRELATION_LIMIT", "SMALL_BOARD_FRACTION", "EDGE_ON_DEG",
+           "SKEW_REL_STD", "CORNER_PX", "FIELD_HORIZON_DEG", "CORRELATION_LIMIT", "SMALL_BOARD_FRACTION", "EDGE_ON_DEG",
            "edge_on_views", "edge_on_warnings"]
 
 FOCAL_REL_STD = 0.05
@@ -75,11 +75,28 @@ class Finding:
     message: str
 
 
-def _corner_jacobian(camera, names: list[str]) -> tuple[np.ndarray, bool]:
+#: Rays farther off the axis than this (degrees) are outside the field that every lens is shown in: an image
+#: corner beyond both this and the observed rays is black (the image circle of a 190-degree fisheye inside a
+#: 16:9 sensor: corners 118 degrees off the axis, the lens sees 95), and the distortion is evaluated at the edge
+#: of the field instead (:func:`_corner_jacobian`).
+FIELD_HORIZON_DEG = 90.0
+
+
+def _off_axis_deg(rays: np.ndarray) -> np.ndarray:
+    r = np.asarray(rays, dtype=np.float64).reshape(-1, 3)
+    return np.degrees(np.arctan2(np.hypot(r[:, 0], r[:, 1]), r[:, 2]))
+
+
+def _corner_jacobian(camera, names: list[str], points: np.ndarray | None = None):
     """(2, len(names)) derivative of the pixel of the ray through the image corner farthest from
-    the principal point with respect to the distortion terms ``names`` (the model's Jacobian), and
-    whether that ray is the corner's own: False when the camera maps no ray onto the corner (its
-    distortion folds back inside the image) and the pinhole ray ``K^-1 (u, v, 1)`` stands in."""
+    the principal point with respect to the distortion terms ``names`` (the model's Jacobian), whether
+    that ray is the corner's own (False when the camera maps no ray onto the corner, its distortion
+    folding back inside the image: the pinhole ray ``K^-1 (u, v, 1)`` stands in), and the field limit
+    (degrees off the axis) used instead of the corner, or None.
+
+    The corner's ray is used when it lies within ``max(FIELD_HORIZON_DEG, the observed points' largest
+    angle)`` of the axis; beyond, no view can put a board there, and the ray at that angle in the corner's
+    direction (the edge of the field the views show) is used."""
     W, H = camera.image_size
     K = camera.K
     corners = np.array([[-0.5, -0.5], [W - 0.5, -0.5], [-0.5, H - 0.5], [W - 0.5, H - 0.5]])
@@ -88,18 +105,30 @@ def _corner_jacobian(camera, names: list[str]) -> tuple[np.ndarray, bool]:
     own = bool(ok.all() and np.all(np.isfinite(rays)))
     if not own:
         rays = np.linalg.solve(K, np.r_[far, 1.0])[None]
+    edge = None
+    limit = FIELD_HORIZON_DEG
+    if points is not None and len(points):
+        seen, ok_p = camera.unproject(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+        seen = np.asarray(seen)[np.asarray(ok_p, dtype=bool)]
+        if len(seen):
+            limit = max(limit, float(np.nanmax(_off_axis_deg(seen))))
+    if own and float(_off_axis_deg(rays)[0]) > limit:
+        phi = np.arctan2(rays[0, 1], rays[0, 0])
+        t = np.radians(limit)
+        rays = np.array([[np.sin(t) * np.cos(phi), np.sin(t) * np.sin(phi), np.cos(t)]])
+        edge = limit
     lens = camera.lens
     # (the model's analytic Jacobian: a central difference with a step of 1e-6 crossed the fold of a
     # radial_correction k1p of 1e-8 px^-2, whose pixels are then NaN, and called every Tsai result's
     # distortion undetermined)
     with np.errstate(all="ignore"):
         _, Jp, _ = lens.project(camera.params, rays, jacobians=True)
-    return np.asarray(Jp[0][:, [lens.index(n) for n in names]], dtype=np.float64), own
+    return np.asarray(Jp[0][:, [lens.index(n) for n in names]], dtype=np.float64), own, edge
 
 
 def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None,
              free_names: list[str] | None = None, *, board_fraction: float | None = None,
-             where: str = "", fewer: str = "distortion auto") -> list[Finding]:
+             where: str = "", fewer: str = "distortion auto", points: np.ndarray | None = None) -> list[Finding]:
     """The parameters of ``camera`` that the views do not determine (module docstring).
 
     Parameters
@@ -118,6 +147,10 @@ def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None
         Prefix of every message (e.g. ``"camera 'left': "``).
     fewer
         How to estimate fewer distortion terms, in the advice (a rig has no ``distortion auto``).
+    points
+        (N, 2) the observed image points: the distortion is evaluated at the farthest image corner unless
+        its ray lies beyond both :data:`FIELD_HORIZON_DEG` and the observed rays (then at that edge of the
+        field, and the advice names it instead of the corners).
     """
     out: list[Finding] = []
     W, H = camera.image_size
@@ -147,7 +180,7 @@ def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None
     lens = camera.lens
     terms = [n for n in lens.distortion_names if s(n) is not None]
     if terms:  # the distortion where the image holds it largest: its standard deviation at the corner
-        J, own = _corner_jacobian(camera, terms)
+        J, own, edge = _corner_jacobian(camera, terms, points)
         if covariance is not None and free_names is not None and all(n in free_names for n in terms):
             ix = [free_names.index(n) for n in terms]
             C = np.asarray(covariance, dtype=np.float64)[np.ix_(ix, ix)]
@@ -161,14 +194,17 @@ def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None
                      "its standard deviation there cannot be evaluated")
             if not own:
                 there += ", at the corner's pinhole ray: the fitted distortion maps no ray onto the corner"
+            place, add = "image corners", _ADVICE["distortion"]
+            if edge is not None:  # (the corners lie outside the lens's field: no view can put a board there)
+                place = f"edge of the lens's field ({edge:.0f} degrees off the axis; the image corners lie beyond it)"
+                add = "add views with the board near the edge of the lens's field, as far off the axis as it sees"
             if fewer == "distortion auto" and lens.name != AUTO_DISTORTION_MODEL:
                 # (distortion='auto' calibrates the opencv5 model only: kb4's k1..k4 and opencv12's are OpenCV
                 # names too, and the advice named an option these models refuse)
                 fewer = f'e.g. model="{lens.name}", fix="{terms[-1]}"'
             out.append(Finding(",".join(terms), f"{where}the lens distortion is not determined by the views at the "
-                                                f"image corners ({there}; {shown}): "
-                                                f"{_ADVICE['distortion']}{bigger}, or estimate fewer terms "
-                                                f"({fewer})"))
+                                                f"{place} ({there}; {shown}): "
+                                                f"{add}{bigger}, or estimate fewer terms ({fewer})"))
     if covariance is not None and free_names is not None and len(free_names) > 1:
         C = np.asarray(covariance, dtype=np.float64)
         d = np.sqrt(np.maximum(np.diag(C), 0.0))

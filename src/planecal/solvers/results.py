@@ -100,7 +100,8 @@ def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where
             out.append(f"{where}the image points of all views lie in the top-left quarter of the declared {W} x {H} "
                        f"image (within [{lo[0]:.0f}, {hi[0]:.0f}] x [{lo[1]:.0f}, {hi[1]:.0f}]): check image_size "
                        "(the size of the images, in pixels)")
-    found = findings(camera, std, covariance, free_names, board_fraction=board_fraction, where=where, fewer=fewer)
+    found = findings(camera, std, covariance, free_names, board_fraction=board_fraction, where=where, fewer=fewer,
+                     points=points)
     out += [f.message for f in found]
     if found:
         out.append(f"{where}the standard deviations are unreliable here: they are linearised at a solution the views "
