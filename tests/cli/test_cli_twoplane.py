@@ -86,6 +86,8 @@ def test_calibrate_twoplane_measure_round_trip(data, tmp_path):
     n = len(data["ids"])
     assert f"{n}/{n} points measured" in out and "closest-approach distance" in out
     d = json.loads(out3.read_text())
+    # the summary names the recorded unit (it said "(world units)" while the file said mm)
+    assert d["units"] == "mm" and out.splitlines()[-2].endswith(" mm") and "world units" not in out
     assert d["format"] == "planecal-points3d" and d["ids"] == data["ids"].tolist() and all(d["valid"])
     api = measure([TwoPlaneCamera.load(models["left"]), TwoPlaneCamera.load(models["right"])], data["pix"])
     confirm_equal(np.array(d["points"]), api.points, atol=1e-9, what="CLI points vs the API")

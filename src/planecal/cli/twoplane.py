@@ -347,7 +347,7 @@ def cmd_measure(a) -> int:
         if nv:
             dist = m.distance[m.valid]
             print(f"{nv}/{n} points measured; closest-approach distance median {np.median(dist):.4g}, "
-                  f"max {np.max(dist):.4g} (world units)")
+                  f"max {np.max(dist):.4g} {units or '(world units: not recorded)'}")
         else:
             print(f"0/{n} points measured")
         if nv < n:

@@ -53,9 +53,11 @@ class Measurement:
     Attributes
     ----------
     points
-        (N, 3) least-squares intersections in the world frame of the cameras (mm).
+        (N, 3) least-squares intersections in the world frame of the cameras, in its length unit (that
+        of the cameras' calibration: their board or plane coordinates, e.g. mm; ``units`` of their
+        observations, which ``planecal measure`` records).
     distance
-        (N,) closest-approach distance (mm): for two rays the length of the common
+        (N,) closest-approach distance (the same unit): for two rays the length of the common
         perpendicular, for more the RMS distance of the point from its rays.
     valid
         (N,) False where fewer than two valid rays remain, the rays are parallel or the
