@@ -59,3 +59,22 @@ def test_closed_form_and_tied_parameters_are_not_called_fixed():
     assert full.std["fx"] > 0 and lines["fx"].endswith(
         f"{format_value(full.camera.params[0], full.std['fx'])}  (tied: fx = sx fy, sx given)"), lines["fx"]
     assert "(" not in lines["fy"]
+
+
+def test_a_rig_without_joint_refinement_says_sigma0_is_not_estimated():
+    """rigs #12: `--refine none` printed `sigma0 nan px`; the summary and the HTML report say "not estimated"."""
+    import planecal
+    from planecal.report.html import render_report
+    from planecal.report.summary import format_rig
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+    from planecal.sim.rig_scene import ueshiba_scene
+
+    obs = rig_synthesize(ueshiba_scene(n_cameras=2, n_planes=5), 0.3, np.random.default_rng(0))
+    rig = planecal.calibrate_rig(obs, distortion="k1,k2", refine="none")
+    assert not np.isfinite(rig.sigma0)
+    text = format_rig(rig)
+    assert "nan" not in text.lower() and "sigma0 not estimated (no joint refinement)" in text, text
+    page = render_report(rig)
+    assert "<td>not estimated (no joint refinement)</td>" in page and ">nan px" not in page
+    full = format_rig(planecal.calibrate_rig(obs, distortion="k1,k2"))
+    assert "sigma0 0." in full and "not estimated" not in full

@@ -28,7 +28,7 @@ from .._version import __version__
 from ..models.camera import Camera
 from . import figures as fg
 from .diff import image_grid
-from .summary import format_calibration, format_rig, format_value, parameter_entries
+from .summary import format_calibration, format_rig, format_value, parameter_entries, sigma0_text
 from .uncertainty import ProjectionUncertainty
 
 __all__ = ["render_report", "write_report", "render_diff_page", "diff_rows", "report_sections", "SINGLE_SECTIONS",
@@ -170,7 +170,7 @@ def _single(res, distance: float | None) -> list[_Section]:
     warn = getattr(res, "warnings", []) or []
     facts = [["model", cam.model], ["image", f"{size[0]} x {size[1]} px"], ["views", len(res.view_names)],
              ["points", res.n_points], ["RMS reprojection error", f"{res.rms:.4f} px"],
-             ["sigma0", f"{res.sigma0:.4f} px (redundancy {res.redundancy})"], ["method", res.method],
+             ["sigma0", sigma0_text(res.sigma0, res.redundancy).removeprefix("sigma0 ")], ["method", res.method],
              ["optimiser", f"{res.stop_reason} ({res.iterations} iterations)"],
              ["outliers above 3 sigma0", f"{len(res.outliers)} (kept)"]]
     body = _table(["", ""], facts, "facts")
@@ -263,7 +263,8 @@ def _rig(rig, distance: float | None) -> list[_Section]:
     facts = [["cameras", ", ".join(names)], ["reference", rig.reference], ["frames", len(frames)],
              ["method", f"{rig.method}, refine {opts.get('refine', 'full')}"],
              ["RMS reprojection error", f"{rig.rms:.4f} px"],
-             ["sigma0", f"{rig.sigma0:.4f} px (redundancy {rig.redundancy})"],
+             ["sigma0", sigma0_text(rig.sigma0, rig.redundancy, "no joint refinement" if opts.get("refine") == "none"
+                                    else "").removeprefix("sigma0 ")],
              ["optimiser", f"{rig.stop_reason} ({rig.iterations} iterations)"],
              ["outliers above 3 sigma0", f"{len(rig.outliers)} (kept)"]]
     body = _table(["", ""], facts, "facts") + "".join(_note(f"warning: {w}") for w in getattr(rig, "warnings", []))

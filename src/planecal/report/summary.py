@@ -6,7 +6,8 @@ import numpy as np
 
 from ..solvers.results import CalibrationResult
 
-__all__ = ["format_calibration", "format_rig", "format_value", "parameter_entries", "parameter_lines", "baseline"]
+__all__ = ["format_calibration", "format_rig", "format_value", "parameter_entries", "parameter_lines", "baseline",
+           "sigma0_text"]
 
 
 def format_value(value: float, std: float | None = None) -> str:
@@ -17,6 +18,14 @@ def format_value(value: float, std: float | None = None) -> str:
     if digits > 12 or abs(value) < 1e-3 or abs(value) >= 1e7:
         return f"{value:.4e} ± {std:.2e}"
     return f"{value:.{digits}f} ± {std:.{digits}f}"
+
+
+def sigma0_text(sigma0: float, redundancy: int, why: str = "") -> str:
+    """``sigma0 0.1234 px (redundancy R)``, or ``sigma0 not estimated (WHY)`` when it is not finite (no
+    adjustment, e.g. a rig with ``--refine none``, or no redundancy): "nan" is not a value for a user."""
+    if np.isfinite(sigma0):
+        return f"sigma0 {sigma0:.4f} px (redundancy {redundancy})"
+    return f"sigma0 not estimated ({why or f'redundancy {redundancy}'})"
 
 
 def parameter_entries(camera, free_names, std: dict, *, tied_aspect: bool = False,
@@ -74,8 +83,7 @@ def format_calibration(result: CalibrationResult, *, worst: int = 3) -> str:
         lines.append(
             "  paper frame (y up): x0 = {:.3f}, y0 = {:.3f}, P2 = {:.4e}".format(pf["x0"], pf["y0"], pf["P2"])
         )
-    lines.append(f"RMS reprojection error {result.rms:.4f} px, sigma0 {result.sigma0:.4f} px "
-                 f"(redundancy {result.redundancy})")
+    lines.append(f"RMS reprojection error {result.rms:.4f} px, {sigma0_text(result.sigma0, result.redundancy)}")
     ws = ", ".join(f"{n} {r:.3f} px" for n, r in result.worst_views(worst))
     lines.append(f"worst views: {ws}")
     lines.append(f"optimiser: {result.stop_reason} after {result.iterations} iterations")
@@ -170,7 +178,8 @@ def format_rig(rig) -> str:
             b, bs = baseline(rig, name)
             lines.append(f"                baseline {format_value(b, bs)} {unit}")
     worst = sorted(rig.frame_rms.items(), key=lambda kv: -kv[1])[:3]
-    lines.append(f"RMS reprojection error {rig.rms:.4f} px, sigma0 {rig.sigma0:.4f} px (redundancy {rig.redundancy})")
+    lines.append(f"RMS reprojection error {rig.rms:.4f} px, "
+                 + sigma0_text(rig.sigma0, rig.redundancy, "no joint refinement" if refine == "none" else ""))
     lines.append("worst frames: " + ", ".join(f"{n} {r:.3f} px" for n, r in worst))
     lines.append(f"optimiser: {rig.stop_reason} after {rig.iterations} iterations")
     fb = rig.init.get("fallback") if isinstance(rig.init, dict) else None
