@@ -247,3 +247,58 @@ def test_the_advice_for_fewer_terms_fits_the_model():
     assert [x.parameter for x in f] == ["alpha,beta"]
     assert f[0].message.endswith('or estimate fewer terms (e.g. model="eucm", fix="beta")')
     assert "distortion auto" not in f[0].message
+
+
+@pytest.mark.parametrize("model, terms", [("kb4", ("k1", "k2", "k3", "k4")), ("opencv8", ("k1", "k4", "k6")),
+                                          ("opencv12", ("k1", "s1", "s4"))])
+def test_the_advice_for_fewer_terms_is_decided_by_the_model_not_the_term_names(model, terms):
+    """docs #5: kb4's k1..k4 and opencv12's terms are OpenCV names, so the advice named distortion='auto',
+    which those models refuse; it now names the model and a term to fix."""
+    from planecal.models.base import get_model
+
+    names = get_model(model).param_names
+    p = np.zeros(len(names))
+    p[:4] = [500.0, 500.0, 640.0, 360.0]
+    cam = Camera(model, p, (1280, 720))
+    f = findings(cam, {"fx": 1.0, "fy": 1.0, "cx": 1.0, "cy": 1.0} | {t: 10.0 for t in terms})
+    assert len(f) == 1 and "distortion auto" not in f[0].message, f
+    assert f[0].message.endswith(f'or estimate fewer terms (e.g. model="{model}", fix="{terms[-1]}")')
+
+
+@pytest.mark.parametrize("model", ["opencv8", "opencv12", "kb4"])
+def test_distortion_auto_refuses_every_model_but_opencv5(rng, model):
+    """docs #6: model='opencv8' with distortion='auto' calibrated and recorded opencv5 without a word."""
+    _, obs = _good(rng, n=12, dist=(-0.3, 0.4, 0, 0, 0))
+    with pytest.raises(InputError, match=f"terms k1,k2,p1,p2,k3 of the opencv5 model; model='{model}' cannot go") as e:
+        calibrate(obs, distortion="auto", model=model)
+    assert "drop model, or give model='opencv5'" in e.value.hint
+    assert calibrate(obs, distortion="auto", model="opencv5").camera.model == "opencv5"
+
+
+def test_a_fisheye_whose_corners_lie_outside_its_field_is_evaluated_at_the_edge_of_the_field():
+    """wide #11: a 190-degree kb4 lens in a 1280 x 960 image: the corners are 118.7 degrees off the axis, the
+    lens sees 95; the warning advised views "near the image corners", where no view can put a board. The
+    distortion is now evaluated at the edge of the field (the observed rays' largest angle, at least 90
+    degrees) and the advice says so; a corner within the field (a 150-degree lens) is still the corner."""
+    from planecal.solvers.observability import _corner_jacobian, _off_axis_deg
+
+    p = np.array([373.9, 374.7, 642.7, 477.4, 0.0, 0.02, -0.005, 0.001, -0.0001])
+    cam = Camera("kb4", p, (1280, 960))
+    corner, _ = cam.unproject(np.array([[-0.5, -0.5]]))
+    assert _off_axis_deg(corner)[0] > 118
+    theta = np.radians(np.linspace(5, 94, 30))  # observed rays up to 94 degrees, every direction
+    phi = np.linspace(0, 2 * np.pi, 30)
+    T, P = np.meshgrid(theta, phi)
+    rays = np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), np.cos(T)], -1).reshape(-1, 3)
+    seen = cam.project(rays)
+    _, own, edge = _corner_jacobian(cam, ["k1", "k2", "k3", "k4"], seen)
+    assert own and edge == pytest.approx(94.0, abs=1e-6)
+    assert _corner_jacobian(cam, ["k1"], None)[2] == pytest.approx(90.0)  # (no points: the horizon)
+    std = {"fx": 0.1, "fy": 0.1, "cx": 0.1, "cy": 0.1, "k1": 0.05, "k2": 0.05, "k3": 0.05, "k4": 0.05}
+    f = findings(cam, std, points=seen)
+    msg = [x.message for x in f if x.parameter == "k1,k2,k3,k4"][0]
+    assert "at the edge of the lens's field (94 degrees off the axis; the image corners lie beyond it)" in msg
+    assert "near the edge of the lens's field" in msg and "image corners and edges" not in msg
+    narrow = Camera("kb4", np.array([600.0, 600.0, 640.0, 480.0, 0.0, 0.02, -0.005, 0.001, -0.0001]), (1280, 960))
+    assert _corner_jacobian(narrow, ["k1"], narrow.project(rays[:100]))[2] is None
+    assert "image corners and edges" in findings(narrow, std, points=seen)[0].message

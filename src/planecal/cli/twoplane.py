@@ -128,6 +128,7 @@ def format_twoplane(res, path: str | None = None) -> str:
     lines.append(f"valid region margin {cam.margin:g} px; LM iterations "
                  + ", ".join(f"{k} {v}" for k, v in res.iterations.items())
                  + ("" if res.converged else " (NOT all converged)"))
+    lines += [f"WARNING: {w}" for w in getattr(res, "warnings", [])]
     if path:
         lines.append(f"-> {path}")
     return "\n".join(lines)

@@ -6,7 +6,8 @@ import numpy as np
 
 from ..solvers.results import CalibrationResult
 
-__all__ = ["format_calibration", "format_rig", "format_value", "parameter_lines", "baseline"]
+__all__ = ["format_calibration", "format_rig", "format_value", "parameter_entries", "parameter_lines", "baseline",
+           "sigma0_text"]
 
 
 def format_value(value: float, std: float | None = None) -> str:
@@ -19,35 +20,52 @@ def format_value(value: float, std: float | None = None) -> str:
     return f"{value:.{digits}f} ± {std:.{digits}f}"
 
 
-def parameter_lines(camera, free_names, std: dict, *, tied_aspect: bool = False, indent: str = "  ",
-                    estimated_by: dict | None = None) -> list[str]:
-    """One line per model parameter: ``value ± std`` if estimated, else ``value (fixed)``.
+def sigma0_text(sigma0: float, redundancy: int, why: str = "") -> str:
+    """``sigma0 0.1234 px (redundancy R)``, or ``sigma0 not estimated (WHY)`` when it is not finite (no
+    adjustment, e.g. a rig with ``--refine none``, or no redundancy): "nan" is not a value for a user."""
+    if np.isfinite(sigma0):
+        return f"sigma0 {sigma0:.4f} px (redundancy {redundancy})"
+    return f"sigma0 not estimated ({why or f'redundancy {redundancy}'})"
 
-    Every parameter of the model is listed, the fixed ones too (skew and distortion terms held
-    at 0 included); with ``tied_aspect`` (``fix_aspect``) ``fy`` moves with ``fx`` and is shown
-    as "(tied to fx)". ``estimated_by`` (a result's ``options["estimated_by"]``, written by
-    methods in stages such as Tsai's): parameter -> the stage that estimated it outside the final
-    adjustment (not in ``free_names`` and the covariance); shown ``value ± std (STAGE)``.
+
+def parameter_entries(camera, free_names, std: dict, *, tied_aspect: bool = False,
+                      estimated_by: dict | None = None) -> list[tuple[str, str, str]]:
+    """``(name, value text, how)`` per model parameter: how it was estimated ("" for a parameter of the
+    final adjustment, in ``free_names`` and the covariance).
+
+    ``estimated_by`` (a result's ``options["estimated_by"]``): parameter -> how it was estimated outside
+    the final adjustment, e.g. an earlier stage of Tsai's method ("centre search"), a tie ("tied: fx = sx
+    fy, sx given") or a closed form without covariance ("closed form, no standard deviation"); an infinite
+    std adds "standard deviation unbounded: not determined". With ``tied_aspect`` (``fix_aspect``) ``fy``
+    moves with ``fx``: "tied to fx, fy/fx fixed". Anything else: "fixed" (skew and distortion terms held
+    at 0 included).
     """
-    names = list(camera.param_names)
-    width = max(len(n) for n in names)
     stages = estimated_by if isinstance(estimated_by, dict) else {}
     out = []
-    for name, value in zip(names, camera.params):
+    for name, value in zip(camera.param_names, camera.params):
+        s = std.get(name)
         if name in free_names:
-            out.append(f"{indent}{name:<{width}}  {format_value(value, std.get(name))}")
+            out.append((name, format_value(value, s), ""))
         elif isinstance(stages.get(name), str):
-            s = std.get(name)
-            known = s is not None and np.isfinite(s)  # (an infinite std: the stage did not determine it)
-            out.append(f"{indent}{name:<{width}}  {format_value(value, s)}  ({stages[name]}"
-                       + ("" if known else "; standard deviation unbounded: not determined") + ")")
+            unbounded = s is not None and np.isinf(s)  # (NaN: no std available, which the stage text says)
+            out.append((name, format_value(value, s), stages[name]
+                        + ("; standard deviation unbounded: not determined" if unbounded else "")))
         elif name == "fy" and tied_aspect:
-            s = std.get(name)
             text = format_value(value, s) if s is not None and np.isfinite(s) and s > 0 else f"{value:.6g}"
-            out.append(f"{indent}{name:<{width}}  {text}  (tied to fx, fy/fx fixed)")
+            out.append((name, text, "tied to fx, fy/fx fixed"))
         else:
-            out.append(f"{indent}{name:<{width}}  {value:.6g}  (fixed)")
+            out.append((name, f"{value:.6g}", "fixed"))
     return out
+
+
+def parameter_lines(camera, free_names, std: dict, *, tied_aspect: bool = False, indent: str = "  ",
+                    estimated_by: dict | None = None) -> list[str]:
+    """One line per model parameter: ``value ± std`` if estimated, else ``value (how)``
+    (:func:`parameter_entries`: "fixed", "tied to fx, ...", or the way ``estimated_by`` names)."""
+    width = max(len(n) for n in camera.param_names)
+    return [f"{indent}{name:<{width}}  {text}" + (f"  ({how})" if how else "")
+            for name, text, how in parameter_entries(camera, free_names, std, tied_aspect=tied_aspect,
+                                                     estimated_by=estimated_by)]
 
 
 def format_calibration(result: CalibrationResult, *, worst: int = 3) -> str:
@@ -65,8 +83,7 @@ def format_calibration(result: CalibrationResult, *, worst: int = 3) -> str:
         lines.append(
             "  paper frame (y up): x0 = {:.3f}, y0 = {:.3f}, P2 = {:.4e}".format(pf["x0"], pf["y0"], pf["P2"])
         )
-    lines.append(f"RMS reprojection error {result.rms:.4f} px, sigma0 {result.sigma0:.4f} px "
-                 f"(redundancy {result.redundancy})")
+    lines.append(f"RMS reprojection error {result.rms:.4f} px, {sigma0_text(result.sigma0, result.redundancy)}")
     ws = ", ".join(f"{n} {r:.3f} px" for n, r in result.worst_views(worst))
     lines.append(f"worst views: {ws}")
     lines.append(f"optimiser: {result.stop_reason} after {result.iterations} iterations")
@@ -161,7 +178,8 @@ def format_rig(rig) -> str:
             b, bs = baseline(rig, name)
             lines.append(f"                baseline {format_value(b, bs)} {unit}")
     worst = sorted(rig.frame_rms.items(), key=lambda kv: -kv[1])[:3]
-    lines.append(f"RMS reprojection error {rig.rms:.4f} px, sigma0 {rig.sigma0:.4f} px (redundancy {rig.redundancy})")
+    lines.append(f"RMS reprojection error {rig.rms:.4f} px, "
+                 + sigma0_text(rig.sigma0, rig.redundancy, "no joint refinement" if refine == "none" else ""))
     lines.append("worst frames: " + ", ".join(f"{n} {r:.3f} px" for n, r in worst))
     lines.append(f"optimiser: {rig.stop_reason} after {rig.iterations} iterations")
     fb = rig.init.get("fallback") if isinstance(rig.init, dict) else None
