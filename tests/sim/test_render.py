@@ -7,8 +7,11 @@ import numpy as np
 import pytest
 
 from planecal._errors import InputError
+from planecal.geometry.pose import Pose
+from planecal.geometry.rotation import R_from_rotvec
 from planecal.models.camera import Camera
 from planecal.sim.render import Occluder, _backproject_lattice, front_view, render, truth
+from planecal.sim.scene import wide_camera
 from planecal.targets import parse_target
 from planecal.targets.layout import target_pattern
 
@@ -18,8 +21,50 @@ CAM = Camera("opencv5", np.array([700.0, 690.0, 320.3, 241.1, 0.0, -0.3, 0.08, 0
 def test_backprojection_is_exact():
     lat = np.stack(np.meshgrid(np.arange(0, 640, 3.5), np.arange(0, 480, 2.5)), -1)
     x = _backproject_lattice(CAM, lat)
-    uv = CAM.project(np.concatenate([x, np.ones(x.shape[:-1] + (1,))], -1))
+    uv = CAM.project(x)
     assert np.nanmax(np.abs(uv - lat)) < 1e-4 and np.isfinite(x).mean() > 0.99
+    np.testing.assert_allclose(np.linalg.norm(x, axis=-1)[np.isfinite(x[..., 0])], 1.0, rtol=1e-12)
+
+
+WIDE = [("kb4", 190), ("ds", 180), ("eucm", 180), ("omni", 195)]
+
+
+@pytest.mark.parametrize("model,fov", WIDE)
+def test_backprojection_is_exact_through_wide_models(model, fov):
+    """Every pixel the wide model sees gets its ray (the lattice took (x, y) of unit rays as if z = 1
+    and drew ~1 % of the image), rays beyond 90 degrees from the axis included."""
+    cam = wide_camera(model, fov, (320, 240))
+    lat = np.stack(np.meshgrid(np.arange(0, 320, 1.5) - 0.5, np.arange(0, 240, 1.5) - 0.5), -1)
+    x = _backproject_lattice(cam, lat)
+    _, ok = cam.unproject(lat)
+    np.testing.assert_array_equal(np.isfinite(x).all(-1), ok)
+    assert ok.mean() > 0.99
+    assert np.max(np.abs(cam.project(x[ok]) - lat[ok])) < 1e-4
+    if fov > 180:
+        assert (x[ok][:, 2] < -0.1).any()  # the image corners see behind the image plane
+
+
+@pytest.mark.parametrize("model,fov,off", [*((m, f, 55.0) for m, f in WIDE), ("kb4", 190, 80.0), ("omni", 195, 80.0)])
+def test_wide_render_is_detected_where_the_truth_says(model, fov, off):
+    """A board rendered through each wide model, ``off`` degrees from the optical axis (at 80 degrees
+    part of it lies beyond 90 degrees, behind the image plane): OpenCV finds it, and its corners lie
+    on the projection of the board's points."""
+    t = parse_target("chessboard:7x5:30mm")
+    cam = wide_camera(model, fov, (640, 480))
+    p0 = front_view(t, (90.0, 60.0, 0.0), 200.0, np.radians(20), 0.5, 0.3)
+    axis = np.array([-0.6, 0.8, 0.0]) if off > 60 else np.array([0.0, 1.0, 0.0])  # towards the image corner
+    turn = R_from_rotvec(axis * np.radians(off))
+    pose = Pose(turn @ p0.R, turn @ p0.t)
+    X = pose.apply(np.asarray(t.object_points()))
+    if off > 60:
+        assert (X[:, 2] < 0).sum() >= 5
+    img = render(t, cam, pose, supersample=4)
+    uv = truth(t, cam, pose)
+    ok, c = cv2.findChessboardCorners(img, (7, 5))
+    assert ok
+    c = cv2.cornerSubPix(img, c, (5, 5), (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4))
+    e = np.min(np.linalg.norm(c.reshape(-1, 2)[:, None] - uv[None], axis=2), axis=1)
+    assert np.median(e) < 0.1 and e.max() < 0.3
 
 
 def test_chessboard_corners_where_the_truth_says(rng):

@@ -13,13 +13,14 @@ Pixel convention (docs/conventions.md §1): ``image[v, u]`` is the pixel centred
 truth of a board point is ``camera.project(pose.apply(X))`` (:func:`truth`), in the same
 convention.
 
-The back-projection is evaluated on a lattice of half-pixel steps; a pixel whose 9 lattice
-samples (corners, edge midpoints, centre) see the same thing is uniform, the others (edges) are
-super-sampled, their sub-sample rays interpolated bilinearly from the pixel's corner rays (the
-model is smooth: the interpolation error is ``h^2 / 8`` times its second derivative, below
-1e-4 px here; the pixel of every lattice ray is checked to 1e-4 px). Details of the print
-smaller than half a pixel can be missed. Everything is
-vectorised.
+The back-projection is evaluated on a lattice of half-pixel steps, as unit rays (so the wide
+models' rays beyond 90 degrees from the optical axis are drawn too, wherever ``camera.project``
+puts them); a pixel whose 9 lattice samples (corners, edge midpoints, centre) see the same thing
+is uniform, the others (edges) are super-sampled, their sub-sample rays interpolated bilinearly
+from the pixel's corner rays (the model is smooth: the interpolation error is ``h^2 / 8`` times
+its second derivative, below 1e-4 px here; the pixel of every lattice ray is checked to 1e-4 px).
+Pixels the camera maps no ray onto (outside a fisheye's image circle) show the ``background``.
+Details of the print smaller than half a pixel can be missed. Everything is vectorised.
 """
 
 from __future__ import annotations
@@ -82,19 +83,40 @@ def visible(uv: np.ndarray, image_size: tuple[int, int], *, margin: float = 0.0,
     return ok
 
 
-def _backproject_lattice(camera: Camera, lat: np.ndarray, step: int = 8) -> np.ndarray:
-    """Normalised rays ``(x, y)`` (z = 1) of the pixels of a regular lattice ``(h, w, 2)``; NaN where invalid.
+def _tangent_basis(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors ``(..., 3)`` orthogonal to each other and to the unit rays ``r (..., 3)``.
 
-    Exact back-projection (:meth:`Camera.unproject`) on every ``step``-th lattice point,
-    interpolated bilinearly in between, then a Newton step on the forward projection
-    (``camera.project``, Jacobian by forward differences) makes every ray exact to 1e-4 px (rays
-    that are not are NaN).
+    The branch-free construction of Duff et al., "Building an orthonormal basis, revisited"
+    (JCGT 6(1), 2017), continuous on each side of ``z = 0``; every ray direction is covered, rays
+    beyond 90 degrees from the optical axis included.
+    """
+    x, y, z = r[..., 0], r[..., 1], r[..., 2]
+    sign = np.where(z >= 0, 1.0, -1.0)
+    a = -1.0 / (sign + z)
+    b = x * y * a
+    e1 = np.stack([1.0 + sign * x * x * a, sign * b, -sign * x], -1)
+    e2 = np.stack([b, sign + y * y * a, -y], -1)
+    return e1, e2
+
+
+def _backproject_lattice(camera: Camera, lat: np.ndarray, step: int = 8) -> np.ndarray:
+    """Unit rays ``(h, w, 3)`` (camera frame) of the pixels of a regular lattice ``(h, w, 2)``; NaN where invalid.
+
+    Exact back-projection (:meth:`Camera.unproject`, made unit: the wide models' rays may point
+    sideways or backwards) on every ``step``-th lattice point, interpolated bilinearly in
+    between and normalised, then a Newton step on the forward projection (``camera.project``,
+    Jacobian by forward differences in the plane orthogonal to the ray) makes every ray exact to
+    1e-4 px. A ray that is not (its interpolation touched a point the camera does not see, near
+    the border of a fisheye's image circle or a distortion fold) is back-projected exactly; what
+    still does not reproduce its pixel to 1e-4 px is NaN.
     """
     h, w = lat.shape[:2]
     iv = np.unique(np.r_[np.arange(0, h, step), h - 1])
     iu = np.unique(np.r_[np.arange(0, w, step), w - 1])
     coarse, valid = camera.unproject(lat[np.ix_(iv, iu)])
-    coarse = np.where(valid[..., None], coarse[..., :2], np.nan)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        coarse = coarse / np.linalg.norm(coarse, axis=-1, keepdims=True)
+    coarse = np.where(valid[..., None], coarse, np.nan)
     # bilinear interpolation of the coarse rays, separably along v then u
     av = np.interp(np.arange(h), iv, np.arange(len(iv)))
     au = np.interp(np.arange(w), iu, np.arange(len(iu)))
@@ -104,24 +126,30 @@ def _backproject_lattice(camera: Camera, lat: np.ndarray, step: int = 8) -> np.n
     fu = (au - u0)[None, :, None]
     v1 = np.minimum(v0 + 1, len(iv) - 1)
     u1 = np.minimum(u0 + 1, len(iu) - 1)
-    x = ((1 - fv) * ((1 - fu) * coarse[v0][:, u0] + fu * coarse[v0][:, u1])
+    r = ((1 - fv) * ((1 - fu) * coarse[v0][:, u0] + fu * coarse[v0][:, u1])
          + fv * ((1 - fu) * coarse[v1][:, u0] + fu * coarse[v1][:, u1]))
-    one = np.ones(x.shape[:-1] + (1,))
     hstep = 1e-6
-    for _ in range(1):
-        uv = camera.project(np.concatenate([x, one], axis=-1))
-        ju = (camera.project(np.concatenate([x + [hstep, 0.0], one], axis=-1)) - uv) / hstep
-        jv = (camera.project(np.concatenate([x + [0.0, hstep], one], axis=-1)) - uv) / hstep
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = r / np.linalg.norm(r, axis=-1, keepdims=True)
+        e1, e2 = _tangent_basis(r)
+        uv = camera.project(r)
+        ju = (camera.project(r + hstep * e1) - uv) / hstep
+        jv = (camera.project(r + hstep * e2) - uv) / hstep
         a, c, b, d = ju[..., 0], ju[..., 1], jv[..., 0], jv[..., 1]
         det = a * d - b * c
         e = uv - lat
+        da = (d * e[..., 0] - b * e[..., 1]) / det
+        db = (-c * e[..., 0] + a * e[..., 1]) / det
+        r = r - da[..., None] * e1 - db[..., None] * e2
+        r = r / np.linalg.norm(r, axis=-1, keepdims=True)
+        bad = ~(np.abs(camera.project(r) - lat).max(-1) < 1e-4)
+    if bad.any():
+        exact, ok = camera.unproject(lat[bad])
         with np.errstate(invalid="ignore", divide="ignore"):
-            x = x - np.stack([(d * e[..., 0] - b * e[..., 1]) / det, (-c * e[..., 0] + a * e[..., 1]) / det], -1)
-    X = np.concatenate([x, np.ones(x.shape[:-1] + (1,))], axis=-1)
-    with np.errstate(invalid="ignore"):
-        bad = ~(np.abs(camera.project(X) - lat).max(-1) < 1e-4)
-    x[bad] = np.nan
-    return x
+            exact = exact / np.linalg.norm(exact, axis=-1, keepdims=True)
+            ok &= np.abs(camera.project(exact) - lat[bad]).max(-1) < 1e-4
+        r[bad] = np.where(ok[:, None], exact, np.nan)
+    return r
 
 
 def render(
@@ -189,11 +217,10 @@ def render(
     values = np.array([inv_dark, inv_light, background] + [o.value for o in occluders], dtype=np.float64)
 
     def classify(r, uu, vv):
-        """Class of samples with rays ``r (..., 2)`` at pixels ``uu, vv``: 0 dark, 1 light, 2 off, 3+ occluder."""
-        r3 = np.concatenate([r, np.ones(r.shape[:-1] + (1,))], axis=-1)
+        """Class of samples with rays ``r (..., 3)`` at pixels ``uu, vv``: 0 dark, 1 light, 2 off, 3+ occluder."""
         with np.errstate(invalid="ignore", divide="ignore"):
-            lam = nt / (r3 @ n)
-            xy = ((lam[..., None] * r3 - t) @ R)[..., :2]  # R^T (lam r - t), as row vectors
+            lam = nt / (r @ n)
+            xy = ((lam[..., None] * r - t) @ R)[..., :2]  # R^T (lam r - t), as row vectors
         front = np.isfinite(lam) & (lam > 0)
         xy = np.where(front[..., None], xy, 0.0)
         on = pattern.on_sheet(xy) & front
