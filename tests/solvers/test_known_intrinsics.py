@@ -7,8 +7,11 @@ import numpy as np
 import pytest
 
 from planecal import InputError, calibrate_rig
+from planecal.geometry import Pose, R_from_rotvec, rotation_angle
 from planecal.models import Camera
+from planecal.observations import Observations, View
 from planecal.sim.rig_scene import random_rig_scene, synthesize
+from planecal.sim.scene import inside_image, planar_grid, random_views_fov, wide_camera
 from planecal.solvers.known_intrinsics import FOCAL_FIT_FACTOR, PNP_RMS_LIMIT, implied_focal
 
 
@@ -76,3 +79,47 @@ def test_fx_times_a_hundredth_with_distortion_that_the_focal_test_misses_is_caug
     sc, ro, cam = found
     with pytest.raises(InputError, match=f"more than {PNP_RMS_LIMIT:g} px"):
         calibrate_rig(ro, intrinsics={sc.names[0]: cam})
+
+
+def _fisheye_pair_190(seed: int = 4, n: int = 16, noise: float = 0.2):
+    """A true 190-degree kb4 stereo pair and its views, boards reaching behind the image plane."""
+    c0 = wide_camera("kb4", 190.0, (1280, 960))
+    p1 = c0.params.copy()
+    p1[2] += 5.0
+    c1 = Camera("kb4", p1, c0.image_size)
+    rel = Pose(R_from_rotvec(np.radians([1.0, -2.0, 0.5])), np.array([-100.0, 2.0, 1.0]))  # right_from_left
+    board = planar_grid(9, 6, 30.0)
+    rng = np.random.default_rng(seed)
+    poses = random_views_fov(rng, n, c0, board, fov_deg=190.0, distance=(250.0, 500.0), min_visible=0.5)
+    cams, behind = {"left": [], "right": []}, 0
+    for i, p in enumerate(poses):
+        for name, cam, pose in (("left", c0, p), ("right", c1, rel @ p)):
+            X = pose.apply(board)
+            uv = cam.project(X) + rng.normal(0.0, noise, (len(board), 2))
+            ok = inside_image(uv, cam.image_size)
+            behind += int((X[ok, 2] < 0).sum()) if name == "left" else 0
+            if ok.sum() >= 10:
+                cams[name].append(View(f"f{i:02d}", board[ok], uv[ok]))
+    obs = {k: Observations(c0.image_size, v, units="mm") for k, v in cams.items()}
+    return c0, c1, rel, obs, behind
+
+
+@pytest.mark.parametrize("refine", [False, True])
+def test_known_fisheye_intrinsics_beyond_90_degrees_calibrate(refine):
+    """(were: "frame(s) ...: no view determines the board's pose (too few or nearly collinear points)",
+    for views of 41-54 points with some of them beyond 90 degrees from the optical axis)"""
+    c0, c1, rel, obs, behind = _fisheye_pair_190()
+    assert behind >= 30
+    res = calibrate_rig(obs, intrinsics={"left": c0, "right": c1}, refine_intrinsics=refine)
+    assert res.converged and len(res.frames) == 16
+    est = res.relative_pose("right", "left")
+    assert np.degrees(rotation_angle(est.R, rel.R)) < 0.05
+    assert np.linalg.norm(est.t - rel.t) < 0.5
+    assert res.rms < 0.3
+
+
+def test_the_implied_focal_length_of_a_fisheye_takes_rays_behind_the_image_plane():
+    """x/z of a ray with z < 0 is where its line meets the image plane, as the board's homography says."""
+    c0, _, _, obs, behind = _fisheye_pair_190(noise=0.0)
+    assert behind >= 30
+    assert abs(implied_focal(c0, obs["left"]) / c0.K[0, 0] - 1.0) < 1e-9

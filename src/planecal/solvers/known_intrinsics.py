@@ -162,7 +162,11 @@ def implied_focal(camera: Camera, obs) -> float:
     known give the focal length by least squares over the views
     (:func:`~planecal.solvers.multistart.focal_at_centre`, one unknown). With the right intrinsics
     it is ``fx`` up to the noise; with ``fx`` off by a factor it is the true focal length, so the
-    ratio measures the error. Views with fewer than 6 unprojectable points, and nearly
+    ratio measures the error. A fisheye's rays beyond 90 degrees from the optical axis (``z < 0``)
+    take part too: ``(x/z, y/z)`` is where the line of the ray meets the image plane, which is what
+    the board's homography predicts for a point behind the camera centre (the homography is
+    projective, blind to the sign of ``z``; rays at exactly 90 degrees, infinite, are left out).
+    Views with fewer than 6 unprojectable points, and nearly
     fronto-parallel ones (perspective foreshortening below
     :data:`~planecal.solvers.principal_lines.FRONTO_PARALLEL_THRESHOLD`, which do not determine a
     focal length), are left out; NaN when none is left.
