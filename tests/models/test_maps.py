@@ -161,3 +161,48 @@ def test_rectify_refuses_a_pair_without_baseline():
     a, b, rel = _pair()
     with pytest.raises(InputError, match="same centre"):
         rectify_pair(a, b, Pose(rel.R, np.zeros(3)))
+
+
+def test_alpha_above_0_is_refused_for_a_lens_whose_image_reaches_90_degrees():
+    """A 150-degree kb4 lens whose image corners see 93 degrees: no pinhole view keeps every source pixel
+    (was: alpha 1 gave fx 0.44 px from the rays just below 90 degrees, cut 9 % of the border and was
+    95 % black, without a word; alpha 0.5 half-way to it)."""
+    from planecal.sim.scene import wide_camera
+
+    cam = wide_camera("kb4", 150.0, (1280, 960))
+    m0 = undistort_map(cam, alpha=0)  # no black border: still defined
+    w, h = cam.image_size
+    assert m0.valid.all() and m0.map_x.min() >= -0.5 and m0.map_x.max() <= w - 0.5
+    assert m0.map_y.min() >= -0.5 and m0.map_y.max() <= h - 0.5
+    for alpha in (0.5, 1.0, 1e-3):
+        with pytest.raises(InputError) as e:
+            undistort_map(cam, alpha=alpha)
+        assert "reaches 93.3 degrees" in e.value.message and "degrees from the new camera's axis" in e.value.message
+        assert "within 90 degrees" in e.value.message and "alpha=0" in e.value.hint
+    other = Camera("kb4", cam.params + np.r_[0, 0, 3.0, 0, 0, 0, 0, 0, 0], cam.image_size)
+    with pytest.raises(InputError, match="keeps every source pixel"):
+        rectify_pair(cam, other, Pose(np.eye(3), np.array([-100.0, 0.0, 0.0])), alpha=1)
+    rectify_pair(cam, other, Pose(np.eye(3), np.array([-100.0, 0.0, 0.0])), alpha=0)
+
+
+def test_alpha_1_keeps_every_pixel_of_a_wide_lens_within_90_degrees():
+    from planecal.sim.scene import wide_camera
+
+    cam = wide_camera("kb4", 120.0, (640, 480))
+    m1 = undistort_map(cam, alpha=1)
+    w, h = cam.image_size
+    edge = np.array([[0, 0], [w - 1, 0], [0, h - 1], [w - 1, h - 1], [w / 2, 0], [0, h / 2]])
+    fw = m1.forward(edge)
+    assert (fw >= -0.5).all() and (fw[:, 0] <= w - 0.5).all() and (fw[:, 1] <= h - 0.5).all()
+    assert m1.K[0, 0] > 0.05 * cam.params[0]
+
+
+def test_a_lens_with_an_edge_beyond_90_degrees_has_no_alpha_0_view():
+    from planecal.sim.scene import wide_camera
+
+    cam = wide_camera("kb4", 190.0, (1280, 960))
+    with pytest.raises(InputError) as e:
+        undistort_map(cam, alpha=0)
+    assert "whole edge of it beyond 90 degrees" in e.value.message and "reaches 118.4 degrees" in e.value.message
+    assert "alpha=None" in e.value.hint
+    assert undistort_map(cam).valid.mean() > 0.5  # the camera's own focal length works

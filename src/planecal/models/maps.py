@@ -244,20 +244,41 @@ def _border_rays(camera: Camera, step: float = 4.0) -> tuple[np.ndarray, ...]:
     return tuple(out)
 
 
-def _rectangles(camera: Camera, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inner and outer rectangles ``(x0, y0, x1, y1)`` of the border in normalised output coordinates."""
-    parts = []
+def _rectangles(camera: Camera, R: np.ndarray, alpha: float) -> tuple[np.ndarray, np.ndarray | None]:
+    """Inner and outer rectangles ``(x0, y0, x1, y1)`` of the border in normalised output coordinates.
+
+    The outer one is None for ``alpha = 0`` (not needed). Refused (:class:`InputError`, naming the
+    angle): ``alpha > 0`` when the border reaches 90 degrees or more from the new camera's axis
+    (a pinhole image holds no such ray, so no pinhole view keeps every source pixel: the rays just
+    below 90 degrees would set a focal length near 0 and cut the rest without a word); and any
+    ``alpha`` when a whole edge of the border lies beyond 90 degrees (no rectangle of the new view
+    is filled by the image).
+    """
+    parts, reach = [], 0.0
     for d in _border_rays(camera):
         X = d @ R.T
+        if len(X):
+            reach = max(reach, float(np.degrees(np.arccos(np.clip(X[:, 2].min(), -1.0, 1.0)))))
         X = X[X[:, 2] > _MIN_Z]
         parts.append(X[:, :2] / X[:, 2:3])
+    beyond = reach >= 90.0 - np.degrees(_MIN_Z)
     if any(len(p) == 0 for p in parts):
-        raise InputError(f"the {camera.model} camera's image border is not in front of the new camera",
-                         hint="give the new camera matrix explicitly")
+        raise InputError(f"the {camera.model} camera's image border reaches {reach:.1f} degrees from the new "
+                         "camera's axis, a whole edge of it beyond 90 degrees: no pinhole view is filled by the "
+                         "image (a pinhole image holds only rays within 90 degrees of its axis)",
+                         hint="use alpha=None (the camera's own focal length and principal point) or give K_new")
+    if alpha > 0 and beyond:
+        raise InputError(f"alpha {alpha:g} needs the pinhole view that keeps every source pixel (alpha 1), and "
+                         f"there is none: the {camera.model} camera's image border reaches {reach:.1f} degrees from "
+                         "the new camera's axis, and a pinhole image holds only rays within 90 degrees of its axis",
+                         hint="use alpha=0 (no black border), alpha=None (the camera's own focal length and "
+                              "principal point) or give K_new")
     left, right, top, bottom = parts
     inner = np.array([left[:, 0].max(), top[:, 1].max(), right[:, 0].min(), bottom[:, 1].min()])
-    allp = np.vstack(parts)
-    outer = np.array([allp[:, 0].min(), allp[:, 1].min(), allp[:, 0].max(), allp[:, 1].max()])
+    outer = None
+    if alpha > 0:
+        allp = np.vstack(parts)
+        outer = np.array([allp[:, 0].min(), allp[:, 1].min(), allp[:, 0].max(), allp[:, 1].max()])
     if not (inner[2] > inner[0] and inner[3] > inner[1]):
         raise InputError(f"the {camera.model} camera's image has no inner rectangle in the new view",
                          hint="use a larger alpha or give the new camera matrix explicitly")
@@ -267,16 +288,20 @@ def _rectangles(camera: Camera, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def new_camera_matrix(camera: Camera, alpha: float, *, size=None, R=None) -> np.ndarray:
     """OpenCV's ``getOptimalNewCameraMatrix`` for any model (see the module): a 3x3 matrix without skew.
 
-    ``alpha`` in [0, 1]: 0 every output pixel is seen, 1 every source pixel is kept (for a lens
-    seeing 180 degrees or more, rays within 89.9 degrees of the axis bound it).
+    ``alpha`` in [0, 1]: 0 every output pixel is seen, 1 every source pixel is kept. A camera
+    whose image border reaches 90 degrees or more from the axis (a fisheye) has no pinhole view that
+    keeps every source pixel: ``alpha > 0`` is refused for it (:class:`InputError` naming the
+    angle; ``alpha = 0`` works while no whole edge of the image lies beyond 90 degrees).
     """
     a = check_alpha(alpha)
     if a is None:
         raise InputError("alpha must be a number in [0, 1], got None")
     w, h = _size(size, camera)
-    inner, outer = _rectangles(camera, _rotation(R))
+    inner, outer = _rectangles(camera, _rotation(R), a)
     f0 = np.array([(w - 1) / (inner[2] - inner[0]), (h - 1) / (inner[3] - inner[1])])
     c0 = -f0 * inner[:2]
+    if outer is None:
+        return np.array([[f0[0], 0.0, c0[0]], [0.0, f0[1], c0[1]], [0.0, 0.0, 1.0]])
     f1 = np.array([(w - 1) / (outer[2] - outer[0]), (h - 1) / (outer[3] - outer[1])])
     c1 = -f1 * outer[:2]
     f = f0 * (1 - a) + f1 * a
@@ -448,10 +473,10 @@ def rectify_pair(
         c = np.array([(w - 1) / 2, (h - 1) / 2]) - f * np.mean(centres, axis=0)
         fxy = np.array([f, f])
     else:
-        ia, oa = _rectangles(cam_a, R1)
-        ib, ob = _rectangles(cam_b, R2)
+        ia, oa = _rectangles(cam_a, R1, a)
+        ib, ob = _rectangles(cam_b, R2, a)
         inner = np.r_[np.maximum(ia[:2], ib[:2]), np.minimum(ia[2:], ib[2:])]
-        outer = np.r_[np.minimum(oa[:2], ob[:2]), np.maximum(oa[2:], ob[2:])]
+        outer = inner if oa is None else np.r_[np.minimum(oa[:2], ob[:2]), np.maximum(oa[2:], ob[2:])]
         if not (inner[2] > inner[0] and inner[3] > inner[1]):
             raise InputError("the two cameras' rectified images do not overlap",
                              hint="use alpha=None or a larger alpha")
