@@ -29,9 +29,13 @@ def test_maps_equal_opencvs_to_a_thousandth_of_a_pixel(cam, alpha):
     K_new = new_camera_matrix(cam, alpha, R=R)
     m = camera_map(cam, K_new, R)
     mx, my = cv2.initUndistortRectifyMap(cam.K, cam.params[5:], R, K_new, cam.image_size, cv2.CV_32FC1)
-    confirm_equal(m.map_x[m.valid], mx[m.valid], atol=1e-3, what="map_x")
-    confirm_equal(m.map_y[m.valid], my[m.valid], atol=1e-3, what="map_y")
-    assert m.valid.mean() > 0.99  # every output ray is in front of a perspective camera here
+    seen = m.map_x != INVALID
+    confirm_equal(m.map_x[seen], mx[seen], atol=1e-3, what="map_x")
+    confirm_equal(m.map_y[seen], my[seen], atol=1e-3, what="map_y")
+    assert seen.mean() > 0.99  # every output ray is in front of a perspective camera here
+    w, h = cam.image_size
+    inside = (mx >= -0.5) & (mx <= w - 0.5) & (my >= -0.5) & (my <= h - 0.5)
+    assert (m.valid == (inside & seen)).mean() > 0.9999  # (float32 rounding at the edge)
 
 
 def test_undistort_defaults_and_alpha():
@@ -73,7 +77,7 @@ def test_every_model_maps_each_output_pixel_to_its_ray(model):
     um = undistort_map(cam, alpha=0.5)
     vv, uu = np.mgrid[0:480:37, 0:640:41]
     src = np.stack([um.map_x[vv, uu], um.map_y[vv, uu]], -1).astype(np.float64)
-    ok = um.valid[vv, uu]
+    ok = um.map_x[vv, uu] != INVALID  # every ray seen (some outside the source image: alpha 0.5)
     assert ok.all()
     rays, good = cam.unproject(src)
     K = um.K
@@ -109,7 +113,21 @@ def test_invalid_rays_are_marked():
     cam = OPENCV[0]
     R = R_from_rotvec([0.0, np.radians(80), 0.0])  # the output camera looks far to the side
     m = camera_map(cam, cam.K, R)
-    assert (~m.valid).any() and (m.map_x[~m.valid] == INVALID).all()
+    unseen = m.map_x == INVALID
+    assert unseen.any() and not m.valid[unseen].any() and (m.map_y[unseen] == INVALID).all()
+
+
+@pytest.mark.parametrize("alpha", [1.0, 0.5])
+def test_valid_is_false_where_the_source_position_is_off_the_source_image(alpha):
+    """(was: valid True on the whole black border of alpha 1, for undistort and rectify maps alike)"""
+    cam = OPENCV[0]
+    w, h = cam.image_size
+    maps = [undistort_map(cam, alpha=alpha), *rectify_pair(*_pair(), alpha=alpha).maps]
+    for m in maps:
+        w, h = m.camera.image_size
+        inside = (m.map_x >= -0.5) & (m.map_x <= w - 0.5) & (m.map_y >= -0.5) & (m.map_y <= h - 0.5)
+        np.testing.assert_array_equal(m.valid, inside)
+        assert 0.5 < m.valid.mean() < 0.99  # a black border, and most of the image
 
 
 def _pair():

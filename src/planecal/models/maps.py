@@ -10,7 +10,9 @@ its own distortion, forward or correction, perspective or wide): no model is app
 OpenCV's. For an OpenCV model this is what ``cv2.initUndistortRectifyMap(K, D, R, K_new, ...)``
 computes (equal to 1e-3 px, ``tests/models/test_maps.py``); OpenCV's own function ignores the
 source skew, this one does not. Pixels whose ray the source cannot see (behind the camera)
-hold :data:`INVALID` and are False in ``valid``. docs/user_guide.md, "Undistort and rectify".
+hold :data:`INVALID`; they and the pixels whose source position lies outside the source image
+(the black border, whose map values are kept as OpenCV's) are False in ``valid``.
+docs/user_guide.md, "Undistort and rectify".
 
 The new camera matrix for a given ``alpha`` follows OpenCV's ``getOptimalNewCameraMatrix``
 definition: the source image's border, unprojected and seen by the new camera, bounds an inner
@@ -116,10 +118,12 @@ class PixelMap:
     ----------
     map_x, map_y
         (height, width) float32 source pixel coordinates (docs/conventions.md §1: (0, 0) is the centre of
-        the top-left pixel), :data:`INVALID` where ``valid`` is False. ``cv2.remap(image,
-        map_x, map_y, cv2.INTER_LINEAR)`` applies the map.
+        the top-left pixel), :data:`INVALID` where the source camera does not see the output pixel's
+        ray. ``cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR)`` applies the map.
     valid
-        (height, width) bool: the source camera sees the ray of the output pixel.
+        (height, width) bool: the source camera sees the ray of the output pixel and its source
+        position lies on the source image (``-0.5 <= map_x <= width - 0.5``, ``-0.5 <= map_y <=
+        height - 0.5``, the image's pixel area); False on the black border.
     camera
         The source camera.
     K
@@ -210,6 +214,7 @@ def camera_map(camera: Camera, K_new, R=None, size=None) -> PixelMap:
     K_new = _check_K(K_new)
     R = _rotation(R)
     w, h = _size(size, camera)
+    sw, sh = camera.image_size
     M = R.T @ np.linalg.inv(K_new)  # output pixel (u, v, 1) -> ray in the source frame
     map_x = np.empty((h, w), np.float32)
     map_y = np.empty((h, w), np.float32)
@@ -220,11 +225,12 @@ def camera_map(camera: Camera, K_new, R=None, size=None) -> PixelMap:
         v = np.arange(r0, min(h, r0 + rows), dtype=np.float64)
         rays = u[None, :, None] * M[:, 0] + v[:, None, None] * M[:, 1] + M[:, 2]
         pix = camera.project(rays)
-        ok = np.isfinite(pix).all(axis=-1)
-        pix[~ok] = INVALID
+        seen = np.isfinite(pix).all(axis=-1)
+        pix[~seen] = INVALID
         map_x[r0:r0 + len(v)] = pix[..., 0]
         map_y[r0:r0 + len(v)] = pix[..., 1]
-        valid[r0:r0 + len(v)] = ok
+        valid[r0:r0 + len(v)] = seen & (pix[..., 0] >= -0.5) & (pix[..., 0] <= sw - 0.5) \
+            & (pix[..., 1] >= -0.5) & (pix[..., 1] <= sh - 0.5)
     return PixelMap(map_x, map_y, valid, camera, K_new, R, (w, h))
 
 
