@@ -128,3 +128,30 @@ def test_camera_files_name_the_field_and_the_file(tmp_path, edit, needle):
     assert info.value.message.startswith(f"{f}: ") and needle in info.value.message, info.value.message
     with pytest.raises(FileFormatError):
         Camera.from_dict([d])
+
+
+@pytest.mark.parametrize("model", ["kb4", "ds", "eucm", "omni"])
+def test_dist_of_a_wide_camera_does_not_exist_and_hasattr_says_so(model):
+    """(was: an InputError after a DeprecationWarning, also from hasattr, which only catches
+    AttributeError; the docstring promised an answer)"""
+    import warnings
+
+    from planecal.models.camera import NoOpenCVDistortion
+    from planecal.sim.scene import wide_camera
+
+    cam = wide_camera(model, 150.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no DeprecationWarning either
+        assert not hasattr(cam, "dist") and getattr(cam, "dist", None) is None
+        with pytest.raises(InputError) as e:
+            cam.dist  # noqa: B018
+    assert isinstance(e.value, AttributeError) and isinstance(e.value, NoOpenCVDistortion)
+    assert f"a {model!r} camera has no dist" in e.value.message and "params[5:]" in e.value.message
+    assert "to_foreign(camera, 'opencv-fisheye')" in e.value.hint
+
+
+def test_dist_of_a_perspective_model_without_opencv_terms_is_still_a_refit():
+    cam = Camera("photogrammetric", [500.0, 500.0, 320.0, 240.0, 0.0, -1e-7, 0.0, 0.0, 0.0], (640, 480))
+    with pytest.warns(DeprecationWarning):
+        d = cam.dist
+    assert len(d) >= 5 and np.isfinite(d).all()

@@ -197,7 +197,7 @@ def test_refit_between_wide_models_reports_its_rms():
 def test_kb4_camera_has_no_opencv_distortion_vector():
     cam = Camera("kb4", KB4, (1280, 800))
     assert not cam.has_opencv_dist
-    with pytest.warns(DeprecationWarning), pytest.raises(InputError, match="opencv has no model"):
+    with pytest.raises(InputError, match="has no dist"):
         cam.dist  # noqa: B018
 
 

@@ -14,7 +14,13 @@ from ..geometry.pose import Pose
 from .base import CameraModel, get_model
 from .convert import to_foreign
 
-__all__ = ["Camera", "LineOfSight", "PosedCamera", "PARAM_LIMIT"]
+__all__ = ["Camera", "LineOfSight", "PosedCamera", "PARAM_LIMIT", "NoOpenCVDistortion"]
+
+
+class NoOpenCVDistortion(InputError, AttributeError):
+    """:attr:`Camera.dist` of a wide-angle camera: an :class:`InputError` (planecal's one rule for bad
+    requests) that is also an :class:`AttributeError`, so that ``hasattr`` and ``getattr(..., default)``
+    work."""
 
 #: Largest magnitude a camera parameter may have. Deliberately generous, a bound of plausibility,
 #: not of physics: the longest real focal lengths (a 2000 mm lens on 1 um pixels) are ~2e6 px,
@@ -113,14 +119,28 @@ class Camera:
         """Distortion in OpenCV order (k1 k2 p1 p2 k3 [k4 k5 k6 [s1 s2 s3 s4]]), at least 5 entries.
 
         The native parameters of the models whose distortion is OpenCV's (:attr:`has_opencv_dist`:
-        ``pinhole``, ``opencv5/8/12``). Other models have no such vector: convert explicitly with
-        ``planecal.models.to_foreign(camera, "opencv")`` (a re-fit whose RMS it reports). For
-        them this property still answers, with that re-fit and a :class:`DeprecationWarning`.
+        ``pinhole``, ``opencv5/8/12``). The other perspective models (``photogrammetric``,
+        ``radial_correction``, ...) have no such vector: convert explicitly with
+        ``planecal.models.to_foreign(camera, "opencv")`` (a re-fit whose RMS it reports); for them
+        this property still answers, with that re-fit and a :class:`DeprecationWarning`.
+
+        The wide-angle models (``kb4``, ``ds``, ``eucm``, ``omni``) have none at all: OpenCV's
+        perspective distortion cannot represent a fisheye lens. For them the property does not exist:
+        it raises an :class:`InputError` that is also an :class:`AttributeError`, so
+        ``hasattr(camera, "dist")`` is False and ``getattr(camera, "dist", None)`` is None; their
+        distortion is ``params[5:]`` (for ``kb4`` ``cv2.fisheye``'s ``D``).
         """
         if self.has_opencv_dist:
             d = np.zeros(max(5, len(self.params) - 5))
             d[: len(self.params) - 5] = self.params[5:]
             return d
+        if self.lens.family == "wide":
+            names = " ".join(self.param_names[5:])
+            raise NoOpenCVDistortion(
+                f"a {self.model!r} camera has no dist (OpenCV's perspective distortion cannot represent a wide-angle "
+                f"lens); its distortion is params[5:] ({names})",
+                hint="use camera.params[5:]" + (", which is cv2.fisheye's D" if self.model == "kb4" else "")
+                + ", or planecal.models.to_foreign(camera, 'opencv-fisheye') for cv2.fisheye's K and D")
         warnings.warn(
             f"Camera.dist of a {self.model!r} camera re-fits an OpenCV model; call "
             "planecal.models.to_foreign(camera, 'opencv') instead",
