@@ -91,3 +91,15 @@ def test_not_a_result_is_refused(tmp_path):
         from .conftest import single_scene
 
         render_report(planecal.calibrate(single_scene(3)[1]), distance=-5.0)
+
+
+def test_the_distortion_field_of_a_fisheye_is_undefined_beyond_90_degrees():
+    """A ray at 90 degrees or more has no pinhole pixel (dividing by its z mirrored it into the image)."""
+    from planecal.report.html import _distortion_field
+    from planecal.sim.scene import wide_camera
+
+    cam = wide_camera("kb4", 190.0, (640, 480))
+    grid, d = _distortion_field(cam)
+    rays, ok = cam.backproject(grid.reshape(-1, 2))
+    behind = (rays[:, 2] <= 0).reshape(grid.shape[:2])
+    assert behind.any() and np.isnan(d[behind]).all() and np.isfinite(d[~behind]).all()

@@ -167,11 +167,20 @@ class Camera:
         return self.lens.project(self.params, points, jacobians=jacobians)
 
     def unproject(self, pixels):
-        """Rays ``(..., 3)`` (z = 1) and a validity mask for pixels ``(..., 2)``."""
+        """Rays ``(..., 3)`` in the camera frame and a validity mask ``(...)`` for pixels ``(..., 2)``.
+
+        The rays' length depends on the model's family (:meth:`CameraModel.unproject`): ``z = 1``
+        for the perspective models, unit length for the wide-angle models (``kb4``, ``ds``, ``eucm``,
+        ``omni``), whose rays beyond 90 degrees from the optical axis have ``z <= 0``; so take
+        ``x / z`` only of a perspective camera. :meth:`backproject` gives unit rays for every model.
+        Invalid pixels (outside the image of the model's validity region, or an inversion that did
+        not converge) have NaN rays.
+        """
         return self.lens.unproject(self.params, pixels)
 
     def backproject(self, pixels):
-        """Unit ray directions in the camera frame and the validity mask."""
+        """Unit ray directions ``(..., 3)`` in the camera frame (any direction, ``z <= 0`` beyond 90
+        degrees for the wide-angle models) and the validity mask ``(...)``."""
         rays, valid = self.unproject(pixels)
         return rays / np.linalg.norm(rays, axis=-1, keepdims=True), valid
 

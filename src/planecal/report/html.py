@@ -133,9 +133,10 @@ def _distortion_field(camera: Camera, n=(32, 24)):
     rays, ok = camera.unproject(grid.reshape(-1, 2))
     K = camera.K
     ideal = rays @ K.T
-    ideal = ideal[:, :2] / ideal[:, 2:]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ideal = ideal[:, :2] / ideal[:, 2:]
     d = grid.reshape(-1, 2) - ideal
-    d[~ok] = np.nan
+    d[~ok | ~(rays[:, 2] > 0)] = np.nan  # a wide lens's rays at 90 degrees or more have no pinhole pixel
     return grid, d.reshape(grid.shape)
 
 

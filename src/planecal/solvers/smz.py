@@ -167,7 +167,9 @@ def ideal_plane_poses(result: SMZCamera, obs: Observations) -> dict[str, Pose]:
     obj, img, mask, _ = obs.padded(with_index=False)
     rays, valid = cam.unproject(img.reshape(-1, 2))
     K = cam.K
-    ideal = (rays.reshape(img.shape[0], img.shape[1], 3) @ K.T)[..., :2]
+    ideal = rays.reshape(img.shape[0], img.shape[1], 3) @ K.T
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ideal = ideal[..., :2] / ideal[..., 2:3]  # (z = 1 for the perspective models; any ray length works)
     m = mask & valid.reshape(mask.shape)
     ideal = np.where(m[..., None], ideal, img)
     H = estimate_homographies(obj[..., :2], ideal, m).H
