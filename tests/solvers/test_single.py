@@ -376,3 +376,27 @@ def test_absurd_scales_are_input_errors_not_numeric_warnings():
             calibrate(spot, fix_principal_point=True)
         with pytest.raises(InputError, match="outside the declared 1280 x 960 image"):
             Observations(obs.image_size, [View(v.name, v.object_points, 1e300 * v.image_points) for v in obs.views])
+
+
+def test_fix_keeps_a_wide_models_term_at_its_neutral_value_as_for_the_opencv_models():
+    """``fix="k1"`` of kb4 is ``distortion="k2,k3,k4"`` (k1 = 0, as OpenCV's CALIB_FIX_K1), not the k1
+    the initialisation's profile fit took from the views (was 0.0314 reported as "fixed"); EUCM's beta
+    at 1; with a start the start's value."""
+    import planecal
+    from planecal.sim.scene import planar_grid, random_views_fov, synthesize, wide_camera
+
+    board = planar_grid(9, 6, 40.0)
+    rng = np.random.default_rng(5)
+    cam = wide_camera("kb4", 150.0)
+    obs = synthesize(cam, random_views_fov(rng, 12, cam, board, fov_deg=150.0), board, 0.2, rng)
+    fixed = planecal.calibrate(obs, model="kb4", fix="k1")
+    left_out = planecal.calibrate(obs, model="kb4", distortion="k2,k3,k4")
+    assert fixed.camera.params[5] == 0.0 and "k1" not in fixed.free_names
+    confirm_equal(fixed.camera.params, left_out.camera.params, rtol=1e-9, atol=1e-12, what="fix k1 = without k1")
+    started = planecal.calibrate(obs, model="kb4", fix="k1", start={"k1": 0.02})
+    assert started.camera.params[5] == 0.02
+    eucm = wide_camera("eucm", 150.0, distortion=(0.6, 1.0))
+    obs = synthesize(eucm, random_views_fov(rng, 12, eucm, board, fov_deg=150.0), board, 0.0, None)
+    res = planecal.calibrate(obs, model="eucm", fix="beta")
+    assert res.camera.params[6] == 1.0 and "beta" not in res.free_names
+    confirm_equal(res.camera.params, eucm.params, rtol=1e-8, atol=1e-8, what="eucm, beta fixed at 1")

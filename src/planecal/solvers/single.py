@@ -234,7 +234,11 @@ def calibrate(
         Keep ``(cx, cy)`` at the image centre ``((W-1)/2, (H-1)/2)`` (or ``initial_camera``'s).
     fix
         Further parameter names to keep at their initial values (a sequence or a
-        comma-separated string). Each must be estimated otherwise: fixing a term that is not
+        comma-separated string): a distortion term at its ``start`` value, else ``initial_camera``'s,
+        else its neutral value (0, EUCM's ``beta`` 1), for every model (as OpenCV's
+        ``CALIB_FIX_K1``...; for a wide-angle model fixing a term is then the same as leaving it out
+        of ``distortion``); an intrinsic (``fx``, ``cx``, ...) at its ``start`` value, else the
+        initialisation's. Each must be estimated otherwise: fixing a term that is not
         in ``distortion``, the skew, ``cx``/``cy`` under ``fix_principal_point`` or ``fy``
         under ``fix_aspect`` is an :class:`InputError` (:func:`check_fix`).
     init
@@ -360,7 +364,7 @@ def calibrate(
         init_rec["skipped_views"] = dict(dropped)
     if wide:
         starts = _wide_start(lens, obj, img, mask, obs.image_size, centre, dist_terms, fix_aspect,
-                             fix_principal_point, initial_camera, start, init_rec)
+                             fix_principal_point, initial_camera, start, init_rec, fix)
     else:
         starts = _starts(init, lens, H, obj, mask, names, obs.image_size, centre, skew, fix_aspect,
                          fix_principal_point, initial_camera, start, fix, init_rec)
@@ -458,10 +462,12 @@ def _check_view_geometry(H, hfit, fs, obj, mask, names, min_views: int, fix_prin
 
 
 def _wide_start(lens, obj, img, mask, image_size, centre, dist_terms, fix_aspect, fix_principal_point,
-                initial_camera, start, init_rec) -> list[Start]:
+                initial_camera, start, init_rec, fix=()) -> list[Start]:
     """The one start of a wide-angle model (its own initialisation, docs/methods/wide_angle.md)."""
-    # terms not estimated keep their neutral value (0; EUCM's beta 1) unless started
-    held = {n: lens.neutral_values.get(n, 0.0) for n in lens.distortion_names if n not in dist_terms}
+    # terms not estimated, and terms named in fix, keep their neutral value (0; EUCM's beta 1) unless
+    # started: one meaning of fix across models (the OpenCV models' closed forms start every term at
+    # 0, as cv2's CALIB_FIX_K*), not the value the initialisation's profile fit took from the views
+    held = {n: lens.neutral_values.get(n, 0.0) for n in lens.distortion_names if n not in dist_terms or n in fix}
     p0, R0, t0 = initialize_wide_camera(lens, obj, img, mask, image_size, centre if fix_principal_point
                                         else None, initial_camera, held | start, init_rec)
     starts = [Start(init_rec["method"], p0, R0, t0, {})]
