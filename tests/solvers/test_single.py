@@ -400,3 +400,56 @@ def test_fix_keeps_a_wide_models_term_at_its_neutral_value_as_for_the_opencv_mod
     res = planecal.calibrate(obs, model="eucm", fix="beta")
     assert res.camera.params[6] == 1.0 and "beta" not in res.free_names
     confirm_equal(res.camera.params, eucm.params, rtol=1e-8, atol=1e-8, what="eucm, beta fixed at 1")
+
+
+def _ds_180(seed=1, n=12):
+    from planecal.sim.scene import planar_grid, random_views_fov, synthesize, wide_camera
+
+    board = planar_grid(9, 6, 30.0)
+    rng = np.random.default_rng(seed)
+    cam = wide_camera("ds", 180.0)
+    poses = random_views_fov(rng, n, cam, board, fov_deg=180.0, distance=(200, 500), tilt_deg=(0, 50))
+    return synthesize(cam, poses, board, 0.2, rng)
+
+
+def test_a_solution_on_a_range_bound_is_said():
+    """The double sphere from alpha = 0.99 runs onto xi = 1 (was: "converged", xi = 1 ± 0.088 and no
+    word of the bound; the default start finds the truth, xi = -0.2)."""
+    import planecal
+
+    obs = _ds_180()
+    res = planecal.calibrate(obs, model="ds", start={"alpha": 0.99})
+    assert abs(res.camera.params[5] - 1.0) < 1e-4
+    said = [w for w in res.warnings if "is on the bound 1 of its range [-1, 1]" in w]
+    assert len(said) == 1 and said[0].startswith("xi = 1 ") and "means nothing" in said[0]
+    default = planecal.calibrate(obs, model="ds")
+    assert not any("bound" in w for w in default.warnings) and default.rms < res.rms
+
+
+def test_a_start_on_the_bound_of_an_estimated_parameter_is_refused():
+    """(was: exit 3, "the solution is not unique (singular normal equations): not determined: fy, fx")"""
+    import planecal
+    from planecal.models import get_model
+    from planecal.solvers.single import _check_start_inside
+
+    obs = _ds_180()
+    for v in (0.0, 1.0):
+        with pytest.raises(InputError) as e:
+            planecal.calibrate(obs, model="ds", start={"alpha": v})
+        assert e.value.message.startswith(f"start: alpha = {v:g} is on the bound of its range [0, 1] of model 'ds'")
+        assert "fix='alpha'" in e.value.hint
+    ds = get_model("ds")
+    _check_start_inside(ds, {"alpha": 1.0}, ("xi", "alpha"), ["alpha"])  # kept there: allowed
+    _check_start_inside(ds, {"alpha": 1.0}, ("xi",), [])  # not estimated: allowed
+    _check_start_inside(ds, {"alpha": 0.5}, ("xi", "alpha"), [])
+
+
+def test_a_singular_solution_on_a_range_bound_names_the_bound():
+    """alpha held at 1 drives xi onto its bound 1, where fx and xi act alike: the singular normal
+    equations are reported with the bound (was: only "not determined: fx, fy")."""
+    import planecal
+
+    with pytest.raises(planecal.ConvergenceError) as e:
+        planecal.calibrate(_ds_180(), model="ds", start={"alpha": 1.0}, fix="alpha")
+    assert "singular normal equations" in e.value.message
+    assert "where xi = 1 (range [-1, 1]) reached the bound of its range (model ds)" in e.value.message

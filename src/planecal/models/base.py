@@ -214,6 +214,28 @@ class CameraModel(ABC):
                 )
         return p
 
+    def on_range_bound(self, params, names, std=None) -> list[tuple[str, float, float, float, float]]:
+        """The parameters among ``names`` whose value in ``params`` (a full vector) lies on a bound of
+        :attr:`param_ranges`: ``(name, value, bound, lo, hi)`` each.
+
+        "On" means within ``1e-4`` (relative to ``max(1, |bound|)``) or within 1 % of the
+        parameter's standard deviation ``std[name]`` (a dict, optional): where an optimiser whose
+        steps beyond the range are rejected stops when the data call for a value outside it.
+        """
+        p = np.asarray(params, dtype=np.float64)
+        out = []
+        for name in names:
+            if name not in self.param_ranges:
+                continue
+            lo, hi = self.param_ranges[name]
+            v = float(p[self.index(name)])
+            s = float((std or {}).get(name, 0.0))
+            for b in (lo, hi):
+                if np.isfinite(b) and abs(v - b) <= max(1e-4 * max(1.0, abs(b)), 0.01 * s if np.isfinite(s) else 0.0):
+                    out.append((name, v, float(b), float(lo), float(hi)))
+                    break
+        return out
+
     def in_ranges(self, params) -> bool:
         """True if every parameter of :attr:`param_ranges` lies in its interval (no error)."""
         p = np.asarray(params, dtype=np.float64)

@@ -335,6 +335,7 @@ def calibrate(
     fix = check_fix(lens.param_names, dist_terms, fix, skew=skew, fix_aspect=fix_aspect,
                     fix_principal_point=fix_principal_point)
     start = lens.check_ranges(dict(start or {}), "start: ")
+    _check_start_inside(lens, start, dist_terms, fix)
     for n in ("fx", "fy"):
         if n in start and not start[n] > 0:
             raise InputError(f"start: {n} = {start[n]:g} is not a focal length (it must be positive, in pixels)")
@@ -415,8 +416,60 @@ def calibrate(
         loss=loss,
         loss_scale=loss_scale,
     ), hfit)
-    result.warnings += aspect
+    result.warnings += aspect + range_bound_warnings(lens, result.camera.params, result.free_names, result.std)
     return result
+
+
+def _on_bound_error(problem, state, opts, lens, cb, exc: ConvergenceError) -> ConvergenceError:
+    """``exc`` (singular normal equations) with the free parameters that ran onto a bound of their
+    range named: the Jacobian of a model often degenerates there (the double sphere's ``xi = 1`` with
+    ``alpha = 1`` ties ``fx`` to ``xi``), and the bound, not the views, is then what to change."""
+    sol = solve_bundle(problem, state, options=opts, raise_on_singular=False)
+    free = [n for n, f in zip(lens.param_names, cb.free) if f]
+    hit = lens.on_range_bound(sol.state.params[0], free)
+    if not hit:
+        return exc
+    where = ", ".join(f"{n} = {b:g} (range [{lo:g}, {hi:g}])" for n, _, b, lo, hi in hit)
+    return ConvergenceError(
+        f"{exc.message}, at a solution where {where} reached the bound of its range (model {lens.name})",
+        hint="calibrate from another start (or from the default one) or with another model; if that bound is what "
+             "the lens is, fix the parameter there")
+
+
+def _check_start_inside(lens, start: dict[str, float], dist_terms, fix) -> None:
+    """Refuse a ``start`` value on a bound of its parameter's range for a parameter that is estimated:
+    the optimiser cannot step beyond the bound, so it either stays there (a standard deviation without
+    meaning) or its normal equations are singular, which would be reported as other parameters
+    (fx, fy) not being determined. A parameter that is fixed (or not estimated) may sit on its bound."""
+    for name, v in start.items():
+        if name in fix or name not in lens.param_ranges or (name in lens.distortion_names and name not in dist_terms):
+            continue
+        lo, hi = lens.param_ranges[name]
+        if v in (lo, hi):
+            inside = lo + 0.01 * (hi - lo) if v == lo else hi - 0.01 * (hi - lo)
+            example = f"{inside:g}" if np.isfinite(inside) else ("a larger value" if v == lo else "a smaller value")
+            raise InputError(
+                f"start: {name} = {v:g} is on the bound of its range [{lo:g}, {hi:g}] of model {lens.name!r}, and "
+                f"{name} is estimated: the optimiser cannot step beyond the bound, so it would stay there or fail",
+                hint=f"start {name} inside its range (e.g. {name}={example}), or keep it at {v:g}: "
+                     f"fix={name!r} with that start")
+
+
+def range_bound_warnings(lens, params, free_names, std: dict[str, float]) -> list[str]:
+    """Warnings for the estimated parameters that ended on a bound of their range
+    (:meth:`~planecal.models.base.CameraModel.on_range_bound`): the optimiser stopped there (steps
+    beyond are rejected), so the result is not a minimum of the reprojection error and its standard
+    deviation means nothing."""
+    out = []
+    for name, v, b, lo, hi in lens.on_range_bound(params, free_names, std):
+        sd = std.get(name)
+        out.append(f"{name} = {v:.6g} is on the bound {b:g} of its range [{lo:g}, {hi:g}] (model {lens.name}): the "
+                   "optimiser stopped there, as steps beyond the range are rejected, so this is not a minimum of the "
+                   "reprojection error" + (f" and the standard deviation of {name} (± {sd:.2g}) means nothing"
+                                           if sd is not None and np.isfinite(sd) else "")
+                   + ": calibrate from another start (or from the default one) or with another model; if "
+                   f"{name} = {b:g} is what the lens is, fix it there")
+    return out
 
 
 def _without(args: dict, *keys: str) -> dict:
@@ -563,8 +616,9 @@ def _solve_from_starts(problem, staged, cb, starts, lens, H, image_size, centre,
     if sol is None:  # no start gave a usable solution: the first one's error, as one bundle reports it
         try:
             sol = solve_bundle(problem, state_of(starts[0].ready()), options=opts, param_labels=labels)
-        except ConvergenceError as exc:  # singular normal equations: degenerate views?
-            raise _fronto_parallel_error(fs_all, names, exc.message) or exc from None
+        except ConvergenceError as exc:  # singular normal equations: degenerate views? a parameter on its bound?
+            raise _fronto_parallel_error(fs_all, names, exc.message) or _on_bound_error(
+                problem, state_of(starts[0].ready()), opts, lens, cb, exc) from None
         _require_converged(sol, max_iterations, fs_all=fs_all, names=names)
         sol = finish(sol)
         _require_converged(sol, max_iterations)
