@@ -23,7 +23,6 @@ def test_backprojection_is_exact():
     x = _backproject_lattice(CAM, lat)
     uv = CAM.project(x)
     assert np.nanmax(np.abs(uv - lat)) < 1e-4 and np.isfinite(x).mean() > 0.99
-    np.testing.assert_allclose(np.linalg.norm(x, axis=-1)[np.isfinite(x[..., 0])], 1.0, rtol=1e-12)
 
 
 WIDE = [("kb4", 190), ("ds", 180), ("eucm", 180), ("omni", 195)]
@@ -40,6 +39,7 @@ def test_backprojection_is_exact_through_wide_models(model, fov):
     np.testing.assert_array_equal(np.isfinite(x).all(-1), ok)
     assert ok.mean() > 0.99
     assert np.max(np.abs(cam.project(x[ok]) - lat[ok])) < 1e-4
+    np.testing.assert_allclose(np.linalg.norm(x[ok], axis=-1), 1.0, rtol=1e-12)
     if fov > 180:
         assert (x[ok][:, 2] < -0.1).any()  # the image corners see behind the image plane
 

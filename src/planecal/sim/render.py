@@ -13,14 +13,15 @@ Pixel convention (docs/conventions.md §1): ``image[v, u]`` is the pixel centred
 truth of a board point is ``camera.project(pose.apply(X))`` (:func:`truth`), in the same
 convention.
 
-The back-projection is evaluated on a lattice of half-pixel steps, as unit rays (so the wide
-models' rays beyond 90 degrees from the optical axis are drawn too, wherever ``camera.project``
-puts them); a pixel whose 9 lattice samples (corners, edge midpoints, centre) see the same thing
-is uniform, the others (edges) are super-sampled, their sub-sample rays interpolated bilinearly
-from the pixel's corner rays (the model is smooth: the interpolation error is ``h^2 / 8`` times
-its second derivative, below 1e-4 px here; the pixel of every lattice ray is checked to 1e-4 px).
-Pixels the camera maps no ray onto (outside a fisheye's image circle) show the ``background``.
-Details of the print smaller than half a pixel can be missed. Everything is vectorised.
+The back-projection is evaluated on a lattice of half-pixel steps, as the rays of
+:meth:`Camera.unproject` (unit rays for the wide models, so that their rays beyond 90 degrees from
+the optical axis are drawn too, wherever ``camera.project`` puts them); a pixel whose 9 lattice
+samples (corners, edge midpoints, centre) see the same thing is uniform, the others (edges) are
+super-sampled, their sub-sample rays interpolated bilinearly from the pixel's corner rays (the
+model is smooth: the interpolation error is ``h^2 / 8`` times its second derivative, below
+1e-4 px here; the pixel of every lattice ray is checked to 1e-4 px). Pixels the camera maps no
+ray onto (outside a fisheye's image circle) show the ``background``. Details of the print
+smaller than half a pixel can be missed. Everything is vectorised.
 """
 
 from __future__ import annotations
@@ -100,22 +101,22 @@ def _tangent_basis(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _backproject_lattice(camera: Camera, lat: np.ndarray, step: int = 8) -> np.ndarray:
-    """Unit rays ``(h, w, 3)`` (camera frame) of the pixels of a regular lattice ``(h, w, 2)``; NaN where invalid.
+    """Rays ``(h, w, 3)`` (camera frame) of the pixels of a regular lattice ``(h, w, 2)``; NaN where invalid.
 
-    Exact back-projection (:meth:`Camera.unproject`, made unit: the wide models' rays may point
-    sideways or backwards) on every ``step``-th lattice point, interpolated bilinearly in
-    between and normalised, then a Newton step on the forward projection (``camera.project``,
-    Jacobian by forward differences in the plane orthogonal to the ray) makes every ray exact to
-    1e-4 px. A ray that is not (its interpolation touched a point the camera does not see, near
-    the border of a fisheye's image circle or a distortion fold) is back-projected exactly; what
-    still does not reproduce its pixel to 1e-4 px is NaN.
+    The rays of :meth:`Camera.unproject`: ``z = 1`` for a perspective camera, unit rays for a
+    wide-angle one (which may point sideways or backwards). Exact back-projection on every
+    ``step``-th lattice point, interpolated bilinearly in between (and normalised, for the wide
+    models), then a Newton step on the forward projection (``camera.project``, Jacobian by
+    forward differences: in the plane ``z = 1``, or for a unit ray in the plane orthogonal to it)
+    makes every ray exact to 1e-4 px. A ray that is not (its interpolation touched a point the
+    camera does not see, near the border of a fisheye's image circle or a distortion fold) is
+    back-projected exactly; what still does not reproduce its pixel to 1e-4 px is NaN.
     """
+    unit = camera.lens.family == "wide"
     h, w = lat.shape[:2]
     iv = np.unique(np.r_[np.arange(0, h, step), h - 1])
     iu = np.unique(np.r_[np.arange(0, w, step), w - 1])
     coarse, valid = camera.unproject(lat[np.ix_(iv, iu)])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        coarse = coarse / np.linalg.norm(coarse, axis=-1, keepdims=True)
     coarse = np.where(valid[..., None], coarse, np.nan)
     # bilinear interpolation of the coarse rays, separably along v then u
     av = np.interp(np.arange(h), iv, np.arange(len(iv)))
@@ -130,8 +131,11 @@ def _backproject_lattice(camera: Camera, lat: np.ndarray, step: int = 8) -> np.n
          + fv * ((1 - fu) * coarse[v1][:, u0] + fu * coarse[v1][:, u1]))
     hstep = 1e-6
     with np.errstate(invalid="ignore", divide="ignore"):
-        r = r / np.linalg.norm(r, axis=-1, keepdims=True)
-        e1, e2 = _tangent_basis(r)
+        if unit:
+            r = r / np.linalg.norm(r, axis=-1, keepdims=True)
+            e1, e2 = _tangent_basis(r)
+        else:  # rays at z = 1: steps in that plane
+            e1, e2 = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
         uv = camera.project(r)
         ju = (camera.project(r + hstep * e1) - uv) / hstep
         jv = (camera.project(r + hstep * e2) - uv) / hstep
@@ -141,12 +145,12 @@ def _backproject_lattice(camera: Camera, lat: np.ndarray, step: int = 8) -> np.n
         da = (d * e[..., 0] - b * e[..., 1]) / det
         db = (-c * e[..., 0] + a * e[..., 1]) / det
         r = r - da[..., None] * e1 - db[..., None] * e2
-        r = r / np.linalg.norm(r, axis=-1, keepdims=True)
+        if unit:
+            r = r / np.linalg.norm(r, axis=-1, keepdims=True)
         bad = ~(np.abs(camera.project(r) - lat).max(-1) < 1e-4)
     if bad.any():
         exact, ok = camera.unproject(lat[bad])
         with np.errstate(invalid="ignore", divide="ignore"):
-            exact = exact / np.linalg.norm(exact, axis=-1, keepdims=True)
             ok &= np.abs(camera.project(exact) - lat[bad]).max(-1) < 1e-4
         r[bad] = np.where(ok[:, None], exact, np.nan)
     return r
