@@ -25,14 +25,12 @@ import sys
 from pathlib import Path
 
 import cv2
+import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from bench_single import SPEED_BOARD_PITCH, SPEED_CAMERA, SPEED_POSES, grid, random_dataset  # noqa: E402
 from common import machine_info, time_interleaved  # noqa: E402
-
-import numpy as np  # noqa: E402
-
 from planecal import calibrate  # noqa: E402
 
 
