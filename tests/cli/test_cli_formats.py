@@ -130,3 +130,23 @@ def test_a_single_camera_to_a_stereo_format_gets_a_hint_that_fits(tmp_path):
     err = refused("export", cam, "--format", "opencv-stereo", "-o", tmp_path / "s.yml",
                   needles=("needs a rig result", "use --format opencv (or json) for one camera"))
     assert "export the whole rig" not in err
+
+
+@pytest.mark.parametrize("first", ["kalibr", "colmap"])
+def test_a_one_camera_export_exports_again_to_every_format(tmp_path, camera_json, first):
+    """A one-camera camchain or cameras.txt is a camera (docs/file_formats.md), so planecal exports
+    its own one-camera export to every one-camera format (it was a rig: 'is a rig', 'the rig has 1
+    cameras', and mrcal made a folder)."""
+    src = tmp_path / FORMATS[first]
+    assert run("export", camera_json, "--format", first, "-o", src)[0] == 0
+    ref = load_camera(camera_json)
+    X = np.array([[0.2, -0.1, 1.0], [-0.3, 0.25, 1.0]])
+    for fmt, name in FORMATS.items():
+        out = tmp_path / f"again_{name}"
+        code, stdout, err = run("export", src, "--format", fmt, "-o", out)
+        assert code == 0, (fmt, err)
+        assert out.is_file(), fmt  # one file, never a folder of one camera
+        confirm_equal(load_camera(out).project(X), ref.project(X), atol=1e-6, what=fmt)
+    named = {"kalibr": ":cam0", "colmap": ":1"}[first]  # the file's own name of its camera still picks it
+    code, _, err = run("export", f"{src}{named}", "--format", "opencv", "-o", tmp_path / "named.yml")
+    assert code == 0, err

@@ -227,3 +227,21 @@ def test_an_intrinsics_file_whose_copies_were_edited_is_refused(tmp_path, camera
             planecal.load(g)
         assert needle in info.value.message and info.value.message.startswith(f"{g}: "), info.value.message
         assert key not in ("K", "dist") or "params" in info.value.hint
+
+
+def test_a_one_camera_camchain_or_cameras_txt_loads_as_a_camera(tmp_path):
+    """docs/file_formats.md: a file of one camera loads as a Camera (Kalibr and COLMAP loaded a
+    one-camera CameraRig); FILE:NAME still picks the camera by the file's own name."""
+    from planecal.io import CameraRig, export, load_camera, load_rig
+
+    cam = Camera("opencv5", get_model("opencv5").default_params(800.0, 805.0, 639.5, 479.5), (1280, 960))
+    for fmt, name, entry in (("kalibr", "k.yaml", "cam0"), ("colmap", "cameras.txt", "1")):
+        export(cam, fmt, tmp_path / name)
+        got = planecal.load(tmp_path / name)
+        assert isinstance(got, Camera) and not isinstance(got, CameraRig), fmt
+        confirm_equal(got.params, cam.params, atol=1e-9, what=fmt)
+        confirm_equal(load_camera(f"{tmp_path / name}:{entry}").params, cam.params, atol=1e-9, what=fmt)
+        with pytest.raises(planecal.InputError, match="no camera 'cam9'"):
+            load_camera(f"{tmp_path / name}:cam9")
+        with pytest.raises(planecal.InputError, match="single camera, not a rig"):
+            load_rig(tmp_path / name)

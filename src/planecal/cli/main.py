@@ -949,7 +949,7 @@ def cmd_export(a) -> int:
     from ..io.export import FORMATS, export, output_paths
     from ..io.forms import MAX_REFIT_RMS
     from ..io.readers import split_spec
-    from ..io.results import load
+    from ..io.results import load_entry
     from ..io.rigs import CameraRig
     from ..models.camera import Camera
     from ..solvers.results import CalibrationResult
@@ -970,7 +970,7 @@ def cmd_export(a) -> int:
         os.path.isdir(a.output) or str(a.output).endswith(("/", os.sep)) or not Path(a.output).suffix)
     if not maybe_folder:
         check_outputs(a.force, {"-o": a.output}, inputs=[path])
-    obj = load(path)
+    obj = load_entry(path, name)
     if not isinstance(obj, CalibrationResult | Camera | RigResult | CameraRig):
         raise _not_exportable(str(path), obj)
     limit = MAX_REFIT_RMS if a.max_refit_rms is None else a.max_refit_rms

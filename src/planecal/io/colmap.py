@@ -87,7 +87,8 @@ def looks_like_colmap(text: str) -> bool:
 
 
 def read_colmap_cameras(path: str | os.PathLike) -> CameraRig:
-    """Read cameras.txt: a :class:`~planecal.io.CameraRig` of the cameras named by their ids, without poses.
+    """Read cameras.txt: a :class:`~planecal.io.CameraRig` of the cameras named by their ids, without poses
+    (:func:`planecal.load` gives the :class:`~planecal.Camera` of a file of one camera).
 
     Raises
     ------

@@ -108,7 +108,8 @@ def write_kalibr(
 
 
 def read_kalibr(path: str | os.PathLike) -> CameraRig:
-    """Read a Kalibr camchain: a :class:`~planecal.io.CameraRig` named ``cam0``, ``cam1``, ... in metres.
+    """Read a Kalibr camchain: a :class:`~planecal.io.CameraRig` named ``cam0``, ``cam1``, ... in metres
+    (:func:`planecal.load` gives the :class:`~planecal.Camera` of a camchain of one camera).
 
     The cameras' poses chain ``T_cn_cnm1`` from ``cam0`` (the rig frame); without them (a
     camchain of one camera, or of intrinsics only) the poses are None. Other keys (``T_cam_imu``,

@@ -18,7 +18,7 @@ from ..solvers.known_intrinsics import KnownIntrinsics, register_intrinsics_read
 from ..solvers.results import CalibrationResult
 from ..solvers.rig import RigResult
 from ..solvers.twoplane import TwoPlaneCamera
-from .results import load
+from .results import load, load_entry
 from .rigs import CameraRig, as_camera_rig
 
 __all__ = ["load_camera", "load_intrinsics", "load_rig", "load_measuring_camera", "load_measuring_cameras",
@@ -88,7 +88,7 @@ def load_camera(spec: str | os.PathLike) -> Camera:
         cameras without ``:NAME``, or has no camera of that name.
     """
     path, name = split_spec(spec)
-    return camera_of(load(path), name, str(path))[0]
+    return camera_of(load_entry(path, name), name, str(path))[0]
 
 
 def load_intrinsics(spec: str | os.PathLike) -> KnownIntrinsics:
@@ -105,7 +105,7 @@ def load_intrinsics(spec: str | os.PathLike) -> KnownIntrinsics:
         As :func:`load_camera`.
     """
     path, name = split_spec(spec)
-    obj = load(path)
+    obj = load_entry(path, name)
     cam = camera_of(obj, name, str(path))[0]
     source = os.fspath(spec)
     holder = obj if isinstance(obj, CalibrationResult) else None

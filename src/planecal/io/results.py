@@ -10,8 +10,9 @@ recognised by their content (never by the file name), in this order:
   ``data``: ROS's camera_info;
 * lines ``ID MODEL WIDTH HEIGHT PARAMS...``: COLMAP's cameras.txt.
 
-A file of one camera (OpenCV mono, mrcal, ROS) loads as a :class:`~planecal.Camera`, a file of
-several (OpenCV stereo, Kalibr, COLMAP) as a :class:`~planecal.io.CameraRig`.
+A file of one camera (OpenCV mono, mrcal, ROS, and a Kalibr camchain or COLMAP cameras.txt of one
+camera) loads as a :class:`~planecal.Camera`, a file of several (OpenCV stereo, Kalibr, COLMAP) as
+a :class:`~planecal.io.CameraRig`.
 :func:`planecal.io.load_camera` and :func:`planecal.io.load_rig` take the same files (and
 ``FILE:NAME`` for one camera of a rig). docs/file_formats.md.
 """
@@ -36,7 +37,7 @@ from ..targets.observed import read_observations
 from .opencv import INTRINSICS_FORMAT
 from .points import IMAGE_POINTS_FORMAT, POINTS3D_FORMAT, ImagePoints, Points3D
 
-__all__ = ["load", "known_formats", "sniff", "FOREIGN_FORMATS"]
+__all__ = ["load", "load_entry", "known_formats", "sniff", "FOREIGN_FORMATS"]
 
 _LOADERS = {
     CAMERA_FORMAT: lambda d, p: CalibrationResult.from_dict(d, str(p)),
@@ -80,10 +81,19 @@ def _read_mrcal(p):
     return read_cameramodel(p)[0]
 
 
-def _read_kalibr(p):
+def _one_camera(rig):
+    """The camera of a rig file of one camera (a one-camera camchain or cameras.txt), else the rig."""
+    return rig.cameras[rig.reference] if len(rig.cameras) == 1 else rig
+
+
+def _kalibr_rig(p):
     from .kalibr import read_kalibr
 
     return read_kalibr(p)
+
+
+def _read_kalibr(p):
+    return _one_camera(_kalibr_rig(p))
 
 
 def _read_ros(p):
@@ -92,10 +102,19 @@ def _read_ros(p):
     return read_camera_info(p).camera
 
 
-def _read_colmap(p):
+def _colmap_rig(p):
     from .colmap import read_colmap_cameras
 
     return read_colmap_cameras(p)
+
+
+def _read_colmap(p):
+    return _one_camera(_colmap_rig(p))
+
+
+#: the formats whose files name their cameras (``camchain.yaml:cam0``, ``cameras.txt:1``) even when
+#: they hold one: their readers of the whole file
+_NAMED_RIGS = {"kalibr": _kalibr_rig, "colmap": _colmap_rig}
 
 
 #: the other tools' formats :func:`load` recognises, and their readers
@@ -205,3 +224,21 @@ def load(path: str | os.PathLike):
     if not isinstance(fmt, str) or fmt not in _LOADERS:
         raise FileFormatError(f"{path}: unknown format {fmt!r}", hint=f"planecal reads: {', '.join(known_formats())}")
     return _LOADERS[fmt](d, path)
+
+
+def load_entry(path: str | os.PathLike, name: str | None = None):
+    """What ``PATH:NAME`` reads from: :func:`load` of ``path``, except that a file which names its
+    cameras (a Kalibr camchain, a COLMAP cameras.txt) is read as a :class:`~planecal.io.CameraRig`
+    when ``name`` is given, also when it holds one camera (``camchain.yaml:cam0`` of a one-camera
+    camchain picks its camera, as it does in a camchain of several).
+
+    Raises
+    ------
+    FileFormatError, InputError
+        As :func:`load`.
+    """
+    if name is not None and isinstance(path, str | os.PathLike):
+        kind = sniff(path)
+        if kind in _NAMED_RIGS:
+            return _NAMED_RIGS[kind](path)
+    return load(path)
