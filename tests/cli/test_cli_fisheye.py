@@ -185,7 +185,7 @@ def test_calibrate_rig_with_a_fisheye_and_a_pinhole(mixed_rig, tmp_path):
     code, _, err = run("export", out, "--format", "kalibr", "-o", tmp_path / "camchain.yaml", "--max-refit-rms", "1")
     assert code == 0, err
     chain = yaml.safe_load((tmp_path / "camchain.yaml").read_text())
-    assert (chain["cam0"]["camera_model"], chain["cam0"]["distortion_model"]) == ("pinhole", "equi")
+    assert (chain["cam0"]["camera_model"], chain["cam0"]["distortion_model"]) == ("pinhole", "equidistant")
     assert (chain["cam1"]["camera_model"], chain["cam1"]["distortion_model"]) == ("pinhole", "radtan")
     code, stdout, err = run("measure", d / "points.json", "--camera", f"{out}:fish", "--camera", f"{out}:pin",
                             "-o", tmp_path / "p3d.json")

@@ -93,9 +93,9 @@ def test_kalibr_camchain_names_every_wide_model(tmp_path):
     assert got["cam3"] == ("omni", "radtan", [1.2, 700.0, 702.0, 640.0, 400.0], [-0.1, 0.02, 1e-3, -1e-3])
     assert got["cam4"] == ("pinhole", "radtan", [800.0, 801.0, 320.0, 240.0], [-0.2, 0.05, 1e-3, -2e-3])
     # the kb4 camera has a skew: not exact in pinhole-equi, re-fitted (K absorbs it), said so
-    assert got["cam0"][:2] == ("pinhole", "equi") and len(got["cam0"][3]) == 4
-    assert len(notes) == 1 and notes[0].startswith("camera eq: model kb4 re-fitted as kalibr pinhole-equi without skew")
-    assert "# re-fitted from model kb4 as pinhole-equi" in path.read_text()
+    assert got["cam0"][:2] == ("pinhole", "equidistant") and len(got["cam0"][3]) == 4
+    assert len(notes) == 1 and notes[0].startswith("camera eq: model kb4 re-fitted as kalibr pinhole-equidistant without skew")
+    assert "# re-fitted from model kb4 as pinhole-equidistant" in path.read_text()
 
 
 def test_ros_refuses_a_lens_with_no_pinhole_view_naming_its_model_and_the_formats_that_hold_it(tmp_path):
@@ -119,9 +119,9 @@ def test_ros_refuses_a_lens_with_no_pinhole_view_naming_its_model_and_the_format
         export(rig, "ros", tmp_path / "ros")
     assert e.value.hint == "export it with format kalibr (ds-none), or format colmap (re-fitted)"
     assert list(tmp_path.iterdir()) == []
-    assert formats_holding(KB4) == {"opencv-fisheye": "fisheye", "kalibr": "pinhole-equi", "colmap": "OPENCV_FISHEYE",
+    assert formats_holding(KB4) == {"opencv-fisheye": "fisheye", "kalibr": "pinhole-equidistant", "colmap": "OPENCV_FISHEYE",
                                     "ros": "equidistant"}
-    assert formats_holding(KB4, rig=True, exclude=("ros",)) == {"kalibr": "pinhole-equi", "colmap": "OPENCV_FISHEYE"}
+    assert formats_holding(KB4, rig=True, exclude=("ros",)) == {"kalibr": "pinhole-equidistant", "colmap": "OPENCV_FISHEYE"}
 
 
 def test_an_opencv_fisheye_file_reads_back_as_the_fisheye_camera(tmp_path):

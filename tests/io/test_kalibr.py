@@ -84,3 +84,37 @@ def test_refusals(tmp_path, rng):
     bad.write_text("cam1:\n  camera_model: pinhole\n")
     with pytest.raises(FileFormatError, match="without gaps"):
         read_kalibr(bad)
+
+
+def _chain(tmp_path, name: str, camera_model: str, intrinsics, distortion_model: str, coeffs) -> str:
+    path = tmp_path / name
+    path.write_text(f"cam0:\n  camera_model: {camera_model}\n  intrinsics: {[float(v) for v in intrinsics]}\n"
+                    f"  distortion_model: {distortion_model}\n  distortion_coeffs: {[float(v) for v in coeffs]}\n"
+                    "  resolution: [1280, 800]\n  rostopic: /cam0/image_raw\n")
+    return path
+
+
+def test_fisheye_camchains_use_kalibrs_own_names(tmp_path):
+    """Kalibr's camchain reader (kalibr_common/ConfigReader.py, CameraParameters.checkDistortion) takes
+    radtan, equidistant, fov and none: planecal wrote 'equi' (refused by Kalibr) and refused Kalibr's
+    'equidistant'; 'pinhole'/'omni' with 'none' were refused although planecal holds them exactly."""
+    kb4 = Camera("kb4", [400.0, 401.0, 640.0, 400.0, 0.0, 0.02, -0.005, 1e-3, -1e-4], (1280, 800))
+    path = write_kalibr(tmp_path / "fish.yaml", kb4)
+    y = yaml.safe_load(path.read_text())
+    assert (y["cam0"]["camera_model"], y["cam0"]["distortion_model"]) == ("pinhole", "equidistant")
+    for dist in ("equidistant", "equi"):  # Kalibr's file, and one planecal wrote before
+        got = load_camera(_chain(tmp_path, f"{dist}.yaml", "pinhole", kb4.params[:4], dist, kb4.params[5:]))
+        assert got.model == "kb4", dist
+        confirm_equal(got.params, kb4.params, atol=0, what=dist)
+    pin = load_camera(_chain(tmp_path, "pn.yaml", "pinhole", [500.0, 501.0, 320.0, 240.0], "none", []))
+    assert pin.model == "pinhole"
+    confirm_equal(pin.params, [500.0, 501.0, 320.0, 240.0, 0.0], atol=0, what="pinhole-none")
+    omni = load_camera(_chain(tmp_path, "on.yaml", "omni", [0.8, 700.0, 701.0, 640.0, 400.0], "none", []))
+    assert omni.model == "omni"
+    confirm_equal(omni.params, Camera("omni", [700.0, 701.0, 640.0, 400.0, 0.0, 0.8, 0, 0, 0, 0],
+                                      (1280, 800)).params, atol=0, what="omni-none")
+    with pytest.raises(FileFormatError, match="distortion_coeffs: expected 0 numbers, got 1"):
+        load_camera(_chain(tmp_path, "bad.yaml", "pinhole", [500.0, 501.0, 320.0, 240.0], "none", [0.1]))
+    with pytest.raises(FileFormatError, match="'pinhole-fov' is not one planecal reads") as e:
+        load_camera(_chain(tmp_path, "fov.yaml", "pinhole", [500.0, 501.0, 320.0, 240.0], "fov", [0.9]))
+    assert "pinhole-equidistant" in e.value.hint and "omni-none" in e.value.hint

@@ -146,7 +146,7 @@ def test_double_sphere_profile_has_two_minima():
 
 def test_exact_forms_in_other_tools():
     kb4 = Camera("kb4", KB4, (1280, 800))
-    for tool, name in [("opencv-fisheye", "fisheye"), ("kalibr", "pinhole-equi"), ("colmap", "OPENCV_FISHEYE"),
+    for tool, name in [("opencv-fisheye", "fisheye"), ("kalibr", "pinhole-equidistant"), ("colmap", "OPENCV_FISHEYE"),
                        ("ros", "equidistant")]:
         f = to_foreign(kb4, tool)
         assert f.exact and f.name == name

@@ -7,6 +7,13 @@ planecal model: :func:`planecal.models.base.form_by_name` with ``"pinhole-radtan
 ``resolution`` ``[width, height]``, ``rostopic`` and, for ``cam_n`` (n >= 1), ``T_cn_cnm1``: the
 4x4 transform from camera n-1 to camera n (``X_n = T X_n-1``), translation in **metres**.
 Kalibr's pixel convention is planecal's (the centre of the top-left pixel is (0, 0)).
+
+The ``distortion_model`` names are those Kalibr's camchain reader takes
+(``kalibr_common/ConfigReader.py``, ``CameraParameters.checkDistortion``: ``radtan``,
+``equidistant``, ``fov``, ``none``); ``equi`` is only the short name of Kalibr's command-line
+``--models pinhole-equi``, and files planecal wrote before it wrote ``equidistant`` say ``equi``:
+both are read. ``pinhole`` + ``none`` and ``omni`` + ``none`` are read as the pinhole and the omni
+camera without distortion (exactly).
 docs/file_formats.md, "Kalibr camchain".
 """
 
@@ -21,11 +28,17 @@ import numpy as np
 from .._errors import FileFormatError, InputError
 from .._util import atomic_write_text
 from ..geometry.pose import Pose
-from ..models.base import form_by_name
+from ..models.base import foreign_models, form_by_name
 from .forms import MAX_REFIT_RMS, camera_from_form, export_form, numbers, pose_from_file, read_yaml
 from .rigs import CameraRig, as_camera_rig
 
-__all__ = ["write_kalibr", "read_kalibr", "TO_METRES", "metres_per_unit"]
+__all__ = ["write_kalibr", "read_kalibr", "TO_METRES", "metres_per_unit", "KALIBR_ALIASES"]
+
+#: Kalibr model names (``camera_model-distortion_model``) read as a registered name: the short
+#: ``equi`` (Kalibr's ``--models`` spelling, and what planecal wrote before) and the models without
+#: distortion, which are the registered ones with zero coefficients
+KALIBR_ALIASES = {"pinhole-equi": "pinhole-equidistant", "pinhole-none": "pinhole-radtan",
+                  "omni-none": "omni-radtan"}
 
 #: metres per board unit (the units planecal's targets take)
 TO_METRES = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "in": 0.0254}
@@ -139,14 +152,18 @@ def read_kalibr(path: str | os.PathLike) -> CameraRig:
                 raise FileFormatError(f"{where}: no {field}")
         name = f"{e['camera_model']}-{e['distortion_model']}"
         try:
-            model, form = form_by_name("kalibr", name)
+            model, form = form_by_name("kalibr", KALIBR_ALIASES.get(name, name))
         except InputError as exc:
-            raise FileFormatError(f"{where}: {exc.message}", hint=exc.hint) from None
+            known = sorted({f.name for _, f in foreign_models("kalibr")} | set(KALIBR_ALIASES))
+            raise FileFormatError(f"{where}: {exc.message}",
+                                  hint=f"planecal reads these kalibr models: {', '.join(known)}") from None
         n = form.n_intrinsics  # the registry declares the intrinsics / distortion split
         intr = numbers(e["intrinsics"], f"{where}: intrinsics", n)
-        dist = numbers(e.get("distortion_coeffs", []), f"{where}: distortion_coeffs", len(form.params) - n)
+        n_dist = 0 if name.endswith("-none") and name in KALIBR_ALIASES else len(form.params) - n
+        dist = numbers(e.get("distortion_coeffs", []), f"{where}: distortion_coeffs", n_dist)
         size = numbers(e["resolution"], f"{where}: resolution", 2)
-        cams[k] = camera_from_form(model, form, np.r_[intr, dist], tuple(size), where=where)
+        cams[k] = camera_from_form(model, form, np.r_[intr, dist], tuple(size), where=where,
+                                   prefer="pinhole" if name == "pinhole-none" else None)
         if i:
             T = e.get("T_cn_cnm1")
             if T is None:

@@ -304,7 +304,7 @@ class KannalaBrandt4(WideModel):
     radial_starts = ((0.0, 0.0, 0.0, 0.0),)
     foreign = (
         ForeignModel("opencv-fisheye", "fisheye", _K + ("k1", "k2", "k3", "k4"), default=True),
-        ForeignModel("kalibr", "pinhole-equi", _K + ("k1", "k2", "k3", "k4"), default=True),
+        ForeignModel("kalibr", "pinhole-equidistant", _K + ("k1", "k2", "k3", "k4"), default=True),
         ForeignModel("colmap", "OPENCV_FISHEYE", _K + ("k1", "k2", "k3", "k4"), default=True),
         ForeignModel("ros", "equidistant", _K + ("k1", "k2", "k3", "k4"), default=True),
     )
