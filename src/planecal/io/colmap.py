@@ -21,7 +21,7 @@ import numpy as np
 from .._errors import FileFormatError, InputError
 from .._util import atomic_write_text
 from ..models.base import form_by_name
-from .forms import MAX_REFIT_RMS, camera_from_form, export_form, read_text
+from .forms import MAX_REFIT_RMS, camera_from_form, export_forms, read_text
 from .rigs import CameraRig
 
 __all__ = ["write_colmap_cameras", "read_colmap_cameras", "PIXEL_OFFSET", "looks_like_colmap"]
@@ -48,9 +48,9 @@ def write_colmap_cameras(
              f"# Number of cameras: {len(cameras)}",
              "# planecal export; principal points shifted by +0.5 px to COLMAP's pixel convention"]
     body = []
+    forms = export_forms(cameras, "colmap", notes=notes, max_refit_rms=max_refit_rms)
     for i, (name, cam) in enumerate(cameras.items(), start=1):
-        form = export_form(cam, "colmap", notes=notes, max_refit_rms=max_refit_rms,
-                           who=f"camera {name}" if len(cameras) > 1 else "")
+        form = forms[name]
         values = form.values.copy()
         for n in ("cx", "cy"):
             values[form.param_names.index(n)] += PIXEL_OFFSET

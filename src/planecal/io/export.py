@@ -19,7 +19,7 @@ from .._util import atomic_write_text
 from ..solvers.results import CalibrationResult
 from ..solvers.rig import RigResult
 from .export_formats import FORMATS, ExportFormat
-from .forms import MAX_REFIT_RMS, output_folder
+from .forms import MAX_REFIT_RMS, export_forms, output_folder
 from .rigs import CameraRig, as_camera_rig
 
 __all__ = ["FORMATS", "ExportFormat", "export", "output_paths"]
@@ -178,9 +178,10 @@ def export(
         colmap.write_colmap_cameras(path, subject.cameras if kind == "rig" else {name or "camera": subject}, **kw)
     elif fmt == "mrcal":
         if kind == "rig":  # every camera converted (or refused) before any file is written
+            forms = export_forms(subject.cameras, "mrcal", notes=notes, max_refit_rms=max_refit_rms)
             texts = [mrcal.cameramodel_text(subject.camera(n), cam_from_ref=subject.pose(n) if subject.cam_from_ref
-                                            else None, units=subject.units, who=f"camera {n}", notes=notes,
-                                            max_refit_rms=max_refit_rms) for n in subject.camera_names]
+                                            else None, units=subject.units, form=forms[n])
+                     for n in subject.camera_names]
             output_folder(path)
             for p, text in zip(out, texts):
                 atomic_write_text(p, text, force=force)

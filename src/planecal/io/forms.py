@@ -29,8 +29,8 @@ from ..models.camera import Camera
 from ..models.convert import ForeignForm, express_in, to_foreign
 from .export_formats import formats_holding
 
-__all__ = ["MAX_REFIT_RMS", "export_form", "refit_note", "check_max_refit_rms", "camera_from_form", "pose_from_file",
-           "read_text", "read_yaml", "numbers", "output_folder"]
+__all__ = ["MAX_REFIT_RMS", "export_form", "export_forms", "refit_note", "check_max_refit_rms", "camera_from_form",
+           "pose_from_file", "read_text", "read_yaml", "numbers", "output_folder"]
 
 #: Largest re-fit RMS (pixels, over the image) an export accepts without being asked to.
 MAX_REFIT_RMS = 0.01
@@ -103,29 +103,69 @@ def export_form(
         return form
     prefix = f"{who}: " if who else ""
     if form.fit_rms > limit:
-        lost = _unheld(camera, form)
-        what = f" (it cannot hold {', '.join(lost)})" if lost else ""
-        fixes = []
-        if any(s.startswith("skew ") for s in lost):
-            fixes.append("skew=False (the skew fixed at 0)")
-        target = getattr(form.camera, "model", camera.model)
-        if target != camera.model:  # another family's model: the terms alone do not select it
-            fixes = [f'model="{target}" ({tool} {form.name} is planecal\'s {target})']
-        elif any(not s.startswith("skew ") for s in lost) or not lost:
-            terms = [n for n in form.param_names if n not in ("fx", "fy", "cx", "cy")]
-            fixes.append(f"distortion={','.join(terms) or 'none'} (the terms {tool} {form.name} holds)")
-        fix = f"calibrate with {' and '.join(fixes)} so that the export is exact"
-        exact = [f"{fmt} ({name})" for fmt, name in formats_holding(camera).items() if name is not None]
-        if exact:
-            fix += f"; or export to a format that holds this {camera.model} camera exactly: {', '.join(exact)}"
-        raise InputError(
-            f"{prefix}{tool} has no exact form of this {camera.model} camera{what}: the re-fit as {form.name} is "
-            f"off by {form.fit_rms:.3g} px RMS ({form.fit_max:.3g} px max) over the image, more than {limit:g} px",
-            hint=f"{fix}, or accept the re-fit with max_refit_rms={_ceil(form.fit_rms)}",
-        )
+        message, fix = _refusal(camera, form, tool, limit, prefix)
+        raise InputError(message, hint=f"{fix}, or accept the re-fit with max_refit_rms={_ceil(form.fit_rms)}")
     if notes is not None:
         notes.append(prefix + refit_note(camera, form))
     return form
+
+
+def export_forms(
+    cameras: dict[str, Camera],
+    tool: str,
+    *,
+    notes: list[str] | None = None,
+    max_refit_rms: float = MAX_REFIT_RMS,
+) -> dict[str, ForeignForm]:
+    """:func:`export_form` of every camera of a file of several (a rig export), checked together.
+
+    Every camera is converted before any is refused, so that one refusal names every camera whose
+    re-fit is worse than ``max_refit_rms`` and its hint a ``max_refit_rms`` that covers them all
+    (the hint of the first camera alone was not enough for the second). ``notes`` receives a line
+    per re-fitted camera (``camera NAME: ...``) only when none is refused.
+
+    Raises
+    ------
+    InputError
+        As :func:`export_form`, for all refused cameras in one message.
+    """
+    limit = check_max_refit_rms(max_refit_rms)
+    many = len(cameras) > 1
+    forms = {n: to_foreign(cam, tool) for n, cam in cameras.items()}
+    bad = [n for n, f in forms.items() if not f.exact and f.fit_rms > limit]
+    if bad:
+        parts = [_refusal(cameras[n], forms[n], tool, limit, f"camera {n}: " if many else "") for n in bad]
+        fixes = list(dict.fromkeys(fix for _, fix in parts))
+        worst = max(forms[n].fit_rms for n in bad)
+        accept = "the re-fit" if len(bad) == 1 else f"the re-fits of cameras {', '.join(bad)}"
+        raise InputError("; ".join(m for m, _ in parts),
+                         hint=f"{'; '.join(fixes)}, or accept {accept} with max_refit_rms={_ceil(worst)}")
+    if notes is not None:
+        for n, f in forms.items():
+            if not f.exact:
+                notes.append((f"camera {n}: " if many else "") + refit_note(cameras[n], f))
+    return forms
+
+
+def _refusal(camera: Camera, form: ForeignForm, tool: str, limit: float, prefix: str) -> tuple[str, str]:
+    """The message of a re-fit worse than ``limit`` and its fix (without the max_refit_rms one)."""
+    lost = _unheld(camera, form)
+    what = f" (it cannot hold {', '.join(lost)})" if lost else ""
+    fixes = []
+    if any(s.startswith("skew ") for s in lost):
+        fixes.append("skew=False (the skew fixed at 0)")
+    target = getattr(form.camera, "model", camera.model)
+    if target != camera.model:  # another family's model: the terms alone do not select it
+        fixes = [f'model="{target}" ({tool} {form.name} is planecal\'s {target})']
+    elif any(not s.startswith("skew ") for s in lost) or not lost:
+        terms = [n for n in form.param_names if n not in ("fx", "fy", "cx", "cy")]
+        fixes.append(f"distortion={','.join(terms) or 'none'} (the terms {tool} {form.name} holds)")
+    fix = f"calibrate with {' and '.join(fixes)} so that the export is exact"
+    exact = [f"{fmt} ({name})" for fmt, name in formats_holding(camera).items() if name is not None]
+    if exact:
+        fix += f"; or export to a format that holds this {camera.model} camera exactly: {', '.join(exact)}"
+    return (f"{prefix}{tool} has no exact form of this {camera.model} camera{what}: the re-fit as {form.name} is "
+            f"off by {form.fit_rms:.3g} px RMS ({form.fit_max:.3g} px max) over the image, more than {limit:g} px"), fix
 
 
 def _ceil(x: float) -> str:

@@ -29,7 +29,7 @@ from .._errors import FileFormatError, InputError
 from .._util import atomic_write_text
 from ..geometry.pose import Pose
 from ..models.base import foreign_models, form_by_name
-from .forms import MAX_REFIT_RMS, camera_from_form, export_form, numbers, pose_from_file, read_yaml
+from .forms import MAX_REFIT_RMS, camera_from_form, export_forms, numbers, pose_from_file, read_yaml
 from .rigs import CameraRig, as_camera_rig
 
 __all__ = ["write_kalibr", "read_kalibr", "TO_METRES", "metres_per_unit", "KALIBR_ALIASES"]
@@ -93,10 +93,10 @@ def write_kalibr(
     head = f"board unit {unit} converted to metres" if len(names) > 1 else "one camera"
     lines = [f"# planecal export (Kalibr camchain); {head}"]
     prev: Pose | None = None
+    forms = export_forms({n: rig.camera(n) for n in names}, "kalibr", notes=notes, max_refit_rms=max_refit_rms)
     for i, n in enumerate(names):
         cam = rig.camera(n)
-        form = export_form(cam, "kalibr", notes=notes, max_refit_rms=max_refit_rms,
-                           who=f"camera {n}" if len(names) > 1 else "")
+        form = forms[n]
         camera_model, distortion_model = form.name.split("-", 1)
         k = form.n_intrinsics
         lines.append(f"cam{i}:")

@@ -62,9 +62,12 @@ def cameramodel_text(
     notes: list[str] | None = None,
     max_refit_rms: float = MAX_REFIT_RMS,
     who: str = "",
+    form=None,
 ) -> str:
-    """The text of :func:`write_cameramodel` (for writers of several files that check all first)."""
-    form = export_form(camera, "mrcal", notes=notes, max_refit_rms=max_refit_rms, who=who)
+    """The text of :func:`write_cameramodel` (for writers of several files that check all first:
+    ``form`` is the camera's mrcal form when the writer has it, :func:`planecal.io.forms.export_forms`)."""
+    if form is None:
+        form = export_form(camera, "mrcal", notes=notes, max_refit_rms=max_refit_rms, who=who)
     pose = Pose.identity() if cam_from_ref is None else cam_from_ref
     lines = [f"# planecal {__version__} export of a {camera.model} camera"]
     if not form.exact:

@@ -25,7 +25,7 @@ from .._errors import FileFormatError, InputError
 from .._util import atomic_path, write_json
 from ..models.base import foreign_models
 from ..models.camera import Camera
-from .forms import MAX_REFIT_RMS, camera_from_form, export_form, pose_from_file, refit_note
+from .forms import MAX_REFIT_RMS, camera_from_form, export_form, export_forms, pose_from_file, refit_note
 from .rigs import CameraRig, as_camera_rig
 
 __all__ = [
@@ -190,8 +190,8 @@ def write_opencv_stereo(
     """
     rig = as_camera_rig(rig)
     a, b = stereo_pair(rig, cameras)
-    fa = export_form(rig.camera(a), "opencv", notes=notes, max_refit_rms=max_refit_rms, who=f"camera {a}")
-    fb = export_form(rig.camera(b), "opencv", notes=notes, max_refit_rms=max_refit_rms, who=f"camera {b}")
+    forms = export_forms({a: rig.camera(a), b: rig.camera(b)}, "opencv", notes=notes, max_refit_rms=max_refit_rms)
+    fa, fb = forms[a], forms[b]
     rel = rig.relative_pose(b, a)  # X_b = R X_a + T
     T = rel.t
     tx = np.array([[0, -T[2], T[1]], [T[2], 0, -T[0]], [-T[1], T[0], 0]])

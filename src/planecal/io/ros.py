@@ -30,7 +30,7 @@ from .._util import atomic_write_text
 from ..models.base import foreign_models, form_by_name
 from ..models.camera import Camera
 from ..models.maps import check_alpha, new_camera_matrix, rectify_pair
-from .forms import MAX_REFIT_RMS, camera_from_form, export_form, numbers, output_folder, read_yaml
+from .forms import MAX_REFIT_RMS, camera_from_form, export_form, export_forms, numbers, output_folder, read_yaml
 from .kalibr import metres_per_unit
 from .maps import check_baseline
 from .opencv import stereo_pair
@@ -150,8 +150,8 @@ def write_ros_stereo(
     rig = as_camera_rig(rig)
     a, b = stereo_pair(rig, cameras)
     scale = metres_per_unit(units or rig.units, "ROS")
-    fa = export_form(rig.camera(a), "ros", notes=notes, max_refit_rms=max_refit_rms, who=f"camera {a}")
-    fb = export_form(rig.camera(b), "ros", notes=notes, max_refit_rms=max_refit_rms, who=f"camera {b}")
+    forms = export_forms({a: rig.camera(a), b: rig.camera(b)}, "ros", notes=notes, max_refit_rms=max_refit_rms)
+    fa, fb = forms[a], forms[b]
     rel = rig.relative_pose(b, a)
     check_baseline(rel.t, units or rig.units, (a, b), rig.source)
     from ..geometry.pose import Pose
