@@ -15,8 +15,9 @@ from planecal.solvers.rig import RigCamera, RigResult
 
 from conftest import confirm_equal
 
-KB4 = Camera("kb4", [350.0, 352.0, 640.0, 400.0, 0.0, -0.02, 0.004, -0.001, 2e-4], (1280, 800))
-SKEWED = Camera("kb4", [350.0, 352.0, 640.0, 400.0, 0.4, -0.02, 0.004, -0.001, 2e-4], (1280, 800))
+# (fx 560 px: the image corners at 77 degrees from the axis, which cv2.fisheye, Kalibr and COLMAP hold)
+KB4 = Camera("kb4", [560.0, 562.0, 640.0, 400.0, 0.0, -0.02, 0.004, -0.001, 2e-4], (1280, 800))
+SKEWED = Camera("kb4", [560.0, 562.0, 640.0, 400.0, 0.4, -0.02, 0.004, -0.001, 2e-4], (1280, 800))
 
 
 def test_opencv_fisheye_yaml_is_what_cv2_fisheye_projects(tmp_path, rng):
@@ -57,7 +58,7 @@ def test_opencv_fisheye_export_refuses_a_perspective_camera(tmp_path):
 
 
 def test_opencv_fisheye_export_refits_other_wide_models(tmp_path):
-    ds = Camera("ds", [300.0, 301.0, 640.0, 400.0, 0.0, -0.2, 0.6], (1280, 800))
+    ds = Camera("ds", [500.0, 501.0, 640.0, 400.0, 0.0, -0.2, 0.6], (1280, 800))  # (corners below 90 degrees)
     notes: list[str] = []
     path = write_opencv_fisheye_yaml(tmp_path / "ds.yml", ds, notes=notes)
     fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
@@ -111,17 +112,17 @@ def test_ros_refuses_a_lens_with_no_pinhole_view_naming_its_model_and_the_format
     msg, hint = e.value.message, e.value.hint
     assert msg.startswith("ros cannot hold this ds camera: a camera_info (distortion models equidistant, plumb_bob, "
                           "rational_polynomial)") and "kb4" not in msg + hint and "camera matrix" not in msg + hint
-    assert hint == "export it with format kalibr (ds-none), or format opencv-fisheye (re-fitted), or format colmap " \
-                   "(re-fitted)"
+    assert hint == "export it with format kalibr (ds-none)"  # (cv2.fisheye and COLMAP cannot hold it either)
     rig = CameraRig({"a": ds, "b": ds}, {"a": Pose.identity(), "b": Pose(np.eye(3), np.array([-100.0, 0, 0]))}, "a",
                     "mm")
     with pytest.raises(InputError, match="ros cannot hold this pair of ds cameras") as e:
         export(rig, "ros", tmp_path / "ros")
-    assert e.value.hint == "export it with format kalibr (ds-none), or format colmap (re-fitted)"
+    assert e.value.hint == "export it with format kalibr (ds-none)"
     assert list(tmp_path.iterdir()) == []
     assert formats_holding(KB4) == {"opencv-fisheye": "fisheye", "kalibr": "pinhole-equidistant", "colmap": "OPENCV_FISHEYE",
                                     "ros": "equidistant"}
-    assert formats_holding(KB4, rig=True, exclude=("ros",)) == {"kalibr": "pinhole-equidistant", "colmap": "OPENCV_FISHEYE"}
+    assert formats_holding(KB4, rig=True, exclude=("ros",)) == {"opencv-stereo": "fisheye", "kalibr": "pinhole-equidistant",
+                                                               "colmap": "OPENCV_FISHEYE"}
 
 
 def test_an_opencv_fisheye_file_reads_back_as_the_fisheye_camera(tmp_path):

@@ -49,3 +49,42 @@ def test_a_rig_export_refusal_covers_every_camera(tmp_path, fmt):
     written = export(rig, fmt, out, max_refit_rms=value, notes=notes)
     assert all(p.is_file() for p in written)
     assert [n.split(":")[0] for n in notes] == ["camera left", "camera right"]
+
+
+def test_a_camera_seeing_90_degrees_is_refused_by_every_format_that_projects_through_the_pinhole(tmp_path):
+    """cv2.fisheye (theta = atan r), COLMAP's OPENCV_FISHEYE and Kalibr's pinhole-equidistant divide
+    by z: the 17 % of a 190-degree image beyond 90 degrees were written without a word and read as
+    other rays (ROS already refused). Every such format refuses, naming the share; the hints name
+    only formats that hold the camera; Kalibr's ds-none holds a ds camera beyond 90 degrees."""
+    import re
+
+    from planecal.io import export
+    from planecal.io.export_formats import share_beyond_90
+
+    kb4 = Camera("kb4", np.array([350.0, 352.0, 640.0, 400.0, 0.0, -0.02, 0.004, -0.001, 2e-4]), (1280, 800))
+    uu, vv = np.meshgrid(np.arange(1280.0), np.arange(800.0))  # every pixel
+    rays, _ = kb4.backproject(np.stack([uu.ravel(), vv.ravel()], -1))
+    truth = float(np.mean(rays[:, 2] <= 0.0))
+    assert 0.2 < truth < 0.35 and abs(share_beyond_90(kb4) - truth) < 0.01
+    for fmt, name in (("opencv-fisheye", "fisheye"), ("colmap", "OPENCV_FISHEYE"), ("kalibr", "pinhole-equidistant")):
+        with pytest.raises(InputError, match=f"{fmt} cannot hold this kb4 camera: ") as e:
+            export(kb4, fmt, tmp_path / "x.txt")
+        share = float(re.search(r"([0-9.]+) % of its image sees 90 degrees", e.value.message).group(1)) / 100
+        assert abs(share - truth) < 0.01 and name in e.value.message
+        assert e.value.hint.startswith("export it with format json") and 'model="ds"' in e.value.hint
+    with pytest.raises(InputError, match="opencv has no model for a wide camera") as e:
+        export(kb4, "opencv", tmp_path / "x.txt")
+    assert "ros" not in e.value.hint and "opencv-fisheye" not in e.value.hint  # (they refuse it too)
+    assert list(tmp_path.iterdir()) == []
+    inside = Camera("kb4", np.array([560.0, 562.0, 640.0, 400.0, 0.0, -0.02, 0.004, -0.001, 2e-4]), (1280, 800))
+    with pytest.raises(InputError) as e:
+        export(inside, "opencv", tmp_path / "x.txt")
+    assert e.value.hint == ("export it with format opencv-fisheye (fisheye), or format kalibr (pinhole-equidistant), "
+                            "or format colmap (OPENCV_FISHEYE), or format ros (equidistant)")
+    for fmt in ("opencv-fisheye", "colmap", "kalibr", "ros"):
+        assert export(inside, fmt, tmp_path / f"in_{fmt}.txt")[0].is_file()
+    ds = Camera("ds", [300.0, 301.0, 640.0, 400.0, 0.0, -0.2, 0.6], (1280, 800))
+    with pytest.raises(InputError, match="opencv-fisheye cannot hold this ds camera") as e:
+        export(ds, "opencv-fisheye", tmp_path / "ds.yml")
+    assert e.value.hint == "export it with format kalibr (ds-none)"
+    assert export(ds, "kalibr", tmp_path / "ds.yaml")[0].is_file()

@@ -98,7 +98,7 @@ def test_fisheye_camchains_use_kalibrs_own_names(tmp_path):
     """Kalibr's camchain reader (kalibr_common/ConfigReader.py, CameraParameters.checkDistortion) takes
     radtan, equidistant, fov and none: planecal wrote 'equi' (refused by Kalibr) and refused Kalibr's
     'equidistant'; 'pinhole'/'omni' with 'none' were refused although planecal holds them exactly."""
-    kb4 = Camera("kb4", [400.0, 401.0, 640.0, 400.0, 0.0, 0.02, -0.005, 1e-3, -1e-4], (1280, 800))
+    kb4 = Camera("kb4", [560.0, 561.0, 640.0, 400.0, 0.0, 0.02, -0.005, 1e-3, -1e-4], (1280, 800))
     path = write_kalibr(tmp_path / "fish.yaml", kb4)
     y = yaml.safe_load(path.read_text())
     assert (y["cam0"]["camera_model"], y["cam0"]["distortion_model"]) == ("pinhole", "equidistant")

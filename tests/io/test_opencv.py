@@ -179,3 +179,72 @@ def test_a_quoted_size_a_matrix_of_the_wrong_shape_and_a_huge_size_are_one_line_
         assert needle in info.value.message and "\n" not in info.value.message, info.value.message
     with pytest.raises(InputError, match="larger than 1048576 pixels on a side"):
         Camera("pinhole", [500.0, 500.0, 320.0, 240.0, 0.0], (2**40, 480))
+
+
+# OpenCV's fisheye stereo test (test_fisheye.cpp, fisheyeTest.stereoCalibrate; data/opencv_fisheye_chessboard/README.md)
+_FISH_R = [[0.9975587205950972, 0.06953016383322372, 0.006492709911733523],
+           [-0.06956823121068059, 0.9975601387249519, 0.005833595226966235],
+           [-0.006071257768382089, -0.006271040135405457, 0.9999619062167968]]
+_FISH_T = [-0.099402724724121, 0.00270812139265413, 0.00129330292472699]  # metres
+_FISH_K = {"left": [561.195925927249, 562.849402029712, 621.282400272412, 380.555455380889],
+           "right": [560.395452535348, 561.90171021422, 678.971652040359, 380.401340535339]}
+_FISH_D = {"left": [-7.44253716539556e-05, -0.00702662033932424, 0.00737569823650885, -0.00342230256441771],
+           "right": [-0.0130785435677431, 0.0284434505383497, -0.0360333869900506, 0.0144724062347222]}
+
+
+def _fisheye_pair() -> CameraRig:
+    cams = {n: Camera("kb4", [*_FISH_K[n], 0.0, *_FISH_D[n]], (1280, 800)) for n in ("left", "right")}
+    return CameraRig(cams, {"left": Pose.identity(), "right": Pose(np.asarray(_FISH_R), np.asarray(_FISH_T))},
+                     "left", "m")
+
+
+def test_a_fisheye_pair_is_written_for_cv2_fisheye_stereo_rectify(tmp_path):
+    """A kb4 pair had no OpenCV export (opencv-stereo sent the user to opencv-fisheye, which sent
+    them back): it is K1 D1 K2 D2 R T as cv2.fisheye.stereoCalibrate returns them, which
+    cv2.fisheye.stereoRectify takes and which rectifies OpenCV's own corners of the vendored pair."""
+    from conftest import DATA
+    from planecal.io import export
+
+    path = export(_fisheye_pair(), "opencv-stereo", tmp_path / "fs.yml")[0]
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    K1, D1, K2, D2, R, T = (fs.getNode(k).mat() for k in ("K1", "D1", "K2", "D2", "R", "T"))
+    assert fs.getNode("distortion_model").string() == "fisheye" and fs.getNode("units").string() == "m"
+    fs.release()
+    assert D1.shape == D2.shape == (4, 1)
+    confirm_equal(D2.ravel(), _FISH_D["right"], atol=0, what="D2")
+    flags = cv2.CALIB_ZERO_DISPARITY
+    R1, R2, P1, P2, Q = cv2.fisheye.stereoRectify(K1, D1, K2, D2, (1280, 800), R, T, flags)
+    gold = cv2.fisheye.stereoRectify(np.array([[_FISH_K["left"][0], 0, _FISH_K["left"][2]],
+                                               [0, _FISH_K["left"][1], _FISH_K["left"][3]], [0, 0, 1.0]]),
+                                     np.asarray(_FISH_D["left"]), np.array([[_FISH_K["right"][0], 0, _FISH_K["right"][2]],
+                                                                            [0, _FISH_K["right"][1],
+                                                                             _FISH_K["right"][3]], [0, 0, 1.0]]),
+                                     np.asarray(_FISH_D["right"]), (1280, 800), np.asarray(_FISH_R),
+                                     np.asarray(_FISH_T), flags)
+    for got, ref, n in zip((R1, R2, P1, P2, Q), gold, ("R1", "R2", "P1", "P2", "Q")):
+        confirm_equal(got, ref, atol=1e-9, rtol=1e-12, what=f"{n} from the file vs OpenCV's own values")
+    corners = {}
+    for n in ("left", "right"):  # image_0 of OpenCV's corner files: one board seen by both cameras
+        import re
+
+        m = re.search(r"<image_0>(.*?)</image_0>", (DATA / "opencv_fisheye_chessboard" / f"{n}.xml").read_text(), re.S)
+        corners[n] = np.array(m.group(1).split(), float).reshape(-1, 1, 2)
+    yl = cv2.fisheye.undistortPoints(corners["left"], K1, D1, R=R1, P=P1).reshape(-1, 2)[:, 1]
+    yr = cv2.fisheye.undistortPoints(corners["right"], K2, D2, R=R2, P=P2).reshape(-1, 2)[:, 1]
+    assert np.abs(yl - yr).max() < 1.0  # rows aligned to the corners' noise (0.67 px; with R.T and -T: 31 px)
+    back = load(path)
+    assert isinstance(back, CameraRig) and [c.model for c in back.cameras.values()] == ["kb4", "kb4"]
+    for n in ("left", "right"):
+        confirm_equal(back.camera(n).params, _fisheye_pair().camera(n).params, atol=0, what=f"{n} read back")
+    confirm_equal(back.relative_pose("right", "left").t, _FISH_T, atol=1e-15, what="T read back")
+
+
+def test_a_mixed_pair_has_no_opencv_stereo_file_and_the_hint_names_what_works(tmp_path):
+    from planecal.io import export
+
+    rig = _fisheye_pair()
+    rig.cameras["right"] = Camera("opencv5", [800.0, 801.0, 640.0, 400.0, 0.0, -0.2, 0.05, 0, 0, 0], (1280, 800))
+    with pytest.raises(InputError, match="camera left is a wide-angle kb4 camera and camera right a perspective") as e:
+        export(rig, "opencv-stereo", tmp_path / "x.yml")
+    assert "format kalibr" in e.value.hint and "camera='left' with format opencv-fisheye" in e.value.hint
+    assert list(tmp_path.iterdir()) == []

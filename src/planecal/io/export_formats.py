@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["FORMATS", "ExportFormat", "formats_holding"]
+__all__ = ["FORMATS", "ExportFormat", "formats_holding", "share_beyond_90", "through_pinhole"]
 
 
 @dataclass(frozen=True)
@@ -24,7 +24,8 @@ FORMATS = {
     "opencv-fisheye": ExportFormat("cv2.fisheye YAML of one wide-angle camera (K, D = k1..k4 of kb4; other wide-angle "
                                    "models re-fitted)", True, False),
     "opencv-stereo": ExportFormat("OpenCV stereo YAML/XML of two rig cameras (K1 D1 K2 D2 R T E F, as "
-                                  "cv2.stereoCalibrate)", False, True),
+                                  "cv2.stereoCalibrate; of two wide-angle cameras, D1 D2 = k1..k4 of kb4 for "
+                                  "cv2.fisheye.stereoRectify)", False, True),
     "kalibr": ExportFormat("Kalibr camchain YAML of all rig cameras (T_cn_cnm1 in metres), or of one camera",
                            True, True),
     "mrcal": ExportFormat("mrcal .cameramodel of one camera; of a rig, a folder with NAME.cameramodel per camera",
@@ -38,26 +39,51 @@ FORMATS = {
 
 #: The camera-model registry's tool of each format that holds another tool's camera model
 #: (:attr:`planecal.models.ForeignModel.tool`); ``json`` is planecal's own and holds every camera.
-_TOOLS = {"opencv": "opencv", "opencv-fisheye": "opencv-fisheye", "opencv-stereo": "opencv", "kalibr": "kalibr",
-          "mrcal": "mrcal", "colmap": "colmap", "ros": "ros"}
+_TOOLS = {"opencv": ("opencv",), "opencv-fisheye": ("opencv-fisheye",), "opencv-stereo": ("opencv", "opencv-fisheye"),
+          "kalibr": ("kalibr",), "mrcal": ("mrcal",), "colmap": ("colmap",), "ros": ("ros",)}
+
+
+def through_pinhole(tool: str, name: str) -> bool:
+    """True if ``tool``'s model ``name`` projects through the pinhole coordinates ``(x/z, y/z)``
+    (``cv2.fisheye``'s ``theta = atan(r)``, COLMAP's ``OPENCV_FISHEYE``, Kalibr's ``pinhole-*``, ROS,
+    every calib3d model), so that it cannot hold a ray at 90 degrees or more from the optical axis;
+    Kalibr's ``omni``, ``ds`` and ``eucm`` models project through a sphere and can."""
+    return not (tool == "kalibr" and name.split("-", 1)[0] in ("omni", "ds", "eucm"))
+
+
+def share_beyond_90(camera, grid: int = 101) -> float:
+    """The share of ``camera``'s image (on a ``grid`` x ``grid`` lattice of pixels, corners included)
+    whose rays are 90 degrees or more from the optical axis (0 for every perspective camera)."""
+    import numpy as np
+
+    if camera.lens.family != "wide":
+        return 0.0
+    w, h = camera.image_size
+    uu, vv = np.meshgrid(np.linspace(0.0, w - 1.0, grid), np.linspace(0.0, h - 1.0, grid))
+    rays, valid = camera.unproject(np.stack([uu.ravel(), vv.ravel()], -1))
+    return float(np.mean(valid & (rays[:, 2] <= 0.0)))
 
 
 def formats_holding(camera, *, rig: bool = False, exclude: tuple[str, ...] = ()) -> dict[str, str | None]:
     """The export formats that hold ``camera``'s model: format name -> the name of its exact form of
     the camera (``"kalibr": "ds-none"``), or None when the camera is re-fitted into a model of its
     family. Only the formats of a rig (``rig``) or of one camera, none of ``exclude``, in the order
-    of :data:`FORMATS`.
+    of :data:`FORMATS`; a camera whose image reaches 90 degrees from its axis
+    (:func:`share_beyond_90`) only in the forms that hold such rays (:func:`through_pinhole`).
     """
     from ..models.base import exact_form, refit_form
 
+    wide = share_beyond_90(camera) > 0.0
     out: dict[str, str | None] = {}
-    for fmt, tool in _TOOLS.items():
+    for fmt, tools in _TOOLS.items():
         info = FORMATS[fmt]
         if fmt in exclude or not (info.rig if rig else info.camera):
             continue
-        hit = exact_form(camera.model, camera.params, tool)
-        if hit is not None:
-            out[fmt] = hit[1].name
-        elif refit_form(camera.model, camera.params, tool) is not None:
-            out[fmt] = None
+        for tool in tools:
+            hit = exact_form(camera.model, camera.params, tool)
+            form = hit[1] if hit is not None else (refit_form(camera.model, camera.params, tool) or (None, None))[1]
+            if form is None or (wide and through_pinhole(tool, form.name)):
+                continue
+            out[fmt] = form.name if hit is not None else None
+            break
     return out

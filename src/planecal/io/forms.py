@@ -24,10 +24,10 @@ import math
 import numpy as np
 
 from .._errors import FileFormatError, InputError
-from ..models.base import ForeignModel, get_model
+from ..models.base import ForeignModel, exact_form, get_model, refit_form
 from ..models.camera import Camera
 from ..models.convert import ForeignForm, express_in, to_foreign
-from .export_formats import formats_holding
+from .export_formats import formats_holding, share_beyond_90, through_pinhole
 
 __all__ = ["MAX_REFIT_RMS", "export_form", "export_forms", "refit_note", "check_max_refit_rms", "camera_from_form",
            "pose_from_file", "read_text", "read_yaml", "numbers", "output_folder"]
@@ -98,10 +98,10 @@ def export_form(
         The tool has no model of the camera's family, or the re-fit is worse than ``max_refit_rms``.
     """
     limit = check_max_refit_rms(max_refit_rms)
-    form = to_foreign(camera, tool)
+    prefix = f"{who}: " if who else ""
+    form = _convert(camera, tool, prefix, rig=False)
     if form.exact:
         return form
-    prefix = f"{who}: " if who else ""
     if form.fit_rms > limit:
         message, fix = _refusal(camera, form, tool, limit, prefix)
         raise InputError(message, hint=f"{fix}, or accept the re-fit with max_refit_rms={_ceil(form.fit_rms)}")
@@ -131,7 +131,7 @@ def export_forms(
     """
     limit = check_max_refit_rms(max_refit_rms)
     many = len(cameras) > 1
-    forms = {n: to_foreign(cam, tool) for n, cam in cameras.items()}
+    forms = {n: _convert(cam, tool, f"camera {n}: " if many else "", rig=many) for n, cam in cameras.items()}
     bad = [n for n, f in forms.items() if not f.exact and f.fit_rms > limit]
     if bad:
         parts = [_refusal(cameras[n], forms[n], tool, limit, f"camera {n}: " if many else "") for n in bad]
@@ -145,6 +145,41 @@ def export_forms(
             if not f.exact:
                 notes.append((f"camera {n}: " if many else "") + refit_note(cameras[n], f))
     return forms
+
+
+def holding_hint(camera: Camera, *, rig: bool, exclude: tuple[str, ...] = ()) -> str:
+    """``export it with format kalibr (ds-none), or format colmap (re-fitted)``: the formats that hold
+    ``camera`` (:func:`~planecal.io.export_formats.formats_holding`), else planecal's own JSON."""
+    held = formats_holding(camera, rig=rig, exclude=exclude)
+    if not held:
+        text = "export it with format json (planecal's own file holds every model)"
+        if share_beyond_90(camera) > 0.0:
+            text += ("; or calibrate with model=\"ds\", model=\"eucm\" or model=\"omni\", which Kalibr holds "
+                     "beyond 90 degrees (kalibr ds-none, eucm-none, omni-radtan)")
+        return text
+    return "export it with " + ", or ".join(f"format {f} ({name or 're-fitted'})" for f, name in held.items())
+
+
+def _convert(camera: Camera, tool: str, prefix: str, *, rig: bool) -> ForeignForm:
+    """:func:`~planecal.models.to_foreign` of ``camera``, refused where ``tool`` cannot hold it: no
+    model of its family, or an image reaching 90 degrees or more from the axis in a model that
+    projects through the pinhole coordinates (docs/file_formats.md, "Rays at 90 degrees or more").
+
+    ROS's writers refuse such a camera themselves, with their stricter condition (a pinhole view of
+    the whole image at alpha 0), so the field is not checked here for ``tool="ros"``."""
+    if exact_form(camera.model, camera.params, tool) is None and refit_form(camera.model, camera.params, tool) is None:
+        raise InputError(f"{prefix}{tool} has no model for a {camera.lens.family} camera like this "
+                         f"{camera.model!r} camera", hint=holding_hint(camera, rig=rig))
+    form = to_foreign(camera, tool)
+    if tool != "ros" and through_pinhole(tool, form.name):
+        share = share_beyond_90(form.camera)
+        if share > 0.0:
+            raise InputError(
+                f"{prefix}{tool} cannot hold this {camera.model} camera: {100 * share:.3g} % of its image sees 90 "
+                f"degrees or more from the optical axis, and {tool}'s model {form.name} projects through x/z, y/z "
+                "(theta = atan r), so it would read those pixels as other rays",
+                hint=holding_hint(camera, rig=rig, exclude=("ros",)))
+    return form
 
 
 def _refusal(camera: Camera, form: ForeignForm, tool: str, limit: float, prefix: str) -> tuple[str, str]:

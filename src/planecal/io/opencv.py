@@ -71,6 +71,11 @@ def _dist(form) -> np.ndarray:
     return d.reshape(1, -1)
 
 
+def _fisheye_D(form) -> np.ndarray:
+    """``cv2.fisheye``'s ``D`` of a kb4 form: ``k1 k2 k3 k4`` as 4 x 1."""
+    return np.asarray(form.distortion, dtype=np.float64).reshape(-1, 1)
+
+
 def _K(form) -> np.ndarray:
     fx, fy, cx, cy = (form.value(n) for n in ("fx", "fy", "cx", "cy"))
     return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
@@ -144,8 +149,7 @@ def write_opencv_fisheye_yaml(
         with :func:`write_opencv_yaml`), or its re-fit is too poor. Nothing is written.
     """
     form = export_form(camera, "opencv-fisheye", notes=notes, max_refit_rms=max_refit_rms)
-    return _write_camera(path, camera, form, [("K", _K(form)),
-                                              ("D", np.asarray(form.distortion, dtype=np.float64).reshape(-1, 1)),
+    return _write_camera(path, camera, form, [("K", _K(form)), ("D", _fisheye_D(form)),
                                               ("distortion_model", "fisheye")], extra, force)
 
 
@@ -184,14 +188,38 @@ def write_opencv_stereo(
 ) -> Path:
     """OpenCV stereo calibration file of two cameras of a rig (``stereoCalibrate``'s R, T, E, F).
 
-    ``rig`` is a rig result or a :class:`~planecal.io.CameraRig`. Cameras without an exact
-    OpenCV form are re-fitted under the rule of :mod:`planecal.io.forms` (``notes`` receives a
-    line each; ``refit_rms_px1`` / ``2`` are written), or refused.
+    ``rig`` is a rig result or a :class:`~planecal.io.CameraRig`. A pair of perspective cameras is
+    written for calib3d (``cv2.stereoRectify``: ``D1``, ``D2`` 1 x 5, 8 or 12); a pair of wide-angle
+    cameras for ``cv2.fisheye`` (``cv2.fisheye.stereoRectify``, ``initUndistortRectifyMap``:
+    ``K1 D1 K2 D2`` as ``cv2.fisheye.stereoCalibrate`` returns them, ``D`` 4 x 1 = ``k1..k4`` of
+    kb4, ``distortion_model: fisheye``; other wide models re-fitted as kb4). Cameras without an
+    exact form are re-fitted under the rule of :mod:`planecal.io.forms` (``notes`` receives a line
+    each; ``refit_rms_px1`` / ``2`` are written), or refused.
+
+    Raises
+    ------
+    InputError
+        One camera perspective and the other wide-angle (no OpenCV function takes such a pair), a
+        camera that the rule refuses (a poor re-fit, an image reaching 90 degrees from the axis).
     """
     rig = as_camera_rig(rig)
     a, b = stereo_pair(rig, cameras)
-    forms = export_forms({a: rig.camera(a), b: rig.camera(b)}, "opencv", notes=notes, max_refit_rms=max_refit_rms)
+    families = {n: rig.camera(n).lens.family for n in (a, b)}
+    if families[a] != families[b]:
+        wide, persp = (a, b) if families[a] == "wide" else (b, a)
+        one = ((lambda n: f"{rig.source}:{n}") if rig.source not in ("rig", "input", "")
+               else (lambda n: f"camera={n!r}"))
+        raise InputError(
+            f"opencv-stereo holds two calib3d cameras (cv2.stereoRectify) or two cv2.fisheye cameras "
+            f"(cv2.fisheye.stereoRectify), but camera {wide} is a wide-angle {rig.camera(wide).model} camera and "
+            f"camera {persp} a perspective {rig.camera(persp).model} camera",
+            hint=f"export the pair with format kalibr (it holds both), or each camera on its own: "
+            f"{one(wide)} with format opencv-fisheye and {one(persp)} with format opencv")
+    fisheye = families[a] == "wide"
+    tool = "opencv-fisheye" if fisheye else "opencv"
+    forms = export_forms({a: rig.camera(a), b: rig.camera(b)}, tool, notes=notes, max_refit_rms=max_refit_rms)
     fa, fb = forms[a], forms[b]
+    dist = _fisheye_D if fisheye else _dist
     rel = rig.relative_pose(b, a)  # X_b = R X_a + T
     T = rel.t
     tx = np.array([[0, -T[2], T[1]], [T[2], 0, -T[0]], [-T[1], T[0], 0]])
@@ -208,9 +236,11 @@ def write_opencv_stereo(
             fs.write(f"image_width{i}", int(size[0]))
             fs.write(f"image_height{i}", int(size[1]))
         fs.write("K1", K1)
-        fs.write("D1", _dist(fa))
+        fs.write("D1", dist(fa))
         fs.write("K2", K2)
-        fs.write("D2", _dist(fb))
+        fs.write("D2", dist(fb))
+        if fisheye:
+            fs.write("distortion_model", "fisheye")
         fs.write("R", rel.R)
         fs.write("T", T.reshape(3, 1))
         fs.write("E", E)
@@ -381,14 +411,18 @@ def read_opencv(path: str | os.PathLike) -> Camera | CameraRig:
             if names[0] == names[1]:
                 raise FileFormatError(f"{where}: camera1 and camera2 are both named {names[0]!r}")
             cams = {}
+            fisheye = (_string(fs, "distortion_model") or "").strip().lower() in FISHEYE_NAMES
             for i, n in enumerate(names, start=1):
                 kn, K = _matrix(fs, where, (f"K{i}", f"M{i}"))
-                _, D = _matrix(fs, where, (f"D{i}",), required=False)
+                dn, D = _matrix(fs, where, (f"D{i}",), required=False)
                 try:
                     size = _size(fs, where, str(i))
                 except FileFormatError:
                     size = _size(fs, where)
-                cams[n] = _camera(_check_K(K, where, kn), D, size, f"{where}: camera {n}")
+                if fisheye:
+                    cams[n] = _fisheye_camera(_check_K(K, where, kn), D, dn, size, f"{where}: camera {n}", None)
+                else:
+                    cams[n] = _camera(_check_K(K, where, kn), D, size, f"{where}: camera {n}")
             _, R = _matrix(fs, where, ("R",))
             _, T = _matrix(fs, where, ("T",))
             rel = pose_from_file(R, T, f"{where}: R, T")
