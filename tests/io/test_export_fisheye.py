@@ -95,7 +95,8 @@ def test_kalibr_camchain_names_every_wide_model(tmp_path):
     assert got["cam4"] == ("pinhole", "radtan", [800.0, 801.0, 320.0, 240.0], [-0.2, 0.05, 1e-3, -2e-3])
     # the kb4 camera has a skew: not exact in pinhole-equi, re-fitted (K absorbs it), said so
     assert got["cam0"][:2] == ("pinhole", "equidistant") and len(got["cam0"][3]) == 4
-    assert len(notes) == 1 and notes[0].startswith("camera eq: model kb4 re-fitted as kalibr pinhole-equidistant without skew")
+    assert len(notes) == 1
+    assert notes[0].startswith("camera eq: model kb4 re-fitted as kalibr pinhole-equidistant without skew")
     assert "# re-fitted from model kb4 as pinhole-equidistant" in path.read_text()
 
 
@@ -110,19 +111,19 @@ def test_ros_refuses_a_lens_with_no_pinhole_view_naming_its_model_and_the_format
     with pytest.raises(InputError) as e:
         export(ds, "ros", tmp_path / "c.yaml")
     msg, hint = e.value.message, e.value.hint
-    assert msg.startswith("ros cannot hold this ds camera: a camera_info (distortion models equidistant, plumb_bob, "
-                          "rational_polynomial)") and "kb4" not in msg + hint and "camera matrix" not in msg + hint
+    assert msg.startswith("ros cannot hold this ds camera: 17 % of its image sees 90 degrees or more") \
+        and "kb4" not in msg + hint and "camera matrix" not in msg + hint  # (the rule of every format)
     assert hint == "export it with format kalibr (ds-none)"  # (cv2.fisheye and COLMAP cannot hold it either)
     rig = CameraRig({"a": ds, "b": ds}, {"a": Pose.identity(), "b": Pose(np.eye(3), np.array([-100.0, 0, 0]))}, "a",
                     "mm")
-    with pytest.raises(InputError, match="ros cannot hold this pair of ds cameras") as e:
+    with pytest.raises(InputError, match="camera a: ros cannot hold this ds camera: 17 % of its image") as e:
         export(rig, "ros", tmp_path / "ros")
     assert e.value.hint == "export it with format kalibr (ds-none)"
     assert list(tmp_path.iterdir()) == []
-    assert formats_holding(KB4) == {"opencv-fisheye": "fisheye", "kalibr": "pinhole-equidistant", "colmap": "OPENCV_FISHEYE",
-                                    "ros": "equidistant"}
-    assert formats_holding(KB4, rig=True, exclude=("ros",)) == {"opencv-stereo": "fisheye", "kalibr": "pinhole-equidistant",
-                                                               "colmap": "OPENCV_FISHEYE"}
+    assert formats_holding(KB4) == {"opencv-fisheye": "fisheye", "kalibr": "pinhole-equidistant",
+                                    "colmap": "OPENCV_FISHEYE", "ros": "equidistant"}
+    assert formats_holding(KB4, rig=True, exclude=("ros",)) == {
+        "opencv-stereo": "fisheye", "kalibr": "pinhole-equidistant", "colmap": "OPENCV_FISHEYE"}
 
 
 def test_an_opencv_fisheye_file_reads_back_as_the_fisheye_camera(tmp_path):

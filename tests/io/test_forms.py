@@ -14,7 +14,7 @@ def test_a_wide_camera_refit_into_another_family_names_the_model_and_the_exact_f
     """An omni camera that ROS's equidistant model (planecal's kb4) re-fits too coarsely: the hint
     names the model to calibrate (the terms k1..k4 alone would select opencv8, not kb4) and the
     format that holds the omni camera exactly (Kalibr's omni-radtan)."""
-    cam = Camera("omni", np.array([700.0, 702.0, 640.0, 400.0, 0.0, 1.2, -0.1, 0.02, 0.001, -0.001]), (1280, 800))
+    cam = Camera("omni", np.array([1200.0, 1202.0, 640.0, 400.0, 0.0, 1.2, -0.1, 0.02, 0.001, -0.001]), (1280, 800))
     with pytest.raises(InputError) as e:
         export_form(cam, "ros")
     assert "ros has no exact form of this omni camera" in str(e.value)
@@ -33,7 +33,8 @@ def test_a_rig_export_refusal_covers_every_camera(tmp_path, fmt):
     import re
 
     from planecal.geometry import Pose
-    from planecal.io import CameraRig, export
+    from planecal.io import CameraRig
+    from planecal.io.export import export
 
     rig = CameraRig({"left": _skewed(0.15), "right": _skewed(-0.6)},
                     {"left": Pose.identity(), "right": Pose(np.eye(3), np.array([-100.0, 0.0, 0.0]))}, "left", "mm")
@@ -58,7 +59,7 @@ def test_a_camera_seeing_90_degrees_is_refused_by_every_format_that_projects_thr
     only formats that hold the camera; Kalibr's ds-none holds a ds camera beyond 90 degrees."""
     import re
 
-    from planecal.io import export
+    from planecal.io.export import export
     from planecal.io.export_formats import share_beyond_90
 
     kb4 = Camera("kb4", np.array([350.0, 352.0, 640.0, 400.0, 0.0, -0.02, 0.004, -0.001, 2e-4]), (1280, 800))

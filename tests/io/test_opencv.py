@@ -202,8 +202,9 @@ def test_a_fisheye_pair_is_written_for_cv2_fisheye_stereo_rectify(tmp_path):
     """A kb4 pair had no OpenCV export (opencv-stereo sent the user to opencv-fisheye, which sent
     them back): it is K1 D1 K2 D2 R T as cv2.fisheye.stereoCalibrate returns them, which
     cv2.fisheye.stereoRectify takes and which rectifies OpenCV's own corners of the vendored pair."""
+    from planecal.io.export import export
+
     from conftest import DATA
-    from planecal.io import export
 
     path = export(_fisheye_pair(), "opencv-stereo", tmp_path / "fs.yml")[0]
     fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
@@ -214,11 +215,8 @@ def test_a_fisheye_pair_is_written_for_cv2_fisheye_stereo_rectify(tmp_path):
     confirm_equal(D2.ravel(), _FISH_D["right"], atol=0, what="D2")
     flags = cv2.CALIB_ZERO_DISPARITY
     R1, R2, P1, P2, Q = cv2.fisheye.stereoRectify(K1, D1, K2, D2, (1280, 800), R, T, flags)
-    gold = cv2.fisheye.stereoRectify(np.array([[_FISH_K["left"][0], 0, _FISH_K["left"][2]],
-                                               [0, _FISH_K["left"][1], _FISH_K["left"][3]], [0, 0, 1.0]]),
-                                     np.asarray(_FISH_D["left"]), np.array([[_FISH_K["right"][0], 0, _FISH_K["right"][2]],
-                                                                            [0, _FISH_K["right"][1],
-                                                                             _FISH_K["right"][3]], [0, 0, 1.0]]),
+    gold_K = {n: np.array([[k[0], 0, k[2]], [0, k[1], k[3]], [0, 0, 1.0]]) for n, k in _FISH_K.items()}
+    gold = cv2.fisheye.stereoRectify(gold_K["left"], np.asarray(_FISH_D["left"]), gold_K["right"],
                                      np.asarray(_FISH_D["right"]), (1280, 800), np.asarray(_FISH_R),
                                      np.asarray(_FISH_T), flags)
     for got, ref, n in zip((R1, R2, P1, P2, Q), gold, ("R1", "R2", "P1", "P2", "Q")):
@@ -240,7 +238,7 @@ def test_a_fisheye_pair_is_written_for_cv2_fisheye_stereo_rectify(tmp_path):
 
 
 def test_a_mixed_pair_has_no_opencv_stereo_file_and_the_hint_names_what_works(tmp_path):
-    from planecal.io import export
+    from planecal.io.export import export
 
     rig = _fisheye_pair()
     rig.cameras["right"] = Camera("opencv5", [800.0, 801.0, 640.0, 400.0, 0.0, -0.2, 0.05, 0, 0, 0], (1280, 800))

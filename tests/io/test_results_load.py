@@ -232,7 +232,8 @@ def test_an_intrinsics_file_whose_copies_were_edited_is_refused(tmp_path, camera
 def test_a_one_camera_camchain_or_cameras_txt_loads_as_a_camera(tmp_path):
     """docs/file_formats.md: a file of one camera loads as a Camera (Kalibr and COLMAP loaded a
     one-camera CameraRig); FILE:NAME still picks the camera by the file's own name."""
-    from planecal.io import CameraRig, export, load_camera, load_rig
+    from planecal.io import CameraRig, load_camera, load_rig
+    from planecal.io.export import export
 
     cam = Camera("opencv5", get_model("opencv5").default_params(800.0, 805.0, 639.5, 479.5), (1280, 960))
     for fmt, name, entry in (("kalibr", "k.yaml", "cam0"), ("colmap", "cameras.txt", "1")):

@@ -45,9 +45,28 @@ def test_every_ros_model_of_the_registry_round_trips_mono(tmp_path):
         assert info.name == "front" and info.camera.model == model, form.name
         confirm_equal(info.camera.params, cam.params, atol=0, what=form.name)
         confirm_equal(info.R, np.eye(3), atol=0, what="R")
-        confirm_equal(info.P[:, :3], new_camera_matrix(cam, 0.0), atol=1e-9, what="P = [K' | 0] at alpha 0")
+        # P = [K' | 0] as ROS's camera_calibration writes it: K' of cv2.getOptimalNewCameraMatrix at alpha 0,
+        # and for the fisheye model K itself (MonoCalibrator.set_alpha of CAMERA_MODEL.FISHEYE)
+        want = cam.K * [[1, 0, 1], [1, 1, 1], [1, 1, 1]] if form.name == "equidistant" else new_camera_matrix(cam, 0.0)
+        confirm_equal(info.P[:, :3], want, atol=1e-9, what=f"{form.name}: P = [K' | 0] at alpha 0")
         assert not info.P[:, 3].any()
         assert isinstance(load(path), Camera)
+
+
+def test_a_fisheye_camera_info_has_the_p_of_ros_camera_calibration(tmp_path):
+    """ROS's camera_calibration writes a fisheye camera's P as K with fx, fy divided by 1 + alpha
+    (calibrator.py, MonoCalibrator.set_alpha; it does not use estimateNewCameraMatrixForUndistortRectify);
+    planecal wrote getOptimalNewCameraMatrix-like K' of independent scales (fx'/fy' = 0.62 for
+    OpenCV's own fisheye camera: a squeezed image)."""
+    cam = Camera("kb4", [561.195925927249, 562.849402029712, 621.282400272412, 380.555455380889, 0.0,
+                         -7.44253716539556e-05, -0.00702662033932424, 0.00737569823650885, -0.00342230256441771],
+                 (1280, 800))
+    for alpha in (0.0, 0.5):
+        P = read_camera_info(write_camera_info(tmp_path / f"f{alpha}.yaml", cam, alpha=alpha)).P
+        K = cam.K.copy()
+        K[0, 0] /= 1 + alpha
+        K[1, 1] /= 1 + alpha
+        confirm_equal(P, np.c_[K, np.zeros(3)], atol=1e-12, what=f"P at alpha {alpha}")
 
 
 def _rig():

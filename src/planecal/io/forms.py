@@ -163,22 +163,19 @@ def holding_hint(camera: Camera, *, rig: bool, exclude: tuple[str, ...] = ()) ->
 def _convert(camera: Camera, tool: str, prefix: str, *, rig: bool) -> ForeignForm:
     """:func:`~planecal.models.to_foreign` of ``camera``, refused where ``tool`` cannot hold it: no
     model of its family, or an image reaching 90 degrees or more from the axis in a model that
-    projects through the pinhole coordinates (docs/file_formats.md, "Rays at 90 degrees or more").
-
-    ROS's writers refuse such a camera themselves, with their stricter condition (a pinhole view of
-    the whole image at alpha 0), so the field is not checked here for ``tool="ros"``."""
+    projects through the pinhole coordinates (docs/file_formats.md, "Rays at 90 degrees or more")."""
     if exact_form(camera.model, camera.params, tool) is None and refit_form(camera.model, camera.params, tool) is None:
         raise InputError(f"{prefix}{tool} has no model for a {camera.lens.family} camera like this "
                          f"{camera.model!r} camera", hint=holding_hint(camera, rig=rig))
     form = to_foreign(camera, tool)
-    if tool != "ros" and through_pinhole(tool, form.name):
+    if through_pinhole(tool, form.name):
         share = share_beyond_90(form.camera)
         if share > 0.0:
             raise InputError(
                 f"{prefix}{tool} cannot hold this {camera.model} camera: {100 * share:.3g} % of its image sees 90 "
                 f"degrees or more from the optical axis, and {tool}'s model {form.name} projects through x/z, y/z "
                 "(theta = atan r), so it would read those pixels as other rays",
-                hint=holding_hint(camera, rig=rig, exclude=("ros",)))
+                hint=holding_hint(camera, rig=rig))
     return form
 
 

@@ -6,9 +6,13 @@ maps the name to a planecal model), ``distortion_coefficients`` (D), ``rectifica
 and ``projection_matrix`` (P), each matrix as ``rows``, ``cols``, ``data`` (row-major). ROS's
 pixel convention is OpenCV's and planecal's.
 
-* A mono camera: R = I and P = [K' | 0] with K' the undistorted image's camera matrix at
-  ``alpha`` (0 by default, as ROS's camera_calibration: no black border;
-  :func:`planecal.models.maps.new_camera_matrix`).
+* A mono camera: R = I and P = [K' | 0], as ROS's camera_calibration writes it
+  (``camera_calibration/calibrator.py``, ``MonoCalibrator.set_alpha``): for ``plumb_bob`` and
+  ``rational_polynomial`` K' is the undistorted image's camera matrix at ``alpha`` (0 by default:
+  no black border; ``cv2.getOptimalNewCameraMatrix``,
+  :func:`planecal.models.maps.new_camera_matrix`); for ``equidistant`` (a fisheye camera) it is K
+  with ``fx, fy`` divided by ``1 + alpha`` (ROS's own rule, which does not use
+  ``cv2.fisheye.estimateNewCameraMatrixForUndistortRectify``): P = [K | 0] at alpha 0.
 * Each camera of a rectified stereo pair: R its rectifying rotation and P its projection in the
   rectified frame of the first camera, ``P[0, 3] = -fx' B`` for the second (B the baseline in
   metres), as ``stereo_image_proc`` expects (:func:`planecal.models.maps.rectify_pair`).
@@ -37,6 +41,9 @@ from .opencv import stereo_pair
 from .rigs import as_camera_rig
 
 __all__ = ["CameraInfo", "write_camera_info", "write_ros_stereo", "read_camera_info", "ros_stereo_paths"]
+
+#: ROS's distortion model of a fisheye camera (image_geometry and camera_calibration: cv2.fisheye)
+FISHEYE = "equidistant"
 
 
 @dataclass
@@ -85,13 +92,26 @@ def write_camera_info(
     notes: list[str] | None = None,
     max_refit_rms: float = MAX_REFIT_RMS,
 ) -> Path:
-    """Write a mono camera's camera_info (R = I, P = [K' | 0], K' at ``alpha``; see the module)."""
+    """Write a mono camera's camera_info (R = I, P = [K' | 0], K' at ``alpha`` as ROS's
+    camera_calibration has it; see the module).
+
+    Raises
+    ------
+    InputError
+        The camera has no ROS form (a poor re-fit), its image reaches 90 degrees from the axis
+        (``cv2.fisheye`` reads those pixels as other rays), or, for the OpenCV models, it has no
+        pinhole view of the whole image at ``alpha``.
+    """
     a = check_alpha(alpha)
     form = export_form(camera, "ros", notes=notes, max_refit_rms=max_refit_rms)
-    try:
-        K_new = new_camera_matrix(form.camera, a)
-    except InputError:  # (alpha is checked: the camera has no pinhole view without a black border)
-        raise _no_pinhole_view([camera], rig=False) from None
+    if form.name == FISHEYE:  # ROS's MonoCalibrator.set_alpha of CAMERA_MODEL.FISHEYE
+        K_new = np.array([[form.value("fx") / (1.0 + a), 0.0, form.value("cx")],
+                          [0.0, form.value("fy") / (1.0 + a), form.value("cy")], [0.0, 0.0, 1.0]])
+    else:
+        try:
+            K_new = new_camera_matrix(form.camera, a)
+        except InputError:  # (alpha is checked: the camera has no pinhole view without a black border)
+            raise _no_pinhole_view([camera], rig=False) from None
     text = _text(form, _name(name), camera.image_size, np.eye(3), np.c_[K_new, np.zeros(3)],
                  f"planecal export of a {camera.model} camera" + ("" if form.exact else
                                                                   f", re-fitted as {form.name}: "
