@@ -52,16 +52,10 @@ def through_pinhole(tool: str, name: str) -> bool:
 
 
 def share_beyond_90(camera, grid: int = 101) -> float:
-    """The share of ``camera``'s image (on a ``grid`` x ``grid`` lattice of pixels, corners included)
-    whose rays are 90 degrees or more from the optical axis (0 for every perspective camera)."""
-    import numpy as np
+    """:func:`planecal.models.convert.share_beyond_90` (the share of the image at 90 degrees or more)."""
+    from ..models.convert import share_beyond_90 as share
 
-    if camera.lens.family != "wide":
-        return 0.0
-    w, h = camera.image_size
-    uu, vv = np.meshgrid(np.linspace(0.0, w - 1.0, grid), np.linspace(0.0, h - 1.0, grid))
-    rays, valid = camera.unproject(np.stack([uu.ravel(), vv.ravel()], -1))
-    return float(np.mean(valid & (rays[:, 2] <= 0.0)))
+    return share(camera, grid)
 
 
 def formats_holding(camera, *, rig: bool = False, exclude: tuple[str, ...] = ()) -> dict[str, str | None]:

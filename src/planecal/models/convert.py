@@ -18,7 +18,12 @@ Three operations, each an explicit call (nothing converts behind a property):
   :func:`~planecal.models.base.refit_form` chooses (the camera's own terms without the skew, or
   the tool's default form for the camera's family), with the fit RMS; a tool without a model for
   the family is an error. Between wide-angle models the re-fit also fits ``fx, fy`` (their meaning
-  differs per model).
+  differs per model). A unified-sphere camera (``omni``, ``eucm``, ``ds``) is a perspective camera
+  at the perspective values of its sphere parameters (:func:`perspective_limit`: ``omni`` at
+  ``xi = 0`` is ``opencv5`` with ``k3 = 0``, ``eucm`` at ``alpha = 0`` and ``ds`` at
+  ``xi = alpha = 0`` are ``pinhole``), so one whose image stays within 90 degrees of its axis is
+  also re-fitted to the tool's perspective form of that camera, and the better fit is used (an
+  ``omni`` camera of ``xi = 2.6e-8`` exports to OpenCV, mrcal, ROS and COLMAP as ``opencv5``).
 
 This module builds cameras with ``type(camera)(...)``, so it depends on the registry only and
 :mod:`planecal.models.camera` can import it without a cycle.
@@ -33,7 +38,54 @@ import numpy as np
 from .._errors import InputError
 from .base import INTRINSIC_NAMES, available_models, chain, exact_form, get_model, refit_form
 
-__all__ = ["refit_camera", "express_in", "to_foreign", "ForeignForm"]
+__all__ = ["refit_camera", "express_in", "to_foreign", "ForeignForm", "perspective_limit", "share_beyond_90",
+           "has_foreign_form"]
+
+#: the unified-sphere models' perspective limit: the values of their sphere parameters at which they
+#: are a perspective camera, and that camera's model (its other parameters carry over by name)
+_PERSPECTIVE_LIMIT = {"omni": ({"xi": 0.0}, "opencv5"), "eucm": ({"alpha": 0.0}, "pinhole"),
+                      "ds": ({"xi": 0.0, "alpha": 0.0}, "pinhole")}
+
+
+def share_beyond_90(camera, grid: int = 101) -> float:
+    """The share of ``camera``'s image (on a ``grid`` x ``grid`` lattice of pixels, corners included)
+    whose rays are 90 degrees or more from the optical axis (0 for every perspective camera)."""
+    if camera.lens.family != "wide":
+        return 0.0
+    w, h = camera.image_size
+    uu, vv = np.meshgrid(np.linspace(0.0, w - 1.0, grid), np.linspace(0.0, h - 1.0, grid))
+    rays, valid = camera.unproject(np.stack([uu.ravel(), vv.ravel()], -1))
+    return float(np.mean(valid & (rays[:, 2] <= 0.0)))
+
+
+def perspective_limit(camera):
+    """The perspective camera that a unified-sphere ``camera`` (``omni``, ``eucm``, ``ds``) is at the
+    perspective values of its sphere parameters (``xi``, ``alpha`` = 0), with its K and its other
+    parameters; None for other models and for a camera whose image reaches 90 degrees from its
+    axis (no perspective camera sees there).
+
+    The limit is exact: ``omni`` at ``xi = 0`` projects ``(x/z, y/z)`` through the radial-tangential
+    terms ``k1 k2 p1 p2`` as ``opencv5`` does (docs/methods/wide_angle.md); ``eucm`` at
+    ``alpha = 0`` and ``ds`` at ``xi = alpha = 0`` divide by ``z`` alone."""
+    spec = _PERSPECTIVE_LIMIT.get(camera.model)
+    if spec is None or share_beyond_90(camera) > 0.0:
+        return None
+    m = get_model(spec[1])
+    p = m.default_params(*camera.params[:4])
+    p[4] = camera.params[4]
+    for i, n in enumerate(m.param_names[5:], start=5):
+        if n in camera.param_names:
+            p[i] = camera.params[camera.param_names.index(n)]
+    return type(camera)(spec[1], p, camera.image_size)
+
+
+def has_foreign_form(camera, tool: str) -> bool:
+    """True if :func:`to_foreign` has a form of ``camera`` in ``tool`` (exact or re-fitted), False if
+    the tool has no model of the camera's kind."""
+    if exact_form(camera.model, camera.params, tool) is not None or refit_form(camera.model, camera.params, tool):
+        return True
+    persp = perspective_limit(camera)
+    return persp is not None and has_foreign_form(persp, tool)
 
 
 def express_in(camera, model: str, *, strict: bool = True):
@@ -81,6 +133,7 @@ def refit_camera(
     free_intrinsics: bool = False,
     free=None,
     drop_skew: bool = False,
+    start=None,
 ):
     """Re-fit ``camera`` (a :class:`~planecal.models.camera.Camera`) as ``target_model``.
 
@@ -99,6 +152,9 @@ def refit_camera(
     drop_skew
         Start from zero skew (for targets that cannot represent it, e.g. Kalibr's radtan);
         pass ``fx fy cx cy`` in ``free`` to let K absorb it.
+    start
+        Starting parameters of a perspective target (default: the source's ``fx fy cx cy skew``
+        and zero distortion), e.g. the :func:`perspective_limit` of a unified-sphere camera.
 
     Notes
     -----
@@ -131,7 +187,7 @@ def refit_camera(
             raise InputError(f"refit: model {target_model!r} cannot represent the field of view of this camera")
         pix, rays = pix[keep], rays[keep]
     else:
-        p0 = tm.default_params(*camera.params[:4])
+        p0 = tm.default_params(*camera.params[:4]) if start is None else np.array(start, dtype=np.float64)
     p0[4] = 0.0 if drop_skew else camera.params[4]
     if free is not None:
         free = np.array([tm.index(n) for n in free], dtype=np.int64)
@@ -259,20 +315,35 @@ def to_foreign(camera, tool: str, *, ignore: tuple[str, ...] = (), grid: int = 4
                            n_intrinsics=f.n_intrinsics)
     family = camera.lens.family
     target = refit_form(camera.model, camera.params, tool)
-    if target is None:
+    persp = perspective_limit(camera)
+    persp_target = None
+    if persp is not None:  # the tool's form of the perspective camera this one is at xi = 0
+        hit = exact_form(persp.model, persp.params, tool, ignore=ignore)
+        persp_target = (hit[0], hit[1]) if hit is not None else refit_form(persp.model, persp.params, tool)
+    if target is None and persp_target is None:
         tools = sorted({f.tool for m in available_models(family) for f in get_model(m).foreign if f.default})
         raise InputError(
             f"{tool} has no model for a {family} camera like this {camera.model!r} camera",
             hint=f"export it to a format with a model for {family} cameras: {', '.join(tools) or 'none'}",
         )
-    model, f = target
+    fits = []
+    if target is not None:
+        fits.append(_refit_form(camera, tool, *target, ignore=ignore, grid=grid))
+    if persp_target is not None:
+        start = express_in(persp, persp_target[0], strict=False).params
+        fits.append(_refit_form(camera, tool, *persp_target, ignore=ignore, grid=grid, start=start))
+    return min(fits, key=lambda form: form.fit_rms)
+
+
+def _refit_form(camera, tool: str, model: str, f, *, ignore, grid: int, start=None) -> ForeignForm:
+    """``camera`` re-fitted as ``tool``'s form ``f`` of the planecal ``model``."""
     free = [n for n in f.params if n not in INTRINSIC_NAMES]
     if get_model(model).family == "wide":
         free = ["fx", "fy"] + free  # fx means something else in every wide model (see refit_camera)
     drop_skew = "skew" not in f.params and "skew" not in ignore and camera.params[4] != 0.0
     if drop_skew:
         free = [n for n in f.params if n != "skew"]  # K absorbs the skew
-    cam, stats = refit_camera(camera, model, free=free, drop_skew=drop_skew, grid=grid)
+    cam, stats = refit_camera(camera, model, free=free, drop_skew=drop_skew, grid=grid, start=start)
     values = np.array([cam.params[cam.lens.index(n)] for n in f.params])
     return ForeignForm(tool, f.name, f.params, values, cam, False, stats["rms"], stats["max"],
                        n_intrinsics=f.n_intrinsics)
