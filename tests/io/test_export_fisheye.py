@@ -159,3 +159,26 @@ def test_an_opencv_fisheye_file_reads_back_as_the_fisheye_camera(tmp_path):
     fs.release()
     with pytest.raises(FileFormatError, match="distortion_model fisheye has 4 coefficients"):
         load_camera(tmp_path / "five.yml")
+
+
+def test_cv2_fisheye_ignores_k01_so_the_export_never_writes_the_skew_there(tmp_path):
+    """docs/file_formats.md said the skew is written in K[0, 1] 'as cv2.fisheye.calibrate returns it';
+    the code re-fits it away or refuses, which is right: cv2.fisheye's undistortPoints,
+    initUndistortRectifyMap and projectPoints all ignore K[0, 1] (a skew only through projectPoints'
+    own alpha), so a skew written there would be silently dropped by every function given K, D."""
+    K = SKEWED.K
+    K0 = K.copy()
+    K0[0, 1] = 0.0
+    D = SKEWED.params[5:]
+    px = np.array([[[100.0, 100.0]], [[900.0, 700.0]]])
+    assert np.array_equal(cv2.fisheye.undistortPoints(px, K, D), cv2.fisheye.undistortPoints(px, K0, D))
+    maps = [cv2.fisheye.initUndistortRectifyMap(k, D, np.eye(3), K0, (1280, 800), cv2.CV_32FC1)[0] for k in (K, K0)]
+    assert np.array_equal(maps[0], maps[1])
+    X = np.array([[[0.3, 0.2, 1.0]]])
+    assert np.array_equal(cv2.fisheye.projectPoints(X, np.zeros(3), np.zeros(3), K, D)[0],
+                          cv2.fisheye.projectPoints(X, np.zeros(3), np.zeros(3), K0, D)[0])
+    notes: list[str] = []
+    path = write_opencv_fisheye_yaml(tmp_path / "s.yml", SKEWED, notes=notes, max_refit_rms=1.0)
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    assert fs.getNode("K").mat()[0, 1] == 0.0
+    fs.release()
