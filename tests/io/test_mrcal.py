@@ -87,3 +87,12 @@ def test_refusals(tmp_path):
                    "'imagersize': [640, 480]}")
     with pytest.raises(FileFormatError, match="intrinsics: expected 8 numbers, got 5"):
         read_cameramodel(bad)
+
+
+def test_the_header_names_the_model_in_words_that_fit_every_model(tmp_path):
+    """The header read 'export of a opencv5 camera'."""
+    from planecal.io.mrcal import write_cameramodel
+
+    cam = Camera("opencv5", [600.0, 601.0, 320.0, 240.0, 0.0, -0.1, 0.01, 0.0, 0.0, 0.0], (640, 480))
+    head = write_cameramodel(tmp_path / "c.cameramodel", cam).read_text().splitlines()[0]
+    assert head.endswith("export of a camera of model opencv5") and " a opencv5" not in head

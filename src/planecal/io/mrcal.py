@@ -69,7 +69,7 @@ def cameramodel_text(
     if form is None:
         form = export_form(camera, "mrcal", notes=notes, max_refit_rms=max_refit_rms, who=who)
     pose = Pose.identity() if cam_from_ref is None else cam_from_ref
-    lines = [f"# planecal {__version__} export of a {camera.model} camera"]
+    lines = [f"# planecal {__version__} export of a camera of model {camera.model}"]
     if not form.exact:
         lines.append(f"# re-fitted as {form.name}: {form.fit_rms:.3g} px RMS over the image")
     lines += [

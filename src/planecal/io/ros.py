@@ -113,9 +113,8 @@ def write_camera_info(
         except InputError:  # (alpha is checked: the camera has no pinhole view without a black border)
             raise _no_pinhole_view([camera], rig=False) from None
     text = _text(form, _name(name), camera.image_size, np.eye(3), np.c_[K_new, np.zeros(3)],
-                 f"planecal export of a {camera.model} camera" + ("" if form.exact else
-                                                                  f", re-fitted as {form.name}: "
-                                                                  f"{form.fit_rms:.3g} px RMS"))
+                 f"planecal export of a camera of model {camera.model}"
+                 + ("" if form.exact else f", re-fitted as {form.name}: {form.fit_rms:.3g} px RMS"))
     return atomic_write_text(path, text, force=force)
 
 
