@@ -79,6 +79,7 @@ def test_rectified_sample_pairs_have_their_corner_rows_aligned(tmp_path, rig_jso
     assert "26 image(s) rectified" in stdout and "horizontal pair" in stdout
     fs = cv2.FileStorage(str(out / "rectification.yml"), cv2.FILE_STORAGE_READ)
     P1, P2 = fs.getNode("P1").mat(), fs.getNode("P2").mat()
+    assert fs.getNode("units").string() == "mm"  # the unit of P2[0, 3] and Q (it was not recorded)
     fs.release()
     assert P2[0, 3] < 0 and abs(P1[0, 0] - P2[0, 0]) == 0
     # detect the corners again in the rectified images: the rows of a pair agree

@@ -237,7 +237,7 @@ def cmd_rectify(a) -> int:
 
     def first():
         output_folder(out)
-        written = [write_rectification(out, rect, force=a.force)]
+        written = [write_rectification(out, rect, units=rig.units, force=a.force)]
         for n in names:
             written += write_map(out, f"rectify_{n}", rect.map(n), force=a.force)
         return written

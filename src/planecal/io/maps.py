@@ -12,8 +12,10 @@ For a map saved under ``PREFIX`` (``undistort``, ``rectify_left``):
   ``distortion_coefficients`` = 0, ``image_width``, ``image_height``: a pinhole camera
   planecal and OpenCV read back), ``rectification_matrix`` R, and the names of the TIFF files.
 
-A rectification adds ``rectification.yml`` with ``cv2.stereoRectify``'s ``R1 R2 P1 P2 Q`` and
-the camera names. docs/file_formats.md, "Undistortion and rectification maps".
+A rectification adds ``rectification.yml`` with ``cv2.stereoRectify``'s ``R1 R2 P1 P2 Q``, the
+camera names and ``units``, the length unit of ``P2[0, 3]`` (``-f B``), of ``Q``'s ``1/B`` and so of
+every point ``cv2.reprojectImageTo3D`` gives (the rig's: mm from a planecal rig of a board in mm, m
+from a Kalibr camchain). docs/file_formats.md, "Undistortion and rectification maps".
 """
 
 from __future__ import annotations
@@ -119,8 +121,10 @@ def write_map(folder, prefix: str, m: PixelMap, *, force: bool = False) -> list[
     return [npz, tx, ty, yml]
 
 
-def write_rectification(folder, rect: StereoRectification, *, force: bool = False) -> Path:
-    """``FOLDER/rectification.yml``: ``camera1 camera2 image_width image_height R1 R2 P1 P2 Q``."""
+def write_rectification(folder, rect: StereoRectification, *, units: str | None = None, force: bool = False) -> Path:
+    """``FOLDER/rectification.yml``: ``camera1 camera2 image_width image_height R1 R2 P1 P2 Q vertical``
+    and ``units``, the length unit of the baseline in ``P2`` and ``Q`` (the rig's translations';
+    written when the rig records it)."""
     path = Path(folder) / RECTIFICATION_FILE
 
     def write(fs):
@@ -131,6 +135,8 @@ def write_rectification(folder, rect: StereoRectification, *, force: bool = Fals
         for k in ("R1", "R2", "P1", "P2", "Q"):
             fs.write(k, getattr(rect, k))
         fs.write("vertical", int(rect.vertical))
+        if units:
+            fs.write("units", str(units))
 
     if not isinstance(rect, StereoRectification):
         raise InputError("write_rectification needs a StereoRectification")
