@@ -206,7 +206,8 @@ def test_files_and_images_of_the_last_review_give_one_line_errors(zhang_obs, tmp
         (tmp_path / name).write_text(json.dumps(d))
         refused("show", tmp_path / name, needles=(needle,))
         refused("report", tmp_path / name, "-o", tmp_path / "r.html", needles=(needle,))
-    omni = Camera("omni", np.array([700.0, 702.0, 640.0, 400.0, 0.0, 1.2, -0.1, 0.02, 0.001, -0.001]), (1280, 800))
+    omni = Camera("omni", np.array([1200.0, 1202.0, 640.0, 400.0, 0.0, 1.2, -0.1, 0.02, 0.001, -0.001]),
+                  (1280, 800))  # (within 90 degrees of its axis: ROS holds it but for the re-fit)
     (tmp_path / "omni.json").write_text(json.dumps({"format": "planecal-intrinsics", "version": 1, **omni.to_dict()}))
     refused("export", tmp_path / "omni.json", "--format", "ros", "-o", tmp_path / "o.yaml",
             needles=("ros has no exact form of this omni camera", "--model kb4", "kalibr (omni-radtan)"))

@@ -164,8 +164,8 @@ def test_export_to_ros_of_a_lens_without_a_pinhole_view_names_the_model_and_the_
     cam = tmp_path / "ds.json"
     write_intrinsics_json(cam, Camera("ds", [300.0, 300.0, 640.0, 400.0, 0.0, -0.2, 0.6], (1280, 800)))
     err = refused("export", cam, "--format", "ros", "-o", tmp_path / "c.yaml",
-                  needles=("error: ros cannot hold this ds camera", "plumb_bob, rational_polynomial",
-                           "hint: export it with --format kalibr (ds-none), or --format opencv-fisheye (re-fitted)"))
+                  needles=("error: ros cannot hold this ds camera: 17 % of its image sees 90 degrees or more",
+                           "hint: export it with --format kalibr (ds-none)\n"))  # (the rule of every format)
     assert "kb4" not in err and "camera matrix" not in err and len(err.strip().splitlines()) == 2
     assert not (tmp_path / "c.yaml").exists()
 
