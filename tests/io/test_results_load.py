@@ -246,3 +246,54 @@ def test_a_one_camera_camchain_or_cameras_txt_loads_as_a_camera(tmp_path):
             load_camera(f"{tmp_path / name}:cam9")
         with pytest.raises(planecal.InputError, match="single camera, not a rig"):
             load_rig(tmp_path / name)
+
+
+def _cm_rig():
+    """A rig calibrated from observations whose units (cm) contradict their target (chessboard:9x6:30mm):
+    calibrate_rig cannot tell (solvers do not parse targets), and every length is 10x too large in cm."""
+    from planecal.sim.rig_scene import random_rig_scene
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+
+    scene = random_rig_scene(2, 6, np.random.default_rng(3), skew=False)
+    good = rig_synthesize(scene, 0.1, np.random.default_rng(4))
+    from planecal.observations import View
+
+    target = "chessboard:9x6:30mm"  # (the simulated board is 9 x 6 points of 30 mm about its centre)
+    cams = {n: planecal.Observations(o.image_size, [View(v.name, v.object_points + [120.0, 75.0, 0.0], v.image_points)
+                                                    for v in o.views], target=target, units="mm")
+            for n, o in good.cameras.items()}
+    from planecal.targets import check_target_agreement
+
+    for n, o in cams.items():  # (the simulated board is the target's: the good rig passes)
+        check_target_agreement(o, n)
+    bad = {n: planecal.Observations(o.image_size, o.views, target=target, units="cm") for n, o in cams.items()}
+    return planecal.calibrate_rig(planecal.RigObservations(cams)), planecal.calibrate_rig(planecal.RigObservations(bad))
+
+
+def test_a_result_is_checked_against_its_own_target_on_load_and_before_any_export(tmp_path):
+    """docs #8: a rig of observations 'units: cm' under a 30 mm target saved, loaded and exported to
+    Kalibr with a 10x baseline, where the observations file itself is refused. planecal.load and
+    every export check the saved observations (planecal.targets.check_target_agreement)."""
+    from planecal.io.export import export
+
+    from conftest import run_cli
+
+    good, bad = _cm_rig()
+    assert planecal.load(good.save(tmp_path / "good.json")).camera_names == good.camera_names
+    path = bad.save(tmp_path / "rig_cm.json")
+    with pytest.raises(FileFormatError, match=r"rig_cm.json, camera '\w+' \(its saved observations\): units 'cm' "
+                                              r"contradicts its target chessboard:9x6:30mm"):
+        planecal.load(path)
+    with pytest.raises(planecal.InputError, match="units 'cm' contradicts its target"):
+        export(bad, "kalibr", tmp_path / "chain.yaml")  # (in Python, never read from a file)
+    code, _, err = run_cli("export", path, "--format", "kalibr", "-o", tmp_path / "chain.yaml")
+    assert code == 2 and "units 'cm' contradicts its target chessboard:9x6:30mm" in err and "Traceback" not in err
+    assert not (tmp_path / "chain.yaml").exists()
+    d = json.loads((tmp_path / "good.json").read_text())  # a rig whose recorded unit was edited
+    d["options"]["units"] = "cm"
+    (tmp_path / "edited.json").write_text(json.dumps(d))
+    with pytest.raises(FileFormatError, match=r"options.units\) is 'cm', but the saved observations of camera"):
+        planecal.load(tmp_path / "edited.json")
+    single = planecal.calibrate(bad.observations.cameras[bad.reference])
+    with pytest.raises(FileFormatError, match="units 'cm' contradicts its target"):
+        planecal.load(single.save(tmp_path / "cam_cm.json"))

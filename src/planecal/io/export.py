@@ -136,7 +136,9 @@ def export(
         The files written (:func:`output_paths`).
     """
     from . import colmap, kalibr, mrcal, opencv, ros
+    from .results import check_result_observations
 
+    check_result_observations(obj, where)  # (a result built in Python was never read by planecal.load)
     kind, subject, pose, rig, name = _subject(obj, camera, fmt, where)
     if cameras is not None and not (kind == "rig" and fmt in ("opencv-stereo", "ros")):
         one = f" of one camera ({where}:{name})" if name else ""

@@ -19,6 +19,7 @@ a :class:`~planecal.io.CameraRig`.
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 from pathlib import Path
@@ -37,11 +38,65 @@ from ..targets.observed import read_observations
 from .opencv import INTRINSICS_FORMAT
 from .points import IMAGE_POINTS_FORMAT, POINTS3D_FORMAT, ImagePoints, Points3D
 
-__all__ = ["load", "load_entry", "known_formats", "sniff", "FOREIGN_FORMATS"]
+__all__ = ["load", "load_entry", "known_formats", "sniff", "FOREIGN_FORMATS", "check_result_observations"]
+
+
+def check_result_observations(result, where: str = "result") -> None:
+    """Check the observations a result saved (``result.observations``) against their own target, as
+    an observations file is checked (:func:`planecal.targets.check_target_agreement`), and a rig's
+    recorded board unit (``options["units"]``) against them.
+
+    A result computed from observations whose ``units`` contradict their target (``cm`` under
+    ``chessboard:9x6:30mm``) has every length wrong by the ratio (a Kalibr baseline 10 times too
+    long); the solvers do not parse targets (the layers: ``solvers < targets``), so the check runs
+    where results are read (:func:`load`) and before anything is exported
+    (:func:`planecal.io.export`). A result without saved observations is not checked.
+
+    Raises
+    ------
+    InputError
+        The saved observations contradict their target, or a rig's ``units`` contradicts them; the
+        message names ``where`` (and the camera).
+    """
+    from ..targets.observed import check_target_agreement
+
+    if isinstance(result, CalibrationResult):
+        saved = {None: result.observations}
+    elif isinstance(result, RigResult):
+        saved = dict(result.observations.cameras) if result.observations is not None else {}
+    else:
+        return
+    units = {}
+    for name, obs in saved.items():
+        if obs is None:
+            continue
+        who = f"{where}, camera {name!r}" if name is not None else where
+        try:  # (a copy: the check fills in a missing unit from the target)
+            units[name] = check_target_agreement(copy.copy(obs), f"{who} (its saved observations)").units
+        except InputError as exc:
+            raise InputError(exc.message, hint="the result was calibrated from observations that contradict their "
+                             f"target: correct them ({exc.hint}) and calibrate again") from None
+    recorded = result.options.get("units") if isinstance(result, RigResult) else None
+    wrong = {n: u for n, u in units.items() if u is not None and recorded is not None and u != recorded}
+    if wrong:
+        n, u = next(iter(wrong.items()))
+        raise InputError(f"{where}: its board unit (options.units) is {recorded!r}, but the saved observations of "
+                         f"camera {n!r} are in {u}", hint=f"a rig result records the unit of its observations: "
+                         f"set options.units to \"{u}\", or calibrate again")
+
+
+def _checked(result, path):
+    """``result`` read from ``path``, its saved observations checked (:func:`check_result_observations`)."""
+    try:
+        check_result_observations(result, str(path))
+    except InputError as exc:
+        raise FileFormatError(exc.message, hint=exc.hint) from None
+    return result
+
 
 _LOADERS = {
-    CAMERA_FORMAT: lambda d, p: CalibrationResult.from_dict(d, str(p)),
-    RIG_RESULT_FORMAT: lambda d, p: RigResult.from_dict(d, str(p)),
+    CAMERA_FORMAT: lambda d, p: _checked(CalibrationResult.from_dict(d, str(p)), p),
+    RIG_RESULT_FORMAT: lambda d, p: _checked(RigResult.from_dict(d, str(p)), p),
     TWOPLANE_FORMAT: lambda d, p: TwoPlaneCamera.from_dict(d, str(p)),
     RADIAL_FORMAT: lambda d, p: RadialCorrection.from_dict(d, str(p)),
     INTRINSICS_FORMAT: lambda d, p: _intrinsics(d, p),
