@@ -15,8 +15,9 @@ from planecal.solvers.rig import RigCamera, RigResult
 
 from conftest import confirm_equal
 
-KB4 = Camera("kb4", [350.0, 352.0, 640.0, 400.0, 0.0, -0.02, 0.004, -0.001, 2e-4], (1280, 800))
-SKEWED = Camera("kb4", [350.0, 352.0, 640.0, 400.0, 0.4, -0.02, 0.004, -0.001, 2e-4], (1280, 800))
+# (fx 560 px: the image corners at 77 degrees from the axis, which cv2.fisheye, Kalibr and COLMAP hold)
+KB4 = Camera("kb4", [560.0, 562.0, 640.0, 400.0, 0.0, -0.02, 0.004, -0.001, 2e-4], (1280, 800))
+SKEWED = Camera("kb4", [560.0, 562.0, 640.0, 400.0, 0.4, -0.02, 0.004, -0.001, 2e-4], (1280, 800))
 
 
 def test_opencv_fisheye_yaml_is_what_cv2_fisheye_projects(tmp_path, rng):
@@ -57,7 +58,7 @@ def test_opencv_fisheye_export_refuses_a_perspective_camera(tmp_path):
 
 
 def test_opencv_fisheye_export_refits_other_wide_models(tmp_path):
-    ds = Camera("ds", [300.0, 301.0, 640.0, 400.0, 0.0, -0.2, 0.6], (1280, 800))
+    ds = Camera("ds", [500.0, 501.0, 640.0, 400.0, 0.0, -0.2, 0.6], (1280, 800))  # (corners below 90 degrees)
     notes: list[str] = []
     path = write_opencv_fisheye_yaml(tmp_path / "ds.yml", ds, notes=notes)
     fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
@@ -93,9 +94,10 @@ def test_kalibr_camchain_names_every_wide_model(tmp_path):
     assert got["cam3"] == ("omni", "radtan", [1.2, 700.0, 702.0, 640.0, 400.0], [-0.1, 0.02, 1e-3, -1e-3])
     assert got["cam4"] == ("pinhole", "radtan", [800.0, 801.0, 320.0, 240.0], [-0.2, 0.05, 1e-3, -2e-3])
     # the kb4 camera has a skew: not exact in pinhole-equi, re-fitted (K absorbs it), said so
-    assert got["cam0"][:2] == ("pinhole", "equi") and len(got["cam0"][3]) == 4
-    assert len(notes) == 1 and notes[0].startswith("camera eq: model kb4 re-fitted as kalibr pinhole-equi without skew")
-    assert "# re-fitted from model kb4 as pinhole-equi" in path.read_text()
+    assert got["cam0"][:2] == ("pinhole", "equidistant") and len(got["cam0"][3]) == 4
+    assert len(notes) == 1
+    assert notes[0].startswith("camera eq: model kb4 re-fitted as kalibr pinhole-equidistant without skew")
+    assert "# re-fitted from model kb4 as pinhole-equidistant" in path.read_text()
 
 
 def test_ros_refuses_a_lens_with_no_pinhole_view_naming_its_model_and_the_formats_that_hold_it(tmp_path):
@@ -109,19 +111,19 @@ def test_ros_refuses_a_lens_with_no_pinhole_view_naming_its_model_and_the_format
     with pytest.raises(InputError) as e:
         export(ds, "ros", tmp_path / "c.yaml")
     msg, hint = e.value.message, e.value.hint
-    assert msg.startswith("ros cannot hold this ds camera: a camera_info (distortion models equidistant, plumb_bob, "
-                          "rational_polynomial)") and "kb4" not in msg + hint and "camera matrix" not in msg + hint
-    assert hint == "export it with format kalibr (ds-none), or format opencv-fisheye (re-fitted), or format colmap " \
-                   "(re-fitted)"
+    assert msg.startswith("ros cannot hold this ds camera: 17 % of its image sees 90 degrees or more") \
+        and "kb4" not in msg + hint and "camera matrix" not in msg + hint  # (the rule of every format)
+    assert hint == "export it with format kalibr (ds-none)"  # (cv2.fisheye and COLMAP cannot hold it either)
     rig = CameraRig({"a": ds, "b": ds}, {"a": Pose.identity(), "b": Pose(np.eye(3), np.array([-100.0, 0, 0]))}, "a",
                     "mm")
-    with pytest.raises(InputError, match="ros cannot hold this pair of ds cameras") as e:
+    with pytest.raises(InputError, match="camera a: ros cannot hold this ds camera: 17 % of its image") as e:
         export(rig, "ros", tmp_path / "ros")
-    assert e.value.hint == "export it with format kalibr (ds-none), or format colmap (re-fitted)"
+    assert e.value.hint == "export it with format kalibr (ds-none)"
     assert list(tmp_path.iterdir()) == []
-    assert formats_holding(KB4) == {"opencv-fisheye": "fisheye", "kalibr": "pinhole-equi", "colmap": "OPENCV_FISHEYE",
-                                    "ros": "equidistant"}
-    assert formats_holding(KB4, rig=True, exclude=("ros",)) == {"kalibr": "pinhole-equi", "colmap": "OPENCV_FISHEYE"}
+    assert formats_holding(KB4) == {"opencv-fisheye": "fisheye", "kalibr": "pinhole-equidistant",
+                                    "colmap": "OPENCV_FISHEYE", "ros": "equidistant"}
+    assert formats_holding(KB4, rig=True, exclude=("ros",)) == {
+        "opencv-stereo": "fisheye", "kalibr": "pinhole-equidistant", "colmap": "OPENCV_FISHEYE"}
 
 
 def test_an_opencv_fisheye_file_reads_back_as_the_fisheye_camera(tmp_path):
@@ -157,3 +159,26 @@ def test_an_opencv_fisheye_file_reads_back_as_the_fisheye_camera(tmp_path):
     fs.release()
     with pytest.raises(FileFormatError, match="distortion_model fisheye has 4 coefficients"):
         load_camera(tmp_path / "five.yml")
+
+
+def test_cv2_fisheye_ignores_k01_so_the_export_never_writes_the_skew_there(tmp_path):
+    """docs/file_formats.md said the skew is written in K[0, 1] 'as cv2.fisheye.calibrate returns it';
+    the code re-fits it away or refuses, which is right: cv2.fisheye's undistortPoints,
+    initUndistortRectifyMap and projectPoints all ignore K[0, 1] (a skew only through projectPoints'
+    own alpha), so a skew written there would be silently dropped by every function given K, D."""
+    K = SKEWED.K
+    K0 = K.copy()
+    K0[0, 1] = 0.0
+    D = SKEWED.params[5:]
+    px = np.array([[[100.0, 100.0]], [[900.0, 700.0]]])
+    assert np.array_equal(cv2.fisheye.undistortPoints(px, K, D), cv2.fisheye.undistortPoints(px, K0, D))
+    maps = [cv2.fisheye.initUndistortRectifyMap(k, D, np.eye(3), K0, (1280, 800), cv2.CV_32FC1)[0] for k in (K, K0)]
+    assert np.array_equal(maps[0], maps[1])
+    X = np.array([[[0.3, 0.2, 1.0]]])
+    assert np.array_equal(cv2.fisheye.projectPoints(X, np.zeros(3), np.zeros(3), K, D)[0],
+                          cv2.fisheye.projectPoints(X, np.zeros(3), np.zeros(3), K0, D)[0])
+    notes: list[str] = []
+    path = write_opencv_fisheye_yaml(tmp_path / "s.yml", SKEWED, notes=notes, max_refit_rms=1.0)
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    assert fs.getNode("K").mat()[0, 1] == 0.0
+    fs.release()

@@ -14,9 +14,78 @@ def test_a_wide_camera_refit_into_another_family_names_the_model_and_the_exact_f
     """An omni camera that ROS's equidistant model (planecal's kb4) re-fits too coarsely: the hint
     names the model to calibrate (the terms k1..k4 alone would select opencv8, not kb4) and the
     format that holds the omni camera exactly (Kalibr's omni-radtan)."""
-    cam = Camera("omni", np.array([700.0, 702.0, 640.0, 400.0, 0.0, 1.2, -0.1, 0.02, 0.001, -0.001]), (1280, 800))
+    cam = Camera("omni", np.array([1200.0, 1202.0, 640.0, 400.0, 0.0, 1.2, -0.1, 0.02, 0.001, -0.001]), (1280, 800))
     with pytest.raises(InputError) as e:
         export_form(cam, "ros")
     assert "ros has no exact form of this omni camera" in str(e.value)
     assert 'model="kb4"' in e.value.hint and "k1,k2,k3,k4" not in e.value.hint
     assert "kalibr (omni-radtan)" in e.value.hint
+
+
+def _skewed(skew: float) -> Camera:
+    return Camera("opencv5", np.array([600.0, 602.0, 320.0, 240.0, skew, -0.2, 0.05, 1e-3, -1e-3, 0.01]), (640, 480))
+
+
+@pytest.mark.parametrize("fmt", ["opencv-stereo", "kalibr", "colmap", "mrcal"])
+def test_a_rig_export_refusal_covers_every_camera(tmp_path, fmt):
+    """The hint's max_refit_rms covered only the first camera: following it refused the second. All
+    cameras are converted first; one refusal names each, and its value exports the rig."""
+    import re
+
+    from planecal.geometry import Pose
+    from planecal.io import CameraRig
+    from planecal.io.export import export
+
+    rig = CameraRig({"left": _skewed(0.15), "right": _skewed(-0.6)},
+                    {"left": Pose.identity(), "right": Pose(np.eye(3), np.array([-100.0, 0.0, 0.0]))}, "left", "mm")
+    out = tmp_path / ("m" if fmt == "mrcal" else "x.txt")
+    with pytest.raises(InputError) as e:
+        export(rig, fmt, out)
+    assert "camera left:" in str(e.value) and "camera right:" in str(e.value)
+    rms = [float(v) for v in re.findall(r"off by ([0-9.e-]+) px RMS", str(e.value))]
+    value = float(re.search(r"max_refit_rms=([0-9.e-]+)", e.value.hint).group(1))
+    assert len(rms) == 2 and rms[0] < rms[1] <= value and "cameras left, right" in e.value.hint
+    assert not out.exists()
+    notes: list[str] = []
+    written = export(rig, fmt, out, max_refit_rms=value, notes=notes)
+    assert all(p.is_file() for p in written)
+    assert [n.split(":")[0] for n in notes] == ["camera left", "camera right"]
+
+
+def test_a_camera_seeing_90_degrees_is_refused_by_every_format_that_projects_through_the_pinhole(tmp_path):
+    """cv2.fisheye (theta = atan r), COLMAP's OPENCV_FISHEYE and Kalibr's pinhole-equidistant divide
+    by z: the 17 % of a 190-degree image beyond 90 degrees were written without a word and read as
+    other rays (ROS already refused). Every such format refuses, naming the share; the hints name
+    only formats that hold the camera; Kalibr's ds-none holds a ds camera beyond 90 degrees."""
+    import re
+
+    from planecal.io.export import export
+    from planecal.io.export_formats import share_beyond_90
+
+    kb4 = Camera("kb4", np.array([350.0, 352.0, 640.0, 400.0, 0.0, -0.02, 0.004, -0.001, 2e-4]), (1280, 800))
+    uu, vv = np.meshgrid(np.arange(1280.0), np.arange(800.0))  # every pixel
+    rays, _ = kb4.backproject(np.stack([uu.ravel(), vv.ravel()], -1))
+    truth = float(np.mean(rays[:, 2] <= 0.0))
+    assert 0.2 < truth < 0.35 and abs(share_beyond_90(kb4) - truth) < 0.01
+    for fmt, name in (("opencv-fisheye", "fisheye"), ("colmap", "OPENCV_FISHEYE"), ("kalibr", "pinhole-equidistant")):
+        with pytest.raises(InputError, match=f"{fmt} cannot hold this kb4 camera: ") as e:
+            export(kb4, fmt, tmp_path / "x.txt")
+        share = float(re.search(r"([0-9.]+) % of its image sees 90 degrees", e.value.message).group(1)) / 100
+        assert abs(share - truth) < 0.01 and name in e.value.message
+        assert e.value.hint.startswith("export it with format json") and 'model="ds"' in e.value.hint
+    with pytest.raises(InputError, match="opencv has no model for a wide camera") as e:
+        export(kb4, "opencv", tmp_path / "x.txt")
+    assert "ros" not in e.value.hint and "opencv-fisheye" not in e.value.hint  # (they refuse it too)
+    assert list(tmp_path.iterdir()) == []
+    inside = Camera("kb4", np.array([560.0, 562.0, 640.0, 400.0, 0.0, -0.02, 0.004, -0.001, 2e-4]), (1280, 800))
+    with pytest.raises(InputError) as e:
+        export(inside, "opencv", tmp_path / "x.txt")
+    assert e.value.hint == ("export it with format opencv-fisheye (fisheye), or format kalibr (pinhole-equidistant), "
+                            "or format colmap (OPENCV_FISHEYE), or format ros (equidistant)")
+    for fmt in ("opencv-fisheye", "colmap", "kalibr", "ros"):
+        assert export(inside, fmt, tmp_path / f"in_{fmt}.txt")[0].is_file()
+    ds = Camera("ds", [300.0, 301.0, 640.0, 400.0, 0.0, -0.2, 0.6], (1280, 800))
+    with pytest.raises(InputError, match="opencv-fisheye cannot hold this ds camera") as e:
+        export(ds, "opencv-fisheye", tmp_path / "ds.yml")
+    assert e.value.hint == "export it with format kalibr (ds-none)"
+    assert export(ds, "kalibr", tmp_path / "ds.yaml")[0].is_file()

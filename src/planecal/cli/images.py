@@ -294,7 +294,7 @@ def cmd_rectify(a) -> int:
         output_folder(out)
         for sub in sorted({q.parent for q in target.values()} - {out}):  # DIR/left/ of left/03.jpg
             output_folder(sub)
-        written = [write_rectification(out, rect, force=a.force)]
+        written = [write_rectification(out, rect, units=rig.units, force=a.force)]
         for n in names:
             written += write_map(out, f"rectify_{n}", rect.map(n), force=a.force)
         return written

@@ -26,11 +26,11 @@ import numpy as np
 from .._errors import FileFormatError, InputError
 from ..models.base import ForeignModel, get_model
 from ..models.camera import Camera
-from ..models.convert import ForeignForm, express_in, to_foreign
-from .export_formats import formats_holding
+from ..models.convert import ForeignForm, express_in, has_foreign_form, to_foreign
+from .export_formats import formats_holding, share_beyond_90, through_pinhole
 
-__all__ = ["MAX_REFIT_RMS", "export_form", "refit_note", "check_max_refit_rms", "camera_from_form", "pose_from_file",
-           "read_text", "read_yaml", "numbers", "output_folder"]
+__all__ = ["MAX_REFIT_RMS", "export_form", "export_forms", "refit_note", "check_max_refit_rms", "camera_from_form",
+           "pose_from_file", "read_text", "read_yaml", "numbers", "output_folder"]
 
 #: Largest re-fit RMS (pixels, over the image) an export accepts without being asked to.
 MAX_REFIT_RMS = 0.01
@@ -98,34 +98,106 @@ def export_form(
         The tool has no model of the camera's family, or the re-fit is worse than ``max_refit_rms``.
     """
     limit = check_max_refit_rms(max_refit_rms)
-    form = to_foreign(camera, tool)
+    prefix = f"{who}: " if who else ""
+    form = _convert(camera, tool, prefix, rig=False)
     if form.exact:
         return form
-    prefix = f"{who}: " if who else ""
     if form.fit_rms > limit:
-        lost = _unheld(camera, form)
-        what = f" (it cannot hold {', '.join(lost)})" if lost else ""
-        fixes = []
-        if any(s.startswith("skew ") for s in lost):
-            fixes.append("skew=False (the skew fixed at 0)")
-        target = getattr(form.camera, "model", camera.model)
-        if target != camera.model:  # another family's model: the terms alone do not select it
-            fixes = [f'model="{target}" ({tool} {form.name} is planecal\'s {target})']
-        elif any(not s.startswith("skew ") for s in lost) or not lost:
-            terms = [n for n in form.param_names if n not in ("fx", "fy", "cx", "cy")]
-            fixes.append(f"distortion={','.join(terms) or 'none'} (the terms {tool} {form.name} holds)")
-        fix = f"calibrate with {' and '.join(fixes)} so that the export is exact"
-        exact = [f"{fmt} ({name})" for fmt, name in formats_holding(camera).items() if name is not None]
-        if exact:
-            fix += f"; or export to a format that holds this {camera.model} camera exactly: {', '.join(exact)}"
-        raise InputError(
-            f"{prefix}{tool} has no exact form of this {camera.model} camera{what}: the re-fit as {form.name} is "
-            f"off by {form.fit_rms:.3g} px RMS ({form.fit_max:.3g} px max) over the image, more than {limit:g} px",
-            hint=f"{fix}, or accept the re-fit with max_refit_rms={_ceil(form.fit_rms)}",
-        )
+        message, fix = _refusal(camera, form, tool, limit, prefix)
+        raise InputError(message, hint=f"{fix}, or accept the re-fit with max_refit_rms={_ceil(form.fit_rms)}")
     if notes is not None:
         notes.append(prefix + refit_note(camera, form))
     return form
+
+
+def export_forms(
+    cameras: dict[str, Camera],
+    tool: str,
+    *,
+    notes: list[str] | None = None,
+    max_refit_rms: float = MAX_REFIT_RMS,
+) -> dict[str, ForeignForm]:
+    """:func:`export_form` of every camera of a file of several (a rig export), checked together.
+
+    Every camera is converted before any is refused, so that one refusal names every camera whose
+    re-fit is worse than ``max_refit_rms`` and its hint a ``max_refit_rms`` that covers them all
+    (the hint of the first camera alone was not enough for the second). ``notes`` receives a line
+    per re-fitted camera (``camera NAME: ...``) only when none is refused.
+
+    Raises
+    ------
+    InputError
+        As :func:`export_form`, for all refused cameras in one message.
+    """
+    limit = check_max_refit_rms(max_refit_rms)
+    many = len(cameras) > 1
+    forms = {n: _convert(cam, tool, f"camera {n}: " if many else "", rig=many) for n, cam in cameras.items()}
+    bad = [n for n, f in forms.items() if not f.exact and f.fit_rms > limit]
+    if bad:
+        parts = [_refusal(cameras[n], forms[n], tool, limit, f"camera {n}: " if many else "") for n in bad]
+        fixes = list(dict.fromkeys(fix for _, fix in parts))
+        worst = max(forms[n].fit_rms for n in bad)
+        accept = "the re-fit" if len(bad) == 1 else f"the re-fits of cameras {', '.join(bad)}"
+        raise InputError("; ".join(m for m, _ in parts),
+                         hint=f"{'; '.join(fixes)}, or accept {accept} with max_refit_rms={_ceil(worst)}")
+    if notes is not None:
+        for n, f in forms.items():
+            if not f.exact:
+                notes.append((f"camera {n}: " if many else "") + refit_note(cameras[n], f))
+    return forms
+
+
+def holding_hint(camera: Camera, *, rig: bool, exclude: tuple[str, ...] = ()) -> str:
+    """``export it with format kalibr (ds-none), or format colmap (re-fitted)``: the formats that hold
+    ``camera`` (:func:`~planecal.io.export_formats.formats_holding`), else planecal's own JSON."""
+    held = formats_holding(camera, rig=rig, exclude=exclude)
+    if not held:
+        text = "export it with format json (planecal's own file holds every model)"
+        if share_beyond_90(camera) > 0.0:
+            text += ("; or calibrate with model=\"ds\", model=\"eucm\" or model=\"omni\", which Kalibr holds "
+                     "beyond 90 degrees (kalibr ds-none, eucm-none, omni-radtan)")
+        return text
+    return "export it with " + ", or ".join(f"format {f} ({name or 're-fitted'})" for f, name in held.items())
+
+
+def _convert(camera: Camera, tool: str, prefix: str, *, rig: bool) -> ForeignForm:
+    """:func:`~planecal.models.to_foreign` of ``camera``, refused where ``tool`` cannot hold it: no
+    model of its family, or an image reaching 90 degrees or more from the axis in a model that
+    projects through the pinhole coordinates (docs/file_formats.md, "Rays at 90 degrees or more")."""
+    if not has_foreign_form(camera, tool):
+        raise InputError(f"{prefix}{tool} has no model for a {camera.lens.family} camera like this "
+                         f"{camera.model!r} camera", hint=holding_hint(camera, rig=rig))
+    form = to_foreign(camera, tool)
+    if through_pinhole(tool, form.name):
+        share = share_beyond_90(form.camera)
+        if share > 0.0:
+            raise InputError(
+                f"{prefix}{tool} cannot hold this {camera.model} camera: {100 * share:.3g} % of its image sees 90 "
+                f"degrees or more from the optical axis, and {tool}'s model {form.name} projects through x/z, y/z "
+                "(theta = atan r), so it would read those pixels as other rays",
+                hint=holding_hint(camera, rig=rig))
+    return form
+
+
+def _refusal(camera: Camera, form: ForeignForm, tool: str, limit: float, prefix: str) -> tuple[str, str]:
+    """The message of a re-fit worse than ``limit`` and its fix (without the max_refit_rms one)."""
+    lost = _unheld(camera, form)
+    what = f" (it cannot hold {', '.join(lost)})" if lost else ""
+    fixes = []
+    if any(s.startswith("skew ") for s in lost):
+        fixes.append("skew=False (the skew fixed at 0)")
+    target = getattr(form.camera, "model", camera.model)
+    if target != camera.model:  # another family's model: the terms alone do not select it
+        fixes = [f'model="{target}" ({tool} {form.name} is planecal\'s {target})']
+    elif any(not s.startswith("skew ") for s in lost) or not lost:
+        terms = [n for n in form.param_names if n not in ("fx", "fy", "cx", "cy")]
+        fixes.append(f"distortion={','.join(terms) or 'none'} (the terms {tool} {form.name} holds)")
+    fix = f"calibrate with {' and '.join(fixes)} so that the export is exact"
+    exact = [f"{fmt} ({name})" for fmt, name in formats_holding(camera).items() if name is not None]
+    if exact:
+        fix += f"; or export to a format that holds this {camera.model} camera exactly: {', '.join(exact)}"
+    return (f"{prefix}{tool} has no exact form of this {camera.model} camera{what}: the re-fit as {form.name} is "
+            f"off by {form.fit_rms:.3g} px RMS ({form.fit_max:.3g} px max) over the image, more than {limit:g} px"), fix
 
 
 def _ceil(x: float) -> str:
