@@ -284,3 +284,28 @@ def test_known_prior_conditioned_on_the_held_parameters():
     assert record["prior_covariance"] and record["held"]["k3"] == 0.0
     with pytest.raises(InputError, match="camera 'x': distortion applies .* has no term"):
         _known_block(known, cam.params, distortion="k4", where="camera 'x': ")
+
+
+def test_a_refined_known_camera_keeps_its_model_under_the_rigs_global_options():
+    """The reviewer's cases: a distortion given once for all cameras (the command line's only form) was
+    applied to a refined known camera of another model by term name (a known pinhole camera was refused, a
+    kb4 camera had k3, k4 held at 0; an opencv5 camera takes it: the test above), and fix was checked
+    against the rig's default model (fix k4 of a known opencv8 camera was refused)."""
+    from planecal import calibrate
+    from planecal.sim.rig_scene import random_rig_scene, synthesize
+
+    rng = np.random.default_rng(11)
+    obs = synthesize(random_rig_scene(3, 18, rng, visibility="partial", model="opencv5", skew=False), 0.2, rng)
+    kb4_free = ["fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4"]
+    for model, free in (("pinhole", ["fx", "fy", "cx", "cy"]), ("kb4", kb4_free)):
+        c0 = calibrate(obs.cameras["cam0"], model=model)
+        r = calibrate_rig(obs, intrinsics={"cam0": c0}, refine_intrinsics=True, skew=False, distortion="k1,k2")
+        assert r.cameras["cam0"].free_names == free, model
+        assert r.cameras["cam1"].free_names == ["fx", "fy", "cx", "cy", "k1", "k2"]
+    r = calibrate_rig(obs, intrinsics={"cam0": c0}, refine_intrinsics=True, skew=False, fix="k3")  # (kb4: has k3)
+    assert "k3" not in r.cameras["cam0"].free_names and "k3" not in r.cameras["cam1"].free_names
+    rng = np.random.default_rng(11)
+    obs = synthesize(random_rig_scene(4, 18, rng, visibility="partial", model="opencv5", skew=False), 0.2, rng)
+    c8 = calibrate(obs.cameras["cam0"], model="opencv8", distortion="k1,k2,p1,p2,k3,k4")
+    r = calibrate_rig(obs, intrinsics={"cam0": c8}, refine_intrinsics=True, skew=False, fix={"cam0": "k4"})
+    assert "k4" not in r.cameras["cam0"].free_names and "k3" in r.cameras["cam0"].free_names

@@ -178,13 +178,13 @@ def calibrate_rig(
     rig = _as_rig(observations)
     names = _camera_names(rig)
     _distinct_cameras(rig)
-    opts, models = _camera_options(names, distortion, model, skew, fix_aspect, fix_principal_point, fix)
     ref_name = _resolve_reference(names, reference)
     ref = names.index(ref_name)
     refine_intrinsics = check_bool(refine_intrinsics, "refine_intrinsics")
     known = _known_intrinsics(intrinsics, rig, {"distortion": distortion, "model": model, "skew": skew,
                                                 "fix_aspect": fix_aspect, "fix": fix,
                                                 "fix_principal_point": fix_principal_point}, refine_intrinsics)
+    opts, models = _camera_options(names, distortion, model, skew, fix_aspect, fix_principal_point, fix, known)
     _check_refine_intrinsics(refine_intrinsics, known, mode, refine)
     for n, k in known.items():  # (before any start: far-off intrinsics ended in singular normal equations)
         check_intrinsics_fit(k, rig.cameras[n], n)
@@ -482,10 +482,22 @@ def _distinct_cameras(rig: RigObservations) -> None:
                     hint="give each camera its own images")
 
 
-def _camera_options(names, distortion, model, skew, fix_aspect, fix_principal_point, fix):
-    """The model options checked per camera, and per camera the model (name, distortion terms)."""
+def _camera_options(names, distortion, model, skew, fix_aspect, fix_principal_point, fix, known=None):
+    """The model options checked per camera, and per camera the model (name, distortion terms).
+
+    A camera of ``known`` intrinsics has its own model: ``fix`` is checked against it (given once for
+    all cameras, only the names its model has apply to it), and a ``distortion`` given once for all
+    cameras (on the command line the only form) applies to it only when it selects the known camera's
+    model (``k1,k2`` of an opencv5 camera: the same terms); for another model (a pinhole or kb4 camera,
+    whose ``k3`` is another term) it keeps its terms, unless a distortion is given for it by name."""
+    known = known or {}
+    given = _per_camera(distortion, names, "distortion")
+    for c, n in enumerate(names):  # a distortion for all cameras: for a known one only if it is of their model
+        if n in known and not (isinstance(distortion, Mapping) and n in distortion) and given[c] is not None:
+            if select_model(given[c], _per_camera(model, names, "model")[c])[0] != known[n].camera.model:
+                given[c] = None
     opts = {
-        "distortion": _per_camera(distortion, names, "distortion"),
+        "distortion": given,
         "model": _per_camera(model, names, "model"),
         "skew": [check_bool(v, f"skew[{n!r}]") for n, v in zip(names, _per_camera(skew, names, "skew"))],
         "fix_aspect": [check_bool(v, f"fix_aspect[{n!r}]")
@@ -493,11 +505,17 @@ def _camera_options(names, distortion, model, skew, fix_aspect, fix_principal_po
         "fix_principal_point": [check_bool(v, f"fix_principal_point[{n!r}]")
                                 for n, v in zip(names, _per_camera(fix_principal_point, names, "fix_principal_point"))],
     }
-    models = [select_model(opts["distortion"][c], opts["model"][c]) for c in range(len(names))]
+    models = [(known[n].camera.model, ()) if n in known else select_model(opts["distortion"][c], opts["model"][c])
+              for c, n in enumerate(names)]
     opts["fix"] = []
     for c, (n, f) in enumerate(zip(names, _per_camera(fix, names, "fix"))):
+        if n in known and not (isinstance(fix, Mapping) and n in fix) and f:  # (given for all: what its model has)
+            items = [q.strip() for q in f.split(",")] if isinstance(f, str) else list(f)
+            f = [q for q in items if q in known[n].camera.param_names]
         try:
-            opts["fix"].append(check_fix(get_model(models[c][0]).param_names, models[c][1], f, skew=opts["skew"][c],
+            opts["fix"].append(check_fix(get_model(models[c][0]).param_names,
+                                         known[n].camera.lens.distortion_names if n in known else models[c][1], f,
+                                         skew=opts["skew"][c],
                                          fix_aspect=opts["fix_aspect"][c],
                                          fix_principal_point=opts["fix_principal_point"][c]))
         except InputError as exc:
