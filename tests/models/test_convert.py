@@ -45,16 +45,22 @@ def test_an_omni_camera_at_xi_zero_is_refitted_as_the_perspective_camera_it_is(r
 
 
 def test_a_real_omni_camera_is_not_passed_off_as_a_perspective_one(tmp_path):
-    """A wide omni camera within 90 degrees: the perspective re-fit is reported and refused by the
-    export rule (its RMS, and the model to calibrate); one beyond 90 degrees has no perspective form."""
+    """A wide omni camera within 90 degrees is no perspective lens: no perspective form is offered (the
+    refusal names the formats with a model for wide cameras; the reviewer
+    found a 120 deg ds camera told to 'calibrate with --model pinhole' or accept a 90 px re-fit); one
+    beyond 90 degrees has no perspective form at all."""
     from planecal.io.forms import export_form
+    from planecal.sim.scene import wide_camera
 
     inside = Camera("omni", [1200.0, 1202.0, 640.0, 400.0, 0.0, 1.2, -0.1, 0.02, 1e-3, -1e-3], (1280, 800))
     assert share_beyond_90(inside) == 0.0
-    with pytest.raises(InputError, match=r"opencv has no exact form of this omni camera: the re-fit as opencv5 is "
-                                         r"off by [0-9.]+ px RMS") as e:
-        export_form(inside, "opencv")
-    assert 'model="opencv5"' in e.value.hint and "kalibr (omni-radtan)" in e.value.hint
+    for cam in (inside, wide_camera("ds", 120.0, (640, 480)), wide_camera("eucm", 120.0, (640, 480))):
+        for tool in ("opencv", "mrcal"):
+            with pytest.raises(InputError, match=f"{tool} has no model for a wide camera like this '{cam.model}'"):
+                to_foreign(cam, tool, grid=20)  # (its refusal names how far the nearest perspective camera is)
+            with pytest.raises(InputError, match=f"{tool} has no model for a wide camera like this '{cam.model}'") as e:
+                export_form(cam, tool)
+            assert "opencv-fisheye" in e.value.hint and "kalibr" in e.value.hint and "pinhole" not in e.value.hint
     beyond = Camera("omni", [700.0, 702.0, 640.0, 400.0, 0.0, 1.2, -0.1, 0.02, 1e-3, -1e-3], (1280, 800))
     assert perspective_limit(beyond) is None
     with pytest.raises(InputError, match="opencv has no model for a wide camera like this 'omni' camera"):

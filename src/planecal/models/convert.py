@@ -85,7 +85,13 @@ def has_foreign_form(camera, tool: str) -> bool:
     if exact_form(camera.model, camera.params, tool) is not None or refit_form(camera.model, camera.params, tool):
         return True
     persp = perspective_limit(camera)
-    return persp is not None and has_foreign_form(persp, tool)
+    if persp is None or not has_foreign_form(persp, tool):
+        return False
+    try:  # (offered only near its perspective limit: PERSPECTIVE_FIT_LIMIT_PX)
+        to_foreign(camera, tool, grid=20)
+    except InputError:
+        return False
+    return True
 
 
 def express_in(camera, model: str, *, strict: bool = True):
@@ -320,19 +326,33 @@ def to_foreign(camera, tool: str, *, ignore: tuple[str, ...] = (), grid: int = 4
     if persp is not None:  # the tool's form of the perspective camera this one is at xi = 0
         hit = exact_form(persp.model, persp.params, tool, ignore=ignore)
         persp_target = (hit[0], hit[1]) if hit is not None else refit_form(persp.model, persp.params, tool)
-    if target is None and persp_target is None:
-        tools = sorted({f.tool for m in available_models(family) for f in get_model(m).foreign if f.default})
-        raise InputError(
-            f"{tool} has no model for a {family} camera like this {camera.model!r} camera",
-            hint=f"export it to a format with a model for {family} cameras: {', '.join(tools) or 'none'}",
-        )
     fits = []
     if target is not None:
         fits.append(_refit_form(camera, tool, *target, ignore=ignore, grid=grid))
+    far = None
     if persp_target is not None:
         start = express_in(persp, persp_target[0], strict=False).params
-        fits.append(_refit_form(camera, tool, *persp_target, ignore=ignore, grid=grid, start=start))
+        form = _refit_form(camera, tool, *persp_target, ignore=ignore, grid=grid, start=start)
+        if form.fit_rms <= PERSPECTIVE_FIT_LIMIT_PX or target is not None:
+            fits.append(form)
+        else:  # (a fisheye far from its perspective limit: no perspective camera of the tool is offered)
+            far = form.fit_rms
+    if not fits:
+        tools = sorted({f.tool for m in available_models(family) for f in get_model(m).foreign if f.default})
+        near = "" if far is None else (f" (its nearest perspective camera is off by {far:.3g} px RMS: it is no "
+                                       "perspective lens)")
+        raise InputError(
+            f"{tool} has no model for a {family} camera like this {camera.model!r} camera{near}",
+            hint=f"export it to a format with a model for {family} cameras: {', '.join(tools) or 'none'}",
+        )
     return min(fits, key=lambda form: form.fit_rms)
+
+
+#: A unified-sphere camera (omni, eucm, ds) is offered as a perspective camera of a tool without its
+#: model only when that re-fit is within this RMS (pixels): a lens near its perspective limit (an
+#: ordinary lens that ``--model auto`` took for omni at xi ~ 1e-8, re-fitted to ~1e-6 px), not a
+#: fisheye, whose perspective re-fit is off by tens of pixels (a 120 deg ds camera: 90 px).
+PERSPECTIVE_FIT_LIMIT_PX = 1.0
 
 
 def _refit_form(camera, tool: str, model: str, f, *, ignore, grid: int, start=None) -> ForeignForm:
