@@ -256,3 +256,22 @@ def test_rig_entries_take_reject_outliers_and_strict(tmp_path):
             assert all(part.startswith(f"camera {n[2:]!r}: ") or "point(s)" in part for part in w.split("; ") if part)
     assert [(c, v, i) for c, v, i, *_ in mine.removed_points] == [(name, cam.views[1].name, 5)]
     assert mine.options["strict"] is True and mine.options["reject_outliers"]["k"] == 4
+
+
+def test_a_rig_cameras_row_gets_every_warning_that_names_it():
+    """The reviewer's case: the frame-pairing and wrong-minimum warnings name the camera inside the text
+    ('the views of camera 'cam4' ...'), not as a 'camera 'cam4': ' prefix, and were left off its row."""
+    from types import SimpleNamespace
+
+    from planecal.cli.batch import _result_notes
+
+    res = SimpleNamespace(warnings=["camera 'cam4': the lens distortion is not determined",
+                                    "the views of camera 'cam4' (RMS 0.9 px in the rig, 0.27 px alone) fit alone far "
+                                    "better than in the rig",
+                                    "camera 'cam1': the standard deviations are unreliable here",
+                                    "frame 'f3' alone links the cameras [cam0] and [cam1, cam4]"],
+                          removed_points=[("cam4", "f1", 3, 9.0, 1)], outliers=[])
+    notes = _result_notes(res, "cam4")
+    assert notes[:2] == res.warnings[:2] and len(notes) == 3 and "1 point(s) removed" in notes[2]
+    assert _result_notes(res, "cam1") == [res.warnings[2]]
+    assert _result_notes(res) == res.warnings + ["1 point(s) removed as outliers (listed in the result)"]

@@ -364,13 +364,13 @@ def _result_notes(res, camera: str | None = None) -> list[str]:
     """The summary's notes of a camera or rig result: its warnings (those ``planecal calibrate`` prints),
     the points ``reject_outliers`` removed and the points with a residual above 3 sigma0.
 
-    ``camera``: only those of that camera of a rig result (the warnings the rig gives as
-    ``camera 'NAME': ...``, its removed and outlying points); None: all of them.
+    ``camera``: only those of that camera of a rig result (the warnings that name it, ``camera 'NAME':
+    ...`` or ``... of camera 'NAME' ...``, its removed and outlying points); None: all of them.
     """
     if camera is None:
         warns, removed, outliers = list(res.warnings), res.removed_points, res.outliers
-    else:
-        warns = [w for w in res.warnings if w.startswith(f"camera {camera!r}: ")]
+    else:  # (the frame-pairing and wrong-minimum warnings name it inside: 'the views of camera 'cam4' ...')
+        warns = [w for w in res.warnings if repr(camera) in w]
         removed = [p for p in res.removed_points if p[0] == camera]
         outliers = [o for o in res.outliers if o[0] == camera]
     notes = warns
