@@ -405,6 +405,8 @@ CLI_WORDS = {
     "drop strict": "drop --strict",
     "drop model,": "drop --model,",
     "(refine_intrinsics=True; command line --refine-intrinsics)": "(--refine-intrinsics)",
+    "(refine=True)": "(--refine)",
+    "its implied std is above max_centre_std =": "its implied std is above the limit of",
 }
 _CLI_WORDS_RE = None
 

@@ -28,6 +28,7 @@ from .main import (
     add_output,
     add_quiet,
     check_outputs,
+    cli_text,
     command,
     eprint,
     fraction,
@@ -275,7 +276,7 @@ def cmd_correct_radial(a) -> int:
     except InputError as exc:
         raise translate(exc, _RADIAL_WORDS) from None
     corr.save(a.output, force=a.force)
-    print_summary(format_radial(corr, a.output), a.quiet, warnings=("WARNING: ", "note: "))  # (its notes warn)
+    print_summary(cli_text(format_radial(corr, a.output)), a.quiet, warnings=("WARNING: ", "note: "))  # (notes warn)
     return 0
 
 
