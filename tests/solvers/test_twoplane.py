@@ -613,9 +613,14 @@ def test_planes_close_together_for_the_working_distance_are_warned_about():
         obs = obs_from_pixels(cam, planes)
         views = [View(v.name, v.object_points, v.image_points + rng.normal(0, 0.1, v.image_points.shape),
                       world_from_board=v.world_from_board) for v in obs.views]
-        res = calibrate_twoplane(Observations(obs.image_size, views), order=1, max_iterations=500)
+        res = calibrate_twoplane(Observations(obs.image_size, views, units="mm"), order=1, max_iterations=500)
         assert bool(res.warnings) == warned, (sep, res.warnings)
         if warned:
             assert len(res.warnings) == 1 and f"{sep:.3g} mm apart" in res.warnings[0]
             assert "farther apart" in res.warnings[0] and "perspective centre by about" in res.warnings[0]
+            # lengths in the planes' own unit (it said mm for a set in metres: "0.0005 mm apart at 0.98 mm")
+            m = [View(v.name, v.object_points / 1000, v.image_points,
+                      world_from_board=Pose(v.world_from_board.R, v.world_from_board.t / 1000)) for v in views]
+            w = calibrate_twoplane(Observations(obs.image_size, m, units="m"), order=1, max_iterations=500).warnings
+            assert len(w) == 1 and " m apart at a working distance of 0.4" in w[0] and " mm" not in w[0], w
         assert not calibrate_twoplane(obs, order=1).warnings

@@ -157,8 +157,10 @@ CENTRE_REL_ERROR = 0.01
 
 
 def centre_lever_warnings(centre1: np.ndarray, p1_from_p2: Pose, X1: np.ndarray, X2: np.ndarray,
-                          backprojection_rms: tuple[float, float], order: int, names: tuple[str, str]) -> list[str]:
-    """A warning when the calibration planes are too close together for the working distance.
+                          backprojection_rms: tuple[float, float], order: int, names: tuple[str, str],
+                          unit: str | None = None) -> list[str]:
+    """A warning when the calibration planes are too close together for the working distance (lengths
+    in the plane coordinates' ``unit``, "world units" when unknown).
 
     The lines of sight join the two back-projections; the perspective centre lies ``D`` (its distance from
     plane 1) beyond them, ``D/d`` times their separation ``d`` (the mean distance of plane 2's points from
@@ -183,10 +185,11 @@ def centre_lever_warnings(centre1: np.ndarray, p1_from_p2: Pose, X1: np.ndarray,
     err = float(np.sqrt(2.0 * e_lat * e_lat + e_depth * e_depth))
     if not err > CENTRE_REL_ERROR * D:
         return []
-    return [f"the calibration planes {names[0]!r} and {names[1]!r} are {d:.3g} mm apart at a working distance of "
-            f"{D:.4g} mm: the lines of sight are extrapolated {D / d:.3g} times their separation, so the "
-            f"back-projection error ({r1:.3g}, {r2:.3g} mm RMS) moves the perspective centre by about {err:.3g} mm "
-            f"({err / D:.1%} of the distance), and the rays and measurements away from the planes as much; use "
+    u = unit or "world units"
+    return [f"the calibration planes {names[0]!r} and {names[1]!r} are {d:.3g} {u} apart at a working distance of "
+            f"{D:.4g} {u}: the lines of sight are extrapolated {D / d:.3g} times their separation, so the "
+            f"back-projection error ({r1:.3g}, {r2:.3g} {u} RMS) moves the perspective centre by about {err:.3g} "
+            f"{u} ({err / D:.1%} of the distance), and the rays and measurements away from the planes as much; use "
             "calibration planes farther apart (the paper's best pair is 35 cm apart), or a lower order"]
 
 
@@ -483,7 +486,8 @@ def calibrate_twoplane(
     )
     physical = _physical_parameters(m.A, m.centre1, v1) if order == 1 and perspectivity else None
     bp = (_stats(m.A(u1) - X1), _stats(m.B(u2) - X2))
-    warnings = centre_lever_warnings(m.centre1, p1_from_p2, X1, X2, (bp[0][0], bp[1][0]), order, (v1.name, v2.name))
+    warnings = centre_lever_warnings(m.centre1, p1_from_p2, X1, X2, (bp[0][0], bp[1][0]), order, (v1.name, v2.name),
+                                     observations.units)
     pr = (_stats(m.proj_res[0]), _stats(m.proj_res[1]))
     return TwoPlaneResult(
         camera=camera,
@@ -534,7 +538,7 @@ def _check_plane_pair(v1: View, v2: View, p1_from_p2: Pose, u1, X1, u2, X2, para
     extent = max(np.ptp(X1, axis=0).max(), np.ptp(X2, axis=0).max())
     if is_par and abs(Rb[:, 2] @ tb) <= 1e-9 * max(extent, np.linalg.norm(tb)):
         raise DegenerateGeometryError(
-            f"the calibration planes {names} coincide (separation {abs(Rb[:, 2] @ tb):.3g} mm)",
+            f"the calibration planes {names} coincide (separation {abs(Rb[:, 2] @ tb):.3g} plane units)",
             hint="use two calibration planes at different positions (the paper's best pair is 35 cm apart)",
         )
     if perspectivity:
