@@ -309,3 +309,18 @@ def test_a_refined_known_camera_keeps_its_model_under_the_rigs_global_options():
     c8 = calibrate(obs.cameras["cam0"], model="opencv8", distortion="k1,k2,p1,p2,k3,k4")
     r = calibrate_rig(obs, intrinsics={"cam0": c8}, refine_intrinsics=True, skew=False, fix={"cam0": "k4"})
     assert "k4" not in r.cameras["cam0"].free_names and "k3" in r.cameras["cam0"].free_names
+
+
+def test_options_holding_a_known_camera_far_from_its_intrinsics_are_refused():
+    """The reviewer's case: fix_aspect on a known camera whose fy/fx is 0.72 (with its covariance as the prior)
+    ended in 'did not converge' with a hint about the target size; it is refused naming the option."""
+    from planecal import calibrate
+    from planecal.sim.rig_scene import ueshiba_scene
+
+    sc = ueshiba_scene(n_cameras=3)
+    obs = synthesize(sc, 0.3, np.random.default_rng(3))
+    n0 = sc.names[0]
+    alone = calibrate(obs.cameras[n0], skew=True, distortion="k1,k2")
+    with pytest.raises(InputError, match=rf"camera '{n0}': the options \(fix_aspect\) hold fy = fx, which its known "
+                                         r"intrinsics .* put [0-9]+ standard deviations away"):
+        calibrate_rig(obs, distortion="k1,k2", fix_aspect=True, intrinsics={n0: alone}, refine_intrinsics=True)

@@ -406,6 +406,8 @@ CLI_WORDS = {
     "drop model,": "drop --model,",
     "(refine_intrinsics=True; command line --refine-intrinsics)": "(--refine-intrinsics)",
     "(refine=True)": "(--refine)",
+    "(fix_principal_point)": "(--fix-principal-point)",
+    "(skew=False)": "(--no-skew)",
     "its implied std is above max_centre_std =": "its implied std is above the limit of",
 }
 _CLI_WORDS_RE = None

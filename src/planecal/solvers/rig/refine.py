@@ -199,6 +199,9 @@ def _known_block(known: KnownIntrinsics, p0: np.ndarray, *, skew: bool = True, f
               "fix": [q for q in fix], "held": held}
     if known.covariance is None:
         return block, None, record
+    _check_held_against_prior(known, value, free, fix_aspect, where,
+                              {"skew=False": not skew, "fix_principal_point": fix_principal_point,
+                               "fix_aspect": fix_aspect})
     cond = _conditioned(known, value, free, fix_aspect)
     pr = cond.prior([names[i] for i in np.flatnonzero(free)])
     if pr is None:
@@ -208,6 +211,49 @@ def _known_block(known: KnownIntrinsics, p0: np.ndarray, *, skew: bool = True, f
     idx = [cond.cov_names.index(q) for q in keep]
     record["prior_covariance"] = cond.covariance[np.ix_(idx, idx)].tolist()
     return block, (pos, cond.camera.params[pos].copy(), L), record
+
+
+#: A value the options hold is refused when the given intrinsics put it more than this many standard
+#: deviations away (their Gaussian's marginal). Holding a parameter against the data is a modelling
+#: choice (the principal point at the image centre 20 sigma from the calibrated one is a common one, and
+#: conditioning moves the correlated parameters with it); far beyond, it is a wrong option: fy/fx = 0.72
+#: tied to 1 (130 sigma) did not converge.
+HELD_PRIOR_Z = 50.0
+
+
+def _check_held_against_prior(known: KnownIntrinsics, value: np.ndarray, free: np.ndarray, tie: bool, where: str,
+                              options: dict[str, bool]) -> None:
+    """Refuse model options that hold a known camera's parameters far from its given intrinsics.
+
+    For every parameter of the covariance the options hold at a value (``skew`` 0, the image centre, the
+    neutral value of a term ``distortion`` leaves out), and for ``fy - fx = 0`` under ``fix_aspect``, the
+    distance from the given mean in standard deviations of its marginal; above :data:`HELD_PRIOR_Z` the
+    rig would not converge or the other parameters would be biased (the reviewer's case: fy/fx = 0.72
+    tied to 1 ended in "did not converge" with a hint about the target size)."""
+    names = list(known.camera.param_names)
+    cn = list(known.cov_names)
+    mu = known.camera.params
+    S = known.covariance
+    worst = []
+    for k, q in enumerate(cn):
+        i = names.index(q)
+        if not free[i] and not (tie and i == 1) and value[i] != mu[i] and S[k, k] > 0:
+            worst.append((abs(value[i] - mu[i]) / np.sqrt(S[k, k]), f"{q} = {value[i]:.6g}", mu[i], np.sqrt(S[k, k])))
+    if tie and "fx" in cn and "fy" in cn:
+        a, b = cn.index("fx"), cn.index("fy")
+        var = S[a, a] + S[b, b] - 2 * S[a, b]
+        d = mu[names.index("fy")] - mu[names.index("fx")]
+        if var > 0:
+            worst.append((abs(d) / np.sqrt(var), "fy = fx", d, np.sqrt(var)))
+    far = [w for w in worst if w[0] > HELD_PRIOR_Z]
+    if far:
+        z, what, m, sd = max(far)
+        opts = ", ".join(o for o, on in options.items() if on) or "distortion"
+        given = f"fy - fx = {m:.4g} ± {sd:.2g}" if what == "fy = fx" else f"{what.split(' =')[0]} = {m:.6g} ± {sd:.2g}"
+        raise InputError(f"{where}the options ({opts}) hold {what}, which its known intrinsics ({known.source}) put "
+                         f"{z:.0f} standard deviations away ({given}): the rig would bend its other parameters to it",
+                         hint="drop that option for this camera (in Python options can be given per camera), or give "
+                              "intrinsics calibrated with it")
 
 
 def _conditioned(known: KnownIntrinsics, value: np.ndarray, free: np.ndarray, tie: bool) -> KnownIntrinsics:
