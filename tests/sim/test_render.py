@@ -60,11 +60,16 @@ def test_wide_render_is_detected_where_the_truth_says(model, fov, off):
         assert (X[:, 2] < 0).sum() >= 5
     img = render(t, cam, pose, supersample=4)
     uv = truth(t, cam, pose)
+    e = _corner_errors(img, uv)
+    assert np.median(e) < 0.1 and e.max() < 0.3
+
+
+def _corner_errors(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """OpenCV's refined corners of the 7 x 5 board in ``img``: each one's distance to the nearest truth."""
     ok, c = cv2.findChessboardCorners(img, (7, 5))
     assert ok
     c = cv2.cornerSubPix(img, c, (5, 5), (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4))
-    e = np.min(np.linalg.norm(c.reshape(-1, 2)[:, None] - uv[None], axis=2), axis=1)
-    assert np.median(e) < 0.1 and e.max() < 0.3
+    return np.min(np.linalg.norm(c.reshape(-1, 2)[:, None] - uv[None], axis=2), axis=1)
 
 
 def test_chessboard_corners_where_the_truth_says(rng):
@@ -73,10 +78,7 @@ def test_chessboard_corners_where_the_truth_says(rng):
     pose = front_view(t, (90.0, 60.0, 0.0), 600.0, np.radians(25), 0.5, 0.3)
     img = render(t, CAM, pose, supersample=6)
     uv = truth(t, CAM, pose)
-    ok, c = cv2.findChessboardCorners(img, (7, 5))
-    assert ok
-    c = cv2.cornerSubPix(img, c, (5, 5), (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4))
-    e = np.min(np.linalg.norm(c.reshape(-1, 2)[:, None] - uv[None], axis=2), axis=1)
+    e = _corner_errors(img, uv)
     assert np.median(e) < 0.05
 
 
