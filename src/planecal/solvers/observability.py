@@ -107,12 +107,19 @@ def _corner_jacobian(camera, names: list[str], points: np.ndarray | None = None)
         rays = np.linalg.solve(K, np.r_[far, 1.0])[None]
     edge = None
     limit = FIELD_HORIZON_DEG
-    if points is not None and len(points):
-        seen, ok_p = camera.unproject(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+    corner_deg = float(_off_axis_deg(rays)[0])
+    if own and corner_deg > limit and points is not None and len(points):
+        # (only a lens seeing beyond 90 degrees gets here: a perspective camera's rays never do, and its
+        # calibration does not pay for unprojecting every point; the observed points farthest from the
+        # principal point are those farthest off the axis)
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        r = np.hypot(pts[:, 0] - K[0, 2], pts[:, 1] - K[1, 2])
+        far_pts = pts[np.argsort(r)[-64:]]
+        seen, ok_p = camera.unproject(far_pts)
         seen = np.asarray(seen)[np.asarray(ok_p, dtype=bool)]
         if len(seen):
             limit = max(limit, float(np.nanmax(_off_axis_deg(seen))))
-    if own and float(_off_axis_deg(rays)[0]) > limit:
+    if own and corner_deg > limit:
         phi = np.arctan2(rays[0, 1], rays[0, 0])
         t = np.radians(limit)
         rays = np.array([[np.sin(t) * np.cos(phi), np.sin(t) * np.sin(phi), np.cos(t)]])
