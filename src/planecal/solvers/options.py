@@ -21,6 +21,7 @@ __all__ = [
     "select_model",
     "parse_terms",
     "check_fix",
+    "fix_items",
     "check_common_options",
     "check_reject_outliers",
     "MIN_REJECT_OUTLIERS",
@@ -141,6 +142,12 @@ def select_model(
     return model, terms
 
 
+def fix_items(fix: Sequence[str] | str) -> list:
+    """The entries of a ``fix`` option: a comma-separated string split (empty entries dropped), a
+    sequence as given (:func:`check_fix` checks them)."""
+    return [s.strip() for s in fix.split(",") if s.strip()] if isinstance(fix, str) else list(fix)
+
+
 def check_fix(
     param_names: Sequence[str],
     dist_terms: Sequence[str],
@@ -164,7 +171,7 @@ def check_fix(
     if not isinstance(fix, str | list | tuple | set | frozenset):
         raise InputError(f"{n('fix')} must be a comma list or a list of parameter names, got {fix!r}",
                          hint="e.g. 'k3' or ['cx', 'cy']")
-    items = [s.strip() for s in fix.split(",") if s.strip()] if isinstance(fix, str) else list(fix)
+    items = fix_items(fix)
     out: list[str] = []
     for f in items:
         if not isinstance(f, str):

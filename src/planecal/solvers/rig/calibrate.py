@@ -19,7 +19,7 @@ from ..aspect import fixed_aspect_warnings
 from ..bundle import BundleProblem, BundleState, camera_block
 from ..known_intrinsics import KnownIntrinsics, as_known_intrinsics, check_intrinsics_fit
 from ..observability import Finding, check_strict, findings
-from ..options import check_reject_outliers
+from ..options import check_reject_outliers, fix_items
 from ..outliers import reject_outliers as reject_outliers_loop
 from ..plane_pose import relative_pose_average
 from ..single import calibrate, check_common_options, check_fix, select_model
@@ -188,7 +188,6 @@ def calibrate_rig(
     _check_refine_intrinsics(refine_intrinsics, known, mode, refine)
     for n, k in known.items():  # (before any start: far-off intrinsics ended in singular normal equations)
         check_intrinsics_fit(k, rig.cameras[n], n)
-    _use_known_models(models, names, known)
     data = _prepare(rig)
 
     init, init_params = initial_solution(data, ref, method, opts, models, known, max_iterations, refine_mu)
@@ -492,13 +491,14 @@ def _camera_options(names, distortion, model, skew, fix_aspect, fix_principal_po
     whose ``k3`` is another term) it keeps its terms, unless a distortion is given for it by name."""
     known = known or {}
     given = _per_camera(distortion, names, "distortion")
+    model_of = _per_camera(model, names, "model")
     for c, n in enumerate(names):  # a distortion for all cameras: for a known one only if it is of their model
         if n in known and not (isinstance(distortion, Mapping) and n in distortion) and given[c] is not None:
-            if select_model(given[c], _per_camera(model, names, "model")[c])[0] != known[n].camera.model:
+            if select_model(given[c], model_of[c])[0] != known[n].camera.model:
                 given[c] = None
     opts = {
         "distortion": given,
-        "model": _per_camera(model, names, "model"),
+        "model": model_of,
         "skew": [check_bool(v, f"skew[{n!r}]") for n, v in zip(names, _per_camera(skew, names, "skew"))],
         "fix_aspect": [check_bool(v, f"fix_aspect[{n!r}]")
                        for n, v in zip(names, _per_camera(fix_aspect, names, "fix_aspect"))],
@@ -510,8 +510,7 @@ def _camera_options(names, distortion, model, skew, fix_aspect, fix_principal_po
     opts["fix"] = []
     for c, (n, f) in enumerate(zip(names, _per_camera(fix, names, "fix"))):
         if n in known and not (isinstance(fix, Mapping) and n in fix) and f:  # (given for all: what its model has)
-            items = [q.strip() for q in f.split(",")] if isinstance(f, str) else list(f)
-            f = [q for q in items if q in known[n].camera.param_names]
+            f = [q for q in fix_items(f) if q in known[n].camera.param_names]
         try:
             opts["fix"].append(check_fix(get_model(models[c][0]).param_names,
                                          known[n].camera.lens.distortion_names if n in known else models[c][1], f,
@@ -529,13 +528,6 @@ def _check_refine_intrinsics(refine_intrinsics: bool, known: dict, mode: str, re
                          hint="give intrinsics={camera: file} or drop refine_intrinsics")
     if refine_intrinsics and mode != "full":
         raise InputError(f"refine_intrinsics needs the full joint refinement (refine='full'), not refine={refine!r}")
-
-
-def _use_known_models(models: list, names: list[str], known: dict) -> None:
-    """A camera with known intrinsics keeps its own model (in place)."""
-    for c, n in enumerate(names):
-        if n in known:
-            models[c] = (known[n].camera.model, ())
 
 
 def _initial_record(init, names: list[str]) -> dict:
