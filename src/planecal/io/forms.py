@@ -26,7 +26,7 @@ import numpy as np
 from .._errors import FileFormatError, InputError
 from ..models.base import ForeignModel, get_model
 from ..models.camera import Camera
-from ..models.convert import ForeignForm, express_in, has_foreign_form, to_foreign
+from ..models.convert import ForeignForm, express_in, to_foreign
 from .export_formats import formats_holding, share_beyond_90, through_pinhole
 
 __all__ = ["MAX_REFIT_RMS", "export_form", "export_forms", "refit_note", "check_max_refit_rms", "camera_from_form",
@@ -164,10 +164,11 @@ def _convert(camera: Camera, tool: str, prefix: str, *, rig: bool) -> ForeignFor
     """:func:`~planecal.models.to_foreign` of ``camera``, refused where ``tool`` cannot hold it: no
     model of its family, or an image reaching 90 degrees or more from the axis in a model that
     projects through the pinhole coordinates (docs/file_formats.md, "Rays at 90 degrees or more")."""
-    if not has_foreign_form(camera, tool):
+    try:  # (refused when the tool has no model of its family: has_foreign_form's rule, without its re-fit twice)
+        form = to_foreign(camera, tool)
+    except InputError:
         raise InputError(f"{prefix}{tool} has no model for a {camera.lens.family} camera like this "
-                         f"{camera.model!r} camera", hint=holding_hint(camera, rig=rig))
-    form = to_foreign(camera, tool)
+                         f"{camera.model!r} camera", hint=holding_hint(camera, rig=rig)) from None
     if through_pinhole(tool, form.name):
         share = share_beyond_90(form.camera)
         if share > 0.0:
