@@ -21,7 +21,6 @@ __all__ = [
     "select_model",
     "parse_terms",
     "check_fix",
-    "fix_items",
     "check_common_options",
     "check_reject_outliers",
     "MIN_REJECT_OUTLIERS",
