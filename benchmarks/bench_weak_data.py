@@ -66,6 +66,14 @@ def run_set(seed: int) -> dict:
     except planecal.PlanecalError as exc:
         row["pc_error"] = f"{type(exc).__name__}: {exc.message[:160]}"
     row["pc_s"] = time.perf_counter() - t0
+    if "pc_rms" in row and "cv_rms" in row and row["pc_K_err"] > row["cv_K_err"] + K_TIE * row["pc_K_sigma"]:
+        # where OpenCV's K lies nearer the truth: which minimum does the truth itself lead to?
+        try:
+            t = planecal.calibrate(obs, initial_camera=ds.camera)
+            row["truth_start_rms"] = t.rms
+            row["truth_start_K_err"] = float(np.linalg.norm([t.params[n] - truth[n] for n in ("fx", "fy", "cx", "cy")]))
+        except planecal.PlanecalError as exc:
+            row["truth_start_error"] = f"{type(exc).__name__}: {exc.message[:160]}"
     return row
 
 
@@ -119,6 +127,11 @@ def summarise(rows: list[dict]) -> dict:
         "sets": len(rows), "both": len(both), "planecal_only": len(pc_only), "opencv_only": len(cv_only),
         "neither": len(neither), "pc_worse_rms": [r["seed"] for r in worse], "pc_lower_rms": len(lower),
         "pc_K_not_worse": len(k_ok), "pc_K_worse": [r["seed"] for r in both if r not in k_ok],
+        # of those, the sets where the bundle started from the true camera ends at planecal's minimum
+        "truth_start_same": [r["seed"] for r in both if r not in k_ok and "truth_start_rms" in r
+                             and abs(r["truth_start_rms"] - r["pc_rms"]) <= RMS_TOL * r["pc_rms"]],
+        "truth_start_lower": [r["seed"] for r in both if r not in k_ok and "truth_start_rms" in r
+                              and r["truth_start_rms"] < r["pc_rms"] * (1 - RMS_TOL)],
         "median_K_err": {"planecal": float(np.median([r["pc_K_err"] for r in both])),
                          "opencv": float(np.median([r["cv_K_err"] for r in both]))},
         "gross_K_err_100px": {"planecal": sum(r["pc_K_err"] > 100 for r in both),
@@ -141,6 +154,8 @@ def markdown(s: dict) -> str:
         f"| final RMS lower by > 1e-6 | {s['pc_lower_rms']} | {len(s['pc_worse_rms'])} |",
         f"| fx fy cx cy error <= the other's | {s['pc_K_not_worse']} ({s['pc_K_not_worse'] / max(n, 1):.1%}) | "
         f"{n - s['pc_K_not_worse']} sets where OpenCV's is smaller |",
+        f"| of those, started from the true camera: planecal's minimum / a lower one | "
+        f"{len(s.get('truth_start_same', []))} / {len(s.get('truth_start_lower', []))} | |",
         f"| median fx fy cx cy error (px) | {s['median_K_err']['planecal']:.2f} | {s['median_K_err']['opencv']:.2f} |",
         f"| fx fy cx cy error > 100 px | {s['gross_K_err_100px']['planecal']} | {s['gross_K_err_100px']['opencv']} |",
         "",

@@ -236,3 +236,24 @@ def test_schur_path_matches_a_dense_solver_and_covariance():
     assert rank_ok and null is None
     np.testing.assert_allclose(cov_rr, inv[:1, :1], rtol=1e-5)
     np.testing.assert_allclose(cov_ee[2], inv[5:7, 5:7], rtol=1e-5)
+
+
+def test_covariance_of_an_undetermined_eliminated_block_is_singular_not_an_exception():
+    """A block of the eliminated parameters the data do not determine (a view whose pose no longer
+    images its points well) made the Cholesky factorisation raise numpy's LinAlgError from inside
+    the bundle; the covariance is now reported singular (``rank_ok`` False), finite."""
+    rng = np.random.default_rng(5)
+    n_r, n_e, b, m = 2, 3, 2, 30
+    J_r = rng.standard_normal((m, n_r))
+    J_e = rng.standard_normal((n_e, m, b))
+    v = np.zeros(m)
+    v[:3] = [1.0, 2.0, 2.0]  # (|v|^2 = 9: the scaled block is [[1, 1], [1, 1]] exactly)
+    J_e[1] = np.column_stack([v, v])  # block 1: two parameters with one effect
+    H_ee = np.einsum("eki,ekj->eij", J_e, J_e)
+    H_re = np.einsum("ki,ekj->iej", J_r, J_e)
+    sys_ = SchurSystem(J_r.T @ J_r, H_re, H_ee, np.zeros(n_r), np.zeros((n_e, b)), 1.0)
+    with np.testing.assert_raises(np.linalg.LinAlgError):
+        np.linalg.cholesky(H_ee[1] / 9.0 + 1e-300 * np.eye(b))  # (what failed before)
+    cov_rr, cov_ee, rank_ok, _ = schur_covariance(sys_)
+    assert not rank_ok
+    assert np.all(np.isfinite(cov_rr)) and np.all(np.isfinite(cov_ee))

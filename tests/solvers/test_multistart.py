@@ -156,3 +156,18 @@ def test_fixed_start_values_hold_in_the_focal_grid_too():
         calibrate(obs, start={"fx": -5.0}, fix="fx")
     with pytest.raises(InputError, match="no effect with fix_principal_point=True"):
         calibrate(obs, start={"cx": 600.0}, fix_principal_point=True)
+
+
+def test_the_true_camera_as_start_reaches_the_default_minimum():
+    """A start the user gives is posed by planar PnP with its own distortion: from the true camera
+    of weak set 10 (k1 = -0.2, 6-18 corners per view) the poses of the distorted points'
+    homographies were up to 67 degrees off, and the bundle did not converge in 200 iterations.
+    Now it reaches the minimum the default starts reach (the same on every weak set where OpenCV's
+    K lies nearer the truth: docs/benchmarks.md, "Weak data")."""
+    ds = weak_dataset(10)
+    r = calibrate(ds.observations, initial_camera=ds.camera)
+    rows = {s["start"]: s for s in r.init["starts"]}
+    assert rows["given"]["status"] in ("won", "refined")
+    default = calibrate(ds.observations)
+    assert abs(r.rms - default.rms) <= 1e-6 * default.rms
+    np.testing.assert_allclose(r.camera.params[:4], default.camera.params[:4], rtol=1e-3)

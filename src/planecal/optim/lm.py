@@ -402,16 +402,28 @@ def schur_covariance(sys: SchurSystem, *, eliminated: bool = True):
     Hrr, Hre, Hee, gr, ge = _scaled(sys, dr, de)
     nr = Hrr.shape[0]
     ne = Hee.shape[0] if Hee.size else 0
+    singular_e = False
     if ne:
         b = Hee.shape[1]
-        L = np.linalg.cholesky(Hee + 1e-300 * np.eye(b))
+        try:
+            L = np.linalg.cholesky(Hee + 1e-300 * np.eye(b))
+        except np.linalg.LinAlgError:
+            # a block the data do not determine (a view whose points no longer image, a diverged
+            # pose): regularised so that the rest can be inverted, and the whole marked singular
+            w = np.linalg.eigvalsh(Hee)
+            top = np.maximum(w[:, -1], 1.0)
+            bad = w[:, 0] <= 1e-12 * top
+            Hee = Hee.copy()
+            Hee[bad] += (1e-9 * top[bad])[:, None, None] * np.eye(b)
+            L = np.linalg.cholesky(Hee)
+            singular_e = True
         Linv = np.linalg.inv(L)
         A = np.einsum("rec,edc->red", Hre, Linv)
         S = Hrr - A.reshape(nr, ne * b) @ A.reshape(nr, ne * b).T
     else:
         S = Hrr
         A = None
-    rank_ok = True
+    rank_ok = not singular_e
     null_vec = None
     if nr:
         w, Q = np.linalg.eigh(S)

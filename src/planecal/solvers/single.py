@@ -52,6 +52,7 @@ from .options import (  # the validators live there, light to import for the com
 )
 from .outliers import reject_outliers as reject_outliers_loop
 from .plane_pose import poses_from_homographies
+from .pnp import pnp_poses
 from .principal_lines import (
     FRONTO_PARALLEL_THRESHOLD,
     foreshortening,
@@ -368,7 +369,7 @@ def calibrate(
                              fix_principal_point, initial_camera, start, init_rec, fix)
     else:
         starts = _starts(init, lens, H, obj, mask, names, obs.image_size, centre, skew, fix_aspect,
-                         fix_principal_point, initial_camera, start, fix, init_rec)
+                         fix_principal_point, initial_camera, start, fix, init_rec, obs)
 
     cb = camera_block(lens, starts[0].p0, dist_terms, skew=skew, fix_aspect=fix_aspect,
                       fix_principal_point=fix_principal_point, fix=fix)
@@ -660,11 +661,12 @@ _INTRINSIC_NAMES = ("fx", "fy", "cx", "cy", "skew")
 
 
 def _starts(init, lens, H, obj, mask, names, image_size, centre, skew, fix_aspect, fix_pp, initial_camera,
-            start, fix, rec) -> list[Start]:
+            start, fix, rec, obs) -> list[Start]:
     """The starts of the bundle in order of preference (:mod:`planecal.solvers.multistart`).
 
-    The user's first: ``initial_camera`` (``"given"``), or the values of ``start`` that name
-    intrinsics (``"start"``, the other values from the first closed form); then every closed form
+    The user's first: ``initial_camera`` (``"given"``, its poses by planar PnP with its own model:
+    :func:`_given_poses`), or the values of ``start``
+    that name intrinsics (``"start"``, the other values from the first closed form); then every closed form
     that succeeds. ``start`` values of distortion terms, and of intrinsics named in ``fix``, are
     set in every start. When ``init``'s own closed form fails, ``rec["fallback"]`` names the first
     that succeeded and ``rec["fallback_reason"]`` why the others failed; when none succeeds and
@@ -691,7 +693,7 @@ def _starts(init, lens, H, obj, mask, names, image_size, centre, skew, fix_aspec
     if initial_camera is not None:
         p0 = express_in(initial_camera, lens.name, strict=False).params.copy()
         p0[[lens.index(n) for n in start]] = list(start.values())
-        user.append(Start("given", p0, *poses_from_homographies(lens.K_from_params(p0), H)))
+        user.append(Start("given", p0, *_given_poses(lens, p0, H, obs)))
         rec["method"] = "given"
     elif own:
         if not closed:
@@ -712,6 +714,28 @@ def _starts(init, lens, H, obj, mask, names, image_size, centre, skew, fix_aspec
         rec["fallback"] = closed[0].label
         rec["fallback_reason"] = "; ".join(errors)
     return user + closed
+
+
+def _given_poses(lens, p0, H, obs: Observations) -> tuple[np.ndarray, np.ndarray]:
+    """Poses ``R (V, 3, 3), t (V, 3)`` of the views ``obs`` for the camera the user gives (``p0``).
+
+    Planar PnP with the camera's own model (:func:`~planecal.solvers.pnp.pnp_poses`). The poses of
+    the homographies ``H`` of the detected points absorb the lens distortion: on a small board under
+    k1 = -0.2 they were 5-25 degrees (up to 67) off with the exact intrinsics, and the bundle from
+    the true camera did not converge (``sim.weak.weak_dataset(10)``). A view PnP cannot pose keeps
+    the pose of its homography.
+    """
+    from .._errors import DegenerateGeometryError
+
+    R, t = poses_from_homographies(lens.K_from_params(p0), H)
+    try:
+        poses, _ = pnp_poses(Camera(lens.name, p0, obs.image_size), obs)
+    except DegenerateGeometryError:  # (points this camera cannot unproject: the homographies' poses)
+        return R, t
+    for i, pose in enumerate(poses):
+        if pose is not None:
+            R[i], t[i] = pose.R, pose.t
+    return R, t
 
 
 def mirrored_pose(R: np.ndarray, t: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
