@@ -47,3 +47,30 @@ def test_the_subpackages_are_attributes_of_a_fresh_import():
     code = "import planecal; planecal.nothing"
     err = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stderr
     assert "module 'planecal' has no attribute 'nothing'" in err
+
+
+def test_no_public_name_is_shadowed_by_a_submodule_of_the_same_name():
+    """Importing a submodule sets it as an attribute of its package, over a function of that name:
+    ``planecal.io.export`` was the module ``planecal/io/export.py`` once anything had imported it, so
+    ``from planecal.io import export`` gave a module (now ``planecal.io.writers``). Every package's
+    public names are checked after importing every module of the package."""
+    code = r"""
+import importlib, pkgutil, types, planecal
+bad = []
+pkgs = [planecal] + [importlib.import_module(m.name) for m in pkgutil.walk_packages(planecal.__path__, 'planecal.')
+                     if m.ispkg]
+for pkg in pkgs:
+    for m in pkgutil.iter_modules(pkg.__path__, pkg.__name__ + '.'):
+        if not m.name.endswith('__main__'):
+            importlib.import_module(m.name)
+for pkg in pkgs:
+    for name in getattr(pkg, '__all__', ()):
+        v = getattr(pkg, name)
+        sub = pkg.__name__ + '.' + name
+        if isinstance(v, types.ModuleType) and v.__name__ == sub and name not in ('models', 'sim', 'io', 'geometry'):
+            bad.append(sub)
+print(bad)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "[]"

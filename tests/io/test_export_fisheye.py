@@ -103,9 +103,9 @@ def test_kalibr_camchain_names_every_wide_model(tmp_path):
 def test_ros_refuses_a_lens_with_no_pinhole_view_naming_its_model_and_the_formats_that_hold_it(tmp_path):
     """ROS's P is a pinhole view without black border; a lens seeing 180 degrees or more has none (the
     error named kb4, the re-fit's model, and a new camera matrix, an argument export does not take)."""
-    from planecal.io.export import export
     from planecal.io.export_formats import formats_holding
     from planecal.io.rigs import CameraRig
+    from planecal.io.writers import export
 
     ds = Camera("ds", [300.0, 300.0, 640.0, 400.0, 0.0, -0.2, 0.6], (1280, 800))  # 240 degrees across
     with pytest.raises(InputError) as e:

@@ -34,7 +34,7 @@ def test_a_rig_export_refusal_covers_every_camera(tmp_path, fmt):
 
     from planecal.geometry import Pose
     from planecal.io import CameraRig
-    from planecal.io.export import export
+    from planecal.io.writers import export
 
     rig = CameraRig({"left": _skewed(0.15), "right": _skewed(-0.6)},
                     {"left": Pose.identity(), "right": Pose(np.eye(3), np.array([-100.0, 0.0, 0.0]))}, "left", "mm")
@@ -59,8 +59,8 @@ def test_a_camera_seeing_90_degrees_is_refused_by_every_format_that_projects_thr
     only formats that hold the camera; Kalibr's ds-none holds a ds camera beyond 90 degrees."""
     import re
 
-    from planecal.io.export import export
     from planecal.io.export_formats import share_beyond_90
+    from planecal.io.writers import export
 
     kb4 = Camera("kb4", np.array([350.0, 352.0, 640.0, 400.0, 0.0, -0.02, 0.004, -0.001, 2e-4]), (1280, 800))
     uu, vv = np.meshgrid(np.arange(1280.0), np.arange(800.0))  # every pixel

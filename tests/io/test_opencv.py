@@ -202,7 +202,7 @@ def test_a_fisheye_pair_is_written_for_cv2_fisheye_stereo_rectify(tmp_path):
     """A kb4 pair had no OpenCV export (opencv-stereo sent the user to opencv-fisheye, which sent
     them back): it is K1 D1 K2 D2 R T as cv2.fisheye.stereoCalibrate returns them, which
     cv2.fisheye.stereoRectify takes and which rectifies OpenCV's own corners of the vendored pair."""
-    from planecal.io.export import export
+    from planecal.io.writers import export
 
     from conftest import DATA
 
@@ -238,7 +238,7 @@ def test_a_fisheye_pair_is_written_for_cv2_fisheye_stereo_rectify(tmp_path):
 
 
 def test_a_mixed_pair_has_no_opencv_stereo_file_and_the_hint_names_what_works(tmp_path):
-    from planecal.io.export import export
+    from planecal.io.writers import export
 
     rig = _fisheye_pair()
     rig.cameras["right"] = Camera("opencv5", [800.0, 801.0, 640.0, 400.0, 0.0, -0.2, 0.05, 0, 0, 0], (1280, 800))

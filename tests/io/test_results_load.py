@@ -233,7 +233,7 @@ def test_a_one_camera_camchain_or_cameras_txt_loads_as_a_camera(tmp_path):
     """docs/file_formats.md: a file of one camera loads as a Camera (Kalibr and COLMAP loaded a
     one-camera CameraRig); FILE:NAME still picks the camera by the file's own name."""
     from planecal.io import CameraRig, load_camera, load_rig
-    from planecal.io.export import export
+    from planecal.io.writers import export
 
     cam = Camera("opencv5", get_model("opencv5").default_params(800.0, 805.0, 639.5, 479.5), (1280, 960))
     for fmt, name, entry in (("kalibr", "k.yaml", "cam0"), ("colmap", "cameras.txt", "1")):
@@ -274,7 +274,7 @@ def test_a_result_is_checked_against_its_own_target_on_load_and_before_any_expor
     """docs #8: a rig of observations 'units: cm' under a 30 mm target saved, loaded and exported to
     Kalibr with a 10x baseline, where the observations file itself is refused. planecal.load and
     every export check the saved observations (planecal.targets.check_target_agreement)."""
-    from planecal.io.export import export
+    from planecal.io.writers import export
 
     from conftest import run_cli
 

@@ -212,7 +212,7 @@ def test_a_camera_file_is_read_after_a_plain_import(tmp_path):
             "planecal.calibrate_rig; "
             f"k = as_known_intrinsics({str(tmp_path / 'cam.json')!r}, 'cam0'); print(k.camera.params[0])")
     cam = Camera("opencv5", np.array([700.0, 701.0, 320.0, 240.0, 0, 0.1, 0, 0, 0, 0]), (640, 480))
-    from planecal.io.export import export
+    from planecal.io.writers import export
 
     export(cam, "json", tmp_path / "cam.json")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

@@ -989,11 +989,11 @@ def cmd_export(a) -> int:
     model) is re-fitted over the image and the fit printed, or refused when the fit is worse than
     --max-refit-rms (0.01 px); nothing is written that the other tool would silently read wrong.
     """
-    from ..io.export import FORMATS, export, output_paths
     from ..io.forms import MAX_REFIT_RMS
     from ..io.readers import split_spec
     from ..io.results import load_entry
     from ..io.rigs import CameraRig
+    from ..io.writers import FORMATS, export, output_paths
     from ..models.camera import Camera
     from ..solvers.results import CalibrationResult
     from ..solvers.rig import RigResult

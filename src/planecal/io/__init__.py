@@ -5,7 +5,7 @@
   COLMAP cameras.txt, ROS camera_info);
 * :func:`load_camera` / :func:`load_rig` give a camera (``PATH`` or ``PATH:NAME``) or a rig
   (:class:`CameraRig`) from any of them;
-* :func:`export` writes any of them (:data:`~planecal.io.export.FORMATS`), every camera
+* :func:`export` writes any of them (:data:`~planecal.io.writers.FORMATS`), every camera
   through one rule for parameters a format cannot hold (:mod:`planecal.io.forms`);
 * :func:`rectify` rectifies two cameras of a rig (:mod:`planecal.models.maps`).
 
@@ -23,7 +23,7 @@ _LAZY = {
     "FORMATS": ".export_formats",
     "MAX_REFIT_RMS": ".forms",
     "CameraRig": ".rigs",
-    "export": ".export",
+    "export": ".writers",
     "load": ".results",
     "load_camera": ".readers",
     "load_rig": ".readers",
@@ -31,12 +31,12 @@ _LAZY = {
 }
 
 if TYPE_CHECKING:
-    from .export import export
     from .export_formats import FORMATS
     from .forms import MAX_REFIT_RMS
     from .readers import load_camera, load_rig
     from .results import load
     from .rigs import CameraRig, rectify
+    from .writers import export
 
 __all__ = ["FORMATS", "MAX_REFIT_RMS", "CameraRig", "export", "load", "load_camera", "load_rig", "rectify"]
 

@@ -1,4 +1,6 @@
-"""``planecal export``: one dispatch over every format, for a camera, a camera of a rig, or a rig.
+"""``planecal export`` (module ``planecal.io.writers``, the counterpart of ``planecal.io.readers``; not
+``planecal.io.export``, so that importing it cannot shadow the function :func:`planecal.io.export`):
+one dispatch over every format, for a camera, a camera of a rig, or a rig.
 
 :data:`FORMATS` lists what each format holds. What is exported is a camera
 (:class:`~planecal.Camera`, a single-camera result) or a rig (a rig result or a
