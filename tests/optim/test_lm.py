@@ -257,3 +257,14 @@ def test_covariance_of_an_undetermined_eliminated_block_is_singular_not_an_excep
     cov_rr, cov_ee, rank_ok, _ = schur_covariance(sys_)
     assert not rank_ok
     assert np.all(np.isfinite(cov_rr)) and np.all(np.isfinite(cov_ee))
+
+
+def test_covariance_of_a_system_that_is_not_finite_is_nan_and_singular():
+    """A linearisation where the model is not finite (the polish of a wide-angle start on a narrow
+    lens reached one) made ``eigh`` raise numpy's LinAlgError ("Eigenvalues did not converge") out
+    of ``planecal calibrate --model kb4`` as an internal error."""
+    H_rr = np.array([[2.0, np.nan], [np.nan, 1.0]])
+    sys_ = SchurSystem(H_rr, np.zeros((2, 1, 2)), np.eye(2)[None], np.zeros(2), np.zeros((1, 2)), 1.0)
+    cov_rr, cov_ee, rank_ok, null = schur_covariance(sys_)
+    assert not rank_ok and null is None
+    assert np.isnan(cov_rr).all() and np.isnan(cov_ee).all() and cov_ee.shape == (1, 2, 2)

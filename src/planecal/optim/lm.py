@@ -402,6 +402,9 @@ def schur_covariance(sys: SchurSystem, *, eliminated: bool = True):
     Hrr, Hre, Hee, gr, ge = _scaled(sys, dr, de)
     nr = Hrr.shape[0]
     ne = Hee.shape[0] if Hee.size else 0
+    if not (np.all(np.isfinite(Hrr)) and np.all(np.isfinite(Hre)) and np.all(np.isfinite(Hee))):
+        # (linearised where the model is not finite: no covariance, and the system is not of full rank)
+        return (np.full((nr, nr), np.nan), np.full(Hee.shape, np.nan) if eliminated and ne else None, False, None)
     singular_e = False
     if ne:
         b = Hee.shape[1]
