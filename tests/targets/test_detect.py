@@ -8,6 +8,7 @@ homography (pixel (0, 0) = centre of the top-left pixel), so the true image poin
 
 from __future__ import annotations
 
+import re
 import shutil
 import warnings
 
@@ -263,6 +264,89 @@ def test_sub_grids_are_rejected():
     assert cv2.findChessboardCorners(img, (8, 6))[0]  # OpenCV alone: 8 of the 9 corner rows
     d = detect(img, "chessboard:8x6:30mm", detector="classic")
     assert not d.found and "larger board" in d.reason
+
+
+FISHEYE = DATA / "opencv_fisheye_chessboard"
+
+
+def _opencv_corners(side: str, k: int) -> np.ndarray:
+    """Node ``image_k`` of OpenCV's fisheye test corner file ``side.xml`` (a plain sequence), (48, 2)."""
+    txt = (FISHEYE / f"{side}.xml").read_text()
+    m = re.search(rf"<image_{k}>(.*?)</image_{k}>", txt, re.S)
+    return np.array(m.group(1).split(), float).reshape(-1, 2)
+
+
+@pytest.mark.parametrize("k", [10, 23])
+def test_fisheye_boards_at_the_image_border_are_found(k):
+    """Two of the 7 OpenCV fisheye views planecal missed (explore3-real #6), which ``findChessboardCorners``
+    finds. 23: every detector's grid was taken for part of a larger board: through the homography of all
+    corners the next row landed up to 0.4 of a square off, on the board's outer squares, and the thin margin
+    with the dark background beyond looks like corners there. 10: ``CALIB_CB_FAST_CHECK`` rejects the image
+    and SB finds nothing; the classic detector without the fast check finds it."""
+    gray = cv2.imread(str(FISHEYE / "right" / f"stereo_pair_{k:03d}.jpg"), cv2.IMREAD_GRAYSCALE)
+    d = detect(gray, "chessboard:8x6:24.4mm")
+    assert d.found, d.reason
+    if k == 10:
+        assert not cv2.findChessboardCorners(gray, (8, 6), flags=cv2.CALIB_CB_ADAPTIVE_THRESH
+                                             | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK)[0]
+        assert d.method.startswith("findChessboardCorners (no fast check)")
+    ref = _opencv_corners("right", k)
+    # 8x6 has no physical order (cols + rows even): compare in whichever of the two orders fits
+    err = min((np.linalg.norm(p - ref, axis=1) for p in (d.points, d.points[::-1])), key=np.mean)
+    # the file's corners are OpenCV's cornerSubPix, not the truth: OpenCV's own detection with an 11 x 11
+    # window is 0.12 px mean, 0.36 px max from them on view 10; planecal's measured 0.17 / 0.48 (10) and
+    # 0.11 / 0.21 (23), on the 61 views found before 0.12 / 0.57 at most
+    assert err.mean() < 0.2 and err.max() < 0.6, (err.mean(), err.max())
+
+
+def test_sub_grids_are_rejected_under_strong_distortion(rng):
+    """Sub-grids of a larger board near the edge of a fisheye image (kb4, 115 deg across) are still refused:
+    the next row is predicted through the local curvature of the grid. Through the homography of all corners
+    the central sub-grid (1, 1) was accepted (a silent wrong numbering), and with the squares beyond tested
+    there too 3 of these 5."""
+    from planecal.models.camera import Camera
+    from planecal.sim.render import front_view, render
+    from planecal.targets.detect import _check_chessboard
+
+    cam = Camera("kb4", np.array([280.0, 280.0, 319.5, 199.5, 0.0, 0.0, 0.0, 0.0, 0.0]), (640, 400))
+    big, small = parse_target("chessboard:10x8:20mm"), parse_target("chessboard:8x6:20mm")
+    obj = big.object_points()
+    centre = 0.5 * (obj.min(0) + obj.max(0))
+    for dx, dist, tilt, az in [(60, 140, 0.4, 3.0)]:
+        img = render(big, cam, front_view(big, centre + np.r_[dx, 0, 0], dist, tilt, az), blur=0.8, noise=1.5,
+                     rng=rng)
+        d = detect(img, big)
+        assert d.found, d.reason
+        assert _check_chessboard(img, big, d.points, d.subpix_window) is None
+        q = d.points.reshape(big.rows, big.cols, 2)
+        for i0, j0 in ((0, 0), (1, 1), (2, 2), (0, 2), (2, 0)):
+            sub = q[i0 : i0 + small.rows, j0 : j0 + small.cols].reshape(-1, 2)
+            why = _check_chessboard(img, small, sub, d.subpix_window)
+            assert why is not None and "larger board" in why, (dx, i0, j0, why)
+
+
+def test_next_row_prediction_follows_perspective_and_curvature():
+    """``_beyond``: exact under a homography; a residual field quadratic along the rows is extrapolated exactly."""
+    from planecal.targets.detect import _beyond, _ring
+
+    t = parse_target("chessboard:7x5:10mm")
+    H = np.array([[40.0, 6.0, 300.0], [-4.0, 35.0, 200.0], [2e-3, -1.5e-3, 1.0]])
+    xy = t.object_points()[:, :2]
+    ring = _ring(t)
+    # a bend of the grid quadratic in board X and Y (as lens distortion is, to second order)
+    bend = lambda p: np.stack([3e-3 * p[:, 1] ** 2, 2e-3 * p[:, 0] ** 2 - 1e-3 * p[:, 0] * p[:, 1]], 1)  # noqa: E731
+    for field in (lambda p: 0.0 * p, bend):
+        at = _beyond(t, apply_homography(H, xy) + field(xy), H)
+        for side, pxy in ring.items():
+            want = apply_homography(H, pxy) + field(pxy)
+            confirm_equal(at(side, 1.0, np.arange(len(pxy))), want, atol=1e-9, what=side)
+    # between the corners (the square centres the colour test samples) the residual is interpolated linearly
+
+    def residual(s):
+        return at("top", 1.5, s) - apply_homography(H, np.stack([s, np.full(len(s), -1.5)], 1) * t.size)
+
+    j = np.arange(t.cols - 1, dtype=float)
+    confirm_equal(residual(j + 0.5), 0.5 * (residual(j) + residual(j + 1)), atol=1e-9, what="residual between corners")
 
 
 def test_mirrored_orders_are_made_right_handed(stereo, asym, regular):

@@ -34,7 +34,15 @@ Chessboards (``chessboard:COLSxROWS``, inner corners) are tried in this order:
 3. the same with twice the reduction factor (for large squares or blur);
 4. on an image of at most :data:`SB_PIXELS` (not reduced), SB with ``CALIB_CB_ACCURACY`` too,
    which up-samples the image and so finds boards of small, strongly foreshortened squares that
-   the plain SB misses (steeply tilted boards: ``tests/targets/test_tilted.py``).
+   the plain SB misses (steeply tilted boards: ``tests/targets/test_tilted.py``);
+5. ``cv2.findChessboardCorners`` without ``CALIB_CB_FAST_CHECK``, on the image reduced by twice
+   the factor of attempt 1. The fast check rejects 52 of the 68 views of OpenCV's own fisheye
+   test set, which the detector itself finds; SB finds all but one of those (``right/010``), and
+   this attempt finds that one. It runs only when every other attempt failed, so only on images
+   without a (whole) board, where it adds 26 ms to the 320 ms of the cascade (mean of the 15
+   BoofCV circle-grid photos, 640 x 480), 70 ms to 1.3 s (1280 x 800 fisheye views looked at for
+   a 9x6 board), and on uniform noise 80 ms to 0.5 s (640 x 480), 0.7 s to 5 s (1280 x 1024) and
+   0.7 s to 1.5 s (2560 x 2048, the worst case; one core, measured on a loaded machine).
 
 ``CALIB_CB_ACCURACY`` (4 times the cost of SB) is otherwise used only when the corners are not
 refined (``refine=False``), as the refinement below replaces SB's own. ``CALIB_CB_EXHAUSTIVE`` is not
@@ -68,10 +76,17 @@ grey-value-weighted centroid of each circle (:func:`_refine_centres`).
 Every candidate grid must be the *whole* pattern: OpenCV returns a sub-grid of a larger board
 when the pattern size is too small (``findChessboardCornersSB`` finds 8x5 or 3x3 corners on a
 9x6 board, ``findCirclesGrid`` finds 9x8 or 5x5 circles on a 10x8 grid). The grid is extended
-by one step on each side through the homography fitted to the detected points; if the pattern
-continues there (chessboard: the squares beyond the border alternate in colour like the
-board; circles: there are circles at the predicted places) the candidate is rejected. The
-chessboard check runs on the full image with the refined corners.
+by one step on each side and the candidate is rejected if the pattern continues there. Circle
+grids: through the homography fitted to the detected points, there are circles at the predicted
+places. Chessboards (on the full image, with the refined corners): the next row of corners is
+predicted through the homography plus its residual at the three rows nearest to the side,
+extrapolated by a parabola (:func:`_beyond`: exact under perspective, and following the
+curvature of lens distortion, which the homography alone misses by up to 0.4 of a square near
+the border of a fisheye image), and the side continues if at least half of those places are
+X-corners *and* the squares beyond them alternate in colour against the board's outer squares
+(:func:`_squares_continue`; where they cannot be seen, the X-corners decide alone). A board whose
+printed margin is a few pixels wide, with dark background right beyond it, has corner-like
+junctions all along its edge, but nothing alternates beyond them.
 
 Point order. OpenCV returns the points row by row in the order of
 :meth:`Target.object_points`, but which end of the board comes first follows the image, and
@@ -129,6 +144,9 @@ _CLASSIC_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | c
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 40, 1e-3)
 # side scores (1 = exactly like the pattern, 0 = plain ground) above which a pattern continues
 _CIRCLES_CONTINUE = 0.7
+# chessboards: the squares beyond a side continue the board's alternation above this score
+# (:func:`_squares_continue`; 1 = like the board, 0 = plain margin or background)
+_SQUARES_CONTINUE = 0.5
 _DETECTORS = ("auto", "sb", "classic")
 # largest half window of cornerSubPix: the window scales with the squares (see the module docstring)
 _MAX_WINDOW = 128
@@ -275,6 +293,77 @@ def _ring(target: Target) -> dict[str, np.ndarray]:
     }
 
 
+def _beyond(target: Target, pts: np.ndarray, H: np.ndarray):
+    """``at(side, t, s) -> uv (n, 2)``: image points ``t`` grid steps beyond a chessboard's side.
+
+    ``s (n,)`` are positions along the side in grid steps (0 = the first corner of the side's
+    row or column, in the order of :func:`_ring`; fractions interpolate), ``t`` the distance
+    outward in grid steps (1: the next row of corners, 0.5 and 1.5: the centres of the board's
+    outer squares and of the squares beyond them). The prediction is the board homography ``H``
+    of ``pts`` plus its residual at the three rows (columns) nearest to the side, extrapolated
+    by the parabola through them (at ``t = 1``: ``3 r_0 - 3 r_1 + r_2``): exact under
+    perspective (the residuals vanish) and following the curvature of lens distortion, which
+    bends the grid away from any homography. Through ``H`` alone the next row of a board near
+    the edge of a fisheye image (OpenCV's ``calib-3_stereo_from_JY`` set) lands up to 25 px
+    (0.4 of a square) off, on the board's outer squares. Predicting each border row of the 68
+    views of that set from the three rows behind it this way, the prediction is 0.05 of a square
+    off (95th percentile; 0.12 at most); with the residual extrapolated linearly 0.07 (0.12).
+    """
+    q = pts.reshape(target.rows, target.cols, 2)
+    res = q - apply_homography(H, target.object_points()[:, :2]).reshape(q.shape)
+    sz = float(target.size)
+
+    def at(side: str, t: float, s: np.ndarray) -> np.ndarray:
+        s = np.asarray(s, dtype=np.float64)
+        g = res.transpose(1, 0, 2) if side in ("left", "right") else res  # g[k]: k-th row from the side
+        if side in ("bottom", "right"):
+            g = g[::-1]
+        lag = np.array([(t + 1) * (t + 2) / 2, -t * (t + 2), t * (t + 1) / 2])  # parabola through 0, -1, -2
+        r = np.tensordot(lag, g[:3], axes=1)  # (n_side, 2) residual t steps out
+        i0 = np.clip(np.floor(s).astype(int), 0, len(r) - 2)
+        f = (s - i0)[:, None]
+        r = (1 - f) * r[i0] + f * r[i0 + 1]
+        out = {"top": (s, -t), "bottom": (s, target.rows - 1 + t),
+               "left": (-t, s), "right": (target.cols - 1 + t, s)}[side]
+        xy = np.stack(np.broadcast_arrays(*out), axis=1) * sz
+        return apply_homography(H, xy) + r
+
+    return at
+
+
+def _squares_continue(gray: np.ndarray, target: Target, at, side: str) -> float:
+    """How far the squares beyond ``side`` repeat the board's outer squares in inverted colours.
+
+    The grey value at the centres of the board's outer squares along the side (``t = 0.5``,
+    see :func:`_beyond`) and of the squares beyond them (``t = 1.5``) is averaged over a patch of
+    +-0.15 of a square; returns ``-(b_even - b_odd) / (o_even - o_odd)`` (medians over the
+    squares of even and odd position along the side): about 1 where the board continues (the
+    squares beyond alternate against the outer ones), about 0 beyond a whole board (margin,
+    background), NaN where it cannot be measured (outside the image, no contrast).
+    """
+    n = (target.cols if side in ("top", "bottom") else target.rows) - 1
+    s = np.arange(n) + 0.5
+    o = np.array([-0.15, 0.0, 0.15])
+    du, dv = (x.ravel() for x in np.meshgrid(o, o))
+
+    def means(t):
+        c = at(side, t, s)  # centres; local axes from the neighbouring centres of the same line
+        e_along = at(side, t, s + 0.5) - at(side, t, s - 0.5)
+        e_out = at(side, t + 0.5, s) - at(side, t - 0.5, s)
+        uv = c[:, None] + du[None, :, None] * e_along[:, None] + dv[None, :, None] * e_out[:, None]
+        return _sample(gray, uv).mean(axis=1)
+
+    outer, beyond = means(0.5), means(1.5)
+    even = np.arange(n) % 2 == 0
+    ok = np.isfinite(outer) & np.isfinite(beyond)
+    if not (ok & even).any() or not (ok & ~even).any():
+        return float("nan")
+    d_out = np.median(outer[ok & even]) - np.median(outer[ok & ~even])
+    if abs(d_out) < 5.0:
+        return float("nan")
+    return float(-(np.median(beyond[ok & even]) - np.median(beyond[ok & ~even])) / d_out)
+
+
 def _board_axes(H: np.ndarray, s: float):
     """``axes(xy) -> (ex, ey)``: image vectors of one square along board X and Y at board points ``xy``."""
 
@@ -337,15 +426,15 @@ def _check_chessboard(gray: np.ndarray, target: Target, pts: np.ndarray, window:
        local square size): OpenCV's SB detector sometimes returns grids that take in board edges
        or stripes on clothing;
     3. the grid is not part of a larger board: the next row of corners beyond each side is
-       predicted through the homography of the detected corners, refined with
-       ``cornerSubPix``, and must not be X-corners (on a whole board those places lie on the
-       board's edge).
+       predicted (:func:`_beyond`), refined with ``cornerSubPix``, and must not be X-corners
+       (on a whole board those places lie on the board's edge) unless the squares beyond them
+       do not continue the board's alternation (:func:`_squares_continue`: a thin margin with
+       dark background beyond makes junctions that pass the X-corner test).
     """
     bad = _irregular(pts, target)
     if bad is not None:
         return bad
     H, hh = measures if measures is not None else _corner_measures(gray, target, pts)
-    axes = _board_axes(H, target.size)
     ok = np.isfinite(hh).all(axis=1)
     ref = float(np.median(hh[ok, 1])) if ok.any() else 0.0
     if ref <= 0:
@@ -355,8 +444,13 @@ def _check_chessboard(gray: np.ndarray, target: Target, pts: np.ndarray, window:
     if n_bad:
         return f"{n_bad} of the points are not chessboard corners"
     h, w = gray.shape
+    at = _beyond(target, pts, H)
     for name, xy in _ring(target).items():
-        uv = apply_homography(H, xy)
+        n = len(xy)
+        uv, ix = at(name, 1.0, np.arange(n)), np.arange(n)
+        along = np.gradient(uv, axis=0)
+        step = at(name, 1.5, ix) - at(name, 0.5, ix)
+        ex, ey = (step, along) if name in ("left", "right") else (along, step)
         inside = np.all((uv >= window + 1) & (uv <= np.array([w, h]) - window - 2), axis=1)
         if inside.sum() < 2:
             continue
@@ -365,10 +459,10 @@ def _check_chessboard(gray: np.ndarray, target: Target, pts: np.ndarray, window:
         ref_uv = ref_uv.astype(np.float64)
         far = np.linalg.norm(ref_uv - uv[inside], axis=1) > window
         ref_uv[far] = uv[inside][far]
-        ex, ey = axes(xy[inside])
-        hh = _x_corner_harmonics(gray, ref_uv, ex, ey)
+        hh = _x_corner_harmonics(gray, ref_uv, ex[inside], ey[inside])
         ok = np.isfinite(hh).all(axis=1)
-        if ok.sum() >= 2 and _x_corner_ok(hh[ok], ref).mean() >= 0.5:
+        if ok.sum() >= 2 and _x_corner_ok(hh[ok], ref).mean() >= 0.5 and not (
+                _squares_continue(gray, target, at, name) < _SQUARES_CONTINUE):
             return f"found {target.cols}x{target.rows} corners of a larger board (it continues beyond the {name} side)"
     return None
 
@@ -628,8 +722,8 @@ def _sb(gray: np.ndarray, target: Target, flags: int = _SB_FLAGS) -> np.ndarray 
     return c.reshape(-1, 2).astype(np.float64) if ok else None
 
 
-def _classic(gray: np.ndarray, target: Target) -> np.ndarray | None:
-    ok, c = cv2.findChessboardCorners(gray, target.pattern_size, flags=_CLASSIC_FLAGS)
+def _classic(gray: np.ndarray, target: Target, flags: int = _CLASSIC_FLAGS) -> np.ndarray | None:
+    ok, c = cv2.findChessboardCorners(gray, target.pattern_size, flags=flags)
     return c.reshape(-1, 2).astype(np.float64) if ok else None
 
 
@@ -641,7 +735,13 @@ def _chessboard_attempts(detector: str, refine: bool = True):
     sbs = [("findChessboardCornersSB", sb, SB_PIXELS, 1), ("findChessboardCornersSB", sb, SB_PIXELS, 2)]
     if refine:  # (without refine, the first SB attempt has the accuracy flag already)
         sbs.append((_SB_ACCURACY, functools.partial(_sb, flags=_SB_RAW_FLAGS), SB_PIXELS, 1))
-    return {"auto": classic + sbs, "sb": sbs, "classic": classic}[detector]
+    # last: the classic detector without its fast check, which rejects strongly distorted boards
+    slow = [(_CLASSIC_SLOW, functools.partial(_classic, flags=_CLASSIC_FLAGS & ~cv2.CALIB_CB_FAST_CHECK),
+             CLASSIC_PIXELS, 2)]
+    return {"auto": classic + sbs + slow, "sb": sbs, "classic": classic + slow}[detector]
+
+
+_CLASSIC_SLOW = "findChessboardCorners (no fast check)"
 
 
 _SB_ACCURACY = "findChessboardCornersSB (accuracy)"  # attempt 4: only on an image not reduced
