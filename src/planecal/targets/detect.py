@@ -42,7 +42,8 @@ Chessboards (``chessboard:COLSxROWS``, inner corners) are tried in this order:
    without a (whole) board, where it adds 26 ms to the 320 ms of the cascade (mean of the 15
    BoofCV circle-grid photos, 640 x 480), 70 ms to 1.3 s (1280 x 800 fisheye views looked at for
    a 9x6 board), and on uniform noise 80 ms to 0.5 s (640 x 480), 0.7 s to 5 s (1280 x 1024) and
-   0.7 s to 1.5 s (2560 x 2048, the worst case; one core, measured on a loaded machine).
+   0.7 s to 1.5 s (2560 x 2048, the worst case), 0.35 s to 0.9 s of detection on the 48 MP noise
+   image of the acceptance check ``check_big_image.py`` (CPU of one core, on a loaded machine).
 
 ``CALIB_CB_ACCURACY`` (4 times the cost of SB) is otherwise used only when the corners are not
 refined (``refine=False``), as the refinement below replaces SB's own. ``CALIB_CB_EXHAUSTIVE`` is not
