@@ -119,3 +119,21 @@ def test_the_distortion_field_of_a_fisheye_is_undefined_beyond_90_degrees():
     rays, ok = cam.backproject(grid.reshape(-1, 2))
     behind = (rays[:, 2] <= 0).reshape(grid.shape[:2])
     assert behind.any() and np.isnan(d[behind]).all() and np.isfinite(d[~behind]).all()
+
+
+def test_view_names_with_dollars_are_shown_as_written():
+    # (planecal report of an image named take$1_$2.jpg ended in "internal error: ValueError" from mathtext)
+    import dataclasses
+
+    from .conftest import single_scene
+
+    _, obs = single_scene(3, n_views=6)
+    names = ["take$1_$2.jpg", "$x^2$_y.jpg", "img_$\\foo$.jpg"]
+    views = [dataclasses.replace(v, name=names[i] if i < len(names) else v.name) for i, v in enumerate(obs.views)]
+    html = render_report(planecal.calibrate(dataclasses.replace(obs, views=views)))
+    secs = _check_page(html, SINGLE_SECTIONS)
+    import html as _h
+
+    texts = [_h.unescape(t) for t in re.findall(r"<text[^>]*>([^<]*)</text>", secs["view-errors"])]
+    assert set(names) <= set(texts)
+    assert "mathdefault" not in html

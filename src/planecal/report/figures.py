@@ -4,12 +4,14 @@ Every function takes plain arrays (no result object), draws one :class:`matplotl
 (no pyplot, no global state) and returns the SVG markup (:func:`svg`). Dense data are aggregated
 so that a figure stays small for thousands of views: residual vectors beyond
 :data:`MAX_ARROWS` become per-cell mean vectors, observation points beyond :data:`MAX_POINTS`
-a count map. Conventions: pixel (0, 0) is the centre of the top-left pixel, the image is drawn
+a count map. Every text is drawn as written (mathtext off: a name holding ``$`` stays as it is).
+Conventions: pixel (0, 0) is the centre of the top-left pixel, the image is drawn
 with v downwards; lengths in board units.
 """
 
 from __future__ import annotations
 
+import functools
 import io
 import itertools
 import re
@@ -49,6 +51,20 @@ def require_matplotlib():
             hint="pip install 'planecal[report]'",
         ) from None
     return matplotlib
+
+
+def _literal_text(draw):
+    """Run the figure function ``draw`` with matplotlib's mathtext off: every text of a figure (view,
+    frame, camera and file names among them) is drawn as written, so ``take$1_$2.jpg`` is neither
+    typeset as maths nor a parse error. planecal's own labels use no mathtext."""
+
+    @functools.wraps(draw)
+    def wrapper(*args, **kwargs):
+        matplotlib = require_matplotlib()
+        with matplotlib.rc_context({"text.parse_math": False}):  # (tick labels are made while saving, inside)
+            return draw(*args, **kwargs)
+
+    return wrapper
 
 
 def _figure(w: float, h: float):
@@ -94,6 +110,7 @@ def _arrow_scale(res: np.ndarray, image_size) -> float:
     return 0.04 * max(image_size) / p95 if p95 > 0 else 1.0
 
 
+@_literal_text
 def bars(labels, values, *, ylabel: str, title: str, highlight: int = 5, width: float = 9.0) -> str:
     """Bar chart of ``values`` (e.g. per-view RMS) with the ``highlight`` largest named and coloured."""
     values = np.asarray(values, dtype=np.float64)
@@ -121,6 +138,7 @@ def bars(labels, values, *, ylabel: str, title: str, highlight: int = 5, width: 
     return svg(fig)
 
 
+@_literal_text
 def correlation(names, cov, *, title: str) -> str:
     """Correlation matrix of the estimated parameters (colour and, for few parameters, the values)."""
     cov = np.asarray(cov, dtype=np.float64)
@@ -144,6 +162,7 @@ def correlation(names, cov, *, title: str) -> str:
     return svg(fig)
 
 
+@_literal_text
 def residual_views(views, image_size, *, title: str) -> str:
     """Residual vectors of a few views, one small panel each.
 
@@ -187,6 +206,7 @@ def _cell_means(pts, vals, image_size, n_cells: int = 24):
     return U.ravel(), V.ravel(), means, cnt, (nx, ny)
 
 
+@_literal_text
 def residuals_pooled(pts, res, image_size, *, title: str) -> str:
     """All residual vectors at their image positions; beyond :data:`MAX_ARROWS`, per-cell means
     over an RMS map."""
@@ -211,6 +231,7 @@ def residuals_pooled(pts, res, image_size, *, title: str) -> str:
     return svg(fig)
 
 
+@_literal_text
 def histogram(res, sigma0: float, *, title: str) -> str:
     """Histograms of the u and v residuals with the fitted normal density (and N(0, sigma0))."""
     res = np.asarray(res, dtype=np.float64)
@@ -236,6 +257,7 @@ def histogram(res, sigma0: float, *, title: str) -> str:
     return svg(fig)
 
 
+@_literal_text
 def coverage(pts, image_size, *, title: str, outlines=None) -> str:
     """Where the observations fall in the image: a count map per cell, the points themselves
     (up to :data:`MAX_POINTS`) and, if given, the outline of each view's board (few views)."""
@@ -257,6 +279,7 @@ def coverage(pts, image_size, *, title: str, outlines=None) -> str:
     return svg(fig)
 
 
+@_literal_text
 def vector_field(grid, vec, image_size, *, title: str, label: str) -> str:
     """A vector field over a pixel grid (e.g. the distortion): magnitude map, contours and arrows.
 
@@ -284,6 +307,7 @@ def vector_field(grid, vec, image_size, *, title: str, label: str) -> str:
     return svg(fig)
 
 
+@_literal_text
 def scalar_map(grid, values, image_size, *, title: str, label: str, points=None, log: bool = True) -> str:
     """A scalar over a pixel grid (e.g. the projection uncertainty) with contours and, lightly, the
     observed points."""
@@ -299,7 +323,12 @@ def scalar_map(grid, values, image_size, *, title: str, label: str, points=None,
         norm = LogNorm(vmin=np.nanmin(v[ok]), vmax=np.nanmax(v[ok]))
     im = ax.imshow(np.where(ok, v, np.nan), extent=(-0.5, W - 0.5, H - 0.5, -0.5), cmap="viridis", norm=norm,
                    interpolation="bilinear")
-    fig.colorbar(im, ax=ax, shrink=0.8, label=label)
+    cb = fig.colorbar(im, ax=ax, shrink=0.8, label=label)
+    if norm is not None:  # plain numbers: the default log labels are mathtext, which figures draw literally
+        from matplotlib.ticker import FuncFormatter, LogFormatter
+
+        cb.ax.yaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
+        cb.ax.yaxis.set_minor_formatter(LogFormatter(labelOnlyBase=False))
     if ok.sum() > 4 and np.nanmax(v[ok]) > np.nanmin(v[ok]):
         lo, hi = np.nanmin(v[ok]), np.nanmax(v[ok])
         levels = np.geomspace(lo, hi, 9)[1:-1] if norm is not None else np.linspace(lo, hi, 9)[1:-1]
@@ -332,6 +361,7 @@ def _frustum(ax, R, t, size: float, color, label: str | None = None):
         ax.text(*Cu, f" {label}", fontsize=7, color=color)
 
 
+@_literal_text
 def scene_3d(boards, cameras, *, title: str, unit: str) -> str:
     """Cameras and board poses in 3-D, from two viewpoints.
 
@@ -371,6 +401,7 @@ def scene_3d(boards, cameras, *, title: str, unit: str) -> str:
     return svg(fig)
 
 
+@_literal_text
 def rig_top_view(names, centres, covs, *, unit: str, title: str) -> str:
     """The rig from above (x-z plane of the rig frame) with the 1-sigma ellipses of the camera
     centres, magnified so that they are visible (the factor is in the title)."""
@@ -401,6 +432,7 @@ def rig_top_view(names, centres, covs, *, unit: str, title: str) -> str:
     return svg(fig)
 
 
+@_literal_text
 def matrix(values, row_labels, col_labels, *, title: str, label: str) -> str:
     """A (rows x columns) table of numbers as a colour map (e.g. RMS per camera and frame; NaN = not seen)."""
     v = np.asarray(values, dtype=np.float64)
