@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -396,3 +397,35 @@ def test_calibrate_twoplane_warns_of_planes_close_together(tmp_path):
     code, out, err = run("calibrate-twoplane", tmp_path / "near.json", "--order", "1", "-o", tmp_path / "n.json",
                          "--force", "-q")
     assert code == 0 and out == "" and "WARNING: the calibration planes" in err, (out, err)
+
+
+def _in_metres(d: dict) -> None:
+    d["units"] = "m"
+    for v in d["views"]:
+        v["object_points"] = (np.array(v["object_points"]) / 1000).tolist()
+        if v.get("world_from_board"):
+            v["world_from_board"]["t"] = (np.array(v["world_from_board"]["t"]) / 1000).tolist()
+
+
+def test_twoplane_summary_show_and_report_name_the_world_unit(data, tmp_path):
+    """A model of planes in metres said 'mm' in its summary, show and report (measure said m); one without a
+    recorded unit said 'mm' too: now the recorded unit, or 'world units'."""
+    obs_m = _edit_obs(data["obs"]["left"], tmp_path / "m.json", _in_metres)
+    model = tmp_path / "tp_m.json"
+    code, out, err = run("calibrate-twoplane", obs_m, "--planes", "Dis36,Dis71", "-o", model)
+    assert code == 0, err
+    assert " mm" not in out and " m along plane 2's normal" in out and " m (Lemma 3)" in out, out
+    centre = re.search(r"perspective centre \(world\): \(([^)]*)\)", out).group(1)
+    # (printed with 3 decimals the centre in metres lost its millimetres)
+    confirm_equal(np.array([float(x) for x in centre.split(",")]), TwoPlaneCamera.load(model).centre, rtol=1e-5,
+                  what="printed centre")
+    code, shown, err = run("show", model)
+    assert code == 0 and " mm" not in shown and " m (Lemma 3)" in shown, (shown, err)
+    page = tmp_path / "tp_m.html"
+    code, _, err = run("report", model, "-o", page, "-q")
+    assert code == 0, err
+    text = re.sub(r"<[^>]+>", " ", page.read_text())
+    assert "[m]" in text and "perspective centre (world, m)" in text and " mm" not in text
+    bare = _edit_obs(data["obs"]["left"], tmp_path / "bare.json", lambda d: d.pop("units", None))
+    code, out, err = run("calibrate-twoplane", bare, "--planes", "Dis36,Dis71", "-o", tmp_path / "tp_b.json")
+    assert code == 0 and " mm" not in out and "world units (Lemma 3)" in out, out

@@ -137,3 +137,15 @@ def test_view_names_with_dollars_are_shown_as_written():
     texts = [_h.unescape(t) for t in re.findall(r"<text[^>]*>([^<]*)</text>", secs["view-errors"])]
     assert set(names) <= set(texts)
     assert "mathdefault" not in html
+
+
+def test_uncertainty_distance_is_in_the_recorded_unit():
+    # (it said "371.8 board units" while the result recorded mm and the 3-D figure said x [mm])
+    import dataclasses
+
+    from .conftest import single_scene
+
+    _, obs = single_scene(4, n_views=6)
+    secs = _sections(render_report(planecal.calibrate(dataclasses.replace(obs, units="mm"))))
+    assert "board units" not in secs["uncertainty"]
+    assert re.search(r"camera: at [0-9.]+ mm", secs["uncertainty"]) and "at infinity" in secs["uncertainty"]

@@ -72,7 +72,7 @@ def _names(text: str | None, option: str) -> list[str] | None:
 
 
 def _fmt_xyz(p) -> str:
-    return "(" + ", ".join(f"{x:.3f}" for x in p) + ")"
+    return "(" + ", ".join(f"{x:.6g}" for x in p) + ")"  # (not a fixed 3 decimals: in metres they lose the mm)
 
 
 # ----------------------------------------------------------------------------- calibrate-twoplane
@@ -100,19 +100,22 @@ def _setup_calibrate_twoplane(p):
 
 def format_twoplane(res, path: str | None = None) -> str:
     """Plain-text summary of a :class:`~planecal.solvers.twoplane.TwoPlaneResult`."""
+    from ..report.twoplane import world_unit
+
     cam = res.camera
+    u = world_unit(cam)
     kind = "parallel (C1p-C5p)" if cam.parallel else "ordinary position (C1-C5)"
     lines = [
         f"two-plane model: order {cam.order}, {'with' if cam.perspectivity else 'without'} the perspectivity, "
         f"image {cam.image_size[0]} x {cam.image_size[1]} px",
         f"calibration planes: 1 = {res.planes[0]}, 2 = {res.planes[1]} ({kind}, separation "
-        f"{abs(cam.plane1_from_plane2.R[:, 2] @ cam.plane1_from_plane2.t):.6g} mm along plane 2's normal)",
+        f"{abs(cam.plane1_from_plane2.R[:, 2] @ cam.plane1_from_plane2.t):.6g} {u} along plane 2's normal)",
         "residuals            plane 1 RMS / max      plane 2 RMS / max",
-        f"  back-projection    {res.backprojection_rms_mm[0]:.4g} / {res.backprojection_max_mm[0]:.4g} mm"
-        f"{'':6}{res.backprojection_rms_mm[1]:.4g} / {res.backprojection_max_mm[1]:.4g} mm",
+        f"  back-projection    {res.backprojection_rms_mm[0]:.4g} / {res.backprojection_max_mm[0]:.4g} {u}"
+        f"{'':6}{res.backprojection_rms_mm[1]:.4g} / {res.backprojection_max_mm[1]:.4g} {u}",
         f"  projection         {res.projection_rms_px[0]:.4g} / {res.projection_max_px[0]:.4g} px"
         f"{'':6}{res.projection_rms_px[1]:.4g} / {res.projection_max_px[1]:.4g} px",
-        f"perspective centre (world): {_fmt_xyz(res.centre)} mm "
+        f"perspective centre (world): {_fmt_xyz(res.centre)} {u} "
         f"({'Lemma 3' if res.centre_method == 'lemma3' else 'ray intersection'})",
     ]
     c = res.constraints

@@ -139,8 +139,9 @@ def _median_distance(poses, outlines) -> float:
     return float(np.median(np.linalg.norm(np.array(c), axis=1))) if c else 1.0
 
 
-def _uncertainty_body(result, camera_name, image_size, distance, points, label: str) -> tuple[str, str]:
-    """Two maps (at ``distance`` and at infinity) of one camera; returns (html, one-line summary)."""
+def _uncertainty_body(result, camera_name, image_size, distance, points, label: str, unit: str) -> tuple[str, str]:
+    """Two maps (at ``distance``, in the board's ``unit``, and at infinity) of one camera; returns (html,
+    one-line summary)."""
     try:
         pu = ProjectionUncertainty(result, camera_name)
     except PlanecalError as exc:
@@ -149,7 +150,7 @@ def _uncertainty_body(result, camera_name, image_size, distance, points, label: 
     parts, summary = [], []
     for d in (distance, None):
         sd = pu.stdev(grid, d)
-        where = f"{d:.4g} board units" if d is not None else "infinity"
+        where = f"{d:.4g} {unit}" if d is not None else "infinity"
         c = sd[sd.shape[0] // 2, sd.shape[1] // 2]
         summary.append(f"{where}: {c:.3g} px at the centre, median {np.nanmedian(sd):.3g}, max {np.nanmax(sd):.3g}")
         parts.append(_fig(fg.scalar_map(grid, sd, image_size, title=f"{label}: at {where}",
@@ -222,7 +223,7 @@ def _single(res, distance: float | None) -> list[_Section]:
     if obs is None:
         S.append(_Section("uncertainty", _no_obs("The projection uncertainty")))
     else:
-        body, summ = _uncertainty_body(res, None, size, d, pts, "camera")
+        body, summ = _uncertainty_body(res, None, size, d, pts, "camera", unit)
         S.append(_Section("uncertainty", body, "Standard deviation of the projection of the point seen at each pixel "
                                                "(docs/report.md): " + summ))
     if outlines3:
@@ -335,7 +336,7 @@ def _rig(rig, distance: float | None) -> list[_Section]:
         seen = [rig.cam_from_ref[n] @ rig.frames[v.name] for v in o.views]
         d = distance if distance is not None else _median_distance(seen, [_board_outline(v.object_points)
                                                                           for v in o.views])
-        b, s1 = _uncertainty_body(rig, n, size, d, pts, n)
+        b, s1 = _uncertainty_body(rig, n, size, d, pts, n, unit)
         unc_body += b
         if s1:
             summ.append(f"{n}: {s1}")
@@ -400,7 +401,7 @@ def _twoplane(cam, distance: float | None, trials: int) -> list[_Section]:
         rms = [p.rms for p in diag.planes]
         S.append(_Section("view-errors", _fig(fg.bars(names, rms, ylabel="RMS [px]", highlight=1,
                                                       title="projection RMS per calibration plane"))
-                          + _table(["plane", "projection RMS [px]", "back-projection RMS [mm]"],
+                          + _table(["plane", "projection RMS [px]", f"back-projection RMS [{diag.unit}]"],
                                    [[p.name, f"{p.rms:.4f}", f"{p.backprojection_rms:.4g}"] for p in diag.planes])))
         S.append(_Section("residuals-per-view", _fig(fg.residual_views(
             [(p.name, p.image_points, p.residuals, p.rms) for p in diag.planes], size,
@@ -428,7 +429,7 @@ def _twoplane(cam, distance: float | None, trials: int) -> list[_Section]:
                           diag.uncertainty_note))
     S.append(_Section("poses", _fig(fg.scene_3d(diag.boards, [("centre", *_looking_at(diag.centre, diag.boards))],
                                                 title="calibration planes and the perspective centre (world frame)",
-                                                unit="mm"))))
+                                                unit=diag.unit))))
     order = {n: i for i, n in enumerate(TWOPLANE_SECTIONS)}
     return sorted(S, key=lambda s: order[s.name])
 

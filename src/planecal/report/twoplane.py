@@ -24,12 +24,19 @@ from .diff import image_grid
 from .summary import format_value
 from .uncertainty import rms_stdev
 
-__all__ = ["PlaneDiagnostics", "TwoPlaneDiagnostics", "twoplane_diagnostics", "refit_twoplane"]
+__all__ = ["PlaneDiagnostics", "TwoPlaneDiagnostics", "twoplane_diagnostics", "refit_twoplane", "world_unit"]
+
+
+def world_unit(cam) -> str:
+    """The length unit of ``cam``'s world (its calibration planes' coordinates), as its observations record
+    it; "world units" when they record none (or the file holds no observations)."""
+    obs = getattr(cam, "observations", None)
+    return (getattr(obs, "units", None) if obs is not None else None) or "world units"
 
 
 @dataclass
 class PlaneDiagnostics:
-    """Residuals of one calibration plane: projection (pixels) and back-projection (mm)."""
+    """Residuals of one calibration plane: projection (pixels) and back-projection (world unit)."""
 
     name: str
     image_points: np.ndarray
@@ -56,6 +63,8 @@ class TwoPlaneDiagnostics:
     centre: np.ndarray
     points: np.ndarray | None
     notes: list[str] = field(default_factory=list)
+    unit: str = "world units"
+    """The world's length unit (:func:`world_unit`)."""
 
 
 def refit_twoplane(cam, observations: Observations, *, accept_unconverged: bool = False):
@@ -93,16 +102,17 @@ def twoplane_diagnostics(cam, *, distance: float | None = None, trials: int = 40
                          grid: tuple[int, int] = (32, 24)) -> TwoPlaneDiagnostics:
     """Residuals, departure from a projective map, bootstrap uncertainties and geometry of ``cam``.
 
-    ``distance``: of the uncertainty map's points from the perspective centre (mm; default the mean
+    ``distance``: of the uncertainty map's points from the perspective centre (world unit; default the mean
     distance of the two planes' points). ``trials``: bootstrap re-fits (0: none).
     """
     size = cam.image_size
+    unit = world_unit(cam)
     notes: list[str] = []
     kind = "parallel planes (C1p-C5p)" if cam.parallel else "planes in ordinary position (C1-C5)"
     facts = [["model", f"order {cam.order}, {'with' if cam.perspectivity else 'without'} the perspectivity"],
              ["image", f"{size[0]} x {size[1]} px"], ["calibration planes", f"1 = {cam.planes[0]}, 2 = "
                                                                           f"{cam.planes[1]} ({kind})"],
-             ["perspective centre (world, mm)", ", ".join(f"{x:.6g}" for x in cam.centre)],
+             [f"perspective centre (world, {unit})", ", ".join(f"{x:.6g}" for x in cam.centre)],
              ["valid-region margin", f"{cam.margin:g} px"]]
     planes = None
     pts = None
@@ -112,7 +122,7 @@ def twoplane_diagnostics(cam, *, distance: float | None = None, trials: int = 40
         pts = np.concatenate([p.image_points for p in planes])
         for p in planes:
             facts.append([f"plane {p.name}", f"projection RMS {p.rms:.4f} px, back-projection RMS "
-                                             f"{p.backprojection_rms:.4g} mm, {len(p.image_points)} points"])
+                                             f"{p.backprojection_rms:.4g} {unit}, {len(p.image_points)} points"])
     else:
         notes.append("the model file holds no observations of its calibration planes (written by an older planecal)")
     g = image_grid(size, grid)
@@ -155,19 +165,20 @@ def twoplane_diagnostics(cam, *, distance: float | None = None, trials: int = 40
             cs = np.array(cs)
             qs = np.array(qs)
             sd_c = cs.std(0, ddof=1)
-            rows += [[f"centre {a} (world)", format_value(v, s), "mm"] for a, v, s in zip("XYZ", centre, sd_c)]
+            rows += [[f"centre {a} (world)", format_value(v, s), unit] for a, v, s in zip("XYZ", centre, sd_c)]
             dev = qs - qs.mean(0)
             cov = np.einsum("tni,tnj->nij", dev, dev) / (len(qs) - 1)
             sd = rms_stdev(cov)
             sd[~ok] = np.nan
             unc = sd.reshape(g.shape[:-1])
-            title = f"at {distance:.4g} mm from the centre ({len(qs)} re-fits)"
-            note = (f"Standard deviation of the projection of the world point seen at each pixel at {distance:.4g} mm "
-                    f"from the perspective centre, from {len(qs)} re-fits of the model to its calibration planes "
-                    f"re-noised with {sigma / np.sqrt(2):.3g} px per coordinate (the projection RMS); NaN outside "
-                    "the calibrated region. The implicit model has no covariance to propagate, hence the bootstrap.")
+            title = f"at {distance:.4g} {unit} from the centre ({len(qs)} re-fits)"
+            note = (f"Standard deviation of the projection of the world point seen at each pixel at {distance:.4g} "
+                    f"{unit} from the perspective centre, from {len(qs)} re-fits of the model to its calibration "
+                    f"planes re-noised with {sigma / np.sqrt(2):.3g} px per coordinate (the projection RMS); NaN "
+                    "outside the calibrated region. The implicit model has no covariance to propagate, hence the "
+                    "bootstrap.")
     if unc is None:
-        rows += [[f"centre {a} (world)", f"{v:.6g}", "mm (no sigma: no observations saved)"]
+        rows += [[f"centre {a} (world)", f"{v:.6g}", f"{unit} (no sigma: no observations saved)"]
                  for a, v in zip("XYZ", centre)]
         note = ("no projection uncertainty: the implicit model's uncertainty comes from re-fitting its saved "
                 "calibration planes, which this file does not hold")
@@ -182,4 +193,4 @@ def twoplane_diagnostics(cam, *, distance: float | None = None, trials: int = 40
                                                     for i, n in enumerate(monomial_names(m.order, "s_u", "s_v"))]))
     boards = [_outline(v) for v in cam.observations.views] if cam.observations is not None else [centre[None]]
     return TwoPlaneDiagnostics(facts, summary, rows, mappings, planes, g, non.reshape(g.shape), unc, title, note,
-                               boards, centre, pts, notes)
+                               boards, centre, pts, notes, unit)
