@@ -2,11 +2,12 @@
 
 The implicit model has no physical parameters and its estimation reports no covariance, so its
 uncertainties come from a parametric bootstrap: the two calibration planes' image points are
-replaced by the model's own projections plus Gaussian noise of the model's projection RMS per
-coordinate, the model is fitted again with its saved settings, and the spread of the re-fitted
-models is measured: of the perspective centre, and of the projection of the world points seen at
-a grid of pixels at a given distance from the centre (the world frame of the planes is fixed, so
-there is no gauge to remove). docs/report.md, "Two-plane models".
+replaced by the model's own projections plus Gaussian noise of the RMS of its u and v projection
+residuals (per coordinate, drawn independently for u and v), the model is fitted again with its
+saved settings, and the spread of the re-fitted models is measured: of the perspective centre, and
+of the projection of the world points seen at a grid of pixels at a given distance from the centre
+(the world frame of the planes is fixed, so there is no gauge to remove). docs/report.md,
+"Two-plane models".
 """
 
 from __future__ import annotations
@@ -174,7 +175,9 @@ def twoplane_diagnostics(cam, *, distance: float | None = None, trials: int = 40
             title = f"at {distance:.4g} {unit} from the centre ({len(qs)} re-fits)"
             note = (f"Standard deviation of the projection of the world point seen at each pixel at {distance:.4g} "
                     f"{unit} from the perspective centre, from {len(qs)} re-fits of the model to its calibration "
-                    f"planes re-noised with {sigma / np.sqrt(2):.3g} px per coordinate (the projection RMS); NaN "
+                    f"planes re-noised with {sigma:.3g} px per coordinate (the RMS of the u and v projection "
+                    "residuals of both planes, drawn independently for u and v; the per-plane RMS above is of the "
+                    "residual length, sqrt(2) times more for round noise); NaN "
                     "outside the calibrated region. The implicit model has no covariance to propagate, hence the "
                     "bootstrap.")
     if unc is None:
