@@ -34,6 +34,7 @@ from planecal.solvers.twoplane import (
 )
 from planecal.solvers.twoplane.calibrate import constrained_residuals
 from planecal.solvers.twoplane.mapping import map_residuals, min_points, n_monomials
+from planecal.solvers.twoplane.perspectivity import common_line
 
 from conftest import confirm_equal
 
@@ -265,6 +266,29 @@ def test_constraints_hold_for_a_pinhole_and_fail_when_perturbed(planes, rng):
     E = rng.standard_normal((3, 3))
     bad = constraint_residuals(C @ (np.eye(3) + 1e-3 * E / np.abs(E).max()), o12, scale=300.0)
     assert bad.max_relative > 1e-5 and bad.coordinate_free > 1e-6, (bad.relative, bad.coordinate_free)
+
+
+@pytest.mark.parametrize("tilt", [Rx(0.26), Ry(0.26)], ids=["about X1", "about Y1"])
+def test_constraints_of_planes_tilted_about_an_axis_hold_to_round_off(tilt, rng):
+    """A plane tilted about the X1 (Y1) axis has k1 = 0 (k2 = 0): C1, C3, C6, C8 (C2, C5, ...) reduce to one
+    term, which divided by its own magnitude read 'max relative violation 1.00e+00' for a perspectivity that
+    holds to round-off; relative to the scale of the map they are ~1e-16, and a 0.1 % perturbation shows."""
+    cam = SynthCamera(**PINHOLE)
+    w1, w2 = Pose(np.eye(3), [0, 0, 360.0]), Pose(tilt, [5.0, -3.0, 650.0])
+    o12 = w1.inverse() @ w2
+    C, _ = true_perspectivity(cam, w1, w2)
+    chk = constraint_residuals(C, o12, scale=300.0)
+    assert not chk.parallel and np.min(np.abs(common_line(o12)[:2])) < 1e-12
+    assert chk.max_relative < 1e-12, chk.relative
+    # unchanged by the scale of C and by the unit of the plane coordinates (mm -> m)
+    assert constraint_residuals(-7.0 * C, o12, scale=300.0).max_relative < 1e-12
+    Dm = np.diag([1e-3, 1e-3, 1.0])
+    o12_m = Pose(o12.R, o12.t * 1e-3)
+    confirm_equal(constraint_residuals(Dm @ C @ np.linalg.inv(Dm), o12_m, scale=0.3).relative,
+                  chk.relative, atol=1e-14, what="relative violations in m vs mm")
+    E = rng.standard_normal((3, 3))
+    bad = constraint_residuals(C @ (np.eye(3) + 1e-3 * E / np.abs(E).max()), o12, scale=300.0)
+    assert 1e-5 < bad.max_relative < 1e-1, bad.relative
 
 
 def test_constraint_diagnostics_of_the_unconstrained_fit():

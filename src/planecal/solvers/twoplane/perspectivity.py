@@ -185,8 +185,11 @@ class PerspectivityCheck:
     names
         Constraint names.
     relative
-        Each constraint's value divided by the sum of the magnitudes of its terms (unit-free;
-        0 for a perspectivity, about 1e-3 for a 0.1 % perturbation).
+        Each constraint's value, unit-free (0 for a perspectivity, about 1e-3 for a 0.1 % perturbation).
+        Parallel planes: C1p, C2p as ``|c31| scale / |c33|``, ``|c32| scale / |c33|``; C3p, C5p
+        relative to ``|c'11|``; C4p relative to ``|c'11| + |c'22|``. Ordinary position: the constraint
+        in plane coordinates divided by ``scale`` (where it keeps its form and every term is unit-free),
+        divided by ``|k| |(C, C')|`` there (docs/methods/twoplane.md §2).
     coordinate_free
         ``|Phi vec(C_n)| / |vec(C_n)|`` of the docs/methods/twoplane.md §2.1 system in normalised plane coordinates.
     """
@@ -227,7 +230,8 @@ def constraint_residuals(
         Constraint set; default :func:`planes_parallel`.
     scale
         Typical ``|X1|, |Y1|`` of the working region (mm); C1p and C2p compare
-        ``c31 X1`` and ``c32 Y1`` with ``c33``.
+        ``c31 X1`` and ``c32 Y1`` with ``c33``; the ordinary constraints are evaluated in plane
+        coordinates divided by it.
     T1, T2
         Plane normalisers for the coordinate-free residual (identity by default).
     """
@@ -251,18 +255,33 @@ def constraint_residuals(
             abs(cp(1, 2)) / c11,
         ]
     else:
-        k1, k2, k3 = common_line(plane1_from_plane2)
+        # Each constraint is bilinear in the common line k and the entries of C and C', and keeps its form
+        # when the plane coordinates are divided by the working size L (k -> (k1, k2, k3 / L),
+        # C -> D^-1 C D, C' -> (r1, r2, tbar / L) (D^-1 C D), D = diag(L, L, 1)): in those coordinates every
+        # term is unit-free, and a constraint's value relative to |k| |(C, C')| is ~1e-16 for one that holds
+        # to round-off. (Relative to its own terms' magnitudes, a constraint that reduces to one term, as
+        # C1, C3, C6 and C8 do for planes tilted about the X1 axis, k1 = 0, read 1 however well it held.)
+        L = float(scale) if scale > 0 else 1.0
+        D = np.array([L, L, 1.0])
+        Cs = C * D[None, :] / D[:, None]
+        Rs = _rhat(plane1_from_plane2) * np.array([1.0, 1.0, 1.0 / L])[None, :]
+        Cps = Rs @ Cs
+        k1, k2, k3 = np.asarray(common_line(plane1_from_plane2), dtype=np.float64) * np.array([1.0, 1.0, 1.0 / L])
+        c = lambda i, j: Cs[i - 1, j - 1]  # noqa: E731
+        cp = lambda i, j: Cps[i - 1, j - 1]  # noqa: E731
         names = ("C1", "C2", "C3", "C4", "C5", "C6", "C7", "C8")
-        rel = [
-            _rel(k2 * cp(3, 1), -k1 * cp(3, 2)),
-            _rel(k3 * cp(3, 2), -k2 * cp(3, 3)),
-            _rel(k2 * c(3, 1), -k1 * c(3, 2)),
-            _rel(k2 * cp(1, 1), -k2 * c(3, 3), -k1 * cp(1, 2), k3 * c(3, 2)),
-            _rel(k3 * cp(1, 2), -k2 * cp(1, 3)),
-            _rel(k1 * cp(3, 3), -k3 * cp(3, 1)),
-            _rel(k1 * cp(2, 2), -k1 * c(3, 3), k3 * c(3, 1), -k2 * cp(2, 1)),
-            _rel(k1 * cp(2, 3), -k3 * cp(2, 1)),
-        ]
+        values = np.array([
+            k2 * cp(3, 1) - k1 * cp(3, 2),
+            k3 * cp(3, 2) - k2 * cp(3, 3),
+            k2 * c(3, 1) - k1 * c(3, 2),
+            k2 * cp(1, 1) - k2 * c(3, 3) - k1 * cp(1, 2) + k3 * c(3, 2),
+            k3 * cp(1, 2) - k2 * cp(1, 3),
+            k1 * cp(3, 3) - k3 * cp(3, 1),
+            k1 * cp(2, 2) - k1 * c(3, 3) + k3 * c(3, 1) - k2 * cp(2, 1),
+            k1 * cp(2, 3) - k3 * cp(2, 1),
+        ])
+        size = float(np.sqrt(k1 * k1 + k2 * k2 + k3 * k3) * np.sqrt(np.sum(Cs * Cs) + np.sum(Cps * Cps)))
+        rel = np.abs(values) / max(size, 1e-300)
     Phi = constraint_matrix(plane1_from_plane2, parallel=parallel)
     Cn = C if T1 is None else T2 @ C @ np.linalg.inv(T1)
     if T1 is not None:
