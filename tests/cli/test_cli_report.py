@@ -173,3 +173,29 @@ def test_diff_and_report_of_another_tools_rig_file(sample, tmp_path):
     refused("report", f"{tmp_path / 'rig.json'}:right", "-o", tmp_path / "r.html",
             needles=("the report of a rig shows all its cameras, it takes no camera name",))
     assert not (tmp_path / "r.html").exists()
+
+
+def test_report_words_warnings_as_show_does(sample, tmp_path):
+    """The page showed the warnings in the Python API's words ('(distortion auto)', 'model="kb4", fix="k4"')
+    where show prints the flags: its warnings and its summary text are now what show prints."""
+    import html as _html
+
+    _, files = sample
+    d = json.loads(files["all"][0].read_text())
+    d["warnings"] = list(d.get("warnings") or []) + [
+        'the lens distortion is not determined: estimate fewer terms (e.g. model="kb4", fix="k4")',
+        "or estimate fewer terms (e.g. distortion k1,k2)"]
+    res = tmp_path / "w.json"
+    res.write_text(json.dumps(d))
+    out = tmp_path / "w.html"
+    code, _, err = run("report", res, "-o", out, "-q")
+    assert code == 0, err
+    page = _html.unescape(out.read_text())
+    assert "(e.g. --model kb4, --fix k4)" in page and "(e.g. --distortion k1,k2)" in page
+    assert 'model="kb4"' not in page and "(e.g. distortion k1,k2)" not in page and "(distortion auto)" not in page
+    code, shown, err = run("show", res)
+    assert code == 0, err
+    pre = re.search(r"<pre>(.*?)</pre>", page, re.S).group(1)
+    assert pre.strip() == shown.strip()
+    notes = re.findall(r'<p class="note">warning: (.*?)</p>', page)
+    assert notes and all(f"WARNING: {n}" in shown for n in notes)

@@ -97,7 +97,7 @@ def cmd_report(a) -> int:
                          if isinstance(obj, RigResult) else
                          f"{a.result}: ':{name}' names a camera of a rig, but {path} is a single-camera result",
                          hint=f"give {path}")
-    write_report(obj, a.output, force=a.force, distance=a.distance,
+    write_report(obj, a.output, force=a.force, distance=a.distance, words=cli_text,  # (the words show prints)
                  title=f"{Path(a.result).name}: calibration report")
     if not a.quiet:
         print(f"-> {a.output}")

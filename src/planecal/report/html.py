@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import html as _html
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -162,7 +163,11 @@ def _uncertainty_body(result, camera_name, image_size, distance, points, label: 
 
 
 # ============================================================================ single camera
-def _single(res, distance: float | None) -> list[_Section]:
+def _as_is(text: str) -> str:
+    return text
+
+
+def _single(res, distance: float | None, words=_as_is) -> list[_Section]:
     cam = res.camera
     size = cam.image_size
     obs = res.observations
@@ -176,8 +181,8 @@ def _single(res, distance: float | None) -> list[_Section]:
              ["optimiser", f"{res.stop_reason} ({res.iterations} iterations)"],
              ["outliers above 3 sigma0", f"{len(res.outliers)} (kept)"]]
     body = _table(["", ""], facts, "facts")
-    body += "".join(_note(f"warning: {w}") for w in warn)
-    body += f"<pre>{_esc(format_calibration(res))}</pre>"
+    body += "".join(_note(words(f"warning: {w}")) for w in warn)
+    body += f"<pre>{_esc(words(format_calibration(res)))}</pre>"
     S.append(_Section("summary", body))
 
     body = _table(["parameter", "value ± sigma", ""], _param_rows(cam, res.free_names, res.std,
@@ -253,7 +258,7 @@ def _centre_cov(rig, name) -> np.ndarray:
     return pose_covariance(pose, T @ C @ T.T).centre
 
 
-def _rig(rig, distance: float | None) -> list[_Section]:
+def _rig(rig, distance: float | None, words=_as_is) -> list[_Section]:
     from .summary import baseline
 
     names = list(rig.cameras)
@@ -269,8 +274,9 @@ def _rig(rig, distance: float | None) -> list[_Section]:
                                     else "").removeprefix("sigma0 ")],
              ["optimiser", f"{rig.stop_reason} ({rig.iterations} iterations)"],
              ["outliers above 3 sigma0", f"{len(rig.outliers)} (kept)"]]
-    body = _table(["", ""], facts, "facts") + "".join(_note(f"warning: {w}") for w in getattr(rig, "warnings", []))
-    body += f"<pre>{_esc(format_rig(rig))}</pre>"
+    body = _table(["", ""], facts, "facts") + "".join(_note(words(f"warning: {w}"))
+                                                      for w in getattr(rig, "warnings", []))
+    body += f"<pre>{_esc(words(format_rig(rig)))}</pre>"
     S.append(_Section("summary", body))
 
     fa = opts.get("fix_aspect", {})
@@ -490,7 +496,7 @@ def _kind(result) -> str:
 
 
 def render_report(result, *, title: str | None = None, distance: float | None = None,
-                  bootstrap_trials: int = 40) -> str:
+                  bootstrap_trials: int = 40, words: Callable[[str], str] | None = None) -> str:
     """The HTML report of ``result`` (module docstring) as a string.
 
     Parameters
@@ -505,6 +511,10 @@ def render_report(result, *, title: str | None = None, distance: float | None = 
         distance of the observed boards from the camera. The second map is at infinity.
     bootstrap_trials
         Re-fits of a two-plane model for its uncertainty (the physical models need none).
+    words
+        Rewrites the result's warnings and its text summary before they are shown (default: as
+        they are, in the Python API's words; ``planecal report`` passes the translation ``show``
+        uses, so the page names the command line's flags).
 
     Raises
     ------
@@ -515,10 +525,11 @@ def render_report(result, *, title: str | None = None, distance: float | None = 
     kind = _kind(result)
     if distance is not None and not (np.isfinite(distance) and distance > 0):
         raise InputError(f"distance must be a positive number of board units, got {distance!r}")
+    words = words or _as_is
     if kind == "single":
-        sections = _single(result, distance)
+        sections = _single(result, distance, words)
     elif kind == "rig":
-        sections = _rig(result, distance)
+        sections = _rig(result, distance, words)
     else:
         sections = _twoplane(result, distance, bootstrap_trials)
     names = [s.name for s in sections]
