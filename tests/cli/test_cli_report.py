@@ -199,3 +199,56 @@ def test_report_words_warnings_as_show_does(sample, tmp_path):
     assert pre.strip() == shown.strip()
     notes = re.findall(r'<p class="note">warning: (.*?)</p>', page)
     assert notes and all(f"WARNING: {n}" in shown for n in notes)
+
+
+def _with_warnings(sample, tmp_path):
+    """The sample result with two warnings in the API's words (as results save them)."""
+    _, files = sample
+    d = json.loads(files["all"][0].read_text())
+    d["warnings"] = list(d.get("warnings") or []) + [
+        'the lens distortion is not determined: estimate fewer terms (e.g. model="kb4", fix="k4")',
+        "the standard deviations are unreliable here: they are linearised at a solution the views do not determine"]
+    res = tmp_path / "w.json"
+    res.write_text(json.dumps(d))
+    return res, d
+
+
+def test_show_of_an_exported_intrinsics_file_shows_its_std_rms_and_warnings(sample, tmp_path):
+    """show printed the bare values of a json export, which holds the std and rms; the export dropped the
+    result's warnings ("the standard deviations are unreliable"), so the std lost their caveat."""
+    from planecal.io.results import read_intrinsics
+
+    res, d = _with_warnings(sample, tmp_path)
+    k = tmp_path / "k.json"
+    code, _, err = run("export", res, "--format", "json", "-o", k, "-q")
+    assert code == 0, err
+    held = read_intrinsics(k)
+    assert held.warnings == d["warnings"] and held.rms == d["rms"] and held.std["fx"] > 0
+    code, shown, err = run("show", k)
+    assert code == 0, err
+    assert f"RMS {d['rms']:.4f} px (of the calibration it was exported from)" in shown
+    assert re.search(r"^  fx +[0-9.]+ ± [0-9.]+$", shown, re.M) and re.search(r"^  skew +0  \(fixed\)$", shown, re.M)
+    assert "WARNING: the standard deviations are unreliable here" in shown
+    assert "(e.g. --model kb4, --fix k4)" in shown  # (in the command line's words, as for the result)
+    # a file without std says so instead of printing values as if they were exact
+    bare = {k_: v for k_, v in json.loads(k.read_text()).items() if k_ not in ("std", "rms", "warnings")}
+    (tmp_path / "bare.json").write_text(json.dumps(bare))
+    code, shown, err = run("show", tmp_path / "bare.json")
+    assert code == 0 and "(the file holds no standard deviations)" in shown and "±" not in shown, (shown, err)
+
+
+def test_show_of_an_exported_mrcal_rig_camera_shows_its_extrinsics(tmp_path, measuring_rig):
+    import numpy as np
+
+    import planecal
+
+    rig_path, names, _ = measuring_rig
+    code, _, err = run("export", rig_path, "--format", "mrcal", "-o", f"{tmp_path}/", "--max-refit-rms", "1", "-q")
+    assert code == 0, err
+    code, shown, err = run("show", tmp_path / f"{names[1]}.cameramodel")
+    assert code == 0, err
+    rig = planecal.load(rig_path)
+    t = rig.cam_from_ref[names[1]].t
+    assert "extrinsics (mrcal rt_fromref" in shown and f"baseline {np.linalg.norm(t):.6g} file units" in shown, shown
+    code, shown, err = run("show", tmp_path / f"{names[0]}.cameramodel")  # the reference: no pose to show
+    assert code == 0 and "extrinsics" not in shown, shown

@@ -217,7 +217,8 @@ def test_an_intrinsics_file_whose_copies_were_edited_is_refused(tmp_path, camera
              ("dist", lambda x: x["dist"].__setitem__(0, 0.5), "field 'dist' disagrees with 'params'"),
              ("std", lambda x: x.update(std={"fx": -1}), "field 'std.fx' must be a non-negative number or null"),
              ("rms", lambda x: x.update(rms="x"), "field 'rms' must be a non-negative number, got \"x\""),
-             ("stdname", lambda x: x.update(std={"zz": 1.0}), "field 'std': 'zz' is not a parameter of model"))
+             ("stdname", lambda x: x.update(std={"zz": 1.0}), "field 'std': 'zz' is not a parameter of model"),
+             ("warnings", lambda x: x.update(warnings=[1]), "field 'warnings' must be a list of strings"))
     for key, edit, needle in cases:
         bad = copy.deepcopy(d)
         edit(bad)
@@ -227,6 +228,24 @@ def test_an_intrinsics_file_whose_copies_were_edited_is_refused(tmp_path, camera
             planecal.load(g)
         assert needle in info.value.message and info.value.message.startswith(f"{g}: "), info.value.message
         assert key not in ("K", "dist") or "params" in info.value.hint
+
+
+def test_read_intrinsics_gives_what_the_file_holds(tmp_path, camera_file):
+    """planecal.load of an intrinsics file gives its camera; read_intrinsics also its std, rms and warnings."""
+    from planecal.io.opencv import write_intrinsics_json
+    from planecal.io.results import read_intrinsics
+
+    res = CalibrationResult.from_dict(copy.deepcopy(camera_file))
+    f = write_intrinsics_json(tmp_path / "i.json", res.camera, std=res.std, rms=res.rms,
+                              warnings=["the standard deviations are unreliable here"])
+    held = read_intrinsics(f)
+    assert held.camera.params.tolist() == planecal.load(f).params.tolist()
+    assert held.std == pytest.approx(res.std) and held.rms == res.rms
+    assert held.warnings == ["the standard deviations are unreliable here"]
+    bare = read_intrinsics(write_intrinsics_json(tmp_path / "b.json", res.camera))
+    assert bare.std == {} and bare.rms is None and bare.warnings == []
+    with pytest.raises(FileFormatError, match="not a planecal-intrinsics file"):
+        read_intrinsics(res.save(tmp_path / "r.json"))
 
 
 def test_a_one_camera_camchain_or_cameras_txt_loads_as_a_camera(tmp_path):

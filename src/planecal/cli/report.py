@@ -210,6 +210,39 @@ def _show_twoplane(cam, path: str) -> str:
     return "\n".join(lines)
 
 
+def _show_camera_file(cam, path: str) -> str:
+    """A file of one camera: its parameters, and what else it holds: a planecal intrinsics file's standard
+    deviations, RMS and warnings (of the calibration it was exported from), a mrcal model's pose."""
+    import numpy as np
+
+    from ..io.results import read_intrinsics, sniff
+    from ..report.summary import parameter_lines
+
+    kind = sniff(path)
+    head = f"intrinsics: model {cam.model}, image {cam.image_size[0]} x {cam.image_size[1]} px"
+    if kind == "planecal":
+        f = read_intrinsics(path)
+        # (a std of 0 is a parameter the calibration held fixed; one the file does not give, a bare value)
+        free = [n for n in cam.param_names if f.std.get(n, None) != 0.0]
+        lines = [head + (f", RMS {f.rms:.4f} px" if f.rms is not None else "")
+                 + (" (of the calibration it was exported from)" if f.rms is not None or f.std else ""),
+                 *parameter_lines(cam, free, f.std)]
+        if not f.std:
+            lines.append("(the file holds no standard deviations)")
+        lines += [f"WARNING: {w}" for w in f.warnings]
+        return cli_text("\n".join(lines))
+    lines = [head, *parameter_lines(cam, cam.param_names, {})]
+    if kind == "mrcal":
+        from ..io.mrcal import read_cameramodel
+
+        pose = read_cameramodel(path)[1]
+        if not (np.allclose(pose.R, np.eye(3), rtol=0, atol=0) and not np.any(pose.t)):
+            lines.append("extrinsics (mrcal rt_fromref; t in the file's length unit, which its fields do not "
+                         "name):")
+            lines += _pose_lines(pose, None, "file units", (float(np.linalg.norm(pose.t)), None))
+    return "\n".join(lines)
+
+
 def _show_observations(obj) -> str:
     from ..observations import RigObservations
 
@@ -231,7 +264,7 @@ def cmd_show(a) -> int:
     from ..io.rigs import CameraRig
     from ..models.camera import Camera
     from ..observations import Observations, RigObservations
-    from ..report.summary import format_calibration, format_rig, parameter_lines
+    from ..report.summary import format_calibration, format_rig
     from ..solvers.radial_invariants import RadialCorrection
     from ..solvers.results import CalibrationResult
     from ..solvers.rig import RigResult
@@ -265,8 +298,7 @@ def cmd_show(a) -> int:
     elif isinstance(obj, TwoPlaneCamera):
         text = _show_twoplane(obj, a.file)
     elif isinstance(obj, Camera):
-        text = "\n".join([f"intrinsics: model {obj.model}, image {obj.image_size[0]} x {obj.image_size[1]} px",
-                          *parameter_lines(obj, obj.param_names, {})])
+        text = _show_camera_file(obj, str(path))
     elif isinstance(obj, RadialCorrection):
         from .twoplane import format_radial
 

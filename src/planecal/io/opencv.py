@@ -439,9 +439,11 @@ def read_opencv(path: str | os.PathLike) -> Camera | CameraRig:
 
 
 def write_intrinsics_json(
-    path: str | os.PathLike, camera: Camera, *, std: dict | None = None, rms: float | None = None, force: bool = False
+    path: str | os.PathLike, camera: Camera, *, std: dict | None = None, rms: float | None = None, force: bool = False,
+    warnings: list[str] | None = None,
 ) -> Path:
-    """Compact intrinsics file (``planecal-intrinsics``): model, parameters, K, dist, std, size."""
+    """Compact intrinsics file (``planecal-intrinsics``): model, parameters, K, dist, std, size, and the
+    calibration's ``warnings`` (its std's caveats go with them)."""
     d = {"format": INTRINSICS_FORMAT, "version": 1, **camera.to_dict()}
     d.update(K=camera.K.tolist())
     if camera.has_opencv_dist:
@@ -450,4 +452,6 @@ def write_intrinsics_json(
         d["std"] = std
     if rms is not None:
         d["rms"] = rms
+    if warnings:
+        d["warnings"] = list(warnings)
     return write_json(path, d, force=force)

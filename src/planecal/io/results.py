@@ -22,6 +22,7 @@ from __future__ import annotations
 import copy
 import json
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .._errors import FileFormatError, InputError
@@ -38,7 +39,8 @@ from ..targets.observed import read_observations
 from .opencv import INTRINSICS_FORMAT
 from .points import IMAGE_POINTS_FORMAT, POINTS3D_FORMAT, ImagePoints, Points3D
 
-__all__ = ["load", "load_entry", "known_formats", "sniff", "FOREIGN_FORMATS", "check_result_observations"]
+__all__ = ["load", "load_entry", "known_formats", "sniff", "FOREIGN_FORMATS", "check_result_observations",
+           "IntrinsicsFile", "read_intrinsics"]
 
 
 def check_result_observations(result, where: str = "result") -> None:
@@ -107,21 +109,67 @@ _LOADERS = {
 }
 
 
-def _intrinsics(d: dict, path) -> Camera:
-    """The camera of a ``planecal-intrinsics`` file; a bad field is named with the file."""
+@dataclass
+class IntrinsicsFile:
+    """What a ``planecal-intrinsics`` file holds (:func:`read_intrinsics`): the camera, and what the
+    calibration it was exported from said of it.
+
+    Attributes
+    ----------
+    camera
+        The :class:`~planecal.Camera`.
+    std
+        Parameter name -> standard deviation (the camera's units: px, unit-free); 0 for a parameter
+        the calibration held fixed; empty when the file records none.
+    rms
+        RMS reprojection error of that calibration (px), or None.
+    warnings
+        That calibration's warnings (e.g. that its standard deviations are unreliable).
+    """
+
+    camera: Camera
+    std: dict = field(default_factory=dict)
+    rms: float | None = None
+    warnings: list = field(default_factory=list)
+
+
+def _intrinsics_file(d: dict, path) -> IntrinsicsFile:
     try:
         camera = Camera.from_dict(d)
         check_copies(d, camera, camera_at="")
+        std = {}
         if "std" in d:  # (written for other tools and people; checked, so that an edit is not passed on)
             std = read_std(d["std"], "std")
             unknown = [n for n in std if n not in camera.param_names]
             if unknown:
                 raise InputError(f"field 'std': {unknown[0]!r} is not a parameter of model {camera.model!r}")
-        if "rms" in d:
-            read_number(d["rms"], "rms", nonneg=True)
-        return camera
+        rms = read_number(d["rms"], "rms", nonneg=True) if "rms" in d else None
+        warnings = d.get("warnings", [])
+        if not (isinstance(warnings, list) and all(isinstance(w, str) for w in warnings)):
+            raise InputError("field 'warnings' must be a list of strings")
+        return IntrinsicsFile(camera, dict(std), rms, list(warnings))
     except InputError as exc:
         raise FileFormatError(f"{path}: {exc.message}", hint=exc.hint) from None
+
+
+def _intrinsics(d: dict, path) -> Camera:
+    """The camera of a ``planecal-intrinsics`` file; a bad field is named with the file."""
+    return _intrinsics_file(d, path).camera
+
+
+def read_intrinsics(path: str | os.PathLike) -> IntrinsicsFile:
+    """Everything a ``planecal-intrinsics`` file holds (:class:`IntrinsicsFile`); :func:`load` gives its
+    camera alone.
+
+    Raises
+    ------
+    FileFormatError
+        Not a ``planecal-intrinsics`` file, or a malformed one (the field named).
+    """
+    d = read_json(path)
+    if d.get("format") != INTRINSICS_FORMAT:
+        raise FileFormatError(f"{path}: not a planecal-intrinsics file (format {d.get('format')!r})")
+    return _intrinsics_file(d, path)
 
 
 def _read_opencv(p):

@@ -162,10 +162,11 @@ def export(
                                  hint="export it to opencv-stereo, kalibr, ros or colmap, or one camera to json")
             obj.save(path, force=force)
         elif isinstance(obj, CalibrationResult):
-            write_intrinsics_json(path, subject, std=obj.std, rms=obj.rms, force=force)
+            write_intrinsics_json(path, subject, std=obj.std, rms=obj.rms, force=force, warnings=obj.warnings)
         elif isinstance(obj, RigResult):
             rc = obj.cameras[name]
-            write_intrinsics_json(path, subject, std=rc.std, rms=rc.rms, force=force)
+            write_intrinsics_json(path, subject, std=rc.std, rms=rc.rms, force=force,
+                                  warnings=[w for w in obj.warnings if w.startswith(f"camera {name!r}: ")])
         else:
             write_intrinsics_json(path, subject, force=force)
     elif fmt == "opencv":
