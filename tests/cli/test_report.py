@@ -77,3 +77,20 @@ def test_show_takes_file_name_for_a_rig_result_and_summarises_points(tmp_path, m
     code, out, err = run("show", pts)
     assert code == 0 and out == "image points: 2 point(s) in 2 cameras (seen: 2, 1)\n", (out, err)
     refused("show", f"{pts}:a", needles=(f"{pts}:a: ':a' picks a camera of a rig, but {pts} holds no rig",))
+
+
+def test_show_of_observations_lists_the_skipped_images(tmp_path):
+    """show printed the views and points of an observations file, not the images it records as skipped."""
+    import json
+
+    from conftest import run_cli
+
+    d = {"format": "planecal-observations", "version": 1, "image_size": [640, 480], "target": "chessboard:3x2:30mm",
+         "views": [{"name": "a.jpg", "object_points": [[0, 0, 0], [30, 0, 0], [0, 30, 0], [30, 30, 0]],
+                    "image_points": [[10, 10], [50, 10], [10, 50], [50, 50]]}],
+         "skipped": ["b.jpg", "c.jpg"], "skipped_reasons": {"b.jpg": "board not found", "c.jpg": "blurred"}}
+    f = tmp_path / "obs.json"
+    f.write_text(json.dumps(d))
+    code, out, err = run_cli("show", f)
+    assert code == 0, err
+    assert "1 image skipped: b.jpg (board not found)" in out and "1 image skipped: c.jpg (blurred)" in out, out

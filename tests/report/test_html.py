@@ -149,3 +149,13 @@ def test_uncertainty_distance_is_in_the_recorded_unit():
     secs = _sections(render_report(planecal.calibrate(dataclasses.replace(obs, units="mm"))))
     assert "board units" not in secs["uncertainty"]
     assert re.search(r"camera: at [0-9.]+ mm", secs["uncertainty"]) and "at infinity" in secs["uncertainty"]
+
+
+def test_the_summary_lists_the_skipped_images_with_their_reasons(single_result):
+    # (the observations record them, with reasons; the report did not mention them)
+    import dataclasses
+
+    obs = dataclasses.replace(single_result.observations, skipped=["left10.jpg", "left15.jpg"],
+                              skipped_reasons=dict.fromkeys(["left10.jpg", "left15.jpg"], "chessboard not found"))
+    secs = _sections(render_report(dataclasses.replace(single_result, observations=obs)))
+    assert "2 images skipped: left10.jpg, left15.jpg (chessboard not found)" in secs["summary"]

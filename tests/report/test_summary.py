@@ -78,3 +78,16 @@ def test_a_rig_without_joint_refinement_says_sigma0_is_not_estimated():
     assert "<td>not estimated (no joint refinement)</td>" in page and ">nan px" not in page
     full = format_rig(planecal.calibrate_rig(obs, distortion="k1,k2"))
     assert "sigma0 0." in full and "not estimated" not in full
+
+
+def test_skipped_images_are_listed_by_reason():
+    from types import SimpleNamespace
+
+    from planecal.report.summary import skipped_lines
+
+    assert skipped_lines(SimpleNamespace(skipped=[], skipped_reasons={})) == []
+    names = [f"img{i:02d}.jpg" for i in range(12)]
+    obs = SimpleNamespace(skipped=names, skipped_reasons={n: "board not found" for n in names[:11]})
+    lines = skipped_lines(obs)
+    assert lines == ["11 images skipped: " + ", ".join(names[:8]) + " and 3 more (board not found)",
+                     "1 image skipped: img11.jpg (no reason recorded)"]

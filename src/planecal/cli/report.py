@@ -245,15 +245,18 @@ def _show_camera_file(cam, path: str) -> str:
 
 def _show_observations(obj) -> str:
     from ..observations import RigObservations
+    from ..report.summary import skipped_lines
 
     if isinstance(obj, RigObservations):
         lines = [f"rig observations: {len(obj.cameras)} cameras, {len(obj.frames)} frames"]
         for n, o in obj.cameras.items():
             lines.append(f"  {n}: {o.image_size[0]} x {o.image_size[1]} px, {len(o)} views, {o.n_points} points")
+            lines += [f"    {s}" for s in skipped_lines(o)]
         return "\n".join(lines)
     w, h = obj.image_size
     extra = f", target {obj.target}" if obj.target else ""
-    return f"observations: {w} x {h} px, {len(obj)} views, {obj.n_points} points{extra}"
+    return "\n".join([f"observations: {w} x {h} px, {len(obj)} views, {obj.n_points} points{extra}",
+                      *skipped_lines(obj)])
 
 
 @command("show", _setup_show)

@@ -29,7 +29,7 @@ from .._version import __version__
 from ..models.camera import Camera
 from . import figures as fg
 from .diff import image_grid
-from .summary import format_calibration, format_rig, format_value, parameter_entries, sigma0_text
+from .summary import format_calibration, format_rig, format_value, parameter_entries, sigma0_text, skipped_lines
 from .uncertainty import ProjectionUncertainty
 
 __all__ = ["render_report", "write_report", "render_diff_page", "diff_rows", "report_sections", "SINGLE_SECTIONS",
@@ -180,8 +180,12 @@ def _single(res, distance: float | None, words=_as_is) -> list[_Section]:
              ["sigma0", sigma0_text(res.sigma0, res.redundancy).removeprefix("sigma0 ")], ["method", res.method],
              ["optimiser", f"{res.stop_reason} ({res.iterations} iterations)"],
              ["outliers above 3 sigma0", f"{len(res.outliers)} (kept)"]]
+    skipped = skipped_lines(obs) if obs is not None else []
+    if skipped:
+        facts.append(["images skipped (in the observations)", len(obs.skipped)])
     body = _table(["", ""], facts, "facts")
     body += "".join(_note(words(f"warning: {w}")) for w in warn)
+    body += "".join(_note(s) for s in skipped)
     body += f"<pre>{_esc(words(format_calibration(res)))}</pre>"
     S.append(_Section("summary", body))
 
@@ -274,8 +278,14 @@ def _rig(rig, distance: float | None, words=_as_is) -> list[_Section]:
                                     else "").removeprefix("sigma0 ")],
              ["optimiser", f"{rig.stop_reason} ({rig.iterations} iterations)"],
              ["outliers above 3 sigma0", f"{len(rig.outliers)} (kept)"]]
+    skipped = [f"camera {n}: {s}" for n, o in (obs.cameras.items() if obs is not None else ())
+               for s in skipped_lines(o)]
+    if skipped:
+        facts.append(["images skipped (in the observations)",
+                      sum(len(o.skipped) for o in obs.cameras.values())])
     body = _table(["", ""], facts, "facts") + "".join(_note(words(f"warning: {w}"))
                                                       for w in getattr(rig, "warnings", []))
+    body += "".join(_note(s) for s in skipped)
     body += f"<pre>{_esc(words(format_rig(rig)))}</pre>"
     S.append(_Section("summary", body))
 

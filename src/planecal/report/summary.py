@@ -68,6 +68,25 @@ def parameter_lines(camera, free_names, std: dict, *, tied_aspect: bool = False,
                                                      estimated_by=estimated_by)]
 
 
+def skipped_lines(observations, *, names_shown: int = 8) -> list[str]:
+    """The images (or views) an observations file records as skipped, grouped by reason, one line per
+    reason: ``"2 images skipped: left10.jpg, left15.jpg (chessboard ... not found)"`` (at most
+    ``names_shown`` names per reason, then how many more); ``[]`` when none were skipped."""
+    skipped = list(getattr(observations, "skipped", None) or [])
+    if not skipped:
+        return []
+    reasons = getattr(observations, "skipped_reasons", None) or {}
+    groups: dict[str, list[str]] = {}
+    for name in skipped:
+        groups.setdefault(str(reasons.get(name) or "no reason recorded"), []).append(str(name))
+    lines = []
+    for why, names in groups.items():
+        shown = ", ".join(names[:names_shown]) + (f" and {len(names) - names_shown} more" if len(names) > names_shown
+                                                  else "")
+        lines.append(f"{len(names)} image{'s' if len(names) > 1 else ''} skipped: {shown} ({why})")
+    return lines
+
+
 def format_calibration(result: CalibrationResult, *, worst: int = 3) -> str:
     """Summary: model, every parameter (± sigma, or fixed), RMS, sigma0, worst views, stop reason, outliers."""
     cam = result.camera
