@@ -94,3 +94,31 @@ def test_show_of_observations_lists_the_skipped_images(tmp_path):
     code, out, err = run_cli("show", f)
     assert code == 0, err
     assert "1 image skipped: b.jpg (board not found)" in out and "1 image skipped: c.jpg (blurred)" in out, out
+
+
+def test_show_of_a_rectification_file_summarises_it(tmp_path, measuring_rig):
+    """show of planecal rectify's rectification.yml said 'no camera_matrix' (exit 2)."""
+    import cv2
+    import numpy as np
+
+    import planecal
+
+    from conftest import run_cli
+
+    rig_path, names, _ = measuring_rig
+    rig = planecal.load(rig_path)
+    imgs = []
+    for n in names:
+        w, h = rig.cameras[n].camera.image_size
+        imgs.append(tmp_path / f"{n}01.png")
+        cv2.imwrite(str(imgs[-1]), np.full((h, w), 128, np.uint8))
+    code, _, err = run_cli("rectify", rig_path, "--cameras", ",".join(names), *imgs, "-o", tmp_path / "rect", "-q")
+    assert code == 0, err
+    f = tmp_path / "rect" / "rectification.yml"
+    code, out, err = run_cli("show", f)
+    assert code == 0, err
+    B = np.linalg.norm(rig.cam_from_ref[names[1]].t)
+    assert f"stereo rectification (planecal rectify) of cameras {names[0]} and {names[1]}" in out
+    assert f"baseline {B:.6g} mm" in out, out
+    refused("report", f, "-o", tmp_path / "r.html",
+            needles=(f"is a stereo rectification of cameras {names[0]} and {names[1]}", "planecal show prints it"))

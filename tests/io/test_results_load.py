@@ -316,3 +316,36 @@ def test_a_result_is_checked_against_its_own_target_on_load_and_before_any_expor
     single = planecal.calibrate(bad.observations.cameras[bad.reference])
     with pytest.raises(FileFormatError, match="units 'cm' contradicts its target"):
         planecal.load(single.save(tmp_path / "cam_cm.json"))
+
+
+def _rectification_yml(path, vertical=False):
+    """A rectification.yml as planecal rectify writes it: two cameras 120 mm apart, f 500 px."""
+    import cv2
+
+    P1 = np.array([[500.0, 0, 320, 0], [0, 500, 240, 0], [0, 0, 1, 0]])
+    P2 = P1.copy()
+    P2[1 if vertical else 0, 3] = -500.0 * 120.0
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    for k, v in (("camera1", "left"), ("camera2", "right"), ("image_width", 640), ("image_height", 480),
+                 ("R1", np.eye(3)), ("R2", np.eye(3)), ("P1", P1), ("P2", P2), ("Q", np.eye(4)),
+                 ("vertical", int(vertical)), ("units", "mm")):
+        fs.write(k, v)
+    fs.release()
+    return path
+
+
+def test_a_rectification_file_is_named_as_such(tmp_path):
+    """planecal.load of rectify's rectification.yml said 'no camera_matrix' (an OpenCV camera's field)."""
+    from planecal.io.results import read_rectification
+
+    for vertical in (False, True):
+        f = _rectification_yml(tmp_path / f"rectification{vertical}.yml", vertical)
+        rect = read_rectification(f)
+        assert rect.names == ("left", "right") and rect.size == (640, 480) and rect.vertical == vertical
+        assert rect.units == "mm" and rect.baseline == pytest.approx(120.0, rel=1e-12)
+        with pytest.raises(FileFormatError) as info:
+            planecal.load(f)
+        assert "is a stereo rectification of cameras left and right" in info.value.message
+        assert "planecal show prints it" in info.value.hint and "camera_matrix" not in info.value.message
+    (tmp_path / "cam.json").write_text("{}")
+    assert read_rectification(tmp_path / "cam.json") is None and read_rectification(tmp_path / "none.yml") is None

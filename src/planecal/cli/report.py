@@ -243,6 +243,20 @@ def _show_camera_file(cam, path: str) -> str:
     return "\n".join(lines)
 
 
+def _show_rectification(rect) -> str:
+    """A stereo rectification file (``rectification.yml`` of ``planecal rectify``)."""
+    unit = rect.units or "units the file does not record"
+    f, cx, cy = rect.P1[0, 0], rect.P1[0, 2], rect.P1[1, 2]
+    return "\n".join([
+        f"stereo rectification (planecal rectify) of cameras {rect.names[0]} and {rect.names[1]}: rectified images "
+        f"{rect.size[0]} x {rect.size[1]} px, epipolar lines are image {'columns' if rect.vertical else 'rows'}",
+        f"  rectified camera: f {f:.6g} px, principal point {cx:.6g}, {cy:.6g} (camera 1) / "
+        f"{rect.P2[0, 2]:.6g}, {rect.P2[1, 2]:.6g} (camera 2)",
+        f"  baseline {rect.baseline:.6g} {rect.units or ''}".rstrip() + ("" if rect.units else f" ({unit})"),
+        "  R1 R2 P1 P2 Q as cv2.stereoRectify gives them (Q for cv2.reprojectImageTo3D; the rectified cameras are "
+        "the rectify_CAMERA.yml files beside it)"])
+
+
 def _show_observations(obj) -> str:
     from ..observations import RigObservations
     from ..report.summary import skipped_lines
@@ -264,6 +278,7 @@ def cmd_show(a) -> int:
     """Print the text summary of a saved planecal file (result, intrinsics, correction or observations)."""
     from ..io.points import ImagePoints, Points3D
     from ..io.readers import camera_of, split_spec
+    from ..io.results import read_rectification, sniff
     from ..io.rigs import CameraRig
     from ..models.camera import Camera
     from ..observations import Observations, RigObservations
@@ -275,6 +290,11 @@ def cmd_show(a) -> int:
 
     path, name = split_spec(a.file)
     refuse_folder(path, "show", "a planecal file (a result, intrinsics, a radial correction or observations)")
+    if name is None and os.path.isfile(path) and sniff(path) == "opencv":
+        rect = read_rectification(path)  # (planecal rectify's rectification.yml, which load refuses: no camera)
+        if rect is not None:
+            print(_show_rectification(rect))
+            return 0
     obj = _load(str(path))
     if name is not None:  # FILE:NAME, one camera of a rig (the form every command takes)
         if isinstance(obj, RigResult):

@@ -25,6 +25,8 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from .._errors import FileFormatError, InputError
 from .._util import read_json
 from ..models.camera import Camera
@@ -40,7 +42,7 @@ from .opencv import INTRINSICS_FORMAT
 from .points import IMAGE_POINTS_FORMAT, POINTS3D_FORMAT, ImagePoints, Points3D
 
 __all__ = ["load", "load_entry", "known_formats", "sniff", "FOREIGN_FORMATS", "check_result_observations",
-           "IntrinsicsFile", "read_intrinsics"]
+           "IntrinsicsFile", "read_intrinsics", "RectificationFile", "read_rectification"]
 
 
 def check_result_observations(result, where: str = "result") -> None:
@@ -172,10 +174,96 @@ def read_intrinsics(path: str | os.PathLike) -> IntrinsicsFile:
     return _intrinsics_file(d, path)
 
 
+@dataclass
+class RectificationFile:
+    """A stereo rectification file (``rectification.yml``, written by ``planecal rectify``;
+    :func:`planecal.io.maps.write_rectification`): ``cv2.stereoRectify``'s matrices of a pair.
+
+    Attributes
+    ----------
+    names
+        The two cameras, ``(first, second)``.
+    size
+        ``(width, height)`` of the rectified images (px).
+    R1, R2, P1, P2, Q
+        As :class:`planecal.models.maps.StereoRectification` (``P2[0, 3] = -f B``, or ``P2[1, 3]``
+        when ``vertical``).
+    vertical
+        True if the cameras are stacked (epipolar lines are columns).
+    units
+        Length unit of the baseline in ``P2`` and ``Q``, or None when the file records none.
+    """
+
+    names: tuple[str, str]
+    size: tuple[int, int]
+    R1: np.ndarray
+    R2: np.ndarray
+    P1: np.ndarray
+    P2: np.ndarray
+    Q: np.ndarray
+    vertical: bool
+    units: str | None
+
+    @property
+    def baseline(self) -> float:
+        """Distance of the two camera centres (``units``), from ``P2``."""
+        i = 1 if self.vertical else 0  # P2[i, 3] = -f B, f = P2[i, i]
+        return float(abs(self.P2[i, 3] / self.P2[i, i]))
+
+
+_RECTIFICATION_SHAPES = {"R1": (3, 3), "R2": (3, 3), "P1": (3, 4), "P2": (3, 4), "Q": (4, 4)}
+
+
+def read_rectification(path: str | os.PathLike) -> RectificationFile | None:
+    """The stereo rectification ``path`` holds (:class:`RectificationFile`), or None if it is no such
+    file (an OpenCV file without finite ``R1 R2 P1 P2 Q`` of their shapes; anything else)."""
+    import cv2
+
+    try:
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except cv2.error:
+        return None
+    try:
+        if not fs.isOpened():
+            return None
+        mats = {}
+        for k, shape in _RECTIFICATION_SHAPES.items():
+            node = fs.getNode(k)
+            m = None if node.empty() or not node.isMap() else node.mat()
+            if m is None or m.shape != shape or not np.all(np.isfinite(m)):
+                return None
+            mats[k] = np.asarray(m, dtype=np.float64)
+
+        def text(key, default):
+            node = fs.getNode(key)
+            return node.string() if not node.empty() and node.isString() else default
+
+        def whole(key):
+            node = fs.getNode(key)
+            return int(node.real()) if not node.empty() and (node.isReal() or node.isInt()) else 0
+
+        names = (text("camera1", "camera 1"), text("camera2", "camera 2"))
+        return RectificationFile(names, (whole("image_width"), whole("image_height")), vertical=bool(whole("vertical")),
+                                 units=text("units", None), **mats)
+    finally:
+        fs.release()
+
+
 def _read_opencv(p):
     from .opencv import read_opencv
 
-    return read_opencv(p)
+    try:
+        return read_opencv(p)
+    except FileFormatError:
+        rect = read_rectification(p)  # (planecal rectify's rectification.yml: no camera, say what it is)
+        if rect is None:
+            raise
+        raise FileFormatError(
+            f"{p} is a stereo rectification of cameras {rect.names[0]} and {rect.names[1]} (R1 R2 P1 P2 Q, as "
+            "planecal rectify writes rectification.yml), not a camera file",
+            hint="planecal show prints it; the rectified cameras are the rectify_CAMERA.yml files beside it (each "
+                 "a pinhole camera planecal and OpenCV read); cv2.reprojectImageTo3D takes its Q",
+        ) from None
 
 
 def _read_mrcal(p):
