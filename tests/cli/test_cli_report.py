@@ -252,3 +252,17 @@ def test_show_of_an_exported_mrcal_rig_camera_shows_its_extrinsics(tmp_path, mea
     assert "extrinsics (mrcal rt_fromref" in shown and f"baseline {np.linalg.norm(t):.6g} file units" in shown, shown
     code, shown, err = run("show", tmp_path / f"{names[0]}.cameramodel")  # the reference: no pose to show
     assert code == 0 and "extrinsics" not in shown, shown
+
+
+def test_diff_of_a_camera_and_its_exact_export_says_they_agree(sample, tmp_path):
+    """diff -o of a result and its OpenCV export drew round-off (1e-13 px) magnified 2.8e14 times."""
+    _, files = sample
+    yml = tmp_path / "k.yml"
+    code, _, err = run("export", files["all"][0], "--format", "opencv", "-o", yml, "-q")
+    assert code == 0, err
+    page = tmp_path / "d.html"
+    code, out, err = run("diff", files["all"][0], yml, "-o", page)
+    assert code == 0, err
+    assert "note: the two cameras agree to 1e-06 px at every grid point" in err
+    section = re.search(r'<section id="diff-map".*?</section>', page.read_text(), re.S).group(0)
+    assert "<svg" not in section and "No map" in section

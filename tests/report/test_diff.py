@@ -66,3 +66,28 @@ def test_rig_cameras_need_a_name(rig_result):
     cams = list(rig_result.cameras)
     d = projection_diff(rig_result, rig_result, camera_a=cams[0], camera_b=cams[0], grid=(8, 6))
     confirm_equal(np.nan_to_num(d.magnitude), 0.0, atol=1e-9, what="same rig camera")
+
+
+def test_cameras_that_agree_to_round_off_get_no_map():
+    """A camera and its exact export differ by ~1e-13 px; the map magnified that 2.8e14 times into an arrow
+    field as large as a real difference's. Below AGREE_PX: a note, no map; a real 1e-4 px difference is drawn."""
+    pytest.importorskip("matplotlib")
+    import re
+
+    from planecal.report.diff import AGREE_PX
+    from planecal.report.html import render_diff_page
+
+    a = Camera("opencv5", np.array([530.0, 531.0, 321.0, 238.0, 0.0, -0.28, 0.07, 0.001, -0.0005, 0.0]), (640, 480))
+    b = Camera(a.model, a.params * (1 + 1e-15), a.image_size)  # (as an export's decimal digits would)
+    d = projection_diff(a, b, grid=(16, 12))
+    assert d.agree and np.nanmax(d.magnitude) < 1e-9
+    assert any(f"agree to {AGREE_PX:g} px at every grid point" in n for n in d.notes)
+    page = render_diff_page(d, "a", "b")
+    section = re.search(r'<section id="diff-map".*?</section>', page, re.S).group(0)
+    assert "<svg" not in section and "No map: the two cameras agree" in section
+    c = Camera(a.model, a.params + np.r_[0.0, 0.0, 0.0, 0.0, 0.0, 1e-6, 0, 0, 0, 0], a.image_size)
+    d = projection_diff(a, c, grid=(16, 12))
+    assert AGREE_PX < np.nanmax(d.magnitude) < 1e-2 and not d.agree
+    assert not any("agree to" in n for n in d.notes)
+    section = re.search(r'<section id="diff-map".*?</section>', render_diff_page(d, "a", "c"), re.S).group(0)
+    assert "<svg" in section

@@ -34,7 +34,12 @@ from ..geometry.rotation import R_from_rotvec, rotvec_from_R
 from ..models.camera import Camera
 from .uncertainty import ProjectionUncertainty
 
-__all__ = ["ProjectionDiff", "projection_diff", "camera_of", "image_grid"]
+__all__ = ["ProjectionDiff", "projection_diff", "camera_of", "image_grid", "AGREE_PX"]
+
+AGREE_PX = 1e-6
+"""Cameras whose difference stays below this (px) at every grid point agree: what is left is the
+round-off of the unprojection and projection (1e-13 px for a file and its exact export), which a map
+would only magnify. Far below any calibration's uncertainty (0.01 px and more)."""
 
 
 def image_grid(image_size: tuple[int, int], n: tuple[int, int] = (40, 30)) -> np.ndarray:
@@ -121,6 +126,12 @@ class ProjectionDiff:
             out.update(predicted_rms=float(np.sqrt(np.mean(p * p))), predicted_median=float(np.median(p)),
                        ratio=float(np.sqrt(np.mean(d * d) / np.mean(p * p))))
         return out
+
+    @property
+    def agree(self) -> bool:
+        """True if the difference is below :data:`AGREE_PX` at every grid point A unprojects."""
+        m = self.magnitude[np.isfinite(self.magnitude)]
+        return bool(len(m)) and float(m.max()) < AGREE_PX
 
     def centre(self) -> dict[str, float]:
         """The difference (and prediction) at the grid point nearest to the image centre."""
@@ -273,10 +284,14 @@ def projection_diff(a, b, *, camera_a: str | None = None, camera_b: str | None =
     cov_a, cov_b = _covered(a, camera_a, pix), _covered(b, camera_b, pix)
     covered = None if cov_a is None or cov_b is None else cov_a & cov_b
     shape = pix.shape[:-1]
+    mag = np.linalg.norm(dq, axis=-1)
+    if np.isfinite(mag).any() and np.nanmax(mag) < AGREE_PX:
+        notes.append(f"the two cameras agree to {AGREE_PX:g} px at every grid point (max {np.nanmax(mag):.2g} px, "
+                     "round-off): there is no difference to draw")
     return ProjectionDiff(
         pixels=pix,
         difference=dq.reshape(shape + (2,)),
-        magnitude=np.linalg.norm(dq, axis=-1).reshape(shape),
+        magnitude=mag.reshape(shape),
         predicted=None if predicted is None else predicted.reshape(shape),
         R=R,
         rotation_deg=float(np.degrees(np.linalg.norm(rotvec_from_R(R)))),

@@ -28,7 +28,7 @@ from .._util import atomic_write_text
 from .._version import __version__
 from ..models.camera import Camera
 from . import figures as fg
-from .diff import image_grid
+from .diff import AGREE_PX, image_grid
 from .summary import format_calibration, format_rig, format_value, parameter_entries, sigma0_text, skipped_lines
 from .uncertainty import ProjectionUncertainty
 
@@ -583,9 +583,13 @@ def render_diff_page(diff, label_a: str, label_b: str) -> str:
     secs = [_Section("diff-numbers", body, f"A = {label_a}, B = {label_b}; best-fitting rotation between the camera "
                                           f"frames removed ({diff.rotation_deg:.4g} deg"
                                           f"{', fitted with the uncertainties as weights' if diff.weighted else ''}).")]
-    secs.append(_Section("diff-map", _fig(fg.vector_field(diff.pixels, diff.difference, size,
-                                                          title="projection difference B - A",
-                                                          label="|difference| [px]"))))
+    if diff.agree:  # (a map of round-off, magnified 1e14 times, would look like a real difference)
+        secs.append(_Section("diff-map", _note(f"No map: the two cameras agree to {AGREE_PX:g} px at every grid point "
+                                               f"(max {diff.stats()['max']:.2g} px, round-off).")))
+    else:
+        secs.append(_Section("diff-map", _fig(fg.vector_field(diff.pixels, diff.difference, size,
+                                                              title="projection difference B - A",
+                                                              label="|difference| [px]"))))
     if diff.predicted is not None:
         secs.append(_Section("diff-predicted", _fig(fg.scalar_map(diff.pixels, diff.predicted, size,
                                                                   title="difference the two uncertainties predict",
