@@ -173,3 +173,96 @@ def test_diff_and_report_of_another_tools_rig_file(sample, tmp_path):
     refused("report", f"{tmp_path / 'rig.json'}:right", "-o", tmp_path / "r.html",
             needles=("the report of a rig shows all its cameras, it takes no camera name",))
     assert not (tmp_path / "r.html").exists()
+
+
+def test_report_words_warnings_as_show_does(sample, tmp_path):
+    """The page showed the warnings in the Python API's words ('(distortion auto)', 'model="kb4", fix="k4"')
+    where show prints the flags: its warnings and its summary text are now what show prints."""
+    import html as _html
+
+    _, files = sample
+    d = json.loads(files["all"][0].read_text())
+    d["warnings"] = list(d.get("warnings") or []) + [
+        'the lens distortion is not determined: estimate fewer terms (e.g. model="kb4", fix="k4")',
+        "or estimate fewer terms (e.g. distortion k1,k2)"]
+    res = tmp_path / "w.json"
+    res.write_text(json.dumps(d))
+    out = tmp_path / "w.html"
+    code, _, err = run("report", res, "-o", out, "-q")
+    assert code == 0, err
+    page = _html.unescape(out.read_text())
+    assert "(e.g. --model kb4, --fix k4)" in page and "(e.g. --distortion k1,k2)" in page
+    assert 'model="kb4"' not in page and "(e.g. distortion k1,k2)" not in page and "(distortion auto)" not in page
+    code, shown, err = run("show", res)
+    assert code == 0, err
+    pre = re.search(r"<pre>(.*?)</pre>", page, re.S).group(1)
+    assert pre.strip() == shown.strip()
+    notes = re.findall(r'<p class="note">warning: (.*?)</p>', page)
+    assert notes and all(f"WARNING: {n}" in shown for n in notes)
+
+
+def _with_warnings(sample, tmp_path):
+    """The sample result with two warnings in the API's words (as results save them)."""
+    _, files = sample
+    d = json.loads(files["all"][0].read_text())
+    d["warnings"] = list(d.get("warnings") or []) + [
+        'the lens distortion is not determined: estimate fewer terms (e.g. model="kb4", fix="k4")',
+        "the standard deviations are unreliable here: they are linearised at a solution the views do not determine"]
+    res = tmp_path / "w.json"
+    res.write_text(json.dumps(d))
+    return res, d
+
+
+def test_show_of_an_exported_intrinsics_file_shows_its_std_rms_and_warnings(sample, tmp_path):
+    """show printed the bare values of a json export, which holds the std and rms; the export dropped the
+    result's warnings ("the standard deviations are unreliable"), so the std lost their caveat."""
+    from planecal.io.results import read_intrinsics
+
+    res, d = _with_warnings(sample, tmp_path)
+    k = tmp_path / "k.json"
+    code, _, err = run("export", res, "--format", "json", "-o", k, "-q")
+    assert code == 0, err
+    held = read_intrinsics(k)
+    assert held.warnings == d["warnings"] and held.rms == d["rms"] and held.std["fx"] > 0
+    code, shown, err = run("show", k)
+    assert code == 0, err
+    assert f"RMS {d['rms']:.4f} px (of the calibration it was exported from)" in shown
+    assert re.search(r"^  fx +[0-9.]+ ± [0-9.]+$", shown, re.M) and re.search(r"^  skew +0  \(fixed\)$", shown, re.M)
+    assert "WARNING: the standard deviations are unreliable here" in shown
+    assert "(e.g. --model kb4, --fix k4)" in shown  # (in the command line's words, as for the result)
+    # a file without std says so instead of printing values as if they were exact
+    bare = {k_: v for k_, v in json.loads(k.read_text()).items() if k_ not in ("std", "rms", "warnings")}
+    (tmp_path / "bare.json").write_text(json.dumps(bare))
+    code, shown, err = run("show", tmp_path / "bare.json")
+    assert code == 0 and "(the file holds no standard deviations)" in shown and "±" not in shown, (shown, err)
+
+
+def test_show_of_an_exported_mrcal_rig_camera_shows_its_extrinsics(tmp_path, measuring_rig):
+    import numpy as np
+
+    import planecal
+
+    rig_path, names, _ = measuring_rig
+    code, _, err = run("export", rig_path, "--format", "mrcal", "-o", f"{tmp_path}/", "--max-refit-rms", "1", "-q")
+    assert code == 0, err
+    code, shown, err = run("show", tmp_path / f"{names[1]}.cameramodel")
+    assert code == 0, err
+    rig = planecal.load(rig_path)
+    t = rig.cam_from_ref[names[1]].t
+    assert "extrinsics (mrcal rt_fromref" in shown and f"baseline {np.linalg.norm(t):.6g} file units" in shown, shown
+    code, shown, err = run("show", tmp_path / f"{names[0]}.cameramodel")  # the reference: no pose to show
+    assert code == 0 and "extrinsics" not in shown, shown
+
+
+def test_diff_of_a_camera_and_its_exact_export_says_they_agree(sample, tmp_path):
+    """diff -o of a result and its OpenCV export drew round-off (1e-13 px) magnified 2.8e14 times."""
+    _, files = sample
+    yml = tmp_path / "k.yml"
+    code, _, err = run("export", files["all"][0], "--format", "opencv", "-o", yml, "-q")
+    assert code == 0, err
+    page = tmp_path / "d.html"
+    code, out, err = run("diff", files["all"][0], yml, "-o", page)
+    assert code == 0, err
+    assert "note: the two cameras agree to 1e-06 px at every grid point" in err
+    section = re.search(r'<section id="diff-map".*?</section>', page.read_text(), re.S).group(0)
+    assert "<svg" not in section and "No map" in section

@@ -77,3 +77,48 @@ def test_show_takes_file_name_for_a_rig_result_and_summarises_points(tmp_path, m
     code, out, err = run("show", pts)
     assert code == 0 and out == "image points: 2 point(s) in 2 cameras (seen: 2, 1)\n", (out, err)
     refused("show", f"{pts}:a", needles=(f"{pts}:a: ':a' picks a camera of a rig, but {pts} holds no rig",))
+
+
+def test_show_of_observations_lists_the_skipped_images(tmp_path):
+    """show printed the views and points of an observations file, not the images it records as skipped."""
+    import json
+
+    from conftest import run_cli
+
+    d = {"format": "planecal-observations", "version": 1, "image_size": [640, 480], "target": "chessboard:3x2:30mm",
+         "views": [{"name": "a.jpg", "object_points": [[0, 0, 0], [30, 0, 0], [0, 30, 0], [30, 30, 0]],
+                    "image_points": [[10, 10], [50, 10], [10, 50], [50, 50]]}],
+         "skipped": ["b.jpg", "c.jpg"], "skipped_reasons": {"b.jpg": "board not found", "c.jpg": "blurred"}}
+    f = tmp_path / "obs.json"
+    f.write_text(json.dumps(d))
+    code, out, err = run_cli("show", f)
+    assert code == 0, err
+    assert "1 image skipped: b.jpg (board not found)" in out and "1 image skipped: c.jpg (blurred)" in out, out
+
+
+def test_show_of_a_rectification_file_summarises_it(tmp_path, measuring_rig):
+    """show of planecal rectify's rectification.yml said 'no camera_matrix' (exit 2)."""
+    import cv2
+    import numpy as np
+
+    import planecal
+
+    from conftest import run_cli
+
+    rig_path, names, _ = measuring_rig
+    rig = planecal.load(rig_path)
+    imgs = []
+    for n in names:
+        w, h = rig.cameras[n].camera.image_size
+        imgs.append(tmp_path / f"{n}01.png")
+        cv2.imwrite(str(imgs[-1]), np.full((h, w), 128, np.uint8))
+    code, _, err = run_cli("rectify", rig_path, "--cameras", ",".join(names), *imgs, "-o", tmp_path / "rect", "-q")
+    assert code == 0, err
+    f = tmp_path / "rect" / "rectification.yml"
+    code, out, err = run_cli("show", f)
+    assert code == 0, err
+    B = np.linalg.norm(rig.cam_from_ref[names[1]].t)
+    assert f"stereo rectification (planecal rectify) of cameras {names[0]} and {names[1]}" in out
+    assert f"baseline {B:.6g} mm" in out, out
+    refused("report", f, "-o", tmp_path / "r.html",
+            needles=(f"is a stereo rectification of cameras {names[0]} and {names[1]}", "planecal show prints it"))

@@ -217,7 +217,8 @@ def test_an_intrinsics_file_whose_copies_were_edited_is_refused(tmp_path, camera
              ("dist", lambda x: x["dist"].__setitem__(0, 0.5), "field 'dist' disagrees with 'params'"),
              ("std", lambda x: x.update(std={"fx": -1}), "field 'std.fx' must be a non-negative number or null"),
              ("rms", lambda x: x.update(rms="x"), "field 'rms' must be a non-negative number, got \"x\""),
-             ("stdname", lambda x: x.update(std={"zz": 1.0}), "field 'std': 'zz' is not a parameter of model"))
+             ("stdname", lambda x: x.update(std={"zz": 1.0}), "field 'std': 'zz' is not a parameter of model"),
+             ("warnings", lambda x: x.update(warnings=[1]), "field 'warnings' must be a list of strings"))
     for key, edit, needle in cases:
         bad = copy.deepcopy(d)
         edit(bad)
@@ -227,6 +228,24 @@ def test_an_intrinsics_file_whose_copies_were_edited_is_refused(tmp_path, camera
             planecal.load(g)
         assert needle in info.value.message and info.value.message.startswith(f"{g}: "), info.value.message
         assert key not in ("K", "dist") or "params" in info.value.hint
+
+
+def test_read_intrinsics_gives_what_the_file_holds(tmp_path, camera_file):
+    """planecal.load of an intrinsics file gives its camera; read_intrinsics also its std, rms and warnings."""
+    from planecal.io.opencv import write_intrinsics_json
+    from planecal.io.results import read_intrinsics
+
+    res = CalibrationResult.from_dict(copy.deepcopy(camera_file))
+    f = write_intrinsics_json(tmp_path / "i.json", res.camera, std=res.std, rms=res.rms,
+                              warnings=["the standard deviations are unreliable here"])
+    held = read_intrinsics(f)
+    assert held.camera.params.tolist() == planecal.load(f).params.tolist()
+    assert held.std == pytest.approx(res.std) and held.rms == res.rms
+    assert held.warnings == ["the standard deviations are unreliable here"]
+    bare = read_intrinsics(write_intrinsics_json(tmp_path / "b.json", res.camera))
+    assert bare.std == {} and bare.rms is None and bare.warnings == []
+    with pytest.raises(FileFormatError, match="not a planecal-intrinsics file"):
+        read_intrinsics(res.save(tmp_path / "r.json"))
 
 
 def test_a_one_camera_camchain_or_cameras_txt_loads_as_a_camera(tmp_path):
@@ -297,3 +316,36 @@ def test_a_result_is_checked_against_its_own_target_on_load_and_before_any_expor
     single = planecal.calibrate(bad.observations.cameras[bad.reference])
     with pytest.raises(FileFormatError, match="units 'cm' contradicts its target"):
         planecal.load(single.save(tmp_path / "cam_cm.json"))
+
+
+def _rectification_yml(path, vertical=False):
+    """A rectification.yml as planecal rectify writes it: two cameras 120 mm apart, f 500 px."""
+    import cv2
+
+    P1 = np.array([[500.0, 0, 320, 0], [0, 500, 240, 0], [0, 0, 1, 0]])
+    P2 = P1.copy()
+    P2[1 if vertical else 0, 3] = -500.0 * 120.0
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    for k, v in (("camera1", "left"), ("camera2", "right"), ("image_width", 640), ("image_height", 480),
+                 ("R1", np.eye(3)), ("R2", np.eye(3)), ("P1", P1), ("P2", P2), ("Q", np.eye(4)),
+                 ("vertical", int(vertical)), ("units", "mm")):
+        fs.write(k, v)
+    fs.release()
+    return path
+
+
+def test_a_rectification_file_is_named_as_such(tmp_path):
+    """planecal.load of rectify's rectification.yml said 'no camera_matrix' (an OpenCV camera's field)."""
+    from planecal.io.results import read_rectification
+
+    for vertical in (False, True):
+        f = _rectification_yml(tmp_path / f"rectification{vertical}.yml", vertical)
+        rect = read_rectification(f)
+        assert rect.names == ("left", "right") and rect.size == (640, 480) and rect.vertical == vertical
+        assert rect.units == "mm" and rect.baseline == pytest.approx(120.0, rel=1e-12)
+        with pytest.raises(FileFormatError) as info:
+            planecal.load(f)
+        assert "is a stereo rectification of cameras left and right" in info.value.message
+        assert "planecal show prints it" in info.value.hint and "camera_matrix" not in info.value.message
+    (tmp_path / "cam.json").write_text("{}")
+    assert read_rectification(tmp_path / "cam.json") is None and read_rectification(tmp_path / "none.yml") is None

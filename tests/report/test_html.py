@@ -119,3 +119,43 @@ def test_the_distortion_field_of_a_fisheye_is_undefined_beyond_90_degrees():
     rays, ok = cam.backproject(grid.reshape(-1, 2))
     behind = (rays[:, 2] <= 0).reshape(grid.shape[:2])
     assert behind.any() and np.isnan(d[behind]).all() and np.isfinite(d[~behind]).all()
+
+
+def test_view_names_with_dollars_are_shown_as_written():
+    # (planecal report of an image named take$1_$2.jpg ended in "internal error: ValueError" from mathtext)
+    import dataclasses
+
+    from .conftest import single_scene
+
+    _, obs = single_scene(3, n_views=6)
+    names = ["take$1_$2.jpg", "$x^2$_y.jpg", "img_$\\foo$.jpg"]
+    views = [dataclasses.replace(v, name=names[i] if i < len(names) else v.name) for i, v in enumerate(obs.views)]
+    html = render_report(planecal.calibrate(dataclasses.replace(obs, views=views)))
+    secs = _check_page(html, SINGLE_SECTIONS)
+    import html as _h
+
+    texts = [_h.unescape(t) for t in re.findall(r"<text[^>]*>([^<]*)</text>", secs["view-errors"])]
+    assert set(names) <= set(texts)
+    assert "mathdefault" not in html
+
+
+def test_uncertainty_distance_is_in_the_recorded_unit():
+    # (it said "371.8 board units" while the result recorded mm and the 3-D figure said x [mm])
+    import dataclasses
+
+    from .conftest import single_scene
+
+    _, obs = single_scene(4, n_views=6)
+    secs = _sections(render_report(planecal.calibrate(dataclasses.replace(obs, units="mm"))))
+    assert "board units" not in secs["uncertainty"]
+    assert re.search(r"camera: at [0-9.]+ mm", secs["uncertainty"]) and "at infinity" in secs["uncertainty"]
+
+
+def test_the_summary_lists_the_skipped_images_with_their_reasons(single_result):
+    # (the observations record them, with reasons; the report did not mention them)
+    import dataclasses
+
+    obs = dataclasses.replace(single_result.observations, skipped=["left10.jpg", "left15.jpg"],
+                              skipped_reasons=dict.fromkeys(["left10.jpg", "left15.jpg"], "chessboard not found"))
+    secs = _sections(render_report(dataclasses.replace(single_result, observations=obs)))
+    assert "2 images skipped: left10.jpg, left15.jpg (chessboard not found)" in secs["summary"]

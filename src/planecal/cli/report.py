@@ -97,7 +97,7 @@ def cmd_report(a) -> int:
                          if isinstance(obj, RigResult) else
                          f"{a.result}: ':{name}' names a camera of a rig, but {path} is a single-camera result",
                          hint=f"give {path}")
-    write_report(obj, a.output, force=a.force, distance=a.distance,
+    write_report(obj, a.output, force=a.force, distance=a.distance, words=cli_text,  # (the words show prints)
                  title=f"{Path(a.result).name}: calibration report")
     if not a.quiet:
         print(f"-> {a.output}")
@@ -210,17 +210,67 @@ def _show_twoplane(cam, path: str) -> str:
     return "\n".join(lines)
 
 
+def _show_camera_file(cam, path: str) -> str:
+    """A file of one camera: its parameters, and what else it holds: a planecal intrinsics file's standard
+    deviations, RMS and warnings (of the calibration it was exported from), a mrcal model's pose."""
+    import numpy as np
+
+    from ..io.results import read_intrinsics, sniff
+    from ..report.summary import parameter_lines
+
+    kind = sniff(path)
+    head = f"intrinsics: model {cam.model}, image {cam.image_size[0]} x {cam.image_size[1]} px"
+    if kind == "planecal":
+        f = read_intrinsics(path)
+        # (a std of 0 is a parameter the calibration held fixed; one the file does not give, a bare value)
+        free = [n for n in cam.param_names if f.std.get(n, None) != 0.0]
+        lines = [head + (f", RMS {f.rms:.4f} px" if f.rms is not None else "")
+                 + (" (of the calibration it was exported from)" if f.rms is not None or f.std else ""),
+                 *parameter_lines(cam, free, f.std)]
+        if not f.std:
+            lines.append("(the file holds no standard deviations)")
+        lines += [f"WARNING: {w}" for w in f.warnings]
+        return cli_text("\n".join(lines))
+    lines = [head, *parameter_lines(cam, cam.param_names, {})]
+    if kind == "mrcal":
+        from ..io.mrcal import read_cameramodel
+
+        pose = read_cameramodel(path)[1]
+        if not (np.allclose(pose.R, np.eye(3), rtol=0, atol=0) and not np.any(pose.t)):
+            lines.append("extrinsics (mrcal rt_fromref; t in the file's length unit, which its fields do not "
+                         "name):")
+            lines += _pose_lines(pose, None, "file units", (float(np.linalg.norm(pose.t)), None))
+    return "\n".join(lines)
+
+
+def _show_rectification(rect) -> str:
+    """A stereo rectification file (``rectification.yml`` of ``planecal rectify``)."""
+    unit = rect.units or "units the file does not record"
+    f, cx, cy = rect.P1[0, 0], rect.P1[0, 2], rect.P1[1, 2]
+    return "\n".join([
+        f"stereo rectification (planecal rectify) of cameras {rect.names[0]} and {rect.names[1]}: rectified images "
+        f"{rect.size[0]} x {rect.size[1]} px, epipolar lines are image {'columns' if rect.vertical else 'rows'}",
+        f"  rectified camera: f {f:.6g} px, principal point {cx:.6g}, {cy:.6g} (camera 1) / "
+        f"{rect.P2[0, 2]:.6g}, {rect.P2[1, 2]:.6g} (camera 2)",
+        f"  baseline {rect.baseline:.6g} {rect.units or ''}".rstrip() + ("" if rect.units else f" ({unit})"),
+        "  R1 R2 P1 P2 Q as cv2.stereoRectify gives them (Q for cv2.reprojectImageTo3D; the rectified cameras are "
+        "the rectify_CAMERA.yml files beside it)"])
+
+
 def _show_observations(obj) -> str:
     from ..observations import RigObservations
+    from ..report.summary import skipped_lines
 
     if isinstance(obj, RigObservations):
         lines = [f"rig observations: {len(obj.cameras)} cameras, {len(obj.frames)} frames"]
         for n, o in obj.cameras.items():
             lines.append(f"  {n}: {o.image_size[0]} x {o.image_size[1]} px, {len(o)} views, {o.n_points} points")
+            lines += [f"    {s}" for s in skipped_lines(o)]
         return "\n".join(lines)
     w, h = obj.image_size
     extra = f", target {obj.target}" if obj.target else ""
-    return f"observations: {w} x {h} px, {len(obj)} views, {obj.n_points} points{extra}"
+    return "\n".join([f"observations: {w} x {h} px, {len(obj)} views, {obj.n_points} points{extra}",
+                      *skipped_lines(obj)])
 
 
 @command("show", _setup_show)
@@ -228,10 +278,11 @@ def cmd_show(a) -> int:
     """Print the text summary of a saved planecal file (result, intrinsics, correction or observations)."""
     from ..io.points import ImagePoints, Points3D
     from ..io.readers import camera_of, split_spec
+    from ..io.results import read_rectification, sniff
     from ..io.rigs import CameraRig
     from ..models.camera import Camera
     from ..observations import Observations, RigObservations
-    from ..report.summary import format_calibration, format_rig, parameter_lines
+    from ..report.summary import format_calibration, format_rig
     from ..solvers.radial_invariants import RadialCorrection
     from ..solvers.results import CalibrationResult
     from ..solvers.rig import RigResult
@@ -239,6 +290,11 @@ def cmd_show(a) -> int:
 
     path, name = split_spec(a.file)
     refuse_folder(path, "show", "a planecal file (a result, intrinsics, a radial correction or observations)")
+    if name is None and os.path.isfile(path) and sniff(path) == "opencv":
+        rect = read_rectification(path)  # (planecal rectify's rectification.yml, which load refuses: no camera)
+        if rect is not None:
+            print(_show_rectification(rect))
+            return 0
     obj = _load(str(path))
     if name is not None:  # FILE:NAME, one camera of a rig (the form every command takes)
         if isinstance(obj, RigResult):
@@ -265,8 +321,7 @@ def cmd_show(a) -> int:
     elif isinstance(obj, TwoPlaneCamera):
         text = _show_twoplane(obj, a.file)
     elif isinstance(obj, Camera):
-        text = "\n".join([f"intrinsics: model {obj.model}, image {obj.image_size[0]} x {obj.image_size[1]} px",
-                          *parameter_lines(obj, obj.param_names, {})])
+        text = _show_camera_file(obj, str(path))
     elif isinstance(obj, RadialCorrection):
         from .twoplane import format_radial
 

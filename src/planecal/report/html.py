@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import html as _html
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,8 +28,8 @@ from .._util import atomic_write_text
 from .._version import __version__
 from ..models.camera import Camera
 from . import figures as fg
-from .diff import image_grid
-from .summary import format_calibration, format_rig, format_value, parameter_entries, sigma0_text
+from .diff import AGREE_PX, image_grid
+from .summary import format_calibration, format_rig, format_value, parameter_entries, sigma0_text, skipped_lines
 from .uncertainty import ProjectionUncertainty
 
 __all__ = ["render_report", "write_report", "render_diff_page", "diff_rows", "report_sections", "SINGLE_SECTIONS",
@@ -139,8 +140,9 @@ def _median_distance(poses, outlines) -> float:
     return float(np.median(np.linalg.norm(np.array(c), axis=1))) if c else 1.0
 
 
-def _uncertainty_body(result, camera_name, image_size, distance, points, label: str) -> tuple[str, str]:
-    """Two maps (at ``distance`` and at infinity) of one camera; returns (html, one-line summary)."""
+def _uncertainty_body(result, camera_name, image_size, distance, points, label: str, unit: str) -> tuple[str, str]:
+    """Two maps (at ``distance``, in the board's ``unit``, and at infinity) of one camera; returns (html,
+    one-line summary)."""
     try:
         pu = ProjectionUncertainty(result, camera_name)
     except PlanecalError as exc:
@@ -149,7 +151,7 @@ def _uncertainty_body(result, camera_name, image_size, distance, points, label: 
     parts, summary = [], []
     for d in (distance, None):
         sd = pu.stdev(grid, d)
-        where = f"{d:.4g} board units" if d is not None else "infinity"
+        where = f"{d:.4g} {unit}" if d is not None else "infinity"
         c = sd[sd.shape[0] // 2, sd.shape[1] // 2]
         summary.append(f"{where}: {c:.3g} px at the centre, median {np.nanmedian(sd):.3g}, max {np.nanmax(sd):.3g}")
         parts.append(_fig(fg.scalar_map(grid, sd, image_size, title=f"{label}: at {where}",
@@ -161,7 +163,11 @@ def _uncertainty_body(result, camera_name, image_size, distance, points, label: 
 
 
 # ============================================================================ single camera
-def _single(res, distance: float | None) -> list[_Section]:
+def _as_is(text: str) -> str:
+    return text
+
+
+def _single(res, distance: float | None, words=_as_is) -> list[_Section]:
     cam = res.camera
     size = cam.image_size
     obs = res.observations
@@ -174,9 +180,13 @@ def _single(res, distance: float | None) -> list[_Section]:
              ["sigma0", sigma0_text(res.sigma0, res.redundancy).removeprefix("sigma0 ")], ["method", res.method],
              ["optimiser", f"{res.stop_reason} ({res.iterations} iterations)"],
              ["outliers above 3 sigma0", f"{len(res.outliers)} (kept)"]]
+    skipped = skipped_lines(obs) if obs is not None else []
+    if skipped:
+        facts.append(["images skipped (in the observations)", len(obs.skipped)])
     body = _table(["", ""], facts, "facts")
-    body += "".join(_note(f"warning: {w}") for w in warn)
-    body += f"<pre>{_esc(format_calibration(res))}</pre>"
+    body += "".join(_note(words(f"warning: {w}")) for w in warn)
+    body += "".join(_note(s) for s in skipped)
+    body += f"<pre>{_esc(words(format_calibration(res)))}</pre>"
     S.append(_Section("summary", body))
 
     body = _table(["parameter", "value ± sigma", ""], _param_rows(cam, res.free_names, res.std,
@@ -222,7 +232,7 @@ def _single(res, distance: float | None) -> list[_Section]:
     if obs is None:
         S.append(_Section("uncertainty", _no_obs("The projection uncertainty")))
     else:
-        body, summ = _uncertainty_body(res, None, size, d, pts, "camera")
+        body, summ = _uncertainty_body(res, None, size, d, pts, "camera", unit)
         S.append(_Section("uncertainty", body, "Standard deviation of the projection of the point seen at each pixel "
                                                "(docs/report.md): " + summ))
     if outlines3:
@@ -252,7 +262,7 @@ def _centre_cov(rig, name) -> np.ndarray:
     return pose_covariance(pose, T @ C @ T.T).centre
 
 
-def _rig(rig, distance: float | None) -> list[_Section]:
+def _rig(rig, distance: float | None, words=_as_is) -> list[_Section]:
     from .summary import baseline
 
     names = list(rig.cameras)
@@ -268,8 +278,15 @@ def _rig(rig, distance: float | None) -> list[_Section]:
                                     else "").removeprefix("sigma0 ")],
              ["optimiser", f"{rig.stop_reason} ({rig.iterations} iterations)"],
              ["outliers above 3 sigma0", f"{len(rig.outliers)} (kept)"]]
-    body = _table(["", ""], facts, "facts") + "".join(_note(f"warning: {w}") for w in getattr(rig, "warnings", []))
-    body += f"<pre>{_esc(format_rig(rig))}</pre>"
+    skipped = [f"camera {n}: {s}" for n, o in (obs.cameras.items() if obs is not None else ())
+               for s in skipped_lines(o)]
+    if skipped:
+        facts.append(["images skipped (in the observations)",
+                      sum(len(o.skipped) for o in obs.cameras.values())])
+    body = _table(["", ""], facts, "facts") + "".join(_note(words(f"warning: {w}"))
+                                                      for w in getattr(rig, "warnings", []))
+    body += "".join(_note(s) for s in skipped)
+    body += f"<pre>{_esc(words(format_rig(rig)))}</pre>"
     S.append(_Section("summary", body))
 
     fa = opts.get("fix_aspect", {})
@@ -335,7 +352,7 @@ def _rig(rig, distance: float | None) -> list[_Section]:
         seen = [rig.cam_from_ref[n] @ rig.frames[v.name] for v in o.views]
         d = distance if distance is not None else _median_distance(seen, [_board_outline(v.object_points)
                                                                           for v in o.views])
-        b, s1 = _uncertainty_body(rig, n, size, d, pts, n)
+        b, s1 = _uncertainty_body(rig, n, size, d, pts, n, unit)
         unc_body += b
         if s1:
             summ.append(f"{n}: {s1}")
@@ -400,7 +417,7 @@ def _twoplane(cam, distance: float | None, trials: int) -> list[_Section]:
         rms = [p.rms for p in diag.planes]
         S.append(_Section("view-errors", _fig(fg.bars(names, rms, ylabel="RMS [px]", highlight=1,
                                                       title="projection RMS per calibration plane"))
-                          + _table(["plane", "projection RMS [px]", "back-projection RMS [mm]"],
+                          + _table(["plane", "projection RMS [px]", f"back-projection RMS [{diag.unit}]"],
                                    [[p.name, f"{p.rms:.4f}", f"{p.backprojection_rms:.4g}"] for p in diag.planes])))
         S.append(_Section("residuals-per-view", _fig(fg.residual_views(
             [(p.name, p.image_points, p.residuals, p.rms) for p in diag.planes], size,
@@ -428,7 +445,7 @@ def _twoplane(cam, distance: float | None, trials: int) -> list[_Section]:
                           diag.uncertainty_note))
     S.append(_Section("poses", _fig(fg.scene_3d(diag.boards, [("centre", *_looking_at(diag.centre, diag.boards))],
                                                 title="calibration planes and the perspective centre (world frame)",
-                                                unit="mm"))))
+                                                unit=diag.unit))))
     order = {n: i for i, n in enumerate(TWOPLANE_SECTIONS)}
     return sorted(S, key=lambda s: order[s.name])
 
@@ -489,7 +506,7 @@ def _kind(result) -> str:
 
 
 def render_report(result, *, title: str | None = None, distance: float | None = None,
-                  bootstrap_trials: int = 40) -> str:
+                  bootstrap_trials: int = 40, words: Callable[[str], str] | None = None) -> str:
     """The HTML report of ``result`` (module docstring) as a string.
 
     Parameters
@@ -504,6 +521,10 @@ def render_report(result, *, title: str | None = None, distance: float | None = 
         distance of the observed boards from the camera. The second map is at infinity.
     bootstrap_trials
         Re-fits of a two-plane model for its uncertainty (the physical models need none).
+    words
+        Rewrites the result's warnings and its text summary before they are shown (default: as
+        they are, in the Python API's words; ``planecal report`` passes the translation ``show``
+        uses, so the page names the command line's flags).
 
     Raises
     ------
@@ -514,10 +535,11 @@ def render_report(result, *, title: str | None = None, distance: float | None = 
     kind = _kind(result)
     if distance is not None and not (np.isfinite(distance) and distance > 0):
         raise InputError(f"distance must be a positive number of board units, got {distance!r}")
+    words = words or _as_is
     if kind == "single":
-        sections = _single(result, distance)
+        sections = _single(result, distance, words)
     elif kind == "rig":
-        sections = _rig(result, distance)
+        sections = _rig(result, distance, words)
     else:
         sections = _twoplane(result, distance, bootstrap_trials)
     names = [s.name for s in sections]
@@ -561,9 +583,13 @@ def render_diff_page(diff, label_a: str, label_b: str) -> str:
     secs = [_Section("diff-numbers", body, f"A = {label_a}, B = {label_b}; best-fitting rotation between the camera "
                                           f"frames removed ({diff.rotation_deg:.4g} deg"
                                           f"{', fitted with the uncertainties as weights' if diff.weighted else ''}).")]
-    secs.append(_Section("diff-map", _fig(fg.vector_field(diff.pixels, diff.difference, size,
-                                                          title="projection difference B - A",
-                                                          label="|difference| [px]"))))
+    if diff.agree:  # (a map of round-off, magnified 1e14 times, would look like a real difference)
+        secs.append(_Section("diff-map", _note(f"No map: the two cameras agree to {AGREE_PX:g} px at every grid point "
+                                               f"(max {diff.stats()['max']:.2g} px, round-off).")))
+    else:
+        secs.append(_Section("diff-map", _fig(fg.vector_field(diff.pixels, diff.difference, size,
+                                                              title="projection difference B - A",
+                                                              label="|difference| [px]"))))
     if diff.predicted is not None:
         secs.append(_Section("diff-predicted", _fig(fg.scalar_map(diff.pixels, diff.predicted, size,
                                                                   title="difference the two uncertainties predict",
