@@ -9,7 +9,14 @@ import planecal
 from planecal import InputError
 from planecal.models import Camera
 from planecal.sim.scene import planar_grid, random_views, random_views_fov, synthesize, wide_camera
-from planecal.solvers.model_choice import candidate_models, held_out_rms
+from planecal.solvers.model_choice import (
+    PAIR_CHI2,
+    SIGNIFICANCE,
+    TIE_TOLERANCE,
+    candidate_models,
+    held_out_rms,
+    held_out_worse,
+)
 
 BOARD = planar_grid(9, 6, 40.0)
 
@@ -71,3 +78,96 @@ def test_auto_refuses_options_of_one_model_and_too_few_views():
         planecal.calibrate(obs, model="auto", start={"xi": 0.5})
     with pytest.raises(InputError, match="holds out 1 of the 3 views"):
         planecal.calibrate(obs, model="auto")
+
+
+# ----------------------------------------------------------------------------- third round of probes (2026-12-18)
+BOARD10 = planar_grid(10, 7, 40.0)
+
+
+def _spread_views(cam, seed, n, spread, distance, min_visible):
+    """``n`` views tilted 20-45 degrees, each aimed at a random point of a +-spread mm area (the probes' scenes)."""
+    rng = np.random.default_rng(seed)
+    return [random_views(rng, 1, cam, BOARD10, tilt_deg=(20, 45), distance=distance, min_visible=min_visible,
+                         target=(rng.uniform(-spread, spread), rng.uniform(-0.75 * spread, 0.75 * spread), 0))[0]
+            for _ in range(n)]
+
+
+def _rows(sel):
+    return {",".join(c["terms"]) or "none": c for c in sel["candidates"]}
+
+
+def test_a_radial_lens_with_k3_and_no_decentring_gets_k3():
+    """Probe sigma #1: the rungs with k3 carried p1, p2 too, which a lens without decentring fails, so
+    auto gave k1,k2 with k1 28 sigma and k2 57 sigma off the truth, without a word."""
+    cam = Camera("opencv5", [800, 800.5, 640, 480, 0, -0.25, 0.08, 0, 0, 0.02], (1280, 960))
+    obs = synthesize(cam, _spread_views(cam, 3, 30, 500, (450, 700), 0.7), BOARD10, 0.3, np.random.default_rng([6, 0]))
+    r = planecal.calibrate(obs, distortion="auto")
+    sel = r.init["distortion_selection"]
+    assert sel["chosen"] == ["k1", "k2", "k3"], sel["reason"]
+    for name, truth in (("k1", -0.25), ("k2", 0.08), ("k3", 0.02), ("cx", 640.0), ("cy", 480.0)):
+        assert abs(r.params[name] - truth) < 4 * r.std[name], name
+    rows = _rows(sel)
+    assert rows["k1,k2,k3"]["rejected"] == "chosen" and rows["k1,k2"]["rejected"] == "fewer terms"
+    assert "p1,p2 jointly within 3 sigma" in rows["k1,k2,p1,p2,k3"]["rejected"]
+    assert "rejected: " in sel["reason"] and "k1,k2,p1,p2: p1,p2 jointly within 3 sigma" in sel["reason"]
+
+
+def test_the_tangential_pair_is_kept_when_jointly_significant():
+    """Probe sigma #1, second symptom: p1 at 6 sigma was dropped with p2 at 2.6 sigma (each term of the
+    rung had to pass alone), and cy ended 3 sigma off. The pair is one decentring of arbitrary direction."""
+    cam = Camera("opencv5", [800, 800.5, 640, 480, 0, -0.2, 0.05, 1e-3, -5e-4, 0.0], (1280, 960))
+    obs = synthesize(cam, _spread_views(cam, 1, 20, 350, (600, 900), 0.9), BOARD10, 0.3, np.random.default_rng([4, 0]))
+    r = planecal.calibrate(obs, distortion="auto")
+    sel = r.init["distortion_selection"]
+    assert sel["chosen"] == ["k1", "k2", "p1", "p2"], sel["reason"]
+    row = _rows(sel)["k1,k2,p1,p2"]
+    assert row["z"]["p2"] < SIGNIFICANCE < row["z"]["p1"] and row["pair_chi2"] > PAIR_CHI2
+    for name, truth in (("p1", 1e-3), ("p2", -5e-4), ("cx", 640.0), ("cy", 480.0)):
+        assert abs(r.params[name] - truth) < 3 * r.std[name], name
+
+
+def test_pair_threshold_has_the_false_alarm_rate_of_three_sigma():
+    # chi-square of 2 degrees of freedom: P(X > x) = exp(-x/2); the two-sided 3 sigma rate is 0.0027
+    assert np.exp(-PAIR_CHI2 / 2) == pytest.approx(0.0026998, rel=1e-4)
+
+
+def test_held_out_noise_does_not_veto_a_term_determined_at_many_sigma():
+    """Probe sigma #2 (its weak5_draw6.json): k1 at 13.5 sigma, but its held-out RMS 1 % above none's on 10
+    small views, so auto chose no distortion and fx ended 7 sigma off, without a word."""
+    from planecal.observations import Observations, View
+    from planecal.sim.weak import weak_dataset
+
+    ds = weak_dataset(5)
+    cam = ds.camera
+    rng = np.random.default_rng([99, 5, 6])
+    views = []
+    for v, p in zip(ds.observations.views, ds.poses):
+        uv = cam.project(p.apply(ds.board[v.ids]))
+        views.append(View(v.name, v.object_points, uv + rng.normal(0, ds.sigma, uv.shape), v.ids))
+    obs = Observations(cam.image_size, views, target=ds.observations.target, units="mm")
+    r = planecal.calibrate(obs, distortion="auto")
+    sel = r.init["distortion_selection"]
+    rows = _rows(sel)
+    assert rows["k1"]["held_out_rms"] > rows["none"]["held_out_rms"]  # the noisy comparison of the report
+    assert rows["k1"]["z"]["k1"] > 10
+    assert sel["chosen"] == ["k1"], sel["reason"]
+    truth = dict(zip(cam.param_names, cam.params))
+    assert abs(r.params["fx"] - truth["fx"]) < 3 * r.std["fx"]
+
+
+def test_held_out_worse_needs_both_the_tolerance_and_the_paired_test():
+    rng = np.random.default_rng(7)
+    mask = np.ones((4, 50), dtype=bool)
+    base = rng.chisquare(2, mask.shape) * 0.09  # |r|^2 of 0.3 px per coordinate
+    same = base + rng.normal(0, 0.001, mask.shape)
+    assert not held_out_worse(same, base, mask)[0]
+    worse, rel, z = held_out_worse(base * 1.1, base, mask)  # 5 % higher RMS at every point: certain
+    assert worse and rel == pytest.approx(np.sqrt(1.1) - 1) and z > 10
+    worse, rel, z = held_out_worse(base * 1.015, base, mask)  # certain but within TIE_TOLERANCE
+    assert not worse and 0 < rel < TIE_TOLERANCE and z > 10
+    e = rng.normal(0, 1, mask.shape)
+    e = (e - e.mean()) / e.std(ddof=1)  # mean 0, standard deviation 1 exactly
+    for z_true, verdict in ((2.0, False), (4.0, True)):  # the mean difference 0.01 px^2 (rel > 1 %) at z sigma
+        noisy = base + 0.01 + 0.01 * np.sqrt(mask.size) / z_true * e
+        worse, rel, z = held_out_worse(noisy, base, mask)
+        assert worse == verdict and rel > TIE_TOLERANCE and z == pytest.approx(z_true)

@@ -1,23 +1,31 @@
-"""Choosing the lens model: ``calibrate(observations, model="auto")`` (``--model auto``).
+"""Choosing the lens model (``model="auto"``, ``--model auto``) and the distortion terms
+(``distortion="auto"``, ``--distortion auto``) from held-out views.
 
-docs/methods/wide_angle.md, "Choosing a model". Every candidate -- the perspective family's
-default (:data:`~planecal.solvers.single.DEFAULT_DISTORTION`, OpenCV's five terms) and every
-registered wide-angle model (:func:`~planecal.models.available_models` ``("wide")``) -- is
-calibrated on the training views; each held-out view's pose is then fitted with that
-candidate's intrinsics fixed (a start from the rays, :func:`~.wide_init.poses_from_rays`, then
-the bundle over the pose alone), and the candidate with the lowest RMS over the held-out points
-wins. The held-out views are every fifth view (views 2, 7, 12, ...; one view when there are
-fewer than ten), so the choice is reproducible. A candidate within 1 % of the best held-out
-RMS with fewer parameters is preferred (the data cannot tell them apart). The winner is then
-calibrated on all views; its result records every candidate (``init["model_selection"]``).
+docs/methods/wide_angle.md, "Choosing a model", and docs/weak_data.md, "--distortion auto". The
+held-out views are every fifth view (views 2, 7, 12, ...; one view when there are fewer than ten),
+so the choice is reproducible. Every candidate is calibrated on the other views; each held-out
+view's pose is then fitted with that candidate's intrinsics fixed (a start from the rays,
+:func:`~.wide_init.poses_from_rays`, then the bundle over the pose alone), and the squared
+residuals over the held-out points measure how well the candidate predicts views it was not fitted
+to -- where the training RMS always favours the model with more parameters and ``sigma0`` assumes
+the model is right. Two candidates are compared on the same held-out points (a paired test,
+:func:`held_out_worse`): one is worse only when its held-out RMS is more than :data:`TIE_TOLERANCE`
+higher **and** the paired difference exceeds :data:`SIGNIFICANCE` standard errors; anything less is
+the comparison's own noise.
 
-The held-out error measures what matters -- how well the model predicts views it was not
-fitted to -- where the training RMS always favours the model with more parameters and
-``sigma0`` assumes the model is right.
+``model="auto"``: every candidate -- the perspective family's default
+(:data:`~planecal.solvers.single.DEFAULT_DISTORTION`, OpenCV's five terms) and every registered
+wide-angle model (:func:`~planecal.models.available_models` ``("wide")``) -- is calibrated, and the
+candidate with the lowest RMS over the held-out points wins; a candidate within 1 % of it with fewer
+parameters is preferred (the data cannot tell them apart). The winner is then calibrated on all
+views; its result records every candidate (``init["model_selection"]``).
+
+``distortion="auto"``: :func:`choose_distortion`.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -31,11 +39,18 @@ from .bundle import BundleProblem, BundleState, CameraBlock, solve_bundle
 from .observability import AUTO_DISTORTION_MODEL
 from .wide_init import poses_from_rays
 
-__all__ = ["choose_model", "choose_distortion", "candidate_models", "held_out_rms", "TIE_TOLERANCE",
-           "DISTORTION_LADDER", "SIGNIFICANCE"]
+__all__ = ["choose_model", "choose_distortion", "candidate_models", "held_out_rms", "held_out_residuals",
+           "held_out_worse", "TIE_TOLERANCE", "DISTORTION_CANDIDATES", "SIGNIFICANCE", "PAIR_CHI2"]
 
-#: Relative held-out RMS difference below which the smaller model is preferred.
+#: Relative held-out RMS difference within which two candidates are not told apart.
 TIE_TOLERANCE = 0.01
+#: A term is determined when it lies more than this many standard deviations from zero; a held-out
+#: RMS difference counts when the paired difference is more than this many standard errors.
+SIGNIFICANCE = 3.0
+#: The tangential pair (p1, p2) is determined when ``p^T C^-1 p`` (C its 2 x 2 covariance) exceeds this:
+#: the chi-square quantile of 2 degrees of freedom with the false-alarm rate of :data:`SIGNIFICANCE`
+#: (two-sided, 0.27 %); for 2 degrees of freedom the survival function is ``exp(-x / 2)``.
+PAIR_CHI2 = -2.0 * math.log(math.erfc(SIGNIFICANCE / math.sqrt(2.0)))
 _PERSPECTIVE_TERMS = ("k1", "k2", "p1", "p2", "k3")
 
 
@@ -44,10 +59,11 @@ def candidate_models() -> list[str]:
     return [model_for_terms(_PERSPECTIVE_TERMS)] + available_models("wide")
 
 
-def held_out_rms(camera: Camera, obs: Observations) -> tuple[float, np.ndarray]:
-    """RMS (px) of views whose poses are fitted with ``camera``'s intrinsics fixed.
+def held_out_residuals(camera: Camera, obs: Observations) -> tuple[np.ndarray, np.ndarray]:
+    """Squared residual norms (px^2) of views whose poses are fitted with ``camera``'s intrinsics fixed.
 
-    Returns the RMS over all points and the per-view RMS (inf where the pose cannot be found).
+    Returns ``(sq, mask)``, both (V, N_max) over the padded points of ``obs``: ``sq`` is
+    ``|projected - measured|^2`` (0 where ``mask`` is False; inf in a view whose pose cannot be found).
     """
     lens = camera.lens
     obj, img, mask, _ = obs.padded(with_index=False)
@@ -58,17 +74,54 @@ def held_out_rms(camera: Camera, obs: Observations) -> tuple[float, np.ndarray]:
     problem = BundleProblem([block], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj)
     state = BundleState([camera.params.copy()], np.eye(3)[None], np.zeros((1, 3)), R, t, np.zeros((0, 3)))
     sol = solve_bundle(problem, state, options=LMOptions(max_iterations=50), raise_on_singular=False)
-    sq = np.sum(sol.residuals**2, -1) * mask
+    sq = np.where(mask, np.sum(sol.residuals**2, -1), 0.0)
+    lost = ~np.all(np.isfinite(sq), axis=1)
+    sq[lost] = np.where(mask[lost], np.inf, 0.0)
+    return sq, mask
+
+
+def held_out_rms(camera: Camera, obs: Observations) -> tuple[float, np.ndarray]:
+    """RMS (px) of views whose poses are fitted with ``camera``'s intrinsics fixed.
+
+    Returns the RMS over all points and the per-view RMS (inf where the pose cannot be found).
+    """
+    return _rms(*held_out_residuals(camera, obs))
+
+
+def _rms(sq: np.ndarray, mask: np.ndarray) -> tuple[float, np.ndarray]:
+    """RMS over all points and per view of :func:`held_out_residuals`' ``(sq, mask)``."""
     per_view = np.sqrt(sq.sum(1) / np.maximum(mask.sum(1), 1))
-    per_view = np.where(np.isfinite(per_view), per_view, np.inf)
     return float(np.sqrt(np.sum(sq) / max(int(mask.sum()), 1))), per_view
+
+
+def held_out_worse(sq_a: np.ndarray, sq_b: np.ndarray, mask: np.ndarray) -> tuple[bool, float, float]:
+    """Whether candidate ``a`` predicts the held-out points worse than ``b`` beyond the comparison's noise.
+
+    Both candidates are measured on the same held-out points (:func:`held_out_residuals`), so the test is
+    paired: over the points, ``d = |r_a|^2 - |r_b|^2`` has mean ``m`` and standard error
+    ``s = std(d) / sqrt(n)``, and ``z = m / s``. ``a`` is worse when its held-out RMS exceeds ``b``'s by
+    more than :data:`TIE_TOLERANCE` **and** ``z`` exceeds :data:`SIGNIFICANCE`: a difference within
+    either is noise (10 held-out views of 15 points differ by 1 % between two fits of the same data) and
+    cannot veto a term, or make a model win, that the data otherwise determine. The points of one view
+    share its fitted pose, so ``s`` is if anything too small, and the test errs towards "worse".
+
+    Returns ``(worse, relative RMS difference (rms_a / rms_b - 1), z)``.
+    """
+    d = (sq_a - sq_b)[mask]
+    ra, rb = np.sqrt(np.mean(sq_a[mask])), np.sqrt(np.mean(sq_b[mask]))
+    rel = float(ra / rb - 1.0) if rb > 0 else (0.0 if ra == 0 else np.inf)
+    if not np.all(np.isfinite(d)):
+        return bool(rel > 0), rel, float(np.inf if rel > 0 else -np.inf)
+    se = float(np.std(d, ddof=1) / np.sqrt(d.size)) if d.size > 1 else 0.0
+    m = float(np.mean(d)) if d.size else 0.0
+    z = m / se if se > 0 else (np.inf if m > 0 else (-np.inf if m < 0 else 0.0))
+    return bool(rel > TIE_TOLERANCE and z > SIGNIFICANCE), rel, float(z)
 
 
 def _split(n: int) -> np.ndarray:
     """Indices of the held-out views: every fifth from the third, at least one."""
     held = np.arange(2, n, 5) if n >= 10 else np.array([n // 2])
     return held
-
 
 
 def _train_test(obs, min_views: int, what: str, alternative: str):
@@ -83,6 +136,7 @@ def _train_test(obs, min_views: int, what: str, alternative: str):
             hint=f"give at least {min_views + 1} views, or {alternative}",
         )
     return obs.subset(train_idx.tolist()), obs.subset(held.tolist()), held
+
 
 def choose_model(calibrate: Callable, observations: Observations, options: dict):
     """``calibrate(observations, model="auto", **options)``: see the module docstring.
@@ -159,30 +213,70 @@ def choose_model(calibrate: Callable, observations: Observations, options: dict)
     return result
 
 
-#: The distortion terms ``distortion="auto"`` tries, simplest first (docs/weak_data.md).
-DISTORTION_LADDER = ((), ("k1",), ("k1", "k2"), ("k1", "k2", "p1", "p2"), ("k1", "k2", "p1", "p2", "k3"))
-#: A term is determined when it lies more than this many standard deviations from zero.
-SIGNIFICANCE = 3.0
+#: The distortion terms ``distortion="auto"`` tries, fewest first (docs/weak_data.md): the radial ladder
+#: ``k1 < k1,k2 < k1,k2,k3``, each rung with and without the tangential pair ``p1,p2``, and none.
+DISTORTION_CANDIDATES = ((), ("k1",), ("k1", "k2"), ("k1", "p1", "p2"), ("k1", "k2", "k3"), ("k1", "k2", "p1", "p2"),
+                         ("k1", "k2", "p1", "p2", "k3"))
+_TANGENTIAL = ("p1", "p2")
+
+
+def _terms_test(r, terms) -> tuple[dict, float | None, list[str]]:
+    """Whether a candidate's fit ``r`` determines its ``terms``: each radial term more than
+    :data:`SIGNIFICANCE` sigma from zero, the tangential pair jointly (``p^T C^-1 p`` >
+    :data:`PAIR_CHI2`). Returns ``|value| / sigma`` of every term, the pair's chi-square (None
+    without the pair) and the failures in words (empty when every term is determined)."""
+    z = {t: float(abs(r.params[t]) / r.std[t]) if r.std[t] > 0 else float("inf") for t in terms}
+    fails = [f"{t} within {SIGNIFICANCE:g} sigma of zero (|{t}|/sigma {z[t]:.2g})"
+             for t in terms if t not in _TANGENTIAL and not z[t] > SIGNIFICANCE]
+    chi2 = None
+    if _TANGENTIAL[0] in terms:
+        ix = [r.free_names.index(t) for t in _TANGENTIAL]
+        C = np.asarray(r.covariance)[np.ix_(ix, ix)]
+        p = np.array([r.params[t] for t in _TANGENTIAL])
+        try:
+            chi2 = float(p @ np.linalg.solve(C, p))
+        except np.linalg.LinAlgError:
+            chi2 = float("nan")
+        if not chi2 > PAIR_CHI2:  # (NaN: not determined)
+            fails.append(f"p1,p2 jointly within {SIGNIFICANCE:g} sigma of zero (chi-square {chi2:.3g} <= "
+                         f"{PAIR_CHI2:.3g}, 2 degrees of freedom; |p1|/sigma {z['p1']:.2g}, |p2|/sigma {z['p2']:.2g})")
+    return z, chi2, fails
+
+
+def _name(terms) -> str:
+    return ",".join(terms) or "none"
 
 
 def choose_distortion(calibrate: Callable, observations: Observations, options: dict):
     """``calibrate(observations, distortion="auto", **options)``: the richest distortion the data determine.
 
-    Each rung of :data:`DISTORTION_LADDER` (``none < k1 < k1,k2 < k1,k2,p1,p2 < k1,k2,p1,p2,k3``) is
-    calibrated on the training views (the held-out split of :func:`choose_model`) and its held-out
-    views' RMS measured with its intrinsics fixed (:func:`held_out_rms`). Going up the ladder, a
-    rung replaces the current choice when every one of its terms lies more than
-    :data:`SIGNIFICANCE` standard deviations from zero and its held-out RMS is not worse than the
-    current choice's; the choice is then calibrated on all views. The result records every rung
-    (``init["distortion_selection"]``: terms, training RMS, held-out RMS, the smallest
-    ``|value| / sigma`` of its terms, or why it failed) and the reason of the choice.
+    The candidates are :data:`DISTORTION_CANDIDATES`: ``none``, the radial terms ``k1 < k1,k2 <
+    k1,k2,k3`` and each of these with the tangential pair ``p1,p2``. Every candidate is calibrated on the
+    training views (the held-out split of :func:`choose_model`) and its held-out views' squared residuals
+    measured with its intrinsics fixed (:func:`held_out_residuals`). A candidate passes when
+
+    * the data determine each of its terms: each radial term lies more than :data:`SIGNIFICANCE`
+      standard deviations from zero, and the tangential pair jointly (its chi-square ``p^T C^-1 p`` above
+      :data:`PAIR_CHI2`, the same false-alarm rate). The pair is one effect -- a decentred lens element,
+      whose direction in the image is arbitrary -- so p1 at 6 sigma is not dropped because the decentring
+      happens to lie along an axis and p2 is near zero; and
+    * its held-out RMS is not worse (:func:`held_out_worse`: beyond :data:`TIE_TOLERANCE` and
+      :data:`SIGNIFICANCE` standard errors of the paired difference) than that of any passing candidate
+      with fewer terms: a held-out difference within its own noise does not veto terms determined at
+      many sigma.
+
+    The choice is the passing candidate with the most terms (of two with as many, the lower held-out
+    RMS), calibrated on all views. The result records every candidate (``init["distortion_selection"]``:
+    terms, training RMS, held-out RMS, ``|value| / sigma`` of each term, the pair's chi-square, and why it
+    was rejected or ``"chosen"``) and the reason of the choice, which names every candidate rejected and
+    why.
 
     Raises
     ------
     InputError
-        ``model`` other than ``opencv5`` (the ladder's terms are opencv5's: ``opencv8`` was calibrated and
+        ``model`` other than ``opencv5`` (the candidates' terms are opencv5's: ``opencv8`` was calibrated and
         recorded as ``opencv5`` without a word), ``fix`` or ``start`` naming distortion terms, too few views
-        to hold some out, or no rung could be calibrated.
+        to hold some out, or no candidate could be calibrated.
     """
     model = options.get("model")
     if model not in (None, AUTO_DISTORTION_MODEL):  # (opencv8 was calibrated and recorded as opencv5 without a word)
@@ -193,7 +287,7 @@ def choose_distortion(calibrate: Callable, observations: Observations, options: 
     for name in ("fix", "start"):
         val = options.get(name) or ()
         names = [s.strip() for s in val.split(",")] if isinstance(val, str) else list(val)
-        bad = [n for n in names if n in DISTORTION_LADDER[-1]]
+        bad = [n for n in names if n in _PERSPECTIVE_TERMS]
         if bad:
             raise InputError(f"distortion='auto' chooses the distortion terms itself; {name}= names {', '.join(bad)}",
                              hint="name the distortion terms to fix or start them")
@@ -202,32 +296,53 @@ def choose_distortion(calibrate: Callable, observations: Observations, options: 
                                     "name the distortion terms")
     kw = {k: v for k, v in options.items() if k not in ("distortion", "model")}
     kw["model"] = AUTO_DISTORTION_MODEL
-    rows, chosen = [], None
-    for terms in DISTORTION_LADDER:
+    rows, sqs, mask, passed = [], [], None, []
+    for terms in DISTORTION_CANDIDATES:  # fewest terms first: each is compared with the passing simpler ones
         row: dict = {"terms": list(terms)}
+        rows.append(row)
+        sqs.append(None)
         try:
             r = calibrate(train, distortion=list(terms) or "none", **kw)
-            h, _ = held_out_rms(r.camera, test)
-            z = min((abs(r.params[t]) / r.std[t] if r.std[t] > 0 else np.inf for t in terms), default=np.inf)
-            row.update(rms=r.rms, held_out_rms=h, min_z=float(z))
+            sqs[-1], mask = held_out_residuals(r.camera, test)
+            z, chi2, fails = _terms_test(r, terms)
+            row.update(rms=r.rms, held_out_rms=_rms(sqs[-1], mask)[0], z=z, pair_chi2=chi2)
         except PlanecalError as exc:
-            row.update(error=exc.message)
-        rows.append(row)
-        if "error" in row or not np.isfinite(row["held_out_rms"]):
+            row.update(error=exc.message, rejected=f"failed ({exc.message})")
             continue
-        if chosen is None or (row["min_z"] > SIGNIFICANCE and row["held_out_rms"] <= chosen["held_out_rms"]):
-            chosen = row
-    if chosen is None:
+        if not np.isfinite(row["held_out_rms"]):
+            row["rejected"] = "the held-out views could not be fitted"
+        elif fails:
+            row["rejected"] = "; ".join(fails)
+        else:
+            for i in passed:
+                if len(rows[i]["terms"]) < len(terms):
+                    worse, rel, zd = held_out_worse(sqs[-1], sqs[i], mask)
+                    if worse:
+                        row["rejected"] = (f"held-out RMS {row['held_out_rms']:.4g} px worse than "
+                                           f"{_name(rows[i]['terms'])}'s {rows[i]['held_out_rms']:.4g} px ({rel:+.1%}, "
+                                           f"paired difference {zd:.2g} sigma)")
+                        break
+        if "rejected" not in row:
+            passed.append(len(rows) - 1)
+    if not passed:
         raise InputError("distortion='auto': no candidate could be calibrated ("
-                         + "; ".join(f"{','.join(r['terms']) or 'none'}: {r.get('error', 'held-out views not fitted')}"
-                                     for r in rows) + ")",
+                         + "; ".join(f"{_name(r['terms'])}: {r['rejected']}" for r in rows) + ")",
                          hint="check the target description and the detections, or name the distortion terms")
-    richer = [r for r in rows[rows.index(chosen) + 1:] if "error" not in r]
-    why = [f"{','.join(r['terms'])}: " + (f"a term within {SIGNIFICANCE:g} sigma of zero (|value|/sigma "
-                                          f"{r['min_z']:.2g})" if r["min_z"] <= SIGNIFICANCE else
-                                          f"held-out RMS {r['held_out_rms']:.4g} px not better") for r in richer]
-    reason = (f"held-out RMS {chosen['held_out_rms']:.4g} px on {len(held)} held-out views, every term beyond "
-              f"{SIGNIFICANCE:g} sigma" + (f"; not richer: {'; '.join(why)}" if why else ""))
+    chosen = max((rows[i] for i in passed), key=lambda r: (len(r["terms"]), -r["held_out_rms"]))
+    for i in passed:
+        r = rows[i]
+        r["rejected"] = ("chosen" if r is chosen else "fewer terms" if len(r["terms"]) < len(chosen["terms"])
+                         else f"as many terms, held-out RMS {r['held_out_rms']:.4g} px not lower")
+    determined = ", ".join(f"|{t}|/sigma {chosen['z'][t]:.3g}" for t in chosen["terms"] if t not in _TANGENTIAL)
+    if chosen["pair_chi2"] is not None:
+        determined += f", p1,p2 chi-square {chosen['pair_chi2']:.3g}"
+    simpler = [_name(r["terms"]) for r in rows if r["rejected"] == "fewer terms"]
+    rejected = [f"{_name(r['terms'])}: {r['rejected']}" for r in rows if r["rejected"] not in ("chosen", "fewer terms")]
+    reason = (f"held-out RMS {chosen['held_out_rms']:.4g} px on {len(held)} held-out views"
+              + (f"; determined: {determined}" if determined else "")
+              + f"; the richest of the {len(rows)} candidates that pass"
+              + (f"; passing with fewer terms: {', '.join(simpler)}" if simpler else "")
+              + (f"; rejected: {'; '.join(rejected)}" if rejected else ""))
     result = calibrate(obs, distortion=chosen["terms"] or "none", **kw)
     result.init = dict(result.init)
     result.init["distortion_selection"] = {"candidates": rows, "held_out_views": [obs.names[i] for i in held],
