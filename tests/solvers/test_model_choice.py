@@ -41,7 +41,7 @@ def test_a_fisheye_lens_gets_a_wide_angle_model():
     assert best < 0.5  # noise 0.3 px per coordinate: about 0.42 px per point
     persp = rows["opencv5"]
     assert "error" in persp or persp["held_out_rms"] > 2 * best
-    assert "lowest held-out RMS" in sel["reason"] and res.options["model_selection"] == "auto"
+    assert "held-out RMS" in sel["reason"] and res.options["model_selection"] == "auto"
     assert len(res.view_names) == 15  # the chosen model is calibrated on all views
 
 
@@ -171,3 +171,51 @@ def test_held_out_worse_needs_both_the_tolerance_and_the_paired_test():
         noisy = base + 0.01 + 0.01 * np.sqrt(mask.size) / z_true * e
         worse, rel, z = held_out_worse(noisy, base, mask)
         assert worse == verdict and rel > TIE_TOLERANCE and z == pytest.approx(z_true)
+
+
+def _opencv_left():
+    from planecal import detect_images, parse_target
+
+    from conftest import DATA
+
+    images = sorted((DATA / "opencv_stereo_chessboard").glob("left*.jpg"))
+    assert len(images) == 13
+    return detect_images(images, parse_target("chessboard:9x6:30mm"))
+
+
+def test_an_undetermined_fit_does_not_win_within_the_noise_on_opencv_left_images():
+    """Probe real #3: on OpenCV's left*.jpg auto chose omni (0.1758 px against opencv5's 0.1776 px on 3
+    held-out views) with xi on its bound 0 and fx +- 104 px; opencv5 gives fx +- 0.36 px."""
+    r = planecal.calibrate(_opencv_left(), model="auto")
+    sel = r.init["model_selection"]
+    rows = {c["model"]: c for c in sel["candidates"]}
+    assert rows["omni"]["held_out_rms"] < rows["opencv5"]["held_out_rms"]  # the report's margin
+    assert "xi on its bound" in rows["omni"]["undetermined"] and "fx" in rows["omni"]["undetermined"]
+    assert sel["chosen"] == "opencv5" and r.camera.model == "opencv5", sel["reason"]
+    assert r.std["fx"] < 0.01 * r.params["fx"]
+    assert "better determined than omni's" in sel["reason"]
+
+
+def test_an_undetermined_fit_does_not_win_within_the_noise_on_a_fisheye():
+    """Probe real #3, OpenCV's fisheye left.xml corners: omni won on 0.2400 px against kb4's 0.2468 px (3 %,
+    on 7 views within the paired test's noise) with fx 1742 +- 161 and fy-xi correlation 1.0000."""
+    import cv2
+
+    from conftest import DATA
+
+    def read(name, key, width):
+        fs = cv2.FileStorage(str(DATA / "opencv_fisheye_chessboard" / name), cv2.FILE_STORAGE_READ)
+        n = fs.getNode(key)
+        return np.array([n.at(i).real() for i in range(n.size())]).reshape(-1, width)
+
+    obj = [read("object.xml", f"image_{i}", 3) * 1000.0 for i in range(34)]
+    img = [read("left.xml", f"image_{i}", 2) for i in range(34)]
+    obs = planecal.Observations.from_arrays(obj, img, image_size=(1280, 800), units="mm")
+    r = planecal.calibrate(obs, model="auto")
+    sel = r.init["model_selection"]
+    rows = {c["model"]: c for c in sel["candidates"] if "held_out_rms" in c}
+    best = min(rows.values(), key=lambda c: c["held_out_rms"])
+    assert best["model"] == "omni" and best["undetermined"]
+    chosen = rows[sel["chosen"]]
+    assert chosen["model"] != "omni" and chosen["undetermined"] == [] and not chosen["worse_than_best"]
+    assert r.camera.lens.family == "wide" and not r.warnings

@@ -15,10 +15,12 @@ the comparison's own noise.
 
 ``model="auto"``: every candidate -- the perspective family's default
 (:data:`~planecal.solvers.single.DEFAULT_DISTORTION`, OpenCV's five terms) and every registered
-wide-angle model (:func:`~planecal.models.available_models` ``("wide")``) -- is calibrated, and the
-candidate with the lowest RMS over the held-out points wins; a candidate within 1 % of it with fewer
-parameters is preferred (the data cannot tell them apart). The winner is then calibrated on all
-views; its result records every candidate (``init["model_selection"]``).
+wide-angle model (:func:`~planecal.models.available_models` ``("wide")``) -- that is not worse than
+the one of lowest held-out RMS is in the running; of these, a candidate whose fit the views
+determine (no observability finding, no parameter on a bound of its range: what its warnings would
+name) wins over one they do not, then the one with fewer parameters, then the lower held-out RMS.
+The winner is calibrated on all views; its result records every candidate
+(``init["model_selection"]``).
 
 ``distortion="auto"``: :func:`choose_distortion`.
 """
@@ -36,7 +38,7 @@ from ..models.camera import Camera
 from ..observations import Observations
 from ..optim.lm import LMOptions
 from .bundle import BundleProblem, BundleState, CameraBlock, solve_bundle
-from .observability import AUTO_DISTORTION_MODEL
+from .observability import AUTO_DISTORTION_MODEL, findings
 from .wide_init import poses_from_rays
 
 __all__ = ["choose_model", "choose_distortion", "candidate_models", "held_out_rms", "held_out_residuals",
@@ -154,8 +156,9 @@ def choose_model(calibrate: Callable, observations: Observations, options: dict)
     -------
     CalibrationResult
         Of the chosen model on all views, with ``init["model_selection"]``: the candidates
-        (model, training RMS, sigma0, held-out RMS, error if it failed), the held-out views,
-        the choice and the reason.
+        (model, training RMS, sigma0, held-out RMS, the parameters its fit does not determine,
+        its held-out comparison with the best, error if it failed), the held-out views, the
+        choice and the reason.
 
     Raises
     ------
@@ -172,14 +175,16 @@ def choose_model(calibrate: Callable, observations: Observations, options: dict)
     obs = observations
     train, test, held = _train_test(obs, int(options.get("min_views", 3)), "model='auto'", "name the model")
     kw = {k: v for k, v in options.items() if k not in ("distortion", "fix", "start", "initial_camera")}
-    rows = []
+    points = np.concatenate([v.image_points for v in train.views])
+    rows, sqs, mask = [], {}, None
     for name in candidate_models():
         row: dict = {"model": name, "family": get_model(name).family, "n_params": None}
         try:
             r = calibrate(train, model=name, **kw)
-            h, per_view = held_out_rms(r.camera, test)
+            sqs[name], mask = held_out_residuals(r.camera, test)
+            h, per_view = _rms(sqs[name], mask)
             row.update(rms=r.rms, sigma0=r.sigma0, held_out_rms=h, n_params=len(r.free_names),
-                       held_out_per_view=per_view.tolist())
+                       held_out_per_view=per_view.tolist(), undetermined=_undetermined(r, points))
         except PlanecalError as exc:
             row.update(error=exc.message)
         rows.append(row)
@@ -191,14 +196,33 @@ def choose_model(calibrate: Callable, observations: Observations, options: dict)
             hint="check the target description and the detections, or name a model",
         )
     best = min(ok, key=lambda r: r["held_out_rms"])
-    close = [r for r in ok if r["held_out_rms"] <= best["held_out_rms"] * (1.0 + TIE_TOLERANCE)]
-    chosen = min(close, key=lambda r: (r["n_params"], r["held_out_rms"]))
-    others = ", ".join(f"{r['model']} {r['held_out_rms']:.4g} px" for r in ok if r is not chosen)
+    for r in ok:
+        worse, rel, z = held_out_worse(sqs[r["model"]], sqs[best["model"]], mask)
+        r.update(worse_than_best=worse, vs_best={"relative": rel, "z": z})
+    close = [r for r in ok if not r["worse_than_best"]]  # the held-out views cannot tell these from the best
+    level = min(_undetermined_level(r["undetermined"]) for r in close)
+    sound = [r for r in close if _undetermined_level(r["undetermined"]) == level]  # the best determined of these
+    ref = min(sound, key=lambda r: r["held_out_rms"])
+    chosen = min((r for r in sound if r["held_out_rms"] <= ref["held_out_rms"] * (1.0 + TIE_TOLERANCE)),
+                 key=lambda r: (r["n_params"], r["held_out_rms"]))
+
+    def said(r):
+        return f"{r['model']} {r['held_out_rms']:.4g} px" + (
+            f" (undetermined: {', '.join(r['undetermined'])})" if r["undetermined"] else "")
+
+    others = ", ".join(said(r) for r in ok if r is not chosen)
     failed = ", ".join(f"{r['model']} failed ({r['error']})" for r in rows if "error" in r)
-    reason = f"lowest held-out RMS ({chosen['held_out_rms']:.4g} px on {len(held)} held-out views"
-    if chosen is not best:
-        reason += (f"; within {TIE_TOLERANCE:.0%} of {best['model']}'s {best['held_out_rms']:.4g} px "
-                   "with fewer parameters")
+    reason = ("lowest held-out RMS (" if chosen is best else "held-out RMS within the noise of the lowest (") + \
+        f"{chosen['held_out_rms']:.4g} px on {len(held)} held-out views"
+    if ref is not best:
+        less = " or ".join(r["model"] for r in close if r not in sound)
+        reason += (f"; the lowest, {best['model']}'s {best['held_out_rms']:.4g} px: {ref['vs_best']['relative']:+.1%} "
+                   f"for {ref['model']}, paired difference {ref['vs_best']['z']:.2g} sigma, where worse means beyond "
+                   f"{TIE_TOLERANCE:.0%} and {SIGNIFICANCE:g} sigma; "
+                   + (f"the views determine its fit, not {less}'s" if level == 0 else
+                      f"its fit is better determined than {less}'s"))
+    if chosen is not ref:
+        reason += f"; within {TIE_TOLERANCE:.0%} of {ref['model']}'s {ref['held_out_rms']:.4g} px with fewer parameters"
     reason += f"; others: {others or 'none'}" + (f"; {failed}" if failed else "") + ")"
     result = calibrate(obs, model=chosen["model"], **kw)
     result.init = dict(result.init)
@@ -211,6 +235,34 @@ def choose_model(calibrate: Callable, observations: Observations, options: dict)
     result.options = dict(result.options)
     result.options["model_selection"] = "auto"
     return result
+
+
+def _undetermined(result, points: np.ndarray) -> list[str]:
+    """What a candidate's fit leaves undetermined: the parameters of its observability findings
+    (:func:`~planecal.solvers.observability.findings`, given the training views' image ``points``) and
+    those that ended on a bound of their range (the fit is then no minimum), as its warnings name them."""
+    found = [f.parameter for f in findings(result.camera, result.std, result.covariance, result.free_names,
+                                           points=points)]
+    bound = [f"{n} on its bound" for n, *_ in result.camera.lens.on_range_bound(
+        result.camera.params, result.free_names, result.std)]
+    return list(dict.fromkeys(found)) + bound
+
+
+#: The parameters a calibration is for: a fit that leaves one of these undetermined ranks below one that
+#: leaves only distortion or wide-angle shape parameters undetermined (:func:`_undetermined_level`).
+_CORE = frozenset(("fx", "fy", "cx", "cy", "skew"))
+
+
+def _undetermined_level(undetermined: list[str]) -> int:
+    """How undetermined a candidate's fit is (:func:`_undetermined`), for ``model="auto"``: 0 determined;
+    1 only distortion or shape parameters undetermined (e.g. the distortion at the image corners); 2 a
+    focal length, principal point or skew among them (also in a correlated pair); 3 a parameter on a bound
+    of its range (the fit is no minimum of the reprojection error)."""
+    if any(u.endswith(" on its bound") for u in undetermined):
+        return 3
+    if any(_CORE & set(u.split(",")) for u in undetermined):
+        return 2
+    return int(bool(undetermined))
 
 
 #: The distortion terms ``distortion="auto"`` tries, fewest first (docs/weak_data.md): the radial ladder
