@@ -231,3 +231,19 @@ def test_an_intrinsics_file_can_be_exported(tmp_path, camera_json):
     K = fs.getNode("camera_matrix").mat()
     fs.release()
     assert np.allclose(K, json.loads(camera_json.read_text())["K"], rtol=0, atol=0)
+
+
+def test_auto_help_states_the_candidates_and_the_rule():
+    """Probe real #4: the help promised "the richest OpenCV terms the data determine"; it names the
+    candidates (those the code tries, in its order) and the rule's thresholds."""
+    from planecal.solvers.model_choice import DISTORTION_CANDIDATES, SIGNIFICANCE, TIE_TOLERANCE
+
+    code, out, _ = run("calibrate", "--help")
+    assert code == 0
+    text = " ".join(out.split())
+    names = [",".join(c) or "none" for c in DISTORTION_CANDIDATES]
+    assert "'auto' (of " + ", ".join(names[:-1]) + " and " + names[-1] + " the one of most terms" in text
+    assert f"more than {SIGNIFICANCE:g} sigma from zero and p1,p2 jointly" in text
+    assert f"beyond {TIE_TOLERANCE:.0%} and {SIGNIFICANCE:g} sigma" in text.replace("1 %", "1%")
+    assert "the richest OpenCV terms the data determine" not in text
+    assert "keep the best determined (no parameter undetermined or on a bound)" in text

@@ -223,8 +223,10 @@ def add_model_options(p: argparse.ArgumentParser, *, rig: bool = False) -> None:
         default=None,
         metavar="TERMS",
         help="distortion terms to estimate: OpenCV names k1,k2,p1,p2,k3,k4,k5,k6,s1,s2,s3,s4, "
-        "the paper's K1,K2,P1,P2, Wei & Ma's k1p" + (" or 'none'" if rig else ", 'none', or 'auto' (the richest "
-                                                      "OpenCV terms the data determine)")
+        "the paper's K1,K2,P1,P2, Wei & Ma's k1p" + (" or 'none'" if rig else ", 'none', or 'auto' (of none, k1, "
+        "k1,k2, k1,p1,p2, k1,k2,k3, k1,k2,p1,p2 and k1,k2,p1,p2,k3 the one of most terms whose radial terms each lie "
+        "more than 3 sigma from zero and p1,p2 jointly, and whose held-out views' RMS is not worse, beyond 1 %% and "
+        "3 sigma, than that of a passing one with fewer terms; docs/weak_data.md)")
         + " (default: all terms of --model, else k1,k2,p1,p2,k3" + (")" if rig else "; k1p for --method classic)"),
     )
     skew_default = rig
@@ -232,8 +234,9 @@ def add_model_options(p: argparse.ArgumentParser, *, rig: bool = False) -> None:
                    help=f"force a lens model, one of {_model_names()} (default: the smallest model holding "
                    "the --distortion terms; a model alone estimates all its terms)" + (
                        "; NAME=MODEL,... gives each camera its own" if rig else
-                       "; 'auto': calibrate the perspective and the wide-angle models and keep the one that "
-                       "predicts held-out views best"))
+                       "; 'auto': calibrate opencv5 and the wide-angle models and, of those whose held-out views' "
+                       "RMS is not worse, beyond 1 %% and 3 sigma, than the lowest, keep the best determined (no "
+                       "parameter undetermined or on a bound), then the one with fewer parameters within 1 %%"))
     sk = g.add_mutually_exclusive_group()
     sk.add_argument("--skew", dest="skew", action="store_const", const=True, default=None,
                     help="estimate the skew" + (" (default)" if skew_default else ""))
