@@ -250,3 +250,28 @@ def test_rig_results_of_impossible_values_name_the_field():
             RigResult.from_dict(bad, "rig.json")
         msg = info.value.message
         assert msg.startswith("rig.json: ") and needle in msg and "\n" not in msg, (needle, msg)
+
+
+def test_the_result_keeps_its_own_copy_of_the_observations(tmp_path):
+    """``result.observations`` was the caller's object: shifting its points after calibrating made
+    ``save`` write a file that planecal then called edited. The result keeps its own copy."""
+    import planecal
+    from planecal.models.camera import Camera
+    from planecal.sim.scene import planar_grid, random_views, synthesize
+
+    rng = np.random.default_rng(3)
+    cam = Camera("opencv5", np.array([1000.0, 1001.0, 645.0, 478.0, 0, -0.2, 0.05, 0, 0, 0]), (1280, 960))
+    B = planar_grid(10, 7, 30.0)
+    obs = synthesize(cam, random_views(rng, 6, cam, B, distance=(500, 800), tilt_deg=(20, 45), min_visible=1.0),
+                     B, 0.2, rng)
+    res = planecal.calibrate(obs, distortion="k1,k2")
+    assert res.observations is not obs
+    before = [v.image_points.copy() for v in res.observations.views]
+    for v in obs.views:
+        v.image_points += 0.5
+        v.object_points *= 2.0
+    assert all(np.array_equal(a, v.image_points) for a, v in zip(before, res.observations.views))
+    res.save(tmp_path / "r.json")
+    back = planecal.load(tmp_path / "r.json")
+    s = planecal.projection_uncertainty(back, np.array([[640.0, 480.0]]))  # (refuses a file whose observations
+    assert np.all(np.isfinite(s))  # do not give its residuals)

@@ -44,7 +44,7 @@ from ..geometry.rotation import nearest_rotation
 from ..models.camera import Camera
 from ..observations import Observations
 from ..optim.dense import DenseFit, dense_lm
-from .results import CalibrationResult, quality_warnings
+from .results import CalibrationResult, own_copy, quality_warnings
 
 __all__ = [
     "MMatrixEstimate",
@@ -156,7 +156,7 @@ def linear_result(
         cam_from_world=cam_from_world,
         method=method,
         warnings=quality_warnings(camera, std, rms, points=np.concatenate([v.image_points for v in obs.views])),
-        observations=obs,
+        observations=own_copy(obs),
     )
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import copy
 import json
 import os
 from collections.abc import Sequence
@@ -212,7 +213,8 @@ class CalibrationResult(CameraQuantities):
         outside the image, RMS far above detector noise, poorly determined focal length; see
         :func:`quality_warnings`). Saved in the file; empty for a sound result.
     observations
-        The observations the result was computed from (image points, board points, ids), saved
+        A copy of the observations the result was computed from (image points, board points,
+        ids; the caller's later edits of theirs do not change it), saved
         in the file so that everything in the result can be recomputed from it (the residual
         vectors at their image positions, the coverage, the full joint covariance of
         :func:`planecal.projection_uncertainty`; docs/report.md). None in files written before
@@ -722,6 +724,21 @@ def embedded_observations(d: dict, where: str) -> Observations | None:
     return None if block is None else Observations.from_dict(block, f"{where}: observations")
 
 
+def own_copy(obs: Observations) -> Observations:
+    """A copy of ``obs`` that shares no array with it: a result keeps the observations it was
+    computed from, and the caller's later edits of theirs must not change what it saves."""
+    views = [copy.copy(v) for v in obs.views]
+    for v in views:
+        v.object_points, v.image_points = v.object_points.copy(), v.image_points.copy()
+        if v.ids is not None:
+            v.ids = v.ids.copy()
+        if v.world_from_board is not None:
+            v.world_from_board = copy.deepcopy(v.world_from_board)
+    out = copy.copy(obs)
+    out.views, out.skipped, out.skipped_reasons = views, list(obs.skipped), dict(obs.skipped_reasons)
+    return out
+
+
 def result_from_bundle(
     observations,
     sol,
@@ -737,8 +754,9 @@ def result_from_bundle(
 
     Computes what every single-camera method reports the same way: the camera and its
     standard deviations, the RMS (overall and per view, ``sqrt(sum |r|^2 / n_points)``), the
-    residuals, and the points above 3 sigma0 per coordinate (data snooping; reported, not
-    removed). The caller gives the per-view poses and their standard deviations.
+    residuals, the points above 3 sigma0 per coordinate (data snooping; reported, not
+    removed) and a copy of ``observations`` of its own. The caller gives the per-view poses and
+    their standard deviations.
     """
     obs = observations
     cb = sol.problem.cameras[0]
@@ -781,5 +799,5 @@ def result_from_bundle(
         warnings=quality_warnings(cam, std, rms, points=np.concatenate([v.image_points for v in obs.views]),
                                   covariance=sol.camera_cov(0), free_names=[lens.param_names[i] for i in cb.free_idx],
                                   board_fraction=board_fraction(obs)) + duplicate_view_warnings(obs.views),
-        observations=obs,
+        observations=own_copy(obs),
     )
