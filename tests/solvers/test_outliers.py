@@ -174,3 +174,58 @@ def test_removed_points_of_views_without_ids_are_named_by_their_first_index():
     r = calibrate(obs, reject_outliers=4.0)
     assert {(n, i) for n, i, _, _ in r.removed_points} == off
     assert r.options["reject_outliers"]["rounds"] >= 3
+
+
+def test_the_outlier_report_is_per_coordinate_as_it_says():
+    """``outliers``: exactly the points with a residual coordinate above 3 sigma0 (the rule of the
+    rejection), the third cell the length of the residual vector; the summary words it so."""
+    from planecal.report.summary import format_calibration
+
+    obs = _clean(3)
+    rng = np.random.default_rng(4)
+    for v in obs.views[:4]:
+        v.image_points[rng.choice(len(v), 2, replace=False)] += rng.normal(0.0, 2.0, (2, 2))
+    r = calibrate(obs)
+    thr = 3.0 * r.sigma0
+    want = {(n, int(v.ids[k]), float(np.hypot(*res[k]))) for n, res, v in zip(r.view_names, r.residuals, obs.views)
+            for k in np.flatnonzero(np.abs(res).max(1) > thr)}
+    assert {(n, i, round(x, 9)) for n, i, x in r.outliers} == {(n, i, round(x, 9)) for n, i, x in want}
+    # the rule is not the length of the vector: some points are longer than 3 sigma0 and not listed
+    euclid = sum(int(np.sum(np.hypot(*res.T) > thr)) for res in r.residuals)
+    assert len(r.outliers) < euclid
+    assert f"{len(r.outliers)} point(s) with a residual coordinate above 3 sigma0" in format_calibration(r)
+
+
+def test_outliers_and_removed_points_name_a_point_the_same_way():
+    """After rejection a view without ids named its kept outliers by their index in the shortened view,
+    so one point could be listed as removed and as kept (`data3` 226 of Zhang's set): both lists name a
+    point by its index as given (by its id where the view has ids), and no point is in both."""
+    from dataclasses import replace
+
+    from planecal import Observations
+
+    given = _clean(5)
+    for with_ids in (False, True):
+        # ids unlike the positions (reversed), or none
+        views = [replace(v, ids=(1000 - np.arange(len(v))) if with_ids else None,
+                         image_points=v.image_points.copy()) for v in given.views]
+        obs = Observations(given.image_size, views)
+        for v in obs.views[:4]:
+            v.image_points[2] += [9.0, -7.0]  # removed at K = 4
+            v.image_points[30] += [1.15, 0.0]  # about 3.8 sigma0: kept at K = 4, reported above 3
+        r = calibrate(obs, reject_outliers=4.0)
+        removed = {(n, i) for n, i, _, _ in r.removed_points}
+        kept = {(n, i) for n, i, _ in r.outliers}
+        first = 1000 - 2 if with_ids else 2
+        assert {(v.name, first) for v in obs.views[:4]} <= removed
+        assert not removed & kept
+        # every row names the point of the input it is about: its residual is that point's
+        assert any((v.name, 1000 - 30 if with_ids else 30) in kept for v in obs.views[:4])
+        by_name = {v.name: v for v in obs.views}
+        for name, i, res in r.outliers:
+            g = by_name[name]
+            at = int(np.flatnonzero(g.ids == i)[0]) if with_ids else i
+            k = r.view_names.index(name)
+            pos = np.flatnonzero(np.all(r.observations.views[k].image_points == g.image_points[at], axis=1))
+            assert len(pos) == 1
+            confirm_equal(np.hypot(*r.residuals[k][pos[0]]), res, rtol=1e-12, what=f"residual of {name} {i}")

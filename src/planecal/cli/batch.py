@@ -362,7 +362,7 @@ def _camera_row(name: str, kind: str, camera, std: dict, rms: float, sigma0: flo
 
 def _result_notes(res, camera: str | None = None) -> list[str]:
     """The summary's notes of a camera or rig result: its warnings (those ``planecal calibrate`` prints),
-    the points ``reject_outliers`` removed and the points with a residual above 3 sigma0.
+    the points ``reject_outliers`` removed and the points with a residual coordinate above 3 sigma0.
 
     ``camera``: only those of that camera of a rig result (the warnings that name it, ``camera 'NAME':
     ...`` or ``... of camera 'NAME' ...``, its removed and outlying points); None: all of them.
@@ -377,7 +377,7 @@ def _result_notes(res, camera: str | None = None) -> list[str]:
     if removed:
         notes.append(f"{len(removed)} point(s) removed as outliers (listed in the result)")
     if outliers:
-        notes.append(f"{len(outliers)} point(s) with a residual above 3 sigma0 (reported, not removed)")
+        notes.append(f"{len(outliers)} point(s) with a residual coordinate above 3 sigma0 (reported, not removed)")
     return notes
 
 

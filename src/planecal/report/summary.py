@@ -90,7 +90,8 @@ def format_calibration(result: CalibrationResult, *, worst: int = 3) -> str:
     for name, why in (result.init or {}).get("skipped_views", {}).items():
         lines.append(f"view {name} left out: {why}")
     if result.outliers:
-        lines.append(f"{len(result.outliers)} point(s) with a residual above 3 sigma0 (kept; see the result file)")
+        lines.append(f"{len(result.outliers)} point(s) with a residual coordinate above 3 sigma0 "
+                     "(kept; see the result file)")
     if result.board is not None:
         bs = result.board_std
         lines.append(f"board refined: {len(result.board)} points, median std {np.median(bs):.3g} (board units)")
@@ -190,7 +191,8 @@ def format_rig(rig) -> str:
         lines.append("note: the board looks the same turned, so its point order follows each image; turned to agree "
                      "with the other cameras: " + "; ".join(f"camera {n}: {len(f)} view(s)" for n, f in turned.items()))
     if rig.outliers:
-        lines.append(f"{len(rig.outliers)} point(s) with a residual above 3 sigma0 (kept; see the result file)")
+        lines.append(f"{len(rig.outliers)} point(s) with a residual coordinate above 3 sigma0 "
+                     "(kept; see the result file)")
     if rig.removed_points:
         per = {}
         for p in rig.removed_points:

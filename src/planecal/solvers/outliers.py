@@ -24,10 +24,50 @@ import numpy as np
 from ..observations import Observations, RigObservations
 from .options import MIN_REJECT_OUTLIERS, SIGMA0_FLOOR_PX, check_reject_outliers
 
-__all__ = ["check_reject_outliers", "reject_outliers", "remove_points", "MAX_ROUNDS", "MIN_REJECT_OUTLIERS"]
+__all__ = ["check_reject_outliers", "outlier_rows", "reject_outliers", "remove_points", "MAX_ROUNDS",
+           "MIN_REJECT_OUTLIERS", "REPORT_K"]
 
 #: Most re-solves of :func:`reject_outliers`.
 MAX_ROUNDS = 8
+#: The outlier report (``outliers`` of a result) lists the points with a residual coordinate above
+#: ``REPORT_K * sigma0``.
+REPORT_K = 3.0
+
+
+def above(res: np.ndarray, thr: float) -> np.ndarray:
+    """The one rule of the outlier report and of :func:`reject_outliers`: a point whose residual
+    has a coordinate above ``thr`` px (``res``: (..., 2) residuals). sigma0 is the standard deviation
+    of one coordinate, so the test is per coordinate (NaN ``thr``: no point)."""
+    return np.abs(res).max(-1) > thr
+
+
+def point_ids(view, first: np.ndarray | None = None) -> np.ndarray:
+    """How the rows of ``outliers`` and ``removed_points`` name the points of ``view``: its ids, or
+    for a view without ids the index of each point in the view as first given (``first``, the
+    indices left after :func:`reject_outliers` removed some; by default the positions)."""
+    if view.ids is not None:
+        return view.ids
+    return np.arange(len(view)) if first is None else first
+
+
+def outlier_rows(names, residuals, views, sigma0: float, firsts: dict | None = None) -> list[tuple[str, int, float]]:
+    """The outlier report of a single-camera result: ``(view, point id, residual norm px)`` of every
+    point with a residual coordinate above ``REPORT_K * sigma0`` (:func:`above`; a sigma0 below
+    ``SIGMA0_FLOOR_PX`` counts as that floor; none for a sigma0 that is not finite: not evaluated).
+
+    ``names``, ``residuals`` ((N_v, 2) per view) and ``views`` (the
+    :class:`~planecal.observations.View` they belong to) per view; ``firsts[name]``: the first
+    indices of the points of a view without ids (:func:`point_ids`).
+    """
+    thr = REPORT_K * max(float(sigma0), SIGMA0_FLOOR_PX) if np.isfinite(sigma0) else np.nan
+    rows = []
+    for name, res, v in zip(names, residuals, views):
+        big = np.flatnonzero(above(res, thr))
+        if len(big):
+            ids = point_ids(v, (firsts or {}).get(name))
+            norm = np.sqrt(np.sum(res[big] ** 2, -1))
+            rows += [(name, int(ids[k]), float(r)) for k, r in zip(big, norm)]
+    return rows
 
 
 def remove_points(obs: Observations, flagged: dict[str, np.ndarray]) -> Observations:
@@ -58,19 +98,17 @@ def _worst_above(views, thr: float, index: dict, camera: str | None = None
     flagged, rows = {}, []
     for name, res, v in views:
         norm = np.sqrt(np.sum(res * res, -1))
-        above = np.abs(res).max(-1) > thr
-        if not above.any():
+        big = above(res, thr)
+        if not big.any():
             continue
         # the worst point of the view only: a gross error drags its view's pose, which pushes
         # sound neighbours over the threshold until it is gone
         bad = np.zeros(len(v), dtype=bool)
-        bad[int(np.argmax(np.where(above, norm, -1.0)))] = True
+        bad[int(np.argmax(np.where(big, norm, -1.0)))] = True
         if len(v) - int(bad.sum()) < 4:
             bad = np.ones(len(v), dtype=bool)
-        if v.ids is not None:
-            ids = v.ids
-        else:
-            ids = index.get((camera, name), np.arange(len(v)))
+        ids = point_ids(v, index.get((camera, name)))
+        if v.ids is None:
             index[(camera, name)] = ids[~bad]
         flagged[name] = bad
         rows += [(name, int(i), float(r)) for i, r in zip(ids[bad], norm[bad])]
@@ -135,6 +173,10 @@ def reject_outliers(solve: Callable, obs: Observations | RigObservations, k: flo
         obs = remove(result.observations, flagged)
         result = solve(obs)
     result.removed_points = removed
+    if not rig:  # the report of points above 3 sigma0 names them as removed_points does
+        firsts = {name: ids for (_, name), ids in index.items()}
+        result.outliers = outlier_rows(result.view_names, result.residuals, result.observations.views, result.sigma0,
+                                       firsts)
     result.options = dict(result.options)
     left = bool(flags(result, k, {})[1])
     result.options["reject_outliers"] = {"k": k, "rounds": rounds, "converged": not left}

@@ -22,7 +22,7 @@ from ..observations import FORMAT as OBSERVATIONS_FORMAT
 from ..observations import VERSION as OBSERVATIONS_VERSION
 from ..observations import Observations
 from .observability import FOCAL_REL_STD, board_fraction, findings
-from .options import SIGMA0_FLOOR_PX
+from .outliers import outlier_rows
 
 __all__ = ["CalibrationResult", "CAMERA_FORMAT", "RESULT_VERSION", "embedded_observations", "nan_to_none",
            "quality_warnings", "result_from_bundle", "write_result_json"]
@@ -198,8 +198,11 @@ class CalibrationResult(CameraQuantities):
     board, board_std
         Refined board coordinates and their standard deviations (rigorous mode), else None.
     outliers
-        ``(view, point index, residual norm px)`` of points with a residual above 3 sigma0
-        per coordinate (data snooping); they are reported, not removed.
+        ``(view, point id, residual norm px)`` of the points with a residual coordinate above
+        3 sigma0 (data snooping; :func:`~planecal.solvers.outliers.outlier_rows`); they are
+        reported, not removed. A point is named as in ``removed_points``: by its id where the
+        view has ids, else by its index in the view as given. Empty where sigma0 is not
+        estimated (not evaluated).
     options
         The options of the call, for the record.
     cam_from_world
@@ -754,9 +757,9 @@ def result_from_bundle(
 
     Computes what every single-camera method reports the same way: the camera and its
     standard deviations, the RMS (overall and per view, ``sqrt(sum |r|^2 / n_points)``), the
-    residuals, the points above 3 sigma0 per coordinate (data snooping; reported, not
-    removed) and a copy of ``observations`` of its own. The caller gives the per-view poses and
-    their standard deviations.
+    residuals, the points with a residual coordinate above 3 sigma0 (data snooping; reported, not
+    removed; :func:`~planecal.solvers.outliers.outlier_rows`) and a copy of ``observations`` of its
+    own. The caller gives the per-view poses and their standard deviations.
     """
     obs = observations
     cb = sol.problem.cameras[0]
@@ -766,19 +769,15 @@ def result_from_bundle(
     mask = sol.problem.mask
     sq = np.sum(res * res, -1)
     n_v = mask.sum(1)
-    outliers = []
-    thr = 3.0 * max(float(sol.sigma0), SIGMA0_FLOOR_PX)  # (not round-off of noise-free data)
     names = obs.names
-    if thr > 0:
-        big = (np.abs(res).max(-1) > thr) & mask
-        for i, k in zip(*np.nonzero(big)):
-            outliers.append((names[i], int(k), float(np.sqrt(sq[i, k]))))
+    residuals = [res[i, : n_v[i]] for i in range(len(obs))]
     std = {n: float(s) for n, s in zip(lens.param_names, sol.camera_std(0))}
+    free = [lens.param_names[i] for i in cb.free_idx]
     rms = float(np.sqrt(np.sum(sq * mask) / max(mask.sum(), 1)))
     return CalibrationResult(
         camera=cam,
         std=std,
-        free_names=[lens.param_names[i] for i in cb.free_idx],
+        free_names=free,
         covariance=sol.camera_cov(0),
         rms=rms,
         sigma0=sol.sigma0,
@@ -787,17 +786,17 @@ def result_from_bundle(
         per_view_rms=np.sqrt(np.sum(sq * mask, 1) / np.maximum(n_v, 1)),
         poses=poses,
         pose_std=pose_std,
-        residuals=[res[i, : n_v[i]] for i in range(len(obs))],
+        residuals=residuals,
         iterations=sol.lm.iterations,
         converged=sol.lm.converged,
         stop_reason=sol.lm.stop_reason,
         init=init,
-        outliers=outliers,
+        outliers=outlier_rows(names, residuals, obs.views, sol.sigma0),
         options=options,
         cam_from_world=cam_from_world,
         method=method,
         warnings=quality_warnings(cam, std, rms, points=np.concatenate([v.image_points for v in obs.views]),
-                                  covariance=sol.camera_cov(0), free_names=[lens.param_names[i] for i in cb.free_idx],
+                                  covariance=sol.camera_cov(0), free_names=free,
                                   board_fraction=board_fraction(obs)) + duplicate_view_warnings(obs.views),
         observations=own_copy(obs),
     )
