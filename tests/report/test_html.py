@@ -119,3 +119,14 @@ def test_the_distortion_field_of_a_fisheye_is_undefined_beyond_90_degrees():
     rays, ok = cam.backproject(grid.reshape(-1, 2))
     behind = (rays[:, 2] <= 0).reshape(grid.shape[:2])
     assert behind.any() and np.isnan(d[behind]).all() and np.isfinite(d[~behind]).all()
+
+
+def test_the_outlier_count_says_not_evaluated_without_sigma0(single_result):
+    """A result without sigma0 (a rig with ``--refine none``) showed "outliers above 3 sigma0: 0"; the
+    count is of the rule's points, and "not evaluated" where sigma0 is not estimated."""
+    from dataclasses import replace
+
+    page = render_report(single_result)
+    assert f"points with a residual coordinate above 3 sigma0</td><td>{len(single_result.outliers)} (kept)" in page
+    page = render_report(replace(single_result, sigma0=float("nan"), outliers=[]))
+    assert "above 3 sigma0</td><td>not evaluated (sigma0 not estimated)" in page

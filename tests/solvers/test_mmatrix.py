@@ -129,3 +129,19 @@ def test_unknown_plane_transforms_are_rejected():
 def test_too_few_points():
     with pytest.raises(InputError, match="at least 6"):
         estimate_mmatrix(np.eye(3) * 100 + 500, np.zeros((3, 2)))
+
+
+@pytest.mark.parametrize("method", ["mmatrix", "tsai"])
+def test_closed_form_results_list_their_outliers_by_the_one_rule(method, rng):
+    """Tsai and the M-matrix never filled ``outliers`` (the report said 0 where 2 and 17 points
+    qualified): the points with a residual coordinate above 3 sigma0, named by their index as given."""
+    from planecal.solvers.tsai import tsai
+
+    obs, _ = weima_scene(noise=0.1, rng=rng, step=40.0)
+    for v in obs.views:
+        v.image_points[[3, 10]] += [[2.0, -1.5], [-1.8, 2.2]]
+    r = (mmatrix if method == "mmatrix" else tsai)(obs)
+    thr = 3.0 * r.sigma0
+    want = {(n, int(k)) for n, res in zip(r.view_names, r.residuals) for k in np.flatnonzero(np.abs(res).max(1) > thr)}
+    assert want and {(n, i) for n, i, _ in r.outliers} == want
+    assert r.observations is not obs

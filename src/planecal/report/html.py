@@ -71,6 +71,11 @@ class _Section:
     intro: str = ""
 
 
+def _outlier_count(res) -> str:
+    """The count of the outlier report, or "not evaluated" where sigma0 is not estimated."""
+    return f"{len(res.outliers)} (kept)" if np.isfinite(res.sigma0) else "not evaluated (sigma0 not estimated)"
+
+
 def _esc(x) -> str:
     return _html.escape(str(x))
 
@@ -173,7 +178,7 @@ def _single(res, distance: float | None) -> list[_Section]:
              ["points", res.n_points], ["RMS reprojection error", f"{res.rms:.4f} px"],
              ["sigma0", sigma0_text(res.sigma0, res.redundancy).removeprefix("sigma0 ")], ["method", res.method],
              ["optimiser", f"{res.stop_reason} ({res.iterations} iterations)"],
-             ["outliers above 3 sigma0", f"{len(res.outliers)} (kept)"]]
+             ["points with a residual coordinate above 3 sigma0", _outlier_count(res)]]
     body = _table(["", ""], facts, "facts")
     body += "".join(_note(f"warning: {w}") for w in warn)
     body += f"<pre>{_esc(format_calibration(res))}</pre>"
@@ -267,7 +272,7 @@ def _rig(rig, distance: float | None) -> list[_Section]:
              ["sigma0", sigma0_text(rig.sigma0, rig.redundancy, "no joint refinement" if opts.get("refine") == "none"
                                     else "").removeprefix("sigma0 ")],
              ["optimiser", f"{rig.stop_reason} ({rig.iterations} iterations)"],
-             ["outliers above 3 sigma0", f"{len(rig.outliers)} (kept)"]]
+             ["points with a residual coordinate above 3 sigma0", _outlier_count(rig)]]
     body = _table(["", ""], facts, "facts") + "".join(_note(f"warning: {w}") for w in getattr(rig, "warnings", []))
     body += f"<pre>{_esc(format_rig(rig))}</pre>"
     S.append(_Section("summary", body))

@@ -44,6 +44,7 @@ from ..geometry.rotation import nearest_rotation
 from ..models.camera import Camera
 from ..observations import Observations
 from ..optim.dense import DenseFit, dense_lm
+from .outliers import outlier_rows
 from .results import CalibrationResult, own_copy, quality_warnings
 
 __all__ = [
@@ -155,6 +156,7 @@ def linear_result(
         options=options,
         cam_from_world=cam_from_world,
         method=method,
+        outliers=outlier_rows(obs.names, residuals, obs.views, sigma0),
         warnings=quality_warnings(camera, std, rms, points=np.concatenate([v.image_points for v in obs.views])),
         observations=own_copy(obs),
     )
