@@ -493,7 +493,11 @@ class BundleProblem:
             idy = bo + 3 * np.arange(self.M)[:, None, None] + np.arange(3)[None, None, :]
             H_rr[idx, idy] += HXX
             g_r[bo:] += gX.reshape(-1)
-        return SchurSystem(H_rr, H_re, H_ee, g_r, g_e, float(cost))
+        system = SchurSystem(H_rr, H_re, H_ee, g_r, g_e, float(cost))
+        # per view the Gram block and gradient, kept (not copied) for the check of the residuals'
+        # independence across views (planecal.solvers.view_scatter)
+        system.view_terms = [(c, sl, r["ncc"], r["G"], r["gv"]) for (c, sl), r in zip(tasks, results)]
+        return system
 
     def _board_terms(self, s, c, d, J, rT, JXR, ncc, H_rr, H_re, HXX, gX, wgt):
         """Normal-equation terms of the board points seen by camera c (rigorous mode)."""

@@ -23,6 +23,7 @@ from ..observations import VERSION as OBSERVATIONS_VERSION
 from ..observations import Observations
 from .observability import FOCAL_REL_STD, board_fraction, findings
 from .outliers import outlier_rows
+from .view_scatter import view_scatter, view_scatter_warning
 
 __all__ = ["CalibrationResult", "CAMERA_FORMAT", "RESULT_VERSION", "embedded_observations", "nan_to_none",
            "quality_warnings", "result_from_bundle", "write_result_json"]
@@ -742,6 +743,12 @@ def own_copy(obs: Observations) -> Observations:
     return out
 
 
+def _scatter_warnings(sol, free: list[str]) -> list[str]:
+    """The warning of :func:`~planecal.solvers.view_scatter.view_scatter_warning`, as a list."""
+    w = view_scatter_warning(view_scatter(sol, free))
+    return [] if w is None else [w]
+
+
 def result_from_bundle(
     observations,
     sol,
@@ -758,8 +765,9 @@ def result_from_bundle(
     Computes what every single-camera method reports the same way: the camera and its
     standard deviations, the RMS (overall and per view, ``sqrt(sum |r|^2 / n_points)``), the
     residuals, the points with a residual coordinate above 3 sigma0 (data snooping; reported, not
-    removed; :func:`~planecal.solvers.outliers.outlier_rows`) and a copy of ``observations`` of its
-    own. The caller gives the per-view poses and their standard deviations.
+    removed; :func:`~planecal.solvers.outliers.outlier_rows`), the check of the scatter over views
+    (:mod:`planecal.solvers.view_scatter`) and a copy of ``observations`` of its own. The caller
+    gives the per-view poses and their standard deviations.
     """
     obs = observations
     cb = sol.problem.cameras[0]
@@ -797,6 +805,7 @@ def result_from_bundle(
         method=method,
         warnings=quality_warnings(cam, std, rms, points=np.concatenate([v.image_points for v in obs.views]),
                                   covariance=sol.camera_cov(0), free_names=free,
-                                  board_fraction=board_fraction(obs)) + duplicate_view_warnings(obs.views),
+                                  board_fraction=board_fraction(obs)) + duplicate_view_warnings(obs.views)
+        + _scatter_warnings(sol, free),
         observations=own_copy(obs),
     )

@@ -1,0 +1,150 @@
+"""Do the views scatter as much as the reported standard deviations allow? (docs/weak_data.md,
+"Standard deviations on real data").
+
+The reported standard deviations are the formal ones, ``sigma0^2 (J^T J)^-1``: right when the
+corner errors are independent. Real corner errors are not (detector bias, lens or board errors
+the model does not describe): they are correlated between the points of a view, and the
+estimates then move from view to view many times more than the formal standard deviations say
+(2-7x on the real data sets of docs/weak_data.md). This module measures that scatter from the
+views themselves, without a second solve.
+
+The measure is the cluster-robust ("sandwich") variance with the views as clusters, the
+linearised delete-one-view jackknife (Liang & Zeger 1986; the infinitesimal jackknife): with
+``A = (J^T J)^-1`` of the reduced parameters (the view poses eliminated), ``g_v`` the gradient
+``J_v^T r_v`` of view v with its pose profiled out and ``S_v`` its part of the reduced normal
+matrix, the change of the estimate when view v is left out is about ``A g_v``, and
+
+    robust variance of parameter j   = sum_v (A g_v)_j^2
+    its expectation for independent  = sigma0^2 sum_v w_vj,
+    errors of equal variance           w_vj = (A S_v A - A S_v A S_v A)_jj
+
+(the second term is the view's leverage: its own residuals are smaller than its errors). The
+ratio ``R_j`` of the two is about 1 for independent errors. It is a weighted sum of ``chi^2_1``
+terms divided by its mean, whose tail is set by the views of largest weight: it is
+approximated by ``a chi^2(h) + b`` with the first three cumulants matched (Pearson's
+three-moment approximation; ``h = c2^3 / c3^2``, ``a = c3 / c2``, ``b = c1 - a h`` with
+``c_k = sum_v w_vj^k``; the two-moment Satterthwaite one gave 1.5 % false alarms at a nominal
+0.1 % on 20 synthetic views). Independence is rejected when
+one parameter's ``R_j`` is beyond its ``1 - ALPHA / p`` quantile (Bonferroni over the ``p``
+camera parameters); ``sqrt(R_j)`` is then the factor by which its reported standard deviation is
+too small. The per-view gradients and Gram blocks are those of the bundle's last linearisation
+(:meth:`~planecal.solvers.bundle.BundleProblem.linearize`), so the check costs a few small
+matrix products per view, not a Jacobian.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import gammaincc, gammainccinv
+
+__all__ = ["ALPHA", "FACTOR_WARNING", "ViewScatter", "view_scatter", "view_scatter_warning"]
+
+ALPHA = 1e-3
+"""False-alarm probability of the test over all camera parameters (for independent errors)."""
+FACTOR_WARNING = 1.5
+"""Smallest factor (robust / reported standard deviation) that gets a warning when the test
+rejects independence: below it the reported standard deviations are about right."""
+
+
+@dataclass
+class ViewScatter:
+    """Outcome of :func:`view_scatter` for the free camera parameters.
+
+    Attributes
+    ----------
+    names
+        Parameter names (``fx``, ``k1``, ...), the order of the arrays.
+    factor
+        ``sqrt(R_j)``: the scatter over views (robust standard deviation) divided by the
+        reported standard deviation; about 1 for independent corner errors.
+    dof
+        Effective number of views behind each ``R_j`` (the degrees of freedom of the
+        three-moment chi-square approximation of its distribution).
+    p_value
+        Probability of an ``R_j`` at least this large for independent errors.
+    rejected
+        True where ``p_value < ALPHA / len(names)``.
+    threshold
+        The factor beyond which independence is rejected, per parameter.
+    """
+
+    names: list[str]
+    factor: np.ndarray
+    dof: np.ndarray
+    p_value: np.ndarray
+    rejected: np.ndarray
+    threshold: np.ndarray
+
+
+def view_scatter(sol, names: list[str]) -> ViewScatter | None:
+    """The scatter over views of a one-camera :class:`~planecal.solvers.bundle.BundleSolution`.
+
+    ``names``: the names of the camera's free parameters (the first reduced columns). None
+    where the check does not apply: a refined board (its points are shared by the views), a
+    fixed camera, fewer than 3 views, no sigma0 or a singular system.
+    """
+    problem = sol.problem
+    terms = getattr(sol.lm.system, "view_terms", None)
+    nz = len(names)
+    s0 = float(sol.sigma0)
+    if (terms is None or problem.board_free or len(problem.cameras) != 1 or nz == 0 or not sol.rank_ok
+            or not np.isfinite(s0) or s0 <= 0 or len(problem.vc) < 3):
+        return None
+    cc = np.concatenate([problem.cam_cols[0]] + ([problem.ext_cols[0]] if problem.ext_cols[0] is not None else []))
+    A = sol.cov_r[np.ix_(cc, cc)] / s0**2
+    if not np.all(np.isfinite(A)):
+        return None
+    gs, Ss = [], []
+    for _c, _sl, ncc, G, gv in terms:
+        S, g = G[:, :ncc, :ncc], gv[:, :ncc]
+        if G.shape[1] > ncc:  # the view's pose, eliminated (its gradient is ~0 at the optimum)
+            Gre = G[:, :ncc, ncc:]
+            try:
+                X = np.linalg.solve(G[:, ncc:, ncc:], np.concatenate([np.swapaxes(Gre, 1, 2), gv[:, ncc:, None]], 2))
+            except np.linalg.LinAlgError:
+                return None
+            S = S - Gre @ X[..., :ncc]
+            g = g - (Gre @ X[..., ncc:])[..., 0]
+        gs.append(g)
+        Ss.append(S)
+    g, S = np.concatenate(gs), np.concatenate(Ss)
+    d = g @ A  # (V, n): the linearised change of the estimate when a view is left out (A symmetric)
+    Q = A @ S  # (V, n, n) = A S_v
+    B = Q @ A  # A S_v A
+    w = np.diagonal(B, axis1=1, axis2=2) - np.diagonal(Q @ B, axis1=1, axis2=2)
+    w = np.maximum(w[:, :nz], 0.0)
+    c1, c2, c3 = w.sum(0), np.sum(w**2, 0), np.sum(w**3, 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.sum(d[:, :nz] ** 2, 0) / (s0**2 * c1)
+        scale, dof = c3 / c2, c2**3 / c3**2
+        shift = c1 - scale * dof
+    ok = np.isfinite(ratio) & np.isfinite(dof) & (dof > 0) & (c1 > 0)
+    if not ok.any():
+        return None
+    names = [n for n, k in zip(names, ok) if k]
+    ratio, dof, scale, shift, c1 = ratio[ok], dof[ok], scale[ok], shift[ok], c1[ok]
+    p = gammaincc(dof / 2.0, np.maximum(ratio * c1 - shift, 0.0) / scale / 2.0)
+    k = dof / 2.0
+    threshold = np.sqrt((scale * 2.0 * gammainccinv(k, ALPHA / len(names)) + shift) / c1)
+    return ViewScatter(names, np.sqrt(ratio), dof, p, p < ALPHA / len(names), threshold)
+
+
+def view_scatter_warning(vs: ViewScatter | None, *, where: str = "") -> str | None:
+    """The warning for a :class:`ViewScatter` that rejects independence with a factor of at
+    least :data:`FACTOR_WARNING`, or None."""
+    if vs is None:
+        return None
+    big = vs.rejected & (vs.factor >= FACTOR_WARNING)
+    if not big.any():
+        return None
+    order = np.argsort(-np.where(big, vs.factor, 0.0))[: min(int(big.sum()), 4)]
+    worst = ", ".join(f"{vs.names[i]} {vs.factor[i]:.1f}x" for i in order)
+    return (f"{where}the standard deviations are likely too small: the estimates scatter over the views more than "
+            f"independent corner errors allow (by {worst}, estimated from the views, p < {ALPHA:g}): the corner "
+            "errors are correlated within views (detector bias, lens or board errors the model does not describe); "
+            "take the standard deviations as that many times larger, or reduce the cause: a model that fits "
+            "(more distortion terms), a flatter or better-printed target, a better corner detector; "
+            "`planecal diff` of the calibrations from two halves of the views shows the real scatter "
+            "(docs/weak_data.md, 'Standard deviations on real data')")

@@ -1,0 +1,120 @@
+"""The scatter of the estimates over views against the reported standard deviations
+(planecal.solvers.view_scatter; docs/weak_data.md, "Standard deviations on real data")."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from planecal import calibrate
+from planecal.models.camera import Camera
+from planecal.observations import Observations
+from planecal.sim.scene import planar_grid, random_views, synthesize
+from planecal.solvers import results as results_module
+from planecal.solvers import single
+from planecal.solvers.view_scatter import ALPHA, FACTOR_WARNING, view_scatter
+
+CAM = Camera("opencv5", np.array([1000.0, 1001.0, 645.0, 478.0, 0, -0.2, 0.05, 0, 0, 0]), (1280, 960))
+DIST = "k1,k2,p1,p2"
+
+
+def _views(seed: int, n: int = 14) -> Observations:
+    rng = np.random.default_rng(seed)
+    B = planar_grid(10, 7, 30.0)
+    poses = random_views(rng, n, CAM, B, distance=(500, 800), tilt_deg=(20, 45), min_visible=1.0)
+    return synthesize(CAM, poses, B, 0.0, None)
+
+
+def _noisy(obs: Observations, seed: int, smooth: float, iid: float) -> Observations:
+    """Every view's points plus iid noise of ``iid`` px and, for ``smooth`` > 0, a smooth field of
+    its own (a random quadratic in the image coordinates, ``smooth`` px at the image corners): the
+    errors of neighbouring points are then correlated within a view, as on real boards."""
+    rng = np.random.default_rng(seed)
+    W, H = obs.image_size
+    views = []
+    for v in obs.views:
+        x = (v.image_points - [W / 2, H / 2]) / [W / 2, H / 2]  # in [-1, 1]
+        basis = np.stack([x[:, 0] ** 2, x[:, 0] * x[:, 1], x[:, 1] ** 2], 1)
+        field = basis @ rng.normal(0.0, smooth / np.sqrt(3), (3, 2))
+        views.append(replace(v, image_points=v.image_points + field + rng.normal(0.0, iid, v.image_points.shape)))
+    return Observations(obs.image_size, views)
+
+
+@pytest.fixture
+def solution(monkeypatch):
+    """Calibrate and keep the bundle solution the result was built from."""
+    kept = {}
+    build = results_module.result_from_bundle
+
+    def spy(observations, sol, **kw):
+        kept["sol"] = sol
+        return build(observations, sol, **kw)
+
+    monkeypatch.setattr(single, "result_from_bundle", spy)
+
+    def run(obs):
+        r = calibrate(obs, distortion=DIST)
+        return r, view_scatter(kept["sol"], r.free_names)
+
+    return run
+
+
+def _warned(r) -> list[str]:
+    return [w for w in r.warnings if "standard deviations are likely too small" in w]
+
+
+def test_correlated_errors_within_views_warn_with_the_jackknife_factor(solution):
+    obs = _noisy(_views(1), 2, smooth=1.0, iid=0.05)
+    r, vs = solution(obs)
+    assert vs.rejected.any()
+    [w] = _warned(r)
+    assert "fx" in w or "cx" in w or "cy" in w or "fy" in w
+    # the factor is the linearised delete-one-view jackknife: compare with the real one (14 re-solves)
+    est = np.array([r.camera.params[r.camera.param_names.index(n)] for n in vs.names])
+    th = []
+    for i in range(len(obs.views)):
+        ri = calibrate(obs.subset([j for j in range(len(obs.views)) if j != i]), distortion=DIST)
+        th.append([ri.camera.params[ri.camera.param_names.index(n)] for n in vs.names])
+    th = np.array(th)
+    n = len(th)
+    jack = np.sqrt((n - 1) / n * np.sum((th - th.mean(0)) ** 2, 0))
+    formal = np.array([r.std[k] for k in vs.names])
+    big = vs.factor > 2
+    assert big.sum() >= 2
+    # (the jackknife's (n-1)/n and the leverage correction differ by O(1/n) of the variance, and the
+    # linearisation by the curvature over a view's influence: up to 15 % here; 25 % allowed)
+    np.testing.assert_allclose(vs.factor[big], (jack / formal)[big], rtol=0.25)
+    assert np.all(np.isfinite(est))
+
+
+def test_independent_errors_do_not_warn_and_the_ratio_is_one(solution):
+    """iid noise: no warning in 12 seeded sets, and the variance ratio averages 1. Each ratio is a
+    chi-square over about 6-12 effective views divided by its mean (sd ~ 0.5); the mean over 12 sets
+    and 8 parameters (correlated, about 30 independent) has sd ~ 0.1: within 0.3 of 1."""
+    ratios = []
+    for seed in range(12):
+        r, vs = solution(_noisy(_views(100 + seed), 200 + seed, smooth=0.0, iid=0.3))
+        assert not _warned(r), r.warnings
+        ratios.append(vs.factor**2)
+    assert abs(np.mean(ratios) - 1.0) < 0.3
+
+
+def test_threshold_is_the_rejection_boundary(solution):
+    _, vs = solution(_noisy(_views(1), 2, smooth=1.0, iid=0.05))
+    assert np.array_equal(vs.rejected, vs.factor > vs.threshold)
+    assert np.all(vs.threshold > 1.0) and 0 < ALPHA < 0.01 and FACTOR_WARNING > 1
+
+
+def test_not_evaluated_with_a_refined_board(monkeypatch):
+    kept = {}
+    build = results_module.result_from_bundle
+
+    def spy(observations, sol, **kw):
+        kept["sol"] = sol
+        return build(observations, sol, **kw)
+
+    monkeypatch.setattr(single, "result_from_bundle", spy)
+    r = calibrate(_noisy(_views(1), 2, smooth=1.0, iid=0.05), distortion=DIST, refine_board=0.1)
+    assert view_scatter(kept["sol"], r.free_names) is None
