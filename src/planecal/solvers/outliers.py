@@ -60,13 +60,21 @@ def outlier_rows(names, residuals, views, sigma0: float, firsts: dict | None = N
     indices of the points of a view without ids (:func:`point_ids`).
     """
     thr = REPORT_K * max(float(sigma0), SIGMA0_FLOOR_PX) if np.isfinite(sigma0) else np.nan
+    residuals = list(residuals)
+    if not residuals or not np.isfinite(thr):
+        return []
+    n = np.array([len(r) for r in residuals])
+    big = np.flatnonzero(above(np.concatenate(residuals), thr))  # (all views at once: a loop over the flagged)
+    if not len(big):
+        return []
+    start = np.concatenate([[0], np.cumsum(n)])
+    view = np.searchsorted(start, big, side="right") - 1
+    names, views = list(names), list(views)
     rows = []
-    for name, res, v in zip(names, residuals, views):
-        big = np.flatnonzero(above(res, thr))
-        if len(big):
-            ids = point_ids(v, (firsts or {}).get(name))
-            norm = np.sqrt(np.sum(res[big] ** 2, -1))
-            rows += [(name, int(ids[k]), float(r)) for k, r in zip(big, norm)]
+    for i, g in zip(view, big):
+        k = int(g - start[i])
+        res = residuals[i][k]
+        rows.append((names[i], int(point_ids(views[i], (firsts or {}).get(names[i]))[k]), float(np.hypot(*res))))
     return rows
 
 
