@@ -159,3 +159,14 @@ def test_the_summary_lists_the_skipped_images_with_their_reasons(single_result):
                               skipped_reasons=dict.fromkeys(["left10.jpg", "left15.jpg"], "chessboard not found"))
     secs = _sections(render_report(dataclasses.replace(single_result, observations=obs)))
     assert "2 images skipped: left10.jpg, left15.jpg (chessboard not found)" in secs["summary"]
+
+
+def test_the_outlier_count_says_not_evaluated_without_sigma0(single_result):
+    """A result without sigma0 (a rig with ``--refine none``) showed "outliers above 3 sigma0: 0"; the
+    count is of the rule's points, and "not evaluated" where sigma0 is not estimated."""
+    from dataclasses import replace
+
+    page = render_report(single_result)
+    assert f"points with a residual coordinate above 3 sigma0</td><td>{len(single_result.outliers)} (kept)" in page
+    page = render_report(replace(single_result, sigma0=float("nan"), outliers=[]))
+    assert "above 3 sigma0</td><td>not evaluated (sigma0 not estimated)" in page

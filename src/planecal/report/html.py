@@ -72,6 +72,11 @@ class _Section:
     intro: str = ""
 
 
+def _outlier_count(res) -> str:
+    """The count of the outlier report, or "not evaluated" where sigma0 is not estimated."""
+    return f"{len(res.outliers)} (kept)" if np.isfinite(res.sigma0) else "not evaluated (sigma0 not estimated)"
+
+
 def _esc(x) -> str:
     return _html.escape(str(x))
 
@@ -179,7 +184,7 @@ def _single(res, distance: float | None, words=_as_is) -> list[_Section]:
              ["points", res.n_points], ["RMS reprojection error", f"{res.rms:.4f} px"],
              ["sigma0", sigma0_text(res.sigma0, res.redundancy).removeprefix("sigma0 ")], ["method", res.method],
              ["optimiser", f"{res.stop_reason} ({res.iterations} iterations)"],
-             ["outliers above 3 sigma0", f"{len(res.outliers)} (kept)"]]
+             ["points with a residual coordinate above 3 sigma0", _outlier_count(res)]]
     skipped = skipped_lines(obs) if obs is not None else []
     if skipped:
         facts.append(["images skipped (in the observations)", len(obs.skipped)])
@@ -277,7 +282,7 @@ def _rig(rig, distance: float | None, words=_as_is) -> list[_Section]:
              ["sigma0", sigma0_text(rig.sigma0, rig.redundancy, "no joint refinement" if opts.get("refine") == "none"
                                     else "").removeprefix("sigma0 ")],
              ["optimiser", f"{rig.stop_reason} ({rig.iterations} iterations)"],
-             ["outliers above 3 sigma0", f"{len(rig.outliers)} (kept)"]]
+             ["points with a residual coordinate above 3 sigma0", _outlier_count(rig)]]
     skipped = [f"camera {n}: {s}" for n, o in (obs.cameras.items() if obs is not None else ())
                for s in skipped_lines(o)]
     if skipped:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import copy
 import json
 import os
 from collections.abc import Sequence
@@ -21,7 +22,8 @@ from ..observations import FORMAT as OBSERVATIONS_FORMAT
 from ..observations import VERSION as OBSERVATIONS_VERSION
 from ..observations import Observations
 from .observability import FOCAL_REL_STD, board_fraction, findings
-from .options import SIGMA0_FLOOR_PX
+from .outliers import outlier_rows
+from .view_scatter import view_scatter, view_scatter_warning
 
 __all__ = ["CalibrationResult", "CAMERA_FORMAT", "RESULT_VERSION", "embedded_observations", "nan_to_none",
            "quality_warnings", "result_from_bundle", "write_result_json"]
@@ -197,8 +199,11 @@ class CalibrationResult(CameraQuantities):
     board, board_std
         Refined board coordinates and their standard deviations (rigorous mode), else None.
     outliers
-        ``(view, point index, residual norm px)`` of points with a residual above 3 sigma0
-        per coordinate (data snooping); they are reported, not removed.
+        ``(view, point id, residual norm px)`` of the points with a residual coordinate above
+        3 sigma0 (data snooping; :func:`~planecal.solvers.outliers.outlier_rows`); they are
+        reported, not removed. A point is named as in ``removed_points``: by its id where the
+        view has ids, else by its index in the view as given. Empty where sigma0 is not
+        estimated (not evaluated).
     options
         The options of the call, for the record.
     cam_from_world
@@ -212,7 +217,8 @@ class CalibrationResult(CameraQuantities):
         outside the image, RMS far above detector noise, poorly determined focal length; see
         :func:`quality_warnings`). Saved in the file; empty for a sound result.
     observations
-        The observations the result was computed from (image points, board points, ids), saved
+        A copy of the observations the result was computed from (image points, board points,
+        ids; the caller's later edits of theirs do not change it), saved
         in the file so that everything in the result can be recomputed from it (the residual
         vectors at their image positions, the coverage, the full joint covariance of
         :func:`planecal.projection_uncertainty`; docs/report.md). None in files written before
@@ -722,6 +728,27 @@ def embedded_observations(d: dict, where: str) -> Observations | None:
     return None if block is None else Observations.from_dict(block, f"{where}: observations")
 
 
+def own_copy(obs: Observations) -> Observations:
+    """A copy of ``obs`` that shares no array with it: a result keeps the observations it was
+    computed from, and the caller's later edits of theirs must not change what it saves."""
+    views = [copy.copy(v) for v in obs.views]
+    for v in views:
+        v.object_points, v.image_points = v.object_points.copy(), v.image_points.copy()
+        if v.ids is not None:
+            v.ids = v.ids.copy()
+        if v.world_from_board is not None:
+            v.world_from_board = copy.deepcopy(v.world_from_board)
+    out = copy.copy(obs)
+    out.views, out.skipped, out.skipped_reasons = views, list(obs.skipped), dict(obs.skipped_reasons)
+    return out
+
+
+def _scatter_warnings(sol, free: list[str]) -> list[str]:
+    """The warning of :func:`~planecal.solvers.view_scatter.view_scatter_warning`, as a list."""
+    w = view_scatter_warning(view_scatter(sol, free))
+    return [] if w is None else [w]
+
+
 def result_from_bundle(
     observations,
     sol,
@@ -737,8 +764,10 @@ def result_from_bundle(
 
     Computes what every single-camera method reports the same way: the camera and its
     standard deviations, the RMS (overall and per view, ``sqrt(sum |r|^2 / n_points)``), the
-    residuals, and the points above 3 sigma0 per coordinate (data snooping; reported, not
-    removed). The caller gives the per-view poses and their standard deviations.
+    residuals, the points with a residual coordinate above 3 sigma0 (data snooping; reported, not
+    removed; :func:`~planecal.solvers.outliers.outlier_rows`), the check of the scatter over views
+    (:mod:`planecal.solvers.view_scatter`) and a copy of ``observations`` of its own. The caller
+    gives the per-view poses and their standard deviations.
     """
     obs = observations
     cb = sol.problem.cameras[0]
@@ -748,19 +777,15 @@ def result_from_bundle(
     mask = sol.problem.mask
     sq = np.sum(res * res, -1)
     n_v = mask.sum(1)
-    outliers = []
-    thr = 3.0 * max(float(sol.sigma0), SIGMA0_FLOOR_PX)  # (not round-off of noise-free data)
     names = obs.names
-    if thr > 0:
-        big = (np.abs(res).max(-1) > thr) & mask
-        for i, k in zip(*np.nonzero(big)):
-            outliers.append((names[i], int(k), float(np.sqrt(sq[i, k]))))
+    residuals = [res[i, : n_v[i]] for i in range(len(obs))]
     std = {n: float(s) for n, s in zip(lens.param_names, sol.camera_std(0))}
+    free = [lens.param_names[i] for i in cb.free_idx]
     rms = float(np.sqrt(np.sum(sq * mask) / max(mask.sum(), 1)))
     return CalibrationResult(
         camera=cam,
         std=std,
-        free_names=[lens.param_names[i] for i in cb.free_idx],
+        free_names=free,
         covariance=sol.camera_cov(0),
         rms=rms,
         sigma0=sol.sigma0,
@@ -769,17 +794,18 @@ def result_from_bundle(
         per_view_rms=np.sqrt(np.sum(sq * mask, 1) / np.maximum(n_v, 1)),
         poses=poses,
         pose_std=pose_std,
-        residuals=[res[i, : n_v[i]] for i in range(len(obs))],
+        residuals=residuals,
         iterations=sol.lm.iterations,
         converged=sol.lm.converged,
         stop_reason=sol.lm.stop_reason,
         init=init,
-        outliers=outliers,
+        outliers=outlier_rows(names, residuals, obs.views, sol.sigma0),
         options=options,
         cam_from_world=cam_from_world,
         method=method,
         warnings=quality_warnings(cam, std, rms, points=np.concatenate([v.image_points for v in obs.views]),
-                                  covariance=sol.camera_cov(0), free_names=[lens.param_names[i] for i in cb.free_idx],
-                                  board_fraction=board_fraction(obs)) + duplicate_view_warnings(obs.views),
-        observations=obs,
+                                  covariance=sol.camera_cov(0), free_names=free,
+                                  board_fraction=board_fraction(obs)) + duplicate_view_warnings(obs.views)
+        + _scatter_warnings(sol, free),
+        observations=own_copy(obs),
     )
