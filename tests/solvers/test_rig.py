@@ -582,8 +582,8 @@ def test_the_api_records_the_board_unit_as_the_command_does():
 def test_smz_poses_carries_the_findings_of_the_intrinsics_it_holds():
     """method='smz' (refine='poses'): the intrinsics each camera's calibration alone estimated are held;
     what the views leave undetermined in them is named, recorded and refused by strict (the result
-    had no warning and strict passed, while refine='full' refused the same views), with the note that
-    the poses' standard deviations hold the intrinsics exact."""
+    had no warning and strict passed, while refine='full' refused the same views); their covariance is
+    propagated into the poses' (no note that the poses' standard deviations hold them exact)."""
     from planecal.solvers.observability import UndeterminedError
 
     obs, _ = _detect_stereo(_stereo_dir())
@@ -594,7 +594,8 @@ def test_smz_poses_carries_the_findings_of_the_intrinsics_it_holds():
     named = [w for w in res.warnings if "(its intrinsics estimated from its views, held in the rig): the lens "
              "distortion is not determined" in w]
     assert named and all(q for n in held for q, _ in held[n]["findings"])
-    assert [w for w in res.warnings if "hold the intrinsics of every camera exact (refine='poses')" in w]
+    assert not [w for w in res.warnings if "exact" in w]  # (their covariance is in the poses' std)
+    assert set(res.options["held_covariance"]) == {"left", "right"}
     with pytest.raises(UndeterminedError, match=r"left\.k"):
         calibrate_rig(obs, method="smz", strict=True)
 
@@ -661,3 +662,22 @@ def test_a_camera_left_in_a_wrong_minimum_is_named(monkeypatch):
     assert not res.init["restarts"]["cam4"]["kept"]
     (w,) = [w for w in res.warnings if "fit alone far better" in w]
     assert "camera 'cam4' (RMS" in w and "wrong local minimum for camera 'cam4'" in w
+
+
+def test_smz_poses_std_include_the_held_calibrations_covariance():
+    """method='smz' (refine='poses') holds each camera's calibration alone; the poses' std now include
+    that calibration's covariance (sigma #5: tz empirical sd 2.93 mm, reported 0.091). z of cam1's
+    pose over 16 noise draws: rms in [0.55, 1.5] (an honest sigma at > 99 %), and no note that the std
+    hold the intrinsics exact."""
+    sc = random_rig_scene(2, 12, np.random.default_rng(11), model="pinhole")
+    truth = sc.cam_from_ref[1]
+    z = []
+    for i in range(16):
+        r = calibrate_rig(synthesize(sc, 0.3, np.random.default_rng([5, i])), method="smz", distortion="none")
+        assert set(r.options["held_covariance"]) == {"cam0", "cam1"}
+        assert not [w for w in r.warnings if "exact" in w]
+        p = r.cam_from_ref["cam1"]
+        z.append(np.concatenate([np.degrees(rotvec_from_R(p.R) - rotvec_from_R(truth.R)) / r.std["cam1"]["rotvec_deg"],
+                                 (p.t - truth.t) / r.std["cam1"]["t"]]))
+    rms = np.sqrt(np.mean(np.square(z), 0))
+    assert np.all(rms > 0.55) and np.all(rms < 1.5), rms

@@ -7,6 +7,7 @@ import pytest
 
 from planecal import (
     InputError,
+    calibrate,
     calibrate_rig,  # (the public name: it loads the camera-file readers)
 )
 from planecal.models import Camera
@@ -197,7 +198,10 @@ def test_known_intrinsics_from_a_result_carry_its_covariance(ring, tmp_path):
     res = calibrate_rig(RigObservations(dict(ring.observations.cameras)), intrinsics={"cam0": str(path)},
                         skew=False, distortion="k1,k2,p1,p2")
     info = res.options["intrinsics"]["cam0"]
-    assert info == {"source": str(path), "fixed": True, "covariance": True}
+    assert info == {"source": str(path), "fixed": True, "covariance": True, "propagated": True}
+    held = res.options["held_covariance"]["cam0"]  # (the file's covariance, propagated into the poses')
+    assert held["names"] == close.free_names
+    confirm_equal(np.array(held["covariance"]), close.covariance, atol=0, rtol=1e-12, what="held covariance")
     confirm_equal(res.cameras["cam0"].camera.params, close.camera.params, atol=1e-12, rtol=1e-12, what="params")
 
 
@@ -324,3 +328,74 @@ def test_options_holding_a_known_camera_far_from_its_intrinsics_are_refused():
     with pytest.raises(InputError, match=rf"camera '{n0}': the options \(fix_aspect\) hold fy = fx, which its known "
                                          r"intrinsics .* put [0-9]+ standard deviations away"):
         calibrate_rig(obs, distortion="k1,k2", fix_aspect=True, intrinsics={n0: alone}, refine_intrinsics=True)
+
+
+def _held_scene():
+    """Two pinhole cameras, 8 frames, 0.3 px; the intrinsics of each from its own 10 other views."""
+    sc = random_rig_scene(2, 8, np.random.default_rng(11), model="pinhole", skew=False)
+    calib = random_rig_scene(2, 10, np.random.default_rng(11), model="pinhole", skew=False)
+    assert np.allclose(calib.cameras[1].params, sc.cameras[1].params)
+    return sc, calib
+
+
+def test_held_intrinsics_covariance_is_propagated_into_the_poses():
+    """Intrinsics given with a covariance and kept fixed (sigma #3: the poses' std left it out, rotation
+    13 sigma off in rms): the poses' covariance is the bundle's (exact intrinsics) plus ``G Sigma_k G^T``;
+    ``G = d poses / d k`` checked against central differences of the re-solved rig."""
+    sc, calib = _held_scene()
+    rng = np.random.default_rng([21, 0])
+    cal = synthesize(calib, 0.3, rng)
+    obs = synthesize(sc, 0.3, rng)
+    intr = {n: calibrate(cal.cameras[n], distortion="none") for n in sc.names}
+    res = calibrate_rig(obs, intrinsics=intr, skew=False)
+    assert res.options["intrinsics"]["cam1"]["propagated"] and not res.warnings
+    bare = {n: r.camera for n, r in intr.items()}  # (the same intrinsics without a covariance: exact)
+    cond = calibrate_rig(obs, intrinsics=bare, skew=False)
+    assert [w for w in cond.warnings if "carry no covariance" in w and "refine_intrinsics=True" in w]
+
+    def pose(cams):  # cam1's (rotvec [rad], t) and every frame's t, as a vector
+        r = calibrate_rig(obs, intrinsics=cams, skew=False)
+        p = r.cam_from_ref["cam1"]
+        return np.concatenate([p.rotvec, p.t] + [r.frames[f].t for f in sc.frame_names])
+
+    cols, Sig = [], []
+    for n in sc.names:  # d pose / d k by central differences, one column per held parameter
+        k = intr[n]
+        for q in k.free_names:
+            h = 1e-4 * max(1.0, abs(k.camera.params[k.camera.param_names.index(q)]))
+            d = {}
+            for s in (1, -1):
+                p = k.camera.params.copy()
+                p[k.camera.param_names.index(q)] += s * h
+                d[s] = pose(dict(bare, **{n: Camera(k.camera.model, p, k.camera.image_size)}))
+            cols.append((d[1] - d[-1]) / (2 * h))
+        Sig.append(k.covariance)
+    G = np.array(cols).T
+    S = np.zeros((G.shape[1], G.shape[1]))
+    S[:4, :4], S[4:, 4:] = Sig
+    extra = G @ S @ G.T
+    got = res.extrinsic_cov["cam1"] - cond.extrinsic_cov["cam1"]
+    confirm_equal(got, extra[:6, :6], atol=1e-3 * np.abs(extra[:6, :6]).max(), rtol=1e-3, what="cam1 pose cov")
+    ft = np.array([res.frame_std[f][3:] ** 2 - cond.frame_std[f][3:] ** 2 for f in sc.frame_names]).ravel()
+    confirm_equal(ft, np.diag(extra)[6:], atol=1e-3 * np.diag(extra)[6:].max(), rtol=1e-3, what="frame t var")
+    assert np.max(np.sqrt(np.diag(got) / np.diag(cond.extrinsic_cov["cam1"]))) > 3  # (tz: 5 mm for 0.18 mm)
+
+
+def test_held_intrinsics_pose_std_are_honest_by_monte_carlo():
+    """The report's Monte Carlo, smaller: new intrinsics (each camera's own views) and new rig views per
+    draw; z of cam1's rotation vector and translation over 16 draws: rms near 1 (was 13 for rx). With 16
+    draws rms(z) of an honest sigma lies in [0.55, 1.5] at > 99 %; 0 draws warned."""
+    sc, calib = _held_scene()
+    truth = sc.cam_from_ref[1]
+    z = []
+    for i in range(16):
+        rng = np.random.default_rng([21, i])
+        cal = synthesize(calib, 0.3, rng)
+        intr = {n: calibrate(cal.cameras[n], distortion="none") for n in sc.names}
+        r = calibrate_rig(synthesize(sc, 0.3, rng), intrinsics=intr, skew=False)
+        assert not r.warnings
+        p = r.cam_from_ref["cam1"]
+        z.append(np.concatenate([(np.degrees(p.rotvec - truth.rotvec)) / r.std["cam1"]["rotvec_deg"],
+                                 (p.t - truth.t) / r.std["cam1"]["t"]]))
+    rms = np.sqrt(np.mean(np.square(z), 0))
+    assert np.all(rms > 0.55) and np.all(rms < 1.5), rms

@@ -123,4 +123,5 @@ def test_poses_mode_names_the_start_intrinsics_that_do_not_fit(stereo):
     named = [w for w in res.warnings if "held at the linear start's values, without lens distortion" in w
              and MISFIT in w and "refine='full'" in w]
     assert len(named) == 2
-    assert [w for w in res.warnings if "hold the intrinsics of every camera exact (refine='poses')" in w]
+    assert [w for w in res.warnings if "hold the intrinsics of every camera exact at its linear start, which has no "
+            "covariance (refine='poses')" in w]

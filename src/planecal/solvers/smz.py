@@ -71,6 +71,9 @@ class SMZCamera(CameraQuantities):
         Frame name -> refined ``cam_from_board``.
     rms, sigma0
         Reprojection RMS (pixels) and a-posteriori sigma of the single-camera fit.
+    free_names, covariance
+        The estimated parameters and their covariance (scaled by sigma0^2; parameter units squared),
+        what the rig's ``refine='poses'`` propagates into the poses' covariance.
     """
 
     camera: Camera
@@ -78,6 +81,8 @@ class SMZCamera(CameraQuantities):
     poses: dict[str, Pose]
     rms: float
     sigma0: float
+    free_names: list[str] = field(default_factory=list)
+    covariance: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
 
 def zhang_camera(
@@ -129,7 +134,8 @@ def zhang_camera(
     res = sol.residuals
     rms = float(np.sqrt(np.sum(res * res) / max(problem.n_obs, 1)))
     poses = {n: Pose(st.R_f[i], st.t_f[i]) for i, n in enumerate(obs.names)}
-    return SMZCamera(Camera(model_name, st.params[0], obs.image_size), K0, poses, rms, sol.sigma0)
+    return SMZCamera(Camera(model_name, st.params[0], obs.image_size), K0, poses, rms, sol.sigma0,
+                     [lens.param_names[i] for i in cb.free_idx], sol.camera_cov(0))
 
 
 @dataclass

@@ -29,7 +29,9 @@ from .pairing import PAIRING_FACTOR, PAIRING_FLOOR_PX
 from .refine import (
     _known_block,
     camera_blocks,
+    held_block,
     initial_state,
+    propagate_held_intrinsics,
     refine_known_intrinsics,
     refine_rig_board,
     solve_rig_bundle,
@@ -224,13 +226,58 @@ def calibrate_rig(
         sol, options["rigorous"] = refine_rig_board(sol, board, blocks, priors, prior_sigma, names, refine_board,
                                                     board_sigma_z, image_sigma, max_iterations,
                                                     camera_free=camera_free, loss=lossf)
+    held_cov = _held_covariances(names, known, init, sol, mode, opts, refine_intrinsics)
+    if held_cov:  # (the held intrinsics' own uncertainty in the poses' covariance)
+        sol = propagate_held_intrinsics(sol, {c: hb for c, hb in held_cov.items()})
+        options["held_covariance"] = {names[c]: {"names": [blk.model.param_names[i] for i in blk.free_idx],
+                                                 "covariance": S.tolist()} for c, (blk, S) in held_cov.items()}
+        for c in held_cov:
+            if names[c] in known:
+                options["intrinsics"][names[c]]["propagated"] = True
     held = _held_intrinsics(names, models, opts, known, sol, mode, method, refine_intrinsics)
     result = _noted(_make_result(data, sol, names, ref_name, init, initial, options, method, held=held,
                                  alone=alone), data)
     result.warnings += aspect
     if mode == "poses":
-        _poses_mode_findings(result, data, names, models, opts, known, sol, method, lossf)
+        _poses_mode_findings(result, data, names, models, opts, known, sol, method, lossf, held_cov)
+    if not refine_intrinsics:
+        result.warnings += _exact_intrinsics_warnings(names, known, held_cov)
     return result
+
+
+def _held_covariances(names, known, init, sol, mode: str, opts: dict, refine_intrinsics: bool) -> dict:
+    """Camera index -> (block with the held intrinsics free, their covariance) for every camera whose
+    intrinsics the bundle held at an estimate with a covariance: given by ``intrinsics=`` and not
+    refined (the source's covariance), or, with ``refine='poses'``, calibrated alone for the start
+    (SMZ, the per-camera start: that calibration's covariance). The factorisation's linear start has
+    none."""
+    out = {}
+    for c, n in enumerate(names):
+        lens = sol.problem.cameras[c].model
+        params = sol.state.params[c]
+        if n in known:
+            hb = None if refine_intrinsics else held_block(lens, params, known[n].cov_names, known[n].covariance)
+        elif mode == "poses" and n in init.intrinsics_cov:
+            cov_names, cov = init.intrinsics_cov[n]
+            hb = held_block(lens, params, cov_names, cov, fix_aspect=opts["fix_aspect"][c])
+        else:
+            hb = None
+        if hb is not None:
+            out[c] = hb
+    return out
+
+
+def _exact_intrinsics_warnings(names, known, held_cov: dict) -> list[str]:
+    """A warning for the cameras whose intrinsics were given without a covariance and kept fixed:
+    the poses' standard deviations take them as exact."""
+    bare = [n for c, n in enumerate(names) if n in known and c not in held_cov]
+    if not bare:
+        return []
+    which = ", ".join(f"{n!r} ({known[n].source})" for n in bare)
+    return [f"the intrinsics given for camera(s) {which} carry no covariance: the standard deviations of the "
+            "camera and board poses hold them exact and leave out their uncertainty, which can make them far too "
+            "small; refine them with the rig's views (refine_intrinsics=True; command line --refine-intrinsics), "
+            "or give intrinsics with a covariance (a planecal calibration result)"]
 
 
 def _restart_misfit_cameras(sol, data, names, models, opts, known, init, ref: int, max_iterations: int) -> dict:
@@ -335,7 +382,8 @@ def _held_intrinsics(names, models, opts, known, sol, mode: str, method: str,
     return out
 
 
-def _poses_mode_findings(result: RigResult, data, names, models, opts, known, sol, method: str, lossf) -> None:
+def _poses_mode_findings(result: RigResult, data, names, models, opts, known, sol, method: str, lossf,
+                         held_cov: dict | None = None) -> None:
     """``refine='poses'``: what the views say about the intrinsics the rig held, in place.
 
     With SMZ the intrinsics of the cameras not given by ``intrinsics=`` were estimated from these
@@ -345,20 +393,25 @@ def _poses_mode_findings(result: RigResult, data, names, models, opts, known, so
     and are recorded in ``init["held_intrinsics"]`` (camera -> ``std``, ``findings`` [[parameter,
     message]]), which ``strict`` refuses. (The factorisation's linear start estimates no distortion:
     :func:`~planecal.solvers.rig.pairing.intrinsics_fit_warnings` names a camera it does not fit.)
-    With either method a note says that the poses' standard deviations hold the intrinsics exact.
+    The poses' covariance includes the uncertainty of the intrinsics held at a calibration with a
+    covariance (``held_cov``, :func:`~planecal.solvers.rig.refine.propagate_held_intrinsics`); for the
+    others (the factorisation's linear start has no covariance) a note says that the poses'
+    standard deviations hold them exact.
     """
     estimated = [n for n in names if n not in known]
     if not estimated:
         return
     if method == "smz":
         _held_findings(result, data, names, models, opts, known, sol, lossf)
+    exact = [n for n in estimated if names.index(n) not in (held_cov or {})]
+    if not exact:
+        return
+    start = "its linear start, which has no covariance" if method == "factorization" else "a start without a covariance"
     result.warnings.append(
         "the standard deviations of the camera and board poses hold the intrinsics of "
-        + ("every camera" if len(estimated) == len(names) else "cameras " + ", ".join(estimated))
-        + " exact (refine='poses'): they leave out the intrinsics' own uncertainty"
-        + (" (init['held_intrinsics'] gives it)" if method == "smz" else "")
-        + " and are too small where the views determine the intrinsics poorly; refine='full' estimates both "
-        "(command line --refine full)")
+        + ("every camera" if len(exact) == len(names) else "camera(s) " + ", ".join(exact))
+        + f" exact at {start} (refine='poses'): they leave out the intrinsics' own uncertainty and can be far too "
+        "small, however well the views determine the intrinsics; estimate both (refine='full')")
 
 
 def _held_findings(result: RigResult, data, names, models, opts, known, sol, lossf) -> None:
@@ -379,9 +432,9 @@ def _held_findings(result: RigResult, data, names, models, opts, known, sol, los
         std[cb.free_idx] = sol.sigma0 * np.sqrt(np.maximum(np.diag(cov)[cols], 0.0)) if ok else np.nan
         std_d = dict(zip(cb.model.param_names, std.tolist()))
         where = f"camera {n!r} (its intrinsics estimated from its views, held in the rig): "
-        args = rig_findings_args(result.cameras[n], data.obs[c])
-        args.update(covariance=cov[np.ix_(cols, cols)] * sol.sigma0**2,
-                    free_names=[cb.model.param_names[i] for i in cb.free_idx])
+        free_names = [cb.model.param_names[i] for i in cb.free_idx]
+        args = rig_findings_args(result.cameras[n], data.obs[c], estimated=free_names)
+        args.update(covariance=cov[np.ix_(cols, cols)] * sol.sigma0**2, free_names=free_names)
         found = findings(result.cameras[n].camera, std_d, where=where, **args)
         record[n] = {"std": std_d, "findings": [[f.parameter, f.message] for f in found]}
         result.warnings += [f.message for f in found]

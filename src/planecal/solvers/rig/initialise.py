@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -46,6 +46,12 @@ class RigInit:
         What was done (block, factorisation diagnostics, fallback, per camera/frame method).
     factorization
         The :class:`FactorizationResult` of the complete block (None if not used).
+    smz
+        The :class:`~planecal.solvers.smz.SMZInit` of the SMZ start (None if not used).
+    intrinsics_cov
+        Camera name -> ``(free names, covariance)`` of the intrinsics of a camera calibrated alone
+        for the start (SMZ, the per-camera start), which ``refine='poses'`` holds and propagates
+        (:func:`~planecal.solvers.rig.refine.propagate_held_intrinsics`).
     """
 
     K: dict[str, np.ndarray]
@@ -55,6 +61,7 @@ class RigInit:
     diagnostics: dict
     factorization: FactorizationResult | None = None
     smz: Any = None
+    intrinsics_cov: dict = field(default_factory=dict)
 
 
 def complete_block(vis: np.ndarray, *, min_frames: int = 3, prefer: int = 0, exhaustive_max: int = 12):
@@ -394,7 +401,7 @@ def _initialize_per_camera(data: _RigData, ref_name: str, opts: dict, models, ma
     """
     names = data.names
     known = dict(known or {})
-    plane, params, how, rms = {}, {}, {}, {}
+    plane, params, how, rms, cov = {}, {}, {}, {}, {}
     for c, n in enumerate(names):
         if n in known:
             cam = known[n].camera
@@ -421,6 +428,7 @@ def _initialize_per_camera(data: _RigData, ref_name: str, opts: dict, models, ma
         except PlanecalError as exc:
             raise type(exc)(f"camera {n!r} (calibrated alone to start the rig): {exc.message}", exc.hint) from None
         params[n] = cal.camera.params.copy()
+        cov[n] = (list(cal.free_names), np.asarray(cal.covariance, dtype=np.float64))
         rms[n] = cal.rms
         how[n] = f"calibrated alone ({cal.init.get('method')})"
         plane[n] = dict(zip(cal.view_names, cal.poses))
@@ -446,6 +454,7 @@ def _initialize_per_camera(data: _RigData, ref_name: str, opts: dict, models, ma
         cam_from_ref={n: cam_from_ref[n] for n in names},
         frames={f: frames[f] for f in data.frames},
         diagnostics=diag,
+        intrinsics_cov=cov,
     )
     return init, params
 
@@ -533,6 +542,7 @@ def _initialize_smz(data: _RigData, ref_name: str, opts: dict, max_iterations: i
         diagnostics={"method": "smz", "tree": [list(e) for e in smz.tree],
                      "per_camera_rms": {n: smz.calibrations[n].rms for n in names}},
         smz=smz,
+        intrinsics_cov={n: (list(smz.calibrations[n].free_names), smz.calibrations[n].covariance) for n in names},
     )
     return init, {n: smz.calibrations[n].camera.params.copy() for n in names}
 

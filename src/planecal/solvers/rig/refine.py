@@ -5,6 +5,9 @@ board points as weighted unknowns), the convergence check.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
+
 import numpy as np
 
 from ..._errors import InputError
@@ -296,3 +299,88 @@ def _require_converged(sol: BundleSolution) -> None:
     require_converged(sol.lm, "the rig bundle adjustment",
                       hint="check the target size, the frame matching between cameras and the detections",
                       rms=float(np.sqrt(np.sum(sol.residuals**2) / max(sol.problem.n_obs, 1))))
+
+
+def held_block(lens, params: np.ndarray, cov_names: list[str], covariance: np.ndarray | None,
+               fix_aspect: bool = False) -> tuple[CameraBlock, np.ndarray] | None:
+    """A held camera's block with the parameters ``cov_names`` of its covariance free, and that
+    covariance in the block's column order (for :func:`propagate_held_intrinsics`); ``fix_aspect``
+    ties fy to fx at their ratio when fy has no row of its own. None without a covariance."""
+    if covariance is None or not len(cov_names) or not np.all(np.isfinite(covariance)):
+        return None
+    free = np.isin(lens.param_names, cov_names)
+    ties = [(1, 0, float(params[1] / params[0]))] if fix_aspect and free[0] and not free[1] else []
+    block = CameraBlock(lens, params, free, ties)
+    idx = [list(cov_names).index(lens.param_names[i]) for i in block.free_idx]
+    return block, np.asarray(covariance, dtype=np.float64)[np.ix_(idx, idx)]
+
+
+def propagate_held_intrinsics(sol: BundleSolution, held: dict[int, tuple[CameraBlock, np.ndarray]]) -> BundleSolution:
+    """The solution's covariance with the uncertainty of the intrinsics it held fixed added.
+
+    The bundle ``sol`` held the intrinsics ``k`` of the cameras in ``held`` at an estimate of
+    covariance ``Sigma_k`` (given with them, or of their calibration alone). Its own covariance of
+    the other parameters ``theta`` (camera poses, board poses, the intrinsics it estimated) is the
+    conditional one, ``sigma0^2 H_tt^-1``, exact ``k`` assumed. To first order the optimum moves with
+    ``k`` as ``d theta = G d k``, ``G = -H_tt^-1 H_tk`` (the normal equations of the bundle with ``k``
+    free, linearised at the solution), so the covariance of ``theta`` is
+    ``sigma0^2 H_tt^-1 + G Sigma_k G^T`` (docs/methods/factorization.md, "Rigs with known intrinsics").
+    ``H_tt^-1 H_tk`` is solved through the Schur complement over the board poses (one linearisation
+    and a few small solves: cheap beside the bundle).
+
+    Parameters
+    ----------
+    sol
+        The solution of the bundle whose cameras ``held`` have no free intrinsics.
+    held
+        Camera index -> (its block with ``k`` free, ``Sigma_k`` (n_free, n_free) in the block's
+        column order, units of the parameters squared).
+
+    Returns
+    -------
+    BundleSolution
+        ``sol`` with ``cov_r`` and ``cov_frames`` including the propagated term (``sol`` itself when
+        ``held`` is empty or its normal equations are singular).
+    """
+    p = sol.problem
+    if not held or not sol.rank_ok:
+        return sol
+    blocks = [held[c][0] if c in held else cb for c, cb in enumerate(p.cameras)]
+    ext = copy.copy(p)  # (the same problem with the held intrinsics free: only the column layout changes)
+    ext.cameras = blocks
+    off, ext.cam_cols = 0, []
+    for cb in blocks:
+        ext.cam_cols.append(np.arange(off, off + cb.n_free))
+        off += cb.n_free
+    shift = off - sum(cb.n_free for cb in p.cameras)
+    ext.ext_cols = [None if cols is None else cols + shift for cols in p.ext_cols]
+    if p.board_free:
+        ext.board_off = p.board_off + shift
+    ext.n_r = p.n_r + shift
+    sys = ext.linearize(sol.state)
+    kc = np.concatenate([ext.cam_cols[c] for c in sorted(held)])
+    oc = np.setdiff1d(np.arange(ext.n_r), kc)  # (the columns of sol.problem, in its order)
+    Sig = np.zeros((len(kc), len(kc)))
+    at = 0
+    for c in sorted(held):
+        n = held[c][0].n_free
+        Sig[at:at + n, at:at + n] = held[c][1]
+        at += n
+    H_ok = sys.H_rr[np.ix_(oc, kc)]
+    H_oo = sys.H_rr[np.ix_(oc, oc)]
+    if p.n_e:
+        B = sys.H_re[oc]  # (n_o, F, 6)
+        Dinv = np.linalg.inv(sys.H_ee)  # (F, 6, 6)
+        Y = np.einsum("fab,kfb->fak", Dinv, sys.H_re[kc])  # D^-1 H_ek
+        rhs = H_ok - np.einsum("ofa,fak->ok", B, Y)
+        S = H_oo - np.einsum("ofa,fab,qfb->oq", B, Dinv, B)
+    else:
+        rhs, S = H_ok, H_oo
+    d = np.sqrt(np.maximum(np.diag(S), 1e-300))
+    X_r = np.linalg.solve(S / np.outer(d, d), rhs / d[:, None]) / d[:, None]  # H_tt^-1 H_tk, reduced rows
+    cov_r = sol.cov_r + X_r @ Sig @ X_r.T
+    cov_frames = sol.cov_frames
+    if p.n_e and cov_frames is not None:
+        X_e = Y - np.einsum("fab,ofb,ok->fak", Dinv, B, X_r)  # the board poses' rows
+        cov_frames = cov_frames + np.einsum("fak,kl,fbl->fab", X_e, Sig, X_e)
+    return dataclasses.replace(sol, cov_r=cov_r, cov_frames=cov_frames)
