@@ -189,3 +189,63 @@ def test_tsai_and_mmatrix_results_hold_their_observations_and_say_they_have_no_c
 
 def projection_uncertainty_of(result):
     return planecal.projection_uncertainty(result, [[320.0, 240.0]], 500.0)
+
+
+def test_held_intrinsics_add_their_propagated_covariance():
+    """A rig whose intrinsics were given with a covariance and kept fixed (report #3: the held camera's
+    projection uncertainty left that covariance out): ``covariance = conditional + D Sigma_k D^T`` with
+    ``D`` the projection's derivative by the held intrinsics through the re-solved rig, checked by central
+    differences of :func:`reproject` over re-calibrations with the intrinsics moved; ``covariance_apply``
+    agrees; ``held_intrinsics=False`` is the conditional one."""
+    from planecal.models import Camera
+    from planecal.sim.rig_scene import random_rig_scene, synthesize
+    from planecal.solvers.bundle import BundleState
+
+    sc = random_rig_scene(2, 8, np.random.default_rng(11), model="pinhole", skew=False)
+    calib = random_rig_scene(2, 10, np.random.default_rng(11), model="pinhole", skew=False)
+    rng = np.random.default_rng([21, 0])
+    cal, obs = synthesize(calib, 0.3, rng), synthesize(sc, 0.3, rng)
+    intr = {n: planecal.calibrate(cal.cameras[n], distortion="none") for n in sc.names}
+    res = planecal.calibrate_rig(obs, intrinsics=intr, skew=False)
+    pu = ProjectionUncertainty(res, "cam1")
+    cond = ProjectionUncertainty(res, "cam1", held_intrinsics=False)
+    rb = pu.rebuilt
+    bare = {n: r.camera for n, r in intr.items()}
+    moved, steps, sig = [], [], []  # (the rig re-solved with each held parameter moved by +-h)
+    for n in sc.names:
+        k = intr[n]
+        for q in k.free_names:
+            i = k.camera.param_names.index(q)
+            h = 1e-4 * max(1.0, abs(k.camera.params[i]))
+            pair = []
+            for s in (1, -1):
+                p = k.camera.params.copy()
+                p[i] += s * h
+                cams = dict(bare, **{n: Camera(k.camera.model, p, k.camera.image_size)})
+                r = planecal.calibrate_rig(obs, intrinsics=cams, skew=False)
+                pair.append(BundleState([r.cameras[m].camera.params for m in sc.names],
+                                        np.stack([r.cam_from_ref[m].R for m in sc.names]),
+                                        np.stack([r.cam_from_ref[m].t for m in sc.names]),
+                                        np.stack([r.frames[f].R for f in rb.frame_names]),
+                                        np.stack([r.frames[f].t for f in rb.frame_names]), np.zeros((0, 3))))
+            moved.append(pair)
+            steps.append(h)
+        sig.append(k.covariance)
+    S = np.zeros((len(steps),) * 2)
+    S[:4, :4], S[4:, 4:] = sig
+    for distance in (None, 800.0):
+        D = np.stack([(reproject(rb, a, PIXELS, distance, camera="cam1") - reproject(rb, b, PIXELS, distance,
+                                                                                     camera="cam1")) / (2 * h)
+                      for (a, b), h in zip(moved, steps)], -1)  # (N, 2, n_k)
+        want = cond.covariance(PIXELS, distance) + np.einsum("nik,kl,njl->nij", D, S, D)
+        got = pu.covariance(PIXELS, distance)
+        confirm_equal(got, want, rtol=2e-3, atol=2e-3 * np.abs(want).max(), what="held-intrinsics covariance")
+        assert np.max(rms_stdev(got) / rms_stdev(cond.covariance(PIXELS, distance))) > 2  # (not negligible here)
+        dense = np.zeros((2 * len(PIXELS),) * 2)  # (covariance_apply of the unit vectors: the joint covariance)
+        for j in range(2 * len(PIXELS)):
+            e = np.zeros((len(PIXELS), 2, 1))
+            e.reshape(-1)[j] = 1.0
+            dense[:, j] = pu.covariance_apply(PIXELS, e, distance).reshape(-1)
+        confirm_equal(dense, dense.T, rtol=1e-9, atol=1e-12 * np.abs(dense).max(), what="apply symmetric")
+        for n in range(len(PIXELS)):
+            confirm_equal(dense[2 * n:2 * n + 2, 2 * n:2 * n + 2], got[n], rtol=1e-8, atol=1e-12, what="apply diagonal")

@@ -37,6 +37,7 @@ from .._perf import blas_threads
 from ..optim.lm import LMOptions
 from ..solvers.bundle import BundleState, solve_bundle
 from ..solvers.reconstruct import RebuiltBundle, rebuild_bundle
+from ..solvers.rig.refine import held_from_record, held_sensitivity
 
 __all__ = [
     "ProjectionUncertainty",
@@ -134,9 +135,16 @@ class ProjectionUncertainty:
         See :func:`~planecal.solvers.reconstruct.rebuild_bundle`.
     ConvergenceError
         The normal equations are singular at the solution (some parameter undetermined).
+
+    ``held_intrinsics`` (default True): a rig's intrinsics held at an estimate with a covariance
+    (``options["held_covariance"]`` of :func:`~planecal.solvers.rig.calibrate_rig`: given with
+    ``intrinsics=`` and kept fixed, or SMZ's per-camera calibrations under ``refine='poses'``) add
+    ``D Sigma_k D^T``, ``D`` the derivative of the projection by those intrinsics through the
+    re-solved bundle (:func:`~planecal.solvers.rig.refine.held_sensitivity`); False: the bundle's
+    own covariance, the intrinsics taken as exact.
     """
 
-    def __init__(self, result, camera: str | None = None) -> None:
+    def __init__(self, result, camera: str | None = None, *, held_intrinsics: bool = True) -> None:
         self.rebuilt = rb = rebuild_bundle(result)
         self.c = rb.camera_index(camera)
         self.camera = None if len(rb.camera_names) == 1 else rb.camera_names[self.c]
@@ -144,6 +152,27 @@ class ProjectionUncertainty:
             raise InputError("the result has no a-posteriori sigma0: its covariance is not defined")
         with blas_threads():
             self._factor(rb.problem.linearize(rb.state))
+            opts = getattr(result, "options", None)
+            held = held_from_record(opts.get("held_covariance") if isinstance(opts, dict) else None,
+                                    rb.camera_names, rb.problem, rb.state) if held_intrinsics else {}
+            self.held = (held, *held_sensitivity(rb.problem, rb.state, held)) if held else None
+
+    def _held_gradient(self, q: np.ndarray, distance, G_r: np.ndarray, G_e: np.ndarray) -> np.ndarray:
+        """``D`` (N, 2, n_k) of the class docstring: the projection's derivative by the held intrinsics,
+        directly (the camera's own) and through the bundle's optimum (``-X``, the poses moving with them)."""
+        held, X_r, X_e, _ = self.held
+        D = -G_r @ X_r
+        if X_e is not None:
+            D -= np.einsum("nfia,fak->nik", G_e, X_e)
+        if self.c in held:
+            rb = self.rebuilt
+            block = held[self.c][0]
+            P, valid = _camera_points(rb.state, block.model, self.c, q, _distance(distance))
+            Pz = np.where(valid[:, None], P, np.array([0.0, 0.0, 1.0]))
+            _, Jp, _ = block.model.project(rb.state.params[self.c], Pz, jacobians=True)
+            at = sum(held[c][0].n_free for c in sorted(held) if c < self.c)
+            D[:, :, at:at + block.n_free] += block.reduce_jacobian(np.ascontiguousarray(Jp))
+        return D
 
     def _factor(self, sys) -> None:
         dr = np.sqrt(np.maximum(np.diag(sys.H_rr), 0.0))
@@ -226,8 +255,11 @@ class ProjectionUncertainty:
                     V = np.einsum("nfia,fab,nfjb->nij", Ge, self.Vinv, Ge, optimize=True)
                 else:
                     A, V = Gr, 0.0
-                cov = np.einsum("nir,rs,njs->nij", A, self.Sinv, A, optimize=True) + V
-                out[k : k + _CHUNK] = np.where(valid[:, None, None], s2 * cov, np.nan)
+                cov = s2 * (np.einsum("nir,rs,njs->nij", A, self.Sinv, A, optimize=True) + V)
+                if self.held is not None:
+                    D = self._held_gradient(q[k : k + _CHUNK], distance, G_r, G_e)
+                    cov = cov + np.einsum("nik,kl,njl->nij", D, self.held[3], D)
+                out[k : k + _CHUNK] = np.where(valid[:, None, None], cov, np.nan)
         return out.reshape(lead + (2, 2))
 
     def covariance_apply(self, pixels, Y: np.ndarray, distance=None) -> np.ndarray:
@@ -256,13 +288,24 @@ class ProjectionUncertainty:
             x_r = self.Sinv @ (z_r - np.einsum("far,fak->rk", self.B, z_e))
             x_e = np.einsum("fab,fbk->fak", self.Vinv, z_e) - np.einsum("far,rk->fak", self.B, x_r)
             out = np.zeros(Y.shape)
-            for s in chunks:  # G x
+            s2 = self.rebuilt.sigma0 ** 2
+            Ds, w = [], 0.0
+            if self.held is not None:  # (the held intrinsics' term D Sigma_k D^T Y: D^T Y first, as G^T Y)
+                for s in chunks:
+                    G_r, G_e, valid = self.gradient(q[s : s + _CHUNK], distance)
+                    D = np.where(valid[:, None, None], self._held_gradient(q[s : s + _CHUNK], distance, G_r, G_e), 0.0)
+                    Ds.append(D)
+                    w = w + np.einsum("nik,nij->kj", D, Y[s : s + _CHUNK])
+            for i, s in enumerate(chunks):  # G x
                 G_r, G_e, valid = self.gradient(q[s : s + _CHUNK], distance)
                 o = np.einsum("nir,rk->nik", G_r / self.dr, x_r)
                 if n_e:
                     o += np.einsum("nfia,fak->nik", G_e / self.de[None, :, None, :], x_e)
+                o = s2 * o
+                if self.held is not None:
+                    o = o + np.einsum("nik,kl,lj->nij", Ds[i], self.held[3], w)
                 out[s : s + _CHUNK] = np.where(valid[:, None, None], o, np.nan)
-        return self.rebuilt.sigma0 ** 2 * out
+        return out
 
     def stdev(self, pixels, distance=None) -> np.ndarray:
         """(...) standard deviation per pixel coordinate, ``sqrt(trace(Var q) / 2)`` (pixels)."""
@@ -343,7 +386,7 @@ def monte_carlo_projection(result, pixels, distance=None, *, camera: str | None 
     """
     if not (isinstance(trials, int | np.integer) and trials >= 2):
         raise InputError(f"trials must be an integer of at least 2, got {trials!r}")
-    pu = ProjectionUncertainty(result, camera)
+    pu = ProjectionUncertainty(result, camera, held_intrinsics=False)  # (the trials hold them as the result did)
     rb = pu.rebuilt
     sig = rb.sigma0 if sigma is None else float(sigma)
     if not sig > 0:

@@ -230,7 +230,8 @@ def calibrate_rig(
     if held_cov:  # (the held intrinsics' own uncertainty in the poses' covariance)
         sol = propagate_held_intrinsics(sol, {c: hb for c, hb in held_cov.items()})
         options["held_covariance"] = {names[c]: {"names": [blk.model.param_names[i] for i in blk.free_idx],
-                                                 "covariance": S.tolist()} for c, (blk, S) in held_cov.items()}
+                                                 "covariance": S.tolist(), "fix_aspect": bool(blk.ties)}
+                                      for c, (blk, S) in held_cov.items()}
         for c in held_cov:
             if names[c] in known:
                 options["intrinsics"][names[c]]["propagated"] = True

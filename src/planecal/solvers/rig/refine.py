@@ -322,11 +322,9 @@ def propagate_held_intrinsics(sol: BundleSolution, held: dict[int, tuple[CameraB
     covariance ``Sigma_k`` (given with them, or of their calibration alone). Its own covariance of
     the other parameters ``theta`` (camera poses, board poses, the intrinsics it estimated) is the
     conditional one, ``sigma0^2 H_tt^-1``, exact ``k`` assumed. To first order the optimum moves with
-    ``k`` as ``d theta = G d k``, ``G = -H_tt^-1 H_tk`` (the normal equations of the bundle with ``k``
-    free, linearised at the solution), so the covariance of ``theta`` is
-    ``sigma0^2 H_tt^-1 + G Sigma_k G^T`` (docs/methods/factorization.md, "Rigs with known intrinsics").
-    ``H_tt^-1 H_tk`` is solved through the Schur complement over the board poses (one linearisation
-    and a few small solves: cheap beside the bundle).
+    ``k`` as ``d theta = G d k``, ``G = -H_tt^-1 H_tk`` (:func:`held_sensitivity`), so the covariance of
+    ``theta`` is ``sigma0^2 H_tt^-1 + G Sigma_k G^T`` (docs/methods/factorization.md, "Rigs with known
+    intrinsics": the estimate of ``k`` taken as independent of the rig's views).
 
     Parameters
     ----------
@@ -334,7 +332,7 @@ def propagate_held_intrinsics(sol: BundleSolution, held: dict[int, tuple[CameraB
         The solution of the bundle whose cameras ``held`` have no free intrinsics.
     held
         Camera index -> (its block with ``k`` free, ``Sigma_k`` (n_free, n_free) in the block's
-        column order, units of the parameters squared).
+        column order, units of the parameters squared), as :func:`held_block` gives them.
 
     Returns
     -------
@@ -342,9 +340,32 @@ def propagate_held_intrinsics(sol: BundleSolution, held: dict[int, tuple[CameraB
         ``sol`` with ``cov_r`` and ``cov_frames`` including the propagated term (``sol`` itself when
         ``held`` is empty or its normal equations are singular).
     """
-    p = sol.problem
     if not held or not sol.rank_ok:
         return sol
+    X_r, X_e, Sig = held_sensitivity(sol.problem, sol.state, held)
+    cov_r = sol.cov_r + X_r @ Sig @ X_r.T
+    cov_frames = sol.cov_frames
+    if X_e is not None and cov_frames is not None:
+        cov_frames = cov_frames + np.einsum("fak,kl,fbl->fab", X_e, Sig, X_e)
+    return dataclasses.replace(sol, cov_r=cov_r, cov_frames=cov_frames)
+
+
+def held_sensitivity(problem: BundleProblem, state: BundleState, held: dict[int, tuple[CameraBlock, np.ndarray]]):
+    """``X = H_tt^-1 H_tk`` (so ``G = -X``): how the bundle's optimum moves with held intrinsics ``k``.
+
+    ``H`` is the normal matrix of ``problem`` with the held cameras' blocks replaced by those of
+    ``held`` (their ``k`` free), linearised at ``state``; ``t`` are the parameters of ``problem``
+    itself. Solved through the Schur complement over the board poses: one linearisation and small
+    solves.
+
+    Returns
+    -------
+    X_r, X_e, Sigma
+        (n_r, n_k) rows of ``problem``'s reduced parameters, (F, 6, n_k) rows of its board poses
+        (None without free board poses), and the (n_k, n_k) block-diagonal ``Sigma_k``; the columns
+        are the held cameras' free parameters, cameras in increasing index.
+    """
+    p = problem
     blocks = [held[c][0] if c in held else cb for c, cb in enumerate(p.cameras)]
     ext = copy.copy(p)  # (the same problem with the held intrinsics free: only the column layout changes)
     ext.cameras = blocks
@@ -357,9 +378,9 @@ def propagate_held_intrinsics(sol: BundleSolution, held: dict[int, tuple[CameraB
     if p.board_free:
         ext.board_off = p.board_off + shift
     ext.n_r = p.n_r + shift
-    sys = ext.linearize(sol.state)
+    sys = ext.linearize(state)
     kc = np.concatenate([ext.cam_cols[c] for c in sorted(held)])
-    oc = np.setdiff1d(np.arange(ext.n_r), kc)  # (the columns of sol.problem, in its order)
+    oc = np.setdiff1d(np.arange(ext.n_r), kc)  # (the columns of problem, in its order)
     Sig = np.zeros((len(kc), len(kc)))
     at = 0
     for c in sorted(held):
@@ -367,20 +388,48 @@ def propagate_held_intrinsics(sol: BundleSolution, held: dict[int, tuple[CameraB
         Sig[at:at + n, at:at + n] = held[c][1]
         at += n
     H_ok = sys.H_rr[np.ix_(oc, kc)]
-    H_oo = sys.H_rr[np.ix_(oc, oc)]
+    S = sys.H_rr[np.ix_(oc, oc)]
+    X_e = None
     if p.n_e:
         B = sys.H_re[oc]  # (n_o, F, 6)
         Dinv = np.linalg.inv(sys.H_ee)  # (F, 6, 6)
         Y = np.einsum("fab,kfb->fak", Dinv, sys.H_re[kc])  # D^-1 H_ek
-        rhs = H_ok - np.einsum("ofa,fak->ok", B, Y)
-        S = H_oo - np.einsum("ofa,fab,qfb->oq", B, Dinv, B)
+        H_ok = H_ok - np.einsum("ofa,fak->ok", B, Y)
+        S = S - np.einsum("ofa,fab,qfb->oq", B, Dinv, B)
+    if len(oc):
+        d = np.sqrt(np.maximum(np.diag(S), 1e-300))
+        X_r = np.linalg.solve(S / np.outer(d, d), H_ok / d[:, None]) / d[:, None]
     else:
-        rhs, S = H_ok, H_oo
-    d = np.sqrt(np.maximum(np.diag(S), 1e-300))
-    X_r = np.linalg.solve(S / np.outer(d, d), rhs / d[:, None]) / d[:, None]  # H_tt^-1 H_tk, reduced rows
-    cov_r = sol.cov_r + X_r @ Sig @ X_r.T
-    cov_frames = sol.cov_frames
-    if p.n_e and cov_frames is not None:
-        X_e = Y - np.einsum("fab,ofb,ok->fak", Dinv, B, X_r)  # the board poses' rows
-        cov_frames = cov_frames + np.einsum("fak,kl,fbl->fab", X_e, Sig, X_e)
-    return dataclasses.replace(sol, cov_r=cov_r, cov_frames=cov_frames)
+        X_r = np.zeros((0, len(kc)))
+    if p.n_e:
+        X_e = Y - np.einsum("fab,ofb,ok->fak", Dinv, B, X_r)
+    return X_r, X_e, Sig
+
+
+def held_from_record(record, names: list[str], problem: BundleProblem, state: BundleState) -> dict:
+    """The ``held`` argument of :func:`held_sensitivity` from a rig result's ``options["held_covariance"]``
+    (camera -> ``names``, ``covariance``, ``fix_aspect``, as :func:`~planecal.solvers.rig.calibrate_rig`
+    records the intrinsics it held and propagated), for the rebuilt bundle ``problem`` at ``state``.
+
+    Raises
+    ------
+    InputError
+        The record is malformed (names no camera, or parameters its model does not have).
+    """
+    if not isinstance(record, dict):
+        return {}
+    out = {}
+    for n, rec in record.items():
+        try:
+            c = names.index(n)
+            lens = problem.cameras[c].model
+            cov = np.asarray(rec["covariance"], dtype=np.float64)
+            if cov.shape != (len(rec["names"]),) * 2:
+                raise ValueError(f"covariance of shape {cov.shape} for {len(rec['names'])} parameters")
+            hb = held_block(lens, state.params[c], list(rec["names"]), cov, fix_aspect=bool(rec.get("fix_aspect")))
+        except (ValueError, KeyError, TypeError, IndexError) as exc:
+            raise InputError(f"options.held_covariance.{n} is malformed ({exc})",
+                             hint="calibrate the rig again with this planecal") from None
+        if hb is not None:
+            out[c] = hb
+    return out
