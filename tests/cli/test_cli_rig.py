@@ -178,3 +178,18 @@ def test_a_target_that_contradicts_the_rig_observations_file_is_refused(rig_json
     assert len([s for s in err.splitlines() if s.startswith("error:")]) == 1 and not out.exists()
     code, _, err = run("calibrate-rig", obs, "--target", "chessboard:9x6:3cm", "-o", out)  # the same board
     assert code == 0 and "note: --target is not used for the observations file" in err, err
+
+
+def test_rig_advice_in_the_command_lines_words(rig_json, tmp_path):
+    """The poses-mode note and the distortion advice name the flags (report #3: ``(refine='poses')``,
+    ``refine='full' estimates both``), and the advice is a model simpler than the one applied (sigma #7)."""
+    code, stdout, err = run("calibrate-rig", rig_json.parent / "rig_obs.json", "--refine", "poses", "-o",
+                            tmp_path / "p.json")
+    assert code == 0, err
+    (w,) = [w for w in stdout.splitlines() if "hold the intrinsics of every camera exact" in w]
+    assert "(--refine poses)" in w and w.endswith("estimate both (--refine full)") and "refine=" not in w
+    code, stdout, err = run("calibrate-rig", rig_json.parent / "rig_obs.json", "--distortion", "k1,k2,p1,p2,k3",
+                            "-o", tmp_path / "f.json")
+    assert code == 0, err
+    advice = [w for w in stdout.splitlines() if "estimate fewer terms" in w]
+    assert advice and all(w.endswith("(e.g. --distortion k1,k2,p1,p2)") for w in advice)

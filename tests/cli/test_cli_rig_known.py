@@ -55,7 +55,12 @@ def test_calibrate_rig_with_intrinsics_files(ring_files, tmp_path):
     assert info["cam3"]["source"] == f"{camchain}:cam0"
     for n in ("cam1", "cam2"):  # kept exactly as read from the OpenCV file
         assert np.array_equal(np.array(res["cameras"][n]["K"]), rr.closeup[n].K)
-    assert f"camera cam1: intrinsics given ({d / 'cam1.yml'}), kept fixed" in stdout  # the summary says so
+    assert f"camera cam1: intrinsics given ({d / 'cam1.yml'}), kept fixed\n" in stdout  # the summary says so
+    # (cam0's covariance is propagated into the poses'; the OpenCV files have none: said, with the flag)
+    assert f"camera cam0: intrinsics given ({close0}), kept fixed, their covariance included in the poses'" in stdout
+    (w,) = [w for w in stdout.splitlines() if "carry no covariance" in w]
+    assert w.startswith("WARNING: the intrinsics given for camera(s) 'cam1'") and "'cam3'" in w and "'cam0'" not in w
+    assert "(--refine-intrinsics)" in w and "refine_intrinsics" not in w
     code, stdout, err = run("calibrate-rig", d / "obs.json", "--intrinsics", f"cam0={close0}", "--intrinsics",
                        f"cam1={d / 'cam1.yml'}", "--refine-intrinsics", "--no-skew", "-o", tmp_path / "r2.json")
     assert code == 0, err

@@ -681,3 +681,31 @@ def test_smz_poses_std_include_the_held_calibrations_covariance():
                                  (p.t - truth.t) / r.std["cam1"]["t"]]))
     rms = np.sqrt(np.mean(np.square(z), 0))
     assert np.all(rms > 0.55) and np.all(rms < 1.5), rms
+
+
+def test_fewer_terms_advises_the_next_simpler_model_not_the_one_applied():
+    """sigma #7: a rig camera estimating k1,k2 was advised "estimate fewer terms (e.g. distortion k1,k2)"."""
+    from planecal.models.base import get_model
+    from planecal.solvers.rig.results import fewer_terms
+
+    cv, kb = get_model("opencv5"), get_model("kb4")
+    base = ["fx", "fy", "cx", "cy", "skew"]
+    assert fewer_terms(cv, base + ["k1", "k2"]) == "e.g. distortion k1"
+    assert fewer_terms(cv, base + ["k1"]) == "e.g. distortion none"
+    assert fewer_terms(cv, base + ["k1", "k2", "p1", "p2", "k3"]) == "e.g. distortion k1,k2,p1,p2"
+    assert fewer_terms(cv, base + ["k1", "k2", "p1", "p2"]) == "e.g. distortion k1,k2"  # (p1, p2 as a pair)
+    assert fewer_terms(kb, base + ["k1", "k2", "k3", "k4"]) == "e.g. distortion k1,k2,k3"
+
+
+def test_rig_distortion_advice_names_what_was_not_applied():
+    """The finding of a rig camera whose k1,k2 the views leave undetermined advises k1 (it advised k1,k2, the
+    option given), in the warning and in strict's refusal."""
+    from planecal.solvers.observability import UndeterminedError
+
+    obs = synthesize(random_rig_scene(2, 20, np.random.default_rng(11), model="opencv5"), 0.3,
+                     np.random.default_rng([5, 0]))
+    res = calibrate_rig(obs, distortion="k1,k2")
+    (w,) = [w for w in res.warnings if "camera 'cam0': the lens distortion is not determined" in w]
+    assert w.endswith("or estimate fewer terms (e.g. distortion k1)")
+    with pytest.raises(UndeterminedError, match=r"estimate fewer terms \(e\.g\. distortion k1\)\)"):
+        calibrate_rig(obs, distortion="k1,k2", strict=True)

@@ -148,12 +148,14 @@ def format_rig(rig) -> str:
     refine = opts.get("refine")
     if refine == "poses":
         start = "per-camera SMZ calibrations" if rig.method == "smz" else "linear start"
-        lines.append(f"intrinsics held at the {start} in the joint refinement (--refine full refines them)")
+        held = "; their covariance included in the poses' standard deviations" if opts.get("held_covariance") else ""
+        lines.append(f"intrinsics held at the {start} in the joint refinement (--refine full refines them){held}")
     elif refine == "none":
         lines.append("no joint refinement: the linear start (--refine full refines it)")
     for name, k in (opts.get("intrinsics") or {}).items():  # intrinsics calibrated beforehand
         if k.get("fixed"):
-            how = "kept fixed"
+            how = "kept fixed" + (", their covariance included in the poses' standard deviations"
+                                  if k.get("propagated") else "")
         elif k.get("prior"):
             how = "refined, with the file's covariance as a prior"
         else:

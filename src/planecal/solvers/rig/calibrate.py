@@ -275,8 +275,9 @@ def _exact_intrinsics_warnings(names, known, held_cov: dict) -> list[str]:
     if not bare:
         return []
     which = ", ".join(f"{n!r} ({known[n].source})" for n in bare)
-    return [f"the intrinsics given for camera(s) {which} carry no covariance: the standard deviations of the "
-            "camera and board poses hold them exact and leave out their uncertainty, which can make them far too "
+    return [f"the intrinsics given for camera(s) {which} carry no covariance (standard deviations alone, without "
+            "their correlations, cannot be propagated): the standard deviations of the camera and board poses, and "
+            "the projection uncertainty, hold them exact and leave out their uncertainty, which can make them far too "
             "small; refine them with the rig's views (refine_intrinsics=True; command line --refine-intrinsics), "
             "or give intrinsics with a covariance (a planecal calibration result)"]
 
