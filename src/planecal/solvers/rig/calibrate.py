@@ -101,7 +101,8 @@ def calibrate_rig(
     refine
         ``True`` (the method's default: ``"full"`` for the factorisation, ``"poses"`` for SMZ),
         ``"full"`` (all intrinsics, camera and board poses), ``"poses"`` (intrinsics fixed at
-        the initial values), or ``False``/``"none"`` (return the initial solution).
+        the initial values; with SMZ each camera's calibration alone, whose covariance is
+        propagated into the poses'), or ``False``/``"none"`` (return the initial solution).
     refine_board, board_sigma_z, image_sigma
         Rigorous mode: board points as weighted unknowns with a-priori sigma (board units); see
         :func:`~planecal.solvers.single.calibrate`.
@@ -121,7 +122,9 @@ def calibrate_rig(
         ``camchain.yaml:cam0``, ``rig.json:left``, ...). Those cameras keep their model and
         parameters (their model options must not be given per camera); the rig starts from
         per-view PnP poses averaged robustly over the visibility graph (docs/methods/factorization.md,
-        "Rigs with known intrinsics"). The image size must be the camera's.
+        "Rigs with known intrinsics"). The image size must be the camera's. Kept fixed, their
+        covariance (when the source has one) is propagated into the poses' covariance
+        (``options["held_covariance"]``; without one a warning says they are taken as exact).
     refine_intrinsics
         Refine the known intrinsics too (needs ``refine="full"``): they are the start and, when
         the source carries a covariance (planecal's results do), a Gaussian prior with that
