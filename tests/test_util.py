@@ -223,3 +223,29 @@ def test_json_text_keeps_numbers_together_and_parses_back(rng):
     assert '  {"p": [[1, 2]]},' in json_text(d, one_line_keys=("views",)).splitlines()
     with pytest.raises(ValueError):
         json_text({"x": [1.0, float("nan")]})
+
+
+def test_shared_checkers_of_reals_paths_and_coordinates():
+    """The third round's API checks share these (no ad-hoc code per function)."""
+    from pathlib import Path
+
+    from planecal._util import as_coords, check_path, check_real
+
+    assert check_real(np.float32(1.5), "x") == 1.5 and check_real(3, "x", positive=True) == 3.0
+    for bad in (True, "1", 1 + 0j, None, float("nan"), float("inf")):
+        with pytest.raises(InputError, match="x must be a number"):
+            check_real(bad, "x")
+    with pytest.raises(InputError, match="x must be a positive number .pixels., got 0"):
+        check_real(0, "x", positive=True, unit="pixels")
+    with pytest.raises(InputError, match="x must be at least 0 mm, got -1"):
+        check_real(-1, "x", minimum=0.0, unit="mm")
+    assert check_path("a.json") == "a.json" and check_path(Path("a")) == Path("a")
+    for bad in (None, 3, b"a.json"):
+        with pytest.raises(InputError, match="p must be a file path"):
+            check_path(bad, "p")
+    a = np.zeros((2, 4, 3))
+    assert as_coords(a, 3, "pts") is a and as_coords([[1, 2]], 2, "pix").dtype == np.float64
+    with pytest.raises(InputError, match=r"pix must have shape \(\.\.\., 2\), got \(2, 4, 3\)"):
+        as_coords(a, 2, "pix")
+    with pytest.raises(InputError, match="pix: expected .*, got None"):
+        as_coords(None, 2, "pix")

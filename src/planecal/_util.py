@@ -18,6 +18,11 @@ from ._errors import FileFormatError, InputError, OutputError, OutputExistsError
 
 __all__ = [
     "as_points",
+    "as_coords",
+    "as_real_array",
+    "check_real",
+    "check_path",
+    "is_real",
     "check_finite",
     "check_bool",
     "check_int",
@@ -30,19 +35,36 @@ __all__ = [
 ]
 
 
-def as_points(a: Any, dim: int, name: str, *, min_count: int = 0) -> np.ndarray:
+def as_points(a: Any, dim: int, name: str, *, min_count: int = 0, copy: bool = False) -> np.ndarray:
     """Return ``a`` as a float64 array of shape (N, dim), or raise :class:`InputError`.
 
     Only real numbers are accepted (see :func:`as_real_array`: no booleans, strings or other
     objects, which numpy would silently turn into numbers); the message gives the expected and
-    the actual shape, or the offending value and its index, and names the argument.
+    the actual shape, or the offending value and its index, and names the argument. With
+    ``copy`` the result never shares memory with ``a`` (validated data the caller cannot edit).
     """
-    arr = as_real_array(a, name, f"a numeric array of shape (N, {dim})")
+    arr = as_real_array(a, name, f"a numeric array of shape (N, {dim})", copy=copy)
     if arr.ndim != 2 or arr.shape[1] != dim:
         raise InputError(f"{name}: expected shape (N, {dim}), got {arr.shape}")
     if arr.shape[0] < min_count:
         raise InputError(f"{name}: expected at least {min_count} points, got {arr.shape[0]}")
     check_finite(arr, name)
+    return arr
+
+
+def as_coords(a: Any, dim: int, name: str) -> np.ndarray:
+    """``a`` as a float64 array of shape ``(..., dim)`` (points, pixels), or raise :class:`InputError`.
+
+    The API's projection functions take any leading shape; the last axis must hold the ``dim``
+    coordinates (a transposed ``(2, N)`` array of pixels is refused, not read as 2 pixels). Only
+    real numbers are accepted (:func:`as_real_array`); non-finite values are kept (they project to
+    NaN). No copy is made of a float64 array.
+    """
+    arr = as_real_array(a, name, f"a numeric array of shape (..., {dim})")
+    if arr.ndim == 0 or arr.shape[-1] != dim:
+        raise InputError(f"{name} must have shape (..., {dim}), got {arr.shape}",
+                         hint=f"put the {dim} coordinates of each point on the last axis (transpose a "
+                         f"({dim}, N) array)")
     return arr
 
 
@@ -54,21 +76,23 @@ _NOT_NUMBERS = {"b": "booleans", "U": "strings", "S": "byte strings", "c": "comp
                 "M": "dates", "m": "time differences", "V": "records"}
 
 
-def _is_real(x: Any) -> bool:
+def is_real(x: Any) -> bool:
+    """True for a Python or numpy real number (int or float; not a bool, complex or string)."""
     return isinstance(x, int | float | np.integer | np.floating) and not isinstance(x, bool | np.bool_)
 
 
-def as_real_array(a: Any, name: str, expected: str = "a numeric array") -> np.ndarray:
+def as_real_array(a: Any, name: str, expected: str = "a numeric array", *, copy: bool = False) -> np.ndarray:
     """``a`` as a float64 array, accepting real numbers only, or raise :class:`InputError`.
 
     ``np.asarray(..., dtype=float)`` turns ``True`` into 1, ``"3.5"`` into 3.5 and a JSON
     ``[true, false]`` into a point: a coordinate that is a boolean, a string, ``null`` or an
     object is refused here, naming the value and its index. An ndarray is checked by its dtype
     (no cost); a nested list by the types of its items (C-level ``map``; only an invalid input
-    is searched for the index of its first bad item).
+    is searched for the index of its first bad item). A float64 array is returned as it is
+    unless ``copy`` (then the result never shares memory with ``a``).
     """
     if isinstance(a, np.ndarray) and a.dtype.kind in "iuf":
-        return a.astype(np.float64, copy=False)
+        return a.astype(np.float64, copy=copy)
     if isinstance(a, np.ndarray) and a.dtype.kind in _NOT_NUMBERS:
         raise InputError(f"{name}: expected {expected}, got an array of {_NOT_NUMBERS[a.dtype.kind]}")
     if isinstance(a, list | tuple):
@@ -84,14 +108,16 @@ def as_real_array(a: Any, name: str, expected: str = "a numeric array") -> np.nd
             what = "a boolean" if isinstance(value, bool | np.bool_) else "a string" if isinstance(value, str) else \
                 "null" if value is None else f"a {type(value).__name__}"
             raise InputError(f"{name}: expected {expected}, got {value!r} ({what}) at index {idx}",
-                             hint="coordinates must be JSON numbers (not true/false, strings or null)")
+                             hint="give real numbers (in a file: JSON numbers, not true/false, strings or null)")
     try:
         arr = np.asarray(a)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name}: expected {expected}: {exc}") from None
-    if arr.dtype.kind in "iuf":
-        return arr.astype(np.float64, copy=False)
+    if arr.dtype.kind in "iuf":  # (an object exporting its buffer, e.g. a memoryview, may share memory)
+        return arr.astype(np.float64, copy=copy)
     if arr.dtype.kind == "O":
+        if arr.ndim == 0:
+            raise InputError(f"{name}: expected {expected}, got {a!r}")
         try:
             idx, value = _first_non_real(a)
         except TypeError:
@@ -113,7 +139,7 @@ def _first_non_real(a: Any, prefix: tuple = ()) -> tuple[tuple, Any]:
                 return _first_non_real(x, prefix + (i,))
             except TypeError:
                 continue
-        if not _is_real(x):
+        if not is_real(x):
             return prefix + (i,), x
     raise TypeError("all items are numbers")
 
@@ -177,6 +203,36 @@ def check_int(value: Any, name: str, *, minimum: int | None = None) -> int:
     return int(value)
 
 
+def check_real(value: Any, name: str, *, minimum: float | None = None, positive: bool = False,
+               unit: str = "") -> float:
+    """``value`` as a finite float, or :class:`InputError` naming ``name``.
+
+    A Python or numpy real number only: a bool (``True`` is not 1 pixel), a string, a complex
+    number, None, NaN and infinity are refused; ``minimum`` (inclusive) and ``positive`` (> 0)
+    bound it. ``unit`` (e.g. ``"pixels"``) is named in the message.
+    """
+    what = f"a {'positive ' if positive else ''}number" + (f" ({unit})" if unit else "")
+    if not is_real(value) or not math.isfinite(value):
+        raise InputError(f"{name} must be {what}, got {value!r}")
+    v = float(value)
+    if positive and not v > 0:
+        raise InputError(f"{name} must be {what}, got {value!r}")
+    if minimum is not None and v < minimum:
+        raise InputError(f"{name} must be at least {minimum:g}" + (f" {unit}" if unit else "") + f", got {value!r}")
+    return v
+
+
+def check_path(value: Any, name: str = "path") -> str | os.PathLike:
+    """``value`` if it is a file path (a ``str`` or an ``os.PathLike``), else :class:`InputError`.
+
+    ``os.fspath(None)`` raises a bare ``TypeError``; the API says which argument is wrong. (An
+    empty path is the caller's to refuse: reading and writing say different things about it.)
+    """
+    if isinstance(value, str | os.PathLike) and isinstance(os.fspath(value), str):
+        return value
+    raise InputError(f"{name} must be a file path (a str or os.PathLike), got {value!r}")
+
+
 # ----------------------------------------------------------------------------- output files
 _KINDS = (
     (stat.S_ISCHR, "character device"),
@@ -205,9 +261,9 @@ def check_output_path(path: str | os.PathLike, *, force: bool = False, probe: bo
         The file exists and ``force`` is false.
     """
     force = check_bool(force, "force")
-    text = os.fspath(path)
+    text = os.fspath(check_path(path))
     if text == "":
-        raise OutputError("the output path is empty", hint="name the file to write, e.g. -o camera.json")
+        raise OutputError("the output path is empty", hint="give the path of the file to write")
     if text.endswith(("/", os.sep)) and not os.path.isdir(text):
         raise OutputError(f"output {text} ends with '/': it names a folder, not a file",
                           hint="name the file to write, without the trailing '/'")
@@ -382,7 +438,7 @@ def read_json(path: str | os.PathLike) -> dict:
     (so that validation can name them); a document nested too deeply for the parser is a
     :class:`FileFormatError` too.
     """
-    p = Path(path)
+    p = Path(check_path(path))
     if not p.is_file():
         raise FileFormatError(f"{p}: no such file")
     try:
