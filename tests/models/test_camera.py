@@ -155,3 +155,80 @@ def test_dist_of_a_perspective_model_without_opencv_terms_is_still_a_refit():
     with pytest.warns(DeprecationWarning):
         d = cam.dist
     assert len(d) >= 5 and np.isfinite(d).all()
+
+
+# ------------------------------------------------------------------ third round of probes (api #1, #5, #6, #7)
+def _default_camera(name: str) -> Camera:
+    m = get_model(name)
+    return Camera(name, m.default_params(800.0, 805.0, 640.0, 480.0), (1280, 960))
+
+
+@pytest.mark.parametrize("name", sorted(__import__("planecal").available_models()))
+def test_unproject_refuses_pixels_of_another_shape(name):
+    """api #1: a transposed (2, N) array gave 2 valid rays (the perspective models) or a bare
+    numpy error (photogrammetric, the wide models); (N, 3) dropped a column. Every model refuses
+    them as project refuses points that are not (..., 3)."""
+    from planecal.geometry import Pose
+    from planecal.models.camera import PosedCamera
+
+    cam = _default_camera(name)
+    pix = np.array([[100.0, 200.0], [300.0, 400.0], [500.0, 600.0], [700.0, 800.0]])
+    rays, ok = cam.unproject(pix)
+    assert rays.shape == (4, 3) and ok.shape == (4,)
+    for bad, shape in ((pix.T, r"\(2, 4\)"), (np.c_[pix, pix[:, :1]], r"\(4, 3\)"), (np.arange(5.0), r"\(5,\)"),
+                       (np.float64(3.0), r"\(\)")):
+        for f in (cam.unproject, cam.backproject, PosedCamera(cam, Pose.identity()).rays,
+                  lambda p: cam.lens.unproject(cam.params, p)):
+            with pytest.raises(InputError, match=rf"pixels must have shape \(\.\.\., 2\), got {shape}"):
+                f(bad)
+    for bad, needle in ((None, "got None"), ("abc", "strings"), (pix + 0j, "complex"), (pix > 0, "booleans")):
+        with pytest.raises(InputError, match=f"pixels: .*{needle}"):
+            cam.unproject(bad)
+
+
+def test_camera_equality_is_by_value():
+    """api #5: == raised numpy's ambiguous-truth ValueError (so did in, list.index and !=)."""
+    import copy
+
+    from planecal.geometry import Pose
+    from planecal.models.camera import PosedCamera
+
+    a = Camera("pinhole", [900, 905, 640.3, 479.1, 0], (1280, 960))
+    b = Camera("pinhole", np.array([900, 905, 640.3, 479.1, 0.0]), (1280, 960))
+    assert a == b and not a != b and copy.deepcopy(a) == a
+    assert a in [Camera("pinhole", [901, 905, 640.3, 479.1, 0], (1280, 960)), b]
+    assert [Camera("pinhole", [901, 905, 640.3, 479.1, 0], (1280, 960)), b].index(a) == 1
+    assert a != Camera("pinhole", [900, 905, 640.3, 479.1, 0], (1280, 961))
+    assert a != Camera("opencv5", [900, 905, 640.3, 479.1, 0, 0, 0, 0, 0, 0], (1280, 960))
+    assert a != "pinhole" and a != None  # noqa: E711 (not an error either)
+    with pytest.raises(TypeError):  # a camera is mutable: not hashable
+        hash(a)
+    assert PosedCamera(a, Pose.identity()) == PosedCamera(b, Pose.identity())
+
+
+@pytest.mark.parametrize("params, needle", [
+    ("abc", "strings"), ([True, True, 0, 0, 0], "True"), (np.array([900 + 1j, 900, 0, 0, 0]), "complex"),
+    (None, "None"), ([900, 900, 0, 0], r"shape \(4,\)"),
+])
+def test_camera_params_must_be_real_numbers(params, needle):
+    """api #6/#7: "abc" raised numpy's ValueError; True became fx = 1 and complex values lost their
+    imaginary part without a word."""
+    with pytest.raises(InputError, match=needle):
+        Camera("pinhole", params, (1280, 960))
+
+
+def test_project_refuses_points_and_flags_that_are_not_what_it_takes():
+    """api #6/#7: project(None) raised IndexError, complex points were cut to their real part
+    (a ComplexWarning only), booleans became 0/1 and jacobians="no" returned the Jacobians."""
+    cam = Camera("pinhole", [900, 905, 640.3, 479.1, 0], (1280, 960))
+    X = np.array([[0.1, 0.0, 1.0]])
+    for bad, needle in ((None, "got None"), ("abc", "strings"), (X + 5j, "complex"), (X > 0, "booleans"),
+                        (X.T, r"shape \(\.\.\., 3\), got \(3, 1\)")):
+        with pytest.raises(InputError, match=f"points.*{needle}"):
+            cam.project(bad)
+        with pytest.raises(InputError, match=f"points.*{needle}"):
+            cam.lens.valid(cam.params, bad)
+    for flag in ("no", 1, None):
+        with pytest.raises(InputError, match="jacobians must be True or False"):
+            cam.project(X, jacobians=flag)
+    assert len(cam.project(X, jacobians=np.bool_(True))) == 3

@@ -209,3 +209,13 @@ def test_camera_dist_is_native_and_conversion_is_explicit():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert "dist" not in pg.to_dict()  # saving never converts
+
+
+def test_available_models_refuses_an_unknown_family():
+    """api #7: available_models("fish") returned [] as if the family were empty."""
+    from planecal.models import available_models
+
+    assert available_models("wide") and available_models("perspective")
+    assert sorted(available_models("wide") + available_models("perspective")) == available_models()
+    with pytest.raises(InputError, match="unknown model family 'fish'; the families are perspective, wide"):
+        available_models("fish")

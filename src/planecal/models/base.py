@@ -39,6 +39,7 @@ from typing import ClassVar
 import numpy as np
 
 from .._errors import InputError
+from .._util import as_coords, as_real_array, check_bool
 
 __all__ = [
     "CameraModel",
@@ -58,6 +59,8 @@ __all__ = [
 ]
 
 INTRINSIC_NAMES = ("fx", "fy", "cx", "cy", "skew")
+#: The model families (:attr:`CameraModel.family`).
+FAMILIES = ("perspective", "wide")
 
 
 @dataclass(frozen=True)
@@ -170,7 +173,9 @@ class CameraModel(ABC):
         return p
 
     def check_params(self, params) -> np.ndarray:
-        p = np.asarray(params, dtype=np.float64)
+        """``params`` as a float64 vector of the model's length (real numbers only: no booleans,
+        strings or complex numbers), else :class:`InputError`; no copy of a float64 vector."""
+        p = as_real_array(params, "params", f"{self.n_params} numbers ({', '.join(self.param_names)})")
         if p.shape != (self.n_params,):
             raise InputError(
                 f"model {self.name!r} takes {self.n_params} parameters "
@@ -250,9 +255,7 @@ class CameraModel(ABC):
         models override it with their validity region in closed form (e.g.
         ``theta < theta_max`` for Kannala-Brandt, docs/methods/wide_angle.md).
         """
-        X = np.asarray(points, dtype=np.float64)
-        if X.shape[-1] != 3:
-            raise InputError(f"points must have shape (..., 3), got {X.shape}")
+        X = as_coords(points, 3, "points")
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             return np.isfinite(self.project(params, X)).all(-1)
 
@@ -271,9 +274,8 @@ class CameraModel(ABC):
         ``Z <= 0``) give NaN.
         """
         p = self.check_params(params)
-        X = np.asarray(points, dtype=np.float64)
-        if X.shape[-1] != 3:
-            raise InputError(f"points must have shape (..., 3), got {X.shape}")
+        X = as_coords(points, 3, "points")
+        jacobians = check_bool(jacobians, "jacobians")
         lead = X.shape[:-1]
         XT = X.reshape(-1, 3).T
         out = self.project_t(p, XT, jacobians=jacobians)
@@ -305,6 +307,12 @@ class CameraModel(ABC):
             ``JXT (3, 2, M)``: ``JpT[k, i, m] = d uv_i / d params_k`` at point m.
         """
 
+    @staticmethod
+    def check_pixels(pixels) -> np.ndarray:
+        """``pixels`` as a float64 array of shape ``(..., 2)``, else :class:`InputError` (the first
+        step of every :meth:`unproject`: a transposed ``(2, N)`` array is refused)."""
+        return as_coords(pixels, 2, "pixels")
+
     @abstractmethod
     def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):
         """Rays of pixels ``(..., 2)``: returns ``(rays (..., 3), valid (...))``.
@@ -312,7 +320,8 @@ class CameraModel(ABC):
         The rays have ``z = 1`` for the perspective family and unit length for the wide family
         (whose rays may point sideways or backwards, ``z <= 0``). ``valid`` is False where an
         iterative inversion did not converge or the model is not invertible there (outside the
-        image of its validity region); those rays are NaN.
+        image of its validity region); those rays are NaN. ``pixels`` of another shape (or not
+        real numbers) raise :class:`InputError` (:meth:`check_pixels`).
         """
 
     def __repr__(self) -> str:
@@ -337,7 +346,7 @@ def register_model(model: CameraModel) -> CameraModel:
         raise ValueError("camera model parameters must start with fx, fy, cx, cy, skew")
     if model.kind not in ("forward", "correction"):
         raise ValueError(f"camera model {model.name!r}: kind must be 'forward' or 'correction'")
-    if model.family not in ("perspective", "wide"):
+    if model.family not in FAMILIES:
         raise ValueError(f"camera model {model.name!r}: family must be 'perspective' or 'wide'")
     unknown = [n for n in model.default_terms if n not in model.distortion_names]
     unknown += [n for n in (*model.param_ranges, *model.neutral_values) if n not in model.param_names]
@@ -374,7 +383,16 @@ def get_model(name: str) -> CameraModel:
 
 
 def available_models(family: str | None = None) -> list[str]:
-    """Names of all registered models (of one ``family``, ``"perspective"`` or ``"wide"``, if given)."""
+    """Names of all registered models (of one ``family``, ``"perspective"`` or ``"wide"``, if given).
+
+    Raises
+    ------
+    InputError
+        ``family`` is not one of the families (an unknown one would list no model, as if it were
+        empty).
+    """
+    if family is not None and family not in FAMILIES:
+        raise InputError(f"unknown model family {family!r}; the families are {', '.join(FAMILIES)}")
     return sorted(n for n, m in _REGISTRY.items() if family is None or m.family == family)
 
 

@@ -31,7 +31,7 @@ class NoOpenCVDistortion(InputError, AttributeError):
 PARAM_LIMIT = 1e12
 
 
-@dataclass
+@dataclass(eq=False)
 class Camera:
     """Intrinsic calibration of one central camera.
 
@@ -57,6 +57,19 @@ class Camera:
     model: str
     params: np.ndarray
     image_size: tuple[int, int]
+
+    def __eq__(self, other: object) -> bool:
+        """Value equality: the same model, image size and parameter values (``np.array_equal``).
+
+        ``==``, ``!=``, ``in`` and ``list.index`` work (the generated comparison of the parameter
+        arrays was ambiguous). A camera is mutable, so it is not hashable.
+        """
+        if not isinstance(other, Camera):
+            return NotImplemented
+        return (self.model == other.model and self.image_size == other.image_size
+                and np.array_equal(self.params, other.params))
+
+    __hash__ = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         m = get_model(self.model)

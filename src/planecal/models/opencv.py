@@ -259,7 +259,7 @@ class OpenCVModel(CameraModel):
 
     def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):
         p = self.check_params(params)
-        uv = np.asarray(pixels, dtype=np.float64)
+        uv = self.check_pixels(pixels)
         fx, fy, cx, cy, sk = p[:5]
         yd = (uv[..., 1] - cy) / fy
         xd = (uv[..., 0] - cx - sk * yd) / fx

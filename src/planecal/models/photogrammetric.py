@@ -135,7 +135,7 @@ class PhotogrammetricModel(CameraModel):
 
     def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):
         p = self.check_params(params)
-        ideal = self.correct(p, pixels)
+        ideal = self.correct(p, self.check_pixels(pixels))
         fx, fy, cx, cy, sk = p[:5]
         y = (ideal[..., 1] - cy) / fy
         x = (ideal[..., 0] - cx - sk * y) / fx

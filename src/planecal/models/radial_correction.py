@@ -160,7 +160,7 @@ class RadialCorrectionModel(CameraModel):
 
     def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):
         p = self.check_params(params)
-        m = np.asarray(pixels, dtype=np.float64)
+        m = self.check_pixels(pixels)
         fx, fy, cx, cy, sk, k1p = p[:6]
         k = fy / fx
         ideal = radial_correct(m, p[2:4], k1p, k)

@@ -146,7 +146,7 @@ class RadialDecenteringModel(CameraModel):
 
     def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):
         p = self.check_params(params)
-        m = np.asarray(pixels, dtype=np.float64)
+        m = self.check_pixels(pixels)
         fx, fy, cx, cy, sk = p[:5]
         _, _, _, _, Du, Dv, (j00, j01, j10, j11) = _terms(p, m[..., 0], m[..., 1])
         y = (m[..., 1] + Dv - cy) / fy

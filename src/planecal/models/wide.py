@@ -33,6 +33,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from .._util import as_coords
 from .base import CameraModel, ForeignModel, register_model
 from .opencv import OPENCV5, _distort
 
@@ -101,11 +102,7 @@ class WideModel(CameraModel):
     # ------------------------------------------------------------------ the contract
     def valid(self, params, points) -> np.ndarray:
         p = self.check_params(params)
-        X = np.asarray(points, dtype=np.float64)
-        if X.shape[-1] != 3:
-            from .._errors import InputError
-
-            raise InputError(f"points must have shape (..., 3), got {X.shape}")
+        X = as_coords(points, 3, "points")
         XT = X.reshape(-1, 3).T
         ok = np.isfinite(XT).all(0)
         with np.errstate(invalid="ignore"):
@@ -142,7 +139,7 @@ class WideModel(CameraModel):
 
     def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):
         p = self.check_params(params)
-        uv = np.asarray(pixels, dtype=np.float64)
+        uv = self.check_pixels(pixels)
         lead = uv.shape[:-1]
         t = uv.reshape(-1, 2).T
         fx, fy, cx, cy, sk = p[:5]
