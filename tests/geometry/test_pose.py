@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from planecal._errors import InputError
 from planecal.geometry import Pose, hat, skew
 from planecal.geometry.rotation import R_from_rotvec
 
@@ -75,3 +76,65 @@ def test_a_pose_from_a_file_names_what_it_must_be():
             Pose.from_dict(d)
     back = Pose.from_dict({"R": np.eye(3).tolist(), "t": [1, 2, 3]})
     assert np.array_equal(back.R, np.eye(3)) and np.array_equal(back.t, [1.0, 2.0, 3.0])
+
+
+# ------------------------------------------------------------------ third round of probes (api #4, #5, #6)
+T_GOOD = Pose.from_rotvec([0.1, 0.2, 0.3], [10.0, 20.0, 30.0]).matrix()
+
+
+def test_from_matrix_takes_a_rigid_transform_and_removes_rounding():
+    p = Pose.from_matrix(T_GOOD)
+    np.testing.assert_allclose(p.matrix(), T_GOOD, atol=1e-15)
+    assert Pose.from_matrix(T_GOOD[:3]) == p
+    rounded = np.round(T_GOOD, 4)  # a matrix printed with 4 decimals: max |R^T R - I| ~ 1e-4
+    q = Pose.from_matrix(rounded)
+    np.testing.assert_allclose(q.R.T @ q.R, np.eye(3), atol=1e-14)  # the nearest rotation
+    np.testing.assert_allclose(q.R, T_GOOD[:3, :3], atol=1e-4)
+
+
+@pytest.mark.parametrize("make, needle", [
+    (lambda T: T.T, r"last row is \[10.0, 20.0, 30.0, 1.0\].*\n.*pass T.T"),
+    (lambda T: np.r_[T[:3], [[0.1, 0.2, 0.3, 1.0]]], r"last row is \[0.1, 0.2, 0.3, 1.0\].*\n.*projective"),
+    (lambda T: np.c_[np.r_[T[:3, :3] * 1000, [[0, 0, 0]]], T[:, 3]], "scaled by 1000 .a similarity."),
+    (lambda T: np.c_[np.r_[T[:3, :3] @ np.diag([1, 1, -1]), [[0, 0, 0]]], T[:, 3]], r"reflection \(det -1 < 0\)"),
+    (lambda T: np.c_[np.r_[T[:3, :3] @ [[1, 0.1, 0], [0, 1, 0], [0, 0, 1]], [[0, 0, 0]]], T[:, 3]],
+     "not orthonormal"),
+    (lambda T: T[:3, :3], r"shape \(3, 3\).*\n.*Pose\(R, t\)"),
+    (lambda T: np.full((4, 4), np.nan), "finite"),
+    (lambda T: None, "got None"),
+    (lambda T: T + 0j, "complex"),
+])
+def test_from_matrix_refuses_what_is_not_a_rigid_transform(make, needle):
+    """api #4: the transposed matrix lost its translation, a similarity and a projective matrix were
+    taken, a reflection became another proper rotation; api #6: eye(3) and NaN raised IndexError and
+    LinAlgError."""
+    with pytest.raises(InputError, match=needle):
+        Pose.from_matrix(make(T_GOOD))
+
+
+def test_pose_arguments_are_checked():
+    """api #6: from_rotvec([0, 0]) raised IndexError, apply of (N, 2) points numpy's matmul error."""
+    with pytest.raises(InputError, match=r"rotvec must be 3 finite numbers .*got \[0.0, 0.0\]"):
+        Pose.from_rotvec([0, 0], [0, 0, 0])
+    with pytest.raises(InputError, match="rotvec.*True"):
+        Pose.from_rotvec([True, 0, 0], [0, 0, 0])
+    with pytest.raises(InputError, match=r"points must have shape \(\.\.\., 3\), got \(4, 2\)"):
+        Pose.identity().apply(np.zeros((4, 2)))
+    with pytest.raises(InputError, match="t: .*strings"):
+        Pose(np.eye(3), ["a", "b", "c"])
+
+
+def test_pose_equality_hash_and_copies():
+    """api #5: == raised numpy's ambiguous-truth error. A pose is frozen: it copies its arrays."""
+    import copy
+
+    R, t = R_from_rotvec(np.array([0.1, 0.2, 0.3])), np.array([1.0, 2.0, 3.0])
+    a = Pose(R, t)
+    b = Pose(R.copy(), t.tolist())
+    assert a == b and not a != b and a in [Pose.identity(), b] and copy.deepcopy(a) == a
+    assert a != Pose(R, t + 1e-12) and a != Pose.identity() and a != "pose"
+    assert hash(a) == hash(b) and len({a, b, Pose.identity()}) == 2
+    assert hash(Pose(np.eye(3), [0.0, 0.0, 0.0])) == hash(Pose(np.eye(3), [-0.0, 0.0, 0.0]))
+    t[0] = 99.0  # the caller edits its array afterwards
+    R[0, 0] = 5.0
+    assert a.t[0] == 1.0 and a == b and abs(np.linalg.det(a.R) - 1) < 1e-12

@@ -14,9 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import InputError
+from .._util import as_coords, as_real_array
 from .rotation import R_from_rotvec, nearest_rotation, rotvec_from_R
 
-__all__ = ["Pose", "ROTATION_TOL"]
+__all__ = ["Pose", "ROTATION_TOL", "FROM_MATRIX_TOL"]
 
 #: Largest ``max |R^T R - I|`` a :class:`Pose` accepts. A rotation computed in float64 is
 #: orthonormal to ~1e-15; one printed with 6 decimals (C's ``%f``, ``std::cout``) to ~1.5e-6 (1e-6
@@ -24,11 +25,17 @@ __all__ = ["Pose", "ROTATION_TOL"]
 #: refuses any matrix that is not a rotation (a scale, a shear, a typo).
 ROTATION_TOL = 1e-5
 
+#: Largest ``max |M^T M - I|`` of the rotation part ``M`` that :meth:`Pose.from_matrix` projects onto
+#: the nearest rotation: rounding (a matrix printed with 4 decimals departs by up to ~3e-4), not a
+#: scale (a similarity of scale s departs by ``|s^2 - 1|``: refused beyond ``|s - 1| ~ 5e-4``), a shear
+#: or a transposed matrix.
+FROM_MATRIX_TOL = 1e-3
+
 
 _EYE = np.eye(3)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Pose:
     """Rigid transform ``X_a = R X_b + t`` (frame *b* to frame *a*).
 
@@ -52,7 +59,9 @@ class Pose:
     t: np.ndarray
 
     def __post_init__(self) -> None:
-        R, t = np.asarray(self.R, dtype=np.float64), np.asarray(self.t, dtype=np.float64)
+        # copies (the caller's arrays, edited later, must not move a frozen pose); real numbers only
+        R = np.array(as_real_array(self.R, "a pose's R", "a 3 x 3 rotation matrix"))
+        t = np.array(as_real_array(self.t, "a pose's t", "3 translation values"))
         if R.size != 9 or t.size != 3:
             raise InputError(f"a pose needs a 3 x 3 rotation and 3 translation values, got shapes {R.shape} and "
                              f"{t.shape}")
@@ -66,10 +75,20 @@ class Pose:
             what = "a reflection (det R < 0)" if np.linalg.det(R) < 0 and err <= ROTATION_TOL else (
                 f"not orthonormal: max |R^T R - I| = {err:.2g} > {ROTATION_TOL:g}")
             raise InputError(f"a pose's R must be a rotation matrix; this one is {what}",
-                             hint="give an orthonormal R with det +1 (Pose.from_rotvec, or Pose.from_matrix, which "
-                             "takes the nearest rotation)")
+                             hint="give an orthonormal R with det +1 (Pose.from_rotvec; Pose.from_matrix takes the "
+                             "nearest rotation of a rounded one)")
         object.__setattr__(self, "R", R)
         object.__setattr__(self, "t", t)
+
+    def __eq__(self, other: object) -> bool:
+        """Value equality: the same ``R`` and ``t`` entries (``np.array_equal``; a pose computed
+        another way differs by rounding: compare those with a tolerance)."""
+        if not isinstance(other, Pose):
+            return NotImplemented
+        return bool(np.array_equal(self.R, other.R) and np.array_equal(self.t, other.t))
+
+    def __hash__(self) -> int:  # consistent with __eq__ (hash(0.0) == hash(-0.0))
+        return hash((*self.R.ravel().tolist(), *self.t.tolist()))
 
     @classmethod
     def identity(cls) -> Pose:
@@ -77,14 +96,55 @@ class Pose:
 
     @classmethod
     def from_rotvec(cls, rotvec, t) -> Pose:
-        """Pose from a Rodrigues vector (rad) and a translation."""
-        return cls(R_from_rotvec(np.asarray(rotvec, dtype=np.float64)), t)
+        """Pose from a Rodrigues vector (3,) (rad) and a translation (3,)."""
+        r = as_real_array(rotvec, "rotvec", "3 numbers (a Rodrigues vector, rad)")
+        if r.shape != (3,) or not np.isfinite(r).all():
+            raise InputError(f"rotvec must be 3 finite numbers (a Rodrigues vector, rad), got "
+                             f"{r.tolist() if r.size <= 9 else f'shape {r.shape}'}")
+        return cls(R_from_rotvec(r), t)
 
     @classmethod
     def from_matrix(cls, T) -> Pose:
-        """Pose from a 4x4 (or 3x4) homogeneous matrix; the rotation is re-orthonormalised."""
-        T = np.asarray(T, dtype=np.float64)
-        return cls(nearest_rotation(T[:3, :3]), T[:3, 3])
+        """Pose from a 4x4 (or 3x4) homogeneous matrix ``[[R, t], [0, 0, 0, 1]]``.
+
+        Rounding in ``R`` (up to :data:`FROM_MATRIX_TOL` in ``max |R^T R - I|``, e.g. a matrix
+        printed with few decimals) is removed by taking the nearest rotation. Anything else is not a
+        rigid transform and is refused rather than silently changed into one.
+
+        Raises
+        ------
+        InputError
+            Not a 4x4 or 3x4 array of finite real numbers; a last row other than ``[0, 0, 0, 1]``
+            (e.g. a transposed matrix, whose translation sits in that row, or a projective one);
+            ``R`` a reflection (det < 0, a left-handed frame); ``R`` farther from orthonormal than
+            :data:`FROM_MATRIX_TOL` (a scale or shear: a similarity, or a transposed 3x4).
+        """
+        T = as_real_array(T, "T", "a 4 x 4 (or 3 x 4) homogeneous matrix")
+        if T.shape not in ((4, 4), (3, 4)):
+            raise InputError(f"T must be a 4 x 4 (or 3 x 4) homogeneous matrix [[R, t], [0, 0, 0, 1]], got shape "
+                             f"{T.shape}", hint="for a rotation matrix alone use Pose(R, t)" if T.shape == (3, 3)
+                             else None)
+        if not np.isfinite(T).all():
+            raise InputError("T must hold finite numbers, got a NaN or infinite entry")
+        if T.shape == (4, 4) and not np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0]):
+            transposed = np.array_equal(T[:, 3], [0.0, 0.0, 0.0, 1.0])
+            raise InputError(f"T is not a rigid transform: its last row is {T[3].tolist()}, not [0, 0, 0, 1]",
+                             hint="the translation is in the last row: pass T.T (row/column-major mix-up?)"
+                             if transposed else "a projective matrix has no rigid pose; give [[R, t], [0, 0, 0, 1]]")
+        M = T[:3, :3]
+        det = float(np.linalg.det(M))
+        if det < 0:
+            raise InputError(f"T's rotation part is a reflection (det {det:.3g} < 0): a left-handed frame, not a "
+                             "rigid transform", hint="flip the sign of one axis of the frame to make it right-handed")
+        err = float(np.abs(M.T @ M - _EYE).max())
+        if err > FROM_MATRIX_TOL:
+            scale = abs(det) ** (1 / 3)
+            what = (f"a rotation scaled by {scale:.6g} (a similarity)"
+                    if np.abs(M.T @ M / scale**2 - _EYE).max() <= FROM_MATRIX_TOL else "not orthonormal")
+            raise InputError(f"T's rotation part is {what}: max |R^T R - I| = {err:.2g} > {FROM_MATRIX_TOL:g}",
+                             hint="divide out the scale (and keep it apart)" if "scaled" in what else
+                             "give a rotation matrix (transposed, or a shear?); rounding is accepted, a scale is not")
+        return cls(nearest_rotation(M), T[:3, 3])
 
     @property
     def rotvec(self) -> np.ndarray:
@@ -121,7 +181,7 @@ class Pose:
 
     def apply(self, X) -> np.ndarray:
         """Transform points ``(..., 3)`` from frame *b* to frame *a*."""
-        X = np.asarray(X, dtype=np.float64)
+        X = as_coords(X, 3, "points")
         return X @ self.R.T + self.t
 
     def to_dict(self) -> dict:
