@@ -89,3 +89,77 @@ def test_constructors_refuse_what_is_not_their_type():
             make()
     assert len(z.subset([0, -1])) == 2 and len(Observations(z.image_size, tuple(z.views))) == 5
     assert len(z.subset(i for i in range(3))) == 3  # (a generator is read once)
+
+
+# ------------------------------------------------------------------ third round of probes (api #2, #5, #6)
+def _board_and_images(n_views=3):
+    from planecal.sim.scene import planar_grid
+
+    rng = np.random.default_rng(3)
+    board = planar_grid(4, 3, 30.0)
+    return board, [rng.uniform(100, 900, (len(board), 2)) for _ in range(n_views)]
+
+
+def test_observations_keep_copies_of_the_callers_arrays():
+    """api #2: from_arrays kept the caller's float64 arrays, so marking a corner NaN in them after
+    validation reached the observations (and calibrate ended in numpy's LinAlgError)."""
+    from planecal import Observations, View
+
+    board, img = _board_and_images()
+    ids = [np.arange(len(board))] * 3
+    obs = Observations.from_arrays(board, img, (1280, 960), ids=ids)
+    img[0][3] = np.nan
+    board[0, 0] = 1e3
+    ids[0][0] = 7
+    assert np.isfinite(obs.views[0].image_points).all()
+    assert obs.views[0].object_points[0, 0] != 1e3 and obs.views[0].ids[0] == 0
+    pts = np.array(img[1])
+    v = View("a", np.array(board), pts)
+    pts += 0.5
+    assert not np.shares_memory(v.image_points, pts) and np.array_equal(v.image_points, pts - 0.5)
+    views, skipped = [v], ["b.png"]
+    o = Observations((1280, 960), views, skipped=skipped)
+    views.append(View("c", board, img[2]))
+    skipped.append("d.png")
+    assert len(o) == 1 and o.skipped == ["b.png"]
+
+
+def test_views_and_observations_compare_by_identity():
+    """api #5: == on a View or Observations raised numpy's ambiguous-truth ValueError."""
+    from planecal import Observations, View
+
+    board, img = _board_and_images()
+    a, b = View("a", board, img[0]), View("a", board, img[0])
+    assert a == a and a != b and a in [b, a] and [b, a].index(a) == 1
+    o = Observations((1280, 960), [a])
+    assert o == o and o != Observations((1280, 960), [a]) and o in [o]
+
+
+def test_subset_takes_a_slice_and_refuses_what_is_not_indices():
+    """api #6: subset(slice(0, 3)) raised a TypeError."""
+    from planecal import Observations
+
+    board, img = _board_and_images(5)
+    obs = Observations.from_arrays(board, img, (1280, 960))
+    assert obs.subset(slice(1, 4)).names == obs.names[1:4]
+    assert obs.subset(slice(None, None, -2)).names == obs.names[::-2]
+    for bad in (3, "ab", None):
+        with pytest.raises(InputError, match="indices must be a sequence of view indices or a slice"):
+            obs.subset(bad)
+
+
+def test_save_and_load_name_a_bad_path_in_api_words(tmp_path):
+    """api #6/#7: save(None) and load_observations(None) raised os.fspath's TypeError; save("")
+    hinted at the CLI's -o camera.json."""
+    from planecal import Observations
+    from planecal._errors import OutputError
+    from planecal.observations import load_observations
+
+    board, img = _board_and_images()
+    obs = Observations.from_arrays(board, img, (1280, 960))
+    for f in (obs.save, load_observations, Observations.load):
+        with pytest.raises(InputError, match=r"path must be a file path \(a str or os.PathLike\), got None"):
+            f(None)
+    with pytest.raises(OutputError, match="the output path is empty") as e:
+        obs.save("")
+    assert "-o" not in str(e.value) and "give the path of the file to write" in str(e.value)

@@ -69,7 +69,7 @@ _RENAMED = {
 }
 
 
-@dataclass
+@dataclass(eq=False)  # identity: ``==`` of the generated comparison was ambiguous on the point arrays
 class View:
     """One image of the target.
 
@@ -97,8 +97,9 @@ class View:
     def __post_init__(self) -> None:
         self.name = str(self.name)
         where = f"view {self.name!r}"
-        self.object_points = as_points(self.object_points, 3, f"{where}: object_points")
-        self.image_points = as_points(self.image_points, 2, f"{where}: image_points")
+        # copies: a later in-place edit of the caller's arrays must not reach validated points
+        self.object_points = as_points(self.object_points, 3, f"{where}: object_points", copy=True)
+        self.image_points = as_points(self.image_points, 2, f"{where}: image_points", copy=True)
         big = np.abs(self.object_points) > MAX_BOARD_COORDINATE
         if big.any():
             k = tuple(int(i) for i in np.argwhere(big)[0])
@@ -179,7 +180,7 @@ class View:
             raise FileFormatError(f"{where}: {exc.message}", exc.hint) from None
 
 
-@dataclass
+@dataclass(eq=False)  # identity: ``==`` of the generated comparison was ambiguous on the point arrays
 class Observations:
     """Views of a planar target by one camera.
 
@@ -213,8 +214,9 @@ class Observations:
                 f"a list holding {type(next(v for v in self.views if not isinstance(v, View))).__name__}"
             raise InputError(f"views must be a list of View, got {what}",
                              hint="build them with Observations.from_arrays(object_points, image_points, image_size)")
-        if isinstance(self.views, tuple):
-            self.views = list(self.views)
+        self.views = list(self.views)  # (a copy: appending to the caller's list does not change these)
+        self.skipped = [] if self.skipped is None else list(self.skipped)
+        self.skipped_reasons = {} if self.skipped_reasons is None else dict(self.skipped_reasons)
         if self.units is not None and self.units not in BOARD_UNITS:
             raise InputError(f"the board unit {self.units!r} is not one of {', '.join(BOARD_UNITS)}",
                              hint="give the unit of the board coordinates (e.g. \"units\": \"mm\"), or leave it out")
@@ -291,8 +293,13 @@ class Observations:
         """True if every view carries ``world_from_board`` (planes at known positions)."""
         return bool(self.views) and all(v.world_from_board is not None for v in self.views)
 
-    def subset(self, indices: Sequence[int]) -> Observations:
-        """Observations restricted to the views at ``indices`` (in that order)."""
+    def subset(self, indices: Sequence[int] | slice) -> Observations:
+        """Observations restricted to the views at ``indices`` (in that order): integers (negative
+        ones count from the end) or a ``slice``."""
+        if isinstance(indices, slice):
+            indices = range(len(self.views))[indices]
+        if isinstance(indices, str | bytes) or not hasattr(indices, "__iter__"):
+            raise InputError(f"indices must be a sequence of view indices or a slice, got {indices!r}")
         indices = list(indices)  # (a generator is read once)
         bad = [i for i in indices if isinstance(i, bool) or not isinstance(i, int | np.integer)
                or not -len(self.views) <= i < len(self.views)]
@@ -431,7 +438,7 @@ def check_camera_name(name: object, where: str = "camera name") -> str:
     return text
 
 
-@dataclass
+@dataclass(eq=False)  # identity: ``==`` of the generated comparison was ambiguous on the point arrays
 class RigObservations:
     """Observations of the same target poses by several cameras.
 

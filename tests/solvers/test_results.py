@@ -250,3 +250,9 @@ def test_rig_results_of_impossible_values_name_the_field():
             RigResult.from_dict(bad, "rig.json")
         msg = info.value.message
         assert msg.startswith("rig.json: ") and needle in msg and "\n" not in msg, (needle, msg)
+
+
+def test_results_compare_by_identity():
+    """api #5 (third round): == and `in` on a CalibrationResult raised numpy's ambiguous-truth error."""
+    a, b = _noisy_calibration(0.3), _noisy_calibration(0.3)
+    assert a == a and a != b and a in [b, a] and [b, a].index(a) == 1

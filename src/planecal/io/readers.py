@@ -12,6 +12,7 @@ import os
 from pathlib import Path
 
 from .._errors import FileFormatError, InputError
+from .._util import check_path
 from ..geometry.pose import Pose
 from ..models.camera import Camera, PosedCamera
 from ..solvers.known_intrinsics import KnownIntrinsics, register_intrinsics_reader
@@ -32,7 +33,7 @@ CAMERA_FILES = ("a planecal result (camera.json, rig.json:NAME) or intrinsics fi
 
 def split_spec(spec: str | os.PathLike) -> tuple[Path, str | None]:
     """``(path, camera name or None)`` of ``PATH`` or ``PATH:NAME`` (an existing file wins: ``a:b.yml`` is a file)."""
-    text = os.fspath(spec)
+    text = os.fspath(check_path(spec, "spec"))
     if Path(text).is_file() or ":" not in text:
         return Path(text), None
     path, name = text.rsplit(":", 1)

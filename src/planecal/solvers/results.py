@@ -159,7 +159,7 @@ class CameraQuantities:
         return self.camera.image_size
 
 
-@dataclass
+@dataclass(eq=False)  # identity (a generated == compared arrays: numpy's ambiguous-truth error)
 class CalibrationResult(CameraQuantities):
     """Calibration of one camera from views of a planar target.
 
