@@ -189,3 +189,18 @@ def test_tsai_and_mmatrix_results_hold_their_observations_and_say_they_have_no_c
 
 def projection_uncertainty_of(result):
     return planecal.projection_uncertainty(result, [[320.0, 240.0]], 500.0)
+
+
+def test_bad_argument_types_are_refused(single_result):
+    """api #6/#7 (third round): covariance="no" returned the covariance, distance=True was taken as
+    1 board unit, complex pixels raised float()'s TypeError, seed=-1 and sigma="a" numpy's."""
+    with pytest.raises(planecal.InputError, match="covariance must be True or False"):
+        planecal.projection_uncertainty(single_result, PIXELS, covariance="no")
+    with pytest.raises(planecal.InputError, match="distance must be a positive number .*got True"):
+        planecal.projection_uncertainty(single_result, PIXELS, True)
+    with pytest.raises(planecal.InputError, match="pixels: .*complex"):
+        planecal.projection_uncertainty(single_result, [[640 + 1j, 480]])
+    with pytest.raises(planecal.InputError, match="seed must be at least 0"):
+        monte_carlo_projection(single_result, PIXELS, trials=3, seed=-1)
+    with pytest.raises(planecal.InputError, match="sigma must be a positive number"):
+        monte_carlo_projection(single_result, PIXELS, trials=3, sigma="a")

@@ -38,3 +38,34 @@ def test_options_override_the_draw():
     assert ds.sigma == 0.0 and ds.camera.params[5] == -0.3 and len(ds.board) == 12
     assert len(ds.observations) <= 20  # views where the detector "missed" too many corners are dropped
     np.testing.assert_allclose(np.ptp(ds.board[:, 0]), 3 * 54.0)  # the issue's 4 x 5-square ChArUco, 54 mm
+
+
+def test_weak_dataset_checks_its_arguments():
+    """api #6: weak_dataset(-1) and sigma=-1 raised numpy's ValueError; a string sigma or a float seed
+    went through float() / int()."""
+    import pytest
+
+    from planecal import InputError
+
+    for kw, needle in ((dict(seed=-1), "seed must be at least 0"), (dict(seed=1.5), "seed must be an integer"),
+                       (dict(seed=1, sigma=-1), "sigma must be at least 0"),
+                       (dict(seed=1, sigma="a"), "sigma must be a number"),
+                       (dict(seed=1, n_views=0), "n_views must be at least 1"),
+                       (dict(seed=1, n_views=2.0), "n_views must be an integer"),
+                       (dict(seed=1, k1=True), "k1 must be a number"),
+                       (dict(seed=1, max_tilt_deg=90), r"max_tilt_deg must be in \(0, 90\)")):
+        with pytest.raises(InputError, match=needle):
+            weak_dataset(**kw)
+
+
+def test_weak_dataset_says_which_views_it_dropped():
+    """api #7: n_views=20 gave 17-20 views without a word. The frames whose simulated missed
+    detections leave too few corners are listed as skipped, with the reason."""
+    counts = []
+    for seed in range(6):
+        obs = weak_dataset(seed, n_views=20).observations
+        assert len(obs) + len(obs.skipped) == 20
+        assert set(obs.skipped) == set(obs.skipped_reasons) and not set(obs.skipped) & set(obs.names)
+        assert all("missed detections" in r for r in obs.skipped_reasons.values())
+        counts.append(len(obs.skipped))
+    assert max(counts) > 0  # seed 0 drops one

@@ -205,3 +205,19 @@ def test_bad_input():
         measure([a, a], [np.zeros((1, 2)), np.zeros((2, 2))])
     with pytest.raises(InputError, match=r"\(K, N, 3\)"):
         intersect_lines(np.zeros((2, 3)), np.zeros((2, 3)))
+
+
+def test_measure_refuses_bad_rcond_and_angle():
+    """api #7: rcond=nan made every point invalid without a word; min_angle_deg="1" was taken."""
+    cam = Camera("pinhole", [900, 900, 640, 480, 0], (1280, 960))
+    cams = [PosedCamera(cam, Pose.identity()), PosedCamera(cam, Pose(np.eye(3), [-100.0, 0.0, 0.0]))]
+    px = [[[600.0, 400.0]], [[500.0, 400.0]]]
+    assert measure(cams, px).valid.all()
+    for rcond in (float("nan"), -1.0, 1.0, "1e-12", True):
+        with pytest.raises(InputError, match=r"rcond must be a number in \[0, 1\)"):
+            measure(cams, px, rcond=rcond)
+    for angle in ("1", True, float("nan"), 90.0):
+        with pytest.raises(InputError, match=r"min_angle_deg must be a number of degrees in \[0, 90\)"):
+            measure(cams, px, min_angle_deg=angle)
+    with pytest.raises(InputError, match="pixels of camera 1: .*complex"):
+        measure(cams, [px[0], np.array(px[1]) + 1j])

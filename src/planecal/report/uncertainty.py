@@ -34,6 +34,7 @@ import numpy as np
 
 from .._errors import ConvergenceError, InputError
 from .._perf import blas_threads
+from .._util import as_coords, check_bool, check_int, check_real, is_real
 from ..optim.lm import LMOptions
 from ..solvers.bundle import BundleState, solve_bundle
 from ..solvers.reconstruct import RebuiltBundle, rebuild_bundle
@@ -65,9 +66,7 @@ def _skew(a: np.ndarray) -> np.ndarray:
 
 
 def _pixels(pixels) -> tuple[np.ndarray, tuple]:
-    q = np.asarray(pixels, dtype=np.float64)
-    if q.ndim == 0 or q.shape[-1] != 2:
-        raise InputError(f"pixels must have shape (..., 2), got {q.shape}")
+    q = as_coords(pixels, 2, "pixels")
     return q.reshape(-1, 2), q.shape[:-1]
 
 
@@ -75,10 +74,13 @@ def _distance(distance) -> float:
     if distance is None:
         return np.inf
     try:
-        d = float(distance)
+        d = float(distance) if is_real(distance) else float("nan")  # (True is not 1 board unit)
     except (TypeError, ValueError):
         raise InputError(f"distance must be a positive number (board units) or None for infinity, "
                          f"got {distance!r}") from None
+    if np.isnan(d):
+        raise InputError(f"distance must be a positive number (board units) or None for infinity, "
+                         f"got {distance!r}")
     if not d > 0:
         raise InputError(f"distance must be positive (board units), got {distance!r}",
                          hint="give the distance from the camera at which the point is seen, or None for infinity")
@@ -302,6 +304,7 @@ def projection_uncertainty(result, pixels, distance=None, *, camera: str | None 
     --------
     >>> sigma = planecal.projection_uncertainty(result, [[640, 480], [20, 20]], 1000.0)  # doctest: +SKIP
     """
+    covariance = check_bool(covariance, "covariance")
     pu = ProjectionUncertainty(result, camera)
     return pu.covariance(pixels, distance) if covariance else pu.stdev(pixels, distance)
 
@@ -343,11 +346,11 @@ def monte_carlo_projection(result, pixels, distance=None, *, camera: str | None 
     """
     if not (isinstance(trials, int | np.integer) and trials >= 2):
         raise InputError(f"trials must be an integer of at least 2, got {trials!r}")
+    sigma = None if sigma is None else check_real(sigma, "sigma", positive=True, unit="pixels")
+    seed = check_int(seed, "seed", minimum=0)
     pu = ProjectionUncertainty(result, camera)
     rb = pu.rebuilt
-    sig = rb.sigma0 if sigma is None else float(sigma)
-    if not sig > 0:
-        raise InputError(f"sigma must be positive (pixels), got {sig!r}")
+    sig = rb.sigma0 if sigma is None else sigma
     q, lead = _pixels(pixels)
     mask = rb.problem.mask[..., None]
     fitted = np.where(mask, rb.problem.img + rb.residuals, 0.0)

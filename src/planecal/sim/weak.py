@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import InputError
+from .._util import check_int, check_real
 from ..geometry.pose import Pose
 from ..geometry.rotation import R_from_rotvec, Rz
 from ..models.camera import Camera
@@ -55,7 +56,8 @@ class WeakDataset:
     camera
         True camera (``opencv5``: fx fy cx cy skew k1 k2 p1 p2 k3; pixels).
     observations
-        The noisy, partial views (ids = board-point indices).
+        The noisy, partial views (ids = board-point indices); the frames dropped for missed
+        detections are in its ``skipped`` list (see :func:`weak_dataset`).
     poses
         True ``cam_from_board`` of every kept view.
     board
@@ -145,26 +147,48 @@ def weak_dataset(seed: int, *, n_views: int | None = None, sigma: float | None =
 
     Per set (unless given): 15-60 views, noise 0.15-0.5 px, the largest tilt 15-35 degrees;
     corners outside the image and 0-20 % of the others (missed detections) are dropped.
+
+    ``n_views`` board poses are drawn, but, as with a real detector, a view whose missed
+    detections leave fewer than :data:`MIN_CORNERS` corners (or only one row) is dropped: the
+    observations may hold *fewer* than ``n_views`` views. The dropped frames are listed in
+    ``observations.skipped`` (with the reason in ``observations.skipped_reasons``), so
+    ``len(observations) + len(observations.skipped) == n_views``.
+
+    Raises
+    ------
+    InputError
+        ``seed`` not a non-negative integer, ``n_views`` not a positive integer, ``sigma``
+        negative or not a number, ``k1`` not a number, ``max_tilt_deg`` not in (0, 90) degrees.
     """
-    rng = np.random.default_rng([10, int(seed)])
+    seed = check_int(seed, "seed", minimum=0)
+    n_views = None if n_views is None else check_int(n_views, "n_views", minimum=1)
+    sigma = None if sigma is None else check_real(sigma, "sigma", minimum=0.0, unit="pixels")
+    k1 = None if k1 is None else check_real(k1, "k1")
+    if max_tilt_deg is not None and not 0 < check_real(max_tilt_deg, "max_tilt_deg", unit="degrees") < 90:
+        raise InputError(f"max_tilt_deg must be in (0, 90) degrees, got {max_tilt_deg!r}")
+    rng = np.random.default_rng([10, seed])
     camera = weak_camera(rng, k1)
     board = weak_board(rng, shape)
-    n = int(rng.integers(15, 61)) if n_views is None else int(n_views)
-    sig = rng.uniform(0.15, 0.5) if sigma is None else float(sigma)
+    n = int(rng.integers(15, 61)) if n_views is None else n_views
+    sig = rng.uniform(0.15, 0.5) if sigma is None else sigma
     tilt = rng.uniform(15.0, 35.0) if max_tilt_deg is None else float(max_tilt_deg)
     poses = weak_poses(rng, n, camera, board, max_tilt_deg=tilt)
     miss = rng.uniform(0.0, 0.2)
     views = []
     kept = []
+    missed = {}
     ids = np.arange(len(board))
     pitch = float(np.min(np.abs(np.diff(np.unique(board[:, 0])))))
     for i, pose in enumerate(poses):
         uv = project_board(camera, pose, board)
         keep = inside_image(uv, camera.image_size) & (rng.uniform(size=len(board)) >= miss)
         if not _spread(board, keep, pitch):  # the detector missed too many: no board in this image
+            missed[f"frame{i:03d}"] = (f"simulated missed detections left {int(keep.sum())} corners "
+                                       f"(a view needs {MIN_CORNERS}, not all on one line)")
             continue
         m = uv[keep] + rng.normal(0.0, sig, (int(keep.sum()), 2))
         views.append(View(f"frame{i:03d}", board[keep], m, ids[keep]))
         kept.append(pose)
-    obs = Observations(camera.image_size, views, target=f"synthetic-weak:{len(board)}pts", units="mm")
+    obs = Observations(camera.image_size, views, target=f"synthetic-weak:{len(board)}pts", units="mm",
+                       skipped=list(missed), skipped_reasons=missed)
     return WeakDataset(camera, obs, kept, board, sig, int(seed))

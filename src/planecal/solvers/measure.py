@@ -38,6 +38,7 @@ import numpy as np
 
 from .._errors import InputError
 from .._perf import single_threaded_blas
+from .._util import as_real_array, is_real
 from ..models.camera import LineOfSight
 from ..observations import outside_image
 
@@ -107,12 +108,12 @@ def intersect_lines(origins, dirs, valid=None, *, rcond: float = 1e-12, centres=
     d = np.asarray(dirs, dtype=np.float64)
     if o.ndim != 3 or o.shape[-1] != 3 or d.shape != o.shape:
         raise InputError(f"origins and dirs must have the same shape (K, N, 3), got {o.shape} and {d.shape}")
-    try:
-        min_angle = float(min_angle_deg)
-    except (TypeError, ValueError):
-        min_angle = float("nan")
-    if isinstance(min_angle_deg, bool) or not (0.0 <= min_angle < 90.0):
+    if not (is_real(min_angle_deg) and 0.0 <= min_angle_deg < 90.0):  # (no "1", True or NaN)
         raise InputError(f"min_angle_deg must be a number of degrees in [0, 90), got {min_angle_deg!r}")
+    min_angle = float(min_angle_deg)
+    if not (is_real(rcond) and 0.0 <= rcond < 1.0):  # (NaN made every point invalid without a word)
+        raise InputError(f"rcond must be a number in [0, 1) (the relative smallest eigenvalue), got {rcond!r}",
+                         hint="leave it at its default 1e-12 unless you know why")
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         d = d / np.linalg.norm(d, axis=-1, keepdims=True)
     ok = np.all(np.isfinite(o), -1) & np.all(np.isfinite(d), -1)
@@ -214,8 +215,8 @@ def measure(cameras: Sequence[LineOfSight], pixels, *, rcond: float = 1e-12,
                 "PosedCamera, TwoPlaneCamera, CorrectedPosedCamera)",
             )
     try:
-        pix = [np.asarray(p, dtype=np.float64) for p in pixels]
-    except (TypeError, ValueError) as exc:
+        pix = [as_real_array(p, f"pixels of camera {i}", "an array of shape (N, 2)") for i, p in enumerate(pixels)]
+    except TypeError as exc:
         raise InputError(f"pixels: expected K arrays of shape (N, 2): {exc}") from None
     if len(pix) != len(cams):
         raise InputError(f"{len(cams)} cameras but {len(pix)} pixel arrays")
