@@ -7,6 +7,7 @@ import pytest
 
 from planecal import InputError
 from planecal.geometry.frames import exterior_from_cam_from_world
+from planecal.geometry.pose import Pose
 from planecal.models.camera import Camera
 from planecal.sim.scene import (
     BOARD_UP,
@@ -220,3 +221,36 @@ def test_synthesize_any_model():
     v = obs.views[1]
     confirm_equal(v.image_points, cam.project(paper_poses()[1].apply(v.object_points)), atol=1e-9,
                   what="opencv5 projection")
+
+
+def test_synthesize_drops_points_beyond_the_fold_of_the_distortion():
+    """sigma #8: with k1 -0.25, k2 0.08, k3 -0.02 the distorted radius r (1 + k1 r^2 + k2 r^4 + k3 r^6)
+    has its maximum at r = 1.4056; full-coverage views kept 25 points of rays beyond it, which the
+    polynomial maps back into the image (no lens shows them; calibrations on them failed)."""
+    from planecal.sim.scene import FOLD_SAMPLES, inside_fold
+
+    cam = Camera("opencv5", np.array([800, 800.5, 640, 480, 0, -0.25, 0.08, 0, 0, -0.02]), (1280, 960))
+    r = np.linspace(0.0, 2.0, 200001)
+    r_fold = r[np.argmax(np.diff(r * (1 - 0.25 * r**2 + 0.08 * r**4 - 0.02 * r**6)) < 0)]
+    assert abs(r_fold - 1.4056) < 1e-3
+    # rays along one diagonal direction at radii across the fold: kept exactly up to it
+    d = np.array([0.8, 0.6])
+    radii = np.array([0.3, 1.0, 1.3, r_fold - 0.02, r_fold + 0.02, 1.6, 2.5])
+    X = np.c_[radii[:, None] * d, np.ones(len(radii))] * 500.0
+    np.testing.assert_array_equal(inside_fold(cam, X), radii < r_fold)
+    assert (inside_fold(cam, X[None].repeat(2, 0)) == (radii < r_fold)).all()  # leading dimensions
+    uv = cam.project(X)
+    assert np.all((uv >= 0) & (uv <= [1279, 959]), axis=1)[radii > r_fold].any()  # they do land in the image
+    # a plane at 500 mm filling the field: the rays of kept points are inside the fold, and every
+    # point inside the fold and the image is kept
+    g = planar_grid(60, 45, 25.0)
+    pose = Pose(np.eye(3), [0.0, 0.0, 500.0])
+    v = synthesize(cam, [pose], g, 0.0, None).views[0]
+    Xc = pose.apply(g)
+    rr = np.hypot(Xc[:, 0], Xc[:, 1]) / Xc[:, 2]
+    assert rr[v.ids].max() < r_fold and (rr > r_fold).sum() > 100
+    expect = inside_image(cam.project(Xc), cam.image_size) & (rr < r_fold - 2 * r_fold / FOLD_SAMPLES)
+    assert set(np.flatnonzero(expect)) <= set(v.ids)
+    # the undistorted camera loses nothing
+    flat = Camera("pinhole", np.array([800, 800.5, 640, 480, 0]), (1280, 960))
+    assert inside_fold(flat, Xc).all()

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import InputError
+from .._util import as_coords
 from ..geometry.pose import Pose
 from ..geometry.rotation import R_from_rotvec, Rz
 from ..models.base import get_model
@@ -52,6 +53,7 @@ __all__ = [
     "view_on_sphere",
     "project_board",
     "inside_image",
+    "inside_fold",
     "visible_fraction",
     "random_views",
     "random_views_fov",
@@ -228,6 +230,41 @@ def inside_image(uv, image_size: tuple[int, int]) -> np.ndarray:
         )
 
 
+#: Steps along each ray's radius at which :func:`inside_fold` tests the projection's Jacobian.
+FOLD_SAMPLES = 64
+
+
+def inside_fold(camera: Camera, points) -> np.ndarray:
+    """Mask ``(...)`` of camera-frame points ``(..., 3)`` that a real lens with this model would image.
+
+    A perspective model's distortion polynomial folds over: past the radius where the distorted
+    radius ``r (1 + k1 r^2 + k2 r^4 + ...)`` has its maximum, rays beyond it land back inside
+    the image (on top of rays nearer the axis). A real lens shows no such ray. A point is inside
+    the fold when the Jacobian ``d(u, v) / d(x, y)`` of the projection (``x = X/Z``,
+    ``y = Y/Z``) keeps the sign it has on the optical axis all the way from the axis to the
+    point's ray (tested at :data:`FOLD_SAMPLES` steps of its radius and at the ray itself);
+    tangential and thin-prism terms are included, as the Jacobian is the model's own. Points
+    behind the camera (``Z <= 0``) or that do not project are outside. The wide-angle models
+    already give NaN beyond their folds (their validity regions, docs/methods/wide_angle.md),
+    so for them this is ``isfinite(project)``.
+    """
+    X = as_coords(points, 3, "points")
+    lead = X.shape[:-1]
+    X = X.reshape(-1, 3)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        ok = np.isfinite(camera.project(X)).all(-1)
+        if camera.lens.family != "perspective" or not ok.any():
+            return ok.reshape(lead)
+        ok &= X[:, 2] > 0
+        xy = np.where(ok[:, None], X[:, :2] / np.where(ok, X[:, 2], 1.0)[:, None], 0.0)
+        lam = np.arange(FOLD_SAMPLES + 1) / FOLD_SAMPLES  # 0: the optical axis, 1: the ray itself
+        P = np.concatenate([lam[:, None, None] * xy[None], np.ones((len(lam), len(xy), 1))], -1)
+        _, _, J = camera.project(P, jacobians=True)  # at Z = 1, d(u, v)/d(X, Y) = d(u, v)/d(x, y)
+        det = J[..., 0, 0] * J[..., 1, 1] - J[..., 0, 1] * J[..., 1, 0]
+        ok &= np.all(det[1:] * det[:1] > 0, axis=0)
+    return ok.reshape(lead)
+
+
 def visible_fraction(camera: Camera, pose: Pose, board, image_size: tuple[int, int] | None = None) -> float:
     """Fraction of the board points whose noise-free projection falls inside the image."""
     size = camera.image_size if image_size is None else image_size
@@ -400,8 +437,10 @@ def synthesize(
         ``(W, H)``; default ``camera.image_size``.
     drop_outside
         Drop the points whose *noise-free* projection is outside the image (or behind the
-        camera), so the set of observed points does not depend on the noise; points behind
-        the camera are always dropped.
+        camera), so the set of observed points does not depend on the noise. Points behind
+        the camera and points beyond the fold of the distortion polynomial (:func:`inside_fold`:
+        rays past the largest distorted radius, which the model maps back into the image but a
+        real lens does not show) are always dropped.
     design
         (N, 3) design coordinates written as the object points (default: ``board``), e.g. a
         perturbed copy of the true board for the rigorous-bundle simulations.
@@ -432,6 +471,7 @@ def synthesize(
     for name, pose in zip(names, poses):
         uv = project_board(camera, pose, board)
         keep = inside_image(uv, size) if drop_outside else np.isfinite(uv).all(-1)
+        keep &= inside_fold(camera, pose.apply(board))
         m = uv[keep]
         if sigma > 0:
             m = m + rng.normal(0.0, sigma, m.shape)
