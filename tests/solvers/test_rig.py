@@ -661,3 +661,17 @@ def test_a_camera_left_in_a_wrong_minimum_is_named(monkeypatch):
     assert not res.init["restarts"]["cam4"]["kept"]
     (w,) = [w for w in res.warnings if "fit alone far better" in w]
     assert "camera 'cam4' (RMS" in w and "wrong local minimum for camera 'cam4'" in w
+
+
+def test_rig_results_compare_by_identity():
+    """api #5 (third round): == and `in` on a RigResult raised numpy's ambiguous-truth error."""
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+    from planecal.sim.rig_scene import ueshiba_scene
+    from planecal.solvers.rig import calibrate_rig
+
+    sc = ueshiba_scene(n_cameras=2, n_planes=5)
+    a = calibrate_rig(rig_synthesize(sc, 0.3, np.random.default_rng(0)), distortion="k1")
+    b = calibrate_rig(rig_synthesize(sc, 0.3, np.random.default_rng(0)), distortion="k1")
+    assert a == a and a != b and a in [b, a] and [b, a].index(a) == 1
+    name = next(iter(a.cameras))
+    assert a.cameras[name] != b.cameras[name] and a.cameras[name] in [b.cameras[name], a.cameras[name]]

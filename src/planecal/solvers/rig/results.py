@@ -59,7 +59,7 @@ RIG_FORMAT = RIG_RESULT_FORMAT
 RIG_VERSION = 1
 
 
-@dataclass
+@dataclass(eq=False)  # identity (a generated == compared arrays: numpy's ambiguous-truth error)
 class RigCamera(CameraQuantities):
     """One calibrated camera of a rig.
 
@@ -148,7 +148,7 @@ class RigCamera(CameraQuantities):
         )
 
 
-@dataclass
+@dataclass(eq=False)  # identity (see RigCamera)
 class RigResult:
     """Calibration of a camera rig.
 
