@@ -249,3 +249,18 @@ def test_held_intrinsics_add_their_propagated_covariance():
         confirm_equal(dense, dense.T, rtol=1e-9, atol=1e-12 * np.abs(dense).max(), what="apply symmetric")
         for n in range(len(PIXELS)):
             confirm_equal(dense[2 * n:2 * n + 2, 2 * n:2 * n + 2], got[n], rtol=1e-8, atol=1e-12, what="apply diagonal")
+
+
+def test_bad_argument_types_are_refused(single_result):
+    """api #6/#7 (third round): covariance="no" returned the covariance, distance=True was taken as
+    1 board unit, complex pixels raised float()'s TypeError, seed=-1 and sigma="a" numpy's."""
+    with pytest.raises(planecal.InputError, match="covariance must be True or False"):
+        planecal.projection_uncertainty(single_result, PIXELS, covariance="no")
+    with pytest.raises(planecal.InputError, match="distance must be a positive number .*got True"):
+        planecal.projection_uncertainty(single_result, PIXELS, True)
+    with pytest.raises(planecal.InputError, match="pixels: .*complex"):
+        planecal.projection_uncertainty(single_result, [[640 + 1j, 480]])
+    with pytest.raises(planecal.InputError, match="seed must be at least 0"):
+        monte_carlo_projection(single_result, PIXELS, trials=3, seed=-1)
+    with pytest.raises(planecal.InputError, match="sigma must be a positive number"):
+        monte_carlo_projection(single_result, PIXELS, trials=3, sigma="a")

@@ -275,3 +275,9 @@ def test_the_result_keeps_its_own_copy_of_the_observations(tmp_path):
     back = planecal.load(tmp_path / "r.json")
     s = planecal.projection_uncertainty(back, np.array([[640.0, 480.0]]))  # (refuses a file whose observations
     assert np.all(np.isfinite(s))  # do not give its residuals)
+
+
+def test_results_compare_by_identity():
+    """api #5 (third round): == and `in` on a CalibrationResult raised numpy's ambiguous-truth error."""
+    a, b = _noisy_calibration(0.3), _noisy_calibration(0.3)
+    assert a == a and a != b and a in [b, a] and [b, a].index(a) == 1

@@ -709,3 +709,17 @@ def test_rig_distortion_advice_names_what_was_not_applied():
     assert w.endswith("or estimate fewer terms (e.g. distortion k1)")
     with pytest.raises(UndeterminedError, match=r"estimate fewer terms \(e\.g\. distortion k1\)\)"):
         calibrate_rig(obs, distortion="k1,k2", strict=True)
+
+
+def test_rig_results_compare_by_identity():
+    """api #5 (third round): == and `in` on a RigResult raised numpy's ambiguous-truth error."""
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+    from planecal.sim.rig_scene import ueshiba_scene
+    from planecal.solvers.rig import calibrate_rig
+
+    sc = ueshiba_scene(n_cameras=2, n_planes=5)
+    a = calibrate_rig(rig_synthesize(sc, 0.3, np.random.default_rng(0)), distortion="k1")
+    b = calibrate_rig(rig_synthesize(sc, 0.3, np.random.default_rng(0)), distortion="k1")
+    assert a == a and a != b and a in [b, a] and [b, a].index(a) == 1
+    name = next(iter(a.cameras))
+    assert a.cameras[name] != b.cameras[name] and a.cameras[name] in [b.cameras[name], a.cameras[name]]
