@@ -218,4 +218,7 @@ def test_an_undetermined_fit_does_not_win_within_the_noise_on_a_fisheye():
     assert best["model"] == "omni" and best["undetermined"]
     chosen = rows[sel["chosen"]]
     assert chosen["model"] != "omni" and chosen["undetermined"] == [] and not chosen["worse_than_best"]
-    assert r.camera.lens.family == "wide" and not r.warnings
+    # (no finding; the one warning is the view-scatter check's: on these real corners the standard
+    # deviations are too small, solvers/view_scatter.py)
+    assert r.camera.lens.family == "wide"
+    assert [w for w in r.warnings if "standard deviations are likely too small" not in w] == []

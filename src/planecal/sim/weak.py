@@ -23,7 +23,7 @@ from ..geometry.pose import Pose
 from ..geometry.rotation import R_from_rotvec, Rz
 from ..models.camera import Camera
 from ..observations import Observations, View
-from .scene import inside_image, planar_grid, project_board
+from .scene import inside_fold, inside_image, planar_grid, project_board
 
 __all__ = ["WeakDataset", "weak_camera", "weak_board", "weak_poses", "weak_dataset", "WEBCAM_SIZE",
            "BOARD_SHAPES"]
@@ -181,7 +181,10 @@ def weak_dataset(seed: int, *, n_views: int | None = None, sigma: float | None =
     pitch = float(np.min(np.abs(np.diff(np.unique(board[:, 0])))))
     for i, pose in enumerate(poses):
         uv = project_board(camera, pose, board)
-        keep = inside_image(uv, camera.image_size) & (rng.uniform(size=len(board)) >= miss)
+        # (a point beyond the fold of the distortion polynomial lands back in the image, which no real
+        # lens does: 9 of the sets 0-199 had such points before, e.g. 73 in set 65)
+        keep = (inside_image(uv, camera.image_size) & inside_fold(camera, pose.apply(board))
+                & (rng.uniform(size=len(board)) >= miss))
         if not _spread(board, keep, pitch):  # the detector missed too many: no board in this image
             missed[f"frame{i:03d}"] = (f"simulated missed detections left {int(keep.sum())} corners "
                                        f"(a view needs {MIN_CORNERS}, not all on one line)")
