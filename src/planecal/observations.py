@@ -35,6 +35,7 @@ the same points) comes from ``ids`` when present, else from equal object coordin
 from __future__ import annotations
 
 import os
+import re
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -53,6 +54,29 @@ __all__ = ["View", "Observations", "RigObservations", "check_camera_name", "chec
 #: with its length in millimetres.
 BOARD_UNIT_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
 BOARD_UNITS = tuple(BOARD_UNIT_MM)
+
+#: The kinds of target string whose lengths carry a unit (``planecal.targets``: ``KIND:...:30mm``).
+_LENGTH_KINDS = ("chessboard", "circles", "acircles", "charuco", "aprilgrid")
+_LENGTH = re.compile(r"^\s*(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?\s*(" + "|".join(BOARD_UNITS) + r")\s*$")
+
+
+def target_unit(target: object) -> str | None:
+    """The length unit a target string names (``"chessboard:9x6:30mm"`` -> ``"mm"``), or None.
+
+    Only the unit is read, not the target (that is :func:`planecal.targets.parse_target`, a layer
+    above): None for a string of another form, a file name, lengths without a unit or in several.
+    :class:`Observations` refuses ``units`` that contradict it, so that observations built in Python
+    cannot be calibrated under a unit their own target contradicts (a 10x baseline in a file the
+    target check of :func:`planecal.load` later refuses).
+    """
+    if not isinstance(target, str):
+        return None
+    parts = target.split(":")
+    if parts[0].strip().lower() not in _LENGTH_KINDS:
+        return None
+    units = {m.group(1) for p in parts[1:] if (m := _LENGTH.match(p))}
+    return units.pop() if len(units) == 1 else None
+
 
 FORMAT = "planecal-observations"
 RIG_OBSERVATIONS_FORMAT = "planecal-rig-observations"
@@ -220,6 +244,11 @@ class Observations:
         if self.units is not None and self.units not in BOARD_UNITS:
             raise InputError(f"the board unit {self.units!r} is not one of {', '.join(BOARD_UNITS)}",
                              hint="give the unit of the board coordinates (e.g. \"units\": \"mm\"), or leave it out")
+        unit = target_unit(self.target)
+        if unit is not None and self.units is not None and self.units != unit:
+            raise InputError(f"units {self.units!r} contradicts its target {self.target}, whose lengths are in {unit}",
+                             hint=f"drop 'units' or give \"units\": \"{unit}\" (the object points are in the "
+                                  "target's unit)")
         names = [v.name for v in self.views]
         dup = {n for n, k in Counter(names).items() if k > 1}  # (list.count was quadratic in the views)
         if dup:

@@ -269,7 +269,8 @@ def test_a_one_camera_camchain_or_cameras_txt_loads_as_a_camera(tmp_path):
 
 def _cm_rig():
     """A rig calibrated from observations whose units (cm) contradict their target (chessboard:9x6:30mm):
-    calibrate_rig cannot tell (solvers do not parse targets), and every length is 10x too large in cm."""
+    Observations refuse such units when built; the result files of an older planecal (or edited ones) may still
+    hold them, and every length is 10x too large in cm."""
     from planecal.sim.rig_scene import random_rig_scene
     from planecal.sim.rig_scene import synthesize as rig_synthesize
 
@@ -285,7 +286,12 @@ def _cm_rig():
 
     for n, o in cams.items():  # (the simulated board is the target's: the good rig passes)
         check_target_agreement(o, n)
-    bad = {n: planecal.Observations(o.image_size, o.views, target=target, units="cm") for n, o in cams.items()}
+    with pytest.raises(planecal.InputError, match=r"^units 'cm' contradicts its target chessboard:9x6:30mm"):
+        planecal.Observations(good.cameras[next(iter(cams))].image_size, [], target=target, units="cm")
+    bad = {}
+    for n, o in cams.items():  # (past the construction's check: as a file of an older planecal, or edited)
+        bad[n] = planecal.Observations(o.image_size, o.views, target=target)
+        bad[n].units = "cm"
     return planecal.calibrate_rig(planecal.RigObservations(cams)), planecal.calibrate_rig(planecal.RigObservations(bad))
 
 
@@ -300,7 +306,7 @@ def test_a_result_is_checked_against_its_own_target_on_load_and_before_any_expor
     good, bad = _cm_rig()
     assert planecal.load(good.save(tmp_path / "good.json")).camera_names == good.camera_names
     path = bad.save(tmp_path / "rig_cm.json")
-    with pytest.raises(FileFormatError, match=r"rig_cm.json, camera '\w+' \(its saved observations\): units 'cm' "
+    with pytest.raises(FileFormatError, match=r"rig_cm.json\W.*camera '\w+'.*: units 'cm' "
                                               r"contradicts its target chessboard:9x6:30mm"):
         planecal.load(path)
     with pytest.raises(planecal.InputError, match="units 'cm' contradicts its target"):

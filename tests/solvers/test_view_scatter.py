@@ -118,3 +118,21 @@ def test_not_evaluated_with_a_refined_board(monkeypatch):
     monkeypatch.setattr(single, "result_from_bundle", spy)
     r = calibrate(_noisy(_views(1), 2, smooth=1.0, iid=0.05), distortion=DIST, refine_board=0.1)
     assert view_scatter(kept["sol"], r.free_names) is None
+
+
+def test_chi_square_tail_is_wilson_hilferty_close_to_the_exact_one():
+    """The test's chi-square tail in numpy (scipy.special costs 0.2-0.3 s of every calibration's start):
+    the quantile at the tails used (Bonferroni over up to 20 parameters) within 5 % of scipy's at 3
+    degrees of freedom, 0.5 % from 30 on, and never below it (a test no more liberal than its level)."""
+    from scipy.stats import chi2
+
+    from planecal.solvers.view_scatter import chi2_isf, chi2_sf
+
+    for k in (3.0, 4.7, 10.0, 30.0, 120.0, 600.0):
+        for q in (1e-3, 1e-4, 5e-5):
+            exact = chi2.isf(q, k)
+            rel = chi2_isf(q, k) / exact - 1
+            assert 0 <= rel < (0.05 if k < 30 else 0.005), (k, q, rel)
+            assert abs(chi2_sf(chi2_isf(q, k), k) / q - 1) < 1e-9  # (the two are one transformation)
+    x = np.array([2.0, 10.0, 25.0])
+    np.testing.assert_allclose(chi2_sf(x, 10.0), chi2.sf(x, 10.0), rtol=0.02, atol=1e-4)

@@ -49,10 +49,15 @@ def test_points_of_the_target_pass_and_units_are_taken_from_it():
 
 def test_a_unit_that_contradicts_the_target_is_refused():
     """"units": "cm" under chessboard:9x6:30mm was used as is: a baseline of 99.995 cm for 100 mm."""
-    with pytest.raises(InputError, match=r"^obs.json: units 'cm' contradicts its target chessboard:9x6:30mm, "
+    with pytest.raises(InputError, match=r"^units 'cm' contradicts its target chessboard:9x6:30mm, "
                        r"whose lengths are in mm") as e:
-        check_target_agreement(_obs(units="cm"), "obs.json")
+        _obs(units="cm")  # (Observations refuse them when built: planecal.observations.target_unit)
     assert e.value.hint.startswith("drop 'units' or give \"units\": \"mm\"")
+    obs = _obs(units=None)
+    obs.units = "cm"  # (changed after construction)
+    with pytest.raises(InputError, match=r"^obs.json: units 'cm' contradicts its target chessboard:9x6:30mm, "
+                       r"whose lengths are in mm"):
+        check_target_agreement(obs, "obs.json")
 
 
 def test_points_that_are_not_the_target_s_are_refused_naming_view_and_difference():
@@ -110,7 +115,8 @@ def test_files_are_read_through_the_check(tmp_path):
     for read in (read_observations, load):
         with pytest.raises(FileFormatError, match=rf"^{re.escape(str(p))}: units 'cm' contradicts"):
             read(p)
-    cams = {"left": _obs(units=None).to_dict(header=False), "right": _obs(units="cm").to_dict(header=False)}
+    cams = {"left": _obs(units=None).to_dict(header=False), "right": dict(_obs(units=None).to_dict(header=False),
+                                                                            units="cm")}
     p = _write(tmp_path, {"format": "planecal-rig-observations", "version": 1, "cameras": cams}, "rig.json")
     with pytest.raises(FileFormatError, match=rf"^{re.escape(str(p))}, camera 'right': units 'cm' contradicts"):
         load(p)

@@ -34,10 +34,10 @@ matrix products per view, not a Jacobian.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import gammaincc, gammainccinv
 
 __all__ = ["ALPHA", "FACTOR_WARNING", "ViewScatter", "view_scatter", "view_scatter_warning"]
 
@@ -125,10 +125,45 @@ def view_scatter(sol, names: list[str]) -> ViewScatter | None:
         return None
     names = [n for n, k in zip(names, ok) if k]
     ratio, dof, scale, shift, c1 = ratio[ok], dof[ok], scale[ok], shift[ok], c1[ok]
-    p = gammaincc(dof / 2.0, np.maximum(ratio * c1 - shift, 0.0) / scale / 2.0)
-    k = dof / 2.0
-    threshold = np.sqrt((scale * 2.0 * gammainccinv(k, ALPHA / len(names)) + shift) / c1)
-    return ViewScatter(names, np.sqrt(ratio), dof, p, p < ALPHA / len(names), threshold)
+    p = chi2_sf(np.maximum(ratio * c1 - shift, 0.0) / scale, dof)
+    threshold = np.sqrt((scale * chi2_isf(ALPHA / len(names), dof) + shift) / c1)
+    factor = np.sqrt(ratio)
+    return ViewScatter(names, factor, dof, p, factor > threshold, threshold)
+
+
+# The chi-square tail by the Wilson-Hilferty cube-root transformation (Wilson & Hilferty 1931):
+# (X / k)^(1/3) is nearly normal, mean 1 - 2 / (9k), variance 2 / (9k). In numpy, not scipy.special:
+# importing scipy.special costs 0.2-0.3 s of every calibration's start (tests/cli/test_main.py). Its
+# quantile at the tails used here (2e-5 .. 1e-3) is within 5 % of the exact one at 3 degrees of
+# freedom and within 0.5 % from 30 on (tests/solvers/test_view_scatter.py), above it at small k
+# (a test slightly more conservative than its nominal level there).
+
+
+def chi2_sf(x, k):
+    """``P(X > x)`` for ``X ~ chi^2(k)`` (arrays; Wilson-Hilferty)."""
+    x, k = np.asarray(x, dtype=np.float64), np.asarray(k, dtype=np.float64)
+    v = 2.0 / (9.0 * k)
+    z = (np.cbrt(np.maximum(x, 0.0) / k) - (1.0 - v)) / np.sqrt(v)
+    return 0.5 * np.array([math.erfc(t / math.sqrt(2.0)) for t in np.ravel(z)]).reshape(np.shape(z))
+
+
+def chi2_isf(q: float, k):
+    """The ``x`` with ``P(X > x) = q`` for ``X ~ chi^2(k)`` (``0 < q < 1``; Wilson-Hilferty)."""
+    k = np.asarray(k, dtype=np.float64)
+    v = 2.0 / (9.0 * k)
+    return k * np.maximum(1.0 - v + _normal_isf(q) * np.sqrt(v), 0.0) ** 3
+
+
+def _normal_isf(q: float) -> float:
+    """The ``z`` with ``P(Z > z) = q`` for a standard normal ``Z`` (Newton's method on ``erfc``)."""
+    z = math.sqrt(-2.0 * math.log(q)) if q < 0.5 else 0.0
+    for _ in range(50):
+        f = 0.5 * math.erfc(z / math.sqrt(2.0)) - q
+        step = f / (math.exp(-0.5 * z * z) / math.sqrt(2.0 * math.pi))  # (d/dz of P(Z > z) is -phi(z))
+        z += step
+        if abs(step) < 1e-14 * max(1.0, abs(z)):
+            break
+    return z
 
 
 def view_scatter_warning(vs: ViewScatter | None, *, where: str = "") -> str | None:
