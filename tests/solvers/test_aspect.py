@@ -64,3 +64,45 @@ def test_a_rig_names_the_cameras_whose_fixed_aspect_is_wrong():
         assert c.camera.params[1] == c.camera.params[0]
     named = [w.split("'")[1] for w in res.warnings if WARNING in w]
     assert named == [scene.names[1], scene.names[2]], res.warnings
+
+
+CENTRE_WARNING = "the views reject the principal point held at"
+
+
+def _centred_views(dx: float, dy: float, sigma: float, seed: int):
+    """The camera of :func:`_views` (square pixels) with its principal point at the image centre + (dx, dy)."""
+    rng = np.random.default_rng(seed)
+    cam = Camera("opencv5", [800.0, 800.0, 319.5 + dx, 239.5 + dy, 0.0, -0.2, 0.05, 0.0, 0.0, 0.0], (640, 480))
+    return synthesize(cam, random_views(rng, 12, cam, BOARD, distance=(500.0, 800.0)), BOARD, sigma,
+                      rng if sigma else None)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_wrong_held_principal_point_is_named(seed):
+    """A principal point 20, 15 px off the centre held there (fix_principal_point): the free centre, its
+    std and the likelihood ratio are named (it was silent, with p2 20 sigma off and sigma0 20 % high)."""
+    res = calibrate(_centred_views(20.0, -15.0, 0.3, seed), fix_principal_point=True)
+    assert (res.camera.params[2], res.camera.params[3]) == (319.5, 239.5)
+    (w,) = [w for w in res.warnings if CENTRE_WARNING in w]
+    assert "(319.5, 239.5) px" in w and "with cx, cy free it is (33" in w and "likelihood ratio" in w, w
+    cx = float(w.split("free it is (")[1].split(" ")[0])
+    assert abs(cx - 339.5) < 5.0, w  # (the free centre's std here is 2-3 px)
+    assert "drop fix_principal_point" in w and "fix='cx,cy'" in w
+
+
+def test_a_right_held_principal_point_is_not_named():
+    """The true centre held: no warning in 30 noisy trials (D is chi-square(2); the threshold is its 5-sigma
+    tail, so a false alarm in 30 trials has a chance of 2e-5)."""
+    for seed in range(10):
+        for sigma in (0.1, 0.3, 0.5):
+            res = calibrate(_centred_views(0.0, 0.0, sigma, seed), fix_principal_point=True)
+            assert not [w for w in res.warnings if CENTRE_WARNING in w], (seed, sigma)
+
+
+def test_the_centre_check_runs_only_under_fix_principal_point():
+    """A free principal point, and one held by fix='cx,cy' at the user's value, are not tested (the default
+    path costs nothing)."""
+    obs = _centred_views(20.0, -15.0, 0.3, 0)
+    assert not [w for w in calibrate(obs).warnings if CENTRE_WARNING in w]
+    held = calibrate(obs, start={"cx": 339.5, "cy": 224.5}, fix="cx,cy")
+    assert not [w for w in held.warnings if CENTRE_WARNING in w]

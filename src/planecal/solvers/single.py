@@ -27,7 +27,7 @@ from ..observations import Observations, pad_views
 from ..optim.lm import LMOptions
 from ..optim.loss import make_loss
 from ._converge import require_converged
-from .aspect import fixed_aspect_warnings
+from .aspect import fixed_aspect_warnings, fixed_centre_warnings
 from .bundle import (
     BundleProblem,
     BundleSolution,
@@ -232,7 +232,9 @@ def calibrate(
         starts' own estimate of the ratio is not used. A result whose views contradict the ratio warns
         (:func:`~planecal.solvers.aspect.fixed_aspect_warnings`).
     fix_principal_point
-        Keep ``(cx, cy)`` at the image centre ``((W-1)/2, (H-1)/2)`` (or ``initial_camera``'s).
+        Keep ``(cx, cy)`` at the image centre ``((W-1)/2, (H-1)/2)`` (or ``initial_camera``'s). A result
+        whose views reject that centre at 5 sigma (one more solve with it free, a likelihood-ratio test)
+        warns (:func:`~planecal.solvers.aspect.fixed_centre_warnings`).
     fix
         Further parameter names to keep at their initial values (a sequence or a
         comma-separated string): a distortion term at its ``start`` value, else ``initial_camera``'s,
@@ -393,6 +395,9 @@ def calibrate(
     _check_focal_determined(sol, fs_all, names)
     aspect = fixed_aspect_warnings(sol, remedy="drop fix_aspect, or give the pixels' ratio (start fx and fy)") \
         if fix_aspect else []
+    if fix_principal_point:
+        aspect += fixed_centre_warnings(sol, remedy="drop fix_principal_point (the views determine the centre), or "
+                                        "hold the centre you know: start={'cx': ..., 'cy': ...} with fix='cx,cy'")
     init_rec.update(won.rec)
     init_rec["params"] = won.p0.tolist()
     if len(starts) > 1 or not wide:
