@@ -197,3 +197,35 @@ def test_a_non_positive_focal_length_is_degenerate_not_a_camera():
         _check_focal_lengths(st, None)
     st.params[0][0] = 800.0
     _check_focal_lengths(st, None)
+
+
+def test_refine_board_estimates_the_image_sigma_with_the_board():
+    """refine_board without image_sigma: the image sigma is the fixed point sigma0(image_sigma) of the refined
+    solution, not sigma0 of the fixed-board one (0.5 mm board errors made that 0.7 px for a true 0.3 px,
+    the priors too tight and the board points' std 1.6 times too small). Six seeded draws of a board from
+    the prior itself: the estimate is within 5 % of the truth (its own relative std is 1/sqrt(2 r) < 2 %)
+    and the pooled rms of (board - truth) / std is 1 within what 6 correlated draws allow (it was 1.56)."""
+    from planecal import calibrate
+    from planecal.models.camera import Camera
+    from planecal.sim.scene import Scene, planar_grid, random_views
+
+    cam = Camera("opencv5", [800.0, 800.0, 640.0, 480.0, 0.0, -0.2, 0.05, 0.0, 0.0, 0.0], (1280, 960))
+    design = planar_grid(8, 6, 40.0)
+    s, z2 = 0.5, []
+    for i in range(6):
+        rng = np.random.default_rng([11, i])
+        true_board = design + rng.normal(0.0, s, design.shape)
+        obs = Scene(cam, random_views(rng, 15, cam, design, distance=(450.0, 700.0)), true_board,
+                    design=design).observe(0.3, rng)
+        fixed = calibrate(obs)
+        res = calibrate(obs, refine_board=s)
+        rec = res.options["rigorous"]
+        assert fixed.sigma0 > 0.5 and abs(rec["image_sigma"] / 0.3 - 1.0) < 0.05, (i, fixed.sigma0, rec)
+        assert 2 <= rec["image_sigma_rounds"] <= 5 and abs(res.sigma0 / rec["image_sigma"] - 1.0) < 0.01
+        z2.append(((res.board - true_board) / res.board_std) ** 2)
+        # (a given image sigma is used as given, in one solve)
+        if i == 0:
+            given = calibrate(obs, refine_board=s, image_sigma=0.3).options["rigorous"]
+            assert given["image_sigma"] == 0.3 and "image_sigma_rounds" not in given
+    rms = np.sqrt(np.mean(z2))
+    assert 0.8 < rms < 1.2, rms

@@ -258,7 +258,7 @@ def add_model_options(p: argparse.ArgumentParser, *, rig: bool = False) -> None:
                    "default: its SIGMA)")
     g.add_argument("--image-sigma", type=positive_float, default=None, metavar="PX",
                    help="a-priori image sigma in pixels that weights the board priors (needs --refine-board; "
-                   "default: sigma0 of the fixed-board solution)")
+                   "default: estimated with the board, sigma0 of the refined solution iterated until it settles)")
     g.add_argument("--loss", default=None, choices=["linear", "huber", "cauchy"],
                    help="loss on each point's residual: linear (least squares, default), huber or cauchy (robust)")
     g.add_argument("--loss-scale", type=positive_float, default=None, metavar="PX",

@@ -649,7 +649,12 @@ def refine_board_points(
     sigma, sigma_z
         A-priori sigma of the board points in the board's plane and across it (default ``sigma``).
     image_sigma
-        Image sigma [px] (default: ``sol.sigma0``; at least 1e-6).
+        Image sigma [px]; at least 1e-6. Default: estimated with the board, by the fixed point
+        ``image_sigma = sigma0(image_sigma)`` of the refined solution (docs/methods/planar_dlt_bundle.md
+        §1.6), started at ``sol.sigma0`` and iterated at most :data:`IMAGE_SIGMA_ROUNDS` times, until
+        it changes by less than :data:`IMAGE_SIGMA_RTOL`. (``sol.sigma0`` itself holds the board
+        errors the refinement models: 0.71 px for a true 0.3 px at 0.5 mm board errors, which made
+        the board points' standard deviations 1.6 times too small.)
     max_iterations, names
         Iteration limit; camera names for the parameter labels.
 
@@ -657,17 +662,38 @@ def refine_board_points(
     -------
     sol, record
         The solution (its convergence is the caller's to check) and ``{"board_sigma": [sx, sy,
-        sz], "image_sigma": s}``.
+        sz], "image_sigma": s}``, with ``"image_sigma_rounds"`` (the number of solves) when the
+        image sigma was estimated.
     """
     sz = sigma if sigma_z is None else sigma_z
     isig = max(sol.sigma0 if image_sigma is None else image_sigma, 1e-6)
-    problem = make_problem(point_index=point_index, board=board, board_sigma=np.array([sigma, sigma, sz]),
-                           image_sigma=isig)
     st = sol.state
     st = BundleState(st.params, st.R_c, st.t_c, st.R_f, st.t_f, board.copy())
-    out = solve_bundle(problem, st, options=LMOptions(max_iterations=max_iterations),
-                       param_labels=problem.param_labels(list(names)))
-    return out, {"board_sigma": [sigma, sigma, sz], "image_sigma": isig}
+    rounds = 1 if image_sigma is not None else IMAGE_SIGMA_ROUNDS
+    for k in range(rounds):
+        problem = make_problem(point_index=point_index, board=board, board_sigma=np.array([sigma, sigma, sz]),
+                               image_sigma=isig)
+        out = solve_bundle(problem, st, options=LMOptions(max_iterations=max_iterations),
+                           param_labels=problem.param_labels(list(names)))
+        if image_sigma is not None:
+            break
+        new = max(out.sigma0, 1e-6)
+        settled = abs(new - isig) <= IMAGE_SIGMA_RTOL * isig
+        if settled or k == rounds - 1 or not np.isfinite(new):
+            break
+        isig, st = new, out.state  # (the next round starts at this solution: a few iterations)
+    rec = {"board_sigma": [sigma, sigma, sz], "image_sigma": isig}
+    if image_sigma is None:
+        rec["image_sigma_rounds"] = k + 1
+    return out, rec
+
+
+#: At most this many solves estimate the image sigma of :func:`refine_board_points` (each changes the
+#: error of the last by the board points' share of the redundancy, a few per cent: two or three suffice).
+IMAGE_SIGMA_ROUNDS = 5
+#: ... stopping when it changes by less than this fraction (the estimate's own relative standard error is
+#: ``1/sqrt(2 r)`` for the redundancy ``r``: 1 % at ``r`` = 5000, more on smaller sets).
+IMAGE_SIGMA_RTOL = 0.01
 
 
 def solve_bundle(

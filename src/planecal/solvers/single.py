@@ -259,8 +259,9 @@ def calibrate(
     board_sigma_z
         A-priori sigma of the board's flatness (default: ``refine_board``; needs ``refine_board``).
     image_sigma
-        A-priori sigma of the image points (pixels) that weights the board priors; default:
-        sigma0 of the fixed-board solution (needs ``refine_board``).
+        A-priori sigma of the image points (pixels) that weights the board priors (needs
+        ``refine_board``); default: estimated with the board, sigma0 of the refined solution
+        iterated to its fixed point (:func:`~planecal.solvers.bundle.refine_board_points`).
     loss, loss_scale
         Robust loss (``linear``, ``huber``, ``cauchy``) and its scale in pixels (a scale other
         than 1 needs a robust loss).
