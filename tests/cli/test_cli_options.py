@@ -171,3 +171,22 @@ def test_measure_rejects_nan_and_takes_null_for_missing(tmp_path, measuring_rig)
         pts.write_text(text)
         bad("measure", "--camera", f"{f}:{n1}", "--camera", f"{f}:{n2}", pts,
             needles=("camera 1, point 3", "null"))
+
+
+# ----------------------------------------------------------------------------- --fix-principal-point
+def test_a_rejected_held_centre_is_named_in_flags(tmp_path):
+    """--fix-principal-point on views whose principal point is 20, 15 px off the centre: the warning names
+    the free centre and its remedies as flags (solvers/aspect.py:fixed_centre_warnings)."""
+    from planecal.models.camera import Camera
+    from planecal.sim.scene import planar_grid, random_views, synthesize
+
+    rng = np.random.default_rng(0)
+    board = planar_grid(9, 6, 30.0)
+    cam = Camera("opencv5", [800.0, 800.0, 339.5, 224.5, 0.0, -0.2, 0.05, 0.0, 0.0, 0.0], (640, 480))
+    synthesize(cam, random_views(rng, 12, cam, board, distance=(500.0, 800.0)), board, 0.3, rng).save(
+        tmp_path / "o.json")
+    code, out, err = run("calibrate", tmp_path / "o.json", "--fix-principal-point", "-o", tmp_path / "c.json")
+    assert code == 0, err
+    (w,) = [ln for ln in (out + err).splitlines() if "the views reject the principal point held at" in ln]
+    assert "(--fix-principal-point)" in w and "drop --fix-principal-point" in w, w
+    assert "(--start cx=...,cy=..., with --fix cx,cy)" in w, w

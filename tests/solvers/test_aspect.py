@@ -87,7 +87,7 @@ def test_a_wrong_held_principal_point_is_named(seed):
     assert "(319.5, 239.5) px" in w and "with cx, cy free it is (33" in w and "likelihood ratio" in w, w
     cx = float(w.split("free it is (")[1].split(" ")[0])
     assert abs(cx - 339.5) < 5.0, w  # (the free centre's std here is 2-3 px)
-    assert "drop fix_principal_point" in w and "fix='cx,cy'" in w
+    assert "drop fix_principal_point" in w and 'start cx and cy, with fix="cx,cy"' in w
 
 
 def test_a_right_held_principal_point_is_not_named():

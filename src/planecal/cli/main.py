@@ -407,6 +407,8 @@ CLI_WORDS = {
     "(refine_intrinsics=True; command line --refine-intrinsics)": "(--refine-intrinsics)",
     "(refine=True)": "(--refine)",
     "(fix_principal_point)": "(--fix-principal-point)",
+    "drop fix_principal_point": "drop --fix-principal-point",
+    "(start cx and cy,": "(--start cx=...,cy=...,",
     "(skew=False)": "(--no-skew)",
     "its implied std is above max_centre_std =": "its implied std is above the limit of",
 }

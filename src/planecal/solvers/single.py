@@ -398,7 +398,7 @@ def calibrate(
         if fix_aspect else []
     if fix_principal_point:
         aspect += fixed_centre_warnings(sol, remedy="drop fix_principal_point (the views determine the centre), or "
-                                        "hold the centre you know: start={'cx': ..., 'cy': ...} with fix='cx,cy'")
+                                        'hold the centre you know (start cx and cy, with fix="cx,cy")')
     init_rec.update(won.rec)
     init_rec["params"] = won.p0.tolist()
     if len(starts) > 1 or not wide:
