@@ -245,7 +245,7 @@ def test_the_advice_for_fewer_terms_fits_the_model():
     wide = Camera("eucm", np.array([500.0, 500.0, 640.0, 360.0, 0, 0.6, 1.1]), (1280, 720))
     f = findings(wide, base | {"alpha": 0.05, "beta": 10.0})
     assert [x.parameter for x in f] == ["alpha,beta"]
-    assert f[0].message.endswith('or estimate fewer terms (e.g. model="eucm", fix="beta")')
+    assert f[0].message.endswith('or estimate fewer terms (e.g. model="eucm", distortion="alpha")')
     assert "distortion auto" not in f[0].message
 
 
@@ -253,7 +253,8 @@ def test_the_advice_for_fewer_terms_fits_the_model():
                                           ("opencv12", ("k1", "s1", "s4"))])
 def test_the_advice_for_fewer_terms_is_decided_by_the_model_not_the_term_names(model, terms):
     """docs #5: kb4's k1..k4 and opencv12's terms are OpenCV names, so the advice named distortion='auto',
-    which those models refuse; it now names the model and a term to fix."""
+    which those models refuse; it now names the model and the estimated terms but the last (it named the
+    model and its last term to fix, which for opencv8 estimated k1..k5 where k1, k4, k6 were asked for)."""
     from planecal.models.base import get_model
 
     names = get_model(model).param_names
@@ -262,7 +263,7 @@ def test_the_advice_for_fewer_terms_is_decided_by_the_model_not_the_term_names(m
     cam = Camera(model, p, (1280, 720))
     f = findings(cam, {"fx": 1.0, "fy": 1.0, "cx": 1.0, "cy": 1.0} | {t: 10.0 for t in terms})
     assert len(f) == 1 and "distortion auto" not in f[0].message, f
-    assert f[0].message.endswith(f'or estimate fewer terms (e.g. model="{model}", fix="{terms[-1]}")')
+    assert f[0].message.endswith(f'or estimate fewer terms (e.g. model="{model}", distortion="{",".join(terms[:-1])}")')
 
 
 @pytest.mark.parametrize("model", ["opencv8", "opencv12", "kb4"])
@@ -302,3 +303,23 @@ def test_a_fisheye_whose_corners_lie_outside_its_field_is_evaluated_at_the_edge_
     narrow = Camera("kb4", np.array([600.0, 600.0, 640.0, 480.0, 0.0, 0.02, -0.005, 0.001, -0.0001]), (1280, 960))
     assert _corner_jacobian(narrow, ["k1"], narrow.project(rays[:100]))[2] is None
     assert "image corners and edges" in findings(narrow, std, points=seen)[0].message
+
+
+def test_the_advice_names_only_what_the_method_accepts():
+    """sigma #7: --method tsai was advised --model radial_correction, --fix k1p, which it refuses (and its centre
+    search needs k1p); --method classic was advised distortion auto, which it refuses. Each method's advice
+    is one it accepts: classic its terms but the last, tsai the classic method on the same planes."""
+    base = {"fx": 1.0, "fy": 1.0, "cx": 1.0, "cy": 1.0}
+    cam = Camera("radial_correction", np.array([900.0, 900.0, 640.0, 360.0, 0, 5e-8]), (1280, 720))
+    (f,) = findings(cam, base | {"k1p": 1e-7}, method="tsai")
+    assert f.message.endswith('or calibrate by the classic method (method="classic"), which can estimate fewer '
+                              "terms or none (Tsai's method always estimates k1p: its centre search relies on it)")
+    assert "fix=" not in f.message and "model=" not in f.message
+    (f,) = findings(cam, base | {"k1p": 1e-7}, method="classic")
+    assert f.message.endswith('or estimate fewer terms (e.g. model="radial_correction", distortion="none")')
+    cv = Camera("opencv5", np.array([900.0, 900.0, 640.0, 360.0, 0, -0.1, 0.02, 0, 0, 0]), (1280, 720))
+    std = base | {"k1": 0.01, "k2": 1e-4, "p1": 0.0, "p2": 0.0, "k3": 0.0}
+    (f,) = findings(cv, std, method="classic")
+    assert f.message.endswith('or estimate fewer terms (e.g. model="opencv5", distortion="k1")')
+    (f,) = findings(cv, std)
+    assert f.message.endswith("or estimate fewer terms (distortion auto)")

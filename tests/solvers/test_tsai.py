@@ -213,3 +213,27 @@ def test_stage_jacobian_is_the_derivative_of_the_whole_method():
         t = 1e-4
         num = (run(t * d).camera.params - run(-t * d).camera.params)[[0, 1, 2, 3, 5]] / (2 * t)
         confirm_equal(np.einsum("pnk,nk->p", D, d), num, rtol=1e-4, what="d(fx, fy, cx, cy, k1p)/d(points)")
+
+
+def test_the_undetermined_distortion_advice_is_one_tsai_accepts():
+    """sigma #7: a lens of little distortion (k1p 5e-8, 3.7 px at the corners) on two planes 80 mm apart: the
+    undetermined-distortion warning advised model="radial_correction", fix="k1p", which --method tsai
+    refuses; it names the classic method, which takes the same planes and then determines k1p."""
+    from planecal.geometry.rotation import R_from_rotvec
+    from planecal.models.camera import Camera
+    from planecal.sim.scene import planar_grid
+    from planecal.solvers.classic import classic
+
+    cam = Camera("radial_correction", np.array([1500.0, 1502.0, 652.0, 471.0, 0.0, 5e-8]), (1280, 960))
+    board = planar_grid(17, 13, 20.0)
+    cfw = Pose(R_from_rotvec(np.radians([28.0, -12.0, 5.0])), np.array([10.0, -20.0, 900.0]))
+    rng = np.random.default_rng([9, 0])
+    views = []
+    for name, z in (("z0", 0.0), ("z80", 80.0)):
+        wfb = Pose(np.eye(3), [0.0, 0.0, z])
+        uv = cam.project((cfw @ wfb).apply(board))
+        views.append(View(name, board, uv + rng.normal(0, 0.2, uv.shape), np.arange(len(board)), world_from_board=wfb))
+    obs = Observations((1280, 960), views, units="mm")
+    (w,) = [w for w in tsai(obs).warnings if "the lens distortion is not determined" in w]
+    assert "fix=" not in w and 'model="' not in w and '(method="classic")' in w, w
+    assert not [w for w in classic(obs).warnings if "the lens distortion is not determined" in w]

@@ -408,6 +408,7 @@ CLI_WORDS = {
     "(refine=True)": "(--refine)",
     "(fix_principal_point)": "(--fix-principal-point)",
     "drop fix_principal_point": "drop --fix-principal-point",
+    '(method="classic")': "(--method classic)",
     "(start cx and cy,": "(--start cx=...,cy=...,",
     "(skew=False)": "(--no-skew)",
     "its implied std is above max_centre_std =": "its implied std is above the limit of",

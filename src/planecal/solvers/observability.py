@@ -135,7 +135,8 @@ def _corner_jacobian(camera, names: list[str], points: np.ndarray | None = None)
 
 def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None,
              free_names: list[str] | None = None, *, board_fraction: float | None = None,
-             where: str = "", fewer: str = "distortion auto", points: np.ndarray | None = None) -> list[Finding]:
+             where: str = "", fewer: str = "distortion auto", points: np.ndarray | None = None,
+             method: str = "bundle") -> list[Finding]:
     """The parameters of ``camera`` that the views do not determine (module docstring).
 
     Parameters
@@ -153,7 +154,14 @@ def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None
     where
         Prefix of every message (e.g. ``"camera 'left': "``).
     fewer
-        How to estimate fewer distortion terms, in the advice (a rig has no ``distortion auto``).
+        How to estimate fewer distortion terms, in the advice (a rig has no ``distortion auto``), for
+        ``method="bundle"``.
+    method
+        The method that calibrated: ``"bundle"`` (:func:`planecal.calibrate`'s default), ``"classic"``
+        (its own terms, no ``distortion auto``: the advice names the estimated terms but the last) or
+        ``"tsai"`` (one term, k1p, that it cannot drop: its centre search relies on it; the advice names
+        ``method="classic"``, which takes the same known planes).
+        The advice names only options the method accepts.
     points
         (N, 2) the observed image points: the distortion is evaluated at the farthest image corner unless
         its ray lies beyond both :data:`FIELD_HORIZON_DEG` and the observed rays (then at that edge of the
@@ -205,13 +213,19 @@ def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None
             if edge is not None:  # (the corners lie outside the lens's field: no view can put a board there)
                 place = f"edge of the lens's field ({edge:.0f} degrees off the axis; the image corners lie beyond it)"
                 add = "add views with the board near the edge of the lens's field, as far off the axis as it sees"
-            if fewer == "distortion auto" and lens.name != AUTO_DISTORTION_MODEL:
-                # (distortion='auto' calibrates the opencv5 model only: kb4's k1..k4 and opencv12's are OpenCV
-                # names too, and the advice named an option these models refuse)
-                fewer = f'e.g. model="{lens.name}", fix="{terms[-1]}"'
+            if method == "classic" or (fewer == "distortion auto" and lens.name != AUTO_DISTORTION_MODEL):
+                # (distortion='auto' calibrates the opencv5 model only, by the bundle: kb4's k1..k4 and opencv12's
+                # are OpenCV names too, and the advice named an option these models and --method classic refuse;
+                # the estimated terms but the last, not the model with its last term fixed: model="opencv8"
+                # alone estimates all six radial terms where k1, k4, k6 were asked for)
+                fewer = f'e.g. model="{lens.name}", distortion="{",".join(terms[:-1]) or "none"}"'
+            if method == "tsai":  # (it refuses fix and distortion: its one term k1p finds its centre)
+                other = ('or calibrate by the classic method (method="classic"), which can estimate fewer terms or '
+                         "none (Tsai's method always estimates k1p: its centre search relies on it)")
+            else:
+                other = f"or estimate fewer terms ({fewer})"
             out.append(Finding(",".join(terms), f"{where}the lens distortion is not determined by the views at the "
-                                                f"{place} ({there}; {shown}): "
-                                                f"{add}{bigger}, or estimate fewer terms ({fewer})"))
+                                                f"{place} ({there}; {shown}): {add}{bigger}, {other}"))
     if covariance is not None and free_names is not None and len(free_names) > 1:
         C = np.asarray(covariance, dtype=np.float64)
         d = np.sqrt(np.maximum(np.diag(C), 0.0))

@@ -65,7 +65,7 @@ def duplicate_view_warnings(views, where: str = "") -> list[str]:
 def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where: str = "",
                      points: np.ndarray | None = None, covariance: np.ndarray | None = None,
                      free_names: list[str] | None = None, board_fraction: float | None = None,
-                     fewer: str = "distortion auto") -> list[str]:
+                     fewer: str = "distortion auto", method: str = "bundle") -> list[str]:
     """Warnings about a calibration that converged but whose numbers should not be trusted.
 
     Checks (thresholds in this module): the principal point lies outside the image area
@@ -77,7 +77,8 @@ def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where
     the resolution of the images); every parameter the views do not determine, with what to
     add (:func:`planecal.solvers.observability.findings`, given ``covariance``, ``free_names``
     for the correlations and ``board_fraction``). ``where`` prefixes each message (e.g.
-    ``"camera 'left': "``); ``fewer`` says how to estimate fewer distortion terms.
+    ``"camera 'left': "``); ``fewer`` says how to estimate fewer distortion terms; ``method``: the
+    method that calibrated (``bundle``, ``classic``, ``tsai``; the advice names only what it accepts).
     """
     out = []
     K = camera.K
@@ -101,7 +102,7 @@ def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where
                        f"image (within [{lo[0]:.0f}, {hi[0]:.0f}] x [{lo[1]:.0f}, {hi[1]:.0f}]): check image_size "
                        "(the size of the images, in pixels)")
     found = findings(camera, std, covariance, free_names, board_fraction=board_fraction, where=where, fewer=fewer,
-                     points=points)
+                     points=points, method=method)
     out += [f.message for f in found]
     if found:
         out.append(f"{where}the standard deviations are unreliable here: they are linearised at a solution the views "
@@ -780,6 +781,7 @@ def result_from_bundle(
         method=method,
         warnings=quality_warnings(cam, std, rms, points=np.concatenate([v.image_points for v in obs.views]),
                                   covariance=sol.camera_cov(0), free_names=[lens.param_names[i] for i in cb.free_idx],
-                                  board_fraction=board_fraction(obs)) + duplicate_view_warnings(obs.views),
+                                  board_fraction=board_fraction(obs), method=method)
+        + duplicate_view_warnings(obs.views),
         observations=obs,
     )

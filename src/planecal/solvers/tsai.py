@@ -639,5 +639,6 @@ def tsai(
         stop_reason=nl.stop_reason,
     )
     if warn:  # (the general principal-point advice, views tilted about an axis, is not Tsai's remedy)
-        result.warnings = quality_warnings(cam, std | {"cx": 0.0, "cy": 0.0}, result.rms, points=uv) + warn
+        result.warnings = quality_warnings(cam, std | {"cx": 0.0, "cy": 0.0}, result.rms, points=uv,
+                                           method="tsai") + warn
     return result
