@@ -229,3 +229,26 @@ def test_refine_board_estimates_the_image_sigma_with_the_board():
             assert given["image_sigma"] == 0.3 and "image_sigma_rounds" not in given
     rms = np.sqrt(np.mean(z2))
     assert 0.8 < rms < 1.2, rms
+
+
+@pytest.mark.parametrize("loss", ["linear", "huber"])
+def test_a_padding_point_where_the_model_is_not_finite_adds_nothing(rng, loss):
+    """A padding slot (mask False) whose point lies where the model is not finite (here in the camera's
+    plane, z = 0): its Jacobian is NaN, and 0 * NaN made the whole normal matrix NaN ("singular"; kb4 on
+    the real ChArUco set, whose padding points lay beyond the fitted polynomial's fold). The system equals
+    that of the same problem with the slot at a harmless point."""
+    m, truth, vc, vf, img, obj, _, _ = _scene(rng)
+    img = img + rng.normal(0, 0.5, img.shape)
+    mask = np.ones(img.shape[:2], bool)
+    mask[0, 5] = False
+    cams = [CameraBlock(m, truth.params[0], np.ones(m.n_params, bool))]
+    benign = BundleProblem(cams, vc, vf, img, mask, obj, loss=make_loss(loss, 1.0))
+    bad_obj = obj.copy()
+    bad_obj[0, 5] = truth.R_f[vf[0]].T @ -truth.t_f[vf[0]]  # (the camera's centre: z = 0 in its frame)
+    bad = BundleProblem(cams, vc, vf, img, mask, bad_obj, loss=make_loss(loss, 1.0))
+    assert not np.all(np.isfinite(m.project(truth.params[0], np.zeros((1, 3)), jacobians=True)[1]))
+    a, b = benign.linearize(truth), bad.linearize(truth)
+    for name in ("H_rr", "H_re", "H_ee", "g_r", "g_e"):
+        assert np.all(np.isfinite(getattr(b, name))), name  # (confirm_equal lets NaN through)
+        confirm_equal(getattr(b, name), getattr(a, name), atol=1e-9 * np.abs(getattr(a, name)).max(), what=name)
+    confirm_equal(b.cost, a.cost, rtol=1e-12, what="cost")

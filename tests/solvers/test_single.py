@@ -453,3 +453,50 @@ def test_a_singular_solution_on_a_range_bound_names_the_bound():
         planecal.calibrate(_ds_180(), model="ds", start={"alpha": 1.0}, fix="alpha")
     assert "singular normal equations" in e.value.message
     assert "where xi = 1 (range [-1, 1]) reached the bound of its range (model ds)" in e.value.message
+
+
+def _narrow_lens_views():
+    """A 25-degree lens (fx 2860 px on 1280 x 1024, k1 -0.4) seeing a 19 x 19-corner 4 mm board from 286 mm in
+    six tilted views, 0.3 px (the real ChArUco set of defect real #1 in small)."""
+    from planecal.models.camera import Camera
+
+    rng = np.random.default_rng(0)
+    g = np.stack(np.meshgrid(np.arange(19), np.arange(19)), -1).reshape(-1, 2) * 4.0
+    X = np.c_[g - 36.0, np.zeros(len(g))]
+    cam = Camera("opencv5", [2860.0, 2860.0, 640.0, 512.0, 0.0, -0.4, 0.0, 0.0, 0.0, 0.0], (1280, 1024))
+    O, I = [], []
+    for _ in range(6):
+        rv = np.array([rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(-0.3, 0.3)])
+        t = np.array([rng.uniform(-5, 5), rng.uniform(-5, 5), 286.0])
+        p = cam.project(X @ R_from_rotvec(rv).T + t) + rng.normal(0, 0.3, (len(X), 2))
+        ok = (p[:, 0] > 0) & (p[:, 0] < 1279) & (p[:, 1] > 0) & (p[:, 1] < 1023)
+        O.append(X[ok])
+        I.append(p[ok])
+    return Observations.from_arrays(O, I, (1280, 1024))
+
+
+@pytest.mark.parametrize("model, dropped, rest", [("ds", "xi", "alpha"), ("omni", "xi", "k1,k2,p1,p2")])
+def test_a_wide_model_on_a_narrow_lens_names_the_undetermined_terms_and_a_remedy_that_works(model, dropped, rest):
+    """real #1: a wide-angle model on a 25-degree lens ended in "not determined: fx, fy" (the null direction in
+    pixel units, where a focal length outweighs xi) or with no names at all. The error names the
+    parameters of the direction by their part in it, the field the views reach and the remedy: the model
+    without the term that takes the largest part, which then calibrates, or a perspective model."""
+    obs = _narrow_lens_views()
+    with pytest.raises(ConvergenceError) as e:
+        calibrate(obs, model=model)
+    msg, hint = e.value.message, e.value.hint
+    assert f"the views do not determine model {model}'s {dropped}, f" in msg, msg
+    assert "degrees off the axis, a field too narrow to tell " + dropped + " from the focal length" in msg, msg
+    assert f'model="{model}", distortion="{rest}"' in hint and 'model="opencv5"' in hint, hint
+    res = calibrate(obs, model=model, distortion=rest)
+    assert res.converged and res.rms < 0.45
+    assert abs(res.camera.params[0] / 2860.0 - 1.0) < 0.05
+
+
+def test_kb4_and_eucm_calibrate_a_narrow_lens():
+    """kb4 and eucm on the 25-degree lens converge, at the noise (their terms are weakly determined there;
+    docs/methods/wide_angle.md)."""
+    obs = _narrow_lens_views()
+    for model in ("kb4", "eucm"):
+        res = calibrate(obs, model=model)
+        assert res.converged and res.rms < 0.45, model

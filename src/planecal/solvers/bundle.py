@@ -437,6 +437,8 @@ class BundleProblem:
             J[:, k + 3 : k + 6] = np.moveaxis(JXR, 2, 0)
         if wgt is not None:
             J *= sw[:, None, None, :]
+        if not full:  # (a padding point may lie where the model is not finite: 0 * NaN would poison the sums)
+            np.copyto(J, 0.0, where=~m[:, None, None, :])
         Jf = J.reshape(Vc, n_all, 2 * P)
         rv = np.moveaxis(rT, 1, 0).reshape(Vc, 2 * P, 1)
         out = {
@@ -738,7 +740,7 @@ def solve_bundle(
     if not rank_ok and raise_on_singular:
         raise ConvergenceError(
             "the solution is not unique (singular normal equations): "
-            + _describe_null(null_vec, param_labels),
+            + _describe_null(null_vec, param_labels, lm.system),
             hint="fix the undetermined parameters or add views with varied orientations",
         )
     s2 = sigma0**2
@@ -762,11 +764,33 @@ def _check_focal_lengths(state: BundleState, labels: list[str] | None) -> None:
             )
 
 
-def _describe_null(null_vec, labels) -> str:
+def null_participation(null_vec: np.ndarray | None, system) -> np.ndarray | None:
+    """How much each reduced parameter takes part in the undetermined direction ``null_vec``.
+
+    ``null_vec`` is in the parameters' own units (:func:`~planecal.optim.lm.schur_covariance`), where
+    a focal length in pixels outweighs a unitless term by its scale: 1 px of ``fx`` moves the image
+    by about as much as 1e-3 of ``xi``, so the direction (fx, fy, xi, alpha) of a narrow lens read
+    "not determined: fx, fy". Each component is weighted by its column norm of the Jacobian
+    (``sqrt(diag(J^T J))``: the image motion per unit), and the result normalised to unit length;
+    None without a null vector or with a system that is not finite.
+    """
+    if null_vec is None or system is None:
+        return None
+    d = np.sqrt(np.maximum(np.diag(system.H_rr), 0.0))
+    if d.shape != np.shape(null_vec) or not np.all(np.isfinite(d)):
+        return None
+    w = np.asarray(null_vec) * d
+    n = np.linalg.norm(w)
+    return w / n if n > 0 and np.isfinite(n) else None
+
+
+def _describe_null(null_vec, labels, system=None) -> str:
     if null_vec is None or labels is None or len(labels) != len(null_vec):
         return "some parameter combination is not determined by the data"
-    k = np.argsort(-np.abs(null_vec))[:4]
-    parts = [labels[i] for i in k if abs(null_vec[i]) > 0.1]
+    w = null_participation(null_vec, system)
+    w = np.asarray(null_vec) if w is None else w
+    k = np.argsort(-np.abs(w))[:4]
+    parts = [labels[i] for i in k if abs(w[i]) > 0.1]
     return "not determined: " + ", ".join(parts or [labels[k[0]]])
 
 
@@ -775,4 +799,4 @@ def _null_message(problem, lm, labels) -> str:
         _, _, _, null_vec = schur_covariance(lm.system, eliminated=False)
     except np.linalg.LinAlgError:
         null_vec = None
-    return _describe_null(null_vec, labels)
+    return _describe_null(null_vec, labels, lm.system)

@@ -34,6 +34,7 @@ from .bundle import (
     BundleState,
     CameraBlock,
     camera_block,
+    null_participation,
     refine_board_points,
     solve_bundle,
 )
@@ -435,12 +436,55 @@ def _on_bound_error(problem, state, opts, lens, cb, exc: ConvergenceError) -> Co
     free = [n for n, f in zip(lens.param_names, cb.free) if f]
     hit = lens.on_range_bound(sol.state.params[0], free)
     if not hit:
-        return exc
+        return _narrow_field_error(sol, lens, cb, exc) if lens.family == "wide" else exc
     where = ", ".join(f"{n} = {b:g} (range [{lo:g}, {hi:g}])" for n, _, b, lo, hi in hit)
     return ConvergenceError(
         f"{exc.message}, at a solution where {where} reached the bound of its range (model {lens.name})",
         hint="calibrate from another start (or from the default one) or with another model; if that bound is what "
              "the lens is, fix the parameter there")
+
+
+#: A lens whose views reach at most this far off the axis [deg] is advised a perspective model too, when
+#: the terms of a wide-angle model are not determined (a 25-degree lens: 12 degrees).
+NARROW_FIELD_DEG = 45.0
+
+
+def _narrow_field_error(sol: BundleSolution, lens, cb: CameraBlock, exc: ConvergenceError) -> ConvergenceError:
+    """``exc`` (a wide-angle model's singular normal equations) with the parameters of the undetermined
+    direction named (by their part in it, :func:`~planecal.solvers.bundle.null_participation`), the field
+    the views reach and the remedy: the model's estimated terms but the one that takes the largest part,
+    or a perspective model for a narrow field. A lens of 12 degrees' half field gives the double sphere's
+    ``xi`` no curvature to measure against the focal length; that direction read "not determined: fx, fy"
+    (the direction in pixel units). ``exc`` itself when the solution has no null direction or no
+    distortion term takes part in it."""
+    w = null_participation(sol.null_vector, sol.lm.system)
+    cols = sol.problem.cam_cols[0]
+    if w is None or len(w) < len(cols):
+        return exc
+    names = [lens.param_names[i] for i in cb.free_idx]
+    part = np.abs(w[cols])
+    order = [int(k) for k in np.argsort(-part) if part[k] > 0.1]
+    terms = [n for n in names if n in lens.distortion_names]
+    in_null = [names[k] for k in order if names[k] in terms]
+    if not in_null:
+        return exc
+    rest = [n for n in terms if n != in_null[0]]
+    p = sol.problem
+    with np.errstate(all="ignore"):
+        rays, valid = lens.unproject(sol.state.params[0], p.img[p.mask])
+        rays = rays[valid]
+        off = np.degrees(np.arccos(np.clip(rays[:, 2] / np.linalg.norm(rays, axis=1), -1.0, 1.0)))
+    field = float(np.nanmax(off)) if np.any(np.isfinite(off)) else float("nan")
+    seen = f"; the views reach {field:.0f} degrees off the axis" if np.isfinite(field) else ""
+    narrow = np.isfinite(field) and field < NARROW_FIELD_DEG
+    why = (f", a field too narrow to tell {in_null[0]} from the focal length" if narrow else "")
+    fewer = f'model="{lens.name}", distortion="{",".join(rest) or "none"}"'
+    return ConvergenceError(
+        f"{exc.message.split(': not determined')[0]}: the views do not determine model {lens.name}'s "
+        f"{', '.join(names[k] for k in order)} apart (they move the image together){seen}{why}",
+        hint=f"estimate fewer terms (e.g. {fewer})"
+             + (', or use a perspective model for a lens of this field (e.g. model="opencv5")' if narrow else
+                ", or add views with the board near the edge of the lens's field"))
 
 
 def _check_start_inside(lens, start: dict[str, float], dist_terms, fix) -> None:
