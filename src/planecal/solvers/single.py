@@ -480,7 +480,7 @@ def _narrow_field_error(sol: BundleSolution, lens, cb: CameraBlock, exc: Converg
     why = (f", a field too narrow to tell {in_null[0]} from the focal length" if narrow else "")
     fewer = f'model="{lens.name}", distortion="{",".join(rest) or "none"}"'
     return ConvergenceError(
-        f"{exc.message.split(': not determined')[0]}: the views do not determine model {lens.name}'s "
+        f"the solution is not unique (singular normal equations): the views do not determine model {lens.name}'s "
         f"{', '.join(names[k] for k in order)} apart (they move the image together){seen}{why}",
         hint=f"estimate fewer terms (e.g. {fewer})"
              + (', or use a perspective model for a lens of this field (e.g. model="opencv5")' if narrow else
