@@ -437,6 +437,8 @@ class BundleProblem:
             J[:, k + 3 : k + 6] = np.moveaxis(JXR, 2, 0)
         if wgt is not None:
             J *= sw[:, None, None, :]
+        if not full:  # (a padding point may lie where the model is not finite: 0 * NaN would poison the sums)
+            np.copyto(J, 0.0, where=~m[:, None, None, :])
         Jf = J.reshape(Vc, n_all, 2 * P)
         rv = np.moveaxis(rT, 1, 0).reshape(Vc, 2 * P, 1)
         out = {
@@ -653,7 +655,12 @@ def refine_board_points(
     sigma, sigma_z
         A-priori sigma of the board points in the board's plane and across it (default ``sigma``).
     image_sigma
-        Image sigma [px] (default: ``sol.sigma0``; at least 1e-6).
+        Image sigma [px]; at least 1e-6. Default: estimated with the board, by the fixed point
+        ``image_sigma = sigma0(image_sigma)`` of the refined solution (docs/methods/planar_dlt_bundle.md
+        §1.6), started at ``sol.sigma0`` and iterated at most :data:`IMAGE_SIGMA_ROUNDS` times, until
+        it changes by less than :data:`IMAGE_SIGMA_RTOL`. (``sol.sigma0`` itself holds the board
+        errors the refinement models: 0.71 px for a true 0.3 px at 0.5 mm board errors, which made
+        the board points' standard deviations 1.6 times too small.)
     max_iterations, names
         Iteration limit; camera names for the parameter labels.
 
@@ -661,17 +668,38 @@ def refine_board_points(
     -------
     sol, record
         The solution (its convergence is the caller's to check) and ``{"board_sigma": [sx, sy,
-        sz], "image_sigma": s}``.
+        sz], "image_sigma": s}``, with ``"image_sigma_rounds"`` (the number of solves) when the
+        image sigma was estimated.
     """
     sz = sigma if sigma_z is None else sigma_z
     isig = max(sol.sigma0 if image_sigma is None else image_sigma, 1e-6)
-    problem = make_problem(point_index=point_index, board=board, board_sigma=np.array([sigma, sigma, sz]),
-                           image_sigma=isig)
     st = sol.state
     st = BundleState(st.params, st.R_c, st.t_c, st.R_f, st.t_f, board.copy())
-    out = solve_bundle(problem, st, options=LMOptions(max_iterations=max_iterations),
-                       param_labels=problem.param_labels(list(names)))
-    return out, {"board_sigma": [sigma, sigma, sz], "image_sigma": isig}
+    rounds = 1 if image_sigma is not None else IMAGE_SIGMA_ROUNDS
+    for k in range(rounds):
+        problem = make_problem(point_index=point_index, board=board, board_sigma=np.array([sigma, sigma, sz]),
+                               image_sigma=isig)
+        out = solve_bundle(problem, st, options=LMOptions(max_iterations=max_iterations),
+                           param_labels=problem.param_labels(list(names)))
+        if image_sigma is not None:
+            break
+        new = max(out.sigma0, 1e-6)
+        settled = abs(new - isig) <= IMAGE_SIGMA_RTOL * isig
+        if settled or k == rounds - 1 or not np.isfinite(new):
+            break
+        isig, st = new, out.state  # (the next round starts at this solution: a few iterations)
+    rec = {"board_sigma": [sigma, sigma, sz], "image_sigma": isig}
+    if image_sigma is None:
+        rec["image_sigma_rounds"] = k + 1
+    return out, rec
+
+
+#: At most this many solves estimate the image sigma of :func:`refine_board_points` (each changes the
+#: error of the last by the board points' share of the redundancy, a few per cent: two or three suffice).
+IMAGE_SIGMA_ROUNDS = 5
+#: ... stopping when it changes by less than this fraction (the estimate's own relative standard error is
+#: ``1/sqrt(2 r)`` for the redundancy ``r``: 1 % at ``r`` = 5000, more on smaller sets).
+IMAGE_SIGMA_RTOL = 0.01
 
 
 def solve_bundle(
@@ -716,7 +744,7 @@ def solve_bundle(
     if not rank_ok and raise_on_singular:
         raise ConvergenceError(
             "the solution is not unique (singular normal equations): "
-            + _describe_null(null_vec, param_labels),
+            + _describe_null(null_vec, param_labels, lm.system),
             hint="fix the undetermined parameters or add views with varied orientations",
         )
     s2 = sigma0**2
@@ -740,11 +768,33 @@ def _check_focal_lengths(state: BundleState, labels: list[str] | None) -> None:
             )
 
 
-def _describe_null(null_vec, labels) -> str:
+def null_participation(null_vec: np.ndarray | None, system) -> np.ndarray | None:
+    """How much each reduced parameter takes part in the undetermined direction ``null_vec``.
+
+    ``null_vec`` is in the parameters' own units (:func:`~planecal.optim.lm.schur_covariance`), where
+    a focal length in pixels outweighs a unitless term by its scale: 1 px of ``fx`` moves the image
+    by about as much as 1e-3 of ``xi``, so the direction (fx, fy, xi, alpha) of a narrow lens read
+    "not determined: fx, fy". Each component is weighted by its column norm of the Jacobian
+    (``sqrt(diag(J^T J))``: the image motion per unit), and the result normalised to unit length;
+    None without a null vector or with a system that is not finite.
+    """
+    if null_vec is None or system is None:
+        return None
+    d = np.sqrt(np.maximum(np.diag(system.H_rr), 0.0))
+    if d.shape != np.shape(null_vec) or not np.all(np.isfinite(d)):
+        return None
+    w = np.asarray(null_vec) * d
+    n = np.linalg.norm(w)
+    return w / n if n > 0 and np.isfinite(n) else None
+
+
+def _describe_null(null_vec, labels, system=None) -> str:
     if null_vec is None or labels is None or len(labels) != len(null_vec):
         return "some parameter combination is not determined by the data"
-    k = np.argsort(-np.abs(null_vec))[:4]
-    parts = [labels[i] for i in k if abs(null_vec[i]) > 0.1]
+    w = null_participation(null_vec, system)
+    w = np.asarray(null_vec) if w is None else w
+    k = np.argsort(-np.abs(w))[:4]
+    parts = [labels[i] for i in k if abs(w[i]) > 0.1]
     return "not determined: " + ", ".join(parts or [labels[k[0]]])
 
 
@@ -753,4 +803,4 @@ def _null_message(problem, lm, labels) -> str:
         _, _, _, null_vec = schur_covariance(lm.system, eliminated=False)
     except np.linalg.LinAlgError:
         null_vec = None
-    return _describe_null(null_vec, labels)
+    return _describe_null(null_vec, labels, lm.system)
