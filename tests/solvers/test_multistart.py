@@ -171,3 +171,23 @@ def test_the_true_camera_as_start_reaches_the_default_minimum():
     default = calibrate(ds.observations)
     assert abs(r.rms - default.rms) <= 1e-6 * default.rms
     np.testing.assert_allclose(r.camera.params[:4], default.camera.params[:4], rtol=1e-3)
+
+
+def test_views_that_stuck_in_mirrored_poses_get_a_continuation_start():
+    """Weak set 126 (51 views of 6-23 corners, k1 = -0.29): every start's full bundle stopped at RMS
+    0.327 px (one view had stuck in its mirrored pose), where cv2.calibrateCamera and the bundle from
+    the true camera reach 0.2885 px; the winning start refined with its first distortion term alone
+    first reaches that minimum."""
+    import cv2
+
+    ds = weak_dataset(126)
+    obs = ds.observations
+    r = calibrate(obs)
+    rows = {s["start"]: s for s in r.init["starts"]}
+    assert r.init["start"].endswith("with its first distortion term alone first")
+    assert rows[r.init["start"]]["status"] == "won"
+    rms_cv = cv2.calibrateCamera([v.object_points.astype(np.float64) for v in obs.views],
+                                 [v.image_points.astype(np.float64) for v in obs.views], obs.image_size, None, None)[0]
+    assert r.rms <= rms_cv * (1 + 1e-6)
+    truth = calibrate(obs, initial_camera=ds.camera)
+    assert abs(r.rms - truth.rms) <= 1e-6 * truth.rms

@@ -260,6 +260,14 @@ def _near(p: np.ndarray, q: np.ndarray, size: float) -> bool:
                 and np.all(np.abs(p[2:4] - q[2:4]) <= BASIN_PP * size))
 
 
+def firm_solution(sol) -> bool:
+    """Whether a bundle solution is well determined: sigma of fx, fy below :data:`FIRM_F` of their
+    values. The basin rule of :func:`best_start` applies to such solutions only: on weak data nearby
+    starts may reach other minima."""
+    std = sol.camera_std(0)[:2]
+    return bool(np.all(np.isfinite(std)) and np.all(std <= FIRM_F * np.abs(sol.state.params[0][:2])))
+
+
 def best_start(starts: list[Start], solve: Callable, finish: Callable, cost: Callable,
                image_size) -> tuple[object, Start, list[dict]]:
     """Refine the starts and return the solution of the lowest cost, its start and a row per start.
@@ -306,11 +314,7 @@ def best_start(starts: list[Start], solve: Callable, finish: Callable, cost: Cal
     def fail(s, exc):
         rows[s.label]["status"] = f"failed: {getattr(exc, 'message', 'diverged')}"
 
-    def firm(sol) -> bool:
-        """The basin rule applies to well-determined solutions only (sigma of fx, fy below
-        :data:`FIRM_F` of their values): on weak data nearby starts may reach other minima."""
-        std = sol.camera_std(0)[:2]
-        return bool(np.all(np.isfinite(std)) and np.all(std <= FIRM_F * np.abs(sol.state.params[0][:2])))
+    firm = firm_solution
 
     best: tuple[Start, object, float] | None = None
     for s in starts:

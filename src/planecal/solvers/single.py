@@ -39,7 +39,7 @@ from .bundle import (
     solve_bundle,
 )
 from .model_choice import choose_distortion, choose_model
-from .multistart import Start, best_start, closed_form_starts, focal_by_search
+from .multistart import SAME_COST, Start, best_start, closed_form_starts, firm_solution, focal_by_search
 from .observability import board_fraction, check_strict, edge_on_warnings, findings
 from .options import (  # the validators live there, light to import for the command line
     API_NAMES,
@@ -647,6 +647,9 @@ def _solve_from_starts(problem, staged, cb, starts, lens, H, image_size, centre,
         return sol
 
     sol, won, rows = best_start(starts, solve, finish, lambda x: problem.cost(x.state), image_size)
+    if sol is not None and staged is not None and (not firm_solution(sol) or flips.get(id(sol))):
+        # (weak data, or views that had stuck in their mirrored poses: the signs of a rugged cost)
+        sol, won = _continuation(sol, won, rows, problem, staged, built, state_of, finish, labels)
     if sol is None and grid:
         # no closed-form start converged (weak data, strong distortion): focal lengths from 0.4 to
         # 2.5 image widths at the image centre, each with the staged fallback
@@ -675,6 +678,50 @@ def _solve_from_starts(problem, staged, cb, starts, lens, H, image_size, centre,
         _require_converged(sol, max_iterations)
         won = starts[0]
     return sol, won, rows, flips.get(id(sol))
+
+
+def _continuation(sol, won, rows, problem, staged, built, state_of, finish, labels):
+    """On weak data (``sol`` not well determined, or views of it had stuck in their mirrored poses), the
+    winning start once more by continuation: its
+    first distortion term alone first (principal point held: the staged problem), then everything.
+
+    The full bundle from a closed form can stop in a local minimum of the distortion terms that the
+    lower-order model avoids: weak set 126 (51 views of 6-23 corners, k1 = -0.29) ended at RMS
+    0.327 px from every start, where ``cv2.calibrateCamera`` and the bundle from the true camera
+    reach 0.2885 px; the continuation reaches it too. The lower cost wins (by more than
+    :data:`~planecal.solvers.multistart.SAME_COST`), recorded as a row of ``init["starts"]``.
+    """
+    cont = Start(f"{won.label}, with its first distortion term alone first", won.p0.copy(), won.R0, won.t0,
+                 {"staged": True})
+    row = {"start": cont.label, "intrinsics": [float(v) for v in cont.p0[:4]]}
+    rows.append(row)
+    opts = LMOptions(linearize_steps=True)
+    try:
+        if "problem0" not in built:
+            built["problem0"] = staged()
+        pre = solve_bundle(built["problem0"], state_of(cont), options=opts, raise_on_singular=False)
+        alt = None
+        if pre.rank_ok and np.isfinite(problem.cost(pre.state)):
+            alt = solve_bundle(problem, pre.state, options=opts, raise_on_singular=False, param_labels=labels)
+            if alt.lm.converged and alt.rank_ok and alt.state.params[0][0] > 0 and alt.state.params[0][1] > 0:
+                alt = finish(alt)
+            else:
+                alt = None
+    except (PlanecalError, np.linalg.LinAlgError):
+        alt = None
+    if alt is None or not np.isfinite(problem.cost(alt.state)):
+        row["status"] = "failed: the staged bundle did not converge"
+        return sol, won
+    c_alt, c_sol = problem.cost(alt.state), problem.cost(sol.state)
+    row.update(cost=float(c_alt), rms=float(np.sqrt(np.sum(alt.residuals**2) / max(alt.problem.n_obs, 1))))
+    if c_alt < c_sol * (1.0 - SAME_COST):
+        for r in rows:
+            if r.get("status") == "won":
+                r["status"] = "refined"
+        row["status"] = "won"
+        return alt, cont
+    row["status"] = "refined"
+    return sol, won
 
 
 def _check_focal_determined(sol: BundleSolution, fs_all, names) -> None:
