@@ -163,3 +163,21 @@ def test_save_and_load_name_a_bad_path_in_api_words(tmp_path):
     with pytest.raises(OutputError, match="the output path is empty") as e:
         obs.save("")
     assert "-o" not in str(e.value) and "give the path of the file to write" in str(e.value)
+
+
+def test_units_are_checked_against_the_target_string_by_the_target_parser_s_rule():
+    """The unit of a target string is read as planecal.targets.parse_target reads it: in any case
+    (``30MM``) and, for a ChArUco of mixed units, the square's; units contradicting it are refused
+    when the observations are built (they were saved, then refused by planecal.load)."""
+    from planecal.observations import Observations, target_unit
+    from planecal.targets import parse_target
+
+    for t in ("chessboard:9x6:30MM", "charuco:5x7:5.4cm:40.5mm:DICT_4X4_50", "aprilgrid:6x6:88mm:0.3",
+              "circles:10x8:2.5cm"):
+        assert target_unit(t) == parse_target(t).unit, t
+    assert target_unit("chessboard:9x6:30") is None and target_unit("synthetic:54pts") is None
+    with pytest.raises(InputError, match=r"units 'm' contradicts its target chessboard:9x6:30MM"):
+        Observations((640, 480), [], target="chessboard:9x6:30MM", units="m")
+    with pytest.raises(InputError, match=r"units 'mm' contradicts its target charuco:5x7:5.4cm"):
+        Observations((640, 480), [], target="charuco:5x7:5.4cm:40.5mm:DICT_4X4_50", units="mm")
+    assert Observations((640, 480), [], target="chessboard:9x6:30MM", units="mm").units == "mm"

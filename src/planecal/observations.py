@@ -57,14 +57,17 @@ BOARD_UNITS = tuple(BOARD_UNIT_MM)
 
 #: The kinds of target string whose lengths carry a unit (``planecal.targets``: ``KIND:...:30mm``).
 _LENGTH_KINDS = ("chessboard", "circles", "acircles", "charuco", "aprilgrid")
-_LENGTH = re.compile(r"^\s*(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?\s*(" + "|".join(BOARD_UNITS) + r")\s*$")
+_LENGTH = re.compile(r"^\s*(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?\s*(" + "|".join(BOARD_UNITS) + r")\s*$",
+                     re.IGNORECASE)
 
 
 def target_unit(target: object) -> str | None:
     """The length unit a target string names (``"chessboard:9x6:30mm"`` -> ``"mm"``), or None.
 
     Only the unit is read, not the target (that is :func:`planecal.targets.parse_target`, a layer
-    above): None for a string of another form, a file name, lengths without a unit or in several.
+    above), by its rule: the unit of the first length (a ChArUco's square, whose unit the marker's
+    length is converted to), in any case (``30MM``); None for a string of another form, a file name,
+    or lengths without a unit.
     :class:`Observations` refuses ``units`` that contradict it, so that observations built in Python
     cannot be calibrated under a unit their own target contradicts (a 10x baseline in a file the
     target check of :func:`planecal.load` later refuses).
@@ -74,8 +77,11 @@ def target_unit(target: object) -> str | None:
     parts = target.split(":")
     if parts[0].strip().lower() not in _LENGTH_KINDS:
         return None
-    units = {m.group(1) for p in parts[1:] if (m := _LENGTH.match(p))}
-    return units.pop() if len(units) == 1 else None
+    for p in parts[1:]:
+        m = _LENGTH.match(p)
+        if m:
+            return m.group(1).lower()
+    return None
 
 
 FORMAT = "planecal-observations"

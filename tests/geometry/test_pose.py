@@ -138,3 +138,17 @@ def test_pose_equality_hash_and_copies():
     t[0] = 99.0  # the caller edits its array afterwards
     R[0, 0] = 5.0
     assert a.t[0] == 1.0 and a == b and abs(np.linalg.det(a.R) - 1) < 1e-12
+
+
+def test_a_pose_s_arrays_are_read_only():
+    """A pose is frozen and hashed by value: writing into its R or t would make it no rotation and move
+    it out of a dict it is a key of (review, third round)."""
+    p = Pose(np.eye(3), np.zeros(3))
+    d = {p: 1}
+    with pytest.raises(ValueError, match="read-only"):
+        p.R[0, 0] = 5.0
+    with pytest.raises(ValueError, match="read-only"):
+        p.t += 1.0
+    assert d[Pose(np.eye(3), np.zeros(3))] == 1
+    q = Pose(p.R, p.t)  # (built from another pose's arrays: its own copies, writable ones inside the pose)
+    assert q == p and q.R is not p.R

@@ -229,3 +229,21 @@ def test_outliers_and_removed_points_name_a_point_the_same_way():
             pos = np.flatnonzero(np.all(r.observations.views[k].image_points == g.image_points[at], axis=1))
             assert len(pos) == 1
             confirm_equal(np.hypot(*r.residuals[k][pos[0]]), res, rtol=1e-12, what=f"residual of {name} {i}")
+
+
+def test_removing_outliers_keeps_the_skipped_images_and_their_reasons(rng):
+    """remove_points rebuilt the observations without ``skipped_reasons`` (the report then said "no
+    reason recorded" for images the detector had not found a board in)."""
+    import dataclasses
+
+    cam = Camera("opencv5", np.array([900.0, 900.0, 640.0, 480.0, 0, -0.2, 0.05, 0, 0, 0]), (1280, 960))
+    B = planar_grid(9, 6, 30.0)
+    obs = synthesize(cam, random_views(rng, 10, cam, B, distance=(500, 900), tilt_deg=(10, 40)), B, 0.3, rng)
+    v = obs.views[0]
+    img = v.image_points.copy()
+    img[3] += 20.0  # one gross outlier
+    obs = dataclasses.replace(obs, views=[dataclasses.replace(v, image_points=img)] + obs.views[1:],
+                              skipped=["blurred.jpg"], skipped_reasons={"blurred.jpg": "chessboard not found"})
+    r = calibrate(obs, reject_outliers=3.0)
+    assert r.removed_points and r.observations.skipped == ["blurred.jpg"]
+    assert r.observations.skipped_reasons == {"blurred.jpg": "chessboard not found"}

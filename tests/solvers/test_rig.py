@@ -723,3 +723,19 @@ def test_rig_results_compare_by_identity():
     assert a == a and a != b and a in [b, a] and [b, a].index(a) == 1
     name = next(iter(a.cameras))
     assert a.cameras[name] != b.cameras[name] and a.cameras[name] in [b.cameras[name], a.cameras[name]]
+
+
+def test_a_rig_result_keeps_its_own_copy_of_the_observations():
+    """``rig.observations.cameras[n]`` was the caller's object: moving a point after calibrating moved it
+    in the result too (review, third round; single-camera results had been fixed)."""
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+    from planecal.sim.rig_scene import ueshiba_scene
+    from planecal.solvers.rig import calibrate_rig
+
+    obs = rig_synthesize(ueshiba_scene(n_cameras=2, n_planes=5), 0.3, np.random.default_rng(0))
+    rig = calibrate_rig(obs, distortion="k1")
+    name = next(iter(obs.cameras))
+    kept = rig.observations.cameras[name].views[0].image_points.copy()
+    assert rig.observations.cameras[name] is not obs.cameras[name]
+    obs.cameras[name].views[0].image_points[0] += 5.0
+    np.testing.assert_array_equal(rig.observations.cameras[name].views[0].image_points, kept)

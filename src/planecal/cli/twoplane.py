@@ -17,6 +17,7 @@ Commands register themselves with :func:`planecal.cli.main.command`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -254,7 +255,6 @@ def _pair(text: str, option: str) -> tuple[float, float]:
 @command("correct-radial", _setup_correct_radial)
 def cmd_correct_radial(a) -> int:
     """Explicit radial-distortion correction by cross ratios and collinearity (Wei & Ma 1994 §IV)."""
-    from ..observations import Observations
     from ..solvers.radial_invariants import estimate_radial_correction
 
     views = _names(a.views, "--views")
@@ -266,7 +266,7 @@ def cmd_correct_radial(a) -> int:
         if missing:
             raise InputError(f"--views: no view named {', '.join(map(repr, missing))} "
                              f"(views: {', '.join(obs.names)})")
-        obs = Observations(obs.image_size, [v for v in obs.views if v.name in views], obs.target, obs.units)
+        obs = dataclasses.replace(obs, views=[v for v in obs.views if v.name in views])  # (skipped images kept)
     try:
         corr = estimate_radial_correction(
             obs,

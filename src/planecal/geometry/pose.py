@@ -77,6 +77,8 @@ class Pose:
             raise InputError(f"a pose's R must be a rotation matrix; this one is {what}",
                              hint="give an orthonormal R with det +1 (Pose.from_rotvec; Pose.from_matrix takes the "
                              "nearest rotation of a rounded one)")
+        R.flags.writeable = False  # (a frozen pose, hashed by value: its arrays cannot change either)
+        t.flags.writeable = False
         object.__setattr__(self, "R", R)
         object.__setattr__(self, "t", t)
 

@@ -332,12 +332,8 @@ def mmatrix(observations: Observations, *, image_points: list[np.ndarray] | None
     cam = Camera("pinhole", [est.alpha_u, est.alpha_v, est.u0, est.v0, 0.0], observations.image_size)
     pose = est.cam_from_world
     res = [cam.project(pose.apply(X)) - m for X, m in zip(world, pix)]
-    used = observations if image_points is None else Observations(  # (the points the residuals refer to)
-        observations.image_size,
-        [replace(v, image_points=m) for v, m in zip(observations.views, pix)],
-        observations.target,
-        observations.units,
-    )
+    used = observations if image_points is None else replace(  # (the points the residuals refer to)
+        observations, views=[replace(v, image_points=m) for v, m in zip(observations.views, pix)])
     return linear_result(
         used,
         cam,

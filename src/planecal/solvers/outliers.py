@@ -90,7 +90,7 @@ def remove_points(obs: Observations, flagged: dict[str, np.ndarray]) -> Observat
         if keep.any():  # (a view without points is dropped)
             views.append(replace(v, object_points=v.object_points[keep], image_points=v.image_points[keep],
                                  ids=None if v.ids is None else v.ids[keep]))
-    return Observations(obs.image_size, views, obs.target, obs.units, list(obs.skipped))
+    return replace(obs, views=views)  # (skipped images and their reasons kept)
 
 
 def _worst_above(views, thr: float, index: dict, camera: str | None = None

@@ -236,5 +236,5 @@ def orient_views(names: list[str], obs: list[Observations], H: list[np.ndarray] 
             img[p] = v.image_points  # point i was seen where the turned board has point p[i]
             views[i] = replace(v, image_points=img)
         turned[names[c]] = [o.names[i] for i in flip]
-        out[c] = Observations(o.image_size, views, o.target, o.units, list(o.skipped))
+        out[c] = replace(o, views=views)  # (skipped images and their reasons kept)
     return out, turned, undecided

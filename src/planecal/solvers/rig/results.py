@@ -28,6 +28,7 @@ from ..results import (
     duplicate_view_warnings,
     embedded_block,
     nan_to_none,
+    own_copy,
     quality_warnings,
     read_array,
     read_bool,
@@ -613,7 +614,7 @@ def _result_unrefined(data, problem, state, names, ref_name, init, initial, opti
 
 def _observations_of(data: _RigData) -> RigObservations:
     """The observations a rig result was computed from (one entry per camera, in camera order)."""
-    return RigObservations({n: data.obs[c] for c, n in enumerate(data.names)})
+    return RigObservations({n: own_copy(data.obs[c]) for c, n in enumerate(data.names)})  # (not the caller's)
 
 
 def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, options, method,

@@ -28,7 +28,7 @@ perspectivity: 4 per plane and 6/10/16 in all), neither plane through the camera
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import combinations
 
 import numpy as np
@@ -40,6 +40,7 @@ from ...geometry.normalise import apply_similarity, similarity_normaliser
 from ...geometry.pose import Pose
 from ...models.camera import Camera, PosedCamera
 from ...observations import Observations, View
+from ..results import own_copy
 from .camera import TwoPlaneCamera
 from .mapping import (
     ORDERS,
@@ -482,7 +483,7 @@ def calibrate_twoplane(
         C=m.C,
         planes=(v1.name, v2.name),
         margin=margin,
-        observations=Observations(observations.image_size, [v1, v2], observations.target, observations.units),
+        observations=own_copy(replace(observations, views=[v1, v2])),  # (skipped images kept; not the caller's)
     )
     physical = _physical_parameters(m.A, m.centre1, v1) if order == 1 and perspectivity else None
     bp = (_stats(m.A(u1) - X1), _stats(m.B(u2) - X2))
