@@ -190,3 +190,12 @@ def test_a_rejected_held_centre_is_named_in_flags(tmp_path):
     (w,) = [ln for ln in (out + err).splitlines() if "the views reject the principal point held at" in ln]
     assert "(--fix-principal-point)" in w and "drop --fix-principal-point" in w, w
     assert "(--start cx=...,cy=..., with --fix cx,cy)" in w, w
+
+
+def test_the_held_centre_with_a_start_centre_is_refused_with_a_hint_in_flags(tmp_path):
+    """The hint was printed in API words (`--start {'cx': ..., 'cy': ...}`), which no shell takes."""
+    imgs = sorted((DATA / "opencv_stereo_chessboard").glob("left0[1-6].jpg"))
+    code, _, err = run("calibrate", *imgs, "--target", "chessboard:9x6:30mm", "--fix-principal-point",
+                       "--start", "cx=320,cy=240", "-o", tmp_path / "c.json")
+    assert code == 2 and "--start cx=...,cy=... with --fix cx,cy" in err and "{'cx'" not in err
+    assert not (tmp_path / "c.json").exists()

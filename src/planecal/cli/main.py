@@ -412,6 +412,7 @@ CLI_WORDS = {
     "(refine_intrinsics=True; command line --refine-intrinsics)": "(--refine-intrinsics)",
     "(refine=True)": "(--refine)",
     "(fix_principal_point)": "(--fix-principal-point)",
+    "start={'cx': ..., 'cy': ...} with fix='cx,cy'": "--start cx=...,cy=... with --fix cx,cy",
     "drop fix_principal_point": "drop --fix-principal-point",
     '(method="classic")': "(--method classic)",
     "(start cx and cy,": "(--start cx=...,cy=...,",
