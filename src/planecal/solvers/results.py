@@ -108,8 +108,8 @@ def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where
     out += [f.message for f in found]
     if found:
         out.append(f"{where}the standard deviations are unreliable here: they are linearised at a solution the views "
-                   "do not determine well (on weak synthetic sets the error of fx was about 1.8 times its standard "
-                   "deviation; docs/benchmarks.md, 'Weak data')")
+                   "do not determine well, so they hold only near it (on weak synthetic sets another minimum of about "
+                   "the same cost may lie tens of pixels of fx away; docs/benchmarks.md, 'Weak data')")
     return out
 
 
