@@ -608,6 +608,18 @@ def _solve_from_starts(problem, staged, cb, starts, lens, H, image_size, centre,
         return BundleState([cb.apply_ties(x.p0.copy())], np.eye(3)[None], np.zeros((1, 3)), x.R0.copy(),
                            x.t0.copy(), np.zeros((0, 3)))
 
+    def staged_solve(x, opts_x):
+        """The staged route from start ``x`` (the problem ``staged()`` builds, then everything), or None
+        where it does not converge."""
+        if "problem0" not in built:
+            built["problem0"] = staged()
+        pre = solve_bundle(built["problem0"], state_of(x), options=opts_x, raise_on_singular=False)
+        if pre.rank_ok and np.isfinite(problem.cost(pre.state)):
+            again = solve_bundle(problem, pre.state, options=opts_x, raise_on_singular=False, param_labels=labels)
+            if again.lm.converged and again.rank_ok:
+                return again
+        return None
+
     def solve(x, iterations):
         # (near the minimum a step is evaluated by its linearisation: LMOptions.linearize_steps)
         opts_x = LMOptions(max_iterations=iterations or max_iterations, linearize_steps=True)
@@ -619,14 +631,10 @@ def _solve_from_starts(problem, staged, cb, starts, lens, H, image_size, centre,
             sol = None
         if iterations is None and staged is not None and not isinstance(x, BundleSolution) \
                 and (sol is None or not (sol.lm.converged and sol.rank_ok)):
-            if "problem0" not in built:
-                built["problem0"] = staged()
-            pre = solve_bundle(built["problem0"], state_of(x), options=opts_x, raise_on_singular=False)
-            if pre.rank_ok and np.isfinite(problem.cost(pre.state)):
-                again = solve_bundle(problem, pre.state, options=opts_x, raise_on_singular=False, param_labels=labels)
-                if again.lm.converged and again.rank_ok:
-                    x.rec["staged"] = True
-                    return again
+            again = staged_solve(x, opts_x)
+            if again is not None:
+                x.rec["staged"] = True
+                return again
         if sol is None:
             raise ConvergenceError("the bundle adjustment diverged from this start")
         return sol
@@ -649,7 +657,8 @@ def _solve_from_starts(problem, staged, cb, starts, lens, H, image_size, centre,
     sol, won, rows = best_start(starts, solve, finish, lambda x: problem.cost(x.state), image_size)
     if sol is not None and staged is not None and (not firm_solution(sol) or flips.get(id(sol))):
         # (weak data, or views that had stuck in their mirrored poses: the signs of a rugged cost)
-        sol, won = _continuation(sol, won, rows, problem, staged, built, state_of, finish, labels)
+        sol, won = _continuation(sol, won, rows, problem, staged_solve, finish,
+                                 LMOptions(max_iterations=max_iterations, linearize_steps=True))
     if sol is None and grid:
         # no closed-form start converged (weak data, strong distortion): focal lengths from 0.4 to
         # 2.5 image widths at the image centre, each with the staged fallback
@@ -680,7 +689,7 @@ def _solve_from_starts(problem, staged, cb, starts, lens, H, image_size, centre,
     return sol, won, rows, flips.get(id(sol))
 
 
-def _continuation(sol, won, rows, problem, staged, built, state_of, finish, labels):
+def _continuation(sol, won, rows, problem, staged_solve, finish, opts):
     """On weak data (``sol`` not well determined, or views of it had stuck in their mirrored poses), the
     winning start once more by continuation: its
     first distortion term alone first (principal point held: the staged problem), then everything.
@@ -695,18 +704,12 @@ def _continuation(sol, won, rows, problem, staged, built, state_of, finish, labe
                  {"staged": True})
     row = {"start": cont.label, "intrinsics": [float(v) for v in cont.p0[:4]]}
     rows.append(row)
-    opts = LMOptions(linearize_steps=True)
     try:
-        if "problem0" not in built:
-            built["problem0"] = staged()
-        pre = solve_bundle(built["problem0"], state_of(cont), options=opts, raise_on_singular=False)
-        alt = None
-        if pre.rank_ok and np.isfinite(problem.cost(pre.state)):
-            alt = solve_bundle(problem, pre.state, options=opts, raise_on_singular=False, param_labels=labels)
-            if alt.lm.converged and alt.rank_ok and alt.state.params[0][0] > 0 and alt.state.params[0][1] > 0:
-                alt = finish(alt)
-            else:
-                alt = None
+        alt = staged_solve(cont, opts)
+        if alt is not None and alt.state.params[0][0] > 0 and alt.state.params[0][1] > 0:
+            alt = finish(alt)
+        else:
+            alt = None
     except (PlanecalError, np.linalg.LinAlgError):
         alt = None
     if alt is None or not np.isfinite(problem.cost(alt.state)):
