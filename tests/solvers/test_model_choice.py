@@ -222,3 +222,35 @@ def test_an_undetermined_fit_does_not_win_within_the_noise_on_a_fisheye():
     # deviations are too small, solvers/view_scatter.py)
     assert r.camera.lens.family == "wide"
     assert [w for w in r.warnings if "standard deviations are likely too small" not in w] == []
+
+
+def test_terms_are_tested_against_sigma_times_the_scatter_over_views():
+    """Real detections make the formal sigma 2-7x small (planecal.solvers.view_scatter): a term at 5
+    formal sigma whose views scatter 2x more than that is at 2.5 sigma, not determined; the pair's
+    chi-square scales by the factors of p1 and p2."""
+    from types import SimpleNamespace
+
+    from planecal.solvers.model_choice import _terms_test
+
+    cov = np.diag([1e-4, 1e-8, 1e-8])
+    r = SimpleNamespace(params={"k1": 0.05, "p1": 6e-4, "p2": 0.0}, std={"k1": 0.01, "p1": 1e-4, "p2": 1e-4},
+                        free_names=["k1", "p1", "p2"], covariance=cov, scatter_factors={})
+    z, chi2, fails = _terms_test(r, ["k1", "p1", "p2"])
+    assert z["k1"] == pytest.approx(5.0) and chi2 == pytest.approx(36.0) and not fails
+    r.scatter_factors = {"k1": 2.0, "p1": 2.0, "p2": 3.0}
+    z, chi2, fails = _terms_test(r, ["k1", "p1", "p2"])
+    assert z["k1"] == pytest.approx(2.5) and chi2 == pytest.approx(9.0)
+    assert any(f.startswith("k1 within 3 sigma") for f in fails) and any(f.startswith("p1,p2 jointly") for f in fails)
+    r.scatter_factors = {"k1": 0.5}  # a factor below 1 never shrinks a sigma
+    assert _terms_test(r, ["k1"])[0]["k1"] == pytest.approx(5.0)
+
+
+def test_auto_scales_by_the_scatter_on_opencv_left_images():
+    """On OpenCV's left*.jpg the views scatter about 2x more than the formal sigma allow: the candidates
+    record the factors and their z are the scaled ones (k3 of the full model 3.5 formal sigma, 1.6 scaled)."""
+    r = planecal.calibrate(_opencv_left(), distortion="auto")
+    sel = r.init["distortion_selection"]
+    rows = _rows(sel)
+    full = rows["k1,k2,p1,p2,k3"]
+    assert full["scatter_factors"]["k3"] > 1.5 and full["z"]["k3"] < SIGNIFICANCE
+    assert sel["chosen"] == ["k1", "k2", "p1", "p2"] and "scatter over views" in sel["reason"]

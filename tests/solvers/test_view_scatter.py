@@ -136,3 +136,25 @@ def test_chi_square_tail_is_wilson_hilferty_close_to_the_exact_one():
             assert abs(chi2_sf(chi2_isf(q, k), k) / q - 1) < 1e-9  # (the two are one transformation)
     x = np.array([2.0, 10.0, 25.0])
     np.testing.assert_allclose(chi2_sf(x, 10.0), chi2.sf(x, 10.0), rtol=0.02, atol=1e-4)
+
+
+def test_result_records_the_factors_of_the_rejected_parameters_and_saves_them(solution):
+    from planecal import CalibrationResult
+    from planecal._errors import FileFormatError
+
+    r, vs = solution(_noisy(_views(1), 2, smooth=1.0, iid=0.05))
+    assert r.scatter_factors == {n: float(f) for n, f, k in zip(vs.names, vs.factor, vs.rejected) if k}
+    assert r.scatter_factors and all(f > 1 for f in r.scatter_factors.values())
+    back = CalibrationResult.from_dict(r.to_dict())
+    assert back.scatter_factors == r.scatter_factors
+    d = r.to_dict()
+    d["scatter_factors"] = {"zz": 2.0}
+    with pytest.raises(FileFormatError, match="scatter_factors.*'zz'"):
+        CalibrationResult.from_dict(d)
+    d["scatter_factors"] = {r.free_names[0]: -1.0}
+    with pytest.raises(FileFormatError, match="scatter_factors"):
+        CalibrationResult.from_dict(d)
+    del d["scatter_factors"]  # files written before the field: none
+    assert CalibrationResult.from_dict(d).scatter_factors == {}
+    r_iid, _ = solution(_noisy(_views(100), 200, smooth=0.0, iid=0.3))
+    assert r_iid.scatter_factors == {}

@@ -276,14 +276,21 @@ def _terms_test(r, terms) -> tuple[dict, float | None, list[str]]:
     """Whether a candidate's fit ``r`` determines its ``terms``: each radial term more than
     :data:`SIGNIFICANCE` sigma from zero, the tangential pair jointly (``p^T C^-1 p`` >
     :data:`PAIR_CHI2`). Returns ``|value| / sigma`` of every term, the pair's chi-square (None
-    without the pair) and the failures in words (empty when every term is determined)."""
-    z = {t: float(abs(r.params[t]) / r.std[t]) if r.std[t] > 0 else float("inf") for t in terms}
+    without the pair) and the failures in words (empty when every term is determined).
+
+    The standard deviations are the reported ones times the fit's ``scatter_factors`` where the
+    views scatter more than they allow (:mod:`~planecal.solvers.view_scatter`; correlated corner
+    errors of real detectors make the formal ones 2-7x small, and a term "determined" at 10 formal
+    sigma may then be noise)."""
+    f = {t: max(1.0, float(r.scatter_factors.get(t, 1.0))) for t in terms}
+    z = {t: float(abs(r.params[t]) / (r.std[t] * f[t])) if r.std[t] > 0 else float("inf") for t in terms}
     fails = [f"{t} within {SIGNIFICANCE:g} sigma of zero (|{t}|/sigma {z[t]:.2g})"
              for t in terms if t not in _TANGENTIAL and not z[t] > SIGNIFICANCE]
     chi2 = None
     if _TANGENTIAL[0] in terms:
         ix = [r.free_names.index(t) for t in _TANGENTIAL]
-        C = np.asarray(r.covariance)[np.ix_(ix, ix)]
+        scale = np.array([f[t] for t in _TANGENTIAL])
+        C = np.asarray(r.covariance)[np.ix_(ix, ix)] * np.outer(scale, scale)
         p = np.array([r.params[t] for t in _TANGENTIAL])
         try:
             chi2 = float(p @ np.linalg.solve(C, p))
@@ -357,7 +364,8 @@ def choose_distortion(calibrate: Callable, observations: Observations, options: 
             r = calibrate(train, distortion=list(terms) or "none", **kw)
             sqs[-1], mask = held_out_residuals(r.camera, test)
             z, chi2, fails = _terms_test(r, terms)
-            row.update(rms=r.rms, held_out_rms=_rms(sqs[-1], mask)[0], z=z, pair_chi2=chi2)
+            row.update(rms=r.rms, held_out_rms=_rms(sqs[-1], mask)[0], z=z, pair_chi2=chi2,
+                       scatter_factors={t: r.scatter_factors[t] for t in terms if t in r.scatter_factors})
         except PlanecalError as exc:
             row.update(error=exc.message, rejected=f"failed ({exc.message})")
             continue
@@ -388,13 +396,18 @@ def choose_distortion(calibrate: Callable, observations: Observations, options: 
     determined = ", ".join(f"|{t}|/sigma {chosen['z'][t]:.3g}" for t in chosen["terms"] if t not in _TANGENTIAL)
     if chosen["pair_chi2"] is not None:
         determined += f", p1,p2 chi-square {chosen['pair_chi2']:.3g}"
+    if chosen.get("scatter_factors"):  # its tests used sigmas scaled by the scatter over views
+        determined += (" (sigma times the scatter over views, which exceeds it: "
+                       + ", ".join(f"{t} {f:.2g}x" for t, f in chosen["scatter_factors"].items()) + ")")
     simpler = [_name(r["terms"]) for r in rows if r["rejected"] == "fewer terms"]
     rejected = [f"{_name(r['terms'])}: {r['rejected']}" for r in rows if r["rejected"] not in ("chosen", "fewer terms")]
     reason = (f"held-out RMS {chosen['held_out_rms']:.4g} px on {len(held)} held-out views"
               + (f"; determined: {determined}" if determined else "")
               + f"; the richest of the {len(rows)} candidates that pass"
               + (f"; passing with fewer terms: {', '.join(simpler)}" if simpler else "")
-              + (f"; rejected: {'; '.join(rejected)}" if rejected else ""))
+              + (f"; rejected: {'; '.join(rejected)}" if rejected else "")
+              + ("; sigmas times the scatter over views where the views scatter more than they allow"
+                 if any(r.get("scatter_factors") for r in rows) else ""))
     result = calibrate(obs, distortion=chosen["terms"] or "none", **kw)
     result.init = dict(result.init)
     result.init["distortion_selection"] = {"candidates": rows, "held_out_views": [obs.names[i] for i in held],

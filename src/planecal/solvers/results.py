@@ -228,6 +228,12 @@ class CalibrationResult(CameraQuantities):
         ``(view, point id, residual px, round)`` of every point removed by ``reject_outliers``
         (:mod:`planecal.solvers.outliers`); the result is computed without them, and
         ``observations`` no longer hold them. Empty without outlier rejection.
+    scatter_factors
+        Parameter name -> factor by which the scatter of the estimates over the views exceeds
+        what its reported standard deviation allows, for the parameters where the check of
+        :mod:`planecal.solvers.view_scatter` rejects independent corner errors (the factors the
+        "standard deviations are likely too small" warning names, from 1.5 on). Empty where the
+        check passes or does not apply (fewer than 3 views, a refined board, other methods).
     """
 
     camera: Camera
@@ -255,6 +261,7 @@ class CalibrationResult(CameraQuantities):
     warnings: list[str] = field(default_factory=list)
     observations: Observations | None = None
     removed_points: list[tuple[str, int, float, int]] = field(default_factory=list)
+    scatter_factors: dict[str, float] = field(default_factory=dict)
 
     # ------------------------------------------------------------------ convenience
     # (K, dist, params, image_size: CameraQuantities)
@@ -318,6 +325,7 @@ class CalibrationResult(CameraQuantities):
             "method": self.method,
             "warnings": list(self.warnings),
             "removed_points": [list(p) for p in self.removed_points],
+            "scatter_factors": dict(self.scatter_factors),
         }
         if self.cam_from_world is not None:
             d["cam_from_world"] = self.cam_from_world.to_dict()
@@ -393,6 +401,7 @@ class CalibrationResult(CameraQuantities):
                 warnings=_string_list(d.get("warnings", []), "warnings"),  # absent in older files: none
                 observations=embedded_observations(d, where),
                 removed_points=read_rows(d.get("removed_points", []), "removed_points", REMOVED_COLUMNS),
+                scatter_factors=_scatter_factors(d.get("scatter_factors", {}), free),  # absent in older files
             )
             _check_residual_counts(result, views)
             check_std_covariance(result.std, result.free_names, result.covariance)
@@ -744,10 +753,25 @@ def own_copy(obs: Observations) -> Observations:
     return out
 
 
-def _scatter_warnings(sol, free: list[str]) -> list[str]:
-    """The warning of :func:`~planecal.solvers.view_scatter.view_scatter_warning`, as a list."""
-    w = view_scatter_warning(view_scatter(sol, free))
-    return [] if w is None else [w]
+def _scatter_check(sol, free: list[str]) -> tuple[list[str], dict[str, float]]:
+    """The warning of :func:`~planecal.solvers.view_scatter.view_scatter_warning` (as a list) and
+    the factors of the parameters where the check rejects independent errors (``scatter_factors``)."""
+    vs = view_scatter(sol, free)
+    w = view_scatter_warning(vs)
+    factors = {} if vs is None else {n: float(f) for n, f, r in zip(vs.names, vs.factor, vs.rejected) if r}
+    return ([] if w is None else [w]), factors
+
+
+def _scatter_factors(d, free: list[str]) -> dict[str, float]:
+    """``scatter_factors`` of a result file: estimated parameters -> factors >= 1."""
+    d = read_object(d, "scatter_factors")
+    out = {}
+    for n, f in d.items():
+        if n not in free:
+            raise InputError(f"field 'scatter_factors' names {n!r}, which is not an estimated parameter "
+                             f"({', '.join(free)})", hint=_EDITED)
+        out[n] = read_number(f, f"scatter_factors.{n}", nonneg=True)
+    return out
 
 
 def result_from_bundle(
@@ -783,6 +807,7 @@ def result_from_bundle(
     std = {n: float(s) for n, s in zip(lens.param_names, sol.camera_std(0))}
     free = [lens.param_names[i] for i in cb.free_idx]
     rms = float(np.sqrt(np.sum(sq * mask) / max(mask.sum(), 1)))
+    scatter_warnings, scatter_factors = _scatter_check(sol, free)
     return CalibrationResult(
         camera=cam,
         std=std,
@@ -807,6 +832,7 @@ def result_from_bundle(
         warnings=quality_warnings(cam, std, rms, points=np.concatenate([v.image_points for v in obs.views]),
                                   covariance=sol.camera_cov(0), free_names=free,
                                   board_fraction=board_fraction(obs), method=method)
-        + duplicate_view_warnings(obs.views) + _scatter_warnings(sol, free),
+        + duplicate_view_warnings(obs.views) + scatter_warnings,
         observations=own_copy(obs),
+        scatter_factors=scatter_factors,
     )
