@@ -158,3 +158,27 @@ def test_result_records_the_factors_of_the_rejected_parameters_and_saves_them(so
     assert CalibrationResult.from_dict(d).scatter_factors == {}
     r_iid, _ = solution(_noisy(_views(100), 200, smooth=0.0, iid=0.3))
     assert r_iid.scatter_factors == {}
+
+
+def test_advice_names_held_values_and_more_terms_only_where_the_model_has_them():
+    from planecal.solvers.view_scatter import ViewScatter, view_scatter_warning
+
+    vs = ViewScatter(["fx", "cx"], np.array([3.0, 1.0]), np.array([8.0, 8.0]), np.array([1e-6, 0.5]),
+                     np.array([True, False]), np.array([1.8, 1.8]))
+    w = view_scatter_warning(vs)
+    assert "fx 3.0x" in w and "cx" not in w.split("(by ")[1].split(",")[0] and "(more distortion terms)" in w
+    assert "held" not in w
+    w = view_scatter_warning(vs, more_terms=False, held=["cx", "cy"])
+    assert "(a richer lens model)" in w and "more distortion terms" not in w
+    assert "the held cx, cy" in w and "held values that are not the camera's" in w
+    assert view_scatter_warning(replace(vs, rejected=np.array([False, False]))) is None
+
+
+def test_a_held_principal_point_is_named_in_the_advice():
+    obs = _noisy(_views(1), 2, smooth=1.0, iid=0.05)
+    r = calibrate(obs, distortion=DIST, fix_principal_point=True)
+    [w] = _warned(r)
+    assert "the held cx, cy" in w and "(more distortion terms)" in w  # k3 is not estimated with DIST
+    r = calibrate(obs, distortion="k1,k2,p1,p2,k3")
+    [w] = _warned(r)
+    assert "richer lens model" in w and "held" not in w

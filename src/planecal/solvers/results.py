@@ -753,12 +753,23 @@ def own_copy(obs: Observations) -> Observations:
     return out
 
 
+_INTRINSICS = ("fx", "fy", "cx", "cy")
+
+
 def _scatter_check(sol, free: list[str]) -> tuple[list[str], dict[str, float]]:
     """The warning of :func:`~planecal.solvers.view_scatter.view_scatter_warning` (as a list) and
-    the factors of the parameters where the check rejects independent errors (``scatter_factors``)."""
+    the factors of the parameters where the check rejects independent errors (``scatter_factors``).
+    The warning's advice names the held intrinsics (fixed, or ``fy`` tied to ``fx``: "fy/fx") and
+    more distortion terms only where the model has terms that were not estimated."""
     vs = view_scatter(sol, free)
-    w = view_scatter_warning(vs)
     factors = {} if vs is None else {n: float(f) for n, f, r in zip(vs.names, vs.factor, vs.rejected) if r}
+    cb = sol.problem.cameras[0]
+    names = cb.model.param_names
+    tied = {names[d]: names[s] for d, s, _ in cb.ties}
+    fixed = [n for n, f in zip(names, cb.free) if not f]
+    held = [f"{n}/{tied[n]}" if n in tied else n for n in fixed if n in _INTRINSICS]
+    more = any(n not in _INTRINSICS and n != "skew" and n not in tied for n in fixed)
+    w = view_scatter_warning(vs, more_terms=more, held=held)
     return ([] if w is None else [w]), factors
 
 

@@ -166,9 +166,15 @@ def _normal_isf(q: float) -> float:
     return z
 
 
-def view_scatter_warning(vs: ViewScatter | None, *, where: str = "") -> str | None:
+def view_scatter_warning(vs: ViewScatter | None, *, where: str = "", more_terms: bool = True,
+                         held: tuple[str, ...] | list[str] = ()) -> str | None:
     """The warning for a :class:`ViewScatter` that rejects independence with a factor of at
-    least :data:`FACTOR_WARNING`, or None."""
+    least :data:`FACTOR_WARNING`, or None.
+
+    ``more_terms``: the model has distortion terms that were not estimated (the advice names
+    "more distortion terms" only then); ``held``: camera parameters held at given values (a
+    held value that is not the camera's, e.g. a principal point off by 20 px, leaves residuals
+    that move with each view's pose: correlated within views, the cause the advice then names)."""
     if vs is None:
         return None
     big = vs.rejected & (vs.factor >= FACTOR_WARNING)
@@ -176,10 +182,15 @@ def view_scatter_warning(vs: ViewScatter | None, *, where: str = "") -> str | No
         return None
     order = np.argsort(-np.where(big, vs.factor, 0.0))[: min(int(big.sum()), 4)]
     worst = ", ".join(f"{vs.names[i]} {vs.factor[i]:.1f}x" for i in order)
+    causes = []
+    if held:
+        causes.append(f"the held {', '.join(held)} (estimate them, or check where their values came from)")
+    causes.append("a model that fits" + (" (more distortion terms)" if more_terms else " (a richer lens model)"))
+    causes += ["a flatter or better-printed target", "a better corner detector"]
     return (f"{where}the standard deviations are likely too small: the estimates scatter over the views more than "
             f"independent corner errors allow (by {worst}, estimated from the views, p < {ALPHA:g}): the corner "
-            "errors are correlated within views (detector bias, lens or board errors the model does not describe); "
-            "take the standard deviations as that many times larger, or reduce the cause: a model that fits "
-            "(more distortion terms), a flatter or better-printed target, a better corner detector; "
+            "errors are correlated within views (detector bias, lens or board errors the model does not describe"
+            + (", or held values that are not the camera's" if held else "") + "); "
+            f"take the standard deviations as that many times larger, or reduce the cause: {', '.join(causes)}; "
             "`planecal diff` of the calibrations from two halves of the views shows the real scatter "
             "(docs/weak_data.md, 'Standard deviations on real data')")
