@@ -45,3 +45,30 @@ def test_pnp_poses_are_exact_for_a_fisheye_board_beyond_90_degrees():
     for p, t in zip(poses, truth):
         assert rotation_angle(p.R, t.R) < 1e-9
         confirm_equal(p.t, t.t, atol=1e-6, what="t")
+
+
+def test_a_view_the_camera_cannot_unproject_raises_or_is_left_without_a_pose():
+    """strict=False (the single camera's start from a given camera): that view has no pose and the
+    others keep theirs (were: every view fell back to its homography's pose). A lens whose
+    distortion folds 250 px from the centre cannot unproject the points of the image corners."""
+    import pytest
+
+    from planecal import DegenerateGeometryError
+    from planecal.geometry import Pose
+    from planecal.models import Camera
+
+    cam = Camera("opencv5", [500.0, 500.0, 320.0, 240.0, 0.0, -0.6, 0.0, 0.0, 0.0, 0.0], (640, 480))
+    board = planar_grid(4, 3, 10.0)
+    truth = [Pose.from_rotvec([0.1, -0.2, 0.05], [-15.0, -10.0, 300.0]),
+             Pose.from_rotvec([-0.2, 0.1, 0.3], [-10.0, -5.0, 350.0])]
+    views = [View("0", board, cam.project(truth[0].apply(board))),
+             View("1", board, 600.0 + np.mgrid[0:4, 0:3].T.reshape(-1, 2) * [8.0, 8.0] - [0.0, 150.0]),
+             View("2", board, cam.project(truth[1].apply(board)))]
+    obs = Observations(cam.image_size, views)
+    assert int(np.count_nonzero(cam.unproject(views[1].image_points)[1])) < 4
+    with pytest.raises(DegenerateGeometryError, match="view '1'.*cannot unproject"):
+        pnp_poses(cam, obs)
+    poses, rms = pnp_poses(cam, obs, strict=False)
+    assert poses[1] is None and rms[1] == np.inf
+    for j, t in ((0, truth[0]), (2, truth[1])):
+        assert rotation_angle(poses[j].R, t.R) < 1e-7 and rms[j] < 1e-8

@@ -40,7 +40,8 @@ __all__ = ["MIN_NORMALISED_Z", "pnp_poses"]
 MIN_NORMALISED_Z = 0.1
 
 
-def pnp_poses(camera: Camera, obs: Observations, where: str = "") -> tuple[list[Pose | None], np.ndarray]:
+def pnp_poses(camera: Camera, obs: Observations, where: str = "", *,
+              strict: bool = True) -> tuple[list[Pose | None], np.ndarray]:
     """``cam_from_board`` of every view of ``obs`` seen by ``camera`` (intrinsics known).
 
     Parameters
@@ -51,6 +52,9 @@ def pnp_poses(camera: Camera, obs: Observations, where: str = "") -> tuple[list[
         Views of a planar board (``Z = 0``, at least 4 points each).
     where
         Prefix of error messages (e.g. ``"camera 'left': "``).
+    strict
+        A view whose points the model cannot unproject raises (the default); with False it is
+        one more view without a pose (None, ``inf``), and the others are posed.
 
     Returns
     -------
@@ -64,11 +68,15 @@ def pnp_poses(camera: Camera, obs: Observations, where: str = "") -> tuple[list[
     Raises
     ------
     DegenerateGeometryError
-        A view whose points the model cannot unproject (intrinsics of another camera).
+        A view whose points the model cannot unproject (intrinsics of another camera), if ``strict``.
     """
     poses, rms = [], []
     for v in obs.views:
         rays, valid = camera.unproject(v.image_points)
+        if int(np.count_nonzero(valid)) < 4 and not strict:
+            poses.append(None)
+            rms.append(np.inf)
+            continue
         if int(np.count_nonzero(valid)) < 4:
             raise DegenerateGeometryError(
                 f"{where}view {v.name!r}: the known intrinsics cannot unproject its points "

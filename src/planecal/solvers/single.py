@@ -822,16 +822,11 @@ def _given_poses(lens, p0, H, obs: Observations) -> tuple[np.ndarray, np.ndarray
     Planar PnP with the camera's own model (:func:`~planecal.solvers.pnp.pnp_poses`). The poses of
     the homographies ``H`` of the detected points absorb the lens distortion: on a small board under
     k1 = -0.2 they were 5-25 degrees (up to 67) off with the exact intrinsics, and the bundle from
-    the true camera did not converge (``sim.weak.weak_dataset(10)``). A view PnP cannot pose keeps
-    the pose of its homography.
+    the true camera did not converge (``sim.weak.weak_dataset(10)``). A view PnP cannot pose (or
+    whose points this camera cannot unproject) keeps the pose of its homography; the others are PnP's.
     """
-    from .._errors import DegenerateGeometryError
-
     R, t = poses_from_homographies(lens.K_from_params(p0), H)
-    try:
-        poses, _ = pnp_poses(Camera(lens.name, p0, obs.image_size), obs)
-    except DegenerateGeometryError:  # (points this camera cannot unproject: the homographies' poses)
-        return R, t
+    poses, _ = pnp_poses(Camera(lens.name, p0, obs.image_size), obs, strict=False)
     for i, pose in enumerate(poses):
         if pose is not None:
             R[i], t[i] = pose.R, pose.t
