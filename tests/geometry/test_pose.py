@@ -90,6 +90,14 @@ def test_from_matrix_takes_a_rigid_transform_and_removes_rounding():
     q = Pose.from_matrix(rounded)
     np.testing.assert_allclose(q.R.T @ q.R, np.eye(3), atol=1e-14)  # the nearest rotation
     np.testing.assert_allclose(q.R, T_GOOD[:3, :3], atol=1e-4)
+    # rounding in the last row too (a float32 product, 1 - 6e-8), as in R; a real entry is refused
+    single = (T_GOOD.astype(np.float32) @ np.eye(4, dtype=np.float32)).astype(np.float64)
+    single[3] = [1e-8, -2e-8, 0.0, np.float32(1.0) - np.float32(6e-8)]
+    np.testing.assert_allclose(Pose.from_matrix(single).t, T_GOOD[:3, 3], rtol=1e-6)
+    off = T_GOOD.copy()
+    off[3, 0] = 2e-3
+    with pytest.raises(InputError, match="last row"):
+        Pose.from_matrix(off)
 
 
 @pytest.mark.parametrize("make, needle", [
