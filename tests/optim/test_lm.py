@@ -157,6 +157,35 @@ def test_floor_on_noise_free_data_with_a_residual_at_rounding_level():
     assert res.cost < 1e-25
 
 
+def test_a_cost_at_the_problems_own_floor_is_converged_whatever_the_linear_model_says():
+    """A cost at the rounding level of the residuals' computation (LMOptions.cost_floor): the
+    linear model there is rounding too. Noise-free omni data stopped at RMS 1.2e-13 px with "no step
+    reduces the cost although the linear model predicts a reduction of 5.3e-02" on one CPU and
+    converged on another. Here: rounding-level jitter of 1e-13 in the residuals, a wrong gradient
+    (as the jitter's linear model is), and a cost of 4e-26."""
+    t = np.linspace(0.0, 2.0, 40)
+    e = np.exp(-1.3 * t)
+    J = np.column_stack([e, e * (1.0 + 1e-8 * t)])  # nearly collinear: a poorly determined direction
+    noise = 1e-13 * np.random.default_rng(3).standard_normal(t.size)
+
+    def fun(x):
+        return J @ (x - [2.0, 0.0]) + noise, J
+
+    x0 = np.array([2.0, 0.0])
+    lam = {"initial_lambda": 1e-15}  # (undamped steps, as after a long run: along the weak direction)
+    stalled = levenberg_marquardt(Problem(fun, flip_gradient=True), x0, _opts(**lam))
+    assert stalled.stop is Stop.STALLED and stalled.cost < 1e-24  # without a floor: not converged
+    res = levenberg_marquardt(Problem(fun, flip_gradient=True), x0, _opts(cost_floor=1e-20, **lam))
+    assert res.stop is Stop.FLOOR and res.converged and "numerical floor" in res.stop_reason
+    # the right gradient: steps of rounding noise, no test met, the iterations run out
+    out = levenberg_marquardt(Problem(fun), x0, _opts(**lam))
+    assert out.stop is Stop.MAX_ITERATIONS and not out.converged
+    res = levenberg_marquardt(Problem(fun), x0, _opts(cost_floor=1e-20, **lam))
+    assert res.stop is Stop.FLOOR and res.converged and res.iterations == out.iterations
+    far = levenberg_marquardt(Problem(fun, flip_gradient=True), x0 + [1.0, -0.5], _opts(cost_floor=1e-20, **lam))
+    assert far.stop is Stop.STALLED and not far.converged  # a real cost above the floor still stalls
+
+
 def test_a_wrong_gradient_stalls_and_is_not_converged():
     t, y = _exp_data()
     x0 = np.array([1.0, -0.5])

@@ -52,8 +52,9 @@ class Stop(StrEnum):
     """An accepted step reduced the cost by less than ``cost_rtol`` (relative)."""
     FLOOR = "floor"
     """No step reduces the cost, and the least-damped step tried predicts no reduction above
-    the rounding level of the cost or moves the weighted residuals by less than 1e-10: the
-    cost is at its numerical floor."""
+    the rounding level of the cost or moves the weighted residuals by less than 1e-10, or the
+    cost is at most ``cost_floor`` (also when the iterations ran out there): the cost is at its
+    numerical floor."""
     STALLED = "stalled"
     """No step reduces the cost although the least-damped step tried predicts a reduction
     above the rounding level and moves the residuals measurably: the Jacobian does not match
@@ -134,6 +135,13 @@ class LMOptions:
         Initial damping relative to the unit diagonal of the scaled system.
     redundancy
         Degrees of freedom of the residual (n_residuals - n_parameters), for sigma0.
+    cost_floor
+        A cost at or below which the residuals are at the rounding level of their own
+        computation (the problem's to say: e.g. pixels computed to ~1e-13 of their size): when
+        no step reduces such a cost, or the iterations run out at it, the optimiser stops at
+        its floor (converged) whatever the linear model predicts, which is rounding there too
+        (the other tests are not changed: a cost reaching it still iterates to them).
+        0: no such level.
     linearize_steps
         Evaluate a step by linearising the problem at it (the linearisation gives the cost too)
         instead of computing its cost alone, while the previous step was accepted with a
@@ -150,6 +158,7 @@ class LMOptions:
     gradient_tol: float = 1e-12
     initial_lambda: float = 1e-4
     redundancy: int = 1
+    cost_floor: float = 0.0
     linearize_steps: bool = False
 
 
@@ -368,7 +377,7 @@ def levenberg_marquardt(problem: LeastSquaresProblem, state, options: LMOptions 
             nu *= 2.0
             if lam > _MAX_LAMBDA:
                 if (cost <= 1e-20 * max(history[0], 1e-300) or not pred_rejected > _FLOOR_RTOL * cost
-                        or step_rejected <= _FLOOR_STEP):
+                        or step_rejected <= _FLOOR_STEP or cost <= opt.cost_floor):
                     stop = Stop.FLOOR
                     reason = "converged: cost at its numerical floor (no further decrease possible)"
                 else:
@@ -379,6 +388,8 @@ def levenberg_marquardt(problem: LeastSquaresProblem, state, options: LMOptions 
                         "the cost, or the cost is not smooth here)"
                     )
                 break
+    if stop is Stop.MAX_ITERATIONS and cost <= opt.cost_floor:  # (steps of rounding noise meet no test)
+        stop, reason = Stop.FLOOR, "converged: cost at its numerical floor (no further decrease possible)"
     return LMResult(state, cost, it, stop in _CONVERGED, reason, sys, history, stop)
 
 

@@ -702,6 +702,20 @@ IMAGE_SIGMA_ROUNDS = 5
 IMAGE_SIGMA_RTOL = 0.01
 
 
+#: Relative rounding of a computed image point: a projection (rotation, distortion, intrinsics) of
+#: a few tens of operations, each rounding by eps = 2.2e-16, lands within ~1e3 eps of its size.
+#: Noise-free data reach it: an omni lens of 120 degrees stopped at RMS 1.2e-13 px of 640 x 480
+#: images with "no step reduces the cost" (LMOptions.cost_floor).
+PROJECTION_ROUNDING = 1e3 * float(np.finfo(np.float64).eps)
+
+
+def residual_cost_floor(problem: BundleProblem) -> float:
+    """The cost (0.5 sum of squared residuals, px^2) of residuals at the rounding level of the
+    projections: :data:`PROJECTION_ROUNDING` times the largest image coordinate, per coordinate."""
+    scale = float(np.max(np.abs(problem.img[problem.mask]), initial=1.0))
+    return 0.5 * 2 * int(problem.n_obs) * (PROJECTION_ROUNDING * scale) ** 2
+
+
 def solve_bundle(
     problem: BundleProblem,
     state: BundleState,
@@ -726,6 +740,7 @@ def solve_bundle(
         )
     opt = options or LMOptions()
     opt.redundancy = problem.redundancy
+    opt.cost_floor = residual_cost_floor(problem)
     lm = levenberg_marquardt(problem, state, opt)
     if raise_on_singular:
         _check_focal_lengths(lm.state, param_labels)
