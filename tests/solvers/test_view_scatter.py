@@ -182,3 +182,83 @@ def test_a_held_principal_point_is_named_in_the_advice():
     r = calibrate(obs, distortion="k1,k2,p1,p2,k3")
     [w] = _warned(r)
     assert "richer lens model" in w and "held" not in w
+
+
+# ------------------------------------------------------------------ rigs: the frames are the clusters
+def _rig(seed: int, noise: float, smooth: float, visibility: str = "full") -> tuple:
+    """A 3-camera rig of 20 frames; each image's points get iid noise and, for ``smooth`` > 0, a
+    smooth field of their own (correlated within each view, as on real boards)."""
+    from planecal.observations import View
+    from planecal.sim.rig_scene import random_rig_scene
+
+    sc = random_rig_scene(3, 20, np.random.default_rng(seed), model="opencv5", skew=False, visibility=visibility)
+    rng = np.random.default_rng(1000 + seed)
+    per = {}
+    for c, cam in enumerate(sc.cameras):
+        W, H = cam.image_size
+        views = []
+        for j, name in enumerate(sc.frame_names):
+            if not sc.visibility[c, j]:
+                continue
+            uv = sc.project(c, j)
+            x = (uv - [W / 2, H / 2]) / [W / 2, H / 2]
+            basis = np.stack([x[:, 0] ** 2, x[:, 0] * x[:, 1], x[:, 1] ** 2], 1)
+            uv = uv + basis @ rng.normal(0.0, smooth / np.sqrt(3), (3, 2)) + rng.normal(0.0, noise, uv.shape)
+            views.append(View(name, sc.board, uv))
+        per[sc.names[c]] = Observations(cam.image_size, views)
+    return sc, per
+
+
+def test_rig_frames_that_scatter_warn_and_the_factor_is_the_jackknife_over_frames():
+    from planecal import calibrate_rig
+
+    _, per = _rig(0, 0.05, 1.0)
+    r = calibrate_rig(per, distortion="k1,k2")
+    [w] = _warned(r)
+    assert r.scatter_factors and all(f > 1 for f in r.scatter_factors.values())
+    big = {k: f for k, f in r.scatter_factors.items() if k.split(".")[1] not in ("rx", "ry", "rz", "tx", "ty", "tz")}
+    label, factor = max(big.items(), key=lambda kv: kv[1])
+    top = max(r.scatter_factors, key=r.scatter_factors.get)
+    assert label.split(".")[0] in per and f"{top} {r.scatter_factors[top]:.1f}x" in w  # (the 4 largest are named)
+    # against a real delete-one-frame jackknife of the largest intrinsic factor (20 re-solves)
+    cam, name = label.split(".")
+    frames = [v.name for v in next(iter(per.values())).views]
+    th = []
+    for f in frames:
+        sub = {n: o.subset([i for i, v in enumerate(o.views) if v.name != f]) for n, o in per.items()}
+        th.append(calibrate_rig(sub, distortion="k1,k2").cameras[cam].params[name])
+    th = np.array(th)
+    n = len(th)
+    jack = np.sqrt((n - 1) / n * np.sum((th - th.mean()) ** 2))
+    # the factor is the infinitesimal (linearised) jackknife: a frame's real deletion moves the
+    # estimate by its leverage more, 1 / (1 - h), and a rig's frames carry more leverage than a single
+    # camera's views (3 cameras' 36 parameters over 20 frames): here 4.0x against the real 5.9x
+    assert factor < jack / r.cameras[cam].std[name] < 1.6 * factor
+
+
+def test_rig_iid_noise_does_not_warn_and_results_save_the_factors():
+    from planecal import RigResult, calibrate_rig
+    from planecal._errors import FileFormatError
+
+    for seed in range(3):
+        _, per = _rig(10 + seed, 0.3, 0.0, visibility="partial" if seed else "full")
+        r = calibrate_rig(per, distortion="k1,k2")
+        assert not _warned(r) and r.scatter_factors == {}, r.warnings
+    _, per = _rig(0, 0.05, 1.0)
+    r = calibrate_rig(per, distortion="k1,k2")
+    back = RigResult.from_dict(r.to_dict())
+    assert back.scatter_factors == r.scatter_factors != {}
+    d = r.to_dict()
+    d["scatter_factors"] = {"nocam.fx": 2.0}
+    with pytest.raises(FileFormatError, match="scatter_factors.*nocam.fx"):
+        RigResult.from_dict(d)
+
+
+def test_rig_check_is_not_made_against_a_covariance_with_more_than_the_views():
+    """A refined board, or held intrinsics with their covariance: the reported sigma carry more than
+    the views, so the views' scatter is not the measure (docs/weak_data.md)."""
+    from planecal import calibrate_rig
+
+    _, per = _rig(0, 0.05, 1.0)
+    r = calibrate_rig(per, distortion="k1,k2", refine_board=0.1)
+    assert not _warned(r) and r.scatter_factors == {}

@@ -23,7 +23,7 @@ from ..observations import VERSION as OBSERVATIONS_VERSION
 from ..observations import Observations
 from .observability import FOCAL_REL_STD, board_fraction, findings
 from .outliers import outlier_rows
-from .view_scatter import view_scatter, view_scatter_warning
+from .view_scatter import frame_scatter, view_scatter_warning
 
 __all__ = ["CalibrationResult", "CAMERA_FORMAT", "RESULT_VERSION", "embedded_observations", "nan_to_none",
            "quality_warnings", "result_from_bundle", "write_result_json"]
@@ -401,7 +401,7 @@ class CalibrationResult(CameraQuantities):
                 warnings=_string_list(d.get("warnings", []), "warnings"),  # absent in older files: none
                 observations=embedded_observations(d, where),
                 removed_points=read_rows(d.get("removed_points", []), "removed_points", REMOVED_COLUMNS),
-                scatter_factors=_scatter_factors(d.get("scatter_factors", {}), free),  # absent in older files
+                scatter_factors=read_scatter_factors(d.get("scatter_factors", {}), free),  # absent in older files
             )
             _check_residual_counts(result, views)
             check_std_covariance(result.std, result.free_names, result.covariance)
@@ -756,31 +756,41 @@ def own_copy(obs: Observations) -> Observations:
 _INTRINSICS = ("fx", "fy", "cx", "cy")
 
 
-def _scatter_check(sol, free: list[str]) -> tuple[list[str], dict[str, float]]:
-    """The warning of :func:`~planecal.solvers.view_scatter.view_scatter_warning` (as a list) and
-    the factors of the parameters where the check rejects independent errors (``scatter_factors``).
-    The warning's advice names the held intrinsics (fixed, or ``fy`` tied to ``fx``: "fy/fx") and
-    more distortion terms only where the model has terms that were not estimated."""
-    vs = view_scatter(sol, free)
+def scatter_check(sol, labels: list[str], cols, camera_names: list[str] | None = None,
+                  held_cameras: Sequence[str] = ()) -> tuple[list[str], dict[str, float]]:
+    """The check of the scatter over frames (:func:`~planecal.solvers.view_scatter.frame_scatter`)
+    of the reduced parameters ``cols`` of ``sol`` (named ``labels``): its warning (as a list) and
+    the factors of the parameters where it rejects independent errors (``scatter_factors``).
+
+    The warning's advice names the held intrinsics (fixed, or ``fy`` tied to ``fx``: "fy/fx";
+    ``held_cameras``: cameras whose intrinsics were given and held, "NAME's intrinsics") and more
+    distortion terms only where a model has terms that were not estimated. ``camera_names``
+    prefix the held parameters of a rig's cameras (None: one camera, no prefix)."""
+    vs = frame_scatter(sol, labels, cols)
     factors = {} if vs is None else {n: float(f) for n, f, r in zip(vs.names, vs.factor, vs.rejected) if r}
-    cb = sol.problem.cameras[0]
-    names = cb.model.param_names
-    tied = {names[d]: names[s] for d, s, _ in cb.ties}
-    fixed = [n for n, f in zip(names, cb.free) if not f]
-    held = [f"{n}/{tied[n]}" if n in tied else n for n in fixed if n in _INTRINSICS]
-    more = any(n not in _INTRINSICS and n != "skew" and n not in tied for n in fixed)
-    w = view_scatter_warning(vs, more_terms=more, held=held)
+    held, more = [f"{n}'s intrinsics" for n in held_cameras], False
+    for c, cb in enumerate(sol.problem.cameras):
+        names = cb.model.param_names
+        tied = {names[d]: names[s] for d, s, _ in cb.ties}
+        fixed = [n for n, f in zip(names, cb.free) if not f]
+        cam = None if camera_names is None else camera_names[c]
+        if cam in held_cameras or not cb.free.any():
+            continue
+        pre = "" if cam is None else f"{cam}."
+        held += [pre + (f"{n}/{tied[n]}" if n in tied else n) for n in fixed if n in _INTRINSICS]
+        more = more or any(n not in _INTRINSICS and n != "skew" and n not in tied for n in fixed)
+    w = view_scatter_warning(vs, more_terms=more, held=held, clusters="views" if camera_names is None else "frames")
     return ([] if w is None else [w]), factors
 
 
-def _scatter_factors(d, free: list[str]) -> dict[str, float]:
-    """``scatter_factors`` of a result file: estimated parameters -> factors >= 1."""
+def read_scatter_factors(d, labels: Sequence[str]) -> dict[str, float]:
+    """``scatter_factors`` of a result file: estimated parameters (``labels``) -> factors >= 0."""
     d = read_object(d, "scatter_factors")
     out = {}
     for n, f in d.items():
-        if n not in free:
+        if n not in labels:
             raise InputError(f"field 'scatter_factors' names {n!r}, which is not an estimated parameter "
-                             f"({', '.join(free)})", hint=_EDITED)
+                             f"({', '.join(labels)})", hint=_EDITED)
         out[n] = read_number(f, f"scatter_factors.{n}", nonneg=True)
     return out
 
@@ -818,7 +828,7 @@ def result_from_bundle(
     std = {n: float(s) for n, s in zip(lens.param_names, sol.camera_std(0))}
     free = [lens.param_names[i] for i in cb.free_idx]
     rms = float(np.sqrt(np.sum(sq * mask) / max(mask.sum(), 1)))
-    scatter_warnings, scatter_factors = _scatter_check(sol, free)
+    scatter_warnings, scatter_factors = scatter_check(sol, free, sol.problem.cam_cols[0])
     return CalibrationResult(
         camera=cam,
         std=std,

@@ -6,7 +6,9 @@ corner errors are independent. Real corner errors are not (detector bias, lens o
 the model does not describe): they are correlated between the points of a view, and the
 estimates then move from view to view many times more than the formal standard deviations say
 (2-7x on the real data sets of docs/weak_data.md). This module measures that scatter from the
-views themselves, without a second solve.
+views themselves, without a second solve: over the views of one camera (:func:`view_scatter`), or
+over the frames of a rig, each frame's views of all cameras together (:func:`frame_scatter`; the
+single camera's views are its frames, the same computation).
 
 The measure is the cluster-robust ("sandwich") variance with the views as clusters, the
 linearised delete-one-view jackknife (Liang & Zeger 1986; the infinitesimal jackknife): with
@@ -39,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ALPHA", "FACTOR_WARNING", "ViewScatter", "view_scatter", "view_scatter_warning"]
+__all__ = ["ALPHA", "FACTOR_WARNING", "ViewScatter", "frame_scatter", "view_scatter", "view_scatter_warning"]
 
 ALPHA = 1e-3
 """False-alarm probability of the test over all camera parameters (for independent errors)."""
@@ -86,38 +88,65 @@ def view_scatter(sol, names: list[str]) -> ViewScatter | None:
     fixed camera, fewer than 3 views, no sigma0 or a singular system.
     """
     problem = sol.problem
-    terms = getattr(sol.lm.system, "view_terms", None)
-    nz = len(names)
-    s0 = float(sol.sigma0)
-    if (terms is None or problem.board_free or len(problem.cameras) != 1 or nz == 0 or not sol.rank_ok
-            or not np.isfinite(s0) or s0 <= 0 or len(problem.vc) < 3):
+    if len(problem.cameras) != 1 or not len(names):
         return None
-    cc = np.concatenate([problem.cam_cols[0]] + ([problem.ext_cols[0]] if problem.ext_cols[0] is not None else []))
-    A = sol.cov_r[np.ix_(cc, cc)] / s0**2
+    return frame_scatter(sol, list(names), problem.cam_cols[0][: len(names)])
+
+
+def frame_scatter(sol, names: list[str], cols: np.ndarray) -> ViewScatter | None:
+    """The scatter over frames of a :class:`~planecal.solvers.bundle.BundleSolution` of any
+    number of cameras, for its reduced parameters ``cols`` (named ``names``).
+
+    The clusters are the frames (one board pose each): leaving a frame out removes the views of
+    every camera that saw it, whose residuals share that pose (and, for a rig, the board's
+    position errors). A single camera's frames are its views. ``cols`` index the reduced
+    parameters (cameras' intrinsics and extrinsics; not board points). None where the check
+    does not apply (see :func:`view_scatter`; with fewer than 3 frames too).
+    """
+    problem = sol.problem
+    terms = getattr(sol.lm.system, "view_terms", None)
+    s0 = float(sol.sigma0)
+    cols = np.asarray(cols, dtype=np.int64)
+    if (terms is None or problem.board_free or len(cols) == 0 or not sol.rank_ok or not np.isfinite(s0)
+            or s0 <= 0 or len(np.unique(problem.vf)) < 3):
+        return None
+    n_r = problem.n_r
+    A = sol.cov_r[:n_r, :n_r] / s0**2
     if not np.all(np.isfinite(A)):
         return None
-    gs, Ss = [], []
-    for _c, _sl, ncc, G, gv in terms:
-        S, g = G[:, :ncc, :ncc], gv[:, :ncc]
-        if G.shape[1] > ncc:  # the view's pose, eliminated (its gradient is ~0 at the optimum)
-            Gre = G[:, :ncc, ncc:]
-            try:
-                X = np.linalg.solve(G[:, ncc:, ncc:], np.concatenate([np.swapaxes(Gre, 1, 2), gv[:, ncc:, None]], 2))
-            except np.linalg.LinAlgError:
+    # every view: its frame, camera and terms (Gram block G over [camera columns cc, frame pose], gradient)
+    rows: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # (c, fv, cc, G, gv)
+    for c, sl, ncc, G, gv in terms:
+        cc = np.concatenate([problem.cam_cols[c]] + ([problem.ext_cols[c]] if problem.ext_cols[c] is not None
+                                                     else []))[:ncc]
+        rows.append((c, problem._cam[c]["fv"][sl], cc, G, gv))
+    n_f = int(problem.n_frames)
+    seen = np.zeros((len(problem.cameras), n_f), dtype=bool)
+    for c, fv, *_ in rows:
+        seen[c, fv] = True
+    patterns, group = np.unique(seen.T, axis=0, return_inverse=True)
+    group = np.asarray(group).reshape(-1)
+    ds, ws = [], []
+    for k, pattern in enumerate(patterns):  # frames seen by the same cameras share their columns
+        cams = np.flatnonzero(pattern)
+        parts = [r for r in rows if r[0] in cams]
+        if not parts:
+            continue
+        sup = np.unique(np.concatenate([r[2] for r in parts]))
+        frames = np.flatnonzero(group == k)
+        for at in range(0, len(frames), _FRAMES_PER_BLOCK):  # (bounded memory: Fg m^2 per array)
+            out = _pattern_terms(A, cols, sup, frames[at: at + _FRAMES_PER_BLOCK], parts, n_f, n_r,
+                                 problem.frames_free)
+            if out is None:
                 return None
-            S = S - Gre @ X[..., :ncc]
-            g = g - (Gre @ X[..., ncc:])[..., 0]
-        gs.append(g)
-        Ss.append(S)
-    g, S = np.concatenate(gs), np.concatenate(Ss)
-    d = g @ A  # (V, n): the linearised change of the estimate when a view is left out (A symmetric)
-    Q = A @ S  # (V, n, n) = A S_v
-    B = Q @ A  # A S_v A
-    w = np.diagonal(B, axis1=1, axis2=2) - np.diagonal(Q @ B, axis1=1, axis2=2)
-    w = np.maximum(w[:, :nz], 0.0)
+            ds.append(out[0])
+            ws.append(out[1])
+    if not ds:
+        return None
+    d, w = np.concatenate(ds), np.maximum(np.concatenate(ws), 0.0)
     c1, c2, c3 = w.sum(0), np.sum(w**2, 0), np.sum(w**3, 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.sum(d[:, :nz] ** 2, 0) / (s0**2 * c1)
+        ratio = np.sum(d**2, 0) / (s0**2 * c1)
         scale, dof = c3 / c2, c2**3 / c3**2
         shift = c1 - scale * dof
     ok = np.isfinite(ratio) & np.isfinite(dof) & (dof > 0) & (c1 > 0)
@@ -129,6 +158,56 @@ def view_scatter(sol, names: list[str]) -> ViewScatter | None:
     threshold = np.sqrt((scale * chi2_isf(ALPHA / len(names), dof) + shift) / c1)
     factor = np.sqrt(ratio)
     return ViewScatter(names, factor, dof, p, factor > threshold, threshold)
+
+
+#: Frames of one visibility pattern handled at once by :func:`frame_scatter` (its arrays hold
+#: ``m^2`` numbers per frame, m the columns of the cameras that see it: 8 cameras of 15 columns,
+#: 64 frames, 7 MB each).
+_FRAMES_PER_BLOCK = 64
+
+
+def _pattern_terms(A, cols, sup, frames, parts, n_f: int, n_r: int, frames_free: bool):
+    """For :func:`frame_scatter`: of frames ``frames`` (seen by the same cameras, whose reduced
+    columns are ``sup``), the linearised change ``d (F, p)`` of the parameters ``cols`` when each is
+    left out and the weights ``w (F, p)`` of its expectation (module docstring). None: a frame
+    pose the frame's views do not determine."""
+    m, Fg = len(sup), len(frames)
+    where = -np.ones(n_f, dtype=np.int64)
+    where[frames] = np.arange(Fg)
+    pos = np.searchsorted(sup, np.arange(n_r))
+    ne = 6 if frames_free else 0
+    Srr, gr = np.zeros((Fg, m, m)), np.zeros((Fg, m))
+    Hre, Hee, ge = np.zeros((Fg, m, ne)), np.zeros((Fg, ne, ne)), np.zeros((Fg, ne))
+    for _c, fv, cc, G, gv in parts:
+        i = where[fv]
+        keep = i >= 0
+        if not keep.any():
+            continue
+        i, Gk, gk = i[keep], G[keep], gv[keep]
+        ncc = len(cc)
+        pc = pos[cc]
+        # (a camera sees a frame once: its rows of one chunk go to distinct frames)
+        Srr[np.ix_(i, pc, pc)] += Gk[:, :ncc, :ncc]
+        gr[i[:, None], pc[None, :]] += gk[:, :ncc]
+        if ne:
+            Hre[i[:, None], pc[None, :], :] += Gk[:, :ncc, ncc:]
+            Hee[i] += Gk[:, ncc:, ncc:]
+            ge[i] += gk[:, ncc:]
+    if ne:  # the frame's pose eliminated (its gradient is ~0 at the optimum)
+        try:
+            X = np.linalg.solve(Hee, np.concatenate([np.swapaxes(Hre, 1, 2), ge[:, :, None]], 2))
+        except np.linalg.LinAlgError:
+            return None
+        Srr -= np.einsum("fak,fkb->fab", Hre, X[..., :m])
+        gr -= np.einsum("fak,fk->fa", Hre, X[..., m])
+    As = A[np.ix_(cols, sup)]  # (p, m)
+    Ass = A[np.ix_(sup, sup)]
+    d = gr @ As.T  # (Fg, p)
+    # U_f = A_s S_f (p, m): (A S A)_jj = U_f[j] . A_s[j], (A S A S A)_jj = U_f[j] . (U_f A_ss)[j], each
+    # over all frames as one plain matrix product (a stacked matmul is not BLAS)
+    U = (Srr.reshape(Fg * m, m) @ As.T).reshape(Fg, m, -1).transpose(0, 2, 1).copy()
+    W = (U.reshape(-1, m) @ Ass).reshape(U.shape)
+    return d, np.einsum("fja,ja->fj", U, As) - np.einsum("fja,fja->fj", U, W)
 
 
 # The chi-square tail by the Wilson-Hilferty cube-root transformation (Wilson & Hilferty 1931):
@@ -167,14 +246,15 @@ def _normal_isf(q: float) -> float:
 
 
 def view_scatter_warning(vs: ViewScatter | None, *, where: str = "", more_terms: bool = True,
-                         held: tuple[str, ...] | list[str] = ()) -> str | None:
+                         held: tuple[str, ...] | list[str] = (), clusters: str = "views") -> str | None:
     """The warning for a :class:`ViewScatter` that rejects independence with a factor of at
     least :data:`FACTOR_WARNING`, or None.
 
     ``more_terms``: the model has distortion terms that were not estimated (the advice names
     "more distortion terms" only then); ``held``: camera parameters held at given values (a
     held value that is not the camera's, e.g. a principal point off by 20 px, leaves residuals
-    that move with each view's pose: correlated within views, the cause the advice then names)."""
+    that move with each view's pose: correlated within views, the cause the advice then names);
+    ``clusters``: what the estimates scatter over (``"frames"`` for a rig)."""
     if vs is None:
         return None
     big = vs.rejected & (vs.factor >= FACTOR_WARNING)
@@ -187,10 +267,10 @@ def view_scatter_warning(vs: ViewScatter | None, *, where: str = "", more_terms:
         causes.append(f"the held {', '.join(held)} (estimate them, or check where their values came from)")
     causes.append("a model that fits" + (" (more distortion terms)" if more_terms else " (a richer lens model)"))
     causes += ["a flatter or better-printed target", "a better corner detector"]
-    return (f"{where}the standard deviations are likely too small: the estimates scatter over the views more than "
+    return (f"{where}the standard deviations are likely too small: the estimates scatter over the {clusters} more than "
             f"independent corner errors allow (by {worst}, estimated from the views, p < {ALPHA:g}): the corner "
             "errors are correlated within views (detector bias, lens or board errors the model does not describe"
             + (", or held values that are not the camera's" if held else "") + "); "
             f"take the standard deviations as that many times larger, or reduce the cause: {', '.join(causes)}; "
-            "`planecal diff` of the calibrations from two halves of the views shows the real scatter "
+            f"`planecal diff` of the calibrations from two halves of the {clusters} shows the real scatter "
             "(docs/weak_data.md, 'Standard deviations on real data')")

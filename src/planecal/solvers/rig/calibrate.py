@@ -22,6 +22,7 @@ from ..observability import Finding, check_strict, findings
 from ..options import check_reject_outliers, fix_items
 from ..outliers import reject_outliers as reject_outliers_loop
 from ..plane_pose import relative_pose_average
+from ..results import scatter_check
 from ..single import calibrate, check_common_options, check_fix, select_model
 from .data import _as_rig, _per_camera, _prepare, _resolve_reference, bundle_views
 from .initialise import initial_solution
@@ -230,6 +231,11 @@ def calibrate_rig(
                                                     board_sigma_z, image_sigma, max_iterations,
                                                     camera_free=camera_free, loss=lossf)
     held_cov = _held_covariances(names, known, init, sol, mode, opts, refine_intrinsics)
+    # the scatter over frames against the data's own covariance: not where the covariance carries more
+    # than the views (held intrinsics' covariance, priors of known intrinsics, a refined board)
+    scatter = ([], {}) if held_cov or priors or refine_board is not None else scatter_check(
+        sol, sol.problem.param_labels(names)[: sol.problem.n_r], np.arange(sol.problem.n_r), names,
+        held_cameras=[n for n in names if n in known and not refine_intrinsics])
     if held_cov:  # (the held intrinsics' own uncertainty in the poses' covariance)
         sol = propagate_held_intrinsics(sol, {c: hb for c, hb in held_cov.items()})
         options["held_covariance"] = {names[c]: {"names": [blk.model.param_names[i] for i in blk.free_idx],
@@ -241,7 +247,8 @@ def calibrate_rig(
     held = _held_intrinsics(names, models, opts, known, sol, mode, method, refine_intrinsics)
     result = _noted(_make_result(data, sol, names, ref_name, init, initial, options, method, held=held,
                                  alone=alone), data)
-    result.warnings += aspect
+    result.warnings += aspect + scatter[0]
+    result.scatter_factors = scatter[1]
     if mode == "poses":
         _poses_mode_findings(result, data, names, models, opts, known, sol, method, lossf, held_cov)
     if not refine_intrinsics:

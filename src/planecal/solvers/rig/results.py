@@ -40,6 +40,7 @@ from ..results import (
     read_object,
     read_pose,
     read_rows,
+    read_scatter_factors,
     read_std,
     read_text,
     reading_fields,
@@ -207,6 +208,13 @@ class RigResult:
         ``(camera, frame, point id, residual px, round)`` of every point removed by
         ``reject_outliers`` (:mod:`planecal.solvers.outliers`); the result is computed without them,
         and ``observations`` no longer hold them. Empty without outlier rejection.
+    scatter_factors
+        Parameter label (``right.fx``, ``right.tx``) -> factor by which the estimates scatter over the
+        frames more than their reported standard deviations allow, where the check of
+        :func:`~planecal.solvers.view_scatter.frame_scatter` rejects independent corner errors (the
+        factors the "standard deviations are likely too small" warning names). Empty where it passes
+        or does not apply (no refinement, a refined board, held intrinsics with a covariance or as
+        priors).
     """
 
     cameras: dict[str, RigCamera]
@@ -233,6 +241,7 @@ class RigResult:
     warnings: list[str] = field(default_factory=list)
     observations: RigObservations | None = None
     removed_points: list[tuple[str, str, int, float, int]] = field(default_factory=list)
+    scatter_factors: dict[str, float] = field(default_factory=dict)
 
     # ------------------------------------------------------------------ convenience
     @property
@@ -308,6 +317,7 @@ class RigResult:
             "initial": nan_to_none(self.initial),
             "outliers": [list(o) for o in self.outliers],
             "removed_points": [list(p) for p in self.removed_points],
+            "scatter_factors": dict(self.scatter_factors),
             "options": self.options,
             "warnings": list(self.warnings),
         }
@@ -383,6 +393,9 @@ class RigResult:
                 board_std=None if board is None else board_std,
                 warnings=_string_list(d.get("warnings", []), "warnings"),  # absent in older files: none
                 observations=_embedded_rig_observations(d, where),
+                scatter_factors=read_scatter_factors(d.get("scatter_factors", {}), [  # absent in older files
+                    f"{n}.{p}" for n, c in cams.items()
+                    for p in (*c.camera.param_names, "rx", "ry", "rz", "tx", "ty", "tz")]),
             )
 
     @classmethod
