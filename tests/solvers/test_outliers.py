@@ -247,3 +247,37 @@ def test_removing_outliers_keeps_the_skipped_images_and_their_reasons(rng):
     r = calibrate(obs, reject_outliers=3.0)
     assert r.removed_points and r.observations.skipped == ["blurred.jpg"]
     assert r.observations.skipped_reasons == {"blurred.jpg": "chessboard not found"}
+
+
+def test_a_rigs_outliers_name_points_by_id_as_its_removed_points_do():
+    """The rig's outliers named a point by its index in the padded view the bundle solved (were: index
+    7 of a partial ChArUco view whose point 7 has id 23); now by id, by its own rule: the points with a
+    residual coordinate above 3 sigma0 of the rig."""
+    from planecal import calibrate_rig
+    from planecal.observations import Observations, View
+    from planecal.sim.rig_scene import random_rig_scene
+
+    sc = random_rig_scene(2, 8, np.random.default_rng(5), model="opencv5", skew=False)
+    rng = np.random.default_rng(6)
+    per = {}
+    for c, name in enumerate(sc.names):
+        views = []
+        for j, f in enumerate(sc.frame_names):
+            keep = np.sort(rng.choice(len(sc.board), 40, replace=False))  # a partial view: ids not positions
+            uv = sc.project(c, j)[keep] + rng.normal(0.0, 0.2, (40, 2))
+            views.append(View(f, sc.board[keep], uv, ids=keep + 100))
+        per[name] = Observations(sc.cameras[c].image_size, views)
+    per[sc.names[1]].views[2].image_points[5] += [4.0, -3.0]
+    r = calibrate_rig(per, distortion="k1,k2")
+    thr = 3.0 * r.sigma0
+    want = set()
+    for n, cam in r.cameras.items():
+        for m, res in zip(cam.view_names, cam.residuals):
+            v = next(v for v in per[n].views if v.name == m)
+            want |= {(n, m, int(v.ids[k])) for k in np.flatnonzero(np.abs(res).max(1) > thr)}
+    assert {(n, f, i) for n, f, i, _ in r.outliers} == want
+    assert (sc.names[1], sc.frame_names[2], int(per[sc.names[1]].views[2].ids[5])) in want
+    out = calibrate_rig(per, distortion="k1,k2", reject_outliers=4)
+    assert all(i >= 100 for _, _, i, _ in out.outliers)
+    assert (sc.names[1], sc.frame_names[2], int(per[sc.names[1]].views[2].ids[5])) in {
+        (n, f, i) for n, f, i, _, _ in out.removed_points}

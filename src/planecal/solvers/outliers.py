@@ -78,6 +78,22 @@ def outlier_rows(names, residuals, views, sigma0: float, firsts: dict | None = N
     return rows
 
 
+def rig_outlier_rows(result, firsts: dict | None = None) -> list[tuple[str, str, int, float]]:
+    """The outlier report of a rig result: ``(camera, frame, point id, residual norm px)``, each
+    camera's views as a single camera's (:func:`outlier_rows`) against the rig's sigma0; a point is
+    named as in ``removed_points`` (its id, or its index in the view as first given: ``firsts[(camera,
+    frame)]``). Empty without observations (files written before they were saved)."""
+    if result.observations is None:
+        return []
+    rows = []
+    for n, cam in result.cameras.items():
+        views = {v.name: v for v in result.observations.cameras[n].views}
+        mine = {m: f for (c, m), f in (firsts or {}).items() if c == n}
+        rows += [(n, *row) for row in outlier_rows(cam.view_names, cam.residuals, [views[m] for m in cam.view_names],
+                                                   result.sigma0, mine)]
+    return rows
+
+
 def remove_points(obs: Observations, flagged: dict[str, np.ndarray]) -> Observations:
     """``obs`` without the points ``flagged[view name]`` (a boolean mask over the view's points)."""
     views = []
@@ -181,7 +197,10 @@ def reject_outliers(solve: Callable, obs: Observations | RigObservations, k: flo
         obs = remove(result.observations, flagged)
         result = solve(obs)
     result.removed_points = removed
-    if not rig:  # the report of points above 3 sigma0 names them as removed_points does
+    # the report of points above 3 sigma0 names them as removed_points does
+    if rig:
+        result.outliers = rig_outlier_rows(result, index)
+    else:
         firsts = {name: ids for (_, name), ids in index.items()}
         result.outliers = outlier_rows(result.view_names, result.residuals, result.observations.views, result.sigma0,
                                        firsts)

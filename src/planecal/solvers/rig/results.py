@@ -19,7 +19,7 @@ from ...models.camera import Camera, PosedCamera
 from ...observations import RIG_OBSERVATIONS_FORMAT, Observations, RigObservations
 from ..bundle import BundleSolution
 from ..observability import board_fraction, edge_on_warnings
-from ..options import SIGMA0_FLOOR_PX
+from ..outliers import rig_outlier_rows
 from ..results import (
     CameraQuantities,
     _string_list,
@@ -652,12 +652,6 @@ def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, opti
         fstd = np.sqrt(np.maximum(np.einsum("eii->ei", sol.cov_frames), 0.0))
     else:
         fstd = np.zeros((len(data.frames), 6))
-    outliers = []
-    thr = 3.0 * max(float(sol.sigma0), SIGMA0_FLOOR_PX)  # (not round-off of noise-free data)
-    if thr > 0:
-        big = (np.abs(res).max(-1) > thr) & problem.mask
-        for v, k in zip(*np.nonzero(big)):
-            outliers.append((names[problem.vc[v]], data.frames[problem.vf[v]], int(k), float(np.sqrt(sq[v, k]))))
     result = RigResult(
         cameras=cams,
         reference=ref_name,
@@ -675,13 +669,13 @@ def _make_result(data, sol: BundleSolution, names, ref_name, init, initial, opti
         stop_reason=sol.lm.stop_reason,
         init=_init_record(init),
         initial=initial,
-        outliers=outliers,
         options=options,
         method=method,
         warnings=(_rig_warnings(cams, data, cam_from_ref, frames)
                   + pairing_warnings(sol, names, data.undecided, held, alone)),
         observations=_observations_of(data),
     )
+    result.outliers = rig_outlier_rows(result)  # (by point id, as removed_points: planecal.solvers.outliers)
     if problem.board_free:
         result.board = st.board.copy()
         result.board_std = sol.board_std()
