@@ -31,13 +31,18 @@ def no_traceback(err: str) -> None:
 
 
 def confirm_equal(x, ref, *, atol=0.0, rtol=0.0, what=""):
-    """Assert ``|x - ref| <= atol + rtol |ref|`` elementwise, with a message naming ``what``."""
+    """Assert ``|x - ref| <= atol + rtol |ref|`` elementwise, with a message naming ``what``.
+
+    A NaN equals only a NaN at the same place, an infinity only the same infinity (a NaN where
+    ``ref`` is a number passed before: ``NaN > tol`` is False)."""
     x = np.asarray(x, dtype=np.float64)
     ref = np.asarray(ref, dtype=np.float64)
     x, ref = np.broadcast_arrays(x, ref)
-    err = np.abs(x - ref)
-    tol = atol + rtol * np.abs(ref)
-    bad = err > tol
+    with np.errstate(invalid="ignore"):
+        err = np.abs(x - ref)
+    tol = atol + rtol * np.abs(np.where(np.isfinite(ref), ref, 0.0))
+    same = (x == ref) | (np.isnan(x) & np.isnan(ref))
+    bad = ~same & ~(err <= tol)
     if np.any(bad):
         i = np.unravel_index(np.argmax(err - tol), err.shape) if err.ndim else ()
         raise AssertionError(

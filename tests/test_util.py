@@ -249,3 +249,14 @@ def test_shared_checkers_of_reals_paths_and_coordinates():
         as_coords(a, 2, "pix")
     with pytest.raises(InputError, match="pix: expected .*, got None"):
         as_coords(None, 2, "pix")
+
+
+def test_confirm_equal_fails_on_a_nan_where_a_number_was_expected():
+    import pytest
+
+    from conftest import confirm_equal
+
+    confirm_equal([1.0, np.nan, np.inf], [1.0 + 1e-12, np.nan, np.inf], atol=1e-9)
+    for got, ref in (([np.nan], [1.0]), ([1.0], [np.nan]), ([np.inf], [1.0]), ([-np.inf], [np.inf])):
+        with pytest.raises(AssertionError):
+            confirm_equal(got, ref, atol=1.0, what="x")

@@ -44,8 +44,9 @@ def _scene(rng, n_cams=1, n_frames=4, model="opencv5", P=12):
     return m, truth, vc, vf, img, obj, pidx, board
 
 
-def _numeric_system(problem, state, eps=1e-6):
-    """J (weighted residuals incl. priors) by central differences through retract."""
+def _numeric_system(problem, state, steps):
+    """J (weighted residuals incl. priors) by central differences through retract, the step of
+    each parameter ``steps[k]`` (reduced parameters, then the eliminated ones)."""
     n_r, n_e = problem.n_r, problem.n_e
 
     def rvec(s):
@@ -59,13 +60,14 @@ def _numeric_system(problem, state, eps=1e-6):
     for k in range(n_r + 6 * n_e):
         d_r = np.zeros(n_r)
         d_e = np.zeros((n_e, 6))
+        h = steps[k]
         if k < n_r:
-            d_r[k] = eps
+            d_r[k] = h
         else:
-            d_e.reshape(-1)[k - n_r] = eps
+            d_e.reshape(-1)[k - n_r] = h
         rp = rvec(problem.retract(state, d_r, d_e))
         rm = rvec(problem.retract(state, -d_r, -d_e))
-        cols.append((rp - rm) / (2 * eps))
+        cols.append((rp - rm) / (2 * h))
     return np.array(cols).T, r0
 
 
@@ -97,7 +99,13 @@ def test_normal_equations_match_numerical_jacobian(rng, model, n_cams, camera_fr
     # evaluate away from the truth so that every term is exercised
     state = prob.retract(truth, rng.normal(0, 1e-4, prob.n_r) * 0, np.zeros((prob.n_e, 6)))
     sys = prob.linearize(state)
-    J, r = _numeric_system(prob, state)
+    # each step moves the residuals by about 1e-4 (their column norm from the analytic system): one
+    # step for all, 1e-6, made K2 = 2e-13 of the photogrammetric model -1e-6, whose correction then
+    # dwarfed the pixels: NaN columns, a NaN tolerance, and every comparison passed
+    diag = np.concatenate([np.diag(sys.H_rr), np.einsum("eii->ei", sys.H_ee).reshape(-1)])
+    assert np.all(diag > 0)
+    J, r = _numeric_system(prob, state, 1e-4 / np.sqrt(diag))
+    assert np.all(np.isfinite(J))
     H = J.T @ J
     g = J.T @ r
     nr = prob.n_r
