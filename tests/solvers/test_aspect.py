@@ -106,3 +106,33 @@ def test_the_centre_check_runs_only_under_fix_principal_point():
     assert not [w for w in calibrate(obs).warnings if CENTRE_WARNING in w]
     held = calibrate(obs, start={"cx": 339.5, "cy": 224.5}, fix="cx,cy")
     assert not [w for w in held.warnings if CENTRE_WARNING in w]
+
+
+def test_a_rig_tests_the_centre_of_each_camera_held_by_fix_principal_point():
+    """calibrate_rig(fix_principal_point=...) held the centres without testing them: the camera whose
+    centre is 20 px off the image centre is named, the one whose centre is at it is not."""
+    from planecal import calibrate_rig
+    from planecal.models import Camera
+    from planecal.observations import Observations, View
+    from planecal.sim.rig_scene import random_rig_scene
+
+    sc = random_rig_scene(2, 12, np.random.default_rng(3), model="opencv5", skew=False)
+    W, H = sc.cameras[0].image_size
+    p = sc.cameras[1].params.copy()
+    p[2:4] = [(W - 1) / 2 + 20.0, (H - 1) / 2 - 15.0]
+    q = sc.cameras[0].params.copy()
+    q[2:4] = [(W - 1) / 2, (H - 1) / 2]
+    cams = [Camera("opencv5", q, (W, H)), Camera("opencv5", p, (W, H))]
+    rng = np.random.default_rng(4)
+    per = {}
+    for c, name in enumerate(sc.names):
+        views = []
+        for j, f in enumerate(sc.frame_names):
+            X = sc.cam_from_ref[c].apply(sc.frames[j].apply(sc.board))
+            views.append(View(f, sc.board, cams[c].project(X) + rng.normal(0.0, 0.3, (len(sc.board), 2))))
+        per[name] = Observations((W, H), views)
+    r = calibrate_rig(per, distortion="k1,k2", fix_principal_point=True)
+    named = [w for w in r.warnings if CENTRE_WARNING in w]
+    assert len(named) == 1 and named[0].startswith(f"camera {sc.names[1]!r}"), r.warnings
+    r = calibrate_rig(per, distortion="k1,k2", fix_principal_point={sc.names[0]: True})
+    assert not [w for w in r.warnings if CENTRE_WARNING in w]

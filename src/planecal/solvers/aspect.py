@@ -116,7 +116,8 @@ def fixed_aspect_warnings(sol: BundleSolution, names: list[str] | None = None, *
 
 
 def fixed_centre_warnings(sol: BundleSolution, names: list[str] | None = None, *,
-                          remedy: str = "drop fix_principal_point", max_iterations: int = 50) -> list[str]:
+                          remedy: str = "drop fix_principal_point", max_iterations: int = 50,
+                          cameras: list[int] | None = None) -> list[str]:
     """Warnings for every camera of the bundle ``sol`` whose held principal point the views reject.
 
     The bundle is solved once more with ``cx, cy`` free for every camera that holds both (at most
@@ -125,7 +126,9 @@ def fixed_centre_warnings(sol: BundleSolution, names: list[str] | None = None, *
     (chi-square with 2 degrees of freedom under a right centre: 5 sigma) and its RMS with the centre held
     is at least :data:`ASPECT_RMS_GAIN` times the free one. The message gives the free centre [px] with
     its standard deviations, ``D`` and the two RMS. ``names`` and ``remedy`` as in
-    :func:`fixed_aspect_warnings`. A free solve whose normal equations are singular (the views do not
+    :func:`fixed_aspect_warnings`; ``cameras``: the indices of the cameras to test (None: every camera
+    that holds its centre; a rig tests those held by ``fix_principal_point``, not the cameras whose
+    intrinsics were given). A free solve whose normal equations are singular (the views do not
     determine the centre) rejects nothing.
     """
     problem = sol.problem
@@ -134,7 +137,7 @@ def fixed_centre_warnings(sol: BundleSolution, names: list[str] | None = None, *
     blocks, held = [], []
     for c, cb in enumerate(problem.cameras):
         tied = {dst for dst, _, _ in cb.ties} | {src for _, src, _ in cb.ties}
-        if cb.free[2] or cb.free[3] or {2, 3} & tied:
+        if cb.free[2] or cb.free[3] or {2, 3} & tied or (cameras is not None and c not in cameras):
             blocks.append(cb)
             continue
         free = cb.free.copy()

@@ -15,7 +15,7 @@ from ...models.base import get_model
 from ...observations import RigObservations, check_camera_name
 from ...optim.lm import schur_covariance
 from ...optim.loss import make_loss
-from ..aspect import fixed_aspect_warnings
+from ..aspect import fixed_aspect_warnings, fixed_centre_warnings
 from ..bundle import BundleProblem, BundleState, camera_block
 from ..known_intrinsics import KnownIntrinsics, as_known_intrinsics, check_intrinsics_fit
 from ..observability import Finding, check_strict, findings
@@ -221,6 +221,10 @@ def calibrate_rig(
     # (a rig's fixed aspect is fy = fx: the linear start's ratio is not kept, and a rig has no start)
     aspect = fixed_aspect_warnings(sol, names, remedy="drop fix_aspect for that camera") \
         if any(opts["fix_aspect"]) and mode == "full" else []
+    centred = [c for c, on in enumerate(opts["fix_principal_point"]) if on and names[c] not in known]
+    if centred and mode == "full":  # (the test of a single camera's held centre, per camera)
+        aspect += fixed_centre_warnings(sol, names, cameras=centred, remedy="drop fix_principal_point for that "
+                                        "camera (the views determine its centre)")
     priors, prior_sigma = {}, 1.0
     if refine_intrinsics:  # stage 2: the known intrinsics free, from the stage-1 solution
         sol, priors, prior_sigma = refine_known_intrinsics(sol, blocks, known, names, options, image_sigma,
