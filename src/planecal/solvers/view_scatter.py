@@ -124,7 +124,12 @@ def frame_scatter(sol, names: list[str], cols: np.ndarray) -> ViewScatter | None
     seen = np.zeros((len(problem.cameras), n_f), dtype=bool)
     for c, fv, *_ in rows:
         seen[c, fv] = True
-    patterns, group = np.unique(seen.T, axis=0, return_inverse=True)
+    if len(seen) <= 62:  # (each frame's set of cameras as the bits of one integer: a 1-D unique)
+        _, first, group = np.unique(seen.T.astype(np.int64) @ (1 << np.arange(len(seen), dtype=np.int64)),
+                                    return_index=True, return_inverse=True)
+        patterns = seen.T[first]
+    else:
+        patterns, group = np.unique(seen.T, axis=0, return_inverse=True)
     group = np.asarray(group).reshape(-1)
     ds, ws = [], []
     for k, pattern in enumerate(patterns):  # frames seen by the same cameras share their columns
@@ -186,6 +191,11 @@ def _pattern_terms(A, cols, sup, frames, parts, n_f: int, n_r: int, frames_free:
         i, Gk, gk = i[keep], G[keep], gv[keep]
         ncc = len(cc)
         pc = pos[cc]
+        if len(parts) == 1 and ncc == m and len(i) == Fg and np.array_equal(i, np.arange(Fg)):
+            Srr, gr = Gk[:, :m, :m].copy(), gk[:, :m].copy()  # (a single camera: its views in order)
+            if ne:
+                Hre, Hee, ge = Gk[:, :m, m:], Gk[:, m:, m:], gk[:, m:]
+            continue
         # (a camera sees a frame once: its rows of one chunk go to distinct frames)
         Srr[np.ix_(i, pc, pc)] += Gk[:, :ncc, :ncc]
         gr[i[:, None], pc[None, :]] += gk[:, :ncc]
@@ -198,8 +208,8 @@ def _pattern_terms(A, cols, sup, frames, parts, n_f: int, n_r: int, frames_free:
             X = np.linalg.solve(Hee, np.concatenate([np.swapaxes(Hre, 1, 2), ge[:, :, None]], 2))
         except np.linalg.LinAlgError:
             return None
-        Srr -= np.einsum("fak,fkb->fab", Hre, X[..., :m])
-        gr -= np.einsum("fak,fk->fa", Hre, X[..., m])
+        Srr = Srr - Hre @ X[..., :m]  # (inner dimension 6: a stacked matmul is cheap here)
+        gr = gr - (Hre @ X[..., m:])[..., 0]
     As = A[np.ix_(cols, sup)]  # (p, m)
     Ass = A[np.ix_(sup, sup)]
     d = gr @ As.T  # (Fg, p)
@@ -207,7 +217,7 @@ def _pattern_terms(A, cols, sup, frames, parts, n_f: int, n_r: int, frames_free:
     # over all frames as one plain matrix product (a stacked matmul is not BLAS)
     U = (Srr.reshape(Fg * m, m) @ As.T).reshape(Fg, m, -1).transpose(0, 2, 1).copy()
     W = (U.reshape(-1, m) @ Ass).reshape(U.shape)
-    return d, np.einsum("fja,ja->fj", U, As) - np.einsum("fja,fja->fj", U, W)
+    return d, np.sum(U * (As[None] - W), -1)
 
 
 # The chi-square tail by the Wilson-Hilferty cube-root transformation (Wilson & Hilferty 1931):
