@@ -192,4 +192,4 @@ def test_rig_advice_in_the_command_lines_words(rig_json, tmp_path):
                             "-o", tmp_path / "f.json")
     assert code == 0, err
     advice = [w for w in stdout.splitlines() if "estimate fewer terms" in w]
-    assert advice and all(w.endswith("(e.g. --distortion k1,k2,p1,p2)") for w in advice)
+    assert advice and all(w.endswith(f"(e.g. --distortion {w.split(chr(39))[1]}=k1,k2,p1,p2)") for w in advice)

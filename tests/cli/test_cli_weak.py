@@ -86,7 +86,7 @@ def test_calibrate_rig_strict_and_its_bad_input(rig_file, tmp_path):
     assert code == 3 and "error: --strict: the views do not determine cam0.k1,k2" in err and "drop --strict" in err
     # the warnings it quotes in the flags' words, as the summary prints them (STRICT_WORDS lacked this one)
     # (and it advises a simpler model than the one given: it said k1,k2)
-    assert "(e.g. --distortion k1)" in err and " distortion k1" not in err.replace("--distortion", "")
+    assert "(e.g. --distortion cam0=k1)" in err and " distortion k1" not in err.replace("--distortion", "")
     assert not out.exists()
     for extra, needle in ((["--reject-outliers", "2"], "error: --reject-outliers must be at least 2.5"),
                           (["--reject-outliers", "0"], "--reject-outliers: must be a positive number"),

@@ -87,3 +87,57 @@ def test_per_camera_model_refusals_name_the_flags(tmp_path):
                   needles=(f"error: camera {n2} (model opencv5, the default): --fix k4: the model has no parameter "
                            "'k4'", "hint: --fix holds the parameter in every camera"))
     assert not out.exists()
+
+
+def test_distortion_and_fix_per_camera(tmp_path):
+    """F2 (fourth docs round): a rig's advice for one camera said ``(e.g. --distortion k1,k2,k3)``, which
+    applies to every camera, and ``--distortion left=k1,k2,k3`` (the API's dict per camera, the form of
+    ``--model NAME=MODEL``) was read as terms ("model 'kb4' has no term(s) left=k1"). ``--distortion``
+    and ``--fix`` now take ``NAME=...`` per camera (an item without ``=`` continues the camera before it;
+    a camera not named gets the default); a camera the rig does not have is one line, exit 2."""
+    import json
+
+    from planecal.sim.rig_scene import synthesize, ueshiba_scene
+
+    from conftest import run_cli as run
+
+    sc = ueshiba_scene(n_cameras=2)
+    obs = synthesize(sc, 0.1, np.random.default_rng(3))
+    n1, n2 = list(obs.cameras)
+    obs.save(tmp_path / "rig_obs.json")
+    out = tmp_path / "r.json"
+    code, _, err = run("calibrate-rig", tmp_path / "rig_obs.json", "--distortion", f"{n1}=k1,k2", "--fix",
+                       f"{n1}=k2", "-o", out, "-q")
+    assert code == 0, err
+    opts = json.loads(out.read_text())["options"]
+    assert opts["distortion"] == {n1: ["k1", "k2"], n2: ["k1", "k2", "p1", "p2", "k3"]}  # (n2: the default)
+    assert opts["fix"] == {n1: ["k2"], n2: []}
+    code, _, err = run("calibrate-rig", tmp_path / "rig_obs.json", "--distortion", f"{n1}=k1,{n2}=none",
+                       "--fix", f"{n2}=cx,cy", "-o", out, "-q", "--force")
+    assert code == 0, err
+    opts = json.loads(out.read_text())["options"]
+    assert opts["distortion"] == {n1: ["k1"], n2: []} and opts["fix"] == {n1: [], n2: ["cx", "cy"]}
+    out.unlink()
+    for args, needles in (
+            (["--distortion", "lft=k1,k2"], (f"error: --distortion lft=...: 'lft' is not a camera of the rig "
+                                             f"(cameras: {n1}, {n2})", f"hint: name one of {n1}, {n2}")),
+            (["--fix", "lft=k3"], ("error: --fix lft=...: 'lft' is not a camera of the rig",)),
+            (["--distortion", f"{n1}=k1,{n1}=k2"], (f"camera '{n1}' given twice",)),
+            (["--distortion", f"k1,{n1}=k2"], ("expected NAME=VALUE pairs or one value for all cameras",
+                                                "hint: e.g. --distortion left=k1,k2,k3,right=k1,k2")),
+            (["--fix", f"{n1}=k3", "--fix", "k2"], ("give --fix for all cameras or per camera (NAME=PARAMS), "
+                                                    "not both",)),
+            (["--distortion", f"{n1}=k1,k9"], (f"error: camera {n1}: unknown distortion term(s) k9",)),
+            (["--distortion", f"{n1}=k1", "--fix", f"{n1}=k2"], (f"error: camera {n1} (model opencv5, the "
+                                                                 "default): --fix k2: ",))):
+        err = refused("calibrate-rig", tmp_path / "rig_obs.json", *args, "-o", out, needles=needles)
+        assert len(err.strip().splitlines()) <= 2 and not out.exists(), err
+    cam = sc.cameras[0]
+    (tmp_path / "c1.json").write_text(json.dumps({"format": "planecal-intrinsics", "version": 1, "model": cam.model,
+                                                  "params": cam.params.tolist(),
+                                                  "image_size": list(cam.image_size)}))
+    refused("calibrate-rig", tmp_path / "rig_obs.json", "--distortion", f"{n1}=k1", "--intrinsics",
+            f"{n1}={tmp_path / 'c1.json'}", "-o", out,
+            needles=(f"error: --distortion {n1}=k1: camera '{n1}' has its intrinsics from --intrinsics {n1}=",
+                     f"hint: drop {n1}=k1 from --distortion, or drop --intrinsics {n1}=..., or refine them with "
+                     "--refine-intrinsics"))

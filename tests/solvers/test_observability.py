@@ -209,7 +209,7 @@ def test_strict_refuses_a_rig_whose_views_leave_a_cameras_parameter_undetermined
     obs = rig_synthesize(scene, 0.2, np.random.default_rng(4))
     loose = calibrate_rig(obs, skew=False, distortion="k1,k2")
     named = sorted({w.split("'")[1] for w in loose.warnings if "not determined" in w})
-    assert named == ["cam0", "cam1", "cam2"] and "(e.g. distortion k1)" in loose.warnings[0], loose.warnings
+    assert named == ["cam0", "cam1", "cam2"] and "(e.g. distortion cam0=k1)" in loose.warnings[0], loose.warnings
     with pytest.raises(UndeterminedError) as info:
         calibrate_rig(obs, skew=False, distortion="k1,k2", strict=True)
     assert info.value.message.startswith("strict: the views do not determine cam0.k1,k2, cam1.k1,k2, cam2.k1,k2 ("), \

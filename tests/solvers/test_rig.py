@@ -695,6 +695,10 @@ def test_fewer_terms_advises_the_next_simpler_model_not_the_one_applied():
     assert fewer_terms(cv, base + ["k1", "k2", "p1", "p2", "k3"]) == "e.g. distortion k1,k2,p1,p2"
     assert fewer_terms(cv, base + ["k1", "k2", "p1", "p2"]) == "e.g. distortion k1,k2"  # (p1, p2 as a pair)
     assert fewer_terms(kb, base + ["k1", "k2", "k3", "k4"]) == "e.g. distortion k1,k2,k3"
+    # (for a camera of a rig: that camera alone, F2 of the fourth docs round; the terms for all would drop
+    # the other cameras' terms too)
+    assert fewer_terms(kb, base + ["k1", "k2", "k3", "k4"], "left") == "e.g. distortion left=k1,k2,k3"
+    assert fewer_terms(cv, base + ["k1"], "right") == "e.g. distortion right=none"
 
 
 def test_rig_distortion_advice_names_what_was_not_applied():
@@ -706,8 +710,8 @@ def test_rig_distortion_advice_names_what_was_not_applied():
                      np.random.default_rng([5, 0]))
     res = calibrate_rig(obs, distortion="k1,k2")
     (w,) = [w for w in res.warnings if "camera 'cam0': the lens distortion is not determined" in w]
-    assert w.endswith("or estimate fewer terms (e.g. distortion k1)")
-    with pytest.raises(UndeterminedError, match=r"estimate fewer terms \(e\.g\. distortion k1\)\)"):
+    assert w.endswith("or estimate fewer terms (e.g. distortion cam0=k1)")
+    with pytest.raises(UndeterminedError, match=r"estimate fewer terms \(e\.g\. distortion cam0=k1\)\)"):
         calibrate_rig(obs, distortion="k1,k2", strict=True)
 
 

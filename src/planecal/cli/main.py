@@ -227,7 +227,9 @@ def add_model_options(p: argparse.ArgumentParser, *, rig: bool = False) -> None:
         "k1,k2, k1,p1,p2, k1,k2,k3, k1,k2,p1,p2 and k1,k2,p1,p2,k3 the one of most terms whose radial terms each lie "
         "more than 3 sigma from zero and p1,p2 jointly, and whose held-out views' RMS is not worse, beyond 1 %% and "
         "3 sigma, than that of a passing one with fewer terms; docs/weak_data.md)")
-        + " (default: all terms of --model, else k1,k2,p1,p2,k3" + (")" if rig else "; k1p for --method classic)"),
+        + " (default: all terms of --model, else k1,k2,p1,p2,k3" + (")" if rig else "; k1p for --method classic)")
+        + ("; NAME=TERMS,... gives each camera its own (left=k1,k2,k3,right=k1,k2; a camera not named gets the "
+           "default)" if rig else ""),
     )
     skew_default = rig
     g.add_argument("--model", default=None, metavar="NAME",
@@ -249,7 +251,8 @@ def add_model_options(p: argparse.ArgumentParser, *, rig: bool = False) -> None:
     g.add_argument("--fix-principal-point", action="store_true", help="keep (cx, cy) at the image centre")
     g.add_argument("--fix", action="append", default=[], metavar="NAMES",
                    help="parameters to keep at their initial values, comma-separated; may be repeated "
-                   "(--fix k1 --fix k2 = --fix k1,k2); each must be estimated otherwise")
+                   "(--fix k1 --fix k2 = --fix k1,k2); each must be estimated otherwise"
+                   + ("; NAME=NAMES,... holds them in one camera (left=k3,right=k2,k3)" if rig else ""))
     if not rig:
         g.add_argument("--init", default=None, choices=["principal-lines", "zhang"],
                        help="initialisation: principal-lines (the paper's, default) or zhang (Zhang's IAC "

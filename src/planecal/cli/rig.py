@@ -10,7 +10,9 @@ an image's file name (``left03.jpg`` <-> ``right03.jpg``), the frame number in a
 of ``cam_0.mp4`` <-> frame 123 of ``cam_1.mp4``, so the videos must start together). A frame seen
 by only some cameras still counts.
 ``--model fish=kb4,front=opencv5`` gives each camera its own model (a mixed rig); ``--model kb4``
-one model for all.
+one model for all. ``--distortion`` and ``--fix`` take the same per-camera form
+(``--distortion left=k1,k2,k3,right=k1,k2``, ``--fix left=k3``; a camera not named gets the default),
+the command line's spelling of the API's dict camera name -> value.
 ``--intrinsics left=left.yml`` keeps a camera's intrinsics calibrated beforehand (any camera file:
 planecal's, an OpenCV YAML/XML, ``camchain.yaml:cam0``, ...); ``--refine-intrinsics`` refines them
 with their covariance as a prior.
@@ -38,6 +40,7 @@ from .main import (
     cli_hint,
     cli_text,
     command,
+    fix_list,
     model_kwargs,
     print_summary,
     refuse_unused,
@@ -60,14 +63,28 @@ def frame_id(path: str | Path) -> str:
     return str(int(nums[-1]))
 
 
-def _parse_per_camera(text: str, flag: str) -> list[tuple[str, str]]:
-    """``"fish=kb4,front=opencv5"`` -> ``[("fish", "kb4"), ("front", "opencv5")]``."""
-    out = []
+#: The options ``calibrate-rig`` takes per camera as ``NAME=VALUE,...`` (the API's dict camera name ->
+#: value), with an example; a value of ``--distortion`` and ``--fix`` is itself a list of names.
+PER_CAMERA = {"model": "fish=kb4,front=opencv5", "distortion": "left=k1,k2,k3,right=k1,k2",
+              "fix": "left=k3,right=k2,k3"}
+
+
+def _parse_per_camera(text: str, flag: str, *, lists: bool = False) -> list[tuple[str, str]]:
+    """``"fish=kb4,front=opencv5"`` -> ``[("fish", "kb4"), ("front", "opencv5")]``; with ``lists``
+    (``--distortion``, ``--fix``: a value is a list of names) an item without ``=`` continues the
+    camera before it: ``"left=k1,k2,right=k1"`` -> ``[("left", "k1,k2"), ("right", "k1")]``."""
+    example = f"e.g. {flag} {PER_CAMERA[flag.removeprefix('--')]}"
+    out: list[tuple[str, str]] = []
     for item in (s.strip() for s in text.split(",") if s.strip()):
         name, eq, value = item.partition("=")
+        if lists and not eq and out:
+            out[-1] = (out[-1][0], f"{out[-1][1]},{item}")
+            continue
         if not eq or not name.strip() or not value.strip():
             raise InputError(f"{flag} {text!r}: expected NAME=VALUE pairs or one value for all cameras",
-                             hint=f"e.g. {flag} fish=kb4,front=opencv5")
+                             hint=example)
+        if name.strip() in dict(out):
+            raise InputError(f"{flag} {text!r}: camera {name.strip()!r} given twice", hint=example)
         out.append((name.strip(), value.strip()))
     return out
 
@@ -237,51 +254,68 @@ def check_rig_options(a, names: list[str]) -> None:
 
 def check_rig_models(a, names: list[str]) -> None:
     """The model options of ``calibrate-rig`` checked for every camera's model, in the flags' words:
-    ``--model NAME=MODEL`` of a camera of the rig that has no ``--intrinsics`` (those fix the model),
-    and ``--fix`` / ``--start`` / ... against each model a camera gets, the default one (``--distortion``)
-    of the cameras ``--model`` does not name too. ``names``: the rig's cameras, when known (the
-    ``--camera`` names; the observations' once read, :func:`calibrate_rig_from_args`)."""
+    ``--model`` / ``--distortion`` / ``--fix`` ``NAME=...`` of a camera of the rig that has no
+    ``--intrinsics`` (those fix the model; with ``--refine-intrinsics`` the terms and fixed parameters
+    apply to them, as in the API), and ``--fix`` / ``--start`` / ... against each camera's model and
+    terms, the defaults of the cameras no ``NAME=...`` names too. ``names``: the rig's cameras, when
+    known (the ``--camera`` names; the observations' once read, :func:`calibrate_rig_from_args`)."""
     skew = {} if a.skew is not None else {"skew": "--skew (the calibrate-rig default)"}
     kw = _rig_model_kwargs(a)
     from ..solvers.rig.calibrate import refuse_single_camera_choices
 
     refuse_single_camera_choices(kw["distortion"], kw["model"])
     known = getattr(a, "known", None) or {}
-    models = kw["model"] if isinstance(kw["model"], dict) else None
-    if models is not None:
+    per = {opt: kw[opt] for opt in PER_CAMERA if isinstance(kw[opt], dict)}
+    for opt, values in per.items():
+        flag = FLAG_NAMES[opt]
         if names:
-            stray = [n for n in models if n not in names]
+            stray = [n for n in values if n not in names]
             if stray:
-                raise InputError(f"--model {stray[0]}=...: {stray[0]!r} is not a camera of the rig (cameras: "
+                raise InputError(f"{flag} {stray[0]}=...: {stray[0]!r} is not a camera of the rig (cameras: "
                                  f"{', '.join(names)})", hint=f"name one of {', '.join(names)}")
-        fixed = [n for n in models if n in known]
+        fixed = [n for n in values if n in known and (opt == "model" or not a.refine_intrinsics)]
         if fixed:
             n = fixed[0]
-            raise InputError(f"--model {n}={models[n]}: camera {n!r} has its intrinsics from --intrinsics "
+            v = values[n] if isinstance(values[n], str) else ",".join(values[n])
+            raise InputError(f"{flag} {n}={v}: camera {n!r} has its intrinsics from --intrinsics "
                              f"{n}={known[n].source}, which give its model and parameters",
-                             hint=f"drop {n}={models[n]} from --model, or drop --intrinsics {n}=...")
-    if models is None:
-        todo = [kw["model"]]
-    else:  # each camera's model; the default for the cameras --model does not name (when the cameras are known)
-        todo = list(dict.fromkeys([*models.values(), *([None] if any(
-            n not in models and n not in known for n in names) else [])]))
-    for model in todo:
+                             hint=f"drop {n}={v} from {flag}, or drop --intrinsics {n}=..."
+                             + ("" if opt == "model" else ", or refine them with --refine-intrinsics"))
+    defaults = {"model": None, "distortion": None, "fix": []}
+
+    def own(n):  # camera n's model, terms and fixed parameters (None: the cameras no NAME=... names)
+        return tuple((kw[o].get(n, defaults[o]) if n is not None else defaults[o]) if o in per else kw[o]
+                     for o in PER_CAMERA)
+
+    if not per:
+        cams = [None]
+    elif names:  # every camera estimated (known ones keep their model)
+        cams = [n for n in names if n not in known]
+    else:  # the cameras named; the others once the observations are read
+        cams = [n for n in dict.fromkeys(n for v in per.values() for n in v) if n not in known]
+    groups: dict[tuple, list] = {}
+    for n in cams:
+        model, distortion, fix = own(n)
+        groups.setdefault((model, distortion, tuple(fix)), []).append(n)
+    for (model, distortion, fix), who in groups.items():
         try:
-            check_model_options(kw | {"model": model} | weak_data_kwargs(a), names=FLAG_NAMES | skew)
+            check_model_options(kw | {"model": model, "distortion": distortion, "fix": list(fix)}
+                                | weak_data_kwargs(a), names=FLAG_NAMES | skew)
         except InputError as exc:
-            if models is None:
+            if not per:
                 raise
-            who = [n for n in names if n not in known and models.get(n) == model] or [
-                n for n, m in models.items() if m == model]
+            what = f" (model {model})"
             if model is None:
                 from ..solvers.options import select_model
 
-                what = f"model {select_model(kw['distortion'], None, names=FLAG_NAMES)[0]}, the default"
-            else:
-                what = f"model {model}"
-            hint = exc.hint or ("--fix holds the parameter in every camera: give each camera a model that has it "
-                                "(--model NAME=MODEL,...)" if "--fix" in exc.message else None)
-            raise InputError(f"camera{'s' if len(who) > 1 else ''} {', '.join(who)} ({what}): {exc.message}",
+                try:
+                    what = f" (model {select_model(distortion, None, names=FLAG_NAMES)[0]}, the default)"
+                except InputError:  # (terms no model has: the message names them)
+                    what = ""
+            hint = exc.hint or ("--fix holds the parameter in every camera: give it for the cameras whose model "
+                                "has it (--fix NAME=PARAMS,...), or give each camera a model that has it "
+                                "(--model NAME=MODEL,...)" if "--fix" in exc.message and "fix" not in per else None)
+            raise InputError(f"camera{'s' if len(who) > 1 else ''} {', '.join(who)}{what}: {exc.message}",
                              hint=hint) from None
 
 
@@ -317,11 +351,25 @@ def intrinsics_files(items: list[str]) -> list[str]:
 
 
 def _rig_model_kwargs(a) -> dict:
-    """The model keyword arguments of ``calibrate_rig``; ``--model fish=kb4,front=opencv5`` gives
-    each camera its own model (a dict camera name -> model)."""
+    """The model keyword arguments of ``calibrate_rig``; ``--model fish=kb4,front=opencv5``,
+    ``--distortion left=k1,k2,k3,right=k1,k2`` and ``--fix left=k3`` give each camera its own (a dict
+    camera name -> value, :data:`PER_CAMERA`; the cameras a dict does not name get the default)."""
     kw = model_kwargs(a, skew_default=True)
     if kw["model"] and "=" in kw["model"]:
         kw["model"] = dict(_parse_per_camera(kw["model"], "--model"))
+    if isinstance(kw["distortion"], str) and "=" in kw["distortion"]:
+        kw["distortion"] = dict(_parse_per_camera(kw["distortion"], "--distortion", lists=True))
+    fixes = [a.fix] if isinstance(a.fix, str) else list(a.fix or [])
+    if any("=" in v for v in fixes):
+        if not all("=" in v for v in fixes):
+            raise InputError(f"--fix {' --fix '.join(fixes)}: give --fix for all cameras or per camera "
+                             "(NAME=PARAMS), not both", hint=f"e.g. --fix {PER_CAMERA['fix']}")
+        kw["fix"] = {}
+        for v in fixes:  # (repeated --fix NAME=...: one dict; a camera named twice is refused)
+            for n, terms in _parse_per_camera(v, "--fix", lists=True):
+                if n in kw["fix"]:
+                    raise InputError(f"--fix {n}=... given twice", hint=f"e.g. --fix {PER_CAMERA['fix']}")
+                kw["fix"][n] = fix_list(terms)
     return kw
 
 

@@ -519,11 +519,14 @@ def _rig_cameras(data, problem, params, res, per_view, n_v, cam_rms, names, opti
     return out
 
 
-def fewer_terms(lens, estimated) -> str:
+def fewer_terms(lens, estimated, camera: str | None = None) -> str:
     """The advice of a finding that the lens distortion is not determined: the next simpler set of
     the terms the camera estimated (a rig has no ``distortion auto``), the last term left out (and
     its partner with it: ``p1``, ``p2`` come as a pair), or none when one term was estimated; never
     the set that was already applied (``--distortion k1,k2`` was advised ``e.g. distortion k1,k2``).
+    For a ``camera`` of a rig the advice is for that camera alone, ``e.g. distortion left=k1`` (the
+    command line's ``--distortion NAME=TERMS``; in Python ``distortion={"left": "k1"}``): the terms
+    for all cameras would drop terms of the others too.
 
     Parameters
     ----------
@@ -531,20 +534,22 @@ def fewer_terms(lens, estimated) -> str:
         The camera's lens model.
     estimated
         Names of the parameters the camera estimated (its distortion terms among them, in model order).
+    camera
+        The camera's name in its rig, or None (the advice names the terms alone).
     """
     terms = [q for q in lens.distortion_names if q in set(estimated)]
     fewer = terms[:-1]
     if ("p1" in fewer) != ("p2" in fewer):
         fewer = [q for q in fewer if q not in ("p1", "p2")]
-    return "e.g. distortion " + (",".join(fewer) if fewer else "none")
+    return "e.g. distortion " + ("" if camera is None else f"{camera}=") + (",".join(fewer) if fewer else "none")
 
 
 def rig_findings_args(cam: RigCamera, obs: Observations, estimated=None) -> dict:
     """The arguments of :func:`~planecal.solvers.observability.findings` (and of ``quality_warnings``)
     for one camera of a rig: its covariance for the correlations, its board's extent, the advice
-    (:func:`fewer_terms` of ``estimated``, default the camera's free parameters)."""
+    (:func:`fewer_terms` of ``estimated``, default the camera's free parameters, for that camera)."""
     return dict(covariance=cam.covariance, free_names=cam.free_names, board_fraction=board_fraction(obs),
-                fewer=fewer_terms(cam.camera.lens, cam.free_names if estimated is None else estimated))
+                fewer=fewer_terms(cam.camera.lens, cam.free_names if estimated is None else estimated, cam.name))
 
 
 def _rig_warnings(cams: dict[str, RigCamera], data: _RigData, cam_from_ref: dict[str, Pose],
