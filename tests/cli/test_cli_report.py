@@ -152,6 +152,29 @@ def test_show_of_rig_and_two_plane_results(tmp_path, measuring_rig):
     assert code == 0 and "holds no observations" in stdout, err
 
 
+def test_report_names_another_tools_camera_file_as_such(sample, tmp_path):
+    """F5 (fourth docs round): ``report camera.yml`` (an OpenCV export) and ``report left.cameramodel`` said
+    "is an intrinsics file (planecal-intrinsics)": every file that loads as one camera got planecal's text.
+    Another tool's file is named by its format; planecal's own intrinsics file keeps its text."""
+    _, files = sample
+    for fmt, name, tool in (("opencv", "camera.yml", "OpenCV YAML/XML (cv2.FileStorage)"),
+                            ("mrcal", "camera.cameramodel", "mrcal .cameramodel"),
+                            ("ros", "ros.yaml", "ROS camera_info YAML"),
+                            ("colmap", "cameras.txt", "COLMAP cameras.txt")):
+        code, _, err = run("export", files["all"][0], "--format", fmt, "-o", tmp_path / name)
+        assert code == 0, err
+        err = refused("report", tmp_path / name, "-o", tmp_path / "r.html",
+                      needles=(f"error: {tmp_path / name} is a camera file of another tool, {tool}, with one camera's "
+                               "parameters and no observations, residuals or covariance: there is no calibration to "
+                               "report", "hint: report the planecal result it was exported from (planecal-camera)"))
+        assert "planecal-intrinsics" not in err
+    code, _, err = run("export", files["all"][0], "--format", "json", "-o", tmp_path / "k.json")
+    assert code == 0, err
+    refused("report", tmp_path / "k.json", "-o", tmp_path / "r.html",
+            needles=(f"{tmp_path / 'k.json'} is an intrinsics file (planecal-intrinsics)",))
+    assert not (tmp_path / "r.html").exists()
+
+
 def test_diff_and_report_of_another_tools_rig_file(sample, tmp_path):
     """diff takes FILE:CAMERA of an OpenCV stereo file (or a Kalibr camchain) as undistort does; report says
     what such a file is (it was 'st.yml:right: no such file' / 'st.yml is a CameraRig')."""

@@ -17,7 +17,7 @@ import math
 import os
 from pathlib import Path
 
-from .._errors import InputError
+from .._errors import InputError, PlanecalError
 from .main import add_output, add_quiet, check_outputs, cli_text, command, eprint, observations_refusals, refuse_folder
 
 __all__ = ["describe_file", "split_camera_spec"]
@@ -30,8 +30,21 @@ def _load(path: str):
 
 
 def describe_file(path: str, obj) -> InputError:
-    """The refusal of a planecal file that holds no calibration result (for ``report``/``diff``)."""
+    """The refusal of a file that holds no calibration result (for ``report``): what it is, by its
+    content (:func:`~planecal.io.results.sniff`: another tool's camera file is named as one, not as
+    planecal's intrinsics file, though both load as a :class:`~planecal.Camera`)."""
+    from ..io.results import FOREIGN_FORMATS, sniff
+
     kind = type(obj).__name__
+    try:
+        tool = FOREIGN_FORMATS[sniff(path)][0]
+    except (PlanecalError, KeyError):  # (a planecal file)
+        tool = None
+    if kind == "Camera" and tool is not None:
+        return InputError(f"{path} is a camera file of another tool, {tool}, with one camera's parameters and no "
+                          "observations, residuals or covariance: there is no calibration to report",
+                          hint="report the planecal result it was exported from (planecal-camera); planecal show "
+                               "prints its parameters, planecal diff compares it with another camera")
     what = {
         **observations_refusals(path),
         "Camera": ("an intrinsics file (planecal-intrinsics): it has no observations, residuals or covariance",
