@@ -74,3 +74,20 @@ print(bad)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == "[]"
+
+
+def test_every_public_name_is_documented():
+    """F7 (fourth docs round): the docstring says every name of ``__all__`` is documented in docs/, but
+    PlanecalError, FileFormatError, OutputExistsError, DetectionError, get_model and __version__ were named
+    on no page. Each must occur in code (backticks) in README.md or docs/."""
+    import re
+    from pathlib import Path
+
+    import planecal
+
+    root = Path(__file__).resolve().parents[1]
+    pages = [root / "README.md", *sorted((root / "docs").rglob("*.md"))]
+    text = "\n".join(f.read_text(encoding="utf-8") for f in pages)
+    spans = " ".join(re.findall(r"`([^`\n]+)`", text) + re.findall(r"```.*?```", text, re.S))
+    missing = [n for n in planecal.__all__ if not re.search(rf"(?<![\w]){re.escape(n)}(?![\w])", spans)]
+    assert not missing, f"public names no page of docs/ names: {missing}"

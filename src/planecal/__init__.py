@@ -1,6 +1,7 @@
 """planecal: geometric camera calibration from planar targets.
 
-Public API (``__all__``; everything documented in docs/):
+Public API (``__all__``; every name documented in docs/, most in docs/user_guide.md, "Python",
+and the pages of the methods; ``tests/test_init.py`` checks that each is named there):
 
 * data: :class:`Observations`, :class:`RigObservations`, :class:`View`,
   :func:`load_observations`;
@@ -19,7 +20,8 @@ Public API (``__all__``; everything documented in docs/):
 * diagnostics: :func:`projection_uncertainty` (docs/report.md);
 * errors: :class:`PlanecalError` and its subclasses :class:`InputError`,
   :class:`FileFormatError`, :class:`OutputExistsError`, :class:`DetectionError`,
-  :class:`ConvergenceError`, :class:`DegenerateGeometryError`, :class:`CriticalMotionError`;
+  :class:`ConvergenceError`, :class:`DegenerateGeometryError`, :class:`CriticalMotionError`
+  (what each means and the command line's exit code, 2 or 3: docs/user_guide.md, "Errors");
 * performance: :func:`tune_allocator` raises glibc's malloc thresholds for the calling process
   (importing planecal changes nothing in the host process; the ``planecal`` command calls it);
 * :data:`__version__`.
