@@ -16,7 +16,7 @@ Writes (``docs/data``, ``docs/figures``; columns of :func:`planecal.sim.experime
 
 Usage::
 
-    .venv/bin/python benchmarks/weima1994_experiments.py [--trials 20] [--pair-trials 2] [--quick] [--force]
+    python benchmarks/weima1994_experiments.py [--trials 20] [--pair-trials 2] [--quick] [--force]
         [--workers N | --scheduler ADDRESS]
 
 It prints every table with the paper's conclusions beside ours. One BLAS thread is used (the

@@ -12,7 +12,7 @@ simulation of Table 2, with 100 trials per swept value by default, and writes
 
 Usage::
 
-    .venv/bin/python benchmarks/zhang2003_experiments.py [--trials 100] [--workers 2] [--skip-e4]
+    python benchmarks/zhang2003_experiments.py [--trials 100] [--workers 2] [--skip-e4]
 
 ``--workers N`` runs the trials on a local Dask cluster of N processes (``--scheduler ADDRESS``:
 an existing cluster; both need ``planecal[distributed]``); the tables are the same bytes as

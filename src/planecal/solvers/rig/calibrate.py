@@ -555,7 +555,7 @@ def _camera_options(names, distortion, model, skew, fix_aspect, fix_principal_po
 
     A camera of ``known`` intrinsics has its own model: ``fix`` is checked against it (given once for
     all cameras, only the names its model has apply to it), and a ``distortion`` given once for all
-    cameras (on the command line the only form) applies to it only when it selects the known camera's
+    cameras (``--distortion TERMS`` on the command line) applies to it only when it selects the known camera's
     model (``k1,k2`` of an opencv5 camera: the same terms); for another model (a pinhole or kb4 camera,
     whose ``k3`` is another term) it keeps its terms, unless a distortion is given for it by name."""
     known = known or {}
