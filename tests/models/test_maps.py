@@ -224,3 +224,22 @@ def test_a_lens_with_an_edge_beyond_90_degrees_has_no_alpha_0_view():
     assert "whole edge of it beyond 90 degrees" in e.value.message and "reaches 118.4 degrees" in e.value.message
     assert "alpha=None" in e.value.hint
     assert undistort_map(cam).valid.mean() > 0.5  # the camera's own focal length works
+
+
+def test_a_perspective_lens_whose_distortion_folds_inside_the_image_is_refused_by_its_cause():
+    """Probe rig #1: a 33-degree lens fitted from central views only (k1..k3 = -0.177, 3.0, -35: the
+    polynomial folds at 0.42 of the focal length, the corners need 0.66) had 'no inner rectangle' and
+    the hint 'use a larger --alpha' at alpha 1; the cause is the fold, and any alpha fails by it."""
+    import pytest
+
+    from planecal import InputError
+    from planecal.models import Camera
+    from planecal.models.maps import new_camera_matrix
+
+    folded = Camera("opencv5", [600.0, 600.0, 319.5, 239.5, 0.0, -0.177, 3.0, 0.0, 0.0, -35.0], (640, 480))
+    for alpha in (0.0, 0.5, 1.0):
+        with pytest.raises(InputError, match="maps no ray onto .* points of its image border") as err:
+            new_camera_matrix(folded, alpha)
+        assert "views near the image corners" in err.value.hint and "larger alpha" not in err.value.hint
+    sound = Camera("opencv5", [600.0, 600.0, 319.5, 239.5, 0.0, -0.2, 0.05, 0.0, 0.0, 0.0], (640, 480))
+    assert np.isfinite(new_camera_matrix(sound, 1.0)).all()

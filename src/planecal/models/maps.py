@@ -246,6 +246,17 @@ def _border_rays(camera: Camera, step: float = 4.0) -> tuple[np.ndarray, ...]:
     out = []
     for e in edges:
         d, ok = camera.backproject(e)
+        # a perspective lens images every ray up to its border: a point it cannot unproject is a fold of its
+        # fitted distortion, and the rectangles would be of another border (a wide-angle lens's image circle
+        # may end inside the image: its corners have no ray)
+        if not ok.all() and camera.lens.family == "perspective":
+            k = int(np.count_nonzero(~ok))
+            raise InputError(
+                f"the {camera.model} camera's model maps no ray onto {k} points of its image border (its fitted "
+                "distortion folds before the image edges, e.g. the corners: the calibration's views did not reach "
+                "there), so no new view can be fitted to its image",
+                hint="calibrate with views near the image corners and edges, or with fewer distortion terms; "
+                     "or give the new camera matrix explicitly")
         out.append(d[ok])
     return tuple(out)
 
@@ -287,7 +298,8 @@ def _rectangles(camera: Camera, R: np.ndarray, alpha: float) -> tuple[np.ndarray
         outer = np.array([allp[:, 0].min(), allp[:, 1].min(), allp[:, 0].max(), allp[:, 1].max()])
     if not (inner[2] > inner[0] and inner[3] > inner[1]):
         raise InputError(f"the {camera.model} camera's image has no inner rectangle in the new view",
-                         hint="use a larger alpha or give the new camera matrix explicitly")
+                         hint=("use a larger alpha or " if alpha < 1 else "")
+                         + "give the new camera matrix explicitly")
     return inner, outer
 
 
