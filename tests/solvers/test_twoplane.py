@@ -25,6 +25,7 @@ from planecal.solvers.twoplane import (
     check_no_pole,
     constraint_matrix,
     constraint_residuals,
+    fit_rational_map,
     linear_rational_fit,
     monomials,
     perspective_centre,
@@ -234,6 +235,27 @@ def test_linear_second_order_system_has_the_common_factor_null_space():
     xy = cam.plane_points(uv, PAR["Dis36"])
     _, sv = linear_rational_fit(uv, xy, 2)
     assert sv[-4] > 1e-6 and np.all(sv[-3:] < 1e-12), sv[-4:]  # docs/methods/twoplane.md §1.1, step 2: 3-dim null space
+
+
+def test_first_order_fit_of_exactly_four_points_is_the_exact_homography():
+    """fix4 #1: with 4 points the DLT system is 8 x 9 and the reduced SVD's last vector is not its null
+    vector: the 4-point homography was 90 px off and a plane with 4 points failed with a false "pole"."""
+    src = np.array([[0.0, 0], [100, 0], [0, 80], [100, 80]])
+    H = np.array([[2.0, 0.1, 50], [0.05, 1.9, 40], [1e-4, 2e-4, 1]])
+    h = np.c_[src, np.ones(4)] @ H.T
+    dst = h[:, :2] / h[:, 2:]
+    assert fit_rational_map(src, dst, 1, refine=False).max < 1e-10
+    m, sv = linear_rational_fit(src, dst, 1)
+    assert np.abs(m(src) - dst).max() < 1e-10 and len(sv) == 9 and sv[-1] == 0.0
+    # 4 points on plane 1 (the start of every order with the perspectivity), 4 or 8 on plane 2
+    cam = SynthCamera(**PINHOLE)
+    v = _views(cam, PAR, n=6)
+    for order, pers, sel in ((1, False, ([0, 5, 30, 35], [0, 5, 30, 35])), (1, True, ([0, 5, 30, 35], [0, 5, 30, 35])),
+                             (2, True, ([0, 5, 30, 35], [0, 2, 5, 17, 18, 30, 33, 35]))):
+        views = [View(x.name, x.object_points[k], x.image_points[k], world_from_board=x.world_from_board)
+                 for x, k in zip(v, sel)]
+        res = calibrate_twoplane(Observations((512, 512), views), order=order, perspectivity=pers)
+        assert np.linalg.norm(res.centre - cam.centre) < 1e-6, (order, pers, res.centre, cam.centre)
 
 
 def test_pole_inside_the_region_is_rejected():

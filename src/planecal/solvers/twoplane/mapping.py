@@ -333,31 +333,40 @@ def linear_rational_fit(src, dst, order: int) -> tuple[RationalMap, np.ndarray]:
     mapping
         The smallest right singular vector, denormalised.
     singular_values
-        All singular values of the normalised system, descending, relative to the largest
-        (for n >= 2 on distortion-free data the last 3 vanish: the common-factor gauge).
+        The ``3m`` singular values of the normalised system, descending, relative to the largest
+        (zeros for the unknowns that fewer than ``3m`` rows leave free; for n >= 2 on
+        distortion-free data the last 3 vanish: the common-factor gauge).
     """
     order = _check_order(order)
     src = np.asarray(src, dtype=np.float64)
     dst = np.asarray(dst, dtype=np.float64)
     Ts, Td = similarity_normaliser(src), similarity_normaliser(dst)
     D = _dlt_system(apply_similarity(Ts, src), apply_similarity(Td, dst), order)
-    _, sv, Vt = np.linalg.svd(D, full_matrices=False)
-    m = n_monomials(order)
-    An = Vt[-1].reshape(3, m)
-    coef = np.linalg.inv(Td) @ An
+    sv, v = _null_vector(D)
+    coef = np.linalg.inv(Td) @ v.reshape(3, n_monomials(order))
     return RationalMap(order, Ts, coef / np.linalg.norm(coef)), sv / sv[0]
+
+
+def _null_vector(D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """All ``n`` singular values of the (R, n) system ``D`` (descending, zeros for the ``n - R`` that a
+    system of fewer rows than unknowns lacks) and the right singular vector of the smallest.
+
+    The full SVD: with fewer rows than unknowns (4 points for the 9 unknowns of a 1st-order map) the
+    reduced SVD has no null vector, and its last row is the smallest *non-zero* singular vector.
+    """
+    _, sv, Vt = np.linalg.svd(D, full_matrices=True)
+    return np.concatenate([sv, np.zeros(D.shape[1] - len(sv))]), Vt[-1]
 
 
 def _first_order_normalised(s: np.ndarray, d: np.ndarray) -> np.ndarray:
     """3x3 normalised DLT of normalised points; raises on collinear points."""
-    D = _dlt_system(s, d, 1)
-    _, sv, Vt = np.linalg.svd(D, full_matrices=False)
+    sv, v = _null_vector(_dlt_system(s, d, 1))
     if sv[-2] <= 1e-10 * sv[0]:
         raise DegenerateGeometryError(
             "the points are collinear or coincident: the 1st-order mapping is undetermined",
             hint="use calibration points that span two directions",
         )
-    return Vt[-1].reshape(3, 3)
+    return v.reshape(3, 3)
 
 
 def embed_first_order(A1: np.ndarray, order: int) -> np.ndarray:
