@@ -274,6 +274,39 @@ def test_pole_inside_the_region_is_rejected():
     check_no_pole(RationalMap(2, T, good), region, "the test mapping")
 
 
+def test_order_3_on_noisy_replica_data_fits_without_a_pole():
+    """fix4 #2: order 3 on the Wei-Ma replica (77 / 280 points, 0.05 px) was refused in 40 % of the draws:
+    the LM fitted the noise with a pole between the outermost points (off by up to 100 mm beside it), and
+    the pole test refused the map. The LM now keeps the denominator's sign over the region (POLE_BARRIER);
+    the fit is as close to the truth as on the draws that had no pole."""
+    from planecal.sim.experiments.weima1994 import TABLE2_CLASSIC, ReplicaConfig, simulate_replica
+
+    rep = simulate_replica(ReplicaConfig(), np.random.default_rng(3))
+    obs = rep.observations["left"]
+    v = obs.views[obs.names.index("Dis36")]
+    u, X = v.image_points, v.object_points[:, :2]
+    region = ValidRegion.hull(u)
+    fit = fit_rational_map(u, X, 3)
+    den = fit.mapping.denominator(region.grid(60))
+    assert den.min() > 1e-6 * den.max() and fit.converged
+    assert fit.rms < 1.05 * 0.0241, fit.rms  # the free LM's minimum (with its pole): 0.0241 mm
+    ev = simulate_replica(ReplicaConfig(sigma_px=0.0), None).view("left", "Dis36")
+    err = np.hypot(*(fit.mapping(ev.image_points) - ev.object_points[:, :2]).T)
+    assert err.max() < 0.08, err.max()  # 0.056 mm (the draws without a pole: 0.023-0.048; order 2: 0.021)
+    true_centre = TABLE2_CLASSIC["left"].cam_from_world.centre
+    for pers in (False, True):
+        res = calibrate_twoplane(obs, planes=("Dis36", "Dis71"), order=3, perspectivity=pers)
+        assert np.linalg.norm(res.centre - true_centre) < 0.1  # 0.024 / 0.017 mm
+    # a real pole is still refused: points on both sides of the vanishing line of a homography
+    H = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.004, 0.0, 1.0]])  # vanishing line u = -250
+    src = np.stack(np.meshgrid(np.linspace(-400, -300, 6), np.linspace(0, 100, 6)), -1).reshape(-1, 2)
+    src = np.vstack([src, src + [500.0, 0.0]])
+    h = np.c_[src, np.ones(len(src))] @ H.T
+    f1 = fit_rational_map(src, h[:, :2] / h[:, 2:], 2)
+    with pytest.raises(DegenerateGeometryError, match="pole inside the region"):
+        check_no_pole(f1.mapping, ValidRegion.hull(src), "the test mapping")
+
+
 # ----------------------------------------------------------------------------- perspectivity
 @pytest.mark.parametrize("planes", [PAR, ORD], ids=["parallel", "ordinary"])
 def test_constraints_hold_for_a_pinhole_and_fail_when_perturbed(planes, rng):

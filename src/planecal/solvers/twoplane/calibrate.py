@@ -44,6 +44,7 @@ from ..results import own_copy
 from .camera import TwoPlaneCamera
 from .mapping import (
     ORDERS,
+    POLE_GRID,
     RationalMap,
     ValidRegion,
     _dehom_jac,
@@ -56,6 +57,7 @@ from .mapping import (
     min_points,
     monomials,
     n_monomials,
+    pole_barrier,
     run_sphere_lm,
 )
 from .perspectivity import (
@@ -362,7 +364,13 @@ def _fit_constrained(u1, X1, u2, X2, p1_from_p2: Pose, order: int, parallel: boo
     def fun(blocks, jac):
         return constrained_residuals(blocks[0].reshape(3, m), blocks[1], N, M1, d1, M2, d2, jac)
 
-    (a, g), res = run_sphere_lm(fun, [An0.ravel(), g0], 2 * (len(u1) + len(u2)), max_iterations)
+    def denominators(blocks):  # of A and of B = C A, over the region the pole test checks
+        a = blocks[0].reshape(3, m)
+        return [a[2], (N @ blocks[1]).reshape(3, 3)[2] @ a]
+
+    Mg = monomials(apply_similarity(Ts, ValidRegion.hull(np.vstack([u1, u2])).grid(POLE_GRID)), order)
+    (a, g), res = run_sphere_lm(fun, [An0.ravel(), g0], 2 * (len(u1) + len(u2)), max_iterations,
+                                pole_barrier(Mg, denominators, [An0.ravel(), g0], order))
     An = a.reshape(3, m)
     Cn = (N @ g).reshape(3, 3)
     allu = np.vstack([u1, u2])

@@ -290,7 +290,11 @@ class ValidRegion:
             raise FileFormatError(f"{where}: invalid region ({exc})") from None
 
 
-def check_no_pole(mapping: RationalMap, region: ValidRegion, what: str, *, n: int = 60) -> None:
+#: Grid size of the pole test (:func:`check_no_pole`) and of the LM's pole barrier (:func:`pole_barrier`).
+POLE_GRID = 60
+
+
+def check_no_pole(mapping: RationalMap, region: ValidRegion, what: str, *, n: int = POLE_GRID) -> None:
     """Reject a mapping whose denominator changes sign (or vanishes) over ``region`` (docs/methods/twoplane.md §1.1).
 
     Raises
@@ -304,8 +308,49 @@ def check_no_pole(mapping: RationalMap, region: ValidRegion, what: str, *, n: in
         raise DegenerateGeometryError(
             f"{what} has a pole inside the region covered by the calibration points "
             f"(its denominator changes sign: min {np.min(den):.3g}, max {np.max(den):.3g})",
-            hint="use a lower mapping order, or more calibration points spread evenly over the image",
+            hint="the fit cannot bring a pole into the region (pole_barrier), so its 1st-order start, a "
+            "homography, had it: the points straddle its vanishing line; check that each image point is matched "
+            "with its own board point, and that the plane is not seen nearly edge-on",
         )
+
+
+#: The LM of a mapping keeps its denominator above this fraction of its largest value over the grid of
+#: :func:`check_no_pole` (docs/methods/twoplane.md §1.1, step 3), or above a tenth of the start's ratio to the
+#: power of the order if that is smaller (a cubic projection of a steeply inclined plane: the denominator
+#: of the exact map is the cube of the homography's).
+POLE_BARRIER = 1e-3
+
+
+def _den_ratio(den: np.ndarray) -> float:
+    """``min/max`` of a denominator over a grid, its sign taken from the grid's majority."""
+    if np.sum(den > 0) * 2 < len(den):
+        den = -den
+    top = np.max(den)
+    return float(np.min(den) / top) if top > 0 else -np.inf
+
+
+def pole_barrier(grid_monomials: np.ndarray, denominators, start: list[np.ndarray], order: int):
+    """``feasible(blocks)`` for :func:`run_sphere_lm`: True while no denominator of the mappings comes near
+    a sign change over a grid (docs/methods/twoplane.md §1.1, step 3); None if the start has a pole there.
+
+    ``grid_monomials`` (G, m): the normalised source monomials of the grid of :func:`check_no_pole`;
+    ``denominators(blocks) -> [(m,) rows]``: the denominator row of each mapping; ``start``: the LM's start
+    blocks. Each denominator's ``min/max`` over the grid stays above ``min(POLE_BARRIER, 0.1 r0^order)``,
+    ``r0`` its start's. Without it, order 3 on noisy data put a pole between the outermost calibration
+    points in 40 % of the draws of the Wei-Ma replica (77 points, 0.05 px): a pole-zero pair that fits
+    the noise, off by up to 100 mm beside it, which the pole test then refused. (Held only at 1e-6, the
+    fits stopped with the pole just outside the points, and an edge point 0.13 mm off; at 1e-3, as
+    close as the draws without a pole, 0.06 mm at most.)
+    """
+    r0 = [_den_ratio(grid_monomials @ row) for row in denominators(start)]
+    if min(r0) <= 1e-12:
+        return None  # (a start with a pole: the pole test after the fit has the last word)
+    floor = [min(POLE_BARRIER, 0.1 * r**order) for r in r0]
+
+    def feasible(blocks) -> bool:
+        return all(_den_ratio(grid_monomials @ row) > f for row, f in zip(denominators(blocks), floor))
+
+    return feasible
 
 
 # ----------------------------------------------------------------------------- linear fit
@@ -394,19 +439,25 @@ class SphereProblem:
     ``fun(blocks, jac) -> (r (R,), [J_k (R, p_k)])`` gives residuals and their Jacobians with
     respect to each block. The LM step lives in the tangent spaces (orthonormal Householder
     bases), and :meth:`retract` renormalises each block: ``||block||_2 = 1`` after every step
-    (docs/methods/twoplane.md §1.1, step 3). Implements :class:`planecal.optim.LeastSquaresProblem` with no
+    (docs/methods/twoplane.md §1.1, step 3). ``feasible(blocks) -> bool`` (optional) bounds the
+    search: a state it refuses costs infinity, so no step enters it (the pole barrier of
+    :func:`pole_barrier`). Implements :class:`planecal.optim.LeastSquaresProblem` with no
     eliminated blocks.
     """
 
-    def __init__(self, fun, sizes) -> None:
+    def __init__(self, fun, sizes, feasible=None) -> None:
         self.fun = fun
         self.sizes = list(sizes)
+        self.feasible = feasible
 
     def _split(self, x: np.ndarray) -> list[np.ndarray]:
         return np.split(x, np.cumsum(self.sizes)[:-1])
 
     def cost(self, state: np.ndarray) -> float:
-        r, _ = self.fun(self._split(state), False)
+        blocks = self._split(state)
+        if self.feasible is not None and not self.feasible(blocks):
+            return np.inf
+        r, _ = self.fun(blocks, False)
         c = 0.5 * float(r @ r)
         return c if np.isfinite(c) else np.inf
 
@@ -414,7 +465,10 @@ class SphereProblem:
         blocks = self._split(state)
         r, Js = self.fun(blocks, True)
         Jt = np.concatenate([J @ _tangent_basis(b) for J, b in zip(Js, blocks)], 1)
-        return dense_system(r, Jt)
+        sys = dense_system(r, Jt)
+        if self.feasible is not None and not self.feasible(blocks):
+            sys.cost = np.inf
+        return sys
 
     def retract(self, state: np.ndarray, d_r: np.ndarray, d_e: np.ndarray) -> np.ndarray:
         out = []
@@ -425,13 +479,14 @@ class SphereProblem:
         return np.concatenate(out)
 
 
-def run_sphere_lm(fun, blocks: list[np.ndarray], n_residuals: int, max_iterations: int):
+def run_sphere_lm(fun, blocks: list[np.ndarray], n_residuals: int, max_iterations: int, feasible=None):
     """Levenberg-Marquardt (:func:`planecal.optim.levenberg_marquardt`) over unit-sphere blocks.
 
+    ``feasible``: see :class:`SphereProblem` (the start must be feasible).
     Returns ``(blocks, LMResult)``.
     """
     sizes = [len(b) for b in blocks]
-    prob = SphereProblem(fun, sizes)
+    prob = SphereProblem(fun, sizes, feasible)
     x0 = np.concatenate([b / np.linalg.norm(b) for b in blocks])
     n_par = sum(sizes) - len(sizes)
     opt = LMOptions(max_iterations=max_iterations, redundancy=max(n_residuals - n_par, 1), step_sigma_tol=1e-9)
@@ -506,6 +561,7 @@ def fit_rational_map(
     refine: bool = True,
     max_iterations: int = 100,
     what: str = "mapping",
+    region: ValidRegion | None = None,
 ) -> MapFit:
     """Estimate an n-th order mapping ``dst ~ pi(A shat(src))`` (docs/methods/twoplane.md §1.1).
 
@@ -523,6 +579,9 @@ def fit_rational_map(
         LM limit.
     what
         Name used in error messages.
+    region
+        The source region the mapping must have no pole in (default: the convex hull of ``src``):
+        the LM keeps its denominator from changing sign on the grid of :func:`check_no_pole`.
 
     Returns
     -------
@@ -547,12 +606,15 @@ def fit_rational_map(
     it, conv = 0, True
     if refine or order > 1:
         M = monomials(s, order)
+        region = ValidRegion.hull(src) if region is None else region
+        Mg = monomials(apply_similarity(Ts, region.grid(POLE_GRID)), order)
 
         def fun(blocks, jac):
             r, J = map_residuals(blocks[0].reshape(3, -1), M, d, jac)
             return r, [J]
 
-        (An,), res = run_sphere_lm(fun, [An.ravel()], 2 * len(s), max_iterations)
+        feasible = pole_barrier(Mg, lambda blocks: [blocks[0].reshape(3, -1)[2]], [An.ravel()], order)
+        (An,), res = run_sphere_lm(fun, [An.ravel()], 2 * len(s), max_iterations, feasible)
         An = An.reshape(3, -1)
         it, conv = res.iterations, res.converged
     mp = finish_map(order, Ts, np.linalg.inv(Td) @ An, src)
