@@ -429,3 +429,41 @@ def test_twoplane_summary_show_and_report_name_the_world_unit(data, tmp_path):
     bare = _edit_obs(data["obs"]["left"], tmp_path / "bare.json", lambda d: d.pop("units", None))
     code, out, err = run("calibrate-twoplane", bare, "--planes", "Dis36,Dis71", "-o", tmp_path / "tp_b.json")
     assert code == 0 and " mm" not in out and "world units (Lemma 3)" in out, out
+
+
+def test_show_prints_the_model_the_file_holds(data, tmp_path):
+    """fix4 #3: show re-fitted the model (with the default 100 iterations: 'NOT all converged' for a file fitted
+    with --max-iterations 300) and printed the re-fit's centre for a file whose centre had been moved. Now it
+    prints the summary calibrate-twoplane printed, from the file's mappings and centre, and says when the
+    centre is not the one its mappings give."""
+    model = tmp_path / "o3.json"
+    code, out, err = run("calibrate-twoplane", data["obs"]["left"], "--planes", "Dis36,Dis71", "--order", "3",
+                         "--no-perspectivity", "--max-iterations", "300", "-o", model)
+    assert code == 0 and "(limit 300)" in out, (out, err)
+    d = json.loads(model.read_text())
+    assert d["max_iterations"] == 300 and d["converged"] is True and set(d["iterations"]) == {"A", "B", "Abar", "Bbar"}
+    code, shown, err = run("show", model)
+    assert code == 0 and shown.strip() == out.replace(f"-> {model}", "").strip(), (shown, out)
+    for pers in (True, False):  # the centre moved by 50 mm: shown as the file holds it, and warned about
+        m = tmp_path / f"m{pers}.json"
+        code, out, err = run("calibrate-twoplane", data["obs"]["left"], "--planes", "Dis36,Dis71", "-o", m,
+                             *(() if pers else ("--no-perspectivity",)))
+        assert code == 0, err
+        d = json.loads(m.read_text())
+        true_centre = Pose.from_dict(d["world_from_plane1"]).apply(np.array(d["centre_plane1"]))
+        d["centre_plane1"][0] += 50.0
+        moved = tmp_path / f"moved{pers}.json"
+        moved.write_text(json.dumps(d))
+        code, shown, err = run("show", moved)
+        assert code == 0, err
+        centre = re.search(r"perspective centre \(world\): \(([^)]*)\)", shown).group(1)
+        confirm_equal(np.array([float(x) for x in centre.split(",")]), TwoPlaneCamera.load(moved).centre,
+                      rtol=1e-5, what="shown centre")
+        assert "WARNING: the perspective centre the file holds is 50 mm from the one its mappings give" in shown
+        assert ", ".join(f"{x:.6g}" for x in true_centre) in shown, shown
+    d = json.loads(model.read_text())
+    for key in ("max_iterations", "iterations", "converged"):  # a file of an older planecal
+        d.pop(key)
+    (tmp_path / "old.json").write_text(json.dumps(d))
+    code, shown, err = run("show", tmp_path / "old.json")
+    assert code == 0 and "LM iterations not recorded" in shown and "NOT" not in shown, (shown, err)

@@ -25,3 +25,28 @@ def test_the_bootstrap_note_prints_the_noise_it_draws_per_coordinate(twoplane_ca
 def test_world_unit_is_the_recorded_one_or_world_units(twoplane_camera):
     assert world_unit(twoplane_camera) == (twoplane_camera.observations.units or "world units")
     assert world_unit(type("NoObservations", (), {"observations": None})()) == "world units"
+
+
+def test_the_bootstrap_says_how_many_re_fits_failed_and_uses_the_files_limit(twoplane_camera):
+    """fix4 #4: re-fits that failed were dropped without a word ("from 16 re-fits" of 40), and the re-fits used
+    the default 100 iterations whatever the model was fitted with. Now they use the file's max_iterations,
+    the page says how many failed and why, and withholds the sigma when fewer than half succeed."""
+    import dataclasses
+
+    # the model converges in 9 / 11 iterations (A,C / Bbar): with a limit of 11 one of 10 draws fails, of 10 six
+    diag = twoplane_diagnostics(dataclasses.replace(twoplane_camera, max_iterations=11), trials=10)
+    assert diag.uncertainty is not None and "(9 re-fits)" in diag.uncertainty_title
+    note = "1 of the 10 re-fits failed (1 ConvergenceError: the two-plane calibration did not converge"
+    assert any(n.startswith(f"bootstrap: {note}") for n in diag.notes), diag.notes
+    assert "max_iterations=11)" in diag.notes[-1] and note in diag.uncertainty_note
+    assert "±" in diag.parameter_rows[0][1]
+    diag = twoplane_diagnostics(dataclasses.replace(twoplane_camera, max_iterations=10), trials=10)
+    assert diag.uncertainty is None and "6 of the 10 re-fits failed" in diag.notes[-1]
+    assert diag.uncertainty_note.startswith("no projection uncertainty: only 4 of the 10 re-fits of the bootstrap "
+                                            "succeeded (6 of the 10 re-fits failed"), diag.uncertainty_note
+    assert [r[2] for r in diag.parameter_rows[:3]] == [
+        f"{world_unit(twoplane_camera)} (no sigma: only 4 of the 10 re-fits of the bootstrap succeeded)"] * 3
+    assert "±" not in diag.parameter_rows[0][1]
+    # without a recorded limit, the default of calibrate_twoplane
+    assert "re-fits failed" not in " ".join(twoplane_diagnostics(dataclasses.replace(
+        twoplane_camera, max_iterations=None), trials=4).notes)

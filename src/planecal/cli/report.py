@@ -198,10 +198,10 @@ def _show_points(obj) -> str:
 def _show_twoplane(cam, path: str) -> str:
     from .twoplane import format_twoplane
 
-    if cam.observations is not None:
-        from ..report.twoplane import refit_twoplane
+    if cam.observations is not None and len(cam.observations.views) == 2:
+        from ..solvers.twoplane import saved_result
 
-        return format_twoplane(refit_twoplane(cam, cam.observations, accept_unconverged=True), None)
+        return format_twoplane(saved_result(cam), None)  # (the file's model, as the report shows it: no re-fit)
     from ..report.twoplane import twoplane_diagnostics
 
     diag = twoplane_diagnostics(cam, trials=0)

@@ -130,9 +130,12 @@ def format_twoplane(res, path: str | None = None) -> str:
         K = res.physical.K
         lines.append(f"Lemma 4: fx {K[0, 0]:.6g}, fy {K[1, 1]:.6g}, cx {K[0, 2]:.6g}, cy {K[1, 2]:.6g}, "
                      f"skew {K[0, 1]:.3g} px")
-    lines.append(f"valid region margin {cam.margin:g} px; LM iterations "
-                 + ", ".join(f"{k} {v}" for k, v in res.iterations.items())
-                 + ("" if res.converged else " (NOT all converged)"))
+    limit = f" (limit {cam.max_iterations})" if cam.max_iterations is not None else ""
+    if res.iterations:
+        lm = "LM iterations " + ", ".join(f"{k} {v}" for k, v in res.iterations.items()) + limit
+    else:
+        lm = "LM iterations not recorded (a file of an older planecal)"
+    lines.append(f"valid region margin {cam.margin:g} px; {lm}" + ("" if res.converged else " (NOT all converged)"))
     lines += [f"WARNING: {w}" for w in getattr(res, "warnings", [])]
     if path:
         lines.append(f"-> {path}")

@@ -68,14 +68,35 @@ class TwoPlaneDiagnostics:
     """The world's length unit (:func:`world_unit`)."""
 
 
+#: The LM limit of a re-fit of a model whose file does not record its own (the default of calibrate_twoplane).
+DEFAULT_MAX_ITERATIONS = 100
+
+#: The bootstrap's standard deviations are withheld when fewer than this fraction of its re-fits succeed: the
+#: spread of the draws that happened to pass is not the model's.
+MIN_REFIT_FRACTION = 0.5
+
+
 def refit_twoplane(cam, observations: Observations, *, accept_unconverged: bool = False):
-    """Fit the two-plane model again with ``cam``'s settings to other observations of its planes.
+    """Fit the two-plane model again with ``cam``'s settings (its ``max_iterations`` too, where the file records
+    it) to other observations of its planes.
 
     Raises :class:`~planecal.ConvergenceError` on an estimation that does not converge, unless
     ``accept_unconverged`` (then ``TwoPlaneResult.converged`` says so).
     """
+    limit = getattr(cam, "max_iterations", None) or DEFAULT_MAX_ITERATIONS
     return calibrate_twoplane(observations, planes=list(cam.planes), order=cam.order, perspectivity=cam.perspectivity,
-                              parallel=cam.parallel, margin=cam.margin, accept_unconverged=accept_unconverged)
+                              parallel=cam.parallel, margin=cam.margin, max_iterations=limit,
+                              accept_unconverged=accept_unconverged)
+
+
+def _failures(failed: dict[str, list[str]], trials: int) -> str:
+    """"3 of the 40 re-fits failed (2 ConvergenceError: ...; 1 DegenerateGeometryError: ...)" or ""."""
+    n = sum(len(v) for v in failed.values())
+    if not n:
+        return ""
+    kinds = "; ".join(f"{len(msgs)} {kind}: {msgs[0]}" for kind, msgs in
+                      sorted(failed.items(), key=lambda kv: -len(kv[1])))
+    return f"{n} of the {trials} re-fits failed ({kinds})"
 
 
 def _plane_diagnostics(cam) -> list[PlaneDiagnostics]:
@@ -150,6 +171,7 @@ def twoplane_diagnostics(cam, *, distance: float | None = None, trials: int = 40
         P = centre + distance * dirs
         rng = np.random.default_rng(seed)
         cs, qs = [], []
+        failed: dict[str, list[str]] = {}
         for _ in range(trials):
             views = []
             for v, p in zip(cam.observations.views, planes):
@@ -158,11 +180,22 @@ def twoplane_diagnostics(cam, *, distance: float | None = None, trials: int = 40
                                   v.world_from_board))
             try:
                 fit = refit_twoplane(cam, Observations(size, views))
-            except PlanecalError:
+            except PlanecalError as exc:
+                failed.setdefault(type(exc).__name__, []).append(exc.message)
                 continue
             cs.append(fit.camera.centre)
             qs.append(fit.camera.project_world(np.where(ok[:, None], P, 0.0), extrapolate=True))
-        if len(cs) >= 2:
+        lost = _failures(failed, trials)
+        if lost:
+            notes.append(f"bootstrap: {lost}")
+        if len(cs) < max(2, MIN_REFIT_FRACTION * trials):
+            why = (f"only {len(cs)} of the {trials} re-fits of the bootstrap succeeded"
+                   + (f" ({lost})" if lost else ""))
+            rows += [[f"centre {a} (world)", f"{v:.6g}", f"{unit} (no sigma: {why.split(' (')[0]})"]
+                     for a, v in zip("XYZ", centre)]
+            note = (f"no projection uncertainty: {why}; the spread of the draws that happened to pass would not be "
+                    "the model's")
+        if len(cs) >= max(2, MIN_REFIT_FRACTION * trials):
             cs = np.array(cs)
             qs = np.array(qs)
             sd_c = cs.std(0, ddof=1)
@@ -179,8 +212,8 @@ def twoplane_diagnostics(cam, *, distance: float | None = None, trials: int = 40
                     "residuals of both planes, drawn independently for u and v; the per-plane RMS above is of the "
                     "residual length, sqrt(2) times more for round noise); NaN "
                     "outside the calibrated region. The implicit model has no covariance to propagate, hence the "
-                    "bootstrap.")
-    if unc is None:
+                    "bootstrap." + (f" {lost[0].upper()}{lost[1:]}." if lost else ""))
+    if unc is None and not rows:
         rows += [[f"centre {a} (world)", f"{v:.6g}", f"{unit} (no sigma: no observations saved)"]
                  for a, v in zip("XYZ", centre)]
         note = ("no projection uncertainty: the implicit model's uncertainty comes from re-fitting its saved "

@@ -16,7 +16,7 @@ Modules: :mod:`.mapping` (mappings, estimation, pole test, valid region), :mod:`
 ``docs/methods/twoplane.md``.
 """
 
-from .calibrate import PhysicalParameters, TwoPlaneResult, calibrate_twoplane, select_planes
+from .calibrate import PhysicalParameters, TwoPlaneResult, calibrate_twoplane, saved_result, select_planes
 from .camera import TWOPLANE_FORMAT, TWOPLANE_VERSION, TwoPlaneCamera
 from .mapping import (
     MapFit,
@@ -73,6 +73,7 @@ __all__ = [
     "perspectivity_basis",
     "perspectivity_from_centre",
     "planes_parallel",
+    "saved_result",
     "select_planes",
     "viewing_matrix",
 ]

@@ -73,7 +73,7 @@ from .perspectivity import (
     planes_parallel,
 )
 
-__all__ = ["calibrate_twoplane", "TwoPlaneResult", "PhysicalParameters", "select_planes"]
+__all__ = ["calibrate_twoplane", "TwoPlaneResult", "PhysicalParameters", "saved_result", "select_planes"]
 
 _ORD = {1: "1st", 2: "2nd", 3: "3rd"}
 
@@ -338,13 +338,19 @@ class _Constrained:
     T2: np.ndarray
 
 
-def _fit_constrained(u1, X1, u2, X2, p1_from_p2: Pose, order: int, parallel: bool, max_iterations: int):
-    """LM on E over (A, gamma) (docs/methods/twoplane.md §3) in normalised coordinates."""
-    Ts = similarity_normaliser(np.vstack([u1, u2]))
+def _plane_normalisers(X1: np.ndarray, X2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The similarities of the plane-1 and plane-2 points with one common scale (docs/methods/twoplane.md §3)."""
     c1, c2 = X1.mean(0), X2.mean(0)
     md = np.mean(np.concatenate([np.hypot(*(X1 - c1).T), np.hypot(*(X2 - c2).T)]))
     sc = np.sqrt(2.0) / md
-    T1, T2 = similarity_normaliser(X1, scale=sc), similarity_normaliser(X2, scale=sc)
+    return similarity_normaliser(X1, scale=sc), similarity_normaliser(X2, scale=sc)
+
+
+def _fit_constrained(u1, X1, u2, X2, p1_from_p2: Pose, order: int, parallel: bool, max_iterations: int):
+    """LM on E over (A, gamma) (docs/methods/twoplane.md §3) in normalised coordinates."""
+    Ts = similarity_normaliser(np.vstack([u1, u2]))
+    c1 = X1.mean(0)
+    T1, T2 = _plane_normalisers(X1, X2)
     Phi = constraint_matrix(
         p1_from_p2, parallel=parallel, centre_xy=c1, radius=float(np.max(np.hypot(*(X1 - c1).T)))
     )
@@ -492,27 +498,80 @@ def calibrate_twoplane(
         planes=(v1.name, v2.name),
         margin=margin,
         observations=own_copy(replace(observations, views=[v1, v2])),  # (skipped images kept; not the caller's)
+        max_iterations=max_iterations,
+        iterations=dict(m.iters),
+        converged=not m.unconverged,
     )
-    physical = _physical_parameters(m.A, m.centre1, v1) if order == 1 and perspectivity else None
-    bp = (_stats(m.A(u1) - X1), _stats(m.B(u2) - X2))
-    warnings = centre_lever_warnings(m.centre1, p1_from_p2, X1, X2, (bp[0][0], bp[1][0]), order, (v1.name, v2.name),
-                                     observations.units)
-    pr = (_stats(m.proj_res[0]), _stats(m.proj_res[1]))
+    return _result(camera, u1, X1, u2, X2, m.proj_res, m.cons, m.method, observations.units)
+
+
+def _result(camera: TwoPlaneCamera, u1, X1, u2, X2, proj_res, cons: PerspectivityCheck, method: str,
+            units: str | None) -> TwoPlaneResult:
+    """The :class:`TwoPlaneResult` of ``camera``: its residuals, Lemma 4 and the warnings."""
+    order, p1_from_p2, names = camera.order, camera.plane1_from_plane2, camera.planes
+    physical = (_physical_parameters(camera.A, camera.centre_plane1, camera.world_from_plane1)
+                if order == 1 and camera.perspectivity else None)
+    bp = (_stats(camera.A(u1) - X1), _stats(camera.B(u2) - X2))
+    warnings = centre_lever_warnings(camera.centre_plane1, p1_from_p2, X1, X2, (bp[0][0], bp[1][0]), order, names,
+                                     units)
+    pr = (_stats(proj_res[0]), _stats(proj_res[1]))
     return TwoPlaneResult(
         camera=camera,
-        planes=(v1.name, v2.name),
+        planes=names,
         backprojection_rms_mm=(bp[0][0], bp[1][0]),
         backprojection_max_mm=(bp[0][1], bp[1][1]),
         projection_rms_px=(pr[0][0], pr[1][0]),
         projection_max_px=(pr[0][1], pr[1][1]),
-        constraints=m.cons,
+        constraints=cons,
         centre=camera.centre,
-        centre_method=m.method,
+        centre_method=method,
         physical=physical,
-        iterations=m.iters,
-        converged=not m.unconverged,
+        iterations=dict(camera.iterations or {}),
+        converged=camera.converged is not False,
         warnings=warnings,
     )
+
+
+def saved_result(camera: TwoPlaneCamera) -> TwoPlaneResult:
+    """The :class:`TwoPlaneResult` of a saved model: its residuals, constraints and centre computed from the
+    mappings, ``C`` and centre the file holds, on the calibration views it holds (no fit; ``planecal show``).
+
+    ``iterations`` are those the file records (empty for a file written before they were); ``converged`` is
+    False only if the file records that an estimation did not converge.
+
+    Raises
+    ------
+    InputError
+        The model holds no observations of its two calibration planes.
+    """
+    obs = camera.observations
+    if obs is None or len(obs.views) != 2:
+        raise InputError("the two-plane model holds no observations of its calibration planes: no residuals",
+                         hint="calibrate again with this planecal (the file saves the two calibration views)")
+    (u1, X1), (u2, X2) = ((v.image_points, v.object_points[:, :2]) for v in obs.views)
+    p1_from_p2, is_par = camera.plane1_from_plane2, camera.parallel
+    if camera.perspectivity:
+        T1, T2 = _plane_normalisers(X1, X2)
+        cons = constraint_residuals(camera.C, p1_from_p2, parallel=is_par, scale=float(np.max(np.abs(X1))),
+                                    T1=T1, T2=T2)
+        own, method = perspective_centre(camera.C, p1_from_p2, region_xy=X1)
+    else:
+        grid = camera.region.grid(30)
+        P1 = np.column_stack([camera.A(grid), np.zeros(len(grid))])
+        P2 = p1_from_p2.apply(np.column_stack([camera.B(grid), np.zeros(len(grid))]))
+        cons = constraint_residuals(_homography(P1[:, :2], camera.B(grid)), p1_from_p2, parallel=is_par,
+                                    scale=float(np.max(np.abs(X1))))
+        own, method = ls_centre(P1, P2 - P1), "rays"
+    proj_res = (camera.project_plane(X1, 1) - u1, camera.project_plane(X2, 2) - u2)
+    res = _result(camera, u1, X1, u2, X2, proj_res, cons, method, obs.units)
+    off = float(np.linalg.norm(own - camera.centre_plane1))
+    if not off <= 1e-6 * max(float(np.linalg.norm(camera.centre_plane1 - np.append(X1.mean(0), 0.0))), 1e-300):
+        u = obs.units or "world units"
+        res.warnings.insert(0, f"the perspective centre the file holds is {off:.4g} {u} from the one its mappings "
+                            f"give ({', '.join(f'{x:.6g}' for x in camera.world_from_plane1.apply(own))} {u}, world): "
+                            "the file was edited or damaged, and projections of 3-D points through its centre "
+                            "(project_world, planecal report) are off; calibrate again")
+    return res
 
 
 def _check_arguments(order, perspectivity, parallel, max_iterations, accept_unconverged) -> tuple[bool, bool]:
@@ -654,9 +713,9 @@ def _check_centre_off_planes(centre1: np.ndarray, p1_from_p2: Pose, X1: np.ndarr
         )
 
 
-def _physical_parameters(A: RationalMap, centre1: np.ndarray, v1: View) -> PhysicalParameters:
+def _physical_parameters(A: RationalMap, centre1: np.ndarray, world_from_plane1: Pose) -> PhysicalParameters:
     """K, R, t and the camera matrix of a first-order model with the perspectivity (Lemma 4)."""
     cm: CameraMatrix = camera_matrix_lemma4(A.expanded(), centre1)
-    p1_from_world = v1.world_from_board.inverse()
+    p1_from_world = world_from_plane1.inverse()
     cam_from_world = cm.cam_from_plane1 @ p1_from_world
     return PhysicalParameters(cm.K, cam_from_world, cm.P @ p1_from_world.matrix(), cm.P)

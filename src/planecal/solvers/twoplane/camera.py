@@ -28,6 +28,8 @@ File format (JSON, versioned)::
      "image_region": [polygon, ...],                     # pixels, convex, counter-clockwise
      "projection_region": [polygon, ...],                # plane-2 (X2, Y2) mm: Bbar's domain
      "margin": 0.0,                                      # pixels the regions are grown by
+     "max_iterations": 100,                              # optional: the fit's LM limit,
+     "iterations": {"A": 12, ...}, "converged": true,    # its LM runs and whether all converged
      "observations": {...}}                              # optional: the two calibration views
                                                          # (a planecal-observations document)
 
@@ -61,6 +63,29 @@ def _pixels(pixels, name: str) -> tuple[np.ndarray, tuple]:
     if p.ndim == 0 or p.shape[-1] != 2:
         raise InputError(f"{name}: expected shape (..., 2), got {p.shape}")
     return p.reshape(-1, 2), p.shape[:-1]
+
+
+def _fit_record(d: dict, where: str) -> dict:
+    """The optional ``max_iterations``, ``iterations`` and ``converged`` of a file, checked."""
+    out = {}
+    m = d.get("max_iterations")
+    if m is not None:
+        if isinstance(m, bool) or not isinstance(m, int) or m < 1:
+            raise FileFormatError(f"{where}: field 'max_iterations' must be a positive integer, got {m!r}")
+        out["max_iterations"] = m
+    it = d.get("iterations")
+    if it is not None:
+        if not (isinstance(it, dict) and all(isinstance(k, str) and isinstance(v, int) and not isinstance(v, bool)
+                                             and v >= 0 for k, v in it.items())):
+            raise FileFormatError(f"{where}: field 'iterations' must map estimation names to iteration counts, "
+                                  f"got {it!r}")
+        out["iterations"] = dict(it)
+    c = d.get("converged")
+    if c is not None:
+        if not isinstance(c, bool):
+            raise FileFormatError(f"{where}: field 'converged' must be true or false, got {c!r}")
+        out["converged"] = c
+    return out
 
 
 @dataclass
@@ -109,6 +134,10 @@ class TwoPlaneCamera:
         The two calibration views (image points, board points, ``world_from_board``) the model was
         fitted to, saved so that its residuals and coverage can be recomputed (docs/report.md);
         None in files written before they were saved.
+    max_iterations, iterations, converged
+        The fit's LM limit per estimation, its LM linearisations per estimated block and whether
+        every estimation converged (``TwoPlaneResult``), saved so that ``planecal show`` prints them
+        and the report's re-fits use the same limit; None in files written before they were saved.
     """
 
     image_size: tuple[int, int]
@@ -128,6 +157,9 @@ class TwoPlaneCamera:
     planes: tuple[str, str] = ("plane1", "plane2")
     margin: float = 0.0
     observations: Observations | None = None
+    max_iterations: int | None = None
+    iterations: dict[str, int] | None = None
+    converged: bool | None = None
 
     def __post_init__(self) -> None:
         self.image_size = (int(self.image_size[0]), int(self.image_size[1]))
@@ -269,6 +301,12 @@ class TwoPlaneCamera:
             "projection_region": self.projection_region.to_dict(),
             "margin": self.margin,
         }
+        if self.max_iterations is not None:
+            d["max_iterations"] = int(self.max_iterations)
+        if self.iterations is not None:
+            d["iterations"] = {str(k): int(v) for k, v in self.iterations.items()}
+        if self.converged is not None:
+            d["converged"] = bool(self.converged)
         if self.observations is not None:
             d["observations"] = self.observations.to_dict()
         return d
@@ -322,6 +360,7 @@ class TwoPlaneCamera:
                 planes=tuple(d["planes"]),
                 margin=float(d.get("margin", 0.0)),
                 observations=embedded_observations(d, where),
+                **_fit_record(d, where),
             )
         except FileFormatError:
             raise

@@ -450,12 +450,15 @@ class SphereProblem:
         self.sizes = list(sizes)
         self.feasible = feasible
 
+    def _refused(self, blocks) -> bool:
+        return self.feasible is not None and not self.feasible(blocks)
+
     def _split(self, x: np.ndarray) -> list[np.ndarray]:
         return np.split(x, np.cumsum(self.sizes)[:-1])
 
     def cost(self, state: np.ndarray) -> float:
         blocks = self._split(state)
-        if self.feasible is not None and not self.feasible(blocks):
+        if self._refused(blocks):
             return np.inf
         r, _ = self.fun(blocks, False)
         c = 0.5 * float(r @ r)
@@ -466,7 +469,7 @@ class SphereProblem:
         r, Js = self.fun(blocks, True)
         Jt = np.concatenate([J @ _tangent_basis(b) for J, b in zip(Js, blocks)], 1)
         sys = dense_system(r, Jt)
-        if self.feasible is not None and not self.feasible(blocks):
+        if self._refused(blocks):
             sys.cost = np.inf
         return sys
 
