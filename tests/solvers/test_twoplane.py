@@ -552,6 +552,28 @@ def test_file_format_errors(tmp_path):
         TwoPlaneCamera.from_dict({**d, "plane1_from_plane2": {"R": [1, 2, 3]}})
 
 
+@pytest.mark.parametrize("key, value, match", [
+    ("planes", ["Dis36"], "field 'planes' must name the two calibration views, got \\['Dis36'\\]"),
+    ("planes", "Dis36", "field 'planes' must name the two calibration views, got 'Dis36'"),
+    ("planes", ["Dis36", "Dis36"], "field 'planes' must name the two"),
+    ("image_size", [512], "field 'image_size' must be \\[width, height\\] in pixels, got \\[512\\]"),
+    ("image_size", [512, "512"], "field 'image_size'"),
+    ("perspectivity", "false", "field 'perspectivity' must be true or false, got 'false'"),
+    ("parallel", "no", "field 'parallel' must be true or false, got 'no'"),
+    ("order", "2", "field 'order' must be the integer 1, 2 or 3, got '2'"),
+    ("margin", "x", "field 'margin' must be a number of pixels"),
+    ("C", [[float("nan")] * 3] * 3, "field 'C' holds non-finite numbers"),
+    ("max_iterations", 0, "field 'max_iterations' must be a positive integer"),
+    ("iterations", {"A": "many"}, "field 'iterations' must map estimation names"),
+    ("converged", "yes", "field 'converged' must be true or false"),
+])
+def test_damaged_fields_are_named(key, value, match):
+    """fix4 #5: a one-element 'planes' or 'image_size' was an internal IndexError, '"false"' read as True."""
+    tp = calibrate_twoplane(obs_from_pixels(SynthCamera(), PAR, n=6), order=1).camera
+    with pytest.raises(FileFormatError, match=match):
+        TwoPlaneCamera.from_dict({**tp.to_dict(), key: value}, "m.json")
+
+
 # ----------------------------------------------------------------------------- bad input
 def _views(cam, planes, n=8):
     return obs_from_pixels(cam, planes, n).views

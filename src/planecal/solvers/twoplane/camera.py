@@ -65,6 +65,32 @@ def _pixels(pixels, name: str) -> tuple[np.ndarray, tuple]:
     return p.reshape(-1, 2), p.shape[:-1]
 
 
+def _scalar_fields(d: dict, where: str) -> dict:
+    """``image_size``, ``order``, ``perspectivity``, ``parallel``, ``planes`` and ``margin`` of a file, checked
+    for their JSON types (a string "false" is not false, "Dis36" is not a list of two names)."""
+    hint = "the file was edited or damaged: correct the field, or calibrate again"
+    size = d["image_size"]
+    if not (isinstance(size, list) and len(size) == 2
+            and all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in size)):
+        raise FileFormatError(f"{where}: field 'image_size' must be [width, height] in pixels, got {size!r}", hint=hint)
+    order = d["order"]
+    if isinstance(order, bool) or not isinstance(order, int):
+        raise FileFormatError(f"{where}: field 'order' must be the integer 1, 2 or 3, got {order!r}", hint=hint)
+    for key in ("perspectivity", "parallel"):
+        if not isinstance(d[key], bool):
+            raise FileFormatError(f"{where}: field {key!r} must be true or false, got {d[key]!r}", hint=hint)
+    planes = d["planes"]
+    if not (isinstance(planes, list) and len(planes) == 2 and all(isinstance(p, str) for p in planes)
+            and planes[0] != planes[1]):
+        raise FileFormatError(f"{where}: field 'planes' must name the two calibration views, got {planes!r}",
+                              hint=hint)
+    margin = d.get("margin", 0.0)
+    if isinstance(margin, bool) or not isinstance(margin, int | float):
+        raise FileFormatError(f"{where}: field 'margin' must be a number of pixels, got {margin!r}", hint=hint)
+    return {"image_size": tuple(size), "order": order, "perspectivity": d["perspectivity"],
+            "parallel": d["parallel"], "planes": tuple(planes), "margin": margin}
+
+
 def _fit_record(d: dict, where: str) -> dict:
     """The optional ``max_iterations``, ``iterations`` and ``converged`` of a file, checked."""
     out = {}
@@ -339,14 +365,16 @@ class TwoPlaneCamera:
                 hint = "the file was edited or damaged: correct the field, or calibrate again"
                 raise FileFormatError(f"{where}: {key}: {e.message}", hint=hint) from None
 
+        fields = _scalar_fields(d, where)
         try:
             C = None if d.get("C") is None else np.asarray(d["C"], dtype=np.float64).reshape(3, 3)
             centre = np.asarray(d["centre_plane1"], dtype=np.float64).reshape(3)
+            for key, value in (("C", C), ("centre_plane1", centre)):
+                if value is not None and not np.all(np.isfinite(value)):
+                    raise FileFormatError(f"{where}: field {key!r} holds non-finite numbers",
+                                          hint="the file was edited or damaged: correct the field, or calibrate again")
             cam = cls(
-                image_size=tuple(d["image_size"]),
-                order=int(d["order"]),
-                perspectivity=bool(d["perspectivity"]),
-                parallel=bool(d["parallel"]),
+                **fields,
                 world_from_plane1=pose("world_from_plane1"),
                 plane1_from_plane2=pose("plane1_from_plane2"),
                 A=RationalMap.from_dict(d["A"], f"{where}: A"),
@@ -357,8 +385,6 @@ class TwoPlaneCamera:
                 projection_region=ValidRegion.from_dict(d["projection_region"], f"{where}: projection_region"),
                 Abar=None if d.get("Abar") is None else RationalMap.from_dict(d["Abar"], f"{where}: Abar"),
                 C=C,
-                planes=tuple(d["planes"]),
-                margin=float(d.get("margin", 0.0)),
                 observations=embedded_observations(d, where),
                 **_fit_record(d, where),
             )
