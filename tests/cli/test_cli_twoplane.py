@@ -467,3 +467,31 @@ def test_show_prints_the_model_the_file_holds(data, tmp_path):
     (tmp_path / "old.json").write_text(json.dumps(d))
     code, shown, err = run("show", tmp_path / "old.json")
     assert code == 0 and "LM iterations not recorded" in shown and "NOT" not in shown, (shown, err)
+
+
+def test_measure_takes_the_loaded_results_the_command_takes(data, tmp_path):
+    """fix4 #6: planecal.measure refused the planecal.load of a known-plane result ('has no rays(pixels)
+    method', with a hint that did not say how to get a camera) that planecal measure --camera takes."""
+    import dataclasses
+
+    import planecal
+    from planecal._errors import InputError
+    from planecal.io.readers import load_measuring_camera
+
+    obs = {c: Observations.load(data["obs"][c]) for c in ("left", "right")}
+    cal = {c: Observations(o.image_size, [v for v in o.views if v.name in CAL]) for c, o in obs.items()}
+    ts = tsai(cal["left"]).save(tmp_path / "tsai_left.json")
+    corr = estimate_radial_correction(Observations(obs["right"].image_size,
+                                                   [v for v in obs["right"].views if v.name == "Dis56"]))
+    cm = cm_matrix(cal["right"], corr).result.save(tmp_path / "cm_right.json")
+    loaded = [planecal.load(ts), planecal.load(cm)]
+    got = planecal.measure(loaded, data["pix"])
+    want = measure([load_measuring_camera(ts), load_measuring_camera(cm)], data["pix"])
+    confirm_equal(got.points, want.points, atol=0, what="loaded results vs the command's cameras")
+    assert got.valid.all()
+    with pytest.raises(InputError, match="camera 1 is a calibration result without a world pose") as e:
+        planecal.measure([loaded[0], dataclasses.replace(loaded[1], cam_from_world=None)], data["pix"])
+    assert "planes at known positions" in e.value.hint
+    with pytest.raises(InputError, match=r"camera 1 \(Camera\) has no rays\(pixels\) method") as e:
+        planecal.measure([loaded[0], loaded[0].camera], data["pix"])
+    assert "load_measuring_camera" in e.value.hint and "PosedCamera(camera, cam_from_world)" in e.value.hint

@@ -190,7 +190,9 @@ def measure(cameras: Sequence[LineOfSight], pixels, *, rcond: float = 1e-12,
         K >= 2 cameras in one world frame, each with ``rays(pixels (N, 2)) -> (origins (N, 3),
         dirs (N, 3), valid (N,))``: :class:`~planecal.models.PosedCamera`,
         :class:`~planecal.solvers.twoplane.TwoPlaneCamera`,
-        :class:`~planecal.solvers.radial_invariants.CorrectedPosedCamera`.
+        :class:`~planecal.solvers.radial_invariants.CorrectedPosedCamera`; or a
+        :class:`~planecal.solvers.results.CalibrationResult` with ``cam_from_world`` (``planecal.load`` of a
+        known-plane calibration), taken as its posed camera, as ``planecal measure --camera`` does.
     pixels
         K arrays (N, 2) of corresponding pixels (or one (K, N, 2) array); NaN marks a missing
         observation.
@@ -204,16 +206,9 @@ def measure(cameras: Sequence[LineOfSight], pixels, *, rcond: float = 1e-12,
     Measurement
         Points in the world frame, closest-approach distances, validity.
     """
-    cams = list(cameras)
+    cams = [_line_of_sight(c, i) for i, c in enumerate(cameras)]
     if len(cams) < 2:
         raise InputError(f"measure needs at least two cameras, got {len(cams)}")
-    for i, c in enumerate(cams):
-        if not callable(getattr(c, "rays", None)):
-            raise InputError(
-                f"camera {i} ({type(c).__name__}) has no rays(pixels) method",
-                hint="pass cameras with lines of sight in one world frame (planecal.models.LineOfSight: "
-                "PosedCamera, TwoPlaneCamera, CorrectedPosedCamera)",
-            )
     try:
         pix = [as_real_array(p, f"pixels of camera {i}", "an array of shape (N, 2)") for i, p in enumerate(pixels)]
     except TypeError as exc:
@@ -243,6 +238,40 @@ def measure(cameras: Sequence[LineOfSight], pixels, *, rcond: float = 1e-12,
         v.append(np.asarray(vv, dtype=bool) & np.all(np.isfinite(p), axis=1))
     return intersect_lines(np.stack(o), np.stack(d), np.stack(v), rcond=rcond, centres=centres,
                            min_angle_deg=min_angle_deg)
+
+
+def _line_of_sight(cam, i: int):
+    """``cam`` as a :class:`~planecal.models.LineOfSight`: as given, or the posed camera of a
+    :class:`~planecal.solvers.results.CalibrationResult` with ``cam_from_world`` (a calibration from planes at
+    known positions; the C'M-matrix camera on corrected pixels when the result holds its radial correction),
+    as ``planecal measure --camera`` takes it (:func:`planecal.io.readers.load_measuring_camera`)."""
+    if callable(getattr(cam, "rays", None)):
+        return cam
+    from .results import CalibrationResult
+
+    if isinstance(cam, CalibrationResult):
+        if cam.cam_from_world is None:
+            raise InputError(
+                f"camera {i} is a calibration result without a world pose (cam_from_world): it was calibrated "
+                "from a board at unknown poses, so its lines of sight are not in a common world frame",
+                hint="use a calibration from planes at known positions (Tsai, Classic, M-matrix), a two-plane "
+                "model, or a camera of a rig result (RigResult.posed_camera(name))",
+            )
+        from ..models.camera import PosedCamera
+
+        rc = cam.options.get("radial_correction") if isinstance(cam.options, dict) else None
+        if rc is not None:
+            from .radial_invariants import CorrectedPosedCamera, RadialCorrection
+
+            return CorrectedPosedCamera(RadialCorrection.from_dict(rc, f"camera {i}: radial_correction"), cam.camera,
+                                        cam.cam_from_world)
+        return PosedCamera(cam.camera, cam.cam_from_world)
+    raise InputError(
+        f"camera {i} ({type(cam).__name__}) has no rays(pixels) method: no lines of sight",
+        hint="pass cameras in one world frame: a TwoPlaneCamera, a CalibrationResult with cam_from_world, a "
+        "PosedCamera(camera, cam_from_world) (a rig camera: RigResult.posed_camera(name)); "
+        "planecal.io.readers.load_measuring_camera(path) reads any file planecal measure --camera takes",
+    )
 
 
 def _centre(cam) -> np.ndarray:
