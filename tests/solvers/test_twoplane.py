@@ -510,6 +510,25 @@ def test_outside_the_region_is_invalid():
     assert np.isfinite(tp.project_world(far_out[None], extrapolate=True)).all()
 
 
+def test_a_model_projects_the_points_it_was_fitted_to():
+    """fix4 #7: with margin 0, project_world tested the predicted pixel against the hull of the measured
+    pixels, without a tolerance: the border points of the calibration planes, predicted a noise step (0.05 px)
+    outside, were NaN (18 of 280 on Dis71 with the perspectivity, 75 without). The test is on the plane-2
+    point, in Bbar's domain."""
+    from planecal.sim.experiments.weima1994 import ReplicaConfig, simulate_replica
+
+    obs = simulate_replica(ReplicaConfig(), np.random.default_rng(0)).observations["left"]
+    for pers in (True, False):
+        cam = calibrate_twoplane(obs, planes=("Dis36", "Dis71"), order=2, perspectivity=pers).camera
+        views = cam.observations.views if pers else cam.observations.views[1:]  # (without: Bbar's plane only)
+        for v in views:
+            uv = cam.project_world(v.world_points)
+            assert np.all(np.isfinite(uv)), (pers, v.name, int(np.isnan(uv[:, 0]).sum()))
+            assert np.max(np.hypot(*(uv - v.image_points).T)) < 0.3  # (0.17 px: the residuals)
+        far = cam.world_from_plane2.apply(np.array([[5000.0, 0.0, 0.0]]))  # far outside Bbar's domain
+        assert np.isnan(cam.project_world(far)).all() and np.isfinite(cam.project_world(far, extrapolate=True)).all()
+
+
 @pytest.mark.parametrize("pers", [True, False])
 def test_save_load_round_trip(tmp_path, pers, rng):
     res = calibrate_twoplane(obs_from_pixels(SynthCamera(), ORD, n=10), order=2, perspectivity=pers)

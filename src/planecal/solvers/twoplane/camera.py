@@ -13,8 +13,7 @@ every measuring camera (:class:`planecal.models.PosedCamera`): ``rays(pixels)`` 
 * Validity (the model is an interpolation): pixels outside the image region covered by the
   calibration points (grown by ``margin`` pixels, default 0) are invalid, NaN and a False
   mask, unless ``extrapolate=True``; so are projections whose plane-2 point lies outside the
-  domain of ``Bbar``'s fitting points (a rational map folds back far outside its domain) or
-  whose pixel lies outside the region.
+  domain of ``Bbar``'s fitting points (a rational map folds back far outside its domain).
 
 File format (JSON, versioned)::
 
@@ -281,8 +280,8 @@ class TwoPlaneCamera:
 
         The line from the centre through the point meets plane 2; ``Bbar`` maps the
         intersection to the image. NaN for points behind the centre, and (unless
-        ``extrapolate``) where the plane-2 point lies outside ``projection_region`` or the pixel
-        outside ``region`` (both grown by ``margin``).
+        ``extrapolate``) where the plane-2 point lies outside ``projection_region`` (the domain of
+        ``Bbar``'s fitting points, grown by ``margin``).
         """
         X = np.asarray(points, dtype=np.float64)
         if X.ndim == 0 or X.shape[-1] != 3:
@@ -297,10 +296,10 @@ class TwoPlaneCamera:
             xy = c2[:2] + s[:, None] * (Q[:, :2] - c2[:2])
             uv = self.Bbar(xy)
         ok = np.isfinite(s) & (s > 0) & np.all(np.isfinite(uv), axis=1)
-        if not extrapolate:
+        if not extrapolate:  # (Bbar interpolates; its pixel is not tested against the hull of the *measured*
+            # pixels: the model's own calibration points, predicted a noise step outside it, were NaN)
             mm_per_px = self.projection_region.scale / self.region.scale
             ok &= self.projection_region.contains(xy, self.margin * mm_per_px)
-            ok &= self.region.contains(uv, self.margin)
         uv[~ok] = np.nan
         return uv.reshape(lead + (2,))
 
