@@ -25,6 +25,7 @@ from planecal.solvers.twoplane import (
     check_no_pole,
     constraint_matrix,
     constraint_residuals,
+    fit_rational_map,
     linear_rational_fit,
     monomials,
     perspective_centre,
@@ -236,6 +237,27 @@ def test_linear_second_order_system_has_the_common_factor_null_space():
     assert sv[-4] > 1e-6 and np.all(sv[-3:] < 1e-12), sv[-4:]  # docs/methods/twoplane.md §1.1, step 2: 3-dim null space
 
 
+def test_first_order_fit_of_exactly_four_points_is_the_exact_homography():
+    """fix4 #1: with 4 points the DLT system is 8 x 9 and the reduced SVD's last vector is not its null
+    vector: the 4-point homography was 90 px off and a plane with 4 points failed with a false "pole"."""
+    src = np.array([[0.0, 0], [100, 0], [0, 80], [100, 80]])
+    H = np.array([[2.0, 0.1, 50], [0.05, 1.9, 40], [1e-4, 2e-4, 1]])
+    h = np.c_[src, np.ones(4)] @ H.T
+    dst = h[:, :2] / h[:, 2:]
+    assert fit_rational_map(src, dst, 1, refine=False).max < 1e-10
+    m, sv = linear_rational_fit(src, dst, 1)
+    assert np.abs(m(src) - dst).max() < 1e-10 and len(sv) == 9 and sv[-1] == 0.0
+    # 4 points on plane 1 (the start of every order with the perspectivity), 4 or 8 on plane 2
+    cam = SynthCamera(**PINHOLE)
+    v = _views(cam, PAR, n=6)
+    for order, pers, sel in ((1, False, ([0, 5, 30, 35], [0, 5, 30, 35])), (1, True, ([0, 5, 30, 35], [0, 5, 30, 35])),
+                             (2, True, ([0, 5, 30, 35], [0, 2, 5, 17, 18, 30, 33, 35]))):
+        views = [View(x.name, x.object_points[k], x.image_points[k], world_from_board=x.world_from_board)
+                 for x, k in zip(v, sel)]
+        res = calibrate_twoplane(Observations((512, 512), views), order=order, perspectivity=pers)
+        assert np.linalg.norm(res.centre - cam.centre) < 1e-6, (order, pers, res.centre, cam.centre)
+
+
 def test_pole_inside_the_region_is_rejected():
     region = ValidRegion.hull(pixel_grid(5))
     T = np.array([[1 / 256, 0, -1], [0, 1 / 256, -1], [0, 0, 1]])
@@ -250,6 +272,39 @@ def test_pole_inside_the_region_is_rejected():
     good = np.zeros((3, 6))
     good[:, 3:] = A1
     check_no_pole(RationalMap(2, T, good), region, "the test mapping")
+
+
+def test_order_3_on_noisy_replica_data_fits_without_a_pole():
+    """fix4 #2: order 3 on the Wei-Ma replica (77 / 280 points, 0.05 px) was refused in 40 % of the draws:
+    the LM fitted the noise with a pole between the outermost points (off by up to 100 mm beside it), and
+    the pole test refused the map. The LM now keeps the denominator's sign over the region (POLE_BARRIER);
+    the fit is as close to the truth as on the draws that had no pole."""
+    from planecal.sim.experiments.weima1994 import TABLE2_CLASSIC, ReplicaConfig, simulate_replica
+
+    rep = simulate_replica(ReplicaConfig(), np.random.default_rng(3))
+    obs = rep.observations["left"]
+    v = obs.views[obs.names.index("Dis36")]
+    u, X = v.image_points, v.object_points[:, :2]
+    region = ValidRegion.hull(u)
+    fit = fit_rational_map(u, X, 3)
+    den = fit.mapping.denominator(region.grid(60))
+    assert den.min() > 1e-6 * den.max() and fit.converged
+    assert fit.rms < 1.05 * 0.0241, fit.rms  # the free LM's minimum (with its pole): 0.0241 mm
+    ev = simulate_replica(ReplicaConfig(sigma_px=0.0), None).view("left", "Dis36")
+    err = np.hypot(*(fit.mapping(ev.image_points) - ev.object_points[:, :2]).T)
+    assert err.max() < 0.08, err.max()  # 0.056 mm (the draws without a pole: 0.023-0.048; order 2: 0.021)
+    true_centre = TABLE2_CLASSIC["left"].cam_from_world.centre
+    for pers in (False, True):
+        res = calibrate_twoplane(obs, planes=("Dis36", "Dis71"), order=3, perspectivity=pers)
+        assert np.linalg.norm(res.centre - true_centre) < 0.1  # 0.024 / 0.017 mm
+    # a real pole is still refused: points on both sides of the vanishing line of a homography
+    H = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.004, 0.0, 1.0]])  # vanishing line u = -250
+    src = np.stack(np.meshgrid(np.linspace(-400, -300, 6), np.linspace(0, 100, 6)), -1).reshape(-1, 2)
+    src = np.vstack([src, src + [500.0, 0.0]])
+    h = np.c_[src, np.ones(len(src))] @ H.T
+    f1 = fit_rational_map(src, h[:, :2] / h[:, 2:], 2)
+    with pytest.raises(DegenerateGeometryError, match="pole inside the region"):
+        check_no_pole(f1.mapping, ValidRegion.hull(src), "the test mapping")
 
 
 # ----------------------------------------------------------------------------- perspectivity
@@ -455,6 +510,25 @@ def test_outside_the_region_is_invalid():
     assert np.isfinite(tp.project_world(far_out[None], extrapolate=True)).all()
 
 
+def test_a_model_projects_the_points_it_was_fitted_to():
+    """fix4 #7: with margin 0, project_world tested the predicted pixel against the hull of the measured
+    pixels, without a tolerance: the border points of the calibration planes, predicted a noise step (0.05 px)
+    outside, were NaN (18 of 280 on Dis71 with the perspectivity, 75 without). The test is on the plane-2
+    point, in Bbar's domain."""
+    from planecal.sim.experiments.weima1994 import ReplicaConfig, simulate_replica
+
+    obs = simulate_replica(ReplicaConfig(), np.random.default_rng(0)).observations["left"]
+    for pers in (True, False):
+        cam = calibrate_twoplane(obs, planes=("Dis36", "Dis71"), order=2, perspectivity=pers).camera
+        views = cam.observations.views if pers else cam.observations.views[1:]  # (without: Bbar's plane only)
+        for v in views:
+            uv = cam.project_world(v.world_points)
+            assert np.all(np.isfinite(uv)), (pers, v.name, int(np.isnan(uv[:, 0]).sum()))
+            assert np.max(np.hypot(*(uv - v.image_points).T)) < 0.3  # (0.17 px: the residuals)
+        far = cam.world_from_plane2.apply(np.array([[5000.0, 0.0, 0.0]]))  # far outside Bbar's domain
+        assert np.isnan(cam.project_world(far)).all() and np.isfinite(cam.project_world(far, extrapolate=True)).all()
+
+
 @pytest.mark.parametrize("pers", [True, False])
 def test_save_load_round_trip(tmp_path, pers, rng):
     res = calibrate_twoplane(obs_from_pixels(SynthCamera(), ORD, n=10), order=2, perspectivity=pers)
@@ -495,6 +569,28 @@ def test_file_format_errors(tmp_path):
     assert "\n" not in e.value.message and "correct the field" in e.value.hint
     with pytest.raises(FileFormatError, match="plane1_from_plane2: a pose must be an object"):
         TwoPlaneCamera.from_dict({**d, "plane1_from_plane2": {"R": [1, 2, 3]}})
+
+
+@pytest.mark.parametrize("key, value, match", [
+    ("planes", ["Dis36"], "field 'planes' must name the two calibration views, got \\['Dis36'\\]"),
+    ("planes", "Dis36", "field 'planes' must name the two calibration views, got 'Dis36'"),
+    ("planes", ["Dis36", "Dis36"], "field 'planes' must name the two"),
+    ("image_size", [512], "field 'image_size' must be \\[width, height\\] in pixels, got \\[512\\]"),
+    ("image_size", [512, "512"], "field 'image_size'"),
+    ("perspectivity", "false", "field 'perspectivity' must be true or false, got 'false'"),
+    ("parallel", "no", "field 'parallel' must be true or false, got 'no'"),
+    ("order", "2", "field 'order' must be the integer 1, 2 or 3, got '2'"),
+    ("margin", "x", "field 'margin' must be a number of pixels"),
+    ("C", [[float("nan")] * 3] * 3, "field 'C' holds non-finite numbers"),
+    ("max_iterations", 0, "field 'max_iterations' must be a positive integer"),
+    ("iterations", {"A": "many"}, "field 'iterations' must map estimation names"),
+    ("converged", "yes", "field 'converged' must be true or false"),
+])
+def test_damaged_fields_are_named(key, value, match):
+    """fix4 #5: a one-element 'planes' or 'image_size' was an internal IndexError, '"false"' read as True."""
+    tp = calibrate_twoplane(obs_from_pixels(SynthCamera(), PAR, n=6), order=1).camera
+    with pytest.raises(FileFormatError, match=match):
+        TwoPlaneCamera.from_dict({**tp.to_dict(), key: value}, "m.json")
 
 
 # ----------------------------------------------------------------------------- bad input

@@ -13,8 +13,7 @@ every measuring camera (:class:`planecal.models.PosedCamera`): ``rays(pixels)`` 
 * Validity (the model is an interpolation): pixels outside the image region covered by the
   calibration points (grown by ``margin`` pixels, default 0) are invalid, NaN and a False
   mask, unless ``extrapolate=True``; so are projections whose plane-2 point lies outside the
-  domain of ``Bbar``'s fitting points (a rational map folds back far outside its domain) or
-  whose pixel lies outside the region.
+  domain of ``Bbar``'s fitting points (a rational map folds back far outside its domain).
 
 File format (JSON, versioned)::
 
@@ -28,6 +27,8 @@ File format (JSON, versioned)::
      "image_region": [polygon, ...],                     # pixels, convex, counter-clockwise
      "projection_region": [polygon, ...],                # plane-2 (X2, Y2) mm: Bbar's domain
      "margin": 0.0,                                      # pixels the regions are grown by
+     "max_iterations": 100,                              # optional: the fit's LM limit,
+     "iterations": {"A": 12, ...}, "converged": true,    # its LM runs and whether all converged
      "observations": {...}}                              # optional: the two calibration views
                                                          # (a planecal-observations document)
 
@@ -61,6 +62,55 @@ def _pixels(pixels, name: str) -> tuple[np.ndarray, tuple]:
     if p.ndim == 0 or p.shape[-1] != 2:
         raise InputError(f"{name}: expected shape (..., 2), got {p.shape}")
     return p.reshape(-1, 2), p.shape[:-1]
+
+
+def _scalar_fields(d: dict, where: str) -> dict:
+    """``image_size``, ``order``, ``perspectivity``, ``parallel``, ``planes`` and ``margin`` of a file, checked
+    for their JSON types (a string "false" is not false, "Dis36" is not a list of two names)."""
+    hint = "the file was edited or damaged: correct the field, or calibrate again"
+    size = d["image_size"]
+    if not (isinstance(size, list) and len(size) == 2
+            and all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in size)):
+        raise FileFormatError(f"{where}: field 'image_size' must be [width, height] in pixels, got {size!r}", hint=hint)
+    order = d["order"]
+    if isinstance(order, bool) or not isinstance(order, int):
+        raise FileFormatError(f"{where}: field 'order' must be the integer 1, 2 or 3, got {order!r}", hint=hint)
+    for key in ("perspectivity", "parallel"):
+        if not isinstance(d[key], bool):
+            raise FileFormatError(f"{where}: field {key!r} must be true or false, got {d[key]!r}", hint=hint)
+    planes = d["planes"]
+    if not (isinstance(planes, list) and len(planes) == 2 and all(isinstance(p, str) for p in planes)
+            and planes[0] != planes[1]):
+        raise FileFormatError(f"{where}: field 'planes' must name the two calibration views, got {planes!r}",
+                              hint=hint)
+    margin = d.get("margin", 0.0)
+    if isinstance(margin, bool) or not isinstance(margin, int | float):
+        raise FileFormatError(f"{where}: field 'margin' must be a number of pixels, got {margin!r}", hint=hint)
+    return {"image_size": tuple(size), "order": order, "perspectivity": d["perspectivity"],
+            "parallel": d["parallel"], "planes": tuple(planes), "margin": margin}
+
+
+def _fit_record(d: dict, where: str) -> dict:
+    """The optional ``max_iterations``, ``iterations`` and ``converged`` of a file, checked."""
+    out = {}
+    m = d.get("max_iterations")
+    if m is not None:
+        if isinstance(m, bool) or not isinstance(m, int) or m < 1:
+            raise FileFormatError(f"{where}: field 'max_iterations' must be a positive integer, got {m!r}")
+        out["max_iterations"] = m
+    it = d.get("iterations")
+    if it is not None:
+        if not (isinstance(it, dict) and all(isinstance(k, str) and isinstance(v, int) and not isinstance(v, bool)
+                                             and v >= 0 for k, v in it.items())):
+            raise FileFormatError(f"{where}: field 'iterations' must map estimation names to iteration counts, "
+                                  f"got {it!r}")
+        out["iterations"] = dict(it)
+    c = d.get("converged")
+    if c is not None:
+        if not isinstance(c, bool):
+            raise FileFormatError(f"{where}: field 'converged' must be true or false, got {c!r}")
+        out["converged"] = c
+    return out
 
 
 @dataclass
@@ -109,6 +159,10 @@ class TwoPlaneCamera:
         The two calibration views (image points, board points, ``world_from_board``) the model was
         fitted to, saved so that its residuals and coverage can be recomputed (docs/report.md);
         None in files written before they were saved.
+    max_iterations, iterations, converged
+        The fit's LM limit per estimation, its LM linearisations per estimated block and whether
+        every estimation converged (``TwoPlaneResult``), saved so that ``planecal show`` prints them
+        and the report's re-fits use the same limit; None in files written before they were saved.
     """
 
     image_size: tuple[int, int]
@@ -128,6 +182,9 @@ class TwoPlaneCamera:
     planes: tuple[str, str] = ("plane1", "plane2")
     margin: float = 0.0
     observations: Observations | None = None
+    max_iterations: int | None = None
+    iterations: dict[str, int] | None = None
+    converged: bool | None = None
 
     def __post_init__(self) -> None:
         self.image_size = (int(self.image_size[0]), int(self.image_size[1]))
@@ -223,8 +280,8 @@ class TwoPlaneCamera:
 
         The line from the centre through the point meets plane 2; ``Bbar`` maps the
         intersection to the image. NaN for points behind the centre, and (unless
-        ``extrapolate``) where the plane-2 point lies outside ``projection_region`` or the pixel
-        outside ``region`` (both grown by ``margin``).
+        ``extrapolate``) where the plane-2 point lies outside ``projection_region`` (the domain of
+        ``Bbar``'s fitting points, grown by ``margin``).
         """
         X = np.asarray(points, dtype=np.float64)
         if X.ndim == 0 or X.shape[-1] != 3:
@@ -239,10 +296,10 @@ class TwoPlaneCamera:
             xy = c2[:2] + s[:, None] * (Q[:, :2] - c2[:2])
             uv = self.Bbar(xy)
         ok = np.isfinite(s) & (s > 0) & np.all(np.isfinite(uv), axis=1)
-        if not extrapolate:
+        if not extrapolate:  # (Bbar interpolates; its pixel is not tested against the hull of the *measured*
+            # pixels: the model's own calibration points, predicted a noise step outside it, were NaN)
             mm_per_px = self.projection_region.scale / self.region.scale
             ok &= self.projection_region.contains(xy, self.margin * mm_per_px)
-            ok &= self.region.contains(uv, self.margin)
         uv[~ok] = np.nan
         return uv.reshape(lead + (2,))
 
@@ -269,6 +326,12 @@ class TwoPlaneCamera:
             "projection_region": self.projection_region.to_dict(),
             "margin": self.margin,
         }
+        if self.max_iterations is not None:
+            d["max_iterations"] = int(self.max_iterations)
+        if self.iterations is not None:
+            d["iterations"] = {str(k): int(v) for k, v in self.iterations.items()}
+        if self.converged is not None:
+            d["converged"] = bool(self.converged)
         if self.observations is not None:
             d["observations"] = self.observations.to_dict()
         return d
@@ -301,14 +364,16 @@ class TwoPlaneCamera:
                 hint = "the file was edited or damaged: correct the field, or calibrate again"
                 raise FileFormatError(f"{where}: {key}: {e.message}", hint=hint) from None
 
+        fields = _scalar_fields(d, where)
         try:
             C = None if d.get("C") is None else np.asarray(d["C"], dtype=np.float64).reshape(3, 3)
             centre = np.asarray(d["centre_plane1"], dtype=np.float64).reshape(3)
+            for key, value in (("C", C), ("centre_plane1", centre)):
+                if value is not None and not np.all(np.isfinite(value)):
+                    raise FileFormatError(f"{where}: field {key!r} holds non-finite numbers",
+                                          hint="the file was edited or damaged: correct the field, or calibrate again")
             cam = cls(
-                image_size=tuple(d["image_size"]),
-                order=int(d["order"]),
-                perspectivity=bool(d["perspectivity"]),
-                parallel=bool(d["parallel"]),
+                **fields,
                 world_from_plane1=pose("world_from_plane1"),
                 plane1_from_plane2=pose("plane1_from_plane2"),
                 A=RationalMap.from_dict(d["A"], f"{where}: A"),
@@ -319,9 +384,8 @@ class TwoPlaneCamera:
                 projection_region=ValidRegion.from_dict(d["projection_region"], f"{where}: projection_region"),
                 Abar=None if d.get("Abar") is None else RationalMap.from_dict(d["Abar"], f"{where}: Abar"),
                 C=C,
-                planes=tuple(d["planes"]),
-                margin=float(d.get("margin", 0.0)),
                 observations=embedded_observations(d, where),
+                **_fit_record(d, where),
             )
         except FileFormatError:
             raise
