@@ -489,7 +489,7 @@ def test_measure_takes_the_loaded_results_the_command_takes(data, tmp_path):
     want = measure([load_measuring_camera(ts), load_measuring_camera(cm)], data["pix"])
     confirm_equal(got.points, want.points, atol=0, what="loaded results vs the command's cameras")
     assert got.valid.all()
-    with pytest.raises(InputError, match="camera 1 is a calibration result without a world pose") as e:
+    with pytest.raises(InputError, match=r"camera 1 \(a calibration result\) has no world pose") as e:
         planecal.measure([loaded[0], dataclasses.replace(loaded[1], cam_from_world=None)], data["pix"])
     assert "planes at known positions" in e.value.hint
     with pytest.raises(InputError, match=r"camera 1 \(Camera\) has no rays\(pixels\) method") as e:

@@ -229,20 +229,9 @@ def _measuring_camera(obj, path: str, name: str | None, spec):
     if isinstance(obj, TwoPlaneCamera):
         return obj
     if isinstance(obj, CalibrationResult):
-        if obj.cam_from_world is None:
-            raise InputError(
-                f"camera {path} has no world pose (cam_from_world): it was calibrated from a board at unknown "
-                "poses, so its lines of sight are not in a common world frame",
-                hint="use a calibration from planes at known positions (Tsai, Classic, M-matrix), a two-plane "
-                "model, or a camera of a rig result (rig.json:NAME)",
-            )
-        rc = obj.options.get("radial_correction") if isinstance(obj.options, dict) else None
-        if rc is not None:
-            from ..solvers.radial_invariants import CorrectedPosedCamera, RadialCorrection
+        from ..solvers.measure import posed_from_result
 
-            return CorrectedPosedCamera(RadialCorrection.from_dict(rc, f"{path}: radial_correction"), obj.camera,
-                                        obj.cam_from_world)
-        return PosedCamera(obj.camera, obj.cam_from_world)
+        return posed_from_result(obj, f"camera {path}", rig_form="rig.json:NAME")
     raise InputError(
         f"{path} is not a camera that can measure (it holds {kind})",
         hint="pass a planecal-twoplane model, a planecal-camera result with cam_from_world, or rig.json:NAME",

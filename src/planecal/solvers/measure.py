@@ -240,32 +240,39 @@ def measure(cameras: Sequence[LineOfSight], pixels, *, rcond: float = 1e-12,
                            min_angle_deg=min_angle_deg)
 
 
+def posed_from_result(result, where: str, rig_form: str = "RigResult.posed_camera(name)"):
+    """The line of sight of a :class:`~planecal.solvers.results.CalibrationResult` with ``cam_from_world``
+    (a calibration from planes at known positions): its posed camera, or the C'M-matrix camera on
+    corrected pixels when the result holds its radial correction. ``where`` names it in the error (a
+    result without a world pose); ``rig_form``: how the caller's user names a rig's camera."""
+    if result.cam_from_world is None:
+        raise InputError(
+            f"{where} has no world pose (cam_from_world): it was calibrated from a board at unknown poses, so its "
+            "lines of sight are not in a common world frame",
+            hint="use a calibration from planes at known positions (Tsai, Classic, M-matrix), a two-plane "
+            f"model, or a camera of a rig result ({rig_form})",
+        )
+    from ..models.camera import PosedCamera
+
+    rc = result.options.get("radial_correction") if isinstance(result.options, dict) else None
+    if rc is not None:
+        from .radial_invariants import CorrectedPosedCamera, RadialCorrection
+
+        return CorrectedPosedCamera(RadialCorrection.from_dict(rc, f"{where}: radial_correction"), result.camera,
+                                    result.cam_from_world)
+    return PosedCamera(result.camera, result.cam_from_world)
+
+
 def _line_of_sight(cam, i: int):
     """``cam`` as a :class:`~planecal.models.LineOfSight`: as given, or the posed camera of a
-    :class:`~planecal.solvers.results.CalibrationResult` with ``cam_from_world`` (a calibration from planes at
-    known positions; the C'M-matrix camera on corrected pixels when the result holds its radial correction),
+    :class:`~planecal.solvers.results.CalibrationResult` with ``cam_from_world`` (:func:`posed_from_result`),
     as ``planecal measure --camera`` takes it (:func:`planecal.io.readers.load_measuring_camera`)."""
     if callable(getattr(cam, "rays", None)):
         return cam
     from .results import CalibrationResult
 
     if isinstance(cam, CalibrationResult):
-        if cam.cam_from_world is None:
-            raise InputError(
-                f"camera {i} is a calibration result without a world pose (cam_from_world): it was calibrated "
-                "from a board at unknown poses, so its lines of sight are not in a common world frame",
-                hint="use a calibration from planes at known positions (Tsai, Classic, M-matrix), a two-plane "
-                "model, or a camera of a rig result (RigResult.posed_camera(name))",
-            )
-        from ..models.camera import PosedCamera
-
-        rc = cam.options.get("radial_correction") if isinstance(cam.options, dict) else None
-        if rc is not None:
-            from .radial_invariants import CorrectedPosedCamera, RadialCorrection
-
-            return CorrectedPosedCamera(RadialCorrection.from_dict(rc, f"camera {i}: radial_correction"), cam.camera,
-                                        cam.cam_from_world)
-        return PosedCamera(cam.camera, cam.cam_from_world)
+        return posed_from_result(cam, f"camera {i} (a calibration result)")
     raise InputError(
         f"camera {i} ({type(cam).__name__}) has no rays(pixels) method: no lines of sight",
         hint="pass cameras in one world frame: a TwoPlaneCamera, a CalibrationResult with cam_from_world, a "
