@@ -138,6 +138,8 @@ def frame_scatter(sol, names: list[str], cols: np.ndarray) -> ViewScatter | None
         if not parts:
             continue
         sup = np.unique(np.concatenate([r[2] for r in parts]))
+        if not len(sup):  # (cameras with nothing estimated, e.g. the reference of known intrinsics: no influence)
+            continue
         frames = np.flatnonzero(group == k)
         for at in range(0, len(frames), _FRAMES_PER_BLOCK):  # (bounded memory: Fg m^2 per array)
             out = _pattern_terms(A, cols, sup, frames[at: at + _FRAMES_PER_BLOCK], parts, n_f, n_r,
