@@ -61,6 +61,51 @@ def test_a_file_written_by_opencv_is_read(tmp_path):
     confirm_equal(cam.params, [900, 905, 640, 360, 0, 0.1, -0.05, 0.001, 0.002, 0.0], atol=0, what="params")
 
 
+def _tutorial_file(path, K, D, fisheye: int) -> str:
+    """A file in the layout of OpenCV's calibration app (samples/cpp/tutorial_code/calib3d/
+    camera_calibration/camera_calibration.cpp, saveCameraParams), written by cv2 itself."""
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("calibration_time", "Thu Dec 18 2026")
+    fs.write("nr_of_frames", 34)
+    fs.write("image_width", 1280)
+    fs.write("image_height", 800)
+    fs.write("flags", 14)
+    fs.write("fisheye_model", fisheye)
+    fs.write("camera_matrix", K)
+    fs.write("distortion_coefficients", D)
+    fs.write("avg_reprojection_error", 0.26)
+    fs.release()
+    return str(path)
+
+
+def test_the_fisheye_file_of_opencvs_calibration_app_is_a_kb4_camera(tmp_path):
+    """The tutorial app writes fisheye_model: 1 beside camera_matrix and a 4 x 1
+    distortion_coefficients (cv::fisheye::calibrate's k1..k4) and no distortion_model: it was read
+    as calib3d's k1 k2 p1 p2, 85 px off at the image border, without a word."""
+    K = np.array([[_FISH_K["left"][0], 0, _FISH_K["left"][2]], [0, _FISH_K["left"][1], _FISH_K["left"][3]], [0, 0, 1]])
+    D = np.array(_FISH_D["left"]).reshape(4, 1)
+    for ext in (".xml", ".yml"):
+        cam = load_camera(_tutorial_file(tmp_path / f"out_camera_data{ext}", K, D, 1))
+        assert cam.model == "kb4" and cam.image_size == (1280, 800)
+        confirm_equal(cam.params, [*_FISH_K["left"], 0.0, *_FISH_D["left"]], atol=0, what="K, D")
+        X = np.random.default_rng(4).uniform([-1.0, -0.6, 1.0], [1.0, 0.6, 1.2], (200, 3))
+        ref = cv2.fisheye.projectPoints(X.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, D)[0].reshape(-1, 2)
+        confirm_equal(cam.project(X), ref, atol=1e-9, what="cv2.fisheye.projectPoints")  # (float64 round-off)
+    # fisheye_model: 0 is calibrateCamera's file (8 coefficients in the app): calib3d's model
+    D8 = np.array([[0.1, -0.05, 0.001, 0.002, 0.01, 0.0, 0.0, 0.0]])
+    cam = load_camera(_tutorial_file(tmp_path / "calib3d.yml", K, D8, 0))
+    assert cam.lens.family == "perspective"
+    confirm_equal(cam.params[5:10], D8[0, :5], atol=0, what="k1 k2 p1 p2 k3")
+    with pytest.raises(FileFormatError, match="fisheye_model: 1 has 4 coefficients .* has 8"):
+        read_opencv(_tutorial_file(tmp_path / "f8.yml", K, D8.T, 1))
+    with pytest.raises(FileFormatError, match="fisheye_model must be 0 or 1, got 2"):
+        read_opencv(_tutorial_file(tmp_path / "f2.yml", K, D, 2))
+    p = _write(tmp_path, image_width=1280, image_height=800, camera_matrix=K, distortion_coefficients=D,
+               fisheye_model=0, distortion_model="fisheye")
+    with pytest.raises(FileFormatError, match="fisheye_model 0 contradicts distortion_model fisheye"):
+        read_opencv(p)
+
+
 def _write(tmp_path, **nodes):
     p = str(tmp_path / "x.yml")
     fs = cv2.FileStorage(p, cv2.FILE_STORAGE_WRITE)

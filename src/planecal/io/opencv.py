@@ -340,16 +340,45 @@ def _camera(K: np.ndarray, D: np.ndarray | None, size, where: str, prefer: str |
 FISHEYE_NAMES = ("fisheye", "equidistant")
 
 
-def _fisheye_camera(K: np.ndarray, D: np.ndarray | None, dn: str, size, where: str, prefer: str | None) -> Camera:
+def _fisheye_camera(K: np.ndarray, D: np.ndarray | None, dn: str, size, where: str, prefer: str | None,
+                    marker: str = "distortion_model fisheye") -> Camera:
     """The camera of a ``cv2.fisheye`` file: ``K`` (its ``K[0, 1]`` is ``alpha fx``, the skew as
-    planecal's ``K`` has it) and ``D = (k1, k2, k3, k4)`` of the Kannala-Brandt model."""
+    planecal's ``K`` has it) and ``D = (k1, k2, k3, k4)`` of the Kannala-Brandt model. ``marker``
+    is the file's key that says so (see :func:`_fisheye_marker`)."""
     d = np.zeros(0) if D is None else D.ravel()
     if d.size != 4:
-        raise FileFormatError(f"{where}: distortion_model fisheye has 4 coefficients (k1 k2 k3 k4), but {dn} has "
-                              f"{d.size}", hint="a cv2.fisheye D is 4 x 1; or remove distortion_model for calib3d")
+        undo = "set fisheye_model: 0" if marker.startswith("fisheye_model") else "remove distortion_model"
+        raise FileFormatError(f"{where}: {marker} has 4 coefficients (k1 k2 k3 k4), but {dn} has "
+                              f"{d.size}", hint=f"a cv2.fisheye D is 4 x 1; or {undo} for calib3d")
     model, form = foreign_models("opencv-fisheye")[0]
     values = [K[0, 0], K[1, 1], K[0, 2], K[1, 2], *d]
     return camera_from_form(model, form, values, size, skew=float(K[0, 1]), where=where, prefer=prefer)
+
+
+def _fisheye_marker(fs, where: str) -> str | None:
+    """The key that marks a ``cv2.fisheye`` file, or None for a calib3d file.
+
+    ``distortion_model: fisheye`` (or ``equidistant``: planecal's, ROS's name) or ``fisheye_model: 1``:
+    OpenCV's own calibration app (``samples/cpp/tutorial_code/calib3d/camera_calibration``,
+    ``saveCameraParams``) writes its ``Calibrate_UseFisheyeModel`` setting as ``fisheye_model``
+    (1: ``cv::fisheye::calibrate``'s ``K`` and ``D`` = ``k1..k4`` in ``camera_matrix`` and
+    ``distortion_coefficients``; 0: ``calibrateCamera``'s) and no ``distortion_model``.
+    """
+    dm = (_string(fs, "distortion_model") or "").strip().lower()
+    _, node = _node(fs, "fisheye_model")
+    if node is None:
+        return "distortion_model fisheye" if dm in FISHEYE_NAMES else None
+    value = node.real() if node.isInt() or node.isReal() else None
+    if value not in (0.0, 1.0):
+        shown = repr(node.string()) if node.isString() else ("not a number" if value is None else f"{value:g}")
+        raise FileFormatError(f"{where}: fisheye_model must be 0 or 1, got {shown}",
+                              hint="OpenCV's calibration app writes 1 for a cv::fisheye camera (K, D = k1..k4), "
+                              "0 for a calib3d one")
+    if dm and (dm in FISHEYE_NAMES) != (value == 1.0):
+        raise FileFormatError(f"{where}: fisheye_model {value:g} contradicts distortion_model {dm}",
+                              hint="keep the key that is right (fisheye_model: 1 or distortion_model: fisheye for "
+                              "a cv::fisheye camera) and remove the other")
+    return "fisheye_model: 1" if value == 1.0 else None
 
 
 def _size(fs, where: str, suffix: str = "") -> tuple[int, int]:
@@ -393,13 +422,16 @@ def read_opencv(path: str | os.PathLike) -> Camera | CameraRig:
     the cameras are named by ``camera1``/``camera2`` if present, else ``cam1``/``cam2``; the rig
     frame is camera 1's. ``K[0, 1]`` is read as the skew (calib3d itself ignores it). The model
     is the smallest OpenCV model holding the coefficients (``planecal_model``, if written by
-    planecal and exact, is kept).
+    planecal and exact, is kept). A ``cv2.fisheye`` file (``distortion_model: fisheye`` or
+    ``equidistant``, or ``fisheye_model: 1`` as OpenCV's calibration app writes it) is a kb4
+    camera, its 4 coefficients ``k1..k4``.
 
     Raises
     ------
     FileFormatError
         Not an OpenCV file, a matrix of the wrong shape (``camera_matrix is 2x2, expected a 3x3
-        camera matrix``), a missing field, a non-zero tilt.
+        camera matrix``), a missing field, a non-zero tilt, a ``fisheye_model`` other than 0 or 1 or
+        contradicting ``distortion_model``.
     """
     from ..geometry.pose import Pose
 
@@ -411,7 +443,7 @@ def read_opencv(path: str | os.PathLike) -> Camera | CameraRig:
             if names[0] == names[1]:
                 raise FileFormatError(f"{where}: camera1 and camera2 are both named {names[0]!r}")
             cams = {}
-            fisheye = (_string(fs, "distortion_model") or "").strip().lower() in FISHEYE_NAMES
+            fisheye = _fisheye_marker(fs, where)
             for i, n in enumerate(names, start=1):
                 kn, K = _matrix(fs, where, (f"K{i}", f"M{i}"))
                 dn, D = _matrix(fs, where, (f"D{i}",), required=False)
@@ -420,7 +452,8 @@ def read_opencv(path: str | os.PathLike) -> Camera | CameraRig:
                 except FileFormatError:
                     size = _size(fs, where)
                 if fisheye:
-                    cams[n] = _fisheye_camera(_check_K(K, where, kn), D, dn, size, f"{where}: camera {n}", None)
+                    cams[n] = _fisheye_camera(_check_K(K, where, kn), D, dn, size, f"{where}: camera {n}", None,
+                                              fisheye)
                 else:
                     cams[n] = _camera(_check_K(K, where, kn), D, size, f"{where}: camera {n}")
             _, R = _matrix(fs, where, ("R",))
@@ -431,8 +464,9 @@ def read_opencv(path: str | os.PathLike) -> Camera | CameraRig:
         kn, K = _matrix(fs, where, ("camera_matrix", "cameraMatrix", "K"))
         dn, D = _matrix(fs, where, ("distortion_coefficients", "distCoeffs", "dist_coeffs", "D"), required=False)
         prefer = _string(fs, "planecal_model")
-        if (_string(fs, "distortion_model") or "").strip().lower() in FISHEYE_NAMES:
-            return _fisheye_camera(_check_K(K, where, kn), D, dn, _size(fs, where), where, prefer)
+        fisheye = _fisheye_marker(fs, where)
+        if fisheye:
+            return _fisheye_camera(_check_K(K, where, kn), D, dn, _size(fs, where), where, prefer, fisheye)
         return _camera(_check_K(K, where, kn), D, _size(fs, where), where, prefer=prefer)
     finally:
         fs.release()
