@@ -106,6 +106,29 @@ def test_the_fisheye_file_of_opencvs_calibration_app_is_a_kb4_camera(tmp_path):
         read_opencv(p)
 
 
+def test_planecal_model_never_turns_a_zero_distortion_camera_into_another_lens(tmp_path):
+    """A calib3d file with 5 zero coefficients and planecal_model: kb4 was read as a kb4 camera (the
+    equidistant lens, 44 px off what cv2.projectPoints gives), a cv2.fisheye file with D = 0 and
+    planecal_model: pinhole as a pinhole (44 px off cv2.fisheye.projectPoints): express_in took a zero
+    kb4 for a pinhole. The hint is kept only where it is the same camera."""
+    K = np.array([[554.86, 0.0, 359.5], [0.0, 558.92, 236.3], [0.0, 0.0, 1.0]])
+    X = np.random.default_rng(5).uniform([-0.6, -0.45, 1.0], [0.6, 0.45, 1.2], (200, 3))
+    base = dict(image_width=640, image_height=480)
+    calib3d = load_camera(_write(tmp_path, camera_matrix=K, distortion_coefficients=np.zeros((1, 5)),
+                                 planecal_model="kb4", **base))
+    assert calib3d.lens.family == "perspective"
+    ref = cv2.projectPoints(X.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, np.zeros(5))[0].reshape(-1, 2)
+    confirm_equal(calib3d.project(X), ref, atol=1e-9, what="cv2.projectPoints")
+    fisheye = load_camera(_write(tmp_path, K=K, D=np.zeros((4, 1)), distortion_model="fisheye",
+                                 planecal_model="pinhole", **base))
+    assert fisheye.model == "kb4"
+    ref = cv2.fisheye.projectPoints(X.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, np.zeros(4))[0].reshape(-1, 2)
+    confirm_equal(fisheye.project(X), ref, atol=1e-9, what="cv2.fisheye.projectPoints")
+    # the same camera is kept: planecal's pinhole written with 5 zero coefficients reads back as a pinhole
+    assert load_camera(_write(tmp_path, camera_matrix=K, distortion_coefficients=np.zeros((1, 5)),
+                              planecal_model="pinhole", **base)).model == "pinhole"
+
+
 def _write(tmp_path, **nodes):
     p = str(tmp_path / "x.yml")
     fs = cv2.FileStorage(p, cv2.FILE_STORAGE_WRITE)

@@ -4,7 +4,9 @@ Three operations, each an explicit call (nothing converts behind a property):
 
 * :func:`express_in` re-writes a camera exactly in another model of its chain
   (:func:`~planecal.models.base.chain`: ``pinhole < opencv5 < opencv8 < opencv12``, and the
-  correction models whose terms are zero): no fit, an error where it is not exact.
+  correction models whose terms are zero), or of another chain where the two are one camera (the
+  unified-sphere models at their perspective limit; never ``kb4``): no fit, an error where it is
+  not exact.
 * :func:`refit_camera` fits another model to a camera by dense least squares over the image.
   Distortion models of different families (forward/correction, normalised/pixel) are not
   exactly convertible (docs/conventions.md, "Converting between models"); the exact parts
@@ -97,6 +99,13 @@ def has_foreign_form(camera, tool: str) -> bool:
 def express_in(camera, model: str, *, strict: bool = True):
     """``camera`` written in ``model`` without a fit (same pixels for every ray).
 
+    Exact inside the camera's chain (:func:`~planecal.models.base.chain`), and between the chains
+    through the unified-sphere models' perspective limit (:data:`_PERSPECTIVE_LIMIT`, also
+    ``radial_decentering`` with zero terms, which is ``pinhole``): an ``omni`` camera of
+    ``xi = 0`` is ``opencv5`` with ``k3 = 0``, an ``eucm`` camera of ``alpha = 0`` and a ``ds``
+    camera of ``xi = alpha = 0`` are ``pinhole``, and back. Never a ``kb4`` camera: with zero
+    coefficients it is the equidistant lens ``r = f theta``, not the pinhole ``r = f tan theta``.
+
     Parameters
     ----------
     camera
@@ -105,8 +114,9 @@ def express_in(camera, model: str, *, strict: bool = True):
         Target model name. Parameters of ``model`` that ``camera`` lacks are 0.
     strict
         True: a non-zero parameter of ``camera`` that ``model`` cannot hold, or a model outside
-        the camera's chain, is an error. False: such distortion terms are dropped (for starting
-        values, e.g. intrinsics of another model as a start); ``fx fy cx cy skew`` always carry.
+        the camera's chain that is not the same camera (above), is an error. False: such
+        distortion terms are dropped (for starting values, e.g. intrinsics of another model as a
+        start); ``fx fy cx cy skew`` always carry.
 
     Raises
     ------
@@ -116,6 +126,21 @@ def express_in(camera, model: str, *, strict: bool = True):
     if model == camera.model:
         return camera
     m = get_model(model)
+    if model not in chain(camera.model):
+        try:
+            bridged = _across_chains(camera, model)
+        except InputError:
+            if strict:
+                raise
+            bridged = None
+        if bridged is not None:
+            return bridged
+        if strict:
+            raise InputError(
+                f"the camera's model {camera.model} is another lens than model {model!r} (not of one chain of "
+                "models, and not at a value of its parameters where the two are one camera)",
+                hint="use planecal.models.refit_camera for an approximate conversion",
+            )
     p = m.default_params(*camera.params[:4])
     p[4] = camera.params[4]
     same_chain = model in chain(camera.model)
@@ -128,6 +153,57 @@ def express_in(camera, model: str, *, strict: bool = True):
                 hint="use planecal.models.refit_camera for an approximate conversion",
             )
     return type(camera)(model, p, camera.image_size)
+
+
+#: the models outside the perspective chain that are a model of it at some values of their own
+#: parameters: those values, that model, and the parameters that mean nothing there (eucm's beta
+#: at alpha = 0). The unified-sphere models' perspective limit, and radial_decentering with zero terms
+_ONE_CAMERA = {**{k: (v[0], v[1], ("beta",) if k == "eucm" else ()) for k, v in _PERSPECTIVE_LIMIT.items()},
+               "radial_decentering": ({"k1p": 0.0, "p1p": 0.0, "p2p": 0.0}, "pinhole", ())}
+
+
+def _across_chains(camera, model: str):
+    """``camera`` in ``model`` of another chain where the two are one camera (:data:`_ONE_CAMERA`),
+    None where they are not; an :class:`InputError` where they are but a term has no place."""
+    spec = _ONE_CAMERA.get(camera.model)
+    if spec is not None:  # the camera is at its values: it is that model's camera
+        values, base, idle = spec
+        if all(camera.params[camera.param_names.index(n)] == v for n, v in values.items()):
+            b = get_model(base)
+            p = b.default_params(*camera.params[:4])
+            p[4] = camera.params[4]
+            for i, n in enumerate(camera.param_names[5:], start=5):
+                if n in b.param_names:
+                    p[b.index(n)] = camera.params[i]
+                elif n not in values and n not in idle and camera.params[i] != 0.0:
+                    return None
+            base_cam = type(camera)(base, p, camera.image_size)
+            try:
+                return base_cam if base == model else express_in(base_cam, model)
+            except InputError as exc:
+                at = ", ".join(f"{n} = {v:g}" for n, v in values.items())
+                raise InputError(f"{exc.message} (this {camera.model} camera at {at} is that {base} camera)",
+                                 hint=exc.hint) from None
+    spec = _ONE_CAMERA.get(model)
+    if spec is not None:  # the target at its values is the camera's model
+        values, base, _ = spec
+        if base != camera.model and base not in chain(camera.model):
+            return None
+        src = express_in(camera, base)
+        m = get_model(model)
+        p = m.default_params(*src.params[:4])
+        p[4] = src.params[4]
+        for n, v in values.items():
+            p[m.index(n)] = v
+        for i, n in enumerate(src.param_names[5:], start=5):
+            if n in m.param_names:
+                p[m.index(n)] = src.params[i]
+            elif src.params[i] != 0.0:
+                raise InputError(f"the camera's {n} = {src.params[i]:g} ({camera.model}) cannot be expressed in "
+                                 f"model {model!r}", hint="use planecal.models.refit_camera for an approximate "
+                                 "conversion")
+        return type(camera)(model, p, camera.image_size)
+    return None
 
 
 def refit_camera(
