@@ -44,24 +44,63 @@ def test_an_omni_camera_at_xi_zero_is_refitted_as_the_perspective_camera_it_is(r
     confirm_equal(form.camera.project(X), AUTO_OMNI.project(X), atol=1e-3, what=f"{tool} re-fit")
 
 
-def test_a_real_omni_camera_is_not_passed_off_as_a_perspective_one(tmp_path):
-    """A wide omni camera within 90 degrees is no perspective lens: no perspective form is offered (the
-    refusal names the formats with a model for wide cameras; the reviewer
-    found a 120 deg ds camera told to 'calibrate with --model pinhole' or accept a 90 px re-fit); one
-    beyond 90 degrees has no perspective form at all."""
-    from planecal.io.forms import export_form
-    from planecal.sim.scene import wide_camera
+#: ``planecal calibrate --model omni`` of OpenCV's fisheye set (left.xml corners): a real fisheye, xi = 2.11
+FE_OMNI = Camera("omni", [1742.37635, 1747.50113, 616.941492, 377.955967, 0.0, 2.11240125, 0.0368412032, 0.555159613,
+                          0.00375997018, 0.00259545979], (1280, 800))
 
+
+def test_a_real_omni_camera_is_not_passed_off_as_a_perspective_one(tmp_path):
+    """A fisheye within 90 degrees is no perspective lens: every perspective form folds over its image
+    (the rational model's best fit maps two rays to one pixel), so none is offered and the refusal
+    names the formats with a model for wide cameras (the reviewer found a camera told to 'calibrate
+    with --model pinhole' or accept a 90 px re-fit); a wide omni lens whose perspective re-fit is one
+    to one but coarse is refused with that re-fit's RMS; one beyond 90 degrees has no perspective form
+    at all."""
+    from planecal.io.forms import export_form
+
+    assert share_beyond_90(FE_OMNI) == 0.0
+    for tool in ("opencv", "mrcal"):
+        with pytest.raises(InputError, match=f"{tool} has no model for a wide camera like this 'omni'"):
+            to_foreign(FE_OMNI, tool)
+        with pytest.raises(InputError, match=f"{tool} has no model for a wide camera like this 'omni'") as e:
+            export_form(FE_OMNI, tool)
+        assert "kalibr" in e.value.hint and "pinhole" not in e.value.hint
     inside = Camera("omni", [1200.0, 1202.0, 640.0, 400.0, 0.0, 1.2, -0.1, 0.02, 1e-3, -1e-3], (1280, 800))
     assert share_beyond_90(inside) == 0.0
-    for cam in (inside, wide_camera("ds", 120.0, (640, 480)), wide_camera("eucm", 120.0, (640, 480))):
-        for tool in ("opencv", "mrcal"):
-            with pytest.raises(InputError, match=f"{tool} has no model for a wide camera like this '{cam.model}'"):
-                to_foreign(cam, tool, grid=20)  # (its refusal names how far the nearest perspective camera is)
-            with pytest.raises(InputError, match=f"{tool} has no model for a wide camera like this '{cam.model}'") as e:
-                export_form(cam, tool)
-            assert "opencv-fisheye" in e.value.hint and "kalibr" in e.value.hint and "pinhole" not in e.value.hint
+    with pytest.raises(InputError, match="opencv has no exact form of this omni camera: the re-fit as opencv12 is "
+                       r"off by 0\.1\d+ px RMS"):
+        export_form(inside, "opencv")
     beyond = Camera("omni", [700.0, 702.0, 640.0, 400.0, 0.0, 1.2, -0.1, 0.02, 1e-3, -1e-3], (1280, 800))
     assert perspective_limit(beyond) is None
     with pytest.raises(InputError, match="opencv has no model for a wide camera like this 'omni' camera"):
         export_form(beyond, "opencv")
+
+
+#: ``planecal calibrate --model eucm`` of OpenCV's stereo sample (left camera): an ordinary lens, 44 deg
+#: off the axis at the image corners
+L_EUCM = Camera("eucm", [533.98232288, 534.2836913, 342.02694252, 233.50988346, 0.0, 0.71316136, 0.82916307],
+                (640, 480))
+
+
+@pytest.mark.parametrize("cam, tool, name, rms", [
+    (L_EUCM, "opencv", "opencv8", 1e-6), (L_EUCM, "mrcal", "LENSMODEL_OPENCV8", 1e-6),
+    (Camera("eucm", [500.0, 501.0, 320.0, 240.0, 0.0, 0.01, 1.0], (640, 480)), "opencv", "opencv5", 1e-4),
+    (None, "opencv", "opencv8", 0.005)], ids=["eucm-opencv", "eucm-mrcal", "eucm-alpha-0.01", "ds-120deg"])
+def test_an_eucm_or_ds_camera_within_reach_is_refitted_as_a_richer_perspective_camera(rng, cam, tool, name, rms):
+    """The perspective limit of eucm and ds is a pinhole, whose re-fit cannot absorb alpha (10.3 px RMS
+    for L_EUCM, 0.377 px at alpha = 0.01): such a camera was called 'a wide camera' and refused by
+    opencv and mrcal, which --max-refit-rms could not change; the richer forms of the chain hold it
+    (L_EUCM as opencv8 to 2.6e-8 px, alpha = 0.01 as opencv5 to 2e-5 px, a 120 deg ds lens as opencv8 to
+    0.002 px), one to one over the image. (The RMS bounds are 40 to 2.5 times the measured ones.)"""
+    from planecal.io.forms import export_form
+    from planecal.sim.scene import wide_camera
+
+    cam = wide_camera("ds", 120.0, (640, 480)) if cam is None else cam
+    notes = []
+    form = export_form(cam, tool, notes=notes)
+    assert not form.exact and form.name == name and form.fit_rms < rms and len(notes) == 1
+    w, h = cam.image_size
+    pix = rng.uniform([0.0, 0.0], [w - 1.0, h - 1.0], (500, 2))
+    rays, ok = cam.unproject(pix)
+    assert ok.all()
+    confirm_equal(form.camera.project(rays), pix, atol=30 * rms, what=f"{tool} {name} re-fit")

@@ -25,7 +25,9 @@ Three operations, each an explicit call (nothing converts behind a property):
   ``xi = 0`` is ``opencv5`` with ``k3 = 0``, ``eucm`` at ``alpha = 0`` and ``ds`` at
   ``xi = alpha = 0`` are ``pinhole``), so one whose image stays within 90 degrees of its axis is
   also re-fitted to the tool's perspective form of that camera, and the better fit is used (an
-  ``omni`` camera of ``xi = 2.6e-8`` exports to OpenCV, mrcal, ROS and COLMAP as ``opencv5``).
+  ``omni`` camera of ``xi = 2.6e-8`` exports to OpenCV, mrcal, ROS and COLMAP as ``opencv5``); for a
+  tool without a model of the wide family, also to the richer forms of the perspective chain (an
+  ``eucm`` camera of an ordinary lens exports to OpenCV and mrcal as ``opencv8``).
 
 This module builds cameras with ``type(camera)(...)``, so it depends on the registry only and
 :mod:`planecal.models.camera` can import it without a cycle.
@@ -38,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import InputError
-from .base import INTRINSIC_NAMES, available_models, chain, exact_form, get_model, refit_form
+from .base import INTRINSIC_NAMES, available_models, chain, exact_form, foreign_models, get_model, refit_form
 
 __all__ = ["refit_camera", "express_in", "to_foreign", "ForeignForm", "perspective_limit", "share_beyond_90",
            "has_foreign_form"]
@@ -398,17 +400,13 @@ def to_foreign(camera, tool: str, *, ignore: tuple[str, ...] = (), grid: int = 4
     family = camera.lens.family
     target = refit_form(camera.model, camera.params, tool)
     persp = perspective_limit(camera)
-    persp_target = None
-    if persp is not None:  # the tool's form of the perspective camera this one is at xi = 0
-        hit = exact_form(persp.model, persp.params, tool, ignore=ignore)
-        persp_target = (hit[0], hit[1]) if hit is not None else refit_form(persp.model, persp.params, tool)
     fits = []
     if target is not None:
         fits.append(_refit_form(camera, tool, *target, ignore=ignore, grid=grid))
     far = None
-    if persp_target is not None:
-        start = express_in(persp, persp_target[0], strict=False).params
-        form = _refit_form(camera, tool, *persp_target, ignore=ignore, grid=grid, start=start)
+    form = None if persp is None else _perspective_refit(camera, persp, tool, ignore=ignore, grid=grid,
+                                                         richer=target is None)
+    if form is not None:
         if form.fit_rms <= PERSPECTIVE_FIT_LIMIT_PX or target is not None:
             fits.append(form)
         else:  # (a fisheye far from its perspective limit: no perspective camera of the tool is offered)
@@ -425,16 +423,116 @@ def to_foreign(camera, tool: str, *, ignore: tuple[str, ...] = (), grid: int = 4
 
 
 #: A unified-sphere camera (omni, eucm, ds) is offered as a perspective camera of a tool without its
-#: model only when that re-fit is within this RMS (pixels): a lens near its perspective limit (an
-#: ordinary lens that ``--model auto`` took for omni at xi ~ 1e-8, re-fitted to ~1e-6 px), not a
-#: fisheye, whose perspective re-fit is off by tens of pixels (a 120 deg ds camera: 90 px).
+#: model only when that re-fit is within this RMS (pixels): a lens that a perspective model holds (an
+#: ordinary lens that ``--model auto`` took for omni at xi ~ 1e-8, re-fitted to ~1e-6 px; an eucm
+#: lens as opencv8), not a fisheye, whose perspective re-fits fold or are off by pixels.
 PERSPECTIVE_FIT_LIMIT_PX = 1.0
 
 
-def _refit_form(camera, tool: str, model: str, f, *, ignore, grid: int, start=None) -> ForeignForm:
-    """``camera`` re-fitted as ``tool``'s form ``f`` of the planecal ``model``."""
+#: A perspective re-fit this close (RMS, pixels) is good enough: richer forms are not tried (the
+#: export's default limit, :data:`planecal.io.forms.MAX_REFIT_RMS`)
+GOOD_FIT_PX = 0.01
+
+#: the unified-sphere models whose paraxial focal length is ``fx / (1 + xi)`` (the double sphere and
+#: the unified model: their denominator is ``(1 + xi) z`` near the axis); eucm's is ``fx``
+_PARAXIAL_XI = ("ds", "omni")
+
+
+def _perspective_refit(camera, persp, tool: str, *, ignore, grid: int, richer: bool) -> ForeignForm | None:
+    """``camera`` (a unified-sphere camera) re-fitted as ``tool``'s perspective camera: the tool's
+    form of its perspective limit ``persp``, and with ``richer`` (a tool without a model of the
+    camera's family) then each richer form of that chain (an ``eucm`` camera of an ordinary lens is
+    no ``pinhole``, whose re-fit cannot absorb ``alpha``, but ``opencv8`` holds it to 3e-8 px), up
+    to the first within :data:`GOOD_FIT_PX`; the best of them, or None if the tool has no
+    perspective form.
+
+    Each starts from the limit's distortion with the camera's paraxial focal length (``fx / (1 + xi)``
+    for ``ds`` and ``omni``; at ``xi = 0`` the limit's own), and fits ``fx, fy`` too, the principal
+    point kept. A form whose fit folds
+    (its projection is not one-to-one over the image: the Jacobian of the pixel by ``x/z, y/z``
+    has a non-positive determinant at a grid ray), or has implausible values, is not used: a tool
+    would read those pixels as other rays."""
+    hit = exact_form(persp.model, persp.params, tool, ignore=ignore)
+    first = (hit[0], hit[1]) if hit is not None else refit_form(persp.model, persp.params, tool)
+    if first is None:
+        return None
+    linked = set(chain(first[0]))
+    held = set(first[1].params)
+    forms = [first] + [(m, f) for m, f in foreign_models(tool)
+                       if richer and m in linked and held < set(f.params) and "skew" not in f.params]
+    p = persp.params.copy()
+    if camera.model in _PARAXIAL_XI:
+        p[:2] /= 1.0 + camera.params[camera.param_names.index("xi")]
+    start = type(persp)(persp.model, p, persp.image_size)
+    rays = _grid_rays(camera, grid)
+    best = None
+    for model, f in forms:
+        try:
+            form = _refit_form(camera, tool, model, f, ignore=ignore, grid=grid, free_focal=True,
+                               start=_radial_start(camera, express_in(start, model, strict=False), f.params, rays))
+        except InputError:  # (a diverged fit: implausible coefficients)
+            continue
+        if _folds(form.camera, rays):
+            continue
+        if best is None or form.fit_rms < best.fit_rms:
+            best = form
+        if best.fit_rms <= GOOD_FIT_PX:
+            break
+    return best
+
+
+#: the radial terms of the perspective models: numerator (``k1 k2 k3``) and denominator (``k4 k5 k6``,
+#: the rational model) of ``r_d / r = (1 + k1 r^2 + k2 r^4 + k3 r^6) / (1 + k4 r^2 + k5 r^4 + k6 r^6)``
+_RADIAL = {"k1": (1, 1), "k2": (1, 2), "k3": (1, 3), "k4": (-1, 1), "k5": (-1, 2), "k6": (-1, 3)}
+
+
+def _radial_start(camera, start, names, rays) -> np.ndarray:
+    """The parameters of ``start`` (a perspective camera, the re-fit's start) with the radial terms of
+    ``names`` solved linearly from ``camera``'s ``rays`` (``z = 1``) and their pixels under
+    ``start``'s K: ``r_d (1 + k4 r^2 + ...) = r (1 + k1 r^2 + ...)`` is linear in the terms.
+
+    Started at zero, a rational fit's columns of ``k1`` and ``k4`` (``k2``, ``k5``; ``k3``, ``k6``) are
+    equal up to sign, and the minimum it finds depends on the round-off of the first steps."""
+    p = start.params.copy()
+    terms = [n for n in names if n in _RADIAL and n in start.param_names]
+    if not terms:
+        return p
+    fx, fy, cx, cy = p[:4]
+    uv = camera.project(rays)
+    r = np.hypot(rays[:, 0], rays[:, 1])
+    rd = np.hypot((uv[:, 0] - cx) / fx, (uv[:, 1] - cy) / fy)
+    ok = np.isfinite(rd) & (r > 0)
+    r, rd = r[ok], rd[ok]
+    A = np.stack([(r if _RADIAL[n][0] > 0 else -rd) * r ** (2 * _RADIAL[n][1]) for n in terms], -1)
+    k, *_ = np.linalg.lstsq(A, rd - r, rcond=None)
+    if np.all(np.isfinite(k)):
+        p[[start.param_names.index(n) for n in terms]] = k
+    return p
+
+
+def _grid_rays(camera, grid: int) -> np.ndarray:
+    """The rays of ``camera``'s re-fit grid (:func:`refit_camera`) in front of it, scaled to ``z = 1``."""
+    w, h = camera.image_size
+    uu, vv = np.meshgrid(np.linspace(0.0, w - 1.0, grid), np.linspace(0.0, h - 1.0, grid))
+    rays, valid = camera.unproject(np.stack([uu.ravel(), vv.ravel()], -1))
+    rays = rays[valid & (rays[:, 2] > 0)]
+    return rays / rays[:, 2:3]
+
+
+def _folds(camera, rays) -> bool:
+    """True if ``camera``'s projection is not one-to-one at ``rays`` (``z = 1``): the determinant of
+    ``d pixel / d (x/z, y/z)`` is not positive (or not finite) at one of them."""
+    _, _, JX = camera.lens.project(camera.params, rays, jacobians=True)
+    det = JX[:, 0, 0] * JX[:, 1, 1] - JX[:, 0, 1] * JX[:, 1, 0]
+    return not bool(np.all(np.isfinite(det) & (det > 0.0)))
+
+
+def _refit_form(camera, tool: str, model: str, f, *, ignore, grid: int, start=None,
+                free_focal: bool = False) -> ForeignForm:
+    """``camera`` re-fitted as ``tool``'s form ``f`` of the planecal ``model`` (``free_focal``: ``fx, fy``
+    fitted too, as for a wide-angle ``model``)."""
     free = [n for n in f.params if n not in INTRINSIC_NAMES]
-    if get_model(model).family == "wide":
+    if free_focal or get_model(model).family == "wide":
         free = ["fx", "fy"] + free  # fx means something else in every wide model (see refit_camera)
     drop_skew = "skew" not in f.params and "skew" not in ignore and camera.params[4] != 0.0
     if drop_skew:
