@@ -58,14 +58,26 @@ def share_beyond_90(camera, grid: int = 101) -> float:
     return share(camera, grid)
 
 
-def formats_holding(camera, *, rig: bool = False, exclude: tuple[str, ...] = ()) -> dict[str, str | None]:
+#: the largest re-fit RMS (px) an export accepts unless asked (:data:`planecal.io.forms.MAX_REFIT_RMS`,
+#: which imports the models: this module does not)
+_MAX_REFIT_RMS = 0.01
+
+
+def formats_holding(camera, *, rig: bool = False, exclude: tuple[str, ...] = (),
+                    max_refit_rms: float = _MAX_REFIT_RMS) -> dict[str, str | None]:
     """The export formats that hold ``camera``'s model: format name -> the name of its exact form of
     the camera (``"kalibr": "ds-none"``), or None when the camera is re-fitted into a model of its
     family. Only the formats of a rig (``rig``) or of one camera, none of ``exclude``, in the order
     of :data:`FORMATS`; a camera whose image reaches 90 degrees from its axis
-    (:func:`share_beyond_90`) only in the forms that hold such rays (:func:`through_pinhole`).
+    (:func:`share_beyond_90`) only in the forms that hold such rays (:func:`through_pinhole`); a
+    re-fitted camera only where the format would write it: its re-fit
+    (:func:`planecal.models.to_foreign`) within ``max_refit_rms`` px and, in a form through the
+    pinhole coordinates, no ray of the fitted camera at 90 degrees or more (an omni fisheye that
+    every format but Kalibr re-fits to 1.25 px RMS was sent to three formats that refused it).
     """
-    from ..models.base import exact_form, refit_form
+    from .._errors import InputError
+    from ..models.base import exact_form
+    from ..models.convert import to_foreign
 
     wide = share_beyond_90(camera) > 0.0
     out: dict[str, str | None] = {}
@@ -75,9 +87,18 @@ def formats_holding(camera, *, rig: bool = False, exclude: tuple[str, ...] = ())
             continue
         for tool in tools:
             hit = exact_form(camera.model, camera.params, tool)
-            form = hit[1] if hit is not None else (refit_form(camera.model, camera.params, tool) or (None, None))[1]
-            if form is None or (wide and through_pinhole(tool, form.name)):
+            if hit is not None:
+                if wide and through_pinhole(tool, hit[1].name):
+                    continue
+                out[fmt] = hit[1].name
+                break
+            try:
+                form = to_foreign(camera, tool)
+            except InputError:  # (no model of the camera's kind)
                 continue
-            out[fmt] = form.name if hit is not None else None
+            beyond = through_pinhole(tool, form.name) and share_beyond_90(form.camera) > 0.0
+            if form.fit_rms > max_refit_rms or beyond:
+                continue
+            out[fmt] = None
             break
     return out

@@ -111,21 +111,22 @@ def write_camera_info(
         try:
             K_new = new_camera_matrix(form.camera, a)
         except InputError:  # (alpha is checked: the camera has no pinhole view without a black border)
-            raise _no_pinhole_view([camera], rig=False) from None
+            raise _no_pinhole_view([camera], rig=False, max_refit_rms=max_refit_rms) from None
     text = _text(form, _name(name), camera.image_size, np.eye(3), np.c_[K_new, np.zeros(3)],
                  f"planecal export of a camera of model {camera.model}"
                  + ("" if form.exact else f", re-fitted as {form.name}: {form.fit_rms:.3g} px RMS"))
     return atomic_write_text(path, text, force=force)
 
 
-def _no_pinhole_view(cameras: list[Camera], *, rig: bool) -> InputError:
+def _no_pinhole_view(cameras: list[Camera], *, rig: bool, max_refit_rms: float = MAX_REFIT_RMS) -> InputError:
     """The refusal of cameras with no pinhole view of their whole image at alpha 0 (ROS's P),
-    naming their models, ROS's models and the formats that hold them."""
+    naming their models, ROS's models and the formats that hold them (re-fitted within
+    ``max_refit_rms``)."""
     from .export_formats import formats_holding
 
     models = sorted({c.model for c in cameras})
     ros = ", ".join(sorted({f.name for _, f in foreign_models("ros")}))
-    held = [formats_holding(c, rig=rig, exclude=("ros",)) for c in cameras]
+    held = [formats_holding(c, rig=rig, exclude=("ros",), max_refit_rms=max_refit_rms) for c in cameras]
     common = [f for f in held[0] if all(f in h for h in held)]
     exact = [f"format {f} ({held[0][f]})" for f in common if all(h[f] is not None for h in held)]
     refit = [f"format {f} (re-fitted)" for f in common if any(h[f] is None for h in held)]
@@ -178,7 +179,7 @@ def write_ros_stereo(
     try:
         rect = rectify_pair(fa.camera, fb.camera, Pose(rel.R, rel.t * scale), alpha=alpha, names=(a, b))
     except InputError:  # (alpha is checked: no rectified pinhole view without a black border)
-        raise _no_pinhole_view([rig.camera(a), rig.camera(b)], rig=True) from None
+        raise _no_pinhole_view([rig.camera(a), rig.camera(b)], rig=True, max_refit_rms=max_refit_rms) from None
     out = ros_stereo_paths(folder, rig, (a, b))
     texts = []
     for (n, f, R, P), path in zip(((a, fa, rect.R1, rect.P1), (b, fb, rect.R2, rect.P2)), out):
