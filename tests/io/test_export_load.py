@@ -5,8 +5,9 @@ from __future__ import annotations
 import cv2
 import pytest
 
-from planecal import Camera, FileFormatError, OutputExistsError
+from planecal import Camera, FileFormatError, InputError, OutputExistsError
 from planecal.io.opencv import write_intrinsics_json, write_opencv_yaml
+from planecal.io.readers import load_camera
 from planecal.io.results import load
 from planecal.models import from_paper_frame
 
@@ -58,3 +59,35 @@ def test_load_dispatches_on_format(tmp_path):
         load(tmp_path / "y.json")
     with pytest.raises(FileFormatError, match="no such file"):
         load(tmp_path / "missing.json")
+
+
+def test_round_trips_keep_the_camera_and_its_model(tmp_path):
+    """COLMAP, ROS and Kalibr read a pinhole back as opencv5 (plumb_bob, pinhole-radtan zeros) and an
+    opencv5 with k3 as opencv8 (FULL_OPENCV): the same pixels, but `load(export(cam)) != cam` and three
+    zero terms printed. Every importer now gives the smallest model that holds the file's numbers
+    (OpenCV's planecal_model, where it is exact, first), so an exact export loads back equal."""
+    from planecal.io.writers import export
+
+    cams = [Camera("pinhole", [500.0, 501.0, 319.5, 239.5, 0.0], (640, 480)),
+            Camera("opencv5", [800.0, 805.0, 320.25, 240.5, 0.0, -0.2, 0.05, 1e-3, -2e-3, 0.0], (640, 480)),
+            Camera("opencv5", [800.0, 805.0, 320.25, 240.5, 0.0, -0.2, 0.05, 1e-3, -2e-3, 0.01], (640, 480)),
+            Camera("opencv8", [700.0, 702.0, 330.0, 250.0, 0.0, 0.1, -0.02, 1e-3, 2e-3, 0.001, 0.05, 0.001, 1e-4],
+                   (640, 480)),
+            Camera("opencv12", [700.0, 702.0, 330.0, 250.0, 0.0, 0.1, -0.02, 1e-3, 2e-3, 0.001, 0.05, 0.001, 1e-4,
+                                1e-3, -1e-3, 2e-3, 1e-4], (640, 480))]
+    names = {"opencv": "c.yml", "colmap": "cameras.txt", "ros": "c.yaml", "mrcal": "c.cameramodel",
+             "kalibr": "camchain.yaml"}
+    exact = 0
+    for i, cam in enumerate(cams):
+        for fmt, name in names.items():
+            notes = []
+            try:
+                path = export(cam, fmt, tmp_path / f"{i}_{name}", notes=notes)[0]
+            except InputError:  # (no exact form: Kalibr's radtan has no k3, ROS no thin prism)
+                continue
+            if notes:  # a re-fit: another camera by design
+                continue
+            back = load_camera(path)
+            assert back.model == cam.model and back == cam, (fmt, cam.model, back.model)
+            exact += 1
+    assert exact == 20  # (pinhole and opencv5 without k3 in all 5, with k3 4, opencv8 4, opencv12 2)

@@ -254,7 +254,9 @@ def test_a_one_camera_camchain_or_cameras_txt_loads_as_a_camera(tmp_path):
     from planecal.io import CameraRig, load_camera, load_rig
     from planecal.io.writers import export
 
-    cam = Camera("opencv5", get_model("opencv5").default_params(800.0, 805.0, 639.5, 479.5), (1280, 960))
+    p = get_model("opencv5").default_params(800.0, 805.0, 639.5, 479.5)
+    p[5] = -0.1  # (a camera without distortion reads back as the pinhole it is)
+    cam = Camera("opencv5", p, (1280, 960))
     for fmt, name, entry in (("kalibr", "k.yaml", "cam0"), ("colmap", "cameras.txt", "1")):
         export(cam, fmt, tmp_path / name)
         got = planecal.load(tmp_path / name)

@@ -21,6 +21,7 @@ import numpy as np
 from .._errors import FileFormatError, InputError
 from .._util import atomic_write_text
 from ..models.base import form_by_name
+from ..models.convert import smallest_model
 from .forms import MAX_REFIT_RMS, camera_from_form, export_forms, read_text
 from .rigs import CameraRig
 
@@ -88,7 +89,9 @@ def looks_like_colmap(text: str) -> bool:
 
 def read_colmap_cameras(path: str | os.PathLike) -> CameraRig:
     """Read cameras.txt: a :class:`~planecal.io.CameraRig` of the cameras named by their ids, without poses
-    (:func:`planecal.load` gives the :class:`~planecal.Camera` of a file of one camera).
+    (:func:`planecal.load` gives the :class:`~planecal.Camera` of a file of one camera), each in the
+    smallest model that holds its numbers (:func:`~planecal.models.convert.smallest_model`: an
+    ``opencv5`` camera written as ``FULL_OPENCV`` reads back as ``opencv5``).
 
     Raises
     ------
@@ -125,5 +128,5 @@ def read_colmap_cameras(path: str | os.PathLike) -> CameraRig:
             values[form.params.index(n)] -= PIXEL_OFFSET
         if f[0] in cams:
             raise FileFormatError(f"{where}: camera id {f[0]} appears twice")
-        cams[f[0]] = camera_from_form(model, form, values, (w, h), where=where)
+        cams[f[0]] = smallest_model(camera_from_form(model, form, values, (w, h), where=where))
     return CameraRig(cams, None, next(iter(cams)), None, str(path))

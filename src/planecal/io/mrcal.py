@@ -23,6 +23,7 @@ from .._version import __version__
 from ..geometry.pose import Pose
 from ..models.base import form_by_name
 from ..models.camera import Camera
+from ..models.convert import smallest_model
 from .forms import MAX_REFIT_RMS, camera_from_form, export_form, numbers, read_text
 
 __all__ = ["write_cameramodel", "cameramodel_text", "read_cameramodel", "looks_like_cameramodel"]
@@ -95,7 +96,8 @@ def looks_like_cameramodel(text: str) -> bool:
 
 
 def read_cameramodel(path: str | os.PathLike) -> tuple[Camera, Pose]:
-    """Read a ``.cameramodel``: the camera and its pose ``cam_from_ref`` (mrcal's ``rt_fromref``).
+    """Read a ``.cameramodel``: the camera and its pose ``cam_from_ref`` (mrcal's ``rt_fromref``); the
+    camera in the smallest model that holds its numbers (:func:`~planecal.models.convert.smallest_model`).
 
     Raises
     ------
@@ -123,6 +125,6 @@ def read_cameramodel(path: str | os.PathLike) -> tuple[Camera, Pose]:
     intr = numbers(list(d["intrinsics"]) if isinstance(d["intrinsics"], tuple) else d["intrinsics"],
                    f"{where}: intrinsics", len(form.params))
     size = numbers(d["imagersize"], f"{where}: imagersize", 2)
-    cam = camera_from_form(model, form, intr, tuple(size), where=where)
+    cam = smallest_model(camera_from_form(model, form, intr, tuple(size), where=where))
     rt = numbers(d.get("extrinsics", [0.0] * 6), f"{where}: extrinsics", 6)
     return cam, Pose.from_rotvec(rt[:3], rt[3:])

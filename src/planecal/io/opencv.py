@@ -25,6 +25,7 @@ from .._errors import FileFormatError, InputError
 from .._util import atomic_path, write_json
 from ..models.base import foreign_models
 from ..models.camera import Camera
+from ..models.convert import smallest_model
 from .forms import MAX_REFIT_RMS, camera_from_form, export_form, export_forms, pose_from_file, refit_note
 from .rigs import CameraRig, as_camera_rig
 
@@ -332,7 +333,8 @@ def _camera(K: np.ndarray, D: np.ndarray | None, size, where: str, prefer: str |
         d = d[:longest]
     model, form = next((m, f) for m, f in forms if len(f.params) - 4 >= d.size)
     values = [K[0, 0], K[1, 1], K[0, 2], K[1, 2], *d]
-    return camera_from_form(model, form, values, size, skew=float(K[0, 1]), where=where, prefer=prefer)
+    cam = camera_from_form(model, form, values, size, skew=float(K[0, 1]), where=where, prefer=prefer)
+    return cam if prefer is not None and cam.model == prefer else smallest_model(cam)
 
 
 #: ``distortion_model`` values that mark a ``cv2.fisheye`` file (planecal writes ``fisheye``; ROS
@@ -421,8 +423,9 @@ def read_opencv(path: str | os.PathLike) -> Camera | CameraRig:
     ``K2``/``M2``, ``D2``, ``R``, ``T`` and per camera ``image_width1`` ... (or one shared size);
     the cameras are named by ``camera1``/``camera2`` if present, else ``cam1``/``cam2``; the rig
     frame is camera 1's. ``K[0, 1]`` is read as the skew (calib3d itself ignores it). The model
-    is the smallest OpenCV model holding the coefficients (``planecal_model``, if written by
-    planecal and exact, is kept). A ``cv2.fisheye`` file (``distortion_model: fisheye`` or
+    is ``planecal_model`` where planecal wrote it and it is exact, else the smallest model holding
+    the coefficients' values (:func:`~planecal.models.convert.smallest_model`: 5 zeros are a
+    pinhole). A ``cv2.fisheye`` file (``distortion_model: fisheye`` or
     ``equidistant``, or ``fisheye_model: 1`` as OpenCV's calibration app writes it) is a kb4
     camera, its 4 coefficients ``k1..k4``.
 

@@ -33,6 +33,7 @@ from .._errors import FileFormatError, InputError
 from .._util import atomic_write_text
 from ..models.base import foreign_models, form_by_name
 from ..models.camera import Camera
+from ..models.convert import smallest_model
 from ..models.maps import check_alpha, new_camera_matrix, rectify_pair
 from .forms import MAX_REFIT_RMS, camera_from_form, export_form, export_forms, numbers, output_folder, read_yaml
 from .kalibr import metres_per_unit
@@ -211,7 +212,9 @@ def _read_matrix(d: dict, key: str, shape: tuple[int, int], where: str, *, requi
 
 
 def read_camera_info(path: str | os.PathLike) -> CameraInfo:
-    """Read a camera_info YAML: the raw camera (K, D), its name, R and P.
+    """Read a camera_info YAML: the raw camera (K, D), its name, R and P; the camera in the smallest model
+    that holds its numbers (:func:`~planecal.models.convert.smallest_model`: ``plumb_bob`` zeros are a
+    pinhole).
 
     Raises
     ------
@@ -240,8 +243,8 @@ def read_camera_info(path: str | os.PathLike) -> CameraInfo:
         raise FileFormatError(f"{where}: {D.size} distortion coefficients for {model_name}, which has {n}")
     size = (numbers(d["image_width"], f"{where}: image_width", 1)[0], numbers(d["image_height"],
                                                                                 f"{where}: image_height", 1)[0])
-    cam = camera_from_form(model, form, np.r_[K[0, 0], K[1, 1], K[0, 2], K[1, 2], D[:n]], size,
-                           skew=float(K[0, 1]), where=where)
+    cam = smallest_model(camera_from_form(model, form, np.r_[K[0, 0], K[1, 1], K[0, 2], K[1, 2], D[:n]], size,
+                                          skew=float(K[0, 1]), where=where))
     R = _read_matrix(d, "rectification_matrix", (3, 3), where, required=False)
     P = _read_matrix(d, "projection_matrix", (3, 4), where, required=False)
     return CameraInfo(cam, str(d.get("camera_name", Path(path).stem)), np.eye(3) if R is None else R,

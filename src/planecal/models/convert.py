@@ -43,7 +43,7 @@ from .._errors import InputError
 from .base import INTRINSIC_NAMES, available_models, chain, exact_form, foreign_models, get_model, refit_form
 
 __all__ = ["refit_camera", "express_in", "to_foreign", "ForeignForm", "perspective_limit", "share_beyond_90",
-           "has_foreign_form"]
+           "has_foreign_form", "smallest_model"]
 
 #: the unified-sphere models' perspective limit: the values of their sphere parameters at which they
 #: are a perspective camera, and that camera's model (its other parameters carry over by name)
@@ -206,6 +206,22 @@ def _across_chains(camera, model: str):
                                  "conversion")
         return type(camera)(model, p, camera.image_size)
     return None
+
+
+def smallest_model(camera):
+    """``camera`` in the smallest model of its chain that holds its parameters (exactly, by
+    :func:`express_in`): a ``pinhole`` for an ``opencv5`` or ``opencv8`` camera without distortion,
+    ``opencv5`` for an ``opencv8`` camera whose ``k4 k5 k6`` are 0; ``camera`` itself when no smaller
+    model holds it. What the importers return for a file that does not record planecal's model (a
+    pinhole exported as ROS's ``plumb_bob`` with zeros reads back as a pinhole): the same pixels as the
+    form's own model, with no terms that are zero because the format has room for them."""
+    nonzero = {n for n, v in zip(camera.param_names, camera.params) if v != 0.0}
+    for name in chain(camera.model):
+        if name == camera.model:
+            break
+        if nonzero <= set(get_model(name).param_names):
+            return express_in(camera, name)
+    return camera
 
 
 def refit_camera(
