@@ -33,6 +33,7 @@ from .._errors import FileFormatError, InputError
 from .._util import atomic_write_text
 from ..models.base import foreign_models, form_by_name
 from ..models.camera import Camera
+from ..models.convert import smallest_model
 from ..models.maps import check_alpha, new_camera_matrix, rectify_pair
 from .forms import MAX_REFIT_RMS, camera_from_form, export_form, export_forms, numbers, output_folder, read_yaml
 from .kalibr import metres_per_unit
@@ -111,21 +112,22 @@ def write_camera_info(
         try:
             K_new = new_camera_matrix(form.camera, a)
         except InputError:  # (alpha is checked: the camera has no pinhole view without a black border)
-            raise _no_pinhole_view([camera], rig=False) from None
+            raise _no_pinhole_view([camera], rig=False, max_refit_rms=max_refit_rms) from None
     text = _text(form, _name(name), camera.image_size, np.eye(3), np.c_[K_new, np.zeros(3)],
                  f"planecal export of a camera of model {camera.model}"
                  + ("" if form.exact else f", re-fitted as {form.name}: {form.fit_rms:.3g} px RMS"))
     return atomic_write_text(path, text, force=force)
 
 
-def _no_pinhole_view(cameras: list[Camera], *, rig: bool) -> InputError:
+def _no_pinhole_view(cameras: list[Camera], *, rig: bool, max_refit_rms: float = MAX_REFIT_RMS) -> InputError:
     """The refusal of cameras with no pinhole view of their whole image at alpha 0 (ROS's P),
-    naming their models, ROS's models and the formats that hold them."""
+    naming their models, ROS's models and the formats that hold them (re-fitted within
+    ``max_refit_rms``)."""
     from .export_formats import formats_holding
 
     models = sorted({c.model for c in cameras})
     ros = ", ".join(sorted({f.name for _, f in foreign_models("ros")}))
-    held = [formats_holding(c, rig=rig, exclude=("ros",)) for c in cameras]
+    held = [formats_holding(c, rig=rig, exclude=("ros",), max_refit_rms=max_refit_rms) for c in cameras]
     common = [f for f in held[0] if all(f in h for h in held)]
     exact = [f"format {f} ({held[0][f]})" for f in common if all(h[f] is not None for h in held)]
     refit = [f"format {f} (re-fitted)" for f in common if any(h[f] is None for h in held)]
@@ -178,7 +180,7 @@ def write_ros_stereo(
     try:
         rect = rectify_pair(fa.camera, fb.camera, Pose(rel.R, rel.t * scale), alpha=alpha, names=(a, b))
     except InputError:  # (alpha is checked: no rectified pinhole view without a black border)
-        raise _no_pinhole_view([rig.camera(a), rig.camera(b)], rig=True) from None
+        raise _no_pinhole_view([rig.camera(a), rig.camera(b)], rig=True, max_refit_rms=max_refit_rms) from None
     out = ros_stereo_paths(folder, rig, (a, b))
     texts = []
     for (n, f, R, P), path in zip(((a, fa, rect.R1, rect.P1), (b, fb, rect.R2, rect.P2)), out):
@@ -210,7 +212,9 @@ def _read_matrix(d: dict, key: str, shape: tuple[int, int], where: str, *, requi
 
 
 def read_camera_info(path: str | os.PathLike) -> CameraInfo:
-    """Read a camera_info YAML: the raw camera (K, D), its name, R and P.
+    """Read a camera_info YAML: the raw camera (K, D), its name, R and P; the camera in the smallest model
+    that holds its numbers (:func:`~planecal.models.convert.smallest_model`: ``plumb_bob`` zeros are a
+    pinhole).
 
     Raises
     ------
@@ -239,8 +243,8 @@ def read_camera_info(path: str | os.PathLike) -> CameraInfo:
         raise FileFormatError(f"{where}: {D.size} distortion coefficients for {model_name}, which has {n}")
     size = (numbers(d["image_width"], f"{where}: image_width", 1)[0], numbers(d["image_height"],
                                                                                 f"{where}: image_height", 1)[0])
-    cam = camera_from_form(model, form, np.r_[K[0, 0], K[1, 1], K[0, 2], K[1, 2], D[:n]], size,
-                           skew=float(K[0, 1]), where=where)
+    cam = smallest_model(camera_from_form(model, form, np.r_[K[0, 0], K[1, 1], K[0, 2], K[1, 2], D[:n]], size,
+                                          skew=float(K[0, 1]), where=where))
     R = _read_matrix(d, "rectification_matrix", (3, 3), where, required=False)
     P = _read_matrix(d, "projection_matrix", (3, 4), where, required=False)
     return CameraInfo(cam, str(d.get("camera_name", Path(path).stem)), np.eye(3) if R is None else R,

@@ -4,7 +4,9 @@ Three operations, each an explicit call (nothing converts behind a property):
 
 * :func:`express_in` re-writes a camera exactly in another model of its chain
   (:func:`~planecal.models.base.chain`: ``pinhole < opencv5 < opencv8 < opencv12``, and the
-  correction models whose terms are zero): no fit, an error where it is not exact.
+  correction models whose terms are zero), or of another chain where the two are one camera (the
+  unified-sphere models at their perspective limit; never ``kb4``): no fit, an error where it is
+  not exact.
 * :func:`refit_camera` fits another model to a camera by dense least squares over the image.
   Distortion models of different families (forward/correction, normalised/pixel) are not
   exactly convertible (docs/conventions.md, "Converting between models"); the exact parts
@@ -23,7 +25,9 @@ Three operations, each an explicit call (nothing converts behind a property):
   ``xi = 0`` is ``opencv5`` with ``k3 = 0``, ``eucm`` at ``alpha = 0`` and ``ds`` at
   ``xi = alpha = 0`` are ``pinhole``), so one whose image stays within 90 degrees of its axis is
   also re-fitted to the tool's perspective form of that camera, and the better fit is used (an
-  ``omni`` camera of ``xi = 2.6e-8`` exports to OpenCV, mrcal, ROS and COLMAP as ``opencv5``).
+  ``omni`` camera of ``xi = 2.6e-8`` exports to OpenCV, mrcal, ROS and COLMAP as ``opencv5``); for a
+  tool without a model of the wide family, also to the richer forms of the perspective chain (an
+  ``eucm`` camera of an ordinary lens exports to OpenCV and mrcal as ``opencv8``).
 
 This module builds cameras with ``type(camera)(...)``, so it depends on the registry only and
 :mod:`planecal.models.camera` can import it without a cycle.
@@ -36,10 +40,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import InputError
-from .base import INTRINSIC_NAMES, available_models, chain, exact_form, get_model, refit_form
+from .base import INTRINSIC_NAMES, available_models, chain, exact_form, foreign_models, get_model, refit_form
 
 __all__ = ["refit_camera", "express_in", "to_foreign", "ForeignForm", "perspective_limit", "share_beyond_90",
-           "has_foreign_form"]
+           "has_foreign_form", "smallest_model"]
 
 #: the unified-sphere models' perspective limit: the values of their sphere parameters at which they
 #: are a perspective camera, and that camera's model (its other parameters carry over by name)
@@ -97,6 +101,13 @@ def has_foreign_form(camera, tool: str) -> bool:
 def express_in(camera, model: str, *, strict: bool = True):
     """``camera`` written in ``model`` without a fit (same pixels for every ray).
 
+    Exact inside the camera's chain (:func:`~planecal.models.base.chain`), and between the chains
+    through the unified-sphere models' perspective limit (:data:`_PERSPECTIVE_LIMIT`, also
+    ``radial_decentering`` with zero terms, which is ``pinhole``): an ``omni`` camera of
+    ``xi = 0`` is ``opencv5`` with ``k3 = 0``, an ``eucm`` camera of ``alpha = 0`` and a ``ds``
+    camera of ``xi = alpha = 0`` are ``pinhole``, and back. Never a ``kb4`` camera: with zero
+    coefficients it is the equidistant lens ``r = f theta``, not the pinhole ``r = f tan theta``.
+
     Parameters
     ----------
     camera
@@ -105,8 +116,9 @@ def express_in(camera, model: str, *, strict: bool = True):
         Target model name. Parameters of ``model`` that ``camera`` lacks are 0.
     strict
         True: a non-zero parameter of ``camera`` that ``model`` cannot hold, or a model outside
-        the camera's chain, is an error. False: such distortion terms are dropped (for starting
-        values, e.g. intrinsics of another model as a start); ``fx fy cx cy skew`` always carry.
+        the camera's chain that is not the same camera (above), is an error. False: such
+        distortion terms are dropped (for starting values, e.g. intrinsics of another model as a
+        start); ``fx fy cx cy skew`` always carry.
 
     Raises
     ------
@@ -116,6 +128,21 @@ def express_in(camera, model: str, *, strict: bool = True):
     if model == camera.model:
         return camera
     m = get_model(model)
+    if model not in chain(camera.model):
+        try:
+            bridged = _across_chains(camera, model)
+        except InputError:
+            if strict:
+                raise
+            bridged = None
+        if bridged is not None:
+            return bridged
+        if strict:
+            raise InputError(
+                f"the camera's model {camera.model} is another lens than model {model!r} (not of one chain of "
+                "models, and not at a value of its parameters where the two are one camera)",
+                hint="use planecal.models.refit_camera for an approximate conversion",
+            )
     p = m.default_params(*camera.params[:4])
     p[4] = camera.params[4]
     same_chain = model in chain(camera.model)
@@ -128,6 +155,73 @@ def express_in(camera, model: str, *, strict: bool = True):
                 hint="use planecal.models.refit_camera for an approximate conversion",
             )
     return type(camera)(model, p, camera.image_size)
+
+
+#: the models outside the perspective chain that are a model of it at some values of their own
+#: parameters: those values, that model, and the parameters that mean nothing there (eucm's beta
+#: at alpha = 0). The unified-sphere models' perspective limit, and radial_decentering with zero terms
+_ONE_CAMERA = {**{k: (v[0], v[1], ("beta",) if k == "eucm" else ()) for k, v in _PERSPECTIVE_LIMIT.items()},
+               "radial_decentering": ({"k1p": 0.0, "p1p": 0.0, "p2p": 0.0}, "pinhole", ())}
+
+
+def _across_chains(camera, model: str):
+    """``camera`` in ``model`` of another chain where the two are one camera (:data:`_ONE_CAMERA`),
+    None where they are not; an :class:`InputError` where they are but a term has no place."""
+    spec = _ONE_CAMERA.get(camera.model)
+    if spec is not None:  # the camera is at its values: it is that model's camera
+        values, base, idle = spec
+        if all(camera.params[camera.param_names.index(n)] == v for n, v in values.items()):
+            b = get_model(base)
+            p = b.default_params(*camera.params[:4])
+            p[4] = camera.params[4]
+            for i, n in enumerate(camera.param_names[5:], start=5):
+                if n in b.param_names:
+                    p[b.index(n)] = camera.params[i]
+                elif n not in values and n not in idle and camera.params[i] != 0.0:
+                    return None
+            base_cam = type(camera)(base, p, camera.image_size)
+            try:
+                return base_cam if base == model else express_in(base_cam, model)
+            except InputError as exc:
+                at = ", ".join(f"{n} = {v:g}" for n, v in values.items())
+                raise InputError(f"{exc.message} (this {camera.model} camera at {at} is that {base} camera)",
+                                 hint=exc.hint) from None
+    spec = _ONE_CAMERA.get(model)
+    if spec is not None:  # the target at its values is the camera's model
+        values, base, _ = spec
+        if base != camera.model and base not in chain(camera.model):
+            return None
+        src = express_in(camera, base)
+        m = get_model(model)
+        p = m.default_params(*src.params[:4])
+        p[4] = src.params[4]
+        for n, v in values.items():
+            p[m.index(n)] = v
+        for i, n in enumerate(src.param_names[5:], start=5):
+            if n in m.param_names:
+                p[m.index(n)] = src.params[i]
+            elif src.params[i] != 0.0:
+                raise InputError(f"the camera's {n} = {src.params[i]:g} ({camera.model}) cannot be expressed in "
+                                 f"model {model!r}", hint="use planecal.models.refit_camera for an approximate "
+                                 "conversion")
+        return type(camera)(model, p, camera.image_size)
+    return None
+
+
+def smallest_model(camera):
+    """``camera`` in the smallest model of its chain that holds its parameters (exactly, by
+    :func:`express_in`): a ``pinhole`` for an ``opencv5`` or ``opencv8`` camera without distortion,
+    ``opencv5`` for an ``opencv8`` camera whose ``k4 k5 k6`` are 0; ``camera`` itself when no smaller
+    model holds it. What the importers return for a file that does not record planecal's model (a
+    pinhole exported as ROS's ``plumb_bob`` with zeros reads back as a pinhole): the same pixels as the
+    form's own model, with no terms that are zero because the format has room for them."""
+    nonzero = {n for n, v in zip(camera.param_names, camera.params) if v != 0.0}
+    for name in chain(camera.model):
+        if name == camera.model:
+            break
+        if nonzero <= set(get_model(name).param_names):
+            return express_in(camera, name)
+    return camera
 
 
 def refit_camera(
@@ -322,17 +416,13 @@ def to_foreign(camera, tool: str, *, ignore: tuple[str, ...] = (), grid: int = 4
     family = camera.lens.family
     target = refit_form(camera.model, camera.params, tool)
     persp = perspective_limit(camera)
-    persp_target = None
-    if persp is not None:  # the tool's form of the perspective camera this one is at xi = 0
-        hit = exact_form(persp.model, persp.params, tool, ignore=ignore)
-        persp_target = (hit[0], hit[1]) if hit is not None else refit_form(persp.model, persp.params, tool)
     fits = []
     if target is not None:
         fits.append(_refit_form(camera, tool, *target, ignore=ignore, grid=grid))
     far = None
-    if persp_target is not None:
-        start = express_in(persp, persp_target[0], strict=False).params
-        form = _refit_form(camera, tool, *persp_target, ignore=ignore, grid=grid, start=start)
+    form = None if persp is None else _perspective_refit(camera, persp, tool, ignore=ignore, grid=grid,
+                                                         richer=target is None)
+    if form is not None:
         if form.fit_rms <= PERSPECTIVE_FIT_LIMIT_PX or target is not None:
             fits.append(form)
         else:  # (a fisheye far from its perspective limit: no perspective camera of the tool is offered)
@@ -349,16 +439,116 @@ def to_foreign(camera, tool: str, *, ignore: tuple[str, ...] = (), grid: int = 4
 
 
 #: A unified-sphere camera (omni, eucm, ds) is offered as a perspective camera of a tool without its
-#: model only when that re-fit is within this RMS (pixels): a lens near its perspective limit (an
-#: ordinary lens that ``--model auto`` took for omni at xi ~ 1e-8, re-fitted to ~1e-6 px), not a
-#: fisheye, whose perspective re-fit is off by tens of pixels (a 120 deg ds camera: 90 px).
+#: model only when that re-fit is within this RMS (pixels): a lens that a perspective model holds (an
+#: ordinary lens that ``--model auto`` took for omni at xi ~ 1e-8, re-fitted to ~1e-6 px; an eucm
+#: lens as opencv8), not a fisheye, whose perspective re-fits fold or are off by pixels.
 PERSPECTIVE_FIT_LIMIT_PX = 1.0
 
 
-def _refit_form(camera, tool: str, model: str, f, *, ignore, grid: int, start=None) -> ForeignForm:
-    """``camera`` re-fitted as ``tool``'s form ``f`` of the planecal ``model``."""
+#: A perspective re-fit this close (RMS, pixels) is good enough: richer forms are not tried (the
+#: export's default limit, :data:`planecal.io.forms.MAX_REFIT_RMS`)
+GOOD_FIT_PX = 0.01
+
+#: the unified-sphere models whose paraxial focal length is ``fx / (1 + xi)`` (the double sphere and
+#: the unified model: their denominator is ``(1 + xi) z`` near the axis); eucm's is ``fx``
+_PARAXIAL_XI = ("ds", "omni")
+
+
+def _perspective_refit(camera, persp, tool: str, *, ignore, grid: int, richer: bool) -> ForeignForm | None:
+    """``camera`` (a unified-sphere camera) re-fitted as ``tool``'s perspective camera: the tool's
+    form of its perspective limit ``persp``, and with ``richer`` (a tool without a model of the
+    camera's family) then each richer form of that chain (an ``eucm`` camera of an ordinary lens is
+    no ``pinhole``, whose re-fit cannot absorb ``alpha``, but ``opencv8`` holds it to 3e-8 px), up
+    to the first within :data:`GOOD_FIT_PX`; the best of them, or None if the tool has no
+    perspective form.
+
+    Each starts from the limit's distortion with the camera's paraxial focal length (``fx / (1 + xi)``
+    for ``ds`` and ``omni``; at ``xi = 0`` the limit's own), and fits ``fx, fy`` too, the principal
+    point kept. A form whose fit folds
+    (its projection is not one-to-one over the image: the Jacobian of the pixel by ``x/z, y/z``
+    has a non-positive determinant at a grid ray), or has implausible values, is not used: a tool
+    would read those pixels as other rays."""
+    hit = exact_form(persp.model, persp.params, tool, ignore=ignore)
+    first = (hit[0], hit[1]) if hit is not None else refit_form(persp.model, persp.params, tool)
+    if first is None:
+        return None
+    linked = set(chain(first[0]))
+    held = set(first[1].params)
+    forms = [first] + [(m, f) for m, f in foreign_models(tool)
+                       if richer and m in linked and held < set(f.params) and "skew" not in f.params]
+    p = persp.params.copy()
+    if camera.model in _PARAXIAL_XI:
+        p[:2] /= 1.0 + camera.params[camera.param_names.index("xi")]
+    start = type(persp)(persp.model, p, persp.image_size)
+    rays = _grid_rays(camera, grid)
+    best = None
+    for model, f in forms:
+        try:
+            form = _refit_form(camera, tool, model, f, ignore=ignore, grid=grid, free_focal=True,
+                               start=_radial_start(camera, express_in(start, model, strict=False), f.params, rays))
+        except InputError:  # (a diverged fit: implausible coefficients)
+            continue
+        if _folds(form.camera, rays):
+            continue
+        if best is None or form.fit_rms < best.fit_rms:
+            best = form
+        if best.fit_rms <= GOOD_FIT_PX:
+            break
+    return best
+
+
+#: the radial terms of the perspective models: numerator (``k1 k2 k3``) and denominator (``k4 k5 k6``,
+#: the rational model) of ``r_d / r = (1 + k1 r^2 + k2 r^4 + k3 r^6) / (1 + k4 r^2 + k5 r^4 + k6 r^6)``
+_RADIAL = {"k1": (1, 1), "k2": (1, 2), "k3": (1, 3), "k4": (-1, 1), "k5": (-1, 2), "k6": (-1, 3)}
+
+
+def _radial_start(camera, start, names, rays) -> np.ndarray:
+    """The parameters of ``start`` (a perspective camera, the re-fit's start) with the radial terms of
+    ``names`` solved linearly from ``camera``'s ``rays`` (``z = 1``) and their pixels under
+    ``start``'s K: ``r_d (1 + k4 r^2 + ...) = r (1 + k1 r^2 + ...)`` is linear in the terms.
+
+    Started at zero, a rational fit's columns of ``k1`` and ``k4`` (``k2``, ``k5``; ``k3``, ``k6``) are
+    equal up to sign, and the minimum it finds depends on the round-off of the first steps."""
+    p = start.params.copy()
+    terms = [n for n in names if n in _RADIAL and n in start.param_names]
+    if not terms:
+        return p
+    fx, fy, cx, cy = p[:4]
+    uv = camera.project(rays)
+    r = np.hypot(rays[:, 0], rays[:, 1])
+    rd = np.hypot((uv[:, 0] - cx) / fx, (uv[:, 1] - cy) / fy)
+    ok = np.isfinite(rd) & (r > 0)
+    r, rd = r[ok], rd[ok]
+    A = np.stack([(r if _RADIAL[n][0] > 0 else -rd) * r ** (2 * _RADIAL[n][1]) for n in terms], -1)
+    k, *_ = np.linalg.lstsq(A, rd - r, rcond=None)
+    if np.all(np.isfinite(k)):
+        p[[start.param_names.index(n) for n in terms]] = k
+    return p
+
+
+def _grid_rays(camera, grid: int) -> np.ndarray:
+    """The rays of ``camera``'s re-fit grid (:func:`refit_camera`) in front of it, scaled to ``z = 1``."""
+    w, h = camera.image_size
+    uu, vv = np.meshgrid(np.linspace(0.0, w - 1.0, grid), np.linspace(0.0, h - 1.0, grid))
+    rays, valid = camera.unproject(np.stack([uu.ravel(), vv.ravel()], -1))
+    rays = rays[valid & (rays[:, 2] > 0)]
+    return rays / rays[:, 2:3]
+
+
+def _folds(camera, rays) -> bool:
+    """True if ``camera``'s projection is not one-to-one at ``rays`` (``z = 1``): the determinant of
+    ``d pixel / d (x/z, y/z)`` is not positive (or not finite) at one of them."""
+    _, _, JX = camera.lens.project(camera.params, rays, jacobians=True)
+    det = JX[:, 0, 0] * JX[:, 1, 1] - JX[:, 0, 1] * JX[:, 1, 0]
+    return not bool(np.all(np.isfinite(det) & (det > 0.0)))
+
+
+def _refit_form(camera, tool: str, model: str, f, *, ignore, grid: int, start=None,
+                free_focal: bool = False) -> ForeignForm:
+    """``camera`` re-fitted as ``tool``'s form ``f`` of the planecal ``model`` (``free_focal``: ``fx, fy``
+    fitted too, as for a wide-angle ``model``)."""
     free = [n for n in f.params if n not in INTRINSIC_NAMES]
-    if get_model(model).family == "wide":
+    if free_focal or get_model(model).family == "wide":
         free = ["fx", "fy"] + free  # fx means something else in every wide model (see refit_camera)
     drop_skew = "skew" not in f.params and "skew" not in ignore and camera.params[4] != 0.0
     if drop_skew:
