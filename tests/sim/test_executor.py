@@ -7,6 +7,7 @@ listens at and a missing Dask give one-line errors.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
@@ -112,6 +113,67 @@ def test_no_scheduler_at_the_address_is_an_error_within_10_s():
         open_executor(scheduler=f"tcp://127.0.0.1:{_free_port()}")
     assert time.perf_counter() - t0 < 10.0 and CONNECT_TIMEOUT_S < 10.0
     assert "\n" not in e.value.message and e.value.hint
+
+
+class _Banner:
+    """A TCP server that sends ``greeting`` to every connection and keeps it open (an SSH server's banner,
+    or nothing: a service that waits for its client to speak first)."""
+
+    def __init__(self, greeting: bytes) -> None:
+        import threading
+
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(8)
+        self.address = f"tcp://127.0.0.1:{self.sock.getsockname()[1]}"
+        self.greeting, self.conns = greeting, []
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self) -> None:
+        with contextlib.suppress(OSError):
+            while True:
+                c, _ = self.sock.accept()
+                self.conns.append(c)
+                c.sendall(self.greeting)
+
+    def close(self) -> None:
+        for c in [*self.conns, self.sock]:
+            c.close()
+
+
+@pytest.mark.parametrize("greeting", [b"SSH-2.0-OpenSSH_8.9p1 Ubuntu-3ubuntu0.6\r\n", b""],
+                         ids=["banner", "silent"])
+def test_a_service_that_is_not_dask_is_an_error_within_the_timeout(greeting):
+    """Dask's handshake read the SSH banner as a frame length ('MemoryError: Unable to allocate 2.82 EiB',
+    an internal error) and waited forever on a server that waits for its client (a web server)."""
+    server = _Banner(greeting)
+    try:
+        t0 = time.perf_counter()
+        with pytest.raises(InputError, match=r"no Dask scheduler answers at tcp://127\.0\.0\.1:\d+ within 5 s "
+                           r"\(something accepts connections there but does not answer in Dask's protocol") as e:
+            open_executor(scheduler=server.address)
+        assert time.perf_counter() - t0 < CONNECT_TIMEOUT_S + 2.0
+        assert "\n" not in e.value.message and "Scheduler at:" in e.value.hint
+    finally:
+        server.close()
+
+
+def test_the_dashboard_or_a_worker_of_a_cluster_is_not_its_scheduler(dask2):
+    """The dashboard's port (which --workers prints) hung; a worker's gives its identity."""
+    dashboard = "tcp://" + dask2.client.dashboard_link.split("://", 1)[1].split("/", 1)[0]
+    worker = next(iter(dask2.client.scheduler_info()["workers"]))
+    t0 = time.perf_counter()
+    with pytest.raises(InputError, match="does not answer in Dask's protocol"):
+        open_executor(scheduler=dashboard)
+    assert time.perf_counter() - t0 < CONNECT_TIMEOUT_S + 2.0
+    with pytest.raises(InputError, match=rf"no Dask scheduler answers at {worker} within 5 s \(a Dask Worker "
+                                         r"answers there, not the scheduler\)"):
+        open_executor(scheduler=worker)
+    with open_executor(scheduler=dask2.client.scheduler.address) as ex:  # the scheduler itself: connected
+        assert ex.map(_square, [3, 4]) == [9, 16]
+    with pytest.raises(InputError, match=r"^http://127\.0\.0\.1:8786 is not the address of a Dask scheduler "
+                                         r"\(unknown address scheme 'http'"):
+        open_executor(scheduler="http://127.0.0.1:8786")
 
 
 def test_bad_executor_arguments():

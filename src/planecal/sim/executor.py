@@ -21,10 +21,12 @@ remaining tasks cancelled; the caller then writes nothing.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import copy
 import logging
 import math
+import threading
 import uuid
 import warnings
 from collections.abc import Callable, Iterator, Sequence
@@ -265,7 +267,9 @@ def open_executor(
         Start a ``LocalCluster`` of this many worker processes (one thread each).
     scheduler
         Address of the scheduler of a running Dask cluster (``tcp://host:8786``); an error
-        if nothing answers within :data:`CONNECT_TIMEOUT_S` seconds.
+        unless a Dask scheduler answers within :data:`CONNECT_TIMEOUT_S` seconds (the
+        connection, Dask's handshake and the scheduler's identity under one deadline: another
+        service at the address, its dashboard port or a worker is an error too).
     echo
         Called with one line naming the cluster and, for a local cluster, the dashboard's
         address (nothing is printed when None).
@@ -281,7 +285,7 @@ def open_executor(
     ------
     InputError
         Both or an invalid value given; Dask not installed (naming the extra
-        :data:`EXTRA`); no scheduler at ``scheduler``.
+        :data:`EXTRA`); no scheduler at ``scheduler``, or no scheduler's address.
     """
     if workers is not None and scheduler is not None:
         raise InputError("give either workers (a local cluster) or scheduler (an existing cluster), not both")
@@ -314,18 +318,101 @@ def open_executor(
     addr = str(scheduler).strip()
     if not addr:
         raise InputError("the scheduler address is empty", hint="e.g. tcp://10.0.0.5:8786")
+    _check_scheduler(addr)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             client = distributed.Client(addr, timeout=f"{CONNECT_TIMEOUT_S:g}s")
-    except (OSError, TimeoutError, ValueError, TypeError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise InputError(
-            f"no Dask scheduler answers at {addr} within {CONNECT_TIMEOUT_S:g} s ({first})",
-            hint="start one (dask scheduler, then dask worker ADDRESS on each machine) or check the address",
-        ) from None
+    except Exception as exc:  # (it answered the check a moment ago: it stopped, or refused this client)
+        raise InputError(f"no Dask scheduler answers at {addr} within {CONNECT_TIMEOUT_S:g} s "
+                         f"({_first_line(exc)})", hint=_SCHEDULER_HINT) from None
     ex = DaskExecutor(client, retries=retries)
     if echo is not None:
         echo(f"Dask: cluster at {addr}, {len(client.scheduler_info().get('workers', {}))} worker(s) connected; "
              f"dashboard {client.dashboard_link}")
     return ex
+
+
+_SCHEDULER_HINT = ("give the address the scheduler prints as 'Scheduler at: tcp://HOST:PORT' (port 8786 unless "
+                   "set; 8787 is its dashboard), or start one: dask scheduler, then dask worker ADDRESS on each "
+                   "machine")
+#: Address schemes whose connections are TCP connections (checked for a listener first).
+_TCP_SCHEMES = ("tcp", "tls", "ws", "wss")
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+async def _probe(addr: str, state: dict) -> dict:
+    """Connect to ``addr`` as Dask does and ask it who it is (its ``identity``, of a scheduler type
+    ``"Scheduler"``). ``state["listening"]`` is set once a TCP connection was accepted, so that a
+    failure after it is known to be another service's (whose bytes Dask's handshake reads as frames)."""
+    from distributed.comm import connect
+    from distributed.comm.addressing import parse_address, parse_host_port
+    from distributed.security import Security
+
+    scheme, loc = parse_address(addr)
+    if scheme in _TCP_SCHEMES:
+        host, port = parse_host_port(loc)
+        while True:  # (until the deadline: a scheduler that is starting gets its seconds, as Dask's retries give)
+            try:
+                _, writer = await asyncio.open_connection(host, port)
+            except OSError as exc:
+                state["refused"] = exc
+                await asyncio.sleep(0.25)
+                continue
+            writer.close()
+            break
+        state["listening"] = True
+    comm = await connect(addr, timeout=CONNECT_TIMEOUT_S, **Security().get_connection_args("client"))
+    state["listening"] = True
+    try:
+        await comm.write({"op": "identity", "reply": True})
+        return await comm.read()
+    finally:
+        comm.abort()
+
+
+def _check_scheduler(addr: str) -> None:
+    """An :class:`InputError` unless a Dask scheduler answers at ``addr`` within :data:`CONNECT_TIMEOUT_S`.
+
+    The whole exchange (TCP connection, Dask's handshake, the scheduler's identity) runs under one
+    deadline, in a thread of its own (its own event loop, also when the caller runs one). Dask's
+    ``Client(timeout=)`` bounds the TCP connection only: its handshake waited forever on a service that
+    does not answer in Dask's protocol (a web server, Dask's dashboard), or read another service's
+    greeting as the length of a frame (a MemoryError of exabytes).
+    """
+    state: dict = {}
+
+    def run() -> None:
+        try:
+            state["info"] = asyncio.run(asyncio.wait_for(_probe(addr, state), CONNECT_TIMEOUT_S))
+        except BaseException as exc:  # anything at all: this is the check, the caller gets one line
+            state["error"] = exc
+
+    t = threading.Thread(target=run, name="planecal-scheduler-check", daemon=True)
+    t.start()
+    t.join(CONNECT_TIMEOUT_S + 2.0)  # (the deadline inside ends it; this is a backstop)
+    info, exc = state.get("info"), state.get("error")
+    if info is None and exc is None:
+        exc = TimeoutError()
+    within = f"within {CONNECT_TIMEOUT_S:g} s"
+    if isinstance(exc, ValueError | TypeError | OverflowError) and not state.get("listening"):  # (a scheme, no port)
+        raise InputError(f"{addr} is not the address of a Dask scheduler ({_first_line(exc)})",
+                         hint="e.g. tcp://10.0.0.5:8786 (the address the scheduler prints as 'Scheduler at:')")
+    if exc is not None:
+        if state.get("listening"):
+            why = ("something accepts connections there but does not answer in Dask's protocol: a web server, "
+                   "Dask's dashboard or another service")
+        elif "refused" in state:
+            why = f"nothing accepts connections there: {_first_line(state['refused'])}"
+        else:
+            why = "no answer" if isinstance(exc, TimeoutError | asyncio.TimeoutError) else _first_line(exc)
+        raise InputError(f"no Dask scheduler answers at {addr} {within} ({why})", hint=_SCHEDULER_HINT)
+    kind = info.get("type") if isinstance(info, dict) else None
+    if kind != "Scheduler":
+        what = f"a Dask {kind}" if isinstance(kind, str) and kind else "a Dask server of an unknown kind"
+        raise InputError(f"no Dask scheduler answers at {addr} {within} ({what} answers there, not the scheduler)",
+                         hint=_SCHEDULER_HINT)
