@@ -275,3 +275,110 @@ def test_a_rig_cameras_row_gets_every_warning_that_names_it():
     assert notes[:2] == res.warnings[:2] and len(notes) == 3 and "1 point(s) removed" in notes[2]
     assert _result_notes(res, "cam1") == [res.warnings[2]]
     assert _result_notes(res) == res.warnings + ["1 point(s) removed as outliers (listed in the result)"]
+
+
+def test_a_file_in_dir_that_is_not_the_entry_s_result_is_replaced_only_with_force(tmp_path):
+    """An observations file, any other JSON, a rig's result under a camera entry's name were replaced
+    without --force and without a word (lost data); calibrate -o refuses, and so does the batch now."""
+    _cameras(tmp_path, n=2, corrupt=-1)
+    manifest = tmp_path / "m.toml"
+    manifest.write_text('[defaults]\ndistortion = "k1,k2"\n[[camera]]\nname = "cam01"\ninputs = ["cam00.json"]\n')
+    original = (tmp_path / "cam01.json").read_bytes()  # observations, in the output folder under the entry's name
+    code, stdout, err = run("batch", manifest, "-o", tmp_path)
+    no_traceback(err)
+    assert code == 2 and stdout == "" and (tmp_path / "cam01.json").read_bytes() == original
+    assert err.startswith(f"error: output {tmp_path / 'cam01.json'} exists and is not a result of [[camera]] "
+                          "'cam01' (it holds observations)\nhint: pass --force to replace it"), err
+    assert not (tmp_path / "summary.csv").exists()
+    (tmp_path / "cam01.json").write_text('{"my": "notes"}')
+    code, _, err = run("batch", manifest, "-o", tmp_path)
+    assert code == 2 and "(unknown format None)" in err and (tmp_path / "cam01.json").read_text() == '{"my": "notes"}'
+    (tmp_path / "cam01.json").write_text(original.decode())
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.csv").write_text("my,own,table\n1,2,3\n")  # a summary.csv that is not a batch's
+    code, _, err = run("batch", manifest, "-o", out)
+    assert code == 2 and "summary.csv exists and is not a batch's summary" in err
+    assert (out / "summary.csv").read_text() == "my,own,table\n1,2,3\n" and not (out / "cam01.json").exists()
+    code, _, err = run("batch", manifest, "-o", out, "--force", "-q")
+    assert code == 0 and _summary(out)[0]["status"] == "done"
+    rig = tmp_path / "rig.toml"  # a camera's result where a rig entry of that name writes its own
+    rig.write_text('[[rig]]\nname = "cam01"\nobservations = "rig.json"\n')
+    code, _, err = run("batch", rig, "-o", out)
+    assert code == 2 and "is not a result of [[rig]] 'cam01' (it holds a single camera's calibration result)" in err
+    code, stdout, _ = run("batch", manifest, "-o", out)  # the batch's own result and summary: skipped, replaced
+    assert code == 0 and "0 done, 0 failed, 1 skipped" in stdout
+
+
+def test_an_entry_that_fails_keeps_no_result_a_later_run_would_skip(tmp_path):
+    """A --force run whose entry failed left the old NAME.json: the next run skipped the entry (exit 0, the
+    old numbers, the failure gone). The old result is renamed NAME.json.old; the next run tries it again."""
+    _cameras(tmp_path, n=2, corrupt=-1)
+    manifest = _manifest(tmp_path, ["cam00", "cam01"])
+    out = tmp_path / "out"
+    assert run("batch", manifest, "-o", out, "-q")[0] == 0
+    old = (out / "cam01.json").read_bytes()
+    good = (tmp_path / "cam01.json").read_text()
+    (tmp_path / "cam01.json").write_text(good[:300])  # its input is now corrupt
+    code, stdout, _ = run("batch", manifest, "-o", out, "--force")
+    assert code == 4 and "1 done, 1 failed, 0 skipped" in stdout
+    assert "(the earlier cam01.json was renamed cam01.json.old)" in stdout
+    assert not (out / "cam01.json").exists() and (out / "cam01.json.old").read_bytes() == old
+    rows = _summary(out)
+    assert [(r["name"], r["status"], r["output"]) for r in rows] == [("cam00", "done", "cam00.json"),
+                                                                      ("cam01", "failed", "")]
+    code, stdout, _ = run("batch", manifest, "-o", out)  # tried again, fails again: not skipped
+    assert code == 4 and "0 done, 1 failed, 1 skipped" in stdout
+    (tmp_path / "cam01.json").write_text(good)
+    code, stdout, _ = run("batch", manifest, "-o", out)
+    assert code == 0 and "1 done, 0 failed, 1 skipped" in stdout and (out / "cam01.json").read_bytes() == old
+
+
+def test_an_interrupted_batch_leaves_a_summary_of_what_is_in_dir_and_resumes(tmp_path, monkeypatch, capsys):
+    """The summary was written only after the last entry: Ctrl-C left the previous run's (its 'done' rows
+    with the old numbers beside the new files), or none. An interrupted --force run could not be resumed:
+    the plain re-run skipped the old results the run had not redone yet."""
+    import planecal.cli.batch as batch
+    from planecal.cli.main import main
+
+    _cameras(tmp_path, n=4, corrupt=-1)
+    manifest = _manifest(tmp_path, ["cam00", "cam01", "cam02", "cam03"])
+    out = tmp_path / "out"
+    assert main(["batch", str(manifest), "-o", str(out), "-q"]) == 0
+    first = {p.name: p.read_bytes() for p in out.glob("*.json")}
+    manifest.write_text(manifest.read_text().replace('"k1,k2"', '"k1"'))
+    run_entry, calls = batch.run_entry, []
+
+    def ctrl_c_at_the_third(entry):
+        calls.append(entry.name)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return run_entry(entry)
+
+    monkeypatch.setattr(batch, "run_entry", ctrl_c_at_the_third)
+    assert main(["batch", str(manifest), "-o", str(out), "--force", "-q"]) == 130
+    assert capsys.readouterr().err.strip().endswith("interrupted")
+    rows = _summary(out)
+    assert [(r["name"], r["status"], r["output"]) for r in rows] == [
+        ("cam00", "done", "cam00.json"), ("cam01", "done", "cam01.json"), ("cam02", "interrupted", ""),
+        ("cam03", "interrupted", "")]
+    assert rows[2]["message"] == ("the batch stopped before this entry finished (the earlier cam02.json was "
+                                  "renamed cam02.json.old)")
+    for r in rows[:2]:  # the summary's rows are the new files'
+        res = load(out / r["output"])
+        assert res.camera.param_names[5] == "k1" and res.camera.params[6] == 0.0  # (k2 not estimated: "k1")
+        assert float(r["rms_px"]) == pytest.approx(res.rms, rel=1e-5)
+    assert sorted(p.name for p in out.iterdir()) == ["cam00.json", "cam01.json", "cam02.json.old", "cam03.json.old",
+                                                     "summary.csv"]
+    assert (out / "cam03.json.old").read_bytes() == first["cam03.json"]
+    monkeypatch.setattr(batch, "run_entry", run_entry)
+    assert main(["batch", str(manifest), "-o", str(out)]) == 0  # resumed: the entries not redone are done now
+    assert "2 done, 0 failed, 2 skipped" in capsys.readouterr().out
+    assert [r["status"] for r in _summary(out)] == ["skipped", "skipped", "done", "done"]
+    assert all(load(out / f"cam0{k}.json").camera.params[6] == 0.0 for k in range(4))
+    # a first run interrupted: a summary of what it wrote (there was none)
+    fresh = tmp_path / "fresh"
+    calls.clear()
+    monkeypatch.setattr(batch, "run_entry", ctrl_c_at_the_third)
+    assert main(["batch", str(manifest), "-o", str(fresh), "-q"]) == 130
+    assert [r["status"] for r in _summary(fresh)] == ["done", "done", "interrupted", "interrupted"]

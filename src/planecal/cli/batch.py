@@ -11,7 +11,10 @@ entry. Each entry is calibrated as one task (:mod:`planecal.sim.executor`); its 
 written atomically to ``DIR/NAME.json`` as soon as it comes back, and ``DIR/summary.csv`` lists
 every entry (status, RMS, key parameters, sigma, warnings, time). A failing entry is recorded
 with its message and does not stop the others; an entry whose result exists is skipped unless
-``--force``, so an interrupted batch resumes.
+``--force``, so an interrupted batch resumes. The summary is written when the run ends, also when
+it is interrupted (the previous run's is removed while entries run); an entry that fails or does
+not finish has its earlier ``NAME.json`` renamed ``NAME.json.old``, so that the next run does it
+again; a ``NAME.json`` that is not a result of the entry's kind is replaced only with ``--force``.
 
 The manifest is TOML: it is strictly typed (no YAML-style ``no`` -> false or ``1e3`` -> text
 surprises in camera names and options), its parser is in the standard library from Python 3.11
@@ -25,6 +28,7 @@ import argparse
 import contextlib
 import glob
 import io
+import os
 import re
 import sys
 import time
@@ -32,7 +36,7 @@ import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .._errors import FileFormatError, InputError, PlanecalError
+from .._errors import FileFormatError, InputError, OutputExistsError, PlanecalError
 from .main import _setup_calibrate, command
 from .progress import Progress
 from .rig import _setup as _setup_rig
@@ -468,24 +472,55 @@ def _summary_rows(entry: Entry, outcome: dict, status: str, output: str) -> list
             | {"warnings": "; ".join(r["own_warnings"]) if "own_warnings" in r else every} for r in rows]
 
 
-def _existing(entry: Entry, path: Path) -> list[dict] | None:
-    """Summary rows of an entry whose result file exists (None if it cannot be read: then it is redone)."""
+def _existing(entry: Entry, path: Path) -> tuple[list[dict] | None, str]:
+    """Summary rows of an entry whose result file exists, or ``(None, why)``: the file is not a result
+    of the entry's kind (``why`` says what it is), which the batch replaces only with ``--force``."""
     from ..io.results import load
+    from ..solvers.results import CalibrationResult
+    from ..solvers.rig import RigResult
 
     try:
         res = load(path)
-    except PlanecalError:
-        return None
+    except PlanecalError as exc:
+        return None, exc.message.removeprefix(f"{path}: ")
     out = {"rows": [], "message": "result exists (pass --force to redo it)"}
-    if entry.kind == "camera" and hasattr(res, "camera"):
+    if entry.kind == "camera" and isinstance(res, CalibrationResult):
         out["rows"] = [_camera_row(entry.name, "camera", res.camera, res.std, res.rms, res.sigma0,
                                    len(res.view_names))]
-    elif entry.kind == "rig" and hasattr(res, "cameras"):
+    elif entry.kind == "rig" and isinstance(res, RigResult):
         out["rows"] = _rig_rows(entry.name, res, {c: len(rc.view_names) for c, rc in res.cameras.items()})
     else:
-        return None
+        what = {"CalibrationResult": "a single camera's calibration result", "RigResult": "a rig's calibration result",
+                "Observations": "observations", "RigObservations": "a rig's observations",
+                "Camera": "a camera's intrinsics", "CameraRig": "the intrinsics of several cameras"}
+        return None, f"it holds {what.get(type(res).__name__, 'a ' + type(res).__name__)}"
     out["warnings"] = _result_notes(res)  # (the result's own; what the reader printed then is not in the file)
-    return _summary_rows(entry, out, "skipped", path.name)
+    return _summary_rows(entry, out, "skipped", path.name), ""
+
+
+#: The suffix an entry's earlier result gets when the entry does not finish (see :func:`_set_aside`).
+ASIDE = ".old"
+
+
+def _set_aside(path: Path) -> str | None:
+    """Rename an earlier ``NAME.json`` to ``NAME.json.old`` (replacing an older one), so that no later run
+    takes it for the result of an entry that failed or did not finish (it would skip the entry); its
+    new name, or None if there was none. (``NAME.json.old`` is no entry's result: results end in .json.)"""
+    if not path.is_file():
+        return None
+    aside = path.with_name(path.name + ASIDE)
+    path.replace(aside)
+    return aside.name
+
+
+def _is_summary(path: Path) -> bool:
+    """Whether ``path`` starts with the header of a batch's summary.csv (a re-run replaces its own)."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as f:
+            first = f.readline()
+    except OSError:
+        return False
+    return first.strip().split(",")[:3] == list(SUMMARY_COLUMNS[:3])
 
 
 def _setup(p):
@@ -513,35 +548,67 @@ def cmd_batch(a) -> int:
     todo = []
     for e in entries:
         path = out / f"{e.name}.json"
-        done = None if a.force or not path.exists() else _existing(e, path)
-        if done is None:
+        if a.force or not os.path.lexists(path):
             todo.append(e)
-        else:
-            rows[e.name] = done
+            continue
+        done, why = _existing(e, path)
+        if done is None:  # (an observations file, another entry's kind, any other JSON: not this entry's to replace)
+            raise OutputExistsError(f"output {path} exists and is not a result of [[{e.kind}]] {e.name!r} ({why})",
+                                    hint="pass --force to replace it, or name the entry otherwise, or write the "
+                                         "results to another folder (-o)")
+        rows[e.name] = done
+    summary = out / "summary.csv"
+    if not a.force and summary.is_file() and not _is_summary(summary):
+        raise OutputExistsError(f"output {summary} exists and is not a batch's summary (its first line is not "
+                                f"{','.join(SUMMARY_COLUMNS[:3])},...)", hint="pass --force to replace it, or write "
+                                                                             "the results to another folder (-o)")
     if out.is_dir():  # no result and no summary.csv may replace an input of an entry (or the manifest)
         from .main import check_outputs
 
+        aside = {f"of [[{e.kind}]] {e.name!r} (its earlier result, set aside)": str(out / f"{e.name}.json{ASIDE}")
+                 for e in todo if (out / f"{e.name}.json").is_file()}
         check_outputs(True, {f"of [[{e.kind}]] {e.name!r}": str(out / f"{e.name}.json") for e in todo}
-                      | {"summary.csv": str(out / "summary.csv")},
+                      | aside | {"summary.csv": str(summary)},
                       inputs=[a.manifest, *(f for e in entries for f in _entry_inputs(e))])
+
+    def write_summary() -> None:
+        table = [r for e in entries for r in rows[e.name]]
+        write_csv(SUMMARY_COLUMNS, [[r.get(c) for c in SUMMARY_COLUMNS] for r in table], summary, force=True)
+
     n_failed = 0
-    if not todo:
-        out.mkdir(exist_ok=True)
-    else:
-        with cli_executor(a) as ex:  # a scheduler that does not answer stops here: nothing is written
+    writing = False
+    try:
+        if not todo:
             out.mkdir(exist_ok=True)
-            bar = Progress("batch", a.quiet, unit="entries")
-            for n_done, (k, res) in enumerate(ex.as_completed(run_entry, todo), 1):
-                e = todo[k]
-                if res["status"] == "done":
-                    write_json(out / f"{e.name}.json", res["result"], force=True)
-                    rows[e.name] = _summary_rows(e, res, "done", f"{e.name}.json")
-                else:
-                    n_failed += 1
-                    rows[e.name] = _summary_rows(e, res, "failed", "")
-                bar.count(n_done, len(todo), e.name)
-    table = [r for e in entries for r in rows[e.name]]
-    write_csv(SUMMARY_COLUMNS, [[r.get(c) for c in SUMMARY_COLUMNS] for r in table], out / "summary.csv", force=True)
+        else:
+            with cli_executor(a) as ex:  # a scheduler that does not answer stops here: nothing is written
+                out.mkdir(exist_ok=True)
+                writing = True
+                # the summary of an earlier run would contradict the results written from now on
+                summary.unlink(missing_ok=True)  # (written again when this run ends, also when interrupted)
+                bar = Progress("batch", a.quiet, unit="entries")
+                for n_done, (k, res) in enumerate(ex.as_completed(run_entry, todo), 1):
+                    e = todo[k]
+                    if res["status"] == "done":
+                        write_json(out / f"{e.name}.json", res["result"], force=True)
+                        rows[e.name] = _summary_rows(e, res, "done", f"{e.name}.json")
+                    else:
+                        n_failed += 1
+                        moved = _set_aside(out / f"{e.name}.json")
+                        if moved:
+                            res["message"] += f" (the earlier {e.name}.json was renamed {moved})"
+                        rows[e.name] = _summary_rows(e, res, "failed", "")
+                    bar.count(n_done, len(todo), e.name)
+    except BaseException:  # Ctrl-C, or the cluster gave up: the summary describes what is in DIR now
+        if writing:
+            for e in todo:
+                if e.name not in rows:
+                    moved = _set_aside(out / f"{e.name}.json")
+                    rows[e.name] = _summary_rows(e, {"message": "the batch stopped before this entry finished" + (
+                        f" (the earlier {e.name}.json was renamed {moved})" if moved else "")}, "interrupted", "")
+            write_summary()
+        raise
+    write_summary()
     if not a.quiet:
         skipped = len(entries) - len(todo)
         print(f"{len(todo) - n_failed} done, {n_failed} failed, {skipped} skipped (result exists) -> {out}")
