@@ -90,3 +90,26 @@ def test_intrinsics_files_are_relative_to_the_manifest_and_given_once_per_camera
     code, _, err = run("batch", manifest, "-o", tmp_path / "out", cwd=tmp_path)
     assert code == 2 and "refine_intrinsics = true has no effect with method = \"smz\"" in err, err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_target_file_is_relative_to_the_manifest(tmp_path, monkeypatch):
+    """target = "board.json" was read from the current folder: an error from anywhere but the manifest's
+    folder, or silently another board of that name."""
+    from planecal.cli.batch import read_manifest
+
+    site = tmp_path / "site"
+    (site / "sub").mkdir(parents=True)
+    for folder, size in ((site, 30), (site / "sub", 20), (tmp_path, 25)):
+        (folder / "board.json").write_text('{"format": "planecal-target", "version": 1, '
+                                           f'"target": "chessboard:9x6:{size}mm"}}')
+    manifest = site / "m.toml"
+    manifest.write_text('[defaults]\ntarget = "board.json"\n[[camera]]\nname = "a"\ninputs = ["a*.png"]\n'
+                        '[[camera]]\nname = "b"\ninputs = ["b*.png"]\ntarget = "sub/board.json"\n'
+                        '[[camera]]\nname = "c"\ninputs = ["c*.png"]\ntarget = "chessboard:9x6:30mm"\n')
+    monkeypatch.chdir(tmp_path)  # (its own board.json: 25 mm)
+    a, b, c = read_manifest(manifest)
+    assert (a.args.target, b.args.target) == (str(site / "board.json"), str(site / "sub" / "board.json"))
+    assert c.args.target == "chessboard:9x6:30mm"
+    manifest.write_text('[[camera]]\nname = "a"\ninputs = ["a*.png"]\ntarget = "nope.yaml"\n')
+    code, _, err = run("batch", manifest, "-o", tmp_path / "out", cwd=tmp_path)
+    assert code == 2 and f"target file {site / 'nope.yaml'} does not exist" in err, err

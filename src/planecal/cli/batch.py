@@ -221,6 +221,12 @@ def _entry(kind: str, k: int, raw, defaults: dict, base: Path) -> Entry:
                          f"(it names the result file), got {name!r}")
     opts = {key: v for key, v in defaults.items() if key in actions} | {key: v for key, v in raw.items()
                                                                           if key in actions}
+    target = opts.get("target")
+    if isinstance(target, str) and target.strip():  # a target file (.yaml/.yml/.json) relative to the manifest too
+        from ..targets.files import is_target_file
+
+        if is_target_file(target.strip()):
+            opts["target"] = str(base / target.strip())
     if kind == "rig" and isinstance(opts.get("intrinsics"), str | list):  # files relative to the manifest too
         opts["intrinsics"] = [_relative_camera_file(v, base) for v in (
             [opts["intrinsics"]] if isinstance(opts["intrinsics"], str) else opts["intrinsics"])]
