@@ -113,3 +113,66 @@ def test_a_target_file_is_relative_to_the_manifest(tmp_path, monkeypatch):
     manifest.write_text('[[camera]]\nname = "a"\ninputs = ["a*.png"]\ntarget = "nope.yaml"\n')
     code, _, err = run("batch", manifest, "-o", tmp_path / "out", cwd=tmp_path)
     assert code == 2 and f"target file {site / 'nope.yaml'} does not exist" in err, err
+
+
+YAML = """\
+defaults:
+  target: chessboard:9x6:30mm
+  distortion: [k1, k2]
+camera:
+  - name: a
+    inputs: ["a*.png"]
+    skew: false
+    max_iterations: 50
+rig:
+  - name: r
+    cameras: {left: "l*.png", right: "r*.png"}
+    reference: left
+"""
+TOML = """\
+[defaults]
+target = "chessboard:9x6:30mm"
+distortion = ["k1", "k2"]
+[[camera]]
+name = "a"
+inputs = ["a*.png"]
+skew = false
+max_iterations = 50
+[[rig]]
+name = "r"
+cameras = { left = "l*.png", right = "r*.png" }
+reference = "left"
+"""
+
+
+@pytest.mark.parametrize("suffix", [".yaml", ".yml"])
+def test_a_yaml_manifest_is_read_as_its_toml_twin(tmp_path, suffix):
+    """Issue 13: a manifest in TOML or YAML; one reader of the parsed keys for both, the same checks."""
+    from planecal.cli.batch import read_manifest
+
+    (tmp_path / "m.toml").write_text(TOML)
+    (tmp_path / f"m{suffix}").write_text(YAML)
+    toml, yaml = read_manifest(tmp_path / "m.toml"), read_manifest(tmp_path / f"m{suffix}")
+    assert [(e.kind, e.name, e.inputs, vars(e.args)) for e in yaml] == \
+           [(e.kind, e.name, e.inputs, vars(e.args)) for e in toml]
+    assert yaml[0].args.skew is False and yaml[0].args.max_iterations == 50
+    for body, message in [
+        (YAML + "    cameras_typo: 2\n", "manifest [[rig]] 'r': unknown key 'cameras_typo'"),  # (the same checks)
+        (YAML.replace("  - name: a", "  - name: a\n    loss_scale: 2"), "loss_scale needs a robust loss"),
+        (YAML + "camera: []\n", "not valid YAML (the key 'camera' is given twice at line 13, column 1)"),
+        (YAML.replace('["a*.png"]', "[*.png]"), "not valid YAML ("),
+        ("- name: a\n", "expected a mapping of defaults, camera and rig, got list"),
+        ("camera:\n  name: a\n", "camera must be a list of entries"),
+    ]:
+        (tmp_path / f"m{suffix}").write_text(body)
+        code, stdout, err = run("batch", tmp_path / f"m{suffix}", "-o", tmp_path / "out")
+        no_traceback(err)
+        assert code == 2 and message in err.splitlines()[0] and stdout == "", (message, err)
+        assert not (tmp_path / "out").exists()
+
+
+def test_a_manifest_that_is_not_toml_says_what_a_manifest_is(tmp_path):
+    (tmp_path / "m.json").write_text('{"camera": [{"name": "a", "inputs": ["a.json"]}]}')
+    code, _, err = run("batch", tmp_path / "m.json", "-o", tmp_path / "out")
+    assert code == 2 and "not valid TOML" in err
+    assert "hint: a manifest is TOML, or YAML when its name ends in .yaml or .yml" in err, err

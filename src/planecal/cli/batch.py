@@ -4,7 +4,7 @@
     planecal batch fleet.toml -o results/ --workers 8    # a local Dask cluster
     planecal batch fleet.toml -o results/ --scheduler tcp://10.0.0.5:8786
 
-The manifest (TOML; docs/user_guide.md, "Batches") lists ``[[camera]]`` and ``[[rig]]`` entries
+The manifest (TOML, or YAML; docs/user_guide.md, "Batches") lists ``[[camera]]`` and ``[[rig]]`` entries
 with their inputs, target and model options, under the names and with the meaning of the
 options of ``planecal calibrate`` and ``planecal calibrate-rig``; ``[defaults]`` applies to every
 entry. Each entry is calibrated as one task (:mod:`planecal.sim.executor`); its result is
@@ -16,10 +16,14 @@ it is interrupted (the previous run's is removed while entries run); an entry th
 not finish has its earlier ``NAME.json`` renamed ``NAME.json.old``, so that the next run does it
 again; a ``NAME.json`` that is not a result of the entry's kind is replaced only with ``--force``.
 
-The manifest is TOML: it is strictly typed (no YAML-style ``no`` -> false or ``1e3`` -> text
-surprises in camera names and options), its parser is in the standard library from Python 3.11
-(``tomllib``) and is the ``tomli`` package on 3.10 (the same code, a dependency of planecal only
-there).
+The manifest is TOML, or YAML when its name ends in ``.yaml``/``.yml`` (issue 13 asks for both): one
+reader (:func:`read_manifest`) takes the parsed keys of either, so both have the same keys and
+checks. TOML is the documented form: it is strictly typed (no YAML-style ``no`` -> false or
+``1e3`` -> text surprises in camera names and options), its parser is in the standard library
+from Python 3.11 (``tomllib``) and is the ``tomli`` package on 3.10 (the same code, a dependency of
+planecal only there). YAML is read by pyyaml's safe loader (a dependency already), with a key
+given twice refused as TOML refuses it (pyyaml would keep the last silently); its values become
+the options' text as TOML's do, and the same checks refuse what is not an option's value.
 """
 
 from __future__ import annotations
@@ -203,7 +207,7 @@ def _relative_camera_file(item, base: Path):
 
 def _entry(kind: str, k: int, raw, defaults: dict, base: Path) -> Entry:
     if not isinstance(raw, dict):
-        raise InputError(f"manifest: every [[{kind}]] must be a table, got {raw!r}")
+        raise InputError(f"manifest: every {kind} entry must be a table (a mapping of keys), got {raw!r}")
     where = _where(kind, k, raw)
     p = _parser(kind)
     actions = _option_actions(p)
@@ -299,27 +303,86 @@ def _check_values(kind: str, where: str, inputs: list[str], args: argparse.Names
         raise _in_manifest_words(exc, kind, where) from None
 
 
-def read_manifest(path: str | Path) -> list[Entry]:
-    """The entries of a manifest, validated (every error names the entry and the key)."""
+#: Manifest names read as YAML (any other name is read as TOML).
+YAML_SUFFIXES = (".yaml", ".yml")
+
+
+def _yaml_loader():
+    """pyyaml's safe loader, refusing a key given twice in one mapping (pyyaml keeps the last one
+    silently: a second ``camera:`` list would drop the first; TOML refuses it too)."""
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        def construct_mapping(self, node, deep=False):
+            seen = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                if isinstance(key, str | int | float | bool) and key in seen:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"the key {key!r} is given twice", key_node.start_mark)
+                seen.add(key)
+            return super().construct_mapping(node, deep=deep)
+
+    return Loader
+
+
+def _parse(p: Path) -> dict:
+    """The manifest's content: YAML for a ``.yaml``/``.yml`` name, else TOML (the same keys and values)."""
+    try:
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise FileFormatError(f"manifest {p}: not a text file in UTF-8 ({exc})") from None
+    if p.suffix.lower() in YAML_SUFFIXES:
+        import yaml
+
+        try:
+            data = yaml.load(text, Loader=_yaml_loader())  # noqa: S506 (a safe loader)
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+            problem = getattr(exc, "problem", None) or str(exc).strip().splitlines()[0]
+            hint = "give every key once" if isinstance(exc, yaml.constructor.ConstructorError) else \
+                'quote a value that starts with * or contains ": " (inputs: ["*.png"])'
+            raise FileFormatError(f"manifest {p}: not valid YAML ({problem}{where})", hint=hint) from None
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise InputError(f"manifest {p}: expected a mapping of defaults, camera and rig, got "
+                             f"{type(data).__name__}", hint="defaults: {...}, camera: [list of entries], "
+                                                           "rig: [list of entries]")
+        return data
     if sys.version_info >= (3, 11):
         import tomllib
     else:  # Python 3.10: the same parser as the package tomli (a dependency there)
         import tomli as tomllib
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        hint = None if p.suffix.lower() == ".toml" else (
+            f"a manifest is TOML, or YAML when its name ends in {' or '.join(YAML_SUFFIXES)} "
+            "(docs/user_guide.md, Batches)")
+        raise FileFormatError(f"manifest {p}: not valid TOML ({exc})", hint=hint) from None
 
+
+def read_manifest(path: str | Path) -> list[Entry]:
+    """The entries of a manifest (TOML, or YAML for a ``.yaml``/``.yml`` name), validated (every error
+    names the entry and the key)."""
     p = Path(path)
     if not p.is_file():
         raise InputError(f"manifest {p}: no such file")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise FileFormatError(f"manifest {p}: not valid TOML ({exc})") from None
+    data = _parse(p)
+    yaml_form = p.suffix.lower() in YAML_SUFFIXES
     unknown = [k for k in data if k not in ("defaults", "camera", "rig")]
     if unknown:
         raise InputError(f"manifest {p}: unknown key {unknown[0]!r}",
-                         hint="the manifest has [defaults], [[camera]] and [[rig]] entries")
+                         hint="the manifest has defaults, camera and rig entries" if yaml_form else
+                         "the manifest has [defaults], [[camera]] and [[rig]] entries")
     defaults = data.get("defaults", {})
+    if defaults is None and yaml_form:  # (an empty "defaults:")
+        defaults = {}
     if not isinstance(defaults, dict):
-        raise InputError(f"manifest {p}: [defaults] must be a table")
+        raise InputError(f"manifest {p}: " + ("defaults must be a mapping of options" if yaml_form else
+                                              "[defaults] must be a table"))
     known = set(_option_actions(_parser("camera"))) | set(_option_actions(_parser("rig")))
     bad = [k for k in defaults if k not in known]
     if bad:
@@ -330,7 +393,8 @@ def read_manifest(path: str | Path) -> list[Entry]:
     for kind in ("camera", "rig"):
         raw = data.get(kind, [])
         if not isinstance(raw, list):
-            raise InputError(f"manifest {p}: {kind} entries are written [[{kind}]]")
+            raise InputError(f"manifest {p}: " + (f"{kind} must be a list of entries ({kind}: then lines '- name: "
+                                                  "...')" if yaml_form else f"{kind} entries are written [[{kind}]]"))
         entries += [_entry(kind, k, r, defaults, base) for k, r in enumerate(raw)]
     if not entries:
         raise InputError(f"manifest {p}: no [[camera]] or [[rig]] entry")
@@ -530,7 +594,8 @@ def _is_summary(path: Path) -> bool:
 
 
 def _setup(p):
-    p.add_argument("manifest", help="a TOML manifest of [[camera]] and [[rig]] entries (docs/user_guide.md)")
+    p.add_argument("manifest", help="a TOML manifest of [[camera]] and [[rig]] entries, or a YAML one (.yaml, "
+                                    ".yml) with the same keys (docs/user_guide.md)")
     p.add_argument("-o", "--output", required=True, metavar="DIR",
                    help="output folder: NAME.json per entry and summary.csv (created if missing)")
     p.add_argument("--force", action="store_true", help="redo the entries whose result exists")
