@@ -616,7 +616,7 @@ def cmd_batch(a) -> int:
     if not out.resolve().parent.is_dir():
         raise InputError(f"the folder of the output {out} does not exist")
     rows: dict[str, list[dict]] = {}
-    todo = []
+    todo, refused = [], []
     for e in entries:
         path = out / f"{e.name}.json"
         if a.force or not os.path.lexists(path):
@@ -624,23 +624,26 @@ def cmd_batch(a) -> int:
             continue
         done, why = _existing(e, path)
         if done is None:  # (an observations file, another entry's kind, any other JSON: not this entry's to replace)
-            raise OutputExistsError(f"output {path} exists and is not a result of [[{e.kind}]] {e.name!r} ({why})",
-                                    hint="pass --force to replace it, or name the entry otherwise, or write the "
-                                         "results to another folder (-o)")
-        rows[e.name] = done
+            refused.append((e, path, why))
+        else:
+            rows[e.name] = done
     summary = out / "summary.csv"
-    if not a.force and summary.is_file() and not _is_summary(summary):
-        raise OutputExistsError(f"output {summary} exists and is not a batch's summary (its first line is not "
-                                f"{','.join(SUMMARY_COLUMNS[:3])},...)", hint="pass --force to replace it, or write "
-                                                                             "the results to another folder (-o)")
     if out.is_dir():  # no result and no summary.csv may replace an input of an entry (or the manifest)
         from .main import check_outputs
 
         aside = {f"of [[{e.kind}]] {e.name!r} (its earlier result, set aside)": str(out / f"{e.name}.json{ASIDE}")
                  for e in todo if (out / f"{e.name}.json").is_file()}
-        check_outputs(True, {f"of [[{e.kind}]] {e.name!r}": str(out / f"{e.name}.json") for e in todo}
-                      | aside | {"summary.csv": str(summary)},
+        check_outputs(True, {f"of [[{e.kind}]] {e.name!r}": str(out / f"{e.name}.json")
+                             for e in [*todo, *(r[0] for r in refused)]} | aside | {"summary.csv": str(summary)},
                       inputs=[a.manifest, *(f for e in entries for f in _entry_inputs(e))])
+    for e, path, why in refused[:1]:  # (after the check above: an entry's own input is named as such)
+        raise OutputExistsError(f"output {path} exists and is not a result of [[{e.kind}]] {e.name!r} ({why})",
+                                hint="pass --force to replace it, or name the entry otherwise, or write the "
+                                     "results to another folder (-o)")
+    if not a.force and summary.is_file() and not _is_summary(summary):
+        raise OutputExistsError(f"output {summary} exists and is not a batch's summary (its first line is not "
+                                f"{','.join(SUMMARY_COLUMNS[:3])},...)", hint="pass --force to replace it, or write "
+                                                                             "the results to another folder (-o)")
 
     def write_summary() -> None:
         table = [r for e in entries for r in rows[e.name]]
