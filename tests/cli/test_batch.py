@@ -33,6 +33,17 @@ def test_flags_become_manifest_keys():
         assert manifest_words(flags, "camera") == keys
     assert manifest_words("add --intrinsics NAME=FILE or drop --refine-intrinsics", "rig") == \
         'add intrinsics = ["NAME=FILE"] or drop refine_intrinsics = true'
+    # a value holding commas is one value (was distortion = "k1",k2, not TOML); auto and none are values
+    assert manifest_words("--distortion k1,k2", "camera") == 'distortion = "k1,k2"'
+    assert manifest_words("(e.g. --distortion k1,k2,p1,p2), or --distortion none", "rig") == \
+        '(e.g. distortion = "k1,k2,p1,p2"), or distortion = "none"'
+    assert manifest_words("name it, e.g. --model kb4, or use --model auto", "camera") == \
+        'name it, e.g. model = "kb4", or use model = "auto"'
+    # a rig's cameras are cameras = {...} in the manifest, --camera NAME=INPUT on the command line
+    assert manifest_words("--camera right: no file matches 'R*.jpg'", "rig") == \
+        "cameras.right: no file matches 'R*.jpg'"
+    assert manifest_words("use a NAME of --camera NAME=GLOB", "rig") == 'use a NAME of cameras = { NAME = "GLOB" }'
+    assert manifest_words("check the --camera input", "rig") == "check the cameras input"
 
 
 @pytest.mark.parametrize("entry, message, hint", [
@@ -176,3 +187,39 @@ def test_a_manifest_that_is_not_toml_says_what_a_manifest_is(tmp_path):
     code, _, err = run("batch", tmp_path / "m.json", "-o", tmp_path / "out")
     assert code == 2 and "not valid TOML" in err
     assert "hint: a manifest is TOML, or YAML when its name ends in .yaml or .yml" in err, err
+
+
+def test_api_words_of_errors_and_warnings_become_manifest_keys(tmp_path):
+    """model='auto' of a rig was turned into --model auto after the manifest's translation; the summary's
+    warnings kept the API's words ('(distortion auto)', '(refine_intrinsics=True; command line
+    --refine-intrinsics)') and were joined by '; ', which the warnings hold themselves."""
+    from types import SimpleNamespace
+
+    from planecal.cli.batch import _summary_rows
+
+    for key, words in (("model", 'model = "auto" is for a single camera'),
+                       ("distortion", 'distortion = "auto" is for a single camera')):
+        manifest = tmp_path / "m.toml"
+        manifest.write_text(RIG + f'{key} = "auto"\n')
+        code, _, err = run("batch", manifest, "-o", tmp_path / "out")
+        assert code == 2 and words in err and "--" not in err, err
+    warns = ["the lens distortion is not determined (standard deviation 21.7 px there; k1 = 0.1): add views, or "
+             "estimate fewer terms (distortion auto)", "held fixed (refine_intrinsics=True; command line "
+             "--refine-intrinsics)", "or fewer (e.g. distortion k1,k2,p1,p2)"]
+    rig = SimpleNamespace(kind="rig", name="r")
+    outcome = {"warnings": warns, "rows": [{"name": "r"}, {"name": "r:left", "own_warnings": warns[2:]}]}
+    rows = _summary_rows(rig, outcome, "done", "r.json")
+    cell = rows[0]["warnings"].splitlines()
+    assert cell == ["the lens distortion is not determined (standard deviation 21.7 px there; k1 = 0.1): add views, "
+                    'or estimate fewer terms (distortion = "auto")', "held fixed (refine_intrinsics = true)",
+                    'or fewer (e.g. distortion = "k1,k2,p1,p2")']
+    assert rows[1]["warnings"] == 'or fewer (e.g. distortion = "k1,k2,p1,p2")'
+
+
+def test_a_rig_camera_that_matches_no_file_is_named_by_its_manifest_key(tmp_path):
+    (tmp_path / "left01.png").write_bytes(b"")
+    manifest = tmp_path / "m.toml"
+    manifest.write_text('[[rig]]\nname = "r"\ntarget = "chessboard:9x6:30mm"\n'
+                        'cameras = { right = "RIGHT*.png", left = "left*.png" }\n')
+    code, stdout, _ = run("batch", manifest, "-o", tmp_path / "out")
+    assert code == 4 and f"failed: r: cameras.right: no file matches '{tmp_path / 'RIGHT*.png'}'" in stdout, stdout

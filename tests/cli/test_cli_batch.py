@@ -253,7 +253,7 @@ def test_rig_entries_take_reject_outliers_and_strict(tmp_path):
     assert not any("removed as outliers" in w for n, w in rows.items() if n not in ("r", f"r:{name}"))
     for n, w in rows.items():  # a camera row carries only its own camera's warnings
         if n != "r":
-            assert all(part.startswith(f"camera {n[2:]!r}: ") or "point(s)" in part for part in w.split("; ") if part)
+            assert all(part.startswith(f"camera {n[2:]!r}: ") or "point(s)" in part for part in w.splitlines())
     assert [(c, v, i) for c, v, i, *_ in mine.removed_points] == [(name, cam.views[1].name, 5)]
     assert mine.options["strict"] is True and mine.options["reject_outliers"]["k"] == 4
 

@@ -106,9 +106,15 @@ def manifest_words(text: str, kind: str) -> str:
                  for o in act.option_strings}
         flags |= {"-j/--jobs": flags["--jobs"]}
         alt = "|".join(re.escape(f) for f in sorted(flags, key=len, reverse=True))
-        _WORDS[kind] = (re.compile(rf"(?:argument )?(?<![\w-])({alt})(?![\w-])(?: ([^\s,;)]+?)(?=[\s,;)]|:\s|:?$))?"),
-                        flags)
+        # (a value ends at a space, ';', ')', ', ' or ': ': a comma without a space is inside it, k1,k2)
+        _WORDS[kind] = (re.compile(rf"(?:argument )?(?<![\w-])({alt})(?![\w-])"
+                                   rf"(?: ([^\s;)]+?)(?=,\s|,?$|[\s;)]|:\s|:?$))?"), flags)
     pattern, flags = _WORDS[kind]
+    if kind == "rig":  # the rig's cameras: --camera NAME=INPUT on the command line, cameras = {...} here
+        text = re.sub(r"(?<![\w-])--camera ([\w.-]+)=(\S+?)(?=,\s|,?$|[\s;)])",
+                      lambda m: f'cameras = {{ {m[1]} = "{m[2].strip(chr(39))}" }}', text)
+        text = re.sub(r"(?<![\w-])--camera ([\w.-]+):", r"cameras.\1:", text)
+        text = re.sub(r"(?<![\w-])--camera(?![\w-])", "cameras", text)
 
     def sub(m: re.Match) -> str:
         key, act = flags[m.group(1)]
@@ -118,7 +124,7 @@ def manifest_words(text: str, kind: str) -> str:
             return word + (f" {value}" if value else "")
         if value is None:
             return key
-        if act.choices and value in act.choices:
+        if (act.choices and value in act.choices) or value in ("auto", "none"):  # (values, never prose)
             return f'{key} = "{value}"'
         text = act.type in (None, str) and re.search(r"[\d:=]", value) and not _is_number(value)
         if isinstance(act, argparse._AppendAction) and (value == act.metavar or text):
@@ -132,10 +138,19 @@ def manifest_words(text: str, kind: str) -> str:
     return pattern.sub(sub, text)
 
 
+def manifest_text(text: str, kind: str) -> str:
+    """A message or warning of the commands or the solvers in the manifest's words: the API's words
+    first as the command line spells them (:func:`planecal.cli.main.cli_text`: ``model='auto'`` ->
+    ``--model auto``), then those flags as the manifest's keys (:func:`manifest_words`)."""
+    from .main import cli_text
+
+    return manifest_words(cli_text(text), kind)
+
+
 def _in_manifest_words(exc: PlanecalError, kind: str, where: str | None = None) -> PlanecalError:
-    """``exc`` with its flags as manifest keys (:func:`manifest_words`), prefixed ``manifest WHERE: ``."""
-    exc.message = (f"manifest {where}: " if where else "") + manifest_words(exc.message, kind)
-    exc.hint = manifest_words(exc.hint, kind) if exc.hint else exc.hint
+    """``exc`` with its flags as manifest keys (:func:`manifest_text`), prefixed ``manifest WHERE: ``."""
+    exc.message = (f"manifest {where}: " if where else "") + manifest_text(exc.message, kind)
+    exc.hint = manifest_text(exc.hint, kind) if exc.hint else exc.hint
     exc.args = (exc.message,)
     return exc
 
@@ -537,9 +552,12 @@ def _summary_rows(entry: Entry, outcome: dict, status: str, output: str) -> list
     rows = outcome.get("rows") or [{"name": entry.name, "kind": entry.kind}]
     extra = {"status": status, "message": outcome.get("message", ""), "time_s": outcome.get("time_s"),
              "output": output}
-    every = "; ".join(outcome.get("warnings", []))
+    def cell(warns: list[str]) -> str:  # one warning per line (a warning's text holds '; ' and ', ' itself)
+        return "\n".join(" ".join(manifest_text(w, entry.kind).split()) for w in warns)
+
+    every = cell(outcome.get("warnings", []))
     return [{k: v for k, v in r.items() if k != "own_warnings"} | extra
-            | {"warnings": "; ".join(r["own_warnings"]) if "own_warnings" in r else every} for r in rows]
+            | {"warnings": cell(r["own_warnings"]) if "own_warnings" in r else every} for r in rows]
 
 
 def _existing(entry: Entry, path: Path) -> tuple[list[dict] | None, str]:
