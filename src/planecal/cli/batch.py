@@ -4,19 +4,26 @@
     planecal batch fleet.toml -o results/ --workers 8    # a local Dask cluster
     planecal batch fleet.toml -o results/ --scheduler tcp://10.0.0.5:8786
 
-The manifest (TOML; docs/user_guide.md, "Batches") lists ``[[camera]]`` and ``[[rig]]`` entries
+The manifest (TOML, or YAML; docs/user_guide.md, "Batches") lists ``[[camera]]`` and ``[[rig]]`` entries
 with their inputs, target and model options, under the names and with the meaning of the
 options of ``planecal calibrate`` and ``planecal calibrate-rig``; ``[defaults]`` applies to every
 entry. Each entry is calibrated as one task (:mod:`planecal.sim.executor`); its result is
 written atomically to ``DIR/NAME.json`` as soon as it comes back, and ``DIR/summary.csv`` lists
 every entry (status, RMS, key parameters, sigma, warnings, time). A failing entry is recorded
 with its message and does not stop the others; an entry whose result exists is skipped unless
-``--force``, so an interrupted batch resumes.
+``--force``, so an interrupted batch resumes. The summary is written when the run ends, also when
+it is interrupted (the previous run's is removed while entries run); an entry that fails or does
+not finish has its earlier ``NAME.json`` renamed ``NAME.json.old``, so that the next run does it
+again; a ``NAME.json`` that is not a result of the entry's kind is replaced only with ``--force``.
 
-The manifest is TOML: it is strictly typed (no YAML-style ``no`` -> false or ``1e3`` -> text
-surprises in camera names and options), its parser is in the standard library from Python 3.11
-(``tomllib``) and is the ``tomli`` package on 3.10 (the same code, a dependency of planecal only
-there).
+The manifest is TOML, or YAML when its name ends in ``.yaml``/``.yml`` (issue 13 asks for both): one
+reader (:func:`read_manifest`) takes the parsed keys of either, so both have the same keys and
+checks. TOML is the documented form: it is strictly typed (no YAML-style ``no`` -> false or
+``1e3`` -> text surprises in camera names and options), its parser is in the standard library
+from Python 3.11 (``tomllib``) and is the ``tomli`` package on 3.10 (the same code, a dependency of
+planecal only there). YAML is read by pyyaml's safe loader (a dependency already), with a key
+given twice refused as TOML refuses it (pyyaml would keep the last silently); its values become
+the options' text as TOML's do, and the same checks refuse what is not an option's value.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ import argparse
 import contextlib
 import glob
 import io
+import os
 import re
 import sys
 import time
@@ -32,7 +40,7 @@ import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .._errors import FileFormatError, InputError, PlanecalError
+from .._errors import FileFormatError, InputError, OutputExistsError, PlanecalError
 from .main import _setup_calibrate, command
 from .progress import Progress
 from .rig import _setup as _setup_rig
@@ -98,9 +106,15 @@ def manifest_words(text: str, kind: str) -> str:
                  for o in act.option_strings}
         flags |= {"-j/--jobs": flags["--jobs"]}
         alt = "|".join(re.escape(f) for f in sorted(flags, key=len, reverse=True))
-        _WORDS[kind] = (re.compile(rf"(?:argument )?(?<![\w-])({alt})(?![\w-])(?: ([^\s,;)]+?)(?=[\s,;)]|:\s|:?$))?"),
-                        flags)
+        # (a value ends at a space, ';', ')', ', ' or ': ': a comma without a space is inside it, k1,k2)
+        _WORDS[kind] = (re.compile(rf"(?:argument )?(?<![\w-])({alt})(?![\w-])"
+                                   rf"(?: ([^\s;)]+?)(?=,\s|,?$|[\s;)]|:\s|:?$))?"), flags)
     pattern, flags = _WORDS[kind]
+    if kind == "rig":  # the rig's cameras: --camera NAME=INPUT on the command line, cameras = {...} here
+        text = re.sub(r"(?<![\w-])--camera ([\w.-]+)=(\S+?)(?=,\s|,?$|[\s;)])",
+                      lambda m: f'cameras = {{ {m[1]} = "{m[2].strip(chr(39))}" }}', text)
+        text = re.sub(r"(?<![\w-])--camera ([\w.-]+):", r"cameras.\1:", text)
+        text = re.sub(r"(?<![\w-])--camera(?![\w-])", "cameras", text)
 
     def sub(m: re.Match) -> str:
         key, act = flags[m.group(1)]
@@ -110,7 +124,7 @@ def manifest_words(text: str, kind: str) -> str:
             return word + (f" {value}" if value else "")
         if value is None:
             return key
-        if act.choices and value in act.choices:
+        if (act.choices and value in act.choices) or value in ("auto", "none"):  # (values, never prose)
             return f'{key} = "{value}"'
         text = act.type in (None, str) and re.search(r"[\d:=]", value) and not _is_number(value)
         if isinstance(act, argparse._AppendAction) and (value == act.metavar or text):
@@ -124,10 +138,19 @@ def manifest_words(text: str, kind: str) -> str:
     return pattern.sub(sub, text)
 
 
+def manifest_text(text: str, kind: str) -> str:
+    """A message or warning of the commands or the solvers in the manifest's words: the API's words
+    first as the command line spells them (:func:`planecal.cli.main.cli_text`: ``model='auto'`` ->
+    ``--model auto``), then those flags as the manifest's keys (:func:`manifest_words`)."""
+    from .main import cli_text
+
+    return manifest_words(cli_text(text), kind)
+
+
 def _in_manifest_words(exc: PlanecalError, kind: str, where: str | None = None) -> PlanecalError:
-    """``exc`` with its flags as manifest keys (:func:`manifest_words`), prefixed ``manifest WHERE: ``."""
-    exc.message = (f"manifest {where}: " if where else "") + manifest_words(exc.message, kind)
-    exc.hint = manifest_words(exc.hint, kind) if exc.hint else exc.hint
+    """``exc`` with its flags as manifest keys (:func:`manifest_text`), prefixed ``manifest WHERE: ``."""
+    exc.message = (f"manifest {where}: " if where else "") + manifest_text(exc.message, kind)
+    exc.hint = manifest_text(exc.hint, kind) if exc.hint else exc.hint
     exc.args = (exc.message,)
     return exc
 
@@ -199,7 +222,7 @@ def _relative_camera_file(item, base: Path):
 
 def _entry(kind: str, k: int, raw, defaults: dict, base: Path) -> Entry:
     if not isinstance(raw, dict):
-        raise InputError(f"manifest: every [[{kind}]] must be a table, got {raw!r}")
+        raise InputError(f"manifest: every {kind} entry must be a table (a mapping of keys), got {raw!r}")
     where = _where(kind, k, raw)
     p = _parser(kind)
     actions = _option_actions(p)
@@ -217,6 +240,12 @@ def _entry(kind: str, k: int, raw, defaults: dict, base: Path) -> Entry:
                          f"(it names the result file), got {name!r}")
     opts = {key: v for key, v in defaults.items() if key in actions} | {key: v for key, v in raw.items()
                                                                           if key in actions}
+    target = opts.get("target")
+    if isinstance(target, str) and target.strip():  # a target file (.yaml/.yml/.json) relative to the manifest too
+        from ..targets.files import is_target_file
+
+        if is_target_file(target.strip()):
+            opts["target"] = str(base / target.strip())
     if kind == "rig" and isinstance(opts.get("intrinsics"), str | list):  # files relative to the manifest too
         opts["intrinsics"] = [_relative_camera_file(v, base) for v in (
             [opts["intrinsics"]] if isinstance(opts["intrinsics"], str) else opts["intrinsics"])]
@@ -289,27 +318,86 @@ def _check_values(kind: str, where: str, inputs: list[str], args: argparse.Names
         raise _in_manifest_words(exc, kind, where) from None
 
 
-def read_manifest(path: str | Path) -> list[Entry]:
-    """The entries of a manifest, validated (every error names the entry and the key)."""
+#: Manifest names read as YAML (any other name is read as TOML).
+YAML_SUFFIXES = (".yaml", ".yml")
+
+
+def _yaml_loader():
+    """pyyaml's safe loader, refusing a key given twice in one mapping (pyyaml keeps the last one
+    silently: a second ``camera:`` list would drop the first; TOML refuses it too)."""
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        def construct_mapping(self, node, deep=False):
+            seen = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                if isinstance(key, str | int | float | bool) and key in seen:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"the key {key!r} is given twice", key_node.start_mark)
+                seen.add(key)
+            return super().construct_mapping(node, deep=deep)
+
+    return Loader
+
+
+def _parse(p: Path) -> dict:
+    """The manifest's content: YAML for a ``.yaml``/``.yml`` name, else TOML (the same keys and values)."""
+    try:
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise FileFormatError(f"manifest {p}: not a text file in UTF-8 ({exc})") from None
+    if p.suffix.lower() in YAML_SUFFIXES:
+        import yaml
+
+        try:
+            data = yaml.load(text, Loader=_yaml_loader())  # noqa: S506 (a safe loader)
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+            problem = getattr(exc, "problem", None) or str(exc).strip().splitlines()[0]
+            hint = "give every key once" if isinstance(exc, yaml.constructor.ConstructorError) else \
+                'quote a value that starts with * or contains ": " (inputs: ["*.png"])'
+            raise FileFormatError(f"manifest {p}: not valid YAML ({problem}{where})", hint=hint) from None
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise InputError(f"manifest {p}: expected a mapping of defaults, camera and rig, got "
+                             f"{type(data).__name__}", hint="defaults: {...}, camera: [list of entries], "
+                                                           "rig: [list of entries]")
+        return data
     if sys.version_info >= (3, 11):
         import tomllib
     else:  # Python 3.10: the same parser as the package tomli (a dependency there)
         import tomli as tomllib
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        hint = None if p.suffix.lower() == ".toml" else (
+            f"a manifest is TOML, or YAML when its name ends in {' or '.join(YAML_SUFFIXES)} "
+            "(docs/user_guide.md, Batches)")
+        raise FileFormatError(f"manifest {p}: not valid TOML ({exc})", hint=hint) from None
 
+
+def read_manifest(path: str | Path) -> list[Entry]:
+    """The entries of a manifest (TOML, or YAML for a ``.yaml``/``.yml`` name), validated (every error
+    names the entry and the key)."""
     p = Path(path)
     if not p.is_file():
         raise InputError(f"manifest {p}: no such file")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise FileFormatError(f"manifest {p}: not valid TOML ({exc})") from None
+    data = _parse(p)
+    yaml_form = p.suffix.lower() in YAML_SUFFIXES
     unknown = [k for k in data if k not in ("defaults", "camera", "rig")]
     if unknown:
         raise InputError(f"manifest {p}: unknown key {unknown[0]!r}",
-                         hint="the manifest has [defaults], [[camera]] and [[rig]] entries")
+                         hint="the manifest has defaults, camera and rig entries" if yaml_form else
+                         "the manifest has [defaults], [[camera]] and [[rig]] entries")
     defaults = data.get("defaults", {})
+    if defaults is None and yaml_form:  # (an empty "defaults:")
+        defaults = {}
     if not isinstance(defaults, dict):
-        raise InputError(f"manifest {p}: [defaults] must be a table")
+        raise InputError(f"manifest {p}: " + ("defaults must be a mapping of options" if yaml_form else
+                                              "[defaults] must be a table"))
     known = set(_option_actions(_parser("camera"))) | set(_option_actions(_parser("rig")))
     bad = [k for k in defaults if k not in known]
     if bad:
@@ -320,7 +408,8 @@ def read_manifest(path: str | Path) -> list[Entry]:
     for kind in ("camera", "rig"):
         raw = data.get(kind, [])
         if not isinstance(raw, list):
-            raise InputError(f"manifest {p}: {kind} entries are written [[{kind}]]")
+            raise InputError(f"manifest {p}: " + (f"{kind} must be a list of entries ({kind}: then lines '- name: "
+                                                  "...')" if yaml_form else f"{kind} entries are written [[{kind}]]"))
         entries += [_entry(kind, k, r, defaults, base) for k, r in enumerate(raw)]
     if not entries:
         raise InputError(f"manifest {p}: no [[camera]] or [[rig]] entry")
@@ -463,33 +552,68 @@ def _summary_rows(entry: Entry, outcome: dict, status: str, output: str) -> list
     rows = outcome.get("rows") or [{"name": entry.name, "kind": entry.kind}]
     extra = {"status": status, "message": outcome.get("message", ""), "time_s": outcome.get("time_s"),
              "output": output}
-    every = "; ".join(outcome.get("warnings", []))
+    def cell(warns: list[str]) -> str:  # one warning per line (a warning's text holds '; ' and ', ' itself)
+        return "\n".join(" ".join(manifest_text(w, entry.kind).split()) for w in warns)
+
+    every = cell(outcome.get("warnings", []))
     return [{k: v for k, v in r.items() if k != "own_warnings"} | extra
-            | {"warnings": "; ".join(r["own_warnings"]) if "own_warnings" in r else every} for r in rows]
+            | {"warnings": cell(r["own_warnings"]) if "own_warnings" in r else every} for r in rows]
 
 
-def _existing(entry: Entry, path: Path) -> list[dict] | None:
-    """Summary rows of an entry whose result file exists (None if it cannot be read: then it is redone)."""
+def _existing(entry: Entry, path: Path) -> tuple[list[dict] | None, str]:
+    """Summary rows of an entry whose result file exists, or ``(None, why)``: the file is not a result
+    of the entry's kind (``why`` says what it is), which the batch replaces only with ``--force``."""
     from ..io.results import load
+    from ..solvers.results import CalibrationResult
+    from ..solvers.rig import RigResult
 
     try:
         res = load(path)
-    except PlanecalError:
-        return None
+    except PlanecalError as exc:
+        return None, exc.message.removeprefix(f"{path}: ")
     out = {"rows": [], "message": "result exists (pass --force to redo it)"}
-    if entry.kind == "camera" and hasattr(res, "camera"):
+    if entry.kind == "camera" and isinstance(res, CalibrationResult):
         out["rows"] = [_camera_row(entry.name, "camera", res.camera, res.std, res.rms, res.sigma0,
                                    len(res.view_names))]
-    elif entry.kind == "rig" and hasattr(res, "cameras"):
+    elif entry.kind == "rig" and isinstance(res, RigResult):
         out["rows"] = _rig_rows(entry.name, res, {c: len(rc.view_names) for c, rc in res.cameras.items()})
     else:
-        return None
+        what = {"CalibrationResult": "a single camera's calibration result", "RigResult": "a rig's calibration result",
+                "Observations": "observations", "RigObservations": "a rig's observations",
+                "Camera": "a camera's intrinsics", "CameraRig": "the intrinsics of several cameras"}
+        return None, f"it holds {what.get(type(res).__name__, 'a ' + type(res).__name__)}"
     out["warnings"] = _result_notes(res)  # (the result's own; what the reader printed then is not in the file)
-    return _summary_rows(entry, out, "skipped", path.name)
+    return _summary_rows(entry, out, "skipped", path.name), ""
+
+
+#: The suffix an entry's earlier result gets when the entry does not finish (see :func:`_set_aside`).
+ASIDE = ".old"
+
+
+def _set_aside(path: Path) -> str | None:
+    """Rename an earlier ``NAME.json`` to ``NAME.json.old`` (replacing an older one), so that no later run
+    takes it for the result of an entry that failed or did not finish (it would skip the entry); its
+    new name, or None if there was none. (``NAME.json.old`` is no entry's result: results end in .json.)"""
+    if not path.is_file():
+        return None
+    aside = path.with_name(path.name + ASIDE)
+    path.replace(aside)
+    return aside.name
+
+
+def _is_summary(path: Path) -> bool:
+    """Whether ``path`` starts with the header of a batch's summary.csv (a re-run replaces its own)."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as f:
+            first = f.readline()
+    except OSError:
+        return False
+    return first.strip().split(",")[:3] == list(SUMMARY_COLUMNS[:3])
 
 
 def _setup(p):
-    p.add_argument("manifest", help="a TOML manifest of [[camera]] and [[rig]] entries (docs/user_guide.md)")
+    p.add_argument("manifest", help="a TOML manifest of [[camera]] and [[rig]] entries, or a YAML one (.yaml, "
+                                    ".yml) with the same keys (docs/user_guide.md)")
     p.add_argument("-o", "--output", required=True, metavar="DIR",
                    help="output folder: NAME.json per entry and summary.csv (created if missing)")
     p.add_argument("--force", action="store_true", help="redo the entries whose result exists")
@@ -510,38 +634,73 @@ def cmd_batch(a) -> int:
     if not out.resolve().parent.is_dir():
         raise InputError(f"the folder of the output {out} does not exist")
     rows: dict[str, list[dict]] = {}
-    todo = []
+    todo, refused = [], []
     for e in entries:
         path = out / f"{e.name}.json"
-        done = None if a.force or not path.exists() else _existing(e, path)
-        if done is None:
+        if a.force or not os.path.lexists(path):
             todo.append(e)
+            continue
+        done, why = _existing(e, path)
+        if done is None:  # (an observations file, another entry's kind, any other JSON: not this entry's to replace)
+            refused.append((e, path, why))
         else:
             rows[e.name] = done
+    summary = out / "summary.csv"
     if out.is_dir():  # no result and no summary.csv may replace an input of an entry (or the manifest)
         from .main import check_outputs
 
-        check_outputs(True, {f"of [[{e.kind}]] {e.name!r}": str(out / f"{e.name}.json") for e in todo}
-                      | {"summary.csv": str(out / "summary.csv")},
+        aside = {f"of [[{e.kind}]] {e.name!r} (its earlier result, set aside)": str(out / f"{e.name}.json{ASIDE}")
+                 for e in todo if (out / f"{e.name}.json").is_file()}
+        check_outputs(True, {f"of [[{e.kind}]] {e.name!r}": str(out / f"{e.name}.json")
+                             for e in [*todo, *(r[0] for r in refused)]} | aside | {"summary.csv": str(summary)},
                       inputs=[a.manifest, *(f for e in entries for f in _entry_inputs(e))])
+    for e, path, why in refused[:1]:  # (after the check above: an entry's own input is named as such)
+        raise OutputExistsError(f"output {path} exists and is not a result of [[{e.kind}]] {e.name!r} ({why})",
+                                hint="pass --force to replace it, or name the entry otherwise, or write the "
+                                     "results to another folder (-o)")
+    if not a.force and summary.is_file() and not _is_summary(summary):
+        raise OutputExistsError(f"output {summary} exists and is not a batch's summary (its first line is not "
+                                f"{','.join(SUMMARY_COLUMNS[:3])},...)", hint="pass --force to replace it, or write "
+                                                                             "the results to another folder (-o)")
+
+    def write_summary() -> None:
+        table = [r for e in entries for r in rows[e.name]]
+        write_csv(SUMMARY_COLUMNS, [[r.get(c) for c in SUMMARY_COLUMNS] for r in table], summary, force=True)
+
     n_failed = 0
-    if not todo:
-        out.mkdir(exist_ok=True)
-    else:
-        with cli_executor(a) as ex:  # a scheduler that does not answer stops here: nothing is written
+    writing = False
+    try:
+        if not todo:
             out.mkdir(exist_ok=True)
-            bar = Progress("batch", a.quiet, unit="entries")
-            for n_done, (k, res) in enumerate(ex.as_completed(run_entry, todo), 1):
-                e = todo[k]
-                if res["status"] == "done":
-                    write_json(out / f"{e.name}.json", res["result"], force=True)
-                    rows[e.name] = _summary_rows(e, res, "done", f"{e.name}.json")
-                else:
-                    n_failed += 1
-                    rows[e.name] = _summary_rows(e, res, "failed", "")
-                bar.count(n_done, len(todo), e.name)
-    table = [r for e in entries for r in rows[e.name]]
-    write_csv(SUMMARY_COLUMNS, [[r.get(c) for c in SUMMARY_COLUMNS] for r in table], out / "summary.csv", force=True)
+        else:
+            with cli_executor(a) as ex:  # a scheduler that does not answer stops here: nothing is written
+                out.mkdir(exist_ok=True)
+                writing = True
+                # the summary of an earlier run would contradict the results written from now on
+                summary.unlink(missing_ok=True)  # (written again when this run ends, also when interrupted)
+                bar = Progress("batch", a.quiet, unit="entries")
+                for n_done, (k, res) in enumerate(ex.as_completed(run_entry, todo), 1):
+                    e = todo[k]
+                    if res["status"] == "done":
+                        write_json(out / f"{e.name}.json", res["result"], force=True)
+                        rows[e.name] = _summary_rows(e, res, "done", f"{e.name}.json")
+                    else:
+                        n_failed += 1
+                        moved = _set_aside(out / f"{e.name}.json")
+                        if moved:
+                            res["message"] += f" (the earlier {e.name}.json was renamed {moved})"
+                        rows[e.name] = _summary_rows(e, res, "failed", "")
+                    bar.count(n_done, len(todo), e.name)
+    except BaseException:  # Ctrl-C, or the cluster gave up: the summary describes what is in DIR now
+        if writing:
+            for e in todo:
+                if e.name not in rows:
+                    moved = _set_aside(out / f"{e.name}.json")
+                    rows[e.name] = _summary_rows(e, {"message": "the batch stopped before this entry finished" + (
+                        f" (the earlier {e.name}.json was renamed {moved})" if moved else "")}, "interrupted", "")
+            write_summary()
+        raise
+    write_summary()
     if not a.quiet:
         skipped = len(entries) - len(todo)
         print(f"{len(todo) - n_failed} done, {n_failed} failed, {skipped} skipped (result exists) -> {out}")
