@@ -95,7 +95,7 @@ def test_from_matrix_takes_a_rigid_transform_and_removes_rounding():
     single[3] = [1e-8, -2e-8, 0.0, np.float32(1.0) - np.float32(6e-8)]
     np.testing.assert_allclose(Pose.from_matrix(single).t, T_GOOD[:3, 3], rtol=1e-6)
     off = T_GOOD.copy()
-    off[3, 0] = 2e-3
+    off[3, 0] = 9e-4  # a projective part of 9e-4 per unit length, not rounding (R's 1e-3 is another scale)
     with pytest.raises(InputError, match="last row"):
         Pose.from_matrix(off)
 

@@ -399,3 +399,25 @@ def test_held_intrinsics_pose_std_are_honest_by_monte_carlo():
                                  (p.t - truth.t) / r.std["cam1"]["t"]]))
     rms = np.sqrt(np.mean(np.square(z), 0))
     assert np.all(rms > 0.55) and np.all(rms < 1.5), rms
+
+
+def test_refined_known_pinhole_intrinsics_take_the_distortion_terms_asked_for_them():
+    """A file of zero distortion reads as a pinhole camera (the smallest model of its numbers); refined
+    with distortion={cam: "k1,k2,p1,p2,k3"} it was refused ('model pinhole has no term(s) k1, ...'),
+    which the same file read as opencv5 zeros had calibrated. It is now that opencv5 camera, exactly."""
+    from planecal.models import Camera
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+    from planecal.sim.rig_scene import ueshiba_scene
+
+    sc = ueshiba_scene(n_cameras=2)
+    obs = rig_synthesize(sc, 0.1, np.random.default_rng(3))
+    n1 = list(obs.cameras)[0]
+    truth = sc.cameras[0]
+    guess = Camera("pinhole", np.r_[truth.params[:4] * [0.99, 0.99, 1.0, 1.0], 0.0], truth.image_size)
+    for distortion in ({n1: "k1,k2,p1,p2,k3"}, "k1,k2"):
+        r = calibrate_rig(obs, intrinsics={n1: guess}, refine_intrinsics=True, distortion=distortion)
+        cam = r.cameras[n1].camera
+        assert cam.model == "opencv5" and r.rms < 0.2, (distortion, cam.model, r.rms)
+        assert r.options["intrinsics"][n1]["refined"][:4] == ["fx", "fy", "cx", "cy"]
+    r = calibrate_rig(obs, intrinsics={n1: guess}, refine_intrinsics=True)
+    assert r.cameras[n1].camera.model == "pinhole"

@@ -416,6 +416,8 @@ CLI_WORDS = {
     "(refine=True)": "(--refine)",
     "(fix_principal_point)": "(--fix-principal-point)",
     "start={'cx': ..., 'cy': ...} with fix='cx,cy'": "--start cx=...,cy=... with --fix cx,cy",
+    "drop fix_principal_point for that camera": "drop --fix-principal-point (it holds every camera's centre on the "
+                                                "command line)",
     "drop fix_principal_point": "drop --fix-principal-point",
     '(method="classic")': "(--method classic)",
     "(start cx and cy,": "(--start cx=...,cy=...,",

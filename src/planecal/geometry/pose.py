@@ -34,6 +34,9 @@ FROM_MATRIX_TOL = 1e-3
 
 _EYE = np.eye(3)
 _LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+#: Rounding accepted in the last row of a homogeneous matrix: float32's (1 - 6e-8), not R's 1e-3 (a
+#: last-row entry has units of 1/length: 9e-4 per mm is a projective part, not rounding).
+LAST_ROW_TOL = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,14 +115,14 @@ class Pose:
 
         Rounding in ``R`` (up to :data:`FROM_MATRIX_TOL` in ``max |R^T R - I|``, e.g. a matrix
         printed with few decimals) is removed by taking the nearest rotation; rounding in the last
-        row (up to :data:`FROM_MATRIX_TOL` off ``[0, 0, 0, 1]``, e.g. a float32 product) is ignored.
+        row (up to :data:`LAST_ROW_TOL` off ``[0, 0, 0, 1]``, e.g. a float32 product) is ignored.
         Anything else is not a rigid transform and is refused rather than silently changed into one.
 
         Raises
         ------
         InputError
             Not a 4x4 or 3x4 array of finite real numbers; a last row other than ``[0, 0, 0, 1]``
-            beyond :data:`FROM_MATRIX_TOL` (e.g. a transposed matrix, whose translation sits in that
+            beyond :data:`LAST_ROW_TOL` (e.g. a transposed matrix, whose translation sits in that
             row, or a projective one);
             ``R`` a reflection (det < 0, a left-handed frame); ``R`` farther from orthonormal than
             :data:`FROM_MATRIX_TOL` (a scale or shear: a similarity, or a transposed 3x4).
@@ -131,8 +134,8 @@ class Pose:
                              else None)
         if not np.isfinite(T).all():
             raise InputError("T must hold finite numbers, got a NaN or infinite entry")
-        if T.shape == (4, 4) and np.abs(T[3] - _LAST_ROW).max() > FROM_MATRIX_TOL:  # (rounding accepted, as in R)
-            transposed = np.abs(T[:, 3] - _LAST_ROW).max() <= FROM_MATRIX_TOL
+        if T.shape == (4, 4) and np.abs(T[3] - _LAST_ROW).max() > LAST_ROW_TOL:  # (rounding accepted, as in R)
+            transposed = np.abs(T[:, 3] - _LAST_ROW).max() <= LAST_ROW_TOL
             raise InputError(f"T is not a rigid transform: its last row is {T[3].tolist()}, not [0, 0, 0, 1]",
                              hint="the translation is in the last row: pass T.T (row/column-major mix-up?)"
                              if transposed else "a projective matrix has no rigid pose; give [[R, t], [0, 0, 0, 1]]")

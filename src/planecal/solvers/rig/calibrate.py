@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -666,5 +667,25 @@ def _known_intrinsics(intrinsics, rig: RigObservations, per_camera: dict,
                 raise InputError(f"option {opt!r} is given for camera {n!r}, whose intrinsics are known "
                                  f"({k.source}): its model and parameters are those of the intrinsics",
                                  hint=f"drop {opt!r} for {n!r}")
-        out[n] = k
+        out[n] = _in_the_terms_model(k, n, per_camera.get("distortion")) if refined else k
     return out
+
+
+def _in_the_terms_model(k: KnownIntrinsics, name: str, distortion) -> KnownIntrinsics:
+    """A known camera whose intrinsics are refined, in the model of the ``distortion`` terms asked
+    for it (given for it, or for all cameras) where its own model lacks them and it is that model's
+    camera exactly (:func:`~planecal.models.convert.express_in`): a file of zero distortion reads as a
+    pinhole camera (:func:`~planecal.models.convert.smallest_model`), and ``k1,k2`` are then to be
+    estimated as an opencv5 camera's. Else as given (the terms are then checked against its model)."""
+    terms = distortion.get(name) if isinstance(distortion, Mapping) else distortion
+    if terms is None:
+        return k
+    try:
+        target, _ = select_model(terms)
+        if target == k.camera.model or set(fix_items(terms)) <= set(k.camera.lens.distortion_names):
+            return k
+        from ...models.convert import express_in
+
+        return replace(k, camera=express_in(k.camera, target, strict=True))
+    except InputError:
+        return k
