@@ -131,3 +131,50 @@ def test_refusals(tmp_path):
                    "  data: [500, 0, 320, 0, 500, 240, 0, 0, 1]\ndistortion_model: fov\n")
     with pytest.raises(FileFormatError, match="ros model 'fov' is not one planecal reads"):
         read_camera_info(bad)
+
+
+#: a 33-degree lens whose fitted k1..k3 fold at r ~ 0.42 (views of the image centre only): no ray reaches the corners
+FOLDED = Camera("opencv5", [600.0, 600.0, 320.0, 240.0, 0.0, -0.177, 3.0, 0.0, 0.0, -35.0], (640, 480))
+
+
+def test_a_camera_without_a_pinhole_view_is_refused_by_its_own_cause(tmp_path):
+    """The refusal said 'its image reaches 90 degrees or more from the optical axis' of every camera
+    without a pinhole view at alpha 0, e.g. of this 33-degree lens whose fitted distortion folds inside
+    the image: the maps' cause is the reason, with the camera of a pair named, and the hint keeps the
+    maps' advice on the calibration (not on alpha or a new camera matrix, which export does not take)."""
+    with pytest.raises(InputError) as e:
+        write_camera_info(tmp_path / "c.yaml", FOLDED)
+    msg, hint = e.value.message, e.value.hint
+    assert msg.startswith("ros cannot hold this opencv5 camera: ") and "90 degrees" not in msg
+    assert msg.endswith("and this camera has none: the opencv5 camera's model maps no ray onto 121 points of its "
+                        "image border (its fitted distortion folds before the image edges, e.g. the corners: the "
+                        "calibration's views did not reach there), so no new view can be fitted to its image")
+    assert hint == ("calibrate with views near the image corners and edges, or with fewer distortion terms; "
+                    "or export it with format opencv (opencv5), or format mrcal (LENSMODEL_OPENCV5), "
+                    "or format colmap (FULL_OPENCV)")
+    rel = Pose(np.eye(3), [-0.12, 0.0, 0.0])
+    with pytest.raises(InputError) as e:
+        write_ros_stereo(tmp_path / "s", CameraRig({"left": LEFT, "top": FOLDED}, {"left": Pose.identity(), "top": rel},
+                                                   "left", "m"))
+    assert "and camera top has none: the opencv5 camera's model maps no ray onto" in e.value.message
+    assert e.value.hint.startswith("calibrate with views near the image corners and edges, or with fewer distortion "
+                                   "terms; or export it with format opencv-stereo (opencv5)")
+    # a fisheye pair turned by 60 degrees: its rectified frames put an edge of the image beyond 90 degrees
+    kb4 = Camera("kb4", [300.0, 300.0, 320.0, 240.0, 0.0, 0.0, 0.0, 0.0, 0.0], (640, 480))
+    turned = Pose(R_from_rotvec(np.radians([0.0, 60.0, 0.0])), [-0.1, 0.0, 0.0])
+    with pytest.raises(InputError) as e:
+        write_ros_stereo(tmp_path / "s", CameraRig({"a": kb4, "b": kb4}, {"a": Pose.identity(), "b": turned}, "a", "m"))
+    assert "and camera a has none: the kb4 camera's image border reaches 123.6 degrees from the new camera's axis, " \
+           "a whole edge of it beyond 90 degrees" in e.value.message
+    assert e.value.hint == ("export it with format opencv-stereo (fisheye), or format kalibr (pinhole-equidistant), "
+                            "or format colmap (OPENCV_FISHEYE)")
+    # two narrow cameras turned apart by 60 degrees: each has a view, the pair none in common
+    narrow = Camera("opencv5", [600.0, 600.0, 320.0, 240.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], (640, 480))
+    with pytest.raises(InputError) as e:
+        write_ros_stereo(tmp_path / "s", CameraRig({"a": narrow, "b": narrow}, {"a": Pose.identity(), "b": turned},
+                                                   "a", "m"))
+    assert e.value.message.endswith("and this pair has none: the two cameras' rectified images do not overlap")
+    assert "alpha=None" not in e.value.hint
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(InputError, match="alpha must be a number in"):  # (was a TypeError for a fisheye camera)
+        write_camera_info(tmp_path / "k.yaml", kb4, alpha=None)

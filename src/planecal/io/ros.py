@@ -101,9 +101,13 @@ def write_camera_info(
     InputError
         The camera has no ROS form (a poor re-fit), its image reaches 90 degrees from the axis
         (``cv2.fisheye`` reads those pixels as other rays), or, for the OpenCV models, it has no
-        pinhole view of the whole image at ``alpha``.
+        pinhole view of the whole image at ``alpha`` (the message gives the maps' cause: e.g. a
+        fitted distortion that folds before the image border); ``alpha`` None.
     """
     a = check_alpha(alpha)
+    if a is None:
+        raise InputError("alpha must be a number in [0, 1] for a mono camera_info, got None",
+                         hint="0 (ROS's camera_calibration: no black border) to 1 (every source pixel kept)")
     form = export_form(camera, "ros", notes=notes, max_refit_rms=max_refit_rms)
     if form.name == FISHEYE:  # ROS's MonoCalibrator.set_alpha of CAMERA_MODEL.FISHEYE
         K_new = np.array([[form.value("fx") / (1.0 + a), 0.0, form.value("cx")],
@@ -111,18 +115,28 @@ def write_camera_info(
     else:
         try:
             K_new = new_camera_matrix(form.camera, a)
-        except InputError:  # (alpha is checked: the camera has no pinhole view without a black border)
-            raise _no_pinhole_view([camera], rig=False, max_refit_rms=max_refit_rms) from None
+        except InputError as exc:  # (alpha is checked: the cause is the camera's, and the maps name it)
+            raise _no_pinhole_view([camera], exc, alpha=a, rig=False, refit=None if form.exact else form.name,
+                                   max_refit_rms=max_refit_rms) from None
     text = _text(form, _name(name), camera.image_size, np.eye(3), np.c_[K_new, np.zeros(3)],
                  f"planecal export of a camera of model {camera.model}"
                  + ("" if form.exact else f", re-fitted as {form.name}: {form.fit_rms:.3g} px RMS"))
     return atomic_write_text(path, text, force=force)
 
 
-def _no_pinhole_view(cameras: list[Camera], *, rig: bool, max_refit_rms: float = MAX_REFIT_RMS) -> InputError:
-    """The refusal of cameras with no pinhole view of their whole image at alpha 0 (ROS's P),
-    naming their models, ROS's models and the formats that hold them (re-fitted within
-    ``max_refit_rms``)."""
+def _no_pinhole_view(cameras: list[Camera], cause: InputError, *, alpha: float, rig: bool, culprit: str = "",
+                     refit: str | None = None, max_refit_rms: float = MAX_REFIT_RMS) -> InputError:
+    """The refusal of ``cameras`` (one, or the pair) that have no pinhole view of their whole image at
+    ``alpha`` (ROS's P), for the reason ``cause``.
+
+    ``cause`` is the maps' refusal (:mod:`planecal.models.maps`: a fitted distortion that folds
+    before the image border, a border beyond 90 degrees from the (rectified) axis, rectified views
+    that do not overlap), of the camera ``culprit`` of a pair (empty: of the mono camera or of the
+    pair); ``refit`` names the ROS form when the failing camera is its re-fit. The hint keeps the
+    cause's advice on the calibration (its advice on ``alpha`` or a new camera matrix is for the
+    maps, which a camera_info cannot take) and names the formats that hold the cameras (re-fitted
+    within ``max_refit_rms``).
+    """
     from .export_formats import formats_holding
 
     models = sorted({c.model for c in cameras})
@@ -130,18 +144,39 @@ def _no_pinhole_view(cameras: list[Camera], *, rig: bool, max_refit_rms: float =
     held = [formats_holding(c, rig=rig, exclude=("ros",), max_refit_rms=max_refit_rms) for c in cameras]
     common = [f for f in held[0] if all(f in h for h in held)]
     exact = [f"format {f} ({held[0][f]})" for f in common if all(h[f] is not None for h in held)]
-    refit = [f"format {f} (re-fitted)" for f in common if any(h[f] is None for h in held)]
-    which = (f"this {models[0]} camera" if len(cameras) == 1 else
-             f"this pair of {' and '.join(models)} cameras")
+    refitted = [f"format {f} (re-fitted)" for f in common if any(h[f] is None for h in held)]
+    which = (f"this {models[0]} camera" if len(cameras) == 1 else f"this pair of {' and '.join(models)} cameras")
+    view = ("without black border (alpha 0, as ROS's camera_calibration)" if not alpha else f"at alpha {alpha:g}")
+    who = f"camera {culprit}" if culprit else ("this camera" if len(cameras) == 1 else "this pair")
+    if refit is not None:
+        who += f" (its re-fit as {refit})"
+    advice = [c.strip() for c in (cause.hint or "").split(";")
+              if c.strip() and not any(w in c for w in ("alpha", "camera matrix", "K_new"))]
+    formats = (f"export it with {', or '.join(exact + refitted)}" if exact or refitted else
+               "export it with format json (planecal's own file holds every model)")
     return InputError(
         f"ros cannot hold {which}: a camera_info (distortion models {ros}) holds the projection P of a pinhole "
-        "view of the undistorted image without black border (alpha 0, as ROS's camera_calibration), and "
-        + ("this camera has none (its image reaches 90 degrees or more from the optical axis)" if len(cameras) == 1
-           else "this pair has none (an image reaches 90 degrees or more from the rectified axis, or the rectified "
-           "views do not overlap)"),
-        hint=(f"export it with {', or '.join(exact + refit)}" if exact or refit else
-              "export it with format json (planecal's own file holds every model)"),
+        f"view of the undistorted image {view}, and {who} has none: {cause.message}",
+        hint="; or ".join(advice + [formats]),
     )
+
+
+def _pair_refusal(rig, forms: dict, pose, alpha: float | None, cause: InputError,
+                  max_refit_rms: float) -> InputError:
+    """:func:`_no_pinhole_view` of a pair whose rectification failed: the camera that has no view in
+    its rectified frame and its own reason (the maps of that camera alone), else the pair's (the
+    rectified views do not overlap)."""
+    (a, fa), (b, fb) = forms.items()
+    culprit, refit = "", None
+    turned = rectify_pair(fa.camera, fb.camera, pose, names=(a, b))  # (alpha None: the rotations alone)
+    for n, f, R in ((a, fa, turned.R1), (b, fb, turned.R2)):
+        try:
+            new_camera_matrix(f.camera, alpha, R=R)
+        except InputError as exc:
+            cause, culprit, refit = exc, n, (None if f.exact else f.name)
+            break
+    return _no_pinhole_view([rig.camera(a), rig.camera(b)], cause, alpha=alpha, rig=True, culprit=culprit,
+                            refit=refit, max_refit_rms=max_refit_rms)
 
 
 def ros_stereo_paths(folder, rig, cameras) -> list[Path]:
@@ -179,8 +214,8 @@ def write_ros_stereo(
 
     try:
         rect = rectify_pair(fa.camera, fb.camera, Pose(rel.R, rel.t * scale), alpha=alpha, names=(a, b))
-    except InputError:  # (alpha is checked: no rectified pinhole view without a black border)
-        raise _no_pinhole_view([rig.camera(a), rig.camera(b)], rig=True, max_refit_rms=max_refit_rms) from None
+    except InputError as exc:  # (alpha is checked: the cause is a camera's or the pair's, and the maps name it)
+        raise _pair_refusal(rig, forms, Pose(rel.R, rel.t * scale), alpha, exc, max_refit_rms) from None
     out = ros_stereo_paths(folder, rig, (a, b))
     texts = []
     for (n, f, R, P), path in zip(((a, fa, rect.R1, rect.P1), (b, fb, rect.R2, rect.P2)), out):
