@@ -178,3 +178,43 @@ def test_a_camera_without_a_pinhole_view_is_refused_by_its_own_cause(tmp_path):
     assert list(tmp_path.iterdir()) == []
     with pytest.raises(InputError, match="alpha must be a number in"):  # (was a TypeError for a fisheye camera)
         write_camera_info(tmp_path / "k.yaml", kb4, alpha=None)
+
+
+def test_a_stereo_pair_is_written_in_ros_order_whatever_the_rigs_reference(tmp_path):
+    """ROS's stereo model (image_geometry's StereoCameraModel: baseline -Tx / fx of the second camera,
+    depth -Tx / disparity) needs the second camera on the +x side of the first in the rectified frame.
+    A rig calibrated with the right camera as reference was written with the reference first: left.yaml
+    with P[0, 3] = +fx' B and right.yaml with 0, a stereo model of baseline 0, without a word."""
+    from planecal.io.ros import ros_pair
+
+    rel = _rig().relative_pose("right", "left")
+    X = np.array([150.0, -80.0, 2500.0])  # a point seen by both, in the left camera's frame (mm)
+    for ref in ("left", "right"):
+        poses = {"left": Pose.identity(), "right": rel} if ref == "left" else {"left": rel.inverse(),
+                                                                               "right": Pose.identity()}
+        rig = CameraRig({ref: _rig().cameras[ref], **_rig().cameras}, poses, ref, "mm")
+        assert rig.camera_names[0] == ref and ros_pair(rig) == ("left", "right")
+        paths = write_ros_stereo(tmp_path / ref, rig)
+        assert [p.name for p in paths] == ["left.yaml", "right.yaml"]
+        left, right = (read_camera_info(p) for p in paths)
+        assert left.P[0, 3] == 0 and right.P[0, 3] < 0
+        # the point through both rectified cameras: the depth ROS computes from the disparity is the point's
+        xl = left.R @ X
+        xr = right.R @ rel.apply(X)
+        ul, ur = (left.P[0, 0] * x[0] / x[2] + left.P[0, 2] for x in (xl, xr))
+        confirm_equal(-right.P[0, 3] / (ul - ur), xl[2] * 1e-3, rtol=1e-9, what=f"reference {ref}: ROS's depth (m)")
+        confirm_equal(-right.P[0, 3] / right.P[0, 0], np.linalg.norm(rel.t) * 1e-3, rtol=1e-12,
+                      what="image_geometry's baseline (m)")
+    with pytest.raises(InputError) as e:  # the pair named the other way round: refused, naming the order
+        write_ros_stereo(tmp_path / "rl", rig, cameras="right,left")
+    assert e.value.message.startswith("cameras names the camera 'right' first, but a ROS stereo pair has the second "
+                                      "camera on the +x side of the first in the rectified frame")
+    assert e.value.message.endswith("and 'left' is on the -x side of 'right'")
+    assert e.value.hint.startswith("name 'left' first (left,right)")
+    assert not (tmp_path / "rl").exists()
+    # a vertical pair: the second camera below the first (P[1, 3] = -fy' B < 0)
+    top_from_bottom = Pose(np.eye(3), [0.0, 100.0, 0.0])  # the bottom camera's centre is 100 mm below (+y)
+    rig = CameraRig({"bottom": LEFT, "top": LEFT}, {"bottom": Pose.identity(), "top": top_from_bottom}, "bottom", "mm")
+    assert ros_pair(rig) == ("top", "bottom")
+    top, bottom = (read_camera_info(p) for p in write_ros_stereo(tmp_path / "v", rig))
+    assert top.P[1, 3] == 0 and bottom.P[1, 3] < 0 and bottom.P[0, 3] == 0

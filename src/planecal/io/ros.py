@@ -41,7 +41,7 @@ from .maps import check_baseline
 from .opencv import stereo_pair
 from .rigs import as_camera_rig
 
-__all__ = ["CameraInfo", "write_camera_info", "write_ros_stereo", "read_camera_info", "ros_stereo_paths"]
+__all__ = ["CameraInfo", "write_camera_info", "write_ros_stereo", "read_camera_info", "ros_pair", "ros_stereo_paths"]
 
 #: ROS's distortion model of a fisheye camera (image_geometry and camera_calibration: cv2.fisheye)
 FISHEYE = "equidistant"
@@ -179,9 +179,41 @@ def _pair_refusal(rig, forms: dict, pose, alpha: float | None, cause: InputError
                             refit=refit, max_refit_rms=max_refit_rms)
 
 
+def ros_pair(rig, cameras=None, *, units: str | None = None) -> tuple[str, str]:
+    """The stereo pair ``(first, second)`` in ROS's order: the second camera on the +x side of the first
+    in the rectified frame (below it, +y, for a vertical pair), so that its ``P[0, 3] = -fx' B`` is
+    negative, as ROS's camera_info and ``image_geometry.StereoCameraModel`` take it (its baseline
+    ``-Tx / fx`` of the second camera, its depth ``-Tx / disparity``).
+
+    ``cameras`` ``"A,B"`` names the pair in that order (refused when B is on the other side of A);
+    without it, the two cameras of a two-camera rig, the reference first unless it is the camera on
+    the +x side (a rig calibrated with ``reference="right"``: its reference first gave the left camera
+    a positive ``Tx`` and the right one 0, a stereo model of baseline 0). A baseline too short to have
+    a side is refused (:func:`planecal.io.maps.check_baseline`, ``units`` the rig's unit if it records
+    none).
+    """
+    rig = as_camera_rig(rig)
+    a, b = stereo_pair(rig, cameras)
+    rel = rig.relative_pose(b, a)
+    check_baseline(rel.t, units or rig.units, (a, b), rig.source)
+    turned = rectify_pair(rig.camera(a), rig.camera(b), rel, names=(a, b))  # (alpha None: the rotations alone)
+    i = 1 if turned.vertical else 0
+    if turned.P2[i, 3] < 0:
+        return a, b
+    if cameras:
+        side = ("above", "below") if turned.vertical else ("on the -x side of", "on the +x side of")
+        raise InputError(
+            f"cameras names the camera {a!r} first, but a ROS stereo pair has the second camera {side[1]} the "
+            f"first in the rectified frame (its P[{i}, 3] = -f' B < 0: image_geometry's StereoCameraModel takes "
+            f"-P[0, 3] / fx of the second camera as the baseline), and {b!r} is {side[0]} {a!r}",
+            hint=f"name {b!r} first ({b},{a}), or no pair for a two-camera rig (ROS's order is then chosen)")
+    return b, a
+
+
 def ros_stereo_paths(folder, rig, cameras) -> list[Path]:
-    """The two files :func:`write_ros_stereo` writes: ``FOLDER/<first>.yaml``, ``FOLDER/<second>.yaml``."""
-    a, b = stereo_pair(as_camera_rig(rig), cameras)
+    """The two files :func:`write_ros_stereo` writes: ``FOLDER/<first>.yaml``, ``FOLDER/<second>.yaml``
+    (:func:`ros_pair`'s order)."""
+    a, b = ros_pair(rig, cameras)
     return [Path(folder) / f"{a}.yaml", Path(folder) / f"{b}.yaml"]
 
 
@@ -199,17 +231,17 @@ def write_ros_stereo(
     """Write the camera_info of both cameras of a rectified stereo pair (``FOLDER/<name>.yaml`` each).
 
     ``cameras`` ``"A,B"`` picks the pair (A is the first: its rectified frame is the stereo
-    frame); ``alpha`` as :func:`planecal.models.maps.rectify_pair` (ROS's default 0);
+    frame; B must be on its +x side, :func:`ros_pair`, which also orders the default pair of a
+    two-camera rig); ``alpha`` as :func:`planecal.models.maps.rectify_pair` (ROS's default 0);
     translations are converted to metres (``units`` gives the board unit when the rig does not
     record it). Each camera follows the export rule of :mod:`planecal.io.forms`.
     """
     rig = as_camera_rig(rig)
-    a, b = stereo_pair(rig, cameras)
+    a, b = ros_pair(rig, cameras, units=units)
     scale = metres_per_unit(units or rig.units, "ROS")
     forms = export_forms({a: rig.camera(a), b: rig.camera(b)}, "ros", notes=notes, max_refit_rms=max_refit_rms)
     fa, fb = forms[a], forms[b]
-    rel = rig.relative_pose(b, a)
-    check_baseline(rel.t, units or rig.units, (a, b), rig.source)
+    rel = rig.relative_pose(b, a)  # (its baseline checked by ros_pair)
     from ..geometry.pose import Pose
 
     try:

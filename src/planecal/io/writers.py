@@ -122,7 +122,7 @@ def export(
         One camera of a rig (for the one-camera formats, or one camera in a multi-camera format).
     cameras
         ``"A,B"``: the stereo pair of ``opencv-stereo`` and ``ros`` (default: the two cameras of a
-        two-camera rig, reference first).
+        two-camera rig, reference first; for ``ros`` in ROS's order, :func:`planecal.io.ros.ros_pair`).
     units
         The unit of the rig's translations when it does not record it (Kalibr and ROS need metres;
         the OpenCV stereo file states it): ``"mm"``, ``"cm"``, ``"m"`` or ``"in"``. A rig without
