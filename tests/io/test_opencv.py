@@ -314,3 +314,34 @@ def test_a_mixed_pair_has_no_opencv_stereo_file_and_the_hint_names_what_works(tm
         export(rig, "opencv-stereo", tmp_path / "x.yml")
     assert "format kalibr" in e.value.hint and "camera='left' with format opencv-fisheye" in e.value.hint
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_intrinsics_file_of_opencvs_stereo_calib_sample_is_cameras_without_a_pose(tmp_path):
+    """OpenCV's samples/cpp/stereo_calib.cpp writes M1 D1 M2 D2 to intrinsics.yml and R T ... to
+    extrinsics.yml, neither with an image size. With the size added (the first error said so) the file
+    was refused for 'no R' ('an OpenCV camera file has R'), so --intrinsics right=intrinsics.yml:cam2
+    could not use it: it reads as cameras without poses; the first error names everything missing."""
+    from planecal.io.readers import load_intrinsics
+
+    K2 = CAM8.K.copy()
+    fields = dict(M1=CAM5.K, D1=CAM5.dist, M2=K2, D2=CAM8.dist)
+    p = _write(tmp_path, **fields)  # as the sample writes it
+    with pytest.raises(FileFormatError) as e:
+        read_opencv(p)
+    assert e.value.message == (f"{p}: no image size (image_width, image_height or image_size, or per camera "
+                               "image_width1, image_height1 and image_width2, image_height2)")
+    assert e.value.hint.startswith("add image_width and image_height (pixels")
+    p = _write(tmp_path, M1=CAM5.K, D1=CAM5.dist, R=np.eye(3), image_width1=640, image_height1=480)
+    with pytest.raises(FileFormatError) as e:  # everything missing, at once
+        read_opencv(p)
+    assert e.value.message == (f"{p}: no K2 (or M2); no image size (image_width2, image_height2); "
+                               "no T (a pose is R and T)")
+    assert e.value.hint == ("add K2; image_width and image_height (pixels; OpenCV's stereo_calib sample does not "
+                            "write them); T to the file")
+    p = _write(tmp_path, image_width=640, image_height=480, **fields)
+    rig = read_opencv(p)
+    assert isinstance(rig, CameraRig) and rig.cam_from_ref is None and rig.camera_names == ["cam1", "cam2"]
+    assert load_camera(f"{p}:cam1") == CAM5 and load_camera(f"{p}:cam2") == CAM8
+    assert load_intrinsics(f"{p}:cam2").camera == CAM8  # (what calibrate-rig --intrinsics right=FILE:cam2 reads)
+    with pytest.raises(InputError, match="holds no camera poses, only intrinsics"):
+        write_opencv_stereo(tmp_path / "s.yml", rig)

@@ -403,6 +403,32 @@ def _size(fs, where: str, suffix: str = "") -> tuple[int, int]:
                           hint="add image_width and image_height (pixels) to the file")
 
 
+def _stereo_fields(fs, where: str) -> None:
+    """Refuse a stereo file that lacks a field it needs, naming every missing one at once: each
+    camera's matrix (``K2`` or ``M2``) and image size (``image_width1`` ..., or one shared size), and
+    ``R`` with ``T`` (both, or neither: an intrinsics file, as OpenCV's ``stereo_calib`` sample's
+    ``intrinsics.yml``, holds ``M1 D1 M2 D2`` alone and is read as cameras without poses)."""
+    def has(*keys):
+        return all(_node(fs, k)[1] is not None for k in keys)
+
+    missing = [f"K{i} (or M{i})" for i in (1, 2) if not (has(f"K{i}") or has(f"M{i}"))]
+    shared = has("image_width", "image_height") or has("image_size") or has("imageSize")
+    sizes = [i for i in (1, 2) if not (shared or has(f"image_width{i}", f"image_height{i}")
+                                      or has(f"image_size{i}") or has(f"imageSize{i}"))]
+    if sizes:
+        per = " and ".join(f"image_width{i}, image_height{i}" for i in sizes)
+        missing.append(f"image size ({'image_width, image_height or image_size' if len(sizes) == 2 else per}"
+                       + (f", or per camera {per}" if len(sizes) == 2 else "") + ")")
+    if has("R") != has("T"):
+        missing.append(f"{'T' if has('R') else 'R'} (a pose is R and T)")
+    if missing:
+        raise FileFormatError(
+            f"{where}: no {'; no '.join(missing)}",
+            hint="add " + "; ".join(("image_width and image_height (pixels; OpenCV's stereo_calib sample does not "
+                                     "write them)" if m.startswith("image size") else m.split(" (")[0])
+                                    for m in missing) + " to the file")
+
+
 def _whole(x: float, where: str) -> int:
     if not (np.isfinite(x) and x == int(x) and x >= 1):
         raise FileFormatError(f"{where}: the image size must be positive whole numbers of pixels, got {x:g}")
@@ -422,19 +448,21 @@ def read_opencv(path: str | os.PathLike) -> Camera | CameraRig:
     ``image_height`` (or ``image_size`` / ``imageSize`` = [w, h]). Stereo: ``K1``/``M1``, ``D1``,
     ``K2``/``M2``, ``D2``, ``R``, ``T`` and per camera ``image_width1`` ... (or one shared size);
     the cameras are named by ``camera1``/``camera2`` if present, else ``cam1``/``cam2``; the rig
-    frame is camera 1's. ``K[0, 1]`` is read as the skew (calib3d itself ignores it). The model
-    is ``planecal_model`` where planecal wrote it and it is exact, else the smallest model holding
-    the coefficients' values (:func:`~planecal.models.convert.smallest_model`: 5 zeros are a
-    pinhole). A ``cv2.fisheye`` file (``distortion_model: fisheye`` or
-    ``equidistant``, or ``fisheye_model: 1`` as OpenCV's calibration app writes it) is a kb4
-    camera, its 4 coefficients ``k1..k4``.
+    frame is camera 1's. Without ``R`` and ``T`` (OpenCV's ``stereo_calib`` sample writes
+    ``M1 D1 M2 D2`` to ``intrinsics.yml``, the pose to ``extrinsics.yml``) the rig has no poses
+    (``cam_from_ref`` None): its cameras serve where intrinsics are needed (``intrinsics.yml:cam2``).
+    ``K[0, 1]`` is read as the skew (calib3d itself ignores it). The model is ``planecal_model``
+    where planecal wrote it and it is exact, else the smallest model holding the coefficients'
+    values (:func:`~planecal.models.convert.smallest_model`: 5 zeros are a pinhole). A
+    ``cv2.fisheye`` file (``distortion_model: fisheye`` or ``equidistant``, or ``fisheye_model: 1``
+    as OpenCV's calibration app writes it) is a kb4 camera, its 4 coefficients ``k1..k4``.
 
     Raises
     ------
     FileFormatError
         Not an OpenCV file, a matrix of the wrong shape (``camera_matrix is 2x2, expected a 3x3
-        camera matrix``), a missing field, a non-zero tilt, a ``fisheye_model`` other than 0 or 1 or
-        contradicting ``distortion_model``.
+        camera matrix``), a missing field (of a stereo file, every missing one at once), a non-zero
+        tilt, a ``fisheye_model`` other than 0 or 1 or contradicting ``distortion_model``.
     """
     from ..geometry.pose import Pose
 
@@ -445,6 +473,7 @@ def read_opencv(path: str | os.PathLike) -> Camera | CameraRig:
             names = (_string(fs, "camera1") or "cam1", _string(fs, "camera2") or "cam2")
             if names[0] == names[1]:
                 raise FileFormatError(f"{where}: camera1 and camera2 are both named {names[0]!r}")
+            _stereo_fields(fs, where)
             cams = {}
             fisheye = _fisheye_marker(fs, where)
             for i, n in enumerate(names, start=1):
@@ -459,10 +488,12 @@ def read_opencv(path: str | os.PathLike) -> Camera | CameraRig:
                                               fisheye)
                 else:
                     cams[n] = _camera(_check_K(K, where, kn), D, size, f"{where}: camera {n}")
-            _, R = _matrix(fs, where, ("R",))
-            _, T = _matrix(fs, where, ("T",))
-            rel = pose_from_file(R, T, f"{where}: R, T")
+            _, R = _matrix(fs, where, ("R",), required=False)
+            _, T = _matrix(fs, where, ("T",), required=False)
             units = _string(fs, "units")
+            if R is None:  # (an intrinsics file: OpenCV's stereo_calib sample writes R, T to another file)
+                return CameraRig(cams, None, names[0], units, where)
+            rel = pose_from_file(R, T, f"{where}: R, T")
             return CameraRig(cams, {names[0]: Pose.identity(), names[1]: rel}, names[0], units, where)
         kn, K = _matrix(fs, where, ("camera_matrix", "cameraMatrix", "K"))
         dn, D = _matrix(fs, where, ("distortion_coefficients", "distCoeffs", "dist_coeffs", "D"), required=False)

@@ -63,8 +63,8 @@ class CameraRig:
         self.camera(name)
         if self.cam_from_ref is None:
             raise InputError(f"{self.source} holds no camera poses, only intrinsics",
-                             hint="read the rig from a file with relative poses (planecal-rig, OpenCV stereo "
-                             "YAML, Kalibr camchain)")
+                             hint="read the rig from a file with relative poses (planecal-rig, an OpenCV stereo "
+                             "YAML with R and T, a Kalibr camchain with T_cn_cnm1)")
         return self.cam_from_ref[name]
 
     def relative_pose(self, a: str, b: str) -> Pose:
