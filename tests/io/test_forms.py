@@ -22,6 +22,36 @@ def test_a_wide_camera_refit_into_another_family_names_the_model_and_the_exact_f
     assert "kalibr (omni-radtan)" in e.value.hint
 
 
+
+def test_the_fix_of_a_refusal_is_a_calibration_whose_export_is_exact():
+    """The fix names what the camera's calibration must leave out: a skewed opencv5 camera in COLMAP
+    (FULL_OPENCV is planecal's opencv8) was told 'calibrate with --model opencv8', whose export is
+    refused too (the skew was the cause: the model fix replaced the skew fix); an opencv8 camera in
+    Kalibr was told 'model="opencv5"' alone (its skew was left). A model change is advised only when
+    the camera's own model cannot be exact, and across families it says what it costs."""
+    cases = [
+        (_skewed(0.5), "colmap", "calibrate with skew=False (the skew fixed at 0) so that the export is exact"),
+        (Camera("opencv8", [700.0, 702.0, 330.0, 250.0, 0.5, 0.1, -0.02, 1e-3, 2e-3, 1e-3, 0.05, 1e-3, 1e-4],
+                (640, 480)), "kalibr",
+         "calibrate with skew=False (the skew fixed at 0) and distortion=k1,k2,p1,p2 (the terms kalibr pinhole-radtan "
+         "holds) so that the export is exact"),
+        (Camera("omni", [1200.0, 1202.0, 640.0, 400.0, 0.3, 1.2, -0.1, 0.02, 1e-3, -1e-3], (1280, 800)), "ros",
+         'calibrate with skew=False (the skew fixed at 0) and model="kb4" (ros equidistant is planecal\'s kb4) so '
+         "that the export is exact"),
+        (Camera("omni", [1200.0, 1202.0, 640.0, 400.0, 0.0, 1.2, -0.1, 0.02, 1e-3, -1e-3], (1280, 800)), "opencv",
+         'calibrate with model="opencv12" (opencv opencv12 is planecal\'s opencv12, a perspective model: it fits this '
+         "wide lens about as the re-fit does) so that the export is exact; or export to a format that holds this omni "
+         "camera exactly: kalibr (omni-radtan)"),
+    ]
+    for cam, tool, fix in cases:
+        with pytest.raises(InputError) as e:
+            export_form(cam, tool)
+        assert e.value.hint.startswith(fix + ", or accept the re-fit with max_refit_rms="), (cam.model, tool)
+    # following the fix makes the export exact
+    cam = _skewed(0.5)
+    assert export_form(Camera("opencv5", np.r_[cam.params[:4], 0.0, cam.params[5:]], (640, 480)), "colmap").exact
+
+
 def _skewed(skew: float) -> Camera:
     return Camera("opencv5", np.array([600.0, 602.0, 320.0, 240.0, skew, -0.2, 0.05, 1e-3, -1e-3, 0.01]), (640, 480))
 

@@ -24,7 +24,7 @@ import math
 import numpy as np
 
 from .._errors import FileFormatError, InputError
-from ..models.base import ForeignModel, get_model
+from ..models.base import ForeignModel, exact_form, get_model
 from ..models.camera import Camera
 from ..models.convert import ForeignForm, express_in, to_foreign
 from .export_formats import formats_holding, share_beyond_90, through_pinhole
@@ -181,18 +181,38 @@ def _convert(camera: Camera, tool: str, prefix: str, *, rig: bool) -> ForeignFor
 
 
 def _refusal(camera: Camera, form: ForeignForm, tool: str, limit: float, prefix: str) -> tuple[str, str]:
-    """The message of a re-fit worse than ``limit`` and its fix (without the max_refit_rms one)."""
+    """The message of a re-fit worse than ``limit`` and its fix (without the max_refit_rms one).
+
+    The fix is the calibration whose export is exact: without the skew (``skew=False``) and with
+    the terms the form holds (``distortion=...``) when the camera's own model, with the values the
+    form cannot hold at zero, has an exact form (a skewed ``opencv5`` in COLMAP's ``FULL_OPENCV``,
+    which is planecal's ``opencv8``: ``skew=False`` alone; an ``opencv8`` in Kalibr's
+    ``pinhole-radtan``: ``distortion=k1,k2,p1,p2``); else the model of the form (``model="kb4"``
+    for ROS's ``equidistant`` of an omni camera), with ``skew=False`` where the camera has a skew.
+    """
     lost = _unheld(camera, form)
     what = f" (it cannot hold {', '.join(lost)})" if lost else ""
-    fixes = []
-    if any(s.startswith("skew ") for s in lost):
-        fixes.append("skew=False (the skew fixed at 0)")
+    m = camera.lens
+    unheld = [i for i, (n, v) in enumerate(zip(camera.param_names, camera.params))
+              if v != 0.0 and n not in form.param_names and n not in ("fx", "fy", "cx", "cy")]
+    skew = any(camera.param_names[i] == "skew" for i in unheld)
+    drop = any(camera.param_names[i] != "skew" for i in unheld)  # terms the form cannot hold
+    held = [n for n in m.distortion_names if n in form.param_names]  # the camera's terms the form holds
+    zeroed = camera.params.copy()
+    zeroed[unheld] = 0.0
+    # the camera's own model without what the form cannot hold is exact (terms dropped by distortion=)
+    own = exact_form(camera.model, zeroed, tool) is not None and (not drop or (m.by_terms and bool(held)))
+    fixes = ["skew=False (the skew fixed at 0)"] if skew else []
     target = getattr(form.camera, "model", camera.model)
-    if target != camera.model:  # another family's model: the terms alone do not select it
-        fixes = [f'model="{target}" ({tool} {form.name} is planecal\'s {target})']
-    elif any(not s.startswith("skew ") for s in lost) or not lost:
-        terms = [n for n in form.param_names if n not in ("fx", "fy", "cx", "cy")]
-        fixes.append(f"distortion={','.join(terms) or 'none'} (the terms {tool} {form.name} holds)")
+    if own or target == camera.model:
+        if drop or not unheld:
+            terms = held if own else [n for n in form.param_names if n not in ("fx", "fy", "cx", "cy")]
+            fixes.append(f"distortion={','.join(terms) or 'none'} (the terms {tool} {form.name} holds)")
+    else:  # another model than the camera's: its terms alone do not select it
+        family = get_model(target).family
+        fit = ("" if family == m.family else
+               f", a {family} model: it fits this {m.family} lens about as the re-fit does")
+        fixes.append(f'model="{target}" ({tool} {form.name} is planecal\'s {target}{fit})')
     fix = f"calibrate with {' and '.join(fixes)} so that the export is exact"
     exact = [f"{fmt} ({name})" for fmt, name in formats_holding(camera).items() if name is not None]
     if exact:
