@@ -63,6 +63,10 @@ def share_beyond_90(camera, grid: int = 101) -> float:
 _MAX_REFIT_RMS = 0.01
 
 
+#: the formats of a rig that hold one stereo pair (``cameras="A,B"``; the two cameras of a two-camera rig)
+_PAIRS = ("opencv-stereo", "ros")
+
+
 def formats_holding(camera, *, rig: bool = False, exclude: tuple[str, ...] = (),
                     max_refit_rms: float = _MAX_REFIT_RMS) -> dict[str, str | None]:
     """The export formats that hold ``camera``'s model: format name -> the name of its exact form of
@@ -74,31 +78,42 @@ def formats_holding(camera, *, rig: bool = False, exclude: tuple[str, ...] = (),
     (:func:`planecal.models.to_foreign`) within ``max_refit_rms`` px and, in a form through the
     pinhole coordinates, no ray of the fitted camera at 90 degrees or more (an omni fisheye that
     every format but Kalibr re-fits to 1.25 px RMS was sent to three formats that refused it).
+
+    ``camera`` may be a list of the cameras of a rig export: the formats that hold every one of
+    them, each by the same tool's models (``opencv-stereo`` holds two calib3d or two ``cv2.fisheye``
+    cameras, not one of each), the stereo formats (``opencv-stereo``, ``ros``) only for two cameras;
+    the name lists the exact forms (``"kalibr": "pinhole-radtan, pinhole-equidistant"``), None if one
+    is re-fitted.
     """
+    cameras = list(camera) if isinstance(camera, list | tuple) else [camera]
+    out: dict[str, str | None] = {}
+    for fmt, tools in _TOOLS.items():
+        info = FORMATS[fmt]
+        if fmt in exclude or not (info.rig if rig else info.camera) or (fmt in _PAIRS and len(cameras) > 2):
+            continue
+        for tool in tools:
+            held = [_held_by(c, tool, max_refit_rms) for c in cameras]
+            if all(h is not False for h in held):
+                out[fmt] = None if None in held else ", ".join(dict.fromkeys(held))
+                break
+    return out
+
+
+def _held_by(camera, tool: str, max_refit_rms: float) -> str | None | bool:
+    """How ``tool``'s models hold ``camera`` (:func:`formats_holding`): the name of its exact form, None
+    for a re-fit within ``max_refit_rms`` that keeps its rays where the form can hold them, else False."""
     from .._errors import InputError
     from ..models.base import exact_form
     from ..models.convert import to_foreign
 
     wide = share_beyond_90(camera) > 0.0
-    out: dict[str, str | None] = {}
-    for fmt, tools in _TOOLS.items():
-        info = FORMATS[fmt]
-        if fmt in exclude or not (info.rig if rig else info.camera):
-            continue
-        for tool in tools:
-            hit = exact_form(camera.model, camera.params, tool)
-            if hit is not None:
-                if wide and through_pinhole(tool, hit[1].name):
-                    continue
-                out[fmt] = hit[1].name
-                break
-            try:
-                form = to_foreign(camera, tool)
-            except InputError:  # (no model of the camera's kind)
-                continue
-            beyond = through_pinhole(tool, form.name) and share_beyond_90(form.camera) > 0.0
-            if form.fit_rms > max_refit_rms or beyond:
-                continue
-            out[fmt] = None
-            break
-    return out
+    hit = exact_form(camera.model, camera.params, tool)
+    if hit is not None:
+        return False if wide and through_pinhole(tool, hit[1].name) else hit[1].name
+    try:
+        form = to_foreign(camera, tool)
+    except InputError:  # (no model of the camera's kind)
+        return False
+    if form.fit_rms > max_refit_rms or (through_pinhole(tool, form.name) and share_beyond_90(form.camera) > 0.0):
+        return False
+    return None

@@ -99,7 +99,7 @@ def export_form(
     """
     limit = check_max_refit_rms(max_refit_rms)
     prefix = f"{who}: " if who else ""
-    form = _convert(camera, tool, prefix, rig=False)
+    form = _convert(camera, tool, prefix, rig=False, max_refit_rms=limit)
     if form.exact:
         return form
     if form.fit_rms > limit:
@@ -131,7 +131,8 @@ def export_forms(
     """
     limit = check_max_refit_rms(max_refit_rms)
     many = len(cameras) > 1
-    forms = {n: _convert(cam, tool, f"camera {n}: " if many else "", rig=many) for n, cam in cameras.items()}
+    forms = {n: _convert(cam, tool, f"camera {n}: " if many else "", rig=many, max_refit_rms=limit,
+                         hint_cameras=list(cameras.values())) for n, cam in cameras.items()}
     bad = [n for n, f in forms.items() if not f.exact and f.fit_rms > limit]
     if bad:
         parts = [_refusal(cameras[n], forms[n], tool, limit, f"camera {n}: " if many else "") for n in bad]
@@ -147,28 +148,37 @@ def export_forms(
     return forms
 
 
-def holding_hint(camera: Camera, *, rig: bool, exclude: tuple[str, ...] = ()) -> str:
+def holding_hint(camera: Camera | list[Camera], *, rig: bool, exclude: tuple[str, ...] = (),
+                 max_refit_rms: float = MAX_REFIT_RMS) -> str:
     """``export it with format kalibr (ds-none), or format colmap (re-fitted)``: the formats that hold
-    ``camera`` (:func:`~planecal.io.export_formats.formats_holding`), else planecal's own JSON."""
-    held = formats_holding(camera, rig=rig, exclude=exclude)
+    ``camera``, or every camera of a rig export (a list;
+    :func:`~planecal.io.export_formats.formats_holding`, re-fitted within ``max_refit_rms``), else
+    planecal's own JSON."""
+    held = formats_holding(camera, rig=rig, exclude=exclude, max_refit_rms=max_refit_rms)
     if not held:
         text = "export it with format json (planecal's own file holds every model)"
-        if share_beyond_90(camera) > 0.0:
+        if any(share_beyond_90(c) > 0.0 for c in (camera if isinstance(camera, list) else [camera])):
             text += ("; or calibrate with model=\"ds\", model=\"eucm\" or model=\"omni\", which Kalibr holds "
                      "beyond 90 degrees (kalibr ds-none, eucm-none, omni-radtan)")
         return text
     return "export it with " + ", or ".join(f"format {f} ({name or 're-fitted'})" for f, name in held.items())
 
 
-def _convert(camera: Camera, tool: str, prefix: str, *, rig: bool) -> ForeignForm:
+def _convert(camera: Camera, tool: str, prefix: str, *, rig: bool, max_refit_rms: float,
+             hint_cameras: list[Camera] | None = None) -> ForeignForm:
     """:func:`~planecal.models.to_foreign` of ``camera``, refused where ``tool`` cannot hold it: no
     model of its family, or an image reaching 90 degrees or more from the axis in a model that
-    projects through the pinhole coordinates (docs/file_formats.md, "Rays at 90 degrees or more")."""
+    projects through the pinhole coordinates (docs/file_formats.md, "Rays at 90 degrees or more").
+    The refusal's hint names the formats that hold ``hint_cameras`` (every camera of a rig export;
+    default ``camera``) at ``max_refit_rms``."""
+    def hint() -> str:  # (only for a refusal: it re-fits the cameras into every format)
+        return holding_hint(hint_cameras or camera, rig=rig, max_refit_rms=max_refit_rms)
+
     try:  # (refused when the tool has no model of its family: has_foreign_form's rule, without its re-fit twice)
         form = to_foreign(camera, tool)
     except InputError:
         raise InputError(f"{prefix}{tool} has no model for a {camera.lens.family} camera like this "
-                         f"{camera.model!r} camera", hint=holding_hint(camera, rig=rig)) from None
+                         f"{camera.model!r} camera", hint=hint()) from None
     if through_pinhole(tool, form.name):
         share = share_beyond_90(form.camera)
         if share > 0.0:
@@ -176,7 +186,7 @@ def _convert(camera: Camera, tool: str, prefix: str, *, rig: bool) -> ForeignFor
                 f"{prefix}{tool} cannot hold this {camera.model} camera: {100 * share:.3g} % of its image sees 90 "
                 f"degrees or more from the optical axis, and {tool}'s model {form.name} projects through x/z, y/z "
                 "(theta = atan r), so it would read those pixels as other rays",
-                hint=holding_hint(camera, rig=rig))
+                hint=hint())
     return form
 
 

@@ -35,7 +35,16 @@ from ..models.base import foreign_models, form_by_name
 from ..models.camera import Camera
 from ..models.convert import smallest_model
 from ..models.maps import check_alpha, new_camera_matrix, rectify_pair
-from .forms import MAX_REFIT_RMS, camera_from_form, export_form, export_forms, numbers, output_folder, read_yaml
+from .forms import (
+    MAX_REFIT_RMS,
+    camera_from_form,
+    export_form,
+    export_forms,
+    holding_hint,
+    numbers,
+    output_folder,
+    read_yaml,
+)
 from .kalibr import metres_per_unit
 from .maps import check_baseline
 from .opencv import stereo_pair
@@ -137,14 +146,8 @@ def _no_pinhole_view(cameras: list[Camera], cause: InputError, *, alpha: float, 
     maps, which a camera_info cannot take) and names the formats that hold the cameras (re-fitted
     within ``max_refit_rms``).
     """
-    from .export_formats import formats_holding
-
     models = sorted({c.model for c in cameras})
     ros = ", ".join(sorted({f.name for _, f in foreign_models("ros")}))
-    held = [formats_holding(c, rig=rig, exclude=("ros",), max_refit_rms=max_refit_rms) for c in cameras]
-    common = [f for f in held[0] if all(f in h for h in held)]
-    exact = [f"format {f} ({held[0][f]})" for f in common if all(h[f] is not None for h in held)]
-    refitted = [f"format {f} (re-fitted)" for f in common if any(h[f] is None for h in held)]
     which = (f"this {models[0]} camera" if len(cameras) == 1 else f"this pair of {' and '.join(models)} cameras")
     view = ("without black border (alpha 0, as ROS's camera_calibration)" if not alpha else f"at alpha {alpha:g}")
     who = f"camera {culprit}" if culprit else ("this camera" if len(cameras) == 1 else "this pair")
@@ -152,8 +155,7 @@ def _no_pinhole_view(cameras: list[Camera], cause: InputError, *, alpha: float, 
         who += f" (its re-fit as {refit})"
     advice = [c.strip() for c in (cause.hint or "").split(";")
               if c.strip() and not any(w in c for w in ("alpha", "camera matrix", "K_new"))]
-    formats = (f"export it with {', or '.join(exact + refitted)}" if exact or refitted else
-               "export it with format json (planecal's own file holds every model)")
+    formats = holding_hint(cameras, rig=rig, exclude=("ros",), max_refit_rms=max_refit_rms)
     return InputError(
         f"ros cannot hold {which}: a camera_info (distortion models {ros}) holds the projection P of a pinhole "
         f"view of the undistorted image {view}, and {who} has none: {cause.message}",
