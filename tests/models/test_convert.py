@@ -104,3 +104,23 @@ def test_an_eucm_or_ds_camera_within_reach_is_refitted_as_a_richer_perspective_c
     rays, ok = cam.unproject(pix)
     assert ok.all()
     confirm_equal(form.camera.project(rays), pix, atol=30 * rms, what=f"{tool} {name} re-fit")
+
+
+def test_a_wide_camera_refusal_says_why_no_perspective_camera_is_offered():
+    """'opencv has no model for a wide camera like this 'omni' camera' is now said only of a lens no
+    perspective camera holds (an eucm camera of an ordinary lens is re-fitted as opencv8): the message
+    says which reason it is, and the exporters pass it on with their own hint."""
+    from planecal.io.forms import export_form
+
+    beyond = Camera("omni", [700.0, 702.0, 640.0, 400.0, 0.0, 1.2, -0.1, 0.02, 1e-3, -1e-3], (1280, 800))
+    for cam, why in [(FE_OMNI, "(no perspective model of opencv re-fits it one to one over its image: it is no "
+                               "perspective lens)"),
+                     (beyond, f"({100 * share_beyond_90(beyond):.3g} % of its image sees 90 degrees or more from the "
+                              "axis, where no perspective camera sees)")]:
+        with pytest.raises(InputError) as e:
+            to_foreign(cam, "opencv")
+        assert e.value.message == f"opencv has no model for a wide camera like this 'omni' camera {why}"
+        with pytest.raises(InputError) as e:
+            export_form(cam, "opencv")
+        assert e.value.message == f"opencv has no model for a wide camera like this 'omni' camera {why}"
+        assert e.value.hint == "export it with format kalibr (omni-radtan)"

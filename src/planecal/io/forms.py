@@ -176,9 +176,8 @@ def _convert(camera: Camera, tool: str, prefix: str, *, rig: bool, max_refit_rms
 
     try:  # (refused when the tool has no model of its family: has_foreign_form's rule, without its re-fit twice)
         form = to_foreign(camera, tool)
-    except InputError:
-        raise InputError(f"{prefix}{tool} has no model for a {camera.lens.family} camera like this "
-                         f"{camera.model!r} camera", hint=hint()) from None
+    except InputError as exc:  # (its message says why: "no model for a wide camera like this 'omni' camera (...)")
+        raise InputError(prefix + exc.message, hint=hint()) from None
     if through_pinhole(tool, form.name):
         share = share_beyond_90(form.camera)
         if share > 0.0:

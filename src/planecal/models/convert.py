@@ -429,8 +429,15 @@ def to_foreign(camera, tool: str, *, ignore: tuple[str, ...] = (), grid: int = 4
             far = form.fit_rms
     if not fits:
         tools = sorted({f.tool for m in available_models(family) for f in get_model(m).foreign if f.default})
-        near = "" if far is None else (f" (its nearest perspective camera is off by {far:.3g} px RMS: it is no "
-                                       "perspective lens)")
+        near = ""  # (why no perspective camera of the tool is offered, for a unified-sphere camera)
+        if far is not None:
+            near = f" (its nearest perspective camera is off by {far:.3g} px RMS: it is no perspective lens)"
+        elif camera.model in _PERSPECTIVE_LIMIT and persp is None:
+            near = (f" ({100 * share_beyond_90(camera):.3g} % of its image sees 90 degrees or more from the axis, "
+                    "where no perspective camera sees)")
+        elif camera.model in _PERSPECTIVE_LIMIT:
+            near = (f" (no perspective model of {tool} re-fits it one to one over its image: it is no perspective "
+                    "lens)")
         raise InputError(
             f"{tool} has no model for a {family} camera like this {camera.model!r} camera{near}",
             hint=f"export it to a format with a model for {family} cameras: {', '.join(tools) or 'none'}",
