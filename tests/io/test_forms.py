@@ -119,3 +119,21 @@ def test_a_camera_seeing_90_degrees_is_refused_by_every_format_that_projects_thr
         export(ds, "opencv-fisheye", tmp_path / "ds.yml")
     assert e.value.hint == "export it with format kalibr (ds-none)"
     assert export(ds, "kalibr", tmp_path / "ds.yaml")[0].is_file()
+
+
+def test_every_importer_reads_its_cameras_through_one_step():
+    """camera_from_form gives the file's camera in the smallest model that holds its numbers, or in the
+    model the file names where it is the same camera: the readers (OpenCV, Kalibr, COLMAP, mrcal, ROS)
+    each called smallest_model after it, each in its own way."""
+    from planecal.io.forms import camera_from_form
+    from planecal.models.base import form_by_name
+
+    model, form = form_by_name("colmap", "FULL_OPENCV")
+    zeros = [500.0, 501.0, 320.0, 240.0] + [0.0] * 8
+    assert camera_from_form(model, form, zeros, (640, 480)).model == "pinhole"
+    assert camera_from_form(model, form, zeros, (640, 480), prefer="opencv5").model == "opencv5"
+    k3 = zeros[:8] + [0.01] + [0.0] * 3
+    assert camera_from_form(model, form, k3, (640, 480)).model == "opencv5"
+    assert camera_from_form(model, form, k3, (640, 480), prefer="pinhole").model == "opencv5"  # (not that camera)
+    model, form = form_by_name("ros", "equidistant")
+    assert camera_from_form(model, form, [300.0, 300.0, 320.0, 240.0, 0.0, 0.0, 0.0, 0.0], (640, 480)).model == "kb4"

@@ -21,7 +21,6 @@ import numpy as np
 from .._errors import FileFormatError, InputError
 from .._util import atomic_write_text
 from ..models.base import form_by_name
-from ..models.convert import smallest_model
 from .forms import MAX_REFIT_RMS, camera_from_form, export_forms, read_text
 from .rigs import CameraRig
 
@@ -128,5 +127,5 @@ def read_colmap_cameras(path: str | os.PathLike) -> CameraRig:
             values[form.params.index(n)] -= PIXEL_OFFSET
         if f[0] in cams:
             raise FileFormatError(f"{where}: camera id {f[0]} appears twice")
-        cams[f[0]] = smallest_model(camera_from_form(model, form, values, (w, h), where=where))
+        cams[f[0]] = camera_from_form(model, form, values, (w, h), where=where)
     return CameraRig(cams, None, next(iter(cams)), None, str(path))

@@ -26,7 +26,7 @@ import numpy as np
 from .._errors import FileFormatError, InputError
 from ..models.base import ForeignModel, exact_form, get_model
 from ..models.camera import Camera
-from ..models.convert import ForeignForm, express_in, to_foreign
+from ..models.convert import ForeignForm, express_in, smallest_model, to_foreign
 from .export_formats import formats_holding, share_beyond_90, through_pinhole
 
 __all__ = ["MAX_REFIT_RMS", "export_form", "export_forms", "refit_note", "check_max_refit_rms", "camera_from_form",
@@ -246,7 +246,12 @@ def camera_from_form(
     where: str = "file",
     prefer: str | None = None,
 ) -> Camera:
-    """The planecal camera of another tool's model and values (the importers' common step).
+    """The planecal camera of another tool's model and values (the importers' common step): in the
+    model ``prefer`` where it is the same camera, else in the smallest model that holds the values
+    (:func:`~planecal.models.convert.smallest_model`: a pinhole written as ROS's ``plumb_bob`` with
+    zeros reads back as ``pinhole``, an ``opencv5`` with ``k3`` written as COLMAP's ``FULL_OPENCV``
+    as ``opencv5``). Every importer reads its cameras through this, so every format's round trip
+    gives one answer (docs/file_formats.md, "Which model is read back").
 
     Parameters
     ----------
@@ -282,12 +287,12 @@ def camera_from_form(
         cam = Camera(model, p, tuple(image_size))
     except InputError as exc:
         raise FileFormatError(f"{where}: {exc.message}", hint=exc.hint) from None
-    if prefer is not None and prefer != model:
+    if prefer is not None:
         try:
-            cam = express_in(cam, prefer)
+            return express_in(cam, prefer)
         except InputError:
-            pass  # the file's values are not exactly that model: keep the form's model
-    return cam
+            pass  # the file's values are not exactly that model: the smallest that holds them
+    return smallest_model(cam)
 
 
 def pose_from_file(R, t, where: str):

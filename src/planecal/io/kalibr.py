@@ -29,7 +29,6 @@ from .._errors import FileFormatError, InputError
 from .._util import atomic_write_text
 from ..geometry.pose import Pose
 from ..models.base import foreign_models, form_by_name
-from ..models.convert import smallest_model
 from .forms import MAX_REFIT_RMS, camera_from_form, export_forms, numbers, pose_from_file, read_yaml
 from .rigs import CameraRig, as_camera_rig
 
@@ -165,7 +164,7 @@ def read_kalibr(path: str | os.PathLike) -> CameraRig:
         n_dist = 0 if name.endswith("-none") and name in KALIBR_ALIASES else len(form.params) - n
         dist = numbers(e.get("distortion_coeffs", []), f"{where}: distortion_coeffs", n_dist)
         size = numbers(e["resolution"], f"{where}: resolution", 2)
-        cams[k] = smallest_model(camera_from_form(model, form, np.r_[intr, dist], tuple(size), where=where))
+        cams[k] = camera_from_form(model, form, np.r_[intr, dist], tuple(size), where=where)
         if i:
             T = e.get("T_cn_cnm1")
             if T is None:

@@ -23,7 +23,6 @@ from .._version import __version__
 from ..geometry.pose import Pose
 from ..models.base import form_by_name
 from ..models.camera import Camera
-from ..models.convert import smallest_model
 from .forms import MAX_REFIT_RMS, camera_from_form, export_form, numbers, read_text
 
 __all__ = ["write_cameramodel", "cameramodel_text", "read_cameramodel", "looks_like_cameramodel"]
@@ -125,6 +124,6 @@ def read_cameramodel(path: str | os.PathLike) -> tuple[Camera, Pose]:
     intr = numbers(list(d["intrinsics"]) if isinstance(d["intrinsics"], tuple) else d["intrinsics"],
                    f"{where}: intrinsics", len(form.params))
     size = numbers(d["imagersize"], f"{where}: imagersize", 2)
-    cam = smallest_model(camera_from_form(model, form, intr, tuple(size), where=where))
+    cam = camera_from_form(model, form, intr, tuple(size), where=where)
     rt = numbers(d.get("extrinsics", [0.0] * 6), f"{where}: extrinsics", 6)
     return cam, Pose.from_rotvec(rt[:3], rt[3:])

@@ -25,7 +25,6 @@ from .._errors import FileFormatError, InputError
 from .._util import atomic_path, write_json
 from ..models.base import foreign_models
 from ..models.camera import Camera
-from ..models.convert import smallest_model
 from .forms import MAX_REFIT_RMS, camera_from_form, export_form, export_forms, pose_from_file, refit_note
 from .rigs import CameraRig, as_camera_rig
 
@@ -333,8 +332,7 @@ def _camera(K: np.ndarray, D: np.ndarray | None, size, where: str, prefer: str |
         d = d[:longest]
     model, form = next((m, f) for m, f in forms if len(f.params) - 4 >= d.size)
     values = [K[0, 0], K[1, 1], K[0, 2], K[1, 2], *d]
-    cam = camera_from_form(model, form, values, size, skew=float(K[0, 1]), where=where, prefer=prefer)
-    return cam if prefer is not None and cam.model == prefer else smallest_model(cam)
+    return camera_from_form(model, form, values, size, skew=float(K[0, 1]), where=where, prefer=prefer)
 
 
 #: ``distortion_model`` values that mark a ``cv2.fisheye`` file (planecal writes ``fisheye``; ROS

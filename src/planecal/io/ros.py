@@ -33,7 +33,6 @@ from .._errors import FileFormatError, InputError
 from .._util import atomic_write_text
 from ..models.base import foreign_models, form_by_name
 from ..models.camera import Camera
-from ..models.convert import smallest_model
 from ..models.maps import check_alpha, new_camera_matrix, rectify_pair
 from .forms import (
     MAX_REFIT_RMS,
@@ -312,8 +311,8 @@ def read_camera_info(path: str | os.PathLike) -> CameraInfo:
         raise FileFormatError(f"{where}: {D.size} distortion coefficients for {model_name}, which has {n}")
     size = (numbers(d["image_width"], f"{where}: image_width", 1)[0], numbers(d["image_height"],
                                                                                 f"{where}: image_height", 1)[0])
-    cam = smallest_model(camera_from_form(model, form, np.r_[K[0, 0], K[1, 1], K[0, 2], K[1, 2], D[:n]], size,
-                                          skew=float(K[0, 1]), where=where))
+    cam = camera_from_form(model, form, np.r_[K[0, 0], K[1, 1], K[0, 2], K[1, 2], D[:n]], size,
+                           skew=float(K[0, 1]), where=where)
     R = _read_matrix(d, "rectification_matrix", (3, 3), where, required=False)
     P = _read_matrix(d, "projection_matrix", (3, 4), where, required=False)
     return CameraInfo(cam, str(d.get("camera_name", Path(path).stem)), np.eye(3) if R is None else R,
