@@ -24,9 +24,9 @@ import math
 import numpy as np
 
 from .._errors import FileFormatError, InputError
-from ..models.base import ForeignModel, get_model
+from ..models.base import ForeignModel, exact_form, get_model
 from ..models.camera import Camera
-from ..models.convert import ForeignForm, express_in, to_foreign
+from ..models.convert import ForeignForm, express_in, smallest_model, to_foreign
 from .export_formats import formats_holding, share_beyond_90, through_pinhole
 
 __all__ = ["MAX_REFIT_RMS", "export_form", "export_forms", "refit_note", "check_max_refit_rms", "camera_from_form",
@@ -99,7 +99,7 @@ def export_form(
     """
     limit = check_max_refit_rms(max_refit_rms)
     prefix = f"{who}: " if who else ""
-    form = _convert(camera, tool, prefix, rig=False)
+    form = _convert(camera, tool, prefix, rig=False, max_refit_rms=limit)
     if form.exact:
         return form
     if form.fit_rms > limit:
@@ -131,7 +131,8 @@ def export_forms(
     """
     limit = check_max_refit_rms(max_refit_rms)
     many = len(cameras) > 1
-    forms = {n: _convert(cam, tool, f"camera {n}: " if many else "", rig=many) for n, cam in cameras.items()}
+    forms = {n: _convert(cam, tool, f"camera {n}: " if many else "", rig=many, max_refit_rms=limit,
+                         hint_cameras=list(cameras.values())) for n, cam in cameras.items()}
     bad = [n for n, f in forms.items() if not f.exact and f.fit_rms > limit]
     if bad:
         parts = [_refusal(cameras[n], forms[n], tool, limit, f"camera {n}: " if many else "") for n in bad]
@@ -147,28 +148,36 @@ def export_forms(
     return forms
 
 
-def holding_hint(camera: Camera, *, rig: bool, exclude: tuple[str, ...] = ()) -> str:
+def holding_hint(camera: Camera | list[Camera], *, rig: bool, exclude: tuple[str, ...] = (),
+                 max_refit_rms: float = MAX_REFIT_RMS) -> str:
     """``export it with format kalibr (ds-none), or format colmap (re-fitted)``: the formats that hold
-    ``camera`` (:func:`~planecal.io.export_formats.formats_holding`), else planecal's own JSON."""
-    held = formats_holding(camera, rig=rig, exclude=exclude)
+    ``camera``, or every camera of a rig export (a list;
+    :func:`~planecal.io.export_formats.formats_holding`, re-fitted within ``max_refit_rms``), else
+    planecal's own JSON."""
+    held = formats_holding(camera, rig=rig, exclude=exclude, max_refit_rms=max_refit_rms)
     if not held:
         text = "export it with format json (planecal's own file holds every model)"
-        if share_beyond_90(camera) > 0.0:
+        if any(share_beyond_90(c) > 0.0 for c in (camera if isinstance(camera, list) else [camera])):
             text += ("; or calibrate with model=\"ds\", model=\"eucm\" or model=\"omni\", which Kalibr holds "
                      "beyond 90 degrees (kalibr ds-none, eucm-none, omni-radtan)")
         return text
     return "export it with " + ", or ".join(f"format {f} ({name or 're-fitted'})" for f, name in held.items())
 
 
-def _convert(camera: Camera, tool: str, prefix: str, *, rig: bool) -> ForeignForm:
+def _convert(camera: Camera, tool: str, prefix: str, *, rig: bool, max_refit_rms: float,
+             hint_cameras: list[Camera] | None = None) -> ForeignForm:
     """:func:`~planecal.models.to_foreign` of ``camera``, refused where ``tool`` cannot hold it: no
     model of its family, or an image reaching 90 degrees or more from the axis in a model that
-    projects through the pinhole coordinates (docs/file_formats.md, "Rays at 90 degrees or more")."""
+    projects through the pinhole coordinates (docs/file_formats.md, "Rays at 90 degrees or more").
+    The refusal's hint names the formats that hold ``hint_cameras`` (every camera of a rig export;
+    default ``camera``) at ``max_refit_rms``."""
+    def hint() -> str:  # (only for a refusal: it re-fits the cameras into every format)
+        return holding_hint(hint_cameras or camera, rig=rig, max_refit_rms=max_refit_rms)
+
     try:  # (refused when the tool has no model of its family: has_foreign_form's rule, without its re-fit twice)
         form = to_foreign(camera, tool)
-    except InputError:
-        raise InputError(f"{prefix}{tool} has no model for a {camera.lens.family} camera like this "
-                         f"{camera.model!r} camera", hint=holding_hint(camera, rig=rig)) from None
+    except InputError as exc:  # (its message says why: "no model for a wide camera like this 'omni' camera (...)")
+        raise InputError(prefix + exc.message, hint=hint()) from None
     if through_pinhole(tool, form.name):
         share = share_beyond_90(form.camera)
         if share > 0.0:
@@ -176,23 +185,43 @@ def _convert(camera: Camera, tool: str, prefix: str, *, rig: bool) -> ForeignFor
                 f"{prefix}{tool} cannot hold this {camera.model} camera: {100 * share:.3g} % of its image sees 90 "
                 f"degrees or more from the optical axis, and {tool}'s model {form.name} projects through x/z, y/z "
                 "(theta = atan r), so it would read those pixels as other rays",
-                hint=holding_hint(camera, rig=rig))
+                hint=hint())
     return form
 
 
 def _refusal(camera: Camera, form: ForeignForm, tool: str, limit: float, prefix: str) -> tuple[str, str]:
-    """The message of a re-fit worse than ``limit`` and its fix (without the max_refit_rms one)."""
+    """The message of a re-fit worse than ``limit`` and its fix (without the max_refit_rms one).
+
+    The fix is the calibration whose export is exact: without the skew (``skew=False``) and with
+    the terms the form holds (``distortion=...``) when the camera's own model, with the values the
+    form cannot hold at zero, has an exact form (a skewed ``opencv5`` in COLMAP's ``FULL_OPENCV``,
+    which is planecal's ``opencv8``: ``skew=False`` alone; an ``opencv8`` in Kalibr's
+    ``pinhole-radtan``: ``distortion=k1,k2,p1,p2``); else the model of the form (``model="kb4"``
+    for ROS's ``equidistant`` of an omni camera), with ``skew=False`` where the camera has a skew.
+    """
     lost = _unheld(camera, form)
     what = f" (it cannot hold {', '.join(lost)})" if lost else ""
-    fixes = []
-    if any(s.startswith("skew ") for s in lost):
-        fixes.append("skew=False (the skew fixed at 0)")
+    m = camera.lens
+    unheld = [i for i, (n, v) in enumerate(zip(camera.param_names, camera.params))
+              if v != 0.0 and n not in form.param_names and n not in ("fx", "fy", "cx", "cy")]
+    skew = any(camera.param_names[i] == "skew" for i in unheld)
+    drop = any(camera.param_names[i] != "skew" for i in unheld)  # terms the form cannot hold
+    held = [n for n in m.distortion_names if n in form.param_names]  # the camera's terms the form holds
+    zeroed = camera.params.copy()
+    zeroed[unheld] = 0.0
+    # the camera's own model without what the form cannot hold is exact (terms dropped by distortion=)
+    own = exact_form(camera.model, zeroed, tool) is not None and (not drop or (m.by_terms and bool(held)))
+    fixes = ["skew=False (the skew fixed at 0)"] if skew else []
     target = getattr(form.camera, "model", camera.model)
-    if target != camera.model:  # another family's model: the terms alone do not select it
-        fixes = [f'model="{target}" ({tool} {form.name} is planecal\'s {target})']
-    elif any(not s.startswith("skew ") for s in lost) or not lost:
-        terms = [n for n in form.param_names if n not in ("fx", "fy", "cx", "cy")]
-        fixes.append(f"distortion={','.join(terms) or 'none'} (the terms {tool} {form.name} holds)")
+    if own or target == camera.model:
+        if drop or not unheld:
+            terms = held if own else [n for n in form.param_names if n not in ("fx", "fy", "cx", "cy")]
+            fixes.append(f"distortion={','.join(terms) or 'none'} (the terms {tool} {form.name} holds)")
+    else:  # another model than the camera's: its terms alone do not select it
+        family = get_model(target).family
+        fit = ("" if family == m.family else
+               f", a {family} model: it fits this {m.family} lens about as the re-fit does")
+        fixes.append(f'model="{target}" ({tool} {form.name} is planecal\'s {target}{fit})')
     fix = f"calibrate with {' and '.join(fixes)} so that the export is exact"
     exact = [f"{fmt} ({name})" for fmt, name in formats_holding(camera).items() if name is not None]
     if exact:
@@ -217,7 +246,12 @@ def camera_from_form(
     where: str = "file",
     prefer: str | None = None,
 ) -> Camera:
-    """The planecal camera of another tool's model and values (the importers' common step).
+    """The planecal camera of another tool's model and values (the importers' common step): in the
+    model ``prefer`` where it is the same camera, else in the smallest model that holds the values
+    (:func:`~planecal.models.convert.smallest_model`: a pinhole written as ROS's ``plumb_bob`` with
+    zeros reads back as ``pinhole``, an ``opencv5`` with ``k3`` written as COLMAP's ``FULL_OPENCV``
+    as ``opencv5``). Every importer reads its cameras through this, so every format's round trip
+    gives one answer (docs/file_formats.md, "Which model is read back").
 
     Parameters
     ----------
@@ -253,12 +287,12 @@ def camera_from_form(
         cam = Camera(model, p, tuple(image_size))
     except InputError as exc:
         raise FileFormatError(f"{where}: {exc.message}", hint=exc.hint) from None
-    if prefer is not None and prefer != model:
+    if prefer is not None:
         try:
-            cam = express_in(cam, prefer)
+            return express_in(cam, prefer)
         except InputError:
-            pass  # the file's values are not exactly that model: keep the form's model
-    return cam
+            pass  # the file's values are not exactly that model: the smallest that holds them
+    return smallest_model(cam)
 
 
 def pose_from_file(R, t, where: str):
