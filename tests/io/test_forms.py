@@ -137,3 +137,13 @@ def test_every_importer_reads_its_cameras_through_one_step():
     assert camera_from_form(model, form, k3, (640, 480), prefer="pinhole").model == "opencv5"  # (not that camera)
     model, form = form_by_name("ros", "equidistant")
     assert camera_from_form(model, form, [300.0, 300.0, 320.0, 240.0, 0.0, 0.0, 0.0, 0.0], (640, 480)).model == "kb4"
+
+
+def test_the_refit_limit_is_one_number_in_its_three_places():
+    """The export's default re-fit limit, the limit the refusal hints apply and the fit that stops the search
+    for richer forms: three modules that cannot import each other (layers, start-up), one number (a hint that
+    named a format its export then refused came from such a mismatch)."""
+    from planecal.io import export_formats, forms
+    from planecal.models import convert
+
+    assert forms.MAX_REFIT_RMS == export_formats._MAX_REFIT_RMS == convert.GOOD_FIT_PX

@@ -216,5 +216,8 @@ def test_a_stereo_pair_is_written_in_ros_order_whatever_the_rigs_reference(tmp_p
     top_from_bottom = Pose(np.eye(3), [0.0, 100.0, 0.0])  # the bottom camera's centre is 100 mm below (+y)
     rig = CameraRig({"bottom": LEFT, "top": LEFT}, {"bottom": Pose.identity(), "top": top_from_bottom}, "bottom", "mm")
     assert ros_pair(rig) == ("top", "bottom")
-    top, bottom = (read_camera_info(p) for p in write_ros_stereo(tmp_path / "v", rig))
+    notes = []
+    top, bottom = (read_camera_info(p) for p in write_ros_stereo(tmp_path / "v", rig, notes=notes))
     assert top.P[1, 3] == 0 and bottom.P[1, 3] < 0 and bottom.P[0, 3] == 0
+    # (ROS's StereoCameraModel takes -P[0, 3] / fx as the baseline: 0 here; the export says so)
+    assert any("vertical pair" in n and "baseline as 0" in n for n in notes), notes

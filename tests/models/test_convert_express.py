@@ -53,3 +53,18 @@ def test_express_in_crosses_chains_only_where_the_cameras_are_one(rng):
     # strict=False (starting values) carries fx fy cx cy skew and drops the rest, as before
     loose = express_in(kb0, "pinhole", strict=False)
     confirm_equal(loose.params, kb0.params[:5], atol=0, what="kb4 start for a pinhole")
+
+
+def test_a_refusal_names_the_model_asked_for():
+    """express_in(opencv5 with k1, 'eucm') was refused as 'cannot be expressed in model pinhole' (the model
+    eucm passes through at alpha = 0), naming a model nobody asked for."""
+    import pytest
+
+    from planecal import InputError
+    from planecal.models import Camera
+    from planecal.models.convert import express_in
+
+    cam = Camera("opencv5", [500.0, 500.0, 320.0, 240.0, 0.0, -0.1, 0.0, 0.0, 0.0, 0.0], (640, 480))
+    with pytest.raises(InputError, match=r"cannot be expressed in model 'eucm': eucm is a pinhole camera only at "
+                                         r"alpha = 0.*k1 = -0.1"):
+        express_in(cam, "eucm")

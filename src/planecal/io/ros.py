@@ -249,6 +249,10 @@ def write_ros_stereo(
         rect = rectify_pair(fa.camera, fb.camera, Pose(rel.R, rel.t * scale), alpha=alpha, names=(a, b))
     except InputError as exc:  # (alpha is checked: the cause is a camera's or the pair's, and the maps name it)
         raise _pair_refusal(rig, forms, Pose(rel.R, rel.t * scale), alpha, exc, max_refit_rms) from None
+    if rect.vertical and notes is not None:  # (consistent files, but ROS's own stereo model reads them as baseline 0)
+        notes.append(f"{a}, {b} is a vertical pair: its second camera's P[1, 3] = -fy' B carries the baseline, and "
+                     "ROS's image_geometry StereoCameraModel reads it from P[0, 3] only (horizontal pairs): it takes "
+                     "this pair's baseline as 0; rotate the images by 90 degrees for ROS's stereo tools")
     out = ros_stereo_paths(folder, rig, (a, b))
     texts = []
     for (n, f, R, P), path in zip(((a, fa, rect.R1, rect.P1), (b, fb, rect.R2, rect.P2)), out):

@@ -191,7 +191,13 @@ def _across_chains(camera, model: str):
         values, base, _ = spec
         if base != camera.model and base not in chain(camera.model):
             return None
-        src = express_in(camera, base)
+        try:
+            src = express_in(camera, base)
+        except InputError as exc:  # (named by the model asked for, not by the one it passes through)
+            at = ", ".join(f"{n} = {v:g}" for n, v in values.items())
+            raise InputError(f"this {camera.model} camera cannot be expressed in model {model!r}: {model} is a "
+                             f"{base} camera only at {at}, and {exc.message.replace('the camera', 'this camera', 1)}",
+                             hint=exc.hint) from None
         m = get_model(model)
         p = m.default_params(*src.params[:4])
         p[4] = src.params[4]
