@@ -292,7 +292,8 @@ def test_a_file_in_dir_that_is_not_the_entry_s_result_is_replaced_only_with_forc
     assert not (tmp_path / "summary.csv").exists()
     (tmp_path / "cam01.json").write_text('{"my": "notes"}')
     code, _, err = run("batch", manifest, "-o", tmp_path)
-    assert code == 2 and "(unknown format None)" in err and (tmp_path / "cam01.json").read_text() == '{"my": "notes"}'
+    assert code == 2 and "(it cannot be read: unknown format None)" in err
+    assert (tmp_path / "cam01.json").read_text() == '{"my": "notes"}'
     (tmp_path / "cam01.json").write_text(original.decode())
     out = tmp_path / "out"
     out.mkdir()
@@ -308,6 +309,25 @@ def test_a_file_in_dir_that_is_not_the_entry_s_result_is_replaced_only_with_forc
     assert code == 2 and "is not a result of [[rig]] 'cam01' (it holds a single camera's calibration result)" in err
     code, stdout, _ = run("batch", manifest, "-o", out)  # the batch's own result and summary: skipped, replaced
     assert code == 0 and "0 done, 0 failed, 1 skipped" in stdout
+
+
+def test_an_entrys_own_result_that_does_not_load_is_redone_not_a_stop(tmp_path):
+    """Review 5 #1: an entry's earlier NAME.json of another planecal version (or damaged after the format
+    field) stopped the whole batch as 'not a result of [[camera]] ...', and only --force (every entry again)
+    went on. It is that entry's to redo, as a missing result is; the other entries are skipped as usual."""
+    import json
+
+    _cameras(tmp_path, n=2, corrupt=-1)
+    manifest = _manifest(tmp_path, ["cam00", "cam01"])
+    out = tmp_path / "out"
+    assert run("batch", manifest, "-o", out, "-q")[0] == 0
+    d = json.loads((out / "cam01.json").read_text())
+    d["version"] = 99
+    (out / "cam01.json").write_text(json.dumps(d))
+    code, stdout, err = run("batch", manifest, "-o", out)
+    no_traceback(err)
+    assert code == 0 and "1 done, 0 failed, 1 skipped" in stdout, (stdout, err)
+    assert json.loads((out / "cam01.json").read_text())["version"] != 99
 
 
 def test_an_entry_that_fails_keeps_no_result_a_later_run_would_skip(tmp_path):

@@ -414,10 +414,10 @@ def test_refined_known_pinhole_intrinsics_take_the_distortion_terms_asked_for_th
     n1 = list(obs.cameras)[0]
     truth = sc.cameras[0]
     guess = Camera("pinhole", np.r_[truth.params[:4] * [0.99, 0.99, 1.0, 1.0], 0.0], truth.image_size)
-    for distortion in ({n1: "k1,k2,p1,p2,k3"}, "k1,k2"):
+    r = calibrate_rig(obs, intrinsics={n1: guess}, refine_intrinsics=True, distortion={n1: "k1,k2,p1,p2,k3"})
+    cam = r.cameras[n1].camera
+    assert cam.model == "opencv5" and r.rms < 0.2, (cam.model, r.rms)
+    assert r.cameras[n1].free_names == ["fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"]
+    for distortion in (None, "k1,k2"):  # (given for all cameras: a known camera keeps its own model, the rule above)
         r = calibrate_rig(obs, intrinsics={n1: guess}, refine_intrinsics=True, distortion=distortion)
-        cam = r.cameras[n1].camera
-        assert cam.model == "opencv5" and r.rms < 0.2, (distortion, cam.model, r.rms)
-        assert r.options["intrinsics"][n1]["refined"][:4] == ["fx", "fy", "cx", "cy"]
-    r = calibrate_rig(obs, intrinsics={n1: guess}, refine_intrinsics=True)
-    assert r.cameras[n1].camera.model == "pinhole"
+        assert r.cameras[n1].camera.model == "pinhole"

@@ -570,7 +570,9 @@ def _existing(entry: Entry, path: Path) -> tuple[list[dict] | None, str]:
     try:
         res = load(path)
     except PlanecalError as exc:
-        return None, exc.message.removeprefix(f"{path}: ")
+        if _own_kind(entry, path):  # (this entry's kind of result that does not load: damaged, or another version)
+            return None, REDO
+        return None, "it cannot be read: " + exc.message.removeprefix(f"{path}: ")
     out = {"rows": [], "message": "result exists (pass --force to redo it)"}
     if entry.kind == "camera" and isinstance(res, CalibrationResult):
         out["rows"] = [_camera_row(entry.name, "camera", res.camera, res.std, res.rms, res.sigma0,
@@ -584,6 +586,27 @@ def _existing(entry: Entry, path: Path) -> tuple[list[dict] | None, str]:
         return None, f"it holds {what.get(type(res).__name__, 'a ' + type(res).__name__)}"
     out["warnings"] = _result_notes(res)  # (the result's own; what the reader printed then is not in the file)
     return _summary_rows(entry, out, "skipped", path.name), ""
+
+
+#: What :func:`_existing` says of a result of the entry's own kind that does not load (a file of another
+#: planecal version, or damaged): the entry is redone, as if it had no result (its file is replaced by the
+#: new result, or set aside if the entry fails), instead of stopping the batch.
+REDO = "redo"
+
+
+def _own_kind(entry: Entry, path: Path) -> bool:
+    """Whether ``path`` is a JSON object whose ``format`` is that of the entry's kind of result."""
+    import json
+
+    from ..solvers.results import CAMERA_FORMAT
+    from ..solvers.rig.results import RIG_RESULT_FORMAT
+
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return False
+    want = CAMERA_FORMAT if entry.kind == "camera" else RIG_RESULT_FORMAT
+    return isinstance(d, dict) and d.get("format") == want
 
 
 #: The suffix an entry's earlier result gets when the entry does not finish (see :func:`_set_aside`).
@@ -641,7 +664,9 @@ def cmd_batch(a) -> int:
             todo.append(e)
             continue
         done, why = _existing(e, path)
-        if done is None:  # (an observations file, another entry's kind, any other JSON: not this entry's to replace)
+        if why == REDO:
+            todo.append(e)
+        elif done is None:  # (an observations file, another entry's kind, any other JSON: not this entry's to replace)
             refused.append((e, path, why))
         else:
             rows[e.name] = done

@@ -672,12 +672,13 @@ def _known_intrinsics(intrinsics, rig: RigObservations, per_camera: dict,
 
 
 def _in_the_terms_model(k: KnownIntrinsics, name: str, distortion) -> KnownIntrinsics:
-    """A known camera whose intrinsics are refined, in the model of the ``distortion`` terms asked
-    for it (given for it, or for all cameras) where its own model lacks them and it is that model's
-    camera exactly (:func:`~planecal.models.convert.express_in`): a file of zero distortion reads as a
-    pinhole camera (:func:`~planecal.models.convert.smallest_model`), and ``k1,k2`` are then to be
-    estimated as an opencv5 camera's. Else as given (the terms are then checked against its model)."""
-    terms = distortion.get(name) if isinstance(distortion, Mapping) else distortion
+    """A known camera whose intrinsics are refined, in the model of the ``distortion`` terms given for
+    it by name where its own model lacks them and it is that model's camera exactly
+    (:func:`~planecal.models.convert.express_in`): a file of zero distortion reads as a pinhole camera
+    (:func:`~planecal.models.convert.smallest_model`), and ``{name: "k1,k2"}`` are then to be estimated
+    as an opencv5 camera's. Else as given: the terms are checked against its model, and a distortion
+    given for all cameras applies to it only in its own model (:func:`_camera_options`)."""
+    terms = distortion.get(name) if isinstance(distortion, Mapping) else None
     if terms is None:
         return k
     try:
