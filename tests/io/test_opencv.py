@@ -345,3 +345,29 @@ def test_the_intrinsics_file_of_opencvs_stereo_calib_sample_is_cameras_without_a
     assert load_intrinsics(f"{p}:cam2").camera == CAM8  # (what calibrate-rig --intrinsics right=FILE:cam2 reads)
     with pytest.raises(InputError, match="holds no camera poses, only intrinsics"):
         write_opencv_stereo(tmp_path / "s.yml", rig)
+
+
+def test_a_rig_without_poses_is_not_exported_to_mrcal_as_cameras_at_one_place(tmp_path):
+    """Review 5 #2: stereo_calib's intrinsics.yml (no R, T) loads as cameras without poses; its mrcal export
+    wrote identity extrinsics for both, i.e. cam2 exactly where cam1 is. Refused; one camera exports."""
+    import cv2
+    import pytest
+
+    from planecal import InputError
+    from planecal.io.readers import load
+    from planecal.io.writers import export
+
+    path = tmp_path / "intrinsics.yml"
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    for k in ("1", "2"):
+        fs.write(f"M{k}", np.array([[500.0, 0, 319.5], [0, 500.0, 239.5], [0, 0, 1]]))
+        fs.write(f"D{k}", np.array([[-0.1, 0.01, 0.0, 0.0, 0.0]]))
+    fs.write("image_width", 640)
+    fs.write("image_height", 480)
+    fs.release()
+    rig = load(path)
+    with pytest.raises(InputError, match="holds no poses of its cameras"):
+        export(rig, "mrcal", tmp_path / "m")
+    assert not (tmp_path / "m").exists()
+    export(rig.camera(rig.camera_names[1]), "mrcal", tmp_path / "one.cameramodel")
+    assert (tmp_path / "one.cameramodel").is_file()

@@ -183,6 +183,10 @@ def export(
         colmap.write_colmap_cameras(path, subject.cameras if kind == "rig" else {name or "camera": subject}, **kw)
     elif fmt == "mrcal":
         if kind == "rig":  # every camera converted (or refused) before any file is written
+            if not subject.cam_from_ref:  # (each cameramodel holds its camera's pose: identity would place all at one)
+                raise InputError(f"{subject.source} holds no poses of its cameras (intrinsics only), and "
+                                 "a mrcal rig is one cameramodel per camera with its pose in the rig",
+                                 hint="export one camera at a time (FILE:NAME), or a rig result with poses")
             forms = export_forms(subject.cameras, "mrcal", notes=notes, max_refit_rms=max_refit_rms)
             texts = [mrcal.cameramodel_text(subject.camera(n), cam_from_ref=subject.pose(n) if subject.cam_from_ref
                                             else None, units=subject.units, form=forms[n])
