@@ -101,6 +101,22 @@ def test_a_killed_worker_costs_its_chunk_not_the_sweep(dask2):
     client.wait_for_workers(2, timeout=60)  # the nanny restarts the worker for the other tests
 
 
+def _crash_on_one(x):
+    if x == 1:
+        os._exit(1)  # (the worker process dies, as out of memory or a crash in a library would take it)
+    return x * 10
+
+
+def test_a_task_that_takes_down_its_workers_is_its_item_lost_when_asked(dask2):
+    """A batch entry whose task killed every worker it was given to stopped the whole batch ('nothing was
+    written', though other results were): with on_lost, that item's result is on_lost(message) and the others
+    finish; without it, the run stops with one error."""
+    got = dict(dask2.as_completed(_crash_on_one, [0, 1, 2, 3], on_lost=lambda m: ("lost", m)))
+    assert got[0] == 0 and got[2] == 20 and got[3] == 30
+    assert got[1][0] == "lost" and "took down the Dask workers" in got[1][1]
+    dask2.client.wait_for_workers(2, timeout=60)
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -704,7 +704,8 @@ def cmd_batch(a) -> int:
                 # the summary of an earlier run would contradict the results written from now on
                 summary.unlink(missing_ok=True)  # (written again when this run ends, also when interrupted)
                 bar = Progress("batch", a.quiet, unit="entries")
-                for n_done, (k, res) in enumerate(ex.as_completed(run_entry, todo), 1):
+                lost = lambda message: {"status": "failed", "message": message, "warnings": []}  # noqa: E731
+                for n_done, (k, res) in enumerate(ex.as_completed(run_entry, todo, on_lost=lost), 1):
                     e = todo[k]
                     if res["status"] == "done":
                         write_json(out / f"{e.name}.json", res["result"], force=True)

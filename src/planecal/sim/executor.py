@@ -85,11 +85,15 @@ class Executor:
     workers: int = 1
     description: str = "in this process"
 
-    def as_completed(self, fn: Callable[[Any], Any], items: Sequence) -> Iterator[tuple[int, Any]]:
+    def as_completed(self, fn: Callable[[Any], Any], items: Sequence, *,
+                     on_lost: Callable[[str], Any] | None = None) -> Iterator[tuple[int, Any]]:
         """Yield ``(position, fn(items[position]))`` for every item, in the order they finish.
 
         An exception of ``fn`` propagates (after the executor's retries); the other items are
-        then abandoned.
+        then abandoned. ``on_lost(message)``: for an item whose task took down every worker it was
+        given to (a Dask ``KilledWorker``: out of memory, a crash in a library), its result is
+        ``on_lost(message)`` and the others go on (a batch records that entry as failed); without
+        it, that is an error of the whole run. In-process the process itself would be lost: ignored.
         """
         raise NotImplementedError
 
@@ -145,7 +149,7 @@ class Executor:
 class InProcessExecutor(Executor):
     """Runs every item in this process, one after the other (the default)."""
 
-    def as_completed(self, fn, items):
+    def as_completed(self, fn, items, *, on_lost=None):
         for k, item in enumerate(items):
             yield k, fn(item)
 
@@ -220,7 +224,7 @@ class DaskExecutor(Executor):
             return None
         return self.client.dashboard_link
 
-    def as_completed(self, fn, items):
+    def as_completed(self, fn, items, *, on_lost=None):
         distributed = _import_distributed()
         tag = uuid.uuid4().hex[:10]
         name = getattr(fn, "__name__", "task").strip("_") or "task"
@@ -236,6 +240,11 @@ class DaskExecutor(Executor):
                         "a task was cancelled on the Dask cluster (the scheduler restarted or dropped it); "
                         "nothing was written", hint="run the command again") from None
                 except distributed.KilledWorker as exc:
+                    if on_lost is not None:
+                        yield position[fut.key], on_lost(
+                            f"its task took down the Dask workers it ran on several times ({exc}): out of memory, or "
+                            "a crash in a library")
+                        continue
                     raise PlanecalError(
                         f"a task killed the Dask workers it ran on several times ({exc}); nothing was written",
                         hint="look for a worker running out of memory (the dashboard's worker logs)") from None
