@@ -34,12 +34,10 @@ from common import machine_info, time_interleaved  # noqa: E402
 from planecal import calibrate  # noqa: E402
 
 
-def run(views: int, repeats: int, square: bool, seed: int) -> dict:
-    cam = SPEED_CAMERA
-    if square:
-        p = list(cam.params)
-        p[1] = p[0]
-        cam = dataclasses.replace(cam, params=tuple(p))
+def time_held(cam, views: int, repeats: int, seed: int, label: str, held: dict, cv_label: str, cv_flag: int):
+    """The four calls of these benchmarks on ``bench_single``'s speed data of ``cam``, alternated
+    (:func:`common.time_interleaved`): planecal without and with the option ``held`` (``label``),
+    ``cv2.calibrateCamera`` without and with ``cv_flag`` (``cv_label``). Returns (timing, results)."""
     ds = random_dataset(np.random.default_rng([seed, views]), cam, grid(10, 7, SPEED_BOARD_PITCH), views,
                         SPEED_POSES, 0.3)
     obs = ds.observations()
@@ -47,12 +45,40 @@ def run(views: int, repeats: int, square: bool, seed: int) -> dict:
     size = cam.image_size
     fns = {
         "planecal": lambda: calibrate(obs),
-        "planecal fix_aspect": lambda: calibrate(obs, fix_aspect=True),
+        label: lambda: calibrate(obs, **held),
         "OpenCV": lambda: cv2.calibrateCamera(obj, img, size, None, None),
-        "OpenCV FIX_ASPECT_RATIO": lambda: cv2.calibrateCamera(obj, img, size, None, None,
-                                                               flags=cv2.CALIB_FIX_ASPECT_RATIO),
+        cv_label: lambda: cv2.calibrateCamera(obj, img, size, None, None, flags=cv_flag),
     }
-    timing, results = time_interleaved(fns, repeats, warmup=1)
+    return time_interleaved(fns, repeats, warmup=1)
+
+
+def print_table(argv, doc: str, seed: int, header: str, variants, run, row) -> int:
+    """The command line of these benchmarks (``--quick``, ``--seed``) and their table: ``run(views,
+    repeats, variant, seed)`` for 20 and 500 views (``--quick``: 20 and 100) and each variant, one
+    ``row(result)`` each under the ``|``-separated ``header``."""
+    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--seed", type=int, default=seed)
+    a = ap.parse_args(argv)
+    m = machine_info()
+    print(f"machine: {m['cpu_model']}, {m['usable_cpus']} CPUs, load {m['load_average_1_5_15']}")
+    plan = [(20, 3), (100, 1)] if a.quick else [(20, 9), (500, 3)]
+    print(header)
+    print("|" + "---|" * (header.count("|") - 1))
+    for views, reps in plan:
+        for variant in variants:
+            print(row(run(views, reps, variant, a.seed)), flush=True)
+    return 0
+
+
+def run(views: int, repeats: int, square: bool, seed: int) -> dict:
+    cam = SPEED_CAMERA
+    if square:
+        p = list(cam.params)
+        p[1] = p[0]
+        cam = dataclasses.replace(cam, params=tuple(p))
+    timing, results = time_held(cam, views, repeats, seed, "planecal fix_aspect", {"fix_aspect": True},
+                                "OpenCV FIX_ASPECT_RATIO", cv2.CALIB_FIX_ASPECT_RATIO)
     r_fix = results["planecal fix_aspect"]
     return {"views": views, "truth fy/fx": cam.params[1] / cam.params[0],
             "min_s": {k: t.min for k, t in timing.items()}, "median_s": {k: t.median for k, t in timing.items()},
@@ -61,26 +87,18 @@ def run(views: int, repeats: int, square: bool, seed: int) -> dict:
                     "OpenCV": results["OpenCV"][0], "OpenCV FIX_ASPECT_RATIO": results["OpenCV FIX_ASPECT_RATIO"][0]}}
 
 
+def _row(r: dict) -> str:
+    t = r["min_s"]
+    return (f"| {r['views']} | {r['truth fy/fx']:.4f} | {t['planecal']:.3f} s | {t['planecal fix_aspect']:.3f} s | "
+            f"{t['planecal fix_aspect'] / t['planecal']:.2f}x | {t['OpenCV']:.3f} s | "
+            f"{t['OpenCV FIX_ASPECT_RATIO']:.3f} s | "
+            f"{t['planecal fix_aspect'] / t['OpenCV FIX_ASPECT_RATIO']:.2f} | {r['aspect_warned']} |")
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--seed", type=int, default=20261217)
-    a = ap.parse_args(argv)
-    m = machine_info()
-    print(f"machine: {m['cpu_model']}, {m['usable_cpus']} CPUs, load {m['load_average_1_5_15']}")
-    plan = [(20, 3), (100, 1)] if a.quick else [(20, 9), (500, 3)]
-    print("| views | truth fy/fx | planecal | planecal fix_aspect | extra | OpenCV | OpenCV FIX_ASPECT_RATIO | "
-          "fix_aspect / OpenCV's | aspect warned |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for views, reps in plan:
-        for square in (False, True):
-            r = run(views, reps, square, a.seed)
-            t = r["min_s"]
-            print(f"| {views} | {r['truth fy/fx']:.4f} | {t['planecal']:.3f} s | {t['planecal fix_aspect']:.3f} s | "
-                  f"{t['planecal fix_aspect'] / t['planecal']:.2f}x | {t['OpenCV']:.3f} s | "
-                  f"{t['OpenCV FIX_ASPECT_RATIO']:.3f} s | "
-                  f"{t['planecal fix_aspect'] / t['OpenCV FIX_ASPECT_RATIO']:.2f} | {r['aspect_warned']} |", flush=True)
-    return 0
+    return print_table(argv, __doc__, 20261217,
+                       "| views | truth fy/fx | planecal | planecal fix_aspect | extra | OpenCV | "
+                       "OpenCV FIX_ASPECT_RATIO | fix_aspect / OpenCV's | aspect warned |", (False, True), run, _row)
 
 
 if __name__ == "__main__":

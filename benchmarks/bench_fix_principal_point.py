@@ -18,19 +18,16 @@ holds the centre of the camera matrix OpenCV builds itself: the image centre).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
 from pathlib import Path
 
 import cv2
-import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from bench_single import SPEED_BOARD_PITCH, SPEED_CAMERA, SPEED_POSES, grid, random_dataset  # noqa: E402
-from common import machine_info, time_interleaved  # noqa: E402
-from planecal import calibrate  # noqa: E402
+from bench_fix_aspect import print_table, time_held  # noqa: E402
+from bench_single import SPEED_CAMERA  # noqa: E402
 
 
 def run(views: int, repeats: int, centred: bool, seed: int) -> dict:
@@ -40,44 +37,25 @@ def run(views: int, repeats: int, centred: bool, seed: int) -> dict:
         p = list(cam.params)
         p[2], p[3] = (W - 1) / 2.0, (H - 1) / 2.0
         cam = dataclasses.replace(cam, params=tuple(p))
-    ds = random_dataset(np.random.default_rng([seed, views]), cam, grid(10, 7, SPEED_BOARD_PITCH), views,
-                        SPEED_POSES, 0.3)
-    obs = ds.observations()
-    obj, img = ds.opencv_inputs()
-    size = cam.image_size
-    fns = {
-        "planecal": lambda: calibrate(obs),
-        "planecal fix_pp": lambda: calibrate(obs, fix_principal_point=True),
-        "OpenCV": lambda: cv2.calibrateCamera(obj, img, size, None, None),
-        "OpenCV FIX_PP": lambda: cv2.calibrateCamera(obj, img, size, None, None,
-                                                     flags=cv2.CALIB_FIX_PRINCIPAL_POINT),
-    }
-    timing, results = time_interleaved(fns, repeats, warmup=1)
+    timing, results = time_held(cam, views, repeats, seed, "planecal fix_pp", {"fix_principal_point": True},
+                                "OpenCV FIX_PP", cv2.CALIB_FIX_PRINCIPAL_POINT)
     return {"views": views, "offset": (cam.params[2] - (W - 1) / 2.0, cam.params[3] - (H - 1) / 2.0),
             "min_s": {k: t.min for k, t in timing.items()},
             "warned": any("principal point held" in w for w in results["planecal fix_pp"].warnings)}
 
 
+def _row(r: dict) -> str:
+    t = r["min_s"]
+    return (f"| {r['views']} | {r['offset'][0]:.1f}, {r['offset'][1]:.1f} | {t['planecal']:.3f} s | "
+            f"{t['planecal fix_pp']:.3f} s | {t['planecal fix_pp'] / t['planecal']:.2f}x | "
+            f"{t['OpenCV']:.3f} s | {t['OpenCV FIX_PP']:.3f} s | "
+            f"{t['planecal fix_pp'] / t['OpenCV FIX_PP']:.2f} | {r['warned']} |")
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--seed", type=int, default=20261218)
-    a = ap.parse_args(argv)
-    m = machine_info()
-    print(f"machine: {m['cpu_model']}, {m['usable_cpus']} CPUs, load {m['load_average_1_5_15']}")
-    plan = [(20, 3), (100, 1)] if a.quick else [(20, 9), (500, 3)]
-    print("| views | centre offset [px] | planecal | planecal fix_pp | extra | OpenCV | OpenCV FIX_PRINCIPAL_POINT | "
-          "fix_pp / OpenCV's | warned |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for views, reps in plan:
-        for centred in (False, True):
-            r = run(views, reps, centred, a.seed)
-            t = r["min_s"]
-            print(f"| {views} | {r['offset'][0]:.1f}, {r['offset'][1]:.1f} | {t['planecal']:.3f} s | "
-                  f"{t['planecal fix_pp']:.3f} s | {t['planecal fix_pp'] / t['planecal']:.2f}x | "
-                  f"{t['OpenCV']:.3f} s | {t['OpenCV FIX_PP']:.3f} s | "
-                  f"{t['planecal fix_pp'] / t['OpenCV FIX_PP']:.2f} | {r['warned']} |", flush=True)
-    return 0
+    return print_table(argv, __doc__, 20261218,
+                       "| views | centre offset [px] | planecal | planecal fix_pp | extra | OpenCV | "
+                       "OpenCV FIX_PRINCIPAL_POINT | fix_pp / OpenCV's | warned |", (False, True), run, _row)
 
 
 if __name__ == "__main__":
