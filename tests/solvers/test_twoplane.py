@@ -593,6 +593,35 @@ def test_damaged_fields_are_named(key, value, match):
         TwoPlaneCamera.from_dict({**tp.to_dict(), key: value}, "m.json")
 
 
+@pytest.mark.parametrize("key, value, match", [
+    ("image_size", (512,), "image_size must be"),
+    ("image_size", "512x512", "image_size must be"),
+    ("order", 4, "order must be"),
+    ("order", 1.0, "order must be"),
+    ("perspectivity", "false", "perspectivity must be True or False"),
+    ("planes", "Dis36", "planes must name the two"),
+    ("planes", ("Dis36",), "planes must name the two"),
+    ("planes", ("a", "a"), "planes must name the two"),
+    ("world_from_plane1", np.eye(4), "world_from_plane1 must be a planecal Pose"),
+    ("A", None, "A must be a RationalMap"),
+    ("centre_plane1", [0.0, 0.0], "centre_plane1 must hold 3"),
+    ("centre_plane1", [0.0, np.nan, 1.0], "non-finite"),
+    ("margin", "2", "margin must be"),
+])
+def test_direct_construction_checks_the_fields(key, value, match):
+    """A TwoPlaneCamera built in Python gets the rules of a file (was: IndexError for a one-element
+    image_size or planes, "false" taken as True, a 2-vector centre reshaped with a numpy error)."""
+    import dataclasses
+
+    tp = calibrate_twoplane(obs_from_pixels(SynthCamera(), PAR, n=6), order=1).camera
+    dataclasses.replace(tp)  # (the fitted camera itself passes)
+    with pytest.raises(InputError, match=match):
+        dataclasses.replace(tp, **{key: value})
+    if tp.perspectivity:
+        with pytest.raises(InputError, match="needs the matrix C"):
+            dataclasses.replace(tp, C=None)
+
+
 # ----------------------------------------------------------------------------- bad input
 def _views(cam, planes, n=8):
     return obs_from_pixels(cam, planes, n).views

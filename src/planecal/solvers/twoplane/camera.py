@@ -187,13 +187,49 @@ class TwoPlaneCamera:
     converged: bool | None = None
 
     def __post_init__(self) -> None:
-        self.image_size = (int(self.image_size[0]), int(self.image_size[1]))
-        self.centre_plane1 = np.asarray(self.centre_plane1, dtype=np.float64).reshape(3)
-        if self.C is not None:
-            self.C = np.asarray(self.C, dtype=np.float64).reshape(3, 3)
-        self.planes = (str(self.planes[0]), str(self.planes[1]))
+        # built in Python (files are checked field by field in from_dict): the same rules, as InputError
+        size = self.image_size
+        if (isinstance(size, str | bytes) or np.ndim(size) != 1 or len(size) != 2
+                or not all(isinstance(x, int | np.integer) and not isinstance(x, bool) and x > 0 for x in size)):
+            raise InputError(f"image_size must be (width, height) in pixels, got {size!r}")
+        self.image_size = (int(size[0]), int(size[1]))
+        if isinstance(self.order, bool) or not isinstance(self.order, int | np.integer) or self.order not in (1, 2, 3):
+            raise InputError(f"order must be the mapping order 1, 2 or 3, got {self.order!r}")
+        self.order = int(self.order)
+        for key in ("perspectivity", "parallel"):
+            if not isinstance(getattr(self, key), bool | np.bool_):
+                raise InputError(f"{key} must be True or False, got {getattr(self, key)!r}")
         self.perspectivity = bool(self.perspectivity)
         self.parallel = bool(self.parallel)
+        planes = self.planes
+        if (isinstance(planes, str) or np.ndim(planes) != 1 or len(planes) != 2
+                or not all(isinstance(p, str) for p in planes) or planes[0] == planes[1]):
+            raise InputError(f"planes must name the two calibration views, e.g. ('Dis36', 'Dis71'), got {planes!r}")
+        self.planes = (planes[0], planes[1])
+        for key in ("world_from_plane1", "plane1_from_plane2"):
+            if not isinstance(getattr(self, key), Pose):
+                raise InputError(f"{key} must be a planecal Pose, got {type(getattr(self, key)).__name__}")
+        for key in ("A", "B", "Bbar") + (() if self.Abar is None else ("Abar",)):
+            m = getattr(self, key)
+            if not isinstance(m, RationalMap):
+                raise InputError(f"{key} must be a RationalMap, got {type(m).__name__}")
+            if m.order != self.order:
+                raise InputError(f"mapping {key} is of order {m.order}, the camera's order is {self.order}")
+        for key, shape in (("centre_plane1", (3,)), ("C", (3, 3))):
+            value = getattr(self, key)
+            if value is None:
+                continue
+            a = np.asarray(value, dtype=np.float64)
+            if a.size != int(np.prod(shape)) or not np.all(np.isfinite(a)):
+                raise InputError(f"{key} must hold {int(np.prod(shape))} finite numbers {shape}, got shape {a.shape}"
+                                 f"{'' if np.all(np.isfinite(a)) else ' with non-finite values'}")
+            setattr(self, key, a.reshape(shape))
+        if self.perspectivity and self.C is None:
+            raise InputError("a model with the perspectivity needs the matrix C (pi1 -> pi2)")
+        if not self.perspectivity and self.Abar is None:
+            raise InputError("a model without the perspectivity needs the projection mapping Abar")
+        if isinstance(self.margin, bool) or not isinstance(self.margin, int | float | np.integer | np.floating):
+            raise InputError(f"margin must be a non-negative number of pixels, got {self.margin!r}")
         self.margin = float(self.margin)
         if not np.isfinite(self.margin) or self.margin < 0:
             raise InputError(f"margin must be a non-negative number of pixels, got {self.margin!r}")
@@ -372,31 +408,33 @@ class TwoPlaneCamera:
                 if value is not None and not np.all(np.isfinite(value)):
                     raise FileFormatError(f"{where}: field {key!r} holds non-finite numbers",
                                           hint="the file was edited or damaged: correct the field, or calibrate again")
+            maps = {key: RationalMap.from_dict(d[key], f"{where}: {key}") for key in ("A", "B", "Bbar")}
+            maps["Abar"] = None if d.get("Abar") is None else RationalMap.from_dict(d["Abar"], f"{where}: Abar")
+            if fields["perspectivity"] and C is None:
+                raise FileFormatError(f"{where}: a model with the perspectivity needs the matrix 'C'")
+            if not fields["perspectivity"] and maps["Abar"] is None:
+                raise FileFormatError(f"{where}: a model without the perspectivity needs the mapping 'Abar'")
+            if any(m is not None and m.order != fields["order"] for m in maps.values()):
+                raise FileFormatError(f"{where}: the mappings' orders differ from 'order' ({fields['order']})")
             cam = cls(
                 **fields,
+                **maps,
                 world_from_plane1=pose("world_from_plane1"),
                 plane1_from_plane2=pose("plane1_from_plane2"),
-                A=RationalMap.from_dict(d["A"], f"{where}: A"),
-                B=RationalMap.from_dict(d["B"], f"{where}: B"),
-                Bbar=RationalMap.from_dict(d["Bbar"], f"{where}: Bbar"),
                 centre_plane1=centre,
                 region=ValidRegion.from_dict(d["image_region"], f"{where}: image_region"),
                 projection_region=ValidRegion.from_dict(d["projection_region"], f"{where}: projection_region"),
-                Abar=None if d.get("Abar") is None else RationalMap.from_dict(d["Abar"], f"{where}: Abar"),
                 C=C,
                 observations=embedded_observations(d, where),
                 **_fit_record(d, where),
             )
         except FileFormatError:
             raise
+        except InputError as exc:  # (the constructor's own checks)
+            hint = "the file was edited or damaged: correct the field, or calibrate again"
+            raise FileFormatError(f"{where}: {exc.message}", hint=hint) from None
         except (TypeError, ValueError) as exc:
             raise FileFormatError(f"{where}: invalid value ({exc})") from None
-        if cam.perspectivity and cam.C is None:
-            raise FileFormatError(f"{where}: a model with the perspectivity needs the matrix 'C'")
-        if not cam.perspectivity and cam.Abar is None:
-            raise FileFormatError(f"{where}: a model without the perspectivity needs the mapping 'Abar'")
-        if any(m.order != cam.order for m in (cam.A, cam.B, cam.Bbar)):
-            raise FileFormatError(f"{where}: the mappings' orders differ from 'order' ({cam.order})")
         return cam
 
     def save(self, path: str | os.PathLike, *, force: bool = False) -> Path:
