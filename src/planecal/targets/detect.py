@@ -314,16 +314,17 @@ def _beyond(target: Target, pts: np.ndarray, H: np.ndarray):
     res = q - apply_homography(H, target.object_points()[:, :2]).reshape(q.shape)
     sz = float(target.size)
 
-    def at(side: str, t: float, s: np.ndarray) -> np.ndarray:
+    def at(side: str, t: float | np.ndarray, s: np.ndarray) -> np.ndarray:
         s = np.asarray(s, dtype=np.float64)
+        t = np.broadcast_to(np.asarray(t, dtype=np.float64), s.shape)  # (one t per point, or one for all)
         g = res.transpose(1, 0, 2) if side in ("left", "right") else res  # g[k]: k-th row from the side
         if side in ("bottom", "right"):
             g = g[::-1]
-        lag = np.array([(t + 1) * (t + 2) / 2, -t * (t + 2), t * (t + 1) / 2])  # parabola through 0, -1, -2
-        r = np.tensordot(lag, g[:3], axes=1)  # (n_side, 2) residual t steps out
-        i0 = np.clip(np.floor(s).astype(int), 0, len(r) - 2)
+        lag = np.stack([(t + 1) * (t + 2) / 2, -t * (t + 2), t * (t + 1) / 2], 1)  # parabola through 0, -1, -2
+        i0 = np.clip(np.floor(s).astype(int), 0, g.shape[1] - 2)
         f = (s - i0)[:, None]
-        r = (1 - f) * r[i0] + f * r[i0 + 1]
+        # the residual t steps out at position s: the parabola over the 3 rows, interpolated along the side
+        r = (1 - f) * np.einsum("nk,knc->nc", lag, g[:3, i0]) + f * np.einsum("nk,knc->nc", lag, g[:3, i0 + 1])
         out = {"top": (s, -t), "bottom": (s, target.rows - 1 + t),
                "left": (-t, s), "right": (target.cols - 1 + t, s)}[side]
         xy = np.stack(np.broadcast_arrays(*out), axis=1) * sz
@@ -446,21 +447,35 @@ def _check_chessboard(gray: np.ndarray, target: Target, pts: np.ndarray, window:
         return f"{n_bad} of the points are not chessboard corners"
     h, w = gray.shape
     at = _beyond(target, pts, H)
+    # the next row beyond every side at once (one cornerSubPix and one harmonics call), judged per side
+    sides, UV, EX, EY = [], [], [], []
     for name, xy in _ring(target).items():
         n = len(xy)
-        uv, ix = at(name, 1.0, np.arange(n)), np.arange(n)
+        ix = np.arange(n)
+        uv, out, back = np.split(at(name, np.repeat([1.0, 1.5, 0.5], n), np.tile(ix, 3)), 3)
         along = np.gradient(uv, axis=0)
-        step = at(name, 1.5, ix) - at(name, 0.5, ix)
+        step = out - back
         ex, ey = (step, along) if name in ("left", "right") else (along, step)
         inside = np.all((uv >= window + 1) & (uv <= np.array([w, h]) - window - 2), axis=1)
         if inside.sum() < 2:
             continue
-        start = np.ascontiguousarray(uv[inside].reshape(-1, 1, 2), dtype=np.float32)
-        ref_uv = cv2.cornerSubPix(gray, start, (window, window), (-1, -1), _SUBPIX_CRITERIA).reshape(-1, 2)
-        ref_uv = ref_uv.astype(np.float64)
-        far = np.linalg.norm(ref_uv - uv[inside], axis=1) > window
-        ref_uv[far] = uv[inside][far]
-        hh = _x_corner_harmonics(gray, ref_uv, ex[inside], ey[inside])
+        sides.append((name, int(inside.sum())))
+        UV.append(uv[inside])
+        EX.append(ex[inside])
+        EY.append(ey[inside])
+    if not sides:
+        return None
+    uv = np.concatenate(UV)
+    start = np.ascontiguousarray(uv.reshape(-1, 1, 2), dtype=np.float32)
+    ref_uv = cv2.cornerSubPix(gray, start, (window, window), (-1, -1), _SUBPIX_CRITERIA).reshape(-1, 2)
+    ref_uv = ref_uv.astype(np.float64)
+    far = np.linalg.norm(ref_uv - uv, axis=1) > window
+    ref_uv[far] = uv[far]
+    hh_all = _x_corner_harmonics(gray, ref_uv, np.concatenate(EX), np.concatenate(EY))
+    first = 0
+    for name, n in sides:
+        hh = hh_all[first : first + n]
+        first += n
         ok = np.isfinite(hh).all(axis=1)
         if ok.sum() >= 2 and _x_corner_ok(hh[ok], ref).mean() >= 0.5 and not (
                 _squares_continue(gray, target, at, name) < _SQUARES_CONTINUE):
