@@ -180,6 +180,17 @@ def test_a_camera_without_a_pinhole_view_is_refused_by_its_own_cause(tmp_path):
         write_camera_info(tmp_path / "k.yaml", kb4, alpha=None)
 
 
+def test_formats_holding_names_ros_only_for_cameras_with_a_pinhole_view():
+    """A hint listed `--format ros` for a camera whose export to ROS is refused (no pinhole view at
+    alpha 0: a fitted distortion that folds before the image border)."""
+    from planecal.io.export_formats import formats_holding
+
+    folded, fine = formats_holding(FOLDED), formats_holding(LEFT)
+    assert "ros" in fine and "ros" not in folded
+    assert folded == {"opencv": "opencv5", "mrcal": "LENSMODEL_OPENCV5", "colmap": "FULL_OPENCV"}
+    assert "ros" not in formats_holding([LEFT, FOLDED], rig=True) and "ros" in formats_holding([LEFT, LEFT], rig=True)
+
+
 def test_a_stereo_pair_is_written_in_ros_order_whatever_the_rigs_reference(tmp_path):
     """ROS's stereo model (image_geometry's StereoCameraModel: baseline -Tx / fx of the second camera,
     depth -Tx / disparity) needs the second camera on the +x side of the first in the rectified frame.

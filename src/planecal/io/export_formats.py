@@ -92,28 +92,46 @@ def formats_holding(camera, *, rig: bool = False, exclude: tuple[str, ...] = (),
         if fmt in exclude or not (info.rig if rig else info.camera) or (fmt in _PAIRS and len(cameras) > 2):
             continue
         for tool in tools:
-            held = [_held_by(c, tool, max_refit_rms) for c in cameras]
+            held = [_held_by(c, tool, max_refit_rms, pinhole_view=fmt == "ros") for c in cameras]
             if all(h is not False for h in held):
                 out[fmt] = None if None in held else ", ".join(dict.fromkeys(held))
                 break
     return out
 
 
-def _held_by(camera, tool: str, max_refit_rms: float) -> str | None | bool:
+def _held_by(camera, tool: str, max_refit_rms: float, *, pinhole_view: bool = False) -> str | None | bool:
     """How ``tool``'s models hold ``camera`` (:func:`formats_holding`): the name of its exact form, None
-    for a re-fit within ``max_refit_rms`` that keeps its rays where the form can hold them, else False."""
+    for a re-fit within ``max_refit_rms`` that keeps its rays where the form can hold them, else False.
+
+    ``pinhole_view`` (ROS: a camera_info holds the projection P of a pinhole view of the undistorted
+    image): a perspective form must also have one without black border (alpha 0), which a fitted
+    distortion that folds before the image border does not (:func:`planecal.models.maps.new_camera_matrix`
+    refuses it, and so does the ROS export).
+    """
     from .._errors import InputError
     from ..models.base import exact_form
     from ..models.convert import to_foreign
+    from ..models.maps import new_camera_matrix
+
+    def viewable(cam, name: str) -> bool:
+        if not pinhole_view or name == "equidistant":  # (ROS's fisheye: K / (1 + alpha), no rectangle)
+            return True
+        try:
+            new_camera_matrix(cam, 0.0)
+        except InputError:
+            return False
+        return True
 
     wide = share_beyond_90(camera) > 0.0
     hit = exact_form(camera.model, camera.params, tool)
     if hit is not None:
-        return False if wide and through_pinhole(tool, hit[1].name) else hit[1].name
+        if wide and through_pinhole(tool, hit[1].name):
+            return False
+        return hit[1].name if viewable(camera, hit[1].name) else False
     try:
         form = to_foreign(camera, tool)
     except InputError:  # (no model of the camera's kind)
         return False
     if form.fit_rms > max_refit_rms or (through_pinhole(tool, form.name) and share_beyond_90(form.camera) > 0.0):
         return False
-    return None
+    return None if viewable(form.camera, form.name) else False
