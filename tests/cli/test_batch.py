@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from planecal.cli.batch import manifest_words
+from planecal.cli.batch import manifest_text, manifest_words
 
 from conftest import no_traceback
 from conftest import run_cli as run
@@ -20,7 +20,7 @@ def test_flags_become_manifest_keys():
         "add --refine-board SIGMA, or drop --board-sigma-z": "add refine_board = SIGMA, or drop board_sigma_z",
         "--init has no effect with --method tsai": 'init has no effect with method = "tsai"',
         "to keep the skew at 0 use --no-skew, to estimate it drop --fix skew":
-            "to keep the skew at 0 use skew = false, to estimate it drop fix skew",
+            'to keep the skew at 0 use skew = false, to estimate it drop fix = "skew"',
         "pass --target, e.g. --target chessboard:9x6:30mm (inner":
             'pass target, e.g. target = "chessboard:9x6:30mm" (inner',
         "--every 2 has no effect": "every = 2 has no effect",
@@ -39,6 +39,16 @@ def test_flags_become_manifest_keys():
         '(e.g. distortion = "k1,k2,p1,p2"), or distortion = "none"'
     assert manifest_words("name it, e.g. --model kb4, or use --model auto", "camera") == \
         'name it, e.g. model = "kb4", or use model = "auto"'
+    # review 5 F3: a list or a name after --fix / --reference is the flag's value (was prose: 'fix cx,cy',
+    # 'reference right'); a sentence's full stop is not part of a value; prose words stay prose
+    assert manifest_words("pass --start cx=320,cy=240 with --fix cx,cy", "camera") == \
+        'pass start = "cx=320,cy=240" with fix = "cx,cy"'
+    assert manifest_words("--reference right", "rig") == 'reference = "right"'
+    assert manifest_words("try --model auto or --distortion none.", "rig") == \
+        'try model = "auto" or distortion = "none".'
+    assert manifest_words("use --fix to hold them", "camera") == "use fix to hold them"
+    assert manifest_text("drop fix_principal_point for that camera", "rig") == \
+        "drop fix_principal_point = true (it holds every camera's centre of the entry)"
     # a rig's cameras are cameras = {...} in the manifest, --camera NAME=INPUT on the command line
     assert manifest_words("--camera right: no file matches 'R*.jpg'", "rig") == \
         "cameras.right: no file matches 'R*.jpg'"
@@ -55,7 +65,8 @@ def test_flags_become_manifest_keys():
      'target = "chessboard:9x6:30mm"'),
     (RIG + "refine_intrinsics = true\n", "[[rig]] 'r': refine_intrinsics = true refines the cameras given by "
      "intrinsics, but there are none", 'add intrinsics = ["NAME=FILE"]'),
-    (RIG + 'reference = "nope"\n', "[[rig]] 'r': reference 'nope' is not a camera of the rig (cameras: left, right)",
+    (RIG + 'reference = "nope"\n',
+     "[[rig]] 'r': reference = \"nope\" is not a camera of the rig (cameras: left, right)",
      "name one of left, right"),
     (RIG + 'model = "fish=kb4"\n', "[[rig]] 'r': model = \"fish=...\": 'fish' is not a camera of the rig",
      "left, right"),

@@ -90,6 +90,10 @@ def _is_number(text: str) -> bool:
 
 
 _WORDS: dict[str, tuple[re.Pattern, dict]] = {}
+#: keys whose values are names (parameters, a camera): a word after their flag is its value
+_NAME_VALUED = ("fix", "reference")
+#: words that follow a flag as prose, never as its value (``lower --min-views to 3``)
+_PROSE = frozenset("a an and as at by for from has have if in is it of on only or that the to when which with".split())
 
 
 def manifest_words(text: str, kind: str) -> str:
@@ -108,7 +112,7 @@ def manifest_words(text: str, kind: str) -> str:
         alt = "|".join(re.escape(f) for f in sorted(flags, key=len, reverse=True))
         # (a value ends at a space, ';', ')', ', ' or ': ': a comma without a space is inside it, k1,k2)
         _WORDS[kind] = (re.compile(rf"(?:argument )?(?<![\w-])({alt})(?![\w-])"
-                                   rf"(?: ([^\s;)]+?)(?=,\s|,?$|[\s;)]|:\s|:?$))?"), flags)
+                                   rf"(?: ([^\s;)]+?)(?=,\s|,?$|\.\s|\.?$|[\s;)]|:\s|:?$))?"), flags)
     pattern, flags = _WORDS[kind]
     if kind == "rig":  # the rig's cameras: --camera NAME=INPUT on the command line, cameras = {...} here
         text = re.sub(r"(?<![\w-])--camera ([\w.-]+)=(\S+?)(?=,\s|,?$|[\s;)])",
@@ -131,10 +135,14 @@ def manifest_words(text: str, kind: str) -> str:
             return f'{key} = ["{value}"]'  # (a list in the manifest: one item per flag given)
         if value == act.metavar or (_is_number(value) and act.type not in (None, str)):
             return f"{key} = {value}"
-        if text:
-            return f'{key} = "{value}"'
+        if text or ("," in value or key in _NAME_VALUED) and value.lower() not in _PROSE:
+            # (a list, cx,cy, or a name, reference right: a value, not prose; a quoted name, 'nope', unquoted)
+            return f'{key} = "{value[1:-1] if len(value) > 1 and value[0] == value[-1] == chr(39) else value}"'
         return f"{key} {value}"
 
+    # a remedy that applies to the whole entry: in a manifest, not "on the command line"
+    text = re.sub(r"\(it holds every camera's (\w+) on the command line\)",
+                  r"(it holds every camera's \1 of the entry)", text)
     return pattern.sub(sub, text)
 
 
