@@ -284,5 +284,6 @@ def view_scatter_warning(vs: ViewScatter | None, *, where: str = "", more_terms:
             "errors are correlated within views (detector bias, lens or board errors the model does not describe"
             + (", or held values that are not the camera's" if held else "") + "); "
             f"take the standard deviations as that many times larger, or reduce the cause: {', '.join(causes)}; "
-            f"`planecal diff` of the calibrations from two halves of the {clusters} shows the real scatter "
-            "(docs/weak_data.md, 'Standard deviations on real data')")
+            f"the parameters of calibrations from two halves of the {clusters} (`planecal show` of each) show the "
+            "real scatter, which `planecal diff`'s projections hide where it is in the principal point (a common "
+            "rotation is removed) (docs/weak_data.md, 'Standard deviations on real data')")
