@@ -148,8 +148,10 @@ def test_a_camera_without_a_pinhole_view_is_refused_by_its_own_cause(tmp_path):
     assert msg.startswith("ros cannot hold this opencv5 camera: ") and "90 degrees" not in msg
     assert msg.endswith("and this camera has none: the opencv5 camera's model maps no ray onto 121 points of its "
                         "image border (its fitted distortion folds before the image edges, e.g. the corners: the "
-                        "calibration's views did not reach there), so no new view can be fitted to its image")
-    assert hint == ("calibrate with views near the image corners and edges, or with fewer distortion terms; "
+                        "calibration's views did not reach there, or the lens is wider than the model describes), "
+                        "so no new view can be fitted to its image")
+    assert hint == ("calibrate with views near the image corners and edges, or with fewer distortion terms, or (a "
+                    "lens this wide) with a wide-angle model (model='kb4', or model='auto'); "
                     "or export it with format opencv (opencv5), or format mrcal (LENSMODEL_OPENCV5), "
                     "or format colmap (FULL_OPENCV)")
     rel = Pose(np.eye(3), [-0.12, 0.0, 0.0])
@@ -158,7 +160,8 @@ def test_a_camera_without_a_pinhole_view_is_refused_by_its_own_cause(tmp_path):
                                                    "left", "m"))
     assert "and camera top has none: the opencv5 camera's model maps no ray onto" in e.value.message
     assert e.value.hint.startswith("calibrate with views near the image corners and edges, or with fewer distortion "
-                                   "terms; or export it with format opencv-stereo (opencv5)")
+                                   "terms, or (a lens this wide) with a wide-angle model (model='kb4', or "
+                                   "model='auto'); or export it with format opencv-stereo (opencv5)")
     # a fisheye pair turned by 60 degrees: its rectified frames put an edge of the image beyond 90 degrees
     kb4 = Camera("kb4", [300.0, 300.0, 320.0, 240.0, 0.0, 0.0, 0.0, 0.0, 0.0], (640, 480))
     turned = Pose(R_from_rotvec(np.radians([0.0, 60.0, 0.0])), [-0.1, 0.0, 0.0])

@@ -254,8 +254,9 @@ def _border_rays(camera: Camera, step: float = 4.0) -> tuple[np.ndarray, ...]:
             raise InputError(
                 f"the {camera.model} camera's model maps no ray onto {k} points of its image border (its fitted "
                 "distortion folds before the image edges, e.g. the corners: the calibration's views did not reach "
-                "there), so no new view can be fitted to its image",
-                hint="calibrate with views near the image corners and edges, or with fewer distortion terms; "
+                "there, or the lens is wider than the model describes), so no new view can be fitted to its image",
+                hint="calibrate with views near the image corners and edges, or with fewer distortion terms, or "
+                     "(a lens this wide) with a wide-angle model (model='kb4', or model='auto'); "
                      "or give the new camera matrix explicitly")
         out.append(d[ok])
     return tuple(out)
