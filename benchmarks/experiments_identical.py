@@ -8,6 +8,12 @@ Two checks, both byte for byte:
 
       python benchmarks/experiments_identical.py docs [--only weima1994_explicit.csv,...] [--workers 2]
 
+* ``docs-cli``: runs the command lines of docs/experiments/*.md, ``planecal simulate NAME
+  --trials T --csv ...`` without ``--seed`` (every experiment's own seed is that of its committed
+  table), and compares each CSV with the committed file (:data:`DOCS_CLI`)::
+
+      python benchmarks/experiments_identical.py docs-cli [--only zhang2003_fig1.csv,...] [--workers 2]
+
 * ``cli``: runs ``planecal simulate NAME --trials T --seed S --csv ...`` for every experiment
   with this source tree and with a reference tree (e.g. an export of the commit before a
   change: ``git archive BASE | tar -x -C /tmp/base``) and compares the CSV files and the
@@ -65,6 +71,39 @@ def _docs_jobs(runner):
     }
 
 
+#: Committed CSV -> the ``planecal simulate`` experiment and trial count that reproduce it (default seed).
+DOCS_CLI = {
+    "zhang2003_fig1.csv": ("zhang2003-fig1", 100),
+    "zhang2003_fig2a.csv": ("zhang2003-fig2", 100),
+    "zhang2003_fig2b.csv": ("zhang2003-fig2-fixed-y0", 100),
+    "zhang2003_table1.csv": ("zhang2003-table1", 100),
+    "ueshiba2003_fig5.csv": ("ueshiba2003-fig5", 100),
+    "ueshiba2003_fig6.csv": ("ueshiba2003-fig6", 100),
+    "ueshiba2003_fig7.csv": ("ueshiba2003-fig7", 100),
+    "ueshiba2003_fig8.csv": ("ueshiba2003-fig8", 100),
+    "weima1994_3d.csv": ("weima1994-3d", 20),
+    "weima1994_3d_radial.csv": ("weima1994-3d-radial", 20),
+    "weima1994_explicit.csv": ("weima1994-explicit", 20),
+    "weima1994_points.csv": ("weima1994-points", 10),
+    "weima1994_projection.csv": ("weima1994-projection", 20),
+    "weima1994_projection_radial.csv": ("weima1994-projection-radial", 20),
+}
+
+
+def docs_cli(only: list[str], workers: int | None) -> int:
+    bad = 0
+    with tempfile.TemporaryDirectory(prefix="planecal-docs-cli-") as tmp:
+        for name in only or list(DOCS_CLI):
+            experiment, trials = DOCS_CLI[name]
+            t0 = time.perf_counter()
+            text, _ = _simulate(ROOT / "src", experiment, trials, None, Path(tmp), workers)
+            same = text == (DATA / name).read_bytes()
+            bad += not same
+            print(f"{name}: planecal simulate {experiment} --trials {trials}: {'identical' if same else 'DIFFERENT'} "
+                  f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    return int(bad > 0)
+
+
 def docs(only: list[str], workers: int | None) -> int:
     from planecal.sim.executor import open_executor
     from planecal.sim.harness import Runner
@@ -81,11 +120,13 @@ def docs(only: list[str], workers: int | None) -> int:
     return int(bad > 0)
 
 
-def _simulate(src: Path, name: str, trials: int, seed: int, out: Path, workers: int | None) -> tuple[bytes, bytes]:
+def _simulate(src: Path, name: str, trials: int, seed: int | None, out: Path,
+              workers: int | None) -> tuple[bytes, bytes]:
+    """CSV bytes and printed table of ``planecal simulate`` (``seed`` None: the experiment's own)."""
     env = dict(os.environ, PYTHONPATH=str(src), OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
     csv = out / f"{name}.csv"
-    cmd = [sys.executable, "-m", "planecal", "simulate", name, "--trials", str(trials), "--seed", str(seed),
-           "--csv", str(csv)] + ([] if workers is None else ["--workers", str(workers)])
+    cmd = [sys.executable, "-m", "planecal", "simulate", name, "--trials", str(trials), "--csv", str(csv)] \
+        + ([] if seed is None else ["--seed", str(seed)]) + ([] if workers is None else ["--workers", str(workers)])
     p = subprocess.run(cmd, capture_output=True, env=env)
     if p.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} (PYTHONPATH={src}) exited {p.returncode}: {p.stderr.decode()[-300:]}")
@@ -119,6 +160,9 @@ def main() -> int:
     d = sub.add_parser("docs", help="re-run committed docs/data tables")
     d.add_argument("--only", default="", help="comma-separated CSV names")
     d.add_argument("--workers", type=int, default=None, help="run on a local Dask cluster of N workers")
+    dc = sub.add_parser("docs-cli", help="the command lines of docs/experiments against the committed tables")
+    dc.add_argument("--only", default="", help="comma-separated CSV names")
+    dc.add_argument("--workers", type=int, default=None, help="run on a local Dask cluster of N workers")
     c = sub.add_parser("cli", help="planecal simulate, this tree against a reference tree")
     c.add_argument("--reference", type=Path, required=True, help="the reference tree's src folder")
     c.add_argument("--trials", type=int, default=2)
@@ -129,6 +173,8 @@ def main() -> int:
     only = [s for s in a.only.split(",") if s]
     if a.cmd == "docs":
         return docs(only, a.workers)
+    if a.cmd == "docs-cli":
+        return docs_cli(only, a.workers)
     return cli(a.reference, a.trials, a.seed, a.workers, only)
 
 

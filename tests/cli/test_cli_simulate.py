@@ -88,3 +88,33 @@ def test_without_dask_the_workers_option_names_the_extra(tmp_path):
     first = p.stderr.strip().splitlines()[0]
     assert first.startswith("error: ") and "planecal[distributed]" in first
     assert not (tmp_path / "x.csv").exists()
+
+
+@pytest.mark.parametrize("name,reference", [
+    # the benchmarks' calls behind docs/data (zhang2003_experiments.py: master seed 2003 + 3 for fig2b;
+    # bench_rig.py experiments: the sigmas with 0 and the function's seed; weima1994_experiments.py: 1994)
+    ("zhang2003-fig2-fixed-y0", "z.to_csv(z.fig2(trials=1, seed=2006, reading='fixed-y0'))"),
+    ("ueshiba2003-fig5", "U.to_csv(U.fig5(trials=1, sigmas=(0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5)))"),
+    ("weima1994-explicit", "w.to_csv(w.run_3d(1, 1994, calibration=('Dis62', 'Dis71'), "
+                           "methods=('Mmatrix', 'CMmatrix', 'Classic'), config=w.VARIANTS['decentered']))"),
+])
+def test_without_seed_the_cli_runs_the_trials_of_the_committed_table(tmp_path, name, reference):
+    """`planecal simulate NAME --trials T` without --seed is the benchmark's run behind docs/data/NAME.csv
+    (was seed 0 for every experiment: no command line reproduced a committed table)."""
+    from planecal.sim.experiments import ueshiba2003 as U  # noqa: F401
+    from planecal.sim.experiments import weima1994 as w  # noqa: F401
+    from planecal.sim.experiments import zhang2003 as z  # noqa: F401
+
+    out = tmp_path / "t.csv"
+    code, _, err = run("simulate", name, "--trials", "1", "--csv", out, "-q")
+    assert code == 0, err
+    assert out.read_text(encoding="utf-8") == eval(reference)
+
+
+def test_help_names_the_default_trials_and_seed():
+    """--help said "100 for zhang2003-*" only (weima1994-* run 3) and "--seed ... default 0"."""
+    code, out, _ = run("simulate", "--help")
+    text = " ".join(out.split())
+    assert code == 0
+    assert "3 for weima1994-*" in text and "100 for zhang2003-* and ueshiba2003-*" in text
+    assert "the experiment's own, the seed of its table in docs/data" in text and "default 0" not in text

@@ -46,9 +46,12 @@ def cli_executor(a: argparse.Namespace):
 def _setup(p):
     p.add_argument("experiment", help="e.g. zhang2003-fig1, zhang2003-table1, ueshiba2003-fig5, weima1994-3d")
     p.add_argument("--trials", type=int, default=None,
-                   help="Monte-Carlo trials per setting (default: the experiment's, 100 for zhang2003-*)")
+                   help="Monte-Carlo trials per setting (default: the experiment's: 100 for zhang2003-* and "
+                        "ueshiba2003-*, 3 for weima1994-*, 1 for weima1994-pairs)")
     p.add_argument("--csv", default=None, help="also write the table as CSV")
-    p.add_argument("--seed", type=int, default=0, help="master random seed, >= 0 (default %(default)s)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="master random seed, >= 0 (default: the experiment's own, the seed of its table in "
+                        "docs/data, so that the trials of docs/experiments reproduce it byte for byte)")
     p.add_argument("--force", action="store_true", help="overwrite the CSV file if it exists")
     p.add_argument("--chunk-size", type=int, default=None, metavar="N",
                    help="at most N trials per task, chunks of (nearly) one size (default: one in-process; "
@@ -69,14 +72,15 @@ def cmd_simulate(a) -> int:
     check_outputs(a.force, {"--csv": a.csv}, examples={"--csv": f"{a.experiment}.csv"})
     if a.trials is not None and a.trials < 1:
         raise InputError(f"--trials must be at least 1, got {a.trials}")
-    if a.seed < 0:
+    if a.seed is not None and a.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {a.seed}")
     if a.chunk_size is not None and a.chunk_size < 1:
         raise InputError(f"--chunk-size must be at least 1, got {a.chunk_size}")
     exp = get_experiment(a.experiment)
     with cli_executor(a) as ex:
         runner = Runner(ex, a.chunk_size, Progress(exp.name, a.quiet, unit="trials").count)
-        kw = {"seed": a.seed, "runner": runner} | ({} if a.trials is None else {"trials": a.trials})
+        kw = {"runner": runner} | ({} if a.trials is None else {"trials": a.trials}) \
+            | ({} if a.seed is None else {"seed": a.seed})
         rows = exp.run(**kw)
     if not a.quiet:
         print(exp.format_table(rows))

@@ -3,7 +3,10 @@
 ``get_experiment(name)`` returns what ``planecal simulate NAME`` runs: an
 :class:`~planecal.sim.harness.Experiment` with ``run(trials=..., seed=..., runner=...) -> rows``,
 ``format_table(rows) -> str`` and ``to_csv(rows, path=None, force=False) -> str``.
-``experiments()`` lists the names with a description. Every experiment declares its trials
+``experiments()`` lists the names with a description. Left out, ``trials`` and ``seed`` are the
+experiment's own: its seed is that of its committed table in docs/data, so
+``planecal simulate NAME --trials T`` with the benchmark's ``T`` reproduces that table byte for
+byte (docs/experiments/*.md list the commands). Every experiment declares its trials
 as a :class:`~planecal.sim.harness.Study` and runs them on the one Monte-Carlo harness
 (:mod:`planecal.sim.harness`), in-process or on Dask.
 """
@@ -20,7 +23,7 @@ def _zhang2003() -> dict[str, Experiment]:
     from . import zhang2003 as z
 
     def fig2(reading):
-        return lambda trials=100, seed=20032, runner=None: z.fig2(trials, seed, reading=reading, runner=runner)
+        return lambda trials=100, seed=None, runner=None: z.fig2(trials, seed, reading=reading, runner=runner)
 
     table = [
         ("zhang2003-fig1", "E1 (Fig. 1): RMS of f, x0, y0 vs image noise 0.1-1.5 px, 5 views", z.fig1),

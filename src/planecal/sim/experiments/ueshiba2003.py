@@ -54,6 +54,7 @@ from ..rig_scene import RigScene, paper_intrinsics, pose_errors, rig_crlb, synth
 __all__ = [
     "METHODS",
     "QUANTITY_UNITS",
+    "SIGMAS",
     "RigExperimentRow",
     "run_sweep",
     "fig5",
@@ -79,6 +80,8 @@ QUANTITY_UNITS = {
     "pos2": "mm", "pos3": "mm", "rot2": "deg", "rot3": "deg",
 }
 _LINEAR_OF = {"NL": "L", "NL-appB": "L-appB"}
+#: Noise levels (px) of E1 and E2 (:func:`fig5`, :func:`fig6`) and of their tables in docs/data.
+SIGMAS = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
 E1_QUANTITIES = ("k", "a", "s", "u0", "v0")
 E2_QUANTITIES = ("pos2", "pos3", "rot2", "rot3")
 
@@ -310,9 +313,10 @@ def fig5(trials: int = 100, seed: int = 2005, *, sigmas: Sequence[float] | None 
          methods: Sequence[str] = ("L", "NL", "SMZ"), **kw) -> list[RigExperimentRow]:
     """E1 (Fig. 5): errors of camera 1's intrinsics (k, a, s, u0, v0) vs noise (d = 50, theta = 15).
 
-    Default noise levels 0.25 ... 1.5 px.
+    Default noise levels 0, 0.25, ..., 1.5 px (:data:`SIGMAS`; at 0 every method is exact), and
+    the default seed, as ``docs/data/ueshiba2003_fig5.csv`` (``benchmarks/bench_rig.py``).
     """
-    sig = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5) if sigmas is None else sigmas
+    sig = SIGMAS if sigmas is None else sigmas
     return run_sweep("sigma_px", sig, trials=trials, seed=seed, methods=methods, quantities=E1_QUANTITIES, **kw)
 
 
@@ -320,9 +324,10 @@ def fig6(trials: int = 100, seed: int = 2005, *, sigmas: Sequence[float] | None 
          methods: Sequence[str] = ("L", "NL", "SMZ"), **kw) -> list[RigExperimentRow]:
     """E2 (Fig. 6): position (mm) and orientation (deg) errors of cameras 2 and 3 vs noise.
 
-    Same simulation (and, with the same seed, the same trials) as :func:`fig5`.
+    Same simulation (and, with the same seed, the same trials) as :func:`fig5`; the defaults
+    are those of ``docs/data/ueshiba2003_fig6.csv``.
     """
-    sig = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5) if sigmas is None else sigmas
+    sig = SIGMAS if sigmas is None else sigmas
     return run_sweep("sigma_px", sig, trials=trials, seed=seed, methods=methods, quantities=E2_QUANTITIES, **kw)
 
 

@@ -41,6 +41,7 @@ from functools import partial
 
 import numpy as np
 
+from ..._errors import InputError
 from ...geometry.pose import Pose
 from ...models.camera import Camera
 from ...solvers.principal_lines import principal_lines
@@ -64,6 +65,7 @@ __all__ = [
     "ESTIMATOR_OPTIONS",
     "TABLE1_PAPER",
     "TABLE2_PAPER",
+    "SEEDS",
     "ExperimentRow",
     "Table2Row",
     "Table2Summary",
@@ -110,6 +112,11 @@ TABLE2_PAPER = {
     "K1": 0.1162e-9, "K2": 0.1828e-15, "P1": 0.4654e-7, "P2": 0.1251e-7,
 }
 _VARIABLES = {"fig1": "sigma_px", "fig2": "pp_offset_px", "table1": "n_images"}
+#: Master seeds of the committed tables (docs/data/zhang2003_*.csv: 2003 + 1 ... 5, the seeds of
+#: ``benchmarks/zhang2003_experiments.py``), the defaults of the experiment functions and of
+#: ``planecal simulate``.
+SEEDS = {"fig1": 2004, "fig2a": 2005, "fig2b": 2006, "table1": 2007, "table2_sim": 2008}
+_FIG2_SEED_KEYS = {"principal-line": "fig2a", "fixed-y0": "fig2b"}
 
 
 @dataclass
@@ -228,7 +235,7 @@ def _fixed_pose_trial(st: _FixedPoses, rng: np.random.Generator, index: int) -> 
 # ---------------------------------------------------------------------- E1
 def fig1(
     trials: int = 100,
-    seed: int = 20031,
+    seed: int = 2004,
     *,
     sigmas: Sequence[float] | None = None,
     camera: Camera | None = None,
@@ -244,7 +251,8 @@ def fig1(
     trials
         Independent trials per noise level (paper: 100).
     seed
-        Master seed; each level gets an independent child (``SeedSequence`` spawning).
+        Master seed; each level gets an independent child (``SeedSequence`` spawning). The
+        default, 2004, is the seed of ``docs/data/zhang2003_fig1.csv`` (:data:`SEEDS`).
     sigmas
         Noise levels, pixels (default 0.1, 0.2, ..., 1.5).
     camera, poses, board
@@ -276,7 +284,7 @@ def fig2_principal_point(offset: float, reading: str = "principal-line", *, pose
     if reading == "fixed-y0":
         return u0, PAPER_PP[1]
     if reading != "principal-line":
-        raise ValueError(f"unknown reading {reading!r}; use 'principal-line' or 'fixed-y0'")
+        raise InputError(f"unknown reading {reading!r}; use 'principal-line' or 'fixed-y0'")
     P = paper_poses() if poses is None else list(poses)
     cam = paper_camera("pinhole")
     p1 = P[0]
@@ -287,7 +295,7 @@ def fig2_principal_point(offset: float, reading: str = "principal-line", *, pose
 
 def fig2(
     trials: int = 100,
-    seed: int = 20032,
+    seed: int | None = None,
     *,
     reading: str = "principal-line",
     offsets: Sequence[float] = (0, 5, 10, 15, 20, 25, 30),
@@ -300,9 +308,14 @@ def fig2(
     """E2 (Fig. 2): RMS errors versus the displacement of the principal point, sigma 0.3 px.
 
     See :func:`fig2_principal_point` for the two readings of the paper's set-up. The poses
-    (default :func:`paper_poses`) stay fixed; the camera's principal point moves. ``runner``:
-    where the trials run.
+    (default :func:`paper_poses`) stay fixed; the camera's principal point moves. ``seed``:
+    default that of the reading's table in docs/data (:data:`SEEDS`: 2005 for
+    ``"principal-line"``, 2006 for ``"fixed-y0"``). ``runner``: where the trials run.
     """
+    if reading not in _FIG2_SEED_KEYS:
+        raise InputError(f"unknown reading {reading!r}; use 'principal-line' or 'fixed-y0'")
+    if seed is None:
+        seed = SEEDS[_FIG2_SEED_KEYS[reading]]
     P = paper_poses() if poses is None else list(poses)
     B = paper_board() if board is None else np.asarray(board, dtype=np.float64)
     settings = []
@@ -319,7 +332,7 @@ def fig2(
 # ---------------------------------------------------------------------- E3
 def table1(
     trials: int = 100,
-    seed: int = 20033,
+    seed: int = 2007,
     *,
     n_images: Sequence[int] = tuple(range(2, 16)),
     sigma: float = 0.5,
@@ -334,7 +347,8 @@ def table1(
     Every trial draws new poses with :func:`~planecal.sim.scene.random_views` (tilt 15-35
     deg, azimuth [0, 360), roll [-180, 180), distance 1.9-2.1 m, >= 80 % of the points in the
     image; ``view_options`` overrides). The CRLB column is ``sqrt(mean CRLB_i^2)`` over the
-    successful trials, each trial's bound computed at its own poses. If ``summaries`` is a
+    successful trials, each trial's bound computed at its own poses. The default ``seed``,
+    2007, is that of ``docs/data/zhang2003_table1.csv`` (:data:`SEEDS`). If ``summaries`` is a
     list, the :class:`~planecal.sim.montecarlo.MonteCarloSummary` of every image count is
     appended to it (per-trial errors and bounds, for diagnostics). ``runner``: where the
     trials run.
@@ -475,7 +489,7 @@ def table2_poses(n: int = 8, seed: int = 2002, board=None) -> list[Pose]:
 
 def table2_sim(
     trials: int = 20,
-    seed: int = 20034,
+    seed: int = 2008,
     *,
     sigma: float = 0.08,
     design_sigma: float = 0.1,
@@ -490,7 +504,8 @@ def table2_sim(
     N(0, ``design_sigma``) in X, Y and Z (flatness; 0.1 mm, docs/experiments/zhang2003.md §6); 8 fixed views
     (:func:`table2_poses`); image noise ``sigma``. Estimator: the paper's pipeline with
     ``refine_board=design_sigma`` and the a-priori ``image_sigma=sigma`` weighting the board
-    priors. The bound is the CRLB of that rigorous bundle at the true board. The reduced
+    priors. The bound is the CRLB of that rigorous bundle at the true board. The default
+    ``seed``, 2008, is that of ``docs/data/zhang2003_table2_sim.csv`` (:data:`SEEDS`). The reduced
     system holds every board point (3 x 900 unknowns), so a trial takes several seconds.
     """
     cam = table2_camera()
@@ -561,7 +576,7 @@ def to_csv(rows: Sequence[ExperimentRow], path: str | os.PathLike | None = None,
     with ``force`` (:class:`~planecal.OutputExistsError` otherwise).
     """
     if not rows:
-        raise ValueError("no rows to write")
+        raise InputError("no rows to write")
     header, records = csv_table(rows, diagnostics=diagnostics)
     return write_csv(header, records, path, force=force)
 
