@@ -111,3 +111,19 @@ def test_pattern_of_every_kind():
     # square (-1, -1) (diagonally outside corner 0) light, square (0, -1) dark; 4 x 4 squares
     assert not cb.dark(np.array([[-0.5, -0.5]]))[0] and cb.dark(np.array([[0.5, -0.5]]))[0]
     assert cb.extent == (-1.0, -1.0, 3.0, 3.0)
+
+
+def test_integer_images_are_rounded_and_clipped_to_their_type():
+    """dtype=np.uint16 with noise wrapped the negative grey values to 65535 (astype without a clip)."""
+    t = parse_target("chessboard:9x6:30mm")
+    cam = Camera("pinhole", [400.0, 400.0, 159.5, 119.5, 0.0], (320, 240))
+    pose = front_view(t, (120.0, 75.0, 0.0), 600.0, 0.3, 0.5)
+    ref = render(t, cam, pose, noise=20.0, rng=np.random.default_rng(1), dark=5.0, dtype=np.float64)
+    assert ref.min() < -20  # the noise takes the dark squares below 0
+    for dt in (np.uint16, np.int16, np.uint8):
+        im = render(t, cam, pose, noise=20.0, rng=np.random.default_rng(1), dark=5.0, dtype=dt)
+        info = np.iinfo(dt)
+        assert im.dtype == dt
+        np.testing.assert_array_equal(im, np.clip(np.round(ref), info.min, info.max))
+    with pytest.raises(InputError, match="dtype must be an integer or float type"):
+        render(t, cam, pose, dtype=bool)

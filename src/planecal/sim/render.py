@@ -199,12 +199,20 @@ def render(
     occluders
         Discs in front of the board (drawn into the super-sampled image).
     dtype
-        ``np.uint8`` (rounded, clipped) or ``np.float64`` (no quantisation).
+        ``np.uint8`` (rounded, clipped to 0-255), another integer type (rounded, clipped to its
+        range: for a 16-bit image give ``dark``, ``light`` and ``background`` in 0-65535), or a
+        float type (no quantisation).
 
     Returns
     -------
     (H, W) array
     """
+    try:
+        dt = np.dtype(dtype)
+    except TypeError:
+        dt = None
+    if dt is None or not (np.issubdtype(dt, np.integer) or np.issubdtype(dt, np.floating)):
+        raise InputError(f"dtype must be an integer or float type, got {dtype!r}", hint="e.g. np.uint8 or np.float64")
     pattern = target if isinstance(target, Pattern) else target_pattern(target)
     S = int(supersample)
     if S < 1:
@@ -266,6 +274,8 @@ def render(
         img = cv2.GaussianBlur(img, (k, k), blur, borderType=cv2.BORDER_REFLECT)
     if noise > 0:
         img = img + rng.normal(0.0, noise, img.shape)
-    if np.dtype(dtype) == np.uint8:
-        return np.clip(np.round(img), 0, 255).astype(np.uint8)
-    return img.astype(dtype)
+    dt = np.dtype(dtype)
+    if np.issubdtype(dt, np.integer):  # (astype alone wrapped the noise's negative values to 65535)
+        info = np.iinfo(dt)
+        return np.clip(np.round(img), info.min, info.max).astype(dt)
+    return img.astype(dt)
