@@ -273,3 +273,25 @@ def test_registered_experiments():
     rows = e.run(trials=1, seed=1)
     assert {r.method for r in rows} == {"Mmatrix", "CMmatrix", "Classic"} and rows[0].calibration == ("Dis62", "Dis71")
     assert "C'M vs M" in e.format_table(rows)
+
+
+def test_unknown_methods_and_planes_are_refused_before_any_trial():
+    """A typo ran every trial and returned rows of NaN with failures = trials (the message only in `messages`)."""
+    from planecal._errors import InputError
+
+    cases = [
+        (lambda: run_3d(1000, methods=("TPx",)), "unknown method(s) 'TPx'; use TP1, TP2, TP2pers"),
+        (lambda: run_3d(1000, calibration=("Dis37", "Dis71")), "calibration: no plane 'Dis37' in the replica"),
+        (lambda: run_3d(1000, calibration=("Dis36", "Dis36")), "two different planes"),
+        (lambda: run_projection(1000, correction_planes=("Dis57",)), "correction_planes: no plane 'Dis57'"),
+        (lambda: run_pairs(1000, pairs=((36, 37),)), "pairs: no plane 'Dis37'"),
+        (lambda: run_points(1000, test_plane="Dis57"), "test_plane: no plane 'Dis57'"),
+        (lambda: run_points(1000, counts=(10, -1)), "counts must be whole numbers >= 0"),
+    ]
+    for call, message in cases:  # 1000 trials: would take minutes if any trial ran
+        with pytest.raises(InputError) as e:
+            call()
+        assert message in e.value.message
+    with pytest.raises(InputError) as e:
+        run_3d(1000, calibration=("Dis37", "Dis71"))
+    assert "Dis36, Dis40" in e.value.hint

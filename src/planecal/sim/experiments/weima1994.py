@@ -659,6 +659,37 @@ class _Plan:
     counts: tuple[int, ...] = ()
     test_plane: str = "Dis56"
 
+    def __post_init__(self) -> None:
+        """The method and plane names, checked before any trial (a typo made every trial fail)."""
+        known = list(dict.fromkeys(METHODS + tuple(TP_METHODS)))
+        bad = [m for m in self.methods if m not in known]
+        if bad:
+            raise InputError(f"unknown method(s) {', '.join(map(repr, bad))}; use {', '.join(known)}")
+        if not self.methods:
+            raise InputError("no methods given", hint=f"e.g. methods={METHODS[:3]!r}")
+        names = [plane_name(z) for z in self.config.planes_cm]
+        hint = "the planes are " + ", ".join(names)
+
+        def check(what: str, planes) -> None:
+            unknown = [p for p in planes if p not in names]
+            if unknown:
+                raise InputError(f"{what}: no plane {', '.join(map(repr, unknown))} in the replica", hint=hint)
+
+        if len(self.calibration) != 2 or self.calibration[0] == self.calibration[1]:
+            raise InputError(f"calibration must name two different planes, got {tuple(self.calibration)!r}",
+                             hint=hint)
+        check("calibration", self.calibration)
+        if "CMmatrix" in self.methods:
+            check("correction_planes", self.correction_planes)
+        if self.counts:
+            check("test_plane", (self.test_plane,))
+        for z1, z2 in self.pairs:
+            check("pairs", [plane_name(z) for z in (z1, z2)])
+            if z1 == z2:
+                raise InputError(f"pairs: ({z1:g}, {z2:g}) is one plane twice", hint="a pair needs two planes")
+        if any(isinstance(n, bool) or int(n) != n or n < 0 for n in self.counts):
+            raise InputError(f"counts must be whole numbers >= 0 (0: all points), got {list(self.counts)!r}")
+
 
 def _run_plan(trial, plan: _Plan, trials: int, seed, runner: Runner | None) -> list:
     """The outcomes of ``trials`` realisations of the replica, trial ``i`` from child ``i`` of the seed."""
