@@ -318,6 +318,8 @@ def synthesize(
 ) -> RigObservations:
     """Rig observations of ``scene`` with Gaussian pixel noise ``sigma`` (px, per coordinate).
 
+    Every board point is observed in every (camera, frame) of ``scene.visibility``, also where its
+    image lies outside the camera's image (no clipping; docs/experiments/ueshiba2003.md §1).
     ``outliers``: fraction of points displaced by ``outlier_px`` in a random direction.
     """
     cams = {}
