@@ -191,3 +191,21 @@ def test_critical_motion_gives_infinite_bound_and_near_critical_a_finite_one():
         stds.append(nb["f"])
     assert stds[0] > 1e4
     confirm_equal(stds[1] / stds[0], 10.0, rtol=0.05, what="bound ~ 1/eps near a critical motion")
+
+
+def test_bad_arguments_are_named():
+    """crlb(cam, [], ...) was numpy's 'need at least one array to stack'; a string sigma a TypeError; a summary
+    of no successful trial without names numpy's reshape error."""
+    from planecal.sim import montecarlo
+    from planecal.sim.harness import TrialFailure
+    from planecal.sim.scene import paper_board, paper_camera, paper_poses
+
+    with pytest.raises(InputError, match="no poses: the bound needs at least one view"):
+        crlb(paper_camera(), [], paper_board(), 0.5)
+    with pytest.raises(InputError, match=r"the noise sigma must be a positive number \(pixels\), got '0.5'"):
+        crlb(paper_camera(), paper_poses(), paper_board(), "0.5")
+    s = montecarlo.summarize([TrialFailure(0, "CriticalMotionError", "m")])
+    assert s.n_trials == 1 and s.n_ok == 0 and s.failure_messages() == ["trial 0: CriticalMotionError: m"]
+    with pytest.raises(InputError, match="no trial succeeded"):
+        s.rms("f")
+    assert np.isnan(montecarlo.summarize([TrialFailure(0, "X", "m")], names=["f"]).rms("f"))

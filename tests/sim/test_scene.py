@@ -254,3 +254,26 @@ def test_synthesize_drops_points_beyond_the_fold_of_the_distortion():
     # the undistorted camera loses nothing
     flat = Camera("pinhole", np.array([800, 800.5, 640, 480, 0]), (1280, 960))
     assert inside_fold(flat, Xc).all()
+
+
+def test_bad_arguments_of_the_scene_helpers_are_named():
+    """Each was numpy's or Python's error (TypeError, AttributeError, ValueError) or, for 2.5 points, a silent 2."""
+    from planecal.sim import scene as s
+
+    cam, P, B = s.paper_camera(), s.paper_poses(), s.paper_board()
+    rng = np.random.default_rng(0)
+    cases = [
+        (lambda: s.planar_grid(2.5, 3, 1.0), "nx must be a whole number of points, got 2.5"),
+        (lambda: s.planar_grid(3, 3, "1"), "grid pitch must be a positive number"),
+        (lambda: s.synthesize(cam, P, B, "a", rng), "noise sigma must be a number (pixels), got 'a'"),
+        (lambda: s.synthesize(cam, P, B, 0.1, 0), "rng must be a numpy random Generator, got int"),
+        (lambda: s.random_views(0, 1, cam, B), "rng must be a numpy random Generator"),
+        (lambda: s.random_views(rng, -1, cam, B), "n must be at least 0"),
+        (lambda: s.random_views(rng, 2, cam, B, tilt_deg=(35, 15)), "tilt_deg = (35, 15) is reversed"),
+        (lambda: s.random_views(rng, 2, cam, B, distance=1900.0), "distance must be a (low, high) pair"),
+    ]
+    for call, message in cases:
+        with pytest.raises(InputError) as e:
+            call()
+        assert message in e.value.message
+    assert s.planar_grid(3.0, 2, 1.0).shape == (6, 3)  # a whole float is a count

@@ -31,6 +31,7 @@ import numpy as np
 
 from .._errors import InputError
 from .._perf import single_threaded_blas
+from .._util import check_real
 from ..geometry.pose import Pose
 from ..models.camera import Camera
 from ..models.convert import express_in
@@ -151,9 +152,10 @@ def crlb(
     """
     cam = _camera_in_model(camera, model)
     lens = cam.lens
-    if not (sigma > 0):
-        raise InputError(f"the noise sigma must be positive, got {sigma}")
+    sigma = check_real(sigma, "the noise sigma", positive=True, unit="pixels")
     poses = list(poses)
+    if not poses:
+        raise InputError("no poses: the bound needs at least one view of the board")
     board = np.asarray(board, dtype=np.float64)
     obs = observations if observations is not None else synthesize(
         cam, poses, board, 0.0, None, image_size, drop_outside)

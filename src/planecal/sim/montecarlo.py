@@ -98,7 +98,8 @@ class MonteCarloSummary:
         try:
             return self.names.index(name)
         except ValueError:
-            raise InputError(f"no quantity {name!r}; have {', '.join(self.names)}") from None
+            have = ", ".join(self.names) or "none (no trial succeeded, and summarize was given no names)"
+            raise InputError(f"no quantity {name!r}; have {have}") from None
 
     def rms(self, name: str) -> float:
         """RMS of ``estimate - truth`` over the successful trials (NaN if none)."""
@@ -163,8 +164,8 @@ def summarize(outcomes: Sequence, names: Sequence[str] | None = None) -> MonteCa
     return MonteCarloSummary(
         keys,
         len(outcomes),
-        np.asarray(rows, dtype=np.float64).reshape(-1, k),
-        np.asarray(brows, dtype=np.float64).reshape(-1, k),
+        np.asarray(rows, dtype=np.float64).reshape(len(rows), k),
+        np.asarray(brows, dtype=np.float64).reshape(len(rows), k),
         np.asarray(idx, dtype=np.int64),
         failures,
         extras,

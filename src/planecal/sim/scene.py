@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import InputError
-from .._util import as_coords
+from .._util import as_coords, check_int, check_real, is_real
 from ..geometry.pose import Pose
 from ..geometry.rotation import R_from_rotvec, Rz
 from ..models.base import get_model
@@ -143,10 +143,12 @@ def planar_grid(nx: int, ny: int, pitch: float, *, centred: bool = True, centere
     -------
     (nx * ny, 3) array; X varies fastest (point ``k`` is at column ``k % nx``, row ``k // nx``).
     """
+    for n, what in ((nx, "nx"), (ny, "ny")):  # (int() made 2.5 points 2, silently)
+        if not is_real(n) or not float(n).is_integer():
+            raise InputError(f"{what} must be a whole number of points, got {n!r}")
     if int(nx) < 2 or int(ny) < 2:
         raise InputError(f"a grid needs at least 2 x 2 points, got {nx} x {ny}")
-    if not (pitch > 0):
-        raise InputError(f"grid pitch must be positive, got {pitch}")
+    pitch = check_real(pitch, "grid pitch", positive=True)
     nx, ny = int(nx), int(ny)
     X, Y = np.meshgrid(np.arange(nx) * float(pitch), np.arange(ny) * float(pitch))
     P = np.stack([X.ravel(), Y.ravel(), np.zeros(nx * ny)], -1)
@@ -271,6 +273,23 @@ def visible_fraction(camera: Camera, pose: Pose, board, image_size: tuple[int, i
     return float(inside_image(project_board(camera, pose, board), size).mean())
 
 
+def _check_generator(rng) -> None:
+    if not isinstance(rng, np.random.Generator):
+        raise InputError(f"rng must be a numpy random Generator, got {type(rng).__name__}",
+                         hint="pass np.random.default_rng(seed)")
+
+
+def _check_range(rg, what: str) -> None:
+    """``(low, high)`` of a uniform draw: two finite numbers, ``low <= high``."""
+    try:
+        lo, hi = rg
+    except (TypeError, ValueError):
+        raise InputError(f"{what} must be a (low, high) pair, got {rg!r}") from None
+    lo, hi = check_real(lo, f"{what}[0]"), check_real(hi, f"{what}[1]")
+    if lo > hi:
+        raise InputError(f"{what} = ({lo:g}, {hi:g}) is reversed: low > high", hint=f"give {what}=({hi:g}, {lo:g})")
+
+
 def random_views(
     rng: np.random.Generator,
     n: int,
@@ -298,6 +317,11 @@ def random_views(
     InputError
         If ``max_attempts`` draws do not give ``n`` acceptable views (board too large).
     """
+    _check_generator(rng)
+    n = check_int(n, "n", minimum=0)
+    for rg, what in ((tilt_deg, "tilt_deg"), (azimuth_deg, "azimuth_deg"), (roll_deg, "roll_deg"),
+                     (distance, "distance")):
+        _check_range(rg, what)
     board = np.asarray(board, dtype=np.float64)
     poses: list[Pose] = []
     attempts = 0
@@ -458,10 +482,11 @@ def synthesize(
     design = board if design is None else np.asarray(design, dtype=np.float64)
     if design.shape != board.shape:
         raise InputError(f"design points {design.shape} do not match the board {board.shape}")
-    if not (sigma >= 0):
-        raise InputError(f"noise sigma must be >= 0, got {sigma}")
+    sigma = check_real(sigma, "noise sigma", minimum=0.0, unit="pixels")
     if sigma > 0 and rng is None:
         raise InputError("a random generator is needed for sigma > 0")
+    if rng is not None:
+        _check_generator(rng)
     size = camera.image_size if image_size is None else tuple(int(s) for s in image_size)
     names = [f"img{i + 1:02d}" for i in range(len(poses))] if names is None else list(names)
     if len(names) != len(poses):
