@@ -77,9 +77,9 @@ class WeakDataset:
 
 
 def weak_camera(rng: np.random.Generator, k1: float | None = None) -> Camera:
-    """A 1280 x 720 webcam: fx 850-1000 px, fy/fx within 0.3 %, principal point within 40 px of the
-    centre, k1 uniform in [-0.35, 0.2] (or ``k1``), k2 a fraction of k1 of the opposite sign,
-    tangential terms ~ 5e-4, k3 = 0."""
+    """A 1280 x 720 webcam: fx 850-1000 px, fy/fx within 0.3 %, principal point within 40 px (u) and
+    30 px (v) of the centre, k1 uniform in [-0.35, 0.2] (or ``k1``), k2 a fraction (0-0.5) of k1 of
+    the opposite sign, tangential terms p1, p2 ~ N(0, 5e-4), k3 = 0."""
     W, H = WEBCAM_SIZE
     fx = rng.uniform(850.0, 1000.0)
     fy = fx * (1.0 + rng.uniform(-0.003, 0.003))
