@@ -44,7 +44,8 @@ def cli_executor(a: argparse.Namespace):
 
 
 def _setup(p):
-    p.add_argument("experiment", help="e.g. zhang2003-fig1, zhang2003-table1, ueshiba2003-fig5, weima1994-3d")
+    p.add_argument("experiment", help="e.g. zhang2003-fig1, zhang2003-table1, ueshiba2003-fig5, weima1994-3d "
+                                      "(an unknown name lists them all)")
     p.add_argument("--trials", type=int, default=None,
                    help="Monte-Carlo trials per setting (default: the experiment's: 100 for zhang2003-* and "
                         "ueshiba2003-*, 3 for weima1994-*, 1 for weima1994-pairs)")
