@@ -197,3 +197,20 @@ def test_table2_simulation_unit_weight_rms():
     for r in s.rows:
         confirm_equal(r.mean_std, r.crlb, rtol=0.1, what=f"a-posteriori std of {r.name} vs CRLB")
     assert "E4" in z.format_table2(s)
+
+
+def test_bad_reading_and_no_rows_are_input_errors_and_seeds_are_the_tables():
+    """Both were ValueError (the ueshiba and weima modules raise InputError); the defaults are the committed tables'."""
+    import inspect
+
+    from planecal import InputError
+
+    with pytest.raises(InputError, match="unknown reading 'x'"):
+        z.fig2_principal_point(10, "x")
+    with pytest.raises(InputError, match="unknown reading 'x'"):
+        z.fig2(trials=1, reading="x")
+    with pytest.raises(InputError, match="no rows to write"):
+        z.to_csv([])
+    assert z.SEEDS == {"fig1": 2004, "fig2a": 2005, "fig2b": 2006, "table1": 2007, "table2_sim": 2008}
+    for f, key in ((z.fig1, "fig1"), (z.table1, "table1"), (z.table2_sim, "table2_sim")):
+        assert inspect.signature(f).parameters["seed"].default == z.SEEDS[key]
