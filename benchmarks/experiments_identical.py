@@ -76,7 +76,7 @@ DOCS_CLI = {
     "zhang2003_fig1.csv": ("zhang2003-fig1", 100),
     "zhang2003_fig2a.csv": ("zhang2003-fig2", 100),
     "zhang2003_fig2b.csv": ("zhang2003-fig2-fixed-y0", 100),
-    "zhang2003_table1.csv": ("zhang2003-table1", 100),
+    "zhang2003_table1.csv": ("zhang2003-table1", 100),  # DIFFERENT until re-run: rows 2, 3 (zhang2003.md)
     # ueshiba2003_fig5.csv, _fig6.csv: the same trials, but their sigma = 0 rows hold round-off (1e-12 px)
     # that changed with the arithmetic since they were made; the other rows are the same
     "ueshiba2003_fig7.csv": ("ueshiba2003-fig7", 100),
