@@ -27,6 +27,9 @@ def test_a_count_gives_one_closing_line_in_a_log(capsys):
         bar.count(done, 42)
     err = capsys.readouterr().err
     assert err.startswith("zhang2003-table1: 42 trials done in ") and err.count("\n") == 1
+    Progress("weima1994-pairs", unit="trials").count(1, 1)  # (was "1 trials")
+    Progress("batch", unit="entries").count(1, 1)
+    assert capsys.readouterr().err.splitlines()[0].startswith("weima1994-pairs: 1 trial done in ")
 
 
 def test_quiet_prints_nothing(capsys):

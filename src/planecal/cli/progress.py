@@ -30,6 +30,10 @@ def _size() -> dict:
     return {"ncols": 80, "nrows": 24}
 
 
+#: the units whose closing line reads "1 trial", "1 entry" for one item
+_SINGULAR = {"trials": "trial", "entries": "entry"}
+
+
 class Progress:
     """A progress bar on stderr: ``Progress(label, quiet)(i, n, name, found)`` after each item, or
     ``.count(done, n)`` after a count of items.
@@ -79,7 +83,8 @@ class Progress:
             if done >= n:
                 self.close()
         elif done >= n:
-            what = f"{n} {self.unit}" if self.unit else str(n)
+            unit = _SINGULAR.get(self.unit, self.unit) if n == 1 else self.unit
+            what = f"{n} {unit}" if unit else str(n)
             sys.stderr.write(f"{self.label}: {what} done in {time.monotonic() - self._start:.1f} s\n")
             sys.stderr.flush()
 
