@@ -254,3 +254,27 @@ def test_auto_scales_by_the_scatter_on_opencv_left_images():
     full = rows["k1,k2,p1,p2,k3"]
     assert full["scatter_factors"]["k3"] > 1.5 and full["z"]["k3"] < SIGNIFICANCE
     assert sel["chosen"] == ["k1", "k2", "p1", "p2"] and "scatter over views" in sel["reason"]
+
+
+def test_the_advice_after_distortion_auto_names_fewer_terms_not_auto_itself():
+    """f5-api #7: distortion="auto" chose k1 on a small central board and warned "... or estimate fewer terms
+    (distortion auto)" (the CLI: "(--distortion auto)"), the option just used; strict=True refused with the
+    same words. The advice is now the chosen terms but the last."""
+    from planecal.solvers.model_choice import auto_fewer
+    from planecal.solvers.observability import UndeterminedError
+
+    assert auto_fewer(["k1", "k2"]) == 'e.g. distortion="k1"' and auto_fewer(["k1"]) == 'e.g. distortion="none"'
+    assert auto_fewer(["k1", "k2", "p1", "p2"]) == 'e.g. distortion="k1,k2"'
+    assert auto_fewer(["k1", "k2", "p1", "p2", "k3"]) == 'e.g. distortion="k1,k2,p1,p2"'
+    cam = Camera("opencv5", np.array([800.0, 800.0, 640, 480, 0, -0.3, 0.1, 0, 0, 0]), (1280, 960))
+    board = planar_grid(9, 6, 20.0)
+    rng = np.random.default_rng(0)
+    obs = synthesize(cam, random_views(rng, 10, cam, board, distance=(700, 900)), board, 0.3, rng)
+    r = planecal.calibrate(obs, distortion="auto")
+    assert r.init["distortion_selection"]["chosen"] == ["k1"]
+    warned = [w for w in r.warnings if "the lens distortion is not determined" in w]
+    assert len(warned) == 1 and warned[0].endswith('or estimate fewer terms (e.g. distortion="none")')
+    assert not any("distortion auto" in w for w in r.warnings)
+    with pytest.raises(UndeterminedError) as e:
+        planecal.calibrate(obs, distortion="auto", strict=True)
+    assert e.value.message.endswith('or estimate fewer terms (e.g. distortion="none"))')

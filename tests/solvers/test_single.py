@@ -500,3 +500,23 @@ def test_kb4_and_eucm_calibrate_a_narrow_lens():
     for model in ("kb4", "eucm"):
         res = calibrate(obs, model=model)
         assert res.converged and res.rms < 0.45, model
+
+
+def test_strict_refuses_what_the_warnings_name_also_beyond_90_degrees():
+    """f5-api #8: a 230-degree fisheye whose observed rays reach 131 degrees off the axis warned that the
+    distortion is not determined at the edge of the field (2.4 px), and strict=True returned that result:
+    strict evaluated its findings without the image points, at the 90-degree horizon (below 2 px)."""
+    from planecal.sim.scene import planar_grid, random_views_fov, synthesize, wide_camera
+    from planecal.solvers.observability import UndeterminedError
+
+    cam = wide_camera("kb4", 230, (1280, 960))
+    board = planar_grid(8, 6, 40.0)
+    rng = np.random.default_rng(6)
+    poses = random_views_fov(rng, 6, cam, board, fov_deg=230, distance=(250, 400), min_visible=0.5)
+    obs = synthesize(cam, poses, board, 0.5, rng)
+    res = calibrate(obs, model="kb4")
+    warned = [w for w in res.warnings if "the lens distortion is not determined" in w]
+    assert len(warned) == 1 and "edge of the lens's field" in warned[0]
+    with pytest.raises(UndeterminedError) as e:
+        calibrate(obs, model="kb4", strict=True)
+    assert warned[0] in e.value.message  # the same finding, word for word

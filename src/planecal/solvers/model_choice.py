@@ -38,7 +38,7 @@ from ..models.camera import Camera
 from ..observations import Observations
 from ..optim.lm import LMOptions
 from .bundle import BundleProblem, BundleState, CameraBlock, solve_bundle
-from .observability import AUTO_DISTORTION_MODEL, findings
+from .observability import AUTO_DISTORTION_MODEL, AUTO_FEWER, findings
 from .wide_init import poses_from_rays
 
 __all__ = ["choose_model", "choose_distortion", "candidate_models", "held_out_rms", "held_out_residuals",
@@ -306,6 +306,16 @@ def _name(terms) -> str:
     return ",".join(terms) or "none"
 
 
+def auto_fewer(terms) -> str:
+    """The advice to estimate fewer terms than ``distortion="auto"`` chose (``terms``): the chosen terms but
+    the last, ``p1, p2`` dropped as a pair (``e.g. distortion="k1"`` after ``k1,k2``; ``"none"`` after one term).
+    The advice of other results, ``distortion auto``, would name the option that chose them."""
+    fewer = list(terms)[:-1]
+    if ("p1" in fewer) != ("p2" in fewer):
+        fewer = [t for t in fewer if t not in _TANGENTIAL]
+    return f'e.g. distortion="{_name(fewer)}"'
+
+
 def choose_distortion(calibrate: Callable, observations: Observations, options: dict):
     """``calibrate(observations, distortion="auto", **options)``: the richest distortion the data determine.
 
@@ -409,6 +419,9 @@ def choose_distortion(calibrate: Callable, observations: Observations, options: 
               + ("; sigmas times the scatter over views where the views scatter more than they allow"
                  if any(r.get("scatter_factors") for r in rows) else ""))
     result = calibrate(obs, distortion=chosen["terms"] or "none", **kw)
+    # (the advice of an undetermined distortion named distortion auto, the option that chose these terms)
+    fewer = f"or estimate fewer terms ({auto_fewer(chosen['terms'])})"
+    result.warnings = [w.replace(f"or estimate fewer terms ({AUTO_FEWER})", fewer) for w in result.warnings]
     result.init = dict(result.init)
     result.init["distortion_selection"] = {"candidates": rows, "held_out_views": [obs.names[i] for i in held],
                                            "chosen": chosen["terms"], "reason": reason}

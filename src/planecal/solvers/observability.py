@@ -37,12 +37,14 @@ import numpy as np
 from .._errors import DegenerateGeometryError
 
 __all__ = ["Finding", "findings", "board_fraction", "check_strict", "UndeterminedError", "FOCAL_REL_STD", "PP_REL_STD",
-           "AUTO_DISTORTION_MODEL",
+           "AUTO_DISTORTION_MODEL", "AUTO_FEWER",
            "SKEW_REL_STD", "CORNER_PX", "FIELD_HORIZON_DEG", "CORRELATION_LIMIT", "SMALL_BOARD_FRACTION", "EDGE_ON_DEG",
            "edge_on_views", "edge_on_warnings"]
 
 FOCAL_REL_STD = 0.05
 PP_REL_STD = 0.03
+#: The advice of :func:`findings` to estimate fewer distortion terms (``fewer``), by default.
+AUTO_FEWER = "distortion auto"
 #: The one model whose terms ``distortion="auto"`` chooses (:func:`~planecal.solvers.model_choice.choose_distortion`).
 AUTO_DISTORTION_MODEL = "opencv5"
 SKEW_REL_STD = 0.01
@@ -135,7 +137,7 @@ def _corner_jacobian(camera, names: list[str], points: np.ndarray | None = None)
 
 def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None,
              free_names: list[str] | None = None, *, board_fraction: float | None = None,
-             where: str = "", fewer: str = "distortion auto", points: np.ndarray | None = None,
+             where: str = "", fewer: str = AUTO_FEWER, points: np.ndarray | None = None,
              method: str = "bundle") -> list[Finding]:
     """The parameters of ``camera`` that the views do not determine (module docstring).
 
@@ -213,7 +215,7 @@ def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None
             if edge is not None:  # (the corners lie outside the lens's field: no view can put a board there)
                 place = f"edge of the lens's field ({edge:.0f} degrees off the axis; the image corners lie beyond it)"
                 add = "add views with the board near the edge of the lens's field, as far off the axis as it sees"
-            if method == "classic" or (fewer == "distortion auto" and lens.name != AUTO_DISTORTION_MODEL):
+            if method == "classic" or (fewer == AUTO_FEWER and lens.name != AUTO_DISTORTION_MODEL):
                 # (distortion='auto' calibrates the opencv5 model only, by the bundle: kb4's k1..k4 and opencv12's
                 # are OpenCV names too, and the advice named an option these models and --method classic refuse;
                 # the estimated terms but the last, not the model with its last term fixed: model="opencv8"

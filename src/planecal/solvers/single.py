@@ -38,9 +38,9 @@ from .bundle import (
     refine_board_points,
     solve_bundle,
 )
-from .model_choice import choose_distortion, choose_model
+from .model_choice import auto_fewer, choose_distortion, choose_model
 from .multistart import SAME_COST, Start, best_start, closed_form_starts, firm_solution, focal_by_search
-from .observability import board_fraction, check_strict, edge_on_warnings, findings
+from .observability import AUTO_FEWER, board_fraction, check_strict, edge_on_warnings, findings
 from .options import (  # the validators live there, light to import for the command line
     API_NAMES,
     DEFAULT_DISTORTION,
@@ -534,9 +534,13 @@ def _strict_or_without_outliers(observations: Observations, args: dict, k_out: f
         return calibrate(o, **args)
 
     result = once(observations) if k_out is None else reject_outliers_loop(once, observations, k_out)
-    if strict:
+    if strict:  # (the findings of the result's warnings: the same points, method and advice)
+        obs = result.observations
+        chosen = result.init.get("distortion_selection", {}).get("chosen")
+        points = np.concatenate([v.image_points for v in obs.views])
         check_strict(findings(result.camera, result.std, result.covariance, result.free_names,
-                              board_fraction=board_fraction(result.observations)), True)
+                              board_fraction=board_fraction(obs), points=points, method=result.method,
+                              fewer=AUTO_FEWER if chosen is None else auto_fewer(chosen)), True)
     result.options = dict(result.options) | {"strict": strict}
     return result
 
