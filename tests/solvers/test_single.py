@@ -520,3 +520,26 @@ def test_strict_refuses_what_the_warnings_name_also_beyond_90_degrees():
     with pytest.raises(UndeterminedError) as e:
         calibrate(obs, model="kb4", strict=True)
     assert warned[0] in e.value.message  # the same finding, word for word
+
+
+def test_iterations_that_run_out_on_terms_the_views_do_not_tell_apart_name_them():
+    """f5-api #2: the rational model on OpenCV's left*.jpg ran 200 iterations (16 s) and advised "raise
+    max_iterations=400", which ran 26 s more into singular normal equations: k1 moved with k4 (+0.9999), k2
+    with k5. The error names the pairs and advises fewer terms, not more iterations; a limit that stops a
+    well-determined solve still advises raising it."""
+    from planecal.models.camera import Camera
+    from planecal.sim.scene import planar_grid, random_views, synthesize
+
+    cam = Camera("opencv5", np.array([800.0, 800.0, 640, 480, 0, -0.3, 0.1, 0, 0, 0]), (1280, 960))
+    board = planar_grid(9, 6, 30.0)
+    rng = np.random.default_rng(1)
+    obs = synthesize(cam, random_views(rng, 10, cam, board, distance=(500, 700)), board, 0.3, rng)
+    with pytest.raises(ConvergenceError) as e:
+        calibrate(obs, distortion="k1,k2,p1,p2,k3,k4,k5,k6", max_iterations=12)
+    assert "maximum number of iterations (12)" in e.value.message and "k1 with k4 (+" in e.value.message
+    assert "more iterations do not end" in e.value.message
+    assert e.value.hint.startswith('estimate fewer terms (e.g. distortion="k1,k2,p1,p2,k3")')
+    assert "max_iterations" not in e.value.hint
+    with pytest.raises(ConvergenceError) as e:  # (well determined, stopped by the limit)
+        calibrate(obs, distortion="k1,k2", max_iterations=1)
+    assert "raise max_iterations=2" in e.value.hint and "tell apart" not in e.value.message

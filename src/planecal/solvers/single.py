@@ -24,7 +24,7 @@ from ..models.base import get_model
 from ..models.camera import Camera
 from ..models.convert import express_in
 from ..observations import Observations, pad_views
-from ..optim.lm import LMOptions
+from ..optim.lm import LMOptions, Stop
 from ..optim.loss import make_loss
 from ._converge import require_converged
 from .aspect import fixed_aspect_warnings, fixed_centre_warnings
@@ -40,7 +40,15 @@ from .bundle import (
 )
 from .model_choice import auto_fewer, choose_distortion, choose_model
 from .multistart import SAME_COST, Start, best_start, closed_form_starts, firm_solution, focal_by_search
-from .observability import AUTO_FEWER, board_fraction, check_strict, edge_on_warnings, findings
+from .observability import (
+    _ADVICE,
+    AUTO_FEWER,
+    CORRELATION_LIMIT,
+    board_fraction,
+    check_strict,
+    edge_on_warnings,
+    findings,
+)
 from .options import (  # the validators live there, light to import for the command line
     API_NAMES,
     DEFAULT_DISTORTION,
@@ -981,9 +989,56 @@ def _require_converged(sol: BundleSolution, max_iterations: int, *, fs_all=None,
         err = _fronto_parallel_error(fs_all, names, "the bundle adjustment did not converge")
         if err is not None:
             raise err
+    if not sol.lm.converged:
+        err = _drift_error(sol)
+        if err is not None:
+            raise err
     require_converged(sol.lm, "the bundle adjustment", hint="check the target size and the detections",
                       max_iterations=max_iterations,
                       rms=float(np.sqrt(np.sum(sol.residuals**2) / max(sol.problem.n_obs, 1))))
+
+
+def _drift_error(sol: BundleSolution) -> ConvergenceError | None:
+    """The bundle ran out of iterations while parameters the views do not tell apart (correlation above
+    :data:`~planecal.solvers.observability.CORRELATION_LIMIT`, fx with fy aside) moved together: it walks
+    along the valley of the cost they leave, and more iterations do not end that (the rational model on
+    OpenCV's left*.jpg: 200 iterations in 16 s, then 400 in 26 s ending in singular normal equations; k1
+    with k4 at +0.99993). Names them and advises fewer terms or the views that determine them; None
+    where the limit stopped it without such a pair (or the normal equations are singular)."""
+    if sol.lm.stop != Stop.MAX_ITERATIONS or not sol.rank_ok:
+        return None
+    cb = sol.problem.cameras[0]
+    free = [cb.model.param_names[i] for i in cb.free_idx]
+    C = np.asarray(sol.camera_cov(0), dtype=np.float64)
+    d = np.sqrt(np.maximum(np.diag(C), 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        R = C / np.outer(d, d)
+    pairs = [(free[i], free[j], float(R[i, j])) for i, j in zip(*np.triu_indices(len(free), 1))
+             if {free[i], free[j]} != {"fx", "fy"} and np.isfinite(R[i, j]) and abs(R[i, j]) > CORRELATION_LIMIT]
+    if not pairs:
+        return None
+    pairs.sort(key=lambda p: -abs(p[2]))
+    rms = float(np.sqrt(np.sum(sol.residuals**2) / max(sol.problem.n_obs, 1)))
+    lens = cb.model
+    terms = [n for n in lens.distortion_names if n in free]
+    later = {max(a, b, key=lens.index) for a, b, _ in pairs if a in terms and b in terms}
+    advice = []
+    if later:  # the estimated terms before the first one that moves with an earlier term
+        kept = [n for n in terms if lens.index(n) < min(lens.index(n) for n in later)]
+        if ("p1" in kept) != ("p2" in kept):
+            kept = [n for n in kept if n not in ("p1", "p2")]
+        model = f'model="{lens.name}", ' if lens.family == "wide" else ""  # (OpenCV's terms choose their model)
+        advice.append(f'estimate fewer terms (e.g. {model}distortion="{",".join(kept) or "none"}")')
+    kinds = {"distortion" if a in terms and b in terms else "cx" if "cx" in (a, b) else "cy" if "cy" in (a, b)
+             else "focal" for a, b, _ in pairs}
+    advice += [_ADVICE[k] for k in ("focal", "cx", "cy", "distortion") if k in kinds]
+    shown = ", ".join(f"{a} with {b} ({r:+.5f})" for a, b, r in pairs[:4]) + (
+        f" and {len(pairs) - 4} more pairs" if len(pairs) > 4 else "")
+    return ConvergenceError(
+        f"the bundle adjustment did not converge: {sol.lm.stop_reason} (RMS {rms:.3g} px), while parameters the "
+        f"views do not tell apart moved together (correlation {shown}): it walks along the valley of the cost "
+        "they leave, which more iterations do not end",
+        hint="; or ".join(advice))
 
 
 def _make_result(obs, sol: BundleSolution, init_rec, rigorous, options, hfit) -> CalibrationResult:
