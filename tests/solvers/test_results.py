@@ -281,3 +281,22 @@ def test_results_compare_by_identity():
     """api #5 (third round): == and `in` on a CalibrationResult raised numpy's ambiguous-truth error."""
     a, b = _noisy_calibration(0.3), _noisy_calibration(0.3)
     assert a == a and a != b and a in [b, a] and [b, a].index(a) == 1
+
+
+def test_a_result_prints_as_a_one_line_summary_and_worst_views_checks_n(tmp_path):
+    """f5-api #1: repr(result) was the generated one, every residual, pose and covariance entry (35 kB for 13
+    views of 54 points: the output of a notebook cell ending in the result); f5-api #5: worst_views(-1) gave
+    every view but the best (a slice), worst_views(2.5) a TypeError."""
+    res = _noisy_calibration(0.3)
+    text = repr(res)
+    assert str(res) == text and "\n" not in text and len(text) < 250, text
+    V = len(res.view_names)
+    assert text.startswith(f"CalibrationResult(opencv5, 1280x960 px, {V} views, {res.n_points} points")
+    assert f"fx {res.K[0, 0]:.6g}" in text and f"RMS {res.rms:.4g} px" in text and "converged" in text
+    back = CalibrationResult.from_dict(json.loads(res.save(tmp_path / "r.json").read_text()))
+    assert repr(back) == text
+    assert [n for n, _ in res.worst_views(V + 5)] == [n for n, _ in res.worst_views(V)]
+    assert res.worst_views(0) == [] and len(res.worst_views(np.int64(2))) == 2
+    for bad in (-1, 2.5, "3", True, None):
+        with pytest.raises(InputError, match="worst_views: n must be a whole number of views"):
+            res.worst_views(bad)

@@ -265,12 +265,28 @@ class CalibrationResult(CameraQuantities):
 
     # ------------------------------------------------------------------ convenience
     # (K, dist, params, image_size: CameraQuantities)
+    def __repr__(self) -> str:
+        """A one-line summary, as :class:`~planecal.Observations` has: the generated repr printed every
+        residual, pose and covariance entry (35 kB for 13 views of 54 points, the output of a notebook cell
+        holding a result). :func:`planecal.report.summary.format_calibration` prints the full summary."""
+        w, h = self.camera.image_size
+        K = self.camera.K
+        focal = "".join(f", {n} {v:.6g}" for n, v in (("fx", K[0, 0]), ("fy", K[1, 1]), ("cx", K[0, 2]),
+                                                        ("cy", K[1, 2])))
+        state = "converged" if self.converged else "not converged"
+        extra = (f", {len(self.removed_points)} points removed" if self.removed_points else "") + (
+            f", {len(self.warnings)} warning{'s' if len(self.warnings) != 1 else ''}" if self.warnings else "")
+        return (f"CalibrationResult({self.camera.model}, {w}x{h} px, {len(self.view_names)} views, {self.n_points} "
+                f"points{focal}, RMS {self.rms:.4g} px, {self.method}, {state}{extra})")
+
     @property
     def n_points(self) -> int:
         return int(sum(len(r) for r in self.residuals))
 
     def worst_views(self, n: int = 3) -> list[tuple[str, float]]:
-        """The ``n`` views with the largest RMS, worst first."""
+        """The ``n`` views with the largest RMS, worst first (all of them when ``n`` exceeds their number)."""
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 0:  # (-1 was a slice: all but the best)
+            raise InputError(f"worst_views: n must be a whole number of views (0 or more), got {n!r}")
         k = np.argsort(-self.per_view_rms)[:n]
         return [(self.view_names[i], float(self.per_view_rms[i])) for i in k]
 
