@@ -323,3 +323,29 @@ def test_the_advice_names_only_what_the_method_accepts():
     assert f.message.endswith('or estimate fewer terms (e.g. model="opencv5", distortion="k1")')
     (f,) = findings(cv, std)
     assert f.message.endswith("or estimate fewer terms (distortion auto)")
+
+
+def test_parameters_correlated_together_are_one_finding_and_the_tangential_pair_goes_together():
+    """f5-api #3: omni on OpenCV's left*.jpg (a narrow lens: xi moves with the focal length) carried 25 warnings,
+    20 of them "X and Y are not determined separately", one per pair of fx, fy, xi, k1, k2, p1, p2; now one
+    finding per group of parameters linked by such correlations (a lone pair keeps its words). The advice to
+    estimate fewer terms dropped p2 alone (distortion="xi,k1,k2,p1"): the tangential pair goes together."""
+    cam = Camera("omni", np.array([3500.0, 3500.0, 640, 480, 0, 5.5, 6.4, -111.0, 0.014, -0.003]), (1280, 960))
+    names = ["fx", "fy", "cx", "cy", "xi", "k1", "k2", "p1", "p2"]
+    L = np.zeros((9, 11))  # the covariance's factors: C = L L^T
+    L[[0, 4, 5], 0] = 1.0  # fx, xi, k1 move together
+    L[0, 1], L[4, 2], L[5, 3] = 1e-3, 1e-3, 1e-3
+    L[[7, 8], 4] = 1.0  # p1 with p2, apart from the others
+    L[7, 5], L[8, 6] = 1e-3, -1e-3
+    L[1, 7], L[2, 8], L[3, 9], L[6, 10] = 1.0, 1.0, 1.0, 1.0  # fy, cx, cy, k2 on their own
+    C = L @ L.T * 1e-6
+    std = dict(zip(names, np.sqrt(np.diag(C)))) | {"skew": 0.0}
+    found = [f for f in findings(cam, std, C, names) if "separately" in f.message]
+    assert [f.parameter for f in found] == ["fx,xi,k1", "p1,p2"], [f.message for f in found]
+    assert found[0].message.startswith("fx, xi and k1 are not determined separately (3 of their pairs correlated "
+                                       "beyond ±0.995, up to ")
+    assert "add views tilted 20-45 degrees" in found[0].message and "image corners" in found[0].message
+    assert found[1].message.startswith("p1 and p2 are not determined separately (correlation +")
+    big = {n: 10.0 for n in names} | {"skew": 0.0}
+    corner = [f for f in findings(cam, big) if f.parameter == "xi,k1,k2,p1,p2"][0]
+    assert corner.message.endswith('(e.g. model="omni", distortion="xi,k1,k2")'), corner.message

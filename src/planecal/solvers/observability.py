@@ -220,7 +220,10 @@ def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None
                 # are OpenCV names too, and the advice named an option these models and --method classic refuse;
                 # the estimated terms but the last, not the model with its last term fixed: model="opencv8"
                 # alone estimates all six radial terms where k1, k4, k6 were asked for)
-                fewer = f'e.g. model="{lens.name}", distortion="{",".join(terms[:-1]) or "none"}"'
+                less = terms[:-1]
+                if ("p1" in less) != ("p2" in less):  # (the tangential pair goes together: omni's p1 was kept alone)
+                    less = [t for t in less if t not in ("p1", "p2")]
+                fewer = f'e.g. model="{lens.name}", distortion="{",".join(less) or "none"}"'
             if method == "tsai":  # (it refuses fix and distortion: its one term k1p finds its centre)
                 other = ('or calibrate by the classic method (method="classic"), which can estimate fewer terms or '
                          "none (Tsai's method always estimates k1p: its centre search relies on it)")
@@ -234,15 +237,37 @@ def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None
         with np.errstate(divide="ignore", invalid="ignore"):
             R = C / np.outer(d, d)
         iu = np.triu_indices(len(free_names), 1)
-        for i, j in zip(*iu):
-            pair = {free_names[i], free_names[j]}
-            if pair == {"fx", "fy"} or not np.isfinite(R[i, j]) or abs(R[i, j]) <= CORRELATION_LIMIT:
-                continue
-            a, b = free_names[i], free_names[j]
-            kind = "distortion" if a in lens.distortion_names and b in lens.distortion_names else (
-                "cx" if "cx" in pair else "cy" if "cy" in pair else "focal")
-            out.append(Finding(f"{a},{b}", f"{where}{a} and {b} are not determined separately (correlation "
-                                           f"{R[i, j]:+.4f}): {_ADVICE[kind]}{bigger}"))
+        pairs = [(int(i), int(j)) for i, j in zip(*iu) if {free_names[i], free_names[j]} != {"fx", "fy"}
+                 and np.isfinite(R[i, j]) and abs(R[i, j]) > CORRELATION_LIMIT]
+        # one finding per group of parameters linked by such pairs: a degenerate model (omni's xi with the focal
+        # length on a narrow lens) gave 20 warnings, one per pair of its 7 parameters
+        group = list(range(len(free_names)))
+
+        def root(k):
+            while group[k] != k:
+                k = group[k]
+            return k
+
+        for i, j in pairs:
+            group[root(j)] = root(i)
+        for g in dict.fromkeys(root(i) for i, _ in pairs):
+            mine = [(i, j) for i, j in pairs if root(i) == g]
+            members = [free_names[k] for k in sorted({k for ij in mine for k in ij})]
+            kinds = set()
+            for i, j in mine:
+                a, b = free_names[i], free_names[j]
+                kinds.add("distortion" if a in lens.distortion_names and b in lens.distortion_names else (
+                    "cx" if "cx" in (a, b) else "cy" if "cy" in (a, b) else "focal"))
+            advice = "; ".join(_ADVICE[k] for k in ("focal", "cx", "cy", "distortion") if k in kinds)
+            if len(mine) == 1:
+                (i, j), = mine
+                text = f"{free_names[i]} and {free_names[j]} are not determined separately (correlation {R[i, j]:+.4f})"
+            else:
+                i, j = max(mine, key=lambda ij: abs(R[ij]))
+                text = (f"{', '.join(members[:-1])} and {members[-1]} are not determined separately ({len(mine)} of "
+                        f"their pairs correlated beyond ±{CORRELATION_LIMIT:g}, up to {free_names[i]} with "
+                        f"{free_names[j]} at {R[i, j]:+.4f})")
+            out.append(Finding(",".join(members), f"{where}{text}: {advice}{bigger}"))
     return out
 
 
