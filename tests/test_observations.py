@@ -71,6 +71,33 @@ def test_from_arrays_takes_opencv_shapes_and_refuses_the_others():
         Observations.from_arrays(O[0], I[0], z.image_size)
 
 
+
+def test_from_arrays_names_what_is_not_a_list_of_views():
+    """f5-api #4: from_arrays(O, None, size) and (O, 5, size) were TypeErrors ("'NoneType' object is not
+    iterable"); a dict was counted by its keys ("1 object-point arrays but 5 image-point arrays"); a view given
+    as a dict of columns was refused with the whole dict printed (kilobytes of numbers)."""
+    from planecal.observations import Observations
+
+    z = read_zhang1998(DATA / "zhang1998")
+    O, I = [v.object_points for v in z.views], [v.image_points for v in z.views]
+    for bad, what in ((None, "None"), (5, "an int"), ({"a": I[0]}, "a dict"), ("views", "a str")):
+        with pytest.raises(InputError, match=rf"^image_points must be a list with one array of points per view "
+                                             rf"\(OpenCV's imagePoints: .*\), got {what}\n"):
+            Observations.from_arrays(O, bad, z.image_size)
+        with pytest.raises(InputError, match=rf"^object_points must be a list .*, got {what}\n"):
+            Observations.from_arrays(bad, I, z.image_size)
+    columns = [{"u": b[:, 0], "v": b[:, 1]} for b in I]
+    with pytest.raises(InputError) as e:
+        Observations.from_arrays(O, columns, z.image_size)
+    assert e.value.message == ("view 0 ('view000'): image_points: expected a numeric array of shape (N, 2) or "
+                               "(N, 1, 2), got a dict") and "np.column_stack" in e.value.hint
+    with pytest.raises(InputError, match="^names must be a list of one name per view, got a str$"):
+        Observations.from_arrays(O, I, z.image_size, names="abcde")
+    with pytest.raises(InputError, match="^ids must be a list of one id array .* per view, got an int$"):
+        Observations.from_arrays(O, I, z.image_size, ids=3)
+    assert len(Observations.from_arrays((o for o in O), iter(I), z.image_size)) == 5  # (any iterable of views)
+
+
 def test_constructors_refuse_what_is_not_their_type():
     from planecal import load
     from planecal.geometry.pose import Pose

@@ -283,19 +283,23 @@ class Observations:
         if isinstance(image_points, np.ndarray) and image_points.ndim == 2:
             raise InputError(f"image_points: a list of per-view arrays is expected, got one array of shape "
                              f"{image_points.shape}", hint="pass [points] for a single view")
-        image_points = list(image_points)
+        image_points = _per_view(image_points, "image_points", 2)
         if isinstance(object_points, np.ndarray) and object_points.ndim == 2:
             object_points = [object_points] * len(image_points)
-        object_points = list(object_points)
+        object_points = _per_view(object_points, "object_points", 3)
         if len(object_points) != len(image_points):
             raise InputError(
                 f"{len(object_points)} object-point arrays but {len(image_points)} image-point arrays"
             )
         if names is None:
             names = [f"view{i:03d}" for i in range(len(image_points))]
+        if isinstance(names, str | bytes | dict) or not hasattr(names, "__iter__"):
+            raise InputError(f"names must be a list of one name per view, got {_type_name(names)}")
         names = list(names)
         if len(names) != len(image_points):
             raise InputError(f"{len(names)} names for {len(image_points)} views")
+        if ids is not None and (isinstance(ids, str | bytes | dict) or not hasattr(ids, "__iter__")):
+            raise InputError(f"ids must be a list of one id array (or None) per view, got {_type_name(ids)}")
         ids = list(ids) if ids is not None else [None] * len(image_points)
         if len(ids) != len(image_points):
             raise InputError(f"{len(ids)} id arrays for {len(image_points)} views",
@@ -435,10 +439,30 @@ class Observations:
         return cls.from_dict(d, str(path))
 
 
+def _per_view(a, name: str, dim: int) -> list:
+    """``from_arrays``'s per-view sequence as a list; anything that is not a sequence of views (None, a
+    number, a dict, a string) is refused by its type (``list(None)`` was a TypeError, a dict's keys were
+    counted as views: "1 object-point arrays but 13 image-point arrays")."""
+    if isinstance(a, dict | str | bytes | set | frozenset) or not hasattr(a, "__iter__"):
+        raise InputError(f"{name} must be a list with one array of points per view (OpenCV's "
+                         f"{'imagePoints' if dim == 2 else 'objectPoints'}: (N, {dim}) or (N, 1, {dim}) each), got "
+                         f"{_type_name(a)}", hint=f"e.g. [points_view0, points_view1, ...], each an (N, {dim}) array")
+    return list(a)
+
+
+def _type_name(a) -> str:
+    t = type(a).__name__
+    return "None" if a is None else f"{'an' if t[0] in 'aeiou' else 'a'} {t}"
+
+
 def _opencv_points(a, dim: int, name: str) -> np.ndarray:
     """One view's points as (N, dim): (N, dim) or OpenCV's (N, 1, dim); object points (N, 2) are
     board XY with Z = 0. Any other shape (a transposed (dim, N) array, a flat list) is refused,
     not reshaped."""
+    if isinstance(a, dict | str | bytes | set | frozenset) or a is None:  # (the message printed a dict whole)
+        raise InputError(f"{name}: expected a numeric array of shape (N, {dim}) or (N, 1, {dim}), got {_type_name(a)}",
+                         hint="one row per point" + (": a dict of columns is np.column_stack([u, v])" if
+                                                     isinstance(a, dict) else ""))
     arr = as_real_array(a, name, f"a numeric array of shape (N, {dim}) or (N, 1, {dim})")
     if arr.ndim == 3 and arr.shape[1] == 1:
         arr = arr[:, 0]
