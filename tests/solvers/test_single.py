@@ -543,3 +543,24 @@ def test_iterations_that_run_out_on_terms_the_views_do_not_tell_apart_name_them(
     with pytest.raises(ConvergenceError) as e:  # (well determined, stopped by the limit)
         calibrate(obs, distortion="k1,k2", max_iterations=1)
     assert "raise max_iterations=2" in e.value.hint and "tell apart" not in e.value.message
+
+
+def test_a_start_of_a_parameter_that_is_not_estimated_holds_it_and_is_recorded(tmp_path):
+    """f5-api #6: distortion="k1,k2", start={"k3": 0.1} held k3 at 0.1 (and skew=False, start={"skew": 0.5} the
+    skew at 0.5), where the docs said the other terms are fixed at 0; the result recorded no start, so a
+    saved file said nowhere where k3 = 0.1 came from. Documented, and recorded in options["start"]."""
+    from planecal import load
+    from planecal.models.camera import Camera
+    from planecal.report.summary import format_calibration
+    from planecal.sim.scene import planar_grid, random_views, synthesize
+
+    cam = Camera("opencv5", np.array([800.0, 800.0, 640, 480, 0, -0.2, 0.05, 0, 0, 0]), (1280, 960))
+    board = planar_grid(9, 6, 30.0)
+    rng = np.random.default_rng(3)
+    obs = synthesize(cam, random_views(rng, 8, cam, board, distance=(500, 700)), board, 0.2, rng)
+    res = calibrate(obs, distortion="k1,k2", start={"k3": 0.1, "skew": 0.5})
+    assert res.params["k3"] == 0.1 and res.params["skew"] == 0.5 and res.std["k3"] == 0.0
+    assert res.options["start"] == {"k3": 0.1, "skew": 0.5} and "k3" not in res.free_names
+    assert "k3    0.1  (fixed)" in format_calibration(res)
+    assert load(res.save(tmp_path / "r.json")).options["start"] == {"k3": 0.1, "skew": 0.5}
+    assert "start" not in calibrate(obs, distortion="k1,k2").options  # (no start: nothing recorded)

@@ -226,7 +226,8 @@ def calibrate(
         the paper's ``K1 K2 P1 P2``, Wei & Ma's ``k1p``; a wide-angle model's own terms);
         ``"none"`` for a pure pinhole; None (default): the model's default terms, or
         ``k1 k2 p1 p2 k3`` without a model. The other terms of the chosen model are fixed at
-        zero (at :attr:`~planecal.models.CameraModel.neutral_values`: EUCM's ``beta`` at 1).
+        zero (at :attr:`~planecal.models.CameraModel.neutral_values`: EUCM's ``beta`` at 1), or at
+        their ``start`` value where one is given.
     model
         Force a lens model (default: chosen from ``distortion``, see :func:`select_model`);
         ``"auto"`` calibrates the candidates of the perspective and the wide-angle families
@@ -261,7 +262,10 @@ def calibrate(
         still computed from the homographies, or for a wide-angle model from the rays).
     start
         Start values of some parameters by name (e.g. ``{"xi": 1.0}``); the initialisation
-        fits the others around them. With ``fix`` naming them they keep these values.
+        fits the others around them. With ``fix`` naming them they keep these values, and so does a
+        parameter that is not estimated (a distortion term not in ``distortion``, the skew without
+        ``skew=True``): ``distortion="k1,k2", start={"k3": 0.1}`` holds k3 at 0.1. The result records
+        them (``options["start"]``).
     refine_board
         A-priori sigma (board units, e.g. mm) of the board's design X, Y coordinates: runs
         the rigorous bundle with the board points as weighted unknowns.
@@ -431,6 +435,9 @@ def calibrate(
         board_sigma_z=board_sigma_z,
         loss=loss,
         loss_scale=loss_scale,
+        # (the values a start holds: a parameter that is not estimated keeps its start value, and the file
+        # said nowhere where e.g. k3 = 0.1 of distortion k1,k2 came from)
+        **({"start": {k: float(v) for k, v in start.items()}} if start else {}),
     ), hfit)
     result.warnings += aspect + range_bound_warnings(lens, result.camera.params, result.free_names, result.std)
     return result
