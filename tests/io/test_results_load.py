@@ -357,3 +357,14 @@ def test_a_rectification_file_is_named_as_such(tmp_path):
         assert "planecal show prints it" in info.value.hint and "camera_matrix" not in info.value.message
     (tmp_path / "cam.json").write_text("{}")
     assert read_rectification(tmp_path / "cam.json") is None and read_rectification(tmp_path / "none.yml") is None
+
+
+def test_loading_a_folder_says_it_is_a_folder(tmp_path):
+    """f5-api #9: planecal.load(folder) and load_camera(folder) said "FOLDER: no such file" of a folder that is
+    there (the command line said "is a folder"); a missing path still says no such file."""
+    for f in (planecal.load, planecal.load_camera):
+        with pytest.raises(FileFormatError, match=r" is a folder, not a file") as e:
+            f(tmp_path)
+        assert "no such file" not in str(e.value) and "camera.json" in e.value.hint
+        with pytest.raises(FileFormatError, match="no such file"):
+            f(tmp_path / "missing.json")

@@ -338,6 +338,8 @@ def sniff(path: str | os.PathLike) -> str:
         No such file, not text, or none of the formats planecal reads.
     """
     p = Path(path)
+    if p.is_dir():  # (was "no such file", for a folder that is there)
+        raise FileFormatError(f"{p} is a folder, not a file", hint=f"name a file inside it, e.g. {p / 'camera.json'}")
     if not p.is_file():
         raise FileFormatError(f"{p}: no such file")
     try:
