@@ -281,3 +281,28 @@ def test_a_rigs_outliers_name_points_by_id_as_its_removed_points_do():
     assert all(i >= 100 for _, _, i, _ in out.outliers)
     assert (sc.names[1], sc.frame_names[2], int(per[sc.names[1]].views[2].ids[5])) in {
         (n, f, i) for n, f, i, _, _ in out.removed_points}
+
+
+def test_a_view_left_too_few_points_to_calibrate_goes_whole_with_all_its_points_listed():
+    """f5-api #10: a view of 7 points, 3 of them 30 px off, lost one point per round until 5 were left; the
+    next solve then left the view out ("5 points, at least 6 needed"), and removed_points listed 2 of its
+    points: the third gross error and the others went without a word. A view goes whole below
+    MIN_VIEW_POINTS (6), the fewest a view is calibrated from (it said 4), every point of it listed."""
+    from planecal import Observations
+    from planecal.solvers.single import MIN_VIEW_POINTS
+
+    assert MIN_VIEW_POINTS == 6
+    cam = Camera("opencv5", np.array([800.0, 800.0, 640, 480, 0, -0.3, 0.1, 0, 0, 0]), (1280, 960))
+    board = planar_grid(9, 6, 30.0)
+    rng = np.random.default_rng(1)
+    obs = synthesize(cam, random_views(rng, 10, cam, board, distance=(500, 700)), board, 0.3, rng)
+    k = [0, 1, 2, 9, 10, 11, 18]  # (not on one board line)
+    off = np.zeros((7, 2))
+    off[[0, 1, 2]] = [[30, 0], [0, 30], [-30, 0]]
+    objs = [v.object_points for v in obs.views] + [obs.views[0].object_points[k]]
+    imgs = [v.image_points for v in obs.views] + [obs.views[0].image_points[k] + off]
+    res = calibrate(Observations.from_arrays(objs, imgs, obs.image_size), reject_outliers=4)
+    gone = [p for p in res.removed_points if p[0] == "view010"]
+    assert sorted(p[1] for p in gone) == list(range(7)), res.removed_points
+    assert "view010" not in res.view_names and "view010" not in res.observations.skipped_reasons
+    assert not [p for p in res.removed_points if p[0] != "view010"]

@@ -43,6 +43,11 @@ __all__ = [
 #: than finding its outliers, so such a K is refused.
 MIN_REJECT_OUTLIERS = 2.5
 
+#: A view needs at least this many points (a homography has 8 degrees of freedom; 6 points leave
+#: a little redundancy against a wrong corner): ``planecal.solvers.single.check_views`` leaves out a
+#: view of fewer, and outlier rejection removes a view whole rather than leave it fewer.
+MIN_VIEW_POINTS = 6
+
 #: sigma0 (px) below which residuals are round-off, not noise: the outlier tests (``reject_outliers``
 #: and the report of points above 3 sigma0) use K times at least this. On noise-free data sigma0 is
 #: ~1e-13 px and K sigma0 flagged sound points; the best corner detectors reach 0.01 px.

@@ -5,8 +5,9 @@ solve, in every view the worst point with a residual coordinate above ``K * sigm
 the outlier report, :func:`~planecal.solvers.results.result_from_bundle`, at K instead of 3) is
 removed and the problem solved again, until no point is above (at most :data:`MAX_ROUNDS`
 rounds). One point per view and round: a gross error drags its view's pose, and the neighbours it
-pushes over the threshold come back under it once it is gone. A view left with fewer than 4
-points is removed whole (its remaining points are listed too). The result
+pushes over the threshold come back under it once it is gone. A view left with fewer than
+:data:`~planecal.solvers.options.MIN_VIEW_POINTS` (6) points, the fewest a view is calibrated from, is
+removed whole (its remaining points are listed too). The result
 lists every removed point as ``(view, point id, residual px, round)``. Off by default: removing
 points changes the estimate, and on clean data a K below about 4 removes sound points.
 
@@ -22,7 +23,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..observations import Observations, RigObservations
-from .options import MIN_REJECT_OUTLIERS, SIGMA0_FLOOR_PX, check_reject_outliers
+from .options import MIN_REJECT_OUTLIERS, MIN_VIEW_POINTS, SIGMA0_FLOOR_PX, check_reject_outliers
 
 __all__ = ["check_reject_outliers", "outlier_rows", "reject_outliers", "remove_points", "MAX_ROUNDS",
            "MIN_REJECT_OUTLIERS", "REPORT_K"]
@@ -113,7 +114,8 @@ def _worst_above(views, thr: float, index: dict, camera: str | None = None
                  ) -> tuple[dict[str, np.ndarray], list[tuple[str, int, float]]]:
     """``views``: ``(name, residuals (N, 2), view)`` triples. Per view the worst point with a
     coordinate above ``thr`` (px) as a mask over its points, and the removed-point rows
-    ``(view, id, residual px)``; a view that would keep fewer than 4 points loses all.
+    ``(view, id, residual px)``; a view that would keep fewer than :data:`MIN_VIEW_POINTS` (6) points, the
+    fewest a view is calibrated from, loses all.
 
     A point's id is its view's id or, for a view without ids, its index in the view as first
     given: ``index[(camera, view)]`` holds the first indices of the points left in such a view
@@ -129,8 +131,8 @@ def _worst_above(views, thr: float, index: dict, camera: str | None = None
         # sound neighbours over the threshold until it is gone
         bad = np.zeros(len(v), dtype=bool)
         bad[int(np.argmax(np.where(big, norm, -1.0)))] = True
-        if len(v) - int(bad.sum()) < 4:
-            bad = np.ones(len(v), dtype=bool)
+        if len(v) - int(bad.sum()) < MIN_VIEW_POINTS:  # (with 4 or 5 points left the next solve dropped the view,
+            bad = np.ones(len(v), dtype=bool)           # its points, outliers too, listed nowhere)
         ids = point_ids(v, index.get((camera, name)))
         if v.ids is None:
             index[(camera, name)] = ids[~bad]

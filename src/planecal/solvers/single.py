@@ -53,6 +53,7 @@ from .options import (  # the validators live there, light to import for the com
     API_NAMES,
     DEFAULT_DISTORTION,
     MIN_REJECT_OUTLIERS,
+    MIN_VIEW_POINTS,
     check_common_options,
     check_fix,
     check_reject_outliers,
@@ -92,9 +93,6 @@ MIN_BOARD_EXTENT = 1e-9
 (and the normalisation of the homographies, ``1/extent``, overflows near 1e-300)."""
 
 
-#: A view needs at least this many points (a homography has 8 degrees of freedom; 6 points leave
-#: a little redundancy against a wrong corner).
-MIN_VIEW_POINTS = 6
 
 
 def view_problem(view) -> str | None:
