@@ -806,8 +806,12 @@ def calibrate_from_args(a: argparse.Namespace, obs):
     one of a ``planecal batch`` ``[[camera]]`` entry); the solver's messages in the flags' words."""
     from ..solvers.single import calibrate
 
+    kw = calibrate_kwargs(a)
+    least = getattr(a, "min_views", None)
+    if least is not None and least < 3:  # (the images' --min-views 2 passed detection, and the calibration
+        kw["min_views"] = max(least, 2)  # refused its 2 views: it needs 3 unless told, as min_views=2 in Python)
     try:
-        return calibrate(obs, **calibrate_kwargs(a)) if a.method == "bundle" else _baseline(a, obs)
+        return calibrate(obs, **kw) if a.method == "bundle" else _baseline(a, obs)
     except PlanecalError as exc:
         raise cli_error(exc) from None
 
