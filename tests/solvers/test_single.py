@@ -564,3 +564,23 @@ def test_a_start_of_a_parameter_that_is_not_estimated_holds_it_and_is_recorded(t
     assert "k3    0.1  (fixed)" in format_calibration(res)
     assert load(res.save(tmp_path / "r.json")).options["start"] == {"k3": 0.1, "skew": 0.5}
     assert "start" not in calibrate(obs, distortion="k1,k2").options  # (no start: nothing recorded)
+
+
+def test_what_is_not_observations_is_named_with_what_to_pass():
+    """f5-api #12: calibrate("obs.json"), calibrate(rig_obs), calibrate(views) said "expected Observations, got
+    str" and no more: the message names what to pass instead."""
+    from planecal import RigObservations
+    from planecal.models.camera import Camera
+    from planecal.sim.scene import planar_grid, random_views, synthesize
+
+    cam = Camera("opencv5", np.array([800.0, 800.0, 640, 480, 0, 0, 0, 0, 0, 0]), (1280, 960))
+    board = planar_grid(9, 6, 30.0)
+    rng = np.random.default_rng(0)
+    obs = synthesize(cam, random_views(rng, 4, cam, board, distance=(500, 700)), board, 0.3, rng)
+    for x, hint in (("obs.json", "planecal.Observations.load('obs.json')"),
+                    (RigObservations({"a": obs, "b": obs}), "planecal.calibrate_rig"),
+                    (obs.views, "Observations.from_arrays(object_points, image_points, image_size)"),
+                    (None, "planecal.detect_images")):
+        with pytest.raises(InputError) as e:
+            calibrate(x)
+        assert e.value.message == f"calibrate expects Observations, got {type(x).__name__}" and hint in e.value.hint

@@ -11,6 +11,7 @@ own initialisation (:mod:`planecal.solvers.wide_init`, docs/methods/wide_angle.m
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 
 import numpy as np
@@ -311,7 +312,8 @@ def calibrate(
         ``strict`` and a parameter the views do not determine.
     """
     if not isinstance(observations, Observations):
-        raise InputError(f"expected Observations, got {type(observations).__name__}")
+        raise InputError(f"calibrate expects Observations, got {type(observations).__name__}",
+                         hint=_observations_hint(observations))
     if start is not None and not isinstance(start, dict):
         raise InputError(f"start must be a dict of parameter name -> value, got {start!r}",
                          hint="e.g. start={'fx': 800.0, 'k1': -0.2}")
@@ -498,6 +500,19 @@ def _narrow_field_error(sol: BundleSolution, lens, cb: CameraBlock, exc: Converg
         hint=f"estimate fewer terms (e.g. {fewer})"
              + (', or use a perspective model for a lens of this field (e.g. model="opencv5")' if narrow else
                 ", or add views with the board near the edge of the lens's field"))
+
+
+def _observations_hint(x) -> str:
+    """What to pass :func:`calibrate` instead of ``x`` (not an :class:`Observations`)."""
+    from ..observations import RigObservations
+
+    if isinstance(x, RigObservations):
+        return "these are a rig's views (several cameras): planecal.calibrate_rig(rig_observations)"
+    if isinstance(x, str | os.PathLike):
+        return f"read the file first: planecal.calibrate(planecal.Observations.load({str(x)!r}))"
+    return ("build them with planecal.Observations.from_arrays(object_points, image_points, image_size) (per view "
+            "an (N, 3) and an (N, 2) array, as cv2.calibrateCamera takes them), or planecal.detect_images(images, "
+            "target)")
 
 
 def _check_start_inside(lens, start: dict[str, float], dist_terms, fix) -> None:
