@@ -208,3 +208,23 @@ def test_units_are_checked_against_the_target_string_by_the_target_parser_s_rule
     with pytest.raises(InputError, match=r"units 'mm' contradicts its target charuco:5x7:5.4cm"):
         Observations((640, 480), [], target="charuco:5x7:5.4cm:40.5mm:DICT_4X4_50", units="mm")
     assert Observations((640, 480), [], target="chessboard:9x6:30MM", units="mm").units == "mm"
+
+
+def test_from_arrays_takes_opencv_s_column_of_ids_and_names_a_wrong_shape():
+    """f5-api #13: ids as OpenCV 4's charucoIds, an (N, 1) int32 column beside (N, 1, 2) corners, were refused
+    with "ids must be 54 integers" (54 integers were given, in a column); a wrong shape is now named."""
+    from planecal.observations import Observations
+
+    z = read_zhang1998(DATA / "zhang1998")
+    O, I = [v.object_points for v in z.views], [v.image_points for v in z.views]
+    ids = [np.arange(len(o), dtype=np.int32) * 3 + 1 for o in O]
+    flat = Observations.from_arrays(O, I, z.image_size, ids=ids)
+    column = Observations.from_arrays([o[:, None] for o in O], [i[:, None] for i in I], z.image_size,
+                                      ids=[d[:, None] for d in ids])
+    assert all(np.array_equal(a.ids, b.ids) and a.ids.dtype == np.int64 for a, b in zip(flat.views, column.views))
+    n = len(O[0])
+    want = rf"ids must be {n} integers, an array of shape \({n},\), got"
+    with pytest.raises(InputError, match=rf"{want} shape \(1, {n}\)"):
+        Observations.from_arrays(O, I, z.image_size, ids=[d[None] for d in ids])
+    with pytest.raises(InputError, match=rf"{want} float64 values"):
+        Observations.from_arrays(O, I, z.image_size, ids=[d.astype(float) for d in ids])

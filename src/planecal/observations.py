@@ -147,7 +147,9 @@ class View:
             as_real_array(self.ids, f"{where}: ids", "integers")  # no booleans or strings
             ids = np.asarray(self.ids)
             if ids.shape != (len(self.object_points),) or not np.issubdtype(ids.dtype, np.integer):
-                raise InputError(f"{where}: ids must be {len(self.object_points)} integers")
+                n = len(self.object_points)
+                got = f"shape {ids.shape}" if ids.shape != (n,) else f"{ids.dtype} values"
+                raise InputError(f"{where}: ids must be {n} integers, an array of shape ({n},), got {got}")
             if len(np.unique(ids)) != len(ids):
                 raise InputError(f"{where}: ids contain duplicates")
             self.ids = ids.astype(np.int64)
@@ -278,7 +280,8 @@ class Observations:
         Per view, object points (N, 3) or OpenCV's (N, 1, 3), or (N, 2) board XY (Z = 0); image
         points (N, 2) or (N, 1, 2). ``object_points`` may also be a single (N, 3) array shared
         by all views. ``names`` defaults to ``view000``, ``view001``, ...; ``names`` and ``ids``
-        (per view an (N,) array of point ids, or None) have one entry per view.
+        (per view an (N,) array of point ids, or OpenCV's (N, 1) ``charucoIds``, or None) have one
+        entry per view.
         """
         if isinstance(image_points, np.ndarray) and image_points.ndim == 2:
             raise InputError(f"image_points: a list of per-view arrays is expected, got one array of shape "
@@ -305,7 +308,7 @@ class Observations:
             raise InputError(f"{len(ids)} id arrays for {len(image_points)} views",
                              hint="give one id array (or None) per view")
         views = [View(n, _opencv_points(o, 3, f"view {k} ({n!r}): object_points"),
-                      _opencv_points(i, 2, f"view {k} ({n!r}): image_points"), d)
+                      _opencv_points(i, 2, f"view {k} ({n!r}): image_points"), _opencv_ids(d))
                  for k, (n, o, i, d) in enumerate(zip(names, object_points, image_points, ids))]
         return cls(image_size, views, **kw)
 
@@ -437,6 +440,14 @@ class Observations:
             )
         _check_header(d, FORMAT, path)
         return cls.from_dict(d, str(path))
+
+
+def _opencv_ids(d):
+    """One view's ids: OpenCV's (N, 1) column (``CharucoDetector.detectBoard``'s ``charucoIds``, as its
+    corners are (N, 1, 2)) as (N,); anything else as given (:class:`View` checks it)."""
+    if isinstance(d, np.ndarray) and d.ndim == 2 and d.shape[1] == 1:
+        return d[:, 0]
+    return d
 
 
 def _per_view(a, name: str, dim: int) -> list:
