@@ -228,3 +228,18 @@ def test_from_arrays_takes_opencv_s_column_of_ids_and_names_a_wrong_shape():
         Observations.from_arrays(O, I, z.image_size, ids=[d[None] for d in ids])
     with pytest.raises(InputError, match=rf"{want} float64 values"):
         Observations.from_arrays(O, I, z.image_size, ids=[d.astype(float) for d in ids])
+
+
+def test_duplicated_ids_are_named_with_their_points():
+    """f5-api #14: "view 'view000': ids contain duplicates" did not say which id, nor where."""
+    from planecal.observations import Observations
+
+    z = read_zhang1998(DATA / "zhang1998")
+    O, I = [v.object_points for v in z.views], [v.image_points for v in z.views]
+    ids = [np.arange(len(o)) for o in O]
+    ids[1] = ids[1].copy()
+    ids[1][[1, 9]] = 0
+    with pytest.raises(InputError) as e:
+        Observations.from_arrays(O, I, z.image_size, ids=ids)
+    assert e.value.message == "view 'view001': ids contain duplicates: id 0 3 times (points 0, 1, 9)"
+    assert "once per view" in e.value.hint

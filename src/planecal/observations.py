@@ -150,8 +150,15 @@ class View:
                 n = len(self.object_points)
                 got = f"shape {ids.shape}" if ids.shape != (n,) else f"{ids.dtype} values"
                 raise InputError(f"{where}: ids must be {n} integers, an array of shape ({n},), got {got}")
-            if len(np.unique(ids)) != len(ids):
-                raise InputError(f"{where}: ids contain duplicates")
+            u, count = np.unique(ids, return_counts=True)
+            if len(u) != len(ids):  # (which ones: "ids contain duplicates" left the search to the user)
+                dup = u[count > 1]
+                where_ = [", ".join(map(str, np.flatnonzero(ids == d)[:4])) for d in dup[:3]]
+                shown = "; ".join(f"id {int(d)} {int(c)} times (points {w})"
+                                  for d, c, w in zip(dup[:3], count[count > 1][:3], where_))
+                raise InputError(f"{where}: ids contain duplicates: {shown}"
+                                 + (f" and {len(dup) - 3} more" if len(dup) > 3 else ""),
+                                 hint="an id names one board point: each may appear once per view")
             self.ids = ids.astype(np.int64)
         if self.world_from_board is not None and not isinstance(self.world_from_board, Pose):
             raise InputError(f"{where}: world_from_board must be a Pose")
