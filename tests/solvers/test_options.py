@@ -159,3 +159,21 @@ def test_calibrate_keywords_of_the_wrong_type_are_input_errors():
         with pytest.raises(InputError, match=needle):
             calibrate(obs, **kw)
     assert calibrate(obs, fix=None, distortion="k1").free_names[-1] == "k1"  # None: nothing fixed
+
+
+def test_fixing_fx_under_a_fixed_aspect_is_refused_by_name():
+    """f5-api #15: fix="fx" with fix_aspect=True (fy tied to fx) failed inside the bundle with "invalid
+    parameter tie: destination must be fixed, source free"; it is refused as fy is, naming the way to fix both."""
+    from planecal.solvers.options import check_fix
+
+    names = ("fx", "fy", "cx", "cy", "skew", "k1")
+    with pytest.raises(InputError, match="^fix fx conflicts with fix_aspect=True: fy is tied to fx, so fixing fx"):
+        check_fix(names, ("k1",), "fx", skew=False, fix_aspect=True, fix_principal_point=False)
+    with pytest.raises(InputError) as e:
+        check_fix(names, ("k1",), ["fx"], skew=False, fix_aspect=True, fix_principal_point=False,
+                  names={"fix": "--fix", "fix_aspect": "--fix-aspect", "start": "--start"})
+    assert e.value.hint == "to fix both use --fix fx,fy with start values of both (--start), without --fix-aspect"
+    assert check_fix(names, ("k1",), "fx", skew=False, fix_aspect=False, fix_principal_point=False) == ("fx",)
+    z = read_zhang1998(DATA / "zhang1998")
+    with pytest.raises(InputError, match="fix fx conflicts with fix_aspect=True"):
+        calibrate(z, fix_aspect=True, fix="fx", start={"fx": 830.0, "fy": 830.0})

@@ -167,7 +167,8 @@ def check_fix(
     Fixing a parameter that is not estimated has no effect, so it is an error naming the
     option that already holds it: a distortion term not in ``distortion``, the skew without
     ``skew=True`` (and with it: a contradiction), ``cx``/``cy`` under ``fix_principal_point``,
-    ``fy`` under ``fix_aspect`` (tied to ``fx``). Repeated names count once.
+    ``fy`` under ``fix_aspect`` (tied to ``fx``), and ``fx`` under it too (which would fix both).
+    Repeated names count once.
     """
     n = _namer(names)
     if fix is None:
@@ -196,6 +197,11 @@ def check_fix(
         if f == "fy" and fix_aspect:
             raise InputError(f"{n('fix')} fy conflicts with {n('fix_aspect')}: fy is tied to fx",
                              hint=f"to fix both focal lengths use {n('fix')} fx,fy without {n('fix_aspect')}")
+        if f == "fx" and fix_aspect:  # (was the tie's internal "destination must be fixed, source free")
+            raise InputError(f"{n('fix')} fx conflicts with {n('fix_aspect')}: fy is tied to fx, so fixing fx would "
+                             "fix both focal lengths",
+                             hint=f"to fix both use {n('fix')} fx,fy with start values of both ({n('start')}), "
+                                  f"without {n('fix_aspect')}")
         if f not in ("fx", "fy", "cx", "cy") and f not in dist_terms:
             raise InputError(
                 f"{n('fix')} {f}: {f} is not estimated ({n('distortion')} {','.join(dist_terms) or 'none'}), "
