@@ -300,3 +300,22 @@ def test_a_result_prints_as_a_one_line_summary_and_worst_views_checks_n(tmp_path
     for bad in (-1, 2.5, "3", True, None):
         with pytest.raises(InputError, match="worst_views: n must be a whole number of views"):
             res.worst_views(bad)
+
+
+def test_many_views_given_twice_are_one_warning():
+    """f5-api #16: a folder given twice (every view repeated) gave one warning per copy: 1287 warnings for 1300
+    views. Up to DUPLICATE_PAIRS_SHOWN copies keep a warning each; more are one warning naming the first."""
+    from planecal.observations import View
+    from planecal.solvers.results import DUPLICATE_PAIRS_SHOWN, duplicate_view_warnings
+
+    rng = np.random.default_rng(0)
+    views = [View(f"v{i}", np.c_[rng.uniform(0, 100, (6, 2)), np.zeros(6)], rng.uniform(0, 500, (6, 2)))
+             for i in range(10)]
+    copies = [View(f"{v.name}_copy", v.object_points, v.image_points.copy()) for v in views]
+    assert duplicate_view_warnings(views) == []
+    few = duplicate_view_warnings(views + copies[:DUPLICATE_PAIRS_SHOWN])
+    assert len(few) == DUPLICATE_PAIRS_SHOWN and few[0].startswith("views 'v0' and 'v0_copy' have the same image")
+    many = duplicate_view_warnings(views + copies, "camera 'a': ")
+    assert many == ["camera 'a': 10 views have the same image points as an earlier view, pixel for pixel ('v0' and "
+                    "'v0_copy', 'v1' and 'v1_copy', 'v2' and 'v2_copy' and 7 more): one image given twice counts "
+                    "twice and makes the standard deviations too small; remove the copies"]

@@ -45,7 +45,8 @@ ASPECT_RANGE = (0.5, 2.0)
 
 
 def duplicate_view_warnings(views, where: str = "") -> list[str]:
-    """One warning per view whose image points equal an earlier view's, pixel for pixel.
+    """One warning per view whose image points equal an earlier view's, pixel for pixel (one for all of
+    them beyond :data:`DUPLICATE_PAIRS_SHOWN`).
 
     Two images of a real camera never give bit-identical corners, so such a view is one image
     given twice (under two names): it counts twice in the adjustment and makes the reported
@@ -53,15 +54,25 @@ def duplicate_view_warnings(views, where: str = "") -> list[str]:
     :class:`~planecal.observations.View` list; ``where`` prefixes each message.
     """
     first: dict[bytes, str] = {}
-    out = []
+    pairs = []
     for v in views:  # (a hash per view, not per point)
         key = np.ascontiguousarray(v.image_points, dtype=np.float64).tobytes()
         if key in first:
-            out.append(f"{where}views {first[key]!r} and {v.name!r} have the same image points, pixel for pixel: one "
-                       "image given twice counts twice and makes the standard deviations too small; remove the copy")
+            pairs.append((first[key], v.name))
         else:
             first[key] = v.name
-    return out
+    why = "one image given twice counts twice and makes the standard deviations too small"
+    if len(pairs) <= DUPLICATE_PAIRS_SHOWN:
+        return [f"{where}views {a!r} and {b!r} have the same image points, pixel for pixel: {why}; remove the copy"
+                for a, b in pairs]
+    # (one warning: a folder given twice gave one per view, 1287 warnings for 1300 views)
+    shown = ", ".join(f"{a!r} and {b!r}" for a, b in pairs[:DUPLICATE_PAIRS_SHOWN])
+    return [f"{where}{len(pairs)} views have the same image points as an earlier view, pixel for pixel ({shown} and "
+            f"{len(pairs) - DUPLICATE_PAIRS_SHOWN} more): {why}; remove the copies"]
+
+
+#: Views repeating earlier ones that :func:`duplicate_view_warnings` names one warning each; more are one warning.
+DUPLICATE_PAIRS_SHOWN = 3
 
 
 def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where: str = "",
