@@ -147,9 +147,18 @@ class View:
             as_real_array(self.ids, f"{where}: ids", "integers")  # no booleans or strings
             ids = np.asarray(self.ids)
             if ids.shape != (len(self.object_points),) or not np.issubdtype(ids.dtype, np.integer):
-                raise InputError(f"{where}: ids must be {len(self.object_points)} integers")
-            if len(np.unique(ids)) != len(ids):
-                raise InputError(f"{where}: ids contain duplicates")
+                n = len(self.object_points)
+                got = f"shape {ids.shape}" if ids.shape != (n,) else f"{ids.dtype} values"
+                raise InputError(f"{where}: ids must be {n} integers, an array of shape ({n},), got {got}")
+            u, count = np.unique(ids, return_counts=True)
+            if len(u) != len(ids):  # (which ones: "ids contain duplicates" left the search to the user)
+                dup = u[count > 1]
+                where_ = [", ".join(map(str, np.flatnonzero(ids == d)[:4])) for d in dup[:3]]
+                shown = "; ".join(f"id {int(d)} {int(c)} times (points {w})"
+                                  for d, c, w in zip(dup[:3], count[count > 1][:3], where_))
+                raise InputError(f"{where}: ids contain duplicates: {shown}"
+                                 + (f" and {len(dup) - 3} more" if len(dup) > 3 else ""),
+                                 hint="an id names one board point: each may appear once per view")
             self.ids = ids.astype(np.int64)
         if self.world_from_board is not None and not isinstance(self.world_from_board, Pose):
             raise InputError(f"{where}: world_from_board must be a Pose")
@@ -278,30 +287,35 @@ class Observations:
         Per view, object points (N, 3) or OpenCV's (N, 1, 3), or (N, 2) board XY (Z = 0); image
         points (N, 2) or (N, 1, 2). ``object_points`` may also be a single (N, 3) array shared
         by all views. ``names`` defaults to ``view000``, ``view001``, ...; ``names`` and ``ids``
-        (per view an (N,) array of point ids, or None) have one entry per view.
+        (per view an (N,) array of point ids, or OpenCV's (N, 1) ``charucoIds``, or None) have one
+        entry per view.
         """
         if isinstance(image_points, np.ndarray) and image_points.ndim == 2:
             raise InputError(f"image_points: a list of per-view arrays is expected, got one array of shape "
                              f"{image_points.shape}", hint="pass [points] for a single view")
-        image_points = list(image_points)
+        image_points = _per_view(image_points, "image_points", 2)
         if isinstance(object_points, np.ndarray) and object_points.ndim == 2:
             object_points = [object_points] * len(image_points)
-        object_points = list(object_points)
+        object_points = _per_view(object_points, "object_points", 3)
         if len(object_points) != len(image_points):
             raise InputError(
                 f"{len(object_points)} object-point arrays but {len(image_points)} image-point arrays"
             )
         if names is None:
             names = [f"view{i:03d}" for i in range(len(image_points))]
+        if isinstance(names, str | bytes | dict) or not hasattr(names, "__iter__"):
+            raise InputError(f"names must be a list of one name per view, got {_type_name(names)}")
         names = list(names)
         if len(names) != len(image_points):
             raise InputError(f"{len(names)} names for {len(image_points)} views")
+        if ids is not None and (isinstance(ids, str | bytes | dict) or not hasattr(ids, "__iter__")):
+            raise InputError(f"ids must be a list of one id array (or None) per view, got {_type_name(ids)}")
         ids = list(ids) if ids is not None else [None] * len(image_points)
         if len(ids) != len(image_points):
             raise InputError(f"{len(ids)} id arrays for {len(image_points)} views",
                              hint="give one id array (or None) per view")
         views = [View(n, _opencv_points(o, 3, f"view {k} ({n!r}): object_points"),
-                      _opencv_points(i, 2, f"view {k} ({n!r}): image_points"), d)
+                      _opencv_points(i, 2, f"view {k} ({n!r}): image_points"), _opencv_ids(d))
                  for k, (n, o, i, d) in enumerate(zip(names, object_points, image_points, ids))]
         return cls(image_size, views, **kw)
 
@@ -435,10 +449,38 @@ class Observations:
         return cls.from_dict(d, str(path))
 
 
+def _opencv_ids(d):
+    """One view's ids: OpenCV's (N, 1) column (``CharucoDetector.detectBoard``'s ``charucoIds``, as its
+    corners are (N, 1, 2)) as (N,); anything else as given (:class:`View` checks it)."""
+    if isinstance(d, np.ndarray) and d.ndim == 2 and d.shape[1] == 1:
+        return d[:, 0]
+    return d
+
+
+def _per_view(a, name: str, dim: int) -> list:
+    """``from_arrays``'s per-view sequence as a list; anything that is not a sequence of views (None, a
+    number, a dict, a string) is refused by its type (``list(None)`` was a TypeError, a dict's keys were
+    counted as views: "1 object-point arrays but 13 image-point arrays")."""
+    if isinstance(a, dict | str | bytes | set | frozenset) or not hasattr(a, "__iter__"):
+        raise InputError(f"{name} must be a list with one array of points per view (OpenCV's "
+                         f"{'imagePoints' if dim == 2 else 'objectPoints'}: (N, {dim}) or (N, 1, {dim}) each), got "
+                         f"{_type_name(a)}", hint=f"e.g. [points_view0, points_view1, ...], each an (N, {dim}) array")
+    return list(a)
+
+
+def _type_name(a) -> str:
+    t = type(a).__name__
+    return "None" if a is None else f"{'an' if t[0] in 'aeiou' else 'a'} {t}"
+
+
 def _opencv_points(a, dim: int, name: str) -> np.ndarray:
     """One view's points as (N, dim): (N, dim) or OpenCV's (N, 1, dim); object points (N, 2) are
     board XY with Z = 0. Any other shape (a transposed (dim, N) array, a flat list) is refused,
     not reshaped."""
+    if isinstance(a, dict | str | bytes | set | frozenset) or a is None:  # (the message printed a dict whole)
+        raise InputError(f"{name}: expected a numeric array of shape (N, {dim}) or (N, 1, {dim}), got {_type_name(a)}",
+                         hint="one row per point" + (": a dict of columns is np.column_stack([u, v])" if
+                                                     isinstance(a, dict) else ""))
     arr = as_real_array(a, name, f"a numeric array of shape (N, {dim}) or (N, 1, {dim})")
     if arr.ndim == 3 and arr.shape[1] == 1:
         arr = arr[:, 0]

@@ -500,3 +500,87 @@ def test_kb4_and_eucm_calibrate_a_narrow_lens():
     for model in ("kb4", "eucm"):
         res = calibrate(obs, model=model)
         assert res.converged and res.rms < 0.45, model
+
+
+def test_strict_refuses_what_the_warnings_name_also_beyond_90_degrees():
+    """f5-api #8: a 230-degree fisheye whose observed rays reach 131 degrees off the axis warned that the
+    distortion is not determined at the edge of the field (2.4 px), and strict=True returned that result:
+    strict evaluated its findings without the image points, at the 90-degree horizon (below 2 px)."""
+    from planecal.sim.scene import planar_grid, random_views_fov, synthesize, wide_camera
+    from planecal.solvers.observability import UndeterminedError
+
+    cam = wide_camera("kb4", 230, (1280, 960))
+    board = planar_grid(8, 6, 40.0)
+    rng = np.random.default_rng(6)
+    poses = random_views_fov(rng, 6, cam, board, fov_deg=230, distance=(250, 400), min_visible=0.5)
+    obs = synthesize(cam, poses, board, 0.5, rng)
+    res = calibrate(obs, model="kb4")
+    warned = [w for w in res.warnings if "the lens distortion is not determined" in w]
+    assert len(warned) == 1 and "edge of the lens's field" in warned[0]
+    with pytest.raises(UndeterminedError) as e:
+        calibrate(obs, model="kb4", strict=True)
+    assert warned[0] in e.value.message  # the same finding, word for word
+
+
+def test_iterations_that_run_out_on_terms_the_views_do_not_tell_apart_name_them():
+    """f5-api #2: the rational model on OpenCV's left*.jpg ran 200 iterations (16 s) and advised "raise
+    max_iterations=400", which ran 26 s more into singular normal equations: k1 moved with k4 (+0.9999), k2
+    with k5. The error names the pairs and advises fewer terms, not more iterations; a limit that stops a
+    well-determined solve still advises raising it."""
+    from planecal.models.camera import Camera
+    from planecal.sim.scene import planar_grid, random_views, synthesize
+
+    cam = Camera("opencv5", np.array([800.0, 800.0, 640, 480, 0, -0.3, 0.1, 0, 0, 0]), (1280, 960))
+    board = planar_grid(9, 6, 30.0)
+    rng = np.random.default_rng(1)
+    obs = synthesize(cam, random_views(rng, 10, cam, board, distance=(500, 700)), board, 0.3, rng)
+    with pytest.raises(ConvergenceError) as e:
+        calibrate(obs, distortion="k1,k2,p1,p2,k3,k4,k5,k6", max_iterations=12)
+    assert "maximum number of iterations (12)" in e.value.message and "k1 with k4 (+" in e.value.message
+    assert "more iterations do not end" in e.value.message
+    assert e.value.hint.startswith('estimate fewer terms (e.g. distortion="k1,k2,p1,p2,k3")')
+    assert "max_iterations" not in e.value.hint
+    with pytest.raises(ConvergenceError) as e:  # (well determined, stopped by the limit)
+        calibrate(obs, distortion="k1,k2", max_iterations=1)
+    assert "raise max_iterations=2" in e.value.hint and "tell apart" not in e.value.message
+
+
+def test_a_start_of_a_parameter_that_is_not_estimated_holds_it_and_is_recorded(tmp_path):
+    """f5-api #6: distortion="k1,k2", start={"k3": 0.1} held k3 at 0.1 (and skew=False, start={"skew": 0.5} the
+    skew at 0.5), where the docs said the other terms are fixed at 0; the result recorded no start, so a
+    saved file said nowhere where k3 = 0.1 came from. Documented, and recorded in options["start"]."""
+    from planecal import load
+    from planecal.models.camera import Camera
+    from planecal.report.summary import format_calibration
+    from planecal.sim.scene import planar_grid, random_views, synthesize
+
+    cam = Camera("opencv5", np.array([800.0, 800.0, 640, 480, 0, -0.2, 0.05, 0, 0, 0]), (1280, 960))
+    board = planar_grid(9, 6, 30.0)
+    rng = np.random.default_rng(3)
+    obs = synthesize(cam, random_views(rng, 8, cam, board, distance=(500, 700)), board, 0.2, rng)
+    res = calibrate(obs, distortion="k1,k2", start={"k3": 0.1, "skew": 0.5})
+    assert res.params["k3"] == 0.1 and res.params["skew"] == 0.5 and res.std["k3"] == 0.0
+    assert res.options["start"] == {"k3": 0.1, "skew": 0.5} and "k3" not in res.free_names
+    assert "k3    0.1  (fixed)" in format_calibration(res)
+    assert load(res.save(tmp_path / "r.json")).options["start"] == {"k3": 0.1, "skew": 0.5}
+    assert "start" not in calibrate(obs, distortion="k1,k2").options  # (no start: nothing recorded)
+
+
+def test_what_is_not_observations_is_named_with_what_to_pass():
+    """f5-api #12: calibrate("obs.json"), calibrate(rig_obs), calibrate(views) said "expected Observations, got
+    str" and no more: the message names what to pass instead."""
+    from planecal import RigObservations
+    from planecal.models.camera import Camera
+    from planecal.sim.scene import planar_grid, random_views, synthesize
+
+    cam = Camera("opencv5", np.array([800.0, 800.0, 640, 480, 0, 0, 0, 0, 0, 0]), (1280, 960))
+    board = planar_grid(9, 6, 30.0)
+    rng = np.random.default_rng(0)
+    obs = synthesize(cam, random_views(rng, 4, cam, board, distance=(500, 700)), board, 0.3, rng)
+    for x, hint in (("obs.json", "planecal.Observations.load('obs.json')"),
+                    (RigObservations({"a": obs, "b": obs}), "planecal.calibrate_rig"),
+                    (obs.views, "Observations.from_arrays(object_points, image_points, image_size)"),
+                    (None, "planecal.detect_images")):
+        with pytest.raises(InputError) as e:
+            calibrate(x)
+        assert e.value.message == f"calibrate expects Observations, got {type(x).__name__}" and hint in e.value.hint

@@ -43,6 +43,11 @@ __all__ = [
 #: than finding its outliers, so such a K is refused.
 MIN_REJECT_OUTLIERS = 2.5
 
+#: A view needs at least this many points (a homography has 8 degrees of freedom; 6 points leave
+#: a little redundancy against a wrong corner): ``planecal.solvers.single.check_views`` leaves out a
+#: view of fewer, and outlier rejection removes a view whole rather than leave it fewer.
+MIN_VIEW_POINTS = 6
+
 #: sigma0 (px) below which residuals are round-off, not noise: the outlier tests (``reject_outliers``
 #: and the report of points above 3 sigma0) use K times at least this. On noise-free data sigma0 is
 #: ~1e-13 px and K sigma0 flagged sound points; the best corner detectors reach 0.01 px.
@@ -162,7 +167,8 @@ def check_fix(
     Fixing a parameter that is not estimated has no effect, so it is an error naming the
     option that already holds it: a distortion term not in ``distortion``, the skew without
     ``skew=True`` (and with it: a contradiction), ``cx``/``cy`` under ``fix_principal_point``,
-    ``fy`` under ``fix_aspect`` (tied to ``fx``). Repeated names count once.
+    ``fy`` under ``fix_aspect`` (tied to ``fx``), and ``fx`` under it too (which would fix both).
+    Repeated names count once.
     """
     n = _namer(names)
     if fix is None:
@@ -191,6 +197,11 @@ def check_fix(
         if f == "fy" and fix_aspect:
             raise InputError(f"{n('fix')} fy conflicts with {n('fix_aspect')}: fy is tied to fx",
                              hint=f"to fix both focal lengths use {n('fix')} fx,fy without {n('fix_aspect')}")
+        if f == "fx" and fix_aspect:  # (was the tie's internal "destination must be fixed, source free")
+            raise InputError(f"{n('fix')} fx conflicts with {n('fix_aspect')}: fy is tied to fx, so fixing fx would "
+                             "fix both focal lengths",
+                             hint=f"to fix both use {n('fix')} fx,fy with start values of both ({n('start')}), "
+                                  f"without {n('fix_aspect')}")
         if f not in ("fx", "fy", "cx", "cy") and f not in dist_terms:
             raise InputError(
                 f"{n('fix')} {f}: {f} is not estimated ({n('distortion')} {','.join(dist_terms) or 'none'}), "

@@ -45,7 +45,8 @@ ASPECT_RANGE = (0.5, 2.0)
 
 
 def duplicate_view_warnings(views, where: str = "") -> list[str]:
-    """One warning per view whose image points equal an earlier view's, pixel for pixel.
+    """One warning per view whose image points equal an earlier view's, pixel for pixel (one for all of
+    them beyond :data:`DUPLICATE_PAIRS_SHOWN`).
 
     Two images of a real camera never give bit-identical corners, so such a view is one image
     given twice (under two names): it counts twice in the adjustment and makes the reported
@@ -53,15 +54,25 @@ def duplicate_view_warnings(views, where: str = "") -> list[str]:
     :class:`~planecal.observations.View` list; ``where`` prefixes each message.
     """
     first: dict[bytes, str] = {}
-    out = []
+    pairs = []
     for v in views:  # (a hash per view, not per point)
         key = np.ascontiguousarray(v.image_points, dtype=np.float64).tobytes()
         if key in first:
-            out.append(f"{where}views {first[key]!r} and {v.name!r} have the same image points, pixel for pixel: one "
-                       "image given twice counts twice and makes the standard deviations too small; remove the copy")
+            pairs.append((first[key], v.name))
         else:
             first[key] = v.name
-    return out
+    why = "one image given twice counts twice and makes the standard deviations too small"
+    if len(pairs) <= DUPLICATE_PAIRS_SHOWN:
+        return [f"{where}views {a!r} and {b!r} have the same image points, pixel for pixel: {why}; remove the copy"
+                for a, b in pairs]
+    # (one warning: a folder given twice gave one per view, 1287 warnings for 1300 views)
+    shown = ", ".join(f"{a!r} and {b!r}" for a, b in pairs[:DUPLICATE_PAIRS_SHOWN])
+    return [f"{where}{len(pairs)} views have the same image points as an earlier view, pixel for pixel ({shown} and "
+            f"{len(pairs) - DUPLICATE_PAIRS_SHOWN} more): {why}; remove the copies"]
+
+
+#: Views repeating earlier ones that :func:`duplicate_view_warnings` names one warning each; more are one warning.
+DUPLICATE_PAIRS_SHOWN = 3
 
 
 def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where: str = "",
@@ -265,12 +276,28 @@ class CalibrationResult(CameraQuantities):
 
     # ------------------------------------------------------------------ convenience
     # (K, dist, params, image_size: CameraQuantities)
+    def __repr__(self) -> str:
+        """A one-line summary, as :class:`~planecal.Observations` has: the generated repr printed every
+        residual, pose and covariance entry (35 kB for 13 views of 54 points, the output of a notebook cell
+        holding a result). :func:`planecal.report.summary.format_calibration` prints the full summary."""
+        w, h = self.camera.image_size
+        K = self.camera.K
+        focal = "".join(f", {n} {v:.6g}" for n, v in (("fx", K[0, 0]), ("fy", K[1, 1]), ("cx", K[0, 2]),
+                                                        ("cy", K[1, 2])))
+        state = "converged" if self.converged else "not converged"
+        extra = (f", {len(self.removed_points)} points removed" if self.removed_points else "") + (
+            f", {len(self.warnings)} warning{'s' if len(self.warnings) != 1 else ''}" if self.warnings else "")
+        return (f"CalibrationResult({self.camera.model}, {w}x{h} px, {len(self.view_names)} views, {self.n_points} "
+                f"points{focal}, RMS {self.rms:.4g} px, {self.method}, {state}{extra})")
+
     @property
     def n_points(self) -> int:
         return int(sum(len(r) for r in self.residuals))
 
     def worst_views(self, n: int = 3) -> list[tuple[str, float]]:
-        """The ``n`` views with the largest RMS, worst first."""
+        """The ``n`` views with the largest RMS, worst first (all of them when ``n`` exceeds their number)."""
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 0:  # (-1 was a slice: all but the best)
+            raise InputError(f"worst_views: n must be a whole number of views (0 or more), got {n!r}")
         k = np.argsort(-self.per_view_rms)[:n]
         return [(self.view_names[i], float(self.per_view_rms[i])) for i in k]
 

@@ -11,6 +11,7 @@ own initialisation (:mod:`planecal.solvers.wide_init`, docs/methods/wide_angle.m
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 
 import numpy as np
@@ -24,7 +25,7 @@ from ..models.base import get_model
 from ..models.camera import Camera
 from ..models.convert import express_in
 from ..observations import Observations, pad_views
-from ..optim.lm import LMOptions
+from ..optim.lm import LMOptions, Stop
 from ..optim.loss import make_loss
 from ._converge import require_converged
 from .aspect import fixed_aspect_warnings, fixed_centre_warnings
@@ -38,13 +39,22 @@ from .bundle import (
     refine_board_points,
     solve_bundle,
 )
-from .model_choice import choose_distortion, choose_model
+from .model_choice import auto_fewer, choose_distortion, choose_model
 from .multistart import SAME_COST, Start, best_start, closed_form_starts, firm_solution, focal_by_search
-from .observability import board_fraction, check_strict, edge_on_warnings, findings
+from .observability import (
+    _ADVICE,
+    AUTO_FEWER,
+    CORRELATION_LIMIT,
+    board_fraction,
+    check_strict,
+    edge_on_warnings,
+    findings,
+)
 from .options import (  # the validators live there, light to import for the command line
     API_NAMES,
     DEFAULT_DISTORTION,
     MIN_REJECT_OUTLIERS,
+    MIN_VIEW_POINTS,
     check_common_options,
     check_fix,
     check_reject_outliers,
@@ -84,9 +94,6 @@ MIN_BOARD_EXTENT = 1e-9
 (and the normalisation of the homographies, ``1/extent``, overflows near 1e-300)."""
 
 
-#: A view needs at least this many points (a homography has 8 degrees of freedom; 6 points leave
-#: a little redundancy against a wrong corner).
-MIN_VIEW_POINTS = 6
 
 
 def view_problem(view) -> str | None:
@@ -218,7 +225,8 @@ def calibrate(
         the paper's ``K1 K2 P1 P2``, Wei & Ma's ``k1p``; a wide-angle model's own terms);
         ``"none"`` for a pure pinhole; None (default): the model's default terms, or
         ``k1 k2 p1 p2 k3`` without a model. The other terms of the chosen model are fixed at
-        zero (at :attr:`~planecal.models.CameraModel.neutral_values`: EUCM's ``beta`` at 1).
+        zero (at :attr:`~planecal.models.CameraModel.neutral_values`: EUCM's ``beta`` at 1), or at
+        their ``start`` value where one is given.
     model
         Force a lens model (default: chosen from ``distortion``, see :func:`select_model`);
         ``"auto"`` calibrates the candidates of the perspective and the wide-angle families
@@ -253,7 +261,10 @@ def calibrate(
         still computed from the homographies, or for a wide-angle model from the rays).
     start
         Start values of some parameters by name (e.g. ``{"xi": 1.0}``); the initialisation
-        fits the others around them. With ``fix`` naming them they keep these values.
+        fits the others around them. With ``fix`` naming them they keep these values, and so does a
+        parameter that is not estimated (a distortion term not in ``distortion``, the skew without
+        ``skew=True``): ``distortion="k1,k2", start={"k3": 0.1}`` holds k3 at 0.1. The result records
+        them (``options["start"]``).
     refine_board
         A-priori sigma (board units, e.g. mm) of the board's design X, Y coordinates: runs
         the rigorous bundle with the board points as weighted unknowns.
@@ -301,7 +312,8 @@ def calibrate(
         ``strict`` and a parameter the views do not determine.
     """
     if not isinstance(observations, Observations):
-        raise InputError(f"expected Observations, got {type(observations).__name__}")
+        raise InputError(f"calibrate expects Observations, got {type(observations).__name__}",
+                         hint=_observations_hint(observations))
     if start is not None and not isinstance(start, dict):
         raise InputError(f"start must be a dict of parameter name -> value, got {start!r}",
                          hint="e.g. start={'fx': 800.0, 'k1': -0.2}")
@@ -423,6 +435,9 @@ def calibrate(
         board_sigma_z=board_sigma_z,
         loss=loss,
         loss_scale=loss_scale,
+        # (the values a start holds: a parameter that is not estimated keeps its start value, and the file
+        # said nowhere where e.g. k3 = 0.1 of distortion k1,k2 came from)
+        **({"start": {k: float(v) for k, v in start.items()}} if start else {}),
     ), hfit)
     result.warnings += aspect + range_bound_warnings(lens, result.camera.params, result.free_names, result.std)
     return result
@@ -487,6 +502,19 @@ def _narrow_field_error(sol: BundleSolution, lens, cb: CameraBlock, exc: Converg
                 ", or add views with the board near the edge of the lens's field"))
 
 
+def _observations_hint(x) -> str:
+    """What to pass :func:`calibrate` instead of ``x`` (not an :class:`Observations`)."""
+    from ..observations import RigObservations
+
+    if isinstance(x, RigObservations):
+        return "these are a rig's views (several cameras): planecal.calibrate_rig(rig_observations)"
+    if isinstance(x, str | os.PathLike):
+        return f"read the file first: planecal.calibrate(planecal.Observations.load({str(x)!r}))"
+    return ("build them with planecal.Observations.from_arrays(object_points, image_points, image_size) (per view "
+            "an (N, 3) and an (N, 2) array, as cv2.calibrateCamera takes them), or planecal.detect_images(images, "
+            "target)")
+
+
 def _check_start_inside(lens, start: dict[str, float], dist_terms, fix) -> None:
     """Refuse a ``start`` value on a bound of its parameter's range for a parameter that is estimated:
     the optimiser cannot step beyond the bound, so it either stays there (a standard deviation without
@@ -534,9 +562,13 @@ def _strict_or_without_outliers(observations: Observations, args: dict, k_out: f
         return calibrate(o, **args)
 
     result = once(observations) if k_out is None else reject_outliers_loop(once, observations, k_out)
-    if strict:
+    if strict:  # (the findings of the result's warnings: the same points, method and advice)
+        obs = result.observations
+        chosen = result.init.get("distortion_selection", {}).get("chosen")
+        points = np.concatenate([v.image_points for v in obs.views])
         check_strict(findings(result.camera, result.std, result.covariance, result.free_names,
-                              board_fraction=board_fraction(result.observations)), True)
+                              board_fraction=board_fraction(obs), points=points, method=result.method,
+                              fewer=AUTO_FEWER if chosen is None else auto_fewer(chosen)), True)
     result.options = dict(result.options) | {"strict": strict}
     return result
 
@@ -977,9 +1009,56 @@ def _require_converged(sol: BundleSolution, max_iterations: int, *, fs_all=None,
         err = _fronto_parallel_error(fs_all, names, "the bundle adjustment did not converge")
         if err is not None:
             raise err
+    if not sol.lm.converged:
+        err = _drift_error(sol)
+        if err is not None:
+            raise err
     require_converged(sol.lm, "the bundle adjustment", hint="check the target size and the detections",
                       max_iterations=max_iterations,
                       rms=float(np.sqrt(np.sum(sol.residuals**2) / max(sol.problem.n_obs, 1))))
+
+
+def _drift_error(sol: BundleSolution) -> ConvergenceError | None:
+    """The bundle ran out of iterations while parameters the views do not tell apart (correlation above
+    :data:`~planecal.solvers.observability.CORRELATION_LIMIT`, fx with fy aside) moved together: it walks
+    along the valley of the cost they leave, and more iterations do not end that (the rational model on
+    OpenCV's left*.jpg: 200 iterations in 16 s, then 400 in 26 s ending in singular normal equations; k1
+    with k4 at +0.99993). Names them and advises fewer terms or the views that determine them; None
+    where the limit stopped it without such a pair (or the normal equations are singular)."""
+    if sol.lm.stop != Stop.MAX_ITERATIONS or not sol.rank_ok:
+        return None
+    cb = sol.problem.cameras[0]
+    free = [cb.model.param_names[i] for i in cb.free_idx]
+    C = np.asarray(sol.camera_cov(0), dtype=np.float64)
+    d = np.sqrt(np.maximum(np.diag(C), 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        R = C / np.outer(d, d)
+    pairs = [(free[i], free[j], float(R[i, j])) for i, j in zip(*np.triu_indices(len(free), 1))
+             if {free[i], free[j]} != {"fx", "fy"} and np.isfinite(R[i, j]) and abs(R[i, j]) > CORRELATION_LIMIT]
+    if not pairs:
+        return None
+    pairs.sort(key=lambda p: -abs(p[2]))
+    rms = float(np.sqrt(np.sum(sol.residuals**2) / max(sol.problem.n_obs, 1)))
+    lens = cb.model
+    terms = [n for n in lens.distortion_names if n in free]
+    later = {max(a, b, key=lens.index) for a, b, _ in pairs if a in terms and b in terms}
+    advice = []
+    if later:  # the estimated terms before the first one that moves with an earlier term
+        kept = [n for n in terms if lens.index(n) < min(lens.index(n) for n in later)]
+        if ("p1" in kept) != ("p2" in kept):
+            kept = [n for n in kept if n not in ("p1", "p2")]
+        model = f'model="{lens.name}", ' if lens.family == "wide" else ""  # (OpenCV's terms choose their model)
+        advice.append(f'estimate fewer terms (e.g. {model}distortion="{",".join(kept) or "none"}")')
+    kinds = {"distortion" if a in terms and b in terms else "cx" if "cx" in (a, b) else "cy" if "cy" in (a, b)
+             else "focal" for a, b, _ in pairs}
+    advice += [_ADVICE[k] for k in ("focal", "cx", "cy", "distortion") if k in kinds]
+    shown = ", ".join(f"{a} with {b} ({r:+.5f})" for a, b, r in pairs[:4]) + (
+        f" and {len(pairs) - 4} more pairs" if len(pairs) > 4 else "")
+    return ConvergenceError(
+        f"the bundle adjustment did not converge: {sol.lm.stop_reason} (RMS {rms:.3g} px), while parameters the "
+        f"views do not tell apart moved together (correlation {shown}): it walks along the valley of the cost "
+        "they leave, which more iterations do not end",
+        hint="; or ".join(advice))
 
 
 def _make_result(obs, sol: BundleSolution, init_rec, rigorous, options, hfit) -> CalibrationResult:
