@@ -48,7 +48,12 @@ from ._util import MAX_IMAGE_SIDE, as_points, as_real_array, read_json, same_ver
 from .geometry.pose import Pose
 
 __all__ = ["View", "Observations", "RigObservations", "check_camera_name", "check_ids", "index_board",
-           "load_observations", "pad_views"]
+           "load_observations", "pad_views", "view_problem", "view_problems", "MIN_VIEW_POINTS"]
+
+#: A view needs at least this many points (a homography has 8 degrees of freedom; 6 points leave
+#: a little redundancy against a wrong corner): ``planecal.solvers.single.check_views`` leaves out a
+#: view of fewer, and outlier rejection removes a view whole rather than leave it fewer.
+MIN_VIEW_POINTS = 6
 
 #: Units of board coordinates (a target's ``SIZE`` unit, an observations file's ``units``), each
 #: with its length in millimetres.
@@ -825,3 +830,39 @@ def load_observations(path: str | os.PathLike) -> Observations | RigObservations
     if d.get("format") == RIG_OBSERVATIONS_FORMAT:
         return RigObservations.load(path)
     return Observations.load(path)
+
+
+def view_problem(view) -> str | None:
+    """Why a view cannot enter a planar calibration (None if it can).
+
+    Fewer than :data:`MIN_VIEW_POINTS` points, or board points that span less than two
+    directions (one row of a partly seen board: the homography, hence the pose, is then
+    undetermined). The board points are exact design coordinates, so the test is strict: the
+    second singular value of the centred board XY below 1e-6 of the first.
+    """
+    xy = np.asarray(view.object_points, dtype=np.float64)[:, :2]
+    return view_problems(xy, np.array([len(xy)]))[0]
+
+
+def view_problems(xy: np.ndarray, sizes: np.ndarray) -> list[str | None]:
+    """:func:`view_problem` of every view at once: ``xy`` (N, 2) the board XY of all views
+    concatenated, ``sizes`` (V,) the points per view (each >= 1).
+
+    The singular values of a view's centred XY are the square roots of the eigenvalues of its
+    2 x 2 scatter matrix of the coordinates scaled by the view's extent, computed in closed form
+    per view (the smaller one as det / larger, free of cancellation).
+    """
+    sizes = np.asarray(sizes, dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    mean = np.add.reduceat(xy, starts) / sizes[:, None]
+    d = xy - np.repeat(mean, sizes, axis=0)
+    extent = np.maximum.reduceat(np.abs(d).max(1), starts)  # per view: O(1) coordinates, no underflow
+    d = d / np.repeat(np.where(extent > 0, extent, 1.0), sizes)[:, None]
+    sxx, syy, sxy = (np.add.reduceat(a, starts) for a in (d[:, 0] ** 2, d[:, 1] ** 2, d[:, 0] * d[:, 1]))
+    lmax = 0.5 * (sxx + syy) + np.sqrt((0.5 * (sxx - syy)) ** 2 + sxy**2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lmin = (sxx * syy - sxy**2) / lmax
+    line = ~(lmin > 1e-12 * lmax)  # sigma_2 <= 1e-6 sigma_1 (also all points equal: lmax = 0)
+    return [f"{n} points, at least {MIN_VIEW_POINTS} needed" if n < MIN_VIEW_POINTS
+            else "the points lie on one line of the board" if ln else None
+            for n, ln in zip(sizes.tolist(), line.tolist())]

@@ -144,6 +144,21 @@ def test_calibrate_from_images_imports_no_scipy(tmp_path):
     assert out.is_file()
 
 
+def test_detect_imports_no_solver(tmp_path):
+    """`planecal detect` needs no solver: the views' degeneracy test lives with the views
+    (planecal.observations.view_problem); the detection imported planecal.solvers.single and its ~25
+    modules at the end of every run (0.1-0.35 s of a 100-image detect on these machines)."""
+    images = [str(p) for p in sorted((DATA / "opencv_stereo_chessboard").glob("left*.jpg"))[:3]]
+    code = ("import sys, planecal.cli.main as m\n"
+            "code = m.main(sys.argv[1:])\n"
+            "print(code, sorted(k for k in sys.modules if k.startswith(('planecal.solvers', 'planecal.optim'))))\n")
+    out = tmp_path / "obs.json"
+    p = subprocess.run([sys.executable, "-c", code, "detect", *images, "--target", "chessboard:9x6:30mm",
+                        "-o", str(out), "-q"], capture_output=True, text=True, check=True)
+    assert p.stdout.splitlines()[-1] == "0 []", p.stdout + p.stderr
+    assert out.is_file()
+
+
 def test_preload_imports_the_modules_and_finds_the_blas_libraries():
     """The thread started while the workers detect leaves the first solve nothing to load (the BLAS
     controller of planecal._perf included)."""

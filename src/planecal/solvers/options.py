@@ -15,6 +15,7 @@ import numpy as np
 from .._errors import InputError
 from .._util import check_int
 from ..models.base import get_model, model_for_terms
+from ..observations import MIN_VIEW_POINTS  # noqa: F401  (re-exported)
 from ..optim.loss import make_loss
 
 __all__ = [
@@ -43,10 +44,7 @@ __all__ = [
 #: than finding its outliers, so such a K is refused.
 MIN_REJECT_OUTLIERS = 2.5
 
-#: A view needs at least this many points (a homography has 8 degrees of freedom; 6 points leave
-#: a little redundancy against a wrong corner): ``planecal.solvers.single.check_views`` leaves out a
-#: view of fewer, and outlier rejection removes a view whole rather than leave it fewer.
-MIN_VIEW_POINTS = 6
+#: A view needs at least :data:`planecal.observations.MIN_VIEW_POINTS` points (defined with the views).
 
 #: sigma0 (px) below which residuals are round-off, not noise: the outlier tests (``reject_outliers``
 #: and the report of points above 3 sigma0) use K times at least this. On noise-free data sigma0 is

@@ -6,7 +6,7 @@ the outlier report, :func:`~planecal.solvers.results.result_from_bundle`, at K i
 removed and the problem solved again, until no point is above (at most :data:`MAX_ROUNDS`
 rounds). One point per view and round: a gross error drags its view's pose, and the neighbours it
 pushes over the threshold come back under it once it is gone. A view left with fewer than
-:data:`~planecal.solvers.options.MIN_VIEW_POINTS` (6) points, the fewest a view is calibrated from, is
+:data:`~planecal.observations.MIN_VIEW_POINTS` (6) points, the fewest a view is calibrated from, is
 removed whole (its remaining points are listed too). The result
 lists every removed point as ``(view, point id, residual px, round)``. Off by default: removing
 points changes the estimate, and on clean data a K below about 4 removes sound points.

@@ -24,7 +24,7 @@ from ..geometry.pose import Pose
 from ..models.base import get_model
 from ..models.camera import Camera
 from ..models.convert import express_in
-from ..observations import Observations, pad_views
+from ..observations import Observations, pad_views, view_problem, view_problems  # noqa: F401  (re-exported)
 from ..optim.lm import LMOptions, Stop
 from ..optim.loss import make_loss
 from ._converge import require_converged
@@ -54,7 +54,7 @@ from .options import (  # the validators live there, light to import for the com
     API_NAMES,
     DEFAULT_DISTORTION,
     MIN_REJECT_OUTLIERS,
-    MIN_VIEW_POINTS,
+    MIN_VIEW_POINTS,  # noqa: F401  (re-exported)
     check_common_options,
     check_fix,
     check_reject_outliers,
@@ -94,42 +94,6 @@ MIN_BOARD_EXTENT = 1e-9
 (and the normalisation of the homographies, ``1/extent``, overflows near 1e-300)."""
 
 
-
-
-def view_problem(view) -> str | None:
-    """Why a view cannot enter a planar calibration (None if it can).
-
-    Fewer than :data:`MIN_VIEW_POINTS` points, or board points that span less than two
-    directions (one row of a partly seen board: the homography, hence the pose, is then
-    undetermined). The board points are exact design coordinates, so the test is strict: the
-    second singular value of the centred board XY below 1e-6 of the first.
-    """
-    xy = np.asarray(view.object_points, dtype=np.float64)[:, :2]
-    return view_problems(xy, np.array([len(xy)]))[0]
-
-
-def view_problems(xy: np.ndarray, sizes: np.ndarray) -> list[str | None]:
-    """:func:`view_problem` of every view at once: ``xy`` (N, 2) the board XY of all views
-    concatenated, ``sizes`` (V,) the points per view (each >= 1).
-
-    The singular values of a view's centred XY are the square roots of the eigenvalues of its
-    2 x 2 scatter matrix of the coordinates scaled by the view's extent, computed in closed form
-    per view (the smaller one as det / larger, free of cancellation).
-    """
-    sizes = np.asarray(sizes, dtype=np.int64)
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    mean = np.add.reduceat(xy, starts) / sizes[:, None]
-    d = xy - np.repeat(mean, sizes, axis=0)
-    extent = np.maximum.reduceat(np.abs(d).max(1), starts)  # per view: O(1) coordinates, no underflow
-    d = d / np.repeat(np.where(extent > 0, extent, 1.0), sizes)[:, None]
-    sxx, syy, sxy = (np.add.reduceat(a, starts) for a in (d[:, 0] ** 2, d[:, 1] ** 2, d[:, 0] * d[:, 1]))
-    lmax = 0.5 * (sxx + syy) + np.sqrt((0.5 * (sxx - syy)) ** 2 + sxy**2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        lmin = (sxx * syy - sxy**2) / lmax
-    line = ~(lmin > 1e-12 * lmax)  # sigma_2 <= 1e-6 sigma_1 (also all points equal: lmax = 0)
-    return [f"{n} points, at least {MIN_VIEW_POINTS} needed" if n < MIN_VIEW_POINTS
-            else "the points lie on one line of the board" if ln else None
-            for n, ln in zip(sizes.tolist(), line.tolist())]
 
 
 def check_views(obs: Observations, where: str = "") -> tuple[Observations, dict[str, str]]:

@@ -128,7 +128,7 @@ import numpy.ma  # noqa: F401  (np.median imports it on first use: here, before 
 from .._errors import DetectionError, InputError
 from .._util import check_bool
 from ..geometry.homography import apply_homography, estimate_homographies
-from ..observations import Observations, View
+from ..observations import Observations, View, view_problem
 from ..sources import FrameSource, WorkerDied, WorkerPool, as_gray8, read_image
 from .refine import fit_xcorners
 from .refine import sample as _sample
@@ -1046,7 +1046,6 @@ class ImageScan:
         min_views = _check_min_views(min_views)
         if len(self.found) < min_views:
             raise _too_few(self, min_views, least)
-        from ..solvers.single import view_problem
 
         obj = self.target.object_points()
         ids = np.arange(self.target.n_points, dtype=np.int64)

@@ -274,7 +274,7 @@ def parse_target(spec: str) -> Target | CharucoTarget | AprilGridTarget:
     return _usable(_parse_grid(spec), spec)
 
 
-#: Points a view needs to be calibrated from (``planecal.solvers.single.MIN_VIEW_POINTS``; a test
+#: Points a view needs to be calibrated from (``planecal.observations.MIN_VIEW_POINTS``; a test
 #: checks that they agree): a board with fewer can never give a usable view.
 MIN_BOARD_POINTS = 6
 
