@@ -67,3 +67,63 @@ def test_bad_files_one_line_errors(tmp_path, name, text, words):
 def test_missing_file(tmp_path):
     with pytest.raises(InputError, match="does not exist"):
         parse_target(str(tmp_path / "nope.yaml"))
+
+
+# ------------------------------------------------------------------------------ fifth round
+APRIL = "target_type: aprilgrid\ntagCols: 6\ntagRows: 6\ntagSize: 0.088\ntagSpacing: 0.3\n"
+
+
+@pytest.mark.parametrize(
+    "text, spec",
+    [
+        # read as YAML, as Kalibr reads it (yaml.safe_load): a flow mapping, a nested mapping beside the keys,
+        # YAML's booleans, a number YAML 1.1 reads as text, OpenCV's header line
+        ("{target_type: aprilgrid, tagCols: 6, tagRows: 6, tagSize: 0.088, tagSpacing: 0.3}\n",
+         "aprilgrid:6x6:88mm:0.3"),
+        (APRIL + "notes:\n  target_type: the old board\n  tagCols: 5\n", "aprilgrid:6x6:88mm:0.3"),
+        ("target_type: circlegrid\ntargetCols: 4\ntargetRows: 11\nspacingMeters: 0.02\nasymmetricGrid: yes\n",
+         "acircles:4x11:20mm"),
+        (APRIL.replace("0.088", "88e-3"), "aprilgrid:6x6:88mm:0.3"),
+        ("%YAML:1.0\n---\n" + APRIL, "aprilgrid:6x6:88mm:0.3"),
+        (APRIL + "codeOffset: 0            #code offset for the first tag in the aprilboard\n",
+         "aprilgrid:6x6:88mm:0.3"),
+    ],
+)
+def test_kalibr_yaml_is_read_as_yaml(tmp_path, text, spec):
+    """Fifth round: the target YAML was read line by line: a flow mapping was 'missing key target_type',
+    a nested mapping's keys counted as the file's own ('key target_type given twice'), 'yes' was no boolean."""
+    assert parse_target(str(_write(tmp_path, "t.yaml", text))).spec == spec
+
+
+@pytest.mark.parametrize(
+    "text, words, hint",
+    [
+        (APRIL.replace("0.088", "88"), "tagSize 88 makes a board 712.8 m across, but Kalibr target files give "
+         "lengths in metres", "for 88 mm write tagSize: 0.088"),
+        ("target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\nrowSpacingMeters: 30\ncolSpacingMeters: 30\n",
+         "rowSpacingMeters 30 makes a board 300 m across", "chessboard:9x6:30000mm itself"),
+        ("target_type: circlegrid\ntargetCols: 4\ntargetRows: 11\nspacingMeters: 2\nasymmetricGrid: true\n",
+         "spacingMeters 2 makes a board 22 m across", "for 2 cm spacingMeters: 0.02"),
+        (APRIL + "codeOffset: 36\n", "codeOffset 36: an AprilGrid whose tag ids start at 36 is not supported",
+         "from 0"),
+        (APRIL + "codeOffset: true\n", "codeOffset True", "from 0"),
+        ("target_type: [aprilgrid\n", "line 2: not a YAML file planecal can read", None),
+        ("- aprilgrid\n- 6\n", "expected 'key: value' lines (a YAML mapping), got a list", None),
+        (APRIL + "notes:\n  a: 1\n  a: 2\n", "line 8: key 'a' given twice", "give each key once"),
+    ],
+)
+def test_kalibr_values_planecal_would_misread_are_refused(tmp_path, text, words, hint):
+    """Fifth round: a length in mm where Kalibr wants metres gave a board 1000 times too large (every
+    translation of the calibration 1000x, no word), codeOffset 36 was ignored (every tag then dropped as
+    outside the grid, the board 'not found')."""
+    p = _write(tmp_path, "t.yaml", text)
+    with pytest.raises(InputError) as e:
+        parse_target(str(p))
+    assert words in e.value.message and str(p) in e.value.message and "\n" not in e.value.message
+    assert hint is None or hint in e.value.hint
+
+
+def test_a_real_large_board_fits_under_the_limit(tmp_path):
+    """An outdoor 6x6 AprilGrid of 0.5 m tags (3.65 m across) is read, not taken for a unit slip."""
+    p = _write(tmp_path, "t.yaml", APRIL.replace("0.088", "0.5"))
+    assert parse_target(str(p)).spec == "aprilgrid:6x6:500mm:0.3"

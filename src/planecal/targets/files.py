@@ -4,8 +4,8 @@ Wherever a target description is accepted (``--target``, :func:`planecal.targets
 the name of an existing ``.yaml`` / ``.yml`` / ``.json`` file may stand instead; the file is
 turned into the canonical description (the string stored in every observations file).
 
-Kalibr's target YAML (the keys of Kalibr's ``kalibr_calibrate_cameras --target``; lengths in
-metres, converted to mm):
+Kalibr's target YAML (the keys of Kalibr's ``kalibr_calibrate_cameras --target``; read as YAML,
+as Kalibr reads it; lengths in metres, converted to mm):
 
 =================================  ==========================================================
 ``target_type: aprilgrid``         ``tagCols, tagRows, tagSize, tagSpacing`` ->
@@ -24,7 +24,10 @@ planecal's target JSON::
 
 (``target`` is any description :func:`~planecal.targets.parse_target` reads; other fields are
 ignored, so a file may carry notes.) A missing key, a wrong type or an unknown ``target_type``
-is a one-line :class:`~planecal._errors.InputError` naming the file and the key.
+is a one-line :class:`~planecal._errors.InputError` naming the file and the key. So is a length
+that makes the board more than :data:`MAX_BOARD_METRES` across (``tagSize: 88``: mm typed where
+Kalibr wants metres), and an AprilGrid ``codeOffset`` other than 0 (tags numbered from another id
+than 0, which neither planecal's nor Kalibr's ``GridCalibrationTargetAprilgrid`` has).
 """
 
 from __future__ import annotations
@@ -32,11 +35,12 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from pathlib import Path
 
 from .._errors import FileFormatError
 
-__all__ = ["is_target_file", "target_spec_from_file", "read_simple_yaml", "TARGET_FORMAT"]
+__all__ = ["is_target_file", "target_spec_from_file", "read_simple_yaml", "TARGET_FORMAT", "MAX_BOARD_METRES"]
 
 TARGET_FORMAT = "planecal-target"
 _SUFFIXES = (".yaml", ".yml", ".json")
@@ -49,32 +53,55 @@ def is_target_file(spec: str) -> bool:
 
 
 def read_simple_yaml(text: str, where: str) -> dict[str, object]:
-    """The ``key: value`` pairs of a flat YAML file (Kalibr's target files), values as int, float, bool or str."""
+    """The top-level mapping of a YAML file (Kalibr's target files), read as YAML, as Kalibr reads it
+    (``yaml.safe_load``): block or flow style, nested mappings kept nested, YAML's booleans
+    (``True``, ``yes``, ``off``), quoted or plain scalars. A number YAML reads as text (``88e-3``:
+    YAML 1.1 wants a dot) is taken as the number it is. A leading OpenCV ``%YAML:1.0`` line is skipped.
+
+    Raises
+    ------
+    InputError (FileFormatError)
+        Not YAML, not a mapping, or a key given twice (YAML would keep the last value silently).
+    """
+    import yaml
+
+    class _Loader(yaml.SafeLoader):
+        pass
+
+    def mapping(loader, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = loader.construct_object(key_node, deep=deep)
+            if not isinstance(key, str | int | float | bool):
+                continue  # (a list or mapping as a key: construct_mapping names it)
+            if key in seen:
+                raise FileFormatError(f"{where}, line {key_node.start_mark.line + 1}: key {key!r} given twice",
+                                      hint="give each key once (YAML keeps only the last value silently)")
+            seen.add(key)
+        return loader.construct_mapping(node, deep=deep)
+
+    _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
+    if text.startswith("%YAML:"):  # OpenCV FileStorage's header, which YAML parsers refuse
+        text = "#" + text
+    try:
+        data = yaml.load(text, Loader=_Loader)  # noqa: S506  (a SafeLoader subclass)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        at = f", line {mark.line + 1}" if mark is not None else ""
+        what = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise FileFormatError(f"{where}{at}: not a YAML file planecal can read ({what})") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise FileFormatError(f"{where}: expected 'key: value' lines (a YAML mapping), got a {type(data).__name__}")
     out: dict[str, object] = {}
-    for n, raw in enumerate(text.splitlines(), 1):
-        line = raw.split("#", 1)[0].rstrip()
-        if not line.strip() or line.strip() in ("---", "..."):
-            continue
-        if ":" not in line:
-            raise FileFormatError(f"{where}, line {n}: expected 'key: value', got {raw.strip()!r}")
-        key, val = (x.strip() for x in line.split(":", 1))
-        if key in out:
-            raise FileFormatError(f"{where}, line {n}: key {key!r} given twice",
-                                  hint="give each key once (YAML keeps only the last value silently)")
-        if val[:1] in "'\"" and val[-1:] == val[:1] and len(val) >= 2:
-            out[key] = val[1:-1]
-            continue
-        low = val.lower()
-        if low in ("true", "false"):
-            out[key] = low == "true"
-            continue
-        try:
-            out[key] = int(val)
-        except ValueError:
+    for key, val in data.items():
+        if isinstance(val, str):
             try:
-                out[key] = float(val)
+                val = float(val) if re.fullmatch(r"\s*[-+]?[0-9.]+[eE][-+]?[0-9]+\s*", val) else val
             except ValueError:
-                out[key] = val
+                pass
+        out[str(key)] = val
     return out
 
 
@@ -101,6 +128,21 @@ _KALIBR_KEYS = {
 }
 
 
+#: Largest side (metres) of a board read from a Kalibr file: Kalibr's lengths are in metres, and a
+#: larger board is a length typed in mm or cm (``tagSize: 88`` for 88 mm: a board of 757 m).
+MAX_BOARD_METRES = 5.0
+
+
+def _check_metres(where: str, key: str, value: float, side: float, spec: str) -> None:
+    """Refuse a length that makes the board more than :data:`MAX_BOARD_METRES` across (a unit slip)."""
+    if side > MAX_BOARD_METRES:
+        raise FileFormatError(
+            f"{where}: {key} {value:g} makes a board {side:.4g} m across, but Kalibr target files give lengths in "
+            f"metres (a length in mm or cm?)",
+            hint=f"for {value:g} mm write {key}: {value / 1000:g}, for {value:g} cm {key}: {value / 100:g}; a board "
+                 f"really this large: give the target description {spec} itself")
+
+
 def _from_kalibr(d: dict, where: str) -> str:
     kind = d.get("target_type")
     if kind is None:
@@ -114,7 +156,18 @@ def _from_kalibr(d: dict, where: str) -> str:
         r = _number(d, "tagRows", where, integer=True)
         size = _number(d, "tagSize", where)
         sp = _number(d, "tagSpacing", where)
-        return f"aprilgrid:{c}x{r}:{_mm(size)}:{sp:.12g}"
+        offset = d.get("codeOffset", 0)
+        if isinstance(offset, bool) or offset != 0:
+            # (Kalibr's tutorials write codeOffset: 0; a board whose tags start at another id would have
+            # every tag dropped as outside the grid, and Kalibr's own AprilGrid has no offset either)
+            raise FileFormatError(
+                f"{where}: codeOffset {offset!r}: an AprilGrid whose tag ids start at {offset!r} is not supported: "
+                f"planecal's AprilGrid, like Kalibr's GridCalibrationTargetAprilgrid, has the tags 0 .. {c * r - 1}",
+                hint="print the board with its tags numbered from 0 (planecal target aprilgrid:... or "
+                     "kalibr_create_target_pdf), or drop codeOffset if the board's first tag is 0")
+        spec = f"aprilgrid:{c}x{r}:{_mm(size)}:{sp:.12g}"
+        _check_metres(where, "tagSize", size, max(c, r) * size * (1 + sp) + sp * size, spec)
+        return spec
     if kind == "checkerboard":
         c = _number(d, "targetCols", where, integer=True)
         r = _number(d, "targetRows", where, integer=True)
@@ -123,14 +176,18 @@ def _from_kalibr(d: dict, where: str) -> str:
         if abs(rs - cs) > 1e-9 * max(rs, cs):
             raise FileFormatError(f"{where}: rowSpacingMeters {rs} differs from colSpacingMeters {cs}",
                                   hint="planecal's chessboards have square squares")
-        return f"chessboard:{c}x{r}:{_mm(rs)}"
+        spec = f"chessboard:{c}x{r}:{_mm(rs)}"
+        _check_metres(where, "rowSpacingMeters", rs, (max(c, r) + 1) * rs, spec)
+        return spec
     c = _number(d, "targetCols", where, integer=True)
     r = _number(d, "targetRows", where, integer=True)
     s = _number(d, "spacingMeters", where)
     asym = d.get("asymmetricGrid", False)
     if not isinstance(asym, bool):
         raise FileFormatError(f"{where}: asymmetricGrid must be true or false, got {asym!r}")
-    return f"{'acircles' if asym else 'circles'}:{c}x{r}:{_mm(s)}"
+    spec = f"{'acircles' if asym else 'circles'}:{c}x{r}:{_mm(s)}"
+    _check_metres(where, "spacingMeters", s, max(2 * c if asym else c, r) * s, spec)
+    return spec
 
 
 def target_spec_from_file(path: str | os.PathLike) -> str:
