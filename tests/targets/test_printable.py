@@ -34,6 +34,10 @@ def raster_svg(path):
         if rw >= w - 1e-6:
             continue  # the white page
         polys.append([[x, y], [x + rw, y], [x + rw, y + rh], [x, y + rh]])
+    for d in re.findall(r'<path [^>]*d="([^"]*)"', text):  # rectangles as subpaths M x y h w v h h -w z
+        for x, y, rw, rh in re.findall(r"M([-0-9.]+) ([-0-9.]+)h([-0-9.]+)v([-0-9.]+)h[-0-9.]+z", d):
+            x, y, rw, rh = map(float, (x, y, rw, rh))
+            polys.append([[x, y], [x + rw, y], [x + rw, y + rh], [x, y + rh]])
     th = np.linspace(0, 2 * np.pi, 96, endpoint=False)
     for cx, cy, r in re.findall(r'<circle cx="([-0-9.]+)" cy="([-0-9.]+)" r="([0-9.]+)"/>', text):
         cx, cy, r = map(float, (cx, cy, r))
@@ -129,3 +133,42 @@ def test_paper_sizes_are_positive_finite_and_of_a_sheet():
     assert printable_format("b.SVG") == "svg" and printable_format("x/b.pdf") == "pdf"
     with pytest.raises(InputError, match=r"\.svg or \.pdf"):
         printable_format("board.xyz")
+
+
+@pytest.mark.parametrize("spec", ["aprilgrid:3x3:20mm:0.3", "charuco:4x4:20mm:15mm:DICT_4X4_50"])
+def test_svg_has_no_seams_in_a_browser(tmp_path, spec):
+    """Fifth round: the cells of every AprilGrid tag and ChArUco marker were separate <rect> elements, and an
+    anti-aliasing renderer fills each on its own: in Chromium's raster of an AprilGrid, light lines (grey
+    levels up to 63) crossed the black border of every tag where two rows of cells abut. Drawn as one path,
+    every pixel whose footprint lies inside the black parts is black."""
+    import shutil
+    import subprocess
+
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is None:
+        pytest.skip("no chromium here (apt-get install -y chromium)")
+    from planecal.targets.printable import _shapes
+
+    t = parse_target(spec)
+    paper = "120x130mm"
+    out = tmp_path / "board.svg"
+    write_printable(t, out, paper=paper)
+    text = out.read_text()
+    assert text.count("<path") == 2 and text.count("<rect") == 1  # the pattern, the scale bar; the white page
+    ppm = 96 / 25.4  # CSS pixels per mm: Chromium shows the SVG at its size in mm
+    W, H = round(120 * ppm), round(130 * ppm)
+    png = tmp_path / "board.png"
+    subprocess.run([exe, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars", f"--window-size={W},{H}",
+                    f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={png}", out.resolve().as_uri()],
+                   capture_output=True, timeout=120, check=False)
+    img = cv2.imread(str(png), cv2.IMREAD_GRAYSCALE)
+    assert img is not None, "chromium wrote no screenshot"
+    _, rects, _ = _shapes(t, paper)
+    S = 8  # the black parts (the union of the rectangles) on an S x S finer grid
+    fine = np.zeros((img.shape[0] * S, img.shape[1] * S), bool)
+    for x, y, w, h in rects * ppm * S:
+        fine[int(np.floor(y)):int(np.ceil(y + h)), int(np.floor(x)):int(np.ceil(x + w))] = True
+    ink = fine.reshape(img.shape[0], S, img.shape[1], S).all(axis=(1, 3))  # pixels wholly inside them
+    inside = cv2.erode(ink.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)  # a pixel from their edges
+    assert inside.sum() > 1000
+    assert img[inside].max() <= 8, np.unique(img[inside])

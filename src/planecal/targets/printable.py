@@ -162,13 +162,18 @@ def _svg(target, paper: str) -> str:
         f'<rect x="0" y="0" width="{pw:.4f}" height="{ph:.4f}" fill="#ffffff"/>',
         '<g fill="#000000" stroke="none">',
     ]
-    out += [f'<rect x="{x:.5f}" y="{y:.5f}" width="{w:.5f}" height="{h:.5f}"/>' for x, y, w, h in rects]
+    # All rectangles of the pattern in ONE path: a renderer that anti-aliases (a browser, Inkscape, a
+    # board shown on a monitor) fills each element on its own, so rectangles drawn as separate elements
+    # leave light seams where they abut (the rows of cells of every ChArUco marker and AprilGrid tag);
+    # the subpaths of one path are filled together (nonzero rule: their union), as the PDF's are.
+    if len(rects):
+        out.append('<path d="' + "".join(f"M{x:.5f} {y:.5f}h{w:.5f}v{h:.5f}h{-w:.5f}z" for x, y, w, h in rects)
+                   + '"/>')
     out += [f'<circle cx="{x:.5f}" cy="{y:.5f}" r="{r:.5f}"/>' for x, y, r in discs]
     out.append("</g>")
-    out.append(f'<g fill="#000000"><rect x="{x_bar:.4f}" y="{y_bar:.4f}" width="{SCALE_BAR:g}" height="1.5"/>')
-    out += [f'<rect x="{x_bar + 10 * k - 0.15:.4f}" y="{y_bar - 2.5:.4f}" width="0.3" height="2.5"/>'
-            for k in range(11)]
-    out.append("</g>")
+    bar = [(x_bar, y_bar, SCALE_BAR, 1.5)] + [(x_bar + 10 * k - 0.15, y_bar - 2.5, 0.3, 2.5) for k in range(11)]
+    out.append('<path fill="#000000" d="' + "".join(f"M{x:.4f} {y:.4f}h{w:g}v{h:g}h{-w:g}z" for x, y, w, h in bar)
+               + '"/>')
     out.append(f'<text x="{pw / 2:.4f}" y="{y_bar + 6.5:.4f}" font-family="Helvetica, Arial, sans-serif" '
                f'font-size="3.5" text-anchor="middle" fill="#000000">{_xml(text)}</text>')
     out.append("</svg>")
