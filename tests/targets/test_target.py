@@ -246,3 +246,34 @@ def test_a_board_module_being_imported_does_not_break_other_targets(monkeypatch)
 
     monkeypatch.setitem(sys.modules, "planecal.targets.charuco", types.ModuleType("planecal.targets.charuco"))
     assert parse_target("chessboard:9x6:30mm").kind == "chessboard"
+
+
+@pytest.mark.parametrize(
+    "spec, hint",
+    [
+        ("checkerboard:9x6:30mm", "did you mean chessboard:9x6:30mm?"),  # Kalibr's word
+        ("circlegrid:4x11:20mm", "did you mean circles:4x11:20mm?"),
+        ("april:6x6:88mm:0.3", "did you mean aprilgrid:...? the syntax is aprilgrid:COLSxROWS:TAGSIZE:SPACING"),
+        ("charcuo:5x7:30mm:22mm:DICT_4X4_50", "did you mean charuco:...? the syntax is charuco:SXxSY"),
+    ],
+)
+def test_an_unknown_kind_names_every_kind_and_the_nearest(spec, hint):
+    """Fifth round: an unknown kind was answered with 'KIND in chessboard, circles, acircles' (ChArUco,
+    AprilGrid and target files unnamed; april:... 'does not follow the syntax')."""
+    with pytest.raises(InputError) as e:
+        parse_target(spec)
+    msg = e.value.message
+    assert f"unknown kind {spec.split(':')[0]!r}" in msg
+    for kind in ("chessboard", "acircles", "charuco:SXxSY", "aprilgrid:COLSxROWS", "Kalibr target YAML", ".json"):
+        assert kind in msg
+    assert hint in e.value.hint
+
+
+def test_a_file_without_a_target_file_suffix_and_a_grid_without_kind(tmp_path):
+    p = tmp_path / "april.txt"
+    p.write_text("target_type: aprilgrid\n")
+    with pytest.raises(InputError, match=r"is a file, but a target file is a Kalibr target YAML \(\.yaml, \.yml\) "
+                                         r"or a planecal target JSON \(\.json\)"):
+        parse_target(str(p))
+    with pytest.raises(InputError, match="has no KIND"):  # (was: 'has no SIZE')
+        parse_target("9x6:30mm")

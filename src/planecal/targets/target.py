@@ -287,11 +287,54 @@ def _usable(target, spec: str):
     return target
 
 
+#: Every kind of target, for the message of an unknown one.
+_ALL_KINDS = ("chessboard, circles, acircles (KIND:COLSxROWS:SIZE[UNIT]), charuco:SXxSY:SQUARE:MARKER:DICT, "
+              "aprilgrid:COLSxROWS:TAGSIZE:SPACING, or a target file (a Kalibr target YAML .yaml/.yml, a planecal "
+              "target JSON .json)")
+#: Names other tools give the kinds (Kalibr's checkerboard and circlegrid, ...).
+_KIND_NAMES = {"checkerboard": "chessboard", "checker": "chessboard", "chess": "chessboard",
+               "checkerboards": "chessboard", "chessboards": "chessboard", "circle": "circles",
+               "circlegrid": "circles", "circlesgrid": "circles", "acircle": "acircles", "asymmetric": "acircles",
+               "acirclegrid": "acircles", "april": "aprilgrid", "apriltag": "aprilgrid", "apriltags": "aprilgrid",
+               "aprilgrids": "aprilgrid", "aruco": "charuco", "charucoboard": "charuco"}
+
+
+def _unknown_kind(spec: str, kind: str) -> InputError:
+    """The refusal of a target whose first field is no kind (``checkerboard:9x6:30mm``, ``april:...``)."""
+    import difflib
+
+    low = kind.lower()
+    near = _KIND_NAMES.get(low) or next(iter(difflib.get_close_matches(
+        low, (*KINDS, "charuco", "aprilgrid"), n=1, cutoff=0.6)), None)
+    rest = spec.split(":", 1)[1] if ":" in spec else ""
+    if near in KINDS:
+        hint = f"did you mean {near}:{rest.strip()}?"
+    elif near is not None:
+        hint = f"did you mean {near}:...? the syntax is {dict(charuco=_CHARUCO, aprilgrid=_APRILGRID)[near]}"
+    else:
+        hint = _EXAMPLES
+    return InputError(f"target {spec!r}: unknown kind {kind!r}; the kinds are {_ALL_KINDS}", hint=hint)
+
+
+_CHARUCO = "charuco:SXxSY:SQUARE:MARKER:DICT[:legacy], e.g. charuco:5x7:30mm:22mm:DICT_5X5_100"
+_APRILGRID = "aprilgrid:COLSxROWS:TAGSIZE:SPACING, e.g. aprilgrid:6x6:88mm:0.3"
+
+
 def _parse_grid(spec: str) -> Target:
+    head = spec.split(":", 1)[0].strip()
+    if os.path.isfile(spec.strip()):
+        raise InputError(f"target {spec!r} is a file, but a target file is a Kalibr target YAML (.yaml, .yml) or a "
+                         "planecal target JSON (.json), by its suffix",
+                         hint="rename it with its format's suffix, or give the target description, "
+                              + _EXAMPLES[5:])
+    if re.fullmatch(r"[A-Za-z_]+", head) and head.lower() not in KINDS:
+        raise _unknown_kind(spec, head)
     m = _SPEC_RE.match(spec)
     if m is None:
         parts = spec.split(":")
-        if len(parts) == 2:
+        if re.fullmatch(r"\s*[0-9]+\s*[xX]\s*[0-9]+\s*", parts[0]):
+            problem = "has no KIND (chessboard, circles, acircles, charuco or aprilgrid) before the grid size"
+        elif len(parts) == 2:
             problem = "has no SIZE (square side or circle spacing)"
         elif len(parts) == 3 and parts[2].strip().startswith("-"):
             problem = f"has a negative SIZE {parts[2].strip()!r} (a length must be positive)"
