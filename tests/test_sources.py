@@ -471,3 +471,30 @@ def test_frame_numbers_follow_timestamps_only_on_the_frame_grid():
     assert numbers([0.0, 33.3333, 66.6667, 133.3333, 166.6667], 30.0) == [0, 1, 2, 4, 5]
     assert numbers([i * 1000.0 / 24.0 for i in range(8)], 30.0) == list(range(8))
     assert numbers([0.0, 40.0, 80.0, float("nan"), 160.0], 25.0) == [0, 1, 2, 3, 4]
+
+
+def test_a_folder_without_images_says_what_it_holds(tmp_path):
+    """Fifth round: a folder of camera folders (cams/cam0, cams/cam1), of HEIC or raw files, and a glob
+    matching only folders were all 'holds no image files' / 'no file matches', hint: 'image files are
+    recognised by their suffix'."""
+    cams = tmp_path / "cams"
+    for c in ("cam0", "cam1"):
+        (cams / c).mkdir(parents=True)
+        (cams / c / "1.png").write_bytes(b"")
+    with pytest.raises(InputError) as info:
+        expand_inputs([cams])
+    assert "holds no image files, only the folder(s) cam0, cam1" in info.value.message
+    assert "not those of its subfolders" in info.value.message
+    assert f"e.g. {cams / 'cam0'}" in info.value.hint and f"--camera cam0={cams / 'cam0'}" in info.value.hint
+    with pytest.raises(InputError) as info:
+        expand_inputs([str(cams / "*")])
+    assert "matches only folders (cam0, cam1), no image files" in info.value.message
+    assert f"'{cams / 'cam0'}/*.png'" in info.value.hint
+    phone = tmp_path / "phone"
+    phone.mkdir()
+    for name in ("IMG_1.HEIC", "IMG_2.heic", "IMG_3.heic", "DSC_4.CR2", "notes"):
+        (phone / name).write_bytes(b"")
+    with pytest.raises(InputError) as info:
+        expand_inputs([phone])
+    assert "holds no image files planecal reads: its files are 3 .heic, 1 .cr2, 1 (no suffix)" in info.value.message
+    assert "convert" in info.value.hint

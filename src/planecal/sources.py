@@ -122,11 +122,41 @@ def _folder_images(folder: Path) -> list[Path]:
         raise InputError(f"folder {folder} cannot be read ({exc.strerror or exc})") from None
     files = [p for p in entries if p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith(".") and p.is_file()]
     if not files:
-        videos = sorted((p for p in entries if _is_video(p)), key=lambda p: natural_key(p.name))
-        hint = (f"pass the video file itself, e.g. {videos[0]}" if videos
-                else "image files are recognised by their suffix (.jpg, .png, .tif, .bmp, .webp, ...)")
-        raise InputError(f"folder {folder} holds no image files", hint=hint)
+        raise _no_images(folder, entries)
     return sorted(files, key=lambda p: natural_key(p.name))
+
+
+def _names(paths: list[Path], n: int = 3) -> str:
+    return ", ".join(p.name for p in paths[:n]) + (f", ... ({len(paths)} in all)" if len(paths) > n else "")
+
+
+def _no_images(folder: Path, entries: list[Path]) -> InputError:
+    """Why a folder gives no image: it holds videos, only subfolders (a rig's camera folders), or files
+    of suffixes OpenCV does not read (.heic, raw files), or nothing."""
+    visible = sorted((p for p in entries if not p.name.startswith(".")), key=lambda p: natural_key(p.name))
+    videos = [p for p in visible if _is_video(p) and p.is_file()]
+    if videos:
+        return InputError(f"folder {folder} holds no image files", hint=f"pass the video file itself, e.g. {videos[0]}")
+    subs = [p for p in visible if p.is_dir()]
+    if subs:
+        return InputError(
+            f"folder {folder} holds no image files, only the folder(s) {_names(subs)}: the images directly inside a "
+            "folder are read, not those of its subfolders",
+            hint=f"give the folder of the images, e.g. {subs[0]} (a rig: one --camera NAME=FOLDER per camera, e.g. "
+                 f"--camera {subs[0].name}={subs[0]})")
+    others: dict[str, int] = {}
+    for p in visible:
+        if p.is_file():
+            others[p.suffix.lower() or "(no suffix)"] = others.get(p.suffix.lower() or "(no suffix)", 0) + 1
+    if others:
+        common = sorted(others.items(), key=lambda kv: -kv[1])[:3]
+        return InputError(
+            f"folder {folder} holds no image files planecal reads: its files are "
+            + ", ".join(f"{n} {k}" for k, n in common) + (", ..." if len(others) > 3 else ""),
+            hint="images are read in OpenCV's formats, recognised by their suffix (.jpg, .png, .tif, .bmp, .webp, "
+                 "...); convert the others (raw and HEIC files) to PNG or 16-bit TIFF")
+    return InputError(f"folder {folder} holds no image files (it is empty)",
+                      hint="image files are recognised by their suffix (.jpg, .png, .tif, .bmp, .webp, ...)")
 
 
 def expand_inputs(inputs: Sequence[str | os.PathLike] | str | os.PathLike) -> list[Path]:
@@ -151,6 +181,10 @@ def expand_inputs(inputs: Sequence[str | os.PathLike] | str | os.PathLike) -> li
             matches = sorted((Path(m) for m in glob.glob(str(item))), key=lambda q: natural_key(str(q)))
             files = [m for m in matches if m.is_file()]
             if not files:
+                folders = [m for m in matches if m.is_dir()]
+                if folders:
+                    raise InputError(f"{str(item)!r} matches only folders ({_names(folders)}), no image files",
+                                     hint=f"give a pattern of the images, e.g. '{folders[0]}/*.png', or a folder")
                 raise InputError(f"no file matches {str(item)!r}")
             out += files
         elif p.exists():
