@@ -36,3 +36,16 @@ def test_the_output_format_is_checked_before_the_paper_and_the_fit(tmp_path):
     # a folder as the output is named a folder, with a file of a printable format in the hint
     refused("target", "chessboard:9x6:30mm", "-o", tmp_path, needles=("is a folder", "board.svg"))
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("spec, paper, hint", [
+    # Kalibr's april_6x6_80x80cm: the hint said "--paper A3, A2", neither of which holds it
+    ("aprilgrid:6x6:88mm:0.3", "A4", "--paper A0 or WIDTHxHEIGHTmm of at least 729x751mm"),
+    ("aprilgrid:6x6:25mm:0.3", "A4", "--paper tabloid, A3 or WIDTHxHEIGHTmm of at least 219x241mm"),
+    ("chessboard:9x6:300mm", "A0", "--paper WIDTHxHEIGHTmm of at least 3016x2138mm"),
+])
+def test_a_board_that_does_not_fit_is_given_papers_that_hold_it(tmp_path, spec, paper, hint):
+    """Fifth round: the hint of a board too large named A3 and A2 whatever the board's size."""
+    out = tmp_path / "b.pdf"
+    refused("target", spec, "-o", out, "--paper", paper, needles=("does not fit", hint))
+    assert not out.exists()

@@ -172,3 +172,38 @@ def test_svg_has_no_seams_in_a_browser(tmp_path, spec):
     inside = cv2.erode(ink.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)  # a pixel from their edges
     assert inside.sum() > 1000
     assert img[inside].max() <= 8, np.unique(img[inside])
+
+
+def test_papers_of_the_a_series_and_tabloid():
+    """Fifth round: Kalibr's own AprilGrid (april_6x6_80x80cm) is printed on A0, which was an 'unknown paper'."""
+    from planecal.targets.printable import paper_size
+
+    assert [paper_size(p) for p in ("A0", "a1", "A5", "Tabloid")] == [(841.0, 1189.0), (594.0, 841.0), (148.0, 210.0),
+                                                                      (279.4, 431.8)]
+    assert page_layout(parse_target("aprilgrid:6x6:88mm:0.3"), "A0")["page"] == (841.0, 1189.0)
+
+
+@pytest.mark.parametrize("fmt", ["svg", "pdf"])
+def test_the_footer_keeps_the_target_string_on_a_narrow_sheet(tmp_path, fmt):
+    """Fifth round: the footer was one line, 'TARGET | print at 100 % ...' (about 150 mm), centred on the
+    page: on a sheet narrower than that both ends were cut off, the target string among them. It is now two
+    lines there, each within the sheet's printable width (Helvetica's advance is at most 0.556 em for the
+    characters of a target string)."""
+    from planecal.targets.printable import PRINTER_MARGIN
+
+    spec = "charuco:4x4:20mm:15mm:DICT_4X4_50"
+    out = tmp_path / f"b.{fmt}"
+    write_printable(parse_target(spec), out, paper="120x130mm")
+    if fmt == "svg":
+        found = re.findall(r'font-size="([0-9.]+)"[^>]*>([^<]*)</text>', out.read_text())
+        lines = [(float(size), text) for size, text in found]
+    else:
+        found = re.findall(rb"BT /F1 ([0-9.]+) Tf [0-9.]+ [0-9.]+ Td \((.*?)\) Tj ET", out.read_bytes())
+        lines = [(float(size) * 25.4 / 72, text.decode().replace("\\(", "(").replace("\\)", ")"))
+                 for size, text in found]
+    assert [t for _, t in lines] == [spec, "print at 100 % (actual size); the bar is 100 mm"]
+    for size, text in lines:
+        assert 0.56 * size * len(text) <= 120 - 2 * PRINTER_MARGIN + 1e-9
+    # on A4 the two stay one line
+    write_printable(parse_target(spec), out, paper="A4", force=True)
+    assert out.read_bytes().count(b"print at 100 %") == 1 and out.read_bytes().count(spec.encode()) >= 1

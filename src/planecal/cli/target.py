@@ -21,7 +21,8 @@ def _setup_target(p):
     add_output(p)
     add_quiet(p)
     p.add_argument("--paper", default="A4",
-                   help="A4 (default), A3, A2, letter, legal or WIDTHxHEIGHTmm; landscape is used if only it fits")
+                   help="A4 (default), A5, A3, A2, A1, A0, letter, legal, tabloid or WIDTHxHEIGHTmm; landscape is used "
+                   "if only it fits")
 
 
 @command("target", _setup_target)
@@ -39,13 +40,15 @@ def cmd_target(a) -> int:
     except InputError as exc:
         if exc.message.startswith("paper "):
             exc.message = "--" + exc.message
-        raise translate(exc, {"use A4, A3": "use --paper A4, A3"}) from None
+        raise translate(exc, {"use A5, A4": "use --paper A5, A4"}) from None
     check_outputs(a.force, {"-o": a.output}, examples={"-o": "board.svg"})
     t = parse_target(a.target)
     try:
         lay = page_layout(t, a.paper)  # fails before any output if it does not fit
     except InputError as exc:
-        raise translate(exc, {'paper="A3", "A2" or "WIDTHxHEIGHTmm"': "--paper A3, A2 or WIDTHxHEIGHTmm"}) from None
+        if exc.hint and "(paper=" in exc.hint:  # (paper="A2", "A1" or "WIDTHxHEIGHTmm" -> --paper A2, A1 or ...)
+            exc.hint = exc.hint.replace("(paper=", "(--paper ").replace('"', "")
+        raise translate(exc, {}) from None
     write_printable(t, a.output, paper=a.paper, force=a.force)
     w, h = lay["page"]
     if not a.quiet:

@@ -32,8 +32,9 @@ __all__ = ["PAPERS", "MAX_PAPER", "paper_size", "printable_format", "page_layout
            "write_printable"]
 
 #: Paper sizes (width, height) in mm, portrait.
-PAPERS = {"A4": (210.0, 297.0), "A3": (297.0, 420.0), "A2": (420.0, 594.0), "letter": (215.9, 279.4),
-          "legal": (215.9, 355.6)}
+PAPERS = {"A5": (148.0, 210.0), "A4": (210.0, 297.0), "A3": (297.0, 420.0), "A2": (420.0, 594.0),
+          "A1": (594.0, 841.0), "A0": (841.0, 1189.0), "letter": (215.9, 279.4), "legal": (215.9, 355.6),
+          "tabloid": (279.4, 431.8)}
 _TO_MM = BOARD_UNIT_MM
 PRINTER_MARGIN = 8.0  # mm kept free at every edge
 FOOTER = 22.0  # mm below the pattern for the target string and the scale bar
@@ -44,7 +45,8 @@ MAX_PAPER = 10000.0
 
 
 def paper_size(paper: str) -> tuple[float, float]:
-    """``"A4"``, ``"A3"``, ``"A2"``, ``"letter"``, ``"legal"`` or ``"WxHmm"`` -> (width, height) mm.
+    """A name of :data:`PAPERS` (``"A5"`` .. ``"A0"``, ``"letter"``, ``"legal"``, ``"tabloid"``; any case) or
+    ``"WxHmm"`` -> (width, height) mm.
 
     Raises
     ------
@@ -64,7 +66,7 @@ def paper_size(paper: str) -> tuple[float, float]:
         w = h = None
     if w is None:
         raise InputError(f"unknown paper {paper!r}",
-                         hint="use A4, A3, A2, letter, legal or WIDTHxHEIGHTmm, e.g. 500x700mm")
+                         hint="use A5, A4, A3, A2, A1, A0, letter, legal, tabloid or WIDTHxHEIGHTmm, e.g. 500x700mm")
     if not (math.isfinite(w) and math.isfinite(h) and w > 0 and h > 0):
         raise InputError(f"paper {paper!r}: the width and height must be positive numbers of millimetres, "
                          f"got {w:g} x {h:g}", hint="give the sheet's size, e.g. 500x700mm")
@@ -73,6 +75,16 @@ def paper_size(paper: str) -> tuple[float, float]:
                          f"{MAX_PAPER:g} mm ({MAX_PAPER / 1000:g} m)",
                          hint="give the size in millimetres, e.g. 500x700mm")
     return w, h
+
+
+def _larger(need: tuple[float, float], paper: str) -> str:
+    """The papers of :data:`PAPERS` that hold ``need`` (mm), smallest first, for the hint of a target that
+    does not fit, and ``"WIDTHxHEIGHTmm"``."""
+    fits = [k for k, (w, h) in sorted(PAPERS.items(), key=lambda kv: kv[1][0] * kv[1][1])
+            if k.lower() != paper.strip().lower()
+            and ((need[0] <= w + 1e-9 and need[1] <= h + 1e-9) or (need[0] <= h + 1e-9 and need[1] <= w + 1e-9))]
+    least = f"{math.ceil(need[0] - 1e-9):d}x{math.ceil(need[1] - 1e-9):d}mm"
+    return ", ".join(f'"{k}"' for k in fits[:2]) + (" or " if fits else "") + f'"WIDTHxHEIGHTmm" of at least {least}'
 
 
 def printable_format(path: str | os.PathLike) -> str:
@@ -118,7 +130,7 @@ def page_layout(target, paper: str = "A4"):
         raise InputError(
             f"target {target.spec} needs {need[0]:.1f} x {need[1]:.1f} mm with margins and scale bar; "
             f"it does not fit on {paper} ({pw:g} x {ph:g} mm)",
-            hint='choose a larger paper (paper="A3", "A2" or "WIDTHxHEIGHTmm") or a smaller target',
+            hint=f'choose a larger paper (paper={_larger(need, paper)}) or a smaller target',
         )
     flip = getattr(target, "kind", "") == "aprilgrid"
     left = (page[0] - w) / 2
@@ -141,19 +153,30 @@ def _shapes(target, paper: str):
     return L, rects, discs
 
 
+FONT_SIZE = 3.5  # mm, the footer's text
+_EM_WIDTH = 0.56  # Helvetica's average advance per character, in em (digits 0.556; a safe side estimate)
+
+
 def _footer(L, target):
-    """Text baseline position and the scale bar (x, y, ticks) below the pattern, page mm (y down)."""
+    """The scale bar's position (x, y of its top edge) and the footer's lines below it: ``(x_bar, y_bar,
+    lines, font size)``, page mm (y down). The target string and the instruction make one line where
+    the page's printable width holds it, else two (a narrow sheet cut the target string off at both
+    ends); a font smaller than :data:`FONT_SIZE` only where a line alone is still too wide."""
     pw, ph = L["page"]
     y_bar = min(L["sheet"][3] + 8.0, ph - PRINTER_MARGIN - 12.0)
     x_bar = (pw - SCALE_BAR) / 2
-    text = f"{target.spec}   |   print at 100 % (actual size); the bar is {SCALE_BAR:g} mm"
-    return x_bar, y_bar, text
+    advice = f"print at 100 % (actual size); the bar is {SCALE_BAR:g} mm"
+    room = pw - 2 * PRINTER_MARGIN
+    one = f"{target.spec}   |   {advice}"
+    lines = [one] if _EM_WIDTH * FONT_SIZE * len(one) <= room else [target.spec, advice]
+    size = min(FONT_SIZE, room / (_EM_WIDTH * max(len(t) for t in lines)))
+    return x_bar, y_bar, lines, size
 
 
 def _svg(target, paper: str) -> str:
     L, rects, discs = _shapes(target, paper)
     pw, ph = L["page"]
-    x_bar, y_bar, text = _footer(L, target)
+    x_bar, y_bar, lines, size = _footer(L, target)
     out = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         f'<svg xmlns="http://www.w3.org/2000/svg" width="{pw:.4f}mm" height="{ph:.4f}mm" '
@@ -174,8 +197,9 @@ def _svg(target, paper: str) -> str:
     bar = [(x_bar, y_bar, SCALE_BAR, 1.5)] + [(x_bar + 10 * k - 0.15, y_bar - 2.5, 0.3, 2.5) for k in range(11)]
     out.append('<path fill="#000000" d="' + "".join(f"M{x:.4f} {y:.4f}h{w:g}v{h:g}h{-w:g}z" for x, y, w, h in bar)
                + '"/>')
-    out.append(f'<text x="{pw / 2:.4f}" y="{y_bar + 6.5:.4f}" font-family="Helvetica, Arial, sans-serif" '
-               f'font-size="3.5" text-anchor="middle" fill="#000000">{_xml(text)}</text>')
+    out += [f'<text x="{pw / 2:.4f}" y="{y_bar + 6.5 + 1.3 * size * i:.4f}" font-family="Helvetica, Arial, '
+            f'sans-serif" font-size="{size:.4g}" text-anchor="middle" fill="#000000">{_xml(text)}</text>'
+            for i, text in enumerate(lines)]
     out.append("</svg>")
     return "\n".join(out) + "\n"
 
@@ -188,7 +212,7 @@ def _pdf(target, paper: str) -> bytes:
     L, rects, discs = _shapes(target, paper)
     pw, ph = L["page"]
     k = 72.0 / 25.4
-    x_bar, y_bar, text = _footer(L, target)
+    x_bar, y_bar, lines, font = _footer(L, target)
     ops = ["0 g"]
     # PDF user space: y up from the bottom of the page, points
     ops += [f"{x * k:.4f} {(ph - y - h) * k:.4f} {w * k:.4f} {h * k:.4f} re" for x, y, w, h in rects]
@@ -209,11 +233,12 @@ def _pdf(target, paper: str) -> bytes:
     ops.append(f"{x_bar * k:.4f} {(ph - y_bar - 1.5) * k:.4f} {SCALE_BAR * k:.4f} {1.5 * k:.4f} re f")
     for i in range(11):
         ops.append(f"{(x_bar + 10 * i - 0.15) * k:.4f} {(ph - y_bar) * k:.4f} {0.3 * k:.4f} {2.5 * k:.4f} re f")
-    size = 3.5 * k
-    width = 0.5 * size * len(text)  # Helvetica averages about half an em per character
-    tx = max(PRINTER_MARGIN * k, (pw * k - width) / 2)
-    esc = text.replace("\\", "\\\\").replace("(", "\\(").replace(")", "\\)")
-    ops.append(f"BT /F1 {size:.3f} Tf {tx:.4f} {(ph - y_bar - 6.5) * k:.4f} Td ({esc}) Tj ET")
+    size = font * k
+    for i, text in enumerate(lines):
+        width = _EM_WIDTH * size * len(text)
+        tx = max(PRINTER_MARGIN * k, (pw * k - width) / 2)
+        ops.append(f"BT /F1 {size:.3f} Tf {tx:.4f} {(ph - y_bar - 6.5 - 1.3 * font * i) * k:.4f} Td "
+                   f"({_pdf_text(text)}) Tj ET")
     stream = ("\n".join(ops) + "\n").encode("latin-1")
     objs = [
         b"<< /Type /Catalog /Pages 2 0 R >>",
