@@ -498,3 +498,29 @@ def test_a_folder_without_images_says_what_it_holds(tmp_path):
         expand_inputs([phone])
     assert "holds no image files planecal reads: its files are 3 .heic, 1 .cr2, 1 (no suffix)" in info.value.message
     assert "convert" in info.value.hint
+
+
+def test_a_file_given_twice_is_named_so(tmp_path):
+    """Fifth round: an image reached twice (a folder and the file itself, a relative and an absolute name,
+    a link) was refused as 'two images have the same file name ...; rename one of them', a fix that does
+    not apply; a video given twice was decoded twice, its views renamed take_frame000000 (as for two
+    videos) and the second copy's dropped without a word."""
+    import cv2 as _cv2
+
+    img = np.full((40, 60), 128, np.uint8)
+    _cv2.imwrite(str(tmp_path / "a.png"), img)
+    _cv2.imwrite(str(tmp_path / "b.png"), img)
+    (tmp_path / "c.png").symlink_to(tmp_path / "a.png")
+    video = write_video(tmp_path / "take.avi", [img] * 3)
+    sub = tmp_path / "imgs"
+    sub.mkdir()
+    _cv2.imwrite(str(sub / "d.png"), img)
+    for inputs, words in [
+        ([sub, sub / "d.png"], f"the image {sub / 'd.png'} is given twice among the inputs"),
+        ([video, video], f"the video {video} is given twice among the inputs"),
+        ([tmp_path / "a.png", tmp_path / "c.png"], f"(as {tmp_path / 'a.png'} and as {tmp_path / 'c.png'})"),
+    ]:
+        with pytest.raises(InputError) as info:
+            FrameSource(inputs)
+        assert words in info.value.message and "give each image and video once" in info.value.hint
+    assert [f.name for f, _ in FrameSource([tmp_path / "a.png", tmp_path / "b.png"])] == ["a.png", "b.png"]

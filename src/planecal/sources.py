@@ -663,6 +663,16 @@ class FrameSource:
         self._check_names()
 
     def _check_names(self) -> None:
+        files: dict[Path, Path] = {}
+        for p in self.paths:  # one file reached twice: a folder or glob and the file itself, a name given twice
+            key = p.resolve()
+            if key in files:
+                same = "" if files[key] == p else f" (as {files[key]} and as {p})"
+                raise InputError(
+                    f"the {'video' if _is_video(p) else 'image'} {p} is given twice among the inputs{same}",
+                    hint="give each image and video once (a folder and a glob stand for the files in them); a "
+                         "view given twice would count twice in the calibration")
+            files[key] = p
         seen: dict[str, Path] = {}
         for p in self.paths:
             if p in self._counts:
