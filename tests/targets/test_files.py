@@ -127,3 +127,15 @@ def test_a_real_large_board_fits_under_the_limit(tmp_path):
     """An outdoor 6x6 AprilGrid of 0.5 m tags (3.65 m across) is read, not taken for a unit slip."""
     p = _write(tmp_path, "t.yaml", APRIL.replace("0.088", "0.5"))
     assert parse_target(str(p)).spec == "aprilgrid:6x6:500mm:0.3"
+
+
+def test_a_target_json_whose_target_is_a_file(tmp_path):
+    """A planecal target JSON whose 'target' names a file (another target file, itself) holds no description:
+    it was 'target ... does not follow the syntax' (and, for a moment of the fifth round, 'is a file, but a
+    target file is a Kalibr target YAML ...' of a .yaml)."""
+    kalibr = _write(tmp_path, "k.yaml", APRIL)
+    for target in (str(kalibr), str(tmp_path / "self.json")):
+        p = _write(tmp_path, "self.json", json.dumps({"format": "planecal-target", "version": 1, "target": target}))
+        with pytest.raises(InputError) as e:
+            parse_target(str(p))
+        assert f"{p}: 'target' names the file {target!r}; it holds the target description itself" in e.value.message

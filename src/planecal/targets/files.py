@@ -230,5 +230,8 @@ def target_spec_from_file(path: str | os.PathLike) -> str:
                                   f"{json.dumps(t)[:40]}", hint=example)
         if not t.strip():
             raise FileFormatError(f"target file {p}: 'target' is empty (the target description)", hint=example)
+        if is_target_file(t.strip()) or os.path.isfile(t.strip()):
+            raise FileFormatError(f"target file {p}: 'target' names the file {t.strip()!r}; it holds the target "
+                                  "description itself, not another file", hint=example)
         return t
     return _from_kalibr(read_simple_yaml(text, str(p)), str(p))

@@ -322,7 +322,7 @@ _APRILGRID = "aprilgrid:COLSxROWS:TAGSIZE:SPACING, e.g. aprilgrid:6x6:88mm:0.3"
 
 def _parse_grid(spec: str) -> Target:
     head = spec.split(":", 1)[0].strip()
-    if os.path.isfile(spec.strip()):
+    if os.path.isfile(spec.strip()) and not is_target_file(spec.strip()):
         raise InputError(f"target {spec!r} is a file, but a target file is a Kalibr target YAML (.yaml, .yml) or a "
                          "planecal target JSON (.json), by its suffix",
                          hint="rename it with its format's suffix, or give the target description, "
