@@ -524,3 +524,10 @@ def test_a_file_given_twice_is_named_so(tmp_path):
             FrameSource(inputs)
         assert words in info.value.message and "give each image and video once" in info.value.hint
     assert [f.name for f, _ in FrameSource([tmp_path / "a.png", tmp_path / "b.png"])] == ["a.png", "b.png"]
+
+
+def test_a_missing_input_is_named_by_what_it_would_be(tmp_path):
+    """Fifth round: a missing video or folder was 'image file take.mp4 does not exist'."""
+    for name, words in (("take.mp4", "video"), ("shots", "image, video or folder"), ("a.JPG", "image file")):
+        with pytest.raises(InputError, match=re.escape(f"{words} {tmp_path / name} does not exist")):
+            expand_inputs([tmp_path / name])

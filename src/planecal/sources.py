@@ -190,7 +190,9 @@ def expand_inputs(inputs: Sequence[str | os.PathLike] | str | os.PathLike) -> li
         elif p.exists():
             raise InputError(f"{p} is not a regular file (a device, FIFO or socket)")
         else:
-            raise InputError(f"image file {p} does not exist")
+            what = ("video" if _is_video(p) else "image file" if p.suffix.lower() in IMAGE_SUFFIXES
+                    else "image, video or folder")
+            raise InputError(f"{what} {p} does not exist")
     if not out:
         raise InputError("no image files given", hint="pass the images, e.g. images/*.jpg, a folder or a video")
     return out
