@@ -162,3 +162,35 @@ def test_the_map_functions_hints_in_the_command_line_s_words(api, cli):
 
     exc = map_error(InputError("alpha=1 needs ...", hint=api))
     assert exc.hint == cli and exc.message == "--alpha 1 needs ..."
+
+
+def test_undistort_and_rectify_take_folders_and_globs_as_detect_does(tmp_path):
+    """Fifth round: 'undistort cam.json shots/' was 'no such image file: shots' (the folder exists), a quoted
+    glob likewise, and a video 'cannot be read as an image; skipped', then 'no image could be remapped'.
+    Folders and globs are expanded as in detect and calibrate (planecal.sources); a video is named a video."""
+    from conftest import run_cli as run
+
+    cam = tmp_path / "cam.json"
+    cam.write_text('{"format": "planecal-intrinsics", "version": 1, "model": "pinhole", '
+                   '"params": [60.0, 60.0, 32.0, 24.0, 0.0], "image_size": [64, 48]}')
+    _pair_images(tmp_path, ["shots/s2.png", "shots/s10.png"])
+    (tmp_path / "shots" / "notes.txt").write_text("not an image")  # (not an image suffix: not taken)
+    code, stdout, err = run("undistort", cam, tmp_path / "shots", "-o", tmp_path / "u")
+    assert code == 0, err
+    assert sorted(p.name for p in (tmp_path / "u").glob("*.png")) == ["s10.png", "s2.png"]
+    code, stdout, err = run("undistort", cam, str(tmp_path / "shots" / "s1*.png"), "-o", tmp_path / "u2")
+    assert code == 0, err
+    assert [p.name for p in (tmp_path / "u2").glob("*.png")] == ["s10.png"]
+    (tmp_path / "take.mp4").write_bytes(b"")
+    refused("undistort", cam, tmp_path / "take.mp4", "-o", tmp_path / "u3",
+            needles=(f"{tmp_path / 'take.mp4'} is a video: undistort remaps image files", "extract its frames"))
+    refused("undistort", cam, tmp_path / "nothing", "-o", tmp_path / "u3",
+            needles=(f"image, video or folder {tmp_path / 'nothing'} does not exist",))
+    assert not (tmp_path / "u3").exists()
+    rig = _stereo_file(tmp_path / "stereo.yml", [-50.0, 0.0, 0.0], "mm")
+    _pair_images(tmp_path, ["pair/left/03.png", "pair/right/03.png"])
+    code, stdout, err = run("rectify", rig, "--cameras", "left,right", tmp_path / "pair" / "left",
+                            tmp_path / "pair" / "right", "-o", tmp_path / "rect")
+    assert code == 0, err
+    assert sorted(str(p.relative_to(tmp_path / "rect")) for p in (tmp_path / "rect").rglob("*.png")) == \
+        ["left/03.png", "right/03.png"]

@@ -71,7 +71,8 @@ def _setup_undistort(p):
     p.add_argument("camera", metavar="CAMERA",
                    help="a camera file: camera.json, an intrinsics file, rig.json:NAME, an OpenCV YAML/XML, "
                    "camchain.yaml:camN, a mrcal .cameramodel, cameras.txt:ID or a ROS camera_info")
-    p.add_argument("images", nargs="+", metavar="IMAGES", help="images of that camera, at its calibrated size")
+    p.add_argument("images", nargs="+", metavar="IMAGES",
+                   help="images of that camera, at its calibrated size: image files, folders of them or quoted globs")
     p.add_argument("-o", "--output", required=True, metavar="DIR",
                    help="folder for the undistorted images (same names) and the maps (created if missing)")
     p.add_argument("--alpha", type=_alpha, default=None, metavar="A",
@@ -137,10 +138,19 @@ def check_map_size(cameras: dict, where: str) -> None:
                              hint="check image_size in the camera file, or raise PLANECAL_MAX_IMAGE_PIXELS")
 
 
-def _inputs(images: list[str]) -> None:
-    for f in images:
-        if not Path(f).is_file():
-            raise InputError(f"no such image file: {f}")
+def _image_files(images: list[str], command: str) -> list[str]:
+    """The image files of the command line's inputs, as ``detect`` and ``calibrate`` read them: files, folders
+    (the images directly inside, natural order) and quoted globs (:func:`planecal.sources.expand_inputs`).
+    A video is refused: the remapped images are written as image files, one per input image."""
+    from ..sources import VIDEO_SUFFIXES, expand_inputs
+
+    files = [str(p) for p in expand_inputs(images)]
+    for f in files:
+        if Path(f).suffix.lower() in VIDEO_SUFFIXES:
+            raise InputError(f"{f} is a video: {command} remaps image files",
+                             hint=f"extract its frames as images first (e.g. ffmpeg -i {f} frames/%06d.png) and "
+                                  f"{command} those")
+    return files
 
 
 @command("undistort", _setup_undistort)
@@ -151,11 +161,11 @@ def cmd_undistort(a) -> int:
     from ..models.maps import undistort_map
 
     out = Path(a.output)
+    a.images = _image_files(a.images, "undistort")
     files = [(out / Path(f).name, f) for f in a.images] + [(q, None) for q in map_paths(out, "undistort")]
     check_output_folder(a.output, files, [*a.images, str(split_spec(a.camera)[0])], a.force, "undistort")
     camera = load_camera(a.camera)
     check_map_size({"": camera}, a.camera)
-    _inputs(a.images)
     try:
         m = undistort_map(camera, alpha=a.alpha)
     except InputError as exc:
@@ -272,6 +282,7 @@ def cmd_rectify(a) -> int:
     if names[0] == names[1]:
         raise InputError(f"--cameras names the camera {names[0]!r} twice: a stereo pair is two different cameras")
     out = Path(a.output)
+    a.images = _image_files(a.images, "rectify")
     matched = match_images(a.images, names)
     target = {f: out / (cam if by_folder else "") / Path(f).name for f, (cam, by_folder) in matched.items()}
     files = ([(target[f], f) for f in a.images]
@@ -284,7 +295,6 @@ def cmd_rectify(a) -> int:
                              hint=f"name two of {', '.join(rig.camera_names)} in --cameras")
     check_map_size({n: rig.cameras[n] for n in names}, a.rig)
     check_baseline(rig.relative_pose(names[1], names[0]).t, rig.units, names, a.rig)
-    _inputs(a.images)
     try:
         rect = rectify(rig, names[0], names[1], alpha=a.alpha)
     except InputError as exc:
