@@ -139,3 +139,15 @@ def test_a_target_json_whose_target_is_a_file(tmp_path):
         with pytest.raises(InputError) as e:
             parse_target(str(p))
         assert f"{p}: 'target' names the file {target!r}; it holds the target description itself" in e.value.message
+
+
+def test_a_configuration_holding_a_target_section_is_named_so(tmp_path):
+    """yac's calibration configuration (the yac_aprilgrid_6x6 data set's calib_mocap-intel_d435i.yaml) holds its
+    board under 'calib_target:' with yac's own keys; read line by line it was 'missing key tagCols' (the
+    nested keys flattened), as YAML 'missing key target_type' without saying that a section holds one."""
+    p = _write(tmp_path, "calib.yaml", "settings:\n  fix_intrinsics: true\ncalib_target:\n  target_type: 'aprilgrid'\n"
+               "  tag_rows: 6\n  tag_cols: 6\n  tag_size: 0.088\n  tag_spacing: 0.3\ncam0:\n  resolution: [640, 480]\n")
+    with pytest.raises(InputError) as e:
+        parse_target(str(p))
+    assert "the section 'calib_target' holds one (keys target_type, tag_rows, tag_cols" in e.value.message
+    assert "not a Kalibr target file" in e.value.message and "aprilgrid:6x6:88mm:0.3" in e.value.hint

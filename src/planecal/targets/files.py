@@ -146,6 +146,15 @@ def _check_metres(where: str, key: str, value: float, side: float, spec: str) ->
 def _from_kalibr(d: dict, where: str) -> str:
     kind = d.get("target_type")
     if kind is None:
+        nested = [k for k, v in d.items() if isinstance(v, dict) and "target_type" in v]
+        if nested:  # (a tool's configuration holding a target section, e.g. yac's calib_target:)
+            inner = d[nested[0]]
+            raise FileFormatError(
+                f"{where}: missing key 'target_type' at the top level; the section {nested[0]!r} holds one "
+                f"(keys {', '.join(map(str, list(inner)[:5]))}): this is a configuration file holding a target, "
+                "not a Kalibr target file",
+                hint="give a Kalibr target YAML (target_type with Kalibr's keys, e.g. tagCols, tagRows, tagSize, "
+                     "tagSpacing) or the target description, e.g. aprilgrid:6x6:88mm:0.3")
         raise FileFormatError(f"{where}: missing key 'target_type'",
                               hint="Kalibr target files say target_type: aprilgrid, checkerboard or circlegrid")
     if kind not in _KALIBR_KEYS:
