@@ -501,8 +501,8 @@ def test_a_folder_without_images_says_what_it_holds(tmp_path):
 
 
 def test_a_file_given_twice_is_named_so(tmp_path):
-    """Fifth round: an image reached twice (a folder and the file itself, a relative and an absolute name,
-    a link) was refused as 'two images have the same file name ...; rename one of them', a fix that does
+    """Fifth round: an image reached twice (a folder and the file itself, two spellings of its path) was
+    refused as 'two images have the same file name ...; rename one of them', a fix that does
     not apply; a video given twice was decoded twice, its views renamed take_frame000000 (as for two
     videos) and the second copy's dropped without a word."""
     import cv2 as _cv2
@@ -510,7 +510,8 @@ def test_a_file_given_twice_is_named_so(tmp_path):
     img = np.full((40, 60), 128, np.uint8)
     _cv2.imwrite(str(tmp_path / "a.png"), img)
     _cv2.imwrite(str(tmp_path / "b.png"), img)
-    (tmp_path / "c.png").symlink_to(tmp_path / "a.png")
+    (tmp_path / "c.png").symlink_to(tmp_path / "a.png")  # a link is a file of its own name (the Ctrl-C test)
+    (tmp_path / "x").mkdir()
     video = write_video(tmp_path / "take.avi", [img] * 3)
     sub = tmp_path / "imgs"
     sub.mkdir()
@@ -518,12 +519,14 @@ def test_a_file_given_twice_is_named_so(tmp_path):
     for inputs, words in [
         ([sub, sub / "d.png"], f"the image {sub / 'd.png'} is given twice among the inputs"),
         ([video, video], f"the video {video} is given twice among the inputs"),
-        ([tmp_path / "a.png", tmp_path / "c.png"], f"(as {tmp_path / 'a.png'} and as {tmp_path / 'c.png'})"),
+        ([tmp_path / "a.png", tmp_path / "x" / ".." / "a.png"],
+         f"(as {tmp_path / 'a.png'} and as {tmp_path / 'x' / '..' / 'a.png'})"),
     ]:
         with pytest.raises(InputError) as info:
             FrameSource(inputs)
         assert words in info.value.message and "give each image and video once" in info.value.hint
-    assert [f.name for f, _ in FrameSource([tmp_path / "a.png", tmp_path / "b.png"])] == ["a.png", "b.png"]
+    assert [f.name for f, _ in FrameSource([tmp_path / "a.png", tmp_path / "b.png", tmp_path / "c.png"])] == \
+        ["a.png", "b.png", "c.png"]
 
 
 def test_a_missing_input_is_named_by_what_it_would_be(tmp_path):

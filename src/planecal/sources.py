@@ -666,8 +666,8 @@ class FrameSource:
 
     def _check_names(self) -> None:
         files: dict[Path, Path] = {}
-        for p in self.paths:  # one file reached twice: a folder or glob and the file itself, a name given twice
-            key = p.resolve()
+        for p in self.paths:  # one path reached twice: a folder or glob and the file itself, a name given twice
+            key = Path(os.path.abspath(p))  # (not resolve(): links to one file are files of their own names)
             if key in files:
                 same = "" if files[key] == p else f" (as {files[key]} and as {p})"
                 raise InputError(
