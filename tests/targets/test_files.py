@@ -99,11 +99,11 @@ def test_kalibr_yaml_is_read_as_yaml(tmp_path, text, spec):
     "text, words, hint",
     [
         (APRIL.replace("0.088", "88"), "tagSize 88 makes a board 712.8 m across, but Kalibr target files give "
-         "lengths in metres", "for 88 mm write tagSize: 0.088"),
+         "lengths in metres", "for 88 mm write tagSize: 0.088; a board"),  # (88 cm would be 7 m: not offered)
         ("target_type: checkerboard\ntargetCols: 9\ntargetRows: 6\nrowSpacingMeters: 30\ncolSpacingMeters: 30\n",
          "rowSpacingMeters 30 makes a board 300 m across", "chessboard:9x6:30000mm itself"),
         ("target_type: circlegrid\ntargetCols: 4\ntargetRows: 11\nspacingMeters: 2\nasymmetricGrid: true\n",
-         "spacingMeters 2 makes a board 22 m across", "for 2 cm spacingMeters: 0.02"),
+         "spacingMeters 2 makes a board 22 m across", "for 2 cm write spacingMeters: 0.02"),
         (APRIL + "codeOffset: 36\n", "codeOffset 36: an AprilGrid whose tag ids start at 36 is not supported",
          "from 0"),
         (APRIL + "codeOffset: true\n", "codeOffset True", "from 0"),

@@ -136,11 +136,13 @@ MAX_BOARD_METRES = 5.0
 def _check_metres(where: str, key: str, value: float, side: float, spec: str) -> None:
     """Refuse a length that makes the board more than :data:`MAX_BOARD_METRES` across (a unit slip)."""
     if side > MAX_BOARD_METRES:
+        # (the readings of the number that give a board within the limit: mm, cm)
+        fixes = [f"for {value:g} {unit} write {key}: {value / f:g}" for unit, f in (("mm", 1000), ("cm", 100))
+                 if side / f <= MAX_BOARD_METRES]
         raise FileFormatError(
             f"{where}: {key} {value:g} makes a board {side:.4g} m across, but Kalibr target files give lengths in "
             f"metres (a length in mm or cm?)",
-            hint=f"for {value:g} mm write {key}: {value / 1000:g}, for {value:g} cm {key}: {value / 100:g}; a board "
-                 f"really this large: give the target description {spec} itself")
+            hint="; ".join([*fixes, f"a board really this large: give the target description {spec} itself"]))
 
 
 def _from_kalibr(d: dict, where: str) -> str:
