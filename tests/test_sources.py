@@ -534,3 +534,14 @@ def test_a_missing_input_is_named_by_what_it_would_be(tmp_path):
     for name, words in (("take.mp4", "video"), ("shots", "image, video or folder"), ("a.JPG", "image file")):
         with pytest.raises(InputError, match=re.escape(f"{words} {tmp_path / name} does not exist")):
             expand_inputs([tmp_path / name])
+
+
+def test_the_frame_rate_of_each_video_is_recorded(tmp_path):
+    """A rig pairs its cameras' frames by number, which pairs one instant only where the videos' frame
+    rates agree: FrameSource.fps holds each video's rate (for the rig's check; 0 for an image list)."""
+    img = np.full((48, 64), 128, np.uint8)
+    a = write_video(tmp_path / "a.avi", [img] * 3, fps=10.0)
+    b = write_video(tmp_path / "b.avi", [img] * 3, fps=25.0)
+    assert FrameSource([a, b]).fps == {a: 10.0, b: 25.0}
+    cv2.imwrite(str(tmp_path / "c.png"), img)
+    assert FrameSource([tmp_path / "c.png"]).fps == {}

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import contextlib
 import glob
+import math
 import multiprocessing
 import multiprocessing.connection
 import os
@@ -638,6 +639,9 @@ class FrameSource:
     lost
         ``(frame, reason)`` for each frame to be kept (``every``) that a video lost, as far as
         the timestamps tell (filled as the videos are read).
+    fps
+        Frame rate of each video as its container states it (``CAP_PROP_FPS``; 0 if unknown): frame
+        numbers pair the same instants of two videos only where their rates agree.
     """
 
     def __init__(self, inputs: Sequence[str | os.PathLike] | str | os.PathLike, *, every: int = 1,
@@ -651,10 +655,13 @@ class FrameSource:
         videos = [p for p in self.paths if _is_video(p)]
         self._prefix = len(videos) > 1
         self._counts: dict[Path, int] = {}
+        self.fps: dict[Path, float] = {}
         for v in videos:
             cap, n = _open_video(v, self._limit)
+            rate = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
             cap.release()
             self._counts[v] = n
+            self.fps[v] = rate if math.isfinite(rate) and rate > 0 else 0.0
         self.estimate = sum(
             -(-self._counts[p] // self.every) if p in self._counts else 1 for p in self.paths
         )
