@@ -151,3 +151,24 @@ def test_a_configuration_holding_a_target_section_is_named_so(tmp_path):
         parse_target(str(p))
     assert "the section 'calib_target' holds one (keys target_type, tag_rows, tag_cols" in e.value.message
     assert "not a Kalibr target file" in e.value.message and "aprilgrid:6x6:88mm:0.3" in e.value.hint
+
+
+def test_a_board_refused_after_reading_its_file_names_the_file(tmp_path):
+    """The board a file describes is checked as its description is (900 tags for 36h11's 587, 2 inner corners):
+    the message named only the description it was turned into, not the file the user gave; a tagSpacing
+    given as the gap in mm was blamed on tagSize (a board 16.8 m across)."""
+    for text, words in (
+        (APRIL.replace("tagCols: 6", "tagCols: 30").replace("tagRows: 6", "tagRows: 30").replace("0.088", "0.01"),
+         "target 'aprilgrid:30x30:10mm:0.3': AprilGrid: 900 tags, but the family 36h11 has 587"),
+        ("target_type: checkerboard\ntargetCols: 2\ntargetRows: 6\nrowSpacingMeters: 0.03\ncolSpacingMeters: 0.03\n",
+         "needs at least 3 inner corners"),
+    ):
+        p = _write(tmp_path, "t.yaml", text)
+        with pytest.raises(InputError) as e:
+            parse_target(str(p))
+        assert e.value.message.startswith(f"{p}: ") and words in e.value.message
+    p = _write(tmp_path, "t.yaml", APRIL.replace("tagSpacing: 0.3", "tagSpacing: 26.4"))
+    with pytest.raises(InputError) as e:
+        parse_target(str(p))
+    assert "tagSpacing 26.4 must be the ratio of the gap between tags to the tag size, in (0, 1]" in e.value.message
+    assert "a gap of 26.4 mm between tags of 88 mm is tagSpacing: 0.3" in e.value.hint

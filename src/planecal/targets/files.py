@@ -167,6 +167,12 @@ def _from_kalibr(d: dict, where: str) -> str:
         r = _number(d, "tagRows", where, integer=True)
         size = _number(d, "tagSize", where)
         sp = _number(d, "tagSpacing", where)
+        if sp > 1:  # (Kalibr's tagSpacing is the ratio gap / tag size; a gap in mm is the usual slip)
+            ratio = f"; a gap of {sp:g} mm between tags of {size * 1000:g} mm is tagSpacing: {sp / (size * 1000):.4g}" \
+                if sp / (size * 1000) <= 1 else ""
+            raise FileFormatError(
+                f"{where}: tagSpacing {sp:g} must be the ratio of the gap between tags to the tag size, in (0, 1]",
+                hint=f"tagSpacing is gap / tagSize, 0.3 on Kalibr's printed grids{ratio}")
         offset = d.get("codeOffset", 0)
         if isinstance(offset, bool) or offset != 0:
             # (Kalibr's tutorials write codeOffset: 0; a board whose tags start at another id would have

@@ -259,7 +259,14 @@ def parse_target(spec: str) -> Target | CharucoTarget | AprilGridTarget:
     if isinstance(spec, (Target, *_loaded_board_classes())):
         return spec
     if isinstance(spec, os.PathLike) or (isinstance(spec, str) and is_target_file(spec)):
+        source = os.fspath(spec)
         spec = target_spec_from_file(spec)
+        try:
+            return parse_target(spec)
+        except InputError as exc:  # (the board the file describes is refused: say which file described it)
+            exc.message = f"{source}: {exc.message}"
+            exc.args = (exc.message,)
+            raise
     if not isinstance(spec, str):
         raise InputError(f"target description must be a string, got {type(spec).__name__}", hint=_EXAMPLES)
     head = spec.split(":", 1)[0].strip().lower()
