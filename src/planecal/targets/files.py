@@ -26,8 +26,9 @@ planecal's target JSON::
 ignored, so a file may carry notes.) A missing key, a wrong type or an unknown ``target_type``
 is a one-line :class:`~planecal._errors.InputError` naming the file and the key. So is a length
 that makes the board more than :data:`MAX_BOARD_METRES` across (``tagSize: 88``: mm typed where
-Kalibr wants metres), and an AprilGrid ``codeOffset`` other than 0 (tags numbered from another id
-than 0, which neither planecal's nor Kalibr's ``GridCalibrationTargetAprilgrid`` has).
+Kalibr wants metres), a ``tagSpacing`` above 1 (the gap typed instead of the ratio gap / tag size),
+and an AprilGrid ``codeOffset`` other than 0 (tags numbered from another id than 0, which neither
+planecal's nor Kalibr's ``GridCalibrationTargetAprilgrid`` has).
 """
 
 from __future__ import annotations
