@@ -471,3 +471,77 @@ def test_frame_numbers_follow_timestamps_only_on_the_frame_grid():
     assert numbers([0.0, 33.3333, 66.6667, 133.3333, 166.6667], 30.0) == [0, 1, 2, 4, 5]
     assert numbers([i * 1000.0 / 24.0 for i in range(8)], 30.0) == list(range(8))
     assert numbers([0.0, 40.0, 80.0, float("nan"), 160.0], 25.0) == [0, 1, 2, 3, 4]
+
+
+def test_a_folder_without_images_says_what_it_holds(tmp_path):
+    """Fifth round: a folder of camera folders (cams/cam0, cams/cam1), of HEIC or raw files, and a glob
+    matching only folders were all 'holds no image files' / 'no file matches', hint: 'image files are
+    recognised by their suffix'."""
+    cams = tmp_path / "cams"
+    for c in ("cam0", "cam1"):
+        (cams / c).mkdir(parents=True)
+        (cams / c / "1.png").write_bytes(b"")
+    with pytest.raises(InputError) as info:
+        expand_inputs([cams])
+    assert "holds no image files, only the folder(s) cam0, cam1" in info.value.message
+    assert "not those of its subfolders" in info.value.message
+    assert f"e.g. {cams / 'cam0'}" in info.value.hint and f"--camera cam0={cams / 'cam0'}" in info.value.hint
+    with pytest.raises(InputError) as info:
+        expand_inputs([str(cams / "*")])
+    assert "matches only folders (cam0, cam1), no image files" in info.value.message
+    assert f"'{cams / 'cam0'}/*.png'" in info.value.hint
+    phone = tmp_path / "phone"
+    phone.mkdir()
+    for name in ("IMG_1.HEIC", "IMG_2.heic", "IMG_3.heic", "DSC_4.CR2", "notes"):
+        (phone / name).write_bytes(b"")
+    with pytest.raises(InputError) as info:
+        expand_inputs([phone])
+    assert "holds no image files planecal reads: its files are 3 .heic, 1 .cr2, 1 (no suffix)" in info.value.message
+    assert "convert" in info.value.hint
+
+
+def test_a_file_given_twice_is_named_so(tmp_path):
+    """Fifth round: an image reached twice (a folder and the file itself, two spellings of its path) was
+    refused as 'two images have the same file name ...; rename one of them', a fix that does
+    not apply; a video given twice was decoded twice, its views renamed take_frame000000 (as for two
+    videos) and the second copy's dropped without a word."""
+    import cv2 as _cv2
+
+    img = np.full((40, 60), 128, np.uint8)
+    _cv2.imwrite(str(tmp_path / "a.png"), img)
+    _cv2.imwrite(str(tmp_path / "b.png"), img)
+    (tmp_path / "c.png").symlink_to(tmp_path / "a.png")  # a link is a file of its own name (the Ctrl-C test)
+    (tmp_path / "x").mkdir()
+    video = write_video(tmp_path / "take.avi", [img] * 3)
+    sub = tmp_path / "imgs"
+    sub.mkdir()
+    _cv2.imwrite(str(sub / "d.png"), img)
+    for inputs, words in [
+        ([sub, sub / "d.png"], f"the image {sub / 'd.png'} is given twice among the inputs"),
+        ([video, video], f"the video {video} is given twice among the inputs"),
+        ([tmp_path / "a.png", tmp_path / "x" / ".." / "a.png"],
+         f"(as {tmp_path / 'a.png'} and as {tmp_path / 'x' / '..' / 'a.png'})"),
+    ]:
+        with pytest.raises(InputError) as info:
+            FrameSource(inputs)
+        assert words in info.value.message and "give each image and video once" in info.value.hint
+    assert [f.name for f, _ in FrameSource([tmp_path / "a.png", tmp_path / "b.png", tmp_path / "c.png"])] == \
+        ["a.png", "b.png", "c.png"]
+
+
+def test_a_missing_input_is_named_by_what_it_would_be(tmp_path):
+    """Fifth round: a missing video or folder was 'image file take.mp4 does not exist'."""
+    for name, words in (("take.mp4", "video"), ("shots", "image, video or folder"), ("a.JPG", "image file")):
+        with pytest.raises(InputError, match=re.escape(f"{words} {tmp_path / name} does not exist")):
+            expand_inputs([tmp_path / name])
+
+
+def test_the_frame_rate_of_each_video_is_recorded(tmp_path):
+    """A rig pairs its cameras' frames by number, which pairs one instant only where the videos' frame
+    rates agree: FrameSource.fps holds each video's rate (for the rig's check; 0 for an image list)."""
+    img = np.full((48, 64), 128, np.uint8)
+    a = write_video(tmp_path / "a.avi", [img] * 3, fps=10.0)
+    b = write_video(tmp_path / "b.avi", [img] * 3, fps=25.0)
+    assert FrameSource([a, b]).fps == {a: 10.0, b: 25.0}
+    cv2.imwrite(str(tmp_path / "c.png"), img)
+    assert FrameSource([tmp_path / "c.png"]).fps == {}

@@ -34,6 +34,10 @@ def raster_svg(path):
         if rw >= w - 1e-6:
             continue  # the white page
         polys.append([[x, y], [x + rw, y], [x + rw, y + rh], [x, y + rh]])
+    for d in re.findall(r'<path [^>]*d="([^"]*)"', text):  # rectangles as subpaths M x y h w v h h -w z
+        for x, y, rw, rh in re.findall(r"M([-0-9.]+) ([-0-9.]+)h([-0-9.]+)v([-0-9.]+)h[-0-9.]+z", d):
+            x, y, rw, rh = map(float, (x, y, rw, rh))
+            polys.append([[x, y], [x + rw, y], [x + rw, y + rh], [x, y + rh]])
     th = np.linspace(0, 2 * np.pi, 96, endpoint=False)
     for cx, cy, r in re.findall(r'<circle cx="([-0-9.]+)" cy="([-0-9.]+)" r="([0-9.]+)"/>', text):
         cx, cy, r = map(float, (cx, cy, r))
@@ -129,3 +133,77 @@ def test_paper_sizes_are_positive_finite_and_of_a_sheet():
     assert printable_format("b.SVG") == "svg" and printable_format("x/b.pdf") == "pdf"
     with pytest.raises(InputError, match=r"\.svg or \.pdf"):
         printable_format("board.xyz")
+
+
+@pytest.mark.parametrize("spec", ["aprilgrid:3x3:20mm:0.3", "charuco:4x4:20mm:15mm:DICT_4X4_50"])
+def test_svg_has_no_seams_in_a_browser(tmp_path, spec):
+    """Fifth round: the cells of every AprilGrid tag and ChArUco marker were separate <rect> elements, and an
+    anti-aliasing renderer fills each on its own: in Chromium's raster of an AprilGrid, light lines (grey
+    levels up to 63) crossed the black border of every tag where two rows of cells abut. Drawn as one path,
+    every pixel whose footprint lies inside the black parts is black."""
+    import shutil
+    import subprocess
+
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is None:
+        pytest.skip("no chromium here (apt-get install -y chromium)")
+    from planecal.targets.printable import _shapes
+
+    t = parse_target(spec)
+    paper = "120x130mm"
+    out = tmp_path / "board.svg"
+    write_printable(t, out, paper=paper)
+    text = out.read_text()
+    assert text.count("<path") == 2 and text.count("<rect") == 1  # the pattern, the scale bar; the white page
+    ppm = 96 / 25.4  # CSS pixels per mm: Chromium shows the SVG at its size in mm
+    W, H = round(120 * ppm), round(130 * ppm)
+    png = tmp_path / "board.png"
+    subprocess.run([exe, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars", f"--window-size={W},{H}",
+                    f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={png}", out.resolve().as_uri()],
+                   capture_output=True, timeout=120, check=False)
+    img = cv2.imread(str(png), cv2.IMREAD_GRAYSCALE)
+    assert img is not None, "chromium wrote no screenshot"
+    _, rects, _ = _shapes(t, paper)
+    S = 8  # the black parts (the union of the rectangles) on an S x S finer grid
+    fine = np.zeros((img.shape[0] * S, img.shape[1] * S), bool)
+    for x, y, w, h in rects * ppm * S:
+        fine[int(np.floor(y)):int(np.ceil(y + h)), int(np.floor(x)):int(np.ceil(x + w))] = True
+    ink = fine.reshape(img.shape[0], S, img.shape[1], S).all(axis=(1, 3))  # pixels wholly inside them
+    inside = cv2.erode(ink.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)  # a pixel from their edges
+    assert inside.sum() > 1000
+    assert img[inside].max() <= 8, np.unique(img[inside])
+
+
+def test_papers_of_the_a_series_and_tabloid():
+    """Fifth round: Kalibr's own AprilGrid (april_6x6_80x80cm) is printed on A0, which was an 'unknown paper'."""
+    from planecal.targets.printable import paper_size
+
+    assert [paper_size(p) for p in ("A0", "a1", "A5", "Tabloid")] == [(841.0, 1189.0), (594.0, 841.0), (148.0, 210.0),
+                                                                      (279.4, 431.8)]
+    assert page_layout(parse_target("aprilgrid:6x6:88mm:0.3"), "A0")["page"] == (841.0, 1189.0)
+
+
+@pytest.mark.parametrize("fmt", ["svg", "pdf"])
+def test_the_footer_keeps_the_target_string_on_a_narrow_sheet(tmp_path, fmt):
+    """Fifth round: the footer was one line, 'TARGET | print at 100 % ...' (about 150 mm), centred on the
+    page: on a sheet narrower than that both ends were cut off, the target string among them. It is now two
+    lines there, each within the sheet's printable width (Helvetica's advance is at most 0.556 em for the
+    characters of a target string)."""
+    from planecal.targets.printable import PRINTER_MARGIN
+
+    spec = "charuco:4x4:20mm:15mm:DICT_4X4_50"
+    out = tmp_path / f"b.{fmt}"
+    write_printable(parse_target(spec), out, paper="120x130mm")
+    if fmt == "svg":
+        found = re.findall(r'font-size="([0-9.]+)"[^>]*>([^<]*)</text>', out.read_text())
+        lines = [(float(size), text) for size, text in found]
+    else:
+        found = re.findall(rb"BT /F1 ([0-9.]+) Tf [0-9.]+ [0-9.]+ Td \((.*?)\) Tj ET", out.read_bytes())
+        lines = [(float(size) * 25.4 / 72, text.decode().replace("\\(", "(").replace("\\)", ")"))
+                 for size, text in found]
+    assert [t for _, t in lines] == [spec, "print at 100 % (actual size); the bar is 100 mm"]
+    for size, text in lines:
+        assert 0.56 * size * len(text) <= 120 - 2 * PRINTER_MARGIN + 1e-9
+    # on A4 the two stay one line
+    write_printable(parse_target(spec), out, paper="A4", force=True)
+    assert out.read_bytes().count(b"print at 100 %") == 1 and out.read_bytes().count(spec.encode()) >= 1
