@@ -349,3 +349,52 @@ def test_parameters_correlated_together_are_one_finding_and_the_tangential_pair_
     big = {n: 10.0 for n in names} | {"skew": 0.0}
     corner = [f for f in findings(cam, big) if f.parameter == "xi,k1,k2,p1,p2"][0]
     assert corner.message.endswith('(e.g. model="omni", distortion="xi,k1,k2")'), corner.message
+
+
+#: a 33-degree lens whose fitted k1..k3 fold at a distorted radius of ~0.37 focal lengths (tests/io/test_ros.py)
+FOLDED = Camera("opencv5", [600.0, 600.0, 320.0, 240.0, 0.0, -0.177, 3.0, 0.0, 0.0, -35.0], (640, 480))
+
+
+def test_a_fold_inside_the_image_is_named_with_its_cause():
+    """f5-realdata F1: OpenCV's fisheye set calibrated as opencv5 (the default model) gave a camera that maps no
+    ray onto 15 % of its image, one of its own corners among them, without a word; undistort and the ROS export
+    refused it later, blaming views that had reached the fold."""
+    from planecal.models.convert import unprojectable
+    from planecal.solvers.observability import fold_warning
+
+    assert fold_warning(Camera("opencv5", [600.0, 600.0, 320.0, 240.0, 0.0, -0.2, 0.05, 0.0, 0.0, 0.0],
+                               (640, 480))) is None
+    assert fold_warning(Camera("kb4", [300.0, 300.0, 320.0, 240.0, 0.0, 0.3, 0.0, 0.0, 0.0], (640, 480))) is None
+    share = len(unprojectable(FOLDED, 41)) / 41**2
+    assert 0.3 < share < 0.7
+    K = FOLDED.K
+    near = K[:2, 2] + 0.1 * K[0, 0] * np.array([[1.0, 0.0], [0.0, 1.0], [-0.7, -0.7]])  # well inside the fold
+    short = fold_warning(FOLDED, near, "camera 'c': ")
+    assert short.startswith("camera 'c': the fitted distortion of the opencv5 camera folds inside the image: it maps "
+                            f"no ray onto {share:.0%} of the image")
+    assert "the views end short of it" in short and "add views near the image corners" in short
+    far = np.vstack([near, K[:2, 2] + [0.35 * K[0, 0], 0.0]])  # a point at the fold (~0.37)
+    reach = fold_warning(FOLDED, far)
+    assert "the views reach the fold" in reach and "model='kb4', or model='auto'" in reach
+    beyond = np.vstack([near, [630.0, 470.0]])  # an image corner: no ray maps there
+    assert "and 1 of the calibration points lies beyond it" in fold_warning(FOLDED, beyond)
+
+
+def test_the_fisheye_set_as_opencv5_warns_of_its_fold_and_kb4_does_not():
+    import cv2
+
+    from conftest import DATA
+
+    def read(name, key, width):
+        fs = cv2.FileStorage(str(DATA / "opencv_fisheye_chessboard" / name), cv2.FILE_STORAGE_READ)
+        n = fs.getNode(key)
+        return np.array([n.at(i).real() for i in range(n.size())]).reshape(-1, width)
+
+    obj = [read("object.xml", f"image_{i}", 3) * 1000.0 for i in range(34)]
+    img = [read("left.xml", f"image_{i}", 2) for i in range(34)]
+    from planecal import Observations
+
+    obs = Observations.from_arrays(obj, img, image_size=(1280, 800), units="mm")
+    o5 = [w for w in calibrate(obs).warnings if "folds inside the image" in w]
+    assert len(o5) == 1 and "the views reach the fold" in o5[0] and "model='kb4'" in o5[0]
+    assert not [w for w in calibrate(obs, model="kb4").warnings if "folds inside" in w]

@@ -43,7 +43,7 @@ from .._errors import InputError
 from .base import INTRINSIC_NAMES, available_models, chain, exact_form, foreign_models, get_model, refit_form
 
 __all__ = ["refit_camera", "express_in", "to_foreign", "ForeignForm", "perspective_limit", "share_beyond_90",
-           "has_foreign_form", "smallest_model"]
+           "unprojectable", "has_foreign_form", "smallest_model"]
 
 #: the unified-sphere models' perspective limit: the values of their sphere parameters at which they
 #: are a perspective camera, and that camera's model (its other parameters carry over by name)
@@ -60,6 +60,28 @@ def share_beyond_90(camera, grid: int = 101) -> float:
     uu, vv = np.meshgrid(np.linspace(0.0, w - 1.0, grid), np.linspace(0.0, h - 1.0, grid))
     rays, valid = camera.unproject(np.stack([uu.ravel(), vv.ravel()], -1))
     return float(np.mean(valid & (rays[:, 2] <= 0.0)))
+
+
+def unprojectable(camera, grid: int = 101) -> np.ndarray:
+    """The pixels of a ``grid`` x ``grid`` lattice over ``camera``'s image (corners included), ``(M, 2)``,
+    that its model maps no ray onto: for a perspective lens, where its fitted distortion folds (the
+    polynomial ``r (1 + k1 r^2 + ...)`` turns back before the image border, so no ray reaches there and
+    the rays just inside are imaged twice); every pixel of a real perspective lens is the image of a
+    ray. Empty for wide-angle models, whose image circle may end inside the image."""
+    if camera.lens.family != "perspective":
+        return np.zeros((0, 2))
+    w, h = camera.image_size
+    u, v = np.linspace(0.0, w - 1.0, grid), np.linspace(0.0, h - 1.0, grid)
+    # the pixels without a ray lie beyond the fold, outward from the centre, up to the border: a border
+    # that is unprojected whole has none inside (the lattice is looked at only when it is not)
+    border = np.concatenate([np.c_[u, np.zeros(grid)], np.c_[u, np.full(grid, h - 1.0)],
+                             np.c_[np.zeros(grid), v], np.c_[np.full(grid, w - 1.0), v]])
+    if camera.unproject(border)[1].all():
+        return np.zeros((0, 2))
+    uu, vv = np.meshgrid(u, v)
+    uv = np.stack([uu.ravel(), vv.ravel()], -1)
+    _, valid = camera.unproject(uv)
+    return uv[~valid]
 
 
 def perspective_limit(camera):

@@ -39,7 +39,7 @@ from .._errors import DegenerateGeometryError
 __all__ = ["Finding", "findings", "board_fraction", "check_strict", "UndeterminedError", "FOCAL_REL_STD", "PP_REL_STD",
            "AUTO_DISTORTION_MODEL", "AUTO_FEWER",
            "SKEW_REL_STD", "CORNER_PX", "FIELD_HORIZON_DEG", "CORRELATION_LIMIT", "SMALL_BOARD_FRACTION", "EDGE_ON_DEG",
-           "edge_on_views", "edge_on_warnings"]
+           "edge_on_views", "edge_on_warnings", "fold_warning"]
 
 FOCAL_REL_STD = 0.05
 PP_REL_STD = 0.03
@@ -269,6 +269,51 @@ def findings(camera, std: dict[str, float], covariance: np.ndarray | None = None
                         f"{free_names[j]} at {R[i, j]:+.4f})")
             out.append(Finding(",".join(members), f"{where}{text}: {advice}{bigger}"))
     return out
+
+
+#: The views reach the fold of a perspective camera's distortion (:func:`fold_warning`) when their farthest
+#: point lies within this fraction of the fold's radius (distorted, normalised by the focal length).
+FOLD_REACH = 0.9
+
+
+def fold_warning(camera, points: np.ndarray | None = None, where: str = "") -> str | None:
+    """A warning when ``camera`` (a perspective model) maps no ray onto part of its image (None if it
+    maps a ray onto all of it; :func:`planecal.models.convert.unprojectable`).
+
+    Such a camera's fitted distortion folds before the image border: no ray reaches the pixels beyond
+    the fold and the rays just inside are imaged twice, so it cannot undistort, rectify or export
+    those pixels (``planecal undistort``, ``rectify`` and the pinhole-view exports refuse it). Two
+    causes, told apart by the observed image ``points`` (N, 2): views that end short of the fold (the
+    polynomial is free to turn there: add views near the corners, or fewer terms), or views that
+    reach it (the lens is wider than the model describes: OpenCV's fisheye set as opencv5, 15 % of
+    its image without a ray; a wide-angle model). Distances are distorted radii from the principal
+    point in units of the focal length.
+    """
+    from ..models.convert import unprojectable
+
+    grid = 41
+    bad = unprojectable(camera, grid)
+    if not len(bad):
+        return None
+    K = camera.K
+    radius = lambda uv: np.hypot((uv[:, 0] - K[0, 2]) / K[0, 0], (uv[:, 1] - K[1, 2]) / K[1, 1])  # noqa: E731
+    fold = float(radius(bad).min())
+    share = f"{len(bad) / grid**2:.0%}" if len(bad) / grid**2 >= 0.005 else "under 1 %"
+    text = (f"{where}the fitted distortion of the {camera.model} camera folds inside the image: it maps no ray "
+            f"onto {share} of the image (beyond about {fold:.2f} focal lengths from the principal point), so "
+            "those pixels cannot be undistorted, rectified or exported to formats that hold a pinhole view")
+    pts = None if points is None else np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if pts is not None and len(pts):
+        lost = int(np.count_nonzero(~camera.unproject(pts)[1]))
+        reach = float(radius(pts).max())
+        if lost or reach >= FOLD_REACH * fold:
+            own = f", and {lost} of the calibration points {'lies' if lost == 1 else 'lie'} beyond it" if lost else ""
+            return (text + f"; the views reach the fold (out to {reach:.2f}{own}): the lens is wider than the "
+                    f"{camera.model} model describes; calibrate it with a wide-angle model (model='kb4', or "
+                    "model='auto')")
+        return (text + f"; the views end short of it (out to {reach:.2f}): add views near the image corners and "
+                "edges, or estimate fewer distortion terms")
+    return text
 
 
 #: A view whose board normal makes more than this angle (degrees) with the line of sight to the

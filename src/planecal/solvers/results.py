@@ -21,7 +21,7 @@ from ..models.photogrammetric import to_paper_frame
 from ..observations import FORMAT as OBSERVATIONS_FORMAT
 from ..observations import VERSION as OBSERVATIONS_VERSION
 from ..observations import Observations
-from .observability import FOCAL_REL_STD, board_fraction, findings
+from .observability import FOCAL_REL_STD, board_fraction, findings, fold_warning
 from .outliers import outlier_rows
 from .view_scatter import frame_scatter, view_scatter_warning
 
@@ -114,6 +114,9 @@ def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where
             out.append(f"{where}the image points of all views lie in the top-left quarter of the declared {W} x {H} "
                        f"image (within [{lo[0]:.0f}, {hi[0]:.0f}] x [{lo[1]:.0f}, {hi[1]:.0f}]): check image_size "
                        "(the size of the images, in pixels)")
+    fold = fold_warning(camera, points, where)
+    if fold is not None:
+        out.append(fold)
     found = findings(camera, std, covariance, free_names, board_fraction=board_fraction, where=where, fewer=fewer,
                      points=points, method=method)
     out += [f.message for f in found]
