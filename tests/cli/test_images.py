@@ -155,6 +155,10 @@ def test_alpha_refused_for_a_190_degree_lens_names_what_the_command_line_can_do(
     ("use alpha=0 (no black border), alpha=None (the camera's own focal length and principal point) or give K_new",
      "use --alpha 0 (no black border) or no --alpha (the camera's own focal length and principal point)"),
     ("use alpha=None or a larger alpha", "drop --alpha or use a larger --alpha"),
+    # a folded distortion's refusal: the command line's alternative in place of the matrix (was a dangling ";")
+    ("calibrate with views near the image corners and edges, or with fewer distortion terms; or give the new "
+     "camera matrix explicitly", "calibrate with views near the image corners and edges, or with fewer distortion "
+     "terms; or drop --alpha (the new camera is then the camera's own focal length and principal point)"),
 ])
 def test_the_map_functions_hints_in_the_command_line_s_words(api, cli):
     from planecal._errors import InputError

@@ -234,7 +234,12 @@ def map_error(exc: InputError, default: str = "the camera's own focal length and
     def cli(text: str) -> str:
         if re.fullmatch(r"\s*give (?:K_new|the new camera matrix explicitly)\s*", text):
             return f"drop --alpha (the new camera is then {default})"
-        text, cut = re.subn(r",? or give (?:K_new|the new camera matrix explicitly)\b", "", text)
+        # the last alternative of a list ("; or give ...", ", or give ..."): the command line's own
+        text, n = re.subn(r"; or give (?:K_new|the new camera matrix explicitly)\b",
+                          f"; or drop --alpha (the new camera is then {default})", text)
+        cut = 0
+        if not n:
+            text, cut = re.subn(r",? or give (?:K_new|the new camera matrix explicitly)\b", "", text)
         if cut and ", " in text and " or " not in text:  # (the list lost its "or" with the matrix)
             head, _, last = text.rpartition(", ")
             text = f"{head} or {last}"
