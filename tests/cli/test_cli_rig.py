@@ -193,3 +193,40 @@ def test_rig_advice_in_the_command_lines_words(rig_json, tmp_path):
     assert code == 0, err
     advice = [w for w in stdout.splitlines() if "estimate fewer terms" in w]
     assert advice and all(w.endswith(f"(e.g. --distortion {w.split(chr(39))[1]}=k1,k2,p1,p2)") for w in advice)
+
+
+def test_images_named_with_the_camera_number_last_say_how_frames_are_numbered(tmp_path):
+    """f5-inputs: frame_0_cam0.png, frame_1_cam0.png gave 'several images for frame(s) 0' without saying why
+    (an image's frame is the last number in its name: the camera's)."""
+    for cam in (0, 1):
+        for k in range(3):
+            cv2.imwrite(str(tmp_path / f"frame_{k}_cam{cam}.png"), np.full((48, 64), 128, np.uint8))
+    code, _, err = run("calibrate-rig", "--camera", f"cam0={tmp_path}/frame_*_cam0.png", "--camera",
+                       f"cam1={tmp_path}/frame_*_cam1.png", "--target", "chessboard:9x6:30mm",
+                       "-o", tmp_path / "r.json")
+    no_traceback(err)
+    assert code == 2 and not (tmp_path / "r.json").exists()
+    assert "camera cam0: several images for frame(s) 0, e.g. frame_0_cam0.png and frame_1_cam0.png are both frame 0 " \
+           "(an image's frame is the last number in its file name)" in err
+    assert "hint: name the images with the frame number last" in err
+
+
+def test_videos_at_different_frame_rates_are_refused_before_any_detection(tmp_path):
+    """f5-inputs: a 10 fps and a 20 fps video paired frame k with frame k (0.5 s apart at k = 10): a result at
+    13.8 px RMS with only the generic pairing warning."""
+    img = cv2.cvtColor(np.full((48, 64), 128, np.uint8), cv2.COLOR_GRAY2BGR)
+    for name, fps in (("a.avi", 10.0), ("b.avi", 20.0), ("c.avi", 10.0)):
+        out = cv2.VideoWriter(str(tmp_path / name), cv2.VideoWriter_fourcc(*"MJPG"), fps, (64, 48))
+        for _ in range(3):
+            out.write(img)
+        out.release()
+    code, _, err = run("calibrate-rig", "--camera", f"A={tmp_path / 'a.avi'}", "--camera", f"B={tmp_path / 'b.avi'}",
+                       "--target", "chessboard:9x6:30mm", "-o", tmp_path / "r.json", "-q")
+    no_traceback(err)
+    assert code == 2 and not (tmp_path / "r.json").exists()
+    assert "the videos of camera A (a.avi, 10 frames/s) and camera B (b.avi, 20 frames/s) run at different frame " \
+           "rates" in err and "hint: record the cameras at one frame rate" in err
+    # the same rate: on to the detection (which finds no board in these grey frames)
+    code, _, err = run("calibrate-rig", "--camera", f"A={tmp_path / 'a.avi'}", "--camera", f"C={tmp_path / 'c.avi'}",
+                       "--target", "chessboard:9x6:30mm", "-o", tmp_path / "r.json", "-q")
+    assert code == 2 and "frame rates" not in err

@@ -113,6 +113,38 @@ def _parse_camera(spec: str) -> tuple[str, list[Path]]:
     return name, files
 
 
+#: Videos of a rig whose frame rates differ by more than this (relative) do not pair one instant by frame number.
+FPS_RTOL = 1e-3
+
+
+def _check_frame_rates(inputs: list[tuple[str, list[Path]]], video_suffixes) -> None:
+    """Refuse the cameras' videos whose frame rates differ (frame k of a 10 fps and of a 20 fps video are
+    0.5 s apart: the rig pairs them as one instant, and the calibration fits board poses that moved)."""
+    from ..sources import FrameSource
+
+    rates = {}
+    for name, files in inputs:
+        videos = [f for f in files if f.suffix.lower() in video_suffixes]
+        if videos:
+            try:
+                source = FrameSource(videos)
+            except InputError as exc:  # (a video that cannot be opened: named as the scan would)
+                raise InputError(f"--camera {name}: {exc.message}", exc.hint) from None
+            for path, fps in source.fps.items():
+                if fps > 0:
+                    rates[(name, path)] = fps
+    if len(rates) < 2:
+        return
+    (a, fa), (b, fb) = min(rates.items(), key=lambda kv: kv[1]), max(rates.items(), key=lambda kv: kv[1])
+    if fb - fa > FPS_RTOL * fb:
+        raise InputError(
+            f"the videos of camera {a[0]} ({a[1].name}, {fa:g} frames/s) and camera {b[0]} ({b[1].name}, {fb:g} "
+            "frames/s) run at different frame rates: a rig pairs its cameras' frames by number, and frame k of the "
+            "two is not one instant",
+            hint="record the cameras at one frame rate (synchronised), or resample one video to the other's rate, "
+                 "or give images of the frames taken together, numbered once per frame")
+
+
 def rig_observations_from_images(specs: list[str], target: str, *, quiet: bool = False, every: int = 1,
                                  jobs: int | None = None):
     """Detect the target in every camera's images and videos and name the views by frame id."""
@@ -122,15 +154,21 @@ def rig_observations_from_images(specs: list[str], target: str, *, quiet: bool =
 
     t = parse_target(target)
     cams = {}
-    for spec in specs:
-        name, files = _parse_camera(spec)
+    inputs = [_parse_camera(spec) for spec in specs]
+    _check_frame_rates(inputs, VIDEO_SUFFIXES)
+    for name, files in inputs:
         if name in cams:
             raise InputError(f"camera {name!r} given twice")
         images = [f for f in files if f.suffix.lower() not in VIDEO_SUFFIXES]
         ids = [frame_id(f) for f in images]
         dup = sorted({i for i in ids if ids.count(i) > 1}, key=int)
         if dup:
-            raise InputError(f"camera {name}: several images for frame(s) {', '.join(dup)}")
+            two = [f.name for f, i in zip(images, ids) if i == dup[0]][:2]
+            raise InputError(
+                f"camera {name}: several images for frame(s) {', '.join(dup)}, e.g. {two[0]} and {two[1]} are both "
+                f"frame {dup[0]} (an image's frame is the last number in its file name)",
+                hint="name the images with the frame number last (frame_cam0_003.png, not frame_003_cam0.png), "
+                     "or give each camera its own folder of images numbered once per frame")
         scan = scan_inputs(files, t, quiet=quiet, label=f"{name}: detecting", every=every, jobs=jobs)
         try:
             obs = scan.observations(min_views=1)
