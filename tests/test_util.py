@@ -260,3 +260,17 @@ def test_confirm_equal_fails_on_a_nan_where_a_number_was_expected():
     for got, ref in (([np.nan], [1.0]), ([1.0], [np.nan]), ([np.inf], [1.0]), ([-np.inf], [np.inf])):
         with pytest.raises(AssertionError):
             confirm_equal(got, ref, atol=1.0, what="x")
+
+
+def test_read_json_of_a_folder_says_it_is_a_folder(tmp_path):
+    """f5-api: Observations.load(folder) said 'no such file' of a folder that is there."""
+    from planecal import Observations
+    from planecal._errors import FileFormatError
+    from planecal._util import read_json
+
+    (tmp_path / "obs.json").write_text("{}")
+    with pytest.raises(FileFormatError, match="is a folder, not a file") as e:
+        read_json(tmp_path)
+    assert e.value.hint == "name a file inside it, e.g. obs.json"
+    with pytest.raises(FileFormatError, match="is a folder, not a file"):
+        Observations.load(tmp_path)

@@ -439,6 +439,10 @@ def read_json(path: str | os.PathLike) -> dict:
     :class:`FileFormatError` too.
     """
     p = Path(check_path(path))
+    if p.is_dir():  # (was "no such file", for a folder that is there)
+        json_files = sorted(q.name for q in p.glob("*.json"))[:3]
+        raise FileFormatError(f"{p} is a folder, not a file",
+                              hint=f"name a file inside it{', e.g. ' + ', '.join(json_files) if json_files else ''}")
     if not p.is_file():
         raise FileFormatError(f"{p}: no such file")
     try:

@@ -293,6 +293,8 @@ def test_save_load_round_trip(tmp_path):
     sc = random_rig_scene(3, 6, rng, visibility="partial", see_fraction=0.8)
     obs = synthesize(sc, 0.3, rng)
     res = calibrate_rig(obs, distortion="k1,k2")
+    # a one-line repr (the generated one printed every pose and covariance: f5-api's left item)
+    assert repr(res).startswith("RigResult(3 cameras: ") and "\n" not in repr(res) and len(repr(res)) < 300
     path = tmp_path / "rig.json"
     res.save(path)
     with pytest.raises(OutputExistsError):

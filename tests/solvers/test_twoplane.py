@@ -613,7 +613,9 @@ def test_direct_construction_checks_the_fields(key, value, match):
     image_size or planes, "false" taken as True, a 2-vector centre reshaped with a numpy error)."""
     import dataclasses
 
-    tp = calibrate_twoplane(obs_from_pixels(SynthCamera(), PAR, n=6), order=1).camera
+    res = calibrate_twoplane(obs_from_pixels(SynthCamera(), PAR, n=6), order=1)
+    assert repr(res).startswith("TwoPlaneResult(order 1") and len(repr(res)) < 300  # (was the whole model)
+    tp = res.camera
     dataclasses.replace(tp)  # (the fitted camera itself passes)
     with pytest.raises(InputError, match=match):
         dataclasses.replace(tp, **{key: value})

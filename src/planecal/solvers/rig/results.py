@@ -243,6 +243,16 @@ class RigResult:
     removed_points: list[tuple[str, str, int, float, int]] = field(default_factory=list)
     scatter_factors: dict[str, float] = field(default_factory=dict)
 
+    def __repr__(self) -> str:
+        """A one-line summary (the generated repr printed every pose, covariance and observation: tens of
+        kB in a notebook cell); :func:`planecal.report.summary.format_rig` prints the full summary."""
+        cams = ", ".join(f"{n} {c.camera.model}" for n, c in self.cameras.items())
+        state = "converged" if self.converged else "not converged"
+        extra = (f", {len(self.removed_points)} points removed" if self.removed_points else "") + (
+            f", {len(self.warnings)} warning{'s' if len(self.warnings) != 1 else ''}" if self.warnings else "")
+        return (f"RigResult({len(self.cameras)} cameras: {cams}; reference {self.reference}, {len(self.frames)} "
+                f"frames, RMS {self.rms:.4g} px, {self.method}, {state}{extra})")
+
     # ------------------------------------------------------------------ convenience
     @property
     def camera_names(self) -> list[str]:

@@ -153,6 +153,17 @@ class TwoPlaneResult:
     converged: bool = True
     warnings: list[str] = field(default_factory=list)
 
+    def __repr__(self) -> str:
+        """A one-line summary (the generated repr printed both mappings, the regions and the observations)."""
+        c = self.camera
+        bp = "/".join(f"{x:.3g}" for x in self.backprojection_rms_mm)
+        pr = "/".join(f"{x:.3g}" for x in self.projection_rms_px)
+        state = "converged" if self.converged else "not converged"
+        extra = f", {len(self.warnings)} warning{'s' if len(self.warnings) != 1 else ''}" if self.warnings else ""
+        return (f"TwoPlaneResult(order {c.order}{', perspectivity' if c.perspectivity else ''}, planes "
+                f"{self.planes[0]}/{self.planes[1]}, back-projection RMS {bp} mm, projection RMS {pr} px, "
+                f"{state}{extra})")
+
 
 #: A warning when the perspective centre's expected error (:func:`centre_lever_warnings`) exceeds this
 #: fraction of the working distance (docs/methods/twoplane.md §4, "Planes close together").
