@@ -121,6 +121,39 @@ def test_the_distortion_field_of_a_fisheye_is_undefined_beyond_90_degrees():
     assert behind.any() and np.isnan(d[behind]).all() and np.isfinite(d[~behind]).all()
 
 
+@pytest.mark.parametrize("model", ["kb4", "ds", "eucm", "omni"])
+def test_the_distortion_field_vanishes_at_the_principal_point(model):
+    """The field is the lens against the pinhole that agrees with it on the axis: near the principal point
+    it is of third order in the distance (the omni and ds fields were a pure zoom before, fx / (1 + xi)
+    against fx: 6.5 px at 5 px from the centre for omni, 10 000 px at the corners of the OpenCV fisheye set)."""
+    from planecal.report.html import _axis_pinhole, _distortion_field
+    from planecal.sim.scene import wide_camera
+
+    cam = wide_camera(model, 150.0, (1280, 960))
+    K = _axis_pinhole(cam)
+    c = cam.K[:2, 2]
+    a = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
+    for r in (2.0, 5.0):  # pixels from the principal point; the ray's angle is r / f ~ 0.01 rad
+        q = c + r * np.column_stack([np.cos(a), np.sin(a)])
+        rays, ok = cam.unproject(q)
+        ideal = rays @ K.T
+        d = np.linalg.norm(q - ideal[:, :2] / ideal[:, 2:], axis=1)
+        assert ok.all() and d.max() < 1e-3 * r, (r, d.max())  # third order: (r / f)^2 r ~ 1e-4 r
+    grid, field = _distortion_field(cam)
+    centre = np.linalg.norm(grid - c, axis=-1)
+    assert np.nanmax(np.linalg.norm(field, axis=-1)[centre < 30.0]) < 0.5
+
+
+def test_the_distortion_field_of_a_perspective_camera_is_against_its_own_K():
+    from planecal.report.html import _axis_pinhole
+
+    from .conftest import CAMERA
+
+    assert np.allclose(_axis_pinhole(CAMERA), CAMERA.K, rtol=1e-12, atol=1e-9)
+    skewed = planecal.Camera("opencv5", np.r_[CAMERA.params[:4], 0.7, CAMERA.params[5:]], CAMERA.image_size)
+    assert np.allclose(_axis_pinhole(skewed), skewed.K, rtol=1e-12, atol=1e-9)
+
+
 def test_view_names_with_dollars_are_shown_as_written():
     # (planecal report of an image named take$1_$2.jpg ended in "internal error: ValueError" from mathtext)
     import dataclasses

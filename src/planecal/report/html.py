@@ -125,18 +125,35 @@ def _board_outline(obj: np.ndarray) -> np.ndarray:
     return np.column_stack([hull, np.full(len(hull), float(np.mean(obj[:, 2])))])
 
 
+def _axis_pinhole(camera: Camera) -> np.ndarray:
+    """The 3x3 matrix of the distortion-free pinhole that agrees with ``camera`` on its optical axis: the
+    pixel of the axis and the projection's derivative there (to first order the two cameras agree near
+    the axis). That is ``camera.K`` for the perspective models, kb4 and eucm; for the unified (omni) and
+    double-sphere (ds) models, whose ``fx`` is not the focal length on the axis, it has ``fx / (1 + xi)``
+    (a pinhole with their ``K`` is a zoomed image, not the lens without its distortion)."""
+    q, _, JX = camera.project(np.array([[0.0, 0.0, 1.0]]), jacobians=True)
+    K = np.eye(3)
+    K[:2, :2] = JX[0][:, :2]
+    K[:2, 2] = q[0]
+    return K
+
+
 def _distortion_field(camera: Camera, n=(32, 24)):
-    """Grid (ny, nx, 2) and the displacement of every pixel from where a distortion-free pinhole with
-    the same ``K`` would put its ray (pixels)."""
+    """Grid (ny, nx, 2) and the displacement of every pixel from where the distortion-free pinhole that
+    agrees with the lens on its axis (:func:`_axis_pinhole`) would put its ray (pixels)."""
     grid = image_grid(camera.image_size, n)
     rays, ok = camera.unproject(grid.reshape(-1, 2))
-    K = camera.K
+    K = _axis_pinhole(camera)
     ideal = rays @ K.T
     with np.errstate(invalid="ignore", divide="ignore"):
         ideal = ideal[:, :2] / ideal[:, 2:]
     d = grid.reshape(-1, 2) - ideal
     d[~ok | ~(rays[:, 2] > 0)] = np.nan  # a wide lens's rays at 90 degrees or more have no pinhole pixel
     return grid, d.reshape(grid.shape)
+
+
+_DISTORTION_CAPTION = ("where each pixel's ray would fall in the distortion-free pinhole camera that agrees with the "
+                       "lens on its axis (same principal point and focal lengths there), and how far it is displaced")
 
 
 def _median_distance(poses, outlines) -> float:
@@ -230,8 +247,7 @@ def _single(res, distance: float | None, words=_as_is) -> list[_Section]:
     grid, dfield = _distortion_field(cam)
     S.append(_Section("distortion", _fig(fg.vector_field(grid, dfield, size, title=f"{cam.model} distortion",
                                                          label="displacement from the pinhole [px]"),
-                                         "where each pixel's ray would fall in a distortion-free pinhole "
-                                         "camera with the same K, and how far it is displaced")))
+                                         _DISTORTION_CAPTION)))
     outlines3 = [_board_outline(v.object_points) for v in obs.views] if obs is not None else []
     d = distance if distance is not None else (_median_distance(res.poses, outlines3) if outlines3 else None)
     if obs is None:
