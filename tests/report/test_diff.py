@@ -91,3 +91,22 @@ def test_cameras_that_agree_to_round_off_get_no_map():
     assert not any("agree to" in n for n in d.notes)
     section = re.search(r'<section id="diff-map".*?</section>', render_diff_page(d, "a", "c"), re.S).group(0)
     assert "<svg" in section
+
+
+def test_calibrations_that_share_observations_are_said_to_be_dependent():
+    """A calibration against one from half of its views (or the same views under another model) differed
+    by a third of a prediction made for independent calibrations, without a word: the noise they share
+    cancels. The shared points are counted and named; independent calibrations share none."""
+    _, obs = single_scene(7, n_views=12)
+    full = planecal.calibrate(obs, distortion="k1,k2")
+    half = planecal.calibrate(obs.subset(list(range(6))), distortion="k1,k2")
+    d = projection_diff(full, half, grid=(12, 9))
+    n = sum(len(v.image_points) for v in obs.views[:6])
+    assert d.shared == n and d.predicted is not None
+    note = [t for t in d.notes if "not independent" in t]
+    assert len(note) == 1 and f"share {n} observed points (50% of A's, 100% of B's" in note[0]
+    other = planecal.calibrate(obs, model="kb4")  # (the same views, another model)
+    assert projection_diff(full, other, grid=(12, 9)).shared == sum(len(v.image_points) for v in obs.views)
+    _, obs2 = single_scene(8, n_views=12)
+    d = projection_diff(full, planecal.calibrate(obs2, distortion="k1,k2"), grid=(12, 9))
+    assert d.shared == 0 and not any("not independent" in t for t in d.notes)

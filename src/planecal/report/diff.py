@@ -95,7 +95,12 @@ class ProjectionDiff:
         (ny, nx) bool: the pixel lies inside the region both calibrations observed (the convex
         hull of each one's image points), or None without observations.
     notes
-        Why something is missing (e.g. no uncertainty for a result without observations).
+        Why something is missing (e.g. no uncertainty for a result without observations), and that the
+        two calibrations share observations (then the prediction, that of independent ones, overstates).
+    shared
+        Number of observed image points the two calibrations share (the same detections, e.g. a
+        calibration and one from a subset of its images, or one data set under two models); 0 when they
+        share none or either holds no observations.
     """
 
     pixels: np.ndarray
@@ -107,6 +112,7 @@ class ProjectionDiff:
     weighted: bool
     covered: np.ndarray | None
     notes: list[str]
+    shared: int = 0
 
     def stats(self, region: str = "all") -> dict[str, float]:
         """RMS, median and maximum of the difference (and of the prediction) over ``all`` the grid
@@ -144,7 +150,8 @@ class ProjectionDiff:
         return out
 
 
-def _covered(result, camera, pixels) -> np.ndarray | None:
+def _observed_points(result, camera) -> np.ndarray | None:
+    """(N, 2) every image point the result's observations hold (of ``camera`` for a rig), or None."""
     obs = getattr(result, "observations", None)
     if obs is None:
         return None
@@ -152,7 +159,25 @@ def _covered(result, camera, pixels) -> np.ndarray | None:
         obs = obs.cameras.get(camera)
         if obs is None:
             return None
-    pts = np.concatenate([v.image_points for v in obs.views])
+    pts = [np.asarray(v.image_points, dtype=np.float64).reshape(-1, 2) for v in obs.views]
+    return np.concatenate(pts) if pts else None
+
+
+def _shared_points(pts_a: np.ndarray | None, pts_b: np.ndarray | None) -> int:
+    """Number of image points both calibrations observed: the same detection gives the same coordinates to
+    the last bit (a file's numbers are written at full precision), independent images never do."""
+    if pts_a is None or pts_b is None or not len(pts_a) or not len(pts_b):
+        return 0
+    row = np.dtype((np.void, 16))
+    ka = np.unique(np.ascontiguousarray(pts_a + 0.0).view(row).ravel())  # (+ 0.0: -0.0 and 0.0 alike)
+    kb = np.unique(np.ascontiguousarray(pts_b + 0.0).view(row).ravel())
+    return int(len(np.intersect1d(ka, kb, assume_unique=True)))
+
+
+def _covered(result, camera, pixels) -> np.ndarray | None:
+    pts = _observed_points(result, camera)
+    if pts is None:
+        return None
     from scipy.spatial import Delaunay, QhullError
 
     try:
@@ -285,7 +310,17 @@ def projection_diff(a, b, *, camera_a: str | None = None, camera_b: str | None =
     covered = None if cov_a is None or cov_b is None else cov_a & cov_b
     shape = pix.shape[:-1]
     mag = np.linalg.norm(dq, axis=-1)
-    if np.isfinite(mag).any() and np.nanmax(mag) < AGREE_PX:
+    agree = np.isfinite(mag).any() and np.nanmax(mag) < AGREE_PX
+    pts_a, pts_b = _observed_points(a, camera_a), _observed_points(b, camera_b)
+    shared = _shared_points(pts_a, pts_b)
+    if shared and predicted is not None and not agree:
+        na, nb = len(np.unique(pts_a, axis=0)), len(np.unique(pts_b, axis=0))
+        notes.append(f"A and B share {shared} observed points ({shared / na:.0%} of A's, {shared / nb:.0%} of B's: "
+                     "the same detections): they are not independent calibrations, so the predicted difference, "
+                     "that of independent ones, overstates what the noise gives (the noise they share cancels); "
+                     "a difference below it does not show that they agree within their noise. Calibrate A and B "
+                     "from disjoint sets of images to test that")
+    if agree:
         notes.append(f"the two cameras agree to {AGREE_PX:g} px at every grid point (max {np.nanmax(mag):.2g} px, "
                      "round-off): there is no difference to draw")
     return ProjectionDiff(
@@ -298,4 +333,5 @@ def projection_diff(a, b, *, camera_a: str | None = None, camera_b: str | None =
         weighted=cov_nn is not None,
         covered=covered,
         notes=notes,
+        shared=shared,
     )
