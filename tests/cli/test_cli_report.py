@@ -289,3 +289,28 @@ def test_diff_of_a_camera_and_its_exact_export_says_they_agree(sample, tmp_path)
     assert "note: the two cameras agree to 1e-06 px at every grid point" in err
     section = re.search(r'<section id="diff-map".*?</section>', page.read_text(), re.S).group(0)
     assert "<svg" not in section and "No map" in section
+
+
+def test_diff_and_report_name_a_file_that_holds_no_calibration(tmp_path):
+    """diff said "there is no calibration to report" and hinted at a two-plane model (which diff refuses);
+    a points file was "a ImagePoints" (a class name) in both commands."""
+    import numpy as np
+
+    import planecal
+    from planecal.io.points import write_image_points
+    from planecal.sim.scene import planar_grid
+
+    pts = tmp_path / "points.json"
+    write_image_points(pts, [np.array([[1.0, 2.0], [3.0, 4.0]]), np.array([[5.0, 6.0], [7.0, 8.0]])])
+    for cmd in (("diff", pts, pts), ("report", pts, "-o", tmp_path / "r.html")):
+        err = refused(*cmd, needles=["is an image points file (planecal-image-points"])
+        assert "ImagePoints" not in err
+    err = refused("diff", pts, pts, needles=["there is no calibration to compare",
+                                             "hint: diff compares camera calibrations"])
+    assert "to report" not in err and "two-plane" not in err
+    obj = planar_grid(3, 3, 10.0)
+    obs = planecal.Observations.from_arrays([obj], [obj[:, :2] * 10 + 100], image_size=(640, 480))
+    obs.save(tmp_path / "obs.json")
+    err = refused("diff", tmp_path / "obs.json", pts, needles=["observations file", "no calibration to compare",
+                                                               "calibrate it first"])
+    assert not (tmp_path / "r.html").exists()

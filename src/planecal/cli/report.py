@@ -29,34 +29,43 @@ def _load(path: str):
     return load(path)
 
 
-def describe_file(path: str, obj) -> InputError:
-    """The refusal of a file that holds no calibration result (for ``report``): what it is, by its
-    content (:func:`~planecal.io.results.sniff`: another tool's camera file is named as one, not as
-    planecal's intrinsics file, though both load as a :class:`~planecal.Camera`)."""
+def describe_file(path: str, obj, command: str = "report") -> InputError:
+    """The refusal of a file that holds no calibration result (for ``report``, or ``diff``): what it is,
+    by its content (:func:`~planecal.io.results.sniff`: another tool's camera file is named as one, not as
+    planecal's intrinsics file, though both load as a :class:`~planecal.Camera`), and what the command
+    takes instead."""
     from ..io.results import FOREIGN_FORMATS, sniff
 
     kind = type(obj).__name__
+    diff = command == "diff"
+    end = "there is no calibration to compare" if diff else "there is no calibration to report"
     try:
         tool = FOREIGN_FORMATS[sniff(path)][0]
     except (PlanecalError, KeyError):  # (a planecal file)
         tool = None
     if kind == "Camera" and tool is not None:
         return InputError(f"{path} is a camera file of another tool, {tool}, with one camera's parameters and no "
-                          "observations, residuals or covariance: there is no calibration to report",
+                          f"observations, residuals or covariance: {end}",
                           hint="report the planecal result it was exported from (planecal-camera); planecal show "
                                "prints its parameters, planecal diff compares it with another camera")
+    takes = ("diff compares camera calibrations: camera results (planecal-camera), rig cameras (rig.json:CAMERA), "
+             "intrinsics files or other tools' camera files" if diff else
+             "give a camera result (planecal-camera), a rig result (planecal-rig) or a two-plane model "
+             "(planecal-twoplane)")
     what = {
         **observations_refusals(path),
         "Camera": ("an intrinsics file (planecal-intrinsics): it has no observations, residuals or covariance",
                    "report the calibration result it was exported from (planecal-camera)"),
         "RadialCorrection": ("a radial correction (planecal-radial-correction), not a camera calibration",
-                             "calibrate the camera and report that result"),
+                             "calibrate the camera and " + ("compare that result" if diff else "report that result")),
         "CameraRig": ("a rig file of another tool (cameras and their poses, without observations, residuals or "
                       "covariance)", "report the planecal result it was exported from (planecal-rig); planecal diff "
                       "compares its cameras (FILE:CAMERA)"),
-    }.get(kind, (f"a {kind}", "give a camera result (planecal-camera), a rig result (planecal-rig) or a two-plane "
-                             "model (planecal-twoplane)"))
-    return InputError(f"{path} is {what[0]}: there is no calibration to report", hint=what[1])
+        "ImagePoints": ("an image points file (planecal-image-points: pixels of points seen by several cameras, "
+                        "what planecal measure reads), not a calibration", takes),
+        "Points3D": ("a 3-D points file (planecal-points3d, what planecal measure writes), not a calibration", takes),
+    }.get(kind, (f"a file of kind {kind}", takes))
+    return InputError(f"{path} is {what[0]}: {end}", hint=what[1])
 
 
 def _is_result(obj) -> bool:
@@ -400,7 +409,7 @@ def _calibration(spec: str):
         if kind == "TwoPlaneCamera":
             raise InputError(f"{path} is a two-plane model: it has no camera frame to compare",
                              hint="diff compares central cameras (planecal-camera, rig cameras, intrinsics files)")
-        raise describe_file(path, obj)
+        raise describe_file(path, obj, "diff")
     return path, name, obj
 
 
