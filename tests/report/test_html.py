@@ -107,6 +107,9 @@ def test_parameters_table_says_how_each_was_estimated():
         page = render_report(res)
         for name, text in how.items():
             assert re.search(rf"<tr><td>{name}</td><td>[^<]*</td><td>{re.escape(text)}</td></tr>", page), (name, text)
+        # (no covariance: the uncertainty section's intro ended in ": " followed by nothing)
+        intro = re.search(r'<section[^>]*data-section="uncertainty".*?<p class="intro">([^<]*)</p>', page, re.S)
+        assert intro and not intro.group(1).rstrip().endswith(":"), intro and intro.group(1)
 
 
 def test_the_distortion_field_of_a_fisheye_is_undefined_beyond_90_degrees():

@@ -255,7 +255,7 @@ def _single(res, distance: float | None, words=_as_is) -> list[_Section]:
     else:
         body, summ = _uncertainty_body(res, None, size, d, pts, "camera", unit)
         S.append(_Section("uncertainty", body, "Standard deviation of the projection of the point seen at each pixel "
-                                               "(docs/report.md): " + summ))
+                                               "(docs/report.md)" + (f": {summ}" if summ else ".")))
     if outlines3:
         boards = [p.apply(o) for p, o in zip(res.poses, outlines3)]
     else:
