@@ -66,7 +66,7 @@ def test_diff_of_two_halves_prints_the_difference_beside_the_prediction(sample, 
     code, stdout, err = run("diff", files["even"][0], files["odd"][0], "-o", page)
     assert code == 0, err
     assert "predicted" in stdout and "where both observed" in stdout and "fitted rotation" in stdout
-    centre = re.search(r"at the image centre \(\d+, \d+\)\s+([\d.e+-]+)\s+([\d.e+-]+)", stdout)
+    centre = re.search(r"at the image centre \([\d.]+, [\d.]+\)\s+([\d.e+-]+)\s+([\d.e+-]+)", stdout)
     diff, pred = float(centre.group(1)), float(centre.group(2))
     assert 0 <= diff < 1.0 and 0 < pred < 1.0
     assert 'data-section="diff-map"' in page.read_text()

@@ -110,3 +110,21 @@ def test_calibrations_that_share_observations_are_said_to_be_dependent():
     _, obs2 = single_scene(8, n_views=12)
     d = projection_diff(full, planecal.calibrate(obs2, distortion="k1,k2"), grid=(12, 9))
     assert d.shared == 0 and not any("not independent" in t for t in d.notes)
+
+
+def test_the_centre_row_is_at_the_image_centre(single_result):
+    """The row "at the image centre" took the grid point at index (ny // 2, nx // 2): 8 px off the centre on
+    the default 40 x 30 grid, (426, 319) on a 4 x 4 one, a corner on a 2 x 2 one. It is now evaluated at the
+    centre itself, with the grid's rotation; where a grid point lies there (odd counts) the two agree."""
+    _, obs = single_scene(21, n_views=10)
+    other = planecal.calibrate(obs)
+    W, H = single_result.camera.image_size
+    odd = projection_diff(single_result, other, grid=(41, 31))
+    c = odd.centre()
+    assert (c["u"], c["v"]) == ((W - 1) / 2, (H - 1) / 2) == tuple(odd.pixels[15, 20])
+    confirm_equal(c["difference"], odd.magnitude[15, 20], rtol=1e-9, what="difference at the centre")
+    confirm_equal(c["predicted"], odd.predicted[15, 20], rtol=1e-9, what="prediction at the centre")
+    for grid in ((4, 4), (40, 30)):  # (the 4 x 4 grid took (426, 319))
+        d = projection_diff(single_result, other, grid=grid)
+        assert (d.centre()["u"], d.centre()["v"]) == ((W - 1) / 2, (H - 1) / 2)
+        assert np.isfinite(d.centre()["difference"]) and np.isfinite(d.centre()["predicted"])

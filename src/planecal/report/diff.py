@@ -101,6 +101,10 @@ class ProjectionDiff:
         Number of observed image points the two calibrations share (the same detections, e.g. a
         calibration and one from a subset of its images, or one data set under two models); 0 when they
         share none or either holds no observations.
+    centre_point
+        What :meth:`centre` returns: the difference (and prediction) at the image centre
+        ``((W - 1) / 2, (H - 1) / 2)``, evaluated there (not at a grid point) with the rotation the grid
+        fitted; None only for objects built without it.
     """
 
     pixels: np.ndarray
@@ -113,6 +117,7 @@ class ProjectionDiff:
     covered: np.ndarray | None
     notes: list[str]
     shared: int = 0
+    centre_point: dict | None = None
 
     def stats(self, region: str = "all") -> dict[str, float]:
         """RMS, median and maximum of the difference (and of the prediction) over ``all`` the grid
@@ -140,8 +145,10 @@ class ProjectionDiff:
         return bool(len(m)) and float(m.max()) < AGREE_PX
 
     def centre(self) -> dict[str, float]:
-        """The difference (and prediction) at the grid point nearest to the image centre."""
-        ny, nx = self.magnitude.shape
+        """The difference (and prediction) at the image centre (``u``, ``v``: its pixel)."""
+        if self.centre_point is not None:
+            return dict(self.centre_point)
+        ny, nx = self.magnitude.shape  # (an object built without it: the grid point nearest to the centre)
         j, i = ny // 2, nx // 2
         out = {"u": float(self.pixels[j, i, 0]), "v": float(self.pixels[j, i, 1]),
                "difference": float(self.magnitude[j, i])}
@@ -279,7 +286,10 @@ def projection_diff(a, b, *, camera_a: str | None = None, camera_b: str | None =
     if nx < 2 or ny < 2:
         raise InputError(f"grid must have at least 2 x 2 points, got {nx} x {ny}")
     pix = image_grid(cam_a.image_size, (nx, ny))
-    q = pix.reshape(-1, 2)
+    W, H = cam_a.image_size
+    # the grid's pixels and, last, the image centre: it enters the fit with weight 0 (the rotation is the
+    # grid's) and gets its own difference and prediction (an even grid has no point there: 2 x 2 is corners)
+    q = np.vstack([pix.reshape(-1, 2), [[(W - 1) / 2.0, (H - 1) / 2.0]]])
     notes: list[str] = []
     pa = _uncertainty(a, camera_a, notes, "A")
     pb = _uncertainty(b, camera_b, notes, "B")
@@ -294,18 +304,24 @@ def projection_diff(a, b, *, camera_a: str | None = None, camera_b: str | None =
     else:
         w = np.ones(len(q))
     w = np.where(ok & np.isfinite(u).all(-1), w, 0.0)
-    if not (w > 0).any():
+    use = w > 0  # (where the difference is evaluated; the centre's weight in the fit is then set to 0)
+    w[-1] = 0.0
+    if not w.any():
         raise InputError("no pixel of the grid can be unprojected by calibration A")
-    uu = np.where(w[:, None] > 0, u, np.array([0.0, 0.0, 1.0]))
+    uu = np.where(use[:, None], u, np.array([0.0, 0.0, 1.0]))
     R = _fit_rotation(cam_b, uu, q, w)
     X = uu @ R.T
     dq = cam_b.project(X) - q
-    dq[w <= 0] = np.nan
+    dq[~use] = np.nan
     predicted = None
     if cov_nn is not None:
         predicted = _predicted(pa, pb, q, np.where(np.isfinite(cov_nn), cov_nn, 0.0),
-                               _rotation_jacobian(cam_b, X) * (w > 0)[:, None, None], w)
-        predicted[w <= 0] = np.nan
+                               _rotation_jacobian(cam_b, X) * use[:, None, None], w)
+        predicted[~use] = np.nan
+    centre = {"u": float(q[-1, 0]), "v": float(q[-1, 1]), "difference": float(np.linalg.norm(dq[-1]))}
+    if predicted is not None:
+        centre["predicted"] = float(predicted[-1])
+    dq, predicted = dq[:-1], None if predicted is None else predicted[:-1]
     cov_a, cov_b = _covered(a, camera_a, pix), _covered(b, camera_b, pix)
     covered = None if cov_a is None or cov_b is None else cov_a & cov_b
     shape = pix.shape[:-1]
@@ -334,4 +350,5 @@ def projection_diff(a, b, *, camera_a: str | None = None, camera_b: str | None =
         covered=covered,
         notes=notes,
         shared=shared,
+        centre_point=centre,
     )

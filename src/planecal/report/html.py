@@ -623,7 +623,7 @@ def diff_rows(diff) -> list[list[str]]:
     rows = []
     c = diff.centre()
     pred = diff.predicted is not None
-    rows.append([f"at the image centre ({c['u']:.0f}, {c['v']:.0f})", f"{c['difference']:.4g}"]
+    rows.append([f"at the image centre ({c['u']:g}, {c['v']:g})", f"{c['difference']:.4g}"]
                 + ([f"{c['predicted']:.4g}"] if pred else []))
     for region, label in (("covered", "where both observed"), ("all", "whole image")):
         st = diff.stats(region)
