@@ -150,6 +150,9 @@ def test_bad_arguments(single_result, rig_result):
         planecal.projection_uncertainty(rig_result, PIXELS, 100.0)
     with pytest.raises(planecal.InputError, match="no camera named 'nope'"):
         planecal.projection_uncertainty(rig_result, PIXELS, 100.0, camera="nope")
+    # (a single camera named: was "no camera named 'left' in the result (cameras: camera)")
+    with pytest.raises(planecal.InputError, match="camera 'left': a single-camera result has no camera names"):
+        planecal.projection_uncertainty(single_result, PIXELS, 100.0, camera="left")
     with pytest.raises(planecal.InputError, match="trials"):
         monte_carlo_projection(single_result, PIXELS, None, trials=1)
 

@@ -147,6 +147,11 @@ class ProjectionUncertainty:
     """
 
     def __init__(self, result, camera: str | None = None, *, held_intrinsics: bool = True) -> None:
+        from ..solvers.results import CalibrationResult
+
+        if camera is not None and isinstance(result, CalibrationResult):  # (was: "no camera named 'left' in the
+            raise InputError(f"camera {camera!r}: a single-camera result has no camera names",  # result (cameras:
+                             hint="leave camera=None (it names a camera of a rig result)")  # camera)")
         self.rebuilt = rb = rebuild_bundle(result)
         self.c = rb.camera_index(camera)
         self.camera = None if len(rb.camera_names) == 1 else rb.camera_names[self.c]
