@@ -91,3 +91,34 @@ def test_skipped_images_are_listed_by_reason():
     lines = skipped_lines(obs)
     assert lines == ["11 images skipped: " + ", ".join(names[:8]) + " and 3 more (board not found)",
                      "1 image skipped: img11.jpg (no reason recorded)"]
+
+
+def test_intrinsics_held_with_a_covariance_show_their_standard_deviations():
+    """A rig camera whose intrinsics were given with a covariance and kept fixed was shown "fixed" without a
+    standard deviation (show and the page), while its poses' standard deviations and the projection
+    uncertainty include that covariance; now value ± the given standard deviation, "held as given in ..."."""
+    import re
+
+    import planecal
+    from planecal.report.html import render_report
+    from planecal.report.summary import format_rig
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+    from planecal.sim.rig_scene import ueshiba_scene
+
+    obs = rig_synthesize(ueshiba_scene(n_cameras=2, n_planes=6), 0.3, np.random.default_rng(2))
+    name = list(obs.cameras)[0]
+    alone = planecal.calibrate(obs.cameras[name], distortion="k1,k2")
+    rig = planecal.calibrate_rig(obs, intrinsics={name: alone}, distortion="k1,k2")
+    assert rig.options["intrinsics"][name]["fixed"]
+    text = format_rig(rig)
+    block = text.split(f"camera {name}: model")[1].split("\ncamera ")[0]
+    for p in ("fx", "cy", "k1"):
+        line = next(ln for ln in block.splitlines() if ln.split()[:1] == [p])
+        assert f"{format_value(alone.camera.params[alone.camera.param_names.index(p)], alone.std[p])}" in line, line
+        assert "held as given in" in line and "(fixed)" not in line, line
+    assert re.search(r"skew\s+0\s+\(fixed\)", block)  # (not estimated in the file: fixed as before)
+    page = render_report(rig)
+    assert re.search(rf"<tr><td>fx</td><td>{re.escape(format_value(alone.camera.params[0], alone.std['fx']))}</td>"
+                     r"<td>held as given in [^<]*</td></tr>", page)
+    other = list(obs.cameras)[1]  # (calibrated by the rig: estimated, as before)
+    assert "held as given" not in text.split(f"camera {other}: model")[1]

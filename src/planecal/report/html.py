@@ -29,7 +29,15 @@ from .._version import __version__
 from ..models.camera import Camera
 from . import figures as fg
 from .diff import AGREE_PX, image_grid
-from .summary import format_calibration, format_rig, format_value, parameter_entries, sigma0_text, skipped_lines
+from .summary import (
+    format_calibration,
+    format_rig,
+    format_value,
+    held_parameters,
+    parameter_entries,
+    sigma0_text,
+    skipped_lines,
+)
 from .uncertainty import ProjectionUncertainty
 
 __all__ = ["render_report", "write_report", "render_diff_page", "diff_rows", "report_sections", "SINGLE_SECTIONS",
@@ -314,8 +322,9 @@ def _rig(rig, distance: float | None, words=_as_is) -> list[_Section]:
     body = ""
     for n, rc in rig.cameras.items():
         tied = bool(fa.get(n)) if isinstance(fa, dict) else bool(fa)
+        std, held = held_parameters(rig, n)
         body += f"<h3>camera {_esc(n)}</h3>" + _table(["parameter", "value ± sigma", ""],
-                                                      _param_rows(rc.camera, rc.free_names, rc.std, tied))
+                                                      _param_rows(rc.camera, rc.free_names, std, tied, held))
         if len(rc.free_names) >= 2:
             body += _fig(fg.correlation(rc.free_names, rc.covariance, title=f"{n}: correlation"))
     rows = []

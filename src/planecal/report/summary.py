@@ -155,6 +155,30 @@ def baseline(rig, name: str) -> tuple[float, float]:
     return d, float(np.sqrt(var)) if var >= 0 else float("nan")
 
 
+def held_parameters(rig, name: str) -> tuple[dict, dict | None]:
+    """``(std, estimated_by)`` for :func:`parameter_entries` of rig camera ``name``: where the joint
+    refinement held its intrinsics at an estimate whose covariance the result records
+    (``options["held_covariance"]``: intrinsics given with a covariance and kept fixed, or the per-camera
+    start of ``refine="poses"``), their standard deviations from that covariance and how they were
+    obtained, which the page and ``show`` print instead of "fixed" (the poses' standard deviations and the
+    projection uncertainty include that covariance). Otherwise the camera's own ``std`` and None."""
+    cam = rig.cameras[name]
+    opts = rig.options if isinstance(rig.options, dict) else {}
+    rec = (opts.get("held_covariance") or {}).get(name)
+    try:
+        names = [str(n) for n in rec["names"]]
+        C = np.asarray(rec["covariance"], dtype=np.float64)
+        if C.shape != (len(names), len(names)):
+            raise ValueError
+    except (TypeError, KeyError, ValueError):  # (none recorded, or not in this form: as before)
+        return cam.std, None
+    given = ((opts.get("intrinsics") or {}).get(name) or {}).get("source")
+    how = f"held as given in {given}" if given else "held at the camera's own calibration, the start"
+    std = dict(cam.std)
+    std.update({n: float(np.sqrt(max(C[i, i], 0.0))) for i, n in enumerate(names)})
+    return std, {n: how for n in names if n not in cam.free_names}
+
+
 def format_rig(rig) -> str:
     """Summary of a :class:`~planecal.solvers.rig.RigResult`: per camera every intrinsic (± sigma or
     fixed), poses relative to the reference with their sigma, the baseline with its unit and sigma,
@@ -187,7 +211,8 @@ def format_rig(rig) -> str:
                      f"{len(cam.view_names)} views, RMS {cam.rms:.4f} px")
         tied = opts.get("fix_aspect", {})
         tied = bool(tied.get(name)) if isinstance(tied, dict) else bool(tied)
-        lines += parameter_lines(c, cam.free_names, cam.std, tied_aspect=tied)
+        std, held = held_parameters(rig, name)
+        lines += parameter_lines(c, cam.free_names, std, tied_aspect=tied, estimated_by=held)
         if name != rig.reference:
             p = rig.cam_from_ref[name]
             s = rig.std[name]
