@@ -7,7 +7,7 @@ import numpy as np
 from ..solvers.results import CalibrationResult
 
 __all__ = ["format_calibration", "format_rig", "format_value", "parameter_entries", "parameter_lines", "baseline",
-           "sigma0_text"]
+           "sigma0_text", "held_parameters"]
 
 
 def format_value(value: float, std: float | None = None) -> str:
