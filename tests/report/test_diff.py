@@ -128,3 +128,20 @@ def test_the_centre_row_is_at_the_image_centre(single_result):
         d = projection_diff(single_result, other, grid=grid)
         assert (d.centre()["u"], d.centre()["v"]) == ((W - 1) / 2, (H - 1) / 2)
         assert np.isfinite(d.centre()["difference"]) and np.isfinite(d.centre()["predicted"])
+
+
+def test_the_covered_region_is_the_convex_hull_of_the_observed_points(single_result):
+    """The region "where both observed" is the convex hull of each result's image points, now tested against
+    the hull's half-planes (the Delaunay point location it replaces took 4.5 of the 8 s of a diff of two
+    500-view results); the same pixels as the triangulation, boundary and outside alike."""
+    from scipy.spatial import Delaunay
+
+    from planecal.report.diff import _covered, image_grid
+
+    pix = image_grid(single_result.camera.image_size, (40, 30))
+    pts = np.concatenate([v.image_points for v in single_result.observations.views])
+    ref = Delaunay(pts).find_simplex(pix.reshape(-1, 2)).reshape(pix.shape[:-1]) >= 0
+    got = _covered(single_result, None, pix)
+    assert got.shape == ref.shape and 0 < got.sum() < got.size and np.array_equal(got, ref)
+    hull_corner = pts[np.argmin(pts.sum(1))][None, None]  # a vertex of the hull is inside (on the boundary)
+    assert _covered(single_result, None, hull_corner).all()

@@ -182,16 +182,21 @@ def _shared_points(pts_a: np.ndarray | None, pts_b: np.ndarray | None) -> int:
 
 
 def _covered(result, camera, pixels) -> np.ndarray | None:
+    """(ny, nx) bool: the pixel lies inside the convex hull of the result's image points (None without
+    observations or for a degenerate hull). The hull's facets as half-planes: a Delaunay triangulation's
+    point location took 2 s per result of 500 views."""
     pts = _observed_points(result, camera)
     if pts is None:
         return None
-    from scipy.spatial import Delaunay, QhullError
+    from scipy.spatial import ConvexHull, QhullError
 
     try:
-        tri = Delaunay(pts)
+        eq = ConvexHull(pts).equations  # (K, 3): unit outward normal n and offset c, inside where n.q + c <= 0
     except (QhullError, ValueError):
         return None
-    return tri.find_simplex(pixels.reshape(-1, 2)).reshape(pixels.shape[:-1]) >= 0
+    q = pixels.reshape(-1, 2)
+    inside = (q @ eq[:, :2].T + eq[:, 2] <= 1e-9 * (1.0 + np.abs(q).max())).all(axis=1)
+    return inside.reshape(pixels.shape[:-1])
 
 
 def _uncertainty(result, camera, notes, label) -> ProjectionUncertainty | None:
