@@ -50,3 +50,19 @@ def test_the_bootstrap_says_how_many_re_fits_failed_and_uses_the_files_limit(two
     # without a recorded limit, the default of calibrate_twoplane
     assert "re-fits failed" not in " ".join(twoplane_diagnostics(dataclasses.replace(
         twoplane_camera, max_iterations=None), trials=4).notes)
+
+
+def test_the_page_shows_the_warnings_of_the_model(twoplane_camera):
+    """planecal show (and calibrate-twoplane) printed a saved model's warnings, the report's page did not: a
+    centre that the mappings do not give (an edited file) and planes too close together for the working
+    distance went unsaid on the page."""
+    import dataclasses
+
+    from planecal.report.html import render_report
+
+    assert "warning:" not in render_report(twoplane_camera, bootstrap_trials=0)
+    edited = dataclasses.replace(twoplane_camera, centre_plane1=twoplane_camera.centre_plane1 + [5.0, 0.0, 0.0])
+    page = render_report(edited, bootstrap_trials=0)
+    summary = re.search(r'<section[^>]*data-section="summary".*?</section>', page, re.S).group(0)
+    assert re.search(r'<p class="note">warning: the perspective centre the file holds is 5 [^<]* from the one its '
+                     r"mappings give", summary), summary[:2000]

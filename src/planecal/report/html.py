@@ -423,13 +423,24 @@ def _looking_at(centre: np.ndarray, boards) -> tuple[np.ndarray, np.ndarray]:
     return R, -R @ centre
 
 
-def _twoplane(cam, distance: float | None, trials: int) -> list[_Section]:
+def _twoplane_warnings(cam) -> list[str]:
+    """The warnings ``planecal show`` prints of a saved two-plane model (planes too close together for the
+    working distance, a centre the mappings do not give): of the model as the file holds it, no re-fit."""
+    if cam.observations is None or len(cam.observations.views) != 2:
+        return []
+    from ..solvers.twoplane import saved_result
+
+    return list(saved_result(cam).warnings)
+
+
+def _twoplane(cam, distance: float | None, trials: int, words=_as_is) -> list[_Section]:
     from .twoplane import twoplane_diagnostics
 
     size = cam.image_size
     diag = twoplane_diagnostics(cam, distance=distance, trials=trials)
     S: list[_Section] = []
     body = _table(["", ""], diag.facts, "facts")
+    body += "".join(_note(words(f"warning: {w}")) for w in _twoplane_warnings(cam))
     if diag.summary:
         body += f"<pre>{_esc(diag.summary)}</pre>"
     S.append(_Section("summary", body))
@@ -571,7 +582,7 @@ def render_report(result, *, title: str | None = None, distance: float | None = 
     elif kind == "rig":
         sections = _rig(result, distance, words)
     else:
-        sections = _twoplane(result, distance, bootstrap_trials)
+        sections = _twoplane(result, distance, bootstrap_trials, words)
     names = [s.name for s in sections]
     expected = report_sections(kind)
     if names != expected:  # a programming error, not bad input
