@@ -93,7 +93,7 @@ def test_skipped_images_are_listed_by_reason():
                      "1 image skipped: img11.jpg (no reason recorded)"]
 
 
-def test_intrinsics_held_with_a_covariance_show_their_standard_deviations():
+def test_intrinsics_held_with_a_covariance_show_their_standard_deviations(tmp_path):
     """A rig camera whose intrinsics were given with a covariance and kept fixed was shown "fixed" without a
     standard deviation (show and the page), while its poses' standard deviations and the projection
     uncertainty include that covariance; now value ± the given standard deviation, "held as given in ..."."""
@@ -122,3 +122,9 @@ def test_intrinsics_held_with_a_covariance_show_their_standard_deviations():
                      r"<td>held as given in [^<]*</td></tr>", page)
     other = list(obs.cameras)[1]  # (calibrated by the rig: estimated, as before)
     assert "held as given" not in text.split(f"camera {other}: model")[1]
+    from conftest import run_cli  # planecal show rig.json:NAME alike
+
+    rig.save(tmp_path / "rig.json")
+    code, out, err = run_cli("show", f"{tmp_path / 'rig.json'}:{name}")
+    fx = format_value(alone.camera.params[0], alone.std["fx"])
+    assert code == 0 and re.search(rf"fx\s+{re.escape(fx)}  \(held as given in ", out), (out, err)

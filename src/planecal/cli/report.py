@@ -180,7 +180,7 @@ def _show_camera_rig(rig, path: str, name: str | None = None) -> str:
 def _show_rig_camera(rig, name: str) -> str:
     """Camera ``name`` of a planecal rig result: its parameters with their standard deviations, RMS
     and pose (``rig.json:NAME``)."""
-    from ..report.summary import baseline, parameter_lines
+    from ..report.summary import baseline, held_parameters, parameter_lines
 
     if name not in rig.cameras:
         raise InputError(f"no camera {name!r} in the rig (cameras: {', '.join(rig.cameras)})",
@@ -192,7 +192,8 @@ def _show_rig_camera(rig, name: str) -> str:
     tied = bool(tied.get(name)) if isinstance(tied, dict) else bool(tied)
     lines = [f"camera {name} of a rig of {len(rig.cameras)} cameras (reference {rig.reference}): model {c.model}, "
              f"{c.image_size[0]} x {c.image_size[1]} px, {len(rc.view_names)} views, RMS {rc.rms:.4f} px"]
-    lines += parameter_lines(c, rc.free_names, rc.std, tied_aspect=tied)
+    std, held = held_parameters(rig, name)  # (intrinsics held with a covariance: ± it, not "fixed")
+    lines += parameter_lines(c, rc.free_names, std, tied_aspect=tied, estimated_by=held)
     if name != rig.reference:
         lines += _pose_lines(rig.cam_from_ref[name], rig.std.get(name), opts.get("units") or "board units",
                              baseline(rig, name))
