@@ -91,3 +91,57 @@ def test_cameras_that_agree_to_round_off_get_no_map():
     assert not any("agree to" in n for n in d.notes)
     section = re.search(r'<section id="diff-map".*?</section>', render_diff_page(d, "a", "c"), re.S).group(0)
     assert "<svg" in section
+
+
+def test_calibrations_that_share_observations_are_said_to_be_dependent():
+    """A calibration against one from half of its views (or the same views under another model) differed
+    by a third of a prediction made for independent calibrations, without a word: the noise they share
+    cancels. The shared points are counted and named; independent calibrations share none."""
+    _, obs = single_scene(7, n_views=12)
+    full = planecal.calibrate(obs, distortion="k1,k2")
+    half = planecal.calibrate(obs.subset(list(range(6))), distortion="k1,k2")
+    d = projection_diff(full, half, grid=(12, 9))
+    n = sum(len(v.image_points) for v in obs.views[:6])
+    assert d.shared == n and d.predicted is not None
+    note = [t for t in d.notes if "not independent" in t]
+    assert len(note) == 1 and f"share {n} observed points (50% of A's, 100% of B's" in note[0]
+    other = planecal.calibrate(obs, model="kb4")  # (the same views, another model)
+    assert projection_diff(full, other, grid=(12, 9)).shared == sum(len(v.image_points) for v in obs.views)
+    _, obs2 = single_scene(8, n_views=12)
+    d = projection_diff(full, planecal.calibrate(obs2, distortion="k1,k2"), grid=(12, 9))
+    assert d.shared == 0 and not any("not independent" in t for t in d.notes)
+
+
+def test_the_centre_row_is_at_the_image_centre(single_result):
+    """The row "at the image centre" took the grid point at index (ny // 2, nx // 2): 8 px off the centre on
+    the default 40 x 30 grid, (426, 319) on a 4 x 4 one, a corner on a 2 x 2 one. It is now evaluated at the
+    centre itself, with the grid's rotation; where a grid point lies there (odd counts) the two agree."""
+    _, obs = single_scene(21, n_views=10)
+    other = planecal.calibrate(obs)
+    W, H = single_result.camera.image_size
+    odd = projection_diff(single_result, other, grid=(41, 31))
+    c = odd.centre()
+    assert (c["u"], c["v"]) == ((W - 1) / 2, (H - 1) / 2) == tuple(odd.pixels[15, 20])
+    confirm_equal(c["difference"], odd.magnitude[15, 20], rtol=1e-9, what="difference at the centre")
+    confirm_equal(c["predicted"], odd.predicted[15, 20], rtol=1e-9, what="prediction at the centre")
+    for grid in ((4, 4), (40, 30)):  # (the 4 x 4 grid took (426, 319))
+        d = projection_diff(single_result, other, grid=grid)
+        assert (d.centre()["u"], d.centre()["v"]) == ((W - 1) / 2, (H - 1) / 2)
+        assert np.isfinite(d.centre()["difference"]) and np.isfinite(d.centre()["predicted"])
+
+
+def test_the_covered_region_is_the_convex_hull_of_the_observed_points(single_result):
+    """The region "where both observed" is the convex hull of each result's image points, now tested against
+    the hull's half-planes (the Delaunay point location it replaces took 4.5 of the 8 s of a diff of two
+    500-view results); the same pixels as the triangulation, boundary and outside alike."""
+    from scipy.spatial import Delaunay
+
+    from planecal.report.diff import _covered, image_grid
+
+    pix = image_grid(single_result.camera.image_size, (40, 30))
+    pts = np.concatenate([v.image_points for v in single_result.observations.views])
+    ref = Delaunay(pts).find_simplex(pix.reshape(-1, 2)).reshape(pix.shape[:-1]) >= 0
+    got = _covered(single_result, None, pix)
+    assert got.shape == ref.shape and 0 < got.sum() < got.size and np.array_equal(got, ref)
+    hull_corner = pts[np.argmin(pts.sum(1))][None, None]  # a vertex of the hull is inside (on the boundary)
+    assert _covered(single_result, None, hull_corner).all()

@@ -95,7 +95,16 @@ class ProjectionDiff:
         (ny, nx) bool: the pixel lies inside the region both calibrations observed (the convex
         hull of each one's image points), or None without observations.
     notes
-        Why something is missing (e.g. no uncertainty for a result without observations).
+        Why something is missing (e.g. no uncertainty for a result without observations), and that the
+        two calibrations share observations (then the prediction, that of independent ones, overstates).
+    shared
+        Number of observed image points the two calibrations share (the same detections, e.g. a
+        calibration and one from a subset of its images, or one data set under two models); 0 when they
+        share none or either holds no observations.
+    centre_point
+        What :meth:`centre` returns: the difference (and prediction) at the image centre
+        ``((W - 1) / 2, (H - 1) / 2)``, evaluated there (not at a grid point) with the rotation the grid
+        fitted; None only for objects built without it.
     """
 
     pixels: np.ndarray
@@ -107,6 +116,8 @@ class ProjectionDiff:
     weighted: bool
     covered: np.ndarray | None
     notes: list[str]
+    shared: int = 0
+    centre_point: dict | None = None
 
     def stats(self, region: str = "all") -> dict[str, float]:
         """RMS, median and maximum of the difference (and of the prediction) over ``all`` the grid
@@ -134,8 +145,10 @@ class ProjectionDiff:
         return bool(len(m)) and float(m.max()) < AGREE_PX
 
     def centre(self) -> dict[str, float]:
-        """The difference (and prediction) at the grid point nearest to the image centre."""
-        ny, nx = self.magnitude.shape
+        """The difference (and prediction) at the image centre (``u``, ``v``: its pixel)."""
+        if self.centre_point is not None:
+            return dict(self.centre_point)
+        ny, nx = self.magnitude.shape  # (an object built without it: the grid point nearest to the centre)
         j, i = ny // 2, nx // 2
         out = {"u": float(self.pixels[j, i, 0]), "v": float(self.pixels[j, i, 1]),
                "difference": float(self.magnitude[j, i])}
@@ -144,7 +157,8 @@ class ProjectionDiff:
         return out
 
 
-def _covered(result, camera, pixels) -> np.ndarray | None:
+def _observed_points(result, camera) -> np.ndarray | None:
+    """(N, 2) every image point the result's observations hold (of ``camera`` for a rig), or None."""
     obs = getattr(result, "observations", None)
     if obs is None:
         return None
@@ -152,14 +166,37 @@ def _covered(result, camera, pixels) -> np.ndarray | None:
         obs = obs.cameras.get(camera)
         if obs is None:
             return None
-    pts = np.concatenate([v.image_points for v in obs.views])
-    from scipy.spatial import Delaunay, QhullError
+    pts = [np.asarray(v.image_points, dtype=np.float64).reshape(-1, 2) for v in obs.views]
+    return np.concatenate(pts) if pts else None
+
+
+def _shared_points(pts_a: np.ndarray | None, pts_b: np.ndarray | None) -> int:
+    """Number of image points both calibrations observed: the same detection gives the same coordinates to
+    the last bit (a file's numbers are written at full precision), independent images never do."""
+    if pts_a is None or pts_b is None or not len(pts_a) or not len(pts_b):
+        return 0
+    row = np.dtype((np.void, 16))
+    ka = np.unique(np.ascontiguousarray(pts_a + 0.0).view(row).ravel())  # (+ 0.0: -0.0 and 0.0 alike)
+    kb = np.unique(np.ascontiguousarray(pts_b + 0.0).view(row).ravel())
+    return int(len(np.intersect1d(ka, kb, assume_unique=True)))
+
+
+def _covered(result, camera, pixels) -> np.ndarray | None:
+    """(ny, nx) bool: the pixel lies inside the convex hull of the result's image points (None without
+    observations or for a degenerate hull). The hull's facets as half-planes: a Delaunay triangulation's
+    point location took 2 s per result of 500 views."""
+    pts = _observed_points(result, camera)
+    if pts is None:
+        return None
+    from scipy.spatial import ConvexHull, QhullError
 
     try:
-        tri = Delaunay(pts)
+        eq = ConvexHull(pts).equations  # (K, 3): unit outward normal n and offset c, inside where n.q + c <= 0
     except (QhullError, ValueError):
         return None
-    return tri.find_simplex(pixels.reshape(-1, 2)).reshape(pixels.shape[:-1]) >= 0
+    q = pixels.reshape(-1, 2)
+    inside = (q @ eq[:, :2].T + eq[:, 2] <= 1e-9 * (1.0 + np.abs(q).max())).all(axis=1)
+    return inside.reshape(pixels.shape[:-1])
 
 
 def _uncertainty(result, camera, notes, label) -> ProjectionUncertainty | None:
@@ -254,7 +291,10 @@ def projection_diff(a, b, *, camera_a: str | None = None, camera_b: str | None =
     if nx < 2 or ny < 2:
         raise InputError(f"grid must have at least 2 x 2 points, got {nx} x {ny}")
     pix = image_grid(cam_a.image_size, (nx, ny))
-    q = pix.reshape(-1, 2)
+    W, H = cam_a.image_size
+    # the grid's pixels and, last, the image centre: it enters the fit with weight 0 (the rotation is the
+    # grid's) and gets its own difference and prediction (an even grid has no point there: 2 x 2 is corners)
+    q = np.vstack([pix.reshape(-1, 2), [[(W - 1) / 2.0, (H - 1) / 2.0]]])
     notes: list[str] = []
     pa = _uncertainty(a, camera_a, notes, "A")
     pb = _uncertainty(b, camera_b, notes, "B")
@@ -269,23 +309,39 @@ def projection_diff(a, b, *, camera_a: str | None = None, camera_b: str | None =
     else:
         w = np.ones(len(q))
     w = np.where(ok & np.isfinite(u).all(-1), w, 0.0)
-    if not (w > 0).any():
+    use = w > 0  # (where the difference is evaluated; the centre's weight in the fit is then set to 0)
+    w[-1] = 0.0
+    if not w.any():
         raise InputError("no pixel of the grid can be unprojected by calibration A")
-    uu = np.where(w[:, None] > 0, u, np.array([0.0, 0.0, 1.0]))
+    uu = np.where(use[:, None], u, np.array([0.0, 0.0, 1.0]))
     R = _fit_rotation(cam_b, uu, q, w)
     X = uu @ R.T
     dq = cam_b.project(X) - q
-    dq[w <= 0] = np.nan
+    dq[~use] = np.nan
     predicted = None
     if cov_nn is not None:
         predicted = _predicted(pa, pb, q, np.where(np.isfinite(cov_nn), cov_nn, 0.0),
-                               _rotation_jacobian(cam_b, X) * (w > 0)[:, None, None], w)
-        predicted[w <= 0] = np.nan
+                               _rotation_jacobian(cam_b, X) * use[:, None, None], w)
+        predicted[~use] = np.nan
+    centre = {"u": float(q[-1, 0]), "v": float(q[-1, 1]), "difference": float(np.linalg.norm(dq[-1]))}
+    if predicted is not None:
+        centre["predicted"] = float(predicted[-1])
+    dq, predicted = dq[:-1], None if predicted is None else predicted[:-1]
     cov_a, cov_b = _covered(a, camera_a, pix), _covered(b, camera_b, pix)
     covered = None if cov_a is None or cov_b is None else cov_a & cov_b
     shape = pix.shape[:-1]
     mag = np.linalg.norm(dq, axis=-1)
-    if np.isfinite(mag).any() and np.nanmax(mag) < AGREE_PX:
+    agree = np.isfinite(mag).any() and np.nanmax(mag) < AGREE_PX
+    pts_a, pts_b = _observed_points(a, camera_a), _observed_points(b, camera_b)
+    shared = _shared_points(pts_a, pts_b)
+    if shared and predicted is not None and not agree:
+        na, nb = len(np.unique(pts_a, axis=0)), len(np.unique(pts_b, axis=0))
+        notes.append(f"A and B share {shared} observed points ({shared / na:.0%} of A's, {shared / nb:.0%} of B's: "
+                     "the same detections): they are not independent calibrations, so the predicted difference, "
+                     "that of independent ones, overstates what the noise gives (the noise they share cancels); "
+                     "a difference below it does not show that they agree within their noise. Calibrate A and B "
+                     "from disjoint sets of images to test that")
+    if agree:
         notes.append(f"the two cameras agree to {AGREE_PX:g} px at every grid point (max {np.nanmax(mag):.2g} px, "
                      "round-off): there is no difference to draw")
     return ProjectionDiff(
@@ -298,4 +354,6 @@ def projection_diff(a, b, *, camera_a: str | None = None, camera_b: str | None =
         weighted=cov_nn is not None,
         covered=covered,
         notes=notes,
+        shared=shared,
+        centre_point=centre,
     )

@@ -29,7 +29,15 @@ from .._version import __version__
 from ..models.camera import Camera
 from . import figures as fg
 from .diff import AGREE_PX, image_grid
-from .summary import format_calibration, format_rig, format_value, parameter_entries, sigma0_text, skipped_lines
+from .summary import (
+    format_calibration,
+    format_rig,
+    format_value,
+    held_parameters,
+    parameter_entries,
+    sigma0_text,
+    skipped_lines,
+)
 from .uncertainty import ProjectionUncertainty
 
 __all__ = ["render_report", "write_report", "render_diff_page", "diff_rows", "report_sections", "SINGLE_SECTIONS",
@@ -125,18 +133,35 @@ def _board_outline(obj: np.ndarray) -> np.ndarray:
     return np.column_stack([hull, np.full(len(hull), float(np.mean(obj[:, 2])))])
 
 
+def _axis_pinhole(camera: Camera) -> np.ndarray:
+    """The 3x3 matrix of the distortion-free pinhole that agrees with ``camera`` on its optical axis: the
+    pixel of the axis and the projection's derivative there (to first order the two cameras agree near
+    the axis). That is ``camera.K`` for the perspective models, kb4 and eucm; for the unified (omni) and
+    double-sphere (ds) models, whose ``fx`` is not the focal length on the axis, it has ``fx / (1 + xi)``
+    (a pinhole with their ``K`` is a zoomed image, not the lens without its distortion)."""
+    q, _, JX = camera.project(np.array([[0.0, 0.0, 1.0]]), jacobians=True)
+    K = np.eye(3)
+    K[:2, :2] = JX[0][:, :2]
+    K[:2, 2] = q[0]
+    return K
+
+
 def _distortion_field(camera: Camera, n=(32, 24)):
-    """Grid (ny, nx, 2) and the displacement of every pixel from where a distortion-free pinhole with
-    the same ``K`` would put its ray (pixels)."""
+    """Grid (ny, nx, 2) and the displacement of every pixel from where the distortion-free pinhole that
+    agrees with the lens on its axis (:func:`_axis_pinhole`) would put its ray (pixels)."""
     grid = image_grid(camera.image_size, n)
     rays, ok = camera.unproject(grid.reshape(-1, 2))
-    K = camera.K
+    K = _axis_pinhole(camera)
     ideal = rays @ K.T
     with np.errstate(invalid="ignore", divide="ignore"):
         ideal = ideal[:, :2] / ideal[:, 2:]
     d = grid.reshape(-1, 2) - ideal
     d[~ok | ~(rays[:, 2] > 0)] = np.nan  # a wide lens's rays at 90 degrees or more have no pinhole pixel
     return grid, d.reshape(grid.shape)
+
+
+_DISTORTION_CAPTION = ("where each pixel's ray would fall in the distortion-free pinhole camera that agrees with the "
+                       "lens on its axis (same principal point and focal lengths there), and how far it is displaced")
 
 
 def _median_distance(poses, outlines) -> float:
@@ -230,8 +255,7 @@ def _single(res, distance: float | None, words=_as_is) -> list[_Section]:
     grid, dfield = _distortion_field(cam)
     S.append(_Section("distortion", _fig(fg.vector_field(grid, dfield, size, title=f"{cam.model} distortion",
                                                          label="displacement from the pinhole [px]"),
-                                         "where each pixel's ray would fall in a distortion-free pinhole "
-                                         "camera with the same K, and how far it is displaced")))
+                                         _DISTORTION_CAPTION)))
     outlines3 = [_board_outline(v.object_points) for v in obs.views] if obs is not None else []
     d = distance if distance is not None else (_median_distance(res.poses, outlines3) if outlines3 else None)
     if obs is None:
@@ -239,7 +263,7 @@ def _single(res, distance: float | None, words=_as_is) -> list[_Section]:
     else:
         body, summ = _uncertainty_body(res, None, size, d, pts, "camera", unit)
         S.append(_Section("uncertainty", body, "Standard deviation of the projection of the point seen at each pixel "
-                                               "(docs/report.md): " + summ))
+                                               "(docs/report.md)" + (f": {summ}" if summ else ".")))
     if outlines3:
         boards = [p.apply(o) for p, o in zip(res.poses, outlines3)]
     else:
@@ -298,8 +322,9 @@ def _rig(rig, distance: float | None, words=_as_is) -> list[_Section]:
     body = ""
     for n, rc in rig.cameras.items():
         tied = bool(fa.get(n)) if isinstance(fa, dict) else bool(fa)
+        std, held = held_parameters(rig, n)
         body += f"<h3>camera {_esc(n)}</h3>" + _table(["parameter", "value ± sigma", ""],
-                                                      _param_rows(rc.camera, rc.free_names, rc.std, tied))
+                                                      _param_rows(rc.camera, rc.free_names, std, tied, held))
         if len(rc.free_names) >= 2:
             body += _fig(fg.correlation(rc.free_names, rc.covariance, title=f"{n}: correlation"))
     rows = []
@@ -398,13 +423,24 @@ def _looking_at(centre: np.ndarray, boards) -> tuple[np.ndarray, np.ndarray]:
     return R, -R @ centre
 
 
-def _twoplane(cam, distance: float | None, trials: int) -> list[_Section]:
+def _twoplane_warnings(cam) -> list[str]:
+    """The warnings ``planecal show`` prints of a saved two-plane model (planes too close together for the
+    working distance, a centre the mappings do not give): of the model as the file holds it, no re-fit."""
+    if cam.observations is None or len(cam.observations.views) != 2:
+        return []
+    from ..solvers.twoplane import saved_result
+
+    return list(saved_result(cam).warnings)
+
+
+def _twoplane(cam, distance: float | None, trials: int, words=_as_is) -> list[_Section]:
     from .twoplane import twoplane_diagnostics
 
     size = cam.image_size
     diag = twoplane_diagnostics(cam, distance=distance, trials=trials)
     S: list[_Section] = []
     body = _table(["", ""], diag.facts, "facts")
+    body += "".join(_note(words(f"warning: {w}")) for w in _twoplane_warnings(cam))
     if diag.summary:
         body += f"<pre>{_esc(diag.summary)}</pre>"
     S.append(_Section("summary", body))
@@ -546,7 +582,7 @@ def render_report(result, *, title: str | None = None, distance: float | None = 
     elif kind == "rig":
         sections = _rig(result, distance, words)
     else:
-        sections = _twoplane(result, distance, bootstrap_trials)
+        sections = _twoplane(result, distance, bootstrap_trials, words)
     names = [s.name for s in sections]
     expected = report_sections(kind)
     if names != expected:  # a programming error, not bad input
@@ -607,7 +643,7 @@ def diff_rows(diff) -> list[list[str]]:
     rows = []
     c = diff.centre()
     pred = diff.predicted is not None
-    rows.append([f"at the image centre ({c['u']:.0f}, {c['v']:.0f})", f"{c['difference']:.4g}"]
+    rows.append([f"at the image centre ({c['u']:g}, {c['v']:g})", f"{c['difference']:.4g}"]
                 + ([f"{c['predicted']:.4g}"] if pred else []))
     for region, label in (("covered", "where both observed"), ("all", "whole image")):
         st = diff.stats(region)
