@@ -534,12 +534,18 @@ def test_iterations_that_run_out_on_terms_the_views_do_not_tell_apart_name_them(
     board = planar_grid(9, 6, 30.0)
     rng = np.random.default_rng(1)
     obs = synthesize(cam, random_views(rng, 10, cam, board, distance=(500, 700)), board, 0.3, rng)
+    with pytest.raises(ConvergenceError) as e:  # (the cost no longer falls: 9e-6 per iteration over the last 10)
+        calibrate(obs, distortion="k1,k2,p1,p2,k3,k4,k5,k6", max_iterations=40)
+    assert "maximum number of iterations (40)" in e.value.message and "k1 with k4 (+" in e.value.message
+    assert "more iterations are unlikely to end" in e.value.message
+    assert e.value.hint.startswith('estimate fewer terms (e.g. distortion="k1,k2,p1,p2,k3")')
+    assert e.value.hint.endswith("or raise max_iterations=80")
+    # review 6 F1: where the cost still falls (a rich model still converging: the fisheye set at 30 iterations,
+    # converged at 50) the error names the pairs but does not claim that more iterations do not help
     with pytest.raises(ConvergenceError) as e:
         calibrate(obs, distortion="k1,k2,p1,p2,k3,k4,k5,k6", max_iterations=12)
-    assert "maximum number of iterations (12)" in e.value.message and "k1 with k4 (+" in e.value.message
-    assert "more iterations do not end" in e.value.message
-    assert e.value.hint.startswith('estimate fewer terms (e.g. distortion="k1,k2,p1,p2,k3")')
-    assert "max_iterations" not in e.value.hint
+    assert "k1 with k4 (+" in e.value.message and "unlikely" not in e.value.message
+    assert e.value.hint.startswith("raise max_iterations=24 (the cost still falls); or estimate fewer terms")
     with pytest.raises(ConvergenceError) as e:  # (well determined, stopped by the limit)
         calibrate(obs, distortion="k1,k2", max_iterations=1)
     assert "raise max_iterations=2" in e.value.hint and "tell apart" not in e.value.message

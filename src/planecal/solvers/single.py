@@ -974,7 +974,7 @@ def _require_converged(sol: BundleSolution, max_iterations: int, *, fs_all=None,
         if err is not None:
             raise err
     if not sol.lm.converged:
-        err = _drift_error(sol)
+        err = _drift_error(sol, max_iterations)
         if err is not None:
             raise err
     require_converged(sol.lm, "the bundle adjustment", hint="check the target size and the detections",
@@ -982,13 +982,22 @@ def _require_converged(sol: BundleSolution, max_iterations: int, *, fs_all=None,
                       rms=float(np.sqrt(np.sum(sol.residuals**2) / max(sol.problem.n_obs, 1))))
 
 
-def _drift_error(sol: BundleSolution) -> ConvergenceError | None:
+#: The cost "no longer falls" (:func:`_drift_error`) when its mean relative drop per iteration over the last
+#: iterations is below this: the rational model on a synthetic 10-view set fell by 1.9e-5 per iteration at 12
+#: and at 40 iterations (and ended in singular normal equations at 200), the rational model on OpenCV's fisheye
+#: set by 7.5e-5 at 30 iterations, and converged at 50.
+DRIFT_DROP = 3e-5
+
+
+def _drift_error(sol: BundleSolution, max_iterations: int | None = None) -> ConvergenceError | None:
     """The bundle ran out of iterations while parameters the views do not tell apart (correlation above
-    :data:`~planecal.solvers.observability.CORRELATION_LIMIT`, fx with fy aside) moved together: it walks
-    along the valley of the cost they leave, and more iterations do not end that (the rational model on
-    OpenCV's left*.jpg: 200 iterations in 16 s, then 400 in 26 s ending in singular normal equations; k1
-    with k4 at +0.99993). Names them and advises fewer terms or the views that determine them; None
-    where the limit stopped it without such a pair (or the normal equations are singular)."""
+    :data:`~planecal.solvers.observability.CORRELATION_LIMIT`, fx with fy aside) moved together. Names them;
+    where the cost no longer falls (:data:`DRIFT_DROP` over the last iterations) it walks along the valley of
+    the cost they leave, and the advice is fewer terms first (the rational model on OpenCV's left*.jpg: 200
+    iterations in 16 s, then 400 in 26 s ending in singular normal equations; k1 with k4 at +0.99993), else
+    more iterations first (a rich model that is still converging: the rational model on OpenCV's fisheye set
+    stops at 30 iterations and converges at 50). None where the limit stopped it without such a pair (or the
+    normal equations are singular)."""
     if sol.lm.stop != Stop.MAX_ITERATIONS or not sol.rank_ok:
         return None
     cb = sol.problem.cameras[0]
@@ -1005,10 +1014,11 @@ def _drift_error(sol: BundleSolution) -> ConvergenceError | None:
     rms = float(np.sqrt(np.sum(sol.residuals**2) / max(sol.problem.n_obs, 1)))
     lens = cb.model
     terms = [n for n in lens.distortion_names if n in free]
-    later = {max(a, b, key=lens.index) for a, b, _ in pairs if a in terms and b in terms}
+    strongest = next(((a, b) for a, b, _ in pairs if a in terms and b in terms), None)
     advice = []
-    if later:  # the estimated terms before the first one that moves with an earlier term
-        kept = [n for n in terms if lens.index(n) < min(lens.index(n) for n in later)]
+    if strongest is not None:  # the estimated terms before the later one of the most correlated pair of terms
+        later = max(strongest, key=lens.index)
+        kept = [n for n in terms if lens.index(n) < lens.index(later)]
         if ("p1" in kept) != ("p2" in kept):
             kept = [n for n in kept if n not in ("p1", "p2")]
         model = f'model="{lens.name}", ' if lens.family == "wide" else ""  # (OpenCV's terms choose their model)
@@ -1018,11 +1028,21 @@ def _drift_error(sol: BundleSolution) -> ConvergenceError | None:
     advice += [_ADVICE[k] for k in ("focal", "cx", "cy", "distortion") if k in kinds]
     shown = ", ".join(f"{a} with {b} ({r:+.5f})" for a, b, r in pairs[:4]) + (
         f" and {len(pairs) - 4} more pairs" if len(pairs) > 4 else "")
+    h = np.asarray(sol.lm.history, dtype=np.float64)
+    k = min(10, len(h) - 1)
+    drop = float((h[-k - 1] - h[-1]) / (k * h[-1])) if k > 0 and h[-1] > 0 else float("nan")
+    more = f"raise max_iterations={2 * max_iterations}" if max_iterations else "raise max_iterations"
+    fell = f"the cost fell by {drop:.1e} per iteration over the last {k}" if np.isfinite(drop) else ""
+    if np.isfinite(drop) and drop < DRIFT_DROP:
+        return ConvergenceError(
+            f"the bundle adjustment did not converge: {sol.lm.stop_reason} (RMS {rms:.3g} px), while parameters the "
+            f"views do not tell apart moved together (correlation {shown}): it walks along the valley of the cost "
+            f"they leave ({fell}), which more iterations are unlikely to end",
+            hint="; or ".join(advice + [more]))
     return ConvergenceError(
-        f"the bundle adjustment did not converge: {sol.lm.stop_reason} (RMS {rms:.3g} px), while parameters the "
-        f"views do not tell apart moved together (correlation {shown}): it walks along the valley of the cost "
-        "they leave, which more iterations do not end",
-        hint="; or ".join(advice))
+        f"the bundle adjustment did not converge: {sol.lm.stop_reason} (RMS {rms:.3g} px; {fell or 'still falling'}"
+        f"), with parameters the views do not tell apart (correlation {shown})",
+        hint="; or ".join([more + " (the cost still falls)"] + advice))
 
 
 def _make_result(obs, sol: BundleSolution, init_rec, rigorous, options, hfit) -> CalibrationResult:
