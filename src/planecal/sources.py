@@ -642,6 +642,8 @@ class FrameSource:
     fps
         Frame rate of each video as its container states it (``CAP_PROP_FPS``; 0 if unknown): frame
         numbers pair the same instants of two videos only where their rates agree.
+    frame_counts
+        Number of frames of each video (the container's count, checked against its last frame).
     """
 
     def __init__(self, inputs: Sequence[str | os.PathLike] | str | os.PathLike, *, every: int = 1,
@@ -656,6 +658,7 @@ class FrameSource:
         self._prefix = len(videos) > 1
         self._counts: dict[Path, int] = {}
         self.fps: dict[Path, float] = {}
+        self.frame_counts = self._counts
         for v in videos:
             cap, n = _open_video(v, self._limit)
             rate = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)

@@ -225,7 +225,17 @@ def test_videos_at_different_frame_rates_are_refused_before_any_detection(tmp_pa
     no_traceback(err)
     assert code == 2 and not (tmp_path / "r.json").exists()
     assert "the videos of camera A (a.avi, 10 frames/s) and camera B (b.avi, 20 frames/s) run at different frame " \
-           "rates" in err and "hint: record the cameras at one frame rate" in err
+           "rates" in err and "(by frame 3 they are 1.5 frames apart)" in err
+    assert "hint: record the cameras at one frame rate" in err
+    # review 6 F2: 30 and 29.97 fps drift by 0.003 frames over 3 frames: paired (1.8 frames by frame 1800: refused)
+    from planecal.cli.rig import _check_frame_rates
+
+    for name, fps in (("d.avi", 30.0), ("e.avi", 29.97)):
+        out = cv2.VideoWriter(str(tmp_path / name), cv2.VideoWriter_fourcc(*"MJPG"), fps, (64, 48))
+        for _ in range(3):
+            out.write(img)
+        out.release()
+    _check_frame_rates([("D", [tmp_path / "d.avi"]), ("E", [tmp_path / "e.avi"])], (".avi",))
     # the same rate: on to the detection (which finds no board in these grey frames)
     code, _, err = run("calibrate-rig", "--camera", f"A={tmp_path / 'a.avi'}", "--camera", f"C={tmp_path / 'c.avi'}",
                        "--target", "chessboard:9x6:30mm", "-o", tmp_path / "r.json", "-q")

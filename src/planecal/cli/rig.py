@@ -113,16 +113,18 @@ def _parse_camera(spec: str) -> tuple[str, list[Path]]:
     return name, files
 
 
-#: Videos of a rig whose frame rates differ by more than this (relative) do not pair one instant by frame number.
-FPS_RTOL = 1e-3
+#: Videos of a rig whose frame rates make frame numbers drift apart by more than this many frames over
+#: their length do not pair one instant by frame number (30 and 29.97 fps: 1.8 frames by frame 1800).
+FPS_DRIFT_FRAMES = 0.5
 
 
 def _check_frame_rates(inputs: list[tuple[str, list[Path]]], video_suffixes) -> None:
-    """Refuse the cameras' videos whose frame rates differ (frame k of a 10 fps and of a 20 fps video are
-    0.5 s apart: the rig pairs them as one instant, and the calibration fits board poses that moved)."""
+    """Refuse the cameras' videos whose frame rates differ so that their frame numbers drift apart by more than
+    :data:`FPS_DRIFT_FRAMES` over their common length (frame k of a 10 fps and of a 20 fps video are k / 20 s
+    apart: the rig pairs them as one instant, and the calibration fits board poses that moved)."""
     from ..sources import FrameSource
 
-    rates = {}
+    rates, counts = {}, {}
     for name, files in inputs:
         videos = [f for f in files if f.suffix.lower() in video_suffixes]
         if videos:
@@ -133,14 +135,17 @@ def _check_frame_rates(inputs: list[tuple[str, list[Path]]], video_suffixes) -> 
             for path, fps in source.fps.items():
                 if fps > 0:
                     rates[(name, path)] = fps
+                    counts[(name, path)] = source.frame_counts.get(path, 0)
     if len(rates) < 2:
         return
     (a, fa), (b, fb) = min(rates.items(), key=lambda kv: kv[1]), max(rates.items(), key=lambda kv: kv[1])
-    if fb - fa > FPS_RTOL * fb:
+    n = min(counts[a], counts[b])  # (the frames the two have in common)
+    drift = n * (fb - fa) / fb  # frames by which frame n of the two lies apart
+    if drift > FPS_DRIFT_FRAMES:
         raise InputError(
             f"the videos of camera {a[0]} ({a[1].name}, {fa:g} frames/s) and camera {b[0]} ({b[1].name}, {fb:g} "
-            "frames/s) run at different frame rates: a rig pairs its cameras' frames by number, and frame k of the "
-            "two is not one instant",
+            f"frames/s) run at different frame rates: a rig pairs its cameras' frames by number, and frame k of the "
+            f"two is not one instant (by frame {n} they are {drift:.3g} frames apart)",
             hint="record the cameras at one frame rate (synchronised), or resample one video to the other's rate, "
                  "or give images of the frames taken together, numbered once per frame")
 
