@@ -591,6 +591,9 @@ def test_damaged_fields_are_named(key, value, match):
     tp = calibrate_twoplane(obs_from_pixels(SynthCamera(), PAR, n=6), order=1).camera
     with pytest.raises(FileFormatError, match=match):
         TwoPlaneCamera.from_dict({**tp.to_dict(), key: value}, "m.json")
+    # review 6 F3: a null centre was numpy's "cannot reshape"
+    with pytest.raises(FileFormatError, match="field 'centre_plane1' must hold 3 numbers, got None"):
+        TwoPlaneCamera.from_dict({**tp.to_dict(), "centre_plane1": None}, "m.json")
 
 
 @pytest.mark.parametrize("key, value, match", [
@@ -606,6 +609,8 @@ def test_damaged_fields_are_named(key, value, match):
     ("A", None, "A must be a RationalMap"),
     ("centre_plane1", [0.0, 0.0], "centre_plane1 must hold 3"),
     ("centre_plane1", [0.0, np.nan, 1.0], "non-finite"),
+    ("centre_plane1", None, "centre_plane1 must hold the 3 coordinates"),
+    ("centre_plane1", "origin", "centre_plane1 must hold 3"),
     ("margin", "2", "margin must be"),
 ])
 def test_direct_construction_checks_the_fields(key, value, match):

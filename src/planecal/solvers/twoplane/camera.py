@@ -215,11 +215,17 @@ class TwoPlaneCamera:
                 raise InputError(f"{key} must be a RationalMap, got {type(m).__name__}")
             if m.order != self.order:
                 raise InputError(f"mapping {key} is of order {m.order}, the camera's order is {self.order}")
+        if self.centre_plane1 is None:
+            raise InputError("centre_plane1 must hold the 3 coordinates of the perspective centre in O1 (mm), got None")
         for key, shape in (("centre_plane1", (3,)), ("C", (3, 3))):
             value = getattr(self, key)
             if value is None:
                 continue
-            a = np.asarray(value, dtype=np.float64)
+            try:
+                a = np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise InputError(f"{key} must hold {int(np.prod(shape))} finite numbers {shape}, "
+                                 f"got {value!r}") from None
             if a.size != int(np.prod(shape)) or not np.all(np.isfinite(a)):
                 raise InputError(f"{key} must hold {int(np.prod(shape))} finite numbers {shape}, got shape {a.shape}"
                                  f"{'' if np.all(np.isfinite(a)) else ' with non-finite values'}")
@@ -402,6 +408,11 @@ class TwoPlaneCamera:
 
         fields = _scalar_fields(d, where)
         try:
+            for key, n in (("C", 9), ("centre_plane1", 3)):
+                value = d.get(key)
+                if (key == "centre_plane1" or value is not None) and np.size(value) != n:
+                    raise FileFormatError(f"{where}: field {key!r} must hold {n} numbers, got {value!r}",
+                                          hint="the file was edited or damaged: correct the field, or calibrate again")
             C = None if d.get("C") is None else np.asarray(d["C"], dtype=np.float64).reshape(3, 3)
             centre = np.asarray(d["centre_plane1"], dtype=np.float64).reshape(3)
             for key, value in (("C", C), ("centre_plane1", centre)):
