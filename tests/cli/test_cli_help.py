@@ -132,7 +132,9 @@ def test_rig_summary_baseline_has_unit_and_sigma(rig_json):
 def test_smz_prints_its_intrinsics_and_can_refine_them(rig_obs, tmp_path):
     code, out, err = run("calibrate-rig", rig_obs, "--method", "smz", "-o", tmp_path / "smz.json")
     assert code == 0, err
-    assert re.search(r"^\s+fx\s+[0-9.]+\s+\(fixed\)", out, re.M), out
+    # held at their SMZ calibrations, with the covariance the poses' sigma include (f5-report: was "(fixed)")
+    held = r"^\s+fx\s+[0-9.]+ ± [0-9.]+\s+\(held at the camera's own calibration, the start\)"
+    assert re.search(held, out, re.M), out
     assert "--refine full" in out
     d = json.loads((tmp_path / "smz.json").read_text())
     assert d["options"]["refine"] == "poses"
@@ -143,6 +145,7 @@ def test_smz_prints_its_intrinsics_and_can_refine_them(rig_obs, tmp_path):
     assert d["options"]["refine"] == "full"
     assert "fx" in next(iter(d["cameras"].values()))["free_parameters"]
     assert re.search(r"^\s+fx\s+[0-9.]+ ± ", out, re.M), out
+    assert "(held at" not in out
 
 
 def test_twoplane_hint_names_the_cli_flag(tmp_path, zhang_obs):
