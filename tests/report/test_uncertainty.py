@@ -155,6 +155,15 @@ def test_bad_arguments(single_result, rig_result):
         planecal.projection_uncertainty(single_result, PIXELS, 100.0, camera="left")
     with pytest.raises(planecal.InputError, match="trials"):
         monte_carlo_projection(single_result, PIXELS, None, trials=1)
+    # a two-plane model: named as such, with its own uncertainty (f5-report: "a TwoPlaneCamera is not ...")
+    from planecal.solvers.reconstruct import rebuild_bundle
+
+    class TwoPlaneLike:  # (the attribute a two-plane model and its result's camera have)
+        Bbar = None
+
+    with pytest.raises(planecal.InputError, match="a two-plane model is not a bundle-adjusted") as e:
+        rebuild_bundle(TwoPlaneLike())
+    assert "bootstrap" in e.value.hint
 
 
 def test_result_without_observations_says_so(single_result):

@@ -286,6 +286,11 @@ def rebuild_bundle(result) -> RebuiltBundle:
         make, img, state, names, frames = _rig(result)
     elif hasattr(result, "camera") and hasattr(result, "poses"):
         make, img, state, names, frames = _single(result)
+    elif hasattr(result, "Bbar") or hasattr(getattr(result, "camera", None), "Bbar"):  # (a two-plane model)
+        raise InputError("a two-plane model is not a bundle-adjusted calibration result: its mappings have no "
+                         "covariance to propagate",
+                         hint="its uncertainty is a bootstrap of re-fits: planecal report MODEL.json, or "
+                              "planecal.report.twoplane.twoplane_diagnostics(model)")
     else:
         raise InputError(f"a {type(result).__name__} is not a bundle-adjusted calibration result",
                          hint="pass a camera result (planecal-camera) or a rig result (planecal-rig)")
