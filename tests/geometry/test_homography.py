@@ -81,3 +81,48 @@ def test_degenerate_inputs():
         homography_dlt(src, src * 2)
     with pytest.raises(InputError, match="fewer than 4"):
         homography_dlt(src[:3], src[:3])
+
+
+def test_a_nan_or_infinite_point_is_refused_by_name_and_harmless_on_padding(rng):
+    """A NaN image point made eigh raise numpy's LinAlgError ("Eigenvalues did not converge") out of
+    homography_dlt and estimate_homographies; it is an InputError naming the views, and on padding
+    (mask False) it is ignored."""
+    H = _H(rng, 3)
+    src = rng.uniform(-100, 100, (3, 30, 2))
+    dst = apply_homography(H, src)
+    bad = dst.copy()
+    bad[1, 4, 0] = np.nan
+    bad[2, 7, 1] = np.inf
+    for f in (homography_dlt, estimate_homographies):
+        with pytest.raises(InputError, match=r"2 points of views \[1, 2\] have a NaN or infinite coordinate"):
+            f(src, bad)
+    with pytest.raises(InputError, match="NaN or infinite"):
+        refine_homographies(H, src, bad)
+    mask = np.ones((3, 30), bool)
+    mask[1, 4] = mask[2, 7] = False
+    fit = estimate_homographies(src, bad, mask)
+    clean = estimate_homographies(src, np.where(mask[..., None], dst, 0.0), mask)
+    confirm_equal(fit.H, clean.H, atol=0.0, what="NaN padding is as zero padding")
+    assert np.isfinite(fit.residuals).all() and not fit.inliers[~mask].any()
+    with pytest.raises(InputError, match="mask of shape"):
+        estimate_homographies(src, dst, mask[:, :20])
+
+
+def test_collinear_image_points_are_refused_not_fitted_by_a_singular_homography(rng):
+    """Image points on one line (plane points spanning the plane) gave a rank-2 "homography" onto that
+    line with an RMS of 6.7e-14 px, silently; and image points all at one pixel were refused as
+    "the plane points ... are collinear". Both now name the image points."""
+    src = np.stack(np.meshgrid(np.arange(9.0), np.arange(6.0)), -1).reshape(-1, 2) * 25
+    dst = apply_homography(_H(rng, 1)[0], src)
+    on_line = np.c_[dst[:, 0], np.full(len(dst), 5.0)]
+    for f in (homography_dlt, estimate_homographies):
+        with pytest.raises(DegenerateGeometryError, match="the image points of views \\[0\\] are collinear"):
+            f(src, on_line)
+        with pytest.raises(DegenerateGeometryError, match="the image points of views \\[0\\] are collinear"):
+            f(src, np.full_like(dst, 5.0))
+        with pytest.raises(DegenerateGeometryError, match="the plane points of views \\[0\\] are collinear"):
+            f(src[:9], dst[:9])
+    # a board seen nearly edge-on (its image 1e-4 of its width across) is still a homography
+    thin = np.c_[dst[:, 0], 5.0 + 1e-4 * (dst[:, 1] - dst[:, 1].mean())]
+    H = homography_dlt(src, thin)
+    confirm_equal(apply_homography(H, src), thin, atol=1e-6, what="a thin but non-degenerate view")

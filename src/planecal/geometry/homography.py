@@ -71,19 +71,47 @@ class HomographyFit:
 def _batch(src, dst, mask):
     src = np.asarray(src, dtype=np.float64)
     dst = np.asarray(dst, dtype=np.float64)
+    given = (src.shape, dst.shape)
     single = src.ndim == 2
     if single:
         src, dst = src[None], dst[None]
         mask = None if mask is None else np.asarray(mask, dtype=bool)[None]
     if src.shape != dst.shape or src.ndim != 3 or src.shape[-1] != 2:
         raise InputError(
-            f"homography: expected src and dst of shape (V, N, 2), got {src.shape}, {dst.shape}"
+            f"homography: expected src and dst of shape (V, N, 2) or (N, 2), got {given[0]}, {given[1]}"
         )
     if mask is None:
         mask = np.ones(src.shape[:2], dtype=bool)
     else:
         mask = np.asarray(mask, dtype=bool)
+        if mask.shape != src.shape[:2]:
+            raise InputError(f"homography: expected a mask of shape {src.shape[:2]} (views, points), got {mask.shape}")
+    # a NaN or infinite coordinate made eigh raise numpy's "Eigenvalues did not converge"; on padding
+    # (mask False) it is harmless and set to 0
+    bad = ~(np.isfinite(src).all(-1) & np.isfinite(dst).all(-1))
+    if np.any(bad & mask):
+        views = np.flatnonzero((bad & mask).any(1)).tolist()
+        n = int(np.count_nonzero(bad & mask))
+        raise InputError(f"homography: {n} point{'s' if n != 1 else ''} of view{'s' if len(views) != 1 else ''} "
+                         f"{views} {'have' if n != 1 else 'has'} a NaN or infinite coordinate",
+                         hint="drop those points (or mark them False in the mask)")
+    if np.any(bad):
+        src = np.where(mask[..., None], src, 0.0)
+        dst = np.where(mask[..., None], dst, 0.0)
     return src, dst, mask, single
+
+
+def _collinear(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """(V,) True where the centred points ``(x, y)`` (V, N) of weights ``w`` (the normalised
+    coordinates of :class:`_Prepared`) lie on a line or at one point: their smaller principal spread
+    is below 1e-6 of the larger (a board seen edge-on at 89.9 degrees still spans 1.7e-3)."""
+    sxx = np.sum(w * x * x, 1)
+    syy = np.sum(w * y * y, 1)
+    sxy = np.sum(w * x * y, 1)
+    half = 0.5 * (sxx + syy)
+    rad = np.hypot(0.5 * (sxx - syy), sxy)
+    lo, hi = half - rad, half + rad
+    return ~(np.sqrt(np.maximum(lo, 0.0)) > 1e-6 * np.sqrt(np.maximum(hi, 0.0)))
 
 
 def _apply_xy(H: np.ndarray, x: np.ndarray, y: np.ndarray):
@@ -157,6 +185,18 @@ class _Prepared:
         self.u = U * ds + self.Td[:, 0, 2, None]
         self.v = Vv * ds + self.Td[:, 1, 2, None]
         self.prods = _products(self.x, self.y)
+        # image points on a line (or one point): the DLT's null vector is then a singular "homography"
+        # onto that line that fits exactly (rms 0), a silent garbage result; plane points so are the
+        # DLT's own check (_dlt), named here first so that each message names the right points
+        for pts, what in (((self.x, self.y), "plane"), ((self.u, self.v), "image")):
+            flat = _collinear(*pts, self.w)
+            if flat.any():
+                raise DegenerateGeometryError(
+                    f"homography: the {what} points of views {np.flatnonzero(flat).tolist()} are collinear or "
+                    "coincident",
+                    hint="use views in which the target's points span two directions"
+                    + ("" if what == "plane" else " in the image (a board seen edge-on, or points detected "
+                       "all on one line)"))
 
     def denormalise(self, Hn: np.ndarray) -> np.ndarray:
         H = np.linalg.inv(self.Td) @ Hn @ self.Ts
