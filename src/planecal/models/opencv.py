@@ -212,11 +212,42 @@ class OpenCVModel(CameraModel):
         JXT[2, 1] = -(m10 * x + m11 * y) * iz
         return uv, JpT, JXT
 
+    def fold_radius2(self, params) -> float:
+        """``r^2`` of the fold of the radial profile ``r_d(r) = r (1 + k1 r^2 + k2 r^4 + k3 r^6) /
+        (1 + k4 r^2 + k5 r^4 + k6 r^6)``: its first stationary point or pole (``inf`` if none).
+
+        Beyond it the profile turns back (or jumps through infinity), so every distorted radius there
+        is also the image of a ray inside it: the rays beyond are not the lens's (a ray past the point
+        where the radial factor turns negative is imaged on the other side of the centre).
+        ``d r_d / d r`` vanishes where ``(N + 2 t N') D - 2 t N D' = 0`` with ``t = r^2``; the smallest
+        positive real root of that polynomial (or of ``D``), as :meth:`KannalaBrandt4.theta_max` does
+        for ``theta``.
+        """
+        c = self._coeffs(self.check_params(params))
+        k1, k2, k3, k4, k5, k6 = c[0], c[1], c[4], c[5], c[6], c[7]
+        P = np.polynomial.Polynomial
+        N, D = P([1.0, k1, k2, k3]), P([1.0, k4, k5, k6])
+        t = P([0.0, 1.0])
+        out = np.inf
+        for poly in ((N + 2.0 * t * N.deriv()) * D - 2.0 * t * N * D.deriv(), D):
+            co = np.trim_zeros(poly.coef, "b")
+            if len(co) < 2:
+                continue
+            roots = np.polynomial.polynomial.polyroots(co)
+            real = roots[np.abs(roots.imag) <= 1e-9 * np.maximum(np.abs(roots), 1.0)].real
+            real = real[real > 0]
+            if real.size:
+                out = min(out, float(real.min()))
+        return out
+
     def undistort_normalized(self, params, xd, *, max_iter: int = 50, tol: float = 1e-12):
         """Invert the distortion by Newton's method: normalised distorted ``(..., 2)`` to ideal.
 
         Returns ``(xn, valid)``; invalid where Newton did not reach ``tol`` (in normalised
-        units) or the distortion map is not locally invertible (Jacobian determinant <= 0).
+        units), the distortion map is not locally invertible (Jacobian determinant <= 0) or the
+        solution lies beyond the fold of the radial profile (:meth:`fold_radius2`: there Newton can
+        land on a second preimage, e.g. a ray on the other side of the centre whose radial factor is
+        negative, which the lens does not image there).
         """
         p = self.check_params(params)
         xd = np.asarray(xd, dtype=np.float64)
@@ -253,6 +284,7 @@ class OpenCVModel(CameraModel):
         det = a * d - b * cc
         res = np.hypot(fx_ - t[:, 0], fy_ - t[:, 1])
         valid = (res < max(tol * 10, 1e-10)) & (det > 0) & np.isfinite(x) & np.isfinite(y)
+        valid &= x * x + y * y < self.fold_radius2(p)
         out = np.stack([x, y], -1)
         out[~valid] = np.nan
         return out.reshape(lead + (2,)), valid.reshape(lead)
