@@ -64,6 +64,19 @@ def test_rodrigues_round_trip_including_near_pi(rng):
     confirm_equal(R[10], expm(hat(r[10])), atol=1e-14, what="Rodrigues = expm([r]_x)")
 
 
+def test_rotvec_is_exact_just_below_pi(rng):
+    """Near pi the log map took the axis from a column of (R + R^T)/4 + I/2, which keeps
+    (1 + cos a)/2 I: a bias of (pi - a)^2 / 4, so at pi - 9.9e-5 (just inside that branch) the
+    Rodrigues vector was 1e-8 rad off (cv2.Rodrigues: 7e-12); and just outside it the axis from
+    the antisymmetric part lost digits as sin a (2.7e-12 rad at pi - 1e-4). Now ~1e-15 rad."""
+    n = rng.normal(size=(400, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    gap = np.concatenate([10.0 ** rng.uniform(-8, -0.5, 396), [9.9e-5, 1.01e-4, 0.99e-2, 1.01e-2]])
+    r = n * (np.pi - gap)[:, None]
+    back = rotvec_from_R(R_from_rotvec(r))
+    confirm_equal(back, r, atol=2e-14, what="log(exp(r)) just below pi")
+
+
 def test_left_jacobian_inverse_matches_differences(rng):
     r = rng.normal(0, 0.8, 3)
     R = R_from_rotvec(r)
