@@ -56,6 +56,7 @@ __all__ = [
     "chain",
     "INTRINSIC_NAMES",
     "correction_model_jacobians",
+    "unfolded",
 ]
 
 INTRINSIC_NAMES = ("fx", "fy", "cx", "cy", "skew")
@@ -560,6 +561,15 @@ def exact_form(model: str, params, tool: str, *, ignore: tuple[str, ...] = ()):
             values = [float(p[m.index(n)]) if n in m.param_names else 0.0 for n in f.params]
             return name, f, values
     return None
+
+
+def unfolded(j00, j01, j10, j11) -> np.ndarray:
+    """Where a correction model's map ``m -> m + D(m)`` is inside its fold: both eigenvalues of
+    ``A = I + dD/dm`` positive (``det A > 0`` and ``trace A > 0``; at the centre ``A = I``), from the
+    entries of ``dD/dm``. ``det A > 0`` alone also holds beyond a radial fold where both are negative:
+    pixels on the other side of the centre (a mirrored image), not images of the ray."""
+    with np.errstate(invalid="ignore"):
+        return ((1.0 + j00) * (1.0 + j11) - j01 * j10 > 0.0) & (2.0 + j00 + j11 > 0.0)
 
 
 def correction_model_jacobians(dF, A00, A01, A10, A11, params, x, y, iz):

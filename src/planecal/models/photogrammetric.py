@@ -12,14 +12,17 @@ and the corrected point ``(u + Du, v + Dv)`` is the ideal pinhole projection
 Units: ``K1`` px^-2, ``K2`` px^-4, ``P1``, ``P2`` px^-1. ``K1, K2, P1`` equal the paper's values;
 the paper's ``P2`` (photogrammetric frame, y up) is ``-P2`` here (:func:`to_paper_frame`).
 Projection inverts the correction by Newton's method; its Jacobians follow from the implicit
-function theorem. Unprojection is explicit.
+function theorem. Unprojection is explicit. Both hold only inside the fold of the correction (both
+eigenvalues of ``I + dD/dm`` positive, :func:`~planecal.models.base.unfolded`; for ``K1 < 0`` alone
+``r^2 < -1/(3 K1)``): a ray whose ideal pixel lies beyond it projects to NaN, a pixel beyond it
+unprojects to no ray (as :mod:`~planecal.models.radial_correction` and ``radial_decentering``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .base import CameraModel, correction_model_jacobians, register_model
+from .base import CameraModel, correction_model_jacobians, register_model, unfolded
 
 __all__ = ["PhotogrammetricModel", "to_paper_frame", "from_paper_frame"]
 
@@ -96,9 +99,9 @@ class PhotogrammetricModel(CameraModel):
                 break
         Du, Dv, jac = _correction(p, u, v, True)
         (a, b, c, d), _ = jac
-        det = (1.0 + a) * (1.0 + d) - b * c
         res = np.hypot(u + Du - t[..., 0], v + Dv - t[..., 1])
-        valid = (res < 1e-6) & (det > 0) & np.isfinite(u) & np.isfinite(v)
+        # inside the fold (det > 0 alone let through the mirrored solutions beyond a fold of K1 < 0)
+        valid = (res < 1e-6) & unfolded(a, b, c, d) & np.isfinite(u) & np.isfinite(v)
         m = np.stack([u, v], -1)
         m[~valid] = np.nan
         return m, valid
@@ -135,12 +138,15 @@ class PhotogrammetricModel(CameraModel):
 
     def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):
         p = self.check_params(params)
-        ideal = self.correct(p, self.check_pixels(pixels))
+        m = self.check_pixels(pixels)
+        Du, Dv, ((a, b, c, d), _) = _correction(p, m[..., 0], m[..., 1], True)
         fx, fy, cx, cy, sk = p[:5]
-        y = (ideal[..., 1] - cy) / fy
-        x = (ideal[..., 0] - cx - sk * y) / fx
+        y = (m[..., 1] + Dv - cy) / fy
+        x = (m[..., 0] + Du - cx - sk * y) / fx
         rays = np.stack([x, y, np.ones_like(x)], -1)
-        valid = np.isfinite(rays).all(-1)
+        # a pixel beyond the fold of the correction is the image of no ray (project gives it to none)
+        valid = np.isfinite(rays).all(-1) & unfolded(a, b, c, d)
+        rays = np.where(valid[..., None], rays, np.nan)
         return rays, valid
 
 

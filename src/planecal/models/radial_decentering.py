@@ -27,6 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import CameraModel, correction_model_jacobians, register_model
+from .base import unfolded as _unfolded
 from .radial_correction import RADIAL_CORRECTION
 
 __all__ = ["RadialDecenteringModel", "RADIAL_DECENTERING"]
@@ -49,13 +50,6 @@ def _terms(p: np.ndarray, u: np.ndarray, v: np.ndarray):
     J10 = 2.0 * k1p * k * k * du * dv + 2.0 * P1 * k * dv + 2.0 * P2 * k * k * du
     J11 = k1p * (S + 2.0 * dv * dv) + 2.0 * P1 * k * du + 6.0 * P2 * dv
     return k, du, dv, S, Du, Dv, (J00, J01, J10, J11)
-
-
-def _unfolded(j00, j01, j10, j11) -> np.ndarray:
-    """Inside the fold of the correction map: both eigenvalues of ``A = I + dD/dm`` positive
-    (``det A > 0`` and ``trace A > 0``; at the centre ``A = I``)."""
-    with np.errstate(invalid="ignore"):
-        return ((1.0 + j00) * (1.0 + j11) - j01 * j10 > 0.0) & (2.0 + j00 + j11 > 0.0)
 
 
 class RadialDecenteringModel(CameraModel):

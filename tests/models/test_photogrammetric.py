@@ -1,0 +1,41 @@
+"""The photogrammetric correction model beyond the shared contract (tests/models/test_contract.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planecal.models import get_model
+
+
+def test_no_mirrored_pixel_beyond_the_fold_of_a_negative_k1():
+    """With K1 < 0 the correction ``m (1 + K1 r^2)`` folds at ``r^2 = -1/(3 K1)`` (913 px for
+    K1 = -4e-7 px^-2). A ray whose ideal pixel lies beyond the correction's image was projected to
+    the other preimage, a measured pixel on the other side of the centre (r > 1/sqrt(-K1), both
+    eigenvalues of I + dD/dm negative, so det > 0 let it through): 9982 of 20000 random rays, valid.
+    Now such rays are NaN, pixels beyond the fold unproject to no ray, and the model agrees with
+    radial_correction and radial_decentering."""
+    m = get_model("photogrammetric")
+    K1 = -4e-7
+    p = m.default_params(700, 707, 640.3, 400.2)
+    p[5] = K1
+    rng = np.random.default_rng(7)
+    d = rng.normal(size=(20000, 3))
+    d[:, 2] = np.abs(d[:, 2]) + 0.05
+    uv = m.project(p, d)
+    ok = np.isfinite(uv).all(1)
+    ideal = d[:, :2] / d[:, 2:] * p[:2] + p[2:4]
+    assert ok.sum() > 3000
+    assert np.all(np.sum((ideal - p[2:4])[ok] * (uv - p[2:4])[ok], 1) > 0), "a mirrored pixel"
+    fold = np.sqrt(-1 / (3 * K1))
+    assert np.hypot(*(uv[ok] - p[2:4]).T).max() < fold
+    # the ideal pixels of the valid rays lie inside the correction's image, those of the NaN ones outside
+    r_max = fold * (1 + K1 * fold**2)
+    r_ideal = np.hypot(*(ideal - p[2:4]).T)
+    assert r_ideal[ok].max() < r_max and r_ideal[~ok].min() > 0.99 * r_max
+    # unproject: pixels beyond the fold have no ray, those inside round-trip
+    px = p[2:4] + np.c_[np.linspace(0, 1.5 * fold, 301), np.zeros(301)]
+    rays, valid = m.unproject(p, px)
+    np.testing.assert_array_equal(valid, px[:, 0] - p[2] < fold)
+    assert np.isnan(rays[~valid]).all()
+    back = m.project(p, rays[valid][:-3])  # (Newton converges slowly at the fold itself)
+    np.testing.assert_allclose(back, px[valid][:-3], atol=1e-6)
