@@ -56,3 +56,29 @@ def test_the_fold_radius_of_each_profile():
     p[5] = 0.0
     p[10] = -0.5  # k4: a pole at t = 2 of 1 / (1 - 0.5 t), whose r / (1 - 0.5 t) rises to it
     confirm_equal(m.fold_radius2(p), 2.0, rtol=1e-12, what="the pole")
+
+
+def test_newton_iterates_only_the_points_not_yet_converged(monkeypatch):
+    """The inversion iterated every point until the last one converged: a full image of a camera whose
+    distortion folds inside it (its pixels beyond the fold never converge) cost 51 evaluations of the
+    distortion on all 1e6 pixels, 13 s (cv2.undistortPoints at 50 iterations: 1.4 s). The converged
+    points now leave the loop: here 7 % of the pixels stay to the end."""
+    import planecal.models.opencv as oc
+
+    seen = []
+    real = oc._distort
+
+    def counting(c, n, x, y, *a):
+        seen.append(x.size)
+        return real(c, n, x, y, *a)
+
+    monkeypatch.setattr(oc, "_distort", counting)
+    m = get_model("opencv5")
+    p = m.default_params(700, 707, 640.3, 400.2)
+    p[5:] = [-0.3, 0.1, 0.001, -0.002, -0.02]
+    pts = _grid(1280, 800, 4.0)
+    rays, ok = m.unproject(p, pts)
+    assert 0.85 < ok.mean() < 0.95
+    assert sum(seen) < 12 * len(pts), f"{sum(seen) / len(pts):.1f} evaluations per pixel"
+    back = m.project(p, rays[ok])
+    confirm_equal(back, pts[ok], atol=1e-9, what="round trip of the valid pixels")

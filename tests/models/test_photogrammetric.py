@@ -39,3 +39,36 @@ def test_no_mirrored_pixel_beyond_the_fold_of_a_negative_k1():
     assert np.isnan(rays[~valid]).all()
     back = m.project(p, rays[valid][:-3])  # (Newton converges slowly at the fold itself)
     np.testing.assert_allclose(back, px[valid][:-3], atol=1e-6)
+
+
+def test_newton_iterates_only_the_points_not_yet_converged(monkeypatch):
+    """photogrammetric projected by iterating every point until all had converged: rays beyond the fold
+    (which never converge) kept the others iterating to max_iter (31 evaluations of the correction on
+    every point instead of 5). radial_decentering, whose points beyond the fold are NaN from its radial
+    start, kept to 6 per point; it now also solves each 2 x 2 step by its explicit inverse (its
+    np.linalg.solve of (M, 2, 2) was 30 % of a projection with Jacobians)."""
+    import planecal.models.photogrammetric as ph
+    import planecal.models.radial_decentering as rd
+
+    for mod, fn, name, q in ((ph, "_correction", "photogrammetric", [-4e-7, 0.0, 1e-7, -2e-7]),
+                             (rd, "_terms", "radial_decentering", [-4e-7, 1e-7, -1e-7])):
+        seen = []
+        real = getattr(mod, fn)
+
+        def counting(p, u, v, *a, real=real, seen=seen):
+            seen.append(np.size(u))
+            return real(p, u, v, *a)
+
+        monkeypatch.setattr(mod, fn, counting)
+        m = get_model(name)
+        p = m.default_params(700, 707, 640.3, 400.2)
+        p[5:] = q
+        rng = np.random.default_rng(3)
+        d = rng.normal(size=(20000, 3)) * [0.3, 0.3, 0.0] + [0, 0, 1]
+        uv = m.project(p, d)
+        ok = np.isfinite(uv).all(1)
+        assert 0.5 < ok.mean() < 1.0
+        assert sum(seen) < 12 * len(d), f"{name}: {sum(seen) / len(d):.1f} evaluations per point"
+        rays, valid = m.unproject(p, uv[ok])
+        assert valid.all()
+        np.testing.assert_allclose(rays[:, :2], d[ok, :2] / d[ok, 2:], atol=1e-9)

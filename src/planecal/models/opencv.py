@@ -28,11 +28,12 @@ __all__ = ["OpenCVModel", "OPENCV_DIST_NAMES"]
 OPENCV_DIST_NAMES = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6", "s1", "s2", "s3", "s4")
 
 
-def _distort(c: np.ndarray, n: int, x: np.ndarray, y: np.ndarray, want_jac: bool):
+def _distort(c: np.ndarray, n: int, x: np.ndarray, y: np.ndarray, want_jac: bool, want_coeffs: bool = True):
     """Forward distortion with the first ``n`` of 12 coefficients ``c`` (zero-padded).
 
     Returns ``xd, yd`` and, if ``want_jac``, ``((dxd/dx, dxd/dy, dyd/dx, dyd/dy), Jc)`` where
-    ``Jc`` has shape ``(n, 2, M)`` (coefficient-major, contiguous rows).
+    ``Jc`` has shape ``(n, 2, M)`` (coefficient-major, contiguous rows), None without
+    ``want_coeffs`` (Newton's inversion needs only the derivatives in x and y).
     """
     k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = c
     r2 = x * x + y * y
@@ -71,6 +72,8 @@ def _distort(c: np.ndarray, n: int, x: np.ndarray, y: np.ndarray, want_jac: bool
         dxd_dy = dxd_dy + 2.0 * s1 * y + 4.0 * s2 * r2 * y
         dyd_dx = dyd_dx + 2.0 * s3 * x + 4.0 * s4 * r2 * x
         dyd_dy = dyd_dy + 2.0 * s3 * y + 4.0 * s4 * r2 * y
+    if not want_coeffs:
+        return xd, yd, ((dxd_dx, dxd_dy, dyd_dx, dyd_dy), None)
     Jc = np.zeros((n, 2) + x.shape)
     if n:
         xa = x * inv_den
@@ -260,26 +263,32 @@ class OpenCVModel(CameraModel):
         if self.n_dist == 0 or not np.any(c):
             out = t.copy()
             return out.reshape(lead + (2,)), np.isfinite(out).all(-1).reshape(lead)
-        det = np.ones_like(x)
+        # Newton on the points not yet converged only (a point's last step is taken where its error
+        # fell below tol): iterating all of them until the last converged made a full image of a camera
+        # whose distortion folds inside it (its pixels beyond never converge) 50 iterations of 1e6 points
+        act = np.arange(x.size)
+        tx, ty = t[:, 0], t[:, 1]
         for _ in range(max_iter):
-            fx_, fy_, jac = _distort(c, self.n_dist, x, y, True)
+            xa, ya = x[act], y[act]
+            fx_, fy_, jac = _distort(c, self.n_dist, xa, ya, True, False)
             (a, b, cc, d), _ = jac
-            ex = fx_ - t[:, 0]
-            ey = fy_ - t[:, 1]
+            ex = fx_ - tx[act]
+            ey = fy_ - ty[act]
             det = a * d - b * cc
             safe = np.where(np.abs(det) > 1e-300, det, 1e-300)
             dx = (d * ex - b * ey) / safe
             dy = (-cc * ex + a * ey) / safe
             # damp very large Newton steps (far outside the valid region)
             step = np.hypot(dx, dy)
-            lim = np.maximum(0.5 * np.hypot(x, y), 0.1)
+            lim = np.maximum(0.5 * np.hypot(xa, ya), 0.1)
             f = np.where(step > lim, lim / np.maximum(step, 1e-300), 1.0)
-            x = x - f * dx
-            y = y - f * dy
+            x[act] = xa - f * dx
+            y[act] = ya - f * dy
             conv = np.hypot(ex, ey) < tol
-            if conv.all():
+            act = act[~conv]
+            if not act.size:
                 break
-        fx_, fy_, jac = _distort(c, self.n_dist, x, y, True)
+        fx_, fy_, jac = _distort(c, self.n_dist, x, y, True, False)
         (a, b, cc, d), _ = jac
         det = a * d - b * cc
         res = np.hypot(fx_ - t[:, 0], fy_ - t[:, 1])

@@ -82,21 +82,28 @@ class PhotogrammetricModel(CameraModel):
         """Measured pixels whose correction equals ``ideal`` (Newton); returns ``(m, valid)``."""
         p = self.check_params(params)
         t = np.asarray(ideal, dtype=np.float64)
-        u = t[..., 0].copy()
-        v = t[..., 1].copy()
+        shape = t.shape[:-1]
+        tu, tv = t[..., 0].ravel(), t[..., 1].ravel()
+        u, v = tu.copy(), tv.copy()
+        # Newton on the points not yet converged only (a point beyond the fold, which never converges,
+        # kept every point iterating to max_iter: 6x the time of the converged ones)
+        act = np.arange(u.size)
         for _ in range(max_iter):
-            Du, Dv, jac = _correction(p, u, v, True)
+            ua, va = u[act], v[act]
+            Du, Dv, jac = _correction(p, ua, va, True)
             (a, b, c, d), _ = jac
             a = a + 1.0
             d = d + 1.0
-            eu = u + Du - t[..., 0]
-            ev = v + Dv - t[..., 1]
+            eu = ua + Du - tu[act]
+            ev = va + Dv - tv[act]
             det = a * d - b * c
             det = np.where(np.abs(det) > 1e-300, det, 1e-300)
-            u = u - (d * eu - b * ev) / det
-            v = v - (-c * eu + a * ev) / det
-            if np.all(np.hypot(eu, ev) < tol):
+            u[act] = ua - (d * eu - b * ev) / det
+            v[act] = va - (-c * eu + a * ev) / det
+            act = act[~(np.hypot(eu, ev) < tol)]
+            if not act.size:
                 break
+        u, v = u.reshape(shape), v.reshape(shape)
         Du, Dv, jac = _correction(p, u, v, True)
         (a, b, c, d), _ = jac
         res = np.hypot(u + Du - t[..., 0], v + Dv - t[..., 1])

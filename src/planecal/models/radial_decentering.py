@@ -82,15 +82,24 @@ class RadialDecenteringModel(CameraModel):
 
     def _solve(self, p: np.ndarray, ideal: np.ndarray, m: np.ndarray) -> np.ndarray:
         """Newton on ``m + D(m) = ideal`` (pixels (M, 2)) from ``m``; NaN where it does not converge."""
+        # on the points not yet converged only (one that never converges, beyond the fold, kept every
+        # point iterating), each 2 x 2 step by its explicit inverse (np.linalg.solve of (M, 2, 2) was 30 %
+        # of a projection with Jacobians)
+        m = m.copy()
+        act = np.arange(len(m))
         for _ in range(_MAX_NEWTON):
-            _, _, _, _, Du, Dv, (j00, j01, j10, j11) = _terms(p, m[:, 0], m[:, 1])
-            F = m + np.stack([Du, Dv], -1) - ideal
-            A = np.stack([np.stack([j00, j01], -1), np.stack([j10, j11], -1)], -2)
-            A[:, 0, 0] += 1.0
-            A[:, 1, 1] += 1.0
-            step = np.linalg.solve(A, F[:, :, None])[:, :, 0]
-            m = m - step
-            if not np.any(np.abs(step) > 1e-12 * (1.0 + np.abs(m))):
+            ma = m[act]
+            _, _, _, _, Du, Dv, (j00, j01, j10, j11) = _terms(p, ma[:, 0], ma[:, 1])
+            fu = ma[:, 0] + Du - ideal[act, 0]
+            fv = ma[:, 1] + Dv - ideal[act, 1]
+            a00, a11 = 1.0 + j00, 1.0 + j11
+            with np.errstate(divide="ignore", invalid="ignore"):
+                idet = 1.0 / (a00 * a11 - j01 * j10)
+            step = np.stack([(a11 * fu - j01 * fv) * idet, (a00 * fv - j10 * fu) * idet], -1)
+            ma = ma - step
+            m[act] = ma
+            act = act[np.any(np.abs(step) > 1e-12 * (1.0 + np.abs(ma)), 1)]
+            if not act.size:
                 break
         _, _, _, _, Du, Dv, (j00, j01, j10, j11) = _terms(p, m[:, 0], m[:, 1])
         ok = (np.hypot(m[:, 0] + Du - ideal[:, 0], m[:, 1] + Dv - ideal[:, 1]) < 1e-6) & _unfolded(j00, j01, j10, j11)
