@@ -160,3 +160,17 @@ def test_a_pose_s_arrays_are_read_only():
     assert d[Pose(np.eye(3), np.zeros(3))] == 1
     q = Pose(p.R, p.t)  # (built from another pose's arrays: its own copies, writable ones inside the pose)
     assert q == p and q.R is not p.R
+
+
+def test_a_pose_times_an_array_is_refused_with_the_way_to_move_points():
+    """``pose @ X`` / ``X @ pose`` (as with a 4 x 4 matrix) failed inside numpy's matmul
+    ("Input operand 0 does not have enough dimensions") or as an unsupported operand; it names
+    apply and matrix()."""
+    P = Pose.from_rotvec([0.1, 0.2, 0.3], [1.0, 2.0, 3.0])
+    X = np.ones((5, 3))
+    for f in (lambda: P @ X, lambda: X @ P, lambda: P @ [1.0, 2.0, 3.0], lambda: P @ np.eye(4)):
+        with pytest.raises(InputError, match="composes two poses") as e:
+            f()
+        assert "pose.apply(X)" in e.value.hint and "pose.matrix()" in e.value.hint
+    np.testing.assert_allclose((P @ P.inverse()).t, 0.0, atol=1e-14)
+    assert np.array([P, P], dtype=object).shape == (2,)

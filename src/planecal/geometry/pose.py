@@ -181,11 +181,23 @@ class Pose:
         """``b_from_a`` for this ``a_from_b``."""
         return Pose(self.R.T, -self.R.T @ self.t)
 
+    # numpy hands ``array @ pose`` to :meth:`__rmatmul__` (else its matmul failed on the pose as an object)
+    __array_ufunc__ = None
+
     def __matmul__(self, other: Pose) -> Pose:
-        """``a_from_b @ b_from_c -> a_from_c``."""
+        """``a_from_b @ b_from_c -> a_from_c``; a Pose times an array is refused (:meth:`apply` moves points)."""
         if not isinstance(other, Pose):
+            if isinstance(other, np.ndarray | list | tuple):
+                raise InputError(_NOT_ARRAYS.format(f"Pose @ {type(other).__name__}"),
+                                 hint="transform points (..., 3) with pose.apply(X); pose.matrix() is its 4 x 4 matrix")
             return NotImplemented
         return Pose(self.R @ other.R, self.R @ other.t + self.t)
+
+    def __rmatmul__(self, other):
+        if isinstance(other, np.ndarray | list | tuple):
+            raise InputError(_NOT_ARRAYS.format(f"{type(other).__name__} @ Pose"),
+                             hint="transform points (..., 3) with pose.apply(X); pose.matrix() is its 4 x 4 matrix")
+        return NotImplemented
 
     def apply(self, X) -> np.ndarray:
         """Transform points ``(..., 3)`` from frame *b* to frame *a*."""
@@ -217,6 +229,9 @@ class Pose:
             raise InputError(f"a pose must be an object {{\"R\": 3 x 3 numbers, \"t\": 3 numbers}}, got "
                              f"{repr(d)[:60]}")
         return cls(R, t)
+
+
+_NOT_ARRAYS = "{}: the @ of poses composes two poses (a_from_b @ b_from_c); it does not multiply an array"
 
 
 def _all_numbers(v) -> bool:
