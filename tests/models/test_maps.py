@@ -243,3 +243,23 @@ def test_a_perspective_lens_whose_distortion_folds_inside_the_image_is_refused_b
         assert "views near the image corners" in err.value.hint and "larger alpha" not in err.value.hint
     sound = Camera("opencv5", [600.0, 600.0, 319.5, 239.5, 0.0, -0.2, 0.05, 0.0, 0.0, 0.0], (640, 480))
     assert np.isfinite(new_camera_matrix(sound, 1.0)).all()
+
+
+def test_output_rays_beyond_the_fold_of_an_opencv_lens_are_not_sampled():
+    """A k1 = -0.5 camera undistorted at its own K: 18 % of the output pixels have rays beyond the fold
+    of r (1 - 0.5 r^2) (r^2 = 2/3), which OpenCV's map (and planecal's, before) samples at pixels that
+    rays inside the fold already image: a folded-back copy of the image's rim, all marked valid. Those
+    pixels are INVALID now (black, as rays behind the camera); the others equal OpenCV's map."""
+    cam = Camera("opencv5", [700.0, 707.0, 640.3, 400.2, 0.0, -0.5, 0.0, 0.0, 0.0, 0.0], (1280, 800))
+    m = undistort_map(cam)
+    u, v = np.meshgrid(np.arange(1280.0), np.arange(800.0))
+    r2 = ((u - 640.3) / 700.0) ** 2 + ((v - 400.2) / 707.0) ** 2
+    beyond = r2 >= 2.0 / 3.0
+    assert 0.15 < beyond.mean() < 0.2
+    assert (m.map_x[beyond] == INVALID).all() and not m.valid[beyond].any()
+    mx, my = cv2.initUndistortRectifyMap(cam.K, cam.params[5:], None, cam.K, cam.image_size, cv2.CV_32FC1)
+    inside = r2 < 2.0 / 3.0 - 1e-6
+    confirm_equal(m.map_x[inside], mx[inside], atol=1e-3, what="map_x inside the fold")
+    confirm_equal(m.map_y[inside], my[inside], atol=1e-3, what="map_y inside the fold")
+    # every source pixel that the output samples is sampled once: the map inside the fold is one-to-one
+    assert m.valid[inside].mean() == 1.0

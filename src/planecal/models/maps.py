@@ -9,8 +9,9 @@ so it needs only the source model's projection (the one every model of the regis
 its own distortion, forward or correction, perspective or wide): no model is approximated by
 OpenCV's. For an OpenCV model this is what ``cv2.initUndistortRectifyMap(K, D, R, K_new, ...)``
 computes (equal to 1e-3 px, ``tests/models/test_maps.py``); OpenCV's own function ignores the
-source skew, this one does not. Pixels whose ray the source cannot see (behind the camera)
-hold :data:`INVALID`; they and the pixels whose source position lies outside the source image
+source skew, this one does not. Pixels whose ray the source cannot see (behind the camera, or
+beyond the fold of an OpenCV lens's radial profile, where OpenCV samples a folded-back copy of
+the image's rim) hold :data:`INVALID`; they and the pixels whose source position lies outside the source image
 (the black border, whose map values are kept as OpenCV's) are False in ``valid``.
 docs/user_guide.md, "Undistort and rectify".
 
@@ -221,11 +222,18 @@ def camera_map(camera: Camera, K_new, R=None, size=None) -> PixelMap:
     valid = np.empty((h, w), bool)
     u = np.arange(w, dtype=np.float64)
     rows = max(1, _CHUNK // w)
+    # an OpenCV lens's rays beyond the fold of its radial profile project onto pixels that rays inside it
+    # already image (its unproject gives them no ray): sampled, they put a folded-back copy of the image's
+    # rim around the output (18 % of the output of a k1 = -0.5 camera undistorted at its own K)
+    fold = camera.lens.fold_radius2(camera.params) if hasattr(camera.lens, "fold_radius2") else np.inf
     for r0 in range(0, h, rows):  # blocks of rows: every block is one vectorised projection
         v = np.arange(r0, min(h, r0 + rows), dtype=np.float64)
         rays = u[None, :, None] * M[:, 0] + v[:, None, None] * M[:, 1] + M[:, 2]
         pix = camera.project(rays)
         seen = np.isfinite(pix).all(axis=-1)
+        if np.isfinite(fold):
+            with np.errstate(invalid="ignore", divide="ignore"):
+                seen &= (rays[..., 0] ** 2 + rays[..., 1] ** 2) < fold * rays[..., 2] ** 2
         pix[~seen] = INVALID
         map_x[r0:r0 + len(v)] = pix[..., 0]
         map_y[r0:r0 + len(v)] = pix[..., 1]
