@@ -124,3 +124,19 @@ def test_a_wide_camera_refusal_says_why_no_perspective_camera_is_offered():
             export_form(cam, "opencv")
         assert e.value.message == f"opencv has no model for a wide camera like this 'omni' camera {why}"
         assert e.value.hint == "export it with format kalibr (omni-radtan)"
+
+
+def test_refit_to_a_perspective_model_of_a_camera_beyond_90_degrees_is_refused():
+    """refit_camera(kb4 camera whose image reaches 116 degrees, "opencv5") came back with an RMS of NaN
+    and zero distortion, without a word (the grid's rays at or beyond 90 degrees cost 1e6 px each);
+    it names the angle and the way out (a wide model, or margin=), which works."""
+    import numpy as np
+
+    from planecal.models import refit_camera
+
+    cam = Camera("kb4", [350, 352, 640.3, 400.2, 0.0, 0.02, -0.01, 0.002, -0.0005], (1280, 800))
+    with pytest.raises(InputError, match=r"images only rays within 90 degrees .* reaches 116\.\d degrees") as e:
+        refit_camera(cam, "opencv5")
+    assert "margin=" in e.value.hint and "kb4, ds, eucm, omni" in e.value.hint
+    fit, stats = refit_camera(cam, "opencv5", margin=0.3)
+    assert np.isfinite(fit.params).all() and stats["rms"] < 0.1

@@ -315,6 +315,16 @@ def refit_camera(
             raise InputError(f"refit: model {target_model!r} cannot represent the field of view of this camera")
         pix, rays = pix[keep], rays[keep]
     else:
+        # a perspective model images no ray at or beyond 90 degrees: every such grid point cost 1e6 px, the
+        # fit wandered off and the result came back with an RMS of NaN and zero distortion, without a word
+        behind = ~(rays[:, 2] > 0)
+        if behind.any():
+            deg = float(np.degrees(np.arctan2(np.hypot(rays[:, 0], rays[:, 1]), rays[:, 2])).max())
+            raise InputError(
+                f"refit: a perspective model ({target_model!r}) images only rays within 90 degrees of its axis, and "
+                f"this {camera.model} camera's image reaches {deg:.1f} degrees ({int(behind.sum())} of the "
+                f"{len(rays)} grid points are at or beyond 90)",
+                hint="refit it to a wide-angle model (kb4, ds, eucm, omni), or exclude the image's rim with margin=")
         p0 = tm.default_params(*camera.params[:4]) if start is None else np.array(start, dtype=np.float64)
     p0[4] = 0.0 if drop_skew else camera.params[4]
     if free is not None:
