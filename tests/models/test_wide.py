@@ -101,13 +101,46 @@ def test_unified_models_are_valid_up_to_the_fold(model, q):
     elif model == "ds":
         xi, al = q
         w1 = fold_cosine(al)
-        expect = np.arccos(-(w1 + xi) / np.sqrt(2 * w1 * xi + xi * xi + 1))
+        # (not the paper's eq. 45, (w1 + xi) / sqrt(2 w1 xi + xi^2 + 1): exact only at xi = 0; see below)
+        expect = np.arccos(-xi * (1 - w1 * w1) - w1 * np.sqrt(1 - xi * xi * (1 - w1 * w1)))
     else:
         al, be = q
         w = fold_cosine(al)
         # z / sqrt(beta sin^2 + cos^2) = -w  <=>  cos^2 (1 - w^2) = w^2 beta sin^2
         expect = np.pi - np.arctan(np.sqrt(1 - w * w) / (w * np.sqrt(be)))
     assert edge == pytest.approx(expect, abs=2e-5)
+
+
+@pytest.mark.parametrize("xi, al", [(-0.9, 1.0), (-0.5, 0.9), (-0.3, 0.6), (-0.9, 0.2), (-0.99, 0.0), (0.5, 0.0),
+                                    (0.5, 0.3), (0.5, 0.6), (0.9, 0.8), (0.0, 0.7), (1.0, 0.5)])
+def test_the_double_sphere_is_valid_exactly_up_to_its_fold_or_its_pole(xi, al):
+    """The double sphere's validity bound was the paper's eq. 45, w2 = (w1 + xi)/sqrt(2 w1 xi + xi^2 + 1)
+    (Basalt's too), exact only at xi = 0. For xi < 0 it admitted rays beyond the fold,
+    imaged onto pixels of rays inside it (xi = -0.5, alpha = 0.9: unproject returned another ray, 0.065
+    off, as valid; xi = -0.9, alpha = 1: 48 degrees instead of 25.8), or beyond the zero of the
+    denominator (valid True where project was NaN, xi = -0.9, alpha = 0.2); for xi > 0 it cut valid
+    rays (116.6 instead of 120 degrees at xi = 0.5, alpha = 0). The region now ends where the radius
+    of the model's formula stops growing with theta or its denominator reaches 0, and every valid ray
+    round-trips."""
+    m = get_model("ds")
+    p = np.r_[300.0, 300.0, 640.0, 400.0, 0.0, xi, al]
+    th = np.linspace(0.0, np.pi, 400001)[1:-1]
+    s, c = np.sin(th), np.cos(th)
+    zx = xi + c
+    den = al * np.sqrt(s * s + zx * zx) + (1 - al) * zx
+    r = s / den
+    grows = (den[1:] > 0) & (np.diff(r) > 0)
+    true_edge = th[np.flatnonzero(~grows)[0]] if not grows.all() else np.pi
+    X = np.stack([s, 0 * th, c], 1)
+    valid = m.valid(p, X)
+    edge = th[np.flatnonzero(~valid)[0]] if not valid.all() else np.pi
+    assert edge == pytest.approx(true_edge, abs=2e-5)
+    with np.errstate(all="ignore"):
+        uv = m.project(p, X)
+    np.testing.assert_array_equal(np.isfinite(uv).all(1), valid)
+    rays, ok = m.unproject(p, uv[valid])
+    assert ok.all()
+    confirm_equal(rays, X[valid], atol=1e-9, what="round trip of every valid ray")
 
 
 @pytest.mark.parametrize("model", ["kb4", "ds", "eucm", "omni"])

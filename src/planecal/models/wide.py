@@ -444,8 +444,21 @@ class DoubleSphere(WideModel):
 
     @staticmethod
     def _w2(xi, alpha):
+        """The bound ``w2`` of the validity region ``z > -w2 |X|``: minus the cosine of the largest
+        valid angle, where the shifted point ``(x, y, z + xi |X|)`` reaches the second (unified)
+        step's bound ``cos psi = -w1`` (:func:`fold_cosine`). A unit ray ``(sin t, 0, cos t)`` moves on
+        the unit circle about ``(0, xi)``, seen from the origin inside it (``|xi| <= 1``) at an angle
+        that grows with ``t``; ``(c + xi)^2 = w1^2 (1 + 2 xi c + xi^2)`` with ``c + xi <= 0`` gives
+        ``c = -xi (1 - w1^2) - w1 sqrt(1 - xi^2 (1 - w1^2))``.
+
+        The paper's eq. 45, ``(w1 + xi) / sqrt(2 w1 xi + xi^2 + 1)`` (also Basalt's), is
+        this only at ``xi = 0``: for ``xi > 0`` it cuts valid rays (116.6 instead of 120 degrees at
+        ``xi = 0.5, alpha = 0``), for ``xi < 0`` it admits rays beyond the fold, imaged onto pixels of
+        rays inside it (at ``xi = -0.9, alpha = 1``: 48 instead of 25.8 degrees), or beyond the zero of
+        the denominator (project NaN where ``valid`` said True).
+        """
         w1 = fold_cosine(alpha)
-        return (w1 + xi) / np.sqrt(2.0 * w1 * xi + xi * xi + 1.0)
+        return xi * (1.0 - w1 * w1) + w1 * np.sqrt(max(1.0 - xi * xi * (1.0 - w1 * w1), 0.0))
 
     def _valid(self, q, XT):
         xi, alpha = q
