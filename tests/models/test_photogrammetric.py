@@ -65,6 +65,7 @@ def test_newton_iterates_only_the_points_not_yet_converged(monkeypatch):
         p[5:] = q
         rng = np.random.default_rng(3)
         d = rng.normal(size=(20000, 3)) * [0.3, 0.3, 0.0] + [0, 0, 1]
+        d[:20, 2] = -1.0  # behind the camera: NaN, and no reason for the others to iterate on
         uv = m.project(p, d)
         ok = np.isfinite(uv).all(1)
         assert 0.5 < ok.mean() < 1.0

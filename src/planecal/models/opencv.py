@@ -259,7 +259,6 @@ class OpenCVModel(CameraModel):
         c = self._coeffs(p)
         x = t[:, 0].copy()
         y = t[:, 1].copy()
-        conv = np.zeros(x.shape, dtype=bool)
         if self.n_dist == 0 or not np.any(c):
             out = t.copy()
             return out.reshape(lead + (2,)), np.isfinite(out).all(-1).reshape(lead)
@@ -284,8 +283,8 @@ class OpenCVModel(CameraModel):
             f = np.where(step > lim, lim / np.maximum(step, 1e-300), 1.0)
             x[act] = xa - f * dx
             y[act] = ya - f * dy
-            conv = np.hypot(ex, ey) < tol
-            act = act[~conv]
+            err = np.hypot(ex, ey)
+            act = act[~(err < tol) & np.isfinite(err)]  # (a NaN pixel has no step)
             if not act.size:
                 break
         fx_, fy_, jac = _distort(c, self.n_dist, x, y, True, False)

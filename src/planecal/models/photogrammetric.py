@@ -100,7 +100,8 @@ class PhotogrammetricModel(CameraModel):
             det = np.where(np.abs(det) > 1e-300, det, 1e-300)
             u[act] = ua - (d * eu - b * ev) / det
             v[act] = va - (-c * eu + a * ev) / det
-            act = act[~(np.hypot(eu, ev) < tol)]
+            err = np.hypot(eu, ev)
+            act = act[~(err < tol) & np.isfinite(err)]  # (a NaN point, e.g. behind the camera, has no step)
             if not act.size:
                 break
         u, v = u.reshape(shape), v.reshape(shape)
