@@ -28,11 +28,12 @@ __all__ = ["OpenCVModel", "OPENCV_DIST_NAMES"]
 OPENCV_DIST_NAMES = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6", "s1", "s2", "s3", "s4")
 
 
-def _distort(c: np.ndarray, n: int, x: np.ndarray, y: np.ndarray, want_jac: bool):
+def _distort(c: np.ndarray, n: int, x: np.ndarray, y: np.ndarray, want_jac: bool, want_coeffs: bool = True):
     """Forward distortion with the first ``n`` of 12 coefficients ``c`` (zero-padded).
 
     Returns ``xd, yd`` and, if ``want_jac``, ``((dxd/dx, dxd/dy, dyd/dx, dyd/dy), Jc)`` where
-    ``Jc`` has shape ``(n, 2, M)`` (coefficient-major, contiguous rows).
+    ``Jc`` has shape ``(n, 2, M)`` (coefficient-major, contiguous rows), None without
+    ``want_coeffs`` (Newton's inversion needs only the derivatives in x and y).
     """
     k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = c
     r2 = x * x + y * y
@@ -71,6 +72,8 @@ def _distort(c: np.ndarray, n: int, x: np.ndarray, y: np.ndarray, want_jac: bool
         dxd_dy = dxd_dy + 2.0 * s1 * y + 4.0 * s2 * r2 * y
         dyd_dx = dyd_dx + 2.0 * s3 * x + 4.0 * s4 * r2 * x
         dyd_dy = dyd_dy + 2.0 * s3 * y + 4.0 * s4 * r2 * y
+    if not want_coeffs:
+        return xd, yd, ((dxd_dx, dxd_dy, dyd_dx, dyd_dy), None)
     Jc = np.zeros((n, 2) + x.shape)
     if n:
         xa = x * inv_den
@@ -212,11 +215,42 @@ class OpenCVModel(CameraModel):
         JXT[2, 1] = -(m10 * x + m11 * y) * iz
         return uv, JpT, JXT
 
+    def fold_radius2(self, params) -> float:
+        """``r^2`` of the fold of the radial profile ``r_d(r) = r (1 + k1 r^2 + k2 r^4 + k3 r^6) /
+        (1 + k4 r^2 + k5 r^4 + k6 r^6)``: its first stationary point or pole (``inf`` if none).
+
+        Beyond it the profile turns back (or jumps through infinity), so every distorted radius there
+        is also the image of a ray inside it: the rays beyond are not the lens's (a ray past the point
+        where the radial factor turns negative is imaged on the other side of the centre).
+        ``d r_d / d r`` vanishes where ``(N + 2 t N') D - 2 t N D' = 0`` with ``t = r^2``; the smallest
+        positive real root of that polynomial (or of ``D``), as :meth:`KannalaBrandt4.theta_max` does
+        for ``theta``.
+        """
+        c = self._coeffs(self.check_params(params))
+        k1, k2, k3, k4, k5, k6 = c[0], c[1], c[4], c[5], c[6], c[7]
+        P = np.polynomial.Polynomial
+        N, D = P([1.0, k1, k2, k3]), P([1.0, k4, k5, k6])
+        t = P([0.0, 1.0])
+        out = np.inf
+        for poly in ((N + 2.0 * t * N.deriv()) * D - 2.0 * t * N * D.deriv(), D):
+            co = np.trim_zeros(poly.coef, "b")
+            if len(co) < 2:
+                continue
+            roots = np.polynomial.polynomial.polyroots(co)
+            real = roots[np.abs(roots.imag) <= 1e-9 * np.maximum(np.abs(roots), 1.0)].real
+            real = real[real > 0]
+            if real.size:
+                out = min(out, float(real.min()))
+        return out
+
     def undistort_normalized(self, params, xd, *, max_iter: int = 50, tol: float = 1e-12):
         """Invert the distortion by Newton's method: normalised distorted ``(..., 2)`` to ideal.
 
         Returns ``(xn, valid)``; invalid where Newton did not reach ``tol`` (in normalised
-        units) or the distortion map is not locally invertible (Jacobian determinant <= 0).
+        units), the distortion map is not locally invertible (Jacobian determinant <= 0) or the
+        solution lies beyond the fold of the radial profile (:meth:`fold_radius2`: there Newton can
+        land on a second preimage, e.g. a ray on the other side of the centre whose radial factor is
+        negative, which the lens does not image there).
         """
         p = self.check_params(params)
         xd = np.asarray(xd, dtype=np.float64)
@@ -225,34 +259,40 @@ class OpenCVModel(CameraModel):
         c = self._coeffs(p)
         x = t[:, 0].copy()
         y = t[:, 1].copy()
-        conv = np.zeros(x.shape, dtype=bool)
         if self.n_dist == 0 or not np.any(c):
             out = t.copy()
             return out.reshape(lead + (2,)), np.isfinite(out).all(-1).reshape(lead)
-        det = np.ones_like(x)
+        # Newton on the points not yet converged only (a point's last step is taken where its error
+        # fell below tol): iterating all of them until the last converged made a full image of a camera
+        # whose distortion folds inside it (its pixels beyond never converge) 50 iterations of 1e6 points
+        act = np.arange(x.size)
+        tx, ty = t[:, 0], t[:, 1]
         for _ in range(max_iter):
-            fx_, fy_, jac = _distort(c, self.n_dist, x, y, True)
+            xa, ya = x[act], y[act]
+            fx_, fy_, jac = _distort(c, self.n_dist, xa, ya, True, False)
             (a, b, cc, d), _ = jac
-            ex = fx_ - t[:, 0]
-            ey = fy_ - t[:, 1]
+            ex = fx_ - tx[act]
+            ey = fy_ - ty[act]
             det = a * d - b * cc
             safe = np.where(np.abs(det) > 1e-300, det, 1e-300)
             dx = (d * ex - b * ey) / safe
             dy = (-cc * ex + a * ey) / safe
             # damp very large Newton steps (far outside the valid region)
             step = np.hypot(dx, dy)
-            lim = np.maximum(0.5 * np.hypot(x, y), 0.1)
+            lim = np.maximum(0.5 * np.hypot(xa, ya), 0.1)
             f = np.where(step > lim, lim / np.maximum(step, 1e-300), 1.0)
-            x = x - f * dx
-            y = y - f * dy
-            conv = np.hypot(ex, ey) < tol
-            if conv.all():
+            x[act] = xa - f * dx
+            y[act] = ya - f * dy
+            err = np.hypot(ex, ey)
+            act = act[~(err < tol) & np.isfinite(err)]  # (a NaN pixel has no step)
+            if not act.size:
                 break
-        fx_, fy_, jac = _distort(c, self.n_dist, x, y, True)
+        fx_, fy_, jac = _distort(c, self.n_dist, x, y, True, False)
         (a, b, cc, d), _ = jac
         det = a * d - b * cc
         res = np.hypot(fx_ - t[:, 0], fy_ - t[:, 1])
         valid = (res < max(tol * 10, 1e-10)) & (det > 0) & np.isfinite(x) & np.isfinite(y)
+        valid &= x * x + y * y < self.fold_radius2(p)
         out = np.stack([x, y], -1)
         out[~valid] = np.nan
         return out.reshape(lead + (2,)), valid.reshape(lead)
