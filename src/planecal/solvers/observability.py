@@ -285,7 +285,7 @@ def fold_warning(camera, points: np.ndarray | None = None, where: str = "") -> s
     those pixels (``planecal undistort``, ``rectify`` and the pinhole-view exports refuse it). Two
     causes, told apart by the observed image ``points`` (N, 2): views that end short of the fold (the
     polynomial is free to turn there: add views near the corners, or fewer terms), or views that
-    reach it (the lens is wider than the model describes: OpenCV's fisheye set as opencv5, 17 % of
+    reach it (the lens is wider than the model describes: OpenCV's fisheye set as opencv5, 18 % of
     its image without a ray on the 41 x 41 lattice; a wide-angle model). Not a finding of ``strict``:
     no parameter is undetermined, the model does not fit (as a reprojection RMS far above the noise).
     Distances are distorted radii from the principal point in units of the focal length.
