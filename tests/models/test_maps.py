@@ -263,3 +263,21 @@ def test_output_rays_beyond_the_fold_of_an_opencv_lens_are_not_sampled():
     confirm_equal(m.map_y[inside], my[inside], atol=1e-3, what="map_y inside the fold")
     # every source pixel that the output samples is sampled once: the map inside the fold is one-to-one
     assert m.valid[inside].mean() == 1.0
+
+
+def test_a_pair_whose_baseline_runs_along_the_view_is_refused_and_a_converging_one_is_not():
+    """f6-models L1: a pair with one camera ahead of the other (b_from_a = (I, [0, 0, 0.1])) was rectified
+    without a word into a principal point of -6e5 px and two empty maps."""
+    from planecal.geometry.pose import Pose
+    from planecal.geometry.rotation import R_from_rotvec
+    from planecal.models import Camera
+    from planecal.models.maps import rectify_pair
+
+    cam = Camera("opencv5", [600.0, 600.0, 320.0, 240.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], (640, 480))
+    with pytest.raises(InputError, match="camera a's rectified view sees 0.0% of its image: the baseline runs 0 "
+                                         "degrees from camera a's optical axis") as e:
+        rectify_pair(cam, cam, Pose(np.eye(3), [0.0, 0.0, 0.1]))
+    assert "side by side" in e.value.hint
+    for pose in (Pose(np.eye(3), [-0.1, 0.0, 0.0]), Pose(R_from_rotvec(np.radians([0.0, 46.0, 0.0])), [-0.1, 0, 0])):
+        r = rectify_pair(cam, cam, pose)  # side by side, and a 46-degree converging pair (a strip of each image)
+        assert np.isfinite(r.P1).all() and abs(r.P1[0, 2]) < 2000

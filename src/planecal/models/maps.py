@@ -455,6 +455,43 @@ def _bouguet(b_from_a: Pose) -> tuple[np.ndarray, np.ndarray, bool]:
     return wR @ r_half.T, wR @ r_half, idx == 1
 
 
+#: A rectified view that sees less than this share of its camera's image (a coarse lattice of its pixels)
+#: is refused (:func:`_check_rectified_views`).
+RECTIFIED_MIN_SHARE = 0.01
+
+
+def _check_rectified_views(cams, rotations, K, size, b_from_a: Pose, names) -> None:
+    """Refuse a rectification whose rectified view of a camera sees (almost) nothing of its image.
+
+    That is a pair whose baseline runs (nearly) along the viewing direction (one camera ahead of the
+    other): the rectified frames look along the baseline's normal, tens of degrees to 90 degrees from the
+    cameras' axes, and with ``alpha=None`` the principal point lands at hundreds of thousands of pixels
+    with two empty maps (``b_from_a = (I, [0, 0, 0.1])``: -6e5 px). A converging pair whose rectified views
+    keep a strip of each image is not refused."""
+    w, h = size
+    uu, vv = np.meshgrid(np.linspace(0.0, w - 1.0, 32), np.linspace(0.0, h - 1.0, 24))
+    rays = np.stack([uu.ravel(), vv.ravel(), np.ones(uu.size)], -1) @ np.linalg.inv(K).T
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        for cam, R, name in zip(cams, rotations, names):
+            uv = cam.project(rays @ R)  # (rectified ray X_new = R X_cam: X_cam = R^T X_new)
+            sw, sh = cam.image_size
+            inside = np.isfinite(uv).all(1) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= sw - 0.5) & (uv[:, 1] >= -0.5) & (
+                uv[:, 1] <= sh - 0.5)
+            if inside.mean() < RECTIFIED_MIN_SHARE:
+                a = cams[0]
+                axis = a.backproject(np.array([(a.image_size[0] - 1) / 2, (a.image_size[1] - 1) / 2]))[0]
+                base = -np.asarray(b_from_a.R).T @ np.asarray(b_from_a.t, dtype=np.float64)  # b's centre in a's frame
+                cos = abs(axis @ base) / max(float(np.linalg.norm(axis) * np.linalg.norm(base)), 1e-300)
+                ang = float(np.degrees(np.arccos(min(1.0, cos))))
+                raise InputError(
+                    f"camera {name}'s rectified view sees {inside.mean():.1%} of its image: the baseline runs "
+                    f"{ang:.0f} degrees from camera {names[0]}'s optical axis, so the rectified frames, which look "
+                    "along the baseline's normal, turn away from the images (one camera ahead of the other); such "
+                    "a pair has no side-by-side rectification",
+                    hint="rectify pairs whose cameras stand side by side (or one above the other) and look the same "
+                         "way; for a camera ahead of another, match along epipolar lines without rectifying")
+
+
 def rectify_pair(
     cam_a: Camera,
     cam_b: Camera,
@@ -515,6 +552,7 @@ def rectify_pair(
         fxy = np.full(2, f0 * (1 - a) + f1 * a)
         c = c0 * (1 - a) + c1 * a
     K = np.array([[fxy[0], 0.0, c[0]], [0.0, fxy[1], c[1]], [0.0, 0.0, 1.0]])
+    _check_rectified_views((cam_a, cam_b), (R1, R2), K, (w, h), b_from_a, names)
     t_rect = R2 @ b_from_a.t  # the first camera's centre in the second's rectified frame is -t_rect
     i = 1 if vertical else 0
     T = t_rect[i]  # the other components are 0 up to rounding
