@@ -499,6 +499,23 @@ def test_large_and_light_circles(rng):
     assert min(np.abs(d.points - truth).max(), np.abs(d.points[::-1] - truth).max()) < 0.1  # measured 0.05
 
 
+def test_wide_blob_attempt_is_bounded_on_noise():
+    """Uniform noise gives the wide blob detector (areas from 9 px) hundreds of specks; findCirclesGrid's
+    grid search grows about with their square (3915 specks at 1280 x 960: two CPU-minutes). The specks
+    below the default 25 px are then left out, and the attempt never sees more than the budget."""
+    from planecal.targets.detect import _blob_budget, _wide_blob_detector
+
+    img = np.random.default_rng(3).integers(0, 256, (480, 640), dtype=np.uint8)
+    t = parse_target("acircles:4x11:20mm")
+    p = cv2.SimpleBlobDetector_Params()
+    p.minArea, p.maxArea = 9.0, img.size / t.n_points
+    assert len(cv2.SimpleBlobDetector_create(p).detect(img)) > _blob_budget(t)  # 985 specks: the former attempt
+    blob = _wide_blob_detector(img, t)
+    assert blob is not None and len(blob.detect(img)) <= _blob_budget(t)
+    d = detect(img, t)
+    assert not d.found and "findCirclesGrid (wide blob sizes)" in d.reason
+
+
 # ------------------------------------------------------------------------------------ failure modes
 def test_wrong_pattern_size_raises_with_hint():
     files = _files(STEREO)[:1]  # (a failing search is slow: SB tries hard)

@@ -69,7 +69,10 @@ are off by up to 1.4 px. On rendered boards (tests) the refined corners have an 
 
 Circle grids use ``cv2.findCirclesGrid`` with ``CALIB_CB_SYMMETRIC_GRID`` (``circles``) or
 ``CALIB_CB_ASYMMETRIC_GRID`` (``acircles``), then with ``CALIB_CB_CLUSTERING``, then with a blob
-detector accepting blob areas from 9 px to ``W H / N``, then on the inverted image (light
+detector accepting blob areas from 9 px to ``W H / N`` (from 25 px, OpenCV's default, where that gives
+more than ``400 + 2 N`` blobs, and left out where those are still too many: the grid search grows about
+with the square of the blobs, two CPU-minutes for the 3915 specks of uniform noise at 1280 x 960,
+5 s for the whole cascade now), then on the inverted image (light
 circles on a dark ground), on the image reduced to at most :data:`CIRCLES_PIXELS` (1280 x 1024).
 The centres are the blob centres; from a reduced image they are refined on the full image as the
 grey-value-weighted centroid of each circle (:func:`_refine_centres`).
@@ -820,11 +823,33 @@ def _detect_chessboard(levels: _Levels, target: Target, refine: bool, detector: 
 
 # ----------------------------------------------------------------------------- circle grids
 # ----------------------------------------------------------------------------- circle grids
+def _blob_budget(target: Target) -> int:
+    """Most blobs handed to ``findCirclesGrid``: its grid search grows about with the square of the
+    blobs (uniform noise, 1280 x 960: 234 blobs 0.16 s, 524 0.67 s, 960 2.4 s, 3915 two minutes)."""
+    return 400 + 2 * target.n_points
+
+
 def _wide_blob_detector(gray: np.ndarray, target: Target):
-    p = cv2.SimpleBlobDetector_Params()
-    p.minArea = 9.0
-    p.maxArea = float(gray.shape[0] * gray.shape[1]) / target.n_points
-    return cv2.SimpleBlobDetector_create(p)
+    """A blob detector for circles outside the default's areas (25 - 5000 px): from 9 px to ``W H / N``.
+
+    Noise and texture give thousands of specks of 9 - 25 px, so if the blobs exceed
+    :func:`_blob_budget` the small end is raised to the default's 25 px; if they still exceed it the
+    attempt is left out (returns None).
+    """
+    def detector(min_area: float):
+        p = cv2.SimpleBlobDetector_Params()
+        p.minArea = min_area
+        p.maxArea = max(float(gray.shape[0] * gray.shape[1]) / target.n_points, 2.0 * min_area)
+        return cv2.SimpleBlobDetector_create(p)
+
+    blob = detector(9.0)
+    # keypoint size = diameter; the blobs of 25 px and more are counted from the same run
+    sizes = np.array([k.size for k in blob.detect(gray)])
+    if len(sizes) <= _blob_budget(target):
+        return blob
+    if np.count_nonzero(np.pi / 4 * sizes**2 >= 25.0) <= _blob_budget(target):
+        return detector(25.0)
+    return None
 
 
 def _circle_attempts(gray: np.ndarray, target: Target):
@@ -841,7 +866,8 @@ def _circle_attempts(gray: np.ndarray, target: Target):
     yield "findCirclesGrid", gray, run(gray, grid)
     yield "findCirclesGrid (clustering)", gray, run(gray, grid | cv2.CALIB_CB_CLUSTERING)
     wide = _wide_blob_detector(gray, target)
-    yield "findCirclesGrid (wide blob sizes)", gray, run(gray, grid, wide)
+    if wide is not None:
+        yield "findCirclesGrid (wide blob sizes)", gray, run(gray, grid, wide)
     inv = 255 - gray
     yield "findCirclesGrid (inverted image)", inv, run(inv, grid)
     yield "findCirclesGrid (inverted image, clustering)", inv, run(inv, grid | cv2.CALIB_CB_CLUSTERING)
