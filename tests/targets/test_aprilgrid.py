@@ -97,3 +97,30 @@ def test_real_frames_agree_with_the_source():
         dist.append(dd[np.arange(len(j)), j][close])
     assert n_match >= 0.95 * n_ref, (n_match, n_ref)
     assert np.median(np.concatenate(dist)) < 0.2
+
+
+def test_a_grid_smaller_than_the_board_is_refused():
+    """``aprilgrid:4x4`` asked of a 6x6 board: tags 0..15 are decoded, most where a 4x4 grid does not put
+    them, and tags 16..35 too. The first row fits both layouts: it was taken alone, without a word (16 of the
+    board's 144 corners per view). Now refused with the reason; the right size is found, and so is the
+    6x6 board through a strongly distorting lens (whose tags a global homography also misplaces)."""
+    from board_scenes import camera
+
+    from planecal.models.camera import Camera
+    from planecal.sim.render import front_view, render, truth
+
+    big = parse_target("aprilgrid:6x6:30mm:0.3")
+    obj = big.object_points()
+    centre = 0.5 * (obj.min(0) + obj.max(0))
+    rng = np.random.default_rng(5)
+    pose = front_view(big, centre, 1.6 * np.ptp(obj[:, 0]), np.radians(20), 0.3, 0.2)
+    img = render(big, camera(-0.1), pose, blur=0.5, noise=1.0, rng=rng)
+    d = detect(img, "aprilgrid:4x4:30mm:0.3")
+    assert not d.found and "not where a 4x4 grid puts them" in d.reason and "up to id 35" in d.reason, d.reason
+    assert detect(img, big).found
+    # kb4, 1280 x 800, f = 330 px: 7 of the 35 tags off a global homography by more than a fifth of a tag
+    kb4 = Camera("kb4", np.array([330.0, 330.0, 639.5, 399.5, 0.0, 0.02, -0.01, 0.0, 0.0]), (1280, 800))
+    pose = front_view(big, centre, 1.0 * np.ptp(obj[:, 0]), np.radians(30), 0.3, 0.2)
+    d = detect(render(big, kb4, pose, blur=0.6, noise=1.0, rng=rng), big)
+    uv = truth(big, kb4, pose)
+    assert d.found and len(d.ids) >= 120 and np.abs(d.points - uv[d.ids]).max() < 0.2

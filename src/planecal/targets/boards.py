@@ -232,8 +232,9 @@ def _aruco_params():
     return p
 
 
-def _tag_quads(gray: np.ndarray, n_tags: int) -> dict[int, list[np.ndarray]]:
-    """id -> candidate quads (4, 2) (OpenCV corner order) from the image at full and double size."""
+def _tag_quads(gray: np.ndarray, n_tags: int, beyond: set | None = None) -> dict[int, list[np.ndarray]]:
+    """id -> candidate quads (4, 2) (OpenCV corner order) from the image at full and double size; the
+    ids of 36h11 tags beyond ``0 .. n_tags - 1`` are added to ``beyond``."""
     dic = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
     det = cv2.aruco.ArucoDetector(dic, _aruco_params())
     out: dict[int, list[np.ndarray]] = {}
@@ -244,6 +245,8 @@ def _tag_quads(gray: np.ndarray, n_tags: int) -> dict[int, list[np.ndarray]]:
         if ids is None:
             continue
         for c, i in zip(corners, np.asarray(ids).ravel()):
+            if i >= n_tags and beyond is not None:
+                beyond.add(int(i))
             if 0 <= i < n_tags:
                 # pixel centres: u_small = (u_big + 1/2) / sc - 1/2
                 out.setdefault(int(i), []).append((np.asarray(c, np.float64).reshape(4, 2) + 0.5) / sc - 0.5)
@@ -256,10 +259,11 @@ def detect_aprilgrid(target, gray: np.ndarray):
     best = None
     for img, name in ((gray, "ArucoDetector APRILTAG_36h11"),
                       (255 - gray, "ArucoDetector APRILTAG_36h11 (inverted image)")):
-        quads = _tag_quads(img, target.n_tags)
+        far: set = set()
+        quads = _tag_quads(img, target.n_tags, far)
         if best is None or len(quads) > len(best[0]):
-            best = (quads, img, name)
-    quads, img, name = best
+            best = (quads, img, name, far)
+    quads, img, name, beyond = best
     if not quads:
         return None, None, f"AprilGrid {target.spec} not found (no tag of 36h11 ids 0..{target.n_tags - 1})"
     obj_xy = target.object_points()[:, :2]
@@ -275,6 +279,7 @@ def detect_aprilgrid(target, gray: np.ndarray):
     if not tids:
         return None, None, f"AprilGrid {target.spec}: tag detections are inconsistent"
     tids = np.array(tids)
+    misplaced = tids[:0]
     ids = corner_ids[tids].ravel()
     uv = np.concatenate(tuv)
     # a tag at the wrong place (a wrong id) does not fit the others: robust homography
@@ -282,13 +287,27 @@ def detect_aprilgrid(target, gray: np.ndarray):
         Hg, inl = cv2.findHomography(obj_xy[ids], uv, cv2.RANSAC, 0.2 * _median_tag_px(uv))
         if Hg is not None:
             tag_ok = inl.ravel().reshape(-1, 4).sum(1) >= 3
+            misplaced = np.sort(tids[~tag_ok])
+            # tags of the grid's ids decoded where the grid does not put them, beside tags beyond its ids:
+            # a larger board (its first rows coincide with the grid's); lens distortion alone misplaces
+            # fewer than it keeps (at most 7 of 35 on a rendered 1280 x 800 kb4 view) and no id is beyond
+            grid = f"{target.tag_cols}x{target.tag_rows}"
+            if beyond and len(misplaced) >= max(2, int(tag_ok.sum())):
+                return None, None, (f"AprilGrid {target.spec}: {len(misplaced)} of the {len(tids)} tags of ids "
+                                    f"0..{target.n_tags - 1} decoded are not where a {grid} grid puts them, and tags "
+                                    f"up to id {max(beyond)} were decoded too: the board is larger (give its tag "
+                                    "columns x rows in the target)")
             ids = corner_ids[tids[tag_ok]].ravel()
             uv = np.concatenate([tuv[i] for i in np.flatnonzero(tag_ok)]) if tag_ok.any() else uv[:0]
     unit = float(target.tag_size)
     frac = float(target.x_extent) / unit
     ids, uv, ref = _refine_found(img, obj_xy, ids, uv, unit, frac)
     if len(ids) < 4:
-        return None, None, f"AprilGrid {target.spec}: the tag corners are not X-corners"
+        why = f"AprilGrid {target.spec}: the tag corners are not X-corners"
+        if len(misplaced):
+            why += (f" ({len(misplaced)} of the {len(tids)} tags decoded are not where a "
+                    f"{target.tag_cols}x{target.tag_rows} grid puts them: is the board another size?)")
+        return None, None, why
 
     def verify(tag: int, quad_uv: np.ndarray) -> bool:
         return target.decodes(img, tag, quad_uv)
