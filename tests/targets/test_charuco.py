@@ -160,3 +160,32 @@ def test_a_view_of_one_row_of_corners_is_not_found_not_an_error(cut):
         img[: int(below + cut)], img[int(row.max() + 45):] = 110, 110
     d = detect(img, t)
     assert not d.found and "lie on one line of the board" in d.reason
+
+
+def test_refusals_name_two_copies_and_another_layout():
+    """CharucoDetector finds no corner when every marker is seen twice (two copies of the board) or when the
+    markers are in another layout (``7x5`` printed, ``5x7`` asked); the reason says which. A board it misses
+    for blur alone (motion blur of 11 px) gets neither claim."""
+    from board_scenes import camera
+
+    from planecal.sim.render import front_view, render
+
+    def view(spec, roll, seed, az=0.3):
+        t = parse_target(spec)
+        obj = t.object_points()
+        pose = front_view(t, 0.5 * (obj.min(0) + obj.max(0)), 1.6 * np.ptp(obj[:, :2], axis=0).max(),
+                          np.radians(20), az, roll)
+        return render(t, camera(-0.1), pose, blur=0.5, noise=1.0, rng=np.random.default_rng(seed))
+
+    spec = "charuco:5x7:30mm:22mm:DICT_5X5_100"
+    one = view(spec, 0.2, 0)
+    assert detect(one, spec).found
+    d = detect(np.hstack([one, view(spec, 1.0, 1)]), spec)
+    assert not d.found and "decoded more than once" in d.reason and "several copies of the board" in d.reason
+    d = detect(view("charuco:7x5:30mm:22mm:DICT_5X5_100", 0.2, 2), spec)
+    assert not d.found and "are not where the board puts them" in d.reason and "another size" in d.reason
+    k = np.zeros((11, 11), np.float32)
+    k[5] = 1.0 / 11
+    k = cv2.warpAffine(k, cv2.getRotationMatrix2D((5.0, 5.0), 70, 1.0), (11, 11))
+    d = detect(cv2.filter2D(one, -1, k / k.sum()), spec)
+    assert not d.found and "not where" not in d.reason and "more than once" not in d.reason, d.reason

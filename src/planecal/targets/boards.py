@@ -185,15 +185,43 @@ def _grow(gray, obj_xy, ids, uv, unit, frac, ref, *, neighbour_dist, groups=None
 # ----------------------------------------------------------------------------- ChArUco
 def _charuco_raw(target, gray):
     det = cv2.aruco.CharucoDetector(target.board)
-    best = (np.zeros(0, np.int64), np.zeros((0, 2)), "CharucoDetector")
+    best = (np.zeros(0, np.int64), np.zeros((0, 2)), "CharucoDetector", None)
+    twice: set[int] = set()  # marker ids decoded more than once (several copies of the board)
+    markers = 0  # most markers of the board's ids decoded in one pass, and of them not where the board puts them
+    misplaced = 0
+    board_ids = np.asarray(target.board.getIds()).ravel()
+    board_obj = np.asarray(target.board.getObjPoints(), np.float64)[:, :, :2]  # (markers, 4, 2)
     for img, name in ((gray, "CharucoDetector"), (255 - gray, "CharucoDetector (inverted image)")):
-        cc, ci, _mc, _mi = det.detectBoard(img)
+        cc, ci, _mc, mi = det.detectBoard(img)
+        if mi is not None:
+            u, n = np.unique(np.asarray(mi).ravel(), return_counts=True)
+            twice.update(int(i) for i in u[n > 1])
+            m, off = _misplaced_markers(board_ids, board_obj, np.asarray(mi).ravel(), _mc, float(target.marker))
+            if m > markers:
+                markers, misplaced = m, off
         if ci is None or len(ci) == 0:
             continue
         ids = np.asarray(ci, dtype=np.int64).ravel()
         if len(ids) > len(best[0]):
             best = (ids, np.asarray(cc, dtype=np.float64).reshape(-1, 2), name, img)
-    return best
+    return best + (twice, markers, misplaced)
+
+
+def _misplaced_markers(board_ids, board_obj, ids, corners, side: float) -> tuple[int, int]:
+    """Of the decoded markers with the board's ids: how many, and how many off a robust homography of
+    their corners on the board (RANSAC, a fifth of a marker side; fewer than 3 corners fit)."""
+    where = {int(b): k for k, b in enumerate(board_ids)}
+    keep = [j for j, i in enumerate(ids) if int(i) in where]
+    if len(keep) < 2:
+        return len(keep), 0
+    obj = board_obj[[where[int(ids[j])] for j in keep]].reshape(-1, 2)
+    img = np.concatenate([np.asarray(corners[j], np.float64).reshape(4, 2) for j in keep])
+    q = img.reshape(-1, 4, 2)
+    px = float(np.median(np.linalg.norm(q[:, 1] - q[:, 0], axis=1)))
+    H, inl = cv2.findHomography(obj, img, cv2.RANSAC, 0.2 * px)
+    if H is None:
+        return len(keep), len(keep)
+    return len(keep), int((inl.ravel().reshape(-1, 4).sum(1) < 3).sum())
 
 
 def detect_charuco(target, gray: np.ndarray):
@@ -202,7 +230,17 @@ def detect_charuco(target, gray: np.ndarray):
     raw = _charuco_raw(target, gray)
     ids, uv, name = raw[:3]
     if len(ids) < 4:
-        return None, None, f"ChArUco board {target.spec} not found (CharucoDetector found {len(ids)} corners)"
+        why = f"ChArUco board {target.spec} not found (CharucoDetector found {len(ids)} corners)"
+        twice = raw[4]
+        if twice:
+            why += (f": {len(twice)} marker ids were decoded more than once ({', '.join(map(str, sorted(twice)[:5]))}"
+                    f"{', ...' if len(twice) > 5 else ''}), so OpenCV matches no single board: several copies of "
+                    "the board (or boards of the same dictionary) in the image; cover all but one")
+        elif raw[5] >= 4 and raw[6] >= raw[5] / 2:
+            why += (f": {raw[6]} of the {raw[5]} markers of its ids decoded are not where the board puts them: is "
+                    "the board another size (SXxSY: squares along X x along Y) or its layout OpenCV's before 4.6 "
+                    "(:legacy)?")
+        return None, None, why
     img = raw[3]
     obj_xy = target.object_points()[:, :2]
     unit = float(target.square)
