@@ -189,3 +189,8 @@ def test_refusals_name_two_copies_and_another_layout():
     k = cv2.warpAffine(k, cv2.getRotationMatrix2D((5.0, 5.0), 70, 1.0), (11, 11))
     d = detect(cv2.filter2D(one, -1, k / k.sum()), spec)
     assert not d.found and "not where" not in d.reason and "more than once" not in d.reason, d.reason
+    # an even SY printed with OpenCV's layout before 4.6 and asked without :legacy (and the other way round)
+    for printed, asked in (("charuco:5x6:30mm:22mm:DICT_5X5_100:legacy", "charuco:5x6:30mm:22mm:DICT_5X5_100"),
+                           ("charuco:5x6:30mm:22mm:DICT_5X5_100", "charuco:5x6:30mm:22mm:DICT_5X5_100:legacy")):
+        d = detect(view(printed, 0.2, 3), asked)
+        assert not d.found and d.reason.endswith(f"give {printed}"), d.reason

@@ -17,6 +17,8 @@ neighbours predict for that id (within a small fraction of a square) *and* an X-
 
 from __future__ import annotations
 
+import dataclasses
+
 import cv2
 import numpy as np
 
@@ -232,7 +234,14 @@ def detect_charuco(target, gray: np.ndarray):
     if len(ids) < 4:
         why = f"ChArUco board {target.spec} not found (CharucoDetector found {len(ids)} corners)"
         twice = raw[4]
-        if twice:
+        other = None
+        if target.squares_y % 2 == 0 and raw[5] >= 4 and not twice:  # the layouts differ for an even SY only
+            other = dataclasses.replace(target, legacy=not target.legacy)
+            found = len(_charuco_raw(other, gray)[0])
+        if other is not None and found >= 4:
+            why += (f": with the layout {'of OpenCV 4.6 and later' if target.legacy else 'of OpenCV before 4.6'} "
+                    f"CharucoDetector finds {found}: give {other.spec}")
+        elif twice:
             why += (f": {len(twice)} marker ids were decoded more than once ({', '.join(map(str, sorted(twice)[:5]))}"
                     f"{', ...' if len(twice) > 5 else ''}), so OpenCV matches no single board: several copies of "
                     "the board (or boards of the same dictionary) in the image; cover all but one")
