@@ -17,6 +17,8 @@ neighbours predict for that id (within a small fraction of a square) *and* an X-
 
 from __future__ import annotations
 
+import dataclasses
+
 import cv2
 import numpy as np
 
@@ -185,15 +187,43 @@ def _grow(gray, obj_xy, ids, uv, unit, frac, ref, *, neighbour_dist, groups=None
 # ----------------------------------------------------------------------------- ChArUco
 def _charuco_raw(target, gray):
     det = cv2.aruco.CharucoDetector(target.board)
-    best = (np.zeros(0, np.int64), np.zeros((0, 2)), "CharucoDetector")
+    best = (np.zeros(0, np.int64), np.zeros((0, 2)), "CharucoDetector", None)
+    twice: set[int] = set()  # marker ids decoded more than once (several copies of the board)
+    markers = 0  # most markers of the board's ids decoded in one pass, and of them not where the board puts them
+    misplaced = 0
+    board_ids = np.asarray(target.board.getIds()).ravel()
+    board_obj = np.asarray(target.board.getObjPoints(), np.float64)[:, :, :2]  # (markers, 4, 2)
     for img, name in ((gray, "CharucoDetector"), (255 - gray, "CharucoDetector (inverted image)")):
-        cc, ci, _mc, _mi = det.detectBoard(img)
+        cc, ci, _mc, mi = det.detectBoard(img)
+        if mi is not None:
+            u, n = np.unique(np.asarray(mi).ravel(), return_counts=True)
+            twice.update(int(i) for i in u[n > 1])
+            m, off = _misplaced_markers(board_ids, board_obj, np.asarray(mi).ravel(), _mc, float(target.marker))
+            if m > markers:
+                markers, misplaced = m, off
         if ci is None or len(ci) == 0:
             continue
         ids = np.asarray(ci, dtype=np.int64).ravel()
         if len(ids) > len(best[0]):
             best = (ids, np.asarray(cc, dtype=np.float64).reshape(-1, 2), name, img)
-    return best
+    return best + (twice, markers, misplaced)
+
+
+def _misplaced_markers(board_ids, board_obj, ids, corners, side: float) -> tuple[int, int]:
+    """Of the decoded markers with the board's ids: how many, and how many off a robust homography of
+    their corners on the board (RANSAC, a fifth of a marker side; fewer than 3 corners fit)."""
+    where = {int(b): k for k, b in enumerate(board_ids)}
+    keep = [j for j, i in enumerate(ids) if int(i) in where]
+    if len(keep) < 2:
+        return len(keep), 0
+    obj = board_obj[[where[int(ids[j])] for j in keep]].reshape(-1, 2)
+    img = np.concatenate([np.asarray(corners[j], np.float64).reshape(4, 2) for j in keep])
+    q = img.reshape(-1, 4, 2)
+    px = float(np.median(np.linalg.norm(q[:, 1] - q[:, 0], axis=1)))
+    H, inl = cv2.findHomography(obj, img, cv2.RANSAC, 0.2 * px)
+    if H is None:
+        return len(keep), len(keep)
+    return len(keep), int((inl.ravel().reshape(-1, 4).sum(1) < 3).sum())
 
 
 def detect_charuco(target, gray: np.ndarray):
@@ -202,7 +232,24 @@ def detect_charuco(target, gray: np.ndarray):
     raw = _charuco_raw(target, gray)
     ids, uv, name = raw[:3]
     if len(ids) < 4:
-        return None, None, f"ChArUco board {target.spec} not found (CharucoDetector found {len(ids)} corners)"
+        why = f"ChArUco board {target.spec} not found (CharucoDetector found {len(ids)} corners)"
+        twice = raw[4]
+        other = None
+        if target.squares_y % 2 == 0 and raw[5] >= 4 and not twice:  # the layouts differ for an even SY only
+            other = dataclasses.replace(target, legacy=not target.legacy)
+            found = len(_charuco_raw(other, gray)[0])
+        if other is not None and found >= 4:
+            why += (f": with the layout {'of OpenCV 4.6 and later' if target.legacy else 'of OpenCV before 4.6'} "
+                    f"CharucoDetector finds {found}: give {other.spec}")
+        elif twice:
+            why += (f": {len(twice)} marker ids were decoded more than once ({', '.join(map(str, sorted(twice)[:5]))}"
+                    f"{', ...' if len(twice) > 5 else ''}), so OpenCV matches no single board: several copies of "
+                    "the board (or boards of the same dictionary) in the image; cover all but one")
+        elif raw[5] >= 4 and raw[6] >= raw[5] / 2:
+            why += (f": {raw[6]} of the {raw[5]} markers of its ids decoded are not where the board puts them: is "
+                    "the board another size (SXxSY: squares along X x along Y) or its layout OpenCV's before 4.6 "
+                    "(:legacy)?")
+        return None, None, why
     img = raw[3]
     obj_xy = target.object_points()[:, :2]
     unit = float(target.square)
@@ -232,8 +279,9 @@ def _aruco_params():
     return p
 
 
-def _tag_quads(gray: np.ndarray, n_tags: int) -> dict[int, list[np.ndarray]]:
-    """id -> candidate quads (4, 2) (OpenCV corner order) from the image at full and double size."""
+def _tag_quads(gray: np.ndarray, n_tags: int, beyond: set | None = None) -> dict[int, list[np.ndarray]]:
+    """id -> candidate quads (4, 2) (OpenCV corner order) from the image at full and double size; the
+    ids of 36h11 tags beyond ``0 .. n_tags - 1`` are added to ``beyond``."""
     dic = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
     det = cv2.aruco.ArucoDetector(dic, _aruco_params())
     out: dict[int, list[np.ndarray]] = {}
@@ -244,6 +292,8 @@ def _tag_quads(gray: np.ndarray, n_tags: int) -> dict[int, list[np.ndarray]]:
         if ids is None:
             continue
         for c, i in zip(corners, np.asarray(ids).ravel()):
+            if i >= n_tags and beyond is not None:
+                beyond.add(int(i))
             if 0 <= i < n_tags:
                 # pixel centres: u_small = (u_big + 1/2) / sc - 1/2
                 out.setdefault(int(i), []).append((np.asarray(c, np.float64).reshape(4, 2) + 0.5) / sc - 0.5)
@@ -256,10 +306,11 @@ def detect_aprilgrid(target, gray: np.ndarray):
     best = None
     for img, name in ((gray, "ArucoDetector APRILTAG_36h11"),
                       (255 - gray, "ArucoDetector APRILTAG_36h11 (inverted image)")):
-        quads = _tag_quads(img, target.n_tags)
+        far: set = set()
+        quads = _tag_quads(img, target.n_tags, far)
         if best is None or len(quads) > len(best[0]):
-            best = (quads, img, name)
-    quads, img, name = best
+            best = (quads, img, name, far)
+    quads, img, name, beyond = best
     if not quads:
         return None, None, f"AprilGrid {target.spec} not found (no tag of 36h11 ids 0..{target.n_tags - 1})"
     obj_xy = target.object_points()[:, :2]
@@ -275,6 +326,7 @@ def detect_aprilgrid(target, gray: np.ndarray):
     if not tids:
         return None, None, f"AprilGrid {target.spec}: tag detections are inconsistent"
     tids = np.array(tids)
+    misplaced = tids[:0]
     ids = corner_ids[tids].ravel()
     uv = np.concatenate(tuv)
     # a tag at the wrong place (a wrong id) does not fit the others: robust homography
@@ -282,13 +334,27 @@ def detect_aprilgrid(target, gray: np.ndarray):
         Hg, inl = cv2.findHomography(obj_xy[ids], uv, cv2.RANSAC, 0.2 * _median_tag_px(uv))
         if Hg is not None:
             tag_ok = inl.ravel().reshape(-1, 4).sum(1) >= 3
+            misplaced = np.sort(tids[~tag_ok])
+            # tags of the grid's ids decoded where the grid does not put them, beside tags beyond its ids:
+            # a larger board (its first rows coincide with the grid's); lens distortion alone misplaces
+            # fewer than it keeps (at most 7 of 35 on a rendered 1280 x 800 kb4 view) and no id is beyond
+            grid = f"{target.tag_cols}x{target.tag_rows}"
+            if beyond and len(misplaced) >= max(2, int(tag_ok.sum())):
+                return None, None, (f"AprilGrid {target.spec}: {len(misplaced)} of the {len(tids)} tags of ids "
+                                    f"0..{target.n_tags - 1} decoded are not where a {grid} grid puts them, and tags "
+                                    f"up to id {max(beyond)} were decoded too: the board is larger (give its tag "
+                                    "columns x rows in the target)")
             ids = corner_ids[tids[tag_ok]].ravel()
             uv = np.concatenate([tuv[i] for i in np.flatnonzero(tag_ok)]) if tag_ok.any() else uv[:0]
     unit = float(target.tag_size)
     frac = float(target.x_extent) / unit
     ids, uv, ref = _refine_found(img, obj_xy, ids, uv, unit, frac)
     if len(ids) < 4:
-        return None, None, f"AprilGrid {target.spec}: the tag corners are not X-corners"
+        why = f"AprilGrid {target.spec}: the tag corners are not X-corners"
+        if len(misplaced):
+            why += (f" ({len(misplaced)} of the {len(tids)} tags decoded are not where a "
+                    f"{target.tag_cols}x{target.tag_rows} grid puts them: is the board another size?)")
+        return None, None, why
 
     def verify(tag: int, quad_uv: np.ndarray) -> bool:
         return target.decodes(img, tag, quad_uv)
