@@ -297,3 +297,15 @@ def test_covariance_of_a_system_that_is_not_finite_is_nan_and_singular():
     cov_rr, cov_ee, rank_ok, null = schur_covariance(sys_)
     assert not rank_ok and null is None
     assert np.isnan(cov_rr).all() and np.isnan(cov_ee).all() and cov_ee.shape == (1, 2, 2)
+
+
+def test_stop_is_a_string_enum_on_every_supported_python():
+    # enum.StrEnum is Python 3.11; on 3.10 (requires-python >= 3.10) planecal keeps its behaviour
+    # (importing planecal failed there with an ImportError before)
+    import json
+
+    assert isinstance(Stop.STEP, str) and Stop.STEP == "step"
+    assert str(Stop.MAX_ITERATIONS) == f"{Stop.MAX_ITERATIONS}" == "max_iterations"
+    assert f"{Stop.COST:>6}|" == "  cost|"
+    assert json.dumps({"stop": Stop.FLOOR}) == '{"stop": "floor"}'
+    assert Stop("stalled") is Stop.STALLED

@@ -20,10 +20,24 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from enum import StrEnum
+from enum import Enum
 from typing import Protocol
 
 import numpy as np
+
+try:
+    from enum import StrEnum
+except ImportError:  # Python 3.10 (requires-python >= 3.10): the 3.11 class's behaviour, as far as Stop uses it
+
+    class StrEnum(str, Enum):  # type: ignore[no-redef]
+        """``enum.StrEnum`` of Python 3.11: members are strings, and ``str``/``format`` give the value."""
+
+        def __str__(self) -> str:
+            return str.__str__(self)
+
+        def __format__(self, spec: str) -> str:
+            return str.__format__(str(self), spec)
+
 
 _DEBUG = bool(os.environ.get("PLANECAL_DEBUG_LM"))
 
