@@ -98,14 +98,16 @@ def test_command_of_finds_the_command_or_leaves_it_to_the_full_parser(args, name
 def test_the_program_freezes_what_is_left_for_its_exit_and_a_caller_of_main_keeps_its_collector():
     """Run as the program (argv None), main ends with gc.freeze (the interpreter's final collections
     over the objects left cost ~40 ms of a calibrate run), also when argparse exits; main(argv), in
-    a process that goes on, does not."""
+    a process that goes on, does not. Counted from the interpreter's own start (Python 3.12.1 starts
+    with 375 objects frozen, 3.10, 3.11 and 3.13 with none)."""
     code = ("import gc, sys, planecal.cli.main as m\n"
-            "print(m.main(['--version']), gc.get_freeze_count())\n"
+            "n0 = gc.get_freeze_count()\n"
+            "print(m.main(['--version']), gc.get_freeze_count() - n0)\n"
             "sys.argv = ['planecal', sys.argv[1]]\n"
             "try:\n"
-            "    print(m.main(), gc.get_freeze_count() > 0)\n"
+            "    print(m.main(), gc.get_freeze_count() > n0)\n"
             "except SystemExit as exc:\n"
-            "    print(exc.code, gc.get_freeze_count() > 0)\n")
+            "    print(exc.code, gc.get_freeze_count() > n0)\n")
     for arg, code_of_run in (("--version", 0), ("--help", 0), ("--no-such-option", 2)):
         p = subprocess.run([sys.executable, "-c", code, arg], capture_output=True, text=True, check=True)
         lines = p.stdout.splitlines()
