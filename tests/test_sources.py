@@ -109,7 +109,12 @@ def test_header_size_of_every_parsed_format(ext, rng):
         img = img[:, :, 0]
     if ext in (".pfm", ".hdr"):
         img = img.astype(np.float32) / 255
-    ok, buf = cv2.imencode(ext, img)
+    try:
+        ok, buf = cv2.imencode(ext, img)
+    except cv2.error:
+        if ext != ".gif":
+            raise
+        pytest.skip(f"OpenCV {cv2.__version__} writes no GIF (4.11 and later do; pyproject admits 4.8)")
     assert ok, ext
     assert header_size(buf.tobytes()) == (53, 37), ext
 
@@ -545,3 +550,18 @@ def test_the_frame_rate_of_each_video_is_recorded(tmp_path):
     assert FrameSource([a, b]).fps == {a: 10.0, b: 25.0}
     cv2.imwrite(str(tmp_path / "c.png"), img)
     assert FrameSource([tmp_path / "c.png"]).fps == {}
+
+
+def test_opencv_s_log_is_silenced_and_restored_also_before_opencv_4_13(monkeypatch):
+    """``cv2.utils.logging`` is OpenCV 4.13's; 4.8-4.12 (pyproject: opencv-python-headless >= 4.8)
+    have ``cv2.getLogLevel``/``cv2.setLogLevel`` instead (every video input failed there with
+    ``AttributeError: module 'cv2.utils' has no attribute 'logging'``)."""
+    from planecal.sources import _quiet_opencv
+
+    levels = [3]
+    monkeypatch.delattr(cv2.utils, "logging", raising=False)
+    monkeypatch.setattr(cv2, "getLogLevel", lambda: levels[-1], raising=False)
+    monkeypatch.setattr(cv2, "setLogLevel", levels.append, raising=False)
+    with _quiet_opencv():
+        assert levels == [3, 0]
+    assert levels == [3, 0, 3]

@@ -542,12 +542,15 @@ class Frame:
 def _quiet_opencv():
     """OpenCV's and FFmpeg's own log lines off while a video is opened or read."""
     os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # read by OpenCV when FFmpeg is first used
-    level = cv2.utils.logging.getLogLevel()
-    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    log = getattr(cv2.utils, "logging", None)  # OpenCV >= 4.13; before, cv2.getLogLevel/setLogLevel (silent = 0)
+    get, set_, silent = (log.getLogLevel, log.setLogLevel, log.LOG_LEVEL_SILENT) if log is not None else (
+        cv2.getLogLevel, cv2.setLogLevel, 0)
+    level = get()
+    set_(silent)
     try:
         yield
     finally:
-        cv2.utils.logging.setLogLevel(level)
+        set_(level)
 
 
 #: Failed reads in a row after which a video is taken to end (OpenCV's reader stops at a frame it

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import cv2
+import numpy as np
 import pytest
 
 from planecal import FileFormatError, calibrate
@@ -46,8 +47,9 @@ def test_published_calibration_is_reproduced(obs):
 
 def test_zero_skew_matches_opencv(obs):
     r = calibrate(obs, distortion="k1,k2")
-    O = [v.object_points for v in obs.views]
-    I = [v.image_points for v in obs.views]
+    # float32: OpenCV 4.8 (pyproject admits it) takes no float64 points; later ones take both
+    O = [v.object_points.astype(np.float32) for v in obs.views]
+    I = [v.image_points.astype(np.float32) for v in obs.views]
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-15)
     flags = cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST
     rms, K, d, _, _ = cv2.calibrateCamera(O, I, (640, 480), None, None, flags=flags, criteria=crit)
