@@ -44,3 +44,12 @@ def test_log_colour_bar_labels_are_plain_numbers():
     texts = _texts(svg)
     assert "mathdefault" not in svg and "$\\" not in svg
     assert NAMES[0] in texts and "0.1" in texts and "1" in texts
+
+
+def test_scene_3d_draws_board_outlines_of_different_lengths():
+    # partial views give outlines of different vertex counts; matplotlib 3.9-3.10 (the newest on Python 3.10)
+    # autoscaled a 3-D collection through np.array of its segments and raised "inhomogeneous shape" on them
+    boards = [np.array([[0.0, 0, 500], [30, 0, 500], [30, 30, 500]]),
+              np.array([[0.0, 0, 600], [40, 0, 600], [40, 40, 600], [0, 40, 600], [-5, 20, 600]])]
+    svg = fg.scene_3d(boards, [("cam0", np.eye(3), np.zeros(3))], title="two boards", unit="mm")
+    assert svg.lstrip().startswith("<svg") and "two boards" in _texts(svg)

@@ -382,10 +382,15 @@ def scene_3d(boards, cameras, *, title: str, unit: str) -> str:
     P = _up(pts)
     lo, hi = P.min(0), P.max(0)
     mid, r = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 1e-9)
+    # outlines of one length (the last vertex repeated, segments of length zero): matplotlib 3.9-3.10, the
+    # newest on Python 3.10, autoscale a 3-D collection through np.array of its segments, which fails on
+    # outlines of different lengths (partial views)
+    outlines = [_up(np.vstack([b, b[:1]])) for b in boards]
+    n_vertices = max((len(o) for o in outlines), default=0)
+    outlines = [np.vstack([o, np.repeat(o[-1:], n_vertices - len(o), axis=0)]) for o in outlines]
     for k, (elev, azim, name) in enumerate(((20, -60, "oblique view"), (89, -90, "from above (x-z plane)"))):
         ax = fig.add_subplot(1, 2, k + 1, projection="3d")
-        ax.add_collection3d(Line3DCollection([_up(np.vstack([b, b[:1]])) for b in boards], colors="tab:blue",
-                                             linewidths=0.6, alpha=0.7))
+        ax.add_collection3d(Line3DCollection(outlines, colors="tab:blue", linewidths=0.6, alpha=0.7))
         for i, (cname, R, t) in enumerate(cameras):
             _frustum(ax, R, t, 0.05 * span, colors[i % len(colors)], cname)
         ax.view_init(elev=elev, azim=azim)
