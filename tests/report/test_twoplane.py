@@ -27,19 +27,38 @@ def test_world_unit_is_the_recorded_one_or_world_units(twoplane_camera):
     assert world_unit(type("NoObservations", (), {"observations": None})()) == "world units"
 
 
-def test_the_bootstrap_says_how_many_re_fits_failed_and_uses_the_files_limit(twoplane_camera):
+def test_the_bootstrap_says_how_many_re_fits_failed_and_uses_the_files_limit(twoplane_camera, monkeypatch):
     """fix4 #4: re-fits that failed were dropped without a word ("from 16 re-fits" of 40), and the re-fits used
     the default 100 iterations whatever the model was fitted with. Now they use the file's max_iterations,
-    the page says how many failed and why, and withholds the sigma when fewer than half succeed."""
+    the page says how many failed and why, and withholds the sigma when fewer than half succeed.
+
+    The failures are chosen here: which draws fail at a limit near the model's own iteration count depends on
+    the last bits of numpy's arithmetic (at max_iterations=11, 1 of 10 with numpy 2.4.6, none with 2.5.5)."""
     import dataclasses
 
-    # the model converges in 9 / 11 iterations (A,C / Bbar): with a limit of 11 one of 10 draws fails, of 10 six
+    import planecal.report.twoplane as tp
+    from planecal import ConvergenceError
+
+    real, limits, failing = tp.calibrate_twoplane, [], set()
+
+    def refit(observations, **kw):
+        limits.append(kw["max_iterations"])
+        if len(limits) in failing:
+            raise ConvergenceError("the two-plane calibration did not converge: the Levenberg-Marquardt "
+                                   f"estimation ran out of iterations (max_iterations={kw['max_iterations']})")
+        return real(observations, **{**kw, "max_iterations": 100})
+
+    monkeypatch.setattr(tp, "calibrate_twoplane", refit)
+    failing = {3}
     diag = twoplane_diagnostics(dataclasses.replace(twoplane_camera, max_iterations=11), trials=10)
+    assert limits == [11] * 10  # the file's limit
     assert diag.uncertainty is not None and "(9 re-fits)" in diag.uncertainty_title
     note = "1 of the 10 re-fits failed (1 ConvergenceError: the two-plane calibration did not converge"
     assert any(n.startswith(f"bootstrap: {note}") for n in diag.notes), diag.notes
     assert "max_iterations=11)" in diag.notes[-1] and note in diag.uncertainty_note
     assert "±" in diag.parameter_rows[0][1]
+    limits.clear()
+    failing = {1, 2, 4, 6, 7, 9}
     diag = twoplane_diagnostics(dataclasses.replace(twoplane_camera, max_iterations=10), trials=10)
     assert diag.uncertainty is None and "6 of the 10 re-fits failed" in diag.notes[-1]
     assert diag.uncertainty_note.startswith("no projection uncertainty: only 4 of the 10 re-fits of the bootstrap "
@@ -48,8 +67,11 @@ def test_the_bootstrap_says_how_many_re_fits_failed_and_uses_the_files_limit(two
         f"{world_unit(twoplane_camera)} (no sigma: only 4 of the 10 re-fits of the bootstrap succeeded)"] * 3
     assert "±" not in diag.parameter_rows[0][1]
     # without a recorded limit, the default of calibrate_twoplane
+    limits.clear()
+    failing = set()
     assert "re-fits failed" not in " ".join(twoplane_diagnostics(dataclasses.replace(
         twoplane_camera, max_iterations=None), trials=4).notes)
+    assert limits == [tp.DEFAULT_MAX_ITERATIONS] * 4
 
 
 def test_the_page_shows_the_warnings_of_the_model(twoplane_camera):
