@@ -303,7 +303,7 @@ def part_batch(tmp: Path, quick: bool, before: Path | None = None) -> dict:
     for tool, found in found_by.items():
         e = np.concatenate([matched_error(found[n], truth[n]) for n in found]) if found else np.zeros(0)
         acc[tool] = {"found": len(found), "rms": float(np.sqrt(np.mean(e**2))), "max": float(e.max())}
-    out = {"images": k, "size": size, "wall": runs, "cpu": cpu, "accuracy": acc}
+    out = {"images": len(truth), "size": size, "wall": runs, "cpu": cpu, "accuracy": acc}
     print(json.dumps(out), flush=True)
     return out
 
