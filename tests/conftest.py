@@ -16,6 +16,23 @@ import pytest
 DATA = Path(os.environ.get("PLANECAL_TEST_DATA", Path(__file__).resolve().parent.parent / "data"))
 
 
+def opencv_fisheye_observations(side: str = "left"):
+    """The corners of OpenCV's fisheye test set (``data/opencv_fisheye_chessboard``: ``left.xml`` or
+    ``right.xml`` with ``object.xml``, 34 views, 1280 x 800) as planecal Observations (board in mm)."""
+    import cv2
+
+    from planecal import Observations
+
+    def read(name, key, width):
+        fs = cv2.FileStorage(str(DATA / "opencv_fisheye_chessboard" / name), cv2.FILE_STORAGE_READ)
+        n = fs.getNode(key)
+        return np.array([n.at(i).real() for i in range(n.size())]).reshape(-1, width)
+
+    obj = [read("object.xml", f"image_{i}", 3) * 1000.0 for i in range(34)]
+    img = [read(f"{side}.xml", f"image_{i}", 2) for i in range(34)]
+    return Observations.from_arrays(obj, img, image_size=(1280, 800), units="mm")
+
+
 def run_cli(*args, cwd=None):
     """Run the real command ``python -m planecal ARGS``; returns (exit code, stdout, stderr)."""
     import subprocess

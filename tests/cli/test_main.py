@@ -132,33 +132,30 @@ def test_the_option_check_of_calibrate_imports_no_solver():
     assert eval(out[2]) == ["planecal.solvers", "planecal.solvers.options"]
 
 
+def _modules_after(command: str, out, prefixes: tuple[str, ...], n_images: int) -> str:
+    """Run ``planecal COMMAND`` on the first sample images in a fresh process; its exit code and the
+    sorted names of the loaded modules that start with one of ``prefixes``, as its last line."""
+    images = [str(p) for p in sorted((DATA / "opencv_stereo_chessboard").glob("left*.jpg"))[:n_images]]
+    code = ("import sys, planecal.cli.main as m\n"
+            "code = m.main(sys.argv[1:])\n"
+            f"print(code, sorted(k for k in sys.modules if k.startswith({prefixes!r})))\n")
+    p = subprocess.run([sys.executable, "-c", code, command, *images, "--target", "chessboard:9x6:30mm",
+                        "-o", str(out), "-q"], capture_output=True, text=True, check=True)
+    assert out.is_file(), p.stdout + p.stderr
+    return p.stdout.splitlines()[-1]
+
+
 def test_calibrate_from_images_imports_no_scipy(tmp_path):
     """The whole `planecal calibrate IMAGES` process: detection, solver, result file (scipy's import
     would cost ~0.15-0.4 s of every run; tests/targets/test_refine.py checks the detectors alone)."""
-    images = [str(p) for p in sorted((DATA / "opencv_stereo_chessboard").glob("left*.jpg"))[:4]]
-    code = ("import sys, planecal.cli.main as m\n"
-            "code = m.main(sys.argv[1:])\n"
-            "print(code, sorted({k.split('.')[0] for k in sys.modules if k.startswith('scipy')}))\n")
-    out = tmp_path / "camera.json"
-    p = subprocess.run([sys.executable, "-c", code, "calibrate", *images, "--target", "chessboard:9x6:30mm",
-                        "-o", str(out), "-q"], capture_output=True, text=True, check=True)
-    assert p.stdout.splitlines()[-1] == "0 []", p.stdout + p.stderr
-    assert out.is_file()
+    assert _modules_after("calibrate", tmp_path / "camera.json", ("scipy",), 4) == "0 []"
 
 
 def test_detect_imports_no_solver(tmp_path):
     """`planecal detect` needs no solver: the views' degeneracy test lives with the views
     (planecal.observations.view_problem); the detection imported planecal.solvers.single and its ~25
     modules at the end of every run (0.1-0.35 s of a 100-image detect on these machines)."""
-    images = [str(p) for p in sorted((DATA / "opencv_stereo_chessboard").glob("left*.jpg"))[:3]]
-    code = ("import sys, planecal.cli.main as m\n"
-            "code = m.main(sys.argv[1:])\n"
-            "print(code, sorted(k for k in sys.modules if k.startswith(('planecal.solvers', 'planecal.optim'))))\n")
-    out = tmp_path / "obs.json"
-    p = subprocess.run([sys.executable, "-c", code, "detect", *images, "--target", "chessboard:9x6:30mm",
-                        "-o", str(out), "-q"], capture_output=True, text=True, check=True)
-    assert p.stdout.splitlines()[-1] == "0 []", p.stdout + p.stderr
-    assert out.is_file()
+    assert _modules_after("detect", tmp_path / "obs.json", ("planecal.solvers", "planecal.optim"), 3) == "0 []"
 
 
 def test_preload_imports_the_modules_and_finds_the_blas_libraries():

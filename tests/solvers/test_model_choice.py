@@ -199,18 +199,9 @@ def test_an_undetermined_fit_does_not_win_within_the_noise_on_opencv_left_images
 def test_an_undetermined_fit_does_not_win_within_the_noise_on_a_fisheye():
     """Probe real #3, OpenCV's fisheye left.xml corners: omni won on 0.2400 px against kb4's 0.2468 px (3 %,
     on 7 views within the paired test's noise) with fx 1742 +- 161 and fy-xi correlation 1.0000."""
-    import cv2
+    from conftest import opencv_fisheye_observations
 
-    from conftest import DATA
-
-    def read(name, key, width):
-        fs = cv2.FileStorage(str(DATA / "opencv_fisheye_chessboard" / name), cv2.FILE_STORAGE_READ)
-        n = fs.getNode(key)
-        return np.array([n.at(i).real() for i in range(n.size())]).reshape(-1, width)
-
-    obj = [read("object.xml", f"image_{i}", 3) * 1000.0 for i in range(34)]
-    img = [read("left.xml", f"image_{i}", 2) for i in range(34)]
-    obs = planecal.Observations.from_arrays(obj, img, image_size=(1280, 800), units="mm")
+    obs = opencv_fisheye_observations()
     r = planecal.calibrate(obs, model="auto")
     sel = r.init["model_selection"]
     rows = {c["model"]: c for c in sel["candidates"] if "held_out_rms" in c}

@@ -381,20 +381,9 @@ def test_a_fold_inside_the_image_is_named_with_its_cause():
 
 
 def test_the_fisheye_set_as_opencv5_warns_of_its_fold_and_kb4_does_not():
-    import cv2
+    from conftest import opencv_fisheye_observations
 
-    from conftest import DATA
-
-    def read(name, key, width):
-        fs = cv2.FileStorage(str(DATA / "opencv_fisheye_chessboard" / name), cv2.FILE_STORAGE_READ)
-        n = fs.getNode(key)
-        return np.array([n.at(i).real() for i in range(n.size())]).reshape(-1, width)
-
-    obj = [read("object.xml", f"image_{i}", 3) * 1000.0 for i in range(34)]
-    img = [read("left.xml", f"image_{i}", 2) for i in range(34)]
-    from planecal import Observations
-
-    obs = Observations.from_arrays(obj, img, image_size=(1280, 800), units="mm")
+    obs = opencv_fisheye_observations()
     o5 = [w for w in calibrate(obs).warnings if "folds inside the image" in w]
     assert len(o5) == 1 and "the views reach the fold" in o5[0] and "model='kb4'" in o5[0]
     assert not [w for w in calibrate(obs, model="kb4").warnings if "folds inside" in w]
