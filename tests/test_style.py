@@ -71,3 +71,16 @@ def test_every_docs_section_citation_resolves():
                     missing.append(f"{p.relative_to(ROOT)}: docs/{m.group(1)} has no section §{sec}")
     assert n > 50, f"only {n} section citations found: the pattern no longer matches the code"
     assert not missing, "\n".join(missing)
+
+
+def test_test_modules_outside_packages_have_unique_names():
+    """pytest imports a test module outside a package by its base name: two of one name (tests/io/test_opencv.py and
+    tests/models/test_opencv.py) stop the whole collection ('import file mismatch') on a clean clone, while a tree
+    that ran one of them before does not show it."""
+    from collections import Counter
+    from pathlib import Path
+
+    tests = Path(__file__).resolve().parent
+    loose = [p for p in tests.rglob("test_*.py") if not (p.parent / "__init__.py").exists()]
+    twice = sorted(n for n, k in Counter(p.name for p in loose).items() if k > 1)
+    assert not twice, f"test modules of one name outside a package: {twice} (rename one, e.g. test_<area>_<name>.py)"
