@@ -240,3 +240,38 @@ def test_videos_at_different_frame_rates_are_refused_before_any_detection(tmp_pa
     code, _, err = run("calibrate-rig", "--camera", f"A={tmp_path / 'a.avi'}", "--camera", f"C={tmp_path / 'c.avi'}",
                        "--target", "chessboard:9x6:30mm", "-o", tmp_path / "r.json", "-q")
     assert code == 2 and "frame rates" not in err
+
+
+def test_the_frame_rate_check_judges_every_pair_and_unknown_frame_counts(monkeypatch):
+    """review 7 F1: a container without a frame count (0) made the drift 0, so 10 and 20 fps passed; only the
+    slowest and the fastest video were compared, so three videos passed or not by their order; 30 and 29.97 fps
+    over 1800 frames (1.8 frames apart) were not tested."""
+    from pathlib import Path
+
+    import planecal.sources as sources
+    from planecal._errors import InputError
+    from planecal.cli.rig import _check_frame_rates
+
+    table = {}
+
+    class Source:  # (FrameSource's rates and counts, without videos)
+        def __init__(self, videos):
+            self.fps = {v: table[v.name][0] for v in videos}
+            self.frame_counts = {v: table[v.name][1] for v in videos}
+
+    monkeypatch.setattr(sources, "FrameSource", Source)
+
+    def check(*cams):
+        table.clear()
+        table.update({name: (fps, n) for name, fps, n in cams})
+        _check_frame_rates([(name[0], [Path(name)]) for name, _, _ in cams], (".avi",))
+
+    check(("a.avi", 30.0, 300), ("b.avi", 29.97, 300))  # 0.3 frames apart by frame 300: paired
+    with pytest.raises(InputError, match=r"by frame 1800 they are 1\.8 frames apart"):
+        check(("a.avi", 30.0, 1800), ("b.avi", 29.97, 1800))
+    with pytest.raises(InputError, match="run at different frame rates"):  # no frame count in the container
+        check(("a.avi", 10.0, 0), ("b.avi", 20.0, 0))
+    for order in ((("x.avi", 30.0, 100), ("y.avi", 29.97, 9000), ("z.avi", 30.0, 9000)),
+                  (("z.avi", 30.0, 9000), ("x.avi", 30.0, 100), ("y.avi", 29.97, 9000))):
+        with pytest.raises(InputError, match="camera y .* and camera z |camera y .*camera z"):
+            check(*order)

@@ -138,14 +138,26 @@ def _check_frame_rates(inputs: list[tuple[str, list[Path]]], video_suffixes) -> 
                     counts[(name, path)] = source.frame_counts.get(path, 0)
     if len(rates) < 2:
         return
-    (a, fa), (b, fb) = min(rates.items(), key=lambda kv: kv[1]), max(rates.items(), key=lambda kv: kv[1])
-    n = min(counts[a], counts[b])  # (the frames the two have in common)
-    drift = n * (fb - fa) / fb  # frames by which frame n of the two lies apart
+    worst = None
+    keys = list(rates)
+    for i, a in enumerate(keys):  # every pair of the cameras' videos (not only the slowest with the fastest)
+        for b in keys[i + 1:]:
+            if a[0] == b[0]:
+                continue  # (two videos of one camera are not paired with each other)
+            fa, fb = sorted((rates[a], rates[b]))
+            known = [n for n in (counts[a], counts[b]) if n > 0]
+            # the frames the two have in common; a container that states no frame count: judged by the rates
+            # alone, frames by the rate difference's own scale (0.1 % is 1 frame in 1000)
+            n = min(known) if known else 1000
+            drift = n * (fb - fa) / fb
+            if worst is None or drift > worst[0]:
+                worst = (drift, n, *(sorted((a, b), key=lambda k: rates[k])))
+    drift, n, a, b = worst
     if drift > FPS_DRIFT_FRAMES:
         raise InputError(
-            f"the videos of camera {a[0]} ({a[1].name}, {fa:g} frames/s) and camera {b[0]} ({b[1].name}, {fb:g} "
-            f"frames/s) run at different frame rates: a rig pairs its cameras' frames by number, and frame k of the "
-            f"two is not one instant (by frame {n} they are {drift:.3g} frames apart)",
+            f"the videos of camera {a[0]} ({a[1].name}, {rates[a]:g} frames/s) and camera {b[0]} ({b[1].name}, "
+            f"{rates[b]:g} frames/s) run at different frame rates: a rig pairs its cameras' frames by number, and "
+            f"frame k of the two is not one instant (by frame {n} they are {drift:.3g} frames apart)",
             hint="record the cameras at one frame rate (synchronised), or resample one video to the other's rate, "
                  "or give images of the frames taken together, numbered once per frame")
 

@@ -461,31 +461,33 @@ RECTIFIED_MIN_SHARE = 0.01
 
 
 def _check_rectified_views(cams, rotations, K, size, b_from_a: Pose, names) -> None:
-    """Refuse a rectification whose rectified view of a camera sees (almost) nothing of its image.
+    """Refuse a rectification whose rectified view of a camera sees (almost) nothing of that camera's image.
 
     That is a pair whose baseline runs (nearly) along the viewing direction (one camera ahead of the
     other): the rectified frames look along the baseline's normal, tens of degrees to 90 degrees from the
     cameras' axes, and with ``alpha=None`` the principal point lands at hundreds of thousands of pixels
-    with two empty maps (``b_from_a = (I, [0, 0, 0.1])``: -6e5 px). A converging pair whose rectified views
-    keep a strip of each image is not refused."""
+    with two empty maps (``b_from_a = (I, [0, 0, 0.1])``: -6e5 px). Measured as the share of a lattice of
+    the camera's image whose rays land inside the rectified image (a converging pair at ``alpha=1``, squeezed
+    small but whole, keeps all of it)."""
     w, h = size
-    uu, vv = np.meshgrid(np.linspace(0.0, w - 1.0, 32), np.linspace(0.0, h - 1.0, 24))
-    rays = np.stack([uu.ravel(), vv.ravel(), np.ones(uu.size)], -1) @ np.linalg.inv(K).T
+    t = np.asarray(b_from_a.t, dtype=np.float64)
+    bases = (-np.asarray(b_from_a.R).T @ t, t)  # the other camera's centre in each camera's frame
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-        for cam, R, name in zip(cams, rotations, names):
-            uv = cam.project(rays @ R)  # (rectified ray X_new = R X_cam: X_cam = R^T X_new)
+        for cam, R, name, base in zip(cams, rotations, names, bases):
             sw, sh = cam.image_size
-            inside = np.isfinite(uv).all(1) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= sw - 0.5) & (uv[:, 1] >= -0.5) & (
-                uv[:, 1] <= sh - 0.5)
+            uu, vv = np.meshgrid(np.linspace(0.0, sw - 1.0, 32), np.linspace(0.0, sh - 1.0, 24))
+            d, ok = cam.backproject(np.stack([uu.ravel(), vv.ravel()], -1))
+            X = d @ np.asarray(R).T  # (X_new = R X_cam)
+            uv = (X[:, :2] / X[:, 2:3]) * np.diag(K)[:2] + K[:2, 2]
+            inside = ok & (X[:, 2] > 0) & np.isfinite(uv).all(1) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= w - 0.5) & (
+                uv[:, 1] >= -0.5) & (uv[:, 1] <= h - 0.5)
             if inside.mean() < RECTIFIED_MIN_SHARE:
-                a = cams[0]
-                axis = a.backproject(np.array([(a.image_size[0] - 1) / 2, (a.image_size[1] - 1) / 2]))[0]
-                base = -np.asarray(b_from_a.R).T @ np.asarray(b_from_a.t, dtype=np.float64)  # b's centre in a's frame
+                axis = cam.backproject(np.array([(sw - 1) / 2, (sh - 1) / 2]))[0]
                 cos = abs(axis @ base) / max(float(np.linalg.norm(axis) * np.linalg.norm(base)), 1e-300)
                 ang = float(np.degrees(np.arccos(min(1.0, cos))))
                 raise InputError(
                     f"camera {name}'s rectified view sees {inside.mean():.1%} of its image: the baseline runs "
-                    f"{ang:.0f} degrees from camera {names[0]}'s optical axis, so the rectified frames, which look "
+                    f"{ang:.0f} degrees from camera {name}'s optical axis, so the rectified frames, which look "
                     "along the baseline's normal, turn away from the images (one camera ahead of the other); such "
                     "a pair has no side-by-side rectification",
                     hint="rectify pairs whose cameras stand side by side (or one above the other) and look the same "
