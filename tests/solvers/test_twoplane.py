@@ -625,7 +625,7 @@ def test_direct_construction_checks_the_fields(key, value, match):
     with pytest.raises(InputError, match=match):
         dataclasses.replace(tp, **{key: value})
     if tp.perspectivity:
-        with pytest.raises(InputError, match="needs the matrix C"):
+        with pytest.raises(InputError, match="needs the matrix 'C'"):
             dataclasses.replace(tp, C=None)
 
 

@@ -214,7 +214,8 @@ class TwoPlaneCamera:
             if not isinstance(m, RationalMap):
                 raise InputError(f"{key} must be a RationalMap, got {type(m).__name__}")
             if m.order != self.order:
-                raise InputError(f"mapping {key} is of order {m.order}, the camera's order is {self.order}")
+                raise InputError(f"the mappings' orders differ from 'order' ({self.order}): mapping {key} is of "
+                                 f"order {m.order}")
         if self.centre_plane1 is None:
             raise InputError("centre_plane1 must hold the 3 coordinates of the perspective centre in O1 (mm), got None")
         for key, shape in (("centre_plane1", (3,)), ("C", (3, 3))):
@@ -231,9 +232,9 @@ class TwoPlaneCamera:
                                  f"{'' if np.all(np.isfinite(a)) else ' with non-finite values'}")
             setattr(self, key, a.reshape(shape))
         if self.perspectivity and self.C is None:
-            raise InputError("a model with the perspectivity needs the matrix C (pi1 -> pi2)")
+            raise InputError("a model with the perspectivity needs the matrix 'C' (pi1 -> pi2)")
         if not self.perspectivity and self.Abar is None:
-            raise InputError("a model without the perspectivity needs the projection mapping Abar")
+            raise InputError("a model without the perspectivity needs the mapping 'Abar' (the projection of plane 1)")
         if isinstance(self.margin, bool) or not isinstance(self.margin, int | float | np.integer | np.floating):
             raise InputError(f"margin must be a non-negative number of pixels, got {self.margin!r}")
         self.margin = float(self.margin)
@@ -421,12 +422,6 @@ class TwoPlaneCamera:
                                           hint="the file was edited or damaged: correct the field, or calibrate again")
             maps = {key: RationalMap.from_dict(d[key], f"{where}: {key}") for key in ("A", "B", "Bbar")}
             maps["Abar"] = None if d.get("Abar") is None else RationalMap.from_dict(d["Abar"], f"{where}: Abar")
-            if fields["perspectivity"] and C is None:
-                raise FileFormatError(f"{where}: a model with the perspectivity needs the matrix 'C'")
-            if not fields["perspectivity"] and maps["Abar"] is None:
-                raise FileFormatError(f"{where}: a model without the perspectivity needs the mapping 'Abar'")
-            if any(m is not None and m.order != fields["order"] for m in maps.values()):
-                raise FileFormatError(f"{where}: the mappings' orders differ from 'order' ({fields['order']})")
             cam = cls(
                 **fields,
                 **maps,
