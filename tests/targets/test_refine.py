@@ -88,6 +88,11 @@ def test_model_jacobian_matches_central_differences(rng):
     assert J32.dtype == np.float32
     np.testing.assert_allclose(J32, J, rtol=0, atol=1e-5 * np.abs(J).max())
     np.testing.assert_allclose(v32, _model(p, x, y, False)[0], rtol=0, atol=1e-4)
+    # with the roots of the weights, every row is scaled by them and the values are not
+    sw = rng.uniform(0.1, 1.0, (2, 30))
+    vw, Jw = _model(p, x, y, True, np.float64, sw)
+    np.testing.assert_allclose(Jw, J * sw[:, None, :], rtol=1e-12, atol=1e-12 * np.abs(J).max())
+    np.testing.assert_array_equal(vw, _model(p, x, y, False)[0])
 
 
 def test_fit_recovers_a_sharp_corner_exactly(rng):

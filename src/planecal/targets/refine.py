@@ -137,11 +137,13 @@ def subpix(gray: np.ndarray, uv: np.ndarray, window: int) -> np.ndarray:
     return ref
 
 
-def _model(p: np.ndarray, x: np.ndarray, y: np.ndarray, jac: bool, dtype=np.float64):
+def _model(p: np.ndarray, x: np.ndarray, y: np.ndarray, jac: bool, dtype=np.float64, sw: np.ndarray | None = None):
     """Model values ``(N, P)`` and, with ``jac``, the Jacobian ``(N, 7, P)`` (one row per parameter).
 
     ``p (N, 7)`` the parameters (float64; the corner relative to the pixel offsets' origin),
-    ``x, y (N, P)`` or ``(1, P)`` the pixel offsets; the per-pixel work is done in ``dtype``.
+    ``x, y (N, P)`` or ``(1, P)`` the pixel offsets; the per-pixel work is done in ``dtype``;
+    ``sw (N, P)``, if given: every row of the Jacobian is multiplied by it (the square roots of
+    the fit's weights; the model values are not).
     With ``z_i = d_i / (sqrt(2) sigma)``: ``df/dz_1 = A erf'(z_1) erf(z_2)``, and ``z_i`` depends on
     the corner through ``d_i``, on ``theta_i`` through ``n_i``, on ``log sigma`` as ``-z_i``.
     """
@@ -152,52 +154,59 @@ def _model(p: np.ndarray, x: np.ndarray, y: np.ndarray, jac: bool, dtype=np.floa
     S2, C2 = (np.sin(t2) * k).astype(f), (np.cos(t2) * k).astype(f)
     dx = x - cu.astype(f)
     dy = y - cv.astype(f)
+    tmp = np.empty(np.broadcast_shapes(dx.shape, dy.shape), f)
     z1 = C1 * dy
-    z1 -= S1 * dx
+    z1 -= np.multiply(S1, dx, out=tmp)
     z2 = C2 * dy
-    z2 -= S2 * dx
+    z2 -= np.multiply(S2, dx, out=tmp)
     E1, g1 = _erf(z1)
     E2, g2 = _erf(z2)
-    J = np.empty(dx.shape[:1] + (7,) + dx.shape[1:], f) if jac else None
+    J = np.empty(z1.shape[:1] + (7,) + z1.shape[1:], f) if jac else None
     E12 = np.multiply(E1, E2, out=J[:, 5] if jac else None)
     val = A.astype(f) * E12
     val += m.astype(f)
     if not jac:
         return val, None
     Ac = (A * _TWO_OVER_SQRTPI).astype(f)
-    b1, b2 = g1, g2  # df/dz_1, df/dz_2 (in place)
+    b1, b2 = g1, g2  # df/dz_1, df/dz_2 (in place), then times the weights' roots
     b1 *= E2
     b1 *= Ac
     b2 *= E1
     b2 *= Ac
-    for row, (b, c, s) in ((0, (b1, S1, S2)), (1, (b1, C1, C2))):
-        np.multiply(b, c, out=J[:, row])
-        J[:, row] += b2 * s
-    np.negative(J[:, 1], out=J[:, 1])
+    if sw is not None:
+        b1 *= sw
+        b2 *= sw
+        J[:, 5] *= sw
+        J[:, 4] = sw
+    else:
+        J[:, 4] = 1.0
+    # dz_i/dcu = -n_iu = S_i, dz_i/dcv = -n_iv = -C_i (with the 1 / (sqrt(2) sigma) in S, C)
+    np.multiply(b1, S1, out=J[:, 0])
+    J[:, 0] += np.multiply(b2, S2, out=tmp)
+    np.multiply(b1, -C1, out=J[:, 1])
+    J[:, 1] -= np.multiply(b2, C2, out=tmp)
     for row, b, C, S in ((2, b1, C1, S1), (3, b2, C2, S2)):  # dz/dtheta = -(C dx + S dy)
         t = J[:, row]
-        np.multiply(C, dx, out=t)
-        t += S * dy
+        np.multiply(dx, -C, out=t)
+        t -= np.multiply(S, dy, out=tmp)
         t *= b
-        np.negative(t, out=t)
-    J[:, 4] = 1.0
     np.multiply(b1, z1, out=J[:, 6])
-    J[:, 6] += b2 * z2
+    J[:, 6] += np.multiply(b2, z2, out=tmp)
     np.negative(J[:, 6], out=J[:, 6])
     return val, J
 
 
-def _normal_equations(p: np.ndarray, x: np.ndarray, y: np.ndarray, I: np.ndarray, wt: np.ndarray, dtype):
+def _normal_equations(p: np.ndarray, x: np.ndarray, y: np.ndarray, I: np.ndarray, sw: np.ndarray, dtype):
     """Weighted cost ``(N,)``, normal matrix ``H (N, 7, 7)`` and gradient ``g (N, 7)`` (float64) of
-    the model at ``p``; the per-pixel products in ``dtype``, the cost summed in float64 (its
-    changes near convergence are below float32's resolution of a sum of squares)."""
-    val, J = _model(p, x, y, True, dtype)
+    the model at ``p``; ``sw (N, P)`` the square roots of the pixels' weights. The per-pixel
+    products in ``dtype``, the cost summed in float64 (its changes near convergence are below
+    float32's resolution of a sum of squares)."""
+    val, J = _model(p, x, y, True, dtype, sw)
     r = np.subtract(I, val, out=val)
-    wr = wt * r
-    cost = np.einsum("np,np->n", wr.astype(np.float64), r.astype(np.float64))
-    g = np.matmul(J, wr[:, :, None])[..., 0].astype(np.float64)
-    Jw = J * wt[:, None, :]
-    H = np.matmul(Jw, J.transpose(0, 2, 1)).astype(np.float64)  # BLAS on the transposed view
+    r *= sw
+    cost = np.einsum("np,np->n", r, r, dtype=np.float64)
+    g = np.matmul(J, r[:, :, None])[..., 0].astype(np.float64)
+    H = np.matmul(J, J.transpose(0, 2, 1)).astype(np.float64)  # BLAS on the transposed view
     return cost, H, g
 
 
@@ -211,16 +220,16 @@ _FINE_TOL = 1e-3
 _SIGMA_RTOL = 1e-3
 
 
-def _gauss_newton(p: np.ndarray, x: np.ndarray, y: np.ndarray, I: np.ndarray, wt: np.ndarray,
+def _gauss_newton(p: np.ndarray, x: np.ndarray, y: np.ndarray, I: np.ndarray, sw: np.ndarray,
                   log_sigma_max: np.ndarray, iterations: int, tol: float, dtype=np.float32) -> np.ndarray:
     """Damped Gauss-Newton on the weighted model residuals of every corner at once.
 
     ``p (N, 7)`` the start (the corner relative to the offsets' origin), ``x, y`` the pixel
-    offsets ``(N, P)`` or ``(1, P)``, ``I, wt (N, P)`` the grey values and weights (all in
-    ``dtype``), ``log_sigma_max (N,)`` the upper bound of each corner's ``log sigma`` (its own
-    window's). A corner whose next step would move its position by less than ``tol`` px and its
-    blur by less than ``_SIGMA_RTOL`` (relative) takes that step without evaluating the model
-    there and leaves the batch, so every model evaluation but the first serves a step that
+    offsets ``(N, P)`` or ``(1, P)``, ``I, sw (N, P)`` the grey values and the square roots of
+    the pixels' weights (all in ``dtype``), ``log_sigma_max (N,)`` the upper bound of each
+    corner's ``log sigma`` (its own window's). A corner whose next step would move its position
+    by less than ``tol`` px and its blur by less than ``_SIGMA_RTOL`` (relative) takes that step
+    without evaluating the model there and leaves the batch, so every model evaluation but the first serves a step that
     matters; ``iterations`` bounds the steps.
     Returns the parameters (N, 7).
 
@@ -232,7 +241,7 @@ def _gauss_newton(p: np.ndarray, x: np.ndarray, y: np.ndarray, I: np.ndarray, wt
     p = p.copy()
     N = len(p)
     lam = np.full(N, 1e-3)
-    cost, H, g = _normal_equations(p, x, y, I, wt, dtype)
+    cost, H, g = _normal_equations(p, x, y, I, sw, dtype)
     per_corner = x.shape[0] == N and N > 1
     active = np.arange(N)  # corners still moving: the others are left out of further iterations
     eye = np.eye(7)
@@ -258,10 +267,10 @@ def _gauss_newton(p: np.ndarray, x: np.ndarray, y: np.ndarray, I: np.ndarray, wt
             if not len(a):
                 break
         if full:
-            cn, Hn, gn = _normal_equations(pn, x, y, I, wt, dtype)
+            cn, Hn, gn = _normal_equations(pn, x, y, I, sw, dtype)
         else:
             xa, ya = (x[a], y[a]) if per_corner else (x, y)
-            cn, Hn, gn = _normal_equations(pn, xa, ya, I[a], wt[a], dtype)
+            cn, Hn, gn = _normal_equations(pn, xa, ya, I[a], sw[a], dtype)
         better = cn < cost[a]
         b = a[better]
         p[b], H[b], g[b], cost[b] = pn[better], Hn[better], gn[better], cn[better]
@@ -357,58 +366,68 @@ def fit_xcorners(gray: np.ndarray, uv: np.ndarray, ex: np.ndarray, ey: np.ndarra
                                                  iterations=iterations)
         return out, ok, sig
     W = int(w.max())
-    off = np.arange(-W, W + 1)
-    oy, ox = np.meshgrid(off, off, indexing="ij")
-    ox, oy = ox.ravel().astype(np.float64), oy.ravel().astype(np.float64)
+    off = np.arange(-W, W + 1, dtype=np.float32)
+    oy, ox = (a.ravel() for a in np.meshgrid(off, off, indexing="ij"))  # (P,) pixel offsets
     h, wd = gray.shape
     base = np.where(np.isfinite(uv), np.round(uv), -1e6)  # a NaN start: no pixel, not ok
-    X = base[:, 0:1] + ox[None]
-    Y = base[:, 1:2] + oy[None]
-    r2 = ox[None] ** 2 + oy[None] ** 2
-    inside = (X >= 0) & (Y >= 0) & (X <= wd - 1) & (Y <= h - 1)
-    inwin = (np.abs(ox)[None] <= w[:, None]) & (np.abs(oy)[None] <= w[:, None])
+    bu, bv = base[:, 0:1], base[:, 1:2]
+    # grey values by flat index; windows that reach beyond the image (or have no start) are clipped
+    # to it, their pixels outside it get no weight
+    border = np.flatnonzero(((bu - W < 0) | (bv - W < 0) | (bu + W > wd - 1) | (bv + W > h - 1))[:, 0])
+    idx = (np.clip(bv, 0, h - 1) * wd + np.clip(bu, 0, wd - 1)).astype(np.intp) + (
+        oy.astype(np.intp) * wd + ox.astype(np.intp))[None]
+    inside = np.ones(idx.shape, bool)
+    if len(border):
+        Xb, Yb = bu[border] + ox[None], bv[border] + oy[None]
+        inside[border] = (Xb >= 0) & (Yb >= 0) & (Xb <= wd - 1) & (Yb <= h - 1)
+        idx[border] = (np.clip(Yb, 0, h - 1) * wd + np.clip(Xb, 0, wd - 1)).astype(np.intp)
+    I = (gray.reshape(-1)[idx] if gray.flags.c_contiguous else gray[idx // wd, idx % wd]).astype(np.float32)
+    inwin = np.maximum(np.abs(ox), np.abs(oy))[None] <= w[:, None]  # the square of half size w
     if extent is not None:
         with np.errstate(invalid="ignore", divide="ignore"):
-            Minv = np.linalg.inv(M)
-        rel = np.stack([base[:, 0:1] + ox[None] - uv[:, 0:1], base[:, 1:2] + oy[None] - uv[:, 1:2]], -1)
-        ab = np.einsum("nij,npj->npi", Minv, rel)
-        inwin &= (np.abs(ab) <= extent).all(-1)
-        wt = np.exp(-(ab**2).sum(-1) / (2.0 * (0.6 * extent) ** 2)) * (inside & inwin)
+            Minv = np.linalg.inv(M).astype(np.float32)
+        rx = ox[None] + (base[:, 0:1] - uv[:, 0:1]).astype(np.float32)  # pixel offsets from the start
+        ry = oy[None] + (base[:, 1:2] - uv[:, 1:2]).astype(np.float32)
+        a_ = Minv[:, 0, 0:1] * rx + Minv[:, 0, 1:2] * ry  # (a, b): in units of ex, ey
+        b_ = Minv[:, 1, 0:1] * rx + Minv[:, 1, 1:2] * ry
+        inwin &= (np.abs(a_) <= extent) & (np.abs(b_) <= extent)
+        wt = np.exp((np.square(a_) + np.square(b_)) * np.float32(-1.0 / (2.0 * (0.6 * extent) ** 2)))
     else:
-        wt = np.exp(-r2 / (2.0 * (0.6 * w[:, None]) ** 2)) * (inside & inwin)
-    Xi = np.clip(X, 0, wd - 1).astype(np.intp)
-    Yi = np.clip(Y, 0, h - 1).astype(np.intp)
-    I = gray[Yi, Xi].astype(np.float64)
+        wt = np.exp((ox * ox + oy * oy)[None] * (-1.0 / (2.0 * (0.6 * w) ** 2)).astype(np.float32)[:, None])
+    used = inside & inwin
+    wt *= used
 
     # start: edge angles from the board axes (the edges run along X and Y); contrast from the quadrants
     t1 = np.arctan2(ex[:, 1], ex[:, 0])
     t2 = np.arctan2(ey[:, 1], ey[:, 0])
     p = np.zeros((N, 7))
     p[:, 0], p[:, 1], p[:, 2], p[:, 3] = uv[:, 0] - base[:, 0], uv[:, 1] - base[:, 1], t1, t2
-    x_rel, y_rel = X - uv[:, 0:1], Y - uv[:, 1:2]
-    d1 = -np.sin(t1)[:, None] * x_rel + np.cos(t1)[:, None] * y_rel
-    d2 = -np.sin(t2)[:, None] * x_rel + np.cos(t2)[:, None] * y_rel
-    sgn = np.sign(d1 * d2)
-    wsum = np.maximum(wt.sum(1), 1e-12)
-    p[:, 4] = (wt * I).sum(1) / wsum
-    p[:, 5] = (wt * sgn * (I - p[:, 4:5])).sum(1) / np.maximum((wt * np.abs(sgn)).sum(1), 1e-12)
+    x_rel = ox[None] - p[:, 0:1].astype(np.float32)
+    y_rel = oy[None] - p[:, 1:2].astype(np.float32)
+    s1, c1, s2, c2 = (v.astype(np.float32)[:, None] for v in (np.sin(t1), np.cos(t1), np.sin(t2), np.cos(t2)))
+    sgn = np.sign((c1 * y_rel - s1 * x_rel) * (c2 * y_rel - s2 * x_rel))
+    wsum = np.maximum(wt.sum(1, dtype=np.float64), 1e-12)
+    p[:, 4] = np.einsum("np,np->n", wt, I, dtype=np.float64) / wsum
+    ws = wt * sgn
+    p[:, 5] = (np.einsum("np,np->n", ws, I, dtype=np.float64) - p[:, 4] * ws.sum(1, dtype=np.float64)) / np.maximum(
+        np.abs(ws).sum(1, dtype=np.float64), 1e-12)
     p[:, 6] = 0.0
     # the fit works on offsets from each corner's pixel ``base`` (small numbers: float32 holds them
     # to 1e-6 px); pixels of zero weight (outside a parallelogram or the image) are left out
-    xs, ys = ox[None].astype(np.float32), oy[None].astype(np.float32)
-    used = wt > 0
-    K = int(used.sum(1).max())
+    xs, ys = ox[None], oy[None]
+    n_used = used.sum(1)
+    K = int(n_used.max())
     if K < 0.85 * used.shape[1]:
         keep = np.argsort(~used, axis=1, kind="stable")[:, :K]  # each corner's pixels, in order
-        xs, ys = xs[0][keep], ys[0][keep]
+        xs, ys = ox[keep], oy[keep]
         I, wt = np.take_along_axis(I, keep, 1), np.take_along_axis(wt, keep, 1)
-    p = _gauss_newton(p, xs, ys, I.astype(np.float32), wt.astype(np.float32), np.log(0.5 * w + 1.0),
-                      iterations, _FINE_TOL)
+    p = _gauss_newton(p, xs, ys, I, np.sqrt(wt), np.log(0.5 * w + 1.0), iterations, _FINE_TOL)
     out = p[:, :2] + base
     moved = np.abs(out - uv).max(1)
     ang = np.abs(np.sin(p[:, 2] - p[:, 3]))
     sigma = np.exp(p[:, 6])
     ok = np.isfinite(out).all(1) & (moved <= 0.5 * w + 1.0) & (ang > 0.2) & (np.abs(p[:, 5]) > 1e-6)
-    ok &= ((inside & inwin).sum(1) >= 0.75 * inwin.sum(1)) & (inwin.sum(1) >= 12)
+    n_win = inwin.sum(1)
+    ok &= (n_used >= 0.75 * n_win) & (n_win >= 12)
     out[~ok] = uv[~ok]
     return out, ok, np.where(ok, sigma, np.nan)
