@@ -267,6 +267,11 @@ def detect_charuco(target, gray: np.ndarray):
 
 
 # ----------------------------------------------------------------------------- AprilGrid
+#: tags of the grid's ids decoded in the image as it is that settle the board's polarity: the inverted
+#: image (white tags on black, 40 % of the detection time) is searched only when fewer were found
+_POLARITY_TAGS = 4
+
+
 def _aruco_params():
     p = cv2.aruco.DetectorParameters()
     p.markerBorderBits = 2
@@ -306,6 +311,8 @@ def detect_aprilgrid(target, gray: np.ndarray):
     best = None
     for img, name in ((gray, "ArucoDetector APRILTAG_36h11"),
                       (255 - gray, "ArucoDetector APRILTAG_36h11 (inverted image)")):
+        if best is not None and len(best[0]) >= min(_POLARITY_TAGS, target.n_tags):
+            break  # the board is printed as Kalibr prints it: no need to look for an inverted one
         far: set = set()
         quads = _tag_quads(img, target.n_tags, far)
         if best is None or len(quads) > len(best[0]):
