@@ -185,6 +185,11 @@ def _grow(gray, obj_xy, ids, uv, unit, frac, ref, *, neighbour_dist, groups=None
 
 
 # ----------------------------------------------------------------------------- ChArUco
+#: ChArUco corners found in the image as it is that settle the board's polarity: the inverted image
+#: (light markers on dark) is searched only when fewer were found
+_POLARITY_CORNERS = 6
+
+
 def _charuco_raw(target, gray):
     det = cv2.aruco.CharucoDetector(target.board)
     best = (np.zeros(0, np.int64), np.zeros((0, 2)), "CharucoDetector", None)
@@ -194,6 +199,8 @@ def _charuco_raw(target, gray):
     board_ids = np.asarray(target.board.getIds()).ravel()
     board_obj = np.asarray(target.board.getObjPoints(), np.float64)[:, :, :2]  # (markers, 4, 2)
     for img, name in ((gray, "CharucoDetector"), (255 - gray, "CharucoDetector (inverted image)")):
+        if len(best[0]) >= _POLARITY_CORNERS:
+            break  # the board is printed as OpenCV draws it: no need to look for an inverted one
         cc, ci, _mc, mi = det.detectBoard(img)
         if mi is not None:
             u, n = np.unique(np.asarray(mi).ravel(), return_counts=True)
