@@ -177,3 +177,23 @@ def test_fixing_fx_under_a_fixed_aspect_is_refused_by_name():
     z = read_zhang1998(DATA / "zhang1998")
     with pytest.raises(InputError, match="fix fx conflicts with fix_aspect=True"):
         calibrate(z, fix_aspect=True, fix="fx", start={"fx": 830.0, "fy": 830.0})
+
+
+def test_start_values_must_be_numbers_as_every_other_option(zobs, rig):
+    """Sixth round: ``start={"fx": "540"}`` was taken as 540 (and ``True`` as 1.0) by the models' range check
+    (``float(v)``) while reject_outliers="3" or loss_scale="1" are refused; calibrate_rig's loss_scale="2"
+    ended in a TypeError from inside make_loss."""
+    from planecal.models import get_model
+
+    for value, kind in (("540", "a string"), (np.str_("540"), "a string"), (True, "a boolean"),
+                        (np.bool_(True), "a boolean"), (None, "a NoneType"), ([540.0], "a list")):
+        with pytest.raises(InputError, match=rf"^start: fx = .* is not a number \({kind}\)") as e:
+            calibrate(zobs, start={"fx": value})
+        assert "not '540'" in e.value.hint
+    with pytest.raises(InputError, match=r"^start: k3 = '0.1' is not a number \(a string\)"):
+        calibrate(zobs, distortion="k1,k2", start={"k3": "0.1"})  # a value held fixed (k3 not estimated)
+    lens = get_model("opencv5")  # numpy scalars and 0-d arrays are numbers
+    assert lens.check_ranges({"fx": np.float32(540), "cx": np.array(320), "k1": np.int64(0)}) == \
+        {"fx": 540.0, "cx": 320.0, "k1": 0.0}
+    with pytest.raises(InputError, match=r"^loss_scale must be a number \(pixels\), got '2'"):
+        calibrate_rig(rig, loss="huber", loss_scale="2")

@@ -188,7 +188,8 @@ class CameraModel(ABC):
         """``params`` if each parameter lies in :attr:`param_ranges`.
 
         ``params`` is a full vector (validated as :meth:`check_params`) or a dict name -> value
-        of some parameters (their names must be the model's, their values finite).
+        of some parameters (their names must be the model's, their values finite real numbers: a
+        string such as ``"540"`` or a boolean is refused, as by every other option).
 
         Raises
         ------
@@ -200,10 +201,15 @@ class CameraModel(ABC):
             items = []
             for name, v in params.items():
                 self.index(name)
-                try:
-                    v = float(v)
-                except (TypeError, ValueError):
-                    raise InputError(f"{what}{name} = {v!r} is not a number") from None
+                # a number only: float() took "540" (and True as 1) where every other option refuses strings
+                if isinstance(v, np.ndarray) and v.ndim == 0 and v.dtype.kind in "iuf":
+                    v = v[()]
+                if isinstance(v, bool | np.bool_) or not isinstance(v, int | float | np.integer | np.floating):
+                    kind = "a string" if isinstance(v, str) else "a boolean" if isinstance(v, bool | np.bool_) \
+                        else f"a {type(v).__name__}"
+                    raise InputError(f"{what}{name} = {v!r} is not a number ({kind})",
+                                     hint="give the values as numbers (e.g. 540.0, not '540')")
+                v = float(v)
                 if not np.isfinite(v):
                     raise InputError(f"{what}{name} = {v} is not a finite number")
                 items.append((name, v))

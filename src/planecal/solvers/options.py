@@ -243,6 +243,9 @@ def check_common_options(
     (``reject_outliers``: :func:`check_reject_outliers`; the command line checks it here with the others)."""
     n = _namer(names)
     check_int(max_iterations, n("max_iterations"), minimum=1)
+    if isinstance(loss_scale, bool) or not isinstance(loss_scale, int | float | np.integer | np.floating):
+        # (calibrate checked it itself; calibrate_rig reached make_loss's comparison: a TypeError)
+        raise InputError(f"{n('loss_scale')} must be a number (pixels), got {loss_scale!r}")
     check_reject_outliers(reject_outliers, n("reject_outliers"))
     for key, val in (("refine_board", refine_board), ("board_sigma_z", board_sigma_z),
                      ("image_sigma", image_sigma)):
