@@ -126,3 +126,34 @@ def test_collinear_image_points_are_refused_not_fitted_by_a_singular_homography(
     thin = np.c_[dst[:, 0], 5.0 + 1e-4 * (dst[:, 1] - dst[:, 1].mean())]
     H = homography_dlt(src, thin)
     confirm_equal(apply_homography(H, src), thin, atol=1e-6, what="a thin but non-degenerate view")
+
+
+def test_the_refusals_name_the_views_by_the_names_given(rng):
+    """Sixth round: the solvers pass the views' names (``names=obs.names``); without them the batch
+    positions are named as before."""
+    src = np.stack(np.meshgrid(np.arange(9.0), np.arange(6.0)), -1).reshape(-1, 2) * 25
+    H = _H(rng, 2)
+    dst = np.stack([apply_homography(H[i], src) for i in range(2)])
+    flat = dst.copy()
+    flat[1, :, 1] = 5.0
+    names = ["a.png", "b.png"]
+    for f in (homography_dlt, estimate_homographies):
+        with pytest.raises(DegenerateGeometryError, match=r"the image points of view 'b.png' are collinear"):
+            f(np.stack([src, src]), flat, names=names)
+        with pytest.raises(DegenerateGeometryError, match=r"the plane points of views 'a.png', 'b.png' are collinear"):
+            f(np.stack([src[:9], src[:9]]), dst[:, :9], names=names)
+        nan = dst.copy()
+        nan[0, 3, 0] = np.nan
+        with pytest.raises(InputError, match=r"^homography: 1 point of view 'a.png' has a NaN or infinite coordinate"):
+            f(np.stack([src, src]), nan, names=names)
+        mask = np.ones(dst.shape[:2], bool)
+        mask[1, 3:] = False
+        with pytest.raises(InputError, match=r"^homography: view 'b.png' has fewer than 4 points"):
+            f(np.stack([src, src]), dst, mask, names=names)
+        with pytest.raises(InputError, match=r"^homography: 1 names for 2 views"):
+            f(np.stack([src, src]), dst, names=["a.png"])
+    with pytest.raises(DegenerateGeometryError, match=r"the image points of view 'b.png' are collinear"):
+        refine_homographies(H, np.stack([src, src]), flat, names=names)
+    seven = [f"v{i}" for i in range(7)]  # long lists: the first five names and how many more
+    with pytest.raises(DegenerateGeometryError, match=r"views 'v0', 'v1', 'v2', 'v3', 'v4' and 2 more are"):
+        homography_dlt(np.stack([src[:9]] * 7), np.stack([dst[0, :9]] * 7), names=seven)

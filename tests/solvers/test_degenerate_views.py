@@ -90,3 +90,36 @@ def test_the_vectorised_view_check_agrees_with_an_svd_per_view():
             continue
         sv = np.linalg.svd(xy - xy.mean(0), compute_uv=False)
         assert (g is None) == bool(sv[1] > 1e-6 * sv[0]), (xy, g, sv)
+
+
+def _flatten(v):
+    """A view whose image points all lie on one image row (plane points spanning the board): the
+    homography refuses it."""
+    img = v.image_points.copy()
+    img[:, 1] = 200.0
+    return View(v.name, v.object_points, img, v.ids)
+
+
+def test_a_view_with_collinear_image_points_is_named_by_its_name(rng):
+    """Sixth round: reached from calibrate / calibrate_rig the homography's refusal named the batch
+    position (``views [3]``), not the view (``view 'v3'``) nor, in a rig, the camera."""
+    import pytest
+
+    from planecal import DegenerateGeometryError
+    from planecal.sim.rig_scene import random_rig_scene
+    from planecal.sim.rig_scene import synthesize as rig_synthesize
+    from planecal.solvers.single import calibrate
+
+    obs = _obs(rng, names=[f"left{i:02d}.png" for i in range(6)])
+    bad = Observations(obs.image_size, obs.views[:3] + [_flatten(obs.views[3])] + obs.views[4:])
+    with pytest.raises(DegenerateGeometryError,
+                       match=r"^homography: the image points of view 'left03.png' are collinear or coincident\nhint"):
+        calibrate(bad, distortion="none")
+    rig = rig_synthesize(random_rig_scene(2, 6, np.random.default_rng(3), skew=False), 0.1, np.random.default_rng(4))
+    name = list(rig.cameras)[1]
+    o = rig.cameras[name]
+    rig.cameras[name] = Observations(o.image_size, o.views[:2] + [_flatten(o.views[2])] + o.views[3:])
+    for method in ("factorization", "smz"):
+        with pytest.raises(DegenerateGeometryError, match=rf"^camera {name!r}: homography: the image points of "
+                           rf"view {o.views[2].name!r} are collinear"):
+            calibrate_rig(rig, distortion="none", method=method)

@@ -68,7 +68,17 @@ class HomographyFit:
     residuals: np.ndarray
 
 
-def _batch(src, dst, mask):
+def _views(idx, names) -> str:
+    """``views [8]`` (batch positions) or, given the views' ``names``, ``view 'left08.jpg'``
+    (the first five names and how many more): how the refusals name the views."""
+    idx = [int(i) for i in idx]
+    if names is None:
+        return f"views {idx}"
+    shown = ", ".join(repr(str(names[i])) for i in idx[:5]) + (f" and {len(idx) - 5} more" if len(idx) > 5 else "")
+    return f"view{'s' if len(idx) != 1 else ''} {shown}"
+
+
+def _batch(src, dst, mask, names=None):
     src = np.asarray(src, dtype=np.float64)
     dst = np.asarray(dst, dtype=np.float64)
     given = (src.shape, dst.shape)
@@ -86,14 +96,18 @@ def _batch(src, dst, mask):
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != src.shape[:2]:
             raise InputError(f"homography: expected a mask of shape {src.shape[:2]} (views, points), got {mask.shape}")
+    if names is not None and len(names) != src.shape[0]:
+        raise InputError(f"homography: {len(names)} names for {src.shape[0]} views")
     # a NaN or infinite coordinate made eigh raise numpy's "Eigenvalues did not converge"; on padding
     # (mask False) it is harmless and set to 0
     bad = ~(np.isfinite(src).all(-1) & np.isfinite(dst).all(-1))
     if np.any(bad & mask):
-        views = np.flatnonzero((bad & mask).any(1)).tolist()
+        views = np.flatnonzero((bad & mask).any(1))
         n = int(np.count_nonzero(bad & mask))
-        raise InputError(f"homography: {n} point{'s' if n != 1 else ''} of view{'s' if len(views) != 1 else ''} "
-                         f"{views} {'have' if n != 1 else 'has'} a NaN or infinite coordinate",
+        which = _views(views, names) if names is not None else \
+            f"view{'s' if len(views) != 1 else ''} {views.tolist()}"
+        raise InputError(f"homography: {n} point{'s' if n != 1 else ''} of {which} "
+                         f"{'have' if n != 1 else 'has'} a NaN or infinite coordinate",
                          hint="drop those points (or mark them False in the mask)")
     if np.any(bad):
         src = np.where(mask[..., None], src, 0.0)
@@ -170,8 +184,9 @@ def _fix_sign(H: np.ndarray, x: np.ndarray, y: np.ndarray, mask: np.ndarray) -> 
 class _Prepared:
     """Normalised coordinates of a batch, shared by the DLT and the refinement."""
 
-    def __init__(self, src, dst, mask):
+    def __init__(self, src, dst, mask, names=None):
         self.mask = mask
+        self.names = names
         self.w = mask.astype(np.float64)
         self.full = bool(mask.all())
         X, Y = np.ascontiguousarray(src[..., 0]), np.ascontiguousarray(src[..., 1])
@@ -192,7 +207,7 @@ class _Prepared:
             flat = _collinear(*pts, self.w)
             if flat.any():
                 raise DegenerateGeometryError(
-                    f"homography: the {what} points of views {np.flatnonzero(flat).tolist()} are collinear or "
+                    f"homography: the {what} points of {_views(np.flatnonzero(flat), names)} are collinear or "
                     "coincident",
                     hint="use views in which the target's points span two directions"
                     + ("" if what == "plane" else " in the image (a board seen edge-on, or points detected "
@@ -215,15 +230,15 @@ def _dlt(prep: _Prepared, weight: np.ndarray) -> np.ndarray:
     # degenerate (collinear) point sets: two (near-)null singular values
     ratio = np.sqrt(np.maximum(w[:, 1], 0.0) / np.maximum(w[:, -1], 1e-300))
     if np.any(ratio < 1e-6):
-        bad = np.flatnonzero(ratio < 1e-6).tolist()
+        bad = np.flatnonzero(ratio < 1e-6)
         raise DegenerateGeometryError(
-            f"homography: the plane points of views {bad} are collinear or coincident",
+            f"homography: the plane points of {_views(bad, prep.names)} are collinear or coincident",
             hint="use views in which the target's points span two directions",
         )
     return Q[:, :, 0].reshape(-1, 3, 3)
 
 
-def homography_dlt(src, dst, mask=None) -> np.ndarray:
+def homography_dlt(src, dst, mask=None, *, names=None) -> np.ndarray:
     """Normalised DLT (Hartley) for a batch of views.
 
     Parameters
@@ -234,24 +249,28 @@ def homography_dlt(src, dst, mask=None) -> np.ndarray:
         Same shape, image points in pixels.
     mask
         (V, N) boolean, True for real points; at least 4 per view, not all collinear.
+    names
+        Optional names of the V views (e.g. ``Observations.names``): the refusals name the views by
+        them (``view 'left08.jpg'``) instead of their batch positions (``views [8]``).
 
     Returns
     -------
     H
         (V, 3, 3) (or (3, 3)), unit Frobenius norm, sign fixed by cheirality.
     """
-    src, dst, mask, single = _batch(src, dst, mask)
-    _check_counts(mask)
-    prep = _Prepared(src, dst, mask)
+    src, dst, mask, single = _batch(src, dst, mask, names)
+    _check_counts(mask, names)
+    prep = _Prepared(src, dst, mask, names)
     H = prep.denormalise(_dlt(prep, prep.w))
     return H[0] if single else H
 
 
-def _check_counts(mask: np.ndarray) -> None:
+def _check_counts(mask: np.ndarray, names=None) -> None:
     counts = mask.sum(1)
     if np.any(counts < 4):
-        bad = np.flatnonzero(counts < 4).tolist()
-        raise InputError(f"homography: views {bad} have fewer than 4 points")
+        bad = np.flatnonzero(counts < 4)
+        raise InputError(f"homography: {_views(bad, names)} {'has' if names is not None and len(bad) == 1 else 'have'} "
+                         "fewer than 4 points")
 
 
 # Marquardt's damping schedule of the batched refinement (see the module docstring)
@@ -372,6 +391,7 @@ def refine_homographies(
     max_iter: int = 10,
     outlier_sigma: float = 4.0,
     min_outlier_px: float = 1.0,
+    names=None,
 ) -> HomographyFit:
     """Levenberg-Marquardt refinement of homographies on the image reprojection error.
 
@@ -387,12 +407,12 @@ def refine_homographies(
     ----------
     H
         (V, 3, 3) initial homographies (e.g. from :func:`homography_dlt`).
-    src, dst, mask
+    src, dst, mask, names
         As for :func:`homography_dlt`.
     """
-    src, dst, mask, single = _batch(src, dst, mask)
-    _check_counts(mask)
-    prep = _Prepared(src, dst, mask)
+    src, dst, mask, single = _batch(src, dst, mask, names)
+    _check_counts(mask, names)
+    prep = _Prepared(src, dst, mask, names)
     Hn = prep.normalise(np.asarray(H, dtype=np.float64).reshape(-1, 3, 3))
     Hn, inl = _robust_refine(
         prep, Hn, robust=robust, max_iter=max_iter, outlier_sigma=outlier_sigma, min_outlier_px=min_outlier_px
@@ -417,11 +437,13 @@ def estimate_homographies(
     max_iter: int = 10,
     outlier_sigma: float = 4.0,
     min_outlier_px: float = 1.0,
+    names=None,
 ) -> HomographyFit:
-    """Normalised DLT followed (optionally) by robust LM refinement; see the two functions."""
-    src, dst, mask, single = _batch(src, dst, mask)
-    _check_counts(mask)
-    prep = _Prepared(src, dst, mask)
+    """Normalised DLT followed (optionally) by robust LM refinement; see the two functions (``names``:
+    the views' names, for the refusals, as for :func:`homography_dlt`)."""
+    src, dst, mask, single = _batch(src, dst, mask, names)
+    _check_counts(mask, names)
+    prep = _Prepared(src, dst, mask, names)
     Hn = _dlt(prep, prep.w)
     Hn /= np.linalg.norm(Hn, axis=(1, 2), keepdims=True)
     inl = prep.mask

@@ -180,7 +180,8 @@ def implied_focal(camera: Camera, obs) -> float:
     if not use.any():
         return float("nan")
     obj, und, m = obj[use], np.where(m[use][..., None], und[use], 0.0), m[use]
-    H = estimate_homographies(obj[..., :2], und, m, max_iter=3).H
+    H = estimate_homographies(obj[..., :2], und, m, max_iter=3,
+                             names=[n for n, u in zip(obs.names, use) if u]).H
     fs = foreshortening(H, obj, m)
     keep = np.isfinite(fs) & (fs >= FRONTO_PARALLEL_THRESHOLD) & np.all(np.isfinite(H), (1, 2))
     if not keep.any():

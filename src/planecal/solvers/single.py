@@ -334,7 +334,7 @@ def calibrate(
     # a wide-angle lens does not map the board by a homography: its own initialisation
     wide = lens.family == "wide"
     # a few robust LM iterations suffice for initial values (the bundle does the rest)
-    hfit = None if wide else estimate_homographies(obj[..., :2], img, mask, max_iter=3)
+    hfit = None if wide else estimate_homographies(obj[..., :2], img, mask, max_iter=3, names=names)
     H = None if wide else hfit.H
     # (the fronto-parallel diagnosis and the critical-motion test need the foreshortening)
     fs_all = None if wide else foreshortening(H, obj, mask)

@@ -112,7 +112,7 @@ def zhang_camera(
     lens = get_model(model_name)
     obj, img, mask, _ = obs.padded(with_index=False)
     if H is None:
-        H = estimate_homographies(obj[..., :2], img, mask).H
+        H = estimate_homographies(obj[..., :2], img, mask, names=obs.names).H
     K0 = zhang_intrinsics(H, obs.image_size, skew=skew, fix_aspect=fix_aspect)
     p0 = lens.default_params(K0[0, 0], K0[1, 1], K0[0, 2], K0[1, 2])
     if skew:
@@ -178,7 +178,7 @@ def ideal_plane_poses(result: SMZCamera, obs: Observations) -> dict[str, Pose]:
         ideal = ideal[..., :2] / ideal[..., 2:3]  # (z = 1 for the perspective models; any ray length works)
     m = mask & valid.reshape(mask.shape)
     ideal = np.where(m[..., None], ideal, img)
-    H = estimate_homographies(obj[..., :2], ideal, m).H
+    H = estimate_homographies(obj[..., :2], ideal, m, names=obs.names).H
     R, t = poses_from_homographies(K, H)
     return {name: Pose(R[i], t[i]) for i, name in enumerate(obs.names)}
 

@@ -311,7 +311,8 @@ def _model_sets(sets: Sequence[CollinearSet], centre, k1p: float, k: float, obse
         v = views[name]
         P = v.object_points
         if len(P) >= 4 and np.ptp(P[:, 2]) <= 1e-9 * max(float(np.ptp(P[:, :2])), 1.0):
-            fit = estimate_homographies(P[:, :2], radial_correct(v.image_points, centre, k1p, k), robust=False)
+            fit = estimate_homographies(P[:, :2], radial_correct(v.image_points, centre, k1p, k), robust=False,
+                                        names=[name])
             planar[name] = radial_distort(apply_homography(fit.H, P[:, :2]), centre, k1p, k)[0]
     for ln, g in zip(sets, gid):  # (one small fit per other line, as line_bending)
         if ln.kind in ("row", "column") and ln.view in planar:

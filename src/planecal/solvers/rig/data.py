@@ -157,11 +157,14 @@ def _prepare(rig: RigObservations) -> _RigData:
 
     def homographies(o):
         ob, img, mask, _ = o.padded(with_index=False)
-        fit = estimate_homographies(ob[..., :2], img, mask)
+        fit = estimate_homographies(ob[..., :2], img, mask, names=o.names)
         return fit, (ob, img, mask)
 
-    for o in obs:
-        fit, pad = homographies(o)
+    for n, o in zip(names, obs):
+        try:
+            fit, pad = homographies(o)
+        except (InputError, DegenerateGeometryError) as exc:  # (whose view: the frame names are every camera's)
+            raise type(exc)(f"camera {n!r}: {exc.message}", exc.hint) from None
         H.append(fit.H)
         fits.append(fit)
         pads.append(pad)

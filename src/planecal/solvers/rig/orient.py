@@ -107,7 +107,7 @@ def _view_rotations(obs: Observations, H: np.ndarray | None = None) -> np.ndarra
     if H is None:
         obj, img, mask, _ = pad_views(obs.views, None)
         try:
-            H = homography_dlt(obj[..., :2], img, mask)
+            H = homography_dlt(obj[..., :2], img, mask, names=obs.names)
         except PlanecalError:
             return None
     W, Hh = obs.image_size
