@@ -780,3 +780,33 @@ def test_planes_close_together_for_the_working_distance_are_warned_about():
             w = calibrate_twoplane(Observations(obs.image_size, m, units="m"), order=1, max_iterations=500).warnings
             assert len(w) == 1 and " m apart at a working distance of 0.4" in w[0] and " mm" not in w[0], w
         assert not calibrate_twoplane(obs, order=1).warnings
+
+
+def test_a_fit_at_its_minimum_warns_that_its_residuals_say_nothing():
+    """Sixth round: TP2pers at 10 points (20 coordinates for its 17 + 3 unknowns) fitted exactly and measured
+    6.6 mm (max 283 mm) off on the replica without a word; a fit with fewer than 1.5 coordinates per unknown
+    (redundancy below u/2, where the error outgrows what the residuals show) warns, naming the points needed."""
+    from planecal.sim.experiments.weima1994 import ReplicaConfig, _resampled, simulate_replica
+    from planecal.solvers.twoplane.calibrate import saved_result
+
+    obs = simulate_replica(ReplicaConfig(), np.random.default_rng(100)).observations["left"]
+
+    def warnings(n, **kw):
+        res = calibrate_twoplane(_resampled(obs, ("Dis36", "Dis71"), n), planes=("Dis36", "Dis71"), **kw)
+        return [w for w in res.warnings if "coordinates for its" in w], res
+
+    exact, res = warnings(10)
+    assert len(exact) == 1 and exact[0].startswith(
+        "the back-projections to the planes 'Dis36' and 'Dis71' (with the perspectivity): 10 points give 20 "
+        "coordinates for its 20 unknowns: the fit is exact, so its residuals (")
+    assert exact[0].endswith("use at least 15 points on the two planes (1.5 coordinates per unknown), or a lower order")
+    assert [w for w in saved_result(res.camera).warnings if "coordinates for its" in w] == exact  # planecal show
+    few, _ = warnings(14)
+    assert len(few) == 1 and "14 points give 28 coordinates for its 20 unknowns, 8 beyond them: its residuals" in few[0]
+    assert warnings(15)[0] == [] and warnings(200)[0] == []
+    free, _ = warnings(18, perspectivity=False)  # 9 points a plane for 17 unknowns each
+    assert [w.split(":")[0] for w in free] == ["the back-projection to plane 'Dis36'",
+                                               "the back-projection to plane 'Dis71'"]
+    assert all("use at least 13 points on plane" in w for w in free) and warnings(26, perspectivity=False)[0] == []
+    tp1, _ = warnings(8, order=1)  # 16 coordinates for 8 + 3 unknowns
+    assert len(tp1) == 1 and tp1[0].endswith("use at least 9 points on the two planes (1.5 coordinates per unknown)")

@@ -135,8 +135,8 @@ class TwoPlaneResult:
     converged
         True if every LM run met a convergence test.
     warnings
-        Findings about the data (:func:`centre_lever_warnings`: planes too close together for the working
-        distance).
+        Findings about the data (:func:`redundancy_warnings`: too few points for the mappings' unknowns;
+        :func:`centre_lever_warnings`: planes too close together for the working distance).
     """
 
     camera: TwoPlaneCamera
@@ -205,6 +205,57 @@ def centre_lever_warnings(centre1: np.ndarray, p1_from_p2: Pose, X1: np.ndarray,
             f"back-projection error ({r1:.3g}, {r2:.3g} {u} RMS) moves the perspective centre by about {err:.3g} "
             f"{u} ({err / D:.1%} of the distance), and the rays and measurements away from the planes as much; use "
             "calibration planes farther apart (the paper's best pair is 35 cm apart), or a lower order"]
+
+
+#: A warning when a mapping fit leaves fewer than this share of its unknowns as redundancy (coordinates
+#: beyond the unknowns; :func:`redundancy_warnings`, docs/methods/twoplane.md, "Few points").
+MIN_REDUNDANCY_SHARE = 0.5
+
+
+def redundancy_warnings(n1: int, n2: int, order: int, perspectivity: bool, names: tuple[str, str],
+                        backprojection_rms: tuple[float, float], unit: str | None = None) -> list[str]:
+    """A warning for each mapping fit whose redundancy ``R`` (its point coordinates beyond its ``u``
+    unknowns) is below :data:`MIN_REDUNDANCY_SHARE` of ``u``: with the perspectivity one joint fit of
+    ``2 (n1 + n2)`` coordinates and ``3 m - 1 + 3`` unknowns, without it one per plane of ``2 n_i`` and
+    ``3 m - 1`` (m monomials of the order).
+
+    A least-squares fit of ``u`` unknowns to ``N`` coordinates of noise sigma leaves residuals of RMS
+    ``r = sigma sqrt(R/N)`` and is itself off by about ``sigma sqrt(u/N) = r sqrt(u/R)`` at its points: at
+    ``R = 0`` the fit is exact and its residuals say nothing. Measured (TP2pers, the Wei & Ma replica,
+    0.05 px; the back-projection error over all points of the calibration plane, median of 6 draws,
+    against ``r sqrt(u/R)``): 0.026 / 0.024 mm at 16 points (R = 12), 0.039 / 0.027 at 14 (R = 8), 0.063 /
+    0.028 at 12 (R = 4), 0.59 / 0.019 at 11 (R = 2), 0.44 mm at 10 (R = 0), where all 349 points give
+    0.009: below ``R = u/2`` the error grows faster than the residuals can show, and the 3-D measurements
+    of the E3 experiment are 4.3 (12 points) to 50 (10 points) times those with all points.
+    """
+    p = 3 * n_monomials(order) - 1
+    r1, r2 = backprojection_rms
+    u_ = unit or "world units"
+    if perspectivity:
+        rms = float(np.sqrt((r1 * r1 * n1 + r2 * r2 * n2) / max(n1 + n2, 1)))
+        fits = [(f"the back-projections to the planes {names[0]!r} and {names[1]!r} (with the perspectivity)",
+                 n1 + n2, p + 3, rms, "points on the two planes")]
+    else:
+        fits = [(f"the back-projection to plane {nm!r}", n, p, r, f"points on plane {nm!r}")
+                for nm, n, r in ((names[0], n1, r1), (names[1], n2, r2))]
+    out = []
+    for what, n, u, rms, where in fits:
+        red = 2 * n - u
+        if red >= MIN_REDUNDANCY_SHARE * u:
+            continue
+        need = int(np.ceil((1.0 + MIN_REDUNDANCY_SHARE) * u / 2.0))
+        if red <= 0:
+            state = (f"{n} points give {2 * n} coordinates for its {u} unknowns: the fit is exact, so its residuals "
+                     f"({rms:.3g} {u_} RMS) say nothing about its error")
+        else:
+            state = (f"{n} points give {2 * n} coordinates for its {u} unknowns, {red} beyond them: its residuals "
+                     f"({rms:.3g} {u_} RMS) understate its error, which is about {rms * np.sqrt(u / red):.3g} {u_} "
+                     "at the points themselves")
+        out.append(f"{what}: {state}; between and away from the points the error grows faster than any residual "
+                   "shows (on the Wei & Ma replica the 3-D errors of TP2pers, 20 unknowns, were 1.8, 4.3 and 50 times "
+                   "those with all points at 8, 4 and 0 coordinates beyond them); use at least "
+                   f"{need} {where} (1.5 coordinates per unknown){', or a lower order' if order > 1 else ''}")
+    return out
 
 
 # ----------------------------------------------------------------------------- input checks
@@ -523,8 +574,9 @@ def _result(camera: TwoPlaneCamera, u1, X1, u2, X2, proj_res, cons: Perspectivit
     physical = (_physical_parameters(camera.A, camera.centre_plane1, camera.world_from_plane1)
                 if order == 1 and camera.perspectivity else None)
     bp = (_stats(camera.A(u1) - X1), _stats(camera.B(u2) - X2))
-    warnings = centre_lever_warnings(camera.centre_plane1, p1_from_p2, X1, X2, (bp[0][0], bp[1][0]), order, names,
-                                     units)
+    warnings = redundancy_warnings(len(X1), len(X2), order, camera.perspectivity, names, (bp[0][0], bp[1][0]), units)
+    warnings += centre_lever_warnings(camera.centre_plane1, p1_from_p2, X1, X2, (bp[0][0], bp[1][0]), order, names,
+                                      units)
     pr = (_stats(proj_res[0]), _stats(proj_res[1]))
     return TwoPlaneResult(
         camera=camera,
