@@ -269,3 +269,53 @@ def test_the_advice_after_distortion_auto_names_fewer_terms_not_auto_itself():
     with pytest.raises(UndeterminedError) as e:
         planecal.calibrate(obs, distortion="auto", strict=True)
     assert e.value.message.endswith('or estimate fewer terms (e.g. distortion="none"))')
+
+
+def _ordinary_lens_obs(seed):
+    cam = Camera("opencv5", [1000.0, 1000.0, 640.0, 480.0, 0.0, -0.2, 0.1, 0.0, 0.0, 0.0], (1280, 960))
+    rng = np.random.default_rng(seed)
+    poses = random_views(rng, 12, cam, BOARD, distance=(600.0, 900.0), tilt_deg=(15.0, 40.0))
+    return synthesize(cam, poses, BOARD, 0.3, rng)
+
+
+def test_an_ordinary_lens_in_a_tie_keeps_the_perspective_model():
+    """Sixth round: within the 1 % tie the candidate with fewer parameters won, and the wide-angle models have
+    fewer (eucm 6, kb4 8 against opencv5's 9): an opencv5 lens went to kb4 or eucm (none of which
+    ``export --format opencv`` holds) in 3 of 3 synthetic sets. In a tie the perspective model now wins; a
+    clear case (a fisheye, test_a_fisheye_lens_gets_a_wide_angle_model) is unchanged."""
+    ties = 0
+    for seed in range(4):
+        res = planecal.calibrate(_ordinary_lens_obs(seed), model="auto")
+        sel = res.init["model_selection"]
+        rows = {r["model"]: r for r in sel["candidates"] if "held_out_rms" in r}
+        o5 = rows["opencv5"]
+        # the old rule's pick: a wide model as well determined, within 1 % of opencv5, with fewer parameters
+        tied = [r for r in rows.values() if r["family"] == "wide" and r["n_params"] < o5["n_params"]
+                and abs(r["held_out_rms"] / o5["held_out_rms"] - 1) <= TIE_TOLERANCE and not r["worse_than_best"]
+                and len(r["undetermined"]) <= len(o5["undetermined"])]
+        ties += bool(tied)
+        assert sel["chosen"] == "opencv5" and res.camera.model == "opencv5", sel["reason"]
+        assert not any(w.startswith("model='auto' chose") for w in res.warnings)
+        if o5["held_out_rms"] > min(r["held_out_rms"] for r in rows.values()):  # not the lowest: the reason says why
+            assert "the perspective model in a tie with wide-angle ones" in sel["reason"] or \
+                "better determined" in sel["reason"], sel["reason"]
+    assert ties >= 2  # the sets are ties, where the old rule chose a wide model
+
+
+def test_a_wide_model_chosen_where_the_held_out_views_cannot_tell_it_from_opencv5_says_so():
+    """A wide model chosen while opencv5 is not significantly worse (less well determined, or within the noise
+    of the lowest held-out RMS): the result's warnings name opencv5 and the formats the wide model misses."""
+    from planecal.solvers.model_choice import _family_tie_warnings
+
+    eucm = {"model": "eucm", "family": "wide", "held_out_rms": 0.398, "undetermined": [],
+            "vs_best": {"relative": 0.0, "z": 0.0}}
+    o5 = {"model": "opencv5", "family": "perspective", "held_out_rms": 0.400, "undetermined": ["k1,k2,p1,p2,k3"],
+          "vs_best": {"relative": 0.005, "z": 0.4}}
+    (w,) = _family_tie_warnings(eucm, [eucm, o5], [eucm])
+    assert w.startswith("model='auto' chose eucm (held-out RMS 0.398 px) over opencv5 (0.4 px, +0.5% of the lowest, "
+                        "paired difference 0.4 sigma), which the held-out views do not tell apart from it, because "
+                        "the views determine eucm's fit better (not opencv5's: k1,k2,p1,p2,k3)")
+    assert w.endswith("(export --format opencv) do not hold: calibrate with the opencv5 model where those are needed")
+    (w,) = _family_tie_warnings(eucm, [eucm, o5], [eucm, o5])
+    assert "because its held-out RMS is the lower, within the comparison's noise" in w
+    assert _family_tie_warnings(o5, [eucm, o5], [eucm, o5]) == [] and _family_tie_warnings(eucm, [eucm], [eucm]) == []

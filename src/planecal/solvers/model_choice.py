@@ -18,7 +18,9 @@ the comparison's own noise.
 wide-angle model (:func:`~planecal.models.available_models` ``("wide")``) -- that is not worse than
 the one of lowest held-out RMS is in the running; of these, a candidate whose fit the views
 determine (no observability finding, no parameter on a bound of its range: what its warnings would
-name) wins over one they do not, then the one with fewer parameters, then the lower held-out RMS.
+name) wins over one they do not; of those within :data:`TIE_TOLERANCE` of the lowest of them the
+perspective default (the families describe an ordinary lens alike, and the wide models have fewer
+parameters), then the one with fewer parameters, then the lower held-out RMS.
 The winner is calibrated on all views; its result records every candidate
 (``init["model_selection"]``).
 
@@ -203,8 +205,11 @@ def choose_model(calibrate: Callable, observations: Observations, options: dict)
     level = min(_undetermined_level(r["undetermined"]) for r in close)
     sound = [r for r in close if _undetermined_level(r["undetermined"]) == level]  # the best determined of these
     ref = min(sound, key=lambda r: r["held_out_rms"])
-    chosen = min((r for r in sound if r["held_out_rms"] <= ref["held_out_rms"] * (1.0 + TIE_TOLERANCE)),
-                 key=lambda r: (r["n_params"], r["held_out_rms"]))
+    # a tie (within 1 % of the lowest of the best determined): the perspective default first, then fewer
+    # parameters. The wide models have fewer (eucm 6, kb4 8 against opencv5's 9), so an ordinary lens, which
+    # every family describes alike, went to a wide model that OpenCV's pinhole formats do not hold
+    tie = [r for r in sound if r["held_out_rms"] <= ref["held_out_rms"] * (1.0 + TIE_TOLERANCE)]
+    chosen = min(tie, key=lambda r: (r["family"] != "perspective", r["n_params"], r["held_out_rms"]))
 
     def said(r):
         return f"{r['model']} {r['held_out_rms']:.4g} px" + (
@@ -222,9 +227,12 @@ def choose_model(calibrate: Callable, observations: Observations, options: dict)
                    + (f"the views determine its fit, not {less}'s" if level == 0 else
                       f"its fit is better determined than {less}'s"))
     if chosen is not ref:
-        reason += f"; within {TIE_TOLERANCE:.0%} of {ref['model']}'s {ref['held_out_rms']:.4g} px with fewer parameters"
+        reason += (f"; within {TIE_TOLERANCE:.0%} of {ref['model']}'s {ref['held_out_rms']:.4g} px"
+                   + (", the perspective model in a tie with wide-angle ones" if chosen["family"] == "perspective"
+                      and ref["family"] != "perspective" else " with fewer parameters"))
     reason += f"; others: {others or 'none'}" + (f"; {failed}" if failed else "") + ")"
     result = calibrate(obs, model=chosen["model"], **kw)
+    result.warnings = list(result.warnings) + _family_tie_warnings(chosen, close, sound)
     result.init = dict(result.init)
     result.init["model_selection"] = {
         "candidates": rows,
@@ -235,6 +243,29 @@ def choose_model(calibrate: Callable, observations: Observations, options: dict)
     result.options = dict(result.options)
     result.options["model_selection"] = "auto"
     return result
+
+
+def _family_tie_warnings(chosen: dict, close: list[dict], sound: list[dict]) -> list[str]:
+    """A warning when ``model="auto"`` chose a wide-angle model although the held-out views do not tell a
+    perspective candidate from it (one in ``close``): the choice was then made by how well the views
+    determine the fits, or by a held-out RMS within the comparison's noise, and the wide model does not go to
+    OpenCV's pinhole formats."""
+    if chosen["family"] == "perspective":
+        return []
+    out = []
+    for r in close:
+        if r["family"] != "perspective":
+            continue
+        why = (f"the views determine {chosen['model']}'s fit better (not {r['model']}'s: "
+               f"{', '.join(r['undetermined'])})" if r not in sound else
+               "its held-out RMS is the lower, within the comparison's noise")
+        out.append(f"model='auto' chose {chosen['model']} (held-out RMS {chosen['held_out_rms']:.4g} px) over "
+                   f"{r['model']} ({r['held_out_rms']:.4g} px, {r['vs_best']['relative']:+.1%} of the lowest, paired "
+                   f"difference {r['vs_best']['z']:.2g} sigma), which the held-out views do not tell apart from it, "
+                   f"because {why}; {chosen['model']} is a wide-angle model, which OpenCV's pinhole formats "
+                   f"(export --format opencv) do not hold: calibrate with the {r['model']} model where those are "
+                   "needed")
+    return out
 
 
 def _undetermined(result, points: np.ndarray) -> list[str]:
