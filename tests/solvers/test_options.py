@@ -197,3 +197,11 @@ def test_start_values_must_be_numbers_as_every_other_option(zobs, rig):
         {"fx": 540.0, "cx": 320.0, "k1": 0.0}
     with pytest.raises(InputError, match=r"^loss_scale must be a number \(pixels\), got '2'"):
         calibrate_rig(rig, loss="huber", loss_scale="2")
+
+
+def test_twoplane_planes_given_as_one_string_is_refused_by_name(planes):
+    """Sixth round: planes="Dis36" was split into its letters (``planes must name two different views, got
+    ['D', 'i', 's', '3', '6']``)."""
+    with pytest.raises(InputError, match=r"^planes must be two view names, got the string 'Dis36'") as e:
+        calibrate_twoplane(planes, planes="Dis36")
+    assert e.value.hint == "e.g. planes=('Dis36', 'Dis71'): plane 1 first"

@@ -281,6 +281,9 @@ def select_planes(observations: Observations, planes: Sequence[str] | None = Non
         )
     views = {v.name: v for v in observations.views}
     if planes is not None:
+        if isinstance(planes, str):  # (list("Dis36") named five one-letter views)
+            raise InputError(f"planes must be two view names, got the string {planes!r}",
+                             hint=f"e.g. planes=({planes!r}, 'Dis71'): plane 1 first")
         planes = list(planes)
         if len(planes) != 2 or planes[0] == planes[1]:
             raise InputError(f"planes must name two different views, got {planes!r}")
