@@ -164,7 +164,8 @@ def test_sixteen_bit_image_keeps_its_levels(tmp_path):
     img, problem = read_image(path)
     assert problem is None and img.dtype == np.uint8
     assert len(np.unique(img)) == 256
-    np.testing.assert_array_equal(img[0], np.round(np.arange(1024) * 255 / 1023).astype(np.uint8))
+    # the 0.1 and 99.9 percentiles (levels 1 and 1022: 16 of the 16384 pixels lie below and above) to 0..255
+    np.testing.assert_array_equal(img[0], np.clip(np.round((np.arange(1024) - 1) * 255 / 1021), 0, 255))
     # a 16-bit colour image and a float TIFF take the same route
     colour = tmp_path / "colour.png"
     cv2.imwrite(str(colour), np.dstack([ramp] * 3))
@@ -190,14 +191,56 @@ def test_as_gray8():
     assert as_gray8(g) is not None and np.shares_memory(as_gray8(g), g)
     np.testing.assert_array_equal(as_gray8(np.dstack([g] * 3)), g)
     np.testing.assert_array_equal(as_gray8(g[:, :, None]), g)
-    stretched = np.round(g.astype(float) * 255 / 99).astype(np.uint8)  # min..max to 0..255
+    lo, hi = np.percentile(g, [0.1, 99.9])  # (0.099, 98.901) to 0..255, clipped
+    stretched = np.clip(np.round((g - lo) * 255 / (hi - lo)), 0, 255).astype(np.uint8)
     np.testing.assert_array_equal(as_gray8(g.astype(np.uint16) * 257), stretched)
     np.testing.assert_array_equal(as_gray8(np.full((9, 9), 7.5)), np.zeros((9, 9), np.uint8))  # no range: zeros
     np.testing.assert_array_equal(as_gray8(g.astype(np.int64)), stretched)
+    np.testing.assert_array_equal(as_gray8(g.astype(np.float32) - 40), stretched)  # (negative values too)
+    spot = np.full((20, 20), 1000, np.uint16)
+    spot[5, 5] = 3000  # flat but for one pixel: its min..max (the percentiles coincide)
+    assert as_gray8(spot)[5, 5] == 255 and as_gray8(spot).sum() == 255
     for bad, msg in (([[1]], "numpy array"), (np.zeros((9, 9), bool), "numeric"), (np.zeros((9, 9, 2)), "shape"),
                      (np.zeros((5, 50)), "too small"), (np.full((9, 9), np.inf), "non-finite")):
         with pytest.raises(InputError, match=msg):
             as_gray8(bad)
+
+
+def test_one_extreme_pixel_does_not_set_the_scale():
+    """A float image in 0..1 with one hot pixel at 1000 (or a 16-bit one with a pixel at 65535 and one at 0)
+    was scaled min..max: the board landed in 2 grey levels (31 for the 16-bit one) and was not found. The
+    0.1 / 99.9 percentiles are the scale now: the board's dark and light squares span 0..255."""
+    from planecal.models.camera import Camera
+    from planecal.sim.render import front_view, render
+    from planecal.targets import detect, parse_target
+
+    t = parse_target("chessboard:9x6:30mm")
+    cam = Camera("pinhole", [800.0, 800.0, 319.5, 239.5, 0.0], (640, 480))
+    pose = front_view(t, (120.0, 75.0, 0.0), 600.0, 0.3, 0.5)
+    ref = render(t, cam, pose, noise=1.0, rng=np.random.default_rng(1))
+    flt = render(t, cam, pose, noise=1.0, rng=np.random.default_rng(1), dtype=np.float32) / 255.0
+    flt[100, 100] = 1000.0
+    u16 = render(t, cam, pose, noise=64.0, rng=np.random.default_rng(1), dark=30 * 64, light=220 * 64,
+                 background=110 * 64, dtype=np.uint16)
+    u16[100, 100], u16[101, 101] = 65535, 0
+    for im in (flt, u16):
+        g = as_gray8(im)
+        assert len(np.unique(g)) > 100  # (min..max: 2 levels and 31)
+        dark, light = np.percentile(g[ref < 60], 50), np.percentile(g[ref > 190], 50)
+        assert dark < 10 and light > 245  # (dark 30, light 220 of 8 bits: the 0.1 % tails clipped)
+        assert detect(im, t).found
+    # a 48 MP float image: no float64 copy of it (3 bytes a pixel at most: the 8-bit result and a sample)
+    import tracemalloc
+
+    big = np.zeros((6000, 8000), np.float32)
+    big[::2] = 1.0
+    tracemalloc.start()
+    try:
+        out = as_gray8(big)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert out[0, 0] == 255 and out[1, 0] == 0 and peak < 3 * big.size
 
 
 # ------------------------------------------------------------------------------------ videos

@@ -400,7 +400,9 @@ def as_gray8(image: Any) -> np.ndarray:
     """An image array as contiguous 8-bit grey.
 
     (H, W), (H, W, 1), (H, W, 3) BGR or (H, W, 4) BGRA; 8-bit images are used as they are,
-    other numeric types (16-bit, float) are scaled from their min..max to 0..255.
+    other numeric types (16-bit, float) are scaled from their :func:`_robust_range` (the 0.1 and 99.9
+    percentiles of their values) to 0..255, the values beyond clipped: one hot pixel does not squeeze
+    the board into a few grey levels.
 
     Raises
     ------
@@ -425,22 +427,43 @@ def as_gray8(image: Any) -> np.ndarray:
     return np.ascontiguousarray(_to_uint8(image))
 
 
+#: The share of pixels at each end of the data's range that :func:`_to_uint8` clips (0.1 %): a hot pixel,
+#: a specular highlight or a dead pixel does not set the scale of the whole image.
+CLIP_PERCENT = 0.1
+#: Pixels sampled (evenly, every k-th) to find the clipping levels of a large image.
+_RANGE_SAMPLES = 1 << 20
+
+
+def _robust_range(image: np.ndarray) -> tuple[float, float]:
+    """``(lo, hi)``: the :data:`CLIP_PERCENT` and ``100 - CLIP_PERCENT`` percentiles of the pixel values.
+
+    Taken over every pixel of an image up to about a megapixel, over an even sample of one megapixel
+    (every k-th value) of a larger one: a percentile of a million samples is within a few hundredths of a
+    percent of the image's own (no sort or copy of a 48 MP image). If the two coincide (a flat image but
+    for a few pixels), the data's min..max.
+    """
+    flat = image.reshape(-1)
+    sample = flat[:: max(1, flat.size // _RANGE_SAMPLES)]
+    lo, hi = (float(v) for v in np.percentile(sample, [CLIP_PERCENT, 100.0 - CLIP_PERCENT]))
+    if hi <= lo:
+        lo, hi = float(flat.min()), float(flat.max())
+    return lo, hi
+
+
 def _to_uint8(image: np.ndarray) -> np.ndarray:
-    """8-bit copy scaled from the data's min..max to 0..255 (8-bit input unchanged)."""
+    """8-bit copy scaled from the data's :func:`_robust_range` to 0..255, clipped (8-bit input unchanged)."""
     if image.dtype == np.uint8:
         return image
     if np.issubdtype(image.dtype, np.floating) and not np.isfinite(image).all():
         raise InputError("image has non-finite pixel values")
     a = np.ascontiguousarray(image)
-    if a.dtype in (np.uint16, np.int16, np.int8, np.int32, np.float32, np.float64):
-        # OpenCV's min-max scaling (single pass, no float64 copy of a 48 MP image); the channels
-        # share one range
-        flat = a.reshape(a.shape[0], -1)
-        return cv2.normalize(flat, None, 0, 255, cv2.NORM_MINMAX, dtype=cv2.CV_8U).reshape(a.shape)
-    f = a.astype(np.float64)
-    lo, hi = float(f.min()), float(f.max())
+    lo, hi = _robust_range(a)  # the channels share one range
     scale = 255.0 / (hi - lo) if hi > lo else 0.0
-    return np.round((f - lo) * scale).astype(np.uint8)
+    if a.dtype in (np.uint16, np.int16, np.int8, np.int32, np.float32, np.float64):
+        # OpenCV's saturating scale-and-shift: one pass, rounded and clipped, no float64 copy of a 48 MP image
+        flat = a.reshape(a.shape[0], -1)
+        return cv2.addWeighted(flat, scale, flat, 0.0, -lo * scale, dtype=cv2.CV_8U).reshape(a.shape)
+    return np.clip(np.round((a.astype(np.float64) - lo) * scale), 0, 255).astype(np.uint8)
 
 
 #: True in a worker process of :class:`WorkerPool` (one thread: its stderr may be redirected briefly).
