@@ -249,6 +249,16 @@ def left_frames():
     return [cv2.imread(str(f)) for f in sorted(STEREO.glob("left*.jpg"))]
 
 
+def test_a_source_takes_over_another_without_opening_its_videos(tmp_path, left_frames, monkeypatch):
+    """calibrate-rig's frame-rate check hands its FrameSource to the scan: the videos' headers are not read twice."""
+    video = write_video(tmp_path / "take.avi", left_frames[:4], fps=12.0)
+    first = FrameSource([video, STEREO / "left01.jpg"])
+    monkeypatch.setattr(cv2, "VideoCapture", None)  # (any open fails)
+    second = FrameSource(first, every=2)
+    assert second.paths == first.paths and second.fps == {video: 12.0} and second.frame_counts == {video: 4}
+    assert second.estimate == 2 + 1 and second.every == 2
+
+
 @pytest.mark.parametrize("ext, fourcc", [(".avi", "MJPG"), (".mp4", "mp4v"), (".mkv", "FFV1"), (".mov", "mp4v")])
 def test_video_frames_are_views_named_by_number(tmp_path, left_frames, ext, fourcc):
     video = write_video(tmp_path / f"take{ext}", left_frames, fourcc)

@@ -649,7 +649,9 @@ class FrameSource:
     Parameters
     ----------
     inputs
-        Image files, folders, video files or glob patterns.
+        Image files, folders, video files or glob patterns; or another :class:`FrameSource`, whose
+        files and videos' headers (frame rates, counts) are taken over without opening the videos
+        again (``every`` and ``warn`` are this call's).
     every
         Keep every ``every``-th frame of each video (1 = all).
     warn
@@ -678,7 +680,8 @@ class FrameSource:
             raise InputError(f"every must be a positive integer (the frame step of videos), got {every!r}",
                              hint="every=1 keeps every frame, every=10 every tenth")
         self.every = int(every)
-        self.paths = expand_inputs(inputs)
+        given = inputs if isinstance(inputs, FrameSource) else None  # its files, its videos' headers read
+        self.paths = list(given.paths) if given is not None else expand_inputs(inputs)
         self._limit = max_image_pixels()
         videos = [p for p in self.paths if _is_video(p)]
         self._prefix = len(videos) > 1
@@ -686,6 +689,9 @@ class FrameSource:
         self.fps: dict[Path, float] = {}
         self.frame_counts = self._counts
         for v in videos:
+            if given is not None:
+                self._counts[v], self.fps[v] = given._counts[v], given.fps[v]
+                continue
             cap, n = _open_video(v, self._limit)
             rate = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
             cap.release()

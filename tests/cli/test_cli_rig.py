@@ -242,6 +242,31 @@ def test_videos_at_different_frame_rates_are_refused_before_any_detection(tmp_pa
     assert code == 2 and "frame rates" not in err
 
 
+def test_the_frame_rate_check_hands_its_opened_videos_to_the_scan(tmp_path, monkeypatch):
+    """g2-inputs: the check opened each camera's videos (header, frame count) and the scan's FrameSource opened
+    them again before decoding them: three opens a video; the check's sources are handed to the scans now."""
+    import planecal.sources as sources
+    from planecal.cli.rig import rig_observations_from_images
+
+    for side in ("left", "right"):
+        out = cv2.VideoWriter(str(tmp_path / f"{side}.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (640, 480))
+        for f in sorted(STEREO.glob(f"{side}0[1-3].jpg")):
+            out.write(cv2.imread(str(f)))
+        out.release()
+    opened = []
+    real = cv2.VideoCapture
+
+    def capture(path, *args):
+        opened.append(path)
+        return real(path, *args)
+
+    monkeypatch.setattr(sources.cv2, "VideoCapture", capture)
+    rig = rig_observations_from_images([f"L={tmp_path / 'left.avi'}", f"R={tmp_path / 'right.avi'}"],
+                                       "chessboard:9x6:30mm", quiet=True, jobs=0)
+    assert sorted(opened) == sorted(str(tmp_path / f"{s}.avi") for s in ("left", "left", "right", "right"))
+    assert all(len(rig.cameras[c]) == 3 for c in ("L", "R"))  # header once, decoding once; every frame seen
+
+
 def test_the_frame_rate_check_judges_every_pair_and_unknown_frame_counts(monkeypatch):
     """review 7 F1: a container without a frame count (0) made the drift 0, so 10 and 20 fps passed; only the
     slowest and the fastest video were compared, so three videos passed or not by their order; 30 and 29.97 fps

@@ -118,18 +118,21 @@ def _parse_camera(spec: str) -> tuple[str, list[Path]]:
 FPS_DRIFT_FRAMES = 0.5
 
 
-def _check_frame_rates(inputs: list[tuple[str, list[Path]]], video_suffixes) -> None:
+def _check_frame_rates(inputs: list[tuple[str, list[Path]]], video_suffixes) -> list:
     """Refuse the cameras' videos whose frame rates differ so that their frame numbers drift apart by more than
     :data:`FPS_DRIFT_FRAMES` over their common length (frame k of a 10 fps and of a 20 fps video are k / 20 s
-    apart: the rig pairs them as one instant, and the calibration fits board poses that moved)."""
+    apart: the rig pairs them as one instant, and the calibration fits board poses that moved).
+
+    Returns, per camera of ``inputs``, the :class:`~planecal.sources.FrameSource` of its files if it has videos
+    (None if not), for its scan to take over: the videos' headers are read here, once."""
     from ..sources import FrameSource
 
-    rates, counts = {}, {}
-    for name, files in inputs:
+    rates, counts, sources = {}, {}, [None] * len(inputs)
+    for k, (name, files) in enumerate(inputs):
         videos = [f for f in files if f.suffix.lower() in video_suffixes]
         if videos:
             try:
-                source = FrameSource(videos)
+                source = sources[k] = FrameSource(files)
             except InputError as exc:  # (a video that cannot be opened: named as the scan would)
                 raise InputError(f"--camera {name}: {exc.message}", exc.hint) from None
             for path, fps in source.fps.items():
@@ -137,7 +140,7 @@ def _check_frame_rates(inputs: list[tuple[str, list[Path]]], video_suffixes) -> 
                     rates[(name, path)] = fps
                     counts[(name, path)] = source.frame_counts.get(path, 0)
     if len(rates) < 2:
-        return
+        return sources
     worst = None
     keys = list(rates)
     for i, a in enumerate(keys):  # every pair of the cameras' videos (not only the slowest with the fastest)
@@ -160,6 +163,7 @@ def _check_frame_rates(inputs: list[tuple[str, list[Path]]], video_suffixes) -> 
             f"frame k of the two is not one instant (by frame {n} they are {drift:.3g} frames apart)",
             hint="record the cameras at one frame rate (synchronised), or resample one video to the other's rate, "
                  "or give images of the frames taken together, numbered once per frame")
+    return sources
 
 
 def rig_observations_from_images(specs: list[str], target: str, *, quiet: bool = False, every: int = 1,
@@ -172,8 +176,8 @@ def rig_observations_from_images(specs: list[str], target: str, *, quiet: bool =
     t = parse_target(target)
     cams = {}
     inputs = [_parse_camera(spec) for spec in specs]
-    _check_frame_rates(inputs, VIDEO_SUFFIXES)
-    for name, files in inputs:
+    sources = _check_frame_rates(inputs, VIDEO_SUFFIXES)  # (the cameras' videos are opened once, there)
+    for (name, files), source in zip(inputs, sources):
         if name in cams:
             raise InputError(f"camera {name!r} given twice")
         images = [f for f in files if f.suffix.lower() not in VIDEO_SUFFIXES]
@@ -186,7 +190,8 @@ def rig_observations_from_images(specs: list[str], target: str, *, quiet: bool =
                 f"frame {dup[0]} (an image's frame is the last number in its file name)",
                 hint="name the images with the frame number last (frame_cam0_003.png, not frame_003_cam0.png), "
                      "or give each camera its own folder of images numbered once per frame")
-        scan = scan_inputs(files, t, quiet=quiet, label=f"{name}: detecting", every=every, jobs=jobs)
+        scan = scan_inputs(files if source is None else source, t, quiet=quiet, label=f"{name}: detecting",
+                           every=every, jobs=jobs)
         try:
             obs = scan.observations(min_views=1)
         except DetectionError as exc:
