@@ -16,8 +16,8 @@ else:  # pragma: no cover
 
 def test_the_sdist_carries_the_docs_and_the_metadata_names_them():
     """g2-inputs: error messages and hints name docs/*.md pages, which were in neither the sdist nor the wheel, and
-    the metadata had no project URL. MANIFEST.in grafts docs/ into the sdist (checked by building one: every
-    tracked file of docs/ is in it); [project.urls] names the docs' index, relative (no published address)."""
+    the metadata had no project URL. MANIFEST.in grafts docs/ into the sdist (a build of one, by hand, held every
+    tracked file of docs/); [project.urls] names the docs' index, relative (no published address)."""
     manifest = (ROOT / "MANIFEST.in").read_text().splitlines()
     assert "graft docs" in [line.strip() for line in manifest]
     urls = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["urls"]
