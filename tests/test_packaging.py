@@ -14,14 +14,14 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 
-def test_the_sdist_carries_the_docs_and_the_metadata_names_them():
-    """g2-inputs: error messages and hints name docs/*.md pages, which were in neither the sdist nor the wheel, and
-    the metadata had no project URL. MANIFEST.in grafts docs/ into the sdist (a build of one, by hand, held every
-    tracked file of docs/); [project.urls] names the docs' index, relative (no published address)."""
+def test_the_sdist_carries_the_docs():
+    """g2-inputs: error messages and hints name docs/*.md pages, which were in neither the sdist nor the wheel.
+    MANIFEST.in grafts docs/ into the sdist (a build of one, by hand, held every tracked file of docs/). No
+    project URL is declared: the project has no published address, and a relative one is not a URL."""
     manifest = (ROOT / "MANIFEST.in").read_text().splitlines()
     assert "graft docs" in [line.strip() for line in manifest]
-    urls = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["urls"]
-    assert urls["Documentation"] == "docs/index.md" and (ROOT / urls["Documentation"]).is_file()
+    assert (ROOT / "docs" / "index.md").is_file()
+    assert "urls" not in tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
 
 
 def test_the_ruff_of_the_test_extra_is_pinned():

@@ -238,7 +238,8 @@ def add_model_options(p: argparse.ArgumentParser, *, rig: bool = False) -> None:
                        "; NAME=MODEL,... gives each camera its own" if rig else
                        "; 'auto': calibrate opencv5 and the wide-angle models and, of those whose held-out views' "
                        "RMS is not worse, beyond 1 %% and 3 sigma, than the lowest, keep the best determined (no "
-                       "parameter undetermined or on a bound), then the one with fewer parameters within 1 %%"))
+                       "parameter undetermined or on a bound), then opencv5 in a tie with wide-angle models, "
+                       "then the one with fewer parameters within 1 %%"))
     sk = g.add_mutually_exclusive_group()
     sk.add_argument("--skew", dest="skew", action="store_const", const=True, default=None,
                     help="estimate the skew" + (" (default)" if skew_default else ""))

@@ -1131,7 +1131,7 @@ def _scan_one(payload, target: Target, refine: bool, detector: str):
 
 
 def scan_images(
-    paths: Sequence[str | os.PathLike] | str | os.PathLike,
+    paths: Sequence[str | os.PathLike] | str | os.PathLike | FrameSource,
     target: Target | str,
     *,
     progress: Callable[[int, int, str, bool], None] | None = None,
@@ -1141,7 +1141,9 @@ def scan_images(
     every: int = 1,
     jobs: int | None = None,
 ) -> ImageScan:
-    """Detect ``target`` in every image, folder and video; see :func:`detect_images` for the arguments.
+    """Detect ``target`` in every image, folder and video; see :func:`detect_images` for the arguments
+    (``paths`` may also be a :class:`planecal.sources.FrameSource` already opened: it is taken over,
+    its videos not opened again).
 
     Returns every per-image :class:`Detection` (with the reasons of the failures), without
     requiring a minimum number of views.
@@ -1219,7 +1221,7 @@ def detect_images(
     ----------
     paths
         Image files (any format OpenCV reads; read as 8-bit grey, EXIF orientation ignored so
-        that the pixel grid is the sensor's; more than 8 bits scaled by the data's range),
+        that the pixel grid is the sensor's; more than 8 bits scaled by the 0.1-99.9 % range of the data),
         folders (every image inside, in natural order) and video files (every ``every``-th
         frame; views ``frame000123``), see :mod:`planecal.sources`. Views are named by file base
         name, which must be unique.

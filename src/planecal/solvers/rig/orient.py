@@ -26,7 +26,7 @@ wins over the wider one a wrong order forms on frames of similar tilt) is the ca
 (the chordal mean of those within :data:`AGREE_DEG`), and every view
 takes the symmetry whose candidate is nearest to it, if within :data:`AGREE_DEG` (else its order
 is kept). Frames first seen by this camera get their ``B_f`` from it. Rotations come from the
-views' homographies and a per-camera Zhang closed form (docs/methods/zhang2003.md; invariant
+views' homographies and a per-camera Zhang closed form (docs/methods/factorization.md; invariant
 under the symmetries: ``S_k`` turns the first two columns of a homography together), so any
 rough intrinsics do: the candidates of two orders differ by the symmetry's angle (90 or 180
 degrees), the errors of such rotations are a few degrees.
