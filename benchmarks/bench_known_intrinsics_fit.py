@@ -7,6 +7,8 @@ calibrate_rig does (the figures of planecal.solvers.known_intrinsics.FOCAL_FIT_F
 outcomes of calibrate_rig. Run: PYTHONPATH=src python benchmarks/bench_known_intrinsics_fit.py (~2 min).
 """
 
+import argparse
+
 import numpy as np
 
 from planecal import PlanecalError, calibrate_rig
@@ -14,6 +16,7 @@ from planecal.models import Camera
 from planecal.sim.rig_scene import random_rig_scene, synthesize
 from planecal.solvers.known_intrinsics import implied_focal
 
+argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args()  # (--help; no options)
 facs = [1.0, 1.2, 0.8, 2.0, 0.5, 100.0, 0.01]
 ratios = {f: [] for f in facs}
 outcome = {f: {} for f in facs}
