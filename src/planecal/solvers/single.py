@@ -11,12 +11,13 @@ own initialisation (:mod:`planecal.solvers.wide_init`, docs/methods/wide_angle.m
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Sequence
 
 import numpy as np
 
-from .._errors import ConvergenceError, InputError, PlanecalError
+from .._errors import ConvergenceError, CriticalMotionError, DegenerateGeometryError, InputError, PlanecalError
 from .._perf import single_threaded_blas
 from .._util import check_bool
 from ..geometry.homography import estimate_homographies
@@ -45,6 +46,8 @@ from .observability import (
     _ADVICE,
     AUTO_FEWER,
     CORRELATION_LIMIT,
+    FOCAL_REL_STD,
+    PP_REL_STD,
     board_fraction,
     check_strict,
     edge_on_warnings,
@@ -338,8 +341,10 @@ def calibrate(
     H = None if wide else hfit.H
     # (the fronto-parallel diagnosis and the critical-motion test need the foreshortening)
     fs_all = None if wide else foreshortening(H, obj, mask)
-    if not wide:  # (the wide-angle initialisation refuses its own degenerate view sets)
-        _check_view_geometry(H, hfit, fs_all, obj, mask, names, min_views, fix_principal_point)
+    # views whose principal lines are parallel (the paper's test of a critical motion): an error unless the
+    # bundle determines the focal lengths and the principal point all the same (_critical_unless_determined)
+    critical = None if wide else _check_view_geometry(H, hfit, fs_all, obj, mask, names, min_views,
+                                                      fix_principal_point)
 
     init_rec: dict = {"method": init}
     if dropped:
@@ -348,8 +353,9 @@ def calibrate(
         starts = _wide_start(lens, obj, img, mask, obs.image_size, centre, dist_terms, fix_aspect,
                              fix_principal_point, initial_camera, start, init_rec, fix)
     else:
-        starts = _starts(init, lens, H, obj, mask, names, obs.image_size, centre, skew, fix_aspect,
-                         fix_principal_point, initial_camera, start, fix, init_rec, obs)
+        with _critical_if_failing(critical):
+            starts = _starts(init, lens, H, obj, mask, names, obs.image_size, centre, skew, fix_aspect,
+                             fix_principal_point, initial_camera, start, fix, init_rec, obs)
 
     cb = camera_block(lens, starts[0].p0, dist_terms, skew=skew, fix_aspect=fix_aspect,
                       fix_principal_point=fix_principal_point, fix=fix)
@@ -365,12 +371,15 @@ def calibrate(
                                fix_principal_point=True, fix=[n for n in fix if n == dist_terms[0]])
             return BundleProblem([cb0], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj, loss=lossf)
 
-    sol, won, rows, mirrored = _solve_from_starts(problem, staged, cb, starts, lens, H, obs.image_size, centre,
-                                                  names, obj, mask, fs_all, max_iterations,
-                                                  grid=not wide and initial_camera is None,
-                                                  held={n: v for n, v in start.items()
-                                                        if n not in _INTRINSIC_NAMES or n in fix})
-    _check_focal_determined(sol, fs_all, names)
+    with _critical_if_failing(critical):
+        sol, won, rows, mirrored = _solve_from_starts(problem, staged, cb, starts, lens, H, obs.image_size,
+                                                      centre, names, obj, mask, fs_all, max_iterations,
+                                                      grid=not wide and initial_camera is None,
+                                                      held={n: v for n, v in start.items()
+                                                            if n not in _INTRINSIC_NAMES or n in fix})
+        _check_focal_determined(sol, fs_all, names)
+    if critical is not None:
+        init_rec["principal_lines_parallel"] = _critical_unless_determined(critical, sol, lens, obs.image_size)
     aspect = fixed_aspect_warnings(sol, remedy="drop fix_aspect, or give the pixels' ratio (start fx and fy)") \
         if fix_aspect else []
     if fix_principal_point:
@@ -550,15 +559,77 @@ def _usable_views(observations: Observations, min_views: int) -> tuple[Observati
     return obs, dropped
 
 
-def _check_view_geometry(H, hfit, fs, obj, mask, names, min_views: int, fix_principal_point: bool) -> None:
+def _check_view_geometry(H, hfit, fs, obj, mask, names, min_views: int,
+                         fix_principal_point: bool) -> CriticalMotionError | None:
     """Distinct board poses, and (principal point free) the critical-motion test of the principal
-    lines (``fs``: the views' :func:`~planecal.solvers.principal_lines.foreshortening`)."""
+    lines (``fs``: the views' :func:`~planecal.solvers.principal_lines.foreshortening`).
+
+    Returns the test's :class:`CriticalMotionError` (None where the lines intersect), not raised: parallel
+    principal lines defeat the paper's closed form, not necessarily the camera model. Boards tilted about
+    one axis parallel to the image plane by three or more different angles give parallel lines, yet
+    determine the principal point (Sturm & Maybank 1999: only two plane orientations about the axis are
+    critical; OpenCV recovers it exactly from such noise-free views). The caller raises it where the bundle
+    does not determine the focal lengths and the principal point (:func:`_critical_unless_determined`).
+    """
     check_distinct_poses(H, obj, mask, hfit.rms, names, min_views)
     # critical-motion test (independent of the initialisation method)
     if not fix_principal_point:
         L = principal_lines(H)
         L = np.where((fs >= FRONTO_PARALLEL_THRESHOLD)[:, None], L, np.nan)
-        principal_point_from_lines(L, names)
+        try:
+            principal_point_from_lines(L, names)
+        except CriticalMotionError as exc:
+            return exc
+    return None
+
+
+@contextlib.contextmanager
+def _critical_if_failing(critical: CriticalMotionError | None):
+    """Raise ``critical`` (the principal-line test's error) where the initialisation or the bundle of its views
+    fails: the critical motion, not the failure it causes, is what to report."""
+    try:
+        yield
+    except (ConvergenceError, DegenerateGeometryError) as exc:
+        if critical is None or isinstance(exc, CriticalMotionError):
+            raise
+        raise CriticalMotionError(f"{critical.message}; the bundle adjustment fails on them too ({exc.message})",
+                                  critical.views, critical.hint) from exc
+
+
+def _critical_unless_determined(critical: CriticalMotionError, sol: BundleSolution, lens,
+                                image_size) -> dict:
+    """``critical`` raised, unless the bundle ``sol`` determines the focal lengths and the principal point by the
+    thresholds of the observability warnings (:data:`~planecal.solvers.observability.FOCAL_REL_STD` of the
+    value, :data:`~planecal.solvers.observability.PP_REL_STD` of the image side): the record of the result's
+    ``init["principal_lines_parallel"]`` then (the views, the test's message and those standard deviations).
+
+    All boards parallel (one plane orientation) or tilted about one axis to only two orientations leave a
+    direction of (fx, fy, cx, cy) undetermined, which shows in the bundle's standard deviations (fx 13 % for
+    two orientations +-30 degrees about the image y axis, cy 10 % for six parallel boards tilted 45 degrees).
+    """
+    p = sol.state.params[0]
+    std = sol.camera_std(0)
+    free = set(lens.param_names[i] for i in sol.problem.cameras[0].free_idx) | {"fy"}  # (fy may be tied to fx)
+    limits = {"fx": FOCAL_REL_STD * abs(p[0]), "fy": FOCAL_REL_STD * abs(p[1]),
+              "cx": PP_REL_STD * image_size[0], "cy": PP_REL_STD * image_size[1]}
+    shown = {}
+    bad = []
+    for k, n in enumerate(("fx", "fy", "cx", "cy")):
+        if n not in free:
+            continue
+        shown[n] = float(std[k])
+        if not std[k] <= limits[n]:
+            bad.append(f"{n} = {p[k]:.5g} +- {std[k]:.3g} px")
+    if bad:
+        raise CriticalMotionError(f"{critical.message}; nor does the bundle adjustment determine the camera from them: "
+                                  f"{', '.join(bad)} (the views leave a direction of the focal lengths and the "
+                                  "principal point free, as boards that are all parallel, or tilted about one axis "
+                                  "to only two orientations, do)", critical.views,
+                                  f"{critical.hint} Boards that are all parallel need fix_aspect=True as well: their "
+                                  "one plane orientation does not tell fx from fy")
+    return {"views": list(critical.views), "test": critical.message, "std": shown,
+            "note": "the principal lines of these views are parallel, so the paper's closed form cannot locate the "
+                    "principal point, but the bundle adjustment determines it (and the focal lengths) from them"}
 
 
 def _wide_start(lens, obj, img, mask, image_size, centre, dist_terms, fix_aspect, fix_principal_point,
@@ -766,8 +837,8 @@ def _starts(init, lens, H, obj, mask, names, image_size, centre, skew, fix_aspec
     that succeeds. ``start`` values of distortion terms, and of intrinsics named in ``fix``, are
     set in every start. When ``init``'s own closed form fails, ``rec["fallback"]`` names the first
     that succeeded and ``rec["fallback_reason"]`` why the others failed; when none succeeds and
-    the user gave no start, :class:`DegenerateGeometryError`. Critical motion sequences are
-    detected before and are not "fallen back" from.
+    the user gave no start, :class:`DegenerateGeometryError` (the :class:`CriticalMotionError` of parallel
+    principal lines where the principal-line test found them: :func:`_critical_if_failing`).
     """
     from .._errors import DegenerateGeometryError
 
