@@ -6,6 +6,7 @@ import pytest
 
 from planecal import CriticalMotionError, Observations, Pose, calibrate, get_model
 from planecal.geometry import R_from_rotvec
+from planecal.models import Camera
 
 from conftest import confirm_equal
 
@@ -94,3 +95,20 @@ def test_critical_sets_are_still_refused_naming_what_the_bundle_leaves_free(tilt
         calibrate(_views(tilts, axis, 0.3, 1, SHIFTS), distortion="k1,k2")
     msg = str(info.value)
     assert "view000" in msg and "view005" in msg and "+-" in msg and "hint: add views" in msg and "fix_aspect" in msg
+
+
+def test_a_held_principal_point_is_not_refused_for_parallel_principal_lines():
+    """The principal-line test refused parallel boards also where the user holds the principal point (``fix`` with
+    ``start``, or a known camera held whole): nothing it tests was estimated. The bundle's own sigma decide now."""
+    obs = _views([45.0] * 6, (1, 0, 0), 0.3, 1, SHIFTS)
+    r = calibrate(obs, distortion="k1,k2", start={"cx": TRUE[2], "cy": TRUE[3]}, fix="cx,cy", fix_aspect=True)
+    assert "principal_lines_parallel" in r.init
+    confirm_equal(r.camera.params[2:4], TRUE[2:4], what="the held centre")
+    # (fy/fx is held at 1 against the true 1.005: fx is pulled towards the mean of the two, by 0.25 %)
+    assert abs(r.camera.params[0] - TRUE[:2].mean()) < 4 * r.std["fx"] + 0.003 * TRUE[0]
+    m = get_model("opencv5")
+    p = m.default_params(*TRUE)
+    p[m.index("k1")], p[m.index("k2")] = -0.1, 0.05
+    known = calibrate(obs, distortion="k1,k2", initial_camera=Camera("opencv5", p, (W, H)), fix="fx,fy,cx,cy")
+    confirm_equal(known.camera.params[:4], TRUE, what="the held camera")
+    assert abs(known.camera.params[m.index("k1")] + 0.1) < 4 * known.std["k1"]
