@@ -107,8 +107,8 @@ def principal_point_from_lines(lines, names: Sequence[str] | None = None, *, thr
     hint = (
         "add views in which the board is tilted about a different axis (e.g. tilt it "
         "left-right in some images and up-down in others, or roll the camera between shots); "
-        "a board that only turns about its own normal, or tilts that all lie in one plane "
-        "through the optical axis, cannot locate the principal point. Alternatively pass "
+        "a board that only turns about its own normal (all boards parallel), or tilts about one "
+        "axis to only two angles, cannot locate the principal point. Alternatively pass "
         "fix_principal_point=True to keep it at the image centre."
     )
     if ok.sum() < 2:

@@ -270,7 +270,8 @@ def calibrate(
     InputError
         Too few views or points, non-planar board, invalid option.
     CriticalMotionError
-        The views form a critical motion sequence (principal point not observable).
+        The views form a critical motion sequence: their principal lines are parallel, and the bundle does not
+        determine fx, fy, cx, cy either (all boards parallel, or tilted about one axis to two angles only).
     DegenerateGeometryError
         The initialisation fails on degenerate views.
     ConvergenceError
