@@ -112,3 +112,30 @@ def test_a_held_principal_point_is_not_refused_for_parallel_principal_lines():
     known = calibrate(obs, distortion="k1,k2", initial_camera=Camera("opencv5", p, (W, H)), fix="fx,fy,cx,cy")
     confirm_equal(known.camera.params[:4], TRUE, what="the held camera")
     assert abs(known.camera.params[m.index("k1")] + 0.1) < 4 * known.std["k1"]
+
+
+def test_auto_distortion_names_the_held_out_split_when_the_training_views_are_critical():
+    """Nine views tilted +-30 degrees about the image y axis and one (the held-out img03) about x: all ten determine
+    the camera, the nine do not. distortion='auto' listed 'failed (critical motion ...)' once per candidate under
+    'no candidate could be calibrated' and a hint to check the target and the detections."""
+    m = get_model("opencv5")
+    p = m.default_params(*TRUE)
+    p[m.index("k1")], p[m.index("k2")] = -0.1, 0.05
+    board = _board()
+    rng = np.random.default_rng(1)
+    shifts = SHIFTS + [(50, 50, 0), (-50, -50, 0), (100, 0, 0), (0, 100, 0)]
+    img = []
+    for k, (rx, ry) in enumerate([(0, -30), (0, 30), (25, 0), (0, 30), (0, -30),
+                                  (0, -30), (0, 30), (0, -30), (0, 30), (0, -30)]):
+        R = R_from_rotvec([np.radians(rx), 0, 0]) @ R_from_rotvec([0, np.radians(ry), 0]) \
+            @ R_from_rotvec([0, 0, np.radians(20.0 * k)])
+        uv = m.project(p, Pose(R, np.array([0.0, 0.0, 700.0]) + shifts[k]).apply(board))
+        img.append(uv + 0.3 * rng.standard_normal(uv.shape))
+    obs = Observations.from_arrays([board] * 10, img, (W, H), names=[f"img{i + 1:02d}" for i in range(10)])
+    r = calibrate(obs, distortion="k1,k2")
+    assert abs(r.camera.params[0] - TRUE[0]) < 4 * r.std["fx"]
+    with pytest.raises(CriticalMotionError) as info:
+        calibrate(obs, distortion="auto")
+    msg = str(info.value)
+    assert "without the held-out ones (img03, img08)" in msg and msg.count("critical motion sequence") == 1
+    assert "name the distortion terms" in msg and "check the target" not in msg

@@ -34,7 +34,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .._errors import InputError, PlanecalError
+from .._errors import CriticalMotionError, DegenerateGeometryError, InputError, PlanecalError
 from ..models.base import available_models, get_model, model_for_terms
 from ..models.camera import Camera
 from ..observations import Observations
@@ -142,6 +142,24 @@ def _train_test(obs, min_views: int, what: str, alternative: str):
     return obs.subset(train_idx.tolist()), obs.subset(held.tolist()), held
 
 
+def _degenerate_training(errors: list[PlanecalError], what: str, held: list[str], alternative: str):
+    """The error to raise where every candidate failed on the training views because they are degenerate (the
+    same geometry error for each, e.g. a critical motion that the held-out views would have broken), or None.
+
+    The candidates' list repeated one message per candidate, under "no candidate could be calibrated" and a
+    hint to check the target and the detections, though the views together calibrate."""
+    if not errors or not all(isinstance(e, DegenerateGeometryError) for e in errors):
+        return None
+    first = errors[0]
+    msg = (f"{what} calibrates its candidates on the views without the held-out ones ({', '.join(held)}), and "
+           f"those views alone are degenerate for every candidate: {first.message}")
+    hint = (f"{alternative} (the calibration then uses every view), or add views like the held-out ones so that "
+            "the others determine the camera without them")
+    if isinstance(first, CriticalMotionError):
+        return CriticalMotionError(msg, first.views, hint)
+    return DegenerateGeometryError(msg, hint)
+
+
 def choose_model(calibrate: Callable, observations: Observations, options: dict):
     """``calibrate(observations, model="auto", **options)``: see the module docstring.
 
@@ -167,6 +185,9 @@ def choose_model(calibrate: Callable, observations: Observations, options: dict)
     InputError
         An option that cannot go with ``"auto"``, too few views to hold some out, or no
         candidate could be calibrated (the message lists why each failed).
+    DegenerateGeometryError
+        (:class:`CriticalMotionError` among them) every candidate failed because the training views (without the
+        held-out ones) are degenerate: :func:`_degenerate_training`.
     """
     for name in ("distortion", "fix", "start", "initial_camera"):
         if options.get(name):
@@ -178,7 +199,7 @@ def choose_model(calibrate: Callable, observations: Observations, options: dict)
     train, test, held = _train_test(obs, int(options.get("min_views", 3)), "model='auto'", "name the model")
     kw = {k: v for k, v in options.items() if k not in ("distortion", "fix", "start", "initial_camera")}
     points = np.concatenate([v.image_points for v in train.views])
-    rows, sqs, mask = [], {}, None
+    rows, sqs, mask, errors = [], {}, None, []
     for name in candidate_models():
         row: dict = {"model": name, "family": get_model(name).family, "n_params": None}
         try:
@@ -189,9 +210,14 @@ def choose_model(calibrate: Callable, observations: Observations, options: dict)
                        held_out_per_view=per_view.tolist(), undetermined=_undetermined(r, points))
         except PlanecalError as exc:
             row.update(error=exc.message)
+            errors.append(exc)
         rows.append(row)
     ok = [r for r in rows if "error" not in r and np.isfinite(r["held_out_rms"])]
     if not ok:
+        if len(errors) == len(rows):
+            exc = _degenerate_training(errors, "model='auto'", [obs.names[i] for i in held], "name a model")
+            if exc is not None:
+                raise exc
         raise InputError(
             "model='auto': no candidate model could be calibrated ("
             + "; ".join(f"{r['model']}: {r.get('error', 'held-out views not fitted')}" for r in rows) + ")",
@@ -377,6 +403,9 @@ def choose_distortion(calibrate: Callable, observations: Observations, options: 
         ``model`` other than ``opencv5`` (the candidates' terms are opencv5's: ``opencv8`` was calibrated and
         recorded as ``opencv5`` without a word), ``fix`` or ``start`` naming distortion terms, too few views
         to hold some out, or no candidate could be calibrated.
+    DegenerateGeometryError
+        (:class:`CriticalMotionError` among them) every candidate failed because the training views (without the
+        held-out ones) are degenerate: :func:`_degenerate_training`.
     """
     model = options.get("model")
     if model not in (None, AUTO_DISTORTION_MODEL):  # (opencv8 was calibrated and recorded as opencv5 without a word)
@@ -396,7 +425,7 @@ def choose_distortion(calibrate: Callable, observations: Observations, options: 
                                     "name the distortion terms")
     kw = {k: v for k, v in options.items() if k not in ("distortion", "model")}
     kw["model"] = AUTO_DISTORTION_MODEL
-    rows, sqs, mask, passed = [], [], None, []
+    rows, sqs, mask, passed, errors = [], [], None, [], []
     for terms in DISTORTION_CANDIDATES:  # fewest terms first: each is compared with the passing simpler ones
         row: dict = {"terms": list(terms)}
         rows.append(row)
@@ -409,6 +438,7 @@ def choose_distortion(calibrate: Callable, observations: Observations, options: 
                        scatter_factors={t: r.scatter_factors[t] for t in terms if t in r.scatter_factors})
         except PlanecalError as exc:
             row.update(error=exc.message, rejected=f"failed ({exc.message})")
+            errors.append(exc)
             continue
         if not np.isfinite(row["held_out_rms"]):
             row["rejected"] = "the held-out views could not be fitted"
@@ -425,6 +455,11 @@ def choose_distortion(calibrate: Callable, observations: Observations, options: 
                         break
         if "rejected" not in row:
             passed.append(len(rows) - 1)
+    if not passed and len(errors) == len(rows):
+        exc = _degenerate_training(errors, "distortion='auto'", [obs.names[i] for i in held],
+                                   "name the distortion terms (e.g. distortion='k1,k2')")
+        if exc is not None:
+            raise exc
     if not passed:
         raise InputError("distortion='auto': no candidate could be calibrated ("
                          + "; ".join(f"{_name(r['terms'])}: {r['rejected']}" for r in rows) + ")",
