@@ -19,11 +19,13 @@ def _board():
     return np.c_[gx.ravel(), gy.ravel(), np.zeros(70)]
 
 
-def _views(tilts, axis, sigma, seed, shifts=None):
-    """The board tilted by ``tilts`` (deg) about the camera axis ``axis`` (and turned in its plane), 700 mm away."""
-    m = get_model("opencv5")
+def _views(tilts, axis, sigma, seed, shifts=None, model="opencv5"):
+    """The board tilted by ``tilts`` (deg) about the camera axis ``axis`` (and turned in its plane), 700 mm away
+    (``model`` opencv5: k1 -0.1, k2 0.05; pinhole: no distortion)."""
+    m = get_model(model)
     p = m.default_params(*TRUE)
-    p[m.index("k1")], p[m.index("k2")] = -0.1, 0.05
+    if model == "opencv5":
+        p[m.index("k1")], p[m.index("k2")] = -0.1, 0.05
     board = _board()
     rng = np.random.default_rng(seed)
     rolls = np.radians([0.0, 20.0, -10.0, 40.0, -30.0, 60.0, -50.0, 15.0])
@@ -139,3 +141,16 @@ def test_auto_distortion_names_the_held_out_split_when_the_training_views_are_cr
     msg = str(info.value)
     assert "without the held-out ones (img03, img08)" in msg and msg.count("critical motion sequence") == 1
     assert "name the distortion terms" in msg and "check the target" not in msg
+
+
+def test_one_tilted_view_among_fronto_parallel_ones():
+    """Critical for a pinhole camera (singular, now said as the critical motion with the bundle's failure), but
+    the radial distortion about the principal point locates it where the lens has some (sigma honest)."""
+    tilts = [0.0, 0.0, 30.0, 0.0, 0.0, 0.0]
+    exact = _views(tilts, (1, 0, 0), 0.0, 0, SHIFTS, model="pinhole")
+    with pytest.raises(CriticalMotionError, match=r"only 1 view\(s\).*the bundle adjustment fails on them too"):
+        calibrate(exact, distortion="none")
+    for seed in (1, 2):
+        r = calibrate(_views(tilts, (1, 0, 0), 0.3, seed, SHIFTS), distortion="k1,k2")
+        z = (r.camera.params[:4] - TRUE) / np.array([r.std[n] for n in ("fx", "fy", "cx", "cy")])
+        assert np.all(np.abs(z) < 4.0), z
