@@ -354,7 +354,7 @@ def calibrate(
         starts = _wide_start(lens, obj, img, mask, obs.image_size, centre, dist_terms, fix_aspect,
                              fix_principal_point, initial_camera, start, init_rec, fix)
     else:
-        with _critical_if_failing(critical):
+        with _critical_if_failing(critical, "the initialisation"):
             starts = _starts(init, lens, H, obj, mask, names, obs.image_size, centre, skew, fix_aspect,
                              fix_principal_point, initial_camera, start, fix, init_rec, obs)
 
@@ -585,15 +585,15 @@ def _check_view_geometry(H, hfit, fs, obj, mask, names, min_views: int,
 
 
 @contextlib.contextmanager
-def _critical_if_failing(critical: CriticalMotionError | None):
-    """Raise ``critical`` (the principal-line test's error) where the initialisation or the bundle of its views
-    fails: the critical motion, not the failure it causes, is what to report."""
+def _critical_if_failing(critical: CriticalMotionError | None, what: str = "the bundle adjustment"):
+    """Raise ``critical`` (the principal-line test's error) where ``what`` (the initialisation or the bundle) fails
+    on its views: the critical motion, not the failure it causes, is what to report."""
     try:
         yield
     except (ConvergenceError, DegenerateGeometryError) as exc:
         if critical is None or isinstance(exc, CriticalMotionError):
             raise
-        raise CriticalMotionError(f"{critical.message}; the bundle adjustment fails on them too ({exc.message})",
+        raise CriticalMotionError(f"{critical.message}; {what} fails on them too ({exc.message})",
                                   critical.views, critical.hint) from exc
 
 
