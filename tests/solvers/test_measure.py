@@ -147,6 +147,12 @@ def test_two_twoplane_cameras_triangulate_exactly(rng):
     confirm_equal(m.distance[m.valid], 0, atol=1e-8, what="closest approach")
     out = ~np.all([tp.in_region(p) for tp, p in zip(tps, pix)], axis=0)
     assert (out == ~m.valid).all()
+    # r7-doccmds: the reason named the count of rays only ("fewer than two valid lines of sight (1)")
+    corner = np.array([[1.0, 1.0]])
+    assert not tps[0].in_region(corner)[0]
+    one = measure(tps, [corner, pix[1][:1]])
+    assert not one.valid[0] and one.reason[0].startswith("fewer than two valid lines of sight (1): camera 0 has")
+    assert "outside its valid region" in one.reason[0] and "--margin PX" in one.reason[0]
     # mixed: a physical camera (distortion-free twin) and a two-plane camera
     Lp, Rp = SynthCamera(**LEFT, **PINHOLE), SynthCamera(**RIGHT)
     mix = measure([_posed(Lp), tps[1]], [_posed(Lp).project_world(X), Rp.project_correction(X)])

@@ -319,3 +319,13 @@ def test_a_wide_model_chosen_where_the_held_out_views_cannot_tell_it_from_opencv
     (w,) = _family_tie_warnings(eucm, [eucm, o5], [eucm, o5])
     assert "because its held-out RMS is the lower, within the comparison's noise" in w
     assert _family_tie_warnings(o5, [eucm, o5], [eucm, o5]) == [] and _family_tie_warnings(eucm, [eucm], [eucm]) == []
+
+
+def test_the_undetermined_parameters_are_named_once():
+    """r7-doccmds: the model-choice reason listed omni's findings as they came, single parameters and correlated
+    groups that share them (``undetermined: fx, fy, xi,k1,k2,p1,p2, fx,fy,xi,k1``)."""
+    from planecal.solvers.model_choice import undetermined_names
+
+    assert undetermined_names(["fx", "fy", "xi,k1,k2,p1,p2", "fx,fy,xi,k1", "xi on its bound"]) == [
+        "fx", "fy", "xi", "k1", "k2", "p1", "p2", "xi on its bound"]
+    assert undetermined_names([]) == []

@@ -236,8 +236,19 @@ def measure(cameras: Sequence[LineOfSight], pixels, *, rcond: float = 1e-12,
         o.append(np.asarray(oo, dtype=np.float64))
         d.append(np.asarray(dd, dtype=np.float64))
         v.append(np.asarray(vv, dtype=bool) & np.all(np.isfinite(p), axis=1))
-    return intersect_lines(np.stack(o), np.stack(d), np.stack(v), rcond=rcond, centres=centres,
-                           min_angle_deg=min_angle_deg)
+    m = intersect_lines(np.stack(o), np.stack(d), np.stack(v), rcond=rcond, centres=centres,
+                        min_angle_deg=min_angle_deg)
+    given = np.stack([np.all(np.isfinite(p), axis=1) for p in pix])  # (K, N) a pixel was given
+    lost = given & ~np.stack(v)  # given, but no line of sight there
+    for k in np.flatnonzero((m.n_rays < 2) & lost.any(0)):
+        which = [i for i in range(len(cams)) if lost[i, k]]
+        two_plane = any(hasattr(cams[i], "margin") for i in which)
+        m.reason[k] += (f": camera{'s' if len(which) > 1 else ''} {', '.join(map(str, which))} "
+                        f"{'have' if len(which) > 1 else 'has'} no line of sight at the pixel given (outside "
+                        "its valid region" + ("; a two-plane model's is the image region it was calibrated "
+                                              "on, grown by calibrate-twoplane --margin PX" if two_plane else "")
+                        + ")")
+    return m
 
 
 def posed_from_result(result, where: str, rig_form: str = "RigResult.posed_camera(name)"):

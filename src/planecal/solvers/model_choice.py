@@ -238,8 +238,8 @@ def choose_model(calibrate: Callable, observations: Observations, options: dict)
     chosen = min(tie, key=lambda r: (r["family"] != "perspective", r["n_params"], r["held_out_rms"]))
 
     def said(r):
-        return f"{r['model']} {r['held_out_rms']:.4g} px" + (
-            f" (undetermined: {', '.join(r['undetermined'])})" if r["undetermined"] else "")
+        names = undetermined_names(r["undetermined"])
+        return f"{r['model']} {r['held_out_rms']:.4g} px" + (f" (undetermined: {', '.join(names)})" if names else "")
 
     others = ", ".join(said(r) for r in ok if r is not chosen)
     failed = ", ".join(f"{r['model']} failed ({r['error']})" for r in rows if "error" in r)
@@ -308,6 +308,13 @@ def _undetermined(result, points: np.ndarray) -> list[str]:
 #: The parameters a calibration is for: a fit that leaves one of these undetermined ranks below one that
 #: leaves only distortion or wide-angle shape parameters undetermined (:func:`_undetermined_level`).
 _CORE = frozenset(("fx", "fy", "cx", "cy", "skew"))
+
+
+def undetermined_names(undetermined: list[str]) -> list[str]:
+    """The parameters of :func:`_undetermined`'s findings, each once and in order: the findings name single
+    parameters and correlated groups (``"xi,k1,k2"``), which share parameters (omni on a narrow lens listed
+    ``fx, fy, xi,k1,k2,p1,p2, fx,fy,xi,k1``)."""
+    return list(dict.fromkeys(n.strip() for u in undetermined for n in u.split(",")))
 
 
 def _undetermined_level(undetermined: list[str]) -> int:
