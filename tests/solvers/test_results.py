@@ -19,6 +19,40 @@ def test_nan_to_none_is_recursive():
     json.dumps(d, allow_nan=False)
 
 
+def test_nan_to_none_converts_arrays_whole_with_none_where_not_finite():
+    a = np.array([[1.5, np.nan], [-np.inf, 2.0]])
+    assert nan_to_none(a) == [[1.5, None], [None, 2.0]]
+    assert nan_to_none(np.array([[1, 2]])) == [[1, 2]] and nan_to_none(np.array([True])) == [True]
+    assert all(type(x) is float for x in nan_to_none(np.array([0.25, 3.0])))
+
+
+def test_result_to_dict_does_not_walk_every_residual(monkeypatch, rng):
+    """A result's residuals (2 numbers a point: 1.4 million for 10 000 views of 70 points) were turned
+    into lists and then walked number by number by nan_to_none: 1.1 s of a 1000-view save's 3.2 s.
+    The walk now visits the fields, not the numbers."""
+    import planecal
+    from planecal.sim.scene import paper_camera, planar_grid, random_views, synthesize
+    from planecal.solvers import results
+
+    cam = paper_camera("opencv5")
+    board = planar_grid(8, 6, 40.0)
+    obs = synthesize(cam, random_views(rng, 40, cam, board, distance=(3000.0, 3500.0)), board, 0.3, rng)
+    res = planecal.calibrate(obs, distortion=("k1", "k2"))
+    calls = [0]
+    walk = results.nan_to_none
+
+    def counted(obj):
+        calls[0] += 1
+        return walk(obj)
+
+    monkeypatch.setattr(results, "nan_to_none", counted)
+    d = res.to_dict()
+    n_numbers = sum(2 * len(v["residuals"]) for v in d["views"])
+    assert n_numbers >= 40 * 2 * 20
+    assert calls[0] < n_numbers / 2  # the fields (about 1500 here), not the numbers (was 7576 calls)
+    assert d["views"][0]["residuals"] == np.round(res.residuals[0], 6).tolist()
+
+
 def test_linear_result_with_nan_std_round_trips(tmp_path, rng):
     from planecal import Observations, Pose, get_model
     from planecal.geometry import R_from_rotvec

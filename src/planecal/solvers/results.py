@@ -128,10 +128,22 @@ def quality_warnings(camera: Camera, std: dict[str, float], rms: float, *, where
 
 
 def nan_to_none(obj):
-    """JSON has no NaN: write "not estimated" (NaN) values as null, recursively."""
+    """JSON has no NaN: write "not estimated" (NaN) values as null, recursively.
+
+    A numeric array is converted in one go (no walk over its numbers: the residuals of a 10 000-view
+    result are 1.4 million of them), with None where it is not finite."""
     if isinstance(obj, float):
         return None if not np.isfinite(obj) else obj
     if isinstance(obj, np.ndarray):
+        if obj.dtype.kind in "biu":
+            return obj.tolist()
+        if obj.dtype.kind == "f":
+            bad = ~np.isfinite(obj)
+            if not bad.any():
+                return obj.tolist()
+            out = obj.astype(object)
+            out[bad] = None
+            return out.tolist()
         return nan_to_none(obj.tolist())
     if isinstance(obj, np.floating):
         return nan_to_none(float(obj))
@@ -323,14 +335,14 @@ class CalibrationResult(CameraQuantities):
                     "rms": float(self.per_view_rms[i]),
                     "n_points": int(len(self.residuals[i])),
                     "cam_from_board": self.poses[i].to_dict(),
-                    "pose_std": self.pose_std[i].tolist(),
+                    "pose_std": self.pose_std[i],  # (arrays: nan_to_none converts them whole)
                     "exterior_photogrammetric": {
                         "phi": ext["phi"],
                         "omega": ext["omega"],
                         "kappa": ext["kappa"],
-                        "S": ext["S"].tolist(),
+                        "S": ext["S"],
                     },
-                    "residuals": np.round(self.residuals[i], 6).tolist(),
+                    "residuals": np.round(self.residuals[i], 6),
                 }
             )
         d = {
