@@ -90,6 +90,26 @@ def test_blockwise_covariance_equals_the_dense_one(single_result, distance):
                   atol=1e-10 * np.abs(dense).max() * 3, what="Sigma Y")
 
 
+@pytest.mark.parametrize("distance", [500.0, None])
+def test_covariance_sums_over_the_frames_without_a_per_frame_gradient(rig_result, distance, monkeypatch):
+    """The covariance formed the (pixels, frames, 2, 6) gradient and contracted it per frame: 4.3 s
+    and ~0.7 GB of temporaries for the report's 2 x 768 pixels of a 2000-view result, 45 s and 1.6 GB
+    for 10 000 views. The frames enter through sums taken once (the gradient is affine in each frame's
+    position), so it costs pixels + frames: the same 2 x 2 blocks as the dense form, no gradient formed."""
+    cam = [n for n in rig_result.cameras if n != rig_result.reference][0]
+    pu = ProjectionUncertainty(rig_result, cam)
+    dense = _dense(pu, distance)
+
+    def no_gradient(*args, **kwargs):
+        raise AssertionError("covariance formed the per-frame gradient")
+
+    monkeypatch.setattr(pu, "gradient", no_gradient)
+    blocks = pu.covariance(PIXELS, distance)
+    for i in range(len(PIXELS)):
+        confirm_equal(blocks[i], dense[2 * i : 2 * i + 2, 2 * i : 2 * i + 2], rtol=1e-7,
+                      atol=1e-10 * np.abs(dense).max(), what=f"2x2 block {i}")
+
+
 def test_public_api_shapes_and_values(single_result):
     q = np.stack([PIXELS[:3], PIXELS[1:]])  # (2, 3, 2)
     sd = planecal.projection_uncertainty(single_result, q, 400.0)

@@ -18,7 +18,10 @@ To first order ``q+ - q = G dx`` with ``dx`` the increment of every estimated pa
 ``Var(q) = G Cov(x) G^T`` with the full joint covariance ``Cov(x) = sigma0^2 (J^T J)^-1`` of the
 bundle adjustment, rebuilt from the observations saved in the result
 (:func:`planecal.solvers.reconstruct.rebuild_bundle`). The product is formed block-wise through
-the Schur complement over the board poses, so its cost is linear in the number of views.
+the Schur complement over the board poses, so its cost is linear in the number of views; the
+per-pixel covariance (:meth:`ProjectionUncertainty.covariance`) goes further: the gradient by a board
+pose is affine in that pose's position, so the frames enter through a few sums taken once and the
+cost is that of the pixels plus that of the frames (not their product).
 At infinite distance only rotations act (the translations drop out).
 
 :func:`monte_carlo_projection` checks this by re-calibration: the result's fitted image points are
@@ -164,13 +167,14 @@ class ProjectionUncertainty:
                                     rb.camera_names, rb.problem, rb.state) if held_intrinsics else {}
             self.held = (held, *held_sensitivity(rb.problem, rb.state, held)) if held else None
 
-    def _held_gradient(self, q: np.ndarray, distance, G_r: np.ndarray, G_e: np.ndarray) -> np.ndarray:
+    def _held_gradient(self, q: np.ndarray, distance, G_r: np.ndarray, GeX: np.ndarray | None) -> np.ndarray:
         """``D`` (N, 2, n_k) of the class docstring: the projection's derivative by the held intrinsics,
-        directly (the camera's own) and through the bundle's optimum (``-X``, the poses moving with them)."""
+        directly (the camera's own) and through the bundle's optimum (``-X``, the poses moving with them);
+        ``GeX`` = ``sum_f G_e[:, f] X_e[f]`` (None without board poses)."""
         held, X_r, X_e, _ = self.held
         D = -G_r @ X_r
-        if X_e is not None:
-            D -= np.einsum("nfia,fak->nik", G_e, X_e)
+        if GeX is not None:
+            D -= GeX
         if self.c in held:
             rb = self.rebuilt
             block = held[self.c][0]
@@ -210,16 +214,12 @@ class ProjectionUncertainty:
         else:
             self.Sinv = np.zeros((0, 0))
 
-    def gradient(self, pixels, distance=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``G`` of the module docstring for pixels (N, 2): ``(G_r (N, 2, n_r), G_e (N, F, 2, 6), valid (N,))``.
-
-        Columns follow the problem's layout: ``G_r`` over the reduced parameters (intrinsics of
-        every camera, free camera poses, refined board points), ``G_e`` over each board pose's
-        (rotation increment, translation); all increments are the solver's (left rotation
-        increments, :meth:`~planecal.solvers.bundle.BundleProblem.retract`).
-        """
-        q, _ = _pixels(pixels)
-        d = _distance(distance)
+    def _parts(self, q: np.ndarray, d: float):
+        """The factors of :meth:`gradient` for pixels ``q`` (N, 2) at distance ``d``: ``G_r``, ``M``
+        (N, 2, 3) the derivative of the projection by the rig-frame point ``p_r``, ``c`` (N, 3) =
+        ``p_r - w tbar`` (``tbar`` the mean board position, :meth:`_frame_sums`), ``w`` (0 at infinity,
+        else 1) and the validity. Every board pose's block is then
+        ``G_e[n, f] = M_n ([-[c_n]_x | 0] + w [[t_f - tbar]_x | I]) / F``."""
         w = 0.0 if np.isinf(d) else 1.0
         rb = self.rebuilt
         prob, s = rb.problem, rb.state
@@ -236,35 +236,83 @@ class ProjectionUncertainty:
         if ext is not None:  # p_c+ = exp(w_c) R_c p_r + t_c + tau_c
             G_r[:, :, ext[:3]] = -JX @ _skew(a)
             G_r[:, :, ext[3:]] = w * JX
-        n_e = prob.n_e
-        G_e = np.zeros((N, n_e, 2, 6))
+        if not prob.n_e:
+            return G_r, None, None, w, valid
+        p_r = a @ s.R_c[c]
+        JXR = JX @ s.R_c[c]  # d q / d p_r
+        return G_r, JXR, p_r - w * self._frame_sums()[0], w, valid
+
+    def _frame_sums(self):
+        """Sums over the board poses, once: ``tbar``, the frames' ``T_f = [[t_f - tbar]_x | I]``
+        (F, 3, 6) and, with ``E_f = diag(1 / de_f)`` the scaling of :meth:`covariance`,
+        ``Y0 = sum E_f B_f`` (6, n_r), ``Y1 = sum T_f E_f B_f`` (3, n_r), ``Z0 = sum E_f V_f^-1 E_f``
+        (6, 6), ``Z1 = sum T_f E_f V_f^-1 E_f`` (3, 6), ``Z2 = sum T_f E_f V_f^-1 E_f T_f^T`` (3, 3)."""
+        if getattr(self, "_sums", None) is None:
+            t_f = self.rebuilt.state.t_f
+            tbar = t_f.mean(0)
+            T = np.zeros((len(t_f), 3, 6))
+            T[:, :, :3] = _skew(t_f - tbar)
+            T[:, :, 3:] = np.eye(3)
+            e = 1.0 / self.de
+            EB = self.B * e[:, :, None]
+            EVE = self.Vinv * e[:, :, None] * e[:, None, :]
+            TEVE = T @ EVE
+            self._sums = (tbar, T, EB.sum(0), np.einsum("fak,fkr->ar", T, EB), EVE.sum(0), TEVE.sum(0),
+                          np.einsum("fak,fbk->ab", TEVE, T))
+        return self._sums
+
+    def gradient(self, pixels, distance=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``G`` of the module docstring for pixels (N, 2): ``(G_r (N, 2, n_r), G_e (N, F, 2, 6), valid (N,))``.
+
+        Columns follow the problem's layout: ``G_r`` over the reduced parameters (intrinsics of
+        every camera, free camera poses, refined board points), ``G_e`` over each board pose's
+        (rotation increment, translation); all increments are the solver's (left rotation
+        increments, :meth:`~planecal.solvers.bundle.BundleProblem.retract`).
+        """
+        q, _ = _pixels(pixels)
+        G_r, M, cn, w, valid = self._parts(q, _distance(distance))
+        n_e = self.rebuilt.problem.n_e
+        G_e = np.zeros((len(q), n_e, 2, 6))
         if n_e:
-            p_r = a @ s.R_c[c]
-            JXR = JX @ s.R_c[c]  # d q / d p_r
-            b = p_r[:, None, :] - w * s.t_f[None]  # (N, F, 3) = R_f p_f
-            # p_r+ = mean_f (exp(w_f) R_f p_f + t_f + tau_f)
-            G_e[..., :3] = -np.einsum("nik,nfkl->nfil", JXR, _skew(b)) / n_e
-            G_e[..., 3:] = (w / n_e) * JXR[:, None]
+            # p_r+ = mean_f (exp(w_f) R_f p_f + t_f + tau_f), R_f p_f = p_r - w t_f = c_n - w (t_f - tbar)
+            _, T = self._frame_sums()[:2]
+            P = np.zeros((len(q), 3, 6))
+            P[:, :, :3] = -_skew(cn)
+            G_e[:] = np.einsum("nik,nfkl->nfil", M, P[:, None] + w * T[None]) / n_e
         return G_r, G_e, valid
 
     def covariance(self, pixels, distance=None) -> np.ndarray:
         """(..., 2, 2) covariance of the projection (pixels^2); NaN where a pixel cannot be unprojected."""
         q, lead = _pixels(pixels)
+        d = _distance(distance)
         out = np.full((len(q), 2, 2), np.nan)
         s2 = self.rebuilt.sigma0 ** 2
+        n_e = self.rebuilt.problem.n_e
         with blas_threads():
+            if n_e:
+                _, _, Y0, Y1, Z0, Z1, Z2 = self._frame_sums()
             for k in range(0, len(q), _CHUNK):
-                G_r, G_e, valid = self.gradient(q[k : k + _CHUNK], distance)
+                G_r, M, cn, w, valid = self._parts(q[k : k + _CHUNK], d)
                 Gr = G_r / self.dr
-                if G_e.shape[1]:
-                    Ge = G_e / self.de[None, :, None, :]
-                    A = Gr - np.einsum("nfia,far->nir", Ge, self.B)
-                    V = np.einsum("nfia,fab,nfjb->nij", Ge, self.Vinv, Ge, optimize=True)
+                GeX = None
+                if n_e:
+                    # G_e[n, f] = M_n (P_n + w T_f) / F (see _parts): the sums over the frames are those of
+                    # _frame_sums, so the cost does not grow with pixels x frames
+                    P = np.zeros((len(cn), 3, 6))
+                    P[:, :, :3] = -_skew(cn)
+                    A = Gr - M @ (P @ Y0 + w * Y1) / n_e
+                    PZ1 = P @ Z1.T
+                    inner = P @ Z0 @ P.transpose(0, 2, 1) + w * (PZ1 + PZ1.transpose(0, 2, 1)) + w * w * Z2
+                    V = M @ inner @ M.transpose(0, 2, 1) / n_e**2
+                    if self.held is not None and self.held[2] is not None:
+                        X_e = self.held[2]
+                        T = self._frame_sums()[1]
+                        GeX = M @ (P @ X_e.sum(0) + w * np.einsum("fak,fkl->al", T, X_e)) / n_e
                 else:
                     A, V = Gr, 0.0
                 cov = s2 * (np.einsum("nir,rs,njs->nij", A, self.Sinv, A, optimize=True) + V)
                 if self.held is not None:
-                    D = self._held_gradient(q[k : k + _CHUNK], distance, G_r, G_e)
+                    D = self._held_gradient(q[k : k + _CHUNK], distance, G_r, GeX)
                     cov = cov + np.einsum("nik,kl,njl->nij", D, self.held[3], D)
                 out[k : k + _CHUNK] = np.where(valid[:, None, None], cov, np.nan)
         return out.reshape(lead + (2, 2))
@@ -300,7 +348,8 @@ class ProjectionUncertainty:
             if self.held is not None:  # (the held intrinsics' term D Sigma_k D^T Y: D^T Y first, as G^T Y)
                 for s in chunks:
                     G_r, G_e, valid = self.gradient(q[s : s + _CHUNK], distance)
-                    D = np.where(valid[:, None, None], self._held_gradient(q[s : s + _CHUNK], distance, G_r, G_e), 0.0)
+                    GeX = np.einsum("nfia,fak->nik", G_e, self.held[2]) if self.held[2] is not None else None
+                    D = np.where(valid[:, None, None], self._held_gradient(q[s : s + _CHUNK], distance, G_r, GeX), 0.0)
                     Ds.append(D)
                     w = w + np.einsum("nik,nij->kj", D, Y[s : s + _CHUNK])
             for i, s in enumerate(chunks):  # G x
