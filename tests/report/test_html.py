@@ -52,6 +52,20 @@ def test_rig_report_has_the_rig_sections(rig_result):
         assert cam in secs["uncertainty"]
 
 
+def test_rig_report_rebuilds_and_factors_the_rig_once_for_every_camera_s_maps(rig_result, monkeypatch):
+    """Each camera's uncertainty maps rebuilt and factored the whole rig's bundle again (10 cameras x
+    500 frames: 10 rebuilds, 3.8 s of the maps' 4.5 s); one factorisation now serves every camera."""
+    from planecal.report import uncertainty
+
+    calls = []
+    real = uncertainty.rebuild_bundle
+    monkeypatch.setattr(uncertainty, "rebuild_bundle", lambda r: calls.append(1) or real(r))
+    secs = _sections(render_report(rig_result))
+    assert len(calls) == 1 and len(rig_result.cameras) == 3
+    for cam in rig_result.cameras:
+        assert f"{cam}, distance" in secs["uncertainty"]
+
+
 def test_twoplane_report_has_every_section(twoplane_camera):
     secs = _check_page(render_report(twoplane_camera, bootstrap_trials=8), TWOPLANE_SECTIONS)
     assert "<svg" in secs["uncertainty"] and "re-fits" in secs["uncertainty"]

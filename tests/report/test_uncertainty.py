@@ -110,6 +110,20 @@ def test_covariance_sums_over_the_frames_without_a_per_frame_gradient(rig_result
                       atol=1e-10 * np.abs(dense).max(), what=f"2x2 block {i}")
 
 
+def test_for_camera_is_the_camera_s_own_uncertainty(rig_result):
+    names = list(rig_result.cameras)
+    base = ProjectionUncertainty(rig_result, names[0])
+    for n in names:
+        other = base.for_camera(n)
+        assert other.camera == n and other.rebuilt is base.rebuilt
+        for d in (500.0, None):
+            confirm_equal(other.covariance(PIXELS, d), ProjectionUncertainty(rig_result, n).covariance(PIXELS, d),
+                          rtol=1e-12, atol=0.0, what=f"camera {n}")
+    assert base.camera == names[0]
+    with pytest.raises(planecal.InputError):
+        base.for_camera("nope")
+
+
 def test_public_api_shapes_and_values(single_result):
     q = np.stack([PIXELS[:3], PIXELS[1:]])  # (2, 3, 2)
     sd = planecal.projection_uncertainty(single_result, q, 400.0)

@@ -170,11 +170,18 @@ def _median_distance(poses, outlines) -> float:
     return float(np.median(np.linalg.norm(np.array(c), axis=1))) if c else 1.0
 
 
-def _uncertainty_body(result, camera_name, image_size, distance, points, label: str, unit: str) -> tuple[str, str]:
+def _uncertainty_body(result, camera_name, image_size, distance, points, label: str, unit: str,
+                      shared: dict | None = None) -> tuple[str, str]:
     """Two maps (at ``distance``, in the board's ``unit``, and at infinity) of one camera; returns (html,
-    one-line summary)."""
+    one-line summary). ``shared``: a dict kept across the cameras of one rig, whose factorisation (the
+    whole rig's) is then built once."""
     try:
-        pu = ProjectionUncertainty(result, camera_name)
+        if shared is not None and "pu" in shared:
+            pu = shared["pu"].for_camera(camera_name)
+        else:
+            pu = ProjectionUncertainty(result, camera_name)
+            if shared is not None:
+                shared["pu"] = pu
     except PlanecalError as exc:
         return _note(f"{label}: no projection uncertainty: {exc.message}"), ""
     grid = image_grid(image_size, (32, 24))
@@ -363,6 +370,7 @@ def _rig(rig, distance: float | None, words=_as_is) -> list[_Section]:
     dist_body, cov_body, pool_body, unc_body, summ = "", "", "", "", []
     views = []
     outline_of: dict[str, np.ndarray] = {}
+    shared_uncertainty: dict = {}  # (one rebuilt and factored bundle for every camera's maps)
     for n in names:
         rc = rig.cameras[n]
         size = rc.camera.image_size
@@ -382,7 +390,7 @@ def _rig(rig, distance: float | None, words=_as_is) -> list[_Section]:
         seen = [rig.cam_from_ref[n] @ rig.frames[v.name] for v in o.views]
         d = distance if distance is not None else _median_distance(seen, [_board_outline(v.object_points)
                                                                           for v in o.views])
-        b, s1 = _uncertainty_body(rig, n, size, d, pts, n, unit)
+        b, s1 = _uncertainty_body(rig, n, size, d, pts, n, unit, shared_uncertainty)
         unc_body += b
         if s1:
             summ.append(f"{n}: {s1}")

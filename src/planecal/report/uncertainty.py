@@ -31,6 +31,7 @@ re-noised with sigma0, the bundle is solved again from the saved solution, and t
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -166,6 +167,15 @@ class ProjectionUncertainty:
             held = held_from_record(opts.get("held_covariance") if isinstance(opts, dict) else None,
                                     rb.camera_names, rb.problem, rb.state) if held_intrinsics else {}
             self.held = (held, *held_sensitivity(rb.problem, rb.state, held)) if held else None
+
+    def for_camera(self, camera: str) -> ProjectionUncertainty:
+        """The projection uncertainty of another camera of the same rig result, sharing this one's
+        rebuilt bundle and factorisation (which are the whole rig's: building them again per camera
+        made a rig's report rebuild and factor the rig once per camera)."""
+        other = copy.copy(self)
+        other.c = self.rebuilt.camera_index(camera)
+        other.camera = None if len(self.rebuilt.camera_names) == 1 else self.rebuilt.camera_names[other.c]
+        return other
 
     def _held_gradient(self, q: np.ndarray, distance, G_r: np.ndarray, GeX: np.ndarray | None) -> np.ndarray:
         """``D`` (N, 2, n_k) of the class docstring: the projection's derivative by the held intrinsics,
