@@ -92,8 +92,8 @@ def test_blockwise_covariance_equals_the_dense_one(single_result, distance):
 
 @pytest.mark.parametrize("distance", [500.0, None])
 def test_covariance_sums_over_the_frames_without_a_per_frame_gradient(rig_result, distance, monkeypatch):
-    """The covariance formed the (pixels, frames, 2, 6) gradient and contracted it per frame: 4.3 s
-    and ~0.7 GB of temporaries for the report's 2 x 768 pixels of a 2000-view result, 45 s and 1.6 GB
+    """The covariance (and covariance_apply) formed the (pixels, frames, 2, 6) gradient and contracted it
+    per frame: 4.3 s and ~0.7 GB of temporaries for the report's 2 x 768 pixels of a 2000-view result, 45 s and 1.6 GB
     for 10 000 views. The frames enter through sums taken once (the gradient is affine in each frame's
     position), so it costs pixels + frames: the same 2 x 2 blocks as the dense form, no gradient formed."""
     cam = [n for n in rig_result.cameras if n != rig_result.reference][0]
@@ -108,6 +108,9 @@ def test_covariance_sums_over_the_frames_without_a_per_frame_gradient(rig_result
     for i in range(len(PIXELS)):
         confirm_equal(blocks[i], dense[2 * i : 2 * i + 2, 2 * i : 2 * i + 2], rtol=1e-7,
                       atol=1e-10 * np.abs(dense).max(), what=f"2x2 block {i}")
+    Y = np.random.default_rng(5).normal(size=(len(PIXELS), 2, 3))  # (planecal diff's products, likewise)
+    confirm_equal(pu.covariance_apply(PIXELS, Y, distance).reshape(-1, 3), dense @ Y.reshape(-1, 3), rtol=1e-7,
+                  atol=1e-10 * np.abs(dense).max() * 3, what="Sigma Y")
 
 
 def test_for_camera_is_the_camera_s_own_uncertainty(rig_result):

@@ -70,6 +70,13 @@ def _skew(a: np.ndarray) -> np.ndarray:
                      np.stack([-a[..., 1], a[..., 0], z], -1)], -2)
 
 
+def _frame_block(cn: np.ndarray) -> np.ndarray:
+    """``P_n = [-[c_n]_x | 0]`` (N, 3, 6) of :meth:`ProjectionUncertainty._parts`."""
+    P = np.zeros((len(cn), 3, 6))
+    P[:, :, :3] = -_skew(cn)
+    return P
+
+
 def _pixels(pixels) -> tuple[np.ndarray, tuple]:
     q = as_coords(pixels, 2, "pixels")
     return q.reshape(-1, 2), q.shape[:-1]
@@ -252,6 +259,15 @@ class ProjectionUncertainty:
         JXR = JX @ s.R_c[c]  # d q / d p_r
         return G_r, JXR, p_r - w * self._frame_sums()[0], w, valid
 
+    def _held_frames(self, M, cn, w) -> np.ndarray | None:
+        """``sum_f G_e[:, f] X_e[f]`` (N, 2, n_k) of the held intrinsics' ``X_e`` by the frame sums (None
+        without board poses or without their ``X_e``)."""
+        X_e = self.held[2]
+        if M is None or X_e is None:
+            return None
+        T = self._frame_sums()[1]
+        return M @ (_frame_block(cn) @ X_e.sum(0) + w * np.einsum("fak,fkl->al", T, X_e)) / len(X_e)
+
     def _frame_sums(self):
         """Sums over the board poses, once: ``tbar``, the frames' ``T_f = [[t_f - tbar]_x | I]``
         (F, 3, 6) and, with ``E_f = diag(1 / de_f)`` the scaling of :meth:`covariance`,
@@ -286,9 +302,7 @@ class ProjectionUncertainty:
         if n_e:
             # p_r+ = mean_f (exp(w_f) R_f p_f + t_f + tau_f), R_f p_f = p_r - w t_f = c_n - w (t_f - tbar)
             _, T = self._frame_sums()[:2]
-            P = np.zeros((len(q), 3, 6))
-            P[:, :, :3] = -_skew(cn)
-            G_e[:] = np.einsum("nik,nfkl->nfil", M, P[:, None] + w * T[None]) / n_e
+            G_e[:] = np.einsum("nik,nfkl->nfil", M, _frame_block(cn)[:, None] + w * T[None]) / n_e
         return G_r, G_e, valid
 
     def covariance(self, pixels, distance=None) -> np.ndarray:
@@ -308,16 +322,13 @@ class ProjectionUncertainty:
                 if n_e:
                     # G_e[n, f] = M_n (P_n + w T_f) / F (see _parts): the sums over the frames are those of
                     # _frame_sums, so the cost does not grow with pixels x frames
-                    P = np.zeros((len(cn), 3, 6))
-                    P[:, :, :3] = -_skew(cn)
+                    P = _frame_block(cn)
                     A = Gr - M @ (P @ Y0 + w * Y1) / n_e
                     PZ1 = P @ Z1.T
                     inner = P @ Z0 @ P.transpose(0, 2, 1) + w * (PZ1 + PZ1.transpose(0, 2, 1)) + w * w * Z2
                     V = M @ inner @ M.transpose(0, 2, 1) / n_e**2
-                    if self.held is not None and self.held[2] is not None:
-                        X_e = self.held[2]
-                        T = self._frame_sums()[1]
-                        GeX = M @ (P @ X_e.sum(0) + w * np.einsum("fak,fkl->al", T, X_e)) / n_e
+                    if self.held is not None:
+                        GeX = self._held_frames(M, cn, w)
                 else:
                     A, V = Gr, 0.0
                 cov = s2 * (np.einsum("nir,rs,njs->nij", A, self.Sinv, A, optimize=True) + V)
@@ -331,42 +342,57 @@ class ProjectionUncertainty:
         """``Sigma Y``: the joint (2N x 2N) covariance of the projections of all N ``pixels`` (their
         correlations included) times ``Y`` (N, 2, k), without forming ``Sigma``: returns (N, 2, k).
 
-        ``Sigma = sigma0^2 G H^-1 G^T``; ``H^-1`` is applied through the Schur complement, so the
-        cost is linear in the number of pixels and of board poses.
+        ``Sigma = sigma0^2 G H^-1 G^T``; ``H^-1`` is applied through the Schur complement and ``G``
+        through the frame sums of :meth:`covariance`, so the cost is linear in the number of pixels
+        plus that of board poses.
         """
         q, _ = _pixels(pixels)
         Y = np.asarray(Y, dtype=np.float64)
         if Y.shape[:2] != (len(q), 2) or Y.ndim != 3:
             raise InputError(f"Y must have shape ({len(q)}, 2, k), got {Y.shape}")
         k = Y.shape[2]
+        d = _distance(distance)
+        wd = 0.0 if np.isinf(d) else 1.0
         n_r, n_e = len(self.dr), self.B.shape[0]
-        z_r, z_e = np.zeros((n_r, k)), np.zeros((n_e, 6, k))
+        z_r = np.zeros((n_r, k))
+        a_e, b_e = np.zeros((6, k)), np.zeros((3, k))  # sum_n P_n^T M_n^T y_n, sum_n M_n^T y_n
         chunks = range(0, len(q), _CHUNK)
         with blas_threads():
-            for s in chunks:  # z = G^T Y (scaled parameters)
-                G_r, G_e, valid = self.gradient(q[s : s + _CHUNK], distance)
+            if n_e:
+                T = self._frame_sums()[1]
+                e = 1.0 / self.de  # (F, 6): the scaling E_f
+            for s in chunks:  # z = G^T Y (scaled parameters); G_e through the frame sums (see covariance)
+                G_r, M, cn, _, valid = self._parts(q[s : s + _CHUNK], d)
                 y = np.where(valid[:, None, None], Y[s : s + _CHUNK], 0.0)
                 z_r += np.einsum("nir,nik->rk", G_r / self.dr, y)
                 if n_e:
-                    z_e += np.einsum("nfia,nik->fak", G_e / self.de[None, :, None, :], y)
+                    u = M.transpose(0, 2, 1) @ y  # (N, 3, k)
+                    a_e += (_frame_block(cn).transpose(0, 2, 1) @ u).sum(0)
+                    b_e += u.sum(0)
+            # z_e[f] = E_f (a + w T_f^T b) / F
+            z_e = (e[:, :, None] * (a_e[None] + wd * np.einsum("fka,kj->faj", T, b_e)) / n_e if n_e
+                   else np.zeros((0, 6, k)))
             # x = H^-1 z by the Schur complement: x_r = S^-1 (z_r - W V^-1 z_e), x_e = V^-1 z_e - V^-1 W^T x_r
             x_r = self.Sinv @ (z_r - np.einsum("far,fak->rk", self.B, z_e))
             x_e = np.einsum("fab,fbk->fak", self.Vinv, z_e) - np.einsum("far,rk->fak", self.B, x_r)
+            if n_e:  # sum_f G_e[n, f] E_f x_e[f] = M_n (P_n s0 + w s1) / F
+                Ex = e[:, :, None] * x_e
+                s0, s1 = Ex.sum(0), np.einsum("fak,fkj->aj", T, Ex)
             out = np.zeros(Y.shape)
             s2 = self.rebuilt.sigma0 ** 2
             Ds, w = [], 0.0
             if self.held is not None:  # (the held intrinsics' term D Sigma_k D^T Y: D^T Y first, as G^T Y)
                 for s in chunks:
-                    G_r, G_e, valid = self.gradient(q[s : s + _CHUNK], distance)
-                    GeX = np.einsum("nfia,fak->nik", G_e, self.held[2]) if self.held[2] is not None else None
+                    G_r, M, cn, _, valid = self._parts(q[s : s + _CHUNK], d)
+                    GeX = self._held_frames(M, cn, wd)
                     D = np.where(valid[:, None, None], self._held_gradient(q[s : s + _CHUNK], distance, G_r, GeX), 0.0)
                     Ds.append(D)
                     w = w + np.einsum("nik,nij->kj", D, Y[s : s + _CHUNK])
             for i, s in enumerate(chunks):  # G x
-                G_r, G_e, valid = self.gradient(q[s : s + _CHUNK], distance)
+                G_r, M, cn, _, valid = self._parts(q[s : s + _CHUNK], d)
                 o = np.einsum("nir,rk->nik", G_r / self.dr, x_r)
                 if n_e:
-                    o += np.einsum("nfia,fak->nik", G_e / self.de[None, :, None, :], x_e)
+                    o += M @ (_frame_block(cn) @ s0 + wd * s1) / n_e
                 o = s2 * o
                 if self.held is not None:
                     o = o + np.einsum("nik,kl,lj->nij", Ds[i], self.held[3], w)
