@@ -66,6 +66,24 @@ def test_rig_report_rebuilds_and_factors_the_rig_once_for_every_camera_s_maps(ri
         assert f"{cam}, distance" in secs["uncertainty"]
 
 
+def test_coverage_outlines_are_computed_only_where_they_are_drawn(single_result, monkeypatch):
+    """The coverage map draws board outlines for up to MAX_OUTLINES views, but the report computed every
+    view's convex hull (10 000 views: 10 000 hulls, 1 s, thrown away)."""
+    from planecal.report import figures, html
+
+    hulls = []
+    real = html._hull
+    monkeypatch.setattr(html, "_hull", lambda p: hulls.append(len(p)) or real(p))
+    n = len(single_result.observations.views)
+    monkeypatch.setattr(figures, "MAX_OUTLINES", n - 1, raising=False)
+    render_report(single_result)
+    assert len(hulls) == n  # the board outlines of the 3-D view only (was 2 n)
+    hulls.clear()
+    monkeypatch.setattr(figures, "MAX_OUTLINES", n)
+    secs = _sections(render_report(single_result))
+    assert len(hulls) == 2 * n and "board outlines drawn for up to" in secs["coverage"]
+
+
 def test_twoplane_report_has_every_section(twoplane_camera):
     secs = _check_page(render_report(twoplane_camera, bootstrap_trials=8), TWOPLANE_SECTIONS)
     assert "<svg" in secs["uncertainty"] and "re-fits" in secs["uncertainty"]

@@ -32,6 +32,9 @@ MAX_OVERLAY = 3000
 """Observed points drawn over a map (evenly subsampled beyond this count)."""
 MAX_BOARDS_3D = 150
 """Board outlines drawn in 3-D (evenly subsampled beyond this count)."""
+MAX_OUTLINES = 60
+"""Board outlines drawn on the coverage map, for up to this many views (none beyond: callers with more
+views need not compute them)."""
 
 _COUNTER = itertools.count()
 
@@ -270,7 +273,7 @@ def coverage(pts, image_size, *, title: str, outlines=None) -> str:
                    interpolation="nearest", vmin=0)
     fig.colorbar(im, ax=ax, shrink=0.8, label="observed points per cell")
     _image_axes(ax, image_size, f"{title}: {len(pts)} points, {frac:.0%} of the {nx} x {ny} cells observed")
-    if outlines is not None and len(outlines) <= 60:
+    if outlines is not None and len(outlines) <= MAX_OUTLINES:
         from matplotlib.collections import LineCollection
 
         ax.add_collection(LineCollection([np.vstack([o, o[:1]]) for o in outlines], lw=0.6, color="tab:blue"))

@@ -254,7 +254,7 @@ def _single(res, distance: float | None, words=_as_is) -> list[_Section]:
         S.append(_Section("residuals-per-view", _fig(fg.residual_views(views, size, title=(
             f"the {len(views)} worst of {len(obs)} views")), "residual = projected - measured, per point")))
         S.append(_Section("residuals-pooled", _fig(fg.residuals_pooled(pts, allres, size, title="all views"))))
-        outlines = [_hull(v.image_points) for v in obs.views]
+        outlines = [_hull(v.image_points) for v in obs.views] if len(obs.views) <= fg.MAX_OUTLINES else None
         S.append(_Section("coverage", _fig(fg.coverage(pts, size, title="all views", outlines=outlines),
                                            "board outlines drawn for up to 60 views")))
     allres = np.concatenate(res.residuals) if res.residuals else np.zeros((0, 2))
@@ -383,7 +383,8 @@ def _rig(rig, distance: float | None, words=_as_is) -> list[_Section]:
         pts = np.concatenate([v.image_points for v in o.views])
         res = np.concatenate(rc.residuals)
         pool_body += _fig(fg.residuals_pooled(pts, res, size, title=n))
-        cov_body += _fig(fg.coverage(pts, size, title=n, outlines=[_hull(v.image_points) for v in o.views]))
+        outlines = [_hull(v.image_points) for v in o.views] if len(o.views) <= fg.MAX_OUTLINES else None
+        cov_body += _fig(fg.coverage(pts, size, title=n, outlines=outlines))  # (hulls only where drawn)
         for v, r, rms in zip(o.views, rc.residuals, rc.per_view_rms):
             views.append((f"{n}/{v.name}", v.image_points, r, float(rms), size))
             outline_of.setdefault(v.name, _board_outline(v.object_points))
