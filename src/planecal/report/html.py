@@ -170,11 +170,18 @@ def _median_distance(poses, outlines) -> float:
     return float(np.median(np.linalg.norm(np.array(c), axis=1))) if c else 1.0
 
 
-def _uncertainty_body(result, camera_name, image_size, distance, points, label: str, unit: str) -> tuple[str, str]:
+def _uncertainty_body(result, camera_name, image_size, distance, points, label: str, unit: str,
+                      shared: dict | None = None) -> tuple[str, str]:
     """Two maps (at ``distance``, in the board's ``unit``, and at infinity) of one camera; returns (html,
-    one-line summary)."""
+    one-line summary). ``shared``: a dict kept across the cameras of one rig, whose factorisation (the
+    whole rig's) is then built once."""
     try:
-        pu = ProjectionUncertainty(result, camera_name)
+        if shared is not None and "pu" in shared:
+            pu = shared["pu"].for_camera(camera_name)
+        else:
+            pu = ProjectionUncertainty(result, camera_name)
+            if shared is not None:
+                shared["pu"] = pu
     except PlanecalError as exc:
         return _note(f"{label}: no projection uncertainty: {exc.message}"), ""
     grid = image_grid(image_size, (32, 24))
@@ -247,7 +254,7 @@ def _single(res, distance: float | None, words=_as_is) -> list[_Section]:
         S.append(_Section("residuals-per-view", _fig(fg.residual_views(views, size, title=(
             f"the {len(views)} worst of {len(obs)} views")), "residual = projected - measured, per point")))
         S.append(_Section("residuals-pooled", _fig(fg.residuals_pooled(pts, allres, size, title="all views"))))
-        outlines = [_hull(v.image_points) for v in obs.views]
+        outlines = [_hull(v.image_points) for v in obs.views] if len(obs.views) <= fg.MAX_OUTLINES else None
         S.append(_Section("coverage", _fig(fg.coverage(pts, size, title="all views", outlines=outlines),
                                            "board outlines drawn for up to 60 views")))
     allres = np.concatenate(res.residuals) if res.residuals else np.zeros((0, 2))
@@ -363,6 +370,7 @@ def _rig(rig, distance: float | None, words=_as_is) -> list[_Section]:
     dist_body, cov_body, pool_body, unc_body, summ = "", "", "", "", []
     views = []
     outline_of: dict[str, np.ndarray] = {}
+    shared_uncertainty: dict = {}  # (one rebuilt and factored bundle for every camera's maps)
     for n in names:
         rc = rig.cameras[n]
         size = rc.camera.image_size
@@ -375,14 +383,15 @@ def _rig(rig, distance: float | None, words=_as_is) -> list[_Section]:
         pts = np.concatenate([v.image_points for v in o.views])
         res = np.concatenate(rc.residuals)
         pool_body += _fig(fg.residuals_pooled(pts, res, size, title=n))
-        cov_body += _fig(fg.coverage(pts, size, title=n, outlines=[_hull(v.image_points) for v in o.views]))
+        outlines = [_hull(v.image_points) for v in o.views] if len(o.views) <= fg.MAX_OUTLINES else None
+        cov_body += _fig(fg.coverage(pts, size, title=n, outlines=outlines))  # (hulls only where drawn)
         for v, r, rms in zip(o.views, rc.residuals, rc.per_view_rms):
             views.append((f"{n}/{v.name}", v.image_points, r, float(rms), size))
             outline_of.setdefault(v.name, _board_outline(v.object_points))
         seen = [rig.cam_from_ref[n] @ rig.frames[v.name] for v in o.views]
         d = distance if distance is not None else _median_distance(seen, [_board_outline(v.object_points)
                                                                           for v in o.views])
-        b, s1 = _uncertainty_body(rig, n, size, d, pts, n, unit)
+        b, s1 = _uncertainty_body(rig, n, size, d, pts, n, unit, shared_uncertainty)
         unc_body += b
         if s1:
             summ.append(f"{n}: {s1}")

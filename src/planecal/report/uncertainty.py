@@ -18,7 +18,10 @@ To first order ``q+ - q = G dx`` with ``dx`` the increment of every estimated pa
 ``Var(q) = G Cov(x) G^T`` with the full joint covariance ``Cov(x) = sigma0^2 (J^T J)^-1`` of the
 bundle adjustment, rebuilt from the observations saved in the result
 (:func:`planecal.solvers.reconstruct.rebuild_bundle`). The product is formed block-wise through
-the Schur complement over the board poses, so its cost is linear in the number of views.
+the Schur complement over the board poses, so its cost is linear in the number of views; the
+per-pixel covariance (:meth:`ProjectionUncertainty.covariance`) goes further: the gradient by a board
+pose is affine in that pose's position, so the frames enter through a few sums taken once and the
+cost is that of the pixels plus that of the frames (not their product).
 At infinite distance only rotations act (the translations drop out).
 
 :func:`monte_carlo_projection` checks this by re-calibration: the result's fitted image points are
@@ -28,6 +31,7 @@ re-noised with sigma0, the bundle is solved again from the saved solution, and t
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,6 +68,13 @@ def _skew(a: np.ndarray) -> np.ndarray:
     return np.stack([np.stack([z, -a[..., 2], a[..., 1]], -1),
                      np.stack([a[..., 2], z, -a[..., 0]], -1),
                      np.stack([-a[..., 1], a[..., 0], z], -1)], -2)
+
+
+def _frame_block(cn: np.ndarray) -> np.ndarray:
+    """``P_n = [-[c_n]_x | 0]`` (N, 3, 6) of :meth:`ProjectionUncertainty._parts`."""
+    P = np.zeros((len(cn), 3, 6))
+    P[:, :, :3] = -_skew(cn)
+    return P
 
 
 def _pixels(pixels) -> tuple[np.ndarray, tuple]:
@@ -164,13 +175,23 @@ class ProjectionUncertainty:
                                     rb.camera_names, rb.problem, rb.state) if held_intrinsics else {}
             self.held = (held, *held_sensitivity(rb.problem, rb.state, held)) if held else None
 
-    def _held_gradient(self, q: np.ndarray, distance, G_r: np.ndarray, G_e: np.ndarray) -> np.ndarray:
+    def for_camera(self, camera: str) -> ProjectionUncertainty:
+        """The projection uncertainty of another camera of the same rig result, sharing this one's
+        rebuilt bundle and factorisation (which are the whole rig's: building them again per camera
+        made a rig's report rebuild and factor the rig once per camera)."""
+        other = copy.copy(self)
+        other.c = self.rebuilt.camera_index(camera)
+        other.camera = None if len(self.rebuilt.camera_names) == 1 else self.rebuilt.camera_names[other.c]
+        return other
+
+    def _held_gradient(self, q: np.ndarray, distance, G_r: np.ndarray, GeX: np.ndarray | None) -> np.ndarray:
         """``D`` (N, 2, n_k) of the class docstring: the projection's derivative by the held intrinsics,
-        directly (the camera's own) and through the bundle's optimum (``-X``, the poses moving with them)."""
+        directly (the camera's own) and through the bundle's optimum (``-X``, the poses moving with them);
+        ``GeX`` = ``sum_f G_e[:, f] X_e[f]`` (None without board poses)."""
         held, X_r, X_e, _ = self.held
         D = -G_r @ X_r
-        if X_e is not None:
-            D -= np.einsum("nfia,fak->nik", G_e, X_e)
+        if GeX is not None:
+            D -= GeX
         if self.c in held:
             rb = self.rebuilt
             block = held[self.c][0]
@@ -210,16 +231,12 @@ class ProjectionUncertainty:
         else:
             self.Sinv = np.zeros((0, 0))
 
-    def gradient(self, pixels, distance=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``G`` of the module docstring for pixels (N, 2): ``(G_r (N, 2, n_r), G_e (N, F, 2, 6), valid (N,))``.
-
-        Columns follow the problem's layout: ``G_r`` over the reduced parameters (intrinsics of
-        every camera, free camera poses, refined board points), ``G_e`` over each board pose's
-        (rotation increment, translation); all increments are the solver's (left rotation
-        increments, :meth:`~planecal.solvers.bundle.BundleProblem.retract`).
-        """
-        q, _ = _pixels(pixels)
-        d = _distance(distance)
+    def _parts(self, q: np.ndarray, d: float):
+        """The factors of :meth:`gradient` for pixels ``q`` (N, 2) at distance ``d``: ``G_r``, ``M``
+        (N, 2, 3) the derivative of the projection by the rig-frame point ``p_r``, ``c`` (N, 3) =
+        ``p_r - w tbar`` (``tbar`` the mean board position, :meth:`_frame_sums`), ``w`` (0 at infinity,
+        else 1) and the validity. Every board pose's block is then
+        ``G_e[n, f] = M_n ([-[c_n]_x | 0] + w [[t_f - tbar]_x | I]) / F``."""
         w = 0.0 if np.isinf(d) else 1.0
         rb = self.rebuilt
         prob, s = rb.problem, rb.state
@@ -236,35 +253,87 @@ class ProjectionUncertainty:
         if ext is not None:  # p_c+ = exp(w_c) R_c p_r + t_c + tau_c
             G_r[:, :, ext[:3]] = -JX @ _skew(a)
             G_r[:, :, ext[3:]] = w * JX
-        n_e = prob.n_e
-        G_e = np.zeros((N, n_e, 2, 6))
+        if not prob.n_e:
+            return G_r, None, None, w, valid
+        p_r = a @ s.R_c[c]
+        JXR = JX @ s.R_c[c]  # d q / d p_r
+        return G_r, JXR, p_r - w * self._frame_sums()[0], w, valid
+
+    def _held_frames(self, M, cn, w) -> np.ndarray | None:
+        """``sum_f G_e[:, f] X_e[f]`` (N, 2, n_k) of the held intrinsics' ``X_e`` by the frame sums (None
+        without board poses or without their ``X_e``)."""
+        X_e = self.held[2]
+        if M is None or X_e is None:
+            return None
+        T = self._frame_sums()[1]
+        return M @ (_frame_block(cn) @ X_e.sum(0) + w * np.einsum("fak,fkl->al", T, X_e)) / len(X_e)
+
+    def _frame_sums(self):
+        """Sums over the board poses, once: ``tbar``, the frames' ``T_f = [[t_f - tbar]_x | I]``
+        (F, 3, 6) and, with ``E_f = diag(1 / de_f)`` the scaling of :meth:`covariance`,
+        ``Y0 = sum E_f B_f`` (6, n_r), ``Y1 = sum T_f E_f B_f`` (3, n_r), ``Z0 = sum E_f V_f^-1 E_f``
+        (6, 6), ``Z1 = sum T_f E_f V_f^-1 E_f`` (3, 6), ``Z2 = sum T_f E_f V_f^-1 E_f T_f^T`` (3, 3)."""
+        if getattr(self, "_sums", None) is None:
+            t_f = self.rebuilt.state.t_f
+            tbar = t_f.mean(0)
+            T = np.zeros((len(t_f), 3, 6))
+            T[:, :, :3] = _skew(t_f - tbar)
+            T[:, :, 3:] = np.eye(3)
+            e = 1.0 / self.de
+            EB = self.B * e[:, :, None]
+            EVE = self.Vinv * e[:, :, None] * e[:, None, :]
+            TEVE = T @ EVE
+            self._sums = (tbar, T, EB.sum(0), np.einsum("fak,fkr->ar", T, EB), EVE.sum(0), TEVE.sum(0),
+                          np.einsum("fak,fbk->ab", TEVE, T))
+        return self._sums
+
+    def gradient(self, pixels, distance=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``G`` of the module docstring for pixels (N, 2): ``(G_r (N, 2, n_r), G_e (N, F, 2, 6), valid (N,))``.
+
+        Columns follow the problem's layout: ``G_r`` over the reduced parameters (intrinsics of
+        every camera, free camera poses, refined board points), ``G_e`` over each board pose's
+        (rotation increment, translation); all increments are the solver's (left rotation
+        increments, :meth:`~planecal.solvers.bundle.BundleProblem.retract`).
+        """
+        q, _ = _pixels(pixels)
+        G_r, M, cn, w, valid = self._parts(q, _distance(distance))
+        n_e = self.rebuilt.problem.n_e
+        G_e = np.zeros((len(q), n_e, 2, 6))
         if n_e:
-            p_r = a @ s.R_c[c]
-            JXR = JX @ s.R_c[c]  # d q / d p_r
-            b = p_r[:, None, :] - w * s.t_f[None]  # (N, F, 3) = R_f p_f
-            # p_r+ = mean_f (exp(w_f) R_f p_f + t_f + tau_f)
-            G_e[..., :3] = -np.einsum("nik,nfkl->nfil", JXR, _skew(b)) / n_e
-            G_e[..., 3:] = (w / n_e) * JXR[:, None]
+            # p_r+ = mean_f (exp(w_f) R_f p_f + t_f + tau_f), R_f p_f = p_r - w t_f = c_n - w (t_f - tbar)
+            _, T = self._frame_sums()[:2]
+            G_e[:] = np.einsum("nik,nfkl->nfil", M, _frame_block(cn)[:, None] + w * T[None]) / n_e
         return G_r, G_e, valid
 
     def covariance(self, pixels, distance=None) -> np.ndarray:
         """(..., 2, 2) covariance of the projection (pixels^2); NaN where a pixel cannot be unprojected."""
         q, lead = _pixels(pixels)
+        d = _distance(distance)
         out = np.full((len(q), 2, 2), np.nan)
         s2 = self.rebuilt.sigma0 ** 2
+        n_e = self.rebuilt.problem.n_e
         with blas_threads():
+            if n_e:
+                _, _, Y0, Y1, Z0, Z1, Z2 = self._frame_sums()
             for k in range(0, len(q), _CHUNK):
-                G_r, G_e, valid = self.gradient(q[k : k + _CHUNK], distance)
+                G_r, M, cn, w, valid = self._parts(q[k : k + _CHUNK], d)
                 Gr = G_r / self.dr
-                if G_e.shape[1]:
-                    Ge = G_e / self.de[None, :, None, :]
-                    A = Gr - np.einsum("nfia,far->nir", Ge, self.B)
-                    V = np.einsum("nfia,fab,nfjb->nij", Ge, self.Vinv, Ge, optimize=True)
+                GeX = None
+                if n_e:
+                    # G_e[n, f] = M_n (P_n + w T_f) / F (see _parts): the sums over the frames are those of
+                    # _frame_sums, so the cost does not grow with pixels x frames
+                    P = _frame_block(cn)
+                    A = Gr - M @ (P @ Y0 + w * Y1) / n_e
+                    PZ1 = P @ Z1.T
+                    inner = P @ Z0 @ P.transpose(0, 2, 1) + w * (PZ1 + PZ1.transpose(0, 2, 1)) + w * w * Z2
+                    V = M @ inner @ M.transpose(0, 2, 1) / n_e**2
+                    if self.held is not None:
+                        GeX = self._held_frames(M, cn, w)
                 else:
                     A, V = Gr, 0.0
                 cov = s2 * (np.einsum("nir,rs,njs->nij", A, self.Sinv, A, optimize=True) + V)
                 if self.held is not None:
-                    D = self._held_gradient(q[k : k + _CHUNK], distance, G_r, G_e)
+                    D = self._held_gradient(q[k : k + _CHUNK], distance, G_r, GeX)
                     cov = cov + np.einsum("nik,kl,njl->nij", D, self.held[3], D)
                 out[k : k + _CHUNK] = np.where(valid[:, None, None], cov, np.nan)
         return out.reshape(lead + (2, 2))
@@ -273,41 +342,57 @@ class ProjectionUncertainty:
         """``Sigma Y``: the joint (2N x 2N) covariance of the projections of all N ``pixels`` (their
         correlations included) times ``Y`` (N, 2, k), without forming ``Sigma``: returns (N, 2, k).
 
-        ``Sigma = sigma0^2 G H^-1 G^T``; ``H^-1`` is applied through the Schur complement, so the
-        cost is linear in the number of pixels and of board poses.
+        ``Sigma = sigma0^2 G H^-1 G^T``; ``H^-1`` is applied through the Schur complement and ``G``
+        through the frame sums of :meth:`covariance`, so the cost is linear in the number of pixels
+        plus that of board poses.
         """
         q, _ = _pixels(pixels)
         Y = np.asarray(Y, dtype=np.float64)
         if Y.shape[:2] != (len(q), 2) or Y.ndim != 3:
             raise InputError(f"Y must have shape ({len(q)}, 2, k), got {Y.shape}")
         k = Y.shape[2]
+        d = _distance(distance)
+        wd = 0.0 if np.isinf(d) else 1.0
         n_r, n_e = len(self.dr), self.B.shape[0]
-        z_r, z_e = np.zeros((n_r, k)), np.zeros((n_e, 6, k))
+        z_r = np.zeros((n_r, k))
+        a_e, b_e = np.zeros((6, k)), np.zeros((3, k))  # sum_n P_n^T M_n^T y_n, sum_n M_n^T y_n
         chunks = range(0, len(q), _CHUNK)
         with blas_threads():
-            for s in chunks:  # z = G^T Y (scaled parameters)
-                G_r, G_e, valid = self.gradient(q[s : s + _CHUNK], distance)
+            if n_e:
+                T = self._frame_sums()[1]
+                e = 1.0 / self.de  # (F, 6): the scaling E_f
+            for s in chunks:  # z = G^T Y (scaled parameters); G_e through the frame sums (see covariance)
+                G_r, M, cn, _, valid = self._parts(q[s : s + _CHUNK], d)
                 y = np.where(valid[:, None, None], Y[s : s + _CHUNK], 0.0)
                 z_r += np.einsum("nir,nik->rk", G_r / self.dr, y)
                 if n_e:
-                    z_e += np.einsum("nfia,nik->fak", G_e / self.de[None, :, None, :], y)
+                    u = M.transpose(0, 2, 1) @ y  # (N, 3, k)
+                    a_e += (_frame_block(cn).transpose(0, 2, 1) @ u).sum(0)
+                    b_e += u.sum(0)
+            # z_e[f] = E_f (a + w T_f^T b) / F
+            z_e = (e[:, :, None] * (a_e[None] + wd * np.einsum("fka,kj->faj", T, b_e)) / n_e if n_e
+                   else np.zeros((0, 6, k)))
             # x = H^-1 z by the Schur complement: x_r = S^-1 (z_r - W V^-1 z_e), x_e = V^-1 z_e - V^-1 W^T x_r
             x_r = self.Sinv @ (z_r - np.einsum("far,fak->rk", self.B, z_e))
             x_e = np.einsum("fab,fbk->fak", self.Vinv, z_e) - np.einsum("far,rk->fak", self.B, x_r)
+            if n_e:  # sum_f G_e[n, f] E_f x_e[f] = M_n (P_n s0 + w s1) / F
+                Ex = e[:, :, None] * x_e
+                s0, s1 = Ex.sum(0), np.einsum("fak,fkj->aj", T, Ex)
             out = np.zeros(Y.shape)
             s2 = self.rebuilt.sigma0 ** 2
             Ds, w = [], 0.0
             if self.held is not None:  # (the held intrinsics' term D Sigma_k D^T Y: D^T Y first, as G^T Y)
                 for s in chunks:
-                    G_r, G_e, valid = self.gradient(q[s : s + _CHUNK], distance)
-                    D = np.where(valid[:, None, None], self._held_gradient(q[s : s + _CHUNK], distance, G_r, G_e), 0.0)
+                    G_r, M, cn, _, valid = self._parts(q[s : s + _CHUNK], d)
+                    GeX = self._held_frames(M, cn, wd)
+                    D = np.where(valid[:, None, None], self._held_gradient(q[s : s + _CHUNK], distance, G_r, GeX), 0.0)
                     Ds.append(D)
                     w = w + np.einsum("nik,nij->kj", D, Y[s : s + _CHUNK])
             for i, s in enumerate(chunks):  # G x
-                G_r, G_e, valid = self.gradient(q[s : s + _CHUNK], distance)
+                G_r, M, cn, _, valid = self._parts(q[s : s + _CHUNK], d)
                 o = np.einsum("nir,rk->nik", G_r / self.dr, x_r)
                 if n_e:
-                    o += np.einsum("nfia,fak->nik", G_e / self.de[None, :, None, :], x_e)
+                    o += M @ (_frame_block(cn) @ s0 + wd * s1) / n_e
                 o = s2 * o
                 if self.held is not None:
                     o = o + np.einsum("nik,kl,lj->nij", Ds[i], self.held[3], w)
