@@ -243,3 +243,31 @@ def test_duplicated_ids_are_named_with_their_points():
         Observations.from_arrays(O, I, z.image_size, ids=ids)
     assert e.value.message == "view 'view001': ids contain duplicates: id 0 3 times (points 0, 1, 9)"
     assert "once per view" in e.value.hint
+
+
+def test_an_observations_file_is_parsed_once(tmp_path, monkeypatch):
+    """r7-scale: load_observations, planecal.load and `planecal show` parsed every observations file twice (a
+    51 MB file: 4.7 s per parse); a rig's too."""
+    import planecal
+    import planecal._util as util
+    from planecal.observations import RigObservations
+
+    obs = read_zhang1998(DATA / "zhang1998")
+    obs.save(tmp_path / "one.json")
+    RigObservations({"a": obs, "b": obs}).save(tmp_path / "rig.json")
+    calls = []
+    real = util.read_json
+
+    def counting(path, *a, **k):
+        calls.append(str(path))
+        return real(path, *a, **k)
+
+    for mod in ("planecal._util", "planecal.observations", "planecal.io.results"):
+        if hasattr(__import__(mod, fromlist=["x"]), "read_json"):
+            monkeypatch.setattr(f"{mod}.read_json", counting)
+    for name in ("one.json", "rig.json"):
+        for load in (planecal.load_observations, planecal.load):
+            calls.clear()
+            loaded = load(tmp_path / name)
+            assert len(calls) == 1, (load.__name__, name, calls)
+            assert len(loaded.cameras if name == "rig.json" else loaded.views) == (2 if name == "rig.json" else 5)

@@ -104,8 +104,8 @@ _LOADERS = {
     TWOPLANE_FORMAT: lambda d, p: TwoPlaneCamera.from_dict(d, str(p)),
     RADIAL_FORMAT: lambda d, p: RadialCorrection.from_dict(d, str(p)),
     INTRINSICS_FORMAT: lambda d, p: _intrinsics(d, p),
-    OBS_FORMAT: lambda d, p: read_observations(p, Observations),
-    RIG_OBS_FORMAT: lambda d, p: read_observations(p, RigObservations),
+    OBS_FORMAT: lambda d, p: read_observations(p, Observations, document=d),
+    RIG_OBS_FORMAT: lambda d, p: read_observations(p, RigObservations, document=d),
     IMAGE_POINTS_FORMAT: lambda d, p: ImagePoints.from_dict(d, str(p)),
     POINTS3D_FORMAT: lambda d, p: Points3D.from_dict(d, str(p)),
 }

@@ -151,7 +151,8 @@ def check_target_agreement(obs: Observations, where: str = "observations") -> Ob
     return obs
 
 
-def read_observations(path: str | os.PathLike, kind: type | None = None) -> Observations | RigObservations:
+def read_observations(path: str | os.PathLike, kind: type | None = None, *,
+                      document: dict | None = None) -> Observations | RigObservations:
     """Read an observations file and check it against its own target (:func:`check_target_agreement`).
 
     Parameters
@@ -162,13 +163,18 @@ def read_observations(path: str | os.PathLike, kind: type | None = None) -> Obse
         :class:`~planecal.observations.Observations` or
         :class:`~planecal.observations.RigObservations` to accept only that kind (its ``load``
         names the other), or None for either.
+    document
+        The file's JSON document, if the caller has parsed it already (it is then not read again).
 
     Raises
     ------
     FileFormatError
         The file is malformed or contradicts itself; the message names the file (and camera).
     """
-    obs = kind.load(path) if kind is not None else _load_either(path)
+    if kind is not None:
+        obs = kind.load(path) if document is None else kind.from_document(document, path)
+    else:
+        obs = _load_either(path, document)
     try:
         if isinstance(obs, RigObservations):
             for name, cam in obs.cameras.items():
