@@ -128,3 +128,18 @@ def test_warnings_are_printed_in_the_command_lines_words(tmp_path):
     assert code == 0, err
     assert "camera 'cam0': the views contradict the fixed aspect ratio" in stdout and "fix_aspect" not in stdout
     assert "drop --fix-aspect (it holds every camera's ratio on the command line)" in stdout
+
+
+def test_outlier_rejection_that_removes_nothing_says_so(tmp_path):
+    """r7-doccmds: --reject-outliers K with no point beyond K sigma0 printed nothing at all about it."""
+    import glob
+
+    from conftest import DATA
+
+    imgs = sorted(glob.glob(str(DATA / "opencv_stereo_chessboard" / "left0*.jpg")))
+    out = tmp_path / "c.json"
+    code, stdout, err = run("calibrate", *imgs, "--target", "chessboard:9x6:30mm", "-o", out, "--reject-outliers", "8",
+                            "--distortion", "k1,k2,p1,p2")
+    assert code == 0, err
+    assert json.loads(out.read_text())["removed_points"] == []
+    assert "outlier rejection at 8 sigma0: no point above it, none removed" in stdout

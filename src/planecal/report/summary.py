@@ -87,6 +87,14 @@ def skipped_lines(observations, *, names_shown: int = 8) -> list[str]:
     return lines
 
 
+def _nothing_removed(options) -> list[str]:
+    """The line saying that outlier rejection ran and removed nothing (it said nothing at all)."""
+    rej = (options or {}).get("reject_outliers")
+    if not isinstance(rej, dict) or "k" not in rej:
+        return []
+    return [f"outlier rejection at {rej['k']:g} sigma0: no point above it, none removed"]
+
+
 def format_calibration(result: CalibrationResult, *, worst: int = 3) -> str:
     """Summary: model, every parameter (± sigma, or fixed), RMS, sigma0, worst views, stop reason, outliers."""
     cam = result.camera
@@ -122,6 +130,8 @@ def format_calibration(result: CalibrationResult, *, worst: int = 3) -> str:
         lines.append(f"start: {result.init.get('start')} won; " + "; ".join(f"{r['start']}: {cost(r)}" for r in starts))
     if result.removed_points:
         lines.append(f"{len(result.removed_points)} point(s) removed as outliers (removed_points in the result file)")
+    else:
+        lines += _nothing_removed(result.options)
     pick = (result.init or {}).get("distortion_selection")
     if pick:
         lines.append(f"distortion chosen automatically: {','.join(pick['chosen']) or 'none'} ({pick['reason']})")
@@ -245,5 +255,7 @@ def format_rig(rig) -> str:
             per[p[0]] = per.get(p[0], 0) + 1
         lines.append(f"{len(rig.removed_points)} point(s) removed as outliers ("
                      + ", ".join(f"camera {n}: {k}" for n, k in per.items()) + "; removed_points in the result file)")
+    else:
+        lines += _nothing_removed(getattr(rig, "options", None))
     lines += [f"WARNING: {w}" for w in rig.warnings]
     return "\n".join(lines)
