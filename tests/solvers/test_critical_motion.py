@@ -96,7 +96,8 @@ def test_critical_sets_are_still_refused_naming_what_the_bundle_leaves_free(tilt
     with pytest.raises(CriticalMotionError, match="nor does the bundle adjustment determine the camera") as info:
         calibrate(_views(tilts, axis, 0.3, 1, SHIFTS), distortion="k1,k2")
     msg = str(info.value)
-    assert "view000" in msg and "view005" in msg and "+-" in msg and "hint: add views" in msg and "fix_aspect" in msg
+    assert "view000" in msg and "view005" in msg and "+-" in msg and "hint: add views" in msg
+    assert "fix_aspect" not in msg  # (it recommended fix_aspect, on which such a set then rests unchecked: review 8)
 
 
 def test_a_held_principal_point_is_not_refused_for_parallel_principal_lines():
@@ -108,6 +109,10 @@ def test_a_held_principal_point_is_not_refused_for_parallel_principal_lines():
     confirm_equal(r.camera.params[2:4], TRUE[2:4], what="the held centre")
     # (fy/fx is held at 1 against the true 1.005: fx is pulled towards the mean of the two, by 0.25 %)
     assert abs(r.camera.params[0] - TRUE[:2].mean()) < 4 * r.std["fx"] + 0.003 * TRUE[0]
+    # ... which neither sigma nor residuals show: the first warning says the result rests on the holds (review 8)
+    assert r.init["principal_lines_parallel"]["rests_on"] == ["cx", "cy", "fy/fx"]
+    assert r.warnings[0].startswith("critical motion sequence: the principal lines of views view000")
+    assert "the result rests on the held cx, cy, fy/fx, which the views cannot check" in r.warnings[0]
     m = get_model("opencv5")
     p = m.default_params(*TRUE)
     p[m.index("k1")], p[m.index("k2")] = -0.1, 0.05
@@ -154,3 +159,27 @@ def test_one_tilted_view_among_fronto_parallel_ones():
         r = calibrate(_views(tilts, (1, 0, 0), 0.3, seed, SHIFTS), distortion="k1,k2")
         z = (r.camera.params[:4] - TRUE) / np.array([r.std[n] for n in ("fx", "fy", "cx", "cy")])
         assert np.all(np.abs(z) < 4.0), z
+
+
+@pytest.mark.parametrize("hold", ["fix_aspect", "centre", "fix_principal_point"])
+def test_a_critical_set_solved_only_through_held_values_says_so_and_strict_refuses_it(hold):
+    """Review 8: two orientations about one axis with fy/fx held (at 1, the truth 1.005) gave fx 2 % off at 25
+    sigma, and with cx, cy held 14 px off fx 1638 +- 61 for 1000, with no word of the critical motion: the holds'
+    own checks free them and see nothing where the freed problem is singular. The warning comes first, names the
+    holds and the sigma without them; strict refuses; the same views with the holds freed are still refused."""
+    shifts = [(s * 40, t * 30, u * 60) for s, t, u in [(0, 0, 0), (1, 0, 1), (-1, 1, -1), (1, -1, 0), (-1, -1, 1),
+                                                       (0, 1, -1)]]
+    model, dist = ("pinhole", "none") if hold == "fix_aspect" else ("opencv5", "k1,k2")
+    obs = _views([30.0, -30.0] * 3, (0, 1, 0), 0.1, 0, shifts, model=model)
+    opts = {"fix_aspect": {"fix_aspect": True},
+            "centre": {"start": {"cx": 640.0, "cy": 480.0}, "fix": "cx,cy"},
+            "fix_principal_point": {"fix_principal_point": True}}[hold]
+    held = {"fix_aspect": "fy/fx", "centre": "cx, cy", "fix_principal_point": "cx, cy"}[hold]
+    r = calibrate(obs, distortion=dist, **opts)
+    assert r.warnings[0].startswith("critical motion sequence: the principal lines of views view000"), r.warnings
+    assert f"without the held {held} these views do not determine" in r.warnings[0]
+    assert "with them free: f" in r.warnings[0] or "with them free: c" in r.warnings[0]
+    with pytest.raises(CriticalMotionError, match=f"strict: .*the result rests on the held {held}"):
+        calibrate(obs, distortion=dist, strict=True, **opts)
+    with pytest.raises(CriticalMotionError, match="nor does the bundle adjustment determine the camera"):
+        calibrate(obs, distortion=dist)

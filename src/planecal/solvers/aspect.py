@@ -52,7 +52,7 @@ def _untied(cb: CameraBlock, params: np.ndarray) -> CameraBlock | None:
     return CameraBlock(cb.model, params.copy(), free, [t for t in cb.ties if t[0] != 1])
 
 
-def _resolve(sol: BundleSolution, blocks: list[CameraBlock], max_iterations: int) -> BundleSolution | None:
+def resolve_with(sol: BundleSolution, blocks: list[CameraBlock], max_iterations: int) -> BundleSolution | None:
     """``sol``'s problem with the camera blocks ``blocks``, solved from ``sol``'s state (None if it has no
     redundancy)."""
     problem, st = sol.problem, sol.state
@@ -91,7 +91,7 @@ def fixed_aspect_warnings(sol: BundleSolution, names: list[str] | None = None, *
             tied.append(c)
     if not tied or problem.board_free:
         return []
-    fit = _resolve(sol, blocks, max_iterations)
+    fit = resolve_with(sol, blocks, max_iterations)
     if fit is None:
         return []
     r_fixed, r_free = sol.residuals, fit.residuals
@@ -146,7 +146,7 @@ def fixed_centre_warnings(sol: BundleSolution, names: list[str] | None = None, *
         held.append(c)
     if not held:
         return []
-    fit = _resolve(sol, blocks, max_iterations)
+    fit = resolve_with(sol, blocks, max_iterations)
     if fit is None or not fit.rank_ok or not np.isfinite(fit.sigma0) or fit.sigma0 <= 0:
         return []
     s0 = max(fit.sigma0, SIGMA0_FLOOR_PX)

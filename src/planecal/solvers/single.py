@@ -29,7 +29,7 @@ from ..observations import Observations, pad_views, view_problem, view_problems 
 from ..optim.lm import LMOptions, Stop
 from ..optim.loss import make_loss
 from ._converge import require_converged
-from .aspect import fixed_aspect_warnings, fixed_centre_warnings
+from .aspect import fixed_aspect_warnings, fixed_centre_warnings, resolve_with
 from .bundle import (
     BundleProblem,
     BundleSolution,
@@ -413,7 +413,9 @@ def calibrate(
         # said nowhere where e.g. k3 = 0.1 of distortion k1,k2 came from)
         **({"start": {k: float(v) for k, v in start.items()}} if start else {}),
     ), hfit)
-    result.warnings += aspect + range_bound_warnings(lens, result.camera.params, result.free_names, result.std)
+    rests = init_rec.get("principal_lines_parallel", {}).get("warning")  # (first: the result rests on a hold)
+    result.warnings = ([rests] if rests else []) + result.warnings + aspect + range_bound_warnings(
+        lens, result.camera.params, result.free_names, result.std)
     return result
 
 
@@ -537,6 +539,11 @@ def _strict_or_without_outliers(observations: Observations, args: dict, k_out: f
 
     result = once(observations) if k_out is None else reject_outliers_loop(once, observations, k_out)
     if strict:  # (the findings of the result's warnings: the same points, method and advice)
+        rests = result.init.get("principal_lines_parallel", {})
+        if rests.get("rests_on"):
+            raise CriticalMotionError(f"strict: {rests['warning']}", rests["views"],
+                                      "add views tilted about another axis, or drop strict to accept the result on "
+                                      "the held values")
         obs = result.observations
         chosen = result.init.get("distortion_selection", {}).get("chosen")
         points = np.concatenate([v.image_points for v in obs.views])
@@ -573,14 +580,14 @@ def _check_view_geometry(H, hfit, fs, obj, mask, names, min_views: int,
     does not determine the focal lengths and the principal point (:func:`_critical_unless_determined`).
     """
     check_distinct_poses(H, obj, mask, hfit.rms, names, min_views)
-    # critical-motion test (independent of the initialisation method)
-    if not fix_principal_point:
-        L = principal_lines(H)
-        L = np.where((fs >= FRONTO_PARALLEL_THRESHOLD)[:, None], L, np.nan)
-        try:
-            principal_point_from_lines(L, names)
-        except CriticalMotionError as exc:
-            return exc
+    # critical-motion test (independent of the initialisation method; also where the principal point is held:
+    # the views then determine the focal lengths only through the held centre, which the result says)
+    L = principal_lines(H)
+    L = np.where((fs >= FRONTO_PARALLEL_THRESHOLD)[:, None], L, np.nan)
+    try:
+        principal_point_from_lines(L, names)
+    except CriticalMotionError as exc:
+        return exc
     return None
 
 
@@ -625,12 +632,52 @@ def _critical_unless_determined(critical: CriticalMotionError, sol: BundleSoluti
         raise CriticalMotionError(f"{critical.message}; nor does the bundle adjustment determine the camera from them: "
                                   f"{', '.join(bad)} (the views leave a direction of the focal lengths and the "
                                   "principal point free, as boards that are all parallel, or tilted about one axis "
-                                  "to only two orientations, do)", critical.views,
-                                  f"{critical.hint} Boards that are all parallel need fix_aspect=True as well: their "
-                                  "one plane orientation does not tell fx from fy")
-    return {"views": list(critical.views), "test": critical.message, "std": shown,
-            "note": "the principal lines of these views are parallel, so the paper's closed form cannot locate the "
-                    "principal point, but the bundle adjustment determines it (and the focal lengths) from them"}
+                                  "to only two orientations, do)", critical.views, critical.hint)
+    rec = {"views": list(critical.views), "test": critical.message, "std": shown,
+           "note": "the principal lines of these views are parallel, so the paper's closed form cannot locate the "
+                   "principal point, but the bundle adjustment determines it (and the focal lengths) from them"}
+    held = _held_intrinsics(sol.problem.cameras[0])
+    if held:
+        # determined with some of fx, fy, cx, cy (or fy/fx) held: by the views, or only by the held values? The
+        # holds' own checks (fixed_aspect_warnings, fixed_centre_warnings) free them and see no contradiction
+        # where the freed problem is singular, so a wrong held value went unseen into the focal lengths (fy/fx
+        # held at 1 for a true 1.005: fx 2 % off at 25 sigma; cx held 14 px off: fx 64 % off)
+        free_fit = _released(sol)
+        loose = []
+        if free_fit is not None:
+            q, sd = free_fit.state.params[0], free_fit.camera_std(0)
+            lim = {"fx": FOCAL_REL_STD * abs(q[0]), "fy": FOCAL_REL_STD * abs(q[1]),
+                   "cx": PP_REL_STD * image_size[0], "cy": PP_REL_STD * image_size[1]}
+            loose = [f"{n} +- {sd[k]:.3g} px" for k, n in enumerate(("fx", "fy", "cx", "cy")) if not sd[k] <= lim[n]]
+        if free_fit is None or loose:
+            names = ", ".join(held)
+            rec["rests_on"] = held
+            rec["warning"] = (
+                f"{critical.message.split(':')[0]}: the principal lines of views {', '.join(critical.views[:6])}"
+                f"{', ...' if len(critical.views) > 6 else ''} are parallel, and without the held {names} these views "
+                "do not determine the focal lengths and the principal point"
+                + (f" (with them free: {', '.join(loose)})" if loose else "")
+                + f": the result rests on the held {names}, which the views cannot check, and an error in them goes "
+                "into the focal lengths with no sign in the residuals or the standard deviations; add views tilted "
+                "about another axis (docs/methods/planar_dlt_bundle.md, 1.3)")
+    return rec
+
+
+def _held_intrinsics(cb: CameraBlock) -> list[str]:
+    """Which of ``fx, fy, cx, cy`` the camera block ``cb`` holds (``fy/fx`` for a fixed aspect ratio)."""
+    tied = {dst for dst, _, _ in cb.ties}
+    held = [n for i, n in enumerate(("fx", "fy", "cx", "cy")) if not cb.free[i] and i not in tied]
+    return held + (["fy/fx"] if 1 in tied else [])
+
+
+def _released(sol: BundleSolution, max_iterations: int = 50) -> BundleSolution | None:
+    """``sol``'s bundle solved once more with ``fx, fy, cx, cy`` all free (from its state; None if that has no
+    redundancy)."""
+    cb = sol.problem.cameras[0]
+    free = cb.free.copy()
+    free[:4] = True
+    block = CameraBlock(cb.model, sol.state.params[0].copy(), free, [t for t in cb.ties if t[0] > 3])
+    return resolve_with(sol, [block], max_iterations)
 
 
 def _wide_start(lens, obj, img, mask, image_size, centre, dist_terms, fix_aspect, fix_principal_point,
