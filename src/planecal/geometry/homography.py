@@ -29,9 +29,11 @@ schedule would move every downstream figure at the level of the stopping toleran
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._errors import DegenerateGeometryError, InputError
 from .normalise import similarity_normaliser
@@ -135,7 +137,7 @@ def _apply_xy(H: np.ndarray, x: np.ndarray, y: np.ndarray):
     return u, v, w
 
 
-def apply_homography(H, pts) -> np.ndarray:
+def apply_homography(H: ArrayLike, pts: ArrayLike) -> np.ndarray:
     """Map plane points ``(..., N, 2)`` through ``H (..., 3, 3)``; returns ``(..., N, 2)``."""
     H = np.asarray(H, dtype=np.float64)
     pts = np.asarray(pts, dtype=np.float64)
@@ -238,7 +240,8 @@ def _dlt(prep: _Prepared, weight: np.ndarray) -> np.ndarray:
     return Q[:, :, 0].reshape(-1, 3, 3)
 
 
-def homography_dlt(src, dst, mask=None, *, names=None) -> np.ndarray:
+def homography_dlt(src: ArrayLike, dst: ArrayLike, mask: ArrayLike | None = None, *,
+                   names: Sequence[str] | None = None) -> np.ndarray:
     """Normalised DLT (Hartley) for a batch of views.
 
     Parameters
@@ -257,6 +260,14 @@ def homography_dlt(src, dst, mask=None, *, names=None) -> np.ndarray:
     -------
     H
         (V, 3, 3) (or (3, 3)), unit Frobenius norm, sign fixed by cheirality.
+
+    Raises
+    ------
+    InputError
+        ``src`` and ``dst`` not of one shape (V, N, 2) or (N, 2), a mask of another shape, a NaN or
+        infinite coordinate of a real point, fewer than 4 points in a view.
+    DegenerateGeometryError
+        The plane or image points of a view are collinear or coincident.
     """
     src, dst, mask, single = _batch(src, dst, mask, names)
     _check_counts(mask, names)
@@ -382,16 +393,16 @@ def _fit(prep: _Prepared, H: np.ndarray, inl: np.ndarray):
 
 
 def refine_homographies(
-    H,
-    src,
-    dst,
-    mask=None,
+    H: ArrayLike,
+    src: ArrayLike,
+    dst: ArrayLike,
+    mask: ArrayLike | None = None,
     *,
     robust: bool = True,
     max_iter: int = 10,
     outlier_sigma: float = 4.0,
     min_outlier_px: float = 1.0,
-    names=None,
+    names: Sequence[str] | None = None,
 ) -> HomographyFit:
     """Levenberg-Marquardt refinement of homographies on the image reprojection error.
 
@@ -409,6 +420,19 @@ def refine_homographies(
         (V, 3, 3) initial homographies (e.g. from :func:`homography_dlt`).
     src, dst, mask, names
         As for :func:`homography_dlt`.
+    outlier_sigma, min_outlier_px
+        The rejection threshold: ``outlier_sigma`` times the view's scale, at least ``min_outlier_px``
+        pixels.
+
+    Returns
+    -------
+    HomographyFit
+        Batched (V, ...) as given, or single-view arrays for (N, 2) input.
+
+    Raises
+    ------
+    InputError, DegenerateGeometryError
+        As :func:`homography_dlt`.
     """
     src, dst, mask, single = _batch(src, dst, mask, names)
     _check_counts(mask, names)
@@ -428,19 +452,26 @@ def _unbatch(fit: HomographyFit, single: bool) -> HomographyFit:
 
 
 def estimate_homographies(
-    src,
-    dst,
-    mask=None,
+    src: ArrayLike,
+    dst: ArrayLike,
+    mask: ArrayLike | None = None,
     *,
     refine: bool = True,
     robust: bool = True,
     max_iter: int = 10,
     outlier_sigma: float = 4.0,
     min_outlier_px: float = 1.0,
-    names=None,
+    names: Sequence[str] | None = None,
 ) -> HomographyFit:
     """Normalised DLT followed (optionally) by robust LM refinement; see the two functions (``names``:
-    the views' names, for the refusals, as for :func:`homography_dlt`)."""
+    the views' names, for the refusals, as for :func:`homography_dlt`).
+
+    ``src`` (V, N, 2) or (N, 2) plane points (any length unit), ``dst`` the same shape in pixels,
+    ``mask`` (V, N) True for real points; returns a :class:`HomographyFit` (H (V, 3, 3), rms (V,) px,
+    ...; single-view arrays for (N, 2) input). Raises :class:`InputError` /
+    :class:`DegenerateGeometryError` as :func:`homography_dlt`.
+    """
+
     src, dst, mask, single = _batch(src, dst, mask, names)
     _check_counts(mask, names)
     prep = _Prepared(src, dst, mask, names)

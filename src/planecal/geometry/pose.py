@@ -12,6 +12,7 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._errors import InputError
 from .._util import as_coords, as_real_array
@@ -98,11 +99,18 @@ class Pose:
 
     @classmethod
     def identity(cls) -> Pose:
+        """The identity transform (``R = I``, ``t = 0``): frame *a* is frame *b*."""
         return cls(np.eye(3), np.zeros(3))
 
     @classmethod
-    def from_rotvec(cls, rotvec, t) -> Pose:
-        """Pose from a Rodrigues vector (3,) (rad) and a translation (3,)."""
+    def from_rotvec(cls, rotvec: ArrayLike, t: ArrayLike) -> Pose:
+        """Pose from a Rodrigues vector (3,) (rad) and a translation (3,) (the data's length unit).
+
+        Raises
+        ------
+        InputError
+            ``rotvec`` not 3 finite real numbers; ``t`` not 3 finite real numbers.
+        """
         r = as_real_array(rotvec, "rotvec", "3 numbers (a Rodrigues vector, rad)")
         if r.shape != (3,) or not np.isfinite(r).all():
             raise InputError(f"rotvec must be 3 finite numbers (a Rodrigues vector, rad), got "
@@ -110,7 +118,7 @@ class Pose:
         return cls(R_from_rotvec(r), t)
 
     @classmethod
-    def from_matrix(cls, T) -> Pose:
+    def from_matrix(cls, T: ArrayLike) -> Pose:
         """Pose from a 4x4 (or 3x4) homogeneous matrix ``[[R, t], [0, 0, 0, 1]]``.
 
         Rounding in ``R`` (up to :data:`FROM_MATRIX_TOL` in ``max |R^T R - I|``, e.g. a matrix
@@ -171,7 +179,7 @@ class Pose:
         return self.centre
 
     def matrix(self) -> np.ndarray:
-        """4x4 homogeneous matrix."""
+        """(4, 4) homogeneous matrix ``[[R, t], [0, 0, 0, 1]]`` (a new array)."""
         T = np.eye(4)
         T[:3, :3] = self.R
         T[:3, 3] = self.t
@@ -199,13 +207,19 @@ class Pose:
                              hint="transform points (..., 3) with pose.apply(X); pose.matrix() is its 4 x 4 matrix")
         return NotImplemented
 
-    def apply(self, X) -> np.ndarray:
-        """Transform points ``(..., 3)`` from frame *b* to frame *a*."""
+    def apply(self, X: ArrayLike) -> np.ndarray:
+        """Transform points ``(..., 3)`` from frame *b* to frame *a*: ``X @ R.T + t``, ``(..., 3)``.
+
+        Raises :class:`InputError` for points of another shape (a (3, N) array: transpose it) or
+        not real numbers.
+        """
         X = as_coords(X, 3, "points")
         return X @ self.R.T + self.t
 
     def to_dict(self) -> dict:
+        """The file form ``{"R": 3 x 3 nested list, "t": 3 numbers}`` (read back by :meth:`from_dict`)."""
         return {"R": self.R.tolist(), "t": self.t.tolist()}
+
 
     @classmethod
     def from_dict(cls, d: dict) -> Pose:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = [
     "Rx",
@@ -50,22 +51,22 @@ def _rot(a, i: int, j: int) -> np.ndarray:
     return R
 
 
-def Rx(a) -> np.ndarray:
-    """Right-handed rotation about x: ``[[1,0,0],[0,c,-s],[0,s,c]]``."""
+def Rx(a: ArrayLike) -> np.ndarray:
+    """Right-handed rotation about x by ``a`` (rad, ``(...)``): ``[[1,0,0],[0,c,-s],[0,s,c]]``, ``(..., 3, 3)``."""
     return _rot(a, 1, 2)
 
 
-def Ry(a) -> np.ndarray:
-    """Right-handed rotation about y: ``[[c,0,s],[0,1,0],[-s,0,c]]``."""
+def Ry(a: ArrayLike) -> np.ndarray:
+    """Right-handed rotation about y by ``a`` (rad, ``(...)``): ``[[c,0,s],[0,1,0],[-s,0,c]]``, ``(..., 3, 3)``."""
     return _rot(a, 2, 0)
 
 
-def Rz(a) -> np.ndarray:
-    """Right-handed rotation about z: ``[[c,-s,0],[s,c,0],[0,0,1]]``."""
+def Rz(a: ArrayLike) -> np.ndarray:
+    """Right-handed rotation about z by ``a`` (rad, ``(...)``): ``[[c,-s,0],[s,c,0],[0,0,1]]``, ``(..., 3, 3)``."""
     return _rot(a, 0, 1)
 
 
-def hat(v) -> np.ndarray:
+def hat(v: ArrayLike) -> np.ndarray:
     """Cross-product matrix ``[v]_x`` with ``[v]_x w = v x w``; ``(..., 3) -> (..., 3, 3)``.
 
     The skew-symmetric "hat" map of ``so(3)``; not to be confused with the camera's ``skew``
@@ -82,15 +83,16 @@ def hat(v) -> np.ndarray:
     return S
 
 
-def skew(v) -> np.ndarray:
-    """Deprecated alias of :func:`hat` (the name collided with the skew intrinsic)."""
+def skew(v: ArrayLike) -> np.ndarray:
+    """Deprecated alias of :func:`hat` (the name collided with the skew intrinsic); ``(..., 3) -> (..., 3, 3)``."""
     warnings.warn("planecal.geometry.skew is deprecated; use planecal.geometry.hat",
                   DeprecationWarning, stacklevel=2)
     return hat(v)
 
 
-def nearest_rotation(M) -> np.ndarray:
-    """Closest rotation in the Frobenius norm: ``U diag(1, 1, det(U V^T)) V^T`` (docs/conventions.md §4.2)."""
+def nearest_rotation(M: ArrayLike) -> np.ndarray:
+    """Closest rotation in the Frobenius norm: ``U diag(1, 1, det(U V^T)) V^T`` (docs/conventions.md §4.2);
+    ``(..., 3, 3) -> (..., 3, 3)``."""
     M = np.asarray(M, dtype=np.float64)
     U, _, Vt = np.linalg.svd(M)
     d = np.sign(np.linalg.det(U @ Vt))
@@ -100,8 +102,8 @@ def nearest_rotation(M) -> np.ndarray:
     return U @ Vt
 
 
-def R_from_rotvec(r) -> np.ndarray:
-    """Rodrigues formula ``R = I + sin|r| [n]_x + (1 - cos|r|) [n]_x^2``; ``(..., 3) -> (..., 3, 3)``.
+def R_from_rotvec(r: ArrayLike) -> np.ndarray:
+    """Rodrigues formula ``R = I + sin|r| [n]_x + (1 - cos|r|) [n]_x^2``; ``(..., 3) -> (..., 3, 3)``, ``|r|`` in rad.
 
     Uses the Taylor series below 1e-6 rad so that the result is smooth at 0.
     """
@@ -117,8 +119,8 @@ def R_from_rotvec(r) -> np.ndarray:
     return eye + a[..., None, None] * K + b[..., None, None] * (K @ K)
 
 
-def rotvec_from_R(R) -> np.ndarray:
-    """Log map of SO(3): the Rodrigues vector of ``R`` (angle in [0, pi]); ``(..., 3, 3) -> (..., 3)``.
+def rotvec_from_R(R: ArrayLike) -> np.ndarray:
+    """Log map of SO(3): the Rodrigues vector of ``R`` (angle in [0, pi] rad); ``(..., 3, 3) -> (..., 3)``.
 
     Within 0.01 rad of ``pi`` the axis is the largest column of ``(R + R^T)/2 - cos(angle) I``
     (docs/conventions.md §4.3); ~1e-15 rad at every angle.
@@ -153,7 +155,7 @@ def rotvec_from_R(R) -> np.ndarray:
     return out
 
 
-def left_jacobian_inverse(r) -> np.ndarray:
+def left_jacobian_inverse(r: ArrayLike) -> np.ndarray:
     """Inverse left Jacobian of SO(3) at rotation vector ``r``; ``(..., 3) -> (..., 3, 3)``.
 
     For a left perturbation ``R' = exp([d]_x) R`` with ``R = exp([r]_x)``,
@@ -175,8 +177,10 @@ def left_jacobian_inverse(r) -> np.ndarray:
     return eye - 0.5 * K + c[..., None, None] * (K @ K)
 
 
-def R_from_opk(phi, omega, kappa) -> np.ndarray:
+def R_from_opk(phi: ArrayLike, omega: ArrayLike, kappa: ArrayLike) -> np.ndarray:
     """Photogrammetric rotation ``R = R_phi R_omega R_kappa`` (Y primary, docs/conventions.md §3.4).
+
+    Angles in rad, each ``(...)`` (broadcast together); returns ``(..., 3, 3)``.
 
     ``R_phi = Ry(-phi)``, ``R_omega = Rx(omega)``, ``R_kappa = Rz(kappa)``. The rows of R are the
     world axes in image-space coordinates; ``a3 = -sin(phi) cos(omega)``, ``b3 = -sin(omega)``.
@@ -184,8 +188,9 @@ def R_from_opk(phi, omega, kappa) -> np.ndarray:
     return Ry(-np.asarray(phi, dtype=np.float64)) @ Rx(omega) @ Rz(kappa)
 
 
-def opk_from_R(R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Angles (phi, omega, kappa) of a photogrammetric rotation (inverse of :func:`R_from_opk`).
+def opk_from_R(R: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Angles (phi, omega, kappa) (rad, each ``(...)``) of a photogrammetric rotation ``(..., 3, 3)``
+    (inverse of :func:`R_from_opk`).
 
     ``phi = atan2(-a3, c3)`` (the paper prints ``a3/c3``; that returns ``-phi``),
     ``omega = asin(-b3)`` in [-pi/2, pi/2], ``kappa = atan2(b1, b2)``. Singular at
@@ -198,13 +203,17 @@ def opk_from_R(R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return phi, omega, kappa
 
 
-def R_from_rpy(roll, pitch, yaw) -> np.ndarray:
-    """Wei-Ma / Tsai roll-pitch-yaw: ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (world to camera)."""
+def R_from_rpy(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> np.ndarray:
+    """Wei-Ma / Tsai roll-pitch-yaw: ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (world to camera).
+
+    Angles in rad, each ``(...)`` (broadcast together); returns ``(..., 3, 3)``.
+    """
     return Rz(yaw) @ Ry(pitch) @ Rx(roll)
 
 
-def rpy_from_R(R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(roll, pitch, yaw) of ``R = Rz(yaw) Ry(pitch) Rx(roll)``; pitch in [-pi/2, pi/2]."""
+def rpy_from_R(R: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(roll, pitch, yaw) (rad, each ``(...)``) of ``R = Rz(yaw) Ry(pitch) Rx(roll)`` ``(..., 3, 3)``;
+    pitch in [-pi/2, pi/2]."""
     R = np.asarray(R, dtype=np.float64)
     pitch = -np.arcsin(np.clip(R[..., 2, 0], -1.0, 1.0))
     roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
@@ -212,13 +221,18 @@ def rpy_from_R(R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return roll, pitch, yaw
 
 
-def R_from_azimuth_tilt_swing(azimuth, tilt, swing) -> np.ndarray:
-    """Z-primary photogrammetric system of Zhang Y-J App. A: ``R = Rz(A) Rx(alpha) Rz(kappa_v)``."""
+def R_from_azimuth_tilt_swing(azimuth: ArrayLike, tilt: ArrayLike, swing: ArrayLike) -> np.ndarray:
+    """Z-primary photogrammetric system of Zhang Y-J App. A: ``R = Rz(A) Rx(alpha) Rz(kappa_v)``.
+
+    Angles in rad, each ``(...)`` (broadcast together); returns ``(..., 3, 3)``.
+    """
     return Rz(azimuth) @ Rx(tilt) @ Rz(swing)
 
 
-def rotation_angle(Ra, Rb) -> np.ndarray:
-    """Angle (rad) of the relative rotation ``Ra Rb^T``: the orientation error of Ueshiba §4.1."""
+def rotation_angle(Ra: ArrayLike, Rb: ArrayLike) -> np.ndarray:
+    """Angle (rad, ``(...)``) of the relative rotation ``Ra Rb^T`` of rotations ``(..., 3, 3)``: the
+    orientation error of Ueshiba §4.1."""
+
     Ra = np.asarray(Ra, dtype=np.float64)
     Rb = np.asarray(Rb, dtype=np.float64)
     M = Ra @ np.swapaxes(Rb, -1, -2)
