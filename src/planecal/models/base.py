@@ -33,10 +33,12 @@ pixels are ``(u, v)`` with the centre of the top-left pixel at (0, 0).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._errors import InputError
 from .._util import as_coords, as_real_array, check_bool
@@ -152,10 +154,12 @@ class CameraModel(ABC):
 
     @property
     def n_params(self) -> int:
+        """Length of the parameter vector (``len(param_names)``)."""
         return len(self.param_names)
 
     @property
     def distortion_names(self) -> tuple[str, ...]:
+        """The parameter names after ``fx fy cx cy skew``: the model's distortion terms (may be empty)."""
         return self.param_names[len(INTRINSIC_NAMES) :]
 
     def index(self, name: str) -> int:
@@ -168,14 +172,14 @@ class CameraModel(ABC):
             ) from None
 
     def default_params(self, fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
-        """Parameter vector with the given pinhole part, zero skew and zero distortion."""
+        """(n_params,) parameter vector with the given pinhole part (pixels), zero skew and zero distortion."""
         p = np.zeros(self.n_params)
         p[:4] = (fx, fy, cx, cy)
         return p
 
-    def check_params(self, params) -> np.ndarray:
-        """``params`` as a float64 vector of the model's length (real numbers only: no booleans,
-        strings or complex numbers), else :class:`InputError`; no copy of a float64 vector."""
+    def check_params(self, params: ArrayLike) -> np.ndarray:
+        """``params`` as a float64 vector of the model's length ``(n_params,)`` (real numbers only: no
+        booleans, strings or complex numbers), else :class:`InputError`; no copy of a float64 vector."""
         p = as_real_array(params, "params", f"{self.n_params} numbers ({', '.join(self.param_names)})")
         if p.shape != (self.n_params,):
             raise InputError(
@@ -184,10 +188,10 @@ class CameraModel(ABC):
             )
         return p
 
-    def check_ranges(self, params, what: str = ""):
+    def check_ranges(self, params: ArrayLike | dict[str, float], what: str = "") -> np.ndarray | dict[str, float]:
         """``params`` if each parameter lies in :attr:`param_ranges`.
 
-        ``params`` is a full vector (validated as :meth:`check_params`) or a dict name -> value
+        ``params`` is a full vector ``(n_params,)`` (validated as :meth:`check_params`) or a dict name -> value
         of some parameters (their names must be the model's, their values finite real numbers: a
         string such as ``"540"`` or a boolean is refused, as by every other option).
 
@@ -226,8 +230,9 @@ class CameraModel(ABC):
                 )
         return p
 
-    def on_range_bound(self, params, names, std=None) -> list[tuple[str, float, float, float, float]]:
-        """The parameters among ``names`` whose value in ``params`` (a full vector) lies on a bound of
+    def on_range_bound(self, params: ArrayLike, names: Iterable[str],
+                       std: Mapping[str, float] | None = None) -> list[tuple[str, float, float, float, float]]:
+        """The parameters among ``names`` whose value in ``params`` (a full vector ``(n_params,)``) lies on a bound of
         :attr:`param_ranges`: ``(name, value, bound, lo, hi)`` each.
 
         "On" means within ``1e-4`` (relative to ``max(1, |bound|)``) or within 1 % of the
@@ -248,12 +253,13 @@ class CameraModel(ABC):
                     break
         return out
 
-    def in_ranges(self, params) -> bool:
-        """True if every parameter of :attr:`param_ranges` lies in its interval (no error)."""
+    def in_ranges(self, params: ArrayLike) -> bool:
+        """True if every parameter of :attr:`param_ranges` lies in its interval (no error); ``params``
+        ``(n_params,)``."""
         p = np.asarray(params, dtype=np.float64)
         return all(lo <= p[self.index(n)] <= hi for n, (lo, hi) in self.param_ranges.items())
 
-    def valid(self, params, points) -> np.ndarray:
+    def valid(self, params: ArrayLike, points: ArrayLike) -> np.ndarray:
         """Mask ``(...)`` of the camera-frame points ``(..., 3)`` the model projects.
 
         ``project`` gives finite pixels exactly where this is True (NaN elsewhere). The
@@ -267,13 +273,15 @@ class CameraModel(ABC):
             return np.isfinite(self.project(params, X)).all(-1)
 
     @staticmethod
-    def K_from_params(params) -> np.ndarray:
-        """3x3 intrinsic matrix ``[[fx, skew, cx], [0, fy, cy], [0, 0, 1]]``."""
+    def K_from_params(params: ArrayLike) -> np.ndarray:
+        """(3, 3) intrinsic matrix ``[[fx, skew, cx], [0, fy, cy], [0, 0, 1]]`` (pixels) of a parameter vector
+        ``(n_params,)`` (its first 5 entries)."""
         fx, fy, cx, cy, s = np.asarray(params, dtype=np.float64)[:5]
         return np.array([[fx, s, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
 
-    def project(self, params, points, *, jacobians: bool = False):
-        """Project camera-frame points ``(..., 3)`` to pixels ``(..., 2)``.
+    def project(self, params: ArrayLike, points: ArrayLike, *,
+                jacobians: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Project camera-frame points ``(..., 3)`` to pixels ``(..., 2)`` with parameters ``(n_params,)``.
 
         With ``jacobians=True`` returns ``(pixels, J_params, J_points)`` with shapes
         ``(..., 2, n_params)`` and ``(..., 2, 3)`` (possibly non-contiguous views). Points
@@ -297,7 +305,8 @@ class CameraModel(ABC):
         )
 
     @abstractmethod
-    def project_t(self, params: np.ndarray, XT: np.ndarray, *, jacobians: bool = False):
+    def project_t(self, params: np.ndarray, XT: np.ndarray, *,
+                  jacobians: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Projection in coordinate-major layout (the hot path of the solvers).
 
         Parameters
@@ -315,13 +324,14 @@ class CameraModel(ABC):
         """
 
     @staticmethod
-    def check_pixels(pixels) -> np.ndarray:
+    def check_pixels(pixels: ArrayLike) -> np.ndarray:
         """``pixels`` as a float64 array of shape ``(..., 2)``, else :class:`InputError` (the first
         step of every :meth:`unproject`: a transposed ``(2, N)`` array is refused)."""
         return as_coords(pixels, 2, "pixels")
 
     @abstractmethod
-    def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):
+    def unproject(self, params: ArrayLike, pixels: ArrayLike, *, max_iter: int = 50,
+                  tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
         """Rays of pixels ``(..., 2)``: returns ``(rays (..., 3), valid (...))``.
 
         The rays have ``z = 1`` for the perspective family and unit length for the wide family
@@ -536,13 +546,15 @@ def refit_form(model: str, params, tool: str) -> tuple[str, ForeignModel] | None
     return default_form(tool, m.family)
 
 
-def exact_form(model: str, params, tool: str, *, ignore: tuple[str, ...] = ()):
+def exact_form(model: str, params: ArrayLike, tool: str, *,
+               ignore: tuple[str, ...] = ()) -> tuple[str, ForeignModel, list[float]] | None:
     """The smallest exact form of a camera in ``tool``'s model set, or None.
 
     Parameters
     ----------
     model, params
-        The camera's model name and parameter vector.
+        The camera's model name and parameter vector ``(n_params,)``.
+
     tool
         See :attr:`ForeignModel.tool`.
     ignore

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._errors import FileFormatError, InputError
 from .._util import MAX_IMAGE_SIDE, json_kind
@@ -115,11 +116,12 @@ class Camera:
 
     @property
     def param_names(self) -> tuple[str, ...]:
+        """Names of :attr:`params`, in order (``fx fy cx cy skew`` then the model's distortion terms)."""
         return self.lens.param_names
 
     @property
     def K(self) -> np.ndarray:
-        """3x3 intrinsic matrix."""
+        """(3, 3) intrinsic matrix ``[[fx, skew, cx], [0, fy, cy], [0, 0, 1]]`` (pixels)."""
         return CameraModel.K_from_params(self.params)
 
     @property
@@ -175,11 +177,20 @@ class Camera:
                       ".camera", DeprecationWarning, stacklevel=2)
         return to_foreign(self, "opencv", ignore=("skew",)).camera
 
-    def project(self, points, *, jacobians: bool = False):
-        """Pixels ``(..., 2)`` of camera-frame points ``(..., 3)`` (see CameraModel.project)."""
+    def project(self, points: ArrayLike, *,
+                jacobians: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pixels ``(..., 2)`` of camera-frame points ``(..., 3)`` (the board's or world's length unit;
+        only directions matter), NaN outside the model's validity region (for the perspective models
+        ``Z <= 0``).
+
+        With ``jacobians=True`` returns ``(pixels, J_params, J_points)`` with shapes
+        ``(..., 2, n_params)`` (the order of :attr:`params`) and ``(..., 2, 3)``
+        (:meth:`CameraModel.project`). Points of another shape (a (3, N) array: transpose it), not
+        real numbers, or a ``jacobians`` other than True/False raise :class:`InputError`.
+        """
         return self.lens.project(self.params, points, jacobians=jacobians)
 
-    def unproject(self, pixels):
+    def unproject(self, pixels: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Rays ``(..., 3)`` in the camera frame and a validity mask ``(...)`` for pixels ``(..., 2)``.
 
         The rays' length depends on the model's family (:meth:`CameraModel.unproject`): ``z = 1``
@@ -187,13 +198,15 @@ class Camera:
         ``omni``), whose rays beyond 90 degrees from the optical axis have ``z <= 0``; so take
         ``x / z`` only of a perspective camera. :meth:`backproject` gives unit rays for every model.
         Invalid pixels (outside the image of the model's validity region, or an inversion that did
-        not converge) have NaN rays.
+        not converge) have NaN rays. Pixels of another shape (a (2, N) array) or not real numbers
+        raise :class:`InputError`.
         """
         return self.lens.unproject(self.params, pixels)
 
-    def backproject(self, pixels):
+    def backproject(self, pixels: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Unit ray directions ``(..., 3)`` in the camera frame (any direction, ``z <= 0`` beyond 90
-        degrees for the wide-angle models) and the validity mask ``(...)``."""
+        degrees for the wide-angle models) and the validity mask ``(...)`` of pixels ``(..., 2)``
+        (NaN rays where False; :class:`InputError` as :meth:`unproject`)."""
         rays, valid = self.unproject(pixels)
         return rays / np.linalg.norm(rays, axis=-1, keepdims=True), valid
 
@@ -277,12 +290,12 @@ class LineOfSight(Protocol):
     :func:`planecal.measure` uses for the triangulation angle.
     """
 
-    def rays(self, pixels) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def rays(self, pixels: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Lines of sight of pixels ``(..., 2)``: origins ``(..., 3)`` (world), unit directions
         ``(..., 3)`` pointing away from the camera, and ``valid (...)`` (NaN rays where False)."""
         ...
 
-    def project_world(self, points) -> np.ndarray:
+    def project_world(self, points: ArrayLike) -> np.ndarray:
         """Pixels ``(..., 2)`` of world points ``(..., 3)``, NaN where a point does not image."""
         ...
 
@@ -302,11 +315,11 @@ class PosedCamera:
     camera: Camera
     cam_from_world: Pose
 
-    def rays(self, pixels):
+    def rays(self, pixels: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Lines of sight of pixels ``(..., 2)`` in the world frame.
 
         Returns ``(origins (..., 3), unit directions (..., 3), valid (...))``; the origin is
-        the camera centre.
+        the camera centre (world frame, the pose's length unit); NaN directions where ``valid`` is False.
         """
         d_cam, valid = self.camera.backproject(pixels)
         R, t = self.cam_from_world.R, self.cam_from_world.t
@@ -314,6 +327,7 @@ class PosedCamera:
         origin = np.broadcast_to(-R.T @ t, d.shape).copy()
         return origin, d, valid
 
-    def project_world(self, points):
+    def project_world(self, points: ArrayLike) -> np.ndarray:
         """Pixels ``(..., 2)`` of world points ``(..., 3)`` (NaN behind the camera)."""
+
         return self.camera.project(self.cam_from_world.apply(points))

@@ -35,12 +35,18 @@ This module builds cameras with ``type(camera)(...)``, so it depends on the regi
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._errors import InputError
 from .base import INTRINSIC_NAMES, available_models, chain, exact_form, foreign_models, get_model, refit_form
+
+if TYPE_CHECKING:
+    from .camera import Camera
 
 __all__ = ["refit_camera", "express_in", "to_foreign", "ForeignForm", "perspective_limit", "share_beyond_90",
            "unprojectable", "has_foreign_form", "smallest_model"]
@@ -120,7 +126,7 @@ def has_foreign_form(camera, tool: str) -> bool:
     return True
 
 
-def express_in(camera, model: str, *, strict: bool = True):
+def express_in(camera: Camera, model: str, *, strict: bool = True) -> Camera:
     """``camera`` written in ``model`` without a fit (same pixels for every ray).
 
     Exact inside the camera's chain (:func:`~planecal.models.base.chain`), and between the chains
@@ -142,10 +148,15 @@ def express_in(camera, model: str, *, strict: bool = True):
         distortion terms are dropped (for starting values, e.g. intrinsics of another model as a
         start); ``fx fy cx cy skew`` always carry.
 
+    Returns
+    -------
+    Camera
+        The same camera in ``model`` (``camera`` itself when it is already of that model).
+
     Raises
     ------
     InputError
-        ``strict`` and the conversion is not exact.
+        ``strict`` and the conversion is not exact; an unknown model name.
     """
     if model == camera.model:
         return camera
@@ -253,16 +264,16 @@ def smallest_model(camera):
 
 
 def refit_camera(
-    camera,
+    camera: Camera,
     target_model: str,
     *,
     grid: int = 40,
     margin: float = 0.0,
     free_intrinsics: bool = False,
-    free=None,
+    free: Sequence[str] | None = None,
     drop_skew: bool = False,
-    start=None,
-):
+    start: ArrayLike | None = None,
+) -> tuple[Camera, dict[str, float]]:
     """Re-fit ``camera`` (a :class:`~planecal.models.camera.Camera`) as ``target_model``.
 
     Parameters
@@ -281,7 +292,7 @@ def refit_camera(
         Start from zero skew (for targets that cannot represent it, e.g. Kalibr's radtan);
         pass ``fx fy cx cy`` in ``free`` to let K absorb it.
     start
-        Starting parameters of a perspective target (default: the source's ``fx fy cx cy skew``
+        ``(n_params,)`` starting parameters of a perspective target (default: the source's ``fx fy cx cy skew``
         and zero distortion), e.g. the :func:`perspective_limit` of a unified-sphere camera.
 
     Notes
@@ -421,7 +432,8 @@ class ForeignForm:
         return self.values[self.n_intrinsics :]
 
 
-def to_foreign(camera, tool: str, *, ignore: tuple[str, ...] = (), grid: int = 40) -> ForeignForm:
+def to_foreign(camera: Camera, tool: str, *, ignore: tuple[str, ...] = (), grid: int = 40) -> ForeignForm:
+
     """``camera`` in a model of ``tool``: exact where the registry has a form, else re-fitted.
 
     Parameters

@@ -20,6 +20,7 @@ The distortion coefficients are in OpenCV's order, so ``params[5:]`` is OpenCV's
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .base import CameraModel, ForeignModel, register_model
 
@@ -151,6 +152,8 @@ class OpenCVModel(CameraModel):
     by_terms = True
 
     def __init__(self, name: str, n_dist: int, extends: str | None = None) -> None:
+        """The model ``name`` with the first ``n_dist`` of OpenCV's 12 coefficients; ``extends`` names the
+        model it contains (for the registry)."""
         self.name = name  # type: ignore[misc]
         self.n_dist = n_dist
         self.param_names = ("fx", "fy", "cx", "cy", "skew") + OPENCV_DIST_NAMES[:n_dist]  # type: ignore[misc]
@@ -163,7 +166,8 @@ class OpenCVModel(CameraModel):
         c[: self.n_dist] = p[5:]
         return c
 
-    def distort_normalized(self, params, xn, *, jacobians: bool = False):
+    def distort_normalized(self, params: ArrayLike, xn: ArrayLike, *,
+                           jacobians: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Apply the distortion to normalised points ``(..., 2)``; optional d/d(x, y) (..., 2, 2)."""
         p = self.check_params(params)
         xn = np.asarray(xn, dtype=np.float64)
@@ -175,7 +179,8 @@ class OpenCVModel(CameraModel):
         J = np.stack([np.stack([a, b], -1), np.stack([c, d], -1)], -2)
         return out, J
 
-    def project_t(self, params, XT, *, jacobians: bool = False):
+    def project_t(self, params: np.ndarray, XT: np.ndarray, *,
+                  jacobians: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]:
         p = params
         fx, fy, cx, cy, sk = p[:5]
         z = XT[2]
@@ -215,7 +220,7 @@ class OpenCVModel(CameraModel):
         JXT[2, 1] = -(m10 * x + m11 * y) * iz
         return uv, JpT, JXT
 
-    def fold_radius2(self, params) -> float:
+    def fold_radius2(self, params: ArrayLike) -> float:
         """``r^2`` of the fold of the radial profile ``r_d(r) = r (1 + k1 r^2 + k2 r^4 + k3 r^6) /
         (1 + k4 r^2 + k5 r^4 + k6 r^6)``: its first stationary point or pole (``inf`` if none).
 
@@ -243,7 +248,9 @@ class OpenCVModel(CameraModel):
                 out = min(out, float(real.min()))
         return out
 
-    def undistort_normalized(self, params, xd, *, max_iter: int = 50, tol: float = 1e-12):
+    def undistort_normalized(self, params: ArrayLike, xd: ArrayLike, *, max_iter: int = 50,
+                             tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+
         """Invert the distortion by Newton's method: normalised distorted ``(..., 2)`` to ideal.
 
         Returns ``(xn, valid)``; invalid where Newton did not reach ``tol`` (in normalised
@@ -297,7 +304,8 @@ class OpenCVModel(CameraModel):
         out[~valid] = np.nan
         return out.reshape(lead + (2,)), valid.reshape(lead)
 
-    def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):
+    def unproject(self, params: ArrayLike, pixels: ArrayLike, *, max_iter: int = 50,
+                  tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
         p = self.check_params(params)
         uv = self.check_pixels(pixels)
         fx, fy, cx, cy, sk = p[:5]

@@ -21,6 +21,7 @@ unprojects to no ray (as :mod:`~planecal.models.radial_correction` and ``radial_
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .base import CameraModel, correction_model_jacobians, register_model, unfolded
 
@@ -71,14 +72,15 @@ class PhotogrammetricModel(CameraModel):
     by_terms = True
     extends = "pinhole"
 
-    def correct(self, params, pixels):
+    def correct(self, params: ArrayLike, pixels: ArrayLike) -> np.ndarray:
         """Ideal (corrected) pixels ``m + D(m)`` of measured pixels ``(..., 2)``."""
         p = self.check_params(params)
         m = np.asarray(pixels, dtype=np.float64)
         Du, Dv, _ = _correction(p, m[..., 0], m[..., 1], False)
         return m + np.stack([Du, Dv], -1)
 
-    def distort(self, params, ideal, *, max_iter: int = 30, tol: float = 1e-11):
+    def distort(self, params: ArrayLike, ideal: ArrayLike, *, max_iter: int = 30,
+                tol: float = 1e-11) -> tuple[np.ndarray, np.ndarray]:
         """Measured pixels whose correction equals ``ideal`` (Newton); returns ``(m, valid)``."""
         p = self.check_params(params)
         t = np.asarray(ideal, dtype=np.float64)
@@ -114,7 +116,8 @@ class PhotogrammetricModel(CameraModel):
         m[~valid] = np.nan
         return m, valid
 
-    def project_t(self, params, XT, *, jacobians: bool = False):
+    def project_t(self, params: np.ndarray, XT: np.ndarray, *,
+                  jacobians: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]:
         p = params
         fx, fy, cx, cy, sk = p[:5]
         z = XT[2]
@@ -144,7 +147,8 @@ class PhotogrammetricModel(CameraModel):
         JpT, JXT = correction_model_jacobians(dF, A00, b, c, A11, p, x, y, iz)
         return mT, JpT, JXT
 
-    def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):
+    def unproject(self, params: ArrayLike, pixels: ArrayLike, *, max_iter: int = 50,
+                  tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
         p = self.check_params(params)
         m = self.check_pixels(pixels)
         Du, Dv, ((a, b, c, d), _) = _correction(p, m[..., 0], m[..., 1], True)
@@ -158,8 +162,9 @@ class PhotogrammetricModel(CameraModel):
         return rays, valid
 
 
-def to_paper_frame(params) -> dict:
-    """The paper's interior orientation (photogrammetric frame, y up) of pixel-frame params.
+def to_paper_frame(params: ArrayLike) -> dict[str, float]:
+    """The paper's interior orientation (photogrammetric frame, y up) of pixel-frame params ``(9,)``
+    (``fx fy cx cy skew K1 K2 P1 P2``; pixels).
 
     Returns ``f_x, f_y, x0, y0, K1, K2, P1, P2`` with ``x0 = cx``, ``y0 = -cy``,
     ``P2 = -P2_pix`` (docs/conventions.md §3.3, §5.1). Exact.
@@ -177,8 +182,11 @@ def to_paper_frame(params) -> dict:
     }
 
 
-def from_paper_frame(f_x, f_y, x0, y0, K1=0.0, K2=0.0, P1=0.0, P2=0.0) -> np.ndarray:
-    """Pixel-frame parameter vector of the paper's interior orientation (inverse of above)."""
+def from_paper_frame(f_x: float, f_y: float, x0: float, y0: float, K1: float = 0.0, K2: float = 0.0,
+                     P1: float = 0.0, P2: float = 0.0) -> np.ndarray:
+    """Pixel-frame parameter vector ``(9,)`` of the paper's interior orientation (inverse of above; pixels,
+    ``y0`` up), zero skew."""
+
     return np.array([f_x, f_y, x0, -y0, 0.0, K1, K2, P1, -P2], dtype=np.float64)
 
 

@@ -29,6 +29,7 @@ to ``m + D(m; theta) - ideal(theta) = 0``. Unprojection is explicit.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .base import CameraModel, correction_model_jacobians, register_model
 
@@ -56,7 +57,7 @@ def _w_of_t(t: np.ndarray) -> np.ndarray:
     return w
 
 
-def radial_correct(pixels, centre, k1p: float, k: float) -> np.ndarray:
+def radial_correct(pixels: ArrayLike, centre: ArrayLike, k1p: float, k: float) -> np.ndarray:
     """Corrected (ideal) pixels of measured pixels ``(..., 2)`` (eqs. 48-49).
 
     Parameters
@@ -77,8 +78,11 @@ def radial_correct(pixels, centre, k1p: float, k: float) -> np.ndarray:
     return np.stack([m[..., 0] + du * s, m[..., 1] + dv * s], -1)
 
 
-def radial_distort(ideal, centre, k1p: float, k: float):
+def radial_distort(ideal: ArrayLike, centre: ArrayLike, k1p: float, k: float) -> tuple[np.ndarray, np.ndarray]:
     """Measured pixels whose correction (eqs. 48-49) is ``ideal`` ``(..., 2)``: the radial cubic.
+
+    ``centre`` (2,), ``k1p`` and ``k`` as for :func:`radial_correct`.
+
 
     Returns
     -------
@@ -107,17 +111,18 @@ class RadialCorrectionModel(CameraModel):
     by_terms = True
     extends = "pinhole"
 
-    def correct(self, params, pixels) -> np.ndarray:
+    def correct(self, params: ArrayLike, pixels: ArrayLike) -> np.ndarray:
         """Ideal pixels of measured pixels ``(..., 2)`` (eqs. 48-49 with k = fy/fx)."""
         p = self.check_params(params)
         return radial_correct(pixels, p[2:4], p[5], p[1] / p[0])
 
-    def distort(self, params, ideal):
+    def distort(self, params: ArrayLike, ideal: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Measured pixels whose correction is ``ideal`` ``(..., 2)``; returns ``(pixels, valid)``."""
         p = self.check_params(params)
         return radial_distort(ideal, p[2:4], p[5], p[1] / p[0])
 
-    def project_t(self, params, XT, *, jacobians: bool = False):
+    def project_t(self, params: np.ndarray, XT: np.ndarray, *,
+                  jacobians: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]:
         p = params
         fx, fy, cx, cy, sk, k1p = p[:6]
         k = fy / fx
@@ -158,7 +163,8 @@ class RadialCorrectionModel(CameraModel):
         JpT, JXT = correction_model_jacobians(dF, A00, A01, A10, A11, p, x, y, iz)
         return mT, JpT, JXT
 
-    def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):
+    def unproject(self, params: ArrayLike, pixels: ArrayLike, *, max_iter: int = 50,
+                  tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
         p = self.check_params(params)
         m = self.check_pixels(pixels)
         fx, fy, cx, cy, sk, k1p = p[:6]

@@ -25,6 +25,7 @@ eigenvalue of ``I + dD/dm`` not positive), is NaN. The Jacobians follow from the
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .base import CameraModel, correction_model_jacobians, register_model
 from .base import unfolded as _unfolded
@@ -59,14 +60,14 @@ class RadialDecenteringModel(CameraModel):
     param_names = ("fx", "fy", "cx", "cy", "skew", "k1p", "p1p", "p2p")
     kind = "correction"
 
-    def correct(self, params, pixels) -> np.ndarray:
+    def correct(self, params: ArrayLike, pixels: ArrayLike) -> np.ndarray:
         """Ideal pixels ``m + D(m)`` of measured pixels ``(..., 2)``."""
         p = self.check_params(params)
         m = np.asarray(pixels, dtype=np.float64)
         _, _, _, _, Du, Dv, _ = _terms(p, m[..., 0], m[..., 1])
         return m + np.stack([Du, Dv], -1)
 
-    def distort(self, params, ideal):
+    def distort(self, params: ArrayLike, ideal: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Measured pixels whose correction is ``ideal`` ``(..., 2)``; returns ``(pixels, valid)``."""
         p = self.check_params(params)
         t = np.asarray(ideal, dtype=np.float64)
@@ -106,7 +107,8 @@ class RadialDecenteringModel(CameraModel):
         m[~ok] = np.nan
         return m
 
-    def project_t(self, params, XT, *, jacobians: bool = False):
+    def project_t(self, params: np.ndarray, XT: np.ndarray, *,
+                  jacobians: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]:
         p = params
         fx, fy, cx, cy, sk = p[:5]
         z = XT[2]
@@ -147,7 +149,8 @@ class RadialDecenteringModel(CameraModel):
         JpT, JXT = correction_model_jacobians(dF, A00, A01, A10, A11, p, x, y, iz)
         return mT, JpT, JXT
 
-    def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):
+    def unproject(self, params: ArrayLike, pixels: ArrayLike, *, max_iter: int = 50,
+                  tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
         p = self.check_params(params)
         m = self.check_pixels(pixels)
         fx, fy, cx, cy, sk = p[:5]

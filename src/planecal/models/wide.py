@@ -32,6 +32,7 @@ from __future__ import annotations
 from typing import ClassVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._util import as_coords
 from .base import CameraModel, ForeignModel, register_model
@@ -100,7 +101,7 @@ class WideModel(CameraModel):
         raise NotImplementedError
 
     # ------------------------------------------------------------------ the contract
-    def valid(self, params, points) -> np.ndarray:
+    def valid(self, params: ArrayLike, points: ArrayLike) -> np.ndarray:
         p = self.check_params(params)
         X = as_coords(points, 3, "points")
         XT = X.reshape(-1, 3).T
@@ -109,7 +110,8 @@ class WideModel(CameraModel):
             ok &= self._valid(p[5:], np.where(ok, XT, 0.0)) if self.in_ranges(p) else False
         return ok.reshape(X.shape[:-1])
 
-    def project_t(self, params, XT, *, jacobians: bool = False):
+    def project_t(self, params: np.ndarray, XT: np.ndarray, *,
+                  jacobians: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]:
         fx, fy, cx, cy, sk = params[:5]
         q = params[5:]
         M = XT.shape[1]
@@ -137,7 +139,8 @@ class WideModel(CameraModel):
         JXT[:, 1] = fy * dmX[:, 1]
         return uv, JpT, JXT
 
-    def unproject(self, params, pixels, *, max_iter: int = 50, tol: float = 1e-12):
+    def unproject(self, params: ArrayLike, pixels: ArrayLike, *, max_iter: int = 50,
+                  tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
         p = self.check_params(params)
         uv = self.check_pixels(pixels)
         lead = uv.shape[:-1]
@@ -156,8 +159,8 @@ class WideModel(CameraModel):
         return rays.T.reshape(lead + (3,)), ok.reshape(lead)
 
     # ------------------------------------------------------------------ radial profile fit
-    def fit_profile(self, theta, rho, cx: float, cy: float, *, aspect: float = 1.0,
-                    fixed: dict[str, float] | None = None, max_iter: int = 100):
+    def fit_profile(self, theta: ArrayLike, rho: ArrayLike, cx: float, cy: float, *, aspect: float = 1.0,
+                    fixed: dict[str, float] | None = None, max_iter: int = 100) -> tuple[np.ndarray, float]:
         """Parameters whose radial profile best matches samples ``rho(theta)``.
 
         The least-squares fit of ``fx`` and the :attr:`radial_terms` to
@@ -185,9 +188,12 @@ class WideModel(CameraModel):
         minima = self.profile_minima(theta, rho, cx, cy, aspect=aspect, fixed=fixed, max_iter=max_iter)
         return minima[0]
 
-    def profile_minima(self, theta, rho, cx: float, cy: float, *, aspect: float = 1.0,
-                       fixed: dict[str, float] | None = None, max_iter: int = 100):
-        """Every local minimum of the profile fit of :meth:`fit_profile`, best first.
+    def profile_minima(self, theta: ArrayLike, rho: ArrayLike, cx: float, cy: float, *, aspect: float = 1.0,
+                       fixed: dict[str, float] | None = None,
+                       max_iter: int = 100) -> list[tuple[np.ndarray, float]]:
+        """Every local minimum of the profile fit of :meth:`fit_profile` (``theta``, ``rho`` (N,)), best first:
+        ``(params (n_params,), rms px)`` each.
+
 
         Levenberg-Marquardt from every :attr:`radial_starts` entry, each with its closed-form
         focal length ``fx = sum(m rho) / sum(m^2)``; steps that leave the validity region or
@@ -307,10 +313,13 @@ class KannalaBrandt4(WideModel):
     )
 
     def __init__(self) -> None:
+        """The registry's ``kb4`` model (one instance; it caches :meth:`theta_max` per parameter vector)."""
         self._tmax: dict[bytes, float] = {}
 
-    def theta_max(self, q) -> float:
-        """Largest valid ray angle (rad): the first root of ``d theta_d / d theta`` in (0, pi], else pi.
+    def theta_max(self, q: ArrayLike) -> float:
+        """Largest valid ray angle (rad) of parameters ``q`` ``(n_params,)``: the first root of
+        ``d theta_d / d theta`` in (0, pi], else pi.
+
 
         ``d theta_d / d theta = 1 + 3 k1 t + 5 k2 t^2 + 7 k3 t^3 + 9 k4 t^4`` with ``t = theta^2``:
         its smallest positive real root below ``pi^2`` (the eigenvalues of the companion matrix).
