@@ -33,6 +33,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._errors import InputError
 from ..geometry.pose import Pose
@@ -336,7 +337,8 @@ def new_camera_matrix(camera: Camera, alpha: float, *, size=None, R=None) -> np.
     return np.array([[f[0], 0.0, c[0]], [0.0, f[1], c[1]], [0.0, 0.0, 1.0]])
 
 
-def undistort_map(camera: Camera, *, alpha: float | None = None, size=None, K_new=None) -> PixelMap:
+def undistort_map(camera: Camera, *, alpha: float | None = None, size: tuple[int, int] | None = None,
+                  K_new: ArrayLike | None = None) -> PixelMap:
     """The map that undistorts images of ``camera``.
 
     Parameters
@@ -350,12 +352,20 @@ def undistort_map(camera: Camera, *, alpha: float | None = None, size=None, K_ne
     size
         Output ``(width, height)`` (default: the camera's image size).
     K_new
-        An explicit output camera matrix (instead of ``alpha``).
+        An explicit (3, 3) output camera matrix (pixels; instead of ``alpha``).
 
     Returns
     -------
     PixelMap
-        ``.apply(image)`` undistorts an image; ``.new_camera`` is the camera of the output.
+        ``.apply(image)`` undistorts an image; ``.new_camera`` is the camera of the output;
+        ``map_x``, ``map_y`` are (H, W) float32 source coordinates (``cv2.remap``'s maps).
+
+    Raises
+    ------
+    InputError
+        ``camera`` not a :class:`~planecal.Camera`, ``alpha`` outside [0, 1] (or ``alpha > 0`` for a
+        camera that reaches 90 degrees off the axis), both ``alpha`` and ``K_new``, a bad ``size`` or
+        ``K_new``.
 
     Examples
     --------

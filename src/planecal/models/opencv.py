@@ -221,7 +221,8 @@ class OpenCVModel(CameraModel):
         return uv, JpT, JXT
 
     def fold_radius2(self, params: ArrayLike) -> float:
-        """``r^2`` of the fold of the radial profile ``r_d(r) = r (1 + k1 r^2 + k2 r^4 + k3 r^6) /
+        """``r^2`` (normalised units) for parameters ``(n_params,)``: the fold of the radial profile
+        ``r_d(r) = r (1 + k1 r^2 + k2 r^4 + k3 r^6) /
         (1 + k4 r^2 + k5 r^4 + k6 r^6)``: its first stationary point or pole (``inf`` if none).
 
         Beyond it the profile turns back (or jumps through infinity), so every distorted radius there

@@ -81,7 +81,8 @@ class PhotogrammetricModel(CameraModel):
 
     def distort(self, params: ArrayLike, ideal: ArrayLike, *, max_iter: int = 30,
                 tol: float = 1e-11) -> tuple[np.ndarray, np.ndarray]:
-        """Measured pixels whose correction equals ``ideal`` (Newton); returns ``(m, valid)``."""
+        """Measured pixels whose correction equals ``ideal`` ``(..., 2)`` (Newton); returns
+        ``(m (..., 2), valid (...))``."""
         p = self.check_params(params)
         t = np.asarray(ideal, dtype=np.float64)
         shape = t.shape[:-1]
@@ -186,7 +187,6 @@ def from_paper_frame(f_x: float, f_y: float, x0: float, y0: float, K1: float = 0
                      P1: float = 0.0, P2: float = 0.0) -> np.ndarray:
     """Pixel-frame parameter vector ``(9,)`` of the paper's interior orientation (inverse of above; pixels,
     ``y0`` up), zero skew."""
-
     return np.array([f_x, f_y, x0, -y0, 0.0, K1, K2, P1, -P2], dtype=np.float64)
 
 
