@@ -20,6 +20,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -39,6 +40,11 @@ from .summary import (
     skipped_lines,
 )
 from .uncertainty import ProjectionUncertainty
+
+if TYPE_CHECKING:
+    from ..solvers.results import CalibrationResult
+    from ..solvers.rig.results import RigResult
+    from ..solvers.twoplane import TwoPlaneCamera
 
 __all__ = ["render_report", "write_report", "render_diff_page", "diff_rows", "report_sections", "SINGLE_SECTIONS",
            "RIG_SECTIONS",
@@ -555,7 +561,8 @@ def _kind(result) -> str:
                           "model (planecal-twoplane)")
 
 
-def render_report(result, *, title: str | None = None, distance: float | None = None,
+def render_report(result: CalibrationResult | RigResult | TwoPlaneCamera, *, title: str | None = None,
+                  distance: float | None = None,
                   bootstrap_trials: int = 40, words: Callable[[str], str] | None = None) -> str:
     """The HTML report of ``result`` (module docstring) as a string.
 

@@ -33,8 +33,10 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._errors import ConvergenceError, InputError
 from .._perf import blas_threads
@@ -43,6 +45,11 @@ from ..optim.lm import LMOptions
 from ..solvers.bundle import BundleState, solve_bundle
 from ..solvers.reconstruct import RebuiltBundle, rebuild_bundle
 from ..solvers.rig.refine import held_from_record, held_sensitivity
+
+if TYPE_CHECKING:
+    from ..solvers.results import CalibrationResult
+    from ..solvers.rig.results import RigResult
+
 
 __all__ = [
     "ProjectionUncertainty",
@@ -404,7 +411,8 @@ class ProjectionUncertainty:
         return rms_stdev(self.covariance(pixels, distance))
 
 
-def projection_uncertainty(result, pixels, distance=None, *, camera: str | None = None, covariance: bool = False):
+def projection_uncertainty(result: CalibrationResult | RigResult, pixels: ArrayLike, distance: float | None = None,
+                           *, camera: str | None = None, covariance: bool = False) -> np.ndarray:
     """Standard deviation of the projection of the point seen at ``pixels`` at ``distance``.
 
     The mrcal way (docs/report.md, "Projection uncertainty"): the point is held fixed relative to
@@ -432,6 +440,15 @@ def projection_uncertainty(result, pixels, distance=None, *, camera: str | None 
         (...) ``sqrt(trace(Var q) / 2)`` in pixels (the standard deviation per coordinate; the
         expected length of the projection error is ``sqrt(2)`` times it), NaN where a pixel
         cannot be unprojected; or the covariances.
+
+    Raises
+    ------
+    InputError
+        Pixels not of shape (..., 2); a distance that is not a positive number (or None); ``camera``
+        given for a single-camera result, or missing or unknown for a rig; a result without its
+        observations, of another method, or without sigma0.
+    ConvergenceError
+        The result's normal equations are singular (its covariance is not defined).
 
     Examples
     --------

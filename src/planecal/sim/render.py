@@ -27,15 +27,22 @@ smaller than half a pixel can be missed. Everything is vectorised.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
+from numpy.typing import DTypeLike
 
 from .._errors import InputError
 from ..geometry.pose import Pose
 from ..models.camera import Camera
 from ..targets.layout import Pattern, target_pattern
 from .scene import look_at
+
+if TYPE_CHECKING:
+    from ..targets.aprilgrid import AprilGridTarget
+    from ..targets.charuco import CharucoTarget
+    from ..targets.target import Target
 
 __all__ = ["Occluder", "render", "truth", "visible", "front_view"]
 
@@ -157,7 +164,7 @@ def _backproject_lattice(camera: Camera, lat: np.ndarray, step: int = 8) -> np.n
 
 
 def render(
-    target,
+    target: Target | CharucoTarget | AprilGridTarget | Pattern,
     camera: Camera,
     pose: Pose,
     *,
@@ -171,7 +178,7 @@ def render(
     invert: bool = False,
     occluders: tuple[Occluder, ...] = (),
     rng: np.random.Generator | None = None,
-    dtype=np.uint8,
+    dtype: DTypeLike = np.uint8,
 ) -> np.ndarray:
     """Image of ``target`` seen by ``camera`` from ``pose`` (``cam_from_board``).
 
@@ -206,6 +213,13 @@ def render(
     Returns
     -------
     (H, W) array
+        Of ``dtype``, ``(W, H) = camera.image_size``.
+
+    Raises
+    ------
+    InputError
+        A ``dtype`` that is neither an integer nor a float type, ``noise`` without ``rng``, or an option out of
+        range.
     """
     try:
         dt = np.dtype(dtype)

@@ -23,6 +23,7 @@ pixel at (0, 0). Every random draw comes from the generator passed in.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -232,8 +233,13 @@ def closeup_calibration(camera: Camera, board: np.ndarray, rng: np.random.Genera
 
 
 def ring_rig(seed: int, *, sigma: float = 0.3, n_frames: int = 100, closeup_views: int = 15,
-             closeup_sigma: float = 0.3, **scene_options) -> RingRig:
-    """A complete ring-rig experiment (truth, partial noisy views, close-up calibrations) from one seed."""
+             closeup_sigma: float = 0.3, **scene_options: Any) -> RingRig:
+    """A complete ring-rig experiment (truth, partial noisy views, close-up calibrations) from one seed.
+
+    ``sigma`` and ``closeup_sigma`` are the pixel noise (px) of the rig's and of the close-up views;
+    ``scene_options`` go to :func:`ring_scene` (``n_cameras``, ``image_size``, ``radius`` and ``volume`` in mm,
+    ``squares``, ``square`` mm, ``max_view_angle_deg``, ``min_points``).
+    """
     rng = np.random.default_rng(seed)
     scene = ring_scene(rng, n_frames=n_frames, **scene_options)
     obs = ring_observations(scene, sigma, rng)

@@ -35,6 +35,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._errors import InputError
 from .._util import as_coords, check_int, check_real, is_real
@@ -236,7 +237,7 @@ def inside_image(uv, image_size: tuple[int, int]) -> np.ndarray:
 FOLD_SAMPLES = 64
 
 
-def inside_fold(camera: Camera, points) -> np.ndarray:
+def inside_fold(camera: Camera, points: ArrayLike) -> np.ndarray:
     """Mask ``(...)`` of camera-frame points ``(..., 3)`` that a real lens with this model would image.
 
     A perspective model's distortion polynomial folds over: past the radius where the distorted
@@ -342,7 +343,8 @@ def random_views(
 
 
 def wide_camera(model: str, fov_deg: float, image_size: tuple[int, int] = (1280, 960), *,
-                distortion=None, aspect: float = 1.002, pp_offset=(3.2, -2.1)) -> Camera:
+                distortion: Sequence[float] | None = None, aspect: float = 1.002,
+                pp_offset: tuple[float, float] = (3.2, -2.1)) -> Camera:
     """A wide-angle camera whose image circle of ``fov_deg`` touches the image's left and right sides.
 
     The focal length is chosen so that a ray ``fov_deg / 2`` from the optical axis lands at
@@ -434,13 +436,13 @@ def random_views_fov(
 def synthesize(
     camera: Camera,
     poses: Sequence[Pose],
-    board,
+    board: ArrayLike,
     sigma: float,
     rng: np.random.Generator | None,
     image_size: tuple[int, int] | None = None,
     drop_outside: bool = True,
     *,
-    design=None,
+    design: ArrayLike | None = None,
     names: Sequence[str] | None = None,
 ) -> Observations:
     """Observations of ``board`` by ``camera`` from each pose, with Gaussian pixel noise.

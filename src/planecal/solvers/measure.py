@@ -35,6 +35,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._errors import InputError
 from .._perf import single_threaded_blas
@@ -180,7 +181,7 @@ def _triangulation_angle(X, d, ok, centres) -> np.ndarray:
 
 
 @single_threaded_blas
-def measure(cameras: Sequence[LineOfSight], pixels, *, rcond: float = 1e-12,
+def measure(cameras: Sequence[LineOfSight], pixels: ArrayLike | Sequence[ArrayLike], *, rcond: float = 1e-12,
             min_angle_deg: float = MIN_TRIANGULATION_ANGLE_DEG) -> Measurement:
     """Triangulate corresponding pixels of two or more cameras (any :class:`~planecal.models.LineOfSight`).
 
@@ -204,7 +205,16 @@ def measure(cameras: Sequence[LineOfSight], pixels, *, rcond: float = 1e-12,
     Returns
     -------
     Measurement
-        Points in the world frame, closest-approach distances, validity.
+        Points (N, 3) in the world frame (the cameras' length unit, e.g. mm), closest-approach
+        distances, validity, triangulation angles (degrees).
+
+    Raises
+    ------
+    InputError
+        Fewer than two cameras; pixels not K arrays of one shape (N, 2), or not one per camera; a
+        pixel outside its camera's image or infinite; a result without ``cam_from_world``;
+        ``rcond`` outside [0, 1) or ``min_angle_deg`` outside [0, 90).
+
     """
     cams = [_line_of_sight(c, i) for i, c in enumerate(cameras)]
     if len(cams) < 2:

@@ -307,6 +307,7 @@ class CalibrationResult(CameraQuantities):
 
     @property
     def n_points(self) -> int:
+        """Number of image points the result was computed from (the rows of every view's ``residuals``)."""
         return int(sum(len(r) for r in self.residuals))
 
     def worst_views(self, n: int = 3) -> list[tuple[str, float]]:
@@ -326,6 +327,7 @@ class CalibrationResult(CameraQuantities):
 
     # ------------------------------------------------------------------ file
     def to_dict(self) -> dict:
+        """The result file's JSON object (docs/file_formats.md; :meth:`save` writes it, ``from_dict`` reads it)."""
         views = []
         for i, name in enumerate(self.view_names):
             ext = exterior_from_cam_from_world(self.poses[i])

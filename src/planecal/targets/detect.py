@@ -202,6 +202,7 @@ class Detection:
 
     @property
     def found(self) -> bool:
+        """True if the target was found (``points`` holds its (N, 2) pixels); else ``reason`` says why not."""
         return self.points is not None
 
 
@@ -1039,6 +1040,7 @@ class ImageScan:
 
     @property
     def found(self) -> list[str]:
+        """Names of the images (views) in which the target was found, in input order."""
         return [n for n, d in self.detections.items() if d.found]
 
     @property

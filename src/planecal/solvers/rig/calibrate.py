@@ -13,7 +13,7 @@ from ..._errors import InputError, PlanecalError
 from ..._perf import single_threaded_blas
 from ..._util import check_bool
 from ...models.base import get_model
-from ...observations import RigObservations, check_camera_name
+from ...observations import Observations, RigObservations, check_camera_name
 from ...optim.lm import schur_covariance
 from ...optim.loss import make_loss
 from ..aspect import fixed_aspect_warnings, fixed_centre_warnings
@@ -57,7 +57,7 @@ def refuse_single_camera_choices(distortion, model) -> None:
 
 @single_threaded_blas
 def calibrate_rig(
-    observations,
+    observations: RigObservations | Mapping[str, Observations],
     *,
     reference: str | None = None,
     method: str = "factorization",

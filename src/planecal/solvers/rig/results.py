@@ -256,10 +256,12 @@ class RigResult:
     # ------------------------------------------------------------------ convenience
     @property
     def camera_names(self) -> list[str]:
+        """The cameras' names, in the rig's order (the reference camera is among them)."""
         return list(self.cameras)
 
     @property
     def frame_names(self) -> list[str]:
+        """The frames' names (the board poses, the views' shared names), in order."""
         return list(self.frames)
 
     @property
@@ -303,6 +305,8 @@ class RigResult:
 
     # ------------------------------------------------------------------ file
     def to_dict(self) -> dict:
+        """The rig result file's JSON object (docs/file_formats.md; :meth:`save` writes it, :meth:`from_dict`
+        reads it)."""
         d = {
             "format": RIG_RESULT_FORMAT,
             "version": RIG_VERSION,

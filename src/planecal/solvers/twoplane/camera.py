@@ -43,6 +43,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..._errors import FileFormatError, InputError
 from ..._util import read_json, same_version
@@ -244,6 +245,7 @@ class TwoPlaneCamera:
     # ------------------------------------------------------------------ frames
     @property
     def world_from_plane2(self) -> Pose:
+        """Pose of ``O2`` in the world frame: ``world_from_plane1 @ plane1_from_plane2``."""
         return self.world_from_plane1 @ self.plane1_from_plane2
 
     @property
@@ -256,7 +258,7 @@ class TwoPlaneCamera:
         """The image region covered by the calibration points (alias of ``region``)."""
         return self.region
 
-    def in_region(self, pixels, margin: float | None = None) -> np.ndarray:
+    def in_region(self, pixels: ArrayLike, margin: float | None = None) -> np.ndarray:
         """Mask ``(...)``: pixels ``(..., 2)`` inside the calibrated image region.
 
         The region is grown by ``margin`` pixels (default: the camera's ``margin``).
@@ -265,12 +267,12 @@ class TwoPlaneCamera:
         return self.region.contains(p, self.margin if margin is None else margin).reshape(lead)
 
     # ------------------------------------------------------------------ lines of sight
-    def plane_points(self, pixels) -> tuple[np.ndarray, np.ndarray]:
+    def plane_points(self, pixels: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """``(X1, Y1)`` and ``(X2, Y2)`` (mm, ``O1`` / ``O2``) of pixels ``(..., 2)`` (eqs. 5, 6, 30)."""
         p, lead = _pixels(pixels, "pixels")
         return self.A(p).reshape(lead + (2,)), self.B(p).reshape(lead + (2,))
 
-    def rays(self, pixels, *, extrapolate: bool = False):
+    def rays(self, pixels: ArrayLike, *, extrapolate: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Lines of sight of pixels ``(..., 2)`` in the world frame (docs/methods/twoplane.md §1.2).
 
         Returns
@@ -301,13 +303,17 @@ class TwoPlaneCamera:
         dw[~valid] = np.nan
         return o.reshape(lead + (3,)), dw.reshape(lead + (3,)), valid.reshape(lead)
 
-    def backproject(self, pixels, *, extrapolate: bool = False):
-        """Alias of :meth:`rays`."""
+    def backproject(self, pixels: ArrayLike, *,
+                    extrapolate: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Alias of :meth:`rays`: ``(origins (..., 3), dirs (..., 3), valid (...))`` of pixels ``(..., 2)``."""
         return self.rays(pixels, extrapolate=extrapolate)
 
     # ------------------------------------------------------------------ projection
-    def project_plane(self, points_xy, plane: int = 2) -> np.ndarray:
-        """Pixels ``(..., 2)`` of points ``(..., 2)`` on calibration plane 1 or 2 (own frame, mm)."""
+    def project_plane(self, points_xy: ArrayLike, plane: int = 2) -> np.ndarray:
+        """Pixels ``(..., 2)`` of points ``(..., 2)`` on calibration plane 1 or 2 (own frame, mm).
+
+        Raises :class:`InputError` for points of another shape or a ``plane`` other than 1 or 2.
+        """
         p, lead = _pixels(points_xy, "points_xy")
         if plane == 2:
             return self.Bbar(p).reshape(lead + (2,))
@@ -318,7 +324,8 @@ class TwoPlaneCamera:
         x = np.column_stack([p, np.ones(len(p))]) @ self.C.T  # eq. 38
         return self.Bbar(x[:, :2] / x[:, 2:]).reshape(lead + (2,))
 
-    def project_world(self, points, *, extrapolate: bool = False) -> np.ndarray:
+    def project_world(self, points: ArrayLike, *, extrapolate: bool = False) -> np.ndarray:
+
         """Pixels ``(..., 2)`` of world points ``(..., 3)`` (docs/methods/twoplane.md §1.2, §5).
 
         The line from the centre through the point meets plane 2; ``Bbar`` maps the
