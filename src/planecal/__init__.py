@@ -27,7 +27,8 @@ and the pages of the methods; ``tests/test_init.py`` checks that each is named t
 * :data:`__version__`.
 
 Conventions (pixel centres, frames, rotations, distortion): see :mod:`planecal.geometry`
-and docs/conventions.md.
+and docs/conventions.md. Every public function and method carries type hints and a docstring that
+names the shapes of its arrays (``tests/test_api_docs.py`` keeps them so), e.g. ``help(planecal.calibrate)``.
 
 The names are imported on first use (PEP 562 module ``__getattr__``): ``import planecal`` itself
 loads only the errors and the version, so that the command line starts in a fraction of a second
