@@ -74,7 +74,6 @@ def exterior_from_cam_from_world(pose: Pose) -> dict:
 def cam_from_world_from_exterior(phi: float, omega: float, kappa: float, S: ArrayLike) -> Pose:
     """CV pose ``cam_from_world`` of a photogrammetric exterior orientation (inverse of above):
     angles in rad, ``S`` (3,) the projection centre in world coordinates."""
-
     R_cv = R_cv_from_R_pg(R_from_opk(phi, omega, kappa))
     S = np.asarray(S, dtype=np.float64)
     return Pose(R_cv, -R_cv @ S)

@@ -471,7 +471,6 @@ def estimate_homographies(
     ...; single-view arrays for (N, 2) input). Raises :class:`InputError` /
     :class:`DegenerateGeometryError` as :func:`homography_dlt`.
     """
-
     src, dst, mask, single = _batch(src, dst, mask, names)
     _check_counts(mask, names)
     prep = _Prepared(src, dst, mask, names)

@@ -220,7 +220,6 @@ class Pose:
         """The file form ``{"R": 3 x 3 nested list, "t": 3 numbers}`` (read back by :meth:`from_dict`)."""
         return {"R": self.R.tolist(), "t": self.t.tolist()}
 
-
     @classmethod
     def from_dict(cls, d: dict) -> Pose:
         """The pose of a file's ``{"R": 3 x 3, "t": 3}`` (see :meth:`to_dict`), checked as the constructor does.

@@ -232,7 +232,6 @@ def R_from_azimuth_tilt_swing(azimuth: ArrayLike, tilt: ArrayLike, swing: ArrayL
 def rotation_angle(Ra: ArrayLike, Rb: ArrayLike) -> np.ndarray:
     """Angle (rad, ``(...)``) of the relative rotation ``Ra Rb^T`` of rotations ``(..., 3, 3)``: the
     orientation error of Ueshiba §4.1."""
-
     Ra = np.asarray(Ra, dtype=np.float64)
     Rb = np.asarray(Rb, dtype=np.float64)
     M = Ra @ np.swapaxes(Rb, -1, -2)

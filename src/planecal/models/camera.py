@@ -329,5 +329,4 @@ class PosedCamera:
 
     def project_world(self, points: ArrayLike) -> np.ndarray:
         """Pixels ``(..., 2)`` of world points ``(..., 3)`` (NaN behind the camera)."""
-
         return self.camera.project(self.cam_from_world.apply(points))

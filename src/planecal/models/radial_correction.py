@@ -83,7 +83,6 @@ def radial_distort(ideal: ArrayLike, centre: ArrayLike, k1p: float, k: float) ->
 
     ``centre`` (2,), ``k1p`` and ``k`` as for :func:`radial_correct`.
 
-
     Returns
     -------
     pixels

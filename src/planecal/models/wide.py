@@ -194,7 +194,6 @@ class WideModel(CameraModel):
         """Every local minimum of the profile fit of :meth:`fit_profile` (``theta``, ``rho`` (N,)), best first:
         ``(params (n_params,), rms px)`` each.
 
-
         Levenberg-Marquardt from every :attr:`radial_starts` entry, each with its closed-form
         focal length ``fx = sum(m rho) / sum(m^2)``; steps that leave the validity region or
         :attr:`param_ranges` are rejected; minima closer than 1e-4 (relative) are merged. A
@@ -319,7 +318,6 @@ class KannalaBrandt4(WideModel):
     def theta_max(self, q: ArrayLike) -> float:
         """Largest valid ray angle (rad) of parameters ``q`` ``(n_params,)``: the first root of
         ``d theta_d / d theta`` in (0, pi], else pi.
-
 
         ``d theta_d / d theta = 1 + 3 k1 t + 5 k2 t^2 + 7 k3 t^3 + 9 k4 t^4`` with ``t = theta^2``:
         its smallest positive real root below ``pi^2`` (the eigenvalues of the companion matrix).
