@@ -346,6 +346,9 @@ def calibrate(
     # bundle determines the focal lengths and the principal point all the same (_critical_unless_determined)
     critical = None if wide else _check_view_geometry(H, hfit, fs_all, obj, mask, names, min_views,
                                                       fix_principal_point)
+    # a failure on such views is said as the critical motion, unless the principal point is held (the failure is
+    # then the focal lengths', as the bundle names them, and the critical motion's remedy is taken already)
+    failing = None if fix_principal_point or {"cx", "cy"} <= set(fix) else critical
 
     init_rec: dict = {"method": init}
     if dropped:
@@ -354,7 +357,7 @@ def calibrate(
         starts = _wide_start(lens, obj, img, mask, obs.image_size, centre, dist_terms, fix_aspect,
                              fix_principal_point, initial_camera, start, init_rec, fix)
     else:
-        with _critical_if_failing(critical, "the initialisation"):
+        with _critical_if_failing(failing, "the initialisation"):
             starts = _starts(init, lens, H, obj, mask, names, obs.image_size, centre, skew, fix_aspect,
                              fix_principal_point, initial_camera, start, fix, init_rec, obs)
 
@@ -372,7 +375,7 @@ def calibrate(
                                fix_principal_point=True, fix=[n for n in fix if n == dist_terms[0]])
             return BundleProblem([cb0], np.zeros(V, dtype=np.int64), np.arange(V), img, mask, obj, loss=lossf)
 
-    with _critical_if_failing(critical):
+    with _critical_if_failing(failing):
         sol, won, rows, mirrored = _solve_from_starts(problem, staged, cb, starts, lens, H, obs.image_size,
                                                       centre, names, obj, mask, fs_all, max_iterations,
                                                       grid=not wide and initial_camera is None,
