@@ -431,6 +431,30 @@ def write_json(path: str | os.PathLike, payload: dict, *, force: bool = False) -
 _JSON_CONSTANTS = {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}
 
 
+def check_input_file(path: str | os.PathLike, example: str | None = None) -> Path:
+    """``path`` as a :class:`~pathlib.Path` if it names a regular file (a symlink to one counts), else
+    :class:`FileFormatError` saying what is there: nothing, a folder, or a FIFO, device or socket
+    (never opened: reading a FIFO would block, and planecal reads some files twice, which a pipe
+    such as ``<(cat camera.json)`` cannot give; "no such file" was said of all of them). A folder's
+    hint names up to three of its ``.json`` files, or ``example`` (a name in it) if it has none."""
+    p = Path(check_path(path))
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        raise FileFormatError(f"{p}: no such file") from None
+    except OSError as exc:  # a symlink loop, a name too long, a folder on the way without permission
+        raise FileFormatError(f"{p}: cannot be read ({exc.strerror or exc})") from None
+    if stat.S_ISDIR(st.st_mode):
+        json_files = sorted(q.name for q in p.glob("*.json"))[:3] or ([str(p / example)] if example else [])
+        raise FileFormatError(f"{p} is a folder, not a file",
+                              hint=f"name a file inside it{', e.g. ' + ', '.join(json_files) if json_files else ''}")
+    if not stat.S_ISREG(st.st_mode):
+        kind = next((k for test, k in _KINDS if test(st.st_mode)), "special file")
+        raise FileFormatError(f"{p} is a {kind}, not a regular file: planecal reads its inputs from files",
+                              hint="write the data to a file first and give that file")
+    return p
+
+
 def read_json(path: str | os.PathLike) -> dict:
     """Read a JSON object from a file; every failure is a :class:`FileFormatError` naming it.
 
@@ -438,13 +462,7 @@ def read_json(path: str | os.PathLike) -> dict:
     (so that validation can name them); a document nested too deeply for the parser is a
     :class:`FileFormatError` too.
     """
-    p = Path(check_path(path))
-    if p.is_dir():  # (was "no such file", for a folder that is there)
-        json_files = sorted(q.name for q in p.glob("*.json"))[:3]
-        raise FileFormatError(f"{p} is a folder, not a file",
-                              hint=f"name a file inside it{', e.g. ' + ', '.join(json_files) if json_files else ''}")
-    if not p.is_file():
-        raise FileFormatError(f"{p}: no such file")
+    p = check_input_file(path)
     try:
         text = p.read_text(encoding="utf-8-sig")  # (a byte-order mark some editors write is dropped)
     except (OSError, UnicodeDecodeError) as exc:

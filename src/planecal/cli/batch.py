@@ -390,9 +390,12 @@ def _parse(p: Path) -> dict:
 def read_manifest(path: str | Path) -> list[Entry]:
     """The entries of a manifest (TOML, or YAML for a ``.yaml``/``.yml`` name), validated (every error
     names the entry and the key)."""
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"manifest {p}: no such file")
+    from .._util import check_input_file
+
+    try:
+        p = check_input_file(path)
+    except FileFormatError as exc:  # (a FIFO or a folder was "no such file")
+        raise InputError(f"manifest {exc.message}", hint=exc.hint) from None
     data = _parse(p)
     yaml_form = p.suffix.lower() in YAML_SUFFIXES
     unknown = [k for k in data if k not in ("defaults", "camera", "rig")]

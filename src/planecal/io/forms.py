@@ -321,11 +321,9 @@ def pose_from_file(R, t, where: str):
 
 def read_text(path, what: str = "file") -> str:
     """The UTF-8 text of ``path``; a missing or unreadable file is a :class:`FileFormatError`."""
-    from pathlib import Path
+    from .._util import check_input_file
 
-    p = Path(path)
-    if not p.is_file():
-        raise FileFormatError(f"{p}: no such file")
+    p = check_input_file(path)
     try:
         return p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:

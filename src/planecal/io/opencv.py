@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from .._errors import FileFormatError, InputError
-from .._util import atomic_path, write_json
+from .._util import atomic_path, check_input_file, write_json
 from ..models.base import foreign_models
 from ..models.camera import Camera
 from .forms import MAX_REFIT_RMS, camera_from_form, export_form, export_forms, pose_from_file, refit_note
@@ -258,9 +258,7 @@ def write_opencv_stereo(
 
 # ----------------------------------------------------------------------------- reading
 def _open(path) -> cv2.FileStorage:
-    p = Path(path)
-    if not p.is_file():
-        raise FileFormatError(f"{p}: no such file")
+    p = check_input_file(path)
     try:
         fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
     except (cv2.error, SystemError) as exc:  # a parse error (cv2 5 raises it as SystemError from the constructor)

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import FileFormatError, InputError
-from .._util import read_json
+from .._util import check_input_file, read_json, same_version
 from ..models.camera import Camera
 from ..observations import FORMAT as OBS_FORMAT
 from ..observations import RIG_OBSERVATIONS_FORMAT as RIG_OBS_FORMAT
@@ -136,6 +136,8 @@ class IntrinsicsFile:
 
 
 def _intrinsics_file(d: dict, path) -> IntrinsicsFile:
+    if not same_version(d.get("version"), 1):  # (version 99 was read as 1: every other planecal file checks it)
+        raise FileFormatError(f"{path}: unsupported {INTRINSICS_FORMAT} version {d.get('version')!r} (this planecal reads 1)")
     try:
         camera = Camera.from_dict(d)
         check_copies(d, camera, camera_at="")
@@ -337,11 +339,7 @@ def sniff(path: str | os.PathLike) -> str:
     FileFormatError
         No such file, not text, or none of the formats planecal reads.
     """
-    p = Path(path)
-    if p.is_dir():  # (was "no such file", for a folder that is there)
-        raise FileFormatError(f"{p} is a folder, not a file", hint=f"name a file inside it, e.g. {p / 'camera.json'}")
-    if not p.is_file():
-        raise FileFormatError(f"{p}: no such file")
+    p = check_input_file(path, example="camera.json")
     try:
         with open(p, "rb") as f:
             raw = f.read(_HEAD)
