@@ -23,7 +23,6 @@ import copy
 import json
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -137,7 +136,8 @@ class IntrinsicsFile:
 
 def _intrinsics_file(d: dict, path) -> IntrinsicsFile:
     if not same_version(d.get("version"), 1):  # (version 99 was read as 1: every other planecal file checks it)
-        raise FileFormatError(f"{path}: unsupported {INTRINSICS_FORMAT} version {d.get('version')!r} (this planecal reads 1)")
+        raise FileFormatError(
+            f"{path}: unsupported {INTRINSICS_FORMAT} version {d.get('version')!r} (this planecal reads 1)")
     try:
         camera = Camera.from_dict(d)
         check_copies(d, camera, camera_at="")
