@@ -7,6 +7,7 @@ import itertools
 import json
 import math
 import os
+import re
 import stat
 import tempfile
 from pathlib import Path
@@ -455,6 +456,48 @@ def check_input_file(path: str | os.PathLike, example: str | None = None) -> Pat
     return p
 
 
+#: the first characters of a JSON document
+_JSON_STARTS = frozenset('{["-0123456789tfnNI')
+_TOML_TABLE = re.compile(r"\[\[?[A-Za-z_][\w.-]*\]")  # (a TOML table begins with "[" too)
+_JSON_HINT = "give the file planecal wrote (an observations file, a result, an intrinsics file ...)"
+
+
+#: what each planecal file format holds, for the messages that name a file of the wrong kind
+FILE_KINDS = {
+    "planecal-camera": "a camera calibration result",
+    "planecal-rig": "a rig calibration result",
+    "planecal-twoplane": "a two-plane camera model",
+    "planecal-radial-correction": "a radial correction",
+    "planecal-intrinsics": "an intrinsics file",
+    "planecal-observations": "an observations file of one camera",
+    "planecal-rig-observations": "a rig observations file",
+    "planecal-image-points": "an image points file",
+    "planecal-points3d": "a 3-D points file",
+}
+
+
+def wrong_format(path: str | os.PathLike, got: Any, expected: str, hint: str | None = None) -> FileFormatError:
+    """The error for a file whose ``format`` is ``got`` where ``expected`` is read: ``obs.json is a camera
+    calibration result (planecal-camera), not an observations file of one camera`` for a planecal format (it
+    was ``format is 'planecal-camera', expected 'planecal-observations'``), else the format as found."""
+    if isinstance(got, str) and got in FILE_KINDS and expected in FILE_KINDS:
+        return FileFormatError(f"{path} is {FILE_KINDS[got]} ({got}), not {FILE_KINDS[expected]}", hint=hint)
+    return FileFormatError(f"{path}: format is {got!r}, expected {expected!r}", hint=hint)
+
+
+def _json_kind(value: Any) -> str:
+    """``a list``, ``a number (5)``, ``null`` ...: what a JSON document that is no object holds."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"the boolean {str(value).lower()}"
+    if isinstance(value, int | float):
+        return f"a number ({value!r})"
+    if isinstance(value, str):
+        return f"a string ({value[:30]!r})"
+    return f"a list of {len(value)} item(s)" if isinstance(value, list) else type(value).__name__
+
+
 def read_json(path: str | os.PathLike) -> dict:
     """Read a JSON object from a file; every failure is a :class:`FileFormatError` naming it.
 
@@ -465,11 +508,26 @@ def read_json(path: str | os.PathLike) -> dict:
     p = check_input_file(path)
     try:
         text = p.read_text(encoding="utf-8-sig")  # (a byte-order mark some editors write is dropped)
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FileFormatError(f"{p}: cannot be read as UTF-8 text ({exc})") from None
+    except UnicodeDecodeError as exc:  # (an image, a .npz, a compressed file: the codec's text named no problem)
+        raise FileFormatError(f"{p}: not a text file (byte {exc.object[exc.start]:#04x} at offset {exc.start} is "
+                              "not UTF-8): planecal's files are JSON text", hint=_JSON_HINT) from None
+    except OSError as exc:
+        raise FileFormatError(f"{p}: cannot be read ({exc.strerror or exc})") from None
+    if not text.strip():  # (was "not valid JSON (line 1: Expecting value)")
+        raise FileFormatError(f"{p} is empty", hint="the program that wrote it stopped before writing anything, "
+                              "or wrote elsewhere: write it again")
     try:
         d = json.loads(text, parse_constant=_JSON_CONSTANTS.__getitem__)
     except json.JSONDecodeError as exc:
+        head = text.lstrip()
+        if head[:1] not in _JSON_STARTS or _TOML_TABLE.match(head):  # YAML, TOML, CSV ...: "line 1: Expecting value"
+            first = head.splitlines()[0][:40]
+            raise FileFormatError(f"{p}: not valid JSON: it begins {first!r}, and planecal's files are JSON "
+                                  "objects ({...})", hint=_JSON_HINT) from None
+        if exc.pos >= len(text.rstrip()):  # the document ends before its last value or bracket
+            raise FileFormatError(f"{p}: not valid JSON (line {exc.lineno}: {exc.msg}): the file ends in the "
+                                  "middle of the document (cut short?)",
+                                  hint="a copy or a write was interrupted (a full disk?): write it again") from None
         raise FileFormatError(f"{p}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
     except ValueError as exc:  # an integer of more digits than Python converts (sys.set_int_max_str_digits)
         raise FileFormatError(f"{p}: not a planecal file: a number in it is too long to read ({exc})",
@@ -478,5 +536,5 @@ def read_json(path: str | os.PathLike) -> dict:
         raise FileFormatError(f"{p}: nested too deeply to be a planecal file",
                               hint="planecal files nest a few levels (lists of points in views)") from None
     if not isinstance(d, dict):
-        raise FileFormatError(f"{p}: expected a JSON object at the top level")
+        raise FileFormatError(f"{p}: expected a JSON object at the top level, got {_json_kind(d)}", hint=_JSON_HINT)
     return d

@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import FileFormatError, InputError
-from ._util import MAX_IMAGE_SIDE, as_points, as_real_array, read_json, same_version, write_json
+from ._util import MAX_IMAGE_SIDE, as_points, as_real_array, read_json, same_version, write_json, wrong_format
 from .geometry.pose import Pose
 
 __all__ = ["View", "Observations", "RigObservations", "check_camera_name", "check_ids", "index_board",
@@ -825,10 +825,18 @@ def _natural_key(s: str):
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", s)]
 
 
+_HEADER_HINTS = {
+    FORMAT: "calibrate, detect and calibrate-twoplane read an observations file (what planecal detect "
+            "writes) or images",
+    RIG_OBSERVATIONS_FORMAT: "calibrate-rig reads a rig observations file (what calibrate-rig "
+                             "--save-observations writes) or --camera NAME=IMAGES for each camera",
+}
+
+
 def _check_header(d: dict, fmt: str, path) -> None:
     got = d.get("format")
     if got != fmt:
-        raise FileFormatError(f"{path}: format is {got!r}, expected {fmt!r}")
+        raise wrong_format(path, got, fmt, hint=_HEADER_HINTS[fmt])
     ver = d.get("version")
     if not same_version(ver, VERSION):
         raise FileFormatError(f"{path}: unsupported {fmt} version {ver!r} (this planecal reads {VERSION})")

@@ -34,3 +34,30 @@ def test_an_intrinsics_file_of_another_version_is_not_exported(tmp_path):
     for args in (("show", k), ("export", k, "--format", "opencv", "-o", tmp_path / "k.yml")):
         refused(*args, needles=("k.json: unsupported planecal-intrinsics version 99 (this planecal reads 1)",))
     assert not (tmp_path / "k.yml").exists()
+
+
+def test_files_of_the_wrong_kind_are_named_by_every_command(tmp_path):
+    """A planecal file of another kind, a TOML manifest, an empty and a truncated file to the commands that read
+    one JSON kind: each says what the file is (they said "format is ..., expected ..." or "not valid JSON (line 1:
+    Expecting value)"), and ``export`` / ``measure`` of a points file no longer name a Python class."""
+    cam = tmp_path / "camera.json"
+    cam.write_text(json.dumps({"format": "planecal-camera", "version": 1}))
+    toml = tmp_path / "m.toml"
+    toml.write_text('[[camera]]\nname = "z"\ninputs = ["obs.json"]\n')
+    empty = tmp_path / "e.json"
+    empty.write_text("")
+    pts = tmp_path / "pts.json"
+    pts.write_text(json.dumps({"format": "planecal-image-points", "version": 1,
+                               "points": [[[1.0, 2.0]], [[3.0, 4.0]]]}))
+    out = tmp_path / "o.json"
+    refused("calibrate", cam, "-o", out, needles=("camera.json is a camera calibration result (planecal-camera), "
+                                                  "not an observations file of one camera", "hint: "))
+    refused("calibrate-rig", toml, "-o", out, needles=("m.toml: not valid JSON: it begins '[[camera]]'",))
+    for args in (("calibrate-twoplane", empty, "-o", out), ("show", empty),
+                 ("export", empty, "--format", "json", "-o", out)):
+        refused(*args, needles=("e.json is empty",))
+    refused("export", pts, "--format", "json", "-o", out, needles=("pts.json is an image points file",))
+    err = refused("measure", "--camera", pts, "--camera", pts, pts, needles=("pts.json is not a camera that can "
+                                                                            "measure (it holds image points",))
+    assert "ImagePoints" not in err
+    assert not out.exists()

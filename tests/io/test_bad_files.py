@@ -56,3 +56,64 @@ def test_an_intrinsics_file_of_another_version_is_refused(tmp_path, version):
             read(f)
     assert planecal.load(_intrinsics(tmp_path)).params == pytest.approx(np.array([800.0, 800.0, 320.0, 240.0, 0.0]))
     assert issubclass(FileFormatError, InputError)
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("", "k.json is empty"),
+    ("  \n", "k.json is empty"),
+    ("%YAML:1.0\n---\nK: 1\n", "k.json: not valid JSON: it begins '%YAML:1.0', and planecal's files are JSON objects"),
+    ('[[camera]]\nname = "z"\n', "k.json: not valid JSON: it begins '[[camera]]'"),
+    ('{"format": "planecal-observations", "views": [{"name": "a"', "the file ends in the middle of the document"),
+    ("null", "expected a JSON object at the top level, got null"),
+    ("[1, 2]", "expected a JSON object at the top level, got a list of 2 item(s)"),
+    ("5", "expected a JSON object at the top level, got a number (5)"),
+    ('"camera.json"', "expected a JSON object at the top level, got a string ('camera.json')"),
+])
+def test_a_file_that_is_no_json_object_says_what_it_is(tmp_path, text, needle):
+    """Empty, YAML, TOML, truncated and non-object files said "not valid JSON (line 1: Expecting value)" (or,
+    through planecal.load, "not a file planecal reads"): every reader now names what the file is."""
+    f = tmp_path / "k.json"
+    f.write_text(text)
+    for read in (read_json, planecal.load, Observations.load, RigObservations.load):
+        if read is planecal.load and text.startswith("%YAML"):
+            continue  # (an OpenCV YAML file to planecal.load is read as one)
+        with pytest.raises(FileFormatError, match=None) as e:
+            read(f)
+        assert needle in str(e.value), (read, str(e.value))
+
+
+def test_a_binary_file_is_not_text(tmp_path):
+    f = tmp_path / "img.json"
+    f.write_bytes(b"\xff\xd8\xff\xe0" + bytes(range(256)))
+    with pytest.raises(FileFormatError, match=r"img.json: not a text file \(byte 0xff at offset 0 is not UTF-8\)"):
+        Observations.load(f)
+
+
+def test_a_file_of_another_planecal_kind_is_named(tmp_path):
+    """``calibrate camera.json`` said "format is 'planecal-camera', expected 'planecal-observations'" (no hint)."""
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps({"format": "planecal-camera", "version": 1}))
+    with pytest.raises(FileFormatError) as e:
+        Observations.load(f)
+    assert str(e.value).startswith(f"{f} is a camera calibration result (planecal-camera), not an observations file "
+                                   "of one camera")
+    assert "planecal detect" in e.value.hint
+    f.write_text(json.dumps({"format": "planecal-observations", "version": 1}))
+    with pytest.raises(FileFormatError, match="is an observations file of one camera .planecal-observations., not a "
+                                              "rig observations file") as e:
+        RigObservations.load(f)
+    assert "--camera NAME=IMAGES" in e.value.hint
+    f.write_text(json.dumps({"format": "planecal-bogus", "version": 1}))
+    with pytest.raises(FileFormatError, match="format is 'planecal-bogus', expected 'planecal-observations'"):
+        Observations.load(f)
+
+
+def test_image_and_3d_points_files_are_named_not_by_their_class(tmp_path):
+    """``export pts.json`` / ``undistort pts.json`` / ``measure --camera pts.json`` said "pts.json is a ImagePoints"."""
+    from planecal.io.readers import load_camera
+
+    f = tmp_path / "pts.json"
+    f.write_text(json.dumps({"format": "planecal-image-points", "version": 1, "points": [[[1.0, 2.0]], [[3.0, 4.0]]]}))
+    with pytest.raises(InputError, match="pts.json is an image points file .planecal-image-points") as e:
+        load_camera(f)
+    assert "ImagePoints" not in str(e.value)

@@ -962,6 +962,10 @@ def _not_exportable(path: str, obj) -> InputError:
                            "calibrate with planecal calibrate --method classic"),
         "RadialCorrection": ("a radial correction (planecal-radial-correction), not a camera calibration",
                              "calibrate the camera (e.g. planecal calibrate --method classic) and export that result"),
+        "ImagePoints": ("an image points file (planecal-image-points: the pixels planecal measure reads)",
+                        "export a camera result (planecal-camera) or a rig result (planecal-rig)"),
+        "Points3D": ("a 3-D points file (planecal-points3d: what planecal measure writes)",
+                     "export a camera result (planecal-camera) or a rig result (planecal-rig)"),
     }.get(kind, (f"a {kind}", "export a camera result (planecal-camera) or a rig result (planecal-rig)"))
     return InputError(f"{path} is {what[0]}: there is no camera to export", hint=what[1])
 

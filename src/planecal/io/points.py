@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import FileFormatError, InputError
-from .._util import read_json, same_version, write_json
+from .._util import read_json, same_version, write_json, wrong_format
 from ..solvers.measure import Measurement
 
 __all__ = [
@@ -45,7 +45,7 @@ _VERSION = 1
 
 def _check_header(d: dict, fmt: str, where: str, hint: str | None = None) -> None:
     if d.get("format") != fmt:
-        raise FileFormatError(f"{where}: format is {d.get('format')!r}, expected {fmt!r}", hint=hint)
+        raise wrong_format(where, d.get("format"), fmt, hint=hint)
     if not same_version(d.get("version"), _VERSION):
         raise FileFormatError(f"{where}: unsupported {fmt} version {d.get('version')!r}")
 

@@ -46,7 +46,9 @@ def _what(obj) -> str:
     names = {"Observations": "an observations file (detected image points, no calibration)",
              "RigObservations": "a rig observations file (detected image points, no calibration)",
              "TwoPlaneCamera": "a two-plane camera model (no intrinsic matrix or distortion)",
-             "RadialCorrection": "a radial correction, not a camera calibration"}
+             "RadialCorrection": "a radial correction, not a camera calibration",
+             "ImagePoints": "an image points file (planecal-image-points: the pixels planecal measure reads)",
+             "Points3D": "a 3-D points file (planecal-points3d: what planecal measure writes)"}
     return names.get(type(obj).__name__, f"a {type(obj).__name__}")
 
 
@@ -209,7 +211,9 @@ def _world_unit(obj) -> str | None:
 
 #: what a loaded file is, in a message
 _KIND_WORDS = {"CalibrationResult": "a single-camera result", "TwoPlaneCamera": "a two-plane model",
-               "Camera": "a camera's intrinsics", "Observations": "observations", "RigObservations": "rig observations"}
+               "Camera": "a camera's intrinsics", "Observations": "observations", "RigObservations": "rig observations",
+               "ImagePoints": "image points, the pixels to measure", "Points3D": "3-D points, measured",
+               "RadialCorrection": "a radial correction, not a camera calibration"}
 
 
 def _measuring_camera(obj, path: str, name: str | None, spec):

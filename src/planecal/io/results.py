@@ -348,6 +348,8 @@ def sniff(path: str | os.PathLike) -> str:
     if raw[:2] == b"\x1f\x8b":
         return "opencv"  # cv2.FileStorage reads .yml.gz / .xml.gz
     head = raw.decode("utf-8", errors="replace").lstrip("\ufeff").lstrip()
+    if not head:
+        return "planecal"  # (read_json says it is empty; it was "not a file planecal reads")
     if head.startswith(("%YAML", "<?xml", "<opencv_storage")):
         return "opencv"
     from .mrcal import looks_like_cameramodel
@@ -362,6 +364,12 @@ def sniff(path: str | os.PathLike) -> str:
         except (ValueError, UnicodeDecodeError, RecursionError):
             return "planecal"
         return "opencv" if isinstance(d, dict) and "format" not in d and _opencv_json(d) else "planecal"
+    if head.startswith(("null", "true", "false", '"')) or head[:1] in "-0123456789":
+        try:  # a JSON document that is no object (a number would also begin a COLMAP cameras.txt line)
+            json.loads(p.read_text(encoding="utf-8-sig"))
+            return "planecal"  # read_json names what it holds instead
+        except (ValueError, UnicodeDecodeError, RecursionError):
+            pass
     from .colmap import looks_like_colmap
 
     try:
