@@ -61,3 +61,14 @@ def test_files_of_the_wrong_kind_are_named_by_every_command(tmp_path):
                                                                             "measure (it holds image points",))
     assert "ImagePoints" not in err
     assert not out.exists()
+
+
+def test_a_toml_manifest_with_a_byte_order_mark_is_read(tmp_path):
+    """Notepad's UTF-8 writes a BOM: the manifest was "not valid TOML (Invalid statement (at line 1, column 1))"
+    (the JSON readers and the YAML manifests took it). Read without calibrating: the entry's input is missing."""
+    from planecal.cli.batch import read_manifest
+
+    m = tmp_path / "m.toml"
+    m.write_bytes(b'\xef\xbb\xbf[[camera]]\r\nname = "z"\r\ninputs = ["obs.json"]\r\n')
+    (entry,) = read_manifest(m)
+    assert entry.name == "z"

@@ -352,7 +352,7 @@ def _yaml_loader():
 def _parse(p: Path) -> dict:
     """The manifest's content: YAML for a ``.yaml``/``.yml`` name, else TOML (the same keys and values)."""
     try:
-        text = p.read_text(encoding="utf-8")
+        text = p.read_text(encoding="utf-8-sig")  # (a byte-order mark, which Notepad writes, was "not valid TOML")
     except UnicodeDecodeError as exc:
         raise FileFormatError(f"manifest {p}: not a text file in UTF-8 ({exc})") from None
     if p.suffix.lower() in YAML_SUFFIXES:
