@@ -485,6 +485,20 @@ def wrong_format(path: str | os.PathLike, got: Any, expected: str, hint: str | N
     return FileFormatError(f"{path}: format is {got!r}, expected {expected!r}", hint=hint)
 
 
+class _DuplicateKeyError(Exception):
+    def __init__(self, key: str):
+        self.key = key
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict:
+    """``json.loads``'s object of ``pairs``, or :class:`_DuplicateKeyError` if a key appears twice."""
+    d = dict(pairs)
+    if len(d) != len(pairs):
+        seen: set[str] = set()
+        raise _DuplicateKeyError(next(k for k, _ in pairs if k in seen or seen.add(k)))
+    return d
+
+
 def _json_kind(value: Any) -> str:
     """``a list``, ``a number (5)``, ``null`` ...: what a JSON document that is no object holds."""
     if value is None:
@@ -517,7 +531,10 @@ def read_json(path: str | os.PathLike) -> dict:
         raise FileFormatError(f"{p} is empty", hint="the program that wrote it stopped before writing anything, "
                               "or wrote elsewhere: write it again")
     try:
-        d = json.loads(text, parse_constant=_JSON_CONSTANTS.__getitem__)
+        d = json.loads(text, parse_constant=_JSON_CONSTANTS.__getitem__, object_pairs_hook=_unique_keys)
+    except _DuplicateKeyError as exc:  # (the last one was taken silently: another JSON reader may take the first)
+        raise FileFormatError(f"{p}: the key {exc.key!r} appears twice in one object",
+                              hint="keep one of them (JSON readers differ in which one they take)") from None
     except json.JSONDecodeError as exc:
         head = text.lstrip()
         if head[:1] not in _JSON_STARTS or _TOML_TABLE.match(head):  # YAML, TOML, CSV ...: "line 1: Expecting value"

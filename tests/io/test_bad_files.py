@@ -117,3 +117,19 @@ def test_image_and_3d_points_files_are_named_not_by_their_class(tmp_path):
     with pytest.raises(InputError, match="pts.json is an image points file .planecal-image-points") as e:
         load_camera(f)
     assert "ImagePoints" not in str(e.value)
+
+
+def test_a_key_twice_in_one_object_is_refused(tmp_path):
+    """Two "params" in a camera (or two "format"s) were read silently as the last one; another JSON reader may
+    take the first. The YAML manifests already refused a key given twice."""
+    f = tmp_path / "k.json"
+    f.write_text('{"format": "planecal-intrinsics", "version": 1, "model": "pinhole", "image_size": [640, 480], '
+                 '"params": [800, 800, 320, 240, 0], "params": [900, 900, 320, 240, 0]}')
+    for read in (read_json, planecal.load, read_intrinsics):
+        with pytest.raises(FileFormatError, match="k.json: the key 'params' appears twice in one object"):
+            read(f)
+    f.write_text('{"format": "planecal-observations", "version": 1, "views": [{"name": "a", "name": "b"}]}')
+    with pytest.raises(FileFormatError, match="the key 'name' appears twice"):
+        Observations.load(f)
+    f.write_text('{"a": {"x": 1}, "b": {"x": 2}}')  # the same key in two objects is no duplicate
+    assert read_json(f) == {"a": {"x": 1}, "b": {"x": 2}}
