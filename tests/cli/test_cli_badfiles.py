@@ -72,3 +72,21 @@ def test_a_toml_manifest_with_a_byte_order_mark_is_read(tmp_path):
     m.write_bytes(b'\xef\xbb\xbf[[camera]]\r\nname = "z"\r\ninputs = ["obs.json"]\r\n')
     (entry,) = read_manifest(m)
     assert entry.name == "z"
+
+
+def test_hints_quote_a_path_with_spaces_so_that_the_command_runs(tmp_path):
+    """``export 'my obs/a b.json'`` hinted ``planecal calibrate my obs/a b.json -o camera.json`` (three words)."""
+    folder = tmp_path / "my obs é"
+    folder.mkdir()
+    obs = folder / "a b.json"
+    obs.write_text(json.dumps({"format": "planecal-observations", "version": 1, "image_size": [640, 480],
+                               "views": []}))
+    video = folder / "take 1.mp4"
+    video.write_bytes(b"")
+    cam = tmp_path / "k.json"
+    cam.write_text(json.dumps({"format": "planecal-intrinsics", "version": 1, "model": "pinhole",
+                               "params": [800.0, 800.0, 320.0, 240.0, 0.0], "image_size": [640, 480]}))
+    err = refused("export", obs, "--format", "json", "-o", tmp_path / "o.json")
+    assert f"hint: calibrate it first: planecal calibrate '{obs}' -o camera.json" in err, err
+    err = refused("undistort", cam, video, "-o", tmp_path / "u")
+    assert f"ffmpeg -i '{video}' frames/%06d.png" in err, err

@@ -16,6 +16,7 @@ command line's words (:func:`map_error`).
 from __future__ import annotations
 
 import os
+import shlex
 from pathlib import Path
 
 from .._errors import InputError, OutputError
@@ -148,7 +149,8 @@ def _image_files(images: list[str], command: str) -> list[str]:
     for f in files:
         if Path(f).suffix.lower() in VIDEO_SUFFIXES:
             raise InputError(f"{f} is a video: {command} remaps image files",
-                             hint=f"extract its frames as images first (e.g. ffmpeg -i {f} frames/%06d.png) and "
+                             hint=f"extract its frames as images first (e.g. ffmpeg -i {shlex.quote(f)} "
+                                  "frames/%06d.png) and "
                                   f"{command} those")
     return files
 

@@ -943,11 +943,14 @@ def refuse_folder(path: str | os.PathLike, command: str, takes: str) -> None:
 def observations_refusals(path: str) -> dict[str, tuple[str, str]]:
     """What a file of detected points is and what to do with it, by class name (for the commands
     that need a calibration: ``export``, ``report``, ``diff``)."""
+    import shlex
+
+    arg = shlex.quote(str(path))  # (a path with spaces: the command as printed runs)
     return {
         "Observations": ("an observations file (detected image points, no calibration)",
-                         f"calibrate it first: planecal calibrate {path} -o camera.json"),
+                         f"calibrate it first: planecal calibrate {arg} -o camera.json"),
         "RigObservations": ("a rig observations file (detected image points, no calibration)",
-                            f"calibrate it first: planecal calibrate-rig {path} -o rig.json"),
+                            f"calibrate it first: planecal calibrate-rig {arg} -o rig.json"),
     }
 
 
