@@ -44,7 +44,16 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import FileFormatError, InputError
-from ._util import MAX_IMAGE_SIDE, as_points, as_real_array, read_json, same_version, write_json, wrong_format
+from ._util import (
+    FILE_KINDS,
+    MAX_IMAGE_SIDE,
+    as_points,
+    as_real_array,
+    read_json,
+    same_version,
+    write_json,
+    wrong_format,
+)
 from .geometry.pose import Pose
 
 __all__ = ["View", "Observations", "RigObservations", "check_camera_name", "check_ids", "index_board",
@@ -846,8 +855,12 @@ def load_observations(path: str | os.PathLike, document: dict | None = None) -> 
     """Read a single-camera or rig observations file, whichever it is (``document``: the file's JSON
     document if already parsed; the file is then not read again)."""
     d = read_json(path) if document is None else document
-    if d.get("format") == RIG_OBSERVATIONS_FORMAT:
+    fmt = d.get("format")
+    if fmt == RIG_OBSERVATIONS_FORMAT:
         return RigObservations.from_document(d, path)
+    if fmt != FORMAT and isinstance(fmt, str) and fmt in FILE_KINDS:  # (either kind is read here)
+        raise FileFormatError(f"{path} is {FILE_KINDS[fmt]} ({fmt}), not an observations file (of one camera or "
+                              "of a rig)", hint=_HEADER_HINTS[FORMAT])
     return Observations.from_document(d, path)
 
 

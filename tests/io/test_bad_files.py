@@ -133,3 +133,12 @@ def test_a_key_twice_in_one_object_is_refused(tmp_path):
         Observations.load(f)
     f.write_text('{"a": {"x": 1}, "b": {"x": 2}}')  # the same key in two objects is no duplicate
     assert read_json(f) == {"a": {"x": 1}, "b": {"x": 2}}
+
+
+def test_load_observations_names_a_file_of_another_kind_without_saying_one_camera(tmp_path):
+    """load_observations reads both kinds; a camera result was 'not an observations file of one camera'."""
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps({"format": "planecal-camera", "version": 1}))
+    with pytest.raises(FileFormatError, match=r"c.json is a camera calibration result \(planecal-camera\), not an "
+                                              r"observations file \(of one camera or of a rig\)"):
+        planecal.load_observations(f)
