@@ -90,3 +90,20 @@ def test_hints_quote_a_path_with_spaces_so_that_the_command_runs(tmp_path):
     assert f"hint: calibrate it first: planecal calibrate '{obs}' -o camera.json" in err, err
     err = refused("undistort", cam, video, "-o", tmp_path / "u")
     assert f"ffmpeg -i '{video}' frames/%06d.png" in err, err
+
+
+def test_show_and_export_of_an_opencv_file_cut_short(tmp_path):
+    """``show``/``export`` of a cut OpenCV YAML or XML was "internal error: ... cv2.FileStorage ..." (exit 1)."""
+    head = ("%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n   rows: 3\n"
+            "   cols: 3\n   dt: d\n   data: [ 800., 0., 320., 0., 800., 240., 0., 0., 1. ]\n")
+    a = tmp_path / "a.yml"
+    a.write_text(head + "distortion_coefficients:")
+    b = tmp_path / "b.yml"
+    b.write_text(head + "distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.2,")
+    c = tmp_path / "c.xml"
+    c.write_text('<?xml version="1.0"?>\n<opencv_storage>\n<image_width>640</image_width>\n<camera_matrix type_id="op')
+    for f, needle in ((a, "a.yml: distortion_coefficients is not a matrix"), (b, "b.yml: not a readable OpenCV"),
+                      (c, "c.xml: not a readable OpenCV")):
+        refused("show", f, needles=(needle,))
+        refused("export", f, "--format", "json", "-o", tmp_path / "o.json", needles=(needle,))
+    assert not (tmp_path / "o.json").exists()

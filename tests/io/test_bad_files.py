@@ -142,3 +142,29 @@ def test_load_observations_names_a_file_of_another_kind_without_saying_one_camer
     with pytest.raises(FileFormatError, match=r"c.json is a camera calibration result \(planecal-camera\), not an "
                                               r"observations file \(of one camera or of a rig\)"):
         planecal.load_observations(f)
+
+
+_OPENCV_HEAD = ("%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n   rows: 3\n"
+                "   cols: 3\n   dt: d\n   data: [ 800., 0., 320., 0., 800., 240., 0., 0., 1. ]\n")
+
+
+def test_an_opencv_file_cut_short_is_named_not_an_internal_error(tmp_path):
+    """An OpenCV YAML cut after 'distortion_coefficients:' raised cv2.error from the reader's own message code
+    (an "internal error", exit 1); one cut inside a matrix raised SystemError in read_rectification
+    (``planecal show``)."""
+    from planecal.io.results import read_rectification
+
+    f = tmp_path / "cam.yml"
+    f.write_text(_OPENCV_HEAD + "distortion_coefficients:")
+    with pytest.raises(FileFormatError, match="cam.yml: distortion_coefficients is not a matrix .rows, cols, data.: "
+                                              "the file may be cut short"):
+        planecal.load(f)
+    assert read_rectification(f) is None
+    f.write_text(_OPENCV_HEAD + "distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n"
+                 "   data: [ -0.2, 0.08, 0.001")
+    assert read_rectification(f) is None  # (was SystemError: <class 'cv2.FileStorage'> returned a result ...)
+    with pytest.raises(FileFormatError, match="cam.yml: not a readable OpenCV YAML/XML file"):
+        planecal.load(f)
+    f.write_text(_OPENCV_HEAD + "distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n"
+                 "   data: [ -0.2, 0.08, 0.001, 0.0, 0.3 ]\n")
+    assert planecal.load(f).params[5] == pytest.approx(-0.2)

@@ -223,7 +223,7 @@ def read_rectification(path: str | os.PathLike) -> RectificationFile | None:
 
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error:
+    except (cv2.error, SystemError):  # a parse error (cv2 5 raises it as SystemError: it was an "internal error")
         return None
     try:
         if not fs.isOpened():
