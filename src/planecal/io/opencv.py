@@ -294,8 +294,8 @@ def _matrix(fs, where: str, names: tuple[str, ...], *, required: bool = True) ->
             m = node.mat()
         except cv2.error:  # rows x cols that do not match the data: OpenCV's assertion
             if not node.isMap():  # (a matrix cut short: its getNode below raised the assertion again, "internal error")
-                raise FileFormatError(f"{where}: {name} is not a matrix (rows, cols, data): the file may be cut short",
-                                      hint="write the file again") from None
+                raise FileFormatError(f"{where}: {name} is not a matrix (rows, cols, data); a file cut short "
+                                      "after the key reads so", hint="write the file again") from None
             rows, cols, data = (node.getNode(k) for k in ("rows", "cols", "data"))
             n = data.size() if not data.empty() and data.isSeq() else "no"
             got = f"rows {rows.real():g}, cols {cols.real():g}" if rows.isInt() and cols.isInt() else "rows and cols"
