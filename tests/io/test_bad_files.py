@@ -156,8 +156,8 @@ def test_an_opencv_file_cut_short_is_named_not_an_internal_error(tmp_path):
 
     f = tmp_path / "cam.yml"
     f.write_text(_OPENCV_HEAD + "distortion_coefficients:")
-    with pytest.raises(FileFormatError, match="cam.yml: distortion_coefficients is not a matrix .rows, cols, data.; a file "
-                                              "cut short after the key reads so"):
+    with pytest.raises(FileFormatError, match="cam.yml: distortion_coefficients is not a matrix .rows, cols, "
+                                              "data.; a file cut short after the key reads so"):
         planecal.load(f)
     assert read_rectification(f) is None
     f.write_text(_OPENCV_HEAD + "distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n"
