@@ -7,6 +7,7 @@ import itertools
 import json
 import math
 import os
+import re
 import stat
 import tempfile
 from pathlib import Path
@@ -431,6 +432,86 @@ def write_json(path: str | os.PathLike, payload: dict, *, force: bool = False) -
 _JSON_CONSTANTS = {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}
 
 
+def check_input_file(path: str | os.PathLike, example: str | None = None) -> Path:
+    """``path`` as a :class:`~pathlib.Path` if it names a regular file (a symlink to one counts), else
+    :class:`FileFormatError` saying what is there: nothing, a folder, or a FIFO, device or socket
+    (never opened: reading a FIFO would block, and planecal reads some files twice, which a pipe
+    such as ``<(cat camera.json)`` cannot give; "no such file" was said of all of them). A folder's
+    hint names up to three of its ``.json`` files, or ``example`` (a name in it) if it has none."""
+    p = Path(check_path(path))
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        raise FileFormatError(f"{p}: no such file") from None
+    except OSError as exc:  # a symlink loop, a name too long, a folder on the way without permission
+        raise FileFormatError(f"{p}: cannot be read ({exc.strerror or exc})") from None
+    if stat.S_ISDIR(st.st_mode):
+        json_files = sorted(q.name for q in p.glob("*.json"))[:3] or ([str(p / example)] if example else [])
+        raise FileFormatError(f"{p} is a folder, not a file",
+                              hint=f"name a file inside it{', e.g. ' + ', '.join(json_files) if json_files else ''}")
+    if not stat.S_ISREG(st.st_mode):
+        kind = next((k for test, k in _KINDS if test(st.st_mode)), "special file")
+        raise FileFormatError(f"{p} is a {kind}, not a regular file: planecal reads its inputs from files",
+                              hint="write the data to a file first and give that file")
+    return p
+
+
+#: the first characters of a JSON document
+_JSON_STARTS = frozenset('{["-0123456789tfnNI')
+_TOML_TABLE = re.compile(r"\[\[?[A-Za-z_][\w.-]*\]")  # (a TOML table begins with "[" too)
+_JSON_HINT = "give the file planecal wrote (an observations file, a result, an intrinsics file ...)"
+
+
+#: what each planecal file format holds, for the messages that name a file of the wrong kind
+FILE_KINDS = {
+    "planecal-camera": "a camera calibration result",
+    "planecal-rig": "a rig calibration result",
+    "planecal-twoplane": "a two-plane camera model",
+    "planecal-radial-correction": "a radial correction",
+    "planecal-intrinsics": "an intrinsics file",
+    "planecal-observations": "an observations file of one camera",
+    "planecal-rig-observations": "a rig observations file",
+    "planecal-image-points": "an image points file",
+    "planecal-points3d": "a 3-D points file",
+}
+
+
+def wrong_format(path: str | os.PathLike, got: Any, expected: str, hint: str | None = None) -> FileFormatError:
+    """The error for a file whose ``format`` is ``got`` where ``expected`` is read: ``obs.json is a camera
+    calibration result (planecal-camera), not an observations file of one camera`` for a planecal format (it
+    was ``format is 'planecal-camera', expected 'planecal-observations'``), else the format as found."""
+    if isinstance(got, str) and got in FILE_KINDS and expected in FILE_KINDS:
+        return FileFormatError(f"{path} is {FILE_KINDS[got]} ({got}), not {FILE_KINDS[expected]}", hint=hint)
+    return FileFormatError(f"{path}: format is {got!r}, expected {expected!r}", hint=hint)
+
+
+class _DuplicateKeyError(Exception):
+    def __init__(self, key: str):
+        self.key = key
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict:
+    """``json.loads``'s object of ``pairs``, or :class:`_DuplicateKeyError` if a key appears twice."""
+    d = dict(pairs)
+    if len(d) != len(pairs):
+        seen: set[str] = set()
+        raise _DuplicateKeyError(next(k for k, _ in pairs if k in seen or seen.add(k)))
+    return d
+
+
+def _json_kind(value: Any) -> str:
+    """``a list``, ``a number (5)``, ``null`` ...: what a JSON document that is no object holds."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"the boolean {str(value).lower()}"
+    if isinstance(value, int | float):
+        return f"a number ({value!r})"
+    if isinstance(value, str):
+        return f"a string ({value[:30]!r})"
+    return f"a list of {len(value)} item(s)" if isinstance(value, list) else type(value).__name__
+
+
 def read_json(path: str | os.PathLike) -> dict:
     """Read a JSON object from a file; every failure is a :class:`FileFormatError` naming it.
 
@@ -438,20 +519,32 @@ def read_json(path: str | os.PathLike) -> dict:
     (so that validation can name them); a document nested too deeply for the parser is a
     :class:`FileFormatError` too.
     """
-    p = Path(check_path(path))
-    if p.is_dir():  # (was "no such file", for a folder that is there)
-        json_files = sorted(q.name for q in p.glob("*.json"))[:3]
-        raise FileFormatError(f"{p} is a folder, not a file",
-                              hint=f"name a file inside it{', e.g. ' + ', '.join(json_files) if json_files else ''}")
-    if not p.is_file():
-        raise FileFormatError(f"{p}: no such file")
+    p = check_input_file(path)
     try:
         text = p.read_text(encoding="utf-8-sig")  # (a byte-order mark some editors write is dropped)
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FileFormatError(f"{p}: cannot be read as UTF-8 text ({exc})") from None
+    except UnicodeDecodeError as exc:  # (an image, a .npz, a compressed file: the codec's text named no problem)
+        raise FileFormatError(f"{p}: not a text file (byte {exc.object[exc.start]:#04x} at offset {exc.start} is "
+                              "not UTF-8): planecal's files are JSON text", hint=_JSON_HINT) from None
+    except OSError as exc:
+        raise FileFormatError(f"{p}: cannot be read ({exc.strerror or exc})") from None
+    if not text.strip():  # (was "not valid JSON (line 1: Expecting value)")
+        raise FileFormatError(f"{p} is empty", hint="the program that wrote it stopped before writing anything, "
+                              "or wrote elsewhere: write it again")
     try:
-        d = json.loads(text, parse_constant=_JSON_CONSTANTS.__getitem__)
+        d = json.loads(text, parse_constant=_JSON_CONSTANTS.__getitem__, object_pairs_hook=_unique_keys)
+    except _DuplicateKeyError as exc:  # (the last one was taken silently: another JSON reader may take the first)
+        raise FileFormatError(f"{p}: the key {exc.key!r} appears twice in one object",
+                              hint="keep one of them (JSON readers differ in which one they take)") from None
     except json.JSONDecodeError as exc:
+        head = text.lstrip()
+        if head[:1] not in _JSON_STARTS or _TOML_TABLE.match(head):  # YAML, TOML, CSV ...: "line 1: Expecting value"
+            first = head.splitlines()[0][:40]
+            raise FileFormatError(f"{p}: not valid JSON: it begins {first!r}, and planecal's files are JSON "
+                                  "objects ({...})", hint=_JSON_HINT) from None
+        if exc.pos >= len(text.rstrip()):  # the document ends before its last value or bracket
+            raise FileFormatError(f"{p}: not valid JSON (line {exc.lineno}: {exc.msg}): the file ends in the "
+                                  "middle of the document (cut short?)",
+                                  hint="a copy or a write was interrupted (a full disk?): write it again") from None
         raise FileFormatError(f"{p}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
     except ValueError as exc:  # an integer of more digits than Python converts (sys.set_int_max_str_digits)
         raise FileFormatError(f"{p}: not a planecal file: a number in it is too long to read ({exc})",
@@ -460,5 +553,5 @@ def read_json(path: str | os.PathLike) -> dict:
         raise FileFormatError(f"{p}: nested too deeply to be a planecal file",
                               hint="planecal files nest a few levels (lists of points in views)") from None
     if not isinstance(d, dict):
-        raise FileFormatError(f"{p}: expected a JSON object at the top level")
+        raise FileFormatError(f"{p}: expected a JSON object at the top level, got {_json_kind(d)}", hint=_JSON_HINT)
     return d

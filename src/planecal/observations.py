@@ -44,7 +44,16 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import FileFormatError, InputError
-from ._util import MAX_IMAGE_SIDE, as_points, as_real_array, read_json, same_version, write_json
+from ._util import (
+    FILE_KINDS,
+    MAX_IMAGE_SIDE,
+    as_points,
+    as_real_array,
+    read_json,
+    same_version,
+    write_json,
+    wrong_format,
+)
 from .geometry.pose import Pose
 
 __all__ = ["View", "Observations", "RigObservations", "check_camera_name", "check_ids", "index_board",
@@ -825,10 +834,18 @@ def _natural_key(s: str):
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", s)]
 
 
+_HEADER_HINTS = {
+    FORMAT: "calibrate, detect and calibrate-twoplane read an observations file (what planecal detect "
+            "writes) or images",
+    RIG_OBSERVATIONS_FORMAT: "calibrate-rig reads a rig observations file (what calibrate-rig "
+                             "--save-observations writes) or --camera NAME=IMAGES for each camera",
+}
+
+
 def _check_header(d: dict, fmt: str, path) -> None:
     got = d.get("format")
     if got != fmt:
-        raise FileFormatError(f"{path}: format is {got!r}, expected {fmt!r}")
+        raise wrong_format(path, got, fmt, hint=_HEADER_HINTS[fmt])
     ver = d.get("version")
     if not same_version(ver, VERSION):
         raise FileFormatError(f"{path}: unsupported {fmt} version {ver!r} (this planecal reads {VERSION})")
@@ -838,8 +855,12 @@ def load_observations(path: str | os.PathLike, document: dict | None = None) -> 
     """Read a single-camera or rig observations file, whichever it is (``document``: the file's JSON
     document if already parsed; the file is then not read again)."""
     d = read_json(path) if document is None else document
-    if d.get("format") == RIG_OBSERVATIONS_FORMAT:
+    fmt = d.get("format")
+    if fmt == RIG_OBSERVATIONS_FORMAT:
         return RigObservations.from_document(d, path)
+    if fmt != FORMAT and isinstance(fmt, str) and fmt in FILE_KINDS:  # (either kind is read here)
+        raise FileFormatError(f"{path} is {FILE_KINDS[fmt]} ({fmt}), not an observations file (of one camera or "
+                              "of a rig)", hint=_HEADER_HINTS[FORMAT])
     return Observations.from_document(d, path)
 
 

@@ -943,11 +943,14 @@ def refuse_folder(path: str | os.PathLike, command: str, takes: str) -> None:
 def observations_refusals(path: str) -> dict[str, tuple[str, str]]:
     """What a file of detected points is and what to do with it, by class name (for the commands
     that need a calibration: ``export``, ``report``, ``diff``)."""
+    import shlex
+
+    arg = shlex.quote(str(path))  # (a path with spaces: the command as printed runs)
     return {
         "Observations": ("an observations file (detected image points, no calibration)",
-                         f"calibrate it first: planecal calibrate {path} -o camera.json"),
+                         f"calibrate it first: planecal calibrate {arg} -o camera.json"),
         "RigObservations": ("a rig observations file (detected image points, no calibration)",
-                            f"calibrate it first: planecal calibrate-rig {path} -o rig.json"),
+                            f"calibrate it first: planecal calibrate-rig {arg} -o rig.json"),
     }
 
 
@@ -962,6 +965,10 @@ def _not_exportable(path: str, obj) -> InputError:
                            "calibrate with planecal calibrate --method classic"),
         "RadialCorrection": ("a radial correction (planecal-radial-correction), not a camera calibration",
                              "calibrate the camera (e.g. planecal calibrate --method classic) and export that result"),
+        "ImagePoints": ("an image points file (planecal-image-points: the pixels planecal measure reads)",
+                        "export a camera result (planecal-camera) or a rig result (planecal-rig)"),
+        "Points3D": ("a 3-D points file (planecal-points3d: what planecal measure writes)",
+                     "export a camera result (planecal-camera) or a rig result (planecal-rig)"),
     }.get(kind, (f"a {kind}", "export a camera result (planecal-camera) or a rig result (planecal-rig)"))
     return InputError(f"{path} is {what[0]}: there is no camera to export", hint=what[1])
 

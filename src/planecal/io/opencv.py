@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from .._errors import FileFormatError, InputError
-from .._util import atomic_path, write_json
+from .._util import atomic_path, check_input_file, write_json
 from ..models.base import foreign_models
 from ..models.camera import Camera
 from .forms import MAX_REFIT_RMS, camera_from_form, export_form, export_forms, pose_from_file, refit_note
@@ -258,9 +258,7 @@ def write_opencv_stereo(
 
 # ----------------------------------------------------------------------------- reading
 def _open(path) -> cv2.FileStorage:
-    p = Path(path)
-    if not p.is_file():
-        raise FileFormatError(f"{p}: no such file")
+    p = check_input_file(path)
     try:
         fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
     except (cv2.error, SystemError) as exc:  # a parse error (cv2 5 raises it as SystemError from the constructor)
@@ -295,6 +293,9 @@ def _matrix(fs, where: str, names: tuple[str, ...], *, required: bool = True) ->
         try:
             m = node.mat()
         except cv2.error:  # rows x cols that do not match the data: OpenCV's assertion
+            if not node.isMap():  # (a matrix cut short: its getNode below raised the assertion again, "internal error")
+                raise FileFormatError(f"{where}: {name} is not a matrix (rows, cols, data); a file cut short "
+                                      "after the key reads so", hint="write the file again") from None
             rows, cols, data = (node.getNode(k) for k in ("rows", "cols", "data"))
             n = data.size() if not data.empty() and data.isSeq() else "no"
             got = f"rows {rows.real():g}, cols {cols.real():g}" if rows.isInt() and cols.isInt() else "rows and cols"

@@ -23,12 +23,11 @@ import copy
 import json
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from .._errors import FileFormatError, InputError
-from .._util import read_json
+from .._util import check_input_file, read_json, same_version
 from ..models.camera import Camera
 from ..observations import FORMAT as OBS_FORMAT
 from ..observations import RIG_OBSERVATIONS_FORMAT as RIG_OBS_FORMAT
@@ -136,6 +135,9 @@ class IntrinsicsFile:
 
 
 def _intrinsics_file(d: dict, path) -> IntrinsicsFile:
+    if not same_version(d.get("version"), 1):  # (version 99 was read as 1: every other planecal file checks it)
+        raise FileFormatError(
+            f"{path}: unsupported {INTRINSICS_FORMAT} version {d.get('version')!r} (this planecal reads 1)")
     try:
         camera = Camera.from_dict(d)
         check_copies(d, camera, camera_at="")
@@ -221,7 +223,7 @@ def read_rectification(path: str | os.PathLike) -> RectificationFile | None:
 
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error:
+    except (cv2.error, SystemError):  # a parse error (cv2 5 raises it as SystemError: it was an "internal error")
         return None
     try:
         if not fs.isOpened():
@@ -337,11 +339,7 @@ def sniff(path: str | os.PathLike) -> str:
     FileFormatError
         No such file, not text, or none of the formats planecal reads.
     """
-    p = Path(path)
-    if p.is_dir():  # (was "no such file", for a folder that is there)
-        raise FileFormatError(f"{p} is a folder, not a file", hint=f"name a file inside it, e.g. {p / 'camera.json'}")
-    if not p.is_file():
-        raise FileFormatError(f"{p}: no such file")
+    p = check_input_file(path, example="camera.json")
     try:
         with open(p, "rb") as f:
             raw = f.read(_HEAD)
@@ -350,6 +348,8 @@ def sniff(path: str | os.PathLike) -> str:
     if raw[:2] == b"\x1f\x8b":
         return "opencv"  # cv2.FileStorage reads .yml.gz / .xml.gz
     head = raw.decode("utf-8", errors="replace").lstrip("\ufeff").lstrip()
+    if not head:
+        return "planecal"  # (read_json says it is empty; it was "not a file planecal reads")
     if head.startswith(("%YAML", "<?xml", "<opencv_storage")):
         return "opencv"
     from .mrcal import looks_like_cameramodel
@@ -364,6 +364,12 @@ def sniff(path: str | os.PathLike) -> str:
         except (ValueError, UnicodeDecodeError, RecursionError):
             return "planecal"
         return "opencv" if isinstance(d, dict) and "format" not in d and _opencv_json(d) else "planecal"
+    if head.startswith(("null", "true", "false", '"')) or head[:1] in "-0123456789":
+        try:  # a JSON document that is no object (a number would also begin a COLMAP cameras.txt line)
+            json.loads(p.read_text(encoding="utf-8-sig"))
+            return "planecal"  # read_json names what it holds instead
+        except (ValueError, UnicodeDecodeError, RecursionError):
+            pass
     from .colmap import looks_like_colmap
 
     try:
