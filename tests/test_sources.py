@@ -618,3 +618,22 @@ def test_opencv_s_log_is_silenced_and_restored_also_before_opencv_4_13(monkeypat
     with _quiet_opencv():
         assert levels == [3, 0]
     assert levels == [3, 0, 3]
+
+
+def test_the_robust_range_of_a_colour_image_samples_every_channel():
+    """Review 8: the sample took every k-th value of the interleaved array, which is one channel only where k is a
+    multiple of the channel count (1024 x 1024 x 3): a 16-bit BGR board whose blue channel is flat came out with
+    both its square colours clipped to one grey (226)."""
+    from planecal.sources import _robust_range
+
+    rng = np.random.default_rng(0)
+    yy, xx = np.mgrid[0:1024, 0:1024]
+    board = (((xx // 64) + (yy // 64)) % 2).astype(np.uint16)
+    img = np.zeros((1024, 1024, 3), np.uint16)
+    img[..., 0] = 1000 + rng.integers(0, 50, board.shape)  # blue: dark and flat
+    img[..., 1] = img[..., 2] = 2000 + 30000 * board
+    lo, hi = _robust_range(img)
+    assert lo <= 1001 and hi == 32000.0, (lo, hi)
+    g = as_gray8(img)
+    assert np.ptp(g[board == 1]) == 0 and np.ptp(g[board == 0]) == 0
+    assert int(g[board == 1][0]) - int(g[board == 0][0]) > 150  # the squares far apart, not both one grey

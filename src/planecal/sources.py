@@ -437,13 +437,16 @@ _RANGE_SAMPLES = 1 << 20
 def _robust_range(image: np.ndarray) -> tuple[float, float]:
     """``(lo, hi)``: the :data:`CLIP_PERCENT` and ``100 - CLIP_PERCENT`` percentiles of the pixel values.
 
-    Taken over every pixel of an image up to about a megapixel, over an even sample of one megapixel
-    (every k-th value) of a larger one: a percentile of a million samples is within a few hundredths of a
-    percent of the image's own (no sort or copy of a 48 MP image). If the two coincide (a flat image but
-    for a few pixels), the data's min..max.
+    Taken over every pixel of an image up to about a megapixel, over an even sample of about one megapixel
+    (every k-th pixel, all its channels) of a larger one: a percentile of a million samples is within a few
+    hundredths of a percent of the image's own (no sort or copy of a 48 MP image). The sample steps over
+    pixels, not values: every k-th value of an interleaved (H, W, C) array is one channel only where k is a
+    multiple of C (a 16-bit BGR board of 1024 x 1024 then had both its colours clipped to one grey). If the
+    two percentiles coincide (a flat image but for a few pixels), the data's min..max.
     """
     flat = image.reshape(-1)
-    sample = flat[:: max(1, flat.size // _RANGE_SAMPLES)]
+    pixels = image.reshape(image.shape[0] * image.shape[1], -1) if image.ndim == 3 else flat[:, None]
+    sample = pixels[:: max(1, len(pixels) // _RANGE_SAMPLES)]
     lo, hi = (float(v) for v in np.percentile(sample, [CLIP_PERCENT, 100.0 - CLIP_PERCENT]))
     if hi <= lo:
         lo, hi = float(flat.min()), float(flat.max())
