@@ -31,25 +31,7 @@ _SHAPE = re.compile(r"\d+\s*x\s*\d+|\(\s*(?:\.\.\.|[A-Z]\w{0,2}|n_\w+|\d+)\s*[,)
 
 #: known gaps in files outside the eighth round's docstring pass (observations.py, io/, _errors.py): the
 #: lead's list of what is left; each must still be a gap (remove it from here when it is fixed)
-_PENDING = {
-    "io.CameraRig.camera_names": "no docstring",
-    "io.export": "no hint: obj",
-    "io.load": "no return hint",
-    "io.rectify": "no hint: rig, size",
-    "planecal.load": "no return hint",
-    "planecal.rectify": "no hint: rig, size",
-    "planecal.Observations.from_arrays": "no hint: kw",
-    "planecal.Observations.names": "no docstring",
-    "planecal.Observations.n_points": "no docstring",
-    "planecal.Observations.padded": "no return hint",
-    "planecal.Observations.to_dict": "no docstring",
-    "planecal.Observations.from_dict": "no docstring",
-    "planecal.RigObservations.board_index": "no shape in docstring",
-    "planecal.RigObservations.to_dict": "no docstring",
-    "planecal.RigObservations.save": "no docstring",
-    "planecal.View.to_dict": "no docstring",
-    "planecal.View.from_dict": "no docstring",
-}
+_PENDING: dict[str, str] = {}
 
 
 def _public() -> dict[str, object]:

@@ -195,6 +195,8 @@ class View:
         return f"View({self.name!r}, {len(self)} points{extra})"
 
     def to_dict(self) -> dict:
+        """The view as the JSON object of an observations file: ``name``, ``object_points`` (N, 3) and
+        ``image_points`` (N, 2) as lists, and ``ids`` (N,) / ``world_from_board`` where set."""
         d = {
             "name": self.name,
             "object_points": self.object_points.tolist(),
@@ -208,6 +210,13 @@ class View:
 
     @classmethod
     def from_dict(cls, d: dict, where: str) -> View:
+        """A view from its JSON object (:meth:`to_dict`); ``where`` names it in the messages.
+
+        Raises
+        ------
+        FileFormatError
+            Not an object, a field renamed since, or points of the wrong shape or not finite.
+        """
         if not isinstance(d, dict):
             raise FileFormatError(f"{where}: a view must be an object")
         for old, new in _RENAMED.items():
@@ -294,7 +303,7 @@ class Observations:
         image_size: tuple[int, int],
         names: Sequence[str] | None = None,
         ids: Sequence | None = None,
-        **kw,
+        **kw: object,
     ) -> Observations:
         """Build from per-view lists of (N, 3) object and (N, 2) image points (OpenCV style).
 
@@ -302,7 +311,15 @@ class Observations:
         points (N, 2) or (N, 1, 2). ``object_points`` may also be a single (N, 3) array shared
         by all views. ``names`` defaults to ``view000``, ``view001``, ...; ``names`` and ``ids``
         (per view an (N,) array of point ids, or OpenCV's (N, 1) ``charucoIds``, or None) have one
-        entry per view.
+        entry per view. ``image_size`` is ``(width, height)`` in pixels; the object points are in the
+        board's unit (e.g. mm). The keywords ``kw`` are the constructor's: ``target`` (the target
+        string), ``units``, ``skipped`` (names of views left out) and ``skipped_reasons`` (name -> why).
+
+        Raises
+        ------
+        InputError
+            Lists of different lengths, points of the wrong shape or not finite, a single array
+            where a list of views is expected.
         """
         if isinstance(image_points, np.ndarray) and image_points.ndim == 2:
             raise InputError(f"image_points: a list of per-view arrays is expected, got one array of shape "
@@ -345,10 +362,12 @@ class Observations:
 
     @property
     def names(self) -> list[str]:
+        """The views' names, in order."""
         return [v.name for v in self.views]
 
     @property
     def n_points(self) -> int:
+        """The number of points over all views."""
         return int(sum(len(v) for v in self.views))
 
     @property
@@ -395,7 +414,7 @@ class Observations:
         """
         return index_board(self.views, [f"view {v.name!r}" for v in self.views])
 
-    def padded(self, *, with_index: bool = True):
+    def padded(self, *, with_index: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         """Views padded to a common point count.
 
         Returns
@@ -408,6 +427,8 @@ class Observations:
 
     # ------------------------------------------------------------------ files
     def to_dict(self, *, header: bool = True) -> dict:
+        """The observations as the JSON document of a ``planecal-observations`` file (``header``: with its
+        ``format`` and ``version``; a rig file holds each camera's without them)."""
         d: dict = {}
         if header:
             d["format"] = FORMAT
@@ -426,6 +447,14 @@ class Observations:
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "observations") -> Observations:
+        """Observations from a JSON document (:meth:`to_dict`, header not checked: :meth:`from_document`
+        checks it); ``where`` names the file (and camera) in the messages.
+
+        Raises
+        ------
+        FileFormatError
+            A malformed document (the message names the field and the view).
+        """
         if not isinstance(d, dict):
             raise FileFormatError(f"{where}: expected a JSON object")
         for old, new in _RENAMED.items():
@@ -578,12 +607,21 @@ class RigObservations:
     def board_index(self) -> tuple[np.ndarray, list[np.ndarray]]:
         """Unique board points over every camera and view, and per view (cameras in order, then
         their views) the index of each point; checks that the cameras agree on the board
-        (:func:`index_board`, the messages name camera, view and id)."""
+        (:func:`index_board`, the messages name camera, view and id).
+
+        Returns
+        -------
+        board
+            (M, 3) board points (the board's unit).
+        index
+            One (N_v,) integer array per view, indices into ``board``.
+        """
         views = [v for obs in self.cameras.values() for v in obs.views]
         labels = [f"camera {c!r}, view {v.name!r}" for c, obs in self.cameras.items() for v in obs.views]
         return index_board(views, labels)
 
     def to_dict(self) -> dict:
+        """The rig observations as the JSON document of a ``planecal-rig-observations`` file."""
         return {
             "format": RIG_OBSERVATIONS_FORMAT,
             "version": VERSION,
@@ -591,6 +629,8 @@ class RigObservations:
         }
 
     def save(self, path: str | os.PathLike, *, force: bool = False) -> Path:
+        """Write a ``planecal-rig-observations`` file (atomically; an existing file only with ``force``).
+        Returns the path written."""
         return write_json(path, self.to_dict(), force=force)
 
     @classmethod

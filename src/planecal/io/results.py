@@ -39,6 +39,7 @@ from ..solvers.twoplane import TWOPLANE_FORMAT, TwoPlaneCamera
 from ..targets.observed import read_observations
 from .opencv import INTRINSICS_FORMAT
 from .points import IMAGE_POINTS_FORMAT, POINTS3D_FORMAT, ImagePoints, Points3D
+from .rigs import CameraRig
 
 __all__ = ["load", "load_entry", "known_formats", "sniff", "FOREIGN_FORMATS", "check_result_observations",
            "IntrinsicsFile", "read_intrinsics", "RectificationFile", "read_rectification"]
@@ -393,7 +394,8 @@ def sniff(path: str | os.PathLike) -> str:
     raise FileFormatError(f"{p}: not a file planecal reads", hint=f"planecal reads {kinds}")
 
 
-def load(path: str | os.PathLike):
+def load(path: str | os.PathLike) -> (CalibrationResult | RigResult | TwoPlaneCamera | RadialCorrection | Camera
+                                      | Observations | RigObservations | ImagePoints | Points3D | CameraRig):
     """Read a planecal file, or another tool's camera file, and return the matching object.
 
     planecal files (by their ``format``): ``planecal-camera`` -> :class:`~planecal.CalibrationResult`,

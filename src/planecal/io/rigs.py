@@ -49,6 +49,7 @@ class CameraRig:
 
     @property
     def camera_names(self) -> list[str]:
+        """The cameras' names, in the rig's order (the first is the reference)."""
         return list(self.cameras)
 
     def camera(self, name: str) -> Camera:
@@ -85,7 +86,8 @@ def as_camera_rig(rig, where: str = "rig") -> CameraRig:
                      "read by planecal.io.load_rig")
 
 
-def rectify(rig, a: str, b: str, *, alpha: float | None = None, size=None) -> StereoRectification:
+def rectify(rig: RigResult | CameraRig, a: str, b: str, *, alpha: float | None = None,
+            size: tuple[int, int] | None = None) -> StereoRectification:
     """Rectify the cameras ``a`` and ``b`` of a rig (:func:`planecal.models.maps.rectify_pair`).
 
     Parameters

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from .._errors import InputError
 from .._util import atomic_write_text
+from ..models.camera import Camera
 from ..solvers.results import CalibrationResult
 from ..solvers.rig import RigResult
 from .export_formats import FORMATS, ExportFormat
@@ -102,7 +103,7 @@ def output_paths(obj, fmt: str, path, *, camera: str | None = None, cameras: str
 
 
 def export(
-    obj,
+    obj: Camera | CalibrationResult | RigResult | CameraRig,
     fmt: str,
     path: str | os.PathLike,
     *,

@@ -37,16 +37,40 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from .._errors import InputError
-from .base import INTRINSIC_NAMES, available_models, chain, exact_form, foreign_models, get_model, refit_form
+from .base import (
+    INTRINSIC_NAMES,
+    CameraModel,
+    available_models,
+    chain,
+    exact_form,
+    foreign_models,
+    get_model,
+    refit_form,
+)
 
-if TYPE_CHECKING:
-    from .camera import Camera
+
+class _CameraLike(Protocol):
+    """What this module uses of a :class:`~planecal.models.camera.Camera`, which imports this module (so it is
+    not imported here: cameras are built as ``type(camera)(model, params, image_size)``)."""
+
+    model: str
+    params: np.ndarray
+    image_size: tuple[int, int]
+
+    @property
+    def lens(self) -> CameraModel: ...
+
+    def unproject(self, pixels: ArrayLike) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+#: a :class:`~planecal.models.camera.Camera` (the functions return cameras of the type they are given)
+Camera = TypeVar("Camera", bound=_CameraLike)
 
 __all__ = ["refit_camera", "express_in", "to_foreign", "ForeignForm", "perspective_limit", "share_beyond_90",
            "unprojectable", "has_foreign_form", "smallest_model"]
