@@ -485,6 +485,16 @@ def wrong_format(path: str | os.PathLike, got: Any, expected: str, hint: str | N
     return FileFormatError(f"{path}: format is {got!r}, expected {expected!r}", hint=hint)
 
 
+def format_mismatch(where: str, got: Any, expected: str, hint: str | None = None) -> FileFormatError:
+    """:func:`wrong_format` for a ``from_dict`` whose ``where`` may be a label rather than a file (``rig result``):
+    ``where: format is 'planecal-camera' (a camera calibration result), expected 'planecal-rig' (a rig
+    calibration result)``."""
+    def kind(f):
+        return f" ({FILE_KINDS[f]})" if isinstance(f, str) and f in FILE_KINDS else ""
+
+    return FileFormatError(f"{where}: format is {got!r}{kind(got)}, expected {expected!r}{kind(expected)}", hint=hint)
+
+
 class _DuplicateKeyError(Exception):
     def __init__(self, key: str):
         self.key = key

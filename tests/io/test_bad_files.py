@@ -168,3 +168,22 @@ def test_an_opencv_file_cut_short_is_named_not_an_internal_error(tmp_path):
     f.write_text(_OPENCV_HEAD + "distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n"
                  "   data: [ -0.2, 0.08, 0.001, 0.0, 0.3 ]\n")
     assert planecal.load(f).params[5] == pytest.approx(-0.2)
+
+
+def test_the_result_readers_name_a_file_of_another_kind():
+    """r8-badfiles left: TwoPlaneCamera, RigResult and CalibrationResult said 'format is X, expected Y' without
+    what either is, nor how to read the file (the two-plane hint named a CalibrationResult.load that does not
+    exist)."""
+    import planecal
+    from planecal.solvers.rig import RigResult
+    from planecal.solvers.twoplane import TwoPlaneCamera
+
+    for cls, fmt, want in ((TwoPlaneCamera, "planecal-camera", "x.json: format is 'planecal-camera' (a camera "
+                            "calibration result), expected 'planecal-twoplane' (a two-plane camera model)"),
+                           (RigResult, "planecal-observations", "x.json: format is 'planecal-observations' (an "
+                            "observations file of one camera), expected 'planecal-rig' (a rig calibration result)"),
+                           (planecal.CalibrationResult, "planecal-rig", "x.json: format is 'planecal-rig' (a rig "
+                            "calibration result), expected 'planecal-camera' (a camera calibration result)")):
+        with pytest.raises(planecal.FileFormatError) as info:
+            cls.from_dict({"format": fmt, "version": 1}, "x.json")
+        assert info.value.message == want and "planecal.load reads every planecal file" in info.value.hint

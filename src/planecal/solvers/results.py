@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import FileFormatError, InputError
-from .._util import atomic_write_text, json_kind, json_text, same_version
+from .._util import atomic_write_text, format_mismatch, json_kind, json_text, same_version
 from ..geometry.frames import exterior_from_cam_from_world
 from ..geometry.pose import Pose
 from ..models.camera import Camera
@@ -399,7 +399,8 @@ class CalibrationResult(CameraQuantities):
             not symmetric with a non-negative diagonal, ...): one line naming ``where`` and the field.
         """
         if d.get("format") != CAMERA_FORMAT:
-            raise FileFormatError(f"{where}: format is {d.get('format')!r}, expected {CAMERA_FORMAT!r}")
+            raise format_mismatch(where, d.get("format"), CAMERA_FORMAT,
+                               hint="planecal.load reads every planecal file as what it is")
         if not same_version(d.get("version"), RESULT_VERSION):
             raise FileFormatError(f"{where}: unsupported version {d.get('version')!r}")
         if "views" in d and (not isinstance(d["views"], list) or not d["views"]):

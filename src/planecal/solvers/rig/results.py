@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..._errors import FileFormatError, InputError
-from ..._util import read_json, same_version
+from ..._util import format_mismatch, read_json, same_version
 from ...geometry.pose import Pose
 from ...geometry.rotation import left_jacobian_inverse, rotvec_from_R
 from ...models.camera import Camera, PosedCamera
@@ -350,7 +350,8 @@ class RigResult:
         """Read a ``planecal-rig`` dictionary (see :meth:`to_dict`)."""
         if not isinstance(d, dict) or d.get("format") != RIG_RESULT_FORMAT:
             got = d.get("format") if isinstance(d, dict) else type(d).__name__
-            raise FileFormatError(f"{where}: format is {got!r}, expected {RIG_RESULT_FORMAT!r}")
+            raise format_mismatch(where, got, RIG_RESULT_FORMAT, hint="planecal.load reads every planecal file as what "
+                                                                   "it is")
         if not same_version(d.get("version"), RIG_VERSION):
             raise FileFormatError(f"{where}: unsupported {RIG_RESULT_FORMAT} version {d.get('version')!r}")
         if "frames" in d and (not isinstance(d["frames"], dict) or not d["frames"]):

@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..._errors import FileFormatError, InputError
-from ..._util import read_json, same_version
+from ..._util import format_mismatch, read_json, same_version
 from ...geometry.pose import Pose
 from ...observations import Observations
 from ..results import embedded_observations, write_result_json
@@ -392,10 +392,8 @@ class TwoPlaneCamera:
         if not isinstance(d, dict):
             raise FileFormatError(f"{where}: expected a JSON object")
         if d.get("format") != TWOPLANE_FORMAT:
-            raise FileFormatError(
-                f"{where}: format is {d.get('format')!r}, expected {TWOPLANE_FORMAT!r}",
-                hint="physical cameras are 'planecal-camera' files; load them with CalibrationResult.load",
-            )
+            raise format_mismatch(where, d.get("format"), TWOPLANE_FORMAT,
+                               hint="planecal.load reads every planecal file as what it is")
         if not same_version(d.get("version"), TWOPLANE_VERSION):
             raise FileFormatError(
                 f"{where}: unsupported {TWOPLANE_FORMAT} version {d.get('version')!r} "
