@@ -12,7 +12,10 @@ from planecal.targets import parse_target
 
 def _write(tmp_path, name, text):
     p = tmp_path / name
-    p.write_text(text)
+    if isinstance(text, bytes):
+        p.write_bytes(text)
+    else:
+        p.write_text(text)
     return p
 
 
@@ -54,7 +57,14 @@ def test_planecal_target_json(tmp_path):
         ("g.json", "{not json", "not valid JSON"),
         ("h.yaml", "target_type: aprilgrid\ntagCols: 6\ntagRows: 6\ntagSize: 0.088\ntagSpacing: 0.3\ntagCols: 7\n",
          "key 'tagCols' given twice"),
-        ("i.json", '{"format": "planecal-target", "version": 1, "target": 1' + "0" * 5000 + "}", "not a target file"),
+        ("i.json", '{"format": "planecal-target", "version": 1, "target": 1' + "0" * 5000 + "}",
+         "a number in it is too long"),
+        # r8-badfiles: the target file's own reader said 'not valid JSON: Expecting value (line 1)' of an empty file,
+        # showed the codec's error of a binary one and took a key twice silently (the last)
+        ("j.json", "", "is empty"),
+        ("k.json", '{"format": "planecal-target", "version": 1, "target": "chessboard:9x6:30mm", '
+                   '"target": "chessboard:7x6:30mm"}', "the key 'target' appears twice"),
+        ("l.yaml", b"\x00\xff\xfe", "not a text file"),
     ],
 )
 def test_bad_files_one_line_errors(tmp_path, name, text, words):
@@ -172,3 +182,16 @@ def test_a_board_refused_after_reading_its_file_names_the_file(tmp_path):
         parse_target(str(p))
     assert "tagSpacing 26.4 must be the ratio of the gap between tags to the tag size, in (0, 1]" in e.value.message
     assert "a gap of 26.4 mm between tags of 88 mm is tagSpacing: 0.3" in e.value.hint
+
+
+def test_a_fifo_or_folder_as_target_file_is_named(tmp_path):
+    """r8-badfiles: --target of a FIFO said 'does not exist' (and a folder too); nothing is opened."""
+    import os
+
+    fifo = tmp_path / "t.yaml"
+    os.mkfifo(fifo)
+    with pytest.raises(InputError, match=r"target file .*t\.yaml is a FIFO \(named pipe\), not a regular file"):
+        parse_target(str(fifo))
+    (tmp_path / "d.json").mkdir()
+    with pytest.raises(InputError, match=r"target file .*d\.json is a folder, not a file"):
+        parse_target(str(tmp_path / "d.json"))

@@ -40,6 +40,7 @@ import re
 from pathlib import Path
 
 from .._errors import FileFormatError
+from .._util import check_input_file, read_json
 
 __all__ = ["is_target_file", "target_spec_from_file", "read_simple_yaml", "TARGET_FORMAT", "MAX_BOARD_METRES"]
 
@@ -217,22 +218,24 @@ def target_spec_from_file(path: str | os.PathLike) -> str:
         The file does not exist or cannot be read, or a key is missing or wrong.
     """
     p = Path(path)
-    if not p.is_file():
+    if not os.path.lexists(p):
         raise FileFormatError(f"target file {p} does not exist",
                               hint="give a target description such as chessboard:9x6:30mm, or an existing file")
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FileFormatError(f"target file {p} cannot be read: {exc}") from None
+    try:  # a folder, a FIFO or device (never opened), and for JSON an empty, binary or cut file, a key twice: named
+        check_input_file(p)
+        if p.suffix.lower() == ".json":
+            d = read_json(p)
+        else:
+            try:
+                text = p.read_text(encoding="utf-8-sig")
+            except UnicodeDecodeError as exc:
+                raise FileFormatError(f"{p}: not a text file (byte {exc.object[exc.start]:#04x} at offset "
+                                      f"{exc.start} is not UTF-8): a Kalibr target file is YAML text") from None
+            except OSError as exc:
+                raise FileFormatError(f"{p}: cannot be read ({exc.strerror or exc})") from None
+    except FileFormatError as exc:
+        raise FileFormatError(f"target file {exc.message}", exc.hint) from None
     if p.suffix.lower() == ".json":
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise FileFormatError(f"target file {p} is not valid JSON: {exc.msg} (line {exc.lineno})") from None
-        except (ValueError, RecursionError) as exc:
-            raise FileFormatError(f"target file {p} is not a target file ({type(exc).__name__}: {exc})") from None
-        if not isinstance(d, dict):
-            raise FileFormatError(f"target file {p}: expected a JSON object")
         if d.get("format") != TARGET_FORMAT:
             if "target_type" in d:
                 return _from_kalibr(d, str(p))
