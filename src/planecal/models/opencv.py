@@ -233,13 +233,14 @@ class OpenCVModel(CameraModel):
         for ``theta``.
         """
         c = self._coeffs(self.check_params(params))
-        k1, k2, k3, k4, k5, k6 = c[0], c[1], c[4], c[5], c[6], c[7]
-        P = np.polynomial.Polynomial
-        N, D = P([1.0, k1, k2, k3]), P([1.0, k4, k5, k6])
-        t = P([0.0, 1.0])
+        k1, k2, k3, k4, k5, k6 = (float(v) for v in (c[0], c[1], c[4], c[5], c[6], c[7]))
+        pp = np.polynomial.polynomial  # (coefficient arrays, lowest power first: no Polynomial objects)
+        N, D = np.array([1.0, k1, k2, k3]), np.array([1.0, k4, k5, k6])
+        N2 = np.array([1.0, 3.0 * k1, 5.0 * k2, 7.0 * k3])  # N + 2 t N'
+        tD1 = np.array([0.0, k4, 2.0 * k5, 3.0 * k6])  # t D'
         out = np.inf
-        for poly in ((N + 2.0 * t * N.deriv()) * D - 2.0 * t * N * D.deriv(), D):
-            co = np.trim_zeros(poly.coef, "b")
+        for co in (pp.polysub(pp.polymul(N2, D), 2.0 * pp.polymul(N, tD1)), D):
+            co = np.trim_zeros(co, "b")
             if len(co) < 2:
                 continue
             roots = np.polynomial.polynomial.polyroots(co)
