@@ -645,10 +645,15 @@ def _critical_unless_determined(critical: CriticalMotionError, sol: BundleSoluti
         # holds' own checks (fixed_aspect_warnings, fixed_centre_warnings) free them and see no contradiction
         # where the freed problem is singular, so a wrong held value went unseen into the focal lengths (fy/fx
         # held at 1 for a true 1.005: fx 2 % off at 25 sigma; cx held 14 px off: fx 64 % off)
-        free_fit = _released(sol)
+        try:
+            free_fit = _released(sol)
+        except (PlanecalError, np.linalg.LinAlgError):  # (a diagnostic: no failure of it fails the calibration)
+            free_fit = None
         loose = []
         if free_fit is not None:
-            q, sd = free_fit.state.params[0], free_fit.camera_std(0)
+            q = free_fit.state.params[0]
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                sd = np.asarray(free_fit.camera_std(0), dtype=np.float64)
             lim = {"fx": FOCAL_REL_STD * abs(q[0]), "fy": FOCAL_REL_STD * abs(q[1]),
                    "cx": PP_REL_STD * image_size[0], "cy": PP_REL_STD * image_size[1]}
             loose = [f"{n} +- {sd[k]:.3g} px" for k, n in enumerate(("fx", "fy", "cx", "cy")) if not sd[k] <= lim[n]]
