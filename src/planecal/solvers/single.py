@@ -621,16 +621,9 @@ def _critical_unless_determined(critical: CriticalMotionError, sol: BundleSoluti
     p = sol.state.params[0]
     std = sol.camera_std(0)
     free = set(lens.param_names[i] for i in sol.problem.cameras[0].free_idx) | {"fy"}  # (fy may be tied to fx)
-    limits = {"fx": FOCAL_REL_STD * abs(p[0]), "fy": FOCAL_REL_STD * abs(p[1]),
-              "cx": PP_REL_STD * image_size[0], "cy": PP_REL_STD * image_size[1]}
-    shown = {}
-    bad = []
-    for k, n in enumerate(("fx", "fy", "cx", "cy")):
-        if n not in free:
-            continue
-        shown[n] = float(std[k])
-        if not std[k] <= limits[n]:
-            bad.append(f"{n} = {p[k]:.5g} +- {std[k]:.3g} px")
+    shown = {n: float(std[k]) for k, n in enumerate(_PINHOLE) if n in free}
+    bad = [f"{_PINHOLE[k]} = {p[k]:.5g} +- {std[k]:.3g} px" for k in _undetermined_pinhole(p, std, image_size)
+           if _PINHOLE[k] in free]
     if bad:
         raise CriticalMotionError(f"{critical.message}; nor does the bundle adjustment determine the camera from them: "
                                   f"{', '.join(bad)} (the views leave a direction of the focal lengths and the "
@@ -651,12 +644,10 @@ def _critical_unless_determined(critical: CriticalMotionError, sol: BundleSoluti
             free_fit = None
         loose = []
         if free_fit is not None:
-            q = free_fit.state.params[0]
             with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
                 sd = np.asarray(free_fit.camera_std(0), dtype=np.float64)
-            lim = {"fx": FOCAL_REL_STD * abs(q[0]), "fy": FOCAL_REL_STD * abs(q[1]),
-                   "cx": PP_REL_STD * image_size[0], "cy": PP_REL_STD * image_size[1]}
-            loose = [f"{n} +- {sd[k]:.3g} px" for k, n in enumerate(("fx", "fy", "cx", "cy")) if not sd[k] <= lim[n]]
+            loose = [f"{_PINHOLE[k]} +- {sd[k]:.3g} px"
+                     for k in _undetermined_pinhole(free_fit.state.params[0], sd, image_size)]
         if free_fit is None or loose:
             names = ", ".join(held)
             rec["rests_on"] = held
@@ -671,10 +662,22 @@ def _critical_unless_determined(critical: CriticalMotionError, sol: BundleSoluti
     return rec
 
 
+_PINHOLE = ("fx", "fy", "cx", "cy")
+
+
+def _undetermined_pinhole(p: np.ndarray, std: np.ndarray, image_size) -> list[int]:
+    """Which of ``fx, fy, cx, cy`` (indices 0-3 of ``p``, ``std``) exceed the observability warnings'
+    thresholds: :data:`~planecal.solvers.observability.FOCAL_REL_STD` of the focal length,
+    :data:`~planecal.solvers.observability.PP_REL_STD` of the image side (a NaN std counts)."""
+    limits = (FOCAL_REL_STD * abs(p[0]), FOCAL_REL_STD * abs(p[1]), PP_REL_STD * image_size[0],
+              PP_REL_STD * image_size[1])
+    return [k for k in range(4) if not std[k] <= limits[k]]
+
+
 def _held_intrinsics(cb: CameraBlock) -> list[str]:
     """Which of ``fx, fy, cx, cy`` the camera block ``cb`` holds (``fy/fx`` for a fixed aspect ratio)."""
     tied = {dst for dst, _, _ in cb.ties}
-    held = [n for i, n in enumerate(("fx", "fy", "cx", "cy")) if not cb.free[i] and i not in tied]
+    held = [n for i, n in enumerate(_PINHOLE) if not cb.free[i] and i not in tied]
     return held + (["fy/fx"] if 1 in tied else [])
 
 
