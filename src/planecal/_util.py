@@ -522,6 +522,19 @@ def _json_kind(value: Any) -> str:
     return f"a list of {len(value)} item(s)" if isinstance(value, list) else type(value).__name__
 
 
+def read_text_file(p: Path, kind: str, hint: str | None = None) -> str:
+    """The UTF-8 text of the regular file ``p`` (a byte-order mark some editors write is dropped), else
+    :class:`FileFormatError`: a binary file (an image, a .npz, a compressed file: the codec's own text named no
+    problem) is ``not a text file (byte ... at offset ...): KIND``, an unreadable one ``cannot be read (...)``."""
+    try:
+        return p.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise FileFormatError(f"{p}: not a text file (byte {exc.object[exc.start]:#04x} at offset {exc.start} is "
+                              f"not UTF-8): {kind}", hint=hint) from None
+    except OSError as exc:
+        raise FileFormatError(f"{p}: cannot be read ({exc.strerror or exc})") from None
+
+
 def read_json(path: str | os.PathLike) -> dict:
     """Read a JSON object from a file; every failure is a :class:`FileFormatError` naming it.
 
@@ -530,13 +543,7 @@ def read_json(path: str | os.PathLike) -> dict:
     :class:`FileFormatError` too.
     """
     p = check_input_file(path)
-    try:
-        text = p.read_text(encoding="utf-8-sig")  # (a byte-order mark some editors write is dropped)
-    except UnicodeDecodeError as exc:  # (an image, a .npz, a compressed file: the codec's text named no problem)
-        raise FileFormatError(f"{p}: not a text file (byte {exc.object[exc.start]:#04x} at offset {exc.start} is "
-                              "not UTF-8): planecal's files are JSON text", hint=_JSON_HINT) from None
-    except OSError as exc:
-        raise FileFormatError(f"{p}: cannot be read ({exc.strerror or exc})") from None
+    text = read_text_file(p, "planecal's files are JSON text", hint=_JSON_HINT)
     if not text.strip():  # (was "not valid JSON (line 1: Expecting value)")
         raise FileFormatError(f"{p} is empty", hint="the program that wrote it stopped before writing anything, "
                               "or wrote elsewhere: write it again")

@@ -40,7 +40,7 @@ import re
 from pathlib import Path
 
 from .._errors import FileFormatError
-from .._util import check_input_file, read_json
+from .._util import check_input_file, read_json, read_text_file
 
 __all__ = ["is_target_file", "target_spec_from_file", "read_simple_yaml", "TARGET_FORMAT", "MAX_BOARD_METRES"]
 
@@ -226,13 +226,7 @@ def target_spec_from_file(path: str | os.PathLike) -> str:
         if p.suffix.lower() == ".json":
             d = read_json(p)
         else:
-            try:
-                text = p.read_text(encoding="utf-8-sig")
-            except UnicodeDecodeError as exc:
-                raise FileFormatError(f"{p}: not a text file (byte {exc.object[exc.start]:#04x} at offset "
-                                      f"{exc.start} is not UTF-8): a Kalibr target file is YAML text") from None
-            except OSError as exc:
-                raise FileFormatError(f"{p}: cannot be read ({exc.strerror or exc})") from None
+            text = read_text_file(p, "a Kalibr target file is YAML text")
     except FileFormatError as exc:
         raise FileFormatError(f"target file {exc.message}", exc.hint) from None
     if p.suffix.lower() == ".json":
